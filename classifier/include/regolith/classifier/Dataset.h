@@ -1,0 +1,36 @@
+#pragma once
+// From a directory of labelled-csv recordings to normalised train / validation / test batches.
+
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "regolith/classifier/Normalizer.h"
+#include "regolith/classifier/Split.h"
+
+namespace regolith::classifier {
+
+struct DatasetOptions {
+  std::vector<std::string> class_names;
+  std::vector<std::string> input_channels;
+  double rate_hz = 100.0;
+  WindowSpec windows;
+  SplitOptions split;
+};
+
+struct PreparedData {
+  WindowBatch train, validation, test;  // normalised with `normalizer`
+  Normalizer normalizer;                // fitted on `train` only
+  std::size_t dropped_mixed = 0;
+};
+
+// Reads every *.csv of `directory` (labelled-csv layout) and checks each one's sample rate
+// against `rate_hz` (FailedPrecondition naming the file when it differs by more than 5 %).
+absl::StatusOr<std::vector<Recording>> loadLabelledDirectory(const std::string& directory,
+                                                             const std::vector<std::string>& class_names,
+                                                             double rate_hz);
+
+absl::StatusOr<PreparedData> prepareDataset(const std::vector<Recording>& recordings,
+                                            const DatasetOptions& options);
+
+}  // namespace regolith::classifier

@@ -1,0 +1,54 @@
+#pragma once
+// A model bundle is a directory:
+//   bundle.yaml   format version, model spec, classes, input channels, rate, window, step,
+//                 normalisation, metrics
+//   weights.pt    network weights
+// `regolith train` writes it; `regolith eval` and the server load it.
+
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "regolith/classifier/Normalizer.h"
+#include "regolith/classifier/TerrainClassifier.h"
+
+namespace regolith::classifier {
+
+inline constexpr int kBundleFormatVersion = 1;
+
+struct BundleInfo {
+  std::string model_id;
+  ModelSpec spec;
+  std::vector<std::string> class_names;
+  std::vector<std::string> input_channels;  // column names, in network channel order
+  double sample_rate_hz = 100.0;
+  WindowSpec windows;
+  Normalizer normalizer;
+  std::map<std::string, double> metrics;
+};
+
+class ModelBundle {
+ public:
+  ModelBundle(BundleInfo info, TerrainClassifier classifier);
+
+  // FailedPrecondition for a missing file or an unsupported format version, InvalidArgument
+  // for inconsistent contents — all at load time, naming the file.
+  static absl::StatusOr<ModelBundle> load(const std::string& directory);
+  absl::Status save(const std::string& directory) const;
+
+  // Normalises copies of raw windows [count, channels, window] and predicts.
+  absl::StatusOr<Prediction> predictRaw(const float* raw_windows, int count) const;
+
+  const BundleInfo& info() const { return info_; }
+  BundleInfo& mutableInfo() { return info_; }
+  const TerrainClassifier& classifier() const { return classifier_; }
+
+ private:
+  BundleInfo info_;
+  TerrainClassifier classifier_;
+};
+
+}  // namespace regolith::classifier

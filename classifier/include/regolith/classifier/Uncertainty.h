@@ -1,0 +1,30 @@
+#pragma once
+// Summary statistics of M stochastic forward passes: mean probabilities, predictive entropy
+// H(mean p), expected entropy mean H(p) and mutual information H(mean p) - mean H(p) [nats].
+
+#include <Eigen/Core>
+
+namespace regolith::classifier {
+
+// Rows are windows, columns classes.
+using ProbabilityMatrix = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+struct Prediction {
+  ProbabilityMatrix mean_probabilities;     // [windows, classes]
+  Eigen::VectorXf predictive_entropy;       // [windows]
+  Eigen::VectorXf expected_entropy;         // [windows]
+  Eigen::VectorXf mutual_information;       // [windows]
+  Eigen::VectorXf pass_spread;              // [windows] mean over classes of the std over passes
+  int mc_samples = 1;
+
+  int windows() const { return static_cast<int>(mean_probabilities.rows()); }
+  int predictedClass(int window) const;
+};
+
+// Entropy of a probability vector [nats]; 0 log 0 = 0.
+float entropy(const float* p, int classes);
+
+// Builds a Prediction from per-pass probabilities laid out [passes, windows, classes].
+Prediction summarisePasses(const float* pass_probabilities, int passes, int windows, int classes);
+
+}  // namespace regolith::classifier

@@ -1,0 +1,49 @@
+#pragma once
+// Sliding windows over recordings, and the dense window tensors the networks consume.
+
+#include <cstdint>
+#include <vector>
+
+#include "regolith/classifier/Recording.h"
+
+namespace regolith::classifier {
+
+struct WindowSpec {
+  int window_samples = 400;
+  int step_samples = 100;
+};
+
+// A window [start, start + window) of one recording.
+struct WindowRef {
+  std::size_t recording = 0;
+  Eigen::Index start = 0;
+  std::int32_t label = kUnlabelled;
+};
+
+// Windows whose samples lie inside [begin, end) of the recording, stepping from `begin`.
+// A window is kept only when every sample carries the same label (mixed or unlabelled windows
+// are dropped and counted in `dropped_mixed` when given).
+std::vector<WindowRef> slidingWindows(const Recording& recording, std::size_t recording_id,
+                                      const WindowSpec& spec, Eigen::Index begin, Eigen::Index end,
+                                      std::size_t* dropped_mixed = nullptr);
+
+// Dense windows [count, channels, window] in row-major order, ready for a network.
+struct WindowBatch {
+  int count = 0;
+  int channels = 0;
+  int window = 0;
+  std::vector<float> data;            // count * channels * window
+  std::vector<std::int32_t> labels;   // count
+
+  float* window_data(int i) { return data.data() + static_cast<std::size_t>(i) * channels * window; }
+  const float* window_data(int i) const {
+    return data.data() + static_cast<std::size_t>(i) * channels * window;
+  }
+};
+
+// Copies the windows' samples of the given channel rows into a batch.
+WindowBatch gatherWindows(const std::vector<Recording>& recordings,
+                          const std::vector<WindowRef>& windows,
+                          const std::vector<Eigen::Index>& channel_rows, int window_samples);
+
+}  // namespace regolith::classifier

@@ -1,0 +1,144 @@
+#include "regolith/classifier/ModelBundle.h"
+
+#include <yaml-cpp/yaml.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "absl/strings/str_cat.h"
+
+namespace regolith::classifier {
+namespace fs = std::filesystem;
+namespace {
+
+constexpr const char* kBundleFile = "bundle.yaml";
+constexpr const char* kWeightsFile = "weights.pt";
+
+template <typename T>
+absl::StatusOr<T> required(const YAML::Node& node, const char* key, const std::string& file) {
+  if (!node[key]) return absl::InvalidArgumentError(absl::StrCat(file, ": missing key '", key, "'"));
+  try {
+    return node[key].as<T>();
+  } catch (const YAML::Exception& e) {
+    return absl::InvalidArgumentError(absl::StrCat(file, ": key '", key, "': ", e.what()));
+  }
+}
+
+}  // namespace
+
+ModelBundle::ModelBundle(BundleInfo info, TerrainClassifier classifier)
+    : info_(std::move(info)), classifier_(std::move(classifier)) {}
+
+absl::Status ModelBundle::save(const std::string& directory) const {
+  std::error_code ec;
+  fs::create_directories(directory, ec);
+  if (ec) return absl::PermissionDeniedError(absl::StrCat(directory, ": ", ec.message()));
+  YAML::Emitter y;
+  y << YAML::BeginMap;
+  y << YAML::Key << "format_version" << YAML::Value << kBundleFormatVersion;
+  y << YAML::Key << "model_id" << YAML::Value << info_.model_id;
+  y << YAML::Key << "model" << YAML::Value << YAML::BeginMap;
+  y << YAML::Key << "architecture" << YAML::Value << info_.spec.architecture;
+  y << YAML::Key << "uq_method" << YAML::Value << info_.spec.uq_method;
+  y << YAML::Key << "filters" << YAML::Value << YAML::Flow << info_.spec.filters;
+  y << YAML::Key << "kernels" << YAML::Value << YAML::Flow << info_.spec.kernels;
+  y << YAML::Key << "pool" << YAML::Value << info_.spec.pool;
+  y << YAML::Key << "dropout" << YAML::Value << info_.spec.dropout;
+  y << YAML::Key << "mc_samples" << YAML::Value << info_.spec.mc_samples;
+  y << YAML::EndMap;
+  y << YAML::Key << "class_names" << YAML::Value << YAML::Flow << info_.class_names;
+  y << YAML::Key << "input_channels" << YAML::Value << YAML::Flow << info_.input_channels;
+  y << YAML::Key << "sample_rate_hz" << YAML::Value << info_.sample_rate_hz;
+  y << YAML::Key << "window_samples" << YAML::Value << info_.windows.window_samples;
+  y << YAML::Key << "step_samples" << YAML::Value << info_.windows.step_samples;
+  y << YAML::Key << "normalizer" << YAML::Value << YAML::BeginMap;
+  y << YAML::Key << "mean" << YAML::Value << YAML::Flow << info_.normalizer.mean();
+  y << YAML::Key << "stddev" << YAML::Value << YAML::Flow << info_.normalizer.stddev();
+  y << YAML::EndMap;
+  y << YAML::Key << "metrics" << YAML::Value << YAML::BeginMap;
+  for (const auto& [k, v] : info_.metrics) y << YAML::Key << k << YAML::Value << v;
+  y << YAML::EndMap;
+  y << YAML::EndMap;
+  const auto yaml_path = (fs::path(directory) / kBundleFile).string();
+  std::ofstream out(yaml_path);
+  out << y.c_str() << '\n';
+  if (!out) return absl::DataLossError(absl::StrCat(yaml_path, ": write failed"));
+  return classifier_.save((fs::path(directory) / kWeightsFile).string());
+}
+
+absl::StatusOr<ModelBundle> ModelBundle::load(const std::string& directory) {
+  const auto yaml_path = (fs::path(directory) / kBundleFile).string();
+  const auto weights_path = (fs::path(directory) / kWeightsFile).string();
+  for (const auto& p : {yaml_path, weights_path}) {
+    if (!fs::is_regular_file(p)) {
+      return absl::FailedPreconditionError(absl::StrCat("model bundle ", directory, ": missing ", p));
+    }
+  }
+  YAML::Node root;
+  try {
+    root = YAML::LoadFile(yaml_path);
+  } catch (const YAML::Exception& e) {
+    return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": ", e.what()));
+  }
+  auto version = required<int>(root, "format_version", yaml_path);
+  if (!version.ok()) return version.status();
+  if (*version != kBundleFormatVersion) {
+    return absl::FailedPreconditionError(absl::StrCat(yaml_path, ": format_version ", *version,
+                                                      " is not the supported ", kBundleFormatVersion));
+  }
+  BundleInfo info;
+  const YAML::Node model = root["model"];
+  if (!model) return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": missing key 'model'"));
+  // Reads keys in order; the first failure wins and names the file and key.
+  absl::Status status;
+  const auto read = [&](auto& dst, const YAML::Node& node, const char* key) {
+    if (!status.ok()) return;
+    auto v = required<std::decay_t<decltype(dst)>>(node, key, yaml_path);
+    if (v.ok()) dst = std::move(*v); else status = v.status();
+  };
+  std::vector<float> mean, stddev;
+  read(info.model_id, root, "model_id");
+  read(info.spec.architecture, model, "architecture");
+  read(info.spec.uq_method, model, "uq_method");
+  read(info.spec.filters, model, "filters");
+  read(info.spec.kernels, model, "kernels");
+  read(info.spec.pool, model, "pool");
+  read(info.spec.dropout, model, "dropout");
+  read(info.spec.mc_samples, model, "mc_samples");
+  read(info.class_names, root, "class_names");
+  read(info.input_channels, root, "input_channels");
+  read(info.sample_rate_hz, root, "sample_rate_hz");
+  read(info.windows.window_samples, root, "window_samples");
+  read(info.windows.step_samples, root, "step_samples");
+  read(mean, root["normalizer"], "mean");
+  read(stddev, root["normalizer"], "stddev");
+  read(info.metrics, root, "metrics");
+  if (!status.ok()) return status;
+  const auto channels = static_cast<int>(info.input_channels.size());
+  if (mean.size() != info.input_channels.size() || stddev.size() != info.input_channels.size()) {
+    return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": normalizer has ", mean.size(),
+                                                   " channels, input_channels has ", channels));
+  }
+  if (info.class_names.size() < 2) {
+    return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": needs at least 2 class_names"));
+  }
+  if (info.sample_rate_hz <= 0 || info.windows.window_samples <= 0 || info.windows.step_samples <= 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(yaml_path, ": sample_rate_hz, window_samples and step_samples must be > 0"));
+  }
+  info.normalizer = Normalizer(std::move(mean), std::move(stddev));
+  auto classifier = TerrainClassifier::load(weights_path, info.spec, channels,
+                                            info.windows.window_samples,
+                                            static_cast<int>(info.class_names.size()));
+  if (!classifier.ok()) return classifier.status();
+  return ModelBundle(std::move(info), std::move(*classifier));
+}
+
+absl::StatusOr<Prediction> ModelBundle::predictRaw(const float* raw_windows, int count) const {
+  const int c = classifier_.channels(), w = classifier_.windowSamples();
+  std::vector<float> data(raw_windows, raw_windows + static_cast<std::size_t>(count) * c * w);
+  for (int i = 0; i < count; ++i) info_.normalizer.apply(data.data() + static_cast<std::size_t>(i) * c * w, c, w);
+  return classifier_.predict(data.data(), count, info_.spec.mc_samples);
+}
+
+}  // namespace regolith::classifier

@@ -1,0 +1,69 @@
+#include "regolith/classifier/StreamAligner.h"
+
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+
+namespace regolith::classifier {
+
+StreamAligner::StreamAligner(std::vector<int> channels_per_stream, double rate_hz)
+    : channels_(std::move(channels_per_stream)),
+      rate_hz_(rate_hz),
+      period_ns_(static_cast<Timestamp>(std::llround(1e9 / rate_hz))),
+      buffers_(channels_.size()),
+      last_time_(channels_.size()) {
+  for (int c : channels_) frame_channels_ += c;
+}
+
+absl::Status StreamAligner::push(std::size_t stream, Timestamp time_ns, const float* values) {
+  if (stream >= buffers_.size()) {
+    return absl::InvalidArgumentError(absl::StrCat("stream ", stream, " does not exist"));
+  }
+  if (last_time_[stream] && time_ns <= *last_time_[stream]) {
+    return absl::InvalidArgumentError(absl::StrCat("time ", time_ns, " ns is not after the previous sample (",
+                                                   *last_time_[stream], " ns)"));
+  }
+  last_time_[stream] = time_ns;
+  buffers_[stream].push_back({time_ns, std::vector<float>(values, values + channels_[stream])});
+  return absl::OkStatus();
+}
+
+void StreamAligner::drain(std::vector<Timestamp>& frame_times,
+                          std::vector<std::vector<float>>& frames) {
+  for (const auto& b : buffers_) {
+    if (b.empty()) return;
+  }
+  if (!next_frame_ns_) {
+    // The clock starts once every stream has begun: at the latest first sample.
+    Timestamp start = buffers_[0].front().time_ns;
+    for (const auto& b : buffers_) start = std::max(start, b.front().time_ns);
+    next_frame_ns_ = start;
+  }
+  while (true) {
+    const Timestamp t = *next_frame_ns_;
+    for (const auto& b : buffers_) {
+      if (b.back().time_ns < t) return;  // some stream has not reached t yet
+    }
+    std::vector<float> frame;
+    frame.reserve(frame_channels_);
+    for (std::size_t s = 0; s < buffers_.size(); ++s) {
+      auto& b = buffers_[s];
+      // Drop samples that can no longer bracket a frame: keep the last one at or before t.
+      while (b.size() >= 2 && b[1].time_ns <= t) b.pop_front();
+      const Sample& a = b[0];
+      if (a.time_ns >= t || b.size() == 1) {
+        frame.insert(frame.end(), a.values.begin(), a.values.end());
+      } else {
+        const Sample& c = b[1];
+        const float u = static_cast<float>(static_cast<double>(t - a.time_ns) /
+                                           static_cast<double>(c.time_ns - a.time_ns));
+        for (int k = 0; k < channels_[s]; ++k) frame.push_back(a.values[k] + u * (c.values[k] - a.values[k]));
+      }
+    }
+    frame_times.push_back(t);
+    frames.push_back(std::move(frame));
+    next_frame_ns_ = t + period_ns_;
+  }
+}
+
+}  // namespace regolith::classifier

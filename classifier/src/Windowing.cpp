@@ -1,0 +1,53 @@
+#include "regolith/classifier/Windowing.h"
+
+#include <algorithm>
+
+namespace regolith::classifier {
+
+std::vector<WindowRef> slidingWindows(const Recording& recording, std::size_t recording_id,
+                                      const WindowSpec& spec, Eigen::Index begin, Eigen::Index end,
+                                      std::size_t* dropped_mixed) {
+  std::vector<WindowRef> windows;
+  end = std::min(end, recording.sampleCount());
+  const Eigen::Index w = spec.window_samples;
+  for (Eigen::Index start = begin; start + w <= end; start += spec.step_samples) {
+    std::int32_t label = kUnlabelled;
+    bool uniform = !recording.labels.empty();
+    if (uniform) {
+      label = recording.labels[start];
+      uniform = label != kUnlabelled &&
+                std::all_of(recording.labels.begin() + start, recording.labels.begin() + start + w,
+                            [label](std::int32_t l) { return l == label; });
+    }
+    if (!uniform) {
+      if (dropped_mixed) ++*dropped_mixed;
+      continue;
+    }
+    windows.push_back({recording_id, start, label});
+  }
+  return windows;
+}
+
+WindowBatch gatherWindows(const std::vector<Recording>& recordings,
+                          const std::vector<WindowRef>& windows,
+                          const std::vector<Eigen::Index>& channel_rows, int window_samples) {
+  WindowBatch batch;
+  batch.count = static_cast<int>(windows.size());
+  batch.channels = static_cast<int>(channel_rows.size());
+  batch.window = window_samples;
+  batch.data.resize(static_cast<std::size_t>(batch.count) * batch.channels * batch.window);
+  batch.labels.reserve(windows.size());
+  for (int i = 0; i < batch.count; ++i) {
+    const auto& ref = windows[i];
+    const auto& rec = recordings[ref.recording];
+    float* out = batch.window_data(i);
+    for (int c = 0; c < batch.channels; ++c) {
+      const float* src = rec.values.data() + channel_rows[c] * rec.values.cols() + ref.start;
+      std::copy(src, src + window_samples, out + static_cast<std::size_t>(c) * window_samples);
+    }
+    batch.labels.push_back(ref.label);
+  }
+  return batch;
+}
+
+}  // namespace regolith::classifier

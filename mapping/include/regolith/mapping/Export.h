@@ -1,0 +1,47 @@
+#pragma once
+// File exports of map snapshots (GDAL, OctoMap) and raster import.
+
+#include <map>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "regolith/mapping/TerrainMap.h"
+
+namespace regolith::mapping {
+
+struct NamedBand {
+  std::string name;  // band description, e.g. "cost"
+  std::string unit;  // e.g. "nats", "m"; empty for unitless
+  Layer values;      // [rows, columns], row 0 south
+};
+
+struct RasterSet {
+  GridGeometry geometry;
+  std::string crs_wkt;
+  std::vector<NamedBand> bands;
+  std::map<std::string, std::string> metadata;
+};
+
+// The requested layers of a snapshot over a region (all layers when `layers` is empty).
+absl::StatusOr<RasterSet> rasterFromSnapshot(const MapSnapshot& snapshot, const Region& region,
+                                             std::vector<LayerRequest> layers);
+// Every layer: cost, entropy, epistemic, count, argmax, elevation, then one probability per class.
+std::vector<LayerRequest> allLayers(int classes);
+
+// Float32 GeoTIFF, north-up, one band per layer with its description, NaN nodata, the CRS,
+// tiled and DEFLATE-compressed, metadata as GDAL metadata items.
+absl::Status writeGeoTiff(const std::string& path, const RasterSet& raster);
+// All bands of a GeoTIFF back into a RasterSet (rows flipped to south-first).
+absl::StatusOr<RasterSet> readGeoTiff(const std::string& path);
+
+// RGBA PNG preview of the argmax class (never-observed cells transparent).
+absl::Status writeClassPng(const std::string& path, const MapSnapshot& snapshot, const Region& region);
+// ColorOcTree of the observed cells at the rover's mean altitude, coloured by argmax class.
+absl::Status writeOctomap(const std::string& path, const MapSnapshot& snapshot, const Region& region);
+
+// RGB colour of class k (a fixed palette; rock grey, sand ochre first).
+std::array<std::uint8_t, 3> classColour(int k);
+
+}  // namespace regolith::mapping

@@ -1,0 +1,135 @@
+#pragma once
+// The georeferenced terrain map: per-cell Dirichlet evidence over K classes, fused from
+// uncertain window estimates along the ground the rover covered.
+//
+// Fusion rule (in the spirit of Bayesian kernel inference, Gan et al. 2020): an estimate with
+// mean probabilities p and predictive entropy H adds  w * p  to the evidence alpha of every
+// cell whose centre lies within `footprint_radius_m` of the rover's track during the window,
+// with  w = max(min_confidence, 1 - H / log K) * k(d),  k the sparse kernel
+//   k(d) = ((2 + cos(2 pi d / l)) / 3) (1 - d / l) + sin(2 pi d / l) / (2 pi),  d < l,
+// d the distance from the cell centre to the track and l the footprint radius. Confident
+// estimates near the wheels count most; an uncertain window moves the cell little.
+// Every cell starts at the prior alpha_k = prior_alpha.
+//
+// Readers take immutable snapshots (copy-on-write: a snapshot shares the layers until the next
+// write copies them), so a planner or an export never sees the map change under it.
+
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "regolith/mapping/ClassCatalogue.h"
+#include "regolith/mapping/GeoFrame.h"
+#include "regolith/mapping/Grid.h"
+
+namespace regolith::mapping {
+
+struct FusionOptions {
+  double footprint_radius_m = 0.75;
+  float prior_alpha = 1.0f;
+  float min_confidence = 0.05f;
+};
+
+// One classified window: where the rover was and what the classifier said.
+struct TerrainObservation {
+  std::vector<Eigen::Vector3d> track_m;  // rover positions (x, y, z) [m] during the window
+  std::vector<float> probabilities;      // K, each in [0, 1], summing to 1
+  float predictive_entropy = 0;          // [nats]
+  float mutual_information = 0;          // [nats]
+  std::int64_t end_time_ns = 0;
+};
+
+// Which derived layer to read.
+enum class LayerKind {
+  kCost,              // expected catalogue cost sum_k p_k cost_k
+  kEntropy,           // entropy of the expected probabilities [nats]
+  kObservationCount,  // estimates fused
+  kClassProbability,  // expected probability of one class
+  kArgmaxClass,       // most probable class index
+  kEpistemic,         // K / sum(alpha), 1 for a never-observed cell
+  kElevation,         // weighted mean rover altitude [m]
+};
+
+struct LayerRequest {
+  LayerKind kind = LayerKind::kCost;
+  int class_index = 0;  // for kClassProbability
+};
+
+// Immutable state of the map at one version.
+class MapSnapshot {
+ public:
+  struct Cells {
+    std::vector<Layer> alpha;  // K evidence layers (prior included)
+    Layer count;               // observations fused
+    Layer weight;              // sum of fusion weights
+    Layer elevation_sum;       // sum of w * z
+    Layer classifier_entropy_sum;
+    Layer mutual_information_sum;
+  };
+
+  MapSnapshot(GridGeometry geometry, std::shared_ptr<const GeoFrame> frame, ClassCatalogue catalogue,
+              std::uint64_t version, std::shared_ptr<const Cells> cells);
+
+  const GridGeometry& geometry() const { return geometry_; }
+  const GeoFrame& frame() const { return *frame_; }
+  std::shared_ptr<const GeoFrame> framePtr() const { return frame_; }
+  const ClassCatalogue& catalogue() const { return catalogue_; }
+  std::uint64_t version() const { return version_; }
+  int classes() const { return catalogue_.size(); }
+
+  bool observed(const Index& i) const { return cells_->count(i.row, i.column) > 0; }
+  std::uint64_t observedCells() const;
+  // Expected class probabilities of one cell (prior mean for a never-observed cell).
+  void probabilities(const Index& i, float* out) const;
+  float probability(const Index& i, int k) const;
+  float entropy(const Index& i) const;        // [nats]
+  float epistemic(const Index& i) const;      // K / sum(alpha)
+  float expectedCost(const Index& i) const;   // sum_k p_k cost_k
+  int argmax(const Index& i) const;
+
+  // A derived layer over the cells of `range`; never-observed cells are NaN except for the
+  // observation count, which is 0 there.
+  Layer layer(const LayerRequest& request, const CellRange& range) const;
+  std::string layerName(const LayerRequest& request) const;
+
+ private:
+  GridGeometry geometry_;
+  std::shared_ptr<const GeoFrame> frame_;
+  ClassCatalogue catalogue_;
+  std::uint64_t version_;
+  std::shared_ptr<const Cells> cells_;
+};
+
+struct FusionResult {
+  int cells_updated = 0;
+  std::uint64_t version = 0;
+};
+
+class TerrainMap {
+ public:
+  TerrainMap(GridGeometry geometry, GeoFrame frame, ClassCatalogue catalogue,
+             FusionOptions options = {});
+
+  // InvalidArgument for a wrong class count, probabilities that are not finite, outside [0, 1]
+  // or do not sum to 1 (tolerance 1e-3), or a non-finite position; OutOfRange when no track
+  // point lies inside the map. A rejected observation leaves the map unchanged.
+  absl::StatusOr<FusionResult> fuse(const TerrainObservation& observation);
+
+  std::shared_ptr<const MapSnapshot> snapshot() const;
+  const GridGeometry& geometry() const { return geometry_; }
+  const GeoFrame& frame() const { return *frame_; }
+  const ClassCatalogue& catalogue() const { return catalogue_; }
+
+ private:
+  GridGeometry geometry_;
+  std::shared_ptr<const GeoFrame> frame_;
+  ClassCatalogue catalogue_;
+  FusionOptions options_;
+  mutable std::mutex mutex_;
+  std::shared_ptr<MapSnapshot::Cells> cells_;  // copied before a write when a snapshot shares it
+  std::uint64_t version_ = 0;
+};
+
+}  // namespace regolith::mapping

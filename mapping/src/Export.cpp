@@ -1,0 +1,222 @@
+#include "regolith/mapping/Export.h"
+
+#include <cpl_string.h>
+#include <gdal_priv.h>
+#include <octomap/ColorOcTree.h>
+#include <ogr_spatialref.h>
+
+#include <array>
+#include <cmath>
+#include <memory>
+#include <mutex>
+
+#include "absl/strings/str_cat.h"
+
+namespace regolith::mapping {
+namespace {
+
+void registerGdal() {
+  static std::once_flag once;
+  std::call_once(once, [] { GDALAllRegister(); });
+}
+
+struct DatasetCloser {
+  void operator()(GDALDataset* d) const { GDALClose(d); }
+};
+using DatasetPtr = std::unique_ptr<GDALDataset, DatasetCloser>;
+
+// North-up: GDAL's first row is the northern edge.
+void setGeoTransform(GDALDataset& ds, const GridGeometry& g) {
+  double transform[6] = {g.origin_m.x(), g.resolution_m, 0, g.origin_m.y() + g.rows * g.resolution_m, 0,
+                         -g.resolution_m};
+  ds.SetGeoTransform(transform);
+}
+
+}  // namespace
+
+std::array<std::uint8_t, 3> classColour(int k) {
+  static constexpr std::array<std::array<std::uint8_t, 3>, 8> palette = {{{128, 128, 128},
+                                                                         {214, 170, 90},
+                                                                         {60, 140, 60},
+                                                                         {70, 110, 200},
+                                                                         {180, 60, 60},
+                                                                         {150, 90, 170},
+                                                                         {60, 170, 170},
+                                                                         {230, 230, 80}}};
+  return palette[static_cast<std::size_t>(k) % palette.size()];
+}
+
+std::vector<LayerRequest> allLayers(int classes) {
+  std::vector<LayerRequest> layers = {{LayerKind::kCost},       {LayerKind::kEntropy},
+                                      {LayerKind::kEpistemic},  {LayerKind::kObservationCount},
+                                      {LayerKind::kArgmaxClass}, {LayerKind::kElevation}};
+  for (int k = 0; k < classes; ++k) layers.push_back({LayerKind::kClassProbability, k});
+  return layers;
+}
+
+absl::StatusOr<RasterSet> rasterFromSnapshot(const MapSnapshot& snapshot, const Region& region,
+                                             std::vector<LayerRequest> layers) {
+  auto range = cellsIn(snapshot.geometry(), region);
+  if (!range.ok()) return range.status();
+  if (layers.empty()) layers = allLayers(snapshot.classes());
+  RasterSet out;
+  out.geometry = range->geometry;
+  out.crs_wkt = snapshot.frame().wkt();
+  for (const auto& request : layers) {
+    if (request.kind == LayerKind::kClassProbability &&
+        (request.class_index < 0 || request.class_index >= snapshot.classes())) {
+      return absl::InvalidArgumentError(absl::StrCat("class_index ", request.class_index, " is not in [0, ",
+                                                     snapshot.classes(), ")"));
+    }
+    NamedBand band;
+    band.name = snapshot.layerName(request);
+    band.unit = request.kind == LayerKind::kEntropy ? "nats" : request.kind == LayerKind::kElevation ? "m" : "";
+    band.values = snapshot.layer(request, *range);
+    out.bands.push_back(std::move(band));
+  }
+  out.metadata["REGOLITH_FRAME"] = snapshot.frame().name();
+  out.metadata["REGOLITH_MAP_VERSION"] = std::to_string(snapshot.version());
+  std::string classes;
+  for (const auto& c : snapshot.catalogue().classes()) classes += (classes.empty() ? "" : ",") + c.name;
+  out.metadata["REGOLITH_CLASSES"] = classes;
+  return out;
+}
+
+absl::Status writeGeoTiff(const std::string& path, const RasterSet& raster) {
+  registerGdal();
+  GDALDriver* driver = GetGDALDriverManager()->GetDriverByName("GTiff");
+  if (!driver) return absl::InternalError("GDAL has no GTiff driver");
+  if (raster.bands.empty()) return absl::InvalidArgumentError("no bands to write");
+  const auto& g = raster.geometry;
+  char** options = nullptr;
+  options = CSLSetNameValue(options, "TILED", "YES");
+  options = CSLSetNameValue(options, "COMPRESS", "DEFLATE");
+  options = CSLSetNameValue(options, "BLOCKXSIZE", "256");
+  options = CSLSetNameValue(options, "BLOCKYSIZE", "256");
+  DatasetPtr ds(driver->Create(path.c_str(), g.columns, g.rows, static_cast<int>(raster.bands.size()),
+                               GDT_Float32, options));
+  CSLDestroy(options);
+  if (!ds) return absl::PermissionDeniedError(absl::StrCat(path, ": ", CPLGetLastErrorMsg()));
+  setGeoTransform(*ds, g);
+  OGRSpatialReference srs;
+  if (!raster.crs_wkt.empty() && srs.importFromWkt(raster.crs_wkt.c_str()) == OGRERR_NONE) {
+    ds->SetSpatialRef(&srs);
+    ds->SetMetadataItem("REGOLITH_CRS_WKT2", raster.crs_wkt.c_str());
+  }
+  for (const auto& [k, v] : raster.metadata) ds->SetMetadataItem(k.c_str(), v.c_str());
+  std::vector<float> row(static_cast<std::size_t>(g.columns));
+  for (std::size_t b = 0; b < raster.bands.size(); ++b) {
+    const auto& band = raster.bands[b];
+    if (band.values.rows() != g.rows || band.values.cols() != g.columns) {
+      return absl::InvalidArgumentError(absl::StrCat("band '", band.name, "' does not match the grid size"));
+    }
+    GDALRasterBand* out = ds->GetRasterBand(static_cast<int>(b) + 1);
+    out->SetDescription(band.name.c_str());
+    out->SetNoDataValue(std::numeric_limits<double>::quiet_NaN());
+    if (!band.unit.empty()) out->SetUnitType(band.unit.c_str());
+    for (int r = 0; r < g.rows; ++r) {
+      const int src_row = g.rows - 1 - r;  // GDAL row 0 is north
+      for (int c = 0; c < g.columns; ++c) row[c] = band.values(src_row, c);
+      if (out->RasterIO(GF_Write, 0, r, g.columns, 1, row.data(), g.columns, 1, GDT_Float32, 0, 0) != CE_None) {
+        return absl::DataLossError(absl::StrCat(path, ": write failed: ", CPLGetLastErrorMsg()));
+      }
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<RasterSet> readGeoTiff(const std::string& path) {
+  registerGdal();
+  DatasetPtr ds(GDALDataset::Open(path.c_str(), GDAL_OF_RASTER | GDAL_OF_READONLY));
+  if (!ds) return absl::NotFoundError(absl::StrCat(path, ": cannot open as a raster"));
+  double t[6];
+  if (ds->GetGeoTransform(t) != CE_None || t[2] != 0 || t[4] != 0 || t[5] >= 0 || std::abs(t[1] + t[5]) > 1e-9) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": needs a north-up geotransform with square cells"));
+  }
+  RasterSet out;
+  auto& g = out.geometry;
+  g.columns = ds->GetRasterXSize();
+  g.rows = ds->GetRasterYSize();
+  g.resolution_m = t[1];
+  g.origin_m = Position(t[0], t[3] + t[5] * g.rows);
+  if (const OGRSpatialReference* srs = ds->GetSpatialRef()) {
+    char* wkt = nullptr;
+    const char* opts[] = {"FORMAT=WKT2_2019", nullptr};
+    srs->exportToWkt(&wkt, opts);
+    out.crs_wkt = wkt ? wkt : "";
+    CPLFree(wkt);
+  }
+  std::vector<float> row(static_cast<std::size_t>(g.columns));
+  for (int b = 1; b <= ds->GetRasterCount(); ++b) {
+    GDALRasterBand* band = ds->GetRasterBand(b);
+    NamedBand nb;
+    nb.name = band->GetDescription();
+    nb.unit = band->GetUnitType();
+    nb.values.resize(g.rows, g.columns);
+    for (int r = 0; r < g.rows; ++r) {
+      if (band->RasterIO(GF_Read, 0, r, g.columns, 1, row.data(), g.columns, 1, GDT_Float32, 0, 0) != CE_None) {
+        return absl::DataLossError(absl::StrCat(path, ": band ", b, " row ", r, ": ", CPLGetLastErrorMsg()));
+      }
+      for (int c = 0; c < g.columns; ++c) nb.values(g.rows - 1 - r, c) = row[c];
+    }
+    out.bands.push_back(std::move(nb));
+  }
+  return out;
+}
+
+absl::Status writeClassPng(const std::string& path, const MapSnapshot& snapshot, const Region& region) {
+  registerGdal();
+  auto range = cellsIn(snapshot.geometry(), region);
+  if (!range.ok()) return range.status();
+  GDALDriver* mem = GetGDALDriverManager()->GetDriverByName("MEM");
+  GDALDriver* png = GetGDALDriverManager()->GetDriverByName("PNG");
+  if (!mem || !png) return absl::InternalError("GDAL lacks the MEM or PNG driver");
+  DatasetPtr ds(mem->Create("", range->columns, range->rows, 4, GDT_Byte, nullptr));
+  std::vector<std::uint8_t> rgba(static_cast<std::size_t>(range->columns) * range->rows * 4);
+  for (int r = 0; r < range->rows; ++r) {
+    for (int c = 0; c < range->columns; ++c) {
+      const Index i{range->row0 + range->rows - 1 - r, range->column0 + c};  // north-up
+      const std::size_t o = (static_cast<std::size_t>(r) * range->columns + c) * 4;
+      if (!snapshot.observed(i)) continue;  // transparent
+      const auto colour = classColour(snapshot.argmax(i));
+      // Fade towards white with the cell's entropy so uncertain cells read as pale.
+      const float certainty = 1.f - snapshot.entropy(i) / std::log(static_cast<float>(snapshot.classes()));
+      for (int ch = 0; ch < 3; ++ch) {
+        rgba[o + ch] = static_cast<std::uint8_t>(255 - certainty * (255 - colour[ch]));
+      }
+      rgba[o + 3] = 255;
+    }
+  }
+  if (ds->RasterIO(GF_Write, 0, 0, range->columns, range->rows, rgba.data(), range->columns, range->rows,
+                   GDT_Byte, 4, nullptr, 4, static_cast<GSpacing>(range->columns) * 4, 1) != CE_None) {
+    return absl::InternalError(CPLGetLastErrorMsg());
+  }
+  setGeoTransform(*ds, range->geometry);
+  DatasetPtr out(png->CreateCopy(path.c_str(), ds.get(), FALSE, nullptr, nullptr, nullptr));
+  if (!out) return absl::PermissionDeniedError(absl::StrCat(path, ": ", CPLGetLastErrorMsg()));
+  return absl::OkStatus();
+}
+
+absl::Status writeOctomap(const std::string& path, const MapSnapshot& snapshot, const Region& region) {
+  auto range = cellsIn(snapshot.geometry(), region);
+  if (!range.ok()) return range.status();
+  octomap::ColorOcTree tree(snapshot.geometry().resolution_m);
+  const CellRange& cr = *range;
+  const Layer elevation = snapshot.layer({LayerKind::kElevation}, cr);
+  for (int r = 0; r < cr.rows; ++r) {
+    for (int c = 0; c < cr.columns; ++c) {
+      const Index i{cr.row0 + r, cr.column0 + c};
+      if (!snapshot.observed(i)) continue;
+      const Position p = snapshot.geometry().centreOf(i);
+      const octomap::point3d point(static_cast<float>(p.x()), static_cast<float>(p.y()), elevation(r, c));
+      tree.updateNode(point, true);
+      const auto colour = classColour(snapshot.argmax(i));
+      tree.setNodeColor(point.x(), point.y(), point.z(), colour[0], colour[1], colour[2]);
+    }
+  }
+  tree.updateInnerOccupancy();
+  if (!tree.write(path)) return absl::PermissionDeniedError(absl::StrCat(path, ": cannot write octree"));
+  return absl::OkStatus();
+}
+
+}  // namespace regolith::mapping

@@ -1,0 +1,76 @@
+#pragma once
+// Traversal cost over an immutable map snapshot. Per metre, a cell costs
+//   1 + expected_cost + lambda * U,
+// expected_cost = sum_k p_k cost_k from the class catalogue, U = H(p) / log K the cell's
+// normalised predictive entropy in [0, 1] (1 for a never-observed cell, whose expected cost is
+// the catalogue's mean: the prior). A route costs the integral of that along its length,
+// evaluated the same way for every planner, so figures compare.
+// Obstacles: cells whose most probable class is lethal, cells outside the map and, under the
+// FORBIDDEN policy, never-observed cells.
+
+#include <memory>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "regolith/mapping/TerrainMap.h"
+
+namespace regolith::planner {
+
+using mapping::Position;
+
+enum class UnknownCellPolicy { kPrior, kForbidden };
+
+struct CostOptions {
+  double risk_weight = 0;  // lambda >= 0
+  UnknownCellPolicy unknown_cells = UnknownCellPolicy::kPrior;
+};
+
+// Length-weighted figures of a route over a cost field.
+struct RouteStats {
+  double length_m = 0;
+  double cost = 0;                     // integral of (1 + cost) ds
+  double expected_traversal_cost = 0;  // integral of the catalogue cost alone ds
+  double max_uncertainty = 0;
+  double mean_uncertainty = 0;
+  double unknown_fraction = 0;
+  std::vector<double> class_mass;      // length-weighted mean probability per class
+  bool crosses_obstacle = false;
+};
+
+class CostField {
+ public:
+  // InvalidArgument for a negative or non-finite risk weight.
+  static absl::StatusOr<CostField> build(std::shared_ptr<const mapping::MapSnapshot> snapshot,
+                                         const CostOptions& options);
+
+  const mapping::GridGeometry& geometry() const { return snapshot_->geometry(); }
+  const mapping::MapSnapshot& snapshot() const { return *snapshot_; }
+  const CostOptions& options() const { return options_; }
+
+  bool traversable(const Position& p) const;
+  bool traversable(const mapping::Index& i) const { return !blocked_(i.row, i.column); }
+  // Cost per metre on top of the base 1 (infinite for an obstacle).
+  double costAt(const Position& p) const;
+  double cellCost(const mapping::Index& i) const { return cost_(i.row, i.column); }
+
+  // Integral of (1 + cost) ds along the straight segment a -> b, sampled at a quarter cell;
+  // infinite when the segment touches an obstacle.
+  double segmentCost(const Position& a, const Position& b) const;
+  double routeCost(const std::vector<Position>& route) const;
+  RouteStats evaluate(const std::vector<Position>& route) const;
+
+ private:
+  CostField(std::shared_ptr<const mapping::MapSnapshot> snapshot, CostOptions options);
+  // Calls f(cell, length) for pieces of a segment, each piece attributed to one cell.
+  template <typename F>
+  void walk(const Position& a, const Position& b, F&& f) const;
+
+  std::shared_ptr<const mapping::MapSnapshot> snapshot_;
+  CostOptions options_;
+  mapping::Layer cost_;         // per-metre cost on top of 1 (expected + lambda U)
+  mapping::Layer expected_;     // catalogue cost alone
+  mapping::Layer uncertainty_;  // U in [0, 1]
+  Eigen::Matrix<bool, Eigen::Dynamic, Eigen::Dynamic> blocked_;
+};
+
+}  // namespace regolith::planner

@@ -1,0 +1,116 @@
+#include "regolith/planner/CostField.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "absl/strings/str_cat.h"
+
+namespace regolith::planner {
+namespace {
+constexpr double kInf = std::numeric_limits<double>::infinity();
+}
+
+CostField::CostField(std::shared_ptr<const mapping::MapSnapshot> snapshot, CostOptions options)
+    : snapshot_(std::move(snapshot)), options_(options) {}
+
+absl::StatusOr<CostField> CostField::build(std::shared_ptr<const mapping::MapSnapshot> snapshot,
+                                           const CostOptions& options) {
+  if (!std::isfinite(options.risk_weight) || options.risk_weight < 0) {
+    return absl::InvalidArgumentError(absl::StrCat("risk_weight must be >= 0, got ", options.risk_weight));
+  }
+  CostField f(std::move(snapshot), options);
+  const auto& s = *f.snapshot_;
+  const auto& g = s.geometry();
+  const double log_k = std::log(static_cast<double>(s.classes()));
+  const double prior_cost = s.catalogue().meanCost();
+  f.cost_.resize(g.rows, g.columns);
+  f.expected_.resize(g.rows, g.columns);
+  f.uncertainty_.resize(g.rows, g.columns);
+  f.blocked_.resize(g.rows, g.columns);
+  for (int r = 0; r < g.rows; ++r) {
+    for (int c = 0; c < g.columns; ++c) {
+      const mapping::Index i{r, c};
+      const bool seen = s.observed(i);
+      const double expected = seen ? s.expectedCost(i) : prior_cost;
+      const double u = seen ? std::clamp(s.entropy(i) / log_k, 0.0, 1.0) : 1.0;
+      const bool lethal = seen && s.catalogue().classes()[s.argmax(i)].lethal;
+      const bool blocked = lethal || (!seen && options.unknown_cells == UnknownCellPolicy::kForbidden);
+      f.expected_(r, c) = static_cast<float>(expected);
+      f.uncertainty_(r, c) = static_cast<float>(u);
+      f.cost_(r, c) = static_cast<float>(expected + options.risk_weight * u);
+      f.blocked_(r, c) = blocked;
+    }
+  }
+  return f;
+}
+
+bool CostField::traversable(const Position& p) const {
+  const auto i = geometry().indexOf(p);
+  return i && !blocked_(i->row, i->column);
+}
+
+double CostField::costAt(const Position& p) const {
+  const auto i = geometry().indexOf(p);
+  if (!i || blocked_(i->row, i->column)) return kInf;
+  return cost_(i->row, i->column);
+}
+
+template <typename F>
+void CostField::walk(const Position& a, const Position& b, F&& f) const {
+  const double length = (b - a).norm();
+  const double step = geometry().resolution_m / 4;
+  const int pieces = std::max(1, static_cast<int>(std::ceil(length / step)));
+  const double piece = length / pieces;
+  for (int k = 0; k < pieces; ++k) {
+    const Position mid = a + (b - a) * ((k + 0.5) / pieces);  // midpoint rule
+    f(geometry().indexOf(mid), piece);
+  }
+}
+
+double CostField::segmentCost(const Position& a, const Position& b) const {
+  double cost = 0;
+  walk(a, b, [&](const std::optional<mapping::Index>& i, double ds) {
+    cost += (!i || blocked_(i->row, i->column)) ? kInf : (1.0 + cost_(i->row, i->column)) * ds;
+  });
+  return cost;
+}
+
+double CostField::routeCost(const std::vector<Position>& route) const {
+  double cost = 0;
+  for (std::size_t k = 1; k < route.size(); ++k) cost += segmentCost(route[k - 1], route[k]);
+  return cost;
+}
+
+RouteStats CostField::evaluate(const std::vector<Position>& route) const {
+  RouteStats st;
+  st.class_mass.assign(snapshot_->classes(), 0.0);
+  std::vector<float> p(snapshot_->classes());
+  double unknown = 0;
+  for (std::size_t k = 1; k < route.size(); ++k) {
+    walk(route[k - 1], route[k], [&](const std::optional<mapping::Index>& i, double ds) {
+      st.length_m += ds;
+      if (!i || blocked_(i->row, i->column)) {
+        st.crosses_obstacle = true;
+        st.cost = kInf;
+        return;
+      }
+      const double u = uncertainty_(i->row, i->column);
+      st.cost += (1.0 + cost_(i->row, i->column)) * ds;
+      st.expected_traversal_cost += expected_(i->row, i->column) * ds;
+      st.max_uncertainty = std::max(st.max_uncertainty, u);
+      st.mean_uncertainty += u * ds;
+      if (!snapshot_->observed(*i)) unknown += ds;
+      snapshot_->probabilities(*i, p.data());
+      for (std::size_t c = 0; c < p.size(); ++c) st.class_mass[c] += p[c] * ds;
+    });
+  }
+  if (st.length_m > 0) {
+    st.mean_uncertainty /= st.length_m;
+    st.unknown_fraction = unknown / st.length_m;
+    for (auto& m : st.class_mass) m /= st.length_m;
+  }
+  return st;
+}
+
+}  // namespace regolith::planner

@@ -1,0 +1,247 @@
+#include "regolith/planner/RoutePlanner.h"
+
+#include <ompl/base/objectives/PathLengthOptimizationObjective.h>
+#include <ompl/base/samplers/informed/PathLengthDirectInfSampler.h>
+#include <ompl/base/spaces/RealVectorStateSpace.h>
+#include <ompl/geometric/SimpleSetup.h>
+#include <ompl/geometric/planners/fmt/FMT.h>
+#include <ompl/geometric/planners/informedtrees/ABITstar.h>
+#include <ompl/geometric/planners/informedtrees/AITstar.h>
+#include <ompl/geometric/planners/informedtrees/BITstar.h>
+#include <ompl/geometric/planners/prm/LazyPRMstar.h>
+#include <ompl/geometric/planners/prm/PRMstar.h>
+#include <ompl/geometric/planners/rrt/InformedRRTstar.h>
+#include <ompl/geometric/planners/rrt/RRTConnect.h>
+#include <ompl/geometric/planners/rrt/RRTstar.h>
+#include <ompl/util/Console.h>
+
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <mutex>
+#include <queue>
+
+#include "absl/strings/str_cat.h"
+
+namespace regolith::planner {
+namespace ob = ompl::base;
+namespace og = ompl::geometric;
+
+namespace {
+
+constexpr std::array<std::pair<PlannerKind, const char*>, 9> kPlanners = {{
+    {PlannerKind::kRrtStar, "rrt*"},
+    {PlannerKind::kInformedRrtStar, "informed-rrt*"},
+    {PlannerKind::kBitStar, "bit*"},
+    {PlannerKind::kPrmStar, "prm*"},
+    {PlannerKind::kRrtConnect, "rrt-connect"},
+    {PlannerKind::kAbitStar, "abit*"},
+    {PlannerKind::kAitStar, "ait*"},
+    {PlannerKind::kLazyPrmStar, "lazy-prm*"},
+    {PlannerKind::kFmtStar, "fmt*"},
+}};
+
+Position toPosition(const ob::State* s) {
+  const auto* v = s->as<ob::RealVectorStateSpace::StateType>();
+  return {v->values[0], v->values[1]};
+}
+
+// The cost field's integral as an OMPL objective. Every metre costs at least 1, so the
+// straight-line distance is an admissible heuristic for motions and for the cost to go, and
+// the path-length informed set contains every state that can still improve a solution: the
+// direct ellipse sampler is exact for this objective, not a rejection fallback.
+class CostFieldObjective : public ob::OptimizationObjective {
+ public:
+  CostFieldObjective(const ob::SpaceInformationPtr& si, const CostField& field)
+      : ob::OptimizationObjective(si), field_(field) {
+    description_ = "Regolith cost field integral";
+    setCostToGoHeuristic(&ob::goalRegionCostToGo);
+  }
+  ob::Cost stateCost(const ob::State* s) const override { return ob::Cost(1.0 + field_.costAt(toPosition(s))); }
+  ob::Cost motionCost(const ob::State* a, const ob::State* b) const override {
+    return ob::Cost(field_.segmentCost(toPosition(a), toPosition(b)));
+  }
+  ob::Cost motionCostHeuristic(const ob::State* a, const ob::State* b) const override {
+    return ob::Cost(si_->distance(a, b));
+  }
+  ob::InformedSamplerPtr allocInformedStateSampler(const ob::ProblemDefinitionPtr& problem,
+                                                   unsigned int max_calls) const override {
+    return std::make_shared<ob::PathLengthDirectInfSampler>(problem, max_calls);
+  }
+
+ private:
+  const CostField& field_;
+};
+
+ob::PlannerPtr makePlanner(PlannerKind kind, const ob::SpaceInformationPtr& si) {
+  switch (kind) {
+    case PlannerKind::kRrtStar: return std::make_shared<og::RRTstar>(si);
+    case PlannerKind::kInformedRrtStar: return std::make_shared<og::InformedRRTstar>(si);
+    case PlannerKind::kBitStar: return std::make_shared<og::BITstar>(si);
+    case PlannerKind::kPrmStar: return std::make_shared<og::PRMstar>(si);
+    case PlannerKind::kRrtConnect: return std::make_shared<og::RRTConnect>(si);
+    case PlannerKind::kAbitStar: return std::make_shared<og::ABITstar>(si);
+    case PlannerKind::kAitStar: return std::make_shared<og::AITstar>(si);
+    case PlannerKind::kLazyPrmStar: return std::make_shared<og::LazyPRMstar>(si);
+    case PlannerKind::kFmtStar: return std::make_shared<og::FMT>(si);
+  }
+  return nullptr;
+}
+
+absl::Status checkEndpoint(const CostField& field, const Position& p, const char* which) {
+  if (!p.allFinite()) return absl::InvalidArgumentError(absl::StrCat(which, " is not finite"));
+  const auto& g = field.geometry();
+  if (!g.contains(p)) {
+    const auto max = g.max_m();
+    return absl::OutOfRangeError(absl::StrCat(which, " (", p.x(), ", ", p.y(), ") m is outside the map [",
+                                              g.origin_m.x(), ", ", g.origin_m.y(), "]-[", max.x(), ", ",
+                                              max.y(), "] m"));
+  }
+  if (!field.traversable(p)) {
+    return absl::FailedPreconditionError(
+        absl::StrCat(which, " (", p.x(), ", ", p.y(), ") m is on an obstacle (lethal or forbidden cell)"));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::StatusOr<PlannerKind> plannerFromName(const std::string& name) {
+  for (const auto& [kind, n] : kPlanners) {
+    if (name == n) return kind;
+  }
+  std::string known;
+  for (const auto& [kind, n] : kPlanners) known += (known.empty() ? "" : ", ") + std::string(n);
+  return absl::NotFoundError(absl::StrCat("planner '", name, "' is not one of ", known));
+}
+
+std::string plannerName(PlannerKind kind) {
+  for (const auto& [k, n] : kPlanners) {
+    if (k == kind) return n;
+  }
+  return "unknown";
+}
+
+std::vector<std::string> plannerNames() {
+  std::vector<std::string> out;
+  for (const auto& [k, n] : kPlanners) out.emplace_back(n);
+  return out;
+}
+
+absl::StatusOr<std::vector<Position>> gridOptimalRoute(const CostField& field, const Position& start,
+                                                       const Position& goal) {
+  if (auto s = checkEndpoint(field, start, "start"); !s.ok()) return s;
+  if (auto s = checkEndpoint(field, goal, "goal"); !s.ok()) return s;
+  const auto& g = field.geometry();
+  const auto s_idx = *g.indexOf(start), g_idx = *g.indexOf(goal);
+  const auto id = [&](int r, int c) { return static_cast<std::size_t>(r) * g.columns + c; };
+  // 16-connected moves: the 8 neighbours plus the knight moves, so routes may leave a cell at
+  // 26.6 degrees as well as at multiples of 45.
+  static constexpr std::array<std::array<int, 2>, 16> kMoves = {{{0, 1}, {1, 0}, {0, -1}, {-1, 0},
+                                                                {1, 1}, {1, -1}, {-1, 1}, {-1, -1},
+                                                                {1, 2}, {2, 1}, {-1, 2}, {-2, 1},
+                                                                {1, -2}, {2, -1}, {-1, -2}, {-2, -1}}};
+  std::vector<double> dist(static_cast<std::size_t>(g.rows) * g.columns, std::numeric_limits<double>::infinity());
+  std::vector<std::int64_t> parent(dist.size(), -1);
+  using Entry = std::pair<double, std::size_t>;
+  std::priority_queue<Entry, std::vector<Entry>, std::greater<>> open;
+  dist[id(s_idx.row, s_idx.column)] = field.segmentCost(start, g.centreOf(s_idx));
+  open.push({dist[id(s_idx.row, s_idx.column)], id(s_idx.row, s_idx.column)});
+  const std::size_t target = id(g_idx.row, g_idx.column);
+  while (!open.empty()) {
+    const auto [d, u] = open.top();
+    open.pop();
+    if (d > dist[u]) continue;
+    if (u == target) break;
+    const int r = static_cast<int>(u / g.columns), c = static_cast<int>(u % g.columns);
+    const Position pu = g.centreOf({r, c});
+    for (const auto& m : kMoves) {
+      const int nr = r + m[0], nc = c + m[1];
+      if (nr < 0 || nc < 0 || nr >= g.rows || nc >= g.columns || !field.traversable(mapping::Index{nr, nc})) {
+        continue;
+      }
+      const double nd = d + field.segmentCost(pu, g.centreOf({nr, nc}));
+      const std::size_t v = id(nr, nc);
+      if (nd < dist[v]) {
+        dist[v] = nd;
+        parent[v] = static_cast<std::int64_t>(u);
+        open.push({nd, v});
+      }
+    }
+  }
+  if (!std::isfinite(dist[target])) {
+    return absl::NotFoundError(absl::StrCat("goal (", goal.x(), ", ", goal.y(), ") m is unreachable from start (",
+                                            start.x(), ", ", start.y(), ") m"));
+  }
+  std::vector<Position> route = {goal};
+  for (std::int64_t v = static_cast<std::int64_t>(target); v >= 0; v = parent[v]) {
+    route.push_back(g.centreOf({static_cast<int>(v / g.columns), static_cast<int>(v % g.columns)}));
+  }
+  route.push_back(start);
+  std::reverse(route.begin(), route.end());
+  return route;
+}
+
+absl::StatusOr<Route> planRoute(const CostField& field, const PlanRequest& request) {
+  if (!std::isfinite(request.time_budget_s) || request.time_budget_s <= 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("time budget must be > 0 s, got ", request.time_budget_s));
+  }
+  auto grid_route = gridOptimalRoute(field, request.start, request.goal);
+  if (!grid_route.ok()) return grid_route.status();
+
+  static std::once_flag quiet;
+  std::call_once(quiet, [] { ompl::msg::setLogLevel(ompl::msg::LOG_WARN); });
+
+  const auto& g = field.geometry();
+  auto space = std::make_shared<ob::RealVectorStateSpace>(2);
+  ob::RealVectorBounds bounds(2);
+  bounds.setLow(0, g.origin_m.x());
+  bounds.setLow(1, g.origin_m.y());
+  bounds.setHigh(0, g.max_m().x());
+  bounds.setHigh(1, g.max_m().y());
+  space->setBounds(bounds);
+  og::SimpleSetup ss(space);
+  const auto si = ss.getSpaceInformation();
+  ss.setStateValidityChecker([&field](const ob::State* s) { return field.traversable(toPosition(s)); });
+  // Check motions every quarter cell so no lethal cell is cut between waypoints.
+  si->setStateValidityCheckingResolution(g.resolution_m / 4 / space->getMaximumExtent());
+  ob::ScopedState<> start(space), goal(space);
+  start[0] = request.start.x(), start[1] = request.start.y();
+  goal[0] = request.goal.x(), goal[1] = request.goal.y();
+  ss.setStartAndGoalStates(start, goal, g.resolution_m / 2);
+  ss.setOptimizationObjective(std::make_shared<CostFieldObjective>(si, field));
+  ss.setPlanner(makePlanner(request.planner, si));
+
+  auto ptc = ob::timedPlannerTerminationCondition(request.time_budget_s);
+  if (request.cancelled) {
+    ptc = ob::plannerOrTerminationCondition(ptc, ob::PlannerTerminationCondition(request.cancelled));
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  const ob::PlannerStatus status = ss.solve(ptc);
+  if (status != ob::PlannerStatus::EXACT_SOLUTION && status != ob::PlannerStatus::APPROXIMATE_SOLUTION) {
+    if (request.cancelled && request.cancelled()) return absl::CancelledError("planning was cancelled");
+    return absl::DeadlineExceededError(absl::StrCat(plannerName(request.planner), " found no route within ",
+                                                    request.time_budget_s, " s"));
+  }
+  if (request.planner == PlannerKind::kRrtConnect) ss.simplifySolution(ptc);
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+
+  Route route;
+  route.planner = plannerName(request.planner);
+  route.exact = status == ob::PlannerStatus::EXACT_SOLUTION;
+  route.planning_time_s = seconds;
+  for (const auto* s : ss.getSolutionPath().getStates()) route.waypoints.push_back(toPosition(s));
+  // The goal region has a half-cell radius: end exactly at the goal when that stays valid.
+  if (route.exact && (route.waypoints.back() - request.goal).norm() > 1e-9 &&
+      std::isfinite(field.segmentCost(route.waypoints.back(), request.goal))) {
+    route.waypoints.push_back(request.goal);
+  }
+  route.stats = field.evaluate(route.waypoints);
+  route.grid_optimal_cost = field.routeCost(*grid_route);
+  route.ratio_to_grid_optimum = route.stats.cost / route.grid_optimal_cost;
+  return route;
+}
+
+}  // namespace regolith::planner

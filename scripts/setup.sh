@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# Installs every Debian bookworm package Regolith needs to build, test and run.
+# Idempotent: installs only what is missing. Works as root, through sudo otherwise.
+set -euo pipefail
+
+PACKAGES=(
+  build-essential cmake ninja-build pkg-config ccache
+  libtorch-dev libopenblas0-pthread
+  libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
+  libompl-dev libboost-serialization-dev libboost-filesystem-dev libboost-system-dev
+  liboctomap-dev
+  libgdal-dev gdal-bin libproj-dev proj-data libsqlite3-dev sqlite3
+  libeigen3-dev libyaml-cpp-dev libcli11-dev libspdlog-dev libabsl-dev nlohmann-json3-dev
+  libgtest-dev libgmock-dev libbenchmark-dev
+)
+
+missing=()
+for p in "${PACKAGES[@]}"; do
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+    missing+=("$p")
+  fi
+done
+
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "setup: all ${#PACKAGES[@]} packages present"
+  exit 0
+fi
+
+echo "setup: installing ${#missing[@]} missing packages: ${missing[*]}"
+if [ "$(id -u)" -eq 0 ]; then
+  SUDO=()
+elif command -v sudo >/dev/null 2>&1 && sudo -n true 2>/dev/null; then
+  SUDO=(sudo -n)
+else
+  echo "setup: need root or password-less sudo to run apt-get for: ${missing[*]}" >&2
+  echo "setup: run 'sudo apt-get install ${missing[*]}' yourself, then retry." >&2
+  exit 1
+fi
+
+export DEBIAN_FRONTEND=noninteractive
+"${SUDO[@]}" apt-get update -qq
+"${SUDO[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
+echo "setup: done"

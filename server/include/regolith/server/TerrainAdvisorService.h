@@ -1,0 +1,42 @@
+#pragma once
+// The regolith.v1.TerrainAdvisor gRPC service over one model bundle and one terrain map.
+
+#include <memory>
+
+#include "regolith/classifier/ModelBundle.h"
+#include "regolith/mapping/TerrainMap.h"
+#include "regolith/server/TelemetrySession.h"
+#include "regolith/v1/terrain_advisor.grpc.pb.h"
+
+namespace regolith::server {
+
+// absl and gRPC share the canonical status codes; this keeps code and message.
+grpc::Status toGrpc(const absl::Status& status);
+
+class TerrainAdvisorService final : public v1::TerrainAdvisor::Service {
+ public:
+  // FailedPrecondition when the model's classes differ from the map's catalogue.
+  static absl::StatusOr<std::unique_ptr<TerrainAdvisorService>> create(
+      std::shared_ptr<const classifier::ModelBundle> bundle, std::shared_ptr<mapping::TerrainMap> map);
+
+  grpc::Status StreamTelemetry(
+      grpc::ServerContext* context,
+      grpc::ServerReaderWriter<v1::TerrainEstimate, v1::TelemetryChunk>* stream) override;
+  grpc::Status GetMap(grpc::ServerContext* context, const v1::GetMapRequest* request,
+                      v1::GetMapResponse* response) override;
+  grpc::Status ExportMap(grpc::ServerContext* context, const v1::ExportMapRequest* request,
+                         grpc::ServerWriter<v1::FileChunk>* writer) override;
+  grpc::Status PlanPath(grpc::ServerContext* context, const v1::PlanPathRequest* request,
+                        v1::PlanPathResponse* response) override;
+  grpc::Status GetServerInfo(grpc::ServerContext* context, const v1::GetServerInfoRequest* request,
+                             v1::ServerInfo* response) override;
+
+ private:
+  TerrainAdvisorService(std::shared_ptr<const classifier::ModelBundle> bundle,
+                        std::shared_ptr<mapping::TerrainMap> map, ModelInputs inputs);
+  std::shared_ptr<const classifier::ModelBundle> bundle_;
+  std::shared_ptr<mapping::TerrainMap> map_;
+  ModelInputs inputs_;
+};
+
+}  // namespace regolith::server

@@ -1,0 +1,242 @@
+#include "regolith/server/TelemetrySession.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+#include "regolith/classifier/Channels.h"
+
+namespace regolith::server {
+namespace {
+
+constexpr std::size_t kImuStream = 0;
+
+bool finite(double v) { return std::isfinite(v); }
+
+absl::Status invalid(const std::string& field, const std::string& what) {
+  return absl::InvalidArgumentError(absl::StrCat(field, ": ", what));
+}
+
+}  // namespace
+
+absl::StatusOr<ModelInputs> ModelInputs::fromBundle(const classifier::BundleInfo& info) {
+  ModelInputs in;
+  const auto imu = classifier::imuChannels();
+  for (const auto& c : info.input_channels) {
+    if (std::find(imu.begin(), imu.end(), c) != imu.end()) {
+      in.needs_imu = true;
+    } else if (c.rfind("wheel", 0) == 0) {
+      in.needs_joints = true;
+      in.wheels = std::max(in.wheels, std::atoi(c.c_str() + 5) + 1);
+    }
+  }
+  std::vector<std::string> available;
+  if (in.needs_imu) available = imu;
+  if (in.needs_joints) {
+    for (auto& c : classifier::jointChannels(in.wheels)) available.push_back(c);
+  }
+  for (const auto& c : info.input_channels) {
+    const auto it = std::find(available.begin(), available.end(), c);
+    if (it == available.end()) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("model input channel '", c, "' is not provided by telemetry (IMU or wheel channels)"));
+    }
+    in.frame_rows.push_back(it - available.begin());
+  }
+  return in;
+}
+
+TelemetrySession::TelemetrySession(const classifier::ModelBundle& bundle, const ModelInputs& inputs,
+                                   mapping::TerrainMap& map)
+    : bundle_(bundle),
+      inputs_(inputs),
+      map_(map),
+      aligner_(
+          [&] {
+            std::vector<int> streams;
+            if (inputs.needs_imu) streams.push_back(6);
+            if (inputs.needs_joints) streams.push_back(3 * inputs.wheels);
+            return streams;
+          }(),
+          bundle.info().sample_rate_hz) {}
+
+absl::Status TelemetrySession::validate(const v1::TelemetryChunk& chunk) const {
+  if (rover_id_.empty() && chunk.rover_id().empty()) return invalid("rover_id", "required on the first chunk");
+  if (!rover_id_.empty() && !chunk.rover_id().empty() && chunk.rover_id() != rover_id_) {
+    return invalid("rover_id", absl::StrCat("changed from '", rover_id_, "' to '", chunk.rover_id(), "'"));
+  }
+  if (!chunk.frame().empty() && chunk.frame() != map_.frame().name()) {
+    return invalid("frame", absl::StrCat("'", chunk.frame(), "' is not the map frame '", map_.frame().name(), "'"));
+  }
+  if (chunk.sequence() != 0 && last_sequence_ != 0 && chunk.sequence() != last_sequence_ + 1) {
+    return invalid("sequence", absl::StrCat(chunk.sequence(), " does not follow ", last_sequence_));
+  }
+  std::int64_t last = last_imu_ns_;
+  for (int i = 0; i < chunk.imu_size(); ++i) {
+    const auto& s = chunk.imu(i);
+    const std::string f = absl::StrCat("imu[", i, "]");
+    if (s.time_ns() <= last) {
+      return invalid(f + ".time_ns", absl::StrCat(s.time_ns(), " is not after the previous IMU sample (", last, ")"));
+    }
+    last = s.time_ns();
+    const std::pair<const char*, double> values[] = {
+        {"angular_velocity_x_rad_s", s.angular_velocity_x_rad_s()},
+        {"angular_velocity_y_rad_s", s.angular_velocity_y_rad_s()},
+        {"angular_velocity_z_rad_s", s.angular_velocity_z_rad_s()},
+        {"linear_acceleration_x_m_s2", s.linear_acceleration_x_m_s2()},
+        {"linear_acceleration_y_m_s2", s.linear_acceleration_y_m_s2()},
+        {"linear_acceleration_z_m_s2", s.linear_acceleration_z_m_s2()}};
+    for (const auto& [name, v] : values) {
+      if (!finite(v)) return invalid(absl::StrCat(f, ".", name), "not a finite number");
+    }
+  }
+  last = last_joint_ns_;
+  for (int i = 0; i < chunk.joints_size(); ++i) {
+    const auto& s = chunk.joints(i);
+    const std::string f = absl::StrCat("joints[", i, "]");
+    if (s.time_ns() <= last) {
+      return invalid(f + ".time_ns", absl::StrCat(s.time_ns(), " is not after the previous joint sample (", last, ")"));
+    }
+    last = s.time_ns();
+    if (inputs_.needs_joints && s.wheels_size() != inputs_.wheels) {
+      return invalid(f + ".wheels", absl::StrCat("expected ", inputs_.wheels, " wheels, got ", s.wheels_size()));
+    }
+    for (int w = 0; w < s.wheels_size(); ++w) {
+      const auto& ws = s.wheels(w);
+      if (!finite(ws.speed_rad_s()) || !finite(ws.acceleration_rad_s2()) || !finite(ws.effort_nm())) {
+        return invalid(absl::StrCat(f, ".wheels[", w, "]"), "speed, acceleration and effort must be finite");
+      }
+    }
+  }
+  last = last_pose_ns_;
+  for (int i = 0; i < chunk.poses_size(); ++i) {
+    const auto& p = chunk.poses(i);
+    const std::string f = absl::StrCat("poses[", i, "]");
+    if (p.time_ns() <= last) {
+      return invalid(f + ".time_ns", absl::StrCat(p.time_ns(), " is not after the previous pose (", last, ")"));
+    }
+    last = p.time_ns();
+    if (!finite(p.x_m()) || !finite(p.y_m()) || !finite(p.z_m()) || !finite(p.yaw_rad())) {
+      return invalid(f, "x_m, y_m, z_m and yaw_rad must be finite");
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::vector<v1::TerrainEstimate>> TelemetrySession::ingest(const v1::TelemetryChunk& chunk) {
+  if (auto s = validate(chunk); !s.ok()) return s;
+  if (rover_id_.empty()) rover_id_ = chunk.rover_id();
+  if (chunk.sequence() != 0) last_sequence_ = chunk.sequence();
+  for (const auto& p : chunk.poses()) {
+    poses_.emplace_back(p.time_ns(), Eigen::Vector3d(p.x_m(), p.y_m(), p.z_m()));
+    last_pose_ns_ = p.time_ns();
+  }
+  if (chunk.imu_size() > 0) last_imu_ns_ = chunk.imu(chunk.imu_size() - 1).time_ns();
+  if (chunk.joints_size() > 0) last_joint_ns_ = chunk.joints(chunk.joints_size() - 1).time_ns();
+  // Validation guarantees increasing times, so the aligner cannot refuse these samples.
+  if (inputs_.needs_imu) {
+    for (const auto& s : chunk.imu()) {
+      const float v[6] = {static_cast<float>(s.angular_velocity_x_rad_s()), static_cast<float>(s.angular_velocity_y_rad_s()),
+                          static_cast<float>(s.angular_velocity_z_rad_s()), static_cast<float>(s.linear_acceleration_x_m_s2()),
+                          static_cast<float>(s.linear_acceleration_y_m_s2()), static_cast<float>(s.linear_acceleration_z_m_s2())};
+      if (auto st = aligner_.push(kImuStream, s.time_ns(), v); !st.ok()) return st;
+    }
+  }
+  if (inputs_.needs_joints) {
+    const std::size_t stream = inputs_.needs_imu ? 1 : 0;
+    std::vector<float> v(static_cast<std::size_t>(3 * inputs_.wheels));
+    for (const auto& s : chunk.joints()) {
+      for (int w = 0; w < inputs_.wheels; ++w) {
+        v[3 * w] = static_cast<float>(s.wheels(w).speed_rad_s());
+        v[3 * w + 1] = static_cast<float>(s.wheels(w).acceleration_rad_s2());
+        v[3 * w + 2] = static_cast<float>(s.wheels(w).effort_nm());
+      }
+      if (auto st = aligner_.push(stream, s.time_ns(), v.data()); !st.ok()) return st;
+    }
+  }
+  std::vector<std::int64_t> times;
+  std::vector<std::vector<float>> frames;
+  aligner_.drain(times, frames);
+
+  const auto& windows = bundle_.info().windows;
+  std::vector<v1::TerrainEstimate> estimates;
+  for (std::size_t f = 0; f < frames.size(); ++f) {
+    std::vector<float> selected(inputs_.frame_rows.size());
+    for (std::size_t c = 0; c < selected.size(); ++c) selected[c] = frames[f][inputs_.frame_rows[c]];
+    frames_.push_back(std::move(selected));
+    frame_times_.push_back(times[f]);
+    ++frames_since_window_;
+    if (static_cast<int>(frames_.size()) > windows.window_samples) {
+      frames_.pop_front();
+      frame_times_.pop_front();
+    }
+    const bool full = static_cast<int>(frames_.size()) == windows.window_samples;
+    if (full && (!first_window_done_ || frames_since_window_ >= windows.step_samples)) {
+      auto estimate = classifyWindow();
+      if (!estimate.ok()) return estimate.status();
+      estimates.push_back(std::move(*estimate));
+      first_window_done_ = true;
+      frames_since_window_ = 0;
+    }
+  }
+  return estimates;
+}
+
+absl::StatusOr<v1::TerrainEstimate> TelemetrySession::classifyWindow() {
+  const int C = static_cast<int>(inputs_.frame_rows.size());
+  const int W = bundle_.info().windows.window_samples;
+  std::vector<float> window(static_cast<std::size_t>(C) * W);
+  for (int t = 0; t < W; ++t) {
+    for (int c = 0; c < C; ++c) window[static_cast<std::size_t>(c) * W + t] = frames_[t][c];
+  }
+  auto prediction = bundle_.predictRaw(window.data(), 1);
+  if (!prediction.ok()) return prediction.status();
+  const std::int64_t t0 = frame_times_.front(), t1 = frame_times_.back();
+
+  v1::TerrainEstimate e;
+  e.set_rover_id(rover_id_);
+  e.set_window_index(window_index_++);
+  e.mutable_span()->set_start_ns(t0);
+  e.mutable_span()->set_end_ns(t1);
+  const int K = static_cast<int>(prediction->mean_probabilities.cols());
+  mapping::TerrainObservation obs;
+  for (int k = 0; k < K; ++k) {
+    e.add_class_probabilities(prediction->mean_probabilities(0, k));
+    obs.probabilities.push_back(prediction->mean_probabilities(0, k));
+  }
+  const int best = prediction->predictedClass(0);
+  e.set_predicted_class(static_cast<std::uint32_t>(best));
+  e.set_predicted_class_name(bundle_.info().class_names[best]);
+  e.set_predictive_entropy_nats(prediction->predictive_entropy[0]);
+  e.set_mutual_information_nats(prediction->mutual_information[0]);
+  e.set_expected_entropy_nats(prediction->expected_entropy[0]);
+  e.set_mc_samples(static_cast<std::uint32_t>(prediction->mc_samples));
+  e.set_model_id(bundle_.info().model_id);
+
+  // The ground covered during the window: the poses inside its time span.
+  while (!poses_.empty() && poses_.front().first < t0) poses_.pop_front();
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const auto& [t, p] : poses_) {
+    if (t > t1) break;
+    obs.track_m.push_back(p);
+    mean += p;
+  }
+  if (!obs.track_m.empty()) {
+    mean /= static_cast<double>(obs.track_m.size());
+    e.mutable_position()->set_x_m(mean.x());
+    e.mutable_position()->set_y_m(mean.y());
+    obs.predictive_entropy = prediction->predictive_entropy[0];
+    obs.mutual_information = prediction->mutual_information[0];
+    obs.end_time_ns = t1;
+    // Windows driven outside the mapped area still get an estimate; they just fuse nothing.
+    auto fused = map_.fuse(obs);
+    if (fused.ok()) {
+      e.set_fused_cells(static_cast<std::uint32_t>(fused->cells_updated));
+    } else if (fused.status().code() != absl::StatusCode::kOutOfRange) {
+      return fused.status();
+    }
+  }
+  return e;
+}
+
+}  // namespace regolith::server

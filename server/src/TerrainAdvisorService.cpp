@@ -1,0 +1,308 @@
+#include "regolith/server/TerrainAdvisorService.h"
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <random>
+
+#include "absl/strings/str_cat.h"
+#include "regolith/mapping/Export.h"
+#include "regolith/planner/RoutePlanner.h"
+
+namespace regolith::server {
+namespace {
+
+constexpr std::size_t kFileChunkBytes = 1 << 20;  // well under gRPC's 4 MiB default
+constexpr double kDefaultPlanSeconds = 1.0;
+const char* kVersion = "0.1.0";
+
+absl::StatusOr<mapping::Region> regionOf(const v1::Region& r, const mapping::GridGeometry& g) {
+  if (r.min_x_m() == 0 && r.min_y_m() == 0 && r.max_x_m() == 0 && r.max_y_m() == 0) return g.extent();
+  return mapping::Region{{r.min_x_m(), r.min_y_m()}, {r.max_x_m(), r.max_y_m()}};
+}
+
+absl::StatusOr<std::vector<mapping::LayerRequest>> layersOf(const google::protobuf::RepeatedField<int>& layers,
+                                                            int classes) {
+  std::vector<mapping::LayerRequest> out;
+  for (int i = 0; i < layers.size(); ++i) {
+    switch (static_cast<v1::MapLayer>(layers[i])) {
+      case v1::MAP_LAYER_COST: out.push_back({mapping::LayerKind::kCost}); break;
+      case v1::MAP_LAYER_ENTROPY: out.push_back({mapping::LayerKind::kEntropy}); break;
+      case v1::MAP_LAYER_OBSERVATION_COUNT: out.push_back({mapping::LayerKind::kObservationCount}); break;
+      case v1::MAP_LAYER_ARGMAX_CLASS: out.push_back({mapping::LayerKind::kArgmaxClass}); break;
+      case v1::MAP_LAYER_EPISTEMIC: out.push_back({mapping::LayerKind::kEpistemic}); break;
+      case v1::MAP_LAYER_ELEVATION: out.push_back({mapping::LayerKind::kElevation}); break;
+      case v1::MAP_LAYER_CLASS_PROBABILITY:
+        for (int k = 0; k < classes; ++k) out.push_back({mapping::LayerKind::kClassProbability, k});
+        break;
+      default:
+        return absl::InvalidArgumentError(absl::StrCat("layers[", i, "]: ", layers[i], " is not a map layer"));
+    }
+  }
+  return out;
+}
+
+v1::MapLayer protoLayer(mapping::LayerKind kind) {
+  switch (kind) {
+    case mapping::LayerKind::kCost: return v1::MAP_LAYER_COST;
+    case mapping::LayerKind::kEntropy: return v1::MAP_LAYER_ENTROPY;
+    case mapping::LayerKind::kObservationCount: return v1::MAP_LAYER_OBSERVATION_COUNT;
+    case mapping::LayerKind::kClassProbability: return v1::MAP_LAYER_CLASS_PROBABILITY;
+    case mapping::LayerKind::kArgmaxClass: return v1::MAP_LAYER_ARGMAX_CLASS;
+    case mapping::LayerKind::kEpistemic: return v1::MAP_LAYER_EPISTEMIC;
+    case mapping::LayerKind::kElevation: return v1::MAP_LAYER_ELEVATION;
+  }
+  return v1::MAP_LAYER_UNSPECIFIED;
+}
+
+void setGeometry(const mapping::GridGeometry& g, v1::GridGeometry* out) {
+  out->set_min_x_m(g.origin_m.x());
+  out->set_min_y_m(g.origin_m.y());
+  out->set_resolution_m(g.resolution_m);
+  out->set_columns(static_cast<std::uint32_t>(g.columns));
+  out->set_rows(static_cast<std::uint32_t>(g.rows));
+}
+
+absl::StatusOr<planner::PlannerKind> plannerOf(v1::Planner p) {
+  using planner::PlannerKind;
+  switch (p) {
+    case v1::PLANNER_UNSPECIFIED:
+    case v1::PLANNER_INFORMED_RRT_STAR: return PlannerKind::kInformedRrtStar;
+    case v1::PLANNER_RRT_STAR: return PlannerKind::kRrtStar;
+    case v1::PLANNER_BIT_STAR: return PlannerKind::kBitStar;
+    case v1::PLANNER_PRM_STAR: return PlannerKind::kPrmStar;
+    case v1::PLANNER_RRT_CONNECT: return PlannerKind::kRrtConnect;
+    case v1::PLANNER_ABIT_STAR: return PlannerKind::kAbitStar;
+    case v1::PLANNER_AIT_STAR: return PlannerKind::kAitStar;
+    case v1::PLANNER_LAZY_PRM_STAR: return PlannerKind::kLazyPrmStar;
+    case v1::PLANNER_FMT_STAR: return PlannerKind::kFmtStar;
+    default: return absl::NotFoundError(absl::StrCat("planner: ", static_cast<int>(p), " is not a known planner"));
+  }
+}
+
+}  // namespace
+
+grpc::Status toGrpc(const absl::Status& status) {
+  if (status.ok()) return grpc::Status::OK;
+  return grpc::Status(static_cast<grpc::StatusCode>(status.code()), std::string(status.message()));
+}
+
+TerrainAdvisorService::TerrainAdvisorService(std::shared_ptr<const classifier::ModelBundle> bundle,
+                                             std::shared_ptr<mapping::TerrainMap> map, ModelInputs inputs)
+    : bundle_(std::move(bundle)), map_(std::move(map)), inputs_(std::move(inputs)) {}
+
+absl::StatusOr<std::unique_ptr<TerrainAdvisorService>> TerrainAdvisorService::create(
+    std::shared_ptr<const classifier::ModelBundle> bundle, std::shared_ptr<mapping::TerrainMap> map) {
+  if (bundle->info().class_names != map->catalogue().names()) {
+    std::string model, catalogue;
+    for (const auto& n : bundle->info().class_names) model += " " + n;
+    for (const auto& n : map->catalogue().names()) catalogue += " " + n;
+    return absl::FailedPreconditionError(
+        absl::StrCat("model classes [", model, " ] differ from the map catalogue [", catalogue, " ]"));
+  }
+  auto inputs = ModelInputs::fromBundle(bundle->info());
+  if (!inputs.ok()) return inputs.status();
+  return std::unique_ptr<TerrainAdvisorService>(
+      new TerrainAdvisorService(std::move(bundle), std::move(map), std::move(*inputs)));
+}
+
+grpc::Status TerrainAdvisorService::StreamTelemetry(
+    grpc::ServerContext* context, grpc::ServerReaderWriter<v1::TerrainEstimate, v1::TelemetryChunk>* stream) {
+  TelemetrySession session(*bundle_, inputs_, *map_);
+  v1::TelemetryChunk chunk;
+  while (stream->Read(&chunk)) {
+    if (context->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "stream cancelled by the client");
+    auto estimates = session.ingest(chunk);
+    if (!estimates.ok()) return toGrpc(estimates.status());
+    for (const auto& e : *estimates) {
+      if (!stream->Write(e)) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
+    }
+  }
+  return grpc::Status::OK;
+}
+
+grpc::Status TerrainAdvisorService::GetMap(grpc::ServerContext*, const v1::GetMapRequest* request,
+                                           v1::GetMapResponse* response) {
+  const auto snapshot = map_->snapshot();
+  auto region = regionOf(request->region(), snapshot->geometry());
+  if (!region.ok()) return toGrpc(region.status());
+  auto layers = layersOf(request->layers(), snapshot->classes());
+  if (!layers.ok()) return toGrpc(layers.status());
+  if (layers->empty()) {
+    *layers = {{mapping::LayerKind::kCost}, {mapping::LayerKind::kEntropy}, {mapping::LayerKind::kObservationCount}};
+  }
+  auto raster = mapping::rasterFromSnapshot(*snapshot, *region, *layers);
+  if (!raster.ok()) return toGrpc(raster.status());
+  setGeometry(raster->geometry, response->mutable_geometry());
+  response->set_map_version(snapshot->version());
+  response->set_frame_name(snapshot->frame().name());
+  for (std::size_t b = 0; b < raster->bands.size(); ++b) {
+    const auto& band = raster->bands[b];
+    auto* out = response->add_layers();
+    out->set_layer(protoLayer((*layers)[b].kind));
+    out->set_name(band.name);
+    out->set_class_index(static_cast<std::uint32_t>((*layers)[b].class_index));
+    out->mutable_values()->Reserve(static_cast<int>(band.values.size()));
+    for (Eigen::Index r = band.values.rows() - 1; r >= 0; --r) {  // north-up
+      for (Eigen::Index c = 0; c < band.values.cols(); ++c) out->add_values(band.values(r, c));
+    }
+  }
+  return grpc::Status::OK;
+}
+
+grpc::Status TerrainAdvisorService::ExportMap(grpc::ServerContext* context, const v1::ExportMapRequest* request,
+                                              grpc::ServerWriter<v1::FileChunk>* writer) {
+  namespace fs = std::filesystem;
+  const auto snapshot = map_->snapshot();
+  auto region = regionOf(request->region(), snapshot->geometry());
+  if (!region.ok()) return toGrpc(region.status());
+  std::random_device rd;
+  const fs::path dir = fs::temp_directory_path() / absl::StrCat("regolith-export-", rd(), rd());
+  fs::create_directories(dir);
+  struct Cleanup {
+    fs::path p;
+    ~Cleanup() {
+      std::error_code ec;
+      fs::remove_all(p, ec);
+    }
+  } cleanup{dir};
+
+  std::string name, media;
+  absl::Status written;
+  switch (request->format()) {
+    case v1::EXPORT_FORMAT_GEOTIFF: {
+      auto layers = layersOf(request->layers(), snapshot->classes());
+      if (!layers.ok()) return toGrpc(layers.status());
+      auto raster = mapping::rasterFromSnapshot(*snapshot, *region, *layers);
+      if (!raster.ok()) return toGrpc(raster.status());
+      name = "map.tif", media = "image/tiff; application=geotiff";
+      written = mapping::writeGeoTiff((dir / name).string(), *raster);
+      break;
+    }
+    case v1::EXPORT_FORMAT_PNG:
+      name = "map.png", media = "image/png";
+      written = mapping::writeClassPng((dir / name).string(), *snapshot, *region);
+      break;
+    case v1::EXPORT_FORMAT_OCTOMAP:
+      name = "map.ot", media = "application/octet-stream";
+      written = mapping::writeOctomap((dir / name).string(), *snapshot, *region);
+      break;
+    default:
+      return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                          absl::StrCat("format: ", static_cast<int>(request->format()), " is not an export format"));
+  }
+  if (!written.ok()) return toGrpc(written);
+  std::ifstream in(dir / name, std::ios::binary);
+  const auto size = fs::file_size(dir / name);
+  std::string buffer(kFileChunkBytes, '\0');
+  std::uint64_t offset = 0;
+  do {
+    if (context->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "export cancelled");
+    in.read(buffer.data(), static_cast<std::streamsize>(buffer.size()));
+    const auto n = static_cast<std::size_t>(in.gcount());
+    v1::FileChunk chunk;
+    if (offset == 0) {
+      chunk.set_file_name(name);
+      chunk.set_media_type(media);
+      chunk.set_total_size_bytes(size);
+    }
+    chunk.set_offset_bytes(offset);
+    chunk.set_data(buffer.data(), n);
+    if (!writer->Write(chunk)) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
+    offset += n;
+  } while (offset < size);
+  return grpc::Status::OK;
+}
+
+grpc::Status TerrainAdvisorService::PlanPath(grpc::ServerContext* context, const v1::PlanPathRequest* request,
+                                             v1::PlanPathResponse* response) {
+  auto kind = plannerOf(request->planner());
+  if (!kind.ok()) return toGrpc(kind.status());
+  if (request->time_budget_s() < 0) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        absl::StrCat("time_budget_s must be > 0, got ", request->time_budget_s()));
+  }
+  planner::CostOptions cost;
+  cost.risk_weight = request->risk_weight();
+  cost.unknown_cells = request->unknown_cells() == v1::UNKNOWN_CELL_POLICY_FORBIDDEN
+                           ? planner::UnknownCellPolicy::kForbidden
+                           : planner::UnknownCellPolicy::kPrior;
+  const auto snapshot = map_->snapshot();
+  auto field = planner::CostField::build(snapshot, cost);
+  if (!field.ok()) return toGrpc(field.status());
+
+  planner::PlanRequest plan;
+  plan.start = {request->start().x_m(), request->start().y_m()};
+  plan.goal = {request->goal().x_m(), request->goal().y_m()};
+  plan.planner = *kind;
+  plan.time_budget_s = request->time_budget_s() > 0 ? request->time_budget_s() : kDefaultPlanSeconds;
+  // The client's deadline caps the budget, leaving a little time to answer.
+  const auto remaining = std::chrono::duration<double>(context->deadline() - std::chrono::system_clock::now()).count();
+  if (remaining < plan.time_budget_s) plan.time_budget_s = remaining * 0.9;
+  if (plan.time_budget_s <= 0) {
+    return grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, "the request deadline leaves no time to plan");
+  }
+  plan.cancelled = [context] { return context->IsCancelled(); };
+  auto route = planner::planRoute(*field, plan);
+  if (!route.ok()) return toGrpc(route.status());
+
+  for (const auto& w : route->waypoints) {
+    auto* p = response->add_waypoints();
+    p->set_x_m(w.x());
+    p->set_y_m(w.y());
+    if (auto geo = snapshot->frame().toGeographic(w); geo.ok()) {
+      auto* g = response->add_waypoints_geographic();
+      g->set_latitude_deg(geo->latitude_deg);
+      g->set_longitude_deg(geo->longitude_deg);
+    }
+  }
+  auto* r = response->mutable_report();
+  r->set_length_m(route->stats.length_m);
+  r->set_cost(route->stats.cost);
+  r->set_grid_optimal_cost(route->grid_optimal_cost);
+  r->set_ratio_to_grid_optimum(route->ratio_to_grid_optimum);
+  r->set_expected_traversal_cost(route->stats.expected_traversal_cost);
+  r->set_max_uncertainty(route->stats.max_uncertainty);
+  r->set_mean_uncertainty(route->stats.mean_uncertainty);
+  r->set_unknown_fraction(route->stats.unknown_fraction);
+  for (double m : route->stats.class_mass) r->add_class_mass(m);
+  r->set_exact(route->exact);
+  r->set_planning_time_s(route->planning_time_s);
+  response->set_planner(route->planner);
+  response->set_map_version(snapshot->version());
+  return grpc::Status::OK;
+}
+
+grpc::Status TerrainAdvisorService::GetServerInfo(grpc::ServerContext*, const v1::GetServerInfoRequest*,
+                                                  v1::ServerInfo* response) {
+  response->set_version(kVersion);
+  const auto& info = bundle_->info();
+  auto* m = response->mutable_model();
+  m->set_model_id(info.model_id);
+  m->set_architecture(info.spec.architecture);
+  m->set_uq_method(info.spec.uq_method);
+  for (const auto& c : info.class_names) m->add_class_names(c);
+  for (const auto& c : info.input_channels) m->add_input_channels(c);
+  m->set_sample_rate_hz(info.sample_rate_hz);
+  m->set_window_samples(static_cast<std::uint32_t>(info.windows.window_samples));
+  m->set_step_samples(static_cast<std::uint32_t>(info.windows.step_samples));
+  m->set_mc_samples(static_cast<std::uint32_t>(info.spec.mc_samples));
+  m->set_wheel_count(static_cast<std::uint32_t>(inputs_.wheels));
+  for (const auto& [k, v] : info.metrics) (*m->mutable_metrics())[k] = v;
+  const auto snapshot = map_->snapshot();
+  auto* map = response->mutable_map();
+  map->set_frame_name(snapshot->frame().name());
+  map->set_crs_wkt(snapshot->frame().wkt());
+  setGeometry(snapshot->geometry(), map->mutable_geometry());
+  map->set_version(snapshot->version());
+  map->set_observed_cells(snapshot->observedCells());
+  for (const auto& c : snapshot->catalogue().classes()) {
+    auto* tc = map->add_classes();
+    tc->set_name(c.name);
+    tc->set_cost(c.cost);
+    tc->set_lethal(c.lethal);
+  }
+  return grpc::Status::OK;
+}
+
+}  // namespace regolith::server

@@ -1,0 +1,61 @@
+#pragma once
+// A simulated, georeferenced site: a ground-truth raster of terrain classes (rock and sand
+// patches with smooth boundaries) over a smooth elevation surface.
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "regolith/mapping/GeoFrame.h"
+#include "regolith/mapping/Grid.h"
+
+namespace regolith::sim {
+
+using mapping::Position;
+
+struct SiteOptions {
+  double width_m = 120;
+  double height_m = 120;
+  double resolution_m = 0.5;
+  double sand_fraction = 0.4;  // share of the site covered by sand
+  int patches = 14;            // Gaussian bumps that shape the patch field
+  double patch_scale_m = 12;   // typical patch radius
+  std::uint64_t seed = 7;
+  // Frame: site-centred on this body and origin (default: Mars, Jezero crater).
+  std::string body_crs = "IAU_2015:49900";
+  double latitude0_deg = 18.4447;
+  double longitude0_deg = 77.4508;
+};
+
+class Site {
+ public:
+  static absl::StatusOr<Site> generate(const SiteOptions& options);
+
+  static constexpr int kRock = 0;
+  static constexpr int kSand = 1;
+  static std::vector<std::string> classNames() { return {"rock", "sand"}; }
+
+  int classAt(const Position& p) const;  // nearest cell; rock outside the site
+  double elevationAt(const Position& p) const;  // [m]
+  // Per-patch variation in [0.6, 1.4]: how rough this rock or how loose this sand is.
+  double severityAt(const Position& p) const;
+
+  const mapping::GridGeometry& geometry() const { return geometry_; }
+  const mapping::GeoFrame& frame() const { return frame_; }
+  const Eigen::MatrixXi& classes() const { return classes_; }  // [rows, columns], row 0 south
+
+  // Ground truth as a GeoTIFF: band "class" (index into classNames()) and band "elevation".
+  absl::Status writeGroundTruth(const std::string& path) const;
+
+ private:
+  Site(mapping::GridGeometry g, mapping::GeoFrame f) : geometry_(g), frame_(std::move(f)) {}
+  mapping::GridGeometry geometry_;
+  mapping::GeoFrame frame_;
+  Eigen::MatrixXi classes_;
+  Eigen::MatrixXf severity_;
+  std::vector<double> terrain_phase_;
+};
+
+}  // namespace regolith::sim
