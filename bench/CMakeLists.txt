@@ -1,1 +1,5 @@
+find_package(benchmark REQUIRED)
 
+add_executable(bench_core CoreBench.cpp)
+target_link_libraries(bench_core PRIVATE regolith_classifier regolith_mapping regolith_planner benchmark::benchmark)
+regolith_target(bench_core)

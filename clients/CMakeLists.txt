@@ -1,1 +1,15 @@
+# The client library: gRPC client, server process control, offline tools and the demo.
+add_library(regolith_clients STATIC
+  src/Demo.cpp
+  src/OfflineTools.cpp
+  src/RegolithClient.cpp
+  src/ServerProcess.cpp)
+target_include_directories(regolith_clients PUBLIC include)
+target_link_libraries(regolith_clients
+  PUBLIC regolith_proto regolith_classifier regolith_sim regolith_mapping nlohmann_json::nlohmann_json
+  PRIVATE absl::strings absl::str_format)
+regolith_target(regolith_clients)
 
+add_executable(regolith src/main.cpp)
+target_link_libraries(regolith PRIVATE regolith_clients regolith_planner CLI11::CLI11 absl::str_format)
+regolith_target(regolith)

@@ -1,1 +1,32 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
 
+# One test executable per module; each links only what its module needs.
+function(regolith_test name)
+  cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${T_SOURCES})
+  target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gtest_main GTest::gmock)
+  regolith_target(${name})
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+endfunction()
+
+regolith_test(classifier_data_test
+  SOURCES classifier/DataTest.cpp classifier/MetricsTest.cpp
+  LIBS regolith_classifier_data)
+regolith_test(classifier_model_test
+  SOURCES classifier/TerrainClassifierTest.cpp
+  LIBS regolith_classifier)
+regolith_test(mapping_test
+  SOURCES mapping/MappingTest.cpp
+  LIBS regolith_mapping GDAL::GDAL)
+regolith_test(planner_test
+  SOURCES planner/PlannerTest.cpp
+  LIBS regolith_planner)
+regolith_test(sim_test
+  SOURCES sim/SimulatorTest.cpp
+  LIBS regolith_sim)
+regolith_test(e2e_test
+  SOURCES e2e/EndToEndTest.cpp
+  LIBS regolith_clients)
+target_compile_definitions(e2e_test PRIVATE REGOLITH_SERVER_BINARY="$<TARGET_FILE:regolith-server>")
+add_dependencies(e2e_test regolith-server)

@@ -69,7 +69,7 @@ absl::StatusOr<PreparedData> prepareDataset(const std::vector<Recording>& record
   out.train = gatherWindows(recordings, split.train, rows.front(), w);
   out.validation = gatherWindows(recordings, split.validation, rows.front(), w);
   out.test = gatherWindows(recordings, split.test, rows.front(), w);
-  out.normalizer = Normalizer::fit(out.train);
+  out.normalizer = options.fixed_normalizer ? *options.fixed_normalizer : Normalizer::fit(out.train);
   out.normalizer.apply(out.train);
   out.normalizer.apply(out.validation);
   out.normalizer.apply(out.test);

@@ -210,7 +210,7 @@ absl::StatusOr<Route> planRoute(const CostField& field, const PlanRequest& reque
   ob::ScopedState<> start(space), goal(space);
   start[0] = request.start.x(), start[1] = request.start.y();
   goal[0] = request.goal.x(), goal[1] = request.goal.y();
-  ss.setStartAndGoalStates(start, goal, g.resolution_m / 2);
+  ss.setStartAndGoalStates(start, goal);
   ss.setOptimizationObjective(std::make_shared<CostFieldObjective>(si, field));
   ss.setPlanner(makePlanner(request.planner, si));
 
@@ -219,7 +219,12 @@ absl::StatusOr<Route> planRoute(const CostField& field, const PlanRequest& reque
     ptc = ob::plannerOrTerminationCondition(ptc, ob::PlannerTerminationCondition(request.cancelled));
   }
   const auto t0 = std::chrono::steady_clock::now();
-  const ob::PlannerStatus status = ss.solve(ptc);
+  ob::PlannerStatus status = ob::PlannerStatus::UNKNOWN;
+  try {
+    status = ss.solve(ptc);
+  } catch (const ompl::Exception& e) {
+    return absl::InternalError(absl::StrCat(plannerName(request.planner), " failed: ", e.what()));
+  }
   if (status != ob::PlannerStatus::EXACT_SOLUTION && status != ob::PlannerStatus::APPROXIMATE_SOLUTION) {
     if (request.cancelled && request.cancelled()) return absl::CancelledError("planning was cancelled");
     return absl::DeadlineExceededError(absl::StrCat(plannerName(request.planner), " found no route within ",
@@ -233,7 +238,7 @@ absl::StatusOr<Route> planRoute(const CostField& field, const PlanRequest& reque
   route.exact = status == ob::PlannerStatus::EXACT_SOLUTION;
   route.planning_time_s = seconds;
   for (const auto* s : ss.getSolutionPath().getStates()) route.waypoints.push_back(toPosition(s));
-  // The goal region has a half-cell radius: end exactly at the goal when that stays valid.
+  // An approximate answer stops short of the goal; an exact one may end within rounding of it.
   if (route.exact && (route.waypoints.back() - request.goal).norm() > 1e-9 &&
       std::isfinite(field.segmentCost(route.waypoints.back(), request.goal))) {
     route.waypoints.push_back(request.goal);

@@ -1,6 +1,7 @@
 #pragma once
 // From a directory of labelled-csv recordings to normalised train / validation / test batches.
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -16,11 +17,13 @@ struct DatasetOptions {
   double rate_hz = 100.0;
   WindowSpec windows;
   SplitOptions split;
+  // Normalise with these statistics (a trained bundle's) instead of fitting them on `train`.
+  std::optional<Normalizer> fixed_normalizer;
 };
 
 struct PreparedData {
   WindowBatch train, validation, test;  // normalised with `normalizer`
-  Normalizer normalizer;                // fitted on `train` only
+  Normalizer normalizer;                // fitted on `train` only (or the fixed one)
   std::size_t dropped_mixed = 0;
 };
 

@@ -1,0 +1,68 @@
+// Core figures: MC inference of the demo model, map fusion, grid-optimal planning.
+// Run: build/bench/bench_core
+#include <benchmark/benchmark.h>
+
+#include <random>
+
+#include "regolith/classifier/TerrainClassifier.h"
+#include "regolith/mapping/TerrainMap.h"
+#include "regolith/planner/RoutePlanner.h"
+
+namespace {
+using namespace regolith;
+
+// The demo's CNN (18 channels, window 400, filters 16/32, kernels 8/5, pool 4), M = 10 passes.
+void BM_McInferenceDemoCnn(benchmark::State& state) {
+  classifier::ModelSpec spec;
+  spec.filters = {16, 32};
+  spec.kernels = {8, 5};
+  spec.pool = 4;
+  auto model = *classifier::TerrainClassifier::create(spec, 18, 400, 2, 1);
+  const int windows = static_cast<int>(state.range(0));
+  std::vector<float> x(static_cast<std::size_t>(windows) * 18 * 400, 0.1f);
+  for (auto _ : state) benchmark::DoNotOptimize(model.predict(x.data(), windows, 10));
+  state.SetItemsProcessed(state.iterations() * windows);
+  state.SetLabel("windows/s in items_per_second");
+}
+BENCHMARK(BM_McInferenceDemoCnn)->Arg(1)->Arg(32)->Unit(benchmark::kMillisecond);
+
+void BM_FuseWindow(benchmark::State& state) {
+  mapping::GridGeometry g;
+  g.origin_m = {-500, -500};
+  g.resolution_m = 0.25;
+  g.rows = g.columns = 4000;
+  mapping::TerrainMap map(g, *mapping::GeoFrame::siteCentred("site", "IAU_2015:49900", 0, 0),
+                          mapping::ClassCatalogue::rockAndSand());
+  mapping::TerrainObservation obs;
+  for (int i = 0; i < 400; ++i) obs.track_m.emplace_back(i * 0.005, 0.0, 0.0);  // 2 m at 0.5 m/s
+  obs.probabilities = {0.3f, 0.7f};
+  obs.predictive_entropy = 0.6f;
+  std::int64_t cells = 0;
+  for (auto _ : state) cells += map.fuse(obs)->cells_updated;
+  state.counters["cell_updates_per_s"] = benchmark::Counter(static_cast<double>(cells), benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_FuseWindow)->Unit(benchmark::kMicrosecond);
+
+void BM_GridOptimal(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  mapping::GridGeometry g;
+  g.resolution_m = 0.5;
+  g.rows = g.columns = n;
+  mapping::TerrainMap map(g, *mapping::GeoFrame::siteCentred("site", "IAU_2015:49900", 0, 0),
+                          mapping::ClassCatalogue::rockAndSand());
+  std::mt19937 rng(1);
+  std::uniform_real_distribution<double> u(0, n * 0.5);
+  for (int i = 0; i < n; ++i) {
+    mapping::TerrainObservation obs;
+    obs.track_m = {{u(rng), u(rng), 0}, {u(rng), u(rng), 0}};
+    obs.probabilities = {0.2f, 0.8f};
+    (void)map.fuse(obs);
+  }
+  auto field = *planner::CostField::build(map.snapshot(), {1.0});
+  for (auto _ : state) benchmark::DoNotOptimize(planner::gridOptimalRoute(field, {1, 1}, {n * 0.5 - 1, n * 0.5 - 1}));
+}
+BENCHMARK(BM_GridOptimal)->Arg(200)->Arg(500)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();

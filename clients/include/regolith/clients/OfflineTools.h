@@ -1,0 +1,67 @@
+#pragma once
+// The offline halves of the CLI: simulate logs, train and evaluate model bundles.
+
+#include <nlohmann/json.hpp>
+#include <ostream>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "regolith/classifier/Dataset.h"
+#include "regolith/classifier/Metrics.h"
+#include "regolith/classifier/TerrainClassifier.h"
+#include "regolith/sim/Rover.h"
+#include "regolith/sim/Site.h"
+
+namespace regolith::clients {
+
+struct SimulateOptions {
+  std::string out_dir;
+  int traverses = 6;
+  int waypoints_per_traverse = 4;
+  std::string prefix = "traverse";
+  sim::SiteOptions site;
+  sim::RoverOptions rover;
+};
+
+struct SimulateResult {
+  std::vector<std::string> logs;  // labelled-csv files
+  std::string ground_truth;       // GeoTIFF
+  std::size_t samples = 0;
+};
+
+// Writes <out>/site.tif (ground truth) and <out>/logs/<prefix>_NN.csv.
+absl::StatusOr<SimulateResult> simulate(const SimulateOptions& options, std::ostream& progress);
+
+struct TrainCommand {
+  std::string data_dir;
+  std::string out_dir;
+  std::string input_set = "fused";
+  int wheels = 4;
+  std::vector<std::string> class_names = {"rock", "sand"};
+  double rate_hz = 100;
+  classifier::WindowSpec windows;
+  classifier::SplitOptions split;
+  classifier::ModelSpec model;
+  classifier::TrainOptions training;
+};
+
+struct TrainResult {
+  classifier::ClassificationMetrics test;
+  classifier::TrainReport report;
+  std::size_t train_windows = 0, validation_windows = 0, test_windows = 0;
+};
+
+// Loads, splits, trains, evaluates on the test part and saves the bundle (with its metrics).
+absl::StatusOr<TrainResult> train(const TrainCommand& command, std::ostream& progress);
+
+// Re-creates the split the bundle was trained with (same seed and block length) and
+// evaluates the bundle on the test part of `data_dir`.
+absl::StatusOr<classifier::ClassificationMetrics> evaluate(const std::string& model_dir, const std::string& data_dir,
+                                                           const classifier::SplitOptions& split);
+
+nlohmann::json metricsJson(const classifier::ClassificationMetrics& m, const std::vector<std::string>& classes);
+void printMetrics(std::ostream& out, const classifier::ClassificationMetrics& m,
+                  const std::vector<std::string>& classes);
+
+}  // namespace regolith::clients

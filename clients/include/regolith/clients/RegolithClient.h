@@ -1,0 +1,55 @@
+#pragma once
+// A thin, blocking client for regolith.v1.TerrainAdvisor, used by the CLI and the end-to-end
+// tests. Errors come back as absl::Status with the server's code and message.
+
+#include <grpcpp/grpcpp.h>
+
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "regolith/classifier/Recording.h"
+#include "regolith/v1/terrain_advisor.grpc.pb.h"
+
+namespace regolith::clients {
+
+absl::Status fromGrpc(const grpc::Status& status);
+
+// Splits a recording holding IMU, wheel and pose columns (the simulator's layout) into
+// telemetry chunks of `chunk_samples` samples each. NotFound names a missing column.
+absl::StatusOr<std::vector<v1::TelemetryChunk>> chunksFromRecording(const classifier::Recording& log,
+                                                                    const std::string& rover_id, int wheels,
+                                                                    int chunk_samples);
+
+struct StreamOptions {
+  double speed = 0;  // 1 = the log's own pace, 2 = twice as fast, 0 = as fast as possible
+};
+
+class RegolithClient {
+ public:
+  explicit RegolithClient(const std::string& address);
+
+  // Waits until the server answers (health check), at most `timeout_s`.
+  absl::Status waitReady(double timeout_s);
+  absl::StatusOr<v1::ServerInfo> info(double timeout_s = 10);
+
+  // Streams the chunks and collects every estimate; `on_estimate` sees each as it arrives.
+  absl::StatusOr<std::vector<v1::TerrainEstimate>> stream(
+      const std::vector<v1::TelemetryChunk>& chunks, const StreamOptions& options = {},
+      const std::function<void(const v1::TerrainEstimate&)>& on_estimate = {});
+
+  absl::StatusOr<v1::GetMapResponse> getMap(const v1::GetMapRequest& request, double timeout_s = 30);
+  // Writes the exported file to `path`; returns its size in bytes. `on_progress(received, total)`.
+  absl::StatusOr<std::uint64_t> exportMap(const v1::ExportMapRequest& request, const std::string& path,
+                                          const std::function<void(std::uint64_t, std::uint64_t)>& on_progress = {},
+                                          double timeout_s = 60);
+  absl::StatusOr<v1::PlanPathResponse> plan(const v1::PlanPathRequest& request, double timeout_s = 30);
+
+ private:
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<v1::TerrainAdvisor::Stub> stub_;
+};
+
+}  // namespace regolith::clients

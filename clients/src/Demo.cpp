@@ -1,0 +1,237 @@
+#include "regolith/clients/Demo.h"
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <map>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "regolith/classifier/LabelledCsv.h"
+#include "regolith/clients/OfflineTools.h"
+#include "regolith/clients/RegolithClient.h"
+#include "regolith/clients/ServerProcess.h"
+#include "regolith/mapping/Export.h"
+
+namespace regolith::clients {
+namespace fs = std::filesystem;
+namespace {
+
+int failed(const std::string& step, const absl::Status& s) {
+  std::cerr << "demo: " << step << " failed: " << s << "\n";
+  return 1;
+}
+
+// Majority ground-truth label of the log samples inside [t0, t1].
+int labelOver(const classifier::Recording& log, std::int64_t t0, std::int64_t t1) {
+  const auto begin = std::lower_bound(log.time_ns.begin(), log.time_ns.end(), t0) - log.time_ns.begin();
+  const auto end = std::upper_bound(log.time_ns.begin(), log.time_ns.end(), t1) - log.time_ns.begin();
+  std::map<int, int> counts;
+  for (auto i = begin; i < end; ++i) ++counts[log.labels[i]];
+  int best = -1, n = -1;
+  for (const auto& [label, c] : counts) {
+    if (c > n) best = label, n = c;
+  }
+  return best;
+}
+
+nlohmann::json routeJson(const v1::PlanPathResponse& r, double lambda) {
+  nlohmann::json waypoints = nlohmann::json::array();
+  for (const auto& w : r.waypoints()) waypoints.push_back({w.x_m(), w.y_m()});
+  const auto& rep = r.report();
+  return {{"risk_weight", lambda},
+          {"planner", r.planner()},
+          {"length_m", rep.length_m()},
+          {"cost", rep.cost()},
+          {"grid_optimal_cost", rep.grid_optimal_cost()},
+          {"ratio_to_grid_optimum", rep.ratio_to_grid_optimum()},
+          {"expected_traversal_cost", rep.expected_traversal_cost()},
+          {"max_uncertainty", rep.max_uncertainty()},
+          {"mean_uncertainty", rep.mean_uncertainty()},
+          {"unknown_fraction", rep.unknown_fraction()},
+          {"exact", rep.exact()},
+          {"planning_time_s", rep.planning_time_s()},
+          {"waypoints", waypoints}};
+}
+
+}  // namespace
+
+int runDemo(const DemoOptions& o) {
+  const auto t_start = std::chrono::steady_clock::now();
+  const fs::path out(o.out_dir);
+  fs::create_directories(out);
+  std::cout << "Regolith demo -> " << fs::absolute(out).string() << "\n";
+
+  // 1. A simulated site: training traverses and one separate mission traverse.
+  std::cout << "[1/6] simulating site and logs\n";
+  SimulateOptions sim_train;
+  sim_train.out_dir = (out / "train").string();
+  sim_train.traverses = o.training_traverses;
+  sim_train.site.seed = o.seed;
+  sim_train.rover.seed = o.seed;
+  auto train_data = simulate(sim_train, std::cout);
+  if (!train_data.ok()) return failed("simulate", train_data.status());
+  SimulateOptions sim_mission = sim_train;
+  sim_mission.out_dir = (out / "mission").string();
+  sim_mission.traverses = 1;
+  sim_mission.waypoints_per_traverse = 5;
+  sim_mission.prefix = "mission";
+  sim_mission.rover.seed = o.seed + 1000;
+  auto mission_data = simulate(sim_mission, std::cout);
+  if (!mission_data.ok()) return failed("simulate mission", mission_data.status());
+
+  // 2. A small 1-D CNN with MC dropout, unless a bundle is given.
+  std::string model_dir = o.model_dir;
+  nlohmann::json training = nullptr;
+  if (model_dir.empty()) {
+    std::cout << "[2/6] training a 1-D CNN + MC dropout (fused IMU + wheels, window 400, step 100)\n";
+    TrainCommand cmd;
+    cmd.data_dir = (out / "train" / "logs").string();
+    cmd.out_dir = model_dir = (out / "model").string();
+    cmd.model.filters = {16, 32};
+    cmd.model.kernels = {8, 5};
+    cmd.model.pool = 4;
+    cmd.training.epochs = o.epochs;
+    cmd.training.patience = 4;
+    cmd.training.seed = o.seed;
+    auto trained = train(cmd, std::cout);
+    if (!trained.ok()) return failed("train", trained.status());
+    printMetrics(std::cout, trained->test, cmd.class_names);
+    training = metricsJson(trained->test, cmd.class_names);
+  } else {
+    std::cout << "[2/6] using model " << model_dir << "\n";
+  }
+
+  // 3. The real server on a free loopback port.
+  std::cout << "[3/6] starting regolith-server on loopback\n";
+  const auto& site = sim_train.site;
+  auto server = ServerProcess::start(
+      findServerBinary(),
+      {"--model", model_dir, "--map-origin", absl::StrCat(-site.width_m / 2, ",", -site.height_m / 2), "--map-size",
+       absl::StrCat(site.width_m, ",", site.height_m), "--resolution", absl::StrCat(site.resolution_m),
+       "--frame-body", site.body_crs, "--frame-lat", absl::StrCat(site.latitude0_deg), "--frame-lon",
+       absl::StrCat(site.longitude0_deg)},
+      (out / "server").string());
+  if (!server.ok()) return failed("start server", server.status());
+  RegolithClient client((*server)->address());
+  if (auto s = client.waitReady(30); !s.ok()) return failed("connect", s);
+  std::cout << "  listening on " << (*server)->address() << "\n";
+
+  // 4. Stream the mission log and score the estimates against ground truth.
+  std::cout << "[4/6] streaming the mission log\n";
+  auto mission = classifier::readLabelledCsv(mission_data->logs.front(), sim::Site::classNames());
+  if (!mission.ok()) return failed("read mission", mission.status());
+  auto chunks = chunksFromRecording(*mission, "demo-rover", 4, 50);
+  if (!chunks.ok()) return failed("chunk mission", chunks.status());
+  int right = 0, scored = 0;
+  auto estimates = client.stream(*chunks, {}, [&](const v1::TerrainEstimate& e) {
+    const int truth = labelOver(*mission, e.span().start_ns(), e.span().end_ns());
+    right += static_cast<int>(e.predicted_class()) == truth;
+    ++scored;
+    if (scored % 50 == 0) std::cout << "  " << scored << " estimates\n" << std::flush;
+  });
+  if (!estimates.ok()) return failed("stream", estimates.status());
+  const double window_accuracy = scored ? static_cast<double>(right) / scored : 0;
+  double mean_entropy = 0;
+  for (const auto& e : *estimates) mean_entropy += e.predictive_entropy_nats();
+  if (!estimates->empty()) mean_entropy /= static_cast<double>(estimates->size());
+  std::cout << absl::StrFormat("  %d estimates, window accuracy %.3f, mean entropy %.3f nats\n", estimates->size(),
+                               window_accuracy, mean_entropy);
+
+  // 5. The map: accuracy on observed cells against the site's ground truth, and exports.
+  std::cout << "[5/6] fetching and exporting the map\n";
+  v1::GetMapRequest map_request;
+  map_request.add_layers(v1::MAP_LAYER_ARGMAX_CLASS);
+  map_request.add_layers(v1::MAP_LAYER_OBSERVATION_COUNT);
+  auto map = client.getMap(map_request);
+  if (!map.ok()) return failed("get map", map.status());
+  auto truth = mapping::readGeoTiff(train_data->ground_truth);
+  if (!truth.ok()) return failed("read ground truth", truth.status());
+  const auto& g = map->geometry();
+  const auto& argmax = map->layers(0).values();
+  const auto& count = map->layers(1).values();
+  int observed = 0, correct_cells = 0;
+  for (std::uint32_t r = 0; r < g.rows(); ++r) {
+    for (std::uint32_t c = 0; c < g.columns(); ++c) {
+      const std::size_t i = static_cast<std::size_t>(r) * g.columns() + c;
+      if (count[static_cast<int>(i)] <= 0) continue;
+      ++observed;
+      // GetMap rows are north-up; the raster is south-first.
+      const float true_class = truth->bands[0].values(static_cast<int>(g.rows() - 1 - r), static_cast<int>(c));
+      correct_cells += std::lround(argmax[static_cast<int>(i)]) == std::lround(true_class);
+    }
+  }
+  const double map_accuracy = observed ? static_cast<double>(correct_cells) / observed : 0;
+  std::cout << absl::StrFormat("  %d observed cells, map accuracy %.3f\n", observed, map_accuracy);
+  nlohmann::json exports = nlohmann::json::object();
+  for (const auto& [format, name] : {std::pair{v1::EXPORT_FORMAT_GEOTIFF, "map.tif"},
+                                     std::pair{v1::EXPORT_FORMAT_PNG, "map.png"},
+                                     std::pair{v1::EXPORT_FORMAT_OCTOMAP, "map.ot"}}) {
+    v1::ExportMapRequest req;
+    req.set_format(format);
+    auto bytes = client.exportMap(req, (out / name).string());
+    if (!bytes.ok()) return failed(absl::StrCat("export ", name), bytes.status());
+    exports[name] = *bytes;
+    std::cout << absl::StrFormat("  %s: %d bytes\n", (out / name).string(), *bytes);
+  }
+
+  // 6. Routes across the site: plain (lambda 0) and cautious about uncertainty (lambda 2).
+  std::cout << "[6/6] planning routes\n";
+  const auto& first = mission->values;
+  auto xi = mission->columnIndex("x_m"), yi = mission->columnIndex("y_m");
+  if (!xi.ok() || !yi.ok()) return failed("mission pose", xi.ok() ? yi.status() : xi.status());
+  const Eigen::Index last = mission->sampleCount() - 1;
+  nlohmann::json routes = nlohmann::json::array();
+  for (double lambda : {0.0, 2.0}) {
+    v1::PlanPathRequest req;
+    req.mutable_start()->set_x_m(first(*xi, 0));
+    req.mutable_start()->set_y_m(first(*yi, 0));
+    req.mutable_goal()->set_x_m(first(*xi, last));
+    req.mutable_goal()->set_y_m(first(*yi, last));
+    req.set_risk_weight(lambda);
+    req.set_planner(v1::PLANNER_INFORMED_RRT_STAR);
+    req.set_time_budget_s(o.plan_seconds);
+    auto route = client.plan(req, o.plan_seconds + 30);
+    if (!route.ok()) return failed("plan", route.status());
+    const auto& rep = route->report();
+    std::cout << absl::StrFormat(
+        "  lambda %.1f: %s, length %.1f m, cost %.1f (grid optimum %.1f, ratio %.3f), max U %.2f, unknown %.0f%%\n",
+        lambda, route->planner(), rep.length_m(), rep.cost(), rep.grid_optimal_cost(), rep.ratio_to_grid_optimum(),
+        rep.max_uncertainty(), 100 * rep.unknown_fraction());
+    routes.push_back(routeJson(*route, lambda));
+  }
+  auto stopped = (*server)->stop();
+  if (!stopped.ok() || *stopped != 0) {
+    return failed("stop server", stopped.ok() ? absl::InternalError(absl::StrCat("exit code ", *stopped)) : stopped.status());
+  }
+
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  nlohmann::json summary = {
+      {"window_accuracy", window_accuracy},
+      {"windows", estimates->size()},
+      {"mean_entropy_nats", mean_entropy},
+      {"map_accuracy", map_accuracy},
+      {"observed_cells", observed},
+      {"route_length_m", routes[0]["length_m"]},
+      {"route_cost", routes[0]["cost"]},
+      {"routes", routes},
+      {"training_test_metrics", training},
+      {"model", model_dir},
+      {"exports", exports},
+      {"seconds", seconds},
+  };
+  std::ofstream(out / "summary.json") << summary.dump(2) << "\n";
+  std::cout << "\nSummary\n"
+            << absl::StrFormat("  window accuracy   %.3f over %d windows\n", window_accuracy, estimates->size())
+            << absl::StrFormat("  map accuracy      %.3f over %d observed cells\n", map_accuracy, observed)
+            << absl::StrFormat("  route (lambda 0)  %.1f m, cost %.1f\n", routes[0]["length_m"].get<double>(),
+                               routes[0]["cost"].get<double>())
+            << absl::StrFormat("  route (lambda 2)  %.1f m, cost %.1f\n", routes[1]["length_m"].get<double>(),
+                               routes[1]["cost"].get<double>())
+            << absl::StrFormat("  took %.0f s; outputs and summary.json in %s\n", seconds, out.string());
+  return 0;
+}
+
+}  // namespace regolith::clients

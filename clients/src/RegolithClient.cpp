@@ -1,0 +1,170 @@
+#include "regolith/clients/RegolithClient.h"
+
+#include <grpcpp/health_check_service_interface.h>
+
+#include <chrono>
+#include <fstream>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "regolith/classifier/Channels.h"
+
+namespace regolith::clients {
+namespace {
+
+std::chrono::system_clock::time_point deadlineIn(double seconds) {
+  return std::chrono::system_clock::now() +
+         std::chrono::microseconds(static_cast<std::int64_t>(seconds * 1e6));
+}
+
+}  // namespace
+
+absl::Status fromGrpc(const grpc::Status& status) {
+  if (status.ok()) return absl::OkStatus();
+  return absl::Status(static_cast<absl::StatusCode>(status.error_code()), status.error_message());
+}
+
+absl::StatusOr<std::vector<v1::TelemetryChunk>> chunksFromRecording(const classifier::Recording& log,
+                                                                    const std::string& rover_id, int wheels,
+                                                                    int chunk_samples) {
+  if (chunk_samples < 1) return absl::InvalidArgumentError("chunk_samples must be >= 1");
+  auto imu = log.columnIndices(classifier::imuChannels());
+  if (!imu.ok()) return imu.status();
+  auto joints = log.columnIndices(classifier::jointChannels(wheels));
+  if (!joints.ok()) return joints.status();
+  auto pose = log.columnIndices({"x_m", "y_m", "z_m", "yaw_rad"});
+  if (!pose.ok()) return pose.status();
+  std::vector<v1::TelemetryChunk> chunks;
+  const auto& v = log.values;
+  for (Eigen::Index begin = 0; begin < log.sampleCount(); begin += chunk_samples) {
+    v1::TelemetryChunk chunk;
+    if (chunks.empty()) chunk.set_rover_id(rover_id);
+    chunk.set_sequence(chunks.size() + 1);
+    const Eigen::Index end = std::min<Eigen::Index>(log.sampleCount(), begin + chunk_samples);
+    for (Eigen::Index i = begin; i < end; ++i) {
+      const auto t = log.time_ns[i];
+      auto* s = chunk.add_imu();
+      s->set_time_ns(t);
+      s->set_angular_velocity_x_rad_s(v((*imu)[0], i));
+      s->set_angular_velocity_y_rad_s(v((*imu)[1], i));
+      s->set_angular_velocity_z_rad_s(v((*imu)[2], i));
+      s->set_linear_acceleration_x_m_s2(v((*imu)[3], i));
+      s->set_linear_acceleration_y_m_s2(v((*imu)[4], i));
+      s->set_linear_acceleration_z_m_s2(v((*imu)[5], i));
+      auto* j = chunk.add_joints();
+      j->set_time_ns(t);
+      for (int w = 0; w < wheels; ++w) {
+        auto* ws = j->add_wheels();
+        ws->set_speed_rad_s(v((*joints)[3 * w], i));
+        ws->set_acceleration_rad_s2(v((*joints)[3 * w + 1], i));
+        ws->set_effort_nm(v((*joints)[3 * w + 2], i));
+      }
+      auto* p = chunk.add_poses();
+      p->set_time_ns(t);
+      p->set_x_m(v((*pose)[0], i));
+      p->set_y_m(v((*pose)[1], i));
+      p->set_z_m(v((*pose)[2], i));
+      p->set_yaw_rad(v((*pose)[3], i));
+    }
+    chunks.push_back(std::move(chunk));
+  }
+  return chunks;
+}
+
+RegolithClient::RegolithClient(const std::string& address)
+    : channel_(grpc::CreateChannel(address, grpc::InsecureChannelCredentials())),
+      stub_(v1::TerrainAdvisor::NewStub(channel_)) {}
+
+absl::Status RegolithClient::waitReady(double timeout_s) {
+  if (!channel_->WaitForConnected(deadlineIn(timeout_s))) {
+    return absl::UnavailableError(absl::StrCat("server not reachable within ", timeout_s, " s"));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<v1::ServerInfo> RegolithClient::info(double timeout_s) {
+  grpc::ClientContext ctx;
+  ctx.set_deadline(deadlineIn(timeout_s));
+  v1::ServerInfo out;
+  if (auto s = fromGrpc(stub_->GetServerInfo(&ctx, v1::GetServerInfoRequest(), &out)); !s.ok()) return s;
+  return out;
+}
+
+absl::StatusOr<std::vector<v1::TerrainEstimate>> RegolithClient::stream(
+    const std::vector<v1::TelemetryChunk>& chunks, const StreamOptions& options,
+    const std::function<void(const v1::TerrainEstimate&)>& on_estimate) {
+  grpc::ClientContext ctx;
+  auto rw = stub_->StreamTelemetry(&ctx);
+  // Writes on their own thread so estimates are read while chunks still go out.
+  std::thread writer([&] {
+    const auto t0 = std::chrono::steady_clock::now();
+    std::int64_t first_ns = -1;
+    for (const auto& c : chunks) {
+      if (options.speed > 0 && c.imu_size() > 0) {
+        if (first_ns < 0) first_ns = c.imu(0).time_ns();
+        const double due_s = static_cast<double>(c.imu(0).time_ns() - first_ns) * 1e-9 / options.speed;
+        std::this_thread::sleep_until(t0 + std::chrono::microseconds(static_cast<std::int64_t>(due_s * 1e6)));
+      }
+      if (!rw->Write(c)) break;  // the server ended the stream; Finish() says why
+    }
+    rw->WritesDone();
+  });
+  std::vector<v1::TerrainEstimate> estimates;
+  v1::TerrainEstimate e;
+  while (rw->Read(&e)) {
+    if (on_estimate) on_estimate(e);
+    estimates.push_back(e);
+  }
+  writer.join();
+  if (auto s = fromGrpc(rw->Finish()); !s.ok()) return s;
+  return estimates;
+}
+
+absl::StatusOr<v1::GetMapResponse> RegolithClient::getMap(const v1::GetMapRequest& request, double timeout_s) {
+  grpc::ClientContext ctx;
+  ctx.set_deadline(deadlineIn(timeout_s));
+  v1::GetMapResponse out;
+  if (auto s = fromGrpc(stub_->GetMap(&ctx, request, &out)); !s.ok()) return s;
+  return out;
+}
+
+absl::StatusOr<std::uint64_t> RegolithClient::exportMap(
+    const v1::ExportMapRequest& request, const std::string& path,
+    const std::function<void(std::uint64_t, std::uint64_t)>& on_progress, double timeout_s) {
+  grpc::ClientContext ctx;
+  ctx.set_deadline(deadlineIn(timeout_s));
+  auto reader = stub_->ExportMap(&ctx, request);
+  const std::string tmp = path + ".part";
+  std::ofstream out(tmp, std::ios::binary);
+  if (!out) return absl::PermissionDeniedError(absl::StrCat(path, ": cannot write"));
+  v1::FileChunk chunk;
+  std::uint64_t received = 0, total = 0;
+  while (reader->Read(&chunk)) {
+    if (chunk.offset_bytes() == 0) total = chunk.total_size_bytes();
+    if (chunk.offset_bytes() != received) {
+      ctx.TryCancel();
+      return absl::DataLossError(absl::StrCat("export chunk at offset ", chunk.offset_bytes(), ", expected ", received));
+    }
+    out.write(chunk.data().data(), static_cast<std::streamsize>(chunk.data().size()));
+    received += chunk.data().size();
+    if (on_progress) on_progress(received, total);
+  }
+  out.close();
+  if (auto s = fromGrpc(reader->Finish()); !s.ok()) {
+    std::remove(tmp.c_str());
+    return s;
+  }
+  if (received != total) return absl::DataLossError(absl::StrCat("export ended at ", received, " of ", total, " bytes"));
+  std::rename(tmp.c_str(), path.c_str());
+  return received;
+}
+
+absl::StatusOr<v1::PlanPathResponse> RegolithClient::plan(const v1::PlanPathRequest& request, double timeout_s) {
+  grpc::ClientContext ctx;
+  ctx.set_deadline(deadlineIn(timeout_s));
+  v1::PlanPathResponse out;
+  if (auto s = fromGrpc(stub_->PlanPath(&ctx, request, &out)); !s.ok()) return s;
+  return out;
+}
+
+}  // namespace regolith::clients

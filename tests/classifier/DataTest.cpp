@@ -1,0 +1,178 @@
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <set>
+
+#include "regolith/classifier/LabelledCsv.h"
+#include "regolith/classifier/Normalizer.h"
+#include "regolith/classifier/Split.h"
+#include "regolith/classifier/StreamAligner.h"
+#include "regolith/classifier/Windowing.h"
+
+namespace regolith::classifier {
+namespace {
+
+Recording ramp(int samples, int channels, std::vector<std::int32_t> labels) {
+  Recording r;
+  r.name = "ramp";
+  for (int c = 0; c < channels; ++c) r.columns.push_back("c" + std::to_string(c));
+  r.values.resize(channels, samples);
+  for (int i = 0; i < samples; ++i) {
+    r.time_ns.push_back(i * 10'000'000LL);
+    for (int c = 0; c < channels; ++c) r.values(c, i) = static_cast<float>(100 * c + i);
+  }
+  r.labels = std::move(labels);
+  return r;
+}
+
+TEST(Windowing, SlidesWithStepAndDropsMixedWindows) {
+  std::vector<std::int32_t> labels(100, 0);
+  for (int i = 50; i < 100; ++i) labels[i] = 1;
+  const auto rec = ramp(100, 2, labels);
+  std::size_t dropped = 0;
+  const auto w = slidingWindows(rec, 0, {20, 10}, 0, rec.sampleCount(), &dropped);
+  // Starts 0..80 step 10 = 9 windows; the ones at 40 (40..59) straddle the label change.
+  ASSERT_EQ(w.size() + dropped, 9u);
+  EXPECT_EQ(dropped, 1u);
+  EXPECT_EQ(w.front().start, 0);
+  EXPECT_EQ(w.front().label, 0);
+  EXPECT_EQ(w.back().start, 80);
+  EXPECT_EQ(w.back().label, 1);
+}
+
+TEST(Windowing, GatherCopiesChannelMajorWindows) {
+  const auto rec = ramp(50, 3, std::vector<std::int32_t>(50, 0));
+  const auto batch = gatherWindows({rec}, {{0, 5, 0}}, {2, 0}, 4);
+  ASSERT_EQ(batch.count, 1);
+  ASSERT_EQ(batch.channels, 2);
+  // Channel 0 of the batch is column 2 (200 + t), channel 1 is column 0 (t).
+  EXPECT_FLOAT_EQ(batch.data[0], 205);
+  EXPECT_FLOAT_EQ(batch.data[3], 208);
+  EXPECT_FLOAT_EQ(batch.data[4], 5);
+}
+
+TEST(Normalizer, FitsMeanAndStdPerChannel) {
+  WindowBatch b;
+  b.count = 2, b.channels = 2, b.window = 2;
+  b.data = {1, 3, 10, 10, 5, 7, 10, 10};  // channel 0: 1 3 5 7; channel 1 constant
+  b.labels = {0, 0};
+  const auto n = Normalizer::fit(b);
+  EXPECT_FLOAT_EQ(n.mean()[0], 4);
+  EXPECT_NEAR(n.stddev()[0], std::sqrt(5.0), 1e-5);
+  EXPECT_FLOAT_EQ(n.stddev()[1], 1);  // constant channel maps to 0, not inf
+  n.apply(b);
+  EXPECT_NEAR(b.data[0], (1 - 4) / std::sqrt(5.0), 1e-5);
+  EXPECT_FLOAT_EQ(b.data[2], 0);
+}
+
+TEST(Split, NoSampleInTwoParts) {
+  std::vector<Recording> recs;
+  for (int r = 0; r < 4; ++r) {
+    std::vector<std::int32_t> labels(3000, r % 2);
+    recs.push_back(ramp(3000, 1, labels));
+  }
+  SplitOptions o;
+  o.block_seconds = 5;  // 500 samples at 100 Hz
+  const auto split = splitByBlocks(recs, 100, {100, 25}, o);
+  ASSERT_FALSE(split.train.empty());
+  ASSERT_FALSE(split.test.empty());
+  ASSERT_FALSE(split.validation.empty());
+  std::set<std::pair<std::size_t, Eigen::Index>> seen;
+  int part = 0;
+  std::map<std::pair<std::size_t, Eigen::Index>, int> owner;
+  for (const auto* windows : {&split.train, &split.validation, &split.test}) {
+    for (const auto& w : *windows) {
+      for (Eigen::Index i = w.start; i < w.start + 100; ++i) {
+        auto [it, fresh] = owner.emplace(std::make_pair(w.recording, i), part);
+        ASSERT_TRUE(fresh || it->second == part) << "sample " << i << " of recording " << w.recording
+                                                 << " is in two parts";
+      }
+    }
+    ++part;
+  }
+  // Both classes appear in train and test (stratified).
+  std::set<int> train_labels, test_labels;
+  for (const auto& w : split.train) train_labels.insert(w.label);
+  for (const auto& w : split.test) test_labels.insert(w.label);
+  EXPECT_EQ(train_labels.size(), 2u);
+  EXPECT_EQ(test_labels.size(), 2u);
+}
+
+TEST(StreamAligner, InterpolatesOntoCommonClock) {
+  StreamAligner a({1, 1}, 100);  // 10 ms period
+  std::vector<Timestamp> t;
+  std::vector<std::vector<float>> f;
+  for (int i = 0; i <= 10; ++i) {
+    const float v = static_cast<float>(i);
+    ASSERT_TRUE(a.push(0, i * 10'000'000LL, &v).ok());
+  }
+  // Stream 1 at 20 ms spacing, values 2x time in 10 ms units.
+  for (int i = 0; i <= 5; ++i) {
+    const float v = static_cast<float>(4 * i);
+    ASSERT_TRUE(a.push(1, i * 20'000'000LL, &v).ok());
+  }
+  a.drain(t, f);
+  ASSERT_EQ(t.size(), 11u);
+  EXPECT_EQ(t[3], 30'000'000LL);
+  EXPECT_FLOAT_EQ(f[3][0], 3);
+  EXPECT_FLOAT_EQ(f[3][1], 6);  // halfway between 4 (20 ms) and 8 (40 ms)
+}
+
+TEST(StreamAligner, RejectsTimeGoingBackwards) {
+  StreamAligner a({1}, 100);
+  const float v = 0;
+  ASSERT_TRUE(a.push(0, 100, &v).ok());
+  const auto s = a.push(0, 50, &v);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+}
+
+class CsvTest : public ::testing::Test {
+ protected:
+  std::string write(const std::string& text) {
+    const auto p = std::filesystem::temp_directory_path() / ("regolith_csv_" + std::to_string(counter_++) + ".csv");
+    std::ofstream(p) << text;
+    files_.push_back(p);
+    return p.string();
+  }
+  void TearDown() override {
+    for (const auto& f : files_) std::filesystem::remove(f);
+  }
+  std::vector<std::filesystem::path> files_;
+  int counter_ = 0;
+};
+
+TEST_F(CsvTest, RoundTripsARecording) {
+  auto rec = ramp(5, 2, {0, 0, 1, 1, 1});
+  const auto path = write("");
+  ASSERT_TRUE(writeLabelledCsv(path, rec, {"rock", "sand"}).ok());
+  auto back = readLabelledCsv(path, {"rock", "sand"});
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->time_ns, rec.time_ns);
+  EXPECT_EQ(back->labels, rec.labels);
+  EXPECT_EQ(back->columns, rec.columns);
+  EXPECT_TRUE(back->values.isApprox(rec.values));
+}
+
+TEST_F(CsvTest, ErrorsNameFileRowAndColumn) {
+  const auto nan = write("time_ns,a,label\n0,1.0,rock\n10,nan,rock\n");
+  auto r = readLabelledCsv(nan, {"rock"});
+  ASSERT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(r.status().message().find(nan + ":3"), std::string::npos) << r.status();
+  EXPECT_NE(r.status().message().find("'a'"), std::string::npos);
+
+  const auto backwards = write("time_ns,a\n10,1\n5,2\n");
+  r = readLabelledCsv(backwards, {});
+  ASSERT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(r.status().message().find("does not increase"), std::string::npos);
+
+  const auto unknown = write("time_ns,a,label\n0,1,gravel\n");
+  r = readLabelledCsv(unknown, {"rock", "sand"});
+  EXPECT_NE(r.status().message().find("unknown class 'gravel'"), std::string::npos);
+
+  EXPECT_EQ(readLabelledCsv(write(""), {}).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(readLabelledCsv("/no/such/file.csv", {}).status().code(), absl::StatusCode::kNotFound);
+}
+
+}  // namespace
+}  // namespace regolith::classifier

@@ -1,0 +1,48 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "regolith/classifier/Metrics.h"
+
+namespace regolith::classifier {
+namespace {
+
+TEST(Uncertainty, MutualInformationIsZeroWhenPassesAgree) {
+  // Two passes, one window, two classes, identical passes.
+  const float passes[] = {0.7f, 0.3f, 0.7f, 0.3f};
+  const auto p = summarisePasses(passes, 2, 1, 2);
+  EXPECT_NEAR(p.mean_probabilities(0, 0), 0.7f, 1e-6);
+  const float h = -(0.7f * std::log(0.7f) + 0.3f * std::log(0.3f));
+  EXPECT_NEAR(p.predictive_entropy[0], h, 1e-5);
+  EXPECT_NEAR(p.mutual_information[0], 0, 1e-6);
+}
+
+TEST(Uncertainty, DisagreeingPassesCarryEpistemicUncertainty) {
+  const float passes[] = {1.0f, 0.0f, 0.0f, 1.0f};  // confident but contradictory passes
+  const auto p = summarisePasses(passes, 2, 1, 2);
+  EXPECT_NEAR(p.predictive_entropy[0], std::log(2.0f), 1e-5);
+  EXPECT_NEAR(p.expected_entropy[0], 0, 1e-6);
+  EXPECT_NEAR(p.mutual_information[0], std::log(2.0f), 1e-5);
+  EXPECT_NEAR(p.pass_spread[0], 0.5f, 1e-6);
+}
+
+TEST(Metrics, TopLabelEceByHand) {
+  // Bin (0.8, 0.8667]: confidences 0.85 x 2, one right -> |0.5 - 0.85| = 0.35 weight 2/4.
+  // Bin (0.9333, 1.0]: confidence 1.0 x 2, both right -> 0.
+  EXPECT_NEAR(topLabelEce({0.85f, 0.85f, 1.0f, 1.0f}, {true, false, true, true}), 0.175, 1e-6);
+  // Confidence 0 lands in the first bin; empty bins contribute nothing.
+  EXPECT_NEAR(topLabelEce({0.0f}, {false}), 0.0, 1e-9);
+}
+
+TEST(Metrics, AccuracyF1AndConfusion) {
+  Prediction p = summarisePasses(std::vector<float>{0.9f, 0.1f, 0.2f, 0.8f, 0.6f, 0.4f, 0.3f, 0.7f}.data(), 1, 4, 2);
+  const auto m = computeMetrics(p, {0, 1, 1, 1}, 2);
+  EXPECT_DOUBLE_EQ(m.accuracy, 0.75);
+  EXPECT_EQ(m.confusion[1][0], 1);
+  EXPECT_NEAR(m.f1_per_class[0], 2.0 / 3.0, 1e-9);  // tp 1, fp 1, fn 0
+  EXPECT_NEAR(m.f1_per_class[1], 0.8, 1e-9);        // tp 2, fp 0, fn 1
+  EXPECT_NEAR(m.f1_weighted, 0.25 * 2.0 / 3.0 + 0.75 * 0.8, 1e-9);
+}
+
+}  // namespace
+}  // namespace regolith::classifier

@@ -1,0 +1,131 @@
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <random>
+
+#include "regolith/classifier/ModelBundle.h"
+#include "regolith/classifier/TerrainClassifier.h"
+
+namespace regolith::classifier {
+namespace {
+
+// Two separable classes: class 1 windows carry a strong sinusoid on channel 0.
+WindowBatch toyBatch(int count, int channels, int window, std::uint64_t seed) {
+  std::mt19937 rng(static_cast<unsigned>(seed));
+  std::normal_distribution<float> noise(0, 0.3f);
+  WindowBatch b;
+  b.count = count, b.channels = channels, b.window = window;
+  b.data.resize(static_cast<std::size_t>(count) * channels * window);
+  for (int i = 0; i < count; ++i) {
+    const int label = i % 2;
+    b.labels.push_back(label);
+    for (int c = 0; c < channels; ++c) {
+      for (int t = 0; t < window; ++t) {
+        const float signal = (label == 1 && c == 0) ? 1.5f * std::sin(0.5f * t) : 0.f;
+        b.window_data(i)[c * window + t] = signal + noise(rng);
+      }
+    }
+  }
+  return b;
+}
+
+ModelSpec tinySpec(const std::string& uq) {
+  ModelSpec s;
+  s.uq_method = uq;
+  s.filters = {8, 8};
+  s.kernels = {5, 3};
+  s.pool = 2;
+  s.dropout = 0.3f;
+  s.mc_samples = 10;
+  return s;
+}
+
+TEST(TerrainClassifier, McPredictionHasShapeAndPassesDiffer) {
+  auto model = TerrainClassifier::create(tinySpec("mc-dropout"), 3, 64, 2, 1);
+  ASSERT_TRUE(model.ok()) << model.status();
+  const auto batch = toyBatch(5, 3, 64, 1);
+  auto p = model->predict(batch);
+  ASSERT_TRUE(p.ok()) << p.status();
+  EXPECT_EQ(p->windows(), 5);
+  EXPECT_EQ(p->mean_probabilities.cols(), 2);
+  EXPECT_EQ(p->mc_samples, 10);
+  for (int i = 0; i < 5; ++i) {
+    EXPECT_NEAR(p->mean_probabilities.row(i).sum(), 1.0f, 1e-5);
+    EXPECT_GT(p->pass_spread[i], 0) << "MC passes of window " << i << " are identical";
+    EXPECT_GE(p->mutual_information[i], 0);
+  }
+}
+
+TEST(TerrainClassifier, DeterministicModeGivesIdenticalPasses) {
+  auto model = TerrainClassifier::create(tinySpec("none"), 3, 64, 2, 1);
+  ASSERT_TRUE(model.ok());
+  auto p = model->predict(toyBatch(4, 3, 64, 2));
+  ASSERT_TRUE(p.ok());
+  EXPECT_EQ(p->mc_samples, 1);
+  for (int i = 0; i < 4; ++i) EXPECT_FLOAT_EQ(p->mutual_information[i], 0);
+}
+
+TEST(TerrainClassifier, TrainingLowersLossAndLearnsToySignal) {
+  auto model = TerrainClassifier::create(tinySpec("mc-dropout"), 3, 64, 2, 3);
+  ASSERT_TRUE(model.ok());
+  TrainOptions o;
+  o.epochs = 6;
+  o.learning_rate = 1e-2;
+  o.seed = 3;
+  auto report = model->train(toyBatch(128, 3, 64, 4), toyBatch(32, 3, 64, 5), o);
+  ASSERT_TRUE(report.ok()) << report.status();
+  ASSERT_GE(report->epochs.size(), 2u);
+  EXPECT_LT(report->epochs.back().train_loss, report->epochs.front().train_loss);
+  const auto test = toyBatch(64, 3, 64, 6);
+  auto p = model->predict(test);
+  ASSERT_TRUE(p.ok());
+  int right = 0;
+  for (int i = 0; i < test.count; ++i) right += p->predictedClass(i) == test.labels[i];
+  EXPECT_GT(right, 56) << "accuracy on a separable toy problem";
+}
+
+TEST(TerrainClassifier, RejectsBadSpecsAndShapes) {
+  auto spec = tinySpec("mc-dropout");
+  spec.uq_method = "magic";
+  EXPECT_EQ(TerrainClassifier::create(spec, 3, 64, 2, 1).status().code(), absl::StatusCode::kInvalidArgument);
+  auto model = TerrainClassifier::create(tinySpec("none"), 3, 64, 2, 1);
+  ASSERT_TRUE(model.ok());
+  EXPECT_EQ(model->predict(toyBatch(2, 4, 64, 1)).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+TEST(ModelBundle, RoundTripsAndGivesIdenticalDeterministicOutputs) {
+  const auto dir = std::filesystem::temp_directory_path() / "regolith_bundle_test";
+  std::filesystem::remove_all(dir);
+  auto model = TerrainClassifier::create(tinySpec("none"), 3, 64, 2, 9);
+  ASSERT_TRUE(model.ok());
+  BundleInfo info;
+  info.model_id = "toy";
+  info.spec = tinySpec("none");
+  info.class_names = {"rock", "sand"};
+  info.input_channels = {"wx", "wy", "wz"};
+  info.windows = {64, 16};
+  info.normalizer = Normalizer({0.5f, 0, 0}, {2, 1, 1});
+  info.metrics = {{"test_accuracy", 0.5}};
+  ModelBundle bundle(info, std::move(*model));
+  ASSERT_TRUE(bundle.save(dir.string()).ok());
+  auto loaded = ModelBundle::load(dir.string());
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  EXPECT_EQ(loaded->info().input_channels, info.input_channels);
+  EXPECT_EQ(loaded->info().normalizer.mean(), info.normalizer.mean());
+  EXPECT_DOUBLE_EQ(loaded->info().metrics.at("test_accuracy"), 0.5);
+  const auto batch = toyBatch(3, 3, 64, 7);
+  auto a = bundle.predictRaw(batch.data.data(), 3);
+  auto b = loaded->predictRaw(batch.data.data(), 3);
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_TRUE(a->mean_probabilities.isApprox(b->mean_probabilities, 1e-6f));
+
+  // A missing weights file is an error at load time that names the file.
+  std::filesystem::remove(dir / "weights.pt");
+  auto broken = ModelBundle::load(dir.string());
+  EXPECT_EQ(broken.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_NE(broken.status().message().find("weights.pt"), std::string::npos);
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace regolith::classifier

@@ -1,0 +1,203 @@
+// End to end: a real regolith-server on a loopback port, driven by the real client.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <thread>
+
+#include "regolith/classifier/LabelledCsv.h"
+#include "regolith/clients/OfflineTools.h"
+#include "regolith/clients/RegolithClient.h"
+#include "regolith/clients/ServerProcess.h"
+#include "regolith/mapping/Export.h"
+#include "regolith/sim/Rover.h"
+
+namespace regolith {
+namespace {
+namespace fs = std::filesystem;
+
+class EndToEnd : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new fs::path(fs::temp_directory_path() / ("regolith_e2e_" + std::to_string(::getpid())));
+    fs::remove_all(*dir_);
+    clients::SimulateOptions sim;
+    sim.out_dir = (*dir_ / "train").string();
+    sim.traverses = 3;
+    sim.waypoints_per_traverse = 3;
+    sim.site.width_m = sim.site.height_m = 60;
+    std::ostringstream quiet;
+    auto data = clients::simulate(sim, quiet);
+    ASSERT_TRUE(data.ok()) << data.status();
+    clients::TrainCommand train;
+    train.data_dir = (*dir_ / "train" / "logs").string();
+    train.out_dir = (*dir_ / "model").string();
+    train.model.filters = {8, 8};
+    train.model.kernels = {8, 5};
+    train.model.pool = 4;
+    train.training.epochs = 2;
+    auto trained = clients::train(train, quiet);
+    ASSERT_TRUE(trained.ok()) << trained.status();
+    auto site = sim::Site::generate(sim.site);
+    ASSERT_TRUE(site.ok());
+    mission_ = new classifier::Recording(
+        sim::simulateTraverse(*site, {{-20, -20}, {20, -15}, {15, 20}}, sim::RoverOptions{}));
+    auto server = clients::ServerProcess::start(REGOLITH_SERVER_BINARY,
+                                                {"--model", train.out_dir, "--map-origin", "-30,-30", "--map-size",
+                                                 "60,60", "--resolution", "0.5"},
+                                                (*dir_ / "server").string());
+    ASSERT_TRUE(server.ok()) << server.status();
+    server_ = server->release();
+  }
+
+  static void TearDownTestSuite() {
+    if (server_) {
+      auto code = server_->stop();
+      EXPECT_TRUE(code.ok() && *code == 0) << "server did not shut down cleanly";
+      delete server_;
+    }
+    delete mission_;
+    if (dir_) fs::remove_all(*dir_);
+    delete dir_;
+  }
+
+  void SetUp() override {
+    ASSERT_NE(server_, nullptr);
+    client_ = std::make_unique<clients::RegolithClient>(server_->address());
+    ASSERT_TRUE(client_->waitReady(10).ok());
+  }
+
+  std::vector<v1::TelemetryChunk> missionChunks(const std::string& rover, Eigen::Index samples = -1) {
+    classifier::Recording r = *mission_;
+    if (samples > 0 && samples < r.sampleCount()) {
+      r.time_ns.resize(static_cast<std::size_t>(samples));
+      r.labels.resize(static_cast<std::size_t>(samples));
+      r.values = r.values.leftCols(samples).eval();
+    }
+    return *clients::chunksFromRecording(r, rover, 4, 50);
+  }
+
+  static fs::path* dir_;
+  static classifier::Recording* mission_;
+  static clients::ServerProcess* server_;
+  std::unique_ptr<clients::RegolithClient> client_;
+};
+
+fs::path* EndToEnd::dir_ = nullptr;
+classifier::Recording* EndToEnd::mission_ = nullptr;
+clients::ServerProcess* EndToEnd::server_ = nullptr;
+
+TEST_F(EndToEnd, StreamsEstimatesUpdatesTheMapAndPlansARoute) {
+  auto info_before = client_->info();
+  ASSERT_TRUE(info_before.ok()) << info_before.status();
+  EXPECT_EQ(info_before->model().window_samples(), 400u);
+  EXPECT_EQ(info_before->model().input_channels_size(), 18);
+
+  auto estimates = client_->stream(missionChunks("rover-a"));
+  ASSERT_TRUE(estimates.ok()) << estimates.status();
+  // (N - 400) / 100 + 1 windows of 400 samples, step 100.
+  const auto expected = static_cast<std::size_t>((mission_->sampleCount() - 400) / 100 + 1);
+  ASSERT_EQ(estimates->size(), expected);
+  for (std::size_t i = 0; i < estimates->size(); ++i) {
+    const auto& e = (*estimates)[i];
+    EXPECT_EQ(e.window_index(), i);
+    EXPECT_EQ(e.rover_id(), "rover-a");
+    ASSERT_EQ(e.class_probabilities_size(), 2);
+    EXPECT_NEAR(e.class_probabilities(0) + e.class_probabilities(1), 1.0, 1e-5);
+    EXPECT_GE(e.mutual_information_nats(), 0);
+    EXPECT_EQ(e.mc_samples(), 10u);
+    EXPECT_NEAR(static_cast<double>(e.span().end_ns() - e.span().start_ns()), 399 * 1e7, 1e3);
+  }
+  EXPECT_GT((*estimates)[estimates->size() / 2].fused_cells(), 0u);
+
+  auto info_after = client_->info();
+  ASSERT_TRUE(info_after.ok());
+  EXPECT_GT(info_after->map().version(), info_before->map().version());
+  EXPECT_GT(info_after->map().observed_cells(), 100u);
+
+  v1::GetMapRequest map_request;
+  map_request.add_layers(v1::MAP_LAYER_COST);
+  map_request.add_layers(v1::MAP_LAYER_CLASS_PROBABILITY);
+  auto map = client_->getMap(map_request);
+  ASSERT_TRUE(map.ok()) << map.status();
+  ASSERT_EQ(map->layers_size(), 3);  // cost + one probability per class
+  EXPECT_EQ(map->layers(0).values_size(), 120 * 120);
+  int finite = 0;
+  for (float v : map->layers(0).values()) finite += std::isfinite(v);
+  EXPECT_EQ(static_cast<std::uint64_t>(finite), info_after->map().observed_cells());
+
+  v1::PlanPathRequest plan;
+  plan.mutable_start()->set_x_m(-20);
+  plan.mutable_start()->set_y_m(-20);
+  plan.mutable_goal()->set_x_m(15);
+  plan.mutable_goal()->set_y_m(20);
+  plan.set_risk_weight(1.0);
+  plan.set_time_budget_s(0.5);
+  auto route = client_->plan(plan);
+  ASSERT_TRUE(route.ok()) << route.status();
+  ASSERT_GE(route->waypoints_size(), 2);
+  EXPECT_TRUE(route->report().exact());
+  EXPECT_GT(route->report().length_m(), std::hypot(35.0, 40.0) - 0.5);
+  EXPECT_GE(route->report().ratio_to_grid_optimum(), 0.9);
+  EXPECT_EQ(route->waypoints_geographic_size(), route->waypoints_size());
+
+  const auto tif = (*dir_ / "export.tif").string();
+  v1::ExportMapRequest exp;
+  exp.set_format(v1::EXPORT_FORMAT_GEOTIFF);
+  auto bytes = client_->exportMap(exp, tif);
+  ASSERT_TRUE(bytes.ok()) << bytes.status();
+  auto raster = mapping::readGeoTiff(tif);
+  ASSERT_TRUE(raster.ok()) << raster.status();
+  EXPECT_EQ(raster->geometry.columns, 120);
+  EXPECT_FALSE(raster->crs_wkt.empty());
+}
+
+TEST_F(EndToEnd, MalformedChunksEndOnlyTheirStream) {
+  // A good stream runs while bad ones are rejected.
+  std::thread good([&] {
+    auto e = client_->stream(missionChunks("rover-good", 3000), {4.0 * 30});  // 30 s of log at 120x
+    EXPECT_TRUE(e.ok()) << e.status();
+    if (e.ok()) EXPECT_EQ(e->size(), 27u);
+  });
+  const auto expectRejected = [&](std::vector<v1::TelemetryChunk> chunks, const std::string& field) {
+    auto r = client_->stream(chunks);
+    ASSERT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument) << r.status();
+    EXPECT_NE(r.status().message().find(field), std::string::npos) << r.status();
+  };
+  auto nan = missionChunks("rover-nan", 500);
+  nan[3].mutable_imu(7)->set_linear_acceleration_z_m_s2(std::nan(""));
+  expectRejected(nan, "imu[7].linear_acceleration_z_m_s2");
+
+  auto wheels = missionChunks("rover-wheels", 500);
+  wheels[2].mutable_joints(0)->mutable_wheels()->RemoveLast();
+  expectRejected(wheels, "joints[0].wheels: expected 4 wheels, got 3");
+
+  auto backwards = missionChunks("rover-back", 500);
+  backwards[4].mutable_imu(10)->set_time_ns(backwards[4].imu(9).time_ns() - 1);
+  expectRejected(backwards, "imu[10].time_ns");
+
+  auto anonymous = missionChunks("", 100);
+  expectRejected(anonymous, "rover_id");
+  good.join();
+  EXPECT_TRUE(server_->running());
+  EXPECT_TRUE(client_->info().ok()) << "server must stay up";
+}
+
+TEST_F(EndToEnd, BadPlanRequestsGetSpecificCodes) {
+  v1::PlanPathRequest plan;
+  plan.mutable_start()->set_x_m(0);
+  plan.mutable_goal()->set_x_m(500);
+  EXPECT_EQ(client_->plan(plan).status().code(), absl::StatusCode::kOutOfRange);
+  plan.mutable_goal()->set_x_m(10);
+  plan.set_risk_weight(-1);
+  EXPECT_EQ(client_->plan(plan).status().code(), absl::StatusCode::kInvalidArgument);
+  v1::GetMapRequest map;
+  map.mutable_region()->set_min_x_m(100);
+  map.mutable_region()->set_min_y_m(100);
+  map.mutable_region()->set_max_x_m(200);
+  map.mutable_region()->set_max_y_m(200);
+  EXPECT_EQ(client_->getMap(map).status().code(), absl::StatusCode::kOutOfRange);
+}
+
+}  // namespace
+}  // namespace regolith

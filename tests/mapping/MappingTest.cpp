@@ -1,0 +1,168 @@
+#include <gdal_priv.h>
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+
+#include "regolith/mapping/Export.h"
+#include "regolith/mapping/TerrainMap.h"
+
+namespace regolith::mapping {
+namespace {
+
+GeoFrame marsFrame() { return *GeoFrame::siteCentred("site", "IAU_2015:49900", 18.4447, 77.4508); }
+
+TerrainMap smallMap() {
+  GridGeometry g;
+  g.origin_m = {-10, -10};
+  g.resolution_m = 0.5;
+  g.rows = g.columns = 40;
+  return TerrainMap(g, marsFrame(), ClassCatalogue::rockAndSand());
+}
+
+TEST(GeoFrame, RoundTripsBelowAMillimetre) {
+  for (const char* body : {"IAU_2015:49900", "IAU_2015:30100", "EPSG:4326"}) {
+    auto f = GeoFrame::siteCentred("site", body, -20.0, 30.0);
+    ASSERT_TRUE(f.ok()) << body << ": " << f.status();
+    for (const Eigen::Vector2d p : {Eigen::Vector2d(0, 0), Eigen::Vector2d(1234.5, -987.25), Eigen::Vector2d(-5e4, 3e4)}) {
+      auto g = f->toGeographic(p);
+      ASSERT_TRUE(g.ok());
+      auto back = f->toMap(*g);
+      ASSERT_TRUE(back.ok());
+      EXPECT_LT((*back - p).norm(), 1e-3) << body;
+    }
+    auto origin = f->toGeographic({0, 0});
+    EXPECT_NEAR(origin->latitude_deg, -20.0, 1e-9);
+    EXPECT_NEAR(origin->longitude_deg, 30.0, 1e-9);
+  }
+}
+
+TEST(GeoFrame, RejectsUnknownAndGeographicCrs) {
+  EXPECT_EQ(GeoFrame::fromCrs("x", "EPSG:999999").status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(GeoFrame::fromCrs("x", "EPSG:4326").status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_TRUE(GeoFrame::fromCrs("utm", "EPSG:32633").ok());
+}
+
+TEST(TerrainMap, FusesAlongTheTrackAndRaisesConfidence) {
+  auto map = smallMap();
+  TerrainObservation obs;
+  obs.track_m = {{0, 0, 1}, {2, 0, 1}};
+  obs.probabilities = {0.1f, 0.9f};
+  obs.predictive_entropy = 0.325f;
+  auto r = map.fuse(obs);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_GT(r->cells_updated, 4);
+  EXPECT_EQ(r->version, 1u);
+  const auto s = map.snapshot();
+  const Index on_track = *s->geometry().indexOf({1.1, 0.1});
+  const Index far = *s->geometry().indexOf({8, 8});
+  EXPECT_TRUE(s->observed(on_track));
+  EXPECT_FALSE(s->observed(far));
+  EXPECT_EQ(s->argmax(on_track), 1);
+  EXPECT_GT(s->probability(on_track, 1), 0.5f);
+  EXPECT_LT(s->epistemic(on_track), 1.0f);
+  const float before = s->probability(on_track, 1);
+  ASSERT_TRUE(map.fuse(obs).ok());
+  EXPECT_GT(map.snapshot()->probability(on_track, 1), before) << "more agreeing evidence, more confident";
+  EXPECT_NEAR(map.snapshot()->layer({LayerKind::kElevation}, *cellsIn(s->geometry(), s->geometry().extent()))(
+                  on_track.row, on_track.column), 1.0f, 1e-5);
+}
+
+TEST(TerrainMap, SnapshotsAreImmutable) {
+  auto map = smallMap();
+  const auto before = map.snapshot();
+  TerrainObservation obs;
+  obs.track_m = {{0, 0, 0}};
+  obs.probabilities = {1.0f, 0.0f};
+  ASSERT_TRUE(map.fuse(obs).ok());
+  const Index i = *before->geometry().indexOf({0.1, 0.1});
+  EXPECT_FALSE(before->observed(i)) << "an old snapshot must not see later writes";
+  EXPECT_TRUE(map.snapshot()->observed(i));
+  EXPECT_EQ(before->version(), 0u);
+}
+
+TEST(TerrainMap, RejectsBadObservationsWithoutChangingTheMap) {
+  auto map = smallMap();
+  TerrainObservation obs;
+  obs.track_m = {{0, 0, 0}};
+  obs.probabilities = {0.5f, 0.6f};
+  EXPECT_EQ(map.fuse(obs).status().code(), absl::StatusCode::kInvalidArgument);
+  obs.probabilities = {NAN, 1.0f};
+  EXPECT_EQ(map.fuse(obs).status().code(), absl::StatusCode::kInvalidArgument);
+  obs.probabilities = {0.5f, 0.5f, 0.0f};
+  EXPECT_EQ(map.fuse(obs).status().code(), absl::StatusCode::kInvalidArgument);
+  obs.probabilities = {0.5f, 0.5f};
+  obs.track_m = {{500, 500, 0}};
+  EXPECT_EQ(map.fuse(obs).status().code(), absl::StatusCode::kOutOfRange);
+  obs.track_m = {{NAN, 0, 0}};
+  EXPECT_EQ(map.fuse(obs).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(map.snapshot()->version(), 0u);
+  EXPECT_EQ(map.snapshot()->observedCells(), 0u);
+}
+
+TEST(Export, GeoTiffHasBandsCrsAndNodataAndReadsBack) {
+  auto map = smallMap();
+  TerrainObservation obs;
+  obs.track_m = {{-5, -5, 0}, {5, 5, 0}};
+  obs.probabilities = {0.2f, 0.8f};
+  ASSERT_TRUE(map.fuse(obs).ok());
+  const auto s = map.snapshot();
+  auto raster = rasterFromSnapshot(*s, s->geometry().extent(), {});
+  ASSERT_TRUE(raster.ok());
+  const auto path = (std::filesystem::temp_directory_path() / "regolith_export_test.tif").string();
+  ASSERT_TRUE(writeGeoTiff(path, *raster).ok());
+
+  GDALAllRegister();
+  GDALDataset* ds = GDALDataset::Open(path.c_str(), GDAL_OF_RASTER);
+  ASSERT_NE(ds, nullptr);
+  EXPECT_EQ(ds->GetRasterCount(), 8);  // 6 layers + 2 class probabilities
+  EXPECT_STREQ(ds->GetRasterBand(1)->GetDescription(), "cost");
+  EXPECT_STREQ(ds->GetRasterBand(8)->GetDescription(), "probability/sand");
+  int has_nodata = 0;
+  EXPECT_TRUE(std::isnan(ds->GetRasterBand(1)->GetNoDataValue(&has_nodata)));
+  EXPECT_TRUE(has_nodata);
+  ASSERT_NE(ds->GetSpatialRef(), nullptr);
+  double t[6];
+  ds->GetGeoTransform(t);
+  EXPECT_DOUBLE_EQ(t[0], -10);
+  EXPECT_DOUBLE_EQ(t[3], 10);  // north edge
+  EXPECT_DOUBLE_EQ(t[5], -0.5);
+  GDALClose(ds);
+
+  auto back = readGeoTiff(path);
+  ASSERT_TRUE(back.ok());
+  const Index i = *s->geometry().indexOf({0.1, 0.1});
+  EXPECT_NEAR(back->bands[7].values(i.row, i.column), s->probability(i, 1), 1e-6);
+  EXPECT_TRUE(std::isnan(back->bands[0].values(0, 39)));  // south-east corner never observed
+
+  // gdalinfo, the tool GIS users reach for, opens it and sees the band names.
+  const std::string cmd = "gdalinfo " + path + " 2>&1";
+  FILE* pipe = popen(cmd.c_str(), "r");
+  ASSERT_NE(pipe, nullptr);
+  std::string out;
+  char buf[512];
+  while (fgets(buf, sizeof buf, pipe)) out += buf;
+  EXPECT_EQ(pclose(pipe), 0) << out;
+  EXPECT_NE(out.find("Description = entropy"), std::string::npos) << out;
+  EXPECT_NE(out.find("NoData Value=nan"), std::string::npos) << out;
+  std::filesystem::remove(path);
+}
+
+TEST(Export, PngAndOctomapAreWritten) {
+  auto map = smallMap();
+  TerrainObservation obs;
+  obs.track_m = {{0, 0, 0.5}, {3, 0, 0.6}};
+  obs.probabilities = {0.9f, 0.1f};
+  ASSERT_TRUE(map.fuse(obs).ok());
+  const auto s = map.snapshot();
+  const auto dir = std::filesystem::temp_directory_path();
+  ASSERT_TRUE(writeClassPng((dir / "regolith_test.png").string(), *s, s->geometry().extent()).ok());
+  ASSERT_TRUE(writeOctomap((dir / "regolith_test.ot").string(), *s, s->geometry().extent()).ok());
+  EXPECT_GT(std::filesystem::file_size(dir / "regolith_test.png"), 100u);
+  EXPECT_GT(std::filesystem::file_size(dir / "regolith_test.ot"), 100u);
+  EXPECT_EQ(cellsIn(s->geometry(), {{100, 100}, {200, 200}}).status().code(), absl::StatusCode::kOutOfRange);
+}
+
+}  // namespace
+}  // namespace regolith::mapping

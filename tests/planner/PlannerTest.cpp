@@ -1,0 +1,149 @@
+#include <gtest/gtest.h>
+
+#include "regolith/planner/RoutePlanner.h"
+
+namespace regolith::planner {
+namespace {
+
+using mapping::ClassCatalogue;
+using mapping::GridGeometry;
+using mapping::Index;
+using mapping::MapSnapshot;
+
+// A 20 m x 20 m snapshot where every cell is observed as class 0, except the cells inside
+// `block` which get `block_alpha`.
+std::shared_ptr<const MapSnapshot> snapshotWithBlock(ClassCatalogue catalogue, const mapping::Region& block,
+                                                     std::vector<float> block_alpha) {
+  GridGeometry g;
+  g.origin_m = {-10, -10};
+  g.resolution_m = 0.25;
+  g.rows = g.columns = 80;
+  auto cells = std::make_shared<MapSnapshot::Cells>();
+  const int K = catalogue.size();
+  for (int k = 0; k < K; ++k) cells->alpha.push_back(mapping::Layer::Constant(g.rows, g.columns, k == 0 ? 1000.f : 1.f));
+  cells->count = cells->weight = mapping::Layer::Ones(g.rows, g.columns);
+  cells->elevation_sum = cells->classifier_entropy_sum = cells->mutual_information_sum =
+      mapping::Layer::Zero(g.rows, g.columns);
+  for (int r = 0; r < g.rows; ++r) {
+    for (int c = 0; c < g.columns; ++c) {
+      const auto p = g.centreOf({r, c});
+      if ((p.array() >= block.min.array()).all() && (p.array() <= block.max.array()).all()) {
+        for (int k = 0; k < K; ++k) cells->alpha[k](r, c) = block_alpha[k];
+      }
+    }
+  }
+  auto frame = mapping::GeoFrame::siteCentred("site", "IAU_2015:49900", 0, 0);
+  return std::make_shared<MapSnapshot>(g, std::make_shared<const mapping::GeoFrame>(*frame), std::move(catalogue), 1,
+                                       std::move(cells));
+}
+
+const mapping::Region kBlock{{-3, -6}, {3, 6}};
+
+bool anyWaypointSegmentInside(const std::vector<Position>& route, const mapping::Region& r) {
+  for (std::size_t i = 1; i < route.size(); ++i) {
+    for (int s = 0; s <= 20; ++s) {
+      const Position p = route[i - 1] + (route[i] - route[i - 1]) * (s / 20.0);
+      if ((p.array() > r.min.array() + 0.3).all() && (p.array() < r.max.array() - 0.3).all()) return true;
+    }
+  }
+  return false;
+}
+
+TEST(CostField, CostsFollowTheCatalogueAndUncertainty) {
+  const auto snap = snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"soft", 5.0}}), kBlock, {1, 1});
+  auto field = CostField::build(snap, {2.0});
+  ASSERT_TRUE(field.ok());
+  EXPECT_NEAR(field->costAt({0, 0}), 2.5 + 2.0, 1e-4);  // p = (0.5, 0.5): cost 2.5, U = 1
+  EXPECT_LT(field->costAt({-8, 0}), 0.5);
+  // 1 m at the base cost on firm ground, far from the block.
+  EXPECT_NEAR(field->segmentCost({-9, 0}, {-8, 0}), 1.0 + field->costAt({-8.5, 0}), 1e-3);
+  EXPECT_EQ(CostField::build(snap, {-1.0}).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+TEST(RoutePlanner, AvoidsAHighCostBlock) {
+  const auto snap = snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"soft", 5.0}}), kBlock, {1, 1000});
+  auto field = CostField::build(snap, {});
+  ASSERT_TRUE(field.ok());
+  PlanRequest req;
+  req.start = {-8, 0};
+  req.goal = {8, 0};
+  req.time_budget_s = 1.0;
+  auto route = planRoute(*field, req);
+  ASSERT_TRUE(route.ok()) << route.status();
+  EXPECT_TRUE(route->exact);
+  EXPECT_FALSE(anyWaypointSegmentInside(route->waypoints, kBlock)) << "route cuts through the costly block";
+  EXPECT_LT(route->stats.class_mass[1], 0.15);
+  EXPECT_GT(route->stats.length_m, 17.0);  // a detour, longer than the 16 m straight line
+  EXPECT_LT(route->ratio_to_grid_optimum, 1.3);
+  EXPECT_GT(route->ratio_to_grid_optimum, 0.9);
+  EXPECT_NEAR((route->waypoints.back() - req.goal).norm(), 0, 1e-9);
+
+  auto grid = gridOptimalRoute(*field, req.start, req.goal);
+  ASSERT_TRUE(grid.ok());
+  EXPECT_FALSE(anyWaypointSegmentInside(*grid, kBlock));
+}
+
+TEST(RoutePlanner, RiskWeightSteersAroundUncertainTerrain) {
+  // Equal class costs: the block differs only in being uncertain (p = 0.5 / 0.5).
+  const auto snap = snapshotWithBlock(ClassCatalogue({{"a", 0.5}, {"b", 0.5}}), kBlock, {1, 1});
+  PlanRequest req;
+  req.start = {-8, 0};
+  req.goal = {8, 0};
+  req.time_budget_s = 1.0;
+  auto bold = planRoute(*CostField::build(snap, {0.0}), req);
+  auto cautious = planRoute(*CostField::build(snap, {5.0}), req);
+  ASSERT_TRUE(bold.ok() && cautious.ok());
+  EXPECT_GT(bold->stats.mean_uncertainty, 0.2) << "with lambda = 0 the straight route crosses the block";
+  EXPECT_LT(cautious->stats.mean_uncertainty, 0.1) << "with lambda = 5 the route avoids it";
+  EXPECT_FALSE(anyWaypointSegmentInside(cautious->waypoints, kBlock));
+}
+
+class EveryPlanner : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(EveryPlanner, NeverCrossesALethalCell) {
+  const auto snap = snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"cliff", 0.0, true}}), kBlock, {1, 1000});
+  auto field = CostField::build(snap, {});
+  ASSERT_TRUE(field.ok());
+  PlanRequest req;
+  req.start = {-8, 0};
+  req.goal = {8, 0};
+  req.planner = *plannerFromName(GetParam());
+  req.time_budget_s = 0.5;
+  auto route = planRoute(*field, req);
+  ASSERT_TRUE(route.ok()) << GetParam() << ": " << route.status();
+  EXPECT_FALSE(route->stats.crosses_obstacle) << GetParam();
+  EXPECT_TRUE(std::isfinite(route->stats.cost));
+  EXPECT_GE(route->ratio_to_grid_optimum, 0.9);
+}
+
+INSTANTIATE_TEST_SUITE_P(Planners, EveryPlanner, ::testing::ValuesIn(plannerNames()),
+                         [](const auto& info) {
+                           std::string n = info.param;
+                           for (char& c : n) {
+                             if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
+                           }
+                           return n;
+                         });
+
+TEST(RoutePlanner, BadRequestsGetSpecificErrors) {
+  const auto snap = snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"cliff", 0.0, true}}), kBlock, {1, 1000});
+  auto field = CostField::build(snap, {});
+  PlanRequest req;
+  req.start = {-8, 0};
+  req.goal = {50, 0};
+  EXPECT_EQ(planRoute(*field, req).status().code(), absl::StatusCode::kOutOfRange);
+  req.goal = {0, 0};  // inside the lethal block
+  EXPECT_EQ(planRoute(*field, req).status().code(), absl::StatusCode::kFailedPrecondition);
+  req.goal = {8, 0};
+  req.time_budget_s = 0;
+  EXPECT_EQ(planRoute(*field, req).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(plannerFromName("a-star-ish").status().code(), absl::StatusCode::kNotFound);
+  // A wall across the whole map makes the goal unreachable.
+  const auto walled = snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"cliff", 0.0, true}}), {{-1, -11}, {1, 11}},
+                                        {1, 1000});
+  auto wf = CostField::build(walled, {});
+  EXPECT_EQ(gridOptimalRoute(*wf, {-8, 0}, {8, 0}).status().code(), absl::StatusCode::kNotFound);
+}
+
+}  // namespace
+}  // namespace regolith::planner

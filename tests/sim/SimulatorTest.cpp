@@ -1,0 +1,69 @@
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "regolith/classifier/Channels.h"
+#include "regolith/mapping/Export.h"
+#include "regolith/sim/Rover.h"
+
+namespace regolith::sim {
+namespace {
+
+TEST(Site, HasTheRequestedSandFractionAndWritesGroundTruth) {
+  SiteOptions o;
+  o.width_m = o.height_m = 60;
+  auto site = Site::generate(o);
+  ASSERT_TRUE(site.ok()) << site.status();
+  const double sand = site->classes().cast<double>().mean();
+  EXPECT_NEAR(sand, o.sand_fraction, 0.02);
+  const auto path = (std::filesystem::temp_directory_path() / "regolith_site_test.tif").string();
+  ASSERT_TRUE(site->writeGroundTruth(path).ok());
+  auto back = mapping::readGeoTiff(path);
+  ASSERT_TRUE(back.ok());
+  ASSERT_EQ(back->bands.size(), 2u);
+  EXPECT_EQ(back->bands[0].name, "class");
+  EXPECT_TRUE(back->bands[0].values.isApprox(site->classes().cast<float>()));
+  std::filesystem::remove(path);
+}
+
+TEST(Rover, WritesEighteenChannelsAtTheRateWithLabelsFromTheSite) {
+  SiteOptions so;
+  so.width_m = so.height_m = 60;
+  auto site = Site::generate(so);
+  ASSERT_TRUE(site.ok());
+  RoverOptions ro;
+  const auto rec = simulateTraverse(*site, {{-20, -20}, {20, -20}, {20, 20}}, ro);
+  ASSERT_GT(rec.sampleCount(), 100 * 60);  // 80 m at <= 0.5 m/s takes well over a minute
+  EXPECT_EQ(rec.columns.size(), 6u + 12u + 4u);
+  EXPECT_TRUE(rec.columnIndices(classifier::jointChannels(4)).ok());
+  EXPECT_EQ(rec.time_ns[1] - rec.time_ns[0], 10'000'000);
+  EXPECT_TRUE(rec.values.allFinite());
+  const auto x = *rec.columnIndex("x_m"), y = *rec.columnIndex("y_m");
+  int both = 0;
+  for (Eigen::Index i = 0; i < rec.sampleCount(); i += 97) {
+    EXPECT_EQ(rec.labels[i], site->classAt({rec.values(x, i), rec.values(y, i)}));
+    both |= 1 << rec.labels[i];
+  }
+  EXPECT_EQ(both, 3) << "the traverse should cross both rock and sand";
+  // Gravity (Mars) is in the accelerometer: az averages near 3.71 m/s^2.
+  const auto az = *rec.columnIndex("az");
+  EXPECT_NEAR(rec.values.row(az).mean(), 3.71, 0.3);
+}
+
+TEST(Rover, SandNeedsMoreWheelEffortThanRock) {
+  SiteOptions so;
+  so.width_m = so.height_m = 80;
+  auto site = Site::generate(so);
+  ASSERT_TRUE(site.ok());
+  const auto rec = simulateTraverse(*site, randomWaypoints(*site, 6, 5, 3), RoverOptions{});
+  const auto effort = *rec.columnIndex("wheel0_effort");
+  double sum[2] = {0, 0};
+  int n[2] = {0, 0};
+  for (Eigen::Index i = 0; i < rec.sampleCount(); ++i) sum[rec.labels[i]] += rec.values(effort, i), ++n[rec.labels[i]];
+  ASSERT_GT(n[0], 0);
+  ASSERT_GT(n[1], 0);
+  EXPECT_GT(sum[1] / n[1], sum[0] / n[0]);
+}
+
+}  // namespace
+}  // namespace regolith::sim
