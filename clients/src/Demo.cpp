@@ -177,19 +177,21 @@ int runDemo(const DemoOptions& o) {
     std::cout << absl::StrFormat("  %s: %d bytes\n", (out / name).string(), *bytes);
   }
 
-  // 6. Routes across the site: plain (lambda 0) and cautious about uncertainty (lambda 2).
+  // 6. Routes between two points of the driven track, a fifth and four fifths of the way
+  // along: the straight line crosses never-observed ground, the track itself is known. A plain
+  // route (lambda 0) and one cautious about uncertainty (lambda 2) may choose differently.
   std::cout << "[6/6] planning routes\n";
   const auto& first = mission->values;
   auto xi = mission->columnIndex("x_m"), yi = mission->columnIndex("y_m");
   if (!xi.ok() || !yi.ok()) return failed("mission pose", xi.ok() ? yi.status() : xi.status());
-  const Eigen::Index last = mission->sampleCount() - 1;
+  const Eigen::Index a = mission->sampleCount() / 5, b = mission->sampleCount() * 4 / 5;
   nlohmann::json routes = nlohmann::json::array();
   for (double lambda : {0.0, 2.0}) {
     v1::PlanPathRequest req;
-    req.mutable_start()->set_x_m(first(*xi, 0));
-    req.mutable_start()->set_y_m(first(*yi, 0));
-    req.mutable_goal()->set_x_m(first(*xi, last));
-    req.mutable_goal()->set_y_m(first(*yi, last));
+    req.mutable_start()->set_x_m(first(*xi, a));
+    req.mutable_start()->set_y_m(first(*yi, a));
+    req.mutable_goal()->set_x_m(first(*xi, b));
+    req.mutable_goal()->set_y_m(first(*yi, b));
     req.set_risk_weight(lambda);
     req.set_planner(v1::PLANNER_INFORMED_RRT_STAR);
     req.set_time_budget_s(o.plan_seconds);
@@ -226,10 +228,12 @@ int runDemo(const DemoOptions& o) {
   std::cout << "\nSummary\n"
             << absl::StrFormat("  window accuracy   %.3f over %d windows\n", window_accuracy, estimates->size())
             << absl::StrFormat("  map accuracy      %.3f over %d observed cells\n", map_accuracy, observed)
-            << absl::StrFormat("  route (lambda 0)  %.1f m, cost %.1f\n", routes[0]["length_m"].get<double>(),
-                               routes[0]["cost"].get<double>())
-            << absl::StrFormat("  route (lambda 2)  %.1f m, cost %.1f\n", routes[1]["length_m"].get<double>(),
-                               routes[1]["cost"].get<double>())
+            << absl::StrFormat("  route (lambda 0)  %.1f m, cost %.1f, %.0f%% over unknown ground\n",
+                               routes[0]["length_m"].get<double>(), routes[0]["cost"].get<double>(),
+                               100 * routes[0]["unknown_fraction"].get<double>())
+            << absl::StrFormat("  route (lambda 2)  %.1f m, cost %.1f, %.0f%% over unknown ground\n",
+                               routes[1]["length_m"].get<double>(), routes[1]["cost"].get<double>(),
+                               100 * routes[1]["unknown_fraction"].get<double>())
             << absl::StrFormat("  took %.0f s; outputs and summary.json in %s\n", seconds, out.string());
   return 0;
 }

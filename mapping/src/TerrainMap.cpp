@@ -30,8 +30,9 @@ double distanceToSegment(const Position& p, const Position& a, const Position& b
 
 MapSnapshot::MapSnapshot(GridGeometry geometry, std::shared_ptr<const GeoFrame> frame,
                          ClassCatalogue catalogue, std::uint64_t version,
-                         std::shared_ptr<const Cells> cells)
-    : geometry_(geometry),
+                         std::shared_ptr<const Cells> cells, float prior_alpha)
+    : prior_alpha_(prior_alpha),
+      geometry_(geometry),
       frame_(std::move(frame)),
       catalogue_(std::move(catalogue)),
       version_(version),
@@ -65,7 +66,7 @@ float MapSnapshot::entropy(const Index& i) const {
 float MapSnapshot::epistemic(const Index& i) const {
   float sum = 0;
   for (const auto& a : cells_->alpha) sum += a(i.row, i.column);
-  return static_cast<float>(classes()) / sum;
+  return static_cast<float>(classes()) * prior_alpha_ / sum;
 }
 
 float MapSnapshot::expectedCost(const Index& i) const {
@@ -209,7 +210,8 @@ absl::StatusOr<FusionResult> TerrainMap::fuse(const TerrainObservation& obs) {
 
 std::shared_ptr<const MapSnapshot> TerrainMap::snapshot() const {
   std::lock_guard lock(mutex_);
-  return std::make_shared<const MapSnapshot>(geometry_, frame_, catalogue_, version_, cells_);
+  return std::make_shared<const MapSnapshot>(geometry_, frame_, catalogue_, version_, cells_,
+                                             options_.prior_alpha);
 }
 
 }  // namespace regolith::mapping

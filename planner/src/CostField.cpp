@@ -76,6 +76,16 @@ double CostField::segmentCost(const Position& a, const Position& b) const {
   return cost;
 }
 
+std::optional<double> CostField::firstBlockedFraction(const Position& a, const Position& b) const {
+  const double length = (b - a).norm();
+  const int pieces = std::max(1, static_cast<int>(std::ceil(length / (geometry().resolution_m / 4))));
+  for (int k = 0; k < pieces; ++k) {
+    const auto i = geometry().indexOf(a + (b - a) * ((k + 0.5) / pieces));
+    if (!i || blocked_(i->row, i->column)) return static_cast<double>(k) / pieces;
+  }
+  return std::nullopt;
+}
+
 double CostField::routeCost(const std::vector<Position>& route) const {
   double cost = 0;
   for (std::size_t k = 1; k < route.size(); ++k) cost += segmentCost(route[k - 1], route[k]);

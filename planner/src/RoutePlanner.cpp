@@ -30,6 +30,8 @@ namespace og = ompl::geometric;
 
 namespace {
 
+constexpr double kBlockedCostPerMetre = 1e6;
+
 constexpr std::array<std::pair<PlannerKind, const char*>, 9> kPlanners = {{
     {PlannerKind::kRrtStar, "rrt*"},
     {PlannerKind::kInformedRrtStar, "informed-rrt*"},
@@ -60,7 +62,10 @@ class CostFieldObjective : public ob::OptimizationObjective {
   }
   ob::Cost stateCost(const ob::State* s) const override { return ob::Cost(1.0 + field_.costAt(toPosition(s))); }
   ob::Cost motionCost(const ob::State* a, const ob::State* b) const override {
-    return ob::Cost(field_.segmentCost(toPosition(a), toPosition(b)));
+    const double c = field_.segmentCost(toPosition(a), toPosition(b));
+    // Lazy planners cost edges before checking them; a finite penalty keeps their graph search
+    // working (an infinite weight makes boost's A* give up), and the edge is rejected on check.
+    return ob::Cost(std::isfinite(c) ? c : kBlockedCostPerMetre * (si_->distance(a, b) + 1.0));
   }
   ob::Cost motionCostHeuristic(const ob::State* a, const ob::State* b) const override {
     return ob::Cost(si_->distance(a, b));
@@ -68,6 +73,33 @@ class CostFieldObjective : public ob::OptimizationObjective {
   ob::InformedSamplerPtr allocInformedStateSampler(const ob::ProblemDefinitionPtr& problem,
                                                    unsigned int max_calls) const override {
     return std::make_shared<ob::PathLengthDirectInfSampler>(problem, max_calls);
+  }
+
+ private:
+  const CostField& field_;
+};
+
+// Motions are valid exactly when the cost field's own sampling finds no obstacle on them, so
+// a route OMPL accepts is never scored as crossing a lethal cell.
+class CostFieldMotionValidator : public ob::MotionValidator {
+ public:
+  CostFieldMotionValidator(const ob::SpaceInformationPtr& si, const CostField& field)
+      : ob::MotionValidator(si), field_(field) {}
+  bool checkMotion(const ob::State* a, const ob::State* b) const override {
+    const bool ok = !field_.firstBlockedFraction(toPosition(a), toPosition(b));
+    ok ? ++valid_ : ++invalid_;
+    return ok;
+  }
+  bool checkMotion(const ob::State* a, const ob::State* b, std::pair<ob::State*, double>& last_valid) const override {
+    const auto blocked = field_.firstBlockedFraction(toPosition(a), toPosition(b));
+    if (!blocked) {
+      ++valid_;
+      return true;
+    }
+    if (last_valid.first) si_->getStateSpace()->interpolate(a, b, *blocked, last_valid.first);
+    last_valid.second = *blocked;
+    ++invalid_;
+    return false;
   }
 
  private:
@@ -205,8 +237,7 @@ absl::StatusOr<Route> planRoute(const CostField& field, const PlanRequest& reque
   og::SimpleSetup ss(space);
   const auto si = ss.getSpaceInformation();
   ss.setStateValidityChecker([&field](const ob::State* s) { return field.traversable(toPosition(s)); });
-  // Check motions every quarter cell so no lethal cell is cut between waypoints.
-  si->setStateValidityCheckingResolution(g.resolution_m / 4 / space->getMaximumExtent());
+  si->setMotionValidator(std::make_shared<CostFieldMotionValidator>(si, field));
   ob::ScopedState<> start(space), goal(space);
   start[0] = request.start.x(), start[1] = request.start.y();
   goal[0] = request.goal.x(), goal[1] = request.goal.y();

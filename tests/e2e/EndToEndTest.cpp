@@ -155,9 +155,11 @@ TEST_F(EndToEnd, StreamsEstimatesUpdatesTheMapAndPlansARoute) {
 TEST_F(EndToEnd, MalformedChunksEndOnlyTheirStream) {
   // A good stream runs while bad ones are rejected.
   std::thread good([&] {
-    auto e = client_->stream(missionChunks("rover-good", 3000), {4.0 * 30});  // 30 s of log at 120x
+    auto e = client_->stream(missionChunks("rover-good", 3000), {120.0});  // 30 s of log at 120x real time
     EXPECT_TRUE(e.ok()) << e.status();
-    if (e.ok()) EXPECT_EQ(e->size(), 27u);
+    if (e.ok()) {
+      EXPECT_EQ(e->size(), 27u);
+    }
   });
   const auto expectRejected = [&](std::vector<v1::TelemetryChunk> chunks, const std::string& field) {
     auto r = client_->stream(chunks);

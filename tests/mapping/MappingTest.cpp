@@ -25,7 +25,7 @@ TEST(GeoFrame, RoundTripsBelowAMillimetre) {
   for (const char* body : {"IAU_2015:49900", "IAU_2015:30100", "EPSG:4326"}) {
     auto f = GeoFrame::siteCentred("site", body, -20.0, 30.0);
     ASSERT_TRUE(f.ok()) << body << ": " << f.status();
-    for (const Eigen::Vector2d p : {Eigen::Vector2d(0, 0), Eigen::Vector2d(1234.5, -987.25), Eigen::Vector2d(-5e4, 3e4)}) {
+    for (const Eigen::Vector2d& p : {Eigen::Vector2d(0, 0), Eigen::Vector2d(1234.5, -987.25), Eigen::Vector2d(-5e4, 3e4)}) {
       auto g = f->toGeographic(p);
       ASSERT_TRUE(g.ok());
       auto back = f->toMap(*g);

@@ -28,7 +28,7 @@ namespace regolith::mapping {
 
 struct FusionOptions {
   double footprint_radius_m = 0.75;
-  float prior_alpha = 1.0f;
+  float prior_alpha = 0.25f;  // small, so a few confident estimates dominate the prior
   float min_confidence = 0.05f;
 };
 
@@ -48,7 +48,7 @@ enum class LayerKind {
   kObservationCount,  // estimates fused
   kClassProbability,  // expected probability of one class
   kArgmaxClass,       // most probable class index
-  kEpistemic,         // K / sum(alpha), 1 for a never-observed cell
+  kEpistemic,         // K alpha0 / sum(alpha) in (0, 1], 1 for a never-observed cell
   kElevation,         // weighted mean rover altitude [m]
 };
 
@@ -70,7 +70,7 @@ class MapSnapshot {
   };
 
   MapSnapshot(GridGeometry geometry, std::shared_ptr<const GeoFrame> frame, ClassCatalogue catalogue,
-              std::uint64_t version, std::shared_ptr<const Cells> cells);
+              std::uint64_t version, std::shared_ptr<const Cells> cells, float prior_alpha = 1.0f);
 
   const GridGeometry& geometry() const { return geometry_; }
   const GeoFrame& frame() const { return *frame_; }
@@ -85,7 +85,7 @@ class MapSnapshot {
   void probabilities(const Index& i, float* out) const;
   float probability(const Index& i, int k) const;
   float entropy(const Index& i) const;        // [nats]
-  float epistemic(const Index& i) const;      // K / sum(alpha)
+  float epistemic(const Index& i) const;      // K alpha0 / sum(alpha): share of evidence still prior
   float expectedCost(const Index& i) const;   // sum_k p_k cost_k
   int argmax(const Index& i) const;
 
@@ -95,6 +95,7 @@ class MapSnapshot {
   std::string layerName(const LayerRequest& request) const;
 
  private:
+  float prior_alpha_;
   GridGeometry geometry_;
   std::shared_ptr<const GeoFrame> frame_;
   ClassCatalogue catalogue_;

@@ -9,6 +9,7 @@
 // FORBIDDEN policy, never-observed cells.
 
 #include <memory>
+#include <optional>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -57,6 +58,9 @@ class CostField {
   // infinite when the segment touches an obstacle.
   double segmentCost(const Position& a, const Position& b) const;
   double routeCost(const std::vector<Position>& route) const;
+  // Where a -> b first enters an obstacle, as a fraction of its length in [0, 1), sampled
+  // exactly as segmentCost samples; nullopt when the segment is clear.
+  std::optional<double> firstBlockedFraction(const Position& a, const Position& b) const;
   RouteStats evaluate(const std::vector<Position>& route) const;
 
  private:
