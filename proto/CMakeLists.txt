@@ -1,26 +1,31 @@
-# Generated C++ for the public API. Only server/ and clients/ link this target.
-set(REGOLITH_PROTO ${CMAKE_CURRENT_SOURCE_DIR}/regolith/v1/terrain_advisor.proto)
+# Generated C++ for the public API (regolith_proto) and for the standard gRPC health and
+# reflection protocols the clients speak (regolith_proto_std). Only server/ and clients/
+# link these targets.
 set(GEN_DIR ${CMAKE_CURRENT_BINARY_DIR}/gen)
-set(GEN_SRCS
-  ${GEN_DIR}/regolith/v1/terrain_advisor.pb.cc
-  ${GEN_DIR}/regolith/v1/terrain_advisor.grpc.pb.cc)
-set(GEN_HDRS
-  ${GEN_DIR}/regolith/v1/terrain_advisor.pb.h
-  ${GEN_DIR}/regolith/v1/terrain_advisor.grpc.pb.h)
 get_target_property(GRPC_CPP_PLUGIN gRPC::grpc_cpp_plugin LOCATION)
 
-add_custom_command(
-  OUTPUT ${GEN_SRCS} ${GEN_HDRS}
-  COMMAND ${CMAKE_COMMAND} -E make_directory ${GEN_DIR}
-  COMMAND protobuf::protoc
-    --proto_path=${CMAKE_CURRENT_SOURCE_DIR}
-    --cpp_out=${GEN_DIR}
-    --grpc_out=${GEN_DIR}
-    --plugin=protoc-gen-grpc=${GRPC_CPP_PLUGIN}
-    ${REGOLITH_PROTO}
-  DEPENDS ${REGOLITH_PROTO}
-  COMMENT "protoc regolith/v1/terrain_advisor.proto")
+# regolith_generate(<target> <proto files relative to this folder>...)
+function(regolith_generate target)
+  set(srcs)
+  foreach(proto ${ARGN})
+    get_filename_component(dir ${proto} DIRECTORY)
+    get_filename_component(stem ${proto} NAME_WE)
+    set(out ${GEN_DIR}/${dir}/${stem}.pb.cc ${GEN_DIR}/${dir}/${stem}.grpc.pb.cc)
+    add_custom_command(
+      OUTPUT ${out} ${GEN_DIR}/${dir}/${stem}.pb.h ${GEN_DIR}/${dir}/${stem}.grpc.pb.h
+      COMMAND ${CMAKE_COMMAND} -E make_directory ${GEN_DIR}
+      COMMAND protobuf::protoc --proto_path=${CMAKE_CURRENT_SOURCE_DIR} --cpp_out=${GEN_DIR}
+              --grpc_out=${GEN_DIR} --plugin=protoc-gen-grpc=${GRPC_CPP_PLUGIN} ${proto}
+      DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${proto}
+      WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}
+      COMMENT "protoc ${proto}")
+    list(APPEND srcs ${out})
+  endforeach()
+  add_library(${target} STATIC ${srcs})
+  target_include_directories(${target} SYSTEM PUBLIC ${GEN_DIR})
+  target_link_libraries(${target} PUBLIC protobuf::libprotobuf gRPC::grpc++)
+endfunction()
 
-add_library(regolith_proto STATIC ${GEN_SRCS})
-target_include_directories(regolith_proto SYSTEM PUBLIC ${GEN_DIR})
-target_link_libraries(regolith_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
+regolith_generate(regolith_proto regolith/v1/terrain_advisor.proto)
+# Not linked into the server: grpc++ and grpc++_reflection implement these services there.
+regolith_generate(regolith_proto_std grpc/health/v1/health.proto grpc/reflection/v1alpha/reflection.proto)

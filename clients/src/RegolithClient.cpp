@@ -73,13 +73,48 @@ absl::StatusOr<std::vector<v1::TelemetryChunk>> chunksFromRecording(const classi
 
 RegolithClient::RegolithClient(const std::string& address)
     : channel_(grpc::CreateChannel(address, grpc::InsecureChannelCredentials())),
-      stub_(v1::TerrainAdvisor::NewStub(channel_)) {}
+      stub_(v1::TerrainAdvisor::NewStub(channel_)),
+      health_(grpc::health::v1::Health::NewStub(channel_)),
+      reflection_(grpc::reflection::v1alpha::ServerReflection::NewStub(channel_)) {}
 
 absl::Status RegolithClient::waitReady(double timeout_s) {
-  if (!channel_->WaitForConnected(deadlineIn(timeout_s))) {
-    return absl::UnavailableError(absl::StrCat("server not reachable within ", timeout_s, " s"));
+  const auto deadline = deadlineIn(timeout_s);
+  absl::Status last = absl::UnavailableError("no answer");
+  while (std::chrono::system_clock::now() < deadline) {
+    auto status = health("", 1.0);
+    if (status.ok() && *status == grpc::health::v1::HealthCheckResponse::SERVING) return absl::OkStatus();
+    if (!status.ok()) last = status.status();
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }
-  return absl::OkStatus();
+  return absl::UnavailableError(absl::StrCat("server not serving within ", timeout_s, " s: ", last.message()));
+}
+
+absl::StatusOr<grpc::health::v1::HealthCheckResponse::ServingStatus> RegolithClient::health(
+    const std::string& service, double timeout_s) {
+  grpc::ClientContext ctx;
+  ctx.set_deadline(deadlineIn(timeout_s));
+  grpc::health::v1::HealthCheckRequest request;
+  request.set_service(service);
+  grpc::health::v1::HealthCheckResponse response;
+  if (auto s = fromGrpc(health_->Check(&ctx, request, &response)); !s.ok()) return s;
+  return response.status();
+}
+
+absl::StatusOr<std::vector<std::string>> RegolithClient::listServices(double timeout_s) {
+  grpc::ClientContext ctx;
+  ctx.set_deadline(deadlineIn(timeout_s));
+  auto stream = reflection_->ServerReflectionInfo(&ctx);
+  grpc::reflection::v1alpha::ServerReflectionRequest request;
+  request.set_list_services("*");
+  stream->Write(request);
+  stream->WritesDone();
+  std::vector<std::string> names;
+  grpc::reflection::v1alpha::ServerReflectionResponse response;
+  while (stream->Read(&response)) {
+    for (const auto& s : response.list_services_response().service()) names.push_back(s.name());
+  }
+  if (auto s = fromGrpc(stream->Finish()); !s.ok()) return s;
+  return names;
 }
 
 absl::StatusOr<v1::ServerInfo> RegolithClient::info(double timeout_s) {

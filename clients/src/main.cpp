@@ -189,6 +189,14 @@ int main(int argc, char** argv) {
     std::cout << "map    frame " << i->map().frame_name() << ", " << i->map().geometry().columns() << " x "
               << i->map().geometry().rows() << " cells of " << i->map().geometry().resolution_m() << " m, version "
               << i->map().version() << ", " << i->map().observed_cells() << " observed cells\n";
+    if (auto h = client.health(); h.ok()) {
+      std::cout << "health " << grpc::health::v1::HealthCheckResponse::ServingStatus_Name(*h) << "\n";
+    }
+    if (auto services = client.listServices(); services.ok()) {
+      std::cout << "services";
+      for (const auto& name : *services) std::cout << " " << name;
+      std::cout << "\n";
+    }
     return 0;
   }
   if (*replay) {

@@ -1,4 +1,5 @@
 // End to end: a real regolith-server on a loopback port, driven by the real client.
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -183,6 +184,16 @@ TEST_F(EndToEnd, MalformedChunksEndOnlyTheirStream) {
   good.join();
   EXPECT_TRUE(server_->running());
   EXPECT_TRUE(client_->info().ok()) << "server must stay up";
+}
+
+TEST_F(EndToEnd, HealthAndReflectionAreOn) {
+  auto health = client_->health();
+  ASSERT_TRUE(health.ok()) << health.status();
+  EXPECT_EQ(*health, grpc::health::v1::HealthCheckResponse::SERVING);
+  auto services = client_->listServices();
+  ASSERT_TRUE(services.ok()) << services.status();
+  EXPECT_THAT(*services, ::testing::Contains("regolith.v1.TerrainAdvisor"));
+  EXPECT_THAT(*services, ::testing::Contains("grpc.health.v1.Health"));
 }
 
 TEST_F(EndToEnd, BadPlanRequestsGetSpecificCodes) {

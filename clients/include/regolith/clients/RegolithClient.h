@@ -11,6 +11,8 @@
 
 #include "absl/status/statusor.h"
 #include "regolith/classifier/Recording.h"
+#include "grpc/health/v1/health.grpc.pb.h"
+#include "grpc/reflection/v1alpha/reflection.grpc.pb.h"
 #include "regolith/v1/terrain_advisor.grpc.pb.h"
 
 namespace regolith::clients {
@@ -31,8 +33,13 @@ class RegolithClient {
  public:
   explicit RegolithClient(const std::string& address);
 
-  // Waits until the server answers (health check), at most `timeout_s`.
+  // Waits until the server's health service answers SERVING, at most `timeout_s`.
   absl::Status waitReady(double timeout_s);
+  // grpc.health.v1 Check for `service` ("" = the whole server): SERVING, NOT_SERVING, ...
+  absl::StatusOr<grpc::health::v1::HealthCheckResponse::ServingStatus> health(const std::string& service = "",
+                                                                             double timeout_s = 5);
+  // Service names the server's reflection service lists.
+  absl::StatusOr<std::vector<std::string>> listServices(double timeout_s = 5);
   absl::StatusOr<v1::ServerInfo> info(double timeout_s = 10);
 
   // Streams the chunks and collects every estimate; `on_estimate` sees each as it arrives.
@@ -50,6 +57,8 @@ class RegolithClient {
  private:
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<v1::TerrainAdvisor::Stub> stub_;
+  std::unique_ptr<grpc::health::v1::Health::Stub> health_;
+  std::unique_ptr<grpc::reflection::v1alpha::ServerReflection::Stub> reflection_;
 };
 
 }  // namespace regolith::clients
