@@ -177,6 +177,15 @@ absl::StatusOr<FusionResult> TerrainMap::fuse(const TerrainObservation& obs) {
   auto range = cellsIn(geometry_, {lo.array() - l, hi.array() + l});
   if (!range.ok()) return range.status();
 
+  // A 100 Hz track repeats nearly the same point; a quarter-cell spacing describes the
+  // footprint as well and keeps the per-cell distance loop short.
+  std::vector<Eigen::Vector3d> track = {obs.track_m.front()};
+  const double spacing = geometry_.resolution_m / 4;
+  for (const auto& p : obs.track_m) {
+    if ((p.head<2>() - track.back().head<2>()).norm() >= spacing) track.push_back(p);
+  }
+  if (track.back() != obs.track_m.back()) track.push_back(obs.track_m.back());
+
   std::lock_guard lock(mutex_);
   if (cells_.use_count() > 1) cells_ = std::make_shared<MapSnapshot::Cells>(*cells_);  // copy-on-write
   auto& cells = *cells_;
@@ -185,12 +194,12 @@ absl::StatusOr<FusionResult> TerrainMap::fuse(const TerrainObservation& obs) {
     for (int c = range->column0; c < range->column0 + range->columns; ++c) {
       const Position centre = geometry_.centreOf({r, c});
       double d = std::numeric_limits<double>::infinity();
-      double z = obs.track_m.front().z();
-      for (std::size_t t = 0; t < obs.track_m.size(); ++t) {
-        const Position a = obs.track_m[t].head<2>();
-        const Position b = obs.track_m[std::min(t + 1, obs.track_m.size() - 1)].head<2>();
+      double z = track.front().z();
+      for (std::size_t t = 0; t < track.size(); ++t) {
+        const Position a = track[t].head<2>();
+        const Position b = track[std::min(t + 1, track.size() - 1)].head<2>();
         const double dt = distanceToSegment(centre, a, b);
-        if (dt < d) d = dt, z = obs.track_m[t].z();
+        if (dt < d) d = dt, z = track[t].z();
       }
       const double w = confidence * sparseKernel(d, l);
       if (w <= 0) continue;
