@@ -39,7 +39,8 @@ void BM_FuseWindow(benchmark::State& state) {
   obs.predictive_entropy = 0.6f;
   std::int64_t cells = 0;
   for (auto _ : state) cells += map.fuse(obs)->cells_updated;
-  state.counters["cell_updates_per_s"] = benchmark::Counter(static_cast<double>(cells), benchmark::Counter::kIsRate);
+  state.counters["cell_updates_per_s"] =
+      benchmark::Counter(static_cast<double>(cells), benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_FuseWindow)->Unit(benchmark::kMicrosecond);
 
@@ -59,7 +60,8 @@ void BM_GridOptimal(benchmark::State& state) {
     (void)map.fuse(obs);
   }
   auto field = *planner::CostField::build(map.snapshot(), {1.0});
-  for (auto _ : state) benchmark::DoNotOptimize(planner::gridOptimalRoute(field, {1, 1}, {n * 0.5 - 1, n * 0.5 - 1}));
+  for (auto _ : state)
+    benchmark::DoNotOptimize(planner::gridOptimalRoute(field, {1, 1}, {n * 0.5 - 1, n * 0.5 - 1}));
 }
 BENCHMARK(BM_GridOptimal)->Arg(200)->Arg(500)->Unit(benchmark::kMillisecond);
 

@@ -11,7 +11,8 @@ namespace {
 
 double medianRateHz(const Recording& rec) {
   std::vector<Timestamp> dt;
-  for (std::size_t i = 1; i < rec.time_ns.size(); ++i) dt.push_back(rec.time_ns[i] - rec.time_ns[i - 1]);
+  for (std::size_t i = 1; i < rec.time_ns.size(); ++i)
+    dt.push_back(rec.time_ns[i] - rec.time_ns[i - 1]);
   if (dt.empty()) return 0;
   std::nth_element(dt.begin(), dt.begin() + dt.size() / 2, dt.end());
   return 1e9 / static_cast<double>(dt[dt.size() / 2]);
@@ -19,9 +20,8 @@ double medianRateHz(const Recording& rec) {
 
 }  // namespace
 
-absl::StatusOr<std::vector<Recording>> loadLabelledDirectory(const std::string& directory,
-                                                             const std::vector<std::string>& class_names,
-                                                             double rate_hz) {
+absl::StatusOr<std::vector<Recording>> loadLabelledDirectory(
+    const std::string& directory, const std::vector<std::string>& class_names, double rate_hz) {
   auto files = listCsvFiles(directory);
   if (!files.ok()) return files.status();
   if (files->empty()) return absl::NotFoundError(absl::StrCat(directory, ": no *.csv recordings"));
@@ -34,8 +34,8 @@ absl::StatusOr<std::vector<Recording>> loadLabelledDirectory(const std::string& 
     }
     const double found = medianRateHz(*rec);
     if (std::abs(found - rate_hz) > 0.05 * rate_hz) {
-      return absl::FailedPreconditionError(
-          absl::StrCat(f, ": sample rate ", found, " Hz differs from the expected ", rate_hz, " Hz"));
+      return absl::FailedPreconditionError(absl::StrCat(
+          f, ": sample rate ", found, " Hz differs from the expected ", rate_hz, " Hz"));
     }
     recordings.push_back(std::move(*rec));
   }
@@ -57,7 +57,8 @@ absl::StatusOr<PreparedData> prepareDataset(const std::vector<Recording>& record
       return absl::InvalidArgumentError("recordings order their channel columns differently");
     }
   }
-  const SplitWindows split = splitByBlocks(recordings, options.rate_hz, options.windows, options.split);
+  const SplitWindows split =
+      splitByBlocks(recordings, options.rate_hz, options.windows, options.split);
   if (split.train.empty() || split.test.empty()) {
     return absl::FailedPreconditionError(absl::StrCat(
         "not enough data for a split: ", split.train.size(), " training and ", split.test.size(),
@@ -69,7 +70,8 @@ absl::StatusOr<PreparedData> prepareDataset(const std::vector<Recording>& record
   out.train = gatherWindows(recordings, split.train, rows.front(), w);
   out.validation = gatherWindows(recordings, split.validation, rows.front(), w);
   out.test = gatherWindows(recordings, split.test, rows.front(), w);
-  out.normalizer = options.fixed_normalizer ? *options.fixed_normalizer : Normalizer::fit(out.train);
+  out.normalizer =
+      options.fixed_normalizer ? *options.fixed_normalizer : Normalizer::fit(out.train);
   out.normalizer.apply(out.train);
   out.normalizer.apply(out.validation);
   out.normalizer.apply(out.test);

@@ -16,7 +16,8 @@ namespace {
 
 absl::string_view trim(absl::string_view s) {
   while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
-  while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r')) s.remove_suffix(1);
+  while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r'))
+    s.remove_suffix(1);
   return s;
 }
 
@@ -72,8 +73,8 @@ absl::StatusOr<Recording> readLabelledCsv(const std::string& path,
     fields.clear();
     for (auto f : absl::StrSplit(lines[r + 1], ',')) fields.push_back(trim(f));
     if (fields.size() != header.size()) {
-      return absl::InvalidArgumentError(absl::StrCat(path, ":", line_no, ": expected ",
-                                                     header.size(), " fields, got ", fields.size()));
+      return absl::InvalidArgumentError(absl::StrCat(
+          path, ":", line_no, ": expected ", header.size(), " fields, got ", fields.size()));
     }
     std::int64_t t = 0;
     const auto tf = fields[time_col];
@@ -82,8 +83,9 @@ absl::StatusOr<Recording> readLabelledCsv(const std::string& path,
       return fieldError(path, line_no, kTimeColumn, absl::StrCat("not an integer: '", tf, "'"));
     }
     if (!rec.time_ns.empty() && t <= rec.time_ns.back()) {
-      return fieldError(path, line_no, kTimeColumn,
-                        absl::StrCat("time ", t, " does not increase (previous ", rec.time_ns.back(), ")"));
+      return fieldError(
+          path, line_no, kTimeColumn,
+          absl::StrCat("time ", t, " does not increase (previous ", rec.time_ns.back(), ")"));
     }
     rec.time_ns.push_back(t);
     for (std::size_t v = 0; v < value_cols.size(); ++v) {
@@ -91,7 +93,8 @@ absl::StatusOr<Recording> readLabelledCsv(const std::string& path,
       float x = 0;
       auto [p, ec] = std::from_chars(f.data(), f.data() + f.size(), x);
       if (ec != std::errc() || p != f.data() + f.size() || !std::isfinite(x)) {
-        return fieldError(path, line_no, rec.columns[v], absl::StrCat("not a finite number: '", f, "'"));
+        return fieldError(path, line_no, rec.columns[v],
+                          absl::StrCat("not a finite number: '", f, "'"));
       }
       rec.values(static_cast<Eigen::Index>(v), static_cast<Eigen::Index>(r)) = x;
     }
@@ -126,8 +129,8 @@ absl::Status writeLabelledCsv(const std::string& path, const Recording& recordin
     if (labelled) {
       const auto label = recording.labels[i];
       if (label < 0 || label >= static_cast<std::int32_t>(class_names.size())) {
-        return absl::InvalidArgumentError(absl::StrCat(path, ": sample ", i, " has label ", label,
-                                                       " outside the class list"));
+        return absl::InvalidArgumentError(
+            absl::StrCat(path, ": sample ", i, " has label ", label, " outside the class list"));
       }
       out << ',' << class_names[label];
     }

@@ -5,7 +5,8 @@
 
 namespace regolith::classifier {
 
-double topLabelEce(const std::vector<float>& confidence, const std::vector<bool>& correct, int bins) {
+double topLabelEce(const std::vector<float>& confidence, const std::vector<bool>& correct,
+                   int bins) {
   std::vector<double> conf_sum(bins, 0), acc_sum(bins, 0);
   std::vector<int> count(bins, 0);
   for (std::size_t i = 0; i < confidence.size(); ++i) {

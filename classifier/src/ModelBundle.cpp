@@ -16,7 +16,8 @@ constexpr const char* kWeightsFile = "weights.pt";
 
 template <typename T>
 absl::StatusOr<T> required(const YAML::Node& node, const char* key, const std::string& file) {
-  if (!node[key]) return absl::InvalidArgumentError(absl::StrCat(file, ": missing key '", key, "'"));
+  if (!node[key])
+    return absl::InvalidArgumentError(absl::StrCat(file, ": missing key '", key, "'"));
   try {
     return node[key].as<T>();
   } catch (const YAML::Exception& e) {
@@ -71,7 +72,8 @@ absl::StatusOr<ModelBundle> ModelBundle::load(const std::string& directory) {
   const auto weights_path = (fs::path(directory) / kWeightsFile).string();
   for (const auto& p : {yaml_path, weights_path}) {
     if (!fs::is_regular_file(p)) {
-      return absl::FailedPreconditionError(absl::StrCat("model bundle ", directory, ": missing ", p));
+      return absl::FailedPreconditionError(
+          absl::StrCat("model bundle ", directory, ": missing ", p));
     }
   }
   YAML::Node root;
@@ -83,8 +85,8 @@ absl::StatusOr<ModelBundle> ModelBundle::load(const std::string& directory) {
   auto version = required<int>(root, "format_version", yaml_path);
   if (!version.ok()) return version.status();
   if (*version != kBundleFormatVersion) {
-    return absl::FailedPreconditionError(absl::StrCat(yaml_path, ": format_version ", *version,
-                                                      " is not the supported ", kBundleFormatVersion));
+    return absl::FailedPreconditionError(absl::StrCat(
+        yaml_path, ": format_version ", *version, " is not the supported ", kBundleFormatVersion));
   }
   BundleInfo info;
   const YAML::Node model = root["model"];
@@ -94,7 +96,10 @@ absl::StatusOr<ModelBundle> ModelBundle::load(const std::string& directory) {
   const auto read = [&](auto& dst, const YAML::Node& node, const char* key) {
     if (!status.ok()) return;
     auto v = required<std::decay_t<decltype(dst)>>(node, key, yaml_path);
-    if (v.ok()) dst = std::move(*v); else status = v.status();
+    if (v.ok())
+      dst = std::move(*v);
+    else
+      status = v.status();
   };
   std::vector<float> mean, stddev;
   read(info.model_id, root, "model_id");
@@ -122,14 +127,15 @@ absl::StatusOr<ModelBundle> ModelBundle::load(const std::string& directory) {
   if (info.class_names.size() < 2) {
     return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": needs at least 2 class_names"));
   }
-  if (info.sample_rate_hz <= 0 || info.windows.window_samples <= 0 || info.windows.step_samples <= 0) {
+  if (info.sample_rate_hz <= 0 || info.windows.window_samples <= 0 ||
+      info.windows.step_samples <= 0) {
     return absl::InvalidArgumentError(
         absl::StrCat(yaml_path, ": sample_rate_hz, window_samples and step_samples must be > 0"));
   }
   info.normalizer = Normalizer(std::move(mean), std::move(stddev));
-  auto classifier = TerrainClassifier::load(weights_path, info.spec, channels,
-                                            info.windows.window_samples,
-                                            static_cast<int>(info.class_names.size()));
+  auto classifier =
+      TerrainClassifier::load(weights_path, info.spec, channels, info.windows.window_samples,
+                              static_cast<int>(info.class_names.size()));
   if (!classifier.ok()) return classifier.status();
   return ModelBundle(std::move(info), std::move(*classifier));
 }
@@ -137,7 +143,8 @@ absl::StatusOr<ModelBundle> ModelBundle::load(const std::string& directory) {
 absl::StatusOr<Prediction> ModelBundle::predictRaw(const float* raw_windows, int count) const {
   const int c = classifier_.channels(), w = classifier_.windowSamples();
   std::vector<float> data(raw_windows, raw_windows + static_cast<std::size_t>(count) * c * w);
-  for (int i = 0; i < count; ++i) info_.normalizer.apply(data.data() + static_cast<std::size_t>(i) * c * w, c, w);
+  for (int i = 0; i < count; ++i)
+    info_.normalizer.apply(data.data() + static_cast<std::size_t>(i) * c * w, c, w);
   return classifier_.predict(data.data(), count, info_.spec.mc_samples);
 }
 

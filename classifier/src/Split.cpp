@@ -15,7 +15,8 @@ struct Block {
 
 std::int32_t majorityLabel(const Recording& rec, Eigen::Index begin, Eigen::Index end) {
   std::map<std::int32_t, Eigen::Index> counts;
-  for (Eigen::Index i = begin; i < end; ++i) ++counts[rec.labels.empty() ? kUnlabelled : rec.labels[i]];
+  for (Eigen::Index i = begin; i < end; ++i)
+    ++counts[rec.labels.empty() ? kUnlabelled : rec.labels[i]];
   std::int32_t best = kUnlabelled;
   Eigen::Index best_count = -1;
   for (const auto& [label, count] : counts) {
@@ -29,7 +30,8 @@ std::int32_t majorityLabel(const Recording& rec, Eigen::Index begin, Eigen::Inde
 SplitWindows splitByBlocks(const std::vector<Recording>& recordings, double rate_hz,
                            const WindowSpec& spec, const SplitOptions& options) {
   const auto block_samples = std::max<Eigen::Index>(
-      spec.window_samples, static_cast<Eigen::Index>(std::llround(options.block_seconds * rate_hz)));
+      spec.window_samples,
+      static_cast<Eigen::Index>(std::llround(options.block_seconds * rate_hz)));
   // Strata: blocks grouped by majority label, each group shuffled with the seed.
   std::map<std::int32_t, std::vector<Block>> strata;
   for (std::size_t r = 0; r < recordings.size(); ++r) {
@@ -50,8 +52,8 @@ SplitWindows splitByBlocks(const std::vector<Recording>& recordings, double rate
     for (std::size_t i = 0; i < n; ++i) {
       auto& part = i < n_test ? out.test : (i < n_test + n_val ? out.validation : out.train);
       const auto& b = blocks[i];
-      auto windows =
-          slidingWindows(recordings[b.recording], b.recording, spec, b.begin, b.end, &out.dropped_mixed);
+      auto windows = slidingWindows(recordings[b.recording], b.recording, spec, b.begin, b.end,
+                                    &out.dropped_mixed);
       part.insert(part.end(), windows.begin(), windows.end());
     }
   }

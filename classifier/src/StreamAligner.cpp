@@ -20,8 +20,8 @@ absl::Status StreamAligner::push(std::size_t stream, Timestamp time_ns, const fl
     return absl::InvalidArgumentError(absl::StrCat("stream ", stream, " does not exist"));
   }
   if (last_time_[stream] && time_ns <= *last_time_[stream]) {
-    return absl::InvalidArgumentError(absl::StrCat("time ", time_ns, " ns is not after the previous sample (",
-                                                   *last_time_[stream], " ns)"));
+    return absl::InvalidArgumentError(absl::StrCat(
+        "time ", time_ns, " ns is not after the previous sample (", *last_time_[stream], " ns)"));
   }
   last_time_[stream] = time_ns;
   buffers_[stream].push_back({time_ns, std::vector<float>(values, values + channels_[stream])});
@@ -57,7 +57,8 @@ void StreamAligner::drain(std::vector<Timestamp>& frame_times,
         const Sample& c = b[1];
         const float u = static_cast<float>(static_cast<double>(t - a.time_ns) /
                                            static_cast<double>(c.time_ns - a.time_ns));
-        for (int k = 0; k < channels_[s]; ++k) frame.push_back(a.values[k] + u * (c.values[k] - a.values[k]));
+        for (int k = 0; k < channels_[s]; ++k)
+          frame.push_back(a.values[k] + u * (c.values[k] - a.values[k]));
       }
     }
     frame_times.push_back(t);

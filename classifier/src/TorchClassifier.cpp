@@ -24,7 +24,8 @@ struct CnnNetImpl : torch::nn::Module {
           absl::StrCat("conv", b),
           torch::nn::Conv1d(torch::nn::Conv1dOptions(in, spec.filters[b], spec.kernels[b])
                                 .padding(spec.kernels[b] / 2))));
-      norms.push_back(register_module(absl::StrCat("bn", b), torch::nn::BatchNorm1d(spec.filters[b])));
+      norms.push_back(
+          register_module(absl::StrCat("bn", b), torch::nn::BatchNorm1d(spec.filters[b])));
       in = spec.filters[b];
     }
     torch::NoGradGuard no_grad;
@@ -47,7 +48,9 @@ struct CnnNetImpl : torch::nn::Module {
     return x.flatten(1);
   }
 
-  torch::Tensor forward(torch::Tensor x, bool stochastic) { return head->forward(features_of(x, stochastic)); }
+  torch::Tensor forward(torch::Tensor x, bool stochastic) {
+    return head->forward(features_of(x, stochastic));
+  }
 
   bool mc_dropout;
   double dropout;
@@ -60,22 +63,26 @@ TORCH_MODULE(CnnNet);
 
 absl::Status validateSpec(const ModelSpec& spec, int channels, int window, int classes) {
   if (spec.architecture != "cnn") {
-    return absl::InvalidArgumentError(absl::StrCat("architecture '", spec.architecture, "' is not supported (cnn)"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("architecture '", spec.architecture, "' is not supported (cnn)"));
   }
   if (spec.uq_method != "none" && spec.uq_method != "mc-dropout") {
     return absl::InvalidArgumentError(
         absl::StrCat("uq method '", spec.uq_method, "' is not supported (none, mc-dropout)"));
   }
-  if (spec.filters.empty() || spec.filters.size() > 3 || spec.filters.size() != spec.kernels.size()) {
+  if (spec.filters.empty() || spec.filters.size() > 3 ||
+      spec.filters.size() != spec.kernels.size()) {
     return absl::InvalidArgumentError("filters and kernels: 1 to 3 blocks, one kernel per block");
   }
   for (std::size_t b = 0; b < spec.filters.size(); ++b) {
     if (spec.filters[b] <= 0 || spec.kernels[b] <= 0) {
-      return absl::InvalidArgumentError(absl::StrCat("block ", b, ": filters and kernel must be > 0"));
+      return absl::InvalidArgumentError(
+          absl::StrCat("block ", b, ": filters and kernel must be > 0"));
     }
   }
   if (spec.pool < 1) return absl::InvalidArgumentError("pool must be >= 1");
-  if (spec.dropout < 0 || spec.dropout >= 1) return absl::InvalidArgumentError("dropout must be in [0, 1)");
+  if (spec.dropout < 0 || spec.dropout >= 1)
+    return absl::InvalidArgumentError("dropout must be in [0, 1)");
   if (spec.mc_samples < 1) return absl::InvalidArgumentError("mc_samples must be >= 1");
   if (channels <= 0 || window <= 0 || classes < 2) {
     return absl::InvalidArgumentError("channels and window must be > 0, classes >= 2");
@@ -116,7 +123,8 @@ absl::StatusOr<TerrainClassifier> TerrainClassifier::create(const ModelSpec& spe
     torch::manual_seed(seed);
     impl->net = CnnNet(spec, channels, window_samples, classes);
   } catch (const c10::Error& e) {
-    return absl::InvalidArgumentError(absl::StrCat("cannot build network: ", e.what_without_backtrace()));
+    return absl::InvalidArgumentError(
+        absl::StrCat("cannot build network: ", e.what_without_backtrace()));
   }
   return TerrainClassifier(std::move(impl));
 }
@@ -131,8 +139,8 @@ absl::StatusOr<TerrainClassifier> TerrainClassifier::load(const std::string& wei
     archive.load_from(weights_path);
     created->impl_->net->load(archive);
   } catch (const c10::Error& e) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(weights_path, ": weights do not match the bundle's model: ", e.what_without_backtrace()));
+    return absl::InvalidArgumentError(absl::StrCat(
+        weights_path, ": weights do not match the bundle's model: ", e.what_without_backtrace()));
   }
   created->impl_->net->eval();
   return created;
@@ -179,10 +187,12 @@ absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
       weights = counts.sum() / (counts * d.classes);
     }
     const bool has_val = validation.count > 0;
-    const auto xv = has_val ? asTensor(validation.data.data(), validation.count, d.channels, d.window) : x;
+    const auto xv =
+        has_val ? asTensor(validation.data.data(), validation.count, d.channels, d.window) : x;
     const auto yv = has_val ? torch::tensor(validation.labels, torch::kInt64) : y;
 
-    torch::optim::Adam optimizer(d.net->parameters(), torch::optim::AdamOptions(options.learning_rate));
+    torch::optim::Adam optimizer(d.net->parameters(),
+                                 torch::optim::AdamOptions(options.learning_rate));
     TrainReport report;
     double best_loss = INFINITY;
     int since_best = 0;
@@ -204,7 +214,8 @@ absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
         optimizer.zero_grad();
         const auto logits = d.net->forward(x.index_select(0, idx), false);
         const auto loss = torch::nn::functional::cross_entropy(
-            logits, y.index_select(0, idx), torch::nn::functional::CrossEntropyFuncOptions().weight(weights));
+            logits, y.index_select(0, idx),
+            torch::nn::functional::CrossEntropyFuncOptions().weight(weights));
         loss.backward();
         optimizer.step();
         loss_sum += loss.item<double>();
@@ -237,7 +248,8 @@ absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
     for (auto& p : d.net->parameters()) p.copy_(best_state[i++]);
     for (auto& b : d.net->buffers()) b.copy_(best_state[i++]);
     d.net->eval();
-    report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    report.seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     return report;
   } catch (const c10::Error& e) {
     return absl::InternalError(absl::StrCat("training failed: ", e.what_without_backtrace()));
@@ -277,9 +289,9 @@ absl::StatusOr<Prediction> TerrainClassifier::predict(const float* windows, int 
 
 absl::StatusOr<Prediction> TerrainClassifier::predict(const WindowBatch& batch) const {
   if (batch.channels != impl_->channels || batch.window != impl_->window) {
-    return absl::InvalidArgumentError(absl::StrCat("batch shape [", batch.channels, ", ", batch.window,
-                                                   "] does not match the network's [", impl_->channels,
-                                                   ", ", impl_->window, "]"));
+    return absl::InvalidArgumentError(absl::StrCat("batch shape [", batch.channels, ", ",
+                                                   batch.window, "] does not match the network's [",
+                                                   impl_->channels, ", ", impl_->window, "]"));
   }
   return predict(batch.data.data(), batch.count, impl_->spec.mc_samples);
 }

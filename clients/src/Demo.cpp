@@ -26,8 +26,10 @@ int failed(const std::string& step, const absl::Status& s) {
 
 // Majority ground-truth label of the log samples inside [t0, t1].
 int labelOver(const classifier::Recording& log, std::int64_t t0, std::int64_t t1) {
-  const auto begin = std::lower_bound(log.time_ns.begin(), log.time_ns.end(), t0) - log.time_ns.begin();
-  const auto end = std::upper_bound(log.time_ns.begin(), log.time_ns.end(), t1) - log.time_ns.begin();
+  const auto begin =
+      std::lower_bound(log.time_ns.begin(), log.time_ns.end(), t0) - log.time_ns.begin();
+  const auto end =
+      std::upper_bound(log.time_ns.begin(), log.time_ns.end(), t1) - log.time_ns.begin();
   std::map<int, int> counts;
   for (auto i = begin; i < end; ++i) ++counts[log.labels[i]];
   int best = -1, n = -1;
@@ -86,7 +88,8 @@ int runDemo(const DemoOptions& o) {
   std::string model_dir = o.model_dir;
   nlohmann::json training = nullptr;
   if (model_dir.empty()) {
-    std::cout << "[2/6] training a 1-D CNN + MC dropout (fused IMU + wheels, window 400, step 100)\n";
+    std::cout
+        << "[2/6] training a 1-D CNN + MC dropout (fused IMU + wheels, window 400, step 100)\n";
     TrainCommand cmd;
     cmd.data_dir = (out / "train" / "logs").string();
     cmd.out_dir = model_dir = (out / "model").string();
@@ -109,10 +112,11 @@ int runDemo(const DemoOptions& o) {
   const auto& site = sim_train.site;
   auto server = ServerProcess::start(
       findServerBinary(),
-      {"--model", model_dir, "--map-origin", absl::StrCat(-site.width_m / 2, ",", -site.height_m / 2), "--map-size",
-       absl::StrCat(site.width_m, ",", site.height_m), "--resolution", absl::StrCat(site.resolution_m),
-       "--frame-body", site.body_crs, "--frame-lat", absl::StrCat(site.latitude0_deg), "--frame-lon",
-       absl::StrCat(site.longitude0_deg)},
+      {"--model", model_dir, "--map-origin",
+       absl::StrCat(-site.width_m / 2, ",", -site.height_m / 2), "--map-size",
+       absl::StrCat(site.width_m, ",", site.height_m), "--resolution",
+       absl::StrCat(site.resolution_m), "--frame-body", site.body_crs, "--frame-lat",
+       absl::StrCat(site.latitude0_deg), "--frame-lon", absl::StrCat(site.longitude0_deg)},
       (out / "server").string());
   if (!server.ok()) return failed("start server", server.status());
   RegolithClient client((*server)->address());
@@ -137,8 +141,8 @@ int runDemo(const DemoOptions& o) {
   double mean_entropy = 0;
   for (const auto& e : *estimates) mean_entropy += e.predictive_entropy_nats();
   if (!estimates->empty()) mean_entropy /= static_cast<double>(estimates->size());
-  std::cout << absl::StrFormat("  %d estimates, window accuracy %.3f, mean entropy %.3f nats\n", estimates->size(),
-                               window_accuracy, mean_entropy);
+  std::cout << absl::StrFormat("  %d estimates, window accuracy %.3f, mean entropy %.3f nats\n",
+                               estimates->size(), window_accuracy, mean_entropy);
 
   // 5. The map: accuracy on observed cells against the site's ground truth, and exports.
   std::cout << "[5/6] fetching and exporting the map\n";
@@ -159,7 +163,8 @@ int runDemo(const DemoOptions& o) {
       if (count[static_cast<int>(i)] <= 0) continue;
       ++observed;
       // GetMap rows are north-up; the raster is south-first.
-      const float true_class = truth->bands[0].values(static_cast<int>(g.rows() - 1 - r), static_cast<int>(c));
+      const float true_class =
+          truth->bands[0].values(static_cast<int>(g.rows() - 1 - r), static_cast<int>(c));
       correct_cells += std::lround(argmax[static_cast<int>(i)]) == std::lround(true_class);
     }
   }
@@ -199,17 +204,21 @@ int runDemo(const DemoOptions& o) {
     if (!route.ok()) return failed("plan", route.status());
     const auto& rep = route->report();
     std::cout << absl::StrFormat(
-        "  lambda %.1f: %s, length %.1f m, cost %.1f (grid optimum %.1f, ratio %.3f), max U %.2f, unknown %.0f%%\n",
-        lambda, route->planner(), rep.length_m(), rep.cost(), rep.grid_optimal_cost(), rep.ratio_to_grid_optimum(),
-        rep.max_uncertainty(), 100 * rep.unknown_fraction());
+        "  lambda %.1f: %s, length %.1f m, cost %.1f (grid optimum %.1f, ratio %.3f), max U %.2f, "
+        "unknown %.0f%%\n",
+        lambda, route->planner(), rep.length_m(), rep.cost(), rep.grid_optimal_cost(),
+        rep.ratio_to_grid_optimum(), rep.max_uncertainty(), 100 * rep.unknown_fraction());
     routes.push_back(routeJson(*route, lambda));
   }
   auto stopped = (*server)->stop();
   if (!stopped.ok() || *stopped != 0) {
-    return failed("stop server", stopped.ok() ? absl::InternalError(absl::StrCat("exit code ", *stopped)) : stopped.status());
+    return failed("stop server", stopped.ok()
+                                     ? absl::InternalError(absl::StrCat("exit code ", *stopped))
+                                     : stopped.status());
   }
 
-  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   nlohmann::json summary = {
       {"window_accuracy", window_accuracy},
       {"windows", estimates->size()},
@@ -225,16 +234,19 @@ int runDemo(const DemoOptions& o) {
       {"seconds", seconds},
   };
   std::ofstream(out / "summary.json") << summary.dump(2) << "\n";
-  std::cout << "\nSummary\n"
-            << absl::StrFormat("  window accuracy   %.3f over %d windows\n", window_accuracy, estimates->size())
-            << absl::StrFormat("  map accuracy      %.3f over %d observed cells\n", map_accuracy, observed)
-            << absl::StrFormat("  route (lambda 0)  %.1f m, cost %.1f, %.0f%% over unknown ground\n",
-                               routes[0]["length_m"].get<double>(), routes[0]["cost"].get<double>(),
-                               100 * routes[0]["unknown_fraction"].get<double>())
-            << absl::StrFormat("  route (lambda 2)  %.1f m, cost %.1f, %.0f%% over unknown ground\n",
-                               routes[1]["length_m"].get<double>(), routes[1]["cost"].get<double>(),
-                               100 * routes[1]["unknown_fraction"].get<double>())
-            << absl::StrFormat("  took %.0f s; outputs and summary.json in %s\n", seconds, out.string());
+  std::cout
+      << "\nSummary\n"
+      << absl::StrFormat("  window accuracy   %.3f over %d windows\n", window_accuracy,
+                         estimates->size())
+      << absl::StrFormat("  map accuracy      %.3f over %d observed cells\n", map_accuracy,
+                         observed)
+      << absl::StrFormat("  route (lambda 0)  %.1f m, cost %.1f, %.0f%% over unknown ground\n",
+                         routes[0]["length_m"].get<double>(), routes[0]["cost"].get<double>(),
+                         100 * routes[0]["unknown_fraction"].get<double>())
+      << absl::StrFormat("  route (lambda 2)  %.1f m, cost %.1f, %.0f%% over unknown ground\n",
+                         routes[1]["length_m"].get<double>(), routes[1]["cost"].get<double>(),
+                         100 * routes[1]["unknown_fraction"].get<double>())
+      << absl::StrFormat("  took %.0f s; outputs and summary.json in %s\n", seconds, out.string());
   return 0;
 }
 

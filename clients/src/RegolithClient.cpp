@@ -24,9 +24,8 @@ absl::Status fromGrpc(const grpc::Status& status) {
   return absl::Status(static_cast<absl::StatusCode>(status.error_code()), status.error_message());
 }
 
-absl::StatusOr<std::vector<v1::TelemetryChunk>> chunksFromRecording(const classifier::Recording& log,
-                                                                    const std::string& rover_id, int wheels,
-                                                                    int chunk_samples) {
+absl::StatusOr<std::vector<v1::TelemetryChunk>> chunksFromRecording(
+    const classifier::Recording& log, const std::string& rover_id, int wheels, int chunk_samples) {
   if (chunk_samples < 1) return absl::InvalidArgumentError("chunk_samples must be >= 1");
   auto imu = log.columnIndices(classifier::imuChannels());
   if (!imu.ok()) return imu.status();
@@ -82,11 +81,13 @@ absl::Status RegolithClient::waitReady(double timeout_s) {
   absl::Status last = absl::UnavailableError("no answer");
   while (std::chrono::system_clock::now() < deadline) {
     auto status = health("", 1.0);
-    if (status.ok() && *status == grpc::health::v1::HealthCheckResponse::SERVING) return absl::OkStatus();
+    if (status.ok() && *status == grpc::health::v1::HealthCheckResponse::SERVING)
+      return absl::OkStatus();
     if (!status.ok()) last = status.status();
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }
-  return absl::UnavailableError(absl::StrCat("server not serving within ", timeout_s, " s: ", last.message()));
+  return absl::UnavailableError(
+      absl::StrCat("server not serving within ", timeout_s, " s: ", last.message()));
 }
 
 absl::StatusOr<grpc::health::v1::HealthCheckResponse::ServingStatus> RegolithClient::health(
@@ -121,7 +122,8 @@ absl::StatusOr<v1::ServerInfo> RegolithClient::info(double timeout_s) {
   grpc::ClientContext ctx;
   ctx.set_deadline(deadlineIn(timeout_s));
   v1::ServerInfo out;
-  if (auto s = fromGrpc(stub_->GetServerInfo(&ctx, v1::GetServerInfoRequest(), &out)); !s.ok()) return s;
+  if (auto s = fromGrpc(stub_->GetServerInfo(&ctx, v1::GetServerInfoRequest(), &out)); !s.ok())
+    return s;
   return out;
 }
 
@@ -137,8 +139,10 @@ absl::StatusOr<std::vector<v1::TerrainEstimate>> RegolithClient::stream(
     for (const auto& c : chunks) {
       if (options.speed > 0 && c.imu_size() > 0) {
         if (first_ns < 0) first_ns = c.imu(0).time_ns();
-        const double due_s = static_cast<double>(c.imu(0).time_ns() - first_ns) * 1e-9 / options.speed;
-        std::this_thread::sleep_until(t0 + std::chrono::microseconds(static_cast<std::int64_t>(due_s * 1e6)));
+        const double due_s =
+            static_cast<double>(c.imu(0).time_ns() - first_ns) * 1e-9 / options.speed;
+        std::this_thread::sleep_until(
+            t0 + std::chrono::microseconds(static_cast<std::int64_t>(due_s * 1e6)));
       }
       if (!rw->Write(c)) break;  // the server ended the stream; Finish() says why
     }
@@ -155,7 +159,8 @@ absl::StatusOr<std::vector<v1::TerrainEstimate>> RegolithClient::stream(
   return estimates;
 }
 
-absl::StatusOr<v1::GetMapResponse> RegolithClient::getMap(const v1::GetMapRequest& request, double timeout_s) {
+absl::StatusOr<v1::GetMapResponse> RegolithClient::getMap(const v1::GetMapRequest& request,
+                                                          double timeout_s) {
   grpc::ClientContext ctx;
   ctx.set_deadline(deadlineIn(timeout_s));
   v1::GetMapResponse out;
@@ -178,7 +183,8 @@ absl::StatusOr<std::uint64_t> RegolithClient::exportMap(
     if (chunk.offset_bytes() == 0) total = chunk.total_size_bytes();
     if (chunk.offset_bytes() != received) {
       ctx.TryCancel();
-      return absl::DataLossError(absl::StrCat("export chunk at offset ", chunk.offset_bytes(), ", expected ", received));
+      return absl::DataLossError(
+          absl::StrCat("export chunk at offset ", chunk.offset_bytes(), ", expected ", received));
     }
     out.write(chunk.data().data(), static_cast<std::streamsize>(chunk.data().size()));
     received += chunk.data().size();
@@ -189,12 +195,14 @@ absl::StatusOr<std::uint64_t> RegolithClient::exportMap(
     std::remove(tmp.c_str());
     return s;
   }
-  if (received != total) return absl::DataLossError(absl::StrCat("export ended at ", received, " of ", total, " bytes"));
+  if (received != total)
+    return absl::DataLossError(absl::StrCat("export ended at ", received, " of ", total, " bytes"));
   std::rename(tmp.c_str(), path.c_str());
   return received;
 }
 
-absl::StatusOr<v1::PlanPathResponse> RegolithClient::plan(const v1::PlanPathRequest& request, double timeout_s) {
+absl::StatusOr<v1::PlanPathResponse> RegolithClient::plan(const v1::PlanPathRequest& request,
+                                                          double timeout_s) {
   grpc::ClientContext ctx;
   ctx.set_deadline(deadlineIn(timeout_s));
   v1::PlanPathResponse out;

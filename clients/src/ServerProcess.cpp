@@ -20,21 +20,23 @@ std::string findServerBinary() {
   if (const char* env = std::getenv("REGOLITH_SERVER")) return env;
   std::error_code ec;
   const fs::path self = fs::read_symlink("/proc/self/exe", ec);
-  for (const fs::path& candidate : {self.parent_path() / "regolith-server",
-                                    self.parent_path().parent_path() / "server" / "regolith-server"}) {
+  for (const fs::path& candidate :
+       {self.parent_path() / "regolith-server",
+        self.parent_path().parent_path() / "server" / "regolith-server"}) {
     if (fs::is_regular_file(candidate, ec)) return candidate.string();
   }
   return "regolith-server";  // rely on PATH
 }
 
-absl::StatusOr<std::unique_ptr<ServerProcess>> ServerProcess::start(const std::string& server_binary,
-                                                                    const std::vector<std::string>& args,
-                                                                    const std::string& work_dir, double timeout_s) {
+absl::StatusOr<std::unique_ptr<ServerProcess>> ServerProcess::start(
+    const std::string& server_binary, const std::vector<std::string>& args,
+    const std::string& work_dir, double timeout_s) {
   fs::create_directories(work_dir);
   const std::string port_file = (fs::path(work_dir) / "server.port").string();
   const std::string log_file = (fs::path(work_dir) / "server.log").string();
   fs::remove(port_file);
-  std::vector<std::string> argv_s = {server_binary, "--address", "127.0.0.1:0", "--port-file", port_file};
+  std::vector<std::string> argv_s = {server_binary, "--address", "127.0.0.1:0", "--port-file",
+                                     port_file};
   argv_s.insert(argv_s.end(), args.begin(), args.end());
   std::vector<char*> argv;
   for (auto& a : argv_s) argv.push_back(a.data());
@@ -67,7 +69,8 @@ absl::StatusOr<std::unique_ptr<ServerProcess>> ServerProcess::start(const std::s
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
-  return absl::UnavailableError(absl::StrCat("regolith-server did not listen within ", timeout_s, " s (see ", log_file, ")"));
+  return absl::UnavailableError(
+      absl::StrCat("regolith-server did not listen within ", timeout_s, " s (see ", log_file, ")"));
 }
 
 bool ServerProcess::running() const {
@@ -92,7 +95,8 @@ absl::StatusOr<int> ServerProcess::stop(double grace_s) {
   kill(pid_, SIGKILL);
   waitpid(pid_, &status, 0);
   exited_ = true;
-  return absl::DeadlineExceededError(absl::StrCat("regolith-server did not stop within ", grace_s, " s; killed"));
+  return absl::DeadlineExceededError(
+      absl::StrCat("regolith-server did not stop within ", grace_s, " s; killed"));
 }
 
 ServerProcess::~ServerProcess() {

@@ -37,15 +37,24 @@ absl::StatusOr<v1::Planner> protoPlanner(const std::string& name) {
   if (!kind.ok()) return kind.status();
   using regolith::planner::PlannerKind;
   switch (*kind) {
-    case PlannerKind::kRrtStar: return v1::PLANNER_RRT_STAR;
-    case PlannerKind::kInformedRrtStar: return v1::PLANNER_INFORMED_RRT_STAR;
-    case PlannerKind::kBitStar: return v1::PLANNER_BIT_STAR;
-    case PlannerKind::kPrmStar: return v1::PLANNER_PRM_STAR;
-    case PlannerKind::kRrtConnect: return v1::PLANNER_RRT_CONNECT;
-    case PlannerKind::kAbitStar: return v1::PLANNER_ABIT_STAR;
-    case PlannerKind::kAitStar: return v1::PLANNER_AIT_STAR;
-    case PlannerKind::kLazyPrmStar: return v1::PLANNER_LAZY_PRM_STAR;
-    case PlannerKind::kFmtStar: return v1::PLANNER_FMT_STAR;
+    case PlannerKind::kRrtStar:
+      return v1::PLANNER_RRT_STAR;
+    case PlannerKind::kInformedRrtStar:
+      return v1::PLANNER_INFORMED_RRT_STAR;
+    case PlannerKind::kBitStar:
+      return v1::PLANNER_BIT_STAR;
+    case PlannerKind::kPrmStar:
+      return v1::PLANNER_PRM_STAR;
+    case PlannerKind::kRrtConnect:
+      return v1::PLANNER_RRT_CONNECT;
+    case PlannerKind::kAbitStar:
+      return v1::PLANNER_ABIT_STAR;
+    case PlannerKind::kAitStar:
+      return v1::PLANNER_AIT_STAR;
+    case PlannerKind::kLazyPrmStar:
+      return v1::PLANNER_LAZY_PRM_STAR;
+    case PlannerKind::kFmtStar:
+      return v1::PLANNER_FMT_STAR;
   }
   return v1::PLANNER_UNSPECIFIED;
 }
@@ -60,10 +69,12 @@ int main(int argc, char** argv) {
   // simulate
   regolith::clients::SimulateOptions sim;
   sim.out_dir = "sim-out";
-  auto* simulate = app.add_subcommand("simulate", "write a simulated site (site.tif) and labelled logs (logs/*.csv)");
+  auto* simulate = app.add_subcommand(
+      "simulate", "write a simulated site (site.tif) and labelled logs (logs/*.csv)");
   simulate->add_option("--out", sim.out_dir, "output folder")->capture_default_str();
   simulate->add_option("--traverses", sim.traverses, "number of logs")->capture_default_str();
-  simulate->add_option("--waypoints", sim.waypoints_per_traverse, "waypoints per traverse")->capture_default_str();
+  simulate->add_option("--waypoints", sim.waypoints_per_traverse, "waypoints per traverse")
+      ->capture_default_str();
   simulate->add_option("--site-seed", sim.site.seed, "site layout seed")->capture_default_str();
   simulate->add_option("--seed", sim.rover.seed, "rover and noise seed")->capture_default_str();
   simulate->add_option("--width", sim.site.width_m, "site width [m]")->capture_default_str();
@@ -75,28 +86,38 @@ int main(int argc, char** argv) {
   train->add_option("--data", tc.data_dir, "folder of labelled-csv logs")->required();
   train->add_option("--out", tc.out_dir, "bundle folder to write")->required();
   train->add_option("--inputs", tc.input_set, "imu, joints or fused")->capture_default_str();
-  train->add_option("--window", tc.windows.window_samples, "window [samples]")->capture_default_str();
+  train->add_option("--window", tc.windows.window_samples, "window [samples]")
+      ->capture_default_str();
   train->add_option("--step", tc.windows.step_samples, "step [samples]")->capture_default_str();
   train->add_option("--epochs", tc.training.epochs)->capture_default_str();
   train->add_option("--batch-size", tc.training.batch_size)->capture_default_str();
   train->add_option("--lr", tc.training.learning_rate, "Adam learning rate")->capture_default_str();
-  train->add_option("--patience", tc.training.patience, "early-stopping patience [epochs]")->capture_default_str();
+  train->add_option("--patience", tc.training.patience, "early-stopping patience [epochs]")
+      ->capture_default_str();
   train->add_option("--seed", tc.training.seed)->capture_default_str();
-  train->add_option("--threads", tc.training.threads, "LibTorch threads (0: default)")->capture_default_str();
-  train->add_option("--filters", tc.model.filters, "conv filters per block")->delimiter(',')->capture_default_str();
-  train->add_option("--kernels", tc.model.kernels, "conv kernel per block")->delimiter(',')->capture_default_str();
+  train->add_option("--threads", tc.training.threads, "LibTorch threads (0: default)")
+      ->capture_default_str();
+  train->add_option("--filters", tc.model.filters, "conv filters per block")
+      ->delimiter(',')
+      ->capture_default_str();
+  train->add_option("--kernels", tc.model.kernels, "conv kernel per block")
+      ->delimiter(',')
+      ->capture_default_str();
   train->add_option("--pool", tc.model.pool, "max-pool size")->capture_default_str();
   train->add_option("--dropout", tc.model.dropout)->capture_default_str();
   train->add_option("--uq", tc.model.uq_method, "none or mc-dropout")->capture_default_str();
-  train->add_option("--mc-samples", tc.model.mc_samples, "stochastic passes at inference")->capture_default_str();
-  train->add_option("--block-seconds", tc.split.block_seconds, "split block length [s]")->capture_default_str();
+  train->add_option("--mc-samples", tc.model.mc_samples, "stochastic passes at inference")
+      ->capture_default_str();
+  train->add_option("--block-seconds", tc.split.block_seconds, "split block length [s]")
+      ->capture_default_str();
   train->add_option("--split-seed", tc.split.seed)->capture_default_str();
   train->add_option("--json", json_path, "write the test metrics as JSON ('-' for stdout)");
 
   // eval
   std::string model_dir, data_dir;
   regolith::classifier::SplitOptions eval_split;
-  auto* eval = app.add_subcommand("eval", "evaluate a bundle on the test part of labelled-csv logs");
+  auto* eval =
+      app.add_subcommand("eval", "evaluate a bundle on the test part of labelled-csv logs");
   eval->add_option("--model", model_dir)->required();
   eval->add_option("--data", data_dir)->required();
   eval->add_option("--block-seconds", eval_split.block_seconds)->capture_default_str();
@@ -107,10 +128,12 @@ int main(int argc, char** argv) {
   std::string log_path, rover_id = "rover-1";
   double speed = 0;
   int chunk_samples = 50;
-  auto* replay = app.add_subcommand("replay", "stream a labelled-csv log to the server and print the estimates");
+  auto* replay = app.add_subcommand(
+      "replay", "stream a labelled-csv log to the server and print the estimates");
   replay->add_option("--log", log_path)->required();
   replay->add_option("--rover-id", rover_id)->capture_default_str();
-  replay->add_option("--speed", speed, "1 = real time, 0 = as fast as possible")->capture_default_str();
+  replay->add_option("--speed", speed, "1 = real time, 0 = as fast as possible")
+      ->capture_default_str();
   replay->add_option("--chunk", chunk_samples, "samples per chunk")->capture_default_str();
   replay->add_option("--json", json_path, "write the estimates as JSON");
 
@@ -131,8 +154,11 @@ int main(int argc, char** argv) {
   auto* plan = app.add_subcommand("plan", "plan a route over the server's map");
   plan->add_option("--from", from, "start x,y [m]")->expected(2)->delimiter(',')->required();
   plan->add_option("--to", to, "goal x,y [m]")->expected(2)->delimiter(',')->required();
-  plan->add_option("--risk-weight", risk, "lambda: cost per metre of full uncertainty")->capture_default_str();
-  plan->add_option("--planner", planner_name, "one of: rrt*, informed-rrt*, bit*, prm*, rrt-connect, abit*, ait*, lazy-prm*, fmt*")
+  plan->add_option("--risk-weight", risk, "lambda: cost per metre of full uncertainty")
+      ->capture_default_str();
+  plan->add_option(
+          "--planner", planner_name,
+          "one of: rrt*, informed-rrt*, bit*, prm*, rrt-connect, abit*, ait*, lazy-prm*, fmt*")
       ->capture_default_str();
   plan->add_option("--time", seconds, "planning time budget [s]")->capture_default_str();
   plan->add_option("--json", json_path, "write the route report as JSON");
@@ -154,7 +180,8 @@ int main(int argc, char** argv) {
   if (*simulate) {
     auto r = regolith::clients::simulate(sim, std::cout);
     if (!r.ok()) return report(r.status(), "simulate");
-    std::cout << absl::StrFormat("wrote %d logs (%d samples) and %s\n", r->logs.size(), r->samples, r->ground_truth);
+    std::cout << absl::StrFormat("wrote %d logs (%d samples) and %s\n", r->logs.size(), r->samples,
+                                 r->ground_truth);
     return 0;
   }
   if (*train) {
@@ -170,7 +197,8 @@ int main(int argc, char** argv) {
     auto m = regolith::clients::evaluate(model_dir, data_dir, eval_split);
     if (!m.ok()) return report(m.status(), "eval");
     auto bundle_classes = std::vector<std::string>{"rock", "sand"};
-    if (auto b = regolith::classifier::ModelBundle::load(model_dir); b.ok()) bundle_classes = b->info().class_names;
+    if (auto b = regolith::classifier::ModelBundle::load(model_dir); b.ok())
+      bundle_classes = b->info().class_names;
     regolith::clients::printMetrics(std::cout, *m, bundle_classes);
     writeJson(json_path, regolith::clients::metricsJson(*m, bundle_classes));
     return 0;
@@ -183,14 +211,16 @@ int main(int argc, char** argv) {
     if (!i.ok()) return report(i.status(), "info");
     std::cout << "server " << i->version() << "\nmodel  " << i->model().model_id() << " ("
               << i->model().architecture() << ", " << i->model().uq_method() << ", window "
-              << i->model().window_samples() << " @ " << i->model().sample_rate_hz() << " Hz, M = "
-              << i->model().mc_samples() << ")\n";
+              << i->model().window_samples() << " @ " << i->model().sample_rate_hz()
+              << " Hz, M = " << i->model().mc_samples() << ")\n";
     for (const auto& [k, v] : i->model().metrics()) std::cout << "  " << k << " = " << v << "\n";
-    std::cout << "map    frame " << i->map().frame_name() << ", " << i->map().geometry().columns() << " x "
-              << i->map().geometry().rows() << " cells of " << i->map().geometry().resolution_m() << " m, version "
-              << i->map().version() << ", " << i->map().observed_cells() << " observed cells\n";
+    std::cout << "map    frame " << i->map().frame_name() << ", " << i->map().geometry().columns()
+              << " x " << i->map().geometry().rows() << " cells of "
+              << i->map().geometry().resolution_m() << " m, version " << i->map().version() << ", "
+              << i->map().observed_cells() << " observed cells\n";
     if (auto h = client.health(); h.ok()) {
-      std::cout << "health " << grpc::health::v1::HealthCheckResponse::ServingStatus_Name(*h) << "\n";
+      std::cout << "health " << grpc::health::v1::HealthCheckResponse::ServingStatus_Name(*h)
+                << "\n";
     }
     if (auto services = client.listServices(); services.ok()) {
       std::cout << "services";
@@ -202,26 +232,31 @@ int main(int argc, char** argv) {
   if (*replay) {
     auto info_r = client.info();
     if (!info_r.ok()) return report(info_r.status(), "replay");
-    auto log = regolith::classifier::readLabelledCsv(log_path, info_r->model().class_names().empty()
-                                                                   ? std::vector<std::string>{}
-                                                                   : std::vector<std::string>(
-                                                                         info_r->model().class_names().begin(),
-                                                                         info_r->model().class_names().end()));
+    auto log = regolith::classifier::readLabelledCsv(
+        log_path, info_r->model().class_names().empty()
+                      ? std::vector<std::string>{}
+                      : std::vector<std::string>(info_r->model().class_names().begin(),
+                                                 info_r->model().class_names().end()));
     if (!log.ok()) return report(log.status(), "replay");
-    const int wheels = info_r->model().wheel_count() > 0 ? static_cast<int>(info_r->model().wheel_count()) : 4;
+    const int wheels =
+        info_r->model().wheel_count() > 0 ? static_cast<int>(info_r->model().wheel_count()) : 4;
     auto chunks = regolith::clients::chunksFromRecording(*log, rover_id, wheels, chunk_samples);
     if (!chunks.ok()) return report(chunks.status(), "replay");
     nlohmann::json all = nlohmann::json::array();
     auto estimates = client.stream(*chunks, {speed}, [&](const v1::TerrainEstimate& e) {
-      std::cout << absl::StrFormat("window %4d  t %8.2f s  (%7.2f, %7.2f) m  %-6s p=%.2f  H=%.3f  MI=%.4f  cells %d\n",
-                                   e.window_index(), e.span().end_ns() * 1e-9, e.position().x_m(),
-                                   e.position().y_m(), e.predicted_class_name(),
-                                   e.class_probabilities(static_cast<int>(e.predicted_class())),
-                                   e.predictive_entropy_nats(), e.mutual_information_nats(), e.fused_cells());
-      all.push_back({{"window_index", e.window_index()}, {"start_ns", e.span().start_ns()},
-                     {"end_ns", e.span().end_ns()}, {"x_m", e.position().x_m()}, {"y_m", e.position().y_m()},
+      std::cout << absl::StrFormat(
+          "window %4d  t %8.2f s  (%7.2f, %7.2f) m  %-6s p=%.2f  H=%.3f  MI=%.4f  cells %d\n",
+          e.window_index(), e.span().end_ns() * 1e-9, e.position().x_m(), e.position().y_m(),
+          e.predicted_class_name(), e.class_probabilities(static_cast<int>(e.predicted_class())),
+          e.predictive_entropy_nats(), e.mutual_information_nats(), e.fused_cells());
+      all.push_back({{"window_index", e.window_index()},
+                     {"start_ns", e.span().start_ns()},
+                     {"end_ns", e.span().end_ns()},
+                     {"x_m", e.position().x_m()},
+                     {"y_m", e.position().y_m()},
                      {"predicted_class", e.predicted_class_name()},
-                     {"class_probabilities", std::vector<float>(e.class_probabilities().begin(), e.class_probabilities().end())},
+                     {"class_probabilities", std::vector<float>(e.class_probabilities().begin(),
+                                                                e.class_probabilities().end())},
                      {"predictive_entropy_nats", e.predictive_entropy_nats()},
                      {"mutual_information_nats", e.mutual_information_nats()}});
     });
@@ -232,12 +267,14 @@ int main(int argc, char** argv) {
   }
   if (*map_get) {
     v1::GetMapRequest req;
-    for (auto l : {v1::MAP_LAYER_COST, v1::MAP_LAYER_ENTROPY, v1::MAP_LAYER_OBSERVATION_COUNT}) req.add_layers(l);
+    for (auto l : {v1::MAP_LAYER_COST, v1::MAP_LAYER_ENTROPY, v1::MAP_LAYER_OBSERVATION_COUNT})
+      req.add_layers(l);
     auto m = client.getMap(req);
     if (!m.ok()) return report(m.status(), "map get");
-    std::cout << absl::StrFormat("map version %d, frame %s, %d x %d cells of %.2f m from (%.1f, %.1f) m\n",
-                                 m->map_version(), m->frame_name(), m->geometry().columns(), m->geometry().rows(),
-                                 m->geometry().resolution_m(), m->geometry().min_x_m(), m->geometry().min_y_m());
+    std::cout << absl::StrFormat(
+        "map version %d, frame %s, %d x %d cells of %.2f m from (%.1f, %.1f) m\n", m->map_version(),
+        m->frame_name(), m->geometry().columns(), m->geometry().rows(),
+        m->geometry().resolution_m(), m->geometry().min_x_m(), m->geometry().min_y_m());
     nlohmann::json j = {{"map_version", m->map_version()}, {"layers", nlohmann::json::object()}};
     for (const auto& layer : m->layers()) {
       double sum = 0, lo = INFINITY, hi = -INFINITY;
@@ -246,8 +283,8 @@ int main(int argc, char** argv) {
         if (std::isnan(v)) continue;
         sum += v, lo = std::min<double>(lo, v), hi = std::max<double>(hi, v), ++n;
       }
-      std::cout << absl::StrFormat("  %-18s %8d valid cells  mean %.3f  min %.3f  max %.3f\n", layer.name(), n,
-                                   n ? sum / n : 0.0, n ? lo : 0.0, n ? hi : 0.0);
+      std::cout << absl::StrFormat("  %-18s %8d valid cells  mean %.3f  min %.3f  max %.3f\n",
+                                   layer.name(), n, n ? sum / n : 0.0, n ? lo : 0.0, n ? hi : 0.0);
       j["layers"][layer.name()] = {{"valid_cells", n}, {"mean", n ? sum / n : 0.0}};
     }
     writeJson(json_path, j);
@@ -255,10 +292,15 @@ int main(int argc, char** argv) {
   }
   if (*map_export) {
     v1::ExportMapRequest req;
-    if (format == "geotiff") req.set_format(v1::EXPORT_FORMAT_GEOTIFF);
-    else if (format == "png") req.set_format(v1::EXPORT_FORMAT_PNG);
-    else if (format == "octomap") req.set_format(v1::EXPORT_FORMAT_OCTOMAP);
-    else return report(absl::InvalidArgumentError("--format must be geotiff, png or octomap"), "map export");
+    if (format == "geotiff")
+      req.set_format(v1::EXPORT_FORMAT_GEOTIFF);
+    else if (format == "png")
+      req.set_format(v1::EXPORT_FORMAT_PNG);
+    else if (format == "octomap")
+      req.set_format(v1::EXPORT_FORMAT_OCTOMAP);
+    else
+      return report(absl::InvalidArgumentError("--format must be geotiff, png or octomap"),
+                    "map export");
     auto bytes = client.exportMap(req, out_path, [](std::uint64_t got, std::uint64_t total) {
       std::cerr << absl::StrFormat("\r  %d / %d bytes", got, total);
     });
@@ -282,18 +324,24 @@ int main(int argc, char** argv) {
     if (!r.ok()) return report(r.status(), "plan");
     const auto& rep = r->report();
     std::cout << absl::StrFormat(
-        "%s route (%s): length %.1f m, cost %.2f, grid optimum %.2f (ratio %.3f), expected traversal cost %.2f,\n"
+        "%s route (%s): length %.1f m, cost %.2f, grid optimum %.2f (ratio %.3f), expected "
+        "traversal cost %.2f,\n"
         "  uncertainty max %.2f mean %.2f, unknown %.0f%%, planned in %.2f s, %d waypoints\n",
-        r->planner(), rep.exact() ? "exact" : "approximate", rep.length_m(), rep.cost(), rep.grid_optimal_cost(),
-        rep.ratio_to_grid_optimum(), rep.expected_traversal_cost(), rep.max_uncertainty(), rep.mean_uncertainty(),
-        100 * rep.unknown_fraction(), rep.planning_time_s(), r->waypoints_size());
+        r->planner(), rep.exact() ? "exact" : "approximate", rep.length_m(), rep.cost(),
+        rep.grid_optimal_cost(), rep.ratio_to_grid_optimum(), rep.expected_traversal_cost(),
+        rep.max_uncertainty(), rep.mean_uncertainty(), 100 * rep.unknown_fraction(),
+        rep.planning_time_s(), r->waypoints_size());
     nlohmann::json waypoints = nlohmann::json::array();
     for (const auto& w : r->waypoints()) waypoints.push_back({w.x_m(), w.y_m()});
-    writeJson(json_path, {{"planner", r->planner()}, {"length_m", rep.length_m()}, {"cost", rep.cost()},
+    writeJson(json_path, {{"planner", r->planner()},
+                          {"length_m", rep.length_m()},
+                          {"cost", rep.cost()},
                           {"grid_optimal_cost", rep.grid_optimal_cost()},
                           {"ratio_to_grid_optimum", rep.ratio_to_grid_optimum()},
-                          {"max_uncertainty", rep.max_uncertainty()}, {"unknown_fraction", rep.unknown_fraction()},
-                          {"exact", rep.exact()}, {"waypoints", waypoints}});
+                          {"max_uncertainty", rep.max_uncertainty()},
+                          {"unknown_fraction", rep.unknown_fraction()},
+                          {"exact", rep.exact()},
+                          {"waypoints", waypoints}});
     return 0;
   }
   return 1;

@@ -26,20 +26,24 @@ absl::StatusOr<ClassCatalogue> ClassCatalogue::fromYaml(const std::string& path)
     std::set<std::string> seen;
     for (std::size_t i = 0; i < list.size(); ++i) {
       const auto& n = list[i];
-      if (!n["name"]) return absl::InvalidArgumentError(absl::StrCat(path, ": classes[", i, "]: missing 'name'"));
+      if (!n["name"])
+        return absl::InvalidArgumentError(absl::StrCat(path, ": classes[", i, "]: missing 'name'"));
       TerrainClass c;
       c.name = n["name"].as<std::string>();
       c.cost = n["cost"] ? n["cost"].as<double>() : 0.0;
       c.lethal = n["lethal"] ? n["lethal"].as<bool>() : false;
       if (!std::isfinite(c.cost) || c.cost < 0) {
-        return absl::InvalidArgumentError(absl::StrCat(path, ": classes[", i, "].cost must be >= 0"));
+        return absl::InvalidArgumentError(
+            absl::StrCat(path, ": classes[", i, "].cost must be >= 0"));
       }
       if (!seen.insert(c.name).second) {
-        return absl::InvalidArgumentError(absl::StrCat(path, ": classes[", i, "]: duplicate name '", c.name, "'"));
+        return absl::InvalidArgumentError(
+            absl::StrCat(path, ": classes[", i, "]: duplicate name '", c.name, "'"));
       }
       classes.push_back(c);
     }
-    if (classes.size() < 2) return absl::InvalidArgumentError(absl::StrCat(path, ": needs at least 2 classes"));
+    if (classes.size() < 2)
+      return absl::InvalidArgumentError(absl::StrCat(path, ": needs at least 2 classes"));
     return ClassCatalogue(std::move(classes));
   } catch (const YAML::Exception& e) {
     return absl::InvalidArgumentError(absl::StrCat(path, ": ", e.what()));

@@ -27,8 +27,9 @@ using DatasetPtr = std::unique_ptr<GDALDataset, DatasetCloser>;
 
 // North-up: GDAL's first row is the northern edge.
 void setGeoTransform(GDALDataset& ds, const GridGeometry& g) {
-  double transform[6] = {g.origin_m.x(), g.resolution_m, 0, g.origin_m.y() + g.rows * g.resolution_m, 0,
-                         -g.resolution_m};
+  double transform[6] = {
+      g.origin_m.x(), g.resolution_m, 0, g.origin_m.y() + g.rows * g.resolution_m, 0,
+      -g.resolution_m};
   ds.SetGeoTransform(transform);
 }
 
@@ -36,19 +37,19 @@ void setGeoTransform(GDALDataset& ds, const GridGeometry& g) {
 
 std::array<std::uint8_t, 3> classColour(int k) {
   static constexpr std::array<std::array<std::uint8_t, 3>, 8> palette = {{{128, 128, 128},
-                                                                         {214, 170, 90},
-                                                                         {60, 140, 60},
-                                                                         {70, 110, 200},
-                                                                         {180, 60, 60},
-                                                                         {150, 90, 170},
-                                                                         {60, 170, 170},
-                                                                         {230, 230, 80}}};
+                                                                          {214, 170, 90},
+                                                                          {60, 140, 60},
+                                                                          {70, 110, 200},
+                                                                          {180, 60, 60},
+                                                                          {150, 90, 170},
+                                                                          {60, 170, 170},
+                                                                          {230, 230, 80}}};
   return palette[static_cast<std::size_t>(k) % palette.size()];
 }
 
 std::vector<LayerRequest> allLayers(int classes) {
-  std::vector<LayerRequest> layers = {{LayerKind::kCost},       {LayerKind::kEntropy},
-                                      {LayerKind::kEpistemic},  {LayerKind::kObservationCount},
+  std::vector<LayerRequest> layers = {{LayerKind::kCost},        {LayerKind::kEntropy},
+                                      {LayerKind::kEpistemic},   {LayerKind::kObservationCount},
                                       {LayerKind::kArgmaxClass}, {LayerKind::kElevation}};
   for (int k = 0; k < classes; ++k) layers.push_back({LayerKind::kClassProbability, k});
   return layers;
@@ -65,19 +66,22 @@ absl::StatusOr<RasterSet> rasterFromSnapshot(const MapSnapshot& snapshot, const 
   for (const auto& request : layers) {
     if (request.kind == LayerKind::kClassProbability &&
         (request.class_index < 0 || request.class_index >= snapshot.classes())) {
-      return absl::InvalidArgumentError(absl::StrCat("class_index ", request.class_index, " is not in [0, ",
-                                                     snapshot.classes(), ")"));
+      return absl::InvalidArgumentError(absl::StrCat("class_index ", request.class_index,
+                                                     " is not in [0, ", snapshot.classes(), ")"));
     }
     NamedBand band;
     band.name = snapshot.layerName(request);
-    band.unit = request.kind == LayerKind::kEntropy ? "nats" : request.kind == LayerKind::kElevation ? "m" : "";
+    band.unit = request.kind == LayerKind::kEntropy     ? "nats"
+                : request.kind == LayerKind::kElevation ? "m"
+                                                        : "";
     band.values = snapshot.layer(request, *range);
     out.bands.push_back(std::move(band));
   }
   out.metadata["REGOLITH_FRAME"] = snapshot.frame().name();
   out.metadata["REGOLITH_MAP_VERSION"] = std::to_string(snapshot.version());
   std::string classes;
-  for (const auto& c : snapshot.catalogue().classes()) classes += (classes.empty() ? "" : ",") + c.name;
+  for (const auto& c : snapshot.catalogue().classes())
+    classes += (classes.empty() ? "" : ",") + c.name;
   out.metadata["REGOLITH_CLASSES"] = classes;
   return out;
 }
@@ -93,8 +97,8 @@ absl::Status writeGeoTiff(const std::string& path, const RasterSet& raster) {
   options = CSLSetNameValue(options, "COMPRESS", "DEFLATE");
   options = CSLSetNameValue(options, "BLOCKXSIZE", "256");
   options = CSLSetNameValue(options, "BLOCKYSIZE", "256");
-  DatasetPtr ds(driver->Create(path.c_str(), g.columns, g.rows, static_cast<int>(raster.bands.size()),
-                               GDT_Float32, options));
+  DatasetPtr ds(driver->Create(path.c_str(), g.columns, g.rows,
+                               static_cast<int>(raster.bands.size()), GDT_Float32, options));
   CSLDestroy(options);
   if (!ds) return absl::PermissionDeniedError(absl::StrCat(path, ": ", CPLGetLastErrorMsg()));
   setGeoTransform(*ds, g);
@@ -108,7 +112,8 @@ absl::Status writeGeoTiff(const std::string& path, const RasterSet& raster) {
   for (std::size_t b = 0; b < raster.bands.size(); ++b) {
     const auto& band = raster.bands[b];
     if (band.values.rows() != g.rows || band.values.cols() != g.columns) {
-      return absl::InvalidArgumentError(absl::StrCat("band '", band.name, "' does not match the grid size"));
+      return absl::InvalidArgumentError(
+          absl::StrCat("band '", band.name, "' does not match the grid size"));
     }
     GDALRasterBand* out = ds->GetRasterBand(static_cast<int>(b) + 1);
     out->SetDescription(band.name.c_str());
@@ -117,7 +122,8 @@ absl::Status writeGeoTiff(const std::string& path, const RasterSet& raster) {
     for (int r = 0; r < g.rows; ++r) {
       const int src_row = g.rows - 1 - r;  // GDAL row 0 is north
       for (int c = 0; c < g.columns; ++c) row[c] = band.values(src_row, c);
-      if (out->RasterIO(GF_Write, 0, r, g.columns, 1, row.data(), g.columns, 1, GDT_Float32, 0, 0) != CE_None) {
+      if (out->RasterIO(GF_Write, 0, r, g.columns, 1, row.data(), g.columns, 1, GDT_Float32, 0,
+                        0) != CE_None) {
         return absl::DataLossError(absl::StrCat(path, ": write failed: ", CPLGetLastErrorMsg()));
       }
     }
@@ -130,8 +136,10 @@ absl::StatusOr<RasterSet> readGeoTiff(const std::string& path) {
   DatasetPtr ds(GDALDataset::Open(path.c_str(), GDAL_OF_RASTER | GDAL_OF_READONLY));
   if (!ds) return absl::NotFoundError(absl::StrCat(path, ": cannot open as a raster"));
   double t[6];
-  if (ds->GetGeoTransform(t) != CE_None || t[2] != 0 || t[4] != 0 || t[5] >= 0 || std::abs(t[1] + t[5]) > 1e-9) {
-    return absl::InvalidArgumentError(absl::StrCat(path, ": needs a north-up geotransform with square cells"));
+  if (ds->GetGeoTransform(t) != CE_None || t[2] != 0 || t[4] != 0 || t[5] >= 0 ||
+      std::abs(t[1] + t[5]) > 1e-9) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": needs a north-up geotransform with square cells"));
   }
   RasterSet out;
   auto& g = out.geometry;
@@ -154,8 +162,10 @@ absl::StatusOr<RasterSet> readGeoTiff(const std::string& path) {
     nb.unit = band->GetUnitType();
     nb.values.resize(g.rows, g.columns);
     for (int r = 0; r < g.rows; ++r) {
-      if (band->RasterIO(GF_Read, 0, r, g.columns, 1, row.data(), g.columns, 1, GDT_Float32, 0, 0) != CE_None) {
-        return absl::DataLossError(absl::StrCat(path, ": band ", b, " row ", r, ": ", CPLGetLastErrorMsg()));
+      if (band->RasterIO(GF_Read, 0, r, g.columns, 1, row.data(), g.columns, 1, GDT_Float32, 0,
+                         0) != CE_None) {
+        return absl::DataLossError(
+            absl::StrCat(path, ": band ", b, " row ", r, ": ", CPLGetLastErrorMsg()));
       }
       for (int c = 0; c < g.columns; ++c) nb.values(g.rows - 1 - r, c) = row[c];
     }
@@ -164,7 +174,8 @@ absl::StatusOr<RasterSet> readGeoTiff(const std::string& path) {
   return out;
 }
 
-absl::Status writeClassPng(const std::string& path, const MapSnapshot& snapshot, const Region& region) {
+absl::Status writeClassPng(const std::string& path, const MapSnapshot& snapshot,
+                           const Region& region) {
   registerGdal();
   auto range = cellsIn(snapshot.geometry(), region);
   if (!range.ok()) return range.status();
@@ -180,15 +191,17 @@ absl::Status writeClassPng(const std::string& path, const MapSnapshot& snapshot,
       if (!snapshot.observed(i)) continue;  // transparent
       const auto colour = classColour(snapshot.argmax(i));
       // Fade towards white with the cell's entropy so uncertain cells read as pale.
-      const float certainty = 1.f - snapshot.entropy(i) / std::log(static_cast<float>(snapshot.classes()));
+      const float certainty =
+          1.f - snapshot.entropy(i) / std::log(static_cast<float>(snapshot.classes()));
       for (int ch = 0; ch < 3; ++ch) {
         rgba[o + ch] = static_cast<std::uint8_t>(255 - certainty * (255 - colour[ch]));
       }
       rgba[o + 3] = 255;
     }
   }
-  if (ds->RasterIO(GF_Write, 0, 0, range->columns, range->rows, rgba.data(), range->columns, range->rows,
-                   GDT_Byte, 4, nullptr, 4, static_cast<GSpacing>(range->columns) * 4, 1) != CE_None) {
+  if (ds->RasterIO(GF_Write, 0, 0, range->columns, range->rows, rgba.data(), range->columns,
+                   range->rows, GDT_Byte, 4, nullptr, 4, static_cast<GSpacing>(range->columns) * 4,
+                   1) != CE_None) {
     return absl::InternalError(CPLGetLastErrorMsg());
   }
   setGeoTransform(*ds, range->geometry);
@@ -197,7 +210,8 @@ absl::Status writeClassPng(const std::string& path, const MapSnapshot& snapshot,
   return absl::OkStatus();
 }
 
-absl::Status writeOctomap(const std::string& path, const MapSnapshot& snapshot, const Region& region) {
+absl::Status writeOctomap(const std::string& path, const MapSnapshot& snapshot,
+                          const Region& region) {
   auto range = cellsIn(snapshot.geometry(), region);
   if (!range.ok()) return range.status();
   octomap::ColorOcTree tree(snapshot.geometry().resolution_m);
@@ -208,14 +222,16 @@ absl::Status writeOctomap(const std::string& path, const MapSnapshot& snapshot, 
       const Index i{cr.row0 + r, cr.column0 + c};
       if (!snapshot.observed(i)) continue;
       const Position p = snapshot.geometry().centreOf(i);
-      const octomap::point3d point(static_cast<float>(p.x()), static_cast<float>(p.y()), elevation(r, c));
+      const octomap::point3d point(static_cast<float>(p.x()), static_cast<float>(p.y()),
+                                   elevation(r, c));
       tree.updateNode(point, true);
       const auto colour = classColour(snapshot.argmax(i));
       tree.setNodeColor(point.x(), point.y(), point.z(), colour[0], colour[1], colour[2]);
     }
   }
   tree.updateInnerOccupancy();
-  if (!tree.write(path)) return absl::PermissionDeniedError(absl::StrCat(path, ": cannot write octree"));
+  if (!tree.write(path))
+    return absl::PermissionDeniedError(absl::StrCat(path, ": cannot write octree"));
   return absl::OkStatus();
 }
 

@@ -27,7 +27,9 @@ struct GeoFrame::Impl {
 
 namespace {
 
-std::string lastError(PJ_CONTEXT* ctx) { return proj_context_errno_string(ctx, proj_context_errno(ctx)); }
+std::string lastError(PJ_CONTEXT* ctx) {
+  return proj_context_errno_string(ctx, proj_context_errno(ctx));
+}
 
 }  // namespace
 
@@ -43,21 +45,25 @@ absl::StatusOr<GeoFrame> GeoFrame::fromCrs(const std::string& name, const std::s
     return absl::InvalidArgumentError(absl::StrCat("CRS '", crs, "': ", lastError(impl->ctx)));
   }
   if (proj_get_type(impl->projected) != PJ_TYPE_PROJECTED_CRS) {
-    return absl::InvalidArgumentError(absl::StrCat("CRS '", crs, "' is not a projected CRS in metres"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("CRS '", crs, "' is not a projected CRS in metres"));
   }
   PJ* geographic = proj_crs_get_geodetic_crs(impl->ctx, impl->projected);
   if (!geographic) {
     return absl::InvalidArgumentError(absl::StrCat("CRS '", crs, "' has no geodetic CRS"));
   }
-  PJ* raw = proj_create_crs_to_crs_from_pj(impl->ctx, geographic, impl->projected, nullptr, nullptr);
+  PJ* raw =
+      proj_create_crs_to_crs_from_pj(impl->ctx, geographic, impl->projected, nullptr, nullptr);
   proj_destroy(geographic);
   if (!raw) {
-    return absl::InvalidArgumentError(absl::StrCat("CRS '", crs, "': no transformation: ", lastError(impl->ctx)));
+    return absl::InvalidArgumentError(
+        absl::StrCat("CRS '", crs, "': no transformation: ", lastError(impl->ctx)));
   }
   // Longitude, latitude order in degrees whatever the CRS axis order says.
   impl->to_map = proj_normalize_for_visualization(impl->ctx, raw);
   proj_destroy(raw);
-  if (!impl->to_map) return absl::InternalError(absl::StrCat("CRS '", crs, "': ", lastError(impl->ctx)));
+  if (!impl->to_map)
+    return absl::InternalError(absl::StrCat("CRS '", crs, "': ", lastError(impl->ctx)));
   const char* wkt = proj_as_wkt(impl->ctx, impl->projected, PJ_WKT2_2019, nullptr);
   impl->wkt = wkt ? wkt : "";
   return GeoFrame(std::move(impl));
@@ -65,10 +71,11 @@ absl::StatusOr<GeoFrame> GeoFrame::fromCrs(const std::string& name, const std::s
 
 absl::StatusOr<GeoFrame> GeoFrame::siteCentred(const std::string& name, const std::string& body_crs,
                                                double latitude0_deg, double longitude0_deg) {
-  if (!std::isfinite(latitude0_deg) || std::abs(latitude0_deg) > 90 || !std::isfinite(longitude0_deg) ||
-      std::abs(longitude0_deg) > 360) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("site origin (", latitude0_deg, ", ", longitude0_deg, ") is not a valid latitude/longitude"));
+  if (!std::isfinite(latitude0_deg) || std::abs(latitude0_deg) > 90 ||
+      !std::isfinite(longitude0_deg) || std::abs(longitude0_deg) > 360) {
+    return absl::InvalidArgumentError(absl::StrCat("site origin (", latitude0_deg, ", ",
+                                                   longitude0_deg,
+                                                   ") is not a valid latitude/longitude"));
   }
   PJ_CONTEXT* ctx = proj_context_create();
   proj_log_level(ctx, PJ_LOG_NONE);
@@ -81,13 +88,16 @@ absl::StatusOr<GeoFrame> GeoFrame::siteCentred(const std::string& name, const st
   PJ* ellipsoid = proj_get_ellipsoid(ctx, body);
   double a = 0, b = 0, inv_f = 0;
   int computed = 0;
-  const bool ok = ellipsoid && proj_ellipsoid_get_parameters(ctx, ellipsoid, &a, &b, &computed, &inv_f);
+  const bool ok =
+      ellipsoid && proj_ellipsoid_get_parameters(ctx, ellipsoid, &a, &b, &computed, &inv_f);
   if (ellipsoid) proj_destroy(ellipsoid);
   proj_destroy(body);
   proj_context_destroy(ctx);
-  if (!ok) return absl::InvalidArgumentError(absl::StrCat("body CRS '", body_crs, "' has no ellipsoid"));
+  if (!ok)
+    return absl::InvalidArgumentError(absl::StrCat("body CRS '", body_crs, "' has no ellipsoid"));
   const auto definition = absl::StrFormat(
-      "+proj=aeqd +lat_0=%.12f +lon_0=%.12f +x_0=0 +y_0=0 +a=%.4f +b=%.4f +units=m +no_defs +type=crs",
+      "+proj=aeqd +lat_0=%.12f +lon_0=%.12f +x_0=0 +y_0=0 +a=%.4f +b=%.4f +units=m +no_defs "
+      "+type=crs",
       latitude0_deg, longitude0_deg, a, b);
   return fromCrs(name, definition);
 }
@@ -98,7 +108,8 @@ absl::StatusOr<Eigen::Vector2d> GeoFrame::toMap(const Geographic& g) const {
   c = proj_trans(impl_->to_map, PJ_FWD, c);
   if (!std::isfinite(c.xy.x) || !std::isfinite(c.xy.y)) {
     return absl::OutOfRangeError(absl::StrCat("(", g.latitude_deg, ", ", g.longitude_deg,
-                                              ") is outside the valid area of frame ", impl_->name));
+                                              ") is outside the valid area of frame ",
+                                              impl_->name));
   }
   return Eigen::Vector2d(c.xy.x, c.xy.y);
 }
@@ -108,8 +119,8 @@ absl::StatusOr<Geographic> GeoFrame::toGeographic(const Eigen::Vector2d& xy_m) c
   PJ_COORD c = proj_coord(xy_m.x(), xy_m.y(), 0, 0);
   c = proj_trans(impl_->to_map, PJ_INV, c);
   if (!std::isfinite(c.lp.lam) || !std::isfinite(c.lp.phi)) {
-    return absl::OutOfRangeError(absl::StrCat("(", xy_m.x(), ", ", xy_m.y(),
-                                              ") m is outside the valid area of frame ", impl_->name));
+    return absl::OutOfRangeError(absl::StrCat(
+        "(", xy_m.x(), ", ", xy_m.y(), ") m is outside the valid area of frame ", impl_->name));
   }
   return Geographic{c.lp.phi, c.lp.lam};
 }

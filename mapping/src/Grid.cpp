@@ -24,8 +24,9 @@ absl::StatusOr<CellRange> cellsIn(const GridGeometry& grid, const Region& region
     return absl::InvalidArgumentError("region bounds must be finite");
   }
   if ((region.min.array() > region.max.array()).any()) {
-    return absl::InvalidArgumentError(absl::StrCat("region min (", region.min.x(), ", ", region.min.y(),
-                                                   ") exceeds max (", region.max.x(), ", ", region.max.y(), ")"));
+    return absl::InvalidArgumentError(absl::StrCat("region min (", region.min.x(), ", ",
+                                                   region.min.y(), ") exceeds max (",
+                                                   region.max.x(), ", ", region.max.y(), ")"));
   }
   const auto lo = ((region.min - grid.origin_m) / grid.resolution_m).array().floor();
   const auto hi = ((region.max - grid.origin_m) / grid.resolution_m).array().ceil();
@@ -34,10 +35,10 @@ absl::StatusOr<CellRange> cellsIn(const GridGeometry& grid, const Region& region
   const int r1 = std::min(grid.rows, static_cast<int>(hi.y()));
   if (c1 <= c0 || r1 <= r0) {
     const auto max = grid.max_m();
-    return absl::OutOfRangeError(absl::StrCat(
-        "region [", region.min.x(), ", ", region.min.y(), "]-[", region.max.x(), ", ", region.max.y(),
-        "] m does not overlap the map [", grid.origin_m.x(), ", ", grid.origin_m.y(), "]-[", max.x(), ", ",
-        max.y(), "] m"));
+    return absl::OutOfRangeError(
+        absl::StrCat("region [", region.min.x(), ", ", region.min.y(), "]-[", region.max.x(), ", ",
+                     region.max.y(), "] m does not overlap the map [", grid.origin_m.x(), ", ",
+                     grid.origin_m.y(), "]-[", max.x(), ", ", max.y(), "] m"));
   }
   CellRange range;
   range.row0 = r0;

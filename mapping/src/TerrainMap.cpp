@@ -12,7 +12,8 @@ namespace {
 constexpr double kPi = 3.14159265358979323846;
 constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
 
-// Sparse kernel of Melkumyan & Ramos, as used by BKI semantic mapping: 1 at d = 0, smoothly 0 at d >= l.
+// Sparse kernel of Melkumyan & Ramos, as used by BKI semantic mapping: 1 at d = 0, smoothly 0 at d
+// >= l.
 double sparseKernel(double d, double l) {
   if (d >= l) return 0;
   const double u = 2 * kPi * d / l;
@@ -71,7 +72,8 @@ float MapSnapshot::epistemic(const Index& i) const {
 
 float MapSnapshot::expectedCost(const Index& i) const {
   float c = 0;
-  for (int k = 0; k < classes(); ++k) c += probability(i, k) * static_cast<float>(catalogue_.classes()[k].cost);
+  for (int k = 0; k < classes(); ++k)
+    c += probability(i, k) * static_cast<float>(catalogue_.classes()[k].cost);
   return c;
 }
 
@@ -85,14 +87,20 @@ int MapSnapshot::argmax(const Index& i) const {
 
 std::string MapSnapshot::layerName(const LayerRequest& request) const {
   switch (request.kind) {
-    case LayerKind::kCost: return "cost";
-    case LayerKind::kEntropy: return "entropy";
-    case LayerKind::kObservationCount: return "observation_count";
+    case LayerKind::kCost:
+      return "cost";
+    case LayerKind::kEntropy:
+      return "entropy";
+    case LayerKind::kObservationCount:
+      return "observation_count";
     case LayerKind::kClassProbability:
       return absl::StrCat("probability/", catalogue_.classes()[request.class_index].name);
-    case LayerKind::kArgmaxClass: return "argmax_class";
-    case LayerKind::kEpistemic: return "epistemic";
-    case LayerKind::kElevation: return "elevation";
+    case LayerKind::kArgmaxClass:
+      return "argmax_class";
+    case LayerKind::kEpistemic:
+      return "epistemic";
+    case LayerKind::kElevation:
+      return "elevation";
   }
   return "unknown";
 }
@@ -105,12 +113,24 @@ Layer MapSnapshot::layer(const LayerRequest& request, const CellRange& range) co
       const bool seen = observed(i);
       float v = kNaN;
       switch (request.kind) {
-        case LayerKind::kObservationCount: v = cells_->count(i.row, i.column); break;
-        case LayerKind::kCost: if (seen) v = expectedCost(i); break;
-        case LayerKind::kEntropy: if (seen) v = entropy(i); break;
-        case LayerKind::kClassProbability: if (seen) v = probability(i, request.class_index); break;
-        case LayerKind::kArgmaxClass: if (seen) v = static_cast<float>(argmax(i)); break;
-        case LayerKind::kEpistemic: v = seen ? epistemic(i) : 1.0f; break;
+        case LayerKind::kObservationCount:
+          v = cells_->count(i.row, i.column);
+          break;
+        case LayerKind::kCost:
+          if (seen) v = expectedCost(i);
+          break;
+        case LayerKind::kEntropy:
+          if (seen) v = entropy(i);
+          break;
+        case LayerKind::kClassProbability:
+          if (seen) v = probability(i, request.class_index);
+          break;
+        case LayerKind::kArgmaxClass:
+          if (seen) v = static_cast<float>(argmax(i));
+          break;
+        case LayerKind::kEpistemic:
+          v = seen ? epistemic(i) : 1.0f;
+          break;
         case LayerKind::kElevation:
           if (seen) v = cells_->elevation_sum(i.row, i.column) / cells_->weight(i.row, i.column);
           break;
@@ -129,7 +149,8 @@ TerrainMap::TerrainMap(GridGeometry geometry, GeoFrame frame, ClassCatalogue cat
       options_(options),
       cells_(std::make_shared<MapSnapshot::Cells>()) {
   const auto zeros = Layer::Zero(geometry_.rows, geometry_.columns);
-  cells_->alpha.assign(catalogue_.size(), Layer::Constant(geometry_.rows, geometry_.columns, options_.prior_alpha));
+  cells_->alpha.assign(catalogue_.size(),
+                       Layer::Constant(geometry_.rows, geometry_.columns, options_.prior_alpha));
   cells_->count = cells_->weight = cells_->elevation_sum = zeros;
   cells_->classifier_entropy_sum = cells_->mutual_information_sum = zeros;
 }
@@ -137,14 +158,15 @@ TerrainMap::TerrainMap(GridGeometry geometry, GeoFrame frame, ClassCatalogue cat
 absl::StatusOr<FusionResult> TerrainMap::fuse(const TerrainObservation& obs) {
   const int K = catalogue_.size();
   if (static_cast<int>(obs.probabilities.size()) != K) {
-    return absl::InvalidArgumentError(absl::StrCat("probabilities: expected ", K, " classes, got ",
-                                                   obs.probabilities.size()));
+    return absl::InvalidArgumentError(
+        absl::StrCat("probabilities: expected ", K, " classes, got ", obs.probabilities.size()));
   }
   double sum = 0;
   for (int k = 0; k < K; ++k) {
     const float p = obs.probabilities[k];
     if (!std::isfinite(p) || p < 0 || p > 1) {
-      return absl::InvalidArgumentError(absl::StrCat("probabilities[", k, "] = ", p, " is not in [0, 1]"));
+      return absl::InvalidArgumentError(
+          absl::StrCat("probabilities[", k, "] = ", p, " is not in [0, 1]"));
     }
     sum += p;
   }
@@ -169,8 +191,8 @@ absl::StatusOr<FusionResult> TerrainMap::fuse(const TerrainObservation& obs) {
   }
 
   const double l = options_.footprint_radius_m;
-  const double confidence =
-      std::max<double>(options_.min_confidence, 1.0 - obs.predictive_entropy / std::log(static_cast<double>(K)));
+  const double confidence = std::max<double>(
+      options_.min_confidence, 1.0 - obs.predictive_entropy / std::log(static_cast<double>(K)));
   // Cells around the track's bounding box, each weighted by its distance to the polyline.
   Eigen::Vector2d lo = obs.track_m.front().head<2>(), hi = lo;
   for (const auto& p : obs.track_m) lo = lo.cwiseMin(p.head<2>()), hi = hi.cwiseMax(p.head<2>());
@@ -187,7 +209,8 @@ absl::StatusOr<FusionResult> TerrainMap::fuse(const TerrainObservation& obs) {
   if (track.back() != obs.track_m.back()) track.push_back(obs.track_m.back());
 
   std::lock_guard lock(mutex_);
-  if (cells_.use_count() > 1) cells_ = std::make_shared<MapSnapshot::Cells>(*cells_);  // copy-on-write
+  if (cells_.use_count() > 1)
+    cells_ = std::make_shared<MapSnapshot::Cells>(*cells_);  // copy-on-write
   auto& cells = *cells_;
   FusionResult result;
   for (int r = range->row0; r < range->row0 + range->rows; ++r) {
@@ -203,7 +226,8 @@ absl::StatusOr<FusionResult> TerrainMap::fuse(const TerrainObservation& obs) {
       }
       const double w = confidence * sparseKernel(d, l);
       if (w <= 0) continue;
-      for (int k = 0; k < K; ++k) cells.alpha[k](r, c) += static_cast<float>(w * obs.probabilities[k]);
+      for (int k = 0; k < K; ++k)
+        cells.alpha[k](r, c) += static_cast<float>(w * obs.probabilities[k]);
       cells.count(r, c) += 1;
       cells.weight(r, c) += static_cast<float>(w);
       cells.elevation_sum(r, c) += static_cast<float>(w * z);

@@ -17,7 +17,8 @@ CostField::CostField(std::shared_ptr<const mapping::MapSnapshot> snapshot, CostO
 absl::StatusOr<CostField> CostField::build(std::shared_ptr<const mapping::MapSnapshot> snapshot,
                                            const CostOptions& options) {
   if (!std::isfinite(options.risk_weight) || options.risk_weight < 0) {
-    return absl::InvalidArgumentError(absl::StrCat("risk_weight must be >= 0, got ", options.risk_weight));
+    return absl::InvalidArgumentError(
+        absl::StrCat("risk_weight must be >= 0, got ", options.risk_weight));
   }
   CostField f(std::move(snapshot), options);
   const auto& s = *f.snapshot_;
@@ -35,7 +36,8 @@ absl::StatusOr<CostField> CostField::build(std::shared_ptr<const mapping::MapSna
       const double expected = seen ? s.expectedCost(i) : prior_cost;
       const double u = seen ? std::clamp(s.entropy(i) / log_k, 0.0, 1.0) : 1.0;
       const bool lethal = seen && s.catalogue().classes()[s.argmax(i)].lethal;
-      const bool blocked = lethal || (!seen && options.unknown_cells == UnknownCellPolicy::kForbidden);
+      const bool blocked =
+          lethal || (!seen && options.unknown_cells == UnknownCellPolicy::kForbidden);
       f.expected_(r, c) = static_cast<float>(expected);
       f.uncertainty_(r, c) = static_cast<float>(u);
       f.cost_(r, c) = static_cast<float>(expected + options.risk_weight * u);
@@ -78,7 +80,8 @@ double CostField::segmentCost(const Position& a, const Position& b) const {
 
 std::optional<double> CostField::firstBlockedFraction(const Position& a, const Position& b) const {
   const double length = (b - a).norm();
-  const int pieces = std::max(1, static_cast<int>(std::ceil(length / (geometry().resolution_m / 4))));
+  const int pieces =
+      std::max(1, static_cast<int>(std::ceil(length / (geometry().resolution_m / 4))));
   for (int k = 0; k < pieces; ++k) {
     const auto i = geometry().indexOf(a + (b - a) * ((k + 0.5) / pieces));
     if (!i || blocked_(i->row, i->column)) return static_cast<double>(k) / pieces;

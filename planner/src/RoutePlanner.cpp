@@ -60,7 +60,9 @@ class CostFieldObjective : public ob::OptimizationObjective {
     description_ = "Regolith cost field integral";
     setCostToGoHeuristic(&ob::goalRegionCostToGo);
   }
-  ob::Cost stateCost(const ob::State* s) const override { return ob::Cost(1.0 + field_.costAt(toPosition(s))); }
+  ob::Cost stateCost(const ob::State* s) const override {
+    return ob::Cost(1.0 + field_.costAt(toPosition(s)));
+  }
   ob::Cost motionCost(const ob::State* a, const ob::State* b) const override {
     const double c = field_.segmentCost(toPosition(a), toPosition(b));
     // Lazy planners cost edges before checking them; a finite penalty keeps their graph search
@@ -90,7 +92,8 @@ class CostFieldMotionValidator : public ob::MotionValidator {
     ok ? ++valid_ : ++invalid_;
     return ok;
   }
-  bool checkMotion(const ob::State* a, const ob::State* b, std::pair<ob::State*, double>& last_valid) const override {
+  bool checkMotion(const ob::State* a, const ob::State* b,
+                   std::pair<ob::State*, double>& last_valid) const override {
     const auto blocked = field_.firstBlockedFraction(toPosition(a), toPosition(b));
     if (!blocked) {
       ++valid_;
@@ -108,15 +111,24 @@ class CostFieldMotionValidator : public ob::MotionValidator {
 
 ob::PlannerPtr makePlanner(PlannerKind kind, const ob::SpaceInformationPtr& si) {
   switch (kind) {
-    case PlannerKind::kRrtStar: return std::make_shared<og::RRTstar>(si);
-    case PlannerKind::kInformedRrtStar: return std::make_shared<og::InformedRRTstar>(si);
-    case PlannerKind::kBitStar: return std::make_shared<og::BITstar>(si);
-    case PlannerKind::kPrmStar: return std::make_shared<og::PRMstar>(si);
-    case PlannerKind::kRrtConnect: return std::make_shared<og::RRTConnect>(si);
-    case PlannerKind::kAbitStar: return std::make_shared<og::ABITstar>(si);
-    case PlannerKind::kAitStar: return std::make_shared<og::AITstar>(si);
-    case PlannerKind::kLazyPrmStar: return std::make_shared<og::LazyPRMstar>(si);
-    case PlannerKind::kFmtStar: return std::make_shared<og::FMT>(si);
+    case PlannerKind::kRrtStar:
+      return std::make_shared<og::RRTstar>(si);
+    case PlannerKind::kInformedRrtStar:
+      return std::make_shared<og::InformedRRTstar>(si);
+    case PlannerKind::kBitStar:
+      return std::make_shared<og::BITstar>(si);
+    case PlannerKind::kPrmStar:
+      return std::make_shared<og::PRMstar>(si);
+    case PlannerKind::kRrtConnect:
+      return std::make_shared<og::RRTConnect>(si);
+    case PlannerKind::kAbitStar:
+      return std::make_shared<og::ABITstar>(si);
+    case PlannerKind::kAitStar:
+      return std::make_shared<og::AITstar>(si);
+    case PlannerKind::kLazyPrmStar:
+      return std::make_shared<og::LazyPRMstar>(si);
+    case PlannerKind::kFmtStar:
+      return std::make_shared<og::FMT>(si);
   }
   return nullptr;
 }
@@ -126,13 +138,13 @@ absl::Status checkEndpoint(const CostField& field, const Position& p, const char
   const auto& g = field.geometry();
   if (!g.contains(p)) {
     const auto max = g.max_m();
-    return absl::OutOfRangeError(absl::StrCat(which, " (", p.x(), ", ", p.y(), ") m is outside the map [",
-                                              g.origin_m.x(), ", ", g.origin_m.y(), "]-[", max.x(), ", ",
-                                              max.y(), "] m"));
+    return absl::OutOfRangeError(
+        absl::StrCat(which, " (", p.x(), ", ", p.y(), ") m is outside the map [", g.origin_m.x(),
+                     ", ", g.origin_m.y(), "]-[", max.x(), ", ", max.y(), "] m"));
   }
   if (!field.traversable(p)) {
-    return absl::FailedPreconditionError(
-        absl::StrCat(which, " (", p.x(), ", ", p.y(), ") m is on an obstacle (lethal or forbidden cell)"));
+    return absl::FailedPreconditionError(absl::StrCat(
+        which, " (", p.x(), ", ", p.y(), ") m is on an obstacle (lethal or forbidden cell)"));
   }
   return absl::OkStatus();
 }
@@ -161,7 +173,8 @@ std::vector<std::string> plannerNames() {
   return out;
 }
 
-absl::StatusOr<std::vector<Position>> gridOptimalRoute(const CostField& field, const Position& start,
+absl::StatusOr<std::vector<Position>> gridOptimalRoute(const CostField& field,
+                                                       const Position& start,
                                                        const Position& goal) {
   if (auto s = checkEndpoint(field, start, "start"); !s.ok()) return s;
   if (auto s = checkEndpoint(field, goal, "goal"); !s.ok()) return s;
@@ -170,11 +183,24 @@ absl::StatusOr<std::vector<Position>> gridOptimalRoute(const CostField& field, c
   const auto id = [&](int r, int c) { return static_cast<std::size_t>(r) * g.columns + c; };
   // 16-connected moves: the 8 neighbours plus the knight moves, so routes may leave a cell at
   // 26.6 degrees as well as at multiples of 45.
-  static constexpr std::array<std::array<int, 2>, 16> kMoves = {{{0, 1}, {1, 0}, {0, -1}, {-1, 0},
-                                                                {1, 1}, {1, -1}, {-1, 1}, {-1, -1},
-                                                                {1, 2}, {2, 1}, {-1, 2}, {-2, 1},
-                                                                {1, -2}, {2, -1}, {-1, -2}, {-2, -1}}};
-  std::vector<double> dist(static_cast<std::size_t>(g.rows) * g.columns, std::numeric_limits<double>::infinity());
+  static constexpr std::array<std::array<int, 2>, 16> kMoves = {{{0, 1},
+                                                                 {1, 0},
+                                                                 {0, -1},
+                                                                 {-1, 0},
+                                                                 {1, 1},
+                                                                 {1, -1},
+                                                                 {-1, 1},
+                                                                 {-1, -1},
+                                                                 {1, 2},
+                                                                 {2, 1},
+                                                                 {-1, 2},
+                                                                 {-2, 1},
+                                                                 {1, -2},
+                                                                 {2, -1},
+                                                                 {-1, -2},
+                                                                 {-2, -1}}};
+  std::vector<double> dist(static_cast<std::size_t>(g.rows) * g.columns,
+                           std::numeric_limits<double>::infinity());
   std::vector<std::int64_t> parent(dist.size(), -1);
   using Entry = std::pair<double, std::size_t>;
   std::priority_queue<Entry, std::vector<Entry>, std::greater<>> open;
@@ -190,7 +216,8 @@ absl::StatusOr<std::vector<Position>> gridOptimalRoute(const CostField& field, c
     const Position pu = g.centreOf({r, c});
     for (const auto& m : kMoves) {
       const int nr = r + m[0], nc = c + m[1];
-      if (nr < 0 || nc < 0 || nr >= g.rows || nc >= g.columns || !field.traversable(mapping::Index{nr, nc})) {
+      if (nr < 0 || nc < 0 || nr >= g.rows || nc >= g.columns ||
+          !field.traversable(mapping::Index{nr, nc})) {
         continue;
       }
       const double nd = d + field.segmentCost(pu, g.centreOf({nr, nc}));
@@ -203,8 +230,9 @@ absl::StatusOr<std::vector<Position>> gridOptimalRoute(const CostField& field, c
     }
   }
   if (!std::isfinite(dist[target])) {
-    return absl::NotFoundError(absl::StrCat("goal (", goal.x(), ", ", goal.y(), ") m is unreachable from start (",
-                                            start.x(), ", ", start.y(), ") m"));
+    return absl::NotFoundError(absl::StrCat("goal (", goal.x(), ", ", goal.y(),
+                                            ") m is unreachable from start (", start.x(), ", ",
+                                            start.y(), ") m"));
   }
   std::vector<Position> route = {goal};
   for (std::int64_t v = static_cast<std::int64_t>(target); v >= 0; v = parent[v]) {
@@ -236,7 +264,8 @@ absl::StatusOr<Route> planRoute(const CostField& field, const PlanRequest& reque
   space->setBounds(bounds);
   og::SimpleSetup ss(space);
   const auto si = ss.getSpaceInformation();
-  ss.setStateValidityChecker([&field](const ob::State* s) { return field.traversable(toPosition(s)); });
+  ss.setStateValidityChecker(
+      [&field](const ob::State* s) { return field.traversable(toPosition(s)); });
   si->setMotionValidator(std::make_shared<CostFieldMotionValidator>(si, field));
   ob::ScopedState<> start(space), goal(space);
   start[0] = request.start.x(), start[1] = request.start.y();
@@ -247,7 +276,8 @@ absl::StatusOr<Route> planRoute(const CostField& field, const PlanRequest& reque
 
   auto ptc = ob::timedPlannerTerminationCondition(request.time_budget_s);
   if (request.cancelled) {
-    ptc = ob::plannerOrTerminationCondition(ptc, ob::PlannerTerminationCondition(request.cancelled));
+    ptc =
+        ob::plannerOrTerminationCondition(ptc, ob::PlannerTerminationCondition(request.cancelled));
   }
   const auto t0 = std::chrono::steady_clock::now();
   ob::PlannerStatus status = ob::PlannerStatus::UNKNOWN;
@@ -256,13 +286,16 @@ absl::StatusOr<Route> planRoute(const CostField& field, const PlanRequest& reque
   } catch (const ompl::Exception& e) {
     return absl::InternalError(absl::StrCat(plannerName(request.planner), " failed: ", e.what()));
   }
-  if (status != ob::PlannerStatus::EXACT_SOLUTION && status != ob::PlannerStatus::APPROXIMATE_SOLUTION) {
-    if (request.cancelled && request.cancelled()) return absl::CancelledError("planning was cancelled");
-    return absl::DeadlineExceededError(absl::StrCat(plannerName(request.planner), " found no route within ",
-                                                    request.time_budget_s, " s"));
+  if (status != ob::PlannerStatus::EXACT_SOLUTION &&
+      status != ob::PlannerStatus::APPROXIMATE_SOLUTION) {
+    if (request.cancelled && request.cancelled())
+      return absl::CancelledError("planning was cancelled");
+    return absl::DeadlineExceededError(absl::StrCat(
+        plannerName(request.planner), " found no route within ", request.time_budget_s, " s"));
   }
   if (request.planner == PlannerKind::kRrtConnect) ss.simplifySolution(ptc);
-  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
   Route route;
   route.planner = plannerName(request.planner);

@@ -38,8 +38,8 @@ absl::StatusOr<ModelInputs> ModelInputs::fromBundle(const classifier::BundleInfo
   for (const auto& c : info.input_channels) {
     const auto it = std::find(available.begin(), available.end(), c);
     if (it == available.end()) {
-      return absl::FailedPreconditionError(
-          absl::StrCat("model input channel '", c, "' is not provided by telemetry (IMU or wheel channels)"));
+      return absl::FailedPreconditionError(absl::StrCat(
+          "model input channel '", c, "' is not provided by telemetry (IMU or wheel channels)"));
     }
     in.frame_rows.push_back(it - available.begin());
   }
@@ -61,12 +61,15 @@ TelemetrySession::TelemetrySession(const classifier::ModelBundle& bundle, const 
           bundle.info().sample_rate_hz) {}
 
 absl::Status TelemetrySession::validate(const v1::TelemetryChunk& chunk) const {
-  if (rover_id_.empty() && chunk.rover_id().empty()) return invalid("rover_id", "required on the first chunk");
+  if (rover_id_.empty() && chunk.rover_id().empty())
+    return invalid("rover_id", "required on the first chunk");
   if (!rover_id_.empty() && !chunk.rover_id().empty() && chunk.rover_id() != rover_id_) {
-    return invalid("rover_id", absl::StrCat("changed from '", rover_id_, "' to '", chunk.rover_id(), "'"));
+    return invalid("rover_id",
+                   absl::StrCat("changed from '", rover_id_, "' to '", chunk.rover_id(), "'"));
   }
   if (!chunk.frame().empty() && chunk.frame() != map_.frame().name()) {
-    return invalid("frame", absl::StrCat("'", chunk.frame(), "' is not the map frame '", map_.frame().name(), "'"));
+    return invalid("frame", absl::StrCat("'", chunk.frame(), "' is not the map frame '",
+                                         map_.frame().name(), "'"));
   }
   if (chunk.sequence() != 0 && last_sequence_ != 0 && chunk.sequence() != last_sequence_ + 1) {
     return invalid("sequence", absl::StrCat(chunk.sequence(), " does not follow ", last_sequence_));
@@ -76,7 +79,9 @@ absl::Status TelemetrySession::validate(const v1::TelemetryChunk& chunk) const {
     const auto& s = chunk.imu(i);
     const std::string f = absl::StrCat("imu[", i, "]");
     if (s.time_ns() <= last) {
-      return invalid(f + ".time_ns", absl::StrCat(s.time_ns(), " is not after the previous IMU sample (", last, ")"));
+      return invalid(
+          f + ".time_ns",
+          absl::StrCat(s.time_ns(), " is not after the previous IMU sample (", last, ")"));
     }
     last = s.time_ns();
     const std::pair<const char*, double> values[] = {
@@ -95,16 +100,21 @@ absl::Status TelemetrySession::validate(const v1::TelemetryChunk& chunk) const {
     const auto& s = chunk.joints(i);
     const std::string f = absl::StrCat("joints[", i, "]");
     if (s.time_ns() <= last) {
-      return invalid(f + ".time_ns", absl::StrCat(s.time_ns(), " is not after the previous joint sample (", last, ")"));
+      return invalid(
+          f + ".time_ns",
+          absl::StrCat(s.time_ns(), " is not after the previous joint sample (", last, ")"));
     }
     last = s.time_ns();
     if (inputs_.needs_joints && s.wheels_size() != inputs_.wheels) {
-      return invalid(f + ".wheels", absl::StrCat("expected ", inputs_.wheels, " wheels, got ", s.wheels_size()));
+      return invalid(f + ".wheels",
+                     absl::StrCat("expected ", inputs_.wheels, " wheels, got ", s.wheels_size()));
     }
     for (int w = 0; w < s.wheels_size(); ++w) {
       const auto& ws = s.wheels(w);
-      if (!finite(ws.speed_rad_s()) || !finite(ws.acceleration_rad_s2()) || !finite(ws.effort_nm())) {
-        return invalid(absl::StrCat(f, ".wheels[", w, "]"), "speed, acceleration and effort must be finite");
+      if (!finite(ws.speed_rad_s()) || !finite(ws.acceleration_rad_s2()) ||
+          !finite(ws.effort_nm())) {
+        return invalid(absl::StrCat(f, ".wheels[", w, "]"),
+                       "speed, acceleration and effort must be finite");
       }
     }
   }
@@ -113,7 +123,8 @@ absl::Status TelemetrySession::validate(const v1::TelemetryChunk& chunk) const {
     const auto& p = chunk.poses(i);
     const std::string f = absl::StrCat("poses[", i, "]");
     if (p.time_ns() <= last) {
-      return invalid(f + ".time_ns", absl::StrCat(p.time_ns(), " is not after the previous pose (", last, ")"));
+      return invalid(f + ".time_ns",
+                     absl::StrCat(p.time_ns(), " is not after the previous pose (", last, ")"));
     }
     last = p.time_ns();
     if (!finite(p.x_m()) || !finite(p.y_m()) || !finite(p.z_m()) || !finite(p.yaw_rad())) {
@@ -123,7 +134,8 @@ absl::Status TelemetrySession::validate(const v1::TelemetryChunk& chunk) const {
   return absl::OkStatus();
 }
 
-absl::StatusOr<std::vector<v1::TerrainEstimate>> TelemetrySession::ingest(const v1::TelemetryChunk& chunk) {
+absl::StatusOr<std::vector<v1::TerrainEstimate>> TelemetrySession::ingest(
+    const v1::TelemetryChunk& chunk) {
   if (auto s = validate(chunk); !s.ok()) return s;
   if (rover_id_.empty()) rover_id_ = chunk.rover_id();
   if (chunk.sequence() != 0) last_sequence_ = chunk.sequence();
@@ -136,9 +148,12 @@ absl::StatusOr<std::vector<v1::TerrainEstimate>> TelemetrySession::ingest(const 
   // Validation guarantees increasing times, so the aligner cannot refuse these samples.
   if (inputs_.needs_imu) {
     for (const auto& s : chunk.imu()) {
-      const float v[6] = {static_cast<float>(s.angular_velocity_x_rad_s()), static_cast<float>(s.angular_velocity_y_rad_s()),
-                          static_cast<float>(s.angular_velocity_z_rad_s()), static_cast<float>(s.linear_acceleration_x_m_s2()),
-                          static_cast<float>(s.linear_acceleration_y_m_s2()), static_cast<float>(s.linear_acceleration_z_m_s2())};
+      const float v[6] = {static_cast<float>(s.angular_velocity_x_rad_s()),
+                          static_cast<float>(s.angular_velocity_y_rad_s()),
+                          static_cast<float>(s.angular_velocity_z_rad_s()),
+                          static_cast<float>(s.linear_acceleration_x_m_s2()),
+                          static_cast<float>(s.linear_acceleration_y_m_s2()),
+                          static_cast<float>(s.linear_acceleration_z_m_s2())};
       if (auto st = aligner_.push(kImuStream, s.time_ns(), v); !st.ok()) return st;
     }
   }
@@ -162,7 +177,8 @@ absl::StatusOr<std::vector<v1::TerrainEstimate>> TelemetrySession::ingest(const 
   std::vector<v1::TerrainEstimate> estimates;
   for (std::size_t f = 0; f < frames.size(); ++f) {
     std::vector<float> selected(inputs_.frame_rows.size());
-    for (std::size_t c = 0; c < selected.size(); ++c) selected[c] = frames[f][inputs_.frame_rows[c]];
+    for (std::size_t c = 0; c < selected.size(); ++c)
+      selected[c] = frames[f][inputs_.frame_rows[c]];
     frames_.push_back(std::move(selected));
     frame_times_.push_back(times[f]);
     ++frames_since_window_;

@@ -17,26 +17,40 @@ constexpr double kDefaultPlanSeconds = 1.0;
 const char* kVersion = "0.1.0";
 
 absl::StatusOr<mapping::Region> regionOf(const v1::Region& r, const mapping::GridGeometry& g) {
-  if (r.min_x_m() == 0 && r.min_y_m() == 0 && r.max_x_m() == 0 && r.max_y_m() == 0) return g.extent();
+  if (r.min_x_m() == 0 && r.min_y_m() == 0 && r.max_x_m() == 0 && r.max_y_m() == 0)
+    return g.extent();
   return mapping::Region{{r.min_x_m(), r.min_y_m()}, {r.max_x_m(), r.max_y_m()}};
 }
 
-absl::StatusOr<std::vector<mapping::LayerRequest>> layersOf(const google::protobuf::RepeatedField<int>& layers,
-                                                            int classes) {
+absl::StatusOr<std::vector<mapping::LayerRequest>> layersOf(
+    const google::protobuf::RepeatedField<int>& layers, int classes) {
   std::vector<mapping::LayerRequest> out;
   for (int i = 0; i < layers.size(); ++i) {
     switch (static_cast<v1::MapLayer>(layers[i])) {
-      case v1::MAP_LAYER_COST: out.push_back({mapping::LayerKind::kCost}); break;
-      case v1::MAP_LAYER_ENTROPY: out.push_back({mapping::LayerKind::kEntropy}); break;
-      case v1::MAP_LAYER_OBSERVATION_COUNT: out.push_back({mapping::LayerKind::kObservationCount}); break;
-      case v1::MAP_LAYER_ARGMAX_CLASS: out.push_back({mapping::LayerKind::kArgmaxClass}); break;
-      case v1::MAP_LAYER_EPISTEMIC: out.push_back({mapping::LayerKind::kEpistemic}); break;
-      case v1::MAP_LAYER_ELEVATION: out.push_back({mapping::LayerKind::kElevation}); break;
+      case v1::MAP_LAYER_COST:
+        out.push_back({mapping::LayerKind::kCost});
+        break;
+      case v1::MAP_LAYER_ENTROPY:
+        out.push_back({mapping::LayerKind::kEntropy});
+        break;
+      case v1::MAP_LAYER_OBSERVATION_COUNT:
+        out.push_back({mapping::LayerKind::kObservationCount});
+        break;
+      case v1::MAP_LAYER_ARGMAX_CLASS:
+        out.push_back({mapping::LayerKind::kArgmaxClass});
+        break;
+      case v1::MAP_LAYER_EPISTEMIC:
+        out.push_back({mapping::LayerKind::kEpistemic});
+        break;
+      case v1::MAP_LAYER_ELEVATION:
+        out.push_back({mapping::LayerKind::kElevation});
+        break;
       case v1::MAP_LAYER_CLASS_PROBABILITY:
         for (int k = 0; k < classes; ++k) out.push_back({mapping::LayerKind::kClassProbability, k});
         break;
       default:
-        return absl::InvalidArgumentError(absl::StrCat("layers[", i, "]: ", layers[i], " is not a map layer"));
+        return absl::InvalidArgumentError(
+            absl::StrCat("layers[", i, "]: ", layers[i], " is not a map layer"));
     }
   }
   return out;
@@ -44,13 +58,20 @@ absl::StatusOr<std::vector<mapping::LayerRequest>> layersOf(const google::protob
 
 v1::MapLayer protoLayer(mapping::LayerKind kind) {
   switch (kind) {
-    case mapping::LayerKind::kCost: return v1::MAP_LAYER_COST;
-    case mapping::LayerKind::kEntropy: return v1::MAP_LAYER_ENTROPY;
-    case mapping::LayerKind::kObservationCount: return v1::MAP_LAYER_OBSERVATION_COUNT;
-    case mapping::LayerKind::kClassProbability: return v1::MAP_LAYER_CLASS_PROBABILITY;
-    case mapping::LayerKind::kArgmaxClass: return v1::MAP_LAYER_ARGMAX_CLASS;
-    case mapping::LayerKind::kEpistemic: return v1::MAP_LAYER_EPISTEMIC;
-    case mapping::LayerKind::kElevation: return v1::MAP_LAYER_ELEVATION;
+    case mapping::LayerKind::kCost:
+      return v1::MAP_LAYER_COST;
+    case mapping::LayerKind::kEntropy:
+      return v1::MAP_LAYER_ENTROPY;
+    case mapping::LayerKind::kObservationCount:
+      return v1::MAP_LAYER_OBSERVATION_COUNT;
+    case mapping::LayerKind::kClassProbability:
+      return v1::MAP_LAYER_CLASS_PROBABILITY;
+    case mapping::LayerKind::kArgmaxClass:
+      return v1::MAP_LAYER_ARGMAX_CLASS;
+    case mapping::LayerKind::kEpistemic:
+      return v1::MAP_LAYER_EPISTEMIC;
+    case mapping::LayerKind::kElevation:
+      return v1::MAP_LAYER_ELEVATION;
   }
   return v1::MAP_LAYER_UNSPECIFIED;
 }
@@ -67,16 +88,27 @@ absl::StatusOr<planner::PlannerKind> plannerOf(v1::Planner p) {
   using planner::PlannerKind;
   switch (p) {
     case v1::PLANNER_UNSPECIFIED:
-    case v1::PLANNER_INFORMED_RRT_STAR: return PlannerKind::kInformedRrtStar;
-    case v1::PLANNER_RRT_STAR: return PlannerKind::kRrtStar;
-    case v1::PLANNER_BIT_STAR: return PlannerKind::kBitStar;
-    case v1::PLANNER_PRM_STAR: return PlannerKind::kPrmStar;
-    case v1::PLANNER_RRT_CONNECT: return PlannerKind::kRrtConnect;
-    case v1::PLANNER_ABIT_STAR: return PlannerKind::kAbitStar;
-    case v1::PLANNER_AIT_STAR: return PlannerKind::kAitStar;
-    case v1::PLANNER_LAZY_PRM_STAR: return PlannerKind::kLazyPrmStar;
-    case v1::PLANNER_FMT_STAR: return PlannerKind::kFmtStar;
-    default: return absl::NotFoundError(absl::StrCat("planner: ", static_cast<int>(p), " is not a known planner"));
+    case v1::PLANNER_INFORMED_RRT_STAR:
+      return PlannerKind::kInformedRrtStar;
+    case v1::PLANNER_RRT_STAR:
+      return PlannerKind::kRrtStar;
+    case v1::PLANNER_BIT_STAR:
+      return PlannerKind::kBitStar;
+    case v1::PLANNER_PRM_STAR:
+      return PlannerKind::kPrmStar;
+    case v1::PLANNER_RRT_CONNECT:
+      return PlannerKind::kRrtConnect;
+    case v1::PLANNER_ABIT_STAR:
+      return PlannerKind::kAbitStar;
+    case v1::PLANNER_AIT_STAR:
+      return PlannerKind::kAitStar;
+    case v1::PLANNER_LAZY_PRM_STAR:
+      return PlannerKind::kLazyPrmStar;
+    case v1::PLANNER_FMT_STAR:
+      return PlannerKind::kFmtStar;
+    default:
+      return absl::NotFoundError(
+          absl::StrCat("planner: ", static_cast<int>(p), " is not a known planner"));
   }
 }
 
@@ -88,17 +120,19 @@ grpc::Status toGrpc(const absl::Status& status) {
 }
 
 TerrainAdvisorService::TerrainAdvisorService(std::shared_ptr<const classifier::ModelBundle> bundle,
-                                             std::shared_ptr<mapping::TerrainMap> map, ModelInputs inputs)
+                                             std::shared_ptr<mapping::TerrainMap> map,
+                                             ModelInputs inputs)
     : bundle_(std::move(bundle)), map_(std::move(map)), inputs_(std::move(inputs)) {}
 
 absl::StatusOr<std::unique_ptr<TerrainAdvisorService>> TerrainAdvisorService::create(
-    std::shared_ptr<const classifier::ModelBundle> bundle, std::shared_ptr<mapping::TerrainMap> map) {
+    std::shared_ptr<const classifier::ModelBundle> bundle,
+    std::shared_ptr<mapping::TerrainMap> map) {
   if (bundle->info().class_names != map->catalogue().names()) {
     std::string model, catalogue;
     for (const auto& n : bundle->info().class_names) model += " " + n;
     for (const auto& n : map->catalogue().names()) catalogue += " " + n;
-    return absl::FailedPreconditionError(
-        absl::StrCat("model classes [", model, " ] differ from the map catalogue [", catalogue, " ]"));
+    return absl::FailedPreconditionError(absl::StrCat(
+        "model classes [", model, " ] differ from the map catalogue [", catalogue, " ]"));
   }
   auto inputs = ModelInputs::fromBundle(bundle->info());
   if (!inputs.ok()) return inputs.status();
@@ -107,11 +141,13 @@ absl::StatusOr<std::unique_ptr<TerrainAdvisorService>> TerrainAdvisorService::cr
 }
 
 grpc::Status TerrainAdvisorService::StreamTelemetry(
-    grpc::ServerContext* context, grpc::ServerReaderWriter<v1::TerrainEstimate, v1::TelemetryChunk>* stream) {
+    grpc::ServerContext* context,
+    grpc::ServerReaderWriter<v1::TerrainEstimate, v1::TelemetryChunk>* stream) {
   TelemetrySession session(*bundle_, inputs_, *map_);
   v1::TelemetryChunk chunk;
   while (stream->Read(&chunk)) {
-    if (context->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "stream cancelled by the client");
+    if (context->IsCancelled())
+      return grpc::Status(grpc::StatusCode::CANCELLED, "stream cancelled by the client");
     auto estimates = session.ingest(chunk);
     if (!estimates.ok()) return toGrpc(estimates.status());
     for (const auto& e : *estimates) {
@@ -129,7 +165,9 @@ grpc::Status TerrainAdvisorService::GetMap(grpc::ServerContext*, const v1::GetMa
   auto layers = layersOf(request->layers(), snapshot->classes());
   if (!layers.ok()) return toGrpc(layers.status());
   if (layers->empty()) {
-    *layers = {{mapping::LayerKind::kCost}, {mapping::LayerKind::kEntropy}, {mapping::LayerKind::kObservationCount}};
+    *layers = {{mapping::LayerKind::kCost},
+               {mapping::LayerKind::kEntropy},
+               {mapping::LayerKind::kObservationCount}};
   }
   auto raster = mapping::rasterFromSnapshot(*snapshot, *region, *layers);
   if (!raster.ok()) return toGrpc(raster.status());
@@ -150,7 +188,8 @@ grpc::Status TerrainAdvisorService::GetMap(grpc::ServerContext*, const v1::GetMa
   return grpc::Status::OK;
 }
 
-grpc::Status TerrainAdvisorService::ExportMap(grpc::ServerContext* context, const v1::ExportMapRequest* request,
+grpc::Status TerrainAdvisorService::ExportMap(grpc::ServerContext* context,
+                                              const v1::ExportMapRequest* request,
                                               grpc::ServerWriter<v1::FileChunk>* writer) {
   namespace fs = std::filesystem;
   const auto snapshot = map_->snapshot();
@@ -189,7 +228,8 @@ grpc::Status TerrainAdvisorService::ExportMap(grpc::ServerContext* context, cons
       break;
     default:
       return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                          absl::StrCat("format: ", static_cast<int>(request->format()), " is not an export format"));
+                          absl::StrCat("format: ", static_cast<int>(request->format()),
+                                       " is not an export format"));
   }
   if (!written.ok()) return toGrpc(written);
   std::ifstream in(dir / name, std::ios::binary);
@@ -197,7 +237,8 @@ grpc::Status TerrainAdvisorService::ExportMap(grpc::ServerContext* context, cons
   std::string buffer(kFileChunkBytes, '\0');
   std::uint64_t offset = 0;
   do {
-    if (context->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "export cancelled");
+    if (context->IsCancelled())
+      return grpc::Status(grpc::StatusCode::CANCELLED, "export cancelled");
     in.read(buffer.data(), static_cast<std::streamsize>(buffer.size()));
     const auto n = static_cast<std::size_t>(in.gcount());
     v1::FileChunk chunk;
@@ -214,7 +255,8 @@ grpc::Status TerrainAdvisorService::ExportMap(grpc::ServerContext* context, cons
   return grpc::Status::OK;
 }
 
-grpc::Status TerrainAdvisorService::PlanPath(grpc::ServerContext* context, const v1::PlanPathRequest* request,
+grpc::Status TerrainAdvisorService::PlanPath(grpc::ServerContext* context,
+                                             const v1::PlanPathRequest* request,
                                              v1::PlanPathResponse* response) {
   auto kind = plannerOf(request->planner());
   if (!kind.ok()) return toGrpc(kind.status());
@@ -235,12 +277,15 @@ grpc::Status TerrainAdvisorService::PlanPath(grpc::ServerContext* context, const
   plan.start = {request->start().x_m(), request->start().y_m()};
   plan.goal = {request->goal().x_m(), request->goal().y_m()};
   plan.planner = *kind;
-  plan.time_budget_s = request->time_budget_s() > 0 ? request->time_budget_s() : kDefaultPlanSeconds;
+  plan.time_budget_s =
+      request->time_budget_s() > 0 ? request->time_budget_s() : kDefaultPlanSeconds;
   // The client's deadline caps the budget, leaving a little time to answer.
-  const auto remaining = std::chrono::duration<double>(context->deadline() - std::chrono::system_clock::now()).count();
+  const auto remaining =
+      std::chrono::duration<double>(context->deadline() - std::chrono::system_clock::now()).count();
   if (remaining < plan.time_budget_s) plan.time_budget_s = remaining * 0.9;
   if (plan.time_budget_s <= 0) {
-    return grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, "the request deadline leaves no time to plan");
+    return grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED,
+                        "the request deadline leaves no time to plan");
   }
   plan.cancelled = [context] { return context->IsCancelled(); };
   auto route = planner::planRoute(*field, plan);
@@ -273,7 +318,8 @@ grpc::Status TerrainAdvisorService::PlanPath(grpc::ServerContext* context, const
   return grpc::Status::OK;
 }
 
-grpc::Status TerrainAdvisorService::GetServerInfo(grpc::ServerContext*, const v1::GetServerInfoRequest*,
+grpc::Status TerrainAdvisorService::GetServerInfo(grpc::ServerContext*,
+                                                  const v1::GetServerInfoRequest*,
                                                   v1::ServerInfo* response) {
   response->set_version(kVersion);
   const auto& info = bundle_->info();

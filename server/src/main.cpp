@@ -20,7 +20,8 @@ std::atomic<bool> g_stop{false};
 extern "C" void onSignal(int) { g_stop = true; }
 
 bool isLoopback(const std::string& address) {
-  return address.rfind("127.", 0) == 0 || address.rfind("localhost:", 0) == 0 || address.rfind("[::1]", 0) == 0;
+  return address.rfind("127.", 0) == 0 || address.rfind("localhost:", 0) == 0 ||
+         address.rfind("[::1]", 0) == 0;
 }
 
 int fail(const absl::Status& s, const char* what) {
@@ -37,42 +38,56 @@ int main(int argc, char** argv) {
   double lat0 = 18.4447, lon0 = 77.4508;
   std::vector<double> origin = {-60, -60}, size = {120, 120};
   double resolution = 0.5;
-  app.add_option("--address", address, "host:port to listen on (port 0 picks a free one)")->capture_default_str();
-  app.add_option("--model", model_dir, "model bundle directory (from `regolith train`)")->required();
-  app.add_option("--catalogue", catalogue_path, "terrain class catalogue YAML (default: rock 0.3, sand 2.0)");
+  app.add_option("--address", address, "host:port to listen on (port 0 picks a free one)")
+      ->capture_default_str();
+  app.add_option("--model", model_dir, "model bundle directory (from `regolith train`)")
+      ->required();
+  app.add_option("--catalogue", catalogue_path,
+                 "terrain class catalogue YAML (default: rock 0.3, sand 2.0)");
   app.add_option("--port-file", port_file, "write the bound port to this file once listening");
-  app.add_option("--frame-body", body_crs, "geographic CRS of the body for the site frame")->capture_default_str();
+  app.add_option("--frame-body", body_crs, "geographic CRS of the body for the site frame")
+      ->capture_default_str();
   app.add_option("--frame-lat", lat0, "site origin latitude [deg]")->capture_default_str();
   app.add_option("--frame-lon", lon0, "site origin longitude [deg]")->capture_default_str();
-  app.add_option("--map-origin", origin, "south-west corner x,y [m]")->expected(2)->delimiter(',')->capture_default_str();
-  app.add_option("--map-size", size, "map width,height [m]")->expected(2)->delimiter(',')->capture_default_str();
+  app.add_option("--map-origin", origin, "south-west corner x,y [m]")
+      ->expected(2)
+      ->delimiter(',')
+      ->capture_default_str();
+  app.add_option("--map-size", size, "map width,height [m]")
+      ->expected(2)
+      ->delimiter(',')
+      ->capture_default_str();
   app.add_option("--resolution", resolution, "map cell size [m]")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
 
   auto bundle = regolith::classifier::ModelBundle::load(model_dir);
   if (!bundle.ok()) return fail(bundle.status(), "loading the model");
-  auto catalogue = catalogue_path.empty() ? absl::StatusOr<regolith::mapping::ClassCatalogue>(
-                                                regolith::mapping::ClassCatalogue::rockAndSand())
-                                          : regolith::mapping::ClassCatalogue::fromYaml(catalogue_path);
+  auto catalogue = catalogue_path.empty()
+                       ? absl::StatusOr<regolith::mapping::ClassCatalogue>(
+                             regolith::mapping::ClassCatalogue::rockAndSand())
+                       : regolith::mapping::ClassCatalogue::fromYaml(catalogue_path);
   if (!catalogue.ok()) return fail(catalogue.status(), "loading the class catalogue");
   auto frame = regolith::mapping::GeoFrame::siteCentred("site", body_crs, lat0, lon0);
   if (!frame.ok()) return fail(frame.status(), "creating the map frame");
   if (resolution <= 0 || size[0] <= 0 || size[1] <= 0) {
-    return fail(absl::InvalidArgumentError("--resolution and --map-size must be > 0"), "map geometry");
+    return fail(absl::InvalidArgumentError("--resolution and --map-size must be > 0"),
+                "map geometry");
   }
   regolith::mapping::GridGeometry geometry;
   geometry.origin_m = {origin[0], origin[1]};
   geometry.resolution_m = resolution;
   geometry.columns = static_cast<int>(std::ceil(size[0] / resolution));
   geometry.rows = static_cast<int>(std::ceil(size[1] / resolution));
-  auto map = std::make_shared<regolith::mapping::TerrainMap>(geometry, std::move(*frame), std::move(*catalogue));
+  auto map = std::make_shared<regolith::mapping::TerrainMap>(geometry, std::move(*frame),
+                                                             std::move(*catalogue));
   auto service = regolith::server::TerrainAdvisorService::create(
       std::make_shared<const regolith::classifier::ModelBundle>(std::move(*bundle)), map);
   if (!service.ok()) return fail(service.status(), "starting the service");
 
   if (!isLoopback(address)) {
-    std::cerr << "regolith-server: WARNING: listening on " << address
-              << " without TLS or authentication: anyone who can reach it can stream and read the map\n";
+    std::cerr
+        << "regolith-server: WARNING: listening on " << address
+        << " without TLS or authentication: anyone who can reach it can stream and read the map\n";
   }
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
@@ -85,7 +100,8 @@ int main(int argc, char** argv) {
     std::cerr << "regolith-server: cannot listen on " << address << "\n";
     return 3;
   }
-  std::cout << "regolith-server: listening on port " << port << " (model " << model_dir << ")" << std::endl;
+  std::cout << "regolith-server: listening on port " << port << " (model " << model_dir << ")"
+            << std::endl;
   if (!port_file.empty()) {
     const std::string tmp = port_file + ".tmp";
     std::ofstream(tmp) << port << "\n";

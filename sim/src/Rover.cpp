@@ -14,12 +14,12 @@ constexpr double kRoverMassKg = 30;
 
 // How the ground responds, per class, at severity 1.
 struct Response {
-  double vibration_m_s2;  // broadband vibration std at cruise speed
+  double vibration_m_s2;    // broadband vibration std at cruise speed
   double vibration_memory;  // AR(1) coefficient: 0 white (rock), near 1 low-passed (sand)
-  double impact_m_s2;     // leg-strike amplitude
-  double impact_tau_s;    // leg-strike decay
-  double effort_nm;       // rolling resistance torque per wheel
-  double slip;            // longitudinal slip ratio
+  double impact_m_s2;       // leg-strike amplitude
+  double impact_tau_s;      // leg-strike decay
+  double effort_nm;         // rolling resistance torque per wheel
+  double slip;              // longitudinal slip ratio
 };
 
 Response responseFor(int cls, double severity) {
@@ -35,7 +35,8 @@ double wrapAngle(double a) { return std::atan2(std::sin(a), std::cos(a)); }
 
 std::vector<std::string> poseColumns() { return {"x_m", "y_m", "z_m", "yaw_rad"}; }
 
-std::vector<Position> randomWaypoints(const Site& site, int count, double margin_m, std::uint64_t seed) {
+std::vector<Position> randomWaypoints(const Site& site, int count, double margin_m,
+                                      std::uint64_t seed) {
   std::mt19937_64 rng(seed);
   const auto& g = site.geometry();
   std::uniform_real_distribution<double> ux(g.origin_m.x() + margin_m, g.max_m().x() - margin_m);
@@ -60,7 +61,8 @@ classifier::Recording simulateTraverse(const Site& site, const std::vector<Posit
   const double ns = o.noise_scale;
   // Per-log sensor biases.
   double gyro_bias[3], acc_bias[3];
-  for (int k = 0; k < 3; ++k) gyro_bias[k] = 0.003 * ns * n01(rng), acc_bias[k] = 0.03 * ns * n01(rng);
+  for (int k = 0; k < 3; ++k)
+    gyro_bias[k] = 0.003 * ns * n01(rng), acc_bias[k] = 0.03 * ns * n01(rng);
   double acc_drift[3] = {0, 0, 0};
 
   Position pos = waypoints.front();
@@ -86,19 +88,23 @@ classifier::Recording simulateTraverse(const Site& site, const std::vector<Posit
     const Response resp = responseFor(cls, severity);
     const double t_s = static_cast<double>(rows.size()) * dt;
     const double v_target = o.cruise_speed_m_s * (0.85 + 0.15 * std::sin(t_s / 17.0)) *
-                            (cls == Site::kSand ? 0.8 : 1.0) * (std::abs(heading_error) > 0.8 ? 0.4 : 1.0);
+                            (cls == Site::kSand ? 0.8 : 1.0) *
+                            (std::abs(heading_error) > 0.8 ? 0.4 : 1.0);
     v += std::clamp(v_target - v, -0.5 * dt, 0.5 * dt);
     yaw = wrapAngle(yaw + yaw_rate * dt);
     const Position dir(std::cos(yaw), std::sin(yaw)), left(-std::sin(yaw), std::cos(yaw));
     pos += v * dt * dir;
     const double z = site.elevationAt(pos);
-    const double pitch = std::atan(site.elevationAt(pos + 0.5 * dir) - site.elevationAt(pos - 0.5 * dir));
-    const double roll = std::atan(site.elevationAt(pos + 0.5 * left) - site.elevationAt(pos - 0.5 * left));
+    const double pitch =
+        std::atan(site.elevationAt(pos + 0.5 * dir) - site.elevationAt(pos - 0.5 * dir));
+    const double roll =
+        std::atan(site.elevationAt(pos + 0.5 * left) - site.elevationAt(pos - 0.5 * left));
 
     // Ground response: vibration grows with speed; leg strikes at legs * wheel rate.
     const double speed_factor = v / o.cruise_speed_m_s;
     const double b = std::sqrt(1 - resp.vibration_memory * resp.vibration_memory);
-    for (double& x : vib) x = resp.vibration_memory * x + b * resp.vibration_m_s2 * speed_factor * n01(rng);
+    for (double& x : vib)
+      x = resp.vibration_memory * x + b * resp.vibration_m_s2 * speed_factor * n01(rng);
     const double omega_body = v / o.wheel_radius_m;
     leg_phase += o.legs * omega_body * dt;
     impulse *= std::exp(-dt / resp.impact_tau_s);
@@ -113,24 +119,28 @@ classifier::Recording simulateTraverse(const Site& site, const std::vector<Posit
     const double dv = (v - prev_v) / dt;
     prev_v = v;
     row.push_back(static_cast<float>(0.3 * vib[0] + gyro_bias[0] + 0.01 * ns * n01(rng)));
-    row.push_back(static_cast<float>(0.3 * vib[1] + 0.3 * impulse + gyro_bias[1] + 0.01 * ns * n01(rng)));
-    row.push_back(static_cast<float>(yaw_rate + 0.05 * vib[2] + gyro_bias[2] + 0.01 * ns * n01(rng)));
-    row.push_back(static_cast<float>(dv + kGravity * std::sin(pitch) + vib[0] + acc_bias[0] + acc_drift[0] +
-                                     0.05 * ns * n01(rng)));
-    row.push_back(static_cast<float>(v * yaw_rate - kGravity * std::sin(roll) + 0.7 * vib[1] + acc_bias[1] +
-                                     acc_drift[1] + 0.05 * ns * n01(rng)));
-    row.push_back(static_cast<float>(kGravity * std::cos(pitch) * std::cos(roll) + vib[2] + impulse +
-                                     acc_bias[2] + acc_drift[2] + 0.05 * ns * n01(rng)));
-    const double slope_torque = kRoverMassKg * kGravity * std::sin(pitch) * o.wheel_radius_m / o.wheels;
+    row.push_back(
+        static_cast<float>(0.3 * vib[1] + 0.3 * impulse + gyro_bias[1] + 0.01 * ns * n01(rng)));
+    row.push_back(
+        static_cast<float>(yaw_rate + 0.05 * vib[2] + gyro_bias[2] + 0.01 * ns * n01(rng)));
+    row.push_back(static_cast<float>(dv + kGravity * std::sin(pitch) + vib[0] + acc_bias[0] +
+                                     acc_drift[0] + 0.05 * ns * n01(rng)));
+    row.push_back(static_cast<float>(v * yaw_rate - kGravity * std::sin(roll) + 0.7 * vib[1] +
+                                     acc_bias[1] + acc_drift[1] + 0.05 * ns * n01(rng)));
+    row.push_back(static_cast<float>(kGravity * std::cos(pitch) * std::cos(roll) + vib[2] +
+                                     impulse + acc_bias[2] + acc_drift[2] + 0.05 * ns * n01(rng)));
+    const double slope_torque =
+        kRoverMassKg * kGravity * std::sin(pitch) * o.wheel_radius_m / o.wheels;
     for (int w = 0; w < o.wheels; ++w) {
       const double side = (w % 2 == 0) ? -1.0 : 1.0;  // even wheels on the left
       const double v_wheel = v + side * yaw_rate * o.track_width_m / 2;
       const double slip = std::clamp(resp.slip + 0.02 * n01(rng), 0.0, 0.6);
-      const double omega = v_wheel / (o.wheel_radius_m * (1 - slip)) + 0.05 * impulse + 0.02 * ns * n01(rng);
+      const double omega =
+          v_wheel / (o.wheel_radius_m * (1 - slip)) + 0.05 * impulse + 0.02 * ns * n01(rng);
       accel_filtered[w] = 0.7 * accel_filtered[w] + 0.3 * (omega - prev_omega[w]) / dt;
       prev_omega[w] = omega;
-      const double effort = resp.effort_nm * (0.7 + 0.3 * speed_factor) + slope_torque + 0.15 * impulse +
-                            0.1 * ns * n01(rng);
+      const double effort = resp.effort_nm * (0.7 + 0.3 * speed_factor) + slope_torque +
+                            0.15 * impulse + 0.1 * ns * n01(rng);
       row.push_back(static_cast<float>(omega));
       row.push_back(static_cast<float>(accel_filtered[w]));
       row.push_back(static_cast<float>(effort));
@@ -141,10 +151,12 @@ classifier::Recording simulateTraverse(const Site& site, const std::vector<Posit
     row.push_back(static_cast<float>(yaw));
     rows.push_back(std::move(row));
     rec.time_ns.push_back(start_time_ns +
-                          static_cast<std::int64_t>(std::llround(static_cast<double>(rec.time_ns.size()) * 1e9 / o.rate_hz)));
+                          static_cast<std::int64_t>(std::llround(
+                              static_cast<double>(rec.time_ns.size()) * 1e9 / o.rate_hz)));
     rec.labels.push_back(cls);
   }
-  rec.values.resize(static_cast<Eigen::Index>(rec.columns.size()), static_cast<Eigen::Index>(rows.size()));
+  rec.values.resize(static_cast<Eigen::Index>(rec.columns.size()),
+                    static_cast<Eigen::Index>(rows.size()));
   for (std::size_t i = 0; i < rows.size(); ++i) {
     for (std::size_t c = 0; c < rows[i].size(); ++c) {
       rec.values(static_cast<Eigen::Index>(c), static_cast<Eigen::Index>(i)) = rows[i][c];

@@ -16,22 +16,28 @@ absl::StatusOr<Site> Site::generate(const SiteOptions& o) {
   if (o.sand_fraction <= 0 || o.sand_fraction >= 1) {
     return absl::InvalidArgumentError("sand_fraction must be in (0, 1)");
   }
-  auto frame = mapping::GeoFrame::siteCentred("site", o.body_crs, o.latitude0_deg, o.longitude0_deg);
+  auto frame =
+      mapping::GeoFrame::siteCentred("site", o.body_crs, o.latitude0_deg, o.longitude0_deg);
   if (!frame.ok()) return frame.status();
   mapping::GridGeometry g;
   g.resolution_m = o.resolution_m;
   g.columns = static_cast<int>(std::ceil(o.width_m / o.resolution_m));
   g.rows = static_cast<int>(std::ceil(o.height_m / o.resolution_m));
-  g.origin_m = Position(-g.columns * o.resolution_m / 2, -g.rows * o.resolution_m / 2);  // centred on the site
+  g.origin_m = Position(-g.columns * o.resolution_m / 2,
+                        -g.rows * o.resolution_m / 2);  // centred on the site
   Site site(g, std::move(*frame));
 
   // Patch field: a sum of signed Gaussian bumps; sand where it exceeds the quantile that gives
   // the requested sand fraction. Boundaries are smooth where bumps are wide, sharp where narrow.
   std::mt19937_64 rng(o.seed);
-  std::uniform_real_distribution<double> ux(g.origin_m.x(), g.max_m().x()), uy(g.origin_m.y(), g.max_m().y());
+  std::uniform_real_distribution<double> ux(g.origin_m.x(), g.max_m().x()),
+      uy(g.origin_m.y(), g.max_m().y());
   std::uniform_real_distribution<double> scale(0.5 * o.patch_scale_m, 1.5 * o.patch_scale_m);
   std::uniform_real_distribution<double> sign(-1, 1);
-  struct Bump { Position c; double s, a; };
+  struct Bump {
+    Position c;
+    double s, a;
+  };
   std::vector<Bump> bumps;
   for (int i = 0; i < o.patches; ++i) bumps.push_back({{ux(rng), uy(rng)}, scale(rng), sign(rng)});
   Eigen::MatrixXd field(g.rows, g.columns);
@@ -44,7 +50,8 @@ absl::StatusOr<Site> Site::generate(const SiteOptions& o) {
     }
   }
   std::vector<double> values(field.data(), field.data() + field.size());
-  std::nth_element(values.begin(), values.begin() + static_cast<long>((1 - o.sand_fraction) * values.size()),
+  std::nth_element(values.begin(),
+                   values.begin() + static_cast<long>((1 - o.sand_fraction) * values.size()),
                    values.end());
   const double threshold = values[static_cast<std::size_t>((1 - o.sand_fraction) * values.size())];
   site.classes_ = (field.array() > threshold).cast<int>().matrix();
@@ -55,7 +62,8 @@ absl::StatusOr<Site> Site::generate(const SiteOptions& o) {
   for (int r = 0; r < g.rows; ++r) {
     for (int c = 0; c < g.columns; ++c) {
       const Position p = g.centreOf({r, c});
-      const double s = std::sin(p.x() / 9.0 + site.terrain_phase_[0]) * std::cos(p.y() / 11.0 + site.terrain_phase_[1]);
+      const double s = std::sin(p.x() / 9.0 + site.terrain_phase_[0]) *
+                       std::cos(p.y() / 11.0 + site.terrain_phase_[1]);
       site.severity_(r, c) = static_cast<float>(1.0 + 0.4 * s);
     }
   }
@@ -73,7 +81,8 @@ double Site::severityAt(const Position& p) const {
 }
 
 double Site::elevationAt(const Position& p) const {
-  return 2.0 * std::sin(p.x() / 30.0 + terrain_phase_[2]) + 1.5 * std::cos(p.y() / 25.0 + terrain_phase_[3]);
+  return 2.0 * std::sin(p.x() / 30.0 + terrain_phase_[2]) +
+         1.5 * std::cos(p.y() / 25.0 + terrain_phase_[3]);
 }
 
 absl::Status Site::writeGroundTruth(const std::string& path) const {

@@ -85,8 +85,8 @@ TEST(Split, NoSampleInTwoParts) {
     for (const auto& w : *windows) {
       for (Eigen::Index i = w.start; i < w.start + 100; ++i) {
         auto [it, fresh] = owner.emplace(std::make_pair(w.recording, i), part);
-        ASSERT_TRUE(fresh || it->second == part) << "sample " << i << " of recording " << w.recording
-                                                 << " is in two parts";
+        ASSERT_TRUE(fresh || it->second == part)
+            << "sample " << i << " of recording " << w.recording << " is in two parts";
       }
     }
     ++part;
@@ -130,7 +130,8 @@ TEST(StreamAligner, RejectsTimeGoingBackwards) {
 class CsvTest : public ::testing::Test {
  protected:
   std::string write(const std::string& text) {
-    const auto p = std::filesystem::temp_directory_path() / ("regolith_csv_" + std::to_string(counter_++) + ".csv");
+    const auto p = std::filesystem::temp_directory_path() /
+                   ("regolith_csv_" + std::to_string(counter_++) + ".csv");
     std::ofstream(p) << text;
     files_.push_back(p);
     return p.string();

@@ -35,7 +35,8 @@ TEST(Metrics, TopLabelEceByHand) {
 }
 
 TEST(Metrics, AccuracyF1AndConfusion) {
-  Prediction p = summarisePasses(std::vector<float>{0.9f, 0.1f, 0.2f, 0.8f, 0.6f, 0.4f, 0.3f, 0.7f}.data(), 1, 4, 2);
+  Prediction p = summarisePasses(
+      std::vector<float>{0.9f, 0.1f, 0.2f, 0.8f, 0.6f, 0.4f, 0.3f, 0.7f}.data(), 1, 4, 2);
   const auto m = computeMetrics(p, {0, 1, 1, 1}, 2);
   EXPECT_DOUBLE_EQ(m.accuracy, 0.75);
   EXPECT_EQ(m.confusion[1][0], 1);

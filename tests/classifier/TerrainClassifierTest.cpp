@@ -87,10 +87,12 @@ TEST(TerrainClassifier, TrainingLowersLossAndLearnsToySignal) {
 TEST(TerrainClassifier, RejectsBadSpecsAndShapes) {
   auto spec = tinySpec("mc-dropout");
   spec.uq_method = "magic";
-  EXPECT_EQ(TerrainClassifier::create(spec, 3, 64, 2, 1).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(TerrainClassifier::create(spec, 3, 64, 2, 1).status().code(),
+            absl::StatusCode::kInvalidArgument);
   auto model = TerrainClassifier::create(tinySpec("none"), 3, 64, 2, 1);
   ASSERT_TRUE(model.ok());
-  EXPECT_EQ(model->predict(toyBatch(2, 4, 64, 1)).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(model->predict(toyBatch(2, 4, 64, 1)).status().code(),
+            absl::StatusCode::kInvalidArgument);
 }
 
 TEST(ModelBundle, RoundTripsAndGivesIdenticalDeterministicOutputs) {

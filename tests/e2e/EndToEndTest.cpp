@@ -43,10 +43,11 @@ class EndToEnd : public ::testing::Test {
     ASSERT_TRUE(site.ok());
     mission_ = new classifier::Recording(
         sim::simulateTraverse(*site, {{-20, -20}, {20, -15}, {15, 20}}, sim::RoverOptions{}));
-    auto server = clients::ServerProcess::start(REGOLITH_SERVER_BINARY,
-                                                {"--model", train.out_dir, "--map-origin", "-30,-30", "--map-size",
-                                                 "60,60", "--resolution", "0.5"},
-                                                (*dir_ / "server").string());
+    auto server =
+        clients::ServerProcess::start(REGOLITH_SERVER_BINARY,
+                                      {"--model", train.out_dir, "--map-origin", "-30,-30",
+                                       "--map-size", "60,60", "--resolution", "0.5"},
+                                      (*dir_ / "server").string());
     ASSERT_TRUE(server.ok()) << server.status();
     server_ = server->release();
   }
@@ -68,7 +69,8 @@ class EndToEnd : public ::testing::Test {
     ASSERT_TRUE(client_->waitReady(10).ok());
   }
 
-  std::vector<v1::TelemetryChunk> missionChunks(const std::string& rover, Eigen::Index samples = -1) {
+  std::vector<v1::TelemetryChunk> missionChunks(const std::string& rover,
+                                                Eigen::Index samples = -1) {
     classifier::Recording r = *mission_;
     if (samples > 0 && samples < r.sampleCount()) {
       r.time_ns.resize(static_cast<std::size_t>(samples));
@@ -156,13 +158,15 @@ TEST_F(EndToEnd, StreamsEstimatesUpdatesTheMapAndPlansARoute) {
 TEST_F(EndToEnd, MalformedChunksEndOnlyTheirStream) {
   // A good stream runs while bad ones are rejected.
   std::thread good([&] {
-    auto e = client_->stream(missionChunks("rover-good", 3000), {120.0});  // 30 s of log at 120x real time
+    auto e = client_->stream(missionChunks("rover-good", 3000),
+                             {120.0});  // 30 s of log at 120x real time
     EXPECT_TRUE(e.ok()) << e.status();
     if (e.ok()) {
       EXPECT_EQ(e->size(), 27u);
     }
   });
-  const auto expectRejected = [&](std::vector<v1::TelemetryChunk> chunks, const std::string& field) {
+  const auto expectRejected = [&](std::vector<v1::TelemetryChunk> chunks,
+                                  const std::string& field) {
     auto r = client_->stream(chunks);
     ASSERT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument) << r.status();
     EXPECT_NE(r.status().message().find(field), std::string::npos) << r.status();

@@ -25,7 +25,8 @@ TEST(GeoFrame, RoundTripsBelowAMillimetre) {
   for (const char* body : {"IAU_2015:49900", "IAU_2015:30100", "EPSG:4326"}) {
     auto f = GeoFrame::siteCentred("site", body, -20.0, 30.0);
     ASSERT_TRUE(f.ok()) << body << ": " << f.status();
-    for (const Eigen::Vector2d& p : {Eigen::Vector2d(0, 0), Eigen::Vector2d(1234.5, -987.25), Eigen::Vector2d(-5e4, 3e4)}) {
+    for (const Eigen::Vector2d& p :
+         {Eigen::Vector2d(0, 0), Eigen::Vector2d(1234.5, -987.25), Eigen::Vector2d(-5e4, 3e4)}) {
       auto g = f->toGeographic(p);
       ASSERT_TRUE(g.ok());
       auto back = f->toMap(*g);
@@ -39,8 +40,10 @@ TEST(GeoFrame, RoundTripsBelowAMillimetre) {
 }
 
 TEST(GeoFrame, RejectsUnknownAndGeographicCrs) {
-  EXPECT_EQ(GeoFrame::fromCrs("x", "EPSG:999999").status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_EQ(GeoFrame::fromCrs("x", "EPSG:4326").status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(GeoFrame::fromCrs("x", "EPSG:999999").status().code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(GeoFrame::fromCrs("x", "EPSG:4326").status().code(),
+            absl::StatusCode::kInvalidArgument);
   EXPECT_TRUE(GeoFrame::fromCrs("utm", "EPSG:32633").ok());
 }
 
@@ -64,9 +67,12 @@ TEST(TerrainMap, FusesAlongTheTrackAndRaisesConfidence) {
   EXPECT_LT(s->epistemic(on_track), 1.0f);
   const float before = s->probability(on_track, 1);
   ASSERT_TRUE(map.fuse(obs).ok());
-  EXPECT_GT(map.snapshot()->probability(on_track, 1), before) << "more agreeing evidence, more confident";
-  EXPECT_NEAR(map.snapshot()->layer({LayerKind::kElevation}, *cellsIn(s->geometry(), s->geometry().extent()))(
-                  on_track.row, on_track.column), 1.0f, 1e-5);
+  EXPECT_GT(map.snapshot()->probability(on_track, 1), before)
+      << "more agreeing evidence, more confident";
+  EXPECT_NEAR(map.snapshot()->layer({LayerKind::kElevation},
+                                    *cellsIn(s->geometry(), s->geometry().extent()))(
+                  on_track.row, on_track.column),
+              1.0f, 1e-5);
 }
 
 TEST(TerrainMap, SnapshotsAreImmutable) {
@@ -161,7 +167,8 @@ TEST(Export, PngAndOctomapAreWritten) {
   ASSERT_TRUE(writeOctomap((dir / "regolith_test.ot").string(), *s, s->geometry().extent()).ok());
   EXPECT_GT(std::filesystem::file_size(dir / "regolith_test.png"), 100u);
   EXPECT_GT(std::filesystem::file_size(dir / "regolith_test.ot"), 100u);
-  EXPECT_EQ(cellsIn(s->geometry(), {{100, 100}, {200, 200}}).status().code(), absl::StatusCode::kOutOfRange);
+  EXPECT_EQ(cellsIn(s->geometry(), {{100, 100}, {200, 200}}).status().code(),
+            absl::StatusCode::kOutOfRange);
 }
 
 }  // namespace

@@ -12,7 +12,8 @@ using mapping::MapSnapshot;
 
 // A 20 m x 20 m snapshot where every cell is observed as class 0, except the cells inside
 // `block` which get `block_alpha`.
-std::shared_ptr<const MapSnapshot> snapshotWithBlock(ClassCatalogue catalogue, const mapping::Region& block,
+std::shared_ptr<const MapSnapshot> snapshotWithBlock(ClassCatalogue catalogue,
+                                                     const mapping::Region& block,
                                                      std::vector<float> block_alpha) {
   GridGeometry g;
   g.origin_m = {-10, -10};
@@ -20,7 +21,8 @@ std::shared_ptr<const MapSnapshot> snapshotWithBlock(ClassCatalogue catalogue, c
   g.rows = g.columns = 80;
   auto cells = std::make_shared<MapSnapshot::Cells>();
   const int K = catalogue.size();
-  for (int k = 0; k < K; ++k) cells->alpha.push_back(mapping::Layer::Constant(g.rows, g.columns, k == 0 ? 1000.f : 1.f));
+  for (int k = 0; k < K; ++k)
+    cells->alpha.push_back(mapping::Layer::Constant(g.rows, g.columns, k == 0 ? 1000.f : 1.f));
   cells->count = cells->weight = mapping::Layer::Ones(g.rows, g.columns);
   cells->elevation_sum = cells->classifier_entropy_sum = cells->mutual_information_sum =
       mapping::Layer::Zero(g.rows, g.columns);
@@ -33,8 +35,8 @@ std::shared_ptr<const MapSnapshot> snapshotWithBlock(ClassCatalogue catalogue, c
     }
   }
   auto frame = mapping::GeoFrame::siteCentred("site", "IAU_2015:49900", 0, 0);
-  return std::make_shared<MapSnapshot>(g, std::make_shared<const mapping::GeoFrame>(*frame), std::move(catalogue), 1,
-                                       std::move(cells));
+  return std::make_shared<MapSnapshot>(g, std::make_shared<const mapping::GeoFrame>(*frame),
+                                       std::move(catalogue), 1, std::move(cells));
 }
 
 const mapping::Region kBlock{{-3, -6}, {3, 6}};
@@ -43,14 +45,16 @@ bool anyWaypointSegmentInside(const std::vector<Position>& route, const mapping:
   for (std::size_t i = 1; i < route.size(); ++i) {
     for (int s = 0; s <= 20; ++s) {
       const Position p = route[i - 1] + (route[i] - route[i - 1]) * (s / 20.0);
-      if ((p.array() > r.min.array() + 0.3).all() && (p.array() < r.max.array() - 0.3).all()) return true;
+      if ((p.array() > r.min.array() + 0.3).all() && (p.array() < r.max.array() - 0.3).all())
+        return true;
     }
   }
   return false;
 }
 
 TEST(CostField, CostsFollowTheCatalogueAndUncertainty) {
-  const auto snap = snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"soft", 5.0}}), kBlock, {1, 1});
+  const auto snap =
+      snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"soft", 5.0}}), kBlock, {1, 1});
   auto field = CostField::build(snap, {2.0});
   ASSERT_TRUE(field.ok());
   EXPECT_NEAR(field->costAt({0, 0}), 2.5 + 2.0, 1e-4);  // p = (0.5, 0.5): cost 2.5, U = 1
@@ -61,7 +65,8 @@ TEST(CostField, CostsFollowTheCatalogueAndUncertainty) {
 }
 
 TEST(RoutePlanner, AvoidsAHighCostBlock) {
-  const auto snap = snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"soft", 5.0}}), kBlock, {1, 1000});
+  const auto snap =
+      snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"soft", 5.0}}), kBlock, {1, 1000});
   auto field = CostField::build(snap, {});
   ASSERT_TRUE(field.ok());
   PlanRequest req;
@@ -71,7 +76,8 @@ TEST(RoutePlanner, AvoidsAHighCostBlock) {
   auto route = planRoute(*field, req);
   ASSERT_TRUE(route.ok()) << route.status();
   EXPECT_TRUE(route->exact);
-  EXPECT_FALSE(anyWaypointSegmentInside(route->waypoints, kBlock)) << "route cuts through the costly block";
+  EXPECT_FALSE(anyWaypointSegmentInside(route->waypoints, kBlock))
+      << "route cuts through the costly block";
   EXPECT_LT(route->stats.class_mass[1], 0.15);
   EXPECT_GT(route->stats.length_m, 17.0);  // a detour, longer than the 16 m straight line
   EXPECT_LT(route->ratio_to_grid_optimum, 1.3);
@@ -93,7 +99,8 @@ TEST(RoutePlanner, RiskWeightSteersAroundUncertainTerrain) {
   auto bold = planRoute(*CostField::build(snap, {0.0}), req);
   auto cautious = planRoute(*CostField::build(snap, {5.0}), req);
   ASSERT_TRUE(bold.ok() && cautious.ok());
-  EXPECT_GT(bold->stats.mean_uncertainty, 0.2) << "with lambda = 0 the straight route crosses the block";
+  EXPECT_GT(bold->stats.mean_uncertainty, 0.2)
+      << "with lambda = 0 the straight route crosses the block";
   EXPECT_LT(cautious->stats.mean_uncertainty, 0.1) << "with lambda = 5 the route avoids it";
   EXPECT_FALSE(anyWaypointSegmentInside(cautious->waypoints, kBlock));
 }
@@ -101,7 +108,8 @@ TEST(RoutePlanner, RiskWeightSteersAroundUncertainTerrain) {
 class EveryPlanner : public ::testing::TestWithParam<std::string> {};
 
 TEST_P(EveryPlanner, NeverCrossesALethalCell) {
-  const auto snap = snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"cliff", 0.0, true}}), kBlock, {1, 1000});
+  const auto snap =
+      snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"cliff", 0.0, true}}), kBlock, {1, 1000});
   auto field = CostField::build(snap, {});
   ASSERT_TRUE(field.ok());
   PlanRequest req;
@@ -126,7 +134,8 @@ INSTANTIATE_TEST_SUITE_P(Planners, EveryPlanner, ::testing::ValuesIn(plannerName
                          });
 
 TEST(RoutePlanner, BadRequestsGetSpecificErrors) {
-  const auto snap = snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"cliff", 0.0, true}}), kBlock, {1, 1000});
+  const auto snap =
+      snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"cliff", 0.0, true}}), kBlock, {1, 1000});
   auto field = CostField::build(snap, {});
   PlanRequest req;
   req.start = {-8, 0};
@@ -139,8 +148,8 @@ TEST(RoutePlanner, BadRequestsGetSpecificErrors) {
   EXPECT_EQ(planRoute(*field, req).status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(plannerFromName("a-star-ish").status().code(), absl::StatusCode::kNotFound);
   // A wall across the whole map makes the goal unreachable.
-  const auto walled = snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"cliff", 0.0, true}}), {{-1, -11}, {1, 11}},
-                                        {1, 1000});
+  const auto walled = snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"cliff", 0.0, true}}),
+                                        {{-1, -11}, {1, 11}}, {1, 1000});
   auto wf = CostField::build(walled, {});
   EXPECT_EQ(gridOptimalRoute(*wf, {-8, 0}, {8, 0}).status().code(), absl::StatusCode::kNotFound);
 }

@@ -59,7 +59,8 @@ TEST(Rover, SandNeedsMoreWheelEffortThanRock) {
   const auto effort = *rec.columnIndex("wheel0_effort");
   double sum[2] = {0, 0};
   int n[2] = {0, 0};
-  for (Eigen::Index i = 0; i < rec.sampleCount(); ++i) sum[rec.labels[i]] += rec.values(effort, i), ++n[rec.labels[i]];
+  for (Eigen::Index i = 0; i < rec.sampleCount(); ++i)
+    sum[rec.labels[i]] += rec.values(effort, i), ++n[rec.labels[i]];
   ASSERT_GT(n[0], 0);
   ASSERT_GT(n[1], 0);
   EXPECT_GT(sum[1] / n[1], sum[0] / n[0]);

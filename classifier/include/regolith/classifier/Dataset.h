@@ -29,9 +29,8 @@ struct PreparedData {
 
 // Reads every *.csv of `directory` (labelled-csv layout) and checks each one's sample rate
 // against `rate_hz` (FailedPrecondition naming the file when it differs by more than 5 %).
-absl::StatusOr<std::vector<Recording>> loadLabelledDirectory(const std::string& directory,
-                                                             const std::vector<std::string>& class_names,
-                                                             double rate_hz);
+absl::StatusOr<std::vector<Recording>> loadLabelledDirectory(
+    const std::string& directory, const std::vector<std::string>& class_names, double rate_hz);
 
 absl::StatusOr<PreparedData> prepareDataset(const std::vector<Recording>& recordings,
                                             const DatasetOptions& options);

@@ -69,7 +69,8 @@ class TerrainClassifier {
 
   // Batches must be normalised and match the network's shape.
   absl::StatusOr<TrainReport> train(const WindowBatch& train, const WindowBatch& validation,
-                                    const TrainOptions& options, const EpochCallback& on_epoch = {});
+                                    const TrainOptions& options,
+                                    const EpochCallback& on_epoch = {});
 
   // M stochastic passes (M = mc_samples, or 1 when the network is deterministic) run as one
   // batched forward pass with independent dropout masks per pass. `windows` is

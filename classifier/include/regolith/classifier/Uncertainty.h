@@ -10,11 +10,11 @@ namespace regolith::classifier {
 using ProbabilityMatrix = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 struct Prediction {
-  ProbabilityMatrix mean_probabilities;     // [windows, classes]
-  Eigen::VectorXf predictive_entropy;       // [windows]
-  Eigen::VectorXf expected_entropy;         // [windows]
-  Eigen::VectorXf mutual_information;       // [windows]
-  Eigen::VectorXf pass_spread;              // [windows] mean over classes of the std over passes
+  ProbabilityMatrix mean_probabilities;  // [windows, classes]
+  Eigen::VectorXf predictive_entropy;    // [windows]
+  Eigen::VectorXf expected_entropy;      // [windows]
+  Eigen::VectorXf mutual_information;    // [windows]
+  Eigen::VectorXf pass_spread;           // [windows] mean over classes of the std over passes
   int mc_samples = 1;
 
   int windows() const { return static_cast<int>(mean_probabilities.rows()); }

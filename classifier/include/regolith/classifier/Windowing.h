@@ -32,10 +32,12 @@ struct WindowBatch {
   int count = 0;
   int channels = 0;
   int window = 0;
-  std::vector<float> data;            // count * channels * window
-  std::vector<std::int32_t> labels;   // count
+  std::vector<float> data;           // count * channels * window
+  std::vector<std::int32_t> labels;  // count
 
-  float* window_data(int i) { return data.data() + static_cast<std::size_t>(i) * channels * window; }
+  float* window_data(int i) {
+    return data.data() + static_cast<std::size_t>(i) * channels * window;
+  }
   const float* window_data(int i) const {
     return data.data() + static_cast<std::size_t>(i) * channels * window;
   }

@@ -57,10 +57,12 @@ absl::StatusOr<TrainResult> train(const TrainCommand& command, std::ostream& pro
 
 // Re-creates the split the bundle was trained with (same seed and block length) and
 // evaluates the bundle on the test part of `data_dir`.
-absl::StatusOr<classifier::ClassificationMetrics> evaluate(const std::string& model_dir, const std::string& data_dir,
+absl::StatusOr<classifier::ClassificationMetrics> evaluate(const std::string& model_dir,
+                                                           const std::string& data_dir,
                                                            const classifier::SplitOptions& split);
 
-nlohmann::json metricsJson(const classifier::ClassificationMetrics& m, const std::vector<std::string>& classes);
+nlohmann::json metricsJson(const classifier::ClassificationMetrics& m,
+                           const std::vector<std::string>& classes);
 void printMetrics(std::ostream& out, const classifier::ClassificationMetrics& m,
                   const std::vector<std::string>& classes);
 

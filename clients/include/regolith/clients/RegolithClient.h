@@ -10,9 +10,9 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
-#include "regolith/classifier/Recording.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "grpc/reflection/v1alpha/reflection.grpc.pb.h"
+#include "regolith/classifier/Recording.h"
 #include "regolith/v1/terrain_advisor.grpc.pb.h"
 
 namespace regolith::clients {
@@ -21,9 +21,8 @@ absl::Status fromGrpc(const grpc::Status& status);
 
 // Splits a recording holding IMU, wheel and pose columns (the simulator's layout) into
 // telemetry chunks of `chunk_samples` samples each. NotFound names a missing column.
-absl::StatusOr<std::vector<v1::TelemetryChunk>> chunksFromRecording(const classifier::Recording& log,
-                                                                    const std::string& rover_id, int wheels,
-                                                                    int chunk_samples);
+absl::StatusOr<std::vector<v1::TelemetryChunk>> chunksFromRecording(
+    const classifier::Recording& log, const std::string& rover_id, int wheels, int chunk_samples);
 
 struct StreamOptions {
   double speed = 0;  // 1 = the log's own pace, 2 = twice as fast, 0 = as fast as possible
@@ -36,8 +35,8 @@ class RegolithClient {
   // Waits until the server's health service answers SERVING, at most `timeout_s`.
   absl::Status waitReady(double timeout_s);
   // grpc.health.v1 Check for `service` ("" = the whole server): SERVING, NOT_SERVING, ...
-  absl::StatusOr<grpc::health::v1::HealthCheckResponse::ServingStatus> health(const std::string& service = "",
-                                                                             double timeout_s = 5);
+  absl::StatusOr<grpc::health::v1::HealthCheckResponse::ServingStatus> health(
+      const std::string& service = "", double timeout_s = 5);
   // Service names the server's reflection service lists.
   absl::StatusOr<std::vector<std::string>> listServices(double timeout_s = 5);
   absl::StatusOr<v1::ServerInfo> info(double timeout_s = 10);
@@ -47,12 +46,15 @@ class RegolithClient {
       const std::vector<v1::TelemetryChunk>& chunks, const StreamOptions& options = {},
       const std::function<void(const v1::TerrainEstimate&)>& on_estimate = {});
 
-  absl::StatusOr<v1::GetMapResponse> getMap(const v1::GetMapRequest& request, double timeout_s = 30);
+  absl::StatusOr<v1::GetMapResponse> getMap(const v1::GetMapRequest& request,
+                                            double timeout_s = 30);
   // Writes the exported file to `path`; returns its size in bytes. `on_progress(received, total)`.
-  absl::StatusOr<std::uint64_t> exportMap(const v1::ExportMapRequest& request, const std::string& path,
-                                          const std::function<void(std::uint64_t, std::uint64_t)>& on_progress = {},
-                                          double timeout_s = 60);
-  absl::StatusOr<v1::PlanPathResponse> plan(const v1::PlanPathRequest& request, double timeout_s = 30);
+  absl::StatusOr<std::uint64_t> exportMap(
+      const v1::ExportMapRequest& request, const std::string& path,
+      const std::function<void(std::uint64_t, std::uint64_t)>& on_progress = {},
+      double timeout_s = 60);
+  absl::StatusOr<v1::PlanPathResponse> plan(const v1::PlanPathRequest& request,
+                                            double timeout_s = 30);
 
  private:
   std::shared_ptr<grpc::Channel> channel_;

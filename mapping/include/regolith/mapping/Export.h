@@ -37,9 +37,11 @@ absl::Status writeGeoTiff(const std::string& path, const RasterSet& raster);
 absl::StatusOr<RasterSet> readGeoTiff(const std::string& path);
 
 // RGBA PNG preview of the argmax class (never-observed cells transparent).
-absl::Status writeClassPng(const std::string& path, const MapSnapshot& snapshot, const Region& region);
+absl::Status writeClassPng(const std::string& path, const MapSnapshot& snapshot,
+                           const Region& region);
 // ColorOcTree of the observed cells at the rover's mean altitude, coloured by argmax class.
-absl::Status writeOctomap(const std::string& path, const MapSnapshot& snapshot, const Region& region);
+absl::Status writeOctomap(const std::string& path, const MapSnapshot& snapshot,
+                          const Region& region);
 
 // RGB colour of class k (a fixed palette; rock grey, sand ochre first).
 std::array<std::uint8_t, 3> classColour(int k);

@@ -27,7 +27,7 @@ class GeoFrame {
   static absl::StatusOr<GeoFrame> siteCentred(const std::string& name, const std::string& body_crs,
                                               double latitude0_deg, double longitude0_deg);
 
-  absl::StatusOr<Eigen::Vector2d> toMap(const Geographic& g) const;       // [m]
+  absl::StatusOr<Eigen::Vector2d> toMap(const Geographic& g) const;  // [m]
   absl::StatusOr<Geographic> toGeographic(const Eigen::Vector2d& xy_m) const;
 
   const std::string& name() const;

@@ -69,8 +69,9 @@ class MapSnapshot {
     Layer mutual_information_sum;
   };
 
-  MapSnapshot(GridGeometry geometry, std::shared_ptr<const GeoFrame> frame, ClassCatalogue catalogue,
-              std::uint64_t version, std::shared_ptr<const Cells> cells, float prior_alpha = 1.0f);
+  MapSnapshot(GridGeometry geometry, std::shared_ptr<const GeoFrame> frame,
+              ClassCatalogue catalogue, std::uint64_t version, std::shared_ptr<const Cells> cells,
+              float prior_alpha = 1.0f);
 
   const GridGeometry& geometry() const { return geometry_; }
   const GeoFrame& frame() const { return *frame_; }
@@ -84,9 +85,9 @@ class MapSnapshot {
   // Expected class probabilities of one cell (prior mean for a never-observed cell).
   void probabilities(const Index& i, float* out) const;
   float probability(const Index& i, int k) const;
-  float entropy(const Index& i) const;        // [nats]
-  float epistemic(const Index& i) const;      // K alpha0 / sum(alpha): share of evidence still prior
-  float expectedCost(const Index& i) const;   // sum_k p_k cost_k
+  float entropy(const Index& i) const;       // [nats]
+  float epistemic(const Index& i) const;     // K alpha0 / sum(alpha): share of evidence still prior
+  float expectedCost(const Index& i) const;  // sum_k p_k cost_k
   int argmax(const Index& i) const;
 
   // A derived layer over the cells of `range`; never-observed cells are NaN except for the

@@ -34,7 +34,7 @@ struct RouteStats {
   double max_uncertainty = 0;
   double mean_uncertainty = 0;
   double unknown_fraction = 0;
-  std::vector<double> class_mass;      // length-weighted mean probability per class
+  std::vector<double> class_mass;  // length-weighted mean probability per class
   bool crosses_obstacle = false;
 };
 

@@ -52,8 +52,8 @@ struct Route {
 // The grid optimum from start to goal: waypoints (start, cell centres, goal) and its cost.
 // OutOfRange for an endpoint outside the map, FailedPrecondition for one on an obstacle,
 // NotFound when the goal cannot be reached.
-absl::StatusOr<std::vector<Position>> gridOptimalRoute(const CostField& field, const Position& start,
-                                                       const Position& goal);
+absl::StatusOr<std::vector<Position>> gridOptimalRoute(const CostField& field,
+                                                       const Position& start, const Position& goal);
 
 // Plans with OMPL and reports the route against the grid optimum. Errors as for
 // gridOptimalRoute, plus InvalidArgument for a non-positive time budget and Cancelled /

@@ -16,7 +16,7 @@ namespace regolith::server {
 
 // What a model needs from a stream, derived from its bundle's input channels.
 struct ModelInputs {
-  int wheels = 0;                      // wheel count the model reads (0: IMU only)
+  int wheels = 0;  // wheel count the model reads (0: IMU only)
   bool needs_imu = false;
   bool needs_joints = false;
   std::vector<Eigen::Index> frame_rows;  // model channel c = aligned frame value frame_rows[c]

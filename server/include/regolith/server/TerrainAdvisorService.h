@@ -17,7 +17,8 @@ class TerrainAdvisorService final : public v1::TerrainAdvisor::Service {
  public:
   // FailedPrecondition when the model's classes differ from the map's catalogue.
   static absl::StatusOr<std::unique_ptr<TerrainAdvisorService>> create(
-      std::shared_ptr<const classifier::ModelBundle> bundle, std::shared_ptr<mapping::TerrainMap> map);
+      std::shared_ptr<const classifier::ModelBundle> bundle,
+      std::shared_ptr<mapping::TerrainMap> map);
 
   grpc::Status StreamTelemetry(
       grpc::ServerContext* context,

@@ -25,7 +25,7 @@ namespace regolith::sim {
 struct RoverOptions {
   double rate_hz = 100;
   int wheels = 4;
-  int legs = 5;             // spokes per rimless wheel
+  int legs = 5;  // spokes per rimless wheel
   double wheel_radius_m = 0.2;
   double track_width_m = 0.7;
   double cruise_speed_m_s = 0.5;
@@ -43,6 +43,7 @@ classifier::Recording simulateTraverse(const Site& site, const std::vector<Posit
                                        const RoverOptions& options, std::int64_t start_time_ns = 0);
 
 // `count` random waypoints inside the site, at least `margin_m` from its edges.
-std::vector<Position> randomWaypoints(const Site& site, int count, double margin_m, std::uint64_t seed);
+std::vector<Position> randomWaypoints(const Site& site, int count, double margin_m,
+                                      std::uint64_t seed);
 
 }  // namespace regolith::sim

@@ -37,7 +37,7 @@ class Site {
   static constexpr int kSand = 1;
   static std::vector<std::string> classNames() { return {"rock", "sand"}; }
 
-  int classAt(const Position& p) const;  // nearest cell; rock outside the site
+  int classAt(const Position& p) const;         // nearest cell; rock outside the site
   double elevationAt(const Position& p) const;  // [m]
   // Per-patch variation in [0.6, 1.4]: how rough this rock or how loose this sand is.
   double severityAt(const Position& p) const;
