@@ -1,12 +1,12 @@
 #include "regolith/mapping/GeoFrame.h"
 
 #include <proj.h>
+#include <proj_experimental.h>
 
 #include <cmath>
 #include <mutex>
 
 #include "absl/strings/str_cat.h"
-#include "absl/strings/str_format.h"
 
 namespace regolith::mapping {
 
@@ -71,35 +71,43 @@ absl::StatusOr<GeoFrame> GeoFrame::fromCrs(const std::string& name, const std::s
 
 absl::StatusOr<GeoFrame> GeoFrame::siteCentred(const std::string& name, const std::string& body_crs,
                                                double latitude0_deg, double longitude0_deg) {
-  if (!std::isfinite(latitude0_deg) || std::abs(latitude0_deg) > 90 ||
-      !std::isfinite(longitude0_deg) || std::abs(longitude0_deg) > 360) {
-    return absl::InvalidArgumentError(absl::StrCat("site origin (", latitude0_deg, ", ",
-                                                   longitude0_deg,
+  if (!std::isfinite(latitude0_deg) || std::abs(latitude0_deg) > 90 || !std::isfinite(longitude0_deg) ||
+      std::abs(longitude0_deg) > 360) {
+    return absl::InvalidArgumentError(absl::StrCat("site origin (", latitude0_deg, ", ", longitude0_deg,
                                                    ") is not a valid latitude/longitude"));
   }
   PJ_CONTEXT* ctx = proj_context_create();
   proj_log_level(ctx, PJ_LOG_NONE);
+  // Build the projected CRS on the body's own geodetic CRS, so exports keep the body and datum
+  // (e.g. "Mars (2015) - Sphere") rather than an anonymous ellipsoid.
   PJ* body = proj_create(ctx, body_crs.c_str());
-  if (!body) {
-    const auto err = lastError(ctx);
-    proj_context_destroy(ctx);
-    return absl::InvalidArgumentError(absl::StrCat("body CRS '", body_crs, "': ", err));
+  PJ* geodetic = body ? proj_crs_get_geodetic_crs(ctx, body) : nullptr;
+  std::string wkt, error;
+  if (!geodetic) {
+    error = absl::StrCat("body CRS '", body_crs, "': ", body ? "has no geodetic CRS" : lastError(ctx));
+  } else {
+    PJ* conversion = proj_create_conversion_azimuthal_equidistant(ctx, latitude0_deg, longitude0_deg, 0, 0,
+                                                                  "Degree", 0.0174532925199433, "Metre", 1.0);
+    PJ* cs = proj_create_cartesian_2D_cs(ctx, PJ_CART2D_EASTING_NORTHING, "Metre", 1.0);
+    PJ* projected = (conversion && cs)
+                        ? proj_create_projected_crs(ctx, absl::StrCat(name, " (site-centred)").c_str(), geodetic,
+                                                    conversion, cs)
+                        : nullptr;
+    const char* text = projected ? proj_as_wkt(ctx, projected, PJ_WKT2_2019, nullptr) : nullptr;
+    if (text) {
+      wkt = text;
+    } else {
+      error = absl::StrCat("cannot build a site-centred CRS on '", body_crs, "': ", lastError(ctx));
+    }
+    for (PJ* p : {projected, cs, conversion}) {
+      if (p) proj_destroy(p);
+    }
+    proj_destroy(geodetic);
   }
-  PJ* ellipsoid = proj_get_ellipsoid(ctx, body);
-  double a = 0, b = 0, inv_f = 0;
-  int computed = 0;
-  const bool ok =
-      ellipsoid && proj_ellipsoid_get_parameters(ctx, ellipsoid, &a, &b, &computed, &inv_f);
-  if (ellipsoid) proj_destroy(ellipsoid);
-  proj_destroy(body);
+  if (body) proj_destroy(body);
   proj_context_destroy(ctx);
-  if (!ok)
-    return absl::InvalidArgumentError(absl::StrCat("body CRS '", body_crs, "' has no ellipsoid"));
-  const auto definition = absl::StrFormat(
-      "+proj=aeqd +lat_0=%.12f +lon_0=%.12f +x_0=0 +y_0=0 +a=%.4f +b=%.4f +units=m +no_defs "
-      "+type=crs",
-      latitude0_deg, longitude0_deg, a, b);
-  return fromCrs(name, definition);
+  if (!error.empty()) return absl::InvalidArgumentError(error);
+  return fromCrs(name, wkt);
 }
 
 absl::StatusOr<Eigen::Vector2d> GeoFrame::toMap(const Geographic& g) const {
