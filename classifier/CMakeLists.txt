@@ -1,6 +1,7 @@
 # Data handling without LibTorch: logs, alignment, windows, splits, metrics.
 add_library(regolith_classifier_data STATIC
   src/Channels.cpp
+  src/CsvTable.cpp
   src/Dataset.cpp
   src/LabelledCsv.cpp
   src/Metrics.cpp

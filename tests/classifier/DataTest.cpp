@@ -165,7 +165,15 @@ TEST_F(CsvTest, ErrorsNameFileRowAndColumn) {
   const auto backwards = write("time_ns,a\n10,1\n5,2\n");
   r = readLabelledCsv(backwards, {});
   ASSERT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_NE(r.status().message().find("does not increase"), std::string::npos);
+  EXPECT_NE(r.status().message().find(":3: column 'time_ns': decreasing time 5"), std::string::npos) << r.status();
+
+  const auto duplicated = write("time_ns,a\n10,1\n10,2\n");
+  r = readLabelledCsv(duplicated, {});
+  EXPECT_NE(r.status().message().find("duplicated time 10"), std::string::npos) << r.status();
+
+  const auto short_row = write("time_ns,a,b\n10,1,2\n20,1\n");
+  r = readLabelledCsv(short_row, {});
+  EXPECT_NE(r.status().message().find(":3: expected 3 fields, got 2"), std::string::npos) << r.status();
 
   const auto unknown = write("time_ns,a,label\n0,1,gravel\n");
   r = readLabelledCsv(unknown, {"rock", "sand"});
