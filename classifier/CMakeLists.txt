@@ -3,6 +3,8 @@ add_library(regolith_classifier_data STATIC
   src/Channels.cpp
   src/CsvTable.cpp
   src/Dataset.cpp
+  src/DatasetLoader.cpp
+  src/DatasetSpec.cpp
   src/LabelledCsv.cpp
   src/Metrics.cpp
   src/Normalizer.cpp
@@ -12,7 +14,9 @@ add_library(regolith_classifier_data STATIC
   src/Uncertainty.cpp
   src/Windowing.cpp)
 target_include_directories(regolith_classifier_data PUBLIC include)
-target_link_libraries(regolith_classifier_data PUBLIC Eigen3::Eigen absl::status absl::statusor absl::strings)
+target_link_libraries(regolith_classifier_data
+  PUBLIC Eigen3::Eigen absl::status absl::statusor absl::strings
+  PRIVATE yaml-cpp)
 regolith_target(regolith_classifier_data)
 
 # The networks (LibTorch behind a pimpl) and model bundles.

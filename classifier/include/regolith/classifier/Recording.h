@@ -18,6 +18,7 @@ using ChannelMatrix = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen
 
 struct Recording {
   std::string name;                  // usually the source file
+  std::string source;                // the log this came from; segments of one log share it
   std::vector<Timestamp> time_ns;    // one per sample, strictly increasing
   std::vector<std::string> columns;  // names of the rows of `values`
   ChannelMatrix values;              // [columns, samples]
