@@ -17,6 +17,7 @@ target_compile_definitions(classifier_data_test PRIVATE REGOLITH_SOURCE_DIR="${P
 regolith_test(classifier_model_test
   SOURCES classifier/TerrainClassifierTest.cpp
   LIBS regolith_classifier)
+target_compile_definitions(classifier_model_test PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 regolith_test(mapping_test
   SOURCES mapping/MappingTest.cpp
   LIBS regolith_mapping GDAL::GDAL)

@@ -16,16 +16,4 @@ std::vector<std::string> jointChannels(int wheels) {
   return names;
 }
 
-absl::StatusOr<std::vector<std::string>> inputChannels(const std::string& input_set, int wheels) {
-  if (input_set == "imu") return imuChannels();
-  if (input_set == "joints") return jointChannels(wheels);
-  if (input_set == "fused") {
-    auto names = imuChannels();
-    for (auto& n : jointChannels(wheels)) names.push_back(std::move(n));
-    return names;
-  }
-  return absl::InvalidArgumentError(
-      absl::StrCat("input set '", input_set, "' is not one of imu, joints, fused"));
-}
-
 }  // namespace regolith::classifier

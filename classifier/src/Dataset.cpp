@@ -4,42 +4,19 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
-#include "regolith/classifier/LabelledCsv.h"
+#include <filesystem>
 
 namespace regolith::classifier {
-namespace {
-
-double medianRateHz(const Recording& rec) {
-  std::vector<Timestamp> dt;
-  for (std::size_t i = 1; i < rec.time_ns.size(); ++i)
-    dt.push_back(rec.time_ns[i] - rec.time_ns[i - 1]);
-  if (dt.empty()) return 0;
-  std::nth_element(dt.begin(), dt.begin() + dt.size() / 2, dt.end());
-  return 1e9 / static_cast<double>(dt[dt.size() / 2]);
-}
-
-}  // namespace
-
-absl::StatusOr<std::vector<Recording>> loadLabelledDirectory(
-    const std::string& directory, const std::vector<std::string>& class_names, double rate_hz) {
-  auto files = listCsvFiles(directory);
-  if (!files.ok()) return files.status();
-  if (files->empty()) return absl::NotFoundError(absl::StrCat(directory, ": no *.csv recordings"));
-  std::vector<Recording> recordings;
-  for (const auto& f : *files) {
-    auto rec = readLabelledCsv(f, class_names);
-    if (!rec.ok()) return rec.status();
-    if (rec->labels.empty()) {
-      return absl::InvalidArgumentError(absl::StrCat(f, ": no '", kLabelColumn, "' column"));
+absl::StatusOr<DatasetSpec> resolveDatasetSpec(const std::string& data, const std::string& root_override) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(data, ec)) {
+    const auto spec = std::filesystem::path(data) / "dataset.yaml";
+    if (!std::filesystem::is_regular_file(spec, ec)) {
+      return absl::NotFoundError(absl::StrCat(data, ": a folder without dataset.yaml; pass a dataset spec file"));
     }
-    const double found = medianRateHz(*rec);
-    if (std::abs(found - rate_hz) > 0.05 * rate_hz) {
-      return absl::FailedPreconditionError(absl::StrCat(
-          f, ": sample rate ", found, " Hz differs from the expected ", rate_hz, " Hz"));
-    }
-    recordings.push_back(std::move(*rec));
+    return DatasetSpec::load(spec.string(), root_override);
   }
-  return recordings;
+  return DatasetSpec::load(data, root_override);
 }
 
 absl::StatusOr<PreparedData> prepareDataset(const std::vector<Recording>& recordings,

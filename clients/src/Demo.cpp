@@ -91,7 +91,7 @@ int runDemo(const DemoOptions& o) {
     std::cout
         << "[2/6] training a 1-D CNN + MC dropout (fused IMU + wheels, window 400, step 100)\n";
     TrainCommand cmd;
-    cmd.data_dir = (out / "train" / "logs").string();
+    cmd.data = (out / "train" / "logs").string();
     cmd.out_dir = model_dir = (out / "model").string();
     cmd.model.filters = {16, 32};
     cmd.model.kernels = {8, 5};
@@ -101,8 +101,8 @@ int runDemo(const DemoOptions& o) {
     cmd.training.seed = o.seed;
     auto trained = train(cmd, std::cout);
     if (!trained.ok()) return failed("train", trained.status());
-    printMetrics(std::cout, trained->test, cmd.class_names);
-    training = metricsJson(trained->test, cmd.class_names);
+    printMetrics(std::cout, trained->test, trained->class_names);
+    training = metricsJson(trained->test, trained->class_names);
   } else {
     std::cout << "[2/6] using model " << model_dir << "\n";
   }

@@ -2,10 +2,11 @@
 
 #include <filesystem>
 #include <iomanip>
+#include <optional>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "regolith/classifier/Channels.h"
+#include "regolith/classifier/DatasetLoader.h"
 #include "regolith/classifier/LabelledCsv.h"
 #include "regolith/classifier/ModelBundle.h"
 
@@ -36,59 +37,104 @@ absl::StatusOr<SimulateResult> simulate(const SimulateOptions& o, std::ostream& 
     progress << absl::StrFormat("  simulate [%d/%d] %s: %.0f s\n", t + 1, o.traverses, path,
                                 rec.sampleCount() / rover.rate_hz);
   }
+  // The spec beside the logs makes the folder a dataset: `--data <out>/logs` just works.
+  const auto spec = classifier::simulatorSpec(".", sim::Site::classNames(), o.rover.wheels);
+  if (auto s = classifier::writeSpec(spec, (out / "logs" / "dataset.yaml").string(), "."); !s.ok()) return s;
   return result;
 }
 
-absl::StatusOr<TrainResult> train(const TrainCommand& c, std::ostream& progress) {
-  auto channels = classifier::inputChannels(c.input_set, c.wheels);
-  if (!channels.ok()) return channels.status();
-  auto recordings = classifier::loadLabelledDirectory(c.data_dir, c.class_names, c.rate_hz);
-  if (!recordings.ok()) return recordings.status();
+namespace {
+
+// Loads a dataset and cuts it into normalised parts for a given input set.
+struct Loaded {
+  classifier::DatasetSpec spec;
+  classifier::LoadedDataset dataset;
+  std::vector<std::string> channels;
+  classifier::PreparedData parts;
+};
+
+absl::StatusOr<Loaded> loadParts(const std::string& data, const std::string& root, const std::string& input_set,
+                                 const std::vector<std::string>* fixed_channels, const classifier::WindowSpec& windows,
+                                 const classifier::SplitOptions& split,
+                                 const std::optional<classifier::Normalizer>& normalizer) {
+  Loaded l;
+  auto spec = classifier::resolveDatasetSpec(data, root);
+  if (!spec.ok()) return spec.status();
+  l.spec = std::move(*spec);
+  auto dataset = classifier::loadDataset(l.spec);
+  if (!dataset.ok()) return dataset.status();
+  l.dataset = std::move(*dataset);
+  if (fixed_channels) {
+    l.channels = *fixed_channels;
+  } else {
+    auto channels = l.spec.inputChannels(input_set);
+    if (!channels.ok()) return channels.status();
+    l.channels = std::move(*channels);
+  }
   classifier::DatasetOptions d;
-  d.class_names = c.class_names;
-  d.input_channels = *channels;
-  d.rate_hz = c.rate_hz;
-  d.windows = c.windows;
-  d.split = c.split;
-  auto data = classifier::prepareDataset(*recordings, d);
-  if (!data.ok()) return data.status();
+  d.class_names = l.dataset.class_names;
+  d.input_channels = l.channels;
+  d.rate_hz = l.spec.rate_hz;
+  d.windows = windows;
+  d.split = split;
+  d.fixed_normalizer = normalizer;
+  auto parts = classifier::prepareDataset(l.dataset.recordings, d);
+  if (!parts.ok()) return parts.status();
+  l.parts = std::move(*parts);
+  return l;
+}
+
+std::vector<int> classCounts(const classifier::WindowBatch& b, std::size_t classes) {
+  std::vector<int> counts(classes, 0);
+  for (auto label : b.labels) ++counts[static_cast<std::size_t>(label)];
+  return counts;
+}
+
+}  // namespace
+
+absl::StatusOr<TrainResult> train(const TrainCommand& c, std::ostream& progress) {
+  auto loaded = loadParts(c.data, c.root, c.input_set, nullptr, c.windows, c.split, std::nullopt);
+  if (!loaded.ok()) return loaded.status();
+  auto& l = *loaded;
+  const auto& classes = l.dataset.class_names;
   progress << absl::StrFormat(
       "  data: %d recordings, windows train %d / validation %d / test %d (%d mixed dropped)\n",
-      recordings->size(), data->train.count, data->validation.count, data->test.count,
-      data->dropped_mixed);
-  auto model = classifier::TerrainClassifier::create(
-      c.model, static_cast<int>(channels->size()), c.windows.window_samples,
-      static_cast<int>(c.class_names.size()), c.training.seed);
+      l.dataset.recordings.size(), l.parts.train.count, l.parts.validation.count, l.parts.test.count,
+      l.parts.dropped_mixed);
+  auto model = classifier::TerrainClassifier::create(c.model, static_cast<int>(l.channels.size()),
+                                                     c.windows.window_samples,
+                                                     static_cast<int>(classes.size()), c.training.seed);
   if (!model.ok()) return model.status();
-  auto report = model->train(
-      data->train, data->validation, c.training, [&](const classifier::EpochReport& e, int total) {
-        const int width = 20, done = width * e.epoch / total;
-        progress << absl::StrFormat(
-            "  epoch %2d/%d [%s%s] loss %.4f  val loss %.4f  val acc %.3f\n", e.epoch, total,
-            std::string(done, '#'), std::string(width - done, '.'), e.train_loss, e.validation_loss,
-            e.validation_accuracy);
-        progress.flush();
-      });
+  auto report = model->train(l.parts.train, l.parts.validation, c.training,
+                             [&](const classifier::EpochReport& e, int total) {
+                               const int width = 20, done = width * e.epoch / total;
+                               progress << absl::StrFormat(
+                                   "  epoch %2d/%d [%s%s] loss %.4f  val loss %.4f  val acc %.3f\n",
+                                   e.epoch, total, std::string(done, '#'),
+                                   std::string(width - done, '.'), e.train_loss, e.validation_loss,
+                                   e.validation_accuracy);
+                               progress.flush();
+                             });
   if (!report.ok()) return report.status();
-  auto prediction = model->predict(data->test);
+  auto prediction = model->predict(l.parts.test);
   if (!prediction.ok()) return prediction.status();
   TrainResult result;
   result.report = *report;
-  result.test = classifier::computeMetrics(*prediction, data->test.labels,
-                                           static_cast<int>(c.class_names.size()));
-  result.train_windows = static_cast<std::size_t>(data->train.count);
-  result.validation_windows = static_cast<std::size_t>(data->validation.count);
-  result.test_windows = static_cast<std::size_t>(data->test.count);
+  result.class_names = classes;
+  result.test = classifier::computeMetrics(*prediction, l.parts.test.labels, static_cast<int>(classes.size()));
+  result.train_windows = static_cast<std::size_t>(l.parts.train.count);
+  result.validation_windows = static_cast<std::size_t>(l.parts.validation.count);
+  result.test_windows = static_cast<std::size_t>(l.parts.test.count);
 
   classifier::BundleInfo info;
   info.model_id = absl::StrCat(c.model.architecture, "-", c.model.uq_method, "-", c.input_set, "-w",
                                c.windows.window_samples, "-s", c.training.seed);
   info.spec = c.model;
-  info.class_names = c.class_names;
-  info.input_channels = *channels;
-  info.sample_rate_hz = c.rate_hz;
+  info.class_names = classes;
+  info.input_channels = l.channels;
+  info.sample_rate_hz = l.spec.rate_hz;
   info.windows = c.windows;
-  info.normalizer = data->normalizer;
+  info.normalizer = l.parts.normalizer;
   info.metrics = {{"test_accuracy", result.test.accuracy},
                   {"test_f1_weighted", result.test.f1_weighted},
                   {"test_ece_top_label", result.test.ece_top_label},
@@ -103,28 +149,92 @@ absl::StatusOr<TrainResult> train(const TrainCommand& c, std::ostream& progress)
 }
 
 absl::StatusOr<classifier::ClassificationMetrics> evaluate(const std::string& model_dir,
-                                                           const std::string& data_dir,
+                                                           const std::string& data,
+                                                           const std::string& root,
                                                            const classifier::SplitOptions& split) {
   auto bundle = classifier::ModelBundle::load(model_dir);
   if (!bundle.ok()) return bundle.status();
   const auto& info = bundle->info();
-  auto recordings =
-      classifier::loadLabelledDirectory(data_dir, info.class_names, info.sample_rate_hz);
-  if (!recordings.ok()) return recordings.status();
-  classifier::DatasetOptions d;
-  d.class_names = info.class_names;
-  d.input_channels = info.input_channels;
-  d.rate_hz = info.sample_rate_hz;
-  d.windows = info.windows;
-  d.split = split;
-  d.fixed_normalizer = info.normalizer;
-  auto data = classifier::prepareDataset(*recordings, d);
-  if (!data.ok()) return data.status();
-  const auto& test = data->test;
-  auto prediction = bundle->classifier().predict(test);
+  auto loaded = loadParts(data, root, "", &info.input_channels, info.windows, split, info.normalizer);
+  if (!loaded.ok()) return loaded.status();
+  if (loaded->dataset.class_names != info.class_names) {
+    return absl::FailedPreconditionError(absl::StrCat("the dataset's classes differ from the model's (", model_dir, ")"));
+  }
+  if (std::abs(loaded->spec.rate_hz - info.sample_rate_hz) > 1e-9) {
+    return absl::FailedPreconditionError(absl::StrCat("the dataset's rate ", loaded->spec.rate_hz,
+                                                      " Hz differs from the model's ", info.sample_rate_hz, " Hz"));
+  }
+  auto prediction = bundle->classifier().predict(loaded->parts.test);
   if (!prediction.ok()) return prediction.status();
-  return classifier::computeMetrics(*prediction, test.labels,
+  return classifier::computeMetrics(*prediction, loaded->parts.test.labels,
                                     static_cast<int>(info.class_names.size()));
+}
+
+absl::StatusOr<nlohmann::json> summariseDataset(const std::string& data, const std::string& root,
+                                                const classifier::WindowSpec& windows,
+                                                const classifier::SplitOptions& split, std::ostream& out) {
+  auto loaded = loadParts(data, root, "fused", nullptr, windows, split, std::nullopt);
+  if (!loaded.ok()) return loaded.status();
+  const auto& l = *loaded;
+  const auto& report = l.dataset.report;
+  const auto& classes = l.dataset.class_names;
+  out << absl::StrFormat("dataset %s (%s, %.0f Hz clock), root %s\n", l.spec.source,
+                         l.spec.layout == classifier::Layout::kClassFolders ? "class-folders" : "labelled-csv",
+                         l.spec.rate_hz, l.spec.root);
+  out << absl::StrFormat("  %-24s %-12s %9s %9s", "recording", "label", "seconds", "idle s");
+  for (const auto& s : l.spec.streams) out << absl::StrFormat(" %10s", s.name + " Hz");
+  out << "\n";
+  nlohmann::json recordings = nlohmann::json::array();
+  double total = 0;
+  for (const auto& r : report.recordings) {
+    out << absl::StrFormat("  %-24s %-12s %9.1f %9.1f", r.name, r.label, r.duration_s, r.idle_trimmed_s);
+    nlohmann::json rates = nlohmann::json::object();
+    for (const auto& s : r.streams) {
+      out << absl::StrFormat(" %10.2f", s.median_rate_hz);
+      rates[s.stream] = s.median_rate_hz;
+    }
+    out << "\n";
+    total += r.duration_s;
+    recordings.push_back({{"name", r.name}, {"label", r.label}, {"duration_s", r.duration_s},
+                          {"idle_trimmed_s", r.idle_trimmed_s}, {"rates_hz", rates}});
+  }
+  for (const auto& s : report.skipped) out << "  skipped " << s << "\n";
+  out << absl::StrFormat("  %d recordings, %.1f s in all, %.1f s idle trimmed\n", report.recordings.size(), total,
+                         report.idle_trimmed_s);
+  nlohmann::json balance = nlohmann::json::object();
+  out << "  class balance:";
+  for (std::size_t k = 0; k < classes.size(); ++k) {
+    out << absl::StrFormat(" %s %.1f s", classes[k], report.class_seconds[k]);
+    balance[classes[k]] = report.class_seconds[k];
+  }
+  out << "\n";
+  nlohmann::json parts = nlohmann::json::object();
+  out << absl::StrFormat("  windows of %d samples, step %d, %.0f-s blocks (seed %d); %d mixed windows dropped\n",
+                         windows.window_samples, windows.step_samples, split.block_seconds, split.seed,
+                         l.parts.dropped_mixed);
+  for (const auto& [name, batch] : {std::pair<const char*, const classifier::WindowBatch*>{"train", &l.parts.train},
+                                    {"validation", &l.parts.validation},
+                                    {"test", &l.parts.test}}) {
+    const auto counts = classCounts(*batch, classes.size());
+    out << absl::StrFormat("  %-10s %6d windows:", name, batch->count);
+    nlohmann::json per_class = nlohmann::json::object();
+    for (std::size_t k = 0; k < classes.size(); ++k) {
+      out << absl::StrFormat(" %s %d", classes[k], counts[k]);
+      per_class[classes[k]] = counts[k];
+    }
+    out << "\n";
+    parts[name] = {{"windows", batch->count}, {"per_class", per_class}};
+  }
+  return nlohmann::json{{"spec", l.spec.source},
+                        {"root", l.spec.root},
+                        {"rate_hz", l.spec.rate_hz},
+                        {"recordings", recordings},
+                        {"skipped", report.skipped},
+                        {"total_seconds", total},
+                        {"idle_trimmed_s", report.idle_trimmed_s},
+                        {"class_seconds", balance},
+                        {"mixed_windows_dropped", l.parts.dropped_mixed},
+                        {"windows", parts}};
 }
 
 nlohmann::json metricsJson(const classifier::ClassificationMetrics& m,

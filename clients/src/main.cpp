@@ -83,9 +83,11 @@ int main(int argc, char** argv) {
   // train
   regolith::clients::TrainCommand tc;
   auto* train = app.add_subcommand("train", "train a model bundle on labelled-csv logs");
-  train->add_option("--data", tc.data_dir, "folder of labelled-csv logs")->required();
+  train->add_option("--data", tc.data, "dataset spec (YAML), or a folder with dataset.yaml")->required();
+  train->add_option("--root", tc.root, "dataset root, overriding the spec's");
   train->add_option("--out", tc.out_dir, "bundle folder to write")->required();
-  train->add_option("--inputs", tc.input_set, "imu, joints or fused")->capture_default_str();
+  train->add_option("--inputs", tc.input_set, "input streams, e.g. imu or imu,joints; fused = all")
+      ->capture_default_str();
   train->add_option("--window", tc.windows.window_samples, "window [samples]")
       ->capture_default_str();
   train->add_option("--step", tc.windows.step_samples, "step [samples]")->capture_default_str();
@@ -114,12 +116,13 @@ int main(int argc, char** argv) {
   train->add_option("--json", json_path, "write the test metrics as JSON ('-' for stdout)");
 
   // eval
-  std::string model_dir, data_dir;
+  std::string model_dir, data_path, data_root;
   regolith::classifier::SplitOptions eval_split;
   auto* eval =
       app.add_subcommand("eval", "evaluate a bundle on the test part of labelled-csv logs");
   eval->add_option("--model", model_dir)->required();
-  eval->add_option("--data", data_dir)->required();
+  eval->add_option("--data", data_path, "dataset spec (YAML), or a folder with dataset.yaml")->required();
+  eval->add_option("--root", data_root, "dataset root, overriding the spec's");
   eval->add_option("--block-seconds", eval_split.block_seconds)->capture_default_str();
   eval->add_option("--split-seed", eval_split.seed)->capture_default_str();
   eval->add_option("--json", json_path, "write metrics as JSON ('-' for stdout)");
@@ -165,6 +168,20 @@ int main(int argc, char** argv) {
 
   auto* info = app.add_subcommand("info", "server version, model and map frame");
 
+  // data summary
+  regolith::classifier::WindowSpec summary_windows;
+  regolith::classifier::SplitOptions summary_split;
+  auto* data_cmd = app.add_subcommand("data", "inspect datasets");
+  data_cmd->require_subcommand(1);
+  auto* data_summary = data_cmd->add_subcommand("summary", "what a dataset spec yields");
+  data_summary->add_option("--data", data_path, "dataset spec (YAML), or a folder with dataset.yaml")->required();
+  data_summary->add_option("--root", data_root, "dataset root, overriding the spec's");
+  data_summary->add_option("--window", summary_windows.window_samples)->capture_default_str();
+  data_summary->add_option("--step", summary_windows.step_samples)->capture_default_str();
+  data_summary->add_option("--block-seconds", summary_split.block_seconds)->capture_default_str();
+  data_summary->add_option("--split-seed", summary_split.seed)->capture_default_str();
+  data_summary->add_option("--json", json_path, "write the summary as JSON ('-' for stdout)");
+
   regolith::clients::DemoOptions demo_options;
   auto* demo = app.add_subcommand("demo", "run the whole mission path locally and summarise it");
   demo->add_option("--out", demo_options.out_dir, "output folder")->capture_default_str();
@@ -188,13 +205,13 @@ int main(int argc, char** argv) {
     auto r = regolith::clients::train(tc, std::cout);
     if (!r.ok()) return report(r.status(), "train");
     std::cout << "test part:\n";
-    regolith::clients::printMetrics(std::cout, r->test, tc.class_names);
+    regolith::clients::printMetrics(std::cout, r->test, r->class_names);
     std::cout << "bundle written to " << tc.out_dir << "\n";
-    writeJson(json_path, regolith::clients::metricsJson(r->test, tc.class_names));
+    writeJson(json_path, regolith::clients::metricsJson(r->test, r->class_names));
     return 0;
   }
   if (*eval) {
-    auto m = regolith::clients::evaluate(model_dir, data_dir, eval_split);
+    auto m = regolith::clients::evaluate(model_dir, data_path, data_root, eval_split);
     if (!m.ok()) return report(m.status(), "eval");
     auto bundle_classes = std::vector<std::string>{"rock", "sand"};
     if (auto b = regolith::classifier::ModelBundle::load(model_dir); b.ok())
@@ -204,6 +221,13 @@ int main(int argc, char** argv) {
     return 0;
   }
   if (*demo) return regolith::clients::runDemo(demo_options);
+  if (*data_summary) {
+    auto j = regolith::clients::summariseDataset(data_path, data_root, summary_windows, summary_split,
+                                                 json_path == "-" ? std::cerr : std::cout);
+    if (!j.ok()) return report(j.status(), "data summary");
+    writeJson(json_path, *j);
+    return 0;
+  }
 
   RegolithClient client(server);
   if (*info) {

@@ -3,6 +3,9 @@
 #include <filesystem>
 #include <random>
 
+#include "regolith/classifier/Dataset.h"
+#include "regolith/classifier/DatasetLoader.h"
+#include "regolith/classifier/Metrics.h"
 #include "regolith/classifier/ModelBundle.h"
 #include "regolith/classifier/TerrainClassifier.h"
 
@@ -127,6 +130,44 @@ TEST(ModelBundle, RoundTripsAndGivesIdenticalDeterministicOutputs) {
   EXPECT_EQ(broken.status().code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_NE(broken.status().message().find("weights.pt"), std::string::npos);
   std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace regolith::classifier
+
+namespace regolith::classifier {
+namespace {
+
+// Real data: the Vulpi recordings (shared/data/vulpi), IMU + wheels on a 50 Hz clock,
+// 1.7-s windows every 0.1 s, 5-s blocks. A small, fast model must be clearly above chance
+// (the majority class is 38 % of the windows).
+TEST(VulpiAccuracy, SmallCnnIsClearlyAboveChance) {
+  auto spec = DatasetSpec::load(std::string(REGOLITH_SOURCE_DIR) + "/data/specs/vulpi.yaml");
+  ASSERT_TRUE(spec.ok()) << spec.status();
+  auto dataset = loadDataset(*spec);
+  ASSERT_TRUE(dataset.ok()) << dataset.status();
+  DatasetOptions d;
+  d.class_names = dataset->class_names;
+  d.input_channels = *spec->inputChannels("fused");
+  d.rate_hz = spec->rate_hz;
+  d.windows = {85, 5};
+  d.split.block_seconds = 5;
+  auto parts = prepareDataset(dataset->recordings, d);
+  ASSERT_TRUE(parts.ok()) << parts.status();
+  ModelSpec m;
+  m.filters = {16, 16};
+  m.kernels = {5, 3};
+  m.pool = 2;
+  auto model = TerrainClassifier::create(m, static_cast<int>(d.input_channels.size()), 85, 4, 1);
+  ASSERT_TRUE(model.ok());
+  TrainOptions o;
+  o.epochs = 6;
+  o.seed = 1;
+  ASSERT_TRUE(model->train(parts->train, parts->validation, o).ok());
+  auto p = model->predict(parts->test);
+  ASSERT_TRUE(p.ok());
+  const auto metrics = computeMetrics(*p, parts->test.labels, 4);
+  EXPECT_GT(metrics.accuracy, 0.7) << "Vulpi test accuracy";
 }
 
 }  // namespace

@@ -31,7 +31,7 @@ class EndToEnd : public ::testing::Test {
     auto data = clients::simulate(sim, quiet);
     ASSERT_TRUE(data.ok()) << data.status();
     clients::TrainCommand train;
-    train.data_dir = (*dir_ / "train" / "logs").string();
+    train.data = (*dir_ / "train" / "logs").string();
     train.out_dir = (*dir_ / "model").string();
     train.model.filters = {8, 8};
     train.model.kernels = {8, 5};

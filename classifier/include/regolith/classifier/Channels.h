@@ -5,7 +5,6 @@
 #include <string>
 #include <vector>
 
-#include "absl/status/statusor.h"
 
 namespace regolith::classifier {
 
@@ -13,8 +12,5 @@ namespace regolith::classifier {
 std::vector<std::string> imuChannels();
 // wheel<i>_speed [rad/s], wheel<i>_accel [rad/s^2], wheel<i>_effort [N m] for i in [0, wheels).
 std::vector<std::string> jointChannels(int wheels);
-
-// "imu" (6), "joints" (3 x wheels), "fused" (both); InvalidArgument for anything else.
-absl::StatusOr<std::vector<std::string>> inputChannels(const std::string& input_set, int wheels);
 
 }  // namespace regolith::classifier

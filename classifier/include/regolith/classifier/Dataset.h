@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "regolith/classifier/DatasetSpec.h"
 #include "regolith/classifier/Normalizer.h"
 #include "regolith/classifier/Split.h"
 
@@ -27,10 +28,9 @@ struct PreparedData {
   std::size_t dropped_mixed = 0;
 };
 
-// Reads every *.csv of `directory` (labelled-csv layout) and checks each one's sample rate
-// against `rate_hz` (FailedPrecondition naming the file when it differs by more than 5 %).
-absl::StatusOr<std::vector<Recording>> loadLabelledDirectory(
-    const std::string& directory, const std::vector<std::string>& class_names, double rate_hz);
+// The spec behind `--data`: a spec file, or a folder holding a `dataset.yaml` (as the
+// simulator writes beside its logs). NotFound when neither.
+absl::StatusOr<DatasetSpec> resolveDatasetSpec(const std::string& data, const std::string& root_override = "");
 
 absl::StatusOr<PreparedData> prepareDataset(const std::vector<Recording>& recordings,
                                             const DatasetOptions& options);

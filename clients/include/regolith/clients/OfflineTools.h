@@ -30,16 +30,14 @@ struct SimulateResult {
   std::size_t samples = 0;
 };
 
-// Writes <out>/site.tif (ground truth) and <out>/logs/<prefix>_NN.csv.
+// Writes <out>/site.tif (ground truth), <out>/logs/<prefix>_NN.csv and <out>/logs/dataset.yaml.
 absl::StatusOr<SimulateResult> simulate(const SimulateOptions& options, std::ostream& progress);
 
 struct TrainCommand {
-  std::string data_dir;
+  std::string data;  // dataset spec file, or a folder with dataset.yaml
+  std::string root;  // overrides the spec's root when set
   std::string out_dir;
-  std::string input_set = "fused";
-  int wheels = 4;
-  std::vector<std::string> class_names = {"rock", "sand"};
-  double rate_hz = 100;
+  std::string input_set = "fused";  // stream names ("imu", "imu,joints") or "fused" (all inputs)
   classifier::WindowSpec windows;
   classifier::SplitOptions split;
   classifier::ModelSpec model;
@@ -49,6 +47,7 @@ struct TrainCommand {
 struct TrainResult {
   classifier::ClassificationMetrics test;
   classifier::TrainReport report;
+  std::vector<std::string> class_names;
   std::size_t train_windows = 0, validation_windows = 0, test_windows = 0;
 };
 
@@ -56,10 +55,18 @@ struct TrainResult {
 absl::StatusOr<TrainResult> train(const TrainCommand& command, std::ostream& progress);
 
 // Re-creates the split the bundle was trained with (same seed and block length) and
-// evaluates the bundle on the test part of `data_dir`.
+// evaluates the bundle on the test part of the dataset. FailedPrecondition when the dataset's
+// classes, rate or channels do not match the bundle.
 absl::StatusOr<classifier::ClassificationMetrics> evaluate(const std::string& model_dir,
-                                                           const std::string& data_dir,
+                                                           const std::string& data,
+                                                           const std::string& root,
                                                            const classifier::SplitOptions& split);
+
+// What a dataset spec yields: recordings, rates, class balance, idle trimmed, windows per part.
+absl::StatusOr<nlohmann::json> summariseDataset(const std::string& data, const std::string& root,
+                                                const classifier::WindowSpec& windows,
+                                                const classifier::SplitOptions& split,
+                                                std::ostream& out);
 
 nlohmann::json metricsJson(const classifier::ClassificationMetrics& m,
                            const std::vector<std::string>& classes);
