@@ -22,6 +22,15 @@ absl::StatusOr<DatasetSpec> resolveDatasetSpec(const std::string& data, const st
 absl::StatusOr<PreparedData> prepareDataset(const std::vector<Recording>& recordings,
                                             const DatasetOptions& options) {
   if (recordings.empty()) return absl::InvalidArgumentError("no recordings");
+  const auto& w = options.windows;
+  if (w.window_samples < 1 || w.step_samples < 1 || w.stride < 1) {
+    return absl::InvalidArgumentError("window, step and subsample must be >= 1");
+  }
+  const auto& s = options.split;
+  if (s.folds > 1 && (s.fold < 0 || s.fold >= s.folds)) {
+    return absl::InvalidArgumentError(absl::StrCat("fold ", s.fold, " is not in [0, ", s.folds, ")"));
+  }
+  if (!(s.block_seconds > 0)) return absl::InvalidArgumentError("block seconds must be > 0");
   std::vector<std::vector<Eigen::Index>> rows;
   for (const auto& rec : recordings) {
     auto r = rec.columnIndices(options.input_channels);
@@ -35,7 +44,7 @@ absl::StatusOr<PreparedData> prepareDataset(const std::vector<Recording>& record
     }
   }
   const SplitWindows split =
-      splitByBlocks(recordings, options.rate_hz, options.windows, options.split);
+      splitWindows(recordings, options.rate_hz, options.windows, options.split);
   if (split.train.empty() || split.test.empty()) {
     return absl::FailedPreconditionError(absl::StrCat(
         "not enough data for a split: ", split.train.size(), " training and ", split.test.size(),
@@ -43,10 +52,9 @@ absl::StatusOr<PreparedData> prepareDataset(const std::vector<Recording>& record
   }
   PreparedData out;
   out.dropped_mixed = split.dropped_mixed;
-  const int w = options.windows.window_samples;
-  out.train = gatherWindows(recordings, split.train, rows.front(), w);
-  out.validation = gatherWindows(recordings, split.validation, rows.front(), w);
-  out.test = gatherWindows(recordings, split.test, rows.front(), w);
+  out.train = gatherWindows(recordings, split.train, rows.front(), options.windows);
+  out.validation = gatherWindows(recordings, split.validation, rows.front(), options.windows);
+  out.test = gatherWindows(recordings, split.test, rows.front(), options.windows);
   out.normalizer =
       options.fixed_normalizer ? *options.fixed_normalizer : Normalizer::fit(out.train);
   out.normalizer.apply(out.train);

@@ -52,6 +52,7 @@ absl::Status ModelBundle::save(const std::string& directory) const {
   y << YAML::Key << "sample_rate_hz" << YAML::Value << info_.sample_rate_hz;
   y << YAML::Key << "window_samples" << YAML::Value << info_.windows.window_samples;
   y << YAML::Key << "step_samples" << YAML::Value << info_.windows.step_samples;
+  y << YAML::Key << "stride" << YAML::Value << info_.windows.stride;
   y << YAML::Key << "normalizer" << YAML::Value << YAML::BeginMap;
   y << YAML::Key << "mean" << YAML::Value << YAML::Flow << info_.normalizer.mean();
   y << YAML::Key << "stddev" << YAML::Value << YAML::Flow << info_.normalizer.stddev();
@@ -115,6 +116,7 @@ absl::StatusOr<ModelBundle> ModelBundle::load(const std::string& directory) {
   read(info.sample_rate_hz, root, "sample_rate_hz");
   read(info.windows.window_samples, root, "window_samples");
   read(info.windows.step_samples, root, "step_samples");
+  if (root["stride"]) read(info.windows.stride, root, "stride");
   read(mean, root["normalizer"], "mean");
   read(stddev, root["normalizer"], "stddev");
   read(info.metrics, root, "metrics");
@@ -127,10 +129,10 @@ absl::StatusOr<ModelBundle> ModelBundle::load(const std::string& directory) {
   if (info.class_names.size() < 2) {
     return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": needs at least 2 class_names"));
   }
-  if (info.sample_rate_hz <= 0 || info.windows.window_samples <= 0 ||
+  if (info.sample_rate_hz <= 0 || info.windows.window_samples <= 0 || info.windows.stride <= 0 ||
       info.windows.step_samples <= 0) {
     return absl::InvalidArgumentError(
-        absl::StrCat(yaml_path, ": sample_rate_hz, window_samples and step_samples must be > 0"));
+        absl::StrCat(yaml_path, ": sample_rate_hz, window_samples, step_samples and stride must be > 0"));
   }
   info.normalizer = Normalizer(std::move(mean), std::move(stddev));
   auto classifier =

@@ -5,6 +5,8 @@
 #include <map>
 #include <random>
 
+#include "absl/strings/str_cat.h"
+
 namespace regolith::classifier {
 namespace {
 
@@ -13,49 +15,97 @@ struct Block {
   Eigen::Index begin, end;
 };
 
-std::int32_t majorityLabel(const Recording& rec, Eigen::Index begin, Eigen::Index end) {
-  std::map<std::int32_t, Eigen::Index> counts;
-  for (Eigen::Index i = begin; i < end; ++i)
-    ++counts[rec.labels.empty() ? kUnlabelled : rec.labels[i]];
-  std::int32_t best = kUnlabelled;
-  Eigen::Index best_count = -1;
-  for (const auto& [label, count] : counts) {
-    if (count > best_count) best = label, best_count = count;
+struct Unit {
+  std::vector<Block> blocks;
+  std::map<std::int32_t, Eigen::Index> label_samples;
+
+  std::int32_t majority() const {
+    std::int32_t best = kUnlabelled;
+    Eigen::Index n = -1;
+    for (const auto& [label, count] : label_samples) {
+      if (count > n) best = label, n = count;
+    }
+    return best;
   }
-  return best;
+};
+
+void countLabels(const Recording& rec, const Block& b, Unit& unit) {
+  for (Eigen::Index i = b.begin; i < b.end; ++i) {
+    ++unit.label_samples[rec.labels.empty() ? kUnlabelled : rec.labels[i]];
+  }
 }
 
 }  // namespace
 
-SplitWindows splitByBlocks(const std::vector<Recording>& recordings, double rate_hz,
-                           const WindowSpec& spec, const SplitOptions& options) {
+absl::StatusOr<SplitBy> splitByFromName(const std::string& name) {
+  if (name == "blocks") return SplitBy::kBlocks;
+  if (name == "recording") return SplitBy::kRecording;
+  return absl::InvalidArgumentError(absl::StrCat("split-by '", name, "' is not blocks or recording"));
+}
+
+std::string splitByName(SplitBy by) { return by == SplitBy::kBlocks ? "blocks" : "recording"; }
+
+SplitWindows splitWindows(const std::vector<Recording>& recordings, double rate_hz,
+                          const WindowSpec& spec, const SplitOptions& options) {
   const auto block_samples = std::max<Eigen::Index>(
-      spec.window_samples,
-      static_cast<Eigen::Index>(std::llround(options.block_seconds * rate_hz)));
-  // Strata: blocks grouped by majority label, each group shuffled with the seed.
-  std::map<std::int32_t, std::vector<Block>> strata;
+      spec.span(), static_cast<Eigen::Index>(std::llround(options.block_seconds * rate_hz)));
+  // Units: one per block, or one per source log (its segments and blocks together).
+  std::vector<Unit> units;
+  std::map<std::string, std::size_t> unit_of_source;
   for (std::size_t r = 0; r < recordings.size(); ++r) {
-    const auto n = recordings[r].sampleCount();
-    for (Eigen::Index b = 0; b < n; b += block_samples) {
-      const Eigen::Index e = std::min(n, b + block_samples);
-      strata[majorityLabel(recordings[r], b, e)].push_back({r, b, e});
+    const auto& rec = recordings[r];
+    const std::string source = rec.source.empty() ? rec.name : rec.source;
+    for (Eigen::Index b = 0; b < rec.sampleCount(); b += block_samples) {
+      const Block block{r, b, std::min(rec.sampleCount(), b + block_samples)};
+      std::size_t u;
+      if (options.by == SplitBy::kRecording) {
+        auto [it, fresh] = unit_of_source.emplace(source, units.size());
+        if (fresh) units.emplace_back();
+        u = it->second;
+      } else {
+        u = units.size();
+        units.emplace_back();
+      }
+      units[u].blocks.push_back(block);
+      countLabels(rec, block, units[u]);
     }
   }
+  std::map<std::int32_t, std::vector<std::size_t>> strata;
+  for (std::size_t u = 0; u < units.size(); ++u) strata[units[u].majority()].push_back(u);
+
   std::mt19937_64 rng(options.seed);
   SplitWindows out;
-  for (auto& [label, blocks] : strata) {
-    std::shuffle(blocks.begin(), blocks.end(), rng);
-    const auto n = blocks.size();
-    const auto n_test = static_cast<std::size_t>(std::llround(options.test_fraction * n));
-    const auto n_val =
-        static_cast<std::size_t>(std::llround(options.validation_fraction * (n - n_test)));
-    for (std::size_t i = 0; i < n; ++i) {
-      auto& part = i < n_test ? out.test : (i < n_test + n_val ? out.validation : out.train);
-      const auto& b = blocks[i];
-      auto windows = slidingWindows(recordings[b.recording], b.recording, spec, b.begin, b.end,
-                                    &out.dropped_mixed);
-      part.insert(part.end(), windows.begin(), windows.end());
+  const auto add = [&](std::vector<WindowRef>& part, const Unit& unit) {
+    for (const auto& b : unit.blocks) {
+      auto w = slidingWindows(recordings[b.recording], b.recording, spec, b.begin, b.end, &out.dropped_mixed);
+      part.insert(part.end(), w.begin(), w.end());
     }
+  };
+  for (auto& [label, members] : strata) {
+    std::shuffle(members.begin(), members.end(), rng);
+    const std::size_t n = members.size();
+    std::vector<std::size_t> rest;
+    if (options.folds > 1) {
+      for (std::size_t i = 0; i < n; ++i) {
+        if (static_cast<int>(i % static_cast<std::size_t>(options.folds)) == options.fold) {
+          add(out.test, units[members[i]]);
+        } else {
+          rest.push_back(members[i]);
+        }
+      }
+    } else {
+      const auto n_test = static_cast<std::size_t>(std::llround(options.test_fraction * static_cast<double>(n)));
+      for (std::size_t i = 0; i < n; ++i) {
+        if (i < n_test) {
+          add(out.test, units[members[i]]);
+        } else {
+          rest.push_back(members[i]);
+        }
+      }
+    }
+    const auto n_val =
+        static_cast<std::size_t>(std::llround(options.validation_fraction * static_cast<double>(rest.size())));
+    for (std::size_t i = 0; i < rest.size(); ++i) add(i < n_val ? out.validation : out.train, units[rest[i]]);
   }
   return out;
 }

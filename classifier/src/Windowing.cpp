@@ -9,7 +9,7 @@ std::vector<WindowRef> slidingWindows(const Recording& recording, std::size_t re
                                       std::size_t* dropped_mixed) {
   std::vector<WindowRef> windows;
   end = std::min(end, recording.sampleCount());
-  const Eigen::Index w = spec.window_samples;
+  const Eigen::Index w = spec.span();
   for (Eigen::Index start = begin; start + w <= end; start += spec.step_samples) {
     std::int32_t label = kUnlabelled;
     bool uniform = !recording.labels.empty();
@@ -30,7 +30,8 @@ std::vector<WindowRef> slidingWindows(const Recording& recording, std::size_t re
 
 WindowBatch gatherWindows(const std::vector<Recording>& recordings,
                           const std::vector<WindowRef>& windows,
-                          const std::vector<Eigen::Index>& channel_rows, int window_samples) {
+                          const std::vector<Eigen::Index>& channel_rows, const WindowSpec& spec) {
+  const int window_samples = spec.window_samples;
   WindowBatch batch;
   batch.count = static_cast<int>(windows.size());
   batch.channels = static_cast<int>(channel_rows.size());
@@ -43,7 +44,8 @@ WindowBatch gatherWindows(const std::vector<Recording>& recordings,
     float* out = batch.window_data(i);
     for (int c = 0; c < batch.channels; ++c) {
       const float* src = rec.values.data() + channel_rows[c] * rec.values.cols() + ref.start;
-      std::copy(src, src + window_samples, out + static_cast<std::size_t>(c) * window_samples);
+      float* dst = out + static_cast<std::size_t>(c) * window_samples;
+      for (int t = 0; t < window_samples; ++t) dst[t] = src[static_cast<Eigen::Index>(t) * spec.stride];
     }
     batch.labels.push_back(ref.label);
   }

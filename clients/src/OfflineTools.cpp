@@ -1,6 +1,7 @@
 #include "regolith/clients/OfflineTools.h"
 
 #include <filesystem>
+#include <fstream>
 #include <iomanip>
 #include <optional>
 
@@ -142,10 +143,54 @@ absl::StatusOr<TrainResult> train(const TrainCommand& c, std::ostream& progress)
                   {"test_windows", static_cast<double>(result.test_windows)},
                   {"best_epoch", static_cast<double>(report->best_epoch)},
                   {"split_seed", static_cast<double>(c.split.seed)},
+                  {"split_by_recording", c.split.by == classifier::SplitBy::kRecording ? 1.0 : 0.0},
+                  {"split_folds", static_cast<double>(c.split.folds)},
+                  {"split_fold", static_cast<double>(c.split.fold)},
                   {"split_block_seconds", c.split.block_seconds}};
   classifier::ModelBundle bundle(std::move(info), std::move(*model));
   if (auto s = bundle.save(c.out_dir); !s.ok()) return s;
   return result;
+}
+
+absl::StatusOr<nlohmann::json> crossValidate(const TrainCommand& c, std::ostream& progress) {
+  if (c.split.folds < 2) return absl::InvalidArgumentError("cross-validation needs --folds >= 2");
+  std::vector<double> accuracy, f1, ece;
+  nlohmann::json folds = nlohmann::json::array();
+  std::vector<std::string> classes;
+  for (int k = 0; k < c.split.folds; ++k) {
+    progress << absl::StrFormat("fold %d/%d (%s split)\n", k + 1, c.split.folds, classifier::splitByName(c.split.by));
+    TrainCommand fold = c;
+    fold.split.fold = k;
+    fold.out_dir = (fs::path(c.out_dir) / absl::StrCat("fold-", k)).string();
+    auto r = train(fold, progress);
+    if (!r.ok()) return r.status();
+    printMetrics(progress, r->test, r->class_names);
+    classes = r->class_names;
+    accuracy.push_back(r->test.accuracy);
+    f1.push_back(r->test.f1_weighted);
+    ece.push_back(r->test.ece_top_label);
+    folds.push_back(metricsJson(r->test, r->class_names));
+  }
+  const auto meanStd = [](const std::vector<double>& v) {
+    double m = 0, s = 0;
+    for (double x : v) m += x;
+    m /= static_cast<double>(v.size());
+    for (double x : v) s += (x - m) * (x - m);
+    return std::pair{m, std::sqrt(s / static_cast<double>(v.size()))};
+  };
+  const auto [am, as] = meanStd(accuracy);
+  const auto [fm, fs_] = meanStd(f1);
+  const auto [em, es] = meanStd(ece);
+  progress << absl::StrFormat("cross-validation over %d folds (%s): accuracy %.3f ± %.3f, weighted F1 %.3f ± %.3f, ECE %.3f ± %.3f\n",
+                              c.split.folds, classifier::splitByName(c.split.by), am, as, fm, fs_, em, es);
+  nlohmann::json out = {{"folds", c.split.folds},
+                        {"split_by", classifier::splitByName(c.split.by)},
+                        {"accuracy_mean", am}, {"accuracy_std", as},
+                        {"f1_weighted_mean", fm}, {"f1_weighted_std", fs_},
+                        {"ece_top_label_mean", em}, {"ece_top_label_std", es},
+                        {"per_fold", folds}};
+  std::ofstream(fs::path(c.out_dir) / "cv.json") << out.dump(2) << "\n";
+  return out;
 }
 
 absl::StatusOr<classifier::ClassificationMetrics> evaluate(const std::string& model_dir,

@@ -32,6 +32,23 @@ void writeJson(const std::string& path, const nlohmann::json& j) {
   }
 }
 
+// Window and split flags shared by train, eval and data summary. `split_by` is parsed later.
+void addWindowFlags(CLI::App* app, regolith::classifier::WindowSpec& w) {
+  app->add_option("--window", w.window_samples, "network inputs per window [samples]")->capture_default_str();
+  app->add_option("--step", w.step_samples, "window start every N samples")->capture_default_str();
+  app->add_option("--subsample", w.stride, "take every F-th sample (window spans (window-1)*F+1)")
+      ->capture_default_str();
+}
+
+void addSplitFlags(CLI::App* app, regolith::classifier::SplitOptions& o, std::string& split_by) {
+  app->add_option("--split-by", split_by, "blocks or recording (hold out whole logs)")->capture_default_str();
+  app->add_option("--block-seconds", o.block_seconds, "split block length [s]")->capture_default_str();
+  app->add_option("--folds", o.folds, "K-fold cross-validation over units (0: one 70/30 split)")
+      ->capture_default_str();
+  app->add_option("--fold", o.fold, "the test fold, in [0, folds)")->capture_default_str();
+  app->add_option("--split-seed", o.seed)->capture_default_str();
+}
+
 absl::StatusOr<v1::Planner> protoPlanner(const std::string& name) {
   auto kind = regolith::planner::plannerFromName(name);
   if (!kind.ok()) return kind.status();
@@ -88,9 +105,6 @@ int main(int argc, char** argv) {
   train->add_option("--out", tc.out_dir, "bundle folder to write")->required();
   train->add_option("--inputs", tc.input_set, "input streams, e.g. imu or imu,joints; fused = all")
       ->capture_default_str();
-  train->add_option("--window", tc.windows.window_samples, "window [samples]")
-      ->capture_default_str();
-  train->add_option("--step", tc.windows.step_samples, "step [samples]")->capture_default_str();
   train->add_option("--epochs", tc.training.epochs)->capture_default_str();
   train->add_option("--batch-size", tc.training.batch_size)->capture_default_str();
   train->add_option("--lr", tc.training.learning_rate, "Adam learning rate")->capture_default_str();
@@ -110,9 +124,11 @@ int main(int argc, char** argv) {
   train->add_option("--uq", tc.model.uq_method, "none or mc-dropout")->capture_default_str();
   train->add_option("--mc-samples", tc.model.mc_samples, "stochastic passes at inference")
       ->capture_default_str();
-  train->add_option("--block-seconds", tc.split.block_seconds, "split block length [s]")
-      ->capture_default_str();
-  train->add_option("--split-seed", tc.split.seed)->capture_default_str();
+  std::string split_by = "blocks";
+  addWindowFlags(train, tc.windows);
+  addSplitFlags(train, tc.split, split_by);
+  bool cross_validate = false;
+  train->add_flag("--cross-validate", cross_validate, "train every fold of --folds and report mean ± std");
   train->add_option("--json", json_path, "write the test metrics as JSON ('-' for stdout)");
 
   // eval
@@ -123,8 +139,7 @@ int main(int argc, char** argv) {
   eval->add_option("--model", model_dir)->required();
   eval->add_option("--data", data_path, "dataset spec (YAML), or a folder with dataset.yaml")->required();
   eval->add_option("--root", data_root, "dataset root, overriding the spec's");
-  eval->add_option("--block-seconds", eval_split.block_seconds)->capture_default_str();
-  eval->add_option("--split-seed", eval_split.seed)->capture_default_str();
+  addSplitFlags(eval, eval_split, split_by);
   eval->add_option("--json", json_path, "write metrics as JSON ('-' for stdout)");
 
   // replay
@@ -176,10 +191,8 @@ int main(int argc, char** argv) {
   auto* data_summary = data_cmd->add_subcommand("summary", "what a dataset spec yields");
   data_summary->add_option("--data", data_path, "dataset spec (YAML), or a folder with dataset.yaml")->required();
   data_summary->add_option("--root", data_root, "dataset root, overriding the spec's");
-  data_summary->add_option("--window", summary_windows.window_samples)->capture_default_str();
-  data_summary->add_option("--step", summary_windows.step_samples)->capture_default_str();
-  data_summary->add_option("--block-seconds", summary_split.block_seconds)->capture_default_str();
-  data_summary->add_option("--split-seed", summary_split.seed)->capture_default_str();
+  addWindowFlags(data_summary, summary_windows);
+  addSplitFlags(data_summary, summary_split, split_by);
   data_summary->add_option("--json", json_path, "write the summary as JSON ('-' for stdout)");
 
   regolith::clients::DemoOptions demo_options;
@@ -193,12 +206,23 @@ int main(int argc, char** argv) {
     sub->add_option("--server", server, "server address host:port")->capture_default_str();
   }
   CLI11_PARSE(app, argc, argv);
+  if (auto by = regolith::classifier::splitByFromName(split_by); by.ok()) {
+    tc.split.by = eval_split.by = summary_split.by = *by;
+  } else {
+    return report(by.status(), "--split-by");
+  }
 
   if (*simulate) {
     auto r = regolith::clients::simulate(sim, std::cout);
     if (!r.ok()) return report(r.status(), "simulate");
     std::cout << absl::StrFormat("wrote %d logs (%d samples) and %s\n", r->logs.size(), r->samples,
                                  r->ground_truth);
+    return 0;
+  }
+  if (*train && cross_validate) {
+    auto cv = regolith::clients::crossValidate(tc, std::cout);
+    if (!cv.ok()) return report(cv.status(), "train");
+    writeJson(json_path, *cv);
     return 0;
   }
   if (*train) {

@@ -182,11 +182,11 @@ absl::StatusOr<std::vector<v1::TerrainEstimate>> TelemetrySession::ingest(
     frames_.push_back(std::move(selected));
     frame_times_.push_back(times[f]);
     ++frames_since_window_;
-    if (static_cast<int>(frames_.size()) > windows.window_samples) {
+    if (static_cast<Eigen::Index>(frames_.size()) > windows.span()) {
       frames_.pop_front();
       frame_times_.pop_front();
     }
-    const bool full = static_cast<int>(frames_.size()) == windows.window_samples;
+    const bool full = static_cast<Eigen::Index>(frames_.size()) == windows.span();
     if (full && (!first_window_done_ || frames_since_window_ >= windows.step_samples)) {
       auto estimate = classifyWindow();
       if (!estimate.ok()) return estimate.status();
@@ -201,9 +201,10 @@ absl::StatusOr<std::vector<v1::TerrainEstimate>> TelemetrySession::ingest(
 absl::StatusOr<v1::TerrainEstimate> TelemetrySession::classifyWindow() {
   const int C = static_cast<int>(inputs_.frame_rows.size());
   const int W = bundle_.info().windows.window_samples;
+  const int stride = bundle_.info().windows.stride;
   std::vector<float> window(static_cast<std::size_t>(C) * W);
   for (int t = 0; t < W; ++t) {
-    for (int c = 0; c < C; ++c) window[static_cast<std::size_t>(c) * W + t] = frames_[t][c];
+    for (int c = 0; c < C; ++c) window[static_cast<std::size_t>(c) * W + t] = frames_[static_cast<std::size_t>(t) * stride][c];
   }
   auto prediction = bundle_.predictRaw(window.data(), 1);
   if (!prediction.ok()) return prediction.status();

@@ -332,6 +332,7 @@ grpc::Status TerrainAdvisorService::GetServerInfo(grpc::ServerContext*,
   m->set_sample_rate_hz(info.sample_rate_hz);
   m->set_window_samples(static_cast<std::uint32_t>(info.windows.window_samples));
   m->set_step_samples(static_cast<std::uint32_t>(info.windows.step_samples));
+  m->set_subsample_stride(static_cast<std::uint32_t>(info.windows.stride));
   m->set_mc_samples(static_cast<std::uint32_t>(info.spec.mc_samples));
   m->set_wheel_count(static_cast<std::uint32_t>(inputs_.wheels));
   for (const auto& [k, v] : info.metrics) (*m->mutable_metrics())[k] = v;

@@ -2,6 +2,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <set>
 
 #include "regolith/classifier/LabelledCsv.h"
@@ -43,7 +44,7 @@ TEST(Windowing, SlidesWithStepAndDropsMixedWindows) {
 
 TEST(Windowing, GatherCopiesChannelMajorWindows) {
   const auto rec = ramp(50, 3, std::vector<std::int32_t>(50, 0));
-  const auto batch = gatherWindows({rec}, {{0, 5, 0}}, {2, 0}, 4);
+  const auto batch = gatherWindows({rec}, {{0, 5, 0}}, {2, 0}, WindowSpec{4, 1});
   ASSERT_EQ(batch.count, 1);
   ASSERT_EQ(batch.channels, 2);
   // Channel 0 of the batch is column 2 (200 + t), channel 1 is column 0 (t).
@@ -74,7 +75,7 @@ TEST(Split, NoSampleInTwoParts) {
   }
   SplitOptions o;
   o.block_seconds = 5;  // 500 samples at 100 Hz
-  const auto split = splitByBlocks(recs, 100, {100, 25}, o);
+  const auto split = splitWindows(recs, 100, {100, 25}, o);
   ASSERT_FALSE(split.train.empty());
   ASSERT_FALSE(split.test.empty());
   ASSERT_FALSE(split.validation.empty());
@@ -181,6 +182,79 @@ TEST_F(CsvTest, ErrorsNameFileRowAndColumn) {
 
   EXPECT_EQ(readLabelledCsv(write(""), {}).status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(readLabelledCsv("/no/such/file.csv", {}).status().code(), absl::StatusCode::kNotFound);
+}
+
+}  // namespace
+}  // namespace regolith::classifier
+
+namespace regolith::classifier {
+namespace {
+
+Recording labelled(const std::string& source, int samples, std::int32_t label) {
+  Recording r;
+  r.name = r.source = source;
+  r.columns = {"c0"};
+  r.values.resize(1, samples);
+  for (int i = 0; i < samples; ++i) {
+    r.time_ns.push_back(i * 10'000'000LL);
+    r.values(0, i) = static_cast<float>(i);
+  }
+  r.labels.assign(static_cast<std::size_t>(samples), label);
+  return r;
+}
+
+TEST(Windowing, SubsamplingTakesEveryStrideThSampleOverTheSpan) {
+  const WindowSpec spec{4, 10, 8};  // 4 inputs, every 8th sample: spans 25 samples
+  EXPECT_EQ(spec.span(), 25);
+  const auto rec = labelled("r", 60, 0);
+  const auto w = slidingWindows(rec, 0, spec, 0, rec.sampleCount());
+  ASSERT_EQ(w.size(), 4u);  // starts 0, 10, 20, 30 (30 + 25 <= 60)
+  const auto batch = gatherWindows({rec}, {w[1]}, {0}, spec);
+  EXPECT_EQ(batch.window, 4);
+  EXPECT_EQ(batch.data, (std::vector<float>{10, 18, 26, 34}));
+}
+
+TEST(Split, ByRecordingHoldsOutWholeLogs) {
+  std::vector<Recording> recs;
+  for (int r = 0; r < 10; ++r) recs.push_back(labelled("log" + std::to_string(r), 2000, r % 2));
+  // Two segments of one log (as idle trimming makes) must land in the same part.
+  recs.push_back(labelled("log0", 1000, 0));
+  SplitOptions o;
+  o.by = SplitBy::kRecording;
+  o.block_seconds = 5;
+  const auto split = splitWindows(recs, 100, {100, 50}, o);
+  std::map<std::string, std::set<int>> parts_of_source;
+  int part = 0;
+  for (const auto* windows : {&split.train, &split.validation, &split.test}) {
+    for (const auto& w : *windows) parts_of_source[recs[w.recording].source].insert(part);
+    ++part;
+  }
+  ASSERT_FALSE(split.test.empty());
+  for (const auto& [source, parts] : parts_of_source) EXPECT_EQ(parts.size(), 1u) << source << " is split across parts";
+}
+
+TEST(Split, KFoldsPartitionTheBlocks) {
+  std::vector<Recording> recs;
+  for (int r = 0; r < 4; ++r) recs.push_back(labelled("log" + std::to_string(r), 5000, r % 2));
+  std::set<std::pair<std::size_t, Eigen::Index>> tested;
+  std::size_t total_test = 0;
+  for (int f = 0; f < 5; ++f) {
+    SplitOptions o;
+    o.folds = 5;
+    o.fold = f;
+    o.block_seconds = 5;
+    const auto split = splitWindows(recs, 100, {100, 100}, o);
+    ASSERT_FALSE(split.test.empty()) << "fold " << f;
+    for (const auto& w : split.test) tested.insert({w.recording, w.start});
+    total_test += split.test.size();
+    // Within a fold, test windows are never also training windows.
+    for (const auto& w : split.train) EXPECT_FALSE(std::any_of(split.test.begin(), split.test.end(), [&](const WindowRef& t) {
+      return t.recording == w.recording && t.start == w.start;
+    }));
+  }
+  // Every window is tested exactly once over the folds.
+  EXPECT_EQ(tested.size(), total_test);
+  EXPECT_EQ(total_test, 4u * 50u);
 }
 
 }  // namespace

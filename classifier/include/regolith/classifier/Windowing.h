@@ -8,9 +8,15 @@
 
 namespace regolith::classifier {
 
+// A window of `window_samples` network inputs taken every `stride` samples (stride 1: a plain
+// sliding window; stride f: the paper's subsampling, every f-th sample), so one window spans
+// (window_samples - 1) * stride + 1 samples of the log. Windows start every `step_samples`.
 struct WindowSpec {
   int window_samples = 400;
   int step_samples = 100;
+  int stride = 1;
+
+  Eigen::Index span() const { return static_cast<Eigen::Index>(window_samples - 1) * stride + 1; }
 };
 
 // A window [start, start + window) of one recording.
@@ -20,7 +26,7 @@ struct WindowRef {
   std::int32_t label = kUnlabelled;
 };
 
-// Windows whose samples lie inside [begin, end) of the recording, stepping from `begin`.
+// Windows whose spans lie inside [begin, end) of the recording, stepping from `begin`.
 // A window is kept only when every sample carries the same label (mixed or unlabelled windows
 // are dropped and counted in `dropped_mixed` when given).
 std::vector<WindowRef> slidingWindows(const Recording& recording, std::size_t recording_id,
@@ -43,9 +49,9 @@ struct WindowBatch {
   }
 };
 
-// Copies the windows' samples of the given channel rows into a batch.
+// Copies the windows' samples (every `stride`-th over the span) of the given channel rows.
 WindowBatch gatherWindows(const std::vector<Recording>& recordings,
                           const std::vector<WindowRef>& windows,
-                          const std::vector<Eigen::Index>& channel_rows, int window_samples);
+                          const std::vector<Eigen::Index>& channel_rows, const WindowSpec& spec);
 
 }  // namespace regolith::classifier

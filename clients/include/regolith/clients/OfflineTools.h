@@ -54,6 +54,10 @@ struct TrainResult {
 // Loads, splits, trains, evaluates on the test part and saves the bundle (with its metrics).
 absl::StatusOr<TrainResult> train(const TrainCommand& command, std::ostream& progress);
 
+// Trains one bundle per fold (<out>/fold-K) and reports mean ± std of the test metrics; also
+// writes <out>/cv.json.
+absl::StatusOr<nlohmann::json> crossValidate(const TrainCommand& command, std::ostream& progress);
+
 // Re-creates the split the bundle was trained with (same seed and block length) and
 // evaluates the bundle on the test part of the dataset. FailedPrecondition when the dataset's
 // classes, rate or channels do not match the bundle.
