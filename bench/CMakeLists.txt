@@ -3,3 +3,7 @@ find_package(benchmark REQUIRED)
 add_executable(bench_core CoreBench.cpp)
 target_link_libraries(bench_core PRIVATE regolith_classifier regolith_mapping regolith_planner benchmark::benchmark)
 regolith_target(bench_core)
+
+add_executable(bench_data DataBench.cpp)
+target_link_libraries(bench_data PRIVATE regolith_classifier_data benchmark::benchmark)
+regolith_target(bench_data)
