@@ -158,6 +158,10 @@ DatasetSpec simulatorSpec(const std::string& root, const std::vector<std::string
   spec.streams = {{"imu", "", "time_ns", "ns", imuChannels(), ResampleMode::kLinear, true},
                   {"joints", "", "time_ns", "ns", jointChannels(wheels), ResampleMode::kLinear, true},
                   {"pose", "", "time_ns", "ns", {"x_m", "y_m", "z_m", "yaw_rad"}, ResampleMode::kLinear, false}};
+  // The simulated rover cruises at ~2.5 rad/s wheel speed; stopped, its wheels read ~0.
+  for (int w = 0; w < wheels; ++w) spec.idle.speed_channels.push_back(jointChannels(wheels)[3 * w]);
+  spec.idle.threshold = 0.3;
+  spec.idle.min_seconds = 1.0;
   return spec;
 }
 

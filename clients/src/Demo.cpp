@@ -125,7 +125,7 @@ int runDemo(const DemoOptions& o) {
 
   // 4. Stream the mission log and score the estimates against ground truth.
   std::cout << "[4/6] streaming the mission log\n";
-  auto mission = classifier::readLabelledCsv(mission_data->logs.front(), sim::Site::classNames());
+  auto mission = classifier::readLabelledCsv(mission_data->logs.front(), mission_data->class_names);
   if (!mission.ok()) return failed("read mission", mission.status());
   auto chunks = chunksFromRecording(*mission, "demo-rover", 4, 50);
   if (!chunks.ok()) return failed("chunk mission", chunks.status());

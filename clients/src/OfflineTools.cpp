@@ -22,8 +22,10 @@ absl::StatusOr<SimulateResult> simulate(const SimulateOptions& o, std::ostream& 
   fs::create_directories(out / "logs", ec);
   if (ec) return absl::PermissionDeniedError(absl::StrCat(o.out_dir, ": ", ec.message()));
   SimulateResult result;
+  result.class_names = site->classNames();
   result.ground_truth = (out / "site.tif").string();
   if (auto s = site->writeGroundTruth(result.ground_truth); !s.ok()) return s;
+  nlohmann::json features = nlohmann::json::array();
   for (int t = 0; t < o.traverses; ++t) {
     const auto waypoints = sim::randomWaypoints(*site, o.waypoints_per_traverse, 8.0,
                                                 o.site.seed * 1000 + o.rover.seed * 100 + t);
@@ -31,15 +33,35 @@ absl::StatusOr<SimulateResult> simulate(const SimulateOptions& o, std::ostream& 
     rover.seed = o.rover.seed * 7919 + t;
     auto rec = sim::simulateTraverse(*site, waypoints, rover);
     const auto path = (out / "logs" / absl::StrFormat("%s_%02d.csv", o.prefix, t)).string();
-    if (auto s = classifier::writeLabelledCsv(path, rec, sim::Site::classNames()); !s.ok())
+    if (auto s = classifier::writeLabelledCsv(path, rec, site->classNames()); !s.ok())
       return s;
     result.samples += static_cast<std::size_t>(rec.sampleCount());
+    // The driven track at 1 Hz, in the body's geographic coordinates (longitude, latitude).
+    nlohmann::json line = nlohmann::json::array();
+    const auto xi = *rec.columnIndex("x_m"), yi = *rec.columnIndex("y_m");
+    const auto every = static_cast<Eigen::Index>(rover.rate_hz);
+    for (Eigen::Index i = 0; i < rec.sampleCount(); i += every) {
+      if (auto g = site->frame().toGeographic({rec.values(xi, i), rec.values(yi, i)}); g.ok()) {
+        line.push_back({g->longitude_deg, g->latitude_deg});
+      }
+    }
+    features.push_back({{"type", "Feature"},
+                        {"geometry", {{"type", "LineString"}, {"coordinates", line}}},
+                        {"properties", {{"log", fs::path(path).filename().string()},
+                                        {"seconds", static_cast<double>(rec.sampleCount()) / rover.rate_hz}}}});
     result.logs.push_back(path);
     progress << absl::StrFormat("  simulate [%d/%d] %s: %.0f s\n", t + 1, o.traverses, path,
                                 rec.sampleCount() / rover.rate_hz);
   }
+  result.tracks = (out / "tracks.geojson").string();
+  std::ofstream(result.tracks) << nlohmann::json{{"type", "FeatureCollection"},
+                                                 {"name", "regolith simulated tracks"},
+                                                 {"body_crs", o.site.body_crs},
+                                                 {"features", features}}
+                                      .dump()
+                               << "\n";
   // The spec beside the logs makes the folder a dataset: `--data <out>/logs` just works.
-  const auto spec = classifier::simulatorSpec(".", sim::Site::classNames(), o.rover.wheels);
+  const auto spec = classifier::simulatorSpec(".", site->classNames(), o.rover.wheels);
   if (auto s = classifier::writeSpec(spec, (out / "logs" / "dataset.yaml").string(), "."); !s.ok()) return s;
   return result;
 }
@@ -244,6 +266,16 @@ absl::StatusOr<nlohmann::json> summariseDataset(const std::string& data, const s
                           {"idle_trimmed_s", r.idle_trimmed_s}, {"rates_hz", rates}});
   }
   for (const auto& s : report.skipped) out << "  skipped " << s << "\n";
+  // Policy: a recording (or trimmed segment) shorter than one window yields no window; it is
+  // listed here rather than failing the dataset.
+  std::vector<std::string> short_recordings;
+  for (const auto& rec : l.dataset.recordings) {
+    if (rec.sampleCount() < windows.span()) {
+      short_recordings.push_back(rec.name);
+      out << absl::StrFormat("  shorter than one window (%d samples): %s (%d samples)\n", windows.span(), rec.name,
+                             rec.sampleCount());
+    }
+  }
   out << absl::StrFormat("  %d recordings, %.1f s in all, %.1f s idle trimmed\n", report.recordings.size(), total,
                          report.idle_trimmed_s);
   nlohmann::json balance = nlohmann::json::object();
@@ -275,6 +307,7 @@ absl::StatusOr<nlohmann::json> summariseDataset(const std::string& data, const s
                         {"rate_hz", l.spec.rate_hz},
                         {"recordings", recordings},
                         {"skipped", report.skipped},
+                        {"shorter_than_one_window", short_recordings},
                         {"total_seconds", total},
                         {"idle_trimmed_s", report.idle_trimmed_s},
                         {"class_seconds", balance},

@@ -22,11 +22,25 @@ struct Response {
   double slip;              // longitudinal slip ratio
 };
 
-Response responseFor(int cls, double severity) {
-  if (cls == Site::kSand) {
-    return {0.35 * severity, 0.85, 0.9 * severity, 0.06, 2.4 * severity, 0.05 + 0.12 * severity};
-  }
-  return {0.9 * severity, 0.2, 2.5 * severity, 0.02, 1.6 + 0.2 * severity, 0.03};
+Response rockResponse(double severity) { return {0.9 * severity, 0.2, 2.5 * severity, 0.02, 1.6 + 0.2 * severity, 0.03}; }
+Response sandResponse(double severity) {
+  return {0.35 * severity, 0.85, 0.9 * severity, 0.06, 2.4 * severity, 0.05 + 0.12 * severity};
+}
+Response gravelResponse(double severity) { return {0.6 * severity, 0.5, 1.4 * severity, 0.03, 2.0, 0.06}; }
+
+Response blend(const Response& a, const Response& b, double u) {
+  const auto mix = [u](double x, double y) { return (1 - u) * x + u * y; };
+  return {mix(a.vibration_m_s2, b.vibration_m_s2), mix(a.vibration_memory, b.vibration_memory),
+          mix(a.impact_m_s2, b.impact_m_s2),       mix(a.impact_tau_s, b.impact_tau_s),
+          mix(a.effort_nm, b.effort_nm),           mix(a.slip, b.slip)};
+}
+
+// The ground's response where the rover is: gravel as such, rock and sand blended by how
+// sand-like the spot is (boundaries are not step changes in the signal).
+Response responseAt(const Site& site, const Position& p) {
+  const double severity = site.severityAt(p);
+  if (site.classAt(p) == Site::kGravel) return gravelResponse(severity);
+  return blend(rockResponse(severity), sandResponse(severity), site.sandinessAt(p));
 }
 
 double wrapAngle(double a) { return std::atan2(std::sin(a), std::cos(a)); }
@@ -72,24 +86,30 @@ classifier::Recording simulateTraverse(const Site& site, const std::vector<Posit
   double impulse = 0, leg_phase = 0;
   std::vector<double> prev_omega(o.wheels, 0.0), accel_filtered(o.wheels, 0.0);
   std::size_t target = 1;
+  std::uniform_real_distribution<double> u01(0, 1);
+  double stop_left_s = 0;  // > 0 while stopped
+  const auto stopFor = [&] { return o.stop_min_s + u01(rng) * (o.stop_max_s - o.stop_min_s); };
   const auto max_samples = static_cast<std::size_t>(3600 * o.rate_hz);
   std::vector<std::vector<float>> rows;
   for (std::size_t step = 0; target < waypoints.size() && step < max_samples; ++step) {
     const Position to = waypoints[target] - pos;
     if (to.norm() < 1.0) {
       ++target;
+      if (target < waypoints.size() && u01(rng) < o.stop_probability) stop_left_s = stopFor();
       continue;
     }
+    if (stop_left_s <= 0 && u01(rng) < o.random_stops_per_min * dt / 60.0) stop_left_s = stopFor();
+    const bool stopped = stop_left_s > 0;
+    if (stopped) stop_left_s -= dt;
     // Steering and speed: turn towards the waypoint, slow down for sharp turns and on sand.
     const double heading_error = wrapAngle(std::atan2(to.y(), to.x()) - yaw);
-    yaw_rate = std::clamp(1.5 * heading_error, -o.max_yaw_rate_rad_s, o.max_yaw_rate_rad_s);
+    yaw_rate = stopped ? 0.0 : std::clamp(1.5 * heading_error, -o.max_yaw_rate_rad_s, o.max_yaw_rate_rad_s);
     const int cls = site.classAt(pos);
-    const double severity = site.severityAt(pos);
-    const Response resp = responseFor(cls, severity);
+    const Response resp = responseAt(site, pos);
     const double t_s = static_cast<double>(rows.size()) * dt;
     const double v_target = o.cruise_speed_m_s * (0.85 + 0.15 * std::sin(t_s / 17.0)) *
                             (cls == Site::kSand ? 0.8 : 1.0) *
-                            (std::abs(heading_error) > 0.8 ? 0.4 : 1.0);
+                            (std::abs(heading_error) > 0.8 ? 0.4 : 1.0) * (stopped ? 0.0 : 1.0);
     v += std::clamp(v_target - v, -0.5 * dt, 0.5 * dt);
     yaw = wrapAngle(yaw + yaw_rate * dt);
     const Position dir(std::cos(yaw), std::sin(yaw)), left(-std::sin(yaw), std::cos(yaw));

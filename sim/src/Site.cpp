@@ -55,6 +55,46 @@ absl::StatusOr<Site> Site::generate(const SiteOptions& o) {
                    values.end());
   const double threshold = values[static_cast<std::size_t>((1 - o.sand_fraction) * values.size())];
   site.classes_ = (field.array() > threshold).cast<int>().matrix();
+  // Transition width varies smoothly across the site: some boundaries sharp, some smooth.
+  site.sandiness_.resize(g.rows, g.columns);
+  std::uniform_real_distribution<double> phase0(0, 2 * M_PI);
+  const double wp = phase0(rng);
+  for (int r = 0; r < g.rows; ++r) {
+    for (int c = 0; c < g.columns; ++c) {
+      const Position p = g.centreOf({r, c});
+      const double u = 0.5 + 0.5 * std::sin(p.x() / 23.0 + p.y() / 31.0 + wp);
+      const double width = o.boundary_sharp + u * (o.boundary_smooth - o.boundary_sharp);
+      site.sandiness_(r, c) = static_cast<float>(1.0 / (1.0 + std::exp(-(field(r, c) - threshold) / width)));
+    }
+  }
+  if (o.gravel_fraction > 0) {
+    // Gravel: a second, independent patch field over the rock area.
+    Eigen::MatrixXd gravel(g.rows, g.columns);
+    std::vector<Bump> gb;
+    for (int i = 0; i < o.patches; ++i) gb.push_back({{ux(rng), uy(rng)}, scale(rng), sign(rng)});
+    std::vector<double> rock_values;
+    for (int r = 0; r < g.rows; ++r) {
+      for (int c = 0; c < g.columns; ++c) {
+        const Position p = g.centreOf({r, c});
+        double v = 0;
+        for (const auto& b : gb) v += b.a * std::exp(-(p - b.c).squaredNorm() / (2 * b.s * b.s));
+        gravel(r, c) = v;
+        if (site.classes_(r, c) == kRock) rock_values.push_back(v);
+      }
+    }
+    if (!rock_values.empty()) {
+      const auto k = static_cast<std::size_t>((1 - o.gravel_fraction) * rock_values.size());
+      std::nth_element(rock_values.begin(), rock_values.begin() + static_cast<long>(std::min(k, rock_values.size() - 1)),
+                       rock_values.end());
+      const double gt = rock_values[std::min(k, rock_values.size() - 1)];
+      for (int r = 0; r < g.rows; ++r) {
+        for (int c = 0; c < g.columns; ++c) {
+          if (site.classes_(r, c) == kRock && gravel(r, c) > gt) site.classes_(r, c) = kGravel;
+        }
+      }
+      site.has_gravel_ = true;
+    }
+  }
   // Severity varies smoothly over the site, independently of the class field.
   std::uniform_real_distribution<double> phase(0, 2 * M_PI);
   site.terrain_phase_ = {phase(rng), phase(rng), phase(rng), phase(rng)};
@@ -68,6 +108,16 @@ absl::StatusOr<Site> Site::generate(const SiteOptions& o) {
     }
   }
   return site;
+}
+
+std::vector<std::string> Site::classNames() const {
+  if (has_gravel_) return {"rock", "sand", "gravel"};
+  return {"rock", "sand"};
+}
+
+double Site::sandinessAt(const Position& p) const {
+  const auto i = geometry_.indexOf(p);
+  return i ? sandiness_(i->row, i->column) : 0.0;
 }
 
 int Site::classAt(const Position& p) const {

@@ -66,7 +66,7 @@ struct DatasetSpec {
 };
 
 // The spec of the simulator's logs: labelled-csv at 100 Hz with streams imu (6), joints
-// (3 x wheels) and pose.
+// (3 x wheels) and pose, idle stretches (mean wheel speed < 0.3 rad/s for 1 s) trimmed.
 DatasetSpec simulatorSpec(const std::string& root, const std::vector<std::string>& classes, int wheels = 4);
 // Writes a spec as YAML (the simulator puts one beside its logs).
 absl::Status writeSpec(const DatasetSpec& spec, const std::string& path, const std::string& root_as_written);

@@ -27,10 +27,13 @@ struct SimulateOptions {
 struct SimulateResult {
   std::vector<std::string> logs;  // labelled-csv files
   std::string ground_truth;       // GeoTIFF
+  std::string tracks;             // GeoJSON of the driven tracks
+  std::vector<std::string> class_names;
   std::size_t samples = 0;
 };
 
-// Writes <out>/site.tif (ground truth), <out>/logs/<prefix>_NN.csv and <out>/logs/dataset.yaml.
+// Writes <out>/site.tif (ground truth), <out>/tracks.geojson (driven tracks, longitude and
+// latitude on the site's body), <out>/logs/<prefix>_NN.csv and <out>/logs/dataset.yaml.
 absl::StatusOr<SimulateResult> simulate(const SimulateOptions& options, std::ostream& progress);
 
 struct TrainCommand {

@@ -10,7 +10,10 @@
 //    low-passed.
 //  * Sand: sinkage and bulldozing raise wheel effort; slip makes the wheels turn faster than
 //    the body moves (wheel speed = v / (r (1 - slip))).
-//  * Each patch has a severity (rougher rock, looser sand), so classes overlap.
+//  * Each patch has a severity (rougher rock, looser sand), and across a boundary the response
+//    blends from one class to the other (sharp or smooth), so classes overlap.
+//  * Gravel (optional class): medium vibration, frequent small impacts, medium effort.
+//  * The rover stops now and then (idle gaps): no vibration, wheels still, holding torque.
 //  * Gravity is in the accelerometer, rotated by the slope; gyros and accelerometers carry a
 //    per-log bias, a random-walk drift and white noise.
 
@@ -31,6 +34,12 @@ struct RoverOptions {
   double cruise_speed_m_s = 0.5;
   double max_yaw_rate_rad_s = 0.35;
   double noise_scale = 1.0;  // multiplies all sensor noise
+  // Stops (idle gaps): at a reached waypoint with this probability, and at random while
+  // driving at this rate; each lasts a uniform [stop_min_s, stop_max_s].
+  double stop_probability = 0.5;
+  double random_stops_per_min = 0.3;
+  double stop_min_s = 2;
+  double stop_max_s = 6;
   std::uint64_t seed = 1;
 };
 

@@ -22,6 +22,11 @@ struct SiteOptions {
   double sand_fraction = 0.4;  // share of the site covered by sand
   int patches = 14;            // Gaussian bumps that shape the patch field
   double patch_scale_m = 12;   // typical patch radius
+  // Boundaries: the signal blends from rock to sand over a transition whose width varies over
+  // the site between sharp and smooth (in units of the patch field, ~0.6 m to ~4 m).
+  double boundary_sharp = 0.05;
+  double boundary_smooth = 0.35;
+  double gravel_fraction = 0;  // > 0 adds class "gravel" over this share of the rock area
   std::uint64_t seed = 7;
   // Frame: site-centred on this body and origin (default: Mars, Jezero crater).
   std::string body_crs = "IAU_2015:49900";
@@ -35,12 +40,17 @@ class Site {
 
   static constexpr int kRock = 0;
   static constexpr int kSand = 1;
-  static std::vector<std::string> classNames() { return {"rock", "sand"}; }
+  static constexpr int kGravel = 2;
+  // rock, sand (and gravel when the site has it): the label of each class index.
+  std::vector<std::string> classNames() const;
 
   int classAt(const Position& p) const;         // nearest cell; rock outside the site
   double elevationAt(const Position& p) const;  // [m]
   // Per-patch variation in [0.6, 1.4]: how rough this rock or how loose this sand is.
   double severityAt(const Position& p) const;
+  // How sand-like the ground responds, in [0, 1]: 0 deep in rock, 1 deep in sand, blending
+  // across boundaries. The label stays the hard class; the signal does not.
+  double sandinessAt(const Position& p) const;
 
   const mapping::GridGeometry& geometry() const { return geometry_; }
   const mapping::GeoFrame& frame() const { return frame_; }
@@ -55,6 +65,8 @@ class Site {
   mapping::GeoFrame frame_;
   Eigen::MatrixXi classes_;
   Eigen::MatrixXf severity_;
+  Eigen::MatrixXf sandiness_;
+  bool has_gravel_ = false;
   std::vector<double> terrain_phase_;
 };
 
