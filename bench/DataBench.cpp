@@ -60,6 +60,21 @@ void BM_ResampleAndWindow(benchmark::State& state) {
 }
 BENCHMARK(BM_ResampleAndWindow)->Arg(500000)->Unit(benchmark::kMillisecond);
 
+void BM_ResampleOnly(benchmark::State& state) {
+  const Eigen::Index n = state.range(0);
+  std::vector<Timestamp> t(static_cast<std::size_t>(n));
+  ChannelMatrix v = ChannelMatrix::Random(10, n);
+  for (Eigen::Index i = 0; i < n; ++i) t[static_cast<std::size_t>(i)] = i * 20'000'000LL + (i % 3) * 1'000'000LL;
+  std::int64_t produced = 0;
+  for (auto _ : state) {
+    const auto out = resample(t, v, t.front(), t.back(), 100, ResampleMode::kLinear);
+    benchmark::DoNotOptimize(out.data());
+    produced += out.size();
+  }
+  state.counters["channel_samples_per_s"] = benchmark::Counter(static_cast<double>(produced), benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_ResampleOnly)->Arg(500000)->Unit(benchmark::kMillisecond);
+
 }  // namespace
 
 BENCHMARK_MAIN();

@@ -45,7 +45,11 @@ WindowBatch gatherWindows(const std::vector<Recording>& recordings,
     for (int c = 0; c < batch.channels; ++c) {
       const float* src = rec.values.data() + channel_rows[c] * rec.values.cols() + ref.start;
       float* dst = out + static_cast<std::size_t>(c) * window_samples;
-      for (int t = 0; t < window_samples; ++t) dst[t] = src[static_cast<Eigen::Index>(t) * spec.stride];
+      if (spec.stride == 1) {
+        std::copy(src, src + window_samples, dst);
+      } else {
+        for (int t = 0; t < window_samples; ++t) dst[t] = src[static_cast<Eigen::Index>(t) * spec.stride];
+      }
     }
     batch.labels.push_back(ref.label);
   }

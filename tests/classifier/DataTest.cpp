@@ -211,7 +211,7 @@ TEST(Windowing, SubsamplingTakesEveryStrideThSampleOverTheSpan) {
   ASSERT_EQ(w.size(), 4u);  // starts 0, 10, 20, 30 (30 + 25 <= 60)
   const auto batch = gatherWindows({rec}, {w[1]}, {0}, spec);
   EXPECT_EQ(batch.window, 4);
-  EXPECT_EQ(batch.data, (std::vector<float>{10, 18, 26, 34}));
+  EXPECT_EQ(std::vector<float>(batch.data.begin(), batch.data.end()), (std::vector<float>{10, 18, 26, 34}));
 }
 
 TEST(Split, ByRecordingHoldsOutWholeLogs) {

@@ -2,6 +2,7 @@
 // Sliding windows over recordings, and the dense window tensors the networks consume.
 
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "regolith/classifier/Recording.h"
@@ -32,6 +33,33 @@ struct WindowRef {
 std::vector<WindowRef> slidingWindows(const Recording& recording, std::size_t recording_id,
                                       const WindowSpec& spec, Eigen::Index begin, Eigen::Index end,
                                       std::size_t* dropped_mixed = nullptr);
+
+// Leaves floats uninitialised on resize: window batches are filled right after, and zeroing
+// hundreds of megabytes first costs as much as the copy itself.
+// (A standalone allocator: one derived from std::allocator would still take libstdc++'s
+// memset path for std::allocator.)
+template <typename T>
+struct DefaultInitAllocator {
+  using value_type = T;
+  DefaultInitAllocator() = default;
+  template <typename U>
+  DefaultInitAllocator(const DefaultInitAllocator<U>&) noexcept {}
+  T* allocate(std::size_t n) { return std::allocator<T>{}.allocate(n); }
+  void deallocate(T* p, std::size_t n) noexcept { std::allocator<T>{}.deallocate(p, n); }
+  template <typename U>
+  void construct(U* p) noexcept {
+    ::new (static_cast<void*>(p)) U;
+  }
+  template <typename U, typename... Args>
+  void construct(U* p, Args&&... args) {
+    ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
+  }
+  template <typename U>
+  bool operator==(const DefaultInitAllocator<U>&) const noexcept { return true; }
+  template <typename U>
+  bool operator!=(const DefaultInitAllocator<U>&) const noexcept { return false; }
+};
+using FloatBuffer = std::vector<float, DefaultInitAllocator<float>>;
 
 // Dense windows [count, channels, window] in row-major order, ready for a network.
 struct WindowBatch {
