@@ -66,7 +66,7 @@ struct WindowBatch {
   int count = 0;
   int channels = 0;
   int window = 0;
-  std::vector<float> data;           // count * channels * window
+  FloatBuffer data;                  // count * channels * window
   std::vector<std::int32_t> labels;  // count
 
   float* window_data(int i) {
