@@ -124,6 +124,14 @@ absl::StatusOr<TrainResult> train(const TrainCommand& c, std::ostream& progress)
       "  data: %d recordings, windows train %d / validation %d / test %d (%d mixed dropped)\n",
       l.dataset.recordings.size(), l.parts.train.count, l.parts.validation.count, l.parts.test.count,
       l.parts.dropped_mixed);
+  for (const auto& [name, batch] : {std::pair<const char*, const classifier::WindowBatch*>{"train", &l.parts.train},
+                                    {"validation", &l.parts.validation},
+                                    {"test", &l.parts.test}}) {
+    const auto counts = classCounts(*batch, l.dataset.class_names.size());
+    progress << absl::StrFormat("    %-10s", name);
+    for (std::size_t k = 0; k < counts.size(); ++k) progress << ' ' << l.dataset.class_names[k] << ' ' << counts[k];
+    progress << '\n';
+  }
   auto model = classifier::TerrainClassifier::create(c.model, static_cast<int>(l.channels.size()),
                                                      c.windows.window_samples,
                                                      static_cast<int>(classes.size()), c.training.seed);

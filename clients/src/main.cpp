@@ -89,6 +89,13 @@ int main(int argc, char** argv) {
   auto* simulate = app.add_subcommand(
       "simulate", "write a simulated site (site.tif) and labelled logs (logs/*.csv)");
   simulate->add_option("--out", sim.out_dir, "output folder")->capture_default_str();
+  simulate->add_option("--gravel", sim.site.gravel_fraction,
+                       "share of the rock area that is gravel (a third class; leave it out of the "
+                       "spec's classes to keep it as unseen terrain)")
+      ->capture_default_str();
+  simulate->add_option("--noise", sim.rover.noise_scale, "sensor noise scale")->capture_default_str();
+  simulate->add_option("--stops-per-min", sim.rover.random_stops_per_min, "random stops while driving")
+      ->capture_default_str();
   simulate->add_option("--traverses", sim.traverses, "number of logs")->capture_default_str();
   simulate->add_option("--waypoints", sim.waypoints_per_traverse, "waypoints per traverse")
       ->capture_default_str();
@@ -228,7 +235,9 @@ int main(int argc, char** argv) {
   if (*train) {
     auto r = regolith::clients::train(tc, std::cout);
     if (!r.ok()) return report(r.status(), "train");
-    std::cout << "test part:\n";
+    std::cout << "test part (" << regolith::classifier::splitByName(tc.split.by) << " split"
+              << (tc.split.folds > 1 ? ", fold " + std::to_string(tc.split.fold) + " of " + std::to_string(tc.split.folds) : "")
+              << ", seed " << tc.split.seed << "):\n";
     regolith::clients::printMetrics(std::cout, r->test, r->class_names);
     std::cout << "bundle written to " << tc.out_dir << "\n";
     writeJson(json_path, regolith::clients::metricsJson(r->test, r->class_names));

@@ -100,6 +100,20 @@ TEST(Dataset, IdleStretchesAreTrimmedAndReported) {
   EXPECT_EQ(loadDataset(spec)->recordings.size(), 1u);
 }
 
+TEST(Dataset, AClassLeftOutOfTheSpecStaysUnlabelled) {
+  // Unseen terrain: gravel rows exist in the log, but the spec trains on rock and sand only.
+  TempDir dir;
+  dir.write("log.csv", "time_ns,a,label\n0,1,rock\n10,1,gravel\n20,1,sand\n");
+  DatasetSpec spec;
+  spec.root = dir.str();
+  spec.rate_hz = 100;  // rows 10 ms apart
+  spec.classes = {"rock", "sand"};
+  spec.streams = {{"s", "", "time_ns", "ms", {"a"}, ResampleMode::kLinear, true}};
+  auto data = loadDataset(spec);
+  ASSERT_TRUE(data.ok()) << data.status();
+  EXPECT_EQ(data->recordings[0].labels, (std::vector<std::int32_t>{0, kUnlabelled, 1}));
+}
+
 TEST(Dataset, IncompleteRecordingIsSkippedByName) {
   TempDir dir;
   const std::string imu = "time,a\n0,1\n0.5,2\n1.0,3\n";

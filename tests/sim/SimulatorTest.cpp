@@ -66,5 +66,51 @@ TEST(Rover, SandNeedsMoreWheelEffortThanRock) {
   EXPECT_GT(sum[1] / n[1], sum[0] / n[0]);
 }
 
+TEST(Rover, StopsAreIdleGapsWithStillWheels) {
+  SiteOptions so;
+  so.width_m = so.height_m = 60;
+  auto site = Site::generate(so);
+  ASSERT_TRUE(site.ok());
+  RoverOptions ro;
+  ro.stop_probability = 1.0;  // stop at every intermediate waypoint
+  ro.random_stops_per_min = 0;
+  ro.stop_min_s = ro.stop_max_s = 3;
+  const auto rec = simulateTraverse(*site, {{-20, -20}, {20, -20}, {20, 20}}, ro);
+  const auto speed = *rec.columnIndex("wheel0_speed");
+  // The longest run with the wheel (nearly) still lasts about the 3-s stop.
+  Eigen::Index run = 0, longest = 0;
+  for (Eigen::Index i = 0; i < rec.sampleCount(); ++i) {
+    run = std::abs(rec.values(speed, i)) < 0.3 ? run + 1 : 0;
+    longest = std::max(longest, run);
+  }
+  EXPECT_GT(longest, 200);
+  EXPECT_LT(longest, 400);
+}
+
+TEST(Site, BoundariesBlendAndGravelIsAThirdClass) {
+  SiteOptions so;
+  so.width_m = so.height_m = 80;
+  so.gravel_fraction = 0.3;
+  auto site = Site::generate(so);
+  ASSERT_TRUE(site.ok());
+  EXPECT_EQ(site->classNames(), (std::vector<std::string>{"rock", "sand", "gravel"}));
+  const auto& c = site->classes();
+  const double rock = (c.array() == Site::kRock).cast<double>().sum(), gravel = (c.array() == Site::kGravel).cast<double>().sum();
+  EXPECT_NEAR(gravel / (rock + gravel), 0.3, 0.03);
+  int blended = 0, consistent = 0, cells = 0;
+  const auto& g = site->geometry();
+  for (int r = 0; r < g.rows; ++r) {
+    for (int col = 0; col < g.columns; ++col) {
+      const double u = site->sandinessAt(g.centreOf({r, col}));
+      ASSERT_GE(u, 0.0);
+      ASSERT_LE(u, 1.0);
+      blended += u > 0.2 && u < 0.8;
+      if (c(r, col) != Site::kGravel) consistent += (u > 0.5) == (c(r, col) == Site::kSand), ++cells;
+    }
+  }
+  EXPECT_GT(blended, 0) << "some boundaries should be smooth";
+  EXPECT_EQ(consistent, cells) << "the hard label is where sandiness crosses 0.5";
+}
+
 }  // namespace
 }  // namespace regolith::sim
