@@ -149,6 +149,40 @@ absl::Status checkEndpoint(const CostField& field, const Position& p, const char
   return absl::OkStatus();
 }
 
+constexpr double kInfinity = std::numeric_limits<double>::infinity();
+
+// A move between cell centres with the cells its quarter-cell sample points fall in, as
+// CostField::segmentCost samples them, so edge costs need no coordinate arithmetic.
+struct MoveStencil {
+  struct Piece {
+    int dr, dc;
+  };
+  int dr, dc;
+  double piece_m;  // length of one piece [m]
+  std::vector<Piece> pieces;
+};
+
+std::vector<MoveStencil> moveStencils(double resolution_m) {
+  // The 8 neighbours plus the knight moves: routes may leave a cell at 26.6 degrees as well
+  // as at multiples of 45.
+  static constexpr std::array<std::array<int, 2>, 16> kMoves = {
+      {{0, 1}, {1, 0}, {0, -1}, {-1, 0}, {1, 1}, {1, -1}, {-1, 1}, {-1, -1},
+       {1, 2}, {2, 1}, {-1, 2}, {-2, 1}, {1, -2}, {2, -1}, {-1, -2}, {-2, -1}}};
+  std::vector<MoveStencil> out;
+  for (const auto& m : kMoves) {
+    MoveStencil s{m[0], m[1], 0, {}};
+    const double length_cells = std::hypot(m[0], m[1]);
+    const int pieces = static_cast<int>(std::ceil(length_cells * 4));
+    s.piece_m = length_cells * resolution_m / pieces;
+    for (int k = 0; k < pieces; ++k) {
+      const double t = (k + 0.5) / pieces;
+      s.pieces.push_back({static_cast<int>(std::floor(0.5 + t * m[0])), static_cast<int>(std::floor(0.5 + t * m[1]))});
+    }
+    out.push_back(std::move(s));
+  }
+  return out;
+}
+
 }  // namespace
 
 absl::StatusOr<PlannerKind> plannerFromName(const std::string& name) {
@@ -180,52 +214,47 @@ absl::StatusOr<std::vector<Position>> gridOptimalRoute(const CostField& field,
   if (auto s = checkEndpoint(field, goal, "goal"); !s.ok()) return s;
   const auto& g = field.geometry();
   const auto s_idx = *g.indexOf(start), g_idx = *g.indexOf(goal);
-  const auto id = [&](int r, int c) { return static_cast<std::size_t>(r) * g.columns + c; };
-  // 16-connected moves: the 8 neighbours plus the knight moves, so routes may leave a cell at
-  // 26.6 degrees as well as at multiples of 45.
-  static constexpr std::array<std::array<int, 2>, 16> kMoves = {{{0, 1},
-                                                                 {1, 0},
-                                                                 {0, -1},
-                                                                 {-1, 0},
-                                                                 {1, 1},
-                                                                 {1, -1},
-                                                                 {-1, 1},
-                                                                 {-1, -1},
-                                                                 {1, 2},
-                                                                 {2, 1},
-                                                                 {-1, 2},
-                                                                 {-2, 1},
-                                                                 {1, -2},
-                                                                 {2, -1},
-                                                                 {-1, -2},
-                                                                 {-2, -1}}};
-  std::vector<double> dist(static_cast<std::size_t>(g.rows) * g.columns,
-                           std::numeric_limits<double>::infinity());
+  const auto stencils = moveStencils(g.resolution_m);
+  // Per-metre weight of every cell, infinite on obstacles.
+  std::vector<double> weight(static_cast<std::size_t>(g.rows) * g.columns);
+  for (int r = 0; r < g.rows; ++r) {
+    for (int c = 0; c < g.columns; ++c) {
+      weight[static_cast<std::size_t>(r) * g.columns + c] =
+          field.traversable(mapping::Index{r, c}) ? 1.0 + field.cellCost({r, c}) : kInfinity;
+    }
+  }
+  std::vector<double> dist(weight.size(), kInfinity);
   std::vector<std::int64_t> parent(dist.size(), -1);
-  using Entry = std::pair<double, std::size_t>;
+  // A*: every metre costs at least 1, so the distance to the goal is a consistent heuristic.
+  const Position goal_centre = g.centreOf(g_idx);
+  const auto heuristic = [&](int r, int c) { return (g.centreOf({r, c}) - goal_centre).norm(); };
+  using Entry = std::pair<double, std::size_t>;  // (f = g + h, cell)
   std::priority_queue<Entry, std::vector<Entry>, std::greater<>> open;
-  dist[id(s_idx.row, s_idx.column)] = field.segmentCost(start, g.centreOf(s_idx));
-  open.push({dist[id(s_idx.row, s_idx.column)], id(s_idx.row, s_idx.column)});
-  const std::size_t target = id(g_idx.row, g_idx.column);
+  const std::size_t source = static_cast<std::size_t>(s_idx.row) * g.columns + s_idx.column;
+  const std::size_t target = static_cast<std::size_t>(g_idx.row) * g.columns + g_idx.column;
+  dist[source] = field.segmentCost(start, g.centreOf(s_idx));
+  open.push({dist[source] + heuristic(s_idx.row, s_idx.column), source});
   while (!open.empty()) {
-    const auto [d, u] = open.top();
+    const auto [f, u] = open.top();
     open.pop();
-    if (d > dist[u]) continue;
-    if (u == target) break;
     const int r = static_cast<int>(u / g.columns), c = static_cast<int>(u % g.columns);
-    const Position pu = g.centreOf({r, c});
-    for (const auto& m : kMoves) {
-      const int nr = r + m[0], nc = c + m[1];
-      if (nr < 0 || nc < 0 || nr >= g.rows || nc >= g.columns ||
-          !field.traversable(mapping::Index{nr, nc})) {
-        continue;
+    if (f > dist[u] + heuristic(r, c) + 1e-9) continue;  // stale entry
+    if (u == target) break;
+    for (const auto& m : stencils) {
+      const int nr = r + m.dr, nc = c + m.dc;
+      if (nr < 0 || nc < 0 || nr >= g.rows || nc >= g.columns) continue;
+      double edge = 0;
+      for (const auto& piece : m.pieces) {
+        edge += weight[static_cast<std::size_t>(r + piece.dr) * g.columns + (c + piece.dc)];
       }
-      const double nd = d + field.segmentCost(pu, g.centreOf({nr, nc}));
-      const std::size_t v = id(nr, nc);
+      edge *= m.piece_m;
+      if (!std::isfinite(edge)) continue;
+      const std::size_t v = static_cast<std::size_t>(nr) * g.columns + nc;
+      const double nd = dist[u] + edge;
       if (nd < dist[v]) {
         dist[v] = nd;
         parent[v] = static_cast<std::int64_t>(u);
-        open.push({nd, v});
+        open.push({nd + heuristic(nr, nc), v});
       }
     }
   }
