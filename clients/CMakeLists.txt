@@ -3,6 +3,7 @@ add_library(regolith_clients STATIC
   src/Demo.cpp
   src/OfflineTools.cpp
   src/RegolithClient.cpp
+  src/RouteReport.cpp
   src/ServerProcess.cpp)
 target_include_directories(regolith_clients PUBLIC include)
 target_link_libraries(regolith_clients
@@ -11,5 +12,5 @@ target_link_libraries(regolith_clients
 regolith_target(regolith_clients)
 
 add_executable(regolith src/main.cpp)
-target_link_libraries(regolith PRIVATE regolith_clients regolith_planner CLI11::CLI11 absl::str_format)
+target_link_libraries(regolith PRIVATE regolith_clients regolith_server CLI11::CLI11 absl::str_format)
 regolith_target(regolith)

@@ -12,6 +12,7 @@
 #include "regolith/classifier/LabelledCsv.h"
 #include "regolith/clients/OfflineTools.h"
 #include "regolith/clients/RegolithClient.h"
+#include "regolith/clients/RouteReport.h"
 #include "regolith/clients/ServerProcess.h"
 #include "regolith/mapping/Export.h"
 
@@ -37,25 +38,6 @@ int labelOver(const classifier::Recording& log, std::int64_t t0, std::int64_t t1
     if (c > n) best = label, n = c;
   }
   return best;
-}
-
-nlohmann::json routeJson(const v1::PlanPathResponse& r, double lambda) {
-  nlohmann::json waypoints = nlohmann::json::array();
-  for (const auto& w : r.waypoints()) waypoints.push_back({w.x_m(), w.y_m()});
-  const auto& rep = r.report();
-  return {{"risk_weight", lambda},
-          {"planner", r.planner()},
-          {"length_m", rep.length_m()},
-          {"cost", rep.cost()},
-          {"grid_optimal_cost", rep.grid_optimal_cost()},
-          {"ratio_to_grid_optimum", rep.ratio_to_grid_optimum()},
-          {"expected_traversal_cost", rep.expected_traversal_cost()},
-          {"max_uncertainty", rep.max_uncertainty()},
-          {"mean_uncertainty", rep.mean_uncertainty()},
-          {"unknown_fraction", rep.unknown_fraction()},
-          {"exact", rep.exact()},
-          {"planning_time_s", rep.planning_time_s()},
-          {"waypoints", waypoints}};
 }
 
 }  // namespace
@@ -208,7 +190,10 @@ int runDemo(const DemoOptions& o) {
         "unknown %.0f%%\n",
         lambda, route->planner(), rep.length_m(), rep.cost(), rep.grid_optimal_cost(),
         rep.ratio_to_grid_optimum(), rep.max_uncertainty(), 100 * rep.unknown_fraction());
-    routes.push_back(routeJson(*route, lambda));
+    auto j = routeJson(*route);
+    j["risk_weight"] = lambda;
+    routes.push_back(std::move(j));
+    std::ofstream(out / absl::StrCat("route_lambda_", lambda, ".geojson")) << routeGeoJson(*route).dump() << "\n";
   }
   auto stopped = (*server)->stop();
   if (!stopped.ok() || *stopped != 0) {

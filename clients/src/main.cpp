@@ -9,7 +9,10 @@
 #include "regolith/clients/Demo.h"
 #include "regolith/clients/OfflineTools.h"
 #include "regolith/clients/RegolithClient.h"
+#include "regolith/clients/RouteReport.h"
+#include "regolith/mapping/Export.h"
 #include "regolith/planner/RoutePlanner.h"
+#include "regolith/server/Conversions.h"
 
 namespace {
 
@@ -47,6 +50,32 @@ void addSplitFlags(CLI::App* app, regolith::classifier::SplitOptions& o, std::st
       ->capture_default_str();
   app->add_option("--fold", o.fold, "the test fold, in [0, folds)")->capture_default_str();
   app->add_option("--split-seed", o.seed)->capture_default_str();
+}
+
+// Plans on a saved GeoTIFF export with no server, answering in the server's shape.
+absl::StatusOr<v1::PlanPathResponse> planOffline(const std::string& map_file, const v1::PlanPathRequest& req,
+                                                 const std::string& planner_name) {
+  auto snapshot = regolith::mapping::readSnapshotGeoTiff(map_file);
+  if (!snapshot.ok()) return snapshot.status();
+  regolith::planner::CostOptions cost;
+  cost.risk_weight = req.risk_weight();
+  cost.unknown_cells = req.unknown_cells() == v1::UNKNOWN_CELL_POLICY_FORBIDDEN
+                           ? regolith::planner::UnknownCellPolicy::kForbidden
+                           : regolith::planner::UnknownCellPolicy::kPrior;
+  auto field = regolith::planner::CostField::build(*snapshot, cost);
+  if (!field.ok()) return field.status();
+  regolith::planner::PlanRequest plan;
+  plan.start = {req.start().x_m(), req.start().y_m()};
+  plan.goal = {req.goal().x_m(), req.goal().y_m()};
+  auto kind = regolith::planner::plannerFromName(planner_name);
+  if (!kind.ok()) return kind.status();
+  plan.planner = *kind;
+  plan.time_budget_s = req.time_budget_s();
+  auto route = regolith::planner::planRoute(*field, plan);
+  if (!route.ok()) return route.status();
+  v1::PlanPathResponse out;
+  regolith::server::routeToProto(*route, (*snapshot)->frame(), (*snapshot)->version(), &out);
+  return out;
 }
 
 absl::StatusOr<v1::Planner> protoPlanner(const std::string& name) {
@@ -187,6 +216,10 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   plan->add_option("--time", seconds, "planning time budget [s]")->capture_default_str();
   plan->add_option("--json", json_path, "write the route report as JSON");
+  std::string map_file, geojson_path, unknown_policy = "prior";
+  plan->add_option("--map", map_file, "plan offline on a GeoTIFF map export instead of asking a server");
+  plan->add_option("--geojson", geojson_path, "write the route as GeoJSON (longitude, latitude)");
+  plan->add_option("--unknown", unknown_policy, "never-observed cells: prior or forbidden")->capture_default_str();
 
   auto* info = app.add_subcommand("info", "server version, model and map frame");
 
@@ -377,28 +410,21 @@ int main(int argc, char** argv) {
     auto p = protoPlanner(planner_name);
     if (!p.ok()) return report(p.status(), "plan");
     req.set_planner(*p);
-    auto r = client.plan(req, seconds + 30);
+    if (unknown_policy == "forbidden") {
+      req.set_unknown_cells(v1::UNKNOWN_CELL_POLICY_FORBIDDEN);
+    } else if (unknown_policy != "prior") {
+      return report(absl::InvalidArgumentError("--unknown must be prior or forbidden"), "plan");
+    }
+    absl::StatusOr<v1::PlanPathResponse> r;
+    if (!map_file.empty()) {
+      r = planOffline(map_file, req, planner_name);
+    } else {
+      r = client.plan(req, seconds + 30);
+    }
     if (!r.ok()) return report(r.status(), "plan");
-    const auto& rep = r->report();
-    std::cout << absl::StrFormat(
-        "%s route (%s): length %.1f m, cost %.2f, grid optimum %.2f (ratio %.3f), expected "
-        "traversal cost %.2f,\n"
-        "  uncertainty max %.2f mean %.2f, unknown %.0f%%, planned in %.2f s, %d waypoints\n",
-        r->planner(), rep.exact() ? "exact" : "approximate", rep.length_m(), rep.cost(),
-        rep.grid_optimal_cost(), rep.ratio_to_grid_optimum(), rep.expected_traversal_cost(),
-        rep.max_uncertainty(), rep.mean_uncertainty(), 100 * rep.unknown_fraction(),
-        rep.planning_time_s(), r->waypoints_size());
-    nlohmann::json waypoints = nlohmann::json::array();
-    for (const auto& w : r->waypoints()) waypoints.push_back({w.x_m(), w.y_m()});
-    writeJson(json_path, {{"planner", r->planner()},
-                          {"length_m", rep.length_m()},
-                          {"cost", rep.cost()},
-                          {"grid_optimal_cost", rep.grid_optimal_cost()},
-                          {"ratio_to_grid_optimum", rep.ratio_to_grid_optimum()},
-                          {"max_uncertainty", rep.max_uncertainty()},
-                          {"unknown_fraction", rep.unknown_fraction()},
-                          {"exact", rep.exact()},
-                          {"waypoints", waypoints}});
+    std::cout << regolith::clients::routeSummary(*r) << "\n";
+    writeJson(json_path, regolith::clients::routeJson(*r));
+    if (!geojson_path.empty()) writeJson(geojson_path, regolith::clients::routeGeoJson(*r));
     return 0;
   }
   return 1;

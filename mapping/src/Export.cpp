@@ -11,6 +11,7 @@
 #include <mutex>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
 
 namespace regolith::mapping {
 namespace {
@@ -83,6 +84,14 @@ absl::StatusOr<RasterSet> rasterFromSnapshot(const MapSnapshot& snapshot, const 
   for (const auto& c : snapshot.catalogue().classes())
     classes += (classes.empty() ? "" : ",") + c.name;
   out.metadata["REGOLITH_CLASSES"] = classes;
+  std::string costs, lethal;
+  for (const auto& c : snapshot.catalogue().classes()) {
+    costs += (costs.empty() ? "" : ",") + std::to_string(c.cost);
+    lethal += (lethal.empty() ? "" : ",") + std::string(c.lethal ? "1" : "0");
+  }
+  out.metadata["REGOLITH_CLASS_COSTS"] = costs;
+  out.metadata["REGOLITH_CLASS_LETHAL"] = lethal;
+  out.metadata["REGOLITH_PRIOR_ALPHA"] = std::to_string(snapshot.priorAlpha());
   return out;
 }
 
@@ -154,6 +163,13 @@ absl::StatusOr<RasterSet> readGeoTiff(const std::string& path) {
     out.crs_wkt = wkt ? wkt : "";
     CPLFree(wkt);
   }
+  if (char** md = ds->GetMetadata()) {
+    for (int i = 0; md[i]; ++i) {
+      const std::string item = md[i];
+      const auto eq = item.find('=');
+      if (eq != std::string::npos) out.metadata[item.substr(0, eq)] = item.substr(eq + 1);
+    }
+  }
   std::vector<float> row(static_cast<std::size_t>(g.columns));
   for (int b = 1; b <= ds->GetRasterCount(); ++b) {
     GDALRasterBand* band = ds->GetRasterBand(b);
@@ -172,6 +188,82 @@ absl::StatusOr<RasterSet> readGeoTiff(const std::string& path) {
     out.bands.push_back(std::move(nb));
   }
   return out;
+}
+
+absl::StatusOr<std::shared_ptr<const MapSnapshot>> readSnapshotGeoTiff(const std::string& path) {
+  auto raster = readGeoTiff(path);
+  if (!raster.ok()) return raster.status();
+  const auto meta = [&](const char* key) -> absl::StatusOr<std::string> {
+    const auto it = raster->metadata.find(key);
+    if (it == raster->metadata.end()) {
+      return absl::FailedPreconditionError(absl::StrCat(path, ": no ", key, " metadata; not a Regolith map export"));
+    }
+    return it->second;
+  };
+  auto names = meta("REGOLITH_CLASSES");
+  auto costs = meta("REGOLITH_CLASS_COSTS");
+  auto lethal = meta("REGOLITH_CLASS_LETHAL");
+  auto prior = meta("REGOLITH_PRIOR_ALPHA");
+  for (const auto* s : {&names, &costs, &lethal, &prior}) {
+    if (!s->ok()) return s->status();
+  }
+  const std::vector<std::string> class_names = absl::StrSplit(*names, ',');
+  const std::vector<std::string> class_costs = absl::StrSplit(*costs, ',');
+  const std::vector<std::string> class_lethal = absl::StrSplit(*lethal, ',');
+  if (class_costs.size() != class_names.size() || class_lethal.size() != class_names.size()) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": class metadata lists differ in length"));
+  }
+  std::vector<TerrainClass> classes;
+  for (std::size_t k = 0; k < class_names.size(); ++k) {
+    classes.push_back({class_names[k], std::atof(class_costs[k].c_str()), class_lethal[k] == "1"});
+  }
+  const float alpha0 = static_cast<float>(std::atof(prior->c_str()));
+  const auto band = [&](const std::string& name) -> const Layer* {
+    for (const auto& b : raster->bands) {
+      if (b.name == name) return &b.values;
+    }
+    return nullptr;
+  };
+  const Layer* count = band("observation_count");
+  const Layer* epistemic = band("epistemic");
+  const Layer* elevation = band("elevation");
+  std::vector<const Layer*> probability;
+  for (const auto& n : class_names) probability.push_back(band("probability/" + n));
+  std::string missing;
+  if (!count) missing = "observation_count";
+  if (!epistemic) missing = "epistemic";
+  for (std::size_t k = 0; k < probability.size(); ++k) {
+    if (!probability[k]) missing = "probability/" + class_names[k];
+  }
+  if (!missing.empty()) {
+    return absl::FailedPreconditionError(absl::StrCat(path, ": no band '", missing, "'; export every layer to plan on it"));
+  }
+  // Evidence back from the layers: sum(alpha) = K alpha0 / epistemic, alpha_k = p_k sum(alpha).
+  const auto& g = raster->geometry;
+  auto cells = std::make_shared<MapSnapshot::Cells>();
+  const int K = static_cast<int>(classes.size());
+  cells->alpha.assign(K, Layer::Constant(g.rows, g.columns, alpha0));
+  cells->count = *count;
+  cells->weight = (count->array() > 0).cast<float>().matrix();
+  cells->elevation_sum = elevation ? elevation->unaryExpr([](float v) { return std::isnan(v) ? 0.f : v; }).eval()
+                                   : Layer::Zero(g.rows, g.columns);
+  cells->classifier_entropy_sum = cells->mutual_information_sum = Layer::Zero(g.rows, g.columns);
+  for (int r = 0; r < g.rows; ++r) {
+    for (int c = 0; c < g.columns; ++c) {
+      if ((*count)(r, c) <= 0) continue;
+      const float e = (*epistemic)(r, c);
+      if (!(e > 0 && e <= 1)) {
+        return absl::InvalidArgumentError(absl::StrCat(path, ": epistemic band at row ", r, ", column ", c, " is ", e));
+      }
+      const float sum = static_cast<float>(K) * alpha0 / e;
+      for (int k = 0; k < K; ++k) cells->alpha[k](r, c) = (*probability[k])(r, c) * sum;
+    }
+  }
+  auto frame = GeoFrame::fromCrs(meta("REGOLITH_FRAME").value_or("snapshot"), raster->crs_wkt);
+  if (!frame.ok()) return frame.status();
+  const auto version = std::strtoull(meta("REGOLITH_MAP_VERSION").value_or("0").c_str(), nullptr, 10);
+  return std::make_shared<const MapSnapshot>(g, std::make_shared<const GeoFrame>(std::move(*frame)),
+                                             ClassCatalogue(std::move(classes)), version, std::move(cells), alpha0);
 }
 
 absl::Status writeClassPng(const std::string& path, const MapSnapshot& snapshot,

@@ -11,6 +11,7 @@
 #include "regolith/clients/RegolithClient.h"
 #include "regolith/clients/ServerProcess.h"
 #include "regolith/mapping/Export.h"
+#include "regolith/planner/RoutePlanner.h"
 #include "regolith/sim/Rover.h"
 
 namespace regolith {
@@ -153,6 +154,16 @@ TEST_F(EndToEnd, StreamsEstimatesUpdatesTheMapAndPlansARoute) {
   ASSERT_TRUE(raster.ok()) << raster.status();
   EXPECT_EQ(raster->geometry.columns, 120);
   EXPECT_FALSE(raster->crs_wkt.empty());
+
+  // Rehearsal on the saved map, with no server: the deterministic grid optimum over the
+  // exported snapshot matches the server's (Float32 bands: to a relative 1e-4).
+  auto saved = mapping::readSnapshotGeoTiff(tif);
+  ASSERT_TRUE(saved.ok()) << saved.status();
+  auto field = planner::CostField::build(*saved, {1.0});
+  ASSERT_TRUE(field.ok());
+  auto grid = planner::gridOptimalRoute(*field, {-20, -20}, {15, 20});
+  ASSERT_TRUE(grid.ok()) << grid.status();
+  EXPECT_NEAR(field->routeCost(*grid), route->report().grid_optimal_cost(), 1e-4 * route->report().grid_optimal_cost());
 }
 
 TEST_F(EndToEnd, MalformedChunksEndOnlyTheirStream) {

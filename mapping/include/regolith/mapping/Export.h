@@ -36,6 +36,10 @@ absl::Status writeGeoTiff(const std::string& path, const RasterSet& raster);
 // All bands of a GeoTIFF back into a RasterSet (rows flipped to south-first).
 absl::StatusOr<RasterSet> readGeoTiff(const std::string& path);
 
+// A snapshot rebuilt from a full GeoTIFF export (every layer), for planning offline on a saved
+// map. FailedPrecondition when the file lacks Regolith's metadata or a needed band.
+absl::StatusOr<std::shared_ptr<const MapSnapshot>> readSnapshotGeoTiff(const std::string& path);
+
 // RGBA PNG preview of the argmax class (never-observed cells transparent).
 absl::Status writeClassPng(const std::string& path, const MapSnapshot& snapshot,
                            const Region& region);

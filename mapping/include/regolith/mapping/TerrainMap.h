@@ -79,6 +79,7 @@ class MapSnapshot {
   const ClassCatalogue& catalogue() const { return catalogue_; }
   std::uint64_t version() const { return version_; }
   int classes() const { return catalogue_.size(); }
+  float priorAlpha() const { return prior_alpha_; }
 
   bool observed(const Index& i) const { return cells_->count(i.row, i.column) > 0; }
   std::uint64_t observedCells() const;

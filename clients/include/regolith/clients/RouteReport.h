@@ -1,0 +1,19 @@
+#pragma once
+// The route report as people and scripts read it: a summary line, stable JSON keys, GeoJSON.
+
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "regolith/v1/terrain_advisor.pb.h"
+
+namespace regolith::clients {
+
+// Keys: planner, length_m, cost, grid_optimal_cost, ratio_to_grid_optimum,
+// expected_traversal_cost, max_uncertainty, mean_uncertainty, unknown_fraction, class_mass,
+// exact, planning_time_s, waypoints ([x_m, y_m]), waypoints_geographic ([lat, lon]).
+nlohmann::json routeJson(const v1::PlanPathResponse& route);
+// A GeoJSON Feature: the route as a LineString of (longitude, latitude), the report as properties.
+nlohmann::json routeGeoJson(const v1::PlanPathResponse& route);
+std::string routeSummary(const v1::PlanPathResponse& route);
+
+}  // namespace regolith::clients
