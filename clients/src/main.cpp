@@ -59,6 +59,7 @@ absl::StatusOr<v1::PlanPathResponse> planOffline(const std::string& map_file, co
   if (!snapshot.ok()) return snapshot.status();
   regolith::planner::CostOptions cost;
   cost.risk_weight = req.risk_weight();
+  cost.cvar_alpha = req.cvar_alpha();
   cost.unknown_cells = req.unknown_cells() == v1::UNKNOWN_CELL_POLICY_FORBIDDEN
                            ? regolith::planner::UnknownCellPolicy::kForbidden
                            : regolith::planner::UnknownCellPolicy::kPrior;
@@ -217,6 +218,9 @@ int main(int argc, char** argv) {
   plan->add_option("--time", seconds, "planning time budget [s]")->capture_default_str();
   plan->add_option("--json", json_path, "write the route report as JSON");
   std::string map_file, geojson_path, unknown_policy = "prior";
+  double cvar_alpha = 0;
+  plan->add_option("--cvar", cvar_alpha, "price cells by CVaR at this level (0, 1] instead of the mean")
+      ->capture_default_str();
   plan->add_option("--map", map_file, "plan offline on a GeoTIFF map export instead of asking a server");
   plan->add_option("--geojson", geojson_path, "write the route as GeoJSON (longitude, latitude)");
   plan->add_option("--unknown", unknown_policy, "never-observed cells: prior or forbidden")->capture_default_str();
@@ -406,6 +410,7 @@ int main(int argc, char** argv) {
     req.mutable_goal()->set_x_m(to[0]);
     req.mutable_goal()->set_y_m(to[1]);
     req.set_risk_weight(risk);
+    req.set_cvar_alpha(cvar_alpha);
     req.set_time_budget_s(seconds);
     auto p = protoPlanner(planner_name);
     if (!p.ok()) return report(p.status(), "plan");

@@ -11,11 +11,29 @@ namespace {
 constexpr double kInf = std::numeric_limits<double>::infinity();
 }
 
+double conditionalValueAtRisk(const std::vector<double>& p, const std::vector<double>& costs, double alpha) {
+  std::vector<std::size_t> order(costs.size());
+  for (std::size_t k = 0; k < order.size(); ++k) order[k] = k;
+  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return costs[a] > costs[b]; });
+  double mass = 0, sum = 0;
+  for (std::size_t k : order) {
+    const double take = std::min(p[k], alpha - mass);
+    if (take <= 0) break;
+    sum += take * costs[k];
+    mass += take;
+  }
+  return mass > 0 ? sum / mass : 0;
+}
+
 CostField::CostField(std::shared_ptr<const mapping::MapSnapshot> snapshot, CostOptions options)
     : snapshot_(std::move(snapshot)), options_(options) {}
 
 absl::StatusOr<CostField> CostField::build(std::shared_ptr<const mapping::MapSnapshot> snapshot,
                                            const CostOptions& options) {
+  if (!(options.cvar_alpha >= 0 && options.cvar_alpha <= 1)) {
+    return absl::InvalidArgumentError(absl::StrCat("cvar_alpha must be in (0, 1] or 0 for the mean, got ",
+                                                   options.cvar_alpha));
+  }
   if (!std::isfinite(options.risk_weight) || options.risk_weight < 0) {
     return absl::InvalidArgumentError(
         absl::StrCat("risk_weight must be >= 0, got ", options.risk_weight));
@@ -25,6 +43,14 @@ absl::StatusOr<CostField> CostField::build(std::shared_ptr<const mapping::MapSna
   const auto& g = s.geometry();
   const double log_k = std::log(static_cast<double>(s.classes()));
   const double prior_cost = s.catalogue().meanCost();
+  const int K = s.classes();
+  std::vector<double> costs(K), p(K);
+  std::vector<float> pf(K);
+  for (int k = 0; k < K; ++k) costs[k] = s.catalogue().classes()[k].cost;
+  // Never-observed cells: every class equally likely under the prior.
+  const double prior_risk =
+      options.cvar_alpha > 0 ? conditionalValueAtRisk(std::vector<double>(K, 1.0 / K), costs, options.cvar_alpha)
+                             : prior_cost;
   f.cost_.resize(g.rows, g.columns);
   f.expected_.resize(g.rows, g.columns);
   f.uncertainty_.resize(g.rows, g.columns);
@@ -40,7 +66,17 @@ absl::StatusOr<CostField> CostField::build(std::shared_ptr<const mapping::MapSna
           lethal || (!seen && options.unknown_cells == UnknownCellPolicy::kForbidden);
       f.expected_(r, c) = static_cast<float>(expected);
       f.uncertainty_(r, c) = static_cast<float>(u);
-      f.cost_(r, c) = static_cast<float>(expected + options.risk_weight * u);
+      double priced = expected;
+      if (options.cvar_alpha > 0) {
+        if (seen) {
+          s.probabilities(i, pf.data());
+          for (int k = 0; k < K; ++k) p[k] = pf[k];
+          priced = conditionalValueAtRisk(p, costs, options.cvar_alpha);
+        } else {
+          priced = prior_risk;
+        }
+      }
+      f.cost_(r, c) = static_cast<float>(priced + options.risk_weight * u);
       f.blocked_(r, c) = blocked;
     }
   }

@@ -267,6 +267,7 @@ grpc::Status TerrainAdvisorService::PlanPath(grpc::ServerContext* context,
   }
   planner::CostOptions cost;
   cost.risk_weight = request->risk_weight();
+  cost.cvar_alpha = request->cvar_alpha();
   cost.unknown_cells = request->unknown_cells() == v1::UNKNOWN_CELL_POLICY_FORBIDDEN
                            ? planner::UnknownCellPolicy::kForbidden
                            : planner::UnknownCellPolicy::kPrior;

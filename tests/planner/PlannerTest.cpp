@@ -64,6 +64,24 @@ TEST(CostField, CostsFollowTheCatalogueAndUncertainty) {
   EXPECT_EQ(CostField::build(snap, {-1.0}).status().code(), absl::StatusCode::kInvalidArgument);
 }
 
+TEST(CostField, CvarPricesTheWorstTailOfTheCellsCostDistribution) {
+  const std::vector<double> p = {0.9, 0.1}, costs = {0.0, 10.0};
+  EXPECT_NEAR(conditionalValueAtRisk(p, costs, 1.0), 1.0, 1e-12);  // the mean
+  EXPECT_NEAR(conditionalValueAtRisk(p, costs, 0.1), 10.0, 1e-12);
+  EXPECT_NEAR(conditionalValueAtRisk(p, costs, 0.5), 2.0, 1e-12);
+  // A cell that is probably firm but possibly soft costs more under CVaR than on average.
+  const auto snap = snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"soft", 5.0}}), kBlock, {9, 1});
+  auto mean = CostField::build(snap, {});
+  CostOptions o;
+  o.cvar_alpha = 0.2;
+  auto cvar = CostField::build(snap, o);
+  ASSERT_TRUE(mean.ok() && cvar.ok());
+  EXPECT_NEAR(mean->costAt({0, 0}), 0.5, 1e-4);
+  EXPECT_NEAR(cvar->costAt({0, 0}), 2.5, 1e-4);  // (0.1 * 5 + 0.1 * 0) / 0.2
+  o.cvar_alpha = 1.5;
+  EXPECT_EQ(CostField::build(snap, o).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
 TEST(RoutePlanner, AvoidsAHighCostBlock) {
   const auto snap =
       snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"soft", 5.0}}), kBlock, {1, 1000});

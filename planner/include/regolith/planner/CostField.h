@@ -1,6 +1,6 @@
 #pragma once
 // Traversal cost over an immutable map snapshot. Per metre, a cell costs
-//   1 + expected_cost + lambda * U,
+//   1 + expected_cost + lambda * U   (or CVaR_alpha of the cell's cost instead of its mean),
 // expected_cost = sum_k p_k cost_k from the class catalogue, U = H(p) / log K the cell's
 // normalised predictive entropy in [0, 1] (1 for a never-observed cell, whose expected cost is
 // the catalogue's mean: the prior). A route costs the integral of that along its length,
@@ -24,7 +24,14 @@ enum class UnknownCellPolicy { kPrior, kForbidden };
 struct CostOptions {
   double risk_weight = 0;  // lambda >= 0
   UnknownCellPolicy unknown_cells = UnknownCellPolicy::kPrior;
+  // In (0, 1]: price a cell by the CVaR at this level of its cost distribution (the mean cost
+  // of its worst `cvar_alpha` probability mass over the classes) instead of the mean; 0: mean.
+  double cvar_alpha = 0;
 };
+
+// CVaR_alpha of a categorical cost distribution: the mean over the worst alpha of the mass.
+double conditionalValueAtRisk(const std::vector<double>& probabilities, const std::vector<double>& costs,
+                              double alpha);
 
 // Length-weighted figures of a route over a cost field.
 struct RouteStats {
