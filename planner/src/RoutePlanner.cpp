@@ -272,17 +272,12 @@ absl::StatusOr<std::vector<Position>> gridOptimalRoute(const CostField& field,
   return route;
 }
 
-absl::StatusOr<Route> planRoute(const CostField& field, const PlanRequest& request) {
-  if (!std::isfinite(request.time_budget_s) || request.time_budget_s <= 0) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("time budget must be > 0 s, got ", request.time_budget_s));
-  }
-  auto grid_route = gridOptimalRoute(field, request.start, request.goal);
-  if (!grid_route.ok()) return grid_route.status();
+namespace {
 
+// The OMPL problem over a cost field: bounds, validity, motion validator and objective.
+std::unique_ptr<og::SimpleSetup> makeSetup(const CostField& field) {
   static std::once_flag quiet;
   std::call_once(quiet, [] { ompl::msg::setLogLevel(ompl::msg::LOG_WARN); });
-
   const auto& g = field.geometry();
   auto space = std::make_shared<ob::RealVectorStateSpace>(2);
   ob::RealVectorBounds bounds(2);
@@ -291,22 +286,29 @@ absl::StatusOr<Route> planRoute(const CostField& field, const PlanRequest& reque
   bounds.setHigh(0, g.max_m().x());
   bounds.setHigh(1, g.max_m().y());
   space->setBounds(bounds);
-  og::SimpleSetup ss(space);
-  const auto si = ss.getSpaceInformation();
-  ss.setStateValidityChecker(
-      [&field](const ob::State* s) { return field.traversable(toPosition(s)); });
+  auto ss = std::make_unique<og::SimpleSetup>(space);
+  const auto si = ss->getSpaceInformation();
+  ss->setStateValidityChecker([&field](const ob::State* s) { return field.traversable(toPosition(s)); });
   si->setMotionValidator(std::make_shared<CostFieldMotionValidator>(si, field));
+  ss->setOptimizationObjective(std::make_shared<CostFieldObjective>(si, field));
+  return ss;
+}
+
+absl::StatusOr<Route> solve(og::SimpleSetup& ss, const CostField& field, const PlanRequest& request) {
+  if (!std::isfinite(request.time_budget_s) || request.time_budget_s <= 0) {
+    return absl::InvalidArgumentError(absl::StrCat("time budget must be > 0 s, got ", request.time_budget_s));
+  }
+  auto grid_route = gridOptimalRoute(field, request.start, request.goal);
+  if (!grid_route.ok()) return grid_route.status();
+  const auto space = ss.getStateSpace();
   ob::ScopedState<> start(space), goal(space);
   start[0] = request.start.x(), start[1] = request.start.y();
   goal[0] = request.goal.x(), goal[1] = request.goal.y();
   ss.setStartAndGoalStates(start, goal);
-  ss.setOptimizationObjective(std::make_shared<CostFieldObjective>(si, field));
-  ss.setPlanner(makePlanner(request.planner, si));
 
   auto ptc = ob::timedPlannerTerminationCondition(request.time_budget_s);
   if (request.cancelled) {
-    ptc =
-        ob::plannerOrTerminationCondition(ptc, ob::PlannerTerminationCondition(request.cancelled));
+    ptc = ob::plannerOrTerminationCondition(ptc, ob::PlannerTerminationCondition(request.cancelled));
   }
   const auto t0 = std::chrono::steady_clock::now();
   ob::PlannerStatus status = ob::PlannerStatus::UNKNOWN;
@@ -315,16 +317,13 @@ absl::StatusOr<Route> planRoute(const CostField& field, const PlanRequest& reque
   } catch (const ompl::Exception& e) {
     return absl::InternalError(absl::StrCat(plannerName(request.planner), " failed: ", e.what()));
   }
-  if (status != ob::PlannerStatus::EXACT_SOLUTION &&
-      status != ob::PlannerStatus::APPROXIMATE_SOLUTION) {
-    if (request.cancelled && request.cancelled())
-      return absl::CancelledError("planning was cancelled");
-    return absl::DeadlineExceededError(absl::StrCat(
-        plannerName(request.planner), " found no route within ", request.time_budget_s, " s"));
+  if (status != ob::PlannerStatus::EXACT_SOLUTION && status != ob::PlannerStatus::APPROXIMATE_SOLUTION) {
+    if (request.cancelled && request.cancelled()) return absl::CancelledError("planning was cancelled");
+    return absl::DeadlineExceededError(
+        absl::StrCat(plannerName(request.planner), " found no route within ", request.time_budget_s, " s"));
   }
   if (request.planner == PlannerKind::kRrtConnect) ss.simplifySolution(ptc);
-  const double seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
   Route route;
   route.planner = plannerName(request.planner);
@@ -341,5 +340,57 @@ absl::StatusOr<Route> planRoute(const CostField& field, const PlanRequest& reque
   route.ratio_to_grid_optimum = route.stats.cost / route.grid_optimal_cost;
   return route;
 }
+
+}  // namespace
+
+absl::StatusOr<Route> planRoute(const CostField& field, const PlanRequest& request) {
+  auto ss = makeSetup(field);
+  ss->setPlanner(makePlanner(request.planner, ss->getSpaceInformation()));
+  return solve(*ss, field, request);
+}
+
+struct RoadmapPlanner::Impl {
+  std::shared_ptr<const CostField> field;
+  PlannerKind kind;
+  std::unique_ptr<og::SimpleSetup> ss;
+  ob::PlannerPtr planner;
+  std::mutex mutex;  // OMPL planners are not thread-safe
+};
+
+bool RoadmapPlanner::supports(PlannerKind kind) {
+  return kind == PlannerKind::kPrmStar || kind == PlannerKind::kLazyPrmStar;
+}
+
+RoadmapPlanner::RoadmapPlanner(std::shared_ptr<const CostField> field, PlannerKind kind)
+    : impl_(std::make_unique<Impl>()) {
+  impl_->field = std::move(field);
+  impl_->kind = kind;
+  impl_->ss = makeSetup(*impl_->field);
+  impl_->planner = makePlanner(kind, impl_->ss->getSpaceInformation());
+  impl_->ss->setPlanner(impl_->planner);
+}
+
+RoadmapPlanner::~RoadmapPlanner() = default;
+
+absl::StatusOr<Route> RoadmapPlanner::plan(const PlanRequest& request) {
+  if (request.planner != impl_->kind) {
+    return absl::InvalidArgumentError(absl::StrCat("this roadmap belongs to ", plannerName(impl_->kind), ", not ",
+                                                   plannerName(request.planner)));
+  }
+  std::lock_guard lock(impl_->mutex);
+  // Forget the last query's start, goal and solution; keep the roadmap.
+  impl_->planner->clearQuery();
+  impl_->ss->getProblemDefinition()->clearSolutionPaths();
+  return solve(*impl_->ss, *impl_->field, request);
+}
+
+std::size_t RoadmapPlanner::milestones() const {
+  std::lock_guard lock(impl_->mutex);
+  if (auto prm = std::dynamic_pointer_cast<og::PRM>(impl_->planner)) return prm->milestoneCount();
+  if (auto lazy = std::dynamic_pointer_cast<og::LazyPRM>(impl_->planner)) return lazy->milestoneCount();
+  return 0;
+}
+
+const CostField& RoadmapPlanner::field() const { return *impl_->field; }
 
 }  // namespace regolith::planner

@@ -290,11 +290,31 @@ grpc::Status TerrainAdvisorService::PlanPath(grpc::ServerContext* context,
                         "the request deadline leaves no time to plan");
   }
   plan.cancelled = [context] { return context->IsCancelled(); };
-  auto route = planner::planRoute(*field, plan);
+  auto route = planner::RoadmapPlanner::supports(*kind)
+                   ? roadmapFor(snapshot->version(), cost, *kind, std::move(*field))->plan(plan)
+                   : planner::planRoute(*field, plan);
   if (!route.ok()) return toGrpc(route.status());
 
   routeToProto(*route, snapshot->frame(), snapshot->version(), response);
   return grpc::Status::OK;
+}
+
+std::shared_ptr<planner::RoadmapPlanner> TerrainAdvisorService::roadmapFor(std::uint64_t map_version,
+                                                                           const planner::CostOptions& cost,
+                                                                           planner::PlannerKind kind,
+                                                                           planner::CostField field) {
+  const std::string key = absl::StrCat(map_version, "/", cost.risk_weight, "/", static_cast<int>(cost.unknown_cells),
+                                       "/", cost.cvar_alpha, "/", static_cast<int>(kind));
+  std::lock_guard lock(roadmaps_mutex_);
+  // Roadmaps of older map versions are of no further use: a plan never mixes versions.
+  for (auto it = roadmaps_.begin(); it != roadmaps_.end();) {
+    it = it->first.rfind(absl::StrCat(map_version, "/"), 0) == 0 ? std::next(it) : roadmaps_.erase(it);
+  }
+  auto& slot = roadmaps_[key];
+  if (!slot) {
+    slot = std::make_shared<planner::RoadmapPlanner>(std::make_shared<const planner::CostField>(std::move(field)), kind);
+  }
+  return slot;
 }
 
 grpc::Status TerrainAdvisorService::GetServerInfo(grpc::ServerContext*,

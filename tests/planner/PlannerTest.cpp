@@ -151,6 +151,31 @@ INSTANTIATE_TEST_SUITE_P(Planners, EveryPlanner, ::testing::ValuesIn(plannerName
                            return n;
                          });
 
+TEST(RoadmapPlanner, ReusesItsRoadmapAcrossQueries) {
+  const auto snap = snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"soft", 5.0}}), kBlock, {1, 1000});
+  auto field = std::make_shared<const CostField>(*CostField::build(snap, {}));
+  RoadmapPlanner roadmap(field, PlannerKind::kPrmStar);
+  PlanRequest req;
+  req.planner = PlannerKind::kPrmStar;
+  req.start = {-8, 0};
+  req.goal = {8, 0};
+  req.time_budget_s = 0.3;
+  auto first = roadmap.plan(req);
+  ASSERT_TRUE(first.ok()) << first.status();
+  const auto after_first = roadmap.milestones();
+  EXPECT_GT(after_first, 10u);
+  req.start = {-8, -8};
+  req.goal = {8, 8};
+  auto second = roadmap.plan(req);
+  ASSERT_TRUE(second.ok()) << second.status();
+  EXPECT_GT(roadmap.milestones(), after_first) << "the second query grows the same roadmap";
+  EXPECT_NEAR((second->waypoints.front() - req.start).norm(), 0, 1e-9);
+  EXPECT_NEAR((second->waypoints.back() - req.goal).norm(), 0, 1e-9);
+  EXPECT_FALSE(second->stats.crosses_obstacle);
+  req.planner = PlannerKind::kRrtStar;
+  EXPECT_EQ(roadmap.plan(req).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
 TEST(RoutePlanner, BadRequestsGetSpecificErrors) {
   const auto snap =
       snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"cliff", 0.0, true}}), kBlock, {1, 1000});

@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -59,5 +60,26 @@ absl::StatusOr<std::vector<Position>> gridOptimalRoute(const CostField& field,
 // gridOptimalRoute, plus InvalidArgument for a non-positive time budget and Cancelled /
 // DeadlineExceeded when no route was found before the request was cancelled or timed out.
 absl::StatusOr<Route> planRoute(const CostField& field, const PlanRequest& request);
+
+// A PRM* / LazyPRM* planner that keeps its roadmap for one cost field, so repeated rehearsal
+// queries on the same map version grow one roadmap instead of starting over. Queries are
+// serialised (OMPL planners are not thread-safe).
+class RoadmapPlanner {
+ public:
+  static bool supports(PlannerKind kind);
+  RoadmapPlanner(std::shared_ptr<const CostField> field, PlannerKind kind);  // kind: supports()
+  ~RoadmapPlanner();
+  RoadmapPlanner(const RoadmapPlanner&) = delete;
+  RoadmapPlanner& operator=(const RoadmapPlanner&) = delete;
+
+  // As planRoute; InvalidArgument for another planner kind than the roadmap's.
+  absl::StatusOr<Route> plan(const PlanRequest& request);
+  std::size_t milestones() const;
+  const CostField& field() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
 
 }  // namespace regolith::planner

@@ -1,10 +1,14 @@
 #pragma once
 // The regolith.v1.TerrainAdvisor gRPC service over one model bundle and one terrain map.
 
+#include <map>
 #include <memory>
+#include <mutex>
+#include <string>
 
 #include "regolith/classifier/ModelBundle.h"
 #include "regolith/mapping/TerrainMap.h"
+#include "regolith/planner/RoutePlanner.h"
 #include "regolith/server/TelemetrySession.h"
 #include "regolith/v1/terrain_advisor.grpc.pb.h"
 
@@ -35,9 +39,15 @@ class TerrainAdvisorService final : public v1::TerrainAdvisor::Service {
  private:
   TerrainAdvisorService(std::shared_ptr<const classifier::ModelBundle> bundle,
                         std::shared_ptr<mapping::TerrainMap> map, ModelInputs inputs);
+  // The PRM*-family roadmap for this map version and cost setting (built on first use).
+  std::shared_ptr<planner::RoadmapPlanner> roadmapFor(std::uint64_t map_version, const planner::CostOptions& cost,
+                                                      planner::PlannerKind kind, planner::CostField field);
+
   std::shared_ptr<const classifier::ModelBundle> bundle_;
   std::shared_ptr<mapping::TerrainMap> map_;
   ModelInputs inputs_;
+  std::mutex roadmaps_mutex_;
+  std::map<std::string, std::shared_ptr<planner::RoadmapPlanner>> roadmaps_;
 };
 
 }  // namespace regolith::server
