@@ -7,3 +7,7 @@ regolith_target(bench_core)
 add_executable(bench_data DataBench.cpp)
 target_link_libraries(bench_data PRIVATE regolith_classifier_data benchmark::benchmark)
 regolith_target(bench_data)
+
+add_executable(bench_planners PlannerBench.cpp)
+target_link_libraries(bench_planners PRIVATE regolith_planner nlohmann_json::nlohmann_json)
+regolith_target(bench_planners)
