@@ -26,10 +26,13 @@ int report(const absl::Status& s, const std::string& what) {
   return 10 + static_cast<int>(s.code());
 }
 
+// With `--json -` the JSON goes alone to stdout and the human-readable output to stderr.
+std::streambuf* g_stdout = std::cout.rdbuf();
+
 void writeJson(const std::string& path, const nlohmann::json& j) {
   if (path.empty()) return;
   if (path == "-") {
-    std::cout << j.dump(2) << "\n";
+    std::ostream(g_stdout) << j.dump(2) << "\n";
   } else {
     std::ofstream(path) << j.dump(2) << "\n";
   }
@@ -207,8 +210,10 @@ int main(int argc, char** argv) {
   double risk = 0, seconds = 1;
   std::string planner_name = "informed-rrt*";
   auto* plan = app.add_subcommand("plan", "plan a route over the server's map");
-  plan->add_option("--from", from, "start x,y [m]")->expected(2)->delimiter(',')->required();
-  plan->add_option("--to", to, "goal x,y [m]")->expected(2)->delimiter(',')->required();
+  bool geographic = false;
+  plan->add_option("--from", from, "start x,y [m] (lat,lon [deg] with --geographic)")->expected(2)->delimiter(',')->required();
+  plan->add_option("--to", to, "goal x,y [m] (lat,lon [deg] with --geographic)")->expected(2)->delimiter(',')->required();
+  plan->add_flag("--geographic", geographic, "--from and --to are latitude,longitude on the map's body");
   plan->add_option("--risk-weight", risk, "lambda: cost per metre of full uncertainty")
       ->capture_default_str();
   plan->add_option(
@@ -250,6 +255,7 @@ int main(int argc, char** argv) {
     sub->add_option("--server", server, "server address host:port")->capture_default_str();
   }
   CLI11_PARSE(app, argc, argv);
+  if (json_path == "-") std::cout.rdbuf(std::cerr.rdbuf());
   if (auto by = regolith::classifier::splitByFromName(split_by); by.ok()) {
     tc.split.by = eval_split.by = summary_split.by = *by;
   } else {
@@ -292,8 +298,7 @@ int main(int argc, char** argv) {
   }
   if (*demo) return regolith::clients::runDemo(demo_options);
   if (*data_summary) {
-    auto j = regolith::clients::summariseDataset(data_path, data_root, summary_windows, summary_split,
-                                                 json_path == "-" ? std::cerr : std::cout);
+    auto j = regolith::clients::summariseDataset(data_path, data_root, summary_windows, summary_split, std::cout);
     if (!j.ok()) return report(j.status(), "data summary");
     writeJson(json_path, *j);
     return 0;
@@ -404,6 +409,26 @@ int main(int argc, char** argv) {
     return 0;
   }
   if (*plan) {
+    if (geographic) {
+      // The map frame comes from the export itself, or from the server.
+      std::string wkt;
+      if (!map_file.empty()) {
+        auto raster = regolith::mapping::readGeoTiff(map_file);
+        if (!raster.ok()) return report(raster.status(), "plan");
+        wkt = raster->crs_wkt;
+      } else {
+        auto i = client.info();
+        if (!i.ok()) return report(i.status(), "plan");
+        wkt = i->map().crs_wkt();
+      }
+      auto frame = regolith::mapping::GeoFrame::fromCrs("map", wkt);
+      if (!frame.ok()) return report(frame.status(), "plan");
+      for (auto* p : {&from, &to}) {
+        auto xy = frame->toMap({(*p)[0], (*p)[1]});
+        if (!xy.ok()) return report(xy.status(), "plan");
+        *p = {xy->x(), xy->y()};
+      }
+    }
     v1::PlanPathRequest req;
     req.mutable_start()->set_x_m(from[0]);
     req.mutable_start()->set_y_m(from[1]);

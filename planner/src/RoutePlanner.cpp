@@ -116,7 +116,7 @@ ob::PlannerPtr makePlanner(PlannerKind kind, const ob::SpaceInformationPtr& si) 
     case PlannerKind::kInformedRrtStar:
       return std::make_shared<og::InformedRRTstar>(si);
     case PlannerKind::kBitStar:
-      return std::make_shared<og::BITstar>(si);
+      return std::make_shared<og::BITstar>(si, "kBITstar");  // the k-nearest variant, named as OMPL requires
     case PlannerKind::kPrmStar:
       return std::make_shared<og::PRMstar>(si);
     case PlannerKind::kRrtConnect:
