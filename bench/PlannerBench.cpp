@@ -3,7 +3,7 @@
 // several time budgets and repeated trials (each trial draws fresh random samples); ratios
 // over exact routes only, `exact` counts them.
 //
-// Run: build/bench/bench_planners [--trials N] [--json FILE]     (about 2 minutes)
+// Run: build/bench/bench_planners [--trials N] [--planner NAME] [--json FILE]   (about 2 minutes)
 #include <algorithm>
 #include <cstdio>
 #include <cstring>
@@ -18,10 +18,11 @@
 int main(int argc, char** argv) {
   using namespace regolith;
   int trials = 3;
-  std::string json_path;
+  std::string json_path, only;
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--trials") && i + 1 < argc) trials = std::atoi(argv[++i]);
     if (!std::strcmp(argv[i], "--json") && i + 1 < argc) json_path = argv[++i];
+    if (!std::strcmp(argv[i], "--planner") && i + 1 < argc) only = argv[++i];
   }
   const int n = 1000;
   auto field = planner::CostField::build(bench::obstacleField(n), {1.0});
@@ -38,6 +39,7 @@ int main(int argc, char** argv) {
   std::printf("%-14s %8s %10s %10s %10s %8s\n", "planner", "budget s", "ratio min", "ratio mean", "ratio max", "exact");
   nlohmann::json out = {{"grid_optimal_cost", optimum}, {"results", nlohmann::json::array()}};
   for (const auto& name : planner::plannerNames()) {
+    if (!only.empty() && name != only) continue;
     for (double budget : {0.25, 0.5, 1.0, 2.0}) {
       std::vector<double> ratios;
       int exact = 0;
@@ -49,7 +51,13 @@ int main(int argc, char** argv) {
         req.time_budget_s = budget;
         auto route = planner::planRoute(*field, req);
         // Only exact routes are comparable: an approximate one stops short of the goal.
-        if (!route.ok() || !route->exact) continue;
+        if (!route.ok() || !route->exact) {
+          if (std::getenv("REGOLITH_BENCH_VERBOSE")) {
+            std::fprintf(stderr, "  %s: %s\n", name.c_str(),
+                         route.ok() ? "approximate route" : std::string(route.status().message()).c_str());
+          }
+          continue;
+        }
         ratios.push_back(route->ratio_to_grid_optimum);
         ++exact;
       }

@@ -127,8 +127,12 @@ ob::PlannerPtr makePlanner(PlannerKind kind, const ob::SpaceInformationPtr& si) 
       return std::make_shared<og::AITstar>(si);
     case PlannerKind::kLazyPrmStar:
       return std::make_shared<og::LazyPRMstar>(si);
-    case PlannerKind::kFmtStar:
-      return std::make_shared<og::FMT>(si);
+    case PlannerKind::kFmtStar: {
+      // FMT* draws its samples up front; extended FMT* adds more when those do not connect.
+      auto fmt = std::make_shared<og::FMT>(si);
+      fmt->setExtendedFMT(true);
+      return fmt;
+    }
   }
   return nullptr;
 }
