@@ -15,10 +15,14 @@
 #include "regolith/clients/RouteReport.h"
 #include "regolith/clients/ServerProcess.h"
 #include "regolith/mapping/Export.h"
+#include "regolith/planner/RoutePlanner.h"
 
 namespace regolith::clients {
 namespace fs = std::filesystem;
 namespace {
+
+// A cautious planner's risk weight: a fully uncertain cell costs 5 more per metre.
+constexpr double kCautiousLambda = 5.0;
 
 int failed(const std::string& step, const absl::Status& s) {
   std::cerr << "demo: " << step << " failed: " << s << "\n";
@@ -164,16 +168,39 @@ int runDemo(const DemoOptions& o) {
     std::cout << absl::StrFormat("  %s: %d bytes\n", (out / name).string(), *bytes);
   }
 
-  // 6. Routes between two points of the driven track, a fifth and four fifths of the way
-  // along: the straight line crosses never-observed ground, the track itself is known. A plain
-  // route (lambda 0) and one cautious about uncertainty (lambda 2) may choose differently.
+  // 6. Routes between two points of the driven track where going back along the (known)
+  // track is about twice as long as the straight line across never-observed ground: a plain
+  // route (lambda 0) takes the short cut, one cautious about uncertainty (lambda 5) the track.
   std::cout << "[6/6] planning routes\n";
   const auto& first = mission->values;
   auto xi = mission->columnIndex("x_m"), yi = mission->columnIndex("y_m");
   if (!xi.ok() || !yi.ok()) return failed("mission pose", xi.ok() ? yi.status() : xi.status());
-  const Eigen::Index a = mission->sampleCount() / 5, b = mission->sampleCount() * 4 / 5;
+  const auto at = [&](Eigen::Index i) { return Eigen::Vector2d(first(*xi, i), first(*yi, i)); };
+  // Pick the pair of track points (1 s apart at least) whose grid-optimal routes on the exported
+  // map differ most in how much never-observed ground they cross at lambda 0 and lambda 5:
+  // that is where caution changes the answer.
+  auto saved = mapping::readSnapshotGeoTiff((out / "map.tif").string());
+  if (!saved.ok()) return failed("read the exported map", saved.status());
+  auto bold_field = planner::CostField::build(*saved, {0.0});
+  auto cautious_field = planner::CostField::build(*saved, {kCautiousLambda});
+  if (!bold_field.ok() || !cautious_field.ok()) return failed("cost fields", bold_field.status());
+  Eigen::Index a = mission->sampleCount() / 5, b = mission->sampleCount() * 4 / 5;
+  double best_gap = -1;
+  const Eigen::Index stride = 200;  // 2 s of track
+  for (Eigen::Index i = 0; i < mission->sampleCount(); i += stride) {
+    for (Eigen::Index j = i + stride; j < mission->sampleCount(); j += stride) {
+      if ((at(j) - at(i)).norm() < 15) continue;
+      auto bold = planner::gridOptimalRoute(*bold_field, at(i), at(j));
+      auto cautious = planner::gridOptimalRoute(*cautious_field, at(i), at(j));
+      if (!bold.ok() || !cautious.ok()) continue;
+      const double gap = bold_field->evaluate(*bold).unknown_fraction - cautious_field->evaluate(*cautious).unknown_fraction;
+      if (gap > best_gap) best_gap = gap, a = i, b = j;
+    }
+  }
+  std::cout << absl::StrFormat("  from (%.1f, %.1f) to (%.1f, %.1f) m, %.1f m apart\n", at(a).x(), at(a).y(), at(b).x(),
+                               at(b).y(), (at(b) - at(a)).norm());
   nlohmann::json routes = nlohmann::json::array();
-  for (double lambda : {0.0, 2.0}) {
+  for (double lambda : {0.0, kCautiousLambda}) {
     v1::PlanPathRequest req;
     req.mutable_start()->set_x_m(first(*xi, a));
     req.mutable_start()->set_y_m(first(*yi, a));
@@ -228,7 +255,7 @@ int runDemo(const DemoOptions& o) {
       << absl::StrFormat("  route (lambda 0)  %.1f m, cost %.1f, %.0f%% over unknown ground\n",
                          routes[0]["length_m"].get<double>(), routes[0]["cost"].get<double>(),
                          100 * routes[0]["unknown_fraction"].get<double>())
-      << absl::StrFormat("  route (lambda 2)  %.1f m, cost %.1f, %.0f%% over unknown ground\n",
+      << absl::StrFormat("  route (lambda 5)  %.1f m, cost %.1f, %.0f%% over unknown ground\n",
                          routes[1]["length_m"].get<double>(), routes[1]["cost"].get<double>(),
                          100 * routes[1]["unknown_fraction"].get<double>())
       << absl::StrFormat("  took %.0f s; outputs and summary.json in %s\n", seconds, out.string());
