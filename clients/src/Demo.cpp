@@ -176,9 +176,9 @@ int runDemo(const DemoOptions& o) {
   auto xi = mission->columnIndex("x_m"), yi = mission->columnIndex("y_m");
   if (!xi.ok() || !yi.ok()) return failed("mission pose", xi.ok() ? yi.status() : xi.status());
   const auto at = [&](Eigen::Index i) { return Eigen::Vector2d(first(*xi, i), first(*yi, i)); };
-  // Pick the pair of track points (1 s apart at least) whose grid-optimal routes on the exported
-  // map differ most in how much never-observed ground they cross at lambda 0 and lambda 5:
-  // that is where caution changes the answer.
+  // Pick the pair of track points whose grid-optimal routes on the exported map differ most
+  // between lambda 0 and lambda 5: where the bold route would cost a cautious planner most
+  // more than its own. That is where caution changes the answer.
   auto saved = mapping::readSnapshotGeoTiff((out / "map.tif").string());
   if (!saved.ok()) return failed("read the exported map", saved.status());
   auto bold_field = planner::CostField::build(*saved, {0.0});
@@ -186,14 +186,17 @@ int runDemo(const DemoOptions& o) {
   if (!bold_field.ok() || !cautious_field.ok()) return failed("cost fields", bold_field.status());
   Eigen::Index a = mission->sampleCount() / 5, b = mission->sampleCount() * 4 / 5;
   double best_gap = -1;
-  const Eigen::Index stride = 200;  // 2 s of track
+  const Eigen::Index stride = std::max<Eigen::Index>(100, mission->sampleCount() / 30);  // ~30 points
   for (Eigen::Index i = 0; i < mission->sampleCount(); i += stride) {
     for (Eigen::Index j = i + stride; j < mission->sampleCount(); j += stride) {
       if ((at(j) - at(i)).norm() < 15) continue;
       auto bold = planner::gridOptimalRoute(*bold_field, at(i), at(j));
       auto cautious = planner::gridOptimalRoute(*cautious_field, at(i), at(j));
       if (!bold.ok() || !cautious.ok()) continue;
-      const double gap = bold_field->evaluate(*bold).unknown_fraction - cautious_field->evaluate(*cautious).unknown_fraction;
+      // How much a cautious planner saves by not taking the bold route: a large saving makes
+      // the difference plain to see (and easy for a sampling planner to find).
+      const double cautious_cost = cautious_field->routeCost(*cautious);
+      const double gap = (cautious_field->routeCost(*bold) - cautious_cost) / cautious_cost;
       if (gap > best_gap) best_gap = gap, a = i, b = j;
     }
   }
@@ -207,7 +210,7 @@ int runDemo(const DemoOptions& o) {
     req.mutable_goal()->set_x_m(first(*xi, b));
     req.mutable_goal()->set_y_m(first(*yi, b));
     req.set_risk_weight(lambda);
-    req.set_planner(v1::PLANNER_INFORMED_RRT_STAR);
+    req.set_planner(v1::PLANNER_BIT_STAR);  // the most reliable near-optimum in bench_planners
     req.set_time_budget_s(o.plan_seconds);
     auto route = client.plan(req, o.plan_seconds + 30);
     if (!route.ok()) return failed("plan", route.status());
