@@ -37,12 +37,17 @@ void BM_ReadCsv(benchmark::State& state) {
 }
 BENCHMARK(BM_ReadCsv)->Arg(200000)->Unit(benchmark::kMillisecond);
 
-// 10 channels at ~50 Hz onto a 100 Hz clock, then 400/100 windows gathered.
+// 10 channels at ~50 Hz with 1-ms timestamp jitter.
+std::pair<std::vector<Timestamp>, ChannelMatrix> jitteryStream(Eigen::Index n) {
+  std::vector<Timestamp> t(static_cast<std::size_t>(n));
+  for (Eigen::Index i = 0; i < n; ++i) t[static_cast<std::size_t>(i)] = i * 20'000'000LL + (i % 3) * 1'000'000LL;
+  return {std::move(t), ChannelMatrix::Random(10, n)};
+}
+
+// The stream onto a 100 Hz clock, then 400/100 windows gathered.
 void BM_ResampleAndWindow(benchmark::State& state) {
   const Eigen::Index n = state.range(0);
-  std::vector<Timestamp> t(static_cast<std::size_t>(n));
-  ChannelMatrix v = ChannelMatrix::Random(10, n);
-  for (Eigen::Index i = 0; i < n; ++i) t[static_cast<std::size_t>(i)] = i * 20'000'000LL + (i % 3) * 1'000'000LL;
+  const auto [t, v] = jitteryStream(n);
   std::int64_t produced = 0;
   for (auto _ : state) {
     Recording rec;
@@ -62,9 +67,7 @@ BENCHMARK(BM_ResampleAndWindow)->Arg(500000)->Unit(benchmark::kMillisecond);
 
 void BM_ResampleOnly(benchmark::State& state) {
   const Eigen::Index n = state.range(0);
-  std::vector<Timestamp> t(static_cast<std::size_t>(n));
-  ChannelMatrix v = ChannelMatrix::Random(10, n);
-  for (Eigen::Index i = 0; i < n; ++i) t[static_cast<std::size_t>(i)] = i * 20'000'000LL + (i % 3) * 1'000'000LL;
+  const auto [t, v] = jitteryStream(n);
   std::int64_t produced = 0;
   for (auto _ : state) {
     const auto out = resample(t, v, t.front(), t.back(), 100, ResampleMode::kLinear);
