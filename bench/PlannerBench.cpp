@@ -3,7 +3,8 @@
 // several time budgets and repeated trials (each trial draws fresh random samples); ratios
 // over exact routes only, `exact` counts them.
 //
-// Run: build/bench/bench_planners [--trials N] [--planner NAME] [--json FILE]   (about 2 minutes)
+// Run: build/bench/bench_planners [--trials N] [--planner NAME] [--size CELLS] [--json FILE]
+//      (about 2 minutes at the default 1000 cells per side)
 #include <algorithm>
 #include <cstdio>
 #include <cstring>
@@ -18,13 +19,14 @@
 int main(int argc, char** argv) {
   using namespace regolith;
   int trials = 3;
+  int n = 1000;  // cells per side
   std::string json_path, only;
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--trials") && i + 1 < argc) trials = std::atoi(argv[++i]);
     if (!std::strcmp(argv[i], "--json") && i + 1 < argc) json_path = argv[++i];
     if (!std::strcmp(argv[i], "--planner") && i + 1 < argc) only = argv[++i];
+    if (!std::strcmp(argv[i], "--size") && i + 1 < argc) n = std::atoi(argv[++i]);
   }
-  const int n = 1000;
   auto field = planner::CostField::build(bench::obstacleField(n), {1.0});
   if (!field.ok()) return 1;
   const planner::Position start(2, 2), goal(n * 0.5 - 2, n * 0.5 - 2);
@@ -34,7 +36,7 @@ int main(int argc, char** argv) {
     return 1;
   }
   const double optimum = field->routeCost(*grid);
-  std::printf("1000 x 1000 cells of 0.5 m, lambda 1; grid optimum cost %.1f over %.1f m\n", optimum,
+  std::printf("%d x %d cells of 0.5 m, lambda 1; grid optimum cost %.1f over %.1f m\n", n, n, optimum,
               field->evaluate(*grid).length_m);
   std::printf("%-14s %8s %10s %10s %10s %8s\n", "planner", "budget s", "ratio min", "ratio mean", "ratio max", "exact");
   nlohmann::json out = {{"grid_optimal_cost", optimum}, {"results", nlohmann::json::array()}};
