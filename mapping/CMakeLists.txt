@@ -2,10 +2,11 @@ add_library(regolith_mapping STATIC
   src/ClassCatalogue.cpp
   src/Export.cpp
   src/GeoFrame.cpp
+  src/MapStore.cpp
   src/Grid.cpp
   src/TerrainMap.cpp)
 target_include_directories(regolith_mapping PUBLIC include)
 target_link_libraries(regolith_mapping
   PUBLIC Eigen3::Eigen absl::status absl::statusor absl::strings
-  PRIVATE GDAL::GDAL PROJ::proj regolith_octomap yaml-cpp absl::str_format)
+  PRIVATE GDAL::GDAL PROJ::proj SQLite::SQLite3 regolith_octomap yaml-cpp absl::str_format)
 regolith_target(regolith_mapping)

@@ -99,6 +99,14 @@ absl::StatusOr<int> ServerProcess::stop(double grace_s) {
       absl::StrCat("regolith-server did not stop within ", grace_s, " s; killed"));
 }
 
+void ServerProcess::kill9() {
+  if (exited_) return;
+  kill(pid_, SIGKILL);
+  int status = 0;
+  waitpid(pid_, &status, 0);
+  exited_ = true;
+}
+
 ServerProcess::~ServerProcess() {
   if (!exited_) (void)stop();
 }

@@ -5,6 +5,7 @@
 #include <limits>
 
 #include "absl/strings/str_cat.h"
+#include "regolith/mapping/MapStore.h"
 
 namespace regolith::mapping {
 namespace {
@@ -201,12 +202,7 @@ absl::StatusOr<FusionResult> TerrainMap::fuse(const TerrainObservation& obs) {
 
   // A 100 Hz track repeats nearly the same point; a quarter-cell spacing describes the
   // footprint as well and keeps the per-cell distance loop short.
-  std::vector<Eigen::Vector3d> track = {obs.track_m.front()};
-  const double spacing = geometry_.resolution_m / 4;
-  for (const auto& p : obs.track_m) {
-    if ((p.head<2>() - track.back().head<2>()).norm() >= spacing) track.push_back(p);
-  }
-  if (track.back() != obs.track_m.back()) track.push_back(obs.track_m.back());
+  const std::vector<Eigen::Vector3d> track = thinTrack(obs.track_m, geometry_.resolution_m / 4);
 
   std::lock_guard lock(mutex_);
   if (cells_.use_count() > 1)

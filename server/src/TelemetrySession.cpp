@@ -47,10 +47,11 @@ absl::StatusOr<ModelInputs> ModelInputs::fromBundle(const classifier::BundleInfo
 }
 
 TelemetrySession::TelemetrySession(const classifier::ModelBundle& bundle, const ModelInputs& inputs,
-                                   mapping::TerrainMap& map)
+                                   std::string map_frame, FuseFn fuse)
     : bundle_(bundle),
       inputs_(inputs),
-      map_(map),
+      map_frame_(std::move(map_frame)),
+      fuse_(std::move(fuse)),
       aligner_(
           [&] {
             std::vector<int> streams;
@@ -67,9 +68,9 @@ absl::Status TelemetrySession::validate(const v1::TelemetryChunk& chunk) const {
     return invalid("rover_id",
                    absl::StrCat("changed from '", rover_id_, "' to '", chunk.rover_id(), "'"));
   }
-  if (!chunk.frame().empty() && chunk.frame() != map_.frame().name()) {
+  if (!chunk.frame().empty() && chunk.frame() != map_frame_) {
     return invalid("frame", absl::StrCat("'", chunk.frame(), "' is not the map frame '",
-                                         map_.frame().name(), "'"));
+                                         map_frame_, "'"));
   }
   if (chunk.sequence() != 0 && last_sequence_ != 0 && chunk.sequence() != last_sequence_ + 1) {
     return invalid("sequence", absl::StrCat(chunk.sequence(), " does not follow ", last_sequence_));
@@ -246,9 +247,9 @@ absl::StatusOr<v1::TerrainEstimate> TelemetrySession::classifyWindow() {
     obs.mutual_information = prediction->mutual_information[0];
     obs.end_time_ns = t1;
     // Windows driven outside the mapped area still get an estimate; they just fuse nothing.
-    auto fused = map_.fuse(obs);
+    auto fused = fuse_(rover_id_, std::move(obs));
     if (fused.ok()) {
-      e.set_fused_cells(static_cast<std::uint32_t>(fused->cells_updated));
+      e.set_fused_cells(static_cast<std::uint32_t>(*fused));
     } else if (fused.status().code() != absl::StatusCode::kOutOfRange) {
       return fused.status();
     }

@@ -122,12 +122,24 @@ grpc::Status toGrpc(const absl::Status& status) {
 
 TerrainAdvisorService::TerrainAdvisorService(std::shared_ptr<const classifier::ModelBundle> bundle,
                                              std::shared_ptr<mapping::TerrainMap> map,
-                                             ModelInputs inputs)
-    : bundle_(std::move(bundle)), map_(std::move(map)), inputs_(std::move(inputs)) {}
+                                             std::shared_ptr<mapping::MapStore> store, ModelInputs inputs)
+    : bundle_(std::move(bundle)), map_(std::move(map)), store_(std::move(store)), inputs_(std::move(inputs)) {}
+
+absl::StatusOr<int> TerrainAdvisorService::fuseDurably(const std::string& rover_id,
+                                                       mapping::TerrainObservation observation) {
+  observation.track_m = mapping::thinTrack(observation.track_m, map_->geometry().resolution_m / 4);
+  std::lock_guard lock(fuse_mutex_);
+  auto fused = map_->fuse(observation);
+  if (!fused.ok()) return fused.status();
+  if (store_ && fused->cells_updated > 0) {
+    if (auto s = store_->append(rover_id, observation); !s.ok()) return s;
+  }
+  return fused->cells_updated;
+}
 
 absl::StatusOr<std::unique_ptr<TerrainAdvisorService>> TerrainAdvisorService::create(
-    std::shared_ptr<const classifier::ModelBundle> bundle,
-    std::shared_ptr<mapping::TerrainMap> map) {
+    std::shared_ptr<const classifier::ModelBundle> bundle, std::shared_ptr<mapping::TerrainMap> map,
+    std::shared_ptr<mapping::MapStore> store) {
   if (bundle->info().class_names != map->catalogue().names()) {
     std::string model, catalogue;
     for (const auto& n : bundle->info().class_names) model += " " + n;
@@ -138,13 +150,16 @@ absl::StatusOr<std::unique_ptr<TerrainAdvisorService>> TerrainAdvisorService::cr
   auto inputs = ModelInputs::fromBundle(bundle->info());
   if (!inputs.ok()) return inputs.status();
   return std::unique_ptr<TerrainAdvisorService>(
-      new TerrainAdvisorService(std::move(bundle), std::move(map), std::move(*inputs)));
+      new TerrainAdvisorService(std::move(bundle), std::move(map), std::move(store), std::move(*inputs)));
 }
 
 grpc::Status TerrainAdvisorService::StreamTelemetry(
     grpc::ServerContext* context,
     grpc::ServerReaderWriter<v1::TerrainEstimate, v1::TelemetryChunk>* stream) {
-  TelemetrySession session(*bundle_, inputs_, *map_);
+  TelemetrySession session(*bundle_, inputs_, map_->frame().name(),
+                           [this](const std::string& rover, mapping::TerrainObservation o) {
+                             return fuseDurably(rover, std::move(o));
+                           });
   v1::TelemetryChunk chunk;
   while (stream->Read(&chunk)) {
     if (context->IsCancelled())

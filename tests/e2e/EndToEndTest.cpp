@@ -11,6 +11,7 @@
 #include "regolith/clients/RegolithClient.h"
 #include "regolith/clients/ServerProcess.h"
 #include "regolith/mapping/Export.h"
+#include "regolith/mapping/MapStore.h"
 #include "regolith/planner/RoutePlanner.h"
 #include "regolith/sim/Rover.h"
 
@@ -199,6 +200,48 @@ TEST_F(EndToEnd, MalformedChunksEndOnlyTheirStream) {
   good.join();
   EXPECT_TRUE(server_->running());
   EXPECT_TRUE(client_->info().ok()) << "server must stay up";
+}
+
+TEST_F(EndToEnd, AcknowledgedEstimatesSurviveSigkill) {
+  const auto data_dir = (*dir_ / "durable").string();
+  const std::vector<std::string> args = {"--model", (*dir_ / "model").string(), "--map-origin", "-30,-30",
+                                         "--map-size", "60,60", "--data-dir", data_dir};
+  auto first = clients::ServerProcess::start(REGOLITH_SERVER_BINARY, args, (*dir_ / "durable-server-1").string());
+  ASSERT_TRUE(first.ok()) << first.status();
+  clients::RegolithClient c1((*first)->address());
+  ASSERT_TRUE(c1.waitReady(10).ok());
+  auto acked = c1.stream(missionChunks("rover-durable", 6000));
+  ASSERT_TRUE(acked.ok()) << acked.status();
+  ASSERT_GT(acked->size(), 40u);
+  v1::GetMapRequest request;
+  request.add_layers(v1::MAP_LAYER_CLASS_PROBABILITY);
+  request.add_layers(v1::MAP_LAYER_OBSERVATION_COUNT);
+  auto before = c1.getMap(request);
+  ASSERT_TRUE(before.ok());
+  (*first)->kill9();  // a crash: no shutdown, no flush
+
+  {
+    auto store = mapping::MapStore::open(data_dir + "/map.sqlite");
+    ASSERT_TRUE(store.ok()) << store.status();
+    EXPECT_EQ(*(*store)->integrityCheck(), "ok");
+  }
+  auto second = clients::ServerProcess::start(REGOLITH_SERVER_BINARY, args, (*dir_ / "durable-server-2").string());
+  ASSERT_TRUE(second.ok()) << second.status();
+  clients::RegolithClient c2((*second)->address());
+  ASSERT_TRUE(c2.waitReady(10).ok());
+  auto after = c2.getMap(request);
+  ASSERT_TRUE(after.ok());
+  EXPECT_EQ(after->map_version(), before->map_version());
+  ASSERT_EQ(after->layers_size(), before->layers_size());
+  for (int l = 0; l < before->layers_size(); ++l) {
+    const auto& a = before->layers(l).values();
+    const auto& b = after->layers(l).values();
+    ASSERT_EQ(a.size(), b.size());
+    int differing = 0;
+    for (int i = 0; i < a.size(); ++i) differing += !(a[i] == b[i] || (std::isnan(a[i]) && std::isnan(b[i])));
+    EXPECT_EQ(differing, 0) << before->layers(l).name() << ": the reloaded map differs";
+  }
+  EXPECT_TRUE((*second)->stop().ok());
 }
 
 TEST_F(EndToEnd, HealthAndReflectionAreOn) {

@@ -28,6 +28,8 @@ class ServerProcess {
   bool running() const;
   // Graceful stop; returns the exit status (0 for a clean shutdown).
   absl::StatusOr<int> stop(double grace_s = 10);
+  // SIGKILL, as a crash would: no shutdown code runs.
+  void kill9();
 
  private:
   ServerProcess(pid_t pid, int port) : pid_(pid), port_(port) {}

@@ -3,6 +3,7 @@
 // cuts windows, classifies them and fuses each estimate into the map along the rover's track.
 
 #include <deque>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -24,10 +25,14 @@ struct ModelInputs {
   static absl::StatusOr<ModelInputs> fromBundle(const classifier::BundleInfo& info);
 };
 
+// Fuses one window's observation into the map (durably, where the server persists it) and
+// returns the cells it updated; OutOfRange when the track lies outside the map.
+using FuseFn = std::function<absl::StatusOr<int>(const std::string& rover_id, mapping::TerrainObservation)>;
+
 class TelemetrySession {
  public:
-  TelemetrySession(const classifier::ModelBundle& bundle, const ModelInputs& inputs,
-                   mapping::TerrainMap& map);
+  TelemetrySession(const classifier::ModelBundle& bundle, const ModelInputs& inputs, std::string map_frame,
+                   FuseFn fuse);
 
   // Validates the whole chunk first (InvalidArgument naming the field, nothing ingested), then
   // ingests it and returns the estimates of the windows it completed, in order.
@@ -41,7 +46,8 @@ class TelemetrySession {
 
   const classifier::ModelBundle& bundle_;
   ModelInputs inputs_;
-  mapping::TerrainMap& map_;
+  std::string map_frame_;
+  FuseFn fuse_;
   classifier::StreamAligner aligner_;
   std::string rover_id_;
   std::uint64_t last_sequence_ = 0;

@@ -7,6 +7,7 @@
 #include <string>
 
 #include "regolith/classifier/ModelBundle.h"
+#include "regolith/mapping/MapStore.h"
 #include "regolith/mapping/TerrainMap.h"
 #include "regolith/planner/RoutePlanner.h"
 #include "regolith/server/TelemetrySession.h"
@@ -20,9 +21,10 @@ grpc::Status toGrpc(const absl::Status& status);
 class TerrainAdvisorService final : public v1::TerrainAdvisor::Service {
  public:
   // FailedPrecondition when the model's classes differ from the map's catalogue.
+  // `store` (optional) makes every fused estimate durable before it is acknowledged.
   static absl::StatusOr<std::unique_ptr<TerrainAdvisorService>> create(
-      std::shared_ptr<const classifier::ModelBundle> bundle,
-      std::shared_ptr<mapping::TerrainMap> map);
+      std::shared_ptr<const classifier::ModelBundle> bundle, std::shared_ptr<mapping::TerrainMap> map,
+      std::shared_ptr<mapping::MapStore> store = nullptr);
 
   grpc::Status StreamTelemetry(
       grpc::ServerContext* context,
@@ -38,13 +40,18 @@ class TerrainAdvisorService final : public v1::TerrainAdvisor::Service {
 
  private:
   TerrainAdvisorService(std::shared_ptr<const classifier::ModelBundle> bundle,
-                        std::shared_ptr<mapping::TerrainMap> map, ModelInputs inputs);
+                        std::shared_ptr<mapping::TerrainMap> map, std::shared_ptr<mapping::MapStore> store,
+                        ModelInputs inputs);
+  // Fuses and stores under one lock, so the store's order is the fusion order (replay is exact).
+  absl::StatusOr<int> fuseDurably(const std::string& rover_id, mapping::TerrainObservation observation);
   // The PRM*-family roadmap for this map version and cost setting (built on first use).
   std::shared_ptr<planner::RoadmapPlanner> roadmapFor(std::uint64_t map_version, const planner::CostOptions& cost,
                                                       planner::PlannerKind kind, planner::CostField field);
 
   std::shared_ptr<const classifier::ModelBundle> bundle_;
   std::shared_ptr<mapping::TerrainMap> map_;
+  std::shared_ptr<mapping::MapStore> store_;
+  std::mutex fuse_mutex_;
   ModelInputs inputs_;
   std::mutex roadmaps_mutex_;
   std::map<std::string, std::shared_ptr<planner::RoadmapPlanner>> roadmaps_;

@@ -1,0 +1,47 @@
+#pragma once
+// Durable storage of the map as the sequence of fused observations, in SQLite (WAL mode,
+// synchronous FULL): an observation is on disk once append() returns, and replaying the
+// sequence into an empty map with the same geometry rebuilds it exactly (fusion is
+// deterministic and order-preserving).
+
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "regolith/mapping/TerrainMap.h"
+
+struct sqlite3;
+
+namespace regolith::mapping {
+
+class MapStore {
+ public:
+  // Creates or opens <path>. FailedPrecondition when the file cannot be opened or written
+  // (read-only directory, disk full), InvalidArgument when it is not a Regolith map store.
+  static absl::StatusOr<std::unique_ptr<MapStore>> open(const std::string& path);
+  ~MapStore();
+  MapStore(const MapStore&) = delete;
+  MapStore& operator=(const MapStore&) = delete;
+
+  // Appends one observation (as fused) durably. FailedPrecondition when the write fails; the
+  // caller must then not acknowledge the estimate.
+  absl::Status append(const std::string& rover_id, const TerrainObservation& observation);
+  // Fuses every stored observation, in order, into `map`; returns how many.
+  absl::StatusOr<std::uint64_t> replay(TerrainMap& map) const;
+  absl::StatusOr<std::uint64_t> count() const;
+  // SQLite's integrity check: "ok" or the problems it found.
+  absl::StatusOr<std::string> integrityCheck() const;
+
+ private:
+  explicit MapStore(sqlite3* db, std::string path) : db_(db), path_(std::move(path)) {}
+  sqlite3* db_;
+  std::string path_;
+};
+
+// The track thinned to points at least `spacing_m` apart (first and last kept): what fusion
+// uses, and what the store keeps. Thinning a thinned track changes nothing.
+std::vector<Eigen::Vector3d> thinTrack(const std::vector<Eigen::Vector3d>& track, double spacing_m);
+
+}  // namespace regolith::mapping
