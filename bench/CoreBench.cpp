@@ -2,9 +2,11 @@
 // Run: build/bench/bench_core
 #include <benchmark/benchmark.h>
 
+#include <filesystem>
 #include <random>
 
 #include "regolith/classifier/TerrainClassifier.h"
+#include "regolith/mapping/MapStore.h"
 #include "regolith/mapping/TerrainMap.h"
 #include "Fields.h"
 #include "regolith/planner/RoutePlanner.h"
@@ -44,6 +46,47 @@ void BM_FuseWindow(benchmark::State& state) {
       benchmark::Counter(static_cast<double>(cells), benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_FuseWindow)->Unit(benchmark::kMicrosecond);
+
+// Durable append of one window's observation (WAL, synchronous FULL: one fsync per estimate),
+// and replay of a stored map at start-up.
+mapping::TerrainObservation sampleObservation(int i) {
+  mapping::TerrainObservation obs;
+  for (int k = 0; k < 20; ++k) obs.track_m.emplace_back((i % 400) * 0.5 + k * 0.1, (i / 400) * 2.0, 0.0);
+  obs.probabilities = {0.3f, 0.7f};
+  obs.predictive_entropy = 0.6f;
+  return obs;
+}
+
+void BM_StoreAppend(benchmark::State& state) {
+  const auto path = std::filesystem::temp_directory_path() / "regolith_bench_store.sqlite";
+  std::filesystem::remove(path);
+  auto store = *mapping::MapStore::open(path.string());
+  int i = 0;
+  for (auto _ : state) benchmark::DoNotOptimize(store->append("bench", sampleObservation(i++)));
+  state.SetItemsProcessed(state.iterations());
+}
+BENCHMARK(BM_StoreAppend)->Unit(benchmark::kMicrosecond);
+
+void BM_StoreReplay(benchmark::State& state) {
+  const auto path = std::filesystem::temp_directory_path() / "regolith_bench_replay.sqlite";
+  std::filesystem::remove(path);
+  const int n = static_cast<int>(state.range(0));
+  {
+    auto store = *mapping::MapStore::open(path.string());
+    for (int i = 0; i < n; ++i) (void)store->append("bench", sampleObservation(i));
+  }
+  mapping::GridGeometry g;
+  g.resolution_m = 0.25;
+  g.rows = g.columns = 2000;
+  for (auto _ : state) {
+    mapping::TerrainMap map(g, *mapping::GeoFrame::siteCentred("site", "IAU_2015:49900", 0, 0),
+                            mapping::ClassCatalogue::rockAndSand());
+    auto store = *mapping::MapStore::open(path.string());
+    benchmark::DoNotOptimize(store->replay(map));
+  }
+  state.SetItemsProcessed(state.iterations() * n);
+}
+BENCHMARK(BM_StoreReplay)->Arg(3600)->Unit(benchmark::kMillisecond);
 
 void BM_GridOptimal(benchmark::State& state) {
   const int n = static_cast<int>(state.range(0));
