@@ -20,7 +20,7 @@ regolith_test(classifier_model_test
 target_compile_definitions(classifier_model_test PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 regolith_test(mapping_test
   SOURCES mapping/MappingTest.cpp
-  LIBS regolith_mapping GDAL::GDAL)
+  LIBS regolith_mapping GDAL::GDAL regolith_octomap)
 regolith_test(planner_test
   SOURCES planner/PlannerTest.cpp
   LIBS regolith_planner)

@@ -1,4 +1,5 @@
 #include <gdal_priv.h>
+#include <octomap/ColorOcTree.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -167,6 +168,17 @@ TEST(Export, PngAndOctomapAreWritten) {
   ASSERT_TRUE(writeOctomap((dir / "regolith_test.ot").string(), *s, s->geometry().extent()).ok());
   EXPECT_GT(std::filesystem::file_size(dir / "regolith_test.png"), 100u);
   EXPECT_GT(std::filesystem::file_size(dir / "regolith_test.ot"), 100u);
+  // Stock OctoMap reads it back as a ColorOcTree with the class colour on the observed cells.
+  std::unique_ptr<octomap::AbstractOcTree> tree(octomap::AbstractOcTree::read((dir / "regolith_test.ot").string()));
+  ASSERT_NE(tree, nullptr);
+  auto* color = dynamic_cast<octomap::ColorOcTree*>(tree.get());
+  ASSERT_NE(color, nullptr) << tree->getTreeType();
+  const auto* node = color->search(1.1, 0.1, 0.55);
+  ASSERT_NE(node, nullptr);
+  EXPECT_TRUE(color->isNodeOccupied(node));
+  const auto rock = classColour(0);
+  EXPECT_EQ(node->getColor(), octomap::ColorOcTreeNode::Color(rock[0], rock[1], rock[2]));
+  EXPECT_GT(color->getNumLeafNodes(), 4u);
   EXPECT_EQ(cellsIn(s->geometry(), {{100, 100}, {200, 200}}).status().code(),
             absl::StatusCode::kOutOfRange);
 }
