@@ -325,16 +325,39 @@ absl::StatusOr<nlohmann::json> summariseDataset(const std::string& data, const s
 
 nlohmann::json metricsJson(const classifier::ClassificationMetrics& m,
                            const std::vector<std::string>& classes) {
-  nlohmann::json f1 = nlohmann::json::object();
-  for (std::size_t k = 0; k < m.f1_per_class.size(); ++k) f1[classes[k]] = m.f1_per_class[k];
-  return {{"windows", m.windows},
-          {"accuracy", m.accuracy},
-          {"f1_per_class", f1},
-          {"f1_weighted", m.f1_weighted},
-          {"ece_top_label", m.ece_top_label},
-          {"entropy_mean", m.entropy_mean},
-          {"mutual_info_mean", m.mutual_info_mean},
-          {"confusion", m.confusion}};
+  const auto perClass = [&](const std::vector<double>& v) {
+    nlohmann::json j = nlohmann::json::object();
+    for (std::size_t k = 0; k < v.size(); ++k) j[classes[k]] = v[k];
+    return j;
+  };
+  // NaN (an empty TP/TN/FP/FN group) is not JSON: such keys are null.
+  const auto num = [](double v) { return std::isnan(v) ? nlohmann::json(nullptr) : nlohmann::json(v); };
+  nlohmann::json j = {{"windows", m.windows},
+                      {"accuracy", m.accuracy},
+                      {"precision_per_class", perClass(m.precision_per_class)},
+                      {"recall_per_class", perClass(m.recall_per_class)},
+                      {"f1_per_class", perClass(m.f1_per_class)},
+                      {"f1_weighted", m.f1_weighted},
+                      {"ece_top_label", m.ece_top_label},
+                      {"brier", m.brier},
+                      {"nll", m.nll},
+                      {"entropy_mean", m.entropy_mean},
+                      {"mutual_info_mean", m.mutual_info_mean},
+                      {"entropy_correct_mean", num(m.entropy_correct_mean)},
+                      {"entropy_incorrect_mean", num(m.entropy_incorrect_mean)},
+                      {"auroc_error_entropy", m.auroc_error_entropy},
+                      {"accuracy_at_90_coverage", m.accuracy_at_90_coverage},
+                      {"accuracy_at_80_coverage", m.accuracy_at_80_coverage},
+                      {"selected", m.selected},
+                      {"confusion", m.confusion}};
+  if (classes.size() == 2) {
+    j["ece_binary"] = m.ece_binary;
+    j["entropy_tp"] = num(m.entropy_tp);
+    j["entropy_tn"] = num(m.entropy_tn);
+    j["entropy_fp"] = num(m.entropy_fp);
+    j["entropy_fn"] = num(m.entropy_fn);
+  }
+  return j;
 }
 
 void printMetrics(std::ostream& out, const classifier::ClassificationMetrics& m,
@@ -342,6 +365,11 @@ void printMetrics(std::ostream& out, const classifier::ClassificationMetrics& m,
   out << absl::StrFormat(
       "  windows %d  accuracy %.3f  weighted F1 %.3f  ECE %.3f  entropy %.3f  MI %.4f\n", m.windows,
       m.accuracy, m.f1_weighted, m.ece_top_label, m.entropy_mean, m.mutual_info_mean);
+  out << absl::StrFormat(
+      "  Brier %.4f  NLL %.4f  AUROC(entropy -> error) %.3f  accuracy at 90%% / 80%% coverage %.3f / %.3f\n"
+      "  %s\n",
+      m.brier, m.nll, m.auroc_error_entropy, m.accuracy_at_90_coverage, m.accuracy_at_80_coverage,
+      m.selected ? "selected: every class F1 >= 0.9 and mean entropy <= 0.1" : "not selected (paper's rule)");
   for (std::size_t k = 0; k < classes.size(); ++k) {
     out << absl::StrFormat("    %-8s F1 %.3f  confusion", classes[k], m.f1_per_class[k]);
     for (int v : m.confusion[k]) out << ' ' << v;

@@ -45,5 +45,39 @@ TEST(Metrics, AccuracyF1AndConfusion) {
   EXPECT_NEAR(m.f1_weighted, 0.25 * 2.0 / 3.0 + 0.75 * 0.8, 1e-9);
 }
 
+TEST(Metrics, AurocByHand) {
+  // Errors (positive) should carry higher entropy; one tie between a positive and a negative.
+  EXPECT_NEAR(auroc({0.1f, 0.2f, 0.9f, 0.8f}, {false, false, true, true}), 1.0, 1e-12);
+  EXPECT_NEAR(auroc({0.9f, 0.8f, 0.1f, 0.2f}, {false, false, true, true}), 0.0, 1e-12);
+  EXPECT_NEAR(auroc({0.5f, 0.5f, 0.9f}, {true, false, false}), 0.25, 1e-12);  // (0.5 + 0) / 2
+  EXPECT_NEAR(auroc({0.1f, 0.2f}, {false, false}), 0.5, 1e-12);              // no errors at all
+}
+
+TEST(Metrics, BinaryEceAndCoverageByHand) {
+  // Bin (0.8, 0.867]: p = 0.85 twice, one positive -> |0.5 - 0.85| weight 1/2; bin of 0.0: one
+  // negative, mean predicted 0 -> 0.
+  EXPECT_NEAR(binaryEce({0.85f, 0.85f, 0.0f, 0.0f}, {true, false, false, false}), 0.175, 1e-6);
+  EXPECT_NEAR(binaryEce({1.0f, 0.0f}, {true, false}), 0.0, 1e-9);
+  // Keeping the 50 % least uncertain: the two right answers.
+  EXPECT_DOUBLE_EQ(accuracyAtCoverage({0.1f, 0.9f, 0.2f, 0.8f}, {true, false, true, false}, 0.5), 1.0);
+  EXPECT_DOUBLE_EQ(accuracyAtCoverage({0.1f, 0.9f, 0.2f, 0.8f}, {true, false, true, false}, 1.0), 0.5);
+}
+
+TEST(Metrics, BrierNllEntropySplitsAndSelection) {
+  // Two windows: right with p = (0.9, 0.1), wrong with p = (0.6, 0.4) for true class 1.
+  const Prediction p = summarisePasses(std::vector<float>{0.9f, 0.1f, 0.6f, 0.4f}.data(), 1, 2, 2);
+  const auto m = computeMetrics(p, {0, 1}, 2);
+  EXPECT_NEAR(m.brier, ((0.01 + 0.01) + (0.36 + 0.36)) / 2, 1e-6);
+  EXPECT_NEAR(m.nll, -(std::log(0.9) + std::log(0.4)) / 2, 1e-6);
+  EXPECT_NEAR(m.entropy_tn, p.predictive_entropy[0], 1e-6);  // predicted 0, true 0
+  EXPECT_NEAR(m.entropy_fn, p.predictive_entropy[1], 1e-6);  // predicted 0, true 1
+  EXPECT_TRUE(std::isnan(m.entropy_tp));
+  EXPECT_GT(m.entropy_incorrect_mean, m.entropy_correct_mean);
+  EXPECT_DOUBLE_EQ(m.auroc_error_entropy, 1.0);
+  EXPECT_FALSE(m.selected);  // F1 of class 1 is 0
+  const Prediction good = summarisePasses(std::vector<float>{0.999f, 0.001f, 0.001f, 0.999f}.data(), 1, 2, 2);
+  EXPECT_TRUE(computeMetrics(good, {0, 1}, 2).selected);
+}
+
 }  // namespace
 }  // namespace regolith::classifier
