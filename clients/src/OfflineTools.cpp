@@ -184,7 +184,7 @@ absl::StatusOr<TrainResult> train(const TrainCommand& c, std::ostream& progress)
 
 absl::StatusOr<nlohmann::json> crossValidate(const TrainCommand& c, std::ostream& progress) {
   if (c.split.folds < 2) return absl::InvalidArgumentError("cross-validation needs --folds >= 2");
-  std::vector<double> accuracy, f1, ece;
+  std::vector<double> accuracy, f1, ece, auroc;
   nlohmann::json folds = nlohmann::json::array();
   std::vector<std::string> classes;
   for (int k = 0; k < c.split.folds; ++k) {
@@ -199,6 +199,7 @@ absl::StatusOr<nlohmann::json> crossValidate(const TrainCommand& c, std::ostream
     accuracy.push_back(r->test.accuracy);
     f1.push_back(r->test.f1_weighted);
     ece.push_back(r->test.ece_top_label);
+    auroc.push_back(r->test.auroc_error_entropy);
     folds.push_back(metricsJson(r->test, r->class_names));
   }
   const auto meanStd = [](const std::vector<double>& v) {
@@ -211,13 +212,15 @@ absl::StatusOr<nlohmann::json> crossValidate(const TrainCommand& c, std::ostream
   const auto [am, as] = meanStd(accuracy);
   const auto [fm, fs_] = meanStd(f1);
   const auto [em, es] = meanStd(ece);
-  progress << absl::StrFormat("cross-validation over %d folds (%s): accuracy %.3f ± %.3f, weighted F1 %.3f ± %.3f, ECE %.3f ± %.3f\n",
-                              c.split.folds, classifier::splitByName(c.split.by), am, as, fm, fs_, em, es);
+  const auto [um, us] = meanStd(auroc);
+  progress << absl::StrFormat("cross-validation over %d folds (%s): accuracy %.3f ± %.3f, weighted F1 %.3f ± %.3f, ECE %.3f ± %.3f, AUROC(entropy -> error) %.3f ± %.3f\n",
+                              c.split.folds, classifier::splitByName(c.split.by), am, as, fm, fs_, em, es, um, us);
   nlohmann::json out = {{"folds", c.split.folds},
                         {"split_by", classifier::splitByName(c.split.by)},
                         {"accuracy_mean", am}, {"accuracy_std", as},
                         {"f1_weighted_mean", fm}, {"f1_weighted_std", fs_},
                         {"ece_top_label_mean", em}, {"ece_top_label_std", es},
+                        {"auroc_error_entropy_mean", um}, {"auroc_error_entropy_std", us},
                         {"per_fold", folds}};
   std::ofstream(fs::path(c.out_dir) / "cv.json") << out.dump(2) << "\n";
   return out;
