@@ -262,6 +262,13 @@ TEST_F(EndToEnd, BadPlanRequestsGetSpecificCodes) {
   plan.mutable_goal()->set_x_m(10);
   plan.set_risk_weight(-1);
   EXPECT_EQ(client_->plan(plan).status().code(), absl::StatusCode::kInvalidArgument);
+  // A budget too small to find anything: DEADLINE_EXCEEDED, saying which planner and budget.
+  plan.set_risk_weight(0);
+  plan.set_planner(v1::PLANNER_RRT_STAR);
+  plan.set_time_budget_s(1e-6);
+  auto starved = client_->plan(plan);
+  EXPECT_EQ(starved.status().code(), absl::StatusCode::kDeadlineExceeded) << starved.status();
+  EXPECT_NE(starved.status().message().find("rrt*"), std::string::npos) << starved.status();
   v1::GetMapRequest map;
   map.mutable_region()->set_min_x_m(100);
   map.mutable_region()->set_min_y_m(100);
