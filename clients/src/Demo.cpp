@@ -10,6 +10,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "regolith/classifier/LabelledCsv.h"
+#include "regolith/classifier/Metrics.h"
 #include "regolith/clients/OfflineTools.h"
 #include "regolith/clients/RegolithClient.h"
 #include "regolith/clients/RouteReport.h"
@@ -135,6 +136,7 @@ int runDemo(const DemoOptions& o) {
   v1::GetMapRequest map_request;
   map_request.add_layers(v1::MAP_LAYER_ARGMAX_CLASS);
   map_request.add_layers(v1::MAP_LAYER_OBSERVATION_COUNT);
+  map_request.add_layers(v1::MAP_LAYER_CLASS_PROBABILITY);  // one layer per class, from index 2
   auto map = client.getMap(map_request);
   if (!map.ok()) return failed("get map", map.status());
   auto truth = mapping::readGeoTiff(train_data->ground_truth);
@@ -143,6 +145,8 @@ int runDemo(const DemoOptions& o) {
   const auto& argmax = map->layers(0).values();
   const auto& count = map->layers(1).values();
   int observed = 0, correct_cells = 0;
+  std::vector<float> cell_confidence;  // the map's probability of its most probable class
+  std::vector<bool> cell_correct;
   for (std::uint32_t r = 0; r < g.rows(); ++r) {
     for (std::uint32_t c = 0; c < g.columns(); ++c) {
       const std::size_t i = static_cast<std::size_t>(r) * g.columns() + c;
@@ -151,11 +155,32 @@ int runDemo(const DemoOptions& o) {
       // GetMap rows are north-up; the raster is south-first.
       const float true_class =
           truth->bands[0].values(static_cast<int>(g.rows() - 1 - r), static_cast<int>(c));
-      correct_cells += std::lround(argmax[static_cast<int>(i)]) == std::lround(true_class);
+      const bool right = std::lround(argmax[static_cast<int>(i)]) == std::lround(true_class);
+      correct_cells += right;
+      const auto k = static_cast<int>(std::lround(argmax[static_cast<int>(i)]));
+      cell_confidence.push_back(map->layers(2 + k).values(static_cast<int>(i)));
+      cell_correct.push_back(right);
     }
   }
   const double map_accuracy = observed ? static_cast<double>(correct_cells) / observed : 0;
   std::cout << absl::StrFormat("  %d observed cells, map accuracy %.3f\n", observed, map_accuracy);
+  // Calibration of the map: do cells that say p = 0.8 hold the right class ~80 % of the time?
+  const double map_ece = classifier::topLabelEce(cell_confidence, cell_correct, 10);
+  nlohmann::json reliability = nlohmann::json::array();
+  for (int b = 0; b < 10; ++b) {
+    double conf = 0;
+    int n = 0, hits = 0;
+    for (std::size_t i = 0; i < cell_confidence.size(); ++i) {
+      if (std::min(9, static_cast<int>(cell_confidence[i] * 10)) != b) continue;
+      conf += cell_confidence[i], hits += cell_correct[i], ++n;
+    }
+    if (n == 0) continue;
+    reliability.push_back({{"confidence_from", b / 10.0}, {"cells", n}, {"mean_confidence", conf / n},
+                           {"accuracy", static_cast<double>(hits) / n}});
+    std::cout << absl::StrFormat("    cells with p in [%.1f, %.1f): %4d, mean p %.2f, right %.2f\n", b / 10.0,
+                                 (b + 1) / 10.0, n, conf / n, static_cast<double>(hits) / n);
+  }
+  std::cout << absl::StrFormat("  map calibration: top-label ECE %.3f (10 bins)\n", map_ece);
   nlohmann::json exports = nlohmann::json::object();
   for (const auto& [format, name] : {std::pair{v1::EXPORT_FORMAT_GEOTIFF, "map.tif"},
                                      std::pair{v1::EXPORT_FORMAT_PNG, "map.png"},
@@ -240,6 +265,8 @@ int runDemo(const DemoOptions& o) {
       {"mean_entropy_nats", mean_entropy},
       {"map_accuracy", map_accuracy},
       {"observed_cells", observed},
+      {"map_ece_top_label", map_ece},
+      {"map_reliability", reliability},
       {"route_length_m", routes[0]["length_m"]},
       {"route_cost", routes[0]["cost"]},
       {"routes", routes},
