@@ -226,7 +226,7 @@ absl::StatusOr<nlohmann::json> crossValidate(const TrainCommand& c, std::ostream
   return out;
 }
 
-absl::StatusOr<classifier::ClassificationMetrics> evaluate(const std::string& model_dir,
+absl::StatusOr<EvalResult> evaluate(const std::string& model_dir,
                                                            const std::string& data,
                                                            const std::string& root,
                                                            const classifier::SplitOptions& split) {
@@ -244,8 +244,9 @@ absl::StatusOr<classifier::ClassificationMetrics> evaluate(const std::string& mo
   }
   auto prediction = bundle->classifier().predict(loaded->parts.test);
   if (!prediction.ok()) return prediction.status();
-  return classifier::computeMetrics(*prediction, loaded->parts.test.labels,
-                                    static_cast<int>(info.class_names.size()));
+  return EvalResult{classifier::computeMetrics(*prediction, loaded->parts.test.labels,
+                                               static_cast<int>(info.class_names.size())),
+                    info.class_names};
 }
 
 absl::StatusOr<nlohmann::json> summariseDataset(const std::string& data, const std::string& root,

@@ -5,7 +5,6 @@
 
 #include "absl/strings/str_format.h"
 #include "regolith/classifier/LabelledCsv.h"
-#include "regolith/classifier/ModelBundle.h"
 #include "regolith/clients/Demo.h"
 #include "regolith/clients/OfflineTools.h"
 #include "regolith/clients/RegolithClient.h"
@@ -289,11 +288,8 @@ int main(int argc, char** argv) {
   if (*eval) {
     auto m = regolith::clients::evaluate(model_dir, data_path, data_root, eval_split);
     if (!m.ok()) return report(m.status(), "eval");
-    auto bundle_classes = std::vector<std::string>{"rock", "sand"};
-    if (auto b = regolith::classifier::ModelBundle::load(model_dir); b.ok())
-      bundle_classes = b->info().class_names;
-    regolith::clients::printMetrics(std::cout, *m, bundle_classes);
-    writeJson(json_path, regolith::clients::metricsJson(*m, bundle_classes));
+    regolith::clients::printMetrics(std::cout, m->metrics, m->class_names);
+    writeJson(json_path, regolith::clients::metricsJson(m->metrics, m->class_names));
     return 0;
   }
   if (*demo) return regolith::clients::runDemo(demo_options);
@@ -331,11 +327,8 @@ int main(int argc, char** argv) {
   if (*replay) {
     auto info_r = client.info();
     if (!info_r.ok()) return report(info_r.status(), "replay");
-    auto log = regolith::classifier::readLabelledCsv(
-        log_path, info_r->model().class_names().empty()
-                      ? std::vector<std::string>{}
-                      : std::vector<std::string>(info_r->model().class_names().begin(),
-                                                 info_r->model().class_names().end()));
+    const auto& names = info_r->model().class_names();
+    auto log = regolith::classifier::readLabelledCsv(log_path, {names.begin(), names.end()});
     if (!log.ok()) return report(log.status(), "replay");
     const int wheels =
         info_r->model().wheel_count() > 0 ? static_cast<int>(info_r->model().wheel_count()) : 4;

@@ -57,10 +57,11 @@ float MapSnapshot::probability(const Index& i, int k) const {
 }
 
 float MapSnapshot::entropy(const Index& i) const {
+  std::vector<float> p(static_cast<std::size_t>(classes()));
+  probabilities(i, p.data());
   float h = 0;
-  for (int k = 0; k < classes(); ++k) {
-    const float p = probability(i, k);
-    if (p > 0) h -= p * std::log(p);
+  for (float pk : p) {
+    if (pk > 0) h -= pk * std::log(pk);
   }
   return h;
 }
@@ -72,9 +73,10 @@ float MapSnapshot::epistemic(const Index& i) const {
 }
 
 float MapSnapshot::expectedCost(const Index& i) const {
+  std::vector<float> p(static_cast<std::size_t>(classes()));
+  probabilities(i, p.data());
   float c = 0;
-  for (int k = 0; k < classes(); ++k)
-    c += probability(i, k) * static_cast<float>(catalogue_.classes()[k].cost);
+  for (int k = 0; k < classes(); ++k) c += p[k] * static_cast<float>(catalogue_.classes()[k].cost);
   return c;
 }
 

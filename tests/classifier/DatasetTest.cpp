@@ -30,6 +30,17 @@ class TempDir {
   fs::path path_;
 };
 
+// class-folders at 4 Hz: stream imu (imu_<id>.csv, column a) and wheels (pro_<id>.csv, column b).
+DatasetSpec twoStreamClassFolders(const std::string& root) {
+  DatasetSpec spec;
+  spec.root = root;
+  spec.layout = Layout::kClassFolders;
+  spec.rate_hz = 4;
+  spec.streams = {{"imu", "imu", "time", "s", {"a"}, ResampleMode::kLinear, true},
+                  {"wheels", "pro", "time", "s", {"b"}, ResampleMode::kHold, true}};
+  return spec;
+}
+
 TEST(VulpiDataset, LoadsWithTheShippedSpec) {
   auto spec = DatasetSpec::load(kVulpiSpec);
   ASSERT_TRUE(spec.ok()) << spec.status();
@@ -123,12 +134,7 @@ TEST(Dataset, IncompleteRecordingIsSkippedByName) {
   dir.write("SAND/imu_2.csv", imu);  // no pro_2.csv
   dir.write("ROCK/imu_1.csv", imu);
   dir.write("ROCK/pro_1.csv", pro);
-  DatasetSpec spec;
-  spec.root = dir.str();
-  spec.layout = Layout::kClassFolders;
-  spec.rate_hz = 4;
-  spec.streams = {{"imu", "imu", "time", "s", {"a"}, ResampleMode::kLinear, true},
-                  {"wheels", "pro", "time", "s", {"b"}, ResampleMode::kHold, true}};
+  const DatasetSpec spec = twoStreamClassFolders(dir.str());
   auto data = loadDataset(spec);
   ASSERT_TRUE(data.ok()) << data.status();
   EXPECT_EQ(data->class_names, (std::vector<std::string>{"ROCK", "SAND"}));
@@ -142,12 +148,7 @@ TEST(Dataset, BadInputNamesTheFileAndField) {
   TempDir dir;
   dir.write("SAND/imu_1.csv", "time,a\n0,1\n1,2\n");
   dir.write("SAND/pro_1.csv", "time,c\n0,1\n1,2\n");  // lacks column b
-  DatasetSpec spec;
-  spec.root = dir.str();
-  spec.layout = Layout::kClassFolders;
-  spec.rate_hz = 4;
-  spec.streams = {{"imu", "imu", "time", "s", {"a"}, ResampleMode::kLinear, true},
-                  {"wheels", "pro", "time", "s", {"b"}, ResampleMode::kHold, true}};
+  const DatasetSpec spec = twoStreamClassFolders(dir.str());
   auto data = loadDataset(spec);
   ASSERT_EQ(data.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(data.status().message().find("pro_1.csv:1: missing column 'b'"), std::string::npos) << data.status();

@@ -64,7 +64,12 @@ absl::StatusOr<nlohmann::json> crossValidate(const TrainCommand& command, std::o
 // Re-creates the split the bundle was trained with (same seed and block length) and
 // evaluates the bundle on the test part of the dataset. FailedPrecondition when the dataset's
 // classes, rate or channels do not match the bundle.
-absl::StatusOr<classifier::ClassificationMetrics> evaluate(const std::string& model_dir,
+struct EvalResult {
+  classifier::ClassificationMetrics metrics;
+  std::vector<std::string> class_names;  // the bundle's
+};
+
+absl::StatusOr<EvalResult> evaluate(const std::string& model_dir,
                                                            const std::string& data,
                                                            const std::string& root,
                                                            const classifier::SplitOptions& split);
