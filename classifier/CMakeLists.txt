@@ -7,6 +7,7 @@ add_library(regolith_classifier_data STATIC
   src/DatasetSpec.cpp
   src/LabelledCsv.cpp
   src/Metrics.cpp
+  src/ModelSpec.cpp
   src/Normalizer.cpp
   src/Recording.cpp
   src/Split.cpp

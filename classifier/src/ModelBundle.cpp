@@ -38,15 +38,8 @@ absl::Status ModelBundle::save(const std::string& directory) const {
   y << YAML::BeginMap;
   y << YAML::Key << "format_version" << YAML::Value << kBundleFormatVersion;
   y << YAML::Key << "model_id" << YAML::Value << info_.model_id;
-  y << YAML::Key << "model" << YAML::Value << YAML::BeginMap;
-  y << YAML::Key << "architecture" << YAML::Value << info_.spec.architecture;
-  y << YAML::Key << "uq_method" << YAML::Value << info_.spec.uq_method;
-  y << YAML::Key << "filters" << YAML::Value << YAML::Flow << info_.spec.filters;
-  y << YAML::Key << "kernels" << YAML::Value << YAML::Flow << info_.spec.kernels;
-  y << YAML::Key << "pool" << YAML::Value << info_.spec.pool;
-  y << YAML::Key << "dropout" << YAML::Value << info_.spec.dropout;
-  y << YAML::Key << "mc_samples" << YAML::Value << info_.spec.mc_samples;
-  y << YAML::EndMap;
+  y << YAML::Key << "model" << YAML::Value;
+  writeModelSpec(y, info_.spec);
   y << YAML::Key << "class_names" << YAML::Value << YAML::Flow << info_.class_names;
   y << YAML::Key << "input_channels" << YAML::Value << YAML::Flow << info_.input_channels;
   y << YAML::Key << "sample_rate_hz" << YAML::Value << info_.sample_rate_hz;
@@ -90,8 +83,12 @@ absl::StatusOr<ModelBundle> ModelBundle::load(const std::string& directory) {
         yaml_path, ": format_version ", *version, " is not the supported ", kBundleFormatVersion));
   }
   BundleInfo info;
-  const YAML::Node model = root["model"];
-  if (!model) return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": missing key 'model'"));
+  if (!root["model"]) {
+    return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": missing key 'model'"));
+  }
+  auto spec = readModelSpec(root["model"], yaml_path);
+  if (!spec.ok()) return spec.status();
+  info.spec = *spec;
   // Reads keys in order; the first failure wins and names the file and key.
   absl::Status status;
   const auto read = [&](auto& dst, const YAML::Node& node, const char* key) {
@@ -104,13 +101,6 @@ absl::StatusOr<ModelBundle> ModelBundle::load(const std::string& directory) {
   };
   std::vector<float> mean, stddev;
   read(info.model_id, root, "model_id");
-  read(info.spec.architecture, model, "architecture");
-  read(info.spec.uq_method, model, "uq_method");
-  read(info.spec.filters, model, "filters");
-  read(info.spec.kernels, model, "kernels");
-  read(info.spec.pool, model, "pool");
-  read(info.spec.dropout, model, "dropout");
-  read(info.spec.mc_samples, model, "mc_samples");
   read(info.class_names, root, "class_names");
   read(info.input_channels, root, "input_channels");
   read(info.sample_rate_hz, root, "sample_rate_hz");
@@ -131,10 +121,15 @@ absl::StatusOr<ModelBundle> ModelBundle::load(const std::string& directory) {
   }
   if (info.sample_rate_hz <= 0 || info.windows.window_samples <= 0 || info.windows.stride <= 0 ||
       info.windows.step_samples <= 0) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(yaml_path, ": sample_rate_hz, window_samples, step_samples and stride must be > 0"));
+    return absl::InvalidArgumentError(absl::StrCat(
+        yaml_path, ": sample_rate_hz, window_samples, step_samples and stride must be > 0"));
   }
   info.normalizer = Normalizer(std::move(mean), std::move(stddev));
+  if (auto s = validateModelSpec(info.spec, channels, info.windows.window_samples,
+                                 static_cast<int>(info.class_names.size()));
+      !s.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": model: ", s.message()));
+  }
   auto classifier =
       TerrainClassifier::load(weights_path, info.spec, channels, info.windows.window_samples,
                               static_cast<int>(info.class_names.size()));

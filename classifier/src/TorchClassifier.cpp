@@ -1,8 +1,11 @@
-// The only translation unit of the classifier that includes LibTorch (~35 s to compile).
+// The only translation unit of the classifier that includes LibTorch (~40 s to compile): every
+// architecture, every uncertainty layer, training and batched inference.
+#include <ATen/CPUGeneratorImpl.h>
 #include <torch/torch.h>
 
 #include <chrono>
 #include <cmath>
+#include <mutex>
 
 #include "absl/strings/str_cat.h"
 #include "regolith/classifier/TerrainClassifier.h"
@@ -10,89 +13,338 @@
 namespace regolith::classifier {
 namespace {
 
-// Paper: MC dropout after the conv of the first two blocks only, before BatchNorm.
-constexpr int kMcDropoutBlocks = 2;
+namespace F = torch::nn::functional;
+using torch::Tensor;
+
 // Windows per forward chunk at inference, so M x N copies stay small in memory.
 constexpr int kInferenceChunk = 256;
+// Paper: MC dropout after the conv of the first two conv blocks only, before BatchNorm.
+constexpr int kMcDropoutBlocks = 2;
+// Flipout posterior scale starts small, sigma = softplus(-6) ~ 2.5e-3, so early training is
+// close to the deterministic network.
+constexpr double kFlipoutInitialRho = -6.0;
 
-struct CnnNetImpl : torch::nn::Module {
-  CnnNetImpl(const ModelSpec& spec, int channels, int window, int classes)
-      : mc_dropout(spec.uq_method == "mc-dropout"), dropout(spec.dropout), pool(spec.pool) {
-    int in = channels;
-    for (std::size_t b = 0; b < spec.filters.size(); ++b) {
-      convs.push_back(register_module(
-          absl::StrCat("conv", b),
-          torch::nn::Conv1d(torch::nn::Conv1dOptions(in, spec.filters[b], spec.kernels[b])
-                                .padding(spec.kernels[b] / 2))));
-      norms.push_back(
-          register_module(absl::StrCat("bn", b), torch::nn::BatchNorm1d(spec.filters[b])));
-      in = spec.filters[b];
-    }
-    torch::NoGradGuard no_grad;
-    eval();
-    const auto features = features_of(torch::zeros({1, channels, window}), false).size(1);
-    train();
-    head = register_module("head", torch::nn::Linear(features, classes));
-  }
+// Weight initialisation uses LibTorch's global generator; one network is built at a time so
+// concurrent trainings (tuning workers) each get their seed's weights.
+std::mutex& initMutex() {
+  static std::mutex m;
+  return m;
+}
 
-  torch::Tensor features_of(torch::Tensor x, bool stochastic) {
-    for (std::size_t b = 0; b < convs.size(); ++b) {
-      x = convs[b]->forward(x);
-      if (static_cast<int>(b) < kMcDropoutBlocks) {
-        // Dropout regularises training in every mode; only MC dropout keeps it at inference.
-        x = torch::dropout(x, dropout, is_training() || (mc_dropout && stochastic));
-      }
-      x = torch::relu(norms[b]->forward(x));
-      if (x.size(2) >= pool) x = torch::max_pool1d(x, pool);
-    }
-    return x.flatten(1);
-  }
-
-  torch::Tensor forward(torch::Tensor x, bool stochastic) {
-    return head->forward(features_of(x, stochastic));
-  }
-
-  bool mc_dropout;
-  double dropout;
-  int pool;
-  std::vector<torch::nn::Conv1d> convs;
-  std::vector<torch::nn::BatchNorm1d> norms;
-  torch::nn::Linear head{nullptr};
+// Per-forward randomness. Rows of the batch are pass-major: row = pass * n + window, so layers
+// that need one weight sample per pass (DropConnect, Flipout) can group rows by pass.
+struct Noise {
+  int passes = 1;
+  bool training = false;
+  bool sampling = false;  // stochastic inference: uncertainty layers stay random
+  at::Generator* generator = nullptr;
+  bool uncertaintyActive() const { return training || sampling; }
 };
-TORCH_MODULE(CnnNet);
 
-absl::Status validateSpec(const ModelSpec& spec, int channels, int window, int classes) {
-  if (spec.architecture != "cnn") {
-    return absl::InvalidArgumentError(
-        absl::StrCat("architecture '", spec.architecture, "' is not supported (cnn)"));
+// Inverted dropout with the network's own generator (torch::dropout uses the global one).
+Tensor dropout(const Tensor& x, double p, bool active, const Noise& noise) {
+  if (!active || p <= 0) return x;
+  auto keep = torch::empty_like(x).bernoulli_(1.0 - p, *noise.generator);
+  return x * keep / (1.0 - p);
+}
+
+Tensor maxPool(const Tensor& x, int pool) {
+  return (pool > 1 && x.size(2) >= pool) ? torch::max_pool1d(x, pool) : x;
+}
+
+// Conv1d with "same" padding (left (k-1)/2, as Keras and dl-4-tsc) and optional DropConnect:
+// one Bernoulli weight mask per pass, all passes in one grouped convolution.
+struct StochasticConv1dImpl : torch::nn::Module {
+  StochasticConv1dImpl(int in, int out, int kernel, double drop_connect)
+      : in(in), out(out), kernel(kernel), drop_connect(drop_connect) {
+    weight = register_parameter("weight", torch::empty({out, in, kernel}));
+    bias = register_parameter("bias", torch::empty({out}));
+    torch::NoGradGuard no_grad;
+    torch::nn::init::kaiming_uniform_(weight, std::sqrt(5.0));  // as torch::nn::Conv1d
+    const double bound = 1.0 / std::sqrt(static_cast<double>(in * kernel));
+    bias.uniform_(-bound, bound);
   }
-  if (spec.uq_method != "none" && spec.uq_method != "mc-dropout") {
-    return absl::InvalidArgumentError(
-        absl::StrCat("uq method '", spec.uq_method, "' is not supported (none, mc-dropout)"));
+
+  Tensor forward(Tensor x, const Noise& noise) {
+    const int left = (kernel - 1) / 2;
+    if (kernel > 1) x = F::pad(x, F::PadFuncOptions({left, kernel - 1 - left}));
+    if (drop_connect <= 0 || !noise.uncertaintyActive()) return torch::conv1d(x, weight, bias);
+    const int64_t passes = noise.passes, rows = x.size(0), n = rows / passes, length = x.size(2);
+    const auto keep =
+        torch::empty({passes, out, in, kernel}).bernoulli_(1.0 - drop_connect, *noise.generator);
+    const auto w =
+        (weight.unsqueeze(0) * keep / (1.0 - drop_connect)).reshape({passes * out, in, kernel});
+    const auto grouped =
+        x.view({passes, n, in, length}).transpose(0, 1).reshape({n, passes * in, length});
+    const auto y =
+        F::conv1d(grouped, w, F::Conv1dFuncOptions().bias(bias.repeat({passes})).groups(passes));
+    return y.view({n, passes, out, y.size(2)}).transpose(0, 1).reshape({rows, out, y.size(2)});
   }
-  if (spec.filters.empty() || spec.filters.size() > 3 ||
-      spec.filters.size() != spec.kernels.size()) {
-    return absl::InvalidArgumentError("filters and kernels: 1 to 3 blocks, one kernel per block");
-  }
-  for (std::size_t b = 0; b < spec.filters.size(); ++b) {
-    if (spec.filters[b] <= 0 || spec.kernels[b] <= 0) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("block ", b, ": filters and kernel must be > 0"));
+
+  int in, out, kernel;
+  double drop_connect;
+  Tensor weight, bias;
+};
+TORCH_MODULE(StochasticConv1d);
+
+enum class DenseKind { kStandard, kDropConnect, kFlipout };
+
+// Dense layer: standard, DropConnect (one mask per pass) or Flipout (Wen et al. 2018): weights
+// W = mu + sigma * eps, sigma = softplus(rho), eps ~ N(0, 1) drawn once per pass and decorrelated
+// across the windows of a pass by random sign vectors s (inputs) and r (outputs):
+// y = x mu^T + b + ((x * s) dW^T) * r. The bias is a point estimate.
+struct StochasticLinearImpl : torch::nn::Module {
+  StochasticLinearImpl(int in, int out, DenseKind kind, double drop_connect, double prior_sigma)
+      : in(in), out(out), kind(kind), drop_connect(drop_connect), prior_sigma(prior_sigma) {
+    weight = register_parameter("weight", torch::empty({out, in}));
+    bias = register_parameter("bias", torch::empty({out}));
+    torch::NoGradGuard no_grad;
+    torch::nn::init::kaiming_uniform_(weight, std::sqrt(5.0));  // as torch::nn::Linear
+    const double bound = 1.0 / std::sqrt(static_cast<double>(in));
+    bias.uniform_(-bound, bound);
+    if (kind == DenseKind::kFlipout) {
+      rho = register_parameter("rho", torch::full({out, in}, kFlipoutInitialRho));
     }
   }
-  if (spec.pool < 1) return absl::InvalidArgumentError("pool must be >= 1");
-  if (spec.dropout < 0 || spec.dropout >= 1)
-    return absl::InvalidArgumentError("dropout must be in [0, 1)");
-  if (spec.mc_samples < 1) return absl::InvalidArgumentError("mc_samples must be >= 1");
-  if (channels <= 0 || window <= 0 || classes < 2) {
-    return absl::InvalidArgumentError("channels and window must be > 0, classes >= 2");
+
+  Tensor forward(const Tensor& x, const Noise& noise) {
+    const auto mean = F::linear(x, weight, bias);
+    if (kind == DenseKind::kStandard || !noise.uncertaintyActive()) return mean;
+    const int64_t passes = noise.passes, rows = x.size(0), n = rows / passes;
+    if (kind == DenseKind::kDropConnect) {
+      if (drop_connect <= 0) return mean;
+      const auto keep =
+          torch::empty({passes, out, in}).bernoulli_(1.0 - drop_connect, *noise.generator);
+      const auto w = weight.unsqueeze(0) * keep / (1.0 - drop_connect);
+      return (torch::bmm(x.view({passes, n, in}), w.transpose(1, 2)) + bias).view({rows, out});
+    }
+    const auto sign = [&](int64_t cols) {
+      return torch::empty({rows, cols}).bernoulli_(0.5, *noise.generator) * 2.0 - 1.0;
+    };
+    const auto delta =
+        F::softplus(rho) * torch::randn({passes, out, in}, *noise.generator, torch::kFloat32);
+    const auto perturbation =
+        torch::bmm((x * sign(in)).view({passes, n, in}), delta.transpose(1, 2)).view({rows, out});
+    return mean + perturbation * sign(out);
+  }
+
+  // KL(q(W) || N(0, prior_sigma^2)) summed over the weights; 0 unless Flipout.
+  Tensor kl() const {
+    if (kind != DenseKind::kFlipout) return torch::zeros({});
+    const auto sigma = F::softplus(rho);
+    return (std::log(prior_sigma) - torch::log(sigma) +
+            (sigma.square() + weight.square()) / (2.0 * prior_sigma * prior_sigma) - 0.5)
+        .sum();
+  }
+
+  int in, out;
+  DenseKind kind;
+  double drop_connect, prior_sigma;
+  Tensor weight, bias, rho;
+};
+TORCH_MODULE(StochasticLinear);
+
+// One member network of any architecture. The trunk produces features; `head` maps them to
+// logits and is the Flipout / DropConnect output layer where the spec says so.
+struct TerrainNetImpl : torch::nn::Module {
+  TerrainNetImpl(const ModelSpec& spec, int channels, int window, int classes)
+      : arch(spec.architecture),
+        mc_dropout(spec.uq_method == "mc-dropout"),
+        uses_dropout(spec.uq_method == "none" || spec.uq_method == "mc-dropout" ||
+                     spec.uq_method == "ensemble"),
+        p(spec.dropout),
+        pool(spec.pool) {
+    const bool dc = spec.uq_method == "dropconnect";
+    const double conv_dc = dc && arch != "lstm" ? p : 0.0;
+    const auto conv = [&](const std::string& name, int in, int out, int k, double drop) {
+      auto c = register_module(name, StochasticConv1d(in, out, k, drop));
+      return c;
+    };
+    const auto bn = [&](const std::string& name, int width) {
+      return register_module(name, torch::nn::BatchNorm1d(width));
+    };
+    int width = channels;
+    if (arch == "cnn" || arch == "cnn-lstm") {
+      for (std::size_t b = 0; b < spec.filters.size(); ++b) {
+        convs.push_back(
+            conv(absl::StrCat("conv", b), width, spec.filters[b], spec.kernels[b], conv_dc));
+        norms.push_back(bn(absl::StrCat("bn", b), spec.filters[b]));
+        width = spec.filters[b];
+      }
+    }
+    if (arch == "lstm" || arch == "cnn-lstm") {
+      for (std::size_t l = 0; l < spec.lstm_units.size(); ++l) {
+        lstms.push_back(register_module(
+            absl::StrCat("lstm", l),
+            torch::nn::LSTM(torch::nn::LSTMOptions(width, spec.lstm_units[l]).batch_first(true))));
+        width = spec.lstm_units[l];
+      }
+    }
+    if (arch == "fcn") {
+      const int widths[] = {128, 256, 128}, kernels[] = {8, 5, 3};
+      for (int b = 0; b < 3; ++b) {
+        convs.push_back(conv(absl::StrCat("conv", b), width, widths[b], kernels[b], conv_dc));
+        norms.push_back(bn(absl::StrCat("bn", b), widths[b]));
+        width = widths[b];
+      }
+    }
+    if (arch == "resnet") {
+      const int kernels[] = {8, 5, 3};
+      int block = 0;
+      for (int out : {64, 128, 128}) {
+        for (int j = 0; j < 3; ++j) {
+          const auto name = absl::StrCat("block", block, "_conv", j);
+          convs.push_back(conv(name, j == 0 ? width : out, out, kernels[j], conv_dc));
+          norms.push_back(bn(absl::StrCat("block", block, "_bn", j), out));
+        }
+        // Shortcut: 1x1 conv + BN when widths differ, BN alone when they match; never dropped.
+        shortcuts.push_back(out != width
+                                ? conv(absl::StrCat("block", block, "_shortcut"), width, out, 1, 0)
+                                : StochasticConv1d(nullptr));
+        shortcut_norms.push_back(bn(absl::StrCat("block", block, "_shortcut_bn"), out));
+        width = out;
+        ++block;
+      }
+    }
+    if (arch == "encoder") {
+      const int widths[] = {128, 256, 512}, kernels[] = {5, 11, 21};
+      for (int b = 0; b < 3; ++b) {
+        convs.push_back(conv(absl::StrCat("conv", b), width, widths[b], kernels[b], conv_dc));
+        instance_norms.push_back(register_module(
+            absl::StrCat("in", b),
+            torch::nn::InstanceNorm1d(torch::nn::InstanceNorm1dOptions(widths[b]).affine(true))));
+        prelus.push_back(
+            register_module(absl::StrCat("prelu", b),
+                            torch::nn::PReLU(torch::nn::PReLUOptions().num_parameters(widths[b]))));
+        width = widths[b];
+      }
+      attention_dense = conv("attention_dense", 256, 256, 1, conv_dc);
+      instance_norms.push_back(register_module(
+          "in_attention",
+          torch::nn::InstanceNorm1d(torch::nn::InstanceNorm1dOptions(256).affine(true))));
+    }
+    int features = width;
+    if (arch == "cnn" || arch == "encoder") {
+      // Flattened trunk: its size depends on the window; measure it with a dry run.
+      torch::NoGradGuard no_grad;
+      eval();
+      at::Generator g = at::detail::createCPUGenerator(0);
+      Noise dry;
+      dry.generator = &g;
+      features = static_cast<int>(trunk(torch::zeros({1, channels, window}), dry).size(1));
+      train();
+    }
+    const bool dense_dc = dc && (arch == "lstm" || arch == "fcn" || arch == "encoder");
+    const DenseKind kind = spec.uq_method == "flipout" ? DenseKind::kFlipout
+                           : dense_dc                  ? DenseKind::kDropConnect
+                                                       : DenseKind::kStandard;
+    head = register_module("head", StochasticLinear(features, classes, kind, p, spec.prior_sigma));
+  }
+
+  // Dropout layers: regularisation at training in `none` mode, kept at inference in mc-dropout.
+  bool dropoutActive(const Noise& n) const {
+    return uses_dropout && (n.training || (mc_dropout && n.sampling));
+  }
+
+  Tensor convBlocks(Tensor x, const Noise& n) {
+    for (std::size_t b = 0; b < convs.size(); ++b) {
+      x = convs[b]->forward(x, n);
+      if (static_cast<int>(b) < kMcDropoutBlocks) x = dropout(x, p, dropoutActive(n), n);
+      x = maxPool(torch::relu(norms[b]->forward(x)), pool);
+    }
+    return x;
+  }
+
+  Tensor lstmLastStep(Tensor x) {
+    x = x.transpose(1, 2);  // [rows, time, features]
+    for (auto& l : lstms) x = std::get<0>(l->forward(x));
+    return x.select(1, x.size(1) - 1);
+  }
+
+  Tensor trunk(Tensor x, const Noise& n) {
+    if (arch == "cnn") return convBlocks(x, n).flatten(1);
+    if (arch == "lstm") return dropout(lstmLastStep(x), p, dropoutActive(n), n);
+    if (arch == "cnn-lstm") return dropout(lstmLastStep(convBlocks(x, n)), p, dropoutActive(n), n);
+    if (arch == "fcn") {
+      for (std::size_t b = 0; b < convs.size(); ++b) {
+        x = torch::relu(norms[b]->forward(convs[b]->forward(x, n)));
+      }
+      return dropout(x.mean(2), p, dropoutActive(n), n);
+    }
+    if (arch == "resnet") {
+      for (std::size_t block = 0; block < shortcuts.size(); ++block) {
+        Tensor y = x;
+        for (int j = 0; j < 3; ++j) {
+          y = norms[block * 3 + j]->forward(convs[block * 3 + j]->forward(y, n));
+          if (j < 2) y = torch::relu(y);
+        }
+        const Tensor s = shortcuts[block] ? shortcuts[block]->forward(x, n) : x;
+        x = torch::relu(y + shortcut_norms[block]->forward(s));
+      }
+      return dropout(x.mean(2), p, dropoutActive(n), n);
+    }
+    // encoder
+    for (std::size_t b = 0; b < convs.size(); ++b) {
+      x = prelus[b]->forward(instance_norms[b]->forward(convs[b]->forward(x, n)));
+      x = dropout(x, p, dropoutActive(n), n);
+      if (b < 2) x = maxPool(x, 2);
+    }
+    const auto half = x.size(1) / 2;
+    x = x.slice(1, 0, half) * torch::softmax(x.slice(1, half, x.size(1)), 1);
+    x = torch::sigmoid(attention_dense->forward(x, n));
+    return instance_norms.back()->forward(x).flatten(1);
+  }
+
+  Tensor forward(const Tensor& x, const Noise& n) { return head->forward(trunk(x, n), n); }
+  Tensor kl() const { return head->kl(); }
+
+  std::string arch;
+  bool mc_dropout, uses_dropout;
+  double p;
+  int pool;
+  std::vector<StochasticConv1d> convs, shortcuts;
+  std::vector<torch::nn::BatchNorm1d> norms, shortcut_norms;
+  std::vector<torch::nn::LSTM> lstms;
+  std::vector<torch::nn::InstanceNorm1d> instance_norms;
+  std::vector<torch::nn::PReLU> prelus;
+  StochasticConv1d attention_dense{nullptr};
+  StochasticLinear head{nullptr};
+};
+TORCH_MODULE(TerrainNet);
+
+// All members under one module, so weights save and load as one archive.
+struct MembersImpl : torch::nn::Module {
+  MembersImpl(const ModelSpec& spec, int channels, int window, int classes, std::uint64_t seed) {
+    const int count = spec.uq_method == "ensemble" ? spec.ensemble_members : 1;
+    std::lock_guard lock(initMutex());
+    for (int e = 0; e < count; ++e) {
+      torch::manual_seed(seed + static_cast<std::uint64_t>(e) * 7919);
+      nets.push_back(
+          register_module(absl::StrCat("member", e), TerrainNet(spec, channels, window, classes)));
+    }
+  }
+  std::vector<TerrainNet> nets;
+};
+TORCH_MODULE(Members);
+
+Tensor asTensor(const float* data, int count, int channels, int window) {
+  // from_blob does not own or copy; the caller keeps `data` alive during use.
+  return torch::from_blob(const_cast<float*>(data), {count, channels, window}, torch::kFloat32);
+}
+
+absl::Status checkShape(const WindowBatch& b, int channels, int window) {
+  if (b.count > 0 && (b.channels != channels || b.window != window)) {
+    return absl::InvalidArgumentError(absl::StrCat("batch shape [", b.channels, ", ", b.window,
+                                                   "] does not match the network's [", channels,
+                                                   ", ", window, "]"));
   }
   return absl::OkStatus();
 }
 
-torch::Tensor asTensor(const float* data, int count, int channels, int window) {
-  // from_blob does not own or copy; the caller keeps `data` alive during use.
-  return torch::from_blob(const_cast<float*>(data), {count, channels, window}, torch::kFloat32);
+// Mean NLL of the pass-averaged, tempered softmax. logits: [passes, n, K].
+double temperedNll(const Tensor& logits, const Tensor& labels, double temperature) {
+  const auto p = torch::softmax(logits / temperature, 2).mean(0).clamp_min(1e-12);
+  return -p.log().gather(1, labels.unsqueeze(1)).mean().item<double>();
 }
 
 }  // namespace
@@ -100,9 +352,26 @@ torch::Tensor asTensor(const float* data, int count, int channels, int window) {
 struct TerrainClassifier::Impl {
   ModelSpec spec;
   int channels, window, classes;
-  mutable CnnNet net{nullptr};
-  // Inference flips train/eval state of the module: one prediction at a time per network.
+  mutable Members members{nullptr};
+  mutable at::Generator generator = at::detail::createCPUGenerator(1);
+  // Inference flips train/eval state of the modules: one call at a time per classifier.
   mutable std::mutex mutex;
+
+  // Logits of all passes for n windows: [passes, n, K]. Ensembles: one pass per member.
+  Tensor passLogits(const Tensor& x, int passes, bool sampling) const {
+    Noise noise;
+    noise.generator = &generator;
+    noise.sampling = sampling;
+    const auto n = x.size(0);
+    if (spec.uq_method == "ensemble") {
+      std::vector<Tensor> out;
+      for (auto& net : members->nets) out.push_back(net->forward(x, noise));
+      return torch::stack(out);
+    }
+    noise.passes = sampling ? passes : 1;
+    const auto rows = noise.passes == 1 ? x : x.repeat({noise.passes, 1, 1});
+    return members->nets[0]->forward(rows, noise).view({noise.passes, n, classes});
+  }
 };
 
 TerrainClassifier::TerrainClassifier(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
@@ -113,15 +382,16 @@ TerrainClassifier::~TerrainClassifier() = default;
 absl::StatusOr<TerrainClassifier> TerrainClassifier::create(const ModelSpec& spec, int channels,
                                                             int window_samples, int classes,
                                                             std::uint64_t seed) {
-  if (auto s = validateSpec(spec, channels, window_samples, classes); !s.ok()) return s;
+  if (auto s = validateModelSpec(spec, channels, window_samples, classes); !s.ok()) return s;
   auto impl = std::make_unique<Impl>();
   impl->spec = spec;
   impl->channels = channels;
   impl->window = window_samples;
   impl->classes = classes;
+  impl->generator.set_current_seed(seed);
   try {
-    torch::manual_seed(seed);
-    impl->net = CnnNet(spec, channels, window_samples, classes);
+    impl->members = Members(spec, channels, window_samples, classes, seed);
+    impl->members->eval();
   } catch (const c10::Error& e) {
     return absl::InvalidArgumentError(
         absl::StrCat("cannot build network: ", e.what_without_backtrace()));
@@ -137,12 +407,12 @@ absl::StatusOr<TerrainClassifier> TerrainClassifier::load(const std::string& wei
   try {
     torch::serialize::InputArchive archive;
     archive.load_from(weights_path);
-    created->impl_->net->load(archive);
+    created->impl_->members->load(archive);
   } catch (const c10::Error& e) {
     return absl::InvalidArgumentError(absl::StrCat(
         weights_path, ": weights do not match the bundle's model: ", e.what_without_backtrace()));
   }
-  created->impl_->net->eval();
+  created->impl_->members->eval();
   return created;
 }
 
@@ -150,12 +420,17 @@ absl::Status TerrainClassifier::save(const std::string& weights_path) const {
   std::lock_guard lock(impl_->mutex);
   try {
     torch::serialize::OutputArchive archive;
-    impl_->net->save(archive);
+    impl_->members->save(archive);
     archive.save_to(weights_path);
   } catch (const c10::Error& e) {
     return absl::DataLossError(absl::StrCat(weights_path, ": ", e.what_without_backtrace()));
   }
   return absl::OkStatus();
+}
+
+void TerrainClassifier::seedInference(std::uint64_t seed) const {
+  std::lock_guard lock(impl_->mutex);
+  impl_->generator.set_current_seed(seed);
 }
 
 absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
@@ -164,19 +439,16 @@ absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
                                                      const EpochCallback& on_epoch) {
   auto& d = *impl_;
   for (const WindowBatch* b : {&train, &validation}) {
-    if (b->count > 0 && (b->channels != d.channels || b->window != d.window)) {
-      return absl::InvalidArgumentError(absl::StrCat("batch shape [", b->channels, ", ", b->window,
-                                                     "] does not match the network's [", d.channels,
-                                                     ", ", d.window, "]"));
-    }
+    if (auto s = checkShape(*b, d.channels, d.window); !s.ok()) return s;
   }
-  if (train.count == 0) return absl::InvalidArgumentError("no training windows");
-  if (options.epochs < 1 || options.batch_size < 1 || options.learning_rate <= 0) {
-    return absl::InvalidArgumentError("epochs and batch_size must be >= 1, learning_rate > 0");
+  if (train.count < 2) return absl::InvalidArgumentError("need at least 2 training windows");
+  if (options.epochs < 1 || options.batch_size < 2 || options.learning_rate <= 0 ||
+      options.gradient_clip < 0 || options.patience < 1) {
+    return absl::InvalidArgumentError(
+        "epochs and patience must be >= 1, batch_size >= 2, learning_rate > 0, gradient_clip >= 0");
   }
   std::lock_guard lock(d.mutex);
   if (options.threads > 0) torch::set_num_threads(options.threads);
-  torch::manual_seed(options.seed);
   const auto start = std::chrono::steady_clock::now();
   try {
     const auto x = asTensor(train.data.data(), train.count, d.channels, d.window);
@@ -190,66 +462,124 @@ absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
     const auto xv =
         has_val ? asTensor(validation.data.data(), validation.count, d.channels, d.window) : x;
     const auto yv = has_val ? torch::tensor(validation.labels, torch::kInt64) : y;
+    const double kl_scale = 1.0 / static_cast<double>(train.count);
 
-    torch::optim::Adam optimizer(d.net->parameters(),
-                                 torch::optim::AdamOptions(options.learning_rate));
     TrainReport report;
-    double best_loss = INFINITY;
-    int since_best = 0;
-    std::vector<torch::Tensor> best_state;
-    const auto state = [&] {
-      std::vector<torch::Tensor> s;
-      for (const auto& p : d.net->parameters()) s.push_back(p.detach().clone());
-      for (const auto& b : d.net->buffers()) s.push_back(b.detach().clone());
-      return s;
-    };
-    for (int epoch = 1; epoch <= options.epochs; ++epoch) {
-      d.net->train();
-      const auto order = torch::randperm(train.count, torch::kInt64);
-      double loss_sum = 0;
-      int batches = 0;
-      for (int64_t b = 0; b < train.count; b += options.batch_size) {
-        const auto idx = order.slice(0, b, std::min<int64_t>(b + options.batch_size, train.count));
-        if (idx.size(0) < 2) continue;  // BatchNorm needs more than one sample
-        optimizer.zero_grad();
-        const auto logits = d.net->forward(x.index_select(0, idx), false);
-        const auto loss = torch::nn::functional::cross_entropy(
-            logits, y.index_select(0, idx),
-            torch::nn::functional::CrossEntropyFuncOptions().weight(weights));
-        loss.backward();
-        optimizer.step();
-        loss_sum += loss.item<double>();
-        ++batches;
+    double windows_seen = 0;
+    for (std::size_t member = 0; member < d.members->nets.size(); ++member) {
+      auto& net = d.members->nets[member];
+      d.generator.set_current_seed(options.seed + member * 7919);
+      Noise noise;
+      noise.generator = &d.generator;
+      torch::optim::Adam optimizer(net->parameters(),
+                                   torch::optim::AdamOptions(options.learning_rate));
+      double best_loss = INFINITY;
+      int since_best = 0;
+      std::vector<torch::Tensor> best_state;
+      const auto state = [&] {
+        std::vector<torch::Tensor> s;
+        for (const auto& p : net->parameters()) s.push_back(p.detach().clone());
+        for (const auto& b : net->buffers()) s.push_back(b.detach().clone());
+        return s;
+      };
+      for (int epoch = 1; epoch <= options.epochs; ++epoch) {
+        net->train();
+        noise.training = true;
+        const auto order = torch::randperm(train.count, d.generator, torch::kInt64);
+        double loss_sum = 0;
+        int batches = 0;
+        for (int64_t b = 0; b < train.count; b += options.batch_size) {
+          const auto idx =
+              order.slice(0, b, std::min<int64_t>(b + options.batch_size, train.count));
+          if (idx.size(0) < 2) continue;  // BatchNorm needs more than one sample
+          optimizer.zero_grad();
+          const auto logits = net->forward(x.index_select(0, idx), noise);
+          auto loss = F::cross_entropy(logits, y.index_select(0, idx),
+                                       F::CrossEntropyFuncOptions().weight(weights));
+          if (d.spec.uq_method == "flipout") loss = loss + net->kl() * kl_scale;
+          loss.backward();
+          if (options.gradient_clip > 0) {
+            torch::nn::utils::clip_grad_norm_(net->parameters(), options.gradient_clip);
+          }
+          optimizer.step();
+          loss_sum += loss.item<double>();
+          windows_seen += static_cast<double>(idx.size(0));
+          ++batches;
+        }
+        EpochReport er;
+        er.member = static_cast<int>(member);
+        er.epoch = epoch;
+        er.train_loss = batches ? loss_sum / batches : 0;
+        {
+          torch::NoGradGuard no_grad;
+          net->eval();
+          noise.training = false;
+          const auto logits = net->forward(xv, noise);
+          er.validation_loss = F::cross_entropy(logits, yv).item<double>();
+          er.validation_accuracy =
+              logits.argmax(1).eq(yv).to(torch::kFloat32).mean().item<double>();
+        }
+        report.epochs.push_back(er);
+        if (on_epoch) on_epoch(er, options.epochs);
+        if (!std::isfinite(er.train_loss)) {
+          return absl::FailedPreconditionError(
+              absl::StrCat("training diverged (loss ", er.train_loss, " at epoch ", epoch,
+                           "); lower --lr or raise --gradient-clip"));
+        }
+        if (er.validation_loss < best_loss) {
+          best_loss = er.validation_loss;
+          report.best_epoch = epoch;
+          best_state = state();
+          since_best = 0;
+        } else if (++since_best >= options.patience) {
+          break;
+        }
       }
-      EpochReport er;
-      er.epoch = epoch;
-      er.train_loss = batches ? loss_sum / batches : 0;
-      {
-        torch::NoGradGuard no_grad;
-        d.net->eval();
-        const auto logits = d.net->forward(xv, false);
-        er.validation_loss = torch::nn::functional::cross_entropy(logits, yv).item<double>();
-        er.validation_accuracy = logits.argmax(1).eq(yv).to(torch::kFloat32).mean().item<double>();
-      }
-      report.epochs.push_back(er);
-      if (on_epoch) on_epoch(er, options.epochs);
-      if (er.validation_loss < best_loss) {
-        best_loss = er.validation_loss;
-        report.best_epoch = epoch;
-        best_state = state();
-        since_best = 0;
-      } else if (++since_best >= options.patience) {
-        break;
-      }
+      // Restore the best epoch's weights and BatchNorm statistics.
+      torch::NoGradGuard no_grad;
+      std::size_t i = 0;
+      for (auto& p : net->parameters()) p.copy_(best_state[i++]);
+      for (auto& b : net->buffers()) b.copy_(best_state[i++]);
+      net->eval();
     }
-    // Restore the best epoch's weights and BatchNorm statistics.
-    torch::NoGradGuard no_grad;
-    std::size_t i = 0;
-    for (auto& p : d.net->parameters()) p.copy_(best_state[i++]);
-    for (auto& b : d.net->buffers()) b.copy_(best_state[i++]);
-    d.net->eval();
     report.seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    report.windows_per_second = windows_seen / std::max(report.seconds, 1e-9);
+
+    // Temperature scaling (Guo et al. 2017) on the validation windows: one scalar T for the
+    // logits of every pass, minimising the NLL of the pass-averaged probabilities.
+    d.spec.temperature = 1.0f;
+    report.temperature = 1.0;
+    if (options.fit_temperature && has_val) {
+      torch::NoGradGuard no_grad;
+      d.generator.set_current_seed(options.seed ^ 0x5eedULL);
+      const auto logits =
+          d.passLogits(xv, passesPerPrediction(d.spec), isStochastic(d.spec)).contiguous();
+      report.validation_nll_before_temperature = temperedNll(logits, yv, 1.0);
+      // Golden-section search on log T in [log 0.05, log 20]; the NLL is unimodal in T.
+      double lo = std::log(0.05), hi = std::log(20.0);
+      const double g = (std::sqrt(5.0) - 1) / 2;
+      double a = hi - g * (hi - lo), b = lo + g * (hi - lo);
+      double fa = temperedNll(logits, yv, std::exp(a)), fb = temperedNll(logits, yv, std::exp(b));
+      for (int it = 0; it < 40; ++it) {
+        if (fa < fb) {
+          hi = b, b = a, fb = fa, a = hi - g * (hi - lo);
+          fa = temperedNll(logits, yv, std::exp(a));
+        } else {
+          lo = a, a = b, fa = fb, b = lo + g * (hi - lo);
+          fb = temperedNll(logits, yv, std::exp(b));
+        }
+      }
+      const double t = std::exp((lo + hi) / 2);
+      const double fitted = temperedNll(logits, yv, t);
+      // Keep T = 1 unless scaling helps (it cannot hurt the validation NLL by construction).
+      if (fitted < report.validation_nll_before_temperature) {
+        report.temperature = t;
+        d.spec.temperature = static_cast<float>(t);
+      }
+      report.validation_nll_after_temperature =
+          std::min(fitted, report.validation_nll_before_temperature);
+    }
     return report;
   } catch (const c10::Error& e) {
     return absl::InternalError(absl::StrCat("training failed: ", e.what_without_backtrace()));
@@ -260,20 +590,22 @@ absl::StatusOr<Prediction> TerrainClassifier::predict(const float* windows, int 
                                                       int mc_samples) const {
   auto& d = *impl_;
   if (count < 0) return absl::InvalidArgumentError("negative window count");
-  const int passes = stochastic() ? std::max(1, mc_samples) : 1;
+  const bool sampling = isStochastic(d.spec);
+  const int passes = d.spec.uq_method == "ensemble" ? d.spec.ensemble_members
+                     : sampling                     ? std::max(1, mc_samples)
+                                                    : 1;
   std::vector<float> probs(static_cast<std::size_t>(passes) * count * d.classes);
   std::lock_guard lock(d.mutex);
   try {
     torch::NoGradGuard no_grad;
-    d.net->eval();
+    d.members->eval();
     for (int begin = 0; begin < count; begin += kInferenceChunk) {
       const int n = std::min(kInferenceChunk, count - begin);
       const auto x = asTensor(windows + static_cast<std::size_t>(begin) * d.channels * d.window, n,
                               d.channels, d.window);
-      // All M passes in one batch: [M * n, C, W]; each copy draws its own dropout mask.
-      const auto p = torch::softmax(d.net->forward(x.repeat({passes, 1, 1}), true), 1)
-                         .reshape({passes, n, d.classes})
-                         .contiguous();
+      // All M passes in one batch [M * n, C, W]; each pass draws its own masks/perturbations.
+      const auto p =
+          torch::softmax(d.passLogits(x, passes, sampling) / d.spec.temperature, 2).contiguous();
       const float* src = p.data_ptr<float>();
       for (int m = 0; m < passes; ++m) {
         std::copy(src + static_cast<std::size_t>(m) * n * d.classes,
@@ -288,11 +620,7 @@ absl::StatusOr<Prediction> TerrainClassifier::predict(const float* windows, int 
 }
 
 absl::StatusOr<Prediction> TerrainClassifier::predict(const WindowBatch& batch) const {
-  if (batch.channels != impl_->channels || batch.window != impl_->window) {
-    return absl::InvalidArgumentError(absl::StrCat("batch shape [", batch.channels, ", ",
-                                                   batch.window, "] does not match the network's [",
-                                                   impl_->channels, ", ", impl_->window, "]"));
-  }
+  if (auto s = checkShape(batch, impl_->channels, impl_->window); !s.ok()) return s;
   return predict(batch.data.data(), batch.count, impl_->spec.mc_samples);
 }
 
@@ -300,6 +628,6 @@ const ModelSpec& TerrainClassifier::spec() const { return impl_->spec; }
 int TerrainClassifier::channels() const { return impl_->channels; }
 int TerrainClassifier::windowSamples() const { return impl_->window; }
 int TerrainClassifier::classes() const { return impl_->classes; }
-bool TerrainClassifier::stochastic() const { return impl_->spec.uq_method == "mc-dropout"; }
+bool TerrainClassifier::stochastic() const { return isStochastic(impl_->spec); }
 
 }  // namespace regolith::classifier

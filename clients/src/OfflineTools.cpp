@@ -160,7 +160,7 @@ absl::StatusOr<TrainResult> train(const TrainCommand& c, std::ostream& progress)
   classifier::BundleInfo info;
   info.model_id = absl::StrCat(c.model.architecture, "-", c.model.uq_method, "-", c.input_set, "-w",
                                c.windows.window_samples, "-s", c.training.seed);
-  info.spec = c.model;
+  info.spec = model->spec();  // with the fitted temperature
   info.class_names = classes;
   info.input_channels = l.channels;
   info.sample_rate_hz = l.spec.rate_hz;

@@ -172,3 +172,161 @@ TEST(VulpiAccuracy, SmallCnnIsClearlyAboveChance) {
 
 }  // namespace
 }  // namespace regolith::classifier
+
+namespace regolith::classifier {
+namespace {
+
+// Every architecture x every uncertainty method: builds, learns, round-trips, and its passes
+// behave as the method says.
+class ModelZoo : public ::testing::TestWithParam<std::tuple<std::string, std::string>> {
+ protected:
+  static ModelSpec spec() {
+    ModelSpec s;
+    s.architecture = std::get<0>(GetParam());
+    s.uq_method = std::get<1>(GetParam());
+    s.filters = {8, 8};
+    s.kernels = {5, 3};
+    s.pool = 2;
+    s.lstm_units = {8};
+    s.dropout = 0.3f;
+    s.mc_samples = 6;
+    s.ensemble_members = 2;
+    return s;
+  }
+  static constexpr int kChannels = 3, kWindow = 32;
+};
+
+TEST_P(ModelZoo, TrainsRoundTripsAndSamplesAsItsMethodSays) {
+  auto model = TerrainClassifier::create(spec(), kChannels, kWindow, 2, 11);
+  ASSERT_TRUE(model.ok()) << model.status();
+  TrainOptions o;
+  o.epochs = 4;
+  o.patience = 10;
+  o.batch_size = 16;
+  o.learning_rate = 5e-3;
+  o.seed = 5;
+  auto report =
+      model->train(toyBatch(96, kChannels, kWindow, 21), toyBatch(32, kChannels, kWindow, 22), o);
+  ASSERT_TRUE(report.ok()) << report.status();
+  const int members = spec().uq_method == "ensemble" ? 2 : 1;
+  ASSERT_EQ(report->epochs.size(), static_cast<std::size_t>(4 * members));
+  EXPECT_LT(report->epochs.back().train_loss, report->epochs[report->epochs.size() - 4].train_loss)
+      << "training loss did not go down";
+  EXPECT_GT(report->temperature, 0);
+
+  const auto test = toyBatch(8, kChannels, kWindow, 23);
+  model->seedInference(99);
+  auto p = model->predict(test);
+  ASSERT_TRUE(p.ok()) << p.status();
+  ASSERT_EQ(p->windows(), 8);
+  EXPECT_EQ(p->mc_samples, passesPerPrediction(spec()));
+  float spread = 0;
+  for (int i = 0; i < 8; ++i) {
+    EXPECT_NEAR(p->mean_probabilities.row(i).sum(), 1.0f, 1e-5);
+    EXPECT_GE(p->mutual_information[i], 0);
+    spread += p->pass_spread[i];
+  }
+  if (spec().uq_method == "none") {
+    EXPECT_EQ(spread, 0) << "deterministic passes differ";
+  } else {
+    EXPECT_GT(spread, 0) << "stochastic passes are identical";
+  }
+
+  // Save and load: with the same inference seed the outputs are identical.
+  const auto dir = std::filesystem::temp_directory_path() /
+                   ("regolith_zoo_" + std::get<0>(GetParam()) + "_" + std::get<1>(GetParam()));
+  std::filesystem::create_directories(dir);
+  const auto weights = (dir / "weights.pt").string();
+  ASSERT_TRUE(model->save(weights).ok());
+  auto loaded = TerrainClassifier::load(weights, model->spec(), kChannels, kWindow, 2);
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  EXPECT_FLOAT_EQ(loaded->spec().temperature, model->spec().temperature);
+  model->seedInference(7);
+  loaded->seedInference(7);
+  auto a = model->predict(test);
+  auto b = loaded->predict(test);
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_TRUE(a->mean_probabilities.isApprox(b->mean_probabilities, 1e-5f));
+  EXPECT_TRUE(a->mutual_information.isApprox(b->mutual_information, 1e-4f) ||
+              a->mutual_information.norm() < 1e-6f);
+  std::filesystem::remove_all(dir);
+}
+
+std::string zooName(const ::testing::TestParamInfo<ModelZoo::ParamType>& info) {
+  std::string name = std::get<0>(info.param) + "_" + std::get<1>(info.param);
+  for (auto& c : name) {
+    if (c == '-') c = '_';
+  }
+  return name;
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    AllArchitecturesAndMethods, ModelZoo,
+    ::testing::Combine(::testing::ValuesIn(std::vector<std::string>(std::begin(kArchitectures),
+                                                                    std::end(kArchitectures))),
+                       ::testing::ValuesIn(std::vector<std::string>(std::begin(kUqMethods),
+                                                                    std::end(kUqMethods)))),
+    zooName);
+
+TEST(ModelZoo, SpecErrorsNameTheField) {
+  ModelSpec s;
+  s.architecture = "transformer";
+  auto bad = TerrainClassifier::create(s, 3, 32, 2, 1);
+  EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(bad.status().message().find("architecture"), std::string::npos);
+  s.architecture = "lstm";
+  s.lstm_units = {8, 8, 8, 8};
+  bad = TerrainClassifier::create(s, 3, 32, 2, 1);
+  EXPECT_NE(bad.status().message().find("lstm_units"), std::string::npos) << bad.status();
+  s.lstm_units = {8};
+  s.uq_method = "ensemble";
+  s.ensemble_members = 1;
+  bad = TerrainClassifier::create(s, 3, 32, 2, 1);
+  EXPECT_NE(bad.status().message().find("ensemble_members"), std::string::npos) << bad.status();
+}
+
+TEST(ModelZoo, SameSeedGivesTheSameTrainingAndPredictions) {
+  ModelSpec s;
+  s.architecture = "cnn-lstm";
+  s.filters = {8};
+  s.kernels = {5};
+  s.lstm_units = {8};
+  TrainOptions o;
+  o.epochs = 2;
+  o.seed = 3;
+  const auto train = toyBatch(64, 3, 32, 1), val = toyBatch(16, 3, 32, 2),
+             test = toyBatch(8, 3, 32, 3);
+  std::vector<float> first;
+  for (int run = 0; run < 2; ++run) {
+    auto m = TerrainClassifier::create(s, 3, 32, 2, 17);
+    ASSERT_TRUE(m.ok());
+    auto r = m->train(train, val, o);
+    ASSERT_TRUE(r.ok());
+    m->seedInference(5);
+    auto p = m->predict(test);
+    ASSERT_TRUE(p.ok());
+    std::vector<float> probs(p->mean_probabilities.data(),
+                             p->mean_probabilities.data() + p->mean_probabilities.size());
+    if (run == 0)
+      first = probs;
+    else
+      EXPECT_EQ(probs, first);
+  }
+}
+
+TEST(ModelZoo, FlopCountMatchesHandCount) {
+  ModelSpec s;
+  s.architecture = "cnn";
+  s.filters = {4};
+  s.kernels = {3};
+  s.pool = 2;
+  // conv 4 x 2 x 3 x 10 = 240, dense (4 x 5) x 2 classes = 40.
+  EXPECT_DOUBLE_EQ(multiplyAddsPerPass(s, 2, 10, 2), 280);
+  s.architecture = "lstm";
+  s.lstm_units = {3};
+  // 4 gates x 3 units x (2 + 3) x 10 steps = 600, dense 3 x 2 = 6.
+  EXPECT_DOUBLE_EQ(multiplyAddsPerPass(s, 2, 10, 2), 606);
+}
+
+}  // namespace
+}  // namespace regolith::classifier

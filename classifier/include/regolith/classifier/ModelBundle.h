@@ -17,7 +17,8 @@
 
 namespace regolith::classifier {
 
-inline constexpr int kBundleFormatVersion = 1;
+// 2: the model zoo (architectures, UQ methods, temperature); weights under member<E>.
+inline constexpr int kBundleFormatVersion = 2;
 
 struct BundleInfo {
   std::string model_id;

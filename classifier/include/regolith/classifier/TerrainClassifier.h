@@ -10,22 +10,11 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "regolith/classifier/ModelSpec.h"
 #include "regolith/classifier/Uncertainty.h"
 #include "regolith/classifier/Windowing.h"
 
 namespace regolith::classifier {
-
-// Hyperparameters of the 1-D CNN (paper, Table 1): blocks of Conv1D -> [MC dropout] ->
-// BatchNorm -> ReLU -> MaxPool, then a dense classifier on the flattened features.
-struct ModelSpec {
-  std::string architecture = "cnn";
-  std::string uq_method = "mc-dropout";  // "none" or "mc-dropout"
-  std::vector<int> filters = {32, 32};
-  std::vector<int> kernels = {8, 5};
-  int pool = 2;
-  float dropout = 0.2f;  // MC dropout after the conv of the first two blocks (paper)
-  int mc_samples = 10;   // M stochastic passes at inference
-};
 
 struct TrainOptions {
   int epochs = 10;
@@ -33,11 +22,14 @@ struct TrainOptions {
   double learning_rate = 1e-2;  // Adam, paper default
   int patience = 5;             // early stopping on validation loss; best weights restored
   bool class_weighting = true;  // inverse class frequency in the loss
+  double gradient_clip = 5.0;   // max global L2 norm of the gradient; 0 = off
+  bool fit_temperature = true;  // temperature scaling on the validation windows
   std::uint64_t seed = 1;
   int threads = 0;  // 0: LibTorch default
 };
 
 struct EpochReport {
+  int member = 0;  // ensemble member (0 otherwise)
   int epoch = 0;
   double train_loss = 0;
   double validation_loss = 0;
@@ -46,8 +38,11 @@ struct EpochReport {
 
 struct TrainReport {
   std::vector<EpochReport> epochs;
-  int best_epoch = 0;
+  int best_epoch = 0;  // of the last member
+  double temperature = 1.0;
+  double validation_nll_before_temperature = 0, validation_nll_after_temperature = 0;
   double seconds = 0;
+  double windows_per_second = 0;  // training windows processed per second, all epochs
 };
 
 using EpochCallback = std::function<void(const EpochReport&, int total_epochs)>;
@@ -72,15 +67,18 @@ class TerrainClassifier {
                                     const TrainOptions& options,
                                     const EpochCallback& on_epoch = {});
 
-  // M stochastic passes (M = mc_samples, or 1 when the network is deterministic) run as one
-  // batched forward pass with independent dropout masks per pass. `windows` is
+  // M stochastic passes (M = mc_samples; E for ensembles; 1 when deterministic) run as one
+  // batched forward pass with independent masks/perturbations per pass. `windows` is
   // [count, channels, window] normalised.
   absl::StatusOr<Prediction> predict(const float* windows, int count, int mc_samples) const;
   absl::StatusOr<Prediction> predict(const WindowBatch& batch) const;
 
+  // Restarts the random stream of the stochastic passes, for reproducible predictions.
+  void seedInference(std::uint64_t seed) const;
+
   absl::Status save(const std::string& weights_path) const;
 
-  const ModelSpec& spec() const;
+  const ModelSpec& spec() const;  // temperature included once fitted
   int channels() const;
   int windowSamples() const;
   int classes() const;

@@ -1,0 +1,79 @@
+#pragma once
+// What network to build: architecture, uncertainty method and hyperparameters. Plain data, no
+// LibTorch, so tools (tuning, CLI, bundles) can handle specs without the network library.
+
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+
+namespace YAML {
+class Node;
+class Emitter;
+}  // namespace YAML
+
+namespace regolith::classifier {
+
+// The network families (paper, Table 1, and the dl-4-tsc baselines). Input is always
+// [batch, channels, time] of normalised samples; output K class logits.
+//   cnn       1-3 blocks Conv1D -> BatchNorm -> ReLU -> MaxPool, then a dense classifier
+//   lstm      1-3 stacked LSTM layers (units per layer), classified from the last step
+//   cnn-lstm  the conv blocks of `cnn`, then the LSTM layers of `lstm`
+//   fcn       Conv(128,k8)/(256,k5)/(128,k3) with BN + ReLU, global average pooling, dense
+//   resnet    3 residual blocks 64/128/128 (k8 -> k5 -> k3, 1x1-conv shortcut), GAP, dense
+//   encoder   Conv(128,k5)/(256,k11)/(512,k21) + instance norm + PReLU + dropout, attention,
+//             dense(256, sigmoid) per step, instance norm, flatten, dense
+// fcn, resnet and encoder use their sources' fixed widths; filters/kernels/pool are ignored.
+inline constexpr const char* kArchitectures[] = {"cnn", "lstm",   "cnn-lstm",
+                                                 "fcn", "resnet", "encoder"};
+
+// How a network expresses its uncertainty (placements as in the paper):
+//   none         standard layers; dropout (where the architecture has it) only at training
+//   mc-dropout   dropout kept on at inference: after the conv of the first two conv blocks and
+//                before the classifier when there are LSTM layers (TSC nets: their dropout,
+//                and one before the output layer)
+//   dropconnect  Bernoulli masks on weights at training and inference: the conv layers of
+//                cnn / cnn-lstm / fcn / encoder and resnet's block convs, the dense classifier
+//                of lstm, fcn and encoder
+//   flipout      mean-field Gaussian output layer (Wen et al. 2018), trained on the ELBO
+//                cross-entropy + KL(q || N(0, prior_sigma^2)) / N_train
+//   ensemble     `ensemble_members` deterministic networks from independent seeds; each member
+//                is one "pass"
+inline constexpr const char* kUqMethods[] = {"none", "mc-dropout", "dropconnect", "flipout",
+                                             "ensemble"};
+
+struct ModelSpec {
+  std::string architecture = "cnn";
+  std::string uq_method = "mc-dropout";
+  std::vector<int> filters = {32, 32};  // conv filters per block (cnn, cnn-lstm)
+  std::vector<int> kernels = {8, 5};    // conv kernel per block [samples]
+  int pool = 2;                         // max-pool size and stride
+  std::vector<int> lstm_units = {32};   // per LSTM layer (lstm, cnn-lstm)
+  float dropout = 0.2f;                 // MC dropout and DropConnect drop probability
+  int mc_samples = 10;                  // M stochastic passes at inference
+  int ensemble_members = 5;             // E (ensemble only)
+  float prior_sigma = 1.0f;             // Flipout prior N(0, sigma^2) on the output weights
+  // Softmax temperature applied to every pass's logits; fitted on validation data by train()
+  // when TrainOptions::fit_temperature, else 1.
+  float temperature = 1.0f;
+};
+
+// InvalidArgument naming the field when the spec cannot be built for this input shape.
+absl::Status validateModelSpec(const ModelSpec& spec, int channels, int window_samples,
+                               int classes);
+
+// Multiply-adds of one deterministic forward pass for one window, counted over convolutions,
+// LSTM gates and dense layers (x2 = FLOPs). Used for GFLOP/s figures.
+double multiplyAddsPerPass(const ModelSpec& spec, int channels, int window_samples, int classes);
+
+// YAML form (the bundle's `model:` map). Reading names the missing or malformed key; keys absent
+// from older files take the defaults above.
+void writeModelSpec(YAML::Emitter& out, const ModelSpec& spec);
+absl::StatusOr<ModelSpec> readModelSpec(const YAML::Node& node, const std::string& file);
+
+bool isStochastic(const ModelSpec& spec);
+// Passes per prediction: E for ensembles, M for the other stochastic modes, else 1.
+int passesPerPrediction(const ModelSpec& spec);
+
+}  // namespace regolith::classifier

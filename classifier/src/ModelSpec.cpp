@@ -1,0 +1,185 @@
+#include "regolith/classifier/ModelSpec.h"
+
+#include <yaml-cpp/yaml.h>
+
+#include <algorithm>
+#include <iterator>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+
+namespace regolith::classifier {
+namespace {
+
+template <std::size_t N>
+bool oneOf(const std::string& value, const char* const (&options)[N]) {
+  return std::find(std::begin(options), std::end(options), value) != std::end(options);
+}
+
+bool usesConvBlocks(const std::string& a) { return a == "cnn" || a == "cnn-lstm"; }
+bool usesLstm(const std::string& a) { return a == "lstm" || a == "cnn-lstm"; }
+
+absl::Status positiveList(const std::vector<int>& v, const char* field) {
+  if (v.empty() || v.size() > 3) {
+    return absl::InvalidArgumentError(absl::StrCat(field, ": 1 to 3 layers, got ", v.size()));
+  }
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    if (v[i] <= 0) {
+      return absl::InvalidArgumentError(absl::StrCat(field, "[", i, "] must be > 0"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+// Length after a max-pool that is skipped once the sequence is shorter than the pool.
+int pooled(int length, int pool) { return length >= pool ? length / pool : length; }
+
+}  // namespace
+
+bool isStochastic(const ModelSpec& spec) { return spec.uq_method != "none"; }
+
+int passesPerPrediction(const ModelSpec& spec) {
+  if (spec.uq_method == "ensemble") return spec.ensemble_members;
+  return isStochastic(spec) ? spec.mc_samples : 1;
+}
+
+absl::Status validateModelSpec(const ModelSpec& spec, int channels, int window, int classes) {
+  if (!oneOf(spec.architecture, kArchitectures)) {
+    return absl::InvalidArgumentError(absl::StrCat("architecture '", spec.architecture,
+                                                   "' is not one of ",
+                                                   absl::StrJoin(kArchitectures, ", ")));
+  }
+  if (!oneOf(spec.uq_method, kUqMethods)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "uq method '", spec.uq_method, "' is not one of ", absl::StrJoin(kUqMethods, ", ")));
+  }
+  if (usesConvBlocks(spec.architecture)) {
+    if (auto s = positiveList(spec.filters, "filters"); !s.ok()) return s;
+    if (auto s = positiveList(spec.kernels, "kernels"); !s.ok()) return s;
+    if (spec.filters.size() != spec.kernels.size()) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "kernels: one per conv block (", spec.filters.size(), "), got ", spec.kernels.size()));
+    }
+    if (spec.pool < 1) return absl::InvalidArgumentError("pool must be >= 1");
+  }
+  if (usesLstm(spec.architecture)) {
+    if (auto s = positiveList(spec.lstm_units, "lstm_units"); !s.ok()) return s;
+  }
+  if (spec.architecture == "encoder" && window < 4) {
+    return absl::InvalidArgumentError("encoder: window must be >= 4 samples (two max-pools of 2)");
+  }
+  if (!(spec.dropout >= 0 && spec.dropout < 1)) {
+    return absl::InvalidArgumentError("dropout must be in [0, 1)");
+  }
+  if (spec.mc_samples < 1) return absl::InvalidArgumentError("mc_samples must be >= 1");
+  if (spec.uq_method == "ensemble" && (spec.ensemble_members < 2 || spec.ensemble_members > 64)) {
+    return absl::InvalidArgumentError("ensemble_members must be in [2, 64]");
+  }
+  if (!(spec.prior_sigma > 0)) return absl::InvalidArgumentError("prior_sigma must be > 0");
+  if (!(spec.temperature > 0)) return absl::InvalidArgumentError("temperature must be > 0");
+  if (channels <= 0 || window <= 0 || classes < 2) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("input shape: channels (", channels, ") and window (", window,
+                     ") must be > 0 and classes (", classes, ") >= 2"));
+  }
+  return absl::OkStatus();
+}
+
+double multiplyAddsPerPass(const ModelSpec& spec, int channels, int window, int classes) {
+  const auto conv = [](double out, double in, double k, double length) {
+    return out * in * k * length;
+  };
+  const auto lstm = [](double in, double units, double steps) {
+    return 4.0 * units * (in + units) * steps;
+  };
+  double macs = 0;
+  int length = window, width = channels;
+  const std::string& a = spec.architecture;
+  if (usesConvBlocks(a)) {
+    for (std::size_t b = 0; b < spec.filters.size(); ++b) {
+      macs += conv(spec.filters[b], width, spec.kernels[b], length);
+      width = spec.filters[b];
+      length = pooled(length, spec.pool);
+    }
+  }
+  if (usesLstm(a)) {
+    for (int units : spec.lstm_units) {
+      macs += lstm(width, units, length);
+      width = units;
+    }
+    return macs + static_cast<double>(width) * classes;
+  }
+  if (a == "cnn") return macs + static_cast<double>(width) * length * classes;
+  if (a == "fcn") {
+    macs += conv(128, width, 8, length) + conv(256, 128, 5, length) + conv(128, 256, 3, length);
+    return macs + 128.0 * classes;
+  }
+  if (a == "resnet") {
+    for (int out : {64, 128, 128}) {
+      macs += conv(out, width, 8, length) + conv(out, out, 5, length) + conv(out, out, 3, length);
+      if (out != width) macs += conv(out, width, 1, length);
+      width = out;
+    }
+    return macs + 128.0 * classes;
+  }
+  // encoder
+  macs += conv(128, width, 5, length);
+  length /= 2;
+  macs += conv(256, 128, 11, length);
+  length /= 2;
+  macs += conv(512, 256, 21, length) + conv(256, 256, 1, length);
+  return macs + 256.0 * length * classes;
+}
+
+void writeModelSpec(YAML::Emitter& y, const ModelSpec& spec) {
+  y << YAML::BeginMap;
+  y << YAML::Key << "architecture" << YAML::Value << spec.architecture;
+  y << YAML::Key << "uq_method" << YAML::Value << spec.uq_method;
+  y << YAML::Key << "filters" << YAML::Value << YAML::Flow << spec.filters;
+  y << YAML::Key << "kernels" << YAML::Value << YAML::Flow << spec.kernels;
+  y << YAML::Key << "pool" << YAML::Value << spec.pool;
+  y << YAML::Key << "lstm_units" << YAML::Value << YAML::Flow << spec.lstm_units;
+  y << YAML::Key << "dropout" << YAML::Value << spec.dropout;
+  y << YAML::Key << "mc_samples" << YAML::Value << spec.mc_samples;
+  y << YAML::Key << "ensemble_members" << YAML::Value << spec.ensemble_members;
+  y << YAML::Key << "prior_sigma" << YAML::Value << spec.prior_sigma;
+  y << YAML::Key << "temperature" << YAML::Value << spec.temperature;
+  y << YAML::EndMap;
+}
+
+absl::StatusOr<ModelSpec> readModelSpec(const YAML::Node& node, const std::string& file) {
+  if (!node || !node.IsMap()) {
+    return absl::InvalidArgumentError(absl::StrCat(file, ": 'model' must be a map"));
+  }
+  ModelSpec spec;
+  absl::Status status;
+  const auto read = [&](auto& dst, const char* key, bool required) {
+    if (!status.ok()) return;
+    if (!node[key]) {
+      if (required)
+        status = absl::InvalidArgumentError(absl::StrCat(file, ": missing key 'model.", key, "'"));
+      return;
+    }
+    try {
+      dst = node[key].as<std::decay_t<decltype(dst)>>();
+    } catch (const YAML::Exception& e) {
+      status =
+          absl::InvalidArgumentError(absl::StrCat(file, ": key 'model.", key, "': ", e.what()));
+    }
+  };
+  read(spec.architecture, "architecture", true);
+  read(spec.uq_method, "uq_method", true);
+  read(spec.filters, "filters", false);
+  read(spec.kernels, "kernels", false);
+  read(spec.pool, "pool", false);
+  read(spec.lstm_units, "lstm_units", false);
+  read(spec.dropout, "dropout", false);
+  read(spec.mc_samples, "mc_samples", false);
+  read(spec.ensemble_members, "ensemble_members", false);
+  read(spec.prior_sigma, "prior_sigma", false);
+  read(spec.temperature, "temperature", false);
+  if (!status.ok()) return status;
+  return spec;
+}
+
+}  // namespace regolith::classifier
