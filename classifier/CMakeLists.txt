@@ -5,6 +5,7 @@ add_library(regolith_classifier_data STATIC
   src/Dataset.cpp
   src/DatasetLoader.cpp
   src/DatasetSpec.cpp
+  src/FastInference.cpp
   src/LabelledCsv.cpp
   src/Metrics.cpp
   src/ModelSpec.cpp
@@ -19,6 +20,15 @@ target_link_libraries(regolith_classifier_data
   PUBLIC Eigen3::Eigen absl::status absl::statusor absl::strings
   PRIVATE yaml-cpp)
 regolith_target(regolith_classifier_data)
+
+# The fast inference kernels use the build machine's widest vectors (AVX-512 here); they are
+# built from source on the machine that runs them. Eigen is namespaced apart in that file.
+option(REGOLITH_NATIVE_KERNELS "Compile the fast inference kernels with -march=native" ON)
+include(CheckCXXCompilerFlag)
+check_cxx_compiler_flag(-march=native REGOLITH_HAS_MARCH_NATIVE)
+if(REGOLITH_NATIVE_KERNELS AND REGOLITH_HAS_MARCH_NATIVE)
+  set_source_files_properties(src/FastInference.cpp PROPERTIES COMPILE_OPTIONS "-march=native")
+endif()
 
 # The networks (LibTorch behind a pimpl) and model bundles.
 add_library(regolith_classifier STATIC

@@ -6,8 +6,10 @@
 #include <chrono>
 #include <cmath>
 #include <mutex>
+#include <optional>
 
 #include "absl/strings/str_cat.h"
+#include "regolith/classifier/FastInference.h"
 #include "regolith/classifier/TerrainClassifier.h"
 
 namespace regolith::classifier {
@@ -347,6 +349,20 @@ double temperedNll(const Tensor& logits, const Tensor& labels, double temperatur
   return -p.log().gather(1, labels.unsqueeze(1)).mean().item<double>();
 }
 
+NamedTensors exportWeights(TerrainNet& net) {
+  NamedTensors out;
+  const auto add = [&](const std::string& name, const Tensor& t) {
+    const auto c = t.detach().to(torch::kFloat32).contiguous();
+    NamedTensor n;
+    n.shape = c.sizes().vec();
+    n.values.assign(c.data_ptr<float>(), c.data_ptr<float>() + c.numel());
+    out[name] = std::move(n);
+  };
+  for (const auto& p : net->named_parameters()) add(p.key(), p.value());
+  for (const auto& b : net->named_buffers()) add(b.key(), b.value());
+  return out;
+}
+
 }  // namespace
 
 struct TerrainClassifier::Impl {
@@ -356,6 +372,19 @@ struct TerrainClassifier::Impl {
   mutable at::Generator generator = at::detail::createCPUGenerator(1);
   // Inference flips train/eval state of the modules: one call at a time per classifier.
   mutable std::mutex mutex;
+  std::optional<FastNetwork> fast;
+  bool use_fast = true;
+  mutable std::uint64_t fast_rng = 1;
+
+  // Re-exports the weights after they change (creation, loading, training).
+  absl::Status refreshFast() {
+    fast.reset();
+    if (!FastNetwork::supports(spec)) return absl::OkStatus();
+    auto f = FastNetwork::create(spec, channels, window, classes, exportWeights(members->nets[0]));
+    if (!f.ok()) return f.status();
+    fast.emplace(std::move(*f));
+    return absl::OkStatus();
+  }
 
   // Logits of all passes for n windows: [passes, n, K]. Ensembles: one pass per member.
   Tensor passLogits(const Tensor& x, int passes, bool sampling) const {
@@ -392,6 +421,8 @@ absl::StatusOr<TerrainClassifier> TerrainClassifier::create(const ModelSpec& spe
   try {
     impl->members = Members(spec, channels, window_samples, classes, seed);
     impl->members->eval();
+    impl->fast_rng = seed;
+    if (auto s = impl->refreshFast(); !s.ok()) return absl::InternalError(s.message());
   } catch (const c10::Error& e) {
     return absl::InvalidArgumentError(
         absl::StrCat("cannot build network: ", e.what_without_backtrace()));
@@ -413,6 +444,9 @@ absl::StatusOr<TerrainClassifier> TerrainClassifier::load(const std::string& wei
         weights_path, ": weights do not match the bundle's model: ", e.what_without_backtrace()));
   }
   created->impl_->members->eval();
+  if (auto s = created->impl_->refreshFast(); !s.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat(weights_path, ": ", s.message()));
+  }
   return created;
 }
 
@@ -431,6 +465,17 @@ absl::Status TerrainClassifier::save(const std::string& weights_path) const {
 void TerrainClassifier::seedInference(std::uint64_t seed) const {
   std::lock_guard lock(impl_->mutex);
   impl_->generator.set_current_seed(seed);
+  impl_->fast_rng = seed;
+}
+
+void TerrainClassifier::setFastInference(bool enabled) {
+  std::lock_guard lock(impl_->mutex);
+  impl_->use_fast = enabled;
+}
+
+bool TerrainClassifier::usesFastInference() const {
+  std::lock_guard lock(impl_->mutex);
+  return impl_->use_fast && impl_->fast.has_value();
 }
 
 absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
@@ -580,6 +625,7 @@ absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
       report.validation_nll_after_temperature =
           std::min(fitted, report.validation_nll_before_temperature);
     }
+    if (auto s = d.refreshFast(); !s.ok()) return absl::InternalError(s.message());
     return report;
   } catch (const c10::Error& e) {
     return absl::InternalError(absl::StrCat("training failed: ", e.what_without_backtrace()));
@@ -596,6 +642,10 @@ absl::StatusOr<Prediction> TerrainClassifier::predict(const float* windows, int 
                                                     : 1;
   std::vector<float> probs(static_cast<std::size_t>(passes) * count * d.classes);
   std::lock_guard lock(d.mutex);
+  if (d.use_fast && d.fast) {
+    d.fast->predict(windows, count, passes, d.fast_rng, probs.data());
+    return summarisePasses(probs.data(), passes, count, d.classes);
+  }
   try {
     torch::NoGradGuard no_grad;
     d.members->eval();

@@ -139,14 +139,23 @@ absl::StatusOr<TrainResult> train(const TrainCommand& c, std::ostream& progress)
   auto report = model->train(l.parts.train, l.parts.validation, c.training,
                              [&](const classifier::EpochReport& e, int total) {
                                const int width = 20, done = width * e.epoch / total;
+                               const std::string member =
+                                   c.model.uq_method == "ensemble"
+                                       ? absl::StrFormat("member %d/%d ", e.member + 1,
+                                                         c.model.ensemble_members)
+                                       : "";
                                progress << absl::StrFormat(
-                                   "  epoch %2d/%d [%s%s] loss %.4f  val loss %.4f  val acc %.3f\n",
-                                   e.epoch, total, std::string(done, '#'),
+                                   "  %sepoch %2d/%d [%s%s] loss %.4f  val loss %.4f  val acc %.3f\n",
+                                   member, e.epoch, total, std::string(done, '#'),
                                    std::string(width - done, '.'), e.train_loss, e.validation_loss,
                                    e.validation_accuracy);
                                progress.flush();
                              });
   if (!report.ok()) return report.status();
+  progress << absl::StrFormat(
+      "  trained in %.1f s (%.0f windows/s); temperature %.3f (validation NLL %.4f -> %.4f)\n",
+      report->seconds, report->windows_per_second, report->temperature,
+      report->validation_nll_before_temperature, report->validation_nll_after_temperature);
   auto prediction = model->predict(l.parts.test);
   if (!prediction.ok()) return prediction.status();
   TrainResult result;
@@ -172,6 +181,8 @@ absl::StatusOr<TrainResult> train(const TrainCommand& c, std::ostream& progress)
                   {"test_entropy_mean", result.test.entropy_mean},
                   {"test_windows", static_cast<double>(result.test_windows)},
                   {"best_epoch", static_cast<double>(report->best_epoch)},
+                  {"temperature", report->temperature},
+                  {"train_windows_per_s", report->windows_per_second},
                   {"split_seed", static_cast<double>(c.split.seed)},
                   {"split_by_recording", c.split.by == classifier::SplitBy::kRecording ? 1.0 : 0.0},
                   {"split_folds", static_cast<double>(c.split.folds)},

@@ -160,7 +160,23 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   train->add_option("--pool", tc.model.pool, "max-pool size")->capture_default_str();
   train->add_option("--dropout", tc.model.dropout)->capture_default_str();
-  train->add_option("--uq", tc.model.uq_method, "none or mc-dropout")->capture_default_str();
+  train->add_option("--arch", tc.model.architecture, "cnn, lstm, cnn-lstm, fcn, resnet, encoder")
+      ->capture_default_str();
+  train->add_option("--uq", tc.model.uq_method, "none, mc-dropout, dropconnect, flipout, ensemble")
+      ->capture_default_str();
+  train->add_option("--lstm-units", tc.model.lstm_units, "LSTM units per layer (lstm, cnn-lstm)")
+      ->delimiter(',')
+      ->capture_default_str();
+  train->add_option("--members", tc.model.ensemble_members, "ensemble members")
+      ->capture_default_str();
+  train->add_option("--prior-sigma", tc.model.prior_sigma, "Flipout weight prior N(0, sigma^2)")
+      ->capture_default_str();
+  train->add_option("--gradient-clip", tc.training.gradient_clip, "max gradient norm (0: off)")
+      ->capture_default_str();
+  bool no_temperature = false;
+  train->add_flag("--no-temperature", no_temperature, "skip temperature scaling on validation");
+  bool no_class_weights = false;
+  train->add_flag("--no-class-weights", no_class_weights, "unweighted loss");
   train->add_option("--mc-samples", tc.model.mc_samples, "stochastic passes at inference")
       ->capture_default_str();
   std::string split_by = "blocks";
@@ -260,6 +276,9 @@ int main(int argc, char** argv) {
   } else {
     return report(by.status(), "--split-by");
   }
+
+  tc.training.fit_temperature = !no_temperature;
+  tc.training.class_weighting = !no_class_weights;
 
   if (*simulate) {
     auto r = regolith::clients::simulate(sim, std::cout);

@@ -330,3 +330,73 @@ TEST(ModelZoo, FlopCountMatchesHandCount) {
 
 }  // namespace
 }  // namespace regolith::classifier
+
+namespace regolith::classifier {
+namespace {
+
+// The fast path must give the LibTorch modules' numbers.
+class FastPath : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(FastPath, MatchesLibTorchModules) {
+  for (const std::string uq : {"none", "mc-dropout"}) {
+    ModelSpec s;
+    s.architecture = GetParam();
+    s.uq_method = uq;
+    s.filters = {6, 7, 5};
+    s.kernels = {6, 5, 3};  // even and odd kernels: asymmetric "same" padding
+    s.pool = 3;
+    s.lstm_units = {9, 5};
+    s.dropout = 0.f;  // with p = 0 the stochastic passes must equal the deterministic net
+    s.mc_samples = 3;
+    s.temperature = 1.7f;
+    auto model = TerrainClassifier::create(s, 4, 61, 3, 5);
+    ASSERT_TRUE(model.ok()) << model.status();
+    // Non-trivial BatchNorm statistics: train briefly.
+    TrainOptions o;
+    o.epochs = 1;
+    o.fit_temperature = false;
+    ASSERT_TRUE(model->train(toyBatch(40, 4, 61, 1), toyBatch(8, 4, 61, 2), o).ok());
+    ASSERT_TRUE(model->usesFastInference());
+    const auto test = toyBatch(11, 4, 61, 3);  // more than one chunk of 8
+    auto fast = model->predict(test);
+    model->setFastInference(false);
+    ASSERT_FALSE(model->usesFastInference());
+    auto slow = model->predict(test);
+    ASSERT_TRUE(fast.ok() && slow.ok());
+    ASSERT_EQ(fast->mc_samples, slow->mc_samples);
+    const float diff = (fast->mean_probabilities - slow->mean_probabilities).cwiseAbs().maxCoeff();
+    EXPECT_LT(diff, 1e-5f) << GetParam() << " + " << uq;
+  }
+}
+
+TEST_P(FastPath, DropoutPassesDifferAndAverageLikeLibTorch) {
+  ModelSpec s;
+  s.architecture = GetParam();
+  s.filters = {8, 8};
+  s.kernels = {5, 3};
+  s.lstm_units = {8};
+  s.dropout = 0.3f;
+  s.mc_samples = 400;
+  auto model = TerrainClassifier::create(s, 3, 32, 2, 5);
+  ASSERT_TRUE(model.ok());
+  const auto test = toyBatch(4, 3, 32, 3);
+  auto fast = model->predict(test);
+  model->setFastInference(false);
+  auto slow = model->predict(test);
+  ASSERT_TRUE(fast.ok() && slow.ok());
+  for (int i = 0; i < 4; ++i) {
+    EXPECT_GT(fast->pass_spread[i], 0);
+    EXPECT_NEAR(fast->pass_spread[i], slow->pass_spread[i], 0.35f * slow->pass_spread[i] + 1e-3f);
+    EXPECT_NEAR(fast->mean_probabilities(i, 0), slow->mean_probabilities(i, 0), 0.03f);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(PaperModels, FastPath, ::testing::Values("cnn", "lstm", "cnn-lstm"),
+                         [](const auto& info) {
+                           std::string n = info.param;
+                           for (auto& c : n) c = c == '-' ? '_' : c;
+                           return n;
+                         });
+
+}  // namespace
+}  // namespace regolith::classifier

@@ -5,7 +5,6 @@
 #include <string>
 #include <vector>
 
-
 namespace regolith::classifier {
 
 // wx, wy, wz [rad/s], ax, ay, az [m/s^2] in the body frame.

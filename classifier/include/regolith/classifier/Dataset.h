@@ -30,7 +30,8 @@ struct PreparedData {
 
 // The spec behind `--data`: a spec file, or a folder holding a `dataset.yaml` (as the
 // simulator writes beside its logs). NotFound when neither.
-absl::StatusOr<DatasetSpec> resolveDatasetSpec(const std::string& data, const std::string& root_override = "");
+absl::StatusOr<DatasetSpec> resolveDatasetSpec(const std::string& data,
+                                               const std::string& root_override = "");
 
 absl::StatusOr<PreparedData> prepareDataset(const std::vector<Recording>& recordings,
                                             const DatasetOptions& options);

@@ -18,8 +18,8 @@ struct StreamFinding {
 };
 
 struct RecordingFinding {
-  std::string name;   // e.g. "CONCRETE/1"
-  std::string label;  // class-folders: the folder; labelled-csv: "(per row)"
+  std::string name;       // e.g. "CONCRETE/1"
+  std::string label;      // class-folders: the folder; labelled-csv: "(per row)"
   double duration_s = 0;  // after alignment, before trimming
   double idle_trimmed_s = 0;
   std::vector<StreamFinding> streams;
@@ -27,7 +27,7 @@ struct RecordingFinding {
 
 struct DatasetReport {
   std::vector<RecordingFinding> recordings;
-  std::vector<std::string> skipped;  // "<name>: <why>" for incomplete recordings
+  std::vector<std::string> skipped;   // "<name>: <why>" for incomplete recordings
   std::vector<double> class_seconds;  // per class, after trimming
   double idle_trimmed_s = 0;
 };
@@ -42,7 +42,8 @@ absl::StatusOr<LoadedDataset> loadDataset(const DatasetSpec& spec);
 
 // Resamples samples (time, values [channels, n]) onto t0 + k / rate_hz for t0 + k / rate_hz in
 // [t0, t1]; exposed for tests and benchmarks.
-ChannelMatrix resample(const std::vector<Timestamp>& time_ns, const ChannelMatrix& values, Timestamp t0,
-                       Timestamp t1, double rate_hz, ResampleMode mode, std::vector<Timestamp>* grid_ns = nullptr);
+ChannelMatrix resample(const std::vector<Timestamp>& time_ns, const ChannelMatrix& values,
+                       Timestamp t0, Timestamp t1, double rate_hz, ResampleMode mode,
+                       std::vector<Timestamp>* grid_ns = nullptr);
 
 }  // namespace regolith::classifier

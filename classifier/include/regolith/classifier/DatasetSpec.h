@@ -57,7 +57,8 @@ struct DatasetSpec {
 
   // InvalidArgument naming the file and key for anything malformed; `root_override`, when
   // given, replaces `root` (e.g. from the command line).
-  static absl::StatusOr<DatasetSpec> load(const std::string& path, const std::string& root_override = "");
+  static absl::StatusOr<DatasetSpec> load(const std::string& path,
+                                          const std::string& root_override = "");
   absl::Status validate() const;
 
   // Channel names of the input streams named in `input_set` ("a,b"; "fused" = every input
@@ -67,8 +68,10 @@ struct DatasetSpec {
 
 // The spec of the simulator's logs: labelled-csv at 100 Hz with streams imu (6), joints
 // (3 x wheels) and pose, idle stretches (mean wheel speed < 0.3 rad/s for 1 s) trimmed.
-DatasetSpec simulatorSpec(const std::string& root, const std::vector<std::string>& classes, int wheels = 4);
+DatasetSpec simulatorSpec(const std::string& root, const std::vector<std::string>& classes,
+                          int wheels = 4);
 // Writes a spec as YAML (the simulator puts one beside its logs).
-absl::Status writeSpec(const DatasetSpec& spec, const std::string& path, const std::string& root_as_written);
+absl::Status writeSpec(const DatasetSpec& spec, const std::string& path,
+                       const std::string& root_as_written);
 
 }  // namespace regolith::classifier

@@ -22,7 +22,7 @@ struct ClassificationMetrics {
   double entropy_correct_mean = 0, entropy_incorrect_mean = 0;
   // K = 2, class 1 positive: mean entropy of true/false positives/negatives (NaN when empty).
   double entropy_tp = 0, entropy_tn = 0, entropy_fp = 0, entropy_fn = 0;
-  double auroc_error_entropy = 0.5;  // how well entropy ranks errors above correct windows
+  double auroc_error_entropy = 0.5;    // how well entropy ranks errors above correct windows
   double accuracy_at_90_coverage = 0;  // keeping the 90 % least uncertain windows
   double accuracy_at_80_coverage = 0;
   bool selected = false;  // paper's rule: every class F1 >= 0.9 and mean entropy <= 0.1
@@ -34,12 +34,14 @@ ClassificationMetrics computeMetrics(const Prediction& prediction,
 
 // Binary ECE (the paper's): bins over the predicted probability of the positive class,
 // sum over bins of (n_b / n) |fraction positive_b - mean predicted_b|.
-double binaryEce(const std::vector<float>& positive_probability, const std::vector<bool>& positive, int bins = 15);
+double binaryEce(const std::vector<float>& positive_probability, const std::vector<bool>& positive,
+                 int bins = 15);
 // Area under the ROC curve of `score` for telling `positive` items from the rest (ties count
 // half). 0.5 when either side is empty.
 double auroc(const std::vector<float>& score, const std::vector<bool>& positive);
 // Accuracy on the `coverage` fraction of windows with the lowest `uncertainty`.
-double accuracyAtCoverage(const std::vector<float>& uncertainty, const std::vector<bool>& correct, double coverage);
+double accuracyAtCoverage(const std::vector<float>& uncertainty, const std::vector<bool>& correct,
+                          double coverage);
 
 // Top-label expected calibration error: sum over bins of (n_b / n) |acc_b - conf_b|.
 double topLabelEce(const std::vector<float>& confidence, const std::vector<bool>& correct,

@@ -73,6 +73,11 @@ class TerrainClassifier {
   absl::StatusOr<Prediction> predict(const float* windows, int count, int mc_samples) const;
   absl::StatusOr<Prediction> predict(const WindowBatch& batch) const;
 
+  // cnn / lstm / cnn-lstm with none or mc-dropout predict through FastNetwork (same outputs,
+  // several times faster); disable to use the LibTorch modules, e.g. to compare them.
+  void setFastInference(bool enabled);
+  bool usesFastInference() const;
+
   // Restarts the random stream of the stochastic passes, for reproducible predictions.
   void seedInference(std::uint64_t seed) const;
 

@@ -55,9 +55,13 @@ struct DefaultInitAllocator {
     ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
   }
   template <typename U>
-  bool operator==(const DefaultInitAllocator<U>&) const noexcept { return true; }
+  bool operator==(const DefaultInitAllocator<U>&) const noexcept {
+    return true;
+  }
   template <typename U>
-  bool operator!=(const DefaultInitAllocator<U>&) const noexcept { return false; }
+  bool operator!=(const DefaultInitAllocator<U>&) const noexcept {
+    return false;
+  }
 };
 using FloatBuffer = std::vector<float, DefaultInitAllocator<float>>;
 

@@ -1,0 +1,53 @@
+#pragma once
+// LibTorch-free inference for the recurrent and convolutional models of the paper (cnn, lstm,
+// cnn-lstm with `none` or `mc-dropout`): the same numbers as the LibTorch modules (tested to
+// 1e-5) several times faster for the M-pass case, because
+//  - layers before the first dropout run once per window, not once per pass;
+//  - convolutions are one matrix product per layer over all windows and passes, reading the
+//    patches in place from a time-major buffer (no im2col copy);
+//  - an LSTM's input projections for all steps are one matrix product, leaving a tight
+//    recurrent loop of small products and vectorised gates.
+// The kernels are compiled for the build machine's vector unit (see classifier/CMakeLists.txt).
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "regolith/classifier/ModelSpec.h"
+
+namespace regolith::classifier {
+
+struct NamedTensor {
+  std::vector<std::int64_t> shape;
+  std::vector<float> values;  // row-major
+};
+// Parameters and buffers of one network, named as the LibTorch module names them
+// ("conv0.weight", "bn0.running_var", "lstm0.weight_ih_l0", "head.bias", ...).
+using NamedTensors = std::map<std::string, NamedTensor>;
+
+class FastNetwork {
+ public:
+  static bool supports(const ModelSpec& spec);
+  // InvalidArgument when a tensor is missing or has the wrong shape.
+  static absl::StatusOr<FastNetwork> create(const ModelSpec& spec, int channels, int window_samples,
+                                            int classes, const NamedTensors& weights);
+  FastNetwork(FastNetwork&&) noexcept;
+  FastNetwork& operator=(FastNetwork&&) noexcept;
+  ~FastNetwork();
+
+  // windows: [count, channels, window] normalised. Writes the tempered softmax of every pass,
+  // laid out [passes, count, classes]. Dropout masks come from `rng_state` (advanced), with
+  // drop probabilities quantised to 1/65536. Single-threaded; safe to call concurrently.
+  void predict(const float* windows, int count, int passes, std::uint64_t& rng_state,
+               float* pass_probabilities) const;
+
+ private:
+  struct Impl;
+  explicit FastNetwork(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace regolith::classifier
