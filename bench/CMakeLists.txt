@@ -11,3 +11,7 @@ regolith_target(bench_data)
 add_executable(bench_planners PlannerBench.cpp)
 target_link_libraries(bench_planners PRIVATE regolith_planner nlohmann_json::nlohmann_json)
 regolith_target(bench_planners)
+
+add_executable(bench_models ModelBench.cpp)
+target_link_libraries(bench_models PRIVATE regolith_classifier benchmark::benchmark)
+regolith_target(bench_models)

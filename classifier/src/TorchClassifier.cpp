@@ -403,6 +403,10 @@ struct TerrainClassifier::Impl {
   }
 };
 
+void setLibTorchThreads(int threads) {
+  if (threads > 0) torch::set_num_threads(threads);
+}
+
 TerrainClassifier::TerrainClassifier(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 TerrainClassifier::TerrainClassifier(TerrainClassifier&&) noexcept = default;
 TerrainClassifier& TerrainClassifier::operator=(TerrainClassifier&&) noexcept = default;

@@ -47,6 +47,10 @@ struct TrainReport {
 
 using EpochCallback = std::function<void(const EpochReport&, int total_epochs)>;
 
+// LibTorch's intra-op thread count for the whole process (benchmarks, servers). The fast path
+// is always single-threaded per call.
+void setLibTorchThreads(int threads);
+
 class TerrainClassifier {
  public:
   // InvalidArgument when the spec cannot produce a network for this input shape.

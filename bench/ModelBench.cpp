@@ -1,0 +1,99 @@
+// The paper's two best models, M = 10 passes in one batch, one thread: latency per window and
+// effective GFLOP/s (nominal FLOPs of 10 full passes / time, which is what a plain
+// implementation computes; the fast path does fewer because layers before the first dropout
+// run once), through the fast path and through the LibTorch modules; plus training throughput.
+// Run: build/bench/bench_models [--benchmark_filter=...]; figures in the README.
+#include <benchmark/benchmark.h>
+
+#include <random>
+
+#include "regolith/classifier/TerrainClassifier.h"
+
+namespace regolith {
+namespace {
+
+constexpr int kImuChannels = 6, kClasses = 2, kPasses = 10;
+
+classifier::ModelSpec paperModel(int which, int& window) {
+  classifier::ModelSpec s;
+  s.uq_method = "mc-dropout";
+  s.mc_samples = kPasses;
+  if (which == 0) {  // CNN-LSTM + MC dropout, IMU window 1000
+    s.architecture = "cnn-lstm";
+    s.filters = {26};
+    s.kernels = {9};
+    s.pool = 4;
+    s.lstm_units = {67};
+    window = 1000;
+  } else {  // CNN + MC dropout, IMU window 400
+    s.architecture = "cnn";
+    s.filters = {16, 63, 102};
+    s.kernels = {6, 5, 11};
+    s.pool = 2;
+    window = 400;
+  }
+  return s;
+}
+
+std::vector<float> randomWindows(int count, int window) {
+  std::mt19937 rng(1);
+  std::normal_distribution<float> n(0, 1);
+  std::vector<float> x(static_cast<std::size_t>(count) * kImuChannels * window);
+  for (auto& v : x) v = n(rng);
+  return x;
+}
+
+// Args: model (0 CNN-LSTM, 1 CNN), path (0 fast, 1 LibTorch), windows per call.
+void BM_PaperModelInference(benchmark::State& state) {
+  classifier::setLibTorchThreads(1);
+  int window = 0;
+  const auto spec = paperModel(static_cast<int>(state.range(0)), window);
+  auto model = *classifier::TerrainClassifier::create(spec, kImuChannels, window, kClasses, 1);
+  model.setFastInference(state.range(1) == 0);
+  const int windows = static_cast<int>(state.range(2));
+  const auto x = randomWindows(windows, window);
+  for (auto _ : state) benchmark::DoNotOptimize(model.predict(x.data(), windows, kPasses));
+  const double flops = 2.0 * kPasses *
+                       classifier::multiplyAddsPerPass(spec, kImuChannels, window, kClasses) *
+                       windows;
+  state.counters["ms_per_window"] =
+      benchmark::Counter(windows * 1e-3, benchmark::Counter::kIsIterationInvariantRate |
+                                             benchmark::Counter::kInvert);
+  state.counters["GFLOP/s"] =
+      benchmark::Counter(flops * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["windows/s"] =
+      benchmark::Counter(windows, benchmark::Counter::kIsIterationInvariantRate);
+  state.SetLabel(std::string(spec.architecture) + (state.range(1) == 0 ? " fast" : " libtorch"));
+}
+BENCHMARK(BM_PaperModelInference)
+    ->ArgsProduct({{0, 1}, {0, 1}, {1, 32}})
+    ->ArgNames({"model", "libtorch", "windows"})
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(1.0);
+
+// One epoch over 256 windows, batch 32, one thread: training windows/s.
+void BM_PaperModelTraining(benchmark::State& state) {
+  classifier::setLibTorchThreads(1);
+  int window = 0;
+  const auto spec = paperModel(static_cast<int>(state.range(0)), window);
+  auto model = *classifier::TerrainClassifier::create(spec, kImuChannels, window, kClasses, 1);
+  classifier::WindowBatch train;
+  train.count = 256, train.channels = kImuChannels, train.window = window;
+  const auto x = randomWindows(train.count, window);
+  train.data.assign(x.begin(), x.end());
+  for (int i = 0; i < train.count; ++i) train.labels.push_back(i % 2);
+  classifier::TrainOptions o;
+  o.epochs = 1;
+  o.fit_temperature = false;
+  o.threads = 1;
+  for (auto _ : state) benchmark::DoNotOptimize(model.train(train, {}, o));
+  state.counters["train_windows/s"] =
+      benchmark::Counter(train.count, benchmark::Counter::kIsIterationInvariantRate);
+  state.SetLabel(spec.architecture);
+}
+BENCHMARK(BM_PaperModelTraining)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->Iterations(2);
+
+}  // namespace
+}  // namespace regolith
+
+BENCHMARK_MAIN();
