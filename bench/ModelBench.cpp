@@ -56,9 +56,8 @@ void BM_PaperModelInference(benchmark::State& state) {
   const double flops = 2.0 * kPasses *
                        classifier::multiplyAddsPerPass(spec, kImuChannels, window, kClasses) *
                        windows;
-  state.counters["ms_per_window"] =
-      benchmark::Counter(windows * 1e-3, benchmark::Counter::kIsIterationInvariantRate |
-                                             benchmark::Counter::kInvert);
+  state.counters["ms_per_window"] = benchmark::Counter(
+      windows * 1e-3, benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
   state.counters["GFLOP/s"] =
       benchmark::Counter(flops * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
   state.counters["windows/s"] =

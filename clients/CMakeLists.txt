@@ -1,6 +1,7 @@
 # The client library: gRPC client, server process control, offline tools and the demo.
 add_library(regolith_clients STATIC
   src/Demo.cpp
+  src/EvalReport.cpp
   src/OfflineTools.cpp
   src/RegolithClient.cpp
   src/RouteReport.cpp

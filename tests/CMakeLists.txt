@@ -32,3 +32,6 @@ regolith_test(e2e_test
   LIBS regolith_clients regolith_planner)
 target_compile_definitions(e2e_test PRIVATE REGOLITH_SERVER_BINARY="$<TARGET_FILE:regolith-server>")
 add_dependencies(e2e_test regolith-server)
+regolith_test(clients_test
+  SOURCES clients/EvalReportTest.cpp
+  LIBS regolith_clients)

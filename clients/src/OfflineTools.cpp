@@ -255,9 +255,13 @@ absl::StatusOr<EvalResult> evaluate(const std::string& model_dir,
   }
   auto prediction = bundle->classifier().predict(loaded->parts.test);
   if (!prediction.ok()) return prediction.status();
-  return EvalResult{classifier::computeMetrics(*prediction, loaded->parts.test.labels,
-                                               static_cast<int>(info.class_names.size())),
-                    info.class_names};
+  EvalResult result;
+  result.metrics = classifier::computeMetrics(*prediction, loaded->parts.test.labels,
+                                              static_cast<int>(info.class_names.size()));
+  result.class_names = info.class_names;
+  result.windows.prediction = std::move(*prediction);
+  result.windows.labels = loaded->parts.test.labels;
+  return result;
 }
 
 absl::StatusOr<nlohmann::json> summariseDataset(const std::string& data, const std::string& root,

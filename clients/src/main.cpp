@@ -196,6 +196,9 @@ int main(int argc, char** argv) {
   eval->add_option("--root", data_root, "dataset root, overriding the spec's");
   addSplitFlags(eval, eval_split, split_by);
   eval->add_option("--json", json_path, "write metrics as JSON ('-' for stdout)");
+  std::string report_path;
+  eval->add_option("--report", report_path,
+                   "write an HTML report (confusion matrix, reliability diagram, entropy plots)");
 
   // replay
   std::string log_path, rover_id = "rover-1";
@@ -309,6 +312,13 @@ int main(int argc, char** argv) {
     if (!m.ok()) return report(m.status(), "eval");
     regolith::clients::printMetrics(std::cout, m->metrics, m->class_names);
     writeJson(json_path, regolith::clients::metricsJson(m->metrics, m->class_names));
+    if (!report_path.empty()) {
+      std::ofstream html(report_path);
+      html << regolith::clients::evalReportHtml("Regolith evaluation: " + model_dir, m->metrics,
+                                                m->class_names, m->windows);
+      if (!html) return report(absl::PermissionDeniedError(report_path + ": cannot write"), "eval");
+      std::cout << "report written to " << report_path << "\n";
+    }
     return 0;
   }
   if (*demo) return regolith::clients::runDemo(demo_options);

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "regolith/clients/EvalReport.h"
 #include "regolith/classifier/Dataset.h"
 #include "regolith/classifier/Metrics.h"
 #include "regolith/classifier/TerrainClassifier.h"
@@ -67,6 +68,7 @@ absl::StatusOr<nlohmann::json> crossValidate(const TrainCommand& command, std::o
 struct EvalResult {
   classifier::ClassificationMetrics metrics;
   std::vector<std::string> class_names;  // the bundle's
+  EvaluatedWindows windows;              // the test part's predictions, for reports
 };
 
 absl::StatusOr<EvalResult> evaluate(const std::string& model_dir,
