@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Installs every Debian bookworm package Regolith needs to build, test and run.
 # Idempotent: installs only what is missing. Works as root, through sudo otherwise.
+#   scripts/setup.sh                 build, test and run
+#   scripts/setup.sh --python-bench  also python3-torch, for bench/python (not needed by CI)
 set -euo pipefail
 
 PACKAGES=(
@@ -13,6 +15,9 @@ PACKAGES=(
   libeigen3-dev libyaml-cpp-dev libcli11-dev libspdlog-dev libabsl-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev libbenchmark-dev
 )
+if [ "${1:-}" = "--python-bench" ]; then
+  PACKAGES+=(python3-torch)
+fi
 
 missing=()
 for p in "${PACKAGES[@]}"; do
