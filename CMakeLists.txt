@@ -55,6 +55,7 @@ add_subdirectory(classifier)
 add_subdirectory(mapping)
 add_subdirectory(planner)
 add_subdirectory(sim)
+add_subdirectory(tuning)
 add_subdirectory(server)
 add_subdirectory(clients)
 

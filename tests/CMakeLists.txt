@@ -35,3 +35,6 @@ add_dependencies(e2e_test regolith-server)
 regolith_test(clients_test
   SOURCES clients/EvalReportTest.cpp
   LIBS regolith_clients)
+regolith_test(tuning_test
+  SOURCES tuning/TuningTest.cpp
+  LIBS regolith_tuning absl::strings)

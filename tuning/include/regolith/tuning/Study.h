@@ -1,0 +1,86 @@
+#pragma once
+// A hyperparameter study: BOHB, plain Hyperband (same brackets, uniform sampling) or random
+// search (random configurations at the maximum budget, as many as fit in the same total
+// epochs), over a SearchSpace and an objective that trains at a budget and returns a loss.
+//
+// Every finished run is appended to <out>/runs.jsonl (one JSON object per line, flushed and
+// fsync'd) the moment it finishes; rerunning the same study replays the schedule and reuses the
+// recorded runs instead of redoing them. Runs of one rung go to `workers` threads; their
+// results are applied to the model in job order once the rung is complete, and a bracket's first
+// rung is sampled when the bracket starts, so the study does not depend on which parallel run
+// finishes first. (HpBandSter samples each configuration when a worker frees up and may start
+// the next bracket before the last rung ends; here a rung is a barrier.)
+
+#include <cstdint>
+#include <functional>
+#include <nlohmann/json.hpp>
+#include <ostream>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "regolith/tuning/Bohb.h"
+#include "regolith/tuning/Hyperband.h"
+#include "regolith/tuning/SearchSpace.h"
+
+namespace regolith::tuning {
+
+enum class Method { kBohb, kHyperband, kRandom };
+absl::StatusOr<Method> methodFromName(const std::string& name);
+const char* methodName(Method m);
+
+struct StudyOptions {
+  Method method = Method::kBohb;
+  double min_budget = 1, max_budget = 50, eta = 3;
+  int iterations = 20;
+  int workers = 1;
+  std::uint64_t seed = 1;
+  std::string out_dir;
+  BohbOptions bohb;
+};
+
+struct RunContext {
+  std::string config_id;  // "<iteration>-<index>" as HpBandSter's (iteration, 0, index)
+  double budget = 0;
+  std::uint64_t seed = 0;  // derived from the study seed and the config id
+  bool max_budget = false;
+};
+
+struct RunOutcome {
+  double loss = 0;  // lower is better; NaN / inf count as failed
+  nlohmann::json metrics = nlohmann::json::object();
+};
+
+// Returning an error (or throwing) records a failed run with loss +inf; the study goes on.
+using Objective = std::function<absl::StatusOr<RunOutcome>(const Config&, const RunContext&)>;
+
+struct RunRecord {
+  int job = 0;  // position in the schedule
+  int iteration = 0, rung = 0;
+  std::string config_id;
+  Vector vector;
+  Config config;
+  double budget = 0, loss = 0, seconds = 0;
+  bool failed = false, model_based = false, resumed = false;
+  std::string error;
+  nlohmann::json metrics;
+};
+
+struct StudyResult {
+  std::vector<RunRecord> runs;
+  int resumed_runs = 0;
+  double total_epochs = 0;  // sum of the budgets of every run, resumed included
+  int incumbent = -1;       // index in runs of the best run at the maximum budget
+  // Best loss at the maximum budget so far, after each run in schedule order, with the epochs
+  // spent up to it: the anytime curve for comparing methods.
+  std::vector<std::pair<double, double>> best_loss_vs_epochs;
+};
+
+// InvalidArgument for bad options or space; FailedPrecondition when <out>/runs.jsonl belongs to
+// another study (different options, seed or space) or is corrupt, naming the line.
+absl::StatusOr<StudyResult> runStudy(const SearchSpace& space, const StudyOptions& options,
+                                     const Objective& objective, std::ostream& progress);
+
+nlohmann::json runJson(const RunRecord& r);
+
+}  // namespace regolith::tuning
