@@ -8,7 +8,7 @@ add_library(regolith_clients STATIC
   src/ServerProcess.cpp)
 target_include_directories(regolith_clients PUBLIC include)
 target_link_libraries(regolith_clients
-  PUBLIC regolith_proto regolith_proto_std regolith_classifier regolith_sim regolith_mapping regolith_planner nlohmann_json::nlohmann_json
+  PUBLIC regolith_proto regolith_proto_std regolith_classifier regolith_tuning regolith_sim regolith_mapping regolith_planner nlohmann_json::nlohmann_json
   PRIVATE absl::strings absl::str_format)
 regolith_target(regolith_clients)
 

@@ -4,12 +4,14 @@
 #include <fstream>
 #include <iomanip>
 #include <optional>
+#include <sstream>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "regolith/classifier/DatasetLoader.h"
 #include "regolith/classifier/LabelledCsv.h"
 #include "regolith/classifier/ModelBundle.h"
+#include "regolith/tuning/Hyperband.h"
 
 namespace regolith::clients {
 namespace fs = std::filesystem;
@@ -113,6 +115,36 @@ std::vector<int> classCounts(const classifier::WindowBatch& b, std::size_t class
   return counts;
 }
 
+// What a trained model's bundle says about it: spec, data contract, split and test metrics.
+classifier::BundleInfo bundleInfo(const TrainCommand& c, const Loaded& l,
+                                  const classifier::ModelSpec& spec,
+                                  const classifier::ClassificationMetrics& test,
+                                  const classifier::TrainReport& report) {
+  classifier::BundleInfo info;
+  info.model_id = absl::StrCat(spec.architecture, "-", spec.uq_method, "-", c.input_set, "-w",
+                               c.windows.window_samples, "-s", c.training.seed);
+  info.spec = spec;  // with the fitted temperature
+  info.class_names = l.dataset.class_names;
+  info.input_channels = l.channels;
+  info.sample_rate_hz = l.spec.rate_hz;
+  info.windows = c.windows;
+  info.normalizer = l.parts.normalizer;
+  info.metrics = {{"test_accuracy", test.accuracy},
+                  {"test_f1_weighted", test.f1_weighted},
+                  {"test_ece_top_label", test.ece_top_label},
+                  {"test_entropy_mean", test.entropy_mean},
+                  {"test_windows", static_cast<double>(test.windows)},
+                  {"best_epoch", static_cast<double>(report.best_epoch)},
+                  {"temperature", report.temperature},
+                  {"train_windows_per_s", report.windows_per_second},
+                  {"split_seed", static_cast<double>(c.split.seed)},
+                  {"split_by_recording", c.split.by == classifier::SplitBy::kRecording ? 1.0 : 0.0},
+                  {"split_folds", static_cast<double>(c.split.folds)},
+                  {"split_fold", static_cast<double>(c.split.fold)},
+                  {"split_block_seconds", c.split.block_seconds}};
+  return info;
+}
+
 }  // namespace
 
 absl::StatusOr<TrainResult> train(const TrainCommand& c, std::ostream& progress) {
@@ -166,28 +198,7 @@ absl::StatusOr<TrainResult> train(const TrainCommand& c, std::ostream& progress)
   result.validation_windows = static_cast<std::size_t>(l.parts.validation.count);
   result.test_windows = static_cast<std::size_t>(l.parts.test.count);
 
-  classifier::BundleInfo info;
-  info.model_id = absl::StrCat(c.model.architecture, "-", c.model.uq_method, "-", c.input_set, "-w",
-                               c.windows.window_samples, "-s", c.training.seed);
-  info.spec = model->spec();  // with the fitted temperature
-  info.class_names = classes;
-  info.input_channels = l.channels;
-  info.sample_rate_hz = l.spec.rate_hz;
-  info.windows = c.windows;
-  info.normalizer = l.parts.normalizer;
-  info.metrics = {{"test_accuracy", result.test.accuracy},
-                  {"test_f1_weighted", result.test.f1_weighted},
-                  {"test_ece_top_label", result.test.ece_top_label},
-                  {"test_entropy_mean", result.test.entropy_mean},
-                  {"test_windows", static_cast<double>(result.test_windows)},
-                  {"best_epoch", static_cast<double>(report->best_epoch)},
-                  {"temperature", report->temperature},
-                  {"train_windows_per_s", report->windows_per_second},
-                  {"split_seed", static_cast<double>(c.split.seed)},
-                  {"split_by_recording", c.split.by == classifier::SplitBy::kRecording ? 1.0 : 0.0},
-                  {"split_folds", static_cast<double>(c.split.folds)},
-                  {"split_fold", static_cast<double>(c.split.fold)},
-                  {"split_block_seconds", c.split.block_seconds}};
+  auto info = bundleInfo(c, l, model->spec(), result.test, *report);
   classifier::ModelBundle bundle(std::move(info), std::move(*model));
   if (auto s = bundle.save(c.out_dir); !s.ok()) return s;
   return result;
@@ -394,6 +405,167 @@ void printMetrics(std::ostream& out, const classifier::ClassificationMetrics& m,
     for (int v : m.confusion[k]) out << ' ' << v;
     out << '\n';
   }
+}
+
+}  // namespace regolith::clients
+
+namespace regolith::clients {
+
+std::vector<std::string> tunableParameters() {
+  std::vector<std::string> names = {"conv_layers", "lstm_layers", "layers",   "pool",
+                                    "batch_size",  "dropout",     "learning_rate"};
+  for (int k = 1; k <= 3; ++k) {
+    for (const char* base : {"filters_", "kernel_", "lstm_units_"}) names.push_back(absl::StrCat(base, k));
+  }
+  return names;
+}
+
+namespace {
+
+// Maps a sampled configuration onto the network and training options; parameters absent from
+// the space keep the command's values.
+void applyConfig(const tuning::Config& cfg, classifier::ModelSpec& spec,
+                 classifier::TrainOptions& training) {
+  const auto layerCount = [&](const char* name, std::size_t current) {
+    return static_cast<std::size_t>(cfg.number(name, cfg.number("layers", static_cast<double>(current))));
+  };
+  const auto perLayer = [&](std::vector<int>& values, std::size_t layers, const char* base) {
+    values.resize(layers, values.empty() ? 16 : values.back());
+    for (std::size_t k = 0; k < layers; ++k) {
+      values[k] = static_cast<int>(cfg.number(absl::StrCat(base, k + 1), values[k]));
+    }
+  };
+  if (spec.architecture == "cnn" || spec.architecture == "cnn-lstm") {
+    const auto layers = layerCount("conv_layers", spec.filters.size());
+    perLayer(spec.filters, layers, "filters_");
+    perLayer(spec.kernels, layers, "kernel_");
+  }
+  if (spec.architecture == "lstm" || spec.architecture == "cnn-lstm") {
+    perLayer(spec.lstm_units, layerCount("lstm_layers", spec.lstm_units.size()), "lstm_units_");
+  }
+  spec.pool = static_cast<int>(cfg.number("pool", spec.pool));
+  spec.dropout = static_cast<float>(cfg.number("dropout", spec.dropout));
+  training.batch_size = static_cast<int>(cfg.number("batch_size", training.batch_size));
+  training.learning_rate = cfg.number("learning_rate", training.learning_rate);
+}
+
+}  // namespace
+
+absl::StatusOr<std::string> scheduleText(double min_budget, double max_budget, double eta,
+                                         int iterations) {
+  auto brackets = tuning::hyperbandBrackets(min_budget, max_budget, eta);
+  if (!brackets.ok()) return brackets.status();
+  std::ostringstream out;
+  out << absl::StrFormat("Hyperband brackets for budgets %.4g..%.4g, eta %.4g (%d brackets):\n",
+                         min_budget, max_budget, eta, brackets->size());
+  double cycle = 0;
+  for (const auto& b : *brackets) {
+    out << absl::StrFormat("  s = %d:", b.s);
+    for (const auto& r : b.rungs) out << absl::StrFormat("  %d x %.2f", r.configs, r.budget);
+    out << absl::StrFormat("   (%.1f epochs)\n", b.totalBudget());
+    cycle += b.totalBudget();
+  }
+  double total = 0;
+  int runs = 0;
+  for (int i = 0; i < iterations; ++i) {
+    const auto& b = tuning::bracketOfIteration(*brackets, i);
+    total += b.totalBudget();
+    for (const auto& r : b.rungs) runs += r.configs;
+  }
+  out << absl::StrFormat("one cycle of all brackets: %.1f epochs; %d iterations: %d runs, %.1f epochs\n",
+                         cycle, iterations, runs, total);
+  return out.str();
+}
+
+absl::StatusOr<nlohmann::json> tune(const TuneCommand& c, std::ostream& progress) {
+  auto space = tuning::SearchSpace::paperSpace(c.train.model.architecture);
+  if (!space.ok()) return space.status();
+  if (!c.space_yaml.empty()) {
+    space = tuning::SearchSpace::fromYaml(c.space_yaml, *space, tunableParameters());
+    if (!space.ok()) return space.status();
+  }
+  {
+    classifier::ModelSpec probe = c.train.model;
+    if (auto s = classifier::validateModelSpec(probe, 1, c.train.windows.window_samples, 2); !s.ok()) {
+      return s;
+    }
+  }
+  auto loaded = loadParts(c.train.data, c.train.root, c.train.input_set, nullptr, c.train.windows,
+                          c.train.split, std::nullopt);
+  if (!loaded.ok()) return loaded.status();
+  const Loaded& l = *loaded;
+  progress << absl::StrFormat("tune: %s + %s, %d channels, windows train %d / validation %d / test %d; %s, %d workers\n",
+                              c.train.model.architecture, c.train.model.uq_method, l.channels.size(),
+                              l.parts.train.count, l.parts.validation.count, l.parts.test.count,
+                              tuning::methodName(c.study.method), c.study.workers);
+  if (l.parts.validation.count == 0) return absl::FailedPreconditionError("tune: the split leaves no validation windows");
+  classifier::setLibTorchThreads(1);  // each evaluation single-threaded; workers run in parallel
+  const int classes = static_cast<int>(l.dataset.class_names.size());
+  const auto bundles = fs::path(c.study.out_dir) / "bundles";
+
+  const tuning::Objective objective = [&](const tuning::Config& cfg,
+                                          const tuning::RunContext& ctx) -> absl::StatusOr<tuning::RunOutcome> {
+    classifier::ModelSpec spec = c.train.model;
+    classifier::TrainOptions training = c.train.training;
+    applyConfig(cfg, spec, training);
+    training.epochs = std::max(1, static_cast<int>(std::lround(ctx.budget)));
+    training.patience = training.epochs;  // the budget is the number of epochs
+    training.seed = ctx.seed;
+    training.threads = 0;
+    auto model = classifier::TerrainClassifier::create(spec, static_cast<int>(l.channels.size()),
+                                                       c.train.windows.window_samples, classes, ctx.seed);
+    if (!model.ok()) return model.status();
+    auto report = model->train(l.parts.train, l.parts.validation, training);
+    if (!report.ok()) return report.status();
+    double best = INFINITY, val_acc = 0;
+    for (const auto& e : report->epochs) {
+      if (e.validation_loss < best) best = e.validation_loss, val_acc = e.validation_accuracy;
+    }
+    auto prediction = model->predict(l.parts.test);
+    if (!prediction.ok()) return prediction.status();
+    const auto test = classifier::computeMetrics(*prediction, l.parts.test.labels, classes);
+    tuning::RunOutcome out;
+    out.loss = best;
+    out.metrics = metricsJson(test, l.dataset.class_names);
+    out.metrics["validation_accuracy"] = val_acc;
+    out.metrics["epochs"] = training.epochs;
+    out.metrics["train_seconds"] = report->seconds;
+    if (ctx.max_budget) {
+      TrainCommand tc = c.train;
+      tc.training = training;
+      auto info = bundleInfo(tc, l, model->spec(), test, *report);  // before the model moves
+      classifier::ModelBundle bundle(std::move(info), std::move(*model));
+      if (auto s = bundle.save((bundles / ctx.config_id).string()); !s.ok()) return s;
+    }
+    return out;
+  };
+  auto result = tuning::runStudy(*space, c.study, objective, progress);
+  if (!result.ok()) return result.status();
+
+  nlohmann::json summary = {{"method", tuning::methodName(c.study.method)},
+                            {"architecture", c.train.model.architecture},
+                            {"uq_method", c.train.model.uq_method},
+                            {"runs", result->runs.size()},
+                            {"resumed_runs", result->resumed_runs},
+                            {"total_epochs", result->total_epochs}};
+  auto curve = nlohmann::json::array();
+  for (const auto& [epochs, loss] : result->best_loss_vs_epochs) {
+    curve.push_back({epochs, std::isfinite(loss) ? nlohmann::json(loss) : nlohmann::json(nullptr)});
+  }
+  summary["best_loss_vs_epochs"] = curve;
+  if (result->incumbent >= 0) {
+    const auto& r = result->runs[static_cast<std::size_t>(result->incumbent)];
+    summary["incumbent"] = tuning::runJson(r);
+    const auto incumbent = fs::path(c.study.out_dir) / "incumbent";
+    std::error_code ec;
+    fs::remove_all(incumbent, ec);
+    fs::copy(bundles / r.config_id, incumbent, fs::copy_options::recursive, ec);
+    if (ec) return absl::DataLossError(absl::StrCat(incumbent.string(), ": ", ec.message()));
+    progress << absl::StrFormat("incumbent %s (validation loss %.4f, test accuracy %.3f) -> %s\n", r.config_id,
+                                r.loss, r.metrics.value("accuracy", 0.0), incumbent.string());
+  }
+  std::ofstream(fs::path(c.study.out_dir) / "summary.json") << summary.dump(2) << "\n";
+  return summary;
 }
 
 }  // namespace regolith::clients

@@ -186,6 +186,35 @@ int main(int argc, char** argv) {
   train->add_flag("--cross-validate", cross_validate, "train every fold of --folds and report mean ± std");
   train->add_option("--json", json_path, "write the test metrics as JSON ('-' for stdout)");
 
+  // tune
+  regolith::clients::TuneCommand tune_cmd;
+  std::string tune_method = "bohb";
+  bool print_schedule = false;
+  auto* tune = app.add_subcommand("tune", "BOHB / Hyperband / random search over the paper's space");
+  tune->add_flag("--print-schedule", print_schedule, "print the brackets and total epochs, train nothing");
+  tune->add_option("--data", tune_cmd.train.data, "dataset spec (YAML), or a folder with dataset.yaml");
+  tune->add_option("--root", tune_cmd.train.root, "dataset root, overriding the spec's");
+  tune->add_option("--out", tune_cmd.study.out_dir, "study folder (runs.jsonl, bundles/, incumbent/)");
+  tune->add_option("--inputs", tune_cmd.train.input_set)->capture_default_str();
+  tune->add_option("--arch", tune_cmd.train.model.architecture)->capture_default_str();
+  tune->add_option("--uq", tune_cmd.train.model.uq_method)->capture_default_str();
+  tune->add_option("--mc-samples", tune_cmd.train.model.mc_samples)->capture_default_str();
+  tune->add_option("--members", tune_cmd.train.model.ensemble_members)->capture_default_str();
+  tune->add_option("--method", tune_method, "bohb, hyperband or random")->capture_default_str();
+  tune->add_option("--min-budget", tune_cmd.study.min_budget, "epochs")->capture_default_str();
+  tune->add_option("--max-budget", tune_cmd.study.max_budget, "epochs")->capture_default_str();
+  tune->add_option("--eta", tune_cmd.study.eta)->capture_default_str();
+  tune->add_option("--iterations", tune_cmd.study.iterations, "Hyperband iterations (brackets run)")
+      ->capture_default_str();
+  tune->add_option("--workers", tune_cmd.study.workers, "parallel evaluations (threads)")->capture_default_str();
+  tune->add_option("--seed", tune_cmd.study.seed)->capture_default_str();
+  tune->add_option("--lr", tune_cmd.train.training.learning_rate, "Adam learning rate unless tuned")
+      ->capture_default_str();
+  tune->add_option("--space", tune_cmd.space_yaml, "YAML overriding the search space");
+  tune->add_option("--json", json_path, "write the study summary as JSON ('-' for stdout)");
+  addWindowFlags(tune, tune_cmd.train.windows);
+  addSplitFlags(tune, tune_cmd.train.split, split_by);
+
   // eval
   std::string model_dir, data_path, data_root;
   regolith::classifier::SplitOptions eval_split;
@@ -288,6 +317,26 @@ int main(int argc, char** argv) {
     if (!r.ok()) return report(r.status(), "simulate");
     std::cout << absl::StrFormat("wrote %d logs (%d samples) and %s\n", r->logs.size(), r->samples,
                                  r->ground_truth);
+    return 0;
+  }
+  if (*tune) {
+    auto method = regolith::tuning::methodFromName(tune_method);
+    if (!method.ok()) return report(method.status(), "--method");
+    tune_cmd.study.method = *method;
+    tune_cmd.train.split.by = tc.split.by;
+    if (print_schedule) {
+      auto text = regolith::clients::scheduleText(tune_cmd.study.min_budget, tune_cmd.study.max_budget,
+                                                  tune_cmd.study.eta, tune_cmd.study.iterations);
+      if (!text.ok()) return report(text.status(), "tune");
+      std::cout << *text;
+      return 0;
+    }
+    if (tune_cmd.train.data.empty() || tune_cmd.study.out_dir.empty()) {
+      return report(absl::InvalidArgumentError("--data and --out are required (or --print-schedule)"), "tune");
+    }
+    auto summary = regolith::clients::tune(tune_cmd, std::cout);
+    if (!summary.ok()) return report(summary.status(), "tune");
+    writeJson(json_path, *summary);
     return 0;
   }
   if (*train && cross_validate) {

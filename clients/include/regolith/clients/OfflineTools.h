@@ -12,6 +12,7 @@
 #include "regolith/classifier/Metrics.h"
 #include "regolith/classifier/TerrainClassifier.h"
 #include "regolith/sim/Rover.h"
+#include "regolith/tuning/Study.h"
 #include "regolith/sim/Site.h"
 
 namespace regolith::clients {
@@ -61,6 +62,23 @@ absl::StatusOr<TrainResult> train(const TrainCommand& command, std::ostream& pro
 // Trains one bundle per fold (<out>/fold-K) and reports mean ± std of the test metrics; also
 // writes <out>/cv.json.
 absl::StatusOr<nlohmann::json> crossValidate(const TrainCommand& command, std::ostream& progress);
+
+// A BOHB / Hyperband / random-search study over the paper's search space for one architecture
+// and UQ method. Each run trains round(budget) epochs (at least 1) on the training part, one
+// LibTorch thread per worker, and reports its best validation cross-entropy as the loss plus
+// test-part metrics. Runs at the maximum budget keep their bundle in <out>/bundles/<config>;
+// the best of them is copied to <out>/incumbent, ready for the server. Writes
+// <out>/summary.json and returns it.
+struct TuneCommand {
+  TrainCommand train;  // data, inputs, windows, split, model (architecture, uq, M), seed
+  tuning::StudyOptions study;
+  std::string space_yaml;  // optional override of the paper's space
+};
+std::vector<std::string> tunableParameters();
+absl::StatusOr<nlohmann::json> tune(const TuneCommand& command, std::ostream& progress);
+// The brackets a study will run (configs and budget per rung, total epochs), for sizing it.
+absl::StatusOr<std::string> scheduleText(double min_budget, double max_budget, double eta,
+                                         int iterations);
 
 // Re-creates the split the bundle was trained with (same seed and block length) and
 // evaluates the bundle on the test part of the dataset. FailedPrecondition when the dataset's
