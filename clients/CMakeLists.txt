@@ -2,6 +2,7 @@
 add_library(regolith_clients STATIC
   src/Demo.cpp
   src/EvalReport.cpp
+  src/StudyReport.cpp
   src/OfflineTools.cpp
   src/RegolithClient.cpp
   src/RouteReport.cpp

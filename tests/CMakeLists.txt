@@ -33,7 +33,7 @@ regolith_test(e2e_test
 target_compile_definitions(e2e_test PRIVATE REGOLITH_SERVER_BINARY="$<TARGET_FILE:regolith-server>")
 add_dependencies(e2e_test regolith-server)
 regolith_test(clients_test
-  SOURCES clients/EvalReportTest.cpp
+  SOURCES clients/EvalReportTest.cpp clients/StudyReportTest.cpp
   LIBS regolith_clients)
 regolith_test(tuning_test
   SOURCES tuning/TuningTest.cpp

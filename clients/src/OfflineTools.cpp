@@ -11,7 +11,10 @@
 #include "regolith/classifier/DatasetLoader.h"
 #include "regolith/classifier/LabelledCsv.h"
 #include "regolith/classifier/ModelBundle.h"
+#include "regolith/clients/StudyReport.h"
 #include "regolith/tuning/Hyperband.h"
+
+#include <yaml-cpp/yaml.h>
 
 namespace regolith::clients {
 namespace fs = std::filesystem;
@@ -545,6 +548,11 @@ absl::StatusOr<nlohmann::json> tune(const TuneCommand& c, std::ostream& progress
   nlohmann::json summary = {{"method", tuning::methodName(c.study.method)},
                             {"architecture", c.train.model.architecture},
                             {"uq_method", c.train.model.uq_method},
+                            {"inputs", c.train.input_set},
+                            {"window", c.train.windows.window_samples},
+                            {"step", c.train.windows.step_samples},
+                            {"subsample", c.train.windows.stride},
+                            {"max_budget", c.study.max_budget},
                             {"runs", result->runs.size()},
                             {"resumed_runs", result->resumed_runs},
                             {"total_epochs", result->total_epochs}};
@@ -566,6 +574,93 @@ absl::StatusOr<nlohmann::json> tune(const TuneCommand& c, std::ostream& progress
   }
   std::ofstream(fs::path(c.study.out_dir) / "summary.json") << summary.dump(2) << "\n";
   return summary;
+}
+
+}  // namespace regolith::clients
+
+namespace regolith::clients {
+
+absl::StatusOr<nlohmann::json> tuneGrid(const TuneCommand& base, const std::string& grid_yaml,
+                                        std::ostream& progress) {
+  YAML::Node g;
+  try {
+    g = YAML::LoadFile(grid_yaml);
+  } catch (const YAML::Exception& e) {
+    return absl::InvalidArgumentError(absl::StrCat(grid_yaml, ": ", e.what()));
+  }
+  std::vector<TuneCommand> studies;
+  try {
+    const auto list = [&](const char* key, std::vector<std::string> fallback) {
+      return g[key] ? g[key].as<std::vector<std::string>>() : fallback;
+    };
+    const auto inputs = list("inputs", {base.train.input_set});
+    const auto uqs = list("uq", {base.train.model.uq_method});
+    const auto archs = list("architectures", {base.train.model.architecture});
+    std::vector<classifier::WindowSpec> sequences;
+    if (g["sequences"]) {
+      int row = 0;
+      for (const auto& s : g["sequences"]) {
+        classifier::WindowSpec w;
+        if (!s["window"] || !s["step"]) {
+          return absl::InvalidArgumentError(
+              absl::StrCat(grid_yaml, ": sequences[", row, "] needs window and step"));
+        }
+        w.window_samples = s["window"].as<int>();
+        w.step_samples = s["step"].as<int>();
+        w.stride = s["subsample"] ? s["subsample"].as<int>() : 1;
+        if (w.window_samples < 1 || w.step_samples < 1 || w.stride < 1) {
+          return absl::InvalidArgumentError(
+              absl::StrCat(grid_yaml, ": sequences[", row, "]: window, step and subsample must be >= 1"));
+        }
+        sequences.push_back(w);
+        ++row;
+      }
+    } else {
+      sequences.push_back(base.train.windows);
+    }
+    for (const auto& in : inputs) {
+      for (const auto& uq : uqs) {
+        for (const auto& arch : archs) {
+          for (const auto& w : sequences) {
+            TuneCommand t = base;
+            t.train.input_set = in;
+            t.train.model.uq_method = uq;
+            t.train.model.architecture = arch;
+            t.train.windows = w;
+            const auto name = absl::StrCat(in, "-", uq, "-", arch, "-w", w.window_samples, "-s",
+                                           w.step_samples, w.stride > 1 ? absl::StrCat("-f", w.stride) : "");
+            t.study.out_dir = (fs::path(base.study.out_dir) / name).string();
+            if (auto st = classifier::validateModelSpec(t.train.model, 1, w.window_samples, 2); !st.ok()) {
+              return absl::InvalidArgumentError(absl::StrCat(grid_yaml, ": study ", name, ": ", st.message()));
+            }
+            if (auto sp = tuning::SearchSpace::paperSpace(arch); !sp.ok()) {
+              return absl::InvalidArgumentError(absl::StrCat(grid_yaml, ": study ", name, ": ", sp.status().message()));
+            }
+            studies.push_back(std::move(t));
+          }
+        }
+      }
+    }
+  } catch (const YAML::Exception& e) {
+    return absl::InvalidArgumentError(absl::StrCat(grid_yaml, ": ", e.what()));
+  }
+  auto finished = nlohmann::json::array();
+  for (std::size_t i = 0; i < studies.size(); ++i) {
+    progress << absl::StrFormat("=== study %d/%d: %s\n", i + 1, studies.size(),
+                                fs::path(studies[i].study.out_dir).filename().string());
+    auto summary = tune(studies[i], progress);
+    if (!summary.ok()) {
+      return absl::Status(summary.status().code(),
+                          absl::StrCat("study ", studies[i].study.out_dir, ": ", summary.status().message()));
+    }
+    finished.push_back(fs::path(studies[i].study.out_dir).filename().string());
+  }
+  auto report = writeStudyReport(base.study.out_dir);
+  if (!report.ok()) return report.status();
+  progress << absl::StrFormat("report: %s/report.html (%d candidates, %d selected)\n", base.study.out_dir,
+                              (*report)["candidates"].get<int>(), (*report)["selected"].get<int>());
+  (*report)["studies"] = finished;
+  return *report;
 }
 
 }  // namespace regolith::clients

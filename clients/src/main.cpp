@@ -7,6 +7,7 @@
 #include "regolith/classifier/LabelledCsv.h"
 #include "regolith/clients/Demo.h"
 #include "regolith/clients/OfflineTools.h"
+#include "regolith/clients/StudyReport.h"
 #include "regolith/clients/RegolithClient.h"
 #include "regolith/clients/RouteReport.h"
 #include "regolith/mapping/Export.h"
@@ -215,6 +216,14 @@ int main(int argc, char** argv) {
   addWindowFlags(tune, tune_cmd.train.windows);
   addSplitFlags(tune, tune_cmd.train.split, split_by);
 
+  std::string grid_yaml;
+  tune->add_option("--grid", grid_yaml,
+                   "study grid YAML (inputs x uq x architectures x sequences): one study each, then a report");
+  auto* tune_report = app.add_subcommand("tune-report", "candidate table and figures over finished studies");
+  std::string studies_dir;
+  tune_report->add_option("--studies", studies_dir, "a study folder or a folder of studies")->required();
+  tune_report->add_option("--json", json_path, "write the report as JSON ('-' for stdout)");
+
   // eval
   std::string model_dir, data_path, data_root;
   regolith::classifier::SplitOptions eval_split;
@@ -334,9 +343,18 @@ int main(int argc, char** argv) {
     if (tune_cmd.train.data.empty() || tune_cmd.study.out_dir.empty()) {
       return report(absl::InvalidArgumentError("--data and --out are required (or --print-schedule)"), "tune");
     }
-    auto summary = regolith::clients::tune(tune_cmd, std::cout);
+    auto summary = grid_yaml.empty() ? regolith::clients::tune(tune_cmd, std::cout)
+                                     : regolith::clients::tuneGrid(tune_cmd, grid_yaml, std::cout);
     if (!summary.ok()) return report(summary.status(), "tune");
     writeJson(json_path, *summary);
+    return 0;
+  }
+  if (*tune_report) {
+    auto r = regolith::clients::writeStudyReport(studies_dir);
+    if (!r.ok()) return report(r.status(), "tune-report");
+    std::cout << "report: " << studies_dir << "/report.html (" << (*r)["candidates"] << " candidates, "
+              << (*r)["selected"] << " selected)\n";
+    writeJson(json_path, *r);
     return 0;
   }
   if (*train && cross_validate) {

@@ -24,7 +24,8 @@ TEST(Hyperband, BracketsAreHpBandSters) {
   const std::vector<std::vector<int>> configs = {{27, 9, 3, 1}, {9, 3, 1}, {6, 2}, {4}};
   for (std::size_t i = 0; i < 4; ++i) {
     ASSERT_EQ((*b)[i].rungs.size(), configs[i].size());
-    for (std::size_t k = 0; k < configs[i].size(); ++k) EXPECT_EQ((*b)[i].rungs[k].configs, configs[i][k]);
+    for (std::size_t k = 0; k < configs[i].size(); ++k)
+      EXPECT_EQ((*b)[i].rungs[k].configs, configs[i][k]);
   }
   const auto& first = (*b)[0].rungs;
   EXPECT_NEAR(first[0].budget, 50.0 / 27, 1e-9);

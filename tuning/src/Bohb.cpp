@@ -15,12 +15,12 @@ double normalCdf(double x) { return 0.5 * std::erfc(-x / std::sqrt(2.0)); }
 
 double normalQuantile(double p) {
   p = std::clamp(p, 1e-300, 1 - 1e-16);
-  static const double a[] = {-3.969683028665376e+01, 2.209460984245205e+02, -2.759285104469687e+02,
-                             1.383577518672690e+02, -3.066479806614716e+01, 2.506628277459239e+00};
+  static const double a[] = {-3.969683028665376e+01, 2.209460984245205e+02,  -2.759285104469687e+02,
+                             1.383577518672690e+02,  -3.066479806614716e+01, 2.506628277459239e+00};
   static const double b[] = {-5.447609879822406e+01, 1.615858368580409e+02, -1.556989798598866e+02,
                              6.680131188771972e+01, -1.328068155288572e+01};
   static const double c[] = {-7.784894002430293e-03, -3.223964580411365e-01, -2.400758277161838e+00,
-                             -2.549732539343734e+00, 4.374664141464968e+00, 2.938163982698783e+00};
+                             -2.549732539343734e+00, 4.374664141464968e+00,  2.938163982698783e+00};
   static const double d[] = {7.784695709041462e-03, 3.224671290700398e-01, 2.445134137142996e+00,
                              3.754408661907416e+00};
   double x;
@@ -95,8 +95,7 @@ std::optional<double> BohbSampler::modelBudget() const {
   return models_.rbegin()->first;
 }
 
-void BohbSampler::observe(const Vector& config, double budget, double loss,
-                          std::mt19937_64& rng) {
+void BohbSampler::observe(const Vector& config, double budget, double loss, std::mt19937_64& rng) {
   if (!std::isfinite(loss)) loss = INFINITY;
   // HpBandSter: nothing is recorded for budgets below the largest one with a model.
   if (!models_.empty() && models_.rbegin()->first > budget) return;
@@ -138,8 +137,9 @@ void BohbSampler::refit(double budget, std::mt19937_64& rng) {
   const int n = static_cast<int>(configs.size()), d = space_.dimensions();
   const int n_good = std::max(options_.min_points_in_model,
                               static_cast<int>(std::floor(options_.top_n_percent * n / 100)));
-  const int n_bad = std::max(options_.min_points_in_model,
-                             static_cast<int>(std::floor((100 - options_.top_n_percent) * n / 100)));
+  const int n_bad =
+      std::max(options_.min_points_in_model,
+               static_cast<int>(std::floor((100 - options_.top_n_percent) * n / 100)));
   std::vector<int> order(static_cast<std::size_t>(n));
   std::iota(order.begin(), order.end(), 0);
   std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return losses[a] < losses[b]; });

@@ -20,14 +20,13 @@ absl::StatusOr<std::vector<Bracket>> hyperbandBrackets(double min_budget, double
   }
   if (!(eta > 1)) return absl::InvalidArgumentError(absl::StrCat("eta must be > 1, got ", eta));
   // HpBandSter: max_SH_iter = -int(log(min/max) / log(eta)) + 1 (int truncates toward zero).
-  const int brackets =
-      -static_cast<int>(std::log(min_budget / max_budget) / std::log(eta)) + 1;
+  const int brackets = -static_cast<int>(std::log(min_budget / max_budget) / std::log(eta)) + 1;
   std::vector<Bracket> out;
   for (int i = 0; i < brackets; ++i) {
     Bracket b;
     b.s = brackets - 1 - i;
-    const double n0 = std::floor(std::floor(static_cast<double>(brackets) / (b.s + 1)) *
-                                 std::pow(eta, b.s));
+    const double n0 =
+        std::floor(std::floor(static_cast<double>(brackets) / (b.s + 1)) * std::pow(eta, b.s));
     for (int k = 0; k <= b.s; ++k) {
       Rung r;
       r.configs = std::max(static_cast<int>(n0 * std::pow(eta, -k)), 1);

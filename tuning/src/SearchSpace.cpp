@@ -45,10 +45,14 @@ double decodeNumber(const Parameter& p, double u) {
 
 const char* parameterTypeName(ParameterType t) {
   switch (t) {
-    case ParameterType::kInt: return "int";
-    case ParameterType::kFloat: return "float";
-    case ParameterType::kLogFloat: return "log-float";
-    case ParameterType::kCategorical: return "categorical";
+    case ParameterType::kInt:
+      return "int";
+    case ParameterType::kFloat:
+      return "float";
+    case ParameterType::kLogFloat:
+      return "log-float";
+    case ParameterType::kCategorical:
+      return "categorical";
   }
   return "?";
 }
@@ -110,8 +114,8 @@ Vector SearchSpace::sampleUniform(std::mt19937_64& rng) const {
   Vector v;
   for (const auto& p : params_) {
     if (p.type == ParameterType::kCategorical) {
-      v.push_back(static_cast<double>(std::uniform_int_distribution<int>(
-          0, static_cast<int>(p.choices.size()) - 1)(rng)));
+      v.push_back(static_cast<double>(
+          std::uniform_int_distribution<int>(0, static_cast<int>(p.choices.size()) - 1)(rng)));
     } else {
       v.push_back(unit(rng));
     }
@@ -126,8 +130,8 @@ void SearchSpace::deactivateInactive(Vector& v) const {
     if (p.parent.empty()) continue;
     const int parent = indexOf(params_, p.parent);
     const double pv = v[static_cast<std::size_t>(parent)];
-    if (std::isnan(pv) || decodeNumber(params_[static_cast<std::size_t>(parent)], pv) <
-                              p.parent_at_least) {
+    if (std::isnan(pv) ||
+        decodeNumber(params_[static_cast<std::size_t>(parent)], pv) < p.parent_at_least) {
       v[i] = std::nan("");
     }
   }
@@ -139,7 +143,8 @@ Config SearchSpace::decode(const Vector& v) const {
     if (std::isnan(v[i])) continue;
     const auto& p = params_[i];
     if (p.type == ParameterType::kCategorical) {
-      const auto k = std::clamp<long>(std::lround(v[i]), 0, static_cast<long>(p.choices.size()) - 1);
+      const auto k =
+          std::clamp<long>(std::lround(v[i]), 0, static_cast<long>(p.choices.size()) - 1);
       c.categories[p.name] = p.choices[static_cast<std::size_t>(k)];
     } else {
       c.numbers[p.name] = decodeNumber(p, v[i]);
@@ -223,7 +228,9 @@ absl::StatusOr<SearchSpace> SearchSpace::fromYaml(const std::string& path, const
                                                          ")"));
         }
         auto t = typeFromName(n["type"].as<std::string>());
-        if (!t.ok()) return absl::InvalidArgumentError(absl::StrCat(path, ": ", p.name, ": ", t.status().message()));
+        if (!t.ok())
+          return absl::InvalidArgumentError(
+              absl::StrCat(path, ": ", p.name, ": ", t.status().message()));
         p.type = *t;
         if (n["low"]) p.low = n["low"].as<double>();
         if (n["high"]) p.high = n["high"].as<double>();
@@ -243,9 +250,11 @@ absl::StatusOr<SearchSpace> SearchSpace::fromYaml(const std::string& path, const
   }
   SearchSpace out;
   for (auto& p : params) {
-    if (auto s = out.add(p); !s.ok()) return absl::InvalidArgumentError(absl::StrCat(path, ": ", s.message()));
+    if (auto s = out.add(p); !s.ok())
+      return absl::InvalidArgumentError(absl::StrCat(path, ": ", s.message()));
   }
-  if (auto s = out.validate(); !s.ok()) return absl::InvalidArgumentError(absl::StrCat(path, ": ", s.message()));
+  if (auto s = out.validate(); !s.ok())
+    return absl::InvalidArgumentError(absl::StrCat(path, ": ", s.message()));
   return out;
 }
 

@@ -66,14 +66,21 @@ nlohmann::json configJson(const Config& c) {
 nlohmann::json studyIdentity(const SearchSpace& space, const StudyOptions& o) {
   auto params = nlohmann::json::array();
   for (const auto& p : space.parameters()) {
-    params.push_back({{"name", p.name}, {"type", parameterTypeName(p.type)}, {"low", p.low},
-                      {"high", p.high}, {"choices", p.choices}, {"parent", p.parent},
+    params.push_back({{"name", p.name},
+                      {"type", parameterTypeName(p.type)},
+                      {"low", p.low},
+                      {"high", p.high},
+                      {"choices", p.choices},
+                      {"parent", p.parent},
                       {"at_least", p.parent_at_least}});
   }
   // Iterations and workers may change between sessions: a study can be extended.
-  return {{"method", methodName(o.method)}, {"min_budget", o.min_budget},
-          {"max_budget", o.max_budget},     {"eta", o.eta},
-          {"seed", o.seed},                 {"space", params}};
+  return {{"method", methodName(o.method)},
+          {"min_budget", o.min_budget},
+          {"max_budget", o.max_budget},
+          {"eta", o.eta},
+          {"seed", o.seed},
+          {"space", params}};
 }
 
 // Appends one JSON line and makes it durable before the run counts as recorded.
@@ -114,9 +121,12 @@ absl::StatusOr<Method> methodFromName(const std::string& name) {
 
 const char* methodName(Method m) {
   switch (m) {
-    case Method::kBohb: return "bohb";
-    case Method::kHyperband: return "hyperband";
-    case Method::kRandom: return "random";
+    case Method::kBohb:
+      return "bohb";
+    case Method::kHyperband:
+      return "hyperband";
+    case Method::kRandom:
+      return "random";
   }
   return "?";
 }
@@ -160,8 +170,9 @@ absl::StatusOr<StudyResult> runStudy(const SearchSpace& space, const StudyOption
     }
     if (stored != identity) {
       return absl::FailedPreconditionError(
-          absl::StrCat(o.out_dir, " holds another study (method, budgets, eta, seed or search "
-                                  "space differ); use a new --out"));
+          absl::StrCat(o.out_dir,
+                       " holds another study (method, budgets, eta, seed or search "
+                       "space differ); use a new --out"));
     }
   } else {
     std::ofstream(study_path) << identity.dump(2) << "\n";
@@ -194,8 +205,10 @@ absl::StatusOr<StudyResult> runStudy(const SearchSpace& space, const StudyOption
       } catch (const std::exception& e) {
         // A crash can leave a half-written last line; anything else is corruption.
         if (last) {
-          progress << absl::StrFormat("note: %s line %d is incomplete (interrupted write); "
-                                      "that run will be redone\n", runs_path, number);
+          progress << absl::StrFormat(
+              "note: %s line %d is incomplete (interrupted write); "
+              "that run will be redone\n",
+              runs_path, number);
           continue;
         }
         return absl::FailedPreconditionError(
@@ -308,7 +321,8 @@ absl::StatusOr<StudyResult> runStudy(const SearchSpace& space, const StudyOption
   if (o.method == Method::kRandom) {
     // The same total epochs as Hyperband's schedule, spent on full-budget runs.
     double total = 0;
-    for (int it = 0; it < o.iterations; ++it) total += bracketOfIteration(*brackets, it).totalBudget();
+    for (int it = 0; it < o.iterations; ++it)
+      total += bracketOfIteration(*brackets, it).totalBudget();
     const int count = std::max(1, static_cast<int>(std::lround(total / o.max_budget)));
     progress << absl::StrFormat("random search: %d configurations at budget %.3g (%.0f epochs)\n",
                                 count, o.max_budget, count * o.max_budget);
@@ -349,11 +363,11 @@ absl::StatusOr<StudyResult> runStudy(const SearchSpace& space, const StudyOption
   progress << absl::StrFormat(
       "study done: %d runs (%d resumed), %.0f epochs, %.0f s; best loss at budget %.3g: %s\n",
       result.runs.size(), result.resumed_runs, result.total_epochs,
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(),
-      o.max_budget,
-      result.incumbent >= 0 ? absl::StrFormat("%.4f (config %s)", result.runs[result.incumbent].loss,
-                                              result.runs[result.incumbent].config_id)
-                            : "none");
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(), o.max_budget,
+      result.incumbent >= 0
+          ? absl::StrFormat("%.4f (config %s)", result.runs[result.incumbent].loss,
+                            result.runs[result.incumbent].config_id)
+          : "none");
   return result;
 }
 

@@ -76,6 +76,15 @@ struct TuneCommand {
 };
 std::vector<std::string> tunableParameters();
 absl::StatusOr<nlohmann::json> tune(const TuneCommand& command, std::ostream& progress);
+// The paper's study grid, or any subset: one study per combination of the grid file's
+//   inputs: [imu, fused]            architectures: [cnn, lstm, cnn-lstm]
+//   uq: [mc-dropout, flipout]       sequences: [{window: 85, step: 5}, {window: 85, step: 5, subsample: 2}]
+// into <out>/<inputs>-<uq>-<arch>-w<window>-s<step>[-f<subsample>], each resumable; then
+// <out>/report.html and report.json over all candidates. Every combination is validated before
+// the first one trains.
+absl::StatusOr<nlohmann::json> tuneGrid(const TuneCommand& base, const std::string& grid_yaml,
+                                        std::ostream& progress);
+
 // The brackets a study will run (configs and budget per rung, total epochs), for sizing it.
 absl::StatusOr<std::string> scheduleText(double min_budget, double max_budget, double eta,
                                          int iterations);

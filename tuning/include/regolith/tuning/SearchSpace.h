@@ -18,8 +18,8 @@ enum class ParameterType { kInt, kFloat, kLogFloat, kCategorical };
 struct Parameter {
   std::string name;
   ParameterType type = ParameterType::kFloat;
-  double low = 0, high = 1;           // inclusive bounds (numeric types)
-  std::vector<std::string> choices;   // categorical
+  double low = 0, high = 1;          // inclusive bounds (numeric types)
+  std::vector<std::string> choices;  // categorical
   // Conditional: active only when the int parameter `parent` is >= `parent_at_least`
   // (e.g. filters_3 only when conv_layers >= 3). Empty parent: always active.
   std::string parent;

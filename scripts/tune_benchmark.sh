@@ -1,0 +1,58 @@
+#!/usr/bin/env bash
+# BOHB vs Hyperband vs random search on the same budget, over several seeds, on a real task
+# (Vulpi, CNN + MC dropout, IMU). Prints the mean best validation loss against epochs spent and
+# how many epochs BOHB needs to reach random search's final loss; writes $OUT/comparison.json.
+#   scripts/tune_benchmark.sh [OUT_DIR] [SEEDS]      (defaults: /tmp/regolith-tune-bench, "1 2 3")
+set -euo pipefail
+OUT=${1:-/tmp/regolith-tune-bench}
+SEEDS=${2:-"1 2 3"}
+BIN=${REGOLITH_BIN:-build/clients/regolith}
+COMMON=(--data data/specs/vulpi.yaml --inputs imu --window 85 --step 10 --block-seconds 5
+        --arch cnn --uq mc-dropout --min-budget 1 --max-budget 9 --eta 3 --iterations 3 --workers 1)
+mkdir -p "$OUT"
+for seed in $SEEDS; do
+  for method in bohb hyperband random; do
+    echo "== $method, seed $seed"
+    "$BIN" tune "${COMMON[@]}" --method "$method" --seed "$seed" --out "$OUT/$method-$seed" \
+      | grep -E "^(study done|incumbent)"
+  done
+done
+/usr/bin/env python3 - "$OUT" $SEEDS <<'PY'
+import json, sys
+out, seeds = sys.argv[1], sys.argv[2:]
+def curve(method, seed):
+    s = json.load(open(f"{out}/{method}-{seed}/summary.json"))
+    return [(e, l) for e, l in s["best_loss_vs_epochs"] if l is not None], s["total_epochs"]
+def best_at(c, epochs):
+    v = [l for e, l in c if e <= epochs + 1e-9]
+    return min(v) if v else None
+result = {}
+for m in ["bohb", "hyperband", "random"]:
+    curves = [curve(m, s) for s in seeds]
+    total = max(t for _, t in curves)
+    points = []
+    for f in [0.25, 0.5, 0.75, 1.0]:
+        vals = [best_at(c, f * total) for c, _ in curves]
+        vals = [v for v in vals if v is not None]
+        points.append({"fraction": f, "epochs": f * total,
+                       "mean_best_loss": sum(vals) / len(vals) if vals else None,
+                       "seeds_with_a_full_budget_run": len(vals)})
+    result[m] = {"total_epochs": total, "curve": points, "final": points[-1]["mean_best_loss"]}
+# Epochs BOHB needs (per seed) to reach random search's final loss of the same seed.
+ratios = []
+for s in seeds:
+    rc, rtotal = curve("random", s)
+    target = min(l for _, l in rc)
+    bc, _ = curve("bohb", s)
+    reach = next((e for e, l in bc if l <= target), None)
+    ratios.append(None if reach is None else reach / rtotal)
+result["bohb_epochs_to_random_final_over_random_epochs"] = ratios
+json.dump(result, open(f"{out}/comparison.json", "w"), indent=2)
+print("method      epochs  mean best validation loss at 25/50/75/100 % of the epochs")
+for m in ["bohb", "hyperband", "random"]:
+    r = result[m]
+    print(f"{m:10s} {r['total_epochs']:7.0f}  " + "  ".join(
+        "   -  " if p["mean_best_loss"] is None else f"{p['mean_best_loss']:.4f}" for p in r["curve"]))
+print("BOHB epochs to reach random search's final loss / random search's epochs, per seed:",
+      ["not reached" if x is None else f"{x:.2f}" for x in ratios])
+PY
