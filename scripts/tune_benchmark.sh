@@ -1,15 +1,22 @@
 #!/usr/bin/env bash
-# BOHB vs Hyperband vs random search on the same budget, over several seeds, on a real task
-# (Vulpi, CNN + MC dropout, IMU). Prints the mean best validation loss against epochs spent and
+# BOHB vs Hyperband vs random search on the same budget, over several seeds, on a small real
+# task: a CNN + MC dropout on simulated IMU logs (4 traverses), tuning kernel size, dropout and
+# learning rate with budgets of 1-9 epochs (eta 3, 6 iterations = two Hyperband cycles). Prints the mean best validation loss against epochs spent and
 # how many epochs BOHB needs to reach random search's final loss; writes $OUT/comparison.json.
 #   scripts/tune_benchmark.sh [OUT_DIR] [SEEDS]      (defaults: /tmp/regolith-tune-bench, "1 2 3")
 set -euo pipefail
 OUT=${1:-/tmp/regolith-tune-bench}
 SEEDS=${2:-"1 2 3"}
 BIN=${REGOLITH_BIN:-build/clients/regolith}
-COMMON=(--data data/specs/vulpi.yaml --inputs imu --window 85 --step 10 --block-seconds 5
-        --arch cnn --uq mc-dropout --min-budget 1 --max-budget 9 --eta 3 --iterations 3 --workers 1)
 mkdir -p "$OUT"
+[ -d "$OUT/data/logs" ] || "$BIN" simulate --out "$OUT/data" --traverses 4 --seed 3 --site-seed 3 > /dev/null
+cat > "$OUT/space.yaml" <<'YAML'
+remove: [conv_layers, filters_2, kernel_2, filters_3, kernel_3, filters_1, pool, batch_size]
+parameters:
+  - {name: learning_rate, type: log-float, low: 1.0e-4, high: 0.3}
+YAML
+COMMON=(--data "$OUT/data/logs" --inputs imu --window 100 --step 50 --arch cnn --uq mc-dropout
+        --space "$OUT/space.yaml" --min-budget 1 --max-budget 9 --eta 3 --iterations 6 --workers 1)
 for seed in $SEEDS; do
   for method in bohb hyperband random; do
     echo "== $method, seed $seed"
