@@ -70,7 +70,8 @@ BENCHMARK(BM_PaperModelInference)
     ->Unit(benchmark::kMillisecond)
     ->MinTime(1.0);
 
-// One epoch over 256 windows, batch 32, one thread: training windows/s.
+// One epoch over 256 windows, batch 32, Adam, one thread: training windows/s (class-weighted
+// loss and gradient clipping on, as `regolith train` runs).
 void BM_PaperModelTraining(benchmark::State& state) {
   classifier::setLibTorchThreads(1);
   int window = 0;
@@ -85,7 +86,12 @@ void BM_PaperModelTraining(benchmark::State& state) {
   o.epochs = 1;
   o.fit_temperature = false;
   o.threads = 1;
-  for (auto _ : state) benchmark::DoNotOptimize(model.train(train, {}, o));
+  // A token validation part: early stopping needs one, and the Python side validates nothing.
+  classifier::WindowBatch validation;
+  validation.count = 2, validation.channels = kImuChannels, validation.window = window;
+  validation.data.assign(x.begin(), x.begin() + 2 * kImuChannels * window);
+  validation.labels = {0, 1};
+  for (auto _ : state) benchmark::DoNotOptimize(model.train(train, validation, o));
   state.counters["train_windows/s"] =
       benchmark::Counter(train.count, benchmark::Counter::kIsIterationInvariantRate);
   state.SetLabel(spec.architecture);

@@ -1,4 +1,5 @@
 add_library(regolith_mapping STATIC
+  src/CellStore.cpp
   src/ClassCatalogue.cpp
   src/Export.cpp
   src/GeoFrame.cpp

@@ -11,6 +11,7 @@
 #include <mutex>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
 
 namespace regolith::mapping {
@@ -49,9 +50,16 @@ std::array<std::uint8_t, 3> classColour(int k) {
 }
 
 std::vector<LayerRequest> allLayers(int classes) {
-  std::vector<LayerRequest> layers = {{LayerKind::kCost},        {LayerKind::kEntropy},
-                                      {LayerKind::kEpistemic},   {LayerKind::kObservationCount},
-                                      {LayerKind::kArgmaxClass}, {LayerKind::kElevation}};
+  std::vector<LayerRequest> layers = {{LayerKind::kCost},
+                                      {LayerKind::kEntropy},
+                                      {LayerKind::kEpistemic},
+                                      {LayerKind::kObservationCount},
+                                      {LayerKind::kArgmaxClass},
+                                      {LayerKind::kElevation},
+                                      {LayerKind::kClassifierEntropy},
+                                      {LayerKind::kMutualInformation},
+                                      {LayerKind::kLastUpdate},
+                                      {LayerKind::kRiskCost}};
   for (int k = 0; k < classes; ++k) layers.push_back({LayerKind::kClassProbability, k});
   return layers;
 }
@@ -72,9 +80,21 @@ absl::StatusOr<RasterSet> rasterFromSnapshot(const MapSnapshot& snapshot, const 
     }
     NamedBand band;
     band.name = snapshot.layerName(request);
-    band.unit = request.kind == LayerKind::kEntropy     ? "nats"
-                : request.kind == LayerKind::kElevation ? "m"
-                                                        : "";
+    switch (request.kind) {
+      case LayerKind::kEntropy:
+      case LayerKind::kClassifierEntropy:
+      case LayerKind::kMutualInformation:
+        band.unit = "nats";
+        break;
+      case LayerKind::kElevation:
+        band.unit = "m";
+        break;
+      case LayerKind::kLastUpdate:
+        band.unit = "s";
+        break;
+      default:
+        break;
+    }
     band.values = snapshot.layer(request, *range);
     out.bands.push_back(std::move(band));
   }
@@ -92,6 +112,7 @@ absl::StatusOr<RasterSet> rasterFromSnapshot(const MapSnapshot& snapshot, const 
   out.metadata["REGOLITH_CLASS_COSTS"] = costs;
   out.metadata["REGOLITH_CLASS_LETHAL"] = lethal;
   out.metadata["REGOLITH_PRIOR_ALPHA"] = std::to_string(snapshot.priorAlpha());
+  out.metadata["REGOLITH_TIME_EPOCH_S"] = absl::StrFormat("%.3f", snapshot.timeEpochS());
   return out;
 }
 
@@ -196,7 +217,8 @@ absl::StatusOr<std::shared_ptr<const MapSnapshot>> readSnapshotGeoTiff(const std
   const auto meta = [&](const char* key) -> absl::StatusOr<std::string> {
     const auto it = raster->metadata.find(key);
     if (it == raster->metadata.end()) {
-      return absl::FailedPreconditionError(absl::StrCat(path, ": no ", key, " metadata; not a Regolith map export"));
+      return absl::FailedPreconditionError(
+          absl::StrCat(path, ": no ", key, " metadata; not a Regolith map export"));
     }
     return it->second;
   };
@@ -211,7 +233,8 @@ absl::StatusOr<std::shared_ptr<const MapSnapshot>> readSnapshotGeoTiff(const std
   const std::vector<std::string> class_costs = absl::StrSplit(*costs, ',');
   const std::vector<std::string> class_lethal = absl::StrSplit(*lethal, ',');
   if (class_costs.size() != class_names.size() || class_lethal.size() != class_names.size()) {
-    return absl::InvalidArgumentError(absl::StrCat(path, ": class metadata lists differ in length"));
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": class metadata lists differ in length"));
   }
   std::vector<TerrainClass> classes;
   for (std::size_t k = 0; k < class_names.size(); ++k) {
@@ -236,34 +259,48 @@ absl::StatusOr<std::shared_ptr<const MapSnapshot>> readSnapshotGeoTiff(const std
     if (!probability[k]) missing = "probability/" + class_names[k];
   }
   if (!missing.empty()) {
-    return absl::FailedPreconditionError(absl::StrCat(path, ": no band '", missing, "'; export every layer to plan on it"));
+    return absl::FailedPreconditionError(
+        absl::StrCat(path, ": no band '", missing, "'; export every layer to plan on it"));
   }
   // Evidence back from the layers: sum(alpha) = K alpha0 / epistemic, alpha_k = p_k sum(alpha).
   const auto& g = raster->geometry;
-  auto cells = std::make_shared<MapSnapshot::Cells>();
   const int K = static_cast<int>(classes.size());
-  cells->alpha.assign(K, Layer::Constant(g.rows, g.columns, alpha0));
-  cells->count = *count;
-  cells->weight = (count->array() > 0).cast<float>().matrix();
-  cells->elevation_sum = elevation ? elevation->unaryExpr([](float v) { return std::isnan(v) ? 0.f : v; }).eval()
-                                   : Layer::Zero(g.rows, g.columns);
-  cells->classifier_entropy_sum = cells->mutual_information_sum = Layer::Zero(g.rows, g.columns);
+  auto cells = std::make_shared<CellStore>(K, alpha0);
+  const Layer* classifier_entropy = band("classifier_entropy");
+  const Layer* mutual_information = band("mutual_information");
+  const Layer* last_update = band("last_update_s");
+  const auto finiteOr0 = [](const Layer* l, int r, int c) {
+    return l && std::isfinite((*l)(r, c)) ? (*l)(r, c) : 0.f;
+  };
   for (int r = 0; r < g.rows; ++r) {
     for (int c = 0; c < g.columns; ++c) {
-      if ((*count)(r, c) <= 0) continue;
+      const float n = (*count)(r, c);
+      if (!(n > 0)) continue;  // unobserved cells stay at the prior and allocate nothing
       const float e = (*epistemic)(r, c);
       if (!(e > 0 && e <= 1)) {
-        return absl::InvalidArgumentError(absl::StrCat(path, ": epistemic band at row ", r, ", column ", c, " is ", e));
+        return absl::InvalidArgumentError(
+            absl::StrCat(path, ": epistemic band at row ", r, ", column ", c, " is ", e));
       }
       const float sum = static_cast<float>(K) * alpha0 / e;
-      for (int k = 0; k < K; ++k) cells->alpha[k](r, c) = (*probability[k])(r, c) * sum;
+      float* cell = cells->mutableCell({r, c});
+      const auto at = [&](int plane) -> float& { return cell[plane * CellStore::kStride]; };
+      at(CellStore::kCount) = n;
+      at(CellStore::kWeight) = 1;  // the export keeps means, not sums: weight 1 carries them
+      at(CellStore::kElevationSum) = finiteOr0(elevation, r, c);
+      at(CellStore::kEntropySum) = finiteOr0(classifier_entropy, r, c) * n;
+      at(CellStore::kMutualInfoSum) = finiteOr0(mutual_information, r, c) * n;
+      at(CellStore::kLastUpdate) = finiteOr0(last_update, r, c);
+      for (int k = 0; k < K; ++k) at(CellStore::kAlpha + k) = (*probability[k])(r, c) * sum;
     }
   }
+  const double epoch = std::atof(meta("REGOLITH_TIME_EPOCH_S").value_or("0").c_str());
   auto frame = GeoFrame::fromCrs(meta("REGOLITH_FRAME").value_or("snapshot"), raster->crs_wkt);
   if (!frame.ok()) return frame.status();
-  const auto version = std::strtoull(meta("REGOLITH_MAP_VERSION").value_or("0").c_str(), nullptr, 10);
+  const auto version =
+      std::strtoull(meta("REGOLITH_MAP_VERSION").value_or("0").c_str(), nullptr, 10);
   return std::make_shared<const MapSnapshot>(g, std::make_shared<const GeoFrame>(std::move(*frame)),
-                                             ClassCatalogue(std::move(classes)), version, std::move(cells), alpha0);
+                                             ClassCatalogue(std::move(classes)), version,
+                                             std::move(cells), epoch);
 }
 
 absl::Status writeClassPng(const std::string& path, const MapSnapshot& snapshot,

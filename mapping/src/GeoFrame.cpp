@@ -71,9 +71,10 @@ absl::StatusOr<GeoFrame> GeoFrame::fromCrs(const std::string& name, const std::s
 
 absl::StatusOr<GeoFrame> GeoFrame::siteCentred(const std::string& name, const std::string& body_crs,
                                                double latitude0_deg, double longitude0_deg) {
-  if (!std::isfinite(latitude0_deg) || std::abs(latitude0_deg) > 90 || !std::isfinite(longitude0_deg) ||
-      std::abs(longitude0_deg) > 360) {
-    return absl::InvalidArgumentError(absl::StrCat("site origin (", latitude0_deg, ", ", longitude0_deg,
+  if (!std::isfinite(latitude0_deg) || std::abs(latitude0_deg) > 90 ||
+      !std::isfinite(longitude0_deg) || std::abs(longitude0_deg) > 360) {
+    return absl::InvalidArgumentError(absl::StrCat("site origin (", latitude0_deg, ", ",
+                                                   longitude0_deg,
                                                    ") is not a valid latitude/longitude"));
   }
   PJ_CONTEXT* ctx = proj_context_create();
@@ -84,15 +85,16 @@ absl::StatusOr<GeoFrame> GeoFrame::siteCentred(const std::string& name, const st
   PJ* geodetic = body ? proj_crs_get_geodetic_crs(ctx, body) : nullptr;
   std::string wkt, error;
   if (!geodetic) {
-    error = absl::StrCat("body CRS '", body_crs, "': ", body ? "has no geodetic CRS" : lastError(ctx));
+    error =
+        absl::StrCat("body CRS '", body_crs, "': ", body ? "has no geodetic CRS" : lastError(ctx));
   } else {
-    PJ* conversion = proj_create_conversion_azimuthal_equidistant(ctx, latitude0_deg, longitude0_deg, 0, 0,
-                                                                  "Degree", 0.0174532925199433, "Metre", 1.0);
+    PJ* conversion = proj_create_conversion_azimuthal_equidistant(
+        ctx, latitude0_deg, longitude0_deg, 0, 0, "Degree", 0.0174532925199433, "Metre", 1.0);
     PJ* cs = proj_create_cartesian_2D_cs(ctx, PJ_CART2D_EASTING_NORTHING, "Metre", 1.0);
-    PJ* projected = (conversion && cs)
-                        ? proj_create_projected_crs(ctx, absl::StrCat(name, " (site-centred)").c_str(), geodetic,
-                                                    conversion, cs)
-                        : nullptr;
+    PJ* projected = (conversion && cs) ? proj_create_projected_crs(
+                                             ctx, absl::StrCat(name, " (site-centred)").c_str(),
+                                             geodetic, conversion, cs)
+                                       : nullptr;
     const char* text = projected ? proj_as_wkt(ctx, projected, PJ_WKT2_2019, nullptr) : nullptr;
     if (text) {
       wkt = text;

@@ -22,7 +22,8 @@ absl::Status sqliteError(sqlite3* db, const std::string& path, const char* what)
 
 }  // namespace
 
-std::vector<Eigen::Vector3d> thinTrack(const std::vector<Eigen::Vector3d>& track, double spacing_m) {
+std::vector<Eigen::Vector3d> thinTrack(const std::vector<Eigen::Vector3d>& track,
+                                       double spacing_m) {
   if (track.empty()) return {};
   std::vector<Eigen::Vector3d> out = {track.front()};
   for (const auto& p : track) {
@@ -34,7 +35,8 @@ std::vector<Eigen::Vector3d> thinTrack(const std::vector<Eigen::Vector3d>& track
 
 absl::StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path) {
   sqlite3* db = nullptr;
-  if (sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX,
+  if (sqlite3_open_v2(path.c_str(), &db,
+                      SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX,
                       nullptr) != SQLITE_OK) {
     const std::string msg = db ? sqlite3_errmsg(db) : "out of memory";
     sqlite3_close(db);
@@ -58,19 +60,23 @@ absl::StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path
   if (sqlite3_exec(db, setup, nullptr, nullptr, &err) != SQLITE_OK) {
     const std::string msg = err ? err : "unknown error";
     sqlite3_free(err);
-    return absl::FailedPreconditionError(absl::StrCat(path, ": cannot prepare the map store: ", msg));
+    return absl::FailedPreconditionError(
+        absl::StrCat(path, ": cannot prepare the map store: ", msg));
   }
   const std::string version = absl::StrCat(kSchemaVersion);
   Statement put;
-  sqlite3_prepare_v2(db, "INSERT OR IGNORE INTO meta (key, value) VALUES ('schema_version', ?)", -1, &put.stmt,
-                     nullptr);
+  sqlite3_prepare_v2(db, "INSERT OR IGNORE INTO meta (key, value) VALUES ('schema_version', ?)", -1,
+                     &put.stmt, nullptr);
   sqlite3_bind_text(put.stmt, 1, version.c_str(), -1, SQLITE_TRANSIENT);
-  if (sqlite3_step(put.stmt) != SQLITE_DONE) return sqliteError(db, path, "cannot write the schema version");
+  if (sqlite3_step(put.stmt) != SQLITE_DONE)
+    return sqliteError(db, path, "cannot write the schema version");
   Statement get;
-  sqlite3_prepare_v2(db, "SELECT value FROM meta WHERE key = 'schema_version'", -1, &get.stmt, nullptr);
+  sqlite3_prepare_v2(db, "SELECT value FROM meta WHERE key = 'schema_version'", -1, &get.stmt,
+                     nullptr);
   if (sqlite3_step(get.stmt) != SQLITE_ROW ||
       std::string(reinterpret_cast<const char*>(sqlite3_column_text(get.stmt, 0))) != version) {
-    return absl::InvalidArgumentError(absl::StrCat(path, ": not a Regolith map store of schema ", version));
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": not a Regolith map store of schema ", version));
   }
   return store;
 }
@@ -79,10 +85,11 @@ MapStore::~MapStore() { sqlite3_close(db_); }
 
 absl::Status MapStore::append(const std::string& rover_id, const TerrainObservation& o) {
   Statement s;
-  if (sqlite3_prepare_v2(db_,
-                         "INSERT INTO observations (rover_id, end_time_ns, predictive_entropy, mutual_information,"
-                         " probabilities, track) VALUES (?, ?, ?, ?, ?, ?)",
-                         -1, &s.stmt, nullptr) != SQLITE_OK) {
+  if (sqlite3_prepare_v2(
+          db_,
+          "INSERT INTO observations (rover_id, end_time_ns, predictive_entropy, mutual_information,"
+          " probabilities, track) VALUES (?, ?, ?, ?, ?, ?)",
+          -1, &s.stmt, nullptr) != SQLITE_OK) {
     return sqliteError(db_, path_, "cannot prepare an insert");
   }
   std::vector<double> track;
@@ -92,19 +99,22 @@ absl::Status MapStore::append(const std::string& rover_id, const TerrainObservat
   sqlite3_bind_int64(s.stmt, 2, o.end_time_ns);
   sqlite3_bind_double(s.stmt, 3, o.predictive_entropy);
   sqlite3_bind_double(s.stmt, 4, o.mutual_information);
-  sqlite3_bind_blob(s.stmt, 5, o.probabilities.data(), static_cast<int>(o.probabilities.size() * sizeof(float)),
+  sqlite3_bind_blob(s.stmt, 5, o.probabilities.data(),
+                    static_cast<int>(o.probabilities.size() * sizeof(float)), SQLITE_TRANSIENT);
+  sqlite3_bind_blob(s.stmt, 6, track.data(), static_cast<int>(track.size() * sizeof(double)),
                     SQLITE_TRANSIENT);
-  sqlite3_bind_blob(s.stmt, 6, track.data(), static_cast<int>(track.size() * sizeof(double)), SQLITE_TRANSIENT);
-  if (sqlite3_step(s.stmt) != SQLITE_DONE) return sqliteError(db_, path_, "cannot store the observation");
+  if (sqlite3_step(s.stmt) != SQLITE_DONE)
+    return sqliteError(db_, path_, "cannot store the observation");
   return absl::OkStatus();
 }
 
 absl::StatusOr<std::uint64_t> MapStore::replay(TerrainMap& map) const {
   Statement s;
-  sqlite3_prepare_v2(db_,
-                     "SELECT id, end_time_ns, predictive_entropy, mutual_information, probabilities, track"
-                     " FROM observations ORDER BY id",
-                     -1, &s.stmt, nullptr);
+  sqlite3_prepare_v2(
+      db_,
+      "SELECT id, end_time_ns, predictive_entropy, mutual_information, probabilities, track"
+      " FROM observations ORDER BY id",
+      -1, &s.stmt, nullptr);
   std::uint64_t n = 0;
   int rc;
   while ((rc = sqlite3_step(s.stmt)) == SQLITE_ROW) {
@@ -118,11 +128,13 @@ absl::StatusOr<std::uint64_t> MapStore::replay(TerrainMap& map) const {
     const auto tb = static_cast<std::size_t>(sqlite3_column_bytes(s.stmt, 5));
     std::vector<double> track(tb / sizeof(double));
     if (tb) std::memcpy(track.data(), sqlite3_column_blob(s.stmt, 5), tb);
-    for (std::size_t i = 0; i + 2 < track.size(); i += 3) o.track_m.emplace_back(track[i], track[i + 1], track[i + 2]);
+    for (std::size_t i = 0; i + 2 < track.size(); i += 3)
+      o.track_m.emplace_back(track[i], track[i + 1], track[i + 2]);
     auto fused = map.fuse(o);
     if (!fused.ok() && fused.status().code() != absl::StatusCode::kOutOfRange) {
-      return absl::DataLossError(absl::StrCat(path_, ": observation ", sqlite3_column_int64(s.stmt, 0),
-                                              " does not fit this map: ", fused.status().message()));
+      return absl::DataLossError(
+          absl::StrCat(path_, ": observation ", sqlite3_column_int64(s.stmt, 0),
+                       " does not fit this map: ", fused.status().message()));
     }
     ++n;
   }
@@ -133,7 +145,8 @@ absl::StatusOr<std::uint64_t> MapStore::replay(TerrainMap& map) const {
 absl::StatusOr<std::uint64_t> MapStore::count() const {
   Statement s;
   sqlite3_prepare_v2(db_, "SELECT COUNT(*) FROM observations", -1, &s.stmt, nullptr);
-  if (sqlite3_step(s.stmt) != SQLITE_ROW) return sqliteError(db_, path_, "cannot count the observations");
+  if (sqlite3_step(s.stmt) != SQLITE_ROW)
+    return sqliteError(db_, path_, "cannot count the observations");
   return static_cast<std::uint64_t>(sqlite3_column_int64(s.stmt, 0));
 }
 
@@ -142,7 +155,8 @@ absl::StatusOr<std::string> MapStore::integrityCheck() const {
   sqlite3_prepare_v2(db_, "PRAGMA integrity_check", -1, &s.stmt, nullptr);
   std::string out;
   while (sqlite3_step(s.stmt) == SQLITE_ROW) {
-    out += (out.empty() ? "" : "; ") + std::string(reinterpret_cast<const char*>(sqlite3_column_text(s.stmt, 0)));
+    out += (out.empty() ? "" : "; ") +
+           std::string(reinterpret_cast<const char*>(sqlite3_column_text(s.stmt, 0)));
   }
   return out;
 }

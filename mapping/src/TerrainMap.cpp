@@ -32,60 +32,94 @@ double distanceToSegment(const Position& p, const Position& a, const Position& b
 
 MapSnapshot::MapSnapshot(GridGeometry geometry, std::shared_ptr<const GeoFrame> frame,
                          ClassCatalogue catalogue, std::uint64_t version,
-                         std::shared_ptr<const Cells> cells, float prior_alpha)
-    : prior_alpha_(prior_alpha),
-      geometry_(geometry),
+                         std::shared_ptr<const CellStore> cells, double time_epoch_s)
+    : geometry_(geometry),
       frame_(std::move(frame)),
       catalogue_(std::move(catalogue)),
       version_(version),
-      cells_(std::move(cells)) {}
-
-std::uint64_t MapSnapshot::observedCells() const {
-  return static_cast<std::uint64_t>((cells_->count.array() > 0).count());
-}
+      cells_(std::move(cells)),
+      time_epoch_s_(time_epoch_s) {}
 
 void MapSnapshot::probabilities(const Index& i, float* out) const {
+  const auto cell = cells_->cell(i);
   float sum = 0;
-  for (int k = 0; k < classes(); ++k) sum += out[k] = cells_->alpha[k](i.row, i.column);
+  for (int k = 0; k < classes(); ++k) sum += out[k] = cell[CellStore::kAlpha + k];
   for (int k = 0; k < classes(); ++k) out[k] /= sum;
 }
 
 float MapSnapshot::probability(const Index& i, int k) const {
-  float sum = 0;
-  for (const auto& a : cells_->alpha) sum += a(i.row, i.column);
-  return cells_->alpha[k](i.row, i.column) / sum;
+  LayerRequest r{LayerKind::kClassProbability, k};
+  return value(r, cells_->cell(i));
 }
 
 float MapSnapshot::entropy(const Index& i) const {
-  std::vector<float> p(static_cast<std::size_t>(classes()));
-  probabilities(i, p.data());
-  float h = 0;
-  for (float pk : p) {
-    if (pk > 0) h -= pk * std::log(pk);
-  }
-  return h;
+  return value({LayerKind::kEntropy}, cells_->cell(i));
 }
 
 float MapSnapshot::epistemic(const Index& i) const {
-  float sum = 0;
-  for (const auto& a : cells_->alpha) sum += a(i.row, i.column);
-  return static_cast<float>(classes()) * prior_alpha_ / sum;
+  return value({LayerKind::kEpistemic}, cells_->cell(i));
 }
 
 float MapSnapshot::expectedCost(const Index& i) const {
-  std::vector<float> p(static_cast<std::size_t>(classes()));
-  probabilities(i, p.data());
-  float c = 0;
-  for (int k = 0; k < classes(); ++k) c += p[k] * static_cast<float>(catalogue_.classes()[k].cost);
-  return c;
+  return value({LayerKind::kCost}, cells_->cell(i));
 }
 
 int MapSnapshot::argmax(const Index& i) const {
-  int best = 0;
-  for (int k = 1; k < classes(); ++k) {
-    if (cells_->alpha[k](i.row, i.column) > cells_->alpha[best](i.row, i.column)) best = k;
+  return static_cast<int>(value({LayerKind::kArgmaxClass}, cells_->cell(i)));
+}
+
+// Derived values of one cell, whether or not it was observed (layer() masks the unobserved).
+float MapSnapshot::value(const LayerRequest& request, const CellStore::CellRef& cell) const {
+  const int K = classes();
+  float alpha[16];
+  std::vector<float> big;
+  float* a = alpha;
+  if (K > 16) big.resize(static_cast<std::size_t>(K)), a = big.data();
+  float sum = 0;
+  for (int k = 0; k < K; ++k) sum += a[k] = cell[CellStore::kAlpha + k];
+  const auto cost = [&](int k) { return static_cast<float>(catalogue_.classes()[k].cost); };
+  switch (request.kind) {
+    case LayerKind::kObservationCount:
+      return cell[CellStore::kCount];
+    case LayerKind::kCost: {
+      float c = 0;
+      for (int k = 0; k < K; ++k) c += a[k] / sum * cost(k);
+      return c;
+    }
+    case LayerKind::kRiskCost: {
+      float m = 0, m2 = 0;
+      for (int k = 0; k < K; ++k) m += a[k] / sum * cost(k), m2 += a[k] / sum * cost(k) * cost(k);
+      return m + std::sqrt(std::max(0.f, m2 - m * m));
+    }
+    case LayerKind::kEntropy: {
+      float h = 0;
+      for (int k = 0; k < K; ++k) {
+        const float p = a[k] / sum;
+        if (p > 0) h -= p * std::log(p);
+      }
+      return h;
+    }
+    case LayerKind::kClassProbability:
+      return a[request.class_index] / sum;
+    case LayerKind::kArgmaxClass: {
+      int best = 0;
+      for (int k = 1; k < K; ++k) {
+        if (a[k] > a[best]) best = k;
+      }
+      return static_cast<float>(best);
+    }
+    case LayerKind::kEpistemic:
+      return static_cast<float>(K) * priorAlpha() / sum;
+    case LayerKind::kElevation:
+      return cell[CellStore::kElevationSum] / cell[CellStore::kWeight];
+    case LayerKind::kClassifierEntropy:
+      return cell[CellStore::kEntropySum] / cell[CellStore::kCount];
+    case LayerKind::kMutualInformation:
+      return cell[CellStore::kMutualInfoSum] / cell[CellStore::kCount];
+    case LayerKind::kLastUpdate:
+      return cell[CellStore::kLastUpdate];
   }
-  return best;
+  return kNaN;
 }
 
 std::string MapSnapshot::layerName(const LayerRequest& request) const {
@@ -104,43 +138,27 @@ std::string MapSnapshot::layerName(const LayerRequest& request) const {
       return "epistemic";
     case LayerKind::kElevation:
       return "elevation";
+    case LayerKind::kClassifierEntropy:
+      return "classifier_entropy";
+    case LayerKind::kMutualInformation:
+      return "mutual_information";
+    case LayerKind::kLastUpdate:
+      return "last_update_s";
+    case LayerKind::kRiskCost:
+      return "risk_cost";
   }
   return "unknown";
 }
 
 Layer MapSnapshot::layer(const LayerRequest& request, const CellRange& range) const {
   Layer out(range.rows, range.columns);
-  for (int r = 0; r < range.rows; ++r) {
-    for (int c = 0; c < range.columns; ++c) {
-      const Index i{range.row0 + r, range.column0 + c};
-      const bool seen = observed(i);
-      float v = kNaN;
-      switch (request.kind) {
-        case LayerKind::kObservationCount:
-          v = cells_->count(i.row, i.column);
-          break;
-        case LayerKind::kCost:
-          if (seen) v = expectedCost(i);
-          break;
-        case LayerKind::kEntropy:
-          if (seen) v = entropy(i);
-          break;
-        case LayerKind::kClassProbability:
-          if (seen) v = probability(i, request.class_index);
-          break;
-        case LayerKind::kArgmaxClass:
-          if (seen) v = static_cast<float>(argmax(i));
-          break;
-        case LayerKind::kEpistemic:
-          v = seen ? epistemic(i) : 1.0f;
-          break;
-        case LayerKind::kElevation:
-          if (seen) v = cells_->elevation_sum(i.row, i.column) / cells_->weight(i.row, i.column);
-          break;
-      }
-      out(r, c) = v;
-    }
-  }
+  const float unobserved = request.kind == LayerKind::kObservationCount ? 0.f
+                           : request.kind == LayerKind::kEpistemic      ? 1.f
+                                                                        : kNaN;
+  cells_->forEach(range, [&](const Index& i, const CellStore::CellRef& cell) {
+    out(i.row - range.row0, i.column - range.column0) =
+        cell[CellStore::kCount] > 0 ? value(request, cell) : unobserved;
+  });
   return out;
 }
 
@@ -150,13 +168,7 @@ TerrainMap::TerrainMap(GridGeometry geometry, GeoFrame frame, ClassCatalogue cat
       frame_(std::make_shared<const GeoFrame>(std::move(frame))),
       catalogue_(std::move(catalogue)),
       options_(options),
-      cells_(std::make_shared<MapSnapshot::Cells>()) {
-  const auto zeros = Layer::Zero(geometry_.rows, geometry_.columns);
-  cells_->alpha.assign(catalogue_.size(),
-                       Layer::Constant(geometry_.rows, geometry_.columns, options_.prior_alpha));
-  cells_->count = cells_->weight = cells_->elevation_sum = zeros;
-  cells_->classifier_entropy_sum = cells_->mutual_information_sum = zeros;
-}
+      cells_(catalogue_.size(), options.prior_alpha) {}
 
 absl::StatusOr<FusionResult> TerrainMap::fuse(const TerrainObservation& obs) {
   const int K = catalogue_.size();
@@ -207,9 +219,9 @@ absl::StatusOr<FusionResult> TerrainMap::fuse(const TerrainObservation& obs) {
   const std::vector<Eigen::Vector3d> track = thinTrack(obs.track_m, geometry_.resolution_m / 4);
 
   std::lock_guard lock(mutex_);
-  if (cells_.use_count() > 1)
-    cells_ = std::make_shared<MapSnapshot::Cells>(*cells_);  // copy-on-write
-  auto& cells = *cells_;
+  const double end_s = static_cast<double>(obs.end_time_ns) * 1e-9;
+  if (time_epoch_s_ == 0 && obs.end_time_ns > 0) time_epoch_s_ = end_s;
+  const float since_epoch = obs.end_time_ns > 0 ? static_cast<float>(end_s - time_epoch_s_) : 0.f;
   FusionResult result;
   for (int r = range->row0; r < range->row0 + range->rows; ++r) {
     for (int c = range->column0; c < range->column0 + range->columns; ++c) {
@@ -224,13 +236,17 @@ absl::StatusOr<FusionResult> TerrainMap::fuse(const TerrainObservation& obs) {
       }
       const double w = confidence * sparseKernel(d, l);
       if (w <= 0) continue;
-      for (int k = 0; k < K; ++k)
-        cells.alpha[k](r, c) += static_cast<float>(w * obs.probabilities[k]);
-      cells.count(r, c) += 1;
-      cells.weight(r, c) += static_cast<float>(w);
-      cells.elevation_sum(r, c) += static_cast<float>(w * z);
-      cells.classifier_entropy_sum(r, c) += obs.predictive_entropy;
-      cells.mutual_information_sum(r, c) += obs.mutual_information;
+      float* cell = cells_.mutableCell({r, c});  // copies a tile still shared with a snapshot
+      const auto at = [&](int plane) -> float& { return cell[plane * CellStore::kStride]; };
+      for (int k = 0; k < K; ++k) {
+        at(CellStore::kAlpha + k) += static_cast<float>(w * obs.probabilities[k]);
+      }
+      at(CellStore::kCount) += 1;
+      at(CellStore::kWeight) += static_cast<float>(w);
+      at(CellStore::kElevationSum) += static_cast<float>(w * z);
+      at(CellStore::kEntropySum) += obs.predictive_entropy;
+      at(CellStore::kMutualInfoSum) += obs.mutual_information;
+      at(CellStore::kLastUpdate) = std::max(at(CellStore::kLastUpdate), since_epoch);
       ++result.cells_updated;
     }
   }
@@ -241,8 +257,15 @@ absl::StatusOr<FusionResult> TerrainMap::fuse(const TerrainObservation& obs) {
 
 std::shared_ptr<const MapSnapshot> TerrainMap::snapshot() const {
   std::lock_guard lock(mutex_);
-  return std::make_shared<const MapSnapshot>(geometry_, frame_, catalogue_, version_, cells_,
-                                             options_.prior_alpha);
+  // Copies the tile table only; tiles stay shared until the map writes into them.
+  return std::make_shared<const MapSnapshot>(geometry_, frame_, catalogue_, version_,
+                                             std::make_shared<const CellStore>(cells_),
+                                             time_epoch_s_);
+}
+
+std::size_t TerrainMap::storageBytes() const {
+  std::lock_guard lock(mutex_);
+  return cells_.bytes();
 }
 
 }  // namespace regolith::mapping

@@ -46,6 +46,18 @@ absl::StatusOr<std::vector<mapping::LayerRequest>> layersOf(
       case v1::MAP_LAYER_ELEVATION:
         out.push_back({mapping::LayerKind::kElevation});
         break;
+      case v1::MAP_LAYER_CLASSIFIER_ENTROPY:
+        out.push_back({mapping::LayerKind::kClassifierEntropy});
+        break;
+      case v1::MAP_LAYER_MUTUAL_INFORMATION:
+        out.push_back({mapping::LayerKind::kMutualInformation});
+        break;
+      case v1::MAP_LAYER_LAST_UPDATE:
+        out.push_back({mapping::LayerKind::kLastUpdate});
+        break;
+      case v1::MAP_LAYER_RISK_COST:
+        out.push_back({mapping::LayerKind::kRiskCost});
+        break;
       case v1::MAP_LAYER_CLASS_PROBABILITY:
         for (int k = 0; k < classes; ++k) out.push_back({mapping::LayerKind::kClassProbability, k});
         break;
@@ -73,6 +85,14 @@ v1::MapLayer protoLayer(mapping::LayerKind kind) {
       return v1::MAP_LAYER_EPISTEMIC;
     case mapping::LayerKind::kElevation:
       return v1::MAP_LAYER_ELEVATION;
+    case mapping::LayerKind::kClassifierEntropy:
+      return v1::MAP_LAYER_CLASSIFIER_ENTROPY;
+    case mapping::LayerKind::kMutualInformation:
+      return v1::MAP_LAYER_MUTUAL_INFORMATION;
+    case mapping::LayerKind::kLastUpdate:
+      return v1::MAP_LAYER_LAST_UPDATE;
+    case mapping::LayerKind::kRiskCost:
+      return v1::MAP_LAYER_RISK_COST;
   }
   return v1::MAP_LAYER_UNSPECIFIED;
 }
@@ -122,8 +142,12 @@ grpc::Status toGrpc(const absl::Status& status) {
 
 TerrainAdvisorService::TerrainAdvisorService(std::shared_ptr<const classifier::ModelBundle> bundle,
                                              std::shared_ptr<mapping::TerrainMap> map,
-                                             std::shared_ptr<mapping::MapStore> store, ModelInputs inputs)
-    : bundle_(std::move(bundle)), map_(std::move(map)), store_(std::move(store)), inputs_(std::move(inputs)) {}
+                                             std::shared_ptr<mapping::MapStore> store,
+                                             ModelInputs inputs)
+    : bundle_(std::move(bundle)),
+      map_(std::move(map)),
+      store_(std::move(store)),
+      inputs_(std::move(inputs)) {}
 
 absl::StatusOr<int> TerrainAdvisorService::fuseDurably(const std::string& rover_id,
                                                        mapping::TerrainObservation observation) {
@@ -149,8 +173,8 @@ absl::StatusOr<std::unique_ptr<TerrainAdvisorService>> TerrainAdvisorService::cr
   }
   auto inputs = ModelInputs::fromBundle(bundle->info());
   if (!inputs.ok()) return inputs.status();
-  return std::unique_ptr<TerrainAdvisorService>(
-      new TerrainAdvisorService(std::move(bundle), std::move(map), std::move(store), std::move(*inputs)));
+  return std::unique_ptr<TerrainAdvisorService>(new TerrainAdvisorService(
+      std::move(bundle), std::move(map), std::move(store), std::move(*inputs)));
 }
 
 grpc::Status TerrainAdvisorService::StreamTelemetry(
@@ -314,20 +338,22 @@ grpc::Status TerrainAdvisorService::PlanPath(grpc::ServerContext* context,
   return grpc::Status::OK;
 }
 
-std::shared_ptr<planner::RoadmapPlanner> TerrainAdvisorService::roadmapFor(std::uint64_t map_version,
-                                                                           const planner::CostOptions& cost,
-                                                                           planner::PlannerKind kind,
-                                                                           planner::CostField field) {
-  const std::string key = absl::StrCat(map_version, "/", cost.risk_weight, "/", static_cast<int>(cost.unknown_cells),
-                                       "/", cost.cvar_alpha, "/", static_cast<int>(kind));
+std::shared_ptr<planner::RoadmapPlanner> TerrainAdvisorService::roadmapFor(
+    std::uint64_t map_version, const planner::CostOptions& cost, planner::PlannerKind kind,
+    planner::CostField field) {
+  const std::string key =
+      absl::StrCat(map_version, "/", cost.risk_weight, "/", static_cast<int>(cost.unknown_cells),
+                   "/", cost.cvar_alpha, "/", static_cast<int>(kind));
   std::lock_guard lock(roadmaps_mutex_);
   // Roadmaps of older map versions are of no further use: a plan never mixes versions.
   for (auto it = roadmaps_.begin(); it != roadmaps_.end();) {
-    it = it->first.rfind(absl::StrCat(map_version, "/"), 0) == 0 ? std::next(it) : roadmaps_.erase(it);
+    it = it->first.rfind(absl::StrCat(map_version, "/"), 0) == 0 ? std::next(it)
+                                                                 : roadmaps_.erase(it);
   }
   auto& slot = roadmaps_[key];
   if (!slot) {
-    slot = std::make_shared<planner::RoadmapPlanner>(std::make_shared<const planner::CostField>(std::move(field)), kind);
+    slot = std::make_shared<planner::RoadmapPlanner>(
+        std::make_shared<const planner::CostField>(std::move(field)), kind);
   }
   return slot;
 }

@@ -1,6 +1,6 @@
 #include <gdal_priv.h>
-#include <octomap/ColorOcTree.h>
 #include <gtest/gtest.h>
+#include <octomap/ColorOcTree.h>
 
 #include <cmath>
 #include <cstdio>
@@ -123,9 +123,10 @@ TEST(Export, GeoTiffHasBandsCrsAndNodataAndReadsBack) {
   GDALAllRegister();
   GDALDataset* ds = GDALDataset::Open(path.c_str(), GDAL_OF_RASTER);
   ASSERT_NE(ds, nullptr);
-  EXPECT_EQ(ds->GetRasterCount(), 8);  // 6 layers + 2 class probabilities
+  EXPECT_EQ(ds->GetRasterCount(), 12);  // 10 layers + 2 class probabilities
   EXPECT_STREQ(ds->GetRasterBand(1)->GetDescription(), "cost");
-  EXPECT_STREQ(ds->GetRasterBand(8)->GetDescription(), "probability/sand");
+  EXPECT_STREQ(ds->GetRasterBand(7)->GetDescription(), "classifier_entropy");
+  EXPECT_STREQ(ds->GetRasterBand(12)->GetDescription(), "probability/sand");
   int has_nodata = 0;
   EXPECT_TRUE(std::isnan(ds->GetRasterBand(1)->GetNoDataValue(&has_nodata)));
   EXPECT_TRUE(has_nodata);
@@ -140,7 +141,7 @@ TEST(Export, GeoTiffHasBandsCrsAndNodataAndReadsBack) {
   auto back = readGeoTiff(path);
   ASSERT_TRUE(back.ok());
   const Index i = *s->geometry().indexOf({0.1, 0.1});
-  EXPECT_NEAR(back->bands[7].values(i.row, i.column), s->probability(i, 1), 1e-6);
+  EXPECT_NEAR(back->bands[11].values(i.row, i.column), s->probability(i, 1), 1e-6);
   EXPECT_TRUE(std::isnan(back->bands[0].values(0, 39)));  // south-east corner never observed
 
   // gdalinfo, the tool GIS users reach for, opens it and sees the band names.
@@ -169,7 +170,8 @@ TEST(Export, PngAndOctomapAreWritten) {
   EXPECT_GT(std::filesystem::file_size(dir / "regolith_test.png"), 100u);
   EXPECT_GT(std::filesystem::file_size(dir / "regolith_test.ot"), 100u);
   // Stock OctoMap reads it back as a ColorOcTree with the class colour on the observed cells.
-  std::unique_ptr<octomap::AbstractOcTree> tree(octomap::AbstractOcTree::read((dir / "regolith_test.ot").string()));
+  std::unique_ptr<octomap::AbstractOcTree> tree(
+      octomap::AbstractOcTree::read((dir / "regolith_test.ot").string()));
   ASSERT_NE(tree, nullptr);
   auto* color = dynamic_cast<octomap::ColorOcTree*>(tree.get());
   ASSERT_NE(color, nullptr) << tree->getTreeType();
@@ -181,6 +183,64 @@ TEST(Export, PngAndOctomapAreWritten) {
   EXPECT_GT(color->getNumLeafNodes(), 4u);
   EXPECT_EQ(cellsIn(s->geometry(), {{100, 100}, {200, 200}}).status().code(),
             absl::StatusCode::kOutOfRange);
+}
+
+}  // namespace
+}  // namespace regolith::mapping
+
+namespace regolith::mapping {
+namespace {
+
+// A 10 km x 10 km site at 0.25 m (40 000 x 40 000 cells): memory follows the ground driven.
+TEST(TerrainMap, StorageIsSparseAndTiled) {
+  GridGeometry g;
+  g.origin_m = {-5000, -5000};
+  g.resolution_m = 0.25;
+  g.rows = g.columns = 40000;
+  TerrainMap map(g, *GeoFrame::siteCentred("site", "IAU_2015:49900", 0, 0),
+                 ClassCatalogue::rockAndSand());
+  EXPECT_EQ(map.storageBytes(), 0u);
+  TerrainObservation obs;
+  obs.probabilities = {0.3f, 0.7f};
+  for (int i = 0; i <= 100; ++i) obs.track_m.emplace_back(i * 1.0, 0.0, 0.0);  // 100 m
+  ASSERT_TRUE(map.fuse(obs).ok());
+  const auto s = map.snapshot();
+  // ~100 m x 1.5 m of footprint touches a row or two of 8-m tiles, not 1.6 G cells.
+  EXPECT_LE(s->cells().tileCount(), 40u);
+  EXPECT_LT(map.storageBytes(), 40u * 64 * 1024);
+  EXPECT_TRUE(s->observed(*g.indexOf({50.0, 0.0})));
+  EXPECT_FALSE(s->observed(*g.indexOf({-4000.0, 3000.0})));
+  EXPECT_NEAR(s->epistemic(*g.indexOf({-4000.0, 3000.0})), 1.0f, 1e-6);
+}
+
+TEST(TerrainMap, SnapshotsShareTilesUntilAWriteCopiesOne) {
+  auto map = smallMap();
+  TerrainObservation a;
+  a.track_m = {{-8, -8, 0}, {8, -8, 0}};
+  a.probabilities = {0.9f, 0.1f};
+  a.end_time_ns = 1'000'000'000'000;
+  ASSERT_TRUE(map.fuse(a).ok());
+  const auto before = map.snapshot();
+  const Index cell = *before->geometry().indexOf({0, -8});
+  const float p_before = before->probability(cell, 0);
+  TerrainObservation b = a;
+  b.probabilities = {0.1f, 0.9f};
+  b.end_time_ns = a.end_time_ns + 30'000'000'000;  // 30 s later
+  ASSERT_TRUE(map.fuse(b).ok());
+  const auto after = map.snapshot();
+  EXPECT_FLOAT_EQ(before->probability(cell, 0), p_before) << "an old snapshot changed";
+  EXPECT_LT(after->probability(cell, 0), p_before);
+  const CellRange one{cell.row, cell.column, 1, 1, {}};
+  EXPECT_NEAR(after->layer({LayerKind::kLastUpdate}, one)(0, 0), 30.0f, 1e-3);
+  EXPECT_NEAR(before->layer({LayerKind::kLastUpdate}, one)(0, 0), 0.0f, 1e-3);
+  EXPECT_NEAR(after->layer({LayerKind::kObservationCount}, one)(0, 0), 2.0f, 1e-6);
+  EXPECT_TRUE(std::isnan(after->layer({LayerKind::kClassifierEntropy}, {0, 39, 1, 1, {}})(0, 0)));
+  // Risk-adjusted cost: mean + one standard deviation over the classes (rock 0.3, sand 2.0).
+  float p[2];
+  after->probabilities(cell, p);
+  const float mean = p[0] * 0.3f + p[1] * 2.0f;
+  const float var = p[0] * 0.09f + p[1] * 4.0f - mean * mean;
+  EXPECT_NEAR(after->layer({LayerKind::kRiskCost}, one)(0, 0), mean + std::sqrt(var), 1e-5);
 }
 
 }  // namespace

@@ -19,18 +19,19 @@ std::shared_ptr<const MapSnapshot> snapshotWithBlock(ClassCatalogue catalogue,
   g.origin_m = {-10, -10};
   g.resolution_m = 0.25;
   g.rows = g.columns = 80;
-  auto cells = std::make_shared<MapSnapshot::Cells>();
   const int K = catalogue.size();
-  for (int k = 0; k < K; ++k)
-    cells->alpha.push_back(mapping::Layer::Constant(g.rows, g.columns, k == 0 ? 1000.f : 1.f));
-  cells->count = cells->weight = mapping::Layer::Ones(g.rows, g.columns);
-  cells->elevation_sum = cells->classifier_entropy_sum = cells->mutual_information_sum =
-      mapping::Layer::Zero(g.rows, g.columns);
+  auto cells = std::make_shared<mapping::CellStore>(K, 1.0f);
   for (int r = 0; r < g.rows; ++r) {
     for (int c = 0; c < g.columns; ++c) {
       const auto p = g.centreOf({r, c});
-      if ((p.array() >= block.min.array()).all() && (p.array() <= block.max.array()).all()) {
-        for (int k = 0; k < K; ++k) cells->alpha[k](r, c) = block_alpha[k];
+      const bool in_block =
+          (p.array() >= block.min.array()).all() && (p.array() <= block.max.array()).all();
+      float* cell = cells->mutableCell({r, c});
+      cell[mapping::CellStore::kCount * mapping::CellStore::kStride] = 1;
+      cell[mapping::CellStore::kWeight * mapping::CellStore::kStride] = 1;
+      for (int k = 0; k < K; ++k) {
+        cell[(mapping::CellStore::kAlpha + k) * mapping::CellStore::kStride] =
+            in_block ? block_alpha[k] : (k == 0 ? 1000.f : 1.f);
       }
     }
   }
@@ -70,7 +71,8 @@ TEST(CostField, CvarPricesTheWorstTailOfTheCellsCostDistribution) {
   EXPECT_NEAR(conditionalValueAtRisk(p, costs, 0.1), 10.0, 1e-12);
   EXPECT_NEAR(conditionalValueAtRisk(p, costs, 0.5), 2.0, 1e-12);
   // A cell that is probably firm but possibly soft costs more under CVaR than on average.
-  const auto snap = snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"soft", 5.0}}), kBlock, {9, 1});
+  const auto snap =
+      snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"soft", 5.0}}), kBlock, {9, 1});
   auto mean = CostField::build(snap, {});
   CostOptions o;
   o.cvar_alpha = 0.2;
@@ -152,7 +154,8 @@ INSTANTIATE_TEST_SUITE_P(Planners, EveryPlanner, ::testing::ValuesIn(plannerName
                          });
 
 TEST(RoadmapPlanner, ReusesItsRoadmapAcrossQueries) {
-  const auto snap = snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"soft", 5.0}}), kBlock, {1, 1000});
+  const auto snap =
+      snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"soft", 5.0}}), kBlock, {1, 1000});
   auto field = std::make_shared<const CostField>(*CostField::build(snap, {}));
   RoadmapPlanner roadmap(field, PlannerKind::kPrmStar);
   PlanRequest req;

@@ -11,8 +11,10 @@
 // estimates near the wheels count most; an uncertain window moves the cell little.
 // Every cell starts at the prior alpha_k = prior_alpha.
 //
-// Readers take immutable snapshots (copy-on-write: a snapshot shares the layers until the next
-// write copies them), so a planner or an export never sees the map change under it.
+// Storage is sparse and tiled (CellStore): memory grows with the ground visited. Readers take
+// immutable snapshots that share tiles with the map; the next write into a shared tile copies
+// that tile only, so a planner or an export never sees the map change under it and a snapshot
+// costs one pointer per visited tile.
 
 #include <cstdint>
 #include <memory>
@@ -20,6 +22,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "regolith/mapping/CellStore.h"
 #include "regolith/mapping/ClassCatalogue.h"
 #include "regolith/mapping/GeoFrame.h"
 #include "regolith/mapping/Grid.h"
@@ -38,18 +41,22 @@ struct TerrainObservation {
   std::vector<float> probabilities;      // K, each in [0, 1], summing to 1
   float predictive_entropy = 0;          // [nats]
   float mutual_information = 0;          // [nats]
-  std::int64_t end_time_ns = 0;
+  std::int64_t end_time_ns = 0;          // end of the window [ns since the UNIX epoch]
 };
 
 // Which derived layer to read.
 enum class LayerKind {
-  kCost,              // expected catalogue cost sum_k p_k cost_k
-  kEntropy,           // entropy of the expected probabilities [nats]
-  kObservationCount,  // estimates fused
-  kClassProbability,  // expected probability of one class
-  kArgmaxClass,       // most probable class index
-  kEpistemic,         // K alpha0 / sum(alpha) in (0, 1], 1 for a never-observed cell
-  kElevation,         // weighted mean rover altitude [m]
+  kCost,               // expected catalogue cost sum_k p_k cost_k
+  kEntropy,            // entropy of the expected probabilities [nats]
+  kObservationCount,   // estimates fused
+  kClassProbability,   // expected probability of one class
+  kArgmaxClass,        // most probable class index
+  kEpistemic,          // K alpha0 / sum(alpha) in (0, 1], 1 for a never-observed cell
+  kElevation,          // weighted mean rover altitude [m]
+  kClassifierEntropy,  // mean predictive entropy of the estimates fused into the cell [nats]
+  kMutualInformation,  // mean mutual information of those estimates [nats]
+  kLastUpdate,         // end of the latest estimate, seconds after the snapshot's time epoch
+  kRiskCost,           // expected cost + one standard deviation of the cost over the classes
 };
 
 struct LayerRequest {
@@ -60,18 +67,10 @@ struct LayerRequest {
 // Immutable state of the map at one version.
 class MapSnapshot {
  public:
-  struct Cells {
-    std::vector<Layer> alpha;  // K evidence layers (prior included)
-    Layer count;               // observations fused
-    Layer weight;              // sum of fusion weights
-    Layer elevation_sum;       // sum of w * z
-    Layer classifier_entropy_sum;
-    Layer mutual_information_sum;
-  };
-
+  // time_epoch_s: UNIX time that kLastUpdate counts from (the map's first estimate).
   MapSnapshot(GridGeometry geometry, std::shared_ptr<const GeoFrame> frame,
-              ClassCatalogue catalogue, std::uint64_t version, std::shared_ptr<const Cells> cells,
-              float prior_alpha = 1.0f);
+              ClassCatalogue catalogue, std::uint64_t version,
+              std::shared_ptr<const CellStore> cells, double time_epoch_s = 0);
 
   const GridGeometry& geometry() const { return geometry_; }
   const GeoFrame& frame() const { return *frame_; }
@@ -79,10 +78,12 @@ class MapSnapshot {
   const ClassCatalogue& catalogue() const { return catalogue_; }
   std::uint64_t version() const { return version_; }
   int classes() const { return catalogue_.size(); }
-  float priorAlpha() const { return prior_alpha_; }
+  float priorAlpha() const { return cells_->priorAlpha(); }
+  double timeEpochS() const { return time_epoch_s_; }
+  const CellStore& cells() const { return *cells_; }
 
-  bool observed(const Index& i) const { return cells_->count(i.row, i.column) > 0; }
-  std::uint64_t observedCells() const;
+  bool observed(const Index& i) const { return cells_->get(i, CellStore::kCount) > 0; }
+  std::uint64_t observedCells() const { return cells_->observedCells(); }
   // Expected class probabilities of one cell (prior mean for a never-observed cell).
   void probabilities(const Index& i, float* out) const;
   float probability(const Index& i, int k) const;
@@ -92,17 +93,19 @@ class MapSnapshot {
   int argmax(const Index& i) const;
 
   // A derived layer over the cells of `range`; never-observed cells are NaN except for the
-  // observation count, which is 0 there.
+  // observation count (0) and the epistemic share (1).
   Layer layer(const LayerRequest& request, const CellRange& range) const;
   std::string layerName(const LayerRequest& request) const;
 
  private:
-  float prior_alpha_;
+  float value(const LayerRequest& request, const CellStore::CellRef& cell) const;
+
   GridGeometry geometry_;
   std::shared_ptr<const GeoFrame> frame_;
   ClassCatalogue catalogue_;
   std::uint64_t version_;
-  std::shared_ptr<const Cells> cells_;
+  std::shared_ptr<const CellStore> cells_;
+  double time_epoch_s_;
 };
 
 struct FusionResult {
@@ -121,6 +124,7 @@ class TerrainMap {
   absl::StatusOr<FusionResult> fuse(const TerrainObservation& observation);
 
   std::shared_ptr<const MapSnapshot> snapshot() const;
+  std::size_t storageBytes() const;
   const GridGeometry& geometry() const { return geometry_; }
   const GeoFrame& frame() const { return *frame_; }
   const ClassCatalogue& catalogue() const { return catalogue_; }
@@ -131,8 +135,9 @@ class TerrainMap {
   ClassCatalogue catalogue_;
   FusionOptions options_;
   mutable std::mutex mutex_;
-  std::shared_ptr<MapSnapshot::Cells> cells_;  // copied before a write when a snapshot shares it
+  CellStore cells_;
   std::uint64_t version_ = 0;
+  double time_epoch_s_ = 0;  // UNIX time of the first estimate with a time; 0 before
 };
 
 }  // namespace regolith::mapping
