@@ -15,3 +15,7 @@ regolith_target(bench_planners)
 add_executable(bench_models ModelBench.cpp)
 target_link_libraries(bench_models PRIVATE regolith_classifier benchmark::benchmark)
 regolith_target(bench_models)
+
+add_executable(bench_map MapBench.cpp)
+target_link_libraries(bench_map PRIVATE regolith_mapping benchmark::benchmark)
+regolith_target(bench_map)

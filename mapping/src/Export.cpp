@@ -127,6 +127,10 @@ absl::Status writeGeoTiff(const std::string& path, const RasterSet& raster) {
   options = CSLSetNameValue(options, "COMPRESS", "DEFLATE");
   options = CSLSetNameValue(options, "BLOCKXSIZE", "256");
   options = CSLSetNameValue(options, "BLOCKYSIZE", "256");
+  // Band-interleaved: each band is written once, never re-compressing pixel-interleaved tiles.
+  options = CSLSetNameValue(options, "INTERLEAVE", "BAND");
+  options = CSLSetNameValue(options, "NUM_THREADS", "ALL_CPUS");  // parallel DEFLATE
+  options = CSLSetNameValue(options, "ZLEVEL", "1");  // fastest DEFLATE level: site maps are large
   DatasetPtr ds(driver->Create(path.c_str(), g.columns, g.rows,
                                static_cast<int>(raster.bands.size()), GDT_Float32, options));
   CSLDestroy(options);
@@ -149,13 +153,13 @@ absl::Status writeGeoTiff(const std::string& path, const RasterSet& raster) {
     out->SetDescription(band.name.c_str());
     out->SetNoDataValue(std::numeric_limits<double>::quiet_NaN());
     if (!band.unit.empty()) out->SetUnitType(band.unit.c_str());
-    for (int r = 0; r < g.rows; ++r) {
-      const int src_row = g.rows - 1 - r;  // GDAL row 0 is north
-      for (int c = 0; c < g.columns; ++c) row[c] = band.values(src_row, c);
-      if (out->RasterIO(GF_Write, 0, r, g.columns, 1, row.data(), g.columns, 1, GDT_Float32, 0,
-                        0) != CE_None) {
-        return absl::DataLossError(absl::StrCat(path, ": write failed: ", CPLGetLastErrorMsg()));
-      }
+    // One call per band straight from the column-major layer: GDAL row 0 is the north edge
+    // (our last row), so lines step backwards by one float and pixels by a whole column.
+    const float* north_west = band.values.data() + (g.rows - 1);
+    if (out->RasterIO(GF_Write, 0, 0, g.columns, g.rows, const_cast<float*>(north_west), g.columns,
+                      g.rows, GDT_Float32, static_cast<GSpacing>(sizeof(float)) * g.rows,
+                      -static_cast<GSpacing>(sizeof(float))) != CE_None) {
+      return absl::DataLossError(absl::StrCat(path, ": write failed: ", CPLGetLastErrorMsg()));
     }
   }
   return absl::OkStatus();

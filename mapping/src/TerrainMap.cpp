@@ -155,9 +155,42 @@ Layer MapSnapshot::layer(const LayerRequest& request, const CellRange& range) co
   const float unobserved = request.kind == LayerKind::kObservationCount ? 0.f
                            : request.kind == LayerKind::kEpistemic      ? 1.f
                                                                         : kNaN;
-  cells_->forEach(range, [&](const Index& i, const CellStore::CellRef& cell) {
-    out(i.row - range.row0, i.column - range.column0) =
-        cell[CellStore::kCount] > 0 ? value(request, cell) : unobserved;
+  const int K = classes();
+  std::vector<float> costs(static_cast<std::size_t>(K));
+  for (int k = 0; k < K; ++k) costs[k] = static_cast<float>(catalogue_.classes()[k].cost);
+  constexpr int S = CellStore::kStride;
+  cells_->forEachBlock(range, [&](const float* tile, int tr0, int tc0, int r0, int r1, int c0,
+                                  int c1) {
+    // Column-outer: the layer is column-major, so writes run down contiguous memory.
+    for (int c = c0; c < c1; ++c) {
+      for (int r = r0; r < r1; ++r) {
+        float& o = out(r - range.row0, c - range.column0);
+        const float* cell = tile ? tile + (r - tr0) * CellStore::kTileSize + (c - tc0) : nullptr;
+        if (!cell || !(cell[CellStore::kCount * S] > 0)) {
+          o = unobserved;
+          continue;
+        }
+        // The common planning layers inline; the rest through value().
+        const float* alpha = cell + CellStore::kAlpha * S;
+        if (request.kind == LayerKind::kCost) {
+          float sum = 0, weighted = 0;
+          for (int k = 0; k < K; ++k) sum += alpha[k * S], weighted += alpha[k * S] * costs[k];
+          o = weighted / sum;
+        } else if (request.kind == LayerKind::kClassProbability) {
+          float sum = 0;
+          for (int k = 0; k < K; ++k) sum += alpha[k * S];
+          o = alpha[request.class_index * S] / sum;
+        } else if (request.kind == LayerKind::kEpistemic) {
+          float sum = 0;
+          for (int k = 0; k < K; ++k) sum += alpha[k * S];
+          o = static_cast<float>(K) * priorAlpha() / sum;
+        } else if (request.kind == LayerKind::kObservationCount) {
+          o = cell[CellStore::kCount * S];
+        } else {
+          o = value(request, CellStore::CellRef{cell, cells_.get()});
+        }
+      }
+    }
   });
   return out;
 }
@@ -169,6 +202,17 @@ TerrainMap::TerrainMap(GridGeometry geometry, GeoFrame frame, ClassCatalogue cat
       catalogue_(std::move(catalogue)),
       options_(options),
       cells_(catalogue_.size(), options.prior_alpha) {}
+
+TerrainMap::TerrainMap(GridGeometry geometry, GeoFrame frame, ClassCatalogue catalogue,
+                       FusionOptions options, CellStore cells, std::uint64_t version,
+                       double time_epoch_s)
+    : geometry_(geometry),
+      frame_(std::make_shared<const GeoFrame>(std::move(frame))),
+      catalogue_(std::move(catalogue)),
+      options_(options),
+      cells_(std::move(cells)),
+      version_(version),
+      time_epoch_s_(time_epoch_s) {}
 
 absl::StatusOr<FusionResult> TerrainMap::fuse(const TerrainObservation& obs) {
   const int K = catalogue_.size();

@@ -56,6 +56,12 @@ class CellStore {
   template <class F>
   void forEach(const CellRange& range, F&& f) const;
 
+  // Calls f(const float* tile_or_null, tile_row0, tile_column0, r0, r1, c0, c1) for every tile
+  // overlapping `range`, with [r0, r1) x [c0, c1) the overlap in map indices; cell (r, c) of a
+  // tile is at tile[(r - tile_row0) * kTileSize + (c - tile_column0)] (+ plane * kStride).
+  template <class F>
+  void forEachBlock(const CellRange& range, F&& f) const;
+
   std::size_t tileCount() const { return tiles_.size(); }
   std::size_t bytes() const;
   std::uint64_t observedCells() const;
@@ -96,6 +102,19 @@ void CellStore::forEach(const CellRange& range, F&& f) const {
           f(Index{r, c}, ref);
         }
       }
+    }
+  }
+}
+
+template <class F>
+void CellStore::forEachBlock(const CellRange& range, F&& f) const {
+  const int r_end = range.row0 + range.rows, c_end = range.column0 + range.columns;
+  for (int tr = range.row0 / kTileSize; tr * kTileSize < r_end; ++tr) {
+    for (int tc = range.column0 / kTileSize; tc * kTileSize < c_end; ++tc) {
+      const Tile* tile = find(tr, tc);
+      f(tile ? tile->data.data() : nullptr, tr * kTileSize, tc * kTileSize,
+        std::max(range.row0, tr * kTileSize), std::min(r_end, (tr + 1) * kTileSize),
+        std::max(range.column0, tc * kTileSize), std::min(c_end, (tc + 1) * kTileSize));
     }
   }
 }

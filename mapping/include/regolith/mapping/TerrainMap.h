@@ -117,6 +117,10 @@ class TerrainMap {
  public:
   TerrainMap(GridGeometry geometry, GeoFrame frame, ClassCatalogue catalogue,
              FusionOptions options = {});
+  // Continues from existing evidence (a loaded snapshot, a prior map); `cells` must have the
+  // catalogue's class count and options.prior_alpha as its prior.
+  TerrainMap(GridGeometry geometry, GeoFrame frame, ClassCatalogue catalogue, FusionOptions options,
+             CellStore cells, std::uint64_t version = 0, double time_epoch_s = 0);
 
   // InvalidArgument for a wrong class count, probabilities that are not finite, outside [0, 1]
   // or do not sum to 1 (tolerance 1e-3), or a non-finite position; OutOfRange when no track
