@@ -9,5 +9,5 @@ add_library(regolith_mapping STATIC
 target_include_directories(regolith_mapping PUBLIC include)
 target_link_libraries(regolith_mapping
   PUBLIC Eigen3::Eigen absl::status absl::statusor absl::strings
-  PRIVATE GDAL::GDAL PROJ::proj SQLite::SQLite3 regolith_octomap yaml-cpp absl::str_format)
+  PRIVATE nlohmann_json::nlohmann_json GDAL::GDAL PROJ::proj SQLite::SQLite3 regolith_octomap yaml-cpp absl::str_format)
 regolith_target(regolith_mapping)

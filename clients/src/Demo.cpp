@@ -175,15 +175,21 @@ int runDemo(const DemoOptions& o) {
       conf += cell_confidence[i], hits += cell_correct[i], ++n;
     }
     if (n == 0) continue;
-    reliability.push_back({{"confidence_from", b / 10.0}, {"cells", n}, {"mean_confidence", conf / n},
+    reliability.push_back({{"confidence_from", b / 10.0},
+                           {"cells", n},
+                           {"mean_confidence", conf / n},
                            {"accuracy", static_cast<double>(hits) / n}});
-    std::cout << absl::StrFormat("    cells with p in [%.1f, %.1f): %4d, mean p %.2f, right %.2f\n", b / 10.0,
-                                 (b + 1) / 10.0, n, conf / n, static_cast<double>(hits) / n);
+    std::cout << absl::StrFormat("    cells with p in [%.1f, %.1f): %4d, mean p %.2f, right %.2f\n",
+                                 b / 10.0, (b + 1) / 10.0, n, conf / n,
+                                 static_cast<double>(hits) / n);
   }
   std::cout << absl::StrFormat("  map calibration: top-label ECE %.3f (10 bins)\n", map_ece);
   nlohmann::json exports = nlohmann::json::object();
   for (const auto& [format, name] : {std::pair{v1::EXPORT_FORMAT_GEOTIFF, "map.tif"},
+                                     std::pair{v1::EXPORT_FORMAT_COG, "map-cog.tif"},
                                      std::pair{v1::EXPORT_FORMAT_PNG, "map.png"},
+                                     std::pair{v1::EXPORT_FORMAT_PNG_COST, "map-cost.png"},
+                                     std::pair{v1::EXPORT_FORMAT_PNG_ENTROPY, "map-entropy.png"},
                                      std::pair{v1::EXPORT_FORMAT_OCTOMAP, "map.ot"}}) {
     v1::ExportMapRequest req;
     req.set_format(format);
@@ -211,7 +217,8 @@ int runDemo(const DemoOptions& o) {
   if (!bold_field.ok() || !cautious_field.ok()) return failed("cost fields", bold_field.status());
   Eigen::Index a = mission->sampleCount() / 5, b = mission->sampleCount() * 4 / 5;
   double best_gap = -1;
-  const Eigen::Index stride = std::max<Eigen::Index>(100, mission->sampleCount() / 30);  // ~30 points
+  const Eigen::Index stride =
+      std::max<Eigen::Index>(100, mission->sampleCount() / 30);  // ~30 points
   for (Eigen::Index i = 0; i < mission->sampleCount(); i += stride) {
     for (Eigen::Index j = i + stride; j < mission->sampleCount(); j += stride) {
       if ((at(j) - at(i)).norm() < 15) continue;
@@ -225,8 +232,8 @@ int runDemo(const DemoOptions& o) {
       if (gap > best_gap) best_gap = gap, a = i, b = j;
     }
   }
-  std::cout << absl::StrFormat("  from (%.1f, %.1f) to (%.1f, %.1f) m, %.1f m apart\n", at(a).x(), at(a).y(), at(b).x(),
-                               at(b).y(), (at(b) - at(a)).norm());
+  std::cout << absl::StrFormat("  from (%.1f, %.1f) to (%.1f, %.1f) m, %.1f m apart\n", at(a).x(),
+                               at(a).y(), at(b).x(), at(b).y(), (at(b) - at(a)).norm());
   nlohmann::json routes = nlohmann::json::array();
   for (double lambda : {0.0, kCautiousLambda}) {
     v1::PlanPathRequest req;
@@ -248,7 +255,8 @@ int runDemo(const DemoOptions& o) {
     auto j = routeJson(*route);
     j["risk_weight"] = lambda;
     routes.push_back(std::move(j));
-    std::ofstream(out / absl::StrCat("route_lambda_", lambda, ".geojson")) << routeGeoJson(*route).dump() << "\n";
+    std::ofstream(out / absl::StrCat("route_lambda_", lambda, ".geojson"))
+        << routeGeoJson(*route).dump() << "\n";
   }
   auto stopped = (*server)->stop();
   if (!stopped.ok() || *stopped != 0) {

@@ -1,6 +1,7 @@
 // regolith: the ground-station and research CLI.
 #include <CLI/CLI.hpp>
 #include <fstream>
+#include <map>
 #include <iostream>
 
 #include "absl/strings/str_format.h"
@@ -257,7 +258,7 @@ int main(int argc, char** argv) {
   auto* map_get = map->add_subcommand("get", "print a summary of the map's layers");
   auto* map_export = map->add_subcommand("export", "export the map to a file");
   std::string format = "geotiff", out_path;
-  map_export->add_option("--format", format, "geotiff, png or octomap")->capture_default_str();
+  map_export->add_option("--format", format, "geotiff, cog, png, png-cost, png-entropy or octomap")->capture_default_str();
   map_export->add_option("--out", out_path)->required();
   map_get->add_option("--json", json_path, "write the layers as JSON");
 
@@ -480,15 +481,17 @@ int main(int argc, char** argv) {
   }
   if (*map_export) {
     v1::ExportMapRequest req;
-    if (format == "geotiff")
-      req.set_format(v1::EXPORT_FORMAT_GEOTIFF);
-    else if (format == "png")
-      req.set_format(v1::EXPORT_FORMAT_PNG);
-    else if (format == "octomap")
-      req.set_format(v1::EXPORT_FORMAT_OCTOMAP);
-    else
-      return report(absl::InvalidArgumentError("--format must be geotiff, png or octomap"),
+    const std::map<std::string, v1::ExportFormat> formats = {
+        {"geotiff", v1::EXPORT_FORMAT_GEOTIFF},     {"cog", v1::EXPORT_FORMAT_COG},
+        {"png", v1::EXPORT_FORMAT_PNG},             {"png-cost", v1::EXPORT_FORMAT_PNG_COST},
+        {"png-entropy", v1::EXPORT_FORMAT_PNG_ENTROPY}, {"octomap", v1::EXPORT_FORMAT_OCTOMAP}};
+    const auto f = formats.find(format);
+    if (f == formats.end()) {
+      return report(absl::InvalidArgumentError(
+                        "--format must be geotiff, cog, png, png-cost, png-entropy or octomap"),
                     "map export");
+    }
+    req.set_format(f->second);
     auto bytes = client.exportMap(req, out_path, [](std::uint64_t got, std::uint64_t total) {
       std::cerr << absl::StrFormat("\r  %d / %d bytes", got, total);
     });

@@ -5,10 +5,13 @@
 #include <octomap/ColorOcTree.h>
 #include <ogr_spatialref.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
+#include <fstream>
 #include <memory>
 #include <mutex>
+#include <nlohmann/json.hpp>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -116,25 +119,12 @@ absl::StatusOr<RasterSet> rasterFromSnapshot(const MapSnapshot& snapshot, const 
   return out;
 }
 
-absl::Status writeGeoTiff(const std::string& path, const RasterSet& raster) {
-  registerGdal();
-  GDALDriver* driver = GetGDALDriverManager()->GetDriverByName("GTiff");
-  if (!driver) return absl::InternalError("GDAL has no GTiff driver");
-  if (raster.bands.empty()) return absl::InvalidArgumentError("no bands to write");
+namespace {
+
+// Geotransform, CRS (+ WKT2 metadata), metadata and every band with its description, unit and
+// NaN nodata.
+absl::Status fillDataset(GDALDataset* ds, const RasterSet& raster, const std::string& path) {
   const auto& g = raster.geometry;
-  char** options = nullptr;
-  options = CSLSetNameValue(options, "TILED", "YES");
-  options = CSLSetNameValue(options, "COMPRESS", "DEFLATE");
-  options = CSLSetNameValue(options, "BLOCKXSIZE", "256");
-  options = CSLSetNameValue(options, "BLOCKYSIZE", "256");
-  // Band-interleaved: each band is written once, never re-compressing pixel-interleaved tiles.
-  options = CSLSetNameValue(options, "INTERLEAVE", "BAND");
-  options = CSLSetNameValue(options, "NUM_THREADS", "ALL_CPUS");  // parallel DEFLATE
-  options = CSLSetNameValue(options, "ZLEVEL", "1");  // fastest DEFLATE level: site maps are large
-  DatasetPtr ds(driver->Create(path.c_str(), g.columns, g.rows,
-                               static_cast<int>(raster.bands.size()), GDT_Float32, options));
-  CSLDestroy(options);
-  if (!ds) return absl::PermissionDeniedError(absl::StrCat(path, ": ", CPLGetLastErrorMsg()));
   setGeoTransform(*ds, g);
   OGRSpatialReference srs;
   if (!raster.crs_wkt.empty() && srs.importFromWkt(raster.crs_wkt.c_str()) == OGRERR_NONE) {
@@ -162,6 +152,54 @@ absl::Status writeGeoTiff(const std::string& path, const RasterSet& raster) {
       return absl::DataLossError(absl::StrCat(path, ": write failed: ", CPLGetLastErrorMsg()));
     }
   }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status writeGeoTiff(const std::string& path, const RasterSet& raster) {
+  registerGdal();
+  GDALDriver* driver = GetGDALDriverManager()->GetDriverByName("GTiff");
+  if (!driver) return absl::InternalError("GDAL has no GTiff driver");
+  if (raster.bands.empty()) return absl::InvalidArgumentError("no bands to write");
+  const auto& g = raster.geometry;
+  char** options = nullptr;
+  options = CSLSetNameValue(options, "TILED", "YES");
+  options = CSLSetNameValue(options, "COMPRESS", "DEFLATE");
+  options = CSLSetNameValue(options, "BLOCKXSIZE", "256");
+  options = CSLSetNameValue(options, "BLOCKYSIZE", "256");
+  // Band-interleaved: each band is written once, never re-compressing pixel-interleaved tiles.
+  options = CSLSetNameValue(options, "INTERLEAVE", "BAND");
+  options = CSLSetNameValue(options, "NUM_THREADS", "ALL_CPUS");  // parallel DEFLATE
+  options = CSLSetNameValue(options, "ZLEVEL", "1");  // fastest DEFLATE level: site maps are large
+  DatasetPtr ds(driver->Create(path.c_str(), g.columns, g.rows,
+                               static_cast<int>(raster.bands.size()), GDT_Float32, options));
+  CSLDestroy(options);
+  if (!ds) return absl::PermissionDeniedError(absl::StrCat(path, ": ", CPLGetLastErrorMsg()));
+  return fillDataset(ds.get(), raster, path);
+}
+
+absl::Status writeCloudOptimisedGeoTiff(const std::string& path, const RasterSet& raster) {
+  registerGdal();
+  GDALDriver* mem = GetGDALDriverManager()->GetDriverByName("MEM");
+  GDALDriver* cog = GetGDALDriverManager()->GetDriverByName("COG");
+  if (!mem || !cog) return absl::InternalError("GDAL lacks the MEM or COG driver");
+  if (raster.bands.empty()) return absl::InvalidArgumentError("no bands to write");
+  const auto& g = raster.geometry;
+  DatasetPtr staging(mem->Create("", g.columns, g.rows, static_cast<int>(raster.bands.size()),
+                                 GDT_Float32, nullptr));
+  if (!staging) return absl::ResourceExhaustedError(absl::StrCat(path, ": ", CPLGetLastErrorMsg()));
+  if (auto s = fillDataset(staging.get(), raster, path); !s.ok()) return s;
+  char** options = nullptr;
+  options = CSLSetNameValue(options, "COMPRESS", "DEFLATE");
+  options = CSLSetNameValue(options, "LEVEL", "1");
+  options = CSLSetNameValue(options, "BLOCKSIZE", "256");
+  options = CSLSetNameValue(options, "NUM_THREADS", "ALL_CPUS");
+  options = CSLSetNameValue(options, "OVERVIEWS", "AUTO");
+  options = CSLSetNameValue(options, "RESAMPLING", "NEAREST");  // class indices stay classes
+  DatasetPtr out(cog->CreateCopy(path.c_str(), staging.get(), FALSE, options, nullptr, nullptr));
+  CSLDestroy(options);
+  if (!out) return absl::PermissionDeniedError(absl::StrCat(path, ": ", CPLGetLastErrorMsg()));
   return absl::OkStatus();
 }
 
@@ -307,40 +345,116 @@ absl::StatusOr<std::shared_ptr<const MapSnapshot>> readSnapshotGeoTiff(const std
                                              std::move(cells), epoch);
 }
 
-absl::Status writeClassPng(const std::string& path, const MapSnapshot& snapshot,
-                           const Region& region) {
+namespace {
+
+constexpr int kLegendGap = 4, kLegendHeight = 20;
+
+// A perceptually ordered ramp (dark blue -> teal -> green -> yellow), t in [0, 1].
+std::array<std::uint8_t, 3> ramp(float t) {
+  static constexpr std::array<std::array<float, 3>, 5> stops = {
+      {{68, 1, 84}, {59, 82, 139}, {33, 145, 140}, {94, 201, 98}, {253, 231, 37}}};
+  t = std::clamp(t, 0.f, 1.f) * 4;
+  const int i = std::min(3, static_cast<int>(t));
+  const float f = t - i;
+  std::array<std::uint8_t, 3> out{};
+  for (int ch = 0; ch < 3; ++ch) {
+    out[ch] = static_cast<std::uint8_t>(stops[i][ch] + f * (stops[i + 1][ch] - stops[i][ch]));
+  }
+  return out;
+}
+
+}  // namespace
+
+absl::Status writePreviewPng(const std::string& path, const MapSnapshot& snapshot,
+                             const Region& region, PreviewKind kind) {
   registerGdal();
   auto range = cellsIn(snapshot.geometry(), region);
   if (!range.ok()) return range.status();
   GDALDriver* mem = GetGDALDriverManager()->GetDriverByName("MEM");
   GDALDriver* png = GetGDALDriverManager()->GetDriverByName("PNG");
   if (!mem || !png) return absl::InternalError("GDAL lacks the MEM or PNG driver");
-  DatasetPtr ds(mem->Create("", range->columns, range->rows, 4, GDT_Byte, nullptr));
-  std::vector<std::uint8_t> rgba(static_cast<std::size_t>(range->columns) * range->rows * 4);
-  for (int r = 0; r < range->rows; ++r) {
-    for (int c = 0; c < range->columns; ++c) {
-      const Index i{range->row0 + range->rows - 1 - r, range->column0 + c};  // north-up
-      const std::size_t o = (static_cast<std::size_t>(r) * range->columns + c) * 4;
-      if (!snapshot.observed(i)) continue;  // transparent
-      const auto colour = classColour(snapshot.argmax(i));
-      // Fade towards white with the cell's entropy so uncertain cells read as pale.
-      const float certainty =
-          1.f - snapshot.entropy(i) / std::log(static_cast<float>(snapshot.classes()));
-      for (int ch = 0; ch < 3; ++ch) {
-        rgba[o + ch] = static_cast<std::uint8_t>(255 - certainty * (255 - colour[ch]));
+  const int K = snapshot.classes();
+  const float max_entropy = std::log(static_cast<float>(K));
+  float max_cost = 0;
+  for (const auto& c : snapshot.catalogue().classes())
+    max_cost = std::max(max_cost, static_cast<float>(c.cost));
+  const float lo = 0, hi = kind == PreviewKind::kEntropy ? max_entropy : std::max(max_cost, 1e-6f);
+  const int width = range->columns, map_rows = range->rows;
+  const int height = map_rows + kLegendGap + kLegendHeight;
+  std::vector<std::uint8_t> rgba(static_cast<std::size_t>(width) * height * 4, 0);
+  const auto put = [&](int r, int c, std::array<std::uint8_t, 3> rgb, std::uint8_t a = 255) {
+    const std::size_t o = (static_cast<std::size_t>(r) * width + c) * 4;
+    rgba[o] = rgb[0], rgba[o + 1] = rgb[1], rgba[o + 2] = rgb[2], rgba[o + 3] = a;
+  };
+  for (int r = 0; r < map_rows; ++r) {
+    for (int c = 0; c < width; ++c) {
+      const Index i{range->row0 + map_rows - 1 - r, range->column0 + c};  // north-up
+      if (!snapshot.observed(i)) continue;                                // transparent
+      if (kind == PreviewKind::kClass) {
+        const auto colour = classColour(snapshot.argmax(i));
+        // Fade towards white with the cell's entropy so uncertain cells read as pale.
+        const float certainty = 1.f - snapshot.entropy(i) / max_entropy;
+        std::array<std::uint8_t, 3> rgb{};
+        for (int ch = 0; ch < 3; ++ch) {
+          rgb[ch] = static_cast<std::uint8_t>(255 - certainty * (255 - colour[ch]));
+        }
+        put(r, c, rgb);
+      } else {
+        const float v = kind == PreviewKind::kCost ? snapshot.expectedCost(i) : snapshot.entropy(i);
+        put(r, c, ramp((v - lo) / (hi - lo)));
       }
-      rgba[o + 3] = 255;
     }
   }
-  if (ds->RasterIO(GF_Write, 0, 0, range->columns, range->rows, rgba.data(), range->columns,
-                   range->rows, GDT_Byte, 4, nullptr, 4, static_cast<GSpacing>(range->columns) * 4,
-                   1) != CE_None) {
+  // Legend strip under the map: one swatch per class, or the colour ramp from lo to hi.
+  nlohmann::json legend = {{"image_rows_map", map_rows},
+                           {"legend_rows", {map_rows + kLegendGap, height}}};
+  for (int r = map_rows + kLegendGap; r < height; ++r) {
+    for (int c = 0; c < width; ++c) {
+      if (kind == PreviewKind::kClass) {
+        put(r, c, classColour(std::min(K - 1, c * K / std::max(1, width))));
+      } else {
+        put(r, c, ramp(static_cast<float>(c) / std::max(1, width - 1)));
+      }
+    }
+  }
+  std::string text;
+  if (kind == PreviewKind::kClass) {
+    legend["kind"] = "class";
+    legend["note"] = "swatches left to right; colours fade to white with the cell's entropy";
+    for (int k = 0; k < K; ++k) {
+      const auto rgb = classColour(k);
+      legend["classes"].push_back(
+          {{"name", snapshot.catalogue().classes()[k].name}, {"rgb", {rgb[0], rgb[1], rgb[2]}}});
+      absl::StrAppend(&text, k ? ", " : "", snapshot.catalogue().classes()[k].name,
+                      absl::StrFormat(" #%02x%02x%02x", rgb[0], rgb[1], rgb[2]));
+    }
+  } else {
+    legend["kind"] = kind == PreviewKind::kCost ? "cost" : "entropy";
+    legend["ramp"] = {{"min", lo},
+                      {"max", hi},
+                      {"unit", kind == PreviewKind::kCost ? "" : "nats"},
+                      {"left_to_right", "dark blue (min) to yellow (max)"}};
+    text = absl::StrFormat("%s from %.3g (left, dark blue) to %.3g (right, yellow)%s",
+                           kind == PreviewKind::kCost ? "expected cost" : "entropy", lo, hi,
+                           kind == PreviewKind::kEntropy ? " nats" : "");
+  }
+  DatasetPtr ds(mem->Create("", width, height, 4, GDT_Byte, nullptr));
+  if (ds->RasterIO(GF_Write, 0, 0, width, height, rgba.data(), width, height, GDT_Byte, 4, nullptr,
+                   4, static_cast<GSpacing>(width) * 4, 1) != CE_None) {
     return absl::InternalError(CPLGetLastErrorMsg());
   }
-  setGeoTransform(*ds, range->geometry);
-  DatasetPtr out(png->CreateCopy(path.c_str(), ds.get(), FALSE, nullptr, nullptr, nullptr));
+  ds->SetMetadataItem("REGOLITH_LEGEND", text.c_str());
+  char** options = CSLSetNameValue(nullptr, "WRITE_METADATA_AS_TEXT", "YES");
+  DatasetPtr out(png->CreateCopy(path.c_str(), ds.get(), FALSE, options, nullptr, nullptr));
+  CSLDestroy(options);
   if (!out) return absl::PermissionDeniedError(absl::StrCat(path, ": ", CPLGetLastErrorMsg()));
+  std::ofstream(path + ".legend.json") << legend.dump(2) << "\n";
   return absl::OkStatus();
+}
+
+absl::Status writeClassPng(const std::string& path, const MapSnapshot& snapshot,
+                           const Region& region) {
+  return writePreviewPng(path, snapshot, region, PreviewKind::kClass);
 }
 
 absl::Status writeOctomap(const std::string& path, const MapSnapshot& snapshot,

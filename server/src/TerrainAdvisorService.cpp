@@ -249,19 +249,29 @@ grpc::Status TerrainAdvisorService::ExportMap(grpc::ServerContext* context,
   std::string name, media;
   absl::Status written;
   switch (request->format()) {
-    case v1::EXPORT_FORMAT_GEOTIFF: {
+    case v1::EXPORT_FORMAT_GEOTIFF:
+    case v1::EXPORT_FORMAT_COG: {
       auto layers = layersOf(request->layers(), snapshot->classes());
       if (!layers.ok()) return toGrpc(layers.status());
       auto raster = mapping::rasterFromSnapshot(*snapshot, *region, *layers);
       if (!raster.ok()) return toGrpc(raster.status());
       name = "map.tif", media = "image/tiff; application=geotiff";
-      written = mapping::writeGeoTiff((dir / name).string(), *raster);
+      written = request->format() == v1::EXPORT_FORMAT_COG
+                    ? mapping::writeCloudOptimisedGeoTiff((dir / name).string(), *raster)
+                    : mapping::writeGeoTiff((dir / name).string(), *raster);
       break;
     }
     case v1::EXPORT_FORMAT_PNG:
+    case v1::EXPORT_FORMAT_PNG_COST:
+    case v1::EXPORT_FORMAT_PNG_ENTROPY: {
       name = "map.png", media = "image/png";
-      written = mapping::writeClassPng((dir / name).string(), *snapshot, *region);
+      const auto kind =
+          request->format() == v1::EXPORT_FORMAT_PNG_COST      ? mapping::PreviewKind::kCost
+          : request->format() == v1::EXPORT_FORMAT_PNG_ENTROPY ? mapping::PreviewKind::kEntropy
+                                                               : mapping::PreviewKind::kClass;
+      written = mapping::writePreviewPng((dir / name).string(), *snapshot, *region, kind);
       break;
+    }
     case v1::EXPORT_FORMAT_OCTOMAP:
       name = "map.ot", media = "application/octet-stream";
       written = mapping::writeOctomap((dir / name).string(), *snapshot, *region);

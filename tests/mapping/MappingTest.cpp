@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 
 #include "regolith/mapping/Export.h"
 #include "regolith/mapping/TerrainMap.h"
@@ -241,6 +242,69 @@ TEST(TerrainMap, SnapshotsShareTilesUntilAWriteCopiesOne) {
   const float mean = p[0] * 0.3f + p[1] * 2.0f;
   const float var = p[0] * 0.09f + p[1] * 4.0f - mean * mean;
   EXPECT_NEAR(after->layer({LayerKind::kRiskCost}, one)(0, 0), mean + std::sqrt(var), 1e-5);
+}
+
+}  // namespace
+}  // namespace regolith::mapping
+
+namespace regolith::mapping {
+namespace {
+
+std::string run(const std::string& cmd) {
+  std::string out;
+  FILE* pipe = popen((cmd + " 2>&1").c_str(), "r");
+  char buf[4096];
+  while (pipe && fgets(buf, sizeof buf, pipe)) out += buf;
+  if (pipe) pclose(pipe);
+  return out;
+}
+
+TEST(Export, CloudOptimisedGeoTiffIsACogWithTheSameBands) {
+  auto map = smallMap();
+  TerrainObservation obs;
+  obs.track_m = {{-9, -9, 0}, {9, 9, 0}};
+  obs.probabilities = {0.3f, 0.7f};
+  ASSERT_TRUE(map.fuse(obs).ok());
+  const auto s = map.snapshot();
+  auto raster = rasterFromSnapshot(*s, s->geometry().extent(), {});
+  ASSERT_TRUE(raster.ok());
+  const auto path = (std::filesystem::temp_directory_path() / "regolith_cog_test.tif").string();
+  ASSERT_TRUE(writeCloudOptimisedGeoTiff(path, *raster).ok());
+  const auto info = run("gdalinfo " + path);
+  EXPECT_NE(info.find("LAYOUT=COG"), std::string::npos) << info;
+  EXPECT_NE(info.find("COMPRESSION=DEFLATE"), std::string::npos);
+  EXPECT_NE(info.find("Description = probability/sand"), std::string::npos);
+  EXPECT_NE(info.find("REGOLITH_CLASSES=rock,sand"), std::string::npos);
+  auto back = readSnapshotGeoTiff(path);  // plannable like the plain GeoTIFF
+  ASSERT_TRUE(back.ok()) << back.status();
+  const Index i = *s->geometry().indexOf({0.1, 0.1});
+  EXPECT_NEAR((*back)->probability(i, 1), s->probability(i, 1), 1e-5);
+  std::filesystem::remove(path);
+}
+
+TEST(Export, PreviewPngsCarryALegend) {
+  auto map = smallMap();
+  TerrainObservation obs;
+  obs.track_m = {{-9, -9, 0}, {9, 9, 0}};
+  obs.probabilities = {0.3f, 0.7f};
+  ASSERT_TRUE(map.fuse(obs).ok());
+  const auto s = map.snapshot();
+  for (auto kind : {PreviewKind::kClass, PreviewKind::kCost, PreviewKind::kEntropy}) {
+    const auto path = (std::filesystem::temp_directory_path() /
+                       ("regolith_preview_" + std::to_string(static_cast<int>(kind)) + ".png"))
+                          .string();
+    ASSERT_TRUE(writePreviewPng(path, *s, s->geometry().extent(), kind).ok());
+    const auto info = run("gdalinfo " + path);
+    EXPECT_NE(info.find("Size is 40, 64"), std::string::npos) << "40 map rows + 24 legend rows\n"
+                                                              << info;
+    EXPECT_NE(info.find("REGOLITH_LEGEND="), std::string::npos) << info;
+    std::ifstream legend(path + ".legend.json");
+    std::string text((std::istreambuf_iterator<char>(legend)), std::istreambuf_iterator<char>());
+    EXPECT_NE(text.find(kind == PreviewKind::kClass ? "\"sand\"" : "\"ramp\""), std::string::npos)
+        << text;
+    std::filesystem::remove(path);
+    std::filesystem::remove(path + ".legend.json");
+  }
 }
 
 }  // namespace

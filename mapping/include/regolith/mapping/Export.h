@@ -27,12 +27,16 @@ struct RasterSet {
 // The requested layers of a snapshot over a region (all layers when `layers` is empty).
 absl::StatusOr<RasterSet> rasterFromSnapshot(const MapSnapshot& snapshot, const Region& region,
                                              std::vector<LayerRequest> layers);
-// Every layer: cost, entropy, epistemic, count, argmax, elevation, then one probability per class.
+// Every layer: cost, entropy, epistemic, count, argmax, elevation, classifier entropy, mutual
+// information, last update, risk-adjusted cost, then one probability per class.
 std::vector<LayerRequest> allLayers(int classes);
 
 // Float32 GeoTIFF, north-up, one band per layer with its description, NaN nodata, the CRS,
 // tiled and DEFLATE-compressed, metadata as GDAL metadata items.
 absl::Status writeGeoTiff(const std::string& path, const RasterSet& raster);
+// Cloud-Optimised GeoTIFF (GDAL's COG driver): the same bands and metadata, 256-px tiles,
+// DEFLATE, internal overviews (nearest neighbour), readable by HTTP range requests.
+absl::Status writeCloudOptimisedGeoTiff(const std::string& path, const RasterSet& raster);
 // All bands of a GeoTIFF back into a RasterSet (rows flipped to south-first).
 absl::StatusOr<RasterSet> readGeoTiff(const std::string& path);
 
@@ -40,7 +44,14 @@ absl::StatusOr<RasterSet> readGeoTiff(const std::string& path);
 // map. FailedPrecondition when the file lacks Regolith's metadata or a needed band.
 absl::StatusOr<std::shared_ptr<const MapSnapshot>> readSnapshotGeoTiff(const std::string& path);
 
-// RGBA PNG preview of the argmax class (never-observed cells transparent).
+enum class PreviewKind { kClass, kCost, kEntropy };
+// RGBA PNG preview, north-up, never-observed cells transparent, with a legend strip under the
+// map (class swatches in class order, or a colour ramp from 0 to the catalogue's highest cost /
+// log K nats); the legend's labels go into the PNG's text metadata (REGOLITH_LEGEND) and a
+// `<path>.legend.json` sidecar. The georeferencing stays in the GeoTIFF.
+absl::Status writePreviewPng(const std::string& path, const MapSnapshot& snapshot,
+                             const Region& region, PreviewKind kind);
+// RGBA PNG preview of the argmax class, fading to white with entropy (writePreviewPng kClass).
 absl::Status writeClassPng(const std::string& path, const MapSnapshot& snapshot,
                            const Region& region);
 // ColorOcTree of the observed cells at the rover's mean altitude, coloured by argmax class.
