@@ -4,6 +4,7 @@ add_library(regolith_mapping STATIC
   src/Export.cpp
   src/GeoFrame.cpp
   src/MapStore.cpp
+  src/SnapshotLibrary.cpp
   src/Grid.cpp
   src/TerrainMap.cpp)
 target_include_directories(regolith_mapping PUBLIC include)

@@ -127,6 +127,27 @@ absl::StatusOr<v1::ServerInfo> RegolithClient::info(double timeout_s) {
   return out;
 }
 
+absl::StatusOr<v1::SnapshotInfo> RegolithClient::saveSnapshot(const std::string& name,
+                                                              bool overwrite, double timeout_s) {
+  grpc::ClientContext ctx;
+  ctx.set_deadline(deadlineIn(timeout_s));
+  v1::SaveSnapshotRequest req;
+  req.set_name(name);
+  req.set_overwrite(overwrite);
+  v1::SnapshotInfo out;
+  if (auto s = fromGrpc(stub_->SaveSnapshot(&ctx, req, &out)); !s.ok()) return s;
+  return out;
+}
+
+absl::StatusOr<v1::ListSnapshotsResponse> RegolithClient::listSnapshots(double timeout_s) {
+  grpc::ClientContext ctx;
+  ctx.set_deadline(deadlineIn(timeout_s));
+  v1::ListSnapshotsResponse out;
+  if (auto s = fromGrpc(stub_->ListSnapshots(&ctx, v1::ListSnapshotsRequest(), &out)); !s.ok())
+    return s;
+  return out;
+}
+
 absl::StatusOr<std::vector<v1::TerrainEstimate>> RegolithClient::stream(
     const std::vector<v1::TelemetryChunk>& chunks, const StreamOptions& options,
     const std::function<void(const v1::TerrainEstimate&)>& on_estimate) {

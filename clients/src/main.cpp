@@ -5,6 +5,7 @@
 #include <iostream>
 
 #include "absl/strings/str_format.h"
+#include "absl/time/time.h"
 #include "regolith/classifier/LabelledCsv.h"
 #include "regolith/clients/Demo.h"
 #include "regolith/clients/OfflineTools.h"
@@ -261,6 +262,15 @@ int main(int argc, char** argv) {
   map_export->add_option("--format", format, "geotiff, cog, png, png-cost, png-entropy or octomap")->capture_default_str();
   map_export->add_option("--out", out_path)->required();
   map_get->add_option("--json", json_path, "write the layers as JSON");
+  std::string snapshot_name;
+  bool overwrite = false;
+  map_get->add_option("--snapshot", snapshot_name, "read a saved snapshot instead of the live map");
+  map_export->add_option("--snapshot", snapshot_name, "export a saved snapshot instead of the live map");
+  auto* map_save = map->add_subcommand("save", "save the live map as a named snapshot (server --data-dir)");
+  map_save->add_option("name", snapshot_name, "1-64 of [A-Za-z0-9._-]")->required();
+  map_save->add_flag("--overwrite", overwrite, "replace a snapshot of that name");
+  auto* map_snapshots = map->add_subcommand("snapshots", "list the server's named snapshots");
+  map_snapshots->add_option("--json", json_path, "write the list as JSON");
 
   // plan
   std::vector<double> from, to;
@@ -285,6 +295,7 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   plan->add_option("--map", map_file, "plan offline on a GeoTIFF map export instead of asking a server");
   plan->add_option("--geojson", geojson_path, "write the route as GeoJSON (longitude, latitude)");
+  plan->add_option("--snapshot", snapshot_name, "plan on a saved snapshot instead of the live map");
   plan->add_option("--unknown", unknown_policy, "never-observed cells: prior or forbidden")->capture_default_str();
 
   auto* info = app.add_subcommand("info", "server version, model and map frame");
@@ -308,7 +319,7 @@ int main(int argc, char** argv) {
   demo->add_option("--seed", demo_options.seed)->capture_default_str();
   demo->add_option("--epochs", demo_options.epochs)->capture_default_str();
 
-  for (auto* sub : {replay, map_get, map_export, plan, info}) {
+  for (auto* sub : {replay, map_get, map_export, map_save, map_snapshots, plan, info}) {
     sub->add_option("--server", server, "server address host:port")->capture_default_str();
   }
   CLI11_PARSE(app, argc, argv);
@@ -454,8 +465,35 @@ int main(int argc, char** argv) {
     writeJson(json_path, all);
     return 0;
   }
+  if (*map_save) {
+    auto saved = client.saveSnapshot(snapshot_name, overwrite);
+    if (!saved.ok()) return report(saved.status(), "map save");
+    std::cout << absl::StrFormat("saved snapshot %s: map version %d, %d observed cells, %d bytes\n",
+                                 saved->name(), saved->map_version(), saved->observed_cells(),
+                                 saved->size_bytes());
+    return 0;
+  }
+  if (*map_snapshots) {
+    auto list = client.listSnapshots();
+    if (!list.ok()) return report(list.status(), "map snapshots");
+    nlohmann::json j = nlohmann::json::array();
+    std::cout << absl::StrFormat("%-24s %8s %14s %12s %s\n", "name", "version", "observed cells", "bytes",
+                                 "saved (UTC)");
+    for (const auto& e : list->snapshots()) {
+      const auto when = absl::FormatTime("%Y-%m-%d %H:%M:%S", absl::FromUnixMillis(e.saved_unix_ms()),
+                                         absl::UTCTimeZone());
+      std::cout << absl::StrFormat("%-24s %8d %14d %12d %s\n", e.name(), e.map_version(),
+                                   e.observed_cells(), e.size_bytes(), when);
+      j.push_back({{"name", e.name()}, {"map_version", e.map_version()},
+                   {"observed_cells", e.observed_cells()}, {"size_bytes", e.size_bytes()},
+                   {"saved_unix_ms", e.saved_unix_ms()}});
+    }
+    writeJson(json_path, j);
+    return 0;
+  }
   if (*map_get) {
     v1::GetMapRequest req;
+    req.set_snapshot(snapshot_name);
     for (auto l : {v1::MAP_LAYER_COST, v1::MAP_LAYER_ENTROPY, v1::MAP_LAYER_OBSERVATION_COUNT})
       req.add_layers(l);
     auto m = client.getMap(req);
@@ -481,6 +519,7 @@ int main(int argc, char** argv) {
   }
   if (*map_export) {
     v1::ExportMapRequest req;
+    req.set_snapshot(snapshot_name);
     const std::map<std::string, v1::ExportFormat> formats = {
         {"geotiff", v1::EXPORT_FORMAT_GEOTIFF},     {"cog", v1::EXPORT_FORMAT_COG},
         {"png", v1::EXPORT_FORMAT_PNG},             {"png-cost", v1::EXPORT_FORMAT_PNG_COST},
@@ -528,6 +567,7 @@ int main(int argc, char** argv) {
     req.mutable_goal()->set_y_m(to[1]);
     req.set_risk_weight(risk);
     req.set_cvar_alpha(cvar_alpha);
+    req.set_snapshot(snapshot_name);
     req.set_time_budget_s(seconds);
     auto p = protoPlanner(planner_name);
     if (!p.ok()) return report(p.status(), "plan");

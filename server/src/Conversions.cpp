@@ -2,8 +2,8 @@
 
 namespace regolith::server {
 
-void routeToProto(const planner::Route& route, const mapping::GeoFrame& frame, std::uint64_t map_version,
-                  v1::PlanPathResponse* response) {
+void routeToProto(const planner::Route& route, const mapping::GeoFrame& frame,
+                  std::uint64_t map_version, v1::PlanPathResponse* response) {
   for (const auto& w : route.waypoints) {
     auto* p = response->add_waypoints();
     p->set_x_m(w.x());

@@ -69,8 +69,8 @@ absl::Status TelemetrySession::validate(const v1::TelemetryChunk& chunk) const {
                    absl::StrCat("changed from '", rover_id_, "' to '", chunk.rover_id(), "'"));
   }
   if (!chunk.frame().empty() && chunk.frame() != map_frame_) {
-    return invalid("frame", absl::StrCat("'", chunk.frame(), "' is not the map frame '",
-                                         map_frame_, "'"));
+    return invalid("frame",
+                   absl::StrCat("'", chunk.frame(), "' is not the map frame '", map_frame_, "'"));
   }
   if (chunk.sequence() != 0 && last_sequence_ != 0 && chunk.sequence() != last_sequence_ + 1) {
     return invalid("sequence", absl::StrCat(chunk.sequence(), " does not follow ", last_sequence_));
@@ -205,7 +205,9 @@ absl::StatusOr<v1::TerrainEstimate> TelemetrySession::classifyWindow() {
   const int stride = bundle_.info().windows.stride;
   std::vector<float> window(static_cast<std::size_t>(C) * W);
   for (int t = 0; t < W; ++t) {
-    for (int c = 0; c < C; ++c) window[static_cast<std::size_t>(c) * W + t] = frames_[static_cast<std::size_t>(t) * stride][c];
+    for (int c = 0; c < C; ++c)
+      window[static_cast<std::size_t>(c) * W + t] =
+          frames_[static_cast<std::size_t>(t) * stride][c];
   }
   auto prediction = bundle_.predictRaw(window.data(), 1);
   if (!prediction.ok()) return prediction.status();

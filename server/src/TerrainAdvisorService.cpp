@@ -143,11 +143,28 @@ grpc::Status toGrpc(const absl::Status& status) {
 TerrainAdvisorService::TerrainAdvisorService(std::shared_ptr<const classifier::ModelBundle> bundle,
                                              std::shared_ptr<mapping::TerrainMap> map,
                                              std::shared_ptr<mapping::MapStore> store,
+                                             std::shared_ptr<mapping::SnapshotLibrary> snapshots,
                                              ModelInputs inputs)
     : bundle_(std::move(bundle)),
       map_(std::move(map)),
       store_(std::move(store)),
+      snapshots_(std::move(snapshots)),
       inputs_(std::move(inputs)) {}
+
+absl::StatusOr<std::shared_ptr<const mapping::MapSnapshot>> TerrainAdvisorService::mapFor(
+    const std::string& snapshot) const {
+  if (snapshot.empty()) return map_->snapshot();
+  if (!snapshots_) {
+    return absl::FailedPreconditionError(
+        "snapshot: this server keeps no named snapshots (start it with --data-dir)");
+  }
+  auto loaded = snapshots_->load(snapshot);
+  if (!loaded.ok()) {
+    return absl::Status(loaded.status().code(),
+                        absl::StrCat("snapshot: ", loaded.status().message()));
+  }
+  return *loaded;
+}
 
 absl::StatusOr<int> TerrainAdvisorService::fuseDurably(const std::string& rover_id,
                                                        mapping::TerrainObservation observation) {
@@ -163,7 +180,7 @@ absl::StatusOr<int> TerrainAdvisorService::fuseDurably(const std::string& rover_
 
 absl::StatusOr<std::unique_ptr<TerrainAdvisorService>> TerrainAdvisorService::create(
     std::shared_ptr<const classifier::ModelBundle> bundle, std::shared_ptr<mapping::TerrainMap> map,
-    std::shared_ptr<mapping::MapStore> store) {
+    std::shared_ptr<mapping::MapStore> store, std::shared_ptr<mapping::SnapshotLibrary> snapshots) {
   if (bundle->info().class_names != map->catalogue().names()) {
     std::string model, catalogue;
     for (const auto& n : bundle->info().class_names) model += " " + n;
@@ -173,8 +190,9 @@ absl::StatusOr<std::unique_ptr<TerrainAdvisorService>> TerrainAdvisorService::cr
   }
   auto inputs = ModelInputs::fromBundle(bundle->info());
   if (!inputs.ok()) return inputs.status();
-  return std::unique_ptr<TerrainAdvisorService>(new TerrainAdvisorService(
-      std::move(bundle), std::move(map), std::move(store), std::move(*inputs)));
+  return std::unique_ptr<TerrainAdvisorService>(
+      new TerrainAdvisorService(std::move(bundle), std::move(map), std::move(store),
+                                std::move(snapshots), std::move(*inputs)));
 }
 
 grpc::Status TerrainAdvisorService::StreamTelemetry(
@@ -199,7 +217,9 @@ grpc::Status TerrainAdvisorService::StreamTelemetry(
 
 grpc::Status TerrainAdvisorService::GetMap(grpc::ServerContext*, const v1::GetMapRequest* request,
                                            v1::GetMapResponse* response) {
-  const auto snapshot = map_->snapshot();
+  auto source = mapFor(request->snapshot());
+  if (!source.ok()) return toGrpc(source.status());
+  const auto snapshot = *source;
   auto region = regionOf(request->region(), snapshot->geometry());
   if (!region.ok()) return toGrpc(region.status());
   auto layers = layersOf(request->layers(), snapshot->classes());
@@ -232,7 +252,9 @@ grpc::Status TerrainAdvisorService::ExportMap(grpc::ServerContext* context,
                                               const v1::ExportMapRequest* request,
                                               grpc::ServerWriter<v1::FileChunk>* writer) {
   namespace fs = std::filesystem;
-  const auto snapshot = map_->snapshot();
+  auto source = mapFor(request->snapshot());
+  if (!source.ok()) return toGrpc(source.status());
+  const auto snapshot = *source;
   auto region = regionOf(request->region(), snapshot->geometry());
   if (!region.ok()) return toGrpc(region.status());
   std::random_device rd;
@@ -320,7 +342,9 @@ grpc::Status TerrainAdvisorService::PlanPath(grpc::ServerContext* context,
   cost.unknown_cells = request->unknown_cells() == v1::UNKNOWN_CELL_POLICY_FORBIDDEN
                            ? planner::UnknownCellPolicy::kForbidden
                            : planner::UnknownCellPolicy::kPrior;
-  const auto snapshot = map_->snapshot();
+  auto source = mapFor(request->snapshot());
+  if (!source.ok()) return toGrpc(source.status());
+  const auto snapshot = *source;
   auto field = planner::CostField::build(snapshot, cost);
   if (!field.ok()) return toGrpc(field.status());
 
@@ -340,7 +364,9 @@ grpc::Status TerrainAdvisorService::PlanPath(grpc::ServerContext* context,
   }
   plan.cancelled = [context] { return context->IsCancelled(); };
   auto route = planner::RoadmapPlanner::supports(*kind)
-                   ? roadmapFor(snapshot->version(), cost, *kind, std::move(*field))->plan(plan)
+                   ? roadmapFor(absl::StrCat(request->snapshot(), "@", snapshot->version()), cost,
+                                *kind, std::move(*field))
+                         ->plan(plan)
                    : planner::planRoute(*field, plan);
   if (!route.ok()) return toGrpc(route.status());
 
@@ -349,16 +375,15 @@ grpc::Status TerrainAdvisorService::PlanPath(grpc::ServerContext* context,
 }
 
 std::shared_ptr<planner::RoadmapPlanner> TerrainAdvisorService::roadmapFor(
-    std::uint64_t map_version, const planner::CostOptions& cost, planner::PlannerKind kind,
+    const std::string& map_key, const planner::CostOptions& cost, planner::PlannerKind kind,
     planner::CostField field) {
   const std::string key =
-      absl::StrCat(map_version, "/", cost.risk_weight, "/", static_cast<int>(cost.unknown_cells),
-                   "/", cost.cvar_alpha, "/", static_cast<int>(kind));
+      absl::StrCat(map_key, "/", cost.risk_weight, "/", static_cast<int>(cost.unknown_cells), "/",
+                   cost.cvar_alpha, "/", static_cast<int>(kind));
   std::lock_guard lock(roadmaps_mutex_);
   // Roadmaps of older map versions are of no further use: a plan never mixes versions.
   for (auto it = roadmaps_.begin(); it != roadmaps_.end();) {
-    it = it->first.rfind(absl::StrCat(map_version, "/"), 0) == 0 ? std::next(it)
-                                                                 : roadmaps_.erase(it);
+    it = it->first.rfind(absl::StrCat(map_key, "/"), 0) == 0 ? std::next(it) : roadmaps_.erase(it);
   }
   auto& slot = roadmaps_[key];
   if (!slot) {
@@ -399,6 +424,46 @@ grpc::Status TerrainAdvisorService::GetServerInfo(grpc::ServerContext*,
     tc->set_cost(c.cost);
     tc->set_lethal(c.lethal);
   }
+  return grpc::Status::OK;
+}
+
+}  // namespace regolith::server
+
+namespace regolith::server {
+
+namespace {
+void entryToProto(const mapping::SnapshotEntry& e, v1::SnapshotInfo* out) {
+  out->set_name(e.name);
+  out->set_map_version(e.map_version);
+  out->set_observed_cells(e.observed_cells);
+  out->set_size_bytes(e.bytes);
+  out->set_saved_unix_ms(e.saved_unix_ms);
+}
+}  // namespace
+
+grpc::Status TerrainAdvisorService::SaveSnapshot(grpc::ServerContext*,
+                                                 const v1::SaveSnapshotRequest* request,
+                                                 v1::SnapshotInfo* response) {
+  if (!snapshots_) {
+    return toGrpc(absl::FailedPreconditionError(
+        "this server keeps no named snapshots (start it with --data-dir)"));
+  }
+  auto saved = snapshots_->save(request->name(), *map_->snapshot(), request->overwrite());
+  if (!saved.ok()) {
+    return toGrpc(
+        absl::Status(saved.status().code(), absl::StrCat("name: ", saved.status().message())));
+  }
+  entryToProto(*saved, response);
+  return grpc::Status::OK;
+}
+
+grpc::Status TerrainAdvisorService::ListSnapshots(grpc::ServerContext*,
+                                                  const v1::ListSnapshotsRequest*,
+                                                  v1::ListSnapshotsResponse* response) {
+  if (!snapshots_) return grpc::Status::OK;
+  auto entries = snapshots_->list();
+  if (!entries.ok()) return toGrpc(entries.status());
+  for (const auto& e : *entries) entryToProto(e, response->add_snapshots());
   return grpc::Status::OK;
 }
 

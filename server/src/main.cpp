@@ -49,7 +49,8 @@ int main(int argc, char** argv) {
   app.add_option("--port-file", port_file, "write the bound port to this file once listening");
   std::string data_dir;
   app.add_option("--data-dir", data_dir,
-                 "keep the map durable in DIR/map.sqlite (reloaded at start); without it the map lives in memory");
+                 "keep the map durable in DIR/map.sqlite (reloaded at start); without it the map "
+                 "lives in memory");
   app.add_option("--frame-body", body_crs, "geographic CRS of the body for the site frame")
       ->capture_default_str();
   app.add_option("--frame-lat", lat0, "site origin latitude [deg]")->capture_default_str();
@@ -86,21 +87,27 @@ int main(int argc, char** argv) {
   auto map = std::make_shared<regolith::mapping::TerrainMap>(geometry, std::move(*frame),
                                                              std::move(*catalogue));
   std::shared_ptr<regolith::mapping::MapStore> store;
+  std::shared_ptr<regolith::mapping::SnapshotLibrary> snapshots;
   if (!data_dir.empty()) {
+    snapshots = std::make_shared<regolith::mapping::SnapshotLibrary>(
+        (std::filesystem::path(data_dir) / "snapshots").string());
     std::error_code ec;
     std::filesystem::create_directories(data_dir, ec);
-    auto opened = regolith::mapping::MapStore::open((std::filesystem::path(data_dir) / "map.sqlite").string());
+    auto opened = regolith::mapping::MapStore::open(
+        (std::filesystem::path(data_dir) / "map.sqlite").string());
     if (!opened.ok()) return fail(opened.status(), "opening the map store");
     store = std::move(*opened);
     const auto t0 = std::chrono::steady_clock::now();
     auto replayed = store->replay(*map);
     if (!replayed.ok()) return fail(replayed.status(), "reloading the map");
-    std::cout << "regolith-server: reloaded " << *replayed << " observations from " << data_dir << " in "
-              << std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() << " s (map version "
-              << map->snapshot()->version() << ")" << std::endl;
+    std::cout << "regolith-server: reloaded " << *replayed << " observations from " << data_dir
+              << " in "
+              << std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()
+              << " s (map version " << map->snapshot()->version() << ")" << std::endl;
   }
   auto service = regolith::server::TerrainAdvisorService::create(
-      std::make_shared<const regolith::classifier::ModelBundle>(std::move(*bundle)), map, store);
+      std::make_shared<const regolith::classifier::ModelBundle>(std::move(*bundle)), map, store,
+      snapshots);
   if (!service.ok()) return fail(service.status(), "starting the service");
 
   if (!isLoopback(address)) {

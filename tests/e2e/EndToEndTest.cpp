@@ -166,7 +166,8 @@ TEST_F(EndToEnd, StreamsEstimatesUpdatesTheMapAndPlansARoute) {
   ASSERT_TRUE(field.ok());
   auto grid = planner::gridOptimalRoute(*field, {-20, -20}, {15, 20});
   ASSERT_TRUE(grid.ok()) << grid.status();
-  EXPECT_NEAR(field->routeCost(*grid), route->report().grid_optimal_cost(), 1e-4 * route->report().grid_optimal_cost());
+  EXPECT_NEAR(field->routeCost(*grid), route->report().grid_optimal_cost(),
+              1e-4 * route->report().grid_optimal_cost());
 }
 
 TEST_F(EndToEnd, MalformedChunksEndOnlyTheirStream) {
@@ -206,9 +207,12 @@ TEST_F(EndToEnd, MalformedChunksEndOnlyTheirStream) {
 
 TEST_F(EndToEnd, AcknowledgedEstimatesSurviveSigkill) {
   const auto data_dir = (*dir_ / "durable").string();
-  const std::vector<std::string> args = {"--model", (*dir_ / "model").string(), "--map-origin", "-30,-30",
-                                         "--map-size", "60,60", "--data-dir", data_dir};
-  auto first = clients::ServerProcess::start(REGOLITH_SERVER_BINARY, args, (*dir_ / "durable-server-1").string());
+  const std::vector<std::string> args = {"--model",      (*dir_ / "model").string(),
+                                         "--map-origin", "-30,-30",
+                                         "--map-size",   "60,60",
+                                         "--data-dir",   data_dir};
+  auto first = clients::ServerProcess::start(REGOLITH_SERVER_BINARY, args,
+                                             (*dir_ / "durable-server-1").string());
   ASSERT_TRUE(first.ok()) << first.status();
   clients::RegolithClient c1((*first)->address());
   ASSERT_TRUE(c1.waitReady(10).ok());
@@ -227,7 +231,8 @@ TEST_F(EndToEnd, AcknowledgedEstimatesSurviveSigkill) {
     ASSERT_TRUE(store.ok()) << store.status();
     EXPECT_EQ(*(*store)->integrityCheck(), "ok");
   }
-  auto second = clients::ServerProcess::start(REGOLITH_SERVER_BINARY, args, (*dir_ / "durable-server-2").string());
+  auto second = clients::ServerProcess::start(REGOLITH_SERVER_BINARY, args,
+                                              (*dir_ / "durable-server-2").string());
   ASSERT_TRUE(second.ok()) << second.status();
   clients::RegolithClient c2((*second)->address());
   ASSERT_TRUE(c2.waitReady(10).ok());
@@ -240,10 +245,75 @@ TEST_F(EndToEnd, AcknowledgedEstimatesSurviveSigkill) {
     const auto& b = after->layers(l).values();
     ASSERT_EQ(a.size(), b.size());
     int differing = 0;
-    for (int i = 0; i < a.size(); ++i) differing += !(a[i] == b[i] || (std::isnan(a[i]) && std::isnan(b[i])));
+    for (int i = 0; i < a.size(); ++i)
+      differing += !(a[i] == b[i] || (std::isnan(a[i]) && std::isnan(b[i])));
     EXPECT_EQ(differing, 0) << before->layers(l).name() << ": the reloaded map differs";
   }
   EXPECT_TRUE((*second)->stop().ok());
+}
+
+// Rehearsal on yesterday's map: save the live map by name, keep streaming, then read, export
+// and plan on the saved one; names cannot escape the snapshot folder.
+TEST_F(EndToEnd, NamedSnapshotsAreSavedListedAndReadBack) {
+  const auto data_dir = (*dir_ / "snapshots-data").string();
+  auto server = clients::ServerProcess::start(
+      REGOLITH_SERVER_BINARY,
+      {"--model", (*dir_ / "model").string(), "--map-origin", "-30,-30", "--map-size", "60,60",
+       "--resolution", "0.5", "--data-dir", data_dir},
+      (*dir_ / "snapshots-server").string());
+  ASSERT_TRUE(server.ok()) << server.status();
+  clients::RegolithClient c((*server)->address());
+  ASSERT_TRUE(c.waitReady(10).ok());
+  ASSERT_TRUE(c.stream(missionChunks("rover-snap", 3000)).ok());
+  auto saved = c.saveSnapshot("yesterday", false);
+  ASSERT_TRUE(saved.ok()) << saved.status();
+  EXPECT_GT(saved->observed_cells(), 0u);
+  EXPECT_EQ(c.saveSnapshot("yesterday", false).status().code(), absl::StatusCode::kAlreadyExists);
+  for (const std::string& bad :
+       std::vector<std::string>{"../escape", "", ".hidden", "a/b", std::string(65, 'x')}) {
+    auto r = c.saveSnapshot(bad, true);
+    EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument) << "'" << bad << "'";
+  }
+  EXPECT_FALSE(fs::exists(fs::path(data_dir) / "escape.tif"));
+
+  ASSERT_TRUE(c.stream(missionChunks("rover-snap-2")).ok());  // the live map moves on
+  v1::GetMapRequest live, old;
+  live.add_layers(v1::MAP_LAYER_OBSERVATION_COUNT);
+  old = live;
+  old.set_snapshot("yesterday");
+  auto now = c.getMap(live);
+  auto then = c.getMap(old);
+  ASSERT_TRUE(now.ok() && then.ok()) << then.status();
+  EXPECT_EQ(then->map_version(), saved->map_version());
+  EXPECT_GT(now->map_version(), then->map_version());
+  double live_sum = 0, old_sum = 0;
+  for (float v : now->layers(0).values()) live_sum += v;
+  for (float v : then->layers(0).values()) old_sum += v;
+  EXPECT_GT(live_sum, old_sum);
+
+  auto list = c.listSnapshots();
+  ASSERT_TRUE(list.ok());
+  ASSERT_EQ(list->snapshots_size(), 1);
+  EXPECT_EQ(list->snapshots(0).name(), "yesterday");
+
+  v1::PlanPathRequest plan;
+  plan.mutable_start()->set_x_m(-20), plan.mutable_start()->set_y_m(-20);
+  plan.mutable_goal()->set_x_m(20), plan.mutable_goal()->set_y_m(-15);
+  plan.set_planner(v1::PLANNER_RRT_CONNECT);
+  plan.set_time_budget_s(0.5);
+  plan.set_snapshot("yesterday");
+  auto route = c.plan(plan);
+  ASSERT_TRUE(route.ok()) << route.status();
+  EXPECT_EQ(route->map_version(), saved->map_version());
+  plan.set_snapshot("tomorrow");
+  EXPECT_EQ(c.plan(plan).status().code(), absl::StatusCode::kNotFound);
+  v1::ExportMapRequest png;
+  png.set_format(v1::EXPORT_FORMAT_PNG_ENTROPY);
+  png.set_snapshot("yesterday");
+  auto bytes = c.exportMap(png, (*dir_ / "yesterday.png").string());
+  ASSERT_TRUE(bytes.ok()) << bytes.status();
+  EXPECT_GT(*bytes, 100u);
+  EXPECT_TRUE((*server)->stop().ok());
 }
 
 TEST_F(EndToEnd, HealthAndReflectionAreOn) {
@@ -300,10 +370,11 @@ TEST(Tune, RunsAResumableStudyAndWritesALoadableIncumbent) {
   ASSERT_TRUE(clients::simulate(sim, quiet).ok());
   const auto space = dir / "space.yaml";
   // A narrow space keeps the runs fast.
-  std::ofstream(space) << "parameters:\n"
-                          "  - {name: conv_layers, type: int, low: 1, high: 2}\n"
-                          "  - {name: filters_1, type: int, low: 4, high: 8}\n"
-                          "  - {name: filters_2, type: int, low: 4, high: 8, parent: conv_layers, at_least: 2}\n";
+  std::ofstream(space)
+      << "parameters:\n"
+         "  - {name: conv_layers, type: int, low: 1, high: 2}\n"
+         "  - {name: filters_1, type: int, low: 4, high: 8}\n"
+         "  - {name: filters_2, type: int, low: 4, high: 8, parent: conv_layers, at_least: 2}\n";
   clients::TuneCommand t;
   t.train.data = (dir / "data" / "logs").string();
   t.train.model.mc_samples = 4;

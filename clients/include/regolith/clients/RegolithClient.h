@@ -40,6 +40,9 @@ class RegolithClient {
   // Service names the server's reflection service lists.
   absl::StatusOr<std::vector<std::string>> listServices(double timeout_s = 5);
   absl::StatusOr<v1::ServerInfo> info(double timeout_s = 10);
+  absl::StatusOr<v1::SnapshotInfo> saveSnapshot(const std::string& name, bool overwrite,
+                                                double timeout_s = 120);
+  absl::StatusOr<v1::ListSnapshotsResponse> listSnapshots(double timeout_s = 10);
 
   // Streams the chunks and collects every estimate; `on_estimate` sees each as it arrives.
   absl::StatusOr<std::vector<v1::TerrainEstimate>> stream(

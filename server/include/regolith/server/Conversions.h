@@ -11,7 +11,7 @@
 namespace regolith::server {
 
 // Waypoints (map metres and geographic), the route report, planner and map version.
-void routeToProto(const planner::Route& route, const mapping::GeoFrame& frame, std::uint64_t map_version,
-                  v1::PlanPathResponse* response);
+void routeToProto(const planner::Route& route, const mapping::GeoFrame& frame,
+                  std::uint64_t map_version, v1::PlanPathResponse* response);
 
 }  // namespace regolith::server

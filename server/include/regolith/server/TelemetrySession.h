@@ -27,12 +27,13 @@ struct ModelInputs {
 
 // Fuses one window's observation into the map (durably, where the server persists it) and
 // returns the cells it updated; OutOfRange when the track lies outside the map.
-using FuseFn = std::function<absl::StatusOr<int>(const std::string& rover_id, mapping::TerrainObservation)>;
+using FuseFn =
+    std::function<absl::StatusOr<int>(const std::string& rover_id, mapping::TerrainObservation)>;
 
 class TelemetrySession {
  public:
-  TelemetrySession(const classifier::ModelBundle& bundle, const ModelInputs& inputs, std::string map_frame,
-                   FuseFn fuse);
+  TelemetrySession(const classifier::ModelBundle& bundle, const ModelInputs& inputs,
+                   std::string map_frame, FuseFn fuse);
 
   // Validates the whole chunk first (InvalidArgument naming the field, nothing ingested), then
   // ingests it and returns the estimates of the windows it completed, in order.

@@ -8,6 +8,7 @@
 
 #include "regolith/classifier/ModelBundle.h"
 #include "regolith/mapping/MapStore.h"
+#include "regolith/mapping/SnapshotLibrary.h"
 #include "regolith/mapping/TerrainMap.h"
 #include "regolith/planner/RoutePlanner.h"
 #include "regolith/server/TelemetrySession.h"
@@ -23,8 +24,9 @@ class TerrainAdvisorService final : public v1::TerrainAdvisor::Service {
   // FailedPrecondition when the model's classes differ from the map's catalogue.
   // `store` (optional) makes every fused estimate durable before it is acknowledged.
   static absl::StatusOr<std::unique_ptr<TerrainAdvisorService>> create(
-      std::shared_ptr<const classifier::ModelBundle> bundle, std::shared_ptr<mapping::TerrainMap> map,
-      std::shared_ptr<mapping::MapStore> store = nullptr);
+      std::shared_ptr<const classifier::ModelBundle> bundle,
+      std::shared_ptr<mapping::TerrainMap> map, std::shared_ptr<mapping::MapStore> store = nullptr,
+      std::shared_ptr<mapping::SnapshotLibrary> snapshots = nullptr);
 
   grpc::Status StreamTelemetry(
       grpc::ServerContext* context,
@@ -37,20 +39,33 @@ class TerrainAdvisorService final : public v1::TerrainAdvisor::Service {
                         v1::PlanPathResponse* response) override;
   grpc::Status GetServerInfo(grpc::ServerContext* context, const v1::GetServerInfoRequest* request,
                              v1::ServerInfo* response) override;
+  grpc::Status SaveSnapshot(grpc::ServerContext* context, const v1::SaveSnapshotRequest* request,
+                            v1::SnapshotInfo* response) override;
+  grpc::Status ListSnapshots(grpc::ServerContext* context, const v1::ListSnapshotsRequest* request,
+                             v1::ListSnapshotsResponse* response) override;
 
  private:
   TerrainAdvisorService(std::shared_ptr<const classifier::ModelBundle> bundle,
-                        std::shared_ptr<mapping::TerrainMap> map, std::shared_ptr<mapping::MapStore> store,
-                        ModelInputs inputs);
+                        std::shared_ptr<mapping::TerrainMap> map,
+                        std::shared_ptr<mapping::MapStore> store,
+                        std::shared_ptr<mapping::SnapshotLibrary> snapshots, ModelInputs inputs);
+  // The live map's snapshot, or a saved one by name (NotFound, InvalidArgument,
+  // FailedPrecondition without a snapshot directory).
+  absl::StatusOr<std::shared_ptr<const mapping::MapSnapshot>> mapFor(
+      const std::string& snapshot) const;
   // Fuses and stores under one lock, so the store's order is the fusion order (replay is exact).
-  absl::StatusOr<int> fuseDurably(const std::string& rover_id, mapping::TerrainObservation observation);
+  absl::StatusOr<int> fuseDurably(const std::string& rover_id,
+                                  mapping::TerrainObservation observation);
   // The PRM*-family roadmap for this map version and cost setting (built on first use).
-  std::shared_ptr<planner::RoadmapPlanner> roadmapFor(std::uint64_t map_version, const planner::CostOptions& cost,
-                                                      planner::PlannerKind kind, planner::CostField field);
+  std::shared_ptr<planner::RoadmapPlanner> roadmapFor(const std::string& map_key,
+                                                      const planner::CostOptions& cost,
+                                                      planner::PlannerKind kind,
+                                                      planner::CostField field);
 
   std::shared_ptr<const classifier::ModelBundle> bundle_;
   std::shared_ptr<mapping::TerrainMap> map_;
   std::shared_ptr<mapping::MapStore> store_;
+  std::shared_ptr<mapping::SnapshotLibrary> snapshots_;
   std::mutex fuse_mutex_;
   ModelInputs inputs_;
   std::mutex roadmaps_mutex_;
