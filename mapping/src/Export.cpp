@@ -457,6 +457,72 @@ absl::Status writeClassPng(const std::string& path, const MapSnapshot& snapshot,
   return writePreviewPng(path, snapshot, region, PreviewKind::kClass);
 }
 
+absl::StatusOr<std::uint64_t> importPriorGeoTiff(TerrainMap& map, const std::string& path,
+                                                 float weight) {
+  auto raster = readGeoTiff(path);
+  if (!raster.ok()) return raster.status();
+  OGRSpatialReference theirs, ours;
+  if (raster->crs_wkt.empty() || theirs.importFromWkt(raster->crs_wkt.c_str()) != OGRERR_NONE ||
+      ours.importFromWkt(map.frame().wkt().c_str()) != OGRERR_NONE || !theirs.IsSame(&ours)) {
+    return absl::FailedPreconditionError(
+        absl::StrCat(path, ": the prior map's CRS is not the map frame's (", map.frame().name(),
+                     "); reproject it first (gdalwarp -t_srs)"));
+  }
+  const auto& classes = map.catalogue().classes();
+  const int K = static_cast<int>(classes.size());
+  const auto band = [&](const std::string& name) -> const Layer* {
+    for (const auto& b : raster->bands) {
+      if (b.name == name) return &b.values;
+    }
+    return nullptr;
+  };
+  std::vector<const Layer*> probability;
+  for (const auto& c : classes) probability.push_back(band("probability/" + c.name));
+  const Layer* cost = band("cost");
+  const bool by_probability =
+      std::all_of(probability.begin(), probability.end(), [](const Layer* l) { return l; });
+  if (!by_probability && !cost) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        path, ": a prior map needs a band 'probability/<class>' for every class or a 'cost' band"));
+  }
+  std::vector<int> by_cost(static_cast<std::size_t>(K));
+  for (int k = 0; k < K; ++k) by_cost[k] = k;
+  std::sort(by_cost.begin(), by_cost.end(),
+            [&](int a, int b) { return classes[a].cost < classes[b].cost; });
+  const auto& g = map.geometry();
+  std::vector<Layer> prior(
+      static_cast<std::size_t>(K),
+      Layer::Constant(g.rows, g.columns, std::numeric_limits<float>::quiet_NaN()));
+  for (int r = 0; r < g.rows; ++r) {
+    for (int c = 0; c < g.columns; ++c) {
+      const auto at = raster->geometry.indexOf(g.centreOf({r, c}));
+      if (!at) continue;
+      if (by_probability) {
+        if (std::isnan((*probability[0])(at->row, at->column))) continue;
+        for (int k = 0; k < K; ++k) prior[k](r, c) = (*probability[k])(at->row, at->column);
+        continue;
+      }
+      const float v = (*cost)(at->row, at->column);
+      if (std::isnan(v)) continue;
+      for (int k = 0; k < K; ++k) prior[k](r, c) = 0;
+      int hi = 0;
+      while (hi < K && classes[by_cost[hi]].cost < v) ++hi;
+      if (hi == 0 || hi == K) {
+        prior[by_cost[hi == 0 ? 0 : K - 1]](r, c) = 1;
+      } else {
+        const double c0 = classes[by_cost[hi - 1]].cost, c1 = classes[by_cost[hi]].cost;
+        const float t = static_cast<float>((v - c0) / (c1 - c0));
+        prior[by_cost[hi - 1]](r, c) = 1 - t;
+        prior[by_cost[hi]](r, c) = t;
+      }
+    }
+  }
+  auto cells = map.setPrior(prior, weight);
+  if (!cells.ok())
+    return absl::Status(cells.status().code(), absl::StrCat(path, ": ", cells.status().message()));
+  return cells;
+}
+
 absl::Status writeOctomap(const std::string& path, const MapSnapshot& snapshot,
                           const Region& region) {
   auto range = cellsIn(snapshot.geometry(), region);

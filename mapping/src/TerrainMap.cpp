@@ -307,6 +307,61 @@ std::shared_ptr<const MapSnapshot> TerrainMap::snapshot() const {
                                              time_epoch_s_);
 }
 
+absl::StatusOr<std::uint64_t> TerrainMap::setPrior(const std::vector<Layer>& probabilities,
+                                                   float weight) {
+  const int K = catalogue_.size();
+  if (static_cast<int>(probabilities.size()) != K) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("prior: ", probabilities.size(), " probability layers for ", K, " classes"));
+  }
+  for (const auto& l : probabilities) {
+    if (l.rows() != geometry_.rows || l.cols() != geometry_.columns) {
+      return absl::InvalidArgumentError("prior: layers must cover the map's grid exactly");
+    }
+  }
+  if (!(weight > 0) || !std::isfinite(weight)) {
+    return absl::InvalidArgumentError("prior weight must be > 0");
+  }
+  std::lock_guard lock(mutex_);
+  if (version_ > 0) {
+    return absl::FailedPreconditionError("prior: the map already holds fused estimates");
+  }
+  // Validate everything before writing anything: a bad prior leaves the map as it was.
+  for (int r = 0; r < geometry_.rows; ++r) {
+    for (int c = 0; c < geometry_.columns; ++c) {
+      if (std::isnan(probabilities[0](r, c))) continue;
+      double sum = 0;
+      for (int k = 0; k < K; ++k) {
+        const float p = probabilities[k](r, c);
+        if (!(p >= 0 && p <= 1)) {
+          return absl::InvalidArgumentError(absl::StrCat("prior: probability of class ", k,
+                                                         " at row ", r, ", column ", c, " is ", p));
+        }
+        sum += p;
+      }
+      if (std::abs(sum - 1) > 1e-3) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("prior: probabilities at row ", r, ", column ", c, " sum to ", sum));
+      }
+    }
+  }
+  std::uint64_t cells = 0;
+  const float mass = weight * static_cast<float>(K) * options_.prior_alpha;
+  for (int r = 0; r < geometry_.rows; ++r) {
+    for (int c = 0; c < geometry_.columns; ++c) {
+      if (std::isnan(probabilities[0](r, c))) continue;
+      float* cell = cells_.mutableCell({r, c});
+      for (int k = 0; k < K; ++k) {
+        // A floor keeps every class possible: evidence can still overturn the prior.
+        cell[(CellStore::kAlpha + k) * CellStore::kStride] =
+            std::max(1e-3f * mass, mass * probabilities[k](r, c));
+      }
+      ++cells;
+    }
+  }
+  return cells;
+}
+
 std::size_t TerrainMap::storageBytes() const {
   std::lock_guard lock(mutex_);
   return cells_.bytes();

@@ -11,10 +11,12 @@ namespace {
 constexpr double kInf = std::numeric_limits<double>::infinity();
 }
 
-double conditionalValueAtRisk(const std::vector<double>& p, const std::vector<double>& costs, double alpha) {
+double conditionalValueAtRisk(const std::vector<double>& p, const std::vector<double>& costs,
+                              double alpha) {
   std::vector<std::size_t> order(costs.size());
   for (std::size_t k = 0; k < order.size(); ++k) order[k] = k;
-  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return costs[a] > costs[b]; });
+  std::sort(order.begin(), order.end(),
+            [&](std::size_t a, std::size_t b) { return costs[a] > costs[b]; });
   double mass = 0, sum = 0;
   for (std::size_t k : order) {
     const double take = std::min(p[k], alpha - mass);
@@ -31,8 +33,8 @@ CostField::CostField(std::shared_ptr<const mapping::MapSnapshot> snapshot, CostO
 absl::StatusOr<CostField> CostField::build(std::shared_ptr<const mapping::MapSnapshot> snapshot,
                                            const CostOptions& options) {
   if (!(options.cvar_alpha >= 0 && options.cvar_alpha <= 1)) {
-    return absl::InvalidArgumentError(absl::StrCat("cvar_alpha must be in (0, 1] or 0 for the mean, got ",
-                                                   options.cvar_alpha));
+    return absl::InvalidArgumentError(
+        absl::StrCat("cvar_alpha must be in (0, 1] or 0 for the mean, got ", options.cvar_alpha));
   }
   if (!std::isfinite(options.risk_weight) || options.risk_weight < 0) {
     return absl::InvalidArgumentError(
@@ -42,15 +44,10 @@ absl::StatusOr<CostField> CostField::build(std::shared_ptr<const mapping::MapSna
   const auto& s = *f.snapshot_;
   const auto& g = s.geometry();
   const double log_k = std::log(static_cast<double>(s.classes()));
-  const double prior_cost = s.catalogue().meanCost();
   const int K = s.classes();
   std::vector<double> costs(K), p(K);
   std::vector<float> pf(K);
   for (int k = 0; k < K; ++k) costs[k] = s.catalogue().classes()[k].cost;
-  // Never-observed cells: every class equally likely under the prior.
-  const double prior_risk =
-      options.cvar_alpha > 0 ? conditionalValueAtRisk(std::vector<double>(K, 1.0 / K), costs, options.cvar_alpha)
-                             : prior_cost;
   f.cost_.resize(g.rows, g.columns);
   f.expected_.resize(g.rows, g.columns);
   f.uncertainty_.resize(g.rows, g.columns);
@@ -59,7 +56,9 @@ absl::StatusOr<CostField> CostField::build(std::shared_ptr<const mapping::MapSna
     for (int c = 0; c < g.columns; ++c) {
       const mapping::Index i{r, c};
       const bool seen = s.observed(i);
-      const double expected = seen ? s.expectedCost(i) : prior_cost;
+      // A never-observed cell is priced by its prior (the catalogue mean under the uniform
+      // prior, an imported prior map's cost otherwise) with maximal uncertainty.
+      const double expected = s.expectedCost(i);
       const double u = seen ? std::clamp(s.entropy(i) / log_k, 0.0, 1.0) : 1.0;
       const bool lethal = seen && s.catalogue().classes()[s.argmax(i)].lethal;
       const bool blocked =
@@ -67,14 +66,10 @@ absl::StatusOr<CostField> CostField::build(std::shared_ptr<const mapping::MapSna
       f.expected_(r, c) = static_cast<float>(expected);
       f.uncertainty_(r, c) = static_cast<float>(u);
       double priced = expected;
-      if (options.cvar_alpha > 0) {
-        if (seen) {
-          s.probabilities(i, pf.data());
-          for (int k = 0; k < K; ++k) p[k] = pf[k];
-          priced = conditionalValueAtRisk(p, costs, options.cvar_alpha);
-        } else {
-          priced = prior_risk;
-        }
+      if (options.cvar_alpha > 0) {  // of the cell's distribution: posterior, or its prior
+        s.probabilities(i, pf.data());
+        for (int k = 0; k < K; ++k) p[k] = pf[k];
+        priced = conditionalValueAtRisk(p, costs, options.cvar_alpha);
       }
       f.cost_(r, c) = static_cast<float>(priced + options.risk_weight * u);
       f.blocked_(r, c) = blocked;

@@ -13,6 +13,7 @@
 #include <thread>
 
 #include "regolith/mapping/ClassCatalogue.h"
+#include "regolith/mapping/Export.h"
 #include "regolith/mapping/MapStore.h"
 #include "regolith/server/TerrainAdvisorService.h"
 
@@ -64,6 +65,12 @@ int main(int argc, char** argv) {
       ->delimiter(',')
       ->capture_default_str();
   app.add_option("--resolution", resolution, "map cell size [m]")->capture_default_str();
+  std::string prior_map;
+  float prior_weight = 1.0f;
+  app.add_option("--prior-map", prior_map,
+                 "GeoTIFF prior (probability/<class> bands or a cost band, in the map's CRS)");
+  app.add_option("--prior-weight", prior_weight, "prior mass relative to the uniform prior")
+      ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
 
   auto bundle = regolith::classifier::ModelBundle::load(model_dir);
@@ -86,6 +93,13 @@ int main(int argc, char** argv) {
   geometry.rows = static_cast<int>(std::ceil(size[1] / resolution));
   auto map = std::make_shared<regolith::mapping::TerrainMap>(geometry, std::move(*frame),
                                                              std::move(*catalogue));
+  if (!prior_map.empty()) {
+    // Before replay: stored estimates refine the prior exactly as they did live.
+    auto cells = regolith::mapping::importPriorGeoTiff(*map, prior_map, prior_weight);
+    if (!cells.ok()) return fail(cells.status(), "importing the prior map");
+    std::cout << "regolith-server: prior map " << prior_map << " on " << *cells << " cells"
+              << std::endl;
+  }
   std::shared_ptr<regolith::mapping::MapStore> store;
   std::shared_ptr<regolith::mapping::SnapshotLibrary> snapshots;
   if (!data_dir.empty()) {

@@ -51,6 +51,14 @@ enum class PreviewKind { kClass, kCost, kEntropy };
 // `<path>.legend.json` sidecar. The georeferencing stays in the GeoTIFF.
 absl::Status writePreviewPng(const std::string& path, const MapSnapshot& snapshot,
                              const Region& region, PreviewKind kind);
+// Imports a prior map GeoTIFF into `map` (before any estimate): bands "probability/<class>"
+// for every class of the map's catalogue, or one "cost" band mapped onto the two classes whose
+// costs bracket it (linear between them, the extreme class beyond). The raster must be in the
+// map's CRS (compared with OGR IsSame); each map cell takes the raster cell under its centre;
+// cells outside the raster or NaN keep the uniform prior.
+absl::StatusOr<std::uint64_t> importPriorGeoTiff(TerrainMap& map, const std::string& path,
+                                                 float weight);
+
 // RGBA PNG preview of the argmax class, fading to white with entropy (writePreviewPng kClass).
 absl::Status writeClassPng(const std::string& path, const MapSnapshot& snapshot,
                            const Region& region);

@@ -127,6 +127,14 @@ class TerrainMap {
   // point lies inside the map. A rejected observation leaves the map unchanged.
   absl::StatusOr<FusionResult> fuse(const TerrainObservation& observation);
 
+  // A prior map (e.g. from orbital imagery): class probabilities per cell that replace the
+  // uniform prior, alpha_k = weight * K * prior_alpha * p_k, so weight 1 has the uniform prior's
+  // mass and proprioceptive evidence refines it. `probabilities` holds K layers over the map's
+  // grid; NaN cells keep the uniform prior. FailedPrecondition once estimates were fused;
+  // InvalidArgument for a shape mismatch or probabilities outside [0, 1] / not summing to 1.
+  // Returns the number of cells given a prior. Prior cells stay "never observed".
+  absl::StatusOr<std::uint64_t> setPrior(const std::vector<Layer>& probabilities, float weight);
+
   std::shared_ptr<const MapSnapshot> snapshot() const;
   std::size_t storageBytes() const;
   const GridGeometry& geometry() const { return geometry_; }
