@@ -127,6 +127,15 @@ absl::StatusOr<v1::ServerInfo> RegolithClient::info(double timeout_s) {
   return out;
 }
 
+absl::StatusOr<v1::PlanRoutesResponse> RegolithClient::planRoutes(
+    const v1::PlanRoutesRequest& request, double timeout_s) {
+  grpc::ClientContext ctx;
+  ctx.set_deadline(deadlineIn(timeout_s));
+  v1::PlanRoutesResponse out;
+  if (auto s = fromGrpc(stub_->PlanRoutes(&ctx, request, &out)); !s.ok()) return s;
+  return out;
+}
+
 absl::StatusOr<v1::SnapshotInfo> RegolithClient::saveSnapshot(const std::string& name,
                                                               bool overwrite, double timeout_s) {
   grpc::ClientContext ctx;

@@ -295,6 +295,10 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   plan->add_option("--map", map_file, "plan offline on a GeoTIFF map export instead of asking a server");
   plan->add_option("--geojson", geojson_path, "write the route as GeoJSON (longitude, latitude)");
+  std::vector<double> risk_sweep;
+  plan->add_option("--risk-weights", risk_sweep,
+                   "compare routes for several lambdas, e.g. 0,1,5 (server only; same map version)")
+      ->delimiter(',');
   plan->add_option("--snapshot", snapshot_name, "plan on a saved snapshot instead of the live map");
   plan->add_option("--unknown", unknown_policy, "never-observed cells: prior or forbidden")->capture_default_str();
 
@@ -576,6 +580,31 @@ int main(int argc, char** argv) {
       req.set_unknown_cells(v1::UNKNOWN_CELL_POLICY_FORBIDDEN);
     } else if (unknown_policy != "prior") {
       return report(absl::InvalidArgumentError("--unknown must be prior or forbidden"), "plan");
+    }
+    if (!risk_sweep.empty()) {
+      if (!map_file.empty()) {
+        return report(absl::InvalidArgumentError("--risk-weights asks the server; drop --map"), "plan");
+      }
+      v1::PlanRoutesRequest sweep;
+      *sweep.mutable_base() = req;
+      for (double w : risk_sweep) sweep.add_risk_weights(w);
+      auto routes = client.planRoutes(sweep, seconds * static_cast<double>(risk_sweep.size()) + 30);
+      if (!routes.ok()) return report(routes.status(), "plan");
+      std::cout << absl::StrFormat("%8s %9s %9s %8s %8s %8s %9s %6s\n", "lambda", "length m", "cost",
+                                   "ratio", "max U", "mean U", "unknown", "exact");
+      nlohmann::json all = nlohmann::json::array();
+      for (int i = 0; i < routes->routes_size(); ++i) {
+        const auto& rr = routes->routes(i).report();
+        std::cout << absl::StrFormat("%8.2f %9.1f %9.1f %8.3f %8.2f %8.2f %8.0f%% %6s\n", risk_sweep[i],
+                                     rr.length_m(), rr.cost(), rr.ratio_to_grid_optimum(),
+                                     rr.max_uncertainty(), rr.mean_uncertainty(),
+                                     100 * rr.unknown_fraction(), rr.exact() ? "yes" : "no");
+        auto j = regolith::clients::routeJson(routes->routes(i));
+        j["risk_weight"] = risk_sweep[i];
+        all.push_back(j);
+      }
+      writeJson(json_path, all);
+      return 0;
     }
     absl::StatusOr<v1::PlanPathResponse> r;
     if (!map_file.empty()) {

@@ -330,6 +330,40 @@ grpc::Status TerrainAdvisorService::ExportMap(grpc::ServerContext* context,
 grpc::Status TerrainAdvisorService::PlanPath(grpc::ServerContext* context,
                                              const v1::PlanPathRequest* request,
                                              v1::PlanPathResponse* response) {
+  auto source = mapFor(request->snapshot());
+  if (!source.ok()) return toGrpc(source.status());
+  return planOn(context, *request, *source, 1.0, response);
+}
+
+grpc::Status TerrainAdvisorService::PlanRoutes(grpc::ServerContext* context,
+                                               const v1::PlanRoutesRequest* request,
+                                               v1::PlanRoutesResponse* response) {
+  const int n = request->risk_weights_size();
+  if (n < 1 || n > 16) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        absl::StrCat("risk_weights: 1 to 16 values, got ", n));
+  }
+  auto source = mapFor(request->base().snapshot());  // one version for every route
+  if (!source.ok()) return toGrpc(source.status());
+  for (int i = 0; i < n; ++i) {
+    v1::PlanPathRequest one = request->base();
+    one.set_risk_weight(request->risk_weights(i));
+    auto* route = response->add_routes();
+    // The routes still to plan share the time left before the deadline equally.
+    const auto s = planOn(context, one, *source, 1.0 / (n - i), route);
+    if (!s.ok()) {
+      return grpc::Status(s.error_code(),
+                          absl::StrCat("risk_weights[", i, "]: ", s.error_message()));
+    }
+  }
+  return grpc::Status::OK;
+}
+
+grpc::Status TerrainAdvisorService::planOn(
+    grpc::ServerContext* context, const v1::PlanPathRequest& req,
+    const std::shared_ptr<const mapping::MapSnapshot>& snapshot, double share,
+    v1::PlanPathResponse* response) {
+  const v1::PlanPathRequest* request = &req;
   auto kind = plannerOf(request->planner());
   if (!kind.ok()) return toGrpc(kind.status());
   if (request->time_budget_s() < 0) {
@@ -342,9 +376,6 @@ grpc::Status TerrainAdvisorService::PlanPath(grpc::ServerContext* context,
   cost.unknown_cells = request->unknown_cells() == v1::UNKNOWN_CELL_POLICY_FORBIDDEN
                            ? planner::UnknownCellPolicy::kForbidden
                            : planner::UnknownCellPolicy::kPrior;
-  auto source = mapFor(request->snapshot());
-  if (!source.ok()) return toGrpc(source.status());
-  const auto snapshot = *source;
   auto field = planner::CostField::build(snapshot, cost);
   if (!field.ok()) return toGrpc(field.status());
 
@@ -357,7 +388,7 @@ grpc::Status TerrainAdvisorService::PlanPath(grpc::ServerContext* context,
   // The client's deadline caps the budget, leaving a little time to answer.
   const auto remaining =
       std::chrono::duration<double>(context->deadline() - std::chrono::system_clock::now()).count();
-  if (remaining < plan.time_budget_s) plan.time_budget_s = remaining * 0.9;
+  if (remaining * share < plan.time_budget_s) plan.time_budget_s = remaining * share * 0.9;
   if (plan.time_budget_s <= 0) {
     return grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED,
                         "the request deadline leaves no time to plan");

@@ -316,6 +316,33 @@ TEST_F(EndToEnd, NamedSnapshotsAreSavedListedAndReadBack) {
   EXPECT_TRUE((*server)->stop().ok());
 }
 
+TEST_F(EndToEnd, ARiskWeightSweepPlansEveryRouteOnOneMapVersion) {
+  ASSERT_TRUE(client_->stream(missionChunks("rover-sweep", 3000)).ok());
+  v1::PlanRoutesRequest sweep;
+  auto* base = sweep.mutable_base();
+  base->mutable_start()->set_x_m(-20), base->mutable_start()->set_y_m(-20);
+  base->mutable_goal()->set_x_m(15), base->mutable_goal()->set_y_m(20);
+  base->set_planner(v1::PLANNER_BIT_STAR);
+  base->set_time_budget_s(0.5);
+  for (double w : {0.0, 2.0, 8.0}) sweep.add_risk_weights(w);
+  auto routes = client_->planRoutes(sweep);
+  ASSERT_TRUE(routes.ok()) << routes.status();
+  ASSERT_EQ(routes->routes_size(), 3);
+  for (const auto& r : routes->routes()) {
+    EXPECT_EQ(r.map_version(), routes->routes(0).map_version());
+    EXPECT_TRUE(r.report().exact());
+    EXPECT_GT(r.waypoints_size(), 1);
+  }
+  // The cost integral prices uncertainty by lambda: the same map, a higher lambda, a higher cost.
+  EXPECT_GT(routes->routes(2).report().cost(), routes->routes(0).report().cost());
+  sweep.clear_risk_weights();
+  EXPECT_EQ(client_->planRoutes(sweep).status().code(), absl::StatusCode::kInvalidArgument);
+  sweep.add_risk_weights(-1);
+  auto bad = client_->planRoutes(sweep);
+  EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(bad.status().message().find("risk_weights[0]"), std::string::npos) << bad.status();
+}
+
 TEST_F(EndToEnd, HealthAndReflectionAreOn) {
   auto health = client_->health();
   ASSERT_TRUE(health.ok()) << health.status();

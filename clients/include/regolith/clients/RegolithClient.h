@@ -56,6 +56,9 @@ class RegolithClient {
       const v1::ExportMapRequest& request, const std::string& path,
       const std::function<void(std::uint64_t, std::uint64_t)>& on_progress = {},
       double timeout_s = 60);
+  // One route per risk weight, all on the same map version.
+  absl::StatusOr<v1::PlanRoutesResponse> planRoutes(const v1::PlanRoutesRequest& request,
+                                                    double timeout_s = 120);
   absl::StatusOr<v1::PlanPathResponse> plan(const v1::PlanPathRequest& request,
                                             double timeout_s = 30);
 

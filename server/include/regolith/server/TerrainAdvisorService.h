@@ -37,6 +37,8 @@ class TerrainAdvisorService final : public v1::TerrainAdvisor::Service {
                          grpc::ServerWriter<v1::FileChunk>* writer) override;
   grpc::Status PlanPath(grpc::ServerContext* context, const v1::PlanPathRequest* request,
                         v1::PlanPathResponse* response) override;
+  grpc::Status PlanRoutes(grpc::ServerContext* context, const v1::PlanRoutesRequest* request,
+                          v1::PlanRoutesResponse* response) override;
   grpc::Status GetServerInfo(grpc::ServerContext* context, const v1::GetServerInfoRequest* request,
                              v1::ServerInfo* response) override;
   grpc::Status SaveSnapshot(grpc::ServerContext* context, const v1::SaveSnapshotRequest* request,
@@ -53,6 +55,10 @@ class TerrainAdvisorService final : public v1::TerrainAdvisor::Service {
   // FailedPrecondition without a snapshot directory).
   absl::StatusOr<std::shared_ptr<const mapping::MapSnapshot>> mapFor(
       const std::string& snapshot) const;
+  // One route on a given snapshot; `share` of the time left before the deadline at most.
+  grpc::Status planOn(grpc::ServerContext* context, const v1::PlanPathRequest& request,
+                      const std::shared_ptr<const mapping::MapSnapshot>& snapshot, double share,
+                      v1::PlanPathResponse* response);
   // Fuses and stores under one lock, so the store's order is the fusion order (replay is exact).
   absl::StatusOr<int> fuseDurably(const std::string& rover_id,
                                   mapping::TerrainObservation observation);
