@@ -12,6 +12,7 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
+constexpr double kMinKernel = 0.03;
 
 // Sparse kernel of Melkumyan & Ramos, as used by BKI semantic mapping: 1 at d = 0, smoothly 0 at d
 // >= l.
@@ -278,8 +279,12 @@ absl::StatusOr<FusionResult> TerrainMap::fuse(const TerrainObservation& obs) {
         const double dt = distanceToSegment(centre, a, b);
         if (dt < d) d = dt, z = track[t].z();
       }
-      const double w = confidence * sparseKernel(d, l);
-      if (w <= 0) continue;
+      // The kernel's fringe (k < kMinKernel) carries next to no evidence; counting those cells
+      // as observed would fill the map with near-prior cells that look uncertain but sit
+      // beside confident ones (under-confident calibration at the footprint's edge).
+      const double k = sparseKernel(d, l);
+      if (k < kMinKernel) continue;
+      const double w = confidence * k;
       float* cell = cells_.mutableCell({r, c});  // copies a tile still shared with a snapshot
       const auto at = [&](int plane) -> float& { return cell[plane * CellStore::kStride]; };
       for (int k = 0; k < K; ++k) {

@@ -7,8 +7,9 @@
 // cell whose centre lies within `footprint_radius_m` of the rover's track during the window,
 // with  w = max(min_confidence, 1 - H / log K) * k(d),  k the sparse kernel
 //   k(d) = ((2 + cos(2 pi d / l)) / 3) (1 - d / l) + sin(2 pi d / l) / (2 pi),  d < l,
-// d the distance from the cell centre to the track and l the footprint radius. Confident
-// estimates near the wheels count most; an uncertain window moves the cell little.
+// d the distance from the cell centre to the track and l the footprint radius; cells on the
+// kernel's fringe (k < 0.03, d > ~0.7 l) are left alone. Confident estimates near the wheels
+// count most; an uncertain window moves the cell little.
 // Every cell starts at the prior alpha_k = prior_alpha.
 //
 // Storage is sparse and tiled (CellStore): memory grows with the ground visited. Readers take
@@ -31,7 +32,7 @@ namespace regolith::mapping {
 
 struct FusionOptions {
   double footprint_radius_m = 0.75;
-  float prior_alpha = 0.25f;  // small, so a few confident estimates dominate the prior
+  float prior_alpha = 0.05f;  // small, so a few confident estimates dominate the prior
   float min_confidence = 0.05f;
 };
 
