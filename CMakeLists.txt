@@ -16,6 +16,13 @@ endif()
 
 option(REGOLITH_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(REGOLITH_BUILD_BENCH "Build the Google Benchmark suites" ON)
+# AddressSanitizer + UndefinedBehaviorSanitizer over Regolith's own code (see README,
+# "Sanitizers"): cmake -B build-asan -DREGOLITH_SANITIZE=ON -DREGOLITH_BUILD_BENCH=OFF
+option(REGOLITH_SANITIZE "Build with -fsanitize=address,undefined" OFF)
+if(REGOLITH_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 
 # Warnings apply to Regolith's own code; third-party headers come in as SYSTEM includes.
 set(REGOLITH_WARNINGS -Wall -Wextra -Wpedantic)

@@ -3,8 +3,8 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
-#include <fstream>
 #include <cstring>
+#include <fstream>
 #include <sstream>
 
 #include "absl/strings/str_cat.h"
@@ -14,7 +14,8 @@ namespace regolith::classifier {
 namespace {
 
 // Splits one line at commas into `fields` (views into `line`), trimming blanks and '\r'.
-void splitFields(const char* begin, const char* end, std::vector<std::pair<const char*, const char*>>& fields) {
+void splitFields(const char* begin, const char* end,
+                 std::vector<std::pair<const char*, const char*>>& fields) {
   fields.clear();
   const char* start = begin;
   for (const char* p = begin;; ++p) {
@@ -30,8 +31,10 @@ void splitFields(const char* begin, const char* end, std::vector<std::pair<const
   }
 }
 
-absl::Status fieldError(const std::string& path, std::size_t line, const std::string& column, const std::string& what) {
-  return absl::InvalidArgumentError(absl::StrCat(path, ":", line, ": column '", column, "': ", what));
+absl::Status fieldError(const std::string& path, std::size_t line, const std::string& column,
+                        const std::string& what) {
+  return absl::InvalidArgumentError(
+      absl::StrCat(path, ":", line, ": column '", column, "': ", what));
 }
 
 }  // namespace
@@ -41,12 +44,14 @@ absl::StatusOr<double> timeUnitToNs(const std::string& unit) {
   if (unit == "ms") return 1e6;
   if (unit == "us") return 1e3;
   if (unit == "ns") return 1.0;
-  return absl::InvalidArgumentError(absl::StrCat("time unit '", unit, "' is not one of s, ms, us, ns"));
+  return absl::InvalidArgumentError(
+      absl::StrCat("time unit '", unit, "' is not one of s, ms, us, ns"));
 }
 
 absl::StatusOr<CsvTable> readCsvTable(const std::string& path, const CsvColumns& spec) {
   auto scale = timeUnitToNs(spec.time_unit);
-  if (!scale.ok()) return absl::InvalidArgumentError(absl::StrCat(path, ": ", scale.status().message()));
+  if (!scale.ok())
+    return absl::InvalidArgumentError(absl::StrCat(path, ": ", scale.status().message()));
   std::ifstream in(path, std::ios::binary);
   if (!in) return absl::NotFoundError(absl::StrCat(path, ": cannot open"));
   std::stringstream buffer;
@@ -64,7 +69,8 @@ absl::StatusOr<CsvTable> readCsvTable(const std::string& path, const CsvColumns&
     return true;
   };
   const char *lb = nullptr, *le = nullptr;
-  if (!nextLine(lb, le) || le == lb) return absl::InvalidArgumentError(absl::StrCat(path, ": empty file"));
+  if (!nextLine(lb, le) || le == lb)
+    return absl::InvalidArgumentError(absl::StrCat(path, ": empty file"));
   std::vector<std::pair<const char*, const char*>> fields;
   splitFields(lb, le, fields);
   std::vector<std::string> header;
@@ -74,8 +80,8 @@ absl::StatusOr<CsvTable> readCsvTable(const std::string& path, const CsvColumns&
     return it == header.end() ? -1 : static_cast<int>(it - header.begin());
   };
   const auto missing = [&](const std::string& name) {
-    return absl::InvalidArgumentError(absl::StrCat(path, ":1: missing column '", name, "' (header has: ",
-                                                   absl::StrJoin(header, ", "), ")"));
+    return absl::InvalidArgumentError(absl::StrCat(
+        path, ":1: missing column '", name, "' (header has: ", absl::StrJoin(header, ", "), ")"));
   };
   const int time_col = find(spec.time_column);
   if (time_col < 0) return missing(spec.time_column);
@@ -88,7 +94,8 @@ absl::StatusOr<CsvTable> readCsvTable(const std::string& path, const CsvColumns&
   std::vector<int> cols;
   if (spec.channels.empty()) {
     for (int c = 0; c < static_cast<int>(header.size()); ++c) {
-      if (c != time_col && c != label_col && header[c] != spec.label_column) cols.push_back(c), table.columns.push_back(header[c]);
+      if (c != time_col && c != label_col && header[c] != spec.label_column)
+        cols.push_back(c), table.columns.push_back(header[c]);
     }
   } else {
     for (const auto& name : spec.channels) {
@@ -110,28 +117,31 @@ absl::StatusOr<CsvTable> readCsvTable(const std::string& path, const CsvColumns&
     if (le == lb || (le - lb == 1 && *lb == '\r')) continue;  // blank line
     splitFields(lb, le, fields);
     if (fields.size() != header.size()) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(path, ":", line, ": expected ", header.size(), " fields, got ", fields.size()));
+      return absl::InvalidArgumentError(absl::StrCat(path, ":", line, ": expected ", header.size(),
+                                                     " fields, got ", fields.size()));
     }
     const auto [ta, tb] = fields[time_col];
     Timestamp t = 0;
     if (integer_time) {
       auto [q, ec] = std::from_chars(ta, tb, t);
       if (ec != std::errc() || q != tb) {
-        return fieldError(path, line, spec.time_column, absl::StrCat("not an integer: '", std::string(ta, tb), "'"));
+        return fieldError(path, line, spec.time_column,
+                          absl::StrCat("not an integer: '", std::string(ta, tb), "'"));
       }
     } else {
       double ts = 0;
       auto [q, ec] = std::from_chars(ta, tb, ts);
       if (ec != std::errc() || q != tb || !std::isfinite(ts) || std::abs(ts * *scale) > 9.2e18) {
-        return fieldError(path, line, spec.time_column, absl::StrCat("not a valid time: '", std::string(ta, tb), "'"));
+        return fieldError(path, line, spec.time_column,
+                          absl::StrCat("not a valid time: '", std::string(ta, tb), "'"));
       }
       t = static_cast<Timestamp>(std::llround(ts * *scale));
     }
     if (!table.time_ns.empty() && t <= table.time_ns.back()) {
-      return fieldError(path, line, spec.time_column,
-                        absl::StrCat(t == table.time_ns.back() ? "duplicated" : "decreasing", " time ", t,
-                                     " ns (previous row ", table.time_ns.back(), " ns)"));
+      return fieldError(
+          path, line, spec.time_column,
+          absl::StrCat(t == table.time_ns.back() ? "duplicated" : "decreasing", " time ", t,
+                       " ns (previous row ", table.time_ns.back(), " ns)"));
     }
     table.time_ns.push_back(t);
     for (std::size_t v = 0; v < width; ++v) {
@@ -139,15 +149,19 @@ absl::StatusOr<CsvTable> readCsvTable(const std::string& path, const CsvColumns&
       float x = 0;
       auto [q, ec] = std::from_chars(a, b, x);
       if (ec != std::errc() || q != b || !std::isfinite(x)) {
-        return fieldError(path, line, table.columns[v], absl::StrCat("not a finite number: '", std::string(a, b), "'"));
+        return fieldError(path, line, table.columns[v],
+                          absl::StrCat("not a finite number: '", std::string(a, b), "'"));
       }
       rows.push_back(x);
     }
-    if (label_col >= 0) table.labels.emplace_back(fields[label_col].first, fields[label_col].second);
+    if (label_col >= 0)
+      table.labels.emplace_back(fields[label_col].first, fields[label_col].second);
   }
-  if (table.time_ns.empty()) return absl::InvalidArgumentError(absl::StrCat(path, ": no data rows"));
+  if (table.time_ns.empty())
+    return absl::InvalidArgumentError(absl::StrCat(path, ": no data rows"));
   const auto n = static_cast<Eigen::Index>(table.time_ns.size());
-  table.values = Eigen::Map<const ChannelMatrix>(rows.data(), n, static_cast<Eigen::Index>(width)).transpose();
+  table.values =
+      Eigen::Map<const ChannelMatrix>(rows.data(), n, static_cast<Eigen::Index>(width)).transpose();
   return table;
 }
 

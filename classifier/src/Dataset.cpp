@@ -2,17 +2,19 @@
 
 #include <algorithm>
 #include <cmath>
-
-#include "absl/strings/str_cat.h"
 #include <filesystem>
 
+#include "absl/strings/str_cat.h"
+
 namespace regolith::classifier {
-absl::StatusOr<DatasetSpec> resolveDatasetSpec(const std::string& data, const std::string& root_override) {
+absl::StatusOr<DatasetSpec> resolveDatasetSpec(const std::string& data,
+                                               const std::string& root_override) {
   std::error_code ec;
   if (std::filesystem::is_directory(data, ec)) {
     const auto spec = std::filesystem::path(data) / "dataset.yaml";
     if (!std::filesystem::is_regular_file(spec, ec)) {
-      return absl::NotFoundError(absl::StrCat(data, ": a folder without dataset.yaml; pass a dataset spec file"));
+      return absl::NotFoundError(
+          absl::StrCat(data, ": a folder without dataset.yaml; pass a dataset spec file"));
     }
     return DatasetSpec::load(spec.string(), root_override);
   }
@@ -28,7 +30,8 @@ absl::StatusOr<PreparedData> prepareDataset(const std::vector<Recording>& record
   }
   const auto& s = options.split;
   if (s.folds > 1 && (s.fold < 0 || s.fold >= s.folds)) {
-    return absl::InvalidArgumentError(absl::StrCat("fold ", s.fold, " is not in [0, ", s.folds, ")"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("fold ", s.fold, " is not in [0, ", s.folds, ")"));
   }
   if (!(s.block_seconds > 0)) return absl::InvalidArgumentError("block seconds must be > 0");
   std::vector<std::vector<Eigen::Index>> rows;

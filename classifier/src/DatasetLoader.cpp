@@ -27,15 +27,18 @@ struct RawStream {
 };
 
 // Aligns the streams of one log onto the common clock over their overlap.
-absl::StatusOr<Recording> align(const std::string& name, std::vector<RawStream>& streams, double rate_hz,
-                                RecordingFinding& finding) {
+absl::StatusOr<Recording> align(const std::string& name, std::vector<RawStream>& streams,
+                                double rate_hz, RecordingFinding& finding) {
   Timestamp t0 = INT64_MIN, t1 = INT64_MAX;
   for (const auto& s : streams) {
     t0 = std::max(t0, s.table.time_ns.front());
     t1 = std::min(t1, s.table.time_ns.back());
-    finding.streams.push_back({s.spec->name, medianRateHz(s.table.time_ns), s.table.time_ns.size()});
+    finding.streams.push_back(
+        {s.spec->name, medianRateHz(s.table.time_ns), s.table.time_ns.size()});
   }
-  if (t1 <= t0) return absl::FailedPreconditionError(absl::StrCat(name, ": the streams do not overlap in time"));
+  if (t1 <= t0)
+    return absl::FailedPreconditionError(
+        absl::StrCat(name, ": the streams do not overlap in time"));
   Recording rec;
   rec.name = rec.source = name;
   std::vector<ChannelMatrix> parts;
@@ -58,7 +61,8 @@ absl::StatusOr<Recording> align(const std::string& name, std::vector<RawStream>&
 
 // Cuts stretches of at least `min_seconds` where the mean |speed| stays under the threshold;
 // returns the moving segments (each a Recording sharing the log's `source`).
-std::vector<Recording> trimIdle(Recording rec, const IdleTrimming& idle, double rate_hz, double& trimmed_s) {
+std::vector<Recording> trimIdle(Recording rec, const IdleTrimming& idle, double rate_hz,
+                                double& trimmed_s) {
   trimmed_s = 0;
   if (idle.speed_channels.empty()) return {std::move(rec)};
   const auto rows = *rec.columnIndices(idle.speed_channels);  // validated by the spec
@@ -106,7 +110,8 @@ std::vector<Recording> trimIdle(Recording rec, const IdleTrimming& idle, double 
 absl::Status loadClassFolders(const DatasetSpec& spec, LoadedDataset& out,
                               std::vector<std::pair<Recording, RecordingFinding>>& logs) {
   std::error_code ec;
-  if (!fs::is_directory(spec.root, ec)) return absl::NotFoundError(absl::StrCat(spec.root, ": dataset root is not a directory"));
+  if (!fs::is_directory(spec.root, ec))
+    return absl::NotFoundError(absl::StrCat(spec.root, ": dataset root is not a directory"));
   out.class_names = spec.classes;
   if (out.class_names.empty()) {
     for (const auto& e : fs::directory_iterator(spec.root)) {
@@ -114,10 +119,12 @@ absl::Status loadClassFolders(const DatasetSpec& spec, LoadedDataset& out,
     }
     std::sort(out.class_names.begin(), out.class_names.end());
   }
-  if (out.class_names.empty()) return absl::NotFoundError(absl::StrCat(spec.root, ": no class folders"));
+  if (out.class_names.empty())
+    return absl::NotFoundError(absl::StrCat(spec.root, ": no class folders"));
   for (std::size_t k = 0; k < out.class_names.size(); ++k) {
     const fs::path dir = fs::path(spec.root) / out.class_names[k];
-    if (!fs::is_directory(dir, ec)) return absl::NotFoundError(absl::StrCat(dir.string(), ": class folder not found"));
+    if (!fs::is_directory(dir, ec))
+      return absl::NotFoundError(absl::StrCat(dir.string(), ": class folder not found"));
     // id -> file per stream
     std::map<std::string, std::map<std::string, fs::path>> by_id;
     for (const auto& e : fs::directory_iterator(dir)) {
@@ -125,7 +132,8 @@ absl::Status loadClassFolders(const DatasetSpec& spec, LoadedDataset& out,
       if (e.path().extension() != ".csv") continue;
       for (const auto& s : spec.streams) {
         const std::string head = s.prefix + "_";
-        if (file.rfind(head, 0) == 0) by_id[file.substr(head.size(), file.size() - head.size() - 4)][s.name] = e.path();
+        if (file.rfind(head, 0) == 0)
+          by_id[file.substr(head.size(), file.size() - head.size() - 4)][s.name] = e.path();
       }
     }
     for (const auto& [id, files] : by_id) {
@@ -138,7 +146,8 @@ absl::Status loadClassFolders(const DatasetSpec& spec, LoadedDataset& out,
           missing = absl::StrCat("no ", s.prefix, "_", id, ".csv (stream ", s.name, ")");
           break;
         }
-        auto table = readCsvTable(it->second.string(), {s.time_column, s.time_unit, s.channels, ""});
+        auto table =
+            readCsvTable(it->second.string(), {s.time_column, s.time_unit, s.channels, ""});
         if (!table.ok()) return table.status();
         streams.push_back({&s, std::move(*table)});
       }
@@ -154,7 +163,8 @@ absl::Status loadClassFolders(const DatasetSpec& spec, LoadedDataset& out,
         out.report.skipped.push_back(absl::StrCat(name, ": ", rec.status().message()));
         continue;
       }
-      rec->labels.assign(static_cast<std::size_t>(rec->sampleCount()), static_cast<std::int32_t>(k));
+      rec->labels.assign(static_cast<std::size_t>(rec->sampleCount()),
+                         static_cast<std::int32_t>(k));
       logs.emplace_back(std::move(*rec), std::move(finding));
     }
   }
@@ -164,15 +174,18 @@ absl::Status loadClassFolders(const DatasetSpec& spec, LoadedDataset& out,
 absl::Status loadLabelledCsv(const DatasetSpec& spec, LoadedDataset& out,
                              std::vector<std::pair<Recording, RecordingFinding>>& logs) {
   std::error_code ec;
-  if (!fs::is_directory(spec.root, ec)) return absl::NotFoundError(absl::StrCat(spec.root, ": dataset root is not a directory"));
+  if (!fs::is_directory(spec.root, ec))
+    return absl::NotFoundError(absl::StrCat(spec.root, ": dataset root is not a directory"));
   std::vector<fs::path> files;
   const std::string& prefix = spec.streams.front().prefix;
   for (const auto& e : fs::directory_iterator(spec.root)) {
     const auto name = e.path().filename().string();
-    if (e.is_regular_file() && e.path().extension() == ".csv" && name.rfind(prefix, 0) == 0) files.push_back(e.path());
+    if (e.is_regular_file() && e.path().extension() == ".csv" && name.rfind(prefix, 0) == 0)
+      files.push_back(e.path());
   }
   std::sort(files.begin(), files.end());
-  if (files.empty()) return absl::NotFoundError(absl::StrCat(spec.root, ": no ", prefix, "*.csv recordings"));
+  if (files.empty())
+    return absl::NotFoundError(absl::StrCat(spec.root, ": no ", prefix, "*.csv recordings"));
   std::set<std::string> seen_labels;
   std::vector<std::pair<Recording, std::vector<std::string>>> raw;
   for (const auto& f : files) {
@@ -180,7 +193,8 @@ absl::Status loadLabelledCsv(const DatasetSpec& spec, LoadedDataset& out,
     std::vector<RawStream> streams;
     std::vector<std::string> labels;
     for (const auto& s : spec.streams) {
-      auto table = readCsvTable(f.string(), {s.time_column, s.time_unit, s.channels, spec.label_column});
+      auto table =
+          readCsvTable(f.string(), {s.time_column, s.time_unit, s.channels, spec.label_column});
       if (!table.ok()) return table.status();
       if (labels.empty()) labels = table->labels;
       streams.push_back({&s, std::move(*table)});
@@ -202,15 +216,18 @@ absl::Status loadLabelledCsv(const DatasetSpec& spec, LoadedDataset& out,
     raw.emplace_back(std::move(*rec), std::move(held));
     logs.emplace_back(Recording{}, std::move(finding));
   }
-  out.class_names = spec.classes.empty() ? std::vector<std::string>(seen_labels.begin(), seen_labels.end()) : spec.classes;
+  out.class_names = spec.classes.empty()
+                        ? std::vector<std::string>(seen_labels.begin(), seen_labels.end())
+                        : spec.classes;
   for (std::size_t i = 0; i < raw.size(); ++i) {
     auto& [rec, labels] = raw[i];
     rec.labels.reserve(labels.size());
     for (std::size_t r = 0; r < labels.size(); ++r) {
       const auto it = std::find(out.class_names.begin(), out.class_names.end(), labels[r]);
       // Rows of a class outside the chosen subset stay unlabelled and never form a window.
-      rec.labels.push_back(it == out.class_names.end() ? kUnlabelled
-                                                        : static_cast<std::int32_t>(it - out.class_names.begin()));
+      rec.labels.push_back(it == out.class_names.end()
+                               ? kUnlabelled
+                               : static_cast<std::int32_t>(it - out.class_names.begin()));
     }
     logs[i].first = std::move(rec);
   }
@@ -219,10 +236,12 @@ absl::Status loadLabelledCsv(const DatasetSpec& spec, LoadedDataset& out,
 
 }  // namespace
 
-ChannelMatrix resample(const std::vector<Timestamp>& time_ns, const ChannelMatrix& values, Timestamp t0,
-                       Timestamp t1, double rate_hz, ResampleMode mode, std::vector<Timestamp>* grid_ns) {
+ChannelMatrix resample(const std::vector<Timestamp>& time_ns, const ChannelMatrix& values,
+                       Timestamp t0, Timestamp t1, double rate_hz, ResampleMode mode,
+                       std::vector<Timestamp>* grid_ns) {
   const double period = 1e9 / rate_hz;
-  const auto count = static_cast<Eigen::Index>(std::floor(static_cast<double>(t1 - t0) / period)) + 1;
+  const auto count =
+      static_cast<Eigen::Index>(std::floor(static_cast<double>(t1 - t0) / period)) + 1;
   const Eigen::Index channels = values.rows();
   ChannelMatrix out(channels, count);
   if (grid_ns) grid_ns->resize(static_cast<std::size_t>(count));
@@ -236,8 +255,10 @@ ChannelMatrix resample(const std::vector<Timestamp>& time_ns, const ChannelMatri
     if (mode == ResampleMode::kHold || j + 1 >= n || time_ns[j] >= t) {
       for (Eigen::Index c = 0; c < channels; ++c) out(c, k) = values(c, jj);
     } else {
-      const float u = static_cast<float>(static_cast<double>(t - time_ns[j]) / static_cast<double>(time_ns[j + 1] - time_ns[j]));
-      for (Eigen::Index c = 0; c < channels; ++c) out(c, k) = values(c, jj) + u * (values(c, jj + 1) - values(c, jj));
+      const float u = static_cast<float>(static_cast<double>(t - time_ns[j]) /
+                                         static_cast<double>(time_ns[j + 1] - time_ns[j]));
+      for (Eigen::Index c = 0; c < channels; ++c)
+        out(c, k) = values(c, jj) + u * (values(c, jj + 1) - values(c, jj));
     }
   }
   return out;
@@ -247,7 +268,8 @@ absl::StatusOr<LoadedDataset> loadDataset(const DatasetSpec& spec) {
   if (auto s = spec.validate(); !s.ok()) return s;
   LoadedDataset out;
   std::vector<std::pair<Recording, RecordingFinding>> logs;
-  const auto status = spec.layout == Layout::kClassFolders ? loadClassFolders(spec, out, logs) : loadLabelledCsv(spec, out, logs);
+  const auto status = spec.layout == Layout::kClassFolders ? loadClassFolders(spec, out, logs)
+                                                           : loadLabelledCsv(spec, out, logs);
   if (!status.ok()) return status;
   if (logs.empty()) return absl::NotFoundError(absl::StrCat(spec.root, ": no complete recordings"));
   out.report.class_seconds.assign(out.class_names.size(), 0.0);

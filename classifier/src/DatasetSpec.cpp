@@ -21,7 +21,8 @@ absl::Status keyError(const std::string& file, const std::string& key, const std
 
 }  // namespace
 
-absl::StatusOr<DatasetSpec> DatasetSpec::load(const std::string& path, const std::string& root_override) {
+absl::StatusOr<DatasetSpec> DatasetSpec::load(const std::string& path,
+                                              const std::string& root_override) {
   YAML::Node root;
   try {
     root = YAML::LoadFile(path);
@@ -34,13 +35,16 @@ absl::StatusOr<DatasetSpec> DatasetSpec::load(const std::string& path, const std
   spec.source = path;
   try {
     if (!root.IsMap()) return keyError(path, "(top level)", "expected a mapping");
-    static const std::set<std::string> known = {"root", "layout", "rate_hz", "classes", "streams", "label_column", "idle"};
+    static const std::set<std::string> known = {"root",    "layout",       "rate_hz", "classes",
+                                                "streams", "label_column", "idle"};
     for (const auto& kv : root) {
       if (!known.count(kv.first.as<std::string>())) {
         return keyError(path, kv.first.as<std::string>(), "unknown key");
       }
     }
-    const std::string r = root_override.empty() ? (root["root"] ? root["root"].as<std::string>() : "") : root_override;
+    const std::string r = root_override.empty()
+                              ? (root["root"] ? root["root"].as<std::string>() : "")
+                              : root_override;
     if (r.empty()) return keyError(path, "root", "required (or give the root on the command line)");
     spec.root = root_override.empty() && fs::path(r).is_relative()
                     ? (fs::path(path).parent_path() / r).lexically_normal().string()
@@ -52,7 +56,8 @@ absl::StatusOr<DatasetSpec> DatasetSpec::load(const std::string& path, const std
     } else if (layout == "labelled-csv") {
       spec.layout = Layout::kLabelledCsv;
     } else {
-      return keyError(path, "layout", absl::StrCat("'", layout, "' is not class-folders or labelled-csv"));
+      return keyError(path, "layout",
+                      absl::StrCat("'", layout, "' is not class-folders or labelled-csv"));
     }
     if (!root["rate_hz"]) return keyError(path, "rate_hz", "required");
     spec.rate_hz = root["rate_hz"].as<double>();
@@ -80,18 +85,21 @@ absl::StatusOr<DatasetSpec> DatasetSpec::load(const std::string& path, const std
         } else if (mode == "hold") {
           s.resample = ResampleMode::kHold;
         } else {
-          return keyError(path, key + ".resample", absl::StrCat("'", mode, "' is not linear or hold"));
+          return keyError(path, key + ".resample",
+                          absl::StrCat("'", mode, "' is not linear or hold"));
         }
       }
       if (n["role"]) {
         const auto role = n["role"].as<std::string>();
-        if (role != "pose" && role != "input") return keyError(path, key + ".role", "must be input or pose");
+        if (role != "pose" && role != "input")
+          return keyError(path, key + ".role", "must be input or pose");
         s.input = role == "input";
       }
       spec.streams.push_back(std::move(s));
     }
     if (const YAML::Node idle = root["idle"]) {
-      if (idle["speed_channels"]) spec.idle.speed_channels = idle["speed_channels"].as<std::vector<std::string>>();
+      if (idle["speed_channels"])
+        spec.idle.speed_channels = idle["speed_channels"].as<std::vector<std::string>>();
       if (idle["threshold"]) spec.idle.threshold = idle["threshold"].as<double>();
       if (idle["min_seconds"]) spec.idle.min_seconds = idle["min_seconds"].as<double>();
     }
@@ -109,55 +117,76 @@ absl::Status DatasetSpec::validate() const {
   for (std::size_t i = 0; i < streams.size(); ++i) {
     const auto& s = streams[i];
     const std::string key = absl::StrCat("streams[", i, "]");
-    if (!names.insert(s.name).second) return keyError(f, key + ".name", absl::StrCat("duplicate stream '", s.name, "'"));
-    if (layout == Layout::kClassFolders && s.prefix.empty()) return keyError(f, key + ".prefix", "required for class-folders");
-    if (auto u = timeUnitToNs(s.time_unit); !u.ok()) return keyError(f, key + ".time_unit", std::string(u.status().message()));
+    if (!names.insert(s.name).second)
+      return keyError(f, key + ".name", absl::StrCat("duplicate stream '", s.name, "'"));
+    if (layout == Layout::kClassFolders && s.prefix.empty())
+      return keyError(f, key + ".prefix", "required for class-folders");
+    if (auto u = timeUnitToNs(s.time_unit); !u.ok())
+      return keyError(f, key + ".time_unit", std::string(u.status().message()));
     if (s.channels.empty()) return keyError(f, key + ".channels", "must not be empty");
     for (const auto& c : s.channels) {
-      if (!channels.insert(c).second) return keyError(f, key + ".channels", absl::StrCat("channel '", c, "' appears twice"));
+      if (!channels.insert(c).second)
+        return keyError(f, key + ".channels", absl::StrCat("channel '", c, "' appears twice"));
     }
   }
   for (const auto& c : idle.speed_channels) {
-    if (!channels.count(c)) return keyError(f, "idle.speed_channels", absl::StrCat("'", c, "' is not a stream channel"));
+    if (!channels.count(c))
+      return keyError(f, "idle.speed_channels", absl::StrCat("'", c, "' is not a stream channel"));
   }
-  if (idle.threshold < 0 || idle.min_seconds < 0) return keyError(f, "idle", "threshold and min_seconds must be >= 0");
+  if (idle.threshold < 0 || idle.min_seconds < 0)
+    return keyError(f, "idle", "threshold and min_seconds must be >= 0");
   std::set<std::string> classes_seen;
   for (const auto& c : classes) {
-    if (!classes_seen.insert(c).second) return keyError(f, "classes", absl::StrCat("duplicate class '", c, "'"));
+    if (!classes_seen.insert(c).second)
+      return keyError(f, "classes", absl::StrCat("duplicate class '", c, "'"));
   }
   return absl::OkStatus();
 }
 
-absl::StatusOr<std::vector<std::string>> DatasetSpec::inputChannels(const std::string& input_set) const {
+absl::StatusOr<std::vector<std::string>> DatasetSpec::inputChannels(
+    const std::string& input_set) const {
   std::vector<std::string> wanted = absl::StrSplit(input_set, ',', absl::SkipEmpty());
   const bool all = wanted.size() == 1 && wanted[0] == "fused";
   std::vector<std::string> out;
   for (const auto& w : wanted) {
     if (all) break;
-    const bool found = std::any_of(streams.begin(), streams.end(), [&](const StreamSpec& s) { return s.name == w; });
+    const bool found = std::any_of(streams.begin(), streams.end(),
+                                   [&](const StreamSpec& s) { return s.name == w; });
     if (!found) {
       std::string known;
       for (const auto& s : streams) known += (known.empty() ? "" : ", ") + s.name;
-      return absl::InvalidArgumentError(absl::StrCat("input stream '", w, "' is not one of ", known, " (or fused)"));
+      return absl::InvalidArgumentError(
+          absl::StrCat("input stream '", w, "' is not one of ", known, " (or fused)"));
     }
   }
   for (const auto& s : streams) {
-    const bool chosen = all ? s.input : std::find(wanted.begin(), wanted.end(), s.name) != wanted.end();
+    const bool chosen =
+        all ? s.input : std::find(wanted.begin(), wanted.end(), s.name) != wanted.end();
     if (chosen) out.insert(out.end(), s.channels.begin(), s.channels.end());
   }
-  if (out.empty()) return absl::InvalidArgumentError(absl::StrCat("input set '", input_set, "' selects no channels"));
+  if (out.empty())
+    return absl::InvalidArgumentError(
+        absl::StrCat("input set '", input_set, "' selects no channels"));
   return out;
 }
 
-DatasetSpec simulatorSpec(const std::string& root, const std::vector<std::string>& classes, int wheels) {
+DatasetSpec simulatorSpec(const std::string& root, const std::vector<std::string>& classes,
+                          int wheels) {
   DatasetSpec spec;
   spec.root = root;
   spec.layout = Layout::kLabelledCsv;
   spec.rate_hz = 100;
   spec.classes = classes;
-  spec.streams = {{"imu", "", "time_ns", "ns", imuChannels(), ResampleMode::kLinear, true},
-                  {"joints", "", "time_ns", "ns", jointChannels(wheels), ResampleMode::kLinear, true},
-                  {"pose", "", "time_ns", "ns", {"x_m", "y_m", "z_m", "yaw_rad"}, ResampleMode::kLinear, false}};
+  spec.streams = {
+      {"imu", "", "time_ns", "ns", imuChannels(), ResampleMode::kLinear, true},
+      {"joints", "", "time_ns", "ns", jointChannels(wheels), ResampleMode::kLinear, true},
+      {"pose",
+       "",
+       "time_ns",
+       "ns",
+       {"x_m", "y_m", "z_m", "yaw_rad"},
+       ResampleMode::kLinear,
+       false}};
   // The simulated rover cruises at ~2.5 rad/s wheel speed; stopped, its wheels read ~0.
   for (int w = 0; w < wheels; ++w) spec.idle.speed_channels.push_back(jointChannels(wheels)[3 * w]);
   spec.idle.threshold = 0.3;
@@ -165,14 +194,18 @@ DatasetSpec simulatorSpec(const std::string& root, const std::vector<std::string
   return spec;
 }
 
-absl::Status writeSpec(const DatasetSpec& spec, const std::string& path, const std::string& root_as_written) {
+absl::Status writeSpec(const DatasetSpec& spec, const std::string& path,
+                       const std::string& root_as_written) {
   YAML::Emitter y;
   y << YAML::BeginMap;
   y << YAML::Key << "root" << YAML::Value << root_as_written;
-  y << YAML::Key << "layout" << YAML::Value << (spec.layout == Layout::kClassFolders ? "class-folders" : "labelled-csv");
+  y << YAML::Key << "layout" << YAML::Value
+    << (spec.layout == Layout::kClassFolders ? "class-folders" : "labelled-csv");
   y << YAML::Key << "rate_hz" << YAML::Value << spec.rate_hz;
-  if (!spec.classes.empty()) y << YAML::Key << "classes" << YAML::Value << YAML::Flow << spec.classes;
-  if (spec.layout == Layout::kLabelledCsv) y << YAML::Key << "label_column" << YAML::Value << spec.label_column;
+  if (!spec.classes.empty())
+    y << YAML::Key << "classes" << YAML::Value << YAML::Flow << spec.classes;
+  if (spec.layout == Layout::kLabelledCsv)
+    y << YAML::Key << "label_column" << YAML::Value << spec.label_column;
   y << YAML::Key << "streams" << YAML::Value << YAML::BeginSeq;
   for (const auto& s : spec.streams) {
     y << YAML::Flow << YAML::BeginMap;
@@ -181,7 +214,8 @@ absl::Status writeSpec(const DatasetSpec& spec, const std::string& path, const s
     y << YAML::Key << "time_column" << YAML::Value << s.time_column;
     y << YAML::Key << "time_unit" << YAML::Value << s.time_unit;
     y << YAML::Key << "channels" << YAML::Value << YAML::Flow << s.channels;
-    y << YAML::Key << "resample" << YAML::Value << (s.resample == ResampleMode::kHold ? "hold" : "linear");
+    y << YAML::Key << "resample" << YAML::Value
+      << (s.resample == ResampleMode::kHold ? "hold" : "linear");
     if (!s.input) y << YAML::Key << "role" << YAML::Value << "pose";
     y << YAML::EndMap;
   }

@@ -28,7 +28,9 @@ double topLabelEce(const std::vector<float>& confidence, const std::vector<bool>
 
 namespace {
 
-int binOf(float p, int bins) { return std::clamp(static_cast<int>(std::ceil(p * bins)) - 1, 0, bins - 1); }
+int binOf(float p, int bins) {
+  return std::clamp(static_cast<int>(std::ceil(p * bins)) - 1, 0, bins - 1);
+}
 
 double meanOf(const std::vector<double>& v) {
   if (v.empty()) return std::nan("");
@@ -50,7 +52,8 @@ double binaryEce(const std::vector<float>& p, const std::vector<bool>& positive,
   }
   double ece = 0;
   for (int b = 0; b < bins; ++b) {
-    if (n[b]) ece += (static_cast<double>(n[b]) / p.size()) * std::abs(pos[b] / n[b] - p_sum[b] / n[b]);
+    if (n[b])
+      ece += (static_cast<double>(n[b]) / p.size()) * std::abs(pos[b] / n[b] - p_sum[b] / n[b]);
   }
   return ece;
 }
@@ -58,7 +61,8 @@ double binaryEce(const std::vector<float>& p, const std::vector<bool>& positive,
 double auroc(const std::vector<float>& score, const std::vector<bool>& positive) {
   std::vector<std::size_t> order(score.size());
   for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
-  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return score[a] < score[b]; });
+  std::sort(order.begin(), order.end(),
+            [&](std::size_t a, std::size_t b) { return score[a] < score[b]; });
   // Mann-Whitney U from average ranks (ties share their rank).
   double rank_sum = 0;
   std::size_t n_pos = 0;
@@ -73,14 +77,18 @@ double auroc(const std::vector<float>& score, const std::vector<bool>& positive)
   }
   const std::size_t n_neg = score.size() - n_pos;
   if (n_pos == 0 || n_neg == 0) return 0.5;
-  return (rank_sum - static_cast<double>(n_pos) * (n_pos + 1) / 2) / (static_cast<double>(n_pos) * n_neg);
+  return (rank_sum - static_cast<double>(n_pos) * (n_pos + 1) / 2) /
+         (static_cast<double>(n_pos) * n_neg);
 }
 
-double accuracyAtCoverage(const std::vector<float>& uncertainty, const std::vector<bool>& correct, double coverage) {
+double accuracyAtCoverage(const std::vector<float>& uncertainty, const std::vector<bool>& correct,
+                          double coverage) {
   std::vector<std::size_t> order(uncertainty.size());
   for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
-  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return uncertainty[a] < uncertainty[b]; });
-  const auto keep = static_cast<std::size_t>(std::ceil(coverage * static_cast<double>(order.size())));
+  std::stable_sort(order.begin(), order.end(),
+                   [&](std::size_t a, std::size_t b) { return uncertainty[a] < uncertainty[b]; });
+  const auto keep =
+      static_cast<std::size_t>(std::ceil(coverage * static_cast<double>(order.size())));
   if (keep == 0) return 0;
   std::size_t right = 0;
   for (std::size_t i = 0; i < keep; ++i) right += correct[order[i]];
@@ -134,10 +142,12 @@ ClassificationMetrics computeMetrics(const Prediction& prediction,
   m.accuracy_at_90_coverage = accuracyAtCoverage(entropy, correct, 0.9);
   m.accuracy_at_80_coverage = accuracyAtCoverage(entropy, correct, 0.8);
   if (classes == 2) {
-    m.entropy_tp = meanOf(h_tp), m.entropy_tn = meanOf(h_tn), m.entropy_fp = meanOf(h_fp), m.entropy_fn = meanOf(h_fn);
+    m.entropy_tp = meanOf(h_tp), m.entropy_tn = meanOf(h_tn), m.entropy_fp = meanOf(h_fp),
+    m.entropy_fn = meanOf(h_fn);
     std::vector<float> p1(static_cast<std::size_t>(m.windows));
     std::vector<bool> is1(static_cast<std::size_t>(m.windows));
-    for (int i = 0; i < m.windows; ++i) p1[i] = prediction.mean_probabilities(i, 1), is1[i] = labels[i] == 1;
+    for (int i = 0; i < m.windows; ++i)
+      p1[i] = prediction.mean_probabilities(i, 1), is1[i] = labels[i] == 1;
     m.ece_binary = binaryEce(p1, is1);
   }
   m.f1_per_class.assign(classes, 0.0);
@@ -155,8 +165,8 @@ ClassificationMetrics computeMetrics(const Prediction& prediction,
     m.f1_per_class[k] = denom > 0 ? 2.0 * tp / denom : 0.0;
     m.f1_weighted += m.f1_per_class[k] * support / m.windows;
   }
-  m.selected = m.entropy_mean <= 0.1 &&
-               std::all_of(m.f1_per_class.begin(), m.f1_per_class.end(), [](double f) { return f >= 0.9; });
+  m.selected = m.entropy_mean <= 0.1 && std::all_of(m.f1_per_class.begin(), m.f1_per_class.end(),
+                                                    [](double f) { return f >= 0.9; });
   return m;
 }
 

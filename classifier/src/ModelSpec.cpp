@@ -39,7 +39,9 @@ int pooled(int length, int pool) { return length >= pool ? length / pool : lengt
 bool isStochastic(const ModelSpec& spec) { return spec.uq_method != "none"; }
 
 int passesPerPrediction(const ModelSpec& spec) {
-  if (spec.uq_method == "ensemble") return spec.ensemble_members;
+  if (spec.uq_method == "ensemble") {
+    return spec.ensemble_members * (spec.member_uq == "mc-dropout" ? spec.mc_samples : 1);
+  }
   return isStochastic(spec) ? spec.mc_samples : 1;
 }
 
@@ -74,6 +76,10 @@ absl::Status validateModelSpec(const ModelSpec& spec, int channels, int window, 
   if (spec.mc_samples < 1) return absl::InvalidArgumentError("mc_samples must be >= 1");
   if (spec.uq_method == "ensemble" && (spec.ensemble_members < 2 || spec.ensemble_members > 64)) {
     return absl::InvalidArgumentError("ensemble_members must be in [2, 64]");
+  }
+  if (spec.member_uq != "none" && spec.member_uq != "mc-dropout") {
+    return absl::InvalidArgumentError(
+        absl::StrCat("member_uq '", spec.member_uq, "' is not none or mc-dropout"));
   }
   if (!(spec.prior_sigma > 0)) return absl::InvalidArgumentError("prior_sigma must be > 0");
   if (!(spec.temperature > 0)) return absl::InvalidArgumentError("temperature must be > 0");
@@ -142,6 +148,7 @@ void writeModelSpec(YAML::Emitter& y, const ModelSpec& spec) {
   y << YAML::Key << "dropout" << YAML::Value << spec.dropout;
   y << YAML::Key << "mc_samples" << YAML::Value << spec.mc_samples;
   y << YAML::Key << "ensemble_members" << YAML::Value << spec.ensemble_members;
+  y << YAML::Key << "member_uq" << YAML::Value << spec.member_uq;
   y << YAML::Key << "prior_sigma" << YAML::Value << spec.prior_sigma;
   y << YAML::Key << "temperature" << YAML::Value << spec.temperature;
   y << YAML::EndMap;
@@ -176,6 +183,7 @@ absl::StatusOr<ModelSpec> readModelSpec(const YAML::Node& node, const std::strin
   read(spec.dropout, "dropout", false);
   read(spec.mc_samples, "mc_samples", false);
   read(spec.ensemble_members, "ensemble_members", false);
+  read(spec.member_uq, "member_uq", false);
   read(spec.prior_sigma, "prior_sigma", false);
   read(spec.temperature, "temperature", false);
   if (!status.ok()) return status;

@@ -40,7 +40,8 @@ void countLabels(const Recording& rec, const Block& b, Unit& unit) {
 absl::StatusOr<SplitBy> splitByFromName(const std::string& name) {
   if (name == "blocks") return SplitBy::kBlocks;
   if (name == "recording") return SplitBy::kRecording;
-  return absl::InvalidArgumentError(absl::StrCat("split-by '", name, "' is not blocks or recording"));
+  return absl::InvalidArgumentError(
+      absl::StrCat("split-by '", name, "' is not blocks or recording"));
 }
 
 std::string splitByName(SplitBy by) { return by == SplitBy::kBlocks ? "blocks" : "recording"; }
@@ -77,7 +78,8 @@ SplitWindows splitWindows(const std::vector<Recording>& recordings, double rate_
   SplitWindows out;
   const auto add = [&](std::vector<WindowRef>& part, const Unit& unit) {
     for (const auto& b : unit.blocks) {
-      auto w = slidingWindows(recordings[b.recording], b.recording, spec, b.begin, b.end, &out.dropped_mixed);
+      auto w = slidingWindows(recordings[b.recording], b.recording, spec, b.begin, b.end,
+                              &out.dropped_mixed);
       part.insert(part.end(), w.begin(), w.end());
     }
   };
@@ -94,7 +96,8 @@ SplitWindows splitWindows(const std::vector<Recording>& recordings, double rate_
         }
       }
     } else {
-      const auto n_test = static_cast<std::size_t>(std::llround(options.test_fraction * static_cast<double>(n)));
+      const auto n_test =
+          static_cast<std::size_t>(std::llround(options.test_fraction * static_cast<double>(n)));
       for (std::size_t i = 0; i < n; ++i) {
         if (i < n_test) {
           add(out.test, units[members[i]]);
@@ -103,9 +106,10 @@ SplitWindows splitWindows(const std::vector<Recording>& recordings, double rate_
         }
       }
     }
-    const auto n_val =
-        static_cast<std::size_t>(std::llround(options.validation_fraction * static_cast<double>(rest.size())));
-    for (std::size_t i = 0; i < rest.size(); ++i) add(i < n_val ? out.validation : out.train, units[rest[i]]);
+    const auto n_val = static_cast<std::size_t>(
+        std::llround(options.validation_fraction * static_cast<double>(rest.size())));
+    for (std::size_t i = 0; i < rest.size(); ++i)
+      add(i < n_val ? out.validation : out.train, units[rest[i]]);
   }
   return out;
 }

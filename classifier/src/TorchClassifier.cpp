@@ -151,7 +151,8 @@ TORCH_MODULE(StochasticLinear);
 struct TerrainNetImpl : torch::nn::Module {
   TerrainNetImpl(const ModelSpec& spec, int channels, int window, int classes)
       : arch(spec.architecture),
-        mc_dropout(spec.uq_method == "mc-dropout"),
+        mc_dropout(spec.uq_method == "mc-dropout" ||
+                   (spec.uq_method == "ensemble" && spec.member_uq == "mc-dropout")),
         uses_dropout(spec.uq_method == "none" || spec.uq_method == "mc-dropout" ||
                      spec.uq_method == "ensemble"),
         p(spec.dropout),
@@ -393,9 +394,16 @@ struct TerrainClassifier::Impl {
     noise.sampling = sampling;
     const auto n = x.size(0);
     if (spec.uq_method == "ensemble") {
+      // Each member: one pass, or M MC-dropout passes in one batch; [E * M, n, K] in all.
+      const bool member_mc = spec.member_uq == "mc-dropout" && sampling;
+      noise.passes = member_mc ? std::max(1, passes / spec.ensemble_members) : 1;
+      noise.sampling = member_mc;
       std::vector<Tensor> out;
-      for (auto& net : members->nets) out.push_back(net->forward(x, noise));
-      return torch::stack(out);
+      for (auto& net : members->nets) {
+        const auto rows = noise.passes == 1 ? x : x.repeat({noise.passes, 1, 1});
+        out.push_back(net->forward(rows, noise).view({noise.passes, n, classes}));
+      }
+      return torch::cat(out, 0);
     }
     noise.passes = sampling ? passes : 1;
     const auto rows = noise.passes == 1 ? x : x.repeat({noise.passes, 1, 1});
@@ -641,9 +649,11 @@ absl::StatusOr<Prediction> TerrainClassifier::predict(const float* windows, int 
   auto& d = *impl_;
   if (count < 0) return absl::InvalidArgumentError("negative window count");
   const bool sampling = isStochastic(d.spec);
-  const int passes = d.spec.uq_method == "ensemble" ? d.spec.ensemble_members
-                     : sampling                     ? std::max(1, mc_samples)
-                                                    : 1;
+  const int passes = d.spec.uq_method == "ensemble"
+                         ? d.spec.ensemble_members *
+                               (d.spec.member_uq == "mc-dropout" ? std::max(1, mc_samples) : 1)
+                     : sampling ? std::max(1, mc_samples)
+                                : 1;
   std::vector<float> probs(static_cast<std::size_t>(passes) * count * d.classes);
   std::lock_guard lock(d.mutex);
   if (d.use_fast && d.fast) {

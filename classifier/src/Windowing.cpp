@@ -48,7 +48,8 @@ WindowBatch gatherWindows(const std::vector<Recording>& recordings,
       if (spec.stride == 1) {
         std::copy(src, src + window_samples, dst);
       } else {
-        for (int t = 0; t < window_samples; ++t) dst[t] = src[static_cast<Eigen::Index>(t) * spec.stride];
+        for (int t = 0; t < window_samples; ++t)
+          dst[t] = src[static_cast<Eigen::Index>(t) * spec.stride];
       }
     }
     batch.labels.push_back(ref.label);

@@ -172,6 +172,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   train->add_option("--members", tc.model.ensemble_members, "ensemble members")
       ->capture_default_str();
+  train->add_option("--member-uq", tc.model.member_uq,
+                    "ensemble members' own method: none or mc-dropout (E x M passes)")
+      ->capture_default_str();
   train->add_option("--prior-sigma", tc.model.prior_sigma, "Flipout weight prior N(0, sigma^2)")
       ->capture_default_str();
   train->add_option("--gradient-clip", tc.training.gradient_clip, "max gradient norm (0: off)")

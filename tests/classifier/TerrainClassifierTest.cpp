@@ -400,3 +400,29 @@ INSTANTIATE_TEST_SUITE_P(PaperModels, FastPath, ::testing::Values("cnn", "lstm",
 
 }  // namespace
 }  // namespace regolith::classifier
+
+namespace regolith::classifier {
+namespace {
+
+TEST(ModelZoo, EnsembleOfMcDropoutMembersRunsEveryMemberMTimes) {
+  ModelSpec s;
+  s.uq_method = "ensemble";
+  s.member_uq = "mc-dropout";
+  s.ensemble_members = 3;
+  s.mc_samples = 4;
+  s.filters = {8};
+  s.kernels = {5};
+  auto m = TerrainClassifier::create(s, 3, 32, 2, 2);
+  ASSERT_TRUE(m.ok()) << m.status();
+  EXPECT_EQ(passesPerPrediction(s), 12);
+  auto p = m->predict(toyBatch(5, 3, 32, 1));
+  ASSERT_TRUE(p.ok()) << p.status();
+  EXPECT_EQ(p->mc_samples, 12);
+  for (int i = 0; i < 5; ++i) EXPECT_GT(p->pass_spread[i], 0);
+  s.member_uq = "flipout";
+  EXPECT_EQ(TerrainClassifier::create(s, 3, 32, 2, 2).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace regolith::classifier

@@ -38,8 +38,8 @@ inline constexpr const char* kArchitectures[] = {"cnn", "lstm",   "cnn-lstm",
 //                of lstm, fcn and encoder
 //   flipout      mean-field Gaussian output layer (Wen et al. 2018), trained on the ELBO
 //                cross-entropy + KL(q || N(0, prior_sigma^2)) / N_train
-//   ensemble     `ensemble_members` deterministic networks from independent seeds; each member
-//                is one "pass"
+//   ensemble     `ensemble_members` networks from independent seeds; each member is one pass
+//                (member_uq none) or M MC-dropout passes (member_uq mc-dropout)
 inline constexpr const char* kUqMethods[] = {"none", "mc-dropout", "dropconnect", "flipout",
                                              "ensemble"};
 
@@ -53,7 +53,10 @@ struct ModelSpec {
   float dropout = 0.2f;                 // MC dropout and DropConnect drop probability
   int mc_samples = 10;                  // M stochastic passes at inference
   int ensemble_members = 5;             // E (ensemble only)
-  float prior_sigma = 1.0f;             // Flipout prior N(0, sigma^2) on the output weights
+  // Ensemble members' own method: "none" (one pass each) or "mc-dropout" (M passes each, E x M
+  // in all: the deep-ensemble and MC-dropout uncertainties combined).
+  std::string member_uq = "none";
+  float prior_sigma = 1.0f;  // Flipout prior N(0, sigma^2) on the output weights
   // Softmax temperature applied to every pass's logits; fitted on validation data by train()
   // when TrainOptions::fit_temperature, else 1.
   float temperature = 1.0f;
@@ -73,7 +76,8 @@ void writeModelSpec(YAML::Emitter& out, const ModelSpec& spec);
 absl::StatusOr<ModelSpec> readModelSpec(const YAML::Node& node, const std::string& file);
 
 bool isStochastic(const ModelSpec& spec);
-// Passes per prediction: E for ensembles, M for the other stochastic modes, else 1.
+// Passes per prediction: E (or E x M with MC-dropout members) for ensembles, M for the other
+// stochastic modes, else 1.
 int passesPerPrediction(const ModelSpec& spec);
 
 }  // namespace regolith::classifier
