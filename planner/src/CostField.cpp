@@ -110,14 +110,35 @@ double CostField::segmentCost(const Position& a, const Position& b) const {
 }
 
 std::optional<double> CostField::firstBlockedFraction(const Position& a, const Position& b) const {
-  const double length = (b - a).norm();
-  const int pieces =
-      std::max(1, static_cast<int>(std::ceil(length / (geometry().resolution_m / 4))));
-  for (int k = 0; k < pieces; ++k) {
-    const auto i = geometry().indexOf(a + (b - a) * ((k + 0.5) / pieces));
-    if (!i || blocked_(i->row, i->column)) return static_cast<double>(k) / pieces;
+  // Exact grid traversal (Amanatides & Woo): every cell whose interior the segment crosses is
+  // visited, so no route can clip the corner of an obstacle between two samples.
+  const auto& g = geometry();
+  const Position d = b - a;
+  const Position rel = (a - g.origin_m) / g.resolution_m;
+  long x = static_cast<long>(std::floor(rel.x())), y = static_cast<long>(std::floor(rel.y()));
+  const int step_x = d.x() > 0 ? 1 : -1, step_y = d.y() > 0 ? 1 : -1;
+  const auto firstCrossing = [&](double start, long cell, int stepv, double dv) -> double {
+    if (dv == 0) return INFINITY;
+    const double boundary = static_cast<double>(cell + (stepv > 0 ? 1 : 0));
+    return (boundary - start) * g.resolution_m / dv;
+  };
+  double t_max_x = firstCrossing(rel.x(), x, step_x, d.x());
+  double t_max_y = firstCrossing(rel.y(), y, step_y, d.y());
+  const double t_delta_x = d.x() != 0 ? g.resolution_m / std::abs(d.x()) : INFINITY;
+  const double t_delta_y = d.y() != 0 ? g.resolution_m / std::abs(d.y()) : INFINITY;
+  double t = 0;
+  while (true) {
+    if (x < 0 || y < 0 || x >= g.columns || y >= g.rows ||
+        blocked_(static_cast<int>(y), static_cast<int>(x))) {
+      return t;
+    }
+    if (t_max_x < t_max_y) {
+      t = t_max_x, t_max_x += t_delta_x, x += step_x;
+    } else {
+      t = t_max_y, t_max_y += t_delta_y, y += step_y;
+    }
+    if (t >= 1) return std::nullopt;
   }
-  return std::nullopt;
 }
 
 double CostField::routeCost(const std::vector<Position>& route) const {

@@ -202,3 +202,23 @@ TEST(RoutePlanner, BadRequestsGetSpecificErrors) {
 
 }  // namespace
 }  // namespace regolith::planner
+
+namespace regolith::planner {
+namespace {
+
+TEST(CostField, ExactTraversalCatchesACornerClip) {
+  // One lethal cell [0, 0.25)^2; the lines x + y = 0.49 and 0.51 pass ~7 mm inside and outside
+  // its north-east corner: a 1.4-cm chord that sampling every quarter cell would miss.
+  const auto snap = snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"cliff", 0.0, true}}),
+                                      {{0.05, 0.05}, {0.2, 0.2}}, {1, 1000});
+  auto field = CostField::build(snap, {});
+  ASSERT_TRUE(field.ok());
+  const auto cell = *field->geometry().indexOf({0.1, 0.1});  // the 0.25-m cell [0, 0.25)^2
+  ASSERT_FALSE(field->traversable(field->geometry().centreOf(cell)));
+  EXPECT_TRUE(field->firstBlockedFraction({-1.0, 1.49}, {1.49, -1.0}).has_value());
+  EXPECT_FALSE(field->firstBlockedFraction({-1.0, 1.51}, {1.51, -1.0}).has_value());
+  EXPECT_FALSE(field->firstBlockedFraction({1.0, 1.0}, {1.0, 1.0}).has_value()) << "a point";
+}
+
+}  // namespace
+}  // namespace regolith::planner

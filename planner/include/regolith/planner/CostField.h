@@ -30,8 +30,8 @@ struct CostOptions {
 };
 
 // CVaR_alpha of a categorical cost distribution: the mean over the worst alpha of the mass.
-double conditionalValueAtRisk(const std::vector<double>& probabilities, const std::vector<double>& costs,
-                              double alpha);
+double conditionalValueAtRisk(const std::vector<double>& probabilities,
+                              const std::vector<double>& costs, double alpha);
 
 // Length-weighted figures of a route over a cost field.
 struct RouteStats {
@@ -65,8 +65,9 @@ class CostField {
   // infinite when the segment touches an obstacle.
   double segmentCost(const Position& a, const Position& b) const;
   double routeCost(const std::vector<Position>& route) const;
-  // Where a -> b first enters an obstacle, as a fraction of its length in [0, 1), sampled
-  // exactly as segmentCost samples; nullopt when the segment is clear.
+  // Where a -> b first enters an obstacle or leaves the map, as a fraction of its length in
+  // [0, 1), by exact grid traversal (every cell the segment's interior crosses); nullopt when
+  // the segment is clear.
   std::optional<double> firstBlockedFraction(const Position& a, const Position& b) const;
   RouteStats evaluate(const std::vector<Position>& route) const;
 
