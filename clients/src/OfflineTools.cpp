@@ -1,5 +1,7 @@
 #include "regolith/clients/OfflineTools.h"
 
+#include <yaml-cpp/yaml.h>
+
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
@@ -13,8 +15,6 @@
 #include "regolith/classifier/ModelBundle.h"
 #include "regolith/clients/StudyReport.h"
 #include "regolith/tuning/Hyperband.h"
-
-#include <yaml-cpp/yaml.h>
 
 namespace regolith::clients {
 namespace fs = std::filesystem;
@@ -38,8 +38,7 @@ absl::StatusOr<SimulateResult> simulate(const SimulateOptions& o, std::ostream& 
     rover.seed = o.rover.seed * 7919 + t;
     auto rec = sim::simulateTraverse(*site, waypoints, rover);
     const auto path = (out / "logs" / absl::StrFormat("%s_%02d.csv", o.prefix, t)).string();
-    if (auto s = classifier::writeLabelledCsv(path, rec, site->classNames()); !s.ok())
-      return s;
+    if (auto s = classifier::writeLabelledCsv(path, rec, site->classNames()); !s.ok()) return s;
     result.samples += static_cast<std::size_t>(rec.sampleCount());
     // The driven track at 1 Hz, in the body's geographic coordinates (longitude, latitude).
     nlohmann::json line = nlohmann::json::array();
@@ -52,8 +51,9 @@ absl::StatusOr<SimulateResult> simulate(const SimulateOptions& o, std::ostream& 
     }
     features.push_back({{"type", "Feature"},
                         {"geometry", {{"type", "LineString"}, {"coordinates", line}}},
-                        {"properties", {{"log", fs::path(path).filename().string()},
-                                        {"seconds", static_cast<double>(rec.sampleCount()) / rover.rate_hz}}}});
+                        {"properties",
+                         {{"log", fs::path(path).filename().string()},
+                          {"seconds", static_cast<double>(rec.sampleCount()) / rover.rate_hz}}}});
     result.logs.push_back(path);
     progress << absl::StrFormat("  simulate [%d/%d] %s: %.0f s\n", t + 1, o.traverses, path,
                                 rec.sampleCount() / rover.rate_hz);
@@ -67,7 +67,8 @@ absl::StatusOr<SimulateResult> simulate(const SimulateOptions& o, std::ostream& 
                                << "\n";
   // The spec beside the logs makes the folder a dataset: `--data <out>/logs` just works.
   const auto spec = classifier::simulatorSpec(".", site->classNames(), o.rover.wheels);
-  if (auto s = classifier::writeSpec(spec, (out / "logs" / "dataset.yaml").string(), "."); !s.ok()) return s;
+  if (auto s = classifier::writeSpec(spec, (out / "logs" / "dataset.yaml").string(), "."); !s.ok())
+    return s;
   return result;
 }
 
@@ -81,8 +82,10 @@ struct Loaded {
   classifier::PreparedData parts;
 };
 
-absl::StatusOr<Loaded> loadParts(const std::string& data, const std::string& root, const std::string& input_set,
-                                 const std::vector<std::string>* fixed_channels, const classifier::WindowSpec& windows,
+absl::StatusOr<Loaded> loadParts(const std::string& data, const std::string& root,
+                                 const std::string& input_set,
+                                 const std::vector<std::string>* fixed_channels,
+                                 const classifier::WindowSpec& windows,
                                  const classifier::SplitOptions& split,
                                  const std::optional<classifier::Normalizer>& normalizer) {
   Loaded l;
@@ -157,35 +160,36 @@ absl::StatusOr<TrainResult> train(const TrainCommand& c, std::ostream& progress)
   const auto& classes = l.dataset.class_names;
   progress << absl::StrFormat(
       "  data: %d recordings, windows train %d / validation %d / test %d (%d mixed dropped)\n",
-      l.dataset.recordings.size(), l.parts.train.count, l.parts.validation.count, l.parts.test.count,
-      l.parts.dropped_mixed);
-  for (const auto& [name, batch] : {std::pair<const char*, const classifier::WindowBatch*>{"train", &l.parts.train},
-                                    {"validation", &l.parts.validation},
-                                    {"test", &l.parts.test}}) {
+      l.dataset.recordings.size(), l.parts.train.count, l.parts.validation.count,
+      l.parts.test.count, l.parts.dropped_mixed);
+  for (const auto& [name, batch] :
+       {std::pair<const char*, const classifier::WindowBatch*>{"train", &l.parts.train},
+        {"validation", &l.parts.validation},
+        {"test", &l.parts.test}}) {
     const auto counts = classCounts(*batch, l.dataset.class_names.size());
     progress << absl::StrFormat("    %-10s", name);
-    for (std::size_t k = 0; k < counts.size(); ++k) progress << ' ' << l.dataset.class_names[k] << ' ' << counts[k];
+    for (std::size_t k = 0; k < counts.size(); ++k)
+      progress << ' ' << l.dataset.class_names[k] << ' ' << counts[k];
     progress << '\n';
   }
-  auto model = classifier::TerrainClassifier::create(c.model, static_cast<int>(l.channels.size()),
-                                                     c.windows.window_samples,
-                                                     static_cast<int>(classes.size()), c.training.seed);
+  auto model = classifier::TerrainClassifier::create(
+      c.model, static_cast<int>(l.channels.size()), c.windows.window_samples,
+      static_cast<int>(classes.size()), c.training.seed);
   if (!model.ok()) return model.status();
-  auto report = model->train(l.parts.train, l.parts.validation, c.training,
-                             [&](const classifier::EpochReport& e, int total) {
-                               const int width = 20, done = width * e.epoch / total;
-                               const std::string member =
-                                   c.model.uq_method == "ensemble"
-                                       ? absl::StrFormat("member %d/%d ", e.member + 1,
-                                                         c.model.ensemble_members)
-                                       : "";
-                               progress << absl::StrFormat(
-                                   "  %sepoch %2d/%d [%s%s] loss %.4f  val loss %.4f  val acc %.3f\n",
-                                   member, e.epoch, total, std::string(done, '#'),
-                                   std::string(width - done, '.'), e.train_loss, e.validation_loss,
-                                   e.validation_accuracy);
-                               progress.flush();
-                             });
+  auto report =
+      model->train(l.parts.train, l.parts.validation, c.training,
+                   [&](const classifier::EpochReport& e, int total) {
+                     const int width = 20, done = width * e.epoch / total;
+                     const std::string member = c.model.uq_method == "ensemble"
+                                                    ? absl::StrFormat("member %d/%d ", e.member + 1,
+                                                                      c.model.ensemble_members)
+                                                    : "";
+                     progress << absl::StrFormat(
+                         "  %sepoch %2d/%d [%s%s] loss %.4f  val loss %.4f  val acc %.3f\n", member,
+                         e.epoch, total, std::string(done, '#'), std::string(width - done, '.'),
+                         e.train_loss, e.validation_loss, e.validation_accuracy);
+                     progress.flush();
+                   });
   if (!report.ok()) return report.status();
   progress << absl::StrFormat(
       "  trained in %.1f s (%.0f windows/s); temperature %.3f (validation NLL %.4f -> %.4f)\n",
@@ -196,7 +200,8 @@ absl::StatusOr<TrainResult> train(const TrainCommand& c, std::ostream& progress)
   TrainResult result;
   result.report = *report;
   result.class_names = classes;
-  result.test = classifier::computeMetrics(*prediction, l.parts.test.labels, static_cast<int>(classes.size()));
+  result.test = classifier::computeMetrics(*prediction, l.parts.test.labels,
+                                           static_cast<int>(classes.size()));
   result.train_windows = static_cast<std::size_t>(l.parts.train.count);
   result.validation_windows = static_cast<std::size_t>(l.parts.validation.count);
   result.test_windows = static_cast<std::size_t>(l.parts.test.count);
@@ -213,7 +218,8 @@ absl::StatusOr<nlohmann::json> crossValidate(const TrainCommand& c, std::ostream
   nlohmann::json folds = nlohmann::json::array();
   std::vector<std::string> classes;
   for (int k = 0; k < c.split.folds; ++k) {
-    progress << absl::StrFormat("fold %d/%d (%s split)\n", k + 1, c.split.folds, classifier::splitByName(c.split.by));
+    progress << absl::StrFormat("fold %d/%d (%s split)\n", k + 1, c.split.folds,
+                                classifier::splitByName(c.split.by));
     TrainCommand fold = c;
     fold.split.fold = k;
     fold.out_dir = (fs::path(c.out_dir) / absl::StrCat("fold-", k)).string();
@@ -238,34 +244,42 @@ absl::StatusOr<nlohmann::json> crossValidate(const TrainCommand& c, std::ostream
   const auto [fm, fs_] = meanStd(f1);
   const auto [em, es] = meanStd(ece);
   const auto [um, us] = meanStd(auroc);
-  progress << absl::StrFormat("cross-validation over %d folds (%s): accuracy %.3f ± %.3f, weighted F1 %.3f ± %.3f, ECE %.3f ± %.3f, AUROC(entropy -> error) %.3f ± %.3f\n",
-                              c.split.folds, classifier::splitByName(c.split.by), am, as, fm, fs_, em, es, um, us);
+  progress << absl::StrFormat(
+      "cross-validation over %d folds (%s): accuracy %.3f ± %.3f, weighted F1 %.3f ± %.3f, ECE "
+      "%.3f ± %.3f, AUROC(entropy -> error) %.3f ± %.3f\n",
+      c.split.folds, classifier::splitByName(c.split.by), am, as, fm, fs_, em, es, um, us);
   nlohmann::json out = {{"folds", c.split.folds},
                         {"split_by", classifier::splitByName(c.split.by)},
-                        {"accuracy_mean", am}, {"accuracy_std", as},
-                        {"f1_weighted_mean", fm}, {"f1_weighted_std", fs_},
-                        {"ece_top_label_mean", em}, {"ece_top_label_std", es},
-                        {"auroc_error_entropy_mean", um}, {"auroc_error_entropy_std", us},
+                        {"accuracy_mean", am},
+                        {"accuracy_std", as},
+                        {"f1_weighted_mean", fm},
+                        {"f1_weighted_std", fs_},
+                        {"ece_top_label_mean", em},
+                        {"ece_top_label_std", es},
+                        {"auroc_error_entropy_mean", um},
+                        {"auroc_error_entropy_std", us},
                         {"per_fold", folds}};
   std::ofstream(fs::path(c.out_dir) / "cv.json") << out.dump(2) << "\n";
   return out;
 }
 
-absl::StatusOr<EvalResult> evaluate(const std::string& model_dir,
-                                                           const std::string& data,
-                                                           const std::string& root,
-                                                           const classifier::SplitOptions& split) {
+absl::StatusOr<EvalResult> evaluate(const std::string& model_dir, const std::string& data,
+                                    const std::string& root,
+                                    const classifier::SplitOptions& split) {
   auto bundle = classifier::ModelBundle::load(model_dir);
   if (!bundle.ok()) return bundle.status();
   const auto& info = bundle->info();
-  auto loaded = loadParts(data, root, "", &info.input_channels, info.windows, split, info.normalizer);
+  auto loaded =
+      loadParts(data, root, "", &info.input_channels, info.windows, split, info.normalizer);
   if (!loaded.ok()) return loaded.status();
   if (loaded->dataset.class_names != info.class_names) {
-    return absl::FailedPreconditionError(absl::StrCat("the dataset's classes differ from the model's (", model_dir, ")"));
+    return absl::FailedPreconditionError(
+        absl::StrCat("the dataset's classes differ from the model's (", model_dir, ")"));
   }
   if (std::abs(loaded->spec.rate_hz - info.sample_rate_hz) > 1e-9) {
     return absl::FailedPreconditionError(absl::StrCat("the dataset's rate ", loaded->spec.rate_hz,
-                                                      " Hz differs from the model's ", info.sample_rate_hz, " Hz"));
+                                                      " Hz differs from the model's ",
+                                                      info.sample_rate_hz, " Hz"));
   }
   auto prediction = bundle->classifier().predict(loaded->parts.test);
   if (!prediction.ok()) return prediction.status();
@@ -280,22 +294,25 @@ absl::StatusOr<EvalResult> evaluate(const std::string& model_dir,
 
 absl::StatusOr<nlohmann::json> summariseDataset(const std::string& data, const std::string& root,
                                                 const classifier::WindowSpec& windows,
-                                                const classifier::SplitOptions& split, std::ostream& out) {
+                                                const classifier::SplitOptions& split,
+                                                std::ostream& out) {
   auto loaded = loadParts(data, root, "fused", nullptr, windows, split, std::nullopt);
   if (!loaded.ok()) return loaded.status();
   const auto& l = *loaded;
   const auto& report = l.dataset.report;
   const auto& classes = l.dataset.class_names;
-  out << absl::StrFormat("dataset %s (%s, %.0f Hz clock), root %s\n", l.spec.source,
-                         l.spec.layout == classifier::Layout::kClassFolders ? "class-folders" : "labelled-csv",
-                         l.spec.rate_hz, l.spec.root);
+  out << absl::StrFormat(
+      "dataset %s (%s, %.0f Hz clock), root %s\n", l.spec.source,
+      l.spec.layout == classifier::Layout::kClassFolders ? "class-folders" : "labelled-csv",
+      l.spec.rate_hz, l.spec.root);
   out << absl::StrFormat("  %-24s %-12s %9s %9s", "recording", "label", "seconds", "idle s");
   for (const auto& s : l.spec.streams) out << absl::StrFormat(" %10s", s.name + " Hz");
   out << "\n";
   nlohmann::json recordings = nlohmann::json::array();
   double total = 0;
   for (const auto& r : report.recordings) {
-    out << absl::StrFormat("  %-24s %-12s %9.1f %9.1f", r.name, r.label, r.duration_s, r.idle_trimmed_s);
+    out << absl::StrFormat("  %-24s %-12s %9.1f %9.1f", r.name, r.label, r.duration_s,
+                           r.idle_trimmed_s);
     nlohmann::json rates = nlohmann::json::object();
     for (const auto& s : r.streams) {
       out << absl::StrFormat(" %10.2f", s.median_rate_hz);
@@ -303,8 +320,11 @@ absl::StatusOr<nlohmann::json> summariseDataset(const std::string& data, const s
     }
     out << "\n";
     total += r.duration_s;
-    recordings.push_back({{"name", r.name}, {"label", r.label}, {"duration_s", r.duration_s},
-                          {"idle_trimmed_s", r.idle_trimmed_s}, {"rates_hz", rates}});
+    recordings.push_back({{"name", r.name},
+                          {"label", r.label},
+                          {"duration_s", r.duration_s},
+                          {"idle_trimmed_s", r.idle_trimmed_s},
+                          {"rates_hz", rates}});
   }
   for (const auto& s : report.skipped) out << "  skipped " << s << "\n";
   // Policy: a recording (or trimmed segment) shorter than one window yields no window; it is
@@ -313,12 +333,12 @@ absl::StatusOr<nlohmann::json> summariseDataset(const std::string& data, const s
   for (const auto& rec : l.dataset.recordings) {
     if (rec.sampleCount() < windows.span()) {
       short_recordings.push_back(rec.name);
-      out << absl::StrFormat("  shorter than one window (%d samples): %s (%d samples)\n", windows.span(), rec.name,
-                             rec.sampleCount());
+      out << absl::StrFormat("  shorter than one window (%d samples): %s (%d samples)\n",
+                             windows.span(), rec.name, rec.sampleCount());
     }
   }
-  out << absl::StrFormat("  %d recordings, %.1f s in all, %.1f s idle trimmed\n", report.recordings.size(), total,
-                         report.idle_trimmed_s);
+  out << absl::StrFormat("  %d recordings, %.1f s in all, %.1f s idle trimmed\n",
+                         report.recordings.size(), total, report.idle_trimmed_s);
   nlohmann::json balance = nlohmann::json::object();
   out << "  class balance:";
   for (std::size_t k = 0; k < classes.size(); ++k) {
@@ -327,12 +347,14 @@ absl::StatusOr<nlohmann::json> summariseDataset(const std::string& data, const s
   }
   out << "\n";
   nlohmann::json parts = nlohmann::json::object();
-  out << absl::StrFormat("  windows of %d samples, step %d, %.0f-s blocks (seed %d); %d mixed windows dropped\n",
-                         windows.window_samples, windows.step_samples, split.block_seconds, split.seed,
-                         l.parts.dropped_mixed);
-  for (const auto& [name, batch] : {std::pair<const char*, const classifier::WindowBatch*>{"train", &l.parts.train},
-                                    {"validation", &l.parts.validation},
-                                    {"test", &l.parts.test}}) {
+  out << absl::StrFormat(
+      "  windows of %d samples, step %d, %.0f-s blocks (seed %d); %d mixed windows dropped\n",
+      windows.window_samples, windows.step_samples, split.block_seconds, split.seed,
+      l.parts.dropped_mixed);
+  for (const auto& [name, batch] :
+       {std::pair<const char*, const classifier::WindowBatch*>{"train", &l.parts.train},
+        {"validation", &l.parts.validation},
+        {"test", &l.parts.test}}) {
     const auto counts = classCounts(*batch, classes.size());
     out << absl::StrFormat("  %-10s %6d windows:", name, batch->count);
     nlohmann::json per_class = nlohmann::json::object();
@@ -343,17 +365,13 @@ absl::StatusOr<nlohmann::json> summariseDataset(const std::string& data, const s
     out << "\n";
     parts[name] = {{"windows", batch->count}, {"per_class", per_class}};
   }
-  return nlohmann::json{{"spec", l.spec.source},
-                        {"root", l.spec.root},
-                        {"rate_hz", l.spec.rate_hz},
-                        {"recordings", recordings},
-                        {"skipped", report.skipped},
-                        {"shorter_than_one_window", short_recordings},
-                        {"total_seconds", total},
-                        {"idle_trimmed_s", report.idle_trimmed_s},
-                        {"class_seconds", balance},
-                        {"mixed_windows_dropped", l.parts.dropped_mixed},
-                        {"windows", parts}};
+  return nlohmann::json{
+      {"spec", l.spec.source},     {"root", l.spec.root},
+      {"rate_hz", l.spec.rate_hz}, {"recordings", recordings},
+      {"skipped", report.skipped}, {"shorter_than_one_window", short_recordings},
+      {"total_seconds", total},    {"idle_trimmed_s", report.idle_trimmed_s},
+      {"class_seconds", balance},  {"mixed_windows_dropped", l.parts.dropped_mixed},
+      {"windows", parts}};
 }
 
 nlohmann::json metricsJson(const classifier::ClassificationMetrics& m,
@@ -364,7 +382,9 @@ nlohmann::json metricsJson(const classifier::ClassificationMetrics& m,
     return j;
   };
   // NaN (an empty TP/TN/FP/FN group) is not JSON: such keys are null.
-  const auto num = [](double v) { return std::isnan(v) ? nlohmann::json(nullptr) : nlohmann::json(v); };
+  const auto num = [](double v) {
+    return std::isnan(v) ? nlohmann::json(nullptr) : nlohmann::json(v);
+  };
   nlohmann::json j = {{"windows", m.windows},
                       {"accuracy", m.accuracy},
                       {"precision_per_class", perClass(m.precision_per_class)},
@@ -399,10 +419,12 @@ void printMetrics(std::ostream& out, const classifier::ClassificationMetrics& m,
       "  windows %d  accuracy %.3f  weighted F1 %.3f  ECE %.3f  entropy %.3f  MI %.4f\n", m.windows,
       m.accuracy, m.f1_weighted, m.ece_top_label, m.entropy_mean, m.mutual_info_mean);
   out << absl::StrFormat(
-      "  Brier %.4f  NLL %.4f  AUROC(entropy -> error) %.3f  accuracy at 90%% / 80%% coverage %.3f / %.3f\n"
+      "  Brier %.4f  NLL %.4f  AUROC(entropy -> error) %.3f  accuracy at 90%% / 80%% coverage %.3f "
+      "/ %.3f\n"
       "  %s\n",
       m.brier, m.nll, m.auroc_error_entropy, m.accuracy_at_90_coverage, m.accuracy_at_80_coverage,
-      m.selected ? "selected: every class F1 >= 0.9 and mean entropy <= 0.1" : "not selected (paper's rule)");
+      m.selected ? "selected: every class F1 >= 0.9 and mean entropy <= 0.1"
+                 : "not selected (paper's rule)");
   for (std::size_t k = 0; k < classes.size(); ++k) {
     out << absl::StrFormat("    %-8s F1 %.3f  confusion", classes[k], m.f1_per_class[k]);
     for (int v : m.confusion[k]) out << ' ' << v;
@@ -415,10 +437,11 @@ void printMetrics(std::ostream& out, const classifier::ClassificationMetrics& m,
 namespace regolith::clients {
 
 std::vector<std::string> tunableParameters() {
-  std::vector<std::string> names = {"conv_layers", "lstm_layers", "layers",   "pool",
+  std::vector<std::string> names = {"conv_layers", "lstm_layers", "layers",       "pool",
                                     "batch_size",  "dropout",     "learning_rate"};
   for (int k = 1; k <= 3; ++k) {
-    for (const char* base : {"filters_", "kernel_", "lstm_units_"}) names.push_back(absl::StrCat(base, k));
+    for (const char* base : {"filters_", "kernel_", "lstm_units_"})
+      names.push_back(absl::StrCat(base, k));
   }
   return names;
 }
@@ -430,7 +453,8 @@ namespace {
 void applyConfig(const tuning::Config& cfg, classifier::ModelSpec& spec,
                  classifier::TrainOptions& training) {
   const auto layerCount = [&](const char* name, std::size_t current) {
-    return static_cast<std::size_t>(cfg.number(name, cfg.number("layers", static_cast<double>(current))));
+    return static_cast<std::size_t>(
+        cfg.number(name, cfg.number("layers", static_cast<double>(current))));
   };
   const auto perLayer = [&](std::vector<int>& values, std::size_t layers, const char* base) {
     values.resize(layers, values.empty() ? 16 : values.back());
@@ -475,8 +499,9 @@ absl::StatusOr<std::string> scheduleText(double min_budget, double max_budget, d
     total += b.totalBudget();
     for (const auto& r : b.rungs) runs += r.configs;
   }
-  out << absl::StrFormat("one cycle of all brackets: %.1f epochs; %d iterations: %d runs, %.1f epochs\n",
-                         cycle, iterations, runs, total);
+  out << absl::StrFormat(
+      "one cycle of all brackets: %.1f epochs; %d iterations: %d runs, %.1f epochs\n", cycle,
+      iterations, runs, total);
   return out.str();
 }
 
@@ -489,7 +514,8 @@ absl::StatusOr<nlohmann::json> tune(const TuneCommand& c, std::ostream& progress
   }
   {
     classifier::ModelSpec probe = c.train.model;
-    if (auto s = classifier::validateModelSpec(probe, 1, c.train.windows.window_samples, 2); !s.ok()) {
+    if (auto s = classifier::validateModelSpec(probe, 1, c.train.windows.window_samples, 2);
+        !s.ok()) {
       return s;
     }
   }
@@ -497,17 +523,20 @@ absl::StatusOr<nlohmann::json> tune(const TuneCommand& c, std::ostream& progress
                           c.train.split, std::nullopt);
   if (!loaded.ok()) return loaded.status();
   const Loaded& l = *loaded;
-  progress << absl::StrFormat("tune: %s + %s, %d channels, windows train %d / validation %d / test %d; %s, %d workers\n",
-                              c.train.model.architecture, c.train.model.uq_method, l.channels.size(),
-                              l.parts.train.count, l.parts.validation.count, l.parts.test.count,
-                              tuning::methodName(c.study.method), c.study.workers);
-  if (l.parts.validation.count == 0) return absl::FailedPreconditionError("tune: the split leaves no validation windows");
+  progress << absl::StrFormat(
+      "tune: %s + %s, %d channels, windows train %d / validation %d / test %d; %s, %d workers\n",
+      c.train.model.architecture, c.train.model.uq_method, l.channels.size(), l.parts.train.count,
+      l.parts.validation.count, l.parts.test.count, tuning::methodName(c.study.method),
+      c.study.workers);
+  if (l.parts.validation.count == 0)
+    return absl::FailedPreconditionError("tune: the split leaves no validation windows");
   classifier::setLibTorchThreads(1);  // each evaluation single-threaded; workers run in parallel
   const int classes = static_cast<int>(l.dataset.class_names.size());
   const auto bundles = fs::path(c.study.out_dir) / "bundles";
 
-  const tuning::Objective objective = [&](const tuning::Config& cfg,
-                                          const tuning::RunContext& ctx) -> absl::StatusOr<tuning::RunOutcome> {
+  const tuning::Objective objective =
+      [&](const tuning::Config& cfg,
+          const tuning::RunContext& ctx) -> absl::StatusOr<tuning::RunOutcome> {
     classifier::ModelSpec spec = c.train.model;
     classifier::TrainOptions training = c.train.training;
     applyConfig(cfg, spec, training);
@@ -515,8 +544,9 @@ absl::StatusOr<nlohmann::json> tune(const TuneCommand& c, std::ostream& progress
     training.patience = training.epochs;  // the budget is the number of epochs
     training.seed = ctx.seed;
     training.threads = 0;
-    auto model = classifier::TerrainClassifier::create(spec, static_cast<int>(l.channels.size()),
-                                                       c.train.windows.window_samples, classes, ctx.seed);
+    auto model =
+        classifier::TerrainClassifier::create(spec, static_cast<int>(l.channels.size()),
+                                              c.train.windows.window_samples, classes, ctx.seed);
     if (!model.ok()) return model.status();
     auto report = model->train(l.parts.train, l.parts.validation, training);
     if (!report.ok()) return report.status();
@@ -569,8 +599,9 @@ absl::StatusOr<nlohmann::json> tune(const TuneCommand& c, std::ostream& progress
     fs::remove_all(incumbent, ec);
     fs::copy(bundles / r.config_id, incumbent, fs::copy_options::recursive, ec);
     if (ec) return absl::DataLossError(absl::StrCat(incumbent.string(), ": ", ec.message()));
-    progress << absl::StrFormat("incumbent %s (validation loss %.4f, test accuracy %.3f) -> %s\n", r.config_id,
-                                r.loss, r.metrics.value("accuracy", 0.0), incumbent.string());
+    progress << absl::StrFormat("incumbent %s (validation loss %.4f, test accuracy %.3f) -> %s\n",
+                                r.config_id, r.loss, r.metrics.value("accuracy", 0.0),
+                                incumbent.string());
   }
   std::ofstream(fs::path(c.study.out_dir) / "summary.json") << summary.dump(2) << "\n";
   return summary;
@@ -609,8 +640,8 @@ absl::StatusOr<nlohmann::json> tuneGrid(const TuneCommand& base, const std::stri
         w.step_samples = s["step"].as<int>();
         w.stride = s["subsample"] ? s["subsample"].as<int>() : 1;
         if (w.window_samples < 1 || w.step_samples < 1 || w.stride < 1) {
-          return absl::InvalidArgumentError(
-              absl::StrCat(grid_yaml, ": sequences[", row, "]: window, step and subsample must be >= 1"));
+          return absl::InvalidArgumentError(absl::StrCat(
+              grid_yaml, ": sequences[", row, "]: window, step and subsample must be >= 1"));
         }
         sequences.push_back(w);
         ++row;
@@ -627,14 +658,18 @@ absl::StatusOr<nlohmann::json> tuneGrid(const TuneCommand& base, const std::stri
             t.train.model.uq_method = uq;
             t.train.model.architecture = arch;
             t.train.windows = w;
-            const auto name = absl::StrCat(in, "-", uq, "-", arch, "-w", w.window_samples, "-s",
-                                           w.step_samples, w.stride > 1 ? absl::StrCat("-f", w.stride) : "");
+            const auto name =
+                absl::StrCat(in, "-", uq, "-", arch, "-w", w.window_samples, "-s", w.step_samples,
+                             w.stride > 1 ? absl::StrCat("-f", w.stride) : "");
             t.study.out_dir = (fs::path(base.study.out_dir) / name).string();
-            if (auto st = classifier::validateModelSpec(t.train.model, 1, w.window_samples, 2); !st.ok()) {
-              return absl::InvalidArgumentError(absl::StrCat(grid_yaml, ": study ", name, ": ", st.message()));
+            if (auto st = classifier::validateModelSpec(t.train.model, 1, w.window_samples, 2);
+                !st.ok()) {
+              return absl::InvalidArgumentError(
+                  absl::StrCat(grid_yaml, ": study ", name, ": ", st.message()));
             }
             if (auto sp = tuning::SearchSpace::paperSpace(arch); !sp.ok()) {
-              return absl::InvalidArgumentError(absl::StrCat(grid_yaml, ": study ", name, ": ", sp.status().message()));
+              return absl::InvalidArgumentError(
+                  absl::StrCat(grid_yaml, ": study ", name, ": ", sp.status().message()));
             }
             studies.push_back(std::move(t));
           }
@@ -650,15 +685,16 @@ absl::StatusOr<nlohmann::json> tuneGrid(const TuneCommand& base, const std::stri
                                 fs::path(studies[i].study.out_dir).filename().string());
     auto summary = tune(studies[i], progress);
     if (!summary.ok()) {
-      return absl::Status(summary.status().code(),
-                          absl::StrCat("study ", studies[i].study.out_dir, ": ", summary.status().message()));
+      return absl::Status(summary.status().code(), absl::StrCat("study ", studies[i].study.out_dir,
+                                                                ": ", summary.status().message()));
     }
     finished.push_back(fs::path(studies[i].study.out_dir).filename().string());
   }
   auto report = writeStudyReport(base.study.out_dir);
   if (!report.ok()) return report.status();
-  progress << absl::StrFormat("report: %s/report.html (%d candidates, %d selected)\n", base.study.out_dir,
-                              (*report)["candidates"].get<int>(), (*report)["selected"].get<int>());
+  progress << absl::StrFormat("report: %s/report.html (%d candidates, %d selected)\n",
+                              base.study.out_dir, (*report)["candidates"].get<int>(),
+                              (*report)["selected"].get<int>());
   (*report)["studies"] = finished;
   return *report;
 }

@@ -1,17 +1,17 @@
 // regolith: the ground-station and research CLI.
 #include <CLI/CLI.hpp>
 #include <fstream>
-#include <map>
 #include <iostream>
+#include <map>
 
 #include "absl/strings/str_format.h"
 #include "absl/time/time.h"
 #include "regolith/classifier/LabelledCsv.h"
 #include "regolith/clients/Demo.h"
 #include "regolith/clients/OfflineTools.h"
-#include "regolith/clients/StudyReport.h"
 #include "regolith/clients/RegolithClient.h"
 #include "regolith/clients/RouteReport.h"
+#include "regolith/clients/StudyReport.h"
 #include "regolith/mapping/Export.h"
 #include "regolith/planner/RoutePlanner.h"
 #include "regolith/server/Conversions.h"
@@ -42,15 +42,18 @@ void writeJson(const std::string& path, const nlohmann::json& j) {
 
 // Window and split flags shared by train, eval and data summary. `split_by` is parsed later.
 void addWindowFlags(CLI::App* app, regolith::classifier::WindowSpec& w) {
-  app->add_option("--window", w.window_samples, "network inputs per window [samples]")->capture_default_str();
+  app->add_option("--window", w.window_samples, "network inputs per window [samples]")
+      ->capture_default_str();
   app->add_option("--step", w.step_samples, "window start every N samples")->capture_default_str();
   app->add_option("--subsample", w.stride, "take every F-th sample (window spans (window-1)*F+1)")
       ->capture_default_str();
 }
 
 void addSplitFlags(CLI::App* app, regolith::classifier::SplitOptions& o, std::string& split_by) {
-  app->add_option("--split-by", split_by, "blocks or recording (hold out whole logs)")->capture_default_str();
-  app->add_option("--block-seconds", o.block_seconds, "split block length [s]")->capture_default_str();
+  app->add_option("--split-by", split_by, "blocks or recording (hold out whole logs)")
+      ->capture_default_str();
+  app->add_option("--block-seconds", o.block_seconds, "split block length [s]")
+      ->capture_default_str();
   app->add_option("--folds", o.folds, "K-fold cross-validation over units (0: one 70/30 split)")
       ->capture_default_str();
   app->add_option("--fold", o.fold, "the test fold, in [0, folds)")->capture_default_str();
@@ -58,7 +61,8 @@ void addSplitFlags(CLI::App* app, regolith::classifier::SplitOptions& o, std::st
 }
 
 // Plans on a saved GeoTIFF export with no server, answering in the server's shape.
-absl::StatusOr<v1::PlanPathResponse> planOffline(const std::string& map_file, const v1::PlanPathRequest& req,
+absl::StatusOr<v1::PlanPathResponse> planOffline(const std::string& map_file,
+                                                 const v1::PlanPathRequest& req,
                                                  const std::string& planner_name) {
   auto snapshot = regolith::mapping::readSnapshotGeoTiff(map_file);
   if (!snapshot.ok()) return snapshot.status();
@@ -124,12 +128,15 @@ int main(int argc, char** argv) {
   auto* simulate = app.add_subcommand(
       "simulate", "write a simulated site (site.tif) and labelled logs (logs/*.csv)");
   simulate->add_option("--out", sim.out_dir, "output folder")->capture_default_str();
-  simulate->add_option("--gravel", sim.site.gravel_fraction,
-                       "share of the rock area that is gravel (a third class; leave it out of the "
-                       "spec's classes to keep it as unseen terrain)")
+  simulate
+      ->add_option("--gravel", sim.site.gravel_fraction,
+                   "share of the rock area that is gravel (a third class; leave it out of the "
+                   "spec's classes to keep it as unseen terrain)")
       ->capture_default_str();
-  simulate->add_option("--noise", sim.rover.noise_scale, "sensor noise scale")->capture_default_str();
-  simulate->add_option("--stops-per-min", sim.rover.random_stops_per_min, "random stops while driving")
+  simulate->add_option("--noise", sim.rover.noise_scale, "sensor noise scale")
+      ->capture_default_str();
+  simulate
+      ->add_option("--stops-per-min", sim.rover.random_stops_per_min, "random stops while driving")
       ->capture_default_str();
   simulate->add_option("--traverses", sim.traverses, "number of logs")->capture_default_str();
   simulate->add_option("--waypoints", sim.waypoints_per_traverse, "waypoints per traverse")
@@ -142,7 +149,8 @@ int main(int argc, char** argv) {
   // train
   regolith::clients::TrainCommand tc;
   auto* train = app.add_subcommand("train", "train a model bundle on labelled-csv logs");
-  train->add_option("--data", tc.data, "dataset spec (YAML), or a folder with dataset.yaml")->required();
+  train->add_option("--data", tc.data, "dataset spec (YAML), or a folder with dataset.yaml")
+      ->required();
   train->add_option("--root", tc.root, "dataset root, overriding the spec's");
   train->add_option("--out", tc.out_dir, "bundle folder to write")->required();
   train->add_option("--inputs", tc.input_set, "input streams, e.g. imu or imu,joints; fused = all")
@@ -172,8 +180,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   train->add_option("--members", tc.model.ensemble_members, "ensemble members")
       ->capture_default_str();
-  train->add_option("--member-uq", tc.model.member_uq,
-                    "ensemble members' own method: none or mc-dropout (E x M passes)")
+  train
+      ->add_option("--member-uq", tc.model.member_uq,
+                   "ensemble members' own method: none or mc-dropout (E x M passes)")
       ->capture_default_str();
   train->add_option("--prior-sigma", tc.model.prior_sigma, "Flipout weight prior N(0, sigma^2)")
       ->capture_default_str();
@@ -189,18 +198,23 @@ int main(int argc, char** argv) {
   addWindowFlags(train, tc.windows);
   addSplitFlags(train, tc.split, split_by);
   bool cross_validate = false;
-  train->add_flag("--cross-validate", cross_validate, "train every fold of --folds and report mean ± std");
+  train->add_flag("--cross-validate", cross_validate,
+                  "train every fold of --folds and report mean ± std");
   train->add_option("--json", json_path, "write the test metrics as JSON ('-' for stdout)");
 
   // tune
   regolith::clients::TuneCommand tune_cmd;
   std::string tune_method = "bohb";
   bool print_schedule = false;
-  auto* tune = app.add_subcommand("tune", "BOHB / Hyperband / random search over the paper's space");
-  tune->add_flag("--print-schedule", print_schedule, "print the brackets and total epochs, train nothing");
-  tune->add_option("--data", tune_cmd.train.data, "dataset spec (YAML), or a folder with dataset.yaml");
+  auto* tune =
+      app.add_subcommand("tune", "BOHB / Hyperband / random search over the paper's space");
+  tune->add_flag("--print-schedule", print_schedule,
+                 "print the brackets and total epochs, train nothing");
+  tune->add_option("--data", tune_cmd.train.data,
+                   "dataset spec (YAML), or a folder with dataset.yaml");
   tune->add_option("--root", tune_cmd.train.root, "dataset root, overriding the spec's");
-  tune->add_option("--out", tune_cmd.study.out_dir, "study folder (runs.jsonl, bundles/, incumbent/)");
+  tune->add_option("--out", tune_cmd.study.out_dir,
+                   "study folder (runs.jsonl, bundles/, incumbent/)");
   tune->add_option("--inputs", tune_cmd.train.input_set)->capture_default_str();
   tune->add_option("--arch", tune_cmd.train.model.architecture)->capture_default_str();
   tune->add_option("--uq", tune_cmd.train.model.uq_method)->capture_default_str();
@@ -212,7 +226,8 @@ int main(int argc, char** argv) {
   tune->add_option("--eta", tune_cmd.study.eta)->capture_default_str();
   tune->add_option("--iterations", tune_cmd.study.iterations, "Hyperband iterations (brackets run)")
       ->capture_default_str();
-  tune->add_option("--workers", tune_cmd.study.workers, "parallel evaluations (threads)")->capture_default_str();
+  tune->add_option("--workers", tune_cmd.study.workers, "parallel evaluations (threads)")
+      ->capture_default_str();
   tune->add_option("--seed", tune_cmd.study.seed)->capture_default_str();
   tune->add_option("--lr", tune_cmd.train.training.learning_rate, "Adam learning rate unless tuned")
       ->capture_default_str();
@@ -222,11 +237,14 @@ int main(int argc, char** argv) {
   addSplitFlags(tune, tune_cmd.train.split, split_by);
 
   std::string grid_yaml;
-  tune->add_option("--grid", grid_yaml,
-                   "study grid YAML (inputs x uq x architectures x sequences): one study each, then a report");
-  auto* tune_report = app.add_subcommand("tune-report", "candidate table and figures over finished studies");
+  tune->add_option(
+      "--grid", grid_yaml,
+      "study grid YAML (inputs x uq x architectures x sequences): one study each, then a report");
+  auto* tune_report =
+      app.add_subcommand("tune-report", "candidate table and figures over finished studies");
   std::string studies_dir;
-  tune_report->add_option("--studies", studies_dir, "a study folder or a folder of studies")->required();
+  tune_report->add_option("--studies", studies_dir, "a study folder or a folder of studies")
+      ->required();
   tune_report->add_option("--json", json_path, "write the report as JSON ('-' for stdout)");
 
   // eval
@@ -235,7 +253,8 @@ int main(int argc, char** argv) {
   auto* eval =
       app.add_subcommand("eval", "evaluate a bundle on the test part of labelled-csv logs");
   eval->add_option("--model", model_dir)->required();
-  eval->add_option("--data", data_path, "dataset spec (YAML), or a folder with dataset.yaml")->required();
+  eval->add_option("--data", data_path, "dataset spec (YAML), or a folder with dataset.yaml")
+      ->required();
   eval->add_option("--root", data_root, "dataset root, overriding the spec's");
   addSplitFlags(eval, eval_split, split_by);
   eval->add_option("--json", json_path, "write metrics as JSON ('-' for stdout)");
@@ -262,14 +281,17 @@ int main(int argc, char** argv) {
   auto* map_get = map->add_subcommand("get", "print a summary of the map's layers");
   auto* map_export = map->add_subcommand("export", "export the map to a file");
   std::string format = "geotiff", out_path;
-  map_export->add_option("--format", format, "geotiff, cog, png, png-cost, png-entropy or octomap")->capture_default_str();
+  map_export->add_option("--format", format, "geotiff, cog, png, png-cost, png-entropy or octomap")
+      ->capture_default_str();
   map_export->add_option("--out", out_path)->required();
   map_get->add_option("--json", json_path, "write the layers as JSON");
   std::string snapshot_name;
   bool overwrite = false;
   map_get->add_option("--snapshot", snapshot_name, "read a saved snapshot instead of the live map");
-  map_export->add_option("--snapshot", snapshot_name, "export a saved snapshot instead of the live map");
-  auto* map_save = map->add_subcommand("save", "save the live map as a named snapshot (server --data-dir)");
+  map_export->add_option("--snapshot", snapshot_name,
+                         "export a saved snapshot instead of the live map");
+  auto* map_save =
+      map->add_subcommand("save", "save the live map as a named snapshot (server --data-dir)");
   map_save->add_option("name", snapshot_name, "1-64 of [A-Za-z0-9._-]")->required();
   map_save->add_flag("--overwrite", overwrite, "replace a snapshot of that name");
   auto* map_snapshots = map->add_subcommand("snapshots", "list the server's named snapshots");
@@ -281,9 +303,16 @@ int main(int argc, char** argv) {
   std::string planner_name = "informed-rrt*";
   auto* plan = app.add_subcommand("plan", "plan a route over the server's map");
   bool geographic = false;
-  plan->add_option("--from", from, "start x,y [m] (lat,lon [deg] with --geographic)")->expected(2)->delimiter(',')->required();
-  plan->add_option("--to", to, "goal x,y [m] (lat,lon [deg] with --geographic)")->expected(2)->delimiter(',')->required();
-  plan->add_flag("--geographic", geographic, "--from and --to are latitude,longitude on the map's body");
+  plan->add_option("--from", from, "start x,y [m] (lat,lon [deg] with --geographic)")
+      ->expected(2)
+      ->delimiter(',')
+      ->required();
+  plan->add_option("--to", to, "goal x,y [m] (lat,lon [deg] with --geographic)")
+      ->expected(2)
+      ->delimiter(',')
+      ->required();
+  plan->add_flag("--geographic", geographic,
+                 "--from and --to are latitude,longitude on the map's body");
   plan->add_option("--risk-weight", risk, "lambda: cost per metre of full uncertainty")
       ->capture_default_str();
   plan->add_option(
@@ -294,16 +323,19 @@ int main(int argc, char** argv) {
   plan->add_option("--json", json_path, "write the route report as JSON");
   std::string map_file, geojson_path, unknown_policy = "prior";
   double cvar_alpha = 0;
-  plan->add_option("--cvar", cvar_alpha, "price cells by CVaR at this level (0, 1] instead of the mean")
+  plan->add_option("--cvar", cvar_alpha,
+                   "price cells by CVaR at this level (0, 1] instead of the mean")
       ->capture_default_str();
-  plan->add_option("--map", map_file, "plan offline on a GeoTIFF map export instead of asking a server");
+  plan->add_option("--map", map_file,
+                   "plan offline on a GeoTIFF map export instead of asking a server");
   plan->add_option("--geojson", geojson_path, "write the route as GeoJSON (longitude, latitude)");
   std::vector<double> risk_sweep;
   plan->add_option("--risk-weights", risk_sweep,
                    "compare routes for several lambdas, e.g. 0,1,5 (server only; same map version)")
       ->delimiter(',');
   plan->add_option("--snapshot", snapshot_name, "plan on a saved snapshot instead of the live map");
-  plan->add_option("--unknown", unknown_policy, "never-observed cells: prior or forbidden")->capture_default_str();
+  plan->add_option("--unknown", unknown_policy, "never-observed cells: prior or forbidden")
+      ->capture_default_str();
 
   auto* info = app.add_subcommand("info", "server version, model and map frame");
 
@@ -313,7 +345,9 @@ int main(int argc, char** argv) {
   auto* data_cmd = app.add_subcommand("data", "inspect datasets");
   data_cmd->require_subcommand(1);
   auto* data_summary = data_cmd->add_subcommand("summary", "what a dataset spec yields");
-  data_summary->add_option("--data", data_path, "dataset spec (YAML), or a folder with dataset.yaml")->required();
+  data_summary
+      ->add_option("--data", data_path, "dataset spec (YAML), or a folder with dataset.yaml")
+      ->required();
   data_summary->add_option("--root", data_root, "dataset root, overriding the spec's");
   addWindowFlags(data_summary, summary_windows);
   addSplitFlags(data_summary, summary_split, split_by);
@@ -353,14 +387,17 @@ int main(int argc, char** argv) {
     tune_cmd.study.method = *method;
     tune_cmd.train.split.by = tc.split.by;
     if (print_schedule) {
-      auto text = regolith::clients::scheduleText(tune_cmd.study.min_budget, tune_cmd.study.max_budget,
-                                                  tune_cmd.study.eta, tune_cmd.study.iterations);
+      auto text =
+          regolith::clients::scheduleText(tune_cmd.study.min_budget, tune_cmd.study.max_budget,
+                                          tune_cmd.study.eta, tune_cmd.study.iterations);
       if (!text.ok()) return report(text.status(), "tune");
       std::cout << *text;
       return 0;
     }
     if (tune_cmd.train.data.empty() || tune_cmd.study.out_dir.empty()) {
-      return report(absl::InvalidArgumentError("--data and --out are required (or --print-schedule)"), "tune");
+      return report(
+          absl::InvalidArgumentError("--data and --out are required (or --print-schedule)"),
+          "tune");
     }
     auto summary = grid_yaml.empty() ? regolith::clients::tune(tune_cmd, std::cout)
                                      : regolith::clients::tuneGrid(tune_cmd, grid_yaml, std::cout);
@@ -371,8 +408,8 @@ int main(int argc, char** argv) {
   if (*tune_report) {
     auto r = regolith::clients::writeStudyReport(studies_dir);
     if (!r.ok()) return report(r.status(), "tune-report");
-    std::cout << "report: " << studies_dir << "/report.html (" << (*r)["candidates"] << " candidates, "
-              << (*r)["selected"] << " selected)\n";
+    std::cout << "report: " << studies_dir << "/report.html (" << (*r)["candidates"]
+              << " candidates, " << (*r)["selected"] << " selected)\n";
     writeJson(json_path, *r);
     return 0;
   }
@@ -386,7 +423,9 @@ int main(int argc, char** argv) {
     auto r = regolith::clients::train(tc, std::cout);
     if (!r.ok()) return report(r.status(), "train");
     std::cout << "test part (" << regolith::classifier::splitByName(tc.split.by) << " split"
-              << (tc.split.folds > 1 ? ", fold " + std::to_string(tc.split.fold) + " of " + std::to_string(tc.split.folds) : "")
+              << (tc.split.folds > 1 ? ", fold " + std::to_string(tc.split.fold) + " of " +
+                                           std::to_string(tc.split.folds)
+                                     : "")
               << ", seed " << tc.split.seed << "):\n";
     regolith::clients::printMetrics(std::cout, r->test, r->class_names);
     std::cout << "bundle written to " << tc.out_dir << "\n";
@@ -409,7 +448,8 @@ int main(int argc, char** argv) {
   }
   if (*demo) return regolith::clients::runDemo(demo_options);
   if (*data_summary) {
-    auto j = regolith::clients::summariseDataset(data_path, data_root, summary_windows, summary_split, std::cout);
+    auto j = regolith::clients::summariseDataset(data_path, data_root, summary_windows,
+                                                 summary_split, std::cout);
     if (!j.ok()) return report(j.status(), "data summary");
     writeJson(json_path, *j);
     return 0;
@@ -484,15 +524,17 @@ int main(int argc, char** argv) {
     auto list = client.listSnapshots();
     if (!list.ok()) return report(list.status(), "map snapshots");
     nlohmann::json j = nlohmann::json::array();
-    std::cout << absl::StrFormat("%-24s %8s %14s %12s %s\n", "name", "version", "observed cells", "bytes",
-                                 "saved (UTC)");
+    std::cout << absl::StrFormat("%-24s %8s %14s %12s %s\n", "name", "version", "observed cells",
+                                 "bytes", "saved (UTC)");
     for (const auto& e : list->snapshots()) {
-      const auto when = absl::FormatTime("%Y-%m-%d %H:%M:%S", absl::FromUnixMillis(e.saved_unix_ms()),
-                                         absl::UTCTimeZone());
+      const auto when = absl::FormatTime(
+          "%Y-%m-%d %H:%M:%S", absl::FromUnixMillis(e.saved_unix_ms()), absl::UTCTimeZone());
       std::cout << absl::StrFormat("%-24s %8d %14d %12d %s\n", e.name(), e.map_version(),
                                    e.observed_cells(), e.size_bytes(), when);
-      j.push_back({{"name", e.name()}, {"map_version", e.map_version()},
-                   {"observed_cells", e.observed_cells()}, {"size_bytes", e.size_bytes()},
+      j.push_back({{"name", e.name()},
+                   {"map_version", e.map_version()},
+                   {"observed_cells", e.observed_cells()},
+                   {"size_bytes", e.size_bytes()},
                    {"saved_unix_ms", e.saved_unix_ms()}});
     }
     writeJson(json_path, j);
@@ -528,9 +570,12 @@ int main(int argc, char** argv) {
     v1::ExportMapRequest req;
     req.set_snapshot(snapshot_name);
     const std::map<std::string, v1::ExportFormat> formats = {
-        {"geotiff", v1::EXPORT_FORMAT_GEOTIFF},     {"cog", v1::EXPORT_FORMAT_COG},
-        {"png", v1::EXPORT_FORMAT_PNG},             {"png-cost", v1::EXPORT_FORMAT_PNG_COST},
-        {"png-entropy", v1::EXPORT_FORMAT_PNG_ENTROPY}, {"octomap", v1::EXPORT_FORMAT_OCTOMAP}};
+        {"geotiff", v1::EXPORT_FORMAT_GEOTIFF},
+        {"cog", v1::EXPORT_FORMAT_COG},
+        {"png", v1::EXPORT_FORMAT_PNG},
+        {"png-cost", v1::EXPORT_FORMAT_PNG_COST},
+        {"png-entropy", v1::EXPORT_FORMAT_PNG_ENTROPY},
+        {"octomap", v1::EXPORT_FORMAT_OCTOMAP}};
     const auto f = formats.find(format);
     if (f == formats.end()) {
       return report(absl::InvalidArgumentError(
@@ -586,22 +631,23 @@ int main(int argc, char** argv) {
     }
     if (!risk_sweep.empty()) {
       if (!map_file.empty()) {
-        return report(absl::InvalidArgumentError("--risk-weights asks the server; drop --map"), "plan");
+        return report(absl::InvalidArgumentError("--risk-weights asks the server; drop --map"),
+                      "plan");
       }
       v1::PlanRoutesRequest sweep;
       *sweep.mutable_base() = req;
       for (double w : risk_sweep) sweep.add_risk_weights(w);
       auto routes = client.planRoutes(sweep, seconds * static_cast<double>(risk_sweep.size()) + 30);
       if (!routes.ok()) return report(routes.status(), "plan");
-      std::cout << absl::StrFormat("%8s %9s %9s %8s %8s %8s %9s %6s\n", "lambda", "length m", "cost",
-                                   "ratio", "max U", "mean U", "unknown", "exact");
+      std::cout << absl::StrFormat("%8s %9s %9s %8s %8s %8s %9s %6s\n", "lambda", "length m",
+                                   "cost", "ratio", "max U", "mean U", "unknown", "exact");
       nlohmann::json all = nlohmann::json::array();
       for (int i = 0; i < routes->routes_size(); ++i) {
         const auto& rr = routes->routes(i).report();
-        std::cout << absl::StrFormat("%8.2f %9.1f %9.1f %8.3f %8.2f %8.2f %8.0f%% %6s\n", risk_sweep[i],
-                                     rr.length_m(), rr.cost(), rr.ratio_to_grid_optimum(),
-                                     rr.max_uncertainty(), rr.mean_uncertainty(),
-                                     100 * rr.unknown_fraction(), rr.exact() ? "yes" : "no");
+        std::cout << absl::StrFormat(
+            "%8.2f %9.1f %9.1f %8.3f %8.2f %8.2f %8.0f%% %6s\n", risk_sweep[i], rr.length_m(),
+            rr.cost(), rr.ratio_to_grid_optimum(), rr.max_uncertainty(), rr.mean_uncertainty(),
+            100 * rr.unknown_fraction(), rr.exact() ? "yes" : "no");
         auto j = regolith::clients::routeJson(routes->routes(i));
         j["risk_weight"] = risk_sweep[i];
         all.push_back(j);

@@ -7,13 +7,13 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
-#include "regolith/clients/EvalReport.h"
 #include "regolith/classifier/Dataset.h"
 #include "regolith/classifier/Metrics.h"
 #include "regolith/classifier/TerrainClassifier.h"
+#include "regolith/clients/EvalReport.h"
 #include "regolith/sim/Rover.h"
-#include "regolith/tuning/Study.h"
 #include "regolith/sim/Site.h"
+#include "regolith/tuning/Study.h"
 
 namespace regolith::clients {
 
@@ -78,7 +78,8 @@ std::vector<std::string> tunableParameters();
 absl::StatusOr<nlohmann::json> tune(const TuneCommand& command, std::ostream& progress);
 // The paper's study grid, or any subset: one study per combination of the grid file's
 //   inputs: [imu, fused]            architectures: [cnn, lstm, cnn-lstm]
-//   uq: [mc-dropout, flipout]       sequences: [{window: 85, step: 5}, {window: 85, step: 5, subsample: 2}]
+//   uq: [mc-dropout, flipout]       sequences: [{window: 85, step: 5}, {window: 85, step: 5,
+//   subsample: 2}]
 // into <out>/<inputs>-<uq>-<arch>-w<window>-s<step>[-f<subsample>], each resumable; then
 // <out>/report.html and report.json over all candidates. Every combination is validated before
 // the first one trains.
@@ -98,10 +99,8 @@ struct EvalResult {
   EvaluatedWindows windows;              // the test part's predictions, for reports
 };
 
-absl::StatusOr<EvalResult> evaluate(const std::string& model_dir,
-                                                           const std::string& data,
-                                                           const std::string& root,
-                                                           const classifier::SplitOptions& split);
+absl::StatusOr<EvalResult> evaluate(const std::string& model_dir, const std::string& data,
+                                    const std::string& root, const classifier::SplitOptions& split);
 
 // What a dataset spec yields: recordings, rates, class balance, idle trimmed, windows per part.
 absl::StatusOr<nlohmann::json> summariseDataset(const std::string& data, const std::string& root,
