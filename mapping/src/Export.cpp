@@ -452,11 +452,6 @@ absl::Status writePreviewPng(const std::string& path, const MapSnapshot& snapsho
   return absl::OkStatus();
 }
 
-absl::Status writeClassPng(const std::string& path, const MapSnapshot& snapshot,
-                           const Region& region) {
-  return writePreviewPng(path, snapshot, region, PreviewKind::kClass);
-}
-
 absl::StatusOr<std::uint64_t> importPriorGeoTiff(TerrainMap& map, const std::string& path,
                                                  float weight) {
   auto raster = readGeoTiff(path);

@@ -19,7 +19,12 @@ TEST(EvalReport, ShowsTheConfusionMatrixAndPlotsWithNoExternalResources) {
   const auto html = evalReportHtml("test <model>", m, {"rock", "sand"}, w);
   EXPECT_NE(html.find("<title>test &lt;model&gt;</title>"), std::string::npos) << "escaped title";
   EXPECT_EQ(html.find("<model>"), std::string::npos);
-  EXPECT_EQ(std::count(html.begin(), html.end(), '\n') >= 1, true);
+  std::size_t bars = 0;
+  for (auto at = html.find("fill=\"#3b7dd8\""); at != std::string::npos;
+       at = html.find("fill=\"#3b7dd8\"", at + 1)) {
+    ++bars;
+  }
+  EXPECT_GE(bars, 3u) << "reliability bars for the occupied confidence bins";
   std::size_t svgs = 0;
   for (auto at = html.find("<svg"); at != std::string::npos; at = html.find("<svg", at + 1)) ++svgs;
   EXPECT_EQ(svgs, 3u) << "reliability, entropy histograms, accuracy vs entropy";

@@ -166,7 +166,9 @@ TEST(Export, PngAndOctomapAreWritten) {
   ASSERT_TRUE(map.fuse(obs).ok());
   const auto s = map.snapshot();
   const auto dir = std::filesystem::temp_directory_path();
-  ASSERT_TRUE(writeClassPng((dir / "regolith_test.png").string(), *s, s->geometry().extent()).ok());
+  ASSERT_TRUE(writePreviewPng((dir / "regolith_test.png").string(), *s, s->geometry().extent(),
+                              PreviewKind::kClass)
+                  .ok());
   ASSERT_TRUE(writeOctomap((dir / "regolith_test.ot").string(), *s, s->geometry().extent()).ok());
   EXPECT_GT(std::filesystem::file_size(dir / "regolith_test.png"), 100u);
   EXPECT_GT(std::filesystem::file_size(dir / "regolith_test.ot"), 100u);

@@ -154,8 +154,9 @@ void BohbSampler::refit(double budget, std::mt19937_64& rng) {
   if (static_cast<int>(good.size()) <= d || static_cast<int>(bad.size()) <= d) return;
   good = impute(std::move(good), rng);
   bad = impute(std::move(bad), rng);
-  models_.insert_or_assign(budget, Model{KernelDensity(good, levels_, options_.min_bandwidth),
-                                         KernelDensity(bad, levels_, options_.min_bandwidth)});
+  models_.insert_or_assign(budget,
+                           Model{KernelDensity(std::move(good), levels_, options_.min_bandwidth),
+                                 KernelDensity(std::move(bad), levels_, options_.min_bandwidth)});
 }
 
 Vector BohbSampler::sample(std::mt19937_64& rng, bool* model_based) const {

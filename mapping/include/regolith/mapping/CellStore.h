@@ -51,11 +51,6 @@ class CellStore {
   // Plane 0 of a cell for writing (plane p at [p * kStride]); allocates or unshares its tile.
   float* mutableCell(const Index& i);
 
-  // Calls f(Index, CellRef) for every cell of `range`, row-major within each tile, with one
-  // tile lookup per tile.
-  template <class F>
-  void forEach(const CellRange& range, F&& f) const;
-
   // Calls f(const float* tile_or_null, tile_row0, tile_column0, r0, r1, c0, c1) for every tile
   // overlapping `range`, with [r0, r1) x [c0, c1) the overlap in map indices; cell (r, c) of a
   // tile is at tile[(r - tile_row0) * kTileSize + (c - tile_column0)] (+ plane * kStride).
@@ -82,29 +77,6 @@ class CellStore {
   float prior_alpha_;
   std::unordered_map<std::int64_t, std::shared_ptr<Tile>> tiles_;
 };
-
-template <class F>
-void CellStore::forEach(const CellRange& range, F&& f) const {
-  const int r_end = range.row0 + range.rows, c_end = range.column0 + range.columns;
-  for (int tr = range.row0 / kTileSize; tr * kTileSize < r_end; ++tr) {
-    for (int tc = range.column0 / kTileSize; tc * kTileSize < c_end; ++tc) {
-      const Tile* tile = find(tr, tc);
-      const int r0 = std::max(range.row0, tr * kTileSize),
-                r1 = std::min(r_end, (tr + 1) * kTileSize);
-      const int c0 = std::max(range.column0, tc * kTileSize),
-                c1 = std::min(c_end, (tc + 1) * kTileSize);
-      for (int r = r0; r < r1; ++r) {
-        for (int c = c0; c < c1; ++c) {
-          CellRef ref{
-              tile ? tile->data.data() + (r - tr * kTileSize) * kTileSize + (c - tc * kTileSize)
-                   : nullptr,
-              this};
-          f(Index{r, c}, ref);
-        }
-      }
-    }
-  }
-}
 
 template <class F>
 void CellStore::forEachBlock(const CellRange& range, F&& f) const {

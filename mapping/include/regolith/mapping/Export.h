@@ -59,9 +59,6 @@ absl::Status writePreviewPng(const std::string& path, const MapSnapshot& snapsho
 absl::StatusOr<std::uint64_t> importPriorGeoTiff(TerrainMap& map, const std::string& path,
                                                  float weight);
 
-// RGBA PNG preview of the argmax class, fading to white with entropy (writePreviewPng kClass).
-absl::Status writeClassPng(const std::string& path, const MapSnapshot& snapshot,
-                           const Region& region);
 // ColorOcTree of the observed cells at the rover's mean altitude, coloured by argmax class.
 absl::Status writeOctomap(const std::string& path, const MapSnapshot& snapshot,
                           const Region& region);
