@@ -2,6 +2,7 @@
 add_library(regolith_clients STATIC
   src/Demo.cpp
   src/EvalReport.cpp
+  src/LoadTest.cpp
   src/StudyReport.cpp
   src/OfflineTools.cpp
   src/RegolithClient.cpp
@@ -13,6 +14,6 @@ target_link_libraries(regolith_clients
   PRIVATE absl::strings absl::str_format)
 regolith_target(regolith_clients)
 
-add_executable(regolith src/main.cpp)
-target_link_libraries(regolith PRIVATE regolith_clients regolith_server CLI11::CLI11 absl::str_format)
+add_executable(regolith src/main.cpp src/CliOutput.cpp src/FleetCommands.cpp)
+target_link_libraries(regolith PRIVATE regolith_clients regolith_server CLI11::CLI11 absl::str_format yaml-cpp)
 regolith_target(regolith)

@@ -1,11 +1,18 @@
 add_library(regolith_server STATIC
   src/Conversions.cpp
+  src/EventLog.cpp
+  src/MapWatch.cpp
+  src/ModelRegistry.cpp
+  src/ServiceMetrics.cpp
+  src/WindowBatcher.cpp
+  src/YamlConfig.cpp
   src/TelemetrySession.cpp
   src/TerrainAdvisorService.cpp)
 target_include_directories(regolith_server PUBLIC include)
 target_link_libraries(regolith_server
   PUBLIC regolith_proto regolith_classifier regolith_mapping regolith_planner
-  PRIVATE absl::strings)
+         nlohmann_json::nlohmann_json CLI11::CLI11
+  PRIVATE absl::strings absl::time yaml-cpp)
 regolith_target(regolith_server)
 
 add_executable(regolith-server src/main.cpp)

@@ -61,7 +61,7 @@ absl::Status ModelBundle::save(const std::string& directory) const {
   return classifier_.save((fs::path(directory) / kWeightsFile).string());
 }
 
-absl::StatusOr<ModelBundle> ModelBundle::load(const std::string& directory) {
+absl::StatusOr<BundleInfo> ModelBundle::readInfo(const std::string& directory) {
   const auto yaml_path = (fs::path(directory) / kBundleFile).string();
   const auto weights_path = (fs::path(directory) / kWeightsFile).string();
   for (const auto& p : {yaml_path, weights_path}) {
@@ -130,11 +130,18 @@ absl::StatusOr<ModelBundle> ModelBundle::load(const std::string& directory) {
       !s.ok()) {
     return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": model: ", s.message()));
   }
-  auto classifier =
-      TerrainClassifier::load(weights_path, info.spec, channels, info.windows.window_samples,
-                              static_cast<int>(info.class_names.size()));
+  return info;
+}
+
+absl::StatusOr<ModelBundle> ModelBundle::load(const std::string& directory) {
+  auto info = readInfo(directory);
+  if (!info.ok()) return info.status();
+  auto classifier = TerrainClassifier::load(
+      (fs::path(directory) / kWeightsFile).string(), info->spec,
+      static_cast<int>(info->input_channels.size()), info->windows.window_samples,
+      static_cast<int>(info->class_names.size()));
   if (!classifier.ok()) return classifier.status();
-  return ModelBundle(std::move(info), std::move(*classifier));
+  return ModelBundle(std::move(*info), std::move(*classifier));
 }
 
 absl::StatusOr<Prediction> ModelBundle::predictRaw(const float* raw_windows, int count) const {

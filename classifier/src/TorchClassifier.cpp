@@ -655,9 +655,14 @@ absl::StatusOr<Prediction> TerrainClassifier::predict(const float* windows, int 
                      : sampling ? std::max(1, mc_samples)
                                 : 1;
   std::vector<float> probs(static_cast<std::size_t>(passes) * count * d.classes);
-  std::lock_guard lock(d.mutex);
+  std::unique_lock lock(d.mutex);
   if (d.use_fast && d.fast) {
-    d.fast->predict(windows, count, passes, d.fast_rng, probs.data());
+    // Each call takes its own random stream, so concurrent calls (the server's inference
+    // threads) run in parallel outside the lock and stay reproducible in call order.
+    std::uint64_t call_rng = d.fast_rng;
+    d.fast_rng = d.fast_rng * 6364136223846793005ULL + 1442695040888963407ULL;
+    lock.unlock();
+    d.fast->predict(windows, count, passes, call_rng, probs.data());
     return summarisePasses(probs.data(), passes, count, d.classes);
   }
   try {

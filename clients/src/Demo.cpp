@@ -47,6 +47,20 @@ int labelOver(const classifier::Recording& log, std::int64_t t0, std::int64_t t1
 
 }  // namespace
 
+TrainCommand defaultModelCommand(const std::string& data, const std::string& out_dir, int epochs,
+                                 std::uint64_t seed) {
+  TrainCommand cmd;
+  cmd.data = data;
+  cmd.out_dir = out_dir;
+  cmd.model.filters = {16, 32};
+  cmd.model.kernels = {8, 5};
+  cmd.model.pool = 4;
+  cmd.training.epochs = epochs;
+  cmd.training.patience = 4;
+  cmd.training.seed = seed;
+  return cmd;
+}
+
 int runDemo(const DemoOptions& o) {
   const auto t_start = std::chrono::steady_clock::now();
   const fs::path out(o.out_dir);
@@ -77,16 +91,10 @@ int runDemo(const DemoOptions& o) {
   if (model_dir.empty()) {
     std::cout
         << "[2/6] training a 1-D CNN + MC dropout (fused IMU + wheels, window 400, step 100)\n";
-    TrainCommand cmd;
-    cmd.data = (out / "train" / "logs").string();
-    cmd.out_dir = model_dir = (out / "model").string();
-    cmd.model.filters = {16, 32};
-    cmd.model.kernels = {8, 5};
-    cmd.model.pool = 4;
-    cmd.training.epochs = o.epochs;
-    cmd.training.patience = 4;
-    cmd.training.seed = o.seed;
-    auto trained = train(cmd, std::cout);
+    model_dir = (out / "model").string();
+    auto trained =
+        train(defaultModelCommand((out / "train" / "logs").string(), model_dir, o.epochs, o.seed),
+              std::cout);
     if (!trained.ok()) return failed("train", trained.status());
     printMetrics(std::cout, trained->test, trained->class_names);
     training = metricsJson(trained->test, trained->class_names);

@@ -70,8 +70,17 @@ absl::StatusOr<std::vector<v1::TelemetryChunk>> chunksFromRecording(
   return chunks;
 }
 
-RegolithClient::RegolithClient(const std::string& address)
-    : channel_(grpc::CreateChannel(address, grpc::InsecureChannelCredentials())),
+namespace {
+std::shared_ptr<grpc::Channel> makeChannel(const std::string& address, bool own_connection) {
+  grpc::ChannelArguments args;
+  // Channels to one address share a connection unless each keeps its own subchannels.
+  if (own_connection) args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
+  return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
+}
+}  // namespace
+
+RegolithClient::RegolithClient(const std::string& address, bool own_connection)
+    : channel_(makeChannel(address, own_connection)),
       stub_(v1::TerrainAdvisor::NewStub(channel_)),
       health_(grpc::health::v1::Health::NewStub(channel_)),
       reflection_(grpc::reflection::v1alpha::ServerReflection::NewStub(channel_)) {}
@@ -238,6 +247,70 @@ absl::StatusOr<v1::PlanPathResponse> RegolithClient::plan(const v1::PlanPathRequ
   v1::PlanPathResponse out;
   if (auto s = fromGrpc(stub_->PlanPath(&ctx, request, &out)); !s.ok()) return s;
   return out;
+}
+
+}  // namespace regolith::clients
+
+namespace regolith::clients {
+
+template <class Request, class Response, class Method>
+absl::StatusOr<Response> RegolithClient::unary(Method method, const Request& request,
+                                               double timeout_s) {
+  grpc::ClientContext ctx;
+  ctx.set_deadline(deadlineIn(timeout_s));
+  Response out;
+  if (auto s = fromGrpc((stub_.get()->*method)(&ctx, request, &out)); !s.ok()) return s;
+  return out;
+}
+
+absl::StatusOr<v1::GetMapResponse> RegolithClient::getMapTile(const v1::GetMapTileRequest& request,
+                                                              double timeout_s) {
+  return unary<v1::GetMapTileRequest, v1::GetMapResponse>(&v1::TerrainAdvisor::Stub::GetMapTile,
+                                                          request, timeout_s);
+}
+
+absl::StatusOr<v1::ResetMapResponse> RegolithClient::resetMap(double timeout_s) {
+  return unary<v1::ResetMapRequest, v1::ResetMapResponse>(&v1::TerrainAdvisor::Stub::ResetMap,
+                                                          v1::ResetMapRequest(), timeout_s);
+}
+
+absl::StatusOr<v1::ListModelsResponse> RegolithClient::listModels(double timeout_s) {
+  return unary<v1::ListModelsRequest, v1::ListModelsResponse>(&v1::TerrainAdvisor::Stub::ListModels,
+                                                              v1::ListModelsRequest(), timeout_s);
+}
+
+absl::StatusOr<v1::ModelInfo> RegolithClient::loadModel(const std::string& name, double timeout_s) {
+  v1::LoadModelRequest request;
+  request.set_name(name);
+  return unary<v1::LoadModelRequest, v1::ModelInfo>(&v1::TerrainAdvisor::Stub::LoadModel, request,
+                                                    timeout_s);
+}
+
+absl::StatusOr<v1::ServerMetrics> RegolithClient::metrics(double timeout_s) {
+  return unary<v1::GetMetricsRequest, v1::ServerMetrics>(&v1::TerrainAdvisor::Stub::GetMetrics,
+                                                         v1::GetMetricsRequest(), timeout_s);
+}
+
+absl::Status RegolithClient::watchMap(const v1::WatchMapRequest& request,
+                                      const std::function<bool(const v1::MapUpdate&)>& on_update,
+                                      double max_seconds) {
+  grpc::ClientContext ctx;
+  if (max_seconds > 0) ctx.set_deadline(deadlineIn(max_seconds));
+  auto reader = stub_->WatchMap(&ctx, request);
+  v1::MapUpdate update;
+  bool stopped = false;
+  while (reader->Read(&update)) {
+    if (!on_update(update)) {
+      stopped = true;
+      ctx.TryCancel();
+      break;
+    }
+  }
+  const grpc::Status s = reader->Finish();
+  if (stopped && s.error_code() == grpc::StatusCode::CANCELLED) return absl::OkStatus();
+  if (max_seconds > 0 && s.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED)
+    return absl::OkStatus();
+  return fromGrpc(s);
 }
 
 }  // namespace regolith::clients

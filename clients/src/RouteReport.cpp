@@ -7,7 +7,8 @@ namespace regolith::clients {
 nlohmann::json routeJson(const v1::PlanPathResponse& r) {
   nlohmann::json waypoints = nlohmann::json::array(), geographic = nlohmann::json::array();
   for (const auto& w : r.waypoints()) waypoints.push_back({w.x_m(), w.y_m()});
-  for (const auto& g : r.waypoints_geographic()) geographic.push_back({g.latitude_deg(), g.longitude_deg()});
+  for (const auto& g : r.waypoints_geographic())
+    geographic.push_back({g.latitude_deg(), g.longitude_deg()});
   const auto& rep = r.report();
   return {{"planner", r.planner()},
           {"length_m", rep.length_m()},
@@ -28,7 +29,8 @@ nlohmann::json routeJson(const v1::PlanPathResponse& r) {
 
 nlohmann::json routeGeoJson(const v1::PlanPathResponse& r) {
   nlohmann::json line = nlohmann::json::array();
-  for (const auto& g : r.waypoints_geographic()) line.push_back({g.longitude_deg(), g.latitude_deg()});
+  for (const auto& g : r.waypoints_geographic())
+    line.push_back({g.longitude_deg(), g.latitude_deg()});
   auto properties = routeJson(r);
   properties.erase("waypoints_geographic");
   return {{"type", "Feature"},
@@ -39,11 +41,13 @@ nlohmann::json routeGeoJson(const v1::PlanPathResponse& r) {
 std::string routeSummary(const v1::PlanPathResponse& r) {
   const auto& rep = r.report();
   return absl::StrFormat(
-      "%s route (%s): length %.1f m, cost %.2f, grid optimum %.2f (ratio %.3f), expected traversal cost %.2f,\n"
+      "%s route (%s): length %.1f m, cost %.2f, grid optimum %.2f (ratio %.3f), expected traversal "
+      "cost %.2f,\n"
       "  uncertainty max %.2f mean %.2f, unknown %.0f%%, planned in %.2f s, %d waypoints",
-      r.planner(), rep.exact() ? "exact" : "approximate", rep.length_m(), rep.cost(), rep.grid_optimal_cost(),
-      rep.ratio_to_grid_optimum(), rep.expected_traversal_cost(), rep.max_uncertainty(), rep.mean_uncertainty(),
-      100 * rep.unknown_fraction(), rep.planning_time_s(), r.waypoints_size());
+      r.planner(), rep.exact() ? "exact" : "approximate", rep.length_m(), rep.cost(),
+      rep.grid_optimal_cost(), rep.ratio_to_grid_optimum(), rep.expected_traversal_cost(),
+      rep.max_uncertainty(), rep.mean_uncertainty(), 100 * rep.unknown_fraction(),
+      rep.planning_time_s(), r.waypoints_size());
 }
 
 }  // namespace regolith::clients

@@ -4,6 +4,8 @@
 #include <iostream>
 #include <map>
 
+#include "CliOutput.h"
+#include "FleetCommands.h"
 #include "absl/strings/str_format.h"
 #include "absl/time/time.h"
 #include "regolith/classifier/LabelledCsv.h"
@@ -19,26 +21,9 @@
 namespace {
 
 using regolith::clients::RegolithClient;
+using regolith::clients::report;
+using regolith::clients::writeJson;
 namespace v1 = regolith::v1;
-
-// Exit codes: 0 success, 1 unexpected, 2 usage, 10 + the canonical status code otherwise
-// (13 INVALID_ARGUMENT, 15 NOT_FOUND, 19 FAILED_PRECONDITION, 21 OUT_OF_RANGE, 24 UNAVAILABLE...).
-int report(const absl::Status& s, const std::string& what) {
-  std::cerr << "regolith " << what << ": " << s << "\n";
-  return 10 + static_cast<int>(s.code());
-}
-
-// With `--json -` the JSON goes alone to stdout and the human-readable output to stderr.
-std::streambuf* g_stdout = std::cout.rdbuf();
-
-void writeJson(const std::string& path, const nlohmann::json& j) {
-  if (path.empty()) return;
-  if (path == "-") {
-    std::ostream(g_stdout) << j.dump(2) << "\n";
-  } else {
-    std::ofstream(path) << j.dump(2) << "\n";
-  }
-}
 
 // Window and split flags shared by train, eval and data summary. `split_by` is parsed later.
 void addWindowFlags(CLI::App* app, regolith::classifier::WindowSpec& w) {
@@ -120,7 +105,10 @@ absl::StatusOr<v1::Planner> protoPlanner(const std::string& name) {
 int main(int argc, char** argv) {
   CLI::App app{"Regolith: uncertainty-aware terrain advisory for planetary rovers"};
   app.require_subcommand(1);
-  std::string server = "127.0.0.1:50051", json_path;
+  std::string server = regolith::clients::defaultServerAddress(argc, argv), json_path;
+  std::string client_config;
+  app.add_option("--config", client_config,
+                 "client YAML config (`server: host:port`); also $REGOLITH_CONFIG");
 
   // simulate
   regolith::clients::SimulateOptions sim;
@@ -338,6 +326,7 @@ int main(int argc, char** argv) {
       ->capture_default_str();
 
   auto* info = app.add_subcommand("info", "server version, model and map frame");
+  info->add_option("--json", json_path, "write the server info as JSON ('-': stdout)");
 
   // data summary
   regolith::classifier::WindowSpec summary_windows;
@@ -360,11 +349,17 @@ int main(int argc, char** argv) {
   demo->add_option("--seed", demo_options.seed)->capture_default_str();
   demo->add_option("--epochs", demo_options.epochs)->capture_default_str();
 
-  for (auto* sub : {replay, map_get, map_export, map_save, map_snapshots, plan, info}) {
-    sub->add_option("--server", server, "server address host:port")->capture_default_str();
+  regolith::clients::FleetCommands fleet(app, server, json_path);
+  std::vector<CLI::App*> client_commands = {replay,        map_get, map_export, map_save,
+                                            map_snapshots, plan,    info};
+  for (auto* sub : fleet.clientCommands()) client_commands.push_back(sub);
+  for (auto* sub : client_commands) {
+    sub->add_option("--server", server, "server address host:port ($REGOLITH_SERVER)")
+        ->capture_default_str();
   }
   CLI11_PARSE(app, argc, argv);
-  if (json_path == "-") std::cout.rdbuf(std::cerr.rdbuf());
+  regolith::clients::routeHumanOutput(json_path);
+  if (const int rc = fleet.run(); rc >= 0) return rc;
   if (auto by = regolith::classifier::splitByFromName(split_by); by.ok()) {
     tc.split.by = eval_split.by = summary_split.by = *by;
   } else {
@@ -459,10 +454,10 @@ int main(int argc, char** argv) {
   if (*info) {
     auto i = client.info();
     if (!i.ok()) return report(i.status(), "info");
-    std::cout << "server " << i->version() << "\nmodel  " << i->model().model_id() << " ("
-              << i->model().architecture() << ", " << i->model().uq_method() << ", window "
-              << i->model().window_samples() << " @ " << i->model().sample_rate_hz()
-              << " Hz, M = " << i->model().mc_samples() << ")\n";
+    std::cout << "server " << i->version() << "\nmodel  " << i->model().name() << " = "
+              << i->model().model_id() << " (" << i->model().architecture() << ", "
+              << i->model().uq_method() << ", window " << i->model().window_samples() << " @ "
+              << i->model().sample_rate_hz() << " Hz, M = " << i->model().mc_samples() << ")\n";
     for (const auto& [k, v] : i->model().metrics()) std::cout << "  " << k << " = " << v << "\n";
     std::cout << "map    frame " << i->map().frame_name() << ", " << i->map().geometry().columns()
               << " x " << i->map().geometry().rows() << " cells of "
@@ -477,6 +472,7 @@ int main(int argc, char** argv) {
       for (const auto& name : *services) std::cout << " " << name;
       std::cout << "\n";
     }
+    writeJson(json_path, regolith::clients::protoToJson(*i));
     return 0;
   }
   if (*replay) {

@@ -46,4 +46,22 @@ std::uint64_t CellStore::observedCells() const {
   return n;
 }
 
+std::vector<CellStore::TileKey> CellStore::changedTiles(const CellStore& before) const {
+  std::vector<TileKey> out;
+  const auto keyOf = [](std::int64_t k) {
+    return TileKey{static_cast<int>(k >> 32), static_cast<int>(static_cast<std::uint32_t>(k))};
+  };
+  for (const auto& [k, tile] : tiles_) {
+    const auto it = before.tiles_.find(k);
+    if (it == before.tiles_.end() || it->second != tile) out.push_back(keyOf(k));
+  }
+  for (const auto& [k, tile] : before.tiles_) {
+    if (tiles_.find(k) == tiles_.end()) out.push_back(keyOf(k));
+  }
+  std::sort(out.begin(), out.end(), [](const TileKey& a, const TileKey& b) {
+    return a.row != b.row ? a.row < b.row : a.column < b.column;
+  });
+  return out;
+}
+
 }  // namespace regolith::mapping

@@ -84,6 +84,35 @@ absl::StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path
 MapStore::~MapStore() { sqlite3_close(db_); }
 
 absl::Status MapStore::append(const std::string& rover_id, const TerrainObservation& o) {
+  return insert(rover_id, o);
+}
+
+absl::Status MapStore::appendAll(const std::vector<Entry>& entries) {
+  if (entries.empty()) return absl::OkStatus();
+  if (entries.size() == 1) return insert(entries[0].rover_id, entries[0].observation);
+  if (sqlite3_exec(db_, "BEGIN IMMEDIATE", nullptr, nullptr, nullptr) != SQLITE_OK)
+    return sqliteError(db_, path_, "cannot begin a transaction");
+  for (const auto& e : entries) {
+    if (auto s = insert(e.rover_id, e.observation); !s.ok()) {
+      sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
+      return s;
+    }
+  }
+  if (sqlite3_exec(db_, "COMMIT", nullptr, nullptr, nullptr) != SQLITE_OK) {
+    const auto s = sqliteError(db_, path_, "cannot commit the observations");
+    sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
+    return s;
+  }
+  return absl::OkStatus();
+}
+
+absl::Status MapStore::clear() {
+  if (sqlite3_exec(db_, "DELETE FROM observations", nullptr, nullptr, nullptr) != SQLITE_OK)
+    return sqliteError(db_, path_, "cannot clear the observations");
+  return absl::OkStatus();
+}
+
+absl::Status MapStore::insert(const std::string& rover_id, const TerrainObservation& o) {
   Statement s;
   if (sqlite3_prepare_v2(
           db_,

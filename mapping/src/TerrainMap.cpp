@@ -202,7 +202,8 @@ TerrainMap::TerrainMap(GridGeometry geometry, GeoFrame frame, ClassCatalogue cat
       frame_(std::make_shared<const GeoFrame>(std::move(frame))),
       catalogue_(std::move(catalogue)),
       options_(options),
-      cells_(catalogue_.size(), options.prior_alpha) {}
+      cells_(catalogue_.size(), options.prior_alpha),
+      prior_cells_(cells_) {}
 
 TerrainMap::TerrainMap(GridGeometry geometry, GeoFrame frame, ClassCatalogue catalogue,
                        FusionOptions options, CellStore cells, std::uint64_t version,
@@ -212,6 +213,7 @@ TerrainMap::TerrainMap(GridGeometry geometry, GeoFrame frame, ClassCatalogue cat
       catalogue_(std::move(catalogue)),
       options_(options),
       cells_(std::move(cells)),
+      prior_cells_(cells_),
       version_(version),
       time_epoch_s_(time_epoch_s) {}
 
@@ -364,7 +366,15 @@ absl::StatusOr<std::uint64_t> TerrainMap::setPrior(const std::vector<Layer>& pro
       ++cells;
     }
   }
+  prior_cells_ = cells_;
   return cells;
+}
+
+std::uint64_t TerrainMap::reset() {
+  std::lock_guard lock(mutex_);
+  cells_ = prior_cells_;
+  time_epoch_s_ = 0;
+  return ++version_;
 }
 
 std::size_t TerrainMap::storageBytes() const {

@@ -1,6 +1,124 @@
 #include "regolith/server/Conversions.h"
 
+#include "absl/strings/str_cat.h"
+
 namespace regolith::server {
+
+absl::StatusOr<mapping::Region> regionOf(const v1::Region& r, const mapping::GridGeometry& g) {
+  if (r.min_x_m() == 0 && r.min_y_m() == 0 && r.max_x_m() == 0 && r.max_y_m() == 0)
+    return g.extent();
+  return mapping::Region{{r.min_x_m(), r.min_y_m()}, {r.max_x_m(), r.max_y_m()}};
+}
+
+absl::StatusOr<std::vector<mapping::LayerRequest>> layersOf(
+    const google::protobuf::RepeatedField<int>& layers, int classes) {
+  std::vector<mapping::LayerRequest> out;
+  for (int i = 0; i < layers.size(); ++i) {
+    switch (static_cast<v1::MapLayer>(layers[i])) {
+      case v1::MAP_LAYER_COST:
+        out.push_back({mapping::LayerKind::kCost});
+        break;
+      case v1::MAP_LAYER_ENTROPY:
+        out.push_back({mapping::LayerKind::kEntropy});
+        break;
+      case v1::MAP_LAYER_OBSERVATION_COUNT:
+        out.push_back({mapping::LayerKind::kObservationCount});
+        break;
+      case v1::MAP_LAYER_ARGMAX_CLASS:
+        out.push_back({mapping::LayerKind::kArgmaxClass});
+        break;
+      case v1::MAP_LAYER_EPISTEMIC:
+        out.push_back({mapping::LayerKind::kEpistemic});
+        break;
+      case v1::MAP_LAYER_ELEVATION:
+        out.push_back({mapping::LayerKind::kElevation});
+        break;
+      case v1::MAP_LAYER_CLASSIFIER_ENTROPY:
+        out.push_back({mapping::LayerKind::kClassifierEntropy});
+        break;
+      case v1::MAP_LAYER_MUTUAL_INFORMATION:
+        out.push_back({mapping::LayerKind::kMutualInformation});
+        break;
+      case v1::MAP_LAYER_LAST_UPDATE:
+        out.push_back({mapping::LayerKind::kLastUpdate});
+        break;
+      case v1::MAP_LAYER_RISK_COST:
+        out.push_back({mapping::LayerKind::kRiskCost});
+        break;
+      case v1::MAP_LAYER_CLASS_PROBABILITY:
+        for (int k = 0; k < classes; ++k) out.push_back({mapping::LayerKind::kClassProbability, k});
+        break;
+      default:
+        return absl::InvalidArgumentError(
+            absl::StrCat("layers[", i, "]: ", layers[i], " is not a map layer"));
+    }
+  }
+  return out;
+}
+
+v1::MapLayer protoLayer(mapping::LayerKind kind) {
+  switch (kind) {
+    case mapping::LayerKind::kCost:
+      return v1::MAP_LAYER_COST;
+    case mapping::LayerKind::kEntropy:
+      return v1::MAP_LAYER_ENTROPY;
+    case mapping::LayerKind::kObservationCount:
+      return v1::MAP_LAYER_OBSERVATION_COUNT;
+    case mapping::LayerKind::kClassProbability:
+      return v1::MAP_LAYER_CLASS_PROBABILITY;
+    case mapping::LayerKind::kArgmaxClass:
+      return v1::MAP_LAYER_ARGMAX_CLASS;
+    case mapping::LayerKind::kEpistemic:
+      return v1::MAP_LAYER_EPISTEMIC;
+    case mapping::LayerKind::kElevation:
+      return v1::MAP_LAYER_ELEVATION;
+    case mapping::LayerKind::kClassifierEntropy:
+      return v1::MAP_LAYER_CLASSIFIER_ENTROPY;
+    case mapping::LayerKind::kMutualInformation:
+      return v1::MAP_LAYER_MUTUAL_INFORMATION;
+    case mapping::LayerKind::kLastUpdate:
+      return v1::MAP_LAYER_LAST_UPDATE;
+    case mapping::LayerKind::kRiskCost:
+      return v1::MAP_LAYER_RISK_COST;
+  }
+  return v1::MAP_LAYER_UNSPECIFIED;
+}
+
+void setGeometry(const mapping::GridGeometry& g, v1::GridGeometry* out) {
+  out->set_min_x_m(g.origin_m.x());
+  out->set_min_y_m(g.origin_m.y());
+  out->set_resolution_m(g.resolution_m);
+  out->set_columns(static_cast<std::uint32_t>(g.columns));
+  out->set_rows(static_cast<std::uint32_t>(g.rows));
+}
+
+absl::StatusOr<planner::PlannerKind> plannerOf(v1::Planner p) {
+  using planner::PlannerKind;
+  switch (p) {
+    case v1::PLANNER_UNSPECIFIED:
+    case v1::PLANNER_INFORMED_RRT_STAR:
+      return PlannerKind::kInformedRrtStar;
+    case v1::PLANNER_RRT_STAR:
+      return PlannerKind::kRrtStar;
+    case v1::PLANNER_BIT_STAR:
+      return PlannerKind::kBitStar;
+    case v1::PLANNER_PRM_STAR:
+      return PlannerKind::kPrmStar;
+    case v1::PLANNER_RRT_CONNECT:
+      return PlannerKind::kRrtConnect;
+    case v1::PLANNER_ABIT_STAR:
+      return PlannerKind::kAbitStar;
+    case v1::PLANNER_AIT_STAR:
+      return PlannerKind::kAitStar;
+    case v1::PLANNER_LAZY_PRM_STAR:
+      return PlannerKind::kLazyPrmStar;
+    case v1::PLANNER_FMT_STAR:
+      return PlannerKind::kFmtStar;
+    default:
+      return absl::NotFoundError(
+          absl::StrCat("planner: ", static_cast<int>(p), " is not a known planner"));
+  }
+}
 
 void routeToProto(const planner::Route& route, const mapping::GeoFrame& frame,
                   std::uint64_t map_version, v1::PlanPathResponse* response) {
@@ -28,6 +146,44 @@ void routeToProto(const planner::Route& route, const mapping::GeoFrame& frame,
   r->set_planning_time_s(route.planning_time_s);
   response->set_planner(route.planner);
   response->set_map_version(map_version);
+}
+
+}  // namespace regolith::server
+
+namespace regolith::server {
+
+absl::StatusOr<mapping::CellRange> tileRange(const mapping::GridGeometry& grid, std::uint32_t row,
+                                             std::uint32_t column, int tile_size) {
+  const std::int64_t r0 = static_cast<std::int64_t>(row) * tile_size;
+  const std::int64_t c0 = static_cast<std::int64_t>(column) * tile_size;
+  if (r0 >= grid.rows || c0 >= grid.columns) {
+    return absl::OutOfRangeError(absl::StrCat("tile (", row, ", ", column, ") of ", tile_size,
+                                              " cells lies outside the ", grid.rows, " x ",
+                                              grid.columns, " grid"));
+  }
+  mapping::CellRange range;
+  range.row0 = static_cast<int>(r0);
+  range.column0 = static_cast<int>(c0);
+  range.rows = std::min<int>(tile_size, grid.rows - range.row0);
+  range.columns = std::min<int>(tile_size, grid.columns - range.column0);
+  range.geometry = grid;
+  range.geometry.origin_m =
+      grid.origin_m + mapping::Position(range.column0, range.row0) * grid.resolution_m;
+  range.geometry.rows = range.rows;
+  range.geometry.columns = range.columns;
+  return range;
+}
+
+void layerToProto(const mapping::MapSnapshot& snapshot, const mapping::LayerRequest& request,
+                  const mapping::CellRange& range, v1::LayerData* out) {
+  const mapping::Layer values = snapshot.layer(request, range);
+  out->set_layer(protoLayer(request.kind));
+  out->set_name(snapshot.layerName(request));
+  out->set_class_index(static_cast<std::uint32_t>(request.class_index));
+  out->mutable_values()->Reserve(static_cast<int>(values.size()));
+  for (Eigen::Index r = values.rows() - 1; r >= 0; --r) {  // north-up
+    for (Eigen::Index c = 0; c < values.cols(); ++c) out->add_values(values(r, c));
+  }
 }
 
 }  // namespace regolith::server

@@ -19,49 +19,30 @@ absl::Status invalid(const std::string& field, const std::string& what) {
 
 }  // namespace
 
-absl::StatusOr<ModelInputs> ModelInputs::fromBundle(const classifier::BundleInfo& info) {
-  ModelInputs in;
-  const auto imu = classifier::imuChannels();
-  for (const auto& c : info.input_channels) {
-    if (std::find(imu.begin(), imu.end(), c) != imu.end()) {
-      in.needs_imu = true;
-    } else if (c.rfind("wheel", 0) == 0) {
-      in.needs_joints = true;
-      in.wheels = std::max(in.wheels, std::atoi(c.c_str() + 5) + 1);
-    }
+TelemetrySession::TelemetrySession(std::string map_frame) : map_frame_(std::move(map_frame)) {}
+
+void TelemetrySession::adopt(std::shared_ptr<const ActiveModel> model) {
+  const bool same_layout =
+      model_ && model_->inputs == model->inputs &&
+      model_->bundle->info().sample_rate_hz == model->bundle->info().sample_rate_hz &&
+      model_->bundle->info().windows.window_samples ==
+          model->bundle->info().windows.window_samples &&
+      model_->bundle->info().windows.stride == model->bundle->info().windows.stride;
+  if (!same_layout) {
+    std::vector<int> streams;
+    if (model->inputs.needs_imu) streams.push_back(6);
+    if (model->inputs.needs_joints) streams.push_back(3 * model->inputs.wheels);
+    aligner_.emplace(streams, model->bundle->info().sample_rate_hz);
+    frames_.clear();
+    frame_times_.clear();
+    frames_since_window_ = 0;
+    first_window_done_ = false;
   }
-  std::vector<std::string> available;
-  if (in.needs_imu) available = imu;
-  if (in.needs_joints) {
-    for (auto& c : classifier::jointChannels(in.wheels)) available.push_back(c);
-  }
-  for (const auto& c : info.input_channels) {
-    const auto it = std::find(available.begin(), available.end(), c);
-    if (it == available.end()) {
-      return absl::FailedPreconditionError(absl::StrCat(
-          "model input channel '", c, "' is not provided by telemetry (IMU or wheel channels)"));
-    }
-    in.frame_rows.push_back(it - available.begin());
-  }
-  return in;
+  model_ = std::move(model);
 }
 
-TelemetrySession::TelemetrySession(const classifier::ModelBundle& bundle, const ModelInputs& inputs,
-                                   std::string map_frame, FuseFn fuse)
-    : bundle_(bundle),
-      inputs_(inputs),
-      map_frame_(std::move(map_frame)),
-      fuse_(std::move(fuse)),
-      aligner_(
-          [&] {
-            std::vector<int> streams;
-            if (inputs.needs_imu) streams.push_back(6);
-            if (inputs.needs_joints) streams.push_back(3 * inputs.wheels);
-            return streams;
-          }(),
-          bundle.info().sample_rate_hz) {}
-
-absl::Status TelemetrySession::validate(const v1::TelemetryChunk& chunk) const {
+absl::Status TelemetrySession::validate(const v1::TelemetryChunk& chunk,
+                                        const ModelInputs& inputs) const {
   if (rover_id_.empty() && chunk.rover_id().empty())
     return invalid("rover_id", "required on the first chunk");
   if (!rover_id_.empty() && !chunk.rover_id().empty() && chunk.rover_id() != rover_id_) {
@@ -106,9 +87,9 @@ absl::Status TelemetrySession::validate(const v1::TelemetryChunk& chunk) const {
           absl::StrCat(s.time_ns(), " is not after the previous joint sample (", last, ")"));
     }
     last = s.time_ns();
-    if (inputs_.needs_joints && s.wheels_size() != inputs_.wheels) {
+    if (inputs.needs_joints && s.wheels_size() != inputs.wheels) {
       return invalid(f + ".wheels",
-                     absl::StrCat("expected ", inputs_.wheels, " wheels, got ", s.wheels_size()));
+                     absl::StrCat("expected ", inputs.wheels, " wheels, got ", s.wheels_size()));
     }
     for (int w = 0; w < s.wheels_size(); ++w) {
       const auto& ws = s.wheels(w);
@@ -135,9 +116,11 @@ absl::Status TelemetrySession::validate(const v1::TelemetryChunk& chunk) const {
   return absl::OkStatus();
 }
 
-absl::StatusOr<std::vector<v1::TerrainEstimate>> TelemetrySession::ingest(
-    const v1::TelemetryChunk& chunk) {
-  if (auto s = validate(chunk); !s.ok()) return s;
+absl::StatusOr<std::vector<CutWindow>> TelemetrySession::ingest(
+    const v1::TelemetryChunk& chunk, std::shared_ptr<const ActiveModel> model) {
+  if (auto s = validate(chunk, model->inputs); !s.ok()) return s;
+  if (model != model_) adopt(std::move(model));
+  const ModelInputs& inputs = model_->inputs;
   if (rover_id_.empty()) rover_id_ = chunk.rover_id();
   if (chunk.sequence() != 0) last_sequence_ = chunk.sequence();
   for (const auto& p : chunk.poses()) {
@@ -147,7 +130,7 @@ absl::StatusOr<std::vector<v1::TerrainEstimate>> TelemetrySession::ingest(
   if (chunk.imu_size() > 0) last_imu_ns_ = chunk.imu(chunk.imu_size() - 1).time_ns();
   if (chunk.joints_size() > 0) last_joint_ns_ = chunk.joints(chunk.joints_size() - 1).time_ns();
   // Validation guarantees increasing times, so the aligner cannot refuse these samples.
-  if (inputs_.needs_imu) {
+  if (inputs.needs_imu) {
     for (const auto& s : chunk.imu()) {
       const float v[6] = {static_cast<float>(s.angular_velocity_x_rad_s()),
                           static_cast<float>(s.angular_velocity_y_rad_s()),
@@ -155,31 +138,30 @@ absl::StatusOr<std::vector<v1::TerrainEstimate>> TelemetrySession::ingest(
                           static_cast<float>(s.linear_acceleration_x_m_s2()),
                           static_cast<float>(s.linear_acceleration_y_m_s2()),
                           static_cast<float>(s.linear_acceleration_z_m_s2())};
-      if (auto st = aligner_.push(kImuStream, s.time_ns(), v); !st.ok()) return st;
+      if (auto st = aligner_->push(kImuStream, s.time_ns(), v); !st.ok()) return st;
     }
   }
-  if (inputs_.needs_joints) {
-    const std::size_t stream = inputs_.needs_imu ? 1 : 0;
-    std::vector<float> v(static_cast<std::size_t>(3 * inputs_.wheels));
+  if (inputs.needs_joints) {
+    const std::size_t stream = inputs.needs_imu ? 1 : 0;
+    std::vector<float> v(static_cast<std::size_t>(3 * inputs.wheels));
     for (const auto& s : chunk.joints()) {
-      for (int w = 0; w < inputs_.wheels; ++w) {
+      for (int w = 0; w < inputs.wheels; ++w) {
         v[3 * w] = static_cast<float>(s.wheels(w).speed_rad_s());
         v[3 * w + 1] = static_cast<float>(s.wheels(w).acceleration_rad_s2());
         v[3 * w + 2] = static_cast<float>(s.wheels(w).effort_nm());
       }
-      if (auto st = aligner_.push(stream, s.time_ns(), v.data()); !st.ok()) return st;
+      if (auto st = aligner_->push(stream, s.time_ns(), v.data()); !st.ok()) return st;
     }
   }
   std::vector<std::int64_t> times;
   std::vector<std::vector<float>> frames;
-  aligner_.drain(times, frames);
+  aligner_->drain(times, frames);
 
-  const auto& windows = bundle_.info().windows;
-  std::vector<v1::TerrainEstimate> estimates;
+  const auto& windows = model_->bundle->info().windows;
+  std::vector<CutWindow> cut;
   for (std::size_t f = 0; f < frames.size(); ++f) {
-    std::vector<float> selected(inputs_.frame_rows.size());
-    for (std::size_t c = 0; c < selected.size(); ++c)
-      selected[c] = frames[f][inputs_.frame_rows[c]];
+    std::vector<float> selected(inputs.frame_rows.size());
+    for (std::size_t c = 0; c < selected.size(); ++c) selected[c] = frames[f][inputs.frame_rows[c]];
     frames_.push_back(std::move(selected));
     frame_times_.push_back(times[f]);
     ++frames_since_window_;
@@ -189,74 +171,69 @@ absl::StatusOr<std::vector<v1::TerrainEstimate>> TelemetrySession::ingest(
     }
     const bool full = static_cast<Eigen::Index>(frames_.size()) == windows.span();
     if (full && (!first_window_done_ || frames_since_window_ >= windows.step_samples)) {
-      auto estimate = classifyWindow();
-      if (!estimate.ok()) return estimate.status();
-      estimates.push_back(std::move(*estimate));
+      cut.push_back(cutWindow());
       first_window_done_ = true;
       frames_since_window_ = 0;
     }
   }
-  return estimates;
+  return cut;
 }
 
-absl::StatusOr<v1::TerrainEstimate> TelemetrySession::classifyWindow() {
-  const int C = static_cast<int>(inputs_.frame_rows.size());
-  const int W = bundle_.info().windows.window_samples;
-  const int stride = bundle_.info().windows.stride;
-  std::vector<float> window(static_cast<std::size_t>(C) * W);
+CutWindow TelemetrySession::cutWindow() {
+  const auto& info = model_->bundle->info();
+  const int C = static_cast<int>(model_->inputs.frame_rows.size());
+  const int W = info.windows.window_samples;
+  const int stride = info.windows.stride;
+  CutWindow out;
+  auto& raw = out.window.raw;
+  raw.resize(static_cast<std::size_t>(C) * W);
   for (int t = 0; t < W; ++t) {
     for (int c = 0; c < C; ++c)
-      window[static_cast<std::size_t>(c) * W + t] =
-          frames_[static_cast<std::size_t>(t) * stride][c];
+      raw[static_cast<std::size_t>(c) * W + t] = frames_[static_cast<std::size_t>(t) * stride][c];
   }
-  auto prediction = bundle_.predictRaw(window.data(), 1);
-  if (!prediction.ok()) return prediction.status();
   const std::int64_t t0 = frame_times_.front(), t1 = frame_times_.back();
+  out.window.model = model_;
+  out.window.rover_id = rover_id_;
+  out.window.observation.end_time_ns = t1;
 
-  v1::TerrainEstimate e;
+  auto& e = out.estimate;
   e.set_rover_id(rover_id_);
   e.set_window_index(window_index_++);
   e.mutable_span()->set_start_ns(t0);
   e.mutable_span()->set_end_ns(t1);
-  const int K = static_cast<int>(prediction->mean_probabilities.cols());
-  mapping::TerrainObservation obs;
-  for (int k = 0; k < K; ++k) {
-    e.add_class_probabilities(prediction->mean_probabilities(0, k));
-    obs.probabilities.push_back(prediction->mean_probabilities(0, k));
-  }
-  const int best = prediction->predictedClass(0);
-  e.set_predicted_class(static_cast<std::uint32_t>(best));
-  e.set_predicted_class_name(bundle_.info().class_names[best]);
-  e.set_predictive_entropy_nats(prediction->predictive_entropy[0]);
-  e.set_mutual_information_nats(prediction->mutual_information[0]);
-  e.set_expected_entropy_nats(prediction->expected_entropy[0]);
-  e.set_mc_samples(static_cast<std::uint32_t>(prediction->mc_samples));
-  e.set_model_id(bundle_.info().model_id);
-
-  // The ground covered during the window: the poses inside its time span.
+  // The ground covered during the window: the poses inside its time span. Windows driven
+  // without poses (or outside the map) still get an estimate; they just fuse nothing.
   while (!poses_.empty() && poses_.front().first < t0) poses_.pop_front();
   Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  auto& track = out.window.observation.track_m;
   for (const auto& [t, p] : poses_) {
     if (t > t1) break;
-    obs.track_m.push_back(p);
+    track.push_back(p);
     mean += p;
   }
-  if (!obs.track_m.empty()) {
-    mean /= static_cast<double>(obs.track_m.size());
+  if (!track.empty()) {
+    mean /= static_cast<double>(track.size());
     e.mutable_position()->set_x_m(mean.x());
     e.mutable_position()->set_y_m(mean.y());
-    obs.predictive_entropy = prediction->predictive_entropy[0];
-    obs.mutual_information = prediction->mutual_information[0];
-    obs.end_time_ns = t1;
-    // Windows driven outside the mapped area still get an estimate; they just fuse nothing.
-    auto fused = fuse_(rover_id_, std::move(obs));
-    if (fused.ok()) {
-      e.set_fused_cells(static_cast<std::uint32_t>(*fused));
-    } else if (fused.status().code() != absl::StatusCode::kOutOfRange) {
-      return fused.status();
-    }
   }
-  return e;
+  return out;
+}
+
+void completeEstimate(const ClassifiedWindow& result, v1::TerrainEstimate& e) {
+  const auto& info = result.model->bundle->info();
+  std::size_t best = 0;
+  for (std::size_t k = 0; k < result.probabilities.size(); ++k) {
+    e.add_class_probabilities(result.probabilities[k]);
+    if (result.probabilities[k] > result.probabilities[best]) best = k;
+  }
+  e.set_predicted_class(static_cast<std::uint32_t>(best));
+  e.set_predicted_class_name(info.class_names[best]);
+  e.set_predictive_entropy_nats(result.predictive_entropy);
+  e.set_mutual_information_nats(result.mutual_information);
+  e.set_expected_entropy_nats(result.expected_entropy);
+  e.set_mc_samples(static_cast<std::uint32_t>(result.mc_samples));
+  e.set_model_id(info.model_id);
+  e.set_fused_cells(static_cast<std::uint32_t>(result.fused_cells));
 }
 
 }  // namespace regolith::server

@@ -1,5 +1,6 @@
 #include "regolith/server/TerrainAdvisorService.h"
 
+#include <algorithm>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
@@ -14,124 +15,7 @@ namespace regolith::server {
 namespace {
 
 constexpr std::size_t kFileChunkBytes = 1 << 20;  // well under gRPC's 4 MiB default
-constexpr double kDefaultPlanSeconds = 1.0;
 const char* kVersion = "0.1.0";
-
-absl::StatusOr<mapping::Region> regionOf(const v1::Region& r, const mapping::GridGeometry& g) {
-  if (r.min_x_m() == 0 && r.min_y_m() == 0 && r.max_x_m() == 0 && r.max_y_m() == 0)
-    return g.extent();
-  return mapping::Region{{r.min_x_m(), r.min_y_m()}, {r.max_x_m(), r.max_y_m()}};
-}
-
-absl::StatusOr<std::vector<mapping::LayerRequest>> layersOf(
-    const google::protobuf::RepeatedField<int>& layers, int classes) {
-  std::vector<mapping::LayerRequest> out;
-  for (int i = 0; i < layers.size(); ++i) {
-    switch (static_cast<v1::MapLayer>(layers[i])) {
-      case v1::MAP_LAYER_COST:
-        out.push_back({mapping::LayerKind::kCost});
-        break;
-      case v1::MAP_LAYER_ENTROPY:
-        out.push_back({mapping::LayerKind::kEntropy});
-        break;
-      case v1::MAP_LAYER_OBSERVATION_COUNT:
-        out.push_back({mapping::LayerKind::kObservationCount});
-        break;
-      case v1::MAP_LAYER_ARGMAX_CLASS:
-        out.push_back({mapping::LayerKind::kArgmaxClass});
-        break;
-      case v1::MAP_LAYER_EPISTEMIC:
-        out.push_back({mapping::LayerKind::kEpistemic});
-        break;
-      case v1::MAP_LAYER_ELEVATION:
-        out.push_back({mapping::LayerKind::kElevation});
-        break;
-      case v1::MAP_LAYER_CLASSIFIER_ENTROPY:
-        out.push_back({mapping::LayerKind::kClassifierEntropy});
-        break;
-      case v1::MAP_LAYER_MUTUAL_INFORMATION:
-        out.push_back({mapping::LayerKind::kMutualInformation});
-        break;
-      case v1::MAP_LAYER_LAST_UPDATE:
-        out.push_back({mapping::LayerKind::kLastUpdate});
-        break;
-      case v1::MAP_LAYER_RISK_COST:
-        out.push_back({mapping::LayerKind::kRiskCost});
-        break;
-      case v1::MAP_LAYER_CLASS_PROBABILITY:
-        for (int k = 0; k < classes; ++k) out.push_back({mapping::LayerKind::kClassProbability, k});
-        break;
-      default:
-        return absl::InvalidArgumentError(
-            absl::StrCat("layers[", i, "]: ", layers[i], " is not a map layer"));
-    }
-  }
-  return out;
-}
-
-v1::MapLayer protoLayer(mapping::LayerKind kind) {
-  switch (kind) {
-    case mapping::LayerKind::kCost:
-      return v1::MAP_LAYER_COST;
-    case mapping::LayerKind::kEntropy:
-      return v1::MAP_LAYER_ENTROPY;
-    case mapping::LayerKind::kObservationCount:
-      return v1::MAP_LAYER_OBSERVATION_COUNT;
-    case mapping::LayerKind::kClassProbability:
-      return v1::MAP_LAYER_CLASS_PROBABILITY;
-    case mapping::LayerKind::kArgmaxClass:
-      return v1::MAP_LAYER_ARGMAX_CLASS;
-    case mapping::LayerKind::kEpistemic:
-      return v1::MAP_LAYER_EPISTEMIC;
-    case mapping::LayerKind::kElevation:
-      return v1::MAP_LAYER_ELEVATION;
-    case mapping::LayerKind::kClassifierEntropy:
-      return v1::MAP_LAYER_CLASSIFIER_ENTROPY;
-    case mapping::LayerKind::kMutualInformation:
-      return v1::MAP_LAYER_MUTUAL_INFORMATION;
-    case mapping::LayerKind::kLastUpdate:
-      return v1::MAP_LAYER_LAST_UPDATE;
-    case mapping::LayerKind::kRiskCost:
-      return v1::MAP_LAYER_RISK_COST;
-  }
-  return v1::MAP_LAYER_UNSPECIFIED;
-}
-
-void setGeometry(const mapping::GridGeometry& g, v1::GridGeometry* out) {
-  out->set_min_x_m(g.origin_m.x());
-  out->set_min_y_m(g.origin_m.y());
-  out->set_resolution_m(g.resolution_m);
-  out->set_columns(static_cast<std::uint32_t>(g.columns));
-  out->set_rows(static_cast<std::uint32_t>(g.rows));
-}
-
-absl::StatusOr<planner::PlannerKind> plannerOf(v1::Planner p) {
-  using planner::PlannerKind;
-  switch (p) {
-    case v1::PLANNER_UNSPECIFIED:
-    case v1::PLANNER_INFORMED_RRT_STAR:
-      return PlannerKind::kInformedRrtStar;
-    case v1::PLANNER_RRT_STAR:
-      return PlannerKind::kRrtStar;
-    case v1::PLANNER_BIT_STAR:
-      return PlannerKind::kBitStar;
-    case v1::PLANNER_PRM_STAR:
-      return PlannerKind::kPrmStar;
-    case v1::PLANNER_RRT_CONNECT:
-      return PlannerKind::kRrtConnect;
-    case v1::PLANNER_ABIT_STAR:
-      return PlannerKind::kAbitStar;
-    case v1::PLANNER_AIT_STAR:
-      return PlannerKind::kAitStar;
-    case v1::PLANNER_LAZY_PRM_STAR:
-      return PlannerKind::kLazyPrmStar;
-    case v1::PLANNER_FMT_STAR:
-      return PlannerKind::kFmtStar;
-    default:
-      return absl::NotFoundError(
-          absl::StrCat("planner: ", static_cast<int>(p), " is not a known planner"));
-  }
-}
 
 }  // namespace
 
@@ -140,16 +24,24 @@ grpc::Status toGrpc(const absl::Status& status) {
   return grpc::Status(static_cast<grpc::StatusCode>(status.code()), std::string(status.message()));
 }
 
-TerrainAdvisorService::TerrainAdvisorService(std::shared_ptr<const classifier::ModelBundle> bundle,
+TerrainAdvisorService::TerrainAdvisorService(std::shared_ptr<ModelRegistry> models,
                                              std::shared_ptr<mapping::TerrainMap> map,
                                              std::shared_ptr<mapping::MapStore> store,
                                              std::shared_ptr<mapping::SnapshotLibrary> snapshots,
-                                             ModelInputs inputs)
-    : bundle_(std::move(bundle)),
+                                             ServiceOptions options, std::shared_ptr<EventLog> log)
+    : models_(std::move(models)),
       map_(std::move(map)),
       store_(std::move(store)),
       snapshots_(std::move(snapshots)),
-      inputs_(std::move(inputs)) {}
+      options_(options),
+      log_(std::move(log)) {
+  batcher_ = std::make_unique<WindowBatcher>(
+      options_.batcher,
+      [this](std::vector<mapping::MapStore::Entry>& entries) { return fuseBatch(entries); },
+      &metrics_);
+}
+
+TerrainAdvisorService::~TerrainAdvisorService() { batcher_.reset(); }
 
 absl::StatusOr<std::shared_ptr<const mapping::MapSnapshot>> TerrainAdvisorService::mapFor(
     const std::string& snapshot) const {
@@ -166,53 +58,102 @@ absl::StatusOr<std::shared_ptr<const mapping::MapSnapshot>> TerrainAdvisorServic
   return *loaded;
 }
 
-absl::StatusOr<int> TerrainAdvisorService::fuseDurably(const std::string& rover_id,
-                                                       mapping::TerrainObservation observation) {
-  observation.track_m = mapping::thinTrack(observation.track_m, map_->geometry().resolution_m / 4);
-  std::lock_guard lock(fuse_mutex_);
-  auto fused = map_->fuse(observation);
-  if (!fused.ok()) return fused.status();
-  if (store_ && fused->cells_updated > 0) {
-    if (auto s = store_->append(rover_id, observation); !s.ok()) return s;
+absl::StatusOr<std::vector<int>> TerrainAdvisorService::fuseBatch(
+    std::vector<mapping::MapStore::Entry>& entries) {
+  const auto& grid = map_->geometry();
+  std::vector<int> cells(entries.size(), 0);
+  std::vector<mapping::MapStore::Entry> kept;
+  std::vector<std::size_t> kept_index;
+  for (std::size_t i = 0; i < entries.size(); ++i) {
+    auto& track = entries[i].observation.track_m;
+    track = mapping::thinTrack(track, grid.resolution_m / 4);
+    const bool touches = std::any_of(track.begin(), track.end(), [&](const Eigen::Vector3d& p) {
+      return grid.contains(p.head<2>());
+    });
+    if (!touches) continue;
+    kept.push_back(std::move(entries[i]));
+    kept_index.push_back(i);
   }
-  return fused->cells_updated;
+  if (kept.empty()) return cells;
+  std::lock_guard lock(fuse_mutex_);
+  // Write-ahead: on disk first, so a failed write leaves map and store as they were.
+  if (store_) {
+    if (auto s = store_->appendAll(kept); !s.ok()) return s;
+  }
+  for (std::size_t e = 0; e < kept.size(); ++e) {
+    auto fused = map_->fuse(kept[e].observation);
+    if (fused.ok()) {
+      cells[kept_index[e]] = fused->cells_updated;
+    } else if (fused.status().code() != absl::StatusCode::kOutOfRange) {
+      return absl::InternalError(
+          absl::StrCat("stored estimate could not be fused: ", fused.status().message()));
+    }
+  }
+  return cells;
 }
 
 absl::StatusOr<std::unique_ptr<TerrainAdvisorService>> TerrainAdvisorService::create(
-    std::shared_ptr<const classifier::ModelBundle> bundle, std::shared_ptr<mapping::TerrainMap> map,
-    std::shared_ptr<mapping::MapStore> store, std::shared_ptr<mapping::SnapshotLibrary> snapshots) {
-  if (bundle->info().class_names != map->catalogue().names()) {
-    std::string model, catalogue;
-    for (const auto& n : bundle->info().class_names) model += " " + n;
-    for (const auto& n : map->catalogue().names()) catalogue += " " + n;
-    return absl::FailedPreconditionError(absl::StrCat(
-        "model classes [", model, " ] differ from the map catalogue [", catalogue, " ]"));
+    std::shared_ptr<ModelRegistry> models, std::shared_ptr<mapping::TerrainMap> map,
+    std::shared_ptr<mapping::MapStore> store, std::shared_ptr<mapping::SnapshotLibrary> snapshots,
+    ServiceOptions options, std::shared_ptr<EventLog> log) {
+  if (!models || !models->active()) {
+    return absl::FailedPreconditionError("the service needs an active model");
   }
-  auto inputs = ModelInputs::fromBundle(bundle->info());
-  if (!inputs.ok()) return inputs.status();
   return std::unique_ptr<TerrainAdvisorService>(
-      new TerrainAdvisorService(std::move(bundle), std::move(map), std::move(store),
-                                std::move(snapshots), std::move(*inputs)));
+      new TerrainAdvisorService(std::move(models), std::move(map), std::move(store),
+                                std::move(snapshots), options, std::move(log)));
 }
 
 grpc::Status TerrainAdvisorService::StreamTelemetry(
     grpc::ServerContext* context,
     grpc::ServerReaderWriter<v1::TerrainEstimate, v1::TelemetryChunk>* stream) {
-  TelemetrySession session(*bundle_, inputs_, map_->frame().name(),
-                           [this](const std::string& rover, mapping::TerrainObservation o) {
-                             return fuseDurably(rover, std::move(o));
-                           });
-  v1::TelemetryChunk chunk;
-  while (stream->Read(&chunk)) {
-    if (context->IsCancelled())
-      return grpc::Status(grpc::StatusCode::CANCELLED, "stream cancelled by the client");
-    auto estimates = session.ingest(chunk);
-    if (!estimates.ok()) return toGrpc(estimates.status());
-    for (const auto& e : *estimates) {
-      if (!stream->Write(e)) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
+  metrics_.streamOpened();
+  const auto t_open = std::chrono::steady_clock::now();
+  TelemetrySession session(map_->frame().name());
+  std::uint64_t windows = 0;
+  const auto run = [&]() -> grpc::Status {
+    v1::TelemetryChunk chunk;
+    const auto cancelled = [context] { return context->IsCancelled(); };
+    while (stream->Read(&chunk)) {
+      if (context->IsCancelled())
+        return grpc::Status(grpc::StatusCode::CANCELLED, "stream cancelled by the client");
+      auto cut = session.ingest(chunk, models_->active());
+      if (!cut.ok()) return toGrpc(cut.status());
+      metrics_.samplesIngested(static_cast<std::uint64_t>(chunk.imu_size() + chunk.joints_size()));
+      if (cut->empty()) continue;
+      std::vector<ReadyWindow> ready;
+      ready.reserve(cut->size());
+      for (auto& c : *cut) ready.push_back(std::move(c.window));
+      auto results = batcher_->submit(std::move(ready), cancelled);
+      if (!results.ok()) return toGrpc(results.status());
+      // Estimates go back in window order, each as soon as its batch is done.
+      for (std::size_t i = 0; i < results->size(); ++i) {
+        auto classified = (*results)[i].get();
+        if (!classified.ok()) return toGrpc(classified.status());
+        auto& estimate = (*cut)[i].estimate;
+        completeEstimate(*classified, estimate);
+        if (!stream->Write(estimate))
+          return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
+        metrics_.windowAnswered(std::chrono::duration<double, std::milli>(
+                                    std::chrono::steady_clock::now() - classified->ready_at)
+                                    .count(),
+                                classified->fused_cells > 0);
+        ++windows;
+      }
     }
-  }
-  return grpc::Status::OK;
+    return grpc::Status::OK;
+  };
+  const grpc::Status status = run();
+  metrics_.streamClosed(!status.ok());
+  log(status.ok() ? LogLevel::kInfo : LogLevel::kWarning, "stream_closed",
+      {{"rover", session.roverId()},
+       {"peer", context->peer()},
+       {"windows", windows},
+       {"seconds",
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t_open).count()},
+       {"status", status.ok() ? "OK" : std::to_string(status.error_code())},
+       {"message", status.error_message()}});
+  return status;
 }
 
 grpc::Status TerrainAdvisorService::GetMap(grpc::ServerContext*, const v1::GetMapRequest* request,
@@ -324,6 +265,9 @@ grpc::Status TerrainAdvisorService::ExportMap(grpc::ServerContext* context,
     if (!writer->Write(chunk)) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
     offset += n;
   } while (offset < size);
+  metrics_.exported();
+  log(LogLevel::kInfo, "map_exported",
+      {{"file", name}, {"bytes", size}, {"map_version", snapshot->version()}});
   return grpc::Status::OK;
 }
 
@@ -384,7 +328,7 @@ grpc::Status TerrainAdvisorService::planOn(
   plan.goal = {request->goal().x_m(), request->goal().y_m()};
   plan.planner = *kind;
   plan.time_budget_s =
-      request->time_budget_s() > 0 ? request->time_budget_s() : kDefaultPlanSeconds;
+      request->time_budget_s() > 0 ? request->time_budget_s() : options_.default_plan_seconds;
   // The client's deadline caps the budget, leaving a little time to answer.
   const auto remaining =
       std::chrono::duration<double>(context->deadline() - std::chrono::system_clock::now()).count();
@@ -402,6 +346,7 @@ grpc::Status TerrainAdvisorService::planOn(
   if (!route.ok()) return toGrpc(route.status());
 
   routeToProto(*route, snapshot->frame(), snapshot->version(), response);
+  metrics_.planned();
   return grpc::Status::OK;
 }
 
@@ -424,12 +369,12 @@ std::shared_ptr<planner::RoadmapPlanner> TerrainAdvisorService::roadmapFor(
   return slot;
 }
 
-grpc::Status TerrainAdvisorService::GetServerInfo(grpc::ServerContext*,
-                                                  const v1::GetServerInfoRequest*,
-                                                  v1::ServerInfo* response) {
-  response->set_version(kVersion);
-  const auto& info = bundle_->info();
-  auto* m = response->mutable_model();
+namespace {
+
+void modelToProto(const std::string& name, const classifier::BundleInfo& info,
+                  std::uint64_t generation, v1::ModelInfo* m) {
+  m->set_name(name);
+  m->set_generation(generation);
   m->set_model_id(info.model_id);
   m->set_architecture(info.spec.architecture);
   m->set_uq_method(info.spec.uq_method);
@@ -440,8 +385,19 @@ grpc::Status TerrainAdvisorService::GetServerInfo(grpc::ServerContext*,
   m->set_step_samples(static_cast<std::uint32_t>(info.windows.step_samples));
   m->set_subsample_stride(static_cast<std::uint32_t>(info.windows.stride));
   m->set_mc_samples(static_cast<std::uint32_t>(info.spec.mc_samples));
-  m->set_wheel_count(static_cast<std::uint32_t>(inputs_.wheels));
+  if (auto inputs = ModelInputs::fromBundle(info); inputs.ok())
+    m->set_wheel_count(static_cast<std::uint32_t>(inputs->wheels));
   for (const auto& [k, v] : info.metrics) (*m->mutable_metrics())[k] = v;
+}
+
+}  // namespace
+
+grpc::Status TerrainAdvisorService::GetServerInfo(grpc::ServerContext*,
+                                                  const v1::GetServerInfoRequest*,
+                                                  v1::ServerInfo* response) {
+  response->set_version(kVersion);
+  const auto model = models_->active();
+  modelToProto(model->name, model->bundle->info(), model->generation, response->mutable_model());
   const auto snapshot = map_->snapshot();
   auto* map = response->mutable_map();
   map->set_frame_name(snapshot->frame().name());
@@ -455,6 +411,72 @@ grpc::Status TerrainAdvisorService::GetServerInfo(grpc::ServerContext*,
     tc->set_cost(c.cost);
     tc->set_lethal(c.lethal);
   }
+  return grpc::Status::OK;
+}
+
+grpc::Status TerrainAdvisorService::ListModels(grpc::ServerContext*, const v1::ListModelsRequest*,
+                                               v1::ListModelsResponse* response) {
+  auto entries = models_->list();
+  if (!entries.ok()) return toGrpc(entries.status());
+  const auto active = models_->active();
+  for (const auto& e : *entries) {
+    modelToProto(e.name, e.info, e.active ? active->generation : 0, response->add_models());
+  }
+  response->set_active(active->name);
+  return grpc::Status::OK;
+}
+
+grpc::Status TerrainAdvisorService::LoadModel(grpc::ServerContext*,
+                                              const v1::LoadModelRequest* request,
+                                              v1::ModelInfo* response) {
+  const auto before = models_->active();
+  auto loaded = models_->activate(request->name());
+  if (!loaded.ok()) {
+    log(LogLevel::kWarning, "model_load_failed",
+        {{"name", request->name()}, {"message", std::string(loaded.status().message())}});
+    return toGrpc(loaded.status());
+  }
+  metrics_.modelSwitched();
+  const auto& model = **loaded;
+  log(LogLevel::kInfo, "model_loaded",
+      {{"name", model.name},
+       {"model_id", model.bundle->info().model_id},
+       {"previous", before->name},
+       {"generation", model.generation}});
+  modelToProto(model.name, model.bundle->info(), model.generation, response);
+  return grpc::Status::OK;
+}
+
+grpc::Status TerrainAdvisorService::GetMetrics(grpc::ServerContext*, const v1::GetMetricsRequest*,
+                                               v1::ServerMetrics* response) {
+  const auto m = metrics_.snapshot();
+  response->set_uptime_s(m.uptime_s);
+  response->set_active_streams(m.active_streams);
+  response->set_streams_total(m.streams_total);
+  response->set_streams_failed(m.streams_failed);
+  response->set_windows_total(m.windows_total);
+  response->set_estimates_fused(m.estimates_fused);
+  response->set_samples_total(m.samples_total);
+  response->set_windows_per_s(m.windows_per_s);
+  response->set_samples_per_s(m.samples_per_s);
+  response->set_latency_p50_ms(m.latency_p50_ms);
+  response->set_latency_p90_ms(m.latency_p90_ms);
+  response->set_latency_p99_ms(m.latency_p99_ms);
+  response->set_latency_max_ms(m.latency_max_ms);
+  response->set_inference_queue_depth(batcher_->queued());
+  response->set_inference_queue_capacity(
+      static_cast<std::uint64_t>(batcher_->options().max_queued_windows));
+  response->set_queue_full_waits(m.queue_full_waits);
+  response->set_batches_total(m.batches_total);
+  response->set_mean_batch_windows(m.mean_batch_windows);
+  response->set_inference_threads(static_cast<std::uint32_t>(batcher_->options().threads));
+  const auto snapshot = map_->snapshot();
+  response->set_map_version(snapshot->version());
+  response->set_observed_cells(snapshot->observedCells());
+  response->set_map_bytes(map_->storageBytes());
+  response->set_plans_total(m.plans_total);
+  response->set_exports_total(m.exports_total);
+  response->set_model_switches(m.model_switches);
   return grpc::Status::OK;
 }
 

@@ -16,6 +16,7 @@
 #include "regolith/mapping/Export.h"
 #include "regolith/mapping/MapStore.h"
 #include "regolith/server/TerrainAdvisorService.h"
+#include "regolith/server/YamlConfig.h"
 
 namespace {
 
@@ -36,22 +37,30 @@ int fail(const absl::Status& s, const char* what) {
 
 int main(int argc, char** argv) {
   CLI::App app{"Regolith terrain advisory server (regolith.v1.TerrainAdvisor)"};
-  std::string address = "127.0.0.1:50051", model_dir, catalogue_path, port_file;
+  app.config_formatter(std::make_shared<regolith::server::YamlConfig>());
+  app.set_config("--config", "", "YAML configuration file (keys: the long option names)");
+  bool print_config = false;
+  app.add_flag("--print-config", print_config,
+               "print the configuration (file + flags + defaults) as YAML and exit")
+      ->configurable(false);
+  std::string address = "127.0.0.1:50051", model = "", model_dir, catalogue_path, port_file;
   std::string body_crs = "IAU_2015:49900";
   double lat0 = 18.4447, lon0 = 77.4508;
   std::vector<double> origin = {-60, -60}, size = {120, 120};
   double resolution = 0.5;
   app.add_option("--address", address, "host:port to listen on (port 0 picks a free one)")
       ->capture_default_str();
-  app.add_option("--model", model_dir, "model bundle directory (from `regolith train`)")
-      ->required();
+  app.add_option("--model", model,
+                 "model bundle directory (from `regolith train`), or a bundle name in --model-dir");
+  app.add_option("--model-dir", model_dir,
+                 "model library: a directory of bundle directories, for ListModels / LoadModel");
   app.add_option("--catalogue", catalogue_path,
                  "terrain class catalogue YAML (default: rock 0.3, sand 2.0)");
   app.add_option("--port-file", port_file, "write the bound port to this file once listening");
   std::string data_dir;
   app.add_option("--data-dir", data_dir,
-                 "keep the map durable in DIR/map.sqlite (reloaded at start); without it the map "
-                 "lives in memory");
+                 "keep the map durable in DIR/map.sqlite (reloaded at start) and named snapshots "
+                 "in DIR/snapshots; without it the map lives in memory");
   app.add_option("--frame-body", body_crs, "geographic CRS of the body for the site frame")
       ->capture_default_str();
   app.add_option("--frame-lat", lat0, "site origin latitude [deg]")->capture_default_str();
@@ -71,15 +80,61 @@ int main(int argc, char** argv) {
                  "GeoTIFF prior (probability/<class> bands or a cost band, in the map's CRS)");
   app.add_option("--prior-weight", prior_weight, "prior mass relative to the uniform prior")
       ->capture_default_str();
+  regolith::server::ServiceOptions service_options;
+  app.add_option("--inference-threads", service_options.batcher.threads,
+                 "threads classifying windows (each single-threaded)")
+      ->check(CLI::Range(1, 64))
+      ->capture_default_str();
+  app.add_option("--max-batch-windows", service_options.batcher.max_batch_windows,
+                 "windows per forward pass at most (windows of all streams share a pass)")
+      ->check(CLI::Range(1, 4096))
+      ->capture_default_str();
+  app.add_option("--max-queued-windows", service_options.batcher.max_queued_windows,
+                 "windows waiting for inference at most; streams beyond wait (never drop)")
+      ->check(CLI::Range(1, 1 << 20))
+      ->capture_default_str();
+  app.add_option("--default-plan-seconds", service_options.default_plan_seconds,
+                 "planning budget when a request leaves time_budget_s at 0 [s]")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  double shutdown_grace_s = 5;
+  app.add_option("--shutdown-grace", shutdown_grace_s,
+                 "on SIGTERM, time streams get to finish before they are cancelled [s]")
+      ->capture_default_str();
+  std::string log_format = "text", log_level = "info";
+  app.add_option("--log-format", log_format, "text or json (one JSON object per line)")
+      ->check(CLI::IsMember({"text", "json"}))
+      ->capture_default_str();
+  app.add_option("--log-level", log_level, "debug, info, warning or error")
+      ->check(CLI::IsMember({"debug", "info", "warning", "error"}))
+      ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
+  if (print_config) {
+    std::cout << app.config_to_str(true, true);
+    return 0;
+  }
+  if (model.empty()) {
+    return fail(absl::InvalidArgumentError("--model is required (a bundle directory or a name "
+                                           "in --model-dir)"),
+                "configuration");
+  }
+  regolith::server::LogLevel level = regolith::server::LogLevel::kInfo;
+  regolith::server::parseLogLevel(log_level, &level);
+  auto log = std::make_shared<regolith::server::EventLog>(std::cout, log_format == "json", level);
 
-  auto bundle = regolith::classifier::ModelBundle::load(model_dir);
-  if (!bundle.ok()) return fail(bundle.status(), "loading the model");
   auto catalogue = catalogue_path.empty()
                        ? absl::StatusOr<regolith::mapping::ClassCatalogue>(
                              regolith::mapping::ClassCatalogue::rockAndSand())
                        : regolith::mapping::ClassCatalogue::fromYaml(catalogue_path);
   if (!catalogue.ok()) return fail(catalogue.status(), "loading the class catalogue");
+  auto models = std::make_shared<regolith::server::ModelRegistry>(model_dir, catalogue->names());
+  {
+    const bool by_name = !model_dir.empty() && model.find('/') == std::string::npos &&
+                         std::filesystem::is_directory(std::filesystem::path(model_dir) / model);
+    const absl::Status loaded =
+        by_name ? models->activate(model).status() : models->activatePath(model);
+    if (!loaded.ok()) return fail(loaded, "loading the model");
+  }
   auto frame = regolith::mapping::GeoFrame::siteCentred("site", body_crs, lat0, lon0);
   if (!frame.ok()) return fail(frame.status(), "creating the map frame");
   if (resolution <= 0 || size[0] <= 0 || size[1] <= 0) {
@@ -97,8 +152,7 @@ int main(int argc, char** argv) {
     // Before replay: stored estimates refine the prior exactly as they did live.
     auto cells = regolith::mapping::importPriorGeoTiff(*map, prior_map, prior_weight);
     if (!cells.ok()) return fail(cells.status(), "importing the prior map");
-    std::cout << "regolith-server: prior map " << prior_map << " on " << *cells << " cells"
-              << std::endl;
+    log->info("prior_map_loaded", {{"file", prior_map}, {"cells", *cells}});
   }
   std::shared_ptr<regolith::mapping::MapStore> store;
   std::shared_ptr<regolith::mapping::SnapshotLibrary> snapshots;
@@ -114,20 +168,23 @@ int main(int argc, char** argv) {
     const auto t0 = std::chrono::steady_clock::now();
     auto replayed = store->replay(*map);
     if (!replayed.ok()) return fail(replayed.status(), "reloading the map");
-    std::cout << "regolith-server: reloaded " << *replayed << " observations from " << data_dir
-              << " in "
-              << std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()
-              << " s (map version " << map->snapshot()->version() << ")" << std::endl;
+    log->info(
+        "map_reloaded",
+        {{"data_dir", data_dir},
+         {"observations", *replayed},
+         {"seconds", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()},
+         {"map_version", map->snapshot()->version()}});
   }
-  auto service = regolith::server::TerrainAdvisorService::create(
-      std::make_shared<const regolith::classifier::ModelBundle>(std::move(*bundle)), map, store,
-      snapshots);
+  auto service = regolith::server::TerrainAdvisorService::create(models, map, store, snapshots,
+                                                                 service_options, log);
   if (!service.ok()) return fail(service.status(), "starting the service");
 
   if (!isLoopback(address)) {
-    std::cerr
-        << "regolith-server: WARNING: listening on " << address
-        << " without TLS or authentication: anyone who can reach it can stream and read the map\n";
+    log->warning("insecure_listener",
+                 {{"address", address},
+                  {"message",
+                   "listening without TLS or authentication: anyone who can reach it can "
+                   "stream and read the map"}});
   }
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
@@ -140,8 +197,15 @@ int main(int argc, char** argv) {
     std::cerr << "regolith-server: cannot listen on " << address << "\n";
     return 3;
   }
-  std::cout << "regolith-server: listening on port " << port << " (model " << model_dir << ")"
+  const auto active = models->active();
+  // Tests and scripts wait for this line; keep its wording.
+  std::cout << "regolith-server: listening on port " << port << " (model " << active->name << ")"
             << std::endl;
+  log->info("listening", {{"port", port},
+                          {"model", active->name},
+                          {"model_id", active->bundle->info().model_id},
+                          {"inference_threads", service_options.batcher.threads},
+                          {"max_queued_windows", service_options.batcher.max_queued_windows}});
   if (!port_file.empty()) {
     const std::string tmp = port_file + ".tmp";
     std::ofstream(tmp) << port << "\n";
@@ -151,11 +215,16 @@ int main(int argc, char** argv) {
   std::signal(SIGINT, onSignal);
   std::thread stopper([&] {
     while (!g_stop) std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    std::cout << "regolith-server: shutting down" << std::endl;
-    server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    log->info("shutting_down", {{"grace_s", shutdown_grace_s}});
+    (*service)->beginShutdown();
+    server->Shutdown(std::chrono::system_clock::now() +
+                     std::chrono::milliseconds(static_cast<int>(shutdown_grace_s * 1000)));
   });
   server->Wait();
   g_stop = true;
   stopper.join();
+  const auto m = (*service)->metrics().snapshot();
+  service->reset();  // finishes queued windows into the map and store
+  log->info("stopped", {{"streams", m.streams_total}, {"windows", m.windows_total}});
   return 0;
 }

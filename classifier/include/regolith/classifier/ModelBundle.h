@@ -38,6 +38,8 @@ class ModelBundle {
   // FailedPrecondition for a missing file or an unsupported format version, InvalidArgument
   // for inconsistent contents — all at load time, naming the file.
   static absl::StatusOr<ModelBundle> load(const std::string& directory);
+  // The bundle's description without its weights (same checks and errors as load()).
+  static absl::StatusOr<BundleInfo> readInfo(const std::string& directory);
   absl::Status save(const std::string& directory) const;
 
   // Normalises copies of raw windows [count, channels, window] and predicts.

@@ -6,6 +6,8 @@
 #include <cstdint>
 #include <string>
 
+#include "regolith/clients/OfflineTools.h"
+
 namespace regolith::clients {
 
 struct DemoOptions {
@@ -16,6 +18,11 @@ struct DemoOptions {
   int epochs = 10;
   double plan_seconds = 2.0;
 };
+
+// The default model (demo, loadtest): a small 1-D CNN with MC dropout on the fused inputs
+// (IMU + 4 wheels), window 400, step 100, trained on `data` into `out_dir`.
+TrainCommand defaultModelCommand(const std::string& data, const std::string& out_dir, int epochs,
+                                 std::uint64_t seed);
 
 // Returns the process exit code (0 on success).
 int runDemo(const DemoOptions& options);

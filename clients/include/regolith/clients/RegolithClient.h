@@ -30,7 +30,9 @@ struct StreamOptions {
 
 class RegolithClient {
  public:
-  explicit RegolithClient(const std::string& address);
+  // `own_connection`: a separate HTTP/2 connection rather than one shared with other clients of
+  // the same address in this process (the load generator's rovers).
+  explicit RegolithClient(const std::string& address, bool own_connection = false);
 
   // Waits until the server's health service answers SERVING, at most `timeout_s`.
   absl::Status waitReady(double timeout_s);
@@ -62,7 +64,25 @@ class RegolithClient {
   absl::StatusOr<v1::PlanPathResponse> plan(const v1::PlanPathRequest& request,
                                             double timeout_s = 30);
 
+  absl::StatusOr<v1::GetMapResponse> getMapTile(const v1::GetMapTileRequest& request,
+                                                double timeout_s = 30);
+  // Calls `on_update` for every update until it returns false, the server ends the watch, or
+  // `max_seconds` pass (0: no limit); the last two end with OK.
+  absl::Status watchMap(const v1::WatchMapRequest& request,
+                        const std::function<bool(const v1::MapUpdate&)>& on_update,
+                        double max_seconds = 0);
+  absl::StatusOr<v1::ResetMapResponse> resetMap(double timeout_s = 60);
+  absl::StatusOr<v1::ListModelsResponse> listModels(double timeout_s = 30);
+  absl::StatusOr<v1::ModelInfo> loadModel(const std::string& name, double timeout_s = 60);
+  absl::StatusOr<v1::ServerMetrics> metrics(double timeout_s = 10);
+
+  // For callers that drive RPCs themselves (the load generator).
+  v1::TerrainAdvisor::Stub& stub() { return *stub_; }
+
  private:
+  template <class Request, class Response, class Method>
+  absl::StatusOr<Response> unary(Method method, const Request& request, double timeout_s);
+
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<v1::TerrainAdvisor::Stub> stub_;
   std::unique_ptr<grpc::health::v1::Health::Stub> health_;

@@ -57,6 +57,17 @@ class CellStore {
   template <class F>
   void forEachBlock(const CellRange& range, F&& f) const;
 
+  // A tile's position in tile units: it holds map rows [row * kTileSize, (row + 1) * kTileSize).
+  struct TileKey {
+    int row = 0;
+    int column = 0;
+    bool operator==(const TileKey& o) const { return row == o.row && column == o.column; }
+  };
+  // Tiles whose contents may differ from `before`'s: written since `before` was copied from
+  // this store (copy-on-write gives them new storage), added, or dropped. Cost: one lookup per
+  // tile of either store, no cell is read. Sorted by row, then column.
+  std::vector<TileKey> changedTiles(const CellStore& before) const;
+
   std::size_t tileCount() const { return tiles_.size(); }
   std::size_t bytes() const;
   std::uint64_t observedCells() const;

@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -28,6 +29,15 @@ class MapStore {
   // Appends one observation (as fused) durably. FailedPrecondition when the write fails; the
   // caller must then not acknowledge the estimate.
   absl::Status append(const std::string& rover_id, const TerrainObservation& observation);
+  // Appends several observations in one transaction (one disk sync for all: group commit);
+  // either all are stored or none.
+  struct Entry {
+    std::string rover_id;
+    TerrainObservation observation;
+  };
+  absl::Status appendAll(const std::vector<Entry>& entries);
+  // Deletes every stored observation (the map's reset), durably.
+  absl::Status clear();
   // Fuses every stored observation, in order, into `map`; returns how many.
   absl::StatusOr<std::uint64_t> replay(TerrainMap& map) const;
   absl::StatusOr<std::uint64_t> count() const;
@@ -35,6 +45,7 @@ class MapStore {
   absl::StatusOr<std::string> integrityCheck() const;
 
  private:
+  absl::Status insert(const std::string& rover_id, const TerrainObservation& observation);
   explicit MapStore(sqlite3* db, std::string path) : db_(db), path_(std::move(path)) {}
   sqlite3* db_;
   std::string path_;

@@ -137,6 +137,9 @@ class TerrainMap {
   absl::StatusOr<std::uint64_t> setPrior(const std::vector<Layer>& probabilities, float weight);
 
   std::shared_ptr<const MapSnapshot> snapshot() const;
+  // Drops every fused estimate: the map returns to its prior (the prior map, if one was set)
+  // under a new version, so readers and watchers see the change. Returns that version.
+  std::uint64_t reset();
   std::size_t storageBytes() const;
   const GridGeometry& geometry() const { return geometry_; }
   const GeoFrame& frame() const { return *frame_; }
@@ -149,6 +152,7 @@ class TerrainMap {
   FusionOptions options_;
   mutable std::mutex mutex_;
   CellStore cells_;
+  CellStore prior_cells_;  // what reset() returns to; shares its tiles with the map's until written
   std::uint64_t version_ = 0;
   double time_epoch_s_ = 0;  // UNIX time of the first estimate with a time; 0 before
 };

@@ -3,8 +3,11 @@
 // offline tools so both answer in the same shape.
 
 #include <cstdint>
+#include <vector>
 
+#include "absl/status/statusor.h"
 #include "regolith/mapping/GeoFrame.h"
+#include "regolith/mapping/TerrainMap.h"
 #include "regolith/planner/RoutePlanner.h"
 #include "regolith/v1/terrain_advisor.pb.h"
 
@@ -13,5 +16,24 @@ namespace regolith::server {
 // Waypoints (map metres and geographic), the route report, planner and map version.
 void routeToProto(const planner::Route& route, const mapping::GeoFrame& frame,
                   std::uint64_t map_version, v1::PlanPathResponse* response);
+
+// The request's region; all zero means the whole grid.
+absl::StatusOr<mapping::Region> regionOf(const v1::Region& region,
+                                         const mapping::GridGeometry& grid);
+// MAP_LAYER_CLASS_PROBABILITY expands to one layer per class. InvalidArgument names the index.
+absl::StatusOr<std::vector<mapping::LayerRequest>> layersOf(
+    const google::protobuf::RepeatedField<int>& layers, int classes);
+v1::MapLayer protoLayer(mapping::LayerKind kind);
+void setGeometry(const mapping::GridGeometry& grid, v1::GridGeometry* out);
+// NotFound for a planner the enum does not name.
+absl::StatusOr<planner::PlannerKind> plannerOf(v1::Planner planner);
+
+// The cells of tile (row, column) in a tiling of `grid` by tile_size x tile_size cells from its
+// south-west corner, clipped at the grid's edge; OutOfRange outside the grid.
+absl::StatusOr<mapping::CellRange> tileRange(const mapping::GridGeometry& grid, std::uint32_t row,
+                                             std::uint32_t column, int tile_size);
+// One layer over `range`, north-up (row 0 the northern-most), named as exports name it.
+void layerToProto(const mapping::MapSnapshot& snapshot, const mapping::LayerRequest& request,
+                  const mapping::CellRange& range, v1::LayerData* out);
 
 }  // namespace regolith::server

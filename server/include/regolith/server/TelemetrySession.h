@@ -1,55 +1,51 @@
 #pragma once
-// One telemetry stream: validates chunks, aligns IMU and joint samples onto the model's clock,
-// cuts windows, classifies them and fuses each estimate into the map along the rover's track.
+// One telemetry stream: validates chunks, aligns IMU and joint samples onto the model's clock and
+// cuts windows along the rover's track. Classification and fusion happen in the WindowBatcher.
 
 #include <deque>
-#include <functional>
+#include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "absl/status/statusor.h"
-#include "regolith/classifier/ModelBundle.h"
 #include "regolith/classifier/StreamAligner.h"
-#include "regolith/mapping/TerrainMap.h"
+#include "regolith/server/WindowBatcher.h"
 #include "regolith/v1/terrain_advisor.pb.h"
 
 namespace regolith::server {
 
-// What a model needs from a stream, derived from its bundle's input channels.
-struct ModelInputs {
-  int wheels = 0;  // wheel count the model reads (0: IMU only)
-  bool needs_imu = false;
-  bool needs_joints = false;
-  std::vector<Eigen::Index> frame_rows;  // model channel c = aligned frame value frame_rows[c]
-
-  static absl::StatusOr<ModelInputs> fromBundle(const classifier::BundleInfo& info);
+// A window cut from the stream: what to classify, and its estimate with everything the stream
+// knows (rover, index, span, position) filled in.
+struct CutWindow {
+  ReadyWindow window;
+  v1::TerrainEstimate estimate;
 };
 
-// Fuses one window's observation into the map (durably, where the server persists it) and
-// returns the cells it updated; OutOfRange when the track lies outside the map.
-using FuseFn =
-    std::function<absl::StatusOr<int>(const std::string& rover_id, mapping::TerrainObservation)>;
+// Fills the classifier's part of an estimate.
+void completeEstimate(const ClassifiedWindow& result, v1::TerrainEstimate& estimate);
 
 class TelemetrySession {
  public:
-  TelemetrySession(const classifier::ModelBundle& bundle, const ModelInputs& inputs,
-                   std::string map_frame, FuseFn fuse);
+  explicit TelemetrySession(std::string map_frame);
 
-  // Validates the whole chunk first (InvalidArgument naming the field, nothing ingested), then
-  // ingests it and returns the estimates of the windows it completed, in order.
-  absl::StatusOr<std::vector<v1::TerrainEstimate>> ingest(const v1::TelemetryChunk& chunk);
+  // Validates the whole chunk against `model`'s inputs first (InvalidArgument naming the field,
+  // nothing ingested), then ingests it and returns the windows it completed, in order.
+  // A model different from the last chunk's takes over from here; when it reads other inputs
+  // or another window, the partial window is discarded and filling starts again.
+  absl::StatusOr<std::vector<CutWindow>> ingest(const v1::TelemetryChunk& chunk,
+                                                std::shared_ptr<const ActiveModel> model);
 
   const std::string& roverId() const { return rover_id_; }
 
  private:
-  absl::Status validate(const v1::TelemetryChunk& chunk) const;
-  absl::StatusOr<v1::TerrainEstimate> classifyWindow();
+  absl::Status validate(const v1::TelemetryChunk& chunk, const ModelInputs& inputs) const;
+  void adopt(std::shared_ptr<const ActiveModel> model);
+  CutWindow cutWindow();
 
-  const classifier::ModelBundle& bundle_;
-  ModelInputs inputs_;
   std::string map_frame_;
-  FuseFn fuse_;
-  classifier::StreamAligner aligner_;
+  std::shared_ptr<const ActiveModel> model_;
+  std::optional<classifier::StreamAligner> aligner_;
   std::string rover_id_;
   std::uint64_t last_sequence_ = 0;
   std::int64_t last_imu_ns_ = INT64_MIN, last_joint_ns_ = INT64_MIN, last_pose_ns_ = INT64_MIN;

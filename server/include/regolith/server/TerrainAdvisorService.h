@@ -1,17 +1,21 @@
 #pragma once
-// The regolith.v1.TerrainAdvisor gRPC service over one model bundle and one terrain map.
+// The regolith.v1.TerrainAdvisor gRPC service over a model registry and one terrain map.
 
+#include <atomic>
 #include <map>
 #include <memory>
 #include <mutex>
 #include <string>
 
-#include "regolith/classifier/ModelBundle.h"
 #include "regolith/mapping/MapStore.h"
 #include "regolith/mapping/SnapshotLibrary.h"
 #include "regolith/mapping/TerrainMap.h"
 #include "regolith/planner/RoutePlanner.h"
+#include "regolith/server/EventLog.h"
+#include "regolith/server/ModelRegistry.h"
+#include "regolith/server/ServiceMetrics.h"
 #include "regolith/server/TelemetrySession.h"
+#include "regolith/server/WindowBatcher.h"
 #include "regolith/v1/terrain_advisor.grpc.pb.h"
 
 namespace regolith::server {
@@ -19,22 +23,40 @@ namespace regolith::server {
 // absl and gRPC share the canonical status codes; this keeps code and message.
 grpc::Status toGrpc(const absl::Status& status);
 
+struct ServiceOptions {
+  BatcherOptions batcher;
+  double default_plan_seconds = 1.0;  // PlanPath's budget when the request leaves it 0
+};
+
 class TerrainAdvisorService final : public v1::TerrainAdvisor::Service {
  public:
-  // FailedPrecondition when the model's classes differ from the map's catalogue.
-  // `store` (optional) makes every fused estimate durable before it is acknowledged.
+  // FailedPrecondition without an active model. `store` (optional) makes every fused estimate
+  // durable before it is acknowledged; `snapshots` (optional) keeps named snapshots; `log`
+  // (optional) receives the service's events.
   static absl::StatusOr<std::unique_ptr<TerrainAdvisorService>> create(
-      std::shared_ptr<const classifier::ModelBundle> bundle,
-      std::shared_ptr<mapping::TerrainMap> map, std::shared_ptr<mapping::MapStore> store = nullptr,
-      std::shared_ptr<mapping::SnapshotLibrary> snapshots = nullptr);
+      std::shared_ptr<ModelRegistry> models, std::shared_ptr<mapping::TerrainMap> map,
+      std::shared_ptr<mapping::MapStore> store = nullptr,
+      std::shared_ptr<mapping::SnapshotLibrary> snapshots = nullptr, ServiceOptions options = {},
+      std::shared_ptr<EventLog> log = nullptr);
+  ~TerrainAdvisorService() override;
+
+  // Ends map watches so that a graceful shutdown does not wait for them.
+  void beginShutdown() { stopping_ = true; }
+  const ServiceMetrics& metrics() const { return metrics_; }
 
   grpc::Status StreamTelemetry(
       grpc::ServerContext* context,
       grpc::ServerReaderWriter<v1::TerrainEstimate, v1::TelemetryChunk>* stream) override;
   grpc::Status GetMap(grpc::ServerContext* context, const v1::GetMapRequest* request,
                       v1::GetMapResponse* response) override;
+  grpc::Status GetMapTile(grpc::ServerContext* context, const v1::GetMapTileRequest* request,
+                          v1::GetMapResponse* response) override;
+  grpc::Status WatchMap(grpc::ServerContext* context, const v1::WatchMapRequest* request,
+                        grpc::ServerWriter<v1::MapUpdate>* writer) override;
   grpc::Status ExportMap(grpc::ServerContext* context, const v1::ExportMapRequest* request,
                          grpc::ServerWriter<v1::FileChunk>* writer) override;
+  grpc::Status ResetMap(grpc::ServerContext* context, const v1::ResetMapRequest* request,
+                        v1::ResetMapResponse* response) override;
   grpc::Status PlanPath(grpc::ServerContext* context, const v1::PlanPathRequest* request,
                         v1::PlanPathResponse* response) override;
   grpc::Status PlanRoutes(grpc::ServerContext* context, const v1::PlanRoutesRequest* request,
@@ -45,12 +67,19 @@ class TerrainAdvisorService final : public v1::TerrainAdvisor::Service {
                             v1::SnapshotInfo* response) override;
   grpc::Status ListSnapshots(grpc::ServerContext* context, const v1::ListSnapshotsRequest* request,
                              v1::ListSnapshotsResponse* response) override;
+  grpc::Status ListModels(grpc::ServerContext* context, const v1::ListModelsRequest* request,
+                          v1::ListModelsResponse* response) override;
+  grpc::Status LoadModel(grpc::ServerContext* context, const v1::LoadModelRequest* request,
+                         v1::ModelInfo* response) override;
+  grpc::Status GetMetrics(grpc::ServerContext* context, const v1::GetMetricsRequest* request,
+                          v1::ServerMetrics* response) override;
 
  private:
-  TerrainAdvisorService(std::shared_ptr<const classifier::ModelBundle> bundle,
+  TerrainAdvisorService(std::shared_ptr<ModelRegistry> models,
                         std::shared_ptr<mapping::TerrainMap> map,
                         std::shared_ptr<mapping::MapStore> store,
-                        std::shared_ptr<mapping::SnapshotLibrary> snapshots, ModelInputs inputs);
+                        std::shared_ptr<mapping::SnapshotLibrary> snapshots, ServiceOptions options,
+                        std::shared_ptr<EventLog> log);
   // The live map's snapshot, or a saved one by name (NotFound, InvalidArgument,
   // FailedPrecondition without a snapshot directory).
   absl::StatusOr<std::shared_ptr<const mapping::MapSnapshot>> mapFor(
@@ -59,23 +88,33 @@ class TerrainAdvisorService final : public v1::TerrainAdvisor::Service {
   grpc::Status planOn(grpc::ServerContext* context, const v1::PlanPathRequest& request,
                       const std::shared_ptr<const mapping::MapSnapshot>& snapshot, double share,
                       v1::PlanPathResponse* response);
-  // Fuses and stores under one lock, so the store's order is the fusion order (replay is exact).
-  absl::StatusOr<int> fuseDurably(const std::string& rover_id,
-                                  mapping::TerrainObservation observation);
+  // Stores, then fuses, a batch under one lock, so the store's order is the fusion order
+  // (replay is exact) and nothing is in the map that is not on disk. Entries whose track
+  // misses the map are neither stored nor fused (0 cells).
+  absl::StatusOr<std::vector<int>> fuseBatch(std::vector<mapping::MapStore::Entry>& entries);
   // The PRM*-family roadmap for this map version and cost setting (built on first use).
   std::shared_ptr<planner::RoadmapPlanner> roadmapFor(const std::string& map_key,
                                                       const planner::CostOptions& cost,
                                                       planner::PlannerKind kind,
                                                       planner::CostField field);
+  void log(LogLevel level, absl::string_view event, const nlohmann::json& fields) const {
+    if (log_) log_->log(level, event, fields);
+  }
 
-  std::shared_ptr<const classifier::ModelBundle> bundle_;
+  std::shared_ptr<ModelRegistry> models_;
   std::shared_ptr<mapping::TerrainMap> map_;
   std::shared_ptr<mapping::MapStore> store_;
   std::shared_ptr<mapping::SnapshotLibrary> snapshots_;
+  ServiceOptions options_;
+  std::shared_ptr<EventLog> log_;
+  ServiceMetrics metrics_;
+  std::atomic<bool> stopping_{false};
+  std::atomic<std::uint64_t> resets_{0};  // ResetMap calls, so watchers can say so
   std::mutex fuse_mutex_;
-  ModelInputs inputs_;
   std::mutex roadmaps_mutex_;
   std::map<std::string, std::shared_ptr<planner::RoadmapPlanner>> roadmaps_;
+  // Last: destroyed first, so queued windows still fuse into a live map and store.
+  std::unique_ptr<WindowBatcher> batcher_;
 };
 
 }  // namespace regolith::server

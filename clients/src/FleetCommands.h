@@ -1,0 +1,53 @@
+#pragma once
+// The ground-station commands for running a fleet: models list|load, metrics, map watch|reset,
+// stream (a simulated rover) and loadtest. Registered on the CLI app before parsing.
+
+#include <CLI/CLI.hpp>
+#include <string>
+#include <vector>
+
+#include "regolith/clients/LoadTest.h"
+
+namespace regolith::clients {
+
+// The server address default: $REGOLITH_SERVER, else `server:` from the client config file
+// (--config FILE on the command line or $REGOLITH_CONFIG), else 127.0.0.1:50051.
+std::string defaultServerAddress(int argc, char** argv);
+
+class FleetCommands {
+ public:
+  // `server` and `json_path` are shared with the other commands' flags.
+  FleetCommands(CLI::App& app, std::string& server, std::string& json_path);
+  // Subcommands whose `--server` the caller adds with the others'.
+  std::vector<CLI::App*> clientCommands() const;
+  // The exit code of the command that ran, or -1 when none of these did.
+  int run();
+
+ private:
+  int runModels();
+  int runMetrics();
+  int runWatch();
+  int runReset();
+  int runStream();
+
+  std::string& server_;
+  std::string& json_path_;
+  CLI::App *models_ = nullptr, *models_list_ = nullptr, *models_load_ = nullptr;
+  CLI::App *metrics_ = nullptr, *watch_ = nullptr, *reset_ = nullptr, *stream_ = nullptr;
+  CLI::App* loadtest_ = nullptr;
+  std::string model_name_;
+  // map watch
+  double watch_seconds_ = 0;
+  int watch_interval_ms_ = 1000, watch_tile_cells_ = 64;
+  // map reset
+  bool confirm_ = false;
+  // stream
+  std::string rover_id_ = "sim-rover";
+  double stream_seconds_ = 60, stream_speed_ = 1;
+  std::vector<double> stream_from_, stream_to_;
+  std::uint64_t stream_seed_ = 11;
+  LoadTestOptions load_;
+  std::string rovers_text_ = "10";
+};
+
+}  // namespace regolith::clients

@@ -1,0 +1,250 @@
+#include "regolith/clients/LoadTest.h"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <filesystem>
+#include <iostream>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
+#include "regolith/clients/Demo.h"
+#include "regolith/clients/OfflineTools.h"
+#include "regolith/clients/RegolithClient.h"
+#include "regolith/clients/ServerProcess.h"
+#include "regolith/sim/Rover.h"
+#include "regolith/sim/Site.h"
+
+namespace regolith::clients {
+namespace fs = std::filesystem;
+namespace {
+
+using Clock = std::chrono::steady_clock;
+constexpr int kWheels = 4;
+
+struct RoverOutcome {
+  std::vector<double> latencies_ms;
+  std::uint64_t windows = 0;
+  std::uint64_t gaps = 0;  // window indices skipped
+  absl::Status status;
+};
+
+double percentile(std::vector<double>& v, double q) {
+  if (v.empty()) return 0;
+  const auto k =
+      std::min(v.size() - 1, static_cast<std::size_t>(q * static_cast<double>(v.size())));
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
+  return v[k];
+}
+
+// One rover: a writer thread paces the chunks, this thread reads the estimates.
+RoverOutcome driveRover(v1::TerrainAdvisor::Stub& stub,
+                        const std::vector<v1::TelemetryChunk>& chunks,
+                        const std::vector<std::int64_t>& chunk_last_ns, const std::string& rover_id,
+                        double speed, Clock::time_point start) {
+  RoverOutcome out;
+  grpc::ClientContext ctx;
+  auto rw = stub.StreamTelemetry(&ctx);
+  std::vector<Clock::time_point> sent(chunks.size());
+  std::atomic<std::size_t> sent_count{0};
+  std::thread writer([&] {
+    const std::int64_t first_ns = chunks.front().imu(0).time_ns();
+    for (std::size_t i = 0; i < chunks.size(); ++i) {
+      if (speed > 0) {
+        // A chunk leaves once its last sample exists (real time: the rover's clock).
+        const double due_s = static_cast<double>(chunk_last_ns[i] - first_ns) * 1e-9 / speed;
+        std::this_thread::sleep_until(
+            start + std::chrono::microseconds(static_cast<std::int64_t>(due_s * 1e6)));
+      }
+      v1::TelemetryChunk c = chunks[i];
+      if (i == 0) c.set_rover_id(rover_id);
+      sent[i] = Clock::now();
+      sent_count = i + 1;
+      if (!rw->Write(c)) break;
+    }
+    rw->WritesDone();
+  });
+  v1::TerrainEstimate e;
+  std::uint64_t next_index = 0;
+  while (rw->Read(&e)) {
+    const auto now = Clock::now();
+    // The chunk that completed the window: the first whose last sample is at or after its end.
+    const auto it = std::lower_bound(chunk_last_ns.begin(), chunk_last_ns.end(), e.span().end_ns());
+    const std::size_t chunk = std::min<std::size_t>(it - chunk_last_ns.begin(), chunks.size() - 1);
+    if (chunk < sent_count.load()) {
+      out.latencies_ms.push_back(
+          std::chrono::duration<double, std::milli>(now - sent[chunk]).count());
+    }
+    if (e.window_index() > next_index) out.gaps += e.window_index() - next_index;
+    next_index = e.window_index() + 1;
+    ++out.windows;
+  }
+  writer.join();
+  out.status = fromGrpc(rw->Finish());
+  return out;
+}
+
+}  // namespace
+
+absl::StatusOr<nlohmann::json> runLoadTest(const LoadTestOptions& o, std::ostream& progress) {
+  if (o.rovers.empty() || *std::min_element(o.rovers.begin(), o.rovers.end()) < 1)
+    return absl::InvalidArgumentError("--rovers: one or more counts >= 1");
+  if (!(o.seconds > 0)) return absl::InvalidArgumentError("--seconds must be > 0");
+  if (o.chunk_samples < 1) return absl::InvalidArgumentError("--chunk must be >= 1");
+  const fs::path work(o.work_dir);
+  fs::create_directories(work);
+
+  // Telemetry: one simulated traverse, long enough for the run.
+  sim::SiteOptions site_options;
+  site_options.width_m = site_options.height_m = 120;
+  auto site = sim::Site::generate(site_options);
+  if (!site.ok()) return site.status();
+  sim::RoverOptions rover;
+  rover.wheels = kWheels;
+  const auto log =
+      sim::simulateTraverse(*site, {{-45, -45}, {45, -45}, {45, 45}, {-45, 45}, {-45, -40}}, rover);
+  auto chunks = chunksFromRecording(log, "", kWheels, o.chunk_samples);
+  if (!chunks.ok()) return chunks.status();
+  const std::int64_t first_ns = log.time_ns.front();
+  std::vector<std::int64_t> last_ns;
+  std::size_t keep = 0;
+  for (; keep < chunks->size(); ++keep) {
+    const auto& c = (*chunks)[keep];
+    const std::int64_t t = c.imu(c.imu_size() - 1).time_ns();
+    if (static_cast<double>(t - first_ns) * 1e-9 > o.seconds) break;
+    last_ns.push_back(t);
+  }
+  chunks->resize(keep);
+  if (chunks->empty()) return absl::InvalidArgumentError("--seconds is shorter than one chunk");
+  std::uint64_t samples_per_rover = 0;
+  for (const auto& c : *chunks) samples_per_rover += c.imu_size() + c.joints_size();
+  progress << absl::StrFormat("telemetry: %.0f s per rover, %d chunks of %d samples, 18 channels\n",
+                              o.seconds, chunks->size(), o.chunk_samples);
+
+  std::unique_ptr<ServerProcess> server;
+  std::string address = o.server;
+  std::string model_dir = o.model_dir;
+  if (address.empty()) {
+    if (model_dir.empty()) {
+      progress << "training the default model (1-D CNN + MC dropout, window 400, step 100)\n";
+      SimulateOptions sim;
+      sim.out_dir = (work / "train").string();
+      sim.traverses = 4;
+      std::ostringstream quiet;
+      auto data = simulate(sim, quiet);
+      if (!data.ok()) return data.status();
+      model_dir = (work / "model").string();
+      auto trained =
+          train(defaultModelCommand((work / "train" / "logs").string(), model_dir, 6, 7), quiet);
+      if (!trained.ok()) return trained.status();
+    }
+    std::vector<std::string> args = {"--model", model_dir,    "--map-origin",
+                                     "-60,-60", "--map-size", "120,120"};
+    args.insert(args.end(), o.server_args.begin(), o.server_args.end());
+    auto started = ServerProcess::start(findServerBinary(), args, (work / "server").string());
+    if (!started.ok()) return started.status();
+    server = std::move(*started);
+    address = server->address();
+    progress << "server on " << address << " (" << absl::StrJoin(args, " ") << ")\n";
+  }
+  RegolithClient client(address);
+  if (auto s = client.waitReady(30); !s.ok()) return s;
+
+  // Reference: what one rover alone gets for this telemetry, as fast as possible.
+  const auto reference =
+      driveRover(client.stub(), *chunks, last_ns, "loadtest-reference", 0, Clock::now());
+  if (!reference.status.ok()) return reference.status;
+  progress << "reference stream: " << reference.windows << " windows per rover\n";
+
+  nlohmann::json runs = nlohmann::json::array();
+  int largest_passing = 0;
+  for (const int n : o.rovers) {
+    progress << absl::StrFormat("%d rovers, %s ... ", n,
+                                o.speed > 0 ? absl::StrFormat("%.3gx real time", o.speed)
+                                            : std::string("as fast as possible"));
+    progress.flush();
+    std::vector<RoverOutcome> outcomes(static_cast<std::size_t>(n));
+    std::vector<std::thread> threads;
+    // Channels: a few rovers per HTTP/2 connection, as separate rovers would have their own.
+    std::vector<std::unique_ptr<RegolithClient>> clients;
+    for (int i = 0; i < (n + 7) / 8; ++i) {
+      clients.push_back(std::make_unique<RegolithClient>(address, /*own_connection=*/true));
+    }
+    // Spread the rovers' phases over one chunk period so they do not all send at once.
+    const auto start = Clock::now() + std::chrono::milliseconds(200);
+    const double period_s = o.chunk_samples / 100.0;
+    for (int i = 0; i < n; ++i) {
+      threads.emplace_back([&, i] {
+        const auto phase = std::chrono::microseconds(
+            o.speed > 0 ? static_cast<std::int64_t>(period_s * 1e6 * i / n) : 0);
+        outcomes[i] = driveRover(clients[i / 8]->stub(), *chunks, last_ns,
+                                 absl::StrCat("rover-", i), o.speed, start + phase);
+      });
+    }
+    for (auto& t : threads) t.join();
+    const double wall_s = std::chrono::duration<double>(Clock::now() - start).count();
+    std::vector<double> latencies;
+    std::uint64_t windows = 0, dropped = 0, failed = 0;
+    for (const auto& r : outcomes) {
+      latencies.insert(latencies.end(), r.latencies_ms.begin(), r.latencies_ms.end());
+      windows += r.windows;
+      dropped += r.gaps + (r.windows < reference.windows ? reference.windows - r.windows : 0);
+      if (!r.status.ok()) ++failed;
+    }
+    nlohmann::json run = {
+        {"rovers", n},
+        {"seconds", o.seconds},
+        {"speed", o.speed},
+        {"wall_s", wall_s},
+        {"windows", windows},
+        {"expected_windows", reference.windows * static_cast<std::uint64_t>(n)},
+        {"dropped_windows", dropped},
+        {"failed_streams", failed},
+        {"p50_ms", percentile(latencies, 0.50)},
+        {"p90_ms", percentile(latencies, 0.90)},
+        {"p99_ms", percentile(latencies, 0.99)},
+        {"max_ms", latencies.empty() ? 0.0 : *std::max_element(latencies.begin(), latencies.end())},
+        {"windows_per_s", static_cast<double>(windows) / wall_s},
+        {"samples_per_s", static_cast<double>(samples_per_rover) * n / wall_s},
+    };
+    for (const auto& r : outcomes) {
+      if (!r.status.ok()) {
+        run["first_error"] = r.status.ToString();
+        break;
+      }
+    }
+    if (auto m = client.metrics(); m.ok()) {
+      run["server"] = {{"latency_p99_ms", m->latency_p99_ms()},
+                       {"mean_batch_windows", m->mean_batch_windows()},
+                       {"queue_full_waits", m->queue_full_waits()},
+                       {"inference_threads", m->inference_threads()},
+                       {"map_bytes", m->map_bytes()}};
+    }
+    const bool pass = dropped == 0 && failed == 0 && run["p99_ms"].get<double>() < o.p99_target_ms;
+    if (pass) largest_passing = std::max(largest_passing, n);
+    run["pass"] = pass;
+    progress << absl::StrFormat(
+        "p50 %.1f ms, p99 %.1f ms, max %.1f ms, %d windows (%d dropped, %d failed streams), "
+        "%.0f windows/s, %.0f samples/s -> %s\n",
+        run["p50_ms"].get<double>(), run["p99_ms"].get<double>(), run["max_ms"].get<double>(),
+        windows, dropped, failed, run["windows_per_s"].get<double>(),
+        run["samples_per_s"].get<double>(), pass ? "pass" : "FAIL");
+    runs.push_back(std::move(run));
+  }
+  nlohmann::json result = {{"runs", runs},
+                           {"p99_target_ms", o.p99_target_ms},
+                           {"largest_passing_rovers", largest_passing},
+                           {"reference_windows_per_rover", reference.windows},
+                           {"server", address}};
+  // The last run's headline figures at the top level, for scripts.
+  for (const char* k : {"p50_ms", "p99_ms", "dropped_windows", "windows_per_s", "samples_per_s"})
+    result[k] = runs.back()[k];
+  if (server) {
+    if (auto s = server->stop(); !s.ok()) progress << "stopping the server: " << s.status() << "\n";
+  }
+  return result;
+}
+
+}  // namespace regolith::clients

@@ -1,0 +1,75 @@
+#pragma once
+// The model the server classifies with, and the library of bundles it can switch to without a
+// restart. A switch swaps one shared pointer: windows already queued finish on the model they
+// were cut for, and every estimate names the model that produced it.
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "regolith/classifier/ModelBundle.h"
+
+namespace regolith::server {
+
+// What a model needs from a stream, derived from its bundle's input channels.
+struct ModelInputs {
+  int wheels = 0;  // wheel count the model reads (0: IMU only)
+  bool needs_imu = false;
+  bool needs_joints = false;
+
+  bool operator==(const ModelInputs& o) const {
+    return wheels == o.wheels && needs_imu == o.needs_imu && needs_joints == o.needs_joints &&
+           frame_rows == o.frame_rows;
+  }
+  std::vector<Eigen::Index> frame_rows;  // model channel c = aligned frame value frame_rows[c]
+
+  static absl::StatusOr<ModelInputs> fromBundle(const classifier::BundleInfo& info);
+};
+
+struct ActiveModel {
+  std::string name;  // the bundle's directory name in the library (or the path given at start)
+  std::shared_ptr<const classifier::ModelBundle> bundle;
+  ModelInputs inputs;
+  std::uint64_t generation = 0;  // 1 for the first model, +1 per switch
+};
+
+struct ModelEntry {
+  std::string name;
+  classifier::BundleInfo info;
+  bool active = false;
+};
+
+class ModelRegistry {
+ public:
+  // `library_dir`: a directory of bundle directories (may be empty: no switching). `class_names`:
+  // the map catalogue's classes, which every model must predict, in that order.
+  ModelRegistry(std::string library_dir, std::vector<std::string> class_names);
+
+  // Loads a bundle directory given by path (at start-up) and makes it active.
+  absl::Status activatePath(const std::string& directory);
+  // Loads `name` from the library and makes it active. InvalidArgument for a name that is not a
+  // plain directory name (no path can escape the library), NotFound for an unknown one,
+  // FailedPrecondition without a library or when the bundle is unusable (classes, channels).
+  absl::StatusOr<std::shared_ptr<const ActiveModel>> activate(const std::string& name);
+
+  std::shared_ptr<const ActiveModel> active() const;
+  // Every bundle in the library, by name; bundles that cannot be read are skipped.
+  absl::StatusOr<std::vector<ModelEntry>> list() const;
+  const std::string& libraryDir() const { return library_dir_; }
+
+ private:
+  absl::StatusOr<std::shared_ptr<const ActiveModel>> load(const std::string& name,
+                                                          const std::string& directory);
+
+  std::string library_dir_;
+  std::vector<std::string> class_names_;
+  mutable std::mutex mutex_;
+  std::shared_ptr<const ActiveModel> active_;
+  std::uint64_t generation_ = 0;
+};
+
+}  // namespace regolith::server

@@ -1,0 +1,96 @@
+#pragma once
+// Classifies the windows of every stream in shared batches and fuses them into the map.
+//
+// Streams queue the windows they cut; inference threads take whatever is queued (up to
+// `max_batch_windows`, same model) and run it as one forward pass of count x M passes, then
+// hand the whole batch to the fuse function at once (one store transaction for all of it).
+// Batching costs no waiting: a thread starts as soon as one window is queued, and windows that
+// arrive while it works form the next batch.
+//
+// Backpressure: the queue holds at most `max_queued_windows`. A stream that finds it full
+// waits for room (and stops reading its client's telemetry meanwhile, so gRPC flow control
+// slows that client down); no window is ever dropped. Memory is bounded by the queue, the
+// per-stream window buffers and gRPC's per-message limit.
+
+#include <chrono>
+#include <condition_variable>
+#include <deque>
+#include <functional>
+#include <future>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "regolith/mapping/MapStore.h"
+#include "regolith/server/ModelRegistry.h"
+#include "regolith/server/ServiceMetrics.h"
+
+namespace regolith::server {
+
+// A window a stream has cut and wants classified (and fused, when it has a track).
+struct ReadyWindow {
+  std::shared_ptr<const ActiveModel> model;  // the model active when the window was cut
+  std::vector<float> raw;                    // [channels, window_samples], not normalised
+  std::string rover_id;
+  mapping::TerrainObservation observation;  // track and end time; the batcher adds the rest
+  std::chrono::steady_clock::time_point ready_at = std::chrono::steady_clock::now();
+};
+
+struct ClassifiedWindow {
+  std::vector<float> probabilities;  // mean over the passes, K classes
+  float predictive_entropy = 0, expected_entropy = 0, mutual_information = 0;  // [nats]
+  int mc_samples = 1;
+  int fused_cells = 0;
+  std::shared_ptr<const ActiveModel> model;
+  std::chrono::steady_clock::time_point ready_at;  // when the stream cut the window
+};
+
+// Fuses (and stores) a batch of observations atomically; returns the cells each updated.
+using BatchFuseFn =
+    std::function<absl::StatusOr<std::vector<int>>(std::vector<mapping::MapStore::Entry>& entries)>;
+
+struct BatcherOptions {
+  int threads = 1;                // inference threads (each call single-threaded)
+  int max_batch_windows = 64;     // windows per forward pass at most
+  int max_queued_windows = 4096;  // windows waiting for inference, over all streams
+};
+
+class WindowBatcher {
+ public:
+  WindowBatcher(BatcherOptions options, BatchFuseFn fuse, ServiceMetrics* metrics);
+  // Finishes every queued window, then stops the threads.
+  ~WindowBatcher();
+  WindowBatcher(const WindowBatcher&) = delete;
+  WindowBatcher& operator=(const WindowBatcher&) = delete;
+
+  using Result = std::future<absl::StatusOr<ClassifiedWindow>>;
+  // Queues the windows in order, waiting for room while the queue is full. Stops waiting when
+  // `cancelled()` says so and returns Cancelled (windows queued before that still complete).
+  absl::StatusOr<std::vector<Result>> submit(std::vector<ReadyWindow> windows,
+                                             const std::function<bool()>& cancelled);
+
+  std::size_t queued() const;
+  const BatcherOptions& options() const { return options_; }
+
+ private:
+  struct Job {
+    ReadyWindow window;
+    std::promise<absl::StatusOr<ClassifiedWindow>> done;
+  };
+  void run();
+  void process(std::vector<Job>& batch);
+
+  BatcherOptions options_;
+  BatchFuseFn fuse_;
+  ServiceMetrics* metrics_;
+  mutable std::mutex mutex_;
+  std::condition_variable work_, room_;
+  std::deque<Job> queue_;
+  bool stopping_ = false;
+  std::vector<std::thread> threads_;
+};
+
+}  // namespace regolith::server

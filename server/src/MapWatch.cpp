@@ -1,0 +1,145 @@
+// The tile-oriented map RPCs: GetMapTile, WatchMap and ResetMap.
+#include <chrono>
+#include <map>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "regolith/server/Conversions.h"
+#include "regolith/server/TerrainAdvisorService.h"
+
+namespace regolith::server {
+namespace {
+
+constexpr int kDefaultTileCells = 256;
+constexpr int kDefaultWatchTileCells = 64;
+constexpr int kMaxTileCells = 1024;
+constexpr std::uint32_t kDefaultWatchIntervalMs = 1000;
+constexpr std::uint32_t kMinWatchIntervalMs = 50;
+
+// A tile size from a request: a multiple of the store's tiles (so a changed store tile maps to
+// exactly one watched tile), at most kMaxTileCells.
+absl::StatusOr<int> tileSizeOf(std::uint32_t requested, int fallback) {
+  if (requested == 0) return fallback;
+  if (requested % mapping::CellStore::kTileSize != 0 || requested > kMaxTileCells) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("tile_size_cells: ", requested, " is not a multiple of ",
+                     mapping::CellStore::kTileSize, " up to ", kMaxTileCells));
+  }
+  return static_cast<int>(requested);
+}
+
+absl::StatusOr<std::vector<mapping::LayerRequest>> layersOrDefault(
+    const google::protobuf::RepeatedField<int>& requested, int classes) {
+  auto layers = layersOf(requested, classes);
+  if (layers.ok() && layers->empty()) {
+    *layers = {{mapping::LayerKind::kCost},
+               {mapping::LayerKind::kEntropy},
+               {mapping::LayerKind::kObservationCount}};
+  }
+  return layers;
+}
+
+}  // namespace
+
+grpc::Status TerrainAdvisorService::GetMapTile(grpc::ServerContext*,
+                                               const v1::GetMapTileRequest* request,
+                                               v1::GetMapResponse* response) {
+  auto size = tileSizeOf(request->tile_size_cells(), kDefaultTileCells);
+  if (!size.ok()) return toGrpc(size.status());
+  auto source = mapFor(request->snapshot());
+  if (!source.ok()) return toGrpc(source.status());
+  const auto& snapshot = **source;
+  auto layers = layersOrDefault(request->layers(), snapshot.classes());
+  if (!layers.ok()) return toGrpc(layers.status());
+  auto range = tileRange(snapshot.geometry(), request->tile_row(), request->tile_column(), *size);
+  if (!range.ok()) return toGrpc(range.status());
+  setGeometry(range->geometry, response->mutable_geometry());
+  response->set_map_version(snapshot.version());
+  response->set_frame_name(snapshot.frame().name());
+  for (const auto& l : *layers) layerToProto(snapshot, l, *range, response->add_layers());
+  return grpc::Status::OK;
+}
+
+grpc::Status TerrainAdvisorService::WatchMap(grpc::ServerContext* context,
+                                             const v1::WatchMapRequest* request,
+                                             grpc::ServerWriter<v1::MapUpdate>* writer) {
+  auto size = tileSizeOf(request->tile_size_cells(), kDefaultWatchTileCells);
+  if (!size.ok()) return toGrpc(size.status());
+  auto layers = layersOrDefault(request->layers(), map_->catalogue().size());
+  if (!layers.ok()) return toGrpc(layers.status());
+  const auto interval = std::chrono::milliseconds(
+      std::max(kMinWatchIntervalMs,
+               request->interval_ms() == 0 ? kDefaultWatchIntervalMs : request->interval_ms()));
+  const int per_watch_tile = *size / mapping::CellStore::kTileSize;
+
+  // Holding the previous snapshot keeps its tiles shared, so every later write into one of
+  // them gives the map a fresh copy: a changed tile is one whose storage differs.
+  std::shared_ptr<const mapping::MapSnapshot> previous;
+  std::uint64_t resets_seen = resets_;
+  const mapping::CellStore empty(map_->catalogue().size(), map_->snapshot()->priorAlpha());
+  while (!context->IsCancelled() && !stopping_) {
+    const auto started = std::chrono::steady_clock::now();
+    const auto current = map_->snapshot();
+    if (!previous || current->version() != previous->version()) {
+      const auto changed = current->cells().changedTiles(previous ? previous->cells() : empty);
+      std::map<std::pair<int, int>, bool> tiles;  // watched tiles, sorted
+      for (const auto& t : changed)
+        tiles[{t.row / per_watch_tile, t.column / per_watch_tile}] = true;
+      v1::MapUpdate update;
+      update.set_map_version(current->version());
+      update.set_initial(!previous);
+      const std::uint64_t resets = resets_;
+      update.set_reset(previous && resets != resets_seen);
+      resets_seen = resets;
+      for (const auto& [key, unused] : tiles) {
+        auto range = tileRange(current->geometry(), static_cast<std::uint32_t>(key.first),
+                               static_cast<std::uint32_t>(key.second), *size);
+        if (!range.ok()) continue;  // storage beyond the grid's edge never holds cells
+        auto* tile = update.add_tiles();
+        tile->set_tile_row(static_cast<std::uint32_t>(key.first));
+        tile->set_tile_column(static_cast<std::uint32_t>(key.second));
+        setGeometry(range->geometry, tile->mutable_geometry());
+        if (!request->changes_only()) {
+          for (const auto& l : *layers) layerToProto(*current, l, *range, tile->add_layers());
+        }
+      }
+      if (!previous || update.tiles_size() > 0) {
+        if (!writer->Write(update)) return grpc::Status::OK;  // the viewer went away
+      }
+      previous = current;
+    }
+    while (!context->IsCancelled() && !stopping_ &&
+           std::chrono::steady_clock::now() - started < interval) {
+      std::this_thread::sleep_for(std::min<std::chrono::milliseconds>(
+          interval, std::chrono::milliseconds(kMinWatchIntervalMs)));
+    }
+  }
+  if (stopping_) return grpc::Status(grpc::StatusCode::UNAVAILABLE, "the server is shutting down");
+  return grpc::Status::OK;
+}
+
+grpc::Status TerrainAdvisorService::ResetMap(grpc::ServerContext* context,
+                                             const v1::ResetMapRequest*,
+                                             v1::ResetMapResponse* response) {
+  std::uint64_t deleted = 0;
+  std::uint64_t version = 0;
+  {
+    // Under the fusion lock: no batch lands between clearing the store and the map.
+    std::lock_guard lock(fuse_mutex_);
+    if (store_) {
+      auto count = store_->count();
+      if (!count.ok()) return toGrpc(count.status());
+      if (auto s = store_->clear(); !s.ok()) return toGrpc(s);
+      deleted = *count;
+    }
+    version = map_->reset();
+    ++resets_;
+  }
+  response->set_map_version(version);
+  response->set_observations_deleted(deleted);
+  log(LogLevel::kWarning, "map_reset",
+      {{"peer", context->peer()}, {"map_version", version}, {"observations_deleted", deleted}});
+  return grpc::Status::OK;
+}
+
+}  // namespace regolith::server

@@ -1,0 +1,127 @@
+#include "regolith/server/ModelRegistry.h"
+
+#include <algorithm>
+#include <filesystem>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "regolith/classifier/Channels.h"
+#include "regolith/mapping/SnapshotLibrary.h"
+
+namespace regolith::server {
+namespace fs = std::filesystem;
+
+absl::StatusOr<ModelInputs> ModelInputs::fromBundle(const classifier::BundleInfo& info) {
+  ModelInputs in;
+  const auto imu = classifier::imuChannels();
+  for (const auto& c : info.input_channels) {
+    if (std::find(imu.begin(), imu.end(), c) != imu.end()) {
+      in.needs_imu = true;
+    } else if (c.rfind("wheel", 0) == 0) {
+      in.needs_joints = true;
+      in.wheels = std::max(in.wheels, std::atoi(c.c_str() + 5) + 1);
+    }
+  }
+  std::vector<std::string> available;
+  if (in.needs_imu) available = imu;
+  if (in.needs_joints) {
+    for (auto& c : classifier::jointChannels(in.wheels)) available.push_back(c);
+  }
+  for (const auto& c : info.input_channels) {
+    const auto it = std::find(available.begin(), available.end(), c);
+    if (it == available.end()) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "model input channel '", c, "' is not provided by telemetry (IMU or wheel channels)"));
+    }
+    in.frame_rows.push_back(it - available.begin());
+  }
+  return in;
+}
+
+ModelRegistry::ModelRegistry(std::string library_dir, std::vector<std::string> class_names)
+    : library_dir_(std::move(library_dir)), class_names_(std::move(class_names)) {}
+
+absl::StatusOr<std::shared_ptr<const ActiveModel>> ModelRegistry::load(
+    const std::string& name, const std::string& directory) {
+  auto bundle = classifier::ModelBundle::load(directory);
+  if (!bundle.ok()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("model '", name, "': ", bundle.status().message()));
+  }
+  if (bundle->info().class_names != class_names_) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "model '", name, "' predicts [", absl::StrJoin(bundle->info().class_names, ", "),
+        "] but the map's catalogue is [", absl::StrJoin(class_names_, ", "), "]"));
+  }
+  auto inputs = ModelInputs::fromBundle(bundle->info());
+  if (!inputs.ok()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("model '", name, "': ", inputs.status().message()));
+  }
+  auto model = std::make_shared<ActiveModel>();
+  model->name = name;
+  model->bundle = std::make_shared<const classifier::ModelBundle>(std::move(*bundle));
+  model->inputs = std::move(*inputs);
+  std::lock_guard lock(mutex_);
+  model->generation = ++generation_;
+  active_ = model;
+  return std::shared_ptr<const ActiveModel>(model);
+}
+
+absl::Status ModelRegistry::activatePath(const std::string& directory) {
+  fs::path p = fs::path(directory).lexically_normal();
+  if (p.filename().empty()) p = p.parent_path();
+  return load(p.filename().string(), directory).status();
+}
+
+absl::StatusOr<std::shared_ptr<const ActiveModel>> ModelRegistry::activate(
+    const std::string& name) {
+  if (library_dir_.empty()) {
+    return absl::FailedPreconditionError(
+        "this server has no model library (start it with --model-dir)");
+  }
+  // The snapshot names' rule: one path component that cannot leave the library.
+  if (auto s = mapping::SnapshotLibrary::validateName(name); !s.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("name: ", s.message()));
+  }
+  const fs::path dir = fs::path(library_dir_) / name;
+  if (!fs::is_directory(dir)) {
+    return absl::NotFoundError(
+        absl::StrCat("name: no model '", name, "' in the library ", library_dir_));
+  }
+  return load(name, dir.string());
+}
+
+std::shared_ptr<const ActiveModel> ModelRegistry::active() const {
+  std::lock_guard lock(mutex_);
+  return active_;
+}
+
+absl::StatusOr<std::vector<ModelEntry>> ModelRegistry::list() const {
+  std::vector<ModelEntry> out;
+  const auto current = active();
+  if (library_dir_.empty()) {
+    if (current) out.push_back({current->name, current->bundle->info(), true});
+    return out;
+  }
+  std::error_code ec;
+  fs::directory_iterator it(library_dir_, ec);
+  if (ec) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("model library ", library_dir_, ": ", ec.message()));
+  }
+  for (const auto& entry : it) {
+    const std::string name = entry.path().filename().string();
+    if (!entry.is_directory() || !mapping::SnapshotLibrary::validateName(name).ok()) continue;
+    auto info = classifier::ModelBundle::readInfo(entry.path().string());
+    if (!info.ok()) continue;
+    const bool active =
+        current && current->name == name && current->bundle->info().model_id == info->model_id;
+    out.push_back({name, std::move(*info), active});
+  }
+  std::sort(out.begin(), out.end(),
+            [](const ModelEntry& a, const ModelEntry& b) { return a.name < b.name; });
+  return out;
+}
+
+}  // namespace regolith::server
