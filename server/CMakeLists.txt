@@ -7,6 +7,7 @@ add_library(regolith_server STATIC
   src/WindowBatcher.cpp
   src/YamlConfig.cpp
   src/TelemetrySession.cpp
+  src/TelemetryStream.cpp
   src/TerrainAdvisorService.cpp)
 target_include_directories(regolith_server PUBLIC include)
 target_link_libraries(regolith_server

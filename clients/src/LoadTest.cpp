@@ -119,7 +119,8 @@ absl::StatusOr<nlohmann::json> runLoadTest(const LoadTestOptions& o, std::ostrea
   chunks->resize(keep);
   if (chunks->empty()) return absl::InvalidArgumentError("--seconds is shorter than one chunk");
   std::uint64_t samples_per_rover = 0;
-  for (const auto& c : *chunks) samples_per_rover += c.imu_size() + c.joints_size();
+  // A sample is one time step of all 18 channels (an IMU and a joint reading).
+  for (const auto& c : *chunks) samples_per_rover += std::max(c.imu_size(), c.joints_size());
   progress << absl::StrFormat("telemetry: %.0f s per rover, %d chunks of %d samples, 18 channels\n",
                               o.seconds, chunks->size(), o.chunk_samples);
 
@@ -152,6 +153,13 @@ absl::StatusOr<nlohmann::json> runLoadTest(const LoadTestOptions& o, std::ostrea
   RegolithClient client(address);
   if (auto s = client.waitReady(30); !s.ok()) return s;
 
+  auto info = client.info();
+  if (!info.ok()) return info.status();
+  const double step_s = info->model().step_samples() / std::max(1.0, info->model().sample_rate_hz());
+  progress << absl::StrFormat("model %s: window %d, step %d samples (%.2f s)\n",
+                              info->model().name(), info->model().window_samples(),
+                              info->model().step_samples(), step_s);
+
   // Reference: what one rover alone gets for this telemetry, as fast as possible.
   const auto reference =
       driveRover(client.stub(), *chunks, last_ns, "loadtest-reference", 0, Clock::now());
@@ -172,9 +180,10 @@ absl::StatusOr<nlohmann::json> runLoadTest(const LoadTestOptions& o, std::ostrea
     for (int i = 0; i < (n + 7) / 8; ++i) {
       clients.push_back(std::make_unique<RegolithClient>(address, /*own_connection=*/true));
     }
-    // Spread the rovers' phases over one chunk period so they do not all send at once.
+    // Independent rovers: start times spread evenly over one window step, so their windows
+    // complete at different moments (as rovers that set out at different times would).
     const auto start = Clock::now() + std::chrono::milliseconds(200);
-    const double period_s = o.chunk_samples / 100.0;
+    const double period_s = step_s;
     for (int i = 0; i < n; ++i) {
       threads.emplace_back([&, i] {
         const auto phase = std::chrono::microseconds(

@@ -10,6 +10,7 @@
 #include "regolith/mapping/Export.h"
 #include "regolith/planner/RoutePlanner.h"
 #include "regolith/server/Conversions.h"
+#include "TelemetryStream.h"
 
 namespace regolith::server {
 namespace {
@@ -104,56 +105,10 @@ absl::StatusOr<std::unique_ptr<TerrainAdvisorService>> TerrainAdvisorService::cr
                                 std::move(snapshots), options, std::move(log)));
 }
 
-grpc::Status TerrainAdvisorService::StreamTelemetry(
-    grpc::ServerContext* context,
-    grpc::ServerReaderWriter<v1::TerrainEstimate, v1::TelemetryChunk>* stream) {
-  metrics_.streamOpened();
-  const auto t_open = std::chrono::steady_clock::now();
-  TelemetrySession session(map_->frame().name());
-  std::uint64_t windows = 0;
-  const auto run = [&]() -> grpc::Status {
-    v1::TelemetryChunk chunk;
-    const auto cancelled = [context] { return context->IsCancelled(); };
-    while (stream->Read(&chunk)) {
-      if (context->IsCancelled())
-        return grpc::Status(grpc::StatusCode::CANCELLED, "stream cancelled by the client");
-      auto cut = session.ingest(chunk, models_->active());
-      if (!cut.ok()) return toGrpc(cut.status());
-      metrics_.samplesIngested(static_cast<std::uint64_t>(chunk.imu_size() + chunk.joints_size()));
-      if (cut->empty()) continue;
-      std::vector<ReadyWindow> ready;
-      ready.reserve(cut->size());
-      for (auto& c : *cut) ready.push_back(std::move(c.window));
-      auto results = batcher_->submit(std::move(ready), cancelled);
-      if (!results.ok()) return toGrpc(results.status());
-      // Estimates go back in window order, each as soon as its batch is done.
-      for (std::size_t i = 0; i < results->size(); ++i) {
-        auto classified = (*results)[i].get();
-        if (!classified.ok()) return toGrpc(classified.status());
-        auto& estimate = (*cut)[i].estimate;
-        completeEstimate(*classified, estimate);
-        if (!stream->Write(estimate))
-          return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
-        metrics_.windowAnswered(std::chrono::duration<double, std::milli>(
-                                    std::chrono::steady_clock::now() - classified->ready_at)
-                                    .count(),
-                                classified->fused_cells > 0);
-        ++windows;
-      }
-    }
-    return grpc::Status::OK;
-  };
-  const grpc::Status status = run();
-  metrics_.streamClosed(!status.ok());
-  log(status.ok() ? LogLevel::kInfo : LogLevel::kWarning, "stream_closed",
-      {{"rover", session.roverId()},
-       {"peer", context->peer()},
-       {"windows", windows},
-       {"seconds",
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - t_open).count()},
-       {"status", status.ok() ? "OK" : std::to_string(status.error_code())},
-       {"message", status.error_message()}});
-  return status;
+grpc::ServerBidiReactor<v1::TelemetryChunk, v1::TerrainEstimate>*
+TerrainAdvisorService::StreamTelemetry(grpc::CallbackServerContext* context) {
+  return new TelemetryStream(context, {models_.get(), batcher_.get(), &metrics_, log_.get(),
+                                       map_->frame().name()});
 }
 
 grpc::Status TerrainAdvisorService::GetMap(grpc::ServerContext*, const v1::GetMapRequest* request,

@@ -15,13 +15,15 @@ WindowBatcher::WindowBatcher(BatcherOptions options, BatchFuseFn fuse, ServiceMe
 }
 
 WindowBatcher::~WindowBatcher() {
+  std::vector<std::function<void()>> waiters;
   {
     std::lock_guard lock(mutex_);
     stopping_ = true;
+    waiters.swap(room_waiters_);
   }
   work_.notify_all();
-  room_.notify_all();
   for (auto& t : threads_) t.join();
+  for (auto& w : waiters) w();
 }
 
 std::size_t WindowBatcher::queued() const {
@@ -29,33 +31,30 @@ std::size_t WindowBatcher::queued() const {
   return queue_.size();
 }
 
-absl::StatusOr<std::vector<WindowBatcher::Result>> WindowBatcher::submit(
-    std::vector<ReadyWindow> windows, const std::function<bool()>& cancelled) {
-  std::vector<Result> results;
-  results.reserve(windows.size());
-  std::unique_lock lock(mutex_);
-  for (auto& w : windows) {
-    if (queue_.size() >= static_cast<std::size_t>(options_.max_queued_windows)) {
-      if (metrics_) metrics_->queueFullWait();
-      // Wake up now and then to notice a cancelled stream.
-      while (!stopping_ && queue_.size() >= static_cast<std::size_t>(options_.max_queued_windows)) {
-        if (cancelled && cancelled()) {
-          return absl::CancelledError("stream cancelled while waiting for the inference queue");
-        }
-        room_.wait_for(lock, std::chrono::milliseconds(50));
-      }
+void WindowBatcher::enqueue(ReadyWindow window, Completion done) {
+  {
+    std::lock_guard lock(mutex_);
+    if (!stopping_) {
+      queue_.push_back({std::move(window), std::move(done)});
+      work_.notify_one();
+      return;
     }
-    if (stopping_) return absl::UnavailableError("the server is shutting down");
-    Job job{std::move(w), {}};
-    results.push_back(job.done.get_future());
-    queue_.push_back(std::move(job));
-    work_.notify_one();
   }
-  return results;
+  done(absl::UnavailableError("the server is shutting down"));
+}
+
+bool WindowBatcher::waitForRoom(std::function<void()> ready) {
+  std::lock_guard lock(mutex_);
+  if (stopping_ || queue_.size() < static_cast<std::size_t>(options_.max_queued_windows))
+    return false;
+  if (metrics_) metrics_->queueFullWait();
+  room_waiters_.push_back(std::move(ready));
+  return true;
 }
 
 void WindowBatcher::run() {
   std::vector<Job> batch;
+  std::vector<std::function<void()>> waiters;
   for (;;) {
     {
       std::unique_lock lock(mutex_);
@@ -69,15 +68,18 @@ void WindowBatcher::run() {
         batch.push_back(std::move(queue_.front()));
         queue_.pop_front();
       }
+      if (queue_.size() < static_cast<std::size_t>(options_.max_queued_windows))
+        waiters.swap(room_waiters_);
     }
-    room_.notify_all();
+    for (auto& w : waiters) w();
+    waiters.clear();
     process(batch);
   }
 }
 
 void WindowBatcher::process(std::vector<Job>& batch) {
   const auto fail = [&](const absl::Status& s) {
-    for (auto& job : batch) job.done.set_value(s);
+    for (auto& job : batch) job.done(s);
   };
   const auto& model = batch.front().window.model;
   const auto& info = model->bundle->info();
@@ -123,7 +125,7 @@ void WindowBatcher::process(std::vector<Job>& batch) {
     if (!cells.ok()) return fail(cells.status());
     for (std::size_t e = 0; e < entry_of.size(); ++e) out[entry_of[e]].fused_cells = (*cells)[e];
   }
-  for (std::size_t i = 0; i < batch.size(); ++i) batch[i].done.set_value(std::move(out[i]));
+  for (std::size_t i = 0; i < batch.size(); ++i) batch[i].done(std::move(out[i]));
 }
 
 }  // namespace regolith::server

@@ -28,7 +28,10 @@ struct ServiceOptions {
   double default_plan_seconds = 1.0;  // PlanPath's budget when the request leaves it 0
 };
 
-class TerrainAdvisorService final : public v1::TerrainAdvisor::Service {
+// StreamTelemetry runs on gRPC's callback API (no thread per stream, see TelemetryStream);
+// the other methods are synchronous.
+class TerrainAdvisorService final
+    : public v1::TerrainAdvisor::WithCallbackMethod_StreamTelemetry<v1::TerrainAdvisor::Service> {
  public:
   // FailedPrecondition without an active model. `store` (optional) makes every fused estimate
   // durable before it is acknowledged; `snapshots` (optional) keeps named snapshots; `log`
@@ -44,9 +47,8 @@ class TerrainAdvisorService final : public v1::TerrainAdvisor::Service {
   void beginShutdown() { stopping_ = true; }
   const ServiceMetrics& metrics() const { return metrics_; }
 
-  grpc::Status StreamTelemetry(
-      grpc::ServerContext* context,
-      grpc::ServerReaderWriter<v1::TerrainEstimate, v1::TelemetryChunk>* stream) override;
+  grpc::ServerBidiReactor<v1::TelemetryChunk, v1::TerrainEstimate>* StreamTelemetry(
+      grpc::CallbackServerContext* context) override;
   grpc::Status GetMap(grpc::ServerContext* context, const v1::GetMapRequest* request,
                       v1::GetMapResponse* response) override;
   grpc::Status GetMapTile(grpc::ServerContext* context, const v1::GetMapTileRequest* request,

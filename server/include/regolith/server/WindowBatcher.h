@@ -7,16 +7,16 @@
 // Batching costs no waiting: a thread starts as soon as one window is queued, and windows that
 // arrive while it works form the next batch.
 //
-// Backpressure: the queue holds at most `max_queued_windows`. A stream that finds it full
-// waits for room (and stops reading its client's telemetry meanwhile, so gRPC flow control
-// slows that client down); no window is ever dropped. Memory is bounded by the queue, the
-// per-stream window buffers and gRPC's per-message limit.
+// Backpressure: the queue admits windows while it holds fewer than `max_queued_windows`; a
+// stream that finds it full stops reading its client's telemetry (gRPC flow control then slows
+// that client down) until waitForRoom() calls back. No window is ever dropped. Memory stays bounded
+// by the queue (plus at most one chunk's windows per stream), the streams' window buffers and
+// gRPC's message limit.
 
 #include <chrono>
 #include <condition_variable>
 #include <deque>
 #include <functional>
-#include <future>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -66,11 +66,14 @@ class WindowBatcher {
   WindowBatcher(const WindowBatcher&) = delete;
   WindowBatcher& operator=(const WindowBatcher&) = delete;
 
-  using Result = std::future<absl::StatusOr<ClassifiedWindow>>;
-  // Queues the windows in order, waiting for room while the queue is full. Stops waiting when
-  // `cancelled()` says so and returns Cancelled (windows queued before that still complete).
-  absl::StatusOr<std::vector<Result>> submit(std::vector<ReadyWindow> windows,
-                                             const std::function<bool()>& cancelled);
+  using Completion = std::function<void(absl::StatusOr<ClassifiedWindow>)>;
+  // Queues a window without waiting; `done` runs on an inference thread once it is classified
+  // and fused. Callers check hasRoom() first (see Backpressure above).
+  void enqueue(ReadyWindow window, Completion done);
+  // While the queue is full: keeps `ready` and calls it once, on an inference thread, as soon as
+  // there is room (or when the batcher stops), and returns true. With room now: returns false
+  // and never calls it (so a caller may hold its own lock).
+  bool waitForRoom(std::function<void()> ready);
 
   std::size_t queued() const;
   const BatcherOptions& options() const { return options_; }
@@ -78,7 +81,7 @@ class WindowBatcher {
  private:
   struct Job {
     ReadyWindow window;
-    std::promise<absl::StatusOr<ClassifiedWindow>> done;
+    Completion done;
   };
   void run();
   void process(std::vector<Job>& batch);
@@ -87,8 +90,9 @@ class WindowBatcher {
   BatchFuseFn fuse_;
   ServiceMetrics* metrics_;
   mutable std::mutex mutex_;
-  std::condition_variable work_, room_;
+  std::condition_variable work_;
   std::deque<Job> queue_;
+  std::vector<std::function<void()>> room_waiters_;
   bool stopping_ = false;
   std::vector<std::thread> threads_;
 };

@@ -1,0 +1,142 @@
+#include "TelemetryStream.h"
+
+#include "regolith/server/TerrainAdvisorService.h"
+
+namespace regolith::server {
+
+TelemetryStream::TelemetryStream(grpc::CallbackServerContext* context, StreamDependencies deps)
+    : context_(context), deps_(std::move(deps)), session_(deps_.map_frame) {
+  deps_.metrics->streamOpened();
+  Lock lock(mutex_);
+  reading_ = true;
+  StartRead(&chunk_);
+}
+
+void TelemetryStream::OnReadDone(bool ok) {
+  Lock lock(mutex_);
+  reading_ = false;
+  if (!ok) {
+    reads_done_ = true;  // the client half-closed (or went away: OnCancel says so)
+    maybeFinish();
+    return;
+  }
+  if (finished_) return;
+  auto cut = session_.ingest(chunk_, deps_.models->active());
+  if (!cut.ok()) return fail(cut.status());
+  deps_.metrics->samplesIngested(
+      static_cast<std::uint64_t>(std::max(chunk_.imu_size(), chunk_.joints_size())));
+  for (auto& c : *cut) {
+    pending_.push_back({std::move(c.estimate), false, c.window.ready_at});
+    Pending* slot = &pending_.back();
+    ++in_flight_;
+    deps_.batcher->enqueue(std::move(c.window), [this, slot](auto result) {
+      onClassified(slot, std::move(result));
+    });
+  }
+  maybeRead();
+}
+
+void TelemetryStream::onClassified(Pending* pending, absl::StatusOr<ClassifiedWindow> result) {
+  Lock lock(mutex_);
+  --in_flight_;
+  if (!result.ok()) {
+    fail(result.status());
+  } else {
+    completeEstimate(*result, pending->estimate);
+    pending->ready = true;
+    pumpWrites();
+    maybeRead();
+    maybeFinish();
+  }
+  releaseIfDone(lock);
+}
+
+void TelemetryStream::onRoom() {
+  Lock lock(mutex_);
+  waiting_for_room_ = false;
+  maybeRead();
+  releaseIfDone(lock);
+}
+
+void TelemetryStream::pumpWrites() {
+  if (writing_ || finished_ || !error_.ok() || pending_.empty() || !pending_.front().ready) return;
+  writing_ = true;
+  StartWrite(&pending_.front().estimate);
+}
+
+void TelemetryStream::OnWriteDone(bool ok) {
+  Lock lock(mutex_);
+  writing_ = false;
+  if (!ok) {
+    fail(absl::CancelledError("the client went away"));
+    return;
+  }
+  deps_.metrics->windowAnswered(std::chrono::duration<double, std::milli>(
+                                    std::chrono::steady_clock::now() - pending_.front().cut_at)
+                                    .count(),
+                                pending_.front().estimate.fused_cells() > 0);
+  ++windows_written_;
+  pending_.pop_front();
+  pumpWrites();
+  maybeRead();
+  maybeFinish();
+}
+
+void TelemetryStream::maybeRead() {
+  if (reading_ || reads_done_ || finished_ || !error_.ok() || waiting_for_room_) return;
+  if (pending_.size() >= kMaxPendingEstimates) return;  // OnWriteDone reads on
+  if (deps_.batcher->waitForRoom([this] { onRoom(); })) {
+    waiting_for_room_ = true;
+    return;
+  }
+  reading_ = true;
+  StartRead(&chunk_);
+}
+
+void TelemetryStream::fail(absl::Status status) {
+  if (error_.ok()) error_ = std::move(status);
+  maybeFinish();
+}
+
+void TelemetryStream::maybeFinish() {
+  if (finished_ || writing_) return;  // a write in flight finishes first (OnWriteDone)
+  if (!error_.ok()) {
+    finished_ = true;
+    Finish(toGrpc(error_));
+  } else if (reads_done_ && in_flight_ == 0 && pending_.empty()) {
+    finished_ = true;
+    Finish(grpc::Status::OK);
+  }
+}
+
+void TelemetryStream::OnCancel() {
+  Lock lock(mutex_);
+  fail(absl::CancelledError("stream cancelled by the client"));
+}
+
+void TelemetryStream::OnDone() {
+  Lock lock(mutex_);
+  done_ = true;
+  const bool failed = !error_.ok();
+  deps_.metrics->streamClosed(failed);
+  if (deps_.log) {
+    deps_.log->log(
+        failed ? LogLevel::kWarning : LogLevel::kInfo, "stream_closed",
+        {{"rover", session_.roverId()},
+         {"peer", context_->peer()},
+         {"windows", windows_written_},
+         {"seconds",
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - opened_).count()},
+         {"status", failed ? absl::StatusCodeToString(error_.code()) : std::string("OK")},
+         {"message", std::string(error_.message())}});
+  }
+  releaseIfDone(lock);
+}
+
+void TelemetryStream::releaseIfDone(Lock& lock) {
+  const bool release = done_ && in_flight_ == 0 && !waiting_for_room_;
+  lock.unlock();
+  if (release) delete this;
+}
+
+}  // namespace regolith::server

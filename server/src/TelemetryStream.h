@@ -1,0 +1,79 @@
+#pragma once
+// StreamTelemetry as a gRPC callback reactor: no thread per stream. Reads, inference and writes
+// overlap: the next chunk is read while the last one's windows are classified, and estimates go
+// out in window order as they complete.
+//
+// Flow control, per stream: at most kMaxPendingEstimates estimates cut but not yet written;
+// beyond that (a client that does not read its estimates) the stream stops reading until its
+// writes drain, so a slow consumer holds back only itself. Globally: the WindowBatcher's bounded
+// queue (see WindowBatcher.h).
+
+#include <grpcpp/grpcpp.h>
+
+#include <deque>
+#include <memory>
+#include <mutex>
+
+#include "regolith/server/EventLog.h"
+#include "regolith/server/ModelRegistry.h"
+#include "regolith/server/ServiceMetrics.h"
+#include "regolith/server/TelemetrySession.h"
+#include "regolith/server/WindowBatcher.h"
+#include "regolith/v1/terrain_advisor.pb.h"
+
+namespace regolith::server {
+
+struct StreamDependencies {
+  ModelRegistry* models;
+  WindowBatcher* batcher;
+  ServiceMetrics* metrics;
+  EventLog* log;  // may be null
+  std::string map_frame;
+};
+
+class TelemetryStream final
+    : public grpc::ServerBidiReactor<v1::TelemetryChunk, v1::TerrainEstimate> {
+ public:
+  static constexpr std::size_t kMaxPendingEstimates = 64;
+
+  // Deletes itself once gRPC is done with it and no window of it is still being classified.
+  TelemetryStream(grpc::CallbackServerContext* context, StreamDependencies deps);
+
+  void OnReadDone(bool ok) override;
+  void OnWriteDone(bool ok) override;
+  void OnCancel() override;
+  void OnDone() override;
+
+ private:
+  struct Pending {
+    v1::TerrainEstimate estimate;
+    bool ready = false;
+    std::chrono::steady_clock::time_point cut_at;
+  };
+  using Lock = std::unique_lock<std::mutex>;
+
+  void onClassified(Pending* pending, absl::StatusOr<ClassifiedWindow> result);
+  void onRoom();
+  // Each of these expects the lock held.
+  void pumpWrites();
+  void maybeRead();
+  void maybeFinish();
+  void fail(absl::Status status);
+  // Unlocks; deletes this when nothing refers to it any more.
+  void releaseIfDone(Lock& lock);
+
+  grpc::CallbackServerContext* context_;
+  StreamDependencies deps_;
+  std::mutex mutex_;
+  TelemetrySession session_;
+  v1::TelemetryChunk chunk_;
+  std::deque<Pending> pending_;  // stable addresses on push_back / pop_front
+  std::size_t in_flight_ = 0;    // windows in the batcher
+  bool reading_ = false, writing_ = false, reads_done_ = false;
+  bool waiting_for_room_ = false, finished_ = false, done_ = false;
+  absl::Status error_;
+  std::uint64_t windows_written_ = 0;
+  std::chrono::steady_clock::time_point opened_ = std::chrono::steady_clock::now();
+};
+
+}  // namespace regolith::server
