@@ -28,7 +28,7 @@ regolith_test(sim_test
   SOURCES sim/SimulatorTest.cpp
   LIBS regolith_sim)
 regolith_test(e2e_test
-  SOURCES e2e/EndToEndTest.cpp
+  SOURCES e2e/EndToEndTest.cpp e2e/FleetTest.cpp
   LIBS regolith_clients regolith_planner)
 target_compile_definitions(e2e_test PRIVATE REGOLITH_SERVER_BINARY="$<TARGET_FILE:regolith-server>")
 add_dependencies(e2e_test regolith-server)

@@ -155,7 +155,8 @@ absl::StatusOr<nlohmann::json> runLoadTest(const LoadTestOptions& o, std::ostrea
 
   auto info = client.info();
   if (!info.ok()) return info.status();
-  const double step_s = info->model().step_samples() / std::max(1.0, info->model().sample_rate_hz());
+  const double step_s =
+      info->model().step_samples() / std::max(1.0, info->model().sample_rate_hz());
   progress << absl::StrFormat("model %s: window %d, step %d samples (%.2f s)\n",
                               info->model().name(), info->model().window_samples(),
                               info->model().step_samples(), step_s);

@@ -293,8 +293,9 @@ absl::StatusOr<v1::ServerMetrics> RegolithClient::metrics(double timeout_s) {
 
 absl::Status RegolithClient::watchMap(const v1::WatchMapRequest& request,
                                       const std::function<bool(const v1::MapUpdate&)>& on_update,
-                                      double max_seconds) {
-  grpc::ClientContext ctx;
+                                      double max_seconds, WatchControl* control) {
+  grpc::ClientContext own;
+  grpc::ClientContext& ctx = control ? control->context_ : own;
   if (max_seconds > 0) ctx.set_deadline(deadlineIn(max_seconds));
   auto reader = stub_->WatchMap(&ctx, request);
   v1::MapUpdate update;
@@ -307,7 +308,9 @@ absl::Status RegolithClient::watchMap(const v1::WatchMapRequest& request,
     }
   }
   const grpc::Status s = reader->Finish();
-  if (stopped && s.error_code() == grpc::StatusCode::CANCELLED) return absl::OkStatus();
+  if ((stopped || (control && control->cancelled_)) &&
+      s.error_code() == grpc::StatusCode::CANCELLED)
+    return absl::OkStatus();
   if (max_seconds > 0 && s.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED)
     return absl::OkStatus();
   return fromGrpc(s);

@@ -29,9 +29,8 @@ void TelemetryStream::OnReadDone(bool ok) {
     pending_.push_back({std::move(c.estimate), false, c.window.ready_at});
     Pending* slot = &pending_.back();
     ++in_flight_;
-    deps_.batcher->enqueue(std::move(c.window), [this, slot](auto result) {
-      onClassified(slot, std::move(result));
-    });
+    deps_.batcher->enqueue(std::move(c.window),
+                           [this, slot](auto result) { onClassified(slot, std::move(result)); });
   }
   maybeRead();
 }

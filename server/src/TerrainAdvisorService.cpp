@@ -6,11 +6,11 @@
 #include <fstream>
 #include <random>
 
+#include "TelemetryStream.h"
 #include "absl/strings/str_cat.h"
 #include "regolith/mapping/Export.h"
 #include "regolith/planner/RoutePlanner.h"
 #include "regolith/server/Conversions.h"
-#include "TelemetryStream.h"
 
 namespace regolith::server {
 namespace {
@@ -107,8 +107,8 @@ absl::StatusOr<std::unique_ptr<TerrainAdvisorService>> TerrainAdvisorService::cr
 
 grpc::ServerBidiReactor<v1::TelemetryChunk, v1::TerrainEstimate>*
 TerrainAdvisorService::StreamTelemetry(grpc::CallbackServerContext* context) {
-  return new TelemetryStream(context, {models_.get(), batcher_.get(), &metrics_, log_.get(),
-                                       map_->frame().name()});
+  return new TelemetryStream(
+      context, {models_.get(), batcher_.get(), &metrics_, log_.get(), map_->frame().name()});
 }
 
 grpc::Status TerrainAdvisorService::GetMap(grpc::ServerContext*, const v1::GetMapRequest* request,

@@ -2,6 +2,8 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <algorithm>
+#include <cstdlib>
 #include <sstream>
 
 namespace regolith::server {
@@ -37,7 +39,7 @@ void collect(const YAML::Node& node, std::vector<std::string> parents,
   }
 }
 
-std::string quoted(const std::string& s) {
+std::string yamlQuoted(const std::string& s) {
   YAML::Emitter e;
   e << YAML::DoubleQuoted << s;
   return e.c_str();
@@ -67,7 +69,9 @@ std::string YamlConfig::to_config(const CLI::App* app, bool default_also, bool w
     out << "# Every option of the command line; flags given there override this file.\n\n";
   }
   for (const CLI::Option* opt : app->get_options({})) {
-    if (opt->get_lnames().empty() || !opt->get_configurable()) continue;
+    if (opt->get_lnames().empty() || !opt->get_configurable() || opt == app->get_config_ptr() ||
+        opt == app->get_help_ptr())
+      continue;
     const std::string name = opt->get_lnames().front();
     std::vector<std::string> values = opt->reduced_results();
     if (values.empty() && default_also && !opt->get_default_str().empty()) {
@@ -83,10 +87,15 @@ std::string YamlConfig::to_config(const CLI::App* app, bool default_also, bool w
       out << prefix << "# " << name << ":\n";
     } else if (list) {
       std::vector<std::string> items;
-      for (const auto& v : values) {
+      for (auto v : values) {
+        v.erase(std::remove_if(v.begin(), v.end(), [](char c) { return c == '[' || c == ']'; }),
+                v.end());
         std::stringstream ss(v);
         std::string part;
-        while (std::getline(ss, part, ',')) items.push_back(part);
+        while (std::getline(ss, part, ',')) {
+          part.erase(0, part.find_first_not_of(' '));
+          items.push_back(part);
+        }
       }
       out << prefix << name << ": [";
       for (std::size_t i = 0; i < items.size(); ++i) out << (i ? ", " : "") << items[i];
@@ -95,7 +104,10 @@ std::string YamlConfig::to_config(const CLI::App* app, bool default_also, bool w
       out << prefix << name << ": " << (values[0] == "0" || values[0] == "false" ? "false" : "true")
           << "\n";
     } else {
-      out << prefix << name << ": " << quoted(values[0]) << "\n";
+      char* end = nullptr;
+      std::strtod(values[0].c_str(), &end);
+      const bool number = !values[0].empty() && end && *end == '\0';
+      out << prefix << name << ": " << (number ? values[0] : yamlQuoted(values[0])) << "\n";
     }
     if (write_description) out << "\n";
   }

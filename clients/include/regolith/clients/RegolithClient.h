@@ -4,6 +4,7 @@
 
 #include <grpcpp/grpcpp.h>
 
+#include <atomic>
 #include <functional>
 #include <memory>
 #include <string>
@@ -23,6 +24,20 @@ absl::Status fromGrpc(const grpc::Status& status);
 // telemetry chunks of `chunk_samples` samples each. NotFound names a missing column.
 absl::StatusOr<std::vector<v1::TelemetryChunk>> chunksFromRecording(
     const classifier::Recording& log, const std::string& rover_id, int wheels, int chunk_samples);
+
+// Ends a running watchMap from another thread.
+class WatchControl {
+ public:
+  void cancel() {
+    cancelled_ = true;
+    context_.TryCancel();
+  }
+
+ private:
+  friend class RegolithClient;
+  grpc::ClientContext context_;
+  std::atomic<bool> cancelled_{false};
+};
 
 struct StreamOptions {
   double speed = 0;  // 1 = the log's own pace, 2 = twice as fast, 0 = as fast as possible
@@ -66,11 +81,12 @@ class RegolithClient {
 
   absl::StatusOr<v1::GetMapResponse> getMapTile(const v1::GetMapTileRequest& request,
                                                 double timeout_s = 30);
-  // Calls `on_update` for every update until it returns false, the server ends the watch, or
-  // `max_seconds` pass (0: no limit); the last two end with OK.
+  // Calls `on_update` for every update until it returns false, `control->cancel()` is called
+  // (from any thread), the server ends the watch, or `max_seconds` pass (0: no limit); all of
+  // these end with OK.
   absl::Status watchMap(const v1::WatchMapRequest& request,
                         const std::function<bool(const v1::MapUpdate&)>& on_update,
-                        double max_seconds = 0);
+                        double max_seconds = 0, WatchControl* control = nullptr);
   absl::StatusOr<v1::ResetMapResponse> resetMap(double timeout_s = 60);
   absl::StatusOr<v1::ListModelsResponse> listModels(double timeout_s = 30);
   absl::StatusOr<v1::ModelInfo> loadModel(const std::string& name, double timeout_s = 60);
