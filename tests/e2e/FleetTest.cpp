@@ -307,6 +307,41 @@ TEST_F(Fleet, ASlowConsumerHoldsBackOnlyItself) {
   EXPECT_EQ(m->inference_queue_depth(), 0u);
 }
 
+TEST_F(Fleet, SigtermDrainsStreamsAndKeepsEveryAcknowledgedEstimate) {
+  const auto data = *dir_ / "drain-data";
+  auto args = serverArgs(false);
+  args.insert(args.end(), {"--data-dir", data.string(), "--shutdown-grace", "1"});
+  auto server = clients::ServerProcess::start(REGOLITH_SERVER_BINARY, args,
+                                              (*dir_ / "server-drain").string());
+  ASSERT_TRUE(server.ok()) << server.status();
+  clients::RegolithClient c((*server)->address());
+  ASSERT_TRUE(c.waitReady(10).ok());
+  std::atomic<int> acknowledged_fused{0};
+  std::promise<void> some;
+  std::atomic<bool> signalled{false};
+  auto streamed = std::async(std::launch::async, [&] {
+    return c.stream(chunks("draining", 3), {20.0}, [&](const v1::TerrainEstimate& e) {
+      if (e.fused_cells() > 0) ++acknowledged_fused;
+      if (acknowledged_fused == 5 && !signalled.exchange(true)) some.set_value();
+    });
+  });
+  some.get_future().wait();
+  auto code = (*server)->stop(20);  // SIGTERM mid-stream
+  ASSERT_TRUE(code.ok()) << code.status();
+  EXPECT_EQ(*code, 0) << "no clean exit after SIGTERM";
+  // The stream was cut short by the shutdown, not by an error of its own.
+  const auto result = streamed.get();
+  if (!result.ok()) {
+    EXPECT_TRUE(result.status().code() == absl::StatusCode::kCancelled ||
+                result.status().code() == absl::StatusCode::kUnavailable)
+        << result.status();
+  }
+  auto store = mapping::MapStore::open((data / "map.sqlite").string());
+  ASSERT_TRUE(store.ok()) << store.status();
+  EXPECT_EQ(*(*store)->integrityCheck(), "ok");
+  EXPECT_GE(static_cast<int>(*(*store)->count()), acknowledged_fused.load());
+}
+
 TEST_F(Fleet, TilesAndDeadlines) {
   v1::GetMapTileRequest tile;
   tile.set_tile_size_cells(64);
