@@ -41,6 +41,7 @@ find_package(GDAL CONFIG REQUIRED)
 find_package(PROJ CONFIG REQUIRED)
 find_package(SQLite3 REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
+find_package(OpenSSL REQUIRED)
 
 # OMPL ships no imported target: wrap its variables once so modules link a target.
 add_library(regolith_ompl INTERFACE)

@@ -14,6 +14,7 @@ PACKAGES=(
   libgdal-dev gdal-bin libproj-dev proj-data libsqlite3-dev sqlite3
   libeigen3-dev libyaml-cpp-dev libcli11-dev libspdlog-dev libabsl-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  openssl libssl-dev
 )
 if [ "${1:-}" = "--python-bench" ]; then
   PACKAGES+=(python3-torch)

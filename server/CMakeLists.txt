@@ -1,4 +1,5 @@
 add_library(regolith_server STATIC
+  src/Auth.cpp
   src/Conversions.cpp
   src/EventLog.cpp
   src/MapWatch.cpp
@@ -13,7 +14,7 @@ target_include_directories(regolith_server PUBLIC include)
 target_link_libraries(regolith_server
   PUBLIC regolith_proto regolith_classifier regolith_mapping regolith_planner
          nlohmann_json::nlohmann_json CLI11::CLI11
-  PRIVATE absl::strings absl::time yaml-cpp)
+  PRIVATE absl::strings absl::time yaml-cpp OpenSSL::Crypto)
 regolith_target(regolith_server)
 
 add_executable(regolith-server src/main.cpp)

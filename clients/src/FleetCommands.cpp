@@ -16,8 +16,8 @@
 #include "regolith/sim/Site.h"
 
 namespace regolith::clients {
-std::string defaultServerAddress(int argc, char** argv) {
-  if (const char* env = std::getenv("REGOLITH_SERVER"); env && *env) return env;
+void connectionDefaults(int argc, char** argv, std::string& server, ConnectionOptions& o) {
+  server = "127.0.0.1:50051";
   std::string config;
   if (const char* env = std::getenv("REGOLITH_CONFIG"); env && *env) config = env;
   for (int i = 1; i + 1 < argc; ++i) {
@@ -26,16 +26,37 @@ std::string defaultServerAddress(int argc, char** argv) {
   if (!config.empty()) {
     try {
       const YAML::Node root = YAML::LoadFile(config);
-      if (root["server"]) return root["server"].as<std::string>();
+      const auto read = [&](const char* key, std::string& out) {
+        if (root[key]) out = root[key].as<std::string>();
+      };
+      read("server", server);
+      read("token", o.token);
+      read("tls_ca", o.tls_ca_file);
+      read("tls_cert", o.tls_cert_file);
+      read("tls_key", o.tls_key_file);
+      read("tls_server_name", o.tls_server_name);
     } catch (const YAML::Exception& e) {
       std::cerr << "regolith: config " << config << ": " << e.what() << " (ignored)\n";
     }
   }
-  return "127.0.0.1:50051";
+  if (const char* env = std::getenv("REGOLITH_SERVER"); env && *env) server = env;
+  if (const char* env = std::getenv("REGOLITH_TOKEN"); env && *env) o.token = env;
 }
 
-FleetCommands::FleetCommands(CLI::App& app, std::string& server, std::string& json_path)
-    : server_(server), json_path_(json_path) {
+void addConnectionFlags(CLI::App* command, std::string& server, ConnectionOptions& o) {
+  command->add_option("--server", server, "server address host:port ($REGOLITH_SERVER)")
+      ->capture_default_str();
+  command->add_option("--token", o.token, "bearer token ($REGOLITH_TOKEN; better: the config)");
+  command->add_option("--tls-ca", o.tls_ca_file, "CA certificate (PEM): connect with TLS");
+  command->add_option("--tls-cert", o.tls_cert_file, "client certificate (PEM), mutual TLS");
+  command->add_option("--tls-key", o.tls_key_file, "client private key (PEM), mutual TLS");
+  command->add_option("--tls-server-name", o.tls_server_name,
+                      "name to expect in the server's certificate (default: the host)");
+}
+
+FleetCommands::FleetCommands(CLI::App& app, std::string& server,
+                             const ConnectionOptions& connection, std::string& json_path)
+    : server_(server), connection_(connection), json_path_(json_path) {
   models_ = app.add_subcommand("models", "the server's model library");
   models_->require_subcommand(1);
   models_list_ = models_->add_subcommand("list", "bundles in the server's --model-dir");
@@ -76,8 +97,6 @@ FleetCommands::FleetCommands(CLI::App& app, std::string& server, std::string& js
 
   loadtest_ = app.add_subcommand(
       "loadtest", "N simulated rovers at 100 Hz against one server: latency, drops, throughput");
-  loadtest_->add_option("--server", load_.server,
-                        "server address (default: start one on loopback)");
   loadtest_->add_option("--model", load_.model_dir,
                         "bundle for the started server (default: train the demo's model)");
   loadtest_->add_option("--rovers", rovers_text_, "rover counts, e.g. 50,100,200 (one run each)")
@@ -95,7 +114,7 @@ FleetCommands::FleetCommands(CLI::App& app, std::string& server, std::string& js
 }
 
 std::vector<CLI::App*> FleetCommands::clientCommands() const {
-  return {models_list_, models_load_, metrics_, watch_, reset_, stream_};
+  return {models_list_, models_load_, metrics_, watch_, reset_, stream_, loadtest_};
 }
 
 int FleetCommands::run() {
@@ -105,6 +124,9 @@ int FleetCommands::run() {
   if (*reset_) return runReset();
   if (*stream_) return runStream();
   if (*loadtest_) {
+    load_.connection = connection_;
+    // Without --server the load test starts its own server on loopback.
+    load_.server = loadtest_->count("--server") ? server_ : std::string();
     load_.rovers.clear();
     for (absl::string_view part : absl::StrSplit(rovers_text_, ',')) {
       int n = 0;
@@ -126,7 +148,7 @@ int FleetCommands::run() {
 }
 
 int FleetCommands::runModels() {
-  RegolithClient client(server_);
+  RegolithClient client(server_, connection_);
   if (*models_load_) {
     auto m = client.loadModel(model_name_);
     if (!m.ok()) return report(m.status(), "models load");
@@ -151,7 +173,7 @@ int FleetCommands::runModels() {
 }
 
 int FleetCommands::runMetrics() {
-  RegolithClient client(server_);
+  RegolithClient client(server_, connection_);
   auto m = client.metrics();
   if (!m.ok()) return report(m.status(), "metrics");
   std::cout << absl::StrFormat(
@@ -175,7 +197,7 @@ int FleetCommands::runMetrics() {
 }
 
 int FleetCommands::runWatch() {
-  RegolithClient client(server_);
+  RegolithClient client(server_, connection_);
   v1::WatchMapRequest request;
   request.set_interval_ms(static_cast<std::uint32_t>(std::max(0, watch_interval_ms_)));
   request.set_tile_size_cells(static_cast<std::uint32_t>(std::max(0, watch_tile_cells_)));
@@ -221,7 +243,7 @@ int FleetCommands::runReset() {
                       "(save a snapshot first with `regolith map save NAME`)"),
                   "map reset");
   }
-  RegolithClient client(server_);
+  RegolithClient client(server_, connection_);
   auto r = client.resetMap();
   if (!r.ok()) return report(r.status(), "map reset");
   std::cout << absl::StrFormat("map reset: version %d, %d stored observations deleted\n",
@@ -230,7 +252,7 @@ int FleetCommands::runReset() {
 }
 
 int FleetCommands::runStream() {
-  RegolithClient client(server_);
+  RegolithClient client(server_, connection_);
   auto info = client.info();
   if (!info.ok()) return report(info.status(), "stream");
   const auto& g = info->map().geometry();

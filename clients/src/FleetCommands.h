@@ -7,17 +7,23 @@
 #include <vector>
 
 #include "regolith/clients/LoadTest.h"
+#include "regolith/clients/RegolithClient.h"
 
 namespace regolith::clients {
 
-// The server address default: $REGOLITH_SERVER, else `server:` from the client config file
-// (--config FILE on the command line or $REGOLITH_CONFIG), else 127.0.0.1:50051.
-std::string defaultServerAddress(int argc, char** argv);
+// Connection defaults, from the client config file (--config FILE on the command line, or
+// $REGOLITH_CONFIG; keys server, token, tls_ca, tls_cert, tls_key, tls_server_name), then the
+// environment ($REGOLITH_SERVER, $REGOLITH_TOKEN); flags override both. Address default:
+// 127.0.0.1:50051.
+void connectionDefaults(int argc, char** argv, std::string& server, ConnectionOptions& options);
+// --server, --token and the TLS flags on a client command.
+void addConnectionFlags(CLI::App* command, std::string& server, ConnectionOptions& options);
 
 class FleetCommands {
  public:
   // `server` and `json_path` are shared with the other commands' flags.
-  FleetCommands(CLI::App& app, std::string& server, std::string& json_path);
+  FleetCommands(CLI::App& app, std::string& server, const ConnectionOptions& connection,
+                std::string& json_path);
   // Subcommands whose `--server` the caller adds with the others'.
   std::vector<CLI::App*> clientCommands() const;
   // The exit code of the command that ran, or -1 when none of these did.
@@ -31,6 +37,7 @@ class FleetCommands {
   int runStream();
 
   std::string& server_;
+  const ConnectionOptions& connection_;
   std::string& json_path_;
   CLI::App *models_ = nullptr, *models_list_ = nullptr, *models_load_ = nullptr;
   CLI::App *metrics_ = nullptr, *watch_ = nullptr, *reset_ = nullptr, *stream_ = nullptr;

@@ -40,13 +40,13 @@ double percentile(std::vector<double>& v, double q) {
 }
 
 // One rover: a writer thread paces the chunks, this thread reads the estimates.
-RoverOutcome driveRover(v1::TerrainAdvisor::Stub& stub,
-                        const std::vector<v1::TelemetryChunk>& chunks,
+RoverOutcome driveRover(RegolithClient& client, const std::vector<v1::TelemetryChunk>& chunks,
                         const std::vector<std::int64_t>& chunk_last_ns, const std::string& rover_id,
                         double speed, Clock::time_point start) {
   RoverOutcome out;
   grpc::ClientContext ctx;
-  auto rw = stub.StreamTelemetry(&ctx);
+  client.authorize(ctx);
+  auto rw = client.stub().StreamTelemetry(&ctx);
   std::vector<Clock::time_point> sent(chunks.size());
   std::atomic<std::size_t> sent_count{0};
   std::thread writer([&] {
@@ -150,7 +150,7 @@ absl::StatusOr<nlohmann::json> runLoadTest(const LoadTestOptions& o, std::ostrea
     address = server->address();
     progress << "server on " << address << " (" << absl::StrJoin(args, " ") << ")\n";
   }
-  RegolithClient client(address);
+  RegolithClient client(address, o.connection);
   if (auto s = client.waitReady(30); !s.ok()) return s;
 
   auto info = client.info();
@@ -163,7 +163,7 @@ absl::StatusOr<nlohmann::json> runLoadTest(const LoadTestOptions& o, std::ostrea
 
   // Reference: what one rover alone gets for this telemetry, as fast as possible.
   const auto reference =
-      driveRover(client.stub(), *chunks, last_ns, "loadtest-reference", 0, Clock::now());
+      driveRover(client, *chunks, last_ns, "loadtest-reference", 0, Clock::now());
   if (!reference.status.ok()) return reference.status;
   progress << "reference stream: " << reference.windows << " windows per rover\n";
 
@@ -179,7 +179,9 @@ absl::StatusOr<nlohmann::json> runLoadTest(const LoadTestOptions& o, std::ostrea
     // Channels: a few rovers per HTTP/2 connection, as separate rovers would have their own.
     std::vector<std::unique_ptr<RegolithClient>> clients;
     for (int i = 0; i < (n + 7) / 8; ++i) {
-      clients.push_back(std::make_unique<RegolithClient>(address, /*own_connection=*/true));
+      ConnectionOptions own = o.connection;
+      own.own_connection = true;
+      clients.push_back(std::make_unique<RegolithClient>(address, own));
     }
     // Independent rovers: start times spread evenly over one window step, so their windows
     // complete at different moments (as rovers that set out at different times would).
@@ -189,8 +191,8 @@ absl::StatusOr<nlohmann::json> runLoadTest(const LoadTestOptions& o, std::ostrea
       threads.emplace_back([&, i] {
         const auto phase = std::chrono::microseconds(
             o.speed > 0 ? static_cast<std::int64_t>(period_s * 1e6 * i / n) : 0);
-        outcomes[i] = driveRover(clients[i / 8]->stub(), *chunks, last_ns,
-                                 absl::StrCat("rover-", i), o.speed, start + phase);
+        outcomes[i] = driveRover(*clients[i / 8], *chunks, last_ns, absl::StrCat("rover-", i),
+                                 o.speed, start + phase);
       });
     }
     for (auto& t : threads) t.join();

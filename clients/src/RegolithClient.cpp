@@ -71,19 +71,66 @@ absl::StatusOr<std::vector<v1::TelemetryChunk>> chunksFromRecording(
 }
 
 namespace {
-std::shared_ptr<grpc::Channel> makeChannel(const std::string& address, bool own_connection) {
-  grpc::ChannelArguments args;
-  // Channels to one address share a connection unless each keeps its own subchannels.
-  if (own_connection) args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
-  return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
+
+absl::StatusOr<std::string> readFile(const std::string& path, const char* what) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::NotFoundError(absl::StrCat(what, ": cannot read ", path));
+  return std::string((std::istreambuf_iterator<char>(in)), {});
 }
+
 }  // namespace
 
+absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> channelCredentials(
+    const ConnectionOptions& o) {
+  if (o.tls_ca_file.empty()) {
+    if (!o.tls_cert_file.empty() || !o.tls_key_file.empty()) {
+      return absl::InvalidArgumentError("--tls-cert/--tls-key need --tls-ca (the server's CA)");
+    }
+    return grpc::InsecureChannelCredentials();
+  }
+  grpc::SslCredentialsOptions ssl;
+  auto ca = readFile(o.tls_ca_file, "--tls-ca");
+  if (!ca.ok()) return ca.status();
+  ssl.pem_root_certs = std::move(*ca);
+  if (!o.tls_cert_file.empty() || !o.tls_key_file.empty()) {
+    auto cert = readFile(o.tls_cert_file, "--tls-cert");
+    if (!cert.ok()) return cert.status();
+    auto key = readFile(o.tls_key_file, "--tls-key");
+    if (!key.ok()) return key.status();
+    ssl.pem_cert_chain = std::move(*cert);
+    ssl.pem_private_key = std::move(*key);
+  }
+  return grpc::SslCredentials(ssl);
+}
+
 RegolithClient::RegolithClient(const std::string& address, bool own_connection)
-    : channel_(makeChannel(address, own_connection)),
-      stub_(v1::TerrainAdvisor::NewStub(channel_)),
-      health_(grpc::health::v1::Health::NewStub(channel_)),
-      reflection_(grpc::reflection::v1alpha::ServerReflection::NewStub(channel_)) {}
+    : RegolithClient(address, [&] {
+        ConnectionOptions o;
+        o.own_connection = own_connection;
+        return o;
+      }()) {}
+
+RegolithClient::RegolithClient(const std::string& address, const ConnectionOptions& options)
+    : token_(options.token) {
+  grpc::ChannelArguments args;
+  // Channels to one address share a connection unless each keeps its own subchannels.
+  if (options.own_connection) args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
+  if (!options.tls_server_name.empty()) args.SetSslTargetNameOverride(options.tls_server_name);
+  auto credentials = channelCredentials(options);
+  // Bad TLS files surface on the first call, with the reason, rather than as a crash here.
+  if (!credentials.ok()) {
+    setup_error_ = credentials.status();
+    credentials = grpc::InsecureChannelCredentials();
+  }
+  channel_ = grpc::CreateCustomChannel(address, *credentials, args);
+  stub_ = v1::TerrainAdvisor::NewStub(channel_);
+  health_ = grpc::health::v1::Health::NewStub(channel_);
+  reflection_ = grpc::reflection::v1alpha::ServerReflection::NewStub(channel_);
+}
+
+void RegolithClient::authorize(grpc::ClientContext& context) const {
+  if (!token_.empty()) context.AddMetadata("authorization", "Bearer " + token_);
+}
 
 absl::Status RegolithClient::waitReady(double timeout_s) {
   const auto deadline = deadlineIn(timeout_s);
@@ -102,6 +149,8 @@ absl::Status RegolithClient::waitReady(double timeout_s) {
 absl::StatusOr<grpc::health::v1::HealthCheckResponse::ServingStatus> RegolithClient::health(
     const std::string& service, double timeout_s) {
   grpc::ClientContext ctx;
+  authorize(ctx);
+  if (!setup_error_.ok()) return setup_error_;
   ctx.set_deadline(deadlineIn(timeout_s));
   grpc::health::v1::HealthCheckRequest request;
   request.set_service(service);
@@ -112,6 +161,8 @@ absl::StatusOr<grpc::health::v1::HealthCheckResponse::ServingStatus> RegolithCli
 
 absl::StatusOr<std::vector<std::string>> RegolithClient::listServices(double timeout_s) {
   grpc::ClientContext ctx;
+  authorize(ctx);
+  if (!setup_error_.ok()) return setup_error_;
   ctx.set_deadline(deadlineIn(timeout_s));
   auto stream = reflection_->ServerReflectionInfo(&ctx);
   grpc::reflection::v1alpha::ServerReflectionRequest request;
@@ -129,6 +180,8 @@ absl::StatusOr<std::vector<std::string>> RegolithClient::listServices(double tim
 
 absl::StatusOr<v1::ServerInfo> RegolithClient::info(double timeout_s) {
   grpc::ClientContext ctx;
+  authorize(ctx);
+  if (!setup_error_.ok()) return setup_error_;
   ctx.set_deadline(deadlineIn(timeout_s));
   v1::ServerInfo out;
   if (auto s = fromGrpc(stub_->GetServerInfo(&ctx, v1::GetServerInfoRequest(), &out)); !s.ok())
@@ -139,6 +192,8 @@ absl::StatusOr<v1::ServerInfo> RegolithClient::info(double timeout_s) {
 absl::StatusOr<v1::PlanRoutesResponse> RegolithClient::planRoutes(
     const v1::PlanRoutesRequest& request, double timeout_s) {
   grpc::ClientContext ctx;
+  authorize(ctx);
+  if (!setup_error_.ok()) return setup_error_;
   ctx.set_deadline(deadlineIn(timeout_s));
   v1::PlanRoutesResponse out;
   if (auto s = fromGrpc(stub_->PlanRoutes(&ctx, request, &out)); !s.ok()) return s;
@@ -148,6 +203,8 @@ absl::StatusOr<v1::PlanRoutesResponse> RegolithClient::planRoutes(
 absl::StatusOr<v1::SnapshotInfo> RegolithClient::saveSnapshot(const std::string& name,
                                                               bool overwrite, double timeout_s) {
   grpc::ClientContext ctx;
+  authorize(ctx);
+  if (!setup_error_.ok()) return setup_error_;
   ctx.set_deadline(deadlineIn(timeout_s));
   v1::SaveSnapshotRequest req;
   req.set_name(name);
@@ -159,6 +216,8 @@ absl::StatusOr<v1::SnapshotInfo> RegolithClient::saveSnapshot(const std::string&
 
 absl::StatusOr<v1::ListSnapshotsResponse> RegolithClient::listSnapshots(double timeout_s) {
   grpc::ClientContext ctx;
+  authorize(ctx);
+  if (!setup_error_.ok()) return setup_error_;
   ctx.set_deadline(deadlineIn(timeout_s));
   v1::ListSnapshotsResponse out;
   if (auto s = fromGrpc(stub_->ListSnapshots(&ctx, v1::ListSnapshotsRequest(), &out)); !s.ok())
@@ -170,6 +229,8 @@ absl::StatusOr<std::vector<v1::TerrainEstimate>> RegolithClient::stream(
     const std::vector<v1::TelemetryChunk>& chunks, const StreamOptions& options,
     const std::function<void(const v1::TerrainEstimate&)>& on_estimate) {
   grpc::ClientContext ctx;
+  authorize(ctx);
+  if (!setup_error_.ok()) return setup_error_;
   auto rw = stub_->StreamTelemetry(&ctx);
   // Writes on their own thread so estimates are read while chunks still go out.
   std::thread writer([&] {
@@ -201,6 +262,8 @@ absl::StatusOr<std::vector<v1::TerrainEstimate>> RegolithClient::stream(
 absl::StatusOr<v1::GetMapResponse> RegolithClient::getMap(const v1::GetMapRequest& request,
                                                           double timeout_s) {
   grpc::ClientContext ctx;
+  authorize(ctx);
+  if (!setup_error_.ok()) return setup_error_;
   ctx.set_deadline(deadlineIn(timeout_s));
   v1::GetMapResponse out;
   if (auto s = fromGrpc(stub_->GetMap(&ctx, request, &out)); !s.ok()) return s;
@@ -211,6 +274,8 @@ absl::StatusOr<std::uint64_t> RegolithClient::exportMap(
     const v1::ExportMapRequest& request, const std::string& path,
     const std::function<void(std::uint64_t, std::uint64_t)>& on_progress, double timeout_s) {
   grpc::ClientContext ctx;
+  authorize(ctx);
+  if (!setup_error_.ok()) return setup_error_;
   ctx.set_deadline(deadlineIn(timeout_s));
   auto reader = stub_->ExportMap(&ctx, request);
   const std::string tmp = path + ".part";
@@ -243,6 +308,8 @@ absl::StatusOr<std::uint64_t> RegolithClient::exportMap(
 absl::StatusOr<v1::PlanPathResponse> RegolithClient::plan(const v1::PlanPathRequest& request,
                                                           double timeout_s) {
   grpc::ClientContext ctx;
+  authorize(ctx);
+  if (!setup_error_.ok()) return setup_error_;
   ctx.set_deadline(deadlineIn(timeout_s));
   v1::PlanPathResponse out;
   if (auto s = fromGrpc(stub_->PlanPath(&ctx, request, &out)); !s.ok()) return s;
@@ -257,6 +324,8 @@ template <class Request, class Response, class Method>
 absl::StatusOr<Response> RegolithClient::unary(Method method, const Request& request,
                                                double timeout_s) {
   grpc::ClientContext ctx;
+  authorize(ctx);
+  if (!setup_error_.ok()) return setup_error_;
   ctx.set_deadline(deadlineIn(timeout_s));
   Response out;
   if (auto s = fromGrpc((stub_.get()->*method)(&ctx, request, &out)); !s.ok()) return s;
@@ -296,6 +365,8 @@ absl::Status RegolithClient::watchMap(const v1::WatchMapRequest& request,
                                       double max_seconds, WatchControl* control) {
   grpc::ClientContext own;
   grpc::ClientContext& ctx = control ? control->context_ : own;
+  authorize(ctx);
+  if (!setup_error_.ok()) return setup_error_;
   if (max_seconds > 0) ctx.set_deadline(deadlineIn(max_seconds));
   auto reader = stub_->WatchMap(&ctx, request);
   v1::MapUpdate update;

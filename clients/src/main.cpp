@@ -105,10 +105,13 @@ absl::StatusOr<v1::Planner> protoPlanner(const std::string& name) {
 int main(int argc, char** argv) {
   CLI::App app{"Regolith: uncertainty-aware terrain advisory for planetary rovers"};
   app.require_subcommand(1);
-  std::string server = regolith::clients::defaultServerAddress(argc, argv), json_path;
+  std::string server, json_path;
+  regolith::clients::ConnectionOptions connection;
+  regolith::clients::connectionDefaults(argc, argv, server, connection);
   std::string client_config;
   app.add_option("--config", client_config,
-                 "client YAML config (`server: host:port`); also $REGOLITH_CONFIG");
+                 "client YAML config (server, token, tls_ca, tls_cert, tls_key); also "
+                 "$REGOLITH_CONFIG");
 
   // simulate
   regolith::clients::SimulateOptions sim;
@@ -349,14 +352,11 @@ int main(int argc, char** argv) {
   demo->add_option("--seed", demo_options.seed)->capture_default_str();
   demo->add_option("--epochs", demo_options.epochs)->capture_default_str();
 
-  regolith::clients::FleetCommands fleet(app, server, json_path);
+  regolith::clients::FleetCommands fleet(app, server, connection, json_path);
   std::vector<CLI::App*> client_commands = {replay,        map_get, map_export, map_save,
                                             map_snapshots, plan,    info};
   for (auto* sub : fleet.clientCommands()) client_commands.push_back(sub);
-  for (auto* sub : client_commands) {
-    sub->add_option("--server", server, "server address host:port ($REGOLITH_SERVER)")
-        ->capture_default_str();
-  }
+  for (auto* sub : client_commands) regolith::clients::addConnectionFlags(sub, server, connection);
   CLI11_PARSE(app, argc, argv);
   regolith::clients::routeHumanOutput(json_path);
   if (const int rc = fleet.run(); rc >= 0) return rc;
@@ -450,7 +450,7 @@ int main(int argc, char** argv) {
     return 0;
   }
 
-  RegolithClient client(server);
+  RegolithClient client(server, connection);
   if (*info) {
     auto i = client.info();
     if (!i.ok()) return report(i.status(), "info");

@@ -41,9 +41,10 @@ absl::StatusOr<std::vector<mapping::LayerRequest>> layersOrDefault(
 
 }  // namespace
 
-grpc::Status TerrainAdvisorService::GetMapTile(grpc::ServerContext*,
+grpc::Status TerrainAdvisorService::GetMapTile(grpc::ServerContext* context,
                                                const v1::GetMapTileRequest* request,
                                                v1::GetMapResponse* response) {
+  if (auto who = admit(*context, Rpc::kGetMapTile); !who.ok()) return toGrpc(who.status());
   auto size = tileSizeOf(request->tile_size_cells(), kDefaultTileCells);
   if (!size.ok()) return toGrpc(size.status());
   auto source = mapFor(request->snapshot());
@@ -63,6 +64,7 @@ grpc::Status TerrainAdvisorService::GetMapTile(grpc::ServerContext*,
 grpc::Status TerrainAdvisorService::WatchMap(grpc::ServerContext* context,
                                              const v1::WatchMapRequest* request,
                                              grpc::ServerWriter<v1::MapUpdate>* writer) {
+  if (auto who = admit(*context, Rpc::kWatchMap); !who.ok()) return toGrpc(who.status());
   auto size = tileSizeOf(request->tile_size_cells(), kDefaultWatchTileCells);
   if (!size.ok()) return toGrpc(size.status());
   auto layers = layersOrDefault(request->layers(), map_->catalogue().size());
@@ -121,6 +123,7 @@ grpc::Status TerrainAdvisorService::WatchMap(grpc::ServerContext* context,
 grpc::Status TerrainAdvisorService::ResetMap(grpc::ServerContext* context,
                                              const v1::ResetMapRequest*,
                                              v1::ResetMapResponse* response) {
+  if (auto who = admit(*context, Rpc::kResetMap); !who.ok()) return toGrpc(who.status());
   std::uint64_t deleted = 0;
   std::uint64_t version = 0;
   {

@@ -13,6 +13,25 @@ constexpr std::size_t kImuStream = 0;
 
 bool finite(double v) { return std::isfinite(v); }
 
+// A gap this long means an outage: interpolating across it would invent samples (and, for an
+// absurd timestamp, billions of them).
+constexpr std::int64_t kMaxSampleGapNs = 5'000'000'000;
+// How far one input stream may run ahead of the other.
+constexpr std::int64_t kMaxStreamSkewNs = 5'000'000'000;
+// Poses kept for windows still to come; older ones are of no use.
+constexpr std::size_t kMaxPoses = 20'000;
+
+// a - b without overflow (saturated): timestamps come from outside.
+std::int64_t difference(std::int64_t a, std::int64_t b) {
+  const __int128 d = static_cast<__int128>(a) - b;
+  return d > INT64_MAX ? INT64_MAX : d < INT64_MIN ? INT64_MIN : static_cast<std::int64_t>(d);
+}
+
+std::string gapText(std::int64_t ns) {
+  return ns > 1'000'000'000'000 ? absl::StrCat(ns / 1'000'000'000, " s")
+                                : absl::StrCat(static_cast<double>(ns) * 1e-9, " s");
+}
+
 absl::Status invalid(const std::string& field, const std::string& what) {
   return absl::InvalidArgumentError(absl::StrCat(field, ": ", what));
 }
@@ -65,6 +84,11 @@ absl::Status TelemetrySession::validate(const v1::TelemetryChunk& chunk,
           f + ".time_ns",
           absl::StrCat(s.time_ns(), " is not after the previous IMU sample (", last, ")"));
     }
+    if (last != INT64_MIN && difference(s.time_ns(), last) > kMaxSampleGapNs) {
+      return invalid(f + ".time_ns", absl::StrCat(gapText(difference(s.time_ns(), last)),
+                                                  " after the "
+                                                  "previous IMU sample; start a new stream"));
+    }
     last = s.time_ns();
     const std::pair<const char*, double> values[] = {
         {"angular_velocity_x_rad_s", s.angular_velocity_x_rad_s()},
@@ -85,6 +109,11 @@ absl::Status TelemetrySession::validate(const v1::TelemetryChunk& chunk,
       return invalid(
           f + ".time_ns",
           absl::StrCat(s.time_ns(), " is not after the previous joint sample (", last, ")"));
+    }
+    if (last != INT64_MIN && difference(s.time_ns(), last) > kMaxSampleGapNs) {
+      return invalid(f + ".time_ns", absl::StrCat(gapText(difference(s.time_ns(), last)),
+                                                  " after the "
+                                                  "previous joint sample; start a new stream"));
     }
     last = s.time_ns();
     if (inputs.needs_joints && s.wheels_size() != inputs.wheels) {
@@ -113,6 +142,30 @@ absl::Status TelemetrySession::validate(const v1::TelemetryChunk& chunk,
       return invalid(f, "x_m, y_m, z_m and yaw_rad must be finite");
     }
   }
+  // The streams a model reads must keep pace with each other: the aligner holds every sample
+  // of the stream that is ahead until the other catches up.
+  if (inputs.needs_imu && inputs.needs_joints) {
+    const std::int64_t imu =
+        chunk.imu_size() > 0 ? chunk.imu(chunk.imu_size() - 1).time_ns() : last_imu_ns_;
+    const std::int64_t joints =
+        chunk.joints_size() > 0 ? chunk.joints(chunk.joints_size() - 1).time_ns() : last_joint_ns_;
+    if (imu != INT64_MIN || joints != INT64_MIN) {
+      std::int64_t start = first_sample_ns_;
+      if (start == INT64_MIN) {  // this is the stream's first data
+        start = INT64_MAX;
+        if (chunk.imu_size() > 0) start = std::min(start, chunk.imu(0).time_ns());
+        if (chunk.joints_size() > 0) start = std::min(start, chunk.joints(0).time_ns());
+      }
+      const std::int64_t a = imu == INT64_MIN ? start : imu;
+      const std::int64_t b = joints == INT64_MIN ? start : joints;
+      const std::int64_t skew = a > b ? difference(a, b) : difference(b, a);
+      if (skew > kMaxStreamSkewNs) {
+        return invalid(a > b ? "joints" : "imu",
+                       absl::StrCat("lags the other stream by ", gapText(skew),
+                                    "; this model reads IMU and wheel states together"));
+      }
+    }
+  }
   return absl::OkStatus();
 }
 
@@ -125,7 +178,14 @@ absl::StatusOr<std::vector<CutWindow>> TelemetrySession::ingest(
   if (chunk.sequence() != 0) last_sequence_ = chunk.sequence();
   for (const auto& p : chunk.poses()) {
     poses_.emplace_back(p.time_ns(), Eigen::Vector3d(p.x_m(), p.y_m(), p.z_m()));
+    if (poses_.size() > kMaxPoses) poses_.pop_front();
     last_pose_ns_ = p.time_ns();
+  }
+  if (first_sample_ns_ == INT64_MIN) {
+    if (chunk.imu_size() > 0) first_sample_ns_ = chunk.imu(0).time_ns();
+    if (chunk.joints_size() > 0)
+      first_sample_ns_ = std::min(first_sample_ns_ == INT64_MIN ? INT64_MAX : first_sample_ns_,
+                                  chunk.joints(0).time_ns());
   }
   if (chunk.imu_size() > 0) last_imu_ns_ = chunk.imu(chunk.imu_size() - 1).time_ns();
   if (chunk.joints_size() > 0) last_joint_ns_ = chunk.joints(chunk.joints_size() - 1).time_ns();

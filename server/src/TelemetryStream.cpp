@@ -116,12 +116,14 @@ void TelemetryStream::OnCancel() {
 void TelemetryStream::OnDone() {
   Lock lock(mutex_);
   done_ = true;
+  if (deps_.principal) --deps_.principal->open_streams;
   const bool failed = !error_.ok();
   deps_.metrics->streamClosed(failed);
   if (deps_.log) {
     deps_.log->log(
         failed ? LogLevel::kWarning : LogLevel::kInfo, "stream_closed",
         {{"rover", session_.roverId()},
+         {"token", deps_.principal ? deps_.principal->name : std::string()},
          {"peer", context_->peer()},
          {"windows", windows_written_},
          {"seconds",

@@ -14,6 +14,7 @@
 #include <memory>
 #include <mutex>
 
+#include "regolith/server/Auth.h"
 #include "regolith/server/EventLog.h"
 #include "regolith/server/ModelRegistry.h"
 #include "regolith/server/ServiceMetrics.h"
@@ -29,6 +30,7 @@ struct StreamDependencies {
   ServiceMetrics* metrics;
   EventLog* log;  // may be null
   std::string map_frame;
+  Principal* principal;  // null without authentication; its open_streams counts this stream
 };
 
 class TelemetryStream final

@@ -105,19 +105,85 @@ absl::StatusOr<std::unique_ptr<TerrainAdvisorService>> TerrainAdvisorService::cr
                                 std::move(snapshots), options, std::move(log)));
 }
 
-grpc::ServerBidiReactor<v1::TelemetryChunk, v1::TerrainEstimate>*
-TerrainAdvisorService::StreamTelemetry(grpc::CallbackServerContext* context) {
-  return new TelemetryStream(
-      context, {models_.get(), batcher_.get(), &metrics_, log_.get(), map_->frame().name()});
+namespace {
+
+// A stream refused before it starts: finishes at once with the reason.
+class RefusedStream final
+    : public grpc::ServerBidiReactor<v1::TelemetryChunk, v1::TerrainEstimate> {
+ public:
+  explicit RefusedStream(const absl::Status& status) { Finish(toGrpc(status)); }
+  void OnDone() override { delete this; }
+};
+
+}  // namespace
+
+absl::StatusOr<Principal*> TerrainAdvisorService::admit(const grpc::ServerContextBase& context,
+                                                        Rpc rpc) const {
+  if (!options_.auth) return nullptr;
+  const auto& metadata = context.client_metadata();
+  const auto it = metadata.find("authorization");
+  const absl::string_view value = it == metadata.end()
+                                      ? absl::string_view()
+                                      : absl::string_view(it->second.data(), it->second.size());
+  auto who = options_.auth->authenticate(value);
+  absl::Status refused = who.ok() ? Authenticator::authorize(**who, rpc) : who.status();
+  if (!refused.ok()) {
+    log(LogLevel::kWarning, "request_refused",
+        {{"rpc", rpcName(rpc)},
+         {"peer", context.peer()},
+         {"code", absl::StatusCodeToString(refused.code())},
+         {"message", std::string(refused.message())}});
+    return refused;
+  }
+  return *who;
 }
 
-grpc::Status TerrainAdvisorService::GetMap(grpc::ServerContext*, const v1::GetMapRequest* request,
+absl::Status TerrainAdvisorService::checkRegion(const mapping::GridGeometry& grid,
+                                                const mapping::Region& region) const {
+  auto range = mapping::cellsIn(grid, region);
+  if (!range.ok()) return range.status();
+  const auto cells = static_cast<std::uint64_t>(range->rows) * range->columns;
+  if (cells > options_.max_region_cells) {
+    return absl::ResourceExhaustedError(
+        absl::StrCat("region: ", range->columns, " x ", range->rows, " = ", cells,
+                     " cells is over this server's limit of ", options_.max_region_cells,
+                     " (ask for a smaller region or use tiles)"));
+  }
+  return absl::OkStatus();
+}
+
+grpc::ServerBidiReactor<v1::TelemetryChunk, v1::TerrainEstimate>*
+TerrainAdvisorService::StreamTelemetry(grpc::CallbackServerContext* context) {
+  auto who = admit(*context, Rpc::kStreamTelemetry);
+  if (!who.ok()) return new RefusedStream(who.status());
+  if (metrics_.snapshot().active_streams >= static_cast<std::uint64_t>(options_.max_streams)) {
+    return new RefusedStream(absl::ResourceExhaustedError(absl::StrCat(
+        "this server already carries its limit of ", options_.max_streams, " streams")));
+  }
+  Principal* principal = *who;
+  if (principal) {
+    const int open = principal->open_streams.fetch_add(1);
+    if (principal->max_streams > 0 && open >= principal->max_streams) {
+      --principal->open_streams;
+      return new RefusedStream(absl::ResourceExhaustedError(
+          absl::StrCat("token '", principal->name, "' already has its limit of ",
+                       principal->max_streams, " open streams")));
+    }
+  }
+  return new TelemetryStream(context, {models_.get(), batcher_.get(), &metrics_, log_.get(),
+                                       map_->frame().name(), principal});
+}
+
+grpc::Status TerrainAdvisorService::GetMap(grpc::ServerContext* context,
+                                           const v1::GetMapRequest* request,
                                            v1::GetMapResponse* response) {
+  if (auto who = admit(*context, Rpc::kGetMap); !who.ok()) return toGrpc(who.status());
   auto source = mapFor(request->snapshot());
   if (!source.ok()) return toGrpc(source.status());
   const auto snapshot = *source;
   auto region = regionOf(request->region(), snapshot->geometry());
   if (!region.ok()) return toGrpc(region.status());
+  if (auto s = checkRegion(snapshot->geometry(), *region); !s.ok()) return toGrpc(s);
   auto layers = layersOf(request->layers(), snapshot->classes());
   if (!layers.ok()) return toGrpc(layers.status());
   if (layers->empty()) {
@@ -147,12 +213,14 @@ grpc::Status TerrainAdvisorService::GetMap(grpc::ServerContext*, const v1::GetMa
 grpc::Status TerrainAdvisorService::ExportMap(grpc::ServerContext* context,
                                               const v1::ExportMapRequest* request,
                                               grpc::ServerWriter<v1::FileChunk>* writer) {
+  if (auto who = admit(*context, Rpc::kExportMap); !who.ok()) return toGrpc(who.status());
   namespace fs = std::filesystem;
   auto source = mapFor(request->snapshot());
   if (!source.ok()) return toGrpc(source.status());
   const auto snapshot = *source;
   auto region = regionOf(request->region(), snapshot->geometry());
   if (!region.ok()) return toGrpc(region.status());
+  if (auto s = checkRegion(snapshot->geometry(), *region); !s.ok()) return toGrpc(s);
   std::random_device rd;
   const fs::path dir = fs::temp_directory_path() / absl::StrCat("regolith-export-", rd(), rd());
   fs::create_directories(dir);
@@ -229,6 +297,7 @@ grpc::Status TerrainAdvisorService::ExportMap(grpc::ServerContext* context,
 grpc::Status TerrainAdvisorService::PlanPath(grpc::ServerContext* context,
                                              const v1::PlanPathRequest* request,
                                              v1::PlanPathResponse* response) {
+  if (auto who = admit(*context, Rpc::kPlanPath); !who.ok()) return toGrpc(who.status());
   auto source = mapFor(request->snapshot());
   if (!source.ok()) return toGrpc(source.status());
   return planOn(context, *request, *source, 1.0, response);
@@ -237,10 +306,19 @@ grpc::Status TerrainAdvisorService::PlanPath(grpc::ServerContext* context,
 grpc::Status TerrainAdvisorService::PlanRoutes(grpc::ServerContext* context,
                                                const v1::PlanRoutesRequest* request,
                                                v1::PlanRoutesResponse* response) {
+  if (auto who = admit(*context, Rpc::kPlanRoutes); !who.ok()) return toGrpc(who.status());
   const int n = request->risk_weights_size();
   if (n < 1 || n > 16) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
                         absl::StrCat("risk_weights: 1 to 16 values, got ", n));
+  }
+  const double per_route = request->base().time_budget_s() > 0 ? request->base().time_budget_s()
+                                                               : options_.default_plan_seconds;
+  if (n * per_route > options_.max_plan_seconds) {
+    return grpc::Status(
+        grpc::StatusCode::RESOURCE_EXHAUSTED,
+        absl::StrCat(n, " routes x ", per_route, " s is over this server's limit of ",
+                     options_.max_plan_seconds, " s of planning per request"));
   }
   auto source = mapFor(request->base().snapshot());  // one version for every route
   if (!source.ok()) return toGrpc(source.status());
@@ -265,9 +343,15 @@ grpc::Status TerrainAdvisorService::planOn(
   const v1::PlanPathRequest* request = &req;
   auto kind = plannerOf(request->planner());
   if (!kind.ok()) return toGrpc(kind.status());
-  if (request->time_budget_s() < 0) {
+  if (!(request->time_budget_s() >= 0)) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
                         absl::StrCat("time_budget_s must be > 0, got ", request->time_budget_s()));
+  }
+  if (request->time_budget_s() > options_.max_plan_seconds) {
+    return grpc::Status(
+        grpc::StatusCode::RESOURCE_EXHAUSTED,
+        absl::StrCat("time_budget_s: ", request->time_budget_s(),
+                     " s is over this server's limit of ", options_.max_plan_seconds, " s"));
   }
   planner::CostOptions cost;
   cost.risk_weight = request->risk_weight();
@@ -347,9 +431,10 @@ void modelToProto(const std::string& name, const classifier::BundleInfo& info,
 
 }  // namespace
 
-grpc::Status TerrainAdvisorService::GetServerInfo(grpc::ServerContext*,
+grpc::Status TerrainAdvisorService::GetServerInfo(grpc::ServerContext* context,
                                                   const v1::GetServerInfoRequest*,
                                                   v1::ServerInfo* response) {
+  if (auto who = admit(*context, Rpc::kGetServerInfo); !who.ok()) return toGrpc(who.status());
   response->set_version(kVersion);
   const auto model = models_->active();
   modelToProto(model->name, model->bundle->info(), model->generation, response->mutable_model());
@@ -369,8 +454,10 @@ grpc::Status TerrainAdvisorService::GetServerInfo(grpc::ServerContext*,
   return grpc::Status::OK;
 }
 
-grpc::Status TerrainAdvisorService::ListModels(grpc::ServerContext*, const v1::ListModelsRequest*,
+grpc::Status TerrainAdvisorService::ListModels(grpc::ServerContext* context,
+                                               const v1::ListModelsRequest*,
                                                v1::ListModelsResponse* response) {
+  if (auto who = admit(*context, Rpc::kListModels); !who.ok()) return toGrpc(who.status());
   auto entries = models_->list();
   if (!entries.ok()) return toGrpc(entries.status());
   const auto active = models_->active();
@@ -381,9 +468,10 @@ grpc::Status TerrainAdvisorService::ListModels(grpc::ServerContext*, const v1::L
   return grpc::Status::OK;
 }
 
-grpc::Status TerrainAdvisorService::LoadModel(grpc::ServerContext*,
+grpc::Status TerrainAdvisorService::LoadModel(grpc::ServerContext* context,
                                               const v1::LoadModelRequest* request,
                                               v1::ModelInfo* response) {
+  if (auto who = admit(*context, Rpc::kLoadModel); !who.ok()) return toGrpc(who.status());
   const auto before = models_->active();
   auto loaded = models_->activate(request->name());
   if (!loaded.ok()) {
@@ -402,8 +490,10 @@ grpc::Status TerrainAdvisorService::LoadModel(grpc::ServerContext*,
   return grpc::Status::OK;
 }
 
-grpc::Status TerrainAdvisorService::GetMetrics(grpc::ServerContext*, const v1::GetMetricsRequest*,
+grpc::Status TerrainAdvisorService::GetMetrics(grpc::ServerContext* context,
+                                               const v1::GetMetricsRequest*,
                                                v1::ServerMetrics* response) {
+  if (auto who = admit(*context, Rpc::kGetMetrics); !who.ok()) return toGrpc(who.status());
   const auto m = metrics_.snapshot();
   response->set_uptime_s(m.uptime_s);
   response->set_active_streams(m.active_streams);
@@ -449,9 +539,10 @@ void entryToProto(const mapping::SnapshotEntry& e, v1::SnapshotInfo* out) {
 }
 }  // namespace
 
-grpc::Status TerrainAdvisorService::SaveSnapshot(grpc::ServerContext*,
+grpc::Status TerrainAdvisorService::SaveSnapshot(grpc::ServerContext* context,
                                                  const v1::SaveSnapshotRequest* request,
                                                  v1::SnapshotInfo* response) {
+  if (auto who = admit(*context, Rpc::kSaveSnapshot); !who.ok()) return toGrpc(who.status());
   if (!snapshots_) {
     return toGrpc(absl::FailedPreconditionError(
         "this server keeps no named snapshots (start it with --data-dir)"));
@@ -465,9 +556,10 @@ grpc::Status TerrainAdvisorService::SaveSnapshot(grpc::ServerContext*,
   return grpc::Status::OK;
 }
 
-grpc::Status TerrainAdvisorService::ListSnapshots(grpc::ServerContext*,
+grpc::Status TerrainAdvisorService::ListSnapshots(grpc::ServerContext* context,
                                                   const v1::ListSnapshotsRequest*,
                                                   v1::ListSnapshotsResponse* response) {
+  if (auto who = admit(*context, Rpc::kListSnapshots); !who.ok()) return toGrpc(who.status());
   if (!snapshots_) return grpc::Status::OK;
   auto entries = snapshots_->list();
   if (!entries.ok()) return toGrpc(entries.status());

@@ -28,6 +28,37 @@ bool isLoopback(const std::string& address) {
          address.rfind("[::1]", 0) == 0;
 }
 
+absl::StatusOr<std::string> readPem(const std::string& path, const char* flag) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::NotFoundError(std::string(flag) + ": cannot read " + path);
+  return std::string((std::istreambuf_iterator<char>(in)), {});
+}
+
+// Plain gRPC without a certificate; TLS with one; mutual TLS when a client CA is given.
+absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> serverCredentials(
+    const std::string& cert, const std::string& key, const std::string& client_ca) {
+  if (cert.empty() != key.empty())
+    return absl::InvalidArgumentError("--tls-cert and --tls-key go together");
+  if (cert.empty()) {
+    if (!client_ca.empty()) return absl::InvalidArgumentError("--tls-client-ca needs --tls-cert");
+    return grpc::InsecureServerCredentials();
+  }
+  grpc::SslServerCredentialsOptions ssl(
+      client_ca.empty() ? GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE
+                        : GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY);
+  auto c = readPem(cert, "--tls-cert");
+  if (!c.ok()) return c.status();
+  auto k = readPem(key, "--tls-key");
+  if (!k.ok()) return k.status();
+  ssl.pem_key_cert_pairs.push_back({*k, *c});
+  if (!client_ca.empty()) {
+    auto ca = readPem(client_ca, "--tls-client-ca");
+    if (!ca.ok()) return ca.status();
+    ssl.pem_root_certs = *ca;
+  }
+  return grpc::SslServerCredentials(ssl);
+}
+
 int fail(const absl::Status& s, const char* what) {
   std::cerr << "regolith-server: " << what << ": " << s << "\n";
   return 2;
@@ -108,6 +139,35 @@ int main(int argc, char** argv) {
   app.add_option("--log-level", log_level, "debug, info, warning or error")
       ->check(CLI::IsMember({"debug", "info", "warning", "error"}))
       ->capture_default_str();
+  std::string tokens_path, tls_cert, tls_key, tls_client_ca;
+  int max_streams_per_token = 16, max_message_bytes = 4 << 20;
+  app.add_option("--tokens", tokens_path,
+                 "YAML of hashed bearer tokens with roles (see server/include/.../Auth.h); "
+                 "without it every client is trusted");
+  app.add_option("--max-streams-per-token", max_streams_per_token,
+                 "concurrent telemetry streams per token unless its entry says (0: no limit)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  app.add_option("--max-streams", service_options.max_streams,
+                 "concurrent telemetry streams in all")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  app.add_option("--max-message-bytes", max_message_bytes,
+                 "largest message a client may send (chunks, requests) [bytes]")
+      ->check(CLI::Range(1024, 1 << 30))
+      ->capture_default_str();
+  app.add_option("--max-region-cells", service_options.max_region_cells,
+                 "largest GetMap / ExportMap region [cells]")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  app.add_option("--max-plan-seconds", service_options.max_plan_seconds,
+                 "longest planning budget one request may ask for [s]")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  app.add_option("--tls-cert", tls_cert, "server certificate chain (PEM): serve TLS only");
+  app.add_option("--tls-key", tls_key, "the certificate's private key (PEM)");
+  app.add_option("--tls-client-ca", tls_client_ca,
+                 "CA (PEM) whose client certificates are required (mutual TLS)");
   CLI11_PARSE(app, argc, argv);
   if (print_config) {
     std::cout << app.config_to_str(true, true);
@@ -175,22 +235,35 @@ int main(int argc, char** argv) {
          {"seconds", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()},
          {"map_version", map->snapshot()->version()}});
   }
+  if (!tokens_path.empty()) {
+    auto auth = regolith::server::Authenticator::fromYaml(tokens_path, max_streams_per_token);
+    if (!auth.ok()) return fail(auth.status(), "loading the tokens");
+    log->info("tokens_loaded", {{"file", tokens_path}, {"tokens", (*auth)->size()}});
+    service_options.auth = std::move(*auth);
+  }
+  auto credentials = serverCredentials(tls_cert, tls_key, tls_client_ca);
+  if (!credentials.ok()) return fail(credentials.status(), "TLS");
   auto service = regolith::server::TerrainAdvisorService::create(models, map, store, snapshots,
                                                                  service_options, log);
   if (!service.ok()) return fail(service.status(), "starting the service");
 
-  if (!isLoopback(address)) {
-    log->warning("insecure_listener",
-                 {{"address", address},
-                  {"message",
-                   "listening without TLS or authentication: anyone who can reach it can "
-                   "stream and read the map"}});
+  if (!isLoopback(address) && (tls_cert.empty() || tokens_path.empty())) {
+    const std::string missing = tls_cert.empty() && tokens_path.empty() ? "TLS or authentication"
+                                : tls_cert.empty()                      ? "TLS"
+                                                                        : "authentication";
+    std::cerr << "regolith-server: WARNING: listening on " << address << " without " << missing
+              << ": anyone who can reach it can "
+              << (tokens_path.empty() ? "stream, read the map and reset it"
+                                      : "read the tokens and telemetry on the wire")
+              << "\n";
+    log->warning("insecure_listener", {{"address", address}, {"missing", missing}});
   }
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   int port = 0;
-  builder.AddListeningPort(address, grpc::InsecureServerCredentials(), &port);
+  builder.AddListeningPort(address, *credentials, &port);
+  builder.SetMaxReceiveMessageSize(max_message_bytes);
   builder.RegisterService(service->get());
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (!server || port == 0) {

@@ -10,6 +10,7 @@
 
 #include "absl/status/statusor.h"
 #include "nlohmann/json.hpp"
+#include "regolith/clients/RegolithClient.h"
 
 namespace regolith::clients {
 
@@ -23,6 +24,7 @@ struct LoadTestOptions {
   int chunk_samples = 10;                // samples per chunk (10 = 100 ms at 100 Hz)
   double p99_target_ms = 200;            // for the "largest N" verdict
   std::vector<std::string> server_args;  // extra flags for a started server
+  ConnectionOptions connection;          // token / TLS for --server
 };
 
 // One run per rover count; the JSON has, per run, p50_ms, p90_ms, p99_ms, max_ms,

@@ -39,6 +39,21 @@ class WatchControl {
   std::atomic<bool> cancelled_{false};
 };
 
+// How to reach a server: plain on loopback by default; TLS when `tls_ca_file` is set (mutual
+// TLS with a client certificate and key too); a bearer token for servers with --tokens.
+struct ConnectionOptions {
+  std::string token;
+  std::string tls_ca_file;      // PEM of the CA that signed the server's certificate
+  std::string tls_cert_file;    // client certificate (mutual TLS)
+  std::string tls_key_file;     // its private key
+  std::string tls_server_name;  // expected name in the server certificate (default: the host)
+  bool own_connection = false;
+};
+
+// The channel credentials for `options` (NotFound for an unreadable file).
+absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> channelCredentials(
+    const ConnectionOptions& options);
+
 struct StreamOptions {
   double speed = 0;  // 1 = the log's own pace, 2 = twice as fast, 0 = as fast as possible
 };
@@ -48,6 +63,10 @@ class RegolithClient {
   // `own_connection`: a separate HTTP/2 connection rather than one shared with other clients of
   // the same address in this process (the load generator's rovers).
   explicit RegolithClient(const std::string& address, bool own_connection = false);
+  RegolithClient(const std::string& address, const ConnectionOptions& options);
+
+  // Adds the bearer token (if any) to a call's metadata; every method here does it.
+  void authorize(grpc::ClientContext& context) const;
 
   // Waits until the server's health service answers SERVING, at most `timeout_s`.
   absl::Status waitReady(double timeout_s);
@@ -99,6 +118,8 @@ class RegolithClient {
   template <class Request, class Response, class Method>
   absl::StatusOr<Response> unary(Method method, const Request& request, double timeout_s);
 
+  std::string token_;
+  absl::Status setup_error_;  // an unreadable TLS file, reported by every call
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<v1::TerrainAdvisor::Stub> stub_;
   std::unique_ptr<grpc::health::v1::Health::Stub> health_;

@@ -11,6 +11,7 @@
 #include "regolith/mapping/SnapshotLibrary.h"
 #include "regolith/mapping/TerrainMap.h"
 #include "regolith/planner/RoutePlanner.h"
+#include "regolith/server/Auth.h"
 #include "regolith/server/EventLog.h"
 #include "regolith/server/ModelRegistry.h"
 #include "regolith/server/ServiceMetrics.h"
@@ -26,6 +27,13 @@ grpc::Status toGrpc(const absl::Status& status);
 struct ServiceOptions {
   BatcherOptions batcher;
   double default_plan_seconds = 1.0;  // PlanPath's budget when the request leaves it 0
+  // Limits, each refused with RESOURCE_EXHAUSTED naming the limit.
+  double max_plan_seconds = 60;                // per PlanPath; per PlanRoutes request in total
+  std::uint64_t max_region_cells = 64u << 20;  // GetMap / ExportMap region, in cells
+  int max_streams = 2048;                      // concurrent telemetry streams, all clients
+  // Null: no authentication (the loopback default). Otherwise every RPC needs a token whose
+  // roles allow it (see Auth.h); a token's max_streams caps its concurrent streams.
+  std::shared_ptr<Authenticator> auth;
 };
 
 // StreamTelemetry runs on gRPC's callback API (no thread per stream, see TelemetryStream);
@@ -99,6 +107,11 @@ class TerrainAdvisorService final
                                                       const planner::CostOptions& cost,
                                                       planner::PlannerKind kind,
                                                       planner::CostField field);
+  // The caller's principal (null without authentication), or UNAUTHENTICATED /
+  // PERMISSION_DENIED; refusals are logged.
+  absl::StatusOr<Principal*> admit(const grpc::ServerContextBase& context, Rpc rpc) const;
+  // RESOURCE_EXHAUSTED for a region larger than max_region_cells.
+  absl::Status checkRegion(const mapping::GridGeometry& grid, const mapping::Region& region) const;
   void log(LogLevel level, absl::string_view event, const nlohmann::json& fields) const {
     if (log_) log_->log(level, event, fields);
   }
