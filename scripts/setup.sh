@@ -19,6 +19,9 @@ PACKAGES=(
 if [ "${1:-}" = "--python-bench" ]; then
   PACKAGES+=(python3-torch)
 fi
+if [ "${1:-}" = "--fuzz" ]; then
+  PACKAGES+=(clang libclang-rt-14-dev)
+fi
 
 missing=()
 for p in "${PACKAGES[@]}"; do
