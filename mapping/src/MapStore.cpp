@@ -17,7 +17,14 @@ struct Statement {
 };
 
 absl::Status sqliteError(sqlite3* db, const std::string& path, const char* what) {
-  return absl::FailedPreconditionError(absl::StrCat(path, ": ", what, ": ", sqlite3_errmsg(db)));
+  const std::string message = absl::StrCat(path, ": ", what, ": ", sqlite3_errmsg(db));
+  // A full disk (or the store's size cap) is a resource running out; everything else that
+  // stops a write (read-only file or directory, I/O error) is a precondition the operator fixes.
+  if (sqlite3_errcode(db) == SQLITE_FULL) {
+    return absl::ResourceExhaustedError(
+        absl::StrCat(message, " (disk or --max-store-mb full; nothing was stored)"));
+  }
+  return absl::FailedPreconditionError(message);
 }
 
 }  // namespace
@@ -33,7 +40,8 @@ std::vector<Eigen::Vector3d> thinTrack(const std::vector<Eigen::Vector3d>& track
   return out;
 }
 
-absl::StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path) {
+absl::StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path,
+                                                         std::uint64_t max_bytes) {
   sqlite3* db = nullptr;
   if (sqlite3_open_v2(path.c_str(), &db,
                       SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX,
@@ -57,7 +65,13 @@ absl::StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path
       "  probabilities BLOB NOT NULL,"  // K float32
       "  track BLOB NOT NULL);";        // n x (x, y, z) float64 [m]
   char* err = nullptr;
-  if (sqlite3_exec(db, setup, nullptr, nullptr, &err) != SQLITE_OK) {
+  if (sqlite3_exec(db, setup, nullptr, nullptr, &err) == SQLITE_OK && max_bytes > 0) {
+    // A size cap: past it every write fails with SQLITE_FULL, as on a full disk.
+    const std::string cap =
+        absl::StrCat("PRAGMA max_page_count=", std::max<std::uint64_t>(8, max_bytes / 4096), ";");
+    sqlite3_exec(db, cap.c_str(), nullptr, nullptr, &err);
+  }
+  if (err) {
     const std::string msg = err ? err : "unknown error";
     sqlite3_free(err);
     return absl::FailedPreconditionError(

@@ -139,6 +139,12 @@ int main(int argc, char** argv) {
   app.add_option("--log-level", log_level, "debug, info, warning or error")
       ->check(CLI::IsMember({"debug", "info", "warning", "error"}))
       ->capture_default_str();
+  double max_store_mb = 0;
+  app.add_option("--max-store-mb", max_store_mb,
+                 "cap on DIR/map.sqlite [MB] (0: none); when reached, streams end with "
+                 "RESOURCE_EXHAUSTED and nothing already stored is touched")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   std::string tokens_path, tls_cert, tls_key, tls_client_ca;
   int max_streams_per_token = 16, max_message_bytes = 4 << 20;
   app.add_option("--tokens", tokens_path,
@@ -221,8 +227,9 @@ int main(int argc, char** argv) {
         (std::filesystem::path(data_dir) / "snapshots").string());
     std::error_code ec;
     std::filesystem::create_directories(data_dir, ec);
-    auto opened = regolith::mapping::MapStore::open(
-        (std::filesystem::path(data_dir) / "map.sqlite").string());
+    auto opened =
+        regolith::mapping::MapStore::open((std::filesystem::path(data_dir) / "map.sqlite").string(),
+                                          static_cast<std::uint64_t>(max_store_mb * 1024 * 1024));
     if (!opened.ok()) return fail(opened.status(), "opening the map store");
     store = std::move(*opened);
     const auto t0 = std::chrono::steady_clock::now();

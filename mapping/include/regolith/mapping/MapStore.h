@@ -20,14 +20,17 @@ namespace regolith::mapping {
 class MapStore {
  public:
   // Creates or opens <path>. FailedPrecondition when the file cannot be opened or written
-  // (read-only directory, disk full), InvalidArgument when it is not a Regolith map store.
-  static absl::StatusOr<std::unique_ptr<MapStore>> open(const std::string& path);
+  // (read-only directory), InvalidArgument when it is not a Regolith map store. `max_bytes`
+  // (0: none) caps the file: writes past it fail with ResourceExhausted, as on a full disk.
+  static absl::StatusOr<std::unique_ptr<MapStore>> open(const std::string& path,
+                                                        std::uint64_t max_bytes = 0);
   ~MapStore();
   MapStore(const MapStore&) = delete;
   MapStore& operator=(const MapStore&) = delete;
 
-  // Appends one observation (as fused) durably. FailedPrecondition when the write fails; the
-  // caller must then not acknowledge the estimate.
+  // Appends one observation (as fused) durably. ResourceExhausted when the disk (or the cap) is
+  // full, FailedPrecondition when the write fails otherwise; the caller must then not
+  // acknowledge the estimate.
   absl::Status append(const std::string& rover_id, const TerrainObservation& observation);
   // Appends several observations in one transaction (one disk sync for all: group commit);
   // either all are stored or none.
