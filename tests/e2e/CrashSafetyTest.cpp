@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <sqlite3.h>
 
+#include <cstdlib>
 #include <filesystem>
 #include <mutex>
 #include <random>
@@ -77,7 +78,10 @@ TEST(CrashSafety, SigkillAtRandomMomentsLosesNoAcknowledgedEstimate) {
                                          "--map-size", "60,60", "--data-dir",   data.string()};
   std::mt19937 rng(20261214);  // seeded: the same kill moments on every run
   std::uniform_int_distribution<int> delay_ms(300, 1500);
-  constexpr int kRovers = 4, kKills = 6;
+  // $REGOLITH_CRASH_KILLS runs a longer campaign (SECURITY.md); CI uses 6.
+  constexpr int kRovers = 4;
+  const char* kills_env = std::getenv("REGOLITH_CRASH_KILLS");
+  const int kKills = kills_env ? std::max(1, std::atoi(kills_env)) : 6;
   std::mutex m;
   std::set<std::pair<std::string, std::int64_t>> acknowledged;
   int survived = 0;
