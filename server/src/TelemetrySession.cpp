@@ -23,8 +23,9 @@ constexpr std::size_t kMaxPoses = 20'000;
 
 // a - b without overflow (saturated): timestamps come from outside.
 std::int64_t difference(std::int64_t a, std::int64_t b) {
-  const __int128 d = static_cast<__int128>(a) - b;
-  return d > INT64_MAX ? INT64_MAX : d < INT64_MIN ? INT64_MIN : static_cast<std::int64_t>(d);
+  std::int64_t d = 0;
+  if (__builtin_sub_overflow(a, b, &d)) return a > b ? INT64_MAX : INT64_MIN;
+  return d;
 }
 
 std::string gapText(std::int64_t ns) {
