@@ -183,8 +183,8 @@ TEST_F(Fleet, ModelsAreListedAndSwitchedWhileAStreamRuns) {
   for (std::size_t i = 0; i < estimates->size(); ++i) {
     EXPECT_EQ((*estimates)[i].window_index(), i);
     if ((*estimates)[i].model_id() == "model-b" && first_b == estimates->size()) first_b = i;
-    if (i >= first_b) EXPECT_EQ((*estimates)[i].model_id(), "model-b") << "window " << i;
-    if (i < first_b) EXPECT_EQ((*estimates)[i].model_id(), first_id) << "window " << i;
+    const std::string expected = i >= first_b ? "model-b" : first_id;
+    EXPECT_EQ((*estimates)[i].model_id(), expected) << "window " << i;
   }
   EXPECT_GE(first_b, 3u);
   EXPECT_LT(first_b, estimates->size());
@@ -368,7 +368,9 @@ TEST_F(Fleet, TilesAndDeadlines) {
   const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   EXPECT_LT(took, 5.0);
   // RRT* with a capped budget still answers in time, or the deadline passes: never a hang.
-  if (!r.ok()) EXPECT_EQ(r.status().code(), absl::StatusCode::kDeadlineExceeded) << r.status();
+  if (!r.ok()) {
+    EXPECT_EQ(r.status().code(), absl::StatusCode::kDeadlineExceeded) << r.status();
+  }
 }
 
 TEST_F(Fleet, PrintedConfigStartsAnEquivalentServer) {
