@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <sqlite3.h>
 
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <mutex>
@@ -123,6 +124,8 @@ TEST(CrashSafety, SigkillAtRandomMomentsLosesNoAcknowledgedEstimate) {
     }
   }
   EXPECT_EQ(survived, kKills);
+  std::printf("%d kills, %zu acknowledged estimates, all in the store\n", survived,
+              acknowledged.size());
   EXPECT_GT(acknowledged.size(), 20u) << "the kills came too early to test anything";
   // And the server starts on the survivor's store, map rebuilt.
   auto server = clients::ServerProcess::start(REGOLITH_SERVER_BINARY, args,
