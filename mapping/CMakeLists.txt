@@ -2,6 +2,7 @@ add_library(regolith_mapping STATIC
   src/CellStore.cpp
   src/ClassCatalogue.cpp
   src/Export.cpp
+  src/TerrainOctree.cpp
   src/GeoFrame.cpp
   src/MapStore.cpp
   src/SnapshotLibrary.cpp

@@ -198,7 +198,9 @@ int runDemo(const DemoOptions& o) {
                                      std::pair{v1::EXPORT_FORMAT_PNG, "map.png"},
                                      std::pair{v1::EXPORT_FORMAT_PNG_COST, "map-cost.png"},
                                      std::pair{v1::EXPORT_FORMAT_PNG_ENTROPY, "map-entropy.png"},
-                                     std::pair{v1::EXPORT_FORMAT_OCTOMAP, "map.ot"}}) {
+                                     std::pair{v1::EXPORT_FORMAT_OCTOMAP, "map.ot"},
+                                     std::pair{v1::EXPORT_FORMAT_OCTOMAP_COST, "map-cost.ot"},
+                                     std::pair{v1::EXPORT_FORMAT_TERRAIN_OCTREE, "terrain.ot"}}) {
     v1::ExportMapRequest req;
     req.set_format(format);
     auto bytes = client.exportMap(req, (out / name).string());

@@ -272,7 +272,10 @@ int main(int argc, char** argv) {
   auto* map_get = map->add_subcommand("get", "print a summary of the map's layers");
   auto* map_export = map->add_subcommand("export", "export the map to a file");
   std::string format = "geotiff", out_path;
-  map_export->add_option("--format", format, "geotiff, cog, png, png-cost, png-entropy or octomap")
+  map_export
+      ->add_option("--format", format,
+                   "geotiff, cog, png, png-cost, png-entropy, octomap (ColorOcTree by class), "
+                   "octomap-cost, or terrain-octree (class evidence per node)")
       ->capture_default_str();
   map_export->add_option("--out", out_path)->required();
   map_get->add_option("--json", json_path, "write the layers as JSON");
@@ -571,11 +574,14 @@ int main(int argc, char** argv) {
         {"png", v1::EXPORT_FORMAT_PNG},
         {"png-cost", v1::EXPORT_FORMAT_PNG_COST},
         {"png-entropy", v1::EXPORT_FORMAT_PNG_ENTROPY},
-        {"octomap", v1::EXPORT_FORMAT_OCTOMAP}};
+        {"octomap", v1::EXPORT_FORMAT_OCTOMAP},
+        {"octomap-cost", v1::EXPORT_FORMAT_OCTOMAP_COST},
+        {"terrain-octree", v1::EXPORT_FORMAT_TERRAIN_OCTREE}};
     const auto f = formats.find(format);
     if (f == formats.end()) {
       return report(absl::InvalidArgumentError(
-                        "--format must be geotiff, cog, png, png-cost, png-entropy or octomap"),
+                        "--format must be geotiff, cog, png, png-cost, png-entropy, octomap, "
+                        "octomap-cost or terrain-octree"),
                     "map export");
     }
     req.set_format(f->second);

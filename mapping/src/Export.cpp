@@ -519,7 +519,10 @@ absl::StatusOr<std::uint64_t> importPriorGeoTiff(TerrainMap& map, const std::str
 }
 
 absl::Status writeOctomap(const std::string& path, const MapSnapshot& snapshot,
-                          const Region& region) {
+                          const Region& region, OctreeColouring colouring) {
+  float max_cost = 1e-6f;
+  for (const auto& c : snapshot.catalogue().classes())
+    max_cost = std::max(max_cost, static_cast<float>(c.cost));
   auto range = cellsIn(snapshot.geometry(), region);
   if (!range.ok()) return range.status();
   octomap::ColorOcTree tree(snapshot.geometry().resolution_m);
@@ -533,7 +536,9 @@ absl::Status writeOctomap(const std::string& path, const MapSnapshot& snapshot,
       const octomap::point3d point(static_cast<float>(p.x()), static_cast<float>(p.y()),
                                    elevation(r, c));
       tree.updateNode(point, true);
-      const auto colour = classColour(snapshot.argmax(i));
+      const auto colour = colouring == OctreeColouring::kClass
+                              ? classColour(snapshot.argmax(i))
+                              : ramp(snapshot.expectedCost(i) / max_cost);
       tree.setNodeColor(point.x(), point.y(), point.z(), colour[0], colour[1], colour[2]);
     }
   }

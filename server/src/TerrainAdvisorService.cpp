@@ -9,6 +9,7 @@
 #include "TelemetryStream.h"
 #include "absl/strings/str_cat.h"
 #include "regolith/mapping/Export.h"
+#include "regolith/mapping/TerrainOctree.h"
 #include "regolith/planner/RoutePlanner.h"
 #include "regolith/server/Conversions.h"
 
@@ -259,8 +260,16 @@ grpc::Status TerrainAdvisorService::ExportMap(grpc::ServerContext* context,
       break;
     }
     case v1::EXPORT_FORMAT_OCTOMAP:
+    case v1::EXPORT_FORMAT_OCTOMAP_COST:
       name = "map.ot", media = "application/octet-stream";
-      written = mapping::writeOctomap((dir / name).string(), *snapshot, *region);
+      written = mapping::writeOctomap((dir / name).string(), *snapshot, *region,
+                                      request->format() == v1::EXPORT_FORMAT_OCTOMAP_COST
+                                          ? mapping::OctreeColouring::kCost
+                                          : mapping::OctreeColouring::kClass);
+      break;
+    case v1::EXPORT_FORMAT_TERRAIN_OCTREE:
+      name = "terrain.ot", media = "application/octet-stream";
+      written = mapping::writeTerrainOctree((dir / name).string(), *snapshot, *region);
       break;
     default:
       return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,

@@ -9,6 +9,7 @@
 
 #include "regolith/mapping/Export.h"
 #include "regolith/mapping/TerrainMap.h"
+#include "regolith/mapping/TerrainOctree.h"
 
 namespace regolith::mapping {
 namespace {
@@ -186,6 +187,63 @@ TEST(Export, PngAndOctomapAreWritten) {
   EXPECT_GT(color->getNumLeafNodes(), 4u);
   EXPECT_EQ(cellsIn(s->geometry(), {{100, 100}, {200, 200}}).status().code(),
             absl::StatusCode::kOutOfRange);
+
+  // Coloured by cost instead: the same cells, a different colour than the class palette's.
+  ASSERT_TRUE(writeOctomap((dir / "regolith_cost.ot").string(), *s, s->geometry().extent(),
+                           OctreeColouring::kCost)
+                  .ok());
+  std::unique_ptr<octomap::AbstractOcTree> cost_tree(
+      octomap::AbstractOcTree::read((dir / "regolith_cost.ot").string()));
+  auto* cost = dynamic_cast<octomap::ColorOcTree*>(cost_tree.get());
+  ASSERT_NE(cost, nullptr);
+  const auto* cost_node = cost->search(1.1, 0.1, 0.55);
+  ASSERT_NE(cost_node, nullptr);
+  EXPECT_NE(cost_node->getColor(), node->getColor());
+}
+
+TEST(Export, TerrainOctreeCarriesTheEvidenceThroughAFile) {
+  auto map = smallMap();
+  TerrainObservation obs;
+  obs.track_m = {{0, 0, 0.5}, {3, 0, 0.6}};
+  obs.probabilities = {0.9f, 0.1f};
+  ASSERT_TRUE(map.fuse(obs).ok());
+  obs.track_m = {{0, 2, 1.5}, {0, 4, 1.7}};  // a slope: higher ground to the north
+  obs.probabilities = {0.2f, 0.8f};
+  ASSERT_TRUE(map.fuse(obs).ok());
+  const auto s = map.snapshot();
+  const auto path = (std::filesystem::temp_directory_path() / "regolith_terrain.ot").string();
+  ASSERT_TRUE(writeTerrainOctree(path, *s, s->geometry().extent()).ok());
+  // OctoMap's own reader creates the registered type from the file.
+  std::unique_ptr<octomap::AbstractOcTree> read(octomap::AbstractOcTree::read(path));
+  ASSERT_NE(read, nullptr);
+  auto* tree = dynamic_cast<TerrainOcTree*>(read.get());
+  ASSERT_NE(tree, nullptr) << read->getTreeType();
+  EXPECT_EQ(tree->getNumLeafNodes(), s->observedCells());
+  // Every observed cell is a leaf at its altitude with exactly the map's evidence.
+  int checked = 0;
+  double sand_alpha = 0;
+  for (int r = 0; r < s->geometry().rows; ++r) {
+    for (int c = 0; c < s->geometry().columns; ++c) {
+      if (!s->observed({r, c})) continue;
+      const auto p = s->geometry().centreOf({r, c});
+      const float z = s->layer({LayerKind::kElevation}, {r, c, 1, 1, {}})(0, 0);
+      const auto* node = tree->search(p.x(), p.y(), z);
+      ASSERT_NE(node, nullptr) << r << "," << c;
+      ASSERT_EQ(node->classes(), 2);
+      EXPECT_FLOAT_EQ(node->alpha(0), s->cells().get({r, c}, CellStore::kAlpha));
+      EXPECT_FLOAT_EQ(node->alpha(1), s->cells().get({r, c}, CellStore::kAlpha + 1));
+      EXPECT_FLOAT_EQ(node->observations(), s->cells().get({r, c}, CellStore::kCount));
+      sand_alpha += node->alpha(1);
+      ++checked;
+    }
+  }
+  EXPECT_EQ(checked, static_cast<int>(s->observedCells()));
+  // The root sums the evidence of the whole tree; the surface keeps its height.
+  EXPECT_NEAR(tree->getRoot()->alpha(1), sand_alpha, 1e-3 * sand_alpha);
+  double min_x, min_y, min_z, max_x, max_y, max_z;
+  tree->getMetricMin(min_x, min_y, min_z);
+  tree->getMetricMax(max_x, max_y, max_z);
+  EXPECT_GT(max_z - min_z, 0.9);
 }
 
 }  // namespace

@@ -59,9 +59,13 @@ absl::Status writePreviewPng(const std::string& path, const MapSnapshot& snapsho
 absl::StatusOr<std::uint64_t> importPriorGeoTiff(TerrainMap& map, const std::string& path,
                                                  float weight);
 
-// ColorOcTree of the observed cells at the rover's mean altitude, coloured by argmax class.
+// ColorOcTree (stock OctoMap: octovis, octomap-tools) of the observed cells at the rover's mean
+// altitude, coloured by argmax class (or by expected cost on the preview's colour ramp). For
+// the class evidence itself see TerrainOctree.h.
+enum class OctreeColouring { kClass, kCost };
 absl::Status writeOctomap(const std::string& path, const MapSnapshot& snapshot,
-                          const Region& region);
+                          const Region& region,
+                          OctreeColouring colouring = OctreeColouring::kClass);
 
 // RGB colour of class k (a fixed palette; rock grey, sand ochre first).
 std::array<std::uint8_t, 3> classColour(int k);
