@@ -1,9 +1,19 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cstdlib>
+
 #include "regolith/planner/RoutePlanner.h"
 
 namespace regolith::planner {
 namespace {
+
+// Planning budgets scale with $REGOLITH_TEST_TIME_SCALE (e.g. 4 under the sanitizers, which
+// slow planning down about that much); 1 otherwise.
+double budget(double seconds) {
+  const char* scale = std::getenv("REGOLITH_TEST_TIME_SCALE");
+  return seconds * (scale ? std::max(1.0, std::atof(scale)) : 1.0);
+}
 
 using mapping::ClassCatalogue;
 using mapping::GridGeometry;
@@ -92,7 +102,7 @@ TEST(RoutePlanner, AvoidsAHighCostBlock) {
   PlanRequest req;
   req.start = {-8, 0};
   req.goal = {8, 0};
-  req.time_budget_s = 1.0;
+  req.time_budget_s = budget(1.0);
   auto route = planRoute(*field, req);
   ASSERT_TRUE(route.ok()) << route.status();
   EXPECT_TRUE(route->exact);
@@ -115,7 +125,7 @@ TEST(RoutePlanner, RiskWeightSteersAroundUncertainTerrain) {
   PlanRequest req;
   req.start = {-8, 0};
   req.goal = {8, 0};
-  req.time_budget_s = 1.0;
+  req.time_budget_s = budget(1.0);
   auto bold = planRoute(*CostField::build(snap, {0.0}), req);
   auto cautious = planRoute(*CostField::build(snap, {5.0}), req);
   ASSERT_TRUE(bold.ok() && cautious.ok());
@@ -136,7 +146,7 @@ TEST_P(EveryPlanner, NeverCrossesALethalCell) {
   req.start = {-8, 0};
   req.goal = {8, 0};
   req.planner = *plannerFromName(GetParam());
-  req.time_budget_s = 0.5;
+  req.time_budget_s = budget(0.5);
   auto route = planRoute(*field, req);
   ASSERT_TRUE(route.ok()) << GetParam() << ": " << route.status();
   EXPECT_FALSE(route->stats.crosses_obstacle) << GetParam();
@@ -162,7 +172,7 @@ TEST(RoadmapPlanner, ReusesItsRoadmapAcrossQueries) {
   req.planner = PlannerKind::kPrmStar;
   req.start = {-8, 0};
   req.goal = {8, 0};
-  req.time_budget_s = 0.3;
+  req.time_budget_s = budget(0.3);
   auto first = roadmap.plan(req);
   ASSERT_TRUE(first.ok()) << first.status();
   const auto after_first = roadmap.milestones();
