@@ -162,6 +162,14 @@ fs::path* Security::dir_ = nullptr;
 clients::ServerProcess* Security::server_ = nullptr;
 classifier::Recording* Security::mission_ = nullptr;
 
+// How much a server's resident memory may grow over the hostile streams [kB]. AddressSanitizer
+// keeps freed memory in quarantine (256 MB by default), so its builds get that much more.
+#if defined(__SANITIZE_ADDRESS__)
+constexpr long kMaxGrowthKb = (100 + 256) * 1024;
+#else
+constexpr long kMaxGrowthKb = 100 * 1024;
+#endif
+
 // Resident memory of a process [kB], from /proc.
 long residentKb(pid_t pid) {
   std::ifstream in("/proc/" + std::to_string(pid) + "/status");
@@ -425,7 +433,7 @@ TEST_F(Security, HostileStreamsGetSpecificStatusesAndHurtNobodyElse) {
   }
   EXPECT_EQ(metrics->active_streams(), 0u);
   const long rss_after = residentKb(server_->pid());
-  EXPECT_LT(rss_after - rss_before, 100 * 1024)
+  EXPECT_LT(rss_after - rss_before, kMaxGrowthKb)
       << "server memory grew by " << (rss_after - rss_before) << " kB";
 }
 
