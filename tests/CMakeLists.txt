@@ -8,9 +8,9 @@ function(regolith_test name)
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gtest_main GTest::gmock)
   regolith_target(${name})
   if(REGOLITH_SANITIZE)
-    # Third-party leak suppressions, and planning budgets scaled for the sanitizers' slowdown.
+    # Leak suppressions for third-party code (see lsan.supp).
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 1200 ENVIRONMENT
-      "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan.supp;REGOLITH_TEST_TIME_SCALE=4")
+      "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan.supp")
   else()
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
   endif()

@@ -8,11 +8,16 @@
 namespace regolith::planner {
 namespace {
 
-// Planning budgets scale with $REGOLITH_TEST_TIME_SCALE (e.g. 4 under the sanitizers, which
-// slow planning down about that much); 1 otherwise.
+// Planning budgets scale with $REGOLITH_TEST_TIME_SCALE; by default 4 under AddressSanitizer,
+// which slows planning down about that much, and 1 otherwise.
 double budget(double seconds) {
+#if defined(__SANITIZE_ADDRESS__)
+  double fallback = 4;
+#else
+  double fallback = 1;
+#endif
   const char* scale = std::getenv("REGOLITH_TEST_TIME_SCALE");
-  return seconds * (scale ? std::max(1.0, std::atof(scale)) : 1.0);
+  return seconds * (scale ? std::max(1.0, std::atof(scale)) : fallback);
 }
 
 using mapping::ClassCatalogue;
