@@ -11,6 +11,7 @@
 #include <set>
 #include <thread>
 
+#include "E2eSupport.h"
 #include "regolith/clients/OfflineTools.h"
 #include "regolith/clients/RegolithClient.h"
 #include "regolith/clients/ServerProcess.h"
@@ -31,26 +32,10 @@ struct Fixture {
 Fixture& fixture() {
   static Fixture* f = [] {
     auto* f = new Fixture;
-    f->dir = fs::temp_directory_path() / ("regolith_crash_" + std::to_string(::getpid()));
-    fs::remove_all(f->dir);
-    clients::SimulateOptions sim;
-    sim.out_dir = (f->dir / "train").string();
-    sim.traverses = 2;
-    sim.waypoints_per_traverse = 3;
-    sim.site.width_m = sim.site.height_m = 60;
-    std::ostringstream quiet;
-    EXPECT_TRUE(clients::simulate(sim, quiet).ok());
-    clients::TrainCommand train;
-    train.data = (f->dir / "train" / "logs").string();
-    train.out_dir = f->model = (f->dir / "model").string();
-    train.model.filters = {8, 8};
-    train.model.kernels = {8, 5};
-    train.model.pool = 4;
-    train.training.epochs = 1;
-    EXPECT_TRUE(clients::train(train, quiet).ok());
-    auto site = sim::Site::generate(sim.site);
-    f->mission =
-        sim::simulateTraverse(*site, {{-20, -20}, {20, -15}, {15, 20}}, sim::RoverOptions{});
+    f->dir = e2e::freshDir("crash");
+    f->model = (f->dir / "model").string();
+    EXPECT_TRUE(e2e::trainSmallModel(f->dir, f->model).ok());
+    f->mission = e2e::missionLog();
     return f;
   }();
   return *f;

@@ -7,6 +7,7 @@
 #include <fstream>
 #include <thread>
 
+#include "E2eSupport.h"
 #include "regolith/classifier/LabelledCsv.h"
 #include "regolith/classifier/ModelBundle.h"
 #include "regolith/clients/OfflineTools.h"
@@ -24,34 +25,14 @@ namespace fs = std::filesystem;
 class EndToEnd : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    dir_ = new fs::path(fs::temp_directory_path() / ("regolith_e2e_" + std::to_string(::getpid())));
-    fs::remove_all(*dir_);
-    clients::SimulateOptions sim;
-    sim.out_dir = (*dir_ / "train").string();
-    sim.traverses = 3;
-    sim.waypoints_per_traverse = 3;
-    sim.site.width_m = sim.site.height_m = 60;
-    std::ostringstream quiet;
-    auto data = clients::simulate(sim, quiet);
-    ASSERT_TRUE(data.ok()) << data.status();
-    clients::TrainCommand train;
-    train.data = (*dir_ / "train" / "logs").string();
-    train.out_dir = (*dir_ / "model").string();
-    train.model.filters = {8, 8};
-    train.model.kernels = {8, 5};
-    train.model.pool = 4;
-    train.training.epochs = 2;
-    auto trained = clients::train(train, quiet);
-    ASSERT_TRUE(trained.ok()) << trained.status();
-    auto site = sim::Site::generate(sim.site);
-    ASSERT_TRUE(site.ok());
-    mission_ = new classifier::Recording(
-        sim::simulateTraverse(*site, {{-20, -20}, {20, -15}, {15, 20}}, sim::RoverOptions{}));
-    auto server =
-        clients::ServerProcess::start(REGOLITH_SERVER_BINARY,
-                                      {"--model", train.out_dir, "--map-origin", "-30,-30",
-                                       "--map-size", "60,60", "--resolution", "0.5"},
-                                      (*dir_ / "server").string());
+    dir_ = new fs::path(e2e::freshDir("e2e"));
+    const std::string model = (*dir_ / "model").string();
+    ASSERT_TRUE(e2e::trainSmallModel(*dir_, model, /*traverses=*/3, /*epochs=*/2).ok());
+    mission_ = new classifier::Recording(e2e::missionLog());
+    auto server = clients::ServerProcess::start(
+        REGOLITH_SERVER_BINARY,
+        {"--model", model, "--map-origin", "-30,-30", "--map-size", "60,60", "--resolution", "0.5"},
+        (*dir_ / "server").string());
     ASSERT_TRUE(server.ok()) << server.status();
     server_ = server->release();
   }

@@ -9,6 +9,7 @@
 #include <future>
 #include <thread>
 
+#include "E2eSupport.h"
 #include "regolith/classifier/ModelBundle.h"
 #include "regolith/clients/OfflineTools.h"
 #include "regolith/clients/RegolithClient.h"
@@ -23,34 +24,16 @@ namespace fs = std::filesystem;
 class Fleet : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    dir_ =
-        new fs::path(fs::temp_directory_path() / ("regolith_fleet_" + std::to_string(::getpid())));
-    fs::remove_all(*dir_);
-    clients::SimulateOptions sim;
-    sim.out_dir = (*dir_ / "train").string();
-    sim.traverses = 2;
-    sim.waypoints_per_traverse = 3;
-    sim.site.width_m = sim.site.height_m = 60;
-    std::ostringstream quiet;
-    ASSERT_TRUE(clients::simulate(sim, quiet).ok());
-    clients::TrainCommand train;
-    train.data = (*dir_ / "train" / "logs").string();
-    train.out_dir = (*dir_ / "models" / "cnn-a").string();
-    train.model.filters = {8, 8};
-    train.model.kernels = {8, 5};
-    train.model.pool = 4;
-    train.training.epochs = 1;
-    ASSERT_TRUE(clients::train(train, quiet).ok());
+    dir_ = new fs::path(e2e::freshDir("fleet"));
+    const std::string model_a = (*dir_ / "models" / "cnn-a").string();
+    ASSERT_TRUE(e2e::trainSmallModel(*dir_, model_a).ok());
     // A second bundle: the same network under another id, so a switch is visible in estimates.
-    auto b = classifier::ModelBundle::load(train.out_dir);
+    auto b = classifier::ModelBundle::load(model_a);
     ASSERT_TRUE(b.ok()) << b.status();
     b->mutableInfo().model_id = "model-b";
     ASSERT_TRUE(b->save((*dir_ / "models" / "cnn-b").string()).ok());
 
-    auto site = sim::Site::generate(sim.site);
-    ASSERT_TRUE(site.ok());
-    mission_ = new classifier::Recording(
-        sim::simulateTraverse(*site, {{-20, -20}, {20, -15}, {15, 20}}, sim::RoverOptions{}));
+    mission_ = new classifier::Recording(e2e::missionLog());
     auto server = clients::ServerProcess::start(
         REGOLITH_SERVER_BINARY, serverArgs(/*with_data_dir=*/true), (*dir_ / "server").string());
     ASSERT_TRUE(server.ok()) << server.status();

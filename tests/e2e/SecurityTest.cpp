@@ -8,6 +8,7 @@
 #include <map>
 #include <thread>
 
+#include "E2eSupport.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "regolith/classifier/ModelBundle.h"
 #include "regolith/classifier/Recording.h"
@@ -31,23 +32,8 @@ constexpr const char* kFleetToken = "fleet-secret-0123456789";  // rover role, d
 class Security : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    dir_ = new fs::path(fs::temp_directory_path() / ("regolith_sec_" + std::to_string(::getpid())));
-    fs::remove_all(*dir_);
-    clients::SimulateOptions sim;
-    sim.out_dir = (*dir_ / "train").string();
-    sim.traverses = 2;
-    sim.waypoints_per_traverse = 3;
-    sim.site.width_m = sim.site.height_m = 60;
-    std::ostringstream quiet;
-    ASSERT_TRUE(clients::simulate(sim, quiet).ok());
-    clients::TrainCommand train;
-    train.data = (*dir_ / "train" / "logs").string();
-    train.out_dir = (*dir_ / "models" / "cnn").string();
-    train.model.filters = {8, 8};
-    train.model.kernels = {8, 5};
-    train.model.pool = 4;
-    train.training.epochs = 1;
-    ASSERT_TRUE(clients::train(train, quiet).ok());
+    dir_ = new fs::path(e2e::freshDir("sec"));
+    ASSERT_TRUE(e2e::trainSmallModel(*dir_, (*dir_ / "models" / "cnn").string()).ok());
     std::ofstream(*dir_ / "tokens.yaml")
         << "tokens:\n"
         << "  - {name: rover-1, sha256: " << server::sha256Hex(kRoverToken)
@@ -65,10 +51,7 @@ class Security : public ::testing::Test {
         (*dir_ / "server").string());
     ASSERT_TRUE(s.ok()) << s.status();
     server_ = s->release();
-    auto site = sim::Site::generate(sim.site);
-    ASSERT_TRUE(site.ok());
-    mission_ = new classifier::Recording(
-        sim::simulateTraverse(*site, {{-20, -20}, {20, -15}, {15, 20}}, sim::RoverOptions{}));
+    mission_ = new classifier::Recording(e2e::missionLog());
   }
 
   static void TearDownTestSuite() {
@@ -438,31 +421,16 @@ TEST_F(Security, HostileStreamsGetSpecificStatusesAndHurtNobodyElse) {
 }
 
 TEST(Tls, MutualTlsAdmitsOnlyClientsWithACertificate) {
-  const auto dir = fs::temp_directory_path() / ("regolith_tls_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
+  const auto dir = e2e::freshDir("tls");
   const std::string script = std::string(REGOLITH_SOURCE_DIR) + "/scripts/make_dev_certs.sh";
   ASSERT_EQ(
       std::system(("bash " + script + " " + (dir / "certs").string() + " > /dev/null").c_str()), 0);
-  // A model for the server.
-  clients::SimulateOptions sim;
-  sim.out_dir = (dir / "train").string();
-  sim.traverses = 2;
-  sim.waypoints_per_traverse = 3;
-  sim.site.width_m = sim.site.height_m = 60;
-  std::ostringstream quiet;
-  ASSERT_TRUE(clients::simulate(sim, quiet).ok());
-  clients::TrainCommand train;
-  train.data = (dir / "train" / "logs").string();
-  train.out_dir = (dir / "model").string();
-  train.model.filters = {8, 8};
-  train.model.kernels = {8, 5};
-  train.model.pool = 4;
-  train.training.epochs = 1;
-  ASSERT_TRUE(clients::train(train, quiet).ok());
+  const std::string model = (dir / "model").string();
+  ASSERT_TRUE(e2e::trainSmallModel(dir, model).ok());
   const auto certs = dir / "certs";
   auto s = clients::ServerProcess::start(
       REGOLITH_SERVER_BINARY,
-      {"--model", train.out_dir, "--tls-cert", (certs / "server.crt").string(), "--tls-key",
+      {"--model", model, "--tls-cert", (certs / "server.crt").string(), "--tls-key",
        (certs / "server.key").string(), "--tls-client-ca", (certs / "ca.crt").string()},
       (dir / "server").string());
   ASSERT_TRUE(s.ok()) << s.status();
