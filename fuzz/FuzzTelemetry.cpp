@@ -6,6 +6,8 @@
 #include <cstring>
 #include <memory>
 
+#include <google/protobuf/stubs/logging.h>
+
 #include "regolith/classifier/Channels.h"
 #include "regolith/classifier/ModelBundle.h"
 #include "regolith/server/ModelRegistry.h"
@@ -41,6 +43,12 @@ std::shared_ptr<const regolith::server::ActiveModel> model() {
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+  // Protobuf logs every string field with invalid UTF-8; parsing fails either way.
+  static const bool quiet = [] {
+    google::protobuf::SetLogHandler(nullptr);
+    return true;
+  }();
+  (void)quiet;
   regolith::server::TelemetrySession session("site");
   std::size_t windows = 0;
   while (size >= 2) {
