@@ -16,7 +16,8 @@ constexpr const char* kWeightsFile = "weights.pt";
 
 template <typename T>
 absl::StatusOr<T> required(const YAML::Node& node, const char* key, const std::string& file) {
-  if (!node[key])
+  // Subscripting a scalar or a list throws; a bundle file's sections are maps.
+  if (!node.IsMap() || !node[key])
     return absl::InvalidArgumentError(absl::StrCat(file, ": missing key '", key, "'"));
   try {
     return node[key].as<T>();
@@ -83,7 +84,7 @@ absl::StatusOr<BundleInfo> ModelBundle::readInfo(const std::string& directory) {
         yaml_path, ": format_version ", *version, " is not the supported ", kBundleFormatVersion));
   }
   BundleInfo info;
-  if (!root["model"]) {
+  if (!root["model"] || !root["model"].IsMap()) {
     return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": missing key 'model'"));
   }
   auto spec = readModelSpec(root["model"], yaml_path);

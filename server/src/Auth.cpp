@@ -88,7 +88,8 @@ absl::StatusOr<std::unique_ptr<Authenticator>> Authenticator::fromYaml(const std
   } catch (const YAML::Exception& e) {
     return absl::InvalidArgumentError(absl::StrCat(path, ": ", e.what()));
   }
-  if (!root["tokens"] || !root["tokens"].IsSequence()) {
+  // Subscripting a scalar throws: check the shape first (found by fuzz/parsers).
+  if (!root.IsMap() || !root["tokens"] || !root["tokens"].IsSequence()) {
     return absl::InvalidArgumentError(absl::StrCat(path, ": needs a 'tokens' list"));
   }
   auto auth = std::unique_ptr<Authenticator>(new Authenticator());

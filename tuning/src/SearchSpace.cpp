@@ -200,6 +200,9 @@ absl::StatusOr<SearchSpace> SearchSpace::fromYaml(const std::string& path, const
     return absl::InvalidArgumentError(absl::StrCat(path, ": ", e.what()));
   }
   std::vector<Parameter> params = base.params_;
+  if (!root.IsMap() && !root.IsNull()) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": expected a mapping"));
+  }
   try {
     if (root["remove"]) {
       for (const auto& n : root["remove"]) {
