@@ -157,7 +157,7 @@ grpc::ServerBidiReactor<v1::TelemetryChunk, v1::TerrainEstimate>*
 TerrainAdvisorService::StreamTelemetry(grpc::CallbackServerContext* context) {
   auto who = admit(*context, Rpc::kStreamTelemetry);
   if (!who.ok()) return new RefusedStream(who.status());
-  if (metrics_.snapshot().active_streams >= static_cast<std::uint64_t>(options_.max_streams)) {
+  if (metrics_.activeStreams() >= static_cast<std::uint64_t>(options_.max_streams)) {
     return new RefusedStream(absl::ResourceExhaustedError(absl::StrCat(
         "this server already carries its limit of ", options_.max_streams, " streams")));
   }

@@ -44,7 +44,8 @@ class ServiceMetrics {
   void exported() { ++exports_; }
   void modelSwitched() { ++model_switches_; }
 
-  MetricsSnapshot snapshot() const;
+  MetricsSnapshot snapshot() const;  // sorts the latency window: not for hot paths
+  std::uint64_t activeStreams() const { return active_streams_; }
 
  private:
   using Clock = std::chrono::steady_clock;
