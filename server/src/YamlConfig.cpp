@@ -57,7 +57,11 @@ std::vector<CLI::ConfigItem> YamlConfig::from_config(std::istream& input) const 
   std::vector<CLI::ConfigItem> items;
   if (root.IsNull()) return items;
   if (!root.IsMap()) throw CLI::ConversionError("config", "the file must be a YAML map");
-  collect(root, {}, items);
+  try {
+    collect(root, {}, items);
+  } catch (const YAML::Exception& e) {  // e.g. a key that is itself a map (found by fuzz/parsers)
+    throw CLI::ConversionError("config", e.what());
+  }
   return items;
 }
 
