@@ -132,6 +132,18 @@ void RegolithClient::authorize(grpc::ClientContext& context) const {
   if (!token_.empty()) context.AddMetadata("authorization", "Bearer " + token_);
 }
 
+template <class Request, class Response, class Method>
+absl::StatusOr<Response> RegolithClient::unary(Method method, const Request& request,
+                                               double timeout_s) {
+  grpc::ClientContext ctx;
+  authorize(ctx);
+  if (!setup_error_.ok()) return setup_error_;
+  ctx.set_deadline(deadlineIn(timeout_s));
+  Response out;
+  if (auto s = fromGrpc((stub_.get()->*method)(&ctx, request, &out)); !s.ok()) return s;
+  return out;
+}
+
 absl::Status RegolithClient::waitReady(double timeout_s) {
   const auto deadline = deadlineIn(timeout_s);
   absl::Status last = absl::UnavailableError("no answer");
@@ -179,50 +191,28 @@ absl::StatusOr<std::vector<std::string>> RegolithClient::listServices(double tim
 }
 
 absl::StatusOr<v1::ServerInfo> RegolithClient::info(double timeout_s) {
-  grpc::ClientContext ctx;
-  authorize(ctx);
-  if (!setup_error_.ok()) return setup_error_;
-  ctx.set_deadline(deadlineIn(timeout_s));
-  v1::ServerInfo out;
-  if (auto s = fromGrpc(stub_->GetServerInfo(&ctx, v1::GetServerInfoRequest(), &out)); !s.ok())
-    return s;
-  return out;
+  return unary<v1::GetServerInfoRequest, v1::ServerInfo>(&v1::TerrainAdvisor::Stub::GetServerInfo,
+                                                         v1::GetServerInfoRequest(), timeout_s);
 }
 
 absl::StatusOr<v1::PlanRoutesResponse> RegolithClient::planRoutes(
     const v1::PlanRoutesRequest& request, double timeout_s) {
-  grpc::ClientContext ctx;
-  authorize(ctx);
-  if (!setup_error_.ok()) return setup_error_;
-  ctx.set_deadline(deadlineIn(timeout_s));
-  v1::PlanRoutesResponse out;
-  if (auto s = fromGrpc(stub_->PlanRoutes(&ctx, request, &out)); !s.ok()) return s;
-  return out;
+  return unary<v1::PlanRoutesRequest, v1::PlanRoutesResponse>(&v1::TerrainAdvisor::Stub::PlanRoutes,
+                                                              request, timeout_s);
 }
 
 absl::StatusOr<v1::SnapshotInfo> RegolithClient::saveSnapshot(const std::string& name,
                                                               bool overwrite, double timeout_s) {
-  grpc::ClientContext ctx;
-  authorize(ctx);
-  if (!setup_error_.ok()) return setup_error_;
-  ctx.set_deadline(deadlineIn(timeout_s));
   v1::SaveSnapshotRequest req;
   req.set_name(name);
   req.set_overwrite(overwrite);
-  v1::SnapshotInfo out;
-  if (auto s = fromGrpc(stub_->SaveSnapshot(&ctx, req, &out)); !s.ok()) return s;
-  return out;
+  return unary<v1::SaveSnapshotRequest, v1::SnapshotInfo>(&v1::TerrainAdvisor::Stub::SaveSnapshot,
+                                                          req, timeout_s);
 }
 
 absl::StatusOr<v1::ListSnapshotsResponse> RegolithClient::listSnapshots(double timeout_s) {
-  grpc::ClientContext ctx;
-  authorize(ctx);
-  if (!setup_error_.ok()) return setup_error_;
-  ctx.set_deadline(deadlineIn(timeout_s));
-  v1::ListSnapshotsResponse out;
-  if (auto s = fromGrpc(stub_->ListSnapshots(&ctx, v1::ListSnapshotsRequest(), &out)); !s.ok())
-    return s;
-  return out;
+  return unary<v1::ListSnapshotsRequest, v1::ListSnapshotsResponse>(
+      &v1::TerrainAdvisor::Stub::ListSnapshots, v1::ListSnapshotsRequest(), timeout_s);
 }
 
 absl::StatusOr<std::vector<v1::TerrainEstimate>> RegolithClient::stream(
@@ -261,13 +251,8 @@ absl::StatusOr<std::vector<v1::TerrainEstimate>> RegolithClient::stream(
 
 absl::StatusOr<v1::GetMapResponse> RegolithClient::getMap(const v1::GetMapRequest& request,
                                                           double timeout_s) {
-  grpc::ClientContext ctx;
-  authorize(ctx);
-  if (!setup_error_.ok()) return setup_error_;
-  ctx.set_deadline(deadlineIn(timeout_s));
-  v1::GetMapResponse out;
-  if (auto s = fromGrpc(stub_->GetMap(&ctx, request, &out)); !s.ok()) return s;
-  return out;
+  return unary<v1::GetMapRequest, v1::GetMapResponse>(&v1::TerrainAdvisor::Stub::GetMap, request,
+                                                      timeout_s);
 }
 
 absl::StatusOr<std::uint64_t> RegolithClient::exportMap(
@@ -307,30 +292,13 @@ absl::StatusOr<std::uint64_t> RegolithClient::exportMap(
 
 absl::StatusOr<v1::PlanPathResponse> RegolithClient::plan(const v1::PlanPathRequest& request,
                                                           double timeout_s) {
-  grpc::ClientContext ctx;
-  authorize(ctx);
-  if (!setup_error_.ok()) return setup_error_;
-  ctx.set_deadline(deadlineIn(timeout_s));
-  v1::PlanPathResponse out;
-  if (auto s = fromGrpc(stub_->PlanPath(&ctx, request, &out)); !s.ok()) return s;
-  return out;
+  return unary<v1::PlanPathRequest, v1::PlanPathResponse>(&v1::TerrainAdvisor::Stub::PlanPath,
+                                                          request, timeout_s);
 }
 
 }  // namespace regolith::clients
 
 namespace regolith::clients {
-
-template <class Request, class Response, class Method>
-absl::StatusOr<Response> RegolithClient::unary(Method method, const Request& request,
-                                               double timeout_s) {
-  grpc::ClientContext ctx;
-  authorize(ctx);
-  if (!setup_error_.ok()) return setup_error_;
-  ctx.set_deadline(deadlineIn(timeout_s));
-  Response out;
-  if (auto s = fromGrpc((stub_.get()->*method)(&ctx, request, &out)); !s.ok()) return s;
-  return out;
-}
 
 absl::StatusOr<v1::GetMapResponse> RegolithClient::getMapTile(const v1::GetMapTileRequest& request,
                                                               double timeout_s) {
