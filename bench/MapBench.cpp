@@ -76,26 +76,48 @@ void BM_CostLayer4096(benchmark::State& state) {
 BENCHMARK(BM_CostLayer4096)->Unit(benchmark::kMillisecond);
 
 // Arg 0: the planning bands (cost, entropy, epistemic, observation count); arg 1: every band.
+std::vector<mapping::LayerRequest> exportBands(std::int64_t which) {
+  if (which != 0) return {};  // every layer
+  return {{mapping::LayerKind::kCost},
+          {mapping::LayerKind::kEntropy},
+          {mapping::LayerKind::kEpistemic},
+          {mapping::LayerKind::kObservationCount}};
+}
+
+// The layer extraction part of an export alone.
+void BM_RasterFromSnapshot4096(benchmark::State& state) {
+  const auto s = observedMap().snapshot();
+  const auto layers = exportBands(state.range(0));
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(mapping::rasterFromSnapshot(*s, s->geometry().extent(), layers));
+  }
+}
+BENCHMARK(BM_RasterFromSnapshot4096)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+
+// Arg 1: 0 DEFLATE (the default), 1 ZSTD, 2 no compression.
 void BM_ExportGeoTiff4096(benchmark::State& state) {
   const auto s = observedMap().snapshot();
-  std::vector<mapping::LayerRequest> layers;
-  if (state.range(0) == 0) {
-    layers = {{mapping::LayerKind::kCost},
-              {mapping::LayerKind::kEntropy},
-              {mapping::LayerKind::kEpistemic},
-              {mapping::LayerKind::kObservationCount}};
-  }
+  const auto layers = exportBands(state.range(0));
+  mapping::GeoTiffOptions options;
+  options.compression = state.range(1) == 0   ? mapping::TiffCompression::kDeflate
+                        : state.range(1) == 1 ? mapping::TiffCompression::kZstd
+                                              : mapping::TiffCompression::kNone;
   const auto path = (std::filesystem::temp_directory_path() / "regolith_bench_export.tif").string();
   for (auto _ : state) {
-    auto raster = mapping::rasterFromSnapshot(*s, s->geometry().extent(), layers);
-    benchmark::DoNotOptimize(mapping::writeGeoTiff(path, *raster));
+    benchmark::DoNotOptimize(
+        mapping::writeGeoTiff(path, *s, s->geometry().extent(), layers, options));
   }
+  state.SetLabel(mapping::tiffCompressionName(options.compression));
   state.counters["bands"] =
       static_cast<double>(layers.empty() ? mapping::allLayers(2).size() : layers.size());
   state.counters["file_MB"] = static_cast<double>(std::filesystem::file_size(path)) / 1e6;
   std::filesystem::remove(path);
 }
-BENCHMARK(BM_ExportGeoTiff4096)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->Iterations(2);
+BENCHMARK(BM_ExportGeoTiff4096)
+    ->ArgsProduct({{0, 1}, {0, 1, 2}})
+    ->ArgNames({"all_bands", "codec"})
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(2);
 
 // 10 km x 10 km at 0.25 m; 50 km of traverses as 2-m windows along a random walk of 500-m legs.
 void BM_SiteMemory50km(benchmark::State& state) {

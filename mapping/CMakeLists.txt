@@ -7,9 +7,11 @@ add_library(regolith_mapping STATIC
   src/MapStore.cpp
   src/SnapshotLibrary.cpp
   src/Grid.cpp
+  src/Layers.cpp
   src/TerrainMap.cpp)
 target_include_directories(regolith_mapping PUBLIC include)
 target_link_libraries(regolith_mapping
   PUBLIC Eigen3::Eigen absl::status absl::statusor absl::strings
-  PRIVATE nlohmann_json::nlohmann_json GDAL::GDAL PROJ::proj SQLite::SQLite3 regolith_octomap yaml-cpp absl::str_format)
+  PRIVATE nlohmann_json::nlohmann_json GDAL::GDAL PROJ::proj SQLite::SQLite3 regolith_octomap yaml-cpp absl::str_format
+    Threads::Threads)
 regolith_target(regolith_mapping)

@@ -278,6 +278,15 @@ int main(int argc, char** argv) {
                    "octomap-cost, or terrain-octree (class evidence per node)")
       ->capture_default_str();
   map_export->add_option("--out", out_path)->required();
+  std::string compression = "deflate";
+  unsigned compression_level = 0;
+  map_export
+      ->add_option("--compression", compression,
+                   "GeoTIFF / COG tile codec: deflate (opens everywhere), zstd (several times "
+                   "faster to write), lzw or none")
+      ->capture_default_str();
+  map_export->add_option("--compression-level", compression_level,
+                         "DEFLATE 1-12, ZSTD 1-22; 0 = the fastest");
   map_get->add_option("--json", json_path, "write the layers as JSON");
   std::string snapshot_name;
   bool overwrite = false;
@@ -585,6 +594,18 @@ int main(int argc, char** argv) {
                     "map export");
     }
     req.set_format(f->second);
+    const std::map<std::string, v1::TiffCompression> codecs = {
+        {"deflate", v1::TIFF_COMPRESSION_DEFLATE},
+        {"zstd", v1::TIFF_COMPRESSION_ZSTD},
+        {"lzw", v1::TIFF_COMPRESSION_LZW},
+        {"none", v1::TIFF_COMPRESSION_NONE}};
+    const auto codec = codecs.find(compression);
+    if (codec == codecs.end()) {
+      return report(absl::InvalidArgumentError("--compression must be deflate, zstd, lzw or none"),
+                    "map export");
+    }
+    req.set_compression(codec->second);
+    req.set_compression_level(compression_level);
     auto bytes = client.exportMap(req, out_path, [](std::uint64_t got, std::uint64_t total) {
       std::cerr << absl::StrFormat("\r  %d / %d bytes", got, total);
     });

@@ -9,6 +9,7 @@
 #include <array>
 #include <cmath>
 #include <fstream>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <nlohmann/json.hpp>
@@ -67,13 +68,13 @@ std::vector<LayerRequest> allLayers(int classes) {
   return layers;
 }
 
-absl::StatusOr<RasterSet> rasterFromSnapshot(const MapSnapshot& snapshot, const Region& region,
-                                             std::vector<LayerRequest> layers) {
-  auto range = cellsIn(snapshot.geometry(), region);
-  if (!range.ok()) return range.status();
-  if (layers.empty()) layers = allLayers(snapshot.classes());
+namespace {
+
+// A snapshot's raster without the band values: geometry, CRS, band names and units, metadata.
+absl::StatusOr<RasterSet> rasterHeader(const MapSnapshot& snapshot, const CellRange& range,
+                                       const std::vector<LayerRequest>& layers) {
   RasterSet out;
-  out.geometry = range->geometry;
+  out.geometry = range.geometry;
   out.crs_wkt = snapshot.frame().wkt();
   for (const auto& request : layers) {
     if (request.kind == LayerKind::kClassProbability &&
@@ -98,7 +99,6 @@ absl::StatusOr<RasterSet> rasterFromSnapshot(const MapSnapshot& snapshot, const 
       default:
         break;
     }
-    band.values = snapshot.layer(request, *range);
     out.bands.push_back(std::move(band));
   }
   out.metadata["REGOLITH_FRAME"] = snapshot.frame().name();
@@ -119,88 +119,249 @@ absl::StatusOr<RasterSet> rasterFromSnapshot(const MapSnapshot& snapshot, const 
   return out;
 }
 
+}  // namespace
+
+absl::StatusOr<RasterSet> rasterFromSnapshot(const MapSnapshot& snapshot, const Region& region,
+                                             std::vector<LayerRequest> layers) {
+  auto range = cellsIn(snapshot.geometry(), region);
+  if (!range.ok()) return range.status();
+  if (layers.empty()) layers = allLayers(snapshot.classes());
+  auto out = rasterHeader(snapshot, *range, layers);
+  if (!out.ok()) return out.status();
+  auto values = snapshot.layers(layers, *range);
+  for (std::size_t b = 0; b < values.size(); ++b) out->bands[b].values = std::move(values[b]);
+  return out;
+}
+
 namespace {
 
-// Geotransform, CRS (+ WKT2 metadata), metadata and every band with its description, unit and
-// NaN nodata.
-absl::Status fillDataset(GDALDataset* ds, const RasterSet& raster, const std::string& path) {
-  const auto& g = raster.geometry;
-  setGeoTransform(*ds, g);
-  OGRSpatialReference srs;
-  if (!raster.crs_wkt.empty() && srs.importFromWkt(raster.crs_wkt.c_str()) == OGRERR_NONE) {
-    ds->SetSpatialRef(&srs);
-    ds->SetMetadataItem("REGOLITH_CRS_WKT2", raster.crs_wkt.c_str());
+// `layer` (column-major, row 0 south) as GDAL's row-major lines, north first.
+void northUpRows(const Layer& layer, std::vector<float>& out) {
+  const Eigen::Index rows = layer.rows(), columns = layer.cols();
+  out.resize(static_cast<std::size_t>(rows * columns));
+  constexpr Eigen::Index kBlock = 64;  // 64 x 64 floats in and out stay in L1/L2
+  for (Eigen::Index r0 = 0; r0 < rows; r0 += kBlock) {
+    for (Eigen::Index c0 = 0; c0 < columns; c0 += kBlock) {
+      const Eigen::Index r1 = std::min(rows, r0 + kBlock), c1 = std::min(columns, c0 + kBlock);
+      for (Eigen::Index r = r0; r < r1; ++r) {
+        float* line = out.data() + (rows - 1 - r) * columns;
+        for (Eigen::Index c = c0; c < c1; ++c) line[c] = layer(r, c);
+      }
+    }
   }
-  for (const auto& [k, v] : raster.metadata) ds->SetMetadataItem(k.c_str(), v.c_str());
-  std::vector<float> row(static_cast<std::size_t>(g.columns));
-  for (std::size_t b = 0; b < raster.bands.size(); ++b) {
+}
+
+// Writes band b's values into `north_up` (GDAL's order: rows north first).
+using BandSource = std::function<absl::Status(std::size_t band, std::vector<float>& north_up)>;
+
+BandSource rasterBands(const RasterSet& raster) {
+  return [&raster](std::size_t b, std::vector<float>& north_up) {
     const auto& band = raster.bands[b];
+    const auto& g = raster.geometry;
     if (band.values.rows() != g.rows || band.values.cols() != g.columns) {
       return absl::InvalidArgumentError(
           absl::StrCat("band '", band.name, "' does not match the grid size"));
     }
+    northUpRows(band.values, north_up);
+    return absl::OkStatus();
+  };
+}
+
+// Geotransform, CRS (+ WKT2 metadata), metadata and every band of `header` with its
+// description, unit and NaN nodata; the values come from `values`, one band at a time.
+absl::Status fillDataset(GDALDataset* ds, const RasterSet& header, const BandSource& values,
+                         const std::string& path) {
+  const auto& g = header.geometry;
+  setGeoTransform(*ds, g);
+  OGRSpatialReference srs;
+  if (!header.crs_wkt.empty() && srs.importFromWkt(header.crs_wkt.c_str()) == OGRERR_NONE) {
+    ds->SetSpatialRef(&srs);
+    ds->SetMetadataItem("REGOLITH_CRS_WKT2", header.crs_wkt.c_str());
+  }
+  for (const auto& [k, v] : header.metadata) ds->SetMetadataItem(k.c_str(), v.c_str());
+  std::vector<float> north_up;
+  for (std::size_t b = 0; b < header.bands.size(); ++b) {
+    const auto& band = header.bands[b];
     GDALRasterBand* out = ds->GetRasterBand(static_cast<int>(b) + 1);
     out->SetDescription(band.name.c_str());
     out->SetNoDataValue(std::numeric_limits<double>::quiet_NaN());
     if (!band.unit.empty()) out->SetUnitType(band.unit.c_str());
-    // One call per band straight from the column-major layer: GDAL row 0 is the north edge
-    // (our last row), so lines step backwards by one float and pixels by a whole column.
-    const float* north_west = band.values.data() + (g.rows - 1);
-    if (out->RasterIO(GF_Write, 0, 0, g.columns, g.rows, const_cast<float*>(north_west), g.columns,
-                      g.rows, GDT_Float32, static_cast<GSpacing>(sizeof(float)) * g.rows,
-                      -static_cast<GSpacing>(sizeof(float))) != CE_None) {
+    north_up.resize(static_cast<std::size_t>(g.rows) * g.columns);
+    if (auto s = values(b, north_up); !s.ok()) return s;
+    if (out->RasterIO(GF_Write, 0, 0, g.columns, g.rows, north_up.data(), g.columns, g.rows,
+                      GDT_Float32, 0, 0) != CE_None) {
       return absl::DataLossError(absl::StrCat(path, ": write failed: ", CPLGetLastErrorMsg()));
     }
   }
   return absl::OkStatus();
 }
 
+int maxLevel(TiffCompression compression) {
+  return compression == TiffCompression::kDeflate ? 12
+         : compression == TiffCompression::kZstd  ? 22
+                                                  : 0;
+}
+
+// GDAL creation options for the codec and its level (the GTiff driver names the level ZLEVEL or
+// ZSTD_LEVEL, the COG driver LEVEL).
+char** compressionOptions(const GeoTiffOptions& options, bool cog) {
+  char** out = nullptr;
+  out = CSLSetNameValue(out, "COMPRESS", tiffCompressionName(options.compression).c_str());
+  if (maxLevel(options.compression) > 0) {
+    const std::string level = std::to_string(options.level == 0 ? 1 : options.level);
+    const char* key = cog                                                ? "LEVEL"
+                      : options.compression == TiffCompression::kDeflate ? "ZLEVEL"
+                                                                         : "ZSTD_LEVEL";
+    out = CSLSetNameValue(out, key, level.c_str());
+  }
+  out = CSLSetNameValue(out, "NUM_THREADS", "ALL_CPUS");  // tiles compress in parallel
+  return out;
+}
+
 }  // namespace
 
-absl::Status writeGeoTiff(const std::string& path, const RasterSet& raster) {
+absl::StatusOr<TiffCompression> parseTiffCompression(const std::string& name) {
+  if (name == "deflate") return TiffCompression::kDeflate;
+  if (name == "zstd") return TiffCompression::kZstd;
+  if (name == "lzw") return TiffCompression::kLzw;
+  if (name == "none") return TiffCompression::kNone;
+  return absl::InvalidArgumentError(
+      absl::StrCat("compression '", name, "' is not one of deflate, zstd, lzw, none"));
+}
+
+std::string tiffCompressionName(TiffCompression compression) {
+  switch (compression) {
+    case TiffCompression::kDeflate:
+      return "DEFLATE";
+    case TiffCompression::kZstd:
+      return "ZSTD";
+    case TiffCompression::kLzw:
+      return "LZW";
+    case TiffCompression::kNone:
+      return "NONE";
+  }
+  return "NONE";
+}
+
+absl::Status checkGeoTiffOptions(const GeoTiffOptions& options) {
+  const int max_level = maxLevel(options.compression);
+  if (options.level == 0 || (max_level > 0 && options.level >= 1 && options.level <= max_level)) {
+    return absl::OkStatus();
+  }
+  const std::string codec = tiffCompressionName(options.compression);
+  return absl::InvalidArgumentError(
+      max_level == 0
+          ? absl::StrCat("compression level ", options.level, ": ", codec, " has no levels")
+          : absl::StrCat("compression level ", options.level, ": ", codec, " takes 1-", max_level));
+}
+
+namespace {
+
+absl::Status writeTiff(const std::string& path, const RasterSet& header, const BandSource& values,
+                       const GeoTiffOptions& compression) {
   registerGdal();
   GDALDriver* driver = GetGDALDriverManager()->GetDriverByName("GTiff");
   if (!driver) return absl::InternalError("GDAL has no GTiff driver");
-  if (raster.bands.empty()) return absl::InvalidArgumentError("no bands to write");
-  const auto& g = raster.geometry;
-  char** options = nullptr;
+  if (header.bands.empty()) return absl::InvalidArgumentError("no bands to write");
+  if (auto s = checkGeoTiffOptions(compression); !s.ok()) return s;
+  const auto& g = header.geometry;
+  char** options = compressionOptions(compression, /*cog=*/false);
   options = CSLSetNameValue(options, "TILED", "YES");
-  options = CSLSetNameValue(options, "COMPRESS", "DEFLATE");
   options = CSLSetNameValue(options, "BLOCKXSIZE", "256");
   options = CSLSetNameValue(options, "BLOCKYSIZE", "256");
   // Band-interleaved: each band is written once, never re-compressing pixel-interleaved tiles.
   options = CSLSetNameValue(options, "INTERLEAVE", "BAND");
-  options = CSLSetNameValue(options, "NUM_THREADS", "ALL_CPUS");  // parallel DEFLATE
-  options = CSLSetNameValue(options, "ZLEVEL", "1");  // fastest DEFLATE level: site maps are large
   DatasetPtr ds(driver->Create(path.c_str(), g.columns, g.rows,
-                               static_cast<int>(raster.bands.size()), GDT_Float32, options));
+                               static_cast<int>(header.bands.size()), GDT_Float32, options));
   CSLDestroy(options);
   if (!ds) return absl::PermissionDeniedError(absl::StrCat(path, ": ", CPLGetLastErrorMsg()));
-  return fillDataset(ds.get(), raster, path);
+  if (auto s = fillDataset(ds.get(), header, values, path); !s.ok()) return s;
+  // Closing flushes the last tiles; a full disk shows up here, not in RasterIO.
+  CPLErrorReset();
+  ds.reset();
+  if (CPLGetLastErrorType() >= CE_Failure) {
+    return absl::DataLossError(absl::StrCat(path, ": write failed: ", CPLGetLastErrorMsg()));
+  }
+  return absl::OkStatus();
 }
 
-absl::Status writeCloudOptimisedGeoTiff(const std::string& path, const RasterSet& raster) {
+absl::Status writeCog(const std::string& path, const RasterSet& header, const BandSource& values,
+                      const GeoTiffOptions& compression) {
   registerGdal();
   GDALDriver* mem = GetGDALDriverManager()->GetDriverByName("MEM");
   GDALDriver* cog = GetGDALDriverManager()->GetDriverByName("COG");
   if (!mem || !cog) return absl::InternalError("GDAL lacks the MEM or COG driver");
-  if (raster.bands.empty()) return absl::InvalidArgumentError("no bands to write");
-  const auto& g = raster.geometry;
-  DatasetPtr staging(mem->Create("", g.columns, g.rows, static_cast<int>(raster.bands.size()),
+  if (header.bands.empty()) return absl::InvalidArgumentError("no bands to write");
+  if (auto s = checkGeoTiffOptions(compression); !s.ok()) return s;
+  const auto& g = header.geometry;
+  DatasetPtr staging(mem->Create("", g.columns, g.rows, static_cast<int>(header.bands.size()),
                                  GDT_Float32, nullptr));
   if (!staging) return absl::ResourceExhaustedError(absl::StrCat(path, ": ", CPLGetLastErrorMsg()));
-  if (auto s = fillDataset(staging.get(), raster, path); !s.ok()) return s;
-  char** options = nullptr;
-  options = CSLSetNameValue(options, "COMPRESS", "DEFLATE");
-  options = CSLSetNameValue(options, "LEVEL", "1");
+  if (auto s = fillDataset(staging.get(), header, values, path); !s.ok()) return s;
+  char** options = compressionOptions(compression, /*cog=*/true);
   options = CSLSetNameValue(options, "BLOCKSIZE", "256");
-  options = CSLSetNameValue(options, "NUM_THREADS", "ALL_CPUS");
   options = CSLSetNameValue(options, "OVERVIEWS", "AUTO");
   options = CSLSetNameValue(options, "RESAMPLING", "NEAREST");  // class indices stay classes
   DatasetPtr out(cog->CreateCopy(path.c_str(), staging.get(), FALSE, options, nullptr, nullptr));
   CSLDestroy(options);
   if (!out) return absl::PermissionDeniedError(absl::StrCat(path, ": ", CPLGetLastErrorMsg()));
+  CPLErrorReset();
+  out.reset();
+  if (CPLGetLastErrorType() >= CE_Failure) {
+    return absl::DataLossError(absl::StrCat(path, ": write failed: ", CPLGetLastErrorMsg()));
+  }
   return absl::OkStatus();
+}
+
+// The header and band source of a snapshot export; bands are extracted one at a time.
+struct SnapshotBands {
+  RasterSet header;
+  CellRange range;
+  std::vector<LayerRequest> layers;
+  BandSource source(const MapSnapshot& snapshot) const {
+    return [this, &snapshot](std::size_t b, std::vector<float>& north_up) {
+      snapshot.layerNorthUp(layers[b], range, north_up.data());
+      return absl::OkStatus();
+    };
+  }
+};
+
+absl::StatusOr<SnapshotBands> snapshotBands(const MapSnapshot& snapshot, const Region& region,
+                                            std::vector<LayerRequest> layers) {
+  auto range = cellsIn(snapshot.geometry(), region);
+  if (!range.ok()) return range.status();
+  if (layers.empty()) layers = allLayers(snapshot.classes());
+  auto header = rasterHeader(snapshot, *range, layers);
+  if (!header.ok()) return header.status();
+  return SnapshotBands{*std::move(header), *range, std::move(layers)};
+}
+
+}  // namespace
+
+absl::Status writeGeoTiff(const std::string& path, const RasterSet& raster,
+                          const GeoTiffOptions& compression) {
+  return writeTiff(path, raster, rasterBands(raster), compression);
+}
+
+absl::Status writeCloudOptimisedGeoTiff(const std::string& path, const RasterSet& raster,
+                                        const GeoTiffOptions& compression) {
+  return writeCog(path, raster, rasterBands(raster), compression);
+}
+
+absl::Status writeGeoTiff(const std::string& path, const MapSnapshot& snapshot,
+                          const Region& region, std::vector<LayerRequest> layers,
+                          const GeoTiffOptions& compression) {
+  auto bands = snapshotBands(snapshot, region, std::move(layers));
+  if (!bands.ok()) return bands.status();
+  return writeTiff(path, bands->header, bands->source(snapshot), compression);
+}
+
+absl::Status writeCloudOptimisedGeoTiff(const std::string& path, const MapSnapshot& snapshot,
+                                        const Region& region, std::vector<LayerRequest> layers,
+                                        const GeoTiffOptions& compression) {
+  auto bands = snapshotBands(snapshot, region, std::move(layers));
+  if (!bands.ok()) return bands.status();
+  return writeCog(path, bands->header, bands->source(snapshot), compression);
 }
 
 absl::StatusOr<RasterSet> readGeoTiff(const std::string& path) {

@@ -45,10 +45,8 @@ absl::StatusOr<SnapshotEntry> SnapshotLibrary::save(const std::string& name,
     return absl::AlreadyExistsError(
         absl::StrCat("snapshot '", name, "' exists; overwrite it explicitly"));
   }
-  auto raster = rasterFromSnapshot(snapshot, snapshot.geometry().extent(), {});
-  if (!raster.ok()) return raster.status();
   const fs::path aside = fs::path(directory_) / (name + ".tif.partial");
-  if (auto s = writeGeoTiff(aside.string(), *raster); !s.ok()) {
+  if (auto s = writeGeoTiff(aside.string(), snapshot, snapshot.geometry().extent(), {}); !s.ok()) {
     fs::remove(aside, ec);
     return s;
   }

@@ -151,51 +151,6 @@ std::string MapSnapshot::layerName(const LayerRequest& request) const {
   return "unknown";
 }
 
-Layer MapSnapshot::layer(const LayerRequest& request, const CellRange& range) const {
-  Layer out(range.rows, range.columns);
-  const float unobserved = request.kind == LayerKind::kObservationCount ? 0.f
-                           : request.kind == LayerKind::kEpistemic      ? 1.f
-                                                                        : kNaN;
-  const int K = classes();
-  std::vector<float> costs(static_cast<std::size_t>(K));
-  for (int k = 0; k < K; ++k) costs[k] = static_cast<float>(catalogue_.classes()[k].cost);
-  constexpr int S = CellStore::kStride;
-  cells_->forEachBlock(range, [&](const float* tile, int tr0, int tc0, int r0, int r1, int c0,
-                                  int c1) {
-    // Column-outer: the layer is column-major, so writes run down contiguous memory.
-    for (int c = c0; c < c1; ++c) {
-      for (int r = r0; r < r1; ++r) {
-        float& o = out(r - range.row0, c - range.column0);
-        const float* cell = tile ? tile + (r - tr0) * CellStore::kTileSize + (c - tc0) : nullptr;
-        if (!cell || !(cell[CellStore::kCount * S] > 0)) {
-          o = unobserved;
-          continue;
-        }
-        // The common planning layers inline; the rest through value().
-        const float* alpha = cell + CellStore::kAlpha * S;
-        if (request.kind == LayerKind::kCost) {
-          float sum = 0, weighted = 0;
-          for (int k = 0; k < K; ++k) sum += alpha[k * S], weighted += alpha[k * S] * costs[k];
-          o = weighted / sum;
-        } else if (request.kind == LayerKind::kClassProbability) {
-          float sum = 0;
-          for (int k = 0; k < K; ++k) sum += alpha[k * S];
-          o = alpha[request.class_index * S] / sum;
-        } else if (request.kind == LayerKind::kEpistemic) {
-          float sum = 0;
-          for (int k = 0; k < K; ++k) sum += alpha[k * S];
-          o = static_cast<float>(K) * priorAlpha() / sum;
-        } else if (request.kind == LayerKind::kObservationCount) {
-          o = cell[CellStore::kCount * S];
-        } else {
-          o = value(request, CellStore::CellRef{cell, cells_.get()});
-        }
-      }
-    }
-  });
-  return out;
-}
-
 TerrainMap::TerrainMap(GridGeometry geometry, GeoFrame frame, ClassCatalogue catalogue,
                        FusionOptions options)
     : geometry_(geometry),

@@ -10,6 +10,33 @@ absl::StatusOr<mapping::Region> regionOf(const v1::Region& r, const mapping::Gri
   return mapping::Region{{r.min_x_m(), r.min_y_m()}, {r.max_x_m(), r.max_y_m()}};
 }
 
+absl::StatusOr<mapping::GeoTiffOptions> compressionOf(const v1::ExportMapRequest& request) {
+  mapping::GeoTiffOptions options;
+  switch (request.compression()) {
+    case v1::TIFF_COMPRESSION_UNSPECIFIED:
+    case v1::TIFF_COMPRESSION_DEFLATE:
+      options.compression = mapping::TiffCompression::kDeflate;
+      break;
+    case v1::TIFF_COMPRESSION_ZSTD:
+      options.compression = mapping::TiffCompression::kZstd;
+      break;
+    case v1::TIFF_COMPRESSION_LZW:
+      options.compression = mapping::TiffCompression::kLzw;
+      break;
+    case v1::TIFF_COMPRESSION_NONE:
+      options.compression = mapping::TiffCompression::kNone;
+      break;
+    default:
+      return absl::InvalidArgumentError(
+          absl::StrCat("compression: unknown value ", static_cast<int>(request.compression())));
+  }
+  options.level = static_cast<int>(std::min<std::uint32_t>(request.compression_level(), 1000));
+  if (auto s = mapping::checkGeoTiffOptions(options); !s.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("compression_level: ", s.message()));
+  }
+  return options;
+}
+
 absl::StatusOr<std::vector<mapping::LayerRequest>> layersOf(
     const google::protobuf::RepeatedField<int>& layers, int classes) {
   std::vector<mapping::LayerRequest> out;

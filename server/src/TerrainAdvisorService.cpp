@@ -240,12 +240,14 @@ grpc::Status TerrainAdvisorService::ExportMap(grpc::ServerContext* context,
     case v1::EXPORT_FORMAT_COG: {
       auto layers = layersOf(request->layers(), snapshot->classes());
       if (!layers.ok()) return toGrpc(layers.status());
-      auto raster = mapping::rasterFromSnapshot(*snapshot, *region, *layers);
-      if (!raster.ok()) return toGrpc(raster.status());
+      auto compression = compressionOf(*request);
+      if (!compression.ok()) return toGrpc(compression.status());
       name = "map.tif", media = "image/tiff; application=geotiff";
       written = request->format() == v1::EXPORT_FORMAT_COG
-                    ? mapping::writeCloudOptimisedGeoTiff((dir / name).string(), *raster)
-                    : mapping::writeGeoTiff((dir / name).string(), *raster);
+                    ? mapping::writeCloudOptimisedGeoTiff((dir / name).string(), *snapshot, *region,
+                                                          *layers, *compression)
+                    : mapping::writeGeoTiff((dir / name).string(), *snapshot, *region, *layers,
+                                            *compression);
       break;
     }
     case v1::EXPORT_FORMAT_PNG:

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <random>
 
 #include "regolith/mapping/Export.h"
 #include "regolith/mapping/TerrainMap.h"
@@ -156,6 +157,60 @@ TEST(Export, GeoTiffHasBandsCrsAndNodataAndReadsBack) {
   EXPECT_EQ(pclose(pipe), 0) << out;
   EXPECT_NE(out.find("Description = entropy"), std::string::npos) << out;
   EXPECT_NE(out.find("NoData Value=nan"), std::string::npos) << out;
+  EXPECT_NE(out.find("COMPRESSION=DEFLATE"), std::string::npos) << out;
+  std::filesystem::remove(path);
+}
+
+TEST(Export, GeoTiffCodecsAreLosslessAndLevelsAreChecked) {
+  auto map = smallMap();
+  TerrainObservation obs;
+  obs.track_m = {{-5, -5, 0}, {5, 5, 0}};
+  obs.probabilities = {0.3f, 0.7f};
+  ASSERT_TRUE(map.fuse(obs).ok());
+  const auto s = map.snapshot();
+  auto raster = rasterFromSnapshot(*s, s->geometry().extent(), {});
+  ASSERT_TRUE(raster.ok());
+  const auto path = (std::filesystem::temp_directory_path() / "regolith_codec_test.tif").string();
+  for (const auto& [name, level] : std::vector<std::pair<std::string, int>>{
+           {"zstd", 0}, {"zstd", 9}, {"lzw", 0}, {"none", 0}, {"deflate", 6}}) {
+    auto codec = parseTiffCompression(name);
+    ASSERT_TRUE(codec.ok()) << name;
+    for (bool cog : {false, true}) {
+      const GeoTiffOptions options{*codec, level};
+      ASSERT_TRUE((cog ? writeCloudOptimisedGeoTiff(path, *raster, options)
+                       : writeGeoTiff(path, *raster, options))
+                      .ok())
+          << name;
+      GDALAllRegister();
+      GDALDataset* ds = GDALDataset::Open(path.c_str(), GDAL_OF_RASTER);
+      ASSERT_NE(ds, nullptr);
+      const char* written = ds->GetMetadataItem("COMPRESSION", "IMAGE_STRUCTURE");
+      if (*codec == TiffCompression::kNone) {
+        EXPECT_EQ(written, nullptr) << name;
+      } else {
+        ASSERT_NE(written, nullptr) << name;
+        EXPECT_EQ(std::string(written), tiffCompressionName(*codec)) << name;
+      }
+      GDALClose(ds);
+      auto back = readGeoTiff(path);
+      ASSERT_TRUE(back.ok()) << name;
+      for (std::size_t b = 0; b < raster->bands.size(); ++b) {
+        const auto& a = raster->bands[b].values;
+        const auto& c = back->bands[b].values;
+        ASSERT_EQ((a.array() == c.array() || (a.array().isNaN() && c.array().isNaN())).count(),
+                  a.size())
+            << name << " band " << raster->bands[b].name;
+      }
+    }
+  }
+  EXPECT_EQ(parseTiffCompression("jpeg").status().code(), absl::StatusCode::kInvalidArgument);
+  for (const GeoTiffOptions bad :
+       {GeoTiffOptions{TiffCompression::kDeflate, 13}, GeoTiffOptions{TiffCompression::kZstd, 23},
+        GeoTiffOptions{TiffCompression::kLzw, 3}, GeoTiffOptions{TiffCompression::kDeflate, -1}}) {
+    const auto status = writeGeoTiff(path, *raster, bad);
+    EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument) << status;
+    EXPECT_NE(status.message().find("compression level"), std::string::npos) << status;
+  }
   std::filesystem::remove(path);
 }
 
@@ -302,6 +357,105 @@ TEST(TerrainMap, SnapshotsShareTilesUntilAWriteCopiesOne) {
   const float mean = p[0] * 0.3f + p[1] * 2.0f;
   const float var = p[0] * 0.09f + p[1] * 4.0f - mean * mean;
   EXPECT_NEAR(after->layer({LayerKind::kRiskCost}, one)(0, 0), mean + std::sqrt(var), 1e-5);
+}
+
+// Every layer kind over a range that is not tile-aligned and large enough to be extracted by
+// several threads, against each cell's raw planes: absent tiles, unobserved cells in written
+// tiles and three classes included.
+TEST(TerrainMap, LayersMatchEachCellsEvidenceOnEveryPath) {
+  GridGeometry g;
+  g.resolution_m = 0.25;
+  g.rows = g.columns = 1100;
+  ClassCatalogue catalogue({{"rock", 0.3, false}, {"sand", 2.0, false}, {"water", 9.0, true}});
+  CellStore cells(3, 0.5f);
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> u(0, 4);
+  for (int r = 0; r < g.rows; ++r) {
+    for (int c = 0; c < g.columns; ++c) {
+      if ((r / CellStore::kTileSize + c / CellStore::kTileSize) % 7 == 3) continue;  // no tile
+      if ((r * 31 + c) % 5 == 0) continue;  // unobserved cell in a written tile
+      float* cell = cells.mutableCell({r, c});
+      const auto at = [&](int p) -> float& { return cell[p * CellStore::kStride]; };
+      at(CellStore::kCount) = 1 + (r + c) % 4;
+      at(CellStore::kWeight) = 0.5f + u(rng);
+      at(CellStore::kElevationSum) = u(rng);
+      at(CellStore::kEntropySum) = u(rng);
+      at(CellStore::kMutualInfoSum) = u(rng);
+      at(CellStore::kLastUpdate) = u(rng) * 100;
+      for (int k = 0; k < 3; ++k) at(CellStore::kAlpha + k) = 0.5f + u(rng);
+    }
+  }
+  // A cell that is written but still unobserved (count 0) keeps the masking values.
+  cells.mutableCell({600, 600});
+  const MapSnapshot s(g, std::make_shared<GeoFrame>(marsFrame()), catalogue, 1,
+                      std::make_shared<CellStore>(std::move(cells)));
+  std::vector<LayerRequest> requests = {{LayerKind::kCost},
+                                        {LayerKind::kRiskCost},
+                                        {LayerKind::kEntropy},
+                                        {LayerKind::kEpistemic},
+                                        {LayerKind::kObservationCount},
+                                        {LayerKind::kArgmaxClass},
+                                        {LayerKind::kElevation},
+                                        {LayerKind::kClassifierEntropy},
+                                        {LayerKind::kMutualInformation},
+                                        {LayerKind::kLastUpdate},
+                                        {LayerKind::kClassProbability, 0},
+                                        {LayerKind::kClassProbability, 2}};
+  const CellRange range{5, 7, 1090, 1081, {}};
+  const auto layers = s.layers(requests, range);
+  ASSERT_EQ(layers.size(), requests.size());
+  const double costs[3] = {0.3, 2.0, 9.0};
+  int checked = 0;
+  for (int r = range.row0; r < range.row0 + range.rows; r += 3) {
+    for (int c = range.column0; c < range.column0 + range.columns; c += 2) {
+      const Index i{r, c};
+      const auto plane = [&](int p) { return static_cast<double>(s.cells().get(i, p)); };
+      const bool observed = plane(CellStore::kCount) > 0;
+      double alpha[3], sum = 0;
+      for (int k = 0; k < 3; ++k) sum += alpha[k] = plane(CellStore::kAlpha + k);
+      double mean = 0, second = 0, entropy = 0;
+      int best = 0;
+      for (int k = 0; k < 3; ++k) {
+        const double p = alpha[k] / sum;
+        mean += p * costs[k], second += p * costs[k] * costs[k], entropy -= p * std::log(p);
+        if (alpha[k] > alpha[best]) best = k;
+      }
+      const double expected[] = {mean,
+                                 mean + std::sqrt(second - mean * mean),
+                                 entropy,
+                                 3 * 0.5 / sum,
+                                 plane(CellStore::kCount),
+                                 static_cast<double>(best),
+                                 plane(CellStore::kElevationSum) / plane(CellStore::kWeight),
+                                 plane(CellStore::kEntropySum) / plane(CellStore::kCount),
+                                 plane(CellStore::kMutualInfoSum) / plane(CellStore::kCount),
+                                 plane(CellStore::kLastUpdate),
+                                 alpha[0] / sum,
+                                 alpha[2] / sum};
+      for (std::size_t b = 0; b < requests.size(); ++b) {
+        const float got = layers[b](r - range.row0, c - range.column0);
+        const LayerKind kind = requests[b].kind;
+        if (!observed) {
+          if (kind == LayerKind::kObservationCount) {
+            EXPECT_EQ(got, 0.f);
+          } else if (kind == LayerKind::kEpistemic) {
+            EXPECT_EQ(got, 1.f);
+          } else {
+            EXPECT_TRUE(std::isnan(got)) << s.layerName(requests[b]) << " at " << r << "," << c;
+          }
+          continue;
+        }
+        ASSERT_NEAR(got, expected[b], 2e-5 * std::max(1.0, std::abs(expected[b])))
+            << s.layerName(requests[b]) << " at " << r << "," << c;
+        ++checked;
+      }
+    }
+  }
+  EXPECT_GT(checked, 100000);
+  // One layer alone is the same as that layer among many.
+  const Layer entropy_alone = s.layer({LayerKind::kEntropy}, range);
+  EXPECT_TRUE(entropy_alone.cwiseEqual(layers[2]).count() + entropy_alone.array().isNaN().count() ==
+              entropy_alone.size());
 }
 
 }  // namespace

@@ -31,12 +31,39 @@ absl::StatusOr<RasterSet> rasterFromSnapshot(const MapSnapshot& snapshot, const 
 // information, last update, risk-adjusted cost, then one probability per class.
 std::vector<LayerRequest> allLayers(int classes);
 
+// Lossless tile compression of GeoTIFF exports. DEFLATE opens everywhere (the default); ZSTD
+// is several times faster on float maps at about the same size (GDAL >= 2.3, QGIS, rasterio);
+// LZW for old readers; none for the fastest write.
+enum class TiffCompression { kDeflate, kZstd, kLzw, kNone };
+struct GeoTiffOptions {
+  TiffCompression compression = TiffCompression::kDeflate;
+  // DEFLATE 1-12, ZSTD 1-22; 0 = the codec's fastest level (1), as site maps are large.
+  int level = 0;
+};
+// "deflate", "zstd", "lzw" or "none"; InvalidArgument naming the choices otherwise.
+absl::StatusOr<TiffCompression> parseTiffCompression(const std::string& name);
+std::string tiffCompressionName(TiffCompression compression);  // GDAL's name, e.g. "DEFLATE"
+// InvalidArgument for a level outside the codec's range (the writers check it too).
+absl::Status checkGeoTiffOptions(const GeoTiffOptions& options);
+
 // Float32 GeoTIFF, north-up, one band per layer with its description, NaN nodata, the CRS,
-// tiled and DEFLATE-compressed, metadata as GDAL metadata items.
-absl::Status writeGeoTiff(const std::string& path, const RasterSet& raster);
+// 256-px tiles, compressed on every core, metadata as GDAL metadata items. InvalidArgument for
+// a level outside the codec's range.
+absl::Status writeGeoTiff(const std::string& path, const RasterSet& raster,
+                          const GeoTiffOptions& options = {});
 // Cloud-Optimised GeoTIFF (GDAL's COG driver): the same bands and metadata, 256-px tiles,
-// DEFLATE, internal overviews (nearest neighbour), readable by HTTP range requests.
-absl::Status writeCloudOptimisedGeoTiff(const std::string& path, const RasterSet& raster);
+// internal overviews (nearest neighbour), readable by HTTP range requests.
+absl::Status writeCloudOptimisedGeoTiff(const std::string& path, const RasterSet& raster,
+                                        const GeoTiffOptions& options = {});
+// The same files straight from a snapshot (all layers when `layers` is empty), extracting one
+// band at a time: memory is one band, not the whole raster. Errors as rasterFromSnapshot and
+// the writers above.
+absl::Status writeGeoTiff(const std::string& path, const MapSnapshot& snapshot,
+                          const Region& region, std::vector<LayerRequest> layers,
+                          const GeoTiffOptions& options = {});
+absl::Status writeCloudOptimisedGeoTiff(const std::string& path, const MapSnapshot& snapshot,
+                                        const Region& region, std::vector<LayerRequest> layers,
+                                        const GeoTiffOptions& options = {});
 // All bands of a GeoTIFF back into a RasterSet (rows flipped to south-first).
 absl::StatusOr<RasterSet> readGeoTiff(const std::string& path);
 

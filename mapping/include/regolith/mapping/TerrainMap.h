@@ -96,10 +96,19 @@ class MapSnapshot {
   // A derived layer over the cells of `range`; never-observed cells are NaN except for the
   // observation count (0) and the epistemic share (1).
   Layer layer(const LayerRequest& request, const CellRange& range) const;
+  // Several layers in one pass over the range's tiles (in parallel for large ranges).
+  std::vector<Layer> layers(const std::vector<LayerRequest>& requests,
+                            const CellRange& range) const;
+  // One layer in GDAL's order, for exports: range.rows lines of range.columns values, the
+  // northern-most line first (cell (r, c) of the range at [(range.rows - 1 - r) * columns + c]).
+  void layerNorthUp(const LayerRequest& request, const CellRange& range, float* north_up) const;
   std::string layerName(const LayerRequest& request) const;
 
  private:
   float value(const LayerRequest& request, const CellStore::CellRef& cell) const;
+  // Layers.cpp: band b of `requests` into out[b], column-major or north-up.
+  void extract(const std::vector<LayerRequest>& requests, const CellRange& range,
+               const std::vector<float*>& out, bool north_up) const;
 
   GridGeometry geometry_;
   std::shared_ptr<const GeoFrame> frame_;

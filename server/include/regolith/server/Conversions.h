@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "regolith/mapping/Export.h"
 #include "regolith/mapping/GeoFrame.h"
 #include "regolith/mapping/TerrainMap.h"
 #include "regolith/planner/RoutePlanner.h"
@@ -25,6 +26,9 @@ absl::StatusOr<std::vector<mapping::LayerRequest>> layersOf(
     const google::protobuf::RepeatedField<int>& layers, int classes);
 v1::MapLayer protoLayer(mapping::LayerKind kind);
 void setGeometry(const mapping::GridGeometry& grid, v1::GridGeometry* out);
+// The GeoTIFF codec and level of an export; InvalidArgument naming `compression` or
+// `compression_level` for a value the enum does not name or the codec does not take.
+absl::StatusOr<mapping::GeoTiffOptions> compressionOf(const v1::ExportMapRequest& request);
 // NotFound for a planner the enum does not name.
 absl::StatusOr<planner::PlannerKind> plannerOf(v1::Planner planner);
 
