@@ -139,6 +139,28 @@ TEST_F(EndToEnd, StreamsEstimatesUpdatesTheMapAndPlansARoute) {
   EXPECT_EQ(raster->geometry.columns, 120);
   EXPECT_FALSE(raster->crs_wkt.empty());
 
+  // The fast codec gives the same values; a level the codec does not take is refused up front.
+  const auto zstd_tif = (*dir_ / "export-zstd.tif").string();
+  exp.set_compression(v1::TIFF_COMPRESSION_ZSTD);
+  ASSERT_TRUE(client_->exportMap(exp, zstd_tif).ok());
+  auto zstd = mapping::readGeoTiff(zstd_tif);
+  ASSERT_TRUE(zstd.ok()) << zstd.status();
+  ASSERT_EQ(zstd->bands.size(), raster->bands.size());
+  for (std::size_t b = 0; b < raster->bands.size(); ++b) {
+    const auto& x = raster->bands[b].values;
+    const auto& y = zstd->bands[b].values;
+    EXPECT_EQ((x.array() == y.array() || (x.array().isNaN() && y.array().isNaN())).count(),
+              x.size())
+        << raster->bands[b].name;
+  }
+  exp.set_compression(v1::TIFF_COMPRESSION_DEFLATE);
+  exp.set_compression_level(13);
+  auto refused = client_->exportMap(exp, (*dir_ / "refused.tif").string());
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument) << refused.status();
+  EXPECT_NE(refused.status().message().find("compression_level"), std::string::npos)
+      << refused.status();
+  exp.set_compression_level(0);
+
   // Rehearsal on the saved map, with no server: the deterministic grid optimum over the
   // exported snapshot matches the server's (Float32 bands: to a relative 1e-4).
   auto saved = mapping::readSnapshotGeoTiff(tif);
