@@ -1,29 +1,39 @@
 #!/usr/bin/env bash
 # BOHB vs Hyperband vs random search on the same budget, over several seeds, on a small real
-# task: a CNN + MC dropout on simulated IMU logs (4 traverses), tuning kernel size, dropout and
-# learning rate with budgets of 1-9 epochs (eta 3, 6 iterations = two Hyperband cycles). Prints the mean best validation loss against epochs spent and
-# how many epochs BOHB needs to reach random search's final loss; writes $OUT/comparison.json.
-#   scripts/tune_benchmark.sh [OUT_DIR] [SEEDS]      (defaults: /tmp/regolith-tune-bench, "1 2 3")
+# task: the paper's CNN search space (1-3 conv blocks, filters, kernels, pool, batch size,
+# dropout) plus the learning rate, on the Vulpi logs (IMU + wheels, 1.7-s windows), budgets of
+# 1-27 epochs (eta 3: four brackets), ITERATIONS Hyperband iterations. Prints the mean best
+# validation loss against epochs spent and how many epochs BOHB needs to reach random search's
+# final loss; writes $OUT/comparison.json. Studies run JOBS at a time, each single-threaded.
+#   scripts/tune_benchmark.sh [OUT_DIR] [SEEDS] [ITERATIONS] [JOBS]
+#   (defaults: /tmp/regolith-tune-bench, "1 2 3", 6, 2)
 set -euo pipefail
 OUT=${1:-/tmp/regolith-tune-bench}
 SEEDS=${2:-"1 2 3"}
+ITERATIONS=${3:-6}
+JOBS=${4:-2}
 BIN=${REGOLITH_BIN:-build/clients/regolith}
 mkdir -p "$OUT"
-[ -d "$OUT/data/logs" ] || "$BIN" simulate --out "$OUT/data" --traverses 4 --seed 3 --site-seed 3 > /dev/null
 cat > "$OUT/space.yaml" <<'YAML'
-remove: [conv_layers, filters_2, kernel_2, filters_3, kernel_3, filters_1, pool, batch_size]
 parameters:
-  - {name: learning_rate, type: log-float, low: 1.0e-4, high: 0.3}
+  - {name: learning_rate, type: log-float, low: 1.0e-4, high: 0.1}
 YAML
-COMMON=(--data "$OUT/data/logs" --inputs imu --window 100 --step 50 --arch cnn --uq mc-dropout
-        --space "$OUT/space.yaml" --min-budget 1 --max-budget 9 --eta 3 --iterations 6 --workers 1)
+COMMON=(--data data/specs/vulpi.yaml --inputs fused --window 85 --step 5 --block-seconds 5
+        --arch cnn --uq none --space "$OUT/space.yaml" --min-budget 1 --max-budget 27 --eta 3
+        --iterations "$ITERATIONS" --workers 1)
+study() {  # method seed
+  "$BIN" tune "${COMMON[@]}" --method "$1" --seed "$2" --out "$OUT/$1-$2" > "$OUT/$1-$2.log" 2>&1
+  echo "== $1, seed $2: $(grep -E '^study done' "$OUT/$1-$2.log")"
+}
+running=0
 for seed in $SEEDS; do
   for method in bohb hyperband random; do
-    echo "== $method, seed $seed"
-    "$BIN" tune "${COMMON[@]}" --method "$method" --seed "$seed" --out "$OUT/$method-$seed" \
-      | grep -E "^(study done|incumbent)"
+    study "$method" "$seed" &
+    running=$((running + 1))
+    if [ "$running" -ge "$JOBS" ]; then wait -n; running=$((running - 1)); fi
   done
 done
+wait
 /usr/bin/env python3 - "$OUT" $SEEDS <<'PY'
 import json, sys
 out, seeds = sys.argv[1], sys.argv[2:]

@@ -540,6 +540,16 @@ absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
         return s;
       };
       for (int epoch = 1; epoch <= options.epochs; ++epoch) {
+        double lr = options.learning_rate;
+        if (options.cosine_schedule && options.epochs > 1) {
+          const double lr_min = options.learning_rate / 100;
+          const double progress = static_cast<double>(epoch - 1) / (options.epochs - 1);
+          lr = lr_min + 0.5 * (options.learning_rate - lr_min) *
+                            (1 + std::cos(3.14159265358979323846 * progress));
+          for (auto& group : optimizer.param_groups()) {
+            static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
+          }
+        }
         net->train();
         noise.training = true;
         const auto order = torch::randperm(train.count, d.generator, torch::kInt64);
@@ -567,6 +577,7 @@ absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
         er.member = static_cast<int>(member);
         er.epoch = epoch;
         er.train_loss = batches ? loss_sum / batches : 0;
+        er.learning_rate = lr;
         {
           torch::NoGradGuard no_grad;
           net->eval();

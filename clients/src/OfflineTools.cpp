@@ -147,7 +147,11 @@ classifier::BundleInfo bundleInfo(const TrainCommand& c, const Loaded& l,
                   {"split_by_recording", c.split.by == classifier::SplitBy::kRecording ? 1.0 : 0.0},
                   {"split_folds", static_cast<double>(c.split.folds)},
                   {"split_fold", static_cast<double>(c.split.fold)},
-                  {"split_block_seconds", c.split.block_seconds}};
+                  {"split_block_seconds", c.split.block_seconds},
+                  {"train_learning_rate", c.training.learning_rate},
+                  {"train_cosine_lr", c.training.cosine_schedule ? 1.0 : 0.0},
+                  {"train_epochs", static_cast<double>(c.training.epochs)},
+                  {"train_batch_size", static_cast<double>(c.training.batch_size)}};
   return info;
 }
 

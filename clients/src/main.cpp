@@ -151,6 +151,8 @@ int main(int argc, char** argv) {
   train->add_option("--lr", tc.training.learning_rate, "Adam learning rate")->capture_default_str();
   train->add_option("--patience", tc.training.patience, "early-stopping patience [epochs]")
       ->capture_default_str();
+  train->add_flag("--cosine-lr", tc.training.cosine_schedule,
+                  "anneal the learning rate to 1/100 of --lr over --epochs (cosine)");
   train->add_option("--seed", tc.training.seed)->capture_default_str();
   train->add_option("--threads", tc.training.threads, "LibTorch threads (0: default)")
       ->capture_default_str();

@@ -87,6 +87,32 @@ TEST(TerrainClassifier, TrainingLowersLossAndLearnsToySignal) {
   EXPECT_GT(right, 56) << "accuracy on a separable toy problem";
 }
 
+TEST(TerrainClassifier, CosineScheduleAnnealsTheLearningRatePerMember) {
+  auto spec = tinySpec("ensemble");
+  spec.ensemble_members = 2;
+  auto model = TerrainClassifier::create(spec, 3, 64, 2, 3);
+  ASSERT_TRUE(model.ok()) << model.status();
+  TrainOptions o;
+  o.epochs = 5;
+  o.patience = 5;
+  o.learning_rate = 4e-3;
+  o.cosine_schedule = true;
+  auto report = model->train(toyBatch(64, 3, 64, 4), toyBatch(16, 3, 64, 5), o);
+  ASSERT_TRUE(report.ok()) << report.status();
+  ASSERT_EQ(report->epochs.size(), 10u);
+  for (int member = 0; member < 2; ++member) {
+    const auto* e = &report->epochs[static_cast<std::size_t>(member) * 5];
+    EXPECT_DOUBLE_EQ(e[0].learning_rate, 4e-3) << "member " << member;
+    EXPECT_NEAR(e[2].learning_rate, (4e-3 + 4e-5) / 2, 1e-12);  // half-way: the mean
+    EXPECT_NEAR(e[4].learning_rate, 4e-5, 1e-12);
+    for (int i = 1; i < 5; ++i) EXPECT_LT(e[i].learning_rate, e[i - 1].learning_rate);
+  }
+  o.cosine_schedule = false;
+  auto constant = model->train(toyBatch(64, 3, 64, 4), toyBatch(16, 3, 64, 5), o);
+  ASSERT_TRUE(constant.ok());
+  for (const auto& e : constant->epochs) EXPECT_DOUBLE_EQ(e.learning_rate, 4e-3);
+}
+
 TEST(TerrainClassifier, RejectsBadSpecsAndShapes) {
   auto spec = tinySpec("mc-dropout");
   spec.uq_method = "magic";

@@ -20,6 +20,9 @@ struct TrainOptions {
   int epochs = 10;
   int batch_size = 32;
   double learning_rate = 1e-2;  // Adam, paper default
+  // Learning rate over the epochs: constant (the paper), or cosine annealing from
+  // learning_rate down to learning_rate / 100 at the last epoch (per ensemble member).
+  bool cosine_schedule = false;
   int patience = 5;             // early stopping on validation loss; best weights restored
   bool class_weighting = true;  // inverse class frequency in the loss
   double gradient_clip = 5.0;   // max global L2 norm of the gradient; 0 = off
@@ -34,6 +37,7 @@ struct EpochReport {
   double train_loss = 0;
   double validation_loss = 0;
   double validation_accuracy = 0;
+  double learning_rate = 0;  // Adam's during the epoch
 };
 
 struct TrainReport {
