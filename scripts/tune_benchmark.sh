@@ -6,11 +6,11 @@
 # validation loss against epochs spent and how many epochs BOHB needs to reach random search's
 # final loss; writes $OUT/comparison.json. Studies run JOBS at a time, each single-threaded.
 #   scripts/tune_benchmark.sh [OUT_DIR] [SEEDS] [ITERATIONS] [JOBS]
-#   (defaults: /tmp/regolith-tune-bench, "1 2 3", 6, 2)
+#   (defaults: /tmp/regolith-tune-bench, "1 2 3", 4, 2)
 set -euo pipefail
 OUT=${1:-/tmp/regolith-tune-bench}
 SEEDS=${2:-"1 2 3"}
-ITERATIONS=${3:-6}
+ITERATIONS=${3:-4}
 JOBS=${4:-2}
 BIN=${REGOLITH_BIN:-build/clients/regolith}
 mkdir -p "$OUT"
@@ -18,7 +18,7 @@ cat > "$OUT/space.yaml" <<'YAML'
 parameters:
   - {name: learning_rate, type: log-float, low: 1.0e-4, high: 0.1}
 YAML
-COMMON=(--data data/specs/vulpi.yaml --inputs fused --window 85 --step 5 --block-seconds 5
+COMMON=(--data data/specs/vulpi.yaml --inputs fused --window 85 --step 10 --block-seconds 5
         --arch cnn --uq none --space "$OUT/space.yaml" --min-budget 1 --max-budget 27 --eta 3
         --iterations "$ITERATIONS" --workers 1)
 study() {  # method seed
