@@ -119,17 +119,32 @@ absl::StatusOr<RasterSet> rasterHeader(const MapSnapshot& snapshot, const CellRa
   return out;
 }
 
+// What a snapshot export writes: the header, the cells and the layers (all when none asked).
+struct SnapshotBands {
+  RasterSet header;
+  CellRange range;
+  std::vector<LayerRequest> layers;
+};
+
+absl::StatusOr<SnapshotBands> snapshotBands(const MapSnapshot& snapshot, const Region& region,
+                                            std::vector<LayerRequest> layers) {
+  auto range = cellsIn(snapshot.geometry(), region);
+  if (!range.ok()) return range.status();
+  if (layers.empty()) layers = allLayers(snapshot.classes());
+  auto header = rasterHeader(snapshot, *range, layers);
+  if (!header.ok()) return header.status();
+  return SnapshotBands{*std::move(header), *range, std::move(layers)};
+}
+
 }  // namespace
 
 absl::StatusOr<RasterSet> rasterFromSnapshot(const MapSnapshot& snapshot, const Region& region,
                                              std::vector<LayerRequest> layers) {
-  auto range = cellsIn(snapshot.geometry(), region);
-  if (!range.ok()) return range.status();
-  if (layers.empty()) layers = allLayers(snapshot.classes());
-  auto out = rasterHeader(snapshot, *range, layers);
-  if (!out.ok()) return out.status();
-  auto values = snapshot.layers(layers, *range);
-  for (std::size_t b = 0; b < values.size(); ++b) out->bands[b].values = std::move(values[b]);
+  auto bands = snapshotBands(snapshot, region, std::move(layers));
+  if (!bands.ok()) return bands.status();
+  auto values = snapshot.layers(bands->layers, bands->range);
+  RasterSet out = std::move(bands->header);
+  for (std::size_t b = 0; b < values.size(); ++b) out.bands[b].values = std::move(values[b]);
   return out;
 }
 
@@ -163,6 +178,14 @@ BandSource rasterBands(const RasterSet& raster) {
           absl::StrCat("band '", band.name, "' does not match the grid size"));
     }
     northUpRows(band.values, north_up);
+    return absl::OkStatus();
+  };
+}
+
+// Extracts each band from the snapshot as GDAL asks for it.
+BandSource snapshotSource(const MapSnapshot& snapshot, const SnapshotBands& bands) {
+  return [&snapshot, &bands](std::size_t b, std::vector<float>& north_up) {
+    snapshot.layerNorthUp(bands.layers[b], bands.range, north_up.data());
     return absl::OkStatus();
   };
 }
@@ -313,29 +336,6 @@ absl::Status writeCog(const std::string& path, const RasterSet& header, const Ba
   return absl::OkStatus();
 }
 
-// The header and band source of a snapshot export; bands are extracted one at a time.
-struct SnapshotBands {
-  RasterSet header;
-  CellRange range;
-  std::vector<LayerRequest> layers;
-  BandSource source(const MapSnapshot& snapshot) const {
-    return [this, &snapshot](std::size_t b, std::vector<float>& north_up) {
-      snapshot.layerNorthUp(layers[b], range, north_up.data());
-      return absl::OkStatus();
-    };
-  }
-};
-
-absl::StatusOr<SnapshotBands> snapshotBands(const MapSnapshot& snapshot, const Region& region,
-                                            std::vector<LayerRequest> layers) {
-  auto range = cellsIn(snapshot.geometry(), region);
-  if (!range.ok()) return range.status();
-  if (layers.empty()) layers = allLayers(snapshot.classes());
-  auto header = rasterHeader(snapshot, *range, layers);
-  if (!header.ok()) return header.status();
-  return SnapshotBands{*std::move(header), *range, std::move(layers)};
-}
-
 }  // namespace
 
 absl::Status writeGeoTiff(const std::string& path, const RasterSet& raster,
@@ -353,7 +353,7 @@ absl::Status writeGeoTiff(const std::string& path, const MapSnapshot& snapshot,
                           const GeoTiffOptions& compression) {
   auto bands = snapshotBands(snapshot, region, std::move(layers));
   if (!bands.ok()) return bands.status();
-  return writeTiff(path, bands->header, bands->source(snapshot), compression);
+  return writeTiff(path, bands->header, snapshotSource(snapshot, *bands), compression);
 }
 
 absl::Status writeCloudOptimisedGeoTiff(const std::string& path, const MapSnapshot& snapshot,
@@ -361,7 +361,7 @@ absl::Status writeCloudOptimisedGeoTiff(const std::string& path, const MapSnapsh
                                         const GeoTiffOptions& compression) {
   auto bands = snapshotBands(snapshot, region, std::move(layers));
   if (!bands.ok()) return bands.status();
-  return writeCog(path, bands->header, bands->source(snapshot), compression);
+  return writeCog(path, bands->header, snapshotSource(snapshot, *bands), compression);
 }
 
 absl::StatusOr<RasterSet> readGeoTiff(const std::string& path) {

@@ -389,18 +389,7 @@ TEST(TerrainMap, LayersMatchEachCellsEvidenceOnEveryPath) {
   cells.mutableCell({600, 600});
   const MapSnapshot s(g, std::make_shared<GeoFrame>(marsFrame()), catalogue, 1,
                       std::make_shared<CellStore>(std::move(cells)));
-  std::vector<LayerRequest> requests = {{LayerKind::kCost},
-                                        {LayerKind::kRiskCost},
-                                        {LayerKind::kEntropy},
-                                        {LayerKind::kEpistemic},
-                                        {LayerKind::kObservationCount},
-                                        {LayerKind::kArgmaxClass},
-                                        {LayerKind::kElevation},
-                                        {LayerKind::kClassifierEntropy},
-                                        {LayerKind::kMutualInformation},
-                                        {LayerKind::kLastUpdate},
-                                        {LayerKind::kClassProbability, 0},
-                                        {LayerKind::kClassProbability, 2}};
+  const std::vector<LayerRequest> requests = allLayers(3);
   const CellRange range{5, 7, 1090, 1081, {}};
   const auto layers = s.layers(requests, range);
   ASSERT_EQ(layers.size(), requests.size());
@@ -420,18 +409,33 @@ TEST(TerrainMap, LayersMatchEachCellsEvidenceOnEveryPath) {
         mean += p * costs[k], second += p * costs[k] * costs[k], entropy -= p * std::log(p);
         if (alpha[k] > alpha[best]) best = k;
       }
-      const double expected[] = {mean,
-                                 mean + std::sqrt(second - mean * mean),
-                                 entropy,
-                                 3 * 0.5 / sum,
-                                 plane(CellStore::kCount),
-                                 static_cast<double>(best),
-                                 plane(CellStore::kElevationSum) / plane(CellStore::kWeight),
-                                 plane(CellStore::kEntropySum) / plane(CellStore::kCount),
-                                 plane(CellStore::kMutualInfoSum) / plane(CellStore::kCount),
-                                 plane(CellStore::kLastUpdate),
-                                 alpha[0] / sum,
-                                 alpha[2] / sum};
+      const auto expected = [&](const LayerRequest& request) {
+        switch (request.kind) {
+          case LayerKind::kCost:
+            return mean;
+          case LayerKind::kRiskCost:
+            return mean + std::sqrt(second - mean * mean);
+          case LayerKind::kEntropy:
+            return entropy;
+          case LayerKind::kEpistemic:
+            return 3 * 0.5 / sum;
+          case LayerKind::kObservationCount:
+            return plane(CellStore::kCount);
+          case LayerKind::kArgmaxClass:
+            return static_cast<double>(best);
+          case LayerKind::kElevation:
+            return plane(CellStore::kElevationSum) / plane(CellStore::kWeight);
+          case LayerKind::kClassifierEntropy:
+            return plane(CellStore::kEntropySum) / plane(CellStore::kCount);
+          case LayerKind::kMutualInformation:
+            return plane(CellStore::kMutualInfoSum) / plane(CellStore::kCount);
+          case LayerKind::kLastUpdate:
+            return plane(CellStore::kLastUpdate);
+          case LayerKind::kClassProbability:
+            return alpha[request.class_index] / sum;
+        }
+        return std::nan("");
+      };
       for (std::size_t b = 0; b < requests.size(); ++b) {
         const float got = layers[b](r - range.row0, c - range.column0);
         const LayerKind kind = requests[b].kind;
@@ -445,7 +449,8 @@ TEST(TerrainMap, LayersMatchEachCellsEvidenceOnEveryPath) {
           }
           continue;
         }
-        ASSERT_NEAR(got, expected[b], 2e-5 * std::max(1.0, std::abs(expected[b])))
+        const double want = expected(requests[b]);
+        ASSERT_NEAR(got, want, 2e-5 * std::max(1.0, std::abs(want)))
             << s.layerName(requests[b]) << " at " << r << "," << c;
         ++checked;
       }
@@ -454,7 +459,7 @@ TEST(TerrainMap, LayersMatchEachCellsEvidenceOnEveryPath) {
   EXPECT_GT(checked, 100000);
   // One layer alone is the same as that layer among many.
   const Layer entropy_alone = s.layer({LayerKind::kEntropy}, range);
-  EXPECT_TRUE(entropy_alone.cwiseEqual(layers[2]).count() + entropy_alone.array().isNaN().count() ==
+  EXPECT_TRUE(entropy_alone.cwiseEqual(layers[1]).count() + entropy_alone.array().isNaN().count() ==
               entropy_alone.size());
 }
 
