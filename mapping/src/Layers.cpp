@@ -18,6 +18,8 @@ constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
 // Below this many cells a range is extracted on the calling thread (GetMap tiles, small
 // regions); above it, thread start-up is noise next to the work.
 constexpr std::int64_t kParallelCells = 1 << 20;
+// Extraction is memory-bound well before this many threads.
+constexpr unsigned kMaxThreads = 8;
 
 // The cells of one tile inside the range: map rows [r0, r1), columns [c0, c1).
 struct Block {
@@ -191,7 +193,8 @@ void MapSnapshot::extract(const std::vector<LayerRequest>& requests, const CellR
   const int threads =
       cells < kParallelCells
           ? 1
-          : std::min<int>(tile_columns, std::max(1u, std::thread::hardware_concurrency()));
+          : std::min<int>(tile_columns,
+                          std::clamp(std::thread::hardware_concurrency(), 1u, kMaxThreads));
   if (threads <= 1) {
     run(range);
     return;
