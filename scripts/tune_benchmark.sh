@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # BOHB vs Hyperband vs random search on the same budget, over several seeds, on a small real
 # task: the paper's CNN search space (1-3 conv blocks, filters, kernels, pool, batch size,
-# dropout) plus the learning rate, on the Vulpi logs (IMU + wheels, 1.7-s windows), budgets of
+# dropout) plus the learning rate, on the Vulpi logs (IMU + wheels, 1.7-s windows every 0.2 s), budgets of
 # 1-27 epochs (eta 3: four brackets), ITERATIONS Hyperband iterations. Prints the mean best
 # validation loss against epochs spent and how many epochs BOHB needs to reach random search's
 # final loss; writes $OUT/comparison.json. Studies run JOBS at a time, each single-threaded.
