@@ -3,6 +3,7 @@ add_library(regolith_clients STATIC
   src/Demo.cpp
   src/EvalReport.cpp
   src/LoadTest.cpp
+  src/MapSelection.cpp
   src/StudyReport.cpp
   src/OfflineTools.cpp
   src/RegolithClient.cpp

@@ -41,7 +41,7 @@ target_compile_definitions(e2e_test PRIVATE REGOLITH_SERVER_BINARY="$<TARGET_FIL
                                             REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(e2e_test regolith-server)
 regolith_test(clients_test
-  SOURCES clients/EvalReportTest.cpp clients/StudyReportTest.cpp
+  SOURCES clients/EvalReportTest.cpp clients/StudyReportTest.cpp clients/MapSelectionTest.cpp
   LIBS regolith_clients)
 regolith_test(tuning_test
   SOURCES tuning/TuningTest.cpp

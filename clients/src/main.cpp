@@ -10,6 +10,7 @@
 #include "absl/time/time.h"
 #include "regolith/classifier/LabelledCsv.h"
 #include "regolith/clients/Demo.h"
+#include "regolith/clients/MapSelection.h"
 #include "regolith/clients/OfflineTools.h"
 #include "regolith/clients/RegolithClient.h"
 #include "regolith/clients/RouteReport.h"
@@ -290,6 +291,19 @@ int main(int argc, char** argv) {
   map_export->add_option("--compression-level", compression_level,
                          "DEFLATE 1-12, ZSTD 1-22; 0 = the fastest");
   map_get->add_option("--json", json_path, "write the layers as JSON");
+  std::vector<double> region_values;
+  std::vector<std::string> layer_names;
+  for (auto* command : {map_get, map_export}) {
+    command
+        ->add_option("--region", region_values,
+                     "MIN_X,MIN_Y,MAX_X,MAX_Y in map metres (default: the whole map)")
+        ->delimiter(',');
+    command
+        ->add_option("--layers", layer_names,
+                     "comma-separated layers (GeoTIFF / COG exports, map get): " +
+                         regolith::clients::layerNames())
+        ->delimiter(',');
+  }
   std::string snapshot_name;
   bool overwrite = false;
   map_get->add_option("--snapshot", snapshot_name, "read a saved snapshot instead of the live map");
@@ -550,11 +564,23 @@ int main(int argc, char** argv) {
     writeJson(json_path, j);
     return 0;
   }
+  const auto selection = [&](auto& req) -> absl::Status {
+    auto region = regolith::clients::regionFromValues(region_values);
+    if (!region.ok()) return region.status();
+    *req.mutable_region() = *region;
+    auto layers = regolith::clients::layersFromNames(layer_names);
+    if (!layers.ok()) return layers.status();
+    for (auto l : *layers) req.add_layers(l);
+    return absl::OkStatus();
+  };
   if (*map_get) {
     v1::GetMapRequest req;
     req.set_snapshot(snapshot_name);
-    for (auto l : {v1::MAP_LAYER_COST, v1::MAP_LAYER_ENTROPY, v1::MAP_LAYER_OBSERVATION_COUNT})
-      req.add_layers(l);
+    if (auto s = selection(req); !s.ok()) return report(s, "map get");
+    if (req.layers().empty()) {
+      for (auto l : {v1::MAP_LAYER_COST, v1::MAP_LAYER_ENTROPY, v1::MAP_LAYER_OBSERVATION_COUNT})
+        req.add_layers(l);
+    }
     auto m = client.getMap(req);
     if (!m.ok()) return report(m.status(), "map get");
     std::cout << absl::StrFormat(
@@ -579,6 +605,7 @@ int main(int argc, char** argv) {
   if (*map_export) {
     v1::ExportMapRequest req;
     req.set_snapshot(snapshot_name);
+    if (auto s = selection(req); !s.ok()) return report(s, "map export");
     const std::map<std::string, v1::ExportFormat> formats = {
         {"geotiff", v1::EXPORT_FORMAT_GEOTIFF},
         {"cog", v1::EXPORT_FORMAT_COG},
