@@ -303,7 +303,8 @@ absl::Status writeTiff(const std::string& path, const RasterSet& header, const B
   CPLErrorReset();
   ds.reset();
   if (CPLGetLastErrorType() >= CE_Failure) {
-    return absl::DataLossError(absl::StrCat(path, ": write failed: ", CPLGetLastErrorMsg()));
+    return absl::DataLossError(
+        absl::StrCat(path, ": write failed while closing: ", CPLGetLastErrorMsg()));
   }
   return absl::OkStatus();
 }
@@ -331,7 +332,8 @@ absl::Status writeCog(const std::string& path, const RasterSet& header, const Ba
   CPLErrorReset();
   out.reset();
   if (CPLGetLastErrorType() >= CE_Failure) {
-    return absl::DataLossError(absl::StrCat(path, ": write failed: ", CPLGetLastErrorMsg()));
+    return absl::DataLossError(
+        absl::StrCat(path, ": write failed while closing: ", CPLGetLastErrorMsg()));
   }
   return absl::OkStatus();
 }

@@ -203,6 +203,11 @@ TEST(Export, GeoTiffCodecsAreLosslessAndLevelsAreChecked) {
       }
     }
   }
+  // A full disk is an error, not a silently truncated file.
+  if (std::filesystem::exists("/dev/full")) {
+    const auto full = writeGeoTiff("/dev/full", *raster);
+    EXPECT_EQ(full.code(), absl::StatusCode::kDataLoss) << full;
+  }
   EXPECT_EQ(parseTiffCompression("jpeg").status().code(), absl::StatusCode::kInvalidArgument);
   for (const GeoTiffOptions bad :
        {GeoTiffOptions{TiffCompression::kDeflate, 13}, GeoTiffOptions{TiffCompression::kZstd, 23},
