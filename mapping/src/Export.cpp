@@ -280,6 +280,18 @@ absl::Status checkGeoTiffOptions(const GeoTiffOptions& options) {
 
 namespace {
 
+// Closing flushes the last tiles and the directory; a full disk shows up here, not in RasterIO
+// (GDALClose itself returns nothing in GDAL 3.6).
+absl::Status close(DatasetPtr ds, const std::string& path) {
+  CPLErrorReset();
+  ds.reset();
+  if (CPLGetLastErrorType() >= CE_Failure) {
+    return absl::DataLossError(
+        absl::StrCat(path, ": write failed while closing: ", CPLGetLastErrorMsg()));
+  }
+  return absl::OkStatus();
+}
+
 absl::Status writeTiff(const std::string& path, const RasterSet& header, const BandSource& values,
                        const GeoTiffOptions& compression) {
   registerGdal();
@@ -299,14 +311,7 @@ absl::Status writeTiff(const std::string& path, const RasterSet& header, const B
   CSLDestroy(options);
   if (!ds) return absl::PermissionDeniedError(absl::StrCat(path, ": ", CPLGetLastErrorMsg()));
   if (auto s = fillDataset(ds.get(), header, values, path); !s.ok()) return s;
-  // Closing flushes the last tiles; a full disk shows up here, not in RasterIO.
-  CPLErrorReset();
-  ds.reset();
-  if (CPLGetLastErrorType() >= CE_Failure) {
-    return absl::DataLossError(
-        absl::StrCat(path, ": write failed while closing: ", CPLGetLastErrorMsg()));
-  }
-  return absl::OkStatus();
+  return close(std::move(ds), path);
 }
 
 absl::Status writeCog(const std::string& path, const RasterSet& header, const BandSource& values,
@@ -329,13 +334,7 @@ absl::Status writeCog(const std::string& path, const RasterSet& header, const Ba
   DatasetPtr out(cog->CreateCopy(path.c_str(), staging.get(), FALSE, options, nullptr, nullptr));
   CSLDestroy(options);
   if (!out) return absl::PermissionDeniedError(absl::StrCat(path, ": ", CPLGetLastErrorMsg()));
-  CPLErrorReset();
-  out.reset();
-  if (CPLGetLastErrorType() >= CE_Failure) {
-    return absl::DataLossError(
-        absl::StrCat(path, ": write failed while closing: ", CPLGetLastErrorMsg()));
-  }
-  return absl::OkStatus();
+  return close(std::move(out), path);
 }
 
 }  // namespace
