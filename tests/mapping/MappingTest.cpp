@@ -466,6 +466,20 @@ TEST(TerrainMap, LayersMatchEachCellsEvidenceOnEveryPath) {
   const Layer entropy_alone = s.layer({LayerKind::kEntropy}, range);
   EXPECT_TRUE(entropy_alone.cwiseEqual(layers[1]).count() + entropy_alone.array().isNaN().count() ==
               entropy_alone.size());
+  // GDAL's order (north first, rows contiguous) holds the same values.
+  for (std::size_t b : {std::size_t{0}, std::size_t{3}, requests.size() - 1}) {
+    std::vector<float> north_up(static_cast<std::size_t>(range.rows) * range.columns);
+    s.layerNorthUp(requests[b], range, north_up.data());
+    int differ = 0;
+    for (int r = 0; r < range.rows; ++r) {
+      for (int c = 0; c < range.columns; ++c) {
+        const float a = layers[b](r, c);
+        const float n = north_up[static_cast<std::size_t>(range.rows - 1 - r) * range.columns + c];
+        differ += !(a == n || (std::isnan(a) && std::isnan(n)));
+      }
+    }
+    EXPECT_EQ(differ, 0) << s.layerName(requests[b]);
+  }
 }
 
 }  // namespace

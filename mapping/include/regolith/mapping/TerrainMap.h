@@ -100,7 +100,8 @@ class MapSnapshot {
   std::vector<Layer> layers(const std::vector<LayerRequest>& requests,
                             const CellRange& range) const;
   // One layer in GDAL's order, for exports: range.rows lines of range.columns values, the
-  // northern-most line first (cell (r, c) of the range at [(range.rows - 1 - r) * columns + c]).
+  // northern-most line first (cell (r, c) of the range at [(range.rows - 1 - r) * columns + c]);
+  // never-observed cells as in layer().
   void layerNorthUp(const LayerRequest& request, const CellRange& range, float* north_up) const;
   std::string layerName(const LayerRequest& request) const;
 
