@@ -17,5 +17,5 @@ target_link_libraries(bench_models PRIVATE regolith_classifier benchmark::benchm
 regolith_target(bench_models)
 
 add_executable(bench_map MapBench.cpp)
-target_link_libraries(bench_map PRIVATE regolith_mapping benchmark::benchmark)
+target_link_libraries(bench_map PRIVATE regolith_mapping regolith_planner benchmark::benchmark)
 regolith_target(bench_map)

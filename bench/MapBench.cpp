@@ -9,6 +9,7 @@
 
 #include "regolith/mapping/Export.h"
 #include "regolith/mapping/TerrainMap.h"
+#include "regolith/planner/CostField.h"
 
 namespace regolith {
 namespace {
@@ -74,6 +75,17 @@ void BM_CostLayer4096(benchmark::State& state) {
       benchmark::Counter(kSide * kSide * 1e-6, benchmark::Counter::kIsIterationInvariantRate);
 }
 BENCHMARK(BM_CostLayer4096)->Unit(benchmark::kMillisecond);
+
+// The planner's cost field over the whole 4096^2 map (built for every PlanPath); arg: CVaR
+// alpha x 10 (0 = expected cost).
+void BM_CostField4096(benchmark::State& state) {
+  const auto s = observedMap().snapshot();
+  planner::CostOptions options;
+  options.risk_weight = 1.0;
+  options.cvar_alpha = static_cast<double>(state.range(0)) / 10;
+  for (auto _ : state) benchmark::DoNotOptimize(planner::CostField::build(s, options));
+}
+BENCHMARK(BM_CostField4096)->Arg(0)->Arg(2)->Unit(benchmark::kMillisecond);
 
 // Arg 0: the planning bands (cost, entropy, epistemic, observation count); arg 1: every band.
 std::vector<mapping::LayerRequest> exportBands(std::int64_t which) {

@@ -52,16 +52,21 @@ struct Extraction {
   int classes;
   std::vector<float> costs;
   float prior_alpha;
+  bool mask_unobserved = true;
+  // With mask_unobserved off: the planes of a never-written tile (the uniform prior), so its
+  // cells are computed like any other.
+  std::vector<float> default_tile;
 
   // The value for cells never observed: count 0, epistemic share 1, otherwise no data.
   static float unobserved(LayerKind kind) {
     return kind == LayerKind::kObservationCount ? 0.f : kind == LayerKind::kEpistemic ? 1.f : kNaN;
   }
 
-  void block(const Block& b) const {
+  void block(Block b) const {
     std::array<float, kS> sum, value;
     std::array<bool, kS> observed;
     const int K = classes;
+    if (!b.tile && !mask_unobserved) b.tile = default_tile.data();
     if (b.tile) {
       b.forEachCell([&](int i, const float* cell) {
         observed[i] = cell[CellStore::kCount * kS] > 0;
@@ -76,7 +81,9 @@ struct Extraction {
       if (b.tile) compute(request, b, sum.data(), value.data());
       const float missing = unobserved(request.kind);
       const int w = b.width();
-      const auto at = [&](int i) { return b.tile && observed[i] ? value[i] : missing; };
+      const auto at = [&](int i) {
+        return b.tile && (observed[i] || !mask_unobserved) ? value[i] : missing;
+      };
       if (out[band].north_up) {  // one contiguous run per block row
         for (int r = 0; r < b.r1 - b.r0; ++r) {
           float* line = out[band].data +
@@ -175,9 +182,18 @@ struct Extraction {
 }  // namespace
 
 void MapSnapshot::extract(const std::vector<LayerRequest>& requests, const CellRange& range,
-                          const std::vector<float*>& out, bool north_up) const {
-  Extraction extraction{requests, range, {}, classes(), {}, priorAlpha()};
+                          const std::vector<float*>& out, bool north_up,
+                          Unobserved unobserved) const {
+  Extraction extraction{requests, range, {}, classes(), {}, priorAlpha(), true, {}};
   for (float* data : out) extraction.out.push_back({data, north_up});
+  if (unobserved == Unobserved::kEvidence) {
+    extraction.mask_unobserved = false;
+    extraction.default_tile.resize(static_cast<std::size_t>(cells_->planes()) * kS);
+    for (int p = 0; p < cells_->planes(); ++p) {
+      std::fill_n(extraction.default_tile.begin() + static_cast<std::ptrdiff_t>(p) * kS, kS,
+                  cells_->defaultValue(p));
+    }
+  }
   for (const auto& c : catalogue_.classes()) extraction.costs.push_back(static_cast<float>(c.cost));
   const auto run = [&](const CellRange& part) {
     cells_->forEachBlock(part,
@@ -216,7 +232,7 @@ void MapSnapshot::extract(const std::vector<LayerRequest>& requests, const CellR
 }
 
 std::vector<Layer> MapSnapshot::layers(const std::vector<LayerRequest>& requests,
-                                       const CellRange& range) const {
+                                       const CellRange& range, Unobserved unobserved) const {
   std::vector<Layer> out;
   std::vector<float*> data;
   out.reserve(requests.size());
@@ -224,7 +240,7 @@ std::vector<Layer> MapSnapshot::layers(const std::vector<LayerRequest>& requests
     out.emplace_back(range.rows, range.columns);
     data.push_back(out.back().data());
   }
-  extract(requests, range, data, /*north_up=*/false);
+  extract(requests, range, data, /*north_up=*/false, unobserved);
   return out;
 }
 
@@ -234,7 +250,7 @@ Layer MapSnapshot::layer(const LayerRequest& request, const CellRange& range) co
 
 void MapSnapshot::layerNorthUp(const LayerRequest& request, const CellRange& range,
                                float* north_up) const {
-  extract({request}, range, {north_up}, /*north_up=*/true);
+  extract({request}, range, {north_up}, /*north_up=*/true, Unobserved::kMasked);
 }
 
 }  // namespace regolith::mapping

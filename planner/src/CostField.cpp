@@ -46,33 +46,45 @@ absl::StatusOr<CostField> CostField::build(std::shared_ptr<const mapping::MapSna
   const double log_k = std::log(static_cast<double>(s.classes()));
   const int K = s.classes();
   std::vector<double> costs(K), p(K);
-  std::vector<float> pf(K);
   for (int k = 0; k < K; ++k) costs[k] = s.catalogue().classes()[k].cost;
   f.cost_.resize(g.rows, g.columns);
   f.expected_.resize(g.rows, g.columns);
   f.uncertainty_.resize(g.rows, g.columns);
   f.blocked_.resize(g.rows, g.columns);
-  for (int r = 0; r < g.rows; ++r) {
+  // Every cell priced from its evidence, never-observed ones included: by their prior (the
+  // catalogue mean under the uniform prior, an imported prior map's cost otherwise) with
+  // maximal uncertainty. Extracted a stripe of rows at a time to bound the scratch memory.
+  using mapping::LayerKind;
+  std::vector<mapping::LayerRequest> requests = {{LayerKind::kObservationCount},
+                                                 {LayerKind::kCost},
+                                                 {LayerKind::kEntropy},
+                                                 {LayerKind::kArgmaxClass}};
+  if (options.cvar_alpha > 0) {  // of the cell's distribution: posterior, or its prior
+    for (int k = 0; k < K; ++k) requests.push_back({LayerKind::kClassProbability, k});
+  }
+  constexpr int kStripeRows = 256;
+  for (int r0 = 0; r0 < g.rows; r0 += kStripeRows) {
+    const mapping::CellRange stripe{r0, 0, std::min(kStripeRows, g.rows - r0), g.columns, {}};
+    const auto layers = s.layers(requests, stripe, mapping::MapSnapshot::Unobserved::kEvidence);
     for (int c = 0; c < g.columns; ++c) {
-      const mapping::Index i{r, c};
-      const bool seen = s.observed(i);
-      // A never-observed cell is priced by its prior (the catalogue mean under the uniform
-      // prior, an imported prior map's cost otherwise) with maximal uncertainty.
-      const double expected = s.expectedCost(i);
-      const double u = seen ? std::clamp(s.entropy(i) / log_k, 0.0, 1.0) : 1.0;
-      const bool lethal = seen && s.catalogue().classes()[s.argmax(i)].lethal;
-      const bool blocked =
-          lethal || (!seen && options.unknown_cells == UnknownCellPolicy::kForbidden);
-      f.expected_(r, c) = static_cast<float>(expected);
-      f.uncertainty_(r, c) = static_cast<float>(u);
-      double priced = expected;
-      if (options.cvar_alpha > 0) {  // of the cell's distribution: posterior, or its prior
-        s.probabilities(i, pf.data());
-        for (int k = 0; k < K; ++k) p[k] = pf[k];
-        priced = conditionalValueAtRisk(p, costs, options.cvar_alpha);
+      for (int r = 0; r < stripe.rows; ++r) {
+        const bool seen = layers[0](r, c) > 0;
+        const double expected = layers[1](r, c);
+        const double u = seen ? std::clamp(layers[2](r, c) / log_k, 0.0, 1.0) : 1.0;
+        const bool lethal =
+            seen && s.catalogue().classes()[static_cast<std::size_t>(layers[3](r, c))].lethal;
+        const bool blocked =
+            lethal || (!seen && options.unknown_cells == UnknownCellPolicy::kForbidden);
+        double priced = expected;
+        if (options.cvar_alpha > 0) {
+          for (int k = 0; k < K; ++k) p[k] = layers[4 + k](r, c);
+          priced = conditionalValueAtRisk(p, costs, options.cvar_alpha);
+        }
+        f.expected_(r0 + r, c) = static_cast<float>(expected);
+        f.uncertainty_(r0 + r, c) = static_cast<float>(u);
+        f.cost_(r0 + r, c) = static_cast<float>(priced + options.risk_weight * u);
+        f.blocked_(r0 + r, c) = blocked;
       }
-      f.cost_(r, c) = static_cast<float>(priced + options.risk_weight * u);
-      f.blocked_(r, c) = blocked;
     }
   }
   return f;

@@ -1,6 +1,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdlib>
 
 #include "regolith/planner/RoutePlanner.h"
@@ -97,6 +98,70 @@ TEST(CostField, CvarPricesTheWorstTailOfTheCellsCostDistribution) {
   EXPECT_NEAR(cvar->costAt({0, 0}), 2.5, 1e-4);  // (0.1 * 5 + 0.1 * 0) / 0.2
   o.cvar_alpha = 1.5;
   EXPECT_EQ(CostField::build(snap, o).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+// Every cell of a map with observed cells, a prior map under part of it, and tiles never
+// written, priced as the cell-by-cell definition says: observed cells by their posterior,
+// the others by their prior with maximal uncertainty, lethal argmax cells blocked.
+TEST(CostField, PricesEveryCellFromItsEvidenceObservedOrNot) {
+  GridGeometry g;
+  g.origin_m = {-20, -20};
+  g.resolution_m = 0.25;
+  g.rows = g.columns = 160;  // 5 x 5 tiles
+  ClassCatalogue catalogue({{"rock", 0.3, false}, {"sand", 2.0, false}, {"water", 5.0, true}});
+  auto frame = mapping::GeoFrame::siteCentred("site", "IAU_2015:49900", 0, 0);
+  mapping::TerrainMap map(g, *frame, catalogue);
+  std::vector<mapping::Layer> prior(3, mapping::Layer::Constant(g.rows, g.columns, NAN));
+  for (int r = 0; r < 64; ++r) {
+    for (int c = 0; c < 96; ++c) {
+      const float water = 0.1f + 0.6f * static_cast<float>((r + c) % 7) / 7;
+      prior[0](r, c) = 0.9f - water, prior[1](r, c) = 0.1f, prior[2](r, c) = water;
+    }
+  }
+  ASSERT_TRUE(map.setPrior(prior, 2.0f).ok());
+  for (int leg = 0; leg < 6; ++leg) {
+    mapping::TerrainObservation obs;
+    obs.track_m = {{-18.0 + leg * 2, -18, 0}, {-18.0 + leg * 2, 5, 0}};
+    obs.probabilities = leg % 3 == 0   ? std::vector<float>{0.1f, 0.2f, 0.7f}
+                        : leg % 3 == 1 ? std::vector<float>{0.6f, 0.3f, 0.1f}
+                                       : std::vector<float>{0.2f, 0.7f, 0.1f};
+    obs.predictive_entropy = 0.4f;
+    ASSERT_TRUE(map.fuse(obs).ok());
+  }
+  const auto snap = map.snapshot();
+  const std::vector<double> costs = {0.3, 2.0, 5.0};
+  int observed = 0, prior_cells = 0;
+  for (const auto policy : {UnknownCellPolicy::kPrior, UnknownCellPolicy::kForbidden}) {
+    for (const double alpha : {0.0, 0.3}) {
+      CostOptions o;
+      o.risk_weight = 1.5;
+      o.unknown_cells = policy;
+      o.cvar_alpha = alpha;
+      auto field = CostField::build(snap, o);
+      ASSERT_TRUE(field.ok()) << field.status();
+      for (int r = 0; r < g.rows; ++r) {
+        for (int c = 0; c < g.columns; ++c) {
+          const Index i{r, c};
+          const bool seen = snap->observed(i);
+          observed += seen;
+          prior_cells += !seen && r < 64 && c < 96;
+          const double u = seen ? std::clamp(snap->entropy(i) / std::log(3.0), 0.0, 1.0) : 1.0;
+          double priced = snap->expectedCost(i);
+          if (alpha > 0) {
+            float pf[3];
+            snap->probabilities(i, pf);
+            priced = conditionalValueAtRisk({pf[0], pf[1], pf[2]}, costs, alpha);
+          }
+          const bool blocked =
+              (seen && snap->argmax(i) == 2) || (!seen && policy == UnknownCellPolicy::kForbidden);
+          ASSERT_EQ(field->traversable(i), !blocked) << r << "," << c;
+          ASSERT_NEAR(field->cellCost(i), priced + 1.5 * u, 1e-5) << r << "," << c;
+        }
+      }
+    }
+  }
+  EXPECT_GT(observed, 4 * 500);  // each pass counts them again
+  EXPECT_GT(prior_cells, 4 * 3000);
 }
 
 TEST(RoutePlanner, AvoidsAHighCostBlock) {

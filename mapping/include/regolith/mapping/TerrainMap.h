@@ -96,9 +96,14 @@ class MapSnapshot {
   // A derived layer over the cells of `range`; never-observed cells are NaN except for the
   // observation count (0) and the epistemic share (1).
   Layer layer(const LayerRequest& request, const CellRange& range) const;
+  // How layers show never-observed cells: masked as layer() does, or derived from their
+  // evidence like any other cell (the prior: uniform, or an imported prior map), as the planner
+  // prices them; there the statistics of fused estimates are NaN (elevation, classifier
+  // entropy, mutual information) or 0 (count, last update).
+  enum class Unobserved { kMasked, kEvidence };
   // Several layers in one pass over the range's tiles (in parallel for large ranges).
-  std::vector<Layer> layers(const std::vector<LayerRequest>& requests,
-                            const CellRange& range) const;
+  std::vector<Layer> layers(const std::vector<LayerRequest>& requests, const CellRange& range,
+                            Unobserved unobserved = Unobserved::kMasked) const;
   // One layer in GDAL's order, for exports: range.rows lines of range.columns values, the
   // northern-most line first (cell (r, c) of the range at [(range.rows - 1 - r) * columns + c]);
   // never-observed cells as in layer().
@@ -109,7 +114,7 @@ class MapSnapshot {
   float value(const LayerRequest& request, const CellStore::CellRef& cell) const;
   // Layers.cpp: band b of `requests` into out[b], column-major or north-up.
   void extract(const std::vector<LayerRequest>& requests, const CellRange& range,
-               const std::vector<float*>& out, bool north_up) const;
+               const std::vector<float*>& out, bool north_up, Unobserved unobserved) const;
 
   GridGeometry geometry_;
   std::shared_ptr<const GeoFrame> frame_;
