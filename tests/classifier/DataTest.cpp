@@ -1,4 +1,5 @@
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
@@ -131,8 +132,10 @@ TEST(StreamAligner, RejectsTimeGoingBackwards) {
 class CsvTest : public ::testing::Test {
  protected:
   std::string write(const std::string& text) {
-    const auto p = std::filesystem::temp_directory_path() /
-                   ("regolith_csv_" + std::to_string(counter_++) + ".csv");
+    // CTest runs every test in its own process, in parallel: the pid keeps files apart.
+    const auto p =
+        std::filesystem::temp_directory_path() /
+        ("regolith_csv_" + std::to_string(::getpid()) + "_" + std::to_string(counter_++) + ".csv");
     std::ofstream(p) << text;
     files_.push_back(p);
     return p.string();
@@ -166,7 +169,8 @@ TEST_F(CsvTest, ErrorsNameFileRowAndColumn) {
   const auto backwards = write("time_ns,a\n10,1\n5,2\n");
   r = readLabelledCsv(backwards, {});
   ASSERT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_NE(r.status().message().find(":3: column 'time_ns': decreasing time 5"), std::string::npos) << r.status();
+  EXPECT_NE(r.status().message().find(":3: column 'time_ns': decreasing time 5"), std::string::npos)
+      << r.status();
 
   const auto duplicated = write("time_ns,a\n10,1\n10,2\n");
   r = readLabelledCsv(duplicated, {});
@@ -174,7 +178,8 @@ TEST_F(CsvTest, ErrorsNameFileRowAndColumn) {
 
   const auto short_row = write("time_ns,a,b\n10,1,2\n20,1\n");
   r = readLabelledCsv(short_row, {});
-  EXPECT_NE(r.status().message().find(":3: expected 3 fields, got 2"), std::string::npos) << r.status();
+  EXPECT_NE(r.status().message().find(":3: expected 3 fields, got 2"), std::string::npos)
+      << r.status();
 
   const auto unknown = write("time_ns,a,label\n0,1,gravel\n");
   r = readLabelledCsv(unknown, {"rock", "sand"});
@@ -211,7 +216,8 @@ TEST(Windowing, SubsamplingTakesEveryStrideThSampleOverTheSpan) {
   ASSERT_EQ(w.size(), 4u);  // starts 0, 10, 20, 30 (30 + 25 <= 60)
   const auto batch = gatherWindows({rec}, {w[1]}, {0}, spec);
   EXPECT_EQ(batch.window, 4);
-  EXPECT_EQ(std::vector<float>(batch.data.begin(), batch.data.end()), (std::vector<float>{10, 18, 26, 34}));
+  EXPECT_EQ(std::vector<float>(batch.data.begin(), batch.data.end()),
+            (std::vector<float>{10, 18, 26, 34}));
 }
 
 TEST(Split, ByRecordingHoldsOutWholeLogs) {
@@ -230,7 +236,8 @@ TEST(Split, ByRecordingHoldsOutWholeLogs) {
     ++part;
   }
   ASSERT_FALSE(split.test.empty());
-  for (const auto& [source, parts] : parts_of_source) EXPECT_EQ(parts.size(), 1u) << source << " is split across parts";
+  for (const auto& [source, parts] : parts_of_source)
+    EXPECT_EQ(parts.size(), 1u) << source << " is split across parts";
 }
 
 TEST(Split, KFoldsPartitionTheBlocks) {
@@ -248,9 +255,10 @@ TEST(Split, KFoldsPartitionTheBlocks) {
     for (const auto& w : split.test) tested.insert({w.recording, w.start});
     total_test += split.test.size();
     // Within a fold, test windows are never also training windows.
-    for (const auto& w : split.train) EXPECT_FALSE(std::any_of(split.test.begin(), split.test.end(), [&](const WindowRef& t) {
-      return t.recording == w.recording && t.start == w.start;
-    }));
+    for (const auto& w : split.train)
+      EXPECT_FALSE(std::any_of(split.test.begin(), split.test.end(), [&](const WindowRef& t) {
+        return t.recording == w.recording && t.start == w.start;
+      }));
   }
   // Every window is tested exactly once over the folds.
   EXPECT_EQ(tested.size(), total_test);
