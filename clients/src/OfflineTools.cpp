@@ -180,20 +180,20 @@ absl::StatusOr<TrainResult> train(const TrainCommand& c, std::ostream& progress)
       c.model, static_cast<int>(l.channels.size()), c.windows.window_samples,
       static_cast<int>(classes.size()), c.training.seed);
   if (!model.ok()) return model.status();
-  auto report =
-      model->train(l.parts.train, l.parts.validation, c.training,
-                   [&](const classifier::EpochReport& e, int total) {
-                     const int width = 20, done = width * e.epoch / total;
-                     const std::string member = c.model.uq_method == "ensemble"
-                                                    ? absl::StrFormat("member %d/%d ", e.member + 1,
-                                                                      c.model.ensemble_members)
-                                                    : "";
-                     progress << absl::StrFormat(
-                         "  %sepoch %2d/%d [%s%s] loss %.4f  val loss %.4f  val acc %.3f\n", member,
-                         e.epoch, total, std::string(done, '#'), std::string(width - done, '.'),
-                         e.train_loss, e.validation_loss, e.validation_accuracy);
-                     progress.flush();
-                   });
+  auto report = model->train(
+      l.parts.train, l.parts.validation, c.training,
+      [&](const classifier::EpochReport& e, int total) {
+        const int width = 20, done = width * e.epoch / total;
+        const std::string member =
+            c.model.uq_method == "ensemble"
+                ? absl::StrFormat("member %d/%d ", e.member + 1, c.model.ensemble_members)
+                : "";
+        progress << absl::StrFormat(
+            "  %sepoch %2d/%d [%s%s] loss %.4f  val loss %.4f  val acc %.3f  lr %.2g\n", member,
+            e.epoch, total, std::string(done, '#'), std::string(width - done, '.'), e.train_loss,
+            e.validation_loss, e.validation_accuracy, e.learning_rate);
+        progress.flush();
+      });
   if (!report.ok()) return report.status();
   progress << absl::StrFormat(
       "  trained in %.1f s (%.0f windows/s); temperature %.3f (validation NLL %.4f -> %.4f)\n",
