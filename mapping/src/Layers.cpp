@@ -1,4 +1,5 @@
-// Derived layers over a cell range: the extraction behind GetMap, exports and the octree.
+// Derived values of cells: one cell (MapSnapshot::value) and layers over a cell range, the
+// extraction behind GetMap, exports, the octree and the planner's cost field.
 // Each tile block is read once for all requested bands, in the tile's own (row-major) order,
 // and large ranges are split into tile-aligned column stripes extracted in parallel.
 #include <algorithm>
@@ -20,6 +21,60 @@ constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
 constexpr std::int64_t kParallelCells = 1 << 20;
 // Extraction is memory-bound well before this many threads.
 constexpr unsigned kMaxThreads = 8;
+
+// The derived value of one cell, observed or not: the one definition behind MapSnapshot::value()
+// and the block extraction. plane(p) reads plane p of the cell, cost(k) class k's cost; sum is
+// the cell's total evidence (sum of alpha).
+template <class Plane, class Cost>
+float derive(const LayerRequest& request, const Plane& plane, const Cost& cost, float sum, int K,
+             float prior_alpha) {
+  const auto alpha = [&](int k) { return plane(CellStore::kAlpha + k); };
+  switch (request.kind) {
+    case LayerKind::kObservationCount:
+      return plane(CellStore::kCount);
+    case LayerKind::kCost: {
+      float weighted = 0;
+      for (int k = 0; k < K; ++k) weighted += alpha(k) * cost(k);
+      return weighted / sum;
+    }
+    case LayerKind::kRiskCost: {
+      float m = 0, m2 = 0;
+      for (int k = 0; k < K; ++k) {
+        const float p = alpha(k) / sum;
+        m += p * cost(k), m2 += p * cost(k) * cost(k);
+      }
+      return m + std::sqrt(std::max(0.f, m2 - m * m));
+    }
+    case LayerKind::kEntropy: {
+      float h = 0;
+      for (int k = 0; k < K; ++k) {
+        const float p = alpha(k) / sum;
+        if (p > 0) h -= p * std::log(p);
+      }
+      return h;
+    }
+    case LayerKind::kClassProbability:
+      return alpha(request.class_index) / sum;
+    case LayerKind::kArgmaxClass: {
+      int best = 0;
+      for (int k = 1; k < K; ++k) {
+        if (alpha(k) > alpha(best)) best = k;
+      }
+      return static_cast<float>(best);
+    }
+    case LayerKind::kEpistemic:
+      return static_cast<float>(K) * prior_alpha / sum;
+    case LayerKind::kElevation:
+      return plane(CellStore::kElevationSum) / plane(CellStore::kWeight);
+    case LayerKind::kClassifierEntropy:
+      return plane(CellStore::kEntropySum) / plane(CellStore::kCount);
+    case LayerKind::kMutualInformation:
+      return plane(CellStore::kMutualInfoSum) / plane(CellStore::kCount);
+    case LayerKind::kLastUpdate:
+      return plane(CellStore::kLastUpdate);
+  }
+  return kNaN;
+}
 
 // The cells of one tile inside the range: map rows [r0, r1), columns [c0, c1).
 struct Block {
@@ -105,81 +160,25 @@ struct Extraction {
 
   // One band's values for every cell of a written tile block (masked by the caller).
   void compute(const LayerRequest& request, const Block& b, const float* sum, float* v) const {
-    const int K = classes;
-    const auto plane = [](const float* cell, int p) { return cell[p * kS]; };
-    const auto alpha = [](const float* cell, int k) { return cell[(CellStore::kAlpha + k) * kS]; };
-    switch (request.kind) {
-      case LayerKind::kObservationCount:
-        b.forEachCell([&](int i, const float* c) { v[i] = plane(c, CellStore::kCount); });
-        return;
-      case LayerKind::kCost:
-        b.forEachCell([&](int i, const float* c) {
-          float weighted = 0;
-          for (int k = 0; k < K; ++k) weighted += alpha(c, k) * costs[k];
-          v[i] = weighted / sum[i];
-        });
-        return;
-      case LayerKind::kRiskCost:
-        b.forEachCell([&](int i, const float* c) {
-          float m = 0, m2 = 0;
-          for (int k = 0; k < K; ++k) {
-            const float p = alpha(c, k) / sum[i];
-            m += p * costs[k], m2 += p * costs[k] * costs[k];
-          }
-          v[i] = m + std::sqrt(std::max(0.f, m2 - m * m));
-        });
-        return;
-      case LayerKind::kEntropy:
-        b.forEachCell([&](int i, const float* c) {
-          float h = 0;
-          for (int k = 0; k < K; ++k) {
-            const float p = alpha(c, k) / sum[i];
-            if (p > 0) h -= p * std::log(p);
-          }
-          v[i] = h;
-        });
-        return;
-      case LayerKind::kClassProbability:
-        b.forEachCell(
-            [&](int i, const float* c) { v[i] = alpha(c, request.class_index) / sum[i]; });
-        return;
-      case LayerKind::kArgmaxClass:
-        b.forEachCell([&](int i, const float* c) {
-          int best = 0;
-          for (int k = 1; k < K; ++k) {
-            if (alpha(c, k) > alpha(c, best)) best = k;
-          }
-          v[i] = static_cast<float>(best);
-        });
-        return;
-      case LayerKind::kEpistemic:
-        b.forEachCell(
-            [&](int i, const float*) { v[i] = static_cast<float>(K) * prior_alpha / sum[i]; });
-        return;
-      case LayerKind::kElevation:
-        b.forEachCell([&](int i, const float* c) {
-          v[i] = plane(c, CellStore::kElevationSum) / plane(c, CellStore::kWeight);
-        });
-        return;
-      case LayerKind::kClassifierEntropy:
-        b.forEachCell([&](int i, const float* c) {
-          v[i] = plane(c, CellStore::kEntropySum) / plane(c, CellStore::kCount);
-        });
-        return;
-      case LayerKind::kMutualInformation:
-        b.forEachCell([&](int i, const float* c) {
-          v[i] = plane(c, CellStore::kMutualInfoSum) / plane(c, CellStore::kCount);
-        });
-        return;
-      case LayerKind::kLastUpdate:
-        b.forEachCell([&](int i, const float* c) { v[i] = plane(c, CellStore::kLastUpdate); });
-        return;
-    }
-    std::fill(v, v + b.cells(), kNaN);
+    const auto cost = [&](int k) { return costs[k]; };
+    b.forEachCell([&](int i, const float* cell) {
+      v[i] = derive(
+          request, [cell](int p) { return cell[p * kS]; }, cost, sum[i], classes, prior_alpha);
+    });
   }
 };
 
 }  // namespace
+
+float MapSnapshot::value(const LayerRequest& request, const CellStore::CellRef& cell) const {
+  const int K = classes();
+  float sum = 0;
+  for (int k = 0; k < K; ++k) sum += cell[CellStore::kAlpha + k];
+  return derive(
+      request, [&cell](int p) { return cell[p]; },
+      [this](int k) { return static_cast<float>(catalogue_.classes()[k].cost); }, sum, K,
+      priorAlpha());
+}
 
 void MapSnapshot::extract(const std::vector<LayerRequest>& requests, const CellRange& range,
                           const std::vector<float*>& out, bool north_up,

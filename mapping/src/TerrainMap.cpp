@@ -11,7 +11,6 @@ namespace regolith::mapping {
 namespace {
 
 constexpr double kPi = 3.14159265358979323846;
-constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
 constexpr double kMinKernel = 0.03;
 
 // Sparse kernel of Melkumyan & Ramos, as used by BKI semantic mapping: 1 at d = 0, smoothly 0 at d
@@ -67,60 +66,6 @@ float MapSnapshot::expectedCost(const Index& i) const {
 
 int MapSnapshot::argmax(const Index& i) const {
   return static_cast<int>(value({LayerKind::kArgmaxClass}, cells_->cell(i)));
-}
-
-// Derived values of one cell, whether or not it was observed (layer() masks the unobserved).
-float MapSnapshot::value(const LayerRequest& request, const CellStore::CellRef& cell) const {
-  const int K = classes();
-  float alpha[16];
-  std::vector<float> big;
-  float* a = alpha;
-  if (K > 16) big.resize(static_cast<std::size_t>(K)), a = big.data();
-  float sum = 0;
-  for (int k = 0; k < K; ++k) sum += a[k] = cell[CellStore::kAlpha + k];
-  const auto cost = [&](int k) { return static_cast<float>(catalogue_.classes()[k].cost); };
-  switch (request.kind) {
-    case LayerKind::kObservationCount:
-      return cell[CellStore::kCount];
-    case LayerKind::kCost: {
-      float c = 0;
-      for (int k = 0; k < K; ++k) c += a[k] / sum * cost(k);
-      return c;
-    }
-    case LayerKind::kRiskCost: {
-      float m = 0, m2 = 0;
-      for (int k = 0; k < K; ++k) m += a[k] / sum * cost(k), m2 += a[k] / sum * cost(k) * cost(k);
-      return m + std::sqrt(std::max(0.f, m2 - m * m));
-    }
-    case LayerKind::kEntropy: {
-      float h = 0;
-      for (int k = 0; k < K; ++k) {
-        const float p = a[k] / sum;
-        if (p > 0) h -= p * std::log(p);
-      }
-      return h;
-    }
-    case LayerKind::kClassProbability:
-      return a[request.class_index] / sum;
-    case LayerKind::kArgmaxClass: {
-      int best = 0;
-      for (int k = 1; k < K; ++k) {
-        if (a[k] > a[best]) best = k;
-      }
-      return static_cast<float>(best);
-    }
-    case LayerKind::kEpistemic:
-      return static_cast<float>(K) * priorAlpha() / sum;
-    case LayerKind::kElevation:
-      return cell[CellStore::kElevationSum] / cell[CellStore::kWeight];
-    case LayerKind::kClassifierEntropy:
-      return cell[CellStore::kEntropySum] / cell[CellStore::kCount];
-    case LayerKind::kMutualInformation:
-      return cell[CellStore::kMutualInfoSum] / cell[CellStore::kCount];
-    case LayerKind::kLastUpdate:
-      return cell[CellStore::kLastUpdate];
-  }
-  return kNaN;
 }
 
 std::string MapSnapshot::layerName(const LayerRequest& request) const {
