@@ -6,6 +6,7 @@
 
 #include "CliOutput.h"
 #include "FleetCommands.h"
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/time/time.h"
 #include "regolith/classifier/LabelledCsv.h"
@@ -623,17 +624,13 @@ int main(int argc, char** argv) {
                     "map export");
     }
     req.set_format(f->second);
-    const std::map<std::string, v1::TiffCompression> codecs = {
-        {"deflate", v1::TIFF_COMPRESSION_DEFLATE},
-        {"zstd", v1::TIFF_COMPRESSION_ZSTD},
-        {"lzw", v1::TIFF_COMPRESSION_LZW},
-        {"none", v1::TIFF_COMPRESSION_NONE}};
-    const auto codec = codecs.find(compression);
-    if (codec == codecs.end()) {
-      return report(absl::InvalidArgumentError("--compression must be deflate, zstd, lzw or none"),
-                    "map export");
+    const auto codec = regolith::mapping::parseTiffCompression(compression);
+    if (!codec.ok()) {
+      return report(
+          absl::InvalidArgumentError(absl::StrCat("--compression: ", codec.status().message())),
+          "map export");
     }
-    req.set_compression(codec->second);
+    req.set_compression(regolith::server::protoCompression(*codec));
     req.set_compression_level(compression_level);
     auto bytes = client.exportMap(req, out_path, [](std::uint64_t got, std::uint64_t total) {
       std::cerr << absl::StrFormat("\r  %d / %d bytes", got, total);

@@ -37,6 +37,20 @@ absl::StatusOr<mapping::GeoTiffOptions> compressionOf(const v1::ExportMapRequest
   return options;
 }
 
+v1::TiffCompression protoCompression(mapping::TiffCompression compression) {
+  switch (compression) {
+    case mapping::TiffCompression::kDeflate:
+      return v1::TIFF_COMPRESSION_DEFLATE;
+    case mapping::TiffCompression::kZstd:
+      return v1::TIFF_COMPRESSION_ZSTD;
+    case mapping::TiffCompression::kLzw:
+      return v1::TIFF_COMPRESSION_LZW;
+    case mapping::TiffCompression::kNone:
+      return v1::TIFF_COMPRESSION_NONE;
+  }
+  return v1::TIFF_COMPRESSION_UNSPECIFIED;
+}
+
 absl::StatusOr<std::vector<mapping::LayerRequest>> layersOf(
     const google::protobuf::RepeatedField<int>& layers, int classes) {
   std::vector<mapping::LayerRequest> out;

@@ -29,6 +29,7 @@ void setGeometry(const mapping::GridGeometry& grid, v1::GridGeometry* out);
 // The GeoTIFF codec and level of an export; InvalidArgument naming `compression` or
 // `compression_level` for a value the enum does not name or the codec does not take.
 absl::StatusOr<mapping::GeoTiffOptions> compressionOf(const v1::ExportMapRequest& request);
+v1::TiffCompression protoCompression(mapping::TiffCompression compression);
 // NotFound for a planner the enum does not name.
 absl::StatusOr<planner::PlannerKind> plannerOf(v1::Planner planner);
 
