@@ -152,18 +152,9 @@ namespace {
 
 // `layer` (column-major, row 0 south) as GDAL's row-major lines, north first.
 void northUpRows(const Layer& layer, std::vector<float>& out) {
-  const Eigen::Index rows = layer.rows(), columns = layer.cols();
-  out.resize(static_cast<std::size_t>(rows * columns));
-  constexpr Eigen::Index kBlock = 64;  // 64 x 64 floats in and out stay in L1/L2
-  for (Eigen::Index r0 = 0; r0 < rows; r0 += kBlock) {
-    for (Eigen::Index c0 = 0; c0 < columns; c0 += kBlock) {
-      const Eigen::Index r1 = std::min(rows, r0 + kBlock), c1 = std::min(columns, c0 + kBlock);
-      for (Eigen::Index r = r0; r < r1; ++r) {
-        float* line = out.data() + (rows - 1 - r) * columns;
-        for (Eigen::Index c = c0; c < c1; ++c) line[c] = layer(r, c);
-      }
-    }
-  }
+  out.resize(static_cast<std::size_t>(layer.size()));
+  Eigen::Map<Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+      out.data(), layer.rows(), layer.cols()) = layer.colwise().reverse();
 }
 
 // Writes band b's values into `north_up` (GDAL's order: rows north first).
