@@ -5,23 +5,32 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "regolith/mapping/TerrainMap.h"
 
 namespace regolith::clients {
 namespace {
 
+// The API's layers under the names the map gives their bands.
 const std::vector<std::pair<std::string, v1::MapLayer>>& layerTable() {
-  static const std::vector<std::pair<std::string, v1::MapLayer>> table = {
-      {"cost", v1::MAP_LAYER_COST},
-      {"risk_cost", v1::MAP_LAYER_RISK_COST},
-      {"entropy", v1::MAP_LAYER_ENTROPY},
-      {"epistemic", v1::MAP_LAYER_EPISTEMIC},
-      {"observation_count", v1::MAP_LAYER_OBSERVATION_COUNT},
-      {"argmax_class", v1::MAP_LAYER_ARGMAX_CLASS},
-      {"elevation", v1::MAP_LAYER_ELEVATION},
-      {"classifier_entropy", v1::MAP_LAYER_CLASSIFIER_ENTROPY},
-      {"mutual_information", v1::MAP_LAYER_MUTUAL_INFORMATION},
-      {"last_update", v1::MAP_LAYER_LAST_UPDATE},
-      {"probability", v1::MAP_LAYER_CLASS_PROBABILITY}};
+  using mapping::LayerKind;
+  static const std::vector<std::pair<std::string, v1::MapLayer>> table = [] {
+    std::vector<std::pair<std::string, v1::MapLayer>> t;
+    for (const auto& [kind, layer] : std::vector<std::pair<LayerKind, v1::MapLayer>>{
+             {LayerKind::kCost, v1::MAP_LAYER_COST},
+             {LayerKind::kRiskCost, v1::MAP_LAYER_RISK_COST},
+             {LayerKind::kEntropy, v1::MAP_LAYER_ENTROPY},
+             {LayerKind::kEpistemic, v1::MAP_LAYER_EPISTEMIC},
+             {LayerKind::kObservationCount, v1::MAP_LAYER_OBSERVATION_COUNT},
+             {LayerKind::kArgmaxClass, v1::MAP_LAYER_ARGMAX_CLASS},
+             {LayerKind::kElevation, v1::MAP_LAYER_ELEVATION},
+             {LayerKind::kClassifierEntropy, v1::MAP_LAYER_CLASSIFIER_ENTROPY},
+             {LayerKind::kMutualInformation, v1::MAP_LAYER_MUTUAL_INFORMATION},
+             {LayerKind::kLastUpdate, v1::MAP_LAYER_LAST_UPDATE},
+             {LayerKind::kClassProbability, v1::MAP_LAYER_CLASS_PROBABILITY}}) {
+      t.emplace_back(mapping::layerKindName(kind), layer);
+    }
+    return t;
+  }();
   return table;
 }
 

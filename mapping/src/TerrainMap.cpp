@@ -68,8 +68,8 @@ int MapSnapshot::argmax(const Index& i) const {
   return static_cast<int>(value({LayerKind::kArgmaxClass}, cells_->cell(i)));
 }
 
-std::string MapSnapshot::layerName(const LayerRequest& request) const {
-  switch (request.kind) {
+std::string layerKindName(LayerKind kind) {
+  switch (kind) {
     case LayerKind::kCost:
       return "cost";
     case LayerKind::kEntropy:
@@ -77,7 +77,7 @@ std::string MapSnapshot::layerName(const LayerRequest& request) const {
     case LayerKind::kObservationCount:
       return "observation_count";
     case LayerKind::kClassProbability:
-      return absl::StrCat("probability/", catalogue_.classes()[request.class_index].name);
+      return "probability";
     case LayerKind::kArgmaxClass:
       return "argmax_class";
     case LayerKind::kEpistemic:
@@ -94,6 +94,13 @@ std::string MapSnapshot::layerName(const LayerRequest& request) const {
       return "risk_cost";
   }
   return "unknown";
+}
+
+std::string MapSnapshot::layerName(const LayerRequest& request) const {
+  if (request.kind == LayerKind::kClassProbability) {
+    return absl::StrCat("probability/", catalogue_.classes()[request.class_index].name);
+  }
+  return layerKindName(request.kind);
 }
 
 TerrainMap::TerrainMap(GridGeometry geometry, GeoFrame frame, ClassCatalogue catalogue,

@@ -13,9 +13,10 @@ namespace regolith::clients {
 // InvalidArgument for a count other than 4, a value that is not finite or min >= max.
 absl::StatusOr<v1::Region> regionFromValues(const std::vector<double>& values);
 
-// Layer names as exports name bands: cost, risk_cost, entropy, epistemic, observation_count,
-// argmax_class, elevation, classifier_entropy, mutual_information, last_update, and
-// probability (one band per class). InvalidArgument naming an unknown name and the choices.
+// Layer names as exports name bands (mapping::layerKindName): cost, risk_cost, entropy,
+// epistemic, observation_count, argmax_class, elevation, classifier_entropy,
+// mutual_information, last_update_s, and probability (one band per class). InvalidArgument
+// naming an unknown name and the choices.
 absl::StatusOr<std::vector<v1::MapLayer>> layersFromNames(const std::vector<std::string>& names);
 
 // Every name layersFromNames takes, comma-separated, for help texts.

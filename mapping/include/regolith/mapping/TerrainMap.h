@@ -65,6 +65,10 @@ struct LayerRequest {
   int class_index = 0;  // for kClassProbability
 };
 
+// A layer kind's band name in exports and the API ("cost", "last_update_s", ...); class
+// probabilities are "probability" here and "probability/<class>" per band.
+std::string layerKindName(LayerKind kind);
+
 // Immutable state of the map at one version.
 class MapSnapshot {
  public:
