@@ -39,7 +39,7 @@ void StreamAligner::drain(std::vector<Timestamp>& frame_times,
     for (const auto& b : buffers_) start = std::max(start, b.front().time_ns);
     next_frame_ns_ = start;
   }
-  while (true) {
+  while (!clock_ended_) {
     const Timestamp t = *next_frame_ns_;
     for (const auto& b : buffers_) {
       if (b.back().time_ns < t) return;  // some stream has not reached t yet
@@ -63,8 +63,21 @@ void StreamAligner::drain(std::vector<Timestamp>& frame_times,
     }
     frame_times.push_back(t);
     frames.push_back(std::move(frame));
-    next_frame_ns_ = t + period_ns_;
+    Timestamp next = 0;
+    if (__builtin_add_overflow(t, period_ns_, &next)) {
+      clock_ended_ = true;
+    } else {
+      next_frame_ns_ = next;
+    }
   }
+}
+
+std::uint64_t StreamAligner::framesUntil(Timestamp start_ns, Timestamp end_ns) const {
+  if (clock_ended_) return 0;
+  const Timestamp start = next_frame_ns_ ? *next_frame_ns_ : start_ns;
+  if (end_ns < start) return 0;
+  const __int128 span = static_cast<__int128>(end_ns) - start;  // cannot overflow in 128 bits
+  return static_cast<std::uint64_t>(span / period_ns_) + 1;
 }
 
 }  // namespace regolith::classifier

@@ -23,7 +23,14 @@ class StreamAligner {
 
   // Appends every frame that became complete; each frame's values are the streams' channels
   // concatenated in stream order.
+  // Time arithmetic is checked: once the next frame time would pass INT64_MAX the clock stops
+  // (no frame is ever emitted past it) instead of wrapping round.
   void drain(std::vector<Timestamp>& frame_times, std::vector<std::vector<float>>& frames);
+
+  // How many frames drain() would emit once every stream has reached `end_ns`, with the clock
+  // starting at `start_ns` if it has not started yet: a bound a caller checks before pushing
+  // samples from outside. Exact for a started clock; saturates instead of overflowing.
+  std::uint64_t framesUntil(Timestamp start_ns, Timestamp end_ns) const;
 
   int frameChannels() const { return frame_channels_; }
   double rateHz() const { return rate_hz_; }
@@ -40,6 +47,7 @@ class StreamAligner {
   std::vector<std::deque<Sample>> buffers_;
   std::vector<std::optional<Timestamp>> last_time_;
   std::optional<Timestamp> next_frame_ns_;
+  bool clock_ended_ = false;  // the next frame time would overflow int64
 };
 
 }  // namespace regolith::classifier
