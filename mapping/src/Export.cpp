@@ -695,6 +695,8 @@ absl::Status writeOctomap(const std::string& path, const MapSnapshot& snapshot,
       tree.setNodeColor(point.x(), point.y(), point.z(), colour[0], colour[1], colour[2]);
     }
   }
+  // ColorOcTree::updateInnerOccupancy dereferences the root: an empty tree must not get there.
+  if (tree.size() == 0) return noObservedCells(region);
   tree.updateInnerOccupancy();
   if (!tree.write(path))
     return absl::PermissionDeniedError(absl::StrCat(path, ": cannot write octree"));

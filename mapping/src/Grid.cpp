@@ -28,11 +28,15 @@ absl::StatusOr<CellRange> cellsIn(const GridGeometry& grid, const Region& region
                                                    region.min.y(), ") exceeds max (",
                                                    region.max.x(), ", ", region.max.y(), ")"));
   }
-  const auto lo = ((region.min - grid.origin_m) / grid.resolution_m).array().floor();
-  const auto hi = ((region.max - grid.origin_m) / grid.resolution_m).array().ceil();
-  const int c0 = std::max(0, static_cast<int>(lo.x())), r0 = std::max(0, static_cast<int>(lo.y()));
-  const int c1 = std::min(grid.columns, static_cast<int>(hi.x()));
-  const int r1 = std::min(grid.rows, static_cast<int>(hi.y()));
+  // Clamped to the grid in double before the cast: bounds far outside the map (1e12 m) would
+  // otherwise overflow int and land anywhere.
+  const Eigen::Array2d lo = ((region.min - grid.origin_m) / grid.resolution_m).array().floor();
+  const Eigen::Array2d hi = ((region.max - grid.origin_m) / grid.resolution_m).array().ceil();
+  const auto clampTo = [](double v, int limit) {
+    return static_cast<int>(std::clamp(v, 0.0, static_cast<double>(limit)));
+  };
+  const int c0 = clampTo(lo.x(), grid.columns), r0 = clampTo(lo.y(), grid.rows);
+  const int c1 = clampTo(hi.x(), grid.columns), r1 = clampTo(hi.y(), grid.rows);
   if (c1 <= c0 || r1 <= r0) {
     const auto max = grid.max_m();
     return absl::OutOfRangeError(
@@ -50,6 +54,12 @@ absl::StatusOr<CellRange> cellsIn(const GridGeometry& grid, const Region& region
   range.geometry.rows = range.rows;
   range.geometry.columns = range.columns;
   return range;
+}
+
+absl::Status noObservedCells(const Region& region) {
+  return absl::FailedPreconditionError(
+      absl::StrCat("region [", region.min.x(), ", ", region.min.y(), "]-[", region.max.x(), ", ",
+                   region.max.y(), "] m has no observed cells: an octree of it would be empty"));
 }
 
 }  // namespace regolith::mapping

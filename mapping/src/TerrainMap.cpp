@@ -8,6 +8,18 @@
 #include "regolith/mapping/MapStore.h"
 
 namespace regolith::mapping {
+
+std::uint64_t footprintCellBound(const std::vector<Eigen::Vector3d>& track_m,
+                                 double footprint_radius_m, double resolution_m) {
+  if (track_m.empty()) return 0;
+  double length_m = 0;
+  for (std::size_t i = 1; i < track_m.size(); ++i)
+    length_m += (track_m[i].head<2>() - track_m[i - 1].head<2>()).norm();
+  const double width_m = 2 * footprint_radius_m + 2 * resolution_m;
+  const double cells = (length_m + width_m) * width_m / (resolution_m * resolution_m);
+  return cells >= 1.8e19 || !std::isfinite(cells) ? UINT64_MAX : static_cast<std::uint64_t>(cells) + 1;
+}
+
 namespace {
 
 constexpr double kPi = 3.14159265358979323846;

@@ -131,6 +131,7 @@ absl::StatusOr<std::unique_ptr<TerrainOcTree>> terrainOctree(const MapSnapshot& 
           alpha.data(), K, cell[CellStore::kCount]);
     }
   }
+  if (tree->size() == 0) return noObservedCells(region);
   tree->updateInnerNodes();
   return tree;
 }

@@ -46,4 +46,8 @@ struct CellRange {
 };
 absl::StatusOr<CellRange> cellsIn(const GridGeometry& grid, const Region& region);
 
+// FailedPrecondition for an export that needs observed cells (an octree) over a region that
+// has none; names the region.
+absl::Status noObservedCells(const Region& region);
+
 }  // namespace regolith::mapping

@@ -36,6 +36,12 @@ struct FusionOptions {
   float min_confidence = 0.05f;
 };
 
+// An upper bound on the cells fuse() writes for a track: the capsule of radius
+// `footprint_radius_m` swept along it, widened by a cell on every side. Callers that take tracks
+// from outside check it before fusing (cells written grow with the track's length).
+std::uint64_t footprintCellBound(const std::vector<Eigen::Vector3d>& track_m,
+                                 double footprint_radius_m, double resolution_m);
+
 // One classified window: where the rover was and what the classifier said.
 struct TerrainObservation {
   std::vector<Eigen::Vector3d> track_m;  // rover positions (x, y, z) [m] during the window
@@ -163,6 +169,7 @@ class TerrainMap {
   const GridGeometry& geometry() const { return geometry_; }
   const GeoFrame& frame() const { return *frame_; }
   const ClassCatalogue& catalogue() const { return catalogue_; }
+  const FusionOptions& options() const { return options_; }
 
  private:
   GridGeometry geometry_;
