@@ -5,6 +5,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "regolith/classifier/Channels.h"
+#include "regolith/mapping/TerrainMap.h"
 
 namespace regolith::server {
 namespace {
@@ -39,7 +40,40 @@ absl::Status invalid(const std::string& field, const std::string& what) {
 
 }  // namespace
 
-TelemetrySession::TelemetrySession(std::string map_frame) : map_frame_(std::move(map_frame)) {}
+TelemetrySession::TelemetrySession(std::string map_frame, StreamLimits limits,
+                                   FootprintModel footprint)
+    : map_frame_(std::move(map_frame)), limits_(limits), footprint_(footprint) {}
+
+namespace {
+
+absl::Status exhausted(const std::string& what, const std::string& flag) {
+  return absl::ResourceExhaustedError(absl::StrCat(what, " (server flag ", flag, ")"));
+}
+
+absl::Status checkTime(const std::string& field, std::int64_t t) {
+  if (t > kMaxAbsTimestampNs || t < -kMaxAbsTimestampNs) {
+    return invalid(field, absl::StrCat(t, " ns is beyond +-2^62 ns (146 years from the epoch)"));
+  }
+  return absl::OkStatus();
+}
+
+// A rover id is stored with every estimate and written to logs: short, and no control bytes.
+absl::Status checkRoverId(const std::string& id, int max_bytes) {
+  if (static_cast<int>(id.size()) > max_bytes) {
+    return exhausted(absl::StrCat("rover_id: ", id.size(), " bytes, over the limit of ", max_bytes),
+                     "--max-rover-id-bytes");
+  }
+  for (std::size_t i = 0; i < id.size(); ++i) {
+    const auto c = static_cast<unsigned char>(id[i]);
+    if (c < 0x20 || c == 0x7f) {
+      return invalid("rover_id", absl::StrCat("control character 0x", absl::Hex(c, absl::kZeroPad2),
+                                              " at byte ", i));
+    }
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
 
 void TelemetrySession::adopt(std::shared_ptr<const ActiveModel> model) {
   const bool same_layout =
@@ -65,6 +99,7 @@ absl::Status TelemetrySession::validate(const v1::TelemetryChunk& chunk,
                                         const ModelInputs& inputs) const {
   if (rover_id_.empty() && chunk.rover_id().empty())
     return invalid("rover_id", "required on the first chunk");
+  if (auto s = checkRoverId(chunk.rover_id(), limits_.max_rover_id_bytes); !s.ok()) return s;
   if (!rover_id_.empty() && !chunk.rover_id().empty() && chunk.rover_id() != rover_id_) {
     return invalid("rover_id",
                    absl::StrCat("changed from '", rover_id_, "' to '", chunk.rover_id(), "'"));
@@ -80,6 +115,7 @@ absl::Status TelemetrySession::validate(const v1::TelemetryChunk& chunk,
   for (int i = 0; i < chunk.imu_size(); ++i) {
     const auto& s = chunk.imu(i);
     const std::string f = absl::StrCat("imu[", i, "]");
+    if (auto st = checkTime(f + ".time_ns", s.time_ns()); !st.ok()) return st;
     if (s.time_ns() <= last) {
       return invalid(
           f + ".time_ns",
@@ -106,6 +142,7 @@ absl::Status TelemetrySession::validate(const v1::TelemetryChunk& chunk,
   for (int i = 0; i < chunk.joints_size(); ++i) {
     const auto& s = chunk.joints(i);
     const std::string f = absl::StrCat("joints[", i, "]");
+    if (auto st = checkTime(f + ".time_ns", s.time_ns()); !st.ok()) return st;
     if (s.time_ns() <= last) {
       return invalid(
           f + ".time_ns",
@@ -131,16 +168,53 @@ absl::Status TelemetrySession::validate(const v1::TelemetryChunk& chunk,
     }
   }
   last = last_pose_ns_;
+  std::optional<Eigen::Vector3d> previous;
+  if (!poses_.empty()) previous = poses_.back().second;
   for (int i = 0; i < chunk.poses_size(); ++i) {
     const auto& p = chunk.poses(i);
     const std::string f = absl::StrCat("poses[", i, "]");
+    if (auto st = checkTime(f + ".time_ns", p.time_ns()); !st.ok()) return st;
     if (p.time_ns() <= last) {
       return invalid(f + ".time_ns",
                      absl::StrCat(p.time_ns(), " is not after the previous pose (", last, ")"));
     }
-    last = p.time_ns();
     if (!finite(p.x_m()) || !finite(p.y_m()) || !finite(p.z_m()) || !finite(p.yaw_rad())) {
       return invalid(f, "x_m, y_m, z_m and yaw_rad must be finite");
+    }
+    // A pose that jumps across the map would make one window's footprint cover it all.
+    const Eigen::Vector3d here(p.x_m(), p.y_m(), p.z_m());
+    if (previous) {
+      const double dt_s = static_cast<double>(difference(p.time_ns(), last)) * 1e-9;
+      const double jump_m = (here - *previous).norm();
+      if (!(jump_m <= limits_.max_pose_speed_m_s * dt_s + 0.1)) {
+        return invalid(f, absl::StrCat("jumps ", jump_m, " m in ", dt_s,
+                                       " s, faster than the server's limit of ",
+                                       limits_.max_pose_speed_m_s,
+                                       " m/s (--max-pose-speed); start a new stream after a "
+                                       "relocalisation"));
+      }
+    }
+    previous = here;
+    last = p.time_ns();
+  }
+  // Telemetry time this chunk adds: with the model's rate it bounds the frames it resamples to.
+  std::int64_t chunk_first = INT64_MAX, chunk_last = INT64_MIN;
+  if (chunk.imu_size() > 0) {
+    chunk_first = std::min(chunk_first, chunk.imu(0).time_ns());
+    chunk_last = std::max(chunk_last, chunk.imu(chunk.imu_size() - 1).time_ns());
+  }
+  if (chunk.joints_size() > 0) {
+    chunk_first = std::min(chunk_first, chunk.joints(0).time_ns());
+    chunk_last = std::max(chunk_last, chunk.joints(chunk.joints_size() - 1).time_ns());
+  }
+  if (chunk_last != INT64_MIN) {
+    const std::int64_t before = std::max(last_imu_ns_, last_joint_ns_);
+    const std::int64_t span_ns = difference(chunk_last, before == INT64_MIN ? chunk_first : before);
+    if (static_cast<double>(span_ns) > limits_.max_chunk_span_s * 1e9) {
+      return exhausted(absl::StrCat("chunk: adds ", gapText(span_ns),
+                                    " of telemetry, over the limit of ", limits_.max_chunk_span_s,
+                                    " s per chunk; send shorter chunks"),
+                       "--max-chunk-span-s");
     }
   }
   // The streams a model reads must keep pace with each other: the aligner holds every sample
@@ -170,10 +244,48 @@ absl::Status TelemetrySession::validate(const v1::TelemetryChunk& chunk,
   return absl::OkStatus();
 }
 
+absl::Status TelemetrySession::checkExpansion(const v1::TelemetryChunk& chunk) const {
+  const ModelInputs& inputs = model_->inputs;
+  // The clock runs up to the latest time every stream the model reads has reached.
+  std::int64_t end = INT64_MAX, start = INT64_MIN;
+  const auto reach = [&](bool needed, const auto& samples, std::int64_t last, std::int64_t first) {
+    if (!needed) return;
+    const std::int64_t latest = samples.empty() ? last : samples[samples.size() - 1].time_ns();
+    const std::int64_t earliest = first != INT64_MIN ? first
+                                  : samples.empty()  ? INT64_MIN
+                                                     : samples[0].time_ns();
+    end = std::min(end, latest);
+    start = std::max(start, earliest);
+  };
+  reach(inputs.needs_imu, chunk.imu(), last_imu_ns_, first_imu_ns_);
+  reach(inputs.needs_joints, chunk.joints(), last_joint_ns_, first_joint_ns_);
+  if (end == INT64_MIN || start == INT64_MIN) return absl::OkStatus();  // a stream not begun
+  const std::uint64_t frames = aligner_->framesUntil(start, end);
+  const auto& windows = model_->bundle->info().windows;
+  const auto span = static_cast<std::uint64_t>(windows.span());
+  const auto step = static_cast<std::uint64_t>(std::max(1, windows.step_samples));
+  std::uint64_t cut = 0;
+  if (first_window_done_) {
+    cut = (static_cast<std::uint64_t>(frames_since_window_) + frames) / step;
+  } else {
+    const std::uint64_t to_fill = span - static_cast<std::uint64_t>(frames_.size());
+    if (frames >= to_fill) cut = 1 + (frames - to_fill) / step;
+  }
+  if (cut > static_cast<std::uint64_t>(limits_.max_windows_per_chunk)) {
+    return exhausted(absl::StrCat("chunk: would complete ", cut, " windows (", frames,
+                                  " frames at ", aligner_->rateHz(), " Hz), over the limit of ",
+                                  limits_.max_windows_per_chunk, " per chunk; send shorter chunks"),
+                     "--max-windows-per-chunk");
+  }
+  return absl::OkStatus();
+}
+
 absl::StatusOr<std::vector<CutWindow>> TelemetrySession::ingest(
     const v1::TelemetryChunk& chunk, std::shared_ptr<const ActiveModel> model) {
   if (auto s = validate(chunk, model->inputs); !s.ok()) return s;
   if (model != model_) adopt(std::move(model));
+  // A refused chunk ends the stream, so adopting the model before this check loses nothing.
+  if (auto s = checkExpansion(chunk); !s.ok()) return s;
   const ModelInputs& inputs = model_->inputs;
   if (rover_id_.empty()) rover_id_ = chunk.rover_id();
   if (chunk.sequence() != 0) last_sequence_ = chunk.sequence();
@@ -188,6 +300,9 @@ absl::StatusOr<std::vector<CutWindow>> TelemetrySession::ingest(
       first_sample_ns_ = std::min(first_sample_ns_ == INT64_MIN ? INT64_MAX : first_sample_ns_,
                                   chunk.joints(0).time_ns());
   }
+  if (first_imu_ns_ == INT64_MIN && chunk.imu_size() > 0) first_imu_ns_ = chunk.imu(0).time_ns();
+  if (first_joint_ns_ == INT64_MIN && chunk.joints_size() > 0)
+    first_joint_ns_ = chunk.joints(0).time_ns();
   if (chunk.imu_size() > 0) last_imu_ns_ = chunk.imu(chunk.imu_size() - 1).time_ns();
   if (chunk.joints_size() > 0) last_joint_ns_ = chunk.joints(chunk.joints_size() - 1).time_ns();
   // Validation guarantees increasing times, so the aligner cannot refuse these samples.
@@ -232,7 +347,9 @@ absl::StatusOr<std::vector<CutWindow>> TelemetrySession::ingest(
     }
     const bool full = static_cast<Eigen::Index>(frames_.size()) == windows.span();
     if (full && (!first_window_done_ || frames_since_window_ >= windows.step_samples)) {
-      cut.push_back(cutWindow());
+      auto window = cutWindow();
+      if (!window.ok()) return window.status();
+      cut.push_back(std::move(*window));
       first_window_done_ = true;
       frames_since_window_ = 0;
     }
@@ -240,7 +357,7 @@ absl::StatusOr<std::vector<CutWindow>> TelemetrySession::ingest(
   return cut;
 }
 
-CutWindow TelemetrySession::cutWindow() {
+absl::StatusOr<CutWindow> TelemetrySession::cutWindow() {
   const auto& info = model_->bundle->info();
   const int C = static_cast<int>(model_->inputs.frame_rows.size());
   const int W = info.windows.window_samples;
@@ -271,6 +388,13 @@ CutWindow TelemetrySession::cutWindow() {
     if (t > t1) break;
     track.push_back(p);
     mean += p;
+  }
+  const std::uint64_t cells =
+      mapping::footprintCellBound(track, footprint_.radius_m, footprint_.resolution_m);
+  if (cells > limits_.max_window_cells) {
+    return exhausted(absl::StrCat("window ", e.window_index(), ": its track covers up to ", cells,
+                                  " cells, over the limit of ", limits_.max_window_cells),
+                     "--max-window-cells");
   }
   if (!track.empty()) {
     mean /= static_cast<double>(track.size());

@@ -1,15 +1,18 @@
 #include "TelemetryStream.h"
 
+#include "absl/strings/str_cat.h"
 #include "regolith/server/TerrainAdvisorService.h"
 
 namespace regolith::server {
 
 TelemetryStream::TelemetryStream(grpc::CallbackServerContext* context, StreamDependencies deps)
-    : context_(context), deps_(std::move(deps)), session_(deps_.map_frame) {
+    : context_(context),
+      deps_(std::move(deps)),
+      session_(deps_.map_frame, deps_.limits, deps_.footprint) {
   deps_.metrics->streamOpened();
   Lock lock(mutex_);
   reading_ = true;
-  StartRead(&chunk_);
+  StartRead(&read_buffer_);
 }
 
 void TelemetryStream::OnReadDone(bool ok) {
@@ -21,7 +24,17 @@ void TelemetryStream::OnReadDone(bool ok) {
     return;
   }
   if (finished_) return;
-  auto cut = session_.ingest(chunk_, deps_.models->active());
+  const std::uint64_t index = chunks_read_++;
+  if (!grpc::SerializationTraits<v1::TelemetryChunk>::Deserialize(&read_buffer_, &chunk_).ok()) {
+    return fail(absl::InvalidArgumentError(absl::StrCat(
+        "chunk ", index, ": not a valid regolith.v1.TelemetryChunk (truncated or not protobuf)")));
+  }
+  absl::StatusOr<std::vector<CutWindow>> cut;
+  try {
+    cut = session_.ingest(chunk_, deps_.models->active());
+  } catch (const std::bad_alloc&) {  // a limit missed something: end this stream, not the server
+    cut = absl::ResourceExhaustedError(absl::StrCat("chunk ", index, ": out of memory"));
+  }
   if (!cut.ok()) return fail(cut.status());
   deps_.metrics->samplesIngested(
       static_cast<std::uint64_t>(std::max(chunk_.imu_size(), chunk_.joints_size())));
@@ -59,8 +72,15 @@ void TelemetryStream::onRoom() {
 
 void TelemetryStream::pumpWrites() {
   if (writing_ || finished_ || !error_.ok() || pending_.empty() || !pending_.front().ready) return;
+  bool own_buffer = false;
+  write_buffer_.Clear();  // the last write is done with it (OnWriteDone)
+  const auto serialised = grpc::SerializationTraits<v1::TerrainEstimate>::Serialize(
+      pending_.front().estimate, &write_buffer_, &own_buffer);
+  if (!serialised.ok()) {
+    return fail(absl::InternalError("an estimate could not be serialised"));
+  }
   writing_ = true;
-  StartWrite(&pending_.front().estimate);
+  StartWrite(&write_buffer_);
 }
 
 void TelemetryStream::OnWriteDone(bool ok) {
@@ -89,7 +109,7 @@ void TelemetryStream::maybeRead() {
     return;
   }
   reading_ = true;
-  StartRead(&chunk_);
+  StartRead(&read_buffer_);
 }
 
 void TelemetryStream::fail(absl::Status status) {

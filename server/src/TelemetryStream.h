@@ -7,6 +7,11 @@
 // beyond that (a client that does not read its estimates) the stream stops reading until its
 // writes drain, so a slow consumer holds back only itself. Globally: the WindowBatcher's bounded
 // queue (see WindowBatcher.h).
+//
+// Bytes in flight per stream: one chunk (at most --max-message-bytes), the session's window
+// buffer and poses, and at most kMaxPendingEstimates + StreamLimits::max_windows_per_chunk
+// windows. The reactor reads raw bytes and parses them itself, so a truncated or garbage
+// message ends the stream with INVALID_ARGUMENT instead of looking like a half-close.
 
 #include <grpcpp/grpcpp.h>
 
@@ -31,10 +36,11 @@ struct StreamDependencies {
   EventLog* log;  // may be null
   std::string map_frame;
   Principal* principal;  // null without authentication; its open_streams counts this stream
+  StreamLimits limits;
+  FootprintModel footprint;
 };
 
-class TelemetryStream final
-    : public grpc::ServerBidiReactor<v1::TelemetryChunk, v1::TerrainEstimate> {
+class TelemetryStream final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer> {
  public:
   static constexpr std::size_t kMaxPendingEstimates = 64;
 
@@ -68,7 +74,9 @@ class TelemetryStream final
   StreamDependencies deps_;
   std::mutex mutex_;
   TelemetrySession session_;
+  grpc::ByteBuffer read_buffer_, write_buffer_;
   v1::TelemetryChunk chunk_;
+  std::uint64_t chunks_read_ = 0;
   std::deque<Pending> pending_;  // stable addresses on push_back / pop_front
   std::size_t in_flight_ = 0;    // windows in the batcher
   bool reading_ = false, writing_ = false, reads_done_ = false;
