@@ -1,5 +1,5 @@
 cmake_minimum_required(VERSION 3.22)
-project(regolith VERSION 0.1.0 LANGUAGES CXX)
+project(regolith VERSION 0.2.0 LANGUAGES CXX)
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -62,6 +62,11 @@ function(regolith_target name)
   target_compile_options(${name} PRIVATE ${REGOLITH_WARNINGS})
   target_compile_features(${name} PUBLIC cxx_std_17)
 endfunction()
+
+# The release number (regolith/Version.h), for --version and GetServerInfo.
+configure_file(cmake/Version.h.in ${CMAKE_BINARY_DIR}/generated/regolith/Version.h @ONLY)
+add_library(regolith_version INTERFACE)
+target_include_directories(regolith_version INTERFACE ${CMAKE_BINARY_DIR}/generated)
 
 add_subdirectory(proto)
 add_subdirectory(classifier)

@@ -29,3 +29,18 @@ endfunction()
 regolith_generate(regolith_proto regolith/v1/terrain_advisor.proto)
 # Not linked into the server: grpc++ and grpc++_reflection implement these services there.
 regolith_generate(regolith_proto_std grpc/health/v1/health.proto grpc/reflection/v1alpha/reflection.proto)
+
+# The API as a FileDescriptorSet, for clients that build their messages at run time from the
+# .proto alone (the adversarial suite in tests/adversary, written against the wire protocol).
+set(REGOLITH_API_DESCRIPTOR ${GEN_DIR}/regolith_api.desc CACHE INTERNAL "API descriptor set")
+add_custom_command(
+  OUTPUT ${REGOLITH_API_DESCRIPTOR}
+  COMMAND ${CMAKE_COMMAND} -E make_directory ${GEN_DIR}
+  COMMAND protobuf::protoc --proto_path=${CMAKE_CURRENT_SOURCE_DIR} --include_imports
+          --descriptor_set_out=${REGOLITH_API_DESCRIPTOR} regolith/v1/terrain_advisor.proto
+          grpc/health/v1/health.proto
+  DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/regolith/v1/terrain_advisor.proto
+          ${CMAKE_CURRENT_SOURCE_DIR}/grpc/health/v1/health.proto
+  WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}
+  COMMENT "protoc descriptor set")
+add_custom_target(regolith_api_descriptor ALL DEPENDS ${REGOLITH_API_DESCRIPTOR})

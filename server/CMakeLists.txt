@@ -1,6 +1,7 @@
 add_library(regolith_server STATIC
   src/Auth.cpp
   src/Conversions.cpp
+  src/DataDirLock.cpp
   src/EventLog.cpp
   src/MapWatch.cpp
   src/ModelRegistry.cpp
@@ -14,9 +15,10 @@ target_include_directories(regolith_server PUBLIC include)
 target_link_libraries(regolith_server
   PUBLIC regolith_proto regolith_classifier regolith_mapping regolith_planner
          nlohmann_json::nlohmann_json CLI11::CLI11
-  PRIVATE absl::strings absl::time yaml-cpp OpenSSL::Crypto)
+  PRIVATE absl::strings absl::time yaml-cpp OpenSSL::Crypto regolith_version)
 regolith_target(regolith_server)
 
 add_executable(regolith-server src/main.cpp)
-target_link_libraries(regolith-server PRIVATE regolith_server gRPC::grpc++_reflection CLI11::CLI11)
+target_link_libraries(regolith-server PRIVATE regolith_server gRPC::grpc++_reflection CLI11::CLI11
+                                              regolith_version)
 regolith_target(regolith-server)

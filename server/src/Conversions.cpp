@@ -55,6 +55,13 @@ absl::StatusOr<std::vector<mapping::LayerRequest>> layersOf(
     const google::protobuf::RepeatedField<int>& layers, int classes) {
   std::vector<mapping::LayerRequest> out;
   for (int i = 0; i < layers.size(); ++i) {
+    // Each layer once: the response's size then follows from the region alone.
+    for (int j = 0; j < i; ++j) {
+      if (layers[j] == layers[i]) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("layers[", i, "]: repeats layers[", j, "] (", layers[i], ")"));
+      }
+    }
     switch (static_cast<v1::MapLayer>(layers[i])) {
       case v1::MAP_LAYER_COST:
         out.push_back({mapping::LayerKind::kCost});
@@ -158,6 +165,19 @@ absl::StatusOr<planner::PlannerKind> plannerOf(v1::Planner p) {
     default:
       return absl::NotFoundError(
           absl::StrCat("planner: ", static_cast<int>(p), " is not a known planner"));
+  }
+}
+
+absl::StatusOr<planner::UnknownCellPolicy> unknownCellsOf(v1::UnknownCellPolicy policy) {
+  switch (policy) {
+    case v1::UNKNOWN_CELL_POLICY_UNSPECIFIED:
+    case v1::UNKNOWN_CELL_POLICY_PRIOR:
+      return planner::UnknownCellPolicy::kPrior;
+    case v1::UNKNOWN_CELL_POLICY_FORBIDDEN:
+      return planner::UnknownCellPolicy::kForbidden;
+    default:
+      return absl::InvalidArgumentError(absl::StrCat(
+          "unknown_cells: ", static_cast<int>(policy), " is not an unknown-cell policy"));
   }
 }
 

@@ -1,5 +1,7 @@
 #include "regolith/server/EventLog.h"
 
+#include <algorithm>
+
 #include "absl/time/clock.h"
 #include "absl/time/time.h"
 
@@ -18,6 +20,20 @@ const char* name(LogLevel l) {
       return "error";
   }
   return "info";
+}
+
+// Strings from clients (rover ids, peers, messages) must not forge a line or a key=value pair:
+// one that is not a plain word is written as a JSON string, control characters escaped.
+std::string textValue(const nlohmann::json& v) {
+  if (v.is_string()) {
+    const auto& s = v.get_ref<const std::string&>();
+    const bool plain = !s.empty() && std::none_of(s.begin(), s.end(), [](char ch) {
+      const auto c = static_cast<unsigned char>(ch);
+      return c <= 0x20 || c == 0x7f || c == '"' || c == '=' || c == '\\';
+    });
+    if (plain) return s;
+  }
+  return v.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
 }
 
 }  // namespace
@@ -47,11 +63,7 @@ void EventLog::log(LogLevel level, absl::string_view event, const nlohmann::json
     for (auto& c : upper) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
     line = ts + " " + upper + " " + std::string(event);
     if (fields.is_object()) {
-      for (const auto& [k, v] : fields.items()) {
-        line += " " + k + "=" +
-                (v.is_string() ? v.get<std::string>()
-                               : v.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace));
-      }
+      for (const auto& [k, v] : fields.items()) line += " " + k + "=" + textValue(v);
     }
   }
   std::lock_guard lock(mutex_);

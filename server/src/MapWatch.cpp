@@ -54,6 +54,8 @@ grpc::Status TerrainAdvisorService::GetMapTile(grpc::ServerContext* context,
   if (!layers.ok()) return toGrpc(layers.status());
   auto range = tileRange(snapshot.geometry(), request->tile_row(), request->tile_column(), *size);
   if (!range.ok()) return toGrpc(range.status());
+  if (auto s = checkRegion(snapshot.geometry(), range->geometry.extent(), layers->size()); !s.ok())
+    return toGrpc(s);
   setGeometry(range->geometry, response->mutable_geometry());
   response->set_map_version(snapshot.version());
   response->set_frame_name(snapshot.frame().name());
@@ -69,6 +71,14 @@ grpc::Status TerrainAdvisorService::WatchMap(grpc::ServerContext* context,
   if (!size.ok()) return toGrpc(size.status());
   auto layers = layersOrDefault(request->layers(), map_->catalogue().size());
   if (!layers.ok()) return toGrpc(layers.status());
+  if (!request->changes_only() &&
+      static_cast<std::uint64_t>(*size) * *size * layers->size() > options_.max_response_values) {
+    return grpc::Status(
+        grpc::StatusCode::RESOURCE_EXHAUSTED,
+        absl::StrCat("tile_size_cells x layers: ", *size, "^2 cells x ", layers->size(),
+                     " layers is over this server's limit of ", options_.max_response_values,
+                     " values per message (--max-response-values)"));
+  }
   const auto interval = std::chrono::milliseconds(
       std::max(kMinWatchIntervalMs,
                request->interval_ms() == 0 ? kDefaultWatchIntervalMs : request->interval_ms()));
@@ -93,10 +103,23 @@ grpc::Status TerrainAdvisorService::WatchMap(grpc::ServerContext* context,
       const std::uint64_t resets = resets_;
       update.set_reset(previous && resets != resets_seen);
       resets_seen = resets;
+      std::uint64_t values = 0;  // layer values in `update` so far
       for (const auto& [key, unused] : tiles) {
         auto range = tileRange(current->geometry(), static_cast<std::uint32_t>(key.first),
                                static_cast<std::uint32_t>(key.second), *size);
         if (!range.ok()) continue;  // storage beyond the grid's edge never holds cells
+        const std::uint64_t tile_values =
+            request->changes_only()
+                ? 0
+                : static_cast<std::uint64_t>(range->rows) * range->columns * layers->size();
+        if (update.tiles_size() > 0 && values + tile_values > options_.max_response_values) {
+          update.set_more(true);
+          if (!writer->Write(update)) return grpc::Status::OK;
+          update.clear_tiles();
+          update.set_more(false);
+          values = 0;
+        }
+        values += tile_values;
         auto* tile = update.add_tiles();
         tile->set_tile_row(static_cast<std::uint32_t>(key.first));
         tile->set_tile_column(static_cast<std::uint32_t>(key.second));

@@ -7,6 +7,7 @@
 #include <random>
 
 #include "TelemetryStream.h"
+#include "regolith/Version.h"
 #include "absl/strings/str_cat.h"
 #include "regolith/mapping/Export.h"
 #include "regolith/mapping/TerrainOctree.h"
@@ -17,7 +18,6 @@ namespace regolith::server {
 namespace {
 
 constexpr std::size_t kFileChunkBytes = 1 << 20;  // well under gRPC's 4 MiB default
-const char* kVersion = "0.1.0";
 
 }  // namespace
 
@@ -109,8 +109,7 @@ absl::StatusOr<std::unique_ptr<TerrainAdvisorService>> TerrainAdvisorService::cr
 namespace {
 
 // A stream refused before it starts: finishes at once with the reason.
-class RefusedStream final
-    : public grpc::ServerBidiReactor<v1::TelemetryChunk, v1::TerrainEstimate> {
+class RefusedStream final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer> {
  public:
   explicit RefusedStream(const absl::Status& status) { Finish(toGrpc(status)); }
   void OnDone() override { delete this; }
@@ -140,7 +139,8 @@ absl::StatusOr<Principal*> TerrainAdvisorService::admit(const grpc::ServerContex
 }
 
 absl::Status TerrainAdvisorService::checkRegion(const mapping::GridGeometry& grid,
-                                                const mapping::Region& region) const {
+                                                const mapping::Region& region,
+                                                std::size_t layers) const {
   auto range = mapping::cellsIn(grid, region);
   if (!range.ok()) return range.status();
   const auto cells = static_cast<std::uint64_t>(range->rows) * range->columns;
@@ -148,12 +148,19 @@ absl::Status TerrainAdvisorService::checkRegion(const mapping::GridGeometry& gri
     return absl::ResourceExhaustedError(
         absl::StrCat("region: ", range->columns, " x ", range->rows, " = ", cells,
                      " cells is over this server's limit of ", options_.max_region_cells,
-                     " (ask for a smaller region or use tiles)"));
+                     " (--max-region-cells; ask for a smaller region or use tiles)"));
+  }
+  if (layers > 0 && cells * layers > options_.max_response_values) {
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "layers x region: ", layers, " layers x ", cells, " cells = ", cells * layers,
+        " values is over this server's limit of ", options_.max_response_values,
+        " per response (--max-response-values; ask for fewer layers or a smaller region, or page "
+        "by region)"));
   }
   return absl::OkStatus();
 }
 
-grpc::ServerBidiReactor<v1::TelemetryChunk, v1::TerrainEstimate>*
+grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer>*
 TerrainAdvisorService::StreamTelemetry(grpc::CallbackServerContext* context) {
   auto who = admit(*context, Rpc::kStreamTelemetry);
   if (!who.ok()) return new RefusedStream(who.status());
@@ -171,8 +178,11 @@ TerrainAdvisorService::StreamTelemetry(grpc::CallbackServerContext* context) {
                        principal->max_streams, " open streams")));
     }
   }
+  const FootprintModel footprint{map_->geometry().resolution_m,
+                                 map_->options().footprint_radius_m};
   return new TelemetryStream(context, {models_.get(), batcher_.get(), &metrics_, log_.get(),
-                                       map_->frame().name(), principal});
+                                       map_->frame().name(), principal, options_.stream,
+                                       footprint});
 }
 
 grpc::Status TerrainAdvisorService::GetMap(grpc::ServerContext* context,
@@ -184,7 +194,6 @@ grpc::Status TerrainAdvisorService::GetMap(grpc::ServerContext* context,
   const auto snapshot = *source;
   auto region = regionOf(request->region(), snapshot->geometry());
   if (!region.ok()) return toGrpc(region.status());
-  if (auto s = checkRegion(snapshot->geometry(), *region); !s.ok()) return toGrpc(s);
   auto layers = layersOf(request->layers(), snapshot->classes());
   if (!layers.ok()) return toGrpc(layers.status());
   if (layers->empty()) {
@@ -192,6 +201,8 @@ grpc::Status TerrainAdvisorService::GetMap(grpc::ServerContext* context,
                {mapping::LayerKind::kEntropy},
                {mapping::LayerKind::kObservationCount}};
   }
+  if (auto s = checkRegion(snapshot->geometry(), *region, layers->size()); !s.ok())
+    return toGrpc(s);
   auto raster = mapping::rasterFromSnapshot(*snapshot, *region, *layers);
   if (!raster.ok()) return toGrpc(raster.status());
   setGeometry(raster->geometry, response->mutable_geometry());
@@ -367,9 +378,9 @@ grpc::Status TerrainAdvisorService::planOn(
   planner::CostOptions cost;
   cost.risk_weight = request->risk_weight();
   cost.cvar_alpha = request->cvar_alpha();
-  cost.unknown_cells = request->unknown_cells() == v1::UNKNOWN_CELL_POLICY_FORBIDDEN
-                           ? planner::UnknownCellPolicy::kForbidden
-                           : planner::UnknownCellPolicy::kPrior;
+  auto unknown = unknownCellsOf(request->unknown_cells());
+  if (!unknown.ok()) return toGrpc(unknown.status());
+  cost.unknown_cells = *unknown;
   auto field = planner::CostField::build(snapshot, cost);
   if (!field.ok()) return toGrpc(field.status());
 
@@ -446,7 +457,7 @@ grpc::Status TerrainAdvisorService::GetServerInfo(grpc::ServerContext* context,
                                                   const v1::GetServerInfoRequest*,
                                                   v1::ServerInfo* response) {
   if (auto who = admit(*context, Rpc::kGetServerInfo); !who.ok()) return toGrpc(who.status());
-  response->set_version(kVersion);
+  response->set_version(REGOLITH_VERSION);
   const auto model = models_->active();
   modelToProto(model->name, model->bundle->info(), model->generation, response->mutable_model());
   const auto snapshot = map_->snapshot();
@@ -456,6 +467,7 @@ grpc::Status TerrainAdvisorService::GetServerInfo(grpc::ServerContext* context,
   setGeometry(snapshot->geometry(), map->mutable_geometry());
   map->set_version(snapshot->version());
   map->set_observed_cells(snapshot->observedCells());
+  map->set_durable(store_ != nullptr);
   for (const auto& c : snapshot->catalogue().classes()) {
     auto* tc = map->add_classes();
     tc->set_name(c.name);

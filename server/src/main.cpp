@@ -12,9 +12,11 @@
 #include <iostream>
 #include <thread>
 
+#include "regolith/Version.h"
 #include "regolith/mapping/ClassCatalogue.h"
 #include "regolith/mapping/Export.h"
 #include "regolith/mapping/MapStore.h"
+#include "regolith/server/DataDirLock.h"
 #include "regolith/server/TerrainAdvisorService.h"
 #include "regolith/server/YamlConfig.h"
 
@@ -70,6 +72,10 @@ int main(int argc, char** argv) {
   CLI::App app{"Regolith terrain advisory server (regolith.v1.TerrainAdvisor)"};
   app.config_formatter(std::make_shared<regolith::server::YamlConfig>());
   app.set_config("--config", "", "YAML configuration file (keys: the long option names)");
+  // A typo in the file (`resolutoin:`) is an error naming the key, never silently a default.
+  app.allow_config_extras(CLI::config_extras_mode::error);
+  app.set_version_flag("--version", std::string("regolith-server ") +
+                                        REGOLITH_VERSION);
   bool print_config = false;
   app.add_flag("--print-config", print_config,
                "print the configuration (file + flags + defaults) as YAML and exit")
@@ -170,11 +176,43 @@ int main(int argc, char** argv) {
                  "longest planning budget one request may ask for [s]")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
+  app.add_option("--max-response-values", service_options.max_response_values,
+                 "most layer values (layers x cells) one GetMap / GetMapTile response or "
+                 "WatchMap message carries")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  auto& stream_limits = service_options.stream;
+  app.add_option("--max-chunk-span-s", stream_limits.max_chunk_span_s,
+                 "telemetry time one chunk may add to its stream [s]")
+      ->check(CLI::Range(0.01, 3600.0))
+      ->capture_default_str();
+  app.add_option("--max-windows-per-chunk", stream_limits.max_windows_per_chunk,
+                 "windows one telemetry chunk may complete")
+      ->check(CLI::Range(1, 1 << 16))
+      ->capture_default_str();
+  app.add_option("--max-rover-id-bytes", stream_limits.max_rover_id_bytes,
+                 "longest rover_id [bytes]")
+      ->check(CLI::Range(1, 4096))
+      ->capture_default_str();
+  app.add_option("--max-pose-speed", stream_limits.max_pose_speed_m_s,
+                 "fastest plausible motion between two poses [m/s]; faster jumps are refused")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  app.add_option("--max-window-cells", stream_limits.max_window_cells,
+                 "most map cells one window's footprint may cover")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
   app.add_option("--tls-cert", tls_cert, "server certificate chain (PEM): serve TLS only");
   app.add_option("--tls-key", tls_key, "the certificate's private key (PEM)");
   app.add_option("--tls-client-ca", tls_client_ca,
                  "CA (PEM) whose client certificates are required (mutual TLS)");
-  CLI11_PARSE(app, argc, argv);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    // Help and --version exit 0; every usage error exits 2, as the README documents.
+    const int code = app.exit(e);
+    return code == 0 ? 0 : 2;
+  }
   if (print_config) {
     std::cout << app.config_to_str(true, true);
     return 0;
@@ -222,11 +260,16 @@ int main(int argc, char** argv) {
   }
   std::shared_ptr<regolith::mapping::MapStore> store;
   std::shared_ptr<regolith::mapping::SnapshotLibrary> snapshots;
+  std::unique_ptr<regolith::server::DataDirLock> data_dir_lock;
   if (!data_dir.empty()) {
-    snapshots = std::make_shared<regolith::mapping::SnapshotLibrary>(
-        (std::filesystem::path(data_dir) / "snapshots").string());
     std::error_code ec;
     std::filesystem::create_directories(data_dir, ec);
+    // Before anything in the folder is touched: a second server fails here, naming the first.
+    auto locked = regolith::server::DataDirLock::acquire(data_dir);
+    if (!locked.ok()) return fail(locked.status(), "locking the data folder");
+    data_dir_lock = std::move(*locked);
+    snapshots = std::make_shared<regolith::mapping::SnapshotLibrary>(
+        (std::filesystem::path(data_dir) / "snapshots").string());
     auto opened =
         regolith::mapping::MapStore::open((std::filesystem::path(data_dir) / "map.sqlite").string(),
                                           static_cast<std::uint64_t>(max_store_mb * 1024 * 1024));
@@ -271,16 +314,24 @@ int main(int argc, char** argv) {
   int port = 0;
   builder.AddListeningPort(address, *credentials, &port);
   builder.SetMaxReceiveMessageSize(max_message_bytes);
+  // gRPC sets SO_REUSEPORT by default: a second server on the same port would then "listen"
+  // too and the kernel would split clients (and the map) between the two. One server per port.
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   builder.RegisterService(service->get());
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (!server || port == 0) {
     std::cerr << "regolith-server: cannot listen on " << address << "\n";
     return 3;
   }
+  // Health by service name too, as gRPC health clients ask for it (an empty name is the server).
+  server->GetHealthCheckService()->SetServingStatus(
+      regolith::v1::TerrainAdvisor::service_full_name(), true);
   const auto active = models->active();
-  // Tests and scripts wait for this line; keep its wording.
-  std::cout << "regolith-server: listening on port " << port << " (model " << active->name << ")"
-            << std::endl;
+  // Scripts wait for this line; keep its wording. With --log-format json stdout is JSON Lines
+  // only, so the line goes to stderr (the `listening` event carries the port).
+  (log_format == "json" ? std::cerr : std::cout)
+      << "regolith-server: listening on port " << port << " (model " << active->name << ")"
+      << std::endl;
   log->info("listening", {{"port", port},
                           {"model", active->name},
                           {"model_id", active->bundle->info().model_id},

@@ -32,6 +32,8 @@ absl::StatusOr<mapping::GeoTiffOptions> compressionOf(const v1::ExportMapRequest
 v1::TiffCompression protoCompression(mapping::TiffCompression compression);
 // NotFound for a planner the enum does not name.
 absl::StatusOr<planner::PlannerKind> plannerOf(v1::Planner planner);
+// InvalidArgument naming `unknown_cells` for a value the enum does not name.
+absl::StatusOr<planner::UnknownCellPolicy> unknownCellsOf(v1::UnknownCellPolicy policy);
 
 // The cells of tile (row, column) in a tiling of `grid` by tile_size x tile_size cells from its
 // south-west corner, clipped at the grid's edge; OutOfRange outside the grid.

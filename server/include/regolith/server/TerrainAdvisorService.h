@@ -30,6 +30,10 @@ struct ServiceOptions {
   // Limits, each refused with RESOURCE_EXHAUSTED naming the limit.
   double max_plan_seconds = 60;                // per PlanPath; per PlanRoutes request in total
   std::uint64_t max_region_cells = 64u << 20;  // GetMap / ExportMap region, in cells
+  // Values one GetMap / GetMapTile response may carry (layers x cells), so a short request
+  // cannot build a huge answer; 16 Mi values is 64 MiB of floats.
+  std::uint64_t max_response_values = 16u << 20;
+  StreamLimits stream;  // what one telemetry chunk may expand into
   int max_streams = 2048;                      // concurrent telemetry streams, all clients
   // Null: no authentication (the loopback default). Otherwise every RPC needs a token whose
   // roles allow it (see Auth.h); a token's max_streams caps its concurrent streams.
@@ -38,8 +42,11 @@ struct ServiceOptions {
 
 // StreamTelemetry runs on gRPC's callback API (no thread per stream, see TelemetryStream);
 // the other methods are synchronous.
+// StreamTelemetry is registered raw (bytes in, bytes out) so the stream parses chunks itself
+// and can tell a malformed message from the client's half-close.
 class TerrainAdvisorService final
-    : public v1::TerrainAdvisor::WithCallbackMethod_StreamTelemetry<v1::TerrainAdvisor::Service> {
+    : public v1::TerrainAdvisor::WithRawCallbackMethod_StreamTelemetry<
+          v1::TerrainAdvisor::Service> {
  public:
   // FailedPrecondition without an active model. `store` (optional) makes every fused estimate
   // durable before it is acknowledged; `snapshots` (optional) keeps named snapshots; `log`
@@ -55,7 +62,7 @@ class TerrainAdvisorService final
   void beginShutdown() { stopping_ = true; }
   const ServiceMetrics& metrics() const { return metrics_; }
 
-  grpc::ServerBidiReactor<v1::TelemetryChunk, v1::TerrainEstimate>* StreamTelemetry(
+  grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer>* StreamTelemetry(
       grpc::CallbackServerContext* context) override;
   grpc::Status GetMap(grpc::ServerContext* context, const v1::GetMapRequest* request,
                       v1::GetMapResponse* response) override;
@@ -110,8 +117,10 @@ class TerrainAdvisorService final
   // The caller's principal (null without authentication), or UNAUTHENTICATED /
   // PERMISSION_DENIED; refusals are logged.
   absl::StatusOr<Principal*> admit(const grpc::ServerContextBase& context, Rpc rpc) const;
-  // RESOURCE_EXHAUSTED for a region larger than max_region_cells.
-  absl::Status checkRegion(const mapping::GridGeometry& grid, const mapping::Region& region) const;
+  // RESOURCE_EXHAUSTED for a region larger than max_region_cells, or, with `layers` > 0 (a
+  // response that carries the values), more than max_response_values layers x cells.
+  absl::Status checkRegion(const mapping::GridGeometry& grid, const mapping::Region& region,
+                           std::size_t layers = 0) const;
   void log(LogLevel level, absl::string_view event, const nlohmann::json& fields) const {
     if (log_) log_->log(level, event, fields);
   }
