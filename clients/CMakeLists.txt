@@ -15,6 +15,7 @@ target_link_libraries(regolith_clients
   PRIVATE absl::strings absl::str_format)
 regolith_target(regolith_clients)
 
-add_executable(regolith src/main.cpp src/CliOutput.cpp src/FleetCommands.cpp)
-target_link_libraries(regolith PRIVATE regolith_clients regolith_server CLI11::CLI11 absl::str_format yaml-cpp)
+add_executable(regolith src/main.cpp src/CliOutput.cpp src/Completion.cpp src/FleetCommands.cpp)
+target_link_libraries(regolith PRIVATE regolith_clients regolith_server CLI11::CLI11 absl::str_format yaml-cpp
+                                       regolith_version)
 regolith_target(regolith)

@@ -1,5 +1,6 @@
 #include "CliOutput.h"
 
+#include <google/protobuf/descriptor.h>
 #include <google/protobuf/message.h>
 #include <google/protobuf/util/json_util.h>
 
@@ -29,13 +30,67 @@ void writeJson(const std::string& path, const nlohmann::json& j) {
   }
 }
 
+void writeJsonLine(const std::string& path, const nlohmann::json& j) {
+  if (path.empty()) return;
+  if (path == "-") {
+    std::ostream(g_stdout) << j.dump() << std::endl;
+  } else {
+    std::ofstream(path, std::ios::app) << j.dump() << "\n";
+  }
+}
+
+namespace {
+
+using google::protobuf::FieldDescriptor;
+
+bool isInt64(const FieldDescriptor* f) {
+  return f->cpp_type() == FieldDescriptor::CPPTYPE_INT64 ||
+         f->cpp_type() == FieldDescriptor::CPPTYPE_UINT64;
+}
+
+// The JSON printer writes int64 as strings; back to numbers, following the descriptor.
+void int64AsNumbers(const google::protobuf::Descriptor* d, nlohmann::json& j);
+
+void fixValue(const FieldDescriptor* f, nlohmann::json& v) {
+  if (isInt64(f) && v.is_string()) {
+    const auto& text = v.get_ref<const std::string&>();
+    if (f->cpp_type() == FieldDescriptor::CPPTYPE_INT64) {
+      v = std::stoll(text);
+    } else {
+      v = std::stoull(text);
+    }
+  } else if (f->cpp_type() == FieldDescriptor::CPPTYPE_MESSAGE && v.is_object()) {
+    int64AsNumbers(f->message_type(), v);
+  }
+}
+
+void int64AsNumbers(const google::protobuf::Descriptor* d, nlohmann::json& j) {
+  for (int i = 0; i < d->field_count(); ++i) {
+    const FieldDescriptor* f = d->field(i);
+    auto it = j.find(f->name());
+    if (it == j.end()) continue;
+    if (f->is_map()) {
+      const FieldDescriptor* value = f->message_type()->map_value();
+      for (auto& [key, v] : it->items()) fixValue(value, v);
+    } else if (f->is_repeated()) {
+      for (auto& v : *it) fixValue(f, v);
+    } else {
+      fixValue(f, *it);
+    }
+  }
+}
+
+}  // namespace
+
 nlohmann::json protoToJson(const google::protobuf::Message& m) {
   std::string text;
   google::protobuf::util::JsonPrintOptions options;
   options.preserve_proto_field_names = true;
   options.always_print_primitive_fields = true;
   if (!google::protobuf::util::MessageToJsonString(m, &text, options).ok()) return nullptr;
-  return nlohmann::json::parse(text);
+  nlohmann::json j = nlohmann::json::parse(text);
+  int64AsNumbers(m.GetDescriptor(), j);
+  return j;
 }
 
 }  // namespace regolith::clients

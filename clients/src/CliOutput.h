@@ -20,9 +20,13 @@ int report(const absl::Status& status, const std::string& what);
 // With `--json -` the JSON goes alone to stdout and the human-readable output to stderr:
 // call once after parsing.
 void routeHumanOutput(const std::string& json_path);
-// Writes `j` to `path` ("-": stdout; empty: nowhere).
+// Writes `j` to `path` ("-": stdout; empty: nowhere), indented.
 void writeJson(const std::string& path, const nlohmann::json& j);
-// A protobuf message as JSON with the .proto field names, defaults included.
+// One JSON Lines record: `j` on one line, flushed ("-": stdout; a file is appended to).
+void writeJsonLine(const std::string& path, const nlohmann::json& j);
+// A protobuf message as JSON with the .proto field names, defaults included. Unlike proto3's
+// JSON mapping, 64-bit integers are numbers (not strings), so scripts can compare them; keys
+// come out sorted, so the output is the same on every call.
 nlohmann::json protoToJson(const google::protobuf::Message& message);
 
 }  // namespace regolith::clients

@@ -2,9 +2,11 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
+#include <fstream>
 #include <iostream>
 
 #include "CliOutput.h"
@@ -16,31 +18,58 @@
 #include "regolith/sim/Site.h"
 
 namespace regolith::clients {
-void connectionDefaults(int argc, char** argv, std::string& server, ConnectionOptions& o) {
+absl::Status connectionDefaults(int argc, char** argv, std::string& server,
+                                ConnectionOptions& o, bool* server_given) {
   server = "127.0.0.1:50051";
+  if (server_given) *server_given = false;
   std::string config;
   if (const char* env = std::getenv("REGOLITH_CONFIG"); env && *env) config = env;
-  for (int i = 1; i + 1 < argc; ++i) {
-    if (std::string(argv[i]) == "--config") config = argv[i + 1];
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    if (arg == "--config" && i + 1 < argc) config = argv[i + 1];
+    if (arg.rfind("--config=", 0) == 0) config = arg.substr(9);
   }
   if (!config.empty()) {
+    std::ifstream probe(config);
+    if (!probe) {
+      return absl::NotFoundError(absl::StrCat("config ", config, ": cannot read the file"));
+    }
+    YAML::Node root;
     try {
-      const YAML::Node root = YAML::LoadFile(config);
-      const auto read = [&](const char* key, std::string& out) {
-        if (root[key]) out = root[key].as<std::string>();
-      };
-      read("server", server);
-      read("token", o.token);
-      read("tls_ca", o.tls_ca_file);
-      read("tls_cert", o.tls_cert_file);
-      read("tls_key", o.tls_key_file);
-      read("tls_server_name", o.tls_server_name);
+      root = YAML::LoadFile(config);
     } catch (const YAML::Exception& e) {
-      std::cerr << "regolith: config " << config << ": " << e.what() << " (ignored)\n";
+      return absl::InvalidArgumentError(absl::StrCat("config ", config, ": ", e.what()));
+    }
+    if (!root.IsNull() && !root.IsMap()) {
+      return absl::InvalidArgumentError(absl::StrCat("config ", config, ": not a YAML map"));
+    }
+    const std::pair<const char*, std::string*> keys[] = {
+        {"server", &server},           {"token", &o.token},
+        {"tls_ca", &o.tls_ca_file},    {"tls_cert", &o.tls_cert_file},
+        {"tls_key", &o.tls_key_file},  {"tls_server_name", &o.tls_server_name}};
+    for (const auto& kv : root) {
+      const std::string key = kv.first.Scalar();
+      const auto known = std::find_if(std::begin(keys), std::end(keys),
+                                      [&](const auto& k) { return key == k.first; });
+      if (known == std::end(keys)) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            "config ", config, ": unknown key '", key,
+            "' (known: server, token, tls_ca, tls_cert, tls_key, tls_server_name)"));
+      }
+      if (!kv.second.IsScalar()) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("config ", config, ": '", key, "' must be a single value"));
+      }
+      *known->second = kv.second.Scalar();
+      if (known->second == &server && server_given) *server_given = true;
     }
   }
-  if (const char* env = std::getenv("REGOLITH_SERVER"); env && *env) server = env;
+  if (const char* env = std::getenv("REGOLITH_SERVER"); env && *env) {
+    server = env;
+    if (server_given) *server_given = true;
+  }
   if (const char* env = std::getenv("REGOLITH_TOKEN"); env && *env) o.token = env;
+  return absl::OkStatus();
 }
 
 void addConnectionFlags(CLI::App* command, std::string& server, ConnectionOptions& o) {
@@ -111,6 +140,9 @@ FleetCommands::FleetCommands(CLI::App& app, std::string& server,
   loadtest_->add_option("--server-arg", load_.server_args,
                         "extra flag for the started server (repeatable)");
   loadtest_->add_option("--json", json_path_, "write the results as JSON ('-': stdout)");
+  loadtest_->add_flag("--into-durable-map", load_.allow_durable_map,
+                      "stream simulated rovers even into a server whose map is on disk "
+                      "(--data-dir); they stay in it");
 }
 
 std::vector<CLI::App*> FleetCommands::clientCommands() const {
@@ -125,8 +157,9 @@ int FleetCommands::run() {
   if (*stream_) return runStream();
   if (*loadtest_) {
     load_.connection = connection_;
-    // Without --server the load test starts its own server on loopback.
-    load_.server = loadtest_->count("--server") ? server_ : std::string();
+    // Without an address (--server, the config or $REGOLITH_SERVER) the load test starts its
+    // own server on loopback.
+    load_.server = loadtest_->count("--server") || server_given_ ? server_ : std::string();
     load_.rovers.clear();
     for (absl::string_view part : absl::StrSplit(rovers_text_, ',')) {
       int n = 0;
@@ -162,7 +195,9 @@ int FleetCommands::runModels() {
   std::cout << absl::StrFormat("%-2s %-24s %-10s %-12s %7s %7s %9s\n", "", "NAME", "ARCH", "UQ",
                                "WINDOW", "STEP", "ACCURACY");
   for (const auto& m : list->models()) {
-    const auto acc = m.metrics().find("accuracy");
+    // Bundles record the held-out figure as test_accuracy; older ones as accuracy.
+    auto acc = m.metrics().find("test_accuracy");
+    if (acc == m.metrics().end()) acc = m.metrics().find("accuracy");
     std::cout << absl::StrFormat(
         "%-2s %-24s %-10s %-12s %7d %7d %9s\n", m.name() == list->active() ? "*" : "", m.name(),
         m.architecture(), m.uq_method(), m.window_samples(), m.step_samples(),
@@ -222,11 +257,7 @@ int FleetCommands::runWatch() {
           // JSON lines: one update per line, tile positions and geometry only.
           v1::MapUpdate brief = u;
           for (auto& t : *brief.mutable_tiles()) t.clear_layers();
-          if (json_path_ == "-") {
-            writeJson("-", protoToJson(brief));
-          } else {
-            std::ofstream(json_path_, std::ios::app) << protoToJson(brief).dump() << "\n";
-          }
+          writeJsonLine(json_path_, protoToJson(brief));
         }
         return true;
       },

@@ -14,8 +14,11 @@ namespace regolith::clients {
 // Connection defaults, from the client config file (--config FILE on the command line, or
 // $REGOLITH_CONFIG; keys server, token, tls_ca, tls_cert, tls_key, tls_server_name), then the
 // environment ($REGOLITH_SERVER, $REGOLITH_TOKEN); flags override both. Address default:
-// 127.0.0.1:50051.
-void connectionDefaults(int argc, char** argv, std::string& server, ConnectionOptions& options);
+// 127.0.0.1:50051. A config file that is missing or unreadable (NotFound), not YAML, or has a
+// key not listed here (InvalidArgument) is an error naming the file and the key, never ignored.
+// `server_given` (optional) says whether the address came from the config or environment.
+absl::Status connectionDefaults(int argc, char** argv, std::string& server,
+                                ConnectionOptions& options, bool* server_given = nullptr);
 // --server, --token and the TLS flags on a client command.
 void addConnectionFlags(CLI::App* command, std::string& server, ConnectionOptions& options);
 
@@ -28,6 +31,9 @@ class FleetCommands {
   std::vector<CLI::App*> clientCommands() const;
   // The exit code of the command that ran, or -1 when none of these did.
   int run();
+  // Whether the address came from the config or $REGOLITH_SERVER (not only the default): the
+  // load test then uses it rather than starting a server of its own.
+  void setServerGiven(bool given) { server_given_ = given; }
 
  private:
   int runModels();
@@ -55,6 +61,7 @@ class FleetCommands {
   std::uint64_t stream_seed_ = 11;
   LoadTestOptions load_;
   std::string rovers_text_ = "10";
+  bool server_given_ = false;
 };
 
 }  // namespace regolith::clients

@@ -155,6 +155,13 @@ absl::StatusOr<nlohmann::json> runLoadTest(const LoadTestOptions& o, std::ostrea
 
   auto info = client.info();
   if (!info.ok()) return info.status();
+  if (!server && info->map().durable() && !o.allow_durable_map) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "the server at ", address,
+        " keeps its map on disk (--data-dir): simulated rovers would stay in it for good. "
+        "Point the load test at a scratch server, leave out --server to start one, or pass "
+        "--into-durable-map"));
+  }
   const double step_s =
       info->model().step_samples() / std::max(1.0, info->model().sample_rate_hz());
   progress << absl::StrFormat("model %s: window %d, step %d samples (%.2f s)\n",

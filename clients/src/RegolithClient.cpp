@@ -2,12 +2,14 @@
 
 #include <grpcpp/health_check_service_interface.h>
 
+#include <algorithm>
 #include <chrono>
 #include <fstream>
 #include <thread>
 
 #include "absl/strings/str_cat.h"
 #include "regolith/classifier/Channels.h"
+#include "regolith/mapping/Grid.h"
 
 namespace regolith::clients {
 namespace {
@@ -116,6 +118,8 @@ RegolithClient::RegolithClient(const std::string& address, const ConnectionOptio
   // Channels to one address share a connection unless each keeps its own subchannels.
   if (options.own_connection) args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
   if (!options.tls_server_name.empty()) args.SetSslTargetNameOverride(options.tls_server_name);
+  // Map pages and exports stay well under this; it only keeps a large answer from failing.
+  args.SetMaxReceiveMessageSize(kMaxReceiveBytes);
   auto credentials = channelCredentials(options);
   // Bad TLS files surface on the first call, with the reason, rather than as a crash here.
   if (!credentials.ok()) {
@@ -251,8 +255,74 @@ absl::StatusOr<std::vector<v1::TerrainEstimate>> RegolithClient::stream(
 
 absl::StatusOr<v1::GetMapResponse> RegolithClient::getMap(const v1::GetMapRequest& request,
                                                           double timeout_s) {
-  return unary<v1::GetMapRequest, v1::GetMapResponse>(&v1::TerrainAdvisor::Stub::GetMap, request,
-                                                      timeout_s);
+  auto i = info(timeout_s);
+  if (!i.ok()) return i.status();
+  const auto& g = i->map().geometry();
+  mapping::GridGeometry grid;
+  grid.origin_m = {g.min_x_m(), g.min_y_m()};
+  grid.resolution_m = g.resolution_m();
+  grid.columns = static_cast<int>(g.columns());
+  grid.rows = static_cast<int>(g.rows());
+  const auto& r = request.region();
+  const bool whole = r.min_x_m() == 0 && r.min_y_m() == 0 && r.max_x_m() == 0 && r.max_y_m() == 0;
+  const mapping::Region region =
+      whole ? grid.extent()
+            : mapping::Region{{r.min_x_m(), r.min_y_m()}, {r.max_x_m(), r.max_y_m()}};
+  auto range = mapping::cellsIn(grid, region);
+  const auto one = [&](const v1::GetMapRequest& req) {
+    return unary<v1::GetMapRequest, v1::GetMapResponse>(&v1::TerrainAdvisor::Stub::GetMap, req,
+                                                        timeout_s);
+  };
+  if (!range.ok()) return one(request);  // the server names what is wrong with the region
+  std::uint64_t layers = request.layers().empty() ? 3 : request.layers_size();
+  for (int l : request.layers()) {
+    if (l == v1::MAP_LAYER_CLASS_PROBABILITY) layers += i->map().classes_size() - 1;
+  }
+  const std::uint64_t row_values = layers * static_cast<std::uint64_t>(range->columns);
+  const int rows_per_page = static_cast<int>(
+      std::clamp<std::uint64_t>(kMapPageValues / std::max<std::uint64_t>(1, row_values), 1,
+                                static_cast<std::uint64_t>(range->rows)));
+  if (rows_per_page >= range->rows) return one(request);
+
+  // Row stripes from north to south, so the values concatenate north-up. Each stripe's bounds
+  // sit a quarter cell inside its edges: the server's floor/ceil then picks exactly its rows.
+  const double res = grid.resolution_m;
+  for (int attempt = 0; attempt < 3; ++attempt) {
+    v1::GetMapResponse out;
+    bool changed = false;
+    for (int top = range->row0 + range->rows; top > range->row0 && !changed;
+         top -= rows_per_page) {
+      const int bottom = std::max(range->row0, top - rows_per_page);
+      v1::GetMapRequest page = request;
+      auto* pr = page.mutable_region();
+      pr->set_min_x_m(grid.origin_m.x() + (range->column0 + 0.25) * res);
+      pr->set_max_x_m(grid.origin_m.x() + (range->column0 + range->columns - 0.25) * res);
+      pr->set_min_y_m(grid.origin_m.y() + (bottom + 0.25) * res);
+      pr->set_max_y_m(grid.origin_m.y() + (top - 0.25) * res);
+      auto part = one(page);
+      if (!part.ok()) return part.status();
+      if (out.layers().empty()) {
+        out = std::move(*part);
+        continue;
+      }
+      if (part->map_version() != out.map_version() || part->layers_size() != out.layers_size()) {
+        changed = true;  // the live map moved on between pages: start again
+        break;
+      }
+      for (int l = 0; l < out.layers_size(); ++l)
+        out.mutable_layers(l)->mutable_values()->MergeFrom(part->layers(l).values());
+    }
+    if (changed) continue;
+    auto* geometry = out.mutable_geometry();
+    geometry->set_min_x_m(grid.origin_m.x() + range->column0 * res);
+    geometry->set_min_y_m(grid.origin_m.y() + range->row0 * res);
+    geometry->set_columns(static_cast<std::uint32_t>(range->columns));
+    geometry->set_rows(static_cast<std::uint32_t>(range->rows));
+    return out;
+  }
+  return absl::AbortedError(
+      "map get: the live map changed while its pages were read, three times; save a snapshot "
+      "(map save) and read that with --snapshot");
 }
 
 absl::StatusOr<std::uint64_t> RegolithClient::exportMap(

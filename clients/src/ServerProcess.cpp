@@ -17,7 +17,8 @@ namespace regolith::clients {
 namespace fs = std::filesystem;
 
 std::string findServerBinary() {
-  if (const char* env = std::getenv("REGOLITH_SERVER")) return env;
+  // $REGOLITH_SERVER is an address (as for every client command); the binary has its own name.
+  if (const char* env = std::getenv("REGOLITH_SERVER_BINARY"); env && *env) return env;
   std::error_code ec;
   const fs::path self = fs::read_symlink("/proc/self/exe", ec);
   for (const fs::path& candidate :

@@ -5,11 +5,13 @@
 #include <map>
 
 #include "CliOutput.h"
+#include "Completion.h"
 #include "FleetCommands.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/time/time.h"
 #include "regolith/classifier/LabelledCsv.h"
+#include "regolith/Version.h"
 #include "regolith/clients/Demo.h"
 #include "regolith/clients/MapSelection.h"
 #include "regolith/clients/OfflineTools.h"
@@ -109,7 +111,13 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   std::string server, json_path;
   regolith::clients::ConnectionOptions connection;
-  regolith::clients::connectionDefaults(argc, argv, server, connection);
+  bool server_given = false;
+  if (auto s = regolith::clients::connectionDefaults(argc, argv, server, connection, &server_given);
+      !s.ok()) {
+    std::cerr << "regolith: " << s.message() << "\n";
+    return 2;
+  }
+  app.set_version_flag("--version", std::string("regolith ") + REGOLITH_VERSION);
   std::string client_config;
   app.add_option("--config", client_config,
                  "client YAML config (server, token, tls_ca, tls_cert, tls_key); also "
@@ -386,7 +394,23 @@ int main(int argc, char** argv) {
                                             map_snapshots, plan,    info};
   for (auto* sub : fleet.clientCommands()) client_commands.push_back(sub);
   for (auto* sub : client_commands) regolith::clients::addConnectionFlags(sub, server, connection);
-  CLI11_PARSE(app, argc, argv);
+  auto* completion = app.add_subcommand("completion", "print a shell completion script");
+  std::string completion_shell = "bash";
+  completion->add_option("shell", completion_shell, "bash")
+      ->check(CLI::IsMember({"bash"}))
+      ->capture_default_str();
+  fleet.setServerGiven(server_given);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    // Help and --version exit 0; every usage error exits 2 (see CliOutput.h).
+    const int code = app.exit(e);
+    return code == 0 ? 0 : 2;
+  }
+  if (*completion) {
+    std::cout << regolith::clients::bashCompletion(app);
+    return 0;
+  }
   regolith::clients::routeHumanOutput(json_path);
   if (const int rc = fleet.run(); rc >= 0) return rc;
   if (auto by = regolith::classifier::splitByFromName(split_by); by.ok()) {
@@ -487,7 +511,10 @@ int main(int argc, char** argv) {
               << i->model().model_id() << " (" << i->model().architecture() << ", "
               << i->model().uq_method() << ", window " << i->model().window_samples() << " @ "
               << i->model().sample_rate_hz() << " Hz, M = " << i->model().mc_samples() << ")\n";
-    for (const auto& [k, v] : i->model().metrics()) std::cout << "  " << k << " = " << v << "\n";
+    // The proto map has no order: sorted, so every call prints the same lines.
+    const std::map<std::string, double> metrics(i->model().metrics().begin(),
+                                                i->model().metrics().end());
+    for (const auto& [k, v] : metrics) std::cout << "  " << k << " = " << v << "\n";
     std::cout << "map    frame " << i->map().frame_name() << ", " << i->map().geometry().columns()
               << " x " << i->map().geometry().rows() << " cells of "
               << i->map().geometry().resolution_m() << " m, version " << i->map().version() << ", "

@@ -25,6 +25,9 @@ struct LoadTestOptions {
   double p99_target_ms = 200;            // for the "largest N" verdict
   std::vector<std::string> server_args;  // extra flags for a started server
   ConnectionOptions connection;          // token / TLS for --server
+  // Simulated rovers fill the map they stream into; into a durable map (a server with
+  // --data-dir) only when this says so (FailedPrecondition otherwise, before any telemetry).
+  bool allow_durable_map = false;
 };
 
 // One run per rover count; the JSON has, per run, p50_ms, p90_ms, p99_ms, max_ms,

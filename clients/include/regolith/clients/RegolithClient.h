@@ -85,8 +85,14 @@ class RegolithClient {
       const std::vector<v1::TelemetryChunk>& chunks, const StreamOptions& options = {},
       const std::function<void(const v1::TerrainEstimate&)>& on_estimate = {});
 
+  // A region of any size: fetched in row stripes of at most kMapPageValues layer values each
+  // (every server limits one response, see --max-response-values) and stitched into one
+  // north-up answer. All pages come from one map version; when the live map changes between
+  // pages the read starts again (ABORTED after three tries: read a saved snapshot instead).
   absl::StatusOr<v1::GetMapResponse> getMap(const v1::GetMapRequest& request,
                                             double timeout_s = 30);
+  static constexpr std::uint64_t kMapPageValues = 1u << 20;      // 4 MiB of floats
+  static constexpr int kMaxReceiveBytes = 256 << 20;
   // Writes the exported file to `path`; returns its size in bytes. `on_progress(received, total)`.
   absl::StatusOr<std::uint64_t> exportMap(
       const v1::ExportMapRequest& request, const std::string& path,
