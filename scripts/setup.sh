@@ -15,6 +15,7 @@ PACKAGES=(
   libeigen3-dev libyaml-cpp-dev libcli11-dev libspdlog-dev libabsl-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   openssl libssl-dev
+  python3 python3-grpcio python3-protobuf util-linux
 )
 if [ "${1:-}" = "--python-bench" ]; then
   PACKAGES+=(python3-torch)

@@ -46,3 +46,16 @@ regolith_test(clients_test
 regolith_test(tuning_test
   SOURCES tuning/TuningTest.cpp
   LIBS regolith_tuning absl::strings)
+
+# The adversarial suite: an independent Python client (grpcio, messages from the descriptor
+# set) against a real server under a 2 GiB address-space cap. See tests/adversary/adversary.py.
+find_program(DEBIAN_PYTHON3 NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(DEBIAN_PYTHON3 AND NOT REGOLITH_SANITIZE)
+  add_test(NAME adversary
+    COMMAND ${DEBIAN_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/adversary/adversary.py
+            --server $<TARGET_FILE:regolith-server> --cli $<TARGET_FILE:regolith>
+            --descriptor ${REGOLITH_API_DESCRIPTOR}
+            --work ${CMAKE_CURRENT_BINARY_DIR}/adversary-work
+            --json ${CMAKE_CURRENT_BINARY_DIR}/adversary-results.json)
+  set_tests_properties(adversary PROPERTIES TIMEOUT 900)
+endif()
