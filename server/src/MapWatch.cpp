@@ -54,7 +54,9 @@ grpc::Status TerrainAdvisorService::GetMapTile(grpc::ServerContext* context,
   if (!layers.ok()) return toGrpc(layers.status());
   auto range = tileRange(snapshot.geometry(), request->tile_row(), request->tile_column(), *size);
   if (!range.ok()) return toGrpc(range.status());
-  if (auto s = checkRegion(snapshot.geometry(), range->geometry.extent(), layers->size()); !s.ok())
+  if (auto s = checkResponseValues(static_cast<std::uint64_t>(range->rows) * range->columns,
+                                   layers->size());
+      !s.ok())
     return toGrpc(s);
   setGeometry(range->geometry, response->mutable_geometry());
   response->set_map_version(snapshot.version());
@@ -71,13 +73,11 @@ grpc::Status TerrainAdvisorService::WatchMap(grpc::ServerContext* context,
   if (!size.ok()) return toGrpc(size.status());
   auto layers = layersOrDefault(request->layers(), map_->catalogue().size());
   if (!layers.ok()) return toGrpc(layers.status());
-  if (!request->changes_only() &&
-      static_cast<std::uint64_t>(*size) * *size * layers->size() > options_.max_response_values) {
-    return grpc::Status(
-        grpc::StatusCode::RESOURCE_EXHAUSTED,
-        absl::StrCat("tile_size_cells x layers: ", *size, "^2 cells x ", layers->size(),
-                     " layers is over this server's limit of ", options_.max_response_values,
-                     " values per message (--max-response-values)"));
+  if (!request->changes_only()) {
+    // One tile per message at least: a tile must fit.
+    if (auto s = checkResponseValues(static_cast<std::uint64_t>(*size) * *size, layers->size());
+        !s.ok())
+      return toGrpc(s);
   }
   const auto interval = std::chrono::milliseconds(
       std::max(kMinWatchIntervalMs,

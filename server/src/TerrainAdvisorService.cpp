@@ -150,11 +150,16 @@ absl::Status TerrainAdvisorService::checkRegion(const mapping::GridGeometry& gri
                      " cells is over this server's limit of ", options_.max_region_cells,
                      " (--max-region-cells; ask for a smaller region or use tiles)"));
   }
-  if (layers > 0 && cells * layers > options_.max_response_values) {
+  return checkResponseValues(cells, layers);
+}
+
+absl::Status TerrainAdvisorService::checkResponseValues(std::uint64_t cells,
+                                                        std::size_t layers) const {
+  if (cells * layers > options_.max_response_values) {
     return absl::ResourceExhaustedError(absl::StrCat(
-        "layers x region: ", layers, " layers x ", cells, " cells = ", cells * layers,
+        "layers x cells: ", layers, " layers x ", cells, " cells = ", cells * layers,
         " values is over this server's limit of ", options_.max_response_values,
-        " per response (--max-response-values; ask for fewer layers or a smaller region, or page "
+        " per message (--max-response-values; ask for fewer layers or fewer cells, or page "
         "by region)"));
   }
   return absl::OkStatus();

@@ -139,7 +139,10 @@ TEST(CrashSafety, AFullStoreRefusesNewEstimatesAndKeepsTheOldOnes) {
   int acknowledged = 0;
   classifier::Recording log = f.mission;
   std::vector<v1::TelemetryChunk> chunks;
-  const std::int64_t span = f.mission.time_ns.back() - f.mission.time_ns.front() + 10'000'000;
+  // Three seconds between missions: the drive back to the start (~52 m) stays under the
+  // server's pose-speed limit, and the pause under its 5-s outage limit.
+  const std::int64_t span =
+      f.mission.time_ns.back() - f.mission.time_ns.front() + 3'000'000'000;
   for (int k = 0; k < 4; ++k) {  // four missions back to back in one stream
     if (k > 0) {
       for (auto& t : log.time_ns) t += span;

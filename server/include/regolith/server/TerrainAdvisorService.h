@@ -121,6 +121,8 @@ class TerrainAdvisorService final
   // response that carries the values), more than max_response_values layers x cells.
   absl::Status checkRegion(const mapping::GridGeometry& grid, const mapping::Region& region,
                            std::size_t layers = 0) const;
+  // RESOURCE_EXHAUSTED when one message would carry more than max_response_values values.
+  absl::Status checkResponseValues(std::uint64_t cells, std::size_t layers) const;
   void log(LogLevel level, absl::string_view event, const nlohmann::json& fields) const {
     if (log_) log_->log(level, event, fields);
   }
