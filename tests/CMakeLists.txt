@@ -35,11 +35,12 @@ regolith_test(sim_test
   LIBS regolith_sim)
 regolith_test(e2e_test
   SOURCES e2e/EndToEndTest.cpp e2e/FleetTest.cpp e2e/SecurityTest.cpp e2e/CrashSafetyTest.cpp
-          e2e/E2eSupport.cpp
+          e2e/ScriptingTest.cpp e2e/E2eSupport.cpp
   LIBS regolith_clients regolith_planner regolith_server SQLite::SQLite3)
 target_compile_definitions(e2e_test PRIVATE REGOLITH_SERVER_BINARY="$<TARGET_FILE:regolith-server>"
+                                            REGOLITH_CLI_BINARY="$<TARGET_FILE:regolith>"
                                             REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-add_dependencies(e2e_test regolith-server)
+add_dependencies(e2e_test regolith-server regolith)
 regolith_test(clients_test
   SOURCES clients/EvalReportTest.cpp clients/StudyReportTest.cpp clients/MapSelectionTest.cpp
   LIBS regolith_clients)
@@ -59,3 +60,7 @@ if(DEBIAN_PYTHON3 AND NOT REGOLITH_SANITIZE)
             --json ${CMAKE_CURRENT_BINARY_DIR}/adversary-results.json)
   set_tests_properties(adversary PROPERTIES TIMEOUT 900)
 endif()
+
+regolith_test(server_test
+  SOURCES server/DataDirLockTest.cpp server/EventLogTest.cpp
+  LIBS regolith_server)

@@ -7,9 +7,9 @@
 
 namespace regolith::clients {
 
-// Completes subcommands and long flags at every level of `app`; words after a flag that takes
+// Completes subcommands and long flags at every level of `app`, for the command `program`; words after a flag that takes
 // a value fall back to file names. Install: `regolith completion bash > /etc/bash_completion.d/regolith`
 // or `source <(regolith completion bash)`.
-std::string bashCompletion(const CLI::App& app);
+std::string bashCompletion(const CLI::App& app, const std::string& program);
 
 }  // namespace regolith::clients

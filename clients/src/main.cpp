@@ -109,6 +109,7 @@ absl::StatusOr<v1::Planner> protoPlanner(const std::string& name) {
 int main(int argc, char** argv) {
   CLI::App app{"Regolith: uncertainty-aware terrain advisory for planetary rovers"};
   app.require_subcommand(1);
+  app.fallthrough();  // `regolith info --config FILE`: the app's flags after a command too
   std::string server, json_path;
   regolith::clients::ConnectionOptions connection;
   bool server_given = false;
@@ -408,7 +409,7 @@ int main(int argc, char** argv) {
     return code == 0 ? 0 : 2;
   }
   if (*completion) {
-    std::cout << regolith::clients::bashCompletion(app);
+    std::cout << regolith::clients::bashCompletion(app, "regolith");
     return 0;
   }
   regolith::clients::routeHumanOutput(json_path);

@@ -1,0 +1,239 @@
+// End to end: the CLI's scripting contract, run as a script would run it (the real `regolith`
+// binary against a real server): exit codes, --version, JSON and JSON Lines on stdout alone,
+// 64-bit counters as numbers, stable output, strict config, the load test's guard, paged map
+// reads and shell completion.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <regex>
+#include <sstream>
+
+#include "E2eSupport.h"
+#include "nlohmann/json.hpp"
+#include "regolith/clients/OfflineTools.h"
+#include "regolith/clients/RegolithClient.h"
+#include "regolith/clients/ServerProcess.h"
+
+namespace regolith {
+namespace {
+namespace fs = std::filesystem;
+
+struct CommandResult {
+  int exit_code = -1;
+  std::string out, err;
+};
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p);
+  return std::string((std::istreambuf_iterator<char>(in)), {});
+}
+
+class Scripting : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new fs::path(e2e::freshDir("scripting"));
+    ASSERT_TRUE(e2e::trainSmallModel(*dir_, (*dir_ / "models" / "cnn").string()).ok());
+    // 600 m at 0.5 m: 1200 x 1200 cells, more than one gRPC message of map values.
+    auto s = clients::ServerProcess::start(
+        REGOLITH_SERVER_BINARY,
+        {"--model-dir", (*dir_ / "models").string(), "--model", "cnn", "--map-origin",
+         "-300,-300", "--map-size", "600,600", "--data-dir", (*dir_ / "data").string()},
+        (*dir_ / "server").string());
+    ASSERT_TRUE(s.ok()) << s.status();
+    server_ = s->release();
+    clients::RegolithClient c(server_->address());
+    auto chunks = *clients::chunksFromRecording(e2e::missionLog(), "scripted-rover", 4, 50);
+    ASSERT_TRUE(c.stream(chunks).ok());
+  }
+  static void TearDownTestSuite() {
+    if (server_) {
+      EXPECT_TRUE(server_->stop().ok());
+      delete server_;
+    }
+    if (dir_) fs::remove_all(*dir_);
+    delete dir_;
+  }
+
+  // Runs a shell command line; stdout and stderr apart.
+  static CommandResult run(const std::string& command) {
+    const fs::path out = *dir_ / "cmd.out", err = *dir_ / "cmd.err";
+    const std::string line = command + " > " + out.string() + " 2> " + err.string() + " < /dev/null";
+    const int status = std::system(line.c_str());
+    CommandResult r;
+    r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    r.out = slurp(out);
+    r.err = slurp(err);
+    return r;
+  }
+  static std::string cli() { return REGOLITH_CLI_BINARY; }
+  static std::string at() { return " --server " + server_->address(); }
+
+  static fs::path* dir_;
+  static clients::ServerProcess* server_;
+};
+
+fs::path* Scripting::dir_ = nullptr;
+clients::ServerProcess* Scripting::server_ = nullptr;
+
+TEST_F(Scripting, VersionAndUsageErrors) {
+  auto v = run(cli() + " --version");
+  EXPECT_EQ(v.exit_code, 0);
+  EXPECT_TRUE(std::regex_search(v.out, std::regex("^regolith [0-9]+\\.[0-9]+\\.[0-9]+\n$"))) << v.out;
+  v = run(std::string(REGOLITH_SERVER_BINARY) + " --version");
+  EXPECT_EQ(v.exit_code, 0);
+  EXPECT_TRUE(std::regex_search(v.out, std::regex("^regolith-server [0-9]+\\.[0-9]+\\.[0-9]+\n$")))
+      << v.out;
+  // Every usage error is exit code 2, whatever CLI11 calls it.
+  for (const std::string args : {"", " map get --no-such-flag", " frobnicate", " plan --from 1",
+                                 " map get --tile-size notanumber extra"}) {
+    SCOPED_TRACE(args);
+    EXPECT_EQ(run(cli() + args).exit_code, 2);
+  }
+  EXPECT_EQ(run(std::string(REGOLITH_SERVER_BINARY) + " --no-such-flag").exit_code, 2);
+  EXPECT_EQ(run(cli() + " --help").exit_code, 0);
+}
+
+TEST_F(Scripting, JsonOnStdoutAloneWithNumbersAsNumbersInAStableOrder) {
+  auto a = run(cli() + " info --json -" + at());
+  ASSERT_EQ(a.exit_code, 0) << a.err;
+  const auto j = nlohmann::json::parse(a.out);  // throws (fails) on any stray line
+  ASSERT_TRUE(j["map"]["version"].is_number_unsigned()) << j["map"]["version"];
+  EXPECT_GT(j["map"]["observed_cells"].get<std::uint64_t>(), 0u);
+  EXPECT_TRUE(j["map"]["durable"].get<bool>());
+  auto b = run(cli() + " info" + at());
+  auto c = run(cli() + " info" + at());
+  ASSERT_EQ(b.exit_code, 0);
+  EXPECT_EQ(b.out, c.out) << "info printed differently on two calls";
+  auto m = run(cli() + " metrics --json -" + at());
+  ASSERT_EQ(m.exit_code, 0) << m.err;
+  const auto metrics = nlohmann::json::parse(m.out);
+  EXPECT_TRUE(metrics["windows_total"].is_number_unsigned());
+  EXPECT_GT(metrics["windows_total"].get<std::uint64_t>(), 0u);
+  auto models = run(cli() + " models list" + at());
+  ASSERT_EQ(models.exit_code, 0) << models.err;
+  EXPECT_TRUE(std::regex_search(models.out, std::regex("cnn .* [01]\\.[0-9]{3}\n"))) << models.out;
+}
+
+TEST_F(Scripting, MapWatchWritesJsonLines) {
+  auto w = run(cli() + " map watch --json - --seconds 1.5 --interval-ms 100" + at());
+  ASSERT_EQ(w.exit_code, 0) << w.err;
+  std::istringstream lines(w.out);
+  std::string line;
+  int n = 0;
+  while (std::getline(lines, line)) {
+    ++n;
+    const auto j = nlohmann::json::parse(line);  // each line one whole object
+    EXPECT_TRUE(j.is_object());
+    EXPECT_TRUE(j["map_version"].is_number_unsigned());
+  }
+  EXPECT_GE(n, 1);
+}
+
+TEST_F(Scripting, MapGetPagesALargeMap) {
+  auto g = run(cli() + " map get --json -" + at());
+  ASSERT_EQ(g.exit_code, 0) << g.err;
+  EXPECT_NE(g.err.find("1200 x 1200 cells"), std::string::npos) << g.err;
+  // The pages stitch into the same values one small request gets, in north-up order.
+  clients::RegolithClient c(server_->address());
+  v1::GetMapRequest whole;
+  whole.add_layers(v1::MAP_LAYER_OBSERVATION_COUNT);
+  whole.add_layers(v1::MAP_LAYER_COST);
+  whole.add_layers(v1::MAP_LAYER_CLASS_PROBABILITY);  // K layers more
+  auto paged = c.getMap(whole);
+  ASSERT_TRUE(paged.ok()) << paged.status();
+  ASSERT_EQ(paged->geometry().rows(), 1200u);
+  ASSERT_EQ(paged->geometry().columns(), 1200u);
+  auto info = c.info();
+  ASSERT_TRUE(info.ok());
+  std::uint64_t observed = 0;
+  for (float v : paged->layers(0).values()) observed += v > 0;
+  EXPECT_EQ(observed, info->map().observed_cells());
+  v1::GetMapRequest small = whole;  // 40 x 40 m around the mission: one page
+  small.mutable_region()->set_min_x_m(-20);
+  small.mutable_region()->set_min_y_m(-20);
+  small.mutable_region()->set_max_x_m(20);
+  small.mutable_region()->set_max_y_m(20);
+  auto part = c.getMap(small);
+  ASSERT_TRUE(part.ok()) << part.status();
+  const int columns = static_cast<int>(part->geometry().columns());
+  const int rows = static_cast<int>(part->geometry().rows());
+  // Offsets of the small region inside the whole map, north-up.
+  const int c0 = static_cast<int>((part->geometry().min_x_m() + 300) / 0.5 + 0.5);
+  const int top = 1200 - static_cast<int>((part->geometry().min_y_m() + 300) / 0.5 + 0.5) - rows;
+  ASSERT_EQ(part->layers_size(), paged->layers_size());
+  int compared = 0;
+  for (int l = 0; l < part->layers_size(); ++l) {
+    for (int r = 0; r < rows; ++r) {
+      for (int col = 0; col < columns; ++col) {
+        const float a = part->layers(l).values(r * columns + col);
+        const float b = paged->layers(l).values((top + r) * 1200 + c0 + col);
+        if (std::isnan(a) && std::isnan(b)) continue;
+        ASSERT_EQ(a, b) << "layer " << l << " row " << r << " column " << col;
+        ++compared;
+      }
+    }
+  }
+  EXPECT_GT(compared, 1000);
+}
+
+TEST_F(Scripting, ConfigMistakesAreErrorsNamingFileAndKey) {
+  const auto typo = *dir_ / "typo.yaml";
+  std::ofstream(typo) << "sever: " << server_->address() << "\n";
+  auto r = run(cli() + " info --config " + typo.string());
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("sever"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find(typo.string()), std::string::npos) << r.err;
+  r = run(cli() + " info --config " + (*dir_ / "missing.yaml").string());
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("missing.yaml"), std::string::npos) << r.err;
+  const auto broken = *dir_ / "broken.yaml";
+  std::ofstream(broken) << "server: [unclosed\n";
+  EXPECT_EQ(run(cli() + " info --config " + broken.string()).exit_code, 2);
+  // A good one is used: the address comes from the file.
+  const auto good = *dir_ / "good.yaml";
+  std::ofstream(good) << "server: " << server_->address() << "\n";
+  EXPECT_EQ(run(cli() + " info --config " + good.string()).exit_code, 0);
+  // The server's config: a typo names the key.
+  const auto server_typo = *dir_ / "server-typo.yaml";
+  std::ofstream(server_typo) << "model: x\nresolutoin: 0.25\n";
+  r = run(std::string(REGOLITH_SERVER_BINARY) + " --config " + server_typo.string());
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE((r.out + r.err).find("resolutoin"), std::string::npos) << r.out << r.err;
+}
+
+TEST_F(Scripting, LoadTestHonoursTheAddressAndKeepsOutOfDurableMaps) {
+  // The server keeps its map on disk: the load test refuses before sending anything, whether
+  // the address comes from --server or from $REGOLITH_SERVER.
+  auto r = run(cli() + " loadtest --rovers 1 --seconds 2 --out " + (*dir_ / "lt").string() + at());
+  EXPECT_EQ(r.exit_code, 10 + static_cast<int>(absl::StatusCode::kFailedPrecondition)) << r.err;
+  EXPECT_NE(r.err.find("--into-durable-map"), std::string::npos) << r.err;
+  r = run("REGOLITH_SERVER=" + server_->address() + " " + cli() + " loadtest --rovers 1 --seconds 2 --out " +
+          (*dir_ / "lt").string());
+  EXPECT_EQ(r.exit_code, 10 + static_cast<int>(absl::StatusCode::kFailedPrecondition)) << r.err;
+}
+
+TEST_F(Scripting, BashCompletionCompletesCommandsAndFlags) {
+  auto r = run(cli() + " completion bash");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto script = *dir_ / "completion.bash";
+  std::ofstream(script) << r.out;
+  const auto complete = [&](const std::string& words, int cword) {
+    return run("bash -c 'source " + script.string() + "; COMP_WORDS=(" + words +
+               "); COMP_CWORD=" + std::to_string(cword) +
+               "; _regolith_complete; echo \"${COMPREPLY[@]}\"'")
+        .out;
+  };
+  EXPECT_NE(complete("regolith ma", 1).find("map"), std::string::npos);
+  const auto map_words = complete("regolith map \"\"", 2);
+  for (const char* w : {"get", "export", "watch", "reset"})
+    EXPECT_NE(map_words.find(w), std::string::npos) << map_words;
+  EXPECT_NE(complete("regolith map get --reg", 3).find("--region"), std::string::npos);
+  EXPECT_EQ(complete("regolith map get --reg", 3).find("--format"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace regolith
