@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # Builds the libFuzzer targets with clang (ASan + UBSan) in build-fuzz/ and fuzzes one of them.
-# Usage: scripts/fuzz.sh TARGET [MINUTES] [JOBS]     TARGET: telemetry | parsers | map_import
+# Usage: scripts/fuzz.sh TARGET [MINUTES] [JOBS]
+#   TARGET: telemetry | parsers | map_import | aligner | requests
 # New inputs that reach new code go to build-fuzz/corpus/TARGET (seeded from fuzz/corpus/TARGET);
 # a crash leaves crash-* in build-fuzz/: copy it into fuzz/corpus/TARGET, where CTest replays it
 # on every run, and fix it. Prints executions and coverage at the end (and in fuzz-TARGET.log).
 set -euo pipefail
-target=${1:?usage: $0 telemetry|parsers|map_import [MINUTES] [JOBS]}
+target=${1:?usage: $0 telemetry|parsers|map_import|aligner|requests [MINUTES] [JOBS]}
 minutes=${2:-10}
 jobs=${3:-1}
 root=$(cd "$(dirname "$0")/.." && pwd)
