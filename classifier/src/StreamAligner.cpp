@@ -55,8 +55,12 @@ void StreamAligner::drain(std::vector<Timestamp>& frame_times,
         frame.insert(frame.end(), a.values.begin(), a.values.end());
       } else {
         const Sample& c = b[1];
-        const float u = static_cast<float>(static_cast<double>(t - a.time_ns) /
-                                           static_cast<double>(c.time_ns - a.time_ns));
+        // Differences in 128 bits: samples may lie more than INT64_MAX ns apart (found by
+        // fuzz/aligner), and each difference is still exact before it becomes a double.
+        const auto since = static_cast<__int128>(t) - a.time_ns;
+        const auto between = static_cast<__int128>(c.time_ns) - a.time_ns;
+        const float u =
+            static_cast<float>(static_cast<double>(since) / static_cast<double>(between));
         for (int k = 0; k < channels_[s]; ++k)
           frame.push_back(a.values[k] + u * (c.values[k] - a.values[k]));
       }

@@ -58,9 +58,9 @@ absl::StatusOr<v1::PlanPathResponse> planOffline(const std::string& map_file,
   regolith::planner::CostOptions cost;
   cost.risk_weight = req.risk_weight();
   cost.cvar_alpha = req.cvar_alpha();
-  cost.unknown_cells = req.unknown_cells() == v1::UNKNOWN_CELL_POLICY_FORBIDDEN
-                           ? regolith::planner::UnknownCellPolicy::kForbidden
-                           : regolith::planner::UnknownCellPolicy::kPrior;
+  auto unknown = regolith::server::unknownCellsOf(req.unknown_cells());
+  if (!unknown.ok()) return unknown.status();
+  cost.unknown_cells = *unknown;
   auto field = regolith::planner::CostField::build(*snapshot, cost);
   if (!field.ok()) return field.status();
   regolith::planner::PlanRequest plan;

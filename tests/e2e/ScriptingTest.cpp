@@ -216,6 +216,23 @@ TEST_F(Scripting, LoadTestHonoursTheAddressAndKeepsOutOfDurableMaps) {
   EXPECT_EQ(r.exit_code, 10 + static_cast<int>(absl::StatusCode::kFailedPrecondition)) << r.err;
 }
 
+TEST_F(Scripting, JsonLogsLeaveStdoutToJsonLines) {
+  // SIGTERM after a few seconds: the server starts, logs, stops gracefully.
+  auto r = run("timeout -s TERM 6 " + std::string(REGOLITH_SERVER_BINARY) + " --model " +
+               (*dir_ / "models" / "cnn").string() + " --address 127.0.0.1:0 --log-format json");
+  std::istringstream lines(r.out);
+  std::string line;
+  bool listening = false, stopped = false;
+  while (std::getline(lines, line)) {
+    const auto j = nlohmann::json::parse(line);  // a plain line here would throw
+    listening |= j["event"] == "listening" && j["port"].get<int>() > 0;
+    stopped |= j["event"] == "stopped";
+  }
+  EXPECT_TRUE(listening) << r.out;
+  EXPECT_TRUE(stopped) << r.out;
+  EXPECT_NE(r.err.find("listening on port"), std::string::npos) << r.err;
+}
+
 TEST_F(Scripting, BashCompletionCompletesCommandsAndFlags) {
   auto r = run(cli() + " completion bash");
   ASSERT_EQ(r.exit_code, 0) << r.err;

@@ -261,6 +261,57 @@ TEST(Export, PngAndOctomapAreWritten) {
   EXPECT_NE(cost_node->getColor(), node->getColor());
 }
 
+TEST(Export, OctreesOfNothingAreRefusedNotCrashed) {
+  auto map = smallMap();
+  TerrainObservation obs;
+  obs.track_m = {{0, 0, 0.5}, {3, 0, 0.6}};
+  obs.probabilities = {0.9f, 0.1f};
+  ASSERT_TRUE(map.fuse(obs).ok());
+  const auto s = map.snapshot();
+  const Region empty{{-9, -9}, {-7, -7}};  // far from the track
+  const auto path = (std::filesystem::temp_directory_path() / "regolith_empty.ot").string();
+  for (auto colouring : {OctreeColouring::kClass, OctreeColouring::kCost}) {
+    const auto st = writeOctomap(path, *s, empty, colouring);
+    EXPECT_EQ(st.code(), absl::StatusCode::kFailedPrecondition) << st;
+    EXPECT_NE(st.message().find("no observed cells"), std::string::npos) << st;
+  }
+  EXPECT_EQ(writeTerrainOctree(path, *s, empty).code(), absl::StatusCode::kFailedPrecondition);
+  const auto blank = smallMap().snapshot();  // nothing fused anywhere
+  EXPECT_EQ(writeOctomap(path, *blank, blank->geometry().extent()).code(),
+            absl::StatusCode::kFailedPrecondition);
+}
+
+TEST(Grid, RegionBoundsOfAnySizeBecomeTheRightCells) {
+  GridGeometry g;
+  g.origin_m = {-10, -10};
+  g.resolution_m = 0.5;
+  g.rows = g.columns = 40;
+  // Far beyond int's range once divided by the resolution: clamped, never wrapped round.
+  auto all = cellsIn(g, {{-1e12, -1e300}, {1e12, 1e300}});
+  ASSERT_TRUE(all.ok()) << all.status();
+  EXPECT_EQ(all->rows, 40);
+  EXPECT_EQ(all->columns, 40);
+  EXPECT_EQ(cellsIn(g, {{1e12, 1e12}, {2e12, 2e12}}).status().code(),
+            absl::StatusCode::kOutOfRange);
+  auto half = cellsIn(g, {{0, -1e15}, {1e15, 1e15}});
+  ASSERT_TRUE(half.ok());
+  EXPECT_EQ(half->column0, 20);
+  EXPECT_EQ(half->columns, 20);
+}
+
+TEST(TerrainMap, FootprintBoundCoversWhatFuseWrites) {
+  auto map = smallMap();
+  TerrainObservation obs;
+  obs.track_m = {{-5, -5, 0}, {0, -4, 0}, {4, 3, 0}};
+  obs.probabilities = {0.5f, 0.5f};
+  auto fused = map.fuse(obs);
+  ASSERT_TRUE(fused.ok());
+  const auto bound = footprintCellBound(obs.track_m, map.options().footprint_radius_m, 0.5);
+  EXPECT_GE(bound, static_cast<std::uint64_t>(fused->cells_updated));
+  EXPECT_LT(bound, 4u * static_cast<std::uint64_t>(fused->cells_updated));  // and not loose
+  EXPECT_EQ(footprintCellBound({}, 0.75, 0.5), 0u);
+}
+
 TEST(Export, TerrainOctreeCarriesTheEvidenceThroughAFile) {
   auto map = smallMap();
   TerrainObservation obs;
