@@ -1,8 +1,34 @@
 #include "regolith/classifier/Windowing.h"
 
 #include <algorithm>
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
 
 namespace regolith::classifier {
+
+absl::StatusOr<WindowSpec> windowsFromSeconds(WindowSpec spec, double window_s, double step_s,
+                                              double rate_hz) {
+  if (!(rate_hz > 0)) return absl::InvalidArgumentError("the dataset's rate must be > 0");
+  if (window_s > 0) {
+    const double inputs = std::round(window_s * rate_hz / std::max(1, spec.stride));
+    if (!(inputs >= 2) || inputs > 1e6) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "--window-s ", window_s, " at ", rate_hz, " Hz (subsample ", spec.stride,
+          ") gives ", inputs, " network inputs; a window needs 2 to 10^6"));
+    }
+    spec.window_samples = static_cast<int>(inputs);
+  }
+  if (step_s > 0) {
+    const double samples = std::round(step_s * rate_hz);
+    if (!(samples >= 1) || samples > 1e7) {
+      return absl::InvalidArgumentError(absl::StrCat("--step-s ", step_s, " at ", rate_hz,
+                                                     " Hz is ", samples, " samples; at least 1"));
+    }
+    spec.step_samples = static_cast<int>(samples);
+  }
+  return spec;
+}
 
 std::vector<WindowRef> slidingWindows(const Recording& recording, std::size_t recording_id,
                                       const WindowSpec& spec, Eigen::Index begin, Eigen::Index end,

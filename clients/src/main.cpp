@@ -10,6 +10,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/time/time.h"
+#include "regolith/classifier/Dataset.h"
 #include "regolith/classifier/LabelledCsv.h"
 #include "regolith/Version.h"
 #include "regolith/clients/Demo.h"
@@ -30,10 +31,21 @@ using regolith::clients::writeJson;
 namespace v1 = regolith::v1;
 
 // Window and split flags shared by train, eval and data summary. `split_by` is parsed later.
-void addWindowFlags(CLI::App* app, regolith::classifier::WindowSpec& w) {
-  app->add_option("--window", w.window_samples, "network inputs per window [samples]")
-      ->capture_default_str();
-  app->add_option("--step", w.step_samples, "window start every N samples")->capture_default_str();
+// Window and step in seconds, resolved against the dataset's clock once the spec is known.
+struct WindowSeconds {
+  double window_s = 0, step_s = 0;
+};
+
+void addWindowFlags(CLI::App* app, regolith::classifier::WindowSpec& w, WindowSeconds& seconds) {
+  auto* window = app->add_option("--window", w.window_samples, "network inputs per window [samples]")
+                     ->capture_default_str();
+  auto* step =
+      app->add_option("--step", w.step_samples, "window start every N samples")->capture_default_str();
+  app->add_option("--window-s", seconds.window_s,
+                  "window length [s] at the dataset's rate (instead of --window)")
+      ->excludes(window);
+  app->add_option("--step-s", seconds.step_s, "window step [s] at the dataset's rate (instead of --step)")
+      ->excludes(step);
   app->add_option("--subsample", w.stride, "take every F-th sample (window spans (window-1)*F+1)")
       ->capture_default_str();
 }
@@ -199,7 +211,8 @@ int main(int argc, char** argv) {
   train->add_option("--mc-samples", tc.model.mc_samples, "stochastic passes at inference")
       ->capture_default_str();
   std::string split_by = "blocks";
-  addWindowFlags(train, tc.windows);
+  WindowSeconds train_seconds;
+  addWindowFlags(train, tc.windows, train_seconds);
   addSplitFlags(train, tc.split, split_by);
   bool cross_validate = false;
   train->add_flag("--cross-validate", cross_validate,
@@ -237,7 +250,8 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   tune->add_option("--space", tune_cmd.space_yaml, "YAML overriding the search space");
   tune->add_option("--json", json_path, "write the study summary as JSON ('-' for stdout)");
-  addWindowFlags(tune, tune_cmd.train.windows);
+  WindowSeconds tune_seconds;
+  addWindowFlags(tune, tune_cmd.train.windows, tune_seconds);
   addSplitFlags(tune, tune_cmd.train.split, split_by);
 
   std::string grid_yaml;
@@ -379,7 +393,8 @@ int main(int argc, char** argv) {
       ->add_option("--data", data_path, "dataset spec (YAML), or a folder with dataset.yaml")
       ->required();
   data_summary->add_option("--root", data_root, "dataset root, overriding the spec's");
-  addWindowFlags(data_summary, summary_windows);
+  WindowSeconds summary_seconds;
+  addWindowFlags(data_summary, summary_windows, summary_seconds);
   addSplitFlags(data_summary, summary_split, split_by);
   data_summary->add_option("--json", json_path, "write the summary as JSON ('-' for stdout)");
 
@@ -420,6 +435,27 @@ int main(int argc, char** argv) {
     return report(by.status(), "--split-by");
   }
 
+  // --window-s / --step-s: samples at the dataset's own clock, read from its spec.
+  const auto inSeconds = [](const std::string& data, const std::string& root,
+                            regolith::classifier::WindowSpec& windows,
+                            const WindowSeconds& seconds) -> absl::Status {
+    if (seconds.window_s <= 0 && seconds.step_s <= 0) return absl::OkStatus();
+    auto spec = regolith::classifier::resolveDatasetSpec(data, root);
+    if (!spec.ok()) return spec.status();
+    auto resolved = regolith::classifier::windowsFromSeconds(windows, seconds.window_s,
+                                                             seconds.step_s, spec->rate_hz);
+    if (!resolved.ok()) return resolved.status();
+    windows = *resolved;
+    return absl::OkStatus();
+  };
+  if (auto s = inSeconds(tc.data, tc.root, tc.windows, train_seconds); !s.ok())
+    return report(s, "train");
+  if (auto s = inSeconds(tune_cmd.train.data, tune_cmd.train.root, tune_cmd.train.windows,
+                         tune_seconds);
+      !s.ok())
+    return report(s, "tune");
+  if (auto s = inSeconds(data_path, data_root, summary_windows, summary_seconds); !s.ok())
+    return report(s, "data summary");
   tc.training.fit_temperature = !no_temperature;
   tc.training.class_weighting = !no_class_weights;
 

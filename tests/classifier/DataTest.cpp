@@ -162,6 +162,25 @@ TEST(StreamAligner, FramesUntilBoundsWhatDrainEmits) {
   EXPECT_EQ(t.size(), predicted);
 }
 
+TEST(WindowSpec, SecondsBecomeSamplesAtTheDatasetsRate) {
+  WindowSpec base;
+  base.stride = 2;
+  auto w = windowsFromSeconds(base, 4.0, 1.0, 6.5);  // a 6.5 Hz robot
+  ASSERT_TRUE(w.ok()) << w.status();
+  EXPECT_EQ(w->window_samples, 13);  // round(4 s x 6.5 Hz / 2)
+  EXPECT_EQ(w->step_samples, 7);     // round(6.5)
+  EXPECT_EQ(w->stride, 2);
+  w = windowsFromSeconds(WindowSpec{}, 4.0, 0, 100);  // the step stays as it was
+  ASSERT_TRUE(w.ok());
+  EXPECT_EQ(w->window_samples, 400);
+  EXPECT_EQ(w->step_samples, WindowSpec{}.step_samples);
+  const auto tiny = windowsFromSeconds(WindowSpec{}, 0.1, 0, 6.5);
+  EXPECT_EQ(tiny.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(tiny.status().message().find("--window-s"), std::string::npos);
+  EXPECT_EQ(windowsFromSeconds(WindowSpec{}, 0, 0.01, 6.5).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
 class CsvTest : public ::testing::Test {
  protected:
   std::string write(const std::string& text) {

@@ -216,6 +216,17 @@ TEST_F(Scripting, LoadTestHonoursTheAddressAndKeepsOutOfDurableMaps) {
   EXPECT_EQ(r.exit_code, 10 + static_cast<int>(absl::StatusCode::kFailedPrecondition)) << r.err;
 }
 
+TEST_F(Scripting, WindowsCanBeGivenInSeconds) {
+  const std::string logs = (*dir_ / "train" / "logs").string();
+  auto r = run(cli() + " data summary --data " + logs + " --window-s 2 --step-s 0.5 --json -");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("windows of 200 samples, step 50"), std::string::npos) << r.err;  // 100 Hz
+  r = run(cli() + " data summary --data " + logs + " --window-s 2 --window 300");
+  EXPECT_EQ(r.exit_code, 2) << "--window-s and --window exclude each other";
+  r = run(cli() + " data summary --data " + logs + " --window-s 0.005");
+  EXPECT_EQ(r.exit_code, 10 + static_cast<int>(absl::StatusCode::kInvalidArgument)) << r.err;
+}
+
 TEST_F(Scripting, JsonLogsLeaveStdoutToJsonLines) {
   // SIGTERM after a few seconds: the server starts, logs, stops gracefully.
   auto r = run("timeout -s TERM 6 " + std::string(REGOLITH_SERVER_BINARY) + " --model " +

@@ -5,6 +5,7 @@
 #include <memory>
 #include <vector>
 
+#include "absl/status/statusor.h"
 #include "regolith/classifier/Recording.h"
 
 namespace regolith::classifier {
@@ -19,6 +20,14 @@ struct WindowSpec {
 
   Eigen::Index span() const { return static_cast<Eigen::Index>(window_samples - 1) * stride + 1; }
 };
+
+// Window length and step in seconds at a dataset's clock `rate_hz`, so one command line fits
+// robots of any rate: window_samples = round(window_s * rate / stride) network inputs (the span
+// then covers window_s), step_samples = round(step_s * rate). A value <= 0 keeps `spec`'s.
+// InvalidArgument naming --window-s / --step-s when a window would hold fewer than 2 inputs or
+// the step less than one sample.
+absl::StatusOr<WindowSpec> windowsFromSeconds(WindowSpec spec, double window_s, double step_s,
+                                              double rate_hz);
 
 // A window [start, start + window) of one recording.
 struct WindowRef {
