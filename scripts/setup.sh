@@ -12,7 +12,7 @@ PACKAGES=(
   libompl-dev libboost-serialization-dev libboost-filesystem-dev libboost-system-dev
   liboctomap-dev
   libgdal-dev gdal-bin libproj-dev proj-data libsqlite3-dev sqlite3
-  libeigen3-dev libyaml-cpp-dev libcli11-dev libspdlog-dev libabsl-dev nlohmann-json3-dev
+  libeigen3-dev libyaml-cpp-dev libcli11-dev libspdlog-dev libabsl-dev nlohmann-json3-dev libcsv-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   openssl libssl-dev
   python3 python3-grpcio python3-protobuf util-linux

@@ -293,6 +293,12 @@ absl::StatusOr<EvalResult> evaluate(const std::string& model_dir, const std::str
   result.class_names = info.class_names;
   result.windows.prediction = std::move(*prediction);
   result.windows.labels = loaded->parts.test.labels;
+  const auto span = info.windows.span();
+  for (const auto& w : loaded->parts.test_windows) {
+    const auto& rec = loaded->dataset.recordings[w.recording];
+    result.origins.push_back({rec.name, rec.time_ns[static_cast<std::size_t>(w.start)],
+                              rec.time_ns[static_cast<std::size_t>(w.start + span - 1)]});
+  }
   return result;
 }
 

@@ -16,6 +16,7 @@
 #include "regolith/clients/Demo.h"
 #include "regolith/clients/MapSelection.h"
 #include "regolith/clients/OfflineTools.h"
+#include "regolith/clients/Predictions.h"
 #include "regolith/clients/RegolithClient.h"
 #include "regolith/clients/RouteReport.h"
 #include "regolith/clients/StudyReport.h"
@@ -276,6 +277,10 @@ int main(int argc, char** argv) {
   eval->add_option("--root", data_root, "dataset root, overriding the spec's");
   addSplitFlags(eval, eval_split, split_by);
   eval->add_option("--json", json_path, "write metrics as JSON ('-' for stdout)");
+  std::string predictions_path;
+  eval->add_option("--predictions", predictions_path,
+                   "write one row per test window (recording, span, label, probabilities, "
+                   "entropy, MI): CSV for *.csv, JSON Lines otherwise");
   std::string report_path;
   eval->add_option("--report", report_path,
                    "write an HTML report (confusion matrix, reliability diagram, entropy plots)");
@@ -520,6 +525,10 @@ int main(int argc, char** argv) {
   if (*eval) {
     auto m = regolith::clients::evaluate(model_dir, data_path, data_root, eval_split);
     if (!m.ok()) return report(m.status(), "eval");
+    if (!predictions_path.empty()) {
+      if (auto s = regolith::clients::writePredictions(predictions_path, *m); !s.ok())
+        return report(s, "eval");
+    }
     regolith::clients::printMetrics(std::cout, m->metrics, m->class_names);
     writeJson(json_path, regolith::clients::metricsJson(m->metrics, m->class_names));
     if (!report_path.empty()) {

@@ -227,6 +227,44 @@ TEST_F(Scripting, WindowsCanBeGivenInSeconds) {
   EXPECT_EQ(r.exit_code, 10 + static_cast<int>(absl::StatusCode::kInvalidArgument)) << r.err;
 }
 
+TEST_F(Scripting, EvalWritesOneRowPerTestWindow) {
+  const std::string model = (*dir_ / "models" / "cnn").string();
+  const std::string logs = (*dir_ / "train" / "logs").string();
+  const auto csv = *dir_ / "predictions.csv", jsonl = *dir_ / "predictions.jsonl";
+  auto r = run(cli() + " eval --model " + model + " --data " + logs + " --json - --predictions " +
+               csv.string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto metrics = nlohmann::json::parse(r.out);
+  const auto windows = metrics["windows"].get<std::size_t>();
+  ASSERT_EQ(run(cli() + " eval --model " + model + " --data " + logs + " --predictions " +
+                jsonl.string())
+                .exit_code,
+            0);
+  std::istringstream rows(slurp(csv));
+  std::string line;
+  std::getline(rows, line);
+  EXPECT_EQ(line,
+            "\"recording\",\"start_ns\",\"end_ns\",\"label\",\"predicted\",\"p_rock\",\"p_sand\","
+            "\"predictive_entropy_nats\",\"expected_entropy_nats\",\"mutual_information_nats\"");
+  std::size_t csv_rows = 0;
+  while (std::getline(rows, line)) ++csv_rows;
+  EXPECT_EQ(csv_rows, windows);
+  std::istringstream objects(slurp(jsonl));
+  std::size_t correct = 0, n = 0;
+  while (std::getline(objects, line)) {
+    const auto j = nlohmann::json::parse(line);
+    ++n;
+    EXPECT_NEAR(j["p_rock"].get<double>() + j["p_sand"].get<double>(), 1.0, 1e-4);
+    EXPECT_GT(j["end_ns"].get<std::int64_t>(), j["start_ns"].get<std::int64_t>());
+    EXPECT_GE(j["mutual_information_nats"].get<double>(), -1e-6);
+    EXPECT_TRUE(j["label"] == "rock" || j["label"] == "sand") << j["label"];
+    correct += j["label"] == j["predicted"];
+  }
+  EXPECT_EQ(n, windows);
+  // The rows are the metrics' windows: their accuracy is the reported one.
+  EXPECT_NEAR(static_cast<double>(correct) / n, metrics["accuracy"].get<double>(), 1e-9);
+}
+
 TEST_F(Scripting, JsonLogsLeaveStdoutToJsonLines) {
   // SIGTERM after a few seconds: the server starts, logs, stops gracefully.
   auto r = run("timeout -s TERM 6 " + std::string(REGOLITH_SERVER_BINARY) + " --model " +

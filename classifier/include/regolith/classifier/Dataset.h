@@ -24,6 +24,7 @@ struct DatasetOptions {
 
 struct PreparedData {
   WindowBatch train, validation, test;  // normalised with `normalizer`
+  std::vector<WindowRef> test_windows;  // where each test window comes from, in batch order
   Normalizer normalizer;                // fitted on `train` only (or the fixed one)
   std::size_t dropped_mixed = 0;
 };

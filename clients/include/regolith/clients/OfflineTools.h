@@ -93,10 +93,16 @@ absl::StatusOr<std::string> scheduleText(double min_budget, double max_budget, d
 // Re-creates the split the bundle was trained with (same seed and block length) and
 // evaluates the bundle on the test part of the dataset. FailedPrecondition when the dataset's
 // classes, rate or channels do not match the bundle.
+struct WindowOrigin {
+  std::string recording;              // the recording's name
+  std::int64_t start_ns = 0, end_ns = 0;  // first and last sample of the window's span
+};
+
 struct EvalResult {
   classifier::ClassificationMetrics metrics;
   std::vector<std::string> class_names;  // the bundle's
   EvaluatedWindows windows;              // the test part's predictions, for reports
+  std::vector<WindowOrigin> origins;     // where each test window comes from, same order
 };
 
 absl::StatusOr<EvalResult> evaluate(const std::string& model_dir, const std::string& data,

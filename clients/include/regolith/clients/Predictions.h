@@ -1,0 +1,19 @@
+#pragma once
+// `regolith eval --predictions FILE`: one row per test window, so users compute their own
+// metrics. Columns: recording, start_ns, end_ns (the window's span in the log's clock),
+// label and predicted (class names), p_<class> for every class (mean over the passes),
+// predictive_entropy_nats, expected_entropy_nats, mutual_information_nats.
+// FILE ending in .csv: CSV with a header (RFC 4180 quoting, by libcsv); otherwise JSON Lines,
+// one object per window with the same keys.
+
+#include <string>
+
+#include "absl/status/status.h"
+#include "regolith/clients/OfflineTools.h"
+
+namespace regolith::clients {
+
+// PermissionDenied naming the file when it cannot be written (also at close: a full disk).
+absl::Status writePredictions(const std::string& path, const EvalResult& result);
+
+}  // namespace regolith::clients
