@@ -139,6 +139,10 @@ ClassificationMetrics computeMetrics(const Prediction& prediction,
   m.entropy_correct_mean = meanOf(h_right);
   m.entropy_incorrect_mean = meanOf(h_wrong);
   m.auroc_error_entropy = auroc(entropy, wrong);
+  const std::vector<float> mutual_information(
+      prediction.mutual_information.data(),
+      prediction.mutual_information.data() + prediction.mutual_information.size());
+  m.auroc_error_mutual_information = auroc(mutual_information, wrong);
   m.accuracy_at_90_coverage = accuracyAtCoverage(entropy, correct, 0.9);
   m.accuracy_at_80_coverage = accuracyAtCoverage(entropy, correct, 0.8);
   if (classes == 2) {

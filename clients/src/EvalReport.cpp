@@ -152,6 +152,7 @@ std::string evalReportHtml(const std::string& title, const classifier::Classific
   row("mean entropy, correct windows", m.entropy_correct_mean);
   row("mean entropy, incorrect windows", m.entropy_incorrect_mean);
   row("AUROC(entropy &rarr; error)", m.auroc_error_entropy);
+  row("AUROC(MI &rarr; error)", m.auroc_error_mutual_information);
   row("accuracy at 90 % coverage", m.accuracy_at_90_coverage);
   row("accuracy at 80 % coverage", m.accuracy_at_80_coverage);
   h << "</table>";

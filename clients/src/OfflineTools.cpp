@@ -218,7 +218,7 @@ absl::StatusOr<TrainResult> train(const TrainCommand& c, std::ostream& progress)
 
 absl::StatusOr<nlohmann::json> crossValidate(const TrainCommand& c, std::ostream& progress) {
   if (c.split.folds < 2) return absl::InvalidArgumentError("cross-validation needs --folds >= 2");
-  std::vector<double> accuracy, f1, ece, auroc;
+  std::vector<double> accuracy, f1, ece, auroc, auroc_mi;
   nlohmann::json folds = nlohmann::json::array();
   std::vector<std::string> classes;
   for (int k = 0; k < c.split.folds; ++k) {
@@ -235,6 +235,7 @@ absl::StatusOr<nlohmann::json> crossValidate(const TrainCommand& c, std::ostream
     f1.push_back(r->test.f1_weighted);
     ece.push_back(r->test.ece_top_label);
     auroc.push_back(r->test.auroc_error_entropy);
+    auroc_mi.push_back(r->test.auroc_error_mutual_information);
     folds.push_back(metricsJson(r->test, r->class_names));
   }
   const auto meanStd = [](const std::vector<double>& v) {
@@ -248,10 +249,11 @@ absl::StatusOr<nlohmann::json> crossValidate(const TrainCommand& c, std::ostream
   const auto [fm, fs_] = meanStd(f1);
   const auto [em, es] = meanStd(ece);
   const auto [um, us] = meanStd(auroc);
+  const auto [mm, ms] = meanStd(auroc_mi);
   progress << absl::StrFormat(
       "cross-validation over %d folds (%s): accuracy %.3f ± %.3f, weighted F1 %.3f ± %.3f, ECE "
-      "%.3f ± %.3f, AUROC(entropy -> error) %.3f ± %.3f\n",
-      c.split.folds, classifier::splitByName(c.split.by), am, as, fm, fs_, em, es, um, us);
+      "%.3f ± %.3f, AUROC(entropy -> error) %.3f ± %.3f, AUROC(MI -> error) %.3f ± %.3f\n",
+      c.split.folds, classifier::splitByName(c.split.by), am, as, fm, fs_, em, es, um, us, mm, ms);
   nlohmann::json out = {{"folds", c.split.folds},
                         {"split_by", classifier::splitByName(c.split.by)},
                         {"accuracy_mean", am},
@@ -262,6 +264,8 @@ absl::StatusOr<nlohmann::json> crossValidate(const TrainCommand& c, std::ostream
                         {"ece_top_label_std", es},
                         {"auroc_error_entropy_mean", um},
                         {"auroc_error_entropy_std", us},
+                        {"auroc_error_mutual_information_mean", mm},
+                        {"auroc_error_mutual_information_std", ms},
                         {"per_fold", folds}};
   std::ofstream(fs::path(c.out_dir) / "cv.json") << out.dump(2) << "\n";
   return out;
@@ -409,6 +413,7 @@ nlohmann::json metricsJson(const classifier::ClassificationMetrics& m,
                       {"entropy_correct_mean", num(m.entropy_correct_mean)},
                       {"entropy_incorrect_mean", num(m.entropy_incorrect_mean)},
                       {"auroc_error_entropy", m.auroc_error_entropy},
+                      {"auroc_error_mutual_information", m.auroc_error_mutual_information},
                       {"accuracy_at_90_coverage", m.accuracy_at_90_coverage},
                       {"accuracy_at_80_coverage", m.accuracy_at_80_coverage},
                       {"selected", m.selected},
@@ -429,10 +434,11 @@ void printMetrics(std::ostream& out, const classifier::ClassificationMetrics& m,
       "  windows %d  accuracy %.3f  weighted F1 %.3f  ECE %.3f  entropy %.3f  MI %.4f\n", m.windows,
       m.accuracy, m.f1_weighted, m.ece_top_label, m.entropy_mean, m.mutual_info_mean);
   out << absl::StrFormat(
-      "  Brier %.4f  NLL %.4f  AUROC(entropy -> error) %.3f  accuracy at 90%% / 80%% coverage %.3f "
-      "/ %.3f\n"
+      "  Brier %.4f  NLL %.4f  AUROC(entropy -> error) %.3f  AUROC(MI -> error) %.3f  accuracy "
+      "at 90%% / 80%% coverage %.3f / %.3f\n"
       "  %s\n",
-      m.brier, m.nll, m.auroc_error_entropy, m.accuracy_at_90_coverage, m.accuracy_at_80_coverage,
+      m.brier, m.nll, m.auroc_error_entropy, m.auroc_error_mutual_information,
+      m.accuracy_at_90_coverage, m.accuracy_at_80_coverage,
       m.selected ? "selected: every class F1 >= 0.9 and mean entropy <= 0.1"
                  : "not selected (paper's rule)");
   for (std::size_t k = 0; k < classes.size(); ++k) {

@@ -63,6 +63,19 @@ TEST(Metrics, BinaryEceAndCoverageByHand) {
   EXPECT_DOUBLE_EQ(accuracyAtCoverage({0.1f, 0.9f, 0.2f, 0.8f}, {true, false, true, false}, 1.0), 0.5);
 }
 
+TEST(Metrics, MutualInformationRanksErrorsOnItsOwn) {
+  // Two passes per window. Windows 0 and 1 are right; the passes agree on 0 and on the wrong
+  // window 2 and disagree on 1. Entropy ranks the error above both right windows; MI ties it
+  // with window 0 (both 0) and ranks it below window 1: (1/2 + 0) / 2.
+  const std::vector<float> passes = {0.9f, 0.1f, 0.8f, 0.2f, 0.55f, 0.45f,   // pass 1
+                                     0.9f, 0.1f, 0.6f, 0.4f, 0.55f, 0.45f};  // pass 2
+  const Prediction p = summarisePasses(passes.data(), 2, 3, 2);
+  const auto m = computeMetrics(p, {0, 0, 1}, 2);
+  EXPECT_GT(p.mutual_information[1], p.mutual_information[2]);
+  EXPECT_DOUBLE_EQ(m.auroc_error_entropy, 1.0);
+  EXPECT_DOUBLE_EQ(m.auroc_error_mutual_information, 0.25);
+}
+
 TEST(Metrics, BrierNllEntropySplitsAndSelection) {
   // Two windows: right with p = (0.9, 0.1), wrong with p = (0.6, 0.4) for true class 1.
   const Prediction p = summarisePasses(std::vector<float>{0.9f, 0.1f, 0.6f, 0.4f}.data(), 1, 2, 2);
