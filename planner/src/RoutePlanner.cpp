@@ -218,6 +218,9 @@ absl::StatusOr<std::vector<Position>> gridOptimalRoute(const CostField& field,
   if (auto s = checkEndpoint(field, goal, "goal"); !s.ok()) return s;
   const auto& g = field.geometry();
   const auto s_idx = *g.indexOf(start), g_idx = *g.indexOf(goal);
+  // Within one traversable cell the straight segment is the optimum; going through the
+  // cell's centre would only add length.
+  if (s_idx.row == g_idx.row && s_idx.column == g_idx.column) return std::vector<Position>{start, goal};
   const auto stencils = moveStencils(g.resolution_m);
   // Per-metre weight of every cell, infinite on obstacles.
   std::vector<double> weight(static_cast<std::size_t>(g.rows) * g.columns);
@@ -247,6 +250,12 @@ absl::StatusOr<std::vector<Position>> gridOptimalRoute(const CostField& field,
     for (const auto& m : stencils) {
       const int nr = r + m.dr, nc = c + m.dc;
       if (nr < 0 || nc < 0 || nr >= g.rows || nc >= g.columns) continue;
+      // A diagonal move runs exactly through the corner its two side cells share: it may not
+      // squeeze between them when either is an obstacle (a rover has a width).
+      if (std::abs(m.dr) == 1 && std::abs(m.dc) == 1 &&
+          (!std::isfinite(weight[static_cast<std::size_t>(r + m.dr) * g.columns + c]) ||
+           !std::isfinite(weight[static_cast<std::size_t>(r) * g.columns + (c + m.dc)])))
+        continue;
       double edge = 0;
       for (const auto& piece : m.pieces) {
         edge += weight[static_cast<std::size_t>(r + piece.dr) * g.columns + (c + piece.dc)];
@@ -304,6 +313,18 @@ absl::StatusOr<Route> solve(og::SimpleSetup& ss, const CostField& field, const P
   }
   auto grid_route = gridOptimalRoute(field, request.start, request.goal);
   if (!grid_route.ok()) return grid_route.status();
+  // Start = goal: nothing to plan (OMPL's informed samplers fail on an empty ellipse). A
+  // zero-length route, scored as any other, its own optimum.
+  if ((request.goal - request.start).norm() < 1e-9) {
+    Route route;
+    route.planner = plannerName(request.planner);
+    route.exact = true;
+    route.waypoints = {request.start, request.goal};
+    route.stats = field.evaluate(route.waypoints);
+    route.grid_optimal_cost = 0;
+    route.ratio_to_grid_optimum = 1;
+    return route;
+  }
   const auto space = ss.getStateSpace();
   ob::ScopedState<> start(space), goal(space);
   start[0] = request.start.x(), start[1] = request.start.y();
@@ -341,7 +362,8 @@ absl::StatusOr<Route> solve(og::SimpleSetup& ss, const CostField& field, const P
   }
   route.stats = field.evaluate(route.waypoints);
   route.grid_optimal_cost = field.routeCost(*grid_route);
-  route.ratio_to_grid_optimum = route.stats.cost / route.grid_optimal_cost;
+  route.ratio_to_grid_optimum =
+      route.grid_optimal_cost > 0 ? route.stats.cost / route.grid_optimal_cost : 1.0;
   return route;
 }
 

@@ -224,6 +224,29 @@ TEST_P(EveryPlanner, NeverCrossesALethalCell) {
   EXPECT_GE(route->ratio_to_grid_optimum, 0.9);
 }
 
+TEST_P(EveryPlanner, StartEqualsGoalIsAZeroLengthRoute) {
+  const auto snap =
+      snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"cliff", 0.0, true}}), kBlock, {1, 1000});
+  auto field = CostField::build(snap, {2.0});
+  ASSERT_TRUE(field.ok());
+  PlanRequest req;
+  req.start = req.goal = {-8, 0};
+  req.planner = *plannerFromName(GetParam());
+  req.time_budget_s = budget(0.2);
+  auto route = planRoute(*field, req);
+  ASSERT_TRUE(route.ok()) << GetParam() << ": " << route.status();
+  EXPECT_EQ(route->stats.length_m, 0);
+  EXPECT_EQ(route->stats.cost, 0);
+  EXPECT_EQ(route->grid_optimal_cost, 0);
+  EXPECT_EQ(route->ratio_to_grid_optimum, 1);
+  // Start and goal in one cell: the straight segment, never more than the grid's answer.
+  req.goal = {-7.9, 0.05};
+  route = planRoute(*field, req);
+  ASSERT_TRUE(route.ok()) << GetParam() << ": " << route.status();
+  EXPECT_NEAR(route->grid_optimal_cost, field->routeCost({req.start, req.goal}), 1e-9);
+  EXPECT_LE(route->ratio_to_grid_optimum, 1 + 1e-9) << GetParam();
+}
+
 INSTANTIATE_TEST_SUITE_P(Planners, EveryPlanner, ::testing::ValuesIn(plannerNames()),
                          [](const auto& info) {
                            std::string n = info.param;
@@ -285,6 +308,42 @@ TEST(RoutePlanner, BadRequestsGetSpecificErrors) {
 
 namespace regolith::planner {
 namespace {
+
+TEST(GridOptimalRoute, NoDiagonalSqueezeBetweenTwoLethalCorners) {
+  // Lethal cells in a checkerboard pair around (0, 0): the cells [-0.25, 0) x [0, 0.25) and
+  // [0, 0.25) x [-0.25, 0) touch only at the origin. A diagonal step through that corner would
+  // pass between them; the route must go round instead.
+  const mapping::Region a{{-0.2, 0.05}, {-0.05, 0.2}}, b{{0.05, -0.2}, {0.2, -0.05}};
+  GridGeometry g;
+  g.origin_m = {-10, -10};
+  g.resolution_m = 0.25;
+  g.rows = g.columns = 80;
+  auto snap = snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"cliff", 0.0, true}}), a, {1, 1000});
+  // Add the second block by hand.
+  auto cells = std::make_shared<mapping::CellStore>(snap->cells());
+  for (int r = 0; r < g.rows; ++r) {
+    for (int c = 0; c < g.columns; ++c) {
+      const auto p = g.centreOf({r, c});
+      if ((p.array() >= b.min.array()).all() && (p.array() <= b.max.array()).all()) {
+        float* cell = cells->mutableCell({r, c});
+        cell[mapping::CellStore::kAlpha * mapping::CellStore::kStride] = 1;
+        cell[(mapping::CellStore::kAlpha + 1) * mapping::CellStore::kStride] = 1000;
+      }
+    }
+  }
+  auto two = std::make_shared<MapSnapshot>(g, std::make_shared<const mapping::GeoFrame>(snap->frame()),
+                                           snap->catalogue(), 2, std::move(cells));
+  auto field = CostField::build(two, {});
+  ASSERT_TRUE(field.ok());
+  ASSERT_FALSE(field->traversable(Position{-0.1, 0.1}));
+  ASSERT_FALSE(field->traversable(Position{0.1, -0.1}));
+  // From the south-west free cell to the north-east free cell of the 2 x 2 block.
+  auto route = gridOptimalRoute(*field, {-0.125, -0.125}, {0.125, 0.125});
+  ASSERT_TRUE(route.ok()) << route.status();
+  // The diagonal through the corner is 0.35 m; any way round the two cells is longer.
+  EXPECT_GT(field->evaluate(*route).length_m, 0.6) << "stepped straight through the shared corner";
+  EXPECT_FALSE(field->evaluate(*route).crosses_obstacle);
+}
 
 TEST(CostField, ExactTraversalCatchesACornerClip) {
   // One lethal cell [0, 0.25)^2; the lines x + y = 0.49 and 0.51 pass ~7 mm inside and outside
