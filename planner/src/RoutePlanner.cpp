@@ -311,6 +311,12 @@ absl::StatusOr<Route> solve(og::SimpleSetup& ss, const CostField& field, const P
   if (!std::isfinite(request.time_budget_s) || request.time_budget_s <= 0) {
     return absl::InvalidArgumentError(absl::StrCat("time budget must be > 0 s, got ", request.time_budget_s));
   }
+  // The budget starts now: the grid search below comes out of it too.
+  auto ptc = ob::timedPlannerTerminationCondition(request.time_budget_s);
+  if (request.cancelled) {
+    ptc = ob::plannerOrTerminationCondition(ptc, ob::PlannerTerminationCondition(request.cancelled));
+  }
+  const auto t0 = std::chrono::steady_clock::now();
   auto grid_route = gridOptimalRoute(field, request.start, request.goal);
   if (!grid_route.ok()) return grid_route.status();
   // Start = goal: nothing to plan (OMPL's informed samplers fail on an empty ellipse). A
@@ -331,11 +337,6 @@ absl::StatusOr<Route> solve(og::SimpleSetup& ss, const CostField& field, const P
   goal[0] = request.goal.x(), goal[1] = request.goal.y();
   ss.setStartAndGoalStates(start, goal);
 
-  auto ptc = ob::timedPlannerTerminationCondition(request.time_budget_s);
-  if (request.cancelled) {
-    ptc = ob::plannerOrTerminationCondition(ptc, ob::PlannerTerminationCondition(request.cancelled));
-  }
-  const auto t0 = std::chrono::steady_clock::now();
   ob::PlannerStatus status = ob::PlannerStatus::UNKNOWN;
   try {
     status = ss.solve(ptc);

@@ -368,6 +368,7 @@ grpc::Status TerrainAdvisorService::planOn(
     const std::shared_ptr<const mapping::MapSnapshot>& snapshot, double share,
     v1::PlanPathResponse* response) {
   const v1::PlanPathRequest* request = &req;
+  const auto started = std::chrono::steady_clock::now();  // the budget covers everything below
   auto kind = plannerOf(request->planner());
   if (!kind.ok()) return toGrpc(kind.status());
   if (!(request->time_budget_s() >= 0)) {
@@ -386,7 +387,8 @@ grpc::Status TerrainAdvisorService::planOn(
   auto unknown = unknownCellsOf(request->unknown_cells());
   if (!unknown.ok()) return toGrpc(unknown.status());
   cost.unknown_cells = *unknown;
-  auto field = planner::CostField::build(snapshot, cost);
+  const std::string map_key = absl::StrCat(request->snapshot(), "@", snapshot->version());
+  auto field = costFieldFor(map_key, snapshot, cost);
   if (!field.ok()) return toGrpc(field.status());
 
   planner::PlanRequest plan;
@@ -399,16 +401,22 @@ grpc::Status TerrainAdvisorService::planOn(
   const auto remaining =
       std::chrono::duration<double>(context->deadline() - std::chrono::system_clock::now()).count();
   if (remaining * share < plan.time_budget_s) plan.time_budget_s = remaining * share * 0.9;
+  // The field's build (or lookup) came out of the same budget.
+  plan.time_budget_s -=
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   if (plan.time_budget_s <= 0) {
-    return grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED,
-                        "the request deadline leaves no time to plan");
+    return grpc::Status(
+        grpc::StatusCode::DEADLINE_EXCEEDED,
+        absl::StrCat(planner::plannerName(*kind), ": the budget (",
+                     request->time_budget_s() > 0 ? request->time_budget_s()
+                                                  : options_.default_plan_seconds,
+                     " s) or the request deadline leaves no time to plan once the cost field "
+                     "is built"));
   }
   plan.cancelled = [context] { return context->IsCancelled(); };
   auto route = planner::RoadmapPlanner::supports(*kind)
-                   ? roadmapFor(absl::StrCat(request->snapshot(), "@", snapshot->version()), cost,
-                                *kind, std::move(*field))
-                         ->plan(plan)
-                   : planner::planRoute(*field, plan);
+                   ? roadmapFor(map_key, cost, *kind, *field)->plan(plan)
+                   : planner::planRoute(**field, plan);
   if (!route.ok()) return toGrpc(route.status());
 
   routeToProto(*route, snapshot->frame(), snapshot->version(), response);
@@ -416,22 +424,53 @@ grpc::Status TerrainAdvisorService::planOn(
   return grpc::Status::OK;
 }
 
+namespace {
+
+std::string costKey(const std::string& map_key, const planner::CostOptions& cost) {
+  return absl::StrCat(map_key, "/", cost.risk_weight, "/", static_cast<int>(cost.unknown_cells),
+                      "/", cost.cvar_alpha);
+}
+
+constexpr std::size_t kMaxCachedFields = 8;
+
+}  // namespace
+
+absl::StatusOr<std::shared_ptr<const planner::CostField>> TerrainAdvisorService::costFieldFor(
+    const std::string& map_key, const std::shared_ptr<const mapping::MapSnapshot>& snapshot,
+    const planner::CostOptions& cost) {
+  const std::string key = costKey(map_key, cost);
+  {
+    std::lock_guard lock(fields_mutex_);
+    if (auto it = fields_.find(key); it != fields_.end()) return it->second;
+  }
+  // Built outside the lock: other queries go on meanwhile (two may build the same one).
+  auto built = planner::CostField::build(snapshot, cost);
+  if (!built.ok()) return built.status();
+  auto field = std::make_shared<const planner::CostField>(std::move(*built));
+  std::lock_guard lock(fields_mutex_);
+  // Fields of another version of this map will not be asked for again.
+  const std::string name = map_key.substr(0, map_key.rfind('@') + 1);
+  for (auto it = fields_.begin(); it != fields_.end();) {
+    const bool same_map = it->first.rfind(name, 0) == 0;
+    const bool same_version = it->first.rfind(map_key + "/", 0) == 0;
+    it = same_map && !same_version ? fields_.erase(it) : std::next(it);
+  }
+  if (fields_.size() >= kMaxCachedFields) fields_.erase(fields_.begin());
+  fields_[key] = field;
+  return field;
+}
+
 std::shared_ptr<planner::RoadmapPlanner> TerrainAdvisorService::roadmapFor(
     const std::string& map_key, const planner::CostOptions& cost, planner::PlannerKind kind,
-    planner::CostField field) {
-  const std::string key =
-      absl::StrCat(map_key, "/", cost.risk_weight, "/", static_cast<int>(cost.unknown_cells), "/",
-                   cost.cvar_alpha, "/", static_cast<int>(kind));
+    std::shared_ptr<const planner::CostField> field) {
+  const std::string key = absl::StrCat(costKey(map_key, cost), "/", static_cast<int>(kind));
   std::lock_guard lock(roadmaps_mutex_);
   // Roadmaps of older map versions are of no further use: a plan never mixes versions.
   for (auto it = roadmaps_.begin(); it != roadmaps_.end();) {
     it = it->first.rfind(absl::StrCat(map_key, "/"), 0) == 0 ? std::next(it) : roadmaps_.erase(it);
   }
   auto& slot = roadmaps_[key];
-  if (!slot) {
-    slot = std::make_shared<planner::RoadmapPlanner>(
-        std::make_shared<const planner::CostField>(std::move(field)), kind);
-  }
+  if (!slot) slot = std::make_shared<planner::RoadmapPlanner>(std::move(field), kind);
   return slot;
 }
 

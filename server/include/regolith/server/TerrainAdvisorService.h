@@ -109,11 +109,16 @@ class TerrainAdvisorService final
   // (replay is exact) and nothing is in the map that is not on disk. Entries whose track
   // misses the map are neither stored nor fused (0 cells).
   absl::StatusOr<std::vector<int>> fuseBatch(std::vector<mapping::MapStore::Entry>& entries);
+  // The cost field of a map version under a cost setting, built on first use and kept for the
+  // next queries on that version (a 4096^2 field takes ~0.3 s to build). `map_key` names the
+  // snapshot and its version; fields of other versions of the same map are dropped.
+  absl::StatusOr<std::shared_ptr<const planner::CostField>> costFieldFor(
+      const std::string& map_key, const std::shared_ptr<const mapping::MapSnapshot>& snapshot,
+      const planner::CostOptions& cost);
   // The PRM*-family roadmap for this map version and cost setting (built on first use).
-  std::shared_ptr<planner::RoadmapPlanner> roadmapFor(const std::string& map_key,
-                                                      const planner::CostOptions& cost,
-                                                      planner::PlannerKind kind,
-                                                      planner::CostField field);
+  std::shared_ptr<planner::RoadmapPlanner> roadmapFor(
+      const std::string& map_key, const planner::CostOptions& cost, planner::PlannerKind kind,
+      std::shared_ptr<const planner::CostField> field);
   // The caller's principal (null without authentication), or UNAUTHENTICATED /
   // PERMISSION_DENIED; refusals are logged.
   absl::StatusOr<Principal*> admit(const grpc::ServerContextBase& context, Rpc rpc) const;
@@ -139,6 +144,8 @@ class TerrainAdvisorService final
   std::mutex fuse_mutex_;
   std::mutex roadmaps_mutex_;
   std::map<std::string, std::shared_ptr<planner::RoadmapPlanner>> roadmaps_;
+  std::mutex fields_mutex_;
+  std::map<std::string, std::shared_ptr<const planner::CostField>> fields_;
   // Last: destroyed first, so queued windows still fuse into a live map and store.
   std::unique_ptr<WindowBatcher> batcher_;
 };
