@@ -1,3 +1,4 @@
+#include <cmath>
 #include "regolith/classifier/ModelBundle.h"
 
 #include <yaml-cpp/yaml.h>
@@ -54,6 +55,9 @@ absl::Status ModelBundle::save(const std::string& directory) const {
   y << YAML::Key << "metrics" << YAML::Value << YAML::BeginMap;
   for (const auto& [k, v] : info_.metrics) y << YAML::Key << k << YAML::Value << v;
   y << YAML::EndMap;
+  if (info_.novelty_threshold_nats) {
+    y << YAML::Key << "novelty_threshold_nats" << YAML::Value << *info_.novelty_threshold_nats;
+  }
   y << YAML::EndMap;
   const auto yaml_path = (fs::path(directory) / kBundleFile).string();
   std::ofstream out(yaml_path);
@@ -111,6 +115,15 @@ absl::StatusOr<BundleInfo> ModelBundle::readInfo(const std::string& directory) {
   read(mean, root["normalizer"], "mean");
   read(stddev, root["normalizer"], "stddev");
   read(info.metrics, root, "metrics");
+  if (root["novelty_threshold_nats"]) {
+    double threshold = 0;
+    read(threshold, root, "novelty_threshold_nats");
+    if (status.ok() && !(std::isfinite(threshold) && threshold >= 0)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(yaml_path, ": novelty_threshold_nats must be a finite value >= 0"));
+    }
+    info.novelty_threshold_nats = threshold;
+  }
   if (!status.ok()) return status;
   const auto channels = static_cast<int>(info.input_channels.size());
   if (mean.size() != info.input_channels.size() || stddev.size() != info.input_channels.size()) {

@@ -2,8 +2,23 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <vector>
 
 namespace regolith::classifier {
+
+double noveltyThreshold(const Prediction& known_terrain, double false_alarm) {
+  const auto n = known_terrain.predictive_entropy.size();
+  if (n == 0) return std::numeric_limits<double>::infinity();
+  std::vector<float> h(known_terrain.predictive_entropy.data(),
+                       known_terrain.predictive_entropy.data() + n);
+  // The smallest entropy with at most false_alarm of the windows above it.
+  const auto keep = static_cast<std::size_t>(
+      std::ceil((1.0 - std::clamp(false_alarm, 0.0, 1.0)) * static_cast<double>(n)));
+  const std::size_t k = std::min<std::size_t>(n - 1, keep == 0 ? 0 : keep - 1);
+  std::nth_element(h.begin(), h.begin() + static_cast<std::ptrdiff_t>(k), h.end());
+  return h[k];
+}
 
 float entropy(const float* p, int classes) {
   double h = 0;

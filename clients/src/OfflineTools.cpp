@@ -211,6 +211,15 @@ absl::StatusOr<TrainResult> train(const TrainCommand& c, std::ostream& progress)
   result.test_windows = static_cast<std::size_t>(l.parts.test.count);
 
   auto info = bundleInfo(c, l, model->spec(), result.test, *report);
+  // Novel terrain: above the entropy that only 5 % of validation windows (known terrain,
+  // never used to fit weights) exceed.
+  if (l.parts.validation.count > 0) {
+    auto validation = model->predict(l.parts.validation);
+    if (!validation.ok()) return validation.status();
+    info.novelty_threshold_nats = classifier::noveltyThreshold(*validation, 0.05);
+    progress << absl::StrFormat("  novelty threshold %.4f nats (95th percentile of validation)\n",
+                                *info.novelty_threshold_nats);
+  }
   classifier::ModelBundle bundle(std::move(info), std::move(*model));
   if (auto s = bundle.save(c.out_dir); !s.ok()) return s;
   return result;
@@ -295,6 +304,7 @@ absl::StatusOr<EvalResult> evaluate(const std::string& model_dir, const std::str
   result.metrics = classifier::computeMetrics(*prediction, loaded->parts.test.labels,
                                               static_cast<int>(info.class_names.size()));
   result.class_names = info.class_names;
+  result.novelty_threshold_nats = info.novelty_threshold_nats;
   result.windows.prediction = std::move(*prediction);
   result.windows.labels = loaded->parts.test.labels;
   const auto span = info.windows.span();

@@ -39,6 +39,10 @@ absl::Status writePredictions(const std::string& path, const EvalResult& result)
   for (const auto& c : names) header.push_back("p_" + c);
   for (const char* h : {"predictive_entropy_nats", "expected_entropy_nats", "mutual_information_nats"})
     header.emplace_back(h);
+  // Only bundles with a novelty threshold flag windows.
+  const auto& threshold = result.novelty_threshold_nats;
+  if (threshold) header.emplace_back("novel");
+  const auto novel = [&](int i) { return static_cast<double>(p.predictive_entropy(i)) > *threshold; };
   if (csv && !writeCsvRow(f, header)) return cannot();
   const auto className = [&](int k) {
     return k >= 0 && k < static_cast<int>(names.size()) ? names[static_cast<std::size_t>(k)]
@@ -56,6 +60,7 @@ absl::Status writePredictions(const std::string& path, const EvalResult& result)
       row.push_back(absl::StrCat(p.predictive_entropy(i)));
       row.push_back(absl::StrCat(p.expected_entropy(i)));
       row.push_back(absl::StrCat(p.mutual_information(i)));
+      if (threshold) row.push_back(novel(i) ? "true" : "false");
       if (!writeCsvRow(f, row)) return cannot();
     } else {
       nlohmann::ordered_json j = {
@@ -68,6 +73,7 @@ absl::Status writePredictions(const std::string& path, const EvalResult& result)
       j["predictive_entropy_nats"] = p.predictive_entropy(i);
       j["expected_entropy_nats"] = p.expected_entropy(i);
       j["mutual_information_nats"] = p.mutual_information(i);
+      if (threshold) j["novel"] = novel(i);
       const std::string line = j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
       if (std::fwrite(line.data(), 1, line.size(), f) != line.size()) return cannot();
     }

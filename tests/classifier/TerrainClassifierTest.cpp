@@ -137,10 +137,13 @@ TEST(ModelBundle, RoundTripsAndGivesIdenticalDeterministicOutputs) {
   info.windows = {64, 16};
   info.normalizer = Normalizer({0.5f, 0, 0}, {2, 1, 1});
   info.metrics = {{"test_accuracy", 0.5}};
+  info.novelty_threshold_nats = 0.375;
   ModelBundle bundle(info, std::move(*model));
   ASSERT_TRUE(bundle.save(dir.string()).ok());
   auto loaded = ModelBundle::load(dir.string());
   ASSERT_TRUE(loaded.ok()) << loaded.status();
+  ASSERT_TRUE(loaded->info().novelty_threshold_nats.has_value());
+  EXPECT_DOUBLE_EQ(*loaded->info().novelty_threshold_nats, 0.375);
   EXPECT_EQ(loaded->info().input_channels, info.input_channels);
   EXPECT_EQ(loaded->info().normalizer.mean(), info.normalizer.mean());
   EXPECT_DOUBLE_EQ(loaded->info().metrics.at("test_accuracy"), 0.5);

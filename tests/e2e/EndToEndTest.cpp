@@ -86,8 +86,15 @@ TEST_F(EndToEnd, StreamsEstimatesUpdatesTheMapAndPlansARoute) {
   // (N - 400) / 100 + 1 windows of 400 samples, step 100.
   const auto expected = static_cast<std::size_t>((mission_->sampleCount() - 400) / 100 + 1);
   ASSERT_EQ(estimates->size(), expected);
+  // The bundle carries a novelty threshold from training; each estimate is flagged by it.
+  ASSERT_TRUE(info_before->model().has_novelty_threshold());
+  const double threshold = info_before->model().novelty_threshold_nats();
+  EXPECT_GT(threshold, 0);
+  std::size_t novel = 0;
   for (std::size_t i = 0; i < estimates->size(); ++i) {
     const auto& e = (*estimates)[i];
+    EXPECT_EQ(e.novel(), e.predictive_entropy_nats() > threshold) << i;
+    novel += e.novel();
     EXPECT_EQ(e.window_index(), i);
     EXPECT_EQ(e.rover_id(), "rover-a");
     ASSERT_EQ(e.class_probabilities_size(), 2);
@@ -97,6 +104,7 @@ TEST_F(EndToEnd, StreamsEstimatesUpdatesTheMapAndPlansARoute) {
     EXPECT_NEAR(static_cast<double>(e.span().end_ns() - e.span().start_ns()), 399 * 1e7, 1e3);
   }
   EXPECT_GT((*estimates)[estimates->size() / 2].fused_cells(), 0u);
+  EXPECT_LT(novel, estimates->size()) << "the mission drives known terrain";
 
   auto info_after = client_->info();
   ASSERT_TRUE(info_after.ok());

@@ -245,15 +245,17 @@ TEST_F(Scripting, EvalWritesOneRowPerTestWindow) {
   std::getline(rows, line);
   EXPECT_EQ(line,
             "\"recording\",\"start_ns\",\"end_ns\",\"label\",\"predicted\",\"p_rock\",\"p_sand\","
-            "\"predictive_entropy_nats\",\"expected_entropy_nats\",\"mutual_information_nats\"");
+            "\"predictive_entropy_nats\",\"expected_entropy_nats\",\"mutual_information_nats\","
+            "\"novel\"");
   std::size_t csv_rows = 0;
   while (std::getline(rows, line)) ++csv_rows;
   EXPECT_EQ(csv_rows, windows);
   std::istringstream objects(slurp(jsonl));
-  std::size_t correct = 0, n = 0;
+  std::size_t correct = 0, n = 0, novel = 0;
   while (std::getline(objects, line)) {
     const auto j = nlohmann::json::parse(line);
     ++n;
+    novel += j["novel"].get<bool>();
     EXPECT_NEAR(j["p_rock"].get<double>() + j["p_sand"].get<double>(), 1.0, 1e-4);
     EXPECT_GT(j["end_ns"].get<std::int64_t>(), j["start_ns"].get<std::int64_t>());
     EXPECT_GE(j["mutual_information_nats"].get<double>(), -1e-6);
@@ -261,6 +263,7 @@ TEST_F(Scripting, EvalWritesOneRowPerTestWindow) {
     correct += j["label"] == j["predicted"];
   }
   EXPECT_EQ(n, windows);
+  EXPECT_LT(novel, n) << "the threshold is the validation's 95th percentile";
   // The rows are the metrics' windows: their accuracy is the reported one.
   EXPECT_NEAR(static_cast<double>(correct) / n, metrics["accuracy"].get<double>(), 1e-9);
 }

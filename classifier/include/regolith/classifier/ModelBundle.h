@@ -29,6 +29,10 @@ struct BundleInfo {
   WindowSpec windows;
   Normalizer normalizer;
   std::map<std::string, double> metrics;
+  // Predictive entropy [nats] above which a window counts as novel terrain (see
+  // noveltyThreshold); none in bundles trained before it existed, whose estimates are never
+  // flagged.
+  std::optional<double> novelty_threshold_nats;
 };
 
 class ModelBundle {

@@ -24,6 +24,11 @@ struct Prediction {
 // Entropy of a probability vector [nats]; 0 log 0 = 0.
 float entropy(const float* p, int classes);
 
+// The predictive entropy [nats] above which a window counts as novel terrain: the
+// (1 - false_alarm) quantile of the entropies of windows of known terrain (a validation set),
+// so about `false_alarm` of such windows are flagged. 0 windows: +inf (nothing flagged).
+double noveltyThreshold(const Prediction& known_terrain, double false_alarm = 0.05);
+
 // Builds a Prediction from per-pass probabilities laid out [passes, windows, classes].
 Prediction summarisePasses(const float* pass_probabilities, int passes, int windows, int classes);
 

@@ -2,6 +2,7 @@
 // The offline halves of the CLI: simulate logs, train and evaluate model bundles.
 
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <ostream>
 #include <string>
 #include <vector>
@@ -103,6 +104,7 @@ struct EvalResult {
   std::vector<std::string> class_names;  // the bundle's
   EvaluatedWindows windows;              // the test part's predictions, for reports
   std::vector<WindowOrigin> origins;     // where each test window comes from, same order
+  std::optional<double> novelty_threshold_nats;  // the bundle's, if it has one
 };
 
 absl::StatusOr<EvalResult> evaluate(const std::string& model_dir, const std::string& data,

@@ -2,7 +2,8 @@
 // `regolith eval --predictions FILE`: one row per test window, so users compute their own
 // metrics. Columns: recording, start_ns, end_ns (the window's span in the log's clock),
 // label and predicted (class names), p_<class> for every class (mean over the passes),
-// predictive_entropy_nats, expected_entropy_nats, mutual_information_nats.
+// predictive_entropy_nats, expected_entropy_nats, mutual_information_nats, and `novel`
+// (entropy above the bundle's novelty threshold) for bundles that have one.
 // FILE ending in .csv: CSV with a header (RFC 4180 quoting, by libcsv); otherwise JSON Lines,
 // one object per window with the same keys.
 
