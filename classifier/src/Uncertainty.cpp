@@ -7,6 +7,26 @@
 
 namespace regolith::classifier {
 
+Prediction selectWindows(const Prediction& p, const std::vector<int>& windows) {
+  Prediction out;
+  const auto n = static_cast<Eigen::Index>(windows.size());
+  out.mc_samples = p.mc_samples;
+  out.mean_probabilities.resize(n, p.mean_probabilities.cols());
+  out.predictive_entropy.resize(n);
+  out.expected_entropy.resize(n);
+  out.mutual_information.resize(n);
+  out.pass_spread.resize(p.pass_spread.size() > 0 ? n : 0);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const int w = windows[static_cast<std::size_t>(i)];
+    out.mean_probabilities.row(i) = p.mean_probabilities.row(w);
+    out.predictive_entropy[i] = p.predictive_entropy[w];
+    out.expected_entropy[i] = p.expected_entropy[w];
+    out.mutual_information[i] = p.mutual_information[w];
+    if (out.pass_spread.size() > 0) out.pass_spread[i] = p.pass_spread[w];
+  }
+  return out;
+}
+
 double noveltyThreshold(const Prediction& known_terrain, double false_alarm) {
   const auto n = known_terrain.predictive_entropy.size();
   if (n == 0) return std::numeric_limits<double>::infinity();

@@ -289,9 +289,18 @@ absl::StatusOr<EvalResult> evaluate(const std::string& model_dir, const std::str
   auto loaded =
       loadParts(data, root, "", &info.input_channels, info.windows, split, info.normalizer);
   if (!loaded.ok()) return loaded.status();
-  if (loaded->dataset.class_names != info.class_names) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("the dataset's classes differ from the model's (", model_dir, ")"));
+  // Every class of the model must be in the dataset; the dataset's others are unseen terrain.
+  const auto& names = loaded->dataset.class_names;
+  std::vector<int> to_model(names.size(), -1);
+  for (std::size_t d = 0; d < names.size(); ++d) {
+    const auto it = std::find(info.class_names.begin(), info.class_names.end(), names[d]);
+    if (it != info.class_names.end()) to_model[d] = static_cast<int>(it - info.class_names.begin());
+  }
+  for (const auto& c : info.class_names) {
+    if (std::find(names.begin(), names.end(), c) == names.end()) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "the model's class '", c, "' is not in the dataset (", model_dir, ")"));
+    }
   }
   if (std::abs(loaded->spec.rate_hz - info.sample_rate_hz) > 1e-9) {
     return absl::FailedPreconditionError(absl::StrCat("the dataset's rate ", loaded->spec.rate_hz,
@@ -301,12 +310,39 @@ absl::StatusOr<EvalResult> evaluate(const std::string& model_dir, const std::str
   auto prediction = bundle->classifier().predict(loaded->parts.test);
   if (!prediction.ok()) return prediction.status();
   EvalResult result;
-  result.metrics = classifier::computeMetrics(*prediction, loaded->parts.test.labels,
-                                              static_cast<int>(info.class_names.size()));
   result.class_names = info.class_names;
   result.novelty_threshold_nats = info.novelty_threshold_nats;
-  result.windows.prediction = std::move(*prediction);
-  result.windows.labels = loaded->parts.test.labels;
+  std::vector<int> known;
+  std::vector<bool> unseen_flags;
+  for (std::size_t i = 0; i < loaded->parts.test.labels.size(); ++i) {
+    const int d = loaded->parts.test.labels[i];
+    result.labels.push_back(names[static_cast<std::size_t>(d)]);
+    unseen_flags.push_back(to_model[static_cast<std::size_t>(d)] < 0);
+    if (to_model[static_cast<std::size_t>(d)] >= 0) {
+      known.push_back(static_cast<int>(i));
+      result.windows.labels.push_back(to_model[static_cast<std::size_t>(d)]);
+    }
+  }
+  if (known.empty()) {
+    return absl::FailedPreconditionError("the test part holds no window of the model's classes");
+  }
+  result.windows.prediction = classifier::selectWindows(*prediction, known);
+  result.metrics = classifier::computeMetrics(result.windows.prediction, result.windows.labels,
+                                              static_cast<int>(info.class_names.size()));
+  if (known.size() < unseen_flags.size()) {
+    UnseenTerrain u;
+    for (std::size_t d = 0; d < names.size(); ++d) {
+      if (to_model[d] < 0) u.classes.push_back(names[d]);
+    }
+    u.windows = static_cast<int>(unseen_flags.size() - known.size());
+    const auto& h = prediction->predictive_entropy;
+    const auto& mi = prediction->mutual_information;
+    u.auroc_entropy = classifier::auroc(std::vector<float>(h.data(), h.data() + h.size()), unseen_flags);
+    u.auroc_mutual_information =
+        classifier::auroc(std::vector<float>(mi.data(), mi.data() + mi.size()), unseen_flags);
+    result.unseen = u;
+  }
+  result.all = std::move(*prediction);
   const auto span = info.windows.span();
   for (const auto& w : loaded->parts.test_windows) {
     const auto& rec = loaded->dataset.recordings[w.recording];
@@ -314,6 +350,13 @@ absl::StatusOr<EvalResult> evaluate(const std::string& model_dir, const std::str
                               rec.time_ns[static_cast<std::size_t>(w.start + span - 1)]});
   }
   return result;
+}
+
+nlohmann::json unseenJson(const UnseenTerrain& u) {
+  return {{"classes", u.classes},
+          {"windows", u.windows},
+          {"auroc_entropy", u.auroc_entropy},
+          {"auroc_mutual_information", u.auroc_mutual_information}};
 }
 
 absl::StatusOr<nlohmann::json> summariseDataset(const std::string& data, const std::string& root,

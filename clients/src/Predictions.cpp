@@ -32,7 +32,7 @@ absl::Status writePredictions(const std::string& path, const EvalResult& result)
   std::unique_ptr<std::FILE, FileCloser> file(std::fopen(path.c_str(), "w"));
   if (!file) return cannot();
   std::FILE* f = file.get();
-  const auto& p = result.windows.prediction;
+  const auto& p = result.all;
   const auto& names = result.class_names;
   const bool csv = absl::EndsWithIgnoreCase(path, ".csv");
   std::vector<std::string> header = {"recording", "start_ns", "end_ns", "label", "predicted"};
@@ -53,7 +53,7 @@ absl::Status writePredictions(const std::string& path, const EvalResult& result)
     if (csv) {
       std::vector<std::string> row = {origin.recording, absl::StrCat(origin.start_ns),
                                       absl::StrCat(origin.end_ns),
-                                      className(result.windows.labels[static_cast<std::size_t>(i)]),
+                                      result.labels[static_cast<std::size_t>(i)],
                                       className(p.predictedClass(i))};
       for (Eigen::Index k = 0; k < p.mean_probabilities.cols(); ++k)
         row.push_back(absl::StrCat(p.mean_probabilities(i, k)));
@@ -66,7 +66,7 @@ absl::Status writePredictions(const std::string& path, const EvalResult& result)
       nlohmann::ordered_json j = {
           {"recording", origin.recording}, {"start_ns", origin.start_ns},
           {"end_ns", origin.end_ns},
-          {"label", className(result.windows.labels[static_cast<std::size_t>(i)])},
+          {"label", result.labels[static_cast<std::size_t>(i)]},
           {"predicted", className(p.predictedClass(i))}};
       for (Eigen::Index k = 0; k < p.mean_probabilities.cols(); ++k)
         j["p_" + names[static_cast<std::size_t>(k)]] = p.mean_probabilities(i, k);

@@ -9,6 +9,7 @@
 #include "FleetCommands.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
 #include "absl/time/time.h"
 #include "regolith/classifier/Dataset.h"
 #include "regolith/classifier/LabelledCsv.h"
@@ -530,7 +531,16 @@ int main(int argc, char** argv) {
         return report(s, "eval");
     }
     regolith::clients::printMetrics(std::cout, m->metrics, m->class_names);
-    writeJson(json_path, regolith::clients::metricsJson(m->metrics, m->class_names));
+    auto j = regolith::clients::metricsJson(m->metrics, m->class_names);
+    if (m->unseen) {
+      const auto& u = *m->unseen;
+      std::cout << absl::StrFormat(
+          "  unseen terrain (%s): %d windows, AUROC(entropy -> unseen) %.3f, AUROC(MI -> "
+          "unseen) %.3f\n",
+          absl::StrJoin(u.classes, ", "), u.windows, u.auroc_entropy, u.auroc_mutual_information);
+      j["unseen_terrain"] = regolith::clients::unseenJson(u);
+    }
+    writeJson(json_path, j);
     if (!report_path.empty()) {
       std::ofstream html(report_path);
       html << regolith::clients::evalReportHtml("Regolith evaluation: " + model_dir, m->metrics,

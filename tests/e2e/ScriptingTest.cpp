@@ -268,6 +268,39 @@ TEST_F(Scripting, EvalWritesOneRowPerTestWindow) {
   EXPECT_NEAR(static_cast<double>(correct) / n, metrics["accuracy"].get<double>(), 1e-9);
 }
 
+TEST_F(Scripting, EvalOnUnseenClassesScoresThemAsNovelTerrain) {
+  // A site with gravel, which the model never saw: its windows are unseen terrain.
+  const auto gravel = *dir_ / "gravel";
+  auto r = run(cli() + " simulate --out " + gravel.string() +
+               " --traverses 2 --waypoints 3 --width 60 --height 60 --gravel 0.5 --seed 5");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto predictions = *dir_ / "gravel.jsonl";
+  r = run(cli() + " eval --model " + (*dir_ / "models" / "cnn").string() + " --data " +
+          (gravel / "logs").string() + " --json - --predictions " + predictions.string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  ASSERT_TRUE(j.contains("unseen_terrain")) << r.out;
+  const auto& u = j["unseen_terrain"];
+  EXPECT_EQ(u["classes"], nlohmann::json::array({"gravel"}));
+  EXPECT_GT(u["windows"].get<int>(), 0);
+  for (const char* k : {"auroc_entropy", "auroc_mutual_information"}) {
+    EXPECT_GE(u[k].get<double>(), 0.0);
+    EXPECT_LE(u[k].get<double>(), 1.0);
+  }
+  // The metrics cover the known windows only; the rows cover all, gravel kept by name.
+  std::istringstream rows(slurp(predictions));
+  std::string line;
+  int gravel_rows = 0, all_rows = 0;
+  while (std::getline(rows, line)) {
+    const auto row = nlohmann::json::parse(line);
+    ++all_rows;
+    gravel_rows += row["label"] == "gravel";
+    EXPECT_NE(row["predicted"], "gravel");
+  }
+  EXPECT_EQ(gravel_rows, u["windows"].get<int>());
+  EXPECT_EQ(all_rows, j["windows"].get<int>() + gravel_rows);
+}
+
 TEST_F(Scripting, JsonLogsLeaveStdoutToJsonLines) {
   // SIGTERM after a few seconds: the server starts, logs, stops gracefully.
   auto r = run("timeout -s TERM 6 " + std::string(REGOLITH_SERVER_BINARY) + " --model " +

@@ -3,6 +3,7 @@
 // H(mean p), expected entropy mean H(p) and mutual information H(mean p) - mean H(p) [nats].
 
 #include <Eigen/Core>
+#include <vector>
 
 namespace regolith::classifier {
 
@@ -28,6 +29,9 @@ float entropy(const float* p, int classes);
 // (1 - false_alarm) quantile of the entropies of windows of known terrain (a validation set),
 // so about `false_alarm` of such windows are flagged. 0 windows: +inf (nothing flagged).
 double noveltyThreshold(const Prediction& known_terrain, double false_alarm = 0.05);
+
+// The given windows' rows of a prediction, in that order.
+Prediction selectWindows(const Prediction& prediction, const std::vector<int>& windows);
 
 // Builds a Prediction from per-pass probabilities laid out [passes, windows, classes].
 Prediction summarisePasses(const float* pass_probabilities, int passes, int windows, int classes);

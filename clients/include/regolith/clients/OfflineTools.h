@@ -99,13 +99,28 @@ struct WindowOrigin {
   std::int64_t start_ns = 0, end_ns = 0;  // first and last sample of the window's span
 };
 
-struct EvalResult {
-  classifier::ClassificationMetrics metrics;
-  std::vector<std::string> class_names;  // the bundle's
-  EvaluatedWindows windows;              // the test part's predictions, for reports
-  std::vector<WindowOrigin> origins;     // where each test window comes from, same order
-  std::optional<double> novelty_threshold_nats;  // the bundle's, if it has one
+// A dataset may hold classes the model was never trained on: their test windows are unseen
+// terrain, scored apart (how well entropy and MI tell them from known terrain); the metrics
+// cover the windows of the model's own classes.
+struct UnseenTerrain {
+  std::vector<std::string> classes;  // the dataset's classes the model does not know
+  int windows = 0;
+  double auroc_entropy = 0.5, auroc_mutual_information = 0.5;  // unseen vs known windows
 };
+
+struct EvalResult {
+  classifier::ClassificationMetrics metrics;  // over the windows of known terrain
+  std::vector<std::string> class_names;       // the bundle's
+  EvaluatedWindows windows;                   // the known-terrain windows, for reports
+  // Every test window, in one order: its prediction, true class (by the dataset's name) and
+  // where it comes from.
+  classifier::Prediction all;
+  std::vector<std::string> labels;
+  std::vector<WindowOrigin> origins;
+  std::optional<double> novelty_threshold_nats;  // the bundle's, if it has one
+  std::optional<UnseenTerrain> unseen;           // when the dataset has classes the model lacks
+};
+nlohmann::json unseenJson(const UnseenTerrain& unseen);
 
 absl::StatusOr<EvalResult> evaluate(const std::string& model_dir, const std::string& data,
                                     const std::string& root, const classifier::SplitOptions& split);
