@@ -365,8 +365,9 @@ def run_attacks(a, results, server, port, work, model, data_dir, tokens, log_pat
             "RESOURCE_EXHAUSTED")
     # Auth on the stream.
     hostile("no token", [valid], "UNAUTHENTICATED", token="")
-    # gRPC itself refuses metadata over its 8 KiB default, before any handler runs.
-    hostile("8 KiB bogus token", [valid], ["UNAUTHENTICATED", "RESOURCE_EXHAUSTED"],
+    # gRPC itself refuses metadata over its 8 KiB default, before any handler runs, and may
+    # drop that connection before the client has read the status (UNAVAILABLE, broken pipe).
+    hostile("8 KiB bogus token", [valid], ["UNAUTHENTICATED", "RESOURCE_EXHAUSTED", "UNAVAILABLE"],
             token="Bearer " + "z" * 8192)
     hostile("bogus token", [valid], "UNAUTHENTICATED", token="Bearer not-a-token")
     hostile("operator token streaming", [valid], "PERMISSION_DENIED", token="operator")
