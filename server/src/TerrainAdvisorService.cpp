@@ -368,7 +368,6 @@ grpc::Status TerrainAdvisorService::planOn(
     const std::shared_ptr<const mapping::MapSnapshot>& snapshot, double share,
     v1::PlanPathResponse* response) {
   const v1::PlanPathRequest* request = &req;
-  const auto started = std::chrono::steady_clock::now();  // the budget covers everything below
   auto kind = plannerOf(request->planner());
   if (!kind.ok()) return toGrpc(kind.status());
   if (!(request->time_budget_s() >= 0)) {
@@ -401,17 +400,10 @@ grpc::Status TerrainAdvisorService::planOn(
   const auto remaining =
       std::chrono::duration<double>(context->deadline() - std::chrono::system_clock::now()).count();
   if (remaining * share < plan.time_budget_s) plan.time_budget_s = remaining * share * 0.9;
-  // The field's build (or lookup) came out of the same budget.
-  plan.time_budget_s -=
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   if (plan.time_budget_s <= 0) {
-    return grpc::Status(
-        grpc::StatusCode::DEADLINE_EXCEEDED,
-        absl::StrCat(planner::plannerName(*kind), ": the budget (",
-                     request->time_budget_s() > 0 ? request->time_budget_s()
-                                                  : options_.default_plan_seconds,
-                     " s) or the request deadline leaves no time to plan once the cost field "
-                     "is built"));
+    return grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED,
+                        absl::StrCat(planner::plannerName(*kind),
+                                     ": the request deadline leaves no time to plan"));
   }
   plan.cancelled = [context] { return context->IsCancelled(); };
   auto route = planner::RoadmapPlanner::supports(*kind)
