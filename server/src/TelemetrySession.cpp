@@ -225,7 +225,10 @@ absl::Status TelemetrySession::validate(const v1::TelemetryChunk& chunk,
     const std::int64_t joints =
         chunk.joints_size() > 0 ? chunk.joints(chunk.joints_size() - 1).time_ns() : last_joint_ns_;
     if (imu != INT64_MIN || joints != INT64_MIN) {
-      std::int64_t start = first_sample_ns_;
+      // The earliest first sample of the streams begun so far.
+      std::int64_t start = first_imu_ns_ == INT64_MIN   ? first_joint_ns_
+                           : first_joint_ns_ == INT64_MIN ? first_imu_ns_
+                                                          : std::min(first_imu_ns_, first_joint_ns_);
       if (start == INT64_MIN) {  // this is the stream's first data
         start = INT64_MAX;
         if (chunk.imu_size() > 0) start = std::min(start, chunk.imu(0).time_ns());
@@ -293,12 +296,6 @@ absl::StatusOr<std::vector<CutWindow>> TelemetrySession::ingest(
     poses_.emplace_back(p.time_ns(), Eigen::Vector3d(p.x_m(), p.y_m(), p.z_m()));
     if (poses_.size() > kMaxPoses) poses_.pop_front();
     last_pose_ns_ = p.time_ns();
-  }
-  if (first_sample_ns_ == INT64_MIN) {
-    if (chunk.imu_size() > 0) first_sample_ns_ = chunk.imu(0).time_ns();
-    if (chunk.joints_size() > 0)
-      first_sample_ns_ = std::min(first_sample_ns_ == INT64_MIN ? INT64_MAX : first_sample_ns_,
-                                  chunk.joints(0).time_ns());
   }
   if (first_imu_ns_ == INT64_MIN && chunk.imu_size() > 0) first_imu_ns_ = chunk.imu(0).time_ns();
   if (first_joint_ns_ == INT64_MIN && chunk.joints_size() > 0)

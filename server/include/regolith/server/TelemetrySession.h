@@ -83,8 +83,7 @@ class TelemetrySession {
   std::string rover_id_;
   std::uint64_t last_sequence_ = 0;
   std::int64_t last_imu_ns_ = INT64_MIN, last_joint_ns_ = INT64_MIN, last_pose_ns_ = INT64_MIN;
-  std::int64_t first_sample_ns_ = INT64_MIN;  // of IMU or joints, whichever came first
-  std::int64_t first_imu_ns_ = INT64_MIN, first_joint_ns_ = INT64_MIN;
+  std::int64_t first_imu_ns_ = INT64_MIN, first_joint_ns_ = INT64_MIN;  // each stream's first
   std::deque<std::int64_t> frame_times_;
   std::deque<std::vector<float>> frames_;  // model channels per aligned frame
   std::deque<std::pair<std::int64_t, Eigen::Vector3d>> poses_;
