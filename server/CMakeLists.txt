@@ -8,6 +8,7 @@ add_library(regolith_server STATIC
   src/ServiceMetrics.cpp
   src/WindowBatcher.cpp
   src/YamlConfig.cpp
+  src/TelemetryChecks.cpp
   src/TelemetrySession.cpp
   src/TelemetryStream.cpp
   src/TerrainAdvisorService.cpp)

@@ -11,69 +11,14 @@ namespace regolith::server {
 namespace {
 
 constexpr std::size_t kImuStream = 0;
-
-bool finite(double v) { return std::isfinite(v); }
-
-// A gap this long means an outage: interpolating across it would invent samples (and, for an
-// absurd timestamp, billions of them).
-constexpr std::int64_t kMaxSampleGapNs = 5'000'000'000;
-// How far one input stream may run ahead of the other.
-constexpr std::int64_t kMaxStreamSkewNs = 5'000'000'000;
 // Poses kept for windows still to come; older ones are of no use.
 constexpr std::size_t kMaxPoses = 20'000;
-
-// a - b without overflow (saturated): timestamps come from outside.
-std::int64_t difference(std::int64_t a, std::int64_t b) {
-  std::int64_t d = 0;
-  if (__builtin_sub_overflow(a, b, &d)) return a > b ? INT64_MAX : INT64_MIN;
-  return d;
-}
-
-std::string gapText(std::int64_t ns) {
-  return ns > 1'000'000'000'000 ? absl::StrCat(ns / 1'000'000'000, " s")
-                                : absl::StrCat(static_cast<double>(ns) * 1e-9, " s");
-}
-
-absl::Status invalid(const std::string& field, const std::string& what) {
-  return absl::InvalidArgumentError(absl::StrCat(field, ": ", what));
-}
 
 }  // namespace
 
 TelemetrySession::TelemetrySession(std::string map_frame, StreamLimits limits,
                                    FootprintModel footprint)
     : map_frame_(std::move(map_frame)), limits_(limits), footprint_(footprint) {}
-
-namespace {
-
-absl::Status exhausted(const std::string& what, const std::string& flag) {
-  return absl::ResourceExhaustedError(absl::StrCat(what, " (server flag ", flag, ")"));
-}
-
-absl::Status checkTime(const std::string& field, std::int64_t t) {
-  if (t > kMaxAbsTimestampNs || t < -kMaxAbsTimestampNs) {
-    return invalid(field, absl::StrCat(t, " ns is beyond +-2^62 ns (146 years from the epoch)"));
-  }
-  return absl::OkStatus();
-}
-
-// A rover id is stored with every estimate and written to logs: short, and no control bytes.
-absl::Status checkRoverId(const std::string& id, int max_bytes) {
-  if (static_cast<int>(id.size()) > max_bytes) {
-    return exhausted(absl::StrCat("rover_id: ", id.size(), " bytes, over the limit of ", max_bytes),
-                     "--max-rover-id-bytes");
-  }
-  for (std::size_t i = 0; i < id.size(); ++i) {
-    const auto c = static_cast<unsigned char>(id[i]);
-    if (c < 0x20 || c == 0x7f) {
-      return invalid("rover_id", absl::StrCat("control character 0x", absl::Hex(c, absl::kZeroPad2),
-                                              " at byte ", i));
-    }
-  }
-  return absl::OkStatus();
-}
-
-}  // namespace
 
 void TelemetrySession::adopt(std::shared_ptr<const ActiveModel> model) {
   const bool same_layout =
@@ -93,194 +38,6 @@ void TelemetrySession::adopt(std::shared_ptr<const ActiveModel> model) {
     first_window_done_ = false;
   }
   model_ = std::move(model);
-}
-
-absl::Status TelemetrySession::validate(const v1::TelemetryChunk& chunk,
-                                        const ModelInputs& inputs) const {
-  if (rover_id_.empty() && chunk.rover_id().empty())
-    return invalid("rover_id", "required on the first chunk");
-  if (auto s = checkRoverId(chunk.rover_id(), limits_.max_rover_id_bytes); !s.ok()) return s;
-  if (!rover_id_.empty() && !chunk.rover_id().empty() && chunk.rover_id() != rover_id_) {
-    return invalid("rover_id",
-                   absl::StrCat("changed from '", rover_id_, "' to '", chunk.rover_id(), "'"));
-  }
-  if (!chunk.frame().empty() && chunk.frame() != map_frame_) {
-    return invalid("frame",
-                   absl::StrCat("'", chunk.frame(), "' is not the map frame '", map_frame_, "'"));
-  }
-  if (chunk.sequence() != 0 && last_sequence_ != 0 && chunk.sequence() != last_sequence_ + 1) {
-    return invalid("sequence", absl::StrCat(chunk.sequence(), " does not follow ", last_sequence_));
-  }
-  std::int64_t last = last_imu_ns_;
-  for (int i = 0; i < chunk.imu_size(); ++i) {
-    const auto& s = chunk.imu(i);
-    const std::string f = absl::StrCat("imu[", i, "]");
-    if (auto st = checkTime(f + ".time_ns", s.time_ns()); !st.ok()) return st;
-    if (s.time_ns() <= last) {
-      return invalid(
-          f + ".time_ns",
-          absl::StrCat(s.time_ns(), " is not after the previous IMU sample (", last, ")"));
-    }
-    if (last != INT64_MIN && difference(s.time_ns(), last) > kMaxSampleGapNs) {
-      return invalid(f + ".time_ns", absl::StrCat(gapText(difference(s.time_ns(), last)),
-                                                  " after the "
-                                                  "previous IMU sample; start a new stream"));
-    }
-    last = s.time_ns();
-    const std::pair<const char*, double> values[] = {
-        {"angular_velocity_x_rad_s", s.angular_velocity_x_rad_s()},
-        {"angular_velocity_y_rad_s", s.angular_velocity_y_rad_s()},
-        {"angular_velocity_z_rad_s", s.angular_velocity_z_rad_s()},
-        {"linear_acceleration_x_m_s2", s.linear_acceleration_x_m_s2()},
-        {"linear_acceleration_y_m_s2", s.linear_acceleration_y_m_s2()},
-        {"linear_acceleration_z_m_s2", s.linear_acceleration_z_m_s2()}};
-    for (const auto& [name, v] : values) {
-      if (!finite(v)) return invalid(absl::StrCat(f, ".", name), "not a finite number");
-    }
-  }
-  last = last_joint_ns_;
-  for (int i = 0; i < chunk.joints_size(); ++i) {
-    const auto& s = chunk.joints(i);
-    const std::string f = absl::StrCat("joints[", i, "]");
-    if (auto st = checkTime(f + ".time_ns", s.time_ns()); !st.ok()) return st;
-    if (s.time_ns() <= last) {
-      return invalid(
-          f + ".time_ns",
-          absl::StrCat(s.time_ns(), " is not after the previous joint sample (", last, ")"));
-    }
-    if (last != INT64_MIN && difference(s.time_ns(), last) > kMaxSampleGapNs) {
-      return invalid(f + ".time_ns", absl::StrCat(gapText(difference(s.time_ns(), last)),
-                                                  " after the "
-                                                  "previous joint sample; start a new stream"));
-    }
-    last = s.time_ns();
-    if (inputs.needs_joints && s.wheels_size() != inputs.wheels) {
-      return invalid(f + ".wheels",
-                     absl::StrCat("expected ", inputs.wheels, " wheels, got ", s.wheels_size()));
-    }
-    for (int w = 0; w < s.wheels_size(); ++w) {
-      const auto& ws = s.wheels(w);
-      if (!finite(ws.speed_rad_s()) || !finite(ws.acceleration_rad_s2()) ||
-          !finite(ws.effort_nm())) {
-        return invalid(absl::StrCat(f, ".wheels[", w, "]"),
-                       "speed, acceleration and effort must be finite");
-      }
-    }
-  }
-  last = last_pose_ns_;
-  std::optional<Eigen::Vector3d> previous;
-  if (!poses_.empty()) previous = poses_.back().second;
-  for (int i = 0; i < chunk.poses_size(); ++i) {
-    const auto& p = chunk.poses(i);
-    const std::string f = absl::StrCat("poses[", i, "]");
-    if (auto st = checkTime(f + ".time_ns", p.time_ns()); !st.ok()) return st;
-    if (p.time_ns() <= last) {
-      return invalid(f + ".time_ns",
-                     absl::StrCat(p.time_ns(), " is not after the previous pose (", last, ")"));
-    }
-    if (!finite(p.x_m()) || !finite(p.y_m()) || !finite(p.z_m()) || !finite(p.yaw_rad())) {
-      return invalid(f, "x_m, y_m, z_m and yaw_rad must be finite");
-    }
-    // A pose that jumps across the map would make one window's footprint cover it all.
-    const Eigen::Vector3d here(p.x_m(), p.y_m(), p.z_m());
-    if (previous) {
-      const double dt_s = static_cast<double>(difference(p.time_ns(), last)) * 1e-9;
-      const double jump_m = (here - *previous).norm();
-      if (!(jump_m <= limits_.max_pose_speed_m_s * dt_s + 0.1)) {
-        return invalid(f, absl::StrCat("jumps ", jump_m, " m in ", dt_s,
-                                       " s, faster than the server's limit of ",
-                                       limits_.max_pose_speed_m_s,
-                                       " m/s (--max-pose-speed); start a new stream after a "
-                                       "relocalisation"));
-      }
-    }
-    previous = here;
-    last = p.time_ns();
-  }
-  // Telemetry time this chunk adds: with the model's rate it bounds the frames it resamples to.
-  std::int64_t chunk_first = INT64_MAX, chunk_last = INT64_MIN;
-  if (chunk.imu_size() > 0) {
-    chunk_first = std::min(chunk_first, chunk.imu(0).time_ns());
-    chunk_last = std::max(chunk_last, chunk.imu(chunk.imu_size() - 1).time_ns());
-  }
-  if (chunk.joints_size() > 0) {
-    chunk_first = std::min(chunk_first, chunk.joints(0).time_ns());
-    chunk_last = std::max(chunk_last, chunk.joints(chunk.joints_size() - 1).time_ns());
-  }
-  if (chunk_last != INT64_MIN) {
-    const std::int64_t before = std::max(last_imu_ns_, last_joint_ns_);
-    const std::int64_t span_ns = difference(chunk_last, before == INT64_MIN ? chunk_first : before);
-    if (static_cast<double>(span_ns) > limits_.max_chunk_span_s * 1e9) {
-      return exhausted(absl::StrCat("chunk: adds ", gapText(span_ns),
-                                    " of telemetry, over the limit of ", limits_.max_chunk_span_s,
-                                    " s per chunk; send shorter chunks"),
-                       "--max-chunk-span-s");
-    }
-  }
-  // The streams a model reads must keep pace with each other: the aligner holds every sample
-  // of the stream that is ahead until the other catches up.
-  if (inputs.needs_imu && inputs.needs_joints) {
-    const std::int64_t imu =
-        chunk.imu_size() > 0 ? chunk.imu(chunk.imu_size() - 1).time_ns() : last_imu_ns_;
-    const std::int64_t joints =
-        chunk.joints_size() > 0 ? chunk.joints(chunk.joints_size() - 1).time_ns() : last_joint_ns_;
-    if (imu != INT64_MIN || joints != INT64_MIN) {
-      // The earliest first sample of the streams begun so far.
-      std::int64_t start = first_imu_ns_ == INT64_MIN   ? first_joint_ns_
-                           : first_joint_ns_ == INT64_MIN ? first_imu_ns_
-                                                          : std::min(first_imu_ns_, first_joint_ns_);
-      if (start == INT64_MIN) {  // this is the stream's first data
-        start = INT64_MAX;
-        if (chunk.imu_size() > 0) start = std::min(start, chunk.imu(0).time_ns());
-        if (chunk.joints_size() > 0) start = std::min(start, chunk.joints(0).time_ns());
-      }
-      const std::int64_t a = imu == INT64_MIN ? start : imu;
-      const std::int64_t b = joints == INT64_MIN ? start : joints;
-      const std::int64_t skew = a > b ? difference(a, b) : difference(b, a);
-      if (skew > kMaxStreamSkewNs) {
-        return invalid(a > b ? "joints" : "imu",
-                       absl::StrCat("lags the other stream by ", gapText(skew),
-                                    "; this model reads IMU and wheel states together"));
-      }
-    }
-  }
-  return absl::OkStatus();
-}
-
-absl::Status TelemetrySession::checkExpansion(const v1::TelemetryChunk& chunk) const {
-  const ModelInputs& inputs = model_->inputs;
-  // The clock runs up to the latest time every stream the model reads has reached.
-  std::int64_t end = INT64_MAX, start = INT64_MIN;
-  const auto reach = [&](bool needed, const auto& samples, std::int64_t last, std::int64_t first) {
-    if (!needed) return;
-    const std::int64_t latest = samples.empty() ? last : samples[samples.size() - 1].time_ns();
-    const std::int64_t earliest = first != INT64_MIN ? first
-                                  : samples.empty()  ? INT64_MIN
-                                                     : samples[0].time_ns();
-    end = std::min(end, latest);
-    start = std::max(start, earliest);
-  };
-  reach(inputs.needs_imu, chunk.imu(), last_imu_ns_, first_imu_ns_);
-  reach(inputs.needs_joints, chunk.joints(), last_joint_ns_, first_joint_ns_);
-  if (end == INT64_MIN || start == INT64_MIN) return absl::OkStatus();  // a stream not begun
-  const std::uint64_t frames = aligner_->framesUntil(start, end);
-  const auto& windows = model_->bundle->info().windows;
-  const auto span = static_cast<std::uint64_t>(windows.span());
-  const auto step = static_cast<std::uint64_t>(std::max(1, windows.step_samples));
-  std::uint64_t cut = 0;
-  if (first_window_done_) {
-    cut = (static_cast<std::uint64_t>(frames_since_window_) + frames) / step;
-  } else {
-    const std::uint64_t to_fill = span - static_cast<std::uint64_t>(frames_.size());
-    if (frames >= to_fill) cut = 1 + (frames - to_fill) / step;
-  }
-  if (cut > static_cast<std::uint64_t>(limits_.max_windows_per_chunk)) {
-    return exhausted(absl::StrCat("chunk: would complete ", cut, " windows (", frames,
-                                  " frames at ", aligner_->rateHz(), " Hz), over the limit of ",
-                                  limits_.max_windows_per_chunk, " per chunk; send shorter chunks"),
-                     "--max-windows-per-chunk");
-  }
-  return absl::OkStatus();
 }
 
 absl::StatusOr<std::vector<CutWindow>> TelemetrySession::ingest(
@@ -389,9 +146,10 @@ absl::StatusOr<CutWindow> TelemetrySession::cutWindow() {
   const std::uint64_t cells =
       mapping::footprintCellBound(track, footprint_.radius_m, footprint_.resolution_m);
   if (cells > limits_.max_window_cells) {
-    return exhausted(absl::StrCat("window ", e.window_index(), ": its track covers up to ", cells,
-                                  " cells, over the limit of ", limits_.max_window_cells),
-                     "--max-window-cells");
+    return absl::ResourceExhaustedError(
+        absl::StrCat("window ", e.window_index(), ": its track covers up to ", cells,
+                     " cells, over the limit of ", limits_.max_window_cells,
+                     " (server flag --max-window-cells)"));
   }
   if (!track.empty()) {
     mean /= static_cast<double>(track.size());
