@@ -1,0 +1,157 @@
+// The grid reference: a deterministic 16-connected A* over the cost field, the optimum every
+// planner's route is reported against (RoutePlanner.h, gridOptimalRoute).
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <queue>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "regolith/planner/RoutePlanner.h"
+
+namespace regolith::planner {
+namespace {
+
+absl::Status checkEndpoint(const CostField& field, const Position& p, const char* which) {
+  if (!p.allFinite()) return absl::InvalidArgumentError(absl::StrCat(which, " is not finite"));
+  const auto& g = field.geometry();
+  if (!g.contains(p)) {
+    const auto max = g.max_m();
+    return absl::OutOfRangeError(
+        absl::StrCat(which, " (", p.x(), ", ", p.y(), ") m is outside the map [", g.origin_m.x(),
+                     ", ", g.origin_m.y(), "]-[", max.x(), ", ", max.y(), "] m"));
+  }
+  if (!field.traversable(p)) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        which, " (", p.x(), ", ", p.y(), ") m is on an obstacle (lethal or forbidden cell)"));
+  }
+  return absl::OkStatus();
+}
+
+constexpr double kInfinity = std::numeric_limits<double>::infinity();
+
+// A move between cell centres with the cells its quarter-cell sample points fall in, as
+// CostField::segmentCost samples them, so edge costs need no coordinate arithmetic.
+struct MoveStencil {
+  struct Piece {
+    int dr, dc;
+  };
+  int dr, dc;
+  double piece_m;  // length of one piece [m]
+  std::vector<Piece> pieces;
+};
+
+std::vector<MoveStencil> moveStencils(double resolution_m) {
+  // The 8 neighbours plus the knight moves: routes may leave a cell at 26.6 degrees as well
+  // as at multiples of 45.
+  static constexpr std::array<std::array<int, 2>, 16> kMoves = {{{0, 1},
+                                                                 {1, 0},
+                                                                 {0, -1},
+                                                                 {-1, 0},
+                                                                 {1, 1},
+                                                                 {1, -1},
+                                                                 {-1, 1},
+                                                                 {-1, -1},
+                                                                 {1, 2},
+                                                                 {2, 1},
+                                                                 {-1, 2},
+                                                                 {-2, 1},
+                                                                 {1, -2},
+                                                                 {2, -1},
+                                                                 {-1, -2},
+                                                                 {-2, -1}}};
+  std::vector<MoveStencil> out;
+  for (const auto& m : kMoves) {
+    MoveStencil s{m[0], m[1], 0, {}};
+    const double length_cells = std::hypot(m[0], m[1]);
+    const int pieces = static_cast<int>(std::ceil(length_cells * 4));
+    s.piece_m = length_cells * resolution_m / pieces;
+    for (int k = 0; k < pieces; ++k) {
+      const double t = (k + 0.5) / pieces;
+      s.pieces.push_back({static_cast<int>(std::floor(0.5 + t * m[0])),
+                          static_cast<int>(std::floor(0.5 + t * m[1]))});
+    }
+    out.push_back(std::move(s));
+  }
+  return out;
+}
+
+}  // namespace
+
+absl::StatusOr<std::vector<Position>> gridOptimalRoute(const CostField& field,
+                                                       const Position& start,
+                                                       const Position& goal) {
+  if (auto s = checkEndpoint(field, start, "start"); !s.ok()) return s;
+  if (auto s = checkEndpoint(field, goal, "goal"); !s.ok()) return s;
+  const auto& g = field.geometry();
+  const auto s_idx = *g.indexOf(start), g_idx = *g.indexOf(goal);
+  // Within one traversable cell the straight segment is the optimum; going through the
+  // cell's centre would only add length.
+  if (s_idx.row == g_idx.row && s_idx.column == g_idx.column)
+    return std::vector<Position>{start, goal};
+  const auto stencils = moveStencils(g.resolution_m);
+  // Per-metre weight of every cell, infinite on obstacles.
+  std::vector<double> weight(static_cast<std::size_t>(g.rows) * g.columns);
+  for (int r = 0; r < g.rows; ++r) {
+    for (int c = 0; c < g.columns; ++c) {
+      weight[static_cast<std::size_t>(r) * g.columns + c] =
+          field.traversable(mapping::Index{r, c}) ? 1.0 + field.cellCost({r, c}) : kInfinity;
+    }
+  }
+  std::vector<double> dist(weight.size(), kInfinity);
+  std::vector<std::int64_t> parent(dist.size(), -1);
+  // A*: every metre costs at least 1, so the distance to the goal is a consistent heuristic.
+  const Position goal_centre = g.centreOf(g_idx);
+  const auto heuristic = [&](int r, int c) { return (g.centreOf({r, c}) - goal_centre).norm(); };
+  using Entry = std::pair<double, std::size_t>;  // (f = g + h, cell)
+  std::priority_queue<Entry, std::vector<Entry>, std::greater<>> open;
+  const std::size_t source = static_cast<std::size_t>(s_idx.row) * g.columns + s_idx.column;
+  const std::size_t target = static_cast<std::size_t>(g_idx.row) * g.columns + g_idx.column;
+  dist[source] = field.segmentCost(start, g.centreOf(s_idx));
+  open.push({dist[source] + heuristic(s_idx.row, s_idx.column), source});
+  while (!open.empty()) {
+    const auto [f, u] = open.top();
+    open.pop();
+    const int r = static_cast<int>(u / g.columns), c = static_cast<int>(u % g.columns);
+    if (f > dist[u] + heuristic(r, c) + 1e-9) continue;  // stale entry
+    if (u == target) break;
+    for (const auto& m : stencils) {
+      const int nr = r + m.dr, nc = c + m.dc;
+      if (nr < 0 || nc < 0 || nr >= g.rows || nc >= g.columns) continue;
+      // A diagonal move runs exactly through the corner its two side cells share: it may not
+      // squeeze between them when either is an obstacle (a rover has a width).
+      if (std::abs(m.dr) == 1 && std::abs(m.dc) == 1 &&
+          (!std::isfinite(weight[static_cast<std::size_t>(r + m.dr) * g.columns + c]) ||
+           !std::isfinite(weight[static_cast<std::size_t>(r) * g.columns + (c + m.dc)])))
+        continue;
+      double edge = 0;
+      for (const auto& piece : m.pieces) {
+        edge += weight[static_cast<std::size_t>(r + piece.dr) * g.columns + (c + piece.dc)];
+      }
+      edge *= m.piece_m;
+      if (!std::isfinite(edge)) continue;
+      const std::size_t v = static_cast<std::size_t>(nr) * g.columns + nc;
+      const double nd = dist[u] + edge;
+      if (nd < dist[v]) {
+        dist[v] = nd;
+        parent[v] = static_cast<std::int64_t>(u);
+        open.push({nd + heuristic(nr, nc), v});
+      }
+    }
+  }
+  if (!std::isfinite(dist[target])) {
+    return absl::NotFoundError(absl::StrCat("goal (", goal.x(), ", ", goal.y(),
+                                            ") m is unreachable from start (", start.x(), ", ",
+                                            start.y(), ") m"));
+  }
+  std::vector<Position> route = {goal};
+  for (std::int64_t v = static_cast<std::int64_t>(target); v >= 0; v = parent[v]) {
+    route.push_back(g.centreOf({static_cast<int>(v / g.columns), static_cast<int>(v % g.columns)}));
+  }
+  route.push_back(start);
+  std::reverse(route.begin(), route.end());
+  return route;
+}
+
+}  // namespace regolith::planner
