@@ -22,7 +22,7 @@ regolith_test(classifier_data_test
 target_compile_definitions(classifier_data_test PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 regolith_test(classifier_model_test
   SOURCES classifier/TerrainClassifierTest.cpp
-  LIBS regolith_classifier)
+  LIBS regolith_classifier yaml-cpp)
 target_compile_definitions(classifier_model_test PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 regolith_test(mapping_test
   SOURCES mapping/MappingTest.cpp

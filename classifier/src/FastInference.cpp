@@ -77,6 +77,8 @@ struct FastNetwork::Impl {
   ModelSpec spec;
   int channels = 0, window = 0, classes = 0;
   bool mc = false;
+  bool drop_after_block = false;  // dropout_at "block"
+  bool average_pool = false;      // cnn head "gap"
   std::uint32_t drop_threshold = 0;
   float keep_scale = 1;
   std::vector<Conv> convs;
@@ -109,6 +111,8 @@ absl::StatusOr<FastNetwork> FastNetwork::create(const ModelSpec& spec, int chann
   d->spec = spec;
   d->channels = channels, d->window = window, d->classes = classes;
   d->mc = spec.uq_method == "mc-dropout";
+  d->drop_after_block = spec.dropout_at == "block";
+  d->average_pool = spec.architecture == "cnn" && spec.head == "gap";
   d->drop_threshold = static_cast<std::uint32_t>(std::lround(spec.dropout * 65536.0));
   d->keep_scale = 1.f / (1.f - spec.dropout);
   int width = channels, length = window;
@@ -162,13 +166,13 @@ absl::StatusOr<FastNetwork> FastNetwork::create(const ModelSpec& spec, int chann
       width = spec.lstm_units[l];
     }
   }
-  const int features = spec.architecture == "cnn" ? width * length : width;
+  const int features = spec.architecture == "cnn" && !d->average_pool ? width * length : width;
   auto hw = fetch(weights, "head.weight", {classes, features});
   auto hb = fetch(weights, "head.bias", {classes});
   if (!hw.ok()) return hw.status();
   if (!hb.ok()) return hb.status();
   const Eigen::Map<const RowMatrix> torch_head((*hw)->values.data(), classes, features);
-  if (spec.architecture == "cnn") {
+  if (spec.architecture == "cnn" && !d->average_pool) {
     // LibTorch flattens [channels, time] channel-major; the fast path keeps time-major rows.
     d->head.resize(classes, features);
     for (int k = 0; k < classes; ++k) {
@@ -200,7 +204,10 @@ void FastNetwork::Impl::forwardChunk(const float* windows, int n, int passes, st
   std::vector<float> mask;
   for (std::size_t b = 0; b < convs.size(); ++b) {
     const Conv& conv = convs[b];
-    const bool drop = mc && b < 2;
+    // The paper drops after the conv of the first two blocks; "block" after every block's pool.
+    const bool drop_after_pool = mc && drop_after_block;
+    const bool drop = mc && !drop_after_block && b < 2;
+    const bool expands = (drop || drop_after_pool) && !expanded;
     const int k = conv.kernel, left = (k - 1) / 2, padded_length = length + k - 1;
     std::vector<float> padded(static_cast<std::size_t>(rows) * padded_length * width, 0.f);
     for (int r = 0; r < rows; ++r) {
@@ -215,11 +222,12 @@ void FastNetwork::Impl::forwardChunk(const float* windows, int n, int passes, st
     Eigen::MatrixXf z(conv.out, columns);
     z.noalias() = conv.weight * patches;
 
-    const int out_rows = drop && !expanded ? rows * passes : rows;
+    const int out_rows = expands ? rows * passes : rows;
     const int out_length = pooled(length, spec.pool), pool = length >= spec.pool ? spec.pool : 1;
     std::vector<float> next(static_cast<std::size_t>(out_rows) * out_length * conv.out);
     Eigen::MatrixXf y(conv.out, length);
     if (drop) mask.resize(static_cast<std::size_t>(conv.out) * length);
+    if (drop_after_pool) mask.resize(static_cast<std::size_t>(conv.out) * out_length);
     for (int r = 0; r < out_rows; ++r) {
       const int src = r % rows;  // pass-major expansion: row m * rows + src
       y = z.middleCols(static_cast<Eigen::Index>(src) * padded_length, length);
@@ -235,14 +243,26 @@ void FastNetwork::Impl::forwardChunk(const float* windows, int n, int passes, st
         o.col(t) = y.col(t * pool);
         for (int j = 1; j < pool; ++j) o.col(t) = o.col(t).cwiseMax(y.col(t * pool + j));
       }
+      if (drop_after_pool) {
+        dropoutMask(mask.data(), static_cast<int>(mask.size()), drop_threshold, keep_scale, rng);
+        o.array() *= Eigen::Map<const Eigen::ArrayXXf>(mask.data(), conv.out, out_length);
+      }
     }
-    if (drop) expanded = true;
+    if (expands) expanded = true;
     act.swap(next);
     rows = out_rows, length = out_length, width = conv.out;
   }
 
   Eigen::MatrixXf features;
-  if (lstms.empty()) {
+  if (lstms.empty() && average_pool) {
+    features.resize(width, rows);
+    for (int r = 0; r < rows; ++r) {
+      features.col(r) = Eigen::Map<const Eigen::MatrixXf>(
+                            act.data() + static_cast<std::size_t>(r) * length * width, width, length)
+                            .rowwise()
+                            .mean();
+    }
+  } else if (lstms.empty()) {
     features = Eigen::Map<const Eigen::MatrixXf>(act.data(), length * width, rows);
   }
   for (std::size_t l = 0; l < lstms.size(); ++l) {

@@ -63,6 +63,15 @@ absl::Status validateModelSpec(const ModelSpec& spec, int channels, int window, 
           "kernels: one per conv block (", spec.filters.size(), "), got ", spec.kernels.size()));
     }
     if (spec.pool < 1) return absl::InvalidArgumentError("pool must be >= 1");
+    if (!oneOf(spec.dropout_at, kDropoutPlacements)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("dropout_at '", spec.dropout_at, "' is not one of ",
+                       absl::StrJoin(kDropoutPlacements, ", ")));
+    }
+  }
+  if (spec.architecture == "cnn" && !oneOf(spec.head, kHeads)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("head '", spec.head, "' is not one of ", absl::StrJoin(kHeads, ", ")));
   }
   if (usesLstm(spec.architecture)) {
     if (auto s = positiveList(spec.lstm_units, "lstm_units"); !s.ok()) return s;
@@ -115,7 +124,9 @@ double multiplyAddsPerPass(const ModelSpec& spec, int channels, int window, int 
     }
     return macs + static_cast<double>(width) * classes;
   }
-  if (a == "cnn") return macs + static_cast<double>(width) * length * classes;
+  if (a == "cnn") {
+    return macs + static_cast<double>(width) * (spec.head == "gap" ? 1 : length) * classes;
+  }
   if (a == "fcn") {
     macs += conv(128, width, 8, length) + conv(256, 128, 5, length) + conv(128, 256, 3, length);
     return macs + 128.0 * classes;
@@ -144,6 +155,8 @@ void writeModelSpec(YAML::Emitter& y, const ModelSpec& spec) {
   y << YAML::Key << "filters" << YAML::Value << YAML::Flow << spec.filters;
   y << YAML::Key << "kernels" << YAML::Value << YAML::Flow << spec.kernels;
   y << YAML::Key << "pool" << YAML::Value << spec.pool;
+  y << YAML::Key << "head" << YAML::Value << spec.head;
+  y << YAML::Key << "dropout_at" << YAML::Value << spec.dropout_at;
   y << YAML::Key << "lstm_units" << YAML::Value << YAML::Flow << spec.lstm_units;
   y << YAML::Key << "dropout" << YAML::Value << spec.dropout;
   y << YAML::Key << "mc_samples" << YAML::Value << spec.mc_samples;
@@ -159,6 +172,8 @@ absl::StatusOr<ModelSpec> readModelSpec(const YAML::Node& node, const std::strin
     return absl::InvalidArgumentError(absl::StrCat(file, ": 'model' must be a map"));
   }
   ModelSpec spec;
+  spec.head = "flatten";  // what bundles written before the key had
+  spec.dropout_at = "conv";
   absl::Status status;
   const auto read = [&](auto& dst, const char* key, bool required) {
     if (!status.ok()) return;
@@ -179,6 +194,8 @@ absl::StatusOr<ModelSpec> readModelSpec(const YAML::Node& node, const std::strin
   read(spec.filters, "filters", false);
   read(spec.kernels, "kernels", false);
   read(spec.pool, "pool", false);
+  read(spec.head, "head", false);
+  read(spec.dropout_at, "dropout_at", false);
   read(spec.lstm_units, "lstm_units", false);
   read(spec.dropout, "dropout", false);
   read(spec.mc_samples, "mc_samples", false);

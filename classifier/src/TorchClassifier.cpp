@@ -156,7 +156,9 @@ struct TerrainNetImpl : torch::nn::Module {
         uses_dropout(spec.uq_method == "none" || spec.uq_method == "mc-dropout" ||
                      spec.uq_method == "ensemble"),
         p(spec.dropout),
-        pool(spec.pool) {
+        pool(spec.pool),
+        drop_after_block(spec.dropout_at == "block"),
+        average_pool(spec.head == "gap") {
     const bool dc = spec.uq_method == "dropconnect";
     const double conv_dc = dc && arch != "lstm" ? p : 0.0;
     const auto conv = [&](const std::string& name, int in, int out, int k, double drop) {
@@ -252,8 +254,11 @@ struct TerrainNetImpl : torch::nn::Module {
   Tensor convBlocks(Tensor x, const Noise& n) {
     for (std::size_t b = 0; b < convs.size(); ++b) {
       x = convs[b]->forward(x, n);
-      if (static_cast<int>(b) < kMcDropoutBlocks) x = dropout(x, p, dropoutActive(n), n);
+      if (!drop_after_block && static_cast<int>(b) < kMcDropoutBlocks) {
+        x = dropout(x, p, dropoutActive(n), n);
+      }
       x = maxPool(torch::relu(norms[b]->forward(x)), pool);
+      if (drop_after_block) x = dropout(x, p, dropoutActive(n), n);
     }
     return x;
   }
@@ -265,7 +270,7 @@ struct TerrainNetImpl : torch::nn::Module {
   }
 
   Tensor trunk(Tensor x, const Noise& n) {
-    if (arch == "cnn") return convBlocks(x, n).flatten(1);
+    if (arch == "cnn") return average_pool ? convBlocks(x, n).mean(2) : convBlocks(x, n).flatten(1);
     if (arch == "lstm") return dropout(lstmLastStep(x), p, dropoutActive(n), n);
     if (arch == "cnn-lstm") return dropout(lstmLastStep(convBlocks(x, n)), p, dropoutActive(n), n);
     if (arch == "fcn") {
@@ -305,6 +310,7 @@ struct TerrainNetImpl : torch::nn::Module {
   bool mc_dropout, uses_dropout;
   double p;
   int pool;
+  bool drop_after_block, average_pool;
   std::vector<StochasticConv1d> convs, shortcuts;
   std::vector<torch::nn::BatchNorm1d> norms, shortcut_norms;
   std::vector<torch::nn::LSTM> lstms;

@@ -1,4 +1,6 @@
 #include <gtest/gtest.h>
+#include <gmock/gmock.h>
+#include <yaml-cpp/yaml.h>
 
 #include <filesystem>
 #include <random>
@@ -343,14 +345,44 @@ TEST(ModelZoo, SameSeedGivesTheSameTrainingAndPredictions) {
   }
 }
 
+TEST(ModelZoo, HeadAndDropoutPlacementAreCheckedAndOlderBundlesKeepThePapersLayout) {
+  ModelSpec s;
+  EXPECT_EQ(s.head, "gap");
+  EXPECT_EQ(s.dropout_at, "block");
+  s.head = "attention";
+  auto bad = validateModelSpec(s, 3, 32, 2);
+  EXPECT_EQ(bad.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(bad.message()), ::testing::HasSubstr("head 'attention'"));
+  s.head = "gap";
+  s.dropout_at = "everywhere";
+  EXPECT_THAT(std::string(validateModelSpec(s, 3, 32, 2).message()),
+              ::testing::HasSubstr("dropout_at 'everywhere'"));
+
+  // Written and read back as is; a bundle without the keys predates them: the paper's layout.
+  s.dropout_at = "block";
+  YAML::Emitter out;
+  writeModelSpec(out, s);
+  auto back = readModelSpec(YAML::Load(out.c_str()), "bundle.yaml");
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->head, "gap");
+  EXPECT_EQ(back->dropout_at, "block");
+  auto legacy = readModelSpec(YAML::Load("{architecture: cnn, uq_method: mc-dropout}"), "old.yaml");
+  ASSERT_TRUE(legacy.ok());
+  EXPECT_EQ(legacy->head, "flatten");
+  EXPECT_EQ(legacy->dropout_at, "conv");
+}
+
 TEST(ModelZoo, FlopCountMatchesHandCount) {
   ModelSpec s;
   s.architecture = "cnn";
   s.filters = {4};
   s.kernels = {3};
   s.pool = 2;
+  s.head = "flatten";
   // conv 4 x 2 x 3 x 10 = 240, dense (4 x 5) x 2 classes = 40.
   EXPECT_DOUBLE_EQ(multiplyAddsPerPass(s, 2, 10, 2), 280);
+  s.head = "gap";  // dense 4 x 2
+  EXPECT_DOUBLE_EQ(multiplyAddsPerPass(s, 2, 10, 2), 248);
   s.architecture = "lstm";
   s.lstm_units = {3};
   // 4 gates x 3 units x (2 + 3) x 10 steps = 600, dense 3 x 2 = 6.
@@ -367,10 +399,14 @@ namespace {
 class FastPath : public ::testing::TestWithParam<std::string> {};
 
 TEST_P(FastPath, MatchesLibTorchModules) {
-  for (const std::string uq : {"none", "mc-dropout"}) {
+  // Every uq x (head, dropout placement): the defaults (gap, block) and the paper's.
+  for (const auto& [uq, layout] : std::vector<std::pair<std::string, std::string>>{
+           {"none", "gap"}, {"mc-dropout", "gap"}, {"none", "flatten"}, {"mc-dropout", "flatten"}}) {
     ModelSpec s;
     s.architecture = GetParam();
     s.uq_method = uq;
+    s.head = layout;
+    s.dropout_at = layout == "gap" ? "block" : "conv";
     s.filters = {6, 7, 5};
     s.kernels = {6, 5, 3};  // even and odd kernels: asymmetric "same" padding
     s.pool = 3;
@@ -394,13 +430,16 @@ TEST_P(FastPath, MatchesLibTorchModules) {
     ASSERT_TRUE(fast.ok() && slow.ok());
     ASSERT_EQ(fast->mc_samples, slow->mc_samples);
     const float diff = (fast->mean_probabilities - slow->mean_probabilities).cwiseAbs().maxCoeff();
-    EXPECT_LT(diff, 1e-5f) << GetParam() << " + " << uq;
+    EXPECT_LT(diff, 1e-5f) << GetParam() << " + " << uq << " + " << layout;
   }
 }
 
 TEST_P(FastPath, DropoutPassesDifferAndAverageLikeLibTorch) {
+  for (const std::string placement : {"block", "conv"}) {
+  SCOPED_TRACE(placement);
   ModelSpec s;
   s.architecture = GetParam();
+  s.dropout_at = placement;
   s.filters = {8, 8};
   s.kernels = {5, 3};
   s.lstm_units = {8};
@@ -417,6 +456,7 @@ TEST_P(FastPath, DropoutPassesDifferAndAverageLikeLibTorch) {
     EXPECT_GT(fast->pass_spread[i], 0);
     EXPECT_NEAR(fast->pass_spread[i], slow->pass_spread[i], 0.35f * slow->pass_spread[i] + 1e-3f);
     EXPECT_NEAR(fast->mean_probabilities(i, 0), slow->mean_probabilities(i, 0), 0.03f);
+  }
   }
 }
 

@@ -17,7 +17,7 @@ namespace regolith::classifier {
 
 // The network families (paper, Table 1, and the dl-4-tsc baselines). Input is always
 // [batch, channels, time] of normalised samples; output K class logits.
-//   cnn       1-3 blocks Conv1D -> BatchNorm -> ReLU -> MaxPool, then a dense classifier
+//   cnn       1-3 blocks Conv1D -> BatchNorm -> ReLU -> MaxPool, then `head`, then dense
 //   lstm      1-3 stacked LSTM layers (units per layer), classified from the last step
 //   cnn-lstm  the conv blocks of `cnn`, then the LSTM layers of `lstm`
 //   fcn       Conv(128,k8)/(256,k5)/(128,k3) with BN + ReLU, global average pooling, dense
@@ -40,6 +40,16 @@ inline constexpr const char* kArchitectures[] = {"cnn", "lstm",   "cnn-lstm",
 //                cross-entropy + KL(q || N(0, prior_sigma^2)) / N_train
 //   ensemble     `ensemble_members` networks from independent seeds; each member is one pass
 //                (member_uq none) or M MC-dropout passes (member_uq mc-dropout)
+// cnn's classifier input: "gap" (global average pooling over time: the weights fit any window
+// length and rate, and the features do not memorise where in the window an event fell) or
+// "flatten" (the paper: every pooled step's features, so the dense layer depends on the window).
+inline constexpr const char* kHeads[] = {"gap", "flatten"};
+// Where the conv blocks of cnn / cnn-lstm drop units (training, and inference in mc-dropout):
+// "block" (after every block's pooling, as in common time-series CNNs: each block's output is
+// perturbed, so the passes disagree more where the model is unsure) or "conv" (the paper: after
+// the conv of the first two blocks, before BatchNorm).
+inline constexpr const char* kDropoutPlacements[] = {"block", "conv"};
+
 inline constexpr const char* kUqMethods[] = {"none", "mc-dropout", "dropconnect", "flipout",
                                              "ensemble"};
 
@@ -49,6 +59,8 @@ struct ModelSpec {
   std::vector<int> filters = {32, 32};  // conv filters per block (cnn, cnn-lstm)
   std::vector<int> kernels = {8, 5};    // conv kernel per block [samples]
   int pool = 2;                         // max-pool size and stride
+  std::string head = "gap";             // cnn only; see kHeads
+  std::string dropout_at = "block";     // cnn, cnn-lstm; see kDropoutPlacements
   std::vector<int> lstm_units = {32};   // per LSTM layer (lstm, cnn-lstm)
   float dropout = 0.2f;                 // MC dropout and DropConnect drop probability
   int mc_samples = 10;                  // M stochastic passes at inference
@@ -71,7 +83,8 @@ absl::Status validateModelSpec(const ModelSpec& spec, int channels, int window_s
 double multiplyAddsPerPass(const ModelSpec& spec, int channels, int window_samples, int classes);
 
 // YAML form (the bundle's `model:` map). Reading names the missing or malformed key; keys absent
-// from older files take the defaults above.
+// from older files take the defaults above, except `head` and `dropout_at`, which take the
+// paper's "flatten" and "conv" that every bundle before them used.
 void writeModelSpec(YAML::Emitter& out, const ModelSpec& spec);
 absl::StatusOr<ModelSpec> readModelSpec(const YAML::Node& node, const std::string& file);
 
