@@ -171,11 +171,11 @@ absl::StatusOr<std::vector<std::string>> DatasetSpec::inputChannels(
 }
 
 DatasetSpec simulatorSpec(const std::string& root, const std::vector<std::string>& classes,
-                          int wheels) {
+                          int wheels, double rate_hz) {
   DatasetSpec spec;
   spec.root = root;
   spec.layout = Layout::kLabelledCsv;
-  spec.rate_hz = 100;
+  spec.rate_hz = rate_hz;
   spec.classes = classes;
   spec.streams = {
       {"imu", "", "time_ns", "ns", imuChannels(), ResampleMode::kLinear, true},

@@ -26,6 +26,7 @@ const std::vector<std::pair<std::string, v1::MapLayer>>& layerTable() {
              {LayerKind::kClassifierEntropy, v1::MAP_LAYER_CLASSIFIER_ENTROPY},
              {LayerKind::kMutualInformation, v1::MAP_LAYER_MUTUAL_INFORMATION},
              {LayerKind::kLastUpdate, v1::MAP_LAYER_LAST_UPDATE},
+             {LayerKind::kNovelty, v1::MAP_LAYER_NOVELTY},
              {LayerKind::kClassProbability, v1::MAP_LAYER_CLASS_PROBABILITY}}) {
       t.emplace_back(mapping::layerKindName(kind), layer);
     }

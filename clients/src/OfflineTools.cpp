@@ -66,7 +66,8 @@ absl::StatusOr<SimulateResult> simulate(const SimulateOptions& o, std::ostream& 
                                       .dump()
                                << "\n";
   // The spec beside the logs makes the folder a dataset: `--data <out>/logs` just works.
-  const auto spec = classifier::simulatorSpec(".", site->classNames(), o.rover.wheels);
+  const auto spec = classifier::simulatorSpec(".", site->classNames(), o.rover.wheels,
+                                              o.rover.rate_hz);
   if (auto s = classifier::writeSpec(spec, (out / "logs" / "dataset.yaml").string(), "."); !s.ok())
     return s;
   return result;

@@ -69,13 +69,9 @@ absl::StatusOr<v1::PlanPathResponse> planOffline(const std::string& map_file,
                                                  const std::string& planner_name) {
   auto snapshot = regolith::mapping::readSnapshotGeoTiff(map_file);
   if (!snapshot.ok()) return snapshot.status();
-  regolith::planner::CostOptions cost;
-  cost.risk_weight = req.risk_weight();
-  cost.cvar_alpha = req.cvar_alpha();
-  auto unknown = regolith::server::unknownCellsOf(req.unknown_cells());
-  if (!unknown.ok()) return unknown.status();
-  cost.unknown_cells = *unknown;
-  auto field = regolith::planner::CostField::build(*snapshot, cost);
+  auto cost = regolith::server::costOptionsOf(req);
+  if (!cost.ok()) return cost.status();
+  auto field = regolith::planner::CostField::build(*snapshot, *cost);
   if (!field.ok()) return field.status();
   regolith::planner::PlanRequest plan;
   plan.start = {req.start().x_m(), req.start().y_m()};
@@ -149,6 +145,12 @@ int main(int argc, char** argv) {
                    "share of the rock area that is gravel (a third class; leave it out of the "
                    "spec's classes to keep it as unseen terrain)")
       ->capture_default_str();
+  simulate->add_option("--rate-hz", sim.rover.rate_hz, "log rate of every channel [Hz]")
+      ->check(CLI::Range(5.0, 2000.0))
+      ->capture_default_str();
+  simulate->add_option("--speed", sim.rover.cruise_speed_m_s, "cruise speed [m/s]")
+      ->check(CLI::Range(0.05, 5.0))
+      ->capture_default_str();
   simulate->add_option("--noise", sim.rover.noise_scale, "sensor noise scale")
       ->capture_default_str();
   simulate
@@ -188,6 +190,11 @@ int main(int argc, char** argv) {
       ->delimiter(',')
       ->capture_default_str();
   train->add_option("--pool", tc.model.pool, "max-pool size")->capture_default_str();
+  train->add_option("--head", tc.model.head, "cnn classifier input: gap or flatten")
+      ->capture_default_str();
+  train->add_option("--dropout-at", tc.model.dropout_at,
+                    "conv-block dropout: block (after each pool) or conv (the paper's)")
+      ->capture_default_str();
   train->add_option("--dropout", tc.model.dropout)->capture_default_str();
   train->add_option("--arch", tc.model.architecture, "cnn, lstm, cnn-lstm, fcn, resnet, encoder")
       ->capture_default_str();
@@ -384,6 +391,12 @@ int main(int argc, char** argv) {
       ->delimiter(',');
   plan->add_option("--snapshot", snapshot_name, "plan on a saved snapshot instead of the live map");
   plan->add_option("--unknown", unknown_policy, "never-observed cells: prior or forbidden")
+      ->capture_default_str();
+  std::string novel_policy = "unknown";
+  plan->add_option("--novel", novel_policy,
+                   "cells of novel terrain (novelty layer >= 0.5): unknown (priced as never "
+                   "observed) or trust (priced from their evidence)")
+      ->check(CLI::IsMember({"unknown", "trust"}))
       ->capture_default_str();
 
   auto* info = app.add_subcommand("info", "server version, model and map frame");
@@ -761,6 +774,8 @@ int main(int argc, char** argv) {
     } else if (unknown_policy != "prior") {
       return report(absl::InvalidArgumentError("--unknown must be prior or forbidden"), "plan");
     }
+    req.set_novel_cells(novel_policy == "trust" ? v1::NOVEL_CELL_POLICY_TRUST
+                                                : v1::NOVEL_CELL_POLICY_AS_UNKNOWN);
     if (!risk_sweep.empty()) {
       if (!map_file.empty()) {
         return report(absl::InvalidArgumentError("--risk-weights asks the server; drop --map"),

@@ -63,7 +63,8 @@ std::vector<LayerRequest> allLayers(int classes) {
                                       {LayerKind::kClassifierEntropy},
                                       {LayerKind::kMutualInformation},
                                       {LayerKind::kLastUpdate},
-                                      {LayerKind::kRiskCost}};
+                                      {LayerKind::kRiskCost},
+                                      {LayerKind::kNovelty}};
   for (int k = 0; k < classes; ++k) layers.push_back({LayerKind::kClassProbability, k});
   return layers;
 }
@@ -464,6 +465,7 @@ absl::StatusOr<std::shared_ptr<const MapSnapshot>> readSnapshotGeoTiff(const std
   const Layer* classifier_entropy = band("classifier_entropy");
   const Layer* mutual_information = band("mutual_information");
   const Layer* last_update = band("last_update_s");
+  const Layer* novelty = band("novelty");  // absent from exports older than the layer: none
   const auto finiteOr0 = [](const Layer* l, int r, int c) {
     return l && std::isfinite((*l)(r, c)) ? (*l)(r, c) : 0.f;
   };
@@ -485,6 +487,7 @@ absl::StatusOr<std::shared_ptr<const MapSnapshot>> readSnapshotGeoTiff(const std
       at(CellStore::kEntropySum) = finiteOr0(classifier_entropy, r, c) * n;
       at(CellStore::kMutualInfoSum) = finiteOr0(mutual_information, r, c) * n;
       at(CellStore::kLastUpdate) = finiteOr0(last_update, r, c);
+      at(CellStore::kNovelWeight) = finiteOr0(novelty, r, c);  // a share of weight 1
       for (int k = 0; k < K; ++k) at(CellStore::kAlpha + k) = (*probability[k])(r, c) * sum;
     }
   }

@@ -72,6 +72,8 @@ float derive(const LayerRequest& request, const Plane& plane, const Cost& cost, 
       return plane(CellStore::kMutualInfoSum) / plane(CellStore::kCount);
     case LayerKind::kLastUpdate:
       return plane(CellStore::kLastUpdate);
+    case LayerKind::kNovelty:
+      return plane(CellStore::kNovelWeight) / plane(CellStore::kWeight);
   }
   return kNaN;
 }

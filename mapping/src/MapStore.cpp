@@ -9,7 +9,9 @@
 namespace regolith::mapping {
 namespace {
 
-constexpr int kSchemaVersion = 1;
+// 2 added observations.novel; a schema-1 store is upgraded in place when opened (its
+// observations were never flagged).
+constexpr int kSchemaVersion = 2;
 
 struct Statement {
   sqlite3_stmt* stmt = nullptr;
@@ -63,7 +65,8 @@ absl::StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path
       "  predictive_entropy REAL NOT NULL,"
       "  mutual_information REAL NOT NULL,"
       "  probabilities BLOB NOT NULL,"  // K float32
-      "  track BLOB NOT NULL);";        // n x (x, y, z) float64 [m]
+      "  track BLOB NOT NULL,"          // n x (x, y, z) float64 [m]
+      "  novel INTEGER NOT NULL DEFAULT 0);";
   char* err = nullptr;
   if (sqlite3_exec(db, setup, nullptr, nullptr, &err) == SQLITE_OK && max_bytes > 0) {
     // A size cap: past it every write fails with SQLITE_FULL, as on a full disk.
@@ -87,8 +90,23 @@ absl::StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path
   Statement get;
   sqlite3_prepare_v2(db, "SELECT value FROM meta WHERE key = 'schema_version'", -1, &get.stmt,
                      nullptr);
-  if (sqlite3_step(get.stmt) != SQLITE_ROW ||
-      std::string(reinterpret_cast<const char*>(sqlite3_column_text(get.stmt, 0))) != version) {
+  std::string found = sqlite3_step(get.stmt) == SQLITE_ROW
+                          ? reinterpret_cast<const char*>(sqlite3_column_text(get.stmt, 0))
+                          : "";
+  if (found == "1") {
+    const char* upgrade =
+        "BEGIN IMMEDIATE;"
+        "ALTER TABLE observations ADD COLUMN novel INTEGER NOT NULL DEFAULT 0;"
+        "UPDATE meta SET value = '2' WHERE key = 'schema_version';"
+        "COMMIT;";
+    if (sqlite3_exec(db, upgrade, nullptr, nullptr, nullptr) != SQLITE_OK) {
+      const auto failed = sqliteError(db, path, "cannot upgrade the map store from schema 1 to 2");
+      sqlite3_exec(db, "ROLLBACK", nullptr, nullptr, nullptr);
+      return failed;
+    }
+    found = version;
+  }
+  if (found != version) {
     return absl::InvalidArgumentError(
         absl::StrCat(path, ": not a Regolith map store of schema ", version));
   }
@@ -131,7 +149,7 @@ absl::Status MapStore::insert(const std::string& rover_id, const TerrainObservat
   if (sqlite3_prepare_v2(
           db_,
           "INSERT INTO observations (rover_id, end_time_ns, predictive_entropy, mutual_information,"
-          " probabilities, track) VALUES (?, ?, ?, ?, ?, ?)",
+          " probabilities, track, novel) VALUES (?, ?, ?, ?, ?, ?, ?)",
           -1, &s.stmt, nullptr) != SQLITE_OK) {
     return sqliteError(db_, path_, "cannot prepare an insert");
   }
@@ -146,6 +164,7 @@ absl::Status MapStore::insert(const std::string& rover_id, const TerrainObservat
                     static_cast<int>(o.probabilities.size() * sizeof(float)), SQLITE_TRANSIENT);
   sqlite3_bind_blob(s.stmt, 6, track.data(), static_cast<int>(track.size() * sizeof(double)),
                     SQLITE_TRANSIENT);
+  sqlite3_bind_int(s.stmt, 7, o.novel ? 1 : 0);
   if (sqlite3_step(s.stmt) != SQLITE_DONE)
     return sqliteError(db_, path_, "cannot store the observation");
   return absl::OkStatus();
@@ -155,8 +174,8 @@ absl::StatusOr<std::uint64_t> MapStore::replay(TerrainMap& map) const {
   Statement s;
   sqlite3_prepare_v2(
       db_,
-      "SELECT id, end_time_ns, predictive_entropy, mutual_information, probabilities, track"
-      " FROM observations ORDER BY id",
+      "SELECT id, end_time_ns, predictive_entropy, mutual_information, probabilities, track,"
+      " novel FROM observations ORDER BY id",
       -1, &s.stmt, nullptr);
   std::uint64_t n = 0;
   int rc;
@@ -173,6 +192,7 @@ absl::StatusOr<std::uint64_t> MapStore::replay(TerrainMap& map) const {
     if (tb) std::memcpy(track.data(), sqlite3_column_blob(s.stmt, 5), tb);
     for (std::size_t i = 0; i + 2 < track.size(); i += 3)
       o.track_m.emplace_back(track[i], track[i + 1], track[i + 2]);
+    o.novel = sqlite3_column_int(s.stmt, 6) != 0;
     auto fused = map.fuse(o);
     if (!fused.ok() && fused.status().code() != absl::StatusCode::kOutOfRange) {
       return absl::DataLossError(

@@ -104,6 +104,8 @@ std::string layerKindName(LayerKind kind) {
       return "last_update_s";
     case LayerKind::kRiskCost:
       return "risk_cost";
+    case LayerKind::kNovelty:
+      return "novelty";
   }
   return "unknown";
 }
@@ -217,6 +219,7 @@ absl::StatusOr<FusionResult> TerrainMap::fuse(const TerrainObservation& obs) {
       at(CellStore::kEntropySum) += obs.predictive_entropy;
       at(CellStore::kMutualInfoSum) += obs.mutual_information;
       at(CellStore::kLastUpdate) = std::max(at(CellStore::kLastUpdate), since_epoch);
+      if (obs.novel) at(CellStore::kNovelWeight) += static_cast<float>(w);
       ++result.cells_updated;
     }
   }

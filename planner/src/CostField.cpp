@@ -36,6 +36,10 @@ absl::StatusOr<CostField> CostField::build(std::shared_ptr<const mapping::MapSna
     return absl::InvalidArgumentError(
         absl::StrCat("cvar_alpha must be in (0, 1] or 0 for the mean, got ", options.cvar_alpha));
   }
+  if (!(options.novelty_share > 0 && options.novelty_share <= 1)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("novelty_share must be in (0, 1], got ", options.novelty_share));
+  }
   if (!std::isfinite(options.risk_weight) || options.risk_weight < 0) {
     return absl::InvalidArgumentError(
         absl::StrCat("risk_weight must be >= 0, got ", options.risk_weight));
@@ -45,12 +49,18 @@ absl::StatusOr<CostField> CostField::build(std::shared_ptr<const mapping::MapSna
   const auto& g = s.geometry();
   const double log_k = std::log(static_cast<double>(s.classes()));
   const int K = s.classes();
-  std::vector<double> costs(K), p(K);
-  for (int k = 0; k < K; ++k) costs[k] = s.catalogue().classes()[k].cost;
+  std::vector<double> costs(K), p(K), uniform(K, 1.0 / K);
+  double mean_cost = 0;
+  for (int k = 0; k < K; ++k) {
+    costs[k] = s.catalogue().classes()[k].cost;
+    mean_cost += costs[k] / K;
+  }
+  const bool novel_as_unknown = options.novel_cells == NovelCellPolicy::kAsUnknown;
   f.cost_.resize(g.rows, g.columns);
   f.expected_.resize(g.rows, g.columns);
   f.uncertainty_.resize(g.rows, g.columns);
   f.blocked_.resize(g.rows, g.columns);
+  f.unknown_.resize(g.rows, g.columns);
   // Every cell priced from its evidence, never-observed ones included: by their prior (the
   // catalogue mean under the uniform prior, an imported prior map's cost otherwise) with
   // maximal uncertainty. Extracted a stripe of rows at a time to bound the scratch memory.
@@ -58,7 +68,8 @@ absl::StatusOr<CostField> CostField::build(std::shared_ptr<const mapping::MapSna
   std::vector<mapping::LayerRequest> requests = {{LayerKind::kObservationCount},
                                                  {LayerKind::kCost},
                                                  {LayerKind::kEntropy},
-                                                 {LayerKind::kArgmaxClass}};
+                                                 {LayerKind::kArgmaxClass},
+                                                 {LayerKind::kNovelty}};
   if (options.cvar_alpha > 0) {  // of the cell's distribution: posterior, or its prior
     for (int k = 0; k < K; ++k) requests.push_back({LayerKind::kClassProbability, k});
   }
@@ -68,8 +79,12 @@ absl::StatusOr<CostField> CostField::build(std::shared_ptr<const mapping::MapSna
     const auto layers = s.layers(requests, stripe, mapping::MapSnapshot::Unobserved::kEvidence);
     for (int c = 0; c < g.columns; ++c) {
       for (int r = 0; r < stripe.rows; ++r) {
-        const bool seen = layers[0](r, c) > 0;
-        const double expected = layers[1](r, c);
+        const bool novel = novel_as_unknown && layers[0](r, c) > 0 &&
+                           layers[4](r, c) >= options.novelty_share;
+        const bool seen = layers[0](r, c) > 0 && !novel;
+        // A novel cell forgets its evidence: the uniform prior's mean cost (never-observed cells
+        // keep theirs, which an imported prior map may have set).
+        const double expected = novel ? mean_cost : layers[1](r, c);
         const double u = seen ? std::clamp(layers[2](r, c) / log_k, 0.0, 1.0) : 1.0;
         const bool lethal =
             seen && s.catalogue().classes()[static_cast<std::size_t>(layers[3](r, c))].lethal;
@@ -77,13 +92,14 @@ absl::StatusOr<CostField> CostField::build(std::shared_ptr<const mapping::MapSna
             lethal || (!seen && options.unknown_cells == UnknownCellPolicy::kForbidden);
         double priced = expected;
         if (options.cvar_alpha > 0) {
-          for (int k = 0; k < K; ++k) p[k] = layers[4 + k](r, c);
-          priced = conditionalValueAtRisk(p, costs, options.cvar_alpha);
+          for (int k = 0; k < K; ++k) p[k] = layers[5 + k](r, c);
+          priced = conditionalValueAtRisk(novel ? uniform : p, costs, options.cvar_alpha);
         }
         f.expected_(r0 + r, c) = static_cast<float>(expected);
         f.uncertainty_(r0 + r, c) = static_cast<float>(u);
         f.cost_(r0 + r, c) = static_cast<float>(priced + options.risk_weight * u);
         f.blocked_(r0 + r, c) = blocked;
+        f.unknown_(r0 + r, c) = !seen;
       }
     }
   }
@@ -177,7 +193,7 @@ RouteStats CostField::evaluate(const std::vector<Position>& route) const {
       st.expected_traversal_cost += expected_(i->row, i->column) * ds;
       st.max_uncertainty = std::max(st.max_uncertainty, u);
       st.mean_uncertainty += u * ds;
-      if (!snapshot_->observed(*i)) unknown += ds;
+      if (unknown_(i->row, i->column)) unknown += ds;
       snapshot_->probabilities(*i, p.data());
       for (std::size_t c = 0; c < p.size(); ++c) st.class_mass[c] += p[c] * ds;
     });

@@ -93,6 +93,9 @@ absl::StatusOr<std::vector<mapping::LayerRequest>> layersOf(
       case v1::MAP_LAYER_RISK_COST:
         out.push_back({mapping::LayerKind::kRiskCost});
         break;
+      case v1::MAP_LAYER_NOVELTY:
+        out.push_back({mapping::LayerKind::kNovelty});
+        break;
       case v1::MAP_LAYER_CLASS_PROBABILITY:
         for (int k = 0; k < classes; ++k) out.push_back({mapping::LayerKind::kClassProbability, k});
         break;
@@ -128,6 +131,8 @@ v1::MapLayer protoLayer(mapping::LayerKind kind) {
       return v1::MAP_LAYER_LAST_UPDATE;
     case mapping::LayerKind::kRiskCost:
       return v1::MAP_LAYER_RISK_COST;
+    case mapping::LayerKind::kNovelty:
+      return v1::MAP_LAYER_NOVELTY;
   }
   return v1::MAP_LAYER_UNSPECIFIED;
 }
@@ -179,6 +184,32 @@ absl::StatusOr<planner::UnknownCellPolicy> unknownCellsOf(v1::UnknownCellPolicy 
       return absl::InvalidArgumentError(absl::StrCat(
           "unknown_cells: ", static_cast<int>(policy), " is not an unknown-cell policy"));
   }
+}
+
+absl::StatusOr<planner::NovelCellPolicy> novelCellsOf(v1::NovelCellPolicy policy) {
+  switch (policy) {
+    case v1::NOVEL_CELL_POLICY_UNSPECIFIED:
+    case v1::NOVEL_CELL_POLICY_AS_UNKNOWN:
+      return planner::NovelCellPolicy::kAsUnknown;
+    case v1::NOVEL_CELL_POLICY_TRUST:
+      return planner::NovelCellPolicy::kTrust;
+    default:
+      return absl::InvalidArgumentError(absl::StrCat(
+          "novel_cells: ", static_cast<int>(policy), " is not a novel-cell policy"));
+  }
+}
+
+absl::StatusOr<planner::CostOptions> costOptionsOf(const v1::PlanPathRequest& request) {
+  planner::CostOptions cost;
+  cost.risk_weight = request.risk_weight();
+  cost.cvar_alpha = request.cvar_alpha();
+  auto unknown = unknownCellsOf(request.unknown_cells());
+  if (!unknown.ok()) return unknown.status();
+  cost.unknown_cells = *unknown;
+  auto novel = novelCellsOf(request.novel_cells());
+  if (!novel.ok()) return novel.status();
+  cost.novel_cells = *novel;
+  return cost;
 }
 
 void routeToProto(const planner::Route& route, const mapping::GeoFrame& frame,

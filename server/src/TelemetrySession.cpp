@@ -174,8 +174,7 @@ void completeEstimate(const ClassifiedWindow& result, v1::TerrainEstimate& e) {
   e.set_mc_samples(static_cast<std::uint32_t>(result.mc_samples));
   e.set_model_id(info.model_id);
   e.set_fused_cells(static_cast<std::uint32_t>(result.fused_cells));
-  e.set_novel(info.novelty_threshold_nats &&
-              static_cast<double>(result.predictive_entropy) > *info.novelty_threshold_nats);
+  e.set_novel(result.novel);
 }
 
 }  // namespace regolith::server

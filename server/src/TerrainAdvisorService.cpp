@@ -9,6 +9,7 @@
 #include "TelemetryStream.h"
 #include "regolith/Version.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "regolith/mapping/Export.h"
 #include "regolith/mapping/TerrainOctree.h"
 #include "regolith/planner/RoutePlanner.h"
@@ -380,12 +381,9 @@ grpc::Status TerrainAdvisorService::planOn(
         absl::StrCat("time_budget_s: ", request->time_budget_s(),
                      " s is over this server's limit of ", options_.max_plan_seconds, " s"));
   }
-  planner::CostOptions cost;
-  cost.risk_weight = request->risk_weight();
-  cost.cvar_alpha = request->cvar_alpha();
-  auto unknown = unknownCellsOf(request->unknown_cells());
-  if (!unknown.ok()) return toGrpc(unknown.status());
-  cost.unknown_cells = *unknown;
+  auto pricing = costOptionsOf(*request);
+  if (!pricing.ok()) return toGrpc(pricing.status());
+  const planner::CostOptions& cost = *pricing;
   const std::string map_key = absl::StrCat(request->snapshot(), "@", snapshot->version());
   auto field = costFieldFor(map_key, snapshot, cost);
   if (!field.ok()) return toGrpc(field.status());
@@ -419,8 +417,10 @@ grpc::Status TerrainAdvisorService::planOn(
 namespace {
 
 std::string costKey(const std::string& map_key, const planner::CostOptions& cost) {
-  return absl::StrCat(map_key, "/", cost.risk_weight, "/", static_cast<int>(cost.unknown_cells),
-                      "/", cost.cvar_alpha);
+  // %a: exact, so two risk weights that print alike under %g never share a field.
+  return absl::StrFormat("%s/%a/%d/%a/%d/%a", map_key, cost.risk_weight,
+                         static_cast<int>(cost.unknown_cells), cost.cvar_alpha,
+                         static_cast<int>(cost.novel_cells), cost.novelty_share);
 }
 
 constexpr std::size_t kMaxCachedFields = 8;

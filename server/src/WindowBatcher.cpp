@@ -112,11 +112,13 @@ void WindowBatcher::process(std::vector<Job>& batch) {
     c.expected_entropy = prediction->expected_entropy[static_cast<Eigen::Index>(i)];
     c.mutual_information = prediction->mutual_information[static_cast<Eigen::Index>(i)];
     c.mc_samples = prediction->mc_samples;
+    c.novel = info.novel(c.predictive_entropy);
     auto& w = batch[i].window;
     if (w.observation.track_m.empty()) continue;
     w.observation.probabilities = c.probabilities;
     w.observation.predictive_entropy = c.predictive_entropy;
     w.observation.mutual_information = c.mutual_information;
+    w.observation.novel = c.novel;
     entries.push_back({w.rover_id, std::move(w.observation)});
     entry_of.push_back(i);
   }

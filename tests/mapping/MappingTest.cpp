@@ -487,6 +487,8 @@ TEST(TerrainMap, LayersMatchEachCellsEvidenceOnEveryPath) {
             return plane(CellStore::kMutualInfoSum) / plane(CellStore::kCount);
           case LayerKind::kLastUpdate:
             return plane(CellStore::kLastUpdate);
+          case LayerKind::kNovelty:
+            return plane(CellStore::kNovelWeight) / plane(CellStore::kWeight);
           case LayerKind::kClassProbability:
             return alpha[request.class_index] / sum;
         }

@@ -66,10 +66,11 @@ struct DatasetSpec {
   absl::StatusOr<std::vector<std::string>> inputChannels(const std::string& input_set) const;
 };
 
-// The spec of the simulator's logs: labelled-csv at 100 Hz with streams imu (6), joints
-// (3 x wheels) and pose, idle stretches (mean wheel speed < 0.3 rad/s for 1 s) trimmed.
+// The spec of the simulator's logs: labelled-csv at the logs' rate (100 Hz unless simulated at
+// another) with streams imu (6), joints (3 x wheels) and pose, idle stretches (mean wheel speed
+// < 0.3 rad/s for 1 s) trimmed.
 DatasetSpec simulatorSpec(const std::string& root, const std::vector<std::string>& classes,
-                          int wheels = 4);
+                          int wheels = 4, double rate_hz = 100);
 // Writes a spec as YAML (the simulator puts one beside its logs).
 absl::Status writeSpec(const DatasetSpec& spec, const std::string& path,
                        const std::string& root_as_written);

@@ -33,6 +33,12 @@ struct BundleInfo {
   // noveltyThreshold); none in bundles trained before it existed, whose estimates are never
   // flagged.
   std::optional<double> novelty_threshold_nats;
+
+  // Whether a window with this predictive entropy [nats] is novel terrain for the model: above
+  // its threshold (never, without one). The one rule behind the server's flag and eval's.
+  bool novel(double predictive_entropy_nats) const {
+    return novelty_threshold_nats && predictive_entropy_nats > *novelty_threshold_nats;
+  }
 };
 
 class ModelBundle {

@@ -26,6 +26,7 @@ class CellStore {
     kEntropySum,     // sum of the classifier's predictive entropy [nats]
     kMutualInfoSum,  // sum of the classifier's mutual information [nats]
     kLastUpdate,     // end time of the latest estimate, seconds after the map's time epoch
+    kNovelWeight,    // sum of the fusion weights of estimates flagged novel
     kAlpha,
   };
 

@@ -49,6 +49,9 @@ struct TerrainObservation {
   float predictive_entropy = 0;          // [nats]
   float mutual_information = 0;          // [nats]
   std::int64_t end_time_ns = 0;          // end of the window [ns since the UNIX epoch]
+  // The classifier found the window unlike its training terrain (entropy above the model's
+  // novelty threshold): its evidence is fused as usual and also counted in the novelty layer.
+  bool novel = false;
 };
 
 // Which derived layer to read.
@@ -64,6 +67,7 @@ enum class LayerKind {
   kMutualInformation,  // mean mutual information of those estimates [nats]
   kLastUpdate,         // end of the latest estimate, seconds after the snapshot's time epoch
   kRiskCost,           // expected cost + one standard deviation of the cost over the classes
+  kNovelty,            // share of the fused evidence weight from estimates flagged novel, [0, 1]
 };
 
 struct LayerRequest {

@@ -7,6 +7,10 @@
 // evaluated the same way for every planner, so figures compare.
 // Obstacles: cells whose most probable class is lethal, cells outside the map and, under the
 // FORBIDDEN policy, never-observed cells.
+// Novel ground: a cell whose fused evidence came mostly (novelty share >= novelty_share) from
+// windows the classifier flagged as unlike its training terrain is, by default, priced as if
+// never observed (catalogue mean cost, U = 1, an obstacle under FORBIDDEN): the class the
+// model gave it is a guess about terrain it does not know, so its cost is not trusted either.
 
 #include <memory>
 #include <optional>
@@ -20,6 +24,8 @@ namespace regolith::planner {
 using mapping::Position;
 
 enum class UnknownCellPolicy { kPrior, kForbidden };
+// How cells of novel terrain are priced: as never-observed ground, or from their evidence.
+enum class NovelCellPolicy { kAsUnknown, kTrust };
 
 struct CostOptions {
   double risk_weight = 0;  // lambda >= 0
@@ -27,6 +33,8 @@ struct CostOptions {
   // In (0, 1]: price a cell by the CVaR at this level of its cost distribution (the mean cost
   // of its worst `cvar_alpha` probability mass over the classes) instead of the mean; 0: mean.
   double cvar_alpha = 0;
+  NovelCellPolicy novel_cells = NovelCellPolicy::kAsUnknown;
+  double novelty_share = 0.5;  // in (0, 1]: the novelty layer's value from which a cell is novel
 };
 
 // CVaR_alpha of a categorical cost distribution: the mean over the worst alpha of the mass.
@@ -40,7 +48,7 @@ struct RouteStats {
   double expected_traversal_cost = 0;  // integral of the catalogue cost alone ds
   double max_uncertainty = 0;
   double mean_uncertainty = 0;
-  double unknown_fraction = 0;
+  double unknown_fraction = 0;  // of the length over cells priced as unknown (unseen or novel)
   std::vector<double> class_mass;  // length-weighted mean probability per class
   bool crosses_obstacle = false;
 };
@@ -83,6 +91,7 @@ class CostField {
   mapping::Layer expected_;     // catalogue cost alone
   mapping::Layer uncertainty_;  // U in [0, 1]
   Eigen::Matrix<bool, Eigen::Dynamic, Eigen::Dynamic> blocked_;
+  Eigen::Matrix<bool, Eigen::Dynamic, Eigen::Dynamic> unknown_;  // priced as never observed
 };
 
 }  // namespace regolith::planner

@@ -34,6 +34,11 @@ v1::TiffCompression protoCompression(mapping::TiffCompression compression);
 absl::StatusOr<planner::PlannerKind> plannerOf(v1::Planner planner);
 // InvalidArgument naming `unknown_cells` for a value the enum does not name.
 absl::StatusOr<planner::UnknownCellPolicy> unknownCellsOf(v1::UnknownCellPolicy policy);
+// InvalidArgument naming `novel_cells` for a value the enum does not name.
+absl::StatusOr<planner::NovelCellPolicy> novelCellsOf(v1::NovelCellPolicy policy);
+// The request's pricing (risk weight, CVaR, unknown and novel cells): one reading for the
+// server and offline planning alike. Ranges are checked by CostField::build.
+absl::StatusOr<planner::CostOptions> costOptionsOf(const v1::PlanPathRequest& request);
 
 // The cells of tile (row, column) in a tiling of `grid` by tile_size x tile_size cells from its
 // south-west corner, clipped at the grid's edge; OutOfRange outside the grid.

@@ -1,0 +1,167 @@
+#!/usr/bin/env python3
+"""The protocol that picks `regolith train`'s defaults (issue 15, README "Choosing the defaults").
+
+Every candidate is trained with 5-fold cross-validation on every setting below, and the defaults
+are the candidate with the best *worst-setting* rank — not the best score on any one dataset:
+
+  vulpi-blocks      the real Vulpi robot (50 Hz, 4 classes), 5-s blocks, stratified folds
+  vulpi-recordings  the same logs, whole recordings held out (harder: new drives, new days)
+  sim-40hz          simulated site: 40 Hz logs, twice the sensor noise, slow rover (0.3 m/s)
+  sim-200hz-3class  simulated site: 200 Hz logs, less noise, faster rover, a third class (gravel)
+
+Windows are given in seconds, so one command line fits every rate. Each candidate's flags are
+passed in full (the study does not depend on the defaults it chooses). Two trainings run at a
+time, one LibTorch thread each. Results: <out>/study.json and a Markdown table on stdout.
+
+Usage: scripts/defaults_study.py [--out DIR] [--regolith build/clients/regolith]
+                                  [--only cand1,cand2] [--settings s1,s2] [--jobs 2]
+Standard library only.
+"""
+import argparse
+import concurrent.futures as cf
+import json
+import os
+import subprocess
+import sys
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+WINDOWS = ["--window-s", "2", "--step-s", "0.2"]
+CANDIDATES = {
+    # The defaults before this study (paper: flatten head, dropout after the conv of blocks 1-2,
+    # Adam 1e-2, 10 epochs), windows in seconds so they fit the 5-s blocks.
+    "paper": WINDOWS + ["--head", "flatten", "--dropout-at", "conv", "--filters", "32,32",
+                        "--kernels", "8,5", "--pool", "2", "--dropout", "0.2", "--lr", "1e-2",
+                        "--epochs", "10", "--patience", "5"],
+    # The README's best single model on Vulpi (tuned there).
+    "vulpi-recipe": WINDOWS + ["--head", "flatten", "--dropout-at", "conv", "--filters", "64,48",
+                               "--kernels", "7,3", "--pool", "2", "--dropout", "0.3", "--lr",
+                               "3e-3", "--cosine-lr", "--epochs", "25", "--patience", "25"],
+    # Global average pooling, dropout after every block, Adam 1e-3 with cosine annealing.
+    "gap-block": WINDOWS + ["--head", "gap", "--dropout-at", "block", "--filters", "32,32",
+                            "--kernels", "7,7", "--pool", "4", "--dropout", "0.2", "--lr", "1e-3",
+                            "--cosine-lr", "--epochs", "20", "--patience", "20"],
+    # Ablations of gap-block: one change each.
+    "gap-block/flatten": WINDOWS + ["--head", "flatten", "--dropout-at", "block", "--filters",
+                                    "32,32", "--kernels", "7,7", "--pool", "4", "--dropout", "0.2",
+                                    "--lr", "1e-3", "--cosine-lr", "--epochs", "20", "--patience",
+                                    "20"],
+    "gap-block/conv-dropout": WINDOWS + ["--head", "gap", "--dropout-at", "conv", "--filters",
+                                         "32,32", "--kernels", "7,7", "--pool", "4", "--dropout",
+                                         "0.2", "--lr", "1e-3", "--cosine-lr", "--epochs", "20",
+                                         "--patience", "20"],
+    "gap-block/wide": WINDOWS + ["--head", "gap", "--dropout-at", "block", "--filters", "64,64",
+                                 "--kernels", "7,7", "--pool", "4", "--dropout", "0.2", "--lr",
+                                 "2e-3", "--cosine-lr", "--epochs", "20", "--patience", "20"],
+    "gap-block/3s": ["--window-s", "3", "--step-s", "0.2", "--head", "gap", "--dropout-at",
+                     "block", "--filters", "32,32", "--kernels", "7,7", "--pool", "4",
+                     "--dropout", "0.2", "--lr", "1e-3", "--cosine-lr", "--epochs", "20",
+                     "--patience", "20"],
+}
+
+SIMULATED = {
+    "sim-40hz": ["--rate-hz", "40", "--noise", "2", "--speed", "0.3", "--site-seed", "11",
+                 "--seed", "3", "--traverses", "5"],
+    "sim-200hz-3class": ["--rate-hz", "200", "--noise", "0.7", "--speed", "0.8", "--gravel", "0.4",
+                         "--site-seed", "23", "--seed", "5", "--traverses", "5"],
+}
+
+
+def settings(work):
+    vulpi = os.path.join(ROOT, "data", "specs", "vulpi.yaml")
+    return {
+        "vulpi-blocks": ["--data", vulpi, "--block-seconds", "5", "--folds", "5"],
+        "vulpi-recordings": ["--data", vulpi, "--split-by", "recording", "--folds", "5"],
+        **{name: ["--data", os.path.join(work, name, "logs"), "--block-seconds", "5", "--folds",
+                  "5"] for name in SIMULATED},
+    }
+
+
+def run(cmd, log):
+    with open(log, "w") as f:
+        return subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT).returncode
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--out", default="defaults-study")
+    ap.add_argument("--regolith", default=os.path.join(ROOT, "build", "clients", "regolith"))
+    ap.add_argument("--only", default="")
+    ap.add_argument("--settings", default="")
+    ap.add_argument("--jobs", type=int, default=2)
+    a = ap.parse_args()
+    os.makedirs(a.out, exist_ok=True)
+    for name, flags in SIMULATED.items():
+        if not os.path.exists(os.path.join(a.out, name, "logs", "dataset.yaml")):
+            code = run([a.regolith, "simulate", "--out", os.path.join(a.out, name)] + flags,
+                       os.path.join(a.out, name + ".simulate.log"))
+            if code != 0:
+                sys.exit(f"simulate {name} failed (see {a.out}/{name}.simulate.log)")
+    all_settings = settings(os.path.abspath(a.out))
+    chosen_settings = a.settings.split(",") if a.settings else list(all_settings)
+    chosen = a.only.split(",") if a.only else list(CANDIDATES)
+    jobs = [(c, s) for c in chosen for s in chosen_settings]
+    results_path = os.path.join(a.out, "study.json")
+    results = json.load(open(results_path)) if os.path.exists(results_path) else {}
+
+    def one(job):
+        cand, setting = job
+        key = f"{cand}@{setting}"
+        folder = os.path.join(a.out, "runs", cand.replace("/", "_"), setting)
+        cv = os.path.join(folder, "cv.json")
+        if not os.path.exists(cv):
+            os.makedirs(os.path.dirname(folder), exist_ok=True)
+            start = time.time()
+            code = run([a.regolith, "train", "--out", folder, "--cross-validate", "--threads", "1"]
+                       + all_settings[setting] + CANDIDATES[cand], folder + ".log")
+            if code != 0:
+                return key, {"error": f"exit {code}, see {folder}.log"}
+            seconds = time.time() - start
+        else:
+            seconds = None
+        r = json.load(open(cv))
+        out = {k: r[k] for k in r if k.endswith("_mean") or k.endswith("_std")}
+        out["seconds"] = seconds if seconds is not None else results.get(key, {}).get("seconds")
+        return key, out
+
+    done = 0
+    with cf.ThreadPoolExecutor(a.jobs) as pool:
+        for key, r in pool.map(one, jobs):
+            done += 1
+            results[key] = r
+            json.dump(results, open(results_path, "w"), indent=2, sort_keys=True)
+            print(f"[{done}/{len(jobs)}] {key}: " + (r.get("error") or
+                  "acc {accuracy_mean:.3f}  ECE {ece_top_label_mean:.3f}  AUROC(H) "
+                  "{auroc_error_entropy_mean:.3f}  AUROC(MI) {auroc_error_mutual_information_mean:.3f}"
+                  .format(**r)), flush=True)
+
+    print("\n| candidate | " + " | ".join(chosen_settings) + " | worst rank |")
+    print("|---|" + "---|" * (len(chosen_settings) + 1))
+    # Rank per setting on the sum of the three targets' ranks (accuracy, ECE, AUROC(entropy)).
+    ranks = {c: [] for c in chosen}
+    for s in chosen_settings:
+        ok = [c for c in chosen if "error" not in results.get(f"{c}@{s}", {"error": 1})]
+        for metric, sign in (("accuracy_mean", -1), ("ece_top_label_mean", 1),
+                             ("auroc_error_entropy_mean", -1)):
+            order = sorted(ok, key=lambda c: sign * results[f"{c}@{s}"][metric])
+            for i, c in enumerate(order):
+                ranks[c].append((s, i + 1))
+    for c in chosen:
+        cells = []
+        for s in chosen_settings:
+            r = results.get(f"{c}@{s}", {})
+            cells.append(r.get("error", "—") if "accuracy_mean" not in r else
+                         "{accuracy_mean:.3f} / {ece_top_label_mean:.3f} / {auroc_error_entropy_mean:.3f}"
+                         .format(**r))
+        per_setting = {}
+        for s, rank in ranks[c]:
+            per_setting[s] = per_setting.get(s, 0) + rank
+        worst = max(per_setting.values()) if per_setting else "—"
+        print(f"| {c} | " + " | ".join(cells) + f" | {worst} |")
+    print("\ncells: accuracy / top-label ECE / AUROC(entropy -> error), 5-fold mean;"
+          " worst rank: the largest, over settings, of the summed ranks of the three")
+
+
+if __name__ == "__main__":
+    main()
