@@ -33,21 +33,30 @@ using regolith::clients::writeJson;
 namespace v1 = regolith::v1;
 
 // Window and split flags shared by train, eval and data summary. `split_by` is parsed later.
-// Window and step in seconds, resolved against the dataset's clock once the spec is known.
+// Window and step in seconds, resolved against the dataset's clock once the spec is known. The
+// defaults are in seconds so that they fit a robot of any rate (README, "Choosing the
+// defaults"); a window or step given in samples replaces its default.
 struct WindowSeconds {
-  double window_s = 0, step_s = 0;
+  double window_s = 2.0, step_s = 0.2;
+  CLI::Option* window_samples = nullptr;
+  CLI::Option* step_samples = nullptr;
+  double window() const { return window_samples && window_samples->count() ? 0 : window_s; }
+  double step() const { return step_samples && step_samples->count() ? 0 : step_s; }
 };
 
 void addWindowFlags(CLI::App* app, regolith::classifier::WindowSpec& w, WindowSeconds& seconds) {
-  auto* window = app->add_option("--window", w.window_samples, "network inputs per window [samples]")
-                     ->capture_default_str();
-  auto* step =
-      app->add_option("--step", w.step_samples, "window start every N samples")->capture_default_str();
-  app->add_option("--window-s", seconds.window_s,
-                  "window length [s] at the dataset's rate (instead of --window)")
-      ->excludes(window);
-  app->add_option("--step-s", seconds.step_s, "window step [s] at the dataset's rate (instead of --step)")
-      ->excludes(step);
+  auto* window = app->add_option("--window", w.window_samples,
+                                 "network inputs per window [samples] (instead of --window-s)");
+  auto* step = app->add_option("--step", w.step_samples,
+                               "window start every N samples (instead of --step-s)");
+  seconds.window_samples = window;
+  seconds.step_samples = step;
+  app->add_option("--window-s", seconds.window_s, "window length [s] at the dataset's rate")
+      ->excludes(window)
+      ->capture_default_str();
+  app->add_option("--step-s", seconds.step_s, "window step [s] at the dataset's rate")
+      ->excludes(step)
+      ->capture_default_str();
   app->add_option("--subsample", w.stride, "take every F-th sample (window spans (window-1)*F+1)")
       ->capture_default_str();
 }
@@ -178,8 +187,9 @@ int main(int argc, char** argv) {
   train->add_option("--lr", tc.training.learning_rate, "Adam learning rate")->capture_default_str();
   train->add_option("--patience", tc.training.patience, "early-stopping patience [epochs]")
       ->capture_default_str();
-  train->add_flag("--cosine-lr", tc.training.cosine_schedule,
-                  "anneal the learning rate to 1/100 of --lr over --epochs (cosine)");
+  train->add_flag("--cosine-lr,!--constant-lr", tc.training.cosine_schedule,
+                  "anneal the learning rate to 1/100 of --lr over --epochs (cosine; the "
+                  "default), or keep it constant");
   train->add_option("--seed", tc.training.seed)->capture_default_str();
   train->add_option("--threads", tc.training.threads, "LibTorch threads (0: default)")
       ->capture_default_str();
@@ -458,11 +468,11 @@ int main(int argc, char** argv) {
   const auto inSeconds = [](const std::string& data, const std::string& root,
                             regolith::classifier::WindowSpec& windows,
                             const WindowSeconds& seconds) -> absl::Status {
-    if (seconds.window_s <= 0 && seconds.step_s <= 0) return absl::OkStatus();
+    if (data.empty() || (seconds.window() <= 0 && seconds.step() <= 0)) return absl::OkStatus();
     auto spec = regolith::classifier::resolveDatasetSpec(data, root);
     if (!spec.ok()) return spec.status();
-    auto resolved = regolith::classifier::windowsFromSeconds(windows, seconds.window_s,
-                                                             seconds.step_s, spec->rate_hz);
+    auto resolved = regolith::classifier::windowsFromSeconds(windows, seconds.window(),
+                                                             seconds.step(), spec->rate_hz);
     if (!resolved.ok()) return resolved.status();
     windows = *resolved;
     return absl::OkStatus();

@@ -263,6 +263,85 @@ TEST_F(EndToEnd, AcknowledgedEstimatesSurviveSigkill) {
   EXPECT_TRUE((*second)->stop().ok());
 }
 
+// Novel terrain end to end: a model whose novelty threshold every window exceeds flags every
+// estimate; the map's novelty layer is 1 wherever it fused; the planner prices that ground as
+// never observed (the default) or from its evidence when told to trust it.
+TEST_F(EndToEnd, NovelEstimatesReachTheMapsNoveltyLayerAndThePlanner) {
+  const fs::path model = *dir_ / "model-all-novel";
+  fs::create_directories(model);
+  for (const auto& f : fs::directory_iterator(*dir_ / "model")) {
+    fs::copy_file(f.path(), model / f.path().filename(), fs::copy_options::overwrite_existing);
+  }
+  std::string yaml;
+  {
+    std::ifstream in(model / "bundle.yaml");
+    yaml.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  const auto at = yaml.find("novelty_threshold_nats:");
+  ASSERT_NE(at, std::string::npos);
+  yaml.replace(at, yaml.find('\n', at) - at, "novelty_threshold_nats: 0");
+  std::ofstream(model / "bundle.yaml") << yaml;
+
+  auto server = clients::ServerProcess::start(
+      REGOLITH_SERVER_BINARY,
+      {"--model", model.string(), "--map-origin", "-30,-30", "--map-size", "60,60"},
+      (*dir_ / "novel-server").string());
+  ASSERT_TRUE(server.ok()) << server.status();
+  clients::RegolithClient c((*server)->address());
+  ASSERT_TRUE(c.waitReady(10).ok());
+  auto estimates = c.stream(missionChunks("rover-novel", 6000));
+  ASSERT_TRUE(estimates.ok()) << estimates.status();
+  ASSERT_GT(estimates->size(), 40u);
+  for (const auto& e : *estimates) EXPECT_TRUE(e.novel()) << e.window_index();
+
+  v1::GetMapRequest request;
+  request.add_layers(v1::MAP_LAYER_NOVELTY);
+  request.add_layers(v1::MAP_LAYER_OBSERVATION_COUNT);
+  auto map = c.getMap(request);
+  ASSERT_TRUE(map.ok()) << map.status();
+  ASSERT_EQ(map->layers_size(), 2);
+  EXPECT_EQ(map->layers(0).name(), "novelty");
+  int observed = 0;
+  for (int i = 0; i < map->layers(0).values_size(); ++i) {
+    if (map->layers(1).values(i) > 0) {
+      ++observed;
+      EXPECT_FLOAT_EQ(map->layers(0).values(i), 1.f) << "cell " << i;
+    } else {
+      EXPECT_TRUE(std::isnan(map->layers(0).values(i))) << "cell " << i;
+    }
+  }
+  EXPECT_GT(observed, 50);
+
+  // Along the driven track: all of it is novel, so all of it is priced as unknown ground.
+  const auto& track = *mission_;
+  const auto xi = *track.columnIndex("x_m"), yi = *track.columnIndex("y_m");
+  v1::PlanPathRequest plan;
+  plan.mutable_start()->set_x_m(track.values(xi, 1000));
+  plan.mutable_start()->set_y_m(track.values(yi, 1000));
+  plan.mutable_goal()->set_x_m(track.values(xi, 3000));
+  plan.mutable_goal()->set_y_m(track.values(yi, 3000));
+  plan.set_risk_weight(1.0);
+  plan.set_time_budget_s(0.3);
+  plan.set_unknown_cells(v1::UNKNOWN_CELL_POLICY_FORBIDDEN);
+  const auto as_unknown = c.plan(plan);
+  ASSERT_FALSE(as_unknown.ok()) << "novel ground is forbidden with unknown ground";
+  plan.set_unknown_cells(v1::UNKNOWN_CELL_POLICY_PRIOR);
+  auto priced = c.plan(plan);
+  ASSERT_TRUE(priced.ok()) << priced.status();
+  EXPECT_NEAR(priced->report().unknown_fraction(), 1.0, 1e-9);
+  EXPECT_NEAR(priced->report().max_uncertainty(), 1.0, 1e-9);
+  plan.set_novel_cells(v1::NOVEL_CELL_POLICY_TRUST);
+  auto trusted = c.plan(plan);
+  ASSERT_TRUE(trusted.ok()) << trusted.status();
+  EXPECT_LT(trusted->report().unknown_fraction(), 0.9);
+  EXPECT_LT(trusted->report().cost(), priced->report().cost());
+  plan.set_novel_cells(static_cast<v1::NovelCellPolicy>(7));
+  const auto bad = c.plan(plan).status();
+  EXPECT_EQ(bad.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(bad.message().find("novel_cells"), std::string::npos) << bad;
+  EXPECT_TRUE((*server)->stop().ok());
+}
+
 // Rehearsal on yesterday's map: save the live map by name, keep streaming, then read, export
 // and plan on the saved one; names cannot escape the snapshot folder.
 TEST_F(EndToEnd, NamedSnapshotsAreSavedListedAndReadBack) {

@@ -27,10 +27,11 @@ using mapping::Index;
 using mapping::MapSnapshot;
 
 // A 20 m x 20 m snapshot where every cell is observed as class 0, except the cells inside
-// `block` which get `block_alpha`.
+// `block` which get `block_alpha` and novelty share `block_novelty`.
 std::shared_ptr<const MapSnapshot> snapshotWithBlock(ClassCatalogue catalogue,
                                                      const mapping::Region& block,
-                                                     std::vector<float> block_alpha) {
+                                                     std::vector<float> block_alpha,
+                                                     float block_novelty = 0) {
   GridGeometry g;
   g.origin_m = {-10, -10};
   g.resolution_m = 0.25;
@@ -45,6 +46,8 @@ std::shared_ptr<const MapSnapshot> snapshotWithBlock(ClassCatalogue catalogue,
       float* cell = cells->mutableCell({r, c});
       cell[mapping::CellStore::kCount * mapping::CellStore::kStride] = 1;
       cell[mapping::CellStore::kWeight * mapping::CellStore::kStride] = 1;
+      cell[mapping::CellStore::kNovelWeight * mapping::CellStore::kStride] =
+          in_block ? block_novelty : 0.f;
       for (int k = 0; k < K; ++k) {
         cell[(mapping::CellStore::kAlpha + k) * mapping::CellStore::kStride] =
             in_block ? block_alpha[k] : (k == 0 ? 1000.f : 1.f);
@@ -98,6 +101,43 @@ TEST(CostField, CvarPricesTheWorstTailOfTheCellsCostDistribution) {
   EXPECT_NEAR(cvar->costAt({0, 0}), 2.5, 1e-4);  // (0.1 * 5 + 0.1 * 0) / 0.2
   o.cvar_alpha = 1.5;
   EXPECT_EQ(CostField::build(snap, o).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+// Ground the classifier called firm with confidence, but from windows it flagged as novel
+// terrain: priced as never-observed ground by default, from its evidence when trusted.
+TEST(CostField, NovelCellsArePricedAsUnknownGroundUnlessTrusted) {
+  const ClassCatalogue catalogue({{"firm", 0.0}, {"soft", 5.0}});
+  const auto novel = snapshotWithBlock(catalogue, kBlock, {1000, 1}, /*block_novelty=*/0.8f);
+  CostOptions o;
+  o.risk_weight = 2.0;
+  auto as_unknown = CostField::build(novel, o);
+  ASSERT_TRUE(as_unknown.ok()) << as_unknown.status();
+  EXPECT_NEAR(as_unknown->costAt({0, 0}), 2.5 + 2.0, 1e-4) << "catalogue mean, U = 1";
+  EXPECT_LT(as_unknown->costAt({-8, 0}), 0.1) << "known ground outside the block";
+  const auto through = as_unknown->evaluate({{-8, 0}, {8, 0}});
+  EXPECT_NEAR(through.unknown_fraction, 6.0 / 16.0, 0.03);
+  EXPECT_NEAR(through.max_uncertainty, 1.0, 1e-6);
+
+  o.novel_cells = NovelCellPolicy::kTrust;
+  auto trusted = CostField::build(novel, o);
+  ASSERT_TRUE(trusted.ok());
+  EXPECT_LT(trusted->costAt({0, 0}), 0.1);
+  EXPECT_EQ(trusted->evaluate({{-8, 0}, {8, 0}}).unknown_fraction, 0.0);
+
+  // Under a share threshold above the cells' novelty they are ordinary ground.
+  o.novel_cells = NovelCellPolicy::kAsUnknown;
+  o.novelty_share = 0.9;
+  EXPECT_LT(CostField::build(novel, o)->costAt({0, 0}), 0.1);
+  // Unknown ground forbidden: so is novel ground.
+  o.novelty_share = 0.5;
+  o.unknown_cells = UnknownCellPolicy::kForbidden;
+  auto forbidden = CostField::build(novel, o);
+  EXPECT_FALSE(forbidden->traversable(Position{0, 0}));
+  EXPECT_TRUE(forbidden->traversable(Position{-8, 0}));
+  o.novelty_share = 0;
+  const auto bad = CostField::build(novel, o).status();
+  EXPECT_EQ(bad.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(bad.message().find("novelty_share"), std::string::npos) << bad;
 }
 
 // Every cell of a map with observed cells, a prior map under part of it, and tiles never

@@ -53,12 +53,14 @@ inline constexpr const char* kDropoutPlacements[] = {"block", "conv"};
 inline constexpr const char* kUqMethods[] = {"none", "mc-dropout", "dropconnect", "flipout",
                                              "ensemble"};
 
+// The defaults are the ones `regolith train` uses, chosen by scripts/defaults_study.py across
+// datasets and settings (README, "Choosing the defaults").
 struct ModelSpec {
   std::string architecture = "cnn";
   std::string uq_method = "mc-dropout";
   std::vector<int> filters = {32, 32};  // conv filters per block (cnn, cnn-lstm)
-  std::vector<int> kernels = {8, 5};    // conv kernel per block [samples]
-  int pool = 2;                         // max-pool size and stride
+  std::vector<int> kernels = {7, 7};    // conv kernel per block [samples]
+  int pool = 4;                         // max-pool size and stride
   std::string head = "gap";             // cnn only; see kHeads
   std::string dropout_at = "block";     // cnn, cnn-lstm; see kDropoutPlacements
   std::vector<int> lstm_units = {32};   // per LSTM layer (lstm, cnn-lstm)

@@ -16,14 +16,16 @@
 
 namespace regolith::classifier {
 
+// Defaults as `regolith train` uses them (README, "Choosing the defaults"); the paper's were
+// Adam 1e-2 at a constant rate.
 struct TrainOptions {
-  int epochs = 10;
+  int epochs = 20;
   int batch_size = 32;
-  double learning_rate = 1e-2;  // Adam, paper default
+  double learning_rate = 1e-3;  // Adam
   // Learning rate over the epochs: constant (the paper), or cosine annealing from
   // learning_rate down to learning_rate / 100 at the last epoch (per ensemble member).
-  bool cosine_schedule = false;
-  int patience = 5;             // early stopping on validation loss; best weights restored
+  bool cosine_schedule = true;
+  int patience = 20;            // early stopping on validation loss; best weights restored
   bool class_weighting = true;  // inverse class frequency in the loss
   double gradient_clip = 5.0;   // max global L2 norm of the gradient; 0 = off
   bool fit_temperature = true;  // temperature scaling on the validation windows
