@@ -126,10 +126,11 @@ TEST(Export, GeoTiffHasBandsCrsAndNodataAndReadsBack) {
   GDALAllRegister();
   GDALDataset* ds = GDALDataset::Open(path.c_str(), GDAL_OF_RASTER);
   ASSERT_NE(ds, nullptr);
-  EXPECT_EQ(ds->GetRasterCount(), 12);  // 10 layers + 2 class probabilities
+  EXPECT_EQ(ds->GetRasterCount(), 13);  // 11 layers + 2 class probabilities
   EXPECT_STREQ(ds->GetRasterBand(1)->GetDescription(), "cost");
   EXPECT_STREQ(ds->GetRasterBand(7)->GetDescription(), "classifier_entropy");
-  EXPECT_STREQ(ds->GetRasterBand(12)->GetDescription(), "probability/sand");
+  EXPECT_STREQ(ds->GetRasterBand(11)->GetDescription(), "novelty");
+  EXPECT_STREQ(ds->GetRasterBand(13)->GetDescription(), "probability/sand");
   int has_nodata = 0;
   EXPECT_TRUE(std::isnan(ds->GetRasterBand(1)->GetNoDataValue(&has_nodata)));
   EXPECT_TRUE(has_nodata);
@@ -144,7 +145,7 @@ TEST(Export, GeoTiffHasBandsCrsAndNodataAndReadsBack) {
   auto back = readGeoTiff(path);
   ASSERT_TRUE(back.ok());
   const Index i = *s->geometry().indexOf({0.1, 0.1});
-  EXPECT_NEAR(back->bands[11].values(i.row, i.column), s->probability(i, 1), 1e-6);
+  EXPECT_NEAR(back->bands[12].values(i.row, i.column), s->probability(i, 1), 1e-6);
   EXPECT_TRUE(std::isnan(back->bands[0].values(0, 39)));  // south-east corner never observed
 
   // gdalinfo, the tool GIS users reach for, opens it and sees the band names.
