@@ -223,6 +223,14 @@ TEST_F(Scripting, WindowsCanBeGivenInSeconds) {
   EXPECT_NE(r.err.find("windows of 200 samples, step 50"), std::string::npos) << r.err;  // 100 Hz
   r = run(cli() + " data summary --data " + logs + " --window-s 2 --window 300");
   EXPECT_EQ(r.exit_code, 2) << "--window-s and --window exclude each other";
+  // The defaults are in seconds (2 s every 0.2 s); a window or step in samples replaces its own.
+  r = run(cli() + " data summary --data " + logs);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE((r.out + r.err).find("windows of 200 samples, step 20"), std::string::npos) << r.out << r.err;
+  r = run(cli() + " data summary --data " + logs + " --window 300");
+  EXPECT_NE((r.out + r.err).find("windows of 300 samples, step 20"), std::string::npos) << r.out << r.err;
+  r = run(cli() + " data summary --data " + logs + " --step 7");
+  EXPECT_NE((r.out + r.err).find("windows of 200 samples, step 7"), std::string::npos) << r.out << r.err;
   r = run(cli() + " data summary --data " + logs + " --window-s 0.005");
   EXPECT_EQ(r.exit_code, 10 + static_cast<int>(absl::StatusCode::kInvalidArgument)) << r.err;
 }
