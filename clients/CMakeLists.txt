@@ -9,6 +9,8 @@ add_library(regolith_clients STATIC
   src/MapSelection.cpp
   src/StudyReport.cpp
   src/OfflineTools.cpp
+  src/TrainingData.cpp
+  src/Fit.cpp
   src/Predictions.cpp
   src/RegolithClient.cpp
   src/RouteReport.cpp

@@ -491,6 +491,16 @@ void TerrainClassifier::setFastInference(bool enabled) {
   impl_->use_fast = enabled;
 }
 
+absl::Status TerrainClassifier::setTemperature(float temperature) {
+  if (!(temperature > 0) || !std::isfinite(temperature)) {
+    return absl::InvalidArgumentError(absl::StrCat("temperature must be > 0, got ", temperature));
+  }
+  std::lock_guard lock(impl_->mutex);
+  impl_->spec.temperature = temperature;
+  if (auto s = impl_->refreshFast(); !s.ok()) return absl::InternalError(s.message());
+  return absl::OkStatus();
+}
+
 bool TerrainClassifier::usesFastInference() const {
   std::lock_guard lock(impl_->mutex);
   return impl_->use_fast && impl_->fast.has_value();

@@ -15,6 +15,7 @@
 #include "regolith/classifier/LabelledCsv.h"
 #include "regolith/Version.h"
 #include "regolith/clients/Demo.h"
+#include "regolith/clients/Fit.h"
 #include "regolith/clients/MapSelection.h"
 #include "regolith/clients/OfflineTools.h"
 #include "regolith/clients/Predictions.h"
@@ -238,6 +239,27 @@ int main(int argc, char** argv) {
                   "train every fold of --folds and report mean ± std");
   train->add_option("--json", json_path, "write the test metrics as JSON ('-' for stdout)");
 
+  // fit: defaults, BOHB within a wall-clock budget, retrain, calibrate, test once
+  regolith::clients::FitCommand fit_cmd;
+  std::string fit_budget = "20m";
+  auto* fit = app.add_subcommand(
+      "fit", "the paper's method in one command: BOHB within a budget, never worse than the defaults");
+  fit->add_option("--data", fit_cmd.train.data, "dataset spec (YAML), or a folder with dataset.yaml")
+      ->required();
+  fit->add_option("--root", fit_cmd.train.root, "dataset root, overriding the spec's");
+  fit->add_option("--out", fit_cmd.train.out_dir, "bundle folder to write (report, study inside)")
+      ->required();
+  fit->add_option("--budget", fit_budget, "wall-clock budget, e.g. 20m, 90s, 1h30m")
+      ->capture_default_str();
+  fit->add_option("--workers", fit_cmd.workers, "parallel study runs")->capture_default_str();
+  fit->add_option("--inputs", fit_cmd.train.input_set, "input streams; fused = all")
+      ->capture_default_str();
+  fit->add_option("--seed", fit_cmd.train.training.seed)->capture_default_str();
+  WindowSeconds fit_seconds;
+  addWindowFlags(fit, fit_cmd.train.windows, fit_seconds);
+  addSplitFlags(fit, fit_cmd.train.split, split_by);
+  fit->add_option("--json", json_path, "write fit.json here too ('-' for stdout)");
+
   // tune
   regolith::clients::TuneCommand tune_cmd;
   std::string tune_method = "bohb";
@@ -459,7 +481,7 @@ int main(int argc, char** argv) {
   regolith::clients::routeHumanOutput(json_path);
   if (const int rc = fleet.run(); rc >= 0) return rc;
   if (auto by = regolith::classifier::splitByFromName(split_by); by.ok()) {
-    tc.split.by = eval_split.by = summary_split.by = *by;
+    tc.split.by = eval_split.by = summary_split.by = fit_cmd.train.split.by = *by;
   } else {
     return report(by.status(), "--split-by");
   }
@@ -485,6 +507,10 @@ int main(int argc, char** argv) {
     return report(s, "tune");
   if (auto s = inSeconds(data_path, data_root, summary_windows, summary_seconds); !s.ok())
     return report(s, "data summary");
+  if (auto s = inSeconds(fit_cmd.train.data, fit_cmd.train.root, fit_cmd.train.windows,
+                         fit_seconds);
+      !s.ok())
+    return report(s, "fit");
   tc.training.fit_temperature = !no_temperature;
   tc.training.class_weighting = !no_class_weights;
 
@@ -517,6 +543,15 @@ int main(int argc, char** argv) {
                                      : regolith::clients::tuneGrid(tune_cmd, grid_yaml, std::cout);
     if (!summary.ok()) return report(summary.status(), "tune");
     writeJson(json_path, *summary);
+    return 0;
+  }
+  if (*fit) {
+    auto budget = regolith::clients::parseDuration(fit_budget);
+    if (!budget.ok()) return report(budget.status(), "fit");
+    fit_cmd.budget_s = *budget;
+    auto r = regolith::clients::fit(fit_cmd, std::cout);
+    if (!r.ok()) return report(r.status(), "fit");
+    writeJson(json_path, *r);
     return 0;
   }
   if (*tune_report) {

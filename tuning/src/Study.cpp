@@ -230,14 +230,23 @@ absl::StatusOr<StudyResult> runStudy(const SearchSpace& space, const StudyOption
   double best_max = INFINITY;
   const auto start = std::chrono::steady_clock::now();
 
-  // Runs one rung's jobs on the workers; returns their records in job order.
+  const auto pastDeadline = [&] {
+    return o.deadline && std::chrono::steady_clock::now() >= *o.deadline;
+  };
+  // Runs one rung's jobs on the workers; returns their records in job order (without the jobs
+  // left unstarted at the deadline).
   const auto runRung = [&](std::vector<RunRecord> jobs) -> absl::StatusOr<std::vector<RunRecord>> {
     absl::Status failure;
     std::atomic<std::size_t> next{0};
+    std::vector<char> skipped(jobs.size(), 0);
     const auto work = [&] {
       for (std::size_t i; (i = next.fetch_add(1)) < jobs.size();) {
         RunRecord& r = jobs[i];
         const auto key = runKey(r.config_id, r.budget);
+        if (finished.find(key) == finished.end() && pastDeadline()) {
+          skipped[i] = 1;
+          continue;
+        }
         if (const auto it = finished.find(key); it != finished.end()) {
           if (!sameVector(it->second.vector, r.vector)) {
             std::lock_guard lock(mutex);
@@ -284,7 +293,15 @@ absl::StatusOr<StudyResult> runStudy(const SearchSpace& space, const StudyOption
     work();
     for (auto& t : threads) t.join();
     if (!failure.ok()) return failure;
-    return jobs;
+    std::vector<RunRecord> done;
+    for (std::size_t i = 0; i < jobs.size(); ++i) {
+      if (skipped[i]) {
+        result.stopped_at_deadline = true;
+      } else {
+        done.push_back(std::move(jobs[i]));
+      }
+    }
+    return done;
   };
 
   // Records a rung's results in job order: the model and the anytime curve see them identically
@@ -332,7 +349,7 @@ absl::StatusOr<StudyResult> runStudy(const SearchSpace& space, const StudyOption
     if (!done.ok()) return done.status();
     absorb(*done);
   } else {
-    for (int it = 0; it < o.iterations; ++it) {
+    for (int it = 0; it < o.iterations && !result.stopped_at_deadline; ++it) {
       const Bracket& b = bracketOfIteration(*brackets, it);
       progress << absl::StrFormat("iteration %d/%d: bracket s = %d, %d configurations\n", it + 1,
                                   o.iterations, b.s, b.rungs[0].configs);
@@ -342,7 +359,7 @@ absl::StatusOr<StudyResult> runStudy(const SearchSpace& space, const StudyOption
         auto done = runRung(std::move(jobs));
         if (!done.ok()) return done.status();
         absorb(*done);
-        if (k + 1 == b.rungs.size()) break;
+        if (k + 1 == b.rungs.size() || result.stopped_at_deadline) break;
         // Successive halving: the best of the runs that did not fail go on.
         std::vector<RunRecord> ok;
         for (const auto& r : *done) {
@@ -360,6 +377,7 @@ absl::StatusOr<StudyResult> runStudy(const SearchSpace& space, const StudyOption
       }
     }
   }
+  if (result.stopped_at_deadline) progress << "study stopped at its deadline\n";
   progress << absl::StrFormat(
       "study done: %d runs (%d resumed), %.0f epochs, %.0f s; best loss at budget %.3g: %s\n",
       result.runs.size(), result.resumed_runs, result.total_epochs,

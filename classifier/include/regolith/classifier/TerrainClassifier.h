@@ -88,6 +88,11 @@ class TerrainClassifier {
   void setFastInference(bool enabled);
   bool usesFastInference() const;
 
+  // The softmax temperature of every pass, as train() fits it on validation: for a model
+  // calibrated on windows it was not trained on by another run (regolith fit). InvalidArgument
+  // unless > 0 and finite.
+  absl::Status setTemperature(float temperature);
+
   // Restarts the random stream of the stochastic passes, for reproducible predictions.
   void seedInference(std::uint64_t seed) const;
 

@@ -11,7 +11,9 @@
 // finishes first. (HpBandSter samples each configuration when a worker frees up and may start
 // the next bracket before the last rung ends; here a rung is a barrier.)
 
+#include <chrono>
 #include <cstdint>
+#include <optional>
 #include <functional>
 #include <nlohmann/json.hpp>
 #include <ostream>
@@ -37,6 +39,9 @@ struct StudyOptions {
   std::uint64_t seed = 1;
   std::string out_dir;
   BohbOptions bohb;
+  // A wall-clock end (regolith fit): no run starts after it, and the study ends with the runs
+  // finished by then (a run under way completes). Unset: the schedule runs to its end.
+  std::optional<std::chrono::steady_clock::time_point> deadline;
 };
 
 struct RunContext {
@@ -74,6 +79,7 @@ struct StudyResult {
   // Best loss at the maximum budget so far, after each run in schedule order, with the epochs
   // spent up to it: the anytime curve for comparing methods.
   std::vector<std::pair<double, double>> best_loss_vs_epochs;
+  bool stopped_at_deadline = false;  // StudyOptions::deadline ended it before its schedule
 };
 
 // InvalidArgument for bad options or space; FailedPrecondition when <out>/runs.jsonl belongs to

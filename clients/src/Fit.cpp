@@ -1,0 +1,307 @@
+#include "regolith/clients/Fit.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <optional>
+
+#include "TrainingData.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "regolith/classifier/Uncertainty.h"
+#include "regolith/clients/EvalReport.h"
+#include "regolith/tuning/Study.h"
+
+namespace regolith::clients {
+namespace fs = std::filesystem;
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+std::string minutes(double seconds) {
+  const auto s = static_cast<long>(std::lround(std::max(0.0, seconds)));
+  return absl::StrFormat("%dm%02ds", s / 60, s % 60);
+}
+
+// One configuration trained on the training part and measured on the validation part.
+struct Candidate {
+  classifier::ModelSpec spec;
+  classifier::TrainOptions training;
+  double validation_loss = INFINITY;  // the best epoch's
+  int best_epoch = 1;
+  double temperature = 1;             // fitted on validation
+  std::optional<double> novelty_threshold_nats;
+  double seconds = 0;
+};
+
+absl::StatusOr<Candidate> trainAndValidate(const classifier::ModelSpec& spec,
+                                           const classifier::TrainOptions& training,
+                                           const Loaded& l, bool with_threshold) {
+  Candidate c;
+  c.spec = spec, c.training = training;
+  auto model = classifier::TerrainClassifier::create(
+      spec, static_cast<int>(l.channels.size()), l.parts.train.window,
+      static_cast<int>(l.dataset.class_names.size()), training.seed);
+  if (!model.ok()) return model.status();
+  auto report = model->train(l.parts.train, l.parts.validation, training);
+  if (!report.ok()) return report.status();
+  for (const auto& e : report->epochs) c.validation_loss = std::min(c.validation_loss, e.validation_loss);
+  c.best_epoch = std::max(1, report->best_epoch);
+  c.temperature = report->temperature;
+  c.seconds = report->seconds;
+  if (with_threshold) {
+    auto validation = model->predict(l.parts.validation);
+    if (!validation.ok()) return validation.status();
+    c.novelty_threshold_nats = classifier::noveltyThreshold(*validation, 0.05);
+  }
+  return c;
+}
+
+classifier::WindowBatch concatenate(const classifier::WindowBatch& a,
+                                    const classifier::WindowBatch& b) {
+  classifier::WindowBatch out;
+  out.count = a.count + b.count;
+  out.channels = a.channels, out.window = a.window;
+  out.data.reserve(a.data.size() + b.data.size());
+  out.data.insert(out.data.end(), a.data.begin(), a.data.end());
+  out.data.insert(out.data.end(), b.data.begin(), b.data.end());
+  out.labels = a.labels;
+  out.labels.insert(out.labels.end(), b.labels.begin(), b.labels.end());
+  return out;
+}
+
+// The paper's cnn space plus the two layout choices the defaults study compared.
+absl::StatusOr<tuning::SearchSpace> fitSpace() {
+  auto space = tuning::SearchSpace::paperSpace("cnn");
+  if (!space.ok()) return space.status();
+  for (const auto& [name, choices] :
+       {std::pair<const char*, std::vector<std::string>>{"head", {"gap", "flatten"}},
+        {"dropout_at", {"block", "conv"}}}) {
+    tuning::Parameter p;
+    p.name = name;
+    p.type = tuning::ParameterType::kCategorical;
+    p.choices = choices;
+    if (auto s = space->add(p); !s.ok()) return s;
+  }
+  return space;
+}
+
+nlohmann::json candidateJson(const Candidate& c) {
+  nlohmann::json j = {{"validation_loss", c.validation_loss},
+                      {"best_epoch", c.best_epoch},
+                      {"temperature", c.temperature},
+                      {"filters", c.spec.filters},
+                      {"kernels", c.spec.kernels},
+                      {"pool", c.spec.pool},
+                      {"head", c.spec.head},
+                      {"dropout_at", c.spec.dropout_at},
+                      {"dropout", c.spec.dropout},
+                      {"learning_rate", c.training.learning_rate},
+                      {"batch_size", c.training.batch_size},
+                      {"epochs", c.training.epochs}};
+  if (c.novelty_threshold_nats) j["novelty_threshold_nats"] = *c.novelty_threshold_nats;
+  return j;
+}
+
+}  // namespace
+
+absl::StatusOr<double> parseDuration(const std::string& text) {
+  const auto bad = [&] {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--budget: '", text, "' is not a duration such as 20m, 90s, 1.5h or 1h30m"));
+  };
+  double total = 0, number = 0;
+  std::string digits;
+  bool any = false;
+  for (std::size_t i = 0; i <= text.size(); ++i) {
+    const char ch = i < text.size() ? text[i] : '\0';
+    if ((ch >= '0' && ch <= '9') || ch == '.') {
+      digits += ch;
+      continue;
+    }
+    if (digits.empty()) {
+      if (ch == '\0' && any) break;
+      return bad();
+    }
+    if (!absl::SimpleAtod(digits, &number) || !std::isfinite(number)) return bad();
+    const double unit = ch == 'h' ? 3600 : ch == 'm' ? 60 : (ch == 's' || ch == '\0') ? 1 : -1;
+    if (unit < 0) return bad();
+    total += number * unit;
+    digits.clear();
+    any = true;
+    if (ch == '\0') break;
+  }
+  if (!(total > 0)) return bad();
+  return total;
+}
+
+absl::StatusOr<nlohmann::json> fit(const FitCommand& c, std::ostream& progress) {
+  const auto start = Clock::now();
+  const auto elapsed = [&] { return std::chrono::duration<double>(Clock::now() - start).count(); };
+  const auto stamp = [&] {
+    return absl::StrFormat("[fit %s of %s]", minutes(elapsed()), minutes(c.budget_s));
+  };
+  if (!(c.budget_s > 0)) return absl::InvalidArgumentError("--budget must be > 0");
+  if (c.workers < 1) return absl::InvalidArgumentError("--workers must be >= 1");
+  if (auto s = classifier::validateModelSpec(c.train.model, 1, c.train.windows.window_samples, 2);
+      !s.ok()) {
+    return s;
+  }
+  std::error_code ec;
+  fs::create_directories(c.train.out_dir, ec);
+  if (ec) return absl::PermissionDeniedError(absl::StrCat(c.train.out_dir, ": ", ec.message()));
+  auto loaded = loadParts(c.train.data, c.train.root, c.train.input_set, nullptr, c.train.windows,
+                          c.train.split, std::nullopt);
+  if (!loaded.ok()) return loaded.status();
+  const Loaded& l = *loaded;
+  if (l.parts.validation.count == 0 || l.parts.train.count == 0 || l.parts.test.count == 0) {
+    return absl::FailedPreconditionError(absl::StrFormat(
+        "fit: the split leaves train %d / validation %d / test %d windows; every part needs some",
+        l.parts.train.count, l.parts.validation.count, l.parts.test.count));
+  }
+  progress << absl::StrFormat(
+      "fit: %d channels, windows train %d / validation %d / test %d; budget %s, %d workers\n",
+      l.channels.size(), l.parts.train.count, l.parts.validation.count, l.parts.test.count,
+      minutes(c.budget_s), c.workers);
+  if (c.workers > 1) classifier::setLibTorchThreads(1);
+
+  // 1. The defaults: the fallback, and the bar a searched configuration must clear.
+  progress << stamp() << " training the defaults\n";
+  progress.flush();
+  auto defaults = trainAndValidate(c.train.model, c.train.training, l, /*with_threshold=*/true);
+  if (!defaults.ok()) return defaults.status();
+  progress << absl::StrFormat("%s defaults: validation loss %.4f (epoch %d), %.0f s\n", stamp(),
+                              defaults->validation_loss, defaults->best_epoch, defaults->seconds);
+  Candidate chosen = *defaults;
+  bool chose_defaults = true;
+
+  // 2. BOHB until the time the final fit needs: the defaults' training time on training +
+  // validation, with room for a larger network.
+  const double parts = static_cast<double>(l.parts.train.count + l.parts.validation.count) /
+                       l.parts.train.count;
+  const double reserve = 2.0 * defaults->seconds * parts + 5;
+  const double search_s = c.budget_s - elapsed() - reserve;
+  nlohmann::json study_json = {{"runs", 0}, {"seconds", 0.0}, {"stopped_at_deadline", false}};
+  if (search_s > defaults->seconds / 2) {
+    auto space = fitSpace();
+    if (!space.ok()) return space.status();
+    tuning::StudyOptions so;
+    so.method = tuning::Method::kBohb;
+    so.max_budget = c.train.training.epochs;
+    so.min_budget = std::max(1.0, so.max_budget / 9.0);
+    so.eta = 3;
+    so.iterations = 1000;  // the deadline ends it
+    so.workers = c.workers;
+    so.seed = c.train.training.seed;
+    so.out_dir = (fs::path(c.train.out_dir) / "study").string();
+    so.deadline = Clock::now() + std::chrono::milliseconds(static_cast<long>(search_s * 1000));
+    progress << absl::StrFormat("%s BOHB for %s (budgets %.3g..%.3g epochs)\n", stamp(),
+                                minutes(search_s), so.min_budget, so.max_budget);
+    const tuning::Objective objective =
+        [&](const tuning::Config& cfg,
+            const tuning::RunContext& ctx) -> absl::StatusOr<tuning::RunOutcome> {
+      classifier::ModelSpec spec = c.train.model;
+      classifier::TrainOptions training = c.train.training;
+      applyConfig(cfg, spec, training);
+      training.epochs = std::max(1, static_cast<int>(std::lround(ctx.budget)));
+      training.patience = training.epochs;
+      training.seed = ctx.seed;
+      training.threads = 0;
+      auto run = trainAndValidate(spec, training, l, ctx.max_budget);
+      if (!run.ok()) return run.status();
+      tuning::RunOutcome out;
+      out.loss = run->validation_loss;  // the test part stays untouched
+      out.metrics = candidateJson(*run);
+      return out;
+    };
+    const double study_start = elapsed();
+    auto result = tuning::runStudy(*space, so, objective, progress);
+    if (!result.ok()) return result.status();
+    study_json = {{"runs", result->runs.size()},
+                  {"seconds", elapsed() - study_start},
+                  {"stopped_at_deadline", result->stopped_at_deadline},
+                  {"out_dir", so.out_dir}};
+    if (result->incumbent >= 0) {
+      const auto& best = result->runs[static_cast<std::size_t>(result->incumbent)];
+      study_json["incumbent"] = tuning::runJson(best);
+      if (best.loss < defaults->validation_loss && best.metrics.contains("temperature")) {
+        Candidate inc;
+        inc.spec = c.train.model, inc.training = c.train.training;
+        applyConfig(best.config, inc.spec, inc.training);
+        inc.validation_loss = best.loss;
+        inc.best_epoch = best.metrics.value("best_epoch", inc.training.epochs);
+        inc.temperature = best.metrics.value("temperature", 1.0);
+        if (best.metrics.contains("novelty_threshold_nats"))
+          inc.novelty_threshold_nats = best.metrics["novelty_threshold_nats"].get<double>();
+        chosen = inc;
+        chose_defaults = false;
+      }
+    }
+    progress << absl::StrFormat("%s %s: validation loss %.4f (defaults %.4f)\n", stamp(),
+                                chose_defaults ? "the defaults stand" : "the incumbent wins",
+                                chosen.validation_loss, defaults->validation_loss);
+  } else {
+    progress << stamp() << " no time left for a search within the budget: the defaults stand\n";
+  }
+
+  // 3. The choice retrained on training + validation for its best epochs; the temperature and
+  // novelty threshold come from its run that held validation out.
+  progress << absl::StrFormat("%s retraining on training + validation (%d windows, %d epochs)\n",
+                              stamp(), l.parts.train.count + l.parts.validation.count,
+                              chosen.best_epoch);
+  progress.flush();
+  classifier::TrainOptions final_training = chosen.training;
+  final_training.epochs = chosen.best_epoch;
+  final_training.patience = chosen.best_epoch;
+  final_training.fit_temperature = false;
+  auto model = classifier::TerrainClassifier::create(
+      chosen.spec, static_cast<int>(l.channels.size()), l.parts.train.window,
+      static_cast<int>(l.dataset.class_names.size()), final_training.seed);
+  if (!model.ok()) return model.status();
+  const auto merged = concatenate(l.parts.train, l.parts.validation);
+  auto report = model->train(merged, classifier::WindowBatch{}, final_training);
+  if (!report.ok()) return report.status();
+  if (auto s = model->setTemperature(static_cast<float>(chosen.temperature)); !s.ok()) return s;
+  report->temperature = chosen.temperature;
+
+  // 4. Scored once on the untouched test part.
+  auto prediction = model->predict(l.parts.test);
+  if (!prediction.ok()) return prediction.status();
+  const int classes = static_cast<int>(l.dataset.class_names.size());
+  const auto test = classifier::computeMetrics(*prediction, l.parts.test.labels, classes);
+  TrainCommand tc = c.train;
+  tc.model = chosen.spec;
+  tc.training = final_training;
+  auto info = bundleInfo(tc, l, model->spec(), test, *report);
+  info.novelty_threshold_nats = chosen.novelty_threshold_nats;
+  info.metrics["fit_budget_s"] = c.budget_s;
+  info.metrics["fit_chose_defaults"] = chose_defaults ? 1.0 : 0.0;
+  classifier::ModelBundle bundle(std::move(info), std::move(*model));
+  if (auto s = bundle.save(c.train.out_dir); !s.ok()) return s;
+  const auto report_path = (fs::path(c.train.out_dir) / "report.html").string();
+  std::ofstream(report_path) << evalReportHtml(
+      absl::StrCat("regolith fit: ", chose_defaults ? "defaults" : "BOHB incumbent", " on ",
+                   c.train.data),
+      test, l.dataset.class_names, EvaluatedWindows{*prediction, l.parts.test.labels});
+
+  nlohmann::json out = {{"budget_s", c.budget_s},
+                        {"seconds", elapsed()},
+                        {"chosen", chose_defaults ? "defaults" : "incumbent"},
+                        {"defaults", candidateJson(*defaults)},
+                        {"model", candidateJson(chosen)},
+                        {"study", study_json},
+                        {"test", metricsJson(test, l.dataset.class_names)},
+                        {"bundle", c.train.out_dir},
+                        {"report", report_path}};
+  std::ofstream(fs::path(c.train.out_dir) / "fit.json") << out.dump(2) << "\n";
+  progress << absl::StrFormat("%s done: test accuracy %.3f, ECE %.3f, AUROC(entropy -> error) %.3f"
+                              " -> %s\n",
+                              stamp(), test.accuracy, test.ece_top_label, test.auroc_error_entropy,
+                              c.train.out_dir);
+  return out;
+}
+
+}  // namespace regolith::clients

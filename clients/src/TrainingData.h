@@ -1,0 +1,46 @@
+#pragma once
+// The pieces train, tune, eval and fit share (clients-internal): loading a dataset into
+// normalised parts, the bundle record of a trained model, and mapping a tuning configuration
+// onto a network.
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "regolith/classifier/DatasetLoader.h"
+#include "regolith/classifier/ModelBundle.h"
+#include "regolith/clients/OfflineTools.h"
+#include "regolith/tuning/SearchSpace.h"
+
+namespace regolith::clients {
+
+// A dataset loaded and cut into normalised parts for one input set.
+struct Loaded {
+  classifier::DatasetSpec spec;
+  classifier::LoadedDataset dataset;
+  std::vector<std::string> channels;
+  classifier::PreparedData parts;
+};
+
+// `fixed_channels` / `normalizer`: a bundle's own, to evaluate it on its data contract.
+absl::StatusOr<Loaded> loadParts(const std::string& data, const std::string& root,
+                                 const std::string& input_set,
+                                 const std::vector<std::string>* fixed_channels,
+                                 const classifier::WindowSpec& windows,
+                                 const classifier::SplitOptions& split,
+                                 const std::optional<classifier::Normalizer>& normalizer);
+
+std::vector<int> classCounts(const classifier::WindowBatch& b, std::size_t classes);
+
+// What a trained model's bundle says about it: spec, data contract, split and test metrics.
+classifier::BundleInfo bundleInfo(const TrainCommand& c, const Loaded& l,
+                                  const classifier::ModelSpec& spec,
+                                  const classifier::ClassificationMetrics& test,
+                                  const classifier::TrainReport& report);
+
+// Maps a sampled configuration onto the network and training options; parameters absent from
+// the space keep the command's values.
+void applyConfig(const tuning::Config& cfg, classifier::ModelSpec& spec,
+                 classifier::TrainOptions& training);
+
+}  // namespace regolith::clients
