@@ -594,7 +594,10 @@ absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
         er.epoch = epoch;
         er.train_loss = batches ? loss_sum / batches : 0;
         er.learning_rate = lr;
-        {
+        if (!has_val) {  // nothing held out: the epochs are judged by their training loss
+          er.validation_loss = er.train_loss;
+          er.validation_accuracy = std::nan("");
+        } else {
           torch::NoGradGuard no_grad;
           net->eval();
           noise.training = false;

@@ -48,7 +48,9 @@ absl::StatusOr<Candidate> trainAndValidate(const classifier::ModelSpec& spec,
   if (!model.ok()) return model.status();
   auto report = model->train(l.parts.train, l.parts.validation, training);
   if (!report.ok()) return report.status();
-  for (const auto& e : report->epochs) c.validation_loss = std::min(c.validation_loss, e.validation_loss);
+  for (const auto& e : report->epochs) {
+    c.validation_loss = std::min(c.validation_loss, e.validation_loss);
+  }
   c.best_epoch = std::max(1, report->best_epoch);
   c.temperature = report->temperature;
   c.seconds = report->seconds;
@@ -126,6 +128,7 @@ absl::StatusOr<double> parseDuration(const std::string& text) {
       if (ch == '\0' && any) break;
       return bad();
     }
+    if (ch == '\0' && any) return bad();  // "1h30": a bare number only stands alone
     if (!absl::SimpleAtod(digits, &number) || !std::isfinite(number)) return bad();
     const double unit = ch == 'h' ? 3600 : ch == 'm' ? 60 : (ch == 's' || ch == '\0') ? 1 : -1;
     if (unit < 0) return bad();

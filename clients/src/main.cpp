@@ -255,6 +255,9 @@ int main(int argc, char** argv) {
   fit->add_option("--inputs", fit_cmd.train.input_set, "input streams; fused = all")
       ->capture_default_str();
   fit->add_option("--seed", fit_cmd.train.training.seed)->capture_default_str();
+  fit->add_option("--epochs", fit_cmd.train.training.epochs,
+                  "the defaults' epochs and the study's largest budget")
+      ->capture_default_str();
   WindowSeconds fit_seconds;
   addWindowFlags(fit, fit_cmd.train.windows, fit_seconds);
   addSplitFlags(fit, fit_cmd.train.split, split_by);

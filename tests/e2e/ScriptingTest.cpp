@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "E2eSupport.h"
+#include "regolith/classifier/ModelBundle.h"
 #include "nlohmann/json.hpp"
 #include "regolith/clients/OfflineTools.h"
 #include "regolith/clients/RegolithClient.h"
@@ -233,6 +234,34 @@ TEST_F(Scripting, WindowsCanBeGivenInSeconds) {
   EXPECT_NE((r.out + r.err).find("windows of 200 samples, step 7"), std::string::npos) << r.out << r.err;
   r = run(cli() + " data summary --data " + logs + " --window-s 0.005");
   EXPECT_EQ(r.exit_code, 10 + static_cast<int>(absl::StatusCode::kInvalidArgument)) << r.err;
+}
+
+// `regolith fit` on a small simulated set within a small budget: a bundle the server can load,
+// never worse than the defaults on validation, its report and its study.
+TEST_F(Scripting, FitSearchesWithinItsBudgetAndNeverLosesToTheDefaults) {
+  const std::string logs = (*dir_ / "train" / "logs").string();
+  const fs::path out = *dir_ / "fit";
+  auto r = run(cli() + " fit --data " + logs + " --out " + out.string() +
+               " --budget 40s --epochs 4 --step-s 0.5 --block-seconds 10 --json -");
+  ASSERT_EQ(r.exit_code, 0) << r.err << r.out;
+  EXPECT_NE(r.err.find("[fit "), std::string::npos) << "progress with the time used, on stderr";
+  const auto j = nlohmann::json::parse(r.out);  // stdout: the JSON alone
+  EXPECT_LE(j["model"]["validation_loss"].get<double>(),
+            j["defaults"]["validation_loss"].get<double>());
+  EXPECT_GE(j["study"]["runs"].get<int>(), 1) << "40 s leave room for a few runs";
+  EXPECT_LT(j["seconds"].get<double>(), 40 + 30);
+  EXPECT_GT(j["test"]["accuracy"].get<double>(), 0.6);
+  EXPECT_TRUE(fs::exists(out / "report.html"));
+  EXPECT_TRUE(fs::exists(out / "fit.json"));
+  EXPECT_TRUE(fs::exists(out / "study" / "runs.jsonl"));
+  auto bundle = classifier::ModelBundle::load(out.string());
+  ASSERT_TRUE(bundle.ok()) << bundle.status();
+  EXPECT_TRUE(bundle->info().novelty_threshold_nats.has_value());
+  EXPECT_NEAR(bundle->info().spec.temperature, j["model"]["temperature"].get<double>(), 1e-5);
+
+  r = run(cli() + " fit --data " + logs + " --out " + out.string() + " --budget 20x");
+  EXPECT_EQ(r.exit_code, 10 + static_cast<int>(absl::StatusCode::kInvalidArgument)) << r.err;
+  EXPECT_NE(r.err.find("--budget"), std::string::npos) << r.err;
 }
 
 TEST_F(Scripting, EvalWritesOneRowPerTestWindow) {

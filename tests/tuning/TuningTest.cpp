@@ -6,6 +6,8 @@
 #include <fstream>
 #include <iostream>
 #include <sstream>
+#include <thread>
+#include <chrono>
 
 #include "regolith/tuning/Bohb.h"
 #include "regolith/tuning/Hyperband.h"
@@ -256,6 +258,49 @@ TEST(Study, FailingRunsAreRecordedAndSkippedAndWorkersDoNotChangeTheResult) {
   }
   fs::remove_all(one.out_dir);
   fs::remove_all(two.out_dir);
+}
+
+}  // namespace
+}  // namespace regolith::tuning
+
+namespace regolith::tuning {
+namespace {
+
+// A wall-clock deadline (regolith fit) ends the study with the runs finished by then; a study
+// resumed past its deadline still has every recorded run and starts none.
+TEST(Study, ADeadlineEndsTheStudyWithTheRunsFinishedByThen) {
+  const auto space = bowlSpace();
+  std::atomic<int> calls{0};
+  const Objective slow = [&](const Config& c, const RunContext& ctx) {
+    ++calls;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    return bowl(c, ctx);
+  };
+  std::ostringstream out;
+  auto o = quickOptions("deadline", Method::kBohb, 3);
+  o.iterations = 50;  // thousands of runs: only the deadline can end it in time
+  o.deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(400);
+  auto cut = runStudy(space, o, slow, out);
+  ASSERT_TRUE(cut.ok()) << cut.status();
+  EXPECT_TRUE(cut->stopped_at_deadline);
+  EXPECT_GT(cut->runs.size(), 3u);
+  EXPECT_LT(cut->runs.size(), 40u);
+  EXPECT_EQ(static_cast<std::size_t>(calls.load()), cut->runs.size());
+  EXPECT_NE(out.str().find("stopped at its deadline"), std::string::npos);
+
+  calls = 0;
+  o.deadline = std::chrono::steady_clock::now();  // already past
+  auto resumed = runStudy(space, o, slow, out);
+  ASSERT_TRUE(resumed.ok()) << resumed.status();
+  EXPECT_EQ(calls.load(), 0) << "no run starts after the deadline";
+  EXPECT_EQ(resumed->resumed_runs, static_cast<int>(resumed->runs.size()));
+  EXPECT_GE(resumed->runs.size(), 1u);
+
+  o.deadline.reset();  // without one, the same study runs its whole first bracket
+  o.iterations = 1;
+  auto whole = runStudy(space, o, bowl, out);
+  ASSERT_TRUE(whole.ok());
+  EXPECT_FALSE(whole->stopped_at_deadline);
 }
 
 }  // namespace

@@ -72,7 +72,9 @@ class TerrainClassifier {
   TerrainClassifier& operator=(TerrainClassifier&&) noexcept;
   ~TerrainClassifier();
 
-  // Batches must be normalised and match the network's shape.
+  // Batches must be normalised and match the network's shape. An empty validation batch holds
+  // nothing out (a final fit on all the data): epochs are judged by their training loss and no
+  // temperature is fitted.
   absl::StatusOr<TrainReport> train(const WindowBatch& train, const WindowBatch& validation,
                                     const TrainOptions& options,
                                     const EpochCallback& on_epoch = {});
