@@ -225,21 +225,63 @@ absl::StatusOr<EvalResult> evaluate(const std::string& model_dir, const std::str
                                                       " Hz differs from the model's ",
                                                       info.sample_rate_hz, " Hz"));
   }
-  auto prediction = bundle->classifier().predict(loaded->parts.test);
+  // With unseen classes in the dataset its split differs from the model's (other strata, other
+  // recordings), so known terrain comes from the split of the model's own classes — the one it
+  // was trained on, no training window among them — and unseen terrain from this dataset's test
+  // part (never trained on, whatever the split).
+  const bool has_unseen = std::find(to_model.begin(), to_model.end(), -1) != to_model.end();
+  std::optional<Loaded> own;
+  if (has_unseen) {
+    auto l = loadParts(data, root, "", &info.input_channels, info.windows, split, info.normalizer,
+                       &info.class_names);
+    if (!l.ok()) return l.status();
+    own = std::move(*l);
+  }
+  struct Pick {
+    const Loaded* from;
+    int index;  // in from->parts.test
+  };
+  std::vector<Pick> picks;
+  const Loaded& known_source = own ? *own : *loaded;
+  for (int i = 0; i < known_source.parts.test.count; ++i) picks.push_back({&known_source, i});
+  if (own) {
+    for (int i = 0; i < loaded->parts.test.count; ++i) {
+      if (to_model[static_cast<std::size_t>(loaded->parts.test.labels[i])] < 0)
+        picks.push_back({&*loaded, i});
+    }
+  }
+  classifier::WindowBatch batch;
+  batch.count = static_cast<int>(picks.size());
+  batch.channels = loaded->parts.test.channels, batch.window = loaded->parts.test.window;
+  const std::size_t stride = static_cast<std::size_t>(batch.channels) * batch.window;
+  batch.data.resize(stride * picks.size());
+  for (std::size_t k = 0; k < picks.size(); ++k) {
+    const float* src = picks[k].from->parts.test.window_data(picks[k].index);
+    std::copy(src, src + stride, batch.data.begin() + static_cast<std::ptrdiff_t>(k * stride));
+  }
+  auto prediction = bundle->classifier().predict(batch);
   if (!prediction.ok()) return prediction.status();
   EvalResult result;
   result.class_names = info.class_names;
   result.novelty_threshold_nats = info.novelty_threshold_nats;
   std::vector<int> known;
   std::vector<bool> unseen_flags;
-  for (std::size_t i = 0; i < loaded->parts.test.labels.size(); ++i) {
-    const int d = loaded->parts.test.labels[i];
-    result.labels.push_back(names[static_cast<std::size_t>(d)]);
-    unseen_flags.push_back(to_model[static_cast<std::size_t>(d)] < 0);
-    if (to_model[static_cast<std::size_t>(d)] >= 0) {
-      known.push_back(static_cast<int>(i));
-      result.windows.labels.push_back(to_model[static_cast<std::size_t>(d)]);
+  const auto span = info.windows.span();
+  for (std::size_t k = 0; k < picks.size(); ++k) {
+    const Loaded& from = *picks[k].from;
+    const auto& name = from.dataset.class_names[static_cast<std::size_t>(
+        from.parts.test.labels[static_cast<std::size_t>(picks[k].index)])];
+    const auto it = std::find(info.class_names.begin(), info.class_names.end(), name);
+    result.labels.push_back(name);
+    unseen_flags.push_back(it == info.class_names.end());
+    if (it != info.class_names.end()) {
+      known.push_back(static_cast<int>(k));
+      result.windows.labels.push_back(static_cast<int>(it - info.class_names.begin()));
     }
+    const auto& w = from.parts.test_windows[static_cast<std::size_t>(picks[k].index)];
+    const auto& rec = from.dataset.recordings[w.recording];
+    result.origins.push_back({rec.name, rec.time_ns[static_cast<std::size_t>(w.start)],
+                              rec.time_ns[static_cast<std::size_t>(w.start + span - 1)]});
   }
   if (known.empty()) {
     return absl::FailedPreconditionError("the test part holds no window of the model's classes");
@@ -261,12 +303,6 @@ absl::StatusOr<EvalResult> evaluate(const std::string& model_dir, const std::str
     result.unseen = u;
   }
   result.all = std::move(*prediction);
-  const auto span = info.windows.span();
-  for (const auto& w : loaded->parts.test_windows) {
-    const auto& rec = loaded->dataset.recordings[w.recording];
-    result.origins.push_back({rec.name, rec.time_ns[static_cast<std::size_t>(w.start)],
-                              rec.time_ns[static_cast<std::size_t>(w.start + span - 1)]});
-  }
   return result;
 }
 

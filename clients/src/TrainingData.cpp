@@ -4,18 +4,18 @@
 
 namespace regolith::clients {
 
-
-
 absl::StatusOr<Loaded> loadParts(const std::string& data, const std::string& root,
                                  const std::string& input_set,
                                  const std::vector<std::string>* fixed_channels,
                                  const classifier::WindowSpec& windows,
                                  const classifier::SplitOptions& split,
-                                 const std::optional<classifier::Normalizer>& normalizer) {
+                                 const std::optional<classifier::Normalizer>& normalizer,
+                                 const std::vector<std::string>* only_classes) {
   Loaded l;
   auto spec = classifier::resolveDatasetSpec(data, root);
   if (!spec.ok()) return spec.status();
   l.spec = std::move(*spec);
+  if (only_classes) l.spec.classes = *only_classes;
   auto dataset = classifier::loadDataset(l.spec);
   if (!dataset.ok()) return dataset.status();
   l.dataset = std::move(*dataset);

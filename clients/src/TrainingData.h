@@ -23,12 +23,14 @@ struct Loaded {
 };
 
 // `fixed_channels` / `normalizer`: a bundle's own, to evaluate it on its data contract.
+// `only_classes` replaces the spec's class list (a model's classes: the split it was trained on).
 absl::StatusOr<Loaded> loadParts(const std::string& data, const std::string& root,
                                  const std::string& input_set,
                                  const std::vector<std::string>* fixed_channels,
                                  const classifier::WindowSpec& windows,
                                  const classifier::SplitOptions& split,
-                                 const std::optional<classifier::Normalizer>& normalizer);
+                                 const std::optional<classifier::Normalizer>& normalizer,
+                                 const std::vector<std::string>* only_classes = nullptr);
 
 std::vector<int> classCounts(const classifier::WindowBatch& b, std::size_t classes);
 

@@ -336,6 +336,22 @@ TEST_F(Scripting, EvalOnUnseenClassesScoresThemAsNovelTerrain) {
   }
   EXPECT_EQ(gravel_rows, u["windows"].get<int>());
   EXPECT_EQ(all_rows, j["windows"].get<int>() + gravel_rows);
+
+  // Known terrain is scored on the split of the model's own classes: the same windows, the same
+  // numbers as an eval of the site's spec without gravel (no training window can slip in).
+  std::string spec = slurp(gravel / "logs" / "dataset.yaml");
+  const auto at = spec.find("classes:");
+  ASSERT_NE(at, std::string::npos);
+  spec.replace(at, spec.find('\n', at) - at, "classes: [rock, sand]");
+  std::ofstream(gravel / "logs" / "known.yaml") << spec;
+  r = run(cli() + " eval --model " + (*dir_ / "models" / "cnn").string() + " --data " +
+          (gravel / "logs" / "known.yaml").string() + " --json -");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto k = nlohmann::json::parse(r.out);
+  EXPECT_FALSE(k.contains("unseen_terrain"));
+  EXPECT_EQ(k["windows"], j["windows"]);
+  EXPECT_EQ(k["confusion"], j["confusion"]);
+  EXPECT_DOUBLE_EQ(k["accuracy"].get<double>(), j["accuracy"].get<double>());
 }
 
 TEST_F(Scripting, JsonLogsLeaveStdoutToJsonLines) {
