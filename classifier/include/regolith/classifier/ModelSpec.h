@@ -64,7 +64,7 @@ struct ModelSpec {
   std::string head = "gap";             // cnn only; see kHeads
   std::string dropout_at = "block";     // cnn, cnn-lstm; see kDropoutPlacements
   std::vector<int> lstm_units = {32};   // per LSTM layer (lstm, cnn-lstm)
-  float dropout = 0.2f;                 // MC dropout and DropConnect drop probability
+  float dropout = 0.3f;                 // MC dropout and DropConnect drop probability
   int mc_samples = 10;                  // M stochastic passes at inference
   int ensemble_members = 5;             // E (ensemble only)
   // Ensemble members' own method: "none" (one pass each) or "mc-dropout" (M passes each, E x M
