@@ -208,11 +208,7 @@ absl::StatusOr<nlohmann::json> fit(const FitCommand& c, std::ostream& progress) 
             const tuning::RunContext& ctx) -> absl::StatusOr<tuning::RunOutcome> {
       classifier::ModelSpec spec = c.train.model;
       classifier::TrainOptions training = c.train.training;
-      applyConfig(cfg, spec, training);
-      training.epochs = std::max(1, static_cast<int>(std::lround(ctx.budget)));
-      training.patience = training.epochs;
-      training.seed = ctx.seed;
-      training.threads = 0;
+      configureRun(cfg, ctx, spec, training);
       auto run = trainAndValidate(spec, training, l, ctx.max_budget);
       if (!run.ok()) return run.status();
       tuning::RunOutcome out;

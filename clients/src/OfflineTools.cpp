@@ -531,11 +531,7 @@ absl::StatusOr<nlohmann::json> tune(const TuneCommand& c, std::ostream& progress
           const tuning::RunContext& ctx) -> absl::StatusOr<tuning::RunOutcome> {
     classifier::ModelSpec spec = c.train.model;
     classifier::TrainOptions training = c.train.training;
-    applyConfig(cfg, spec, training);
-    training.epochs = std::max(1, static_cast<int>(std::lround(ctx.budget)));
-    training.patience = training.epochs;  // the budget is the number of epochs
-    training.seed = ctx.seed;
-    training.threads = 0;
+    configureRun(cfg, ctx, spec, training);
     auto model =
         classifier::TerrainClassifier::create(spec, static_cast<int>(l.channels.size()),
                                               c.train.windows.window_samples, classes, ctx.seed);

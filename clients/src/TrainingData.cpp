@@ -1,5 +1,8 @@
 #include "TrainingData.h"
 
+#include <algorithm>
+#include <cmath>
+
 #include "absl/strings/str_cat.h"
 
 namespace regolith::clients {
@@ -108,6 +111,15 @@ void applyConfig(const tuning::Config& cfg, classifier::ModelSpec& spec,
   spec.dropout_at = cfg.category("dropout_at", spec.dropout_at);
   training.batch_size = static_cast<int>(cfg.number("batch_size", training.batch_size));
   training.learning_rate = cfg.number("learning_rate", training.learning_rate);
+}
+
+void configureRun(const tuning::Config& cfg, const tuning::RunContext& run,
+                  classifier::ModelSpec& spec, classifier::TrainOptions& training) {
+  applyConfig(cfg, spec, training);
+  training.epochs = std::max(1, static_cast<int>(std::lround(run.budget)));
+  training.patience = training.epochs;
+  training.seed = run.seed;
+  training.threads = 0;
 }
 
 }  // namespace regolith::clients

@@ -11,6 +11,7 @@
 #include "regolith/classifier/ModelBundle.h"
 #include "regolith/clients/OfflineTools.h"
 #include "regolith/tuning/SearchSpace.h"
+#include "regolith/tuning/Study.h"
 
 namespace regolith::clients {
 
@@ -44,5 +45,10 @@ classifier::BundleInfo bundleInfo(const TrainCommand& c, const Loaded& l,
 // the space keep the command's values.
 void applyConfig(const tuning::Config& cfg, classifier::ModelSpec& spec,
                  classifier::TrainOptions& training);
+// One study run's network and training: the configuration applied, round(budget) epochs (at
+// least 1, no early stop: the budget is the number of epochs), the run's seed, the caller's
+// LibTorch threads.
+void configureRun(const tuning::Config& cfg, const tuning::RunContext& run,
+                  classifier::ModelSpec& spec, classifier::TrainOptions& training);
 
 }  // namespace regolith::clients
