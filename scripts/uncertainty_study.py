@@ -1,0 +1,154 @@
+#!/usr/bin/env python3
+"""How well each uncertainty method flags errors and novel terrain, with the default network
+(issue 15, README "Uncertainty per method"). Standard library only.
+
+  errors   5-fold CV on Vulpi, 5-s blocks and whole recordings held out: accuracy, top-label
+           ECE, AUROC(entropy -> error), AUROC(MI -> error) per --uq method
+  novel    leave-one-class-out on Vulpi (train without class c, evaluate with it: OOD AUROC of
+           entropy and MI, unseen-class windows vs known ones) and the simulator's gravel kept
+           out of training (a 200-Hz site with a gravel share of 0.4), per --uq method
+
+Every training uses `regolith train`'s defaults plus only the split flags and --uq (and
+--members 5 for ensembles). Results: <out>/uncertainty.json and Markdown tables on stdout.
+
+Usage: scripts/uncertainty_study.py [--out DIR] [--regolith PATH] [--jobs 2] [--parts errors,novel]
+"""
+import argparse
+import concurrent.futures as cf
+import json
+import os
+import re
+import subprocess
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+METHODS = {
+    "mc-dropout": ["--uq", "mc-dropout"],
+    "dropconnect": ["--uq", "dropconnect"],
+    "flipout": ["--uq", "flipout"],
+    "ensemble": ["--uq", "ensemble", "--members", "5"],
+    "none": ["--uq", "none"],
+}
+VULPI = os.path.join(ROOT, "data", "specs", "vulpi.yaml")
+VULPI_CLASSES = ["CONCRETE", "DIRT_ROAD", "PLOUGHED", "UNPLOUGHED"]
+
+
+def run(cmd, log):
+    with open(log, "w") as f:
+        code = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT).returncode
+    if code != 0:
+        raise RuntimeError(f"exit {code}: {' '.join(cmd)} (see {log})")
+
+
+def spec_without(src, classes, dst, root_dir):
+    text = open(src).read()
+    text = re.sub(r"^classes:.*$", "classes: [" + ", ".join(classes) + "]", text, flags=re.M)
+    text = re.sub(r"^root:.*$", "root: " + root_dir, text, flags=re.M)
+    open(dst, "w").write(text)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--out", default="uncertainty-study")
+    ap.add_argument("--regolith", default=os.path.join(ROOT, "build", "clients", "regolith"))
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--parts", default="errors,novel")
+    ap.add_argument("--methods", default=",".join(METHODS))
+    a = ap.parse_args()
+    os.makedirs(a.out, exist_ok=True)
+    parts = a.parts.split(",")
+    methods = a.methods.split(",")
+    results_path = os.path.join(a.out, "uncertainty.json")
+    results = json.load(open(results_path)) if os.path.exists(results_path) else {}
+    reg = a.regolith
+    jobs = []
+
+    def errors(method, split):
+        key = f"errors/{method}/{split}"
+        folder = os.path.join(a.out, "errors", method, split)
+        os.makedirs(os.path.dirname(folder), exist_ok=True)
+        flags = ["--block-seconds", "5"] if split == "blocks" else ["--split-by", "recording"]
+        if not os.path.exists(os.path.join(folder, "cv.json")):
+            run([reg, "train", "--data", VULPI, "--out", folder, "--folds", "5", "--cross-validate",
+                 "--threads", "1"] + flags + METHODS[method], folder + ".log")
+        cv = json.load(open(os.path.join(folder, "cv.json")))
+        return key, {k: cv[k] for k in cv if k.endswith("_mean") or k.endswith("_std")}
+
+    def novel(method, case):
+        key = f"novel/{method}/{case}"
+        folder = os.path.join(a.out, "novel", method, case)
+        os.makedirs(folder, exist_ok=True)
+        if case == "gravel":
+            site = os.path.join(a.out, "gravel-site")
+            full = os.path.join(site, "logs", "dataset.yaml")
+            known = os.path.join(site, "logs", "known.yaml")
+            spec_without(full, ["rock", "sand"], known, ".")
+            split = ["--block-seconds", "5"]
+        else:
+            full = VULPI
+            known = os.path.join(folder, "known.yaml")
+            spec_without(VULPI, [c for c in VULPI_CLASSES if c != case], known,
+                         os.path.join(ROOT, "..", "shared", "data", "vulpi"))
+            split = ["--block-seconds", "5"]
+        model = os.path.join(folder, "model")
+        ev = os.path.join(folder, "eval.json")
+        if not os.path.exists(ev):
+            run([reg, "train", "--data", known, "--out", model, "--threads", "1"] + split +
+                METHODS[method], folder + ".train.log")
+            run([reg, "eval", "--model", model, "--data", full, "--json", ev] + split,
+                folder + ".eval.log")
+        e = json.load(open(ev))
+        u = e["unseen_terrain"]
+        return key, {"auroc_entropy": u["auroc_entropy"],
+                     "auroc_mutual_information": u["auroc_mutual_information"],
+                     "unseen_windows": u["windows"], "known_accuracy": e["accuracy"]}
+
+    if "novel" in parts and not os.path.exists(os.path.join(a.out, "gravel-site", "logs")):
+        run([reg, "simulate", "--out", os.path.join(a.out, "gravel-site"), "--rate-hz", "200",
+             "--gravel", "0.4", "--site-seed", "23", "--seed", "5", "--traverses", "5"],
+            os.path.join(a.out, "gravel-site.log"))
+    for m in methods:
+        if "errors" in parts:
+            jobs += [(errors, m, s) for s in ("blocks", "recording")]
+        if "novel" in parts:
+            jobs += [(novel, m, c) for c in VULPI_CLASSES + ["gravel"]]
+    with cf.ThreadPoolExecutor(a.jobs) as pool:
+        futures = [pool.submit(f, m, x) for f, m, x in jobs]
+        for fut in cf.as_completed(futures):
+            try:
+                key, r = fut.result()
+            except RuntimeError as err:
+                print("FAILED:", err, flush=True)
+                continue
+            results[key] = r
+            json.dump(results, open(results_path, "w"), indent=2, sort_keys=True)
+            print(key, json.dumps(r), flush=True)
+
+    print("\n| method | blocks: acc / ECE / AUROC(H) / AUROC(MI) | recordings: acc / ECE / AUROC(H) / AUROC(MI) |")
+    print("|---|---|---|")
+    for m in methods:
+        cells = []
+        for s in ("blocks", "recording"):
+            r = results.get(f"errors/{m}/{s}")
+            cells.append("—" if not r else "{accuracy_mean:.3f} / {ece_top_label_mean:.3f} / "
+                         "{auroc_error_entropy_mean:.3f} / {auroc_error_mutual_information_mean:.3f}"
+                         .format(**r))
+        print(f"| {m} | " + " | ".join(cells) + " |")
+    cases = VULPI_CLASSES + ["gravel"]
+    print("\n| method | " + " | ".join(f"without {c}" for c in cases) + " | mean |")
+    print("|---|" + "---|" * (len(cases) + 1))
+    for m in methods:
+        cells, hs = [], []
+        for c in cases:
+            r = results.get(f"novel/{m}/{c}")
+            if r:
+                hs.append(r["auroc_entropy"])
+            cells.append("—" if not r else "{auroc_entropy:.3f} / {auroc_mutual_information:.3f}"
+                         .format(**r))
+        mean = f"{sum(hs) / len(hs):.3f}" if hs else "—"
+        print(f"| {m} | " + " | ".join(cells) + f" | {mean} |")
+    print("\ncells: OOD AUROC of entropy / of MI, unseen-class windows vs known ones")
+
+
+if __name__ == "__main__":
+    main()
