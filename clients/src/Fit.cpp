@@ -182,10 +182,11 @@ absl::StatusOr<nlohmann::json> fit(const FitCommand& c, std::ostream& progress) 
   bool chose_defaults = true;
 
   // 2. BOHB until the time the final fit needs: the defaults' training time on training +
-  // validation, with room for a larger network.
+  // validation, with room for a larger network, and a tenth of the budget for the runs still
+  // under way at the deadline (measured on Vulpi: 8 min with 5 s held back overran by 23 s).
   const double parts = static_cast<double>(l.parts.train.count + l.parts.validation.count) /
                        l.parts.train.count;
-  const double reserve = 2.0 * defaults->seconds * parts + 5;
+  const double reserve = std::max(2.0 * defaults->seconds * parts + 5, 0.1 * c.budget_s);
   const double search_s = c.budget_s - elapsed() - reserve;
   nlohmann::json study_json = {{"runs", 0}, {"seconds", 0.0}, {"stopped_at_deadline", false}};
   if (search_s > defaults->seconds / 2) {
