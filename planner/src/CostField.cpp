@@ -1,5 +1,7 @@
 #include "regolith/planner/CostField.h"
 
+#include "GridTraversal.h"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -119,14 +121,17 @@ double CostField::costAt(const Position& p) const {
 
 template <typename F>
 void CostField::walk(const Position& a, const Position& b, F&& f) const {
+  // Exact: every cell the segment crosses with the length inside it (a corner touched, 0), so
+  // the cost is the true line integral and no optimiser can slip between sample points.
   const double length = (b - a).norm();
-  const double step = geometry().resolution_m / 4;
-  const int pieces = std::max(1, static_cast<int>(std::ceil(length / step)));
-  const double piece = length / pieces;
-  for (int k = 0; k < pieces; ++k) {
-    const Position mid = a + (b - a) * ((k + 0.5) / pieces);  // midpoint rule
-    f(geometry().indexOf(mid), piece);
-  }
+  const auto& g = geometry();
+  detail::traverseCells(g, a, b, [&](long x, long y, double t0, double t1) {
+    const bool inside = x >= 0 && y >= 0 && x < g.columns && y < g.rows;
+    f(inside ? std::optional<mapping::Index>(mapping::Index{static_cast<int>(y), static_cast<int>(x)})
+             : std::nullopt,
+      (t1 - t0) * length);
+    return true;
+  });
 }
 
 double CostField::segmentCost(const Position& a, const Position& b) const {
@@ -138,35 +143,19 @@ double CostField::segmentCost(const Position& a, const Position& b) const {
 }
 
 std::optional<double> CostField::firstBlockedFraction(const Position& a, const Position& b) const {
-  // Exact grid traversal (Amanatides & Woo): every cell whose interior the segment crosses is
-  // visited, so no route can clip the corner of an obstacle between two samples.
+  // The same traversal as the cost: every cell whose interior the segment crosses is visited,
+  // so no route can clip the corner of an obstacle between two samples.
   const auto& g = geometry();
-  const Position d = b - a;
-  const Position rel = (a - g.origin_m) / g.resolution_m;
-  long x = static_cast<long>(std::floor(rel.x())), y = static_cast<long>(std::floor(rel.y()));
-  const int step_x = d.x() > 0 ? 1 : -1, step_y = d.y() > 0 ? 1 : -1;
-  const auto firstCrossing = [&](double start, long cell, int stepv, double dv) -> double {
-    if (dv == 0) return INFINITY;
-    const double boundary = static_cast<double>(cell + (stepv > 0 ? 1 : 0));
-    return (boundary - start) * g.resolution_m / dv;
-  };
-  double t_max_x = firstCrossing(rel.x(), x, step_x, d.x());
-  double t_max_y = firstCrossing(rel.y(), y, step_y, d.y());
-  const double t_delta_x = d.x() != 0 ? g.resolution_m / std::abs(d.x()) : INFINITY;
-  const double t_delta_y = d.y() != 0 ? g.resolution_m / std::abs(d.y()) : INFINITY;
-  double t = 0;
-  while (true) {
+  std::optional<double> blocked_at;
+  detail::traverseCells(g, a, b, [&](long x, long y, double t0, double) {
     if (x < 0 || y < 0 || x >= g.columns || y >= g.rows ||
         blocked_(static_cast<int>(y), static_cast<int>(x))) {
-      return t;
+      blocked_at = t0;
+      return false;
     }
-    if (t_max_x < t_max_y) {
-      t = t_max_x, t_max_x += t_delta_x, x += step_x;
-    } else {
-      t = t_max_y, t_max_y += t_delta_y, y += step_y;
-    }
-    if (t >= 1) return std::nullopt;
-  }
+    return true;
+  });
+  return blocked_at;
 }
 
 double CostField::routeCost(const std::vector<Position>& route) const {

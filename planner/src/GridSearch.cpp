@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "GridTraversal.h"
 #include "regolith/planner/RoutePlanner.h"
 
 namespace regolith::planner {
@@ -31,14 +32,14 @@ absl::Status checkEndpoint(const CostField& field, const Position& p, const char
 
 constexpr double kInfinity = std::numeric_limits<double>::infinity();
 
-// A move between cell centres with the cells its quarter-cell sample points fall in, as
-// CostField::segmentCost samples them, so edge costs need no coordinate arithmetic.
+// A move between cell centres with the cells it crosses and the length inside each, by the
+// same exact traversal as CostField::segmentCost, so edge costs need no coordinate arithmetic.
 struct MoveStencil {
   struct Piece {
     int dr, dc;
+    double length_m;  // 0 for a cell touched at a corner only: still checked for obstacles
   };
   int dr, dc;
-  double piece_m;  // length of one piece [m]
   std::vector<Piece> pieces;
 };
 
@@ -61,17 +62,20 @@ std::vector<MoveStencil> moveStencils(double resolution_m) {
                                                                  {2, -1},
                                                                  {-1, -2},
                                                                  {-2, -1}}};
+  // A grid big enough for every move from the centre of cell (3, 3).
+  mapping::GridGeometry unit;
+  unit.resolution_m = resolution_m;
+  unit.rows = unit.columns = 7;
+  const Position from = unit.centreOf({3, 3});
   std::vector<MoveStencil> out;
   for (const auto& m : kMoves) {
-    MoveStencil s{m[0], m[1], 0, {}};
-    const double length_cells = std::hypot(m[0], m[1]);
-    const int pieces = static_cast<int>(std::ceil(length_cells * 4));
-    s.piece_m = length_cells * resolution_m / pieces;
-    for (int k = 0; k < pieces; ++k) {
-      const double t = (k + 0.5) / pieces;
-      s.pieces.push_back({static_cast<int>(std::floor(0.5 + t * m[0])),
-                          static_cast<int>(std::floor(0.5 + t * m[1]))});
-    }
+    MoveStencil s{m[0], m[1], {}};
+    const Position to = unit.centreOf({3 + m[0], 3 + m[1]});
+    const double length = (to - from).norm();
+    detail::traverseCells(unit, from, to, [&](long x, long y, double t0, double t1) {
+      s.pieces.push_back({static_cast<int>(y) - 3, static_cast<int>(x) - 3, (t1 - t0) * length});
+      return true;
+    });
     out.push_back(std::move(s));
   }
   return out;
@@ -127,9 +131,10 @@ absl::StatusOr<std::vector<Position>> gridOptimalRoute(const CostField& field,
         continue;
       double edge = 0;
       for (const auto& piece : m.pieces) {
-        edge += weight[static_cast<std::size_t>(r + piece.dr) * g.columns + (c + piece.dc)];
+        const double w = weight[static_cast<std::size_t>(r + piece.dr) * g.columns + (c + piece.dc)];
+        edge = std::isfinite(w) ? edge + w * piece.length_m : w;  // inf * 0 would be NaN
+        if (!std::isfinite(edge)) break;
       }
-      edge *= m.piece_m;
       if (!std::isfinite(edge)) continue;
       const std::size_t v = static_cast<std::size_t>(nr) * g.columns + nc;
       const double nd = dist[u] + edge;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <random>
 
 #include "regolith/planner/RoutePlanner.h"
 
@@ -383,6 +384,33 @@ TEST(GridOptimalRoute, NoDiagonalSqueezeBetweenTwoLethalCorners) {
   // The diagonal through the corner is 0.35 m; any way round the two cells is longer.
   EXPECT_GT(field->evaluate(*route).length_m, 0.6) << "stepped straight through the shared corner";
   EXPECT_FALSE(field->evaluate(*route).crosses_obstacle);
+}
+
+// The route cost is the exact line integral: against a brute-force integral with 200 000 samples
+// per segment, random segments agree to 1e-4 relative (quarter-cell sampling was off by up to a
+// few per cent where a segment clips a costly cell).
+TEST(CostField, SegmentCostIsTheExactLineIntegral) {
+  const auto snap = snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"soft", 5.0}}),
+                                      {{-3.1, -2.05}, {2.9, 4.3}}, {1, 9});
+  auto field = CostField::build(snap, {1.5});
+  ASSERT_TRUE(field.ok());
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> u(-9.9, 9.9);
+  double worst = 0;
+  for (int k = 0; k < 40; ++k) {
+    const Position a{u(rng), u(rng)}, b{u(rng), u(rng)};
+    constexpr int kSamples = 200000;
+    double brute = 0;
+    for (int i = 0; i < kSamples; ++i) {
+      brute += 1.0 + field->costAt(a + (b - a) * ((i + 0.5) / kSamples));
+    }
+    brute *= (b - a).norm() / kSamples;
+    worst = std::max(worst, std::abs(field->segmentCost(a, b) - brute) / brute);
+  }
+  EXPECT_LT(worst, 1e-4);
+  // Along a cell boundary and through a corner: the pieces still add up to the length.
+  const auto st = field->evaluate({{-5, 0}, {5, 0}, {0, 5}});
+  EXPECT_NEAR(st.length_m, 10 + std::hypot(5, 5), 1e-9);
 }
 
 TEST(CostField, ExactTraversalCatchesACornerClip) {

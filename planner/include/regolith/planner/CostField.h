@@ -69,8 +69,8 @@ class CostField {
   double costAt(const Position& p) const;
   double cellCost(const mapping::Index& i) const { return cost_(i.row, i.column); }
 
-  // Integral of (1 + cost) ds along the straight segment a -> b, sampled at a quarter cell;
-  // infinite when the segment touches an obstacle.
+  // Integral of (1 + cost) ds along the straight segment a -> b, exactly: the length inside
+  // every cell it crosses (grid traversal); infinite when the segment touches an obstacle.
   double segmentCost(const Position& a, const Position& b) const;
   double routeCost(const std::vector<Position>& route) const;
   // Where a -> b first enters an obstacle or leaves the map, as a fraction of its length in
@@ -81,7 +81,7 @@ class CostField {
 
  private:
   CostField(std::shared_ptr<const mapping::MapSnapshot> snapshot, CostOptions options);
-  // Calls f(cell, length) for pieces of a segment, each piece attributed to one cell.
+  // Calls f(cell, length) for every cell a segment crosses, in order (nullopt off the map).
   template <typename F>
   void walk(const Position& a, const Position& b, F&& f) const;
 
