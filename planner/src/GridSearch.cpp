@@ -37,7 +37,7 @@ constexpr double kInfinity = std::numeric_limits<double>::infinity();
 struct MoveStencil {
   struct Piece {
     int dr, dc;
-    double length_m;  // 0 for a cell touched at a corner only: still checked for obstacles
+    double length_m;
   };
   int dr, dc;
   std::vector<Piece> pieces;

@@ -3,6 +3,7 @@
 // cost, its validity and the grid reference's move costs, so no two of them disagree about
 // which cells a segment crosses or for how long.
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -12,8 +13,11 @@ namespace regolith::planner::detail {
 
 // Calls f(column, row, t0, t1) for every cell the segment a -> b crosses, in order, with
 // [t0, t1] (fractions of the segment) the part inside it; columns and rows may lie off the
-// grid. A segment through a cell corner visits one of the two side cells with t0 == t1 (the
-// one across the row boundary). Stops early when f returns false.
+// grid, and only cells the segment runs through for a positive length (over 1e-9 of a cell):
+// a corner or an edge merely touched, or an end point lying on a cell boundary, does not visit
+// the cell beyond. So the walk is the same in both directions (a roadmap edge checked one way
+// is travelled the other) and immune to rounding at boundaries; end points are the state
+// checker's. Stops early when f returns false.
 template <typename F>
 void traverseCells(const mapping::GridGeometry& g, const mapping::Position& a,
                    const mapping::Position& b, F&& f) {
@@ -31,10 +35,12 @@ void traverseCells(const mapping::GridGeometry& g, const mapping::Position& a,
   double t_max_y = firstCrossing(rel.y(), y, step_y, d.y());
   const double t_delta_x = d.x() != 0 ? g.resolution_m / std::abs(d.x()) : kNever;
   const double t_delta_y = d.y() != 0 ? g.resolution_m / std::abs(d.y()) : kNever;
+  const double length = d.norm(), min_piece = 1e-9 * g.resolution_m;
   double t = 0;
   while (true) {
     const double next = std::min({t_max_x, t_max_y, 1.0});
-    if (!f(x, y, t, next) || next >= 1) return;
+    if ((next - t) * length > min_piece && !f(x, y, t, next)) return;
+    if (next >= 1) return;
     if (t_max_x < t_max_y) {
       t = t_max_x, t_max_x += t_delta_x, x += step_x;
     } else {

@@ -408,6 +408,22 @@ TEST(CostField, SegmentCostIsTheExactLineIntegral) {
     worst = std::max(worst, std::abs(field->segmentCost(a, b) - brute) / brute);
   }
   EXPECT_LT(worst, 1e-4);
+  // The same in both directions, end points on cell boundaries included (a roadmap edge is
+  // checked one way and travelled the other): a free segment ending on a lethal block's edge.
+  const auto lethal = snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"cliff", 0.0, true}}),
+                                        kBlock, {1, 1000});
+  auto walls = CostField::build(lethal, {});
+  ASSERT_TRUE(walls.ok());
+  for (const auto& [a, b] : std::vector<std::pair<Position, Position>>{
+           {{-2.5, -6.0}, {-2.0, -6.5}}, {{-2.5, -6.0}, {-2.5, -6.0 - 1e-15}}, {{-8, -6}, {8, -6}},
+           {{-3.0, -7.0}, {-4.0, -6.0}}}) {
+    EXPECT_EQ(walls->firstBlockedFraction(a, b).has_value(),
+              walls->firstBlockedFraction(b, a).has_value())
+        << a.transpose() << " -> " << b.transpose();
+    EXPECT_EQ(std::isfinite(walls->segmentCost(a, b)), std::isfinite(walls->segmentCost(b, a)));
+  }
+  EXPECT_FALSE(walls->firstBlockedFraction({-8, -6.5}, {8, -6.5}).has_value());
+  EXPECT_TRUE(walls->firstBlockedFraction({-8, -5.5}, {8, -5.5}).has_value());
   // Along a cell boundary and through a corner: the pieces still add up to the length.
   const auto st = field->evaluate({{-5, 0}, {5, 0}, {0, 5}});
   EXPECT_NEAR(st.length_m, 10 + std::hypot(5, 5), 1e-9);
