@@ -42,7 +42,9 @@ absl::Status writePredictions(const std::string& path, const EvalResult& result)
   // Only bundles with a novelty threshold flag windows.
   const auto& threshold = result.novelty_threshold_nats;
   if (threshold) header.emplace_back("novel");
-  const auto novel = [&](int i) { return static_cast<double>(p.predictive_entropy(i)) > *threshold; };
+  const auto novel = [&](int i) {
+    return classifier::isNovel(threshold, static_cast<double>(p.predictive_entropy(i)));
+  };
   if (csv && !writeCsvRow(f, header)) return cannot();
   const auto className = [&](int k) {
     return k >= 0 && k < static_cast<int>(names.size()) ? names[static_cast<std::size_t>(k)]

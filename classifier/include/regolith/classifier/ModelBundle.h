@@ -20,6 +20,12 @@ namespace regolith::classifier {
 // 2: the model zoo (architectures, UQ methods, temperature); weights under member<E>.
 inline constexpr int kBundleFormatVersion = 2;
 
+// A window with this predictive entropy [nats] is novel terrain: above the threshold (never,
+// without one). The one rule behind the server's flag and eval's predictions file.
+inline bool isNovel(const std::optional<double>& threshold_nats, double predictive_entropy_nats) {
+  return threshold_nats && predictive_entropy_nats > *threshold_nats;
+}
+
 struct BundleInfo {
   std::string model_id;
   ModelSpec spec;
@@ -34,10 +40,9 @@ struct BundleInfo {
   // flagged.
   std::optional<double> novelty_threshold_nats;
 
-  // Whether a window with this predictive entropy [nats] is novel terrain for the model: above
-  // its threshold (never, without one). The one rule behind the server's flag and eval's.
+  // Whether a window with this predictive entropy is novel terrain for the model (isNovel).
   bool novel(double predictive_entropy_nats) const {
-    return novelty_threshold_nats && predictive_entropy_nats > *novelty_threshold_nats;
+    return isNovel(novelty_threshold_nats, predictive_entropy_nats);
   }
 };
 
