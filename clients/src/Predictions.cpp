@@ -8,6 +8,7 @@
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "regolith/classifier/ModelBundle.h"
 
 namespace regolith::clients {
 namespace {
