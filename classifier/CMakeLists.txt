@@ -10,6 +10,7 @@ add_library(regolith_classifier_data STATIC
   src/Metrics.cpp
   src/ModelSpec.cpp
   src/Normalizer.cpp
+  src/Novelty.cpp
   src/Recording.cpp
   src/Split.cpp
   src/StreamAligner.cpp

@@ -5,7 +5,7 @@
   errors   5-fold CV on Vulpi, 5-s blocks and whole recordings held out: accuracy, top-label
            ECE, AUROC(entropy -> error), AUROC(MI -> error) per --uq method
   novel    leave-one-class-out on Vulpi (train without class c, evaluate with it: OOD AUROC of
-           entropy and MI, unseen-class windows vs known ones) and the simulator's gravel kept
+           entropy, MI and the novelty score, unseen-class windows vs known ones) and the simulator's gravel kept
            out of training (a 200-Hz site with a gravel share of 0.4), per --uq method
 
 Every training uses `regolith train`'s defaults plus only the split flags and --uq (and
@@ -101,6 +101,8 @@ def main():
         u = e["unseen_terrain"]
         return key, {"auroc_entropy": u["auroc_entropy"],
                      "auroc_mutual_information": u["auroc_mutual_information"],
+                     "auroc_novelty": u.get("auroc_novelty"),
+                     "flagged_share": u.get("flagged_share"),
                      "unseen_windows": u["windows"], "known_accuracy": e["accuracy"]}
 
     if "novel" in parts and not os.path.exists(os.path.join(a.out, "gravel-site", "logs")):
@@ -141,13 +143,18 @@ def main():
         cells, hs = [], []
         for c in cases:
             r = results.get(f"novel/{m}/{c}")
-            if r:
-                hs.append(r["auroc_entropy"])
-            cells.append("—" if not r else "{auroc_entropy:.3f} / {auroc_mutual_information:.3f}"
-                         .format(**r))
+            if r and r.get("auroc_novelty") is not None:
+                hs.append(r["auroc_novelty"])
+            cells.append("—" if not r else
+                         "{:.3f} / {:.3f} / **{}** ({})".format(
+                             r["auroc_entropy"], r["auroc_mutual_information"],
+                             "—" if r.get("auroc_novelty") is None else f"{r['auroc_novelty']:.3f}",
+                             "—" if r.get("flagged_share") is None
+                             else f"{100 * r['flagged_share']:.0f} %"))
         mean = f"{sum(hs) / len(hs):.3f}" if hs else "—"
         print(f"| {m} | " + " | ".join(cells) + f" | {mean} |")
-    print("\ncells: OOD AUROC of entropy / of MI, unseen-class windows vs known ones")
+    print("\ncells: OOD AUROC of entropy / of MI / of the novelty score (share of unseen windows "
+          "flagged novel), unseen-class windows vs known ones; mean of the novelty score's")
 
 
 if __name__ == "__main__":

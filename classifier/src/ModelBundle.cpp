@@ -1,5 +1,7 @@
-#include <cmath>
 #include "regolith/classifier/ModelBundle.h"
+
+#include <algorithm>
+#include <cmath>
 
 #include <yaml-cpp/yaml.h>
 
@@ -14,6 +16,7 @@ namespace {
 
 constexpr const char* kBundleFile = "bundle.yaml";
 constexpr const char* kWeightsFile = "weights.pt";
+constexpr const char* kDensityFile = "density.txt";
 
 template <typename T>
 absl::StatusOr<T> required(const YAML::Node& node, const char* key, const std::string& file) {
@@ -25,6 +28,48 @@ absl::StatusOr<T> required(const YAML::Node& node, const char* key, const std::s
   } catch (const YAML::Exception& e) {
     return absl::InvalidArgumentError(absl::StrCat(file, ": key '", key, "': ", e.what()));
   }
+}
+
+// The `novelty` section: quantiles ascending and finite, a positive threshold, the density file
+// beside bundle.yaml.
+absl::StatusOr<NoveltyModel> readNovelty(const YAML::Node& node, const std::string& directory,
+                                         const std::string& yaml_path, int channels,
+                                         int samples) {
+  NoveltyModel m;
+  auto threshold = required<double>(node, "threshold", yaml_path);
+  if (!threshold.ok()) return threshold.status();
+  if (!(std::isfinite(*threshold) && *threshold > 0))
+    return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": novelty.threshold must be > 0"));
+  m.threshold = *threshold;
+  const auto quantiles = [&](const char* key) -> absl::StatusOr<ScoreQuantiles> {
+    auto knots = required<std::vector<double>>(node, key, yaml_path);
+    if (!knots.ok()) return knots.status();
+    const bool finite = std::all_of(knots->begin(), knots->end(),
+                                    [](double v) { return std::isfinite(v); });
+    if (knots->empty() || !finite || !std::is_sorted(knots->begin(), knots->end())) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(yaml_path, ": novelty.", key, " must be finite and ascending"));
+    }
+    return ScoreQuantiles(std::move(*knots));
+  };
+  auto entropy = quantiles("entropy_quantiles");
+  if (!entropy.ok()) return entropy.status();
+  m.entropy = std::move(*entropy);
+  if (node["density_file"]) {
+    auto file = required<std::string>(node, "density_file", yaml_path);
+    if (!file.ok()) return file.status();
+    if (fs::path(*file).filename().string() != *file) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(yaml_path, ": novelty.density_file must name a file in the bundle"));
+    }
+    auto density = TerrainDensity::load((fs::path(directory) / *file).string(), channels, samples);
+    if (!density.ok()) return density.status();
+    m.density = std::move(*density);
+    auto scores = quantiles("density_quantiles");
+    if (!scores.ok()) return scores.status();
+    m.density_scores = std::move(*scores);
+  }
+  return m;
 }
 
 }  // namespace
@@ -55,8 +100,21 @@ absl::Status ModelBundle::save(const std::string& directory) const {
   y << YAML::Key << "metrics" << YAML::Value << YAML::BeginMap;
   for (const auto& [k, v] : info_.metrics) y << YAML::Key << k << YAML::Value << v;
   y << YAML::EndMap;
-  if (info_.novelty_threshold_nats) {
-    y << YAML::Key << "novelty_threshold_nats" << YAML::Value << *info_.novelty_threshold_nats;
+  if (info_.novelty) {
+    const auto& n = *info_.novelty;
+    y << YAML::Key << "novelty" << YAML::Value << YAML::BeginMap;
+    y << YAML::Key << "threshold" << YAML::Value << n.threshold;
+    y << YAML::Key << "entropy_quantiles" << YAML::Value << YAML::Flow << n.entropy.knots();
+    if (n.density) {
+      y << YAML::Key << "density_quantiles" << YAML::Value << YAML::Flow
+        << n.density_scores.knots();
+      y << YAML::Key << "density_file" << YAML::Value << kDensityFile;
+    }
+    y << YAML::EndMap;
+    if (n.density) {
+      if (auto s = n.density->save((fs::path(directory) / kDensityFile).string()); !s.ok())
+        return s;
+    }
   }
   y << YAML::EndMap;
   const auto yaml_path = (fs::path(directory) / kBundleFile).string();
@@ -115,14 +173,14 @@ absl::StatusOr<BundleInfo> ModelBundle::readInfo(const std::string& directory) {
   read(mean, root["normalizer"], "mean");
   read(stddev, root["normalizer"], "stddev");
   read(info.metrics, root, "metrics");
-  if (root["novelty_threshold_nats"]) {
+  if (root["novelty_threshold_nats"]) {  // bundles before the terrain density
     double threshold = 0;
     read(threshold, root, "novelty_threshold_nats");
     if (status.ok() && !(std::isfinite(threshold) && threshold >= 0)) {
       return absl::InvalidArgumentError(
           absl::StrCat(yaml_path, ": novelty_threshold_nats must be a finite value >= 0"));
     }
-    info.novelty_threshold_nats = threshold;
+    info.novelty = NoveltyModel::entropyOnly(threshold);
   }
   if (!status.ok()) return status;
   const auto channels = static_cast<int>(info.input_channels.size());
@@ -139,6 +197,12 @@ absl::StatusOr<BundleInfo> ModelBundle::readInfo(const std::string& directory) {
         yaml_path, ": sample_rate_hz, window_samples, step_samples and stride must be > 0"));
   }
   info.normalizer = Normalizer(std::move(mean), std::move(stddev));
+  if (root["novelty"]) {
+    auto novelty = readNovelty(root["novelty"], directory, yaml_path, channels,
+                               info.windows.window_samples);
+    if (!novelty.ok()) return novelty.status();
+    info.novelty = std::move(*novelty);
+  }
   if (auto s = validateModelSpec(info.spec, channels, info.windows.window_samples,
                                  static_cast<int>(info.class_names.size()));
       !s.ok()) {
@@ -163,7 +227,14 @@ absl::StatusOr<Prediction> ModelBundle::predictRaw(const float* raw_windows, int
   std::vector<float> data(raw_windows, raw_windows + static_cast<std::size_t>(count) * c * w);
   for (int i = 0; i < count; ++i)
     info_.normalizer.apply(data.data() + static_cast<std::size_t>(i) * c * w, c, w);
-  return classifier_.predict(data.data(), count, info_.spec.mc_samples);
+  return predict(data.data(), count);
+}
+
+absl::StatusOr<Prediction> ModelBundle::predict(const float* windows, int count) const {
+  auto prediction = classifier_.predict(windows, count, info_.spec.mc_samples);
+  if (!prediction.ok() || !info_.novelty) return prediction;
+  prediction->novelty_score = info_.novelty->score(*prediction, windows, count);
+  return prediction;
 }
 
 }  // namespace regolith::classifier

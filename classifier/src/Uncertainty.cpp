@@ -16,6 +16,7 @@ Prediction selectWindows(const Prediction& p, const std::vector<int>& windows) {
   out.expected_entropy.resize(n);
   out.mutual_information.resize(n);
   out.pass_spread.resize(p.pass_spread.size() > 0 ? n : 0);
+  out.novelty_score.resize(p.novelty_score.size() > 0 ? n : 0);
   for (Eigen::Index i = 0; i < n; ++i) {
     const int w = windows[static_cast<std::size_t>(i)];
     out.mean_probabilities.row(i) = p.mean_probabilities.row(w);
@@ -23,21 +24,9 @@ Prediction selectWindows(const Prediction& p, const std::vector<int>& windows) {
     out.expected_entropy[i] = p.expected_entropy[w];
     out.mutual_information[i] = p.mutual_information[w];
     if (out.pass_spread.size() > 0) out.pass_spread[i] = p.pass_spread[w];
+    if (out.novelty_score.size() > 0) out.novelty_score[i] = p.novelty_score[w];
   }
   return out;
-}
-
-double noveltyThreshold(const Prediction& known_terrain, double false_alarm) {
-  const auto n = known_terrain.predictive_entropy.size();
-  if (n == 0) return std::numeric_limits<double>::infinity();
-  std::vector<float> h(known_terrain.predictive_entropy.data(),
-                       known_terrain.predictive_entropy.data() + n);
-  // The smallest entropy with at most false_alarm of the windows above it.
-  const auto keep = static_cast<std::size_t>(
-      std::ceil((1.0 - std::clamp(false_alarm, 0.0, 1.0)) * static_cast<double>(n)));
-  const std::size_t k = std::min<std::size_t>(n - 1, keep == 0 ? 0 : keep - 1);
-  std::nth_element(h.begin(), h.begin() + static_cast<std::ptrdiff_t>(k), h.end());
-  return h[k];
 }
 
 float entropy(const float* p, int classes) {

@@ -33,7 +33,9 @@ struct Candidate {
   double validation_loss = INFINITY;  // the best epoch's
   int best_epoch = 1;
   double temperature = 1;             // fitted on validation
-  std::optional<double> novelty_threshold_nats;
+  // The predictive entropy [nats] of each validation window, for the novelty model (runs that
+  // may be chosen only).
+  std::vector<double> validation_entropy;
   double seconds = 0;
 };
 
@@ -57,7 +59,8 @@ absl::StatusOr<Candidate> trainAndValidate(const classifier::ModelSpec& spec,
   if (with_threshold) {
     auto validation = model->predict(l.parts.validation);
     if (!validation.ok()) return validation.status();
-    c.novelty_threshold_nats = classifier::noveltyThreshold(*validation, 0.05);
+    const auto& h = validation->predictive_entropy;
+    c.validation_entropy.assign(h.data(), h.data() + h.size());
   }
   return c;
 }
@@ -104,7 +107,12 @@ nlohmann::json candidateJson(const Candidate& c) {
                       {"learning_rate", c.training.learning_rate},
                       {"batch_size", c.training.batch_size},
                       {"epochs", c.training.epochs}};
-  if (c.novelty_threshold_nats) j["novelty_threshold_nats"] = *c.novelty_threshold_nats;
+  if (!c.validation_entropy.empty()) {
+    // Rounded: runs.jsonl keeps these for the run that may win, not for reading.
+    std::vector<double> rounded;
+    for (double h : c.validation_entropy) rounded.push_back(std::round(h * 1e6) / 1e6);
+    j["validation_entropy_nats"] = rounded;
+  }
   return j;
 }
 
@@ -227,15 +235,17 @@ absl::StatusOr<nlohmann::json> fit(const FitCommand& c, std::ostream& progress) 
     if (result->incumbent >= 0) {
       const auto& best = result->runs[static_cast<std::size_t>(result->incumbent)];
       study_json["incumbent"] = tuning::runJson(best);
-      if (best.loss < defaults->validation_loss && best.metrics.contains("temperature")) {
+      if (best.loss < defaults->validation_loss && best.metrics.contains("temperature") &&
+          best.metrics.contains("validation_entropy_nats")) {
         Candidate inc;
         inc.spec = c.train.model, inc.training = c.train.training;
         applyConfig(best.config, inc.spec, inc.training);
         inc.validation_loss = best.loss;
         inc.best_epoch = best.metrics.value("best_epoch", inc.training.epochs);
         inc.temperature = best.metrics.value("temperature", 1.0);
-        if (best.metrics.contains("novelty_threshold_nats"))
-          inc.novelty_threshold_nats = best.metrics["novelty_threshold_nats"].get<double>();
+        if (best.metrics.contains("validation_entropy_nats"))
+          inc.validation_entropy =
+              best.metrics["validation_entropy_nats"].get<std::vector<double>>();
         chosen = inc;
         chose_defaults = false;
       }
@@ -276,7 +286,13 @@ absl::StatusOr<nlohmann::json> fit(const FitCommand& c, std::ostream& progress) 
   tc.model = chosen.spec;
   tc.training = final_training;
   auto info = bundleInfo(tc, l, model->spec(), test, *report);
-  info.novelty_threshold_nats = chosen.novelty_threshold_nats;
+  // Novelty from the run that held validation out: its entropies and a density on training.
+  if (!chosen.validation_entropy.empty()) {
+    auto novelty = classifier::NoveltyModel::fit(l.parts.train, l.parts.validation,
+                                                 chosen.validation_entropy, classes);
+    if (!novelty.ok()) return novelty.status();
+    info.novelty = std::move(*novelty);
+  }
   info.metrics["fit_budget_s"] = c.budget_s;
   info.metrics["fit_chose_defaults"] = chose_defaults ? 1.0 : 0.0;
   classifier::ModelBundle bundle(std::move(info), std::move(*model));

@@ -129,14 +129,20 @@ absl::StatusOr<TrainResult> train(const TrainCommand& c, std::ostream& progress)
   result.test_windows = static_cast<std::size_t>(l.parts.test.count);
 
   auto info = bundleInfo(c, l, model->spec(), result.test, *report);
-  // Novel terrain: above the entropy that only 5 % of validation windows (known terrain,
-  // never used to fit weights) exceed.
+  // Novel terrain: scored against validation windows (known terrain, never used to fit
+  // weights), so about 5 % of them are flagged.
   if (l.parts.validation.count > 0) {
     auto validation = model->predict(l.parts.validation);
     if (!validation.ok()) return validation.status();
-    info.novelty_threshold_nats = classifier::noveltyThreshold(*validation, 0.05);
-    progress << absl::StrFormat("  novelty threshold %.4f nats (95th percentile of validation)\n",
-                                *info.novelty_threshold_nats);
+    const auto& h = validation->predictive_entropy;
+    auto novelty = classifier::NoveltyModel::fit(
+        l.parts.train, l.parts.validation, std::vector<double>(h.data(), h.data() + h.size()),
+        static_cast<int>(classes.size()));
+    if (!novelty.ok()) return novelty.status();
+    info.novelty = std::move(*novelty);
+    progress << absl::StrFormat(
+        "  novelty: terrain density over %d classes and entropy, 5 %% of validation flagged\n",
+        info.novelty->density->classesKept());
   }
   classifier::ModelBundle bundle(std::move(info), std::move(*model));
   if (auto s = bundle.save(c.out_dir); !s.ok()) return s;
@@ -259,11 +265,10 @@ absl::StatusOr<EvalResult> evaluate(const std::string& model_dir, const std::str
     const float* src = picks[k].from->parts.test.window_data(picks[k].index);
     std::copy(src, src + stride, batch.data.begin() + static_cast<std::ptrdiff_t>(k * stride));
   }
-  auto prediction = bundle->classifier().predict(batch);
+  auto prediction = bundle->predict(batch.data.data(), batch.count);
   if (!prediction.ok()) return prediction.status();
   EvalResult result;
   result.class_names = info.class_names;
-  result.novelty_threshold_nats = info.novelty_threshold_nats;
   std::vector<int> known;
   std::vector<bool> unseen_flags;
   const auto span = info.windows.span();
@@ -300,6 +305,15 @@ absl::StatusOr<EvalResult> evaluate(const std::string& model_dir, const std::str
     u.auroc_entropy = classifier::auroc(std::vector<float>(h.data(), h.data() + h.size()), unseen_flags);
     u.auroc_mutual_information =
         classifier::auroc(std::vector<float>(mi.data(), mi.data() + mi.size()), unseen_flags);
+    const auto& ns = prediction->novelty_score;
+    if (ns.size() > 0) {
+      u.auroc_novelty =
+          classifier::auroc(std::vector<float>(ns.data(), ns.data() + ns.size()), unseen_flags);
+      int flagged = 0;
+      for (std::size_t k = 0; k < unseen_flags.size(); ++k)
+        flagged += unseen_flags[k] && classifier::isNovel(ns[static_cast<Eigen::Index>(k)]);
+      u.flagged_share = static_cast<double>(flagged) / u.windows;
+    }
     result.unseen = u;
   }
   result.all = std::move(*prediction);
@@ -310,7 +324,9 @@ nlohmann::json unseenJson(const UnseenTerrain& u) {
   return {{"classes", u.classes},
           {"windows", u.windows},
           {"auroc_entropy", u.auroc_entropy},
-          {"auroc_mutual_information", u.auroc_mutual_information}};
+          {"auroc_mutual_information", u.auroc_mutual_information},
+          {"auroc_novelty", u.auroc_novelty ? nlohmann::json(*u.auroc_novelty) : nlohmann::json()},
+          {"flagged_share", u.flagged_share ? nlohmann::json(*u.flagged_share) : nlohmann::json()}};
 }
 
 absl::StatusOr<nlohmann::json> summariseDataset(const std::string& data, const std::string& root,

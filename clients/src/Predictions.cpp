@@ -40,12 +40,13 @@ absl::Status writePredictions(const std::string& path, const EvalResult& result)
   for (const auto& c : names) header.push_back("p_" + c);
   for (const char* h : {"predictive_entropy_nats", "expected_entropy_nats", "mutual_information_nats"})
     header.emplace_back(h);
-  // Only bundles with a novelty threshold flag windows.
-  const auto& threshold = result.novelty_threshold_nats;
-  if (threshold) header.emplace_back("novel");
-  const auto novel = [&](int i) {
-    return classifier::isNovel(threshold, static_cast<double>(p.predictive_entropy(i)));
-  };
+  // Only bundles with a novelty model score windows.
+  const bool scored = p.novelty_score.size() > 0;
+  if (scored) {
+    header.emplace_back("novelty_score");
+    header.emplace_back("novel");
+  }
+  const auto novel = [&](int i) { return classifier::isNovel(p.novelty_score(i)); };
   if (csv && !writeCsvRow(f, header)) return cannot();
   const auto className = [&](int k) {
     return k >= 0 && k < static_cast<int>(names.size()) ? names[static_cast<std::size_t>(k)]
@@ -63,7 +64,10 @@ absl::Status writePredictions(const std::string& path, const EvalResult& result)
       row.push_back(absl::StrCat(p.predictive_entropy(i)));
       row.push_back(absl::StrCat(p.expected_entropy(i)));
       row.push_back(absl::StrCat(p.mutual_information(i)));
-      if (threshold) row.push_back(novel(i) ? "true" : "false");
+      if (scored) {
+        row.push_back(absl::StrCat(p.novelty_score(i)));
+        row.push_back(novel(i) ? "true" : "false");
+      }
       if (!writeCsvRow(f, row)) return cannot();
     } else {
       nlohmann::ordered_json j = {
@@ -76,7 +80,10 @@ absl::Status writePredictions(const std::string& path, const EvalResult& result)
       j["predictive_entropy_nats"] = p.predictive_entropy(i);
       j["expected_entropy_nats"] = p.expected_entropy(i);
       j["mutual_information_nats"] = p.mutual_information(i);
-      if (threshold) j["novel"] = novel(i);
+      if (scored) {
+        j["novelty_score"] = p.novelty_score(i);
+        j["novel"] = novel(i);
+      }
       const std::string line = j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
       if (std::fwrite(line.data(), 1, line.size(), f) != line.size()) return cannot();
     }

@@ -599,6 +599,11 @@ int main(int argc, char** argv) {
           "  unseen terrain (%s): %d windows, AUROC(entropy -> unseen) %.3f, AUROC(MI -> "
           "unseen) %.3f\n",
           absl::StrJoin(u.classes, ", "), u.windows, u.auroc_entropy, u.auroc_mutual_information);
+      if (u.auroc_novelty) {
+        std::cout << absl::StrFormat(
+            "  novelty score: AUROC(novelty -> unseen) %.3f, %.1f %% of unseen windows flagged\n",
+            *u.auroc_novelty, 100.0 * u.flagged_share.value_or(0));
+      }
       j["unseen_terrain"] = regolith::clients::unseenJson(u);
     }
     writeJson(json_path, j);

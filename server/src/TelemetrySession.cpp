@@ -175,6 +175,7 @@ void completeEstimate(const ClassifiedWindow& result, v1::TerrainEstimate& e) {
   e.set_model_id(info.model_id);
   e.set_fused_cells(static_cast<std::uint32_t>(result.fused_cells));
   e.set_novel(result.novel);
+  e.set_novelty_score(result.novelty_score);
 }
 
 }  // namespace regolith::server

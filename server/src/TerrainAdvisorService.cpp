@@ -485,9 +485,10 @@ void modelToProto(const std::string& name, const classifier::BundleInfo& info,
   if (auto inputs = ModelInputs::fromBundle(info); inputs.ok())
     m->set_wheel_count(static_cast<std::uint32_t>(inputs->wheels));
   for (const auto& [k, v] : info.metrics) (*m->mutable_metrics())[k] = v;
-  if (info.novelty_threshold_nats) {
+  if (info.novelty) {
     m->set_has_novelty_threshold(true);
-    m->set_novelty_threshold_nats(*info.novelty_threshold_nats);
+    m->set_novelty_uses_density(info.novelty->density.has_value());
+    m->set_novelty_threshold_nats(info.novelty->entropyThresholdNats().value_or(0));
   }
 }
 

@@ -112,7 +112,10 @@ void WindowBatcher::process(std::vector<Job>& batch) {
     c.expected_entropy = prediction->expected_entropy[static_cast<Eigen::Index>(i)];
     c.mutual_information = prediction->mutual_information[static_cast<Eigen::Index>(i)];
     c.mc_samples = prediction->mc_samples;
-    c.novel = info.novel(c.predictive_entropy);
+    if (prediction->novelty_score.size() > 0) {
+      c.novelty_score = prediction->novelty_score[static_cast<Eigen::Index>(i)];
+      c.novel = classifier::isNovel(c.novelty_score);
+    }
     auto& w = batch[i].window;
     if (w.observation.track_m.empty()) continue;
     w.observation.probabilities = c.probabilities;

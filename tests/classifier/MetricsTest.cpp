@@ -63,24 +63,6 @@ TEST(Metrics, BinaryEceAndCoverageByHand) {
   EXPECT_DOUBLE_EQ(accuracyAtCoverage({0.1f, 0.9f, 0.2f, 0.8f}, {true, false, true, false}, 1.0), 0.5);
 }
 
-TEST(Novelty, ThresholdFlagsTheRequestedShareOfKnownTerrain) {
-  // 100 windows with entropies 0.01, 0.02, ..., 1.00 (two classes, one pass).
-  std::vector<float> passes;
-  for (int i = 1; i <= 100; ++i) {
-    // p with H(p) rising with i: p in (0.5, 1).
-    const float p = 1.0f - 0.49f * static_cast<float>(i) / 100.0f;
-    passes.push_back(p);
-    passes.push_back(1 - p);
-  }
-  const Prediction known = summarisePasses(passes.data(), 1, 100, 2);
-  const double t = noveltyThreshold(known, 0.05);
-  int above = 0;
-  for (int i = 0; i < known.windows(); ++i) above += known.predictive_entropy[i] > t;
-  EXPECT_EQ(above, 5);
-  EXPECT_EQ(noveltyThreshold(known, 0.0), known.predictive_entropy.maxCoeff());
-  EXPECT_TRUE(std::isinf(noveltyThreshold(summarisePasses(nullptr, 1, 0, 2))));
-}
-
 TEST(Metrics, MutualInformationRanksErrorsOnItsOwn) {
   // Two passes per window. Windows 0 and 1 are right; the passes agree on 0 and on the wrong
   // window 2 and disagree on 1. Entropy ranks the error above both right windows; MI ties it

@@ -139,13 +139,20 @@ TEST(ModelBundle, RoundTripsAndGivesIdenticalDeterministicOutputs) {
   info.windows = {64, 16};
   info.normalizer = Normalizer({0.5f, 0, 0}, {2, 1, 1});
   info.metrics = {{"test_accuracy", 0.5}};
-  info.novelty_threshold_nats = 0.375;
+  const auto train = toyBatch(40, 3, 64, 5);
+  const auto validation = toyBatch(20, 3, 64, 6);
+  std::vector<double> entropy;
+  for (int i = 0; i < validation.count; ++i) entropy.push_back(0.01 * i);
+  auto novelty = NoveltyModel::fit(train, validation, entropy, 2);
+  ASSERT_TRUE(novelty.ok()) << novelty.status();
+  info.novelty = *novelty;
   ModelBundle bundle(info, std::move(*model));
   ASSERT_TRUE(bundle.save(dir.string()).ok());
   auto loaded = ModelBundle::load(dir.string());
   ASSERT_TRUE(loaded.ok()) << loaded.status();
-  ASSERT_TRUE(loaded->info().novelty_threshold_nats.has_value());
-  EXPECT_DOUBLE_EQ(*loaded->info().novelty_threshold_nats, 0.375);
+  ASSERT_TRUE(loaded->info().novelty.has_value());
+  ASSERT_TRUE(loaded->info().novelty->density.has_value());
+  EXPECT_NEAR(loaded->info().novelty->threshold, novelty->threshold, 1e-9);
   EXPECT_EQ(loaded->info().input_channels, info.input_channels);
   EXPECT_EQ(loaded->info().normalizer.mean(), info.normalizer.mean());
   EXPECT_DOUBLE_EQ(loaded->info().metrics.at("test_accuracy"), 0.5);
@@ -154,6 +161,15 @@ TEST(ModelBundle, RoundTripsAndGivesIdenticalDeterministicOutputs) {
   auto b = loaded->predictRaw(batch.data.data(), 3);
   ASSERT_TRUE(a.ok() && b.ok());
   EXPECT_TRUE(a->mean_probabilities.isApprox(b->mean_probabilities, 1e-6f));
+  ASSERT_EQ(a->novelty_score.size(), 3);
+  EXPECT_TRUE(a->novelty_score.isApprox(b->novelty_score, 1e-5f));
+
+  // A missing density file is an error at load time that names it.
+  std::filesystem::rename(dir / "density.txt", dir / "moved.txt");
+  auto no_density = ModelBundle::load(dir.string());
+  EXPECT_EQ(no_density.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_NE(no_density.status().message().find("density.txt"), std::string::npos);
+  std::filesystem::rename(dir / "moved.txt", dir / "density.txt");
 
   // A missing weights file is an error at load time that names the file.
   std::filesystem::remove(dir / "weights.pt");

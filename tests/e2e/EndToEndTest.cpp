@@ -86,14 +86,15 @@ TEST_F(EndToEnd, StreamsEstimatesUpdatesTheMapAndPlansARoute) {
   // (N - 400) / 100 + 1 windows of 400 samples, step 100.
   const auto expected = static_cast<std::size_t>((mission_->sampleCount() - 400) / 100 + 1);
   ASSERT_EQ(estimates->size(), expected);
-  // The bundle carries a novelty threshold from training; each estimate is flagged by it.
+  // The bundle carries a novelty model from training (density and entropy); each estimate is
+  // scored and flagged by it.
   ASSERT_TRUE(info_before->model().has_novelty_threshold());
-  const double threshold = info_before->model().novelty_threshold_nats();
-  EXPECT_GT(threshold, 0);
-  std::size_t novel = 0;
+  EXPECT_TRUE(info_before->model().novelty_uses_density());
+  std::size_t novel = 0, scored = 0;
   for (std::size_t i = 0; i < estimates->size(); ++i) {
     const auto& e = (*estimates)[i];
-    EXPECT_EQ(e.novel(), e.predictive_entropy_nats() > threshold) << i;
+    EXPECT_EQ(e.novel(), e.novelty_score() > 1) << i;
+    scored += e.novelty_score() > 0;
     novel += e.novel();
     EXPECT_EQ(e.window_index(), i);
     EXPECT_EQ(e.rover_id(), "rover-a");
@@ -105,6 +106,7 @@ TEST_F(EndToEnd, StreamsEstimatesUpdatesTheMapAndPlansARoute) {
   }
   EXPECT_GT((*estimates)[estimates->size() / 2].fused_cells(), 0u);
   EXPECT_LT(novel, estimates->size()) << "the mission drives known terrain";
+  EXPECT_GT(scored, estimates->size() / 2);
 
   auto info_after = client_->info();
   ASSERT_TRUE(info_after.ok());
@@ -263,8 +265,8 @@ TEST_F(EndToEnd, AcknowledgedEstimatesSurviveSigkill) {
   EXPECT_TRUE((*second)->stop().ok());
 }
 
-// Novel terrain end to end: a model whose novelty threshold every window exceeds flags every
-// estimate; the map's novelty layer is 1 wherever it fused; the planner prices that ground as
+// Novel terrain end to end: a model whose novelty threshold every window exceeds (an
+// entropy-only threshold of 0, as older bundles store it) flags every estimate; the map's novelty layer is 1 wherever it fused; the planner prices that ground as
 // never observed (the default) or from its evidence when told to trust it.
 TEST_F(EndToEnd, NovelEstimatesReachTheMapsNoveltyLayerAndThePlanner) {
   const fs::path model = *dir_ / "model-all-novel";
@@ -277,9 +279,13 @@ TEST_F(EndToEnd, NovelEstimatesReachTheMapsNoveltyLayerAndThePlanner) {
     std::ifstream in(model / "bundle.yaml");
     yaml.assign(std::istreambuf_iterator<char>(in), {});
   }
-  const auto at = yaml.find("novelty_threshold_nats:");
+  const auto at = yaml.find("\nnovelty:\n");
   ASSERT_NE(at, std::string::npos);
-  yaml.replace(at, yaml.find('\n', at) - at, "novelty_threshold_nats: 0");
+  auto end = yaml.find('\n', at + 1);
+  while (end != std::string::npos && yaml.compare(end + 1, 2, "  ") == 0)
+    end = yaml.find('\n', end + 1);
+  yaml.replace(at + 1, (end == std::string::npos ? yaml.size() : end + 1) - (at + 1),
+               "novelty_threshold_nats: 0\n");
   std::ofstream(model / "bundle.yaml") << yaml;
 
   auto server = clients::ServerProcess::start(

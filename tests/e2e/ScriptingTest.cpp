@@ -256,7 +256,8 @@ TEST_F(Scripting, FitSearchesWithinItsBudgetAndNeverLosesToTheDefaults) {
   EXPECT_TRUE(fs::exists(out / "study" / "runs.jsonl"));
   auto bundle = classifier::ModelBundle::load(out.string());
   ASSERT_TRUE(bundle.ok()) << bundle.status();
-  EXPECT_TRUE(bundle->info().novelty_threshold_nats.has_value());
+  ASSERT_TRUE(bundle->info().novelty.has_value());
+  EXPECT_TRUE(bundle->info().novelty->density.has_value());
   EXPECT_NEAR(bundle->info().spec.temperature, j["model"]["temperature"].get<double>(), 1e-5);
 
   r = run(cli() + " fit --data " + logs + " --out " + out.string() + " --budget 20x");

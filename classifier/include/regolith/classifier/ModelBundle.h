@@ -3,6 +3,7 @@
 //   bundle.yaml   format version, model spec, classes, input channels, rate, window, step,
 //                 normalisation, metrics
 //   weights.pt    network weights
+//   density.txt   the terrain density behind novelty scores (Novelty.h), when trained with one
 // `regolith train` writes it; `regolith eval` and the server load it.
 
 #include <map>
@@ -13,6 +14,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "regolith/classifier/Normalizer.h"
+#include "regolith/classifier/Novelty.h"
 #include "regolith/classifier/TerrainClassifier.h"
 
 namespace regolith::classifier {
@@ -20,11 +22,9 @@ namespace regolith::classifier {
 // 2: the model zoo (architectures, UQ methods, temperature); weights under member<E>.
 inline constexpr int kBundleFormatVersion = 2;
 
-// A window with this predictive entropy [nats] is novel terrain: above the threshold (never,
-// without one). The one rule behind the server's flag and eval's predictions file.
-inline bool isNovel(const std::optional<double>& threshold_nats, double predictive_entropy_nats) {
-  return threshold_nats && predictive_entropy_nats > *threshold_nats;
-}
+// A window with this novelty score (NoveltyModel::score) is novel terrain. The one rule behind
+// the server's flag and eval's predictions file.
+inline bool isNovel(float novelty_score) { return novelty_score > 1.0f; }
 
 struct BundleInfo {
   std::string model_id;
@@ -35,15 +35,10 @@ struct BundleInfo {
   WindowSpec windows;
   Normalizer normalizer;
   std::map<std::string, double> metrics;
-  // Predictive entropy [nats] above which a window counts as novel terrain (see
-  // noveltyThreshold); none in bundles trained before it existed, whose estimates are never
-  // flagged.
-  std::optional<double> novelty_threshold_nats;
-
-  // Whether a window with this predictive entropy is novel terrain for the model (isNovel).
-  bool novel(double predictive_entropy_nats) const {
-    return isNovel(novelty_threshold_nats, predictive_entropy_nats);
-  }
+  // How windows are scored for novel terrain; none in bundles trained before it existed,
+  // whose estimates are never flagged. Bundles that stored only an entropy threshold
+  // (`novelty_threshold_nats`) read as NoveltyModel::entropyOnly.
+  std::optional<NoveltyModel> novelty;
 };
 
 class ModelBundle {
@@ -57,7 +52,10 @@ class ModelBundle {
   static absl::StatusOr<BundleInfo> readInfo(const std::string& directory);
   absl::Status save(const std::string& directory) const;
 
-  // Normalises copies of raw windows [count, channels, window] and predicts.
+  // Predicts normalised windows [count, channels, window]; with a novelty model the prediction
+  // carries novelty scores.
+  absl::StatusOr<Prediction> predict(const float* windows, int count) const;
+  // Normalises copies of raw windows and predicts.
   absl::StatusOr<Prediction> predictRaw(const float* raw_windows, int count) const;
 
   const BundleInfo& info() const { return info_; }

@@ -16,6 +16,7 @@ struct Prediction {
   Eigen::VectorXf expected_entropy;      // [windows]
   Eigen::VectorXf mutual_information;    // [windows]
   Eigen::VectorXf pass_spread;           // [windows] mean over classes of the std over passes
+  Eigen::VectorXf novelty_score;         // [windows] > 1: novel terrain (Novelty.h); empty: none
   int mc_samples = 1;
 
   int windows() const { return static_cast<int>(mean_probabilities.rows()); }
@@ -24,11 +25,6 @@ struct Prediction {
 
 // Entropy of a probability vector [nats]; 0 log 0 = 0.
 float entropy(const float* p, int classes);
-
-// The predictive entropy [nats] above which a window counts as novel terrain: the
-// (1 - false_alarm) quantile of the entropies of windows of known terrain (a validation set),
-// so about `false_alarm` of such windows are flagged. 0 windows: +inf (nothing flagged).
-double noveltyThreshold(const Prediction& known_terrain, double false_alarm = 0.05);
 
 // The given windows' rows of a prediction, in that order.
 Prediction selectWindows(const Prediction& prediction, const std::vector<int>& windows);

@@ -100,12 +100,14 @@ struct WindowOrigin {
 };
 
 // A dataset may hold classes the model was never trained on: their test windows are unseen
-// terrain, scored apart (how well entropy and MI tell them from known terrain); the metrics
-// cover the windows of the model's own classes.
+// terrain, scored apart (how well entropy, MI and the novelty score tell them from known
+// terrain); the metrics cover the windows of the model's own classes.
 struct UnseenTerrain {
   std::vector<std::string> classes;  // the dataset's classes the model does not know
   int windows = 0;
   double auroc_entropy = 0.5, auroc_mutual_information = 0.5;  // unseen vs known windows
+  std::optional<double> auroc_novelty;  // with the bundle's novelty model
+  std::optional<double> flagged_share;  // of unseen windows flagged novel
 };
 
 struct EvalResult {
@@ -117,7 +119,6 @@ struct EvalResult {
   classifier::Prediction all;
   std::vector<std::string> labels;
   std::vector<WindowOrigin> origins;
-  std::optional<double> novelty_threshold_nats;  // the bundle's, if it has one
   std::optional<UnseenTerrain> unseen;           // when the dataset has classes the model lacks
 };
 nlohmann::json unseenJson(const UnseenTerrain& unseen);

@@ -43,7 +43,8 @@ struct ClassifiedWindow {
   std::vector<float> probabilities;  // mean over the passes, K classes
   float predictive_entropy = 0, expected_entropy = 0, mutual_information = 0;  // [nats]
   int mc_samples = 1;
-  bool novel = false;  // entropy above the model's novelty threshold (BundleInfo::novel)
+  float novelty_score = 0;  // NoveltyModel::score; 0 for models without one
+  bool novel = false;       // classifier::isNovel(novelty_score)
   int fused_cells = 0;
   std::shared_ptr<const ActiveModel> model;
   std::chrono::steady_clock::time_point ready_at;  // when the stream cut the window

@@ -1,0 +1,107 @@
+#pragma once
+// Novel terrain: windows unlike those a model was trained on. Two signals, because either alone
+// misses cases (README, "Novel terrain"):
+//   - the classifier's predictive entropy: high where the window sits between known classes;
+//   - a terrain density: a Gaussian per known class (QDA) over each window's *signature* —
+//     per-channel mean, log spread and log energy in eight frequency bands of the normalised
+//     window. High where the window is far from every class the model knows, which the network
+//     may still label with confidence (it only learnt to separate the known classes).
+// Each signal becomes the share of validation windows (known terrain, never trained on) that
+// score lower; the novelty score is the larger share over the threshold that `false_alarm` of
+// validation windows exceed. A window is novel when its score is above 1.
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "absl/status/statusor.h"
+#include "regolith/classifier/Uncertainty.h"
+#include "regolith/classifier/Windowing.h"
+
+namespace regolith::classifier {
+
+// Values per channel in a window signature: mean, log spread, 8 band energies.
+inline constexpr int kSignatureBands = 8;
+inline constexpr int kSignaturePerChannel = 2 + kSignatureBands;
+
+// The signature of one normalised window laid out [channels, samples]; `out` holds
+// channels * kSignaturePerChannel values. Bands split [1, samples / 2] FFT bins evenly, so they
+// are fractions of the Nyquist rate whatever the rate.
+void windowSignature(const float* window, int channels, int samples, double* out);
+
+// The empirical distribution of a score over known terrain, kept as 101 quantiles.
+class ScoreQuantiles {
+ public:
+  ScoreQuantiles() = default;
+  explicit ScoreQuantiles(std::vector<double> knots);  // ascending
+  static ScoreQuantiles of(std::vector<double> scores);
+
+  // Share of known windows scoring below `score`, interpolated between quantiles. Above the
+  // largest it keeps growing past 1, by (score - top) / (top - median), so scores far out still
+  // rank.
+  double share(double score) const;
+  const std::vector<double>& knots() const { return knots_; }
+  bool empty() const { return knots_.empty(); }
+
+ private:
+  std::vector<double> knots_;
+};
+
+// Class-conditional Gaussians over window signatures, each covariance shrunk towards its mean
+// variance (shrinkage in [0, 1]) so few or correlated windows still give a usable density.
+class TerrainDensity {
+ public:
+  // `windows` normalised, labels in [0, classes); classes with fewer than 2 windows are left
+  // out. InvalidArgument when no class has 2.
+  static absl::StatusOr<TerrainDensity> fit(const WindowBatch& windows, int classes,
+                                            double shrinkage = 0.01);
+
+  // Per window: the smallest over classes of 0.5 (Mahalanobis² + log det Σ) — a negative
+  // log-likelihood up to a constant [nats]; larger is less like the training terrain.
+  std::vector<double> score(const float* windows, int count) const;
+
+  // A plain-text file (dimensions, then per class its mean, log det and Cholesky factor).
+  absl::Status save(const std::string& path) const;
+  // InvalidArgument naming the file for a malformed one or a different channel count.
+  static absl::StatusOr<TerrainDensity> load(const std::string& path, int channels, int samples);
+
+  int channels() const { return channels_; }
+  int samples() const { return samples_; }
+  int classesKept() const { return static_cast<int>(classes_.size()); }
+
+ private:
+  struct ClassGaussian {
+    Eigen::VectorXd mean;      // standardised signature space
+    Eigen::MatrixXd cholesky;  // lower factor L of the shrunk covariance
+    double log_det = 0;
+  };
+  int channels_ = 0, samples_ = 0;
+  Eigen::VectorXd feature_mean_, feature_scale_;  // standardisation of the signatures
+  std::vector<ClassGaussian> classes_;
+};
+
+struct NoveltyModel {
+  ScoreQuantiles entropy;                // predictive entropy [nats] on validation
+  std::optional<TerrainDensity> density;  // none: entropy alone
+  ScoreQuantiles density_scores;         // density scores on validation
+  double threshold = 1.0;                // combined share exceeded by false_alarm of validation
+
+  // Novelty scores (> 1: novel) of normalised windows and their prediction.
+  Eigen::VectorXf score(const Prediction& prediction, const float* windows, int count) const;
+
+  // Fits the density on `train`, both quantile sets and the threshold on `validation` and the
+  // classifier's predictive entropy of each of its windows. FailedPrecondition for an empty
+  // validation set or a count mismatch.
+  static absl::StatusOr<NoveltyModel> fit(const WindowBatch& train, const WindowBatch& validation,
+                                          const std::vector<double>& validation_entropy_nats,
+                                          int classes, double false_alarm = 0.05);
+  // A model flagging predictive entropy above `threshold_nats` alone (bundles that stored only
+  // that): its score is entropy / threshold above the threshold, 0 below.
+  static NoveltyModel entropyOnly(double threshold_nats);
+  // The entropy threshold [nats] of an entropyOnly model; none otherwise.
+  std::optional<double> entropyThresholdNats() const;
+};
+
+}  // namespace regolith::classifier

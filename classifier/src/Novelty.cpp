@@ -1,0 +1,288 @@
+#include "regolith/classifier/Novelty.h"
+
+#include <Eigen/Cholesky>
+#include <unsupported/Eigen/FFT>
+#include <algorithm>
+#include <cmath>
+#include <complex>
+#include <fstream>
+#include <limits>
+
+#include "absl/strings/str_cat.h"
+
+namespace regolith::classifier {
+namespace {
+
+// Signatures are logs of spreads and energies; a floor keeps flat channels finite.
+constexpr double kLogFloor = 1e-6;
+// Standardisation never divides by less: a feature constant in training stays comparable.
+constexpr double kMinFeatureScale = 1e-2;
+
+// The index q such that a share (1 - false_alarm) of `values` is at most values[q], as the
+// novelty threshold has always been chosen.
+double upperQuantile(std::vector<double> values, double false_alarm) {
+  const std::size_t n = values.size();
+  const auto keep = static_cast<std::size_t>(
+      std::ceil((1.0 - std::clamp(false_alarm, 0.0, 1.0)) * static_cast<double>(n)));
+  const std::size_t k = std::min<std::size_t>(n - 1, keep == 0 ? 0 : keep - 1);
+  std::nth_element(values.begin(), values.begin() + static_cast<std::ptrdiff_t>(k), values.end());
+  return values[k];
+}
+
+Eigen::MatrixXd signatures(const float* windows, int count, int channels, int samples) {
+  const int d = channels * kSignaturePerChannel;
+  Eigen::MatrixXd out(d, count);  // one column per window
+  for (int i = 0; i < count; ++i) {
+    windowSignature(windows + static_cast<std::size_t>(i) * channels * samples, channels, samples,
+                    out.col(i).data());
+  }
+  return out;
+}
+
+}  // namespace
+
+void windowSignature(const float* window, int channels, int samples, double* out) {
+  Eigen::FFT<double> fft;
+  std::vector<double> centred(static_cast<std::size_t>(samples));
+  std::vector<std::complex<double>> spectrum;
+  const int bins = samples / 2;  // FFT bins 1..bins above DC
+  for (int c = 0; c < channels; ++c) {
+    const float* x = window + static_cast<std::size_t>(c) * samples;
+    double mean = 0;
+    for (int t = 0; t < samples; ++t) mean += x[t];
+    mean /= samples;
+    double var = 0;
+    for (int t = 0; t < samples; ++t) {
+      centred[static_cast<std::size_t>(t)] = x[t] - mean;
+      var += centred[static_cast<std::size_t>(t)] * centred[static_cast<std::size_t>(t)];
+    }
+    var /= samples;
+    double* o = out + static_cast<std::ptrdiff_t>(c) * kSignaturePerChannel;
+    o[0] = mean;
+    o[1] = 0.5 * std::log(var + kLogFloor);
+    fft.fwd(spectrum, centred);
+    for (int b = 0; b < kSignatureBands; ++b) {
+      // Bins [lo, hi) of band b; a short window repeats bins rather than leaving a band empty.
+      const int lo = 1 + b * bins / kSignatureBands;
+      const int hi = std::max(lo + 1, 1 + (b + 1) * bins / kSignatureBands);
+      double energy = 0;
+      int used = 0;
+      for (int k = lo; k < hi && k < static_cast<int>(spectrum.size()); ++k, ++used)
+        energy += std::norm(spectrum[static_cast<std::size_t>(k)]);
+      o[2 + b] = std::log(energy / std::max(used, 1) / samples + kLogFloor);
+    }
+  }
+}
+
+ScoreQuantiles::ScoreQuantiles(std::vector<double> knots) : knots_(std::move(knots)) {}
+
+ScoreQuantiles ScoreQuantiles::of(std::vector<double> scores) {
+  if (scores.empty()) return {};
+  std::sort(scores.begin(), scores.end());
+  std::vector<double> knots(101);
+  const double last = static_cast<double>(scores.size() - 1);
+  for (int q = 0; q <= 100; ++q) {
+    const double at = last * q / 100.0;
+    const auto lo = static_cast<std::size_t>(std::floor(at));
+    const auto hi = std::min(lo + 1, scores.size() - 1);
+    knots[static_cast<std::size_t>(q)] =
+        scores[lo] + (at - static_cast<double>(lo)) * (scores[hi] - scores[lo]);
+  }
+  return ScoreQuantiles(std::move(knots));
+}
+
+double ScoreQuantiles::share(double score) const {
+  if (knots_.empty()) return 0;
+  const double top = knots_.back();
+  if (score >= top) {
+    double spread = top - knots_[knots_.size() / 2];
+    if (!(spread > 0)) spread = std::max(std::abs(top), 1e-6);
+    return 1.0 + (score - top) / spread;
+  }
+  if (score < knots_.front()) return 0;
+  const auto j = static_cast<std::size_t>(
+      std::upper_bound(knots_.begin(), knots_.end(), score) - knots_.begin() - 1);
+  const double width = knots_[j + 1] - knots_[j];
+  const double frac = width > 0 ? (score - knots_[j]) / width : 0;
+  return (static_cast<double>(j) + frac) / static_cast<double>(knots_.size() - 1);
+}
+
+absl::StatusOr<TerrainDensity> TerrainDensity::fit(const WindowBatch& windows, int classes,
+                                                   double shrinkage) {
+  if (windows.count == 0 || windows.channels <= 0 || windows.window <= 1) {
+    return absl::InvalidArgumentError("terrain density: no training windows");
+  }
+  TerrainDensity out;
+  out.channels_ = windows.channels;
+  out.samples_ = windows.window;
+  const Eigen::MatrixXd x =
+      signatures(windows.data.data(), windows.count, windows.channels, windows.window);
+  const auto d = x.rows();
+  out.feature_mean_ = x.rowwise().mean();
+  const Eigen::MatrixXd centred = x.colwise() - out.feature_mean_;
+  out.feature_scale_ = (centred.array().square().rowwise().sum() / static_cast<double>(x.cols()))
+                           .sqrt()
+                           .max(kMinFeatureScale);
+  const Eigen::MatrixXd z = centred.array().colwise() / out.feature_scale_.array();
+  for (int k = 0; k < classes; ++k) {
+    std::vector<Eigen::Index> members;
+    for (int i = 0; i < windows.count; ++i)
+      if (windows.labels[static_cast<std::size_t>(i)] == k) members.push_back(i);
+    if (members.size() < 2) continue;
+    Eigen::MatrixXd zk(d, static_cast<Eigen::Index>(members.size()));
+    for (std::size_t m = 0; m < members.size(); ++m)
+      zk.col(static_cast<Eigen::Index>(m)) = z.col(members[m]);
+    ClassGaussian g;
+    g.mean = zk.rowwise().mean();
+    const Eigen::MatrixXd r = zk.colwise() - g.mean;
+    Eigen::MatrixXd cov = r * r.transpose() / static_cast<double>(members.size());
+    const double mean_variance = cov.trace() / static_cast<double>(d);
+    cov *= (1.0 - shrinkage);
+    cov.diagonal().array() += shrinkage * mean_variance + 1e-9;
+    Eigen::LLT<Eigen::MatrixXd> llt(cov);
+    if (llt.info() != Eigen::Success) continue;  // degenerate class: left out
+    g.cholesky = llt.matrixL();
+    g.log_det = 2.0 * g.cholesky.diagonal().array().log().sum();
+    out.classes_.push_back(std::move(g));
+  }
+  if (out.classes_.empty()) {
+    return absl::InvalidArgumentError("terrain density: no class has 2 or more training windows");
+  }
+  return out;
+}
+
+std::vector<double> TerrainDensity::score(const float* windows, int count) const {
+  std::vector<double> out(static_cast<std::size_t>(count),
+                          std::numeric_limits<double>::infinity());
+  if (count == 0) return out;
+  const Eigen::MatrixXd x = signatures(windows, count, channels_, samples_);
+  const Eigen::MatrixXd z =
+      (x.colwise() - feature_mean_).array().colwise() / feature_scale_.array();
+  for (const auto& g : classes_) {
+    const Eigen::MatrixXd white =
+        g.cholesky.triangularView<Eigen::Lower>().solve(z.colwise() - g.mean);
+    const Eigen::VectorXd nll = 0.5 * (white.colwise().squaredNorm().transpose().array() + g.log_det);
+    for (int i = 0; i < count; ++i)
+      out[static_cast<std::size_t>(i)] = std::min(out[static_cast<std::size_t>(i)], nll[i]);
+  }
+  return out;
+}
+
+absl::Status TerrainDensity::save(const std::string& path) const {
+  std::ofstream f(path);
+  f.precision(9);
+  const auto d = feature_mean_.size();
+  f << "regolith-terrain-density 1\n"
+    << channels_ << ' ' << samples_ << ' ' << d << ' ' << classes_.size() << '\n';
+  const auto row = [&](const Eigen::VectorXd& v) {
+    for (Eigen::Index i = 0; i < v.size(); ++i) f << (i ? " " : "") << v[i];
+    f << '\n';
+  };
+  row(feature_mean_);
+  row(feature_scale_);
+  for (const auto& g : classes_) {
+    f << g.log_det << '\n';
+    row(g.mean);
+    for (Eigen::Index r = 0; r < d; ++r) {  // lower triangle, row by row
+      for (Eigen::Index c = 0; c <= r; ++c) f << (c ? " " : "") << g.cholesky(r, c);
+      f << '\n';
+    }
+  }
+  f.flush();
+  if (!f) return absl::DataLossError(absl::StrCat(path, ": write failed"));
+  return absl::OkStatus();
+}
+
+absl::StatusOr<TerrainDensity> TerrainDensity::load(const std::string& path, int channels,
+                                                    int samples) {
+  std::ifstream f(path);
+  if (!f) return absl::FailedPreconditionError(absl::StrCat(path, ": cannot read"));
+  const auto bad = [&](const std::string& why) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": ", why));
+  };
+  std::string magic;
+  int version = 0;
+  long d = 0, k = 0;
+  TerrainDensity out;
+  if (!(f >> magic >> version) || magic != "regolith-terrain-density" || version != 1)
+    return bad("not a version-1 terrain density file");
+  if (!(f >> out.channels_ >> out.samples_ >> d >> k)) return bad("truncated header");
+  if (out.channels_ != channels || out.samples_ != samples) {
+    return bad(absl::StrCat("density of ", out.channels_, " channels x ", out.samples_,
+                            " samples for a model reading ", channels, " x ", samples));
+  }
+  if (d != static_cast<long>(channels) * kSignaturePerChannel || k < 1 || k > 100000)
+    return bad(absl::StrCat("dimensions ", d, " and classes ", k, " do not fit"));
+  const auto read = [&](double& v) { return static_cast<bool>(f >> v) && std::isfinite(v); };
+  const auto vec = [&](Eigen::VectorXd& v) {
+    v.resize(d);
+    for (long i = 0; i < d; ++i)
+      if (!read(v[i])) return false;
+    return true;
+  };
+  if (!vec(out.feature_mean_) || !vec(out.feature_scale_) || !(out.feature_scale_.array() > 0).all())
+    return bad("bad standardisation rows");
+  for (long c = 0; c < k; ++c) {
+    ClassGaussian g;
+    g.cholesky = Eigen::MatrixXd::Zero(d, d);
+    if (!read(g.log_det) || !vec(g.mean)) return bad(absl::StrCat("class ", c, ": bad mean"));
+    for (long r = 0; r < d; ++r)
+      for (long col = 0; col <= r; ++col)
+        if (!read(g.cholesky(r, col))) return bad(absl::StrCat("class ", c, ": bad factor"));
+    if (!(g.cholesky.diagonal().array() > 0).all())
+      return bad(absl::StrCat("class ", c, ": factor not positive definite"));
+    out.classes_.push_back(std::move(g));
+  }
+  return out;
+}
+
+Eigen::VectorXf NoveltyModel::score(const Prediction& prediction, const float* windows,
+                                    int count) const {
+  Eigen::VectorXf out(count);
+  std::vector<double> density_score;
+  if (density) density_score = density->score(windows, count);
+  for (int i = 0; i < count; ++i) {
+    double s = entropy.share(prediction.predictive_entropy[i]);
+    if (density) s = std::max(s, density_scores.share(density_score[static_cast<std::size_t>(i)]));
+    out[i] = static_cast<float>(s / threshold);
+  }
+  return out;
+}
+
+absl::StatusOr<NoveltyModel> NoveltyModel::fit(const WindowBatch& train,
+                                               const WindowBatch& validation,
+                                               const std::vector<double>& h,
+                                               int classes, double false_alarm) {
+  if (validation.count == 0 || h.size() != static_cast<std::size_t>(validation.count)) {
+    return absl::FailedPreconditionError(
+        "novelty needs validation windows (known terrain) with their predictive entropy");
+  }
+  NoveltyModel m;
+  auto density = TerrainDensity::fit(train, classes);
+  if (!density.ok()) return density.status();
+  m.density = std::move(*density);
+  m.entropy = ScoreQuantiles::of(h);
+  const auto d = m.density->score(validation.data.data(), validation.count);
+  m.density_scores = ScoreQuantiles::of(d);
+  std::vector<double> combined(static_cast<std::size_t>(validation.count));
+  for (int i = 0; i < validation.count; ++i) {
+    combined[static_cast<std::size_t>(i)] =
+        std::max(m.entropy.share(h[static_cast<std::size_t>(i)]), m.density_scores.share(d[static_cast<std::size_t>(i)]));
+  }
+  m.threshold = std::max(upperQuantile(std::move(combined), false_alarm), 1e-9);
+  return m;
+}
+
+NoveltyModel NoveltyModel::entropyOnly(double threshold_nats) {
+  NoveltyModel m;
+  m.entropy = ScoreQuantiles({threshold_nats});
+  m.threshold = 1.0;
+  return m;
+}
+
+std::optional<double> NoveltyModel::entropyThresholdNats() const {
+  if (density || entropy.knots().size() != 1) return std::nullopt;
+  return entropy.knots().front();
+}
+
+}  // namespace regolith::classifier

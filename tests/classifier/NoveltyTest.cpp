@@ -1,0 +1,157 @@
+#include "regolith/classifier/Novelty.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <random>
+
+#include "regolith/classifier/Metrics.h"
+
+namespace regolith::classifier {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+// Normalised windows of "terrain" kinds: each kind shakes channel 0 at its own frequency
+// (cycles per window) with noise on every channel.
+WindowBatch terrain(const std::vector<double>& cycles_per_kind, int per_kind, int channels,
+                    int samples, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<float> noise(0, 0.3f);
+  std::uniform_real_distribution<double> phase(0, 2 * kPi);
+  WindowBatch b;
+  b.channels = channels, b.window = samples;
+  for (std::size_t k = 0; k < cycles_per_kind.size(); ++k) {
+    for (int i = 0; i < per_kind; ++i) {
+      b.labels.push_back(static_cast<int>(k));
+      const double ph = phase(rng);
+      for (int c = 0; c < channels; ++c) {
+        for (int t = 0; t < samples; ++t) {
+          const double signal =
+              c == 0 ? std::sin(2 * kPi * cycles_per_kind[k] * t / samples + ph) : 0.0;
+          b.data.push_back(static_cast<float>(signal) + noise(rng));
+        }
+      }
+      ++b.count;
+    }
+  }
+  return b;
+}
+
+TEST(WindowSignature, PutsASinusoidsEnergyInItsBand) {
+  const int samples = 128;
+  std::vector<float> w(2 * samples, 0.0f);  // channel 1 stays flat
+  for (int t = 0; t < samples; ++t) w[t] = static_cast<float>(std::sin(2 * kPi * 40 * t / samples));
+  std::vector<double> sig(2 * kSignaturePerChannel);
+  windowSignature(w.data(), 2, samples, sig.data());
+  // 64 bins above DC, 8 per band: bin 40 is in band 4, bins [33, 41).
+  int loudest = 0;
+  for (int b = 1; b < kSignatureBands; ++b)
+    if (sig[2 + b] > sig[2 + loudest]) loudest = b;
+  EXPECT_EQ(loudest, 4);
+  EXPECT_NEAR(sig[0], 0.0, 1e-6);
+  EXPECT_NEAR(sig[1], 0.5 * std::log(0.5), 1e-3);  // spread of a unit sinusoid
+  for (double v : sig) EXPECT_TRUE(std::isfinite(v)) << "a flat channel stays finite";
+}
+
+TEST(ScoreQuantiles, ShareIsTheEmpiricalDistributionAndKeepsRankingBeyondIt) {
+  std::vector<double> scores;
+  for (int i = 0; i <= 1000; ++i) scores.push_back(i / 1000.0);
+  const auto q = ScoreQuantiles::of(scores);
+  ASSERT_EQ(q.knots().size(), 101u);
+  EXPECT_NEAR(q.share(0.25), 0.25, 1e-9);
+  EXPECT_NEAR(q.share(0.999), 0.999, 1e-9);
+  EXPECT_EQ(q.share(-1), 0);
+  EXPECT_NEAR(q.share(1.0), 1.0, 1e-12);
+  EXPECT_GT(q.share(2.0), q.share(1.5));
+  EXPECT_GT(q.share(1.5), 1.0);
+}
+
+TEST(NoveltyModel, FlagsAboutTheFalseAlarmShareOfKnownTerrainAndMostOfAnUnseenKind) {
+  const int channels = 3, samples = 64;
+  const auto train = terrain({3, 12}, 150, channels, samples, 1);
+  const auto validation = terrain({3, 12}, 100, channels, samples, 2);
+  const auto known = terrain({3, 12}, 100, channels, samples, 3);
+  const auto unseen = terrain({24}, 100, channels, samples, 4);
+  // A classifier that is sure of everything: entropy alone cannot tell the unseen kind apart.
+  std::vector<double> validation_entropy(static_cast<std::size_t>(validation.count));
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> confident(0.0, 0.05);
+  for (auto& h : validation_entropy) h = static_cast<float>(confident(rng));  // as predicted
+  auto model = NoveltyModel::fit(train, validation, validation_entropy, 2, 0.05);
+  ASSERT_TRUE(model.ok()) << model.status();
+  ASSERT_TRUE(model->density.has_value());
+  EXPECT_EQ(model->density->classesKept(), 2);
+
+  const auto scores = [&](const WindowBatch& b) {
+    Prediction p;
+    p.predictive_entropy = Eigen::VectorXf::Zero(b.count);
+    for (int i = 0; i < b.count; ++i) p.predictive_entropy[i] = static_cast<float>(confident(rng));
+    return model->score(p, b.data.data(), b.count);
+  };
+  const auto on_validation = [&] {
+    Prediction p;
+    p.predictive_entropy.resize(validation.count);
+    for (int i = 0; i < validation.count; ++i)
+      p.predictive_entropy[i] = static_cast<float>(validation_entropy[static_cast<std::size_t>(i)]);
+    return model->score(p, validation.data.data(), validation.count);
+  }();
+  int flagged = 0;
+  for (int i = 0; i < validation.count; ++i) flagged += on_validation[i] > 1;
+  EXPECT_LE(flagged, 10);  // 5 % of 200, a share not exceeded
+  EXPECT_GE(flagged, 7);
+
+  const auto k = scores(known), u = scores(unseen);
+  std::vector<float> all;
+  std::vector<bool> is_unseen;
+  int unseen_flagged = 0;
+  for (int i = 0; i < known.count; ++i) all.push_back(k[i]), is_unseen.push_back(false);
+  for (int i = 0; i < unseen.count; ++i) {
+    all.push_back(u[i]), is_unseen.push_back(true);
+    unseen_flagged += u[i] > 1;
+  }
+  EXPECT_GT(auroc(all, is_unseen), 0.95);
+  EXPECT_GT(unseen_flagged, 80);
+}
+
+TEST(NoveltyModel, EntropyOnlyFlagsEntropyAboveItsThreshold) {
+  const auto m = NoveltyModel::entropyOnly(0.4);
+  ASSERT_EQ(m.entropyThresholdNats().value_or(-1), 0.4);
+  Prediction p;
+  p.predictive_entropy = Eigen::VectorXf(3);
+  p.predictive_entropy << 0.1f, 0.4f, 0.6f;
+  const auto s = m.score(p, nullptr, 3);
+  EXPECT_LE(s[0], 1);
+  EXPECT_LE(s[1], 1);
+  EXPECT_GT(s[2], 1);
+}
+
+TEST(TerrainDensity, RoundTripsAndRejectsAMalformedOrMismatchedFile) {
+  const auto train = terrain({3, 12}, 50, 2, 32, 7);
+  auto d = TerrainDensity::fit(train, 2);
+  ASSERT_TRUE(d.ok()) << d.status();
+  const auto path = std::filesystem::temp_directory_path() / "regolith_density_test.txt";
+  ASSERT_TRUE(d->save(path.string()).ok());
+  auto back = TerrainDensity::load(path.string(), 2, 32);
+  ASSERT_TRUE(back.ok()) << back.status();
+  const auto a = d->score(train.data.data(), train.count);
+  const auto b = back->score(train.data.data(), train.count);
+  for (std::size_t i = 0; i < a.size(); ++i) EXPECT_NEAR(a[i], b[i], 1e-6 * (1 + std::abs(a[i])));
+
+  auto mismatch = TerrainDensity::load(path.string(), 3, 32);
+  EXPECT_EQ(mismatch.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(mismatch.status().message().find("2 channels"), std::string::npos);
+  std::ofstream(path) << "regolith-terrain-density 1\n2 32 20 1\n0 0 nan\n";
+  auto broken = TerrainDensity::load(path.string(), 2, 32);
+  EXPECT_EQ(broken.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(broken.status().message().find(path.string()), std::string::npos);
+  std::filesystem::remove(path);
+
+  WindowBatch lone = terrain({3}, 1, 2, 32, 8);
+  EXPECT_EQ(TerrainDensity::fit(lone, 1).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace regolith::classifier
