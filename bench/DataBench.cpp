@@ -1,4 +1,5 @@
-// Data ingestion figures: CSV parsing rows/s and resampling + windowing channel-samples/s.
+// Data ingestion figures: CSV parsing rows/s and resampling + windowing channel-samples/s;
+// the novelty model's cost per window (signature + terrain density).
 // Run: build/bench/bench_data
 #include <benchmark/benchmark.h>
 
@@ -8,6 +9,7 @@
 
 #include "regolith/classifier/CsvTable.h"
 #include "regolith/classifier/DatasetLoader.h"
+#include "regolith/classifier/Novelty.h"
 #include "regolith/classifier/Windowing.h"
 
 namespace {
@@ -77,6 +79,36 @@ void BM_ResampleOnly(benchmark::State& state) {
   state.counters["channel_samples_per_s"] = benchmark::Counter(static_cast<double>(produced), benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_ResampleOnly)->Arg(500000)->Unit(benchmark::kMillisecond);
+
+// Scoring one window for novelty: channels x samples from the arguments (18 x 400 is the
+// demo model at 200 Hz, 2 s; 10 x 100 Vulpi at 50 Hz), 5 classes.
+void BM_NoveltyScore(benchmark::State& state) {
+  const int channels = static_cast<int>(state.range(0)), samples = static_cast<int>(state.range(1));
+  std::mt19937 rng(3);
+  std::normal_distribution<float> n(0, 1);
+  const auto batch = [&](int count) {
+    WindowBatch b;
+    b.count = count, b.channels = channels, b.window = samples;
+    for (int i = 0; i < count; ++i) {
+      b.labels.push_back(i % 5);
+      for (int k = 0; k < channels * samples; ++k) b.data.push_back(n(rng) * (1 + i % 5));
+    }
+    return b;
+  };
+  const auto train = batch(500), validation = batch(200);
+  auto model = NoveltyModel::fit(train, validation, std::vector<double>(200, 0.1), 5);
+  if (!model.ok()) state.SkipWithError(std::string(model.status().message()).c_str());
+  Prediction p;
+  p.predictive_entropy = Eigen::VectorXf::Constant(64, 0.1f);
+  const auto windows = batch(64);
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(model->score(p, windows.data.data(), 64));
+  }
+  state.SetItemsProcessed(state.iterations() * 64);
+  state.counters["us_per_window"] = benchmark::Counter(
+      static_cast<double>(state.iterations()) * 64, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+}
+BENCHMARK(BM_NoveltyScore)->Args({18, 400})->Args({10, 100})->Unit(benchmark::kMillisecond);
 
 }  // namespace
 

@@ -1,6 +1,7 @@
 add_library(regolith_planner STATIC
   src/CostField.cpp
   src/GridSearch.cpp
+  src/RouteRefinement.cpp
   src/RoutePlanner.cpp)
 target_include_directories(regolith_planner PUBLIC include)
 target_link_libraries(regolith_planner

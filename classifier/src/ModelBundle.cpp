@@ -233,7 +233,8 @@ absl::StatusOr<Prediction> ModelBundle::predictRaw(const float* raw_windows, int
 absl::StatusOr<Prediction> ModelBundle::predict(const float* windows, int count) const {
   auto prediction = classifier_.predict(windows, count, info_.spec.mc_samples);
   if (!prediction.ok() || !info_.novelty) return prediction;
-  prediction->novelty_score = info_.novelty->score(*prediction, windows, count);
+  prediction->novelty_score =
+      info_.novelty->score(*prediction, windows, count, &prediction->terrain_density_nll);
   return prediction;
 }
 

@@ -39,10 +39,20 @@ Eigen::MatrixXd signatures(const float* windows, int count, int channels, int sa
   return out;
 }
 
+Eigen::MatrixXd whiteningOf(const Eigen::MatrixXd& cholesky) {
+  return cholesky.triangularView<Eigen::Lower>().solve(
+      Eigen::MatrixXd::Identity(cholesky.rows(), cholesky.cols()));
+}
+
 }  // namespace
 
 void windowSignature(const float* window, int channels, int samples, double* out) {
-  Eigen::FFT<double> fft;
+  // Kept per thread: the plan (twiddles) for a window length is made once.
+  thread_local Eigen::FFT<double> fft = [] {
+    Eigen::FFT<double> f;
+    f.SetFlag(Eigen::FFT<double>::HalfSpectrum);  // real input: bins 0..n/2 are all we read
+    return f;
+  }();
   std::vector<double> centred(static_cast<std::size_t>(samples));
   std::vector<std::complex<double>> spectrum;
   const int bins = samples / 2;  // FFT bins 1..bins above DC
@@ -143,6 +153,7 @@ absl::StatusOr<TerrainDensity> TerrainDensity::fit(const WindowBatch& windows, i
     if (llt.info() != Eigen::Success) continue;  // degenerate class: left out
     g.cholesky = llt.matrixL();
     g.log_det = 2.0 * g.cholesky.diagonal().array().log().sum();
+    g.whitening = whiteningOf(g.cholesky);
     out.classes_.push_back(std::move(g));
   }
   if (out.classes_.empty()) {
@@ -159,8 +170,8 @@ std::vector<double> TerrainDensity::score(const float* windows, int count) const
   const Eigen::MatrixXd z =
       (x.colwise() - feature_mean_).array().colwise() / feature_scale_.array();
   for (const auto& g : classes_) {
-    const Eigen::MatrixXd white =
-        g.cholesky.triangularView<Eigen::Lower>().solve(z.colwise() - g.mean);
+    // L^-1 (z - mean) as a product with the stored inverse factor: a GEMM, not a solve.
+    const Eigen::MatrixXd white = g.whitening * (z.colwise() - g.mean);
     const Eigen::VectorXd nll = 0.5 * (white.colwise().squaredNorm().transpose().array() + g.log_det);
     for (int i = 0; i < count; ++i)
       out[static_cast<std::size_t>(i)] = std::min(out[static_cast<std::size_t>(i)], nll[i]);
@@ -231,16 +242,24 @@ absl::StatusOr<TerrainDensity> TerrainDensity::load(const std::string& path, int
         if (!read(g.cholesky(r, col))) return bad(absl::StrCat("class ", c, ": bad factor"));
     if (!(g.cholesky.diagonal().array() > 0).all())
       return bad(absl::StrCat("class ", c, ": factor not positive definite"));
+    g.whitening = whiteningOf(g.cholesky);
     out.classes_.push_back(std::move(g));
   }
   return out;
 }
 
 Eigen::VectorXf NoveltyModel::score(const Prediction& prediction, const float* windows,
-                                    int count) const {
+                                    int count, Eigen::VectorXf* density_nll) const {
   Eigen::VectorXf out(count);
   std::vector<double> density_score;
-  if (density) density_score = density->score(windows, count);
+  if (density) {
+    density_score = density->score(windows, count);
+    if (density_nll) {
+      density_nll->resize(count);
+      for (int i = 0; i < count; ++i)
+        (*density_nll)[i] = static_cast<float>(density_score[static_cast<std::size_t>(i)]);
+    }
+  }
   for (int i = 0; i < count; ++i) {
     double s = entropy.share(prediction.predictive_entropy[i]);
     if (density) s = std::max(s, density_scores.share(density_score[static_cast<std::size_t>(i)]));

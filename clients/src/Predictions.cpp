@@ -42,10 +42,12 @@ absl::Status writePredictions(const std::string& path, const EvalResult& result)
     header.emplace_back(h);
   // Only bundles with a novelty model score windows.
   const bool scored = p.novelty_score.size() > 0;
+  const bool density = p.terrain_density_nll.size() > 0;
   if (scored) {
     header.emplace_back("novelty_score");
     header.emplace_back("novel");
   }
+  if (density) header.emplace_back("terrain_density_nll");
   const auto novel = [&](int i) { return classifier::isNovel(p.novelty_score(i)); };
   if (csv && !writeCsvRow(f, header)) return cannot();
   const auto className = [&](int k) {
@@ -68,6 +70,7 @@ absl::Status writePredictions(const std::string& path, const EvalResult& result)
         row.push_back(absl::StrCat(p.novelty_score(i)));
         row.push_back(novel(i) ? "true" : "false");
       }
+      if (density) row.push_back(absl::StrCat(p.terrain_density_nll(i)));
       if (!writeCsvRow(f, row)) return cannot();
     } else {
       nlohmann::ordered_json j = {
@@ -84,6 +87,7 @@ absl::Status writePredictions(const std::string& path, const EvalResult& result)
         j["novelty_score"] = p.novelty_score(i);
         j["novel"] = novel(i);
       }
+      if (density) j["terrain_density_nll"] = p.terrain_density_nll(i);
       const std::string line = j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
       if (std::fwrite(line.data(), 1, line.size(), f) != line.size()) return cannot();
     }

@@ -125,10 +125,24 @@ void CostField::walk(const Position& a, const Position& b, F&& f) const {
   // the cost is the true line integral and no optimiser can slip between sample points.
   const double length = (b - a).norm();
   const auto& g = geometry();
+  const auto inside = [&](long x, long y) {
+    return x >= 0 && y >= 0 && x < g.columns && y < g.rows;
+  };
+  long px = 0, py = 0;
+  bool first = true;
   detail::traverseCells(g, a, b, [&](long x, long y, double t0, double t1) {
-    const bool inside = x >= 0 && y >= 0 && x < g.columns && y < g.rows;
-    f(inside ? std::optional<mapping::Index>(mapping::Index{static_cast<int>(y), static_cast<int>(x)})
-             : std::nullopt,
+    // Through a corner diagonally: both cells beside it must be open, or the route squeezes
+    // between two obstacles that touch only at that point (a rover has a width).
+    if (!first && x != px && y != py) {
+      for (const auto& [sx, sy] : {std::pair{px, y}, std::pair{x, py}}) {
+        if (!inside(sx, sy) || blocked_(static_cast<int>(sy), static_cast<int>(sx)))
+          f(std::nullopt, 0.0);
+      }
+    }
+    first = false, px = x, py = y;
+    f(inside(x, y) ? std::optional<mapping::Index>(
+                         mapping::Index{static_cast<int>(y), static_cast<int>(x)})
+                   : std::nullopt,
       (t1 - t0) * length);
     return true;
   });
@@ -144,15 +158,23 @@ double CostField::segmentCost(const Position& a, const Position& b) const {
 
 std::optional<double> CostField::firstBlockedFraction(const Position& a, const Position& b) const {
   // The same traversal as the cost: every cell whose interior the segment crosses is visited,
-  // so no route can clip the corner of an obstacle between two samples.
+  // so no route can clip the corner of an obstacle between two samples, nor squeeze through
+  // the point where two obstacles meet.
   const auto& g = geometry();
+  const auto blocked = [&](long x, long y) {
+    return x < 0 || y < 0 || x >= g.columns || y >= g.rows ||
+           blocked_(static_cast<int>(y), static_cast<int>(x));
+  };
   std::optional<double> blocked_at;
+  long px = 0, py = 0;
+  bool first = true;
   detail::traverseCells(g, a, b, [&](long x, long y, double t0, double) {
-    if (x < 0 || y < 0 || x >= g.columns || y >= g.rows ||
-        blocked_(static_cast<int>(y), static_cast<int>(x))) {
+    const bool squeeze = !first && x != px && y != py && (blocked(px, y) || blocked(x, py));
+    if (squeeze || blocked(x, y)) {
       blocked_at = t0;
       return false;
     }
+    first = false, px = x, py = y;
     return true;
   });
   return blocked_at;

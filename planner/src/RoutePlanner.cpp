@@ -18,9 +18,11 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <mutex>
 
 #include "absl/strings/str_cat.h"
+#include "RouteRefinement.h"
 
 namespace regolith::planner {
 namespace ob = ompl::base;
@@ -47,14 +49,41 @@ Position toPosition(const ob::State* s) {
   return {v->values[0], v->values[1]};
 }
 
+// The cost of the best route found before OMPL starts (stage 2), shared by an objective and
+// the informed samplers it hands out; infinite when there is none.
+using SeedCost = std::shared_ptr<double>;
+
+// The direct path-length informed sampler, confined from the first sample to the ellipse of
+// routes that can beat the seed: the planner's own best cost once it has a better one.
+class SeededInformedSampler : public ob::PathLengthDirectInfSampler {
+ public:
+  SeededInformedSampler(const ob::ProblemDefinitionPtr& problem, unsigned int max_calls,
+                        SeedCost seed)
+      : ob::PathLengthDirectInfSampler(problem, max_calls), seed_(std::move(seed)) {}
+  bool sampleUniform(ob::State* state, const ob::Cost& max_cost) override {
+    return ob::PathLengthDirectInfSampler::sampleUniform(state, cap(max_cost));
+  }
+  bool sampleUniform(ob::State* state, const ob::Cost& min_cost,
+                     const ob::Cost& max_cost) override {
+    return ob::PathLengthDirectInfSampler::sampleUniform(state, min_cost, cap(max_cost));
+  }
+  double getInformedMeasure(const ob::Cost& current) const override {
+    return ob::PathLengthDirectInfSampler::getInformedMeasure(cap(current));
+  }
+
+ private:
+  ob::Cost cap(const ob::Cost& c) const { return ob::Cost(std::min(c.value(), *seed_)); }
+  SeedCost seed_;
+};
+
 // The cost field's integral as an OMPL objective. Every metre costs at least 1, so the
 // straight-line distance is an admissible heuristic for motions and for the cost to go, and
 // the path-length informed set contains every state that can still improve a solution: the
 // direct ellipse sampler is exact for this objective, not a rejection fallback.
 class CostFieldObjective : public ob::OptimizationObjective {
  public:
-  CostFieldObjective(const ob::SpaceInformationPtr& si, const CostField& field)
-      : ob::OptimizationObjective(si), field_(field) {
+  CostFieldObjective(const ob::SpaceInformationPtr& si, const CostField& field, SeedCost seed)
+      : ob::OptimizationObjective(si), field_(field), seed_(std::move(seed)) {
     description_ = "Regolith cost field integral";
     setCostToGoHeuristic(&ob::goalRegionCostToGo);
   }
@@ -72,11 +101,12 @@ class CostFieldObjective : public ob::OptimizationObjective {
   }
   ob::InformedSamplerPtr allocInformedStateSampler(const ob::ProblemDefinitionPtr& problem,
                                                    unsigned int max_calls) const override {
-    return std::make_shared<ob::PathLengthDirectInfSampler>(problem, max_calls);
+    return std::make_shared<SeededInformedSampler>(problem, max_calls, seed_);
   }
 
  private:
   const CostField& field_;
+  SeedCost seed_;
 };
 
 // Motions are valid exactly when the cost field's own sampling finds no obstacle on them, so
@@ -162,7 +192,7 @@ std::vector<std::string> plannerNames() {
 namespace {
 
 // The OMPL problem over a cost field: bounds, validity, motion validator and objective.
-std::unique_ptr<og::SimpleSetup> makeSetup(const CostField& field) {
+std::unique_ptr<og::SimpleSetup> makeSetup(const CostField& field, const SeedCost& seed) {
   static std::once_flag quiet;
   std::call_once(quiet, [] { ompl::msg::setLogLevel(ompl::msg::LOG_WARN); });
   const auto& g = field.geometry();
@@ -177,83 +207,120 @@ std::unique_ptr<og::SimpleSetup> makeSetup(const CostField& field) {
   const auto si = ss->getSpaceInformation();
   ss->setStateValidityChecker([&field](const ob::State* s) { return field.traversable(toPosition(s)); });
   si->setMotionValidator(std::make_shared<CostFieldMotionValidator>(si, field));
-  ss->setOptimizationObjective(std::make_shared<CostFieldObjective>(si, field));
+  ss->setOptimizationObjective(std::make_shared<CostFieldObjective>(si, field, seed));
   return ss;
 }
 
-absl::StatusOr<Route> solve(og::SimpleSetup& ss, const CostField& field, const PlanRequest& request) {
-  if (!std::isfinite(request.time_budget_s) || request.time_budget_s <= 0) {
-    return absl::InvalidArgumentError(absl::StrCat("time budget must be > 0 s, got ", request.time_budget_s));
-  }
-  // The grid reference is not charged to the budget: on a 4096^2 map it alone takes seconds,
-  // and charging it would leave OMPL nothing (measured: DEADLINE_EXCEEDED after 9 s).
-  auto grid_route = gridOptimalRoute(field, request.start, request.goal);
-  if (!grid_route.ok()) return grid_route.status();
-  // Start = goal: nothing to plan (OMPL's informed samplers fail on an empty ellipse). A
-  // zero-length route, scored as any other, its own optimum.
-  if ((request.goal - request.start).norm() < 1e-9) {
-    Route route;
-    route.planner = plannerName(request.planner);
-    route.exact = true;
-    route.waypoints = {request.start, request.goal};
-    route.stats = field.evaluate(route.waypoints);
-    route.grid_optimal_cost = 0;
-    route.ratio_to_grid_optimum = 1;
-    return route;
-  }
-  auto ptc = ob::timedPlannerTerminationCondition(request.time_budget_s);
+using Clock = std::chrono::steady_clock;
+
+double secondsSince(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+// Stage 3: OMPL until the deadline (less a little time to refine its answer); its route
+// refined, or nothing when it found none.
+absl::StatusOr<std::vector<Position>> solveWithOmpl(og::SimpleSetup& ss, const PlanRequest& request,
+                                                    Clock::time_point deadline, bool& exact) {
+  const double left = std::chrono::duration<double>(deadline - Clock::now()).count();
+  auto ptc = ob::timedPlannerTerminationCondition(std::max(left * 0.95, 1e-3));
   if (request.cancelled) {
     ptc = ob::plannerOrTerminationCondition(ptc, ob::PlannerTerminationCondition(request.cancelled));
   }
-  const auto t0 = std::chrono::steady_clock::now();
   const auto space = ss.getStateSpace();
   ob::ScopedState<> start(space), goal(space);
   start[0] = request.start.x(), start[1] = request.start.y();
   goal[0] = request.goal.x(), goal[1] = request.goal.y();
   ss.setStartAndGoalStates(start, goal);
-
   ob::PlannerStatus status = ob::PlannerStatus::UNKNOWN;
   try {
     status = ss.solve(ptc);
   } catch (const ompl::Exception& e) {
     return absl::InternalError(absl::StrCat(plannerName(request.planner), " failed: ", e.what()));
   }
-  if (status != ob::PlannerStatus::EXACT_SOLUTION && status != ob::PlannerStatus::APPROXIMATE_SOLUTION) {
-    if (request.cancelled && request.cancelled()) return absl::CancelledError("planning was cancelled");
-    return absl::DeadlineExceededError(
-        absl::StrCat(plannerName(request.planner), " found no route within ", request.time_budget_s, " s"));
-  }
+  if (status != ob::PlannerStatus::EXACT_SOLUTION) return std::vector<Position>{};
+  exact = true;
   if (request.planner == PlannerKind::kRrtConnect) ss.simplifySolution(ptc);
-  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  std::vector<Position> path;
+  for (const auto* s : ss.getSolutionPath().getStates()) path.push_back(toPosition(s));
+  // An exact answer may end within rounding of the goal.
+  if ((path.back() - request.goal).norm() > 1e-9) path.push_back(request.goal);
+  return path;
+}
 
+absl::StatusOr<Route> solve(og::SimpleSetup& ss, const SeedCost& seed, const CostField& field,
+                            const PlanRequest& request) {
+  if (!std::isfinite(request.time_budget_s) || request.time_budget_s <= 0) {
+    return absl::InvalidArgumentError(absl::StrCat("time budget must be > 0 s, got ", request.time_budget_s));
+  }
+  const auto t0 = Clock::now();
+  const auto deadline =
+      t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(request.time_budget_s));
   Route route;
   route.planner = plannerName(request.planner);
-  route.exact = status == ob::PlannerStatus::EXACT_SOLUTION;
-  route.planning_time_s = seconds;
-  for (const auto* s : ss.getSolutionPath().getStates()) route.waypoints.push_back(toPosition(s));
-  // An approximate answer stops short of the goal; an exact one may end within rounding of it.
-  if (route.exact && (route.waypoints.back() - request.goal).norm() > 1e-9 &&
-      std::isfinite(field.segmentCost(route.waypoints.back(), request.goal))) {
-    route.waypoints.push_back(request.goal);
-  }
-  route.stats = field.evaluate(route.waypoints);
+  const auto finish = [&](std::vector<Position> waypoints, std::string stage) {
+    route.waypoints = std::move(waypoints);
+    route.stage = std::move(stage);
+    route.stats = field.evaluate(route.waypoints);
+    route.ratio_to_grid_optimum =
+        route.grid_optimal_cost > 0 ? route.stats.cost / route.grid_optimal_cost : 1.0;
+    route.planning_time_s = secondsSince(t0);
+    return route;
+  };
+  // Stage 1 (errors for endpoints and unreachable goals come from here).
+  auto grid_route = gridOptimalRoute(field, request.start, request.goal);
+  if (!grid_route.ok()) return grid_route.status();
   route.grid_optimal_cost = field.routeCost(*grid_route);
-  route.ratio_to_grid_optimum =
-      route.grid_optimal_cost > 0 ? route.stats.cost / route.grid_optimal_cost : 1.0;
-  return route;
+  route.exact = true;
+  // Start = goal: a zero-length route, its own optimum (OMPL's informed samplers fail on an
+  // empty ellipse). A clear straight segment costing its length is optimal too: no metre
+  // costs less than 1.
+  const double distance = (request.goal - request.start).norm();
+  if (distance < 1e-9) return finish({request.start, request.goal}, "direct");
+  const double straight = field.segmentCost(request.start, request.goal);
+  if (straight <= distance * (1 + 1e-12)) return finish({request.start, request.goal}, "direct");
+
+  // Stage 2.
+  std::vector<Position> best;
+  double best_cost = std::numeric_limits<double>::infinity();
+  if (request.grid_seed) {
+    best = detail::refineRoute(field, *grid_route, t0 + (deadline - t0) / 4);
+    best_cost = field.routeCost(best);
+  }
+  // Stage 3, while time is left.
+  *seed = best_cost;
+  bool exact = false;
+  if (Clock::now() < deadline && !(request.cancelled && request.cancelled())) {
+    auto path = solveWithOmpl(ss, request, deadline, exact);
+    if (!path.ok()) return path.status();
+    if (!path->empty()) {
+      auto refined = request.grid_seed ? detail::refineRoute(field, std::move(*path), deadline)
+                                       : std::move(*path);
+      const double cost = field.routeCost(refined);
+      if (cost < best_cost) {
+        best = std::move(refined), best_cost = cost;
+        return finish(std::move(best), "planner");
+      }
+    }
+  }
+  if (!best.empty()) return finish(std::move(best), "grid");
+  if (request.cancelled && request.cancelled()) return absl::CancelledError("planning was cancelled");
+  return absl::DeadlineExceededError(
+      absl::StrCat(plannerName(request.planner), " found no route within ", request.time_budget_s, " s"));
 }
 
 }  // namespace
 
 absl::StatusOr<Route> planRoute(const CostField& field, const PlanRequest& request) {
-  auto ss = makeSetup(field);
+  auto seed = std::make_shared<double>(std::numeric_limits<double>::infinity());
+  auto ss = makeSetup(field, seed);
   ss->setPlanner(makePlanner(request.planner, ss->getSpaceInformation()));
-  return solve(*ss, field, request);
+  return solve(*ss, seed, field, request);
 }
 
 struct RoadmapPlanner::Impl {
   std::shared_ptr<const CostField> field;
   PlannerKind kind;
+  SeedCost seed = std::make_shared<double>(std::numeric_limits<double>::infinity());
   std::unique_ptr<og::SimpleSetup> ss;
   ob::PlannerPtr planner;
   std::mutex mutex;  // OMPL planners are not thread-safe
@@ -267,7 +334,7 @@ RoadmapPlanner::RoadmapPlanner(std::shared_ptr<const CostField> field, PlannerKi
     : impl_(std::make_unique<Impl>()) {
   impl_->field = std::move(field);
   impl_->kind = kind;
-  impl_->ss = makeSetup(*impl_->field);
+  impl_->ss = makeSetup(*impl_->field, impl_->seed);
   impl_->planner = makePlanner(kind, impl_->ss->getSpaceInformation());
   impl_->ss->setPlanner(impl_->planner);
 }
@@ -283,7 +350,7 @@ absl::StatusOr<Route> RoadmapPlanner::plan(const PlanRequest& request) {
   // Forget the last query's start, goal and solution; keep the roadmap.
   impl_->planner->clearQuery();
   impl_->ss->getProblemDefinition()->clearSolutionPaths();
-  return solve(*impl_->ss, *impl_->field, request);
+  return solve(*impl_->ss, impl_->seed, *impl_->field, request);
 }
 
 std::size_t RoadmapPlanner::milestones() const {

@@ -74,7 +74,8 @@ class TerrainDensity {
  private:
   struct ClassGaussian {
     Eigen::VectorXd mean;      // standardised signature space
-    Eigen::MatrixXd cholesky;  // lower factor L of the shrunk covariance
+    Eigen::MatrixXd cholesky;   // lower factor L of the shrunk covariance (what is stored)
+    Eigen::MatrixXd whitening;  // L^-1, derived
     double log_det = 0;
   };
   int channels_ = 0, samples_ = 0;
@@ -88,8 +89,10 @@ struct NoveltyModel {
   ScoreQuantiles density_scores;         // density scores on validation
   double threshold = 1.0;                // combined share exceeded by false_alarm of validation
 
-  // Novelty scores (> 1: novel) of normalised windows and their prediction.
-  Eigen::VectorXf score(const Prediction& prediction, const float* windows, int count) const;
+  // Novelty scores (> 1: novel) of normalised windows and their prediction; with a density,
+  // its scores (TerrainDensity::score) into `density_nll` when given.
+  Eigen::VectorXf score(const Prediction& prediction, const float* windows, int count,
+                        Eigen::VectorXf* density_nll = nullptr) const;
 
   // Fits the density on `train`, both quantile sets and the threshold on `validation` and the
   // classifier's predictive entropy of each of its windows. FailedPrecondition for an empty

@@ -1,7 +1,13 @@
 #pragma once
-// Route planning over a CostField: OMPL planners (as plug-ins selected by name) with an
-// optimisation objective equal to the cost field's integral, and a deterministic 16-connected
-// Dijkstra on the same field as the grid-optimal reference.
+// Route planning over a CostField, in three stages within one time budget:
+//   1. a deterministic 16-connected A* on the field: the grid optimum, the reference every
+//      route is reported against, and the homotopy to start from;
+//   2. any-angle refinement of that route under the field's exact integral (shortcuts,
+//      pattern search; never raises the cost);
+//   3. the chosen OMPL planner (plug-ins selected by name) for the time left, its informed
+//      samplers confined from the start to the states that can still beat stage 2, and its
+//      answer refined the same way.
+// The route returned is the cheapest of stages 2 and 3; with `grid_seed` off, OMPL alone.
 
 #include <cstdint>
 #include <functional>
@@ -36,8 +42,12 @@ struct PlanRequest {
   Position start = Position::Zero();
   Position goal = Position::Zero();
   PlannerKind planner = PlannerKind::kInformedRrtStar;
+  // Wall-clock time for all stages [s]; a caller that spent some already (building the cost
+  // field) passes what is left.
   double time_budget_s = 1.0;
   std::function<bool()> cancelled;  // polled by the planner; true stops it early
+  // Stages 1-2 seed OMPL and compete with it; false: OMPL's route alone (planner comparisons).
+  bool grid_seed = true;
 };
 
 struct Route {
@@ -46,8 +56,11 @@ struct Route {
   double grid_optimal_cost = 0;
   double ratio_to_grid_optimum = 0;
   bool exact = false;
-  double planning_time_s = 0;
+  double planning_time_s = 0;  // all stages
   std::string planner;
+  // Which stage's route this is: "grid" (refined grid route), "planner" (OMPL's, refined) or
+  // "direct" (start = goal, or the straight segment, which nothing can beat).
+  std::string stage;
 };
 
 // The grid optimum from start to goal: waypoints (start, cell centres, goal) and its cost.
