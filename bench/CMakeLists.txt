@@ -19,3 +19,7 @@ regolith_target(bench_models)
 add_executable(bench_map MapBench.cpp)
 target_link_libraries(bench_map PRIVATE regolith_mapping regolith_planner benchmark::benchmark)
 regolith_target(bench_map)
+
+add_executable(bench_routes RouteBench.cpp)
+target_link_libraries(bench_routes PRIVATE regolith_planner regolith_mapping nlohmann_json::nlohmann_json)
+regolith_target(bench_routes)

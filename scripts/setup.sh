@@ -2,7 +2,8 @@
 # Installs every Debian bookworm package Regolith needs to build, test and run.
 # Idempotent: installs only what is missing. Works as root, through sudo otherwise.
 #   scripts/setup.sh                 build, test and run
-#   scripts/setup.sh --python-bench  also python3-torch, for bench/python (not needed by CI)
+#   scripts/setup.sh --python-bench  also python3-torch and python3-skimage, for bench/python
+#                                    (the PyTorch peer and the route reference; not needed by CI)
 set -euo pipefail
 
 PACKAGES=(
@@ -18,7 +19,7 @@ PACKAGES=(
   python3 python3-grpcio python3-protobuf util-linux
 )
 if [ "${1:-}" = "--python-bench" ]; then
-  PACKAGES+=(python3-torch)
+  PACKAGES+=(python3-torch python3-skimage python3-gdal)
 fi
 if [ "${1:-}" = "--fuzz" ]; then
   PACKAGES+=(clang libclang-rt-14-dev)

@@ -26,7 +26,7 @@ regolith_test(classifier_model_test
   LIBS regolith_classifier yaml-cpp)
 target_compile_definitions(classifier_model_test PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 regolith_test(mapping_test
-  SOURCES mapping/MappingTest.cpp mapping/NoveltyTest.cpp
+  SOURCES mapping/MappingTest.cpp mapping/NoveltyTest.cpp mapping/RehearsalExportTest.cpp
   LIBS regolith_mapping GDAL::GDAL regolith_octomap SQLite::SQLite3)
 regolith_test(planner_test
   SOURCES planner/PlannerTest.cpp

@@ -110,7 +110,8 @@ absl::StatusOr<RasterSet> rasterHeader(const MapSnapshot& snapshot, const CellRa
   out.metadata["REGOLITH_CLASSES"] = classes;
   std::string costs, lethal;
   for (const auto& c : snapshot.catalogue().classes()) {
-    costs += (costs.empty() ? "" : ",") + std::to_string(c.cost);
+    // Round-trip precision: an offline plan on the export prices cells exactly as the server.
+    costs += (costs.empty() ? "" : ",") + absl::StrFormat("%.17g", c.cost);
     lethal += (lethal.empty() ? "" : ",") + std::string(c.lethal ? "1" : "0");
   }
   out.metadata["REGOLITH_CLASS_COSTS"] = costs;
@@ -120,21 +121,45 @@ absl::StatusOr<RasterSet> rasterHeader(const MapSnapshot& snapshot, const CellRa
   return out;
 }
 
-// What a snapshot export writes: the header, the cells and the layers (all when none asked).
+// What a snapshot export writes: the header, the cells, the layers (all when none asked), the
+// prior of never-observed cells (full exports of maps with one) and the caller's extra bands.
 struct SnapshotBands {
   RasterSet header;
   CellRange range;
   std::vector<LayerRequest> layers;
+  std::vector<LayerRequest> prior;  // kEpistemic, then each kClassProbability
+  const ExportExtras* extras = nullptr;
 };
 
 absl::StatusOr<SnapshotBands> snapshotBands(const MapSnapshot& snapshot, const Region& region,
-                                            std::vector<LayerRequest> layers) {
+                                            std::vector<LayerRequest> layers,
+                                            const ExportExtras* extras = nullptr) {
   auto range = cellsIn(snapshot.geometry(), region);
   if (!range.ok()) return range.status();
-  if (layers.empty()) layers = allLayers(snapshot.classes());
+  const bool full = layers.empty();
+  if (full) layers = allLayers(snapshot.classes());
   auto header = rasterHeader(snapshot, *range, layers);
   if (!header.ok()) return header.status();
-  return SnapshotBands{*std::move(header), *range, std::move(layers)};
+  SnapshotBands out{*std::move(header), *range, std::move(layers), {}, extras};
+  if (full && snapshot.hasPriorEvidence(*range)) {
+    out.prior.push_back({LayerKind::kEpistemic});
+    for (int k = 0; k < snapshot.classes(); ++k) out.prior.push_back({LayerKind::kClassProbability, k});
+    for (const auto& request : out.prior)
+      out.header.bands.push_back({"prior/" + snapshot.layerName(request), "", {}});
+    out.header.metadata["REGOLITH_PRIOR_BANDS"] = "1";
+  }
+  if (extras) {
+    const auto& g = snapshot.geometry();
+    for (const auto& band : extras->bands) {
+      if (band.values.rows() != g.rows || band.values.cols() != g.columns) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("extra band '", band.name, "' does not match the map's grid"));
+      }
+      out.header.bands.push_back({band.name, band.unit, {}});
+    }
+    for (const auto& [k, v] : extras->metadata) out.header.metadata[k] = v;
+  }
+  return out;
 }
 
 }  // namespace
@@ -174,10 +199,26 @@ BandSource rasterBands(const RasterSet& raster) {
   };
 }
 
-// Extracts each band from the snapshot as GDAL asks for it.
+// Extracts each band from the snapshot as GDAL asks for it: layers, prior, extras in turn.
 BandSource snapshotSource(const MapSnapshot& snapshot, const SnapshotBands& bands) {
   return [&snapshot, &bands](std::size_t b, std::vector<float>& north_up) {
-    snapshot.layerNorthUp(bands.layers[b], bands.range, north_up.data());
+    if (b < bands.layers.size()) {
+      snapshot.layerNorthUp(bands.layers[b], bands.range, north_up.data());
+      return absl::OkStatus();
+    }
+    b -= bands.layers.size();
+    const auto& range = bands.range;
+    if (b < bands.prior.size()) {
+      // The prior of never-observed cells: their evidence, NaN where estimates were fused.
+      auto v = snapshot.layers({bands.prior[b], {LayerKind::kObservationCount}}, range,
+                               MapSnapshot::Unobserved::kEvidence);
+      v[0] = (v[1].array() > 0).select(std::numeric_limits<float>::quiet_NaN(), v[0]);
+      northUpRows(v[0], north_up);
+      return absl::OkStatus();
+    }
+    b -= bands.prior.size();
+    const Layer& full = bands.extras->bands[b].values;
+    northUpRows(Layer(full.block(range.row0, range.column0, range.rows, range.columns)), north_up);
     return absl::OkStatus();
   };
 }
@@ -343,16 +384,17 @@ absl::Status writeCloudOptimisedGeoTiff(const std::string& path, const RasterSet
 
 absl::Status writeGeoTiff(const std::string& path, const MapSnapshot& snapshot,
                           const Region& region, std::vector<LayerRequest> layers,
-                          const GeoTiffOptions& compression) {
-  auto bands = snapshotBands(snapshot, region, std::move(layers));
+                          const GeoTiffOptions& compression, const ExportExtras& extras) {
+  auto bands = snapshotBands(snapshot, region, std::move(layers), &extras);
   if (!bands.ok()) return bands.status();
   return writeTiff(path, bands->header, snapshotSource(snapshot, *bands), compression);
 }
 
 absl::Status writeCloudOptimisedGeoTiff(const std::string& path, const MapSnapshot& snapshot,
                                         const Region& region, std::vector<LayerRequest> layers,
-                                        const GeoTiffOptions& compression) {
-  auto bands = snapshotBands(snapshot, region, std::move(layers));
+                                        const GeoTiffOptions& compression,
+                                        const ExportExtras& extras) {
+  auto bands = snapshotBands(snapshot, region, std::move(layers), &extras);
   if (!bands.ok()) return bands.status();
   return writeCog(path, bands->header, snapshotSource(snapshot, *bands), compression);
 }
@@ -469,10 +511,34 @@ absl::StatusOr<std::shared_ptr<const MapSnapshot>> readSnapshotGeoTiff(const std
   const auto finiteOr0 = [](const Layer* l, int r, int c) {
     return l && std::isfinite((*l)(r, c)) ? (*l)(r, c) : 0.f;
   };
+  // The prior of never-observed cells, when the export carries it (maps with a prior map).
+  const Layer* prior_epistemic = band("prior/epistemic");
+  std::vector<const Layer*> prior_probability;
+  for (const auto& n : class_names) prior_probability.push_back(band("prior/probability/" + n));
+  const bool has_prior =
+      prior_epistemic && std::all_of(prior_probability.begin(), prior_probability.end(),
+                                     [](const Layer* l) { return l != nullptr; });
+  if (raster->metadata.count("REGOLITH_PRIOR_BANDS") && !has_prior) {
+    return absl::FailedPreconditionError(
+        absl::StrCat(path, ": REGOLITH_PRIOR_BANDS set but a prior band is missing"));
+  }
   for (int r = 0; r < g.rows; ++r) {
     for (int c = 0; c < g.columns; ++c) {
       const float n = (*count)(r, c);
-      if (!(n > 0)) continue;  // unobserved cells stay at the prior and allocate nothing
+      if (!(n > 0)) {
+        // Unobserved: the uniform prior (allocating nothing), or the exported prior.
+        if (!has_prior || !std::isfinite((*prior_epistemic)(r, c))) continue;
+        const float e = (*prior_epistemic)(r, c);
+        if (!(e > 0)) {
+          return absl::InvalidArgumentError(
+              absl::StrCat(path, ": prior/epistemic band at row ", r, ", column ", c, " is ", e));
+        }
+        float* cell = cells->mutableCell({r, c});
+        const float sum = static_cast<float>(K) * alpha0 / e;
+        for (int k = 0; k < K; ++k)
+          cell[(CellStore::kAlpha + k) * CellStore::kStride] = (*prior_probability[k])(r, c) * sum;
+        continue;
+      }
       const float e = (*epistemic)(r, c);
       if (!(e > 0 && e <= 1)) {
         return absl::InvalidArgumentError(

@@ -59,6 +59,25 @@ void MapSnapshot::probabilities(const Index& i, float* out) const {
   for (int k = 0; k < classes(); ++k) out[k] /= sum;
 }
 
+bool MapSnapshot::hasPriorEvidence(const CellRange& range) const {
+  bool found = false;
+  const int K = classes();
+  const float alpha0 = priorAlpha();
+  constexpr int kT = CellStore::kTileSize, kS = CellStore::kStride;
+  cells_->forEachBlock(range, [&](const float* tile, int tr0, int tc0, int r0, int r1, int c0,
+                                  int c1) {
+    if (!tile || found) return;  // a tile never written is all uniform prior
+    for (int r = r0; r < r1 && !found; ++r) {
+      for (int c = c0; c < c1 && !found; ++c) {
+        const float* cell = tile + (r - tr0) * kT + (c - tc0);
+        if (cell[CellStore::kCount * kS] > 0) continue;
+        for (int k = 0; k < K; ++k) found |= cell[(CellStore::kAlpha + k) * kS] != alpha0;
+      }
+    }
+  });
+  return found;
+}
+
 float MapSnapshot::probability(const Index& i, int k) const {
   LayerRequest r{LayerKind::kClassProbability, k};
   return value(r, cells_->cell(i));

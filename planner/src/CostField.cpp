@@ -108,6 +108,14 @@ absl::StatusOr<CostField> CostField::build(std::shared_ptr<const mapping::MapSna
   return f;
 }
 
+mapping::Layer CostField::costPerMetre() const {
+  mapping::Layer out = cost_.array() + 1.0f;
+  for (Eigen::Index r = 0; r < out.rows(); ++r)
+    for (Eigen::Index c = 0; c < out.cols(); ++c)
+      if (blocked_(r, c)) out(r, c) = std::numeric_limits<float>::infinity();
+  return out;
+}
+
 bool CostField::traversable(const Position& p) const {
   const auto i = geometry().indexOf(p);
   return i && !blocked_(i->row, i->column);

@@ -24,6 +24,14 @@ struct RasterSet {
   std::map<std::string, std::string> metadata;
 };
 
+// Bands a caller adds to a snapshot export (the planner's cost per metre, say), over the
+// snapshot's whole grid (row 0 south): the writers crop them to the exported region. Their
+// metadata items join the file's.
+struct ExportExtras {
+  std::vector<NamedBand> bands;
+  std::map<std::string, std::string> metadata;
+};
+
 // The requested layers of a snapshot over a region (all layers when `layers` is empty).
 absl::StatusOr<RasterSet> rasterFromSnapshot(const MapSnapshot& snapshot, const Region& region,
                                              std::vector<LayerRequest> layers);
@@ -56,19 +64,25 @@ absl::Status writeGeoTiff(const std::string& path, const RasterSet& raster,
 absl::Status writeCloudOptimisedGeoTiff(const std::string& path, const RasterSet& raster,
                                         const GeoTiffOptions& options = {});
 // The same files straight from a snapshot (all layers when `layers` is empty), extracting one
-// band at a time: memory is one band, not the whole raster. Errors as rasterFromSnapshot and
-// the writers above.
+// band at a time: memory is one band, not the whole raster. A full export (every layer) of a
+// map with a prior (MapSnapshot::hasPriorEvidence) also carries the prior of its never-observed
+// cells — bands "prior/epistemic" and "prior/probability/<class>", NaN on observed cells,
+// metadata REGOLITH_PRIOR_BANDS=1 — so readSnapshotGeoTiff plans exactly as the server does.
+// Errors as rasterFromSnapshot and the writers above; InvalidArgument for an extra band that
+// does not match the snapshot's grid.
 absl::Status writeGeoTiff(const std::string& path, const MapSnapshot& snapshot,
                           const Region& region, std::vector<LayerRequest> layers,
-                          const GeoTiffOptions& options = {});
+                          const GeoTiffOptions& options = {}, const ExportExtras& extras = {});
 absl::Status writeCloudOptimisedGeoTiff(const std::string& path, const MapSnapshot& snapshot,
                                         const Region& region, std::vector<LayerRequest> layers,
-                                        const GeoTiffOptions& options = {});
+                                        const GeoTiffOptions& options = {},
+                                        const ExportExtras& extras = {});
 // All bands of a GeoTIFF back into a RasterSet (rows flipped to south-first).
 absl::StatusOr<RasterSet> readGeoTiff(const std::string& path);
 
 // A snapshot rebuilt from a full GeoTIFF export (every layer), for planning offline on a saved
-// map. FailedPrecondition when the file lacks Regolith's metadata or a needed band.
+// map: observed cells from their layers, never-observed ones from the prior bands when the
+// file has them. FailedPrecondition when the file lacks Regolith's metadata or a needed band.
 absl::StatusOr<std::shared_ptr<const MapSnapshot>> readSnapshotGeoTiff(const std::string& path);
 
 enum class PreviewKind { kClass, kCost, kEntropy };

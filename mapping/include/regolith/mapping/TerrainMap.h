@@ -98,6 +98,9 @@ class MapSnapshot {
   const CellStore& cells() const { return *cells_; }
 
   bool observed(const Index& i) const { return cells_->get(i, CellStore::kCount) > 0; }
+  // Whether some never-observed cell of `range` holds other evidence than the uniform prior
+  // (an imported prior map): then exports carry it for rehearsal (Export.h).
+  bool hasPriorEvidence(const CellRange& range) const;
   std::uint64_t observedCells() const { return cells_->observedCells(); }
   // Expected class probabilities of one cell (prior mean for a never-observed cell).
   void probabilities(const Index& i, float* out) const;

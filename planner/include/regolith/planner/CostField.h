@@ -68,6 +68,9 @@ class CostField {
   // Cost per metre on top of the base 1 (infinite for an obstacle).
   double costAt(const Position& p) const;
   double cellCost(const mapping::Index& i) const { return cost_(i.row, i.column); }
+  // What the planner integrates, per cell [per metre]: 1 + cost, +inf on obstacles. The layer
+  // a rehearsal export carries, and what an independent reference plans on.
+  mapping::Layer costPerMetre() const;
 
   // Integral of (1 + cost) ds along the straight segment a -> b, exactly: the length inside
   // every cell it crosses (grid traversal); infinite when the segment touches an obstacle.
