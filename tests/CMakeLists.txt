@@ -36,7 +36,7 @@ regolith_test(sim_test
   LIBS regolith_sim)
 regolith_test(e2e_test
   SOURCES e2e/EndToEndTest.cpp e2e/FleetTest.cpp e2e/SecurityTest.cpp e2e/CrashSafetyTest.cpp
-          e2e/ScriptingTest.cpp e2e/E2eSupport.cpp
+          e2e/ScriptingTest.cpp e2e/RehearsalTest.cpp e2e/E2eSupport.cpp
   LIBS regolith_clients regolith_planner regolith_server SQLite::SQLite3)
 target_compile_definitions(e2e_test PRIVATE REGOLITH_SERVER_BINARY="$<TARGET_FILE:regolith-server>"
                                             REGOLITH_CLI_BINARY="$<TARGET_FILE:regolith>"

@@ -73,14 +73,34 @@ void addSplitFlags(CLI::App* app, regolith::classifier::SplitOptions& o, std::st
   app->add_option("--split-seed", o.seed)->capture_default_str();
 }
 
-// Plans on a saved GeoTIFF export with no server, answering in the server's shape.
+// Plans on a saved GeoTIFF export with no server, answering in the server's shape. Unless the
+// pricing was given on the command line, a rehearsal export's own (its REGOLITH_PLANNER_*
+// metadata) applies, so the route costs what it cost on the server.
 absl::StatusOr<v1::PlanPathResponse> planOffline(const std::string& map_file,
                                                  const v1::PlanPathRequest& req,
-                                                 const std::string& planner_name) {
+                                                 const std::string& planner_name,
+                                                 bool pricing_given) {
   auto snapshot = regolith::mapping::readSnapshotGeoTiff(map_file);
   if (!snapshot.ok()) return snapshot.status();
   auto cost = regolith::server::costOptionsOf(req);
   if (!cost.ok()) return cost.status();
+  if (!pricing_given) {
+    auto metadata = regolith::mapping::readGeoTiffMetadata(map_file);
+    if (!metadata.ok()) return metadata.status();
+    auto exported = regolith::server::pricingOfExport(*metadata);
+    if (!exported.ok()) {
+      return absl::InvalidArgumentError(absl::StrCat(map_file, ": ", exported.status().message()));
+    }
+    if (*exported) {
+      *cost = **exported;
+      std::cerr << absl::StrFormat(
+          "pricing from the export: risk weight %g, CVaR %g, unknown cells %s, novel cells %s\n",
+          cost->risk_weight, cost->cvar_alpha,
+          cost->unknown_cells == regolith::planner::UnknownCellPolicy::kForbidden ? "forbidden"
+                                                                                  : "prior",
+          cost->novel_cells == regolith::planner::NovelCellPolicy::kTrust ? "trust" : "unknown");
+    }
+  }
   auto field = regolith::planner::CostField::build(*snapshot, *cost);
   if (!field.ok()) return field.status();
   regolith::planner::PlanRequest plan;
@@ -433,6 +453,16 @@ int main(int argc, char** argv) {
                    "observed) or trust (priced from their evidence)")
       ->check(CLI::IsMember({"unknown", "trust"}))
       ->capture_default_str();
+  bool route_cost = false;
+  map_export->add_flag("--route-cost", route_cost,
+                       "GeoTIFF / COG: add the planner's cost per metre (band planner_cost_per_m) "
+                       "priced by --risk-weight, --cvar, --unknown and --novel, for rehearsal");
+  map_export->add_option("--risk-weight", risk, "with --route-cost: lambda");
+  map_export->add_option("--cvar", cvar_alpha, "with --route-cost: CVaR level (0, 1]; 0: mean");
+  map_export->add_option("--unknown", unknown_policy, "with --route-cost: prior or forbidden")
+      ->check(CLI::IsMember({"prior", "forbidden"}));
+  map_export->add_option("--novel", novel_policy, "with --route-cost: unknown or trust")
+      ->check(CLI::IsMember({"unknown", "trust"}));
 
   auto* info = app.add_subcommand("info", "server version, model and map frame");
   info->add_option("--json", json_path, "write the server info as JSON ('-': stdout)");
@@ -781,6 +811,15 @@ int main(int argc, char** argv) {
     }
     req.set_compression(regolith::server::protoCompression(*codec));
     req.set_compression_level(compression_level);
+    if (route_cost) {
+      auto* pricing = req.mutable_pricing();
+      pricing->set_risk_weight(risk);
+      pricing->set_cvar_alpha(cvar_alpha);
+      pricing->set_unknown_cells(unknown_policy == "forbidden" ? v1::UNKNOWN_CELL_POLICY_FORBIDDEN
+                                                               : v1::UNKNOWN_CELL_POLICY_PRIOR);
+      pricing->set_novel_cells(novel_policy == "trust" ? v1::NOVEL_CELL_POLICY_TRUST
+                                                       : v1::NOVEL_CELL_POLICY_AS_UNKNOWN);
+    }
     auto bytes = client.exportMap(req, out_path, [](std::uint64_t got, std::uint64_t total) {
       std::cerr << absl::StrFormat("\r  %d / %d bytes", got, total);
     });
@@ -857,7 +896,10 @@ int main(int argc, char** argv) {
     }
     absl::StatusOr<v1::PlanPathResponse> r;
     if (!map_file.empty()) {
-      r = planOffline(map_file, req, planner_name);
+      const bool pricing_given = plan->count("--risk-weight") + plan->count("--cvar") +
+                                     plan->count("--unknown") + plan->count("--novel") >
+                                 0;
+      r = planOffline(map_file, req, planner_name, pricing_given);
     } else {
       r = client.plan(req, seconds + 30);
     }

@@ -399,6 +399,21 @@ absl::Status writeCloudOptimisedGeoTiff(const std::string& path, const MapSnapsh
   return writeCog(path, bands->header, snapshotSource(snapshot, *bands), compression);
 }
 
+absl::StatusOr<std::map<std::string, std::string>> readGeoTiffMetadata(const std::string& path) {
+  registerGdal();
+  DatasetPtr ds(GDALDataset::Open(path.c_str(), GDAL_OF_RASTER | GDAL_OF_READONLY));
+  if (!ds) return absl::NotFoundError(absl::StrCat(path, ": cannot open as a raster"));
+  std::map<std::string, std::string> out;
+  if (char** md = ds->GetMetadata()) {
+    for (int i = 0; md[i]; ++i) {
+      const std::string item = md[i];
+      const auto eq = item.find('=');
+      if (eq != std::string::npos) out[item.substr(0, eq)] = item.substr(eq + 1);
+    }
+  }
+  return out;
+}
+
 absl::StatusOr<RasterSet> readGeoTiff(const std::string& path) {
   registerGdal();
   DatasetPtr ds(GDALDataset::Open(path.c_str(), GDAL_OF_RASTER | GDAL_OF_READONLY));

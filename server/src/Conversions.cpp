@@ -1,6 +1,10 @@
 #include "regolith/server/Conversions.h"
 
+#include <limits>
+
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 
 namespace regolith::server {
 
@@ -200,6 +204,62 @@ absl::StatusOr<planner::NovelCellPolicy> novelCellsOf(v1::NovelCellPolicy policy
 }
 
 absl::StatusOr<planner::CostOptions> costOptionsOf(const v1::PlanPathRequest& request) {
+  v1::RoutePricing pricing;
+  pricing.set_risk_weight(request.risk_weight());
+  pricing.set_cvar_alpha(request.cvar_alpha());
+  pricing.set_unknown_cells(request.unknown_cells());
+  pricing.set_novel_cells(request.novel_cells());
+  return costOptionsOf(pricing);
+}
+
+mapping::ExportExtras pricingExtras(const planner::CostField& field) {
+  mapping::ExportExtras extras;
+  mapping::Layer band = field.costPerMetre();
+  band = band.array().isFinite().select(band, std::numeric_limits<float>::quiet_NaN());
+  extras.bands.push_back({"planner_cost_per_m", "1/m", std::move(band)});
+  const auto& o = field.options();
+  extras.metadata = {
+      {"REGOLITH_PLANNER_RISK_WEIGHT", absl::StrFormat("%.17g", o.risk_weight)},
+      {"REGOLITH_PLANNER_CVAR_ALPHA", absl::StrFormat("%.17g", o.cvar_alpha)},
+      {"REGOLITH_PLANNER_UNKNOWN_CELLS",
+       o.unknown_cells == planner::UnknownCellPolicy::kForbidden ? "forbidden" : "prior"},
+      {"REGOLITH_PLANNER_NOVEL_CELLS",
+       o.novel_cells == planner::NovelCellPolicy::kTrust ? "trust" : "unknown"},
+      {"REGOLITH_PLANNER_NOVELTY_SHARE", absl::StrFormat("%.17g", o.novelty_share)}};
+  return extras;
+}
+
+absl::StatusOr<std::optional<planner::CostOptions>> pricingOfExport(
+    const std::map<std::string, std::string>& metadata) {
+  const auto item = [&](const char* key) -> const std::string* {
+    const auto it = metadata.find(key);
+    return it == metadata.end() ? nullptr : &it->second;
+  };
+  if (!item("REGOLITH_PLANNER_RISK_WEIGHT")) return std::nullopt;
+  planner::CostOptions o;
+  for (const auto& [key, target] :
+       {std::pair<const char*, double*>{"REGOLITH_PLANNER_RISK_WEIGHT", &o.risk_weight},
+        {"REGOLITH_PLANNER_CVAR_ALPHA", &o.cvar_alpha},
+        {"REGOLITH_PLANNER_NOVELTY_SHARE", &o.novelty_share}}) {
+    const std::string* text = item(key);
+    if (!text || !absl::SimpleAtod(*text, target)) {
+      return absl::InvalidArgumentError(absl::StrCat(key, ": '", text ? *text : "", "' is not a number"));
+    }
+  }
+  const std::string* unknown = item("REGOLITH_PLANNER_UNKNOWN_CELLS");
+  const std::string* novel = item("REGOLITH_PLANNER_NOVEL_CELLS");
+  if (!unknown || (*unknown != "prior" && *unknown != "forbidden"))
+    return absl::InvalidArgumentError("REGOLITH_PLANNER_UNKNOWN_CELLS: prior or forbidden");
+  if (!novel || (*novel != "unknown" && *novel != "trust"))
+    return absl::InvalidArgumentError("REGOLITH_PLANNER_NOVEL_CELLS: unknown or trust");
+  o.unknown_cells = *unknown == "forbidden" ? planner::UnknownCellPolicy::kForbidden
+                                            : planner::UnknownCellPolicy::kPrior;
+  o.novel_cells = *novel == "trust" ? planner::NovelCellPolicy::kTrust
+                                    : planner::NovelCellPolicy::kAsUnknown;
+  return o;
+}
+
+absl::StatusOr<planner::CostOptions> costOptionsOf(const v1::RoutePricing& request) {
   planner::CostOptions cost;
   cost.risk_weight = request.risk_weight();
   cost.cvar_alpha = request.cvar_alpha();

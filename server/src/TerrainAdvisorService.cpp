@@ -252,6 +252,12 @@ grpc::Status TerrainAdvisorService::ExportMap(grpc::ServerContext* context,
 
   std::string name, media;
   absl::Status written;
+  const bool raster = request->format() == v1::EXPORT_FORMAT_GEOTIFF ||
+                      request->format() == v1::EXPORT_FORMAT_COG;
+  if (request->has_pricing() && !raster) {
+    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        "pricing: only GeoTIFF and COG exports carry the planner's cost band");
+  }
   switch (request->format()) {
     case v1::EXPORT_FORMAT_GEOTIFF:
     case v1::EXPORT_FORMAT_COG: {
@@ -259,12 +265,26 @@ grpc::Status TerrainAdvisorService::ExportMap(grpc::ServerContext* context,
       if (!layers.ok()) return toGrpc(layers.status());
       auto compression = compressionOf(*request);
       if (!compression.ok()) return toGrpc(compression.status());
+      // Rehearsal: the planner's own cost per metre under the asked pricing, from the field the
+      // planner would use (the same cache).
+      mapping::ExportExtras extras;
+      if (request->has_pricing()) {
+        auto cost = costOptionsOf(request->pricing());
+        if (!cost.ok()) return toGrpc(cost.status());
+        auto field = costFieldFor(absl::StrCat(request->snapshot(), "@", snapshot->version()),
+                                  snapshot, *cost);
+        if (!field.ok()) {
+          return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                              absl::StrCat("pricing: ", field.status().message()));
+        }
+        extras = pricingExtras(**field);
+      }
       name = "map.tif", media = "image/tiff; application=geotiff";
       written = request->format() == v1::EXPORT_FORMAT_COG
                     ? mapping::writeCloudOptimisedGeoTiff((dir / name).string(), *snapshot, *region,
-                                                          *layers, *compression)
+                                                          *layers, *compression, extras)
                     : mapping::writeGeoTiff((dir / name).string(), *snapshot, *region, *layers,
-                                            *compression);
+                                            *compression, extras);
       break;
     }
     case v1::EXPORT_FORMAT_PNG:
@@ -368,6 +388,7 @@ grpc::Status TerrainAdvisorService::planOn(
     grpc::ServerContext* context, const v1::PlanPathRequest& req,
     const std::shared_ptr<const mapping::MapSnapshot>& snapshot, double share,
     v1::PlanPathResponse* response) {
+  const auto started = std::chrono::steady_clock::now();
   const v1::PlanPathRequest* request = &req;
   auto kind = plannerOf(request->planner());
   if (!kind.ok()) return toGrpc(kind.status());
@@ -394,6 +415,12 @@ grpc::Status TerrainAdvisorService::planOn(
   plan.planner = *kind;
   plan.time_budget_s =
       request->time_budget_s() > 0 ? request->time_budget_s() : options_.default_plan_seconds;
+  // The budget covers the whole call: building the cost field (on a cache miss) spent part of
+  // it. When that took nearly all, the planner still gets a twentieth, so a first query on a
+  // large map answers a little late rather than not at all.
+  const double spent =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  plan.time_budget_s = std::max(plan.time_budget_s - spent, 0.05 * plan.time_budget_s);
   // The client's deadline caps the budget, leaving a little time to answer.
   const auto remaining =
       std::chrono::duration<double>(context->deadline() - std::chrono::system_clock::now()).count();

@@ -77,6 +77,8 @@ absl::Status writeCloudOptimisedGeoTiff(const std::string& path, const MapSnapsh
                                         const Region& region, std::vector<LayerRequest> layers,
                                         const GeoTiffOptions& options = {},
                                         const ExportExtras& extras = {});
+// A GeoTIFF's dataset metadata items, without reading its bands.
+absl::StatusOr<std::map<std::string, std::string>> readGeoTiffMetadata(const std::string& path);
 // All bands of a GeoTIFF back into a RasterSet (rows flipped to south-first).
 absl::StatusOr<RasterSet> readGeoTiff(const std::string& path);
 

@@ -3,6 +3,9 @@
 // offline tools so both answer in the same shape.
 
 #include <cstdint>
+#include <map>
+#include <optional>
+#include <string>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -39,6 +42,15 @@ absl::StatusOr<planner::NovelCellPolicy> novelCellsOf(v1::NovelCellPolicy policy
 // The request's pricing (risk weight, CVaR, unknown and novel cells): one reading for the
 // server and offline planning alike. Ranges are checked by CostField::build.
 absl::StatusOr<planner::CostOptions> costOptionsOf(const v1::PlanPathRequest& request);
+absl::StatusOr<planner::CostOptions> costOptionsOf(const v1::RoutePricing& pricing);
+
+// A rehearsal export's pricing: band "planner_cost_per_m" (CostField::costPerMetre, NaN on
+// obstacles) and the cost options as REGOLITH_PLANNER_* metadata.
+mapping::ExportExtras pricingExtras(const planner::CostField& field);
+// Those options back from an export's metadata; nullopt for an export without them,
+// InvalidArgument naming the item for a malformed one.
+absl::StatusOr<std::optional<planner::CostOptions>> pricingOfExport(
+    const std::map<std::string, std::string>& metadata);
 
 // The cells of tile (row, column) in a tiling of `grid` by tile_size x tile_size cells from its
 // south-west corner, clipped at the grid's edge; OutOfRange outside the grid.
