@@ -12,6 +12,7 @@
 #include <cstring>
 #include <fstream>
 #include <limits>
+#include <optional>
 #include <nlohmann/json.hpp>
 #include <random>
 #include <string>
@@ -27,6 +28,9 @@ int main(int argc, char** argv) {
   int pairs = 20;
   unsigned seed = 1;
   bool grid_seed = true;
+  // --cold: every query builds its cost field anew within its budget, as the server's first
+  // query on a map version does (the field build is charged to the budget, as there).
+  bool cold = false;
   for (int i = 1; i < argc; ++i) {
     const auto arg = [&](const char* name) { return !std::strcmp(argv[i], name) && i + 1 < argc; };
     if (arg("--map")) map = argv[++i];
@@ -39,6 +43,7 @@ int main(int argc, char** argv) {
     else if (arg("--raster")) raster_path = argv[++i];
     else if (arg("--json")) json_path = argv[++i];
     else if (!std::strcmp(argv[i], "--no-seed")) grid_seed = false;
+    else if (!std::strcmp(argv[i], "--cold")) cold = true;
     else {
       std::fprintf(stderr, "unknown or incomplete argument %s\n", argv[i]);
       return 2;
@@ -59,8 +64,13 @@ int main(int argc, char** argv) {
   planner::CostOptions options;
   options.risk_weight = lambda;
   options.cvar_alpha = cvar;
+  const auto built = std::chrono::steady_clock::now();
   auto field = planner::CostField::build(snapshot, options);
   if (!field.ok()) return fail(field.status());
+  const double build_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - built).count();
+  std::printf("cost field %d x %d built in %.2f s\n", field->geometry().rows,
+              field->geometry().columns, build_s);
   auto kind = planner::plannerFromName(planner_name);
   if (!kind.ok()) return fail(kind.status());
 
@@ -97,7 +107,15 @@ int main(int argc, char** argv) {
     req.time_budget_s = budget;
     req.grid_seed = grid_seed;
     const auto t0 = std::chrono::steady_clock::now();
-    auto route = planner::planRoute(*field, req);
+    std::optional<planner::CostField> fresh;
+    if (cold) {
+      auto rebuilt = planner::CostField::build(snapshot, options);
+      if (!rebuilt.ok()) return fail(rebuilt.status());
+      fresh = std::move(*rebuilt);
+      const double spent = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      req.time_budget_s = std::max(budget - spent, 0.05 * budget);  // as the server does
+    }
+    auto route = planner::planRoute(fresh ? *fresh : *field, req);
     const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (!route.ok() && route.status().code() == absl::StatusCode::kNotFound) continue;  // unreachable
     ++k;
@@ -124,7 +142,8 @@ int main(int argc, char** argv) {
   const nlohmann::json out = {{"map", map},         {"planner", planner_name},
                               {"risk_weight", lambda}, {"cvar_alpha", cvar},
                               {"budget_s", budget},  {"grid_seed", grid_seed},
-                              {"worst_wall_s", worst_time}, {"routes", routes}};
+                              {"worst_wall_s", worst_time}, {"field_build_s", build_s},
+                              {"routes", routes}};
   if (!json_path.empty()) std::ofstream(json_path) << out.dump(1) << "\n";
   return 0;
 }

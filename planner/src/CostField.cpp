@@ -3,8 +3,10 @@
 #include "GridTraversal.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <limits>
+#include <thread>
 
 #include "absl/strings/str_cat.h"
 
@@ -51,7 +53,7 @@ absl::StatusOr<CostField> CostField::build(std::shared_ptr<const mapping::MapSna
   const auto& g = s.geometry();
   const double log_k = std::log(static_cast<double>(s.classes()));
   const int K = s.classes();
-  std::vector<double> costs(K), p(K), uniform(K, 1.0 / K);
+  std::vector<double> costs(K), scratch(K), uniform(K, 1.0 / K);
   double mean_cost = 0;
   for (int k = 0; k < K; ++k) {
     costs[k] = s.catalogue().classes()[k].cost;
@@ -75,8 +77,9 @@ absl::StatusOr<CostField> CostField::build(std::shared_ptr<const mapping::MapSna
   if (options.cvar_alpha > 0) {  // of the cell's distribution: posterior, or its prior
     for (int k = 0; k < K; ++k) requests.push_back({LayerKind::kClassProbability, k});
   }
-  constexpr int kStripeRows = 256;
-  for (int r0 = 0; r0 < g.rows; r0 += kStripeRows) {
+  // Stripes of rows in parallel, one per hardware thread at a time: each writes only its rows.
+  constexpr int kStripeRows = 128;
+  const auto price = [&](int r0, std::vector<double>& p) {
     const mapping::CellRange stripe{r0, 0, std::min(kStripeRows, g.rows - r0), g.columns, {}};
     const auto layers = s.layers(requests, stripe, mapping::MapSnapshot::Unobserved::kEvidence);
     for (int c = 0; c < g.columns; ++c) {
@@ -104,7 +107,24 @@ absl::StatusOr<CostField> CostField::build(std::shared_ptr<const mapping::MapSna
         f.unknown_(r0 + r, c) = !seen;
       }
     }
+  };
+  const int stripes = (g.rows + kStripeRows - 1) / kStripeRows;
+  const int threads = static_cast<int>(std::clamp(std::thread::hardware_concurrency(), 1u, 8u));
+  if (threads == 1 || stripes < 4) {
+    for (int i = 0; i < stripes; ++i) price(i * kStripeRows, scratch);
+  } else {
+    std::atomic<int> next{0};
+    std::vector<std::thread> pool;
+    for (int t = 0; t < std::min(threads, stripes); ++t) {
+      pool.emplace_back([&] {
+        std::vector<double> scratch(K);
+        for (int i = next++; i < stripes; i = next++) price(i * kStripeRows, scratch);
+      });
+    }
+    for (auto& t : pool) t.join();
   }
+  const float cheapest = f.blocked_.select(std::numeric_limits<float>::infinity(), f.cost_).minCoeff();
+  f.min_cost_per_m_ = std::isfinite(cheapest) ? 1.0 + std::max(0.0f, cheapest) : 1.0;
   return f;
 }
 

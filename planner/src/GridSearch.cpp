@@ -83,11 +83,15 @@ std::vector<MoveStencil> moveStencils(double resolution_m) {
 
 }  // namespace
 
+absl::Status checkEndpoints(const CostField& field, const Position& start, const Position& goal) {
+  if (auto s = checkEndpoint(field, start, "start"); !s.ok()) return s;
+  return checkEndpoint(field, goal, "goal");
+}
+
 absl::StatusOr<std::vector<Position>> gridOptimalRoute(const CostField& field,
                                                        const Position& start,
                                                        const Position& goal) {
-  if (auto s = checkEndpoint(field, start, "start"); !s.ok()) return s;
-  if (auto s = checkEndpoint(field, goal, "goal"); !s.ok()) return s;
+  if (auto s = checkEndpoints(field, start, goal); !s.ok()) return s;
   const auto& g = field.geometry();
   const auto s_idx = *g.indexOf(start), g_idx = *g.indexOf(goal);
   // Within one traversable cell the straight segment is the optimum; going through the
@@ -95,24 +99,29 @@ absl::StatusOr<std::vector<Position>> gridOptimalRoute(const CostField& field,
   if (s_idx.row == g_idx.row && s_idx.column == g_idx.column)
     return std::vector<Position>{start, goal};
   const auto stencils = moveStencils(g.resolution_m);
-  // Per-metre weight of every cell, infinite on obstacles.
-  std::vector<double> weight(static_cast<std::size_t>(g.rows) * g.columns);
-  for (int r = 0; r < g.rows; ++r) {
-    for (int c = 0; c < g.columns; ++c) {
-      weight[static_cast<std::size_t>(r) * g.columns + c] =
-          field.traversable(mapping::Index{r, c}) ? 1.0 + field.cellCost({r, c}) : kInfinity;
-    }
-  }
-  std::vector<double> dist(weight.size(), kInfinity);
-  std::vector<std::int64_t> parent(dist.size(), -1);
-  // A*: every metre costs at least 1, so the distance to the goal is a consistent heuristic.
+  // Per-metre weight of a cell, infinite on obstacles: read from the field, not copied (a
+  // 4096^2 map would spend more time allocating than searching).
+  const auto weightAt = [&](int r, int c) {
+    return field.traversable(mapping::Index{r, c}) ? 1.0 + field.cellCost({r, c}) : kInfinity;
+  };
+  // Per cell: the best cost so far (float: the search only ranks; the route's cost is the exact
+  // integral afterwards) and the move that reached it (kNoMove for none).
+  constexpr std::uint8_t kNoMove = 0xFF;
+  const std::size_t cells = static_cast<std::size_t>(g.rows) * g.columns;
+  std::vector<float> dist(cells, std::numeric_limits<float>::infinity());
+  std::vector<std::uint8_t> move(cells, kNoMove);
+  // A*: no metre costs less than the cheapest cell, so that times the distance to the goal is a
+  // consistent heuristic (on ground of one price, exact: the search runs straight at the goal).
   const Position goal_centre = g.centreOf(g_idx);
-  const auto heuristic = [&](int r, int c) { return (g.centreOf({r, c}) - goal_centre).norm(); };
+  const double floor = field.minCostPerMetre();
+  const auto heuristic = [&](int r, int c) {
+    return floor * (g.centreOf({r, c}) - goal_centre).norm();
+  };
   using Entry = std::pair<double, std::size_t>;  // (f = g + h, cell)
   std::priority_queue<Entry, std::vector<Entry>, std::greater<>> open;
   const std::size_t source = static_cast<std::size_t>(s_idx.row) * g.columns + s_idx.column;
   const std::size_t target = static_cast<std::size_t>(g_idx.row) * g.columns + g_idx.column;
-  dist[source] = field.segmentCost(start, g.centreOf(s_idx));
+  dist[source] = static_cast<float>(field.segmentCost(start, g.centreOf(s_idx)));
   open.push({dist[source] + heuristic(s_idx.row, s_idx.column), source});
   while (!open.empty()) {
     const auto [f, u] = open.top();
@@ -120,27 +129,28 @@ absl::StatusOr<std::vector<Position>> gridOptimalRoute(const CostField& field,
     const int r = static_cast<int>(u / g.columns), c = static_cast<int>(u % g.columns);
     if (f > dist[u] + heuristic(r, c) + 1e-9) continue;  // stale entry
     if (u == target) break;
-    for (const auto& m : stencils) {
+    for (std::size_t mi = 0; mi < stencils.size(); ++mi) {
+      const auto& m = stencils[mi];
       const int nr = r + m.dr, nc = c + m.dc;
       if (nr < 0 || nc < 0 || nr >= g.rows || nc >= g.columns) continue;
       // A diagonal move runs exactly through the corner its two side cells share: it may not
       // squeeze between them when either is an obstacle (a rover has a width).
       if (std::abs(m.dr) == 1 && std::abs(m.dc) == 1 &&
-          (!std::isfinite(weight[static_cast<std::size_t>(r + m.dr) * g.columns + c]) ||
-           !std::isfinite(weight[static_cast<std::size_t>(r) * g.columns + (c + m.dc)])))
+          (!std::isfinite(weightAt(r + m.dr, c)) || !std::isfinite(weightAt(r, c + m.dc))))
         continue;
       double edge = 0;
       for (const auto& piece : m.pieces) {
-        const double w = weight[static_cast<std::size_t>(r + piece.dr) * g.columns + (c + piece.dc)];
+        const double w = weightAt(r + piece.dr, c + piece.dc);
         edge = std::isfinite(w) ? edge + w * piece.length_m : w;  // inf * 0 would be NaN
         if (!std::isfinite(edge)) break;
       }
       if (!std::isfinite(edge)) continue;
       const std::size_t v = static_cast<std::size_t>(nr) * g.columns + nc;
-      const double nd = dist[u] + edge;
+      if (v == source) continue;  // the traceback ends there
+      const float nd = static_cast<float>(dist[u] + edge);
       if (nd < dist[v]) {
         dist[v] = nd;
-        parent[v] = static_cast<std::int64_t>(u);
+        move[v] = static_cast<std::uint8_t>(mi);
         open.push({nd + heuristic(nr, nc), v});
       }
     }
@@ -151,8 +161,12 @@ absl::StatusOr<std::vector<Position>> gridOptimalRoute(const CostField& field,
                                             start.y(), ") m"));
   }
   std::vector<Position> route = {goal};
-  for (std::int64_t v = static_cast<std::int64_t>(target); v >= 0; v = parent[v]) {
-    route.push_back(g.centreOf({static_cast<int>(v / g.columns), static_cast<int>(v % g.columns)}));
+  for (std::size_t v = target;;) {
+    const int r = static_cast<int>(v / g.columns), c = static_cast<int>(v % g.columns);
+    route.push_back(g.centreOf({r, c}));
+    if (v == source) break;
+    const auto& m = stencils[move[v]];
+    v = static_cast<std::size_t>(r - m.dr) * g.columns + (c - m.dc);
   }
   route.push_back(start);
   std::reverse(route.begin(), route.end());

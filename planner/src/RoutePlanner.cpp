@@ -58,8 +58,10 @@ using SeedCost = std::shared_ptr<double>;
 class SeededInformedSampler : public ob::PathLengthDirectInfSampler {
  public:
   SeededInformedSampler(const ob::ProblemDefinitionPtr& problem, unsigned int max_calls,
-                        SeedCost seed)
-      : ob::PathLengthDirectInfSampler(problem, max_calls), seed_(std::move(seed)) {}
+                        SeedCost seed, double min_cost_per_m)
+      : ob::PathLengthDirectInfSampler(problem, max_calls),
+        seed_(std::move(seed)),
+        per_metre_(min_cost_per_m) {}
   bool sampleUniform(ob::State* state, const ob::Cost& max_cost) override {
     return ob::PathLengthDirectInfSampler::sampleUniform(state, cap(max_cost));
   }
@@ -72,20 +74,27 @@ class SeededInformedSampler : public ob::PathLengthDirectInfSampler {
   }
 
  private:
-  ob::Cost cap(const ob::Cost& c) const { return ob::Cost(std::min(c.value(), *seed_)); }
+  // A cost bound as the length bound it implies.
+  ob::Cost cap(const ob::Cost& c) const {
+    return ob::Cost(std::min(c.value(), *seed_) / per_metre_);
+  }
   SeedCost seed_;
+  double per_metre_;
 };
 
-// The cost field's integral as an OMPL objective. Every metre costs at least 1, so the
-// straight-line distance is an admissible heuristic for motions and for the cost to go, and
-// the path-length informed set contains every state that can still improve a solution: the
-// direct ellipse sampler is exact for this objective, not a rejection fallback.
+// The cost field's integral as an OMPL objective. No metre costs less than m, the cheapest
+// cell's price, so m times the straight-line distance is an admissible heuristic for motions
+// and for the cost to go, and a route that can still beat cost c is no longer than c / m: the
+// path-length informed set (the direct ellipse sampler) is exact for this objective.
 class CostFieldObjective : public ob::OptimizationObjective {
  public:
   CostFieldObjective(const ob::SpaceInformationPtr& si, const CostField& field, SeedCost seed)
       : ob::OptimizationObjective(si), field_(field), seed_(std::move(seed)) {
     description_ = "Regolith cost field integral";
-    setCostToGoHeuristic(&ob::goalRegionCostToGo);
+    const double m = field.minCostPerMetre();
+    setCostToGoHeuristic([m](const ob::State* s, const ob::Goal* goal) {
+      return ob::Cost(m * ob::goalRegionCostToGo(s, goal).value());
+    });
   }
   ob::Cost stateCost(const ob::State* s) const override {
     return ob::Cost(1.0 + field_.costAt(toPosition(s)));
@@ -97,11 +106,12 @@ class CostFieldObjective : public ob::OptimizationObjective {
     return ob::Cost(std::isfinite(c) ? c : kBlockedCostPerMetre * (si_->distance(a, b) + 1.0));
   }
   ob::Cost motionCostHeuristic(const ob::State* a, const ob::State* b) const override {
-    return ob::Cost(si_->distance(a, b));
+    return ob::Cost(field_.minCostPerMetre() * si_->distance(a, b));
   }
   ob::InformedSamplerPtr allocInformedStateSampler(const ob::ProblemDefinitionPtr& problem,
                                                    unsigned int max_calls) const override {
-    return std::make_shared<SeededInformedSampler>(problem, max_calls, seed_);
+    return std::make_shared<SeededInformedSampler>(problem, max_calls, seed_,
+                                                   field_.minCostPerMetre());
   }
 
  private:
@@ -266,18 +276,21 @@ absl::StatusOr<Route> solve(og::SimpleSetup& ss, const SeedCost& seed, const Cos
     route.planning_time_s = secondsSince(t0);
     return route;
   };
-  // Stage 1 (errors for endpoints and unreachable goals come from here).
+  route.exact = true;
+  // Start = goal: a zero-length route, its own optimum (OMPL's informed samplers fail on an
+  // empty ellipse). A clear straight segment at the cheapest price all the way is optimal too
+  // (no metre costs less), and no grid route can beat it: it is its own reference.
+  if (auto s = checkEndpoints(field, request.start, request.goal); !s.ok()) return s;
+  const double distance = (request.goal - request.start).norm();
+  const double straight = field.segmentCost(request.start, request.goal);
+  if (distance < 1e-9 || straight <= field.minCostPerMetre() * distance * (1 + 1e-12)) {
+    route.grid_optimal_cost = straight;
+    return finish({request.start, request.goal}, "direct");
+  }
+  // Stage 1 (the unreachable goal's NotFound comes from here).
   auto grid_route = gridOptimalRoute(field, request.start, request.goal);
   if (!grid_route.ok()) return grid_route.status();
   route.grid_optimal_cost = field.routeCost(*grid_route);
-  route.exact = true;
-  // Start = goal: a zero-length route, its own optimum (OMPL's informed samplers fail on an
-  // empty ellipse). A clear straight segment costing its length is optimal too: no metre
-  // costs less than 1.
-  const double distance = (request.goal - request.start).norm();
-  if (distance < 1e-9) return finish({request.start, request.goal}, "direct");
-  const double straight = field.segmentCost(request.start, request.goal);
-  if (straight <= distance * (1 + 1e-12)) return finish({request.start, request.goal}, "direct");
 
   // Stage 2.
   std::vector<Position> best;

@@ -71,6 +71,9 @@ class CostField {
   // What the planner integrates, per cell [per metre]: 1 + cost, +inf on obstacles. The layer
   // a rehearsal export carries, and what an independent reference plans on.
   mapping::Layer costPerMetre() const;
+  // The cheapest traversable cell's 1 + cost [per metre], >= 1: no route costs less than this
+  // times its length, the lower bound behind every heuristic and informed set.
+  double minCostPerMetre() const { return min_cost_per_m_; }
 
   // Integral of (1 + cost) ds along the straight segment a -> b, exactly: the length inside
   // every cell it crosses (grid traversal); infinite when the segment touches an obstacle.
@@ -95,6 +98,7 @@ class CostField {
   mapping::Layer uncertainty_;  // U in [0, 1]
   Eigen::Matrix<bool, Eigen::Dynamic, Eigen::Dynamic> blocked_;
   Eigen::Matrix<bool, Eigen::Dynamic, Eigen::Dynamic> unknown_;  // priced as never observed
+  double min_cost_per_m_ = 1.0;
 };
 
 }  // namespace regolith::planner

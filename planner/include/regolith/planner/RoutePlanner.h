@@ -53,6 +53,7 @@ struct PlanRequest {
 struct Route {
   std::vector<Position> waypoints;  // map metres, start first
   RouteStats stats;
+  // The grid optimum's cost (gridOptimalRoute); for a "direct" route, proven optimal, its own.
   double grid_optimal_cost = 0;
   double ratio_to_grid_optimum = 0;
   bool exact = false;
@@ -63,9 +64,12 @@ struct Route {
   std::string stage;
 };
 
+// InvalidArgument for a non-finite endpoint, OutOfRange for one outside the map,
+// FailedPrecondition for one on an obstacle.
+absl::Status checkEndpoints(const CostField& field, const Position& start, const Position& goal);
+
 // The grid optimum from start to goal: waypoints (start, cell centres, goal) and its cost.
-// OutOfRange for an endpoint outside the map, FailedPrecondition for one on an obstacle,
-// NotFound when the goal cannot be reached.
+// Errors as checkEndpoints, and NotFound when the goal cannot be reached.
 absl::StatusOr<std::vector<Position>> gridOptimalRoute(const CostField& field,
                                                        const Position& start, const Position& goal);
 
