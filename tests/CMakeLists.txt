@@ -29,7 +29,7 @@ regolith_test(mapping_test
   SOURCES mapping/MappingTest.cpp mapping/NoveltyTest.cpp mapping/RehearsalExportTest.cpp
   LIBS regolith_mapping GDAL::GDAL regolith_octomap SQLite::SQLite3)
 regolith_test(planner_test
-  SOURCES planner/PlannerTest.cpp
+  SOURCES planner/PlannerTest.cpp planner/RouteStagesTest.cpp
   LIBS regolith_planner)
 regolith_test(sim_test
   SOURCES sim/SimulatorTest.cpp

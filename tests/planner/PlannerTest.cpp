@@ -384,6 +384,12 @@ TEST(GridOptimalRoute, NoDiagonalSqueezeBetweenTwoLethalCorners) {
   // The diagonal through the corner is 0.35 m; any way round the two cells is longer.
   EXPECT_GT(field->evaluate(*route).length_m, 0.6) << "stepped straight through the shared corner";
   EXPECT_FALSE(field->evaluate(*route).crosses_obstacle);
+  // No straight segment may squeeze through that corner either, in either direction.
+  for (const auto& [from, to] : {std::pair<Position, Position>{{-0.125, -0.125}, {0.125, 0.125}},
+                                 {{0.125, 0.125}, {-0.125, -0.125}}}) {
+    EXPECT_TRUE(field->firstBlockedFraction(from, to).has_value());
+    EXPECT_TRUE(std::isinf(field->segmentCost(from, to)));
+  }
 }
 
 // The route cost is the exact line integral: against a brute-force integral with 200 000 samples
