@@ -399,12 +399,12 @@ absl::Status writeCloudOptimisedGeoTiff(const std::string& path, const MapSnapsh
   return writeCog(path, bands->header, snapshotSource(snapshot, *bands), compression);
 }
 
-absl::StatusOr<std::map<std::string, std::string>> readGeoTiffMetadata(const std::string& path) {
-  registerGdal();
-  DatasetPtr ds(GDALDataset::Open(path.c_str(), GDAL_OF_RASTER | GDAL_OF_READONLY));
-  if (!ds) return absl::NotFoundError(absl::StrCat(path, ": cannot open as a raster"));
+namespace {
+
+// The dataset's default-domain metadata items (KEY=VALUE).
+std::map<std::string, std::string> metadataOf(GDALDataset& ds) {
   std::map<std::string, std::string> out;
-  if (char** md = ds->GetMetadata()) {
+  if (char** md = ds.GetMetadata()) {
     for (int i = 0; md[i]; ++i) {
       const std::string item = md[i];
       const auto eq = item.find('=');
@@ -412,6 +412,15 @@ absl::StatusOr<std::map<std::string, std::string>> readGeoTiffMetadata(const std
     }
   }
   return out;
+}
+
+}  // namespace
+
+absl::StatusOr<std::map<std::string, std::string>> readGeoTiffMetadata(const std::string& path) {
+  registerGdal();
+  DatasetPtr ds(GDALDataset::Open(path.c_str(), GDAL_OF_RASTER | GDAL_OF_READONLY));
+  if (!ds) return absl::NotFoundError(absl::StrCat(path, ": cannot open as a raster"));
+  return metadataOf(*ds);
 }
 
 absl::StatusOr<RasterSet> readGeoTiff(const std::string& path) {
@@ -437,13 +446,7 @@ absl::StatusOr<RasterSet> readGeoTiff(const std::string& path) {
     out.crs_wkt = wkt ? wkt : "";
     CPLFree(wkt);
   }
-  if (char** md = ds->GetMetadata()) {
-    for (int i = 0; md[i]; ++i) {
-      const std::string item = md[i];
-      const auto eq = item.find('=');
-      if (eq != std::string::npos) out.metadata[item.substr(0, eq)] = item.substr(eq + 1);
-    }
-  }
+  out.metadata = metadataOf(*ds);
   std::vector<float> row(static_cast<std::size_t>(g.columns));
   for (int b = 1; b <= ds->GetRasterCount(); ++b) {
     GDALRasterBand* band = ds->GetRasterBand(b);

@@ -91,6 +91,12 @@ absl::Status checkEndpoints(const CostField& field, const Position& start, const
 absl::StatusOr<std::vector<Position>> gridOptimalRoute(const CostField& field,
                                                        const Position& start,
                                                        const Position& goal) {
+  return gridOptimalRoute(field, start, goal, std::chrono::steady_clock::time_point::max());
+}
+
+absl::StatusOr<std::vector<Position>> gridOptimalRoute(
+    const CostField& field, const Position& start, const Position& goal,
+    std::chrono::steady_clock::time_point deadline, const std::function<bool()>& cancelled) {
   if (auto s = checkEndpoints(field, start, goal); !s.ok()) return s;
   const auto& g = field.geometry();
   const auto s_idx = *g.indexOf(start), g_idx = *g.indexOf(goal);
@@ -123,7 +129,13 @@ absl::StatusOr<std::vector<Position>> gridOptimalRoute(const CostField& field,
   const std::size_t target = static_cast<std::size_t>(g_idx.row) * g.columns + g_idx.column;
   dist[source] = static_cast<float>(field.segmentCost(start, g.centreOf(s_idx)));
   open.push({dist[source] + heuristic(s_idx.row, s_idx.column), source});
+  std::size_t expansions = 0;
   while (!open.empty()) {
+    if (++expansions % 256 == 1) {  // from the first: a spent budget stops it at once
+      if (std::chrono::steady_clock::now() >= deadline)
+        return absl::DeadlineExceededError("the grid search did not finish within the budget");
+      if (cancelled && cancelled()) return absl::CancelledError("planning was cancelled");
+    }
     const auto [f, u] = open.top();
     open.pop();
     const int r = static_cast<int>(u / g.columns), c = static_cast<int>(u % g.columns);

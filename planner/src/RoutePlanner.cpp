@@ -287,8 +287,14 @@ absl::StatusOr<Route> solve(og::SimpleSetup& ss, const SeedCost& seed, const Cos
     route.grid_optimal_cost = straight;
     return finish({request.start, request.goal}, "direct");
   }
-  // Stage 1 (the unreachable goal's NotFound comes from here).
-  auto grid_route = gridOptimalRoute(field, request.start, request.goal);
+  // Stage 1 (the unreachable goal's NotFound comes from here), within the budget.
+  auto grid_route =
+      gridOptimalRoute(field, request.start, request.goal, deadline, request.cancelled);
+  if (absl::IsDeadlineExceeded(grid_route.status())) {
+    return absl::DeadlineExceededError(absl::StrCat(plannerName(request.planner), ": ",
+                                                    grid_route.status().message(), " of ",
+                                                    request.time_budget_s, " s"));
+  }
   if (!grid_route.ok()) return grid_route.status();
   route.grid_optimal_cost = field.routeCost(*grid_route);
 

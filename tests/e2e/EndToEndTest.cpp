@@ -457,12 +457,18 @@ TEST_F(EndToEnd, BadPlanRequestsGetSpecificCodes) {
   plan.mutable_goal()->set_x_m(10);
   plan.set_risk_weight(-1);
   EXPECT_EQ(client_->plan(plan).status().code(), absl::StatusCode::kInvalidArgument);
-  // A budget too small to find anything: DEADLINE_EXCEEDED, saying which planner and budget.
+  // A budget too small to find anything across the map: DEADLINE_EXCEEDED, saying which
+  // planner and budget. (Some driven ground first: on a map of one price everywhere the
+  // straight route is provably optimal and answered at once, whatever the budget.)
+  ASSERT_TRUE(client_->stream(missionChunks("rover-starved")).ok());
   plan.set_risk_weight(0);
   plan.set_planner(v1::PLANNER_RRT_STAR);
   plan.set_time_budget_s(1e-6);
+  plan.mutable_start()->set_x_m(-12), plan.mutable_start()->set_y_m(-29);  // across the track
+  plan.mutable_goal()->set_x_m(-12), plan.mutable_goal()->set_y_m(29);
   auto starved = client_->plan(plan);
-  EXPECT_EQ(starved.status().code(), absl::StatusCode::kDeadlineExceeded) << starved.status();
+  EXPECT_EQ(starved.status().code(), absl::StatusCode::kDeadlineExceeded)
+      << starved.status() << (starved.ok() ? starved->DebugString() : "");
   EXPECT_NE(starved.status().message().find("rrt*"), std::string::npos) << starved.status();
   v1::GetMapRequest map;
   map.mutable_region()->set_min_x_m(100);

@@ -9,6 +9,7 @@
 //      answer refined the same way.
 // The route returned is the cheapest of stages 2 and 3; with `grid_seed` off, OMPL alone.
 
+#include <chrono>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -72,6 +73,11 @@ absl::Status checkEndpoints(const CostField& field, const Position& start, const
 // Errors as checkEndpoints, and NotFound when the goal cannot be reached.
 absl::StatusOr<std::vector<Position>> gridOptimalRoute(const CostField& field,
                                                        const Position& start, const Position& goal);
+// The same search, abandoned with DeadlineExceeded once `deadline` passes (checked every 256
+// expansions) or when `cancelled` returns true (Cancelled).
+absl::StatusOr<std::vector<Position>> gridOptimalRoute(
+    const CostField& field, const Position& start, const Position& goal,
+    std::chrono::steady_clock::time_point deadline, const std::function<bool()>& cancelled = {});
 
 // Plans with OMPL and reports the route against the grid optimum. Errors as for
 // gridOptimalRoute, plus InvalidArgument for a non-positive time budget and Cancelled /
