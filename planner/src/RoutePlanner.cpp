@@ -65,9 +65,13 @@ class SeededInformedSampler : public ob::PathLengthDirectInfSampler {
   bool sampleUniform(ob::State* state, const ob::Cost& max_cost) override {
     return ob::PathLengthDirectInfSampler::sampleUniform(state, cap(max_cost));
   }
+  // BIT* samples a shell between two costs; both become lengths, and an empty shell has no
+  // sample (the base sampler would reject candidates forever, past any time budget).
   bool sampleUniform(ob::State* state, const ob::Cost& min_cost,
                      const ob::Cost& max_cost) override {
-    return ob::PathLengthDirectInfSampler::sampleUniform(state, min_cost, cap(max_cost));
+    const ob::Cost low(min_cost.value() / per_metre_), high = cap(max_cost);
+    if (!(low.value() < high.value())) return false;
+    return ob::PathLengthDirectInfSampler::sampleUniform(state, low, high);
   }
   double getInformedMeasure(const ob::Cost& current) const override {
     return ob::PathLengthDirectInfSampler::getInformedMeasure(cap(current));
