@@ -2,8 +2,11 @@
 
 #include "GridTraversal.h"
 
+#include <sys/mman.h>
+
 #include <algorithm>
 #include <atomic>
+#include <cstdint>
 #include <cmath>
 #include <limits>
 #include <thread>
@@ -13,7 +16,22 @@
 namespace regolith::planner {
 namespace {
 constexpr double kInf = std::numeric_limits<double>::infinity();
+
+// Fresh layers of a large map are first touched while pricing: with 4 KiB pages that is one
+// page fault per 1 024 cells, most of a 4096^2 build on a VM. Transparent huge pages (when the
+// kernel offers them on request) cut the faults 512-fold. A hint only; no effect if refused.
+void adviseHugePages(void* data, std::size_t bytes) {
+#ifdef MADV_HUGEPAGE
+  constexpr std::size_t kHuge = 2 << 20;
+  if (bytes < 4 * kHuge) return;
+  const auto begin = (reinterpret_cast<std::uintptr_t>(data) + kHuge - 1) & ~(kHuge - 1);
+  const auto end = (reinterpret_cast<std::uintptr_t>(data) + bytes) & ~(kHuge - 1);
+  if (end > begin) madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
+#else
+  (void)data, (void)bytes;
+#endif
 }
+}  // namespace
 
 double conditionalValueAtRisk(const std::vector<double>& p, const std::vector<double>& costs,
                               double alpha) {
@@ -65,6 +83,11 @@ absl::StatusOr<CostField> CostField::build(std::shared_ptr<const mapping::MapSna
   f.uncertainty_.resize(g.rows, g.columns);
   f.blocked_.resize(g.rows, g.columns);
   f.unknown_.resize(g.rows, g.columns);
+  adviseHugePages(f.cost_.data(), f.cost_.size() * sizeof(float));
+  adviseHugePages(f.expected_.data(), f.expected_.size() * sizeof(float));
+  adviseHugePages(f.uncertainty_.data(), f.uncertainty_.size() * sizeof(float));
+  adviseHugePages(f.blocked_.data(), f.blocked_.size());
+  adviseHugePages(f.unknown_.data(), f.unknown_.size());
   // Every cell priced from its evidence, never-observed ones included: by their prior (the
   // catalogue mean under the uniform prior, an imported prior map's cost otherwise) with
   // maximal uncertainty. Extracted a stripe of rows at a time to bound the scratch memory.
