@@ -17,6 +17,7 @@ namespace {
 constexpr const char* kBundleFile = "bundle.yaml";
 constexpr const char* kWeightsFile = "weights.pt";
 constexpr const char* kDensityFile = "density.txt";
+constexpr const char* kFeatureDensityFile = "feature_density.txt";
 
 template <typename T>
 absl::StatusOr<T> required(const YAML::Node& node, const char* key, const std::string& file) {
@@ -69,6 +70,18 @@ absl::StatusOr<NoveltyModel> readNovelty(const YAML::Node& node, const std::stri
     if (!scores.ok()) return scores.status();
     m.density_scores = std::move(*scores);
   }
+  if (node["feature_density_file"]) {
+    auto file = required<std::string>(node, "feature_density_file", yaml_path);
+    if (!file.ok()) return file.status();
+    if (fs::path(*file).filename().string() != *file) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          yaml_path, ": novelty.feature_density_file must name a file in the bundle"));
+    }
+    auto scores = quantiles("feature_quantiles");
+    if (!scores.ok()) return scores.status();
+    m.feature_scores = std::move(*scores);
+    m.feature_density_file = (fs::path(directory) / *file).string();
+  }
   return m;
 }
 
@@ -110,9 +123,19 @@ absl::Status ModelBundle::save(const std::string& directory) const {
         << n.density_scores.knots();
       y << YAML::Key << "density_file" << YAML::Value << kDensityFile;
     }
+    if (n.feature_density) {
+      y << YAML::Key << "feature_quantiles" << YAML::Value << YAML::Flow
+        << n.feature_scores.knots();
+      y << YAML::Key << "feature_density_file" << YAML::Value << kFeatureDensityFile;
+    }
     y << YAML::EndMap;
     if (n.density) {
       if (auto s = n.density->save((fs::path(directory) / kDensityFile).string()); !s.ok())
+        return s;
+    }
+    if (n.feature_density) {
+      if (auto s = n.feature_density->save((fs::path(directory) / kFeatureDensityFile).string());
+          !s.ok())
         return s;
     }
   }
@@ -219,6 +242,17 @@ absl::StatusOr<ModelBundle> ModelBundle::load(const std::string& directory) {
       static_cast<int>(info->input_channels.size()), info->windows.window_samples,
       static_cast<int>(info->class_names.size()));
   if (!classifier.ok()) return classifier.status();
+  // The feature density's size is the network's feature count, known once it is built.
+  if (info->novelty && !info->novelty->feature_density_file.empty()) {
+    std::vector<float> zeros(static_cast<std::size_t>(classifier->channels()) *
+                             classifier->windowSamples());
+    auto probe = classifier->features(zeros.data(), 1);
+    if (!probe.ok()) return probe.status();
+    auto features = FeatureDensity::load(info->novelty->feature_density_file,
+                                         static_cast<int>(probe->cols()));
+    if (!features.ok()) return features.status();
+    info->novelty->feature_density = std::move(*features);
+  }
   return ModelBundle(std::move(*info), std::move(*classifier));
 }
 
@@ -233,8 +267,15 @@ absl::StatusOr<Prediction> ModelBundle::predictRaw(const float* raw_windows, int
 absl::StatusOr<Prediction> ModelBundle::predict(const float* windows, int count) const {
   auto prediction = classifier_.predict(windows, count, info_.spec.mc_samples);
   if (!prediction.ok() || !info_.novelty) return prediction;
-  prediction->novelty_score =
-      info_.novelty->score(*prediction, windows, count, &prediction->terrain_density_nll);
+  std::optional<FeatureMatrix> features;
+  if (info_.novelty->feature_density) {
+    auto f = classifier_.features(windows, count);
+    if (!f.ok()) return f.status();
+    features = std::move(*f);
+  }
+  prediction->novelty_score = info_.novelty->score(*prediction, windows, count,
+                                                   &prediction->terrain_density_nll,
+                                                   features ? &*features : nullptr);
   return prediction;
 }
 

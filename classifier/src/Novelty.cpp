@@ -248,9 +248,117 @@ absl::StatusOr<TerrainDensity> TerrainDensity::load(const std::string& path, int
   return out;
 }
 
+absl::StatusOr<FeatureDensity> FeatureDensity::fit(const FeatureMatrix& features,
+                                                   const std::vector<std::int32_t>& labels,
+                                                   int classes) {
+  if (features.rows() == 0 || static_cast<std::size_t>(features.rows()) != labels.size()) {
+    return absl::InvalidArgumentError("feature density: features and labels disagree");
+  }
+  const Eigen::MatrixXd f = features.cast<double>().transpose();  // [dims, rows]
+  const auto d = f.rows();
+  FeatureDensity out;
+  std::vector<int> kept;
+  for (int k = 0; k < classes; ++k) {
+    if (std::count(labels.begin(), labels.end(), k) >= 2) kept.push_back(k);
+  }
+  if (kept.empty()) {
+    return absl::InvalidArgumentError("feature density: no class has 2 or more rows");
+  }
+  out.means_.resize(d, static_cast<Eigen::Index>(kept.size()));
+  Eigen::MatrixXd cov = Eigen::MatrixXd::Zero(d, d);
+  Eigen::Index rows = 0;
+  for (std::size_t j = 0; j < kept.size(); ++j) {
+    std::vector<Eigen::Index> members;
+    for (std::size_t i = 0; i < labels.size(); ++i)
+      if (labels[i] == kept[j]) members.push_back(static_cast<Eigen::Index>(i));
+    Eigen::MatrixXd fk(d, static_cast<Eigen::Index>(members.size()));
+    for (std::size_t m = 0; m < members.size(); ++m) fk.col(static_cast<Eigen::Index>(m)) = f.col(members[m]);
+    out.means_.col(static_cast<Eigen::Index>(j)) = fk.rowwise().mean();
+    const Eigen::MatrixXd r = fk.colwise() - out.means_.col(static_cast<Eigen::Index>(j));
+    cov += r * r.transpose();
+    rows += fk.cols();
+  }
+  cov /= static_cast<double>(rows);
+  // A small ridge: features that never vary (a dead channel) keep the covariance invertible.
+  cov.diagonal().array() += 1e-6 * std::max(cov.trace() / static_cast<double>(d), 1e-12) + 1e-12;
+  Eigen::LLT<Eigen::MatrixXd> llt(cov);
+  if (llt.info() != Eigen::Success) {
+    return absl::InvalidArgumentError("feature density: covariance not positive definite");
+  }
+  out.cholesky_ = llt.matrixL();
+  out.whitening_ = whiteningOf(out.cholesky_);
+  return out;
+}
+
+std::vector<double> FeatureDensity::score(const FeatureMatrix& features) const {
+  std::vector<double> out(static_cast<std::size_t>(features.rows()),
+                          std::numeric_limits<double>::infinity());
+  const Eigen::MatrixXd f = features.cast<double>().transpose();
+  for (Eigen::Index k = 0; k < means_.cols(); ++k) {
+    const Eigen::MatrixXd white = whitening_ * (f.colwise() - means_.col(k));
+    const Eigen::VectorXd half = 0.5 * white.colwise().squaredNorm().transpose();
+    for (Eigen::Index i = 0; i < half.size(); ++i)
+      out[static_cast<std::size_t>(i)] = std::min(out[static_cast<std::size_t>(i)], half[i]);
+  }
+  return out;
+}
+
+absl::Status FeatureDensity::save(const std::string& path) const {
+  std::ofstream f(path);
+  f.precision(9);
+  const auto d = cholesky_.rows();
+  f << "regolith-feature-density 1\n" << d << ' ' << means_.cols() << '\n';
+  for (Eigen::Index k = 0; k < means_.cols(); ++k) {
+    for (Eigen::Index i = 0; i < d; ++i) f << (i ? " " : "") << means_(i, k);
+    f << '\n';
+  }
+  for (Eigen::Index r = 0; r < d; ++r) {
+    for (Eigen::Index c = 0; c <= r; ++c) f << (c ? " " : "") << cholesky_(r, c);
+    f << '\n';
+  }
+  f.flush();
+  if (!f) return absl::DataLossError(absl::StrCat(path, ": write failed"));
+  return absl::OkStatus();
+}
+
+absl::StatusOr<FeatureDensity> FeatureDensity::load(const std::string& path, int dims) {
+  std::ifstream f(path);
+  if (!f) return absl::FailedPreconditionError(absl::StrCat(path, ": cannot read"));
+  const auto bad = [&](const std::string& why) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": ", why));
+  };
+  std::string magic;
+  int version = 0;
+  long d = 0, k = 0;
+  if (!(f >> magic >> version) || magic != "regolith-feature-density" || version != 1)
+    return bad("not a version-1 feature density file");
+  if (!(f >> d >> k)) return bad("truncated header");
+  if (d != dims || k < 1 || k > 100000) {
+    return bad(absl::StrCat(d, " features and ", k, " classes for a network of ", dims,
+                            " features"));
+  }
+  const auto read = [&](double& v) { return static_cast<bool>(f >> v) && std::isfinite(v); };
+  FeatureDensity out;
+  out.means_.resize(d, k);
+  for (long c = 0; c < k; ++c)
+    for (long i = 0; i < d; ++i)
+      if (!read(out.means_(i, c))) return bad(absl::StrCat("class ", c, ": bad mean"));
+  out.cholesky_ = Eigen::MatrixXd::Zero(d, d);
+  for (long r = 0; r < d; ++r)
+    for (long c = 0; c <= r; ++c)
+      if (!read(out.cholesky_(r, c))) return bad("bad covariance factor");
+  if (!(out.cholesky_.diagonal().array() > 0).all()) return bad("factor not positive definite");
+  out.whitening_ = whiteningOf(out.cholesky_);
+  return out;
+}
+
 Eigen::VectorXf NoveltyModel::score(const Prediction& prediction, const float* windows,
-                                    int count, Eigen::VectorXf* density_nll) const {
+                                    int count, Eigen::VectorXf* density_nll,
+                                    const FeatureMatrix* features) const {
   Eigen::VectorXf out(count);
+  std::vector<double> feature_score;
+  if (feature_density && features && features->rows() == count)
+    feature_score = feature_density->score(*features);
   std::vector<double> density_score;
   if (density) {
     density_score = density->score(windows, count);
@@ -263,6 +371,8 @@ Eigen::VectorXf NoveltyModel::score(const Prediction& prediction, const float* w
   for (int i = 0; i < count; ++i) {
     double s = entropy.share(prediction.predictive_entropy[i]);
     if (density) s = std::max(s, density_scores.share(density_score[static_cast<std::size_t>(i)]));
+    if (!feature_score.empty())
+      s = std::max(s, feature_scores.share(feature_score[static_cast<std::size_t>(i)]));
     out[i] = static_cast<float>(s / threshold);
   }
   return out;
@@ -271,7 +381,9 @@ Eigen::VectorXf NoveltyModel::score(const Prediction& prediction, const float* w
 absl::StatusOr<NoveltyModel> NoveltyModel::fit(const WindowBatch& train,
                                                const WindowBatch& validation,
                                                const std::vector<double>& h,
-                                               int classes, double false_alarm) {
+                                               int classes, double false_alarm,
+                                               const FeatureMatrix* train_features,
+                                               const FeatureMatrix* validation_features) {
   if (validation.count == 0 || h.size() != static_cast<std::size_t>(validation.count)) {
     return absl::FailedPreconditionError(
         "novelty needs validation windows (known terrain) with their predictive entropy");
@@ -283,10 +395,19 @@ absl::StatusOr<NoveltyModel> NoveltyModel::fit(const WindowBatch& train,
   m.entropy = ScoreQuantiles::of(h);
   const auto d = m.density->score(validation.data.data(), validation.count);
   m.density_scores = ScoreQuantiles::of(d);
+  std::vector<double> fd;
+  if (train_features && validation_features && validation_features->rows() == validation.count) {
+    auto features = FeatureDensity::fit(*train_features, train.labels, classes);
+    if (!features.ok()) return features.status();
+    m.feature_density = std::move(*features);
+    fd = m.feature_density->score(*validation_features);
+    m.feature_scores = ScoreQuantiles::of(fd);
+  }
   std::vector<double> combined(static_cast<std::size_t>(validation.count));
   for (int i = 0; i < validation.count; ++i) {
-    combined[static_cast<std::size_t>(i)] =
-        std::max(m.entropy.share(h[static_cast<std::size_t>(i)]), m.density_scores.share(d[static_cast<std::size_t>(i)]));
+    const auto k = static_cast<std::size_t>(i);
+    combined[k] = std::max(m.entropy.share(h[k]), m.density_scores.share(d[k]));
+    if (!fd.empty()) combined[k] = std::max(combined[k], m.feature_scores.share(fd[k]));
   }
   m.threshold = std::max(upperQuantile(std::move(combined), false_alarm), 1e-9);
   return m;

@@ -674,6 +674,31 @@ absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
   }
 }
 
+absl::StatusOr<FeatureMatrix> TerrainClassifier::features(const float* windows, int count) const {
+  auto& d = *impl_;
+  if (count < 0) return absl::InvalidArgumentError("negative window count");
+  std::lock_guard lock(d.mutex);
+  try {
+    torch::NoGradGuard no_grad;
+    d.members->eval();
+    Noise noise;
+    noise.generator = &d.generator;
+    FeatureMatrix out;
+    for (int begin = 0; begin < count; begin += kInferenceChunk) {
+      const int n = std::min(kInferenceChunk, count - begin);
+      const auto x = asTensor(windows + static_cast<std::size_t>(begin) * d.channels * d.window, n,
+                              d.channels, d.window);
+      const auto f = d.members->nets[0]->trunk(x, noise).contiguous();
+      if (out.size() == 0) out.resize(count, f.size(1));
+      out.middleRows(begin, n) =
+          Eigen::Map<const FeatureMatrix>(f.data_ptr<float>(), n, f.size(1));
+    }
+    return out;
+  } catch (const c10::Error& e) {
+    return absl::InternalError(absl::StrCat("features failed: ", e.what_without_backtrace()));
+  }
+}
+
 absl::StatusOr<Prediction> TerrainClassifier::predict(const float* windows, int count,
                                                       int mc_samples) const {
   auto& d = *impl_;

@@ -135,14 +135,20 @@ absl::StatusOr<TrainResult> train(const TrainCommand& c, std::ostream& progress)
     auto validation = model->predict(l.parts.validation);
     if (!validation.ok()) return validation.status();
     const auto& h = validation->predictive_entropy;
+    auto train_features = model->features(l.parts.train.data.data(), l.parts.train.count);
+    if (!train_features.ok()) return train_features.status();
+    auto validation_features =
+        model->features(l.parts.validation.data.data(), l.parts.validation.count);
+    if (!validation_features.ok()) return validation_features.status();
     auto novelty = classifier::NoveltyModel::fit(
         l.parts.train, l.parts.validation, std::vector<double>(h.data(), h.data() + h.size()),
-        static_cast<int>(classes.size()));
+        static_cast<int>(classes.size()), 0.05, &*train_features, &*validation_features);
     if (!novelty.ok()) return novelty.status();
     info.novelty = std::move(*novelty);
     progress << absl::StrFormat(
-        "  novelty: terrain density over %d classes and entropy, 5 %% of validation flagged\n",
-        info.novelty->density->classesKept());
+        "  novelty: terrain density over %d classes, feature density over %d network features "
+        "and entropy; 5 %% of validation flagged\n",
+        info.novelty->density->classesKept(), info.novelty->feature_density->dims());
   }
   classifier::ModelBundle bundle(std::move(info), std::move(*model));
   if (auto s = bundle.save(c.out_dir); !s.ok()) return s;

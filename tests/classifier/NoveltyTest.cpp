@@ -128,6 +128,41 @@ TEST(NoveltyModel, EntropyOnlyFlagsEntropyAboveItsThreshold) {
   EXPECT_GT(s[2], 1);
 }
 
+TEST(FeatureDensity, RanksAFarClusterAboveKnownOnesAndRoundTrips) {
+  // Two known clusters in 4-d feature space; the unseen one sits between them, off their axis.
+  std::mt19937 rng(11);
+  std::normal_distribution<float> n(0, 0.5f);
+  const auto cluster = [&](float x, float y, int rows) {
+    FeatureMatrix f(rows, 4);
+    for (int i = 0; i < rows; ++i) f.row(i) << x + n(rng), y + n(rng), n(rng), n(rng);
+    return f;
+  };
+  FeatureMatrix train(200, 4);
+  train << cluster(-3, 0, 100), cluster(3, 0, 100);
+  std::vector<std::int32_t> labels(200, 0);
+  std::fill(labels.begin() + 100, labels.end(), 1);
+  auto d = FeatureDensity::fit(train, labels, 2);
+  ASSERT_TRUE(d.ok()) << d.status();
+  const auto known = d->score(cluster(3, 0, 50)), unseen = d->score(cluster(0, 4, 50));
+  std::vector<float> all;
+  std::vector<bool> is_unseen;
+  for (double v : known) all.push_back(static_cast<float>(v)), is_unseen.push_back(false);
+  for (double v : unseen) all.push_back(static_cast<float>(v)), is_unseen.push_back(true);
+  EXPECT_GT(auroc(all, is_unseen), 0.99);
+
+  const auto path = std::filesystem::temp_directory_path() / "regolith_feature_density_test.txt";
+  ASSERT_TRUE(d->save(path.string()).ok());
+  auto back = FeatureDensity::load(path.string(), 4);
+  ASSERT_TRUE(back.ok()) << back.status();
+  const auto again = back->score(cluster(0, 4, 3));
+  EXPECT_EQ(again.size(), 3u);
+  EXPECT_EQ(FeatureDensity::load(path.string(), 8).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  std::filesystem::remove(path);
+  EXPECT_EQ(FeatureDensity::fit(train, {0, 1}, 2).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
 TEST(TerrainDensity, RoundTripsAndRejectsAMalformedOrMismatchedFile) {
   const auto train = terrain({3, 12}, 50, 2, 32, 7);
   auto d = TerrainDensity::fit(train, 2);

@@ -143,7 +143,12 @@ TEST(ModelBundle, RoundTripsAndGivesIdenticalDeterministicOutputs) {
   const auto validation = toyBatch(20, 3, 64, 6);
   std::vector<double> entropy;
   for (int i = 0; i < validation.count; ++i) entropy.push_back(0.01 * i);
-  auto novelty = NoveltyModel::fit(train, validation, entropy, 2);
+  auto train_features = model->features(train.data.data(), train.count);
+  auto validation_features = model->features(validation.data.data(), validation.count);
+  ASSERT_TRUE(train_features.ok() && validation_features.ok());
+  EXPECT_EQ(train_features->rows(), 40);
+  auto novelty =
+      NoveltyModel::fit(train, validation, entropy, 2, 0.05, &*train_features, &*validation_features);
   ASSERT_TRUE(novelty.ok()) << novelty.status();
   info.novelty = *novelty;
   ModelBundle bundle(info, std::move(*model));
@@ -152,6 +157,8 @@ TEST(ModelBundle, RoundTripsAndGivesIdenticalDeterministicOutputs) {
   ASSERT_TRUE(loaded.ok()) << loaded.status();
   ASSERT_TRUE(loaded->info().novelty.has_value());
   ASSERT_TRUE(loaded->info().novelty->density.has_value());
+  ASSERT_TRUE(loaded->info().novelty->feature_density.has_value());
+  EXPECT_EQ(loaded->info().novelty->feature_density->dims(), train_features->cols());
   EXPECT_NEAR(loaded->info().novelty->threshold, novelty->threshold, 1e-9);
   EXPECT_EQ(loaded->info().input_channels, info.input_channels);
   EXPECT_EQ(loaded->info().normalizer.mean(), info.normalizer.mean());

@@ -10,6 +10,7 @@
 // score lower; the novelty score is the larger share over the threshold that `false_alarm` of
 // validation windows exceed. A window is novel when its score is above 1.
 
+#include <cstdint>
 #include <optional>
 #include <string>
 #include <vector>
@@ -83,23 +84,55 @@ class TerrainDensity {
   std::vector<ClassGaussian> classes_;
 };
 
+// Class means and one shared covariance over the network's own features (TerrainClassifier::
+// features): a Mahalanobis detector. It sees what the network learnt to use, which the
+// signature density does not (measured: it flags Vulpi's DIRT_ROAD, which the signature
+// misses, and misses CONCRETE, which the signature flags).
+class FeatureDensity {
+ public:
+  // InvalidArgument when no class has 2 rows or the shapes disagree.
+  static absl::StatusOr<FeatureDensity> fit(const FeatureMatrix& features,
+                                            const std::vector<std::int32_t>& labels, int classes);
+  // Per row: the smallest over classes of 0.5 Mahalanobis² to the class mean.
+  std::vector<double> score(const FeatureMatrix& features) const;
+  absl::Status save(const std::string& path) const;
+  // InvalidArgument naming the file for a malformed one or other dimensions than `dims`.
+  static absl::StatusOr<FeatureDensity> load(const std::string& path, int dims);
+  int dims() const { return static_cast<int>(cholesky_.rows()); }
+
+ private:
+  Eigen::MatrixXd means_;      // [dims, classes kept]
+  Eigen::MatrixXd cholesky_;   // lower factor of the shared covariance (what is stored)
+  Eigen::MatrixXd whitening_;  // its inverse, derived
+};
+
 struct NoveltyModel {
   ScoreQuantiles entropy;                // predictive entropy [nats] on validation
   std::optional<TerrainDensity> density;  // none: entropy alone
   ScoreQuantiles density_scores;         // density scores on validation
+  std::optional<FeatureDensity> feature_density;  // none: no network-feature signal
+  ScoreQuantiles feature_scores;                   // its scores on validation
+  // Where ModelBundle::readInfo found the feature density (loaded with the network, whose
+  // feature count it must match); empty otherwise.
+  std::string feature_density_file;
   double threshold = 1.0;                // combined share exceeded by false_alarm of validation
 
-  // Novelty scores (> 1: novel) of normalised windows and their prediction; with a density,
-  // its scores (TerrainDensity::score) into `density_nll` when given.
+  // Novelty scores (> 1: novel) of normalised windows and their prediction (and their
+  // network features, which a model with a feature density needs); with a density, its
+  // scores (TerrainDensity::score) into `density_nll` when given.
   Eigen::VectorXf score(const Prediction& prediction, const float* windows, int count,
-                        Eigen::VectorXf* density_nll = nullptr) const;
+                        Eigen::VectorXf* density_nll = nullptr,
+                        const FeatureMatrix* features = nullptr) const;
 
-  // Fits the density on `train`, both quantile sets and the threshold on `validation` and the
-  // classifier's predictive entropy of each of its windows. FailedPrecondition for an empty
-  // validation set or a count mismatch.
+  // Fits the densities on `train` (the feature density when the features of both parts are
+  // given), the quantile sets and the threshold on `validation` and the classifier's
+  // predictive entropy of each of its windows. FailedPrecondition for an empty validation set
+  // or a count mismatch.
   static absl::StatusOr<NoveltyModel> fit(const WindowBatch& train, const WindowBatch& validation,
                                           const std::vector<double>& validation_entropy_nats,
-                                          int classes, double false_alarm = 0.05);
+                                          int classes, double false_alarm = 0.05,
+                                          const FeatureMatrix* train_features = nullptr,
+                                          const FeatureMatrix* validation_features = nullptr);
   // A model flagging predictive entropy above `threshold_nats` alone (bundles that stored only
   // that): its score is entropy / threshold above the threshold, 0 below.
   static NoveltyModel entropyOnly(double threshold_nats);

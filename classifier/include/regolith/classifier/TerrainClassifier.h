@@ -85,6 +85,11 @@ class TerrainClassifier {
   absl::StatusOr<Prediction> predict(const float* windows, int count, int mc_samples) const;
   absl::StatusOr<Prediction> predict(const WindowBatch& batch) const;
 
+  // What the network's head sees, one deterministic pass (no dropout or noise; the first
+  // member of an ensemble): [count, features] for normalised windows, for the novelty model's
+  // feature density.
+  absl::StatusOr<FeatureMatrix> features(const float* windows, int count) const;
+
   // cnn / lstm / cnn-lstm with none or mc-dropout predict through FastNetwork (same outputs,
   // several times faster); disable to use the LibTorch modules, e.g. to compare them.
   void setFastInference(bool enabled);

@@ -9,6 +9,8 @@ namespace regolith::classifier {
 
 // Rows are windows, columns classes.
 using ProbabilityMatrix = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+// Rows are windows, columns the network's features before its head.
+using FeatureMatrix = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 struct Prediction {
   ProbabilityMatrix mean_probabilities;  // [windows, classes]
