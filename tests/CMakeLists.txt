@@ -64,5 +64,5 @@ if(DEBIAN_PYTHON3 AND NOT REGOLITH_SANITIZE)
 endif()
 
 regolith_test(server_test
-  SOURCES server/DataDirLockTest.cpp server/EventLogTest.cpp
+  SOURCES server/DataDirLockTest.cpp server/EventLogTest.cpp server/PricingTest.cpp
   LIBS regolith_server)

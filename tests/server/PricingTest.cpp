@@ -1,0 +1,80 @@
+// A rehearsal export's pricing: the cost options go into REGOLITH_PLANNER_* metadata with the
+// planner's own cost band, and come back from it exactly; malformed metadata is an error that
+// names the item.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "regolith/server/Conversions.h"
+
+namespace regolith::server {
+namespace {
+
+std::shared_ptr<const mapping::MapSnapshot> emptyMap() {
+  mapping::GridGeometry g;
+  g.origin_m = {-5, -5};
+  g.resolution_m = 0.5;
+  g.rows = g.columns = 20;
+  auto frame = mapping::GeoFrame::siteCentred("site", "IAU_2015:49900", 0, 0);
+  return std::make_shared<mapping::MapSnapshot>(
+      g, std::make_shared<const mapping::GeoFrame>(*frame),
+      mapping::ClassCatalogue({{"firm", 0.2}, {"soft", 1.0 / 3}}), 1,
+      std::make_shared<mapping::CellStore>(2, 1.0f));
+}
+
+TEST(Pricing, RoundTripsThroughExportMetadataExactly) {
+  v1::RoutePricing pricing;
+  pricing.set_risk_weight(2.0 / 3);  // not a short decimal: the metadata must keep every bit
+  pricing.set_cvar_alpha(0.2);
+  pricing.set_unknown_cells(v1::UNKNOWN_CELL_POLICY_FORBIDDEN);
+  pricing.set_novel_cells(v1::NOVEL_CELL_POLICY_TRUST);
+  auto options = costOptionsOf(pricing);
+  ASSERT_TRUE(options.ok()) << options.status();
+  // Unknown cells are forbidden here, so the uniform map is all obstacle: NaN in the band.
+  auto field = planner::CostField::build(emptyMap(), *options);
+  ASSERT_TRUE(field.ok()) << field.status();
+  const auto extras = pricingExtras(*field);
+  ASSERT_EQ(extras.bands.size(), 1u);
+  EXPECT_EQ(extras.bands[0].name, "planner_cost_per_m");
+  EXPECT_TRUE(extras.bands[0].values.array().isNaN().all());
+
+  auto back = pricingOfExport(extras.metadata);
+  ASSERT_TRUE(back.ok()) << back.status();
+  ASSERT_TRUE(back->has_value());
+  EXPECT_EQ((*back)->risk_weight, 2.0 / 3);
+  EXPECT_EQ((*back)->cvar_alpha, 0.2);
+  EXPECT_EQ((*back)->unknown_cells, planner::UnknownCellPolicy::kForbidden);
+  EXPECT_EQ((*back)->novel_cells, planner::NovelCellPolicy::kTrust);
+  EXPECT_EQ((*back)->novelty_share, options->novelty_share);
+
+  // With the prior policy the band is the field's own 1 + cost.
+  pricing.set_unknown_cells(v1::UNKNOWN_CELL_POLICY_PRIOR);
+  auto priced = planner::CostField::build(emptyMap(), *costOptionsOf(pricing));
+  ASSERT_TRUE(priced.ok());
+  const auto band = pricingExtras(*priced).bands[0].values;
+  EXPECT_NEAR(band(3, 4), 1 + priced->cellCost({3, 4}), 1e-6);
+}
+
+TEST(Pricing, AnExportWithoutItHasNoneAndAMalformedOneNamesTheItem) {
+  auto none = pricingOfExport({{"REGOLITH_CLASSES", "firm,soft"}});
+  ASSERT_TRUE(none.ok());
+  EXPECT_FALSE(none->has_value());
+
+  std::map<std::string, std::string> metadata = {
+      {"REGOLITH_PLANNER_RISK_WEIGHT", "2"},      {"REGOLITH_PLANNER_CVAR_ALPHA", "zero"},
+      {"REGOLITH_PLANNER_NOVELTY_SHARE", "0.5"}, {"REGOLITH_PLANNER_UNKNOWN_CELLS", "prior"},
+      {"REGOLITH_PLANNER_NOVEL_CELLS", "unknown"}};
+  auto bad = pricingOfExport(metadata);
+  EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(bad.status().message().find("REGOLITH_PLANNER_CVAR_ALPHA"), std::string::npos);
+  metadata["REGOLITH_PLANNER_CVAR_ALPHA"] = "0";
+  metadata["REGOLITH_PLANNER_UNKNOWN_CELLS"] = "maybe";
+  bad = pricingOfExport(metadata);
+  EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(bad.status().message().find("REGOLITH_PLANNER_UNKNOWN_CELLS"), std::string::npos);
+  metadata["REGOLITH_PLANNER_UNKNOWN_CELLS"] = "prior";
+  EXPECT_TRUE(pricingOfExport(metadata).ok());
+}
+
+}  // namespace
+}  // namespace regolith::server
