@@ -98,6 +98,44 @@ void BM_PaperModelTraining(benchmark::State& state) {
 }
 BENCHMARK(BM_PaperModelTraining)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->Iterations(2);
 
+// The novelty model's feature pass (TerrainClassifier::features: one deterministic LibTorch
+// pass) beside the MC-10 prediction it accompanies, for the default network on the demo's
+// inputs (18 channels x 400 samples). Args: 0 prediction (fast path), 1 features; windows.
+void BM_DefaultNetworkFeaturePass(benchmark::State& state) {
+  classifier::setLibTorchThreads(1);
+  classifier::ModelSpec spec;
+  spec.architecture = "cnn";
+  spec.filters = {32, 32};
+  spec.kernels = {7, 7};
+  spec.pool = 4;
+  spec.head = "gap";
+  spec.dropout_at = "block";
+  spec.dropout = 0.3;
+  spec.uq_method = "mc-dropout";
+  spec.mc_samples = kPasses;
+  constexpr int kChannels = 18, kWindow = 400;
+  auto model = *classifier::TerrainClassifier::create(spec, kChannels, kWindow, kClasses, 1);
+  const int windows = static_cast<int>(state.range(1));
+  std::mt19937 rng(1);
+  std::normal_distribution<float> n(0, 1);
+  std::vector<float> x(static_cast<std::size_t>(windows) * kChannels * kWindow);
+  for (auto& v : x) v = n(rng);
+  for (auto _ : state) {
+    if (state.range(0) == 0) {
+      benchmark::DoNotOptimize(model.predict(x.data(), windows, kPasses));
+    } else {
+      benchmark::DoNotOptimize(model.features(x.data(), windows));
+    }
+  }
+  state.counters["ms_per_window"] = benchmark::Counter(
+      windows * 1e-3, benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+  state.SetLabel(state.range(0) == 0 ? "MC-10 prediction (fast path)" : "feature pass (LibTorch)");
+}
+BENCHMARK(BM_DefaultNetworkFeaturePass)
+    ->ArgsProduct({{0, 1}, {1, 32}})
+    ->ArgNames({"features", "windows"})
+    ->Unit(benchmark::kMillisecond);
+
 }  // namespace
 }  // namespace regolith
 
