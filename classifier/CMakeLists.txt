@@ -5,6 +5,7 @@ add_library(regolith_classifier_data STATIC
   src/Dataset.cpp
   src/DatasetLoader.cpp
   src/DatasetSpec.cpp
+  src/Densities.cpp
   src/FastInference.cpp
   src/LabelledCsv.cpp
   src/Metrics.cpp
