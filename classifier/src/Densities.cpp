@@ -69,6 +69,29 @@ struct DensityReader {
   std::ifstream stream;
 };
 
+// Writes the same grammar: rows of numbers, a lower-triangular factor row by row.
+struct DensityWriter {
+  DensityWriter(std::string p, const std::string& magic) : path(std::move(p)), stream(path) {
+    stream.precision(9);
+    stream << magic << " 1\n";
+  }
+  template <typename V>
+  void row(const V& v) {
+    for (Eigen::Index i = 0; i < v.size(); ++i) stream << (i ? " " : "") << v[i];
+    stream << '\n';
+  }
+  void factor(const Eigen::MatrixXd& l) {
+    for (Eigen::Index r = 0; r < l.rows(); ++r) row(l.row(r).head(r + 1));
+  }
+  absl::Status finish() {
+    stream.flush();
+    if (!stream) return absl::DataLossError(absl::StrCat(path, ": write failed"));
+    return absl::OkStatus();
+  }
+  std::string path;
+  std::ofstream stream;
+};
+
 }  // namespace
 
 void windowSignature(const float* window, int channels, int samples, double* out) {
@@ -171,28 +194,17 @@ std::vector<double> TerrainDensity::score(const float* windows, int count) const
 }
 
 absl::Status TerrainDensity::save(const std::string& path) const {
-  std::ofstream f(path);
-  f.precision(9);
-  const auto d = feature_mean_.size();
-  f << "regolith-terrain-density 1\n"
-    << channels_ << ' ' << samples_ << ' ' << d << ' ' << classes_.size() << '\n';
-  const auto row = [&](const Eigen::VectorXd& v) {
-    for (Eigen::Index i = 0; i < v.size(); ++i) f << (i ? " " : "") << v[i];
-    f << '\n';
-  };
-  row(feature_mean_);
-  row(feature_scale_);
+  DensityWriter out(path, "regolith-terrain-density");
+  out.stream << channels_ << ' ' << samples_ << ' ' << feature_mean_.size() << ' '
+             << classes_.size() << '\n';
+  out.row(feature_mean_);
+  out.row(feature_scale_);
   for (const auto& g : classes_) {
-    f << g.log_det << '\n';
-    row(g.mean);
-    for (Eigen::Index r = 0; r < d; ++r) {  // lower triangle, row by row
-      for (Eigen::Index c = 0; c <= r; ++c) f << (c ? " " : "") << g.cholesky(r, c);
-      f << '\n';
-    }
+    out.stream << g.log_det << '\n';
+    out.row(g.mean);
+    out.factor(g.cholesky);
   }
-  f.flush();
-  if (!f) return absl::DataLossError(absl::StrCat(path, ": write failed"));
-  return absl::OkStatus();
+  return out.finish();
 }
 
 absl::StatusOr<TerrainDensity> TerrainDensity::load(const std::string& path, int channels,
@@ -281,33 +293,21 @@ std::vector<double> FeatureDensity::score(const FeatureMatrix& features) const {
 }
 
 absl::Status FeatureDensity::save(const std::string& path) const {
-  std::ofstream f(path);
-  f.precision(9);
-  const auto d = cholesky_.rows();
-  f << "regolith-feature-density 1\n" << d << ' ' << means_.cols() << '\n';
-  for (Eigen::Index k = 0; k < means_.cols(); ++k) {
-    for (Eigen::Index i = 0; i < d; ++i) f << (i ? " " : "") << means_(i, k);
-    f << '\n';
-  }
-  for (Eigen::Index r = 0; r < d; ++r) {
-    for (Eigen::Index c = 0; c <= r; ++c) f << (c ? " " : "") << cholesky_(r, c);
-    f << '\n';
-  }
-  f.flush();
-  if (!f) return absl::DataLossError(absl::StrCat(path, ": write failed"));
-  return absl::OkStatus();
+  DensityWriter out(path, "regolith-feature-density");
+  out.stream << cholesky_.rows() << ' ' << means_.cols() << '\n';
+  for (Eigen::Index k = 0; k < means_.cols(); ++k) out.row(means_.col(k));
+  out.factor(cholesky_);
+  return out.finish();
 }
 
-absl::StatusOr<FeatureDensity> FeatureDensity::load(const std::string& path, int dims) {
+absl::StatusOr<FeatureDensity> FeatureDensity::load(const std::string& path) {
   DensityReader in(path);
   if (auto s = in.open("regolith-feature-density"); !s.ok()) return s;
   const auto bad = [&](const std::string& why) { return in.bad(why); };
   long d = 0, k = 0;
   if (!(in.stream >> d >> k)) return bad("truncated header");
-  if (d != dims || k < 1 || k > 100000) {
-    return bad(absl::StrCat(d, " features and ", k, " classes for a network of ", dims,
-                            " features"));
-  }
+  if (d < 1 || d > 100000 || k < 1 || k > 100000)
+    return bad(absl::StrCat(d, " features and ", k, " classes do not fit"));
   FeatureDensity out;
   out.means_.resize(d, k);
   for (long c = 0; c < k; ++c) {

@@ -56,31 +56,36 @@ absl::StatusOr<NoveltyModel> readNovelty(const YAML::Node& node, const std::stri
   auto entropy = quantiles("entropy_quantiles");
   if (!entropy.ok()) return entropy.status();
   m.entropy = std::move(*entropy);
-  if (node["density_file"]) {
-    auto file = required<std::string>(node, "density_file", yaml_path);
+  // A file named by `key`, inside the bundle (no path of its own); none without the key.
+  const auto bundleFile = [&](const char* key) -> absl::StatusOr<std::optional<std::string>> {
+    if (!node[key]) return std::nullopt;
+    auto file = required<std::string>(node, key, yaml_path);
     if (!file.ok()) return file.status();
     if (fs::path(*file).filename().string() != *file) {
       return absl::InvalidArgumentError(
-          absl::StrCat(yaml_path, ": novelty.density_file must name a file in the bundle"));
+          absl::StrCat(yaml_path, ": novelty.", key, " must name a file in the bundle"));
     }
-    auto density = TerrainDensity::load((fs::path(directory) / *file).string(), channels, samples);
+    return (fs::path(directory) / *file).string();
+  };
+  auto density_file = bundleFile("density_file");
+  if (!density_file.ok()) return density_file.status();
+  if (*density_file) {
+    auto density = TerrainDensity::load(**density_file, channels, samples);
     if (!density.ok()) return density.status();
     m.density = std::move(*density);
     auto scores = quantiles("density_quantiles");
     if (!scores.ok()) return scores.status();
     m.density_scores = std::move(*scores);
   }
-  if (node["feature_density_file"]) {
-    auto file = required<std::string>(node, "feature_density_file", yaml_path);
-    if (!file.ok()) return file.status();
-    if (fs::path(*file).filename().string() != *file) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          yaml_path, ": novelty.feature_density_file must name a file in the bundle"));
-    }
+  auto feature_file = bundleFile("feature_density_file");
+  if (!feature_file.ok()) return feature_file.status();
+  if (*feature_file) {
+    auto features = FeatureDensity::load(**feature_file);
+    if (!features.ok()) return features.status();
+    m.feature_density = std::move(*features);
     auto scores = quantiles("feature_quantiles");
     if (!scores.ok()) return scores.status();
     m.feature_scores = std::move(*scores);
-    m.feature_density_file = (fs::path(directory) / *file).string();
   }
   return m;
 }
@@ -242,16 +247,13 @@ absl::StatusOr<ModelBundle> ModelBundle::load(const std::string& directory) {
       static_cast<int>(info->input_channels.size()), info->windows.window_samples,
       static_cast<int>(info->class_names.size()));
   if (!classifier.ok()) return classifier.status();
-  // The feature density's size is the network's feature count, known once it is built.
-  if (info->novelty && !info->novelty->feature_density_file.empty()) {
-    std::vector<float> zeros(static_cast<std::size_t>(classifier->channels()) *
-                             classifier->windowSamples());
-    auto probe = classifier->features(zeros.data(), 1);
-    if (!probe.ok()) return probe.status();
-    auto features = FeatureDensity::load(info->novelty->feature_density_file,
-                                         static_cast<int>(probe->cols()));
-    if (!features.ok()) return features.status();
-    info->novelty->feature_density = std::move(*features);
+  // The feature density must be over what this network's head reads.
+  if (info->novelty && info->novelty->feature_density &&
+      info->novelty->feature_density->dims() != classifier->featureCount()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "model bundle ", directory, ": ", kFeatureDensityFile, " has ",
+        info->novelty->feature_density->dims(), " features, the network ",
+        classifier->featureCount()));
   }
   return ModelBundle(std::move(*info), std::move(*classifier));
 }

@@ -244,6 +244,7 @@ struct TerrainNetImpl : torch::nn::Module {
                            : dense_dc                  ? DenseKind::kDropConnect
                                                        : DenseKind::kStandard;
     head = register_module("head", StochasticLinear(features, classes, kind, p, spec.prior_sigma));
+    feature_count = features;
   }
 
   // Dropout layers: regularisation at training in `none` mode, kept at inference in mc-dropout.
@@ -307,6 +308,7 @@ struct TerrainNetImpl : torch::nn::Module {
   Tensor kl() const { return head->kl(); }
 
   std::string arch;
+  int feature_count = 0;  // what the head reads
   bool mc_dropout, uses_dropout;
   double p;
   int pool;
@@ -752,6 +754,7 @@ const ModelSpec& TerrainClassifier::spec() const { return impl_->spec; }
 int TerrainClassifier::channels() const { return impl_->channels; }
 int TerrainClassifier::windowSamples() const { return impl_->window; }
 int TerrainClassifier::classes() const { return impl_->classes; }
+int TerrainClassifier::featureCount() const { return impl_->members->nets[0]->feature_count; }
 bool TerrainClassifier::stochastic() const { return isStochastic(impl_->spec); }
 
 }  // namespace regolith::classifier

@@ -152,11 +152,7 @@ absl::StatusOr<CostField> CostField::build(std::shared_ptr<const mapping::MapSna
 }
 
 mapping::Layer CostField::costPerMetre() const {
-  mapping::Layer out = cost_.array() + 1.0f;
-  for (Eigen::Index r = 0; r < out.rows(); ++r)
-    for (Eigen::Index c = 0; c < out.cols(); ++c)
-      if (blocked_(r, c)) out(r, c) = std::numeric_limits<float>::infinity();
-  return out;
+  return blocked_.select(std::numeric_limits<float>::infinity(), cost_.array() + 1.0f);
 }
 
 bool CostField::traversable(const Position& p) const {
@@ -171,30 +167,34 @@ double CostField::costAt(const Position& p) const {
 }
 
 template <typename F>
-void CostField::walk(const Position& a, const Position& b, F&& f) const {
-  // Exact: every cell the segment crosses with the length inside it (a corner touched, 0), so
-  // the cost is the true line integral and no optimiser can slip between sample points.
-  const double length = (b - a).norm();
+void CostField::visit(const Position& a, const Position& b, F&& f) const {
   const auto& g = geometry();
-  const auto inside = [&](long x, long y) {
-    return x >= 0 && y >= 0 && x < g.columns && y < g.rows;
+  const auto cell = [&](long x, long y) -> std::optional<mapping::Index> {
+    if (x < 0 || y < 0 || x >= g.columns || y >= g.rows) return std::nullopt;
+    return mapping::Index{static_cast<int>(y), static_cast<int>(x)};
+  };
+  const auto open = [&](long x, long y) {
+    const auto i = cell(x, y);
+    return i && !blocked_(i->row, i->column);
   };
   long px = 0, py = 0;
   bool first = true;
   detail::traverseCells(g, a, b, [&](long x, long y, double t0, double t1) {
-    // Through a corner diagonally: both cells beside it must be open, or the route squeezes
-    // between two obstacles that touch only at that point (a rover has a width).
-    if (!first && x != px && y != py) {
-      for (const auto& [sx, sy] : {std::pair{px, y}, std::pair{x, py}}) {
-        if (!inside(sx, sy) || blocked_(static_cast<int>(sy), static_cast<int>(sx)))
-          f(std::nullopt, 0.0);
-      }
-    }
+    // Through a corner diagonally: both cells beside it must be open (a rover has a width).
+    if (!first && x != px && y != py && !(open(px, y) && open(x, py)) && !f(std::nullopt, t0, t0))
+      return false;
     first = false, px = x, py = y;
-    f(inside(x, y) ? std::optional<mapping::Index>(
-                         mapping::Index{static_cast<int>(y), static_cast<int>(x)})
-                   : std::nullopt,
-      (t1 - t0) * length);
+    return f(cell(x, y), t0, t1);
+  });
+}
+
+template <typename F>
+void CostField::walk(const Position& a, const Position& b, F&& f) const {
+  // Exact: every cell the segment crosses with the length inside it (a corner touched, 0), so
+  // the cost is the true line integral and no optimiser can slip between sample points.
+  const double length = (b - a).norm();
+  visit(a, b, [&](const std::optional<mapping::Index>& i, double t0, double t1) {
+    f(i, (t1 - t0) * length);
     return true;
   });
 }
@@ -211,22 +211,11 @@ std::optional<double> CostField::firstBlockedFraction(const Position& a, const P
   // The same traversal as the cost: every cell whose interior the segment crosses is visited,
   // so no route can clip the corner of an obstacle between two samples, nor squeeze through
   // the point where two obstacles meet.
-  const auto& g = geometry();
-  const auto blocked = [&](long x, long y) {
-    return x < 0 || y < 0 || x >= g.columns || y >= g.rows ||
-           blocked_(static_cast<int>(y), static_cast<int>(x));
-  };
   std::optional<double> blocked_at;
-  long px = 0, py = 0;
-  bool first = true;
-  detail::traverseCells(g, a, b, [&](long x, long y, double t0, double) {
-    const bool squeeze = !first && x != px && y != py && (blocked(px, y) || blocked(x, py));
-    if (squeeze || blocked(x, y)) {
-      blocked_at = t0;
-      return false;
-    }
-    first = false, px = x, py = y;
-    return true;
+  visit(a, b, [&](const std::optional<mapping::Index>& i, double t0, double) {
+    if (i && !blocked_(i->row, i->column)) return true;
+    blocked_at = t0;
+    return false;
   });
   return blocked_at;
 }

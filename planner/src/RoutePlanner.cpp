@@ -234,7 +234,7 @@ double secondsSince(Clock::time_point t0) {
 // Stage 3: OMPL until the deadline (less a little time to refine its answer); its route
 // refined, or nothing when it found none.
 absl::StatusOr<std::vector<Position>> solveWithOmpl(og::SimpleSetup& ss, const PlanRequest& request,
-                                                    Clock::time_point deadline, bool& exact) {
+                                                    Clock::time_point deadline) {
   const double left = std::chrono::duration<double>(deadline - Clock::now()).count();
   auto ptc = ob::timedPlannerTerminationCondition(std::max(left * 0.95, 1e-3));
   if (request.cancelled) {
@@ -252,7 +252,6 @@ absl::StatusOr<std::vector<Position>> solveWithOmpl(og::SimpleSetup& ss, const P
     return absl::InternalError(absl::StrCat(plannerName(request.planner), " failed: ", e.what()));
   }
   if (status != ob::PlannerStatus::EXACT_SOLUTION) return std::vector<Position>{};
-  exact = true;
   if (request.planner == PlannerKind::kRrtConnect) ss.simplifySolution(ptc);
   std::vector<Position> path;
   for (const auto* s : ss.getSolutionPath().getStates()) path.push_back(toPosition(s));
@@ -311,9 +310,8 @@ absl::StatusOr<Route> solve(og::SimpleSetup& ss, const SeedCost& seed, const Cos
   }
   // Stage 3, while time is left.
   *seed = best_cost;
-  bool exact = false;
   if (Clock::now() < deadline && !(request.cancelled && request.cancelled())) {
-    auto path = solveWithOmpl(ss, request, deadline, exact);
+    auto path = solveWithOmpl(ss, request, deadline);
     if (!path.ok()) return path.status();
     if (!path->empty()) {
       auto refined = request.grid_seed ? detail::refineRoute(field, std::move(*path), deadline)

@@ -18,6 +18,15 @@
 namespace regolith::server {
 namespace {
 
+// The cache key of one version of a map: the snapshot's name (empty: live) and version.
+std::string mapKey(const std::string& snapshot_name, const mapping::MapSnapshot& snapshot) {
+  return absl::StrCat(snapshot_name, "@", snapshot.version());
+}
+
+}  // namespace
+
+namespace {
+
 constexpr std::size_t kFileChunkBytes = 1 << 20;  // well under gRPC's 4 MiB default
 
 }  // namespace
@@ -271,8 +280,7 @@ grpc::Status TerrainAdvisorService::ExportMap(grpc::ServerContext* context,
       if (request->has_pricing()) {
         auto cost = costOptionsOf(request->pricing());
         if (!cost.ok()) return toGrpc(cost.status());
-        auto field = costFieldFor(absl::StrCat(request->snapshot(), "@", snapshot->version()),
-                                  snapshot, *cost);
+        auto field = costFieldFor(mapKey(request->snapshot(), *snapshot), snapshot, *cost);
         if (!field.ok()) {
           return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
                               absl::StrCat("pricing: ", field.status().message()));
@@ -405,7 +413,7 @@ grpc::Status TerrainAdvisorService::planOn(
   auto pricing = costOptionsOf(*request);
   if (!pricing.ok()) return toGrpc(pricing.status());
   const planner::CostOptions& cost = *pricing;
-  const std::string map_key = absl::StrCat(request->snapshot(), "@", snapshot->version());
+  const std::string map_key = mapKey(request->snapshot(), *snapshot);
   auto field = costFieldFor(map_key, snapshot, cost);
   if (!field.ok()) return toGrpc(field.status());
 

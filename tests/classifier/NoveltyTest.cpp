@@ -152,12 +152,17 @@ TEST(FeatureDensity, RanksAFarClusterAboveKnownOnesAndRoundTrips) {
 
   const auto path = std::filesystem::temp_directory_path() / "regolith_feature_density_test.txt";
   ASSERT_TRUE(d->save(path.string()).ok());
-  auto back = FeatureDensity::load(path.string(), 4);
+  auto back = FeatureDensity::load(path.string());
   ASSERT_TRUE(back.ok()) << back.status();
-  const auto again = back->score(cluster(0, 4, 3));
-  EXPECT_EQ(again.size(), 3u);
-  EXPECT_EQ(FeatureDensity::load(path.string(), 8).status().code(),
-            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(back->dims(), 4);
+  const auto probe = cluster(0, 4, 3);
+  const auto again = back->score(probe), first = d->score(probe);
+  ASSERT_EQ(again.size(), 3u);
+  for (std::size_t i = 0; i < 3; ++i) EXPECT_NEAR(again[i], first[i], 1e-6 * (1 + first[i]));
+  std::ofstream(path) << "regolith-feature-density 1\n4 1\n0 0 nan\n";
+  auto broken = FeatureDensity::load(path.string());
+  EXPECT_EQ(broken.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(broken.status().message().find(path.string()), std::string::npos);
   std::filesystem::remove(path);
   EXPECT_EQ(FeatureDensity::fit(train, {0, 1}, 2).status().code(),
             absl::StatusCode::kInvalidArgument);

@@ -171,6 +171,20 @@ TEST(ModelBundle, RoundTripsAndGivesIdenticalDeterministicOutputs) {
   ASSERT_EQ(a->novelty_score.size(), 3);
   EXPECT_TRUE(a->novelty_score.isApprox(b->novelty_score, 1e-5f));
 
+  // A feature density over another network's features is refused at load time, naming it.
+  {
+    FeatureMatrix other(4, 3);
+    other << 0, 0, 0, 1, 1, 1, 5, 5, 6, 6, 5, 5;
+    auto wrong = FeatureDensity::fit(other, {0, 0, 1, 1}, 2);
+    ASSERT_TRUE(wrong.ok()) << wrong.status();
+    std::filesystem::rename(dir / "feature_density.txt", dir / "kept.txt");
+    ASSERT_TRUE(wrong->save((dir / "feature_density.txt").string()).ok());
+    auto mismatched = ModelBundle::load(dir.string());
+    EXPECT_EQ(mismatched.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_NE(mismatched.status().message().find("feature_density.txt"), std::string::npos);
+    std::filesystem::rename(dir / "kept.txt", dir / "feature_density.txt");
+  }
+
   // A missing density file is an error at load time that names it.
   std::filesystem::rename(dir / "density.txt", dir / "moved.txt");
   auto no_density = ModelBundle::load(dir.string());

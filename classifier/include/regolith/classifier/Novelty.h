@@ -96,8 +96,9 @@ class FeatureDensity {
   // Per row: the smallest over classes of 0.5 Mahalanobis² to the class mean.
   std::vector<double> score(const FeatureMatrix& features) const;
   absl::Status save(const std::string& path) const;
-  // InvalidArgument naming the file for a malformed one or other dimensions than `dims`.
-  static absl::StatusOr<FeatureDensity> load(const std::string& path, int dims);
+  // InvalidArgument naming the file for a malformed one. Its dimensions must be the
+  // network's feature count (ModelBundle::load checks them).
+  static absl::StatusOr<FeatureDensity> load(const std::string& path);
   int dims() const { return static_cast<int>(cholesky_.rows()); }
 
  private:
@@ -112,9 +113,6 @@ struct NoveltyModel {
   ScoreQuantiles density_scores;         // density scores on validation
   std::optional<FeatureDensity> feature_density;  // none: no network-feature signal
   ScoreQuantiles feature_scores;                   // its scores on validation
-  // Where ModelBundle::readInfo found the feature density (loaded with the network, whose
-  // feature count it must match); empty otherwise.
-  std::string feature_density_file;
   double threshold = 1.0;                // combined share exceeded by false_alarm of validation
 
   // Novelty scores (> 1: novel) of normalised windows and their prediction (and their

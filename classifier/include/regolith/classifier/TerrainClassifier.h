@@ -109,6 +109,7 @@ class TerrainClassifier {
   int channels() const;
   int windowSamples() const;
   int classes() const;
+  int featureCount() const;  // columns of features()
   bool stochastic() const;
 
  private:

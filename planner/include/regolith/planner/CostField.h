@@ -87,7 +87,13 @@ class CostField {
 
  private:
   CostField(std::shared_ptr<const mapping::MapSnapshot> snapshot, CostOptions options);
-  // Calls f(cell, length) for every cell a segment crosses, in order (nullopt off the map).
+  // Calls f(cell, t0, t1) for every cell the segment a -> b crosses, in order, [t0, t1] the
+  // part inside it as fractions of the segment; nullopt (with t1 = t0) off the map and where
+  // the segment passes diagonally through a corner beside an obstacle, squeezing between two
+  // cells that touch only there. Stops when f returns false.
+  template <typename F>
+  void visit(const Position& a, const Position& b, F&& f) const;
+  // visit() with the length [m] inside each cell instead of the fractions, to the end.
   template <typename F>
   void walk(const Position& a, const Position& b, F&& f) const;
 

@@ -57,7 +57,7 @@ struct Route {
   // The grid optimum's cost (gridOptimalRoute); for a "direct" route, proven optimal, its own.
   double grid_optimal_cost = 0;
   double ratio_to_grid_optimum = 0;
-  bool exact = false;
+  bool exact = false;  // reaches the goal: always, since only exact routes are returned
   double planning_time_s = 0;  // all stages
   std::string planner;
   // Which stage's route this is: "grid" (refined grid route), "planner" (OMPL's, refined) or
