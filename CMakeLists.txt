@@ -69,6 +69,7 @@ add_library(regolith_version INTERFACE)
 target_include_directories(regolith_version INTERFACE ${CMAKE_BINARY_DIR}/generated)
 
 add_subdirectory(proto)
+add_subdirectory(telemetry)
 add_subdirectory(classifier)
 add_subdirectory(mapping)
 add_subdirectory(planner)

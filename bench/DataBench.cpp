@@ -7,13 +7,14 @@
 #include <fstream>
 #include <random>
 
-#include "regolith/classifier/CsvTable.h"
+#include "regolith/telemetry/CsvTable.h"
 #include "regolith/classifier/DatasetLoader.h"
 #include "regolith/classifier/Novelty.h"
 #include "regolith/classifier/Windowing.h"
 
 namespace {
 using namespace regolith::classifier;
+namespace telemetry = regolith::telemetry;
 
 // A Vulpi-like IMU file: time in seconds and 6 float channels, `rows` rows.
 std::string writeImuCsv(int rows) {
@@ -33,17 +34,17 @@ std::string writeImuCsv(int rows) {
 void BM_ReadCsv(benchmark::State& state) {
   const int rows = static_cast<int>(state.range(0));
   const auto path = writeImuCsv(rows);
-  CsvColumns cols{"time", "s", {"wx", "wy", "wz", "ax", "ay", "az"}, ""};
-  for (auto _ : state) benchmark::DoNotOptimize(readCsvTable(path, cols));
+  telemetry::CsvColumns cols{"time", "s", {"wx", "wy", "wz", "ax", "ay", "az"}, ""};
+  for (auto _ : state) benchmark::DoNotOptimize(telemetry::readCsvTable(path, cols));
   state.counters["rows_per_s"] = benchmark::Counter(static_cast<double>(rows) * state.iterations(), benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_ReadCsv)->Arg(200000)->Unit(benchmark::kMillisecond);
 
 // 10 channels at ~50 Hz with 1-ms timestamp jitter.
-std::pair<std::vector<Timestamp>, ChannelMatrix> jitteryStream(Eigen::Index n) {
-  std::vector<Timestamp> t(static_cast<std::size_t>(n));
+std::pair<std::vector<telemetry::Timestamp>, telemetry::ChannelMatrix> jitteryStream(Eigen::Index n) {
+  std::vector<telemetry::Timestamp> t(static_cast<std::size_t>(n));
   for (Eigen::Index i = 0; i < n; ++i) t[static_cast<std::size_t>(i)] = i * 20'000'000LL + (i % 3) * 1'000'000LL;
-  return {std::move(t), ChannelMatrix::Random(10, n)};
+  return {std::move(t), telemetry::ChannelMatrix::Random(10, n)};
 }
 
 // The stream onto a 100 Hz clock, then 400/100 windows gathered.
@@ -52,10 +53,10 @@ void BM_ResampleAndWindow(benchmark::State& state) {
   const auto [t, v] = jitteryStream(n);
   std::int64_t produced = 0;
   for (auto _ : state) {
-    Recording rec;
+    telemetry::Recording rec;
     rec.values = resample(t, v, t.front(), t.back(), 100, ResampleMode::kLinear, &rec.time_ns);
     rec.labels.assign(rec.time_ns.size(), 0);
-    const WindowSpec spec{400, 100};
+    const telemetry::WindowSpec spec{400, 100};
     const auto windows = slidingWindows(rec, 0, spec, 0, rec.sampleCount());
     std::vector<Eigen::Index> rows(10);
     for (int c = 0; c < 10; ++c) rows[c] = c;

@@ -1,25 +1,20 @@
-# Data handling without LibTorch: logs, alignment, windows, splits, metrics.
+# Data handling without LibTorch: datasets, windows of recordings, splits, metrics, novelty.
 add_library(regolith_classifier_data STATIC
-  src/Channels.cpp
-  src/CsvTable.cpp
   src/Dataset.cpp
   src/DatasetLoader.cpp
   src/DatasetSpec.cpp
   src/Densities.cpp
   src/FastInference.cpp
-  src/LabelledCsv.cpp
   src/Metrics.cpp
   src/ModelSpec.cpp
   src/Normalizer.cpp
   src/Novelty.cpp
-  src/Recording.cpp
   src/Split.cpp
-  src/StreamAligner.cpp
   src/Uncertainty.cpp
   src/Windowing.cpp)
 target_include_directories(regolith_classifier_data PUBLIC include)
 target_link_libraries(regolith_classifier_data
-  PUBLIC Eigen3::Eigen absl::status absl::statusor absl::strings
+  PUBLIC regolith_telemetry Eigen3::Eigen absl::status absl::statusor absl::strings
   PRIVATE yaml-cpp)
 regolith_target(regolith_classifier_data)
 

@@ -8,11 +8,11 @@
 #include <limits>
 #include <vector>
 
-#include "regolith/classifier/StreamAligner.h"
+#include "regolith/telemetry/StreamAligner.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
-  using regolith::classifier::StreamAligner;
-  using regolith::classifier::Timestamp;
+  using regolith::telemetry::StreamAligner;
+  using regolith::telemetry::Timestamp;
   if (size < 1) return 0;
   const double rate_hz = 1 + data[0] % 200;  // 1-200 Hz
   ++data, --size;
@@ -21,7 +21,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   Timestamp first[2] = {0, 0}, last[2] = {0, 0};
   bool seen[2] = {false, false};
   std::vector<Timestamp> times;
-  std::vector<std::vector<float>> frames;
+  std::vector<float> frames;
   Timestamp previous_frame = 0;
   bool any_frame = false;
   while (size >= 9) {

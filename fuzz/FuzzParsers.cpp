@@ -11,7 +11,7 @@
 #include <string>
 
 #include "regolith/classifier/DatasetSpec.h"
-#include "regolith/classifier/LabelledCsv.h"
+#include "regolith/telemetry/LabelledCsv.h"
 #include "regolith/classifier/ModelBundle.h"
 #include "regolith/mapping/ClassCatalogue.h"
 #include "regolith/server/Auth.h"
@@ -46,7 +46,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       (void)classifier::DatasetSpec::load(file("dataset.yaml"));
       break;
     case 1:
-      (void)classifier::readLabelledCsv(file("log.csv"), {"rock", "sand"});
+      (void)telemetry::readLabelledCsv(file("log.csv"), {"rock", "sand"});
       break;
     case 2:
       (void)mapping::ClassCatalogue::fromYaml(file("catalogue.yaml"));

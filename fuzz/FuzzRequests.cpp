@@ -11,7 +11,7 @@
 #include <memory>
 #include <unistd.h>
 
-#include "regolith/classifier/Channels.h"
+#include "regolith/telemetry/ChannelLayout.h"
 #include "regolith/classifier/ModelBundle.h"
 #include "regolith/mapping/TerrainMap.h"
 #include "regolith/server/TerrainAdvisorService.h"
@@ -27,7 +27,7 @@ server::TerrainAdvisorService& service() {
     classifier::BundleInfo info;
     info.model_id = "fuzz";
     info.class_names = {"rock", "sand"};
-    info.input_channels = classifier::imuChannels();
+    info.input_channels = telemetry::ChannelLayout::imuNames();
     info.windows.window_samples = 20;
     info.windows.step_samples = 10;
     info.normalizer = classifier::Normalizer(std::vector<float>(6, 0.f), std::vector<float>(6, 1.f));

@@ -8,7 +8,7 @@
 
 #include <google/protobuf/stubs/logging.h>
 
-#include "regolith/classifier/Channels.h"
+#include "regolith/telemetry/ChannelLayout.h"
 #include "regolith/classifier/ModelBundle.h"
 #include "regolith/server/ModelRegistry.h"
 #include "regolith/server/TelemetrySession.h"
@@ -21,8 +21,8 @@ std::shared_ptr<const regolith::server::ActiveModel> model() {
     classifier::BundleInfo info;
     info.model_id = "fuzz";
     info.class_names = {"rock", "sand"};
-    info.input_channels = classifier::imuChannels();
-    for (const auto& c : classifier::jointChannels(4)) info.input_channels.push_back(c);
+    info.input_channels = telemetry::ChannelLayout::imuNames();
+    for (const auto& c : telemetry::ChannelLayout::wheelNames(4)) info.input_channels.push_back(c);
     info.windows.window_samples = 40;
     info.windows.step_samples = 10;
     info.normalizer =

@@ -64,5 +64,11 @@ if(DEBIAN_PYTHON3 AND NOT REGOLITH_SANITIZE)
 endif()
 
 regolith_test(server_test
-  SOURCES server/DataDirLockTest.cpp server/EventLogTest.cpp server/PricingTest.cpp
-  LIBS regolith_server)
+  SOURCES server/DataDirLockTest.cpp server/EventLogTest.cpp server/OnlineOfflineTest.cpp
+          server/PricingTest.cpp
+  LIBS regolith_server regolith_clients regolith_sim)
+
+regolith_test(telemetry_test
+  SOURCES telemetry/ChannelLayoutTest.cpp telemetry/LabelledCsvTest.cpp
+          telemetry/StreamAlignerTest.cpp telemetry/WindowingTest.cpp
+  LIBS regolith_telemetry)

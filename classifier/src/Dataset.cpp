@@ -21,7 +21,7 @@ absl::StatusOr<DatasetSpec> resolveDatasetSpec(const std::string& data,
   return DatasetSpec::load(data, root_override);
 }
 
-absl::StatusOr<PreparedData> prepareDataset(const std::vector<Recording>& recordings,
+absl::StatusOr<PreparedData> prepareDataset(const std::vector<telemetry::Recording>& recordings,
                                             const DatasetOptions& options) {
   if (recordings.empty()) return absl::InvalidArgumentError("no recordings");
   const auto& w = options.windows;

@@ -7,15 +7,16 @@
 #include <set>
 
 #include "absl/strings/str_cat.h"
-#include "regolith/classifier/CsvTable.h"
+#include "regolith/telemetry/CsvTable.h"
+#include "regolith/telemetry/Windowing.h"
 
 namespace regolith::classifier {
 namespace fs = std::filesystem;
 namespace {
 
-double medianRateHz(const std::vector<Timestamp>& t) {
+double medianRateHz(const std::vector<telemetry::Timestamp>& t) {
   if (t.size() < 2) return 0;
-  std::vector<Timestamp> dt(t.size() - 1);
+  std::vector<telemetry::Timestamp> dt(t.size() - 1);
   for (std::size_t i = 1; i < t.size(); ++i) dt[i - 1] = t[i] - t[i - 1];
   std::nth_element(dt.begin(), dt.begin() + dt.size() / 2, dt.end());
   return 1e9 / static_cast<double>(dt[dt.size() / 2]);
@@ -23,13 +24,13 @@ double medianRateHz(const std::vector<Timestamp>& t) {
 
 struct RawStream {
   const StreamSpec* spec;
-  CsvTable table;
+  telemetry::CsvTable table;
 };
 
 // Aligns the streams of one log onto the common clock over their overlap.
-absl::StatusOr<Recording> align(const std::string& name, std::vector<RawStream>& streams,
+absl::StatusOr<telemetry::Recording> align(const std::string& name, std::vector<RawStream>& streams,
                                 double rate_hz, RecordingFinding& finding) {
-  Timestamp t0 = INT64_MIN, t1 = INT64_MAX;
+  telemetry::Timestamp t0 = INT64_MIN, t1 = INT64_MAX;
   for (const auto& s : streams) {
     t0 = std::max(t0, s.table.time_ns.front());
     t1 = std::min(t1, s.table.time_ns.back());
@@ -39,9 +40,9 @@ absl::StatusOr<Recording> align(const std::string& name, std::vector<RawStream>&
   if (t1 <= t0)
     return absl::FailedPreconditionError(
         absl::StrCat(name, ": the streams do not overlap in time"));
-  Recording rec;
+  telemetry::Recording rec;
   rec.name = rec.source = name;
-  std::vector<ChannelMatrix> parts;
+  std::vector<telemetry::ChannelMatrix> parts;
   Eigen::Index rows = 0;
   for (const auto& s : streams) {
     parts.push_back(resample(s.table.time_ns, s.table.values, t0, t1, rate_hz, s.spec->resample,
@@ -61,19 +62,20 @@ absl::StatusOr<Recording> align(const std::string& name, std::vector<RawStream>&
 
 // Cuts stretches of at least `min_seconds` where the mean |speed| stays under the threshold;
 // returns the moving segments (each a Recording sharing the log's `source`).
-std::vector<Recording> trimIdle(Recording rec, const IdleTrimming& idle, double rate_hz,
+std::vector<telemetry::Recording> trimIdle(telemetry::Recording rec, const IdleTrimming& idle, double rate_hz,
                                 double& trimmed_s) {
   trimmed_s = 0;
   if (idle.speed_channels.empty()) return {std::move(rec)};
   const auto rows = *rec.columnIndices(idle.speed_channels);  // validated by the spec
+  // The same standstill test the server's windower applies (telemetry::IdleRule).
+  telemetry::IdleRule rule;
+  rule.speed_rows.assign(rows.begin(), rows.end());
+  rule.threshold = idle.threshold;
   const Eigen::Index n = rec.sampleCount();
   std::vector<bool> idle_sample(static_cast<std::size_t>(n));
-  for (Eigen::Index i = 0; i < n; ++i) {
-    double speed = 0;
-    for (auto r : rows) speed += std::abs(rec.values(r, i));
-    idle_sample[i] = speed / static_cast<double>(rows.size()) < idle.threshold;
-  }
-  const auto min_run = static_cast<Eigen::Index>(std::ceil(idle.min_seconds * rate_hz));
+  for (Eigen::Index i = 0; i < n; ++i)
+    idle_sample[i] = rule.standstill([&](int r) { return rec.values(r, i); });
+  const auto min_run = telemetry::IdleRule::framesFor(idle.min_seconds, rate_hz);
   std::vector<std::pair<Eigen::Index, Eigen::Index>> keep;  // [begin, end)
   Eigen::Index begin = 0;
   for (Eigen::Index i = 0; i < n;) {
@@ -92,10 +94,10 @@ std::vector<Recording> trimIdle(Recording rec, const IdleTrimming& idle, double 
   }
   if (begin < n) keep.emplace_back(begin, n);
   if (keep.size() == 1 && keep[0].first == 0 && keep[0].second == n) return {std::move(rec)};
-  std::vector<Recording> out;
+  std::vector<telemetry::Recording> out;
   for (std::size_t k = 0; k < keep.size(); ++k) {
     const auto [b, e] = keep[k];
-    Recording seg;
+    telemetry::Recording seg;
     seg.name = absl::StrCat(rec.name, "#", k);
     seg.source = rec.source;
     seg.columns = rec.columns;
@@ -108,7 +110,7 @@ std::vector<Recording> trimIdle(Recording rec, const IdleTrimming& idle, double 
 }
 
 absl::Status loadClassFolders(const DatasetSpec& spec, LoadedDataset& out,
-                              std::vector<std::pair<Recording, RecordingFinding>>& logs) {
+                              std::vector<std::pair<telemetry::Recording, RecordingFinding>>& logs) {
   std::error_code ec;
   if (!fs::is_directory(spec.root, ec))
     return absl::NotFoundError(absl::StrCat(spec.root, ": dataset root is not a directory"));
@@ -147,7 +149,7 @@ absl::Status loadClassFolders(const DatasetSpec& spec, LoadedDataset& out,
           break;
         }
         auto table =
-            readCsvTable(it->second.string(), {s.time_column, s.time_unit, s.channels, ""});
+            telemetry::readCsvTable(it->second.string(), {s.time_column, s.time_unit, s.channels, ""});
         if (!table.ok()) return table.status();
         streams.push_back({&s, std::move(*table)});
       }
@@ -172,7 +174,7 @@ absl::Status loadClassFolders(const DatasetSpec& spec, LoadedDataset& out,
 }
 
 absl::Status loadLabelledCsv(const DatasetSpec& spec, LoadedDataset& out,
-                             std::vector<std::pair<Recording, RecordingFinding>>& logs) {
+                             std::vector<std::pair<telemetry::Recording, RecordingFinding>>& logs) {
   std::error_code ec;
   if (!fs::is_directory(spec.root, ec))
     return absl::NotFoundError(absl::StrCat(spec.root, ": dataset root is not a directory"));
@@ -187,14 +189,14 @@ absl::Status loadLabelledCsv(const DatasetSpec& spec, LoadedDataset& out,
   if (files.empty())
     return absl::NotFoundError(absl::StrCat(spec.root, ": no ", prefix, "*.csv recordings"));
   std::set<std::string> seen_labels;
-  std::vector<std::pair<Recording, std::vector<std::string>>> raw;
+  std::vector<std::pair<telemetry::Recording, std::vector<std::string>>> raw;
   for (const auto& f : files) {
     // One file holds every stream; read each stream's columns (they share the file's rows).
     std::vector<RawStream> streams;
     std::vector<std::string> labels;
     for (const auto& s : spec.streams) {
       auto table =
-          readCsvTable(f.string(), {s.time_column, s.time_unit, s.channels, spec.label_column});
+          telemetry::readCsvTable(f.string(), {s.time_column, s.time_unit, s.channels, spec.label_column});
       if (!table.ok()) return table.status();
       if (labels.empty()) labels = table->labels;
       streams.push_back({&s, std::move(*table)});
@@ -214,7 +216,7 @@ absl::Status loadLabelledCsv(const DatasetSpec& spec, LoadedDataset& out,
     }
     for (const auto& l : held) seen_labels.insert(l);
     raw.emplace_back(std::move(*rec), std::move(held));
-    logs.emplace_back(Recording{}, std::move(finding));
+    logs.emplace_back(telemetry::Recording{}, std::move(finding));
   }
   out.class_names = spec.classes.empty()
                         ? std::vector<std::string>(seen_labels.begin(), seen_labels.end())
@@ -226,7 +228,7 @@ absl::Status loadLabelledCsv(const DatasetSpec& spec, LoadedDataset& out,
       const auto it = std::find(out.class_names.begin(), out.class_names.end(), labels[r]);
       // Rows of a class outside the chosen subset stay unlabelled and never form a window.
       rec.labels.push_back(it == out.class_names.end()
-                               ? kUnlabelled
+                               ? telemetry::kUnlabelled
                                : static_cast<std::int32_t>(it - out.class_names.begin()));
     }
     logs[i].first = std::move(rec);
@@ -236,19 +238,19 @@ absl::Status loadLabelledCsv(const DatasetSpec& spec, LoadedDataset& out,
 
 }  // namespace
 
-ChannelMatrix resample(const std::vector<Timestamp>& time_ns, const ChannelMatrix& values,
-                       Timestamp t0, Timestamp t1, double rate_hz, ResampleMode mode,
-                       std::vector<Timestamp>* grid_ns) {
+telemetry::ChannelMatrix resample(const std::vector<telemetry::Timestamp>& time_ns, const telemetry::ChannelMatrix& values,
+                       telemetry::Timestamp t0, telemetry::Timestamp t1, double rate_hz, ResampleMode mode,
+                       std::vector<telemetry::Timestamp>* grid_ns) {
   const double period = 1e9 / rate_hz;
   const auto count =
       static_cast<Eigen::Index>(std::floor(static_cast<double>(t1 - t0) / period)) + 1;
   const Eigen::Index channels = values.rows();
-  ChannelMatrix out(channels, count);
+  telemetry::ChannelMatrix out(channels, count);
   if (grid_ns) grid_ns->resize(static_cast<std::size_t>(count));
   const std::size_t n = time_ns.size();
   std::size_t j = 0;
   for (Eigen::Index k = 0; k < count; ++k) {
-    const Timestamp t = t0 + static_cast<Timestamp>(std::llround(static_cast<double>(k) * period));
+    const telemetry::Timestamp t = t0 + static_cast<telemetry::Timestamp>(std::llround(static_cast<double>(k) * period));
     if (grid_ns) (*grid_ns)[static_cast<std::size_t>(k)] = t;
     while (j + 1 < n && time_ns[j + 1] <= t) ++j;
     const auto jj = static_cast<Eigen::Index>(j);
@@ -267,7 +269,7 @@ ChannelMatrix resample(const std::vector<Timestamp>& time_ns, const ChannelMatri
 absl::StatusOr<LoadedDataset> loadDataset(const DatasetSpec& spec) {
   if (auto s = spec.validate(); !s.ok()) return s;
   LoadedDataset out;
-  std::vector<std::pair<Recording, RecordingFinding>> logs;
+  std::vector<std::pair<telemetry::Recording, RecordingFinding>> logs;
   const auto status = spec.layout == Layout::kClassFolders ? loadClassFolders(spec, out, logs)
                                                            : loadLabelledCsv(spec, out, logs);
   if (!status.ok()) return status;

@@ -8,8 +8,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
-#include "regolith/classifier/Channels.h"
-#include "regolith/classifier/CsvTable.h"
+#include "regolith/telemetry/ChannelLayout.h"
+#include "regolith/telemetry/CsvTable.h"
 
 namespace regolith::classifier {
 namespace fs = std::filesystem;
@@ -121,7 +121,7 @@ absl::Status DatasetSpec::validate() const {
       return keyError(f, key + ".name", absl::StrCat("duplicate stream '", s.name, "'"));
     if (layout == Layout::kClassFolders && s.prefix.empty())
       return keyError(f, key + ".prefix", "required for class-folders");
-    if (auto u = timeUnitToNs(s.time_unit); !u.ok())
+    if (auto u = telemetry::timeUnitToNs(s.time_unit); !u.ok())
       return keyError(f, key + ".time_unit", std::string(u.status().message()));
     if (s.channels.empty()) return keyError(f, key + ".channels", "must not be empty");
     for (const auto& c : s.channels) {
@@ -178,8 +178,8 @@ DatasetSpec simulatorSpec(const std::string& root, const std::vector<std::string
   spec.rate_hz = rate_hz;
   spec.classes = classes;
   spec.streams = {
-      {"imu", "", "time_ns", "ns", imuChannels(), ResampleMode::kLinear, true},
-      {"joints", "", "time_ns", "ns", jointChannels(wheels), ResampleMode::kLinear, true},
+      {"imu", "", "time_ns", "ns", telemetry::ChannelLayout::imuNames(), ResampleMode::kLinear, true},
+      {"joints", "", "time_ns", "ns", telemetry::ChannelLayout::wheelNames(wheels), ResampleMode::kLinear, true},
       {"pose",
        "",
        "time_ns",
@@ -188,7 +188,9 @@ DatasetSpec simulatorSpec(const std::string& root, const std::vector<std::string
        ResampleMode::kLinear,
        false}};
   // The simulated rover cruises at ~2.5 rad/s wheel speed; stopped, its wheels read ~0.
-  for (int w = 0; w < wheels; ++w) spec.idle.speed_channels.push_back(jointChannels(wheels)[3 * w]);
+  const telemetry::ChannelLayout layout(true, wheels);
+  for (int w = 0; w < wheels; ++w)
+    spec.idle.speed_channels.push_back(layout.names()[layout.wheelOffset(w)]);
   spec.idle.threshold = 0.3;
   spec.idle.min_seconds = 1.0;
   return spec;

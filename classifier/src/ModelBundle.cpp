@@ -118,6 +118,13 @@ absl::Status ModelBundle::save(const std::string& directory) const {
   y << YAML::Key << "metrics" << YAML::Value << YAML::BeginMap;
   for (const auto& [k, v] : info_.metrics) y << YAML::Key << k << YAML::Value << v;
   y << YAML::EndMap;
+  if (!info_.idle.speed_channels.empty()) {
+    y << YAML::Key << "idle" << YAML::Value << YAML::BeginMap;
+    y << YAML::Key << "speed_channels" << YAML::Value << YAML::Flow << info_.idle.speed_channels;
+    y << YAML::Key << "threshold" << YAML::Value << info_.idle.threshold;
+    y << YAML::Key << "min_seconds" << YAML::Value << info_.idle.min_seconds;
+    y << YAML::EndMap;
+  }
   if (info_.novelty) {
     const auto& n = *info_.novelty;
     y << YAML::Key << "novelty" << YAML::Value << YAML::BeginMap;
@@ -225,6 +232,24 @@ absl::StatusOr<BundleInfo> ModelBundle::readInfo(const std::string& directory) {
         yaml_path, ": sample_rate_hz, window_samples, step_samples and stride must be > 0"));
   }
   info.normalizer = Normalizer(std::move(mean), std::move(stddev));
+  if (const YAML::Node idle = root["idle"]) {
+    read(info.idle.speed_channels, idle, "speed_channels");
+    read(info.idle.threshold, idle, "threshold");
+    read(info.idle.min_seconds, idle, "min_seconds");
+    if (!status.ok()) return status;
+    for (const auto& c : info.idle.speed_channels) {
+      if (std::find(info.input_channels.begin(), info.input_channels.end(), c) ==
+          info.input_channels.end()) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(yaml_path, ": idle.speed_channels: '", c, "' is not an input channel"));
+      }
+    }
+    if (!(std::isfinite(info.idle.threshold) && info.idle.threshold >= 0) ||
+        !(std::isfinite(info.idle.min_seconds) && info.idle.min_seconds > 0)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          yaml_path, ": idle.threshold must be finite and >= 0, idle.min_seconds > 0"));
+    }
+  }
   if (root["novelty"]) {
     auto novelty = readNovelty(root["novelty"], directory, yaml_path, channels,
                                info.windows.window_samples);
@@ -237,6 +262,17 @@ absl::StatusOr<BundleInfo> ModelBundle::readInfo(const std::string& directory) {
     return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": model: ", s.message()));
   }
   return info;
+}
+
+telemetry::IdleRule BundleInfo::idleRule() const {
+  telemetry::IdleRule rule;
+  for (const auto& c : idle.speed_channels) {
+    rule.speed_rows.push_back(static_cast<int>(
+        std::find(input_channels.begin(), input_channels.end(), c) - input_channels.begin()));
+  }
+  rule.threshold = idle.threshold;
+  rule.min_frames = telemetry::IdleRule::framesFor(idle.min_seconds, sample_rate_hz);
+  return rule;
 }
 
 absl::StatusOr<ModelBundle> ModelBundle::load(const std::string& directory) {

@@ -20,7 +20,7 @@ struct Unit {
   std::map<std::int32_t, Eigen::Index> label_samples;
 
   std::int32_t majority() const {
-    std::int32_t best = kUnlabelled;
+    std::int32_t best = telemetry::kUnlabelled;
     Eigen::Index n = -1;
     for (const auto& [label, count] : label_samples) {
       if (count > n) best = label, n = count;
@@ -29,9 +29,9 @@ struct Unit {
   }
 };
 
-void countLabels(const Recording& rec, const Block& b, Unit& unit) {
+void countLabels(const telemetry::Recording& rec, const Block& b, Unit& unit) {
   for (Eigen::Index i = b.begin; i < b.end; ++i) {
-    ++unit.label_samples[rec.labels.empty() ? kUnlabelled : rec.labels[i]];
+    ++unit.label_samples[rec.labels.empty() ? telemetry::kUnlabelled : rec.labels[i]];
   }
 }
 
@@ -46,8 +46,8 @@ absl::StatusOr<SplitBy> splitByFromName(const std::string& name) {
 
 std::string splitByName(SplitBy by) { return by == SplitBy::kBlocks ? "blocks" : "recording"; }
 
-SplitWindows splitWindows(const std::vector<Recording>& recordings, double rate_hz,
-                          const WindowSpec& spec, const SplitOptions& options) {
+SplitWindows splitWindows(const std::vector<telemetry::Recording>& recordings, double rate_hz,
+                          const telemetry::WindowSpec& spec, const SplitOptions& options) {
   const auto block_samples = std::max<Eigen::Index>(
       spec.span(), static_cast<Eigen::Index>(std::llround(options.block_seconds * rate_hz)));
   // Units: one per block, or one per source log (its segments and blocks together).

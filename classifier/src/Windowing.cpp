@@ -7,41 +7,20 @@
 
 namespace regolith::classifier {
 
-absl::StatusOr<WindowSpec> windowsFromSeconds(WindowSpec spec, double window_s, double step_s,
-                                              double rate_hz) {
-  if (!(rate_hz > 0)) return absl::InvalidArgumentError("the dataset's rate must be > 0");
-  if (window_s > 0) {
-    const double inputs = std::round(window_s * rate_hz / std::max(1, spec.stride));
-    if (!(inputs >= 2) || inputs > 1e6) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "--window-s ", window_s, " at ", rate_hz, " Hz (subsample ", spec.stride,
-          ") gives ", inputs, " network inputs; a window needs 2 to 10^6"));
-    }
-    spec.window_samples = static_cast<int>(inputs);
-  }
-  if (step_s > 0) {
-    const double samples = std::round(step_s * rate_hz);
-    if (!(samples >= 1) || samples > 1e7) {
-      return absl::InvalidArgumentError(absl::StrCat("--step-s ", step_s, " at ", rate_hz,
-                                                     " Hz is ", samples, " samples; at least 1"));
-    }
-    spec.step_samples = static_cast<int>(samples);
-  }
-  return spec;
-}
-
-std::vector<WindowRef> slidingWindows(const Recording& recording, std::size_t recording_id,
-                                      const WindowSpec& spec, Eigen::Index begin, Eigen::Index end,
+std::vector<WindowRef> slidingWindows(const telemetry::Recording& recording, std::size_t recording_id,
+                                      const telemetry::WindowSpec& spec, Eigen::Index begin, Eigen::Index end,
                                       std::size_t* dropped_mixed) {
   std::vector<WindowRef> windows;
   end = std::min(end, recording.sampleCount());
   const Eigen::Index w = spec.span();
-  for (Eigen::Index start = begin; start + w <= end; start += spec.step_samples) {
-    std::int32_t label = kUnlabelled;
+  // The windows a StreamWindower cuts from frames begin..end-1 (WindowSpec::completesAt).
+  for (Eigen::Index frames = w; begin + frames <= end; frames += spec.step_samples) {
+    const Eigen::Index start = begin + frames - w;
+    std::int32_t label = telemetry::kUnlabelled;
     bool uniform = !recording.labels.empty();
     if (uniform) {
       label = recording.labels[start];
-      uniform = label != kUnlabelled &&
+      uniform = label != telemetry::kUnlabelled &&
                 std::all_of(recording.labels.begin() + start, recording.labels.begin() + start + w,
                             [label](std::int32_t l) { return l == label; });
     }
@@ -54,9 +33,9 @@ std::vector<WindowRef> slidingWindows(const Recording& recording, std::size_t re
   return windows;
 }
 
-WindowBatch gatherWindows(const std::vector<Recording>& recordings,
+WindowBatch gatherWindows(const std::vector<telemetry::Recording>& recordings,
                           const std::vector<WindowRef>& windows,
-                          const std::vector<Eigen::Index>& channel_rows, const WindowSpec& spec) {
+                          const std::vector<Eigen::Index>& channel_rows, const telemetry::WindowSpec& spec) {
   const int window_samples = spec.window_samples;
   WindowBatch batch;
   batch.count = static_cast<int>(windows.size());

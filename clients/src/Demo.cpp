@@ -9,7 +9,6 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "regolith/classifier/LabelledCsv.h"
 #include "regolith/classifier/Metrics.h"
 #include "regolith/clients/OfflineTools.h"
 #include "regolith/clients/RegolithClient.h"
@@ -17,6 +16,7 @@
 #include "regolith/clients/ServerProcess.h"
 #include "regolith/mapping/Export.h"
 #include "regolith/planner/RoutePlanner.h"
+#include "regolith/telemetry/LabelledCsv.h"
 
 namespace regolith::clients {
 namespace fs = std::filesystem;
@@ -31,7 +31,7 @@ int failed(const std::string& step, const absl::Status& s) {
 }
 
 // Majority ground-truth label of the log samples inside [t0, t1].
-int labelOver(const classifier::Recording& log, std::int64_t t0, std::int64_t t1) {
+int labelOver(const telemetry::Recording& log, std::int64_t t0, std::int64_t t1) {
   const auto begin =
       std::lower_bound(log.time_ns.begin(), log.time_ns.end(), t0) - log.time_ns.begin();
   const auto end =
@@ -120,24 +120,29 @@ int runDemo(const DemoOptions& o) {
 
   // 4. Stream the mission log and score the estimates against ground truth.
   std::cout << "[4/6] streaming the mission log\n";
-  auto mission = classifier::readLabelledCsv(mission_data->logs.front(), mission_data->class_names);
+  auto mission = telemetry::readLabelledCsv(mission_data->logs.front(), mission_data->class_names);
   if (!mission.ok()) return failed("read mission", mission.status());
   auto chunks = chunksFromRecording(*mission, "demo-rover", 4, 50);
   if (!chunks.ok()) return failed("chunk mission", chunks.status());
-  int right = 0, scored = 0;
+  int right = 0, scored = 0, idle = 0;
+  double mean_entropy = 0;
   auto estimates = client.stream(*chunks, {}, [&](const v1::TerrainEstimate& e) {
+    if (e.idle()) {  // standing still: not classified
+      ++idle;
+      return;
+    }
     const int truth = labelOver(*mission, e.span().start_ns(), e.span().end_ns());
     right += static_cast<int>(e.predicted_class()) == truth;
+    mean_entropy += e.predictive_entropy_nats();
     ++scored;
     if (scored % 50 == 0) std::cout << "  " << scored << " estimates\n" << std::flush;
   });
   if (!estimates.ok()) return failed("stream", estimates.status());
   const double window_accuracy = scored ? static_cast<double>(right) / scored : 0;
-  double mean_entropy = 0;
-  for (const auto& e : *estimates) mean_entropy += e.predictive_entropy_nats();
-  if (!estimates->empty()) mean_entropy /= static_cast<double>(estimates->size());
-  std::cout << absl::StrFormat("  %d estimates, window accuracy %.3f, mean entropy %.3f nats\n",
-                               estimates->size(), window_accuracy, mean_entropy);
+  if (scored) mean_entropy /= scored;
+  std::cout << absl::StrFormat(
+      "  %d estimates (%d idle, standing still), window accuracy %.3f, mean entropy %.3f nats\n",
+      estimates->size(), idle, window_accuracy, mean_entropy);
 
   // 5. The map: accuracy on observed cells against the site's ground truth, and exports.
   std::cout << "[5/6] fetching and exporting the map\n";
@@ -280,6 +285,7 @@ int runDemo(const DemoOptions& o) {
   nlohmann::json summary = {
       {"window_accuracy", window_accuracy},
       {"windows", estimates->size()},
+      {"idle_windows", idle},
       {"mean_entropy_nats", mean_entropy},
       {"map_accuracy", map_accuracy},
       {"observed_cells", observed},
@@ -296,8 +302,8 @@ int runDemo(const DemoOptions& o) {
   std::ofstream(out / "summary.json") << summary.dump(2) << "\n";
   std::cout
       << "\nSummary\n"
-      << absl::StrFormat("  window accuracy   %.3f over %d windows\n", window_accuracy,
-                         estimates->size())
+      << absl::StrFormat("  window accuracy   %.3f over %d classified windows (%d idle)\n",
+                         window_accuracy, scored, idle)
       << absl::StrFormat("  map accuracy      %.3f over %d observed cells\n", map_accuracy,
                          observed)
       << absl::StrFormat("  route (lambda 0)  %.1f m, cost %.1f, %.0f%% over unknown ground\n",

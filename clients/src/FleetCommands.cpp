@@ -18,8 +18,8 @@
 #include "regolith/sim/Site.h"
 
 namespace regolith::clients {
-absl::Status connectionDefaults(int argc, char** argv, std::string& server,
-                                ConnectionOptions& o, bool* server_given) {
+absl::Status connectionDefaults(int argc, char** argv, std::string& server, ConnectionOptions& o,
+                                bool* server_given) {
   server = "127.0.0.1:50051";
   if (server_given) *server_given = false;
   std::string config;
@@ -44,17 +44,17 @@ absl::Status connectionDefaults(int argc, char** argv, std::string& server,
       return absl::InvalidArgumentError(absl::StrCat("config ", config, ": not a YAML map"));
     }
     const std::pair<const char*, std::string*> keys[] = {
-        {"server", &server},           {"token", &o.token},
-        {"tls_ca", &o.tls_ca_file},    {"tls_cert", &o.tls_cert_file},
-        {"tls_key", &o.tls_key_file},  {"tls_server_name", &o.tls_server_name}};
+        {"server", &server},          {"token", &o.token},
+        {"tls_ca", &o.tls_ca_file},   {"tls_cert", &o.tls_cert_file},
+        {"tls_key", &o.tls_key_file}, {"tls_server_name", &o.tls_server_name}};
     for (const auto& kv : root) {
       const std::string key = kv.first.Scalar();
       const auto known = std::find_if(std::begin(keys), std::end(keys),
                                       [&](const auto& k) { return key == k.first; });
       if (known == std::end(keys)) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            "config ", config, ": unknown key '", key,
-            "' (known: server, token, tls_ca, tls_cert, tls_key, tls_server_name)"));
+        return absl::InvalidArgumentError(
+            absl::StrCat("config ", config, ": unknown key '", key,
+                         "' (known: server, token, tls_ca, tls_cert, tls_key, tls_server_name)"));
       }
       if (!kv.second.IsScalar()) {
         return absl::InvalidArgumentError(
@@ -328,12 +328,12 @@ int FleetCommands::runStream() {
   std::uint64_t fused = 0;
   const auto t0 = std::chrono::steady_clock::now();
   auto estimates = client.stream(*chunks, {stream_speed_}, [&](const v1::TerrainEstimate& e) {
-    ++classes[e.predicted_class_name()];
+    ++classes[e.idle() ? std::string("(idle)") : e.predicted_class_name()];
     fused += e.fused_cells();
-    std::cout << absl::StrFormat("window %4d  (%7.2f, %7.2f) m  %-6s H=%.3f  MI=%.4f  cells %d\n",
-                                 e.window_index(), e.position().x_m(), e.position().y_m(),
-                                 e.predicted_class_name(), e.predictive_entropy_nats(),
-                                 e.mutual_information_nats(), e.fused_cells());
+    std::cout << absl::StrFormat(
+        "window %4d  (%7.2f, %7.2f) m  %-6s H=%.3f  MI=%.4f  cells %d\n", e.window_index(),
+        e.position().x_m(), e.position().y_m(), e.idle() ? "idle" : e.predicted_class_name(),
+        e.predictive_entropy_nats(), e.mutual_information_nats(), e.fused_cells());
   });
   if (!estimates.ok()) return report(estimates.status(), "stream");
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

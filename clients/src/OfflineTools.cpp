@@ -11,7 +11,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "regolith/classifier/DatasetLoader.h"
-#include "regolith/classifier/LabelledCsv.h"
+#include "regolith/telemetry/LabelledCsv.h"
 #include "regolith/classifier/ModelBundle.h"
 #include "regolith/clients/StudyReport.h"
 #include "TrainingData.h"
@@ -39,7 +39,7 @@ absl::StatusOr<SimulateResult> simulate(const SimulateOptions& o, std::ostream& 
     rover.seed = o.rover.seed * 7919 + t;
     auto rec = sim::simulateTraverse(*site, waypoints, rover);
     const auto path = (out / "logs" / absl::StrFormat("%s_%02d.csv", o.prefix, t)).string();
-    if (auto s = classifier::writeLabelledCsv(path, rec, site->classNames()); !s.ok()) return s;
+    if (auto s = telemetry::writeLabelledCsv(path, rec, site->classNames()); !s.ok()) return s;
     result.samples += static_cast<std::size_t>(rec.sampleCount());
     // The driven track at 1 Hz, in the body's geographic coordinates (longitude, latitude).
     nlohmann::json line = nlohmann::json::array();
@@ -336,7 +336,7 @@ nlohmann::json unseenJson(const UnseenTerrain& u) {
 }
 
 absl::StatusOr<nlohmann::json> summariseDataset(const std::string& data, const std::string& root,
-                                                const classifier::WindowSpec& windows,
+                                                const telemetry::WindowSpec& windows,
                                                 const classifier::SplitOptions& split,
                                                 std::ostream& out) {
   auto loaded = loadParts(data, root, "fused", nullptr, windows, split, std::nullopt);
@@ -637,11 +637,11 @@ absl::StatusOr<nlohmann::json> tuneGrid(const TuneCommand& base, const std::stri
     const auto inputs = list("inputs", {base.train.input_set});
     const auto uqs = list("uq", {base.train.model.uq_method});
     const auto archs = list("architectures", {base.train.model.architecture});
-    std::vector<classifier::WindowSpec> sequences;
+    std::vector<telemetry::WindowSpec> sequences;
     if (g["sequences"]) {
       int row = 0;
       for (const auto& s : g["sequences"]) {
-        classifier::WindowSpec w;
+        telemetry::WindowSpec w;
         if (!s["window"] || !s["step"]) {
           return absl::InvalidArgumentError(
               absl::StrCat(grid_yaml, ": sequences[", row, "] needs window and step"));

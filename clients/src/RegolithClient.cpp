@@ -8,7 +8,7 @@
 #include <thread>
 
 #include "absl/strings/str_cat.h"
-#include "regolith/classifier/Channels.h"
+#include "regolith/telemetry/ChannelLayout.h"
 #include "regolith/mapping/Grid.h"
 
 namespace regolith::clients {
@@ -27,12 +27,14 @@ absl::Status fromGrpc(const grpc::Status& status) {
 }
 
 absl::StatusOr<std::vector<v1::TelemetryChunk>> chunksFromRecording(
-    const classifier::Recording& log, const std::string& rover_id, int wheels, int chunk_samples) {
+    const telemetry::Recording& log, const std::string& rover_id, int wheels, int chunk_samples) {
   if (chunk_samples < 1) return absl::InvalidArgumentError("chunk_samples must be >= 1");
-  auto imu = log.columnIndices(classifier::imuChannels());
-  if (!imu.ok()) return imu.status();
-  auto joints = log.columnIndices(classifier::jointChannels(wheels));
-  if (!joints.ok()) return joints.status();
+  // The log's rows of the telemetry frame's channels, in frame order.
+  const telemetry::ChannelLayout layout(true, wheels);
+  auto rows = log.columnIndices(layout.names());
+  if (!rows.ok()) return rows.status();
+  const auto imu = [&](int axis) { return (*rows)[layout.imuOffset() + axis]; };
+  const auto wheel = [&](int w, int q) { return (*rows)[layout.wheelOffset(w) + q]; };
   auto pose = log.columnIndices({"x_m", "y_m", "z_m", "yaw_rad"});
   if (!pose.ok()) return pose.status();
   std::vector<v1::TelemetryChunk> chunks;
@@ -46,19 +48,19 @@ absl::StatusOr<std::vector<v1::TelemetryChunk>> chunksFromRecording(
       const auto t = log.time_ns[i];
       auto* s = chunk.add_imu();
       s->set_time_ns(t);
-      s->set_angular_velocity_x_rad_s(v((*imu)[0], i));
-      s->set_angular_velocity_y_rad_s(v((*imu)[1], i));
-      s->set_angular_velocity_z_rad_s(v((*imu)[2], i));
-      s->set_linear_acceleration_x_m_s2(v((*imu)[3], i));
-      s->set_linear_acceleration_y_m_s2(v((*imu)[4], i));
-      s->set_linear_acceleration_z_m_s2(v((*imu)[5], i));
+      s->set_angular_velocity_x_rad_s(v(imu(0), i));
+      s->set_angular_velocity_y_rad_s(v(imu(1), i));
+      s->set_angular_velocity_z_rad_s(v(imu(2), i));
+      s->set_linear_acceleration_x_m_s2(v(imu(3), i));
+      s->set_linear_acceleration_y_m_s2(v(imu(4), i));
+      s->set_linear_acceleration_z_m_s2(v(imu(5), i));
       auto* j = chunk.add_joints();
       j->set_time_ns(t);
       for (int w = 0; w < wheels; ++w) {
         auto* ws = j->add_wheels();
-        ws->set_speed_rad_s(v((*joints)[3 * w], i));
-        ws->set_acceleration_rad_s2(v((*joints)[3 * w + 1], i));
-        ws->set_effort_nm(v((*joints)[3 * w + 2], i));
+        ws->set_speed_rad_s(v(wheel(w, 0), i));
+        ws->set_acceleration_rad_s2(v(wheel(w, 1), i));
+        ws->set_effort_nm(v(wheel(w, 2), i));
       }
       auto* p = chunk.add_poses();
       p->set_time_ns(t);

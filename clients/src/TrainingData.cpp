@@ -10,7 +10,7 @@ namespace regolith::clients {
 absl::StatusOr<Loaded> loadParts(const std::string& data, const std::string& root,
                                  const std::string& input_set,
                                  const std::vector<std::string>* fixed_channels,
-                                 const classifier::WindowSpec& windows,
+                                 const telemetry::WindowSpec& windows,
                                  const classifier::SplitOptions& split,
                                  const std::optional<classifier::Normalizer>& normalizer,
                                  const std::vector<std::string>* only_classes) {
@@ -62,6 +62,13 @@ classifier::BundleInfo bundleInfo(const TrainCommand& c, const Loaded& l,
   info.sample_rate_hz = l.spec.rate_hz;
   info.windows = c.windows;
   info.normalizer = l.parts.normalizer;
+  // The standstill rule travels with the model when the network reads its speed channels.
+  const auto& speeds = l.spec.idle.speed_channels;
+  if (std::all_of(speeds.begin(), speeds.end(), [&](const std::string& s) {
+        return std::find(l.channels.begin(), l.channels.end(), s) != l.channels.end();
+      })) {
+    info.idle = l.spec.idle;
+  }
   info.metrics = {{"test_accuracy", test.accuracy},
                   {"test_f1_weighted", test.f1_weighted},
                   {"test_ece_top_label", test.ece_top_label},

@@ -28,7 +28,7 @@ struct Loaded {
 absl::StatusOr<Loaded> loadParts(const std::string& data, const std::string& root,
                                  const std::string& input_set,
                                  const std::vector<std::string>* fixed_channels,
-                                 const classifier::WindowSpec& windows,
+                                 const telemetry::WindowSpec& windows,
                                  const classifier::SplitOptions& split,
                                  const std::optional<classifier::Normalizer>& normalizer,
                                  const std::vector<std::string>* only_classes = nullptr);

@@ -11,9 +11,8 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "absl/time/time.h"
-#include "regolith/classifier/Dataset.h"
-#include "regolith/classifier/LabelledCsv.h"
 #include "regolith/Version.h"
+#include "regolith/classifier/Dataset.h"
 #include "regolith/clients/Demo.h"
 #include "regolith/clients/Fit.h"
 #include "regolith/clients/MapSelection.h"
@@ -25,6 +24,7 @@
 #include "regolith/mapping/Export.h"
 #include "regolith/planner/RoutePlanner.h"
 #include "regolith/server/Conversions.h"
+#include "regolith/telemetry/LabelledCsv.h"
 
 namespace {
 
@@ -45,7 +45,7 @@ struct WindowSeconds {
   double step() const { return step_samples && step_samples->count() ? 0 : step_s; }
 };
 
-void addWindowFlags(CLI::App* app, regolith::classifier::WindowSpec& w, WindowSeconds& seconds) {
+void addWindowFlags(CLI::App* app, regolith::telemetry::WindowSpec& w, WindowSeconds& seconds) {
   auto* window = app->add_option("--window", w.window_samples,
                                  "network inputs per window [samples] (instead of --window-s)");
   auto* step = app->add_option("--step", w.step_samples,
@@ -223,8 +223,9 @@ int main(int argc, char** argv) {
   train->add_option("--pool", tc.model.pool, "max-pool size")->capture_default_str();
   train->add_option("--head", tc.model.head, "cnn classifier input: gap or flatten")
       ->capture_default_str();
-  train->add_option("--dropout-at", tc.model.dropout_at,
-                    "conv-block dropout: block (after each pool) or conv (the paper's)")
+  train
+      ->add_option("--dropout-at", tc.model.dropout_at,
+                   "conv-block dropout: block (after each pool) or conv (the paper's)")
       ->capture_default_str();
   train->add_option("--dropout", tc.model.dropout)->capture_default_str();
   train->add_option("--arch", tc.model.architecture, "cnn, lstm, cnn-lstm, fcn, resnet, encoder")
@@ -263,8 +264,10 @@ int main(int argc, char** argv) {
   regolith::clients::FitCommand fit_cmd;
   std::string fit_budget = "20m";
   auto* fit = app.add_subcommand(
-      "fit", "the paper's method in one command: BOHB within a budget, never worse than the defaults");
-  fit->add_option("--data", fit_cmd.train.data, "dataset spec (YAML), or a folder with dataset.yaml")
+      "fit",
+      "the paper's method in one command: BOHB within a budget, never worse than the defaults");
+  fit->add_option("--data", fit_cmd.train.data,
+                  "dataset spec (YAML), or a folder with dataset.yaml")
       ->required();
   fit->add_option("--root", fit_cmd.train.root, "dataset root, overriding the spec's");
   fit->add_option("--out", fit_cmd.train.out_dir, "bundle folder to write (report, study inside)")
@@ -468,7 +471,7 @@ int main(int argc, char** argv) {
   info->add_option("--json", json_path, "write the server info as JSON ('-': stdout)");
 
   // data summary
-  regolith::classifier::WindowSpec summary_windows;
+  regolith::telemetry::WindowSpec summary_windows;
   regolith::classifier::SplitOptions summary_split;
   auto* data_cmd = app.add_subcommand("data", "inspect datasets");
   data_cmd->require_subcommand(1);
@@ -521,27 +524,27 @@ int main(int argc, char** argv) {
 
   // --window-s / --step-s: samples at the dataset's own clock, read from its spec.
   const auto inSeconds = [](const std::string& data, const std::string& root,
-                            regolith::classifier::WindowSpec& windows,
+                            regolith::telemetry::WindowSpec& windows,
                             const WindowSeconds& seconds) -> absl::Status {
     if (data.empty() || (seconds.window() <= 0 && seconds.step() <= 0)) return absl::OkStatus();
     auto spec = regolith::classifier::resolveDatasetSpec(data, root);
     if (!spec.ok()) return spec.status();
-    auto resolved = regolith::classifier::windowsFromSeconds(windows, seconds.window(),
-                                                             seconds.step(), spec->rate_hz);
+    auto resolved = regolith::telemetry::windowsFromSeconds(windows, seconds.window(),
+                                                            seconds.step(), spec->rate_hz);
     if (!resolved.ok()) return resolved.status();
     windows = *resolved;
     return absl::OkStatus();
   };
   if (auto s = inSeconds(tc.data, tc.root, tc.windows, train_seconds); !s.ok())
     return report(s, "train");
-  if (auto s = inSeconds(tune_cmd.train.data, tune_cmd.train.root, tune_cmd.train.windows,
-                         tune_seconds);
+  if (auto s =
+          inSeconds(tune_cmd.train.data, tune_cmd.train.root, tune_cmd.train.windows, tune_seconds);
       !s.ok())
     return report(s, "tune");
   if (auto s = inSeconds(data_path, data_root, summary_windows, summary_seconds); !s.ok())
     return report(s, "data summary");
-  if (auto s = inSeconds(fit_cmd.train.data, fit_cmd.train.root, fit_cmd.train.windows,
-                         fit_seconds);
+  if (auto s =
+          inSeconds(fit_cmd.train.data, fit_cmd.train.root, fit_cmd.train.windows, fit_seconds);
       !s.ok())
     return report(s, "fit");
   tc.training.fit_temperature = !no_temperature;
@@ -687,7 +690,7 @@ int main(int argc, char** argv) {
     auto info_r = client.info();
     if (!info_r.ok()) return report(info_r.status(), "replay");
     const auto& names = info_r->model().class_names();
-    auto log = regolith::classifier::readLabelledCsv(log_path, {names.begin(), names.end()});
+    auto log = regolith::telemetry::readLabelledCsv(log_path, {names.begin(), names.end()});
     if (!log.ok()) return report(log.status(), "replay");
     const int wheels =
         info_r->model().wheel_count() > 0 ? static_cast<int>(info_r->model().wheel_count()) : 4;
@@ -695,6 +698,18 @@ int main(int argc, char** argv) {
     if (!chunks.ok()) return report(chunks.status(), "replay");
     nlohmann::json all = nlohmann::json::array();
     auto estimates = client.stream(*chunks, {speed}, [&](const v1::TerrainEstimate& e) {
+      if (e.idle()) {  // standing still: not classified (TerrainEstimate.idle)
+        std::cout << absl::StrFormat("window %4d  t %8.2f s  (%7.2f, %7.2f) m  idle\n",
+                                     e.window_index(), e.span().end_ns() * 1e-9, e.position().x_m(),
+                                     e.position().y_m());
+        all.push_back({{"window_index", e.window_index()},
+                       {"start_ns", e.span().start_ns()},
+                       {"end_ns", e.span().end_ns()},
+                       {"x_m", e.position().x_m()},
+                       {"y_m", e.position().y_m()},
+                       {"idle", true}});
+        return;
+      }
       std::cout << absl::StrFormat(
           "window %4d  t %8.2f s  (%7.2f, %7.2f) m  %-6s p=%.2f  H=%.3f  MI=%.4f  cells %d\n",
           e.window_index(), e.span().end_ns() * 1e-9, e.position().x_m(), e.position().y_m(),
@@ -709,7 +724,8 @@ int main(int argc, char** argv) {
                      {"class_probabilities", std::vector<float>(e.class_probabilities().begin(),
                                                                 e.class_probabilities().end())},
                      {"predictive_entropy_nats", e.predictive_entropy_nats()},
-                     {"mutual_information_nats", e.mutual_information_nats()}});
+                     {"mutual_information_nats", e.mutual_information_nats()},
+                     {"idle", false}});
     });
     if (!estimates.ok()) return report(estimates.status(), "replay");
     std::cout << estimates->size() << " estimates\n";

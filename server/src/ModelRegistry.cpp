@@ -5,36 +5,21 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
-#include "regolith/classifier/Channels.h"
 #include "regolith/mapping/SnapshotLibrary.h"
 
 namespace regolith::server {
 namespace fs = std::filesystem;
 
 absl::StatusOr<ModelInputs> ModelInputs::fromBundle(const classifier::BundleInfo& info) {
+  auto layout = telemetry::ChannelLayout::providing(info.input_channels);
+  if (!layout.ok()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("model input ", layout.status().message()));
+  }
   ModelInputs in;
-  const auto imu = classifier::imuChannels();
-  for (const auto& c : info.input_channels) {
-    if (std::find(imu.begin(), imu.end(), c) != imu.end()) {
-      in.needs_imu = true;
-    } else if (c.rfind("wheel", 0) == 0) {
-      in.needs_joints = true;
-      in.wheels = std::max(in.wheels, std::atoi(c.c_str() + 5) + 1);
-    }
-  }
-  std::vector<std::string> available;
-  if (in.needs_imu) available = imu;
-  if (in.needs_joints) {
-    for (auto& c : classifier::jointChannels(in.wheels)) available.push_back(c);
-  }
-  for (const auto& c : info.input_channels) {
-    const auto it = std::find(available.begin(), available.end(), c);
-    if (it == available.end()) {
-      return absl::FailedPreconditionError(absl::StrCat(
-          "model input channel '", c, "' is not provided by telemetry (IMU or wheel channels)"));
-    }
-    in.frame_rows.push_back(it - available.begin());
-  }
+  in.layout = *layout;
+  in.frame_rows = *layout->rowsOf(info.input_channels);  // the layout provides every one
+  in.idle = info.idleRule();
   return in;
 }
 

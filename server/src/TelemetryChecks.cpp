@@ -122,9 +122,9 @@ absl::Status TelemetrySession::validate(const v1::TelemetryChunk& chunk,
                                                   "previous joint sample; start a new stream"));
     }
     last = s.time_ns();
-    if (inputs.needs_joints && s.wheels_size() != inputs.wheels) {
+    if (inputs.needsJoints() && s.wheels_size() != inputs.layout.wheels()) {
       return invalid(f + ".wheels",
-                     absl::StrCat("expected ", inputs.wheels, " wheels, got ", s.wheels_size()));
+                     absl::StrCat("expected ", inputs.layout.wheels(), " wheels, got ", s.wheels_size()));
     }
     for (int w = 0; w < s.wheels_size(); ++w) {
       const auto& ws = s.wheels(w);
@@ -187,7 +187,7 @@ absl::Status TelemetrySession::validate(const v1::TelemetryChunk& chunk,
   }
   // The streams a model reads must keep pace with each other: the aligner holds every sample
   // of the stream that is ahead until the other catches up.
-  if (inputs.needs_imu && inputs.needs_joints) {
+  if (inputs.needsImu() && inputs.needsJoints()) {
     const std::int64_t imu =
         chunk.imu_size() > 0 ? chunk.imu(chunk.imu_size() - 1).time_ns() : last_imu_ns_;
     const std::int64_t joints =
@@ -229,20 +229,11 @@ absl::Status TelemetrySession::checkExpansion(const v1::TelemetryChunk& chunk) c
     end = std::min(end, latest);
     start = std::max(start, earliest);
   };
-  reach(inputs.needs_imu, chunk.imu(), last_imu_ns_, first_imu_ns_);
-  reach(inputs.needs_joints, chunk.joints(), last_joint_ns_, first_joint_ns_);
+  reach(inputs.needsImu(), chunk.imu(), last_imu_ns_, first_imu_ns_);
+  reach(inputs.needsJoints(), chunk.joints(), last_joint_ns_, first_joint_ns_);
   if (end == INT64_MIN || start == INT64_MIN) return absl::OkStatus();  // a stream not begun
   const std::uint64_t frames = aligner_->framesUntil(start, end);
-  const auto& windows = model_->bundle->info().windows;
-  const auto span = static_cast<std::uint64_t>(windows.span());
-  const auto step = static_cast<std::uint64_t>(std::max(1, windows.step_samples));
-  std::uint64_t cut = 0;
-  if (first_window_done_) {
-    cut = (static_cast<std::uint64_t>(frames_since_window_) + frames) / step;
-  } else {
-    const std::uint64_t to_fill = span - static_cast<std::uint64_t>(frames_.size());
-    if (frames >= to_fill) cut = 1 + (frames - to_fill) / step;
-  }
+  const std::uint64_t cut = windower_->windowsAfter(frames);
   if (cut > static_cast<std::uint64_t>(limits_.max_windows_per_chunk)) {
     return exhausted(absl::StrCat("chunk: would complete ", cut, " windows (", frames,
                                   " frames at ", aligner_->rateHz(), " Hz), over the limit of ",

@@ -4,7 +4,6 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
-#include "regolith/classifier/Channels.h"
 #include "regolith/mapping/TerrainMap.h"
 
 namespace regolith::server {
@@ -21,21 +20,21 @@ TelemetrySession::TelemetrySession(std::string map_frame, StreamLimits limits,
     : map_frame_(std::move(map_frame)), limits_(limits), footprint_(footprint) {}
 
 void TelemetrySession::adopt(std::shared_ptr<const ActiveModel> model) {
-  const bool same_layout =
+  const auto& info = model->bundle->info();
+  const bool same_windows =
       model_ && model_->inputs == model->inputs &&
-      model_->bundle->info().sample_rate_hz == model->bundle->info().sample_rate_hz &&
-      model_->bundle->info().windows.window_samples ==
-          model->bundle->info().windows.window_samples &&
-      model_->bundle->info().windows.stride == model->bundle->info().windows.stride;
-  if (!same_layout) {
+      model_->bundle->info().sample_rate_hz == info.sample_rate_hz &&
+      model_->bundle->info().windows.window_samples == info.windows.window_samples &&
+      model_->bundle->info().windows.stride == info.windows.stride &&
+      model_->bundle->info().windows.step_samples == info.windows.step_samples;
+  if (!same_windows) {
+    const ModelInputs& inputs = model->inputs;
     std::vector<int> streams;
-    if (model->inputs.needs_imu) streams.push_back(6);
-    if (model->inputs.needs_joints) streams.push_back(3 * model->inputs.wheels);
-    aligner_.emplace(streams, model->bundle->info().sample_rate_hz);
-    frames_.clear();
-    frame_times_.clear();
-    frames_since_window_ = 0;
-    first_window_done_ = false;
+    if (inputs.needsImu()) streams.push_back(telemetry::ChannelLayout::kImuChannels);
+    if (inputs.needsJoints())
+      streams.push_back(telemetry::ChannelLayout::kChannelsPerWheel * inputs.layout.wheels());
+    aligner_.emplace(streams, info.sample_rate_hz);
+    windower_.emplace(info.windows, static_cast<int>(inputs.frame_rows.size()), inputs.idle);
   }
   model_ = std::move(model);
 }
@@ -59,54 +58,48 @@ absl::StatusOr<std::vector<CutWindow>> TelemetrySession::ingest(
     first_joint_ns_ = chunk.joints(0).time_ns();
   if (chunk.imu_size() > 0) last_imu_ns_ = chunk.imu(chunk.imu_size() - 1).time_ns();
   if (chunk.joints_size() > 0) last_joint_ns_ = chunk.joints(chunk.joints_size() - 1).time_ns();
-  // Validation guarantees increasing times, so the aligner cannot refuse these samples.
-  if (inputs.needs_imu) {
+  // Validation guarantees increasing times, so the aligner cannot refuse these samples. The
+  // values go in the layout's order (telemetry::ChannelLayout).
+  if (inputs.needsImu()) {
     for (const auto& s : chunk.imu()) {
-      const float v[6] = {static_cast<float>(s.angular_velocity_x_rad_s()),
-                          static_cast<float>(s.angular_velocity_y_rad_s()),
-                          static_cast<float>(s.angular_velocity_z_rad_s()),
-                          static_cast<float>(s.linear_acceleration_x_m_s2()),
-                          static_cast<float>(s.linear_acceleration_y_m_s2()),
-                          static_cast<float>(s.linear_acceleration_z_m_s2())};
+      const float v[telemetry::ChannelLayout::kImuChannels] = {
+          static_cast<float>(s.angular_velocity_x_rad_s()),
+          static_cast<float>(s.angular_velocity_y_rad_s()),
+          static_cast<float>(s.angular_velocity_z_rad_s()),
+          static_cast<float>(s.linear_acceleration_x_m_s2()),
+          static_cast<float>(s.linear_acceleration_y_m_s2()),
+          static_cast<float>(s.linear_acceleration_z_m_s2())};
       if (auto st = aligner_->push(kImuStream, s.time_ns(), v); !st.ok()) return st;
     }
   }
-  if (inputs.needs_joints) {
-    const std::size_t stream = inputs.needs_imu ? 1 : 0;
-    std::vector<float> v(static_cast<std::size_t>(3 * inputs.wheels));
+  if (inputs.needsJoints()) {
+    const std::size_t stream = inputs.needsImu() ? 1 : 0;
+    const int wheels = inputs.layout.wheels();
+    sample_.resize(static_cast<std::size_t>(telemetry::ChannelLayout::kChannelsPerWheel) * wheels);
     for (const auto& s : chunk.joints()) {
-      for (int w = 0; w < inputs.wheels; ++w) {
-        v[3 * w] = static_cast<float>(s.wheels(w).speed_rad_s());
-        v[3 * w + 1] = static_cast<float>(s.wheels(w).acceleration_rad_s2());
-        v[3 * w + 2] = static_cast<float>(s.wheels(w).effort_nm());
+      for (int w = 0; w < wheels; ++w) {
+        float* wheel = sample_.data() + telemetry::ChannelLayout::kChannelsPerWheel * w;
+        wheel[0] = static_cast<float>(s.wheels(w).speed_rad_s());
+        wheel[1] = static_cast<float>(s.wheels(w).acceleration_rad_s2());
+        wheel[2] = static_cast<float>(s.wheels(w).effort_nm());
       }
-      if (auto st = aligner_->push(stream, s.time_ns(), v.data()); !st.ok()) return st;
+      if (auto st = aligner_->push(stream, s.time_ns(), sample_.data()); !st.ok()) return st;
     }
   }
-  std::vector<std::int64_t> times;
-  std::vector<std::vector<float>> frames;
-  aligner_->drain(times, frames);
+  frame_times_.clear();
+  frame_values_.clear();
+  aligner_->drain(frame_times_, frame_values_);
 
-  const auto& windows = model_->bundle->info().windows;
+  const std::size_t frame_size = static_cast<std::size_t>(aligner_->frameChannels());
+  selected_.resize(inputs.frame_rows.size());
   std::vector<CutWindow> cut;
-  for (std::size_t f = 0; f < frames.size(); ++f) {
-    std::vector<float> selected(inputs.frame_rows.size());
-    for (std::size_t c = 0; c < selected.size(); ++c) selected[c] = frames[f][inputs.frame_rows[c]];
-    frames_.push_back(std::move(selected));
-    frame_times_.push_back(times[f]);
-    ++frames_since_window_;
-    if (static_cast<Eigen::Index>(frames_.size()) > windows.span()) {
-      frames_.pop_front();
-      frame_times_.pop_front();
-    }
-    const bool full = static_cast<Eigen::Index>(frames_.size()) == windows.span();
-    if (full && (!first_window_done_ || frames_since_window_ >= windows.step_samples)) {
-      auto window = cutWindow();
-      if (!window.ok()) return window.status();
-      cut.push_back(std::move(*window));
-      first_window_done_ = true;
-      frames_since_window_ = 0;
-    }
+  for (std::size_t f = 0; f < frame_times_.size(); ++f) {
+    const float* frame = frame_values_.data() + f * frame_size;
+    for (std::size_t c = 0; c < selected_.size(); ++c) selected_[c] = frame[inputs.frame_rows[c]];
+    if (!windower_->push(frame_times_[f], selected_.data())) continue;
+    auto window = cutWindow();
+    if (!window.ok()) return window.status();
+    cut.push_back(std::move(*window));
   }
   return cut;
 }
@@ -114,16 +107,13 @@ absl::StatusOr<std::vector<CutWindow>> TelemetrySession::ingest(
 absl::StatusOr<CutWindow> TelemetrySession::cutWindow() {
   const auto& info = model_->bundle->info();
   const int C = static_cast<int>(model_->inputs.frame_rows.size());
-  const int W = info.windows.window_samples;
-  const int stride = info.windows.stride;
   CutWindow out;
-  auto& raw = out.window.raw;
-  raw.resize(static_cast<std::size_t>(C) * W);
-  for (int t = 0; t < W; ++t) {
-    for (int c = 0; c < C; ++c)
-      raw[static_cast<std::size_t>(c) * W + t] = frames_[static_cast<std::size_t>(t) * stride][c];
+  out.idle = windower_->windowIdle();
+  if (!out.idle) {
+    out.window.raw.resize(static_cast<std::size_t>(C) * info.windows.window_samples);
+    windower_->copyWindow(out.window.raw.data());
   }
-  const std::int64_t t0 = frame_times_.front(), t1 = frame_times_.back();
+  const std::int64_t t0 = windower_->windowStartNs(), t1 = windower_->windowEndNs();
   out.window.model = model_;
   out.window.rover_id = rover_id_;
   out.window.observation.end_time_ns = t1;
@@ -176,6 +166,11 @@ void completeEstimate(const ClassifiedWindow& result, v1::TerrainEstimate& e) {
   e.set_fused_cells(static_cast<std::uint32_t>(result.fused_cells));
   e.set_novel(result.novel);
   e.set_novelty_score(result.novelty_score);
+}
+
+void completeIdleEstimate(const ActiveModel& model, v1::TerrainEstimate& e) {
+  e.set_idle(true);
+  e.set_model_id(model.bundle->info().model_id);
 }
 
 }  // namespace regolith::server

@@ -39,12 +39,18 @@ void TelemetryStream::OnReadDone(bool ok) {
   deps_.metrics->samplesIngested(
       static_cast<std::uint64_t>(std::max(chunk_.imu_size(), chunk_.joints_size())));
   for (auto& c : *cut) {
+    if (c.idle) {  // nothing to classify: answered in order with the windows around it
+      completeIdleEstimate(*c.window.model, c.estimate);
+      pending_.push_back({std::move(c.estimate), true, c.window.ready_at});
+      continue;
+    }
     pending_.push_back({std::move(c.estimate), false, c.window.ready_at});
     Pending* slot = &pending_.back();
     ++in_flight_;
     deps_.batcher->enqueue(std::move(c.window),
                            [this, slot](auto result) { onClassified(slot, std::move(result)); });
   }
+  pumpWrites();  // idle estimates at the head of the queue are ready now
   maybeRead();
 }
 

@@ -518,7 +518,12 @@ void modelToProto(const std::string& name, const classifier::BundleInfo& info,
   m->set_subsample_stride(static_cast<std::uint32_t>(info.windows.stride));
   m->set_mc_samples(static_cast<std::uint32_t>(info.spec.mc_samples));
   if (auto inputs = ModelInputs::fromBundle(info); inputs.ok())
-    m->set_wheel_count(static_cast<std::uint32_t>(inputs->wheels));
+    m->set_wheel_count(static_cast<std::uint32_t>(inputs->layout.wheels()));
+  for (const auto& c : info.idle.speed_channels) m->add_idle_speed_channels(c);
+  if (!info.idle.speed_channels.empty()) {
+    m->set_idle_threshold(info.idle.threshold);
+    m->set_idle_min_seconds(info.idle.min_seconds);
+  }
   for (const auto& [k, v] : info.metrics) (*m->mutable_metrics())[k] = v;
   if (info.novelty) {
     m->set_has_novelty_threshold(true);

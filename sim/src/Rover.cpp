@@ -4,7 +4,7 @@
 #include <cmath>
 #include <random>
 
-#include "regolith/classifier/Channels.h"
+#include "regolith/telemetry/ChannelLayout.h"
 
 namespace regolith::sim {
 namespace {
@@ -60,12 +60,11 @@ std::vector<Position> randomWaypoints(const Site& site, int count, double margin
   return out;
 }
 
-classifier::Recording simulateTraverse(const Site& site, const std::vector<Position>& waypoints,
+telemetry::Recording simulateTraverse(const Site& site, const std::vector<Position>& waypoints,
                                        const RoverOptions& o, std::int64_t start_time_ns) {
-  classifier::Recording rec;
+  telemetry::Recording rec;
   rec.name = "traverse";
-  rec.columns = classifier::imuChannels();
-  for (auto& c : classifier::jointChannels(o.wheels)) rec.columns.push_back(c);
+  rec.columns = telemetry::ChannelLayout(true, o.wheels).names();
   for (auto& c : poseColumns()) rec.columns.push_back(c);
   if (waypoints.size() < 2) return rec;
 

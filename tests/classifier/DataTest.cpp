@@ -1,22 +1,17 @@
 #include <gtest/gtest.h>
-#include <unistd.h>
 
-#include <filesystem>
-#include <fstream>
 #include <map>
 #include <set>
 
-#include "regolith/classifier/LabelledCsv.h"
 #include "regolith/classifier/Normalizer.h"
 #include "regolith/classifier/Split.h"
-#include "regolith/classifier/StreamAligner.h"
 #include "regolith/classifier/Windowing.h"
 
 namespace regolith::classifier {
 namespace {
 
-Recording ramp(int samples, int channels, std::vector<std::int32_t> labels) {
-  Recording r;
+telemetry::Recording ramp(int samples, int channels, std::vector<std::int32_t> labels) {
+  telemetry::Recording r;
   r.name = "ramp";
   for (int c = 0; c < channels; ++c) r.columns.push_back("c" + std::to_string(c));
   r.values.resize(channels, samples);
@@ -45,7 +40,7 @@ TEST(Windowing, SlidesWithStepAndDropsMixedWindows) {
 
 TEST(Windowing, GatherCopiesChannelMajorWindows) {
   const auto rec = ramp(50, 3, std::vector<std::int32_t>(50, 0));
-  const auto batch = gatherWindows({rec}, {{0, 5, 0}}, {2, 0}, WindowSpec{4, 1});
+  const auto batch = gatherWindows({rec}, {{0, 5, 0}}, {2, 0}, telemetry::WindowSpec{4, 1});
   ASSERT_EQ(batch.count, 1);
   ASSERT_EQ(batch.channels, 2);
   // Channel 0 of the batch is column 2 (200 + t), channel 1 is column 0 (t).
@@ -69,7 +64,7 @@ TEST(Normalizer, FitsMeanAndStdPerChannel) {
 }
 
 TEST(Split, NoSampleInTwoParts) {
-  std::vector<Recording> recs;
+  std::vector<telemetry::Recording> recs;
   for (int r = 0; r < 4; ++r) {
     std::vector<std::int32_t> labels(3000, r % 2);
     recs.push_back(ramp(3000, 1, labels));
@@ -101,154 +96,14 @@ TEST(Split, NoSampleInTwoParts) {
   EXPECT_EQ(test_labels.size(), 2u);
 }
 
-TEST(StreamAligner, InterpolatesOntoCommonClock) {
-  StreamAligner a({1, 1}, 100);  // 10 ms period
-  std::vector<Timestamp> t;
-  std::vector<std::vector<float>> f;
-  for (int i = 0; i <= 10; ++i) {
-    const float v = static_cast<float>(i);
-    ASSERT_TRUE(a.push(0, i * 10'000'000LL, &v).ok());
-  }
-  // Stream 1 at 20 ms spacing, values 2x time in 10 ms units.
-  for (int i = 0; i <= 5; ++i) {
-    const float v = static_cast<float>(4 * i);
-    ASSERT_TRUE(a.push(1, i * 20'000'000LL, &v).ok());
-  }
-  a.drain(t, f);
-  ASSERT_EQ(t.size(), 11u);
-  EXPECT_EQ(t[3], 30'000'000LL);
-  EXPECT_FLOAT_EQ(f[3][0], 3);
-  EXPECT_FLOAT_EQ(f[3][1], 6);  // halfway between 4 (20 ms) and 8 (40 ms)
-}
-
-TEST(StreamAligner, RejectsTimeGoingBackwards) {
-  StreamAligner a({1}, 100);
-  const float v = 0;
-  ASSERT_TRUE(a.push(0, 100, &v).ok());
-  const auto s = a.push(0, 50, &v);
-  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
-}
-
-TEST(StreamAligner, StopsTheClockInsteadOfOverflowing) {
-  StreamAligner a({1}, 100);  // 10 ms period
-  const float v = 1;
-  const Timestamp near_end = INT64_MAX - 25'000'000LL;  // room for two more periods, not three
-  ASSERT_TRUE(a.push(0, near_end, &v).ok());
-  ASSERT_TRUE(a.push(0, INT64_MAX, &v).ok());
-  EXPECT_EQ(a.framesUntil(near_end, INT64_MAX), 3u);
-  std::vector<Timestamp> t;
-  std::vector<std::vector<float>> f;
-  a.drain(t, f);  // would loop for ever if t + period wrapped round
-  ASSERT_EQ(t.size(), 3u);
-  EXPECT_EQ(t.back(), near_end + 20'000'000LL);
-  EXPECT_EQ(a.framesUntil(near_end, INT64_MAX), 0u);
-  a.drain(t, f);
-  EXPECT_EQ(t.size(), 3u);
-}
-
-TEST(StreamAligner, FramesUntilBoundsWhatDrainEmits) {
-  StreamAligner a({1, 1}, 50);  // 20 ms period
-  EXPECT_EQ(a.framesUntil(0, -1), 0u);
-  EXPECT_EQ(a.framesUntil(INT64_MIN, INT64_MAX), UINT64_MAX / 20'000'000 + 1);
-  const float v = 0;
-  for (int i = 0; i <= 50; ++i) {
-    ASSERT_TRUE(a.push(0, i * 10'000'000LL, &v).ok());
-    ASSERT_TRUE(a.push(1, i * 10'000'000LL + 5, &v).ok());
-  }
-  const auto predicted = a.framesUntil(5, 500'000'000LL);
-  std::vector<Timestamp> t;
-  std::vector<std::vector<float>> f;
-  a.drain(t, f);
-  EXPECT_EQ(t.size(), predicted);
-}
-
-TEST(WindowSpec, SecondsBecomeSamplesAtTheDatasetsRate) {
-  WindowSpec base;
-  base.stride = 2;
-  auto w = windowsFromSeconds(base, 4.0, 1.0, 6.5);  // a 6.5 Hz robot
-  ASSERT_TRUE(w.ok()) << w.status();
-  EXPECT_EQ(w->window_samples, 13);  // round(4 s x 6.5 Hz / 2)
-  EXPECT_EQ(w->step_samples, 7);     // round(6.5)
-  EXPECT_EQ(w->stride, 2);
-  w = windowsFromSeconds(WindowSpec{}, 4.0, 0, 100);  // the step stays as it was
-  ASSERT_TRUE(w.ok());
-  EXPECT_EQ(w->window_samples, 400);
-  EXPECT_EQ(w->step_samples, WindowSpec{}.step_samples);
-  const auto tiny = windowsFromSeconds(WindowSpec{}, 0.1, 0, 6.5);
-  EXPECT_EQ(tiny.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_NE(tiny.status().message().find("--window-s"), std::string::npos);
-  EXPECT_EQ(windowsFromSeconds(WindowSpec{}, 0, 0.01, 6.5).status().code(),
-            absl::StatusCode::kInvalidArgument);
-}
-
-class CsvTest : public ::testing::Test {
- protected:
-  std::string write(const std::string& text) {
-    // CTest runs every test in its own process, in parallel: the pid keeps files apart.
-    const auto p =
-        std::filesystem::temp_directory_path() /
-        ("regolith_csv_" + std::to_string(::getpid()) + "_" + std::to_string(counter_++) + ".csv");
-    std::ofstream(p) << text;
-    files_.push_back(p);
-    return p.string();
-  }
-  void TearDown() override {
-    for (const auto& f : files_) std::filesystem::remove(f);
-  }
-  std::vector<std::filesystem::path> files_;
-  int counter_ = 0;
-};
-
-TEST_F(CsvTest, RoundTripsARecording) {
-  auto rec = ramp(5, 2, {0, 0, 1, 1, 1});
-  const auto path = write("");
-  ASSERT_TRUE(writeLabelledCsv(path, rec, {"rock", "sand"}).ok());
-  auto back = readLabelledCsv(path, {"rock", "sand"});
-  ASSERT_TRUE(back.ok()) << back.status();
-  EXPECT_EQ(back->time_ns, rec.time_ns);
-  EXPECT_EQ(back->labels, rec.labels);
-  EXPECT_EQ(back->columns, rec.columns);
-  EXPECT_TRUE(back->values.isApprox(rec.values));
-}
-
-TEST_F(CsvTest, ErrorsNameFileRowAndColumn) {
-  const auto nan = write("time_ns,a,label\n0,1.0,rock\n10,nan,rock\n");
-  auto r = readLabelledCsv(nan, {"rock"});
-  ASSERT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_NE(r.status().message().find(nan + ":3"), std::string::npos) << r.status();
-  EXPECT_NE(r.status().message().find("'a'"), std::string::npos);
-
-  const auto backwards = write("time_ns,a\n10,1\n5,2\n");
-  r = readLabelledCsv(backwards, {});
-  ASSERT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_NE(r.status().message().find(":3: column 'time_ns': decreasing time 5"), std::string::npos)
-      << r.status();
-
-  const auto duplicated = write("time_ns,a\n10,1\n10,2\n");
-  r = readLabelledCsv(duplicated, {});
-  EXPECT_NE(r.status().message().find("duplicated time 10"), std::string::npos) << r.status();
-
-  const auto short_row = write("time_ns,a,b\n10,1,2\n20,1\n");
-  r = readLabelledCsv(short_row, {});
-  EXPECT_NE(r.status().message().find(":3: expected 3 fields, got 2"), std::string::npos)
-      << r.status();
-
-  const auto unknown = write("time_ns,a,label\n0,1,gravel\n");
-  r = readLabelledCsv(unknown, {"rock", "sand"});
-  EXPECT_NE(r.status().message().find("unknown class 'gravel'"), std::string::npos);
-
-  EXPECT_EQ(readLabelledCsv(write(""), {}).status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_EQ(readLabelledCsv("/no/such/file.csv", {}).status().code(), absl::StatusCode::kNotFound);
-}
-
 }  // namespace
 }  // namespace regolith::classifier
 
 namespace regolith::classifier {
 namespace {
 
-Recording labelled(const std::string& source, int samples, std::int32_t label) {
-  Recording r;
+telemetry::Recording labelled(const std::string& source, int samples, std::int32_t label) {
+  telemetry::Recording r;
   r.name = r.source = source;
   r.columns = {"c0"};
   r.values.resize(1, samples);
@@ -261,7 +116,7 @@ Recording labelled(const std::string& source, int samples, std::int32_t label) {
 }
 
 TEST(Windowing, SubsamplingTakesEveryStrideThSampleOverTheSpan) {
-  const WindowSpec spec{4, 10, 8};  // 4 inputs, every 8th sample: spans 25 samples
+  const telemetry::WindowSpec spec{4, 10, 8};  // 4 inputs, every 8th sample: spans 25 samples
   EXPECT_EQ(spec.span(), 25);
   const auto rec = labelled("r", 60, 0);
   const auto w = slidingWindows(rec, 0, spec, 0, rec.sampleCount());
@@ -273,7 +128,7 @@ TEST(Windowing, SubsamplingTakesEveryStrideThSampleOverTheSpan) {
 }
 
 TEST(Split, ByRecordingHoldsOutWholeLogs) {
-  std::vector<Recording> recs;
+  std::vector<telemetry::Recording> recs;
   for (int r = 0; r < 10; ++r) recs.push_back(labelled("log" + std::to_string(r), 2000, r % 2));
   // Two segments of one log (as idle trimming makes) must land in the same part.
   recs.push_back(labelled("log0", 1000, 0));
@@ -293,7 +148,7 @@ TEST(Split, ByRecordingHoldsOutWholeLogs) {
 }
 
 TEST(Split, KFoldsPartitionTheBlocks) {
-  std::vector<Recording> recs;
+  std::vector<telemetry::Recording> recs;
   for (int r = 0; r < 4; ++r) recs.push_back(labelled("log" + std::to_string(r), 5000, r % 2));
   std::set<std::pair<std::size_t, Eigen::Index>> tested;
   std::size_t total_test = 0;

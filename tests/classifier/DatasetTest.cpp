@@ -72,14 +72,14 @@ TEST(VulpiDataset, LoadsWithTheShippedSpec) {
 }
 
 TEST(Resample, LinearInterpolatesAndHoldKeepsTheLastSample) {
-  const std::vector<Timestamp> t = {0, 100, 300};
-  ChannelMatrix v(1, 3);
+  const std::vector<telemetry::Timestamp> t = {0, 100, 300};
+  telemetry::ChannelMatrix v(1, 3);
   v << 0, 10, 30;
-  std::vector<Timestamp> grid;
+  std::vector<telemetry::Timestamp> grid;
   // 1e7 Hz: a 100 ns period.
   const auto lin = resample(t, v, 0, 300, 1e7, ResampleMode::kLinear, &grid);
   ASSERT_EQ(lin.cols(), 4);
-  EXPECT_EQ(grid, (std::vector<Timestamp>{0, 100, 200, 300}));
+  EXPECT_EQ(grid, (std::vector<telemetry::Timestamp>{0, 100, 200, 300}));
   EXPECT_FLOAT_EQ(lin(0, 2), 20);
   const auto hold = resample(t, v, 0, 300, 1e7, ResampleMode::kHold);
   EXPECT_FLOAT_EQ(hold(0, 2), 10);
@@ -122,7 +122,7 @@ TEST(Dataset, AClassLeftOutOfTheSpecStaysUnlabelled) {
   spec.streams = {{"s", "", "time_ns", "ms", {"a"}, ResampleMode::kLinear, true}};
   auto data = loadDataset(spec);
   ASSERT_TRUE(data.ok()) << data.status();
-  EXPECT_EQ(data->recordings[0].labels, (std::vector<std::int32_t>{0, kUnlabelled, 1}));
+  EXPECT_EQ(data->recordings[0].labels, (std::vector<std::int32_t>{0, telemetry::kUnlabelled, 1}));
 }
 
 TEST(Dataset, IncompleteRecordingIsSkippedByName) {

@@ -26,7 +26,7 @@ namespace fs = std::filesystem;
 struct Fixture {
   fs::path dir;
   std::string model;
-  classifier::Recording mission;
+  telemetry::Recording mission;
 };
 
 Fixture& fixture() {
@@ -81,7 +81,7 @@ TEST(CrashSafety, SigkillAtRandomMomentsLosesNoAcknowledgedEstimate) {
         clients::RegolithClient c((*server)->address(), /*own_connection=*/true);
         if (!c.waitReady(10).ok()) return;
         // Each round a rover drives the mission later in time, so every window is new.
-        classifier::Recording log = f.mission;
+        telemetry::Recording log = f.mission;
         for (auto& t : log.time_ns) t += static_cast<std::int64_t>(round) * 1'000'000'000'000;
         const std::string id = "rover-" + std::to_string(r);
         auto chunks = *clients::chunksFromRecording(log, id, 4, 50);
@@ -137,7 +137,7 @@ TEST(CrashSafety, AFullStoreRefusesNewEstimatesAndKeepsTheOldOnes) {
   clients::RegolithClient c((*server)->address());
   ASSERT_TRUE(c.waitReady(10).ok());
   int acknowledged = 0;
-  classifier::Recording log = f.mission;
+  telemetry::Recording log = f.mission;
   std::vector<v1::TelemetryChunk> chunks;
   // Three seconds between missions: the drive back to the start (~52 m) stays under the
   // server's pose-speed limit, and the pause under its 5-s outage limit.

@@ -44,7 +44,7 @@ absl::Status trainSmallModel(const std::filesystem::path& dir, const std::string
   return clients::train(train, quiet).status();
 }
 
-classifier::Recording missionLog() {
+telemetry::Recording missionLog() {
   const auto site = sim::Site::generate(siteOptions({}, 1).site);
   return sim::simulateTraverse(*site, {{-20, -20}, {20, -15}, {15, 20}}, sim::RoverOptions{});
 }

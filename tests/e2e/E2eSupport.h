@@ -6,7 +6,7 @@
 #include <string>
 
 #include "absl/status/statusor.h"
-#include "regolith/classifier/Recording.h"
+#include "regolith/telemetry/Recording.h"
 
 namespace regolith::e2e {
 
@@ -19,6 +19,6 @@ absl::Status trainSmallModel(const std::filesystem::path& dir, const std::string
                              int traverses = 2, int epochs = 1);
 
 // The mission: (-20, -20) -> (20, -15) -> (15, 20) on the same simulated site.
-classifier::Recording missionLog();
+telemetry::Recording missionLog();
 
 }  // namespace regolith::e2e

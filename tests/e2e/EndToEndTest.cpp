@@ -2,13 +2,13 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <thread>
 
 #include "E2eSupport.h"
-#include "regolith/classifier/LabelledCsv.h"
 #include "regolith/classifier/ModelBundle.h"
 #include "regolith/clients/OfflineTools.h"
 #include "regolith/clients/RegolithClient.h"
@@ -17,6 +17,8 @@
 #include "regolith/mapping/MapStore.h"
 #include "regolith/planner/RoutePlanner.h"
 #include "regolith/sim/Rover.h"
+#include "regolith/telemetry/LabelledCsv.h"
+#include "regolith/telemetry/Windowing.h"
 
 namespace regolith {
 namespace {
@@ -28,7 +30,7 @@ class EndToEnd : public ::testing::Test {
     dir_ = new fs::path(e2e::freshDir("e2e"));
     const std::string model = (*dir_ / "model").string();
     ASSERT_TRUE(e2e::trainSmallModel(*dir_, model, /*traverses=*/3, /*epochs=*/2).ok());
-    mission_ = new classifier::Recording(e2e::missionLog());
+    mission_ = new telemetry::Recording(e2e::missionLog());
     auto server = clients::ServerProcess::start(
         REGOLITH_SERVER_BINARY,
         {"--model", model, "--map-origin", "-30,-30", "--map-size", "60,60", "--resolution", "0.5"},
@@ -56,7 +58,7 @@ class EndToEnd : public ::testing::Test {
 
   std::vector<v1::TelemetryChunk> missionChunks(const std::string& rover,
                                                 Eigen::Index samples = -1) {
-    classifier::Recording r = *mission_;
+    telemetry::Recording r = *mission_;
     if (samples > 0 && samples < r.sampleCount()) {
       r.time_ns.resize(static_cast<std::size_t>(samples));
       r.labels.resize(static_cast<std::size_t>(samples));
@@ -66,13 +68,13 @@ class EndToEnd : public ::testing::Test {
   }
 
   static fs::path* dir_;
-  static classifier::Recording* mission_;
+  static telemetry::Recording* mission_;
   static clients::ServerProcess* server_;
   std::unique_ptr<clients::RegolithClient> client_;
 };
 
 fs::path* EndToEnd::dir_ = nullptr;
-classifier::Recording* EndToEnd::mission_ = nullptr;
+telemetry::Recording* EndToEnd::mission_ = nullptr;
 clients::ServerProcess* EndToEnd::server_ = nullptr;
 
 TEST_F(EndToEnd, StreamsEstimatesUpdatesTheMapAndPlansARoute) {
@@ -83,27 +85,57 @@ TEST_F(EndToEnd, StreamsEstimatesUpdatesTheMapAndPlansARoute) {
 
   auto estimates = client_->stream(missionChunks("rover-a"));
   ASSERT_TRUE(estimates.ok()) << estimates.status();
-  // (N - 400) / 100 + 1 windows of 400 samples, step 100.
-  const auto expected = static_cast<std::size_t>((mission_->sampleCount() - 400) / 100 + 1);
-  ASSERT_EQ(estimates->size(), expected);
+  // The windows training's rule cuts from the same log: 400 samples every 100, restarting
+  // after each stop, with the windows reaching into a stop flagged idle.
+  const auto& model = info_before->model();
+  ASSERT_GT(model.idle_speed_channels_size(), 0) << "simulator models carry the standstill rule";
+  telemetry::IdleRule idle;
+  for (const auto& c : model.idle_speed_channels()) {
+    const auto it = std::find(model.input_channels().begin(), model.input_channels().end(), c);
+    idle.speed_rows.push_back(static_cast<int>(it - model.input_channels().begin()));
+  }
+  idle.threshold = model.idle_threshold();
+  idle.min_frames = telemetry::IdleRule::framesFor(model.idle_min_seconds(), 100);
+  telemetry::StreamWindower windower({400, 100, 1}, model.input_channels_size(), idle);
+  const auto rows = mission_->columnIndices(
+      std::vector<std::string>(model.input_channels().begin(), model.input_channels().end()));
+  ASSERT_TRUE(rows.ok());
+  std::vector<std::pair<std::int64_t, bool>> expected;  // window end, idle
+  std::vector<float> frame(rows->size());
+  for (Eigen::Index i = 0; i < mission_->sampleCount(); ++i) {
+    for (std::size_t c = 0; c < rows->size(); ++c) frame[c] = mission_->values((*rows)[c], i);
+    if (windower.push(mission_->time_ns[i], frame.data()))
+      expected.emplace_back(windower.windowEndNs(), windower.windowIdle());
+  }
+  ASSERT_EQ(estimates->size(), expected.size());
   // The bundle carries a novelty model from training (density and entropy); each estimate is
   // scored and flagged by it.
   ASSERT_TRUE(info_before->model().has_novelty_threshold());
   EXPECT_TRUE(info_before->model().novelty_uses_density());
-  std::size_t novel = 0, scored = 0;
+  std::size_t novel = 0, scored = 0, idle_windows = 0;
   for (std::size_t i = 0; i < estimates->size(); ++i) {
     const auto& e = (*estimates)[i];
+    EXPECT_EQ(e.window_index(), i);
+    EXPECT_EQ(e.rover_id(), "rover-a");
+    EXPECT_EQ(static_cast<std::int64_t>(e.span().end_ns()), expected[i].first) << i;
+    EXPECT_NEAR(static_cast<double>(e.span().end_ns() - e.span().start_ns()), 399 * 1e7, 1e3);
+    EXPECT_EQ(e.idle(), expected[i].second) << i;
+    if (e.idle()) {  // standing still: not classified, nothing fused
+      ++idle_windows;
+      EXPECT_EQ(e.class_probabilities_size(), 0);
+      EXPECT_EQ(e.fused_cells(), 0u);
+      EXPECT_EQ(e.mc_samples(), 0u);
+      continue;
+    }
     EXPECT_EQ(e.novel(), e.novelty_score() > 1) << i;
     scored += e.novelty_score() > 0;
     novel += e.novel();
-    EXPECT_EQ(e.window_index(), i);
-    EXPECT_EQ(e.rover_id(), "rover-a");
     ASSERT_EQ(e.class_probabilities_size(), 2);
     EXPECT_NEAR(e.class_probabilities(0) + e.class_probabilities(1), 1.0, 1e-5);
     EXPECT_GE(e.mutual_information_nats(), 0);
     EXPECT_EQ(e.mc_samples(), 10u);
-    EXPECT_NEAR(static_cast<double>(e.span().end_ns() - e.span().start_ns()), 399 * 1e7, 1e3);
   }
+  EXPECT_GT(idle_windows, 0u) << "the mission stops at waypoints";
   EXPECT_GT((*estimates)[estimates->size() / 2].fused_cells(), 0u);
   EXPECT_LT(novel, estimates->size()) << "the mission drives known terrain";
   EXPECT_GT(scored, estimates->size() / 2);
@@ -266,8 +298,9 @@ TEST_F(EndToEnd, AcknowledgedEstimatesSurviveSigkill) {
 }
 
 // Novel terrain end to end: a model whose novelty threshold every window exceeds (an
-// entropy-only threshold of 0, as older bundles store it) flags every estimate; the map's novelty layer is 1 wherever it fused; the planner prices that ground as
-// never observed (the default) or from its evidence when told to trust it.
+// entropy-only threshold of 0, as older bundles store it) flags every estimate; the map's novelty
+// layer is 1 wherever it fused; the planner prices that ground as never observed (the default) or
+// from its evidence when told to trust it.
 TEST_F(EndToEnd, NovelEstimatesReachTheMapsNoveltyLayerAndThePlanner) {
   const fs::path model = *dir_ / "model-all-novel";
   fs::create_directories(model);
@@ -298,7 +331,9 @@ TEST_F(EndToEnd, NovelEstimatesReachTheMapsNoveltyLayerAndThePlanner) {
   auto estimates = c.stream(missionChunks("rover-novel", 6000));
   ASSERT_TRUE(estimates.ok()) << estimates.status();
   ASSERT_GT(estimates->size(), 40u);
-  for (const auto& e : *estimates) EXPECT_TRUE(e.novel()) << e.window_index();
+  for (const auto& e : *estimates) {
+    if (!e.idle()) EXPECT_TRUE(e.novel()) << e.window_index();
+  }
 
   v1::GetMapRequest request;
   request.add_layers(v1::MAP_LAYER_NOVELTY);

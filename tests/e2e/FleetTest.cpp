@@ -33,7 +33,7 @@ class Fleet : public ::testing::Test {
     b->mutableInfo().model_id = "model-b";
     ASSERT_TRUE(b->save((*dir_ / "models" / "cnn-b").string()).ok());
 
-    mission_ = new classifier::Recording(e2e::missionLog());
+    mission_ = new telemetry::Recording(e2e::missionLog());
     auto server = clients::ServerProcess::start(
         REGOLITH_SERVER_BINARY, serverArgs(/*with_data_dir=*/true), (*dir_ / "server").string());
     ASSERT_TRUE(server.ok()) << server.status();
@@ -69,7 +69,7 @@ class Fleet : public ::testing::Test {
 
   // The mission `repeats` times over, each copy later in time, as one long traverse.
   static std::vector<v1::TelemetryChunk> chunks(const std::string& rover, int repeats = 1) {
-    classifier::Recording r = *mission_;
+    telemetry::Recording r = *mission_;
     const auto n = mission_->sampleCount();
     const std::int64_t span = mission_->time_ns.back() - mission_->time_ns.front() + 10'000'000;
     r.values.resize(mission_->values.rows(), n * repeats);
@@ -84,13 +84,13 @@ class Fleet : public ::testing::Test {
   }
 
   static fs::path* dir_;
-  static classifier::Recording* mission_;
+  static telemetry::Recording* mission_;
   static clients::ServerProcess* server_;
   std::unique_ptr<clients::RegolithClient> client_;
 };
 
 fs::path* Fleet::dir_ = nullptr;
-classifier::Recording* Fleet::mission_ = nullptr;
+telemetry::Recording* Fleet::mission_ = nullptr;
 clients::ServerProcess* Fleet::server_ = nullptr;
 
 TEST_F(Fleet, ConcurrentStreamsGetTheirOwnOrderedEstimatesInSharedBatches) {
@@ -121,9 +121,10 @@ TEST_F(Fleet, ConcurrentStreamsGetTheirOwnOrderedEstimatesInSharedBatches) {
       EXPECT_EQ(e.window_index(), w);
       // The same telemetry cuts the same windows, whichever streams share a batch.
       EXPECT_EQ(e.span().end_ns(), (*reference)[w].span().end_ns());
+      EXPECT_EQ(e.idle(), (*reference)[w].idle());
       float sum = 0;
       for (float p : e.class_probabilities()) sum += p;
-      EXPECT_NEAR(sum, 1.0f, 1e-4f);
+      EXPECT_NEAR(sum, e.idle() ? 0.0f : 1.0f, 1e-4f);
     }
   }
   auto after = client_->metrics();

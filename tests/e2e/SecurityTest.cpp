@@ -11,7 +11,7 @@
 #include "E2eSupport.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "regolith/classifier/ModelBundle.h"
-#include "regolith/classifier/Recording.h"
+#include "regolith/telemetry/Recording.h"
 #include "regolith/clients/OfflineTools.h"
 #include "regolith/clients/RegolithClient.h"
 #include "regolith/clients/ServerProcess.h"
@@ -51,7 +51,7 @@ class Security : public ::testing::Test {
         (*dir_ / "server").string());
     ASSERT_TRUE(s.ok()) << s.status();
     server_ = s->release();
-    mission_ = new classifier::Recording(e2e::missionLog());
+    mission_ = new telemetry::Recording(e2e::missionLog());
   }
 
   static void TearDownTestSuite() {
@@ -138,12 +138,12 @@ class Security : public ::testing::Test {
 
   static fs::path* dir_;
   static clients::ServerProcess* server_;
-  static classifier::Recording* mission_;
+  static telemetry::Recording* mission_;
 };
 
 fs::path* Security::dir_ = nullptr;
 clients::ServerProcess* Security::server_ = nullptr;
-classifier::Recording* Security::mission_ = nullptr;
+telemetry::Recording* Security::mission_ = nullptr;
 
 // How much a server's resident memory may grow over the hostile streams [kB]. AddressSanitizer
 // keeps freed memory in quarantine (256 MB by default), so its builds get that much more.

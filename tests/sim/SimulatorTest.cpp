@@ -2,7 +2,7 @@
 
 #include <filesystem>
 
-#include "regolith/classifier/Channels.h"
+#include "regolith/telemetry/ChannelLayout.h"
 #include "regolith/mapping/Export.h"
 #include "regolith/sim/Rover.h"
 
@@ -35,7 +35,7 @@ TEST(Rover, WritesEighteenChannelsAtTheRateWithLabelsFromTheSite) {
   const auto rec = simulateTraverse(*site, {{-20, -20}, {20, -20}, {20, 20}}, ro);
   ASSERT_GT(rec.sampleCount(), 100 * 60);  // 80 m at <= 0.5 m/s takes well over a minute
   EXPECT_EQ(rec.columns.size(), 6u + 12u + 4u);
-  EXPECT_TRUE(rec.columnIndices(classifier::jointChannels(4)).ok());
+  EXPECT_TRUE(rec.columnIndices(telemetry::ChannelLayout::wheelNames(4)).ok());
   EXPECT_EQ(rec.time_ns[1] - rec.time_ns[0], 10'000'000);
   EXPECT_TRUE(rec.values.allFinite());
   const auto x = *rec.columnIndex("x_m"), y = *rec.columnIndex("y_m");

@@ -16,7 +16,7 @@ struct DatasetOptions {
   std::vector<std::string> class_names;
   std::vector<std::string> input_channels;
   double rate_hz = 100.0;
-  WindowSpec windows;
+  telemetry::WindowSpec windows;
   SplitOptions split;
   // Normalise with these statistics (a trained bundle's) instead of fitting them on `train`.
   std::optional<Normalizer> fixed_normalizer;
@@ -34,7 +34,7 @@ struct PreparedData {
 absl::StatusOr<DatasetSpec> resolveDatasetSpec(const std::string& data,
                                                const std::string& root_override = "");
 
-absl::StatusOr<PreparedData> prepareDataset(const std::vector<Recording>& recordings,
+absl::StatusOr<PreparedData> prepareDataset(const std::vector<telemetry::Recording>& recordings,
                                             const DatasetOptions& options);
 
 }  // namespace regolith::classifier

@@ -33,7 +33,7 @@ struct DatasetReport {
 };
 
 struct LoadedDataset {
-  std::vector<Recording> recordings;  // one per kept segment; `source` groups segments of one log
+  std::vector<telemetry::Recording> recordings;  // one per kept segment; `source` groups segments of one log
   std::vector<std::string> class_names;
   DatasetReport report;
 };
@@ -42,8 +42,8 @@ absl::StatusOr<LoadedDataset> loadDataset(const DatasetSpec& spec);
 
 // Resamples samples (time, values [channels, n]) onto t0 + k / rate_hz for t0 + k / rate_hz in
 // [t0, t1]; exposed for tests and benchmarks.
-ChannelMatrix resample(const std::vector<Timestamp>& time_ns, const ChannelMatrix& values,
-                       Timestamp t0, Timestamp t1, double rate_hz, ResampleMode mode,
-                       std::vector<Timestamp>* grid_ns = nullptr);
+telemetry::ChannelMatrix resample(const std::vector<telemetry::Timestamp>& time_ns, const telemetry::ChannelMatrix& values,
+                       telemetry::Timestamp t0, telemetry::Timestamp t1, double rate_hz, ResampleMode mode,
+                       std::vector<telemetry::Timestamp>* grid_ns = nullptr);
 
 }  // namespace regolith::classifier

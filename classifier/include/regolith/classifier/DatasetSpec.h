@@ -22,7 +22,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
-#include "regolith/classifier/Recording.h"
+#include "regolith/telemetry/Recording.h"
 
 namespace regolith::classifier {
 

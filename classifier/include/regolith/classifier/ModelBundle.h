@@ -13,6 +13,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "regolith/classifier/DatasetSpec.h"
 #include "regolith/classifier/Normalizer.h"
 #include "regolith/classifier/Novelty.h"
 #include "regolith/classifier/TerrainClassifier.h"
@@ -32,13 +33,21 @@ struct BundleInfo {
   std::vector<std::string> class_names;
   std::vector<std::string> input_channels;  // column names, in network channel order
   double sample_rate_hz = 100.0;
-  WindowSpec windows;
+  telemetry::WindowSpec windows;
   Normalizer normalizer;
   std::map<std::string, double> metrics;
   // How windows are scored for novel terrain; none in bundles trained before it existed,
   // whose estimates are never flagged. Bundles that stored only an entropy threshold
   // (`novelty_threshold_nats`) read as NoveltyModel::entropyOnly.
   std::optional<NoveltyModel> novelty;
+  // The training data's standstill rule (the dataset spec's `idle`), kept when its speed
+  // channels are all model inputs. The loader cut idle runs out of the training logs, so no
+  // training window holds one; the server flags such a window instead of classifying it.
+  // Empty speed_channels: windows are never idle.
+  IdleTrimming idle;
+
+  // `idle` over the network's input channels, in frames of the bundle's rate.
+  telemetry::IdleRule idleRule() const;
 };
 
 class ModelBundle {

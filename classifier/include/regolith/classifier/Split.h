@@ -41,7 +41,7 @@ struct SplitWindows {
   std::size_t dropped_mixed = 0;
 };
 
-SplitWindows splitWindows(const std::vector<Recording>& recordings, double rate_hz,
-                          const WindowSpec& spec, const SplitOptions& options);
+SplitWindows splitWindows(const std::vector<telemetry::Recording>& recordings, double rate_hz,
+                          const telemetry::WindowSpec& spec, const SplitOptions& options);
 
 }  // namespace regolith::classifier

@@ -44,7 +44,7 @@ struct TrainCommand {
   std::string root;  // overrides the spec's root when set
   std::string out_dir;
   std::string input_set = "fused";  // stream names ("imu", "imu,joints") or "fused" (all inputs)
-  classifier::WindowSpec windows;
+  telemetry::WindowSpec windows;
   classifier::SplitOptions split;
   classifier::ModelSpec model;
   classifier::TrainOptions training;
@@ -128,7 +128,7 @@ absl::StatusOr<EvalResult> evaluate(const std::string& model_dir, const std::str
 
 // What a dataset spec yields: recordings, rates, class balance, idle trimmed, windows per part.
 absl::StatusOr<nlohmann::json> summariseDataset(const std::string& data, const std::string& root,
-                                                const classifier::WindowSpec& windows,
+                                                const telemetry::WindowSpec& windows,
                                                 const classifier::SplitOptions& split,
                                                 std::ostream& out);
 

@@ -13,7 +13,7 @@
 #include "absl/status/statusor.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "grpc/reflection/v1alpha/reflection.grpc.pb.h"
-#include "regolith/classifier/Recording.h"
+#include "regolith/telemetry/Recording.h"
 #include "regolith/v1/terrain_advisor.grpc.pb.h"
 
 namespace regolith::clients {
@@ -23,7 +23,7 @@ absl::Status fromGrpc(const grpc::Status& status);
 // Splits a recording holding IMU, wheel and pose columns (the simulator's layout) into
 // telemetry chunks of `chunk_samples` samples each. NotFound names a missing column.
 absl::StatusOr<std::vector<v1::TelemetryChunk>> chunksFromRecording(
-    const classifier::Recording& log, const std::string& rover_id, int wheels, int chunk_samples);
+    const telemetry::Recording& log, const std::string& rover_id, int wheels, int chunk_samples);
 
 // Ends a running watchMap from another thread.
 class WatchControl {

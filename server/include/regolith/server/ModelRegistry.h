@@ -12,21 +12,25 @@
 
 #include "absl/status/statusor.h"
 #include "regolith/classifier/ModelBundle.h"
+#include "regolith/telemetry/ChannelLayout.h"
+#include "regolith/telemetry/Windowing.h"
 
 namespace regolith::server {
 
 // What a model needs from a stream, derived from its bundle's input channels.
 struct ModelInputs {
-  int wheels = 0;  // wheel count the model reads (0: IMU only)
-  bool needs_imu = false;
-  bool needs_joints = false;
+  // The frame the stream's samples are aligned into: the IMU and / or the wheels the model reads.
+  telemetry::ChannelLayout layout{false, 0};
+  std::vector<int> frame_rows;  // model channel c = aligned frame value frame_rows[c]
+  telemetry::IdleRule idle;     // standstill, over model channels
 
+  bool needsImu() const { return layout.hasImu(); }
+  bool needsJoints() const { return layout.wheels() > 0; }
   bool operator==(const ModelInputs& o) const {
-    return wheels == o.wheels && needs_imu == o.needs_imu && needs_joints == o.needs_joints &&
-           frame_rows == o.frame_rows;
+    return layout == o.layout && frame_rows == o.frame_rows && idle == o.idle;
   }
-  std::vector<Eigen::Index> frame_rows;  // model channel c = aligned frame value frame_rows[c]
 
+  // FailedPrecondition naming a channel telemetry does not carry.
   static absl::StatusOr<ModelInputs> fromBundle(const classifier::BundleInfo& info);
 };
 

@@ -1,6 +1,7 @@
 #pragma once
-// One telemetry stream: validates chunks, aligns IMU and joint samples onto the model's clock and
-// cuts windows along the rover's track. Classification and fusion happen in the WindowBatcher.
+// One telemetry stream: validates chunks, aligns IMU and joint samples onto the model's clock
+// (telemetry::StreamAligner) and cuts windows along the rover's track (telemetry::StreamWindower,
+// the same rule training windows follow). Classification and fusion happen in the WindowBatcher.
 
 #include <deque>
 #include <memory>
@@ -9,21 +10,26 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
-#include "regolith/classifier/StreamAligner.h"
 #include "regolith/server/WindowBatcher.h"
+#include "regolith/telemetry/StreamAligner.h"
 #include "regolith/v1/terrain_advisor.pb.h"
 
 namespace regolith::server {
 
 // A window cut from the stream: what to classify, and its estimate with everything the stream
-// knows (rover, index, span, position) filled in.
+// knows (rover, index, span, position) filled in. An idle window (telemetry::IdleRule) is not
+// classified: its raw samples are left empty and its estimate is complete once
+// completeIdleEstimate marks it.
 struct CutWindow {
   ReadyWindow window;
   v1::TerrainEstimate estimate;
+  bool idle = false;
 };
 
 // Fills the classifier's part of an estimate.
 void completeEstimate(const ClassifiedWindow& result, v1::TerrainEstimate& estimate);
+// Marks an idle window's estimate: idle, no class, nothing fused.
+void completeIdleEstimate(const ActiveModel& model, v1::TerrainEstimate& estimate);
 
 // What one chunk may make the server do, checked before the work: each input has a bound on
 // what it can expand into. Over a limit, the stream ends with RESOURCE_EXHAUSTED (or
@@ -62,7 +68,7 @@ class TelemetrySession {
   // nothing ingested), checks what it would expand into against the limits (RESOURCE_EXHAUSTED
   // naming the limit), then ingests it and returns the windows it completed, in order.
   // A model different from the last chunk's takes over from here; when it reads other inputs
-  // or another window, the partial window is discarded and filling starts again.
+  // or another window or step, the partial window is discarded and filling starts again.
   absl::StatusOr<std::vector<CutWindow>> ingest(const v1::TelemetryChunk& chunk,
                                                 std::shared_ptr<const ActiveModel> model);
 
@@ -79,16 +85,16 @@ class TelemetrySession {
   StreamLimits limits_;
   FootprintModel footprint_;
   std::shared_ptr<const ActiveModel> model_;
-  std::optional<classifier::StreamAligner> aligner_;
+  std::optional<telemetry::StreamAligner> aligner_;
+  std::optional<telemetry::StreamWindower> windower_;
   std::string rover_id_;
   std::uint64_t last_sequence_ = 0;
   std::int64_t last_imu_ns_ = INT64_MIN, last_joint_ns_ = INT64_MIN, last_pose_ns_ = INT64_MIN;
   std::int64_t first_imu_ns_ = INT64_MIN, first_joint_ns_ = INT64_MIN;  // each stream's first
-  std::deque<std::int64_t> frame_times_;
-  std::deque<std::vector<float>> frames_;  // model channels per aligned frame
+  // Scratch reused across chunks: one joint sample, the aligned frames, one frame's model channels.
+  std::vector<float> sample_, frame_values_, selected_;
+  std::vector<std::int64_t> frame_times_;
   std::deque<std::pair<std::int64_t, Eigen::Vector3d>> poses_;
-  std::int64_t frames_since_window_ = 0;
-  bool first_window_done_ = false;
   std::uint64_t window_index_ = 0;
 };
 

@@ -20,7 +20,7 @@
 #include <cstdint>
 #include <vector>
 
-#include "regolith/classifier/Recording.h"
+#include "regolith/telemetry/Recording.h"
 #include "regolith/sim/Site.h"
 
 namespace regolith::sim {
@@ -43,12 +43,13 @@ struct RoverOptions {
   std::uint64_t seed = 1;
 };
 
-// Columns of a simulated recording, in order: imuChannels(), jointChannels(wheels), then these.
+// Columns of a simulated recording, in order: the telemetry frame
+// (telemetry::ChannelLayout(true, wheels).names()), then these.
 std::vector<std::string> poseColumns();  // x_m, y_m, z_m, yaw_rad
 
 // Drives through `waypoints` (map metres) in order and returns the labelled recording.
 // Time starts at `start_time_ns`.
-classifier::Recording simulateTraverse(const Site& site, const std::vector<Position>& waypoints,
+telemetry::Recording simulateTraverse(const Site& site, const std::vector<Position>& waypoints,
                                        const RoverOptions& options, std::int64_t start_time_ns = 0);
 
 // `count` random waypoints inside the site, at least `margin_m` from its edges.

@@ -1,4 +1,4 @@
-#include "regolith/classifier/LabelledCsv.h"
+#include "regolith/telemetry/LabelledCsv.h"
 
 #include <algorithm>
 #include <charconv>
@@ -7,9 +7,9 @@
 #include <sstream>
 
 #include "absl/strings/str_cat.h"
-#include "regolith/classifier/CsvTable.h"
+#include "regolith/telemetry/CsvTable.h"
 
-namespace regolith::classifier {
+namespace regolith::telemetry {
 absl::StatusOr<Recording> readLabelledCsv(const std::string& path,
                                           const std::vector<std::string>& class_names) {
   CsvColumns columns;
@@ -81,4 +81,4 @@ absl::StatusOr<std::vector<std::string>> listCsvFiles(const std::string& directo
   return files;
 }
 
-}  // namespace regolith::classifier
+}  // namespace regolith::telemetry

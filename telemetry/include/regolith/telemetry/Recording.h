@@ -8,7 +8,7 @@
 
 #include "absl/status/statusor.h"
 
-namespace regolith::classifier {
+namespace regolith::telemetry {
 
 using Timestamp = std::int64_t;  // [ns]
 constexpr std::int32_t kUnlabelled = -1;
@@ -32,4 +32,4 @@ struct Recording {
       const std::vector<std::string>& names) const;
 };
 
-}  // namespace regolith::classifier
+}  // namespace regolith::telemetry

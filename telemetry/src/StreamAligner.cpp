@@ -1,10 +1,10 @@
-#include "regolith/classifier/StreamAligner.h"
+#include "regolith/telemetry/StreamAligner.h"
 
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
 
-namespace regolith::classifier {
+namespace regolith::telemetry {
 
 StreamAligner::StreamAligner(std::vector<int> channels_per_stream, double rate_hz)
     : channels_(std::move(channels_per_stream)),
@@ -28,8 +28,7 @@ absl::Status StreamAligner::push(std::size_t stream, Timestamp time_ns, const fl
   return absl::OkStatus();
 }
 
-void StreamAligner::drain(std::vector<Timestamp>& frame_times,
-                          std::vector<std::vector<float>>& frames) {
+void StreamAligner::drain(std::vector<Timestamp>& frame_times, std::vector<float>& frame_values) {
   for (const auto& b : buffers_) {
     if (b.empty()) return;
   }
@@ -44,15 +43,13 @@ void StreamAligner::drain(std::vector<Timestamp>& frame_times,
     for (const auto& b : buffers_) {
       if (b.back().time_ns < t) return;  // some stream has not reached t yet
     }
-    std::vector<float> frame;
-    frame.reserve(frame_channels_);
     for (std::size_t s = 0; s < buffers_.size(); ++s) {
       auto& b = buffers_[s];
       // Drop samples that can no longer bracket a frame: keep the last one at or before t.
       while (b.size() >= 2 && b[1].time_ns <= t) b.pop_front();
       const Sample& a = b[0];
       if (a.time_ns >= t || b.size() == 1) {
-        frame.insert(frame.end(), a.values.begin(), a.values.end());
+        frame_values.insert(frame_values.end(), a.values.begin(), a.values.end());
       } else {
         const Sample& c = b[1];
         // Differences in 128 bits: samples may lie more than INT64_MAX ns apart (found by
@@ -62,11 +59,10 @@ void StreamAligner::drain(std::vector<Timestamp>& frame_times,
         const float u =
             static_cast<float>(static_cast<double>(since) / static_cast<double>(between));
         for (int k = 0; k < channels_[s]; ++k)
-          frame.push_back(a.values[k] + u * (c.values[k] - a.values[k]));
+          frame_values.push_back(a.values[k] + u * (c.values[k] - a.values[k]));
       }
     }
     frame_times.push_back(t);
-    frames.push_back(std::move(frame));
     Timestamp next = 0;
     if (__builtin_add_overflow(t, period_ns_, &next)) {
       clock_ended_ = true;
@@ -84,4 +80,4 @@ std::uint64_t StreamAligner::framesUntil(Timestamp start_ns, Timestamp end_ns) c
   return static_cast<std::uint64_t>(span / period_ns_) + 1;
 }
 
-}  // namespace regolith::classifier
+}  // namespace regolith::telemetry

@@ -7,9 +7,9 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
-#include "regolith/classifier/Recording.h"
+#include "regolith/telemetry/Recording.h"
 
-namespace regolith::classifier {
+namespace regolith::telemetry {
 
 inline constexpr const char* kTimeColumn = "time_ns";
 inline constexpr const char* kLabelColumn = "label";
@@ -27,4 +27,4 @@ absl::Status writeLabelledCsv(const std::string& path, const Recording& recordin
 // All `*.csv` files of a directory, sorted by name.
 absl::StatusOr<std::vector<std::string>> listCsvFiles(const std::string& directory);
 
-}  // namespace regolith::classifier
+}  // namespace regolith::telemetry

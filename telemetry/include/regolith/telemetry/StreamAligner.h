@@ -9,9 +9,9 @@
 #include <vector>
 
 #include "absl/status/status.h"
-#include "regolith/classifier/Recording.h"
+#include "regolith/telemetry/Recording.h"
 
-namespace regolith::classifier {
+namespace regolith::telemetry {
 
 class StreamAligner {
  public:
@@ -21,11 +21,11 @@ class StreamAligner {
   // Adds one sample. Time must increase strictly per stream (InvalidArgument otherwise).
   absl::Status push(std::size_t stream, Timestamp time_ns, const float* values);
 
-  // Appends every frame that became complete; each frame's values are the streams' channels
-  // concatenated in stream order.
+  // Appends every frame that became complete: its time, and its frameChannels() values (the
+  // streams' channels concatenated in stream order) to `frame_values`.
   // Time arithmetic is checked: once the next frame time would pass INT64_MAX the clock stops
   // (no frame is ever emitted past it) instead of wrapping round.
-  void drain(std::vector<Timestamp>& frame_times, std::vector<std::vector<float>>& frames);
+  void drain(std::vector<Timestamp>& frame_times, std::vector<float>& frame_values);
 
   // How many frames drain() would emit once every stream has reached `end_ns`, with the clock
   // starting at `start_ns` if it has not started yet: a bound a caller checks before pushing
@@ -50,4 +50,4 @@ class StreamAligner {
   bool clock_ended_ = false;  // the next frame time would overflow int64
 };
 
-}  // namespace regolith::classifier
+}  // namespace regolith::telemetry

@@ -6,9 +6,9 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
-#include "regolith/classifier/Recording.h"
+#include "regolith/telemetry/Recording.h"
 
-namespace regolith::classifier {
+namespace regolith::telemetry {
 
 struct CsvColumns {
   std::string time_column = "time_ns";
@@ -32,4 +32,4 @@ absl::StatusOr<double> timeUnitToNs(const std::string& unit);
 // value that is not a finite number, or a timestamp that does not increase (duplicates too).
 absl::StatusOr<CsvTable> readCsvTable(const std::string& path, const CsvColumns& columns);
 
-}  // namespace regolith::classifier
+}  // namespace regolith::telemetry

@@ -1,11 +1,11 @@
-#include "regolith/classifier/Recording.h"
+#include "regolith/telemetry/Recording.h"
 
 #include <algorithm>
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
 
-namespace regolith::classifier {
+namespace regolith::telemetry {
 
 absl::StatusOr<Eigen::Index> Recording::columnIndex(const std::string& column) const {
   const auto it = std::find(columns.begin(), columns.end(), column);
@@ -27,4 +27,4 @@ absl::StatusOr<std::vector<Eigen::Index>> Recording::columnIndices(
   return rows;
 }
 
-}  // namespace regolith::classifier
+}  // namespace regolith::telemetry

@@ -1,4 +1,4 @@
-#include "regolith/classifier/CsvTable.h"
+#include "regolith/telemetry/CsvTable.h"
 
 #include <algorithm>
 #include <charconv>
@@ -10,7 +10,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 
-namespace regolith::classifier {
+namespace regolith::telemetry {
 namespace {
 
 // Splits one line at commas into `fields` (views into `line`), trimming blanks and '\r'.
@@ -165,4 +165,4 @@ absl::StatusOr<CsvTable> readCsvTable(const std::string& path, const CsvColumns&
   return table;
 }
 
-}  // namespace regolith::classifier
+}  // namespace regolith::telemetry
