@@ -75,6 +75,7 @@ add_subdirectory(mapping)
 add_subdirectory(planner)
 add_subdirectory(sim)
 add_subdirectory(tuning)
+add_subdirectory(api)
 add_subdirectory(server)
 add_subdirectory(clients)
 

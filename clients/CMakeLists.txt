@@ -17,11 +17,11 @@ add_library(regolith_clients STATIC
   src/ServerProcess.cpp)
 target_include_directories(regolith_clients PUBLIC include)
 target_link_libraries(regolith_clients
-  PUBLIC regolith_proto regolith_proto_std regolith_classifier regolith_tuning regolith_sim regolith_mapping regolith_planner nlohmann_json::nlohmann_json
+  PUBLIC regolith_api regolith_proto_std regolith_classifier regolith_tuning regolith_sim regolith_mapping regolith_planner nlohmann_json::nlohmann_json
   PRIVATE absl::strings absl::str_format ${LIBCSV})
 regolith_target(regolith_clients)
 
 add_executable(regolith src/main.cpp src/CliOutput.cpp src/Completion.cpp src/FleetCommands.cpp)
-target_link_libraries(regolith PRIVATE regolith_clients regolith_server CLI11::CLI11 absl::str_format yaml-cpp
+target_link_libraries(regolith PRIVATE regolith_clients CLI11::CLI11 absl::str_format yaml-cpp
                                        regolith_version)
 regolith_target(regolith)

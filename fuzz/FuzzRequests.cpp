@@ -2,19 +2,18 @@
 // the first input byte picks GetMap, GetMapTile, PlanPath or PlanRoutes, the rest is parsed as
 // that request. Anything may be refused; nothing may crash or hang, an answer's size must stay
 // within the service's limits, and every refusal must carry a message.
-#include <grpcpp/grpcpp.h>
-
 #include <google/protobuf/stubs/logging.h>
+#include <grpcpp/grpcpp.h>
+#include <unistd.h>
 
 #include <cstdint>
 #include <filesystem>
 #include <memory>
-#include <unistd.h>
 
-#include "regolith/telemetry/ChannelLayout.h"
 #include "regolith/classifier/ModelBundle.h"
 #include "regolith/mapping/TerrainMap.h"
 #include "regolith/server/TerrainAdvisorService.h"
+#include "regolith/telemetry/ChannelLayout.h"
 
 namespace {
 using namespace regolith;
@@ -30,7 +29,8 @@ server::TerrainAdvisorService& service() {
     info.input_channels = telemetry::ChannelLayout::imuNames();
     info.windows.window_samples = 20;
     info.windows.step_samples = 10;
-    info.normalizer = classifier::Normalizer(std::vector<float>(6, 0.f), std::vector<float>(6, 1.f));
+    info.normalizer =
+        classifier::Normalizer(std::vector<float>(6, 0.f), std::vector<float>(6, 1.f));
     info.spec.filters = {4};
     info.spec.kernels = {3};
     info.spec.pool = 2;
@@ -59,7 +59,8 @@ server::TerrainAdvisorService& service() {
     options.max_plan_seconds = 0.05;
     options.max_region_cells = 1 << 14;
     options.max_response_values = kMaxValues;
-    auto created = server::TerrainAdvisorService::create(models, map, nullptr, nullptr, options);
+    auto created = server::TerrainAdvisorService::create(
+        models, std::move(*mapping::DurableMap::open(map, {})), nullptr, options);
     if (!created.ok()) __builtin_trap();
     return created->release();
   }();

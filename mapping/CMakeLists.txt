@@ -4,6 +4,7 @@ add_library(regolith_mapping STATIC
   src/Export.cpp
   src/TerrainOctree.cpp
   src/GeoFrame.cpp
+  src/DurableMap.cpp
   src/MapStore.cpp
   src/SnapshotLibrary.cpp
   src/Grid.cpp

@@ -1,6 +1,5 @@
 add_library(regolith_server STATIC
   src/Auth.cpp
-  src/Conversions.cpp
   src/DataDirLock.cpp
   src/EventLog.cpp
   src/MapWatch.cpp
@@ -14,7 +13,7 @@ add_library(regolith_server STATIC
   src/TerrainAdvisorService.cpp)
 target_include_directories(regolith_server PUBLIC include)
 target_link_libraries(regolith_server
-  PUBLIC regolith_proto regolith_classifier regolith_mapping regolith_planner
+  PUBLIC regolith_api regolith_classifier regolith_mapping regolith_planner
          nlohmann_json::nlohmann_json CLI11::CLI11
   PRIVATE absl::strings absl::time yaml-cpp OpenSSL::Crypto regolith_version)
 regolith_target(regolith_server)

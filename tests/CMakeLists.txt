@@ -26,7 +26,8 @@ regolith_test(classifier_model_test
   LIBS regolith_classifier yaml-cpp)
 target_compile_definitions(classifier_model_test PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 regolith_test(mapping_test
-  SOURCES mapping/MappingTest.cpp mapping/NoveltyTest.cpp mapping/RehearsalExportTest.cpp
+  SOURCES mapping/DurableMapTest.cpp mapping/MappingTest.cpp mapping/NoveltyTest.cpp
+          mapping/RehearsalExportTest.cpp
   LIBS regolith_mapping GDAL::GDAL regolith_octomap SQLite::SQLite3)
 regolith_test(planner_test
   SOURCES planner/PlannerTest.cpp planner/RouteStagesTest.cpp
@@ -65,8 +66,10 @@ endif()
 
 regolith_test(server_test
   SOURCES server/DataDirLockTest.cpp server/EventLogTest.cpp server/OnlineOfflineTest.cpp
-          server/PricingTest.cpp
   LIBS regolith_server regolith_clients regolith_sim)
+regolith_test(api_test
+  SOURCES api/ConversionsTest.cpp
+  LIBS regolith_api)
 
 regolith_test(telemetry_test
   SOURCES telemetry/ChannelLayoutTest.cpp telemetry/LabelledCsvTest.cpp

@@ -5,37 +5,10 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "regolith/api/Conversions.h"
 #include "regolith/mapping/TerrainMap.h"
 
 namespace regolith::clients {
-namespace {
-
-// The API's layers under the names the map gives their bands.
-const std::vector<std::pair<std::string, v1::MapLayer>>& layerTable() {
-  using mapping::LayerKind;
-  static const std::vector<std::pair<std::string, v1::MapLayer>> table = [] {
-    std::vector<std::pair<std::string, v1::MapLayer>> t;
-    for (const auto& [kind, layer] : std::vector<std::pair<LayerKind, v1::MapLayer>>{
-             {LayerKind::kCost, v1::MAP_LAYER_COST},
-             {LayerKind::kRiskCost, v1::MAP_LAYER_RISK_COST},
-             {LayerKind::kEntropy, v1::MAP_LAYER_ENTROPY},
-             {LayerKind::kEpistemic, v1::MAP_LAYER_EPISTEMIC},
-             {LayerKind::kObservationCount, v1::MAP_LAYER_OBSERVATION_COUNT},
-             {LayerKind::kArgmaxClass, v1::MAP_LAYER_ARGMAX_CLASS},
-             {LayerKind::kElevation, v1::MAP_LAYER_ELEVATION},
-             {LayerKind::kClassifierEntropy, v1::MAP_LAYER_CLASSIFIER_ENTROPY},
-             {LayerKind::kMutualInformation, v1::MAP_LAYER_MUTUAL_INFORMATION},
-             {LayerKind::kLastUpdate, v1::MAP_LAYER_LAST_UPDATE},
-             {LayerKind::kNovelty, v1::MAP_LAYER_NOVELTY},
-             {LayerKind::kClassProbability, v1::MAP_LAYER_CLASS_PROBABILITY}}) {
-      t.emplace_back(mapping::layerKindName(kind), layer);
-    }
-    return t;
-  }();
-  return table;
-}
-
-}  // namespace
 
 absl::StatusOr<v1::Region> regionFromValues(const std::vector<double>& values) {
   v1::Region region;
@@ -63,7 +36,7 @@ absl::StatusOr<std::vector<v1::MapLayer>> layersFromNames(const std::vector<std:
   std::vector<v1::MapLayer> out;
   for (const auto& name : names) {
     bool found = false;
-    for (const auto& [known, layer] : layerTable()) {
+    for (const auto& [known, layer] : api::namedLayers()) {
       if (name == known) out.push_back(layer), found = true;
     }
     if (!found) {
@@ -76,7 +49,7 @@ absl::StatusOr<std::vector<v1::MapLayer>> layersFromNames(const std::vector<std:
 
 std::string layerNames() {
   std::vector<std::string> names;
-  for (const auto& [name, layer] : layerTable()) names.push_back(name);
+  for (const auto& [name, layer] : api::namedLayers()) names.push_back(name);
   return absl::StrJoin(names, ", ");
 }
 

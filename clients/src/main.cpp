@@ -12,6 +12,7 @@
 #include "absl/strings/str_join.h"
 #include "absl/time/time.h"
 #include "regolith/Version.h"
+#include "regolith/api/Conversions.h"
 #include "regolith/classifier/Dataset.h"
 #include "regolith/clients/Demo.h"
 #include "regolith/clients/Fit.h"
@@ -23,7 +24,6 @@
 #include "regolith/clients/StudyReport.h"
 #include "regolith/mapping/Export.h"
 #include "regolith/planner/RoutePlanner.h"
-#include "regolith/server/Conversions.h"
 #include "regolith/telemetry/LabelledCsv.h"
 
 namespace {
@@ -82,12 +82,12 @@ absl::StatusOr<v1::PlanPathResponse> planOffline(const std::string& map_file,
                                                  bool pricing_given) {
   auto snapshot = regolith::mapping::readSnapshotGeoTiff(map_file);
   if (!snapshot.ok()) return snapshot.status();
-  auto cost = regolith::server::costOptionsOf(req);
+  auto cost = regolith::api::costOptionsOf(req);
   if (!cost.ok()) return cost.status();
   if (!pricing_given) {
     auto metadata = regolith::mapping::readGeoTiffMetadata(map_file);
     if (!metadata.ok()) return metadata.status();
-    auto exported = regolith::server::pricingOfExport(*metadata);
+    auto exported = regolith::api::pricingOfExport(*metadata);
     if (!exported.ok()) {
       return absl::InvalidArgumentError(absl::StrCat(map_file, ": ", exported.status().message()));
     }
@@ -95,10 +95,8 @@ absl::StatusOr<v1::PlanPathResponse> planOffline(const std::string& map_file,
       *cost = **exported;
       std::cerr << absl::StrFormat(
           "pricing from the export: risk weight %g, CVaR %g, unknown cells %s, novel cells %s\n",
-          cost->risk_weight, cost->cvar_alpha,
-          cost->unknown_cells == regolith::planner::UnknownCellPolicy::kForbidden ? "forbidden"
-                                                                                  : "prior",
-          cost->novel_cells == regolith::planner::NovelCellPolicy::kTrust ? "trust" : "unknown");
+          cost->risk_weight, cost->cvar_alpha, regolith::planner::policyName(cost->unknown_cells),
+          regolith::planner::policyName(cost->novel_cells));
     }
   }
   auto field = regolith::planner::CostField::build(*snapshot, *cost);
@@ -113,35 +111,14 @@ absl::StatusOr<v1::PlanPathResponse> planOffline(const std::string& map_file,
   auto route = regolith::planner::planRoute(*field, plan);
   if (!route.ok()) return route.status();
   v1::PlanPathResponse out;
-  regolith::server::routeToProto(*route, (*snapshot)->frame(), (*snapshot)->version(), &out);
+  regolith::api::routeToProto(*route, (*snapshot)->frame(), (*snapshot)->version(), &out);
   return out;
 }
 
 absl::StatusOr<v1::Planner> protoPlanner(const std::string& name) {
   auto kind = regolith::planner::plannerFromName(name);
   if (!kind.ok()) return kind.status();
-  using regolith::planner::PlannerKind;
-  switch (*kind) {
-    case PlannerKind::kRrtStar:
-      return v1::PLANNER_RRT_STAR;
-    case PlannerKind::kInformedRrtStar:
-      return v1::PLANNER_INFORMED_RRT_STAR;
-    case PlannerKind::kBitStar:
-      return v1::PLANNER_BIT_STAR;
-    case PlannerKind::kPrmStar:
-      return v1::PLANNER_PRM_STAR;
-    case PlannerKind::kRrtConnect:
-      return v1::PLANNER_RRT_CONNECT;
-    case PlannerKind::kAbitStar:
-      return v1::PLANNER_ABIT_STAR;
-    case PlannerKind::kAitStar:
-      return v1::PLANNER_AIT_STAR;
-    case PlannerKind::kLazyPrmStar:
-      return v1::PLANNER_LAZY_PRM_STAR;
-    case PlannerKind::kFmtStar:
-      return v1::PLANNER_FMT_STAR;
-  }
-  return v1::PLANNER_UNSPECIFIED;
+  return regolith::api::protoPlanner(*kind);
 }
 
 }  // namespace
@@ -825,16 +802,17 @@ int main(int argc, char** argv) {
           absl::InvalidArgumentError(absl::StrCat("--compression: ", codec.status().message())),
           "map export");
     }
-    req.set_compression(regolith::server::protoCompression(*codec));
+    req.set_compression(regolith::api::protoCompression(*codec));
     req.set_compression_level(compression_level);
     if (route_cost) {
       auto* pricing = req.mutable_pricing();
       pricing->set_risk_weight(risk);
       pricing->set_cvar_alpha(cvar_alpha);
-      pricing->set_unknown_cells(unknown_policy == "forbidden" ? v1::UNKNOWN_CELL_POLICY_FORBIDDEN
-                                                               : v1::UNKNOWN_CELL_POLICY_PRIOR);
-      pricing->set_novel_cells(novel_policy == "trust" ? v1::NOVEL_CELL_POLICY_TRUST
-                                                       : v1::NOVEL_CELL_POLICY_AS_UNKNOWN);
+      // CLI11 checked the names (IsMember).
+      pricing->set_unknown_cells(regolith::api::protoUnknownCells(
+          *regolith::planner::unknownCellPolicyFromName(unknown_policy)));
+      pricing->set_novel_cells(regolith::api::protoNovelCells(
+          *regolith::planner::novelCellPolicyFromName(novel_policy)));
     }
     auto bytes = client.exportMap(req, out_path, [](std::uint64_t got, std::uint64_t total) {
       std::cerr << absl::StrFormat("\r  %d / %d bytes", got, total);
@@ -877,13 +855,15 @@ int main(int argc, char** argv) {
     auto p = protoPlanner(planner_name);
     if (!p.ok()) return report(p.status(), "plan");
     req.set_planner(*p);
-    if (unknown_policy == "forbidden") {
-      req.set_unknown_cells(v1::UNKNOWN_CELL_POLICY_FORBIDDEN);
-    } else if (unknown_policy != "prior") {
-      return report(absl::InvalidArgumentError("--unknown must be prior or forbidden"), "plan");
+    const auto unknown = regolith::planner::unknownCellPolicyFromName(unknown_policy);
+    const auto novel = regolith::planner::novelCellPolicyFromName(novel_policy);
+    if (!unknown || !novel) {
+      return report(absl::InvalidArgumentError(
+                        "--unknown must be prior or forbidden, --novel unknown or trust"),
+                    "plan");
     }
-    req.set_novel_cells(novel_policy == "trust" ? v1::NOVEL_CELL_POLICY_TRUST
-                                                : v1::NOVEL_CELL_POLICY_AS_UNKNOWN);
+    req.set_unknown_cells(regolith::api::protoUnknownCells(*unknown));
+    req.set_novel_cells(regolith::api::protoNovelCells(*novel));
     if (!risk_sweep.empty()) {
       if (!map_file.empty()) {
         return report(absl::InvalidArgumentError("--risk-weights asks the server; drop --map"),

@@ -1,19 +1,37 @@
 #include "regolith/planner/CostField.h"
 
-#include "GridTraversal.h"
-
 #include <sys/mman.h>
 
 #include <algorithm>
 #include <atomic>
-#include <cstdint>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <thread>
 
+#include "GridTraversal.h"
 #include "absl/strings/str_cat.h"
 
 namespace regolith::planner {
+
+const char* policyName(UnknownCellPolicy policy) {
+  return policy == UnknownCellPolicy::kForbidden ? "forbidden" : "prior";
+}
+const char* policyName(NovelCellPolicy policy) {
+  return policy == NovelCellPolicy::kTrust ? "trust" : "unknown";
+}
+std::optional<UnknownCellPolicy> unknownCellPolicyFromName(std::string_view name) {
+  for (auto p : {UnknownCellPolicy::kPrior, UnknownCellPolicy::kForbidden}) {
+    if (name == policyName(p)) return p;
+  }
+  return std::nullopt;
+}
+std::optional<NovelCellPolicy> novelCellPolicyFromName(std::string_view name) {
+  for (auto p : {NovelCellPolicy::kAsUnknown, NovelCellPolicy::kTrust}) {
+    if (name == policyName(p)) return p;
+  }
+  return std::nullopt;
+}
 namespace {
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
@@ -107,8 +125,8 @@ absl::StatusOr<CostField> CostField::build(std::shared_ptr<const mapping::MapSna
     const auto layers = s.layers(requests, stripe, mapping::MapSnapshot::Unobserved::kEvidence);
     for (int c = 0; c < g.columns; ++c) {
       for (int r = 0; r < stripe.rows; ++r) {
-        const bool novel = novel_as_unknown && layers[0](r, c) > 0 &&
-                           layers[4](r, c) >= options.novelty_share;
+        const bool novel =
+            novel_as_unknown && layers[0](r, c) > 0 && layers[4](r, c) >= options.novelty_share;
         const bool seen = layers[0](r, c) > 0 && !novel;
         // A novel cell forgets its evidence: the uniform prior's mean cost (never-observed cells
         // keep theirs, which an imported prior map may have set).
@@ -146,7 +164,8 @@ absl::StatusOr<CostField> CostField::build(std::shared_ptr<const mapping::MapSna
     }
     for (auto& t : pool) t.join();
   }
-  const float cheapest = f.blocked_.select(std::numeric_limits<float>::infinity(), f.cost_).minCoeff();
+  const float cheapest =
+      f.blocked_.select(std::numeric_limits<float>::infinity(), f.cost_).minCoeff();
   f.min_cost_per_m_ = std::isfinite(cheapest) ? 1.0 + std::max(0.0f, cheapest) : 1.0;
   return f;
 }

@@ -21,8 +21,8 @@
 #include <limits>
 #include <mutex>
 
-#include "absl/strings/str_cat.h"
 #include "RouteRefinement.h"
+#include "absl/strings/str_cat.h"
 
 namespace regolith::planner {
 namespace ob = ompl::base;
@@ -158,7 +158,8 @@ ob::PlannerPtr makePlanner(PlannerKind kind, const ob::SpaceInformationPtr& si) 
     case PlannerKind::kInformedRrtStar:
       return std::make_shared<og::InformedRRTstar>(si);
     case PlannerKind::kBitStar:
-      return std::make_shared<og::BITstar>(si, "kBITstar");  // the k-nearest variant, named as OMPL requires
+      return std::make_shared<og::BITstar>(
+          si, "kBITstar");  // the k-nearest variant, named as OMPL requires
     case PlannerKind::kPrmStar:
       return std::make_shared<og::PRMstar>(si);
     case PlannerKind::kRrtConnect:
@@ -203,6 +204,12 @@ std::vector<std::string> plannerNames() {
   return out;
 }
 
+std::vector<PlannerKind> plannerKinds() {
+  std::vector<PlannerKind> out;
+  for (const auto& [k, n] : kPlanners) out.push_back(k);
+  return out;
+}
+
 namespace {
 
 // The OMPL problem over a cost field: bounds, validity, motion validator and objective.
@@ -219,7 +226,8 @@ std::unique_ptr<og::SimpleSetup> makeSetup(const CostField& field, const SeedCos
   space->setBounds(bounds);
   auto ss = std::make_unique<og::SimpleSetup>(space);
   const auto si = ss->getSpaceInformation();
-  ss->setStateValidityChecker([&field](const ob::State* s) { return field.traversable(toPosition(s)); });
+  ss->setStateValidityChecker(
+      [&field](const ob::State* s) { return field.traversable(toPosition(s)); });
   si->setMotionValidator(std::make_shared<CostFieldMotionValidator>(si, field));
   ss->setOptimizationObjective(std::make_shared<CostFieldObjective>(si, field, seed));
   return ss;
@@ -238,7 +246,8 @@ absl::StatusOr<std::vector<Position>> solveWithOmpl(og::SimpleSetup& ss, const P
   const double left = std::chrono::duration<double>(deadline - Clock::now()).count();
   auto ptc = ob::timedPlannerTerminationCondition(std::max(left * 0.95, 1e-3));
   if (request.cancelled) {
-    ptc = ob::plannerOrTerminationCondition(ptc, ob::PlannerTerminationCondition(request.cancelled));
+    ptc =
+        ob::plannerOrTerminationCondition(ptc, ob::PlannerTerminationCondition(request.cancelled));
   }
   const auto space = ss.getStateSpace();
   ob::ScopedState<> start(space), goal(space);
@@ -263,11 +272,12 @@ absl::StatusOr<std::vector<Position>> solveWithOmpl(og::SimpleSetup& ss, const P
 absl::StatusOr<Route> solve(og::SimpleSetup& ss, const SeedCost& seed, const CostField& field,
                             const PlanRequest& request) {
   if (!std::isfinite(request.time_budget_s) || request.time_budget_s <= 0) {
-    return absl::InvalidArgumentError(absl::StrCat("time budget must be > 0 s, got ", request.time_budget_s));
+    return absl::InvalidArgumentError(
+        absl::StrCat("time budget must be > 0 s, got ", request.time_budget_s));
   }
   const auto t0 = Clock::now();
-  const auto deadline =
-      t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(request.time_budget_s));
+  const auto deadline = t0 + std::chrono::duration_cast<Clock::duration>(
+                                 std::chrono::duration<double>(request.time_budget_s));
   Route route;
   route.planner = plannerName(request.planner);
   const auto finish = [&](std::vector<Position> waypoints, std::string stage) {
@@ -324,9 +334,10 @@ absl::StatusOr<Route> solve(og::SimpleSetup& ss, const SeedCost& seed, const Cos
     }
   }
   if (!best.empty()) return finish(std::move(best), "grid");
-  if (request.cancelled && request.cancelled()) return absl::CancelledError("planning was cancelled");
-  return absl::DeadlineExceededError(
-      absl::StrCat(plannerName(request.planner), " found no route within ", request.time_budget_s, " s"));
+  if (request.cancelled && request.cancelled())
+    return absl::CancelledError("planning was cancelled");
+  return absl::DeadlineExceededError(absl::StrCat(
+      plannerName(request.planner), " found no route within ", request.time_budget_s, " s"));
 }
 
 }  // namespace
@@ -364,7 +375,8 @@ RoadmapPlanner::~RoadmapPlanner() = default;
 
 absl::StatusOr<Route> RoadmapPlanner::plan(const PlanRequest& request) {
   if (request.planner != impl_->kind) {
-    return absl::InvalidArgumentError(absl::StrCat("this roadmap belongs to ", plannerName(impl_->kind), ", not ",
+    return absl::InvalidArgumentError(absl::StrCat("this roadmap belongs to ",
+                                                   plannerName(impl_->kind), ", not ",
                                                    plannerName(request.planner)));
   }
   std::lock_guard lock(impl_->mutex);
@@ -377,7 +389,8 @@ absl::StatusOr<Route> RoadmapPlanner::plan(const PlanRequest& request) {
 std::size_t RoadmapPlanner::milestones() const {
   std::lock_guard lock(impl_->mutex);
   if (auto prm = std::dynamic_pointer_cast<og::PRM>(impl_->planner)) return prm->milestoneCount();
-  if (auto lazy = std::dynamic_pointer_cast<og::LazyPRM>(impl_->planner)) return lazy->milestoneCount();
+  if (auto lazy = std::dynamic_pointer_cast<og::LazyPRM>(impl_->planner))
+    return lazy->milestoneCount();
   return 0;
 }
 

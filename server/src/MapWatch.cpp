@@ -4,7 +4,7 @@
 #include <thread>
 
 #include "absl/strings/str_cat.h"
-#include "regolith/server/Conversions.h"
+#include "regolith/api/Conversions.h"
 #include "regolith/server/TerrainAdvisorService.h"
 
 namespace regolith::server {
@@ -30,7 +30,7 @@ absl::StatusOr<int> tileSizeOf(std::uint32_t requested, int fallback) {
 
 absl::StatusOr<std::vector<mapping::LayerRequest>> layersOrDefault(
     const google::protobuf::RepeatedField<int>& requested, int classes) {
-  auto layers = layersOf(requested, classes);
+  auto layers = api::layersOf(requested, classes);
   if (layers.ok() && layers->empty()) {
     *layers = {{mapping::LayerKind::kCost},
                {mapping::LayerKind::kEntropy},
@@ -52,16 +52,17 @@ grpc::Status TerrainAdvisorService::GetMapTile(grpc::ServerContext* context,
   const auto& snapshot = **source;
   auto layers = layersOrDefault(request->layers(), snapshot.classes());
   if (!layers.ok()) return toGrpc(layers.status());
-  auto range = tileRange(snapshot.geometry(), request->tile_row(), request->tile_column(), *size);
+  auto range =
+      api::tileRange(snapshot.geometry(), request->tile_row(), request->tile_column(), *size);
   if (!range.ok()) return toGrpc(range.status());
   if (auto s = checkResponseValues(static_cast<std::uint64_t>(range->rows) * range->columns,
                                    layers->size());
       !s.ok())
     return toGrpc(s);
-  setGeometry(range->geometry, response->mutable_geometry());
+  api::setGeometry(range->geometry, response->mutable_geometry());
   response->set_map_version(snapshot.version());
   response->set_frame_name(snapshot.frame().name());
-  for (const auto& l : *layers) layerToProto(snapshot, l, *range, response->add_layers());
+  for (const auto& l : *layers) api::layerToProto(snapshot, l, *range, response->add_layers());
   return grpc::Status::OK;
 }
 
@@ -87,7 +88,7 @@ grpc::Status TerrainAdvisorService::WatchMap(grpc::ServerContext* context,
   // Holding the previous snapshot keeps its tiles shared, so every later write into one of
   // them gives the map a fresh copy: a changed tile is one whose storage differs.
   std::shared_ptr<const mapping::MapSnapshot> previous;
-  std::uint64_t resets_seen = resets_;
+  std::uint64_t resets_seen = durable_->resets();
   const mapping::CellStore empty(map_->catalogue().size(), map_->snapshot()->priorAlpha());
   while (!context->IsCancelled() && !stopping_) {
     const auto started = std::chrono::steady_clock::now();
@@ -100,13 +101,13 @@ grpc::Status TerrainAdvisorService::WatchMap(grpc::ServerContext* context,
       v1::MapUpdate update;
       update.set_map_version(current->version());
       update.set_initial(!previous);
-      const std::uint64_t resets = resets_;
+      const std::uint64_t resets = durable_->resets();
       update.set_reset(previous && resets != resets_seen);
       resets_seen = resets;
       std::uint64_t values = 0;  // layer values in `update` so far
       for (const auto& [key, unused] : tiles) {
-        auto range = tileRange(current->geometry(), static_cast<std::uint32_t>(key.first),
-                               static_cast<std::uint32_t>(key.second), *size);
+        auto range = api::tileRange(current->geometry(), static_cast<std::uint32_t>(key.first),
+                                    static_cast<std::uint32_t>(key.second), *size);
         if (!range.ok()) continue;  // storage beyond the grid's edge never holds cells
         const std::uint64_t tile_values =
             request->changes_only()
@@ -123,9 +124,9 @@ grpc::Status TerrainAdvisorService::WatchMap(grpc::ServerContext* context,
         auto* tile = update.add_tiles();
         tile->set_tile_row(static_cast<std::uint32_t>(key.first));
         tile->set_tile_column(static_cast<std::uint32_t>(key.second));
-        setGeometry(range->geometry, tile->mutable_geometry());
+        api::setGeometry(range->geometry, tile->mutable_geometry());
         if (!request->changes_only()) {
-          for (const auto& l : *layers) layerToProto(*current, l, *range, tile->add_layers());
+          for (const auto& l : *layers) api::layerToProto(*current, l, *range, tile->add_layers());
         }
       }
       if (!previous || update.tiles_size() > 0) {
@@ -147,20 +148,9 @@ grpc::Status TerrainAdvisorService::ResetMap(grpc::ServerContext* context,
                                              const v1::ResetMapRequest*,
                                              v1::ResetMapResponse* response) {
   if (auto who = admit(*context, Rpc::kResetMap); !who.ok()) return toGrpc(who.status());
-  std::uint64_t deleted = 0;
-  std::uint64_t version = 0;
-  {
-    // Under the fusion lock: no batch lands between clearing the store and the map.
-    std::lock_guard lock(fuse_mutex_);
-    if (store_) {
-      auto count = store_->count();
-      if (!count.ok()) return toGrpc(count.status());
-      if (auto s = store_->clear(); !s.ok()) return toGrpc(s);
-      deleted = *count;
-    }
-    version = map_->reset();
-    ++resets_;
-  }
+  auto reset = durable_->reset();
+  if (!reset.ok()) return toGrpc(reset.status());
+  const std::uint64_t version = reset->map_version, deleted = reset->observations_deleted;
   response->set_map_version(version);
   response->set_observations_deleted(deleted);
   log(LogLevel::kWarning, "map_reset",

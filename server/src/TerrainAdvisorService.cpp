@@ -7,13 +7,13 @@
 #include <random>
 
 #include "TelemetryStream.h"
-#include "regolith/Version.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "regolith/Version.h"
+#include "regolith/api/Conversions.h"
 #include "regolith/mapping/Export.h"
 #include "regolith/mapping/TerrainOctree.h"
 #include "regolith/planner/RoutePlanner.h"
-#include "regolith/server/Conversions.h"
 
 namespace regolith::server {
 namespace {
@@ -37,19 +37,20 @@ grpc::Status toGrpc(const absl::Status& status) {
 }
 
 TerrainAdvisorService::TerrainAdvisorService(std::shared_ptr<ModelRegistry> models,
-                                             std::shared_ptr<mapping::TerrainMap> map,
-                                             std::shared_ptr<mapping::MapStore> store,
+                                             std::shared_ptr<mapping::DurableMap> map,
                                              std::shared_ptr<mapping::SnapshotLibrary> snapshots,
                                              ServiceOptions options, std::shared_ptr<EventLog> log)
     : models_(std::move(models)),
-      map_(std::move(map)),
-      store_(std::move(store)),
+      durable_(std::move(map)),
+      map_(durable_->map()),
       snapshots_(std::move(snapshots)),
       options_(options),
       log_(std::move(log)) {
   batcher_ = std::make_unique<WindowBatcher>(
       options_.batcher,
-      [this](std::vector<mapping::MapStore::Entry>& entries) { return fuseBatch(entries); },
+      [this](std::vector<mapping::MapStore::Entry>& entries) {
+        return durable_->fuseBatch(entries);
+      },
       &metrics_);
 }
 
@@ -70,50 +71,16 @@ absl::StatusOr<std::shared_ptr<const mapping::MapSnapshot>> TerrainAdvisorServic
   return *loaded;
 }
 
-absl::StatusOr<std::vector<int>> TerrainAdvisorService::fuseBatch(
-    std::vector<mapping::MapStore::Entry>& entries) {
-  const auto& grid = map_->geometry();
-  std::vector<int> cells(entries.size(), 0);
-  std::vector<mapping::MapStore::Entry> kept;
-  std::vector<std::size_t> kept_index;
-  for (std::size_t i = 0; i < entries.size(); ++i) {
-    auto& track = entries[i].observation.track_m;
-    track = mapping::thinTrack(track, grid.resolution_m / 4);
-    const bool touches = std::any_of(track.begin(), track.end(), [&](const Eigen::Vector3d& p) {
-      return grid.contains(p.head<2>());
-    });
-    if (!touches) continue;
-    kept.push_back(std::move(entries[i]));
-    kept_index.push_back(i);
-  }
-  if (kept.empty()) return cells;
-  std::lock_guard lock(fuse_mutex_);
-  // Write-ahead: on disk first, so a failed write leaves map and store as they were.
-  if (store_) {
-    if (auto s = store_->appendAll(kept); !s.ok()) return s;
-  }
-  for (std::size_t e = 0; e < kept.size(); ++e) {
-    auto fused = map_->fuse(kept[e].observation);
-    if (fused.ok()) {
-      cells[kept_index[e]] = fused->cells_updated;
-    } else if (fused.status().code() != absl::StatusCode::kOutOfRange) {
-      return absl::InternalError(
-          absl::StrCat("stored estimate could not be fused: ", fused.status().message()));
-    }
-  }
-  return cells;
-}
-
 absl::StatusOr<std::unique_ptr<TerrainAdvisorService>> TerrainAdvisorService::create(
-    std::shared_ptr<ModelRegistry> models, std::shared_ptr<mapping::TerrainMap> map,
-    std::shared_ptr<mapping::MapStore> store, std::shared_ptr<mapping::SnapshotLibrary> snapshots,
-    ServiceOptions options, std::shared_ptr<EventLog> log) {
+    std::shared_ptr<ModelRegistry> models, std::shared_ptr<mapping::DurableMap> map,
+    std::shared_ptr<mapping::SnapshotLibrary> snapshots, ServiceOptions options,
+    std::shared_ptr<EventLog> log) {
   if (!models || !models->active()) {
     return absl::FailedPreconditionError("the service needs an active model");
   }
-  return std::unique_ptr<TerrainAdvisorService>(
-      new TerrainAdvisorService(std::move(models), std::move(map), std::move(store),
-                                std::move(snapshots), options, std::move(log)));
+  if (!map) return absl::FailedPreconditionError("the service needs a map");
+  return std::unique_ptr<TerrainAdvisorService>(new TerrainAdvisorService(
+      std::move(models), std::move(map), std::move(snapshots), options, std::move(log)));
 }
 
 namespace {
@@ -175,8 +142,8 @@ absl::Status TerrainAdvisorService::checkResponseValues(std::uint64_t cells,
   return absl::OkStatus();
 }
 
-grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer>*
-TerrainAdvisorService::StreamTelemetry(grpc::CallbackServerContext* context) {
+grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer>* TerrainAdvisorService::StreamTelemetry(
+    grpc::CallbackServerContext* context) {
   auto who = admit(*context, Rpc::kStreamTelemetry);
   if (!who.ok()) return new RefusedStream(who.status());
   if (metrics_.activeStreams() >= static_cast<std::uint64_t>(options_.max_streams)) {
@@ -193,11 +160,10 @@ TerrainAdvisorService::StreamTelemetry(grpc::CallbackServerContext* context) {
                        principal->max_streams, " open streams")));
     }
   }
-  const FootprintModel footprint{map_->geometry().resolution_m,
-                                 map_->options().footprint_radius_m};
-  return new TelemetryStream(context, {models_.get(), batcher_.get(), &metrics_, log_.get(),
-                                       map_->frame().name(), principal, options_.stream,
-                                       footprint});
+  const FootprintModel footprint{map_->geometry().resolution_m, map_->options().footprint_radius_m};
+  return new TelemetryStream(
+      context, {models_.get(), batcher_.get(), &metrics_, log_.get(), map_->frame().name(),
+                principal, options_.stream, footprint});
 }
 
 grpc::Status TerrainAdvisorService::GetMap(grpc::ServerContext* context,
@@ -207,9 +173,9 @@ grpc::Status TerrainAdvisorService::GetMap(grpc::ServerContext* context,
   auto source = mapFor(request->snapshot());
   if (!source.ok()) return toGrpc(source.status());
   const auto snapshot = *source;
-  auto region = regionOf(request->region(), snapshot->geometry());
+  auto region = api::regionOf(request->region(), snapshot->geometry());
   if (!region.ok()) return toGrpc(region.status());
-  auto layers = layersOf(request->layers(), snapshot->classes());
+  auto layers = api::layersOf(request->layers(), snapshot->classes());
   if (!layers.ok()) return toGrpc(layers.status());
   if (layers->empty()) {
     *layers = {{mapping::LayerKind::kCost},
@@ -220,13 +186,13 @@ grpc::Status TerrainAdvisorService::GetMap(grpc::ServerContext* context,
     return toGrpc(s);
   auto raster = mapping::rasterFromSnapshot(*snapshot, *region, *layers);
   if (!raster.ok()) return toGrpc(raster.status());
-  setGeometry(raster->geometry, response->mutable_geometry());
+  api::setGeometry(raster->geometry, response->mutable_geometry());
   response->set_map_version(snapshot->version());
   response->set_frame_name(snapshot->frame().name());
   for (std::size_t b = 0; b < raster->bands.size(); ++b) {
     const auto& band = raster->bands[b];
     auto* out = response->add_layers();
-    out->set_layer(protoLayer((*layers)[b].kind));
+    out->set_layer(api::protoLayer((*layers)[b].kind));
     out->set_name(band.name);
     out->set_class_index(static_cast<std::uint32_t>((*layers)[b].class_index));
     out->mutable_values()->Reserve(static_cast<int>(band.values.size()));
@@ -245,7 +211,7 @@ grpc::Status TerrainAdvisorService::ExportMap(grpc::ServerContext* context,
   auto source = mapFor(request->snapshot());
   if (!source.ok()) return toGrpc(source.status());
   const auto snapshot = *source;
-  auto region = regionOf(request->region(), snapshot->geometry());
+  auto region = api::regionOf(request->region(), snapshot->geometry());
   if (!region.ok()) return toGrpc(region.status());
   if (auto s = checkRegion(snapshot->geometry(), *region); !s.ok()) return toGrpc(s);
   std::random_device rd;
@@ -261,8 +227,8 @@ grpc::Status TerrainAdvisorService::ExportMap(grpc::ServerContext* context,
 
   std::string name, media;
   absl::Status written;
-  const bool raster = request->format() == v1::EXPORT_FORMAT_GEOTIFF ||
-                      request->format() == v1::EXPORT_FORMAT_COG;
+  const bool raster =
+      request->format() == v1::EXPORT_FORMAT_GEOTIFF || request->format() == v1::EXPORT_FORMAT_COG;
   if (request->has_pricing() && !raster) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
                         "pricing: only GeoTIFF and COG exports carry the planner's cost band");
@@ -270,22 +236,22 @@ grpc::Status TerrainAdvisorService::ExportMap(grpc::ServerContext* context,
   switch (request->format()) {
     case v1::EXPORT_FORMAT_GEOTIFF:
     case v1::EXPORT_FORMAT_COG: {
-      auto layers = layersOf(request->layers(), snapshot->classes());
+      auto layers = api::layersOf(request->layers(), snapshot->classes());
       if (!layers.ok()) return toGrpc(layers.status());
-      auto compression = compressionOf(*request);
+      auto compression = api::compressionOf(*request);
       if (!compression.ok()) return toGrpc(compression.status());
       // Rehearsal: the planner's own cost per metre under the asked pricing, from the field the
       // planner would use (the same cache).
       mapping::ExportExtras extras;
       if (request->has_pricing()) {
-        auto cost = costOptionsOf(request->pricing());
+        auto cost = api::costOptionsOf(request->pricing());
         if (!cost.ok()) return toGrpc(cost.status());
         auto field = costFieldFor(mapKey(request->snapshot(), *snapshot), snapshot, *cost);
         if (!field.ok()) {
           return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
                               absl::StrCat("pricing: ", field.status().message()));
         }
-        extras = pricingExtras(**field);
+        extras = api::pricingExtras(**field);
       }
       name = "map.tif", media = "image/tiff; application=geotiff";
       written = request->format() == v1::EXPORT_FORMAT_COG
@@ -398,7 +364,7 @@ grpc::Status TerrainAdvisorService::planOn(
     v1::PlanPathResponse* response) {
   const auto started = std::chrono::steady_clock::now();
   const v1::PlanPathRequest* request = &req;
-  auto kind = plannerOf(request->planner());
+  auto kind = api::plannerOf(request->planner());
   if (!kind.ok()) return toGrpc(kind.status());
   if (!(request->time_budget_s() >= 0)) {
     return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
@@ -410,7 +376,7 @@ grpc::Status TerrainAdvisorService::planOn(
         absl::StrCat("time_budget_s: ", request->time_budget_s(),
                      " s is over this server's limit of ", options_.max_plan_seconds, " s"));
   }
-  auto pricing = costOptionsOf(*request);
+  auto pricing = api::costOptionsOf(*request);
   if (!pricing.ok()) return toGrpc(pricing.status());
   const planner::CostOptions& cost = *pricing;
   const std::string map_key = mapKey(request->snapshot(), *snapshot);
@@ -434,9 +400,9 @@ grpc::Status TerrainAdvisorService::planOn(
       std::chrono::duration<double>(context->deadline() - std::chrono::system_clock::now()).count();
   if (remaining * share < plan.time_budget_s) plan.time_budget_s = remaining * share * 0.9;
   if (plan.time_budget_s <= 0) {
-    return grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED,
-                        absl::StrCat(planner::plannerName(*kind),
-                                     ": the request deadline leaves no time to plan"));
+    return grpc::Status(
+        grpc::StatusCode::DEADLINE_EXCEEDED,
+        absl::StrCat(planner::plannerName(*kind), ": the request deadline leaves no time to plan"));
   }
   plan.cancelled = [context] { return context->IsCancelled(); };
   auto route = planner::RoadmapPlanner::supports(*kind)
@@ -444,7 +410,7 @@ grpc::Status TerrainAdvisorService::planOn(
                    : planner::planRoute(**field, plan);
   if (!route.ok()) return toGrpc(route.status());
 
-  routeToProto(*route, snapshot->frame(), snapshot->version(), response);
+  api::routeToProto(*route, snapshot->frame(), snapshot->version(), response);
   metrics_.planned();
   return grpc::Status::OK;
 }
@@ -545,10 +511,10 @@ grpc::Status TerrainAdvisorService::GetServerInfo(grpc::ServerContext* context,
   auto* map = response->mutable_map();
   map->set_frame_name(snapshot->frame().name());
   map->set_crs_wkt(snapshot->frame().wkt());
-  setGeometry(snapshot->geometry(), map->mutable_geometry());
+  api::setGeometry(snapshot->geometry(), map->mutable_geometry());
   map->set_version(snapshot->version());
   map->set_observed_cells(snapshot->observedCells());
-  map->set_durable(store_ != nullptr);
+  map->set_durable(durable_->durable());
   for (const auto& c : snapshot->catalogue().classes()) {
     auto* tc = map->add_classes();
     tc->set_name(c.name);

@@ -14,8 +14,7 @@
 
 #include "regolith/Version.h"
 #include "regolith/mapping/ClassCatalogue.h"
-#include "regolith/mapping/Export.h"
-#include "regolith/mapping/MapStore.h"
+#include "regolith/mapping/DurableMap.h"
 #include "regolith/server/DataDirLock.h"
 #include "regolith/server/TerrainAdvisorService.h"
 #include "regolith/server/YamlConfig.h"
@@ -74,8 +73,7 @@ int main(int argc, char** argv) {
   app.set_config("--config", "", "YAML configuration file (keys: the long option names)");
   // A typo in the file (`resolutoin:`) is an error naming the key, never silently a default.
   app.allow_config_extras(CLI::config_extras_mode::error);
-  app.set_version_flag("--version", std::string("regolith-server ") +
-                                        REGOLITH_VERSION);
+  app.set_version_flag("--version", std::string("regolith-server ") + REGOLITH_VERSION);
   bool print_config = false;
   app.add_flag("--print-config", print_config,
                "print the configuration (file + flags + defaults) as YAML and exit")
@@ -252,13 +250,9 @@ int main(int argc, char** argv) {
   geometry.rows = static_cast<int>(std::ceil(size[1] / resolution));
   auto map = std::make_shared<regolith::mapping::TerrainMap>(geometry, std::move(*frame),
                                                              std::move(*catalogue));
-  if (!prior_map.empty()) {
-    // Before replay: stored estimates refine the prior exactly as they did live.
-    auto cells = regolith::mapping::importPriorGeoTiff(*map, prior_map, prior_weight);
-    if (!cells.ok()) return fail(cells.status(), "importing the prior map");
-    log->info("prior_map_loaded", {{"file", prior_map}, {"cells", *cells}});
-  }
-  std::shared_ptr<regolith::mapping::MapStore> store;
+  regolith::mapping::DurableMapOptions map_options;
+  map_options.prior_path = prior_map;
+  map_options.prior_weight = prior_weight;
   std::shared_ptr<regolith::mapping::SnapshotLibrary> snapshots;
   std::unique_ptr<regolith::server::DataDirLock> data_dir_lock;
   if (!data_dir.empty()) {
@@ -270,20 +264,19 @@ int main(int argc, char** argv) {
     data_dir_lock = std::move(*locked);
     snapshots = std::make_shared<regolith::mapping::SnapshotLibrary>(
         (std::filesystem::path(data_dir) / "snapshots").string());
-    auto opened =
-        regolith::mapping::MapStore::open((std::filesystem::path(data_dir) / "map.sqlite").string(),
-                                          static_cast<std::uint64_t>(max_store_mb * 1024 * 1024));
-    if (!opened.ok()) return fail(opened.status(), "opening the map store");
-    store = std::move(*opened);
-    const auto t0 = std::chrono::steady_clock::now();
-    auto replayed = store->replay(*map);
-    if (!replayed.ok()) return fail(replayed.status(), "reloading the map");
-    log->info(
-        "map_reloaded",
-        {{"data_dir", data_dir},
-         {"observations", *replayed},
-         {"seconds", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()},
-         {"map_version", map->snapshot()->version()}});
+    map_options.store_path = (std::filesystem::path(data_dir) / "map.sqlite").string();
+    map_options.max_store_bytes = static_cast<std::uint64_t>(max_store_mb * 1024 * 1024);
+  }
+  regolith::mapping::DurableMapReport opened_map;
+  auto durable = regolith::mapping::DurableMap::open(map, map_options, &opened_map);
+  if (!durable.ok()) return fail(durable.status(), "opening the map (prior, store, replay)");
+  if (!prior_map.empty())
+    log->info("prior_map_loaded", {{"file", prior_map}, {"cells", opened_map.prior_cells}});
+  if (!data_dir.empty()) {
+    log->info("map_reloaded", {{"data_dir", data_dir},
+                               {"observations", opened_map.replayed},
+                               {"seconds", opened_map.replay_seconds},
+                               {"map_version", map->snapshot()->version()}});
   }
   if (!tokens_path.empty()) {
     auto auth = regolith::server::Authenticator::fromYaml(tokens_path, max_streams_per_token);
@@ -293,8 +286,8 @@ int main(int argc, char** argv) {
   }
   auto credentials = serverCredentials(tls_cert, tls_key, tls_client_ca);
   if (!credentials.ok()) return fail(credentials.status(), "TLS");
-  auto service = regolith::server::TerrainAdvisorService::create(models, map, store, snapshots,
-                                                                 service_options, log);
+  auto service = regolith::server::TerrainAdvisorService::create(models, std::move(*durable),
+                                                                 snapshots, service_options, log);
   if (!service.ok()) return fail(service.status(), "starting the service");
 
   if (!isLoopback(address) && (tls_cert.empty() || tokens_path.empty())) {
@@ -329,9 +322,8 @@ int main(int argc, char** argv) {
   const auto active = models->active();
   // Scripts wait for this line; keep its wording. With --log-format json stdout is JSON Lines
   // only, so the line goes to stderr (the `listening` event carries the port).
-  (log_format == "json" ? std::cerr : std::cout)
-      << "regolith-server: listening on port " << port << " (model " << active->name << ")"
-      << std::endl;
+  (log_format == "json" ? std::cerr : std::cout) << "regolith-server: listening on port " << port
+                                                 << " (model " << active->name << ")" << std::endl;
   log->info("listening", {{"port", port},
                           {"model", active->name},
                           {"model_id", active->bundle->info().model_id},

@@ -11,11 +11,11 @@
 #include <nlohmann/json.hpp>
 
 #include "E2eSupport.h"
+#include "regolith/api/Conversions.h"
 #include "regolith/clients/RegolithClient.h"
 #include "regolith/clients/ServerProcess.h"
 #include "regolith/mapping/Export.h"
 #include "regolith/planner/RoutePlanner.h"
-#include "regolith/server/Conversions.h"
 
 namespace regolith {
 namespace {
@@ -27,13 +27,13 @@ TEST(Rehearsal, AnExportPlansExactlyAsTheServerDid) {
   const fs::path dir = e2e::freshDir("rehearsal");
   const std::string model = (dir / "model").string();
   ASSERT_TRUE(e2e::trainSmallModel(dir, model, 2, 1).ok());
-  const std::vector<std::string> site = {"--model", model, "--map-origin", "-30,-30",
+  const std::vector<std::string> site = {"--model",    model,   "--map-origin", "-30,-30",
                                          "--map-size", "60,60", "--resolution", "0.5"};
   // The map's CRS and grid, for a prior map in it.
   v1::ServerInfo info;
   {
-    auto server = clients::ServerProcess::start(REGOLITH_SERVER_BINARY, site,
-                                                (dir / "probe").string());
+    auto server =
+        clients::ServerProcess::start(REGOLITH_SERVER_BINARY, site, (dir / "probe").string());
     ASSERT_TRUE(server.ok()) << server.status();
     clients::RegolithClient c((*server)->address());
     ASSERT_TRUE(c.waitReady(10).ok());
@@ -58,7 +58,8 @@ TEST(Rehearsal, AnExportPlansExactlyAsTheServerDid) {
 
   auto args = site;
   args.insert(args.end(), {"--prior-map", prior_path, "--prior-weight", "3"});
-  auto server = clients::ServerProcess::start(REGOLITH_SERVER_BINARY, args, (dir / "server").string());
+  auto server =
+      clients::ServerProcess::start(REGOLITH_SERVER_BINARY, args, (dir / "server").string());
   ASSERT_TRUE(server.ok()) << server.status();
   clients::RegolithClient c((*server)->address());
   ASSERT_TRUE(c.waitReady(10).ok());
@@ -91,7 +92,7 @@ TEST(Rehearsal, AnExportPlansExactlyAsTheServerDid) {
   ASSERT_TRUE(snapshot.ok()) << snapshot.status();
   auto metadata = mapping::readGeoTiffMetadata(tif);
   ASSERT_TRUE(metadata.ok());
-  auto pricing = server::pricingOfExport(*metadata);
+  auto pricing = api::pricingOfExport(*metadata);
   ASSERT_TRUE(pricing.ok() && pricing->has_value()) << pricing.status();
   EXPECT_EQ((*pricing)->risk_weight, 2);
   EXPECT_EQ((*pricing)->cvar_alpha, 0.2);
@@ -134,8 +135,9 @@ TEST(Rehearsal, AnExportPlansExactlyAsTheServerDid) {
                           (dir / "cli.log").string() + " 2>&1";
   ASSERT_EQ(std::system(cmd.c_str()), 0);
   const auto offline = nlohmann::json::parse(std::ifstream(out));
-  EXPECT_LT(relative(offline["grid_optimal_cost"].get<double>(), live->report().grid_optimal_cost()),
-            1e-6);
+  EXPECT_LT(
+      relative(offline["grid_optimal_cost"].get<double>(), live->report().grid_optimal_cost()),
+      1e-6);
   EXPECT_TRUE((*server)->stop().ok());
   fs::remove_all(dir);
 }

@@ -14,6 +14,7 @@
 
 #include <memory>
 #include <optional>
+#include <string_view>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -26,6 +27,13 @@ using mapping::Position;
 enum class UnknownCellPolicy { kPrior, kForbidden };
 // How cells of novel terrain are priced: as never-observed ground, or from their evidence.
 enum class NovelCellPolicy { kAsUnknown, kTrust };
+
+// The policies' names on command lines and in export metadata: "prior" / "forbidden",
+// "unknown" / "trust"; nullopt for any other name.
+const char* policyName(UnknownCellPolicy policy);
+const char* policyName(NovelCellPolicy policy);
+std::optional<UnknownCellPolicy> unknownCellPolicyFromName(std::string_view name);
+std::optional<NovelCellPolicy> novelCellPolicyFromName(std::string_view name);
 
 struct CostOptions {
   double risk_weight = 0;  // lambda >= 0
@@ -48,7 +56,7 @@ struct RouteStats {
   double expected_traversal_cost = 0;  // integral of the catalogue cost alone ds
   double max_uncertainty = 0;
   double mean_uncertainty = 0;
-  double unknown_fraction = 0;  // of the length over cells priced as unknown (unseen or novel)
+  double unknown_fraction = 0;     // of the length over cells priced as unknown (unseen or novel)
   std::vector<double> class_mass;  // length-weighted mean probability per class
   bool crosses_obstacle = false;
 };

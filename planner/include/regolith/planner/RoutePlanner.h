@@ -38,6 +38,7 @@ enum class PlannerKind {
 absl::StatusOr<PlannerKind> plannerFromName(const std::string& name);
 std::string plannerName(PlannerKind kind);
 std::vector<std::string> plannerNames();
+std::vector<PlannerKind> plannerKinds();  // every planner, in plannerNames() order
 
 struct PlanRequest {
   Position start = Position::Zero();
@@ -57,7 +58,7 @@ struct Route {
   // The grid optimum's cost (gridOptimalRoute); for a "direct" route, proven optimal, its own.
   double grid_optimal_cost = 0;
   double ratio_to_grid_optimum = 0;
-  bool exact = false;  // reaches the goal: always, since only exact routes are returned
+  bool exact = false;          // reaches the goal: always, since only exact routes are returned
   double planning_time_s = 0;  // all stages
   std::string planner;
   // Which stage's route this is: "grid" (refined grid route), "planner" (OMPL's, refined) or

@@ -7,7 +7,7 @@
 #include <mutex>
 #include <string>
 
-#include "regolith/mapping/MapStore.h"
+#include "regolith/mapping/DurableMap.h"
 #include "regolith/mapping/SnapshotLibrary.h"
 #include "regolith/mapping/TerrainMap.h"
 #include "regolith/planner/RoutePlanner.h"
@@ -33,8 +33,8 @@ struct ServiceOptions {
   // Values one GetMap / GetMapTile response may carry (layers x cells), so a short request
   // cannot build a huge answer; 16 Mi values is 64 MiB of floats.
   std::uint64_t max_response_values = 16u << 20;
-  StreamLimits stream;  // what one telemetry chunk may expand into
-  int max_streams = 2048;                      // concurrent telemetry streams, all clients
+  StreamLimits stream;     // what one telemetry chunk may expand into
+  int max_streams = 2048;  // concurrent telemetry streams, all clients
   // Null: no authentication (the loopback default). Otherwise every RPC needs a token whose
   // roles allow it (see Auth.h); a token's max_streams caps its concurrent streams.
   std::shared_ptr<Authenticator> auth;
@@ -48,12 +48,11 @@ class TerrainAdvisorService final
     : public v1::TerrainAdvisor::WithRawCallbackMethod_StreamTelemetry<
           v1::TerrainAdvisor::Service> {
  public:
-  // FailedPrecondition without an active model. `store` (optional) makes every fused estimate
-  // durable before it is acknowledged; `snapshots` (optional) keeps named snapshots; `log`
-  // (optional) receives the service's events.
+  // FailedPrecondition without an active model or map. A durable `map` (one with a store)
+  // makes every fused estimate durable before it is acknowledged; `snapshots` (optional) keeps
+  // named snapshots; `log` (optional) receives the service's events.
   static absl::StatusOr<std::unique_ptr<TerrainAdvisorService>> create(
-      std::shared_ptr<ModelRegistry> models, std::shared_ptr<mapping::TerrainMap> map,
-      std::shared_ptr<mapping::MapStore> store = nullptr,
+      std::shared_ptr<ModelRegistry> models, std::shared_ptr<mapping::DurableMap> map,
       std::shared_ptr<mapping::SnapshotLibrary> snapshots = nullptr, ServiceOptions options = {},
       std::shared_ptr<EventLog> log = nullptr);
   ~TerrainAdvisorService() override;
@@ -93,8 +92,7 @@ class TerrainAdvisorService final
 
  private:
   TerrainAdvisorService(std::shared_ptr<ModelRegistry> models,
-                        std::shared_ptr<mapping::TerrainMap> map,
-                        std::shared_ptr<mapping::MapStore> store,
+                        std::shared_ptr<mapping::DurableMap> map,
                         std::shared_ptr<mapping::SnapshotLibrary> snapshots, ServiceOptions options,
                         std::shared_ptr<EventLog> log);
   // The live map's snapshot, or a saved one by name (NotFound, InvalidArgument,
@@ -105,10 +103,6 @@ class TerrainAdvisorService final
   grpc::Status planOn(grpc::ServerContext* context, const v1::PlanPathRequest& request,
                       const std::shared_ptr<const mapping::MapSnapshot>& snapshot, double share,
                       v1::PlanPathResponse* response);
-  // Stores, then fuses, a batch under one lock, so the store's order is the fusion order
-  // (replay is exact) and nothing is in the map that is not on disk. Entries whose track
-  // misses the map are neither stored nor fused (0 cells).
-  absl::StatusOr<std::vector<int>> fuseBatch(std::vector<mapping::MapStore::Entry>& entries);
   // The cost field of a map version under a cost setting, built on first use and kept for the
   // next queries on that version (a 4096^2 field takes ~0.3 s to build). `map_key` names the
   // snapshot and its version; fields of other versions of the same map are dropped.
@@ -133,15 +127,13 @@ class TerrainAdvisorService final
   }
 
   std::shared_ptr<ModelRegistry> models_;
-  std::shared_ptr<mapping::TerrainMap> map_;
-  std::shared_ptr<mapping::MapStore> store_;
+  std::shared_ptr<mapping::DurableMap> durable_;
+  std::shared_ptr<mapping::TerrainMap> map_;  // durable_'s map, for reading
   std::shared_ptr<mapping::SnapshotLibrary> snapshots_;
   ServiceOptions options_;
   std::shared_ptr<EventLog> log_;
   ServiceMetrics metrics_;
   std::atomic<bool> stopping_{false};
-  std::atomic<std::uint64_t> resets_{0};  // ResetMap calls, so watchers can say so
-  std::mutex fuse_mutex_;
   std::mutex roadmaps_mutex_;
   std::map<std::string, std::shared_ptr<planner::RoadmapPlanner>> roadmaps_;
   std::mutex fields_mutex_;

@@ -1,12 +1,86 @@
-#include "regolith/server/Conversions.h"
+#include "regolith/api/Conversions.h"
 
 #include <limits>
+#include <optional>
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 
-namespace regolith::server {
+namespace regolith::api {
+
+namespace {
+
+// One row per value: the core enum and its API counterpart.
+template <typename Core, typename Proto>
+struct Row {
+  Core core;
+  Proto proto;
+};
+
+constexpr Row<mapping::LayerKind, v1::MapLayer> kLayers[] = {
+    {mapping::LayerKind::kCost, v1::MAP_LAYER_COST},
+    {mapping::LayerKind::kRiskCost, v1::MAP_LAYER_RISK_COST},
+    {mapping::LayerKind::kEntropy, v1::MAP_LAYER_ENTROPY},
+    {mapping::LayerKind::kEpistemic, v1::MAP_LAYER_EPISTEMIC},
+    {mapping::LayerKind::kObservationCount, v1::MAP_LAYER_OBSERVATION_COUNT},
+    {mapping::LayerKind::kArgmaxClass, v1::MAP_LAYER_ARGMAX_CLASS},
+    {mapping::LayerKind::kElevation, v1::MAP_LAYER_ELEVATION},
+    {mapping::LayerKind::kClassifierEntropy, v1::MAP_LAYER_CLASSIFIER_ENTROPY},
+    {mapping::LayerKind::kMutualInformation, v1::MAP_LAYER_MUTUAL_INFORMATION},
+    {mapping::LayerKind::kLastUpdate, v1::MAP_LAYER_LAST_UPDATE},
+    {mapping::LayerKind::kNovelty, v1::MAP_LAYER_NOVELTY},
+    {mapping::LayerKind::kClassProbability, v1::MAP_LAYER_CLASS_PROBABILITY},
+};
+constexpr Row<mapping::TiffCompression, v1::TiffCompression> kCompressions[] = {
+    {mapping::TiffCompression::kDeflate, v1::TIFF_COMPRESSION_DEFLATE},
+    {mapping::TiffCompression::kZstd, v1::TIFF_COMPRESSION_ZSTD},
+    {mapping::TiffCompression::kLzw, v1::TIFF_COMPRESSION_LZW},
+    {mapping::TiffCompression::kNone, v1::TIFF_COMPRESSION_NONE},
+};
+constexpr Row<planner::PlannerKind, v1::Planner> kPlanners[] = {
+    {planner::PlannerKind::kInformedRrtStar, v1::PLANNER_INFORMED_RRT_STAR},
+    {planner::PlannerKind::kRrtStar, v1::PLANNER_RRT_STAR},
+    {planner::PlannerKind::kBitStar, v1::PLANNER_BIT_STAR},
+    {planner::PlannerKind::kPrmStar, v1::PLANNER_PRM_STAR},
+    {planner::PlannerKind::kRrtConnect, v1::PLANNER_RRT_CONNECT},
+    {planner::PlannerKind::kAbitStar, v1::PLANNER_ABIT_STAR},
+    {planner::PlannerKind::kAitStar, v1::PLANNER_AIT_STAR},
+    {planner::PlannerKind::kLazyPrmStar, v1::PLANNER_LAZY_PRM_STAR},
+    {planner::PlannerKind::kFmtStar, v1::PLANNER_FMT_STAR},
+};
+constexpr Row<planner::UnknownCellPolicy, v1::UnknownCellPolicy> kUnknownCells[] = {
+    {planner::UnknownCellPolicy::kPrior, v1::UNKNOWN_CELL_POLICY_PRIOR},
+    {planner::UnknownCellPolicy::kForbidden, v1::UNKNOWN_CELL_POLICY_FORBIDDEN},
+};
+constexpr Row<planner::NovelCellPolicy, v1::NovelCellPolicy> kNovelCells[] = {
+    {planner::NovelCellPolicy::kAsUnknown, v1::NOVEL_CELL_POLICY_AS_UNKNOWN},
+    {planner::NovelCellPolicy::kTrust, v1::NOVEL_CELL_POLICY_TRUST},
+};
+
+// Whether an UNSPECIFIED (0) API value means the default, the table's first row.
+enum class Unspecified { kDefault, kInvalid };
+
+// The core value of an API value; nullopt for a value the table does not hold.
+template <typename Core, typename Proto, std::size_t N>
+std::optional<Core> coreOf(const Row<Core, Proto> (&table)[N], Proto value,
+                           Unspecified unspecified = Unspecified::kDefault) {
+  if (static_cast<int>(value) == 0 && unspecified == Unspecified::kDefault) return table[0].core;
+  for (const auto& row : table) {
+    if (row.proto == value) return row.core;
+  }
+  return std::nullopt;
+}
+
+template <typename Core, typename Proto, std::size_t N>
+Proto protoOf(const Row<Core, Proto> (&table)[N], Core value) {
+  for (const auto& row : table) {
+    if (row.core == value) return row.proto;
+  }
+  return static_cast<Proto>(0);
+}
+
+}  // namespace
 
 absl::StatusOr<mapping::Region> regionOf(const v1::Region& r, const mapping::GridGeometry& g) {
   if (r.min_x_m() == 0 && r.min_y_m() == 0 && r.max_x_m() == 0 && r.max_y_m() == 0)
@@ -16,24 +90,12 @@ absl::StatusOr<mapping::Region> regionOf(const v1::Region& r, const mapping::Gri
 
 absl::StatusOr<mapping::GeoTiffOptions> compressionOf(const v1::ExportMapRequest& request) {
   mapping::GeoTiffOptions options;
-  switch (request.compression()) {
-    case v1::TIFF_COMPRESSION_UNSPECIFIED:
-    case v1::TIFF_COMPRESSION_DEFLATE:
-      options.compression = mapping::TiffCompression::kDeflate;
-      break;
-    case v1::TIFF_COMPRESSION_ZSTD:
-      options.compression = mapping::TiffCompression::kZstd;
-      break;
-    case v1::TIFF_COMPRESSION_LZW:
-      options.compression = mapping::TiffCompression::kLzw;
-      break;
-    case v1::TIFF_COMPRESSION_NONE:
-      options.compression = mapping::TiffCompression::kNone;
-      break;
-    default:
-      return absl::InvalidArgumentError(
-          absl::StrCat("compression: unknown value ", static_cast<int>(request.compression())));
+  const auto codec = coreOf(kCompressions, request.compression());
+  if (!codec) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("compression: unknown value ", static_cast<int>(request.compression())));
   }
+  options.compression = *codec;
   options.level = static_cast<int>(std::min<std::uint32_t>(request.compression_level(), 1000));
   if (auto s = mapping::checkGeoTiffOptions(options); !s.ok()) {
     return absl::InvalidArgumentError(absl::StrCat("compression_level: ", s.message()));
@@ -42,17 +104,7 @@ absl::StatusOr<mapping::GeoTiffOptions> compressionOf(const v1::ExportMapRequest
 }
 
 v1::TiffCompression protoCompression(mapping::TiffCompression compression) {
-  switch (compression) {
-    case mapping::TiffCompression::kDeflate:
-      return v1::TIFF_COMPRESSION_DEFLATE;
-    case mapping::TiffCompression::kZstd:
-      return v1::TIFF_COMPRESSION_ZSTD;
-    case mapping::TiffCompression::kLzw:
-      return v1::TIFF_COMPRESSION_LZW;
-    case mapping::TiffCompression::kNone:
-      return v1::TIFF_COMPRESSION_NONE;
-  }
-  return v1::TIFF_COMPRESSION_UNSPECIFIED;
+  return protoOf(kCompressions, compression);
 }
 
 absl::StatusOr<std::vector<mapping::LayerRequest>> layersOf(
@@ -66,79 +118,29 @@ absl::StatusOr<std::vector<mapping::LayerRequest>> layersOf(
             absl::StrCat("layers[", i, "]: repeats layers[", j, "] (", layers[i], ")"));
       }
     }
-    switch (static_cast<v1::MapLayer>(layers[i])) {
-      case v1::MAP_LAYER_COST:
-        out.push_back({mapping::LayerKind::kCost});
-        break;
-      case v1::MAP_LAYER_ENTROPY:
-        out.push_back({mapping::LayerKind::kEntropy});
-        break;
-      case v1::MAP_LAYER_OBSERVATION_COUNT:
-        out.push_back({mapping::LayerKind::kObservationCount});
-        break;
-      case v1::MAP_LAYER_ARGMAX_CLASS:
-        out.push_back({mapping::LayerKind::kArgmaxClass});
-        break;
-      case v1::MAP_LAYER_EPISTEMIC:
-        out.push_back({mapping::LayerKind::kEpistemic});
-        break;
-      case v1::MAP_LAYER_ELEVATION:
-        out.push_back({mapping::LayerKind::kElevation});
-        break;
-      case v1::MAP_LAYER_CLASSIFIER_ENTROPY:
-        out.push_back({mapping::LayerKind::kClassifierEntropy});
-        break;
-      case v1::MAP_LAYER_MUTUAL_INFORMATION:
-        out.push_back({mapping::LayerKind::kMutualInformation});
-        break;
-      case v1::MAP_LAYER_LAST_UPDATE:
-        out.push_back({mapping::LayerKind::kLastUpdate});
-        break;
-      case v1::MAP_LAYER_RISK_COST:
-        out.push_back({mapping::LayerKind::kRiskCost});
-        break;
-      case v1::MAP_LAYER_NOVELTY:
-        out.push_back({mapping::LayerKind::kNovelty});
-        break;
-      case v1::MAP_LAYER_CLASS_PROBABILITY:
-        for (int k = 0; k < classes; ++k) out.push_back({mapping::LayerKind::kClassProbability, k});
-        break;
-      default:
-        return absl::InvalidArgumentError(
-            absl::StrCat("layers[", i, "]: ", layers[i], " is not a map layer"));
+    const auto kind = coreOf(kLayers, static_cast<v1::MapLayer>(layers[i]), Unspecified::kInvalid);
+    if (!kind) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("layers[", i, "]: ", layers[i], " is not a map layer"));
+    }
+    if (*kind == mapping::LayerKind::kClassProbability) {
+      for (int k = 0; k < classes; ++k) out.push_back({*kind, k});
+    } else {
+      out.push_back({*kind});
     }
   }
   return out;
 }
 
-v1::MapLayer protoLayer(mapping::LayerKind kind) {
-  switch (kind) {
-    case mapping::LayerKind::kCost:
-      return v1::MAP_LAYER_COST;
-    case mapping::LayerKind::kEntropy:
-      return v1::MAP_LAYER_ENTROPY;
-    case mapping::LayerKind::kObservationCount:
-      return v1::MAP_LAYER_OBSERVATION_COUNT;
-    case mapping::LayerKind::kClassProbability:
-      return v1::MAP_LAYER_CLASS_PROBABILITY;
-    case mapping::LayerKind::kArgmaxClass:
-      return v1::MAP_LAYER_ARGMAX_CLASS;
-    case mapping::LayerKind::kEpistemic:
-      return v1::MAP_LAYER_EPISTEMIC;
-    case mapping::LayerKind::kElevation:
-      return v1::MAP_LAYER_ELEVATION;
-    case mapping::LayerKind::kClassifierEntropy:
-      return v1::MAP_LAYER_CLASSIFIER_ENTROPY;
-    case mapping::LayerKind::kMutualInformation:
-      return v1::MAP_LAYER_MUTUAL_INFORMATION;
-    case mapping::LayerKind::kLastUpdate:
-      return v1::MAP_LAYER_LAST_UPDATE;
-    case mapping::LayerKind::kRiskCost:
-      return v1::MAP_LAYER_RISK_COST;
-    case mapping::LayerKind::kNovelty:
-      return v1::MAP_LAYER_NOVELTY;
-  }
-  return v1::MAP_LAYER_UNSPECIFIED;
+v1::MapLayer protoLayer(mapping::LayerKind kind) { return protoOf(kLayers, kind); }
+
+const std::vector<std::pair<std::string, v1::MapLayer>>& namedLayers() {
+  static const auto* table = [] {
+    auto* t = new std::vector<std::pair<std::string, v1::MapLayer>>;
+    for (const auto& row : kLayers) t->emplace_back(mapping::layerKindName(row.core), row.proto);
+    return t;
+  }();
+  return *table;
 }
 
 void setGeometry(const mapping::GridGeometry& g, v1::GridGeometry* out) {
@@ -150,57 +152,31 @@ void setGeometry(const mapping::GridGeometry& g, v1::GridGeometry* out) {
 }
 
 absl::StatusOr<planner::PlannerKind> plannerOf(v1::Planner p) {
-  using planner::PlannerKind;
-  switch (p) {
-    case v1::PLANNER_UNSPECIFIED:
-    case v1::PLANNER_INFORMED_RRT_STAR:
-      return PlannerKind::kInformedRrtStar;
-    case v1::PLANNER_RRT_STAR:
-      return PlannerKind::kRrtStar;
-    case v1::PLANNER_BIT_STAR:
-      return PlannerKind::kBitStar;
-    case v1::PLANNER_PRM_STAR:
-      return PlannerKind::kPrmStar;
-    case v1::PLANNER_RRT_CONNECT:
-      return PlannerKind::kRrtConnect;
-    case v1::PLANNER_ABIT_STAR:
-      return PlannerKind::kAbitStar;
-    case v1::PLANNER_AIT_STAR:
-      return PlannerKind::kAitStar;
-    case v1::PLANNER_LAZY_PRM_STAR:
-      return PlannerKind::kLazyPrmStar;
-    case v1::PLANNER_FMT_STAR:
-      return PlannerKind::kFmtStar;
-    default:
-      return absl::NotFoundError(
-          absl::StrCat("planner: ", static_cast<int>(p), " is not a known planner"));
-  }
+  if (const auto kind = coreOf(kPlanners, p)) return *kind;
+  return absl::NotFoundError(
+      absl::StrCat("planner: ", static_cast<int>(p), " is not a known planner"));
 }
 
+v1::Planner protoPlanner(planner::PlannerKind kind) { return protoOf(kPlanners, kind); }
+
 absl::StatusOr<planner::UnknownCellPolicy> unknownCellsOf(v1::UnknownCellPolicy policy) {
-  switch (policy) {
-    case v1::UNKNOWN_CELL_POLICY_UNSPECIFIED:
-    case v1::UNKNOWN_CELL_POLICY_PRIOR:
-      return planner::UnknownCellPolicy::kPrior;
-    case v1::UNKNOWN_CELL_POLICY_FORBIDDEN:
-      return planner::UnknownCellPolicy::kForbidden;
-    default:
-      return absl::InvalidArgumentError(absl::StrCat(
-          "unknown_cells: ", static_cast<int>(policy), " is not an unknown-cell policy"));
-  }
+  if (const auto p = coreOf(kUnknownCells, policy)) return *p;
+  return absl::InvalidArgumentError(
+      absl::StrCat("unknown_cells: ", static_cast<int>(policy), " is not an unknown-cell policy"));
+}
+
+v1::UnknownCellPolicy protoUnknownCells(planner::UnknownCellPolicy policy) {
+  return protoOf(kUnknownCells, policy);
 }
 
 absl::StatusOr<planner::NovelCellPolicy> novelCellsOf(v1::NovelCellPolicy policy) {
-  switch (policy) {
-    case v1::NOVEL_CELL_POLICY_UNSPECIFIED:
-    case v1::NOVEL_CELL_POLICY_AS_UNKNOWN:
-      return planner::NovelCellPolicy::kAsUnknown;
-    case v1::NOVEL_CELL_POLICY_TRUST:
-      return planner::NovelCellPolicy::kTrust;
-    default:
-      return absl::InvalidArgumentError(absl::StrCat(
-          "novel_cells: ", static_cast<int>(policy), " is not a novel-cell policy"));
-  }
+  if (const auto p = coreOf(kNovelCells, policy)) return *p;
+  return absl::InvalidArgumentError(
+      absl::StrCat("novel_cells: ", static_cast<int>(policy), " is not a novel-cell policy"));
+}
+
+v1::NovelCellPolicy protoNovelCells(planner::NovelCellPolicy policy) {
+  return protoOf(kNovelCells, policy);
 }
 
 absl::StatusOr<planner::CostOptions> costOptionsOf(const v1::PlanPathRequest& request) {
@@ -218,14 +194,11 @@ mapping::ExportExtras pricingExtras(const planner::CostField& field) {
   band = band.array().isFinite().select(band, std::numeric_limits<float>::quiet_NaN());
   extras.bands.push_back({"planner_cost_per_m", "1/m", std::move(band)});
   const auto& o = field.options();
-  extras.metadata = {
-      {"REGOLITH_PLANNER_RISK_WEIGHT", absl::StrFormat("%.17g", o.risk_weight)},
-      {"REGOLITH_PLANNER_CVAR_ALPHA", absl::StrFormat("%.17g", o.cvar_alpha)},
-      {"REGOLITH_PLANNER_UNKNOWN_CELLS",
-       o.unknown_cells == planner::UnknownCellPolicy::kForbidden ? "forbidden" : "prior"},
-      {"REGOLITH_PLANNER_NOVEL_CELLS",
-       o.novel_cells == planner::NovelCellPolicy::kTrust ? "trust" : "unknown"},
-      {"REGOLITH_PLANNER_NOVELTY_SHARE", absl::StrFormat("%.17g", o.novelty_share)}};
+  extras.metadata = {{"REGOLITH_PLANNER_RISK_WEIGHT", absl::StrFormat("%.17g", o.risk_weight)},
+                     {"REGOLITH_PLANNER_CVAR_ALPHA", absl::StrFormat("%.17g", o.cvar_alpha)},
+                     {"REGOLITH_PLANNER_UNKNOWN_CELLS", planner::policyName(o.unknown_cells)},
+                     {"REGOLITH_PLANNER_NOVEL_CELLS", planner::policyName(o.novel_cells)},
+                     {"REGOLITH_PLANNER_NOVELTY_SHARE", absl::StrFormat("%.17g", o.novelty_share)}};
   return extras;
 }
 
@@ -243,19 +216,19 @@ absl::StatusOr<std::optional<planner::CostOptions>> pricingOfExport(
         {"REGOLITH_PLANNER_NOVELTY_SHARE", &o.novelty_share}}) {
     const std::string* text = item(key);
     if (!text || !absl::SimpleAtod(*text, target)) {
-      return absl::InvalidArgumentError(absl::StrCat(key, ": '", text ? *text : "", "' is not a number"));
+      return absl::InvalidArgumentError(
+          absl::StrCat(key, ": '", text ? *text : "", "' is not a number"));
     }
   }
-  const std::string* unknown = item("REGOLITH_PLANNER_UNKNOWN_CELLS");
-  const std::string* novel = item("REGOLITH_PLANNER_NOVEL_CELLS");
-  if (!unknown || (*unknown != "prior" && *unknown != "forbidden"))
+  const std::string* unknown_name = item("REGOLITH_PLANNER_UNKNOWN_CELLS");
+  const std::string* novel_name = item("REGOLITH_PLANNER_NOVEL_CELLS");
+  const auto unknown = planner::unknownCellPolicyFromName(unknown_name ? *unknown_name : "");
+  const auto novel = planner::novelCellPolicyFromName(novel_name ? *novel_name : "");
+  if (!unknown)
     return absl::InvalidArgumentError("REGOLITH_PLANNER_UNKNOWN_CELLS: prior or forbidden");
-  if (!novel || (*novel != "unknown" && *novel != "trust"))
-    return absl::InvalidArgumentError("REGOLITH_PLANNER_NOVEL_CELLS: unknown or trust");
-  o.unknown_cells = *unknown == "forbidden" ? planner::UnknownCellPolicy::kForbidden
-                                            : planner::UnknownCellPolicy::kPrior;
-  o.novel_cells = *novel == "trust" ? planner::NovelCellPolicy::kTrust
-                                    : planner::NovelCellPolicy::kAsUnknown;
+  if (!novel) return absl::InvalidArgumentError("REGOLITH_PLANNER_NOVEL_CELLS: unknown or trust");
+  o.unknown_cells = *unknown;
+  o.novel_cells = *novel;
   return o;
 }
 
@@ -300,10 +273,6 @@ void routeToProto(const planner::Route& route, const mapping::GeoFrame& frame,
   response->set_map_version(map_version);
 }
 
-}  // namespace regolith::server
-
-namespace regolith::server {
-
 absl::StatusOr<mapping::CellRange> tileRange(const mapping::GridGeometry& grid, std::uint32_t row,
                                              std::uint32_t column, int tile_size) {
   const std::int64_t r0 = static_cast<std::int64_t>(row) * tile_size;
@@ -338,4 +307,4 @@ void layerToProto(const mapping::MapSnapshot& snapshot, const mapping::LayerRequ
   }
 }
 
-}  // namespace regolith::server
+}  // namespace regolith::api

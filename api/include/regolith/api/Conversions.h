@@ -1,11 +1,12 @@
 #pragma once
-// Conversions between the core types and the v1 API, shared by the service and the CLI's
-// offline tools so both answer in the same shape.
+// Conversions between the core types and the v1 API, shared by the server and the clients so
+// both speak the same shape. Each enum has one table, read in both directions.
 
 #include <cstdint>
 #include <map>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -15,7 +16,7 @@
 #include "regolith/planner/RoutePlanner.h"
 #include "regolith/v1/terrain_advisor.pb.h"
 
-namespace regolith::server {
+namespace regolith::api {
 
 // Waypoints (map metres and geographic), the route report, planner and map version.
 void routeToProto(const planner::Route& route, const mapping::GeoFrame& frame,
@@ -28,17 +29,23 @@ absl::StatusOr<mapping::Region> regionOf(const v1::Region& region,
 absl::StatusOr<std::vector<mapping::LayerRequest>> layersOf(
     const google::protobuf::RepeatedField<int>& layers, int classes);
 v1::MapLayer protoLayer(mapping::LayerKind kind);
+// The API's layers under the names the map gives their bands (mapping::layerKindName), in the
+// order the CLI lists them.
+const std::vector<std::pair<std::string, v1::MapLayer>>& namedLayers();
 void setGeometry(const mapping::GridGeometry& grid, v1::GridGeometry* out);
 // The GeoTIFF codec and level of an export; InvalidArgument naming `compression` or
 // `compression_level` for a value the enum does not name or the codec does not take.
 absl::StatusOr<mapping::GeoTiffOptions> compressionOf(const v1::ExportMapRequest& request);
 v1::TiffCompression protoCompression(mapping::TiffCompression compression);
-// NotFound for a planner the enum does not name.
+// NotFound for a planner the enum does not name; UNSPECIFIED is the default planner.
 absl::StatusOr<planner::PlannerKind> plannerOf(v1::Planner planner);
+v1::Planner protoPlanner(planner::PlannerKind kind);
 // InvalidArgument naming `unknown_cells` for a value the enum does not name.
 absl::StatusOr<planner::UnknownCellPolicy> unknownCellsOf(v1::UnknownCellPolicy policy);
+v1::UnknownCellPolicy protoUnknownCells(planner::UnknownCellPolicy policy);
 // InvalidArgument naming `novel_cells` for a value the enum does not name.
 absl::StatusOr<planner::NovelCellPolicy> novelCellsOf(v1::NovelCellPolicy policy);
+v1::NovelCellPolicy protoNovelCells(planner::NovelCellPolicy policy);
 // The request's pricing (risk weight, CVaR, unknown and novel cells): one reading for the
 // server and offline planning alike. Ranges are checked by CostField::build.
 absl::StatusOr<planner::CostOptions> costOptionsOf(const v1::PlanPathRequest& request);
@@ -60,4 +67,4 @@ absl::StatusOr<mapping::CellRange> tileRange(const mapping::GridGeometry& grid, 
 void layerToProto(const mapping::MapSnapshot& snapshot, const mapping::LayerRequest& request,
                   const mapping::CellRange& range, v1::LayerData* out);
 
-}  // namespace regolith::server
+}  // namespace regolith::api

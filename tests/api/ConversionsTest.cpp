@@ -1,13 +1,14 @@
-// A rehearsal export's pricing: the cost options go into REGOLITH_PLANNER_* metadata with the
+// The API conversions: every enum round-trips through its one table, and a rehearsal export's
+// pricing: the cost options go into REGOLITH_PLANNER_* metadata with the
 // planner's own cost band, and come back from it exactly; malformed metadata is an error that
 // names the item.
 #include <gtest/gtest.h>
 
 #include <cmath>
 
-#include "regolith/server/Conversions.h"
+#include "regolith/api/Conversions.h"
 
-namespace regolith::server {
+namespace regolith::api {
 namespace {
 
 std::shared_ptr<const mapping::MapSnapshot> emptyMap() {
@@ -20,6 +21,50 @@ std::shared_ptr<const mapping::MapSnapshot> emptyMap() {
       g, std::make_shared<const mapping::GeoFrame>(*frame),
       mapping::ClassCatalogue({{"firm", 0.2}, {"soft", 1.0 / 3}}), 1,
       std::make_shared<mapping::CellStore>(2, 1.0f));
+}
+
+TEST(Enums, EveryValueRoundTripsAndUnspecifiedMeansTheDefault) {
+  for (const auto kind : planner::plannerKinds()) {
+    const v1::Planner p = protoPlanner(kind);
+    EXPECT_NE(p, v1::PLANNER_UNSPECIFIED) << planner::plannerName(kind);
+    EXPECT_EQ(*plannerOf(p), kind);
+  }
+  EXPECT_EQ(*plannerOf(v1::PLANNER_UNSPECIFIED), planner::PlannerKind::kInformedRrtStar);
+  EXPECT_EQ(plannerOf(static_cast<v1::Planner>(99)).status().code(), absl::StatusCode::kNotFound);
+
+  for (const auto& [name, layer] : namedLayers()) {
+    google::protobuf::RepeatedField<int> one;
+    one.Add(layer);
+    auto back = layersOf(one, 2);
+    ASSERT_TRUE(back.ok()) << name;
+    EXPECT_EQ(protoLayer(back->front().kind), layer) << name;
+    EXPECT_EQ(mapping::layerKindName(back->front().kind), name);
+  }
+  EXPECT_EQ(namedLayers().size(), 12u);
+  google::protobuf::RepeatedField<int> unspecified;
+  unspecified.Add(v1::MAP_LAYER_UNSPECIFIED);
+  EXPECT_EQ(layersOf(unspecified, 2).status().code(), absl::StatusCode::kInvalidArgument);
+
+  v1::ExportMapRequest request;
+  for (const auto codec : {mapping::TiffCompression::kDeflate, mapping::TiffCompression::kZstd,
+                           mapping::TiffCompression::kLzw, mapping::TiffCompression::kNone}) {
+    request.set_compression(protoCompression(codec));
+    EXPECT_EQ(compressionOf(request)->compression, codec);
+  }
+  request.set_compression(v1::TIFF_COMPRESSION_UNSPECIFIED);
+  EXPECT_EQ(compressionOf(request)->compression, mapping::TiffCompression::kDeflate);
+
+  for (const auto p :
+       {planner::UnknownCellPolicy::kPrior, planner::UnknownCellPolicy::kForbidden}) {
+    EXPECT_EQ(*unknownCellsOf(protoUnknownCells(p)), p);
+    EXPECT_EQ(planner::unknownCellPolicyFromName(planner::policyName(p)), p);
+  }
+  for (const auto p : {planner::NovelCellPolicy::kAsUnknown, planner::NovelCellPolicy::kTrust}) {
+    EXPECT_EQ(*novelCellsOf(protoNovelCells(p)), p);
+    EXPECT_EQ(planner::novelCellPolicyFromName(planner::policyName(p)), p);
+  }
+  EXPECT_EQ(unknownCellsOf(static_cast<v1::UnknownCellPolicy>(7)).status().code(),
+            absl::StatusCode::kInvalidArgument);
 }
 
 TEST(Pricing, RoundTripsThroughExportMetadataExactly) {
@@ -60,10 +105,11 @@ TEST(Pricing, AnExportWithoutItHasNoneAndAMalformedOneNamesTheItem) {
   ASSERT_TRUE(none.ok());
   EXPECT_FALSE(none->has_value());
 
-  std::map<std::string, std::string> metadata = {
-      {"REGOLITH_PLANNER_RISK_WEIGHT", "2"},      {"REGOLITH_PLANNER_CVAR_ALPHA", "zero"},
-      {"REGOLITH_PLANNER_NOVELTY_SHARE", "0.5"}, {"REGOLITH_PLANNER_UNKNOWN_CELLS", "prior"},
-      {"REGOLITH_PLANNER_NOVEL_CELLS", "unknown"}};
+  std::map<std::string, std::string> metadata = {{"REGOLITH_PLANNER_RISK_WEIGHT", "2"},
+                                                 {"REGOLITH_PLANNER_CVAR_ALPHA", "zero"},
+                                                 {"REGOLITH_PLANNER_NOVELTY_SHARE", "0.5"},
+                                                 {"REGOLITH_PLANNER_UNKNOWN_CELLS", "prior"},
+                                                 {"REGOLITH_PLANNER_NOVEL_CELLS", "unknown"}};
   auto bad = pricingOfExport(metadata);
   EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(bad.status().message().find("REGOLITH_PLANNER_CVAR_ALPHA"), std::string::npos);
@@ -77,4 +123,4 @@ TEST(Pricing, AnExportWithoutItHasNoneAndAMalformedOneNamesTheItem) {
 }
 
 }  // namespace
-}  // namespace regolith::server
+}  // namespace regolith::api
