@@ -2,8 +2,12 @@ add_library(regolith_server STATIC
   src/Auth.cpp
   src/DataDirLock.cpp
   src/EventLog.cpp
-  src/MapWatch.cpp
+  src/ExportHandlers.cpp
+  src/MapHandlers.cpp
+  src/ModelHandlers.cpp
   src/ModelRegistry.cpp
+  src/PlanningCache.cpp
+  src/PlanningHandlers.cpp
   src/ServiceMetrics.cpp
   src/WindowBatcher.cpp
   src/YamlConfig.cpp

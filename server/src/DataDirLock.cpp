@@ -19,7 +19,8 @@ absl::StatusOr<std::unique_ptr<DataDirLock>> DataDirLock::acquire(const std::str
   const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
   if (fd < 0) {
     const int e = errno;
-    const std::string why = absl::StrCat(path, ": cannot open the data folder's lock: ", std::strerror(e));
+    const std::string why =
+        absl::StrCat(path, ": cannot open the data folder's lock: ", std::strerror(e));
     return e == ENOENT ? absl::NotFoundError(why) : absl::PermissionDeniedError(why);
   }
   if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
@@ -38,7 +39,8 @@ absl::StatusOr<std::unique_ptr<DataDirLock>> DataDirLock::acquire(const std::str
       ::pwrite(fd, pid.data(), pid.size(), 0) != static_cast<ssize_t>(pid.size())) {
     const int e = errno;
     ::close(fd);
-    return absl::PermissionDeniedError(absl::StrCat(path, ": cannot write the pid: ", std::strerror(e)));
+    return absl::PermissionDeniedError(
+        absl::StrCat(path, ": cannot write the pid: ", std::strerror(e)));
   }
   return std::unique_ptr<DataDirLock>(new DataDirLock(fd, path));
 }

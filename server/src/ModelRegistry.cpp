@@ -13,8 +13,7 @@ namespace fs = std::filesystem;
 absl::StatusOr<ModelInputs> ModelInputs::fromBundle(const classifier::BundleInfo& info) {
   auto layout = telemetry::ChannelLayout::providing(info.input_channels);
   if (!layout.ok()) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("model input ", layout.status().message()));
+    return absl::FailedPreconditionError(absl::StrCat("model input ", layout.status().message()));
   }
   ModelInputs in;
   in.layout = *layout;

@@ -123,8 +123,8 @@ absl::Status TelemetrySession::validate(const v1::TelemetryChunk& chunk,
     }
     last = s.time_ns();
     if (inputs.needsJoints() && s.wheels_size() != inputs.layout.wheels()) {
-      return invalid(f + ".wheels",
-                     absl::StrCat("expected ", inputs.layout.wheels(), " wheels, got ", s.wheels_size()));
+      return invalid(f + ".wheels", absl::StrCat("expected ", inputs.layout.wheels(),
+                                                 " wheels, got ", s.wheels_size()));
     }
     for (int w = 0; w < s.wheels_size(); ++w) {
       const auto& ws = s.wheels(w);

@@ -166,4 +166,39 @@ void TelemetryStream::releaseIfDone(Lock& lock) {
   if (release) delete this;
 }
 
+namespace {
+
+// A stream refused before it starts: finishes at once with the reason.
+class RefusedStream final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer> {
+ public:
+  explicit RefusedStream(const absl::Status& status) { Finish(toGrpc(status)); }
+  void OnDone() override { delete this; }
+};
+
+}  // namespace
+
+grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer>* TerrainAdvisorService::StreamTelemetry(
+    grpc::CallbackServerContext* context) {
+  auto who = admit(*context, Rpc::kStreamTelemetry);
+  if (!who.ok()) return new RefusedStream(who.status());
+  if (metrics_.activeStreams() >= static_cast<std::uint64_t>(options_.max_streams)) {
+    return new RefusedStream(absl::ResourceExhaustedError(absl::StrCat(
+        "this server already carries its limit of ", options_.max_streams, " streams")));
+  }
+  Principal* principal = *who;
+  if (principal) {
+    const int open = principal->open_streams.fetch_add(1);
+    if (principal->max_streams > 0 && open >= principal->max_streams) {
+      --principal->open_streams;
+      return new RefusedStream(absl::ResourceExhaustedError(
+          absl::StrCat("token '", principal->name, "' already has its limit of ",
+                       principal->max_streams, " open streams")));
+    }
+  }
+  const FootprintModel footprint{map_->geometry().resolution_m, map_->options().footprint_radius_m};
+  return new TelemetryStream(
+      context, {models_.get(), batcher_.get(), &metrics_, log_.get(), map_->frame().name(),
+                principal, options_.stream, footprint});
+}
+
 }  // namespace regolith::server

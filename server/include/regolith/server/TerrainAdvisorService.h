@@ -1,5 +1,9 @@
 #pragma once
-// The regolith.v1.TerrainAdvisor gRPC service over a model registry and one terrain map.
+// The regolith.v1.TerrainAdvisor gRPC service over a model registry and one terrain map. Each
+// handler converts the request (api/), calls the core and converts the answer back; they are
+// split by concern: TelemetryStream.cpp (StreamTelemetry), MapHandlers.cpp (GetMap, tiles,
+// watch, reset), ExportHandlers.cpp (exports, snapshots), PlanningHandlers.cpp (routes),
+// ModelHandlers.cpp (models, info, metrics), and this class's own file (admission, limits).
 
 #include <atomic>
 #include <map>
@@ -20,6 +24,8 @@
 #include "regolith/v1/terrain_advisor.grpc.pb.h"
 
 namespace regolith::server {
+
+class PlanningCache;
 
 // absl and gRPC share the canonical status codes; this keeps code and message.
 grpc::Status toGrpc(const absl::Status& status);
@@ -103,16 +109,6 @@ class TerrainAdvisorService final
   grpc::Status planOn(grpc::ServerContext* context, const v1::PlanPathRequest& request,
                       const std::shared_ptr<const mapping::MapSnapshot>& snapshot, double share,
                       v1::PlanPathResponse* response);
-  // The cost field of a map version under a cost setting, built on first use and kept for the
-  // next queries on that version (a 4096^2 field takes ~0.3 s to build). `map_key` names the
-  // snapshot and its version; fields of other versions of the same map are dropped.
-  absl::StatusOr<std::shared_ptr<const planner::CostField>> costFieldFor(
-      const std::string& map_key, const std::shared_ptr<const mapping::MapSnapshot>& snapshot,
-      const planner::CostOptions& cost);
-  // The PRM*-family roadmap for this map version and cost setting (built on first use).
-  std::shared_ptr<planner::RoadmapPlanner> roadmapFor(
-      const std::string& map_key, const planner::CostOptions& cost, planner::PlannerKind kind,
-      std::shared_ptr<const planner::CostField> field);
   // The caller's principal (null without authentication), or UNAUTHENTICATED /
   // PERMISSION_DENIED; refusals are logged.
   absl::StatusOr<Principal*> admit(const grpc::ServerContextBase& context, Rpc rpc) const;
@@ -134,10 +130,7 @@ class TerrainAdvisorService final
   std::shared_ptr<EventLog> log_;
   ServiceMetrics metrics_;
   std::atomic<bool> stopping_{false};
-  std::mutex roadmaps_mutex_;
-  std::map<std::string, std::shared_ptr<planner::RoadmapPlanner>> roadmaps_;
-  std::mutex fields_mutex_;
-  std::map<std::string, std::shared_ptr<const planner::CostField>> fields_;
+  std::unique_ptr<PlanningCache> planning_;  // cost fields and roadmaps between queries
   // Last: destroyed first, so queued windows still fuse into a live map and store.
   std::unique_ptr<WindowBatcher> batcher_;
 };

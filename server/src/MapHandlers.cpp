@@ -1,4 +1,4 @@
-// The tile-oriented map RPCs: GetMapTile, WatchMap and ResetMap.
+// The map RPCs: GetMap, GetMapTile, WatchMap and ResetMap.
 #include <chrono>
 #include <map>
 #include <thread>
@@ -40,6 +40,43 @@ absl::StatusOr<std::vector<mapping::LayerRequest>> layersOrDefault(
 }
 
 }  // namespace
+
+grpc::Status TerrainAdvisorService::GetMap(grpc::ServerContext* context,
+                                           const v1::GetMapRequest* request,
+                                           v1::GetMapResponse* response) {
+  if (auto who = admit(*context, Rpc::kGetMap); !who.ok()) return toGrpc(who.status());
+  auto source = mapFor(request->snapshot());
+  if (!source.ok()) return toGrpc(source.status());
+  const auto snapshot = *source;
+  auto region = api::regionOf(request->region(), snapshot->geometry());
+  if (!region.ok()) return toGrpc(region.status());
+  auto layers = api::layersOf(request->layers(), snapshot->classes());
+  if (!layers.ok()) return toGrpc(layers.status());
+  if (layers->empty()) {
+    *layers = {{mapping::LayerKind::kCost},
+               {mapping::LayerKind::kEntropy},
+               {mapping::LayerKind::kObservationCount}};
+  }
+  if (auto s = checkRegion(snapshot->geometry(), *region, layers->size()); !s.ok())
+    return toGrpc(s);
+  auto raster = mapping::rasterFromSnapshot(*snapshot, *region, *layers);
+  if (!raster.ok()) return toGrpc(raster.status());
+  api::setGeometry(raster->geometry, response->mutable_geometry());
+  response->set_map_version(snapshot->version());
+  response->set_frame_name(snapshot->frame().name());
+  for (std::size_t b = 0; b < raster->bands.size(); ++b) {
+    const auto& band = raster->bands[b];
+    auto* out = response->add_layers();
+    out->set_layer(api::protoLayer((*layers)[b].kind));
+    out->set_name(band.name);
+    out->set_class_index(static_cast<std::uint32_t>((*layers)[b].class_index));
+    out->mutable_values()->Reserve(static_cast<int>(band.values.size()));
+    for (Eigen::Index r = band.values.rows() - 1; r >= 0; --r) {  // north-up
+      for (Eigen::Index c = 0; c < band.values.cols(); ++c) out->add_values(band.values(r, c));
+    }
+  }
+  return grpc::Status::OK;
+}
 
 grpc::Status TerrainAdvisorService::GetMapTile(grpc::ServerContext* context,
                                                const v1::GetMapTileRequest* request,
