@@ -1,0 +1,240 @@
+// The service in process: a real TerrainAdvisorService behind grpc::Server's in-process channel
+// (no port, no child process), for what lies between the wire and the core: admission and
+// roles, the stream limit, windowing and ordering under backpressure, and a model switch.
+
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <thread>
+
+#include "regolith/clients/RegolithClient.h"
+#include "regolith/server/TerrainAdvisorService.h"
+#include "regolith/sim/Rover.h"
+#include "regolith/telemetry/ChannelLayout.h"
+
+namespace regolith::server {
+namespace {
+
+namespace fs = std::filesystem;
+
+// A small untrained network over all 18 channels, saved as a bundle directory.
+void saveBundle(const fs::path& dir, const std::string& model_id, std::uint64_t seed) {
+  classifier::BundleInfo info;
+  info.model_id = model_id;
+  info.class_names = {"rock", "sand"};
+  info.input_channels = telemetry::ChannelLayout(true, 4).names();
+  info.sample_rate_hz = 100;
+  info.windows = {50, 25, 1};
+  info.normalizer =
+      classifier::Normalizer(std::vector<float>(18, 0.f), std::vector<float>(18, 1.f));
+  info.spec.filters = {4};
+  info.spec.kernels = {3};
+  info.spec.pool = 2;
+  auto net = classifier::TerrainClassifier::create(info.spec, 18, 50, 2, seed);
+  ASSERT_TRUE(net.ok());
+  ASSERT_TRUE(classifier::ModelBundle(info, std::move(*net)).save(dir.string()).ok());
+}
+
+class ServiceTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new fs::path(fs::temp_directory_path() /
+                        ("regolith_service_" + std::to_string(::getpid())));
+    fs::create_directories(*dir_ / "models");
+    saveBundle(*dir_ / "models" / "a", "model-a", 1);
+    saveBundle(*dir_ / "models" / "b", "model-b", 2);
+    auto site = sim::Site::generate([] {
+      sim::SiteOptions o;
+      o.width_m = o.height_m = 40;
+      return o;
+    }());
+    ASSERT_TRUE(site.ok());
+    sim::RoverOptions ro;
+    ro.stop_probability = 0;
+    ro.random_stops_per_min = 0;
+    log_ = new telemetry::Recording(sim::simulateTraverse(*site, {{-10, -10}, {10, -10}}, ro));
+    std::ofstream(*dir_ / "tokens.yaml")
+        << "tokens:\n"
+        << "  - {name: rover, sha256: " << sha256Hex("rover-token") << ", roles: [rover]}\n"
+        << "  - {name: admin, sha256: " << sha256Hex("admin-token")
+        << ", roles: [operator, admin]}\n";
+  }
+  static void TearDownTestSuite() {
+    fs::remove_all(*dir_);
+    delete dir_;
+    delete log_;
+  }
+
+  // Starts a service with `options`, optionally with the token file.
+  void start(ServiceOptions options, bool with_auth = false) {
+    auto models = std::make_shared<ModelRegistry>((*dir_ / "models").string(),
+                                                  std::vector<std::string>{"rock", "sand"});
+    ASSERT_TRUE(models->activate("a").ok());
+    mapping::GridGeometry g;
+    g.origin_m = {-20, -20};
+    g.resolution_m = 0.5;
+    g.rows = g.columns = 80;
+    auto map = std::make_shared<mapping::TerrainMap>(
+        g, *mapping::GeoFrame::siteCentred("site", "IAU_2015:49900", 0, 0),
+        mapping::ClassCatalogue::rockAndSand());
+    if (with_auth) {
+      auto auth = Authenticator::fromYaml((*dir_ / "tokens.yaml").string(), 0);
+      ASSERT_TRUE(auth.ok()) << auth.status();
+      options.auth = std::move(*auth);
+    }
+    auto durable = mapping::DurableMap::open(map, {});
+    ASSERT_TRUE(durable.ok());
+    auto service = TerrainAdvisorService::create(models, std::move(*durable), nullptr, options);
+    ASSERT_TRUE(service.ok()) << service.status();
+    service_ = std::move(*service);
+    grpc::ServerBuilder builder;
+    builder.RegisterService(service_.get());
+    server_ = builder.BuildAndStart();
+    ASSERT_TRUE(server_);
+    stub_ = v1::TerrainAdvisor::NewStub(server_->InProcessChannel(grpc::ChannelArguments()));
+  }
+  void TearDown() override {
+    if (server_) {
+      service_->beginShutdown();
+      server_->Shutdown();
+    }
+  }
+
+  // Streams `chunks`, with `token` when given; returns the estimates and the final status.
+  std::pair<std::vector<v1::TerrainEstimate>, grpc::Status> stream(
+      const std::vector<v1::TelemetryChunk>& chunks, const std::string& token = "") {
+    grpc::ClientContext context;
+    if (!token.empty()) context.AddMetadata("authorization", "Bearer " + token);
+    auto call = stub_->StreamTelemetry(&context);
+    // Read while writing: the server holds back reading when estimates go unread.
+    std::vector<v1::TerrainEstimate> out;
+    std::thread reader([&] {
+      v1::TerrainEstimate e;
+      while (call->Read(&e)) out.push_back(e);
+    });
+    for (const auto& c : chunks) {
+      if (!call->Write(c)) break;
+    }
+    call->WritesDone();
+    reader.join();
+    return {out, call->Finish()};
+  }
+
+  std::vector<v1::TelemetryChunk> chunks(const std::string& rover, int samples = 20) const {
+    return *clients::chunksFromRecording(*log_, rover, 4, samples);
+  }
+
+  static fs::path* dir_;
+  static telemetry::Recording* log_;
+  std::unique_ptr<TerrainAdvisorService> service_;
+  std::unique_ptr<grpc::Server> server_;
+  std::unique_ptr<v1::TerrainAdvisor::Stub> stub_;
+};
+
+fs::path* ServiceTest::dir_ = nullptr;
+telemetry::Recording* ServiceTest::log_ = nullptr;
+
+TEST_F(ServiceTest, WindowsComeBackInOrderUnderBackpressure) {
+  ServiceOptions options;
+  options.batcher.max_queued_windows = 2;  // the stream must wait for room again and again
+  options.batcher.max_batch_windows = 1;
+  start(options);
+  const auto [estimates, status] = stream(chunks("rover-1", 400));
+  ASSERT_TRUE(status.ok()) << status.error_message();
+  // 50-sample windows every 25 samples over the whole log (the rover never stops).
+  const auto expected = static_cast<std::size_t>((log_->sampleCount() - 50) / 25 + 1);
+  ASSERT_EQ(estimates.size(), expected);
+  for (std::size_t i = 0; i < estimates.size(); ++i) {
+    EXPECT_EQ(estimates[i].window_index(), i);
+    EXPECT_EQ(estimates[i].span().start_ns(), static_cast<std::uint64_t>(log_->time_ns[25 * i]));
+    EXPECT_FALSE(estimates[i].idle());
+    EXPECT_EQ(estimates[i].model_id(), "model-a");
+  }
+  grpc::ClientContext context;
+  v1::ServerMetrics metrics;
+  ASSERT_TRUE(stub_->GetMetrics(&context, v1::GetMetricsRequest(), &metrics).ok());
+  EXPECT_GT(metrics.queue_full_waits(), 0u) << "the queue of 2 should have filled";
+  EXPECT_EQ(metrics.windows_total(), expected);
+}
+
+TEST_F(ServiceTest, TokensAndRolesAreCheckedPerCall) {
+  start({}, /*with_auth=*/true);
+  auto [none, refused] = stream(chunks("rover-1"), "");
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::UNAUTHENTICATED);
+  auto [estimates, ok] = stream(chunks("rover-1"), "rover-token");
+  EXPECT_TRUE(ok.ok()) << ok.error_message();
+  EXPECT_FALSE(estimates.empty());
+
+  grpc::ClientContext as_rover;
+  as_rover.AddMetadata("authorization", "Bearer rover-token");
+  v1::ResetMapResponse reset;
+  EXPECT_EQ(stub_->ResetMap(&as_rover, v1::ResetMapRequest(), &reset).error_code(),
+            grpc::StatusCode::PERMISSION_DENIED);
+  grpc::ClientContext as_admin;
+  as_admin.AddMetadata("authorization", "Bearer admin-token");
+  EXPECT_TRUE(stub_->ResetMap(&as_admin, v1::ResetMapRequest(), &reset).ok());
+  grpc::ClientContext forged;
+  forged.AddMetadata("authorization", "Bearer admin-token-x");
+  v1::ServerInfo info;
+  EXPECT_EQ(stub_->GetServerInfo(&forged, v1::GetServerInfoRequest(), &info).error_code(),
+            grpc::StatusCode::UNAUTHENTICATED);
+}
+
+TEST_F(ServiceTest, StreamsOverTheLimitAreRefusedWithTheLimit) {
+  ServiceOptions options;
+  options.max_streams = 1;
+  start(options);
+  grpc::ClientContext first;
+  auto open = stub_->StreamTelemetry(&first);
+  ASSERT_TRUE(open->Write(chunks("rover-1").front()));
+  // The first stream is counted once the server has started it; ask until it has.
+  for (int i = 0; i < 200; ++i) {
+    grpc::ClientContext context;
+    v1::ServerMetrics m;
+    ASSERT_TRUE(stub_->GetMetrics(&context, v1::GetMetricsRequest(), &m).ok());
+    if (m.active_streams() == 1) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  auto [estimates, second] = stream(chunks("rover-2"));
+  EXPECT_EQ(second.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_NE(second.error_message().find("limit of 1 streams"), std::string::npos)
+      << second.error_message();
+  open->WritesDone();
+  v1::TerrainEstimate e;
+  while (open->Read(&e)) {
+  }
+  EXPECT_TRUE(open->Finish().ok());
+}
+
+TEST_F(ServiceTest, ALoadedModelAnswersTheNextWindows) {
+  start({});
+  const auto all = chunks("rover-1", 100);
+  const std::vector<v1::TelemetryChunk> first_half(all.begin(), all.begin() + all.size() / 2);
+  auto [before, ok] = stream(first_half);
+  ASSERT_TRUE(ok.ok());
+  ASSERT_FALSE(before.empty());
+  EXPECT_EQ(before.back().model_id(), "model-a");
+
+  grpc::ClientContext context;
+  v1::LoadModelRequest load;
+  load.set_name("b");
+  v1::ModelInfo loaded;
+  ASSERT_TRUE(stub_->LoadModel(&context, load, &loaded).ok());
+  EXPECT_EQ(loaded.model_id(), "model-b");
+  EXPECT_EQ(loaded.generation(), 2u);
+  auto [after, ok2] = stream(first_half);
+  ASSERT_TRUE(ok2.ok());
+  ASSERT_EQ(after.size(), before.size()) << "same windows: both models read the same layout";
+  for (const auto& e : after) EXPECT_EQ(e.model_id(), "model-b");
+
+  grpc::ClientContext unknown_context;
+  load.set_name("../a");
+  EXPECT_EQ(stub_->LoadModel(&unknown_context, load, &loaded).error_code(),
+            grpc::StatusCode::INVALID_ARGUMENT);
+}
+
+}  // namespace
+}  // namespace regolith::server
