@@ -5,6 +5,7 @@
 #include <cstdlib>
 #include <random>
 
+#include "regolith/mapping/TerrainMap.h"
 #include "regolith/planner/RoutePlanner.h"
 
 namespace regolith::planner {
@@ -359,7 +360,8 @@ TEST(GridOptimalRoute, NoDiagonalSqueezeBetweenTwoLethalCorners) {
   g.origin_m = {-10, -10};
   g.resolution_m = 0.25;
   g.rows = g.columns = 80;
-  auto snap = snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"cliff", 0.0, true}}), a, {1, 1000});
+  auto snap =
+      snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"cliff", 0.0, true}}), a, {1, 1000});
   // Add the second block by hand.
   auto cells = std::make_shared<mapping::CellStore>(snap->cells());
   for (int r = 0; r < g.rows; ++r) {
@@ -372,8 +374,9 @@ TEST(GridOptimalRoute, NoDiagonalSqueezeBetweenTwoLethalCorners) {
       }
     }
   }
-  auto two = std::make_shared<MapSnapshot>(g, std::make_shared<const mapping::GeoFrame>(snap->frame()),
-                                           snap->catalogue(), 2, std::move(cells));
+  auto two =
+      std::make_shared<MapSnapshot>(g, std::make_shared<const mapping::GeoFrame>(snap->frame()),
+                                    snap->catalogue(), 2, std::move(cells));
   auto field = CostField::build(two, {});
   ASSERT_TRUE(field.ok());
   ASSERT_FALSE(field->traversable(Position{-0.1, 0.1}));
@@ -416,13 +419,15 @@ TEST(CostField, SegmentCostIsTheExactLineIntegral) {
   EXPECT_LT(worst, 1e-4);
   // The same in both directions, end points on cell boundaries included (a roadmap edge is
   // checked one way and travelled the other): a free segment ending on a lethal block's edge.
-  const auto lethal = snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"cliff", 0.0, true}}),
-                                        kBlock, {1, 1000});
+  const auto lethal =
+      snapshotWithBlock(ClassCatalogue({{"firm", 0.0}, {"cliff", 0.0, true}}), kBlock, {1, 1000});
   auto walls = CostField::build(lethal, {});
   ASSERT_TRUE(walls.ok());
-  for (const auto& [a, b] : std::vector<std::pair<Position, Position>>{
-           {{-2.5, -6.0}, {-2.0, -6.5}}, {{-2.5, -6.0}, {-2.5, -6.0 - 1e-15}}, {{-8, -6}, {8, -6}},
-           {{-3.0, -7.0}, {-4.0, -6.0}}}) {
+  for (const auto& [a, b] :
+       std::vector<std::pair<Position, Position>>{{{-2.5, -6.0}, {-2.0, -6.5}},
+                                                  {{-2.5, -6.0}, {-2.5, -6.0 - 1e-15}},
+                                                  {{-8, -6}, {8, -6}},
+                                                  {{-3.0, -7.0}, {-4.0, -6.0}}}) {
     EXPECT_EQ(walls->firstBlockedFraction(a, b).has_value(),
               walls->firstBlockedFraction(b, a).has_value())
         << a.transpose() << " -> " << b.transpose();

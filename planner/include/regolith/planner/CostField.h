@@ -18,7 +18,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
-#include "regolith/mapping/TerrainMap.h"
+#include "regolith/mapping/MapSnapshot.h"
 
 namespace regolith::planner {
 
