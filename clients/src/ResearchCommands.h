@@ -1,0 +1,85 @@
+#pragma once
+// The research commands, which run here with no server: simulate, train (--cross-validate),
+// fit, tune, tune-report, eval, data summary and demo. Registered on the CLI app before
+// parsing; run() runs the one that was given.
+
+#include <CLI/CLI.hpp>
+#include <string>
+
+#include "regolith/clients/Demo.h"
+#include "regolith/clients/Fit.h"
+#include "regolith/clients/OfflineTools.h"
+
+namespace regolith::clients {
+
+// Window and step in seconds, resolved against the dataset's clock once the spec is known. The
+// defaults are in seconds so that they fit a robot of any rate (README, "Choosing the
+// defaults"); a window or step given in samples replaces its default.
+struct WindowSeconds {
+  double window_s = 2.0, step_s = 0.2;
+  CLI::Option* window_samples = nullptr;
+  CLI::Option* step_samples = nullptr;
+  double window() const { return window_samples && window_samples->count() ? 0 : window_s; }
+  double step() const { return step_samples && step_samples->count() ? 0 : step_s; }
+};
+
+class ResearchCommands {
+ public:
+  // `json_path` is shared with the other commands' --json.
+  ResearchCommands(CLI::App& app, std::string& json_path);
+  // The exit code of the command that ran, or -1 when none of these did.
+  int run();
+
+ private:
+  void addSimulate(CLI::App& app);
+  void addTrain(CLI::App& app);
+  void addFit(CLI::App& app);
+  void addTune(CLI::App& app);
+  void addEval(CLI::App& app);
+  void addData(CLI::App& app);
+  // --split-by and the seconds-based windows, once parsed; 0 or an exit code.
+  int resolveFlags();
+  int runData();      // simulate, demo, data summary
+  int runStudies();   // tune, fit, tune-report
+  int runTraining();  // train, eval
+
+  std::string& json_path_;
+  // Flag targets and subcommands, named after their flags.
+  SimulateOptions sim_;
+  CLI::App* simulate_ = nullptr;
+  TrainCommand tc_;
+  CLI::App* train_ = nullptr;
+  bool no_temperature_ = false;
+  bool no_class_weights_ = false;
+  std::string split_by_ = "blocks";
+  WindowSeconds train_seconds_;
+  bool cross_validate_ = false;
+  FitCommand fit_cmd_;
+  std::string fit_budget_ = "20m";
+  CLI::App* fit_ = nullptr;
+  WindowSeconds fit_seconds_;
+  TuneCommand tune_cmd_;
+  std::string tune_method_ = "bohb";
+  bool print_schedule_ = false;
+  CLI::App* tune_ = nullptr;
+  WindowSeconds tune_seconds_;
+  std::string grid_yaml_;
+  CLI::App* tune_report_ = nullptr;
+  std::string studies_dir_;
+  std::string model_dir_;
+  std::string data_path_;
+  std::string data_root_;
+  classifier::SplitOptions eval_split_;
+  CLI::App* eval_ = nullptr;
+  std::string predictions_path_;
+  std::string report_path_;
+  telemetry::WindowSpec summary_windows_;
+  classifier::SplitOptions summary_split_;
+  CLI::App* data_cmd_ = nullptr;
+  CLI::App* data_summary_ = nullptr;
+  WindowSeconds summary_seconds_;
+  DemoOptions demo_options_;
+  CLI::App* demo_ = nullptr;
+};
+
+}  // namespace regolith::clients
