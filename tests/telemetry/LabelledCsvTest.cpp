@@ -9,16 +9,15 @@
 namespace regolith::telemetry {
 namespace {
 
-Recording ramp(int samples, int channels, std::vector<std::int32_t> labels) {
+// Five samples of two channels at 100 Hz, labelled rock, rock, sand, sand, sand.
+Recording fiveSamples() {
   Recording r;
-  r.name = "ramp";
-  for (int c = 0; c < channels; ++c) r.columns.push_back("c" + std::to_string(c));
-  r.values.resize(channels, samples);
-  for (int i = 0; i < samples; ++i) {
-    r.time_ns.push_back(i * 10'000'000LL);
-    for (int c = 0; c < channels; ++c) r.values(c, i) = static_cast<float>(100 * c + i);
-  }
-  r.labels = std::move(labels);
+  r.name = "five";
+  r.columns = {"a", "b"};
+  r.values.resize(2, 5);
+  r.values << 0.5f, -1.25f, 3, 1e-7f, 42, 7, 8, 9.75f, -0.5f, 1e6f;
+  for (int i = 0; i < 5; ++i) r.time_ns.push_back(i * 10'000'000LL);
+  r.labels = {0, 0, 1, 1, 1};
   return r;
 }
 
@@ -41,7 +40,7 @@ class CsvTest : public ::testing::Test {
 };
 
 TEST_F(CsvTest, RoundTripsARecording) {
-  auto rec = ramp(5, 2, {0, 0, 1, 1, 1});
+  auto rec = fiveSamples();
   const auto path = write("");
   ASSERT_TRUE(writeLabelledCsv(path, rec, {"rock", "sand"}).ok());
   auto back = readLabelledCsv(path, {"rock", "sand"});
