@@ -66,6 +66,7 @@ absl::StatusOr<v1::Planner> protoPlanner(const std::string& name) {
   if (!kind.ok()) return kind.status();
   return api::protoPlanner(*kind);
 }
+
 }  // namespace
 
 MapCommands::MapCommands(CLI::App& app, std::string& server, const ConnectionOptions& connection,
