@@ -27,6 +27,7 @@ regolith_test(classifier_model_test
 target_compile_definitions(classifier_model_test PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 regolith_test(mapping_test
   SOURCES mapping/DurableMapTest.cpp mapping/MappingTest.cpp mapping/NoveltyTest.cpp
+          mapping/SnapshotLibraryTest.cpp
           mapping/RehearsalExportTest.cpp
   LIBS regolith_mapping GDAL::GDAL regolith_octomap SQLite::SQLite3)
 regolith_test(planner_test
