@@ -26,7 +26,9 @@ regolith_test(classifier_model_test
   LIBS regolith_classifier yaml-cpp)
 target_compile_definitions(classifier_model_test PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 regolith_test(mapping_test
-  SOURCES mapping/DurableMapTest.cpp mapping/MappingTest.cpp mapping/NoveltyTest.cpp
+  SOURCES mapping/DurableMapTest.cpp mapping/ExportTest.cpp mapping/GeoFrameTest.cpp
+          mapping/GridTest.cpp mapping/NoveltyTest.cpp mapping/PriorMapTest.cpp
+          mapping/TerrainMapTest.cpp
           mapping/SnapshotLibraryTest.cpp
           mapping/RehearsalExportTest.cpp
   LIBS regolith_mapping GDAL::GDAL regolith_octomap SQLite::SQLite3)

@@ -2,10 +2,10 @@
 // kept through the durable store (and its schema upgrade) and through GeoTIFF snapshots.
 #include <gtest/gtest.h>
 #include <sqlite3.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <filesystem>
-#include <unistd.h>
 
 #include "regolith/mapping/Export.h"
 #include "regolith/mapping/MapStore.h"
@@ -79,7 +79,8 @@ TEST(NoveltyLayer, SurvivesTheStoreAndASnapshotExport) {
   ASSERT_EQ(*(*store)->replay(replayed), 4u);
   const Layer got = replayed.snapshot()->layer({LayerKind::kNovelty}, all);
   ASSERT_TRUE((got.array().isNaN() == expected.array().isNaN()).all());
-  EXPECT_LT((got - expected).unaryExpr([](float v) { return std::isnan(v) ? 0.f : v; })
+  EXPECT_LT((got - expected)
+                .unaryExpr([](float v) { return std::isnan(v) ? 0.f : v; })
                 .cwiseAbs()
                 .maxCoeff(),
             1e-6f);

@@ -53,15 +53,14 @@ TEST(RehearsalExport, CarriesThePriorOfNeverObservedCellsBack) {
   auto back = readSnapshotGeoTiff(tif);
   ASSERT_TRUE(back.ok()) << back.status();
   // Every cell's evidence as the planner reads it, observed or not, comes back.
-  const std::vector<LayerRequest> evidence = {{LayerKind::kClassProbability, 0},
-                                              {LayerKind::kEpistemic},
-                                              {LayerKind::kObservationCount}};
+  const std::vector<LayerRequest> evidence = {
+      {LayerKind::kClassProbability, 0}, {LayerKind::kEpistemic}, {LayerKind::kObservationCount}};
   const auto want = snapshot->layers(evidence, all, MapSnapshot::Unobserved::kEvidence);
   const auto got = (*back)->layers(evidence, all, MapSnapshot::Unobserved::kEvidence);
   for (std::size_t b = 0; b < evidence.size(); ++b)
     EXPECT_LT((want[b] - got[b]).cwiseAbs().maxCoeff(), 1e-5f) << "band " << b;
-  EXPECT_NEAR(got[0](3, 3), 0.7f, 1e-5);   // the rock patch, never observed
-  EXPECT_NEAR(got[0](35, 3), 0.1f, 1e-5);  // the sand half, never observed
+  EXPECT_NEAR(got[0](3, 3), 0.7f, 1e-5);    // the rock patch, never observed
+  EXPECT_NEAR(got[0](35, 3), 0.1f, 1e-5);   // the sand half, never observed
   EXPECT_NEAR(got[0](10, 30), 0.5f, 1e-6);  // uniform
 
   // Without a prior, a full export stays as it was: no prior bands.
