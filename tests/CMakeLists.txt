@@ -70,7 +70,7 @@ endif()
 regolith_test(server_test
   SOURCES server/DataDirLockTest.cpp server/EventLogTest.cpp server/OnlineOfflineTest.cpp
           server/ServiceTest.cpp
-  LIBS regolith_server regolith_clients regolith_sim)
+  LIBS regolith_server regolith_sim)
 regolith_test(api_test
   SOURCES api/ConversionsTest.cpp
   LIBS regolith_api)

@@ -122,7 +122,7 @@ int runDemo(const DemoOptions& o) {
   std::cout << "[4/6] streaming the mission log\n";
   auto mission = telemetry::readLabelledCsv(mission_data->logs.front(), mission_data->class_names);
   if (!mission.ok()) return failed("read mission", mission.status());
-  auto chunks = chunksFromRecording(*mission, "demo-rover", 4, 50);
+  auto chunks = api::chunksFromRecording(*mission, "demo-rover", 4, 50);
   if (!chunks.ok()) return failed("chunk mission", chunks.status());
   int right = 0, scored = 0, idle = 0;
   double mean_entropy = 0;

@@ -315,7 +315,7 @@ int FleetCommands::runStream() {
     log.values((*x)[0], i) += centre.x();
     log.values((*x)[1], i) += centre.y();
   }
-  auto chunks = chunksFromRecording(log, rover_id_, rover.wheels, 10);
+  auto chunks = api::chunksFromRecording(log, rover_id_, rover.wheels, 10);
   if (!chunks.ok()) return report(chunks.status(), "stream");
   const std::size_t keep = std::min<std::size_t>(
       chunks->size(), static_cast<std::size_t>(std::ceil(stream_seconds_ * 10)));

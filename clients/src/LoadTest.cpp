@@ -105,7 +105,7 @@ absl::StatusOr<nlohmann::json> runLoadTest(const LoadTestOptions& o, std::ostrea
   rover.wheels = kWheels;
   const auto log =
       sim::simulateTraverse(*site, {{-45, -45}, {45, -45}, {45, 45}, {-45, 45}, {-45, -40}}, rover);
-  auto chunks = chunksFromRecording(log, "", kWheels, o.chunk_samples);
+  auto chunks = api::chunksFromRecording(log, "", kWheels, o.chunk_samples);
   if (!chunks.ok()) return chunks.status();
   const std::int64_t first_ns = log.time_ns.front();
   std::vector<std::int64_t> last_ns;

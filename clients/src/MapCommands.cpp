@@ -151,7 +151,7 @@ int MapCommands::runReplay(RegolithClient& client) {
     if (!log.ok()) return report(log.status(), "replay");
     const int wheels =
         info_r->model().wheel_count() > 0 ? static_cast<int>(info_r->model().wheel_count()) : 4;
-    auto chunks = chunksFromRecording(*log, rover_id_, wheels, chunk_samples_);
+    auto chunks = api::chunksFromRecording(*log, rover_id_, wheels, chunk_samples_);
     if (!chunks.ok()) return report(chunks.status(), "replay");
     nlohmann::json all = nlohmann::json::array();
     auto estimates = client.stream(*chunks, {speed_}, [&](const v1::TerrainEstimate& e) {

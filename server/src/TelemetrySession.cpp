@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
+#include "regolith/api/Telemetry.h"
 #include "regolith/mapping/TerrainMap.h"
 
 namespace regolith::server {
@@ -61,14 +62,9 @@ absl::StatusOr<std::vector<CutWindow>> TelemetrySession::ingest(
   // Validation guarantees increasing times, so the aligner cannot refuse these samples. The
   // values go in the layout's order (telemetry::ChannelLayout).
   if (inputs.needsImu()) {
+    float v[telemetry::ChannelLayout::kImuChannels];
     for (const auto& s : chunk.imu()) {
-      const float v[telemetry::ChannelLayout::kImuChannels] = {
-          static_cast<float>(s.angular_velocity_x_rad_s()),
-          static_cast<float>(s.angular_velocity_y_rad_s()),
-          static_cast<float>(s.angular_velocity_z_rad_s()),
-          static_cast<float>(s.linear_acceleration_x_m_s2()),
-          static_cast<float>(s.linear_acceleration_y_m_s2()),
-          static_cast<float>(s.linear_acceleration_z_m_s2())};
+      api::imuValues(s, v);
       if (auto st = aligner_->push(kImuStream, s.time_ns(), v); !st.ok()) return st;
     }
   }
@@ -77,12 +73,7 @@ absl::StatusOr<std::vector<CutWindow>> TelemetrySession::ingest(
     const int wheels = inputs.layout.wheels();
     sample_.resize(static_cast<std::size_t>(telemetry::ChannelLayout::kChannelsPerWheel) * wheels);
     for (const auto& s : chunk.joints()) {
-      for (int w = 0; w < wheels; ++w) {
-        float* wheel = sample_.data() + telemetry::ChannelLayout::kChannelsPerWheel * w;
-        wheel[0] = static_cast<float>(s.wheels(w).speed_rad_s());
-        wheel[1] = static_cast<float>(s.wheels(w).acceleration_rad_s2());
-        wheel[2] = static_cast<float>(s.wheels(w).effort_nm());
-      }
+      api::wheelValues(s, wheels, sample_.data());
       if (auto st = aligner_->push(stream, s.time_ns(), sample_.data()); !st.ok()) return st;
     }
   }

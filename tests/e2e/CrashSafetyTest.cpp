@@ -84,7 +84,7 @@ TEST(CrashSafety, SigkillAtRandomMomentsLosesNoAcknowledgedEstimate) {
         telemetry::Recording log = f.mission;
         for (auto& t : log.time_ns) t += static_cast<std::int64_t>(round) * 1'000'000'000'000;
         const std::string id = "rover-" + std::to_string(r);
-        auto chunks = *clients::chunksFromRecording(log, id, 4, 50);
+        auto chunks = *api::chunksFromRecording(log, id, 4, 50);
         (void)c.stream(chunks, {30.0}, [&](const v1::TerrainEstimate& e) {
           if (e.fused_cells() == 0) return;
           std::lock_guard lock(m);
@@ -147,7 +147,7 @@ TEST(CrashSafety, AFullStoreRefusesNewEstimatesAndKeepsTheOldOnes) {
     if (k > 0) {
       for (auto& t : log.time_ns) t += span;
     }
-    auto more = *clients::chunksFromRecording(log, "filler", 4, 50);
+    auto more = *api::chunksFromRecording(log, "filler", 4, 50);
     for (auto& ch : more) {
       ch.clear_sequence();
       if (!chunks.empty()) ch.clear_rover_id();

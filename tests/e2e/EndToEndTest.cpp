@@ -64,7 +64,7 @@ class EndToEnd : public ::testing::Test {
       r.labels.resize(static_cast<std::size_t>(samples));
       r.values = r.values.leftCols(samples).eval();
     }
-    return *clients::chunksFromRecording(r, rover, 4, 50);
+    return *api::chunksFromRecording(r, rover, 4, 50);
   }
 
   static fs::path* dir_;

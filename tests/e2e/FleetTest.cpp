@@ -80,7 +80,7 @@ class Fleet : public ::testing::Test {
       for (Eigen::Index i = 0; i < n; ++i) r.time_ns.push_back(mission_->time_ns[i] + k * span);
       r.labels.insert(r.labels.end(), mission_->labels.begin(), mission_->labels.end());
     }
-    return *clients::chunksFromRecording(r, rover, 4, 50);
+    return *api::chunksFromRecording(r, rover, 4, 50);
   }
 
   static fs::path* dir_;

@@ -63,7 +63,7 @@ TEST(Rehearsal, AnExportPlansExactlyAsTheServerDid) {
   ASSERT_TRUE(server.ok()) << server.status();
   clients::RegolithClient c((*server)->address());
   ASSERT_TRUE(c.waitReady(10).ok());
-  auto estimates = c.stream(*clients::chunksFromRecording(e2e::missionLog(), "rover-r", 4, 50));
+  auto estimates = c.stream(*api::chunksFromRecording(e2e::missionLog(), "rover-r", 4, 50));
   ASSERT_TRUE(estimates.ok()) << estimates.status();
 
   v1::PlanPathRequest req;

@@ -47,7 +47,7 @@ class Scripting : public ::testing::Test {
     ASSERT_TRUE(s.ok()) << s.status();
     server_ = s->release();
     clients::RegolithClient c(server_->address());
-    auto chunks = *clients::chunksFromRecording(e2e::missionLog(), "scripted-rover", 4, 50);
+    auto chunks = *api::chunksFromRecording(e2e::missionLog(), "scripted-rover", 4, 50);
     ASSERT_TRUE(c.stream(chunks).ok());
   }
   static void TearDownTestSuite() {

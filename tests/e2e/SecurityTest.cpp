@@ -252,7 +252,7 @@ TEST_F(Security, LimitsAreEnforcedWithResourceExhausted) {
 // a well-behaved rover streaming at the same time gets every estimate; the server stays up and
 // its memory bounded.
 TEST_F(Security, HostileStreamsGetSpecificStatusesAndHurtNobodyElse) {
-  auto good_chunks = *clients::chunksFromRecording(*mission_, "good-rover", 4, 50);
+  auto good_chunks = *api::chunksFromRecording(*mission_, "good-rover", 4, 50);
   auto reference = as(kFleetToken).stream(good_chunks);
   ASSERT_TRUE(reference.ok()) << reference.status();
   const long rss_before = residentKb(server_->pid());

@@ -1,10 +1,10 @@
-#include "regolith/server/DataDirLock.h"
-
 #include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
+
+#include "regolith/server/DataDirLock.h"
 
 namespace regolith::server {
 namespace {
@@ -25,8 +25,7 @@ TEST(DataDirLock, ASecondHolderIsRefusedNamingTheFirstsPid) {
   auto second = DataDirLock::acquire(dir.string());
   ASSERT_FALSE(second.ok());
   EXPECT_EQ(second.status().code(), absl::StatusCode::kFailedPrecondition);
-  EXPECT_NE(second.status().message().find("pid " + std::to_string(::getpid())),
-            std::string::npos)
+  EXPECT_NE(second.status().message().find("pid " + std::to_string(::getpid())), std::string::npos)
       << second.status();
   EXPECT_NE(second.status().message().find(dir.string()), std::string::npos);
   first->reset();  // released: the folder can be taken again

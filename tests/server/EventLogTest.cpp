@@ -1,8 +1,8 @@
-#include "regolith/server/EventLog.h"
-
 #include <gtest/gtest.h>
 
 #include <sstream>
+
+#include "regolith/server/EventLog.h"
 
 namespace regolith::server {
 namespace {

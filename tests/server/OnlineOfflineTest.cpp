@@ -11,10 +11,10 @@
 #include <future>
 #include <map>
 
+#include "regolith/api/Telemetry.h"
 #include "regolith/classifier/DatasetLoader.h"
 #include "regolith/classifier/ModelBundle.h"
 #include "regolith/classifier/Windowing.h"
-#include "regolith/clients/RegolithClient.h"
 #include "regolith/server/TelemetrySession.h"
 #include "regolith/server/WindowBatcher.h"
 #include "regolith/sim/Rover.h"
@@ -84,7 +84,7 @@ TEST(OnlineOffline, AStreamedLogGivesTheWindowsAndEstimatesTrainingSees) {
   const auto offline_model = smallModel(spec);
   const auto online_model = smallModel(spec);
   const auto& windows = offline_model->bundle->info().windows;
-  std::map<std::int64_t, std::vector<float>> offline;  // window start [ns] -> samples
+  std::map<std::int64_t, std::vector<float>> offline;           // window start [ns] -> samples
   std::vector<std::pair<std::int64_t, std::int64_t>> segments;  // kept [first, last] sample times
   for (std::size_t r = 0; r < dataset->recordings.size(); ++r) {
     const auto& seg = dataset->recordings[r];
@@ -102,11 +102,14 @@ TEST(OnlineOffline, AStreamedLogGivesTheWindowsAndEstimatesTrainingSees) {
 
   // Online: the client's chunks through the server's session and batcher, one window per
   // forward pass so that both pipelines draw the same MC-dropout masks in the same order.
-  auto chunks = clients::chunksFromRecording(log, "rover-1", 4, 37);
+  auto chunks = api::chunksFromRecording(log, "rover-1", 4, 37);
   ASSERT_TRUE(chunks.ok()) << chunks.status();
-  WindowBatcher batcher({1, 1, 64}, [](std::vector<mapping::MapStore::Entry>& e) {
-    return absl::StatusOr<std::vector<int>>(std::vector<int>(e.size(), 0));
-  }, nullptr);
+  WindowBatcher batcher(
+      {1, 1, 64},
+      [](std::vector<mapping::MapStore::Entry>& e) {
+        return absl::StatusOr<std::vector<int>>(std::vector<int>(e.size(), 0));
+      },
+      nullptr);
   TelemetrySession session("site");
   std::vector<StreamedWindow> streamed;
   for (const auto& chunk : *chunks) {
@@ -140,9 +143,8 @@ TEST(OnlineOffline, AStreamedLogGivesTheWindowsAndEstimatesTrainingSees) {
     for (auto i = i0; i < i1; ++i) {
       if (log.labels[i] != log.labels[i0]) return true;
       const auto t = log.time_ns[i];
-      const bool kept = std::any_of(segments.begin(), segments.end(), [t](const auto& s) {
-        return t >= s.first && t <= s.second;
-      });
+      const bool kept = std::any_of(segments.begin(), segments.end(),
+                                    [t](const auto& s) { return t >= s.first && t <= s.second; });
       if (!kept) return true;
     }
     return false;

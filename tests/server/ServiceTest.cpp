@@ -10,7 +10,7 @@
 #include <fstream>
 #include <thread>
 
-#include "regolith/clients/RegolithClient.h"
+#include "regolith/api/Telemetry.h"
 #include "regolith/server/TerrainAdvisorService.h"
 #include "regolith/sim/Rover.h"
 #include "regolith/telemetry/ChannelLayout.h"
@@ -124,7 +124,7 @@ class ServiceTest : public ::testing::Test {
   }
 
   std::vector<v1::TelemetryChunk> chunks(const std::string& rover, int samples = 20) const {
-    return *clients::chunksFromRecording(*log_, rover, 4, samples);
+    return *api::chunksFromRecording(*log_, rover, 4, samples);
   }
 
   static fs::path* dir_;

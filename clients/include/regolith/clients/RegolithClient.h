@@ -13,17 +13,12 @@
 #include "absl/status/statusor.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "grpc/reflection/v1alpha/reflection.grpc.pb.h"
-#include "regolith/telemetry/Recording.h"
+#include "regolith/api/Telemetry.h"
 #include "regolith/v1/terrain_advisor.grpc.pb.h"
 
 namespace regolith::clients {
 
 absl::Status fromGrpc(const grpc::Status& status);
-
-// Splits a recording holding IMU, wheel and pose columns (the simulator's layout) into
-// telemetry chunks of `chunk_samples` samples each. NotFound names a missing column.
-absl::StatusOr<std::vector<v1::TelemetryChunk>> chunksFromRecording(
-    const telemetry::Recording& log, const std::string& rover_id, int wheels, int chunk_samples);
 
 // Ends a running watchMap from another thread.
 class WatchControl {
@@ -91,7 +86,7 @@ class RegolithClient {
   // pages the read starts again (ABORTED after three tries: read a saved snapshot instead).
   absl::StatusOr<v1::GetMapResponse> getMap(const v1::GetMapRequest& request,
                                             double timeout_s = 30);
-  static constexpr std::uint64_t kMapPageValues = 1u << 20;      // 4 MiB of floats
+  static constexpr std::uint64_t kMapPageValues = 1u << 20;  // 4 MiB of floats
   static constexpr int kMaxReceiveBytes = 256 << 20;
   // Writes the exported file to `path`; returns its size in bytes. `on_progress(received, total)`.
   absl::StatusOr<std::uint64_t> exportMap(
