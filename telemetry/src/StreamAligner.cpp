@@ -5,6 +5,12 @@
 #include "absl/strings/str_cat.h"
 
 namespace regolith::telemetry {
+namespace {
+
+// GCC's 128-bit integers, named once (__extension__: not ISO C++, and known not to be).
+__extension__ typedef __int128 Int128;
+
+}  // namespace
 
 StreamAligner::StreamAligner(std::vector<int> channels_per_stream, double rate_hz)
     : channels_(std::move(channels_per_stream)),
@@ -54,8 +60,8 @@ void StreamAligner::drain(std::vector<Timestamp>& frame_times, std::vector<float
         const Sample& c = b[1];
         // Differences in 128 bits: samples may lie more than INT64_MAX ns apart (found by
         // fuzz/aligner), and each difference is still exact before it becomes a double.
-        const auto since = static_cast<__int128>(t) - a.time_ns;
-        const auto between = static_cast<__int128>(c.time_ns) - a.time_ns;
+        const auto since = static_cast<Int128>(t) - a.time_ns;
+        const auto between = static_cast<Int128>(c.time_ns) - a.time_ns;
         const float u =
             static_cast<float>(static_cast<double>(since) / static_cast<double>(between));
         for (int k = 0; k < channels_[s]; ++k)
@@ -76,7 +82,7 @@ std::uint64_t StreamAligner::framesUntil(Timestamp start_ns, Timestamp end_ns) c
   if (clock_ended_) return 0;
   const Timestamp start = next_frame_ns_ ? *next_frame_ns_ : start_ns;
   if (end_ns < start) return 0;
-  const __int128 span = static_cast<__int128>(end_ns) - start;  // cannot overflow in 128 bits
+  const Int128 span = static_cast<Int128>(end_ns) - start;  // cannot overflow in 128 bits
   return static_cast<std::uint64_t>(span / period_ns_) + 1;
 }
 

@@ -78,12 +78,13 @@ bool StreamWindower::windowIdle() const {
 
 std::uint64_t StreamWindower::windowsAfter(std::uint64_t more_frames) const {
   // Windows ending at frame numbers <= x: 0 before the first span, then one per step.
-  const auto ended_by = [this](unsigned __int128 x) -> unsigned __int128 {
-    const auto span = static_cast<unsigned __int128>(spec_.span());
-    return x < span ? 0 : (x - span) / static_cast<unsigned>(spec_.step_samples) + 1;
-  };
-  const auto now = static_cast<unsigned __int128>(frames_);
-  return static_cast<std::uint64_t>(ended_by(now + more_frames) - ended_by(now));
+  const auto span = static_cast<std::uint64_t>(spec_.span());
+  const auto step = static_cast<std::uint64_t>(spec_.step_samples);
+  const auto ended_by = [&](std::uint64_t x) { return x < span ? 0 : (x - span) / step + 1; };
+  const auto now = static_cast<std::uint64_t>(frames_);
+  // Saturates instead of wrapping: a bound for a caller, never smaller than the truth.
+  const std::uint64_t later = more_frames > UINT64_MAX - now ? UINT64_MAX : now + more_frames;
+  return ended_by(later) - ended_by(now);
 }
 
 void StreamWindower::reset() {

@@ -52,7 +52,9 @@ class Scripting : public ::testing::Test {
   }
   static void TearDownTestSuite() {
     if (server_) {
-      EXPECT_TRUE(server_->stop().ok());
+      // A generous grace: under the full parallel suite one stop took over 10 s (session 8),
+      // and this suite is about the CLI, not shutdown latency (Fleet.Sigterm* tests that).
+      EXPECT_TRUE(server_->stop(30).ok());
       delete server_;
     }
     if (dir_) fs::remove_all(*dir_);
