@@ -22,12 +22,9 @@ TelemetrySession::TelemetrySession(std::string map_frame, StreamLimits limits,
 
 void TelemetrySession::adopt(std::shared_ptr<const ActiveModel> model) {
   const auto& info = model->bundle->info();
-  const bool same_windows =
-      model_ && model_->inputs == model->inputs &&
-      model_->bundle->info().sample_rate_hz == info.sample_rate_hz &&
-      model_->bundle->info().windows.window_samples == info.windows.window_samples &&
-      model_->bundle->info().windows.stride == info.windows.stride &&
-      model_->bundle->info().windows.step_samples == info.windows.step_samples;
+  const bool same_windows = model_ && model_->inputs == model->inputs &&
+                            model_->bundle->info().sample_rate_hz == info.sample_rate_hz &&
+                            model_->bundle->info().windows == info.windows;
   if (!same_windows) {
     const ModelInputs& inputs = model->inputs;
     std::vector<int> streams;

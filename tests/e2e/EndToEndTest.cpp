@@ -332,7 +332,9 @@ TEST_F(EndToEnd, NovelEstimatesReachTheMapsNoveltyLayerAndThePlanner) {
   ASSERT_TRUE(estimates.ok()) << estimates.status();
   ASSERT_GT(estimates->size(), 40u);
   for (const auto& e : *estimates) {
-    if (!e.idle()) EXPECT_TRUE(e.novel()) << e.window_index();
+    if (!e.idle()) {
+      EXPECT_TRUE(e.novel()) << e.window_index();
+    }
   }
 
   v1::GetMapRequest request;

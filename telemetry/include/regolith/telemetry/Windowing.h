@@ -27,6 +27,11 @@ struct WindowSpec {
   bool completesAt(std::int64_t frames) const {
     return frames >= span() && (frames - span()) % step_samples == 0;
   }
+  bool operator==(const WindowSpec& o) const {
+    return window_samples == o.window_samples && step_samples == o.step_samples &&
+           stride == o.stride;
+  }
+  bool operator!=(const WindowSpec& o) const { return !(*this == o); }
 };
 
 // Window length and step in seconds at a clock of `rate_hz`, so one command line fits robots
