@@ -9,6 +9,7 @@ add_library(regolith_classifier_data STATIC
   src/ModelSpec.cpp
   src/Normalizer.cpp
   src/Novelty.cpp
+  src/Provenance.cpp
   src/Split.cpp
   src/Uncertainty.cpp
   src/Windowing.cpp)
@@ -27,13 +28,17 @@ if(REGOLITH_NATIVE_KERNELS AND REGOLITH_HAS_MARCH_NATIVE)
   set_source_files_properties(src/FastInference.cpp PROPERTIES COMPILE_OPTIONS "-march=native")
 endif()
 
-# The networks (LibTorch behind a pimpl) and model bundles.
+# The networks (LibTorch behind a pimpl), model bundles, and the training and evaluation
+# pipelines over them (Training.h, Evaluation.h: no torch header in those files).
 add_library(regolith_classifier STATIC
+  src/Evaluation.cpp
+  src/MetricsReport.cpp
   src/ModelBundle.cpp
-  src/TorchClassifier.cpp)
+  src/TorchClassifier.cpp
+  src/Training.cpp)
 target_include_directories(regolith_classifier PUBLIC include)
 target_link_libraries(regolith_classifier
-  PUBLIC regolith_classifier_data
-  PRIVATE ${TORCH_LIBRARIES} yaml-cpp)
+  PUBLIC regolith_classifier_data nlohmann_json::nlohmann_json
+  PRIVATE ${TORCH_LIBRARIES} yaml-cpp absl::str_format)
 target_include_directories(regolith_classifier SYSTEM PRIVATE ${TORCH_INCLUDE_DIRS})
 regolith_target(regolith_classifier)

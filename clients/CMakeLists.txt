@@ -1,23 +1,22 @@
-# The client library: gRPC client, server process control, offline tools and the demo.
+# The client library: gRPC client, server process control, reports, simulation and the demo.
 # libcsv (libcsv-dev) quotes the CSV of `eval --predictions`.
 find_library(LIBCSV csv REQUIRED)
 
 add_library(regolith_clients STATIC
   src/Demo.cpp
+  src/Duration.cpp
   src/EvalReport.cpp
   src/LoadTest.cpp
   src/MapSelection.cpp
   src/StudyReport.cpp
   src/OfflineTools.cpp
-  src/TrainingData.cpp
-  src/Fit.cpp
   src/Predictions.cpp
   src/RegolithClient.cpp
   src/RouteReport.cpp
   src/ServerProcess.cpp)
 target_include_directories(regolith_clients PUBLIC include)
 target_link_libraries(regolith_clients
-  PUBLIC regolith_api regolith_proto_std regolith_classifier regolith_tuning regolith_sim regolith_mapping regolith_planner nlohmann_json::nlohmann_json
+  PUBLIC regolith_api regolith_proto_std regolith_classifier regolith_training_studies regolith_sim regolith_mapping regolith_planner nlohmann_json::nlohmann_json
   PRIVATE absl::strings absl::str_format ${LIBCSV})
 regolith_target(regolith_clients)
 

@@ -8,6 +8,7 @@ add_library(regolith_server STATIC
   src/ModelRegistry.cpp
   src/PlanningCache.cpp
   src/PlanningHandlers.cpp
+  src/ServerConfig.cpp
   src/ServiceMetrics.cpp
   src/WindowBatcher.cpp
   src/YamlConfig.cpp

@@ -22,7 +22,7 @@ regolith_test(classifier_data_test
   LIBS regolith_classifier_data)
 target_compile_definitions(classifier_data_test PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 regolith_test(classifier_model_test
-  SOURCES classifier/TerrainClassifierTest.cpp
+  SOURCES classifier/TerrainClassifierTest.cpp classifier/ProvenanceTest.cpp
   LIBS regolith_classifier yaml-cpp)
 target_compile_definitions(classifier_model_test PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 regolith_test(mapping_test
@@ -48,11 +48,14 @@ target_compile_definitions(e2e_test PRIVATE REGOLITH_SERVER_BINARY="$<TARGET_FIL
 add_dependencies(e2e_test regolith-server regolith)
 regolith_test(clients_test
   SOURCES clients/EvalReportTest.cpp clients/StudyReportTest.cpp clients/MapSelectionTest.cpp
-          clients/FitTest.cpp
+          clients/DurationTest.cpp
   LIBS regolith_clients)
 regolith_test(tuning_test
   SOURCES tuning/TuningTest.cpp
   LIBS regolith_tuning absl::strings)
+regolith_test(training_studies_test
+  SOURCES tuning/TrainingStudyTest.cpp
+  LIBS regolith_training_studies regolith_clients)
 
 # The adversarial suite: an independent Python client (grpcio, messages from the descriptor
 # set) against a real server under a 2 GiB address-space cap. See tests/adversary/adversary.py.
@@ -69,7 +72,7 @@ endif()
 
 regolith_test(server_test
   SOURCES server/DataDirLockTest.cpp server/EventLogTest.cpp server/OnlineOfflineTest.cpp
-          server/ServiceTest.cpp
+          server/ServerConfigTest.cpp server/ServiceTest.cpp
   LIBS regolith_server regolith_sim)
 regolith_test(api_test
   SOURCES api/ConversionsTest.cpp

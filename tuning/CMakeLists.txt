@@ -9,3 +9,4 @@ target_link_libraries(regolith_tuning
   PUBLIC absl::status absl::statusor nlohmann_json::nlohmann_json
   PRIVATE absl::strings absl::str_format absl::time yaml-cpp Threads::Threads)
 regolith_target(regolith_tuning)
+add_subdirectory(studies)

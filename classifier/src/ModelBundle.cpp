@@ -1,13 +1,13 @@
 #include "regolith/classifier/ModelBundle.h"
 
-#include <algorithm>
-#include <cmath>
-
 #include <yaml-cpp/yaml.h>
 
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 
+#include "ProvenanceYaml.h"
 #include "absl/strings/str_cat.h"
 
 namespace regolith::classifier {
@@ -34,8 +34,7 @@ absl::StatusOr<T> required(const YAML::Node& node, const char* key, const std::s
 // The `novelty` section: quantiles ascending and finite, a positive threshold, the density file
 // beside bundle.yaml.
 absl::StatusOr<NoveltyModel> readNovelty(const YAML::Node& node, const std::string& directory,
-                                         const std::string& yaml_path, int channels,
-                                         int samples) {
+                                         const std::string& yaml_path, int channels, int samples) {
   NoveltyModel m;
   auto threshold = required<double>(node, "threshold", yaml_path);
   if (!threshold.ok()) return threshold.status();
@@ -45,8 +44,8 @@ absl::StatusOr<NoveltyModel> readNovelty(const YAML::Node& node, const std::stri
   const auto quantiles = [&](const char* key) -> absl::StatusOr<ScoreQuantiles> {
     auto knots = required<std::vector<double>>(node, key, yaml_path);
     if (!knots.ok()) return knots.status();
-    const bool finite = std::all_of(knots->begin(), knots->end(),
-                                    [](double v) { return std::isfinite(v); });
+    const bool finite =
+        std::all_of(knots->begin(), knots->end(), [](double v) { return std::isfinite(v); });
     if (knots->empty() || !finite || !std::is_sorted(knots->begin(), knots->end())) {
       return absl::InvalidArgumentError(
           absl::StrCat(yaml_path, ": novelty.", key, " must be finite and ascending"));
@@ -115,9 +114,8 @@ absl::Status ModelBundle::save(const std::string& directory) const {
   y << YAML::Key << "mean" << YAML::Value << YAML::Flow << info_.normalizer.mean();
   y << YAML::Key << "stddev" << YAML::Value << YAML::Flow << info_.normalizer.stddev();
   y << YAML::EndMap;
-  y << YAML::Key << "metrics" << YAML::Value << YAML::BeginMap;
-  for (const auto& [k, v] : info_.metrics) y << YAML::Key << k << YAML::Value << v;
-  y << YAML::EndMap;
+  y << YAML::Key << "provenance" << YAML::Value;
+  writeProvenance(y, info_.provenance);
   if (!info_.idle.speed_channels.empty()) {
     y << YAML::Key << "idle" << YAML::Value << YAML::BeginMap;
     y << YAML::Key << "speed_channels" << YAML::Value << YAML::Flow << info_.idle.speed_channels;
@@ -207,7 +205,15 @@ absl::StatusOr<BundleInfo> ModelBundle::readInfo(const std::string& directory) {
   if (root["stride"]) read(info.windows.stride, root, "stride");
   read(mean, root["normalizer"], "mean");
   read(stddev, root["normalizer"], "stddev");
-  read(info.metrics, root, "metrics");
+  if (root["provenance"]) {
+    auto provenance = readProvenance(root["provenance"], yaml_path);
+    if (!provenance.ok()) return provenance.status();
+    info.provenance = std::move(*provenance);
+  } else if (root["metrics"]) {  // bundles before the typed record: a flat map of figures
+    std::map<std::string, double> figures;
+    read(figures, root, "metrics");
+    info.provenance = Provenance::fromFigures(figures);
+  }
   if (root["novelty_threshold_nats"]) {  // bundles before the terrain density
     double threshold = 0;
     read(threshold, root, "novelty_threshold_nats");
@@ -251,8 +257,8 @@ absl::StatusOr<BundleInfo> ModelBundle::readInfo(const std::string& directory) {
     }
   }
   if (root["novelty"]) {
-    auto novelty = readNovelty(root["novelty"], directory, yaml_path, channels,
-                               info.windows.window_samples);
+    auto novelty =
+        readNovelty(root["novelty"], directory, yaml_path, channels, info.windows.window_samples);
     if (!novelty.ok()) return novelty.status();
     info.novelty = std::move(*novelty);
   }
@@ -286,10 +292,10 @@ absl::StatusOr<ModelBundle> ModelBundle::load(const std::string& directory) {
   // The feature density must be over what this network's head reads.
   if (info->novelty && info->novelty->feature_density &&
       info->novelty->feature_density->dims() != classifier->featureCount()) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "model bundle ", directory, ": ", kFeatureDensityFile, " has ",
-        info->novelty->feature_density->dims(), " features, the network ",
-        classifier->featureCount()));
+    return absl::InvalidArgumentError(
+        absl::StrCat("model bundle ", directory, ": ", kFeatureDensityFile, " has ",
+                     info->novelty->feature_density->dims(), " features, the network ",
+                     classifier->featureCount()));
   }
   return ModelBundle(std::move(*info), std::move(*classifier));
 }
@@ -311,9 +317,9 @@ absl::StatusOr<Prediction> ModelBundle::predict(const float* windows, int count)
     if (!f.ok()) return f.status();
     features = std::move(*f);
   }
-  prediction->novelty_score = info_.novelty->score(*prediction, windows, count,
-                                                   &prediction->terrain_density_nll,
-                                                   features ? &*features : nullptr);
+  prediction->novelty_score =
+      info_.novelty->score(*prediction, windows, count, &prediction->terrain_density_nll,
+                           features ? &*features : nullptr);
   return prediction;
 }
 

@@ -9,7 +9,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "regolith/classifier/Metrics.h"
+#include "regolith/classifier/MetricsReport.h"
 #include "regolith/clients/OfflineTools.h"
 #include "regolith/clients/RegolithClient.h"
 #include "regolith/clients/RouteReport.h"
@@ -47,9 +47,9 @@ int labelOver(const telemetry::Recording& log, std::int64_t t0, std::int64_t t1)
 
 }  // namespace
 
-TrainCommand defaultModelCommand(const std::string& data, const std::string& out_dir, int epochs,
-                                 std::uint64_t seed) {
-  TrainCommand cmd;
+classifier::TrainingJob defaultModelCommand(const std::string& data, const std::string& out_dir,
+                                            int epochs, std::uint64_t seed) {
+  classifier::TrainingJob cmd;
   cmd.data = data;
   cmd.out_dir = out_dir;
   cmd.model.filters = {16, 32};
@@ -93,11 +93,11 @@ int runDemo(const DemoOptions& o) {
         << "[2/6] training a 1-D CNN + MC dropout (fused IMU + wheels, window 400, step 100)\n";
     model_dir = (out / "model").string();
     auto trained =
-        train(defaultModelCommand((out / "train" / "logs").string(), model_dir, o.epochs, o.seed),
+        classifier::trainBundle(defaultModelCommand((out / "train" / "logs").string(), model_dir, o.epochs, o.seed),
               std::cout);
     if (!trained.ok()) return failed("train", trained.status());
-    printMetrics(std::cout, trained->test, trained->class_names);
-    training = metricsJson(trained->test, trained->class_names);
+    classifier::printMetrics(std::cout, trained->test, trained->class_names);
+    training = classifier::metricsJson(trained->test, trained->class_names);
   } else {
     std::cout << "[2/6] using model " << model_dir << "\n";
   }

@@ -11,6 +11,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "regolith/clients/Demo.h"
+#include "regolith/classifier/Training.h"
 #include "regolith/clients/OfflineTools.h"
 #include "regolith/clients/RegolithClient.h"
 #include "regolith/clients/ServerProcess.h"
@@ -138,7 +139,7 @@ absl::StatusOr<nlohmann::json> runLoadTest(const LoadTestOptions& o, std::ostrea
       if (!data.ok()) return data.status();
       model_dir = (work / "model").string();
       auto trained =
-          train(defaultModelCommand((work / "train" / "logs").string(), model_dir, 6, 7), quiet);
+          classifier::trainBundle(defaultModelCommand((work / "train" / "logs").string(), model_dir, 6, 7), quiet);
       if (!trained.ok()) return trained.status();
     }
     std::vector<std::string> args = {"--model", model_dir,    "--map-origin",

@@ -119,6 +119,10 @@ int MapCommands::runInfo(RegolithClient& client) {
               << i->model().model_id() << " (" << i->model().architecture() << ", "
               << i->model().uq_method() << ", window " << i->model().window_samples() << " @ "
               << i->model().sample_rate_hz() << " Hz, M = " << i->model().mc_samples() << ")\n";
+    if (!i->model().created_by().empty()) {
+      std::cout << "  made by " << i->model().created_by() << " at " << i->model().created_utc()
+                << " from " << i->model().dataset() << "\n";
+    }
     // The proto map has no order: sorted, so every call prints the same lines.
     const std::map<std::string, double> metrics(i->model().metrics().begin(),
                                                 i->model().metrics().end());

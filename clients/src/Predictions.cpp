@@ -28,7 +28,7 @@ bool writeCsvRow(std::FILE* f, const std::vector<std::string>& fields) {
 
 }  // namespace
 
-absl::Status writePredictions(const std::string& path, const EvalResult& result) {
+absl::Status writePredictions(const std::string& path, const classifier::EvalResult& result) {
   const auto cannot = [&] { return absl::PermissionDeniedError(absl::StrCat(path, ": cannot write")); };
   std::unique_ptr<std::FILE, FileCloser> file(std::fopen(path.c_str(), "w"));
   if (!file) return cannot();

@@ -5,11 +5,18 @@
 #include <iostream>
 
 #include "CliOutput.h"
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
+#include "regolith/Version.h"
 #include "regolith/classifier/Dataset.h"
+#include "regolith/classifier/Evaluation.h"
+#include "regolith/classifier/MetricsReport.h"
+#include "regolith/clients/Duration.h"
+#include "regolith/clients/EvalReport.h"
 #include "regolith/clients/Predictions.h"
 #include "regolith/clients/StudyReport.h"
+#include "regolith/tuning/Hyperband.h"
 
 namespace regolith::clients {
 namespace {
@@ -40,6 +47,19 @@ void addSplitFlags(CLI::App* app, classifier::SplitOptions& o, std::string& spli
       ->capture_default_str();
   app->add_option("--fold", o.fold, "the test fold, in [0, folds)")->capture_default_str();
   app->add_option("--split-seed", o.seed)->capture_default_str();
+}
+
+// --window-s / --step-s: samples at the dataset's own clock, read from its spec.
+absl::Status windowsInSeconds(const std::string& data, const std::string& root,
+                              telemetry::WindowSpec& windows, const WindowSeconds& seconds) {
+  if (data.empty() || (seconds.window() <= 0 && seconds.step() <= 0)) return absl::OkStatus();
+  auto spec = classifier::resolveDatasetSpec(data, root);
+  if (!spec.ok()) return spec.status();
+  auto resolved =
+      telemetry::windowsFromSeconds(windows, seconds.window(), seconds.step(), spec->rate_hz);
+  if (!resolved.ok()) return resolved.status();
+  windows = *resolved;
+  return absl::OkStatus();
 }
 
 }  // namespace
@@ -262,40 +282,29 @@ int ResearchCommands::run() {
 }
 
 int ResearchCommands::resolveFlags() {
-  if (auto by = regolith::classifier::splitByFromName(split_by_); by.ok()) {
-    tc_.split.by = eval_split_.by = summary_split_.by = fit_cmd_.train.split.by = *by;
-  } else {
-    return report(by.status(), "--split-by");
+  auto by = classifier::splitByFromName(split_by_);
+  if (!by.ok()) return report(by.status(), "--split-by");
+  for (auto* split :
+       {&tc_.split, &eval_split_, &summary_split_, &fit_cmd_.train.split, &tune_cmd_.train.split}) {
+    split->by = *by;
   }
-
-  // --window-s / --step-s: samples at the dataset's own clock, read from its spec.
-  const auto inSeconds = [](const std::string& data, const std::string& root,
-                            regolith::telemetry::WindowSpec& windows,
-                            const WindowSeconds& seconds) -> absl::Status {
-    if (data.empty() || (seconds.window() <= 0 && seconds.step() <= 0)) return absl::OkStatus();
-    auto spec = regolith::classifier::resolveDatasetSpec(data, root);
-    if (!spec.ok()) return spec.status();
-    auto resolved = regolith::telemetry::windowsFromSeconds(windows, seconds.window(),
-                                                            seconds.step(), spec->rate_hz);
-    if (!resolved.ok()) return resolved.status();
-    windows = *resolved;
-    return absl::OkStatus();
+  struct Resolve {
+    const char* command;
+    classifier::TrainingJob* job;
+    const WindowSeconds* seconds;
   };
-  if (auto s = inSeconds(tc_.data, tc_.root, tc_.windows, train_seconds_); !s.ok())
-    return report(s, "train");
-  if (auto s = inSeconds(tune_cmd_.train.data, tune_cmd_.train.root, tune_cmd_.train.windows,
-                         tune_seconds_);
+  for (const auto& [command, job, seconds] :
+       {Resolve{"train", &tc_, &train_seconds_}, Resolve{"tune", &tune_cmd_.train, &tune_seconds_},
+        Resolve{"fit", &fit_cmd_.train, &fit_seconds_}}) {
+    if (auto s = windowsInSeconds(job->data, job->root, job->windows, *seconds); !s.ok())
+      return report(s, command);
+    job->created_by = absl::StrCat("regolith ", REGOLITH_VERSION, " ", command);
+  }
+  if (auto s = windowsInSeconds(data_path_, data_root_, summary_windows_, summary_seconds_);
       !s.ok())
-    return report(s, "tune");
-  if (auto s = inSeconds(data_path_, data_root_, summary_windows_, summary_seconds_); !s.ok())
     return report(s, "data summary");
-  if (auto s =
-          inSeconds(fit_cmd_.train.data, fit_cmd_.train.root, fit_cmd_.train.windows, fit_seconds_);
-      !s.ok())
-    return report(s, "fit");
   tc_.training.fit_temperature = !no_temperature_;
   tc_.training.class_weighting = !no_class_weights_;
-
   return 0;
 }
 
@@ -323,10 +332,9 @@ int ResearchCommands::runStudies() {
     auto method = regolith::tuning::methodFromName(tune_method_);
     if (!method.ok()) return report(method.status(), "--method");
     tune_cmd_.study.method = *method;
-    tune_cmd_.train.split.by = tc_.split.by;
     if (print_schedule_) {
-      auto text = scheduleText(tune_cmd_.study.min_budget, tune_cmd_.study.max_budget,
-                               tune_cmd_.study.eta, tune_cmd_.study.iterations);
+      auto text = tuning::describeSchedule(tune_cmd_.study.min_budget, tune_cmd_.study.max_budget,
+                                           tune_cmd_.study.eta, tune_cmd_.study.iterations);
       if (!text.ok()) return report(text.status(), "tune");
       std::cout << *text;
       return 0;
@@ -336,9 +344,22 @@ int ResearchCommands::runStudies() {
           absl::InvalidArgumentError("--data and --out are required (or --print-schedule)"),
           "tune");
     }
-    auto summary = grid_yaml_.empty() ? tune(tune_cmd_, std::cout)
-                                      : tuneGrid(tune_cmd_, grid_yaml_, std::cout);
+    if (grid_yaml_.empty()) {
+      auto summary = tuning::runTrainingStudy(tune_cmd_, std::cout);
+      if (!summary.ok()) return report(summary.status(), "tune");
+      writeJson(json_path_, *summary);
+      return 0;
+    }
+    auto studies = tuning::gridStudies(tune_cmd_, grid_yaml_);
+    if (!studies.ok()) return report(studies.status(), "tune");
+    auto finished = tuning::runStudyGrid(*studies, std::cout);
+    if (!finished.ok()) return report(finished.status(), "tune");
+    auto summary = writeStudyReport(tune_cmd_.study.out_dir);
     if (!summary.ok()) return report(summary.status(), "tune");
+    std::cout << absl::StrFormat("report: %s/report.html (%d candidates, %d selected)\n",
+                                 tune_cmd_.study.out_dir, (*summary)["candidates"].get<int>(),
+                                 (*summary)["selected"].get<int>());
+    (*summary)["studies"] = *finished;
     writeJson(json_path_, *summary);
     return 0;
   }
@@ -346,9 +367,15 @@ int ResearchCommands::runStudies() {
     auto budget = parseDuration(fit_budget_);
     if (!budget.ok()) return report(budget.status(), "fit");
     fit_cmd_.budget_s = *budget;
-    auto r = fit(fit_cmd_, std::cout);
+    auto r = tuning::fitBundle(fit_cmd_, std::cout);
     if (!r.ok()) return report(r.status(), "fit");
-    writeJson(json_path_, *r);
+    const auto report_path = fit_cmd_.train.out_dir + "/report.html";
+    std::ofstream(report_path) << evalReportHtml(
+        absl::StrCat("regolith fit: ", r->chose_defaults ? "defaults" : "BOHB incumbent", " on ",
+                     fit_cmd_.train.data),
+        r->test, r->class_names, r->test_windows);
+    std::cout << "report written to " << report_path << "\n";
+    writeJson(json_path_, r->summary);
     return 0;
   }
   if (*tune_report_) {
@@ -364,32 +391,32 @@ int ResearchCommands::runStudies() {
 
 int ResearchCommands::runTraining() {
   if (*train_ && cross_validate_) {
-    auto cv = crossValidate(tc_, std::cout);
+    auto cv = classifier::crossValidate(tc_, std::cout);
     if (!cv.ok()) return report(cv.status(), "train");
-    writeJson(json_path_, *cv);
+    writeJson(json_path_, classifier::crossValidationJson(*cv));
     return 0;
   }
   if (*train_) {
-    auto r = train(tc_, std::cout);
+    auto r = classifier::trainBundle(tc_, std::cout);
     if (!r.ok()) return report(r.status(), "train");
-    std::cout << "test part (" << regolith::classifier::splitByName(tc_.split.by) << " split"
+    std::cout << "test part (" << classifier::splitByName(tc_.split.by) << " split"
               << (tc_.split.folds > 1 ? ", fold " + std::to_string(tc_.split.fold) + " of " +
                                             std::to_string(tc_.split.folds)
                                       : "")
               << ", seed " << tc_.split.seed << "):\n";
-    printMetrics(std::cout, r->test, r->class_names);
+    classifier::printMetrics(std::cout, r->test, r->class_names);
     std::cout << "bundle written to " << tc_.out_dir << "\n";
-    writeJson(json_path_, metricsJson(r->test, r->class_names));
+    writeJson(json_path_, classifier::metricsJson(r->test, r->class_names));
     return 0;
   }
   if (*eval_) {
-    auto m = evaluate(model_dir_, data_path_, data_root_, eval_split_);
+    auto m = classifier::evaluateBundle(model_dir_, data_path_, data_root_, eval_split_);
     if (!m.ok()) return report(m.status(), "eval");
     if (!predictions_path_.empty()) {
       if (auto s = writePredictions(predictions_path_, *m); !s.ok()) return report(s, "eval");
     }
-    printMetrics(std::cout, m->metrics, m->class_names);
-    auto j = metricsJson(m->metrics, m->class_names);
+    classifier::printMetrics(std::cout, m->metrics, m->class_names);
+    auto j = classifier::metricsJson(m->metrics, m->class_names);
     if (m->unseen) {
       const auto& u = *m->unseen;
       std::cout << absl::StrFormat(
@@ -401,7 +428,7 @@ int ResearchCommands::runTraining() {
             "  novelty score: AUROC(novelty -> unseen) %.3f, %.1f %% of unseen windows flagged\n",
             *u.auroc_novelty, 100.0 * u.flagged_share.value_or(0));
       }
-      j["unseen_terrain"] = unseenJson(u);
+      j["unseen_terrain"] = classifier::unseenJson(u);
     }
     writeJson(json_path_, j);
     if (!report_path_.empty()) {

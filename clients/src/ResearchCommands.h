@@ -6,9 +6,11 @@
 #include <CLI/CLI.hpp>
 #include <string>
 
+#include "regolith/classifier/Training.h"
 #include "regolith/clients/Demo.h"
-#include "regolith/clients/Fit.h"
 #include "regolith/clients/OfflineTools.h"
+#include "regolith/tuning/Fit.h"
+#include "regolith/tuning/TrainingStudy.h"
 
 namespace regolith::clients {
 
@@ -37,7 +39,7 @@ class ResearchCommands {
   void addTune(CLI::App& app);
   void addEval(CLI::App& app);
   void addData(CLI::App& app);
-  // --split-by and the seconds-based windows, once parsed; 0 or an exit code.
+  // --split-by, the seconds-based windows and the provenance, once parsed; 0 or an exit code.
   int resolveFlags();
   int runData();      // simulate, demo, data summary
   int runStudies();   // tune, fit, tune-report
@@ -47,18 +49,18 @@ class ResearchCommands {
   // Flag targets and subcommands, named after their flags.
   SimulateOptions sim_;
   CLI::App* simulate_ = nullptr;
-  TrainCommand tc_;
+  classifier::TrainingJob tc_;
   CLI::App* train_ = nullptr;
   bool no_temperature_ = false;
   bool no_class_weights_ = false;
   std::string split_by_ = "blocks";
   WindowSeconds train_seconds_;
   bool cross_validate_ = false;
-  FitCommand fit_cmd_;
+  tuning::FitJob fit_cmd_;
   std::string fit_budget_ = "20m";
   CLI::App* fit_ = nullptr;
   WindowSeconds fit_seconds_;
-  TuneCommand tune_cmd_;
+  tuning::TrainingStudyJob tune_cmd_;
   std::string tune_method_ = "bohb";
   bool print_schedule_ = false;
   CLI::App* tune_ = nullptr;

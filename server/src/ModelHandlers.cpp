@@ -28,7 +28,10 @@ void modelToProto(const std::string& name, const classifier::BundleInfo& info,
     m->set_idle_threshold(info.idle.threshold);
     m->set_idle_min_seconds(info.idle.min_seconds);
   }
-  for (const auto& [k, v] : info.metrics) (*m->mutable_metrics())[k] = v;
+  for (const auto& [k, v] : info.provenance.figures()) (*m->mutable_metrics())[k] = v;
+  m->set_created_by(info.provenance.created_by);
+  m->set_created_utc(info.provenance.created_utc);
+  m->set_dataset(info.provenance.dataset);
   if (info.novelty) {
     m->set_has_novelty_threshold(true);
     m->set_novelty_uses_density(info.novelty->density.has_value());

@@ -138,7 +138,8 @@ TEST(ModelBundle, RoundTripsAndGivesIdenticalDeterministicOutputs) {
   info.input_channels = {"wx", "wy", "wz"};
   info.windows = {64, 16};
   info.normalizer = Normalizer({0.5f, 0, 0}, {2, 1, 1});
-  info.metrics = {{"test_accuracy", 0.5}};
+  info.provenance.test.accuracy = 0.5;
+  info.provenance.split.by = SplitBy::kRecording;
   const auto train = toyBatch(40, 3, 64, 5);
   const auto validation = toyBatch(20, 3, 64, 6);
   std::vector<double> entropy;
@@ -162,7 +163,8 @@ TEST(ModelBundle, RoundTripsAndGivesIdenticalDeterministicOutputs) {
   EXPECT_NEAR(loaded->info().novelty->threshold, novelty->threshold, 1e-9);
   EXPECT_EQ(loaded->info().input_channels, info.input_channels);
   EXPECT_EQ(loaded->info().normalizer.mean(), info.normalizer.mean());
-  EXPECT_DOUBLE_EQ(loaded->info().metrics.at("test_accuracy"), 0.5);
+  EXPECT_DOUBLE_EQ(loaded->info().provenance.test.accuracy, 0.5);
+  EXPECT_EQ(loaded->info().provenance.split.by, SplitBy::kRecording);
   const auto batch = toyBatch(3, 3, 64, 7);
   auto a = bundle.predictRaw(batch.data.data(), 3);
   auto b = loaded->predictRaw(batch.data.data(), 3);

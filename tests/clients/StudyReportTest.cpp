@@ -66,23 +66,6 @@ TEST(StudyReport, CandidatesAreFullBudgetRunsAndTheRuleSelects) {
   fs::remove_all(dir);
 }
 
-TEST(StudyGrid, RejectsABadCombinationBeforeTrainingAnything) {
-  const auto dir = fs::temp_directory_path() / "regolith_grid_test";
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  std::ofstream(dir / "grid.yaml")
-      << "inputs: [imu]\nuq: [mc-dropout, magic]\narchitectures: [cnn]\n"
-         "sequences: [{window: 85, step: 5}]\n";
-  TuneCommand t;
-  t.train.data = "/nonexistent/spec.yaml";  // never reached
-  t.study.out_dir = (dir / "out").string();
-  std::ostringstream log;
-  auto r = tuneGrid(t, (dir / "grid.yaml").string(), log);
-  EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_NE(r.status().message().find("imu-magic-cnn-w85-s5"), std::string::npos) << r.status();
-  EXPECT_FALSE(fs::exists(dir / "out" / "imu-mc-dropout-cnn-w85-s5")) << "nothing ran";
-  fs::remove_all(dir);
-}
 
 }  // namespace
 }  // namespace regolith::clients

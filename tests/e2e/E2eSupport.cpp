@@ -4,6 +4,7 @@
 
 #include <sstream>
 
+#include "regolith/classifier/Training.h"
 #include "regolith/clients/OfflineTools.h"
 #include "regolith/sim/Rover.h"
 #include "regolith/sim/Site.h"
@@ -34,14 +35,14 @@ absl::Status trainSmallModel(const std::filesystem::path& dir, const std::string
   std::ostringstream quiet;
   const auto sim = siteOptions(dir, traverses);
   if (auto data = clients::simulate(sim, quiet); !data.ok()) return data.status();
-  clients::TrainCommand train;
+  classifier::TrainingJob train;
   train.data = (dir / "train" / "logs").string();
   train.out_dir = bundle_dir;
   train.model.filters = {8, 8};
   train.model.kernels = {8, 5};
   train.model.pool = 4;
   train.training.epochs = epochs;
-  return clients::train(train, quiet).status();
+  return classifier::trainBundle(train, quiet).status();
 }
 
 telemetry::Recording missionLog() {

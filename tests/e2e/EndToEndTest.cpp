@@ -10,6 +10,7 @@
 
 #include "E2eSupport.h"
 #include "regolith/classifier/ModelBundle.h"
+#include "regolith/classifier/Training.h"
 #include "regolith/clients/OfflineTools.h"
 #include "regolith/clients/RegolithClient.h"
 #include "regolith/clients/ServerProcess.h"
@@ -524,49 +525,6 @@ namespace fs = std::filesystem;
 
 // A small real study on simulated logs: two workers, every run recorded, a second invocation
 // resumes without training anything, and the incumbent is a bundle the server could load.
-TEST(Tune, RunsAResumableStudyAndWritesALoadableIncumbent) {
-  const auto dir = fs::temp_directory_path() / ("regolith_tune_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  clients::SimulateOptions sim;
-  sim.out_dir = (dir / "data").string();
-  sim.traverses = 2;
-  sim.waypoints_per_traverse = 3;
-  sim.site.width_m = sim.site.height_m = 50;
-  std::ostringstream quiet;
-  ASSERT_TRUE(clients::simulate(sim, quiet).ok());
-  const auto space = dir / "space.yaml";
-  // A narrow space keeps the runs fast.
-  std::ofstream(space)
-      << "parameters:\n"
-         "  - {name: conv_layers, type: int, low: 1, high: 2}\n"
-         "  - {name: filters_1, type: int, low: 4, high: 8}\n"
-         "  - {name: filters_2, type: int, low: 4, high: 8, parent: conv_layers, at_least: 2}\n";
-  clients::TuneCommand t;
-  t.train.data = (dir / "data" / "logs").string();
-  t.train.model.mc_samples = 4;
-  t.space_yaml = space.string();
-  t.study.min_budget = 1, t.study.max_budget = 3, t.study.eta = 3;
-  t.study.iterations = 2;  // brackets [3 x 1, 1 x 3] and [2 x 3]
-  t.study.workers = 2;
-  t.study.out_dir = (dir / "study").string();
-  std::ostringstream log;
-  auto summary = clients::tune(t, log);
-  ASSERT_TRUE(summary.ok()) << summary.status() << log.str();
-  EXPECT_EQ((*summary)["runs"].get<int>(), 6);
-  EXPECT_EQ((*summary)["resumed_runs"].get<int>(), 0);
-  ASSERT_TRUE(summary->contains("incumbent"));
-  auto bundle = classifier::ModelBundle::load((dir / "study" / "incumbent").string());
-  ASSERT_TRUE(bundle.ok()) << bundle.status();
-  EXPECT_EQ(bundle->info().spec.mc_samples, 4);
-
-  std::ostringstream again;
-  auto resumed = clients::tune(t, again);
-  ASSERT_TRUE(resumed.ok()) << resumed.status();
-  EXPECT_EQ((*resumed)["resumed_runs"].get<int>(), 6) << again.str();
-  EXPECT_THAT(again.str(), ::testing::HasSubstr("6 finished runs found"));
-  EXPECT_EQ((*resumed)["incumbent"]["config_id"], (*summary)["incumbent"]["config_id"]);
-  fs::remove_all(dir);
-}
 
 }  // namespace
 }  // namespace regolith

@@ -1,8 +1,10 @@
 #include "regolith/tuning/Hyperband.h"
 
 #include <cmath>
+#include <sstream>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 
 namespace regolith::tuning {
 
@@ -40,6 +42,33 @@ absl::StatusOr<std::vector<Bracket>> hyperbandBrackets(double min_budget, double
 
 const Bracket& bracketOfIteration(const std::vector<Bracket>& brackets, int iteration) {
   return brackets[static_cast<std::size_t>(iteration) % brackets.size()];
+}
+
+absl::StatusOr<std::string> describeSchedule(double min_budget, double max_budget, double eta,
+                                         int iterations) {
+  auto brackets = hyperbandBrackets(min_budget, max_budget, eta);
+  if (!brackets.ok()) return brackets.status();
+  std::ostringstream out;
+  out << absl::StrFormat("Hyperband brackets for budgets %.4g..%.4g, eta %.4g (%d brackets):\n",
+                         min_budget, max_budget, eta, brackets->size());
+  double cycle = 0;
+  for (const auto& b : *brackets) {
+    out << absl::StrFormat("  s = %d:", b.s);
+    for (const auto& r : b.rungs) out << absl::StrFormat("  %d x %.2f", r.configs, r.budget);
+    out << absl::StrFormat("   (%.1f epochs)\n", b.totalBudget());
+    cycle += b.totalBudget();
+  }
+  double total = 0;
+  int runs = 0;
+  for (int i = 0; i < iterations; ++i) {
+    const auto& b = bracketOfIteration(*brackets, i);
+    total += b.totalBudget();
+    for (const auto& r : b.rungs) runs += r.configs;
+  }
+  out << absl::StrFormat(
+      "one cycle of all brackets: %.1f epochs; %d iterations: %d runs, %.1f epochs\n", cycle,
+      iterations, runs, total);
+  return out.str();
 }
 
 }  // namespace regolith::tuning

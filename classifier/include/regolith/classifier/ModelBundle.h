@@ -1,12 +1,11 @@
 #pragma once
 // A model bundle is a directory:
 //   bundle.yaml   format version, model spec, classes, input channels, rate, window, step,
-//                 normalisation, metrics
+//                 normalisation, provenance (Provenance.h)
 //   weights.pt    network weights
 //   density.txt   the terrain density behind novelty scores (Novelty.h), when trained with one
 // `regolith train` writes it; `regolith eval` and the server load it.
 
-#include <map>
 #include <optional>
 #include <string>
 #include <vector>
@@ -16,6 +15,7 @@
 #include "regolith/classifier/DatasetSpec.h"
 #include "regolith/classifier/Normalizer.h"
 #include "regolith/classifier/Novelty.h"
+#include "regolith/classifier/Provenance.h"
 #include "regolith/classifier/TerrainClassifier.h"
 
 namespace regolith::classifier {
@@ -35,7 +35,7 @@ struct BundleInfo {
   double sample_rate_hz = 100.0;
   telemetry::WindowSpec windows;
   Normalizer normalizer;
-  std::map<std::string, double> metrics;
+  Provenance provenance;
   // How windows are scored for novel terrain; none in bundles trained before it existed,
   // whose estimates are never flagged. Bundles that stored only an entropy threshold
   // (`novelty_threshold_nats`) read as NoveltyModel::entropyOnly.

@@ -6,7 +6,7 @@
 #include <cstdint>
 #include <string>
 
-#include "regolith/clients/OfflineTools.h"
+#include "regolith/classifier/Training.h"
 
 namespace regolith::clients {
 
@@ -21,8 +21,8 @@ struct DemoOptions {
 
 // The default model (demo, loadtest): a small 1-D CNN with MC dropout on the fused inputs
 // (IMU + 4 wheels), window 400, step 100, trained on `data` into `out_dir`.
-TrainCommand defaultModelCommand(const std::string& data, const std::string& out_dir, int epochs,
-                                 std::uint64_t seed);
+classifier::TrainingJob defaultModelCommand(const std::string& data, const std::string& out_dir,
+                                            int epochs, std::uint64_t seed);
 
 // Returns the process exit code (0 on success).
 int runDemo(const DemoOptions& options);

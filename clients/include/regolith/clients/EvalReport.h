@@ -6,14 +6,12 @@
 #include <string>
 #include <vector>
 
+#include "regolith/classifier/Evaluation.h"
 #include "regolith/classifier/Metrics.h"
 
 namespace regolith::clients {
 
-struct EvaluatedWindows {
-  classifier::Prediction prediction;
-  std::vector<std::int32_t> labels;
-};
+using classifier::EvaluatedWindows;
 
 std::string evalReportHtml(const std::string& title, const classifier::ClassificationMetrics& m,
                            const std::vector<std::string>& class_names,

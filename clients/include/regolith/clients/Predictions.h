@@ -10,11 +10,11 @@
 #include <string>
 
 #include "absl/status/status.h"
-#include "regolith/clients/OfflineTools.h"
+#include "regolith/classifier/Evaluation.h"
 
 namespace regolith::clients {
 
 // PermissionDenied naming the file when it cannot be written (also at close: a full disk).
-absl::Status writePredictions(const std::string& path, const EvalResult& result);
+absl::Status writePredictions(const std::string& path, const classifier::EvalResult& result);
 
 }  // namespace regolith::clients

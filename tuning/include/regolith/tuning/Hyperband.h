@@ -5,6 +5,7 @@
 //   at budgets max * eta^-(s - k).
 // (min 1, max 50, eta 3) gives [27, 9, 3, 1], [9, 3, 1], [6, 2], [4] at 1.85 / 5.56 / 16.67 / 50.
 
+#include <string>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -27,5 +28,10 @@ absl::StatusOr<std::vector<Bracket>> hyperbandBrackets(double min_budget, double
                                                        double eta);
 // The bracket of iteration `i` (0-based).
 const Bracket& bracketOfIteration(const std::vector<Bracket>& brackets, int iteration);
+
+// The brackets a study will run (configs and budget per rung, epochs per bracket, one cycle's
+// total and `iterations`' total), as text for sizing it before it runs.
+absl::StatusOr<std::string> describeSchedule(double min_budget, double max_budget, double eta,
+                                             int iterations);
 
 }  // namespace regolith::tuning

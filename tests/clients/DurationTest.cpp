@@ -1,11 +1,11 @@
-#include "regolith/clients/Fit.h"
+#include "regolith/clients/Duration.h"
 
 #include <gtest/gtest.h>
 
 namespace regolith::clients {
 namespace {
 
-TEST(Fit, BudgetsReadAsDurations) {
+TEST(Duration, BudgetsReadAsDurations) {
   EXPECT_DOUBLE_EQ(*parseDuration("20m"), 1200);
   EXPECT_DOUBLE_EQ(*parseDuration("90s"), 90);
   EXPECT_DOUBLE_EQ(*parseDuration("1.5h"), 5400);

@@ -1,0 +1,57 @@
+#pragma once
+// Evaluating a saved bundle on a dataset: the split it was trained with re-created (same seed
+// and block length), its test part predicted, metrics over the model's own classes and, when
+// the dataset holds classes the model never saw, how well its uncertainty flags them.
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "regolith/classifier/Metrics.h"
+#include "regolith/classifier/Split.h"
+#include "regolith/classifier/Uncertainty.h"
+
+namespace regolith::classifier {
+
+struct WindowOrigin {
+  std::string recording;                  // the recording's name
+  std::int64_t start_ns = 0, end_ns = 0;  // first and last sample of the window's span
+};
+
+// A dataset may hold classes the model was never trained on: their test windows are unseen
+// terrain, scored apart (how well entropy, MI and the novelty score tell them from known
+// terrain); the metrics cover the windows of the model's own classes.
+struct UnseenTerrain {
+  std::vector<std::string> classes;  // the dataset's classes the model does not know
+  int windows = 0;
+  double auroc_entropy = 0.5, auroc_mutual_information = 0.5;  // unseen vs known windows
+  std::optional<double> auroc_novelty;                         // with the bundle's novelty model
+  std::optional<double> flagged_share;                         // of unseen windows flagged novel
+};
+
+// Predictions with their true labels (the model's class indices), for reports.
+struct EvaluatedWindows {
+  Prediction prediction;
+  std::vector<std::int32_t> labels;
+};
+
+struct EvalResult {
+  ClassificationMetrics metrics;         // over the windows of known terrain
+  std::vector<std::string> class_names;  // the bundle's
+  EvaluatedWindows windows;              // the known-terrain windows
+  // Every test window, in one order: its prediction, true class (by the dataset's name) and
+  // where it comes from.
+  Prediction all;
+  std::vector<std::string> labels;
+  std::vector<WindowOrigin> origins;
+  std::optional<UnseenTerrain> unseen;  // when the dataset has classes the model lacks
+};
+
+// FailedPrecondition when the dataset lacks one of the model's classes, or its rate or
+// channels do not match the bundle's.
+absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const std::string& data,
+                                          const std::string& root, const SplitOptions& split);
+
+}  // namespace regolith::classifier

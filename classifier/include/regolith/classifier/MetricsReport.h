@@ -1,0 +1,25 @@
+#pragma once
+// Metrics as a person reads them (a few aligned lines) and as JSON (eval --json, cv.json,
+// a study's runs.jsonl).
+
+#include <nlohmann/json.hpp>
+#include <ostream>
+#include <string>
+#include <vector>
+
+#include "regolith/classifier/Evaluation.h"
+#include "regolith/classifier/Metrics.h"
+#include "regolith/classifier/Training.h"
+
+namespace regolith::classifier {
+
+// Per-class figures keyed by class name; NaN (an empty TP/TN/FP/FN group) becomes null.
+nlohmann::json metricsJson(const ClassificationMetrics& m, const std::vector<std::string>& classes);
+void printMetrics(std::ostream& out, const ClassificationMetrics& m,
+                  const std::vector<std::string>& classes);
+
+nlohmann::json unseenJson(const UnseenTerrain& unseen);
+// The keys of cv.json: <figure>_mean / <figure>_std and per_fold.
+nlohmann::json crossValidationJson(const CrossValidation& cv);
+
+}  // namespace regolith::classifier

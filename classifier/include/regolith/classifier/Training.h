@@ -1,0 +1,87 @@
+#pragma once
+// The training pipeline as a library: a dataset spec in, a model bundle (with its provenance)
+// out. `regolith train`, `tune` and `fit` are thin front ends over it; a researcher's own C++
+// tool can call it the same way.
+//
+//   TrainingJob job;  job.data = "logs/dataset.yaml";  job.out_dir = "model";
+//   auto trained = classifier::trainBundle(job, std::cout);   // progress lines on std::cout
+
+#include <optional>
+#include <ostream>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "regolith/classifier/Dataset.h"
+#include "regolith/classifier/DatasetLoader.h"
+#include "regolith/classifier/Metrics.h"
+#include "regolith/classifier/ModelBundle.h"
+#include "regolith/classifier/TerrainClassifier.h"
+
+namespace regolith::classifier {
+
+struct TrainingJob {
+  std::string data;  // dataset spec file, or a folder with dataset.yaml
+  std::string root;  // overrides the spec's root when set
+  std::string out_dir;
+  std::string input_set = "fused";  // stream names ("imu", "imu,joints") or "fused" (all inputs)
+  telemetry::WindowSpec windows;
+  SplitOptions split;
+  ModelSpec model;
+  TrainOptions training;
+  std::string created_by = "regolith";  // recorded in the bundle's provenance
+};
+
+// A dataset loaded and cut into normalised parts for one input set.
+struct TrainingData {
+  DatasetSpec spec;
+  LoadedDataset dataset;
+  std::vector<std::string> channels;  // the network's inputs, in order
+  PreparedData parts;
+};
+
+// `fixed_channels` / `normalizer`: a bundle's own, to evaluate it on its data contract.
+// `only_classes` replaces the spec's class list (a model's classes: the split it was trained on).
+absl::StatusOr<TrainingData> loadTrainingData(
+    const std::string& data, const std::string& root, const std::string& input_set,
+    const std::vector<std::string>* fixed_channels, const telemetry::WindowSpec& windows,
+    const SplitOptions& split, const std::optional<Normalizer>& normalizer,
+    const std::vector<std::string>* only_classes = nullptr);
+// The job's data, split and input set.
+absl::StatusOr<TrainingData> loadTrainingData(const TrainingJob& job);
+
+// Windows per class, indexed by class.
+std::vector<int> classCounts(const WindowBatch& batch, std::size_t classes);
+
+// The bundle record of a model trained by `job` on `data`: spec (with its fitted temperature),
+// data contract, idle rule and provenance. `created_by` and the time come from the job and now.
+BundleInfo describeBundle(const TrainingJob& job, const TrainingData& data, const ModelSpec& spec,
+                          const ClassificationMetrics& test, const TrainReport& report);
+
+struct TrainResult {
+  ClassificationMetrics test;
+  TrainReport report;
+  std::vector<std::string> class_names;
+  std::size_t train_windows = 0, validation_windows = 0, test_windows = 0;
+};
+
+// Loads, splits, trains (an epoch line each on `progress`), evaluates on the test part, fits
+// the novelty model on validation and saves the bundle to job.out_dir.
+absl::StatusOr<TrainResult> trainBundle(const TrainingJob& job, std::ostream& progress);
+
+struct MeanStd {
+  double mean = 0, std = 0;
+};
+
+struct CrossValidation {
+  SplitBy split_by = SplitBy::kBlocks;
+  std::vector<std::string> class_names;
+  std::vector<ClassificationMetrics> per_fold;
+  MeanStd accuracy, f1_weighted, ece_top_label, auroc_error_entropy, auroc_error_mutual_information;
+};
+
+// Trains one bundle per fold (<out>/fold-K; job.split.folds >= 2) and summarises the test
+// metrics; also writes <out>/cv.json (crossValidationJson).
+absl::StatusOr<CrossValidation> crossValidate(const TrainingJob& job, std::ostream& progress);
+
+}  // namespace regolith::classifier

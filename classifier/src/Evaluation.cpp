@@ -1,0 +1,151 @@
+#include "regolith/classifier/Evaluation.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+#include "regolith/classifier/ModelBundle.h"
+#include "regolith/classifier/Training.h"
+
+namespace regolith::classifier {
+namespace {
+
+// One test window to predict: from the model's own split or from the dataset's.
+struct Pick {
+  const TrainingData* from;
+  int index;  // in from->parts.test
+
+  std::int32_t label() const { return from->parts.test.labels[static_cast<std::size_t>(index)]; }
+  const std::string& className() const {
+    return from->dataset.class_names[static_cast<std::size_t>(label())];
+  }
+};
+
+WindowBatch gather(const std::vector<Pick>& picks, const WindowBatch& like) {
+  WindowBatch batch;
+  batch.count = static_cast<int>(picks.size());
+  batch.channels = like.channels, batch.window = like.window;
+  const std::size_t stride = static_cast<std::size_t>(batch.channels) * batch.window;
+  batch.data.resize(stride * picks.size());
+  for (std::size_t k = 0; k < picks.size(); ++k) {
+    const float* src = picks[k].from->parts.test.window_data(picks[k].index);
+    std::copy(src, src + stride, batch.data.begin() + static_cast<std::ptrdiff_t>(k * stride));
+  }
+  return batch;
+}
+
+// Every class of the model must be in the dataset, at the model's rate.
+absl::Status checkContract(const BundleInfo& info, const TrainingData& d,
+                           const std::string& model_dir) {
+  const auto& names = d.dataset.class_names;
+  for (const auto& c : info.class_names) {
+    if (std::find(names.begin(), names.end(), c) == names.end()) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("the model's class '", c, "' is not in the dataset (", model_dir, ")"));
+    }
+  }
+  if (std::abs(d.spec.rate_hz - info.sample_rate_hz) > 1e-9) {
+    return absl::FailedPreconditionError(absl::StrCat("the dataset's rate ", d.spec.rate_hz,
+                                                      " Hz differs from the model's ",
+                                                      info.sample_rate_hz, " Hz"));
+  }
+  return absl::OkStatus();
+}
+
+std::vector<float> asVector(const Eigen::VectorXf& v) {
+  return std::vector<float>(v.data(), v.data() + v.size());
+}
+
+UnseenTerrain scoreUnseen(const Prediction& p, const std::vector<bool>& unseen,
+                          std::vector<std::string> classes) {
+  UnseenTerrain u;
+  u.classes = std::move(classes);
+  u.windows = static_cast<int>(std::count(unseen.begin(), unseen.end(), true));
+  u.auroc_entropy = auroc(asVector(p.predictive_entropy), unseen);
+  u.auroc_mutual_information = auroc(asVector(p.mutual_information), unseen);
+  const auto& ns = p.novelty_score;
+  if (ns.size() > 0) {
+    u.auroc_novelty = auroc(asVector(ns), unseen);
+    int flagged = 0;
+    for (std::size_t k = 0; k < unseen.size(); ++k)
+      flagged += unseen[k] && isNovel(ns[static_cast<Eigen::Index>(k)]);
+    u.flagged_share = static_cast<double>(flagged) / u.windows;
+  }
+  return u;
+}
+
+}  // namespace
+
+absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const std::string& data,
+                                          const std::string& root, const SplitOptions& split) {
+  auto bundle = ModelBundle::load(model_dir);
+  if (!bundle.ok()) return bundle.status();
+  const auto& info = bundle->info();
+  auto loaded =
+      loadTrainingData(data, root, "", &info.input_channels, info.windows, split, info.normalizer);
+  if (!loaded.ok()) return loaded.status();
+  if (auto s = checkContract(info, *loaded, model_dir); !s.ok()) return s;
+  const auto known = [&](const std::string& name) {
+    return std::find(info.class_names.begin(), info.class_names.end(), name) !=
+           info.class_names.end();
+  };
+  std::vector<std::string> unseen_classes;
+  for (const auto& name : loaded->dataset.class_names) {
+    if (!known(name)) unseen_classes.push_back(name);
+  }
+  // With unseen classes in the dataset its split differs from the model's (other strata, other
+  // recordings), so known terrain comes from the split of the model's own classes — the one it
+  // was trained on, no training window among them — and unseen terrain from this dataset's test
+  // part (never trained on, whatever the split).
+  std::optional<TrainingData> own;
+  if (!unseen_classes.empty()) {
+    auto d = loadTrainingData(data, root, "", &info.input_channels, info.windows, split,
+                              info.normalizer, &info.class_names);
+    if (!d.ok()) return d.status();
+    own = std::move(*d);
+  }
+  std::vector<Pick> picks;
+  const TrainingData& known_source = own ? *own : *loaded;
+  for (int i = 0; i < known_source.parts.test.count; ++i) picks.push_back({&known_source, i});
+  for (int i = 0; own && i < loaded->parts.test.count; ++i) {
+    if (const Pick p{&*loaded, i}; !known(p.className())) picks.push_back(p);
+  }
+  const auto batch = gather(picks, loaded->parts.test);
+  auto prediction = bundle->predict(batch.data.data(), batch.count);
+  if (!prediction.ok()) return prediction.status();
+
+  EvalResult result;
+  result.class_names = info.class_names;
+  std::vector<int> known_rows;
+  std::vector<bool> unseen_flags;
+  const auto span = info.windows.span();
+  for (std::size_t k = 0; k < picks.size(); ++k) {
+    const auto& name = picks[k].className();
+    result.labels.push_back(name);
+    unseen_flags.push_back(!known(name));
+    if (known(name)) {
+      known_rows.push_back(static_cast<int>(k));
+      result.windows.labels.push_back(
+          static_cast<int>(std::find(info.class_names.begin(), info.class_names.end(), name) -
+                           info.class_names.begin()));
+    }
+    const TrainingData& from = *picks[k].from;
+    const auto& w = from.parts.test_windows[static_cast<std::size_t>(picks[k].index)];
+    const auto& rec = from.dataset.recordings[w.recording];
+    result.origins.push_back({rec.name, rec.time_ns[static_cast<std::size_t>(w.start)],
+                              rec.time_ns[static_cast<std::size_t>(w.start + span - 1)]});
+  }
+  if (known_rows.empty()) {
+    return absl::FailedPreconditionError("the test part holds no window of the model's classes");
+  }
+  result.windows.prediction = selectWindows(*prediction, known_rows);
+  result.metrics = computeMetrics(result.windows.prediction, result.windows.labels,
+                                  static_cast<int>(info.class_names.size()));
+  if (known_rows.size() < unseen_flags.size()) {
+    result.unseen = scoreUnseen(*prediction, unseen_flags, std::move(unseen_classes));
+  }
+  result.all = std::move(*prediction);
+  return result;
+}
+
+}  // namespace regolith::classifier

@@ -1,0 +1,95 @@
+#include "regolith/classifier/MetricsReport.h"
+
+#include <cmath>
+
+#include "absl/strings/str_format.h"
+
+namespace regolith::classifier {
+
+nlohmann::json metricsJson(const ClassificationMetrics& m,
+                           const std::vector<std::string>& classes) {
+  const auto perClass = [&](const std::vector<double>& v) {
+    nlohmann::json j = nlohmann::json::object();
+    for (std::size_t k = 0; k < v.size(); ++k) j[classes[k]] = v[k];
+    return j;
+  };
+  // NaN (an empty TP/TN/FP/FN group) is not JSON: such keys are null.
+  const auto num = [](double v) {
+    return std::isnan(v) ? nlohmann::json(nullptr) : nlohmann::json(v);
+  };
+  nlohmann::json j = {{"windows", m.windows},
+                      {"accuracy", m.accuracy},
+                      {"precision_per_class", perClass(m.precision_per_class)},
+                      {"recall_per_class", perClass(m.recall_per_class)},
+                      {"f1_per_class", perClass(m.f1_per_class)},
+                      {"f1_weighted", m.f1_weighted},
+                      {"ece_top_label", m.ece_top_label},
+                      {"brier", m.brier},
+                      {"nll", m.nll},
+                      {"entropy_mean", m.entropy_mean},
+                      {"mutual_info_mean", m.mutual_info_mean},
+                      {"entropy_correct_mean", num(m.entropy_correct_mean)},
+                      {"entropy_incorrect_mean", num(m.entropy_incorrect_mean)},
+                      {"auroc_error_entropy", m.auroc_error_entropy},
+                      {"auroc_error_mutual_information", m.auroc_error_mutual_information},
+                      {"accuracy_at_90_coverage", m.accuracy_at_90_coverage},
+                      {"accuracy_at_80_coverage", m.accuracy_at_80_coverage},
+                      {"selected", m.selected},
+                      {"confusion", m.confusion}};
+  if (classes.size() == 2) {
+    j["ece_binary"] = m.ece_binary;
+    j["entropy_tp"] = num(m.entropy_tp);
+    j["entropy_tn"] = num(m.entropy_tn);
+    j["entropy_fp"] = num(m.entropy_fp);
+    j["entropy_fn"] = num(m.entropy_fn);
+  }
+  return j;
+}
+
+void printMetrics(std::ostream& out, const ClassificationMetrics& m,
+                  const std::vector<std::string>& classes) {
+  out << absl::StrFormat(
+      "  windows %d  accuracy %.3f  weighted F1 %.3f  ECE %.3f  entropy %.3f  MI %.4f\n", m.windows,
+      m.accuracy, m.f1_weighted, m.ece_top_label, m.entropy_mean, m.mutual_info_mean);
+  out << absl::StrFormat(
+      "  Brier %.4f  NLL %.4f  AUROC(entropy -> error) %.3f  AUROC(MI -> error) %.3f  accuracy "
+      "at 90%% / 80%% coverage %.3f / %.3f\n"
+      "  %s\n",
+      m.brier, m.nll, m.auroc_error_entropy, m.auroc_error_mutual_information,
+      m.accuracy_at_90_coverage, m.accuracy_at_80_coverage,
+      m.selected ? "selected: every class F1 >= 0.9 and mean entropy <= 0.1"
+                 : "not selected (paper's rule)");
+  for (std::size_t k = 0; k < classes.size(); ++k) {
+    out << absl::StrFormat("    %-8s F1 %.3f  confusion", classes[k], m.f1_per_class[k]);
+    for (int v : m.confusion[k]) out << ' ' << v;
+    out << '\n';
+  }
+}
+
+nlohmann::json unseenJson(const UnseenTerrain& u) {
+  return {{"classes", u.classes},
+          {"windows", u.windows},
+          {"auroc_entropy", u.auroc_entropy},
+          {"auroc_mutual_information", u.auroc_mutual_information},
+          {"auroc_novelty", u.auroc_novelty ? nlohmann::json(*u.auroc_novelty) : nlohmann::json()},
+          {"flagged_share", u.flagged_share ? nlohmann::json(*u.flagged_share) : nlohmann::json()}};
+}
+
+nlohmann::json crossValidationJson(const CrossValidation& cv) {
+  nlohmann::json out = {{"folds", cv.per_fold.size()}, {"split_by", splitByName(cv.split_by)}};
+  for (const auto& [name, figure] :
+       {std::pair<const char*, const MeanStd*>{"accuracy", &cv.accuracy},
+        {"f1_weighted", &cv.f1_weighted},
+        {"ece_top_label", &cv.ece_top_label},
+        {"auroc_error_entropy", &cv.auroc_error_entropy},
+        {"auroc_error_mutual_information", &cv.auroc_error_mutual_information}}) {
+    out[std::string(name) + "_mean"] = figure->mean;
+    out[std::string(name) + "_std"] = figure->std;
+  }
+  auto folds = nlohmann::json::array();
+  for (const auto& m : cv.per_fold) folds.push_back(metricsJson(m, cv.class_names));
+  out["per_fold"] = folds;
+  return out;
+}
+
+}  // namespace regolith::classifier

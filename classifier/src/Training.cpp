@@ -1,0 +1,236 @@
+#include "regolith/classifier/Training.h"
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "regolith/classifier/MetricsReport.h"
+
+namespace regolith::classifier {
+namespace fs = std::filesystem;
+namespace {
+
+void printParts(std::ostream& progress, const TrainingData& d) {
+  const auto& p = d.parts;
+  progress << absl::StrFormat(
+      "  data: %d recordings, windows train %d / validation %d / test %d (%d mixed dropped)\n",
+      d.dataset.recordings.size(), p.train.count, p.validation.count, p.test.count,
+      p.dropped_mixed);
+  for (const auto& [name, batch] : {std::pair<const char*, const WindowBatch*>{"train", &p.train},
+                                    {"validation", &p.validation},
+                                    {"test", &p.test}}) {
+    const auto counts = classCounts(*batch, d.dataset.class_names.size());
+    progress << absl::StrFormat("    %-10s", name);
+    for (std::size_t k = 0; k < counts.size(); ++k)
+      progress << ' ' << d.dataset.class_names[k] << ' ' << counts[k];
+    progress << '\n';
+  }
+}
+
+EpochCallback epochPrinter(const TrainingJob& job, std::ostream& progress) {
+  return [&job, &progress](const EpochReport& e, int total) {
+    const int width = 20, done = width * e.epoch / total;
+    const std::string member =
+        job.model.uq_method == "ensemble"
+            ? absl::StrFormat("member %d/%d ", e.member + 1, job.model.ensemble_members)
+            : "";
+    progress << absl::StrFormat(
+        "  %sepoch %2d/%d [%s%s] loss %.4f  val loss %.4f  val acc %.3f  lr %.2g\n", member,
+        e.epoch, total, std::string(done, '#'), std::string(width - done, '.'), e.train_loss,
+        e.validation_loss, e.validation_accuracy, e.learning_rate);
+    progress.flush();
+  };
+}
+
+// Novel terrain: scored against validation windows (known terrain, never used to fit
+// weights), so about 5 % of them are flagged.
+absl::StatusOr<NoveltyModel> fitNovelty(const TerrainClassifier& model, const TrainingData& d) {
+  const auto& p = d.parts;
+  auto validation = model.predict(p.validation);
+  if (!validation.ok()) return validation.status();
+  const auto& h = validation->predictive_entropy;
+  auto train_features = model.features(p.train.data.data(), p.train.count);
+  if (!train_features.ok()) return train_features.status();
+  auto validation_features = model.features(p.validation.data.data(), p.validation.count);
+  if (!validation_features.ok()) return validation_features.status();
+  return NoveltyModel::fit(p.train, p.validation,
+                           std::vector<double>(h.data(), h.data() + h.size()),
+                           static_cast<int>(d.dataset.class_names.size()), 0.05, &*train_features,
+                           &*validation_features);
+}
+
+MeanStd meanStd(const std::vector<ClassificationMetrics>& folds,
+                double ClassificationMetrics::*figure) {
+  MeanStd out;
+  for (const auto& m : folds) out.mean += m.*figure;
+  out.mean /= static_cast<double>(folds.size());
+  for (const auto& m : folds) out.std += (m.*figure - out.mean) * (m.*figure - out.mean);
+  out.std = std::sqrt(out.std / static_cast<double>(folds.size()));
+  return out;
+}
+
+}  // namespace
+
+absl::StatusOr<TrainingData> loadTrainingData(const std::string& data, const std::string& root,
+                                              const std::string& input_set,
+                                              const std::vector<std::string>* fixed_channels,
+                                              const telemetry::WindowSpec& windows,
+                                              const SplitOptions& split,
+                                              const std::optional<Normalizer>& normalizer,
+                                              const std::vector<std::string>* only_classes) {
+  TrainingData d;
+  auto spec = resolveDatasetSpec(data, root);
+  if (!spec.ok()) return spec.status();
+  d.spec = std::move(*spec);
+  if (only_classes) d.spec.classes = *only_classes;
+  auto dataset = loadDataset(d.spec);
+  if (!dataset.ok()) return dataset.status();
+  d.dataset = std::move(*dataset);
+  if (fixed_channels) {
+    d.channels = *fixed_channels;
+  } else {
+    auto channels = d.spec.inputChannels(input_set);
+    if (!channels.ok()) return channels.status();
+    d.channels = std::move(*channels);
+  }
+  DatasetOptions options;
+  options.class_names = d.dataset.class_names;
+  options.input_channels = d.channels;
+  options.rate_hz = d.spec.rate_hz;
+  options.windows = windows;
+  options.split = split;
+  options.fixed_normalizer = normalizer;
+  auto parts = prepareDataset(d.dataset.recordings, options);
+  if (!parts.ok()) return parts.status();
+  d.parts = std::move(*parts);
+  return d;
+}
+
+absl::StatusOr<TrainingData> loadTrainingData(const TrainingJob& job) {
+  return loadTrainingData(job.data, job.root, job.input_set, nullptr, job.windows, job.split,
+                          std::nullopt);
+}
+
+std::vector<int> classCounts(const WindowBatch& batch, std::size_t classes) {
+  std::vector<int> counts(classes, 0);
+  for (auto label : batch.labels) ++counts[static_cast<std::size_t>(label)];
+  return counts;
+}
+
+BundleInfo describeBundle(const TrainingJob& job, const TrainingData& d, const ModelSpec& spec,
+                          const ClassificationMetrics& test, const TrainReport& report) {
+  BundleInfo info;
+  info.model_id = absl::StrCat(spec.architecture, "-", spec.uq_method, "-", job.input_set, "-w",
+                               job.windows.window_samples, "-s", job.training.seed);
+  info.spec = spec;
+  info.class_names = d.dataset.class_names;
+  info.input_channels = d.channels;
+  info.sample_rate_hz = d.spec.rate_hz;
+  info.windows = job.windows;
+  info.normalizer = d.parts.normalizer;
+  // The standstill rule travels with the model when the network reads its speed channels.
+  const auto& speeds = d.spec.idle.speed_channels;
+  if (std::all_of(speeds.begin(), speeds.end(), [&](const std::string& s) {
+        return std::find(d.channels.begin(), d.channels.end(), s) != d.channels.end();
+      })) {
+    info.idle = d.spec.idle;
+  }
+  auto& p = info.provenance;
+  p.created_by = job.created_by;
+  p.created_utc = utcNow();
+  p.dataset = job.data;
+  p.input_set = job.input_set;
+  p.split = job.split;
+  p.train_windows = d.parts.train.count;
+  p.validation_windows = d.parts.validation.count;
+  p.test_windows = d.parts.test.count;
+  p.training = job.training;
+  p.best_epoch = report.best_epoch;
+  p.temperature = report.temperature;
+  p.train_seconds = report.seconds;
+  p.train_windows_per_s = report.windows_per_second;
+  p.test = TestScores::of(test);
+  return info;
+}
+
+absl::StatusOr<TrainResult> trainBundle(const TrainingJob& job, std::ostream& progress) {
+  auto loaded = loadTrainingData(job);
+  if (!loaded.ok()) return loaded.status();
+  const TrainingData& d = *loaded;
+  const auto& classes = d.dataset.class_names;
+  printParts(progress, d);
+  auto model = TerrainClassifier::create(job.model, static_cast<int>(d.channels.size()),
+                                         job.windows.window_samples,
+                                         static_cast<int>(classes.size()), job.training.seed);
+  if (!model.ok()) return model.status();
+  auto report =
+      model->train(d.parts.train, d.parts.validation, job.training, epochPrinter(job, progress));
+  if (!report.ok()) return report.status();
+  progress << absl::StrFormat(
+      "  trained in %.1f s (%.0f windows/s); temperature %.3f (validation NLL %.4f -> %.4f)\n",
+      report->seconds, report->windows_per_second, report->temperature,
+      report->validation_nll_before_temperature, report->validation_nll_after_temperature);
+  auto prediction = model->predict(d.parts.test);
+  if (!prediction.ok()) return prediction.status();
+  TrainResult result;
+  result.report = *report;
+  result.class_names = classes;
+  result.test = computeMetrics(*prediction, d.parts.test.labels, static_cast<int>(classes.size()));
+  result.train_windows = static_cast<std::size_t>(d.parts.train.count);
+  result.validation_windows = static_cast<std::size_t>(d.parts.validation.count);
+  result.test_windows = static_cast<std::size_t>(d.parts.test.count);
+
+  auto info = describeBundle(job, d, model->spec(), result.test, *report);
+  if (d.parts.validation.count > 0) {
+    auto novelty = fitNovelty(*model, d);
+    if (!novelty.ok()) return novelty.status();
+    const int kept = novelty->density ? novelty->density->classesKept() : 0;
+    const int features = novelty->feature_density ? novelty->feature_density->dims() : 0;
+    progress << absl::StrFormat(
+        "  novelty: terrain density over %d classes, feature density over %d network features "
+        "and entropy; 5 %% of validation flagged\n",
+        kept, features);
+    info.novelty = std::move(*novelty);
+  }
+  ModelBundle bundle(std::move(info), std::move(*model));
+  if (auto s = bundle.save(job.out_dir); !s.ok()) return s;
+  return result;
+}
+
+absl::StatusOr<CrossValidation> crossValidate(const TrainingJob& job, std::ostream& progress) {
+  if (job.split.folds < 2) return absl::InvalidArgumentError("cross-validation needs --folds >= 2");
+  CrossValidation cv;
+  cv.split_by = job.split.by;
+  for (int k = 0; k < job.split.folds; ++k) {
+    progress << absl::StrFormat("fold %d/%d (%s split)\n", k + 1, job.split.folds,
+                                splitByName(job.split.by));
+    TrainingJob fold = job;
+    fold.split.fold = k;
+    fold.out_dir = (fs::path(job.out_dir) / absl::StrCat("fold-", k)).string();
+    auto r = trainBundle(fold, progress);
+    if (!r.ok()) return r.status();
+    printMetrics(progress, r->test, r->class_names);
+    cv.class_names = r->class_names;
+    cv.per_fold.push_back(r->test);
+  }
+  using M = ClassificationMetrics;
+  cv.accuracy = meanStd(cv.per_fold, &M::accuracy);
+  cv.f1_weighted = meanStd(cv.per_fold, &M::f1_weighted);
+  cv.ece_top_label = meanStd(cv.per_fold, &M::ece_top_label);
+  cv.auroc_error_entropy = meanStd(cv.per_fold, &M::auroc_error_entropy);
+  cv.auroc_error_mutual_information = meanStd(cv.per_fold, &M::auroc_error_mutual_information);
+  progress << absl::StrFormat(
+      "cross-validation over %d folds (%s): accuracy %.3f ± %.3f, weighted F1 %.3f ± %.3f, ECE "
+      "%.3f ± %.3f, AUROC(entropy -> error) %.3f ± %.3f, AUROC(MI -> error) %.3f ± %.3f\n",
+      job.split.folds, splitByName(job.split.by), cv.accuracy.mean, cv.accuracy.std,
+      cv.f1_weighted.mean, cv.f1_weighted.std, cv.ece_top_label.mean, cv.ece_top_label.std,
+      cv.auroc_error_entropy.mean, cv.auroc_error_entropy.std,
+      cv.auroc_error_mutual_information.mean, cv.auroc_error_mutual_information.std);
+  std::ofstream(fs::path(job.out_dir) / "cv.json") << crossValidationJson(cv).dump(2) << "\n";
+  return cv;
+}
+
+}  // namespace regolith::classifier

@@ -1,0 +1,166 @@
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "regolith/classifier/ModelBundle.h"
+#include "regolith/classifier/Provenance.h"
+
+namespace regolith::classifier {
+namespace {
+namespace fs = std::filesystem;
+
+Provenance everyFieldSet() {
+  Provenance p;
+  p.created_by = "regolith 0.2.0 fit";
+  p.created_utc = "2026-12-17T11:20:05Z";
+  p.dataset = "/data/husky/dataset.yaml";
+  p.input_set = "imu,wheels";
+  p.split.by = SplitBy::kRecording;
+  p.split.block_seconds = 7.5;
+  p.split.test_fraction = 0.25;
+  p.split.validation_fraction = 0.15;
+  p.split.folds = 5;
+  p.split.fold = 3;
+  p.split.seed = 42;
+  p.train_windows = 1000, p.validation_windows = 200, p.test_windows = 300;
+  p.training.epochs = 33;
+  p.training.batch_size = 48;
+  p.training.learning_rate = 3e-3;
+  p.training.cosine_schedule = false;
+  p.training.patience = 7;
+  p.training.class_weighting = false;
+  p.training.gradient_clip = 2.5;
+  p.training.fit_temperature = false;
+  p.training.seed = 11;
+  p.best_epoch = 21;
+  p.temperature = 1.37;
+  p.train_seconds = 95.5;
+  p.train_windows_per_s = 812;
+  p.test.windows = 300;
+  p.test.accuracy = 0.91;
+  p.test.f1_weighted = 0.9;
+  p.test.ece_top_label = 0.031;
+  p.test.entropy_mean = 0.22;
+  p.test.mutual_info_mean = 0.012;
+  p.test.auroc_error_entropy = 0.87;
+  p.test.auroc_error_mutual_information = 0.74;
+  p.fit = FitChoice{1200, false, 57};
+  return p;
+}
+
+void expectSame(const Provenance& a, const Provenance& b) {
+  EXPECT_EQ(a.created_by, b.created_by);
+  EXPECT_EQ(a.created_utc, b.created_utc);
+  EXPECT_EQ(a.dataset, b.dataset);
+  EXPECT_EQ(a.input_set, b.input_set);
+  // Every number, through the flat view (which covers each numeric field once).
+  EXPECT_EQ(a.figures(), b.figures());
+  ASSERT_EQ(a.fit.has_value(), b.fit.has_value());
+}
+
+// A bundle directory with `provenance` and a tiny network.
+fs::path savedBundle(const std::string& name, const Provenance& provenance) {
+  const auto dir = fs::temp_directory_path() / (name + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  ModelSpec spec;
+  spec.uq_method = "none";
+  spec.filters = {4};
+  spec.kernels = {3};
+  auto model = TerrainClassifier::create(spec, 2, 32, 2, 1);
+  EXPECT_TRUE(model.ok()) << model.status();
+  BundleInfo info;
+  info.model_id = "toy";
+  info.spec = spec;
+  info.class_names = {"rock", "sand"};
+  info.input_channels = {"ax", "ay"};
+  info.windows = {32, 8};
+  info.normalizer = Normalizer({0, 0}, {1, 1});
+  info.provenance = provenance;
+  EXPECT_TRUE(ModelBundle(info, std::move(*model)).save(dir.string()).ok());
+  return dir;
+}
+
+void rewriteYaml(const fs::path& dir, const std::string& from, const std::string& to) {
+  std::stringstream text;
+  text << std::ifstream(dir / "bundle.yaml").rdbuf();
+  std::string yaml = text.str();
+  const auto at = yaml.find(from);
+  ASSERT_NE(at, std::string::npos) << from << " not in\n" << yaml;
+  yaml.replace(at, from.size(), to);
+  std::ofstream(dir / "bundle.yaml") << yaml;
+}
+
+TEST(Provenance, FiguresRoundTripEveryNumber) {
+  const auto p = everyFieldSet();
+  const auto figures = p.figures();
+  EXPECT_DOUBLE_EQ(figures.at("test_accuracy"), 0.91);
+  EXPECT_DOUBLE_EQ(figures.at("split_by_recording"), 1.0);
+  EXPECT_DOUBLE_EQ(figures.at("fit_chose_defaults"), 0.0);
+  const auto back = Provenance::fromFigures(figures);
+  EXPECT_EQ(back.split.by, SplitBy::kRecording);
+  EXPECT_EQ(back.training.seed, 11u);
+  EXPECT_FALSE(back.training.cosine_schedule);
+  ASSERT_TRUE(back.fit.has_value());
+  EXPECT_EQ(back.fit->study_runs, 57);
+  EXPECT_EQ(back.figures(), figures);
+  EXPECT_FALSE(Provenance::fromFigures({{"test_accuracy", 0.5}}).fit.has_value());
+}
+
+TEST(Provenance, TravelsInTheBundle) {
+  const auto p = everyFieldSet();
+  const auto dir = savedBundle("regolith_provenance_", p);
+  auto info = ModelBundle::readInfo(dir.string());
+  ASSERT_TRUE(info.ok()) << info.status();
+  expectSame(info->provenance, p);
+  fs::remove_all(dir);
+}
+
+TEST(Provenance, ReadsTheFlatMetricsOfOlderBundles) {
+  Provenance none;
+  none.fit.reset();
+  const auto dir = savedBundle("regolith_provenance_legacy_", none);
+  std::stringstream text;
+  text << std::ifstream(dir / "bundle.yaml").rdbuf();
+  std::string yaml = text.str();
+  const auto at = yaml.find("provenance:");
+  const auto next =
+      yaml.find("\nidle:", at) != std::string::npos ? yaml.find("\nidle:", at) : yaml.size();
+  yaml.replace(at, next - at,
+               "metrics:\n  test_accuracy: 0.8\n  split_seed: 9\n  split_by_recording: 1\n"
+               "  train_epochs: 12\n  fit_budget_s: 600\n  fit_chose_defaults: 1");
+  std::ofstream(dir / "bundle.yaml") << yaml;
+  auto info = ModelBundle::readInfo(dir.string());
+  ASSERT_TRUE(info.ok()) << info.status() << "\n" << yaml;
+  const auto& p = info->provenance;
+  EXPECT_DOUBLE_EQ(p.test.accuracy, 0.8);
+  EXPECT_EQ(p.split.seed, 9u);
+  EXPECT_EQ(p.split.by, SplitBy::kRecording);
+  EXPECT_EQ(p.training.epochs, 12);
+  ASSERT_TRUE(p.fit.has_value());
+  EXPECT_TRUE(p.fit->chose_defaults);
+  EXPECT_EQ(p.created_by, "");  // older bundles did not say
+  fs::remove_all(dir);
+}
+
+TEST(Provenance, AValueOfTheWrongTypeNamesItsKey) {
+  auto p = everyFieldSet();
+  p.split.seed = 4242;
+  const auto dir = savedBundle("regolith_provenance_bad_", p);
+  rewriteYaml(dir, "seed: 4242", "seed: many");
+  auto info = ModelBundle::readInfo(dir.string());
+  EXPECT_EQ(info.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(info.status().message()), ::testing::HasSubstr("provenance.split.seed"));
+  rewriteYaml(dir, "seed: many", "seed: 4242");
+  rewriteYaml(dir, "by: recording", "by: sideways");
+  info = ModelBundle::readInfo(dir.string());
+  EXPECT_EQ(info.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(info.status().message()), ::testing::HasSubstr("provenance.split.by"));
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace regolith::classifier

@@ -1,0 +1,108 @@
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "regolith/classifier/ModelBundle.h"
+#include "regolith/clients/OfflineTools.h"
+#include "regolith/tuning/TrainingStudy.h"
+
+namespace regolith::tuning {
+namespace {
+namespace fs = std::filesystem;
+
+TEST(StudyGrid, RejectsABadCombinationBeforeTrainingAnything) {
+  const auto dir = fs::temp_directory_path() / "regolith_grid_test";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  std::ofstream(dir / "grid.yaml")
+      << "inputs: [imu]\nuq: [mc-dropout, magic]\narchitectures: [cnn]\n"
+         "sequences: [{window: 85, step: 5}]\n";
+  TrainingStudyJob t;
+  t.train.data = "/nonexistent/spec.yaml";  // never reached
+  t.study.out_dir = (dir / "out").string();
+  auto r = gridStudies(t, (dir / "grid.yaml").string());
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(r.status().message().find("imu-magic-cnn-w85-s5"), std::string::npos) << r.status();
+  EXPECT_FALSE(fs::exists(dir / "out" / "imu-mc-dropout-cnn-w85-s5")) << "nothing ran";
+  fs::remove_all(dir);
+}
+
+TEST(Tune, RunsAResumableStudyAndWritesALoadableIncumbent) {
+  const auto dir = fs::temp_directory_path() / ("regolith_tune_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  clients::SimulateOptions sim;
+  sim.out_dir = (dir / "data").string();
+  sim.traverses = 2;
+  sim.waypoints_per_traverse = 3;
+  sim.site.width_m = sim.site.height_m = 50;
+  std::ostringstream quiet;
+  ASSERT_TRUE(clients::simulate(sim, quiet).ok());
+  const auto space = dir / "space.yaml";
+  // A narrow space keeps the runs fast.
+  std::ofstream(space)
+      << "parameters:\n"
+         "  - {name: conv_layers, type: int, low: 1, high: 2}\n"
+         "  - {name: filters_1, type: int, low: 4, high: 8}\n"
+         "  - {name: filters_2, type: int, low: 4, high: 8, parent: conv_layers, at_least: 2}\n";
+  TrainingStudyJob t;
+  t.train.data = (dir / "data" / "logs").string();
+  t.train.model.mc_samples = 4;
+  t.space_yaml = space.string();
+  t.study.min_budget = 1, t.study.max_budget = 3, t.study.eta = 3;
+  t.study.iterations = 2;  // brackets [3 x 1, 1 x 3] and [2 x 3]
+  t.study.workers = 2;
+  t.study.out_dir = (dir / "study").string();
+  std::ostringstream log;
+  auto summary = runTrainingStudy(t, log);
+  ASSERT_TRUE(summary.ok()) << summary.status() << log.str();
+  EXPECT_EQ((*summary)["runs"].get<int>(), 6);
+  EXPECT_EQ((*summary)["resumed_runs"].get<int>(), 0);
+  ASSERT_TRUE(summary->contains("incumbent"));
+  auto bundle = classifier::ModelBundle::load((dir / "study" / "incumbent").string());
+  ASSERT_TRUE(bundle.ok()) << bundle.status();
+  EXPECT_EQ(bundle->info().spec.mc_samples, 4);
+
+  std::ostringstream again;
+  auto resumed = runTrainingStudy(t, again);
+  ASSERT_TRUE(resumed.ok()) << resumed.status();
+  EXPECT_EQ((*resumed)["resumed_runs"].get<int>(), 6) << again.str();
+  EXPECT_THAT(again.str(), ::testing::HasSubstr("6 finished runs found"));
+  EXPECT_EQ((*resumed)["incumbent"]["config_id"], (*summary)["incumbent"]["config_id"]);
+  fs::remove_all(dir);
+}
+
+TEST(StudyGrid, ExpandsEveryCombinationIntoItsOwnFolder) {
+  const auto dir = fs::temp_directory_path() / ("regolith_grid_ok_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  std::ofstream(dir / "grid.yaml")
+      << "inputs: [imu, fused]\nuq: [mc-dropout]\narchitectures: [cnn, lstm]\n"
+         "sequences: [{window: 85, step: 5}, {window: 85, step: 5, subsample: 2}]\n";
+  TrainingStudyJob base;
+  base.study.out_dir = (dir / "out").string();
+  auto studies = gridStudies(base, (dir / "grid.yaml").string());
+  ASSERT_TRUE(studies.ok()) << studies.status();
+  ASSERT_EQ(studies->size(), 8u);
+  EXPECT_EQ(fs::path((*studies)[0].study.out_dir).filename(), "imu-mc-dropout-cnn-w85-s5");
+  EXPECT_EQ(fs::path((*studies)[7].study.out_dir).filename(), "fused-mc-dropout-lstm-w85-s5-f2");
+  EXPECT_EQ((*studies)[7].train.windows.stride, 2);
+  EXPECT_EQ((*studies)[7].train.model.architecture, "lstm");
+  fs::remove_all(dir);
+}
+
+TEST(StudyGrid, NamesTheRowOfABadSequence) {
+  const auto dir = fs::temp_directory_path() / ("regolith_grid_bad_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  std::ofstream(dir / "grid.yaml") << "sequences: [{window: 85, step: 5}, {window: 85}]\n";
+  TrainingStudyJob base;
+  auto studies = gridStudies(base, (dir / "grid.yaml").string());
+  EXPECT_EQ(studies.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(studies.status().message()), ::testing::HasSubstr("sequences[1]"));
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace regolith::tuning

@@ -1,0 +1,42 @@
+#pragma once
+// The paper's method as one call (`regolith fit`), within a wall-clock budget:
+//  1. The defaults are trained on the training part: the fallback, and the bar to beat.
+//  2. BOHB searches the cnn space (the paper's Table 1 plus the head and the dropout placement)
+//     on the same training / validation parts, budgets in epochs up to the defaults' epochs,
+//     until what is left of the budget is what the final fit needs. No run sees the test part.
+//  3. The better of the incumbent and the defaults by validation loss (same parts, same full
+//     budget) is retrained on training + validation for the epochs where its validation loss
+//     was lowest. Its temperature and novelty threshold are the ones its train-only run fitted
+//     on validation, windows that run never trained on (the retrained model has none left).
+//  4. The bundle is scored once on the untouched test part. In <out>: the bundle (bundle.yaml
+//     with FitChoice in its provenance, weights.pt) and fit.json; the study in <out>/study
+//     (resumable, as a tune study).
+
+#include <nlohmann/json.hpp>
+#include <ostream>
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "regolith/classifier/Evaluation.h"
+#include "regolith/classifier/Training.h"
+
+namespace regolith::tuning {
+
+struct FitJob {
+  classifier::TrainingJob
+      train;               // data, inputs, windows, split, seed; model and training: the defaults
+  double budget_s = 1200;  // wall clock [s]
+  int workers = 1;         // parallel study runs, one LibTorch thread each
+};
+
+struct FitResult {
+  nlohmann::json summary;  // fit.json's contents
+  bool chose_defaults = true;
+  std::vector<std::string> class_names;
+  classifier::ClassificationMetrics test;
+  classifier::EvaluatedWindows test_windows;  // the test part, for a report
+};
+
+absl::StatusOr<FitResult> fitBundle(const FitJob& job, std::ostream& progress);
+
+}  // namespace regolith::tuning

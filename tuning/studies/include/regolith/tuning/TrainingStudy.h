@@ -1,0 +1,59 @@
+#pragma once
+// Studies whose objective is training a terrain classifier: the glue between the generic
+// BOHB/Hyperband study (Study.h, which knows nothing of networks) and the training pipeline
+// (classifier/Training.h). `regolith tune` and `tune --grid` are thin front ends over it.
+
+#include <nlohmann/json.hpp>
+#include <ostream>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "regolith/classifier/Training.h"
+#include "regolith/tuning/SearchSpace.h"
+#include "regolith/tuning/Study.h"
+
+namespace regolith::tuning {
+
+// A BOHB / Hyperband / random-search study over the paper's search space for one architecture
+// and UQ method.
+struct TrainingStudyJob {
+  classifier::TrainingJob train;  // data, inputs, windows, split, model (architecture, uq, M)
+  StudyOptions study;
+  std::string space_yaml;  // optional override of the paper's space
+};
+
+// The parameters a space may name (conv_layers, filters_1, dropout, head, ...).
+std::vector<std::string> tunableParameters();
+
+// Maps a sampled configuration onto the network and training options; parameters absent from
+// the space keep the given values.
+void applyConfig(const Config& config, classifier::ModelSpec& spec,
+                 classifier::TrainOptions& training);
+// One study run's network and training: the configuration applied, round(budget) epochs (at
+// least 1, no early stop: the budget is the number of epochs), the run's seed, the caller's
+// LibTorch threads.
+void configureRun(const Config& config, const RunContext& run, classifier::ModelSpec& spec,
+                  classifier::TrainOptions& training);
+
+// Each run trains round(budget) epochs on the training part, one LibTorch thread per worker,
+// and reports its best validation cross-entropy as the loss plus test-part metrics. Runs at
+// the maximum budget keep their bundle in <out>/bundles/<config>; the best of them is copied
+// to <out>/incumbent, ready for the server. Writes <out>/summary.json and returns it.
+absl::StatusOr<nlohmann::json> runTrainingStudy(const TrainingStudyJob& job,
+                                                std::ostream& progress);
+
+// The studies of a grid file, one per combination of
+//   inputs: [imu, fused]            architectures: [cnn, lstm, cnn-lstm]
+//   uq: [mc-dropout, flipout]       sequences: [{window: 85, step: 5}, {window: 85, step: 5,
+//                                                subsample: 2}]
+// (a key left out keeps the base's value), each in <base out>/<inputs>-<uq>-<arch>-w<window>
+// -s<step>[-f<subsample>]. Every combination is validated here, before anything trains;
+// InvalidArgument names the file and the study.
+absl::StatusOr<std::vector<TrainingStudyJob>> gridStudies(const TrainingStudyJob& base,
+                                                          const std::string& grid_yaml);
+// Runs them in order, each resumable; returns the folder names of the finished studies.
+absl::StatusOr<std::vector<std::string>> runStudyGrid(const std::vector<TrainingStudyJob>& studies,
+                                                      std::ostream& progress);
+
+}  // namespace regolith::tuning

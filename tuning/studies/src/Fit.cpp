@@ -1,0 +1,304 @@
+#include "regolith/tuning/Fit.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <optional>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "regolith/classifier/MetricsReport.h"
+#include "regolith/classifier/ModelBundle.h"
+#include "regolith/tuning/Study.h"
+#include "regolith/tuning/TrainingStudy.h"
+
+namespace regolith::tuning {
+namespace fs = std::filesystem;
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+std::string minutes(double seconds) {
+  const auto s = static_cast<long>(std::lround(std::max(0.0, seconds)));
+  return absl::StrFormat("%dm%02ds", s / 60, s % 60);
+}
+
+// One configuration trained on the training part and measured on the validation part.
+struct Candidate {
+  classifier::ModelSpec spec;
+  classifier::TrainOptions training;
+  double validation_loss = INFINITY;  // the best epoch's
+  int best_epoch = 1;
+  double temperature = 1;  // fitted on validation
+  // The predictive entropy [nats] of each validation window, for the novelty model (runs that
+  // may be chosen only).
+  std::vector<double> validation_entropy;
+  double seconds = 0;
+};
+
+absl::StatusOr<Candidate> trainAndValidate(const classifier::ModelSpec& spec,
+                                           const classifier::TrainOptions& training,
+                                           const classifier::TrainingData& l, bool with_threshold) {
+  Candidate c;
+  c.spec = spec, c.training = training;
+  auto model = classifier::TerrainClassifier::create(
+      spec, static_cast<int>(l.channels.size()), l.parts.train.window,
+      static_cast<int>(l.dataset.class_names.size()), training.seed);
+  if (!model.ok()) return model.status();
+  auto report = model->train(l.parts.train, l.parts.validation, training);
+  if (!report.ok()) return report.status();
+  for (const auto& e : report->epochs) {
+    c.validation_loss = std::min(c.validation_loss, e.validation_loss);
+  }
+  c.best_epoch = std::max(1, report->best_epoch);
+  c.temperature = report->temperature;
+  c.seconds = report->seconds;
+  if (with_threshold) {
+    auto validation = model->predict(l.parts.validation);
+    if (!validation.ok()) return validation.status();
+    const auto& h = validation->predictive_entropy;
+    c.validation_entropy.assign(h.data(), h.data() + h.size());
+  }
+  return c;
+}
+
+classifier::WindowBatch concatenate(const classifier::WindowBatch& a,
+                                    const classifier::WindowBatch& b) {
+  classifier::WindowBatch out;
+  out.count = a.count + b.count;
+  out.channels = a.channels, out.window = a.window;
+  out.data.reserve(a.data.size() + b.data.size());
+  out.data.insert(out.data.end(), a.data.begin(), a.data.end());
+  out.data.insert(out.data.end(), b.data.begin(), b.data.end());
+  out.labels = a.labels;
+  out.labels.insert(out.labels.end(), b.labels.begin(), b.labels.end());
+  return out;
+}
+
+// The paper's cnn space plus the two layout choices the defaults study compared.
+absl::StatusOr<SearchSpace> fitSpace() {
+  auto space = SearchSpace::paperSpace("cnn");
+  if (!space.ok()) return space.status();
+  for (const auto& [name, choices] :
+       {std::pair<const char*, std::vector<std::string>>{"head", {"gap", "flatten"}},
+        {"dropout_at", {"block", "conv"}}}) {
+    Parameter p;
+    p.name = name;
+    p.type = ParameterType::kCategorical;
+    p.choices = choices;
+    if (auto s = space->add(p); !s.ok()) return s;
+  }
+  return space;
+}
+
+nlohmann::json candidateJson(const Candidate& c) {
+  nlohmann::json j = {{"validation_loss", c.validation_loss},
+                      {"best_epoch", c.best_epoch},
+                      {"temperature", c.temperature},
+                      {"filters", c.spec.filters},
+                      {"kernels", c.spec.kernels},
+                      {"pool", c.spec.pool},
+                      {"head", c.spec.head},
+                      {"dropout_at", c.spec.dropout_at},
+                      {"dropout", c.spec.dropout},
+                      {"learning_rate", c.training.learning_rate},
+                      {"batch_size", c.training.batch_size},
+                      {"epochs", c.training.epochs}};
+  if (!c.validation_entropy.empty()) {
+    // Rounded: runs.jsonl keeps these for the run that may win, not for reading.
+    std::vector<double> rounded;
+    for (double h : c.validation_entropy) rounded.push_back(std::round(h * 1e6) / 1e6);
+    j["validation_entropy_nats"] = rounded;
+  }
+  return j;
+}
+
+// Step 2: BOHB over fitSpace() until `search_s` has passed. `better` is set when the incumbent
+// beat the defaults' validation loss (and its run kept what the final fit needs).
+struct Search {
+  nlohmann::json study = {{"runs", 0}, {"seconds", 0.0}, {"stopped_at_deadline", false}};
+  std::optional<Candidate> better;
+};
+
+absl::StatusOr<Search> searchPastDefaults(const FitJob& c, const classifier::TrainingData& l,
+                                          const Candidate& defaults, double search_s,
+                                          std::ostream& progress) {
+  auto space = fitSpace();
+  if (!space.ok()) return space.status();
+  StudyOptions so;
+  so.method = Method::kBohb;
+  so.max_budget = c.train.training.epochs;
+  so.min_budget = std::max(1.0, so.max_budget / 9.0);
+  so.eta = 3;
+  so.iterations = 1000;  // the deadline ends it
+  so.workers = c.workers;
+  so.seed = c.train.training.seed;
+  so.out_dir = (fs::path(c.train.out_dir) / "study").string();
+  so.deadline = Clock::now() + std::chrono::milliseconds(static_cast<long>(search_s * 1000));
+  progress << absl::StrFormat("  BOHB for %s (budgets %.3g..%.3g epochs)\n", minutes(search_s),
+                              so.min_budget, so.max_budget);
+  const Objective objective = [&](const Config& cfg,
+                                  const RunContext& ctx) -> absl::StatusOr<RunOutcome> {
+    classifier::ModelSpec spec = c.train.model;
+    classifier::TrainOptions training = c.train.training;
+    configureRun(cfg, ctx, spec, training);
+    auto run = trainAndValidate(spec, training, l, ctx.max_budget);
+    if (!run.ok()) return run.status();
+    RunOutcome out;
+    out.loss = run->validation_loss;  // the test part stays untouched
+    out.metrics = candidateJson(*run);
+    return out;
+  };
+  const auto start = Clock::now();
+  auto result = runStudy(*space, so, objective, progress);
+  if (!result.ok()) return result.status();
+  Search search;
+  search.study = {{"runs", result->runs.size()},
+                  {"seconds", std::chrono::duration<double>(Clock::now() - start).count()},
+                  {"stopped_at_deadline", result->stopped_at_deadline},
+                  {"out_dir", so.out_dir}};
+  if (result->incumbent < 0) return search;
+  const auto& best = result->runs[static_cast<std::size_t>(result->incumbent)];
+  search.study["incumbent"] = runJson(best);
+  if (best.loss < defaults.validation_loss && best.metrics.contains("temperature") &&
+      best.metrics.contains("validation_entropy_nats")) {
+    Candidate inc;
+    inc.spec = c.train.model, inc.training = c.train.training;
+    applyConfig(best.config, inc.spec, inc.training);
+    inc.validation_loss = best.loss;
+    inc.best_epoch = best.metrics.value("best_epoch", inc.training.epochs);
+    inc.temperature = best.metrics.value("temperature", 1.0);
+    inc.validation_entropy = best.metrics["validation_entropy_nats"].get<std::vector<double>>();
+    search.better = std::move(inc);
+  }
+  return search;
+}
+
+// Steps 3 and 4: the choice retrained on training + validation for its best epochs (temperature
+// and novelty from its run that held validation out), scored on the test part, saved.
+absl::StatusOr<FitResult> retrainAndSave(const FitJob& c, const classifier::TrainingData& l,
+                                         const Candidate& chosen, bool chose_defaults,
+                                         int study_runs) {
+  classifier::TrainOptions final_training = chosen.training;
+  final_training.epochs = chosen.best_epoch;
+  final_training.patience = chosen.best_epoch;
+  final_training.fit_temperature = false;
+  const int classes = static_cast<int>(l.dataset.class_names.size());
+  auto model =
+      classifier::TerrainClassifier::create(chosen.spec, static_cast<int>(l.channels.size()),
+                                            l.parts.train.window, classes, final_training.seed);
+  if (!model.ok()) return model.status();
+  const auto merged = concatenate(l.parts.train, l.parts.validation);
+  auto report = model->train(merged, classifier::WindowBatch{}, final_training);
+  if (!report.ok()) return report.status();
+  if (auto s = model->setTemperature(static_cast<float>(chosen.temperature)); !s.ok()) return s;
+  report->temperature = chosen.temperature;
+
+  auto prediction = model->predict(l.parts.test);
+  if (!prediction.ok()) return prediction.status();
+  FitResult result;
+  result.chose_defaults = chose_defaults;
+  result.class_names = l.dataset.class_names;
+  result.test = classifier::computeMetrics(*prediction, l.parts.test.labels, classes);
+  classifier::TrainingJob job = c.train;
+  job.model = chosen.spec;
+  job.training = final_training;
+  auto info = classifier::describeBundle(job, l, model->spec(), result.test, *report);
+  if (!chosen.validation_entropy.empty()) {
+    auto novelty = classifier::NoveltyModel::fit(l.parts.train, l.parts.validation,
+                                                 chosen.validation_entropy, classes);
+    if (!novelty.ok()) return novelty.status();
+    info.novelty = std::move(*novelty);
+  }
+  info.provenance.fit = classifier::FitChoice{c.budget_s, chose_defaults, study_runs};
+  classifier::ModelBundle bundle(std::move(info), std::move(*model));
+  if (auto s = bundle.save(c.train.out_dir); !s.ok()) return s;
+  result.test_windows = {std::move(*prediction), l.parts.test.labels};
+  return result;
+}
+
+}  // namespace
+
+absl::StatusOr<FitResult> fitBundle(const FitJob& c, std::ostream& progress) {
+  const auto start = Clock::now();
+  const auto elapsed = [&] { return std::chrono::duration<double>(Clock::now() - start).count(); };
+  const auto stamp = [&] {
+    return absl::StrFormat("[fit %s of %s]", minutes(elapsed()), minutes(c.budget_s));
+  };
+  if (!(c.budget_s > 0)) return absl::InvalidArgumentError("--budget must be > 0");
+  if (c.workers < 1) return absl::InvalidArgumentError("--workers must be >= 1");
+  if (auto s = classifier::validateModelSpec(c.train.model, 1, c.train.windows.window_samples, 2);
+      !s.ok()) {
+    return s;
+  }
+  std::error_code ec;
+  fs::create_directories(c.train.out_dir, ec);
+  if (ec) return absl::PermissionDeniedError(absl::StrCat(c.train.out_dir, ": ", ec.message()));
+  auto loaded = classifier::loadTrainingData(c.train);
+  if (!loaded.ok()) return loaded.status();
+  const classifier::TrainingData& l = *loaded;
+  if (l.parts.validation.count == 0 || l.parts.train.count == 0 || l.parts.test.count == 0) {
+    return absl::FailedPreconditionError(absl::StrFormat(
+        "fit: the split leaves train %d / validation %d / test %d windows; every part needs some",
+        l.parts.train.count, l.parts.validation.count, l.parts.test.count));
+  }
+  progress << absl::StrFormat(
+      "fit: %d channels, windows train %d / validation %d / test %d; budget %s, %d workers\n",
+      l.channels.size(), l.parts.train.count, l.parts.validation.count, l.parts.test.count,
+      minutes(c.budget_s), c.workers);
+  if (c.workers > 1) classifier::setLibTorchThreads(1);
+
+  progress << stamp() << " training the defaults\n";
+  progress.flush();
+  auto defaults = trainAndValidate(c.train.model, c.train.training, l, /*with_threshold=*/true);
+  if (!defaults.ok()) return defaults.status();
+  progress << absl::StrFormat("%s defaults: validation loss %.4f (epoch %d), %.0f s\n", stamp(),
+                              defaults->validation_loss, defaults->best_epoch, defaults->seconds);
+  // The search runs until the time the final fit needs: the defaults' training time on
+  // training + validation, with room for a larger network, and a tenth of the budget for the
+  // runs still under way at the deadline (measured on Vulpi: 8 min with 5 s held back overran
+  // by 23 s).
+  const double parts =
+      static_cast<double>(l.parts.train.count + l.parts.validation.count) / l.parts.train.count;
+  const double reserve = std::max(2.0 * defaults->seconds * parts + 5, 0.1 * c.budget_s);
+  const double search_s = c.budget_s - elapsed() - reserve;
+  Search search;
+  if (search_s > defaults->seconds / 2) {
+    progress << stamp();
+    auto s = searchPastDefaults(c, l, *defaults, search_s, progress);
+    if (!s.ok()) return s.status();
+    search = std::move(*s);
+    progress << absl::StrFormat(
+        "%s %s: validation loss %.4f (defaults %.4f)\n", stamp(),
+        search.better ? "the incumbent wins" : "the defaults stand",
+        search.better ? search.better->validation_loss : defaults->validation_loss,
+        defaults->validation_loss);
+  } else {
+    progress << stamp() << " no time left for a search within the budget: the defaults stand\n";
+  }
+  const Candidate& chosen = search.better ? *search.better : *defaults;
+  progress << absl::StrFormat("%s retraining on training + validation (%d windows, %d epochs)\n",
+                              stamp(), l.parts.train.count + l.parts.validation.count,
+                              chosen.best_epoch);
+  progress.flush();
+  auto result = retrainAndSave(c, l, chosen, !search.better, search.study["runs"].get<int>());
+  if (!result.ok()) return result.status();
+  result->summary = {{"budget_s", c.budget_s},
+                     {"seconds", elapsed()},
+                     {"chosen", search.better ? "incumbent" : "defaults"},
+                     {"defaults", candidateJson(*defaults)},
+                     {"model", candidateJson(chosen)},
+                     {"study", search.study},
+                     {"test", classifier::metricsJson(result->test, result->class_names)},
+                     {"bundle", c.train.out_dir}};
+  std::ofstream(fs::path(c.train.out_dir) / "fit.json") << result->summary.dump(2) << "\n";
+  progress << absl::StrFormat(
+      "%s done: test accuracy %.3f, ECE %.3f, AUROC(entropy -> error) %.3f -> %s\n", stamp(),
+      result->test.accuracy, result->test.ece_top_label, result->test.auroc_error_entropy,
+      c.train.out_dir);
+  return result;
+}
+
+}  // namespace regolith::tuning
