@@ -38,6 +38,7 @@ void BM_FuseWindow(benchmark::State& state) {
                           mapping::ClassCatalogue::rockAndSand());
   mapping::TerrainObservation obs;
   for (int i = 0; i < 400; ++i) obs.track_m.emplace_back(i * 0.005, 0.0, 0.0);  // 2 m at 0.5 m/s
+  obs.track_m = mapping::thinTrack(obs.track_m, g.resolution_m / 4);  // as DurableMap fuses it
   obs.probabilities = {0.3f, 0.7f};
   obs.predictive_entropy = 0.6f;
   std::int64_t cells = 0;

@@ -5,7 +5,6 @@
 #include <limits>
 
 #include "absl/strings/str_cat.h"
-#include "regolith/mapping/MapStore.h"
 
 namespace regolith::mapping {
 
@@ -38,6 +37,44 @@ double distanceToSegment(const Position& p, const Position& a, const Position& b
   const double len2 = ab.squaredNorm();
   const double t = len2 > 0 ? std::clamp((p - a).dot(ab) / len2, 0.0, 1.0) : 0.0;
   return (a + t * ab - p).norm();
+}
+
+// The checks fuse() documents; OkStatus when `obs` may be fused into a K-class map over `grid`.
+absl::Status checkObservation(const TerrainObservation& obs, int K, const GridGeometry& grid) {
+  if (static_cast<int>(obs.probabilities.size()) != K) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("probabilities: expected ", K, " classes, got ", obs.probabilities.size()));
+  }
+  double sum = 0;
+  for (int k = 0; k < K; ++k) {
+    const float p = obs.probabilities[k];
+    if (!std::isfinite(p) || p < 0 || p > 1) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("probabilities[", k, "] = ", p, " is not in [0, 1]"));
+    }
+    sum += p;
+  }
+  if (std::abs(sum - 1) > 1e-3) {
+    return absl::InvalidArgumentError(absl::StrCat("probabilities sum to ", sum, ", not 1"));
+  }
+  if (!std::isfinite(obs.predictive_entropy) || obs.predictive_entropy < 0) {
+    return absl::InvalidArgumentError("predictive_entropy must be finite and >= 0");
+  }
+  if (obs.track_m.empty()) return absl::InvalidArgumentError("track_m: no positions");
+  bool any_inside = false;
+  for (std::size_t t = 0; t < obs.track_m.size(); ++t) {
+    if (!obs.track_m[t].allFinite()) {
+      return absl::InvalidArgumentError(absl::StrCat("track_m[", t, "] is not finite"));
+    }
+    any_inside = any_inside || grid.contains(obs.track_m[t].head<2>());
+  }
+  if (!any_inside) {
+    const auto& p = obs.track_m.front();
+    return absl::OutOfRangeError(absl::StrCat("track starting at (", p.x(), ", ", p.y(),
+                                              ") m lies entirely outside the map"));
+  }
+
+  return absl::OkStatus();
 }
 
 }  // namespace
@@ -159,39 +196,7 @@ TerrainMap::TerrainMap(GridGeometry geometry, GeoFrame frame, ClassCatalogue cat
 
 absl::StatusOr<FusionResult> TerrainMap::fuse(const TerrainObservation& obs) {
   const int K = catalogue_.size();
-  if (static_cast<int>(obs.probabilities.size()) != K) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("probabilities: expected ", K, " classes, got ", obs.probabilities.size()));
-  }
-  double sum = 0;
-  for (int k = 0; k < K; ++k) {
-    const float p = obs.probabilities[k];
-    if (!std::isfinite(p) || p < 0 || p > 1) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("probabilities[", k, "] = ", p, " is not in [0, 1]"));
-    }
-    sum += p;
-  }
-  if (std::abs(sum - 1) > 1e-3) {
-    return absl::InvalidArgumentError(absl::StrCat("probabilities sum to ", sum, ", not 1"));
-  }
-  if (!std::isfinite(obs.predictive_entropy) || obs.predictive_entropy < 0) {
-    return absl::InvalidArgumentError("predictive_entropy must be finite and >= 0");
-  }
-  if (obs.track_m.empty()) return absl::InvalidArgumentError("track_m: no positions");
-  bool any_inside = false;
-  for (std::size_t t = 0; t < obs.track_m.size(); ++t) {
-    if (!obs.track_m[t].allFinite()) {
-      return absl::InvalidArgumentError(absl::StrCat("track_m[", t, "] is not finite"));
-    }
-    any_inside = any_inside || geometry_.contains(obs.track_m[t].head<2>());
-  }
-  if (!any_inside) {
-    const auto& p = obs.track_m.front();
-    return absl::OutOfRangeError(absl::StrCat("track starting at (", p.x(), ", ", p.y(),
-                                              ") m lies entirely outside the map"));
-  }
-
+  if (auto s = checkObservation(obs, K, geometry_); !s.ok()) return s;
   const double l = options_.footprint_radius_m;
   const double confidence = std::max<double>(
       options_.min_confidence, 1.0 - obs.predictive_entropy / std::log(static_cast<double>(K)));
@@ -201,9 +206,7 @@ absl::StatusOr<FusionResult> TerrainMap::fuse(const TerrainObservation& obs) {
   auto range = cellsIn(geometry_, {lo.array() - l, hi.array() + l});
   if (!range.ok()) return range.status();
 
-  // A 100 Hz track repeats nearly the same point; a quarter-cell spacing describes the
-  // footprint as well and keeps the per-cell distance loop short.
-  const std::vector<Eigen::Vector3d> track = thinTrack(obs.track_m, geometry_.resolution_m / 4);
+  const std::vector<Eigen::Vector3d>& track = obs.track_m;
 
   std::lock_guard lock(mutex_);
   const double end_s = static_cast<double>(obs.end_time_ns) * 1e-9;

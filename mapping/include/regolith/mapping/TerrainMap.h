@@ -71,7 +71,9 @@ class TerrainMap {
 
   // InvalidArgument for a wrong class count, probabilities that are not finite, outside [0, 1]
   // or do not sum to 1 (tolerance 1e-3), or a non-finite position; OutOfRange when no track
-  // point lies inside the map. A rejected observation leaves the map unchanged.
+  // point lies inside the map. A rejected observation leaves the map unchanged. The track is
+  // used as given: DurableMap thins tracks once (thinTrack, a quarter cell) before it stores and
+  // fuses them, so a replay fuses exactly what was stored.
   absl::StatusOr<FusionResult> fuse(const TerrainObservation& observation);
 
   // A prior map (e.g. from orbital imagery): class probabilities per cell that replace the
