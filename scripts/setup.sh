@@ -4,6 +4,7 @@
 #   scripts/setup.sh                 build, test and run
 #   scripts/setup.sh --python-bench  also python3-torch and python3-skimage, for bench/python
 #                                    (the PyTorch peer and the route reference; not needed by CI)
+#   scripts/setup.sh --dev           also universal-ctags, for scripts/size_report.py
 set -euo pipefail
 
 PACKAGES=(
@@ -20,6 +21,9 @@ PACKAGES=(
 )
 if [ "${1:-}" = "--python-bench" ]; then
   PACKAGES+=(python3-torch python3-skimage python3-gdal)
+fi
+if [ "${1:-}" = "--dev" ]; then
+  PACKAGES+=(universal-ctags)  # scripts/size_report.py
 fi
 if [ "${1:-}" = "--fuzz" ]; then
   PACKAGES+=(clang libclang-rt-14-dev)

@@ -61,125 +61,87 @@ classifier::TrainingJob defaultModelCommand(const std::string& data, const std::
   return cmd;
 }
 
-int runDemo(const DemoOptions& o) {
-  const auto t_start = std::chrono::steady_clock::now();
-  const fs::path out(o.out_dir);
-  fs::create_directories(out);
-  std::cout << "Regolith demo -> " << fs::absolute(out).string() << "\n";
+namespace {
 
-  // 1. A simulated site: training traverses and one separate mission traverse.
-  std::cout << "[1/6] simulating site and logs\n";
-  SimulateOptions sim_train;
-  sim_train.out_dir = (out / "train").string();
-  sim_train.traverses = o.training_traverses;
-  sim_train.site.seed = o.seed;
-  sim_train.rover.seed = o.seed;
-  auto train_data = simulate(sim_train, std::cout);
-  if (!train_data.ok()) return failed("simulate", train_data.status());
-  SimulateOptions sim_mission = sim_train;
-  sim_mission.out_dir = (out / "mission").string();
-  sim_mission.traverses = 1;
-  sim_mission.waypoints_per_traverse = 5;
-  sim_mission.prefix = "mission";
-  sim_mission.rover.seed = o.seed + 1000;
-  auto mission_data = simulate(sim_mission, std::cout);
-  if (!mission_data.ok()) return failed("simulate mission", mission_data.status());
+// Step 4: the mission streamed, each classified estimate scored against the log's labels.
+struct StreamScore {
+  std::size_t estimates = 0;
+  int scored = 0, idle = 0;
+  double window_accuracy = 0, mean_entropy = 0;
+};
 
-  // 2. A small 1-D CNN with MC dropout, unless a bundle is given.
-  std::string model_dir = o.model_dir;
-  nlohmann::json training = nullptr;
-  if (model_dir.empty()) {
-    std::cout
-        << "[2/6] training a 1-D CNN + MC dropout (fused IMU + wheels, window 400, step 100)\n";
-    model_dir = (out / "model").string();
-    auto trained =
-        classifier::trainBundle(defaultModelCommand((out / "train" / "logs").string(), model_dir, o.epochs, o.seed),
-              std::cout);
-    if (!trained.ok()) return failed("train", trained.status());
-    classifier::printMetrics(std::cout, trained->test, trained->class_names);
-    training = classifier::metricsJson(trained->test, trained->class_names);
-  } else {
-    std::cout << "[2/6] using model " << model_dir << "\n";
-  }
-
-  // 3. The real server on a free loopback port.
-  std::cout << "[3/6] starting regolith-server on loopback\n";
-  const auto& site = sim_train.site;
-  auto server = ServerProcess::start(
-      findServerBinary(),
-      {"--model", model_dir, "--map-origin",
-       absl::StrCat(-site.width_m / 2, ",", -site.height_m / 2), "--map-size",
-       absl::StrCat(site.width_m, ",", site.height_m), "--resolution",
-       absl::StrCat(site.resolution_m), "--frame-body", site.body_crs, "--frame-lat",
-       absl::StrCat(site.latitude0_deg), "--frame-lon", absl::StrCat(site.longitude0_deg)},
-      (out / "server").string());
-  if (!server.ok()) return failed("start server", server.status());
-  RegolithClient client((*server)->address());
-  if (auto s = client.waitReady(30); !s.ok()) return failed("connect", s);
-  std::cout << "  listening on " << (*server)->address() << "\n";
-
-  // 4. Stream the mission log and score the estimates against ground truth.
-  std::cout << "[4/6] streaming the mission log\n";
-  auto mission = telemetry::readLabelledCsv(mission_data->logs.front(), mission_data->class_names);
-  if (!mission.ok()) return failed("read mission", mission.status());
-  auto chunks = api::chunksFromRecording(*mission, "demo-rover", 4, 50);
-  if (!chunks.ok()) return failed("chunk mission", chunks.status());
-  int right = 0, scored = 0, idle = 0;
-  double mean_entropy = 0;
+absl::StatusOr<StreamScore> streamMission(RegolithClient& client,
+                                          const telemetry::Recording& mission) {
+  auto chunks = api::chunksFromRecording(mission, "demo-rover", 4, 50);
+  if (!chunks.ok()) return chunks.status();
+  StreamScore score;
+  int right = 0;
   auto estimates = client.stream(*chunks, {}, [&](const v1::TerrainEstimate& e) {
     if (e.idle()) {  // standing still: not classified
-      ++idle;
+      ++score.idle;
       return;
     }
-    const int truth = labelOver(*mission, e.span().start_ns(), e.span().end_ns());
+    const int truth = labelOver(mission, e.span().start_ns(), e.span().end_ns());
     right += static_cast<int>(e.predicted_class()) == truth;
-    mean_entropy += e.predictive_entropy_nats();
-    ++scored;
-    if (scored % 50 == 0) std::cout << "  " << scored << " estimates\n" << std::flush;
+    score.mean_entropy += e.predictive_entropy_nats();
+    ++score.scored;
+    if (score.scored % 50 == 0) std::cout << "  " << score.scored << " estimates\n" << std::flush;
   });
-  if (!estimates.ok()) return failed("stream", estimates.status());
-  const double window_accuracy = scored ? static_cast<double>(right) / scored : 0;
-  if (scored) mean_entropy /= scored;
+  if (!estimates.ok()) return estimates.status();
+  score.estimates = estimates->size();
+  if (score.scored) {
+    score.window_accuracy = static_cast<double>(right) / score.scored;
+    score.mean_entropy /= score.scored;
+  }
   std::cout << absl::StrFormat(
       "  %d estimates (%d idle, standing still), window accuracy %.3f, mean entropy %.3f nats\n",
-      estimates->size(), idle, window_accuracy, mean_entropy);
+      score.estimates, score.idle, score.window_accuracy, score.mean_entropy);
+  return score;
+}
 
-  // 5. The map: accuracy on observed cells against the site's ground truth, and exports.
-  std::cout << "[5/6] fetching and exporting the map\n";
+// Step 5a: the map's observed cells against the site's ground truth, and their calibration.
+struct MapScore {
+  int observed = 0;
+  double accuracy = 0, ece = 0;
+  nlohmann::json reliability = nlohmann::json::array();
+};
+
+absl::StatusOr<MapScore> scoreMap(RegolithClient& client, const std::string& ground_truth) {
   v1::GetMapRequest map_request;
   map_request.add_layers(v1::MAP_LAYER_ARGMAX_CLASS);
   map_request.add_layers(v1::MAP_LAYER_OBSERVATION_COUNT);
   map_request.add_layers(v1::MAP_LAYER_CLASS_PROBABILITY);  // one layer per class, from index 2
   auto map = client.getMap(map_request);
-  if (!map.ok()) return failed("get map", map.status());
-  auto truth = mapping::readGeoTiff(train_data->ground_truth);
-  if (!truth.ok()) return failed("read ground truth", truth.status());
+  if (!map.ok()) return map.status();
+  auto truth = mapping::readGeoTiff(ground_truth);
+  if (!truth.ok()) return truth.status();
   const auto& g = map->geometry();
   const auto& argmax = map->layers(0).values();
   const auto& count = map->layers(1).values();
-  int observed = 0, correct_cells = 0;
+  MapScore score;
+  int correct_cells = 0;
   std::vector<float> cell_confidence;  // the map's probability of its most probable class
   std::vector<bool> cell_correct;
   for (std::uint32_t r = 0; r < g.rows(); ++r) {
     for (std::uint32_t c = 0; c < g.columns(); ++c) {
-      const std::size_t i = static_cast<std::size_t>(r) * g.columns() + c;
-      if (count[static_cast<int>(i)] <= 0) continue;
-      ++observed;
+      const int i = static_cast<int>(r * g.columns() + c);
+      if (count[i] <= 0) continue;
+      ++score.observed;
       // GetMap rows are north-up; the raster is south-first.
       const float true_class =
           truth->bands[0].values(static_cast<int>(g.rows() - 1 - r), static_cast<int>(c));
-      const bool right = std::lround(argmax[static_cast<int>(i)]) == std::lround(true_class);
+      const auto k = static_cast<int>(std::lround(argmax[i]));
+      const bool right = k == std::lround(true_class);
       correct_cells += right;
-      const auto k = static_cast<int>(std::lround(argmax[static_cast<int>(i)]));
-      cell_confidence.push_back(map->layers(2 + k).values(static_cast<int>(i)));
+      cell_confidence.push_back(map->layers(2 + k).values(i));
       cell_correct.push_back(right);
     }
   }
-  const double map_accuracy = observed ? static_cast<double>(correct_cells) / observed : 0;
-  std::cout << absl::StrFormat("  %d observed cells, map accuracy %.3f\n", observed, map_accuracy);
+  score.accuracy = score.observed ? static_cast<double>(correct_cells) / score.observed : 0;
+  std::cout << absl::StrFormat("  %d observed cells, map accuracy %.3f\n", score.observed,
+                               score.accuracy);
   // Calibration of the map: do cells that say p = 0.8 hold the right class ~80 % of the time?
-  const double map_ece = classifier::topLabelEce(cell_confidence, cell_correct, 10);
-  nlohmann::json reliability = nlohmann::json::array();
+  score.ece = classifier::topLabelEce(cell_confidence, cell_correct, 10);
   for (int b = 0; b < 10; ++b) {
     double conf = 0;
     int n = 0, hits = 0;
@@ -188,15 +150,20 @@ int runDemo(const DemoOptions& o) {
       conf += cell_confidence[i], hits += cell_correct[i], ++n;
     }
     if (n == 0) continue;
-    reliability.push_back({{"confidence_from", b / 10.0},
-                           {"cells", n},
-                           {"mean_confidence", conf / n},
-                           {"accuracy", static_cast<double>(hits) / n}});
+    score.reliability.push_back({{"confidence_from", b / 10.0},
+                                 {"cells", n},
+                                 {"mean_confidence", conf / n},
+                                 {"accuracy", static_cast<double>(hits) / n}});
     std::cout << absl::StrFormat("    cells with p in [%.1f, %.1f): %4d, mean p %.2f, right %.2f\n",
                                  b / 10.0, (b + 1) / 10.0, n, conf / n,
                                  static_cast<double>(hits) / n);
   }
-  std::cout << absl::StrFormat("  map calibration: top-label ECE %.3f (10 bins)\n", map_ece);
+  std::cout << absl::StrFormat("  map calibration: top-label ECE %.3f (10 bins)\n", score.ece);
+  return score;
+}
+
+// Step 5b: every export format into `out`; bytes per file.
+absl::StatusOr<nlohmann::json> exportEverything(RegolithClient& client, const fs::path& out) {
   nlohmann::json exports = nlohmann::json::object();
   for (const auto& [format, name] : {std::pair{v1::EXPORT_FORMAT_GEOTIFF, "map.tif"},
                                      std::pair{v1::EXPORT_FORMAT_COG, "map-cog.tif"},
@@ -209,58 +176,63 @@ int runDemo(const DemoOptions& o) {
     v1::ExportMapRequest req;
     req.set_format(format);
     auto bytes = client.exportMap(req, (out / name).string());
-    if (!bytes.ok()) return failed(absl::StrCat("export ", name), bytes.status());
+    if (!bytes.ok()) {
+      return absl::Status(bytes.status().code(),
+                          absl::StrCat("export ", name, ": ", bytes.status().message()));
+    }
     exports[name] = *bytes;
     std::cout << absl::StrFormat("  %s: %d bytes\n", (out / name).string(), *bytes);
   }
+  return exports;
+}
 
-  // 6. Routes between two points of the driven track where going back along the (known)
-  // track is about twice as long as the straight line across never-observed ground: a plain
-  // route (lambda 0) takes the short cut, one cautious about uncertainty (lambda 5) the track.
-  std::cout << "[6/6] planning routes\n";
-  const auto& first = mission->values;
-  auto xi = mission->columnIndex("x_m"), yi = mission->columnIndex("y_m");
-  if (!xi.ok() || !yi.ok()) return failed("mission pose", xi.ok() ? yi.status() : xi.status());
-  const auto at = [&](Eigen::Index i) { return Eigen::Vector2d(first(*xi, i), first(*yi, i)); };
-  // Pick the pair of track points whose grid-optimal routes on the exported map differ most
-  // between lambda 0 and lambda 5: where the bold route would cost a cautious planner most
-  // more than its own. That is where caution changes the answer.
-  auto saved = mapping::readSnapshotGeoTiff((out / "map.tif").string());
-  if (!saved.ok()) return failed("read the exported map", saved.status());
+// Step 6a: two points of the driven track where going back along the (known) track is much
+// longer than the straight line across never-observed ground. Of ~30 track points, the pair
+// whose grid-optimal routes on the exported map differ most between lambda 0 and lambda 5:
+// where the bold route would cost a cautious planner most more than its own.
+absl::StatusOr<std::pair<Eigen::Vector2d, Eigen::Vector2d>> routeEnds(
+    const std::vector<Eigen::Vector2d>& track, const std::string& exported_map) {
+  auto saved = mapping::readSnapshotGeoTiff(exported_map);
+  if (!saved.ok()) return saved.status();
   auto bold_field = planner::CostField::build(*saved, {0.0});
+  if (!bold_field.ok()) return bold_field.status();
   auto cautious_field = planner::CostField::build(*saved, {kCautiousLambda});
-  if (!bold_field.ok() || !cautious_field.ok()) return failed("cost fields", bold_field.status());
-  Eigen::Index a = mission->sampleCount() / 5, b = mission->sampleCount() * 4 / 5;
+  if (!cautious_field.ok()) return cautious_field.status();
+  const auto n = track.size();
+  std::size_t a = n / 5, b = n * 4 / 5;
   double best_gap = -1;
-  const Eigen::Index stride =
-      std::max<Eigen::Index>(100, mission->sampleCount() / 30);  // ~30 points
-  for (Eigen::Index i = 0; i < mission->sampleCount(); i += stride) {
-    for (Eigen::Index j = i + stride; j < mission->sampleCount(); j += stride) {
-      if ((at(j) - at(i)).norm() < 15) continue;
-      auto bold = planner::gridOptimalRoute(*bold_field, at(i), at(j));
-      auto cautious = planner::gridOptimalRoute(*cautious_field, at(i), at(j));
+  const std::size_t stride = std::max<std::size_t>(100, n / 30);
+  for (std::size_t i = 0; i < n; i += stride) {
+    for (std::size_t j = i + stride; j < n; j += stride) {
+      if ((track[j] - track[i]).norm() < 15) continue;
+      auto bold = planner::gridOptimalRoute(*bold_field, track[i], track[j]);
+      auto cautious = planner::gridOptimalRoute(*cautious_field, track[i], track[j]);
       if (!bold.ok() || !cautious.ok()) continue;
-      // How much a cautious planner saves by not taking the bold route: a large saving makes
-      // the difference plain to see (and easy for a sampling planner to find).
+      // A large saving makes the difference plain to see (and easy for a sampling planner).
       const double cautious_cost = cautious_field->routeCost(*cautious);
       const double gap = (cautious_field->routeCost(*bold) - cautious_cost) / cautious_cost;
       if (gap > best_gap) best_gap = gap, a = i, b = j;
     }
   }
-  std::cout << absl::StrFormat("  from (%.1f, %.1f) to (%.1f, %.1f) m, %.1f m apart\n", at(a).x(),
-                               at(a).y(), at(b).x(), at(b).y(), (at(b) - at(a)).norm());
+  return std::pair{track[a], track[b]};
+}
+
+// Step 6b: a plain (lambda 0) and a cautious (lambda 5) route between the ends, as GeoJSON.
+absl::StatusOr<nlohmann::json> planBothWays(RegolithClient& client, const Eigen::Vector2d& from,
+                                            const Eigen::Vector2d& to, double plan_seconds,
+                                            const fs::path& out) {
   nlohmann::json routes = nlohmann::json::array();
   for (double lambda : {0.0, kCautiousLambda}) {
     v1::PlanPathRequest req;
-    req.mutable_start()->set_x_m(first(*xi, a));
-    req.mutable_start()->set_y_m(first(*yi, a));
-    req.mutable_goal()->set_x_m(first(*xi, b));
-    req.mutable_goal()->set_y_m(first(*yi, b));
+    req.mutable_start()->set_x_m(from.x());
+    req.mutable_start()->set_y_m(from.y());
+    req.mutable_goal()->set_x_m(to.x());
+    req.mutable_goal()->set_y_m(to.y());
     req.set_risk_weight(lambda);
     req.set_planner(v1::PLANNER_BIT_STAR);  // the most reliable near-optimum in bench_planners
-    req.set_time_budget_s(o.plan_seconds);
-    auto route = client.plan(req, o.plan_seconds + 30);
-    if (!route.ok()) return failed("plan", route.status());
+    req.set_time_budget_s(plan_seconds);
+    auto route = client.plan(req, plan_seconds + 30);
+    if (!route.ok()) return route.status();
     const auto& rep = route->report();
     std::cout << absl::StrFormat(
         "  lambda %.1f: %s, length %.1f m, cost %.1f (grid optimum %.1f, ratio %.3f), max U %.2f, "
@@ -273,6 +245,140 @@ int runDemo(const DemoOptions& o) {
     std::ofstream(out / absl::StrCat("route_lambda_", lambda, ".geojson"))
         << routeGeoJson(*route).dump() << "\n";
   }
+  return routes;
+}
+
+absl::StatusOr<std::vector<Eigen::Vector2d>> trackOf(const telemetry::Recording& log) {
+  auto xi = log.columnIndex("x_m"), yi = log.columnIndex("y_m");
+  if (!xi.ok()) return xi.status();
+  if (!yi.ok()) return yi.status();
+  std::vector<Eigen::Vector2d> track;
+  for (Eigen::Index i = 0; i < log.sampleCount(); ++i)
+    track.emplace_back(log.values(*xi, i), log.values(*yi, i));
+  return track;
+}
+
+// Step 1: a simulated site, its training traverses and one separate mission traverse.
+struct SimulatedSite {
+  SimulateOptions options;  // the training logs' (the site is the same for both)
+  SimulateResult train, mission;
+};
+
+absl::StatusOr<SimulatedSite> simulateSite(const DemoOptions& o, const fs::path& out) {
+  SimulatedSite site;
+  site.options.out_dir = (out / "train").string();
+  site.options.traverses = o.training_traverses;
+  site.options.site.seed = o.seed;
+  site.options.rover.seed = o.seed;
+  auto train = simulate(site.options, std::cout);
+  if (!train.ok()) return train.status();
+  site.train = std::move(*train);
+  SimulateOptions mission = site.options;
+  mission.out_dir = (out / "mission").string();
+  mission.traverses = 1;
+  mission.waypoints_per_traverse = 5;
+  mission.prefix = "mission";
+  mission.rover.seed = o.seed + 1000;
+  auto logs = simulate(mission, std::cout);
+  if (!logs.ok()) return logs.status();
+  site.mission = std::move(*logs);
+  return site;
+}
+
+// Step 3: the real server on a free loopback port, its map covering the site.
+absl::StatusOr<std::unique_ptr<ServerProcess>> startServer(const sim::SiteOptions& site,
+                                                           const std::string& model_dir,
+                                                           const fs::path& out) {
+  return ServerProcess::start(
+      findServerBinary(),
+      {"--model", model_dir, "--map-origin",
+       absl::StrCat(-site.width_m / 2, ",", -site.height_m / 2), "--map-size",
+       absl::StrCat(site.width_m, ",", site.height_m), "--resolution",
+       absl::StrCat(site.resolution_m), "--frame-body", site.body_crs, "--frame-lat",
+       absl::StrCat(site.latitude0_deg), "--frame-lon", absl::StrCat(site.longitude0_deg)},
+      (out / "server").string());
+}
+
+void printSummary(const StreamScore& stream, const MapScore& map, const nlohmann::json& routes,
+                  double seconds, const fs::path& out) {
+  std::cout << "\nSummary\n"
+            << absl::StrFormat("  window accuracy   %.3f over %d classified windows (%d idle)\n",
+                               stream.window_accuracy, stream.scored, stream.idle)
+            << absl::StrFormat("  map accuracy      %.3f over %d observed cells\n", map.accuracy,
+                               map.observed);
+  for (const auto& r : routes) {
+    std::cout << absl::StrFormat(
+        "  route (lambda %g)  %.1f m, cost %.1f, %.0f%% over unknown ground\n",
+        r["risk_weight"].get<double>(), r["length_m"].get<double>(), r["cost"].get<double>(),
+        100 * r["unknown_fraction"].get<double>());
+  }
+  std::cout << absl::StrFormat("  took %.0f s; outputs and summary.json in %s\n", seconds,
+                               out.string());
+}
+
+}  // namespace
+
+int runDemo(const DemoOptions& o) {
+  const auto t_start = std::chrono::steady_clock::now();
+  const fs::path out(o.out_dir);
+  fs::create_directories(out);
+  std::cout << "Regolith demo -> " << fs::absolute(out).string() << "\n";
+
+  std::cout << "[1/6] simulating site and logs\n";
+  auto site = simulateSite(o, out);
+  if (!site.ok()) return failed("simulate", site.status());
+
+  // 2. A small 1-D CNN with MC dropout, unless a bundle is given.
+  std::string model_dir = o.model_dir;
+  nlohmann::json training = nullptr;
+  if (model_dir.empty()) {
+    std::cout
+        << "[2/6] training a 1-D CNN + MC dropout (fused IMU + wheels, window 400, step 100)\n";
+    model_dir = (out / "model").string();
+    auto trained = classifier::trainBundle(
+        defaultModelCommand((out / "train" / "logs").string(), model_dir, o.epochs, o.seed),
+        std::cout);
+    if (!trained.ok()) return failed("train", trained.status());
+    classifier::printMetrics(std::cout, trained->test, trained->class_names);
+    training = classifier::metricsJson(trained->test, trained->class_names);
+  } else {
+    std::cout << "[2/6] using model " << model_dir << "\n";
+  }
+
+  // 3. The real server on a free loopback port.
+  std::cout << "[3/6] starting regolith-server on loopback\n";
+  auto server = startServer(site->options.site, model_dir, out);
+  if (!server.ok()) return failed("start server", server.status());
+  RegolithClient client((*server)->address());
+  if (auto s = client.waitReady(30); !s.ok()) return failed("connect", s);
+  std::cout << "  listening on " << (*server)->address() << "\n";
+
+  // 4. Stream the mission log and score the estimates against ground truth.
+  std::cout << "[4/6] streaming the mission log\n";
+  auto mission = telemetry::readLabelledCsv(site->mission.logs.front(), site->mission.class_names);
+  if (!mission.ok()) return failed("read mission", mission.status());
+  auto stream = streamMission(client, *mission);
+  if (!stream.ok()) return failed("stream", stream.status());
+
+  // 5. The map: accuracy on observed cells against the site's ground truth, and exports.
+  std::cout << "[5/6] fetching and exporting the map\n";
+  auto map = scoreMap(client, site->train.ground_truth);
+  if (!map.ok()) return failed("score the map", map.status());
+  auto exports = exportEverything(client, out);
+  if (!exports.ok()) return failed("export", exports.status());
+
+  // 6. Routes where caution changes the answer: lambda 0 takes the short cut over unknown
+  // ground, lambda 5 the known track.
+  std::cout << "[6/6] planning routes\n";
+  auto track = trackOf(*mission);
+  if (!track.ok()) return failed("mission pose", track.status());
+  auto ends = routeEnds(*track, (out / "map.tif").string());
+  if (!ends.ok()) return failed("route ends", ends.status());
+  const auto& [from, to] = *ends;
+  std::cout << absl::StrFormat("  from (%.1f, %.1f) to (%.1f, %.1f) m, %.1f m apart\n", from.x(),
+                               from.y(), to.x(), to.y(), (to - from).norm());
+  auto routes = planBothWays(client, from, to, o.plan_seconds, out);
+  if (!routes.ok()) return failed("plan", routes.status());
   auto stopped = (*server)->stop();
   if (!stopped.ok() || *stopped != 0) {
     return failed("stop server", stopped.ok()
@@ -282,37 +388,25 @@ int runDemo(const DemoOptions& o) {
 
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
-  nlohmann::json summary = {
-      {"window_accuracy", window_accuracy},
-      {"windows", estimates->size()},
-      {"idle_windows", idle},
-      {"mean_entropy_nats", mean_entropy},
-      {"map_accuracy", map_accuracy},
-      {"observed_cells", observed},
-      {"map_ece_top_label", map_ece},
-      {"map_reliability", reliability},
-      {"route_length_m", routes[0]["length_m"]},
-      {"route_cost", routes[0]["cost"]},
-      {"routes", routes},
+  const nlohmann::json summary = {
+      {"window_accuracy", stream->window_accuracy},
+      {"windows", stream->estimates},
+      {"idle_windows", stream->idle},
+      {"mean_entropy_nats", stream->mean_entropy},
+      {"map_accuracy", map->accuracy},
+      {"observed_cells", map->observed},
+      {"map_ece_top_label", map->ece},
+      {"map_reliability", map->reliability},
+      {"route_length_m", (*routes)[0]["length_m"]},
+      {"route_cost", (*routes)[0]["cost"]},
+      {"routes", *routes},
       {"training_test_metrics", training},
       {"model", model_dir},
-      {"exports", exports},
+      {"exports", *exports},
       {"seconds", seconds},
   };
   std::ofstream(out / "summary.json") << summary.dump(2) << "\n";
-  std::cout
-      << "\nSummary\n"
-      << absl::StrFormat("  window accuracy   %.3f over %d classified windows (%d idle)\n",
-                         window_accuracy, scored, idle)
-      << absl::StrFormat("  map accuracy      %.3f over %d observed cells\n", map_accuracy,
-                         observed)
-      << absl::StrFormat("  route (lambda 0)  %.1f m, cost %.1f, %.0f%% over unknown ground\n",
-                         routes[0]["length_m"].get<double>(), routes[0]["cost"].get<double>(),
-                         100 * routes[0]["unknown_fraction"].get<double>())
-      << absl::StrFormat("  route (lambda 5)  %.1f m, cost %.1f, %.0f%% over unknown ground\n",
-                         routes[1]["length_m"].get<double>(), routes[1]["cost"].get<double>(),
-                         100 * routes[1]["unknown_fraction"].get<double>())
-      << absl::StrFormat("  took %.0f s; outputs and summary.json in %s\n", seconds, out.string());
+  printSummary(*stream, *map, *routes, seconds, out);
   return 0;
 }
 

@@ -45,15 +45,10 @@ bool ServerConfig::loopbackOnly() const {
   return a.rfind("127.", 0) == 0 || a.rfind("localhost:", 0) == 0 || a.rfind("[::1]", 0) == 0;
 }
 
-void addServerOptions(CLI::App& app, ServerConfig& c, bool& print_config) {
-  app.config_formatter(std::make_shared<YamlConfig>());
-  app.set_config("--config", "", "YAML configuration file (keys: the long option names)");
-  // A typo in the file (`resolutoin:`) is an error naming the key, never silently a default.
-  app.allow_config_extras(CLI::config_extras_mode::error);
-  app.set_version_flag("--version", std::string("regolith-server ") + REGOLITH_VERSION);
-  app.add_flag("--print-config", print_config,
-               "print the configuration (file + flags + defaults) as YAML and exit")
-      ->configurable(false);
+namespace {
+
+// Where it listens, which model, and the map: the site frame, grid, prior and data folder.
+void addSiteOptions(CLI::App& app, ServerConfig& c) {
   app.add_option("--address", c.listen.address, "host:port to listen on (port 0 picks a free one)")
       ->capture_default_str();
   app.add_option("--model", c.models.model,
@@ -86,6 +81,10 @@ void addServerOptions(CLI::App& app, ServerConfig& c, bool& print_config) {
                  "GeoTIFF prior (probability/<class> bands or a cost band, in the map's CRS)");
   app.add_option("--prior-weight", c.map.prior_weight, "prior mass relative to the uniform prior")
       ->capture_default_str();
+}
+
+// Inference batching, planning budgets, shutdown, logs and the store cap.
+void addServiceOptions(CLI::App& app, ServerConfig& c) {
   auto& service_options = c.service;
   app.add_option("--inference-threads", service_options.batcher.threads,
                  "threads classifying windows (each single-threaded)")
@@ -117,6 +116,11 @@ void addServerOptions(CLI::App& app, ServerConfig& c, bool& print_config) {
                  "RESOURCE_EXHAUSTED and nothing already stored is touched")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
+}
+
+// Authentication, TLS and every per-request and per-stream limit (SECURITY.md#limits).
+void addSecurityOptions(CLI::App& app, ServerConfig& c) {
+  auto& service_options = c.service;
   app.add_option("--tokens", c.auth.tokens,
                  "YAML of hashed bearer tokens with roles (see server/include/.../Auth.h); "
                  "without it every client is trusted");
@@ -170,6 +174,22 @@ void addServerOptions(CLI::App& app, ServerConfig& c, bool& print_config) {
   app.add_option("--tls-key", c.listen.tls.key, "the certificate's private key (PEM)");
   app.add_option("--tls-client-ca", c.listen.tls.client_ca,
                  "CA (PEM) whose client certificates are required (mutual TLS)");
+}
+
+}  // namespace
+
+void addServerOptions(CLI::App& app, ServerConfig& c, bool& print_config) {
+  app.config_formatter(std::make_shared<YamlConfig>());
+  app.set_config("--config", "", "YAML configuration file (keys: the long option names)");
+  // A typo in the file (`resolutoin:`) is an error naming the key, never silently a default.
+  app.allow_config_extras(CLI::config_extras_mode::error);
+  app.set_version_flag("--version", std::string("regolith-server ") + REGOLITH_VERSION);
+  app.add_flag("--print-config", print_config,
+               "print the configuration (file + flags + defaults) as YAML and exit")
+      ->configurable(false);
+  addSiteOptions(app, c);
+  addServiceOptions(app, c);
+  addSecurityOptions(app, c);
 }
 
 absl::StatusOr<ServerConfig> parseServerConfig(const std::vector<std::string>& arguments) {

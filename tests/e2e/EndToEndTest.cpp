@@ -25,30 +25,15 @@ namespace regolith {
 namespace {
 namespace fs = std::filesystem;
 
-class EndToEnd : public ::testing::Test {
+class EndToEnd : public e2e::ServerSuite<EndToEnd> {
  protected:
   static void SetUpTestSuite() {
     dir_ = new fs::path(e2e::freshDir("e2e"));
     const std::string model = (*dir_ / "model").string();
     ASSERT_TRUE(e2e::trainSmallModel(*dir_, model, /*traverses=*/3, /*epochs=*/2).ok());
     mission_ = new telemetry::Recording(e2e::missionLog());
-    auto server = clients::ServerProcess::start(
-        REGOLITH_SERVER_BINARY,
-        {"--model", model, "--map-origin", "-30,-30", "--map-size", "60,60", "--resolution", "0.5"},
-        (*dir_ / "server").string());
-    ASSERT_TRUE(server.ok()) << server.status();
-    server_ = server->release();
-  }
-
-  static void TearDownTestSuite() {
-    if (server_) {
-      auto code = server_->stop();
-      EXPECT_TRUE(code.ok() && *code == 0) << "server did not shut down cleanly";
-      delete server_;
-    }
-    delete mission_;
-    if (dir_) fs::remove_all(*dir_);
-    delete dir_;
+    startServer({"--model", model, "--map-origin", "-30,-30", "--map-size", "60,60", "--resolution",
+                 "0.5"});
   }
 
   void SetUp() override {
@@ -68,15 +53,8 @@ class EndToEnd : public ::testing::Test {
     return *api::chunksFromRecording(r, rover, 4, 50);
   }
 
-  static fs::path* dir_;
-  static telemetry::Recording* mission_;
-  static clients::ServerProcess* server_;
   std::unique_ptr<clients::RegolithClient> client_;
 };
-
-fs::path* EndToEnd::dir_ = nullptr;
-telemetry::Recording* EndToEnd::mission_ = nullptr;
-clients::ServerProcess* EndToEnd::server_ = nullptr;
 
 TEST_F(EndToEnd, StreamsEstimatesUpdatesTheMapAndPlansARoute) {
   auto info_before = client_->info();

@@ -21,7 +21,7 @@ namespace regolith {
 namespace {
 namespace fs = std::filesystem;
 
-class Fleet : public ::testing::Test {
+class Fleet : public e2e::ServerSuite<Fleet> {
  protected:
   static void SetUpTestSuite() {
     dir_ = new fs::path(e2e::freshDir("fleet"));
@@ -34,10 +34,7 @@ class Fleet : public ::testing::Test {
     ASSERT_TRUE(b->save((*dir_ / "models" / "cnn-b").string()).ok());
 
     mission_ = new telemetry::Recording(e2e::missionLog());
-    auto server = clients::ServerProcess::start(
-        REGOLITH_SERVER_BINARY, serverArgs(/*with_data_dir=*/true), (*dir_ / "server").string());
-    ASSERT_TRUE(server.ok()) << server.status();
-    server_ = server->release();
+    startServer(serverArgs(/*with_data_dir=*/true));
   }
 
   static std::vector<std::string> serverArgs(bool with_data_dir) {
@@ -48,17 +45,6 @@ class Fleet : public ::testing::Test {
                                      "--log-format", "json"};
     if (with_data_dir) args.insert(args.end(), {"--data-dir", (*dir_ / "data").string()});
     return args;
-  }
-
-  static void TearDownTestSuite() {
-    if (server_) {
-      auto code = server_->stop();
-      EXPECT_TRUE(code.ok() && *code == 0) << "server did not shut down cleanly";
-      delete server_;
-    }
-    delete mission_;
-    if (dir_) fs::remove_all(*dir_);
-    delete dir_;
   }
 
   void SetUp() override {
@@ -83,15 +69,8 @@ class Fleet : public ::testing::Test {
     return *api::chunksFromRecording(r, rover, 4, 50);
   }
 
-  static fs::path* dir_;
-  static telemetry::Recording* mission_;
-  static clients::ServerProcess* server_;
   std::unique_ptr<clients::RegolithClient> client_;
 };
-
-fs::path* Fleet::dir_ = nullptr;
-telemetry::Recording* Fleet::mission_ = nullptr;
-clients::ServerProcess* Fleet::server_ = nullptr;
 
 TEST_F(Fleet, ConcurrentStreamsGetTheirOwnOrderedEstimatesInSharedBatches) {
   auto reference = client_->stream(chunks("reference"));

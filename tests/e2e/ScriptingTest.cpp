@@ -13,8 +13,8 @@
 #include <sstream>
 
 #include "E2eSupport.h"
-#include "regolith/classifier/ModelBundle.h"
 #include "nlohmann/json.hpp"
+#include "regolith/classifier/ModelBundle.h"
 #include "regolith/clients/OfflineTools.h"
 #include "regolith/clients/RegolithClient.h"
 #include "regolith/clients/ServerProcess.h"
@@ -33,38 +33,30 @@ std::string slurp(const fs::path& p) {
   return std::string((std::istreambuf_iterator<char>(in)), {});
 }
 
-class Scripting : public ::testing::Test {
+class Scripting : public e2e::ServerSuite<Scripting> {
+ public:
+  // A generous grace: under the full parallel suite one stop took over 10 s (session 8), and
+  // this suite is about the CLI, not shutdown latency (Fleet.Sigterm* tests that).
+  static constexpr double kStopSeconds = 30;
+
  protected:
   static void SetUpTestSuite() {
     dir_ = new fs::path(e2e::freshDir("scripting"));
     ASSERT_TRUE(e2e::trainSmallModel(*dir_, (*dir_ / "models" / "cnn").string()).ok());
     // 600 m at 0.5 m: 1200 x 1200 cells, more than one gRPC message of map values.
-    auto s = clients::ServerProcess::start(
-        REGOLITH_SERVER_BINARY,
-        {"--model-dir", (*dir_ / "models").string(), "--model", "cnn", "--map-origin",
-         "-300,-300", "--map-size", "600,600", "--data-dir", (*dir_ / "data").string()},
-        (*dir_ / "server").string());
-    ASSERT_TRUE(s.ok()) << s.status();
-    server_ = s->release();
+    startServer({"--model-dir", (*dir_ / "models").string(), "--model", "cnn", "--map-origin",
+                 "-300,-300", "--map-size", "600,600", "--data-dir", (*dir_ / "data").string()});
+    ASSERT_NE(server_, nullptr);
     clients::RegolithClient c(server_->address());
     auto chunks = *api::chunksFromRecording(e2e::missionLog(), "scripted-rover", 4, 50);
     ASSERT_TRUE(c.stream(chunks).ok());
-  }
-  static void TearDownTestSuite() {
-    if (server_) {
-      // A generous grace: under the full parallel suite one stop took over 10 s (session 8),
-      // and this suite is about the CLI, not shutdown latency (Fleet.Sigterm* tests that).
-      EXPECT_TRUE(server_->stop(30).ok());
-      delete server_;
-    }
-    if (dir_) fs::remove_all(*dir_);
-    delete dir_;
   }
 
   // Runs a shell command line; stdout and stderr apart.
   static CommandResult run(const std::string& command) {
     const fs::path out = *dir_ / "cmd.out", err = *dir_ / "cmd.err";
-    const std::string line = command + " > " + out.string() + " 2> " + err.string() + " < /dev/null";
+    const std::string line =
+        command + " > " + out.string() + " 2> " + err.string() + " < /dev/null";
     const int status = std::system(line.c_str());
     CommandResult r;
     r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
@@ -74,18 +66,13 @@ class Scripting : public ::testing::Test {
   }
   static std::string cli() { return REGOLITH_CLI_BINARY; }
   static std::string at() { return " --server " + server_->address(); }
-
-  static fs::path* dir_;
-  static clients::ServerProcess* server_;
 };
-
-fs::path* Scripting::dir_ = nullptr;
-clients::ServerProcess* Scripting::server_ = nullptr;
 
 TEST_F(Scripting, VersionAndUsageErrors) {
   auto v = run(cli() + " --version");
   EXPECT_EQ(v.exit_code, 0);
-  EXPECT_TRUE(std::regex_search(v.out, std::regex("^regolith [0-9]+\\.[0-9]+\\.[0-9]+\n$"))) << v.out;
+  EXPECT_TRUE(std::regex_search(v.out, std::regex("^regolith [0-9]+\\.[0-9]+\\.[0-9]+\n$")))
+      << v.out;
   v = run(std::string(REGOLITH_SERVER_BINARY) + " --version");
   EXPECT_EQ(v.exit_code, 0);
   EXPECT_TRUE(std::regex_search(v.out, std::regex("^regolith-server [0-9]+\\.[0-9]+\\.[0-9]+\n$")))
@@ -214,8 +201,8 @@ TEST_F(Scripting, LoadTestHonoursTheAddressAndKeepsOutOfDurableMaps) {
   auto r = run(cli() + " loadtest --rovers 1 --seconds 2 --out " + (*dir_ / "lt").string() + at());
   EXPECT_EQ(r.exit_code, 10 + static_cast<int>(absl::StatusCode::kFailedPrecondition)) << r.err;
   EXPECT_NE(r.err.find("--into-durable-map"), std::string::npos) << r.err;
-  r = run("REGOLITH_SERVER=" + server_->address() + " " + cli() + " loadtest --rovers 1 --seconds 2 --out " +
-          (*dir_ / "lt").string());
+  r = run("REGOLITH_SERVER=" + server_->address() + " " + cli() +
+          " loadtest --rovers 1 --seconds 2 --out " + (*dir_ / "lt").string());
   EXPECT_EQ(r.exit_code, 10 + static_cast<int>(absl::StatusCode::kFailedPrecondition)) << r.err;
 }
 
@@ -229,11 +216,14 @@ TEST_F(Scripting, WindowsCanBeGivenInSeconds) {
   // The defaults are in seconds (2 s every 0.2 s); a window or step in samples replaces its own.
   r = run(cli() + " data summary --data " + logs);
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  EXPECT_NE((r.out + r.err).find("windows of 200 samples, step 20"), std::string::npos) << r.out << r.err;
+  EXPECT_NE((r.out + r.err).find("windows of 200 samples, step 20"), std::string::npos)
+      << r.out << r.err;
   r = run(cli() + " data summary --data " + logs + " --window 300");
-  EXPECT_NE((r.out + r.err).find("windows of 300 samples, step 20"), std::string::npos) << r.out << r.err;
+  EXPECT_NE((r.out + r.err).find("windows of 300 samples, step 20"), std::string::npos)
+      << r.out << r.err;
   r = run(cli() + " data summary --data " + logs + " --step 7");
-  EXPECT_NE((r.out + r.err).find("windows of 200 samples, step 7"), std::string::npos) << r.out << r.err;
+  EXPECT_NE((r.out + r.err).find("windows of 200 samples, step 7"), std::string::npos)
+      << r.out << r.err;
   r = run(cli() + " data summary --data " + logs + " --window-s 0.005");
   EXPECT_EQ(r.exit_code, 10 + static_cast<int>(absl::StatusCode::kInvalidArgument)) << r.err;
 }
@@ -276,10 +266,10 @@ TEST_F(Scripting, EvalWritesOneRowPerTestWindow) {
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const auto metrics = nlohmann::json::parse(r.out);
   const auto windows = metrics["windows"].get<std::size_t>();
-  ASSERT_EQ(run(cli() + " eval --model " + model + " --data " + logs + " --predictions " +
-                jsonl.string())
-                .exit_code,
-            0);
+  ASSERT_EQ(
+      run(cli() + " eval --model " + model + " --data " + logs + " --predictions " + jsonl.string())
+          .exit_code,
+      0);
   std::istringstream rows(slurp(csv));
   std::string line;
   std::getline(rows, line);
@@ -380,9 +370,8 @@ TEST_F(Scripting, BashCompletionCompletesCommandsAndFlags) {
   const auto script = *dir_ / "completion.bash";
   std::ofstream(script) << r.out;
   const auto complete = [&](const std::string& words, int cword) {
-    return run("bash -c 'source " + script.string() + "; COMP_WORDS=(" + words +
-               "); COMP_CWORD=" + std::to_string(cword) +
-               "; _regolith_complete; echo \"${COMPREPLY[@]}\"'")
+    return run("bash -c 'source " + script.string() + "; COMP_WORDS=(" + words + "); COMP_CWORD=" +
+               std::to_string(cword) + "; _regolith_complete; echo \"${COMPREPLY[@]}\"'")
         .out;
   };
   EXPECT_NE(complete("regolith ma", 1).find("map"), std::string::npos);

@@ -11,13 +11,13 @@
 #include "E2eSupport.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "regolith/classifier/ModelBundle.h"
-#include "regolith/telemetry/Recording.h"
 #include "regolith/clients/OfflineTools.h"
 #include "regolith/clients/RegolithClient.h"
 #include "regolith/clients/ServerProcess.h"
 #include "regolith/server/Auth.h"
 #include "regolith/sim/Rover.h"
 #include "regolith/sim/Site.h"
+#include "regolith/telemetry/Recording.h"
 
 namespace regolith {
 namespace {
@@ -29,7 +29,7 @@ constexpr const char* kOperatorToken = "operator-secret-0123456789";
 constexpr const char* kAdminToken = "admin-secret-0123456789";
 constexpr const char* kFleetToken = "fleet-secret-0123456789";  // rover role, default limit
 
-class Security : public ::testing::Test {
+class Security : public e2e::ServerSuite<Security> {
  protected:
   static void SetUpTestSuite() {
     dir_ = new fs::path(e2e::freshDir("sec"));
@@ -42,26 +42,11 @@ class Security : public ::testing::Test {
         << ", roles: [operator]}\n"
         << "  - {name: admin, sha256: " << server::sha256Hex(kAdminToken) << ", roles: [admin]}\n"
         << "  - {name: fleet, sha256: " << server::sha256Hex(kFleetToken) << ", roles: [rover]}\n";
-    auto s = clients::ServerProcess::start(
-        REGOLITH_SERVER_BINARY,
-        {"--model-dir", (*dir_ / "models").string(), "--model", "cnn", "--map-origin", "-30,-30",
-         "--map-size", "60,60", "--data-dir", (*dir_ / "data").string(), "--tokens",
-         (*dir_ / "tokens.yaml").string(), "--max-region-cells", "10000", "--max-plan-seconds", "5",
-         "--max-message-bytes", "65536"},
-        (*dir_ / "server").string());
-    ASSERT_TRUE(s.ok()) << s.status();
-    server_ = s->release();
+    startServer({"--model-dir", (*dir_ / "models").string(), "--model", "cnn", "--map-origin",
+                 "-30,-30", "--map-size", "60,60", "--data-dir", (*dir_ / "data").string(),
+                 "--tokens", (*dir_ / "tokens.yaml").string(), "--max-region-cells", "10000",
+                 "--max-plan-seconds", "5", "--max-message-bytes", "65536"});
     mission_ = new telemetry::Recording(e2e::missionLog());
-  }
-
-  static void TearDownTestSuite() {
-    if (server_) {
-      EXPECT_TRUE(server_->stop().ok());
-      delete server_;
-    }
-    if (dir_) fs::remove_all(*dir_);
-    delete dir_;
-    delete mission_;
   }
 
   static clients::RegolithClient as(const std::string& token) {
@@ -135,15 +120,7 @@ class Security : public ::testing::Test {
     }
     return absl::StatusCode::kUnknown;
   }
-
-  static fs::path* dir_;
-  static clients::ServerProcess* server_;
-  static telemetry::Recording* mission_;
 };
-
-fs::path* Security::dir_ = nullptr;
-clients::ServerProcess* Security::server_ = nullptr;
-telemetry::Recording* Security::mission_ = nullptr;
 
 // How much a server's resident memory may grow over the hostile streams [kB]. AddressSanitizer
 // keeps freed memory in quarantine (256 MB by default), so its builds get that much more.
