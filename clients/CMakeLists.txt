@@ -4,6 +4,7 @@ find_library(LIBCSV csv REQUIRED)
 
 add_library(regolith_clients STATIC
   src/Demo.cpp
+  src/DemoSteps.cpp
   src/Duration.cpp
   src/EvalReport.cpp
   src/LoadTest.cpp
@@ -21,7 +22,8 @@ target_link_libraries(regolith_clients
 regolith_target(regolith_clients)
 
 add_executable(regolith src/main.cpp src/CliOutput.cpp src/Completion.cpp src/FleetCommands.cpp
-                        src/MapCommands.cpp src/PlanCommand.cpp src/ResearchCommands.cpp)
+                        src/MapCommands.cpp src/PlanCommand.cpp src/ResearchCommands.cpp
+                        src/ResearchRuns.cpp)
 target_link_libraries(regolith PRIVATE regolith_clients CLI11::CLI11 absl::str_format yaml-cpp
                                        regolith_version)
 regolith_target(regolith)

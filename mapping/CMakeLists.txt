@@ -2,6 +2,9 @@ add_library(regolith_mapping STATIC
   src/CellStore.cpp
   src/ClassCatalogue.cpp
   src/Export.cpp
+  src/GeoTiffImport.cpp
+  src/OctomapExport.cpp
+  src/PreviewPng.cpp
   src/TerrainOctree.cpp
   src/GeoFrame.cpp
   src/DurableMap.cpp

@@ -3,7 +3,8 @@ add_library(regolith_tuning STATIC
   src/Bohb.cpp
   src/Hyperband.cpp
   src/SearchSpace.cpp
-  src/Study.cpp)
+  src/Study.cpp
+  src/StudyFiles.cpp)
 target_include_directories(regolith_tuning PUBLIC include)
 target_link_libraries(regolith_tuning
   PUBLIC absl::status absl::statusor nlohmann_json::nlohmann_json

@@ -16,7 +16,8 @@ std::uint64_t footprintCellBound(const std::vector<Eigen::Vector3d>& track_m,
     length_m += (track_m[i].head<2>() - track_m[i - 1].head<2>()).norm();
   const double width_m = 2 * footprint_radius_m + 2 * resolution_m;
   const double cells = (length_m + width_m) * width_m / (resolution_m * resolution_m);
-  return cells >= 1.8e19 || !std::isfinite(cells) ? UINT64_MAX : static_cast<std::uint64_t>(cells) + 1;
+  return cells >= 1.8e19 || !std::isfinite(cells) ? UINT64_MAX
+                                                  : static_cast<std::uint64_t>(cells) + 1;
 }
 
 namespace {
@@ -101,17 +102,18 @@ bool MapSnapshot::hasPriorEvidence(const CellRange& range) const {
   const int K = classes();
   const float alpha0 = priorAlpha();
   constexpr int kT = CellStore::kTileSize, kS = CellStore::kStride;
-  cells_->forEachBlock(range, [&](const float* tile, int tr0, int tc0, int r0, int r1, int c0,
-                                  int c1) {
-    if (!tile || found) return;  // a tile never written is all uniform prior
-    for (int r = r0; r < r1 && !found; ++r) {
-      for (int c = c0; c < c1 && !found; ++c) {
-        const float* cell = tile + (r - tr0) * kT + (c - tc0);
-        if (cell[CellStore::kCount * kS] > 0) continue;
-        for (int k = 0; k < K; ++k) found |= cell[(CellStore::kAlpha + k) * kS] != alpha0;
-      }
-    }
-  });
+  cells_->forEachBlock(range,
+                       [&](const float* tile, int tr0, int tc0, int r0, int r1, int c0, int c1) {
+                         if (!tile || found) return;  // a tile never written is all uniform prior
+                         for (int r = r0; r < r1 && !found; ++r) {
+                           for (int c = c0; c < c1 && !found; ++c) {
+                             const float* cell = tile + (r - tr0) * kT + (c - tc0);
+                             if (cell[CellStore::kCount * kS] > 0) continue;
+                             for (int k = 0; k < K; ++k)
+                               found |= cell[(CellStore::kAlpha + k) * kS] != alpha0;
+                           }
+                         }
+                       });
   return found;
 }
 

@@ -24,6 +24,108 @@ void entryToProto(const mapping::SnapshotEntry& e, v1::SnapshotInfo* out) {
   out->set_saved_unix_ms(e.saved_unix_ms);
 }
 
+// The file an export request asks for, written into `dir`.
+struct ExportedFile {
+  std::string name, media_type;
+};
+
+absl::StatusOr<ExportedFile> writeExport(
+    const v1::ExportMapRequest& request,
+    const std::shared_ptr<const mapping::MapSnapshot>& snapshot, const mapping::Region& region,
+    PlanningCache& planning, const std::filesystem::path& dir) {
+  const auto format = request.format();
+  const bool raster = format == v1::EXPORT_FORMAT_GEOTIFF || format == v1::EXPORT_FORMAT_COG;
+  if (request.has_pricing() && !raster) {
+    return absl::InvalidArgumentError(
+        "pricing: only GeoTIFF and COG exports carry the planner's cost band");
+  }
+  switch (format) {
+    case v1::EXPORT_FORMAT_GEOTIFF:
+    case v1::EXPORT_FORMAT_COG: {
+      auto layers = api::layersOf(request.layers(), snapshot->classes());
+      if (!layers.ok()) return layers.status();
+      auto compression = api::compressionOf(request);
+      if (!compression.ok()) return compression.status();
+      // Rehearsal: the planner's own cost per metre under the asked pricing, from the field the
+      // planner would use (the same cache).
+      mapping::ExportExtras extras;
+      if (request.has_pricing()) {
+        auto cost = api::costOptionsOf(request.pricing());
+        if (!cost.ok()) return cost.status();
+        auto field = planning.costField({request.snapshot(), snapshot->version()}, snapshot, *cost);
+        if (!field.ok()) {
+          return absl::InvalidArgumentError(absl::StrCat("pricing: ", field.status().message()));
+        }
+        extras = api::pricingExtras(**field);
+      }
+      const ExportedFile file{"map.tif", "image/tiff; application=geotiff"};
+      const auto path = (dir / file.name).string();
+      auto written =
+          format == v1::EXPORT_FORMAT_COG
+              ? mapping::writeCloudOptimisedGeoTiff(path, *snapshot, region, *layers, *compression,
+                                                    extras)
+              : mapping::writeGeoTiff(path, *snapshot, region, *layers, *compression, extras);
+      if (!written.ok()) return written;
+      return file;
+    }
+    case v1::EXPORT_FORMAT_PNG:
+    case v1::EXPORT_FORMAT_PNG_COST:
+    case v1::EXPORT_FORMAT_PNG_ENTROPY: {
+      const ExportedFile file{"map.png", "image/png"};
+      const auto kind = format == v1::EXPORT_FORMAT_PNG_COST      ? mapping::PreviewKind::kCost
+                        : format == v1::EXPORT_FORMAT_PNG_ENTROPY ? mapping::PreviewKind::kEntropy
+                                                                  : mapping::PreviewKind::kClass;
+      auto written = mapping::writePreviewPng((dir / file.name).string(), *snapshot, region, kind);
+      if (!written.ok()) return written;
+      return file;
+    }
+    case v1::EXPORT_FORMAT_OCTOMAP:
+    case v1::EXPORT_FORMAT_OCTOMAP_COST: {
+      const ExportedFile file{"map.ot", "application/octet-stream"};
+      auto written = mapping::writeOctomap((dir / file.name).string(), *snapshot, region,
+                                           format == v1::EXPORT_FORMAT_OCTOMAP_COST
+                                               ? mapping::OctreeColouring::kCost
+                                               : mapping::OctreeColouring::kClass);
+      if (!written.ok()) return written;
+      return file;
+    }
+    case v1::EXPORT_FORMAT_TERRAIN_OCTREE: {
+      const ExportedFile file{"terrain.ot", "application/octet-stream"};
+      auto written = mapping::writeTerrainOctree((dir / file.name).string(), *snapshot, region);
+      if (!written.ok()) return written;
+      return file;
+    }
+    default:
+      return absl::InvalidArgumentError(
+          absl::StrCat("format: ", static_cast<int>(format), " is not an export format"));
+  }
+}
+
+// Streams the file in chunks; the first names it and gives its size and media type.
+grpc::Status streamFile(const std::filesystem::path& path, const ExportedFile& file,
+                        grpc::ServerContext& context, grpc::ServerWriter<v1::FileChunk>& writer) {
+  std::ifstream in(path, std::ios::binary);
+  const auto size = std::filesystem::file_size(path);
+  std::string buffer(kFileChunkBytes, '\0');
+  std::uint64_t offset = 0;
+  do {
+    if (context.IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "export cancelled");
+    in.read(buffer.data(), static_cast<std::streamsize>(buffer.size()));
+    const auto n = static_cast<std::size_t>(in.gcount());
+    v1::FileChunk chunk;
+    if (offset == 0) {
+      chunk.set_file_name(file.name);
+      chunk.set_media_type(file.media_type);
+      chunk.set_total_size_bytes(size);
+    }
+    chunk.set_offset_bytes(offset);
+    chunk.set_data(buffer.data(), n);
+    if (!writer.Write(chunk)) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
+    offset += n;
+  } while (offset < size);
+  return grpc::Status::OK;
+}
+
 }  // namespace
 
 grpc::Status TerrainAdvisorService::ExportMap(grpc::ServerContext* context,
@@ -47,96 +149,14 @@ grpc::Status TerrainAdvisorService::ExportMap(grpc::ServerContext* context,
       fs::remove_all(p, ec);
     }
   } cleanup{dir};
-
-  std::string name, media;
-  absl::Status written;
-  const bool raster =
-      request->format() == v1::EXPORT_FORMAT_GEOTIFF || request->format() == v1::EXPORT_FORMAT_COG;
-  if (request->has_pricing() && !raster) {
-    return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                        "pricing: only GeoTIFF and COG exports carry the planner's cost band");
-  }
-  switch (request->format()) {
-    case v1::EXPORT_FORMAT_GEOTIFF:
-    case v1::EXPORT_FORMAT_COG: {
-      auto layers = api::layersOf(request->layers(), snapshot->classes());
-      if (!layers.ok()) return toGrpc(layers.status());
-      auto compression = api::compressionOf(*request);
-      if (!compression.ok()) return toGrpc(compression.status());
-      // Rehearsal: the planner's own cost per metre under the asked pricing, from the field the
-      // planner would use (the same cache).
-      mapping::ExportExtras extras;
-      if (request->has_pricing()) {
-        auto cost = api::costOptionsOf(request->pricing());
-        if (!cost.ok()) return toGrpc(cost.status());
-        auto field =
-            planning_->costField({request->snapshot(), snapshot->version()}, snapshot, *cost);
-        if (!field.ok()) {
-          return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                              absl::StrCat("pricing: ", field.status().message()));
-        }
-        extras = api::pricingExtras(**field);
-      }
-      name = "map.tif", media = "image/tiff; application=geotiff";
-      written = request->format() == v1::EXPORT_FORMAT_COG
-                    ? mapping::writeCloudOptimisedGeoTiff((dir / name).string(), *snapshot, *region,
-                                                          *layers, *compression, extras)
-                    : mapping::writeGeoTiff((dir / name).string(), *snapshot, *region, *layers,
-                                            *compression, extras);
-      break;
-    }
-    case v1::EXPORT_FORMAT_PNG:
-    case v1::EXPORT_FORMAT_PNG_COST:
-    case v1::EXPORT_FORMAT_PNG_ENTROPY: {
-      name = "map.png", media = "image/png";
-      const auto kind =
-          request->format() == v1::EXPORT_FORMAT_PNG_COST      ? mapping::PreviewKind::kCost
-          : request->format() == v1::EXPORT_FORMAT_PNG_ENTROPY ? mapping::PreviewKind::kEntropy
-                                                               : mapping::PreviewKind::kClass;
-      written = mapping::writePreviewPng((dir / name).string(), *snapshot, *region, kind);
-      break;
-    }
-    case v1::EXPORT_FORMAT_OCTOMAP:
-    case v1::EXPORT_FORMAT_OCTOMAP_COST:
-      name = "map.ot", media = "application/octet-stream";
-      written = mapping::writeOctomap((dir / name).string(), *snapshot, *region,
-                                      request->format() == v1::EXPORT_FORMAT_OCTOMAP_COST
-                                          ? mapping::OctreeColouring::kCost
-                                          : mapping::OctreeColouring::kClass);
-      break;
-    case v1::EXPORT_FORMAT_TERRAIN_OCTREE:
-      name = "terrain.ot", media = "application/octet-stream";
-      written = mapping::writeTerrainOctree((dir / name).string(), *snapshot, *region);
-      break;
-    default:
-      return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                          absl::StrCat("format: ", static_cast<int>(request->format()),
-                                       " is not an export format"));
-  }
-  if (!written.ok()) return toGrpc(written);
-  std::ifstream in(dir / name, std::ios::binary);
-  const auto size = fs::file_size(dir / name);
-  std::string buffer(kFileChunkBytes, '\0');
-  std::uint64_t offset = 0;
-  do {
-    if (context->IsCancelled())
-      return grpc::Status(grpc::StatusCode::CANCELLED, "export cancelled");
-    in.read(buffer.data(), static_cast<std::streamsize>(buffer.size()));
-    const auto n = static_cast<std::size_t>(in.gcount());
-    v1::FileChunk chunk;
-    if (offset == 0) {
-      chunk.set_file_name(name);
-      chunk.set_media_type(media);
-      chunk.set_total_size_bytes(size);
-    }
-    chunk.set_offset_bytes(offset);
-    chunk.set_data(buffer.data(), n);
-    if (!writer->Write(chunk)) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
-    offset += n;
-  } while (offset < size);
+  auto file = writeExport(*request, snapshot, *region, *planning_, dir);
+  if (!file.ok()) return toGrpc(file.status());
+  const auto path = dir / file->name;
+  const auto size = fs::file_size(path);
+  if (auto streamed = streamFile(path, *file, *context, *writer); !streamed.ok()) return streamed;
   metrics_.exported();
   log(LogLevel::kInfo, "map_exported",
-      {{"file", name}, {"bytes", size}, {"map_version", snapshot->version()}});
+      {{"file", file->name}, {"bytes", size}, {"map_version", snapshot->version()}});
   return grpc::Status::OK;
 }
 

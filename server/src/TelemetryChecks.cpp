@@ -61,6 +61,119 @@ absl::Status checkRoverId(const std::string& id, int max_bytes) {
   return absl::OkStatus();
 }
 
+// One sample's time: in range, after the previous sample of its stream, no outage between.
+absl::Status checkSampleTime(const std::string& field, std::int64_t t, std::int64_t last,
+                             const char* stream) {
+  if (auto st = checkTime(field, t); !st.ok()) return st;
+  if (t <= last) {
+    return invalid(field,
+                   absl::StrCat(t, " is not after the previous ", stream, " sample (", last, ")"));
+  }
+  if (last != INT64_MIN && difference(t, last) > kMaxSampleGapNs) {
+    return invalid(field, absl::StrCat(gapText(difference(t, last)), " after the previous ", stream,
+                                       " sample; start a new stream"));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status checkImu(const v1::TelemetryChunk& chunk, std::int64_t last) {
+  for (int i = 0; i < chunk.imu_size(); ++i) {
+    const auto& s = chunk.imu(i);
+    const std::string f = absl::StrCat("imu[", i, "]");
+    if (auto st = checkSampleTime(f + ".time_ns", s.time_ns(), last, "IMU"); !st.ok()) return st;
+    last = s.time_ns();
+    const std::pair<const char*, double> values[] = {
+        {"angular_velocity_x_rad_s", s.angular_velocity_x_rad_s()},
+        {"angular_velocity_y_rad_s", s.angular_velocity_y_rad_s()},
+        {"angular_velocity_z_rad_s", s.angular_velocity_z_rad_s()},
+        {"linear_acceleration_x_m_s2", s.linear_acceleration_x_m_s2()},
+        {"linear_acceleration_y_m_s2", s.linear_acceleration_y_m_s2()},
+        {"linear_acceleration_z_m_s2", s.linear_acceleration_z_m_s2()}};
+    for (const auto& [name, v] : values) {
+      if (!finite(v)) return invalid(absl::StrCat(f, ".", name), "not a finite number");
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::Status checkJoints(const v1::TelemetryChunk& chunk, std::int64_t last,
+                         const ModelInputs& inputs) {
+  for (int i = 0; i < chunk.joints_size(); ++i) {
+    const auto& s = chunk.joints(i);
+    const std::string f = absl::StrCat("joints[", i, "]");
+    if (auto st = checkSampleTime(f + ".time_ns", s.time_ns(), last, "joint"); !st.ok()) return st;
+    last = s.time_ns();
+    if (inputs.needsJoints() && s.wheels_size() != inputs.layout.wheels()) {
+      return invalid(f + ".wheels", absl::StrCat("expected ", inputs.layout.wheels(),
+                                                 " wheels, got ", s.wheels_size()));
+    }
+    for (int w = 0; w < s.wheels_size(); ++w) {
+      const auto& ws = s.wheels(w);
+      if (!finite(ws.speed_rad_s()) || !finite(ws.acceleration_rad_s2()) ||
+          !finite(ws.effort_nm())) {
+        return invalid(absl::StrCat(f, ".wheels[", w, "]"),
+                       "speed, acceleration and effort must be finite");
+      }
+    }
+  }
+  return absl::OkStatus();
+}
+
+// Poses in time order, finite, and no faster than the rover could move: a pose that jumps
+// across the map would make one window's footprint cover it all.
+absl::Status checkPoses(const v1::TelemetryChunk& chunk, std::int64_t last,
+                        std::optional<Eigen::Vector3d> previous, double max_speed_m_s) {
+  for (int i = 0; i < chunk.poses_size(); ++i) {
+    const auto& p = chunk.poses(i);
+    const std::string f = absl::StrCat("poses[", i, "]");
+    if (auto st = checkTime(f + ".time_ns", p.time_ns()); !st.ok()) return st;
+    if (p.time_ns() <= last) {
+      return invalid(f + ".time_ns",
+                     absl::StrCat(p.time_ns(), " is not after the previous pose (", last, ")"));
+    }
+    if (!finite(p.x_m()) || !finite(p.y_m()) || !finite(p.z_m()) || !finite(p.yaw_rad())) {
+      return invalid(f, "x_m, y_m, z_m and yaw_rad must be finite");
+    }
+    const Eigen::Vector3d here(p.x_m(), p.y_m(), p.z_m());
+    if (previous) {
+      const double dt_s = static_cast<double>(difference(p.time_ns(), last)) * 1e-9;
+      const double jump_m = (here - *previous).norm();
+      if (!(jump_m <= max_speed_m_s * dt_s + 0.1)) {
+        return invalid(f, absl::StrCat("jumps ", jump_m, " m in ", dt_s,
+                                       " s, faster than the server's limit of ", max_speed_m_s,
+                                       " m/s (--max-pose-speed); start a new stream after a "
+                                       "relocalisation"));
+      }
+    }
+    previous = here;
+    last = p.time_ns();
+  }
+  return absl::OkStatus();
+}
+
+// Telemetry time this chunk adds after `before` (the latest sample so far; INT64_MIN for the
+// stream's first data): with the model's rate it bounds the frames it resamples to.
+absl::Status checkSpan(const v1::TelemetryChunk& chunk, std::int64_t before, double max_span_s) {
+  std::int64_t chunk_first = INT64_MAX, chunk_last = INT64_MIN;
+  if (chunk.imu_size() > 0) {
+    chunk_first = std::min(chunk_first, chunk.imu(0).time_ns());
+    chunk_last = std::max(chunk_last, chunk.imu(chunk.imu_size() - 1).time_ns());
+  }
+  if (chunk.joints_size() > 0) {
+    chunk_first = std::min(chunk_first, chunk.joints(0).time_ns());
+    chunk_last = std::max(chunk_last, chunk.joints(chunk.joints_size() - 1).time_ns());
+  }
+  if (chunk_last == INT64_MIN) return absl::OkStatus();
+  const std::int64_t span_ns = difference(chunk_last, before == INT64_MIN ? chunk_first : before);
+  if (static_cast<double>(span_ns) > max_span_s * 1e9) {
+    return exhausted(
+        absl::StrCat("chunk: adds ", gapText(span_ns), " of telemetry, over the limit of ",
+                     max_span_s, " s per chunk; send shorter chunks"),
+        "--max-chunk-span-s");
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 absl::Status TelemetrySession::validate(const v1::TelemetryChunk& chunk,
@@ -79,139 +192,43 @@ absl::Status TelemetrySession::validate(const v1::TelemetryChunk& chunk,
   if (chunk.sequence() != 0 && last_sequence_ != 0 && chunk.sequence() != last_sequence_ + 1) {
     return invalid("sequence", absl::StrCat(chunk.sequence(), " does not follow ", last_sequence_));
   }
-  std::int64_t last = last_imu_ns_;
-  for (int i = 0; i < chunk.imu_size(); ++i) {
-    const auto& s = chunk.imu(i);
-    const std::string f = absl::StrCat("imu[", i, "]");
-    if (auto st = checkTime(f + ".time_ns", s.time_ns()); !st.ok()) return st;
-    if (s.time_ns() <= last) {
-      return invalid(
-          f + ".time_ns",
-          absl::StrCat(s.time_ns(), " is not after the previous IMU sample (", last, ")"));
-    }
-    if (last != INT64_MIN && difference(s.time_ns(), last) > kMaxSampleGapNs) {
-      return invalid(f + ".time_ns", absl::StrCat(gapText(difference(s.time_ns(), last)),
-                                                  " after the "
-                                                  "previous IMU sample; start a new stream"));
-    }
-    last = s.time_ns();
-    const std::pair<const char*, double> values[] = {
-        {"angular_velocity_x_rad_s", s.angular_velocity_x_rad_s()},
-        {"angular_velocity_y_rad_s", s.angular_velocity_y_rad_s()},
-        {"angular_velocity_z_rad_s", s.angular_velocity_z_rad_s()},
-        {"linear_acceleration_x_m_s2", s.linear_acceleration_x_m_s2()},
-        {"linear_acceleration_y_m_s2", s.linear_acceleration_y_m_s2()},
-        {"linear_acceleration_z_m_s2", s.linear_acceleration_z_m_s2()}};
-    for (const auto& [name, v] : values) {
-      if (!finite(v)) return invalid(absl::StrCat(f, ".", name), "not a finite number");
-    }
-  }
-  last = last_joint_ns_;
-  for (int i = 0; i < chunk.joints_size(); ++i) {
-    const auto& s = chunk.joints(i);
-    const std::string f = absl::StrCat("joints[", i, "]");
-    if (auto st = checkTime(f + ".time_ns", s.time_ns()); !st.ok()) return st;
-    if (s.time_ns() <= last) {
-      return invalid(
-          f + ".time_ns",
-          absl::StrCat(s.time_ns(), " is not after the previous joint sample (", last, ")"));
-    }
-    if (last != INT64_MIN && difference(s.time_ns(), last) > kMaxSampleGapNs) {
-      return invalid(f + ".time_ns", absl::StrCat(gapText(difference(s.time_ns(), last)),
-                                                  " after the "
-                                                  "previous joint sample; start a new stream"));
-    }
-    last = s.time_ns();
-    if (inputs.needsJoints() && s.wheels_size() != inputs.layout.wheels()) {
-      return invalid(f + ".wheels", absl::StrCat("expected ", inputs.layout.wheels(),
-                                                 " wheels, got ", s.wheels_size()));
-    }
-    for (int w = 0; w < s.wheels_size(); ++w) {
-      const auto& ws = s.wheels(w);
-      if (!finite(ws.speed_rad_s()) || !finite(ws.acceleration_rad_s2()) ||
-          !finite(ws.effort_nm())) {
-        return invalid(absl::StrCat(f, ".wheels[", w, "]"),
-                       "speed, acceleration and effort must be finite");
-      }
-    }
-  }
-  last = last_pose_ns_;
+  if (auto s = checkImu(chunk, last_imu_ns_); !s.ok()) return s;
+  if (auto s = checkJoints(chunk, last_joint_ns_, inputs); !s.ok()) return s;
   std::optional<Eigen::Vector3d> previous;
   if (!poses_.empty()) previous = poses_.back().second;
-  for (int i = 0; i < chunk.poses_size(); ++i) {
-    const auto& p = chunk.poses(i);
-    const std::string f = absl::StrCat("poses[", i, "]");
-    if (auto st = checkTime(f + ".time_ns", p.time_ns()); !st.ok()) return st;
-    if (p.time_ns() <= last) {
-      return invalid(f + ".time_ns",
-                     absl::StrCat(p.time_ns(), " is not after the previous pose (", last, ")"));
-    }
-    if (!finite(p.x_m()) || !finite(p.y_m()) || !finite(p.z_m()) || !finite(p.yaw_rad())) {
-      return invalid(f, "x_m, y_m, z_m and yaw_rad must be finite");
-    }
-    // A pose that jumps across the map would make one window's footprint cover it all.
-    const Eigen::Vector3d here(p.x_m(), p.y_m(), p.z_m());
-    if (previous) {
-      const double dt_s = static_cast<double>(difference(p.time_ns(), last)) * 1e-9;
-      const double jump_m = (here - *previous).norm();
-      if (!(jump_m <= limits_.max_pose_speed_m_s * dt_s + 0.1)) {
-        return invalid(
-            f, absl::StrCat("jumps ", jump_m, " m in ", dt_s,
-                            " s, faster than the server's limit of ", limits_.max_pose_speed_m_s,
-                            " m/s (--max-pose-speed); start a new stream after a "
-                            "relocalisation"));
-      }
-    }
-    previous = here;
-    last = p.time_ns();
+  if (auto s = checkPoses(chunk, last_pose_ns_, previous, limits_.max_pose_speed_m_s); !s.ok())
+    return s;
+  if (auto s = checkSpan(chunk, std::max(last_imu_ns_, last_joint_ns_), limits_.max_chunk_span_s);
+      !s.ok())
+    return s;
+  if (inputs.needsImu() && inputs.needsJoints()) return checkSkew(chunk);
+  return absl::OkStatus();
+}
+
+// The streams a model reads must keep pace with each other: the aligner holds every sample of
+// the stream that is ahead until the other catches up.
+absl::Status TelemetrySession::checkSkew(const v1::TelemetryChunk& chunk) const {
+  const std::int64_t imu =
+      chunk.imu_size() > 0 ? chunk.imu(chunk.imu_size() - 1).time_ns() : last_imu_ns_;
+  const std::int64_t joints =
+      chunk.joints_size() > 0 ? chunk.joints(chunk.joints_size() - 1).time_ns() : last_joint_ns_;
+  if (imu == INT64_MIN && joints == INT64_MIN) return absl::OkStatus();
+  // The earliest first sample of the streams begun so far.
+  std::int64_t start = first_imu_ns_ == INT64_MIN     ? first_joint_ns_
+                       : first_joint_ns_ == INT64_MIN ? first_imu_ns_
+                                                      : std::min(first_imu_ns_, first_joint_ns_);
+  if (start == INT64_MIN) {  // this is the stream's first data
+    start = INT64_MAX;
+    if (chunk.imu_size() > 0) start = std::min(start, chunk.imu(0).time_ns());
+    if (chunk.joints_size() > 0) start = std::min(start, chunk.joints(0).time_ns());
   }
-  // Telemetry time this chunk adds: with the model's rate it bounds the frames it resamples to.
-  std::int64_t chunk_first = INT64_MAX, chunk_last = INT64_MIN;
-  if (chunk.imu_size() > 0) {
-    chunk_first = std::min(chunk_first, chunk.imu(0).time_ns());
-    chunk_last = std::max(chunk_last, chunk.imu(chunk.imu_size() - 1).time_ns());
-  }
-  if (chunk.joints_size() > 0) {
-    chunk_first = std::min(chunk_first, chunk.joints(0).time_ns());
-    chunk_last = std::max(chunk_last, chunk.joints(chunk.joints_size() - 1).time_ns());
-  }
-  if (chunk_last != INT64_MIN) {
-    const std::int64_t before = std::max(last_imu_ns_, last_joint_ns_);
-    const std::int64_t span_ns = difference(chunk_last, before == INT64_MIN ? chunk_first : before);
-    if (static_cast<double>(span_ns) > limits_.max_chunk_span_s * 1e9) {
-      return exhausted(
-          absl::StrCat("chunk: adds ", gapText(span_ns), " of telemetry, over the limit of ",
-                       limits_.max_chunk_span_s, " s per chunk; send shorter chunks"),
-          "--max-chunk-span-s");
-    }
-  }
-  // The streams a model reads must keep pace with each other: the aligner holds every sample
-  // of the stream that is ahead until the other catches up.
-  if (inputs.needsImu() && inputs.needsJoints()) {
-    const std::int64_t imu =
-        chunk.imu_size() > 0 ? chunk.imu(chunk.imu_size() - 1).time_ns() : last_imu_ns_;
-    const std::int64_t joints =
-        chunk.joints_size() > 0 ? chunk.joints(chunk.joints_size() - 1).time_ns() : last_joint_ns_;
-    if (imu != INT64_MIN || joints != INT64_MIN) {
-      // The earliest first sample of the streams begun so far.
-      std::int64_t start = first_imu_ns_ == INT64_MIN ? first_joint_ns_
-                           : first_joint_ns_ == INT64_MIN
-                               ? first_imu_ns_
-                               : std::min(first_imu_ns_, first_joint_ns_);
-      if (start == INT64_MIN) {  // this is the stream's first data
-        start = INT64_MAX;
-        if (chunk.imu_size() > 0) start = std::min(start, chunk.imu(0).time_ns());
-        if (chunk.joints_size() > 0) start = std::min(start, chunk.joints(0).time_ns());
-      }
-      const std::int64_t a = imu == INT64_MIN ? start : imu;
-      const std::int64_t b = joints == INT64_MIN ? start : joints;
-      const std::int64_t skew = a > b ? difference(a, b) : difference(b, a);
-      if (skew > kMaxStreamSkewNs) {
-        return invalid(a > b ? "joints" : "imu",
-                       absl::StrCat("lags the other stream by ", gapText(skew),
-                                    "; this model reads IMU and wheel states together"));
-      }
-    }
+  const std::int64_t a = imu == INT64_MIN ? start : imu;
+  const std::int64_t b = joints == INT64_MIN ? start : joints;
+  const std::int64_t skew = a > b ? difference(a, b) : difference(b, a);
+  if (skew > kMaxStreamSkewNs) {
+    return invalid(a > b ? "joints" : "imu",
+                   absl::StrCat("lags the other stream by ", gapText(skew),
+                                "; this model reads IMU and wheel states together"));
   }
   return absl::OkStatus();
 }

@@ -130,6 +130,46 @@ void warnIfExposed(const ServerConfig& c, EventLog& log) {
   log.warning("insecure_listener", {{"address", c.listen.address}, {"missing", missing}});
 }
 
+// Builds the gRPC server on the configured address (health and reflection on), announces the
+// port (stdout line, `listening` event, --port-file) and returns it; null when it cannot bind.
+std::unique_ptr<grpc::Server> listen(const ServerConfig& config,
+                                     const std::shared_ptr<grpc::ServerCredentials>& credentials,
+                                     regolith::server::TerrainAdvisorService& service,
+                                     const regolith::server::ModelRegistry& models, EventLog& log) {
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  int port = 0;
+  builder.AddListeningPort(config.listen.address, credentials, &port);
+  builder.SetMaxReceiveMessageSize(config.listen.max_message_bytes);
+  // gRPC sets SO_REUSEPORT by default: a second server on the same port would then "listen"
+  // too and the kernel would split clients (and the map) between the two. One server per port.
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
+  builder.RegisterService(&service);
+  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  if (!server || port == 0) return nullptr;
+  // Health by service name too, as gRPC health clients ask for it (an empty name is the server).
+  server->GetHealthCheckService()->SetServingStatus(
+      regolith::v1::TerrainAdvisor::service_full_name(), true);
+  const auto active = models.active();
+  // Scripts wait for this line; keep its wording. With --log-format json stdout is JSON Lines
+  // only, so the line goes to stderr (the `listening` event carries the port).
+  (config.log.format == "json" ? std::cerr : std::cout)
+      << "regolith-server: listening on port " << port << " (model " << active->name << ")"
+      << std::endl;
+  log.info("listening", {{"port", port},
+                         {"model", active->name},
+                         {"model_id", active->bundle->info().model_id},
+                         {"inference_threads", config.service.batcher.threads},
+                         {"max_queued_windows", config.service.batcher.max_queued_windows}});
+  if (const auto& port_file = config.listen.port_file; !port_file.empty()) {
+    const std::string tmp = port_file + ".tmp";
+    std::ofstream(tmp) << port << "\n";
+    std::rename(tmp.c_str(), port_file.c_str());  // readers never see a half-written file
+  }
+  return server;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -151,8 +191,7 @@ int main(int argc, char** argv) {
   if (auto s = config.validate(); !s.ok()) return fail(s, "configuration");
   regolith::server::LogLevel level = regolith::server::LogLevel::kInfo;
   regolith::server::parseLogLevel(config.log.level, &level);
-  const bool json_log = config.log.format == "json";
-  auto log = std::make_shared<EventLog>(std::cout, json_log, level);
+  auto log = std::make_shared<EventLog>(std::cout, config.log.format == "json", level);
 
   auto catalogue = config.models.catalogue.empty()
                        ? absl::StatusOr<regolith::mapping::ClassCatalogue>(
@@ -178,38 +217,10 @@ int main(int argc, char** argv) {
   if (!service.ok()) return fail(service.status(), "starting the service");
   warnIfExposed(config, *log);
 
-  grpc::EnableDefaultHealthCheckService(true);
-  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
-  grpc::ServerBuilder builder;
-  int port = 0;
-  builder.AddListeningPort(config.listen.address, *credentials, &port);
-  builder.SetMaxReceiveMessageSize(config.listen.max_message_bytes);
-  // gRPC sets SO_REUSEPORT by default: a second server on the same port would then "listen"
-  // too and the kernel would split clients (and the map) between the two. One server per port.
-  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
-  builder.RegisterService(service->get());
-  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
-  if (!server || port == 0) {
+  std::unique_ptr<grpc::Server> server = listen(config, *credentials, **service, **models, *log);
+  if (!server) {
     std::cerr << "regolith-server: cannot listen on " << config.listen.address << "\n";
     return 3;
-  }
-  // Health by service name too, as gRPC health clients ask for it (an empty name is the server).
-  server->GetHealthCheckService()->SetServingStatus(
-      regolith::v1::TerrainAdvisor::service_full_name(), true);
-  const auto active = (*models)->active();
-  // Scripts wait for this line; keep its wording. With --log-format json stdout is JSON Lines
-  // only, so the line goes to stderr (the `listening` event carries the port).
-  (json_log ? std::cerr : std::cout) << "regolith-server: listening on port " << port << " (model "
-                                     << active->name << ")" << std::endl;
-  log->info("listening", {{"port", port},
-                          {"model", active->name},
-                          {"model_id", active->bundle->info().model_id},
-                          {"inference_threads", service_options.batcher.threads},
-                          {"max_queued_windows", service_options.batcher.max_queued_windows}});
-  if (const auto& port_file = config.listen.port_file; !port_file.empty()) {
-    const std::string tmp = port_file + ".tmp";
-    std::ofstream(tmp) << port << "\n";
-    std::rename(tmp.c_str(), port_file.c_str());  // readers never see a half-written file
   }
   std::signal(SIGTERM, onSignal);
   std::signal(SIGINT, onSignal);

@@ -78,6 +78,8 @@ class TelemetrySession {
   absl::Status validate(const v1::TelemetryChunk& chunk, const ModelInputs& inputs) const;
   // RESOURCE_EXHAUSTED when the chunk, once aligned, would complete too many windows.
   absl::Status checkExpansion(const v1::TelemetryChunk& chunk) const;
+  // IMU and joint streams within 5 s of each other (models that read both).
+  absl::Status checkSkew(const v1::TelemetryChunk& chunk) const;
   void adopt(std::shared_ptr<const ActiveModel> model);
   absl::StatusOr<CutWindow> cutWindow();
 

@@ -1,0 +1,214 @@
+// Running the research commands once parsed: resolve the flags, then the one that was given.
+#include "ResearchCommands.h"
+
+#include <fstream>
+#include <iostream>
+
+#include "CliOutput.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
+#include "regolith/Version.h"
+#include "regolith/classifier/Dataset.h"
+#include "regolith/classifier/Evaluation.h"
+#include "regolith/classifier/MetricsReport.h"
+#include "regolith/clients/Duration.h"
+#include "regolith/clients/EvalReport.h"
+#include "regolith/clients/Predictions.h"
+#include "regolith/clients/StudyReport.h"
+#include "regolith/tuning/Hyperband.h"
+
+namespace regolith::clients {
+namespace {
+
+// --window-s / --step-s: samples at the dataset's own clock, read from its spec.
+absl::Status windowsInSeconds(const std::string& data, const std::string& root,
+                              telemetry::WindowSpec& windows, const WindowSeconds& seconds) {
+  if (data.empty() || (seconds.window() <= 0 && seconds.step() <= 0)) return absl::OkStatus();
+  auto spec = classifier::resolveDatasetSpec(data, root);
+  if (!spec.ok()) return spec.status();
+  auto resolved =
+      telemetry::windowsFromSeconds(windows, seconds.window(), seconds.step(), spec->rate_hz);
+  if (!resolved.ok()) return resolved.status();
+  windows = *resolved;
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+int ResearchCommands::run() {
+  const bool mine = *simulate_ || *train_ || *fit_ || *tune_ || *tune_report_ || *eval_ ||
+                    *data_summary_ || *demo_;
+  if (!mine) return -1;
+  if (const int rc = resolveFlags(); rc != 0) return rc;
+  for (auto group : {&ResearchCommands::runData, &ResearchCommands::runStudies,
+                     &ResearchCommands::runTraining}) {
+    if (const int rc = (this->*group)(); rc >= 0) return rc;
+  }
+  return -1;
+}
+
+int ResearchCommands::resolveFlags() {
+  auto by = classifier::splitByFromName(split_by_);
+  if (!by.ok()) return report(by.status(), "--split-by");
+  for (auto* split :
+       {&tc_.split, &eval_split_, &summary_split_, &fit_cmd_.train.split, &tune_cmd_.train.split}) {
+    split->by = *by;
+  }
+  struct Resolve {
+    const char* command;
+    classifier::TrainingJob* job;
+    const WindowSeconds* seconds;
+  };
+  for (const auto& [command, job, seconds] :
+       {Resolve{"train", &tc_, &train_seconds_}, Resolve{"tune", &tune_cmd_.train, &tune_seconds_},
+        Resolve{"fit", &fit_cmd_.train, &fit_seconds_}}) {
+    if (auto s = windowsInSeconds(job->data, job->root, job->windows, *seconds); !s.ok())
+      return report(s, command);
+    job->created_by = absl::StrCat("regolith ", REGOLITH_VERSION, " ", command);
+  }
+  if (auto s = windowsInSeconds(data_path_, data_root_, summary_windows_, summary_seconds_);
+      !s.ok())
+    return report(s, "data summary");
+  tc_.training.fit_temperature = !no_temperature_;
+  tc_.training.class_weighting = !no_class_weights_;
+  return 0;
+}
+
+int ResearchCommands::runData() {
+  if (*simulate_) {
+    auto r = simulate(sim_, std::cout);
+    if (!r.ok()) return report(r.status(), "simulate");
+    std::cout << absl::StrFormat("wrote %d logs (%d samples) and %s\n", r->logs.size(), r->samples,
+                                 r->ground_truth);
+    return 0;
+  }
+  if (*demo_) return runDemo(demo_options_);
+  if (*data_summary_) {
+    auto j = summariseDataset(data_path_, data_root_, summary_windows_, summary_split_, std::cout);
+    if (!j.ok()) return report(j.status(), "data summary");
+    writeJson(json_path_, *j);
+    return 0;
+  }
+
+  return -1;
+}
+
+int ResearchCommands::runStudies() {
+  if (*tune_) {
+    auto method = regolith::tuning::methodFromName(tune_method_);
+    if (!method.ok()) return report(method.status(), "--method");
+    tune_cmd_.study.method = *method;
+    if (print_schedule_) {
+      auto text = tuning::describeSchedule(tune_cmd_.study.min_budget, tune_cmd_.study.max_budget,
+                                           tune_cmd_.study.eta, tune_cmd_.study.iterations);
+      if (!text.ok()) return report(text.status(), "tune");
+      std::cout << *text;
+      return 0;
+    }
+    if (tune_cmd_.train.data.empty() || tune_cmd_.study.out_dir.empty()) {
+      return report(
+          absl::InvalidArgumentError("--data and --out are required (or --print-schedule)"),
+          "tune");
+    }
+    if (grid_yaml_.empty()) {
+      auto summary = tuning::runTrainingStudy(tune_cmd_, std::cout);
+      if (!summary.ok()) return report(summary.status(), "tune");
+      writeJson(json_path_, *summary);
+      return 0;
+    }
+    auto studies = tuning::gridStudies(tune_cmd_, grid_yaml_);
+    if (!studies.ok()) return report(studies.status(), "tune");
+    auto finished = tuning::runStudyGrid(*studies, std::cout);
+    if (!finished.ok()) return report(finished.status(), "tune");
+    auto summary = writeStudyReport(tune_cmd_.study.out_dir);
+    if (!summary.ok()) return report(summary.status(), "tune");
+    std::cout << absl::StrFormat("report: %s/report.html (%d candidates, %d selected)\n",
+                                 tune_cmd_.study.out_dir, (*summary)["candidates"].get<int>(),
+                                 (*summary)["selected"].get<int>());
+    (*summary)["studies"] = *finished;
+    writeJson(json_path_, *summary);
+    return 0;
+  }
+  if (*fit_) {
+    auto budget = parseDuration(fit_budget_);
+    if (!budget.ok()) return report(budget.status(), "fit");
+    fit_cmd_.budget_s = *budget;
+    auto r = tuning::fitBundle(fit_cmd_, std::cout);
+    if (!r.ok()) return report(r.status(), "fit");
+    const auto report_path = fit_cmd_.train.out_dir + "/report.html";
+    std::ofstream(report_path) << evalReportHtml(
+        absl::StrCat("regolith fit: ", r->chose_defaults ? "defaults" : "BOHB incumbent", " on ",
+                     fit_cmd_.train.data),
+        r->test, r->class_names, r->test_windows);
+    std::cout << "report written to " << report_path << "\n";
+    writeJson(json_path_, r->summary);
+    return 0;
+  }
+  if (*tune_report_) {
+    auto r = writeStudyReport(studies_dir_);
+    if (!r.ok()) return report(r.status(), "tune-report");
+    std::cout << "report: " << studies_dir_ << "/report.html (" << (*r)["candidates"]
+              << " candidates, " << (*r)["selected"] << " selected)\n";
+    writeJson(json_path_, *r);
+    return 0;
+  }
+  return -1;
+}
+
+int ResearchCommands::runTraining() {
+  if (*train_ && cross_validate_) {
+    auto cv = classifier::crossValidate(tc_, std::cout);
+    if (!cv.ok()) return report(cv.status(), "train");
+    writeJson(json_path_, classifier::crossValidationJson(*cv));
+    return 0;
+  }
+  if (*train_) {
+    auto r = classifier::trainBundle(tc_, std::cout);
+    if (!r.ok()) return report(r.status(), "train");
+    std::cout << "test part (" << classifier::splitByName(tc_.split.by) << " split"
+              << (tc_.split.folds > 1 ? ", fold " + std::to_string(tc_.split.fold) + " of " +
+                                            std::to_string(tc_.split.folds)
+                                      : "")
+              << ", seed " << tc_.split.seed << "):\n";
+    classifier::printMetrics(std::cout, r->test, r->class_names);
+    std::cout << "bundle written to " << tc_.out_dir << "\n";
+    writeJson(json_path_, classifier::metricsJson(r->test, r->class_names));
+    return 0;
+  }
+  if (*eval_) {
+    auto m = classifier::evaluateBundle(model_dir_, data_path_, data_root_, eval_split_);
+    if (!m.ok()) return report(m.status(), "eval");
+    if (!predictions_path_.empty()) {
+      if (auto s = writePredictions(predictions_path_, *m); !s.ok()) return report(s, "eval");
+    }
+    classifier::printMetrics(std::cout, m->metrics, m->class_names);
+    auto j = classifier::metricsJson(m->metrics, m->class_names);
+    if (m->unseen) {
+      const auto& u = *m->unseen;
+      std::cout << absl::StrFormat(
+          "  unseen terrain (%s): %d windows, AUROC(entropy -> unseen) %.3f, AUROC(MI -> "
+          "unseen) %.3f\n",
+          absl::StrJoin(u.classes, ", "), u.windows, u.auroc_entropy, u.auroc_mutual_information);
+      if (u.auroc_novelty) {
+        std::cout << absl::StrFormat(
+            "  novelty score: AUROC(novelty -> unseen) %.3f, %.1f %% of unseen windows flagged\n",
+            *u.auroc_novelty, 100.0 * u.flagged_share.value_or(0));
+      }
+      j["unseen_terrain"] = classifier::unseenJson(u);
+    }
+    writeJson(json_path_, j);
+    if (!report_path_.empty()) {
+      std::ofstream html(report_path_);
+      html << evalReportHtml("Regolith evaluation: " + model_dir_, m->metrics, m->class_names,
+                             m->windows);
+      if (!html)
+        return report(absl::PermissionDeniedError(report_path_ + ": cannot write"), "eval");
+      std::cout << "report written to " << report_path_ << "\n";
+    }
+    return 0;
+  }
+  return -1;
+}
+
+}  // namespace regolith::clients
