@@ -86,8 +86,25 @@ struct FastNetwork::Impl {
   Eigen::MatrixXf head;  // [K, features]; cnn features in time-major flatten order
   Eigen::VectorXf head_bias;
 
+  // Activations are time-major rows [rows][time][width]; rows become pass-major
+  // (pass * n + window) at the first dropout, before which every pass is the same.
+  struct Activations {
+    std::vector<float> values;
+    int rows = 0, length = 0, width = 0;
+    bool expanded = false;  // rows already hold every pass
+  };
+
   void forwardChunk(const float* windows, int n, int passes, std::uint64_t& rng, int count,
                     int begin, float* out) const;
+  // The stages of forwardChunk, in order; each draws its dropout masks from `rng` in row order.
+  Activations timeMajor(const float* windows, int n) const;
+  void convBlock(std::size_t b, int passes, std::uint64_t& rng, Activations& a) const;
+  Eigen::MatrixXf convFeatures(const Activations& a) const;
+  Eigen::MatrixXf lstmFeatures(Activations& a) const;
+  void dropBeforeHead(int passes, std::uint64_t& rng, Activations& a,
+                      Eigen::MatrixXf& features) const;
+  void softmaxHead(const Eigen::MatrixXf& features, int rows, int n, int count, int begin,
+                   float* out) const;
 };
 
 FastNetwork::FastNetwork(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
@@ -187,88 +204,100 @@ absl::StatusOr<FastNetwork> FastNetwork::create(const ModelSpec& spec, int chann
   return FastNetwork(std::move(d));
 }
 
-void FastNetwork::Impl::forwardChunk(const float* windows, int n, int passes, std::uint64_t& rng,
-                                     int count, int begin, float* out) const {
-  // Activations are time-major rows [rows][time][channels]; rows become pass-major
-  // (pass * n + window) at the first dropout, before which every pass is the same.
-  int rows = n, length = window, width = channels;
-  bool expanded = false;
-  std::vector<float> act(static_cast<std::size_t>(n) * window * channels);
+FastNetwork::Impl::Activations FastNetwork::Impl::timeMajor(const float* windows, int n) const {
+  Activations a;
+  a.rows = n, a.length = window, a.width = channels;
+  a.values.resize(static_cast<std::size_t>(n) * window * channels);
   for (int i = 0; i < n; ++i) {
     for (int c = 0; c < channels; ++c) {
       const float* src = windows + (static_cast<std::size_t>(i) * channels + c) * window;
       for (int t = 0; t < window; ++t)
-        act[(static_cast<std::size_t>(i) * window + t) * channels + c] = src[t];
+        a.values[(static_cast<std::size_t>(i) * window + t) * channels + c] = src[t];
     }
   }
+  return a;
+}
+
+// Conv block b: conv (one product over all rows), bias, dropout (the paper's: after the conv
+// of the first two blocks), folded batch norm, ReLU, max pool, dropout ("block": after the
+// pool). The first dropout expands the rows to every pass.
+void FastNetwork::Impl::convBlock(std::size_t b, int passes, std::uint64_t& rng,
+                                  Activations& a) const {
+  const Conv& conv = convs[b];
+  const bool drop_after_pool = mc && drop_after_block;
+  const bool drop = mc && !drop_after_block && b < 2;
+  const bool expands = (drop || drop_after_pool) && !a.expanded;
+  const int rows = a.rows, length = a.length, width = a.width;
+  const int k = conv.kernel, left = (k - 1) / 2, padded_length = length + k - 1;
+  std::vector<float> padded(static_cast<std::size_t>(rows) * padded_length * width, 0.f);
+  for (int r = 0; r < rows; ++r) {
+    std::memcpy(padded.data() + (static_cast<std::size_t>(r) * padded_length + left) * width,
+                a.values.data() + static_cast<std::size_t>(r) * length * width,
+                sizeof(float) * length * width);
+  }
+  // Column j is the patch starting at padded step j; k - 1 columns per row boundary are
+  // wasted, which is cheaper than an im2col copy.
+  const int columns = rows * padded_length - (k - 1);
+  const Strided patches(padded.data(), k * width, columns, Eigen::OuterStride<>(width));
+  Eigen::MatrixXf z(conv.out, columns);
+  z.noalias() = conv.weight * patches;
+
+  const int out_rows = expands ? rows * passes : rows;
+  const int out_length = pooled(length, spec.pool), pool = length >= spec.pool ? spec.pool : 1;
+  std::vector<float> next(static_cast<std::size_t>(out_rows) * out_length * conv.out);
+  Eigen::MatrixXf y(conv.out, length);
   std::vector<float> mask;
-  for (std::size_t b = 0; b < convs.size(); ++b) {
-    const Conv& conv = convs[b];
-    // The paper drops after the conv of the first two blocks; "block" after every block's pool.
-    const bool drop_after_pool = mc && drop_after_block;
-    const bool drop = mc && !drop_after_block && b < 2;
-    const bool expands = (drop || drop_after_pool) && !expanded;
-    const int k = conv.kernel, left = (k - 1) / 2, padded_length = length + k - 1;
-    std::vector<float> padded(static_cast<std::size_t>(rows) * padded_length * width, 0.f);
-    for (int r = 0; r < rows; ++r) {
-      std::memcpy(padded.data() + (static_cast<std::size_t>(r) * padded_length + left) * width,
-                  act.data() + static_cast<std::size_t>(r) * length * width,
-                  sizeof(float) * length * width);
+  if (drop) mask.resize(static_cast<std::size_t>(conv.out) * length);
+  if (drop_after_pool) mask.resize(static_cast<std::size_t>(conv.out) * out_length);
+  for (int r = 0; r < out_rows; ++r) {
+    const int src = r % rows;  // pass-major expansion: row m * rows + src
+    y = z.middleCols(static_cast<Eigen::Index>(src) * padded_length, length);
+    y.colwise() += conv.bias;
+    if (drop) {
+      dropoutMask(mask.data(), static_cast<int>(mask.size()), drop_threshold, keep_scale, rng);
+      y.array() *= Eigen::Map<const Eigen::ArrayXXf>(mask.data(), conv.out, length);
     }
-    // Column j is the patch starting at padded step j; k - 1 columns per row boundary are
-    // wasted, which is cheaper than an im2col copy.
-    const int columns = rows * padded_length - (k - 1);
-    const Strided patches(padded.data(), k * width, columns, Eigen::OuterStride<>(width));
-    Eigen::MatrixXf z(conv.out, columns);
-    z.noalias() = conv.weight * patches;
-
-    const int out_rows = expands ? rows * passes : rows;
-    const int out_length = pooled(length, spec.pool), pool = length >= spec.pool ? spec.pool : 1;
-    std::vector<float> next(static_cast<std::size_t>(out_rows) * out_length * conv.out);
-    Eigen::MatrixXf y(conv.out, length);
-    if (drop) mask.resize(static_cast<std::size_t>(conv.out) * length);
-    if (drop_after_pool) mask.resize(static_cast<std::size_t>(conv.out) * out_length);
-    for (int r = 0; r < out_rows; ++r) {
-      const int src = r % rows;  // pass-major expansion: row m * rows + src
-      y = z.middleCols(static_cast<Eigen::Index>(src) * padded_length, length);
-      y.colwise() += conv.bias;
-      if (drop) {
-        dropoutMask(mask.data(), static_cast<int>(mask.size()), drop_threshold, keep_scale, rng);
-        y.array() *= Eigen::Map<const Eigen::ArrayXXf>(mask.data(), conv.out, length);
-      }
-      y = ((y.array().colwise() * conv.scale.array()).colwise() + conv.shift.array()).cwiseMax(0.f);
-      Eigen::Map<Eigen::MatrixXf> o(
-          next.data() + static_cast<std::size_t>(r) * out_length * conv.out, conv.out, out_length);
-      for (int t = 0; t < out_length; ++t) {
-        o.col(t) = y.col(t * pool);
-        for (int j = 1; j < pool; ++j) o.col(t) = o.col(t).cwiseMax(y.col(t * pool + j));
-      }
-      if (drop_after_pool) {
-        dropoutMask(mask.data(), static_cast<int>(mask.size()), drop_threshold, keep_scale, rng);
-        o.array() *= Eigen::Map<const Eigen::ArrayXXf>(mask.data(), conv.out, out_length);
-      }
+    y = ((y.array().colwise() * conv.scale.array()).colwise() + conv.shift.array()).cwiseMax(0.f);
+    Eigen::Map<Eigen::MatrixXf> o(next.data() + static_cast<std::size_t>(r) * out_length * conv.out,
+                                  conv.out, out_length);
+    for (int t = 0; t < out_length; ++t) {
+      o.col(t) = y.col(t * pool);
+      for (int j = 1; j < pool; ++j) o.col(t) = o.col(t).cwiseMax(y.col(t * pool + j));
     }
-    if (expands) expanded = true;
-    act.swap(next);
-    rows = out_rows, length = out_length, width = conv.out;
+    if (drop_after_pool) {
+      dropoutMask(mask.data(), static_cast<int>(mask.size()), drop_threshold, keep_scale, rng);
+      o.array() *= Eigen::Map<const Eigen::ArrayXXf>(mask.data(), conv.out, out_length);
+    }
   }
+  a.expanded = a.expanded || expands;
+  a.values.swap(next);
+  a.rows = out_rows, a.length = out_length, a.width = conv.out;
+}
 
+// A CNN's features per row: the time average ("gap") or the time-major flatten.
+Eigen::MatrixXf FastNetwork::Impl::convFeatures(const Activations& a) const {
+  if (!average_pool) {
+    return Eigen::Map<const Eigen::MatrixXf>(a.values.data(), a.length * a.width, a.rows);
+  }
+  Eigen::MatrixXf features(a.width, a.rows);
+  for (int r = 0; r < a.rows; ++r) {
+    features.col(r) =
+        Eigen::Map<const Eigen::MatrixXf>(
+            a.values.data() + static_cast<std::size_t>(r) * a.length * a.width, a.width, a.length)
+            .rowwise()
+            .mean();
+  }
+  return features;
+}
+
+// The LSTM stack over the sequence; the last layer's final hidden state per row.
+Eigen::MatrixXf FastNetwork::Impl::lstmFeatures(Activations& a) const {
   Eigen::MatrixXf features;
-  if (lstms.empty() && average_pool) {
-    features.resize(width, rows);
-    for (int r = 0; r < rows; ++r) {
-      features.col(r) = Eigen::Map<const Eigen::MatrixXf>(
-                            act.data() + static_cast<std::size_t>(r) * length * width, width, length)
-                            .rowwise()
-                            .mean();
-    }
-  } else if (lstms.empty()) {
-    features = Eigen::Map<const Eigen::MatrixXf>(act.data(), length * width, rows);
-  }
+  const int rows = a.rows;
   for (std::size_t l = 0; l < lstms.size(); ++l) {
     const Lstm& m = lstms[l];
-    const int u = m.units, steps = length;
-    const Eigen::Map<const Eigen::MatrixXf> x(act.data(), m.in,
+    const int u = m.units, steps = a.length;
+    const Eigen::Map<const Eigen::MatrixXf> x(a.values.data(), m.in,
                                               static_cast<Eigen::Index>(rows) * steps);
     Eigen::MatrixXf pre(4 * u, static_cast<Eigen::Index>(rows) * steps);
     pre.noalias() = m.w_ih * x;  // every step's input projection in one product
@@ -296,27 +325,36 @@ void FastNetwork::Impl::forwardChunk(const float* windows, int n, int passes, st
       }
     }
     if (keep_sequence) {
-      act.swap(sequence);
-      width = u;
+      a.values.swap(sequence);
+      a.width = u;
     } else {
       features = std::move(h);
     }
   }
-  if (!lstms.empty() && mc) {
-    // The dropout before the classifier: the LSTM ran once per window if nothing before it
-    // was random.
-    const int out_rows = expanded ? rows : rows * passes;
-    Eigen::MatrixXf dropped(features.rows(), out_rows);
-    mask.resize(static_cast<std::size_t>(features.rows()));
-    for (int r = 0; r < out_rows; ++r) {
-      dropoutMask(mask.data(), static_cast<int>(mask.size()), drop_threshold, keep_scale, rng);
-      dropped.col(r) = features.col(r % rows).cwiseProduct(
-          Eigen::Map<const Eigen::VectorXf>(mask.data(), features.rows()));
-    }
-    features = std::move(dropped);
-    rows = out_rows;
-    expanded = true;
+  return features;
+}
+
+// The dropout before the classifier of LSTM models: the LSTM ran once per window if nothing
+// before it was random, so this is where the rows expand to every pass.
+void FastNetwork::Impl::dropBeforeHead(int passes, std::uint64_t& rng, Activations& a,
+                                       Eigen::MatrixXf& features) const {
+  const int out_rows = a.expanded ? a.rows : a.rows * passes;
+  Eigen::MatrixXf dropped(features.rows(), out_rows);
+  std::vector<float> mask(static_cast<std::size_t>(features.rows()));
+  for (int r = 0; r < out_rows; ++r) {
+    dropoutMask(mask.data(), static_cast<int>(mask.size()), drop_threshold, keep_scale, rng);
+    dropped.col(r) =
+        features.col(r % a.rows)
+            .cwiseProduct(Eigen::Map<const Eigen::VectorXf>(mask.data(), features.rows()));
   }
+  features = std::move(dropped);
+  a.rows = out_rows;
+  a.expanded = true;
+}
+
+// Tempered softmax of the dense head, written as out[pass][begin + window][class].
+void FastNetwork::Impl::softmaxHead(const Eigen::MatrixXf& features, int rows, int n, int count,
+                                    int begin, float* out) const {
   Eigen::MatrixXf logits = head * features;
   logits.colwise() += head_bias;
   logits /= spec.temperature;
@@ -328,6 +366,15 @@ void FastNetwork::Impl::forwardChunk(const float* windows, int n, int passes, st
     std::copy(col.data(), col.data() + classes,
               out + (static_cast<std::size_t>(pass) * count + begin + i) * classes);
   }
+}
+
+void FastNetwork::Impl::forwardChunk(const float* windows, int n, int passes, std::uint64_t& rng,
+                                     int count, int begin, float* out) const {
+  Activations a = timeMajor(windows, n);
+  for (std::size_t b = 0; b < convs.size(); ++b) convBlock(b, passes, rng, a);
+  Eigen::MatrixXf features = lstms.empty() ? convFeatures(a) : lstmFeatures(a);
+  if (!lstms.empty() && mc) dropBeforeHead(passes, rng, a, features);
+  softmaxHead(features, a.rows, n, count, begin, out);
 }
 
 void FastNetwork::predict(const float* windows, int count, int passes, std::uint64_t& rng_state,
