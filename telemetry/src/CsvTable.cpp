@@ -37,6 +37,69 @@ absl::Status fieldError(const std::string& path, std::size_t line, const std::st
       absl::StrCat(path, ":", line, ": column '", column, "': ", what));
 }
 
+// The header's columns the spec asks for: time, label (-1 when absent), and the channels in
+// the table's order (every other column when the spec names none).
+struct ColumnPlan {
+  int time = -1, label = -1;
+  std::vector<int> channels;
+  std::vector<std::string> channel_names;
+};
+
+absl::StatusOr<ColumnPlan> planColumns(const std::vector<std::string>& header,
+                                       const CsvColumns& spec, const std::string& path) {
+  const auto find = [&](const std::string& name) -> int {
+    const auto it = std::find(header.begin(), header.end(), name);
+    return it == header.end() ? -1 : static_cast<int>(it - header.begin());
+  };
+  const auto missing = [&](const std::string& name) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        path, ":1: missing column '", name, "' (header has: ", absl::StrJoin(header, ", "), ")"));
+  };
+  ColumnPlan plan;
+  plan.time = find(spec.time_column);
+  if (plan.time < 0) return missing(spec.time_column);
+  if (!spec.label_column.empty()) {
+    plan.label = find(spec.label_column);
+    if (plan.label < 0 && spec.label_required) return missing(spec.label_column);
+  }
+  if (spec.channels.empty()) {
+    for (int c = 0; c < static_cast<int>(header.size()); ++c) {
+      if (c != plan.time && c != plan.label && header[c] != spec.label_column)
+        plan.channels.push_back(c), plan.channel_names.push_back(header[c]);
+    }
+  } else {
+    for (const auto& name : spec.channels) {
+      const int c = find(name);
+      if (c < 0) return missing(name);
+      plan.channels.push_back(c);
+      plan.channel_names.push_back(name);
+    }
+  }
+  return plan;
+}
+
+// One row's time field in ns: an integer for "ns", else a finite number times `scale`.
+absl::StatusOr<Timestamp> parseTime(const char* a, const char* b, bool integer_time, double scale,
+                                    const std::string& path, std::size_t line,
+                                    const std::string& column) {
+  Timestamp t = 0;
+  if (integer_time) {
+    auto [q, ec] = std::from_chars(a, b, t);
+    if (ec != std::errc() || q != b) {
+      return fieldError(path, line, column,
+                        absl::StrCat("not an integer: '", std::string(a, b), "'"));
+    }
+    return t;
+  }
+  double ts = 0;
+  auto [q, ec] = std::from_chars(a, b, ts);
+  if (ec != std::errc() || q != b || !std::isfinite(ts) || std::abs(ts * scale) > 9.2e18) {
+    return fieldError(path, line, column,
+                      absl::StrCat("not a valid time: '", std::string(a, b), "'"));
+  }
+  return static_cast<Timestamp>(std::llround(ts * scale));
+}
+
 }  // namespace
 
 absl::StatusOr<double> timeUnitToNs(const std::string& unit) {
@@ -75,43 +138,16 @@ absl::StatusOr<CsvTable> readCsvTable(const std::string& path, const CsvColumns&
   splitFields(lb, le, fields);
   std::vector<std::string> header;
   for (const auto& [a, b] : fields) header.emplace_back(a, b);
-  const auto find = [&](const std::string& name) -> int {
-    const auto it = std::find(header.begin(), header.end(), name);
-    return it == header.end() ? -1 : static_cast<int>(it - header.begin());
-  };
-  const auto missing = [&](const std::string& name) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        path, ":1: missing column '", name, "' (header has: ", absl::StrJoin(header, ", "), ")"));
-  };
-  const int time_col = find(spec.time_column);
-  if (time_col < 0) return missing(spec.time_column);
-  int label_col = -1;
-  if (!spec.label_column.empty()) {
-    label_col = find(spec.label_column);
-    if (label_col < 0 && spec.label_required) return missing(spec.label_column);
-  }
+  auto plan = planColumns(header, spec, path);
+  if (!plan.ok()) return plan.status();
   CsvTable table;
-  std::vector<int> cols;
-  if (spec.channels.empty()) {
-    for (int c = 0; c < static_cast<int>(header.size()); ++c) {
-      if (c != time_col && c != label_col && header[c] != spec.label_column)
-        cols.push_back(c), table.columns.push_back(header[c]);
-    }
-  } else {
-    for (const auto& name : spec.channels) {
-      const int c = find(name);
-      if (c < 0) return missing(name);
-      cols.push_back(c);
-      table.columns.push_back(name);
-    }
-  }
+  table.columns = plan->channel_names;
 
   // Parse rows into a row-major scratch buffer, then transpose once.
   std::vector<float> rows;
-  const std::size_t width = cols.size();
+  const std::size_t width = plan->channels.size();
   rows.reserve(text.size() / 8);
   std::size_t line = 1;
-  const bool integer_time = spec.time_unit == "ns";
   while (nextLine(lb, le)) {
     ++line;
     if (le == lb || (le - lb == 1 && *lb == '\r')) continue;  // blank line
@@ -120,32 +156,18 @@ absl::StatusOr<CsvTable> readCsvTable(const std::string& path, const CsvColumns&
       return absl::InvalidArgumentError(absl::StrCat(path, ":", line, ": expected ", header.size(),
                                                      " fields, got ", fields.size()));
     }
-    const auto [ta, tb] = fields[time_col];
-    Timestamp t = 0;
-    if (integer_time) {
-      auto [q, ec] = std::from_chars(ta, tb, t);
-      if (ec != std::errc() || q != tb) {
-        return fieldError(path, line, spec.time_column,
-                          absl::StrCat("not an integer: '", std::string(ta, tb), "'"));
-      }
-    } else {
-      double ts = 0;
-      auto [q, ec] = std::from_chars(ta, tb, ts);
-      if (ec != std::errc() || q != tb || !std::isfinite(ts) || std::abs(ts * *scale) > 9.2e18) {
-        return fieldError(path, line, spec.time_column,
-                          absl::StrCat("not a valid time: '", std::string(ta, tb), "'"));
-      }
-      t = static_cast<Timestamp>(std::llround(ts * *scale));
-    }
-    if (!table.time_ns.empty() && t <= table.time_ns.back()) {
+    const auto [ta, tb] = fields[plan->time];
+    auto t = parseTime(ta, tb, spec.time_unit == "ns", *scale, path, line, spec.time_column);
+    if (!t.ok()) return t.status();
+    if (!table.time_ns.empty() && *t <= table.time_ns.back()) {
       return fieldError(
           path, line, spec.time_column,
-          absl::StrCat(t == table.time_ns.back() ? "duplicated" : "decreasing", " time ", t,
+          absl::StrCat(*t == table.time_ns.back() ? "duplicated" : "decreasing", " time ", *t,
                        " ns (previous row ", table.time_ns.back(), " ns)"));
     }
-    table.time_ns.push_back(t);
+    table.time_ns.push_back(*t);
     for (std::size_t v = 0; v < width; ++v) {
-      const auto [a, b] = fields[cols[v]];
+      const auto [a, b] = fields[plan->channels[v]];
       float x = 0;
       auto [q, ec] = std::from_chars(a, b, x);
       if (ec != std::errc() || q != b || !std::isfinite(x)) {
@@ -154,8 +176,8 @@ absl::StatusOr<CsvTable> readCsvTable(const std::string& path, const CsvColumns&
       }
       rows.push_back(x);
     }
-    if (label_col >= 0)
-      table.labels.emplace_back(fields[label_col].first, fields[label_col].second);
+    if (plan->label >= 0)
+      table.labels.emplace_back(fields[plan->label].first, fields[plan->label].second);
   }
   if (table.time_ns.empty())
     return absl::InvalidArgumentError(absl::StrCat(path, ": no data rows"));
