@@ -89,6 +89,70 @@ absl::StatusOr<NoveltyModel> readNovelty(const YAML::Node& node, const std::stri
   return m;
 }
 
+// bundle.yaml parsed, at the supported format version.
+absl::StatusOr<YAML::Node> loadBundleYaml(const std::string& yaml_path) {
+  YAML::Node root;
+  try {
+    root = YAML::LoadFile(yaml_path);
+  } catch (const YAML::Exception& e) {
+    return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": ", e.what()));
+  }
+  auto version = required<int>(root, "format_version", yaml_path);
+  if (!version.ok()) return version.status();
+  if (*version != kBundleFormatVersion) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        yaml_path, ": format_version ", *version, " is not the supported ", kBundleFormatVersion));
+  }
+  return root;
+}
+
+// The `idle` section: speed channels among the inputs, a finite threshold, a positive time.
+absl::StatusOr<IdleTrimming> readIdle(const YAML::Node& idle,
+                                      const std::vector<std::string>& input_channels,
+                                      const std::string& yaml_path) {
+  IdleTrimming rule;
+  auto speeds = required<std::vector<std::string>>(idle, "speed_channels", yaml_path);
+  if (!speeds.ok()) return speeds.status();
+  auto threshold = required<double>(idle, "threshold", yaml_path);
+  if (!threshold.ok()) return threshold.status();
+  auto min_seconds = required<double>(idle, "min_seconds", yaml_path);
+  if (!min_seconds.ok()) return min_seconds.status();
+  rule.speed_channels = std::move(*speeds);
+  rule.threshold = *threshold;
+  rule.min_seconds = *min_seconds;
+  for (const auto& c : rule.speed_channels) {
+    if (std::find(input_channels.begin(), input_channels.end(), c) == input_channels.end()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(yaml_path, ": idle.speed_channels: '", c, "' is not an input channel"));
+    }
+  }
+  if (!(std::isfinite(rule.threshold) && rule.threshold >= 0) ||
+      !(std::isfinite(rule.min_seconds) && rule.min_seconds > 0)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(yaml_path, ": idle.threshold must be finite and >= 0, idle.min_seconds > 0"));
+  }
+  return rule;
+}
+
+// Normaliser sizes match the channels; two classes at least; rate and windows positive.
+absl::Status checkShape(const BundleInfo& info, std::size_t means, std::size_t stddevs,
+                        const std::string& yaml_path) {
+  if (means != info.input_channels.size() || stddevs != info.input_channels.size()) {
+    return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": normalizer has ", means,
+                                                   " channels, input_channels has ",
+                                                   info.input_channels.size()));
+  }
+  if (info.class_names.size() < 2) {
+    return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": needs at least 2 class_names"));
+  }
+  if (info.sample_rate_hz <= 0 || info.windows.window_samples <= 0 || info.windows.stride <= 0 ||
+      info.windows.step_samples <= 0) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        yaml_path, ": sample_rate_hz, window_samples, step_samples and stride must be > 0"));
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 ModelBundle::ModelBundle(BundleInfo info, TerrainClassifier classifier)
@@ -166,18 +230,9 @@ absl::StatusOr<BundleInfo> ModelBundle::readInfo(const std::string& directory) {
           absl::StrCat("model bundle ", directory, ": missing ", p));
     }
   }
-  YAML::Node root;
-  try {
-    root = YAML::LoadFile(yaml_path);
-  } catch (const YAML::Exception& e) {
-    return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": ", e.what()));
-  }
-  auto version = required<int>(root, "format_version", yaml_path);
-  if (!version.ok()) return version.status();
-  if (*version != kBundleFormatVersion) {
-    return absl::FailedPreconditionError(absl::StrCat(
-        yaml_path, ": format_version ", *version, " is not the supported ", kBundleFormatVersion));
-  }
+  auto loaded = loadBundleYaml(yaml_path);
+  if (!loaded.ok()) return loaded.status();
+  const YAML::Node& root = *loaded;
   BundleInfo info;
   if (!root["model"] || !root["model"].IsMap()) {
     return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": missing key 'model'"));
@@ -225,36 +280,12 @@ absl::StatusOr<BundleInfo> ModelBundle::readInfo(const std::string& directory) {
   }
   if (!status.ok()) return status;
   const auto channels = static_cast<int>(info.input_channels.size());
-  if (mean.size() != info.input_channels.size() || stddev.size() != info.input_channels.size()) {
-    return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": normalizer has ", mean.size(),
-                                                   " channels, input_channels has ", channels));
-  }
-  if (info.class_names.size() < 2) {
-    return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": needs at least 2 class_names"));
-  }
-  if (info.sample_rate_hz <= 0 || info.windows.window_samples <= 0 || info.windows.stride <= 0 ||
-      info.windows.step_samples <= 0) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        yaml_path, ": sample_rate_hz, window_samples, step_samples and stride must be > 0"));
-  }
+  if (auto s = checkShape(info, mean.size(), stddev.size(), yaml_path); !s.ok()) return s;
   info.normalizer = Normalizer(std::move(mean), std::move(stddev));
   if (const YAML::Node idle = root["idle"]) {
-    read(info.idle.speed_channels, idle, "speed_channels");
-    read(info.idle.threshold, idle, "threshold");
-    read(info.idle.min_seconds, idle, "min_seconds");
-    if (!status.ok()) return status;
-    for (const auto& c : info.idle.speed_channels) {
-      if (std::find(info.input_channels.begin(), info.input_channels.end(), c) ==
-          info.input_channels.end()) {
-        return absl::InvalidArgumentError(
-            absl::StrCat(yaml_path, ": idle.speed_channels: '", c, "' is not an input channel"));
-      }
-    }
-    if (!(std::isfinite(info.idle.threshold) && info.idle.threshold >= 0) ||
-        !(std::isfinite(info.idle.min_seconds) && info.idle.min_seconds > 0)) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          yaml_path, ": idle.threshold must be finite and >= 0, idle.min_seconds > 0"));
-    }
+    auto rule = readIdle(idle, info.input_channels, yaml_path);
+    if (!rule.ok()) return rule.status();
+    info.idle = std::move(*rule);
   }
   if (root["novelty"]) {
     auto novelty =

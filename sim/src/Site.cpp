@@ -9,6 +9,93 @@
 
 namespace regolith::sim {
 
+namespace {
+
+// A patch field: a sum of signed Gaussian bumps (centre, width, amplitude).
+struct Bump {
+  Position c;
+  double s, a;
+};
+
+template <typename Uniform>
+std::vector<Bump> randomBumps(int count, Uniform& ux, Uniform& uy, Uniform& scale, Uniform& sign,
+                              std::mt19937_64& rng) {
+  std::vector<Bump> bumps;
+  for (int i = 0; i < count; ++i) bumps.push_back({{ux(rng), uy(rng)}, scale(rng), sign(rng)});
+  return bumps;
+}
+
+Eigen::MatrixXd bumpField(const mapping::GridGeometry& g, const std::vector<Bump>& bumps) {
+  Eigen::MatrixXd field(g.rows, g.columns);
+  for (int r = 0; r < g.rows; ++r) {
+    for (int c = 0; c < g.columns; ++c) {
+      const Position p = g.centreOf({r, c});
+      double v = 0;
+      for (const auto& b : bumps) v += b.a * std::exp(-(p - b.c).squaredNorm() / (2 * b.s * b.s));
+      field(r, c) = v;
+    }
+  }
+  return field;
+}
+
+// The value of `values` below which a `fraction` of them lie (values is reordered).
+double quantile(std::vector<double>& values, double fraction) {
+  const auto k = std::min(static_cast<std::size_t>(fraction * values.size()), values.size() - 1);
+  std::nth_element(values.begin(), values.begin() + static_cast<long>(k), values.end());
+  return values[k];
+}
+
+// How sand-like each cell is (a logistic of the field across the sand threshold); the
+// transition width varies smoothly across the site: some boundaries sharp, some smooth.
+Eigen::MatrixXf sandinessOf(const mapping::GridGeometry& g, const Eigen::MatrixXd& field,
+                            double threshold, const SiteOptions& o, double phase) {
+  Eigen::MatrixXf sandiness(g.rows, g.columns);
+  for (int r = 0; r < g.rows; ++r) {
+    for (int c = 0; c < g.columns; ++c) {
+      const Position p = g.centreOf({r, c});
+      const double u = 0.5 + 0.5 * std::sin(p.x() / 23.0 + p.y() / 31.0 + phase);
+      const double width = o.boundary_sharp + u * (o.boundary_smooth - o.boundary_sharp);
+      sandiness(r, c) =
+          static_cast<float>(1.0 / (1.0 + std::exp(-(field(r, c) - threshold) / width)));
+    }
+  }
+  return sandiness;
+}
+
+// Gravel where a second, independent field is highest over the rock area; false when the site
+// has no rock.
+bool addGravel(Eigen::MatrixXi& classes, const Eigen::MatrixXd& gravel, double fraction) {
+  std::vector<double> rock_values;
+  for (int r = 0; r < classes.rows(); ++r) {
+    for (int c = 0; c < classes.cols(); ++c) {
+      if (classes(r, c) == Site::kRock) rock_values.push_back(gravel(r, c));
+    }
+  }
+  if (rock_values.empty()) return false;
+  const double gt = quantile(rock_values, 1 - fraction);
+  for (int r = 0; r < classes.rows(); ++r) {
+    for (int c = 0; c < classes.cols(); ++c) {
+      if (classes(r, c) == Site::kRock && gravel(r, c) > gt) classes(r, c) = Site::kGravel;
+    }
+  }
+  return true;
+}
+
+// Severity varies smoothly over the site, independently of the class field.
+Eigen::MatrixXf severityOf(const mapping::GridGeometry& g, const std::vector<double>& phase) {
+  Eigen::MatrixXf severity(g.rows, g.columns);
+  for (int r = 0; r < g.rows; ++r) {
+    for (int c = 0; c < g.columns; ++c) {
+      const Position p = g.centreOf({r, c});
+      const double s = std::sin(p.x() / 9.0 + phase[0]) * std::cos(p.y() / 11.0 + phase[1]);
+      severity(r, c) = static_cast<float>(1.0 + 0.4 * s);
+    }
+  }
+  return severity;
+}
+
+}  // namespace
+
 absl::StatusOr<Site> Site::generate(const SiteOptions& o) {
   if (o.width_m <= 0 || o.height_m <= 0 || o.resolution_m <= 0) {
     return absl::InvalidArgumentError("site width, height and resolution must be > 0");
@@ -27,86 +114,26 @@ absl::StatusOr<Site> Site::generate(const SiteOptions& o) {
                         -g.rows * o.resolution_m / 2);  // centred on the site
   Site site(g, std::move(*frame));
 
-  // Patch field: a sum of signed Gaussian bumps; sand where it exceeds the quantile that gives
-  // the requested sand fraction. Boundaries are smooth where bumps are wide, sharp where narrow.
+  // Sand where the patch field exceeds the quantile that gives the requested sand fraction.
+  // Boundaries are smooth where bumps are wide, sharp where narrow.
   std::mt19937_64 rng(o.seed);
   std::uniform_real_distribution<double> ux(g.origin_m.x(), g.max_m().x()),
       uy(g.origin_m.y(), g.max_m().y());
   std::uniform_real_distribution<double> scale(0.5 * o.patch_scale_m, 1.5 * o.patch_scale_m);
   std::uniform_real_distribution<double> sign(-1, 1);
-  struct Bump {
-    Position c;
-    double s, a;
-  };
-  std::vector<Bump> bumps;
-  for (int i = 0; i < o.patches; ++i) bumps.push_back({{ux(rng), uy(rng)}, scale(rng), sign(rng)});
-  Eigen::MatrixXd field(g.rows, g.columns);
-  for (int r = 0; r < g.rows; ++r) {
-    for (int c = 0; c < g.columns; ++c) {
-      const Position p = g.centreOf({r, c});
-      double v = 0;
-      for (const auto& b : bumps) v += b.a * std::exp(-(p - b.c).squaredNorm() / (2 * b.s * b.s));
-      field(r, c) = v;
-    }
-  }
+  const Eigen::MatrixXd field = bumpField(g, randomBumps(o.patches, ux, uy, scale, sign, rng));
   std::vector<double> values(field.data(), field.data() + field.size());
-  std::nth_element(values.begin(),
-                   values.begin() + static_cast<long>((1 - o.sand_fraction) * values.size()),
-                   values.end());
-  const double threshold = values[static_cast<std::size_t>((1 - o.sand_fraction) * values.size())];
+  const double threshold = quantile(values, 1 - o.sand_fraction);
   site.classes_ = (field.array() > threshold).cast<int>().matrix();
-  // Transition width varies smoothly across the site: some boundaries sharp, some smooth.
-  site.sandiness_.resize(g.rows, g.columns);
   std::uniform_real_distribution<double> phase0(0, 2 * M_PI);
-  const double wp = phase0(rng);
-  for (int r = 0; r < g.rows; ++r) {
-    for (int c = 0; c < g.columns; ++c) {
-      const Position p = g.centreOf({r, c});
-      const double u = 0.5 + 0.5 * std::sin(p.x() / 23.0 + p.y() / 31.0 + wp);
-      const double width = o.boundary_sharp + u * (o.boundary_smooth - o.boundary_sharp);
-      site.sandiness_(r, c) = static_cast<float>(1.0 / (1.0 + std::exp(-(field(r, c) - threshold) / width)));
-    }
-  }
+  site.sandiness_ = sandinessOf(g, field, threshold, o, phase0(rng));
   if (o.gravel_fraction > 0) {
-    // Gravel: a second, independent patch field over the rock area.
-    Eigen::MatrixXd gravel(g.rows, g.columns);
-    std::vector<Bump> gb;
-    for (int i = 0; i < o.patches; ++i) gb.push_back({{ux(rng), uy(rng)}, scale(rng), sign(rng)});
-    std::vector<double> rock_values;
-    for (int r = 0; r < g.rows; ++r) {
-      for (int c = 0; c < g.columns; ++c) {
-        const Position p = g.centreOf({r, c});
-        double v = 0;
-        for (const auto& b : gb) v += b.a * std::exp(-(p - b.c).squaredNorm() / (2 * b.s * b.s));
-        gravel(r, c) = v;
-        if (site.classes_(r, c) == kRock) rock_values.push_back(v);
-      }
-    }
-    if (!rock_values.empty()) {
-      const auto k = static_cast<std::size_t>((1 - o.gravel_fraction) * rock_values.size());
-      std::nth_element(rock_values.begin(), rock_values.begin() + static_cast<long>(std::min(k, rock_values.size() - 1)),
-                       rock_values.end());
-      const double gt = rock_values[std::min(k, rock_values.size() - 1)];
-      for (int r = 0; r < g.rows; ++r) {
-        for (int c = 0; c < g.columns; ++c) {
-          if (site.classes_(r, c) == kRock && gravel(r, c) > gt) site.classes_(r, c) = kGravel;
-        }
-      }
-      site.has_gravel_ = true;
-    }
+    const auto gravel = bumpField(g, randomBumps(o.patches, ux, uy, scale, sign, rng));
+    site.has_gravel_ = addGravel(site.classes_, gravel, o.gravel_fraction);
   }
-  // Severity varies smoothly over the site, independently of the class field.
   std::uniform_real_distribution<double> phase(0, 2 * M_PI);
   site.terrain_phase_ = {phase(rng), phase(rng), phase(rng), phase(rng)};
-  site.severity_.resize(g.rows, g.columns);
-  for (int r = 0; r < g.rows; ++r) {
-    for (int c = 0; c < g.columns; ++c) {
-      const Position p = g.centreOf({r, c});
-      const double s = std::sin(p.x() / 9.0 + site.terrain_phase_[0]) *
-                       std::cos(p.y() / 11.0 + site.terrain_phase_[1]);
-      site.severity_(r, c) = static_cast<float>(1.0 + 0.4 * s);
-    }
-  }
+  site.severity_ = severityOf(g, site.terrain_phase_);
   return site;
 }
 
