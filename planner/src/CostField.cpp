@@ -6,6 +6,7 @@
 #include <atomic>
 #include <cmath>
 #include <cstdint>
+#include <functional>
 #include <limits>
 #include <thread>
 
@@ -49,6 +50,43 @@ void adviseHugePages(void* data, std::size_t bytes) {
   (void)data, (void)bytes;
 #endif
 }
+absl::Status checkCostOptions(const CostOptions& options) {
+  if (!(options.cvar_alpha >= 0 && options.cvar_alpha <= 1)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("cvar_alpha must be in (0, 1] or 0 for the mean, got ", options.cvar_alpha));
+  }
+  if (!(options.novelty_share > 0 && options.novelty_share <= 1)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("novelty_share must be in (0, 1], got ", options.novelty_share));
+  }
+  if (!std::isfinite(options.risk_weight) || options.risk_weight < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("risk_weight must be >= 0, got ", options.risk_weight));
+  }
+  return absl::OkStatus();
+}
+
+// Runs fn(stripe, scratch) for every stripe, on up to one thread per core (at most 8); each
+// thread has its own scratch of `scratch_size` doubles.
+void forEachStripe(int stripes, int scratch_size,
+                   const std::function<void(int, std::vector<double>&)>& fn) {
+  const int threads = static_cast<int>(std::clamp(std::thread::hardware_concurrency(), 1u, 8u));
+  if (threads == 1 || stripes < 4) {
+    std::vector<double> scratch(static_cast<std::size_t>(scratch_size));
+    for (int i = 0; i < stripes; ++i) fn(i, scratch);
+    return;
+  }
+  std::atomic<int> next{0};
+  std::vector<std::thread> pool;
+  for (int t = 0; t < std::min(threads, stripes); ++t) {
+    pool.emplace_back([&] {
+      std::vector<double> scratch(static_cast<std::size_t>(scratch_size));
+      for (int i = next++; i < stripes; i = next++) fn(i, scratch);
+    });
+  }
+  for (auto& t : pool) t.join();
+}
+
 }  // namespace
 
 double conditionalValueAtRisk(const std::vector<double>& p, const std::vector<double>& costs,
@@ -72,24 +110,13 @@ CostField::CostField(std::shared_ptr<const mapping::MapSnapshot> snapshot, CostO
 
 absl::StatusOr<CostField> CostField::build(std::shared_ptr<const mapping::MapSnapshot> snapshot,
                                            const CostOptions& options) {
-  if (!(options.cvar_alpha >= 0 && options.cvar_alpha <= 1)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("cvar_alpha must be in (0, 1] or 0 for the mean, got ", options.cvar_alpha));
-  }
-  if (!(options.novelty_share > 0 && options.novelty_share <= 1)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("novelty_share must be in (0, 1], got ", options.novelty_share));
-  }
-  if (!std::isfinite(options.risk_weight) || options.risk_weight < 0) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("risk_weight must be >= 0, got ", options.risk_weight));
-  }
+  if (auto st = checkCostOptions(options); !st.ok()) return st;
   CostField f(std::move(snapshot), options);
   const auto& s = *f.snapshot_;
   const auto& g = s.geometry();
   const double log_k = std::log(static_cast<double>(s.classes()));
   const int K = s.classes();
-  std::vector<double> costs(K), scratch(K), uniform(K, 1.0 / K);
+  std::vector<double> costs(K), uniform(K, 1.0 / K);
   double mean_cost = 0;
   for (int k = 0; k < K; ++k) {
     costs[k] = s.catalogue().classes()[k].cost;
@@ -149,21 +176,8 @@ absl::StatusOr<CostField> CostField::build(std::shared_ptr<const mapping::MapSna
       }
     }
   };
-  const int stripes = (g.rows + kStripeRows - 1) / kStripeRows;
-  const int threads = static_cast<int>(std::clamp(std::thread::hardware_concurrency(), 1u, 8u));
-  if (threads == 1 || stripes < 4) {
-    for (int i = 0; i < stripes; ++i) price(i * kStripeRows, scratch);
-  } else {
-    std::atomic<int> next{0};
-    std::vector<std::thread> pool;
-    for (int t = 0; t < std::min(threads, stripes); ++t) {
-      pool.emplace_back([&] {
-        std::vector<double> scratch(K);
-        for (int i = next++; i < stripes; i = next++) price(i * kStripeRows, scratch);
-      });
-    }
-    for (auto& t : pool) t.join();
-  }
+  forEachStripe((g.rows + kStripeRows - 1) / kStripeRows, K,
+                [&](int i, std::vector<double>& p) { price(i * kStripeRows, p); });
   const float cheapest =
       f.blocked_.select(std::numeric_limits<float>::infinity(), f.cost_).minCoeff();
   f.min_cost_per_m_ = std::isfinite(cheapest) ? 1.0 + std::max(0.0f, cheapest) : 1.0;

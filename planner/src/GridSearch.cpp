@@ -7,8 +7,8 @@
 #include <queue>
 #include <vector>
 
-#include "absl/strings/str_cat.h"
 #include "GridTraversal.h"
+#include "absl/strings/str_cat.h"
 #include "regolith/planner/RoutePlanner.h"
 
 namespace regolith::planner {
@@ -87,6 +87,29 @@ absl::Status checkEndpoints(const CostField& field, const Position& start, const
   if (auto s = checkEndpoint(field, start, "start"); !s.ok()) return s;
   return checkEndpoint(field, goal, "goal");
 }
+
+namespace {
+
+// The route the search's moves encode, start to goal: the endpoints and the cell centres
+// between, followed back from the target cell to the source.
+template <typename Stencils>
+std::vector<Position> traceBack(const mapping::GridGeometry& g, const Stencils& stencils,
+                                const std::vector<std::uint8_t>& move, std::size_t source,
+                                std::size_t target, const Position& start, const Position& goal) {
+  std::vector<Position> route = {goal};
+  for (std::size_t v = target;;) {
+    const int r = static_cast<int>(v / g.columns), c = static_cast<int>(v % g.columns);
+    route.push_back(g.centreOf({r, c}));
+    if (v == source) break;
+    const auto& m = stencils[move[v]];
+    v = static_cast<std::size_t>(r - m.dr) * g.columns + (c - m.dc);
+  }
+  route.push_back(start);
+  std::reverse(route.begin(), route.end());
+  return route;
+}
+
+}  // namespace
 
 absl::StatusOr<std::vector<Position>> gridOptimalRoute(const CostField& field,
                                                        const Position& start,
@@ -172,17 +195,7 @@ absl::StatusOr<std::vector<Position>> gridOptimalRoute(
                                             ") m is unreachable from start (", start.x(), ", ",
                                             start.y(), ") m"));
   }
-  std::vector<Position> route = {goal};
-  for (std::size_t v = target;;) {
-    const int r = static_cast<int>(v / g.columns), c = static_cast<int>(v % g.columns);
-    route.push_back(g.centreOf({r, c}));
-    if (v == source) break;
-    const auto& m = stencils[move[v]];
-    v = static_cast<std::size_t>(r - m.dr) * g.columns + (c - m.dc);
-  }
-  route.push_back(start);
-  std::reverse(route.begin(), route.end());
-  return route;
+  return traceBack(g, stencils, move, source, target, start, goal);
 }
 
 }  // namespace regolith::planner
