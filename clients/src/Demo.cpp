@@ -90,6 +90,30 @@ absl::StatusOr<std::unique_ptr<ServerProcess>> startServer(const sim::SiteOption
       (out / "server").string());
 }
 
+// summary.json: the figures of every step, for scripts and the README.
+void writeSummaryJson(const fs::path& path, const StreamScore& stream, const MapScore& map,
+                      const nlohmann::json& routes, const nlohmann::json& training,
+                      const std::string& model_dir, const nlohmann::json& exports, double seconds) {
+  const nlohmann::json summary = {
+      {"window_accuracy", stream.window_accuracy},
+      {"windows", stream.estimates},
+      {"idle_windows", stream.idle},
+      {"mean_entropy_nats", stream.mean_entropy},
+      {"map_accuracy", map.accuracy},
+      {"observed_cells", map.observed},
+      {"map_ece_top_label", map.ece},
+      {"map_reliability", map.reliability},
+      {"route_length_m", routes[0]["length_m"]},
+      {"route_cost", routes[0]["cost"]},
+      {"routes", routes},
+      {"training_test_metrics", training},
+      {"model", model_dir},
+      {"exports", exports},
+      {"seconds", seconds},
+  };
+  std::ofstream(path) << summary.dump(2) << "\n";
+}
+
 void printSummary(const StreamScore& stream, const MapScore& map, const nlohmann::json& routes,
                   double seconds, const fs::path& out) {
   std::cout << "\nSummary\n"
@@ -179,24 +203,8 @@ int runDemo(const DemoOptions& o) {
 
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
-  const nlohmann::json summary = {
-      {"window_accuracy", stream->window_accuracy},
-      {"windows", stream->estimates},
-      {"idle_windows", stream->idle},
-      {"mean_entropy_nats", stream->mean_entropy},
-      {"map_accuracy", map->accuracy},
-      {"observed_cells", map->observed},
-      {"map_ece_top_label", map->ece},
-      {"map_reliability", map->reliability},
-      {"route_length_m", (*routes)[0]["length_m"]},
-      {"route_cost", (*routes)[0]["cost"]},
-      {"routes", *routes},
-      {"training_test_metrics", training},
-      {"model", model_dir},
-      {"exports", *exports},
-      {"seconds", seconds},
-  };
-  std::ofstream(out / "summary.json") << summary.dump(2) << "\n";
+  writeSummaryJson(out / "summary.json", *stream, *map, *routes, training, model_dir, *exports,
+                   seconds);
   printSummary(*stream, *map, *routes, seconds, out);
   return 0;
 }

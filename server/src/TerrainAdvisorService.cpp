@@ -22,12 +22,7 @@ TerrainAdvisorService::TerrainAdvisorService(std::shared_ptr<ModelRegistry> mode
       options_(options),
       log_(std::move(log)),
       planning_(std::make_unique<PlanningCache>()) {
-  batcher_ = std::make_unique<WindowBatcher>(
-      options_.batcher,
-      [this](std::vector<mapping::MapStore::Entry>& entries) {
-        return durable_->fuseBatch(entries);
-      },
-      &metrics_);
+  batcher_ = std::make_unique<WindowBatcher>(options_.batcher, durable_, &metrics_);
 }
 
 TerrainAdvisorService::~TerrainAdvisorService() { batcher_.reset(); }

@@ -6,8 +6,9 @@
 
 namespace regolith::server {
 
-WindowBatcher::WindowBatcher(BatcherOptions options, BatchFuseFn fuse, ServiceMetrics* metrics)
-    : options_(options), fuse_(std::move(fuse)), metrics_(metrics) {
+WindowBatcher::WindowBatcher(BatcherOptions options, std::shared_ptr<mapping::DurableMap> map,
+                             ServiceMetrics* metrics)
+    : options_(options), map_(std::move(map)), metrics_(metrics) {
   options_.threads = std::max(1, options_.threads);
   options_.max_batch_windows = std::max(1, options_.max_batch_windows);
   options_.max_queued_windows = std::max(1, options_.max_queued_windows);
@@ -126,7 +127,7 @@ void WindowBatcher::process(std::vector<Job>& batch) {
     entry_of.push_back(i);
   }
   if (!entries.empty()) {
-    auto cells = fuse_(entries);
+    auto cells = map_->fuseBatch(entries);
     if (!cells.ok()) return fail(cells.status());
     for (std::size_t e = 0; e < entry_of.size(); ++e) out[entry_of[e]].fused_cells = (*cells)[e];
   }

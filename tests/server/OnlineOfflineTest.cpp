@@ -104,12 +104,12 @@ TEST(OnlineOffline, AStreamedLogGivesTheWindowsAndEstimatesTrainingSees) {
   // forward pass so that both pipelines draw the same MC-dropout masks in the same order.
   auto chunks = api::chunksFromRecording(log, "rover-1", 4, 37);
   ASSERT_TRUE(chunks.ok()) << chunks.status();
-  WindowBatcher batcher(
-      {1, 1, 64},
-      [](std::vector<mapping::MapStore::Entry>& e) {
-        return absl::StatusOr<std::vector<int>>(std::vector<int>(e.size(), 0));
-      },
-      nullptr);
+  // The real (in-memory) map behind the batcher, as the service has it.
+  auto map = std::make_shared<mapping::TerrainMap>(site->geometry(), site->frame(),
+                                                   mapping::ClassCatalogue::rockAndSand());
+  auto durable = mapping::DurableMap::open(map, {});
+  ASSERT_TRUE(durable.ok()) << durable.status();
+  WindowBatcher batcher({1, 1, 64}, std::move(*durable), nullptr);
   TelemetrySession session("site");
   std::vector<StreamedWindow> streamed;
   for (const auto& chunk : *chunks) {

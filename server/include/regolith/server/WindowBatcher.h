@@ -24,7 +24,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
-#include "regolith/mapping/MapStore.h"
+#include "regolith/mapping/DurableMap.h"
 #include "regolith/server/ModelRegistry.h"
 #include "regolith/server/ServiceMetrics.h"
 
@@ -50,10 +50,6 @@ struct ClassifiedWindow {
   std::chrono::steady_clock::time_point ready_at;  // when the stream cut the window
 };
 
-// Fuses (and stores) a batch of observations atomically; returns the cells each updated.
-using BatchFuseFn =
-    std::function<absl::StatusOr<std::vector<int>>(std::vector<mapping::MapStore::Entry>& entries)>;
-
 struct BatcherOptions {
   int threads = 1;                // inference threads (each call single-threaded)
   int max_batch_windows = 64;     // windows per forward pass at most
@@ -62,7 +58,10 @@ struct BatcherOptions {
 
 class WindowBatcher {
  public:
-  WindowBatcher(BatcherOptions options, BatchFuseFn fuse, ServiceMetrics* metrics);
+  // Each classified batch with tracks is stored and fused into `map` in one call
+  // (DurableMap::fuseBatch: one store transaction for all of it).
+  WindowBatcher(BatcherOptions options, std::shared_ptr<mapping::DurableMap> map,
+                ServiceMetrics* metrics);
   // Finishes every queued window, then stops the threads.
   ~WindowBatcher();
   WindowBatcher(const WindowBatcher&) = delete;
@@ -89,7 +88,7 @@ class WindowBatcher {
   void process(std::vector<Job>& batch);
 
   BatcherOptions options_;
-  BatchFuseFn fuse_;
+  std::shared_ptr<mapping::DurableMap> map_;
   ServiceMetrics* metrics_;
   mutable std::mutex mutex_;
   std::condition_variable work_;
