@@ -6,6 +6,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "regolith/telemetry/ChannelLayout.h"
 
 namespace regolith::api {
 
@@ -305,6 +306,46 @@ void layerToProto(const mapping::MapSnapshot& snapshot, const mapping::LayerRequ
   for (Eigen::Index r = values.rows() - 1; r >= 0; --r) {  // north-up
     for (Eigen::Index c = 0; c < values.cols(); ++c) out->add_values(values(r, c));
   }
+}
+
+void modelToProto(const std::string& name, const classifier::BundleInfo& info,
+                  std::uint64_t generation, v1::ModelInfo* m) {
+  m->set_name(name);
+  m->set_generation(generation);
+  m->set_model_id(info.model_id);
+  m->set_architecture(info.spec.architecture);
+  m->set_uq_method(info.spec.uq_method);
+  for (const auto& c : info.class_names) m->add_class_names(c);
+  for (const auto& c : info.input_channels) m->add_input_channels(c);
+  m->set_sample_rate_hz(info.sample_rate_hz);
+  m->set_window_samples(static_cast<std::uint32_t>(info.windows.window_samples));
+  m->set_step_samples(static_cast<std::uint32_t>(info.windows.step_samples));
+  m->set_subsample_stride(static_cast<std::uint32_t>(info.windows.stride));
+  m->set_mc_samples(static_cast<std::uint32_t>(info.spec.mc_samples));
+  if (auto layout = telemetry::ChannelLayout::providing(info.input_channels); layout.ok())
+    m->set_wheel_count(static_cast<std::uint32_t>(layout->wheels()));
+  for (const auto& c : info.idle.speed_channels) m->add_idle_speed_channels(c);
+  if (!info.idle.speed_channels.empty()) {
+    m->set_idle_threshold(info.idle.threshold);
+    m->set_idle_min_seconds(info.idle.min_seconds);
+  }
+  for (const auto& [k, v] : info.provenance.figures()) (*m->mutable_metrics())[k] = v;
+  m->set_created_by(info.provenance.created_by);
+  m->set_created_utc(info.provenance.created_utc);
+  m->set_dataset(info.provenance.dataset);
+  if (info.novelty) {
+    m->set_has_novelty_threshold(true);
+    m->set_novelty_uses_density(info.novelty->density.has_value());
+    m->set_novelty_threshold_nats(info.novelty->entropyThresholdNats().value_or(0));
+  }
+}
+
+void snapshotToProto(const mapping::SnapshotEntry& e, v1::SnapshotInfo* out) {
+  out->set_name(e.name);
+  out->set_map_version(e.map_version);
+  out->set_observed_cells(e.observed_cells);
+  out->set_size_bytes(e.bytes);
+  out->set_saved_unix_ms(e.saved_unix_ms);
 }
 
 }  // namespace regolith::api

@@ -19,6 +19,36 @@ absl::Status keyError(const std::string& file, const std::string& key, const std
   return absl::InvalidArgumentError(absl::StrCat(file, ": ", key, ": ", what));
 }
 
+// One entry of `streams` (YAML exceptions propagate to the caller's handler).
+absl::StatusOr<StreamSpec> readStream(const YAML::Node& n, const std::string& path,
+                                      const std::string& key) {
+  StreamSpec s;
+  if (!n["name"]) return keyError(path, key + ".name", "required");
+  s.name = n["name"].as<std::string>();
+  if (n["prefix"]) s.prefix = n["prefix"].as<std::string>();
+  if (n["time_column"]) s.time_column = n["time_column"].as<std::string>();
+  if (n["time_unit"]) s.time_unit = n["time_unit"].as<std::string>();
+  if (!n["channels"]) return keyError(path, key + ".channels", "required");
+  s.channels = n["channels"].as<std::vector<std::string>>();
+  if (n["resample"]) {
+    const auto mode = n["resample"].as<std::string>();
+    if (mode == "linear") {
+      s.resample = ResampleMode::kLinear;
+    } else if (mode == "hold") {
+      s.resample = ResampleMode::kHold;
+    } else {
+      return keyError(path, key + ".resample", absl::StrCat("'", mode, "' is not linear or hold"));
+    }
+  }
+  if (n["role"]) {
+    const auto role = n["role"].as<std::string>();
+    if (role != "pose" && role != "input")
+      return keyError(path, key + ".role", "must be input or pose");
+    s.input = role == "input";
+  }
+  return s;
+}
+
 }  // namespace
 
 absl::StatusOr<DatasetSpec> DatasetSpec::load(const std::string& path,
@@ -68,34 +98,9 @@ absl::StatusOr<DatasetSpec> DatasetSpec::load(const std::string& path,
       return keyError(path, "streams", "required: a non-empty list");
     }
     for (std::size_t i = 0; i < streams.size(); ++i) {
-      const auto& n = streams[i];
-      const std::string key = absl::StrCat("streams[", i, "]");
-      StreamSpec s;
-      if (!n["name"]) return keyError(path, key + ".name", "required");
-      s.name = n["name"].as<std::string>();
-      if (n["prefix"]) s.prefix = n["prefix"].as<std::string>();
-      if (n["time_column"]) s.time_column = n["time_column"].as<std::string>();
-      if (n["time_unit"]) s.time_unit = n["time_unit"].as<std::string>();
-      if (!n["channels"]) return keyError(path, key + ".channels", "required");
-      s.channels = n["channels"].as<std::vector<std::string>>();
-      if (n["resample"]) {
-        const auto mode = n["resample"].as<std::string>();
-        if (mode == "linear") {
-          s.resample = ResampleMode::kLinear;
-        } else if (mode == "hold") {
-          s.resample = ResampleMode::kHold;
-        } else {
-          return keyError(path, key + ".resample",
-                          absl::StrCat("'", mode, "' is not linear or hold"));
-        }
-      }
-      if (n["role"]) {
-        const auto role = n["role"].as<std::string>();
-        if (role != "pose" && role != "input")
-          return keyError(path, key + ".role", "must be input or pose");
-        s.input = role == "input";
-      }
-      spec.streams.push_back(std::move(s));
+      auto stream = readStream(streams[i], path, absl::StrCat("streams[", i, "]"));
+      if (!stream.ok()) return stream.status();
+      spec.streams.push_back(std::move(*stream));
     }
     if (const YAML::Node idle = root["idle"]) {
       if (idle["speed_channels"])
@@ -177,16 +182,17 @@ DatasetSpec simulatorSpec(const std::string& root, const std::vector<std::string
   spec.layout = Layout::kLabelledCsv;
   spec.rate_hz = rate_hz;
   spec.classes = classes;
-  spec.streams = {
-      {"imu", "", "time_ns", "ns", telemetry::ChannelLayout::imuNames(), ResampleMode::kLinear, true},
-      {"joints", "", "time_ns", "ns", telemetry::ChannelLayout::wheelNames(wheels), ResampleMode::kLinear, true},
-      {"pose",
-       "",
-       "time_ns",
-       "ns",
-       {"x_m", "y_m", "z_m", "yaw_rad"},
-       ResampleMode::kLinear,
-       false}};
+  spec.streams = {{"imu", "", "time_ns", "ns", telemetry::ChannelLayout::imuNames(),
+                   ResampleMode::kLinear, true},
+                  {"joints", "", "time_ns", "ns", telemetry::ChannelLayout::wheelNames(wheels),
+                   ResampleMode::kLinear, true},
+                  {"pose",
+                   "",
+                   "time_ns",
+                   "ns",
+                   {"x_m", "y_m", "z_m", "yaw_rad"},
+                   ResampleMode::kLinear,
+                   false}};
   // The simulated rover cruises at ~2.5 rad/s wheel speed; stopped, its wheels read ~0.
   const telemetry::ChannelLayout layout(true, wheels);
   for (int w = 0; w < wheels; ++w)

@@ -71,6 +71,54 @@ Eigen::VectorXf vec(const NamedTensor& t) {
                                            static_cast<Eigen::Index>(t.values.size()));
 }
 
+// Conv block b's weights, with its batch norm folded into a per-filter scale and shift.
+absl::StatusOr<Conv> loadConv(const NamedTensors& weights, std::size_t b, int in, int out,
+                              int kernel) {
+  Conv c;
+  c.in = in, c.out = out, c.kernel = kernel;
+  const auto p = [&](const std::string& n) { return absl::StrCat("conv", b, ".", n); };
+  const auto q = [&](const std::string& n) { return absl::StrCat("bn", b, ".", n); };
+  auto w = fetch(weights, p("weight"), {c.out, c.in, c.kernel});
+  auto bias = fetch(weights, p("bias"), {c.out});
+  auto gamma = fetch(weights, q("weight"), {c.out});
+  auto beta = fetch(weights, q("bias"), {c.out});
+  auto mean = fetch(weights, q("running_mean"), {c.out});
+  auto var = fetch(weights, q("running_var"), {c.out});
+  for (const auto* s : {&w, &bias, &gamma, &beta, &mean, &var}) {
+    if (!s->ok()) return s->status();
+  }
+  c.weight.resize(c.out, c.kernel * c.in);
+  for (int f = 0; f < c.out; ++f) {
+    for (int ch = 0; ch < c.in; ++ch) {
+      for (int dt = 0; dt < c.kernel; ++dt) {
+        c.weight(f, dt * c.in + ch) = (*w)->values[(f * c.in + ch) * c.kernel + dt];
+      }
+    }
+  }
+  c.bias = vec(**bias);
+  c.scale = vec(**gamma).array() / (vec(**var).array() + kBatchNormEps).sqrt();
+  c.shift = vec(**beta).array() - vec(**mean).array() * c.scale.array();
+  return c;
+}
+
+// LSTM layer l's weights (PyTorch's gate order i, f, g, o; the two biases summed).
+absl::StatusOr<Lstm> loadLstm(const NamedTensors& weights, std::size_t l, int in, int units) {
+  Lstm m;
+  m.in = in, m.units = units;
+  const auto p = [&](const std::string& n) { return absl::StrCat("lstm", l, ".", n); };
+  auto w_ih = fetch(weights, p("weight_ih_l0"), {4 * m.units, m.in});
+  auto w_hh = fetch(weights, p("weight_hh_l0"), {4 * m.units, m.units});
+  auto b_ih = fetch(weights, p("bias_ih_l0"), {4 * m.units});
+  auto b_hh = fetch(weights, p("bias_hh_l0"), {4 * m.units});
+  for (const auto* s : {&w_ih, &w_hh, &b_ih, &b_hh}) {
+    if (!s->ok()) return s->status();
+  }
+  m.w_ih = Eigen::Map<const RowMatrix>((*w_ih)->values.data(), 4 * m.units, m.in);
+  m.w_hh = Eigen::Map<const RowMatrix>((*w_hh)->values.data(), 4 * m.units, m.units);
+  m.bias = vec(**b_ih) + vec(**b_hh);
+  return m;
+}
+
 }  // namespace
 
 struct FastNetwork::Impl {
@@ -135,51 +183,18 @@ absl::StatusOr<FastNetwork> FastNetwork::create(const ModelSpec& spec, int chann
   int width = channels, length = window;
   if (spec.architecture != "lstm") {
     for (std::size_t b = 0; b < spec.filters.size(); ++b) {
-      Conv c;
-      c.in = width, c.out = spec.filters[b], c.kernel = spec.kernels[b];
-      const auto p = [&](const std::string& n) { return absl::StrCat("conv", b, ".", n); };
-      const auto q = [&](const std::string& n) { return absl::StrCat("bn", b, ".", n); };
-      auto w = fetch(weights, p("weight"), {c.out, c.in, c.kernel});
-      auto bias = fetch(weights, p("bias"), {c.out});
-      auto gamma = fetch(weights, q("weight"), {c.out});
-      auto beta = fetch(weights, q("bias"), {c.out});
-      auto mean = fetch(weights, q("running_mean"), {c.out});
-      auto var = fetch(weights, q("running_var"), {c.out});
-      for (const auto* s : {&w, &bias, &gamma, &beta, &mean, &var}) {
-        if (!s->ok()) return s->status();
-      }
-      c.weight.resize(c.out, c.kernel * c.in);
-      for (int f = 0; f < c.out; ++f) {
-        for (int ch = 0; ch < c.in; ++ch) {
-          for (int dt = 0; dt < c.kernel; ++dt) {
-            c.weight(f, dt * c.in + ch) = (*w)->values[(f * c.in + ch) * c.kernel + dt];
-          }
-        }
-      }
-      c.bias = vec(**bias);
-      c.scale = vec(**gamma).array() / (vec(**var).array() + kBatchNormEps).sqrt();
-      c.shift = vec(**beta).array() - vec(**mean).array() * c.scale.array();
-      d->convs.push_back(std::move(c));
+      auto c = loadConv(weights, b, width, spec.filters[b], spec.kernels[b]);
+      if (!c.ok()) return c.status();
+      d->convs.push_back(std::move(*c));
       width = spec.filters[b];
       length = pooled(length, spec.pool);
     }
   }
   if (spec.architecture != "cnn") {
     for (std::size_t l = 0; l < spec.lstm_units.size(); ++l) {
-      Lstm m;
-      m.in = width, m.units = spec.lstm_units[l];
-      const auto p = [&](const std::string& n) { return absl::StrCat("lstm", l, ".", n); };
-      auto w_ih = fetch(weights, p("weight_ih_l0"), {4 * m.units, m.in});
-      auto w_hh = fetch(weights, p("weight_hh_l0"), {4 * m.units, m.units});
-      auto b_ih = fetch(weights, p("bias_ih_l0"), {4 * m.units});
-      auto b_hh = fetch(weights, p("bias_hh_l0"), {4 * m.units});
-      for (const auto* s : {&w_ih, &w_hh, &b_ih, &b_hh}) {
-        if (!s->ok()) return s->status();
-      }
-      m.w_ih = Eigen::Map<const RowMatrix>((*w_ih)->values.data(), 4 * m.units, m.in);
-      m.w_hh = Eigen::Map<const RowMatrix>((*w_hh)->values.data(), 4 * m.units, m.units);
-      m.bias = vec(**b_ih) + vec(**b_hh);
-      d->lstms.push_back(std::move(m));
+      auto m = loadLstm(weights, l, width, spec.lstm_units[l]);
+      if (!m.ok()) return m.status();
+      d->lstms.push_back(std::move(*m));
       width = spec.lstm_units[l];
     }
   }

@@ -213,6 +213,27 @@ nlohmann::json fleetRun(int n, const LoadTestOptions& o, const std::vector<Rover
   return run;
 }
 
+// The server's own view of the run (latency, batching, queue, map size), when it answers.
+void addServerFigures(RegolithClient& client, nlohmann::json& run) {
+  if (auto m = client.metrics(); m.ok()) {
+    run["server"] = {{"latency_p99_ms", m->latency_p99_ms()},
+                     {"mean_batch_windows", m->mean_batch_windows()},
+                     {"queue_full_waits", m->queue_full_waits()},
+                     {"inference_threads", m->inference_threads()},
+                     {"map_bytes", m->map_bytes()}};
+  }
+}
+
+void printRun(const nlohmann::json& run, std::ostream& progress) {
+  progress << absl::StrFormat(
+      "p50 %.1f ms, p99 %.1f ms, max %.1f ms, %d windows (%d dropped, %d failed streams), "
+      "%.0f windows/s, %.0f samples/s -> %s\n",
+      run["p50_ms"].get<double>(), run["p99_ms"].get<double>(), run["max_ms"].get<double>(),
+      run["windows"].get<std::uint64_t>(), run["dropped_windows"].get<std::uint64_t>(),
+      run["failed_streams"].get<std::uint64_t>(), run["windows_per_s"].get<double>(),
+      run["samples_per_s"].get<double>(), run["pass"].get<bool>() ? "pass" : "FAIL");
+}
+
 }  // namespace
 
 absl::StatusOr<nlohmann::json> runLoadTest(const LoadTestOptions& o, std::ostream& progress) {
@@ -267,21 +288,9 @@ absl::StatusOr<nlohmann::json> runLoadTest(const LoadTestOptions& o, std::ostrea
     double wall_s = 0;
     const auto outcomes = driveFleet(n, o, address, *telemetry, step_s, wall_s);
     auto run = fleetRun(n, o, outcomes, reference.windows, telemetry->samples_per_rover, wall_s);
-    if (auto m = client.metrics(); m.ok()) {
-      run["server"] = {{"latency_p99_ms", m->latency_p99_ms()},
-                       {"mean_batch_windows", m->mean_batch_windows()},
-                       {"queue_full_waits", m->queue_full_waits()},
-                       {"inference_threads", m->inference_threads()},
-                       {"map_bytes", m->map_bytes()}};
-    }
     if (run["pass"].get<bool>()) largest_passing = std::max(largest_passing, n);
-    progress << absl::StrFormat(
-        "p50 %.1f ms, p99 %.1f ms, max %.1f ms, %d windows (%d dropped, %d failed streams), "
-        "%.0f windows/s, %.0f samples/s -> %s\n",
-        run["p50_ms"].get<double>(), run["p99_ms"].get<double>(), run["max_ms"].get<double>(),
-        run["windows"].get<std::uint64_t>(), run["dropped_windows"].get<std::uint64_t>(),
-        run["failed_streams"].get<std::uint64_t>(), run["windows_per_s"].get<double>(),
-        run["samples_per_s"].get<double>(), run["pass"].get<bool>() ? "pass" : "FAIL");
+    addServerFigures(client, run);
+    printRun(run, progress);
     runs.push_back(std::move(run));
   }
   nlohmann::json result = {{"runs", runs},

@@ -65,25 +65,16 @@ absl::StatusOr<SimulateResult> simulate(const SimulateOptions& o, std::ostream& 
   return result;
 }
 
-absl::StatusOr<nlohmann::json> summariseDataset(const std::string& data, const std::string& root,
-                                                const telemetry::WindowSpec& windows,
-                                                const classifier::SplitOptions& split,
-                                                std::ostream& out) {
-  auto loaded =
-      classifier::loadTrainingData(data, root, "fused", nullptr, windows, split, std::nullopt);
-  if (!loaded.ok()) return loaded.status();
-  const auto& l = *loaded;
+namespace {
+
+// One line per recording (label, seconds, idle trimmed, each stream's median rate); the same
+// as JSON. `total` gets the seconds of all of them.
+nlohmann::json recordingTable(const classifier::TrainingData& l, std::ostream& out, double& total) {
   const auto& report = l.dataset.report;
-  const auto& classes = l.dataset.class_names;
-  out << absl::StrFormat(
-      "dataset %s (%s, %.0f Hz clock), root %s\n", l.spec.source,
-      l.spec.layout == classifier::Layout::kClassFolders ? "class-folders" : "labelled-csv",
-      l.spec.rate_hz, l.spec.root);
   out << absl::StrFormat("  %-24s %-12s %9s %9s", "recording", "label", "seconds", "idle s");
   for (const auto& s : l.spec.streams) out << absl::StrFormat(" %10s", s.name + " Hz");
   out << "\n";
   nlohmann::json recordings = nlohmann::json::array();
-  double total = 0;
   for (const auto& r : report.recordings) {
     out << absl::StrFormat("  %-24s %-12s %9.1f %9.1f", r.name, r.label, r.duration_s,
                            r.idle_trimmed_s);
@@ -100,6 +91,27 @@ absl::StatusOr<nlohmann::json> summariseDataset(const std::string& data, const s
                           {"idle_trimmed_s", r.idle_trimmed_s},
                           {"rates_hz", rates}});
   }
+  return recordings;
+}
+
+}  // namespace
+
+absl::StatusOr<nlohmann::json> summariseDataset(const std::string& data, const std::string& root,
+                                                const telemetry::WindowSpec& windows,
+                                                const classifier::SplitOptions& split,
+                                                std::ostream& out) {
+  auto loaded =
+      classifier::loadTrainingData(data, root, "fused", nullptr, windows, split, std::nullopt);
+  if (!loaded.ok()) return loaded.status();
+  const auto& l = *loaded;
+  const auto& report = l.dataset.report;
+  const auto& classes = l.dataset.class_names;
+  out << absl::StrFormat(
+      "dataset %s (%s, %.0f Hz clock), root %s\n", l.spec.source,
+      l.spec.layout == classifier::Layout::kClassFolders ? "class-folders" : "labelled-csv",
+      l.spec.rate_hz, l.spec.root);
+  double total = 0;
+  const auto recordings = recordingTable(l, out, total);
   for (const auto& s : report.skipped) out << "  skipped " << s << "\n";
   // Policy: a recording (or trimmed segment) shorter than one window yields no window; it is
   // listed here rather than failing the dataset.

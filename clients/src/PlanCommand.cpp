@@ -62,6 +62,49 @@ absl::StatusOr<v1::Planner> protoPlanner(const std::string& name) {
   return api::protoPlanner(*kind);
 }
 
+// Longitude, latitude [deg] -> site metres, in the frame of the export (`map_file`) or of the
+// server's map.
+absl::Status toMapFrame(const std::string& map_file, RegolithClient& client,
+                        std::initializer_list<std::vector<double>*> points) {
+  std::string wkt;
+  if (!map_file.empty()) {
+    auto raster = regolith::mapping::readGeoTiff(map_file);
+    if (!raster.ok()) return raster.status();
+    wkt = raster->crs_wkt;
+  } else {
+    auto i = client.info();
+    if (!i.ok()) return i.status();
+    wkt = i->map().crs_wkt();
+  }
+  auto frame = regolith::mapping::GeoFrame::fromCrs("map", wkt);
+  if (!frame.ok()) return frame.status();
+  for (auto* p : points) {
+    auto xy = frame->toMap({(*p)[0], (*p)[1]});
+    if (!xy.ok()) return xy.status();
+    *p = {xy->x(), xy->y()};
+  }
+  return absl::OkStatus();
+}
+
+// The risk sweep as a table on stdout; the routes as JSON (with their risk weight).
+nlohmann::json sweepTable(const v1::PlanRoutesResponse& routes,
+                          const std::vector<double>& weights) {
+  std::cout << absl::StrFormat("%8s %9s %9s %8s %8s %8s %9s %6s\n", "lambda", "length m", "cost",
+                               "ratio", "max U", "mean U", "unknown", "exact");
+  nlohmann::json all = nlohmann::json::array();
+  for (int i = 0; i < routes.routes_size(); ++i) {
+    const auto& rr = routes.routes(i).report();
+    std::cout << absl::StrFormat("%8.2f %9.1f %9.1f %8.3f %8.2f %8.2f %8.0f%% %6s\n", weights[i],
+                                 rr.length_m(), rr.cost(), rr.ratio_to_grid_optimum(),
+                                 rr.max_uncertainty(), rr.mean_uncertainty(),
+                                 100 * rr.unknown_fraction(), rr.exact() ? "yes" : "no");
+    auto j = routeJson(routes.routes(i));
+    j["risk_weight"] = weights[i];
+    all.push_back(j);
+  }
+  return all;
+}
+
 }  // namespace
 
 void MapCommands::addPlan(CLI::App& app) {
@@ -120,24 +163,8 @@ void MapCommands::addPlan(CLI::App& app) {
 int MapCommands::runPlan(RegolithClient& client) {
   if (*plan_) {
     if (geographic_) {
-      // The map frame comes from the export itself, or from the server.
-      std::string wkt;
-      if (!map_file_.empty()) {
-        auto raster = regolith::mapping::readGeoTiff(map_file_);
-        if (!raster.ok()) return report(raster.status(), "plan");
-        wkt = raster->crs_wkt;
-      } else {
-        auto i = client.info();
-        if (!i.ok()) return report(i.status(), "plan");
-        wkt = i->map().crs_wkt();
-      }
-      auto frame = regolith::mapping::GeoFrame::fromCrs("map", wkt);
-      if (!frame.ok()) return report(frame.status(), "plan");
-      for (auto* p : {&from_, &to_}) {
-        auto xy = frame->toMap({(*p)[0], (*p)[1]});
-        if (!xy.ok()) return report(xy.status(), "plan");
-        *p = {xy->x(), xy->y()};
-      }
+      if (auto st = toMapFrame(map_file_, client, {&from_, &to_}); !st.ok())
+        return report(st, "plan");
     }
     v1::PlanPathRequest req;
     req.mutable_start()->set_x_m(from_[0]);
@@ -171,20 +198,7 @@ int MapCommands::runPlan(RegolithClient& client) {
       auto routes =
           client.planRoutes(sweep, seconds_ * static_cast<double>(risk_sweep_.size()) + 30);
       if (!routes.ok()) return report(routes.status(), "plan");
-      std::cout << absl::StrFormat("%8s %9s %9s %8s %8s %8s %9s %6s\n", "lambda", "length m",
-                                   "cost", "ratio", "max U", "mean U", "unknown", "exact");
-      nlohmann::json all = nlohmann::json::array();
-      for (int i = 0; i < routes->routes_size(); ++i) {
-        const auto& rr = routes->routes(i).report();
-        std::cout << absl::StrFormat(
-            "%8.2f %9.1f %9.1f %8.3f %8.2f %8.2f %8.0f%% %6s\n", risk_sweep_[i], rr.length_m(),
-            rr.cost(), rr.ratio_to_grid_optimum(), rr.max_uncertainty(), rr.mean_uncertainty(),
-            100 * rr.unknown_fraction(), rr.exact() ? "yes" : "no");
-        auto j = routeJson(routes->routes(i));
-        j["risk_weight"] = risk_sweep_[i];
-        all.push_back(j);
-      }
-      writeJson(json_path_, all);
+      writeJson(json_path_, sweepTable(*routes, risk_sweep_));
       return 0;
     }
     absl::StatusOr<v1::PlanPathResponse> r;

@@ -16,14 +16,6 @@ namespace {
 
 constexpr std::size_t kFileChunkBytes = 1 << 20;  // well under gRPC's 4 MiB default
 
-void entryToProto(const mapping::SnapshotEntry& e, v1::SnapshotInfo* out) {
-  out->set_name(e.name);
-  out->set_map_version(e.map_version);
-  out->set_observed_cells(e.observed_cells);
-  out->set_size_bytes(e.bytes);
-  out->set_saved_unix_ms(e.saved_unix_ms);
-}
-
 // The file an export request asks for, written into `dir`.
 struct ExportedFile {
   std::string name, media_type;
@@ -173,7 +165,7 @@ grpc::Status TerrainAdvisorService::SaveSnapshot(grpc::ServerContext* context,
     return toGrpc(
         absl::Status(saved.status().code(), absl::StrCat("name: ", saved.status().message())));
   }
-  entryToProto(*saved, response);
+  api::snapshotToProto(*saved, response);
   return grpc::Status::OK;
 }
 
@@ -184,7 +176,7 @@ grpc::Status TerrainAdvisorService::ListSnapshots(grpc::ServerContext* context,
   if (!snapshots_) return grpc::Status::OK;
   auto entries = snapshots_->list();
   if (!entries.ok()) return toGrpc(entries.status());
-  for (const auto& e : *entries) entryToProto(e, response->add_snapshots());
+  for (const auto& e : *entries) api::snapshotToProto(e, response->add_snapshots());
   return grpc::Status::OK;
 }
 

@@ -5,41 +5,6 @@
 #include "regolith/server/TerrainAdvisorService.h"
 
 namespace regolith::server {
-namespace {
-
-void modelToProto(const std::string& name, const classifier::BundleInfo& info,
-                  std::uint64_t generation, v1::ModelInfo* m) {
-  m->set_name(name);
-  m->set_generation(generation);
-  m->set_model_id(info.model_id);
-  m->set_architecture(info.spec.architecture);
-  m->set_uq_method(info.spec.uq_method);
-  for (const auto& c : info.class_names) m->add_class_names(c);
-  for (const auto& c : info.input_channels) m->add_input_channels(c);
-  m->set_sample_rate_hz(info.sample_rate_hz);
-  m->set_window_samples(static_cast<std::uint32_t>(info.windows.window_samples));
-  m->set_step_samples(static_cast<std::uint32_t>(info.windows.step_samples));
-  m->set_subsample_stride(static_cast<std::uint32_t>(info.windows.stride));
-  m->set_mc_samples(static_cast<std::uint32_t>(info.spec.mc_samples));
-  if (auto inputs = ModelInputs::fromBundle(info); inputs.ok())
-    m->set_wheel_count(static_cast<std::uint32_t>(inputs->layout.wheels()));
-  for (const auto& c : info.idle.speed_channels) m->add_idle_speed_channels(c);
-  if (!info.idle.speed_channels.empty()) {
-    m->set_idle_threshold(info.idle.threshold);
-    m->set_idle_min_seconds(info.idle.min_seconds);
-  }
-  for (const auto& [k, v] : info.provenance.figures()) (*m->mutable_metrics())[k] = v;
-  m->set_created_by(info.provenance.created_by);
-  m->set_created_utc(info.provenance.created_utc);
-  m->set_dataset(info.provenance.dataset);
-  if (info.novelty) {
-    m->set_has_novelty_threshold(true);
-    m->set_novelty_uses_density(info.novelty->density.has_value());
-    m->set_novelty_threshold_nats(info.novelty->entropyThresholdNats().value_or(0));
-  }
-}
-
-}  // namespace
 
 grpc::Status TerrainAdvisorService::GetServerInfo(grpc::ServerContext* context,
                                                   const v1::GetServerInfoRequest*,
@@ -47,7 +12,8 @@ grpc::Status TerrainAdvisorService::GetServerInfo(grpc::ServerContext* context,
   if (auto who = admit(*context, Rpc::kGetServerInfo); !who.ok()) return toGrpc(who.status());
   response->set_version(REGOLITH_VERSION);
   const auto model = models_->active();
-  modelToProto(model->name, model->bundle->info(), model->generation, response->mutable_model());
+  api::modelToProto(model->name, model->bundle->info(), model->generation,
+                    response->mutable_model());
   const auto snapshot = map_->snapshot();
   auto* map = response->mutable_map();
   map->set_frame_name(snapshot->frame().name());
@@ -73,7 +39,7 @@ grpc::Status TerrainAdvisorService::ListModels(grpc::ServerContext* context,
   if (!entries.ok()) return toGrpc(entries.status());
   const auto active = models_->active();
   for (const auto& e : *entries) {
-    modelToProto(e.name, e.info, e.active ? active->generation : 0, response->add_models());
+    api::modelToProto(e.name, e.info, e.active ? active->generation : 0, response->add_models());
   }
   response->set_active(active->name);
   return grpc::Status::OK;
@@ -97,7 +63,7 @@ grpc::Status TerrainAdvisorService::LoadModel(grpc::ServerContext* context,
        {"model_id", model.bundle->info().model_id},
        {"previous", before->name},
        {"generation", model.generation}});
-  modelToProto(model.name, model.bundle->info(), model.generation, response);
+  api::modelToProto(model.name, model.bundle->info(), model.generation, response);
   return grpc::Status::OK;
 }
 

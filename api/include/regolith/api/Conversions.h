@@ -10,8 +10,10 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "regolith/classifier/ModelBundle.h"
 #include "regolith/mapping/Export.h"
 #include "regolith/mapping/GeoFrame.h"
+#include "regolith/mapping/SnapshotLibrary.h"
 #include "regolith/mapping/TerrainMap.h"
 #include "regolith/planner/RoutePlanner.h"
 #include "regolith/v1/terrain_advisor.pb.h"
@@ -66,5 +68,12 @@ absl::StatusOr<mapping::CellRange> tileRange(const mapping::GridGeometry& grid, 
 // One layer over `range`, north-up (row 0 the northern-most), named as exports name it.
 void layerToProto(const mapping::MapSnapshot& snapshot, const mapping::LayerRequest& request,
                   const mapping::CellRange& range, v1::LayerData* out);
+
+// A model bundle as the API describes it: `name` in the model library, the registry's
+// `generation`, the data contract, idle and novelty rules, and the provenance.
+void modelToProto(const std::string& name, const classifier::BundleInfo& info,
+                  std::uint64_t generation, v1::ModelInfo* out);
+// A named snapshot of the library.
+void snapshotToProto(const mapping::SnapshotEntry& entry, v1::SnapshotInfo* out);
 
 }  // namespace regolith::api
