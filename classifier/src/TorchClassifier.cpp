@@ -161,73 +161,13 @@ struct TerrainNetImpl : torch::nn::Module {
         average_pool(spec.head == "gap") {
     const bool dc = spec.uq_method == "dropconnect";
     const double conv_dc = dc && arch != "lstm" ? p : 0.0;
-    const auto conv = [&](const std::string& name, int in, int out, int k, double drop) {
-      auto c = register_module(name, StochasticConv1d(in, out, k, drop));
-      return c;
-    };
-    const auto bn = [&](const std::string& name, int width) {
-      return register_module(name, torch::nn::BatchNorm1d(width));
-    };
+    // Registration order is the weights' order in weights.pt: keep it.
     int width = channels;
-    if (arch == "cnn" || arch == "cnn-lstm") {
-      for (std::size_t b = 0; b < spec.filters.size(); ++b) {
-        convs.push_back(
-            conv(absl::StrCat("conv", b), width, spec.filters[b], spec.kernels[b], conv_dc));
-        norms.push_back(bn(absl::StrCat("bn", b), spec.filters[b]));
-        width = spec.filters[b];
-      }
-    }
-    if (arch == "lstm" || arch == "cnn-lstm") {
-      for (std::size_t l = 0; l < spec.lstm_units.size(); ++l) {
-        lstms.push_back(register_module(
-            absl::StrCat("lstm", l),
-            torch::nn::LSTM(torch::nn::LSTMOptions(width, spec.lstm_units[l]).batch_first(true))));
-        width = spec.lstm_units[l];
-      }
-    }
-    if (arch == "fcn") {
-      const int widths[] = {128, 256, 128}, kernels[] = {8, 5, 3};
-      for (int b = 0; b < 3; ++b) {
-        convs.push_back(conv(absl::StrCat("conv", b), width, widths[b], kernels[b], conv_dc));
-        norms.push_back(bn(absl::StrCat("bn", b), widths[b]));
-        width = widths[b];
-      }
-    }
-    if (arch == "resnet") {
-      const int kernels[] = {8, 5, 3};
-      int block = 0;
-      for (int out : {64, 128, 128}) {
-        for (int j = 0; j < 3; ++j) {
-          const auto name = absl::StrCat("block", block, "_conv", j);
-          convs.push_back(conv(name, j == 0 ? width : out, out, kernels[j], conv_dc));
-          norms.push_back(bn(absl::StrCat("block", block, "_bn", j), out));
-        }
-        // Shortcut: 1x1 conv + BN when widths differ, BN alone when they match; never dropped.
-        shortcuts.push_back(out != width
-                                ? conv(absl::StrCat("block", block, "_shortcut"), width, out, 1, 0)
-                                : StochasticConv1d(nullptr));
-        shortcut_norms.push_back(bn(absl::StrCat("block", block, "_shortcut_bn"), out));
-        width = out;
-        ++block;
-      }
-    }
-    if (arch == "encoder") {
-      const int widths[] = {128, 256, 512}, kernels[] = {5, 11, 21};
-      for (int b = 0; b < 3; ++b) {
-        convs.push_back(conv(absl::StrCat("conv", b), width, widths[b], kernels[b], conv_dc));
-        instance_norms.push_back(register_module(
-            absl::StrCat("in", b),
-            torch::nn::InstanceNorm1d(torch::nn::InstanceNorm1dOptions(widths[b]).affine(true))));
-        prelus.push_back(
-            register_module(absl::StrCat("prelu", b),
-                            torch::nn::PReLU(torch::nn::PReLUOptions().num_parameters(widths[b]))));
-        width = widths[b];
-      }
-      attention_dense = conv("attention_dense", 256, 256, 1, conv_dc);
-      instance_norms.push_back(register_module(
-          "in_attention",
-          torch::nn::InstanceNorm1d(torch::nn::InstanceNorm1dOptions(256).affine(true))));
-    }
+    if (arch == "cnn" || arch == "cnn-lstm") width = addConvStack(spec, width, conv_dc);
+    if (arch == "lstm" || arch == "cnn-lstm") width = addLstms(spec, width);
+    if (arch == "fcn") width = addFcn(width, conv_dc);
+    if (arch == "resnet") width = addResnet(width, conv_dc);
+    if (arch == "encoder") width = addEncoder(width, conv_dc);
     int features = width;
     if (arch == "cnn" || arch == "encoder") {
       // Flattened trunk: its size depends on the window; measure it with a dry run.
@@ -245,6 +185,86 @@ struct TerrainNetImpl : torch::nn::Module {
                                                        : DenseKind::kStandard;
     head = register_module("head", StochasticLinear(features, classes, kind, p, spec.prior_sigma));
     feature_count = features;
+  }
+
+  StochasticConv1d convLayer(const std::string& name, int in, int out, int k, double drop) {
+    return register_module(name, StochasticConv1d(in, out, k, drop));
+  }
+  torch::nn::BatchNorm1d batchNorm(const std::string& name, int width) {
+    return register_module(name, torch::nn::BatchNorm1d(width));
+  }
+
+  // The paper's CNN trunk: conv + batch norm per block. Returns the output width.
+  int addConvStack(const ModelSpec& spec, int width, double conv_dc) {
+    for (std::size_t b = 0; b < spec.filters.size(); ++b) {
+      convs.push_back(
+          convLayer(absl::StrCat("conv", b), width, spec.filters[b], spec.kernels[b], conv_dc));
+      norms.push_back(batchNorm(absl::StrCat("bn", b), spec.filters[b]));
+      width = spec.filters[b];
+    }
+    return width;
+  }
+
+  int addLstms(const ModelSpec& spec, int width) {
+    for (std::size_t l = 0; l < spec.lstm_units.size(); ++l) {
+      lstms.push_back(register_module(
+          absl::StrCat("lstm", l),
+          torch::nn::LSTM(torch::nn::LSTMOptions(width, spec.lstm_units[l]).batch_first(true))));
+      width = spec.lstm_units[l];
+    }
+    return width;
+  }
+
+  // Wang et al.'s FCN: 128/256/128 filters, kernels 8/5/3.
+  int addFcn(int width, double conv_dc) {
+    const int widths[] = {128, 256, 128}, kernels[] = {8, 5, 3};
+    for (int b = 0; b < 3; ++b) {
+      convs.push_back(convLayer(absl::StrCat("conv", b), width, widths[b], kernels[b], conv_dc));
+      norms.push_back(batchNorm(absl::StrCat("bn", b), widths[b]));
+      width = widths[b];
+    }
+    return width;
+  }
+
+  // Three residual blocks of three convs (64/128/128 filters, kernels 8/5/3).
+  int addResnet(int width, double conv_dc) {
+    const int kernels[] = {8, 5, 3};
+    int block = 0;
+    for (int out : {64, 128, 128}) {
+      for (int j = 0; j < 3; ++j) {
+        const auto name = absl::StrCat("block", block, "_conv", j);
+        convs.push_back(convLayer(name, j == 0 ? width : out, out, kernels[j], conv_dc));
+        norms.push_back(batchNorm(absl::StrCat("block", block, "_bn", j), out));
+      }
+      // Shortcut: 1x1 conv + BN when widths differ, BN alone when they match; never dropped.
+      shortcuts.push_back(
+          out != width ? convLayer(absl::StrCat("block", block, "_shortcut"), width, out, 1, 0)
+                       : StochasticConv1d(nullptr));
+      shortcut_norms.push_back(batchNorm(absl::StrCat("block", block, "_shortcut_bn"), out));
+      width = out;
+      ++block;
+    }
+    return width;
+  }
+
+  // Serrà et al.'s encoder: conv + instance norm + PReLU blocks, then attention.
+  int addEncoder(int width, double conv_dc) {
+    const int widths[] = {128, 256, 512}, kernels[] = {5, 11, 21};
+    for (int b = 0; b < 3; ++b) {
+      convs.push_back(convLayer(absl::StrCat("conv", b), width, widths[b], kernels[b], conv_dc));
+      instance_norms.push_back(register_module(
+          absl::StrCat("in", b),
+          torch::nn::InstanceNorm1d(torch::nn::InstanceNorm1dOptions(widths[b]).affine(true))));
+      prelus.push_back(
+          register_module(absl::StrCat("prelu", b),
+                          torch::nn::PReLU(torch::nn::PReLUOptions().num_parameters(widths[b]))));
+      width = widths[b];
+    }
+    attention_dense = convLayer("attention_dense", 256, 256, 1, conv_dc);
+    instance_norms.push_back(register_module(
+        "in_attention",
+        torch::nn::InstanceNorm1d(torch::nn::InstanceNorm1dOptions(256).affine(true))));
+    return width;
   }
 
   // Dropout layers: regularisation at training in `none` mode, kept at inference in mc-dropout.
@@ -385,6 +405,18 @@ struct TerrainClassifier::Impl {
   bool use_fast = true;
   mutable std::uint64_t fast_rng = 1;
 
+  // Training (TerrainClassifier::train), step by step.
+  struct TrainingSet;
+  TrainingSet trainingSet(const WindowBatch& train, const WindowBatch& validation,
+                          const TrainOptions& options) const;
+  double trainEpoch(TerrainNet& net, torch::optim::Adam& optimizer, const TrainingSet& t,
+                    const TrainOptions& options, Noise& noise, double& windows_seen);
+  void validate(TerrainNet& net, const TrainingSet& t, Noise& noise, EpochReport& er) const;
+  absl::Status trainMember(std::size_t member, const TrainingSet& t, const TrainOptions& options,
+                           const EpochCallback& on_epoch, TrainReport& report,
+                           double& windows_seen);
+  void fitTemperature(const TrainingSet& t, const TrainOptions& options, TrainReport& report);
+
   // Re-exports the weights after they change (creation, loading, training).
   absl::Status refreshFast() {
     fast.reset();
@@ -508,6 +540,196 @@ bool TerrainClassifier::usesFastInference() const {
   return impl_->use_fast && impl_->fast.has_value();
 }
 
+namespace {
+
+// The learning rate of `epoch` (1-based): constant, or cosine annealing to lr / 100.
+double epochLearningRate(const TrainOptions& o, int epoch) {
+  if (!o.cosine_schedule || o.epochs <= 1) return o.learning_rate;
+  const double lr_min = o.learning_rate / 100;
+  const double progress = static_cast<double>(epoch - 1) / (o.epochs - 1);
+  return lr_min +
+         0.5 * (o.learning_rate - lr_min) * (1 + std::cos(3.14159265358979323846 * progress));
+}
+
+// A network's parameters and buffers (BatchNorm statistics), copied out or back in.
+std::vector<Tensor> snapshotState(TerrainNet& net) {
+  std::vector<Tensor> s;
+  for (const auto& p : net->parameters()) s.push_back(p.detach().clone());
+  for (const auto& b : net->buffers()) s.push_back(b.detach().clone());
+  return s;
+}
+
+void restoreState(TerrainNet& net, const std::vector<Tensor>& state) {
+  torch::NoGradGuard no_grad;
+  std::size_t i = 0;
+  for (auto& p : net->parameters()) p.copy_(state[i++]);
+  for (auto& b : net->buffers()) b.copy_(state[i++]);
+}
+
+// Golden-section search for the temperature minimising the NLL of the pass-averaged
+// probabilities, on log T in [log 0.05, log 20] (the NLL is unimodal in T).
+double searchTemperature(const Tensor& logits, const Tensor& labels) {
+  double lo = std::log(0.05), hi = std::log(20.0);
+  const double g = (std::sqrt(5.0) - 1) / 2;
+  double a = hi - g * (hi - lo), b = lo + g * (hi - lo);
+  double fa = temperedNll(logits, labels, std::exp(a)),
+         fb = temperedNll(logits, labels, std::exp(b));
+  for (int it = 0; it < 40; ++it) {
+    if (fa < fb) {
+      hi = b, b = a, fb = fa, a = hi - g * (hi - lo);
+      fa = temperedNll(logits, labels, std::exp(a));
+    } else {
+      lo = a, a = b, fa = fb, b = lo + g * (hi - lo);
+      fb = temperedNll(logits, labels, std::exp(b));
+    }
+  }
+  return std::exp((lo + hi) / 2);
+}
+
+}  // namespace
+
+// The tensors one training run reads: inputs, labels, class weights, and what it is judged on
+// (the validation windows, or the training windows when none are held out).
+struct TerrainClassifier::Impl::TrainingSet {
+  Tensor x, y, weights, xv, yv;
+  bool has_validation = false;
+  double kl_scale = 0;  // Flipout's KL term per training window
+  int count = 0;
+};
+
+TerrainClassifier::Impl::TrainingSet TerrainClassifier::Impl::trainingSet(
+    const WindowBatch& train, const WindowBatch& validation, const TrainOptions& options) const {
+  TrainingSet t;
+  t.x = asTensor(train.data.data(), train.count, channels, window);
+  t.y = torch::tensor(train.labels, torch::kInt64);
+  if (options.class_weighting) {
+    const auto counts = torch::bincount(t.y, {}, classes).to(torch::kFloat32).clamp_min(1.0);
+    t.weights = counts.sum() / (counts * classes);
+  }
+  t.has_validation = validation.count > 0;
+  t.xv =
+      t.has_validation ? asTensor(validation.data.data(), validation.count, channels, window) : t.x;
+  t.yv = t.has_validation ? torch::tensor(validation.labels, torch::kInt64) : t.y;
+  t.kl_scale = 1.0 / static_cast<double>(train.count);
+  t.count = train.count;
+  return t;
+}
+
+// One epoch of mini-batches; the mean batch loss. `windows_seen` counts the windows trained on.
+double TerrainClassifier::Impl::trainEpoch(TerrainNet& net, torch::optim::Adam& optimizer,
+                                           const TrainingSet& t, const TrainOptions& options,
+                                           Noise& noise, double& windows_seen) {
+  net->train();
+  noise.training = true;
+  const auto order = torch::randperm(t.count, generator, torch::kInt64);
+  double loss_sum = 0;
+  int batches = 0;
+  for (int64_t b = 0; b < t.count; b += options.batch_size) {
+    const auto idx = order.slice(0, b, std::min<int64_t>(b + options.batch_size, t.count));
+    if (idx.size(0) < 2) continue;  // BatchNorm needs more than one sample
+    optimizer.zero_grad();
+    const auto logits = net->forward(t.x.index_select(0, idx), noise);
+    auto loss = F::cross_entropy(logits, t.y.index_select(0, idx),
+                                 F::CrossEntropyFuncOptions().weight(t.weights));
+    if (spec.uq_method == "flipout") loss = loss + net->kl() * t.kl_scale;
+    loss.backward();
+    if (options.gradient_clip > 0) {
+      torch::nn::utils::clip_grad_norm_(net->parameters(), options.gradient_clip);
+    }
+    optimizer.step();
+    loss_sum += loss.item<double>();
+    windows_seen += static_cast<double>(idx.size(0));
+    ++batches;
+  }
+  return batches ? loss_sum / batches : 0;
+}
+
+// Validation loss and accuracy of the network as it stands.
+void TerrainClassifier::Impl::validate(TerrainNet& net, const TrainingSet& t, Noise& noise,
+                                       EpochReport& er) const {
+  if (!t.has_validation) {  // nothing held out: the epochs are judged by their training loss
+    er.validation_loss = er.train_loss;
+    er.validation_accuracy = std::nan("");
+    return;
+  }
+  torch::NoGradGuard no_grad;
+  net->eval();
+  noise.training = false;
+  const auto logits = net->forward(t.xv, noise);
+  er.validation_loss = F::cross_entropy(logits, t.yv).item<double>();
+  er.validation_accuracy = logits.argmax(1).eq(t.yv).to(torch::kFloat32).mean().item<double>();
+}
+
+// One network (an ensemble member): Adam with early stopping on the validation loss; the best
+// epoch's weights restored.
+absl::Status TerrainClassifier::Impl::trainMember(std::size_t member, const TrainingSet& t,
+                                                  const TrainOptions& options,
+                                                  const EpochCallback& on_epoch,
+                                                  TrainReport& report, double& windows_seen) {
+  auto& net = members->nets[member];
+  generator.set_current_seed(options.seed + member * 7919);
+  Noise noise;
+  noise.generator = &generator;
+  torch::optim::Adam optimizer(net->parameters(), torch::optim::AdamOptions(options.learning_rate));
+  double best_loss = INFINITY;
+  int since_best = 0;
+  std::vector<Tensor> best_state;
+  for (int epoch = 1; epoch <= options.epochs; ++epoch) {
+    const double lr = epochLearningRate(options, epoch);
+    if (lr != options.learning_rate) {
+      for (auto& group : optimizer.param_groups()) {
+        static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
+      }
+    }
+    EpochReport er;
+    er.member = static_cast<int>(member);
+    er.epoch = epoch;
+    er.train_loss = trainEpoch(net, optimizer, t, options, noise, windows_seen);
+    er.learning_rate = lr;
+    validate(net, t, noise, er);
+    report.epochs.push_back(er);
+    if (on_epoch) on_epoch(er, options.epochs);
+    if (!std::isfinite(er.train_loss)) {
+      return absl::FailedPreconditionError(absl::StrCat("training diverged (loss ", er.train_loss,
+                                                        " at epoch ", epoch,
+                                                        "); lower --lr or raise --gradient-clip"));
+    }
+    if (er.validation_loss < best_loss) {
+      best_loss = er.validation_loss;
+      report.best_epoch = epoch;
+      best_state = snapshotState(net);
+      since_best = 0;
+    } else if (++since_best >= options.patience) {
+      break;
+    }
+  }
+  restoreState(net, best_state);
+  net->eval();
+  return absl::OkStatus();
+}
+
+// Temperature scaling (Guo et al. 2017) on the validation windows: one scalar T for the logits
+// of every pass, kept only if it lowers the validation NLL.
+void TerrainClassifier::Impl::fitTemperature(const TrainingSet& t, const TrainOptions& options,
+                                             TrainReport& report) {
+  spec.temperature = 1.0f;
+  report.temperature = 1.0;
+  if (!options.fit_temperature || !t.has_validation) return;
+  torch::NoGradGuard no_grad;
+  generator.set_current_seed(options.seed ^ 0x5eedULL);
+  const auto logits = passLogits(t.xv, passesPerPrediction(spec), isStochastic(spec)).contiguous();
+  report.validation_nll_before_temperature = temperedNll(logits, t.yv, 1.0);
+  const double temperature = searchTemperature(logits, t.yv);
+  const double fitted = temperedNll(logits, t.yv, temperature);
+  // Keep T = 1 unless scaling helps (it cannot hurt the validation NLL by construction).
+  if (fitted < report.validation_nll_before_temperature) {
+    report.temperature = temperature;
+    spec.temperature = static_cast<float>(temperature);
+  }
+  report.validation_nll_after_temperature =
+      std::min(fitted, report.validation_nll_before_temperature);
+}
+
 absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
                                                      const WindowBatch& validation,
                                                      const TrainOptions& options,
@@ -526,149 +748,17 @@ absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
   if (options.threads > 0) torch::set_num_threads(options.threads);
   const auto start = std::chrono::steady_clock::now();
   try {
-    const auto x = asTensor(train.data.data(), train.count, d.channels, d.window);
-    const auto y = torch::tensor(train.labels, torch::kInt64);
-    torch::Tensor weights;
-    if (options.class_weighting) {
-      const auto counts = torch::bincount(y, {}, d.classes).to(torch::kFloat32).clamp_min(1.0);
-      weights = counts.sum() / (counts * d.classes);
-    }
-    const bool has_val = validation.count > 0;
-    const auto xv =
-        has_val ? asTensor(validation.data.data(), validation.count, d.channels, d.window) : x;
-    const auto yv = has_val ? torch::tensor(validation.labels, torch::kInt64) : y;
-    const double kl_scale = 1.0 / static_cast<double>(train.count);
-
+    const auto t = d.trainingSet(train, validation, options);
     TrainReport report;
     double windows_seen = 0;
     for (std::size_t member = 0; member < d.members->nets.size(); ++member) {
-      auto& net = d.members->nets[member];
-      d.generator.set_current_seed(options.seed + member * 7919);
-      Noise noise;
-      noise.generator = &d.generator;
-      torch::optim::Adam optimizer(net->parameters(),
-                                   torch::optim::AdamOptions(options.learning_rate));
-      double best_loss = INFINITY;
-      int since_best = 0;
-      std::vector<torch::Tensor> best_state;
-      const auto state = [&] {
-        std::vector<torch::Tensor> s;
-        for (const auto& p : net->parameters()) s.push_back(p.detach().clone());
-        for (const auto& b : net->buffers()) s.push_back(b.detach().clone());
+      if (auto s = d.trainMember(member, t, options, on_epoch, report, windows_seen); !s.ok())
         return s;
-      };
-      for (int epoch = 1; epoch <= options.epochs; ++epoch) {
-        double lr = options.learning_rate;
-        if (options.cosine_schedule && options.epochs > 1) {
-          const double lr_min = options.learning_rate / 100;
-          const double progress = static_cast<double>(epoch - 1) / (options.epochs - 1);
-          lr = lr_min + 0.5 * (options.learning_rate - lr_min) *
-                            (1 + std::cos(3.14159265358979323846 * progress));
-          for (auto& group : optimizer.param_groups()) {
-            static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
-          }
-        }
-        net->train();
-        noise.training = true;
-        const auto order = torch::randperm(train.count, d.generator, torch::kInt64);
-        double loss_sum = 0;
-        int batches = 0;
-        for (int64_t b = 0; b < train.count; b += options.batch_size) {
-          const auto idx =
-              order.slice(0, b, std::min<int64_t>(b + options.batch_size, train.count));
-          if (idx.size(0) < 2) continue;  // BatchNorm needs more than one sample
-          optimizer.zero_grad();
-          const auto logits = net->forward(x.index_select(0, idx), noise);
-          auto loss = F::cross_entropy(logits, y.index_select(0, idx),
-                                       F::CrossEntropyFuncOptions().weight(weights));
-          if (d.spec.uq_method == "flipout") loss = loss + net->kl() * kl_scale;
-          loss.backward();
-          if (options.gradient_clip > 0) {
-            torch::nn::utils::clip_grad_norm_(net->parameters(), options.gradient_clip);
-          }
-          optimizer.step();
-          loss_sum += loss.item<double>();
-          windows_seen += static_cast<double>(idx.size(0));
-          ++batches;
-        }
-        EpochReport er;
-        er.member = static_cast<int>(member);
-        er.epoch = epoch;
-        er.train_loss = batches ? loss_sum / batches : 0;
-        er.learning_rate = lr;
-        if (!has_val) {  // nothing held out: the epochs are judged by their training loss
-          er.validation_loss = er.train_loss;
-          er.validation_accuracy = std::nan("");
-        } else {
-          torch::NoGradGuard no_grad;
-          net->eval();
-          noise.training = false;
-          const auto logits = net->forward(xv, noise);
-          er.validation_loss = F::cross_entropy(logits, yv).item<double>();
-          er.validation_accuracy =
-              logits.argmax(1).eq(yv).to(torch::kFloat32).mean().item<double>();
-        }
-        report.epochs.push_back(er);
-        if (on_epoch) on_epoch(er, options.epochs);
-        if (!std::isfinite(er.train_loss)) {
-          return absl::FailedPreconditionError(
-              absl::StrCat("training diverged (loss ", er.train_loss, " at epoch ", epoch,
-                           "); lower --lr or raise --gradient-clip"));
-        }
-        if (er.validation_loss < best_loss) {
-          best_loss = er.validation_loss;
-          report.best_epoch = epoch;
-          best_state = state();
-          since_best = 0;
-        } else if (++since_best >= options.patience) {
-          break;
-        }
-      }
-      // Restore the best epoch's weights and BatchNorm statistics.
-      torch::NoGradGuard no_grad;
-      std::size_t i = 0;
-      for (auto& p : net->parameters()) p.copy_(best_state[i++]);
-      for (auto& b : net->buffers()) b.copy_(best_state[i++]);
-      net->eval();
     }
     report.seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     report.windows_per_second = windows_seen / std::max(report.seconds, 1e-9);
-
-    // Temperature scaling (Guo et al. 2017) on the validation windows: one scalar T for the
-    // logits of every pass, minimising the NLL of the pass-averaged probabilities.
-    d.spec.temperature = 1.0f;
-    report.temperature = 1.0;
-    if (options.fit_temperature && has_val) {
-      torch::NoGradGuard no_grad;
-      d.generator.set_current_seed(options.seed ^ 0x5eedULL);
-      const auto logits =
-          d.passLogits(xv, passesPerPrediction(d.spec), isStochastic(d.spec)).contiguous();
-      report.validation_nll_before_temperature = temperedNll(logits, yv, 1.0);
-      // Golden-section search on log T in [log 0.05, log 20]; the NLL is unimodal in T.
-      double lo = std::log(0.05), hi = std::log(20.0);
-      const double g = (std::sqrt(5.0) - 1) / 2;
-      double a = hi - g * (hi - lo), b = lo + g * (hi - lo);
-      double fa = temperedNll(logits, yv, std::exp(a)), fb = temperedNll(logits, yv, std::exp(b));
-      for (int it = 0; it < 40; ++it) {
-        if (fa < fb) {
-          hi = b, b = a, fb = fa, a = hi - g * (hi - lo);
-          fa = temperedNll(logits, yv, std::exp(a));
-        } else {
-          lo = a, a = b, fa = fb, b = lo + g * (hi - lo);
-          fb = temperedNll(logits, yv, std::exp(b));
-        }
-      }
-      const double t = std::exp((lo + hi) / 2);
-      const double fitted = temperedNll(logits, yv, t);
-      // Keep T = 1 unless scaling helps (it cannot hurt the validation NLL by construction).
-      if (fitted < report.validation_nll_before_temperature) {
-        report.temperature = t;
-        d.spec.temperature = static_cast<float>(t);
-      }
-      report.validation_nll_after_temperature =
-          std::min(fitted, report.validation_nll_before_temperature);
-    }
+    d.fitTemperature(t, options, report);
     if (auto s = d.refreshFast(); !s.ok()) return absl::InternalError(s.message());
     return report;
   } catch (const c10::Error& e) {
@@ -692,8 +782,7 @@ absl::StatusOr<FeatureMatrix> TerrainClassifier::features(const float* windows, 
                               d.channels, d.window);
       const auto f = d.members->nets[0]->trunk(x, noise).contiguous();
       if (out.size() == 0) out.resize(count, f.size(1));
-      out.middleRows(begin, n) =
-          Eigen::Map<const FeatureMatrix>(f.data_ptr<float>(), n, f.size(1));
+      out.middleRows(begin, n) = Eigen::Map<const FeatureMatrix>(f.data_ptr<float>(), n, f.size(1));
     }
     return out;
   } catch (const c10::Error& e) {
