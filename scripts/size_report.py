@@ -19,7 +19,7 @@ MODULES = ["telemetry", "classifier", "tuning", "mapping", "planner", "sim", "ap
 FILE_LIMIT, FUNCTION_LIMIT = 420, 84
 # Over a limit on purpose (README, "Layout"): why, in one line each.
 ALLOWED = {
-    "classifier/src/TorchClassifier.cpp": "the one LibTorch translation unit (about 35 s each)",
+    "classifier/src/TorchClassifier.cpp": "the one LibTorch translation unit (about 35 s each)",  # length only
 }
 
 
