@@ -48,8 +48,8 @@ target_compile_definitions(e2e_test PRIVATE REGOLITH_SERVER_BINARY="$<TARGET_FIL
 add_dependencies(e2e_test regolith-server regolith)
 regolith_test(clients_test
   SOURCES clients/EvalReportTest.cpp clients/StudyReportTest.cpp clients/MapSelectionTest.cpp
-          clients/DurationTest.cpp
-  LIBS regolith_clients)
+          clients/DurationTest.cpp clients/RouteReportTest.cpp
+  LIBS regolith_clients GDAL::GDAL)
 regolith_test(tuning_test
   SOURCES tuning/TuningTest.cpp
   LIBS regolith_tuning absl::strings)

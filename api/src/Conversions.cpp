@@ -272,6 +272,7 @@ void routeToProto(const planner::Route& route, const mapping::GeoFrame& frame,
   r->set_planning_time_s(route.planning_time_s);
   response->set_planner(route.planner);
   response->set_map_version(map_version);
+  response->set_geographic_crs(frame.geographicCrs());
 }
 
 absl::StatusOr<mapping::CellRange> tileRange(const mapping::GridGeometry& grid, std::uint32_t row,

@@ -137,6 +137,7 @@ absl::StatusOr<nlohmann::json> exportEverything(RegolithClient& client, const fs
                                      std::pair{v1::EXPORT_FORMAT_TERRAIN_OCTREE, "terrain.ot"}}) {
     v1::ExportMapRequest req;
     req.set_format(format);
+    req.set_with_sidecars(true);
     auto bytes = client.exportMap(req, (out / name).string());
     if (!bytes.ok()) {
       return absl::Status(bytes.status().code(),

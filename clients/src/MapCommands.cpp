@@ -283,6 +283,7 @@ int MapCommands::runMapExport(RegolithClient& client) {
                     "map export");
     }
     req.set_format(f->second);
+    req.set_with_sidecars(true);  // the legend and the category names travel with the file
     const auto codec = regolith::mapping::parseTiffCompression(compression_);
     if (!codec.ok()) {
       return report(

@@ -6,6 +6,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "regolith/classifier/Training.h"
+#include "regolith/clients/RouteReport.h"
 #include "regolith/telemetry/LabelledCsv.h"
 
 namespace regolith::clients {
@@ -53,6 +54,7 @@ absl::StatusOr<SimulateResult> simulate(const SimulateOptions& o, std::ostream& 
   result.tracks = (out / "tracks.geojson").string();
   std::ofstream(result.tracks) << nlohmann::json{{"type", "FeatureCollection"},
                                                  {"name", "regolith simulated tracks"},
+                                                 {"crs", geoJsonCrs(site->frame().geographicCrs())},
                                                  {"body_crs", o.site.body_crs},
                                                  {"features", features}}
                                       .dump()

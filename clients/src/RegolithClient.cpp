@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <fstream>
+#include <map>
 #include <thread>
 
 #include "absl/strings/str_cat.h"
@@ -285,31 +286,59 @@ absl::StatusOr<std::uint64_t> RegolithClient::exportMap(
   if (!setup_error_.ok()) return setup_error_;
   ctx.set_deadline(deadlineIn(timeout_s));
   auto reader = stub_->ExportMap(&ctx, request);
-  const std::string tmp = path + ".part";
-  std::ofstream out(tmp, std::ios::binary);
-  if (!out) return absl::PermissionDeniedError(absl::StrCat(path, ": cannot write"));
-  v1::FileChunk chunk;
-  std::uint64_t received = 0, total = 0;
-  while (reader->Read(&chunk)) {
-    if (chunk.offset_bytes() == 0) total = chunk.total_size_bytes();
-    if (chunk.offset_bytes() != received) {
-      ctx.TryCancel();
-      return absl::DataLossError(
-          absl::StrCat("export chunk at offset ", chunk.offset_bytes(), ", expected ", received));
+  // The export, then any sidecars (each `path` + its suffix), each written as <file>.part and
+  // renamed once the stream ended well.
+  struct Incoming {
+    std::string path;
+    std::ofstream out;
+    std::uint64_t received = 0, total = 0;
+  };
+  std::map<std::string, Incoming> files;  // by sidecar suffix; "" is the export itself
+  const auto discard = [&] {
+    for (auto& [suffix, f] : files) {
+      f.out.close();
+      std::remove((f.path + ".part").c_str());
     }
-    out.write(chunk.data().data(), static_cast<std::streamsize>(chunk.data().size()));
-    received += chunk.data().size();
-    if (on_progress) on_progress(received, total);
+  };
+  v1::FileChunk chunk;
+  while (reader->Read(&chunk)) {
+    auto [it, fresh] = files.try_emplace(chunk.sidecar_suffix());
+    Incoming& f = it->second;
+    if (fresh) {
+      f.path = path + chunk.sidecar_suffix();
+      f.out.open(f.path + ".part", std::ios::binary);
+      if (!f.out) {
+        ctx.TryCancel();
+        discard();
+        return absl::PermissionDeniedError(absl::StrCat(f.path, ": cannot write"));
+      }
+    }
+    if (chunk.offset_bytes() == 0) f.total = chunk.total_size_bytes();
+    if (chunk.offset_bytes() != f.received) {
+      ctx.TryCancel();
+      discard();
+      return absl::DataLossError(absl::StrCat("export chunk of ", f.path, " at offset ",
+                                              chunk.offset_bytes(), ", expected ", f.received));
+    }
+    f.out.write(chunk.data().data(), static_cast<std::streamsize>(chunk.data().size()));
+    f.received += chunk.data().size();
+    if (on_progress && chunk.sidecar_suffix().empty()) on_progress(f.received, f.total);
   }
-  out.close();
   if (auto s = fromGrpc(reader->Finish()); !s.ok()) {
-    std::remove(tmp.c_str());
+    discard();
     return s;
   }
-  if (received != total)
-    return absl::DataLossError(absl::StrCat("export ended at ", received, " of ", total, " bytes"));
-  std::rename(tmp.c_str(), path.c_str());
-  return received;
+  for (auto& [suffix, f] : files) {
+    f.out.close();
+    if (f.received != f.total) {
+      discard();
+      return absl::DataLossError(
+          absl::StrCat(f.path, ": export ended at ", f.received, " of ", f.total, " bytes"));
+    }
+  }
+  for (auto& [suffix, f] : files) std::rename((f.path + ".part").c_str(), f.path.c_str());
+  const auto main = files.find("");
+  return main == files.end() ? 0 : main->second.received;
 }
 
 absl::StatusOr<v1::PlanPathResponse> RegolithClient::plan(const v1::PlanPathRequest& request,

@@ -27,15 +27,24 @@ nlohmann::json routeJson(const v1::PlanPathResponse& r) {
           {"waypoints_geographic", geographic}};
 }
 
+nlohmann::json geoJsonCrs(const std::string& crs) {
+  return {{"type", "name"}, {"properties", {{"name", crs}}}};
+}
+
 nlohmann::json routeGeoJson(const v1::PlanPathResponse& r) {
   nlohmann::json line = nlohmann::json::array();
   for (const auto& g : r.waypoints_geographic())
     line.push_back({g.longitude_deg(), g.latitude_deg()});
   auto properties = routeJson(r);
   properties.erase("waypoints_geographic");
-  return {{"type", "Feature"},
-          {"geometry", {{"type", "LineString"}, {"coordinates", line}}},
-          {"properties", properties}};
+  nlohmann::json feature = {{"type", "Feature"},
+                            {"geometry", {{"type", "LineString"}, {"coordinates", line}}},
+                            {"properties", properties}};
+  if (r.geographic_crs().empty()) return feature;
+  // The body, declared: without it GIS tools read longitude/latitude as Earth's (WGS 84).
+  return {{"type", "FeatureCollection"},
+          {"crs", geoJsonCrs(r.geographic_crs())},
+          {"features", nlohmann::json::array({feature})}};
 }
 
 std::string routeSummary(const v1::PlanPathResponse& r) {

@@ -16,6 +16,7 @@
 #include "GdalSupport.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 
 namespace regolith::mapping {
@@ -75,6 +76,9 @@ absl::StatusOr<RasterSet> rasterHeader(const MapSnapshot& snapshot, const CellRa
         break;
       case LayerKind::kLastUpdate:
         band.unit = "s";
+        break;
+      case LayerKind::kArgmaxClass:
+        for (const auto& c : snapshot.catalogue().classes()) band.categories.push_back(c.name);
         break;
       default:
         break;
@@ -222,6 +226,13 @@ absl::Status fillDataset(GDALDataset* ds, const RasterSet& header, const BandSou
     out->SetDescription(band.name.c_str());
     out->SetNoDataValue(std::numeric_limits<double>::quiet_NaN());
     if (!band.unit.empty()) out->SetUnitType(band.unit.c_str());
+    if (!band.categories.empty()) {
+      char** names = nullptr;
+      for (const auto& c : band.categories) names = CSLAddString(names, c.c_str());
+      out->SetCategoryNames(names);
+      CSLDestroy(names);
+      out->SetMetadataItem("CLASS_NAMES", absl::StrJoin(band.categories, ",").c_str());
+    }
     north_up.resize(static_cast<std::size_t>(g.rows) * g.columns);
     if (auto s = values(b, north_up); !s.ok()) return s;
     if (out->RasterIO(GF_Write, 0, 0, g.columns, g.rows, north_up.data(), g.columns, g.rows,
@@ -327,6 +338,38 @@ absl::Status writeTiff(const std::string& path, const RasterSet& header, const B
   return close(std::move(ds), path);
 }
 
+// Overview levels as the COG driver's AUTO makes them: halve until a level fits one 256 block.
+std::vector<int> overviewFactors(const GridGeometry& g) {
+  std::vector<int> factors;
+  for (int f = 2; (g.columns + f / 2 - 1) / (f / 2) > 256 || (g.rows + f / 2 - 1) / (f / 2) > 256;
+       f *= 2) {
+    factors.push_back(f);
+  }
+  return factors;
+}
+
+// Overviews resampled by what each band holds: the mean of float layers (NaN, unobserved,
+// left out), the most frequent class of a class band. Nearest would keep an arbitrary one
+// cell in four per level: a 568-cell track became 142, 33 and 8 cells.
+absl::Status buildOverviews(GDALDataset& ds, const RasterSet& header, const std::string& path) {
+  auto factors = overviewFactors(header.geometry);
+  if (GDALBuildOverviews(&ds, "AVERAGE", static_cast<int>(factors.size()), factors.data(), 0,
+                         nullptr, nullptr, nullptr) != CE_None) {
+    return absl::InternalError(absl::StrCat(path, ": overviews: ", CPLGetLastErrorMsg()));
+  }
+  for (std::size_t b = 0; b < header.bands.size(); ++b) {
+    if (header.bands[b].categories.empty()) continue;
+    GDALRasterBand* band = ds.GetRasterBand(static_cast<int>(b) + 1);
+    std::vector<GDALRasterBandH> levels;
+    for (int i = 0; i < band->GetOverviewCount(); ++i) levels.push_back(band->GetOverview(i));
+    if (GDALRegenerateOverviews(band, static_cast<int>(levels.size()), levels.data(), "MODE",
+                                nullptr, nullptr) != CE_None) {
+      return absl::InternalError(absl::StrCat(path, ": class overviews: ", CPLGetLastErrorMsg()));
+    }
+  }
+  return absl::OkStatus();
+}
+
 absl::Status writeCog(const std::string& path, const RasterSet& header, const BandSource& values,
                       const GeoTiffOptions& compression) {
   gdal::registerDrivers();
@@ -340,10 +383,13 @@ absl::Status writeCog(const std::string& path, const RasterSet& header, const Ba
                                        GDT_Float32, nullptr));
   if (!staging) return absl::ResourceExhaustedError(absl::StrCat(path, ": ", CPLGetLastErrorMsg()));
   if (auto s = fillDataset(staging.get(), header, values, path); !s.ok()) return s;
+  const bool overviews = !overviewFactors(g).empty();
+  if (overviews) {
+    if (auto s = buildOverviews(*staging, header, path); !s.ok()) return s;
+  }
   char** options = compressionOptions(compression, /*cog=*/true);
   options = CSLSetNameValue(options, "BLOCKSIZE", "256");
-  options = CSLSetNameValue(options, "OVERVIEWS", "AUTO");
-  options = CSLSetNameValue(options, "RESAMPLING", "NEAREST");  // class indices stay classes
+  options = CSLSetNameValue(options, "OVERVIEWS", overviews ? "FORCE_USE_EXISTING" : "NONE");
   gdal::DatasetPtr out(
       cog->CreateCopy(path.c_str(), staging.get(), FALSE, options, nullptr, nullptr));
   CSLDestroy(options);

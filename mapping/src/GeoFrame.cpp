@@ -13,6 +13,7 @@ namespace regolith::mapping {
 struct GeoFrame::Impl {
   std::string name;
   std::string wkt;
+  std::string geographic_crs;
   PJ_CONTEXT* ctx = nullptr;
   PJ* projected = nullptr;
   PJ* to_map = nullptr;  // geographic (lon, lat in degrees) -> map metres
@@ -51,6 +52,13 @@ absl::StatusOr<GeoFrame> GeoFrame::fromCrs(const std::string& name, const std::s
   PJ* geographic = proj_crs_get_geodetic_crs(impl->ctx, impl->projected);
   if (!geographic) {
     return absl::InvalidArgumentError(absl::StrCat("CRS '", crs, "' has no geodetic CRS"));
+  }
+  const char* auth = proj_get_id_auth_name(geographic, 0);
+  const char* code = proj_get_id_code(geographic, 0);
+  if (auth && code) {
+    impl->geographic_crs = absl::StrCat(auth, ":", code);
+  } else if (const char* g = proj_as_wkt(impl->ctx, geographic, PJ_WKT2_2019, nullptr)) {
+    impl->geographic_crs = g;
   }
   PJ* raw =
       proj_create_crs_to_crs_from_pj(impl->ctx, geographic, impl->projected, nullptr, nullptr);
@@ -137,5 +145,6 @@ absl::StatusOr<Geographic> GeoFrame::toGeographic(const Eigen::Vector2d& xy_m) c
 
 const std::string& GeoFrame::name() const { return impl_->name; }
 const std::string& GeoFrame::wkt() const { return impl_->wkt; }
+const std::string& GeoFrame::geographicCrs() const { return impl_->geographic_crs; }
 
 }  // namespace regolith::mapping

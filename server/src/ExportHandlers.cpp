@@ -95,7 +95,8 @@ absl::StatusOr<ExportedFile> writeExport(
 
 // Streams the file in chunks; the first names it and gives its size and media type.
 grpc::Status streamFile(const std::filesystem::path& path, const ExportedFile& file,
-                        grpc::ServerContext& context, grpc::ServerWriter<v1::FileChunk>& writer) {
+                        grpc::ServerContext& context, grpc::ServerWriter<v1::FileChunk>& writer,
+                        const std::string& sidecar_suffix = "") {
   std::ifstream in(path, std::ios::binary);
   const auto size = std::filesystem::file_size(path);
   std::string buffer(kFileChunkBytes, '\0');
@@ -112,6 +113,7 @@ grpc::Status streamFile(const std::filesystem::path& path, const ExportedFile& f
     }
     chunk.set_offset_bytes(offset);
     chunk.set_data(buffer.data(), n);
+    if (!sidecar_suffix.empty()) chunk.set_sidecar_suffix(sidecar_suffix);
     if (!writer.Write(chunk)) return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
     offset += n;
   } while (offset < size);
@@ -146,6 +148,15 @@ grpc::Status TerrainAdvisorService::ExportMap(grpc::ServerContext* context,
   const auto path = dir / file->name;
   const auto size = fs::file_size(path);
   if (auto streamed = streamFile(path, *file, *context, *writer); !streamed.ok()) return streamed;
+  for (const char* suffix : {".legend.json", ".aux.xml"}) {
+    const fs::path sidecar = dir / (file->name + suffix);
+    if (!request->with_sidecars() || !fs::exists(sidecar)) continue;
+    const ExportedFile side{file->name + suffix, std::string(suffix) == ".aux.xml"
+                                                     ? "application/xml"
+                                                     : "application/json"};
+    if (auto streamed = streamFile(sidecar, side, *context, *writer, suffix); !streamed.ok())
+      return streamed;
+  }
   metrics_.exported();
   log(LogLevel::kInfo, "map_exported",
       {{"file", file->name}, {"bytes", size}, {"map_version", snapshot->version()}});

@@ -7,6 +7,8 @@
 #include <filesystem>
 #include <fstream>
 #include <thread>
+#include <nlohmann/json.hpp>
+#include <sstream>
 
 #include "E2eSupport.h"
 #include "regolith/classifier/ModelBundle.h"
@@ -453,6 +455,33 @@ TEST_F(EndToEnd, ARiskWeightSweepPlansEveryRouteOnOneMapVersion) {
   auto bad = client_->planRoutes(sweep);
   EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(bad.status().message().find("risk_weights[0]"), std::string::npos) << bad.status();
+}
+
+TEST_F(EndToEnd, ExportsBringTheirLegendAndCategoryNamesWhenAsked) {
+  const auto png = (*dir_ / "sidecars.png").string();
+  v1::ExportMapRequest req;
+  req.set_format(v1::EXPORT_FORMAT_PNG);
+  req.set_with_sidecars(true);
+  auto bytes = client_->exportMap(req, png);
+  ASSERT_TRUE(bytes.ok()) << bytes.status();
+  EXPECT_EQ(*bytes, fs::file_size(png));  // the export's own size, not the sidecar's
+  ASSERT_TRUE(fs::exists(png + ".legend.json"));
+  const auto legend = nlohmann::json::parse(std::ifstream(png + ".legend.json"));
+  EXPECT_EQ(legend["kind"], "class");
+  EXPECT_EQ(legend["classes"][1]["name"], "sand");
+
+  const auto tif = (*dir_ / "sidecars.tif").string();
+  req.set_format(v1::EXPORT_FORMAT_GEOTIFF);
+  ASSERT_TRUE(client_->exportMap(req, tif).ok());
+  std::stringstream aux;
+  aux << std::ifstream(tif + ".aux.xml").rdbuf();
+  EXPECT_NE(aux.str().find("<Category>sand</Category>"), std::string::npos) << aux.str();
+
+  req.set_with_sidecars(false);  // the default: one file, as before
+  const auto plain = (*dir_ / "plain.png").string();
+  req.set_format(v1::EXPORT_FORMAT_PNG);
+  ASSERT_TRUE(client_->exportMap(req, plain).ok());
+  EXPECT_FALSE(fs::exists(plain + ".legend.json"));
 }
 
 TEST_F(EndToEnd, HealthAndReflectionAreOn) {

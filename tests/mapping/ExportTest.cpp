@@ -2,10 +2,12 @@
 #include <gtest/gtest.h>
 #include <octomap/ColorOcTree.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <memory>
 
 #include "MapFixtures.h"
 #include "regolith/mapping/Export.h"
@@ -263,6 +265,67 @@ TEST(Export, CloudOptimisedGeoTiffIsACogWithTheSameBands) {
   const Index i = *s->geometry().indexOf({0.1, 0.1});
   EXPECT_NEAR((*back)->probability(i, 1), s->probability(i, 1), 1e-5);
   std::filesystem::remove(path);
+}
+
+// A track across a map bigger than one COG block: overviews keep the track (the mean of the
+// observed cells under each overview cell), and the class band's overviews hold classes.
+TEST(Export, CogOverviewsAverageFloatBandsAndTakeTheModeOfClasses) {
+  GridGeometry g;
+  g.origin_m = {-150, -150};
+  g.resolution_m = 0.5;
+  g.rows = g.columns = 600;
+  TerrainMap map(g, marsFrame(), ClassCatalogue::rockAndSand());
+  for (int k = 0; k < 20; ++k) {  // a long diagonal track, half rock, half sand
+    TerrainObservation obs;
+    obs.track_m = {{-140.0 + 14 * k, -140.0 + 14 * k, 0}, {-126.0 + 14 * k, -126.0 + 14 * k, 0}};
+    obs.probabilities = k < 10 ? std::vector<float>{0.9f, 0.1f} : std::vector<float>{0.2f, 0.8f};
+    obs.predictive_entropy = 0.3f;
+    ASSERT_TRUE(map.fuse(obs).ok());
+  }
+  const auto s = map.snapshot();
+  auto raster = rasterFromSnapshot(*s, s->geometry().extent(), {});
+  ASSERT_TRUE(raster.ok());
+  const auto path = (std::filesystem::temp_directory_path() / "regolith_cog_ovr_test.tif").string();
+  ASSERT_TRUE(writeCloudOptimisedGeoTiff(path, *raster).ok());
+  GDALAllRegister();
+  GDALDatasetUniquePtr ds(GDALDataset::Open(path.c_str(), GDAL_OF_RASTER));
+  ASSERT_NE(ds, nullptr);
+  const auto bandNamed = [&](const std::string& name) -> GDALRasterBand* {
+    for (int b = 1; b <= ds->GetRasterCount(); ++b) {
+      if (ds->GetRasterBand(b)->GetDescription() == name) return ds->GetRasterBand(b);
+    }
+    return nullptr;
+  };
+  GDALRasterBand* cost = bandNamed("cost");
+  GDALRasterBand* cls = bandNamed("argmax_class");
+  ASSERT_TRUE(cost && cls);
+  ASSERT_EQ(cost->GetOverviewCount(), 2);  // 600 -> 300 -> 150 cells: the last fits a block
+  EXPECT_STREQ(cls->GetMetadataItem("CLASS_NAMES"), "rock,sand");
+  const auto read = [](GDALRasterBand* b) {
+    std::vector<float> v(static_cast<std::size_t>(b->GetXSize()) * b->GetYSize());
+    EXPECT_EQ(b->RasterIO(GF_Read, 0, 0, b->GetXSize(), b->GetYSize(), v.data(), b->GetXSize(),
+                          b->GetYSize(), GDT_Float32, 0, 0),
+              CE_None);
+    return v;
+  };
+  const auto observed = [](const std::vector<float>& v) {
+    return std::count_if(v.begin(), v.end(), [](float x) { return std::isfinite(x); });
+  };
+  const auto full = observed(read(cost)), half = observed(read(cost->GetOverview(0)));
+  ASSERT_GT(full, 1000);
+  // Nearest keeps one cell in four (a quarter of the track); the mean keeps every overview cell
+  // that holds any observed cell: at least a third of the track's cells at half resolution.
+  EXPECT_GT(half, full / 3) << full << " cells at full resolution, " << half << " at half";
+  for (int level = 0; level < cls->GetOverviewCount(); ++level) {
+    for (float v : read(cls->GetOverview(level))) {
+      if (std::isfinite(v)) {
+        EXPECT_TRUE(v == 0.f || v == 1.f) << "class " << v << " at level " << level;
+      }
+    }
+  }
+  ds.reset();
+  std::filesystem::remove(path);
+  std::filesystem::remove(path + ".aux.xml");
 }
 
 TEST(Export, PreviewPngsCarryALegend) {

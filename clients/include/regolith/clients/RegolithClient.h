@@ -88,7 +88,9 @@ class RegolithClient {
                                             double timeout_s = 30);
   static constexpr std::uint64_t kMapPageValues = 1u << 20;  // 4 MiB of floats
   static constexpr int kMaxReceiveBytes = 256 << 20;
-  // Writes the exported file to `path`; returns its size in bytes. `on_progress(received, total)`.
+  // Writes the exported file to `path`, and each sidecar the request asked for beside it
+  // (`path` + its suffix: a PNG's .legend.json, a GeoTIFF's .aux.xml); returns the export's
+  // size in bytes. `on_progress(received, total)` follows the export itself.
   absl::StatusOr<std::uint64_t> exportMap(
       const v1::ExportMapRequest& request, const std::string& path,
       const std::function<void(std::uint64_t, std::uint64_t)>& on_progress = {},

@@ -13,7 +13,11 @@ namespace regolith::clients {
 // exact, planning_time_s, waypoints ([x_m, y_m]), waypoints_geographic ([lat, lon]).
 nlohmann::json routeJson(const v1::PlanPathResponse& route);
 // A GeoJSON Feature: the route as a LineString of (longitude, latitude), the report as properties.
+// The route as GeoJSON in longitude/latitude on the map's body, the body's CRS declared in a
+// `crs` member (a FeatureCollection then; GDAL/QGIS honour it, RFC 7946 readers assume WGS 84).
 nlohmann::json routeGeoJson(const v1::PlanPathResponse& route);
+// GeoJSON's (2008) named-CRS member for a PROJ identifier ("IAU_2015:49900") or WKT.
+nlohmann::json geoJsonCrs(const std::string& crs);
 std::string routeSummary(const v1::PlanPathResponse& route);
 
 }  // namespace regolith::clients

@@ -15,6 +15,10 @@ struct NamedBand {
   std::string name;  // band description, e.g. "cost"
   std::string unit;  // e.g. "nats", "m"; empty for unitless
   Layer values;      // [rows, columns], row 0 south
+  // A class band: the name of each class index. Written as the band's GDAL category names
+  // (and CLASS_NAMES metadata, which stays inside the file); its COG overviews take the most
+  // frequent class (mode), float bands the mean.
+  std::vector<std::string> categories = {};
 };
 
 struct RasterSet {

@@ -32,6 +32,9 @@ class GeoFrame {
 
   const std::string& name() const;
   const std::string& wkt() const;  // WKT2:2019 of the projected CRS
+  // The body's geographic CRS that toGeographic answers in: its code ("IAU_2015:49900") when
+  // PROJ knows one, else its WKT2. What GeoJSON of geographic coordinates should declare.
+  const std::string& geographicCrs() const;
 
  private:
   struct Impl;
