@@ -67,6 +67,7 @@ class MapCommands {
   bool geographic_ = false;
   std::string map_file_;
   std::string geojson_path_;
+  std::string gpkg_path_;
   std::string unknown_policy_ = "prior";
   double cvar_alpha_ = 0;
   std::vector<double> risk_sweep_;

@@ -7,6 +7,7 @@
 #include "absl/strings/str_format.h"
 #include "regolith/classifier/Training.h"
 #include "regolith/clients/RouteReport.h"
+#include "regolith/mapping/VectorExport.h"
 #include "regolith/telemetry/LabelledCsv.h"
 
 namespace regolith::clients {
@@ -24,6 +25,7 @@ absl::StatusOr<SimulateResult> simulate(const SimulateOptions& o, std::ostream& 
   result.ground_truth = (out / "site.tif").string();
   if (auto s = site->writeGroundTruth(result.ground_truth); !s.ok()) return s;
   nlohmann::json features = nlohmann::json::array();
+  std::vector<mapping::GeoLine> tracks;
   for (int t = 0; t < o.traverses; ++t) {
     const auto waypoints = sim::randomWaypoints(*site, o.waypoints_per_traverse, 8.0,
                                                 o.site.seed * 1000 + o.rover.seed * 100 + t);
@@ -35,13 +37,18 @@ absl::StatusOr<SimulateResult> simulate(const SimulateOptions& o, std::ostream& 
     result.samples += static_cast<std::size_t>(rec.sampleCount());
     // The driven track at 1 Hz, in the body's geographic coordinates (longitude, latitude).
     nlohmann::json line = nlohmann::json::array();
+    mapping::GeoLine track;
     const auto xi = *rec.columnIndex("x_m"), yi = *rec.columnIndex("y_m");
     const auto every = static_cast<Eigen::Index>(rover.rate_hz);
     for (Eigen::Index i = 0; i < rec.sampleCount(); i += every) {
       if (auto g = site->frame().toGeographic({rec.values(xi, i), rec.values(yi, i)}); g.ok()) {
         line.push_back({g->longitude_deg, g->latitude_deg});
+        track.points.push_back(*g);
       }
     }
+    track.strings["log"] = fs::path(path).filename().string();
+    track.numbers["seconds"] = static_cast<double>(rec.sampleCount()) / rover.rate_hz;
+    if (track.points.size() >= 2) tracks.push_back(std::move(track));
     features.push_back({{"type", "Feature"},
                         {"geometry", {{"type", "LineString"}, {"coordinates", line}}},
                         {"properties",
@@ -59,6 +66,10 @@ absl::StatusOr<SimulateResult> simulate(const SimulateOptions& o, std::ostream& 
                                                  {"features", features}}
                                       .dump()
                                << "\n";
+  if (auto s = mapping::writeGeoPackageLines((out / "tracks.gpkg").string(), "tracks",
+                                             site->frame().geographicCrs(), tracks);
+      !s.ok())
+    return s;
   // The spec beside the logs makes the folder a dataset: `--data <out>/logs` just works.
   const auto spec =
       classifier::simulatorSpec(".", site->classNames(), o.rover.wheels, o.rover.rate_hz);

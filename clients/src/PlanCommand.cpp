@@ -134,7 +134,9 @@ void MapCommands::addPlan(CLI::App& app) {
       ->capture_default_str();
   plan_->add_option("--map", map_file_,
                     "plan offline on a GeoTIFF map export instead of asking a server");
-  plan_->add_option("--geojson", geojson_path_, "write the route as GeoJSON (longitude, latitude)");
+  plan_->add_option("--geojson", geojson_path_,
+                    "write the route as GeoJSON (longitude, latitude, the body's CRS declared)");
+  plan_->add_option("--gpkg", gpkg_path_, "write the route as a GeoPackage layer 'route'");
   plan_
       ->add_option("--risk-weights", risk_sweep_,
                    "compare routes for several lambdas, e.g. 0,1,5 (server only; same map version)")
@@ -214,6 +216,9 @@ int MapCommands::runPlan(RegolithClient& client) {
     std::cout << routeSummary(*r) << "\n";
     writeJson(json_path_, routeJson(*r));
     if (!geojson_path_.empty()) writeJson(geojson_path_, routeGeoJson(*r));
+    if (!gpkg_path_.empty()) {
+      if (auto s = writeRouteGeoPackage(gpkg_path_, *r); !s.ok()) return report(s, "plan");
+    }
     return 0;
   }
   return -1;

@@ -1,6 +1,7 @@
 #include "regolith/clients/RouteReport.h"
 
 #include "absl/strings/str_format.h"
+#include "regolith/mapping/VectorExport.h"
 
 namespace regolith::clients {
 
@@ -25,6 +26,27 @@ nlohmann::json routeJson(const v1::PlanPathResponse& r) {
           {"map_version", r.map_version()},
           {"waypoints", waypoints},
           {"waypoints_geographic", geographic}};
+}
+
+absl::Status writeRouteGeoPackage(const std::string& path, const v1::PlanPathResponse& r) {
+  if (r.geographic_crs().empty()) {
+    return absl::FailedPreconditionError(
+        "the server's answer names no geographic CRS for the route (an older server?)");
+  }
+  mapping::GeoLine line;
+  for (const auto& g : r.waypoints_geographic())
+    line.points.push_back({g.latitude_deg(), g.longitude_deg()});
+  const auto& rep = r.report();
+  line.numbers = {{"length_m", rep.length_m()},
+                  {"cost", rep.cost()},
+                  {"grid_optimal_cost", rep.grid_optimal_cost()},
+                  {"ratio_to_grid_optimum", rep.ratio_to_grid_optimum()},
+                  {"max_uncertainty", rep.max_uncertainty()},
+                  {"mean_uncertainty", rep.mean_uncertainty()},
+                  {"unknown_fraction", rep.unknown_fraction()},
+                  {"map_version", static_cast<double>(r.map_version())}};
+  line.strings = {{"planner", r.planner()}};
+  return mapping::writeGeoPackageLines(path, "route", r.geographic_crs(), {line});
 }
 
 nlohmann::json geoJsonCrs(const std::string& crs) {

@@ -1,5 +1,3 @@
-#include "regolith/clients/RouteReport.h"
-
 #include <gdal_priv.h>
 #include <gtest/gtest.h>
 #include <ogrsf_frmts.h>
@@ -7,6 +5,8 @@
 
 #include <filesystem>
 #include <fstream>
+
+#include "regolith/clients/RouteReport.h"
 
 namespace regolith::clients {
 namespace {
@@ -46,6 +46,30 @@ TEST(RouteReport, GeoJsonDeclaresTheBodySoGisPlacesTheRouteOnIt) {
   OGRFeature::DestroyFeature(f);
   ds.reset();
   std::filesystem::remove(path);
+}
+
+TEST(RouteReport, GeoPackageHoldsTheRouteOnItsBodyWithItsFigures) {
+  const auto path = std::filesystem::temp_directory_path() /
+                    ("regolith_route_" + std::to_string(::getpid()) + ".gpkg");
+  auto r = marsRoute();
+  r.mutable_report()->set_length_m(42.5);
+  ASSERT_TRUE(writeRouteGeoPackage(path.string(), r).ok());
+  GDALAllRegister();
+  GDALDatasetUniquePtr ds(GDALDataset::Open(path.c_str(), GDAL_OF_VECTOR));
+  ASSERT_NE(ds, nullptr);
+  OGRLayer* layer = ds->GetLayerByName("route");
+  ASSERT_NE(layer, nullptr);
+  EXPECT_NEAR(layer->GetSpatialRef()->GetSemiMajor(), 3396190, 1);
+  OGRFeature* f = layer->GetNextFeature();
+  ASSERT_NE(f, nullptr);
+  EXPECT_DOUBLE_EQ(f->GetFieldAsDouble("length_m"), 42.5);
+  EXPECT_STREQ(f->GetFieldAsString("planner"), "bit*");
+  EXPECT_NEAR(f->GetGeometryRef()->toLineString()->getX(1), 77.4530, 1e-9);
+  OGRFeature::DestroyFeature(f);
+  ds.reset();
+  std::filesystem::remove(path);
+  r.clear_geographic_crs();
+  EXPECT_EQ(writeRouteGeoPackage(path.string(), r).code(), absl::StatusCode::kFailedPrecondition);
 }
 
 TEST(RouteReport, GeoJsonWithoutAKnownBodyIsAPlainFeature) {

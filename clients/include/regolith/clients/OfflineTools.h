@@ -33,8 +33,9 @@ struct SimulateResult {
   std::size_t samples = 0;
 };
 
-// Writes <out>/site.tif (ground truth), <out>/tracks.geojson (driven tracks, longitude and
-// latitude on the site's body), <out>/logs/<prefix>_NN.csv and <out>/logs/dataset.yaml.
+// Writes <out>/site.tif (ground truth), <out>/tracks.geojson and <out>/tracks.gpkg (driven
+// tracks, longitude and latitude on the site's body, its CRS declared),
+// <out>/logs/<prefix>_NN.csv and <out>/logs/dataset.yaml.
 absl::StatusOr<SimulateResult> simulate(const SimulateOptions& options, std::ostream& progress);
 
 // What a dataset spec yields: recordings, rates, class balance, idle trimmed, windows per part.
