@@ -31,7 +31,8 @@ regolith_test(mapping_test
           mapping/TerrainMapTest.cpp
           mapping/SnapshotLibraryTest.cpp
           mapping/RehearsalExportTest.cpp
-  LIBS regolith_mapping GDAL::GDAL regolith_octomap SQLite::SQLite3)
+  LIBS regolith_mapping GDAL::GDAL regolith_octomap SQLite::SQLite3 nlohmann_json::nlohmann_json
+       absl::strings)
 regolith_test(planner_test
   SOURCES planner/PlannerTest.cpp planner/RouteStagesTest.cpp
   LIBS regolith_planner)

@@ -22,8 +22,9 @@
 namespace regolith::mapping {
 
 std::array<std::uint8_t, 3> classColour(int k) {
-  static constexpr std::array<std::array<std::uint8_t, 3>, 8> palette = {{{128, 128, 128},
-                                                                          {214, 170, 90},
+  // Saturated enough to read at a glance; rock slate, sand amber.
+  static constexpr std::array<std::array<std::uint8_t, 3>, 8> palette = {{{96, 104, 128},
+                                                                          {232, 160, 32},
                                                                           {60, 140, 60},
                                                                           {70, 110, 200},
                                                                           {180, 60, 60},

@@ -21,7 +21,8 @@ namespace regolith::mapping {
 
 namespace {
 
-constexpr int kLegendGap = 4, kLegendHeight = 20;
+constexpr int kLegendGap = 4, kLegendHeight = 20;  // [px]
+constexpr int kMinWidth = 512, kMaxScale = 16;     // upscaling: at least 512 px wide
 
 // The legend in words (the PNG's REGOLITH_LEGEND item) and in `legend` (the .legend.json).
 std::string describeLegend(const MapSnapshot& snapshot, PreviewKind kind, float lo, float hi,
@@ -51,58 +52,98 @@ std::string describeLegend(const MapSnapshot& snapshot, PreviewKind kind, float 
   return text;
 }
 
+// The observed part of `range`, with a margin of a tenth of its size (at least 4 cells) on
+// every side, clipped to `range`; all of `range` when nothing in it is observed.
+CellRange cropToData(const MapSnapshot& snapshot, const CellRange& range) {
+  int r0 = INT32_MAX, r1 = -1, c0 = INT32_MAX, c1 = -1;
+  for (int r = range.row0; r < range.row0 + range.rows; ++r) {
+    for (int c = range.column0; c < range.column0 + range.columns; ++c) {
+      if (!snapshot.observed({r, c})) continue;
+      r0 = std::min(r0, r), r1 = std::max(r1, r), c0 = std::min(c0, c), c1 = std::max(c1, c);
+    }
+  }
+  if (r1 < 0) return range;
+  const int margin = std::max(4, std::max(r1 - r0, c1 - c0) / 10);
+  CellRange out = range;
+  out.row0 = std::max(range.row0, r0 - margin);
+  out.column0 = std::max(range.column0, c0 - margin);
+  out.rows = std::min(range.row0 + range.rows, r1 + margin + 1) - out.row0;
+  out.columns = std::min(range.column0 + range.columns, c1 + margin + 1) - out.column0;
+  const auto& g = snapshot.geometry();
+  out.geometry = g;
+  out.geometry.origin_m = g.origin_m + Position(out.column0, out.row0) * g.resolution_m;
+  out.geometry.rows = out.rows, out.geometry.columns = out.columns;
+  return out;
+}
+
+// A cell's colour: its class, faded towards white with its entropy but never below 40 % of
+// the class colour (uncertain cells read paler, never as blank paper); or the ramp.
+std::array<std::uint8_t, 3> cellColour(const MapSnapshot& snapshot, const Index& i,
+                                       PreviewKind kind, float lo, float hi) {
+  if (kind != PreviewKind::kClass) {
+    const float v = kind == PreviewKind::kCost ? snapshot.expectedCost(i) : snapshot.entropy(i);
+    return ramp((v - lo) / (hi - lo));
+  }
+  const auto colour = classColour(snapshot.argmax(i));
+  const float max_entropy = std::log(static_cast<float>(snapshot.classes()));
+  const float strength =
+      0.4f + 0.6f * std::clamp(1.f - snapshot.entropy(i) / max_entropy, 0.f, 1.f);
+  std::array<std::uint8_t, 3> rgb{};
+  for (int ch = 0; ch < 3; ++ch)
+    rgb[ch] = static_cast<std::uint8_t>(255 - strength * (255 - colour[ch]));
+  return rgb;
+}
+
 }  // namespace
 
 absl::Status writePreviewPng(const std::string& path, const MapSnapshot& snapshot,
                              const Region& region, PreviewKind kind) {
   gdal::registerDrivers();
-  auto range = cellsIn(snapshot.geometry(), region);
-  if (!range.ok()) return range.status();
+  auto asked = cellsIn(snapshot.geometry(), region);
+  if (!asked.ok()) return asked.status();
   GDALDriver* mem = GetGDALDriverManager()->GetDriverByName("MEM");
   GDALDriver* png = GetGDALDriverManager()->GetDriverByName("PNG");
   if (!mem || !png) return absl::InternalError("GDAL lacks the MEM or PNG driver");
+  const CellRange range = cropToData(snapshot, *asked);
   const int K = snapshot.classes();
-  const float max_entropy = std::log(static_cast<float>(K));
   float max_cost = 0;
   for (const auto& c : snapshot.catalogue().classes())
     max_cost = std::max(max_cost, static_cast<float>(c.cost));
-  const float lo = 0, hi = kind == PreviewKind::kEntropy ? max_entropy : std::max(max_cost, 1e-6f);
-  const int width = range->columns, map_rows = range->rows;
+  const float lo = 0, hi = kind == PreviewKind::kEntropy ? std::log(static_cast<float>(K))
+                                                         : std::max(max_cost, 1e-6f);
+  // Upscaled so that the picture is at least kMinWidth pixels wide: a track one or two cells
+  // wide stays visible. Each cell is a square of `scale` pixels.
+  const int scale = std::clamp((kMinWidth + range.columns - 1) / range.columns, 1, kMaxScale);
+  const int width = range.columns * scale, map_rows = range.rows * scale;
   const int height = map_rows + kLegendGap + kLegendHeight;
   std::vector<std::uint8_t> rgba(static_cast<std::size_t>(width) * height * 4, 0);
-  const auto put = [&](int r, int c, std::array<std::uint8_t, 3> rgb, std::uint8_t a = 255) {
+  const auto put = [&](int r, int c, std::array<std::uint8_t, 3> rgb) {
     const std::size_t o = (static_cast<std::size_t>(r) * width + c) * 4;
-    rgba[o] = rgb[0], rgba[o + 1] = rgb[1], rgba[o + 2] = rgb[2], rgba[o + 3] = a;
+    rgba[o] = rgb[0], rgba[o + 1] = rgb[1], rgba[o + 2] = rgb[2], rgba[o + 3] = 255;
   };
-  for (int r = 0; r < map_rows; ++r) {
-    for (int c = 0; c < width; ++c) {
-      const Index i{range->row0 + map_rows - 1 - r, range->column0 + c};  // north-up
+  for (int r = 0; r < range.rows; ++r) {
+    for (int c = 0; c < range.columns; ++c) {
+      const Index i{range.row0 + range.rows - 1 - r, range.column0 + c};  // north-up
       if (!snapshot.observed(i)) continue;                                // transparent
-      if (kind == PreviewKind::kClass) {
-        const auto colour = classColour(snapshot.argmax(i));
-        // Fade towards white with the cell's entropy so uncertain cells read as pale.
-        const float certainty = 1.f - snapshot.entropy(i) / max_entropy;
-        std::array<std::uint8_t, 3> rgb{};
-        for (int ch = 0; ch < 3; ++ch) {
-          rgb[ch] = static_cast<std::uint8_t>(255 - certainty * (255 - colour[ch]));
-        }
-        put(r, c, rgb);
-      } else {
-        const float v = kind == PreviewKind::kCost ? snapshot.expectedCost(i) : snapshot.entropy(i);
-        put(r, c, ramp((v - lo) / (hi - lo)));
+      const auto rgb = cellColour(snapshot, i, kind, lo, hi);
+      for (int dr = 0; dr < scale; ++dr) {
+        for (int dc = 0; dc < scale; ++dc) put(r * scale + dr, c * scale + dc, rgb);
       }
     }
   }
   // Legend strip under the map: one swatch per class, or the colour ramp from lo to hi.
-  nlohmann::json legend = {{"image_rows_map", map_rows},
-                           {"legend_rows", {map_rows + kLegendGap, height}}};
+  const auto& g = range.geometry;
+  nlohmann::json legend = {
+      {"image_rows_map", map_rows},
+      {"legend_rows", {map_rows + kLegendGap, height}},
+      {"pixels_per_cell", scale},
+      {"extent_m", {g.origin_m.x(), g.origin_m.y(), g.max_m().x(), g.max_m().y()}},
+      {"cropped_to_observed", range.rows != asked->rows || range.columns != asked->columns}};
   for (int r = map_rows + kLegendGap; r < height; ++r) {
     for (int c = 0; c < width; ++c) {
-      if (kind == PreviewKind::kClass) {
-        put(r, c, classColour(std::min(K - 1, c * K / std::max(1, width))));
-      } else {
-        put(r, c, ramp(static_cast<float>(c) / std::max(1, width - 1)));
-      }
+      put(r, c,
+          kind == PreviewKind::kClass ? classColour(std::min(K - 1, c * K / std::max(1, width)))
+                                      : ramp(static_cast<float>(c) / std::max(1, width - 1)));
     }
   }
   const std::string text = describeLegend(snapshot, kind, lo, hi, legend);

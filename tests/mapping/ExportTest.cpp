@@ -8,8 +8,10 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <nlohmann/json.hpp>
 
 #include "MapFixtures.h"
+#include "absl/strings/str_cat.h"
 #include "regolith/mapping/Export.h"
 #include "regolith/mapping/TerrainOctree.h"
 
@@ -341,8 +343,9 @@ TEST(Export, PreviewPngsCarryALegend) {
                           .string();
     ASSERT_TRUE(writePreviewPng(path, *s, s->geometry().extent(), kind).ok());
     const auto info = run("gdalinfo " + path);
-    EXPECT_NE(info.find("Size is 40, 64"), std::string::npos) << "40 map rows + 24 legend rows\n"
-                                                              << info;
+    // The track spans the map: nothing to crop; 40 cells upscaled 13 times to 520 px, and
+    // 24 legend rows under them.
+    EXPECT_NE(info.find("Size is 520, 544"), std::string::npos) << info;
     EXPECT_NE(info.find("REGOLITH_LEGEND="), std::string::npos) << info;
     std::ifstream legend(path + ".legend.json");
     std::string text((std::istreambuf_iterator<char>(legend)), std::istreambuf_iterator<char>());
@@ -351,6 +354,36 @@ TEST(Export, PreviewPngsCarryALegend) {
     std::filesystem::remove(path);
     std::filesystem::remove(path + ".legend.json");
   }
+}
+
+TEST(Export, PreviewPngsCropToTheObservedCellsAndUpscaleThem) {
+  GridGeometry g;
+  g.origin_m = {-100, -100};
+  g.resolution_m = 0.5;
+  g.rows = g.columns = 400;
+  TerrainMap map(g, marsFrame(), ClassCatalogue::rockAndSand());
+  TerrainObservation obs;
+  obs.track_m = {{10, 10, 0}, {20, 12, 0}};  // a 10-m track in a 200-m map
+  obs.probabilities = {0.2f, 0.8f};
+  ASSERT_TRUE(map.fuse(obs).ok());
+  const auto s = map.snapshot();
+  const auto path = (std::filesystem::temp_directory_path() / "regolith_crop.png").string();
+  ASSERT_TRUE(writePreviewPng(path, *s, s->geometry().extent(), PreviewKind::kClass).ok());
+  std::ifstream in(path + ".legend.json");
+  const auto legend = nlohmann::json::parse(in);
+  EXPECT_TRUE(legend["cropped_to_observed"].get<bool>());
+  const auto extent = legend["extent_m"].get<std::vector<double>>();
+  ASSERT_EQ(extent.size(), 4u);
+  EXPECT_LT(extent[0], 9.5);  // the track with a margin around it, not the whole map
+  EXPECT_GT(extent[2], 20.5);
+  EXPECT_LT(extent[2] - extent[0], 30);
+  const int scale = legend["pixels_per_cell"].get<int>();
+  EXPECT_GT(scale, 4);  // a 1-2 cell track becomes several pixels wide
+  const auto info = run("gdalinfo " + path);
+  const int cells = static_cast<int>(std::lround((extent[2] - extent[0]) / g.resolution_m));
+  EXPECT_NE(info.find(absl::StrCat("Size is ", cells * scale)), std::string::npos) << info;
+  std::filesystem::remove(path);
+  std::filesystem::remove(path + ".legend.json");
 }
 
 }  // namespace
