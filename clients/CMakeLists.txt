@@ -8,6 +8,7 @@ add_library(regolith_clients STATIC
   src/Duration.cpp
   src/EvalReport.cpp
   src/LoadTest.cpp
+  src/MapDownload.cpp
   src/MapSelection.cpp
   src/StudyReport.cpp
   src/OfflineTools.cpp

@@ -6,6 +6,7 @@ add_library(regolith_mapping STATIC
   src/OctomapExport.cpp
   src/PreviewPng.cpp
   src/TerrainOctree.cpp
+  src/TiffCompression.cpp
   src/VectorExport.cpp
   src/GeoFrame.cpp
   src/DurableMap.cpp

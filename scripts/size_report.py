@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Files over about 400 lines and functions over about 80 outside tests (the house rules).
+"""Files over 400 lines and functions over 80 lines outside tests (the house rules).
 
 Uses Universal Ctags (`universal-ctags`, installed by setup.sh --dev) for function extents.
   scripts/size_report.py            # the lists; exit 1 when anything is over and unlisted
@@ -15,11 +15,13 @@ import sys
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 MODULES = ["telemetry", "classifier", "tuning", "mapping", "planner", "sim", "api", "server",
            "clients"]
-# "About" 400 and 80, as the house rule says: 5 % slack before a file or function is listed.
-FILE_LIMIT, FUNCTION_LIMIT = 420, 84
+FILE_LIMIT, FUNCTION_LIMIT = 400, 80
 # Over a limit on purpose (README, "Layout"): why, in one line each.
 ALLOWED = {
-    "classifier/src/TorchClassifier.cpp": "the one LibTorch translation unit (about 35 s each)",  # length only
+    "classifier/src/TorchClassifier.cpp": "the one LibTorch translation unit (about 35 s each)",
+    # Built with -march=native and Eigen renamed: its Eigen-typed layers cannot cross into
+    # another file without breaking the one-definition rule, so they stay with their loading.
+    "classifier/src/FastInference.cpp": "the one -march=native translation unit (Eigen renamed)",
 }
 
 

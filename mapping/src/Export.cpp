@@ -244,64 +244,7 @@ absl::Status fillDataset(GDALDataset* ds, const RasterSet& header, const BandSou
   return absl::OkStatus();
 }
 
-int maxLevel(TiffCompression compression) {
-  return compression == TiffCompression::kDeflate ? 12
-         : compression == TiffCompression::kZstd  ? 22
-                                                  : 0;
-}
-
-// GDAL creation options for the codec and its level (the GTiff driver names the level ZLEVEL or
-// ZSTD_LEVEL, the COG driver LEVEL).
-char** compressionOptions(const GeoTiffOptions& options, bool cog) {
-  char** out = nullptr;
-  out = CSLSetNameValue(out, "COMPRESS", tiffCompressionName(options.compression).c_str());
-  if (maxLevel(options.compression) > 0) {
-    const std::string level = std::to_string(options.level == 0 ? 1 : options.level);
-    const char* key = cog                                                ? "LEVEL"
-                      : options.compression == TiffCompression::kDeflate ? "ZLEVEL"
-                                                                         : "ZSTD_LEVEL";
-    out = CSLSetNameValue(out, key, level.c_str());
-  }
-  out = CSLSetNameValue(out, "NUM_THREADS", "ALL_CPUS");  // tiles compress in parallel
-  return out;
-}
-
 }  // namespace
-
-absl::StatusOr<TiffCompression> parseTiffCompression(const std::string& name) {
-  if (name == "deflate") return TiffCompression::kDeflate;
-  if (name == "zstd") return TiffCompression::kZstd;
-  if (name == "lzw") return TiffCompression::kLzw;
-  if (name == "none") return TiffCompression::kNone;
-  return absl::InvalidArgumentError(
-      absl::StrCat("compression '", name, "' is not one of deflate, zstd, lzw, none"));
-}
-
-std::string tiffCompressionName(TiffCompression compression) {
-  switch (compression) {
-    case TiffCompression::kDeflate:
-      return "DEFLATE";
-    case TiffCompression::kZstd:
-      return "ZSTD";
-    case TiffCompression::kLzw:
-      return "LZW";
-    case TiffCompression::kNone:
-      return "NONE";
-  }
-  return "NONE";
-}
-
-absl::Status checkGeoTiffOptions(const GeoTiffOptions& options) {
-  const int max_level = maxLevel(options.compression);
-  if (options.level == 0 || (max_level > 0 && options.level >= 1 && options.level <= max_level)) {
-    return absl::OkStatus();
-  }
-  const std::string codec = tiffCompressionName(options.compression);
-  return absl::InvalidArgumentError(
-      max_level == 0
-          ? absl::StrCat("compression level ", options.level, ": ", codec, " has no levels")
-          : absl::StrCat("compression level ", options.level, ": ", codec, " takes 1-", max_level));
-}
 
 namespace {
 
@@ -325,7 +268,7 @@ absl::Status writeTiff(const std::string& path, const RasterSet& header, const B
   if (header.bands.empty()) return absl::InvalidArgumentError("no bands to write");
   if (auto s = checkGeoTiffOptions(compression); !s.ok()) return s;
   const auto& g = header.geometry;
-  char** options = compressionOptions(compression, /*cog=*/false);
+  char** options = gdal::compressionOptions(compression, /*cog=*/false);
   options = CSLSetNameValue(options, "TILED", "YES");
   options = CSLSetNameValue(options, "BLOCKXSIZE", "256");
   options = CSLSetNameValue(options, "BLOCKYSIZE", "256");
@@ -354,6 +297,8 @@ std::vector<int> overviewFactors(const GridGeometry& g) {
 // cell in four per level: a 568-cell track became 142, 33 and 8 cells.
 absl::Status buildOverviews(GDALDataset& ds, const RasterSet& header, const std::string& path) {
   auto factors = overviewFactors(header.geometry);
+  // GDAL's MEM driver builds overviews for all bands at once only: every band by the mean
+  // first, then the class bands' levels again by the mode (a small share of the work).
   if (GDALBuildOverviews(&ds, "AVERAGE", static_cast<int>(factors.size()), factors.data(), 0,
                          nullptr, nullptr, nullptr) != CE_None) {
     return absl::InternalError(absl::StrCat(path, ": overviews: ", CPLGetLastErrorMsg()));
@@ -388,7 +333,7 @@ absl::Status writeCog(const std::string& path, const RasterSet& header, const Ba
   if (overviews) {
     if (auto s = buildOverviews(*staging, header, path); !s.ok()) return s;
   }
-  char** options = compressionOptions(compression, /*cog=*/true);
+  char** options = gdal::compressionOptions(compression, /*cog=*/true);
   options = CSLSetNameValue(options, "BLOCKSIZE", "256");
   options = CSLSetNameValue(options, "OVERVIEWS", overviews ? "FORCE_USE_EXISTING" : "NONE");
   gdal::DatasetPtr out(

@@ -9,6 +9,7 @@
 #include <memory>
 #include <mutex>
 
+#include "regolith/mapping/Export.h"
 #include "regolith/mapping/Grid.h"
 
 namespace regolith::mapping::gdal {
@@ -30,6 +31,10 @@ inline void setGeoTransform(GDALDataset& ds, const GridGeometry& g) {
       -g.resolution_m};
   ds.SetGeoTransform(transform);
 }
+
+// GDAL creation options for a GeoTIFF codec and level (checked with checkGeoTiffOptions); the
+// caller owns the list (CSLDestroy).
+char** compressionOptions(const GeoTiffOptions& options, bool cog);
 
 }  // namespace regolith::mapping::gdal
 

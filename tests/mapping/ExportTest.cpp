@@ -30,13 +30,20 @@ std::string run(const std::string& cmd) {
   return out;
 }
 
-TEST(Export, GeoTiffHasBandsCrsAndNodataAndReadsBack) {
+// The small Mars map after one estimate along `track` [m]; null when the fusion failed.
+std::shared_ptr<const MapSnapshot> fusedSnapshot(std::vector<Eigen::Vector3d> track,
+                                                 std::vector<float> probabilities) {
   auto map = smallMap();
   TerrainObservation obs;
-  obs.track_m = {{-5, -5, 0}, {5, 5, 0}};
-  obs.probabilities = {0.2f, 0.8f};
-  ASSERT_TRUE(map.fuse(obs).ok());
-  const auto s = map.snapshot();
+  obs.track_m = std::move(track);
+  obs.probabilities = std::move(probabilities);
+  if (!map.fuse(obs).ok()) return nullptr;
+  return map.snapshot();
+}
+
+TEST(Export, GeoTiffHasBandsCrsAndNodataAndReadsBack) {
+  const auto s = fusedSnapshot({{-5, -5, 0}, {5, 5, 0}}, {0.2f, 0.8f});
+  ASSERT_NE(s, nullptr);
   auto raster = rasterFromSnapshot(*s, s->geometry().extent(), {});
   ASSERT_TRUE(raster.ok());
   const auto path = (std::filesystem::temp_directory_path() / "regolith_export_test.tif").string();
@@ -82,12 +89,8 @@ TEST(Export, GeoTiffHasBandsCrsAndNodataAndReadsBack) {
 }
 
 TEST(Export, GeoTiffCodecsAreLosslessAndLevelsAreChecked) {
-  auto map = smallMap();
-  TerrainObservation obs;
-  obs.track_m = {{-5, -5, 0}, {5, 5, 0}};
-  obs.probabilities = {0.3f, 0.7f};
-  ASSERT_TRUE(map.fuse(obs).ok());
-  const auto s = map.snapshot();
+  const auto s = fusedSnapshot({{-5, -5, 0}, {5, 5, 0}}, {0.3f, 0.7f});
+  ASSERT_NE(s, nullptr);
   auto raster = rasterFromSnapshot(*s, s->geometry().extent(), {});
   ASSERT_TRUE(raster.ok());
   const auto path = (std::filesystem::temp_directory_path() / "regolith_codec_test.tif").string();
@@ -140,12 +143,8 @@ TEST(Export, GeoTiffCodecsAreLosslessAndLevelsAreChecked) {
 }
 
 TEST(Export, PngAndOctomapAreWritten) {
-  auto map = smallMap();
-  TerrainObservation obs;
-  obs.track_m = {{0, 0, 0.5}, {3, 0, 0.6}};
-  obs.probabilities = {0.9f, 0.1f};
-  ASSERT_TRUE(map.fuse(obs).ok());
-  const auto s = map.snapshot();
+  const auto s = fusedSnapshot({{0, 0, 0.5}, {3, 0, 0.6}}, {0.9f, 0.1f});
+  ASSERT_NE(s, nullptr);
   const auto dir = std::filesystem::temp_directory_path();
   ASSERT_TRUE(writePreviewPng((dir / "regolith_test.png").string(), *s, s->geometry().extent(),
                               PreviewKind::kClass)
@@ -182,12 +181,8 @@ TEST(Export, PngAndOctomapAreWritten) {
 }
 
 TEST(Export, OctreesOfNothingAreRefusedNotCrashed) {
-  auto map = smallMap();
-  TerrainObservation obs;
-  obs.track_m = {{0, 0, 0.5}, {3, 0, 0.6}};
-  obs.probabilities = {0.9f, 0.1f};
-  ASSERT_TRUE(map.fuse(obs).ok());
-  const auto s = map.snapshot();
+  const auto s = fusedSnapshot({{0, 0, 0.5}, {3, 0, 0.6}}, {0.9f, 0.1f});
+  ASSERT_NE(s, nullptr);
   const Region empty{{-9, -9}, {-7, -7}};  // far from the track
   const auto path = (std::filesystem::temp_directory_path() / "regolith_empty.ot").string();
   for (auto colouring : {OctreeColouring::kClass, OctreeColouring::kCost}) {
@@ -247,12 +242,8 @@ TEST(Export, TerrainOctreeCarriesTheEvidenceThroughAFile) {
 }
 
 TEST(Export, CloudOptimisedGeoTiffIsACogWithTheSameBands) {
-  auto map = smallMap();
-  TerrainObservation obs;
-  obs.track_m = {{-9, -9, 0}, {9, 9, 0}};
-  obs.probabilities = {0.3f, 0.7f};
-  ASSERT_TRUE(map.fuse(obs).ok());
-  const auto s = map.snapshot();
+  const auto s = fusedSnapshot({{-9, -9, 0}, {9, 9, 0}}, {0.3f, 0.7f});
+  ASSERT_NE(s, nullptr);
   auto raster = rasterFromSnapshot(*s, s->geometry().extent(), {});
   ASSERT_TRUE(raster.ok());
   const auto path = (std::filesystem::temp_directory_path() / "regolith_cog_test.tif").string();
@@ -331,12 +322,8 @@ TEST(Export, CogOverviewsAverageFloatBandsAndTakeTheModeOfClasses) {
 }
 
 TEST(Export, PreviewPngsCarryALegend) {
-  auto map = smallMap();
-  TerrainObservation obs;
-  obs.track_m = {{-9, -9, 0}, {9, 9, 0}};
-  obs.probabilities = {0.3f, 0.7f};
-  ASSERT_TRUE(map.fuse(obs).ok());
-  const auto s = map.snapshot();
+  const auto s = fusedSnapshot({{-9, -9, 0}, {9, 9, 0}}, {0.3f, 0.7f});
+  ASSERT_NE(s, nullptr);
   for (auto kind : {PreviewKind::kClass, PreviewKind::kCost, PreviewKind::kEntropy}) {
     const auto path = (std::filesystem::temp_directory_path() /
                        ("regolith_preview_" + std::to_string(static_cast<int>(kind)) + ".png"))

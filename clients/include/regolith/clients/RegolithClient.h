@@ -5,6 +5,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include <atomic>
+#include <chrono>
 #include <functional>
 #include <memory>
 #include <string>
@@ -19,6 +20,8 @@
 namespace regolith::clients {
 
 absl::Status fromGrpc(const grpc::Status& status);
+// A gRPC deadline `seconds` from now.
+std::chrono::system_clock::time_point deadlineIn(double seconds);
 
 // Ends a running watchMap from another thread.
 class WatchControl {
