@@ -5,6 +5,8 @@
 #   scripts/setup.sh --python-bench  also python3-torch and python3-skimage, for bench/python
 #                                    (the PyTorch peer and the route reference; not needed by CI)
 #   scripts/setup.sh --dev           also universal-ctags, for scripts/size_report.py
+# Then the ground station's npm packages (web/package-lock.json: OpenLayers, uPlot, esbuild,
+# playwright-core, which drives Debian's chromium; it never downloads a browser).
 set -euo pipefail
 
 PACKAGES=(
@@ -17,8 +19,13 @@ PACKAGES=(
   libeigen3-dev libyaml-cpp-dev libcli11-dev libspdlog-dev libabsl-dev nlohmann-json3-dev libcsv-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   openssl libssl-dev
+  libcpp-httplib-dev chromium
   python3 python3-grpcio python3-protobuf util-linux
 )
+# Node.js and npm: the machine's own when it has them (they may not come from Debian).
+if ! command -v npm >/dev/null 2>&1; then
+  PACKAGES+=(nodejs npm)
+fi
 if [ "${1:-}" = "--python-bench" ]; then
   PACKAGES+=(python3-torch python3-skimage python3-gdal)
 fi
@@ -36,8 +43,20 @@ for p in "${PACKAGES[@]}"; do
   fi
 done
 
+# npm ci only when the lock file changed since the last install.
+web_packages() {
+  local web
+  web="$(cd "$(dirname "$0")/.." && pwd)/web"
+  if [ ! -f "$web/node_modules/.package-lock.json" ] ||
+     [ "$web/package-lock.json" -nt "$web/node_modules/.package-lock.json" ]; then
+    echo "setup: installing the ground station's npm packages (web/)"
+    (cd "$web" && npm ci --no-audit --no-fund --loglevel=error)
+  fi
+}
+
 if [ ${#missing[@]} -eq 0 ]; then
   echo "setup: all ${#PACKAGES[@]} packages present"
+  web_packages
   exit 0
 fi
 
@@ -55,4 +74,5 @@ fi
 export DEBIAN_FRONTEND=noninteractive
 "${SUDO[@]}" apt-get update -qq
 "${SUDO[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
+web_packages
 echo "setup: done"

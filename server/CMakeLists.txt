@@ -3,6 +3,8 @@ add_library(regolith_server STATIC
   src/DataDirLock.cpp
   src/EventLog.cpp
   src/ExportHandlers.cpp
+  src/FleetBoard.cpp
+  src/FleetHandlers.cpp
   src/MapHandlers.cpp
   src/ModelHandlers.cpp
   src/ModelRegistry.cpp

@@ -83,3 +83,13 @@ regolith_test(telemetry_test
   SOURCES telemetry/ChannelLayoutTest.cpp telemetry/LabelledCsvTest.cpp
           telemetry/StreamAlignerTest.cpp telemetry/WindowingTest.cpp
   LIBS regolith_telemetry)
+
+# The browser ground station: Playwright (web/node_modules, from scripts/setup.sh) drives
+# Debian's chromium against `regolith view` and a real server. Serial: it measures the map's
+# lag and the server's p99 with 50 rovers streaming, which other tests beside it would skew.
+find_program(NODE_EXECUTABLE node REQUIRED)
+add_test(NAME browser_ground_station
+  COMMAND ${NODE_EXECUTABLE} ${PROJECT_SOURCE_DIR}/web/tests/ground_station.test.mjs
+          --cli $<TARGET_FILE:regolith> --server $<TARGET_FILE:regolith-server>
+          --work ${CMAKE_CURRENT_BINARY_DIR}/browser-work)
+set_tests_properties(browser_ground_station PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)

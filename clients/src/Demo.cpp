@@ -131,6 +131,15 @@ void printSummary(const StreamScore& stream, const MapScore& map, const nlohmann
                                out.string());
 }
 
+// The command that runs the demo again on its own model and then serves the ground station.
+std::string viewCommand(const DemoOptions& o, const std::string& model_dir) {
+  std::error_code ec;
+  fs::path self = fs::read_symlink("/proc/self/exe", ec);
+  if (ec) self = "regolith";
+  return absl::StrCat(self.string(), " demo --out ", o.out_dir, " --model ", model_dir,
+                      " --seed ", o.seed, " --view");
+}
+
 }  // namespace
 
 int runDemo(const DemoOptions& o) {
@@ -194,19 +203,24 @@ int runDemo(const DemoOptions& o) {
                                from.y(), to.x(), to.y(), (to - from).norm());
   auto routes = demo::planBothWays(client, from, to, o.plan_seconds, out);
   if (!routes.ok()) return failed("plan", routes.status());
-  auto stopped = (*server)->stop();
-  if (!stopped.ok() || *stopped != 0) {
-    return failed("stop server", stopped.ok()
-                                     ? absl::InternalError(absl::StrCat("exit code ", *stopped))
-                                     : stopped.status());
-  }
 
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   writeSummaryJson(out / "summary.json", *stream, *map, *routes, training, model_dir, *exports,
                    seconds);
   printSummary(*stream, *map, *routes, seconds, out);
-  return 0;
+  const int view_rc = o.view ? o.view((*server)->address()) : 0;
+  auto stopped = (*server)->stop();
+  if (!stopped.ok() || *stopped != 0) {
+    return failed("stop server", stopped.ok()
+                                     ? absl::InternalError(absl::StrCat("exit code ", *stopped))
+                                     : stopped.status());
+  }
+  if (!o.view) {
+    std::cout << "\nSee this map in the browser ground station (serves until Ctrl-C):\n  "
+              << viewCommand(o, model_dir) << "\n";
+  }
+  return view_rc;
 }
 
 }  // namespace regolith::clients

@@ -312,16 +312,17 @@ absl::StatusOr<v1::ServerMetrics> RegolithClient::metrics(double timeout_s) {
                                                          v1::GetMetricsRequest(), timeout_s);
 }
 
-absl::Status RegolithClient::watchMap(const v1::WatchMapRequest& request,
-                                      const std::function<bool(const v1::MapUpdate&)>& on_update,
-                                      double max_seconds, WatchControl* control) {
+template <class Request, class Update, class Method>
+absl::Status RegolithClient::watch(Method method, const Request& request,
+                                   const std::function<bool(const Update&)>& on_update,
+                                   double max_seconds, WatchControl* control) {
   grpc::ClientContext own;
   grpc::ClientContext& ctx = control ? control->context_ : own;
   authorize(ctx);
   if (!setup_error_.ok()) return setup_error_;
   if (max_seconds > 0) ctx.set_deadline(deadlineIn(max_seconds));
-  auto reader = stub_->WatchMap(&ctx, request);
-  v1::MapUpdate update;
+  auto reader = ((*stub_).*method)(&ctx, request);
+  Update update;
   bool stopped = false;
   while (reader->Read(&update)) {
     if (!on_update(update)) {
@@ -337,6 +338,19 @@ absl::Status RegolithClient::watchMap(const v1::WatchMapRequest& request,
   if (max_seconds > 0 && s.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED)
     return absl::OkStatus();
   return fromGrpc(s);
+}
+
+absl::Status RegolithClient::watchMap(const v1::WatchMapRequest& request,
+                                      const std::function<bool(const v1::MapUpdate&)>& on_update,
+                                      double max_seconds, WatchControl* control) {
+  return watch(&v1::TerrainAdvisor::Stub::WatchMap, request, on_update, max_seconds, control);
+}
+
+absl::Status RegolithClient::watchFleet(
+    const v1::WatchFleetRequest& request,
+    const std::function<bool(const v1::FleetUpdate&)>& on_update, double max_seconds,
+    WatchControl* control) {
+  return watch(&v1::TerrainAdvisor::Stub::WatchFleet, request, on_update, max_seconds, control);
 }
 
 }  // namespace regolith::clients

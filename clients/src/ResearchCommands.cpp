@@ -255,6 +255,9 @@ void ResearchCommands::addData(CLI::App& app) {
   demo_->add_option("--model", demo_options_.model_dir, "use this bundle instead of training one");
   demo_->add_option("--seed", demo_options_.seed)->capture_default_str();
   demo_->add_option("--epochs", demo_options_.epochs)->capture_default_str();
+  demo_->add_flag("--view", demo_view_,
+                  "then serve the browser ground station on the demo's map until Ctrl-C");
+  addViewFlags(demo_, view_flags_);
 }
 
 }  // namespace regolith::clients

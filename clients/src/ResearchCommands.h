@@ -6,6 +6,8 @@
 #include <CLI/CLI.hpp>
 #include <string>
 
+#include "ViewCommand.h"
+
 #include "regolith/classifier/Training.h"
 #include "regolith/clients/Demo.h"
 #include "regolith/clients/OfflineTools.h"
@@ -81,6 +83,8 @@ class ResearchCommands {
   CLI::App* data_summary_ = nullptr;
   WindowSeconds summary_seconds_;
   DemoOptions demo_options_;
+  bool demo_view_ = false;
+  ViewFlags view_flags_;
   CLI::App* demo_ = nullptr;
 };
 

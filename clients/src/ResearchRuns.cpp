@@ -83,7 +83,14 @@ int ResearchCommands::runData() {
                                  r->ground_truth);
     return 0;
   }
-  if (*demo_) return runDemo(demo_options_);
+  if (*demo_) {
+    if (demo_view_) {
+      demo_options_.view = [this](const std::string& address) {
+        return serveGroundStation(address, ConnectionOptions{}, view_flags_);
+      };
+    }
+    return runDemo(demo_options_);
+  }
   if (*data_summary_) {
     auto j = summariseDataset(data_path_, data_root_, summary_windows_, summary_split_, std::cout);
     if (!j.ok()) return report(j.status(), "data summary");

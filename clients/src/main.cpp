@@ -10,6 +10,7 @@
 #include "FleetCommands.h"
 #include "MapCommands.h"
 #include "ResearchCommands.h"
+#include "ViewCommand.h"
 #include "regolith/Version.h"
 
 int main(int argc, char** argv) {
@@ -34,8 +35,10 @@ int main(int argc, char** argv) {
   regolith::clients::ResearchCommands research(app, json_path);
   regolith::clients::MapCommands map(app, server, connection, json_path);
   regolith::clients::FleetCommands fleet(app, server, connection, json_path);
+  regolith::clients::ViewCommand view(app, server, connection);
   std::vector<CLI::App*> client_commands = map.clientCommands();
   for (auto* sub : fleet.clientCommands()) client_commands.push_back(sub);
+  client_commands.push_back(view.command());
   for (auto* sub : client_commands) regolith::clients::addConnectionFlags(sub, server, connection);
   auto* completion = app.add_subcommand("completion", "print a shell completion script");
   std::string completion_shell = "bash";
@@ -57,7 +60,8 @@ int main(int argc, char** argv) {
   regolith::clients::routeHumanOutput(json_path);
   for (const auto& run : {std::function<int()>([&] { return research.run(); }),
                           std::function<int()>([&] { return map.run(); }),
-                          std::function<int()>([&] { return fleet.run(); })}) {
+                          std::function<int()>([&] { return fleet.run(); }),
+                          std::function<int()>([&] { return view.run(); })}) {
     if (const int rc = run(); rc >= 0) return rc;
   }
   return 1;

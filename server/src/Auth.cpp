@@ -48,6 +48,8 @@ const char* rpcName(Rpc rpc) {
       return "ResetMap";
     case Rpc::kSaveSnapshot:
       return "SaveSnapshot";
+    case Rpc::kWatchFleet:
+      return "WatchFleet";
   }
   return "?";
 }

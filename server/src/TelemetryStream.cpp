@@ -36,6 +36,10 @@ void TelemetryStream::OnReadDone(bool ok) {
     cut = absl::ResourceExhaustedError(absl::StrCat("chunk ", index, ": out of memory"));
   }
   if (!cut.ok()) return fail(cut.status());
+  if (!on_fleet_board_ && !session_.roverId().empty()) {
+    deps_.fleet->streamOpened(session_.roverId());
+    on_fleet_board_ = true;
+  }
   deps_.metrics->samplesIngested(
       static_cast<std::uint64_t>(std::max(chunk_.imu_size(), chunk_.joints_size())));
   for (auto& c : *cut) {
@@ -101,6 +105,7 @@ void TelemetryStream::OnWriteDone(bool ok) {
                                     .count(),
                                 pending_.front().estimate.fused_cells() > 0);
   ++windows_written_;
+  deps_.fleet->record(pending_.front().estimate);
   pending_.pop_front();
   pumpWrites();
   maybeRead();
@@ -145,6 +150,7 @@ void TelemetryStream::OnDone() {
   if (deps_.principal) --deps_.principal->open_streams;
   const bool failed = !error_.ok();
   deps_.metrics->streamClosed(failed);
+  if (on_fleet_board_) deps_.fleet->streamClosed(session_.roverId());
   if (deps_.log) {
     deps_.log->log(
         failed ? LogLevel::kWarning : LogLevel::kInfo, "stream_closed",
@@ -197,7 +203,7 @@ grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer>* TerrainAdvisorServi
   }
   const FootprintModel footprint{map_->geometry().resolution_m, map_->options().footprint_radius_m};
   return new TelemetryStream(
-      context, {models_.get(), batcher_.get(), &metrics_, log_.get(), map_->frame().name(),
+      context, {models_.get(), batcher_.get(), &metrics_, log_.get(), &fleet_, map_->frame().name(),
                 principal, options_.stream, footprint});
 }
 

@@ -21,6 +21,7 @@
 
 #include "regolith/server/Auth.h"
 #include "regolith/server/EventLog.h"
+#include "regolith/server/FleetBoard.h"
 #include "regolith/server/ModelRegistry.h"
 #include "regolith/server/ServiceMetrics.h"
 #include "regolith/server/TelemetrySession.h"
@@ -34,6 +35,7 @@ struct StreamDependencies {
   WindowBatcher* batcher;
   ServiceMetrics* metrics;
   EventLog* log;  // may be null
+  FleetBoard* fleet;  // sees the stream open and close and every estimate it sends
   std::string map_frame;
   Principal* principal;  // null without authentication; its open_streams counts this stream
   StreamLimits limits;
@@ -83,6 +85,7 @@ class TelemetryStream final : public grpc::ServerBidiReactor<grpc::ByteBuffer, g
   bool waiting_for_room_ = false, finished_ = false, done_ = false;
   absl::Status error_;
   std::uint64_t windows_written_ = 0;
+  bool on_fleet_board_ = false;  // told the FleetBoard this rover streams
   std::chrono::steady_clock::time_point opened_ = std::chrono::steady_clock::now();
 };
 

@@ -21,6 +21,7 @@ TerrainAdvisorService::TerrainAdvisorService(std::shared_ptr<ModelRegistry> mode
       snapshots_(std::move(snapshots)),
       options_(options),
       log_(std::move(log)),
+      fleet_(2 * static_cast<std::size_t>(std::max(1, options_.max_streams))),
       planning_(std::make_unique<PlanningCache>()) {
   batcher_ = std::make_unique<WindowBatcher>(options_.batcher, durable_, &metrics_);
 }

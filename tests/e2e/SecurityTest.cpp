@@ -117,6 +117,11 @@ class Security : public e2e::ServerSuite<Security> {
         return c.resetMap().status().code();
       case Rpc::kSaveSnapshot:
         return c.saveSnapshot("sec-test", /*overwrite=*/true).status().code();
+      case Rpc::kWatchFleet:
+        return c
+            .watchFleet(
+                v1::WatchFleetRequest(), [](const v1::FleetUpdate&) { return false; }, 5)
+            .code();
     }
     return absl::StatusCode::kUnknown;
   }
@@ -145,7 +150,7 @@ TEST_F(Security, EveryRpcChecksTheTokenAndItsRoles) {
       {kRoverToken, static_cast<int>(server::Role::kRover)},
       {kOperatorToken, static_cast<int>(server::Role::kOperator)},
       {kAdminToken, static_cast<int>(server::Role::kAdmin)}};
-  for (int r = 0; r <= static_cast<int>(Rpc::kSaveSnapshot); ++r) {
+  for (int r = 0; r <= static_cast<int>(Rpc::kWatchFleet); ++r) {
     const auto rpc = static_cast<Rpc>(r);
     SCOPED_TRACE(server::rpcName(rpc));
     EXPECT_EQ(call(rpc, ""), absl::StatusCode::kUnauthenticated);

@@ -160,6 +160,87 @@ TEST_F(ServiceTest, WindowsComeBackInOrderUnderBackpressure) {
   EXPECT_EQ(metrics.windows_total(), expected);
 }
 
+TEST_F(ServiceTest, WatchFleetShowsEachRoverItsLatestEstimateAndTrack) {
+  start(ServiceOptions());
+  const auto [estimates, status] = stream(chunks("rover-7"));
+  ASSERT_TRUE(status.ok()) << status.error_message();
+  ASSERT_FALSE(estimates.empty());
+
+  grpc::ClientContext context;
+  v1::WatchFleetRequest request;
+  request.set_track_points(5);
+  request.set_interval_ms(100);
+  auto reader = stub_->WatchFleet(&context, request);
+  v1::FleetUpdate update;
+  ASSERT_TRUE(reader->Read(&update));
+  EXPECT_TRUE(update.initial());
+  ASSERT_EQ(update.rovers_size(), 1);
+  // The server closes the stream just after the client sees it end: the close comes at once or
+  // in the next update.
+  for (int i = 0; i < 20 && update.rovers(0).streaming(); ++i) ASSERT_TRUE(reader->Read(&update));
+  const auto& rover = update.rovers(0);
+  EXPECT_EQ(rover.rover_id(), "rover-7");
+  EXPECT_FALSE(rover.streaming());
+  EXPECT_EQ(rover.windows(), estimates.size());
+  EXPECT_EQ(rover.latest().window_index(), estimates.back().window_index());
+  ASSERT_EQ(rover.track_size(), 5);  // the last five window positions, oldest first
+  EXPECT_DOUBLE_EQ(rover.track(4).x_m(), estimates.back().position().x_m());
+  EXPECT_DOUBLE_EQ(rover.track(3).x_m(), estimates[estimates.size() - 2].position().x_m());
+  EXPECT_GT(rover.updated_unix_ms(), 0);
+
+  // A second rover streams: the next update carries it alone.
+  const auto second = stream(chunks("rover-8"));
+  ASSERT_TRUE(second.second.ok());
+  ASSERT_TRUE(reader->Read(&update));
+  EXPECT_FALSE(update.initial());
+  ASSERT_GE(update.rovers_size(), 1);
+  for (const auto& r : update.rovers()) EXPECT_EQ(r.rover_id(), "rover-8");
+  EXPECT_EQ(update.rovers_known(), 2u);
+  context.TryCancel();
+  reader->Finish();
+
+  grpc::ClientContext too_long;
+  request.set_track_points(FleetBoard::kMaxTrackPoints + 1);
+  auto refused = stub_->WatchFleet(&too_long, request);
+  EXPECT_FALSE(refused->Read(&update));
+  const auto s = refused->Finish();
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(s.error_message().find("track_points"), std::string::npos) << s.error_message();
+}
+
+TEST(FleetBoard, ForgetsTheOldestSilentRoversAndKeepsTracksBounded) {
+  FleetBoard board(/*max_rovers=*/3, /*track_points=*/4);
+  board.streamOpened("streaming");
+  for (int i = 0; i < 10; ++i) {
+    v1::TerrainEstimate e;
+    e.set_rover_id("invented-" + std::to_string(i));
+    e.mutable_position()->set_x_m(i);
+    board.record(e);
+  }
+  EXPECT_EQ(board.size(), 3u);  // the streaming rover and the two newest silent ones
+  const auto all = board.changedSince(0, 100);
+  ASSERT_EQ(all.size(), 3u);
+  EXPECT_EQ(all[0].rover_id(), "invented-8");
+  EXPECT_EQ(all[1].rover_id(), "invented-9");
+  EXPECT_EQ(all[2].rover_id(), "streaming");
+  EXPECT_TRUE(all[2].streaming());
+
+  const std::uint64_t seen = board.revision();
+  for (int i = 0; i < 10; ++i) {
+    v1::TerrainEstimate e;
+    e.set_rover_id("invented-9");
+    e.mutable_position()->set_x_m(100 + i);
+    board.record(e);
+  }
+  const auto changed = board.changedSince(seen, 100);
+  ASSERT_EQ(changed.size(), 1u);
+  ASSERT_EQ(changed[0].track_size(), 4);  // at most track_points kept
+  EXPECT_DOUBLE_EQ(changed[0].track(0).x_m(), 106);
+  EXPECT_DOUBLE_EQ(changed[0].track(3).x_m(), 109);
+  EXPECT_EQ(changed[0].windows(), 11u);
+  EXPECT_EQ(board.changedSince(seen, 2)[0].track_size(), 2);
+}
+
 TEST_F(ServiceTest, TokensAndRolesAreCheckedPerCall) {
   start({}, /*with_auth=*/true);
   auto [none, refused] = stream(chunks("rover-1"), "");

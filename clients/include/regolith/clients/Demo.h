@@ -4,6 +4,7 @@
 // a mission log, fetch and export the map, plan routes — then a summary (and summary.json).
 
 #include <cstdint>
+#include <functional>
 #include <string>
 
 #include "regolith/classifier/Training.h"
@@ -17,6 +18,9 @@ struct DemoOptions {
   int training_traverses = 6;
   int epochs = 10;
   double plan_seconds = 2.0;
+  // Set (`regolith demo --view`): once the summary is out, the demo's server stays up and this
+  // runs with its address (the ground station, until Ctrl-C); its result is the exit code.
+  std::function<int(const std::string& server_address)> view;
 };
 
 // The default model (demo, loadtest): a small 1-D CNN with MC dropout on the fused inputs

@@ -23,7 +23,7 @@ absl::Status fromGrpc(const grpc::Status& status);
 // A gRPC deadline `seconds` from now.
 std::chrono::system_clock::time_point deadlineIn(double seconds);
 
-// Ends a running watchMap from another thread.
+// Ends a running watchMap or watchFleet from another thread.
 class WatchControl {
  public:
   void cancel() {
@@ -112,6 +112,10 @@ class RegolithClient {
   absl::Status watchMap(const v1::WatchMapRequest& request,
                         const std::function<bool(const v1::MapUpdate&)>& on_update,
                         double max_seconds = 0, WatchControl* control = nullptr);
+  // The same for the rovers (WatchFleet).
+  absl::Status watchFleet(const v1::WatchFleetRequest& request,
+                          const std::function<bool(const v1::FleetUpdate&)>& on_update,
+                          double max_seconds = 0, WatchControl* control = nullptr);
   absl::StatusOr<v1::ResetMapResponse> resetMap(double timeout_s = 60);
   absl::StatusOr<v1::ListModelsResponse> listModels(double timeout_s = 30);
   absl::StatusOr<v1::ModelInfo> loadModel(const std::string& name, double timeout_s = 60);
@@ -123,6 +127,10 @@ class RegolithClient {
  private:
   template <class Request, class Response, class Method>
   absl::StatusOr<Response> unary(Method method, const Request& request, double timeout_s);
+  template <class Request, class Update, class Method>
+  absl::Status watch(Method method, const Request& request,
+                     const std::function<bool(const Update&)>& on_update, double max_seconds,
+                     WatchControl* control);
 
   std::string token_;
   absl::Status setup_error_;  // an unreadable TLS file, reported by every call

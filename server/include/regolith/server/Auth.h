@@ -10,7 +10,7 @@
 // Clients send `authorization: Bearer <token>`. Roles:
 //   rover     StreamTelemetry, GetServerInfo
 //   operator  GetServerInfo, GetMap, GetMapTile, WatchMap, ExportMap, PlanPath, PlanRoutes,
-//             ListSnapshots, ListModels, GetMetrics
+//             ListSnapshots, ListModels, GetMetrics, WatchFleet
 //   admin     everything an operator may, plus LoadModel, ResetMap, SaveSnapshot
 // The health and reflection services stay open (they reveal nothing about the map).
 
@@ -43,6 +43,7 @@ enum class Rpc {
   kLoadModel,
   kResetMap,
   kSaveSnapshot,
+  kWatchFleet,
 };
 const char* rpcName(Rpc rpc);
 // Every role that may call `rpc`, as a bit set of Role values.

@@ -3,7 +3,8 @@
 // handler converts the request (api/), calls the core and converts the answer back; they are
 // split by concern: TelemetryStream.cpp (StreamTelemetry), MapHandlers.cpp (GetMap, tiles,
 // watch, reset), ExportHandlers.cpp (exports, snapshots), PlanningHandlers.cpp (routes),
-// ModelHandlers.cpp (models, info, metrics), and this class's own file (admission, limits).
+// ModelHandlers.cpp (models, info, metrics), FleetHandlers.cpp (WatchFleet), and this class's
+// own file (admission, limits).
 
 #include <atomic>
 #include <map>
@@ -17,6 +18,7 @@
 #include "regolith/planner/RoutePlanner.h"
 #include "regolith/server/Auth.h"
 #include "regolith/server/EventLog.h"
+#include "regolith/server/FleetBoard.h"
 #include "regolith/server/ModelRegistry.h"
 #include "regolith/server/ServiceMetrics.h"
 #include "regolith/server/TelemetrySession.h"
@@ -95,6 +97,8 @@ class TerrainAdvisorService final
                          v1::ModelInfo* response) override;
   grpc::Status GetMetrics(grpc::ServerContext* context, const v1::GetMetricsRequest* request,
                           v1::ServerMetrics* response) override;
+  grpc::Status WatchFleet(grpc::ServerContext* context, const v1::WatchFleetRequest* request,
+                          grpc::ServerWriter<v1::FleetUpdate>* writer) override;
 
  private:
   TerrainAdvisorService(std::shared_ptr<ModelRegistry> models,
@@ -129,6 +133,7 @@ class TerrainAdvisorService final
   ServiceOptions options_;
   std::shared_ptr<EventLog> log_;
   ServiceMetrics metrics_;
+  FleetBoard fleet_;
   std::atomic<bool> stopping_{false};
   std::unique_ptr<PlanningCache> planning_;  // cost fields and roadmaps between queries
   // Last: destroyed first, so queued windows still fuse into a live map and store.

@@ -1,0 +1,54 @@
+// WatchFleet: the rovers as they stream, from the FleetBoard the telemetry streams keep.
+#include <chrono>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "regolith/server/TerrainAdvisorService.h"
+
+namespace regolith::server {
+namespace {
+
+constexpr std::uint32_t kDefaultFleetIntervalMs = 1000;
+constexpr std::uint32_t kMinFleetIntervalMs = 100;
+constexpr std::uint32_t kDefaultTrackPoints = 64;
+
+}  // namespace
+
+grpc::Status TerrainAdvisorService::WatchFleet(grpc::ServerContext* context,
+                                               const v1::WatchFleetRequest* request,
+                                               grpc::ServerWriter<v1::FleetUpdate>* writer) {
+  if (auto who = admit(*context, Rpc::kWatchFleet); !who.ok()) return toGrpc(who.status());
+  if (request->track_points() > FleetBoard::kMaxTrackPoints) {
+    return toGrpc(absl::InvalidArgumentError(absl::StrCat(
+        "track_points: ", request->track_points(), " is over ", FleetBoard::kMaxTrackPoints)));
+  }
+  const std::size_t track_points =
+      request->track_points() == 0 ? kDefaultTrackPoints : request->track_points();
+  const auto interval = std::chrono::milliseconds(
+      std::max(kMinFleetIntervalMs,
+               request->interval_ms() == 0 ? kDefaultFleetIntervalMs : request->interval_ms()));
+  std::uint64_t seen = 0;
+  bool initial = true;
+  while (!context->IsCancelled() && !stopping_) {
+    const auto started = std::chrono::steady_clock::now();
+    const std::uint64_t revision = fleet_.revision();
+    if (initial || revision != seen) {
+      v1::FleetUpdate update;
+      update.set_initial(initial);
+      for (auto& rover : fleet_.changedSince(seen, track_points))
+        *update.add_rovers() = std::move(rover);
+      update.set_rovers_known(static_cast<std::uint32_t>(fleet_.size()));
+      if (!writer->Write(update)) return grpc::Status::OK;  // the viewer went away
+      seen = revision;
+      initial = false;
+    }
+    while (!context->IsCancelled() && !stopping_ &&
+           std::chrono::steady_clock::now() - started < interval) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+  }
+  if (stopping_) return grpc::Status(grpc::StatusCode::UNAVAILABLE, "the server is shutting down");
+  return grpc::Status::OK;
+}
+
+}  // namespace regolith::server
