@@ -19,7 +19,7 @@ PACKAGES=(
   libeigen3-dev libyaml-cpp-dev libcli11-dev libspdlog-dev libabsl-dev nlohmann-json3-dev libcsv-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   openssl libssl-dev
-  libcpp-httplib-dev chromium
+  libcpp-httplib-dev chromium libfreetype-dev fonts-dejavu-core
   python3 python3-grpcio python3-protobuf util-linux
 )
 # Node.js and npm: the machine's own when it has them (they may not come from Debian).

@@ -4,98 +4,138 @@
 #include <cmath>
 #include <sstream>
 
-#include "SvgPlot.h"
+#include "regolith/clients/ReportPage.h"
 #include "absl/strings/str_format.h"
 
 namespace regolith::clients {
 namespace {
 
-using svg::escape;
-using svg::Plot;
+using nlohmann::json;
 
-std::string reliabilityDiagram(const std::vector<float>& confidence,
-                               const std::vector<bool>& correct, int classes) {
-  constexpr int kBins = 15;  // as the top-label ECE
-  std::vector<double> conf(kBins, 0), acc(kBins, 0);
-  std::vector<int> count(kBins, 0);
-  for (std::size_t i = 0; i < confidence.size(); ++i) {
-    const int b = std::min(kBins - 1, static_cast<int>(confidence[i] * kBins));
-    conf[b] += confidence[i], acc[b] += correct[i], ++count[b];
+struct Scored {
+  std::vector<float> confidence, entropy;
+  std::vector<bool> correct;
+};
+
+Scored score(const EvaluatedWindows& w) {
+  Scored s;
+  for (int i = 0; i < w.prediction.windows(); ++i) {
+    s.confidence.push_back(w.prediction.mean_probabilities.row(i).maxCoeff());
+    s.entropy.push_back(w.prediction.predictive_entropy[i]);
+    s.correct.push_back(w.prediction.predictedClass(i) == w.labels[static_cast<std::size_t>(i)]);
   }
-  Plot p(1.0 / classes, 1, 0, 1, "confidence (top-label probability)", "accuracy");
-  p.polyline({{1.0 / classes, 1.0 / classes}, {1, 1}}, "#888", "4 3");
-  for (int b = 0; b < kBins; ++b) {
-    if (count[b] == 0) continue;
-    const double lo = static_cast<double>(b) / kBins, hi = static_cast<double>(b + 1) / kBins;
-    p.bar(std::max(lo, 1.0 / classes), hi, acc[b] / count[b], "#3b7dd8", 0.8);
-  }
-  p.legend(0, "#3b7dd8", "accuracy per confidence bin (15 bins)");
-  p.legend(1, "#888", "perfect calibration");
-  return p.done();
+  return s;
 }
 
-std::string entropyHistograms(const std::vector<float>& entropy, const std::vector<bool>& correct,
-                              int classes) {
+json reliabilityDiagram(const Scored& s, int classes, double ece) {
+  constexpr int kBins = 15;  // as the top-label ECE
+  std::vector<double> acc(kBins, 0);
+  std::vector<int> count(kBins, 0);
+  for (std::size_t i = 0; i < s.confidence.size(); ++i) {
+    const int b = std::min(kBins - 1, static_cast<int>(s.confidence[i] * kBins));
+    acc[b] += s.correct[i], ++count[b];
+  }
+  json bins = json::array();
+  for (int b = 0; b < kBins; ++b) {
+    bins.push_back({{"lo", static_cast<double>(b) / kBins},
+                    {"hi", static_cast<double>(b + 1) / kBins},
+                    {"accuracy", count[b] ? acc[b] / count[b] : 0.0},
+                    {"count", count[b]}});
+  }
+  return {{"id", "reliability"},
+          {"kind", "reliability"},
+          {"title", absl::StrFormat("Reliability: top-label ECE %.3f over %d bins", ece, kBins)},
+          {"x_min", std::floor(10.0 / classes) / 10},
+          {"bins", bins}};
+}
+
+json entropyHistograms(const Scored& s, int classes) {
   constexpr int kBins = 20;
   const double hmax = std::log(static_cast<double>(classes));
   std::vector<double> right(kBins, 0), wrong(kBins, 0);
   double n_right = 0, n_wrong = 0;
-  for (std::size_t i = 0; i < entropy.size(); ++i) {
-    const int b = std::clamp(static_cast<int>(entropy[i] / hmax * kBins), 0, kBins - 1);
-    (correct[i] ? right : wrong)[b] += 1;
-    (correct[i] ? n_right : n_wrong) += 1;
+  for (std::size_t i = 0; i < s.entropy.size(); ++i) {
+    const int b = std::clamp(static_cast<int>(s.entropy[i] / hmax * kBins), 0, kBins - 1);
+    (s.correct[i] ? right : wrong)[b] += 1;
+    (s.correct[i] ? n_right : n_wrong) += 1;
   }
-  double top = 0.05;
+  json categories = json::array();
   for (int b = 0; b < kBins; ++b) {
     right[b] /= std::max(1.0, n_right), wrong[b] /= std::max(1.0, n_wrong);
-    top = std::max({top, right[b], wrong[b]});
+    categories.push_back(absl::StrFormat("%.2f", hmax * (b + 0.5) / kBins));
   }
-  Plot p(0, hmax, 0, top, "predictive entropy [nats]", "fraction of windows");
-  for (int b = 0; b < kBins; ++b) {
-    const double lo = hmax * b / kBins, hi = hmax * (b + 1) / kBins;
-    p.bar(lo, hi, right[b], "#2a9d5c", 0.55);
-    p.bar(lo, hi, wrong[b], "#d8453b", 0.55);
-  }
-  p.legend(0, "#2a9d5c", absl::StrFormat("correct (%d)", static_cast<int>(n_right)));
-  p.legend(1, "#d8453b", absl::StrFormat("incorrect (%d)", static_cast<int>(n_wrong)));
-  return p.done();
+  return {{"id", "entropy"},
+          {"kind", "bars"},
+          {"title", "Predictive entropy of correct and incorrect windows"},
+          {"x_label", "predictive entropy [nats], bin centre"},
+          {"y_label", "fraction of the group's windows"},
+          {"categories", categories},
+          {"series",
+           {{{"label", absl::StrFormat("correct (%d)", static_cast<int>(n_right))},
+             {"values", right}},
+            {{"label", absl::StrFormat("incorrect (%d)", static_cast<int>(n_wrong))},
+             {"values", wrong}}}}};
 }
 
-// The paper's plot: accuracy of the windows whose entropy is at most a threshold, and the
-// fraction of windows kept, against the threshold.
-std::string accuracyVsEntropy(const std::vector<float>& entropy, const std::vector<bool>& correct,
-                              int classes) {
-  const double hmax = std::log(static_cast<double>(classes));
-  std::vector<std::size_t> order(entropy.size());
+// The paper's plot (accuracy of the windows at or below an entropy threshold, and the share
+// kept) and the accuracy-coverage curve (the most certain windows first).
+std::pair<json, json> coverageCurves(const Scored& s, int classes) {
+  std::vector<std::size_t> order(s.entropy.size());
   for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
-  std::sort(order.begin(), order.end(), [&](auto a, auto b) { return entropy[a] < entropy[b]; });
-  std::vector<std::pair<double, double>> acc, kept;
+  std::sort(order.begin(), order.end(),
+            [&](auto a, auto b) { return s.entropy[a] < s.entropy[b]; });
+  json acc = json::array(), kept = json::array(), coverage = json::array();
   double right = 0;
+  const std::size_t every = std::max<std::size_t>(1, order.size() / 400);  // <= ~400 points
   for (std::size_t j = 0; j < order.size(); ++j) {
-    right += correct[order[j]];
-    const bool last_of_value = j + 1 == order.size() || entropy[order[j + 1]] > entropy[order[j]];
-    if (!last_of_value) continue;
-    acc.emplace_back(entropy[order[j]], right / static_cast<double>(j + 1));
-    kept.emplace_back(entropy[order[j]], static_cast<double>(j + 1) / order.size());
+    right += s.correct[order[j]];
+    const bool last_of_value =
+        j + 1 == order.size() || s.entropy[order[j + 1]] > s.entropy[order[j]];
+    if (!last_of_value || (j % every != 0 && j + 1 != order.size())) continue;
+    const double n = static_cast<double>(j + 1);
+    acc.push_back({s.entropy[order[j]], right / n});
+    kept.push_back({s.entropy[order[j]], n / order.size()});
+    coverage.push_back({n / order.size(), right / n});
   }
-  Plot p(0, hmax, 0, 1, "entropy threshold [nats]", "accuracy / fraction kept");
-  p.polyline(acc, "#3b7dd8");
-  p.polyline(kept, "#e39b2d", "5 3");
-  p.legend(0, "#3b7dd8", "accuracy of windows with entropy <= threshold");
-  p.legend(1, "#e39b2d", "fraction of windows kept");
-  return p.done();
+  const double hmax = std::log(static_cast<double>(classes));
+  json paper = {{"id", "accuracy-vs-entropy"},
+                {"kind", "lines"},
+                {"title", "Predictive accuracy vs entropy threshold (the paper's plot)"},
+                {"x_label", "entropy threshold [nats]"},
+                {"y_label", "accuracy / share kept"},
+                {"x_min", 0},
+                {"x_max", hmax},
+                {"y_min", 0},
+                {"y_max", 1},
+                {"series",
+                 {{{"label", "accuracy of windows with entropy <= threshold"},
+                   {"points", acc},
+                   {"stepped", true}},
+                  {{"label", "share of windows kept"},
+                   {"points", kept},
+                   {"dashed", true},
+                   {"stepped", true}}}}};
+  json curve = {{"id", "coverage"},
+                {"kind", "lines"},
+                {"title", "Accuracy vs coverage (most certain windows first)"},
+                {"x_label", "coverage (share of windows answered)"},
+                {"y_label", "accuracy of those answered"},
+                {"x_min", 0},
+                {"x_max", 1},
+                {"series", {{{"label", "selective accuracy"}, {"points", coverage}}}}};
+  return {paper, curve};
 }
 
 std::string confusionTable(const classifier::ClassificationMetrics& m,
                            const std::vector<std::string>& names) {
   std::ostringstream t;
   t << "<table class=\"cm\"><tr><th>true \\ predicted</th>";
-  for (const auto& n : names) t << "<th>" << escape(n) << "</th>";
+  for (const auto& n : names) t << "<th>" << htmlEscape(n) << "</th>";
   t << "</tr>";
   for (std::size_t r = 0; r < m.confusion.size(); ++r) {
     int total = 0;
     for (int v : m.confusion[r]) total += v;
-    t << "<tr><th>" << escape(names[r]) << "</th>";
+    t << "<tr><th>" << htmlEscape(names[r]) << "</th>";
     for (std::size_t c = 0; c < m.confusion[r].size(); ++c) {
       const double share = total ? static_cast<double>(m.confusion[r][c]) / total : 0;
       const int shade = 255 - static_cast<int>(share * 160);
@@ -111,40 +151,43 @@ std::string confusionTable(const classifier::ClassificationMetrics& m,
 
 }  // namespace
 
-std::string evalReportHtml(const std::string& title, const classifier::ClassificationMetrics& m,
-                           const std::vector<std::string>& names, const EvaluatedWindows& w) {
+json evalCharts(const classifier::ClassificationMetrics& m, int classes,
+                const EvaluatedWindows& windows) {
+  const Scored s = score(windows);
+  auto [paper, coverage] = coverageCurves(s, classes);
+  return json::array({reliabilityDiagram(s, classes, m.ece_top_label),
+                      entropyHistograms(s, classes), paper, coverage});
+}
+
+absl::StatusOr<std::string> evalReportHtml(const EvalReportHeader& header,
+                                           const classifier::ClassificationMetrics& m,
+                                           const std::vector<std::string>& names,
+                                           const EvaluatedWindows& w) {
   const int classes = static_cast<int>(names.size());
-  std::vector<float> confidence, entropy;
-  std::vector<bool> correct;
-  for (int i = 0; i < w.prediction.windows(); ++i) {
-    confidence.push_back(w.prediction.mean_probabilities.row(i).maxCoeff());
-    entropy.push_back(w.prediction.predictive_entropy[i]);
-    correct.push_back(w.prediction.predictedClass(i) == w.labels[static_cast<std::size_t>(i)]);
-  }
+  ReportPage page;
+  page.title = header.title;
+  if (!header.model.empty()) page.facts.emplace_back("model", header.model);
+  if (!header.dataset.empty()) page.facts.emplace_back("dataset", header.dataset);
+  page.facts.emplace_back("made", header.created_utc.empty() ? utcNow() : header.created_utc);
   std::ostringstream h;
-  h << "<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>" << escape(title)
-    << "</title><style>body{font-family:sans-serif;margin:2em;max-width:960px}"
-       "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #ccc;padding:4px 8px;"
-       "text-align:right}.cm td{text-align:center;min-width:5em}figure{display:inline-block;"
-       "margin:0 1em 1em 0}figcaption{font-size:90%;color:#333}</style></head><body>";
-  h << "<h1>" << escape(title) << "</h1>";
   h << absl::StrFormat(
       "<p>%d test windows, %d passes per prediction. Selected by the paper's rule "
       "(every class F1 &ge; 0.9 and mean entropy &le; 0.1): <b>%s</b>.</p>",
       m.windows, w.prediction.mc_samples, m.selected ? "yes" : "no");
-  h << "<table><tr><th>metric</th><th>value</th></tr>";
+  h << "<table><tr><th class=\"l\">metric</th><th>value</th></tr>";
   const auto row = [&](const std::string& k, double v) {
-    h << absl::StrFormat("<tr><td style=\"text-align:left\">%s</td><td>%.4f</td></tr>", k, v);
+    h << absl::StrFormat("<tr><td class=\"l\">%s</td><td>%.4f</td></tr>", k, v);
   };
   row("accuracy", m.accuracy);
   row("weighted F1", m.f1_weighted);
   for (int k = 0; k < classes; ++k) {
-    row("F1 " + escape(names[k]) + " (precision / recall " +
+    row("F1 " + htmlEscape(names[k]) + " (precision / recall " +
             absl::StrFormat("%.3f / %.3f", m.precision_per_class[k], m.recall_per_class[k]) + ")",
         m.f1_per_class[k]);
   }
   row("ECE, top label (15 bins)", m.ece_top_label);
-  if (m.ece_binary >= 0) row("ECE, binary over p(" + escape(names[1]) + ") (paper)", m.ece_binary);
+  if (m.ece_binary >= 0)
+    row("ECE, binary over p(" + htmlEscape(names[1]) + ") (paper)", m.ece_binary);
   row("Brier score", m.brier);
   row("NLL [nats]", m.nll);
   row("mean predictive entropy [nats]", m.entropy_mean);
@@ -157,18 +200,23 @@ std::string evalReportHtml(const std::string& title, const classifier::Classific
   row("accuracy at 80 % coverage", m.accuracy_at_80_coverage);
   h << "</table>";
   h << "<h2>Confusion matrix</h2>" << confusionTable(m, names);
-  h << "<h2>Calibration and uncertainty</h2>";
-  h << "<figure>" << reliabilityDiagram(confidence, correct, classes)
-    << "<figcaption>Reliability diagram: bars below the diagonal are over-confident.</figcaption>"
-       "</figure>";
-  h << "<figure>" << entropyHistograms(entropy, correct, classes)
-    << "<figcaption>Predictive entropy of correct vs incorrect windows (each normalised to its "
-       "own count): errors should sit to the right.</figcaption></figure>";
-  h << "<figure>" << accuracyVsEntropy(entropy, correct, classes)
-    << "<figcaption>Predictive accuracy vs entropy: accuracy of the windows at or below an "
-       "entropy threshold.</figcaption></figure>";
-  h << "</body></html>\n";
-  return h.str();
+  h << "<h2>Calibration and uncertainty</h2><div class=\"charts\">"
+    << chartFigure("reliability",
+                   "Accuracy per confidence bin (bars) against perfect calibration (dashed); "
+                   "the dots count the windows in each bin (right axis). Bars below the "
+                   "diagonal are over-confident.")
+    << chartFigure("entropy",
+                   "Predictive entropy of correct vs incorrect windows, each normalised to its "
+                   "own count: errors should sit to the right.")
+    << chartFigure("accuracy-vs-entropy",
+                   "Accuracy of the windows at or below an entropy threshold, and the share "
+                   "of windows kept.")
+    << chartFigure("coverage",
+                   "Selective accuracy: answer only the most certain share of windows.")
+    << "</div>";
+  page.body_html = h.str();
+  page.charts = evalCharts(m, classes, w);
+  return renderReport(page);
 }
 
 }  // namespace regolith::clients

@@ -11,6 +11,7 @@
 #include "regolith/Version.h"
 #include "regolith/classifier/Dataset.h"
 #include "regolith/classifier/Evaluation.h"
+#include "regolith/clients/ReportPage.h"
 #include "regolith/classifier/MetricsReport.h"
 #include "regolith/clients/Duration.h"
 #include "regolith/clients/EvalReport.h"
@@ -144,10 +145,12 @@ int ResearchCommands::runStudies() {
     auto r = tuning::fitBundle(fit_cmd_, std::cout);
     if (!r.ok()) return report(r.status(), "fit");
     const auto report_path = fit_cmd_.train.out_dir + "/report.html";
-    std::ofstream(report_path) << evalReportHtml(
-        absl::StrCat("regolith fit: ", r->chose_defaults ? "defaults" : "BOHB incumbent", " on ",
-                     fit_cmd_.train.data),
+    auto html = evalReportHtml(
+        {absl::StrCat("regolith fit: ", r->chose_defaults ? "defaults" : "BOHB incumbent"),
+         fit_cmd_.train.out_dir, fit_cmd_.train.data, ""},
         r->test, r->class_names, r->test_windows);
+    if (!html.ok()) return report(html.status(), "fit");
+    if (auto s = writeText(report_path, *html); !s.ok()) return report(s, "fit");
     std::cout << "report written to " << report_path << "\n";
     writeJson(json_path_, r->summary);
     return 0;
@@ -206,11 +209,10 @@ int ResearchCommands::runTraining() {
     }
     writeJson(json_path_, j);
     if (!report_path_.empty()) {
-      std::ofstream html(report_path_);
-      html << evalReportHtml("Regolith evaluation: " + model_dir_, m->metrics, m->class_names,
-                             m->windows);
-      if (!html)
-        return report(absl::PermissionDeniedError(report_path_ + ": cannot write"), "eval");
+      auto html = evalReportHtml({"Regolith evaluation", model_dir_, data_path_, ""},
+                                 m->metrics, m->class_names, m->windows);
+      if (!html.ok()) return report(html.status(), "eval");
+      if (auto s = writeText(report_path_, *html); !s.ok()) return report(s, "eval");
       std::cout << "report written to " << report_path_ << "\n";
     }
     return 0;

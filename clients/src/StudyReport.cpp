@@ -7,7 +7,7 @@
 #include <map>
 #include <set>
 
-#include "SvgPlot.h"
+#include "regolith/clients/ReportPage.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 
@@ -15,12 +15,11 @@ namespace regolith::clients {
 namespace fs = std::filesystem;
 namespace {
 
-using svg::escape;
-using svg::Plot;
+using nlohmann::json;
+const auto escape = htmlEscape;
 
-const char* const kColors[] = {"#3b7dd8", "#d8453b", "#2a9d5c", "#e39b2d", "#8a4fc9", "#555555"};
-
-absl::Status readStudy(const fs::path& dir, std::vector<Candidate>& out) {
+absl::Status readStudy(const fs::path& dir, std::vector<Candidate>& out,
+                       std::vector<StudyCurve>* curves) {
   nlohmann::json summary, study;
   try {
     std::ifstream(dir / "summary.json") >> summary;
@@ -30,6 +29,16 @@ absl::Status readStudy(const fs::path& dir, std::vector<Candidate>& out) {
         absl::StrCat(dir.string(), ": corrupt study files: ", e.what()));
   }
   const double max_budget = study.value("max_budget", 0.0);
+  if (curves) {
+    StudyCurve curve{dir.filename().string(),
+                     summary.value("method", study.value("method", std::string())),
+                     summary.value("uq_method", std::string()), {}};
+    for (const auto& point : summary.value("best_loss_vs_epochs", json::array())) {
+      if (point.is_array() && point.size() == 2 && point[0].is_number() && point[1].is_number())
+        curve.best_loss_vs_epochs.emplace_back(point[0].get<double>(), point[1].get<double>());
+    }
+    curves->push_back(std::move(curve));
+  }
   std::ifstream runs(dir / "runs.jsonl");
   std::string line;
   int number = 0;
@@ -115,64 +124,138 @@ std::vector<std::string> uqMethods(const std::vector<Candidate>& all) {
   return out;
 }
 
-std::string f1Scatter(const std::vector<Candidate>& all) {
+json f1Scatter(const std::vector<Candidate>& all) {
   std::string x = "F1 class 0", y = "F1 class 1";
   if (!all.empty() && f1s(all.front()).size() >= 2) {
     x = "F1 " + f1s(all.front())[0].first, y = "F1 " + f1s(all.front())[1].first;
   }
-  Plot p(0, 1, 0, 1, x, y);
-  p.bar(0.9, 1.0, 1.0, "#2a9d5c", 0.08);  // F1 >= 0.9 on both axes lies in this band's top
-  const auto methods = uqMethods(all);
-  for (const auto& c : all) {
-    const auto m = std::find(methods.begin(), methods.end(), c.uq_method) - methods.begin();
-    p.point(f1(c, 0), f1(c, 1), kColors[m % 6],
-            absl::StrCat(c.study, " ", c.config_id, c.selected ? " (selected)" : ""));
+  json series = json::array();
+  for (const auto& method : uqMethods(all)) {
+    json points = json::array();
+    for (const auto& c : all) {
+      if (c.uq_method != method) continue;
+      points.push_back({{"x", f1(c, 0)},
+                        {"y", f1(c, 1)},
+                        {"note", absl::StrCat(c.study, " ", c.config_id,
+                                              c.selected ? " (selected)" : "")}});
+    }
+    series.push_back({{"label", method}, {"points", points}});
   }
-  for (std::size_t m = 0; m < methods.size(); ++m)
-    p.legend(static_cast<int>(m), kColors[m % 6], methods[m]);
-  return p.done();
+  return {{"id", "f1"},   {"kind", "scatter"}, {"title", "F1 per class, one point per candidate"},
+          {"x_label", x}, {"y_label", y},      {"x_min", 0},
+          {"x_max", 1},   {"y_min", 0},        {"y_max", 1},
+          {"series", series}};
 }
 
-// Mean of a metric per group, as bars with the group's count.
-std::string groupBars(const std::vector<Candidate>& all, const std::string& metric,
-                      bool by_architecture, const std::string& ylabel) {
+// Mean of a metric per group (UQ method, or method and architecture) on a category axis.
+json groupBars(const std::vector<Candidate>& all, const std::string& metric, bool by_architecture,
+               const std::string& id, const std::string& title, const std::string& ylabel) {
   std::map<std::string, std::pair<double, int>> groups;
   for (const auto& c : all) {
-    const auto v = c.metrics.value(metric, nlohmann::json());
+    const auto v = c.metrics.value(metric, json());
     if (!v.is_number()) continue;
     auto& g = groups[by_architecture ? c.uq_method + " / " + c.architecture : c.uq_method];
     g.first += v.get<double>(), ++g.second;
   }
-  double top = 1e-3;
-  for (const auto& [k, g] : groups) top = std::max(top, g.first / g.second);
-  Plot p(0, std::max<double>(1, groups.size()), 0, top * 1.15, "", ylabel);
-  int i = 0;
+  json categories = json::array(), values = json::array(), notes = json::array();
   for (const auto& [k, g] : groups) {
-    const double mean = g.first / g.second;
-    p.bar(i + 0.15, i + 0.85, mean, kColors[i % 6], 0.8);
-    p.text(i + 0.5, mean + top * 0.04, absl::StrFormat("%.3f (n %d)", mean, g.second));
-    p.legend(i, kColors[i % 6], k);
-    ++i;
+    categories.push_back(k);
+    values.push_back(g.first / g.second);
+    notes.push_back(absl::StrFormat("mean of %d candidates", g.second));
   }
-  return p.done();
+  return {{"id", id},
+          {"kind", "bars"},
+          {"title", title},
+          {"y_label", ylabel},
+          {"categories", categories},
+          {"series", {{{"label", ylabel}, {"values", values}, {"notes", notes}}}}};
+}
+
+// The best validation loss a study had found after each number of epochs, one line per study.
+json lossCurves(const std::vector<StudyCurve>& curves) {
+  json series = json::array();
+  for (const auto& c : curves) {
+    json points = json::array();
+    for (const auto& [epochs, loss] : c.best_loss_vs_epochs) points.push_back({epochs, loss});
+    series.push_back({{"label", absl::StrCat(c.study, " (", c.method, ")")},
+                      {"points", points},
+                      {"stepped", true}});
+  }
+  return {{"id", "loss-vs-epochs"},
+          {"kind", "lines"},
+          {"title", "Best validation loss vs epochs spent"},
+          {"x_label", "epochs trained, all runs of the study"},
+          {"y_label", "best validation loss so far"},
+          {"series", series}};
+}
+
+// Validation loss against each hyperparameter: a category axis for names and flags, a log
+// axis for numbers over more than two decades.
+json parameterCharts(const std::vector<Candidate>& all) {
+  std::set<std::string> keys;
+  for (const auto& c : all)
+    for (const auto& [k, v] : c.config.items()) keys.insert(k);
+  json charts = json::array();
+  for (const auto& key : keys) {
+    bool categorical = false;
+    double lo = INFINITY, hi = -INFINITY;
+    std::set<std::string> categories;
+    for (const auto& c : all) {
+      const auto v = c.config.value(key, json());
+      if (v.is_null()) continue;
+      if (v.is_number() && !v.is_boolean()) {
+        lo = std::min(lo, v.get<double>()), hi = std::max(hi, v.get<double>());
+      } else {
+        categorical = true;
+      }
+      categories.insert(v.is_string() ? v.get<std::string>() : v.dump());
+    }
+    json series = json::array();
+    for (const auto& method : uqMethods(all)) {
+      json points = json::array();
+      for (const auto& c : all) {
+        const auto v = c.config.value(key, json());
+        if (c.uq_method != method || v.is_null() || !std::isfinite(c.validation_loss)) continue;
+        const json x = categorical ? json(v.is_string() ? v.get<std::string>() : v.dump()) : v;
+        points.push_back({{"x", x}, {"y", c.validation_loss}, {"note", c.study}});
+      }
+      series.push_back({{"label", method}, {"points", points}});
+    }
+    json chart = {{"id", "parameter-" + key},
+                  {"kind", "scatter"},
+                  {"title", "Validation loss vs " + key},
+                  {"x_label", key},
+                  {"y_label", "validation loss"},
+                  {"series", series}};
+    if (categorical) chart["x_categories"] = json(categories);
+    if (!categorical && lo > 0 && hi / lo > 100) chart["x_log"] = true;
+    charts.push_back(chart);
+  }
+  return charts;
+}
+
+std::vector<fs::path> studyDirs(const std::string& dir, std::error_code& ec) {
+  std::vector<fs::path> studies;
+  if (fs::exists(fs::path(dir) / "summary.json")) studies.push_back(dir);
+  for (const auto& e : fs::directory_iterator(dir, ec)) {
+    if (e.is_directory() && fs::exists(e.path() / "summary.json")) studies.push_back(e.path());
+  }
+  std::sort(studies.begin(), studies.end());
+  return studies;
 }
 
 }  // namespace
 
-absl::StatusOr<std::vector<Candidate>> collectCandidates(const std::string& dir) {
+absl::StatusOr<std::vector<Candidate>> collectCandidates(const std::string& dir,
+                                                         std::vector<StudyCurve>* curves) {
   std::vector<Candidate> out;
-  std::vector<fs::path> studies;
-  if (fs::exists(fs::path(dir) / "summary.json")) studies.push_back(dir);
   std::error_code ec;
-  for (const auto& e : fs::directory_iterator(dir, ec)) {
-    if (e.is_directory() && fs::exists(e.path() / "summary.json")) studies.push_back(e.path());
-  }
+  const auto studies = studyDirs(dir, ec);
   if (ec) return absl::NotFoundError(absl::StrCat(dir, ": ", ec.message()));
-  std::sort(studies.begin(), studies.end());
   if (studies.empty())
     return absl::NotFoundError(absl::StrCat(dir, ": no finished study (summary.json)"));
   for (const auto& s : studies) {
-    if (auto st = readStudy(s, out); !st.ok()) return st;
+    if (auto st = readStudy(s, out, curves); !st.ok()) return st;
   }
   return out;
 }
@@ -211,17 +294,13 @@ nlohmann::json studyReportJson(const std::vector<Candidate>& all) {
       {"table", table}};
 }
 
-std::string studyReportHtml(const std::vector<Candidate>& all) {
+absl::StatusOr<std::string> studyReportHtml(const std::vector<Candidate>& all,
+                                            const std::vector<StudyCurve>& curves) {
   bool any_selected = false;
   const auto rows = tableRows(all, any_selected);
   int selected = 0;
   for (const auto& c : all) selected += c.selected;
   std::ostringstream h;
-  h << "<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>Regolith studies</title>"
-       "<style>body{font-family:sans-serif;margin:2em;max-width:1100px}table{border-collapse:"
-       "collapse;margin:1em 0;font-size:90%}td,th{border:1px solid #ccc;padding:3px 6px;text-align:"
-       "right}td.l{text-align:left}figure{display:inline-block;margin:0 1em 1em 0}figcaption{font-"
-       "size:90%;color:#333}</style></head><body><h1>Regolith studies</h1>";
   h << absl::StrFormat(
       "<p>%d candidates (runs at each study's maximum budget), %d selected by the "
       "paper's rule: every class F1 &ge; 0.9 and mean predictive entropy &le; 0.1 on "
@@ -252,26 +331,46 @@ std::string studyReportHtml(const std::vector<Candidate>& all) {
         f1_text, c->metrics.value("f1_weighted", 0.0), c->metrics.value("accuracy", 0.0),
         c->config.value("dropout", 0.0), escape(hyperparameters(*c)), c->validation_loss);
   }
-  h << "</table><h2>All candidates</h2>";
-  h << "<figure>" << f1Scatter(all)
-    << "<figcaption>F1 of class 0 vs class 1, one point per candidate; the rule needs both &ge; "
-       "0.9 (shaded column, upper part).</figcaption></figure>";
-  h << "<figure>" << groupBars(all, "ece_top_label", true, "mean top-label ECE")
-    << "<figcaption>ECE per UQ method and architecture.</figcaption></figure>";
-  h << "<figure>" << groupBars(all, "entropy_mean", false, "mean predictive entropy [nats]")
-    << "<figcaption>Entropy per UQ method.</figcaption></figure>";
-  h << "</body></html>\n";
-  return h.str();
+  h << "</table><h2>All candidates</h2><div class=\"charts\">"
+    << chartFigure("f1",
+                   "F1 of class 0 vs class 1, one point per candidate (hover for its study); "
+                   "the rule needs both &ge; 0.9.")
+    << chartFigure("ece", "Top-label ECE per UQ method and architecture (hover: how many).")
+    << chartFigure("entropy", "Mean predictive entropy per UQ method.")
+    << chartFigure("loss-vs-epochs",
+                   "Each study's best validation loss against the epochs it had spent, over "
+                   "all its runs: how fast each search method finds a good model.");
+  json charts = {f1Scatter(all),
+                 groupBars(all, "ece_top_label", true, "ece", "Calibration per method",
+                           "mean top-label ECE"),
+                 groupBars(all, "entropy_mean", false, "entropy", "Entropy per UQ method",
+                           "mean predictive entropy [nats]"),
+                 lossCurves(curves)};
+  for (auto& chart : parameterCharts(all)) {
+    h << chartFigure(chart["id"], "Validation loss of every candidate against " +
+                                      escape(chart["x_label"].get<std::string>()) + ".");
+    charts.push_back(std::move(chart));
+  }
+  h << "</div>";
+  ReportPage page;
+  page.title = "Regolith studies";
+  page.facts = {{"studies", std::to_string(curves.size())},
+                {"candidates", std::to_string(all.size())},
+                {"made", utcNow()}};
+  page.body_html = h.str();
+  page.charts = std::move(charts);
+  return renderReport(page);
 }
 
 absl::StatusOr<nlohmann::json> writeStudyReport(const std::string& dir) {
-  auto candidates = collectCandidates(dir);
+  std::vector<StudyCurve> curves;
+  auto candidates = collectCandidates(dir, &curves);
   if (!candidates.ok()) return candidates.status();
   const auto json = studyReportJson(*candidates);
   std::ofstream(fs::path(dir) / "report.json") << json.dump(2) << "\n";
-  std::ofstream html(fs::path(dir) / "report.html");
-  html << studyReportHtml(*candidates);
-  if (!html) return absl::PermissionDeniedError(absl::StrCat(dir, "/report.html: cannot write"));
+  auto html = studyReportHtml(*candidates, curves);
+  if (!html.ok()) return html.status();
+  if (auto s = writeText((fs::path(dir) / "report.html").string(), *html); !s.ok()) return s;
   return json;
 }
 

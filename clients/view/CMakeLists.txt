@@ -8,5 +8,4 @@ target_include_directories(regolith_view PUBLIC include)
 target_link_libraries(regolith_view
   PUBLIC regolith_clients
   PRIVATE PkgConfig::HTTPLIB absl::strings nlohmann_json::nlohmann_json)
-target_compile_definitions(regolith_view PRIVATE REGOLITH_WEB_DIR="${REGOLITH_WEB_DIR}")
 regolith_target(regolith_view)

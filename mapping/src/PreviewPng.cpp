@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "GdalSupport.h"
+#include "TextRaster.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
@@ -21,7 +22,9 @@ namespace regolith::mapping {
 
 namespace {
 
-constexpr int kLegendGap = 4, kLegendHeight = 20;  // [px]
+// The legend under the map: a strip of swatches or the ramp, then a row of labels [px].
+constexpr int kLegendGap = 4, kStripHeight = 22, kLabelRow = 18;
+constexpr int kLegendHeight = kStripHeight + kLabelRow;
 constexpr int kMinWidth = 512, kMaxScale = 16;     // upscaling: at least 512 px wide
 
 // The legend in words (the PNG's REGOLITH_LEGEND item) and in `legend` (the .legend.json).
@@ -94,6 +97,77 @@ std::array<std::uint8_t, 3> cellColour(const MapSnapshot& snapshot, const Index&
   return rgb;
 }
 
+void setPixel(RgbaImage& image, int r, int c, std::array<std::uint8_t, 3> rgb) {
+  std::uint8_t* p = &image.pixels[(static_cast<std::size_t>(r) * image.width + c) * 4];
+  p[0] = rgb[0], p[1] = rgb[1], p[2] = rgb[2], p[3] = 255;
+}
+
+void fill(RgbaImage& image, int r0, int r1, int c0, int c1, std::array<std::uint8_t, 3> rgb) {
+  for (int r = std::max(0, r0); r < std::min(image.height, r1); ++r)
+    for (int c = std::max(0, c0); c < std::min(image.width, c1); ++c) setPixel(image, r, c, rgb);
+}
+
+// Black text on light colours, white on dark ones.
+std::array<std::uint8_t, 3> textOn(std::array<std::uint8_t, 3> rgb) {
+  const double luminance = 0.299 * rgb[0] + 0.587 * rgb[1] + 0.114 * rgb[2];
+  if (luminance > 140) return {20, 20, 20};
+  return {255, 255, 255};
+}
+
+// Round tick values from lo to hi: steps of 1, 2, 2.5 or 5 times a power of ten, at most 5.
+std::vector<double> legendTicks(double lo, double hi) {
+  const double raw = (hi - lo) / 4;
+  if (!(raw > 0)) return {lo};
+  const double magnitude = std::pow(10.0, std::floor(std::log10(raw)));
+  double step = 10 * magnitude;
+  for (double m : {1.0, 2.0, 2.5, 5.0}) {
+    if (m * magnitude >= raw) {
+      step = m * magnitude;
+      break;
+    }
+  }
+  std::vector<double> ticks;
+  for (double v = std::ceil(lo / step) * step; v <= hi + 1e-9 * step; v += step)
+    ticks.push_back(v);
+  return ticks;
+}
+
+// The strip under the map, with its words: class swatches named inside, or the colour ramp
+// with its quantity inside and round ticks under it.
+absl::Status drawLegend(RgbaImage& image, int top, const MapSnapshot& snapshot, PreviewKind kind,
+                        float lo, float hi) {
+  auto text = TextRaster::open(13);
+  if (!text.ok()) return text.status();
+  const int width = image.width, K = snapshot.classes();
+  const int strip_bottom = top + kStripHeight, baseline = top + kStripHeight / 2 + 5;
+  const std::array<std::uint8_t, 3> ink{40, 40, 40};
+  if (kind == PreviewKind::kClass) {
+    for (int k = 0; k < K; ++k) {
+      const int c0 = k * width / K, c1 = (k + 1) * width / K;
+      const auto rgb = classColour(k);
+      fill(image, top, strip_bottom, c0, c1, rgb);
+      const std::string& name = snapshot.catalogue().classes()[k].name;
+      text->draw(image, (c0 + c1 - text->measure(name)) / 2, baseline, name, textOn(rgb));
+    }
+    fill(image, strip_bottom, image.height, 0, width, {255, 255, 255});
+    text->draw(image, 4, image.height - 4, "paler: less certain (40 % at full entropy)", ink);
+    return absl::OkStatus();
+  }
+  for (int c = 0; c < width; ++c)
+    fill(image, top, strip_bottom, c, c + 1, ramp(static_cast<float>(c) / std::max(1, width - 1)));
+  const std::string title = kind == PreviewKind::kCost ? "expected cost" : "entropy [nats]";
+  text->draw(image, 6, baseline, title, {255, 255, 255});
+  fill(image, strip_bottom, image.height, 0, width, {255, 255, 255});
+  for (double v : legendTicks(lo, hi)) {
+    const int x = static_cast<int>(std::lround((v - lo) / (hi - lo) * (width - 1)));
+    fill(image, strip_bottom, strip_bottom + 4, x, x + 1, ink);
+    const std::string label = absl::StrFormat("%g", v);
+    const int w = text->measure(label);
+    text->draw(image, std::clamp(x - w / 2, 0, width - w), image.height - 3, label, ink);
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 absl::Status writePreviewPng(const std::string& path, const MapSnapshot& snapshot,
@@ -116,11 +190,8 @@ absl::Status writePreviewPng(const std::string& path, const MapSnapshot& snapsho
   const int scale = std::clamp((kMinWidth + range.columns - 1) / range.columns, 1, kMaxScale);
   const int width = range.columns * scale, map_rows = range.rows * scale;
   const int height = map_rows + kLegendGap + kLegendHeight;
-  std::vector<std::uint8_t> rgba(static_cast<std::size_t>(width) * height * 4, 0);
-  const auto put = [&](int r, int c, std::array<std::uint8_t, 3> rgb) {
-    const std::size_t o = (static_cast<std::size_t>(r) * width + c) * 4;
-    rgba[o] = rgb[0], rgba[o + 1] = rgb[1], rgba[o + 2] = rgb[2], rgba[o + 3] = 255;
-  };
+  RgbaImage image{width, height, std::vector<std::uint8_t>(static_cast<std::size_t>(width) * height * 4, 0)};
+  const auto put = [&](int r, int c, std::array<std::uint8_t, 3> rgb) { setPixel(image, r, c, rgb); };
   for (int r = 0; r < range.rows; ++r) {
     for (int c = 0; c < range.columns; ++c) {
       const Index i{range.row0 + range.rows - 1 - r, range.column0 + c};  // north-up
@@ -139,16 +210,11 @@ absl::Status writePreviewPng(const std::string& path, const MapSnapshot& snapsho
       {"pixels_per_cell", scale},
       {"extent_m", {g.origin_m.x(), g.origin_m.y(), g.max_m().x(), g.max_m().y()}},
       {"cropped_to_observed", range.rows != asked->rows || range.columns != asked->columns}};
-  for (int r = map_rows + kLegendGap; r < height; ++r) {
-    for (int c = 0; c < width; ++c) {
-      put(r, c,
-          kind == PreviewKind::kClass ? classColour(std::min(K - 1, c * K / std::max(1, width)))
-                                      : ramp(static_cast<float>(c) / std::max(1, width - 1)));
-    }
-  }
+  if (auto drawn = drawLegend(image, map_rows + kLegendGap, snapshot, kind, lo, hi); !drawn.ok())
+    return drawn;
   const std::string text = describeLegend(snapshot, kind, lo, hi, legend);
   gdal::DatasetPtr ds(mem->Create("", width, height, 4, GDT_Byte, nullptr));
-  if (ds->RasterIO(GF_Write, 0, 0, width, height, rgba.data(), width, height, GDT_Byte, 4, nullptr,
+  if (ds->RasterIO(GF_Write, 0, 0, width, height, image.pixels.data(), width, height, GDT_Byte, 4, nullptr,
                    4, static_cast<GSpacing>(width) * 4, 1) != CE_None) {
     return absl::InternalError(CPLGetLastErrorMsg());
   }

@@ -54,6 +54,7 @@ void FleetBoard::record(const v1::TerrainEstimate& estimate) {
   ++rover.windows;
   rover.updated_unix_ms = now_ms;
   if (estimate.has_position()) {
+    ++rover.positions;
     rover.track.push_back(estimate.position());
     if (rover.track.size() > track_points_) rover.track.pop_front();
   }
@@ -70,8 +71,9 @@ std::size_t FleetBoard::size() const {
   return rovers_.size();
 }
 
-std::vector<v1::RoverState> FleetBoard::changedSince(std::uint64_t revision,
-                                                     std::size_t track_points) const {
+std::vector<v1::RoverState> FleetBoard::changedSince(
+    std::uint64_t revision, std::size_t track_points,
+    std::map<std::string, std::uint64_t>* sent) const {
   std::lock_guard lock(mutex_);
   std::vector<v1::RoverState> out;
   for (const auto& [id, rover] : rovers_) {
@@ -80,7 +82,13 @@ std::vector<v1::RoverState> FleetBoard::changedSince(std::uint64_t revision,
     state.set_rover_id(id);
     state.set_streaming(rover.open_streams > 0);
     if (rover.has_estimate) *state.mutable_latest() = rover.latest;
-    const std::size_t n = std::min(track_points, rover.track.size());
+    std::size_t n = std::min(track_points, rover.track.size());
+    if (sent) {  // only what this watcher has not had
+      auto& had = (*sent)[id];
+      if (had <= rover.positions) n = std::min<std::size_t>(n, rover.positions - had);
+      had = rover.positions;
+    }
+    state.set_track_first_window(rover.positions - n + 1);
     for (auto it = rover.track.end() - static_cast<std::ptrdiff_t>(n); it != rover.track.end();
          ++it)
       *state.add_track() = *it;

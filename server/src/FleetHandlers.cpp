@@ -1,5 +1,6 @@
 // WatchFleet: the rovers as they stream, from the FleetBoard the telemetry streams keep.
 #include <chrono>
+#include <map>
 #include <thread>
 
 #include "absl/strings/str_cat.h"
@@ -29,15 +30,21 @@ grpc::Status TerrainAdvisorService::WatchFleet(grpc::ServerContext* context,
                request->interval_ms() == 0 ? kDefaultFleetIntervalMs : request->interval_ms()));
   std::uint64_t seen = 0;
   bool initial = true;
+  // The last position number sent per rover (track_increments): bounded by the board's rovers
+  // and pruned of the ones it has forgotten.
+  std::map<std::string, std::uint64_t> sent;
   while (!context->IsCancelled() && !stopping_) {
     const auto started = std::chrono::steady_clock::now();
     const std::uint64_t revision = fleet_.revision();
     if (initial || revision != seen) {
       v1::FleetUpdate update;
       update.set_initial(initial);
-      for (auto& rover : fleet_.changedSince(seen, track_points))
+      for (auto& rover :
+           fleet_.changedSince(seen, track_points, request->track_increments() ? &sent : nullptr))
         *update.add_rovers() = std::move(rover);
-      update.set_rovers_known(static_cast<std::uint32_t>(fleet_.size()));
+      const std::size_t known = fleet_.size();
+      update.set_rovers_known(static_cast<std::uint32_t>(known));
+      if (sent.size() > 2 * known + 16) sent.clear();  // forgotten rovers: start them afresh
       if (!writer->Write(update)) return grpc::Status::OK;  // the viewer went away
       seen = revision;
       initial = false;

@@ -16,7 +16,8 @@ void writeStudy(const fs::path& dir, const std::string& uq, const std::vector<st
   std::ofstream(dir / "study.json") << R"({"max_budget": 9, "method": "bohb"})";
   std::ofstream(dir / "summary.json")
       << R"({"architecture": "cnn", "uq_method": ")" << uq
-      << R"(", "inputs": "imu", "window": 85, "step": 5, "subsample": 1})";
+      << R"(", "inputs": "imu", "window": 85, "step": 5, "subsample": 1, "method": "bohb",)"
+      << R"( "best_loss_vs_epochs": [[3, 0.6], [12, 0.3], [30, 0.1]]})";
   std::ofstream log(dir / "runs.jsonl");
   for (const auto& r : runs) log << r << "\n";
 }
@@ -26,7 +27,7 @@ std::string run(const std::string& id, double budget, double loss, double f1a, d
   std::ostringstream s;
   s << R"({"config_id": ")" << id << R"(", "budget": )" << budget << R"(, "loss": )" << loss
     << R"(, "failed": )" << (failed ? "true" : "false")
-    << R"(, "config": {"dropout": 0.2, "filters_1": 32}, "metrics": {"accuracy": )"
+    << R"(, "config": {"dropout": 0.2, "filters_1": 32, "optimizer": "adam"}, "metrics": {"accuracy": )"
     << (f1a + f1b) / 2 << R"(, "f1_per_class": {"rock": )" << f1a << R"(, "sand": )" << f1b
     << R"(}, "f1_weighted": )" << (f1a + f1b) / 2 << R"(, "ece_top_label": 0.05, "entropy_mean": )"
     << entropy << R"(, "selected": )" << (selected ? "true" : "false") << "}}";
@@ -50,13 +51,25 @@ TEST(StudyReport, CandidatesAreFullBudgetRunsAndTheRuleSelects) {
   ASSERT_EQ(json["table"].size(), 1u) << "only the selected candidate";
   EXPECT_EQ(json["table"][0]["config_id"], "0-1");
   EXPECT_EQ(json["table"][0]["study"], "imu-mc-dropout-cnn");
-  const auto html = studyReportHtml(*candidates);
-  std::size_t svgs = 0;
-  for (auto at = html.find("<svg"); at != std::string::npos; at = html.find("<svg", at + 1)) ++svgs;
-  EXPECT_EQ(svgs, 3u);
+  std::vector<StudyCurve> curves;
+  ASSERT_TRUE(collectCandidates(dir.string(), &curves).ok());
+  ASSERT_EQ(curves.size(), 2u);
+  EXPECT_EQ(curves[1].study, "imu-mc-dropout-cnn");
+  EXPECT_EQ(curves[1].method, "bohb");
+  ASSERT_EQ(curves[1].best_loss_vs_epochs.size(), 3u);
+  EXPECT_DOUBLE_EQ(curves[1].best_loss_vs_epochs[2].second, 0.1);
+  auto report = studyReportHtml(*candidates, curves);
+  ASSERT_TRUE(report.ok()) << report.status();
+  const std::string& html = *report;
   EXPECT_NE(html.find("F1 rock"), std::string::npos);
   EXPECT_NE(html.find("flipout / cnn"), std::string::npos);
-  EXPECT_EQ(html.find("<script"), std::string::npos);
+  // One chart per hyperparameter; a categorical one gets a category axis.
+  for (const char* id : {"f1", "ece", "entropy", "loss-vs-epochs", "parameter-dropout",
+                         "parameter-filters_1", "parameter-optimizer"}) {
+    EXPECT_NE(html.find(std::string("data-chart=\"") + id + "\""), std::string::npos) << id;
+  }
+  EXPECT_NE(html.find(R"("x_categories":["adam"])"), std::string::npos);
+  EXPECT_NE(html.find(R"j("label":"imu-mc-dropout-cnn (bohb)")j"), std::string::npos);
 
   auto written = writeStudyReport(dir.string());
   ASSERT_TRUE(written.ok());

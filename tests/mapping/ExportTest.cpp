@@ -331,8 +331,19 @@ TEST(Export, PreviewPngsCarryALegend) {
     ASSERT_TRUE(writePreviewPng(path, *s, s->geometry().extent(), kind).ok());
     const auto info = run("gdalinfo " + path);
     // The track spans the map: nothing to crop; 40 cells upscaled 13 times to 520 px, and
-    // 24 legend rows under them.
-    EXPECT_NE(info.find("Size is 520, 544"), std::string::npos) << info;
+    // 44 legend rows under them (a gap, the strip, a row of labels).
+    EXPECT_NE(info.find("Size is 520, 564"), std::string::npos) << info;
+    // The labels are drawn: dark text on the white label row (the 18 rows at the bottom).
+    GDALAllRegister();
+    GDALDatasetUniquePtr png(GDALDataset::Open(path.c_str(), GDAL_OF_RASTER));
+    ASSERT_NE(png, nullptr);
+    std::vector<std::uint8_t> red(520 * 18);
+    ASSERT_EQ(png->GetRasterBand(1)->RasterIO(GF_Read, 0, 564 - 18, 520, 18, red.data(), 520, 18,
+                                              GDT_Byte, 0, 0),
+              CE_None);
+    const auto inked = std::count_if(red.begin(), red.end(), [](std::uint8_t v) { return v < 128; });
+    EXPECT_GT(inked, 40) << "label text in the legend";
+    EXPECT_LT(inked, 520 * 18 / 2) << "text, not a filled row";
     EXPECT_NE(info.find("REGOLITH_LEGEND="), std::string::npos) << info;
     std::ifstream legend(path + ".legend.json");
     std::string text((std::istreambuf_iterator<char>(legend)), std::istreambuf_iterator<char>());

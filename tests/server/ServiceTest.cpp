@@ -199,6 +199,34 @@ TEST_F(ServiceTest, WatchFleetShowsEachRoverItsLatestEstimateAndTrack) {
   context.TryCancel();
   reader->Finish();
 
+  // With increments, each position is sent once: a second watch gets each rover's track, then
+  // only the positions added since, numbered to continue it.
+  grpc::ClientContext incremental;
+  request.set_track_increments(true);
+  request.set_track_points(FleetBoard::kMaxTrackPoints);
+  auto increments = stub_->WatchFleet(&incremental, request);
+  ASSERT_TRUE(increments->Read(&update));
+  ASSERT_EQ(update.rovers_size(), 2);
+  ASSERT_EQ(update.rovers(1).rover_id(), "rover-8");
+  EXPECT_EQ(static_cast<std::size_t>(update.rovers(1).track_size()), second.first.size());
+  EXPECT_EQ(update.rovers(1).track_first_window(), 1u);
+  const auto third = stream(chunks("rover-7", 20));  // rover-7 again: new positions only
+  ASSERT_TRUE(third.second.ok());
+  std::uint64_t sent_after = estimates.size();
+  for (int i = 0; i < 20; ++i) {
+    ASSERT_TRUE(increments->Read(&update));
+    for (const auto& r : update.rovers()) {
+      ASSERT_EQ(r.rover_id(), "rover-7");
+      if (r.track_size() == 0) continue;
+      EXPECT_EQ(r.track_first_window(), sent_after + 1) << "continues what was sent";
+      sent_after += static_cast<std::uint64_t>(r.track_size());
+    }
+    if (sent_after == 2 * estimates.size()) break;
+  }
+  EXPECT_EQ(sent_after, 2 * estimates.size());
+  incremental.TryCancel();
+  increments->Finish();
+
   grpc::ClientContext too_long;
   request.set_track_points(FleetBoard::kMaxTrackPoints + 1);
   auto refused = stub_->WatchFleet(&too_long, request);

@@ -80,6 +80,8 @@ export async function readLive(onMessage, signal) {
 
 // Layer values of a tile: base64 little-endian float32, as the gateway packs them.
 export function decodeFloats(base64) {
-  const bytes = Uint8Array.from(atob(base64), (c) => c.charCodeAt(0));
+  const text = atob(base64);
+  const bytes = new Uint8Array(text.length);
+  for (let i = 0; i < text.length; ++i) bytes[i] = text.charCodeAt(i);
   return new Float32Array(bytes.buffer);
 }

@@ -208,6 +208,17 @@ function setUpSnapshotsAndExports() {
   }
 }
 
+// The rover table is text for people: at most twice a second.
+let roverTableDue = false;
+function scheduleRoverTable() {
+  if (roverTableDue) return;
+  roverTableDue = true;
+  setTimeout(() => {
+    roverTableDue = false;
+    renderRovers($('rovers'), rovers.rovers, rovers.classes);
+  }, 500);
+}
+
 async function followLive() {
   for (;;) {
     live = new AbortController();
@@ -225,7 +236,7 @@ async function followLive() {
         } else if (message.type === 'fleet') {
           rovers.update(message.update);
           status.rovers = rovers.rovers.size;
-          renderRovers($('rovers'), rovers.rovers, rovers.classes);
+          scheduleRoverTable();
         } else if (message.type === 'error') {
           status.liveError = message.error.message;
         }

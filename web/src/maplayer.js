@@ -59,13 +59,23 @@ export class TerrainLayer {
     }
     // A new count maximum re-scales every tile; otherwise only the changed ones repaint.
     for (const tile of this.tiles.values()) if (!tile.canvas || this.view === 'count') this.paint(tile);
-    this.source.changed();
+    this.redraw();
+  }
+
+  // One map render per animation frame however many updates arrive in it.
+  redraw() {
+    if (this.redrawPending) return;
+    this.redrawPending = true;
+    requestAnimationFrame(() => {
+      this.redrawPending = false;
+      this.source.changed();
+    });
   }
 
   show(view) {
     this.view = view;
     for (const tile of this.tiles.values()) this.paint(tile);
-    this.source.changed();
+    this.redraw();
   }
 
   observedCells() {

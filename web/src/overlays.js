@@ -11,6 +11,7 @@ import { classColour } from './colours.js';
 const ROUTE_COLOURS = ['#1f77b4', '#d62728', '#2ca02c', '#9467bd', '#ff7f0e', '#17becf', '#e377c2',
   '#8c564b', '#bcbd22', '#7f7f7f', '#393b79', '#637939', '#8c6d31', '#843c39', '#7b4173', '#3182bd'];
 export const routeColour = (i) => ROUTE_COLOURS[i % ROUTE_COLOURS.length];
+const MAX_TRACK = 512;  // positions drawn per rover
 
 export class RoverLayer {
   constructor() {
@@ -20,11 +21,31 @@ export class RoverLayer {
     this.classes = [];
   }
 
+  // A FleetUpdate with track increments: a rover's new positions continue the track held
+  // when they start right after it, else they replace it.
   update(fleet) {
-    for (const rover of fleet.rovers) this.rovers.set(rover.rover_id, rover);
+    for (const rover of fleet.rovers) {
+      const held = this.rovers.get(rover.rover_id);
+      const first = Number(rover.track_first_window);
+      const points = rover.track.map((p) => [p.x_m, p.y_m]);
+      let track = points;
+      if (held && first === held.nextWindow) track = held.track.concat(points).slice(-MAX_TRACK);
+      else if (held && points.length === 0) track = held.track;
+      this.rovers.set(rover.rover_id, { ...rover, track, nextWindow: first + points.length });
+    }
+    if (this.redrawPending) return;
+    this.redrawPending = true;
+    requestAnimationFrame(() => {
+      this.redrawPending = false;
+      this.draw();
+    });
+  }
+
+  draw() {
     this.source.clear();
+    const features = [];
     for (const rover of this.rovers.values()) {
-      const track = rover.track.map((p) => [p.x_m, p.y_m]);
+      const { track } = rover;
       if (track.length === 0) continue;
       const latest = rover.latest || {};
       const cls = latest.predicted_class ?? 0;
@@ -32,7 +53,7 @@ export class RoverLayer {
       if (track.length > 1) {
         const line = new Feature(new LineString(track));
         line.setStyle(new Style({ stroke: new Stroke({ color: 'rgba(20,20,20,0.75)', width: 2.5 }) }));
-        this.source.addFeature(line);
+        features.push(line);
       }
       const dot = new Feature(new Point(track[track.length - 1]));
       dot.setStyle(new Style({
@@ -44,8 +65,9 @@ export class RoverLayer {
         text: new Text({ text: rover.rover_id, offsetY: -15, font: '12px sans-serif',
           fill: new Fill({ color: '#111' }), stroke: new Stroke({ color: '#fff', width: 3 }) }),
       }));
-      this.source.addFeature(dot);
+      features.push(dot);
     }
+    this.source.addFeatures(features);
   }
 }
 

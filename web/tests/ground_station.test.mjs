@@ -57,6 +57,31 @@ function run(binary, argv) {
   return execFileSync(binary, argv, { encoding: 'utf8', stdio: ['ignore', 'pipe', 'pipe'] });
 }
 
+// CPU seconds used so far by this test's browser: its processes are this process's
+// descendants named chrom* (from /proc).
+function browserCpuSeconds() {
+  const rootPid = process.pid;
+  const parent = new Map();
+  const cpu = new Map();
+  for (const entry of fs.readdirSync('/proc')) {
+    if (!/^\d+$/.test(entry)) continue;
+    try {
+      const stat = fs.readFileSync(`/proc/${entry}/stat`, 'utf8');
+      const fields = stat.slice(stat.lastIndexOf(')') + 2).split(' ');
+      parent.set(Number(entry), Number(fields[1]));
+      const name = stat.slice(stat.indexOf('(') + 1, stat.lastIndexOf(')'));
+      if (/chrom/i.test(name)) cpu.set(Number(entry), (Number(fields[11]) + Number(fields[12])) / 100);
+    } catch (_) { /* gone */ }
+  }
+  let total = 0;
+  for (const [pid, seconds] of cpu) {
+    for (let p = pid; p > 1; p = parent.get(p) ?? 0) {
+      if (p === rootPid) { total += seconds; break; }
+    }
+  }
+  return total;
+}
+
 async function until(what, predicate, timeoutMs, stepMs = 100) {
   const deadline = Date.now() + timeoutMs;
   for (;;) {
@@ -179,6 +204,7 @@ async function main() {
     await viewer.waitForFunction(() => window.regolith.mapUpdates > 0, null, { timeout: 60000 });
 
     await check(`with ${args.rovers} rovers streaming the map stays <= 1 s behind and p99 holds`, async () => {
+      const browserCpu = browserCpuSeconds();
       const loaded = loadtest('load-with-page', 10);
       const lags = [];
       const end = Date.now() + 9000;
@@ -191,12 +217,13 @@ async function main() {
         await new Promise((r) => { setTimeout(r, 300); });
       }
       const run = (await loaded).runs[0];
+      results.browser_cpu_seconds_during_load = Number((browserCpuSeconds() - browserCpu).toFixed(2));
       results.map_lag_ms = { max: Math.max(...lags), samples: lags.length,
         median: lags.sort((a, b) => a - b)[Math.floor(lags.length / 2)] };
       results.p99_with_page_ms = run.p99_ms;
       results.dropped_with_page = run.dropped_windows;
       log(`  map lag ${JSON.stringify(results.map_lag_ms)}; p99 ${results.p99_without_page_ms} ms without the page, ` +
-        `${run.p99_ms} ms with it`);
+        `${run.p99_ms} ms with it; the browser used ${results.browser_cpu_seconds_during_load} CPU-s meanwhile`);
       assert.ok(results.map_lag_ms.max <= 1000, `the map fell ${results.map_lag_ms.max} ms behind`);
       assert.equal(run.dropped_windows, 0);
       // Within noise: a 2-core VM's p99 varies by tens of ms between identical runs.
@@ -232,6 +259,32 @@ async function main() {
       await viewer.mouse.move(box.x + box.width / 2, box.y + box.height / 2);
       await viewer.waitForFunction(() => /°/.test(document.querySelector('#cursor').textContent), null, { timeout: 5000 });
       await viewer.selectOption('#layer', 'class');
+    });
+
+    await check('the eval and tune reports draw every chart offline, without script errors', async () => {
+      const sim = path.join(work, 'sim', 'logs');
+      if (!fs.existsSync(sim)) return;  // --model given: no simulated logs here
+      run(args.cli, ['eval', '--model', model, '--data', sim, '--report', path.join(work, 'eval.html')]);
+      run(args.cli, ['tune', '--data', sim, '--out', path.join(work, 'studies', 'bohb-small'), '--min-budget', '1',
+        '--max-budget', '3', '--iterations', '2']);
+      run(args.cli, ['tune-report', '--studies', path.join(work, 'studies')]);
+      for (const [file, least] of [['eval.html', 4], [path.join('studies', 'report.html'), 5]]) {
+        const report = await context.newPage();
+        const errors = [];
+        report.on('pageerror', (error) => errors.push(error.message));
+        await report.route('**/*', (r) => (r.request().url().startsWith('file:') ? r.continue() : r.abort()));
+        await report.goto(`file://${path.join(work, file)}`);
+        const drawn = await report.evaluate(() => window.regolithCharts.map((chart) => {
+          const data = chart.canvas.getContext('2d').getImageData(0, 0, chart.canvas.width, chart.canvas.height).data;
+          let inked = 0;
+          for (let i = 3; i < data.length; i += 4) if (data[i] > 0) inked += 1;
+          return inked;
+        }));
+        assert.deepEqual(errors, [], `${file}: script errors`);
+        assert.ok(drawn.length >= least, `${file}: ${drawn.length} charts`);
+        assert.ok(drawn.every((inked) => inked > 1000), `${file}: an empty chart among ${drawn}`);
+        await report.close();
+      }
     });
 
     if (args.screenshot) {

@@ -17,12 +17,13 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_replace.h"
+#include "regolith/clients/ReportPage.h"
 #include "regolith/mapping/GeoFrame.h"
 
 namespace regolith::view {
 namespace fs = std::filesystem;
 
-std::string defaultWebDir() { return REGOLITH_WEB_DIR; }
+std::string defaultWebDir() { return clients::webAssetsDir(); }
 
 struct GroundStation::Impl {
   GroundStationOptions options;

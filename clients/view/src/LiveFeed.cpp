@@ -17,6 +17,7 @@ LiveFeed::LiveFeed(std::shared_ptr<clients::RegolithClient> client, int interval
   v1::WatchFleetRequest fleet_request;
   fleet_request.set_interval_ms(static_cast<std::uint32_t>(std::max(100, interval_ms)));
   fleet_request.set_track_points(256);
+  fleet_request.set_track_increments(true);  // the page appends: each position crosses once
 
   map_thread_ = std::thread([this, map_request] {
     end(client_->watchMap(

@@ -8,6 +8,7 @@
 
 #include <nlohmann/json.hpp>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -24,12 +25,23 @@ struct Candidate {
   bool selected = false;
 };
 
-// Reads every study under `dir` (dir itself or its sub-folders holding summary.json).
-// NotFound when there is none; FailedPrecondition naming the file for a corrupt one.
-absl::StatusOr<std::vector<Candidate>> collectCandidates(const std::string& dir);
+// A study's search progress: its best validation loss after each number of epochs spent.
+struct StudyCurve {
+  std::string study, method, uq_method;
+  std::vector<std::pair<double, double>> best_loss_vs_epochs;
+};
+
+// Reads every study under `dir` (dir itself or its sub-folders holding summary.json), and,
+// when `curves` is given, each one's loss curve. NotFound when there is none;
+// FailedPrecondition naming the file for a corrupt one.
+absl::StatusOr<std::vector<Candidate>> collectCandidates(const std::string& dir,
+                                                         std::vector<StudyCurve>* curves = nullptr);
 
 nlohmann::json studyReportJson(const std::vector<Candidate>& candidates);
-std::string studyReportHtml(const std::vector<Candidate>& candidates);
+// ReportPage HTML: the table, the paper's figures on category axes, the loss curves and the
+// loss against each hyperparameter. NotFound when the chart script is not built.
+absl::StatusOr<std::string> studyReportHtml(const std::vector<Candidate>& candidates,
+                                            const std::vector<StudyCurve>& curves);
 
 // Writes <dir>/report.html and <dir>/report.json; returns the JSON.
 absl::StatusOr<nlohmann::json> writeStudyReport(const std::string& dir);

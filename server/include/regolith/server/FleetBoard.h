@@ -29,8 +29,12 @@ class FleetBoard {
 
   // A counter that grows with every change; `changedSince(c)` lists the rovers changed after
   // the board's counter was `c` (0: every rover), each with its last `track_points` positions.
+  // With `sent` (rover -> the last position number a watcher has), only newer positions go
+  // out, and `sent` is brought up to date.
   std::uint64_t revision() const;
-  std::vector<v1::RoverState> changedSince(std::uint64_t revision, std::size_t track_points) const;
+  std::vector<v1::RoverState> changedSince(
+      std::uint64_t revision, std::size_t track_points,
+      std::map<std::string, std::uint64_t>* sent = nullptr) const;
   std::size_t size() const;
 
  private:
@@ -39,6 +43,7 @@ class FleetBoard {
     bool has_estimate = false;
     int open_streams = 0;
     std::deque<v1::MapPosition> track;
+    std::uint64_t positions = 0;  // estimates with a position so far: the newest's number
     std::uint64_t windows = 0;
     std::int64_t updated_unix_ms = 0;
     std::uint64_t revision = 0;  // the board's revision at this rover's last change

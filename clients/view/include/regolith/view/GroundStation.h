@@ -39,7 +39,7 @@ struct GroundStationOptions {
   int max_live_feeds = 16;                  // concurrent /api/live streams (503 beyond)
 };
 
-// The build's copy of the page, where `make` puts it.
+// The page: $REGOLITH_WEB_DIR, else where `make` puts it.
 std::string defaultWebDir();
 
 class GroundStation {
