@@ -78,7 +78,8 @@ class Api:
             return e.code().name, e.details()
 
     def server_stream(self, method, request, token="operator", timeout=30, take=1):
-        response_type = {"ExportMap": "FileChunk", "WatchMap": "MapUpdate"}[method]
+        response_type = {"ExportMap": "FileChunk", "WatchMap": "MapUpdate",
+                         "WatchFleet": "FleetUpdate"}[method]
         call = self.channel.unary_stream(
             "/%s/%s" % (SERVICE, method), request_serializer=lambda m: m.SerializeToString(),
             response_deserializer=self.types["regolith.v1." + response_type].FromString)
@@ -401,6 +402,23 @@ def run_attacks(a, results, server, port, work, model, data_dir, tokens, log_pat
     req.layers.extend([E[n] for n in E if n.startswith("MAP_LAYER_") and n != "MAP_LAYER_UNSPECIFIED"])
     code, details = api.server_stream("WatchMap", req, timeout=10)
     results.expect("WatchMap: 1024-cell tiles x every layer", code, "RESOURCE_EXHAUSTED", details)
+    # The fleet watch: bounded tracks, operators only, and no rover id reaches it as markup.
+    code, details = api.server_stream("WatchFleet", api.msg("WatchFleetRequest", track_points=5000),
+                                      timeout=10)
+    results.expect("WatchFleet: 5000 track points", code, "INVALID_ARGUMENT", details)
+    code, details = api.server_stream("WatchFleet", api.msg("WatchFleetRequest"), token="rover",
+                                      timeout=10)
+    results.expect("WatchFleet with a rover token", code, "PERMISSION_DENIED", details)
+    code, got = api.server_stream("WatchFleet", api.msg("WatchFleetRequest", interval_ms=100),
+                                  timeout=10)
+    results.check("WatchFleet answers an operator with every rover it remembers",
+                  code == "OK" and len(got) == 1 and got[0].initial,
+                  "%s %s" % (code, "" if code == "OK" else got))
+    if code == "OK":
+        ids = [r.rover_id for r in got[0].rovers]
+        results.check("WatchFleet carries no refused rover id (newline, escape, 256 KiB)",
+                      all(len(i) <= 64 and "\n" not in i and "\x1b" not in i for i in ids),
+                      repr(ids[:5]))
     code, details = api.unary("GetMap", b"\xff\xff\xff\xff")
     results.expect("GetMap: garbage request bytes", code, ["INVALID_ARGUMENT", "INTERNAL"], details)
 

@@ -179,7 +179,20 @@ async function refreshSnapshots() {
   }
 }
 
+async function showSnapshot() {
+  const name = $('snapshot').value;
+  try {
+    terrain.showSnapshot(name ? await getJson(`/api/map?snapshot=${encodeURIComponent(name)}`) : null);
+    status.showing = name || 'live';
+    $('snapshot-result').textContent = name ? `showing snapshot ${name}; plans and exports use it` : '';
+  } catch (error) {
+    if (!refused(error)) $('snapshot-result').textContent = error.message;
+  }
+}
+
 function setUpSnapshotsAndExports() {
+  $('snapshot').addEventListener('change', showSnapshot);
+  $('snapshot').addEventListener('focus', refreshSnapshots);  // others may have saved one
   $('save-snapshot').addEventListener('click', async () => {
     try {
       const saved = await postJson('/api/snapshots', { name: $('snapshot-name').value, overwrite: true });

@@ -19,7 +19,8 @@ export const LAYERS = {
 
 export class TerrainLayer {
   constructor(projection) {
-    this.tiles = new Map();  // "row/column" -> { geometry, values: { band: Float32Array }, canvas }
+    this.live = new Map();  // "row/column" -> { geometry, values: { band: Float32Array }, canvas }
+    this.snapshot = null;   // a saved snapshot on show instead of the live map (same shape)
     this.view = 'class';
     this.classes = [];       // names, in the server's order
     this.maxCost = 1;
@@ -46,17 +47,37 @@ export class TerrainLayer {
     return [0, LAYERS[view].max ?? 1];
   }
 
-  // One MapUpdate from the live feed (or a snapshot's whole map as one tile).
-  apply(update) {
-    if (update.reset || update.replace) this.tiles.clear();
-    for (const tile of update.tiles) {
+  get tiles() { return this.snapshot || this.live; }
+
+  static decode(tiles, into) {
+    for (const tile of tiles) {
       const values = {};
       for (const [band, packed] of Object.entries(tile.layers)) values[band] = decodeFloats(packed);
-      const key = `${tile.row}/${tile.column}`;
-      const entry = { geometry: tile.geometry, values, canvas: null };
-      for (const c of values.observation_count || []) if (c > this.maxCount) this.maxCount = c;
-      this.tiles.set(key, entry);
+      into.set(`${tile.row}/${tile.column}`, { geometry: tile.geometry, values, canvas: null });
     }
+    return into;
+  }
+
+  noteCounts(tiles) {
+    for (const tile of tiles.values())
+      for (const c of tile.values.observation_count || []) if (c > this.maxCount) this.maxCount = c;
+  }
+
+  // A saved snapshot's whole map (one MapUpdate-shaped answer) instead of the live map; null:
+  // back to the live map, which kept following the feed meanwhile.
+  showSnapshot(update) {
+    this.snapshot = update ? TerrainLayer.decode(update.tiles, new Map()) : null;
+    this.noteCounts(this.tiles);
+    this.show(this.view);
+  }
+
+  // One MapUpdate from the live feed.
+  apply(update) {
+    if (update.reset) this.live.clear();
+    const changed = TerrainLayer.decode(update.tiles, new Map());
+    for (const [key, tile] of changed) this.live.set(key, tile);
+    this.noteCounts(changed);
+    if (this.snapshot) return;  // the live map is not on show
     // A new count maximum re-scales every tile; otherwise only the changed ones repaint.
     for (const tile of this.tiles.values()) if (!tile.canvas || this.view === 'count') this.paint(tile);
     this.redraw();

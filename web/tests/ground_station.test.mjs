@@ -9,6 +9,7 @@ import assert from 'node:assert/strict';
 import { spawn, execFileSync } from 'node:child_process';
 import { createHash } from 'node:crypto';
 import fs from 'node:fs';
+import https from 'node:https';
 import path from 'node:path';
 import { parseArgs } from 'node:util';
 
@@ -25,7 +26,8 @@ const { values: args } = parseArgs({
 });
 for (const required of ['cli', 'server', 'work']) assert.ok(args[required], `--${required} is required`);
 
-const TOKENS = { operator: 'gs-operator-token-0123456789', rover: 'gs-rover-token-0123456789' };
+const TOKENS = { operator: 'gs-operator-token-0123456789', rover: 'gs-rover-token-0123456789',
+  admin: 'gs-admin-token-0123456789' };
 const work = path.resolve(args.work);
 fs.rmSync(work, { recursive: true, force: true });
 fs.mkdirSync(work, { recursive: true });
@@ -196,6 +198,29 @@ async function main() {
       results.dropped_without_page = idle.runs[0].dropped_windows;
     });
 
+    await check(`p99 with a live feed read without rendering: ${args.rovers} rovers`, async () => {
+      // The server's and the gateway's share alone: the feed is read, not drawn.
+      const abort = new AbortController();
+      const feed = await api('/api/live');
+      let bytes = 0;
+      const reading = (async () => {
+        const reader = feed.body.getReader();
+        abort.signal.addEventListener('abort', () => reader.cancel());
+        for (;;) {
+          const { value, done } = await reader.read();
+          if (done) return;
+          bytes += value.length;
+        }
+      })().catch(() => {});
+      const run = (await loadtest('load-with-feed', 10)).runs[0];
+      abort.abort();
+      await reading;
+      results.p99_with_feed_ms = run.p99_ms;
+      results.feed_bytes_per_s = Math.round(bytes / 10);
+      assert.ok(bytes > 0, 'the feed carried updates');
+      assert.equal(run.dropped_windows, 0);
+    });
+
     const viewer = await context.newPage();
     await viewer.goto(url);  // a new tab: its session signs in again
     await viewer.waitForSelector('#signin:not([hidden])', { timeout: 10000 });
@@ -223,7 +248,7 @@ async function main() {
       results.p99_with_page_ms = run.p99_ms;
       results.dropped_with_page = run.dropped_windows;
       log(`  map lag ${JSON.stringify(results.map_lag_ms)}; p99 ${results.p99_without_page_ms} ms without the page, ` +
-        `${run.p99_ms} ms with it; the browser used ${results.browser_cpu_seconds_during_load} CPU-s meanwhile`);
+        `${results.p99_with_feed_ms} ms with an unrendered feed, ${run.p99_ms} ms with the page; the browser used ${results.browser_cpu_seconds_during_load} CPU-s meanwhile`);
       assert.ok(results.map_lag_ms.max <= 1000, `the map fell ${results.map_lag_ms.max} ms behind`);
       assert.equal(run.dropped_windows, 0);
       // Within noise: a 2-core VM's p99 varies by tens of ms between identical runs.
@@ -253,12 +278,49 @@ async function main() {
       assert.deepEqual(first.map((t) => Number(t.trim())), [0, 1, 2, 5, 10]);
     });
 
+    await check('a saved snapshot can be chosen and shown, then the live map again', async () => {
+      const saved = await fetch(new URL('/api/snapshots', url), {
+        method: 'POST', body: JSON.stringify({ name: 'rehearsal', overwrite: true }),
+        headers: { Authorization: `Bearer ${TOKENS.admin}`, 'Content-Type': 'application/json' } });
+      assert.equal(saved.status, 200, await saved.text());
+      const refused = await fetch(new URL('/api/snapshots', url), {
+        method: 'POST', body: JSON.stringify({ name: 'x' }),
+        headers: { Authorization: `Bearer ${TOKENS.operator}`, 'Content-Type': 'application/json' } });
+      assert.equal(refused.status, 403, 'an operator may not save');
+      await viewer.focus('#snapshot');
+      await viewer.waitForSelector('#snapshot option[value="rehearsal"]', { state: 'attached', timeout: 10000 });
+      await viewer.selectOption('#snapshot', 'rehearsal');
+      await viewer.waitForFunction(() => window.regolith.showing === 'rehearsal', null, { timeout: 20000 });
+      assert.match(await viewer.textContent('#snapshot-result'), /showing snapshot rehearsal/);
+      await viewer.selectOption('#snapshot', '');
+      await viewer.waitForFunction(() => window.regolith.showing === 'live', null, { timeout: 10000 });
+    });
+
     await check('layers switch and the cursor shows metres and latitude/longitude', async () => {
       await viewer.selectOption('#layer', 'entropy');
       const box = await viewer.locator('#map').boundingBox();
       await viewer.mouse.move(box.x + box.width / 2, box.y + box.height / 2);
       await viewer.waitForFunction(() => /°/.test(document.querySelector('#cursor').textContent), null, { timeout: 5000 });
       await viewer.selectOption('#layer', 'class');
+    });
+
+    await check('the page can be served over HTTPS (--http-tls-cert/--http-tls-key)', async () => {
+      const certs = path.join(work, 'certs');
+      run('bash', [path.join(path.dirname(new URL(import.meta.url).pathname), '..', '..', 'scripts', 'make_dev_certs.sh'), certs]);
+      start(args.cli, ['view', '--server', address, '--listen', '127.0.0.1:0', '--http-tls-cert',
+        path.join(certs, 'server.crt'), '--http-tls-key', path.join(certs, 'server.key')], 'view-tls');
+      const secure = (await fromLog('view-tls', /ground station on (\S+)/, 30000))[1];
+      assert.match(secure, /^https:/);
+      const body = await new Promise((resolve, reject) => {
+        https.get(new URL('/api/info', secure), { ca: fs.readFileSync(path.join(certs, 'ca.crt')),
+          headers: { Authorization: `Bearer ${TOKENS.operator}` } }, (res) => {
+          let text = '';
+          res.on('data', (d) => { text += d; });
+          res.on('end', () => (res.statusCode === 200 ? resolve(text) : reject(new Error(`HTTP ${res.statusCode}`))));
+        }).on('error', reject);
+      });
+      assert.ok(JSON.parse(body).map.frame_name);
+      await assert.rejects(fetch(new URL('/api/info', secure.replace('https:', 'http:'))), 'plain HTTP is not served');
     });
 
     await check('the eval and tune reports draw every chart offline, without script errors', async () => {

@@ -42,6 +42,7 @@ struct GroundStation::Impl {
   void live(const httplib::Request& request, httplib::Response& response);
   void exportFile(const httplib::Request& request, httplib::Response& response);
   void geo(const httplib::Request& request, httplib::Response& response);
+  void savedMap(const httplib::Request& request, httplib::Response& response);
 };
 
 namespace {
@@ -192,6 +193,25 @@ void GroundStation::Impl::geo(const httplib::Request& request, httplib::Response
                          .dump());
 }
 
+// A saved snapshot's whole map in the live feed's shape: one tile covering the grid.
+void GroundStation::Impl::savedMap(const httplib::Request& request, httplib::Response& response) {
+  v1::GetMapRequest get;
+  get.set_snapshot(request.get_param_value("snapshot"));
+  if (get.snapshot().empty()) {
+    return sendError(response, absl::InvalidArgumentError("snapshot: a saved snapshot's name"));
+  }
+  for (auto layer : LiveFeed::kLayers) get.add_layers(layer);
+  auto map = clientFor(request)->getMap(get, 60);
+  if (!map.ok()) return sendError(response, map.status());
+  v1::MapUpdate update;
+  update.set_map_version(map->map_version());
+  update.set_initial(true);
+  auto* tile = update.add_tiles();
+  *tile->mutable_geometry() = map->geometry();
+  for (auto& layer : *map->mutable_layers()) *tile->add_layers() = std::move(layer);
+  sendJson(response, mapUpdateJson(update));
+}
+
 void GroundStation::Impl::routes() {
   auto& s = *http;
   s.Get("/api/info", [this](const auto& req, auto& res) { answer(res, clientFor(req)->info()); });
@@ -212,6 +232,7 @@ void GroundStation::Impl::routes() {
   s.Get("/api/live", [this](const auto& req, auto& res) { live(req, res); });
   s.Get("/api/export", [this](const auto& req, auto& res) { exportFile(req, res); });
   s.Get("/api/geo", [this](const auto& req, auto& res) { geo(req, res); });
+  s.Get("/api/map", [this](const auto& req, auto& res) { savedMap(req, res); });
 }
 
 GroundStation::GroundStation(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}

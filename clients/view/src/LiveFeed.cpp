@@ -8,10 +8,7 @@ namespace regolith::view {
 LiveFeed::LiveFeed(std::shared_ptr<clients::RegolithClient> client, int interval_ms)
     : client_(std::move(client)) {
   v1::WatchMapRequest map_request;
-  for (auto layer : {v1::MAP_LAYER_ARGMAX_CLASS, v1::MAP_LAYER_ENTROPY, v1::MAP_LAYER_COST,
-                     v1::MAP_LAYER_EPISTEMIC, v1::MAP_LAYER_OBSERVATION_COUNT,
-                     v1::MAP_LAYER_NOVELTY})
-    map_request.add_layers(layer);
+  for (auto layer : kLayers) map_request.add_layers(layer);
   map_request.set_tile_size_cells(64);
   map_request.set_interval_ms(static_cast<std::uint32_t>(interval_ms));
   v1::WatchFleetRequest fleet_request;

@@ -19,6 +19,10 @@ namespace regolith::view {
 class LiveFeed {
  public:
   static constexpr std::size_t kMaxQueuedLines = 256;
+  // The layers the page draws, per watched tile (and for a saved snapshot's map).
+  static constexpr v1::MapLayer kLayers[] = {
+      v1::MAP_LAYER_ARGMAX_CLASS, v1::MAP_LAYER_ENTROPY,           v1::MAP_LAYER_COST,
+      v1::MAP_LAYER_EPISTEMIC,    v1::MAP_LAYER_OBSERVATION_COUNT, v1::MAP_LAYER_NOVELTY};
 
   LiveFeed(std::shared_ptr<clients::RegolithClient> client, int interval_ms);
   ~LiveFeed();  // cancels both watches and joins their threads

@@ -17,6 +17,7 @@
 //   GET  /api/snapshots   ListSnapshots         POST /api/snapshots  {"name","overwrite"}
 //   GET  /api/export?format=geotiff|cog|png|png-cost|png-entropy|octomap[&snapshot=NAME]
 //   GET  /api/geo?x=&y=   latitude/longitude of a map position on the frame's body
+//   GET  /api/map?snapshot=NAME   a saved snapshot's whole map, as one tile of /api/live's shape
 
 #include <memory>
 #include <string>
