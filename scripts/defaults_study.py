@@ -62,6 +62,18 @@ CANDIDATES = {
                                         "32,32", "--kernels", "7,7", "--pool", "4", "--dropout",
                                         "0.4", "--lr", "1e-3", "--cosine-lr", "--epochs", "20",
                                         "--patience", "20"],
+    # The defaults of session 9 (gap-block, dropout 0.3) with training-time augmentation
+    # (`--augment A`: per-window channel gain 1 + A N(0,1), offset and noise A/2 N(0,1)).
+    "gap-block/dropout-0.3/augment-0.1": WINDOWS + ["--head", "gap", "--dropout-at", "block",
+                                                    "--filters", "32,32", "--kernels", "7,7",
+                                                    "--pool", "4", "--dropout", "0.3", "--lr",
+                                                    "1e-3", "--cosine-lr", "--epochs", "20",
+                                                    "--patience", "20", "--augment", "0.1"],
+    "gap-block/dropout-0.3/augment-0.2": WINDOWS + ["--head", "gap", "--dropout-at", "block",
+                                                    "--filters", "32,32", "--kernels", "7,7",
+                                                    "--pool", "4", "--dropout", "0.3", "--lr",
+                                                    "1e-3", "--cosine-lr", "--epochs", "20",
+                                                    "--patience", "20", "--augment", "0.2"],
     "gap-block/3s": ["--window-s", "3", "--step-s", "0.2", "--head", "gap", "--dropout-at",
                      "block", "--filters", "32,32", "--kernels", "7,7", "--pool", "4",
                      "--dropout", "0.2", "--lr", "1e-3", "--cosine-lr", "--epochs", "20",

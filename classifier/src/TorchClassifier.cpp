@@ -628,7 +628,15 @@ double TerrainClassifier::Impl::trainEpoch(TerrainNet& net, torch::optim::Adam& 
     const auto idx = order.slice(0, b, std::min<int64_t>(b + options.batch_size, t.count));
     if (idx.size(0) < 2) continue;  // BatchNorm needs more than one sample
     optimizer.zero_grad();
-    const auto logits = net->forward(t.x.index_select(0, idx), noise);
+    auto x = t.x.index_select(0, idx);
+    if (options.augment > 0) {
+      const double a = options.augment;
+      const auto n = x.size(0), c = x.size(1);
+      const auto gain = 1 + a * torch::randn({n, c, 1}, generator);
+      const auto offset = 0.5 * a * torch::randn({n, c, 1}, generator);
+      x = x * gain + offset + 0.5 * a * torch::randn(x.sizes(), generator);
+    }
+    const auto logits = net->forward(x, noise);
     auto loss = F::cross_entropy(logits, t.y.index_select(0, idx),
                                  F::CrossEntropyFuncOptions().weight(t.weights));
     if (spec.uq_method == "flipout") loss = loss + net->kl() * t.kl_scale;

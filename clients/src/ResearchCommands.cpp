@@ -142,6 +142,11 @@ void ResearchCommands::addTrain(CLI::App& app) {
       ->capture_default_str();
   train_->add_option("--prior-sigma", tc_.model.prior_sigma, "Flipout weight prior N(0, sigma^2)")
       ->capture_default_str();
+  train_->add_option("--augment", tc_.training.augment,
+                     "augmentation strength a: per-window channel gain 1 + a N(0,1), offset and "
+                     "noise a/2 N(0,1) (0: off)")
+      ->check(CLI::Range(0.0, 1.0))
+      ->capture_default_str();
   train_->add_option("--gradient-clip", tc_.training.gradient_clip, "max gradient norm (0: off)")
       ->capture_default_str();
   train_->add_flag("--no-temperature", no_temperature_, "skip temperature scaling on validation");

@@ -34,6 +34,7 @@ Provenance everyFieldSet() {
   p.training.patience = 7;
   p.training.class_weighting = false;
   p.training.gradient_clip = 2.5;
+  p.training.augment = 0.15;
   p.training.fit_temperature = false;
   p.training.seed = 11;
   p.best_epoch = 21;

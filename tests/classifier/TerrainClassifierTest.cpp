@@ -89,6 +89,33 @@ TEST(TerrainClassifier, TrainingLowersLossAndLearnsToySignal) {
   EXPECT_GT(right, 56) << "accuracy on a separable toy problem";
 }
 
+TEST(TerrainClassifier, AugmentationPerturbsTrainingReproduciblyAndStillLearns) {
+  TrainOptions o;
+  o.epochs = 6;
+  o.learning_rate = 1e-2;
+  o.seed = 3;
+  const auto train = toyBatch(128, 3, 64, 4), val = toyBatch(32, 3, 64, 5);
+  const auto losses = [&](double augment) {
+    auto model = TerrainClassifier::create(tinySpec("mc-dropout"), 3, 64, 2, 3);
+    EXPECT_TRUE(model.ok());
+    TrainOptions with = o;
+    with.augment = augment;
+    auto report = model->train(train, val, with);
+    EXPECT_TRUE(report.ok()) << report.status();
+    std::vector<double> out;
+    for (const auto& e : report->epochs) out.push_back(e.train_loss);
+    auto p = model->predict(toyBatch(64, 3, 64, 6));
+    int right = 0;
+    for (int i = 0; i < 64; ++i) right += p->predictedClass(i) == toyBatch(64, 3, 64, 6).labels[i];
+    out.push_back(right);
+    return out;
+  };
+  const auto plain = losses(0), augmented = losses(0.2), again = losses(0.2);
+  EXPECT_NE(plain, augmented) << "the batches were perturbed";
+  EXPECT_EQ(augmented, again) << "from the training seed: reproducible";
+  EXPECT_GT(augmented.back(), 56) << "accuracy on the separable toy problem";
+}
+
 TEST(TerrainClassifier, CosineScheduleAnnealsTheLearningRatePerMember) {
   auto spec = tinySpec("ensemble");
   spec.ensemble_members = 2;

@@ -29,6 +29,11 @@ struct TrainOptions {
   bool class_weighting = true;  // inverse class frequency in the loss
   double gradient_clip = 5.0;   // max global L2 norm of the gradient; 0 = off
   bool fit_temperature = true;  // temperature scaling on the validation windows
+  // Training-time augmentation of each batch, of strength a (0: off): every window's channels
+  // get a gain 1 + a N(0, 1) and an offset a/2 N(0, 1) (in normalised units), and every sample
+  // noise a/2 N(0, 1) -- the shifts a new recording (another robot's sensors, their bias and
+  // mounting) brings.
+  double augment = 0;
   std::uint64_t seed = 1;
   int threads = 0;  // 0: LibTorch default
 };
