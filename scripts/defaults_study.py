@@ -74,6 +74,14 @@ CANDIDATES = {
                                                     "--pool", "4", "--dropout", "0.3", "--lr",
                                                     "1e-3", "--cosine-lr", "--epochs", "20",
                                                     "--patience", "20", "--augment", "0.2"],
+    "gap-block/dropout-0.3/augment-0.2-no-gain": WINDOWS + [
+        "--head", "gap", "--dropout-at", "block", "--filters", "32,32", "--kernels", "7,7",
+        "--pool", "4", "--dropout", "0.3", "--lr", "1e-3", "--cosine-lr", "--epochs", "20",
+        "--patience", "20", "--augment", "0.2", "--augment-gain", "0"],
+    "gap-block/dropout-0.3/augment-0.4-no-gain": WINDOWS + [
+        "--head", "gap", "--dropout-at", "block", "--filters", "32,32", "--kernels", "7,7",
+        "--pool", "4", "--dropout", "0.3", "--lr", "1e-3", "--cosine-lr", "--epochs", "20",
+        "--patience", "20", "--augment", "0.4", "--augment-gain", "0"],
     "gap-block/3s": ["--window-s", "3", "--step-s", "0.2", "--head", "gap", "--dropout-at",
                      "block", "--filters", "32,32", "--kernels", "7,7", "--pool", "4",
                      "--dropout", "0.2", "--lr", "1e-3", "--cosine-lr", "--epochs", "20",

@@ -38,6 +38,7 @@ void forEachField(P& p, Visit&& v) {
   v("training", "gradient_clip", "train_gradient_clip", p.training.gradient_clip);
   v("training", "fit_temperature", "train_fit_temperature", p.training.fit_temperature);
   v("training", "augment", "train_augment", p.training.augment);
+  v("training", "augment_gain", "train_augment_gain", p.training.augment_gain);
   v("training", "seed", "train_seed", p.training.seed);
   v("outcome", "best_epoch", "best_epoch", p.best_epoch);
   v("outcome", "temperature", "temperature", p.temperature);

@@ -632,7 +632,8 @@ double TerrainClassifier::Impl::trainEpoch(TerrainNet& net, torch::optim::Adam& 
     if (options.augment > 0) {
       const double a = options.augment;
       const auto n = x.size(0), c = x.size(1);
-      const auto gain = 1 + a * torch::randn({n, c, 1}, generator);
+      const double g = options.augment_gain < 0 ? a : options.augment_gain;
+      const auto gain = 1 + g * torch::randn({n, c, 1}, generator);
       const auto offset = 0.5 * a * torch::randn({n, c, 1}, generator);
       x = x * gain + offset + 0.5 * a * torch::randn(x.sizes(), generator);
     }

@@ -147,6 +147,11 @@ void ResearchCommands::addTrain(CLI::App& app) {
                      "noise a/2 N(0,1) (0: off)")
       ->check(CLI::Range(0.0, 1.0))
       ->capture_default_str();
+  train_->add_option("--augment-gain", tc_.training.augment_gain,
+                     "the gain's spread alone (-1: --augment's; 0: no gain, offsets and noise "
+                     "only)")
+      ->check(CLI::Range(-1.0, 1.0))
+      ->capture_default_str();
   train_->add_option("--gradient-clip", tc_.training.gradient_clip, "max gradient norm (0: off)")
       ->capture_default_str();
   train_->add_flag("--no-temperature", no_temperature_, "skip temperature scaling on validation");

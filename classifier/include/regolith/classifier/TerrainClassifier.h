@@ -34,6 +34,9 @@ struct TrainOptions {
   // noise a/2 N(0, 1) -- the shifts a new recording (another robot's sensors, their bias and
   // mounting) brings.
   double augment = 0;
+  // The gain's spread on its own (< 0: `augment`, as above; 0: offsets and noise only, which
+  // keeps the amplitude that tells terrains apart on robots whose classes differ in it).
+  double augment_gain = -1;
   std::uint64_t seed = 1;
   int threads = 0;  // 0: LibTorch default
 };
