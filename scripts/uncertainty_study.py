@@ -12,6 +12,7 @@ Every training uses `regolith train`'s defaults plus only the split flags and --
 --members 5 for ensembles). Results: <out>/uncertainty.json and Markdown tables on stdout.
 
 Usage: scripts/uncertainty_study.py [--out DIR] [--regolith PATH] [--jobs 2] [--parts errors,novel]
+                                    [--methods m1,m2] [--train-flags '--augment 0.2']
 """
 import argparse
 import concurrent.futures as cf
@@ -54,7 +55,10 @@ def main():
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--parts", default="errors,novel")
     ap.add_argument("--methods", default=",".join(METHODS))
+    ap.add_argument("--train-flags", default="",
+                    help="extra `regolith train` flags for every training, e.g. '--augment 0.2'")
     a = ap.parse_args()
+    extra = a.train_flags.split()
     os.makedirs(a.out, exist_ok=True)
     parts = a.parts.split(",")
     methods = a.methods.split(",")
@@ -70,7 +74,7 @@ def main():
         flags = ["--block-seconds", "5"] if split == "blocks" else ["--split-by", "recording"]
         if not os.path.exists(os.path.join(folder, "cv.json")):
             run([reg, "train", "--data", VULPI, "--out", folder, "--folds", "5", "--cross-validate",
-                 "--threads", "1"] + flags + METHODS[method], folder + ".log")
+                 "--threads", "1"] + flags + METHODS[method] + extra, folder + ".log")
         cv = json.load(open(os.path.join(folder, "cv.json")))
         return key, {k: cv[k] for k in cv if k.endswith("_mean") or k.endswith("_std")}
 
@@ -94,7 +98,7 @@ def main():
         ev = os.path.join(folder, "eval.json")
         if not os.path.exists(ev):
             run([reg, "train", "--data", known, "--out", model, "--threads", "1"] + split +
-                METHODS[method], folder + ".train.log")
+                METHODS[method] + extra, folder + ".train.log")
             run([reg, "eval", "--model", model, "--data", full, "--json", ev] + split,
                 folder + ".eval.log")
         e = json.load(open(ev))
