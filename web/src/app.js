@@ -27,6 +27,8 @@ let routeLayer;
 let metricsPanel;
 let started = false;
 let live = null;  // AbortController of the live feed
+// Whether the feed and the metrics are being followed; a refusal stops them until sign-in.
+const following = { live: false, metrics: false };
 
 function showSignIn(reason) {
   $('signin').hidden = false;
@@ -233,6 +235,8 @@ function scheduleRoverTable() {
 }
 
 async function followLive() {
+  if (following.live) return;
+  following.live = true;
   for (;;) {
     live = new AbortController();
     try {
@@ -255,7 +259,10 @@ async function followLive() {
         }
       }, live.signal);
     } catch (error) {
-      if (refused(error)) return;
+      if (refused(error)) {
+        following.live = false;
+        return;
+      }
       status.liveError = error.message;
     }
     $('live-state').textContent = 'reconnecting';
@@ -265,10 +272,14 @@ async function followLive() {
 }
 
 async function pollMetrics() {
+  following.metrics = true;
   try {
     metricsPanel.update(await getJson('/api/metrics'));
   } catch (error) {
-    if (refused(error)) return;
+    if (refused(error)) {
+      following.metrics = false;
+      return;
+    }
   }
   setTimeout(pollMetrics, 1000);
 }
@@ -287,7 +298,11 @@ async function boot() {
   const model = info.model || {};
   $('server-line').textContent = `regolith ${info.version} · model ${model.name || model.model_id} ` +
     `(${model.architecture}, ${model.uq_method}) · frame ${info.map.frame_name}`;
-  if (started) return;
+  if (started) {  // signed in again after a refusal: follow again what was stopped
+    followLive();
+    if (!following.metrics) pollMetrics();
+    return;
+  }
   started = true;
   buildMap(info);
   setUpSnapshotsAndExports();

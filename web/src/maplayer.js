@@ -73,7 +73,10 @@ export class TerrainLayer {
 
   // One MapUpdate from the live feed.
   apply(update) {
-    if (update.reset) this.live.clear();
+    // A fresh watch (after a reconnect) starts from every tile again: drop what it replaces.
+    // Its first update may come in parts (`more`); only the first part starts afresh.
+    if (update.reset || (update.initial && !this.inParts)) this.live.clear();
+    this.inParts = update.more;
     const changed = TerrainLayer.decode(update.tiles, new Map());
     for (const [key, tile] of changed) this.live.set(key, tile);
     this.noteCounts(changed);
