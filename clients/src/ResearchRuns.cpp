@@ -86,6 +86,7 @@ int ResearchCommands::runData() {
   }
   if (*demo_) {
     if (demo_view_) {
+      blockStopSignals();  // before the demo's threads start: Ctrl-C ends the view, then the demo
       demo_options_.view = [this](const std::string& address) {
         return serveGroundStation(address, ConnectionOptions{}, view_flags_);
       };

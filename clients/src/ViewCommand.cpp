@@ -13,11 +13,28 @@ void addViewFlags(CLI::App* command, ViewFlags& flags) {
   command->add_option("--listen", flags.listen, "HOST:PORT the page is served on (port 0: any)")
       ->capture_default_str();
   command->add_option("--web-dir", flags.web_dir, "the built page (default: the build's web/)");
-  command->add_option("--http-tls-cert", flags.tls_cert, "PEM certificate: serve the page over HTTPS");
+  command->add_option("--http-tls-cert", flags.tls_cert,
+                      "PEM certificate: serve the page over HTTPS");
   command->add_option("--http-tls-key", flags.tls_key, "its private key (PEM)");
-  command->add_option("--interval-ms", flags.interval_ms, "map and rover updates at most this often")
+  command
+      ->add_option("--interval-ms", flags.interval_ms, "map and rover updates at most this often")
       ->check(CLI::Range(50, 10000))
       ->capture_default_str();
+}
+
+namespace {
+sigset_t stopSignals() {
+  sigset_t set;
+  sigemptyset(&set);
+  sigaddset(&set, SIGINT);
+  sigaddset(&set, SIGTERM);
+  return set;
+}
+}  // namespace
+
+void blockStopSignals() {
+  const sigset_t set = stopSignals();
+  pthread_sigmask(SIG_BLOCK, &set, nullptr);
 }
 
 int serveGroundStation(const std::string& server, const ConnectionOptions& connection,
@@ -39,18 +56,15 @@ int serveGroundStation(const std::string& server, const ConnectionOptions& conne
   options.watch_interval_ms = flags.interval_ms;
 
   // Signals are taken by sigwait below, not by a handler: block them before any thread starts.
-  sigset_t stop_signals;
-  sigemptyset(&stop_signals);
-  sigaddset(&stop_signals, SIGINT);
-  sigaddset(&stop_signals, SIGTERM);
-  pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
+  blockStopSignals();
+  const sigset_t stop_signals = stopSignals();
   auto station = view::GroundStation::start(options);
   if (!station.ok()) {
     std::cerr << "regolith view: " << station.status().message() << "\n";
     return station.status().code() == absl::StatusCode::kInvalidArgument ? 2 : 1;
   }
-  std::cout << "ground station on " << (*station)->url() << " for " << server
-            << " (Ctrl-C to stop)" << std::endl;
+  std::cout << "ground station on " << (*station)->url() << " for " << server << " (Ctrl-C to stop)"
+            << std::endl;
   int signal = 0;
   sigwait(&stop_signals, &signal);
   std::cout << "stopping the ground station" << std::endl;

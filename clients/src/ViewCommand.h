@@ -17,6 +17,9 @@ struct ViewFlags {
 };
 void addViewFlags(CLI::App* command, ViewFlags& flags);
 
+// Blocks SIGINT and SIGTERM in the calling thread and every thread it starts later, so that
+// serveGroundStation's sigwait takes them; call it before threads start (`demo --view`).
+void blockStopSignals();
 // Serves until SIGINT or SIGTERM; the exit code (2 for bad flags, 1 when it cannot start).
 int serveGroundStation(const std::string& server, const ConnectionOptions& connection,
                        const ViewFlags& flags);

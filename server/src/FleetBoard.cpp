@@ -71,10 +71,12 @@ std::size_t FleetBoard::size() const {
   return rovers_.size();
 }
 
-std::vector<v1::RoverState> FleetBoard::changedSince(
-    std::uint64_t revision, std::size_t track_points,
-    std::map<std::string, std::uint64_t>* sent) const {
+std::vector<v1::RoverState> FleetBoard::changedSince(std::uint64_t revision,
+                                                     std::size_t track_points,
+                                                     std::map<std::string, std::uint64_t>* sent,
+                                                     std::uint64_t* now) const {
   std::lock_guard lock(mutex_);
+  if (now) *now = revision_;
   std::vector<v1::RoverState> out;
   for (const auto& [id, rover] : rovers_) {
     if (rover.revision <= revision) continue;

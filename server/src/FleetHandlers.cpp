@@ -35,18 +35,16 @@ grpc::Status TerrainAdvisorService::WatchFleet(grpc::ServerContext* context,
   std::map<std::string, std::uint64_t> sent;
   while (!context->IsCancelled() && !stopping_) {
     const auto started = std::chrono::steady_clock::now();
-    const std::uint64_t revision = fleet_.revision();
-    if (initial || revision != seen) {
+    if (initial || fleet_.revision() != seen) {
       v1::FleetUpdate update;
       update.set_initial(initial);
-      for (auto& rover :
-           fleet_.changedSince(seen, track_points, request->track_increments() ? &sent : nullptr))
+      for (auto& rover : fleet_.changedSince(seen, track_points,
+                                             request->track_increments() ? &sent : nullptr, &seen))
         *update.add_rovers() = std::move(rover);
       const std::size_t known = fleet_.size();
       update.set_rovers_known(static_cast<std::uint32_t>(known));
-      if (sent.size() > 2 * known + 16) sent.clear();  // forgotten rovers: start them afresh
+      if (sent.size() > 2 * known + 16) sent.clear();       // forgotten rovers: start them afresh
       if (!writer->Write(update)) return grpc::Status::OK;  // the viewer went away
-      seen = revision;
       initial = false;
     }
     while (!context->IsCancelled() && !stopping_ &&

@@ -1,17 +1,14 @@
-// Colour maps for the map layers. Classes get fixed, saturated colours (the PNG exports' own for
-// rock and sand) faded towards transparent as the cell's entropy rises; continuous layers use a
-// perceptually ordered ramp (viridis stops).
+// Colour maps for the map layers, the same as the exports': classes get fixed, saturated colours
+// faded towards transparent as the cell's entropy rises; continuous layers use the exports'
+// perceptually ordered ramp (viridis stops, mapping/src/GdalSupport.h).
 
-const CLASS_COLOURS = {
-  rock: [96, 104, 128],
-  sand: [232, 160, 32],
-  gravel: [150, 90, 60],
-};
-const SPARE = [[46, 134, 193], [39, 174, 96], [192, 57, 43], [142, 68, 173], [22, 160, 133],
-  [211, 84, 0], [127, 140, 141], [241, 196, 15]];
+// The exports' palette (mapping/src/Export.cpp, classColour), by class index, so the page and
+// the PNG / OctoMap files agree.
+const PALETTE = [[96, 104, 128], [232, 160, 32], [60, 140, 60], [70, 110, 200], [180, 60, 60],
+  [150, 90, 170], [60, 170, 170], [230, 230, 80]];
 
-export function classColour(name, index) {
-  return CLASS_COLOURS[name.toLowerCase()] || SPARE[index % SPARE.length];
+export function classColour(index) {
+  return PALETTE[((index % PALETTE.length) + PALETTE.length) % PALETTE.length];
 }
 
 const VIRIDIS = [[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37]];

@@ -128,7 +128,7 @@ export class TerrainLayer {
       let rgb;
       let alpha = 255;
       if (this.view === 'class') {
-        rgb = classColour(this.classes[v] || String(v), v);
+        rgb = classColour(v);
         // Certain cells are opaque; at full entropy they keep 40 %, as the PNG previews do.
         alpha = Math.round(255 * (1 - 0.6 * Math.min(1, entropy[i] / maxEntropy)));
       } else {

@@ -49,7 +49,7 @@ export class RoverLayer {
       if (track.length === 0) continue;
       const latest = rover.latest || {};
       const cls = latest.predicted_class ?? 0;
-      const rgb = classColour(this.classes[cls] || '', cls);
+      const rgb = classColour(cls);
       if (track.length > 1) {
         const line = new Feature(new LineString(track));
         line.setStyle(new Style({ stroke: new Stroke({ color: 'rgba(20,20,20,0.75)', width: 2.5 }) }));

@@ -18,7 +18,7 @@ export function drawLegend(canvas, terrain) {
   if (terrain.view === 'class') {
     let x = 4;
     terrain.classes.forEach((name, i) => {
-      context.fillStyle = `rgb(${classColour(name, i).join(',')})`;
+      context.fillStyle = `rgb(${classColour(i).join(',')})`;
       context.fillRect(x, 6, 18, 18);
       context.fillStyle = '#111';
       context.fillText(name, x + 22, 20);

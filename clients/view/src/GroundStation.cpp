@@ -87,12 +87,10 @@ std::shared_ptr<clients::RegolithClient> GroundStation::Impl::clientFor(
   const std::string authorization = request.get_header_value("Authorization");
   if (absl::StartsWithIgnoreCase(authorization, "Bearer ")) token = authorization.substr(7);
   std::lock_guard lock(clients_mutex);
+  // A browser trying many tokens: start afresh rather than grow.
+  if (clients.size() >= kMaxCachedClients && !clients.count(token)) clients.clear();
   auto& client = clients[token];
   if (!client) {
-    if (clients.size() > kMaxCachedClients) {  // a browser trying many tokens: start afresh
-      clients.clear();
-      return clientFor(request);
-    }
     ConnectionOptions connection = options.connection;
     connection.token = token;
     client = std::make_shared<clients::RegolithClient>(options.server, connection);
@@ -106,9 +104,9 @@ void GroundStation::Impl::live(const httplib::Request& request, httplib::Respons
   if (auto probe = client->metrics(5); !probe.ok()) return sendError(response, probe.status());
   if (live_feeds.fetch_add(1) >= options.max_live_feeds) {
     --live_feeds;
-    return sendError(response, absl::UnavailableError(absl::StrCat(
-                                   "this ground station already serves its limit of ",
-                                   options.max_live_feeds, " live views")));
+    return sendError(response, absl::UnavailableError(
+                                   absl::StrCat("this ground station already serves its limit of ",
+                                                options.max_live_feeds, " live views")));
   }
   auto feed = std::make_shared<LiveFeed>(client, options.watch_interval_ms);
   response.set_header("Cache-Control", "no-store");
@@ -129,8 +127,7 @@ void GroundStation::Impl::live(const httplib::Request& request, httplib::Respons
       });
 }
 
-void GroundStation::Impl::exportFile(const httplib::Request& request,
-                                     httplib::Response& response) {
+void GroundStation::Impl::exportFile(const httplib::Request& request, httplib::Response& response) {
   const std::string format = request.get_param_value("format");
   v1::ExportFormat proto_format = v1::EXPORT_FORMAT_UNSPECIFIED;
   const std::string enum_name =
@@ -160,8 +157,10 @@ void GroundStation::Impl::exportFile(const httplib::Request& request,
   fs::remove(file, ec);
   const bool png = absl::StartsWith(format, "png");
   const bool tiff = format == "geotiff" || format == "cog";
-  const std::string name =
-      absl::StrCat("regolith-map-", format, png ? ".png" : tiff ? ".tif" : ".ot");
+  const std::string name = absl::StrCat("regolith-map-", format,
+                                        png    ? ".png"
+                                        : tiff ? ".tif"
+                                               : ".ot");
   response.set_header("Content-Disposition", absl::StrCat("attachment; filename=\"", name, "\""));
   response.set_content(std::move(bytes), png    ? "image/png"
                                          : tiff ? "image/tiff"
@@ -188,8 +187,8 @@ void GroundStation::Impl::geo(const httplib::Request& request, httplib::Response
   auto g = frame->toGeographic({*x, *y});
   if (!g.ok()) return sendError(response, g.status());
   sendJson(response, nlohmann::json{{"latitude_deg", g->latitude_deg},
-                                     {"longitude_deg", g->longitude_deg},
-                                     {"crs", frame->geographicCrs()}}
+                                    {"longitude_deg", g->longitude_deg},
+                                    {"crs", frame->geographicCrs()}}
                          .dump());
 }
 
@@ -262,9 +261,9 @@ absl::StatusOr<std::unique_ptr<GroundStation>> GroundStation::start(GroundStatio
     impl->http = std::make_unique<httplib::Server>();
   }
   if (!impl->http->is_valid()) {
-    return absl::InvalidArgumentError(absl::StrCat("--http-tls-cert / --http-tls-key: ",
-                                                   options.tls_cert_file, " and ",
-                                                   options.tls_key_file, " do not load"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("--http-tls-cert / --http-tls-key: ", options.tls_cert_file, " and ",
+                     options.tls_key_file, " do not load"));
   }
   // Each live view holds one thread for as long as it is open: room for all, plus calls.
   const int threads = options.max_live_feeds + 8;
@@ -278,8 +277,8 @@ absl::StatusOr<std::unique_ptr<GroundStation>> GroundStation::start(GroundStatio
                           ? options.listen_port
                           : -1);
   if (impl->port <= 0) {
-    return absl::UnavailableError(absl::StrCat("--listen: cannot bind ", options.listen_host,
-                                               ":", options.listen_port));
+    return absl::UnavailableError(
+        absl::StrCat("--listen: cannot bind ", options.listen_host, ":", options.listen_port));
   }
   Impl* raw = impl.get();
   impl->serving = std::thread([raw] { raw->http->listen_after_bind(); });

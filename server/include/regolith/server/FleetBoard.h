@@ -30,11 +30,12 @@ class FleetBoard {
   // A counter that grows with every change; `changedSince(c)` lists the rovers changed after
   // the board's counter was `c` (0: every rover), each with its last `track_points` positions.
   // With `sent` (rover -> the last position number a watcher has), only newer positions go
-  // out, and `sent` is brought up to date.
+  // out, and `sent` is brought up to date. `now` (optional) receives the revision the list is
+  // complete up to: the next call's `revision`.
   std::uint64_t revision() const;
-  std::vector<v1::RoverState> changedSince(
-      std::uint64_t revision, std::size_t track_points,
-      std::map<std::string, std::uint64_t>* sent = nullptr) const;
+  std::vector<v1::RoverState> changedSince(std::uint64_t revision, std::size_t track_points,
+                                           std::map<std::string, std::uint64_t>* sent = nullptr,
+                                           std::uint64_t* now = nullptr) const;
   std::size_t size() const;
 
  private:
