@@ -3,6 +3,7 @@ add_library(regolith_tuning STATIC
   src/Bohb.cpp
   src/Hyperband.cpp
   src/SearchSpace.cpp
+  src/RunExecutor.cpp
   src/Study.cpp
   src/StudyFiles.cpp)
 target_include_directories(regolith_tuning PUBLIC include)

@@ -7,7 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
-#include <mutex>
+#include <memory>
 #include <sstream>
 #include <thread>
 
@@ -51,12 +51,13 @@ class StudyRunner {
               std::string runs_path)
       : space_(space),
         o_(o),
-        objective_(objective),
         progress_(progress),
         finished_(std::move(finished)),
         runs_path_(std::move(runs_path)),
         rng_(o.seed),
-        sampler_(space, o.bohb) {}
+        sampler_(space, o.bohb),
+        own_executor_(o.executor ? nullptr : threadExecutor(objective, o.workers)),
+        executor_(o.executor ? o.executor : own_executor_.get()) {}
 
   absl::Status openLog() { return log_.open(runs_path_); }
 
@@ -68,6 +69,7 @@ class StudyRunner {
     const int count = std::max(1, static_cast<int>(std::lround(total / o_.max_budget)));
     progress_ << absl::StrFormat("random search: %d configurations at budget %.3g (%.0f epochs)\n",
                                  count, o_.max_budget, count * o_.max_budget);
+    schedule_epochs_ = count * o_.max_budget;
     auto jobs = newConfigs(0, count);
     for (auto& j : jobs) j.budget = o_.max_budget;
     auto done = runRung(std::move(jobs));
@@ -77,6 +79,8 @@ class StudyRunner {
   }
 
   absl::Status runHyperband(const std::vector<Bracket>& brackets) {
+    for (int it = 0; it < o_.iterations; ++it)
+      schedule_epochs_ += bracketOfIteration(brackets, it).totalBudget();
     for (int it = 0; it < o_.iterations && !result_.stopped_at_deadline; ++it) {
       const Bracket& b = bracketOfIteration(brackets, it);
       progress_ << absl::StrFormat("iteration %d/%d: bracket s = %d, %d configurations\n", it + 1,
@@ -125,6 +129,7 @@ class StudyRunner {
       for (auto& r : ok) {
         r.resumed = false, r.metrics = nlohmann::json::object(), r.error.clear();
         r.failed = false, r.loss = 0, r.seconds = 0;
+        r.lost_attempts = nlohmann::json::array();
       }
       jobs = std::move(ok);
       if (jobs.empty()) break;
@@ -132,37 +137,43 @@ class StudyRunner {
     return absl::OkStatus();
   }
 
-  // Runs one rung's jobs on the workers; returns their records in job order (without the jobs
+  // Runs one rung's jobs on the executor; returns their records in job order (without the jobs
   // left unstarted at the deadline).
   absl::StatusOr<std::vector<RunRecord>> runRung(std::vector<RunRecord> jobs) {
-    absl::Status failure;
-    std::atomic<std::size_t> next{0};
-    std::vector<char> skipped(jobs.size(), 0);
-    const auto work = [&] {
-      for (std::size_t i; (i = next.fetch_add(1)) < jobs.size();) {
-        RunRecord& r = jobs[i];
-        const auto key = runKey(r.config_id, r.budget);
-        const auto it = finished_.find(key);
-        if (it == finished_.end() && pastDeadline()) {
-          skipped[i] = 1;
-          continue;
-        }
-        const absl::Status s = it != finished_.end() ? replay(it->second, r) : evaluate(r, key);
-        if (!s.ok()) {
-          std::lock_guard lock(mutex_);
-          failure = s;
-        }
+    std::vector<char> settled(jobs.size(), 0);
+    std::vector<RunRequest> requests;
+    std::vector<std::size_t> request_job;
+    for (std::size_t i = 0; i < jobs.size(); ++i) {
+      RunRecord& r = jobs[i];
+      const auto key = runKey(r.config_id, r.budget);
+      if (const auto it = finished_.find(key); it != finished_.end()) {
+        if (auto s = replay(it->second, r); !s.ok()) return s;
+        settled[i] = 1;
+        continue;
       }
+      requests.push_back({r.config,
+                          {r.config_id, r.budget, fnv1a(key, o_.seed),
+                           std::abs(r.budget - o_.max_budget) < 1e-9}});
+      request_job.push_back(i);
+    }
+    absl::Status logged;
+    const auto finished = [&](std::size_t q, RunResult result) {
+      const std::size_t i = request_job[q];
+      record(jobs[i], std::move(result));
+      settled[i] = 1;
+      if (auto s = log_.append(runJson(jobs[i])); !s.ok()) logged = s;
     };
-    std::vector<std::thread> threads;
-    const int n = std::min<int>(o_.workers, static_cast<int>(jobs.size()));
-    for (int t = 1; t < n; ++t) threads.emplace_back(work);
-    work();
-    for (auto& t : threads) t.join();
-    if (!failure.ok()) return failure;
+    rung_epochs_ = 0;
+    if (!requests.empty()) {
+      if (auto s = executor_->evaluate(requests, finished, [this] { return !pastDeadline(); });
+          !s.ok()) {
+        return s;
+      }
+    }
+    if (!logged.ok()) return logged;
     std::vector<RunRecord> done;
     for (std::size_t i = 0; i < jobs.size(); ++i) {
-      if (skipped[i]) {
+      if (!settled[i]) {
         result_.stopped_at_deadline = true;
       } else {
         done.push_back(std::move(jobs[i]));
@@ -180,40 +191,34 @@ class StudyRunner {
     }
     r.loss = earlier.loss, r.failed = earlier.failed, r.error = earlier.error;
     r.seconds = earlier.seconds, r.metrics = earlier.metrics;
+    r.lost_attempts = earlier.lost_attempts;
     r.resumed = true;
     return absl::OkStatus();
   }
 
-  // Runs the objective (an error or an exception is a failed run, loss +inf) and appends the
-  // record to runs.jsonl.
-  absl::Status evaluate(RunRecord& r, const std::string& key) {
-    RunContext ctx{r.config_id, r.budget, fnv1a(key, o_.seed),
-                   std::abs(r.budget - o_.max_budget) < 1e-9};
-    const auto t0 = std::chrono::steady_clock::now();
-    try {
-      auto out = objective_(r.config, ctx);
-      if (!out.ok()) {
-        r.failed = true, r.error = std::string(out.status().message());
-      } else if (!std::isfinite(out->loss)) {
-        r.failed = true, r.error = "loss is not finite";
-        r.metrics = out->metrics;
-      } else {
-        r.loss = out->loss, r.metrics = out->metrics;
-      }
-    } catch (const std::exception& e) {
-      r.failed = true, r.error = absl::StrCat("exception: ", e.what());
-    }
-    if (r.failed) r.loss = INFINITY;
-    r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    std::lock_guard lock(mutex_);
-    const absl::Status logged = log_.append(runJson(r));
+  // A run's result in its record, with a progress line (the time, the loss, the ETA).
+  void record(RunRecord& r, RunResult result) {
+    r.loss = result.loss, r.failed = result.failed, r.error = std::move(result.error);
+    r.metrics = std::move(result.metrics), r.seconds = result.seconds;
+    r.lost_attempts = std::move(result.lost_attempts);
+    epochs_run_ += r.budget, rung_epochs_ += r.budget;
     progress_ << absl::StrFormat(
-        "  [%s] it %d rung %d config %s budget %.3g: %s (%.1f s)\n",
+        "  [%s] it %d rung %d config %s budget %.3g: %s (%.1f s)%s\n",
         absl::FormatTime("%H:%M:%S", absl::Now(), absl::LocalTimeZone()), r.iteration, r.rung,
         r.config_id, r.budget,
-        r.failed ? "FAILED: " + r.error : absl::StrFormat("loss %.4f", r.loss), r.seconds);
+        r.failed ? "FAILED: " + r.error : absl::StrFormat("loss %.4f", r.loss), r.seconds, eta());
     progress_.flush();
-    return logged;
+  }
+
+  // The schedule's remaining epochs at the rate of the runs evaluated in this session.
+  std::string eta() const {
+    const double spent =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count();
+    const double left = schedule_epochs_ - result_.total_epochs - rung_epochs_;
+    if (epochs_run_ <= 0 || schedule_epochs_ <= 0 || left <= 0) return "";
+    return absl::StrFormat(
+        ", study ETA %s",
+        absl::FormatDuration(absl::Seconds(std::round(left * spent / epochs_run_))));
   }
 
   // Records a rung's results in job order: the model and the anytime curve see them
@@ -235,14 +240,18 @@ class StudyRunner {
 
   const SearchSpace& space_;
   const StudyOptions& o_;
-  const Objective& objective_;
   std::ostream& progress_;
   const std::map<std::string, RunRecord> finished_;
   const std::string runs_path_;
   std::mt19937_64 rng_;
   BohbSampler sampler_;
   RunLog log_;
-  std::mutex mutex_;  // the log, the progress stream and the rung's failure
+  std::unique_ptr<RunExecutor> own_executor_;
+  RunExecutor* executor_;
+  const std::chrono::steady_clock::time_point started_ = std::chrono::steady_clock::now();
+  double schedule_epochs_ = 0;  // the whole schedule's budget, for the ETA
+  double rung_epochs_ = 0;      // of runs recorded in the rung under way
+  double epochs_run_ = 0;       // of runs evaluated in this session
   StudyResult result_;
   double best_max_ = INFINITY;
 };

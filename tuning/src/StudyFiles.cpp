@@ -98,19 +98,21 @@ absl::Status RunLog::append(const nlohmann::json& j) {
 }
 
 nlohmann::json runJson(const RunRecord& r) {
-  return {{"job", r.job},
-          {"iteration", r.iteration},
-          {"rung", r.rung},
-          {"config_id", r.config_id},
-          {"budget", r.budget},
-          {"loss", r.failed ? nlohmann::json(nullptr) : nlohmann::json(r.loss)},
-          {"failed", r.failed},
-          {"error", r.error},
-          {"model_based", r.model_based},
-          {"seconds", r.seconds},
-          {"vector", vectorJson(r.vector)},
-          {"config", configJson(r.config)},
-          {"metrics", r.metrics}};
+  nlohmann::json j = {{"job", r.job},
+                      {"iteration", r.iteration},
+                      {"rung", r.rung},
+                      {"config_id", r.config_id},
+                      {"budget", r.budget},
+                      {"loss", r.failed ? nlohmann::json(nullptr) : nlohmann::json(r.loss)},
+                      {"failed", r.failed},
+                      {"error", r.error},
+                      {"model_based", r.model_based},
+                      {"seconds", r.seconds},
+                      {"vector", vectorJson(r.vector)},
+                      {"config", configJson(r.config)},
+                      {"metrics", r.metrics}};
+  if (!r.lost_attempts.empty()) j["lost_attempts"] = r.lost_attempts;
+  return j;
 }
 
 // The study folder's identity (study.json): a folder holds one study, written on first use.
@@ -164,6 +166,7 @@ absl::StatusOr<std::map<std::string, RunRecord>> finishedRuns(const std::string&
       r.seconds = j.value("seconds", 0.0);
       r.vector = vectorFromJson(j.at("vector"));
       r.metrics = j.value("metrics", nlohmann::json::object());
+      r.lost_attempts = j.value("lost_attempts", nlohmann::json::array());
       r.resumed = true;
       finished[runKey(r.config_id, r.budget)] = std::move(r);
     } catch (const std::exception& e) {

@@ -13,9 +13,9 @@
 
 #include <chrono>
 #include <cstdint>
-#include <optional>
 #include <functional>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <ostream>
 #include <string>
 #include <vector>
@@ -23,6 +23,7 @@
 #include "absl/status/statusor.h"
 #include "regolith/tuning/Bohb.h"
 #include "regolith/tuning/Hyperband.h"
+#include "regolith/tuning/RunExecutor.h"
 #include "regolith/tuning/SearchSpace.h"
 
 namespace regolith::tuning {
@@ -42,22 +43,9 @@ struct StudyOptions {
   // A wall-clock end (regolith fit): no run starts after it, and the study ends with the runs
   // finished by then (a run under way completes). Unset: the schedule runs to its end.
   std::optional<std::chrono::steady_clock::time_point> deadline;
+  // Evaluates the runs (not owned); null: `workers` threads of this process.
+  RunExecutor* executor = nullptr;
 };
-
-struct RunContext {
-  std::string config_id;  // "<iteration>-<index>" as HpBandSter's (iteration, 0, index)
-  double budget = 0;
-  std::uint64_t seed = 0;  // derived from the study seed and the config id
-  bool max_budget = false;
-};
-
-struct RunOutcome {
-  double loss = 0;  // lower is better; NaN / inf count as failed
-  nlohmann::json metrics = nlohmann::json::object();
-};
-
-// Returning an error (or throwing) records a failed run with loss +inf; the study goes on.
-using Objective = std::function<absl::StatusOr<RunOutcome>(const Config&, const RunContext&)>;
 
 struct RunRecord {
   int job = 0;  // position in the schedule
@@ -69,6 +57,7 @@ struct RunRecord {
   bool failed = false, model_based = false, resumed = false;
   std::string error;
   nlohmann::json metrics;
+  nlohmann::json lost_attempts = nlohmann::json::array();  // RunResult::lost_attempts
 };
 
 struct StudyResult {
