@@ -2,6 +2,7 @@
 
 #include <cmath>
 
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 
 namespace regolith::classifier {
@@ -44,6 +45,52 @@ nlohmann::json metricsJson(const ClassificationMetrics& m,
     j["entropy_fn"] = num(m.entropy_fn);
   }
   return j;
+}
+
+absl::StatusOr<ClassificationMetrics> metricsFromJson(const nlohmann::json& j,
+                                                      const std::vector<std::string>& classes) {
+  ClassificationMetrics m;
+  // null stands for NaN, as metricsJson writes it.
+  const auto num = [&](const char* key) {
+    const auto& v = j.at(key);
+    return v.is_null() ? std::nan("") : v.get<double>();
+  };
+  const auto perClass = [&](const char* key) {
+    std::vector<double> v;
+    for (const auto& c : classes) v.push_back(j.at(key).at(c).get<double>());
+    return v;
+  };
+  try {
+    m.windows = j.at("windows").get<int>();
+    m.accuracy = num("accuracy");
+    m.precision_per_class = perClass("precision_per_class");
+    m.recall_per_class = perClass("recall_per_class");
+    m.f1_per_class = perClass("f1_per_class");
+    m.f1_weighted = num("f1_weighted");
+    m.ece_top_label = num("ece_top_label");
+    m.brier = num("brier");
+    m.nll = num("nll");
+    m.entropy_mean = num("entropy_mean");
+    m.mutual_info_mean = num("mutual_info_mean");
+    m.entropy_correct_mean = num("entropy_correct_mean");
+    m.entropy_incorrect_mean = num("entropy_incorrect_mean");
+    m.auroc_error_entropy = num("auroc_error_entropy");
+    m.auroc_error_mutual_information = num("auroc_error_mutual_information");
+    m.accuracy_at_90_coverage = num("accuracy_at_90_coverage");
+    m.accuracy_at_80_coverage = num("accuracy_at_80_coverage");
+    m.selected = j.at("selected").get<bool>();
+    m.confusion = j.at("confusion").get<std::vector<std::vector<int>>>();
+    if (classes.size() == 2) {
+      m.ece_binary = num("ece_binary");
+      m.entropy_tp = num("entropy_tp");
+      m.entropy_tn = num("entropy_tn");
+      m.entropy_fp = num("entropy_fp");
+      m.entropy_fn = num("entropy_fn");
+    }
+  } catch (const std::exception& e) {
+    return absl::InvalidArgumentError(absl::StrCat("metrics: ", e.what()));
+  }
+  return m;
 }
 
 void printMetrics(std::ostream& out, const ClassificationMetrics& m,

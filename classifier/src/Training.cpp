@@ -159,7 +159,11 @@ BundleInfo describeBundle(const TrainingJob& job, const TrainingData& d, const M
 absl::StatusOr<TrainResult> trainBundle(const TrainingJob& job, std::ostream& progress) {
   auto loaded = loadTrainingData(job);
   if (!loaded.ok()) return loaded.status();
-  const TrainingData& d = *loaded;
+  return trainBundle(job, *loaded, progress);
+}
+
+absl::StatusOr<TrainResult> trainBundle(const TrainingJob& job, const TrainingData& d,
+                                        std::ostream& progress) {
   const auto& classes = d.dataset.class_names;
   printParts(progress, d);
   auto model = TerrainClassifier::create(job.model, static_cast<int>(d.channels.size()),
@@ -202,8 +206,8 @@ absl::StatusOr<TrainResult> trainBundle(const TrainingJob& job, std::ostream& pr
 
 absl::StatusOr<CrossValidation> crossValidate(const TrainingJob& job, std::ostream& progress) {
   if (job.split.folds < 2) return absl::InvalidArgumentError("cross-validation needs --folds >= 2");
-  CrossValidation cv;
-  cv.split_by = job.split.by;
+  std::vector<ClassificationMetrics> per_fold;
+  std::vector<std::string> class_names;
   for (int k = 0; k < job.split.folds; ++k) {
     progress << absl::StrFormat("fold %d/%d (%s split)\n", k + 1, job.split.folds,
                                 splitByName(job.split.by));
@@ -213,9 +217,18 @@ absl::StatusOr<CrossValidation> crossValidate(const TrainingJob& job, std::ostre
     auto r = trainBundle(fold, progress);
     if (!r.ok()) return r.status();
     printMetrics(progress, r->test, r->class_names);
-    cv.class_names = r->class_names;
-    cv.per_fold.push_back(r->test);
+    class_names = r->class_names;
+    per_fold.push_back(r->test);
   }
+  return summariseFolds(job, std::move(per_fold), std::move(class_names), progress);
+}
+
+CrossValidation summariseFolds(const TrainingJob& job, std::vector<ClassificationMetrics> per_fold,
+                               std::vector<std::string> class_names, std::ostream& progress) {
+  CrossValidation cv;
+  cv.split_by = job.split.by;
+  cv.per_fold = std::move(per_fold);
+  cv.class_names = std::move(class_names);
   using M = ClassificationMetrics;
   cv.accuracy = meanStd(cv.per_fold, &M::accuracy);
   cv.f1_weighted = meanStd(cv.per_fold, &M::f1_weighted);

@@ -7,10 +7,10 @@
 
 namespace regolith::clients {
 
-absl::StatusOr<double> parseDuration(const std::string& text) {
+absl::StatusOr<double> parseDuration(const std::string& text, const std::string& flag) {
   const auto bad = [&] {
     return absl::InvalidArgumentError(
-        absl::StrCat("--budget: '", text, "' is not a duration such as 20m, 90s, 1.5h or 1h30m"));
+        absl::StrCat(flag, ": '", text, "' is not a duration such as 20m, 90s, 1.5h or 1h30m"));
   };
   double total = 0, number = 0;
   std::string digits;

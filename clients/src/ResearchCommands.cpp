@@ -142,14 +142,16 @@ void ResearchCommands::addTrain(CLI::App& app) {
       ->capture_default_str();
   train_->add_option("--prior-sigma", tc_.model.prior_sigma, "Flipout weight prior N(0, sigma^2)")
       ->capture_default_str();
-  train_->add_option("--augment", tc_.training.augment,
-                     "augmentation strength a: per-window channel gain 1 + a N(0,1), offset and "
-                     "noise a/2 N(0,1) (0: off)")
+  train_
+      ->add_option("--augment", tc_.training.augment,
+                   "augmentation strength a: per-window channel gain 1 + a N(0,1), offset and "
+                   "noise a/2 N(0,1) (0: off)")
       ->check(CLI::Range(0.0, 1.0))
       ->capture_default_str();
-  train_->add_option("--augment-gain", tc_.training.augment_gain,
-                     "the gain's spread alone (-1: --augment's; 0: no gain, offsets and noise "
-                     "only)")
+  train_
+      ->add_option("--augment-gain", tc_.training.augment_gain,
+                   "the gain's spread alone (-1: --augment's; 0: no gain, offsets and noise "
+                   "only)")
       ->check(CLI::Range(-1.0, 1.0))
       ->capture_default_str();
   train_->add_option("--gradient-clip", tc_.training.gradient_clip, "max gradient norm (0: off)")
@@ -162,6 +164,7 @@ void ResearchCommands::addTrain(CLI::App& app) {
   addSplitFlags(train_, tc_.split, split_by_);
   train_->add_flag("--cross-validate", cross_validate_,
                    "train every fold of --folds and report mean ± std");
+  addClusterFlags(train_, cluster_flags_);
   train_->add_option("--json", json_path_, "write the test metrics as JSON ('-' for stdout)");
 }
 
@@ -222,6 +225,7 @@ void ResearchCommands::addTune(CLI::App& app) {
   tune_->add_option("--json", json_path_, "write the study summary as JSON ('-' for stdout)");
   addWindowFlags(tune_, tune_cmd_.train.windows, tune_seconds_);
   addSplitFlags(tune_, tune_cmd_.train.split, split_by_);
+  addClusterFlags(tune_, cluster_flags_);
 
   tune_->add_option(
       "--grid", grid_yaml_,

@@ -6,8 +6,8 @@
 #include <CLI/CLI.hpp>
 #include <string>
 
+#include "ClusterRuns.h"
 #include "ViewCommand.h"
-
 #include "regolith/classifier/Training.h"
 #include "regolith/clients/Demo.h"
 #include "regolith/clients/OfflineTools.h"
@@ -33,6 +33,10 @@ class ResearchCommands {
   ResearchCommands(CLI::App& app, std::string& json_path);
   // The exit code of the command that ran, or -1 when none of these did.
   int run();
+  // This process is a rank of an MPI job (not owned; null: a lone process).
+  void setMpiJob(cluster::MpiJob* job) { mpi_ = job; }
+  // Whether the command given can run over MPI (tune, train --cross-validate).
+  bool usesMpi() const;
 
  private:
   void addSimulate(CLI::App& app);
@@ -48,6 +52,8 @@ class ResearchCommands {
   int runTraining();  // train, eval
 
   std::string& json_path_;
+  cluster::MpiJob* mpi_ = nullptr;
+  ClusterFlags cluster_flags_;
   // Flag targets and subcommands, named after their flags.
   SimulateOptions sim_;
   CLI::App* simulate_ = nullptr;

@@ -1,21 +1,21 @@
 // Running the research commands once parsed: resolve the flags, then the one that was given.
-#include "ResearchCommands.h"
-
 #include <fstream>
 #include <iostream>
 
 #include "CliOutput.h"
+#include "ClusterRuns.h"
+#include "ResearchCommands.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "regolith/Version.h"
 #include "regolith/classifier/Dataset.h"
 #include "regolith/classifier/Evaluation.h"
-#include "regolith/clients/ReportPage.h"
 #include "regolith/classifier/MetricsReport.h"
 #include "regolith/clients/Duration.h"
 #include "regolith/clients/EvalReport.h"
 #include "regolith/clients/Predictions.h"
+#include "regolith/clients/ReportPage.h"
 #include "regolith/clients/StudyReport.h"
 #include "regolith/tuning/Hyperband.h"
 
@@ -41,12 +41,23 @@ int ResearchCommands::run() {
   const bool mine = *simulate_ || *train_ || *fit_ || *tune_ || *tune_report_ || *eval_ ||
                     *data_summary_ || *demo_;
   if (!mine) return -1;
+  if (mpi_ != nullptr && mpi_->size() > 1 && !usesMpi()) {
+    if (mpi_->rank() > 0) return 0;  // rank 0 says why, once
+    return report(absl::FailedPreconditionError(
+                      "only `tune` and `train --cross-validate` run over MPI; start this "
+                      "command without mpirun"),
+                  "mpirun");
+  }
   if (const int rc = resolveFlags(); rc != 0) return rc;
   for (auto group : {&ResearchCommands::runData, &ResearchCommands::runStudies,
                      &ResearchCommands::runTraining}) {
     if (const int rc = (this->*group)(); rc >= 0) return rc;
   }
   return -1;
+}
+
+bool ResearchCommands::usesMpi() const {
+  return (*tune_ && !print_schedule_) || (*train_ && cross_validate_);
 }
 
 int ResearchCommands::resolveFlags() {
@@ -120,22 +131,37 @@ int ResearchCommands::runStudies() {
           absl::InvalidArgumentError("--data and --out are required (or --print-schedule)"),
           "tune");
     }
-    if (grid_yaml_.empty()) {
+    const bool on_cluster = mpi_ != nullptr && mpi_->size() > 1;
+    std::vector<tuning::TrainingStudyJob> studies = {tune_cmd_};
+    if (!grid_yaml_.empty()) {
+      auto grid = tuning::gridStudies(tune_cmd_, grid_yaml_);
+      if (!grid.ok()) return report(grid.status(), "tune");
+      studies = std::move(*grid);
+    }
+    nlohmann::json result;
+    if (on_cluster) {
+      const int rc =
+          runStudiesOnCluster(*mpi_, cluster_flags_, studies, !grid_yaml_.empty(), result);
+      if (rc != 0 || mpi_->rank() > 0) return rc;
+    } else if (grid_yaml_.empty()) {
       auto summary = tuning::runTrainingStudy(tune_cmd_, std::cout);
       if (!summary.ok()) return report(summary.status(), "tune");
-      writeJson(json_path_, *summary);
+      result = *summary;
+    } else {
+      auto finished = tuning::runStudyGrid(studies, std::cout);
+      if (!finished.ok()) return report(finished.status(), "tune");
+      result = *finished;
+    }
+    if (grid_yaml_.empty()) {
+      writeJson(json_path_, result);
       return 0;
     }
-    auto studies = tuning::gridStudies(tune_cmd_, grid_yaml_);
-    if (!studies.ok()) return report(studies.status(), "tune");
-    auto finished = tuning::runStudyGrid(*studies, std::cout);
-    if (!finished.ok()) return report(finished.status(), "tune");
     auto summary = writeStudyReport(tune_cmd_.study.out_dir);
     if (!summary.ok()) return report(summary.status(), "tune");
     std::cout << absl::StrFormat("report: %s/report.html (%d candidates, %d selected)\n",
                                  tune_cmd_.study.out_dir, (*summary)["candidates"].get<int>(),
                                  (*summary)["selected"].get<int>());
-    (*summary)["studies"] = *finished;
+    (*summary)["studies"] = result;
     writeJson(json_path_, *summary);
     return 0;
   }
@@ -168,6 +194,12 @@ int ResearchCommands::runStudies() {
 }
 
 int ResearchCommands::runTraining() {
+  if (*train_ && cross_validate_ && mpi_ != nullptr && mpi_->size() > 1) {
+    nlohmann::json summary;
+    const int rc = crossValidateOnCluster(*mpi_, cluster_flags_, tc_, summary);
+    if (rc == 0 && mpi_->rank() == 0) writeJson(json_path_, summary);
+    return rc;
+  }
   if (*train_ && cross_validate_) {
     auto cv = classifier::crossValidate(tc_, std::cout);
     if (!cv.ok()) return report(cv.status(), "train");
@@ -210,8 +242,8 @@ int ResearchCommands::runTraining() {
     }
     writeJson(json_path_, j);
     if (!report_path_.empty()) {
-      auto html = evalReportHtml({"Regolith evaluation", model_dir_, data_path_, ""},
-                                 m->metrics, m->class_names, m->windows);
+      auto html = evalReportHtml({"Regolith evaluation", model_dir_, data_path_, ""}, m->metrics,
+                                 m->class_names, m->windows);
       if (!html.ok()) return report(html.status(), "eval");
       if (auto s = writeText(report_path_, *html); !s.ok()) return report(s, "eval");
       std::cout << "report written to " << report_path_ << "\n";

@@ -12,8 +12,19 @@
 #include "ResearchCommands.h"
 #include "ViewCommand.h"
 #include "regolith/Version.h"
+#include "regolith/cluster/MpiJob.h"
 
 int main(int argc, char** argv) {
+  // Under mpirun / srun every rank runs this same command line (ClusterStudies.h).
+  std::unique_ptr<regolith::cluster::MpiJob> mpi;
+  if (regolith::cluster::launchedUnderMpi()) {
+    auto job = regolith::cluster::MpiJob::join(&argc, &argv);
+    if (!job.ok()) {
+      std::cerr << "regolith: " << job.status().message() << "\n";
+      return 1;
+    }
+    mpi = std::move(*job);
+  }
   CLI::App app{"Regolith: uncertainty-aware terrain advisory for planetary rovers"};
   app.require_subcommand(1);
   app.fallthrough();  // `regolith info --config FILE`: the app's flags after a command too
@@ -33,6 +44,7 @@ int main(int argc, char** argv) {
 
   // The command groups, in the order `regolith --help` lists them.
   regolith::clients::ResearchCommands research(app, json_path);
+  research.setMpiJob(mpi.get());
   regolith::clients::MapCommands map(app, server, connection, json_path);
   regolith::clients::FleetCommands fleet(app, server, connection, json_path);
   regolith::clients::ViewCommand view(app, server, connection);

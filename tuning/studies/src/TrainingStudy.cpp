@@ -2,24 +2,28 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <mutex>
+#include <thread>
 
+#include "TrainingObjective.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "regolith/classifier/MetricsReport.h"
 #include "regolith/classifier/ModelBundle.h"
+#include "regolith/tuning/ClusterStudies.h"
 
 namespace regolith::tuning {
 namespace fs = std::filesystem;
-namespace {
 
-// The objective: train the sampled configuration for the run's budget, loss = the best
-// validation cross-entropy; the test part is scored for the report, never for the loss.
-Objective trainingObjective(const TrainingStudyJob& job, const classifier::TrainingData& d) {
+Objective trainingObjective(const TrainingStudyJob& job, const classifier::TrainingData& d,
+                            const std::string& bundles_dir) {
   const int classes = static_cast<int>(d.dataset.class_names.size());
-  const auto bundles = fs::path(job.study.out_dir) / "bundles";
+  const fs::path bundles = bundles_dir;
   return [&job, &d, classes, bundles](const Config& cfg,
                                       const RunContext& ctx) -> absl::StatusOr<RunOutcome> {
     classifier::ModelSpec spec = job.train.model;
@@ -55,11 +59,46 @@ Objective trainingObjective(const TrainingStudyJob& job, const classifier::Train
   };
 }
 
+namespace {
+
 absl::StatusOr<SearchSpace> studySpace(const TrainingStudyJob& job) {
   auto space = SearchSpace::paperSpace(job.train.model.architecture);
   if (!space.ok() || job.space_yaml.empty()) return space;
   return SearchSpace::fromYaml(job.space_yaml, *space, tunableParameters());
 }
+
+// Whole lines to a stream shared with other threads, one line at a time, with a prefix (the
+// studies of a grid running side by side).
+class PrefixedLines : public std::streambuf {
+ public:
+  PrefixedLines(std::ostream& out, std::mutex& mutex, std::string prefix)
+      : out_(out), mutex_(mutex), prefix_(std::move(prefix)) {}
+  ~PrefixedLines() override {
+    if (!line_.empty()) overflow('\n');
+  }
+
+ protected:
+  int overflow(int c) override {
+    if (c == traits_type::eof()) return 0;
+    line_.push_back(static_cast<char>(c));
+    if (c == '\n') {
+      std::lock_guard lock(mutex_);
+      out_ << prefix_ << line_;
+      out_.flush();
+      line_.clear();
+    }
+    return c;
+  }
+  std::streamsize xsputn(const char* s, std::streamsize n) override {
+    for (std::streamsize i = 0; i < n; ++i) overflow(static_cast<unsigned char>(s[i]));
+    return n;
+  }
+
+ private:
+  std::ostream& out_;
+  std::mutex& mutex_;
+  std::string prefix_, line_;
+};
 
 nlohmann::json studySummary(const TrainingStudyJob& job, const StudyResult& result) {
   const auto& t = job.train;
@@ -157,8 +196,8 @@ void configureRun(const Config& cfg, const RunContext& run, classifier::ModelSpe
   training.threads = 0;
 }
 
-absl::StatusOr<nlohmann::json> runTrainingStudy(const TrainingStudyJob& job,
-                                                std::ostream& progress) {
+absl::StatusOr<nlohmann::json> runTrainingStudy(const TrainingStudyJob& job, std::ostream& progress,
+                                                StudyCluster* cluster, int index) {
   auto space = studySpace(job);
   if (!space.ok()) return space.status();
   const auto& t = job.train;
@@ -166,16 +205,25 @@ absl::StatusOr<nlohmann::json> runTrainingStudy(const TrainingStudyJob& job,
     return s;
   auto loaded = classifier::loadTrainingData(t);
   if (!loaded.ok()) return loaded.status();
-  const classifier::TrainingData& d = *loaded;
+  const auto data = std::make_shared<const classifier::TrainingData>(std::move(*loaded));
+  const classifier::TrainingData& d = *data;
+  std::unique_ptr<RunExecutor> remote;
+  StudyOptions options = job.study;
+  if (cluster) {
+    remote = cluster->executorFor(index, job, data);
+    options.executor = remote.get();
+  }
   progress << absl::StrFormat(
-      "tune: %s + %s, %d channels, windows train %d / validation %d / test %d; %s, %d workers\n",
+      "tune: %s + %s, %d channels, windows train %d / validation %d / test %d; %s, %s\n",
       t.model.architecture, t.model.uq_method, d.channels.size(), d.parts.train.count,
       d.parts.validation.count, d.parts.test.count, methodName(job.study.method),
-      job.study.workers);
+      cluster ? absl::StrFormat("%d worker ranks", cluster->workers())
+              : absl::StrFormat("%d workers", job.study.workers));
   if (d.parts.validation.count == 0)
     return absl::FailedPreconditionError("tune: the split leaves no validation windows");
   classifier::setLibTorchThreads(1);  // each evaluation single-threaded; workers run in parallel
-  auto result = runStudy(*space, job.study, trainingObjective(job, d), progress);
+  const auto bundles = (fs::path(job.study.out_dir) / "bundles").string();
+  auto result = runStudy(*space, options, trainingObjective(job, d, bundles), progress);
   if (!result.ok()) return result.status();
 
   auto summary = studySummary(job, *result);
@@ -243,17 +291,43 @@ absl::StatusOr<std::vector<TrainingStudyJob>> gridStudies(const TrainingStudyJob
 }
 
 absl::StatusOr<std::vector<std::string>> runStudyGrid(const std::vector<TrainingStudyJob>& studies,
-                                                      std::ostream& progress) {
+                                                      std::ostream& progress,
+                                                      StudyCluster* cluster) {
+  const int parallel =
+      cluster ? std::clamp(cluster->workers(), 1, static_cast<int>(studies.size())) : 1;
+  std::mutex mutex;  // the shared progress stream, `failure` and `done`
+  std::atomic<std::size_t> next{0};
+  absl::Status failure;
+  std::vector<char> done(studies.size(), 0);
+  const auto work = [&] {
+    for (std::size_t i; (i = next.fetch_add(1)) < studies.size();) {
+      {
+        std::lock_guard lock(mutex);
+        if (!failure.ok()) return;
+      }
+      const auto name = fs::path(studies[i].study.out_dir).filename().string();
+      PrefixedLines lines(progress, mutex, parallel > 1 ? absl::StrCat("[", name, "] ") : "");
+      std::ostream out(&lines);
+      out << absl::StrFormat("=== study %d/%d: %s\n", i + 1, studies.size(), name);
+      auto summary = runTrainingStudy(studies[i], out, cluster, static_cast<int>(i));
+      out.flush();
+      std::lock_guard lock(mutex);
+      if (!summary.ok() && failure.ok()) {
+        failure = absl::Status(
+            summary.status().code(),
+            absl::StrCat("study ", studies[i].study.out_dir, ": ", summary.status().message()));
+      }
+      done[i] = summary.ok();
+    }
+  };
+  std::vector<std::thread> threads;
+  for (int t = 1; t < parallel; ++t) threads.emplace_back(work);
+  work();
+  for (auto& t : threads) t.join();
+  if (!failure.ok()) return failure;
   std::vector<std::string> finished;
   for (std::size_t i = 0; i < studies.size(); ++i) {
-    const auto name = fs::path(studies[i].study.out_dir).filename().string();
-    progress << absl::StrFormat("=== study %d/%d: %s\n", i + 1, studies.size(), name);
-    auto summary = runTrainingStudy(studies[i], progress);
-    if (!summary.ok()) {
-      return absl::Status(summary.status().code(), absl::StrCat("study ", studies[i].study.out_dir,
-                                                                ": ", summary.status().message()));
-    }
-    finished.push_back(name);
+    if (done[i]) finished.push_back(fs::path(studies[i].study.out_dir).filename().string());
   }
   return finished;
 }

@@ -33,7 +33,8 @@ struct DatasetReport {
 };
 
 struct LoadedDataset {
-  std::vector<telemetry::Recording> recordings;  // one per kept segment; `source` groups segments of one log
+  std::vector<telemetry::Recording>
+      recordings;  // one per kept segment; `source` groups segments of one log
   std::vector<std::string> class_names;
   DatasetReport report;
 };
@@ -42,8 +43,9 @@ absl::StatusOr<LoadedDataset> loadDataset(const DatasetSpec& spec);
 
 // Resamples samples (time, values [channels, n]) onto t0 + k / rate_hz for t0 + k / rate_hz in
 // [t0, t1]; exposed for tests and benchmarks.
-telemetry::ChannelMatrix resample(const std::vector<telemetry::Timestamp>& time_ns, const telemetry::ChannelMatrix& values,
-                       telemetry::Timestamp t0, telemetry::Timestamp t1, double rate_hz, ResampleMode mode,
-                       std::vector<telemetry::Timestamp>* grid_ns = nullptr);
+telemetry::ChannelMatrix resample(const std::vector<telemetry::Timestamp>& time_ns,
+                                  const telemetry::ChannelMatrix& values, telemetry::Timestamp t0,
+                                  telemetry::Timestamp t1, double rate_hz, ResampleMode mode,
+                                  std::vector<telemetry::Timestamp>* grid_ns = nullptr);
 
 }  // namespace regolith::classifier

@@ -22,9 +22,9 @@ struct ClassificationMetrics {
   double entropy_correct_mean = 0, entropy_incorrect_mean = 0;
   // K = 2, class 1 positive: mean entropy of true/false positives/negatives (NaN when empty).
   double entropy_tp = 0, entropy_tn = 0, entropy_fp = 0, entropy_fn = 0;
-  double auroc_error_entropy = 0.5;    // how well entropy ranks errors above correct windows
+  double auroc_error_entropy = 0.5;  // how well entropy ranks errors above correct windows
   double auroc_error_mutual_information = 0.5;  // the same for the epistemic part alone
-  double accuracy_at_90_coverage = 0;  // keeping the 90 % least uncertain windows
+  double accuracy_at_90_coverage = 0;           // keeping the 90 % least uncertain windows
   double accuracy_at_80_coverage = 0;
   bool selected = false;  // paper's rule: every class F1 >= 0.9 and mean entropy <= 0.1
   std::vector<std::vector<int>> confusion;  // [true][predicted]

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "absl/status/statusor.h"
 #include "regolith/classifier/Evaluation.h"
 #include "regolith/classifier/Metrics.h"
 #include "regolith/classifier/Training.h"
@@ -15,6 +16,9 @@ namespace regolith::classifier {
 
 // Per-class figures keyed by class name; NaN (an empty TP/TN/FP/FN group) becomes null.
 nlohmann::json metricsJson(const ClassificationMetrics& m, const std::vector<std::string>& classes);
+// The inverse (an MPI worker's fold metrics back on rank 0); InvalidArgument naming the key.
+absl::StatusOr<ClassificationMetrics> metricsFromJson(const nlohmann::json& j,
+                                                      const std::vector<std::string>& classes);
 void printMetrics(std::ostream& out, const ClassificationMetrics& m,
                   const std::vector<std::string>& classes);
 

@@ -10,12 +10,11 @@
 // score lower; the novelty score is the larger share over the threshold that `false_alarm` of
 // validation windows exceed. A window is novel when its score is above 1.
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <optional>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "absl/status/statusor.h"
 #include "regolith/classifier/Uncertainty.h"
@@ -74,7 +73,7 @@ class TerrainDensity {
 
  private:
   struct ClassGaussian {
-    Eigen::VectorXd mean;      // standardised signature space
+    Eigen::VectorXd mean;       // standardised signature space
     Eigen::MatrixXd cholesky;   // lower factor L of the shrunk covariance (what is stored)
     Eigen::MatrixXd whitening;  // L^-1, derived
     double log_det = 0;
@@ -108,12 +107,12 @@ class FeatureDensity {
 };
 
 struct NoveltyModel {
-  ScoreQuantiles entropy;                // predictive entropy [nats] on validation
-  std::optional<TerrainDensity> density;  // none: entropy alone
-  ScoreQuantiles density_scores;         // density scores on validation
+  ScoreQuantiles entropy;                         // predictive entropy [nats] on validation
+  std::optional<TerrainDensity> density;          // none: entropy alone
+  ScoreQuantiles density_scores;                  // density scores on validation
   std::optional<FeatureDensity> feature_density;  // none: no network-feature signal
-  ScoreQuantiles feature_scores;                   // its scores on validation
-  double threshold = 1.0;                // combined share exceeded by false_alarm of validation
+  ScoreQuantiles feature_scores;                  // its scores on validation
+  double threshold = 1.0;  // combined share exceeded by false_alarm of validation
 
   // Novelty scores (> 1: novel) of normalised windows and their prediction (and their
   // network features, which a model with a feature density needs); with a density, its

@@ -68,6 +68,9 @@ struct TrainResult {
 // Loads, splits, trains (an epoch line each on `progress`), evaluates on the test part, fits
 // the novelty model on validation and saves the bundle to job.out_dir.
 absl::StatusOr<TrainResult> trainBundle(const TrainingJob& job, std::ostream& progress);
+// The same on data already loaded for the job (an MPI worker's, sent by rank 0).
+absl::StatusOr<TrainResult> trainBundle(const TrainingJob& job, const TrainingData& data,
+                                        std::ostream& progress);
 
 struct MeanStd {
   double mean = 0, std = 0;
@@ -83,5 +86,8 @@ struct CrossValidation {
 // Trains one bundle per fold (<out>/fold-K; job.split.folds >= 2) and summarises the test
 // metrics; also writes <out>/cv.json (crossValidationJson).
 absl::StatusOr<CrossValidation> crossValidate(const TrainingJob& job, std::ostream& progress);
+// The folds' test metrics summarised (mean and std), printed and written to <out>/cv.json.
+CrossValidation summariseFolds(const TrainingJob& job, std::vector<ClassificationMetrics> per_fold,
+                               std::vector<std::string> class_names, std::ostream& progress);
 
 }  // namespace regolith::classifier

@@ -22,8 +22,9 @@ struct WindowRef {
 // Windows whose spans lie inside [begin, end) of the recording, stepping from `begin`.
 // A window is kept only when every sample carries the same label (mixed or unlabelled windows
 // are dropped and counted in `dropped_mixed` when given).
-std::vector<WindowRef> slidingWindows(const telemetry::Recording& recording, std::size_t recording_id,
-                                      const telemetry::WindowSpec& spec, Eigen::Index begin, Eigen::Index end,
+std::vector<WindowRef> slidingWindows(const telemetry::Recording& recording,
+                                      std::size_t recording_id, const telemetry::WindowSpec& spec,
+                                      Eigen::Index begin, Eigen::Index end,
                                       std::size_t* dropped_mixed = nullptr);
 
 // Leaves floats uninitialised on resize: window batches are filled right after, and zeroing
@@ -76,6 +77,7 @@ struct WindowBatch {
 // Copies the windows' samples (every `stride`-th over the span) of the given channel rows.
 WindowBatch gatherWindows(const std::vector<telemetry::Recording>& recordings,
                           const std::vector<WindowRef>& windows,
-                          const std::vector<Eigen::Index>& channel_rows, const telemetry::WindowSpec& spec);
+                          const std::vector<Eigen::Index>& channel_rows,
+                          const telemetry::WindowSpec& spec);
 
 }  // namespace regolith::classifier

@@ -15,6 +15,8 @@
 
 namespace regolith::tuning {
 
+class StudyCluster;  // ClusterStudies.h: the runs on an MPI job's worker ranks
+
 // A BOHB / Hyperband / random-search study over the paper's search space for one architecture
 // and UQ method.
 struct TrainingStudyJob {
@@ -40,8 +42,10 @@ void configureRun(const Config& config, const RunContext& run, classifier::Model
 // and reports its best validation cross-entropy as the loss plus test-part metrics. Runs at
 // the maximum budget keep their bundle in <out>/bundles/<config>; the best of them is copied
 // to <out>/incumbent, ready for the server. Writes <out>/summary.json and returns it.
-absl::StatusOr<nlohmann::json> runTrainingStudy(const TrainingStudyJob& job,
-                                                std::ostream& progress);
+// With `cluster` (rank 0 of an MPI job) the runs go to the worker ranks; `index` is the
+// study's place in the list every rank built (0 for a lone study).
+absl::StatusOr<nlohmann::json> runTrainingStudy(const TrainingStudyJob& job, std::ostream& progress,
+                                                StudyCluster* cluster = nullptr, int index = 0);
 
 // The studies of a grid file, one per combination of
 //   inputs: [imu, fused]            architectures: [cnn, lstm, cnn-lstm]
@@ -52,8 +56,11 @@ absl::StatusOr<nlohmann::json> runTrainingStudy(const TrainingStudyJob& job,
 // InvalidArgument names the file and the study.
 absl::StatusOr<std::vector<TrainingStudyJob>> gridStudies(const TrainingStudyJob& base,
                                                           const std::string& grid_yaml);
-// Runs them in order, each resumable; returns the folder names of the finished studies.
+// Runs them, each resumable; returns the folder names of the finished studies. One at a time
+// in one process; with `cluster`, as many side by side as there are worker ranks (each
+// study's outcome is the same either way), their progress lines prefixed with their names.
 absl::StatusOr<std::vector<std::string>> runStudyGrid(const std::vector<TrainingStudyJob>& studies,
-                                                      std::ostream& progress);
+                                                      std::ostream& progress,
+                                                      StudyCluster* cluster = nullptr);
 
 }  // namespace regolith::tuning
