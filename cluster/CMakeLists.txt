@@ -11,7 +11,8 @@ add_library(regolith_cluster STATIC src/Message.cpp src/WorkPool.cpp src/Worker.
 if(REGOLITH_MPI AND MPI_CXX_FOUND)
   target_sources(regolith_cluster PRIVATE src/MpiJob.cpp)
   target_link_libraries(regolith_cluster PRIVATE MPI::MPI_CXX)
-  message(STATUS "Regolith: MPI studies on (${MPI_CXX_VERSION})")
+  message(STATUS "Regolith: MPI studies on (MPI ${MPI_CXX_VERSION}, ${MPIEXEC_EXECUTABLE})")
+  set(REGOLITH_HAVE_MPI ON PARENT_SCOPE)  # tests/: the mpirun test
 else()
   target_sources(regolith_cluster PRIVATE src/NoMpi.cpp)
   message(STATUS "Regolith: MPI studies off (no MPI found, or REGOLITH_MPI=OFF)")

@@ -20,6 +20,7 @@ PACKAGES=(
   libgtest-dev libgmock-dev libbenchmark-dev
   openssl libssl-dev
   libcpp-httplib-dev chromium libfreetype-dev fonts-dejavu-core
+  libopenmpi-dev openmpi-bin
   python3 python3-grpcio python3-protobuf util-linux
 )
 # Node.js and npm: the machine's own when it has them (they may not come from Debian).

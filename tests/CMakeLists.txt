@@ -54,13 +54,27 @@ regolith_test(clients_test
 regolith_test(tuning_test
   SOURCES tuning/TuningTest.cpp
   LIBS regolith_tuning absl::strings)
+regolith_test(cluster_wire_test
+  SOURCES cluster/ClusterWireTest.cpp
+  LIBS regolith_training_studies regolith_clients)
 regolith_test(training_studies_test
   SOURCES tuning/TrainingStudyTest.cpp
   LIBS regolith_training_studies regolith_clients)
 
+find_program(DEBIAN_PYTHON3 NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+
+# Studies over MPI: real mpirun -np 3 on loopback against one process's outcome, a worker
+# killed and one hung mid-study, mpirun stopped and resumed, cross-validation folds.
+if(REGOLITH_HAVE_MPI AND DEBIAN_PYTHON3)
+  add_test(NAME mpi_studies
+    COMMAND ${DEBIAN_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/cluster/mpi_study_test.py
+            --cli $<TARGET_FILE:regolith> --mpirun ${MPIEXEC_EXECUTABLE}
+            --work ${CMAKE_CURRENT_BINARY_DIR}/mpi-work)
+  set_tests_properties(mpi_studies PROPERTIES TIMEOUT 600)
+endif()
+
 # The adversarial suite: an independent Python client (grpcio, messages from the descriptor
 # set) against a real server under a 2 GiB address-space cap. See tests/adversary/adversary.py.
-find_program(DEBIAN_PYTHON3 NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
 if(DEBIAN_PYTHON3 AND NOT REGOLITH_SANITIZE)
   add_test(NAME adversary
     COMMAND ${DEBIAN_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/adversary/adversary.py

@@ -194,17 +194,18 @@ class WorkPool::Dispatcher {
       if (secondsSince(w.last_seen) > o_.heartbeat_timeout_s) {
         lose(r, absl::StrFormat("no heartbeat for %.0f s", secondsSince(w.last_seen)));
       } else if (w.entry && o_.task_timeout_s > 0 && secondsSince(w.started) > o_.task_timeout_s) {
-        static const auto empty = std::make_shared<const std::string>();
-        w.outbox.push_back(job_.sendAsync(r, Tag::kQuit, empty));
         lose(r, absl::StrFormat("its task ran past the %.0f-s run timeout", o_.task_timeout_s));
       }
     }
   }
 
-  // Gives a worker up: its task goes back to the front of the queue.
+  // Gives a worker up: its task goes back to the front of the queue, and the worker, should it
+  // be alive after all (hung, stopped, cut off), is told to exit when it next listens.
   void lose(int rank, const std::string& reason) {
+    static const auto empty = std::make_shared<const std::string>();
     auto& w = workers_[static_cast<std::size_t>(rank)];
     w.lost = true;
+    w.outbox.push_back(job_.sendAsync(rank, Tag::kQuit, empty));
     std::optional<Entry> requeued = std::move(w.entry);
     w.entry.reset();
     progress_ << absl::StrFormat("rank %d%s lost: %s%s\n", rank,

@@ -1,0 +1,112 @@
+// What ranks send each other, without MPI: messages, prepared windows, runs and fold metrics
+// survive the trip unchanged, and a damaged message is refused, not misread.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <sstream>
+
+#include "regolith/classifier/MetricsReport.h"
+#include "regolith/clients/OfflineTools.h"
+#include "regolith/cluster/Message.h"
+#include "regolith/tuning/ClusterStudies.h"
+#include "regolith/tuning/RunExecutor.h"
+
+namespace regolith {
+namespace {
+namespace fs = std::filesystem;
+
+TEST(ClusterMessage, RoundTripsHeaderAndBinaryBlobs) {
+  cluster::Message m;
+  m.header = {{"kind", "run"}, {"study", 3}};
+  m.blobs = {std::string("\0\1\2\xff", 4), "", std::string(100000, 'x')};
+  auto back = cluster::decodeMessage(cluster::encodeMessage(m));
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->header, m.header);
+  EXPECT_EQ(back->blobs, m.blobs);
+}
+
+TEST(ClusterMessage, RefusesCutAndForeignBytes) {
+  const std::string bytes = cluster::encodeMessage({{{"a", 1}}, {"blob"}});
+  for (std::size_t cut : {std::size_t{0}, std::size_t{3}, std::size_t{10}, bytes.size() - 1}) {
+    auto r = cluster::decodeMessage(std::string_view(bytes).substr(0, cut));
+    EXPECT_EQ(r.status().code(), absl::StatusCode::kDataLoss) << "cut at " << cut;
+  }
+  EXPECT_EQ(cluster::decodeMessage(bytes + "x").status().code(), absl::StatusCode::kDataLoss);
+  EXPECT_THAT(std::string(cluster::decodeMessage("GET / HTTP/1.1").status().message()),
+              ::testing::HasSubstr("RGM1"));
+}
+
+TEST(RunWire, RequestAndResultRoundTripWithFullSeedsAndFailures) {
+  tuning::RunRequest q;
+  q.config.numbers = {{"filters_1", 32}, {"dropout", 0.25}};
+  q.config.categories = {{"head", "gap"}};
+  q.context = {"2-7", 9, 0xfedcba9876543210ULL, true};  // beyond a double's 53 bits
+  auto back = tuning::runRequestFromJson(tuning::runRequestJson(q));
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->context.seed, q.context.seed);
+  EXPECT_EQ(back->context.config_id, "2-7");
+  EXPECT_EQ(back->config.numbers, q.config.numbers);
+  EXPECT_EQ(back->config.categories, q.config.categories);
+
+  tuning::RunResult failed;
+  failed.failed = true, failed.loss = INFINITY, failed.error = "out of memory";
+  auto f = tuning::runResultFromJson(tuning::runResultJson(failed));
+  ASSERT_TRUE(f.ok());
+  EXPECT_TRUE(f->failed);
+  EXPECT_TRUE(std::isinf(f->loss));
+  EXPECT_EQ(f->error, "out of memory");
+  EXPECT_EQ(tuning::runRequestFromJson({{"config", {}}}).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
+TEST(PreparedWindows, SurviveTheTripAndTrainTheSameBundle) {
+  const auto dir = fs::temp_directory_path() / ("regolith_wire_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  clients::SimulateOptions sim;
+  sim.out_dir = (dir / "data").string();
+  sim.traverses = 2;
+  sim.waypoints_per_traverse = 3;
+  sim.site.width_m = sim.site.height_m = 50;
+  std::ostringstream quiet;
+  ASSERT_TRUE(clients::simulate(sim, quiet).ok());
+  classifier::TrainingJob job;
+  job.data = (dir / "data" / "logs").string();
+  job.training.epochs = 2;
+  job.model.mc_samples = 4;
+  auto d = classifier::loadTrainingData(job);
+  ASSERT_TRUE(d.ok()) << d.status();
+  auto back = tuning::trainingDataFromMessage(
+      *cluster::decodeMessage(cluster::encodeMessage(tuning::trainingDataMessage(*d))));
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->parts.train.labels, d->parts.train.labels);
+  EXPECT_TRUE(std::equal(back->parts.test.data.begin(), back->parts.test.data.end(),
+                         d->parts.test.data.begin(), d->parts.test.data.end()));
+  EXPECT_EQ(back->parts.normalizer.mean(), d->parts.normalizer.mean());
+  EXPECT_EQ(back->channels, d->channels);
+
+  // Trained on what arrived, the fold's metrics equal those trained on the loaded data, and
+  // they come back through JSON unchanged.
+  job.out_dir = (dir / "a").string();
+  auto a = classifier::trainBundle(job, *d, quiet);
+  job.out_dir = (dir / "b").string();
+  auto b = classifier::trainBundle(job, *back, quiet);
+  ASSERT_TRUE(a.ok() && b.ok());
+  const auto names = a->class_names;
+  EXPECT_EQ(classifier::metricsJson(a->test, names), classifier::metricsJson(b->test, names));
+  auto m = classifier::metricsFromJson(classifier::metricsJson(a->test, names), names);
+  ASSERT_TRUE(m.ok()) << m.status();
+  EXPECT_EQ(classifier::metricsJson(*m, names), classifier::metricsJson(a->test, names));
+
+  // A blob of the wrong size is refused, naming the part.
+  auto msg = tuning::trainingDataMessage(*d);
+  msg.blobs[4].pop_back();
+  EXPECT_THAT(std::string(tuning::trainingDataFromMessage(msg).status().message()),
+              ::testing::HasSubstr("test"));
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace regolith
