@@ -60,6 +60,7 @@ regolith_test(cluster_wire_test
 regolith_test(training_studies_test
   SOURCES tuning/TrainingStudyTest.cpp
   LIBS regolith_training_studies regolith_clients)
+target_compile_definitions(training_studies_test PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 find_program(DEBIAN_PYTHON3 NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
 
@@ -69,7 +70,8 @@ if(REGOLITH_HAVE_MPI AND DEBIAN_PYTHON3)
   add_test(NAME mpi_studies
     COMMAND ${DEBIAN_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/cluster/mpi_study_test.py
             --cli $<TARGET_FILE:regolith> --mpirun ${MPIEXEC_EXECUTABLE}
-            --work ${CMAKE_CURRENT_BINARY_DIR}/mpi-work)
+            --work ${CMAKE_CURRENT_BINARY_DIR}/mpi-work
+            --grid ${PROJECT_SOURCE_DIR}/data/specs/paper-grid-small.yaml)
   set_tests_properties(mpi_studies PROPERTIES TIMEOUT 600)
 endif()
 

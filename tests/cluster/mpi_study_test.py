@@ -6,7 +6,8 @@ Checks, on a small simulated dataset, against the same command run as one proces
   2. a worker rank killed mid-study (windows and bundles sent, not read), and one that hangs:
      the study completes, the lost run is requeued and recorded, the outcome is the same;
   3. mpirun stopped mid-study, then rerun: it resumes without redoing finished runs;
-  4. train --cross-validate: the same cv.json.
+  4. train --cross-validate: the same cv.json;
+  5. a grid (studies side by side over the ranks): each study as one process runs it.
 """
 import argparse
 import json
@@ -24,6 +25,7 @@ def parse_args():
     p.add_argument("--cli", required=True)
     p.add_argument("--mpirun", required=True)
     p.add_argument("--work", required=True)
+    p.add_argument("--grid", required=True, help="a small grid file (data/specs/paper-grid-small.yaml)")
     return p.parse_args()
 
 
@@ -102,7 +104,7 @@ def main():
     os.makedirs(a.work, exist_ok=True)
     os.chdir(a.work)
     subprocess.run(["rm", "-rf", "data", "one", "mpi", "killed", "hung", "stopped", "cv-one",
-                    "cv-mpi"],
+                    "cv-mpi", "grid-one", "grid-mpi"],
                    check=True)
     env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
                OMPI_MCA_rmaps_base_oversubscribe="1")
@@ -207,6 +209,26 @@ def main():
         if not os.path.exists(f"cv-mpi/fold-{k}/bundle.yaml"):
             fail(f"no bundle for fold {k}")
     print("ok: cross-validation over 3 ranks gives one process's cv.json and fold bundles")
+
+    # 5. A grid: its studies run side by side on the workers.
+    grid = [a.cli, "tune", "--grid", a.grid, "--data", "data/logs", "--space", "space.yaml",
+            "--min-budget", "1", "--max-budget", "3", "--eta", "3", "--iterations", "2",
+            "--mc-samples", "4"]
+    if run(grid + ["--out", "grid-one"], "grid-one.log").returncode != 0:
+        fail("the one-process grid failed (grid-one.log)")
+    r = run(mpirun + grid + ["--out", "grid-mpi", "--mpi-data", "send"], "grid-mpi.log", env=env)
+    if r.returncode != 0:
+        fail(f"mpirun grid exited {r.returncode} (grid-mpi.log)")
+    studies = sorted(d for d in os.listdir("grid-one") if os.path.isdir(os.path.join("grid-one", d)))
+    if len(studies) != 2:
+        fail(f"the small grid should hold 2 studies, not {studies}")
+    for study in studies:
+        same_study(os.path.join("grid-one", study), os.path.join("grid-mpi", study), f"grid {study}")
+    if not os.path.exists("grid-mpi/report.html"):
+        fail("no grid report over MPI")
+    log = open("grid-mpi.log").read()
+    if not all(f"[{study}] " in log for study in studies):
+        fail("grid-mpi.log does not prefix each study's lines with its name")
 
 
 if __name__ == "__main__":

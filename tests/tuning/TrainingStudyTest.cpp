@@ -4,6 +4,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <sstream>
 
 #include "regolith/classifier/ModelBundle.h"
@@ -91,6 +92,19 @@ TEST(StudyGrid, ExpandsEveryCombinationIntoItsOwnFolder) {
   EXPECT_EQ((*studies)[7].train.windows.stride, 2);
   EXPECT_EQ((*studies)[7].train.model.architecture, "lstm");
   fs::remove_all(dir);
+}
+
+TEST(StudyGrid, ThePaperGridIsItsTwoHundredSixteenValidStudies) {
+  TrainingStudyJob base;
+  base.study.out_dir = "paper-studies";
+  auto studies =
+      gridStudies(base, std::string(REGOLITH_SOURCE_DIR) + "/data/specs/paper-grid.yaml");
+  ASSERT_TRUE(studies.ok()) << studies.status();
+  EXPECT_EQ(studies->size(), 216u);
+  std::set<std::string> names;
+  for (const auto& s : *studies) names.insert(fs::path(s.study.out_dir).filename().string());
+  EXPECT_EQ(names.size(), 216u) << "every study in a folder of its own";
+  EXPECT_TRUE(names.count("joints-flipout-encoder-w63-s100-f16"));
 }
 
 TEST(StudyGrid, NamesTheRowOfABadSequence) {
