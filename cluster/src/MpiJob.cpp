@@ -2,8 +2,11 @@
 
 #include <mpi.h>
 
+#include <chrono>
 #include <cstdlib>
+#include <iostream>
 #include <limits>
+#include <thread>
 
 #include "absl/strings/str_cat.h"
 
@@ -46,7 +49,14 @@ absl::StatusOr<std::unique_ptr<MpiJob>> MpiJob::join(int* argc, char*** argv) {
   return job;
 }
 
-MpiJob::~MpiJob() { MPI_Finalize(); }
+MpiJob::~MpiJob() {
+  if (abort_at_end_) {
+    std::cerr << "regolith: rank 0: messages to lost workers never arrived; the job ends "
+                 "with MPI_Abort(0), its results complete\n";
+    MPI_Abort(MPI_COMM_WORLD, 0);
+  }
+  MPI_Finalize();
+}
 
 std::shared_ptr<MpiJob::Send> MpiJob::sendAsync(int to, Tag tag,
                                                 std::shared_ptr<const std::string> bytes) {
@@ -67,14 +77,21 @@ bool MpiJob::sent(Send& s) {
   return s.done;
 }
 
-absl::Status MpiJob::send(int to, Tag tag, const std::string& bytes) {
+absl::Status MpiJob::send(int to, Tag tag, const std::string& bytes, double timeout_s) {
   if (bytes.size() > static_cast<std::size_t>(std::numeric_limits<int>::max())) {
     return absl::ResourceExhaustedError(
         absl::StrCat("a ", bytes.size(), "-byte message is over MPI's 2 GiB per message"));
   }
-  if (MPI_Send(bytes.data(), static_cast<int>(bytes.size()), MPI_BYTE, to, static_cast<int>(tag),
-               MPI_COMM_WORLD) != MPI_SUCCESS) {
-    return absl::UnavailableError(absl::StrCat("MPI_Send to rank ", to, " failed"));
+  auto s = sendAsync(to, tag, std::make_shared<const std::string>(bytes));
+  const auto t0 = std::chrono::steady_clock::now();
+  while (!sent(*s)) {
+    if (std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() > timeout_s) {
+      // MPI may still read the buffer: it stays allocated (the rank is about to give up).
+      new std::shared_ptr<Send>(std::move(s));
+      return absl::UnavailableError(
+          absl::StrCat("rank ", to, " took no message for ", timeout_s, " s"));
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
   }
   return absl::OkStatus();
 }

@@ -18,7 +18,7 @@ std::shared_ptr<MpiJob::Send> MpiJob::sendAsync(int, Tag, std::shared_ptr<const 
   return std::make_shared<Send>();
 }
 bool MpiJob::sent(Send&) { return true; }
-absl::Status MpiJob::send(int, Tag, const std::string&) {
+absl::Status MpiJob::send(int, Tag, const std::string&, double) {
   return absl::FailedPreconditionError("built without MPI");
 }
 std::optional<Incoming> MpiJob::poll(int) { return std::nullopt; }

@@ -20,6 +20,7 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 constexpr std::size_t kDataKept = 4;  // encoded data messages kept for the next worker
+constexpr double kBeatEvery_s = 2;    // rank 0's heartbeat to the workers
 
 double secondsSince(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
@@ -83,8 +84,16 @@ class WorkPool::Dispatcher {
   };
 
   void loop() {
-    auto last_status = Clock::now();
+    auto last_status = Clock::now(), last_beat = Clock::now();
     for (;;) {
+      if (secondsSince(last_beat) >= kBeatEvery_s) {  // so that workers know rank 0 lives
+        static const auto empty = std::make_shared<const std::string>();
+        for (int r = 1; r < job_.size(); ++r) {
+          auto& w = workers_[static_cast<std::size_t>(r)];
+          if (!w.lost) w.outbox.push_back(job_.sendAsync(r, Tag::kHeartbeat, empty));
+        }
+        last_beat = Clock::now();
+      }
       // Everything waiting is read before any silence is judged: a dispatcher held up (by a
       // data provider, say) must not take its own delay for a worker's.
       for (auto m = job_.poll(); m; m = job_.poll()) handle(*m);
@@ -123,6 +132,12 @@ class WorkPool::Dispatcher {
       for (auto& s : w.outbox) {
         while (!MpiJob::sent(*s) && secondsSince(t0) < 10)
           std::this_thread::sleep_for(std::chrono::milliseconds(5));
+      }
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));  // a lost one's last chance
+    for (auto& w : workers_) {
+      for (auto& s : w.outbox) {
+        if (!MpiJob::sent(*s)) job_.endByAbort();
       }
     }
   }

@@ -4,11 +4,13 @@
 #include <chrono>
 #include <cstdlib>
 #include <deque>
+#include <iostream>
 #include <memory>
 #include <optional>
 #include <thread>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 
 namespace regolith::cluster {
 namespace {
@@ -30,14 +32,15 @@ class Running {
       done_ = true;
     });
   }
-  ~Running() { thread_.join(); }
+  ~Running() {
+    if (thread_.joinable()) thread_.join();
+  }
   bool done() const { return done_; }
   std::uint64_t id() const { return id_; }
 
   // The result message for rank 0 (call once done()).
   std::string reply() {
     thread_.join();
-    thread_ = std::thread([] {});
     Message out;
     out.header["id"] = id_;
     if (result_.ok()) {
@@ -59,6 +62,13 @@ class Running {
   std::thread thread_;
 };
 
+// Rank 0 is gone: nothing will stop this rank, and MPI_Finalize would wait for the dead rank,
+// so the process ends here (a run under way is abandoned; rank 0's rerun redoes it).
+[[noreturn]] void giveUp(const MpiJob& job, absl::string_view why) {
+  std::cerr << absl::StrFormat("regolith: rank %d: %s; this worker gives up\n", job.rank(), why);
+  std::_Exit(1);
+}
+
 std::string errorReply(std::uint64_t id, const std::string& error) {
   return encodeMessage({{{"id", id}, {"error", error}, {"code", 9}}, {}});
 }
@@ -70,6 +80,7 @@ absl::Status serveTasks(MpiJob& job, const TaskHandler& handler, WorkerOptions o
   std::optional<Message> waiting;  // a task whose data was asked for
   std::unique_ptr<Running> running;
   auto last_beat = Clock::now() - std::chrono::hours(1);
+  auto last_heard = Clock::now();  // from rank 0
   const auto dataFor = [&](const std::string& key) -> std::shared_ptr<const Message> {
     for (const auto& [k, m] : kept) {
       if (k == key) return m;
@@ -86,16 +97,22 @@ absl::Status serveTasks(MpiJob& job, const TaskHandler& handler, WorkerOptions o
   bool stopping = false;
   for (;;) {
     if (running && running->done()) {
-      if (auto s = job.send(0, Tag::kResult, running->reply()); !s.ok()) return s;
+      if (auto s = job.send(0, Tag::kResult, running->reply(), o.rank0_timeout_s); !s.ok())
+        giveUp(job, s.message());
       running.reset();
     }
     if (stopping && !running) return absl::OkStatus();
     if (std::chrono::duration<double>(Clock::now() - last_beat).count() >= o.heartbeat_every_s) {
-      if (auto s = job.send(0, Tag::kHeartbeat, job.host()); !s.ok()) return s;
+      if (auto s = job.send(0, Tag::kHeartbeat, job.host(), o.rank0_timeout_s); !s.ok())
+        giveUp(job, s.message());
       last_beat = Clock::now();
+    }
+    if (std::chrono::duration<double>(Clock::now() - last_heard).count() > o.rank0_timeout_s) {
+      giveUp(job, absl::StrFormat("rank 0 has been silent for %.0f s", o.rank0_timeout_s));
     }
     while (auto m = job.poll(0)) {
       const std::string bytes = job.receive(*m);
+      last_heard = Clock::now();
       if (m->tag == Tag::kStop) stopping = true;
       if (m->tag == Tag::kQuit) std::_Exit(3);  // replaced after a timeout: the task may hang
       if (m->tag != Tag::kTask && m->tag != Tag::kData) continue;
@@ -105,7 +122,8 @@ absl::Status serveTasks(MpiJob& job, const TaskHandler& handler, WorkerOptions o
         const std::string key = msg->header.value("data_key", "");
         if (!key.empty() && !dataFor(key)) {
           Message ask{{{"id", msg->header["id"]}, {"key", key}}, {}};
-          if (auto s = job.send(0, Tag::kNeedData, encodeMessage(ask)); !s.ok()) return s;
+          if (auto s = job.send(0, Tag::kNeedData, encodeMessage(ask), o.rank0_timeout_s); !s.ok())
+            giveUp(job, s.message());
           waiting = std::move(*msg);
         } else {
           start(std::move(*msg));
@@ -118,7 +136,8 @@ absl::Status serveTasks(MpiJob& job, const TaskHandler& handler, WorkerOptions o
           const auto id = waiting->header.value("id", std::uint64_t{0});
           waiting.reset();
           const auto reply = errorReply(id, msg->header["error"].get<std::string>());
-          if (auto s = job.send(0, Tag::kResult, reply); !s.ok()) return s;
+          if (auto s = job.send(0, Tag::kResult, reply, o.rank0_timeout_s); !s.ok())
+            giveUp(job, s.message());
         }
         continue;
       }

@@ -5,7 +5,8 @@ Checks, on a small simulated dataset, against the same command run as one proces
   1. a BOHB study: the same runs.jsonl (config, loss, metrics of every run) and incumbent;
   2. a worker rank killed mid-study (windows and bundles sent, not read), and one that hangs:
      the study completes, the lost run is requeued and recorded, the outcome is the same;
-  3. mpirun stopped mid-study, then rerun: it resumes without redoing finished runs;
+  3. mpirun stopped mid-study, then rerun: it resumes without redoing finished runs; rank 0
+     killed: the workers give up and the job ends;
   4. train --cross-validate: the same cv.json;
   5. a grid (studies side by side over the ranks): each study as one process runs it.
 """
@@ -104,7 +105,7 @@ def main():
     os.makedirs(a.work, exist_ok=True)
     os.chdir(a.work)
     subprocess.run(["rm", "-rf", "data", "one", "mpi", "killed", "hung", "stopped", "cv-one",
-                    "cv-mpi", "grid-one", "grid-mpi"],
+                    "cv-mpi", "grid-one", "grid-mpi", "orphans"],
                    check=True)
     env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
                OMPI_MCA_rmaps_base_oversubscribe="1")
@@ -194,6 +195,21 @@ def main():
         fail(f"runs.jsonl holds {len(after)} runs after resuming, not {total}: runs were redone")
     same_study("one", "stopped", "stopped and resumed")
     print(f"ok: stopped after {before} of {total} runs, resumed without redoing them")
+
+    # 3b. Rank 0 killed: nothing else would end the workers under --enable-recovery; they give
+    # up once it is silent for the heartbeat timeout, and the job ends.
+    proc = subprocess.Popen(mpirun + tune + ["--out", "orphans", "--heartbeat-timeout", "5s"],
+                            stdout=open("orphans.log", "w"), stderr=subprocess.STDOUT, env=env)
+    wait_for_runs("orphans/runs.jsonl", 3, proc)
+    for pid in rank_pids(0, "orphans"):
+        os.kill(pid, signal.SIGKILL)
+    try:
+        proc.wait(timeout=60)
+    except subprocess.TimeoutExpired:
+        fail("the workers outlived rank 0 by a minute (orphans.log)")
+    if open("orphans.log").read().count("this worker gives up") != 2:
+        fail("orphans.log does not show both workers giving up")
+    print("ok: with rank 0 killed, both workers gave up and the job ended")
 
     # 4. Cross-validation folds over the ranks.
     cv = [a.cli, "train", "--data", "data/logs", "--folds", "3", "--cross-validate", "--epochs",

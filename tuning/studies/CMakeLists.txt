@@ -2,6 +2,7 @@
 # part of tuning/ that sees classifier/, through its training pipeline (Training.h).
 add_library(regolith_training_studies STATIC
   src/ClusterStudies.cpp
+  src/ClusterWire.cpp
   src/Fit.cpp
   src/TrainingStudy.cpp)
 target_include_directories(regolith_training_studies PUBLIC include)

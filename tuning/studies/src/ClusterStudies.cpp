@@ -1,15 +1,11 @@
 #include "regolith/tuning/ClusterStudies.h"
 
-#include <unistd.h>
-
-#include <atomic>
-#include <cstring>
 #include <filesystem>
-#include <fstream>
 #include <map>
 #include <mutex>
 #include <sstream>
 
+#include "ClusterWire.h"
 #include "TrainingObjective.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -18,150 +14,7 @@
 #include "regolith/cluster/Worker.h"
 
 namespace regolith::tuning {
-namespace fs = std::filesystem;
 using cluster::Message;
-
-namespace {
-
-template <typename T>
-std::string bytesOf(const T* data, std::size_t count) {
-  return std::string(reinterpret_cast<const char*>(data), count * sizeof(T));
-}
-
-template <typename Vec>
-absl::Status copyBytes(const std::string& blob, Vec& out, std::size_t count, const char* what) {
-  using T = typename Vec::value_type;
-  if (blob.size() != count * sizeof(T)) {
-    return absl::DataLossError(absl::StrFormat("prepared windows: %s holds %d bytes, not %d", what,
-                                               blob.size(), count * sizeof(T)));
-  }
-  out.resize(count);
-  if (count > 0) std::memcpy(out.data(), blob.data(), blob.size());
-  return absl::OkStatus();
-}
-
-constexpr const char* kPartNames[] = {"train", "validation", "test"};
-
-template <typename Parts>
-auto* partOf(Parts& p, int k) {
-  return k == 0 ? &p.train : k == 1 ? &p.validation : &p.test;
-}
-
-// A bundle folder's files as blobs (flat: a bundle has no subfolders), and back.
-absl::Status packFolder(const fs::path& dir, Message& out) {
-  auto names = nlohmann::json::array();
-  std::error_code ec;
-  for (const auto& entry : fs::directory_iterator(dir, ec)) {
-    if (!entry.is_regular_file()) continue;
-    std::ifstream in(entry.path(), std::ios::binary);
-    std::ostringstream bytes;
-    bytes << in.rdbuf();
-    names.push_back(entry.path().filename().string());
-    out.blobs.push_back(bytes.str());
-  }
-  if (ec) return absl::DataLossError(absl::StrCat(dir.string(), ": ", ec.message()));
-  out.header["bundle_files"] = names;
-  return absl::OkStatus();
-}
-
-absl::Status unpackFolder(const Message& m, std::size_t first_blob, const fs::path& dir) {
-  const auto& names = m.header.at("bundle_files");
-  std::error_code ec;
-  fs::remove_all(dir, ec);
-  fs::create_directories(dir, ec);
-  if (ec) return absl::PermissionDeniedError(absl::StrCat(dir.string(), ": ", ec.message()));
-  for (std::size_t i = 0; i < names.size(); ++i) {
-    const auto name = names[i].get<std::string>();
-    if (name.find('/') != std::string::npos || name == "..") {
-      return absl::DataLossError(absl::StrCat("bundle file name '", name, "' is not a plain name"));
-    }
-    std::ofstream out(dir / name, std::ios::binary);
-    const auto& blob = m.blobs.at(first_blob + i);
-    out.write(blob.data(), static_cast<std::streamsize>(blob.size()));
-    if (!out) return absl::DataLossError(absl::StrCat((dir / name).string(), ": write failed"));
-  }
-  return absl::OkStatus();
-}
-
-// A scratch folder on a worker, removed when it goes out of scope.
-struct ScratchDir {
-  fs::path path;
-  explicit ScratchDir(int rank) {
-    static std::atomic<int> count{0};
-    path = fs::temp_directory_path() /
-           absl::StrFormat("regolith-rank%d-%d-%d", rank, ::getpid(), count.fetch_add(1));
-    fs::create_directories(path);
-  }
-  ~ScratchDir() {
-    std::error_code ec;
-    fs::remove_all(path, ec);
-  }
-};
-
-}  // namespace
-
-Message trainingDataMessage(const classifier::TrainingData& d) {
-  Message m;
-  const auto& idle = d.spec.idle;
-  m.header = {{"class_names", d.dataset.class_names},
-              {"channels", d.channels},
-              {"rate_hz", d.spec.rate_hz},
-              {"idle",
-               {{"speed_channels", idle.speed_channels},
-                {"threshold", idle.threshold},
-                {"min_seconds", idle.min_seconds}}},
-              {"mean", d.parts.normalizer.mean()},
-              {"stddev", d.parts.normalizer.stddev()},
-              {"dropped_mixed", d.parts.dropped_mixed},
-              {"recordings", d.dataset.recordings.size()}};
-  auto parts = nlohmann::json::array();
-  for (int k = 0; k < 3; ++k) {
-    const auto* b = partOf(d.parts, k);
-    parts.push_back({{"name", kPartNames[k]},
-                     {"count", b->count},
-                     {"channels", b->channels},
-                     {"window", b->window}});
-    m.blobs.push_back(bytesOf(b->data.data(), b->data.size()));
-    m.blobs.push_back(bytesOf(b->labels.data(), b->labels.size()));
-  }
-  m.header["parts"] = parts;
-  return m;
-}
-
-absl::StatusOr<classifier::TrainingData> trainingDataFromMessage(const Message& m) {
-  classifier::TrainingData d;
-  try {
-    const auto& h = m.header;
-    d.dataset.class_names = h.at("class_names").get<std::vector<std::string>>();
-    d.spec.classes = d.dataset.class_names;
-    d.channels = h.at("channels").get<std::vector<std::string>>();
-    d.spec.rate_hz = h.at("rate_hz").get<double>();
-    d.spec.idle.speed_channels = h.at("idle").at("speed_channels").get<std::vector<std::string>>();
-    d.spec.idle.threshold = h.at("idle").at("threshold").get<double>();
-    d.spec.idle.min_seconds = h.at("idle").at("min_seconds").get<double>();
-    d.parts.normalizer = classifier::Normalizer(h.at("mean").get<std::vector<float>>(),
-                                                h.at("stddev").get<std::vector<float>>());
-    d.parts.dropped_mixed = h.at("dropped_mixed").get<std::size_t>();
-    const auto& parts = h.at("parts");
-    if (parts.size() != 3 || m.blobs.size() != 6) {
-      return absl::DataLossError("prepared windows: need 3 parts and 6 blobs");
-    }
-    for (int k = 0; k < 3; ++k) {
-      auto* b = partOf(d.parts, k);
-      b->count = parts[k].at("count").get<int>();
-      b->channels = parts[k].at("channels").get<int>();
-      b->window = parts[k].at("window").get<int>();
-      const auto n = static_cast<std::size_t>(b->count);
-      if (auto s = copyBytes(m.blobs[2 * k], b->data, n * b->channels * b->window, kPartNames[k]);
-          !s.ok())
-        return s;
-      if (auto s = copyBytes(m.blobs[2 * k + 1], b->labels, n, kPartNames[k]); !s.ok()) return s;
-    }
-  } catch (const std::exception& e) {
-    return absl::DataLossError(absl::StrCat("prepared windows: ", e.what()));
-  }
-  return d;
-}
 
 // ---------------------------------------------------------------------------------------------
 // Rank 0.
@@ -220,10 +73,20 @@ class PoolExecutor final : public RunExecutor {
                                 q.context.config_id, q.context.budget);
       tasks.push_back(std::move(t));
     }
-    return cluster_.pool().run(
+    // A run that fails is a result; a worker that cannot run it at all (its data will not load,
+    // say) fails the study, as it would in one process.
+    absl::Status broken;
+    auto s = cluster_.pool().run(
         std::move(tasks),
-        [&](std::size_t i, cluster::TaskResult r) { finished(i, toResult(requests[i], r)); },
+        [&](std::size_t i, cluster::TaskResult r) {
+          if (!r.message.ok()) {
+            if (broken.ok()) broken = r.message.status();
+            return;
+          }
+          finished(i, toResult(requests[i], r));
+        },
         may_start);
+    return s.ok() ? broken : s;
   }
 
   int slots() const override { return cluster_.pool().workers(); }
@@ -231,9 +94,7 @@ class PoolExecutor final : public RunExecutor {
  private:
   RunResult toResult(const RunRequest& q, cluster::TaskResult& r) const {
     RunResult out;
-    if (!r.message.ok()) {
-      out.failed = true, out.loss = INFINITY, out.error = std::string(r.message.status().message());
-    } else if (auto parsed = runResultFromJson(r.message->header); !parsed.ok()) {
+    if (auto parsed = runResultFromJson(r.message->header); !parsed.ok()) {
       out.failed = true, out.loss = INFINITY, out.error = std::string(parsed.status().message());
     } else {
       out = std::move(*parsed);
@@ -417,8 +278,11 @@ class WorkerState {
 absl::Status serveStudies(cluster::MpiJob& job, const WorkerJobs& jobs,
                           const ClusterOptions& options) {
   WorkerState state(job, jobs, options);
+  cluster::WorkerOptions worker;
+  worker.rank0_timeout_s = options.pool.heartbeat_timeout_s;
   return cluster::serveTasks(
-      job, [&](const Message& task, const Message* data) { return state.handle(task, data); });
+      job, [&](const Message& task, const Message* data) { return state.handle(task, data); },
+      worker);
 }
 
 }  // namespace regolith::tuning

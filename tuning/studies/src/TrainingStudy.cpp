@@ -83,7 +83,7 @@ class PrefixedLines : public std::streambuf {
     line_.push_back(static_cast<char>(c));
     if (c == '\n') {
       std::lock_guard lock(mutex_);
-      out_ << prefix_ << line_;
+      out_ << prefix_ + line_;  // one write: other writers (the MPI status lines) may interleave
       out_.flush();
       line_.clear();
     }

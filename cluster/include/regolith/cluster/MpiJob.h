@@ -21,7 +21,7 @@ enum class Tag : int {
   kData = 2,       // rank 0 -> worker: the data a task needs (prepared windows)
   kStop = 3,       // rank 0 -> worker: no more work; finalize
   kQuit = 4,       // rank 0 -> worker: you overran your time and were replaced; exit now
-  kHeartbeat = 5,  // worker -> rank 0: alive (sent every few seconds, busy or idle)
+  kHeartbeat = 5,  // both ways: alive (every few seconds, busy or idle)
   kResult = 6,     // worker -> rank 0: a task's result
   kNeedData = 7,   // worker -> rank 0: send the data this task names
 };
@@ -42,9 +42,14 @@ class MpiJob {
   // MPI_Init_thread (serialised threads: rank 0's dispatcher thread makes every call after
   // init). FailedPrecondition when built without MPI or MPI cannot start.
   static absl::StatusOr<std::unique_ptr<MpiJob>> join(int* argc, char*** argv);
-  ~MpiJob();  // MPI_Finalize
+  ~MpiJob();  // MPI_Finalize, or MPI_Abort(0) after endByAbort()
   MpiJob(const MpiJob&) = delete;
   MpiJob& operator=(const MpiJob&) = delete;
+
+  // MPI_Finalize waits for every send to complete, and a send to a rank that died never does:
+  // when rank 0 has such sends left, the job must end with MPI_Abort (exit code 0) once the
+  // results are written.
+  void endByAbort() { abort_at_end_ = true; }
 
   int rank() const { return rank_; }
   int size() const { return size_; }
@@ -55,8 +60,9 @@ class MpiJob {
   struct Send;
   std::shared_ptr<Send> sendAsync(int to, Tag tag, std::shared_ptr<const std::string> bytes);
   static bool sent(Send& s);
-  // A blocking send (workers to rank 0).
-  absl::Status send(int to, Tag tag, const std::string& bytes);
+  // A send that waits until the message is delivered, at most `timeout_s` (a dead peer would
+  // block a plain MPI_Send for ever): Unavailable then.
+  absl::Status send(int to, Tag tag, const std::string& bytes, double timeout_s);
   // The next waiting message from `from` (any rank when -1), without receiving it.
   std::optional<Incoming> poll(int from = -1);
   // Receives the message `poll` announced.
@@ -65,6 +71,7 @@ class MpiJob {
  private:
   MpiJob() = default;
   int rank_ = 0, size_ = 1;
+  bool abort_at_end_ = false;
   std::string host_;
 };
 

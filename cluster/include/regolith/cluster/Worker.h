@@ -1,7 +1,9 @@
 #pragma once
 // A worker rank's side of an MPI job (ranks 1..N-1): receives tasks from rank 0, runs the
 // handler on a thread of its own while the main thread keeps sending heartbeats, and sends the
-// result back. Returns when rank 0 says stop.
+// result back. Returns when rank 0 says stop. When rank 0 falls silent or stops taking messages
+// (it died: under --enable-recovery nothing else would end this rank) the process exits, with
+// a line on stderr: MPI_Finalize would wait for the dead rank.
 
 #include <functional>
 
@@ -18,7 +20,8 @@ using TaskHandler =
 
 struct WorkerOptions {
   double heartbeat_every_s = 2;
-  int data_slots = 4;  // data messages kept (a grid's studies each have their own windows)
+  double rank0_timeout_s = 60;  // rank 0 silent this long: give up
+  int data_slots = 4;           // data messages kept (a grid's studies each have their own windows)
 };
 
 absl::Status serveTasks(MpiJob& job, const TaskHandler& handler, WorkerOptions options = {});
