@@ -3,6 +3,7 @@
 #include <mpi.h>
 
 #include <chrono>
+#include <cstdio>
 #include <cstdlib>
 #include <iostream>
 #include <limits>
@@ -51,8 +52,10 @@ absl::StatusOr<std::unique_ptr<MpiJob>> MpiJob::join(int* argc, char*** argv) {
 
 MpiJob::~MpiJob() {
   if (abort_at_end_) {
-    std::cerr << "regolith: rank 0: messages to lost workers never arrived; the job ends "
-                 "with MPI_Abort(0), its results complete\n";
+    std::cerr << "regolith: rank 0: workers were lost, so the job ends with MPI_Abort(0) rather "
+                 "than wait for them in MPI_Finalize; its results are complete\n";
+    std::cout.flush();
+    std::fflush(nullptr);
     MPI_Abort(MPI_COMM_WORLD, 0);
   }
   MPI_Finalize();

@@ -134,12 +134,10 @@ class WorkPool::Dispatcher {
           std::this_thread::sleep_for(std::chrono::milliseconds(5));
       }
     }
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));  // a lost one's last chance
-    for (auto& w : workers_) {
-      for (auto& s : w.outbox) {
-        if (!MpiJob::sent(*s)) job_.endByAbort();
-      }
-    }
+    // MPI_Finalize can wait for ever on a lost rank (a send to it that never completes, a fence
+    // it never joins): after losses the job ends by MPI_Abort(0) once the results are written.
+    if (std::any_of(workers_.begin() + 1, workers_.end(), [](const Worker& w) { return w.lost; }))
+      job_.endByAbort();
   }
 
   void handle(const Incoming& m) {

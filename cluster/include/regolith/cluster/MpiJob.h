@@ -46,8 +46,8 @@ class MpiJob {
   MpiJob(const MpiJob&) = delete;
   MpiJob& operator=(const MpiJob&) = delete;
 
-  // MPI_Finalize waits for every send to complete, and a send to a rank that died never does:
-  // when rank 0 has such sends left, the job must end with MPI_Abort (exit code 0) once the
+  // After a rank was lost, MPI_Finalize may wait for it for ever (a send to it that never
+  // completes, a fence it never joins): the job then ends with MPI_Abort (exit code 0) once the
   // results are written.
   void endByAbort() { abort_at_end_ = true; }
 
