@@ -74,7 +74,10 @@ int main(int argc, char** argv) {
                           std::function<int()>([&] { return map.run(); }),
                           std::function<int()>([&] { return fleet.run(); }),
                           std::function<int()>([&] { return view.run(); })}) {
-    if (const int rc = run(); rc >= 0) return rc;
+    if (const int rc = run(); rc >= 0) {
+      if (mpi) mpi->end(rc);  // a job that lost workers ends by MPI_Abort(rc)
+      return rc;
+    }
   }
   return 1;
 }

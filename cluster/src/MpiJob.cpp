@@ -50,13 +50,18 @@ absl::StatusOr<std::unique_ptr<MpiJob>> MpiJob::join(int* argc, char*** argv) {
   return job;
 }
 
-MpiJob::~MpiJob() {
+MpiJob::~MpiJob() { end(0); }
+
+void MpiJob::end(int exit_code) {
+  if (ended_) return;
+  ended_ = true;
   if (abort_at_end_) {
-    std::cerr << "regolith: rank 0: workers were lost, so the job ends with MPI_Abort(0) rather "
-                 "than wait for them in MPI_Finalize; its results are complete\n";
+    std::cerr << "regolith: rank 0: workers were lost, so the job ends with MPI_Abort(" << exit_code
+              << ") rather than wait for them in MPI_Finalize; its results are "
+              << (exit_code == 0 ? "complete" : "as reported above") << "\n";
     std::cout.flush();
     std::fflush(nullptr);
-    MPI_Abort(MPI_COMM_WORLD, 0);
+    MPI_Abort(MPI_COMM_WORLD, exit_code);
   }
   MPI_Finalize();
 }

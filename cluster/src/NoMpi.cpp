@@ -14,6 +14,7 @@ absl::StatusOr<std::unique_ptr<MpiJob>> MpiJob::join(int*, char***) {
 }
 
 MpiJob::~MpiJob() = default;
+void MpiJob::end(int) {}
 std::shared_ptr<MpiJob::Send> MpiJob::sendAsync(int, Tag, std::shared_ptr<const std::string>) {
   return std::make_shared<Send>();
 }

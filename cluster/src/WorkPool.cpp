@@ -207,7 +207,7 @@ class WorkPool::Dispatcher {
       if (secondsSince(w.last_seen) > o_.heartbeat_timeout_s) {
         lose(r, absl::StrFormat("no heartbeat for %.0f s", secondsSince(w.last_seen)));
       } else if (w.entry && o_.task_timeout_s > 0 && secondsSince(w.started) > o_.task_timeout_s) {
-        lose(r, absl::StrFormat("its task ran past the %.0f-s run timeout", o_.task_timeout_s));
+        lose(r, absl::StrFormat("its task ran past the %g-s run timeout", o_.task_timeout_s));
       }
     }
   }

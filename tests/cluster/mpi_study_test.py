@@ -4,7 +4,8 @@
 Checks, on a small simulated dataset, against the same command run as one process:
   1. a BOHB study: the same runs.jsonl (config, loss, metrics of every run) and incumbent;
   2. a worker rank killed mid-study (windows and bundles sent, not read), and one that hangs:
-     the study completes, the lost run is requeued and recorded, the outcome is the same;
+     the study completes, the lost run is requeued and recorded, the outcome is the same; runs
+     past --run-timeout lose their workers, and with none left the study fails;
   3. mpirun stopped mid-study, then rerun: it resumes without redoing finished runs; rank 0
      killed: the workers give up and the job ends;
   4. train --cross-validate: the same cv.json;
@@ -105,7 +106,7 @@ def main():
     os.makedirs(a.work, exist_ok=True)
     os.chdir(a.work)
     subprocess.run(["rm", "-rf", "data", "one", "mpi", "killed", "hung", "stopped", "cv-one",
-                    "cv-mpi", "grid-one", "grid-mpi", "orphans"],
+                    "cv-mpi", "grid-one", "grid-mpi", "orphans", "overrun"],
                    check=True)
     env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
                OMPI_MCA_rmaps_base_oversubscribe="1")
@@ -170,6 +171,16 @@ def main():
     if not any(r.get("lost_attempts") for r in lines_of("hung/runs.jsonl")):
         fail("runs.jsonl records no lost attempt for the hung worker")
     same_study("one", "hung", "a worker hung mid-study")
+
+    # 2c. A run timeout shorter than any run: every worker overruns, is told to exit and is
+    # lost; the study fails with UNAVAILABLE and writes no summary. (Under --enable-recovery
+    # mpirun exits 0 whatever its ranks did, so the summary is what a script checks.)
+    run(mpirun + tune + ["--out", "overrun", "--run-timeout", "0.01s"], "overrun.log", env=env)
+    log = open("overrun.log").read()
+    if ("ran past the 0.01-s run timeout" not in log or "UNAVAILABLE: every worker rank is lost"
+            not in log or os.path.exists("overrun/summary.json")):
+        fail("a study whose runs all overran did not fail with UNAVAILABLE (overrun.log)")
+    print("ok: runs past --run-timeout lose their workers; with none left the study fails")
 
     # 3. mpirun stopped mid-study (as Ctrl-C or scancel would), then run again.
     proc = subprocess.Popen(mpirun + tune + ["--out", "stopped"], stdout=open("stopped.log", "w"),

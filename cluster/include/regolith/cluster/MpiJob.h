@@ -42,14 +42,17 @@ class MpiJob {
   // MPI_Init_thread (serialised threads: rank 0's dispatcher thread makes every call after
   // init). FailedPrecondition when built without MPI or MPI cannot start.
   static absl::StatusOr<std::unique_ptr<MpiJob>> join(int* argc, char*** argv);
-  ~MpiJob();  // MPI_Finalize, or MPI_Abort(0) after endByAbort()
+  ~MpiJob();  // end(0) unless end() was called
   MpiJob(const MpiJob&) = delete;
   MpiJob& operator=(const MpiJob&) = delete;
 
   // After a rank was lost, MPI_Finalize may wait for it for ever (a send to it that never
-  // completes, a fence it never joins): the job then ends with MPI_Abort (exit code 0) once the
-  // results are written.
+  // completes, a fence it never joins): the job then ends with MPI_Abort instead.
   void endByAbort() { abort_at_end_ = true; }
+  // Leaves the job with this process's exit code: MPI_Finalize, or after endByAbort(),
+  // MPI_Abort(exit_code), once the results are written. (Under --enable-recovery, Open MPI's
+  // mpirun exits 0 whatever its ranks did.)
+  void end(int exit_code);
 
   int rank() const { return rank_; }
   int size() const { return size_; }
@@ -71,7 +74,7 @@ class MpiJob {
  private:
   MpiJob() = default;
   int rank_ = 0, size_ = 1;
-  bool abort_at_end_ = false;
+  bool abort_at_end_ = false, ended_ = false;
   std::string host_;
 };
 
