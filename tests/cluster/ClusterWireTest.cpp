@@ -8,8 +8,8 @@
 #include <filesystem>
 #include <sstream>
 
+#include "../SmallSite.h"
 #include "regolith/classifier/MetricsReport.h"
-#include "regolith/clients/OfflineTools.h"
 #include "regolith/cluster/Message.h"
 #include "regolith/tuning/ClusterStudies.h"
 #include "regolith/tuning/RunExecutor.h"
@@ -65,15 +65,11 @@ TEST(RunWire, RequestAndResultRoundTripWithFullSeedsAndFailures) {
 TEST(PreparedWindows, SurviveTheTripAndTrainTheSameBundle) {
   const auto dir = fs::temp_directory_path() / ("regolith_wire_" + std::to_string(::getpid()));
   fs::remove_all(dir);
-  clients::SimulateOptions sim;
-  sim.out_dir = (dir / "data").string();
-  sim.traverses = 2;
-  sim.waypoints_per_traverse = 3;
-  sim.site.width_m = sim.site.height_m = 50;
-  std::ostringstream quiet;
-  ASSERT_TRUE(clients::simulate(sim, quiet).ok());
+  auto logs = regolith::testing::simulateSmallSite(dir);
+  ASSERT_TRUE(logs.ok()) << logs.status();
   classifier::TrainingJob job;
-  job.data = (dir / "data" / "logs").string();
+  job.data = *logs;
+  std::ostringstream quiet;
   job.training.epochs = 2;
   job.model.mc_samples = 4;
   auto d = classifier::loadTrainingData(job);

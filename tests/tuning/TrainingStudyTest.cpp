@@ -7,8 +7,8 @@
 #include <set>
 #include <sstream>
 
+#include "../SmallSite.h"
 #include "regolith/classifier/ModelBundle.h"
-#include "regolith/clients/OfflineTools.h"
 #include "regolith/tuning/TrainingStudy.h"
 
 namespace regolith::tuning {
@@ -35,13 +35,8 @@ TEST(StudyGrid, RejectsABadCombinationBeforeTrainingAnything) {
 TEST(Tune, RunsAResumableStudyAndWritesALoadableIncumbent) {
   const auto dir = fs::temp_directory_path() / ("regolith_tune_" + std::to_string(::getpid()));
   fs::remove_all(dir);
-  clients::SimulateOptions sim;
-  sim.out_dir = (dir / "data").string();
-  sim.traverses = 2;
-  sim.waypoints_per_traverse = 3;
-  sim.site.width_m = sim.site.height_m = 50;
-  std::ostringstream quiet;
-  ASSERT_TRUE(clients::simulate(sim, quiet).ok());
+  auto logs = regolith::testing::simulateSmallSite(dir);
+  ASSERT_TRUE(logs.ok()) << logs.status();
   const auto space = dir / "space.yaml";
   // A narrow space keeps the runs fast.
   std::ofstream(space)
@@ -50,7 +45,7 @@ TEST(Tune, RunsAResumableStudyAndWritesALoadableIncumbent) {
          "  - {name: filters_1, type: int, low: 4, high: 8}\n"
          "  - {name: filters_2, type: int, low: 4, high: 8, parent: conv_layers, at_least: 2}\n";
   TrainingStudyJob t;
-  t.train.data = (dir / "data" / "logs").string();
+  t.train.data = *logs;
   t.train.model.mc_samples = 4;
   t.space_yaml = space.string();
   t.study.min_budget = 1, t.study.max_budget = 3, t.study.eta = 3;
