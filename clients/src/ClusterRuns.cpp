@@ -1,5 +1,6 @@
 #include "ClusterRuns.h"
 
+#include <functional>
 #include <iostream>
 
 #include "CliOutput.h"
@@ -60,47 +61,59 @@ absl::StatusOr<tuning::ClusterOptions> clusterOptions(const ClusterFlags& f) {
   return o;
 }
 
+namespace {
+
+// The worker ranks serve `jobs`; rank 0 leads with the cluster and keeps what `lead` returns
+// for --json. The exit code.
+int onCluster(cluster::MpiJob& job, const ClusterFlags& flags, const std::string& command,
+              const tuning::WorkerJobs& jobs,
+              const std::function<absl::StatusOr<nlohmann::json>(tuning::StudyCluster&)>& lead,
+              nlohmann::json& summary) {
+  auto options = clusterOptions(flags);
+  if (!options.ok()) return report(options.status(), command);
+  if (job.rank() > 0) {
+    auto s = tuning::serveStudies(job, jobs, *options);
+    return s.ok() ? 0 : report(s, absl::StrCat(command, " (rank ", job.rank(), ")"));
+  }
+  tuning::StudyCluster cluster(job, *options, std::cout);
+  std::cout << command << ": rank 0 of " << job.size() << " schedules; " << job.size() - 1
+            << " worker ranks evaluate\n";
+  auto r = lead(cluster);
+  if (!r.ok()) return report(r.status(), command);
+  summary = std::move(*r);
+  return 0;
+}
+
+}  // namespace
+
 int runStudiesOnCluster(cluster::MpiJob& job, const ClusterFlags& flags,
                         const std::vector<tuning::TrainingStudyJob>& studies, bool grid,
                         nlohmann::json& summary) {
-  auto options = clusterOptions(flags);
-  if (!options.ok()) return report(options.status(), "tune");
-  if (job.rank() > 0) {
-    tuning::WorkerJobs jobs;
-    jobs.studies = studies;
-    auto s = tuning::serveStudies(job, jobs, *options);
-    return s.ok() ? 0 : report(s, absl::StrCat("tune (rank ", job.rank(), ")"));
-  }
-  tuning::StudyCluster cluster(job, *options, std::cout);
-  std::cout << "tune: rank 0 of " << job.size() << " schedules; " << job.size() - 1
-            << " worker ranks evaluate\n";
-  if (!grid) {
-    auto r = tuning::runTrainingStudy(studies.front(), std::cout, &cluster, 0);
-    if (!r.ok()) return report(r.status(), "tune");
-    summary = *r;
-    return 0;
-  }
-  auto finished = tuning::runStudyGrid(studies, std::cout, &cluster);
-  if (!finished.ok()) return report(finished.status(), "tune");
-  summary = *finished;
-  return 0;
+  tuning::WorkerJobs jobs;
+  jobs.studies = studies;
+  return onCluster(
+      job, flags, "tune", jobs,
+      [&](tuning::StudyCluster& cluster) -> absl::StatusOr<nlohmann::json> {
+        if (!grid) return tuning::runTrainingStudy(studies.front(), std::cout, &cluster, 0);
+        auto finished = tuning::runStudyGrid(studies, std::cout, &cluster);
+        if (!finished.ok()) return finished.status();
+        return nlohmann::json(*finished);
+      },
+      summary);
 }
 
 int crossValidateOnCluster(cluster::MpiJob& job, const ClusterFlags& flags,
                            const classifier::TrainingJob& train, nlohmann::json& summary) {
-  auto options = clusterOptions(flags);
-  if (!options.ok()) return report(options.status(), "train");
-  if (job.rank() > 0) {
-    tuning::WorkerJobs jobs;
-    jobs.cross_validation = train;
-    auto s = tuning::serveStudies(job, jobs, *options);
-    return s.ok() ? 0 : report(s, absl::StrCat("train (rank ", job.rank(), ")"));
-  }
-  tuning::StudyCluster cluster(job, *options, std::cout);
-  auto cv = cluster.crossValidate(train, std::cout);
-  if (!cv.ok()) return report(cv.status(), "train");
-  summary = classifier::crossValidationJson(*cv);
-  return 0;
+  tuning::WorkerJobs jobs;
+  jobs.cross_validation = train;
+  return onCluster(
+      job, flags, "train", jobs,
+      [&](tuning::StudyCluster& cluster) -> absl::StatusOr<nlohmann::json> {
+        auto cv = cluster.crossValidate(train, std::cout);
+        if (!cv.ok()) return cv.status();
+        return classifier::crossValidationJson(*cv);
+      },
+      summary);
 }
 
 }  // namespace regolith::clients

@@ -246,7 +246,7 @@ class WorkPool::Dispatcher {
       }
       const Task& t = e->batch->tasks[e->index];
       if (e->batch->may_start && !e->batch->may_start()) {
-        settle(*e, std::nullopt);  // never started
+        settle(*e);  // never started
         continue;
       }
       Message out{{{"id", ++next_id_}, {"data_key", t.data_key}, {"task", t.message.header}},
@@ -271,12 +271,11 @@ class WorkPool::Dispatcher {
 
   void finish(const Entry& e, TaskResult r) {
     (*e.batch->done)(e.index, std::move(r));
-    settle(e, std::nullopt);
+    settle(e);
   }
 
-  void settle(const Entry& e, std::optional<absl::Status> failure) {
+  void settle(const Entry& e) {
     std::lock_guard lock(mutex_);
-    if (failure) e.batch->failure = *failure;
     if (--e.batch->remaining == 0) batch_done_.notify_all();
   }
 

@@ -101,6 +101,20 @@ def wait_for_runs(path, count, proc, timeout=120):
     fail(f"{path} never reached {count} runs")
 
 
+def fault_mid_study(mpirun, tune, env, out, rank, fault, flags):
+    """Runs the study in `out` over MPI and, after 3 runs, does `fault` to the one process of
+    `rank`; the job must still finish."""
+    proc = subprocess.Popen(mpirun + tune + ["--out", out, "--heartbeat-timeout", "5s"] + flags,
+                            stdout=open(f"{out}.log", "w"), stderr=subprocess.STDOUT, env=env)
+    wait_for_runs(f"{out}/runs.jsonl", 3, proc)
+    victims = rank_pids(rank, out)
+    if len(victims) != 1:
+        fail(f"expected one process of rank {rank}, found {victims}")
+    fault(victims[0])
+    if proc.wait(timeout=300) != 0:
+        fail(f"the study with a faulty rank {rank} exited {proc.returncode} ({out}.log)")
+
+
 def main():
     a = parse_args()
     os.makedirs(a.work, exist_ok=True)
@@ -135,16 +149,8 @@ def main():
         fail("mpi.log shows no worker ranks or no per-rank status lines")
 
     # 2. A worker killed mid-study; its run goes to the other worker.
-    proc = subprocess.Popen(mpirun + tune + ["--out", "killed", "--heartbeat-timeout", "5s",
-                                             "--mpi-data", "send", "--mpi-bundles", "send"],
-                            stdout=open("killed.log", "w"), stderr=subprocess.STDOUT, env=env)
-    wait_for_runs("killed/runs.jsonl", 3, proc)
-    victims = rank_pids(1, "killed")
-    if len(victims) != 1:
-        fail(f"expected one process of rank 1, found {victims}")
-    os.kill(victims[0], signal.SIGKILL)
-    if proc.wait(timeout=300) != 0:
-        fail(f"the study with a killed worker exited {proc.returncode} (killed.log)")
+    fault_mid_study(mpirun, tune, env, "killed", 1, lambda pid: os.kill(pid, signal.SIGKILL),
+                    ["--mpi-data", "send", "--mpi-bundles", "send"])
     if "rank 1 (" not in open("killed.log").read() or "requeued" not in open("killed.log").read():
         fail("killed.log does not report rank 1 lost and its run requeued")
     lost = [r for r in lines_of("killed/runs.jsonl") if r.get("lost_attempts")]
@@ -155,19 +161,14 @@ def main():
 
     # 2b. A worker that hangs (stopped): given up on after the heartbeat timeout, its run
     # requeued; once it wakes it is told to exit, and the job ends normally.
-    proc = subprocess.Popen(mpirun + tune + ["--out", "hung", "--heartbeat-timeout", "5s"],
-                            stdout=open("hung.log", "w"), stderr=subprocess.STDOUT, env=env)
-    wait_for_runs("hung/runs.jsonl", 3, proc)
-    victims = rank_pids(2, "hung")
-    if len(victims) != 1:
-        fail(f"expected one process of rank 2, found {victims}")
-    os.kill(victims[0], signal.SIGSTOP)
-    t0 = time.time()
-    while "rank 2 (" not in open("hung.log").read() and time.time() - t0 < 60:
-        time.sleep(0.2)
-    os.kill(victims[0], signal.SIGCONT)
-    if proc.wait(timeout=300) != 0:
-        fail(f"the study with a hung worker exited {proc.returncode} (hung.log)")
+    def hang(pid):
+        os.kill(pid, signal.SIGSTOP)
+        t0 = time.time()
+        while "rank 2 (" not in open("hung.log").read() and time.time() - t0 < 60:
+            time.sleep(0.2)
+        os.kill(pid, signal.SIGCONT)
+
+    fault_mid_study(mpirun, tune, env, "hung", 2, hang, [])
     if not any(r.get("lost_attempts") for r in lines_of("hung/runs.jsonl")):
         fail("runs.jsonl records no lost attempt for the hung worker")
     same_study("one", "hung", "a worker hung mid-study")

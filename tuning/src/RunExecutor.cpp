@@ -36,8 +36,6 @@ class ThreadExecutor final : public RunExecutor {
     return absl::OkStatus();
   }
 
-  int slots() const override { return threads_; }
-
  private:
   Objective objective_;
   int threads_;

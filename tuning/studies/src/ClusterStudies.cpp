@@ -89,8 +89,6 @@ class PoolExecutor final : public RunExecutor {
     return s.ok() ? broken : s;
   }
 
-  int slots() const override { return cluster_.pool().workers(); }
-
  private:
   RunResult toResult(const RunRequest& q, cluster::TaskResult& r) const {
     RunResult out;
@@ -203,12 +201,17 @@ class WorkerState {
   }
 
  private:
-  // The data a task trains on: sent with it, or read here (kept for the next task).
+  // The data a task trains on: decoded from what rank 0 sent (serveTasks keeps that message;
+  // one decoded copy at a time), or read here and kept for the next task.
   absl::StatusOr<std::shared_ptr<const classifier::TrainingData>> dataFor(
       const std::string& key, const Message* sent, const classifier::TrainingJob& job) {
+    if (sent) {
+      auto d = trainingDataFromMessage(*sent);
+      if (!d.ok()) return d.status();
+      return std::make_shared<const classifier::TrainingData>(std::move(*d));
+    }
     if (auto it = kept_.find(key); it != kept_.end()) return it->second;
-    absl::StatusOr<classifier::TrainingData> d =
-        sent ? trainingDataFromMessage(*sent) : classifier::loadTrainingData(job);
+    auto d = classifier::loadTrainingData(job);
     if (!d.ok()) return d.status();
     if (kept_.size() >= 4) kept_.erase(kept_.begin());
     auto shared = std::make_shared<const classifier::TrainingData>(std::move(*d));

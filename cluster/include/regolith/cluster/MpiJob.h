@@ -20,7 +20,7 @@ enum class Tag : int {
   kTask = 1,       // rank 0 -> worker: evaluate this
   kData = 2,       // rank 0 -> worker: the data a task needs (prepared windows)
   kStop = 3,       // rank 0 -> worker: no more work; finalize
-  kQuit = 4,       // rank 0 -> worker: you overran your time and were replaced; exit now
+  kQuit = 4,       // rank 0 -> worker: you were given up on, your task requeued; exit now
   kHeartbeat = 5,  // both ways: alive (every few seconds, busy or idle)
   kResult = 6,     // worker -> rank 0: a task's result
   kNeedData = 7,   // worker -> rank 0: send the data this task names

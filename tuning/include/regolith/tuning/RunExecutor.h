@@ -63,8 +63,6 @@ class RunExecutor {
   using MayStart = std::function<bool()>;
   virtual absl::Status evaluate(const std::vector<RunRequest>& requests, const Finished& finished,
                                 const MayStart& may_start) = 0;
-  // How many runs it evaluates at once.
-  virtual int slots() const = 0;
 };
 
 // `threads` threads of this process, each calling `objective`.
