@@ -1,5 +1,6 @@
 # Data handling without LibTorch: datasets, windows of recordings, splits, metrics, novelty.
 add_library(regolith_classifier_data STATIC
+  src/BlockTransformConv.cpp
   src/Dataset.cpp
   src/DatasetLoader.cpp
   src/DatasetSpec.cpp
@@ -19,13 +20,14 @@ target_link_libraries(regolith_classifier_data
   PRIVATE yaml-cpp)
 regolith_target(regolith_classifier_data)
 
-# The fast inference kernels use the build machine's widest vectors (AVX-512 here); they are
-# built from source on the machine that runs them. Eigen is namespaced apart in that file.
+# The fast inference kernels use the build machine's widest vectors; they are
+# built from source on the machine that runs them. Eigen is namespaced apart in those files.
 option(REGOLITH_NATIVE_KERNELS "Compile the fast inference kernels with -march=native" ON)
 include(CheckCXXCompilerFlag)
 check_cxx_compiler_flag(-march=native REGOLITH_HAS_MARCH_NATIVE)
 if(REGOLITH_NATIVE_KERNELS AND REGOLITH_HAS_MARCH_NATIVE)
-  set_source_files_properties(src/FastInference.cpp PROPERTIES COMPILE_OPTIONS "-march=native")
+  set_source_files_properties(src/FastInference.cpp src/BlockTransformConv.cpp
+    PROPERTIES COMPILE_OPTIONS "-march=native")
 endif()
 
 # The networks (LibTorch behind a pimpl), model bundles, and the training and evaluation

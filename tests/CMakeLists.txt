@@ -17,8 +17,8 @@ function(regolith_test name)
 endfunction()
 
 regolith_test(classifier_data_test
-  SOURCES classifier/DataTest.cpp classifier/DatasetTest.cpp classifier/MetricsTest.cpp
-          classifier/NoveltyTest.cpp
+  SOURCES classifier/DataTest.cpp classifier/DatasetTest.cpp classifier/FastInferenceTest.cpp
+          classifier/MetricsTest.cpp classifier/NoveltyTest.cpp
   LIBS regolith_classifier_data)
 target_compile_definitions(classifier_data_test PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 regolith_test(classifier_model_test

@@ -1,31 +1,47 @@
-// Compiled with the build machine's vector instructions. Eigen's namespace is renamed in this
-// translation unit so that its wider-vector template instantiations never merge, at link time,
-// with those of the rest of the build (which may assume other alignment and instructions).
-// Nothing Eigen crosses this file's interface.
-#define Eigen RegolithNativeEigen
+// Compiled with the build machine's vector instructions (see NativeEigen.h).
+#include "NativeEigen.h"
 #include "regolith/classifier/FastInference.h"
 
-#include <Eigen/Core>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstring>
+#include <optional>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "BlockTransformConv.h"
 
 namespace regolith::classifier {
+
+float* native::scratch(native::Buffer buffer, std::size_t floats) {
+  thread_local std::array<std::vector<float>, static_cast<std::size_t>(Buffer::kCount)> buffers;
+  auto& b = buffers[static_cast<std::size_t>(buffer)];
+  if (b.size() < floats) b = std::vector<float>(floats);
+  return b.data();
+}
+
 namespace {
 
-using RowMatrix = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-using Strided = Eigen::Map<const Eigen::MatrixXf, 0, Eigen::OuterStride<>>;
+using native::BlockTransformConv;
+using native::Buffer;
+using native::MatrixMap;
+using native::scratch;
+using native::scratchMatrix;
+using native::RowMatrix;
+using native::Strided;
 
-constexpr int kChunkWindows = 8;  // windows per forward chunk: bounds the M x n buffers
+// Rows (windows x passes) per forward chunk: enough for efficient products, few enough that
+// a layer's buffers stay in the core's caches (measured on the paper's CNN: 20 rows ran 1.2x
+// faster per window than 80).
+constexpr int kChunkRows = 20;
 constexpr float kBatchNormEps = 1e-5f;
 
 struct Conv {
   int in = 0, out = 0, kernel = 0;
   RowMatrix weight;  // [out, kernel * in]; column dt * in + c, matching a time-major patch
   Eigen::VectorXf bias, scale, shift;  // BatchNorm (eval) folded into scale and shift
+  std::optional<BlockTransformConv> transform;  // set when it beats the direct product
 };
 
 struct Lstm {
@@ -43,13 +59,56 @@ std::uint64_t splitmix64(std::uint64_t& state) {
   return z ^ (z >> 31);
 }
 
-// Inverted-dropout multipliers (0 or 1/(1-p)), four 16-bit draws per random word.
-void dropoutMask(float* mask, int count, std::uint32_t threshold, float keep_scale,
-                 std::uint64_t& state) {
-  for (int i = 0; i < count; i += 4) {
-    std::uint64_t bits = splitmix64(state);
-    for (int j = 0; j < 4 && i + j < count; ++j, bits >>= 16) {
-      mask[i + j] = (bits & 0xffff) >= threshold ? keep_scale : 0.f;
+// Inverted dropout keys each mask with one draw from the caller's state; element i is kept
+// when the top 16 bits of a counter hash (murmur3's finaliser) reach the threshold.
+// Independent per element, so the loops run in vector lanes.
+struct DropoutKey {
+  std::uint32_t low = 0, high = 0;
+  DropoutKey() = default;
+  explicit DropoutKey(std::uint64_t& state) {
+    const std::uint64_t key = splitmix64(state);
+    low = static_cast<std::uint32_t>(key), high = static_cast<std::uint32_t>(key >> 32);
+  }
+  std::uint32_t draw(std::uint32_t i) const {
+    std::uint32_t h = i * 0x9e3779b9u + low;
+    h ^= h >> 16;
+    h *= 0x85ebca6bu;
+    h ^= high;
+    h ^= h >> 13;
+    h *= 0xc2b2ae35u;
+    h ^= h >> 16;
+    return h >> 16;
+  }
+};
+
+void applyDropout(float* values, int count, std::uint32_t threshold, float keep_scale,
+                  std::uint64_t& state) {
+  const DropoutKey key(state);
+  for (int i = 0; i < count; ++i) {
+    values[i] *= key.draw(static_cast<std::uint32_t>(i)) >= threshold ? keep_scale : 0.f;
+  }
+}
+
+// A conv block's element-wise tail in one pass over z [filters, length] (column-major): bias,
+// optional dropout (mask element = the value's index), folded batch norm, ReLU, max pool.
+template <bool kDrop>
+void biasNormPool(const float* z, int filters, int pool, int out_length,
+                  const float* bias, const float* scale, const float* shift,
+                  std::uint32_t threshold, float keep_scale, const DropoutKey& key, float* out) {
+  for (int t = 0; t < out_length; ++t) {
+    float* o = out + static_cast<std::size_t>(t) * filters;
+    for (int j = 0; j < pool; ++j) {
+      const int column = t * pool + j;
+      const float* zc = z + static_cast<std::size_t>(column) * filters;
+      for (int f = 0; f < filters; ++f) {
+        float v = zc[f] + bias[f];
+        if constexpr (kDrop) {
+          const auto i = static_cast<std::uint32_t>(column * filters + f);
+          v *= key.draw(i) >= threshold ? keep_scale : 0.f;
+        }
+        v = std::max(v * scale[f] + shift[f], 0.f);
+        o[f] = j == 0 ? v : std::max(o[f], v);
+      }
     }
   }
 }
@@ -73,7 +132,7 @@ Eigen::VectorXf vec(const NamedTensor& t) {
 
 // Conv block b's weights, with its batch norm folded into a per-filter scale and shift.
 absl::StatusOr<Conv> loadConv(const NamedTensors& weights, std::size_t b, int in, int out,
-                              int kernel) {
+                              int kernel, int length, ConvAlgorithm algorithm) {
   Conv c;
   c.in = in, c.out = out, c.kernel = kernel;
   const auto p = [&](const std::string& n) { return absl::StrCat("conv", b, ".", n); };
@@ -98,6 +157,12 @@ absl::StatusOr<Conv> loadConv(const NamedTensors& weights, std::size_t b, int in
   c.bias = vec(**bias);
   c.scale = vec(**gamma).array() / (vec(**var).array() + kBatchNormEps).sqrt();
   c.shift = vec(**beta).array() - vec(**mean).array() * c.scale.array();
+  int block = 0;
+  if (algorithm == ConvAlgorithm::kAuto) block = BlockTransformConv::chooseBlock(in, out, kernel, length);
+  if (algorithm == ConvAlgorithm::kBlockTransform) {
+    block = std::max(BlockTransformConv::chooseBlock(in, out, kernel, length), std::min(length, kernel));
+  }
+  if (block > 0) c.transform.emplace((*w)->values.data(), in, out, kernel, length, block);
   return c;
 }
 
@@ -134,12 +199,17 @@ struct FastNetwork::Impl {
   Eigen::MatrixXf head;  // [K, features]; cnn features in time-major flatten order
   Eigen::VectorXf head_bias;
 
-  // Activations are time-major rows [rows][time][width]; rows become pass-major
-  // (pass * n + window) at the first dropout, before which every pass is the same.
+  // Activations are time-major rows [rows][time][width] in one of two scratch buffers; rows
+  // become pass-major (pass * n + window) at the first dropout, before which every pass is
+  // the same.
   struct Activations {
-    std::vector<float> values;
+    float* values = nullptr;
+    Buffer buffer = Buffer::kActivations0;
     int rows = 0, length = 0, width = 0;
     bool expanded = false;  // rows already hold every pass
+    Buffer other() const {
+      return buffer == Buffer::kActivations0 ? Buffer::kActivations1 : Buffer::kActivations0;
+    }
   };
 
   void forwardChunk(const float* windows, int n, int passes, std::uint64_t& rng, int count,
@@ -147,11 +217,11 @@ struct FastNetwork::Impl {
   // The stages of forwardChunk, in order; each draws its dropout masks from `rng` in row order.
   Activations timeMajor(const float* windows, int n) const;
   void convBlock(std::size_t b, int passes, std::uint64_t& rng, Activations& a) const;
-  Eigen::MatrixXf convFeatures(const Activations& a) const;
-  Eigen::MatrixXf lstmFeatures(Activations& a) const;
-  void dropBeforeHead(int passes, std::uint64_t& rng, Activations& a,
-                      Eigen::MatrixXf& features) const;
-  void softmaxHead(const Eigen::MatrixXf& features, int rows, int n, int count, int begin,
+  static int convolve(const Conv& conv, const Activations& a, float* z);
+  MatrixMap convFeatures(const Activations& a) const;
+  MatrixMap lstmFeatures(Activations& a) const;
+  void dropBeforeHead(int passes, std::uint64_t& rng, Activations& a, MatrixMap& features) const;
+  void softmaxHead(const MatrixMap& features, int rows, int n, int count, int begin,
                    float* out) const;
 };
 
@@ -167,7 +237,8 @@ bool FastNetwork::supports(const ModelSpec& spec) {
 }
 
 absl::StatusOr<FastNetwork> FastNetwork::create(const ModelSpec& spec, int channels, int window,
-                                                int classes, const NamedTensors& weights) {
+                                                int classes, const NamedTensors& weights,
+                                                ConvAlgorithm conv_algorithm) {
   if (!supports(spec)) {
     return absl::InvalidArgumentError(
         absl::StrCat("no fast path for ", spec.architecture, " + ", spec.uq_method));
@@ -183,7 +254,8 @@ absl::StatusOr<FastNetwork> FastNetwork::create(const ModelSpec& spec, int chann
   int width = channels, length = window;
   if (spec.architecture != "lstm") {
     for (std::size_t b = 0; b < spec.filters.size(); ++b) {
-      auto c = loadConv(weights, b, width, spec.filters[b], spec.kernels[b]);
+      auto c = loadConv(weights, b, width, spec.filters[b], spec.kernels[b], length,
+                        conv_algorithm);
       if (!c.ok()) return c.status();
       d->convs.push_back(std::move(*c));
       width = spec.filters[b];
@@ -222,7 +294,7 @@ absl::StatusOr<FastNetwork> FastNetwork::create(const ModelSpec& spec, int chann
 FastNetwork::Impl::Activations FastNetwork::Impl::timeMajor(const float* windows, int n) const {
   Activations a;
   a.rows = n, a.length = window, a.width = channels;
-  a.values.resize(static_cast<std::size_t>(n) * window * channels);
+  a.values = scratch(a.buffer, static_cast<std::size_t>(n) * window * channels);
   for (int i = 0; i < n; ++i) {
     for (int c = 0; c < channels; ++c) {
       const float* src = windows + (static_cast<std::size_t>(i) * channels + c) * window;
@@ -233,72 +305,74 @@ FastNetwork::Impl::Activations FastNetwork::Impl::timeMajor(const float* windows
   return a;
 }
 
-// Conv block b: conv (one product over all rows), bias, dropout (the paper's: after the conv
-// of the first two blocks), folded batch norm, ReLU, max pool, dropout ("block": after the
-// pool). The first dropout expands the rows to every pass.
+// The convolution of every row, without bias, into z [out, columns]; returns the column
+// stride of rows.
+int FastNetwork::Impl::convolve(const Conv& conv, const Activations& a, float* z) {
+  const int rows = a.rows, length = a.length, width = a.width;
+  if (conv.transform) {
+    conv.transform->apply(a.values, rows, z);
+    return length;
+  }
+  const int k = conv.kernel, left = (k - 1) / 2, padded_length = length + k - 1;
+  const std::size_t row_floats = static_cast<std::size_t>(padded_length) * width;
+  float* padded = scratch(Buffer::kPadded, rows * row_floats);
+  for (int r = 0; r < rows; ++r) {
+    float* row = padded + r * row_floats;
+    std::fill(row, row + left * width, 0.f);
+    std::memcpy(row + left * width, a.values + static_cast<std::size_t>(r) * length * width,
+                sizeof(float) * length * width);
+    std::fill(row + (left + length) * width, row + row_floats, 0.f);
+  }
+  // Column j is the patch starting at padded step j; k - 1 columns per row boundary are
+  // wasted, which is cheaper than an im2col copy.
+  const int columns = rows * padded_length - (k - 1);
+  const Strided patches(padded, k * width, columns, Eigen::OuterStride<>(width));
+  MatrixMap(z, conv.out, columns).noalias() = conv.weight * patches;
+  return padded_length;
+}
+
+// Conv block b: conv (one product over all rows, or the block transform), bias, dropout (the
+// paper's: after the conv of the first two blocks), folded batch norm, ReLU, max pool, dropout
+// ("block": after the pool). The first dropout expands the rows to every pass.
 void FastNetwork::Impl::convBlock(std::size_t b, int passes, std::uint64_t& rng,
                                   Activations& a) const {
   const Conv& conv = convs[b];
   const bool drop_after_pool = mc && drop_after_block;
   const bool drop = mc && !drop_after_block && b < 2;
   const bool expands = (drop || drop_after_pool) && !a.expanded;
-  const int rows = a.rows, length = a.length, width = a.width;
-  const int k = conv.kernel, left = (k - 1) / 2, padded_length = length + k - 1;
-  std::vector<float> padded(static_cast<std::size_t>(rows) * padded_length * width, 0.f);
-  for (int r = 0; r < rows; ++r) {
-    std::memcpy(padded.data() + (static_cast<std::size_t>(r) * padded_length + left) * width,
-                a.values.data() + static_cast<std::size_t>(r) * length * width,
-                sizeof(float) * length * width);
-  }
-  // Column j is the patch starting at padded step j; k - 1 columns per row boundary are
-  // wasted, which is cheaper than an im2col copy.
-  const int columns = rows * padded_length - (k - 1);
-  const Strided patches(padded.data(), k * width, columns, Eigen::OuterStride<>(width));
-  Eigen::MatrixXf z(conv.out, columns);
-  z.noalias() = conv.weight * patches;
+  const int rows = a.rows, length = a.length;
+  const std::size_t padded_columns = static_cast<std::size_t>(rows) * (length + conv.kernel);
+  float* z = scratch(Buffer::kConvolved, padded_columns * conv.out);
+  const int row_stride = convolve(conv, a, z);
 
   const int out_rows = expands ? rows * passes : rows;
   const int out_length = pooled(length, spec.pool), pool = length >= spec.pool ? spec.pool : 1;
-  std::vector<float> next(static_cast<std::size_t>(out_rows) * out_length * conv.out);
-  Eigen::MatrixXf y(conv.out, length);
-  std::vector<float> mask;
-  if (drop) mask.resize(static_cast<std::size_t>(conv.out) * length);
-  if (drop_after_pool) mask.resize(static_cast<std::size_t>(conv.out) * out_length);
+  float* next = scratch(a.other(), static_cast<std::size_t>(out_rows) * out_length * conv.out);
   for (int r = 0; r < out_rows; ++r) {
     const int src = r % rows;  // pass-major expansion: row m * rows + src
-    y = z.middleCols(static_cast<Eigen::Index>(src) * padded_length, length);
-    y.colwise() += conv.bias;
-    if (drop) {
-      dropoutMask(mask.data(), static_cast<int>(mask.size()), drop_threshold, keep_scale, rng);
-      y.array() *= Eigen::Map<const Eigen::ArrayXXf>(mask.data(), conv.out, length);
-    }
-    y = ((y.array().colwise() * conv.scale.array()).colwise() + conv.shift.array()).cwiseMax(0.f);
-    Eigen::Map<Eigen::MatrixXf> o(next.data() + static_cast<std::size_t>(r) * out_length * conv.out,
-                                  conv.out, out_length);
-    for (int t = 0; t < out_length; ++t) {
-      o.col(t) = y.col(t * pool);
-      for (int j = 1; j < pool; ++j) o.col(t) = o.col(t).cwiseMax(y.col(t * pool + j));
-    }
+    const float* zr = z + static_cast<std::size_t>(src) * row_stride * conv.out;
+    float* o = next + static_cast<std::size_t>(r) * out_length * conv.out;
+    const auto tail = drop ? biasNormPool<true> : biasNormPool<false>;
+    const DropoutKey key = drop ? DropoutKey(rng) : DropoutKey{};
+    tail(zr, conv.out, pool, out_length, conv.bias.data(), conv.scale.data(),
+         conv.shift.data(), drop_threshold, keep_scale, key, o);
     if (drop_after_pool) {
-      dropoutMask(mask.data(), static_cast<int>(mask.size()), drop_threshold, keep_scale, rng);
-      o.array() *= Eigen::Map<const Eigen::ArrayXXf>(mask.data(), conv.out, out_length);
+      applyDropout(o, conv.out * out_length, drop_threshold, keep_scale, rng);
     }
   }
   a.expanded = a.expanded || expands;
-  a.values.swap(next);
+  a.values = next, a.buffer = a.other();
   a.rows = out_rows, a.length = out_length, a.width = conv.out;
 }
 
-// A CNN's features per row: the time average ("gap") or the time-major flatten.
-Eigen::MatrixXf FastNetwork::Impl::convFeatures(const Activations& a) const {
-  if (!average_pool) {
-    return Eigen::Map<const Eigen::MatrixXf>(a.values.data(), a.length * a.width, a.rows);
-  }
-  Eigen::MatrixXf features(a.width, a.rows);
+// A CNN's features per row: the time average ("gap") or the time-major flatten (in place).
+MatrixMap FastNetwork::Impl::convFeatures(const Activations& a) const {
+  if (!average_pool) return MatrixMap(a.values, a.length * a.width, a.rows);
+  MatrixMap features = scratchMatrix(Buffer::kFeatures, a.width, a.rows);
   for (int r = 0; r < a.rows; ++r) {
     features.col(r) =
-        Eigen::Map<const Eigen::MatrixXf>(
-            a.values.data() + static_cast<std::size_t>(r) * a.length * a.width, a.width, a.length)
+        Eigen::Map<const Eigen::MatrixXf>(a.values + static_cast<std::size_t>(r) * a.length * a.width,
+                                          a.width, a.length)
             .rowwise()
             .mean();
   }
@@ -306,21 +380,22 @@ Eigen::MatrixXf FastNetwork::Impl::convFeatures(const Activations& a) const {
 }
 
 // The LSTM stack over the sequence; the last layer's final hidden state per row.
-Eigen::MatrixXf FastNetwork::Impl::lstmFeatures(Activations& a) const {
-  Eigen::MatrixXf features;
+MatrixMap FastNetwork::Impl::lstmFeatures(Activations& a) const {
   const int rows = a.rows;
+  MatrixMap h = scratchMatrix(Buffer::kFeatures, lstms.front().units, rows);
   for (std::size_t l = 0; l < lstms.size(); ++l) {
     const Lstm& m = lstms[l];
     const int u = m.units, steps = a.length;
-    const Eigen::Map<const Eigen::MatrixXf> x(a.values.data(), m.in,
-                                              static_cast<Eigen::Index>(rows) * steps);
-    Eigen::MatrixXf pre(4 * u, static_cast<Eigen::Index>(rows) * steps);
+    const Eigen::Map<const Eigen::MatrixXf> x(a.values, m.in, static_cast<Eigen::Index>(rows) * steps);
+    MatrixMap pre = scratchMatrix(Buffer::kInputProjection, 4 * u, x.cols());
     pre.noalias() = m.w_ih * x;  // every step's input projection in one product
     pre.colwise() += m.bias;
-    Eigen::MatrixXf h = Eigen::MatrixXf::Zero(u, rows), c = Eigen::MatrixXf::Zero(u, rows);
-    Eigen::MatrixXf gates(4 * u, rows);
+    new (&h) MatrixMap(scratch(Buffer::kFeatures, static_cast<std::size_t>(u) * rows), u, rows);
+    h.setZero();
+    Eigen::MatrixXf c = Eigen::MatrixXf::Zero(u, rows), gates(4 * u, rows);
     const bool keep_sequence = l + 1 < lstms.size();
-    std::vector<float> sequence(keep_sequence ? static_cast<std::size_t>(rows) * steps * u : 0);
+    float* sequence = keep_sequence ? scratch(a.other(), static_cast<std::size_t>(rows) * steps * u)
+                                    : nullptr;
     const auto sigmoid = [](const auto& v) { return 0.5f * (0.5f * v).tanh() + 0.5f; };
     for (int t = 0; t < steps; ++t) {
       gates.noalias() = m.w_hh * h;
@@ -334,41 +409,39 @@ Eigen::MatrixXf FastNetwork::Impl::lstmFeatures(Activations& a) const {
       h.array() = o * c.array().tanh();
       if (keep_sequence) {
         for (int r = 0; r < rows; ++r) {
-          Eigen::Map<Eigen::VectorXf>(
-              sequence.data() + (static_cast<std::size_t>(r) * steps + t) * u, u) = h.col(r);
+          Eigen::Map<Eigen::VectorXf>(sequence + (static_cast<std::size_t>(r) * steps + t) * u, u) =
+              h.col(r);
         }
       }
     }
     if (keep_sequence) {
-      a.values.swap(sequence);
+      a.values = sequence, a.buffer = a.other();
       a.width = u;
-    } else {
-      features = std::move(h);
     }
   }
-  return features;
+  return h;
 }
 
 // The dropout before the classifier of LSTM models: the LSTM ran once per window if nothing
 // before it was random, so this is where the rows expand to every pass.
 void FastNetwork::Impl::dropBeforeHead(int passes, std::uint64_t& rng, Activations& a,
-                                       Eigen::MatrixXf& features) const {
+                                       MatrixMap& features) const {
   const int out_rows = a.expanded ? a.rows : a.rows * passes;
-  Eigen::MatrixXf dropped(features.rows(), out_rows);
-  std::vector<float> mask(static_cast<std::size_t>(features.rows()));
+  MatrixMap dropped(scratch(a.other(), static_cast<std::size_t>(features.rows()) * out_rows),
+                    features.rows(), out_rows);
   for (int r = 0; r < out_rows; ++r) {
-    dropoutMask(mask.data(), static_cast<int>(mask.size()), drop_threshold, keep_scale, rng);
-    dropped.col(r) =
-        features.col(r % a.rows)
-            .cwiseProduct(Eigen::Map<const Eigen::VectorXf>(mask.data(), features.rows()));
+    dropped.col(r) = features.col(r % a.rows);
+    applyDropout(dropped.col(r).data(), static_cast<int>(features.rows()), drop_threshold,
+                 keep_scale, rng);
   }
-  features = std::move(dropped);
+  new (&features) MatrixMap(dropped.data(), dropped.rows(), dropped.cols());
+  a.buffer = a.other();
   a.rows = out_rows;
   a.expanded = true;
 }
 
 // Tempered softmax of the dense head, written as out[pass][begin + window][class].
-void FastNetwork::Impl::softmaxHead(const Eigen::MatrixXf& features, int rows, int n, int count,
+void FastNetwork::Impl::softmaxHead(const MatrixMap& features, int rows, int n, int count,
                                     int begin, float* out) const {
   Eigen::MatrixXf logits = head * features;
   logits.colwise() += head_bias;
@@ -387,17 +460,24 @@ void FastNetwork::Impl::forwardChunk(const float* windows, int n, int passes, st
                                      int count, int begin, float* out) const {
   Activations a = timeMajor(windows, n);
   for (std::size_t b = 0; b < convs.size(); ++b) convBlock(b, passes, rng, a);
-  Eigen::MatrixXf features = lstms.empty() ? convFeatures(a) : lstmFeatures(a);
+  MatrixMap features = lstms.empty() ? convFeatures(a) : lstmFeatures(a);
   if (!lstms.empty() && mc) dropBeforeHead(passes, rng, a, features);
   softmaxHead(features, a.rows, n, count, begin, out);
+}
+
+std::vector<int> FastNetwork::transformBlocks() const {
+  std::vector<int> blocks;
+  for (const Conv& c : impl_->convs) blocks.push_back(c.transform ? c.transform->block() : 0);
+  return blocks;
 }
 
 void FastNetwork::predict(const float* windows, int count, int passes, std::uint64_t& rng_state,
                           float* pass_probabilities) const {
   const int effective = impl_->mc ? std::max(1, passes) : 1;
   const std::size_t stride = static_cast<std::size_t>(impl_->channels) * impl_->window;
-  for (int begin = 0; begin < count; begin += kChunkWindows) {
-    const int n = std::min(kChunkWindows, count - begin);
+  const int chunk = std::max(1, kChunkRows / effective);
+  for (int begin = 0; begin < count; begin += chunk) {
+    const int n = std::min(chunk, count - begin);
     impl_->forwardChunk(windows + begin * stride, n, effective, rng_state, count, begin,
                         pass_probabilities);
   }

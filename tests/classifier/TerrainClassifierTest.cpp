@@ -488,7 +488,7 @@ TEST_P(FastPath, MatchesLibTorchModules) {
     o.fit_temperature = false;
     ASSERT_TRUE(model->train(toyBatch(40, 4, 61, 1), toyBatch(8, 4, 61, 2), o).ok());
     ASSERT_TRUE(model->usesFastInference());
-    const auto test = toyBatch(11, 4, 61, 3);  // more than one chunk of 8
+    const auto test = toyBatch(11, 4, 61, 3);  // two chunks of 20 rows with 3 passes
     auto fast = model->predict(test);
     model->setFastInference(false);
     ASSERT_FALSE(model->usesFastInference());

@@ -4,7 +4,8 @@
 // 1e-5) several times faster for the M-pass case, because
 //  - layers before the first dropout run once per window, not once per pass;
 //  - convolutions are one matrix product per layer over all windows and passes, reading the
-//    patches in place from a time-major buffer (no im2col copy);
+//    patches in place from a time-major buffer (no im2col copy); layers with long kernels
+//    run as overlap-save blocks in a DFT basis instead, about 3x fewer multiply-adds;
 //  - an LSTM's input projections for all steps are one matrix product, leaving a tight
 //    recurrent loop of small products and vectorised gates.
 // The kernels are compiled for the build machine's vector unit (see classifier/CMakeLists.txt).
@@ -28,12 +29,17 @@ struct NamedTensor {
 // ("conv0.weight", "bn0.running_var", "lstm0.weight_ih_l0", "head.bias", ...).
 using NamedTensors = std::map<std::string, NamedTensor>;
 
+// How a convolution layer is computed: the direct product, or overlap-save blocks in a DFT
+// basis (fewer multiply-adds for long kernels); kAuto picks by the layer's shape.
+enum class ConvAlgorithm { kAuto, kDirect, kBlockTransform };
+
 class FastNetwork {
  public:
   static bool supports(const ModelSpec& spec);
   // InvalidArgument when a tensor is missing or has the wrong shape.
   static absl::StatusOr<FastNetwork> create(const ModelSpec& spec, int channels, int window_samples,
-                                            int classes, const NamedTensors& weights);
+                                            int classes, const NamedTensors& weights,
+                                            ConvAlgorithm conv_algorithm = ConvAlgorithm::kAuto);
   FastNetwork(FastNetwork&&) noexcept;
   FastNetwork& operator=(FastNetwork&&) noexcept;
   ~FastNetwork();
@@ -43,6 +49,9 @@ class FastNetwork {
   // drop probabilities quantised to 1/65536. Single-threaded; safe to call concurrently.
   void predict(const float* windows, int count, int passes, std::uint64_t& rng_state,
                float* pass_probabilities) const;
+
+  // Per conv layer, the block length of its transform, or 0 where it runs the direct product.
+  std::vector<int> transformBlocks() const;
 
  private:
   struct Impl;

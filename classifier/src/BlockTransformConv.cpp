@@ -1,0 +1,151 @@
+#include "BlockTransformConv.h"
+
+#include <cmath>
+
+namespace regolith::classifier::native {
+namespace {
+
+// The transform path's small products run slower per multiply-add than the direct path's
+// one large product (measured with bench_models on the paper's CNN): it must be this much
+// cheaper to be chosen.
+constexpr double kTransformMargin = 1.4;
+
+// Points of a real DFT of length n, with the three-product form of every complex bin:
+// bin 0, three per bin 1 .. (n - 1) / 2, and the Nyquist bin when n is even.
+int pointCount(int n) { return 1 + 3 * ((n - 1) / 2) + (n % 2 == 0 ? 1 : 0); }
+
+}  // namespace
+
+double BlockTransformConv::multiplyAdds(int in, int out, int kernel, int length, int block) {
+  if (block <= 0) return static_cast<double>(out) * in * kernel * length;
+  const int span = block + kernel - 1, points = pointCount(span);
+  const int blocks = (length + block - 1) / block;
+  return static_cast<double>(blocks) * points *
+         (static_cast<double>(in) * span + static_cast<double>(out) * in +
+          static_cast<double>(out) * block);
+}
+
+int BlockTransformConv::chooseBlock(int in, int out, int kernel, int length) {
+  if (kernel < 3) return 0;
+  const double direct = multiplyAdds(in, out, kernel, length, 0);
+  int best = 0;
+  double best_cost = direct / kTransformMargin;
+  for (int block = 2; block <= length && block <= 8 * kernel; ++block) {
+    const double cost = multiplyAdds(in, out, kernel, length, block);
+    if (cost < best_cost) best = block, best_cost = cost;
+  }
+  return best;
+}
+
+BlockTransformConv::BlockTransformConv(const float* weight, int in, int out, int kernel,
+                                       int length, int block)
+    : in_(in), out_(out), kernel_(kernel), length_(length), block_(block),
+      span_(block + kernel - 1), points_(pointCount(block + kernel - 1)),
+      blocks_((length + block - 1) / block) {
+  const int n = span_, complex_bins = (n - 1) / 2;
+  const double two_pi_over_n = 2 * M_PI / n;
+  forward_.setZero(n, points_);
+  inverse_.setZero(points_, block_);
+  point_weights_.assign(points_, Eigen::MatrixXf::Zero(out, in));
+  // Per (filter, channel): a = sum w cos, b = sum w sin of the kernel zero-padded to n, so
+  // that conj(DFT(w)) = a + ib and a block's circular cross-correlation is, per bin,
+  // (a + ib)(Ur + iUi) = (a Ur - b Ui) + i (a Ui + b Ur) = (T1 - T2) + i (T3 - T1 - T2) with
+  // T1 = a Ur, T2 = b Ui, T3 = (a + b)(Ur + Ui). Outputs 0 .. block - 1 do not wrap.
+  const auto w = [&](int f, int c, int j) { return weight[(f * in + c) * kernel + j]; };
+  const auto spectrum = [&](int f, int c, int bin, double& a, double& b) {
+    a = b = 0;
+    for (int j = 0; j < kernel; ++j) {
+      a += w(f, c, j) * std::cos(two_pi_over_n * bin * j);
+      b += w(f, c, j) * std::sin(two_pi_over_n * bin * j);
+    }
+  };
+  for (int f = 0; f < out; ++f) {
+    for (int c = 0; c < in; ++c) {
+      double a = 0, b = 0;
+      spectrum(f, c, 0, a, b);
+      point_weights_[0](f, c) = static_cast<float>(a);
+      for (int bin = 1; bin <= complex_bins; ++bin) {
+        spectrum(f, c, bin, a, b);
+        point_weights_[3 * bin - 2](f, c) = static_cast<float>(a);
+        point_weights_[3 * bin - 1](f, c) = static_cast<float>(b);
+        point_weights_[3 * bin](f, c) = static_cast<float>(a + b);
+      }
+      if (n % 2 == 0) {
+        double alternating = 0;
+        for (int j = 0; j < kernel; ++j) alternating += (j % 2 ? -1 : 1) * w(f, c, j);
+        point_weights_[points_ - 1](f, c) = static_cast<float>(alternating);
+      }
+    }
+  }
+  for (int j = 0; j < n; ++j) {
+    forward_(j, 0) = 1;
+    for (int bin = 1; bin <= complex_bins; ++bin) {
+      const double cos_t = std::cos(two_pi_over_n * bin * j);
+      const double sin_t = std::sin(two_pi_over_n * bin * j);
+      forward_(j, 3 * bin - 2) = static_cast<float>(cos_t);          // Ur
+      forward_(j, 3 * bin - 1) = static_cast<float>(-sin_t);         // Ui
+      forward_(j, 3 * bin) = static_cast<float>(cos_t - sin_t);      // Ur + Ui
+    }
+    if (n % 2 == 0) forward_(j, points_ - 1) = j % 2 ? -1.f : 1.f;
+  }
+  // out[i] = (1/n) [R0 + 2 sum (Rr cos - Ri sin) + R_nyquist (-1)^i], with Rr and Ri
+  // written through T1, T2, T3.
+  for (int i = 0; i < block_; ++i) {
+    inverse_(0, i) = static_cast<float>(1.0 / n);
+    for (int bin = 1; bin <= complex_bins; ++bin) {
+      const double cos_p = std::cos(two_pi_over_n * bin * i);
+      const double sin_p = std::sin(two_pi_over_n * bin * i);
+      inverse_(3 * bin - 2, i) = static_cast<float>(2 * (cos_p + sin_p) / n);
+      inverse_(3 * bin - 1, i) = static_cast<float>(2 * (sin_p - cos_p) / n);
+      inverse_(3 * bin, i) = static_cast<float>(-2 * sin_p / n);
+    }
+    if (n % 2 == 0) inverse_(points_ - 1, i) = static_cast<float>((i % 2 ? -1.0 : 1.0) / n);
+  }
+}
+
+void BlockTransformConv::apply(const float* x, int rows, float* z) const {
+  const int q_count = rows * blocks_, left = (kernel_ - 1) / 2;
+  // Every block's inputs: patches(c + in * q, j) for block q = row * blocks + b.
+  MatrixMap patches = scratchMatrix(Buffer::kPatches, static_cast<Eigen::Index>(in_) * q_count, span_);
+  for (int j = 0; j < span_; ++j) {
+    float* column = patches.col(j).data();
+    for (int r = 0; r < rows; ++r) {
+      for (int b = 0; b < blocks_; ++b) {
+        float* dst = column + static_cast<std::size_t>(r * blocks_ + b) * in_;
+        const int s = b * block_ + j - left;
+        if (s < 0 || s >= length_) {
+          std::fill(dst, dst + in_, 0.f);
+        } else {
+          const float* src = x + (static_cast<std::size_t>(r) * length_ + s) * in_;
+          std::copy(src, src + in_, dst);
+        }
+      }
+    }
+  }
+  // Column p: point p of every block, [in, q].
+  MatrixMap transformed = scratchMatrix(Buffer::kTransformed, patches.rows(), points_);
+  transformed.noalias() = patches * forward_;
+  MatrixMap products =
+      scratchMatrix(Buffer::kProducts, static_cast<Eigen::Index>(out_) * q_count, points_);
+  for (int p = 0; p < points_; ++p) {
+    MatrixMap(products.col(p).data(), out_, q_count).noalias() =
+        point_weights_[p] *
+        Eigen::Map<const Eigen::MatrixXf>(transformed.col(p).data(), in_, q_count);
+  }
+  // (f + out * q, i): output i of block q. The patches' buffer is free again.
+  MatrixMap outputs = scratchMatrix(Buffer::kPatches, products.rows(), block_);
+  outputs.noalias() = products * inverse_;
+  for (int i = 0; i < block_; ++i) {
+    const float* column = outputs.col(i).data();
+    for (int r = 0; r < rows; ++r) {
+      for (int b = 0; b < blocks_; ++b) {
+        const int t = b * block_ + i;
+        if (t >= length_) continue;
+        const float* src = column + static_cast<std::size_t>(r * blocks_ + b) * out_;
+        std::copy(src, src + out_, z + (static_cast<std::size_t>(r) * length_ + t) * out_);
+      }
+    }
+  }
+}
+
+}  // namespace regolith::classifier::native

@@ -1,0 +1,43 @@
+#pragma once
+// A 1-D convolution with LibTorch's "same" padding, computed by overlap-save in a real DFT
+// basis (the Toom-Cook / Winograd structure with roots of unity as points, so it stays as
+// accurate as the direct sum in FP32). Each block of `block` outputs reads `block + kernel - 1`
+// inputs; a forward transform maps them to P points, each point is one [out x in] matrix
+// product over every block of every row, and an inverse transform maps the P results back to
+// the block's outputs. Products per output sample fall from out * in * kernel to about
+// P / block * out * in, plus the two transforms (about 3x fewer for the paper's k = 11
+// layer). All three stages are plain matrix products.
+// Natively compiled: include only from natively compiled files (NativeEigen.h first).
+
+#include <vector>
+
+#include "NativeEigen.h"
+
+namespace regolith::classifier::native {
+
+class BlockTransformConv {
+ public:
+  // The block length that minimises multiply-adds for this layer, or 0 when the direct
+  // product is cheaper (the transform's small products run less efficiently, so it must win
+  // by a margin).
+  static int chooseBlock(int in, int out, int kernel, int length);
+  // Multiply-adds per row of `length` outputs; `block` 0 prices the direct product.
+  static double multiplyAdds(int in, int out, int kernel, int length, int block);
+
+  // weight: [out, in, kernel] as LibTorch stores it; block >= 1.
+  BlockTransformConv(const float* weight, int in, int out, int kernel, int length, int block);
+
+  // x: `rows` time-major rows [length][in]; writes z[(r * length + t) * out + f] for filter
+  // f, row r, output step t (no bias). Uses the patches, transformed and products buffers.
+  void apply(const float* x, int rows, float* z) const;
+
+  int block() const { return block_; }
+
+ private:
+  int in_, out_, kernel_, length_, block_, span_, points_, blocks_;
+  Eigen::MatrixXf forward_;         // [span, points]: a block's inputs -> its points
+  Eigen::MatrixXf inverse_;         // [points, block]: the points' products -> the outputs
+  std::vector<Eigen::MatrixXf> point_weights_;  // per point, [out, in]
+};
+
+}  // namespace regolith::classifier::native

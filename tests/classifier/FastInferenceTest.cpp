@@ -1,0 +1,133 @@
+// The fast path's two ways of computing a convolution must agree: the block transform is an
+// exact rewriting of the direct product (up to FP32 rounding), dropout masks included.
+#include "regolith/classifier/FastInference.h"
+
+#include <gtest/gtest.h>
+
+#include <random>
+
+namespace regolith::classifier {
+namespace {
+
+struct Shape {
+  int channels, window, classes;
+  std::vector<int> filters, kernels;
+  int pool;
+};
+
+// Random weights for a CNN with batch-norm statistics away from the identity.
+NamedTensors randomCnn(const Shape& s, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<float> n(0, 1);
+  std::uniform_real_distribution<float> positive(0.5f, 2.f);
+  NamedTensors w;
+  const auto fill = [&](const std::string& name, std::vector<std::int64_t> shape, float scale,
+                        bool is_positive = false) {
+    NamedTensor t{shape, {}};
+    std::int64_t size = 1;
+    for (auto d : shape) size *= d;
+    for (std::int64_t i = 0; i < size; ++i) t.values.push_back(is_positive ? positive(rng) : scale * n(rng));
+    w[name] = std::move(t);
+  };
+  int in = s.channels, length = s.window;
+  for (std::size_t b = 0; b < s.filters.size(); ++b) {
+    const int out = s.filters[b];
+    const std::string c = "conv" + std::to_string(b) + ".", bn = "bn" + std::to_string(b) + ".";
+    fill(c + "weight", {out, in, s.kernels[b]}, 1.f / std::sqrt(float(in * s.kernels[b])));
+    fill(c + "bias", {out}, 0.1f);
+    fill(bn + "weight", {out}, 0, true);
+    fill(bn + "bias", {out}, 0.2f);
+    fill(bn + "running_mean", {out}, 0.1f);
+    fill(bn + "running_var", {out}, 0, true);
+    in = out;
+    length = (s.pool > 1 && length >= s.pool) ? length / s.pool : length;
+  }
+  fill("head.weight", {s.classes, in * length}, 2.f / std::sqrt(float(in * length)));
+  fill("head.bias", {s.classes}, 0.1f);
+  return w;
+}
+
+ModelSpec cnnSpec(const Shape& s, const std::string& uq) {
+  ModelSpec spec;
+  spec.architecture = "cnn";
+  spec.filters = s.filters;
+  spec.kernels = s.kernels;
+  spec.pool = s.pool;
+  spec.head = "flatten";
+  spec.dropout_at = "conv";
+  spec.uq_method = uq;
+  spec.dropout = 0.3f;
+  spec.temperature = 0.5f;  // sharpens the softmax, so logit errors show
+  return spec;
+}
+
+std::vector<float> predictAll(const FastNetwork& net, const std::vector<float>& x, int count,
+                              int passes, int classes) {
+  std::vector<float> probabilities(static_cast<std::size_t>(passes) * count * classes);
+  std::uint64_t rng = 42;
+  net.predict(x.data(), count, passes, rng, probabilities.data());
+  return probabilities;
+}
+
+class BlockTransform : public ::testing::TestWithParam<Shape> {};
+
+TEST_P(BlockTransform, EqualsTheDirectProductWithTheSameDropoutMasks) {
+  const Shape s = GetParam();
+  const auto weights = randomCnn(s, 3);
+  std::mt19937 rng(9);
+  std::normal_distribution<float> n(0, 1);
+  const int count = 11;  // several chunks of 20 rows when passes > 1
+  std::vector<float> x(static_cast<std::size_t>(count) * s.channels * s.window);
+  for (auto& v : x) v = n(rng);
+  for (const std::string uq : {"none", "mc-dropout"}) {
+    SCOPED_TRACE(uq);
+    const auto spec = cnnSpec(s, uq);
+    auto direct = FastNetwork::create(spec, s.channels, s.window, s.classes, weights,
+                                      ConvAlgorithm::kDirect);
+    auto transform = FastNetwork::create(spec, s.channels, s.window, s.classes, weights,
+                                         ConvAlgorithm::kBlockTransform);
+    ASSERT_TRUE(direct.ok()) << direct.status();
+    ASSERT_TRUE(transform.ok()) << transform.status();
+    for (int b : direct->transformBlocks()) EXPECT_EQ(b, 0);
+    for (int b : transform->transformBlocks()) EXPECT_GT(b, 0);
+    const int passes = uq == "none" ? 1 : 4;
+    const auto expected = predictAll(*direct, x, count, passes, s.classes);
+    const auto got = predictAll(*transform, x, count, passes, s.classes);
+    float worst = 0, spread = 0;
+    for (std::size_t i = 0; i < got.size(); ++i) {
+      worst = std::max(worst, std::abs(got[i] - expected[i]));
+      spread = std::max(spread, std::abs(expected[i] - expected[0]));
+    }
+    EXPECT_LT(worst, 2e-5f);
+    EXPECT_GT(spread, 0.1f);  // the outputs are not all the same, so the comparison means something
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Shapes, BlockTransform,
+    ::testing::Values(Shape{6, 400, 3, {16, 63, 102}, {6, 5, 11}, 2},  // the paper's CNN
+                      Shape{4, 61, 3, {6, 7, 5}, {6, 5, 3}, 3},        // even and odd kernels
+                      Shape{3, 37, 2, {5}, {9}, 1},                    // length not a block multiple
+                      Shape{2, 5, 2, {3}, {8}, 1}),                    // kernel longer than the rows
+    [](const auto& info) {
+      std::string name = "window" + std::to_string(info.param.window) + "_k";
+      for (int k : info.param.kernels) name += std::to_string(k);
+      return name;
+    });
+
+TEST(BlockTransform, ChosenForLongKernelsOnWideLayersOnly) {
+  const Shape paper{6, 400, 3, {16, 63, 102}, {6, 5, 11}, 2};
+  auto net = FastNetwork::create(cnnSpec(paper, "mc-dropout"), 6, 400, 3, randomCnn(paper, 1));
+  ASSERT_TRUE(net.ok());
+  const auto blocks = net->transformBlocks();
+  ASSERT_EQ(blocks.size(), 3u);
+  EXPECT_EQ(blocks[0], 0);  // 6 channels in: the direct product is cheaper
+  EXPECT_GT(blocks[2], 0);  // 63 -> 102 with k = 11: about 3x fewer multiply-adds
+  const Shape narrow{4, 61, 3, {6, 7, 5}, {6, 5, 3}, 3};
+  auto small = FastNetwork::create(cnnSpec(narrow, "none"), 4, 61, 3, randomCnn(narrow, 1));
+  ASSERT_TRUE(small.ok());
+  for (int b : small->transformBlocks()) EXPECT_EQ(b, 0);
+}
+
+}  // namespace
+}  // namespace regolith::classifier
