@@ -10,6 +10,7 @@ add_library(regolith_classifier_data STATIC
   src/ModelSpec.cpp
   src/Normalizer.cpp
   src/Novelty.cpp
+  src/PackedLstm.cpp
   src/Provenance.cpp
   src/Split.cpp
   src/Uncertainty.cpp
@@ -26,7 +27,7 @@ option(REGOLITH_NATIVE_KERNELS "Compile the fast inference kernels with -march=n
 include(CheckCXXCompilerFlag)
 check_cxx_compiler_flag(-march=native REGOLITH_HAS_MARCH_NATIVE)
 if(REGOLITH_NATIVE_KERNELS AND REGOLITH_HAS_MARCH_NATIVE)
-  set_source_files_properties(src/FastInference.cpp src/BlockTransformConv.cpp
+  set_source_files_properties(src/BlockTransformConv.cpp src/FastInference.cpp src/PackedLstm.cpp
     PROPERTIES COMPILE_OPTIONS "-march=native")
 endif()
 

@@ -37,10 +37,15 @@ int BlockTransformConv::chooseBlock(int in, int out, int kernel, int length) {
   return best;
 }
 
-BlockTransformConv::BlockTransformConv(const float* weight, int in, int out, int kernel,
-                                       int length, int block)
-    : in_(in), out_(out), kernel_(kernel), length_(length), block_(block),
-      span_(block + kernel - 1), points_(pointCount(block + kernel - 1)),
+BlockTransformConv::BlockTransformConv(const float* weight, int in, int out, int kernel, int length,
+                                       int block)
+    : in_(in),
+      out_(out),
+      kernel_(kernel),
+      length_(length),
+      block_(block),
+      span_(block + kernel - 1),
+      points_(pointCount(block + kernel - 1)),
       blocks_((length + block - 1) / block) {
   const int n = span_, complex_bins = (n - 1) / 2;
   const double two_pi_over_n = 2 * M_PI / n;
@@ -82,9 +87,9 @@ BlockTransformConv::BlockTransformConv(const float* weight, int in, int out, int
     for (int bin = 1; bin <= complex_bins; ++bin) {
       const double cos_t = std::cos(two_pi_over_n * bin * j);
       const double sin_t = std::sin(two_pi_over_n * bin * j);
-      forward_(j, 3 * bin - 2) = static_cast<float>(cos_t);          // Ur
-      forward_(j, 3 * bin - 1) = static_cast<float>(-sin_t);         // Ui
-      forward_(j, 3 * bin) = static_cast<float>(cos_t - sin_t);      // Ur + Ui
+      forward_(j, 3 * bin - 2) = static_cast<float>(cos_t);      // Ur
+      forward_(j, 3 * bin - 1) = static_cast<float>(-sin_t);     // Ui
+      forward_(j, 3 * bin) = static_cast<float>(cos_t - sin_t);  // Ur + Ui
     }
     if (n % 2 == 0) forward_(j, points_ - 1) = j % 2 ? -1.f : 1.f;
   }
@@ -106,7 +111,8 @@ BlockTransformConv::BlockTransformConv(const float* weight, int in, int out, int
 void BlockTransformConv::apply(const float* x, int rows, float* z) const {
   const int q_count = rows * blocks_, left = (kernel_ - 1) / 2;
   // Every block's inputs: patches(c + in * q, j) for block q = row * blocks + b.
-  MatrixMap patches = scratchMatrix(Buffer::kPatches, static_cast<Eigen::Index>(in_) * q_count, span_);
+  MatrixMap patches =
+      scratchMatrix(Buffer::kPatches, static_cast<Eigen::Index>(in_) * q_count, span_);
   for (int j = 0; j < span_; ++j) {
     float* column = patches.col(j).data();
     for (int r = 0; r < rows; ++r) {

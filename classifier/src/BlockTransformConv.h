@@ -35,8 +35,8 @@ class BlockTransformConv {
 
  private:
   int in_, out_, kernel_, length_, block_, span_, points_, blocks_;
-  Eigen::MatrixXf forward_;         // [span, points]: a block's inputs -> its points
-  Eigen::MatrixXf inverse_;         // [points, block]: the points' products -> the outputs
+  Eigen::MatrixXf forward_;  // [span, points]: a block's inputs -> its points
+  Eigen::MatrixXf inverse_;  // [points, block]: the points' products -> the outputs
   std::vector<Eigen::MatrixXf> point_weights_;  // per point, [out, in]
 };
 

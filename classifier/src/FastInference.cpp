@@ -1,5 +1,4 @@
 // Compiled with the build machine's vector instructions (see NativeEigen.h).
-#include "NativeEigen.h"
 #include "regolith/classifier/FastInference.h"
 
 #include <algorithm>
@@ -8,9 +7,11 @@
 #include <cstring>
 #include <optional>
 
+#include "BlockTransformConv.h"
+#include "NativeEigen.h"
+#include "PackedLstm.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
-#include "BlockTransformConv.h"
 
 namespace regolith::classifier {
 
@@ -26,9 +27,10 @@ namespace {
 using native::BlockTransformConv;
 using native::Buffer;
 using native::MatrixMap;
+using native::PackedLstm;
+using native::RowMatrix;
 using native::scratch;
 using native::scratchMatrix;
-using native::RowMatrix;
 using native::Strided;
 
 // Rows (windows x passes) per forward chunk: enough for efficient products, few enough that
@@ -40,14 +42,8 @@ constexpr float kBatchNormEps = 1e-5f;
 struct Conv {
   int in = 0, out = 0, kernel = 0;
   RowMatrix weight;  // [out, kernel * in]; column dt * in + c, matching a time-major patch
-  Eigen::VectorXf bias, scale, shift;  // BatchNorm (eval) folded into scale and shift
+  Eigen::VectorXf bias, scale, shift;           // BatchNorm (eval) folded into scale and shift
   std::optional<BlockTransformConv> transform;  // set when it beats the direct product
-};
-
-struct Lstm {
-  int in = 0, units = 0;
-  Eigen::MatrixXf w_ih, w_hh;  // [4u, in], [4u, u]; gates i, f, g, o as LibTorch
-  Eigen::VectorXf bias;        // b_ih + b_hh
 };
 
 int pooled(int length, int pool) { return (pool > 1 && length >= pool) ? length / pool : length; }
@@ -92,9 +88,9 @@ void applyDropout(float* values, int count, std::uint32_t threshold, float keep_
 // A conv block's element-wise tail in one pass over z [filters, length] (column-major): bias,
 // optional dropout (mask element = the value's index), folded batch norm, ReLU, max pool.
 template <bool kDrop>
-void biasNormPool(const float* z, int filters, int pool, int out_length,
-                  const float* bias, const float* scale, const float* shift,
-                  std::uint32_t threshold, float keep_scale, const DropoutKey& key, float* out) {
+void biasNormPool(const float* z, int filters, int pool, int out_length, const float* bias,
+                  const float* scale, const float* shift, std::uint32_t threshold, float keep_scale,
+                  const DropoutKey& key, float* out) {
   for (int t = 0; t < out_length; ++t) {
     float* o = out + static_cast<std::size_t>(t) * filters;
     for (int j = 0; j < pool; ++j) {
@@ -158,30 +154,28 @@ absl::StatusOr<Conv> loadConv(const NamedTensors& weights, std::size_t b, int in
   c.scale = vec(**gamma).array() / (vec(**var).array() + kBatchNormEps).sqrt();
   c.shift = vec(**beta).array() - vec(**mean).array() * c.scale.array();
   int block = 0;
-  if (algorithm == ConvAlgorithm::kAuto) block = BlockTransformConv::chooseBlock(in, out, kernel, length);
+  if (algorithm == ConvAlgorithm::kAuto)
+    block = BlockTransformConv::chooseBlock(in, out, kernel, length);
   if (algorithm == ConvAlgorithm::kBlockTransform) {
-    block = std::max(BlockTransformConv::chooseBlock(in, out, kernel, length), std::min(length, kernel));
+    block = std::max(BlockTransformConv::chooseBlock(in, out, kernel, length),
+                     std::min(length, kernel));
   }
   if (block > 0) c.transform.emplace((*w)->values.data(), in, out, kernel, length, block);
   return c;
 }
 
-// LSTM layer l's weights (PyTorch's gate order i, f, g, o; the two biases summed).
-absl::StatusOr<Lstm> loadLstm(const NamedTensors& weights, std::size_t l, int in, int units) {
-  Lstm m;
-  m.in = in, m.units = units;
+// LSTM layer l's weights (PyTorch's gate order i, f, g, o), packed for the cell kernel.
+absl::StatusOr<PackedLstm> loadLstm(const NamedTensors& weights, std::size_t l, int in, int units) {
   const auto p = [&](const std::string& n) { return absl::StrCat("lstm", l, ".", n); };
-  auto w_ih = fetch(weights, p("weight_ih_l0"), {4 * m.units, m.in});
-  auto w_hh = fetch(weights, p("weight_hh_l0"), {4 * m.units, m.units});
-  auto b_ih = fetch(weights, p("bias_ih_l0"), {4 * m.units});
-  auto b_hh = fetch(weights, p("bias_hh_l0"), {4 * m.units});
+  auto w_ih = fetch(weights, p("weight_ih_l0"), {4 * units, in});
+  auto w_hh = fetch(weights, p("weight_hh_l0"), {4 * units, units});
+  auto b_ih = fetch(weights, p("bias_ih_l0"), {4 * units});
+  auto b_hh = fetch(weights, p("bias_hh_l0"), {4 * units});
   for (const auto* s : {&w_ih, &w_hh, &b_ih, &b_hh}) {
     if (!s->ok()) return s->status();
   }
-  m.w_ih = Eigen::Map<const RowMatrix>((*w_ih)->values.data(), 4 * m.units, m.in);
-  m.w_hh = Eigen::Map<const RowMatrix>((*w_hh)->values.data(), 4 * m.units, m.units);
-  m.bias = vec(**b_ih) + vec(**b_hh);
-  return m;
+  return PackedLstm((*w_ih)->values.data(), (*w_hh)->values.data(), (*b_ih)->values.data(),
+                    (*b_hh)->values.data(), in, units);
 }
 
 }  // namespace
@@ -195,7 +189,7 @@ struct FastNetwork::Impl {
   std::uint32_t drop_threshold = 0;
   float keep_scale = 1;
   std::vector<Conv> convs;
-  std::vector<Lstm> lstms;
+  std::vector<PackedLstm> lstms;
   Eigen::MatrixXf head;  // [K, features]; cnn features in time-major flatten order
   Eigen::VectorXf head_bias;
 
@@ -254,8 +248,8 @@ absl::StatusOr<FastNetwork> FastNetwork::create(const ModelSpec& spec, int chann
   int width = channels, length = window;
   if (spec.architecture != "lstm") {
     for (std::size_t b = 0; b < spec.filters.size(); ++b) {
-      auto c = loadConv(weights, b, width, spec.filters[b], spec.kernels[b], length,
-                        conv_algorithm);
+      auto c =
+          loadConv(weights, b, width, spec.filters[b], spec.kernels[b], length, conv_algorithm);
       if (!c.ok()) return c.status();
       d->convs.push_back(std::move(*c));
       width = spec.filters[b];
@@ -354,8 +348,8 @@ void FastNetwork::Impl::convBlock(std::size_t b, int passes, std::uint64_t& rng,
     float* o = next + static_cast<std::size_t>(r) * out_length * conv.out;
     const auto tail = drop ? biasNormPool<true> : biasNormPool<false>;
     const DropoutKey key = drop ? DropoutKey(rng) : DropoutKey{};
-    tail(zr, conv.out, pool, out_length, conv.bias.data(), conv.scale.data(),
-         conv.shift.data(), drop_threshold, keep_scale, key, o);
+    tail(zr, conv.out, pool, out_length, conv.bias.data(), conv.scale.data(), conv.shift.data(),
+         drop_threshold, keep_scale, key, o);
     if (drop_after_pool) {
       applyDropout(o, conv.out * out_length, drop_threshold, keep_scale, rng);
     }
@@ -371,8 +365,8 @@ MatrixMap FastNetwork::Impl::convFeatures(const Activations& a) const {
   MatrixMap features = scratchMatrix(Buffer::kFeatures, a.width, a.rows);
   for (int r = 0; r < a.rows; ++r) {
     features.col(r) =
-        Eigen::Map<const Eigen::MatrixXf>(a.values + static_cast<std::size_t>(r) * a.length * a.width,
-                                          a.width, a.length)
+        Eigen::Map<const Eigen::MatrixXf>(
+            a.values + static_cast<std::size_t>(r) * a.length * a.width, a.width, a.length)
             .rowwise()
             .mean();
   }
@@ -382,41 +376,17 @@ MatrixMap FastNetwork::Impl::convFeatures(const Activations& a) const {
 // The LSTM stack over the sequence; the last layer's final hidden state per row.
 MatrixMap FastNetwork::Impl::lstmFeatures(Activations& a) const {
   const int rows = a.rows;
-  MatrixMap h = scratchMatrix(Buffer::kFeatures, lstms.front().units, rows);
+  MatrixMap h = scratchMatrix(Buffer::kFeatures, lstms.back().units(), rows);
   for (std::size_t l = 0; l < lstms.size(); ++l) {
-    const Lstm& m = lstms[l];
-    const int u = m.units, steps = a.length;
-    const Eigen::Map<const Eigen::MatrixXf> x(a.values, m.in, static_cast<Eigen::Index>(rows) * steps);
-    MatrixMap pre = scratchMatrix(Buffer::kInputProjection, 4 * u, x.cols());
-    pre.noalias() = m.w_ih * x;  // every step's input projection in one product
-    pre.colwise() += m.bias;
-    new (&h) MatrixMap(scratch(Buffer::kFeatures, static_cast<std::size_t>(u) * rows), u, rows);
-    h.setZero();
-    Eigen::MatrixXf c = Eigen::MatrixXf::Zero(u, rows), gates(4 * u, rows);
+    const PackedLstm& m = lstms[l];
     const bool keep_sequence = l + 1 < lstms.size();
-    float* sequence = keep_sequence ? scratch(a.other(), static_cast<std::size_t>(rows) * steps * u)
-                                    : nullptr;
-    const auto sigmoid = [](const auto& v) { return 0.5f * (0.5f * v).tanh() + 0.5f; };
-    for (int t = 0; t < steps; ++t) {
-      gates.noalias() = m.w_hh * h;
-      gates += Strided(pre.data() + static_cast<std::size_t>(t) * 4 * u, 4 * u, rows,
-                       Eigen::OuterStride<>(static_cast<Eigen::Index>(steps) * 4 * u));
-      const auto i = sigmoid(gates.topRows(u).array());
-      const auto f = sigmoid(gates.middleRows(u, u).array());
-      const auto g = gates.middleRows(2 * u, u).array().tanh();
-      const auto o = sigmoid(gates.bottomRows(u).array());
-      c.array() = f * c.array() + i * g;
-      h.array() = o * c.array().tanh();
-      if (keep_sequence) {
-        for (int r = 0; r < rows; ++r) {
-          Eigen::Map<Eigen::VectorXf>(sequence + (static_cast<std::size_t>(r) * steps + t) * u, u) =
-              h.col(r);
-        }
-      }
-    }
+    float* sequence =
+        keep_sequence ? scratch(a.other(), static_cast<std::size_t>(rows) * a.length * m.units())
+                      : nullptr;
+    m.run(a.values, rows, a.length, keep_sequence ? nullptr : h.data(), sequence);
     if (keep_sequence) {
       a.values = sequence, a.buffer = a.other();
-      a.width = u;
+      a.width = m.units();
     }
   }
   return h;

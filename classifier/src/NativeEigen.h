@@ -6,7 +6,6 @@
 // interfaces.
 #define Eigen RegolithNativeEigen
 #include <Eigen/Core>
-
 #include <cstddef>
 
 namespace regolith::classifier::native {
@@ -18,8 +17,16 @@ using MatrixMap = Eigen::Map<Eigen::MatrixXf>;
 // fresh pages (faults, zeroing, the heap growing and trimming) cost more than the arithmetic,
 // about 40 % of the paper CNN's time before. A call must not read and write the same buffer.
 enum class Buffer {
-  kActivations0, kActivations1, kPadded, kConvolved, kFeatures, kPatches,
-  kTransformed, kProducts, kInputProjection, kCount
+  kActivations0,
+  kActivations1,
+  kPadded,
+  kConvolved,
+  kFeatures,
+  kPatches,
+  kTransformed,
+  kProducts,
+  kInputProjection,
+  kCount
 };
 // At least `floats` floats, contents unspecified; valid until this thread's next call for the
 // same buffer with a larger size.

@@ -1,10 +1,10 @@
 // The fast path's two ways of computing a convolution must agree: the block transform is an
 // exact rewriting of the direct product (up to FP32 rounding), dropout masks included.
-#include "regolith/classifier/FastInference.h"
-
 #include <gtest/gtest.h>
 
 #include <random>
+
+#include "regolith/classifier/FastInference.h"
 
 namespace regolith::classifier {
 namespace {
@@ -26,7 +26,8 @@ NamedTensors randomCnn(const Shape& s, unsigned seed) {
     NamedTensor t{shape, {}};
     std::int64_t size = 1;
     for (auto d : shape) size *= d;
-    for (std::int64_t i = 0; i < size; ++i) t.values.push_back(is_positive ? positive(rng) : scale * n(rng));
+    for (std::int64_t i = 0; i < size; ++i)
+      t.values.push_back(is_positive ? positive(rng) : scale * n(rng));
     w[name] = std::move(t);
   };
   int in = s.channels, length = s.window;
@@ -82,8 +83,8 @@ TEST_P(BlockTransform, EqualsTheDirectProductWithTheSameDropoutMasks) {
   for (const std::string uq : {"none", "mc-dropout"}) {
     SCOPED_TRACE(uq);
     const auto spec = cnnSpec(s, uq);
-    auto direct = FastNetwork::create(spec, s.channels, s.window, s.classes, weights,
-                                      ConvAlgorithm::kDirect);
+    auto direct =
+        FastNetwork::create(spec, s.channels, s.window, s.classes, weights, ConvAlgorithm::kDirect);
     auto transform = FastNetwork::create(spec, s.channels, s.window, s.classes, weights,
                                          ConvAlgorithm::kBlockTransform);
     ASSERT_TRUE(direct.ok()) << direct.status();
@@ -107,8 +108,8 @@ INSTANTIATE_TEST_SUITE_P(
     Shapes, BlockTransform,
     ::testing::Values(Shape{6, 400, 3, {16, 63, 102}, {6, 5, 11}, 2},  // the paper's CNN
                       Shape{4, 61, 3, {6, 7, 5}, {6, 5, 3}, 3},        // even and odd kernels
-                      Shape{3, 37, 2, {5}, {9}, 1},                    // length not a block multiple
-                      Shape{2, 5, 2, {3}, {8}, 1}),                    // kernel longer than the rows
+                      Shape{3, 37, 2, {5}, {9}, 1},  // length not a block multiple
+                      Shape{2, 5, 2, {3}, {8}, 1}),  // kernel longer than the rows
     [](const auto& info) {
       std::string name = "window" + std::to_string(info.param.window) + "_k";
       for (int k : info.param.kernels) name += std::to_string(k);
