@@ -11,6 +11,7 @@ add_library(regolith_classifier_data STATIC
   src/Normalizer.cpp
   src/Novelty.cpp
   src/PackedLstm.cpp
+  src/PackedLstmInt16.cpp
   src/Provenance.cpp
   src/Split.cpp
   src/Uncertainty.cpp
@@ -28,6 +29,7 @@ include(CheckCXXCompilerFlag)
 check_cxx_compiler_flag(-march=native REGOLITH_HAS_MARCH_NATIVE)
 if(REGOLITH_NATIVE_KERNELS AND REGOLITH_HAS_MARCH_NATIVE)
   set_source_files_properties(src/BlockTransformConv.cpp src/FastInference.cpp src/PackedLstm.cpp
+    src/PackedLstmInt16.cpp
     PROPERTIES COMPILE_OPTIONS "-march=native")
 endif()
 

@@ -60,7 +60,6 @@ std::uint64_t splitmix64(std::uint64_t& state) {
 // Independent per element, so the loops run in vector lanes.
 struct DropoutKey {
   std::uint32_t low = 0, high = 0;
-  DropoutKey() = default;
   explicit DropoutKey(std::uint64_t& state) {
     const std::uint64_t key = splitmix64(state);
     low = static_cast<std::uint32_t>(key), high = static_cast<std::uint32_t>(key >> 32);
@@ -77,6 +76,14 @@ struct DropoutKey {
   }
 };
 
+// Inverted-dropout multipliers (0 or 1/(1-p)) for elements 0 .. count - 1 of one mask.
+void dropoutMultipliers(float* multipliers, int count, std::uint32_t threshold, float keep_scale,
+                        const DropoutKey& key) {
+  for (int i = 0; i < count; ++i) {
+    multipliers[i] = key.draw(static_cast<std::uint32_t>(i)) >= threshold ? keep_scale : 0.f;
+  }
+}
+
 void applyDropout(float* values, int count, std::uint32_t threshold, float keep_scale,
                   std::uint64_t& state) {
   const DropoutKey key(state);
@@ -86,22 +93,20 @@ void applyDropout(float* values, int count, std::uint32_t threshold, float keep_
 }
 
 // A conv block's element-wise tail in one pass over z [filters, length] (column-major): bias,
-// optional dropout (mask element = the value's index), folded batch norm, ReLU, max pool.
-template <bool kDrop>
-void biasNormPool(const float* z, int filters, int pool, int out_length, const float* bias,
-                  const float* scale, const float* shift, std::uint32_t threshold, float keep_scale,
-                  const DropoutKey& key, float* out) {
+// dropout when `multipliers` is given (one per element of z), folded batch norm, ReLU, max
+// pool. The multipliers come from a separate pass because their hash vectorises over the
+// whole row, not over a column of `filters` values with a scalar remainder.
+void biasNormPool(const float* z, const float* multipliers, int filters, int pool, int out_length,
+                  const float* bias, const float* scale, const float* shift, float* out) {
   for (int t = 0; t < out_length; ++t) {
     float* o = out + static_cast<std::size_t>(t) * filters;
     for (int j = 0; j < pool; ++j) {
-      const int column = t * pool + j;
-      const float* zc = z + static_cast<std::size_t>(column) * filters;
+      const std::size_t column = static_cast<std::size_t>(t * pool + j) * filters;
+      const float* zc = z + column;
+      const float* m = multipliers ? multipliers + column : nullptr;
       for (int f = 0; f < filters; ++f) {
         float v = zc[f] + bias[f];
-        if constexpr (kDrop) {
-          const auto i = static_cast<std::uint32_t>(column * filters + f);
-          v *= key.draw(i) >= threshold ? keep_scale : 0.f;
-        }
+        if (m) v *= m[f];
         v = std::max(v * scale[f] + shift[f], 0.f);
         o[f] = j == 0 ? v : std::max(o[f], v);
       }
@@ -165,7 +170,8 @@ absl::StatusOr<Conv> loadConv(const NamedTensors& weights, std::size_t b, int in
 }
 
 // LSTM layer l's weights (PyTorch's gate order i, f, g, o), packed for the cell kernel.
-absl::StatusOr<PackedLstm> loadLstm(const NamedTensors& weights, std::size_t l, int in, int units) {
+absl::StatusOr<PackedLstm> loadLstm(const NamedTensors& weights, std::size_t l, int in, int units,
+                                    InferencePrecision precision) {
   const auto p = [&](const std::string& n) { return absl::StrCat("lstm", l, ".", n); };
   auto w_ih = fetch(weights, p("weight_ih_l0"), {4 * units, in});
   auto w_hh = fetch(weights, p("weight_hh_l0"), {4 * units, units});
@@ -175,7 +181,9 @@ absl::StatusOr<PackedLstm> loadLstm(const NamedTensors& weights, std::size_t l, 
     if (!s->ok()) return s->status();
   }
   return PackedLstm((*w_ih)->values.data(), (*w_hh)->values.data(), (*b_ih)->values.data(),
-                    (*b_hh)->values.data(), in, units);
+                    (*b_hh)->values.data(), in, units,
+                    precision == InferencePrecision::kInt16 ? native::Precision::kInt16
+                                                            : native::Precision::kFp32);
 }
 
 }  // namespace
@@ -232,7 +240,7 @@ bool FastNetwork::supports(const ModelSpec& spec) {
 
 absl::StatusOr<FastNetwork> FastNetwork::create(const ModelSpec& spec, int channels, int window,
                                                 int classes, const NamedTensors& weights,
-                                                ConvAlgorithm conv_algorithm) {
+                                                const FastOptions& options) {
   if (!supports(spec)) {
     return absl::InvalidArgumentError(
         absl::StrCat("no fast path for ", spec.architecture, " + ", spec.uq_method));
@@ -248,8 +256,7 @@ absl::StatusOr<FastNetwork> FastNetwork::create(const ModelSpec& spec, int chann
   int width = channels, length = window;
   if (spec.architecture != "lstm") {
     for (std::size_t b = 0; b < spec.filters.size(); ++b) {
-      auto c =
-          loadConv(weights, b, width, spec.filters[b], spec.kernels[b], length, conv_algorithm);
+      auto c = loadConv(weights, b, width, spec.filters[b], spec.kernels[b], length, options.conv);
       if (!c.ok()) return c.status();
       d->convs.push_back(std::move(*c));
       width = spec.filters[b];
@@ -258,7 +265,7 @@ absl::StatusOr<FastNetwork> FastNetwork::create(const ModelSpec& spec, int chann
   }
   if (spec.architecture != "cnn") {
     for (std::size_t l = 0; l < spec.lstm_units.size(); ++l) {
-      auto m = loadLstm(weights, l, width, spec.lstm_units[l]);
+      auto m = loadLstm(weights, l, width, spec.lstm_units[l], options.precision);
       if (!m.ok()) return m.status();
       d->lstms.push_back(std::move(*m));
       width = spec.lstm_units[l];
@@ -342,14 +349,17 @@ void FastNetwork::Impl::convBlock(std::size_t b, int passes, std::uint64_t& rng,
   const int out_rows = expands ? rows * passes : rows;
   const int out_length = pooled(length, spec.pool), pool = length >= spec.pool ? spec.pool : 1;
   float* next = scratch(a.other(), static_cast<std::size_t>(out_rows) * out_length * conv.out);
+  const int used = conv.out * out_length * pool;  // z's elements that reach the pool
+  float* multipliers = drop ? scratch(Buffer::kDropout, used) : nullptr;
   for (int r = 0; r < out_rows; ++r) {
     const int src = r % rows;  // pass-major expansion: row m * rows + src
     const float* zr = z + static_cast<std::size_t>(src) * row_stride * conv.out;
     float* o = next + static_cast<std::size_t>(r) * out_length * conv.out;
-    const auto tail = drop ? biasNormPool<true> : biasNormPool<false>;
-    const DropoutKey key = drop ? DropoutKey(rng) : DropoutKey{};
-    tail(zr, conv.out, pool, out_length, conv.bias.data(), conv.scale.data(), conv.shift.data(),
-         drop_threshold, keep_scale, key, o);
+    if (drop) {
+      dropoutMultipliers(multipliers, used, drop_threshold, keep_scale, DropoutKey(rng));
+    }
+    biasNormPool(zr, drop ? multipliers : nullptr, conv.out, pool, out_length, conv.bias.data(),
+                 conv.scale.data(), conv.shift.data(), o);
     if (drop_after_pool) {
       applyDropout(o, conv.out * out_length, drop_threshold, keep_scale, rng);
     }
@@ -439,6 +449,13 @@ std::vector<int> FastNetwork::transformBlocks() const {
   std::vector<int> blocks;
   for (const Conv& c : impl_->convs) blocks.push_back(c.transform ? c.transform->block() : 0);
   return blocks;
+}
+
+InferencePrecision FastNetwork::precision() const {
+  for (const PackedLstm& m : impl_->lstms) {
+    if (m.precision() == native::Precision::kInt16) return InferencePrecision::kInt16;
+  }
+  return InferencePrecision::kFp32;
 }
 
 void FastNetwork::predict(const float* windows, int count, int passes, std::uint64_t& rng_state,

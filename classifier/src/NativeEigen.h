@@ -25,7 +25,7 @@ enum class Buffer {
   kPatches,
   kTransformed,
   kProducts,
-  kInputProjection,
+  kDropout,
   kCount
 };
 // At least `floats` floats, contents unspecified; valid until this thread's next call for the

@@ -2,6 +2,7 @@
 // exact rewriting of the direct product (up to FP32 rounding), dropout masks included.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <random>
 
 #include "regolith/classifier/FastInference.h"
@@ -13,6 +14,7 @@ struct Shape {
   int channels, window, classes;
   std::vector<int> filters, kernels;
   int pool;
+  std::vector<int> lstm_units = {};  // a cnn-lstm when not empty
 };
 
 // Random weights for a CNN with batch-norm statistics away from the identity.
@@ -43,6 +45,15 @@ NamedTensors randomCnn(const Shape& s, unsigned seed) {
     in = out;
     length = (s.pool > 1 && length >= s.pool) ? length / s.pool : length;
   }
+  for (std::size_t l = 0; l < s.lstm_units.size(); ++l) {
+    const int u = s.lstm_units[l];
+    const std::string p = "lstm" + std::to_string(l) + ".";
+    fill(p + "weight_ih_l0", {4 * u, in}, 1.f / std::sqrt(float(in)));
+    fill(p + "weight_hh_l0", {4 * u, u}, 1.f / std::sqrt(float(u)));
+    fill(p + "bias_ih_l0", {4 * u}, 0.1f);
+    fill(p + "bias_hh_l0", {4 * u}, 0.1f);
+    in = u, length = 1;
+  }
   fill("head.weight", {s.classes, in * length}, 2.f / std::sqrt(float(in * length)));
   fill("head.bias", {s.classes}, 0.1f);
   return w;
@@ -50,7 +61,8 @@ NamedTensors randomCnn(const Shape& s, unsigned seed) {
 
 ModelSpec cnnSpec(const Shape& s, const std::string& uq) {
   ModelSpec spec;
-  spec.architecture = "cnn";
+  spec.architecture = s.lstm_units.empty() ? "cnn" : "cnn-lstm";
+  spec.lstm_units = s.lstm_units;
   spec.filters = s.filters;
   spec.kernels = s.kernels;
   spec.pool = s.pool;
@@ -83,10 +95,10 @@ TEST_P(BlockTransform, EqualsTheDirectProductWithTheSameDropoutMasks) {
   for (const std::string uq : {"none", "mc-dropout"}) {
     SCOPED_TRACE(uq);
     const auto spec = cnnSpec(s, uq);
-    auto direct =
-        FastNetwork::create(spec, s.channels, s.window, s.classes, weights, ConvAlgorithm::kDirect);
+    auto direct = FastNetwork::create(spec, s.channels, s.window, s.classes, weights,
+                                      FastOptions{ConvAlgorithm::kDirect});
     auto transform = FastNetwork::create(spec, s.channels, s.window, s.classes, weights,
-                                         ConvAlgorithm::kBlockTransform);
+                                         FastOptions{ConvAlgorithm::kBlockTransform});
     ASSERT_TRUE(direct.ok()) << direct.status();
     ASSERT_TRUE(transform.ok()) << transform.status();
     for (int b : direct->transformBlocks()) EXPECT_EQ(b, 0);
@@ -129,6 +141,54 @@ TEST(BlockTransform, ChosenForLongKernelsOnWideLayersOnly) {
   ASSERT_TRUE(small.ok());
   for (int b : small->transformBlocks()) EXPECT_EQ(b, 0);
 }
+
+class Int16 : public ::testing::TestWithParam<Shape> {};
+
+// 16-bit recurrent products keep about 13 bits per operand: over every window and pass the
+// probabilities stay within 1e-3 of FP32's, and every pass picks the same class.
+TEST_P(Int16, RecurrentProductsStayWithinTheGuardOfFp32) {
+  const Shape s = GetParam();
+  const auto weights = randomCnn(s, 4);
+  std::mt19937 rng(11);
+  std::normal_distribution<float> n(0, 1);
+  const int count = 13, passes = 5;
+  std::vector<float> x(static_cast<std::size_t>(count) * s.channels * s.window);
+  for (auto& v : x) v = n(rng);
+  const auto spec = cnnSpec(s, "mc-dropout");
+  auto fp32 = FastNetwork::create(spec, s.channels, s.window, s.classes, weights);
+  FastOptions o;
+  o.precision = InferencePrecision::kInt16;
+  auto int16 = FastNetwork::create(spec, s.channels, s.window, s.classes, weights, o);
+  ASSERT_TRUE(fp32.ok() && int16.ok());
+  EXPECT_EQ(fp32->precision(), InferencePrecision::kFp32);
+  if (int16->precision() != InferencePrecision::kInt16) {
+    GTEST_SKIP() << "this build's vector unit has no 16-bit multiply-add";
+  }
+  const auto expected = predictAll(*fp32, x, count, passes, s.classes);
+  const auto got = predictAll(*int16, x, count, passes, s.classes);
+  float worst = 0;
+  int same_class = 0;
+  for (std::size_t row = 0; row < got.size() / s.classes; ++row) {
+    const float* e = expected.data() + row * s.classes;
+    const float* g = got.data() + row * s.classes;
+    for (int k = 0; k < s.classes; ++k) worst = std::max(worst, std::abs(e[k] - g[k]));
+    same_class += std::max_element(e, e + s.classes) - e == std::max_element(g, g + s.classes) - g;
+  }
+  EXPECT_LT(worst, 1e-3f);
+  EXPECT_GT(worst, 0.f);  // it did run in another precision
+  EXPECT_EQ(same_class, static_cast<int>(got.size() / s.classes));
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Shapes, Int16,
+    ::testing::Values(Shape{6, 400, 3, {26}, {9}, 4, {67}},  // the paper's CNN-LSTM, shorter
+                      Shape{4, 61, 4, {6}, {5}, 1, {9, 5}},  // two layers, odd units
+                      Shape{3, 40, 2, {4}, {3}, 2, {16}}),   // units a multiple of the lanes
+    [](const auto& info) {
+      std::string name = "lstm";
+      for (int u : info.param.lstm_units) name += "_" + std::to_string(u);
+      return name;
+    });
 
 }  // namespace
 }  // namespace regolith::classifier

@@ -33,13 +33,24 @@ using NamedTensors = std::map<std::string, NamedTensor>;
 // basis (fewer multiply-adds for long kernels); kAuto picks by the layer's shape.
 enum class ConvAlgorithm { kAuto, kDirect, kBlockTransform };
 
+// The arithmetic of the heaviest products: FP32, or 16-bit integers with FP32 scales (two
+// multiply-adds per instruction where FP32 has one; about 13 bits kept per operand, so the
+// probabilities stay within 1e-3 of FP32's). Where the build's vector unit has no 16-bit
+// multiply-add, int16 runs as FP32 (precision() tells).
+enum class InferencePrecision { kFp32, kInt16 };
+
+struct FastOptions {
+  ConvAlgorithm conv = ConvAlgorithm::kAuto;
+  InferencePrecision precision = InferencePrecision::kFp32;
+};
+
 class FastNetwork {
  public:
   static bool supports(const ModelSpec& spec);
   // InvalidArgument when a tensor is missing or has the wrong shape.
   static absl::StatusOr<FastNetwork> create(const ModelSpec& spec, int channels, int window_samples,
                                             int classes, const NamedTensors& weights,
-                                            ConvAlgorithm conv_algorithm = ConvAlgorithm::kAuto);
+                                            const FastOptions& options = {});
   FastNetwork(FastNetwork&&) noexcept;
   FastNetwork& operator=(FastNetwork&&) noexcept;
   ~FastNetwork();
@@ -52,6 +63,8 @@ class FastNetwork {
 
   // Per conv layer, the block length of its transform, or 0 where it runs the direct product.
   std::vector<int> transformBlocks() const;
+  // The precision the products actually run in.
+  InferencePrecision precision() const;
 
  private:
   struct Impl;
