@@ -29,7 +29,7 @@ struct RawStream {
 
 // Aligns the streams of one log onto the common clock over their overlap.
 absl::StatusOr<telemetry::Recording> align(const std::string& name, std::vector<RawStream>& streams,
-                                           double rate_hz, RecordingFinding& finding) {
+                                double rate_hz, RecordingFinding& finding) {
   telemetry::Timestamp t0 = INT64_MIN, t1 = INT64_MAX;
   for (const auto& s : streams) {
     t0 = std::max(t0, s.table.time_ns.front());
@@ -62,8 +62,8 @@ absl::StatusOr<telemetry::Recording> align(const std::string& name, std::vector<
 
 // Cuts stretches of at least `min_seconds` where the mean |speed| stays under the threshold;
 // returns the moving segments (each a Recording sharing the log's `source`).
-std::vector<telemetry::Recording> trimIdle(telemetry::Recording rec, const IdleTrimming& idle,
-                                           double rate_hz, double& trimmed_s) {
+std::vector<telemetry::Recording> trimIdle(telemetry::Recording rec, const IdleTrimming& idle, double rate_hz,
+                                double& trimmed_s) {
   trimmed_s = 0;
   if (idle.speed_channels.empty()) return {std::move(rec)};
   const auto rows = *rec.columnIndices(idle.speed_channels);  // validated by the spec
@@ -109,9 +109,8 @@ std::vector<telemetry::Recording> trimIdle(telemetry::Recording rec, const IdleT
   return out;
 }
 
-absl::Status loadClassFolders(
-    const DatasetSpec& spec, LoadedDataset& out,
-    std::vector<std::pair<telemetry::Recording, RecordingFinding>>& logs) {
+absl::Status loadClassFolders(const DatasetSpec& spec, LoadedDataset& out,
+                              std::vector<std::pair<telemetry::Recording, RecordingFinding>>& logs) {
   std::error_code ec;
   if (!fs::is_directory(spec.root, ec))
     return absl::NotFoundError(absl::StrCat(spec.root, ": dataset root is not a directory"));
@@ -149,8 +148,8 @@ absl::Status loadClassFolders(
           missing = absl::StrCat("no ", s.prefix, "_", id, ".csv (stream ", s.name, ")");
           break;
         }
-        auto table = telemetry::readCsvTable(it->second.string(),
-                                             {s.time_column, s.time_unit, s.channels, ""});
+        auto table =
+            telemetry::readCsvTable(it->second.string(), {s.time_column, s.time_unit, s.channels, ""});
         if (!table.ok()) return table.status();
         streams.push_back({&s, std::move(*table)});
       }
@@ -196,8 +195,8 @@ absl::Status loadLabelledCsv(const DatasetSpec& spec, LoadedDataset& out,
     std::vector<RawStream> streams;
     std::vector<std::string> labels;
     for (const auto& s : spec.streams) {
-      auto table = telemetry::readCsvTable(
-          f.string(), {s.time_column, s.time_unit, s.channels, spec.label_column});
+      auto table =
+          telemetry::readCsvTable(f.string(), {s.time_column, s.time_unit, s.channels, spec.label_column});
       if (!table.ok()) return table.status();
       if (labels.empty()) labels = table->labels;
       streams.push_back({&s, std::move(*table)});
@@ -239,10 +238,9 @@ absl::Status loadLabelledCsv(const DatasetSpec& spec, LoadedDataset& out,
 
 }  // namespace
 
-telemetry::ChannelMatrix resample(const std::vector<telemetry::Timestamp>& time_ns,
-                                  const telemetry::ChannelMatrix& values, telemetry::Timestamp t0,
-                                  telemetry::Timestamp t1, double rate_hz, ResampleMode mode,
-                                  std::vector<telemetry::Timestamp>* grid_ns) {
+telemetry::ChannelMatrix resample(const std::vector<telemetry::Timestamp>& time_ns, const telemetry::ChannelMatrix& values,
+                       telemetry::Timestamp t0, telemetry::Timestamp t1, double rate_hz, ResampleMode mode,
+                       std::vector<telemetry::Timestamp>* grid_ns) {
   const double period = 1e9 / rate_hz;
   const auto count =
       static_cast<Eigen::Index>(std::floor(static_cast<double>(t1 - t0) / period)) + 1;
@@ -252,8 +250,7 @@ telemetry::ChannelMatrix resample(const std::vector<telemetry::Timestamp>& time_
   const std::size_t n = time_ns.size();
   std::size_t j = 0;
   for (Eigen::Index k = 0; k < count; ++k) {
-    const telemetry::Timestamp t =
-        t0 + static_cast<telemetry::Timestamp>(std::llround(static_cast<double>(k) * period));
+    const telemetry::Timestamp t = t0 + static_cast<telemetry::Timestamp>(std::llround(static_cast<double>(k) * period));
     if (grid_ns) (*grid_ns)[static_cast<std::size_t>(k)] = t;
     while (j + 1 < n && time_ns[j + 1] <= t) ++j;
     const auto jj = static_cast<Eigen::Index>(j);

@@ -64,9 +64,9 @@ absl::Status validateModelSpec(const ModelSpec& spec, int channels, int window, 
     }
     if (spec.pool < 1) return absl::InvalidArgumentError("pool must be >= 1");
     if (!oneOf(spec.dropout_at, kDropoutPlacements)) {
-      return absl::InvalidArgumentError(absl::StrCat("dropout_at '", spec.dropout_at,
-                                                     "' is not one of ",
-                                                     absl::StrJoin(kDropoutPlacements, ", ")));
+      return absl::InvalidArgumentError(
+          absl::StrCat("dropout_at '", spec.dropout_at, "' is not one of ",
+                       absl::StrJoin(kDropoutPlacements, ", ")));
     }
   }
   if (spec.architecture == "cnn" && !oneOf(spec.head, kHeads)) {

@@ -7,9 +7,8 @@
 
 namespace regolith::classifier {
 
-std::vector<WindowRef> slidingWindows(const telemetry::Recording& recording,
-                                      std::size_t recording_id, const telemetry::WindowSpec& spec,
-                                      Eigen::Index begin, Eigen::Index end,
+std::vector<WindowRef> slidingWindows(const telemetry::Recording& recording, std::size_t recording_id,
+                                      const telemetry::WindowSpec& spec, Eigen::Index begin, Eigen::Index end,
                                       std::size_t* dropped_mixed) {
   std::vector<WindowRef> windows;
   end = std::min(end, recording.sampleCount());
@@ -36,8 +35,7 @@ std::vector<WindowRef> slidingWindows(const telemetry::Recording& recording,
 
 WindowBatch gatherWindows(const std::vector<telemetry::Recording>& recordings,
                           const std::vector<WindowRef>& windows,
-                          const std::vector<Eigen::Index>& channel_rows,
-                          const telemetry::WindowSpec& spec) {
+                          const std::vector<Eigen::Index>& channel_rows, const telemetry::WindowSpec& spec) {
   const int window_samples = spec.window_samples;
   WindowBatch batch;
   batch.count = static_cast<int>(windows.size());
