@@ -57,6 +57,10 @@ regolith_test(tuning_test
 regolith_test(cluster_wire_test
   SOURCES cluster/ClusterWireTest.cpp
   LIBS regolith_training_studies regolith_clients)
+regolith_test(reduced_precision_test
+  SOURCES classifier/ReducedPrecisionTest.cpp
+  LIBS regolith_clients)
+target_compile_definitions(reduced_precision_test PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 regolith_test(training_studies_test
   SOURCES tuning/TrainingStudyTest.cpp
   LIBS regolith_training_studies regolith_clients)

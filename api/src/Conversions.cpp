@@ -323,6 +323,7 @@ void modelToProto(const std::string& name, const classifier::BundleInfo& info,
   m->set_step_samples(static_cast<std::uint32_t>(info.windows.step_samples));
   m->set_subsample_stride(static_cast<std::uint32_t>(info.windows.stride));
   m->set_mc_samples(static_cast<std::uint32_t>(info.spec.mc_samples));
+  m->set_inference_precision(info.spec.inference_precision);
   if (auto layout = telemetry::ChannelLayout::providing(info.input_channels); layout.ok())
     m->set_wheel_count(static_cast<std::uint32_t>(layout->wheels()));
   for (const auto& c : info.idle.speed_channels) m->add_idle_speed_channels(c);

@@ -354,4 +354,10 @@ absl::StatusOr<Prediction> ModelBundle::predict(const float* windows, int count)
   return prediction;
 }
 
+absl::Status ModelBundle::setInferencePrecision(const std::string& precision) {
+  if (auto s = classifier_.setInferencePrecision(precision); !s.ok()) return s;
+  info_.spec.inference_precision = precision;
+  return absl::OkStatus();
+}
+
 }  // namespace regolith::classifier

@@ -51,6 +51,11 @@ absl::Status validateModelSpec(const ModelSpec& spec, int channels, int window, 
                                                    "' is not one of ",
                                                    absl::StrJoin(kArchitectures, ", ")));
   }
+  if (!oneOf(spec.inference_precision, kInferencePrecisions)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("inference precision '", spec.inference_precision, "' is not one of ",
+                     absl::StrJoin(kInferencePrecisions, ", ")));
+  }
   if (!oneOf(spec.uq_method, kUqMethods)) {
     return absl::InvalidArgumentError(absl::StrCat(
         "uq method '", spec.uq_method, "' is not one of ", absl::StrJoin(kUqMethods, ", ")));
@@ -164,6 +169,7 @@ void writeModelSpec(YAML::Emitter& y, const ModelSpec& spec) {
   y << YAML::Key << "member_uq" << YAML::Value << spec.member_uq;
   y << YAML::Key << "prior_sigma" << YAML::Value << spec.prior_sigma;
   y << YAML::Key << "temperature" << YAML::Value << spec.temperature;
+  y << YAML::Key << "inference_precision" << YAML::Value << spec.inference_precision;
   y << YAML::EndMap;
 }
 
@@ -203,7 +209,13 @@ absl::StatusOr<ModelSpec> readModelSpec(const YAML::Node& node, const std::strin
   read(spec.member_uq, "member_uq", false);
   read(spec.prior_sigma, "prior_sigma", false);
   read(spec.temperature, "temperature", false);
+  read(spec.inference_precision, "inference_precision", false);
   if (!status.ok()) return status;
+  if (!oneOf(spec.inference_precision, kInferencePrecisions)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(file, ": key 'model.inference_precision': '", spec.inference_precision,
+                     "' is not one of ", absl::StrJoin(kInferencePrecisions, ", ")));
+  }
   return spec;
 }
 

@@ -421,7 +421,10 @@ struct TerrainClassifier::Impl {
   absl::Status refreshFast() {
     fast.reset();
     if (!FastNetwork::supports(spec)) return absl::OkStatus();
-    auto f = FastNetwork::create(spec, channels, window, classes, exportWeights(members->nets[0]));
+    FastOptions options;
+    if (spec.inference_precision == "int16") options.precision = InferencePrecision::kInt16;
+    auto f = FastNetwork::create(spec, channels, window, classes, exportWeights(members->nets[0]),
+                                 options);
     if (!f.ok()) return f.status();
     fast.emplace(std::move(*f));
     return absl::OkStatus();
@@ -538,6 +541,26 @@ absl::Status TerrainClassifier::setTemperature(float temperature) {
 bool TerrainClassifier::usesFastInference() const {
   std::lock_guard lock(impl_->mutex);
   return impl_->use_fast && impl_->fast.has_value();
+}
+
+absl::Status TerrainClassifier::setInferencePrecision(const std::string& precision) {
+  std::lock_guard lock(impl_->mutex);
+  ModelSpec changed = impl_->spec;
+  changed.inference_precision = precision;
+  if (auto s = validateModelSpec(changed, impl_->channels, impl_->window, impl_->classes);
+      !s.ok()) {
+    return s;
+  }
+  impl_->spec = changed;
+  if (auto s = impl_->refreshFast(); !s.ok()) return absl::InternalError(s.message());
+  return absl::OkStatus();
+}
+
+std::string TerrainClassifier::inferencePrecision() const {
+  std::lock_guard lock(impl_->mutex);
+  const bool int16 = impl_->use_fast && impl_->fast &&
+                     impl_->fast->precision() == InferencePrecision::kInt16;
+  return int16 ? "int16" : "fp32";
 }
 
 namespace {

@@ -143,6 +143,12 @@ void ResearchCommands::addTrain(CLI::App& app) {
   train_->add_option("--prior-sigma", tc_.model.prior_sigma, "Flipout weight prior N(0, sigma^2)")
       ->capture_default_str();
   train_
+      ->add_option("--inference-precision", tc_.model.inference_precision,
+                   "the bundle's inference arithmetic: fp32, or int16 (16-bit integer products "
+                   "of LSTM layers; probabilities within 1e-3 of fp32's)")
+      ->check(CLI::IsMember({"fp32", "int16"}))
+      ->capture_default_str();
+  train_
       ->add_option("--augment", tc_.training.augment,
                    "augmentation strength a: per-window channel gain 1 + a N(0,1), offset and "
                    "noise a/2 N(0,1) (0: off)")

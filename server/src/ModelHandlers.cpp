@@ -14,6 +14,8 @@ grpc::Status TerrainAdvisorService::GetServerInfo(grpc::ServerContext* context,
   const auto model = models_->active();
   api::modelToProto(model->name, model->bundle->info(), model->generation,
                     response->mutable_model());
+  response->mutable_model()->set_inference_precision(
+      model->bundle->classifier().inferencePrecision());
   const auto snapshot = map_->snapshot();
   auto* map = response->mutable_map();
   map->set_frame_name(snapshot->frame().name());
@@ -62,8 +64,10 @@ grpc::Status TerrainAdvisorService::LoadModel(grpc::ServerContext* context,
       {{"name", model.name},
        {"model_id", model.bundle->info().model_id},
        {"previous", before->name},
+       {"inference_precision", model.bundle->classifier().inferencePrecision()},
        {"generation", model.generation}});
   api::modelToProto(model.name, model.bundle->info(), model.generation, response);
+  response->set_inference_precision(model.bundle->classifier().inferencePrecision());
   return grpc::Status::OK;
 }
 

@@ -22,8 +22,11 @@ absl::StatusOr<ModelInputs> ModelInputs::fromBundle(const classifier::BundleInfo
   return in;
 }
 
-ModelRegistry::ModelRegistry(std::string library_dir, std::vector<std::string> class_names)
-    : library_dir_(std::move(library_dir)), class_names_(std::move(class_names)) {}
+ModelRegistry::ModelRegistry(std::string library_dir, std::vector<std::string> class_names,
+                             std::string inference_precision)
+    : library_dir_(std::move(library_dir)),
+      class_names_(std::move(class_names)),
+      inference_precision_(std::move(inference_precision)) {}
 
 absl::StatusOr<std::shared_ptr<const ActiveModel>> ModelRegistry::load(
     const std::string& name, const std::string& directory) {
@@ -36,6 +39,11 @@ absl::StatusOr<std::shared_ptr<const ActiveModel>> ModelRegistry::load(
     return absl::FailedPreconditionError(absl::StrCat(
         "model '", name, "' predicts [", absl::StrJoin(bundle->info().class_names, ", "),
         "] but the map's catalogue is [", absl::StrJoin(class_names_, ", "), "]"));
+  }
+  if (inference_precision_ != "bundle") {
+    if (auto s = bundle->setInferencePrecision(inference_precision_); !s.ok()) {
+      return absl::FailedPreconditionError(absl::StrCat("model '", name, "': ", s.message()));
+    }
   }
   auto inputs = ModelInputs::fromBundle(bundle->info());
   if (!inputs.ok()) {

@@ -61,7 +61,8 @@ using regolith::server::ServerConfig;
 
 absl::StatusOr<std::shared_ptr<regolith::server::ModelRegistry>> openModels(
     const regolith::server::ModelConfig& c, const std::vector<std::string>& classes) {
-  auto models = std::make_shared<regolith::server::ModelRegistry>(c.library, classes);
+  auto models =
+      std::make_shared<regolith::server::ModelRegistry>(c.library, classes, c.inference_precision);
   const bool by_name = !c.library.empty() && c.model.find('/') == std::string::npos &&
                        std::filesystem::is_directory(std::filesystem::path(c.library) / c.model);
   const absl::Status loaded =
@@ -160,6 +161,7 @@ std::unique_ptr<grpc::Server> listen(const ServerConfig& config,
   log.info("listening", {{"port", port},
                          {"model", active->name},
                          {"model_id", active->bundle->info().model_id},
+                         {"inference_precision", active->bundle->classifier().inferencePrecision()},
                          {"inference_threads", config.service.batcher.threads},
                          {"max_queued_windows", config.service.batcher.max_queued_windows}});
   if (const auto& port_file = config.listen.port_file; !port_file.empty()) {

@@ -1,5 +1,5 @@
-#include <gtest/gtest.h>
 #include <gmock/gmock.h>
+#include <gtest/gtest.h>
 #include <yaml-cpp/yaml.h>
 
 #include <filesystem>
@@ -175,8 +175,8 @@ TEST(ModelBundle, RoundTripsAndGivesIdenticalDeterministicOutputs) {
   auto validation_features = model->features(validation.data.data(), validation.count);
   ASSERT_TRUE(train_features.ok() && validation_features.ok());
   EXPECT_EQ(train_features->rows(), 40);
-  auto novelty =
-      NoveltyModel::fit(train, validation, entropy, 2, 0.05, &*train_features, &*validation_features);
+  auto novelty = NoveltyModel::fit(train, validation, entropy, 2, 0.05, &*train_features,
+                                   &*validation_features);
   ASSERT_TRUE(novelty.ok()) << novelty.status();
   info.novelty = *novelty;
   ModelBundle bundle(info, std::move(*model));
@@ -436,6 +436,30 @@ TEST(ModelZoo, HeadAndDropoutPlacementAreCheckedAndOlderBundlesKeepThePapersLayo
   ASSERT_TRUE(legacy.ok());
   EXPECT_EQ(legacy->head, "flatten");
   EXPECT_EQ(legacy->dropout_at, "conv");
+  EXPECT_EQ(legacy->inference_precision, "fp32");
+}
+
+TEST(ModelZoo, InferencePrecisionIsKeptAndChecked) {
+  ModelSpec s;
+  s.inference_precision = "int16";
+  YAML::Emitter out;
+  writeModelSpec(out, s);
+  auto back = readModelSpec(YAML::Load(out.c_str()), "bundle.yaml");
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->inference_precision, "int16");
+  auto bad = readModelSpec(
+      YAML::Load("{architecture: cnn, uq_method: none, inference_precision: int4}"), "b.yaml");
+  EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(bad.status().message()),
+              ::testing::HasSubstr("b.yaml: key 'model.inference_precision': 'int4'"));
+  s.inference_precision = "bf16";
+  EXPECT_THAT(std::string(validateModelSpec(s, 3, 32, 2).message()),
+              ::testing::HasSubstr("inference precision 'bf16'"));
+  s.inference_precision = "fp32";
+  auto model = TerrainClassifier::create(s, 3, 32, 2, 1);
+  ASSERT_TRUE(model.ok());
+  EXPECT_EQ(model->setInferencePrecision("int8").code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(model->inferencePrecision(), "fp32");
 }
 
 TEST(ModelZoo, FlopCountMatchesHandCount) {
@@ -466,8 +490,11 @@ class FastPath : public ::testing::TestWithParam<std::string> {};
 
 TEST_P(FastPath, MatchesLibTorchModules) {
   // Every uq x (head, dropout placement): the defaults (gap, block) and the paper's.
-  for (const auto& [uq, layout] : std::vector<std::pair<std::string, std::string>>{
-           {"none", "gap"}, {"mc-dropout", "gap"}, {"none", "flatten"}, {"mc-dropout", "flatten"}}) {
+  for (const auto& [uq, layout] :
+       std::vector<std::pair<std::string, std::string>>{{"none", "gap"},
+                                                        {"mc-dropout", "gap"},
+                                                        {"none", "flatten"},
+                                                        {"mc-dropout", "flatten"}}) {
     ModelSpec s;
     s.architecture = GetParam();
     s.uq_method = uq;
@@ -502,27 +529,27 @@ TEST_P(FastPath, MatchesLibTorchModules) {
 
 TEST_P(FastPath, DropoutPassesDifferAndAverageLikeLibTorch) {
   for (const std::string placement : {"block", "conv"}) {
-  SCOPED_TRACE(placement);
-  ModelSpec s;
-  s.architecture = GetParam();
-  s.dropout_at = placement;
-  s.filters = {8, 8};
-  s.kernels = {5, 3};
-  s.lstm_units = {8};
-  s.dropout = 0.3f;
-  s.mc_samples = 400;
-  auto model = TerrainClassifier::create(s, 3, 32, 2, 5);
-  ASSERT_TRUE(model.ok());
-  const auto test = toyBatch(4, 3, 32, 3);
-  auto fast = model->predict(test);
-  model->setFastInference(false);
-  auto slow = model->predict(test);
-  ASSERT_TRUE(fast.ok() && slow.ok());
-  for (int i = 0; i < 4; ++i) {
-    EXPECT_GT(fast->pass_spread[i], 0);
-    EXPECT_NEAR(fast->pass_spread[i], slow->pass_spread[i], 0.35f * slow->pass_spread[i] + 1e-3f);
-    EXPECT_NEAR(fast->mean_probabilities(i, 0), slow->mean_probabilities(i, 0), 0.03f);
-  }
+    SCOPED_TRACE(placement);
+    ModelSpec s;
+    s.architecture = GetParam();
+    s.dropout_at = placement;
+    s.filters = {8, 8};
+    s.kernels = {5, 3};
+    s.lstm_units = {8};
+    s.dropout = 0.3f;
+    s.mc_samples = 400;
+    auto model = TerrainClassifier::create(s, 3, 32, 2, 5);
+    ASSERT_TRUE(model.ok());
+    const auto test = toyBatch(4, 3, 32, 3);
+    auto fast = model->predict(test);
+    model->setFastInference(false);
+    auto slow = model->predict(test);
+    ASSERT_TRUE(fast.ok() && slow.ok());
+    for (int i = 0; i < 4; ++i) {
+      EXPECT_GT(fast->pass_spread[i], 0);
+      EXPECT_NEAR(fast->pass_spread[i], slow->pass_spread[i], 0.35f * slow->pass_spread[i] + 1e-3f);
+      EXPECT_NEAR(fast->mean_probabilities(i, 0), slow->mean_probabilities(i, 0), 0.03f);
+    }
   }
 }
 

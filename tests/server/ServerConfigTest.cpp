@@ -38,6 +38,7 @@ TEST(ServerConfig, FlagsFillTheTypedFields) {
   EXPECT_EQ(c->listen.tls.cert, "c.pem");
   EXPECT_EQ(c->map.data_dir, "/tmp/d");
   EXPECT_EQ(c->listen.address, "127.0.0.1:50051");  // the default
+  EXPECT_EQ(c->models.inference_precision, "bundle");
   EXPECT_TRUE(c->loopbackOnly());
 }
 
@@ -77,6 +78,8 @@ TEST(ServerConfig, RulesAcrossOptionsNameTheOption) {
   EXPECT_THAT(message({"--model", "m", "--tls-client-ca", "ca.pem"}), HasSubstr("--tls-cert"));
   EXPECT_THAT(message({"--model", "m", "--inference-threads", "0"}),
               HasSubstr("--inference-threads"));
+  EXPECT_THAT(message({"--model", "m", "--inference-precision", "int8"}),
+              HasSubstr("--inference-precision"));
 }
 
 }  // namespace

@@ -21,7 +21,8 @@ namespace {
 namespace fs = std::filesystem;
 
 // A small untrained network over all 18 channels, saved as a bundle directory.
-void saveBundle(const fs::path& dir, const std::string& model_id, std::uint64_t seed) {
+void saveBundle(const fs::path& dir, const std::string& model_id, std::uint64_t seed,
+                const std::string& architecture = "cnn") {
   classifier::BundleInfo info;
   info.model_id = model_id;
   info.class_names = {"rock", "sand"};
@@ -33,6 +34,8 @@ void saveBundle(const fs::path& dir, const std::string& model_id, std::uint64_t 
   info.spec.filters = {4};
   info.spec.kernels = {3};
   info.spec.pool = 2;
+  info.spec.architecture = architecture;
+  info.spec.lstm_units = {8};
   auto net = classifier::TerrainClassifier::create(info.spec, 18, 50, 2, seed);
   ASSERT_TRUE(net.ok());
   ASSERT_TRUE(classifier::ModelBundle(info, std::move(*net)).save(dir.string()).ok());
@@ -46,6 +49,7 @@ class ServiceTest : public ::testing::Test {
     fs::create_directories(*dir_ / "models");
     saveBundle(*dir_ / "models" / "a", "model-a", 1);
     saveBundle(*dir_ / "models" / "b", "model-b", 2);
+    saveBundle(*dir_ / "models" / "c", "model-c", 3, "cnn-lstm");
     auto site = sim::Site::generate([] {
       sim::SiteOptions o;
       o.width_m = o.height_m = 40;
@@ -69,9 +73,10 @@ class ServiceTest : public ::testing::Test {
   }
 
   // Starts a service with `options`, optionally with the token file.
-  void start(ServiceOptions options, bool with_auth = false) {
-    auto models = std::make_shared<ModelRegistry>((*dir_ / "models").string(),
-                                                  std::vector<std::string>{"rock", "sand"});
+  void start(ServiceOptions options, bool with_auth = false,
+             const std::string& inference_precision = "bundle") {
+    auto models = std::make_shared<ModelRegistry>(
+        (*dir_ / "models").string(), std::vector<std::string>{"rock", "sand"}, inference_precision);
     ASSERT_TRUE(models->activate("a").ok());
     mapping::GridGeometry g;
     g.origin_m = {-20, -20};
@@ -343,6 +348,56 @@ TEST_F(ServiceTest, ALoadedModelAnswersTheNextWindows) {
   load.set_name("../a");
   EXPECT_EQ(stub_->LoadModel(&unknown_context, load, &loaded).error_code(),
             grpc::StatusCode::INVALID_ARGUMENT);
+}
+
+// Whether this build runs int16 at all (a vector unit with 16-bit multiply-adds).
+bool int16Available() {
+  classifier::ModelSpec s;
+  s.architecture = "cnn-lstm";
+  s.inference_precision = "int16";
+  auto net = classifier::TerrainClassifier::create(s, 2, 16, 2, 1);
+  return net.ok() && net->inferencePrecision() == "int16";
+}
+
+// --inference-precision int16 overrides the bundles' fp32 for every model loaded; the active
+// model reports what it runs in (a CNN has no int16 kernel), a listed one what its bundle asks.
+TEST_F(ServiceTest, TheServersInferencePrecisionOverridesTheBundles) {
+  start({}, false, "int16");
+  const auto load = [&](const std::string& name) {
+    grpc::ClientContext context;
+    v1::LoadModelRequest request;
+    request.set_name(name);
+    v1::ModelInfo loaded;
+    EXPECT_TRUE(stub_->LoadModel(&context, request, &loaded).ok());
+    return loaded;
+  };
+  EXPECT_EQ(load("a").inference_precision(), "fp32") << "a cnn runs fp32 whatever is asked";
+  const auto lstm = load("c");
+  if (int16Available()) {
+    EXPECT_EQ(lstm.inference_precision(), "int16");
+    grpc::ClientContext info_context;
+    v1::ServerInfo info;
+    ASSERT_TRUE(stub_->GetServerInfo(&info_context, {}, &info).ok());
+    EXPECT_EQ(info.model().inference_precision(), "int16");
+  }
+  auto [estimates, ok] = stream(chunks("rover-1", 100));
+  ASSERT_TRUE(ok.ok()) << ok.error_message();
+  ASSERT_FALSE(estimates.empty());
+  EXPECT_EQ(estimates.back().model_id(), "model-c");
+  grpc::ClientContext list_context;
+  v1::ListModelsResponse list;
+  ASSERT_TRUE(stub_->ListModels(&list_context, {}, &list).ok());
+  for (const auto& m : list.models()) EXPECT_EQ(m.inference_precision(), "fp32") << m.name();
+}
+
+TEST_F(ServiceTest, WithoutTheFlagEachBundleKeepsItsOwnPrecision) {
+  start({});
+  grpc::ClientContext context;
+  v1::LoadModelRequest request;
+  request.set_name("c");
+  v1::ModelInfo loaded;
+  ASSERT_TRUE(stub_->LoadModel(&context, request, &loaded).ok());
+  EXPECT_EQ(loaded.inference_precision(), "fp32");
 }
 
 }  // namespace

@@ -70,6 +70,9 @@ class ModelBundle {
   const BundleInfo& info() const { return info_; }
   BundleInfo& mutableInfo() { return info_; }
   const TerrainClassifier& classifier() const { return classifier_; }
+  // Serve in another precision than the bundle says (TerrainClassifier::setInferencePrecision);
+  // save() then writes the new one.
+  absl::Status setInferencePrecision(const std::string& precision);
 
  private:
   BundleInfo info_;

@@ -50,6 +50,11 @@ inline constexpr const char* kHeads[] = {"gap", "flatten"};
 // the conv of the first two blocks, before BatchNorm).
 inline constexpr const char* kDropoutPlacements[] = {"block", "conv"};
 
+// The arithmetic of the fast path's heaviest products at inference (FastInference.h): "fp32",
+// or "int16" (16-bit integer products with FP32 scales; probabilities within 1e-3 of fp32's,
+// faster where the vector unit multiplies 16-bit pairs). Training is always FP32.
+inline constexpr const char* kInferencePrecisions[] = {"fp32", "int16"};
+
 inline constexpr const char* kUqMethods[] = {"none", "mc-dropout", "dropconnect", "flipout",
                                              "ensemble"};
 
@@ -74,6 +79,7 @@ struct ModelSpec {
   // Softmax temperature applied to every pass's logits; fitted on validation data by train()
   // when TrainOptions::fit_temperature, else 1.
   float temperature = 1.0f;
+  std::string inference_precision = "fp32";  // see kInferencePrecisions
 };
 
 // InvalidArgument naming the field when the spec cannot be built for this input shape.

@@ -103,6 +103,13 @@ class TerrainClassifier {
   void setFastInference(bool enabled);
   bool usesFastInference() const;
 
+  // The spec's inference_precision ("fp32" or "int16", kInferencePrecisions), for a bundle
+  // written as one and served as the other. InvalidArgument for another name.
+  absl::Status setInferencePrecision(const std::string& precision);
+  // The precision predictions actually run in: "int16" only through the fast path, on a
+  // model with layers that have an int16 kernel, on a vector unit that has it; else "fp32".
+  std::string inferencePrecision() const;
+
   // The softmax temperature of every pass, as train() fits it on validation: for a model
   // calibrated on windows it was not trained on by another run (regolith fit). InvalidArgument
   // unless > 0 and finite.

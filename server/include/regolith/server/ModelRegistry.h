@@ -51,7 +51,9 @@ class ModelRegistry {
  public:
   // `library_dir`: a directory of bundle directories (may be empty: no switching). `class_names`:
   // the map catalogue's classes, which every model must predict, in that order.
-  ModelRegistry(std::string library_dir, std::vector<std::string> class_names);
+  // `inference_precision`: "bundle" keeps each bundle's own, "fp32" or "int16" overrides it.
+  ModelRegistry(std::string library_dir, std::vector<std::string> class_names,
+                std::string inference_precision = "bundle");
 
   // Loads a bundle directory given by path (at start-up) and makes it active.
   absl::Status activatePath(const std::string& directory);
@@ -71,6 +73,7 @@ class ModelRegistry {
 
   std::string library_dir_;
   std::vector<std::string> class_names_;
+  std::string inference_precision_;
   mutable std::mutex mutex_;
   std::shared_ptr<const ActiveModel> active_;
   std::uint64_t generation_ = 0;

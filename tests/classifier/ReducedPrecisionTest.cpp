@@ -1,0 +1,81 @@
+// The accuracy guard of int16 inference (#20): a CNN-LSTM trained briefly on the real Vulpi
+// recordings and on a simulated site, then every test window predicted in fp32 and in int16
+// with the same dropout masks. The argmax must agree on >= 99.9 % of the windows, every mean
+// probability within 1e-2, and the top-label ECE and AUROC(entropy -> error) within 0.005.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <filesystem>
+
+#include "../SmallSite.h"
+#include "regolith/classifier/Metrics.h"
+#include "regolith/classifier/TerrainClassifier.h"
+#include "regolith/classifier/Training.h"
+
+namespace regolith::classifier {
+namespace {
+
+void expectInt16WithinTheGuard(const std::string& data, const telemetry::WindowSpec& windows) {
+  SplitOptions split;
+  split.block_seconds = 5;
+  auto loaded = loadTrainingData(data, "", "fused", nullptr, windows, split, std::nullopt);
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  const auto& parts = loaded->parts;
+  const int classes = static_cast<int>(loaded->dataset.class_names.size());
+  ModelSpec m;
+  m.architecture = "cnn-lstm";
+  m.filters = {16};
+  m.kernels = {5};
+  m.pool = 2;
+  m.lstm_units = {32};
+  auto model = TerrainClassifier::create(m, parts.train.channels, parts.train.window, classes, 1);
+  ASSERT_TRUE(model.ok()) << model.status();
+  TrainOptions o;
+  o.epochs = 3;
+  o.seed = 1;
+  o.threads = 1;
+  ASSERT_TRUE(model->train(parts.train, parts.validation, o).ok());
+  ASSERT_TRUE(model->usesFastInference());
+  ASSERT_EQ(model->inferencePrecision(), "fp32");
+  model->seedInference(7);
+  auto fp32 = model->predict(parts.test);
+  ASSERT_TRUE(model->setInferencePrecision("int16").ok());
+  if (model->inferencePrecision() != "int16") GTEST_SKIP() << "no 16-bit multiply-add here";
+  model->seedInference(7);  // the same dropout masks
+  auto int16 = model->predict(parts.test);
+  ASSERT_TRUE(fp32.ok() && int16.ok());
+  const int n = fp32->windows();
+  ASSERT_GT(n, 200);
+  int agree = 0;
+  for (int i = 0; i < n; ++i) agree += fp32->predictedClass(i) == int16->predictedClass(i);
+  EXPECT_GE(agree, 0.999 * n) << agree << " of " << n;
+  const float worst = (fp32->mean_probabilities - int16->mean_probabilities).cwiseAbs().maxCoeff();
+  EXPECT_LE(worst, 1e-2f);
+  EXPECT_GT(worst, 0.f);  // the two really ran in different arithmetic
+  const auto a = computeMetrics(*fp32, parts.test.labels, classes);
+  const auto b = computeMetrics(*int16, parts.test.labels, classes);
+  EXPECT_NEAR(a.ece_top_label, b.ece_top_label, 0.005);
+  EXPECT_NEAR(a.auroc_error_entropy, b.auroc_error_entropy, 0.005);
+  EXPECT_NEAR(a.auroc_error_mutual_information, b.auroc_error_mutual_information, 0.005);
+  std::cout << data << ": " << n << " windows, argmax agrees on " << agree << ", max |dp| " << worst
+            << ", ECE " << a.ece_top_label << " / " << b.ece_top_label << ", AUROC "
+            << a.auroc_error_entropy << " / " << b.auroc_error_entropy << "\n";
+}
+
+TEST(ReducedPrecision, Int16StaysWithinTheGuardOnVulpi) {
+  expectInt16WithinTheGuard(std::string(REGOLITH_SOURCE_DIR) + "/data/specs/vulpi.yaml",
+                            {85, 10, 1});
+}
+
+TEST(ReducedPrecision, Int16StaysWithinTheGuardOnTheSimulator) {
+  const auto dir =
+      std::filesystem::temp_directory_path() / ("regolith-int16-" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  auto logs = regolith::testing::simulateSmallSite(dir);
+  ASSERT_TRUE(logs.ok()) << logs.status();
+  expectInt16WithinTheGuard(*logs, {100, 10, 1});
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace regolith::classifier
