@@ -43,13 +43,18 @@ std::vector<float> randomWindows(int count, int window) {
   return x;
 }
 
-// Args: model (0 CNN-LSTM, 1 CNN), path (0 fast, 1 LibTorch), windows per call.
+// Args: model (0 CNN-LSTM, 1 CNN), path (0 fast, 1 LibTorch, 2 fast in int16), windows per
+// call.
 void BM_PaperModelInference(benchmark::State& state) {
   classifier::setLibTorchThreads(1);
   int window = 0;
   const auto spec = paperModel(static_cast<int>(state.range(0)), window);
   auto model = *classifier::TerrainClassifier::create(spec, kImuChannels, window, kClasses, 1);
-  model.setFastInference(state.range(1) == 0);
+  model.setFastInference(state.range(1) != 1);
+  if (state.range(1) == 2 && !model.setInferencePrecision("int16").ok()) {
+    state.SkipWithError("int16 refused");
+    return;
+  }
   const int windows = static_cast<int>(state.range(2));
   const auto x = randomWindows(windows, window);
   for (auto _ : state) benchmark::DoNotOptimize(model.predict(x.data(), windows, kPasses));
@@ -62,11 +67,13 @@ void BM_PaperModelInference(benchmark::State& state) {
       benchmark::Counter(flops * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
   state.counters["windows/s"] =
       benchmark::Counter(windows, benchmark::Counter::kIsIterationInvariantRate);
-  state.SetLabel(std::string(spec.architecture) + (state.range(1) == 0 ? " fast" : " libtorch"));
+  const char* path[] = {" fast", " libtorch", " fast "};
+  state.SetLabel(std::string(spec.architecture) + path[state.range(1)] +
+                 (state.range(1) == 2 ? model.inferencePrecision() : ""));
 }
 BENCHMARK(BM_PaperModelInference)
-    ->ArgsProduct({{0, 1}, {0, 1}, {1, 32}})
-    ->ArgNames({"model", "libtorch", "windows"})
+    ->ArgsProduct({{0, 1}, {0, 1, 2}, {1, 32}})
+    ->ArgNames({"model", "path", "windows"})
     ->Unit(benchmark::kMillisecond)
     ->MinTime(1.0);
 

@@ -7,6 +7,7 @@ add_library(regolith_clients STATIC
   src/DemoSteps.cpp
   src/Duration.cpp
   src/EvalReport.cpp
+  src/FleetDriver.cpp
   src/LoadTest.cpp
   src/MapDownload.cpp
   src/MapSelection.cpp

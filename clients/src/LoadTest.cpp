@@ -7,6 +7,7 @@
 #include <iostream>
 #include <thread>
 
+#include "FleetDriver.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
@@ -25,66 +26,12 @@ namespace {
 using Clock = std::chrono::steady_clock;
 constexpr int kWheels = 4;
 
-struct RoverOutcome {
-  std::vector<double> latencies_ms;
-  std::uint64_t windows = 0;
-  std::uint64_t gaps = 0;  // window indices skipped
-  absl::Status status;
-};
-
 double percentile(std::vector<double>& v, double q) {
   if (v.empty()) return 0;
   const auto k =
       std::min(v.size() - 1, static_cast<std::size_t>(q * static_cast<double>(v.size())));
   std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
   return v[k];
-}
-
-// One rover: a writer thread paces the chunks, this thread reads the estimates.
-RoverOutcome driveRover(RegolithClient& client, const std::vector<v1::TelemetryChunk>& chunks,
-                        const std::vector<std::int64_t>& chunk_last_ns, const std::string& rover_id,
-                        double speed, Clock::time_point start) {
-  RoverOutcome out;
-  grpc::ClientContext ctx;
-  client.authorize(ctx);
-  auto rw = client.stub().StreamTelemetry(&ctx);
-  std::vector<Clock::time_point> sent(chunks.size());
-  std::atomic<std::size_t> sent_count{0};
-  std::thread writer([&] {
-    const std::int64_t first_ns = chunks.front().imu(0).time_ns();
-    for (std::size_t i = 0; i < chunks.size(); ++i) {
-      if (speed > 0) {
-        // A chunk leaves once its last sample exists (real time: the rover's clock).
-        const double due_s = static_cast<double>(chunk_last_ns[i] - first_ns) * 1e-9 / speed;
-        std::this_thread::sleep_until(
-            start + std::chrono::microseconds(static_cast<std::int64_t>(due_s * 1e6)));
-      }
-      v1::TelemetryChunk c = chunks[i];
-      if (i == 0) c.set_rover_id(rover_id);
-      sent[i] = Clock::now();
-      sent_count = i + 1;
-      if (!rw->Write(c)) break;
-    }
-    rw->WritesDone();
-  });
-  v1::TerrainEstimate e;
-  std::uint64_t next_index = 0;
-  while (rw->Read(&e)) {
-    const auto now = Clock::now();
-    // The chunk that completed the window: the first whose last sample is at or after its end.
-    const auto it = std::lower_bound(chunk_last_ns.begin(), chunk_last_ns.end(), e.span().end_ns());
-    const std::size_t chunk = std::min<std::size_t>(it - chunk_last_ns.begin(), chunks.size() - 1);
-    if (chunk < sent_count.load()) {
-      out.latencies_ms.push_back(
-          std::chrono::duration<double, std::milli>(now - sent[chunk]).count());
-    }
-    if (e.window_index() > next_index) out.gaps += e.window_index() - next_index;
-    next_index = e.window_index() + 1;
-    ++out.windows;
-  }
-  writer.join();
-  out.status = fromGrpc(rw->Finish());
-  return out;
 }
 
 // One simulated traverse cut to `seconds`, as chunks every rover streams.
@@ -146,32 +93,31 @@ absl::StatusOr<std::unique_ptr<ServerProcess>> startScratchServer(const LoadTest
   return started;
 }
 
-// `n` rovers at once, each on its own thread; their latencies, windows and failures, and the
-// wall time from the first rover's start to the last one's end [s].
+// `n` rovers at once (FleetDriver.h); their latencies, windows and failures, and the wall time
+// from the first rover's start to the last one's end [s].
 std::vector<RoverOutcome> driveFleet(int n, const LoadTestOptions& o, const std::string& address,
                                      const FleetTelemetry& t, double step_s, double& wall_s) {
-  std::vector<RoverOutcome> outcomes(static_cast<std::size_t>(n));
-  std::vector<std::thread> threads;
   // Channels: a few rovers per HTTP/2 connection, as separate rovers would have their own.
+  constexpr int kRoversPerChannel = 8;
   std::vector<std::unique_ptr<RegolithClient>> clients;
-  for (int i = 0; i < (n + 7) / 8; ++i) {
+  for (int i = 0; i < (n + kRoversPerChannel - 1) / kRoversPerChannel; ++i) {
     ConnectionOptions own = o.connection;
     own.own_connection = true;
     clients.push_back(std::make_unique<RegolithClient>(address, own));
   }
+  FleetSchedule schedule;
+  schedule.chunks = &t.chunks;
+  schedule.last_ns = &t.last_ns;
+  schedule.speed = o.speed;
+  schedule.start = Clock::now() + std::chrono::milliseconds(200);
   // Independent rovers: start times spread evenly over one window step, so their windows
   // complete at different moments (as rovers that set out at different times would).
-  const auto start = Clock::now() + std::chrono::milliseconds(200);
-  for (int i = 0; i < n; ++i) {
-    threads.emplace_back([&, i] {
-      const auto phase = std::chrono::microseconds(
-          o.speed > 0 ? static_cast<std::int64_t>(step_s * 1e6 * i / n) : 0);
-      outcomes[i] = driveRover(*clients[i / 8], t.chunks, t.last_ns, absl::StrCat("rover-", i),
-                               o.speed, start + phase);
-    });
-  }
-  for (auto& th : threads) th.join();
-  wall_s = std::chrono::duration<double>(Clock::now() - start).count();
+  schedule.spread =
+      std::chrono::microseconds(o.speed > 0 ? static_cast<std::int64_t>(step_s * 1e6) : 0);
+  std::vector<RegolithClient*> channels;
+  for (auto& c : clients) channels.push_back(c.get());
+  auto outcomes = driveRovers(n, channels, schedule);
+  wall_s = std::chrono::duration<double>(Clock::now() - schedule.start).count();
   return outcomes;
 }
 
@@ -273,8 +219,12 @@ absl::StatusOr<nlohmann::json> runLoadTest(const LoadTestOptions& o, std::ostrea
                               info->model().step_samples(), step_s);
 
   // Reference: what one rover alone gets for this telemetry, as fast as possible.
-  const auto reference = driveRover(client, telemetry->chunks, telemetry->last_ns,
-                                    "loadtest-reference", 0, Clock::now());
+  FleetSchedule alone;
+  alone.chunks = &telemetry->chunks;
+  alone.last_ns = &telemetry->last_ns;
+  alone.speed = 0;
+  alone.name_prefix = "loadtest-reference-";
+  const auto reference = driveRovers(1, {&client}, alone).front();
   if (!reference.status.ok()) return reference.status;
   progress << "reference stream: " << reference.windows << " windows per rover\n";
 
