@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <random>
+#include <thread>
 
 #include "regolith/classifier/FastInference.h"
 
@@ -140,6 +141,28 @@ TEST(BlockTransform, ChosenForLongKernelsOnWideLayersOnly) {
   auto small = FastNetwork::create(cnnSpec(narrow, "none"), 4, 61, 3, randomCnn(narrow, 1));
   ASSERT_TRUE(small.ok());
   for (int b : small->transformBlocks()) EXPECT_EQ(b, 0);
+}
+
+// Studies compare runs across threads and processes bit for bit: a prediction must not depend
+// on what the thread predicted before (its scratch buffers' history) or on which thread runs it.
+TEST(FastNetwork, PredictionsAreBitIdenticalWhateverRanBeforeAndWherever) {
+  const Shape s{6, 120, 3, {8, 24}, {5, 11}, 2, {}};
+  auto net = FastNetwork::create(cnnSpec(s, "mc-dropout"), 6, 120, 3, randomCnn(s, 2));
+  ASSERT_TRUE(net.ok());
+  std::mt19937 rng(3);
+  std::normal_distribution<float> n(0, 1);
+  std::vector<float> small(3 * 6 * 120), large(40 * 6 * 120);
+  for (auto& v : small) v = n(rng);
+  for (auto& v : large) v = n(rng);
+  const auto first = predictAll(*net, small, 3, 7, 3);
+  predictAll(*net, large, 40, 7, 3);  // grows every buffer
+  EXPECT_EQ(predictAll(*net, small, 3, 7, 3), first);
+  std::vector<float> elsewhere;
+  std::thread([&] {
+    std::vector<char> shift(24);  // another heap state on a fresh thread
+    elsewhere = predictAll(*net, small, 3, 7, 3);
+  }).join();
+  EXPECT_EQ(elsewhere, first);
 }
 
 class Int16 : public ::testing::TestWithParam<Shape> {};
