@@ -44,6 +44,6 @@ add_library(regolith_classifier STATIC
 target_include_directories(regolith_classifier PUBLIC include)
 target_link_libraries(regolith_classifier
   PUBLIC regolith_classifier_data nlohmann_json::nlohmann_json
-  PRIVATE ${TORCH_LIBRARIES} yaml-cpp absl::str_format)
+  PRIVATE ${TORCH_LIBRARIES} yaml-cpp absl::str_format ${CMAKE_DL_LIBS})
 target_include_directories(regolith_classifier SYSTEM PRIVATE ${TORCH_INCLUDE_DIRS})
 regolith_target(regolith_classifier)

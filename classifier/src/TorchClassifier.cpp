@@ -5,6 +5,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <dlfcn.h>
 #include <mutex>
 #include <optional>
 
@@ -455,7 +456,14 @@ struct TerrainClassifier::Impl {
 };
 
 void setLibTorchThreads(int threads) {
-  if (threads > 0) torch::set_num_threads(threads);
+  if (threads <= 0) return;
+  torch::set_num_threads(threads);
+  // The BLAS under LibTorch keeps a pool of its own, whose idle workers spin; Debian's OpenBLAS
+  // (when it is the BLAS in use) is told too. Looked up at run time: no link to a given BLAS.
+  using SetThreads = void (*)(int);
+  if (auto set = reinterpret_cast<SetThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"))) {
+    set(threads);
+  }
 }
 
 TerrainClassifier::TerrainClassifier(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}

@@ -13,6 +13,7 @@
 #include <thread>
 
 #include "regolith/Version.h"
+#include "regolith/classifier/TerrainClassifier.h"
 #include "regolith/mapping/ClassCatalogue.h"
 #include "regolith/mapping/DurableMap.h"
 #include "regolith/server/DataDirLock.h"
@@ -200,6 +201,10 @@ int main(int argc, char** argv) {
                              regolith::mapping::ClassCatalogue::rockAndSand())
                        : regolith::mapping::ClassCatalogue::fromYaml(config.models.catalogue);
   if (!catalogue.ok()) return fail(catalogue.status(), "loading the class catalogue");
+  // Each inference thread classifies its batch alone (--inference-threads sets how many run):
+  // LibTorch's and the BLAS's own pools would only add threads that spin between calls (an
+  // OpenBLAS worker took a fifth of the server's CPU at 800 rovers, yielding in a loop).
+  regolith::classifier::setLibTorchThreads(1);
   auto models = openModels(config.models, catalogue->names());
   if (!models.ok()) return fail(models.status(), "loading the model");
   auto map = openMap(config.map, std::move(*catalogue), *log);

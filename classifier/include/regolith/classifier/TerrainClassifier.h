@@ -61,8 +61,9 @@ struct TrainReport {
 
 using EpochCallback = std::function<void(const EpochReport&, int total_epochs)>;
 
-// LibTorch's intra-op thread count for the whole process (benchmarks, servers). The fast path
-// is always single-threaded per call.
+// LibTorch's intra-op thread count for the whole process (benchmarks, servers), and the
+// OpenBLAS pool's under it when OpenBLAS is the BLAS in use. The fast path is always
+// single-threaded per call.
 void setLibTorchThreads(int threads);
 
 class TerrainClassifier {
