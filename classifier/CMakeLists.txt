@@ -8,6 +8,7 @@ add_library(regolith_classifier_data STATIC
   src/FastInference.cpp
   src/Metrics.cpp
   src/ModelSpec.cpp
+  src/NativeEigen.cpp
   src/Normalizer.cpp
   src/Novelty.cpp
   src/PackedLstm.cpp
@@ -28,8 +29,8 @@ option(REGOLITH_NATIVE_KERNELS "Compile the fast inference kernels with -march=n
 include(CheckCXXCompilerFlag)
 check_cxx_compiler_flag(-march=native REGOLITH_HAS_MARCH_NATIVE)
 if(REGOLITH_NATIVE_KERNELS AND REGOLITH_HAS_MARCH_NATIVE)
-  set_source_files_properties(src/BlockTransformConv.cpp src/FastInference.cpp src/PackedLstm.cpp
-    src/PackedLstmInt16.cpp
+  set_source_files_properties(src/BlockTransformConv.cpp src/FastInference.cpp src/NativeEigen.cpp
+    src/PackedLstm.cpp src/PackedLstmInt16.cpp
     PROPERTIES COMPILE_OPTIONS "-march=native")
 endif()
 

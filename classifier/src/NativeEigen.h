@@ -4,6 +4,9 @@
 // template instantiations never merge, at link time, with those of the rest of the build
 // (which may assume other alignment and instructions). Nothing Eigen crosses these files'
 // interfaces.
+#ifdef EIGEN_WORLD_VERSION
+#error "NativeEigen.h must come before any Eigen header in a natively compiled file"
+#endif
 #define Eigen RegolithNativeEigen
 #include <Eigen/Core>
 #include <cstddef>

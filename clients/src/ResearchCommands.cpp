@@ -50,6 +50,41 @@ void addSplitFlags(CLI::App* app, classifier::SplitOptions& o, std::string& spli
   app->add_option("--split-seed", o.seed)->capture_default_str();
 }
 
+// The network's architecture and uncertainty flags (train).
+void addModelFlags(CLI::App* cmd, classifier::ModelSpec& model) {
+  cmd->add_option("--filters", model.filters, "conv filters per block")
+      ->delimiter(',')
+      ->capture_default_str();
+  cmd->add_option("--kernels", model.kernels, "conv kernel per block")
+      ->delimiter(',')
+      ->capture_default_str();
+  cmd->add_option("--pool", model.pool, "max-pool size")->capture_default_str();
+  cmd->add_option("--head", model.head, "cnn classifier input: gap or flatten")
+      ->capture_default_str();
+  cmd->add_option("--dropout-at", model.dropout_at,
+                  "conv-block dropout: block (after each pool) or conv (the paper's)")
+      ->capture_default_str();
+  cmd->add_option("--dropout", model.dropout)->capture_default_str();
+  cmd->add_option("--arch", model.architecture, "cnn, lstm, cnn-lstm, fcn, resnet, encoder")
+      ->capture_default_str();
+  cmd->add_option("--uq", model.uq_method, "none, mc-dropout, dropconnect, flipout, ensemble")
+      ->capture_default_str();
+  cmd->add_option("--lstm-units", model.lstm_units, "LSTM units per layer (lstm, cnn-lstm)")
+      ->delimiter(',')
+      ->capture_default_str();
+  cmd->add_option("--members", model.ensemble_members, "ensemble members")->capture_default_str();
+  cmd->add_option("--member-uq", model.member_uq,
+                  "ensemble members' own method: none or mc-dropout (E x M passes)")
+      ->capture_default_str();
+  cmd->add_option("--prior-sigma", model.prior_sigma, "Flipout weight prior N(0, sigma^2)")
+      ->capture_default_str();
+  cmd->add_option("--inference-precision", model.inference_precision,
+                  "the bundle's inference arithmetic: fp32, or int16 (16-bit integer products "
+                  "of LSTM layers; probabilities within 1e-3 of fp32's)")
+      ->check(CLI::IsMember({"fp32", "int16"}))
+      ->capture_default_str();
+}
+
 }  // namespace
 
 ResearchCommands::ResearchCommands(CLI::App& app, std::string& json_path) : json_path_(json_path) {
@@ -112,42 +147,7 @@ void ResearchCommands::addTrain(CLI::App& app) {
   train_->add_option("--seed", tc_.training.seed)->capture_default_str();
   train_->add_option("--threads", tc_.training.threads, "LibTorch threads (0: default)")
       ->capture_default_str();
-  train_->add_option("--filters", tc_.model.filters, "conv filters per block")
-      ->delimiter(',')
-      ->capture_default_str();
-  train_->add_option("--kernels", tc_.model.kernels, "conv kernel per block")
-      ->delimiter(',')
-      ->capture_default_str();
-  train_->add_option("--pool", tc_.model.pool, "max-pool size")->capture_default_str();
-  train_->add_option("--head", tc_.model.head, "cnn classifier input: gap or flatten")
-      ->capture_default_str();
-  train_
-      ->add_option("--dropout-at", tc_.model.dropout_at,
-                   "conv-block dropout: block (after each pool) or conv (the paper's)")
-      ->capture_default_str();
-  train_->add_option("--dropout", tc_.model.dropout)->capture_default_str();
-  train_->add_option("--arch", tc_.model.architecture, "cnn, lstm, cnn-lstm, fcn, resnet, encoder")
-      ->capture_default_str();
-  train_
-      ->add_option("--uq", tc_.model.uq_method, "none, mc-dropout, dropconnect, flipout, ensemble")
-      ->capture_default_str();
-  train_->add_option("--lstm-units", tc_.model.lstm_units, "LSTM units per layer (lstm, cnn-lstm)")
-      ->delimiter(',')
-      ->capture_default_str();
-  train_->add_option("--members", tc_.model.ensemble_members, "ensemble members")
-      ->capture_default_str();
-  train_
-      ->add_option("--member-uq", tc_.model.member_uq,
-                   "ensemble members' own method: none or mc-dropout (E x M passes)")
-      ->capture_default_str();
-  train_->add_option("--prior-sigma", tc_.model.prior_sigma, "Flipout weight prior N(0, sigma^2)")
-      ->capture_default_str();
-  train_
-      ->add_option("--inference-precision", tc_.model.inference_precision,
-                   "the bundle's inference arithmetic: fp32, or int16 (16-bit integer products "
-                   "of LSTM layers; probabilities within 1e-3 of fp32's)")
-      ->check(CLI::IsMember({"fp32", "int16"}))
-      ->capture_default_str();
+  addModelFlags(train_, tc_.model);
   train_
       ->add_option("--augment", tc_.training.augment,
                    "augmentation strength a: per-window channel gain 1 + a N(0,1), offset and "
