@@ -3,12 +3,9 @@
 #include "regolith/classifier/FastInference.h"
 
 #include <algorithm>
-#include <array>
 #include <cmath>
-#include <cstdlib>
 #include <cstring>
 #include <memory>
-#include <new>
 #include <optional>
 
 #include "BlockTransformConv.h"
@@ -19,7 +16,6 @@
 #include "absl/strings/str_join.h"
 
 namespace regolith::classifier {
-
 namespace {
 
 using native::applyDropout;

@@ -119,18 +119,19 @@ void PackedLstm::run(const float* x, int rows, int steps, float* final_h, float*
       }
     }
     if (sequence) {
-      for (int r = 0; r < rows; ++r) {
-        std::copy(h_next + static_cast<std::size_t>(r) * padded_units,
-                  h_next + static_cast<std::size_t>(r) * padded_units + units_,
-                  sequence + (static_cast<std::size_t>(r) * steps + t) * units_);
-      }
+      copyHidden(h_next, padded_units, rows, sequence + t * units_,
+                 static_cast<std::size_t>(steps) * units_);
     }
     std::swap(h_prev, h_next);
   }
-  for (int r = 0; final_h && r < rows; ++r) {
-    std::copy(h_prev + static_cast<std::size_t>(r) * padded_units,
-              h_prev + static_cast<std::size_t>(r) * padded_units + units_,
-              final_h + static_cast<std::size_t>(r) * units_);
+  if (final_h) copyHidden(h_prev, padded_units, rows, final_h, units_);
+}
+
+void PackedLstm::copyHidden(const float* h, int stride, int rows, float* dst,
+                            std::size_t dst_stride) const {
+  for (int r = 0; r < rows; ++r) {
+    const float* src = h + static_cast<std::size_t>(r) * stride;
+    std::copy(src, src + units_, dst + r * dst_stride);
   }
 }
 

@@ -38,6 +38,8 @@ class PackedLstm {
   void run(const float* x, int rows, int steps, float* final_h, float* sequence) const;
 
  private:
+  // Rows of the first `units_` values of h ([rows][stride]) to dst, rows dst_stride apart.
+  void copyHidden(const float* h, int stride, int rows, float* dst, std::size_t dst_stride) const;
   void packInt16(const float* w_hh);
   void runInt16(const float* x, int rows, int steps, float* final_h, float* sequence) const;
 

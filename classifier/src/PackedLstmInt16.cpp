@@ -146,18 +146,13 @@ void PackedLstm::runInt16(const float* x, int rows, int steps, float* final_h,
                     h_next, h.data(), c.data(), stride, offset, h_scale_, row);
       }
     }
-    for (int r = 0; sequence && r < rows; ++r) {
-      std::copy(h.data() + static_cast<std::size_t>(r) * stride,
-                h.data() + static_cast<std::size_t>(r) * stride + units_,
-                sequence + (static_cast<std::size_t>(r) * steps + t) * units_);
+    if (sequence) {
+      copyHidden(h.data(), stride, rows, sequence + t * units_,
+                 static_cast<std::size_t>(steps) * units_);
     }
     std::swap(h_prev, h_next);
   }
-  for (int r = 0; final_h && r < rows; ++r) {
-    std::copy(h.data() + static_cast<std::size_t>(r) * stride,
-              h.data() + static_cast<std::size_t>(r) * stride + units_,
-              final_h + static_cast<std::size_t>(r) * units_);
-  }
+  if (final_h) copyHidden(h.data(), stride, rows, final_h, units_);
 }
 
 #else  // no 16-bit multiply-add in this build: the constructor keeps FP32, so these never run

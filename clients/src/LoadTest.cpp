@@ -1,11 +1,9 @@
 #include "regolith/clients/LoadTest.h"
 
 #include <algorithm>
-#include <atomic>
 #include <chrono>
 #include <filesystem>
 #include <iostream>
-#include <thread>
 
 #include "FleetDriver.h"
 #include "absl/strings/str_cat.h"

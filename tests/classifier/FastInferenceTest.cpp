@@ -75,6 +75,15 @@ ModelSpec cnnSpec(const Shape& s, const std::string& uq) {
   return spec;
 }
 
+// `count` windows of shape `s`, every sample N(0, 1).
+std::vector<float> randomWindows(int count, const Shape& s, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<float> n(0, 1);
+  std::vector<float> x(static_cast<std::size_t>(count) * s.channels * s.window);
+  for (auto& v : x) v = n(rng);
+  return x;
+}
+
 std::vector<float> predictAll(const FastNetwork& net, const std::vector<float>& x, int count,
                               int passes, int classes) {
   std::vector<float> probabilities(static_cast<std::size_t>(passes) * count * classes);
@@ -88,11 +97,8 @@ class BlockTransform : public ::testing::TestWithParam<Shape> {};
 TEST_P(BlockTransform, EqualsTheDirectProductWithTheSameDropoutMasks) {
   const Shape s = GetParam();
   const auto weights = randomCnn(s, 3);
-  std::mt19937 rng(9);
-  std::normal_distribution<float> n(0, 1);
   const int count = 11;  // several chunks of 20 rows when passes > 1
-  std::vector<float> x(static_cast<std::size_t>(count) * s.channels * s.window);
-  for (auto& v : x) v = n(rng);
+  const auto x = randomWindows(count, s, 9);
   for (const std::string uq : {"none", "mc-dropout"}) {
     SCOPED_TRACE(uq);
     const auto spec = cnnSpec(s, uq);
@@ -149,19 +155,12 @@ TEST(FastNetwork, PredictionsAreBitIdenticalWhateverRanBeforeAndWherever) {
   const Shape s{6, 120, 3, {8, 24}, {5, 11}, 2, {}};
   auto net = FastNetwork::create(cnnSpec(s, "mc-dropout"), 6, 120, 3, randomCnn(s, 2));
   ASSERT_TRUE(net.ok());
-  std::mt19937 rng(3);
-  std::normal_distribution<float> n(0, 1);
-  std::vector<float> small(3 * 6 * 120), large(40 * 6 * 120);
-  for (auto& v : small) v = n(rng);
-  for (auto& v : large) v = n(rng);
+  const auto small = randomWindows(3, s, 3), large = randomWindows(40, s, 4);
   const auto first = predictAll(*net, small, 3, 7, 3);
   predictAll(*net, large, 40, 7, 3);  // grows every buffer
   EXPECT_EQ(predictAll(*net, small, 3, 7, 3), first);
   std::vector<float> elsewhere;
-  std::thread([&] {
-    std::vector<char> shift(24);  // another heap state on a fresh thread
-    elsewhere = predictAll(*net, small, 3, 7, 3);
-  }).join();
+  std::thread([&] { elsewhere = predictAll(*net, small, 3, 7, 3); }).join();  // fresh buffers
   EXPECT_EQ(elsewhere, first);
 }
 
@@ -172,11 +171,8 @@ class Int16 : public ::testing::TestWithParam<Shape> {};
 TEST_P(Int16, RecurrentProductsStayWithinTheGuardOfFp32) {
   const Shape s = GetParam();
   const auto weights = randomCnn(s, 4);
-  std::mt19937 rng(11);
-  std::normal_distribution<float> n(0, 1);
   const int count = 13, passes = 5;
-  std::vector<float> x(static_cast<std::size_t>(count) * s.channels * s.window);
-  for (auto& v : x) v = n(rng);
+  const auto x = randomWindows(count, s, 11);
   const auto spec = cnnSpec(s, "mc-dropout");
   auto fp32 = FastNetwork::create(spec, s.channels, s.window, s.classes, weights);
   FastOptions o;

@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <filesystem>
+#include <iostream>
 
 #include "../SmallSite.h"
 #include "regolith/classifier/Metrics.h"

@@ -411,6 +411,13 @@ TEST(ModelZoo, SameSeedGivesTheSameTrainingAndPredictions) {
   }
 }
 
+// The spec as a bundle writes it, read back.
+absl::StatusOr<ModelSpec> roundTrip(const ModelSpec& spec) {
+  YAML::Emitter out;
+  writeModelSpec(out, spec);
+  return readModelSpec(YAML::Load(out.c_str()), "bundle.yaml");
+}
+
 TEST(ModelZoo, HeadAndDropoutPlacementAreCheckedAndOlderBundlesKeepThePapersLayout) {
   ModelSpec s;
   EXPECT_EQ(s.head, "gap");
@@ -426,9 +433,7 @@ TEST(ModelZoo, HeadAndDropoutPlacementAreCheckedAndOlderBundlesKeepThePapersLayo
 
   // Written and read back as is; a bundle without the keys predates them: the paper's layout.
   s.dropout_at = "block";
-  YAML::Emitter out;
-  writeModelSpec(out, s);
-  auto back = readModelSpec(YAML::Load(out.c_str()), "bundle.yaml");
+  auto back = roundTrip(s);
   ASSERT_TRUE(back.ok()) << back.status();
   EXPECT_EQ(back->head, "gap");
   EXPECT_EQ(back->dropout_at, "block");
@@ -442,9 +447,7 @@ TEST(ModelZoo, HeadAndDropoutPlacementAreCheckedAndOlderBundlesKeepThePapersLayo
 TEST(ModelZoo, InferencePrecisionIsKeptAndChecked) {
   ModelSpec s;
   s.inference_precision = "int16";
-  YAML::Emitter out;
-  writeModelSpec(out, s);
-  auto back = readModelSpec(YAML::Load(out.c_str()), "bundle.yaml");
+  auto back = roundTrip(s);
   ASSERT_TRUE(back.ok()) << back.status();
   EXPECT_EQ(back->inference_precision, "int16");
   auto bad = readModelSpec(

@@ -128,6 +128,16 @@ class ServiceTest : public ::testing::Test {
     return {out, call->Finish()};
   }
 
+  // Loads `name` from the library (the call must succeed); its ModelInfo.
+  v1::ModelInfo loadModel(const std::string& name) {
+    grpc::ClientContext context;
+    v1::LoadModelRequest request;
+    request.set_name(name);
+    v1::ModelInfo loaded;
+    EXPECT_TRUE(stub_->LoadModel(&context, request, &loaded).ok()) << name;
+    return loaded;
+  }
+
   std::vector<v1::TelemetryChunk> chunks(const std::string& rover, int samples = 20) const {
     return *api::chunksFromRecording(*log_, rover, 4, samples);
   }
@@ -363,16 +373,8 @@ bool int16Available() {
 // model reports what it runs in (a CNN has no int16 kernel), a listed one what its bundle asks.
 TEST_F(ServiceTest, TheServersInferencePrecisionOverridesTheBundles) {
   start({}, false, "int16");
-  const auto load = [&](const std::string& name) {
-    grpc::ClientContext context;
-    v1::LoadModelRequest request;
-    request.set_name(name);
-    v1::ModelInfo loaded;
-    EXPECT_TRUE(stub_->LoadModel(&context, request, &loaded).ok());
-    return loaded;
-  };
-  EXPECT_EQ(load("a").inference_precision(), "fp32") << "a cnn runs fp32 whatever is asked";
-  const auto lstm = load("c");
+  EXPECT_EQ(loadModel("a").inference_precision(), "fp32") << "a cnn runs fp32 whatever is asked";
+  const auto lstm = loadModel("c");
   if (int16Available()) {
     EXPECT_EQ(lstm.inference_precision(), "int16");
     grpc::ClientContext info_context;
@@ -392,12 +394,7 @@ TEST_F(ServiceTest, TheServersInferencePrecisionOverridesTheBundles) {
 
 TEST_F(ServiceTest, WithoutTheFlagEachBundleKeepsItsOwnPrecision) {
   start({});
-  grpc::ClientContext context;
-  v1::LoadModelRequest request;
-  request.set_name("c");
-  v1::ModelInfo loaded;
-  ASSERT_TRUE(stub_->LoadModel(&context, request, &loaded).ok());
-  EXPECT_EQ(loaded.inference_precision(), "fp32");
+  EXPECT_EQ(loadModel("c").inference_precision(), "fp32");
 }
 
 }  // namespace
