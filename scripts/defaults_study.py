@@ -86,6 +86,22 @@ CANDIDATES = {
                      "block", "--filters", "32,32", "--kernels", "7,7", "--pool", "4",
                      "--dropout", "0.2", "--lr", "1e-3", "--cosine-lr", "--epochs", "20",
                      "--patience", "20"],
+    # Session 13: the spectrogram front end (log STFT magnitudes of 0.64-s Hann frames every
+    # 0.16 s per channel, a learned batch norm, then two conv blocks over the frames), on the
+    # session-9 defaults' training; at 2-s and 4-s windows, with the raw front end at 4 s as the
+    # window-length control.
+    "spectrogram": WINDOWS + ["--front-end", "spectrogram", "--head", "gap", "--dropout-at",
+                              "block", "--filters", "64,64", "--kernels", "3,3", "--pool", "1",
+                              "--dropout", "0.3", "--lr", "1e-3", "--cosine-lr", "--epochs",
+                              "20", "--patience", "20"],
+    "spectrogram/4s": ["--window-s", "4", "--step-s", "0.2", "--front-end", "spectrogram",
+                       "--head", "gap", "--dropout-at", "block", "--filters", "64,64",
+                       "--kernels", "3,3", "--pool", "1", "--dropout", "0.3", "--lr", "1e-3",
+                       "--cosine-lr", "--epochs", "20", "--patience", "20"],
+    "gap-block/dropout-0.3/4s": ["--window-s", "4", "--step-s", "0.2", "--head", "gap",
+                                 "--dropout-at", "block", "--filters", "32,32", "--kernels",
+                                 "7,7", "--pool", "4", "--dropout", "0.3", "--lr", "1e-3",
+                                 "--cosine-lr", "--epochs", "20", "--patience", "20"],
 }
 
 SIMULATED = {

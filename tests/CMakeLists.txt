@@ -23,6 +23,7 @@ regolith_test(classifier_data_test
 target_compile_definitions(classifier_data_test PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 regolith_test(classifier_model_test
   SOURCES classifier/TerrainClassifierTest.cpp classifier/ProvenanceTest.cpp
+          classifier/SpectrogramTest.cpp
   LIBS regolith_classifier yaml-cpp)
 target_compile_definitions(classifier_model_test PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 regolith_test(mapping_test

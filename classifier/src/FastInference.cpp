@@ -44,6 +44,14 @@ struct Conv {
   std::optional<BlockTransformConv> transform;  // set when it beats the direct product
 };
 
+// The spectrogram front end (ModelSpec.h): per channel, each frame's one-sided DFT as one
+// product with a Hann-windowed basis, then log(1 + magnitude) and the folded batch norm.
+struct Spectrogram {
+  int frame = 0, hop = 0, bins = 0, frames = 0;
+  RowMatrix basis;               // [2 bins, frame]: w[n] cos(2 pi k n / N), then w[n] sin(...)
+  Eigen::VectorXf scale, shift;  // per (channel, bin), channel-major as LibTorch lays it out
+};
+
 int pooled(int length, int pool) { return (pool > 1 && length >= pool) ? length / pool : length; }
 
 absl::StatusOr<const NamedTensor*> fetch(const NamedTensors& weights, const std::string& name,
@@ -101,6 +109,37 @@ absl::StatusOr<Conv> loadConv(const NamedTensors& weights, std::size_t b, int in
   return c;
 }
 
+// The front end's DFT basis and folded batch norm.
+absl::StatusOr<Spectrogram> loadSpectrogram(const NamedTensors& weights, const ModelSpec& spec,
+                                            int channels, int window) {
+  Spectrogram s;
+  const SpectrogramShape shape = spectrogramShape(spec, window);
+  s.frame = spec.spectrogram_frame, s.hop = spec.spectrogram_hop;
+  s.bins = shape.bins, s.frames = shape.frames;
+  const std::int64_t width = static_cast<std::int64_t>(channels) * s.bins;
+  auto gamma = fetch(weights, "spec_bn.weight", {width});
+  auto beta = fetch(weights, "spec_bn.bias", {width});
+  auto mean = fetch(weights, "spec_bn.running_mean", {width});
+  auto var = fetch(weights, "spec_bn.running_var", {width});
+  for (const auto* t : {&gamma, &beta, &mean, &var}) {
+    if (!t->ok()) return t->status();
+  }
+  s.scale = vec(**gamma).array() / (vec(**var).array() + kBatchNormEps).sqrt();
+  s.shift = vec(**beta).array() - vec(**mean).array() * s.scale.array();
+  s.basis.resize(2 * s.bins, s.frame);
+  const double pi = 3.14159265358979323846;
+  for (int n = 0; n < s.frame; ++n) {
+    const double hann = 0.5 - 0.5 * std::cos(2 * pi * n / s.frame);  // periodic, as torch's
+    for (int k = 0; k < s.bins; ++k) {
+      // Reduce k n mod N first: the angle stays small, so FP32 keeps the basis exact.
+      const double angle = 2 * pi * static_cast<double>((k * n) % s.frame) / s.frame;
+      s.basis(k, n) = static_cast<float>(hann * std::cos(angle));
+      s.basis(s.bins + k, n) = static_cast<float>(hann * std::sin(angle));
+    }
+  }
+  return s;
+}
+
 // LSTM layer l's weights (PyTorch's gate order i, f, g, o), packed for the cell kernel.
 absl::StatusOr<PackedLstm> loadLstm(const NamedTensors& weights, std::size_t l, int in, int units,
                                     InferencePrecision precision) {
@@ -128,6 +167,7 @@ struct FastNetwork::Impl {
   bool average_pool = false;      // cnn head "gap"
   std::uint32_t drop_threshold = 0;
   float keep_scale = 1;
+  std::optional<Spectrogram> spectrogram;
   std::vector<Conv> convs;
   std::vector<PackedLstm> lstms;
   Eigen::MatrixXf head;  // [K, features]; cnn features in time-major flatten order
@@ -150,6 +190,7 @@ struct FastNetwork::Impl {
                     int begin, float* out) const;
   // The stages of forwardChunk, in order; each draws its dropout masks from `rng` in row order.
   Activations timeMajor(const float* windows, int n) const;
+  Activations spectrogramTimeMajor(const float* windows, int n) const;
   void convBlock(std::size_t b, int passes, std::uint64_t& rng, Activations& a) const;
   static int convolve(const Conv& conv, const Activations& a, float* z);
   MatrixMap convFeatures(const Activations& a) const;
@@ -186,6 +227,13 @@ absl::StatusOr<FastNetwork> FastNetwork::create(const ModelSpec& spec, int chann
   d->drop_threshold = static_cast<std::uint32_t>(std::lround(spec.dropout * 65536.0));
   d->keep_scale = 1.f / (1.f - spec.dropout);
   int width = channels, length = window;
+  if (spec.front_end == "spectrogram") {
+    auto s = loadSpectrogram(weights, spec, channels, window);
+    if (!s.ok()) return s.status();
+    d->spectrogram = std::move(*s);
+    width = channels * d->spectrogram->bins;
+    length = d->spectrogram->frames;
+  }
   if (spec.architecture != "lstm") {
     for (std::size_t b = 0; b < spec.filters.size(); ++b) {
       auto c = loadConv(weights, b, width, spec.filters[b], spec.kernels[b], length, options.conv);
@@ -233,6 +281,33 @@ FastNetwork::Impl::Activations FastNetwork::Impl::timeMajor(const float* windows
       const float* src = windows + (static_cast<std::size_t>(i) * channels + c) * window;
       for (int t = 0; t < window; ++t)
         a.values[(static_cast<std::size_t>(i) * window + t) * channels + c] = src[t];
+    }
+  }
+  return a;
+}
+
+// The spectrogram of every row, time-major: row i, frame f, column c bins + k.
+FastNetwork::Impl::Activations FastNetwork::Impl::spectrogramTimeMajor(const float* windows,
+                                                                       int n) const {
+  const Spectrogram& s = *spectrogram;
+  Activations a;
+  a.rows = n, a.length = s.frames, a.width = channels * s.bins;
+  a.values = scratch(a.buffer, static_cast<std::size_t>(n) * a.length * a.width);
+  MatrixMap z = scratchMatrix(Buffer::kConvolved, 2 * s.bins, s.frames);
+  for (int i = 0; i < n; ++i) {
+    for (int c = 0; c < channels; ++c) {
+      // Frame f is the `frame` samples from f * hop: a strided view, no copy.
+      const Strided frames(windows + (static_cast<std::size_t>(i) * channels + c) * window, s.frame,
+                           s.frames, Eigen::OuterStride<>(s.hop));
+      z.noalias() = s.basis * frames;
+      for (int f = 0; f < s.frames; ++f) {
+        float* out = a.values + (static_cast<std::size_t>(i) * s.frames + f) * a.width + c * s.bins;
+        for (int k = 0; k < s.bins; ++k) {
+          const float re = z(k, f), im = z(s.bins + k, f);
+          const int j = c * s.bins + k;
+          out[k] = std::log1p(std::sqrt(re * re + im * im)) * s.scale[j] + s.shift[j];
+        }
+      }
     }
   }
   return a;
@@ -370,7 +445,7 @@ void FastNetwork::Impl::softmaxHead(const MatrixMap& features, int rows, int n, 
 
 void FastNetwork::Impl::forwardChunk(const float* windows, int n, int passes, std::uint64_t& rng,
                                      int count, int begin, float* out) const {
-  Activations a = timeMajor(windows, n);
+  Activations a = spectrogram ? spectrogramTimeMajor(windows, n) : timeMajor(windows, n);
   for (std::size_t b = 0; b < convs.size(); ++b) convBlock(b, passes, rng, a);
   MatrixMap features = lstms.empty() ? convFeatures(a) : lstmFeatures(a);
   if (!lstms.empty() && mc) dropBeforeHead(passes, rng, a, features);

@@ -123,7 +123,9 @@ nlohmann::json unseenJson(const UnseenTerrain& u) {
 }
 
 nlohmann::json crossValidationJson(const CrossValidation& cv) {
-  nlohmann::json out = {{"folds", cv.per_fold.size()}, {"split_by", splitByName(cv.split_by)}};
+  nlohmann::json out = {{"folds", cv.per_fold.size()},
+                        {"auroc_folds", cv.auroc_folds},
+                        {"split_by", splitByName(cv.split_by)}};
   for (const auto& [name, figure] :
        {std::pair<const char*, const MeanStd*>{"accuracy", &cv.accuracy},
         {"f1_weighted", &cv.f1_weighted},

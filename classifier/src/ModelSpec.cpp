@@ -36,6 +36,15 @@ int pooled(int length, int pool) { return length >= pool ? length / pool : lengt
 
 }  // namespace
 
+SpectrogramShape spectrogramShape(const ModelSpec& spec, int window) {
+  SpectrogramShape shape;
+  shape.bins = spec.spectrogram_frame / 2 + 1;
+  if (spec.spectrogram_hop > 0 && window >= spec.spectrogram_frame) {
+    shape.frames = (window - spec.spectrogram_frame) / spec.spectrogram_hop + 1;
+  }
+  return shape;
+}
+
 bool isStochastic(const ModelSpec& spec) { return spec.uq_method != "none"; }
 
 int passesPerPrediction(const ModelSpec& spec) {
@@ -52,9 +61,9 @@ absl::Status validateModelSpec(const ModelSpec& spec, int channels, int window, 
                                                    absl::StrJoin(kArchitectures, ", ")));
   }
   if (!oneOf(spec.inference_precision, kInferencePrecisions)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("inference precision '", spec.inference_precision, "' is not one of ",
-                     absl::StrJoin(kInferencePrecisions, ", ")));
+    return absl::InvalidArgumentError(absl::StrCat("inference precision '",
+                                                   spec.inference_precision, "' is not one of ",
+                                                   absl::StrJoin(kInferencePrecisions, ", ")));
   }
   if (!oneOf(spec.uq_method, kUqMethods)) {
     return absl::InvalidArgumentError(absl::StrCat(
@@ -69,9 +78,29 @@ absl::Status validateModelSpec(const ModelSpec& spec, int channels, int window, 
     }
     if (spec.pool < 1) return absl::InvalidArgumentError("pool must be >= 1");
     if (!oneOf(spec.dropout_at, kDropoutPlacements)) {
+      return absl::InvalidArgumentError(absl::StrCat("dropout_at '", spec.dropout_at,
+                                                     "' is not one of ",
+                                                     absl::StrJoin(kDropoutPlacements, ", ")));
+    }
+  }
+  if (!oneOf(spec.front_end, kFrontEnds)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "front_end '", spec.front_end, "' is not one of ", absl::StrJoin(kFrontEnds, ", ")));
+  }
+  if (spec.front_end == "spectrogram") {
+    if (!usesConvBlocks(spec.architecture)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "front_end spectrogram: only cnn and cnn-lstm have one, not ", spec.architecture));
+    }
+    if (spec.spectrogram_frame < 4 || spec.spectrogram_hop < 1) {
       return absl::InvalidArgumentError(
-          absl::StrCat("dropout_at '", spec.dropout_at, "' is not one of ",
-                       absl::StrJoin(kDropoutPlacements, ", ")));
+          absl::StrCat("spectrogram_frame (", spec.spectrogram_frame, ") must be >= 4 samples and ",
+                       "spectrogram_hop (", spec.spectrogram_hop, ") >= 1"));
+    }
+    if (window < spec.spectrogram_frame) {
+      return absl::InvalidArgumentError(absl::StrCat("spectrogram_frame (", spec.spectrogram_frame,
+                                                     " samples) is longer than the window (",
+                                                     window, " samples)"));
     }
   }
   if (spec.architecture == "cnn" && !oneOf(spec.head, kHeads)) {
@@ -115,6 +144,12 @@ double multiplyAddsPerPass(const ModelSpec& spec, int channels, int window, int 
   double macs = 0;
   int length = window, width = channels;
   const std::string& a = spec.architecture;
+  if (usesConvBlocks(a) && spec.front_end == "spectrogram") {
+    const SpectrogramShape s = spectrogramShape(spec, window);
+    macs += 2.0 * s.bins * spec.spectrogram_frame * s.frames * channels;  // DFT of every frame
+    width = channels * s.bins;
+    length = s.frames;
+  }
   if (usesConvBlocks(a)) {
     for (std::size_t b = 0; b < spec.filters.size(); ++b) {
       macs += conv(spec.filters[b], width, spec.kernels[b], length);
@@ -162,6 +197,9 @@ void writeModelSpec(YAML::Emitter& y, const ModelSpec& spec) {
   y << YAML::Key << "pool" << YAML::Value << spec.pool;
   y << YAML::Key << "head" << YAML::Value << spec.head;
   y << YAML::Key << "dropout_at" << YAML::Value << spec.dropout_at;
+  y << YAML::Key << "front_end" << YAML::Value << spec.front_end;
+  y << YAML::Key << "spectrogram_frame" << YAML::Value << spec.spectrogram_frame;
+  y << YAML::Key << "spectrogram_hop" << YAML::Value << spec.spectrogram_hop;
   y << YAML::Key << "lstm_units" << YAML::Value << YAML::Flow << spec.lstm_units;
   y << YAML::Key << "dropout" << YAML::Value << spec.dropout;
   y << YAML::Key << "mc_samples" << YAML::Value << spec.mc_samples;
@@ -202,6 +240,9 @@ absl::StatusOr<ModelSpec> readModelSpec(const YAML::Node& node, const std::strin
   read(spec.pool, "pool", false);
   read(spec.head, "head", false);
   read(spec.dropout_at, "dropout_at", false);
+  read(spec.front_end, "front_end", false);
+  read(spec.spectrogram_frame, "spectrogram_frame", false);
+  read(spec.spectrogram_hop, "spectrogram_hop", false);
   read(spec.lstm_units, "lstm_units", false);
   read(spec.dropout, "dropout", false);
   read(spec.mc_samples, "mc_samples", false);
@@ -212,9 +253,9 @@ absl::StatusOr<ModelSpec> readModelSpec(const YAML::Node& node, const std::strin
   read(spec.inference_precision, "inference_precision", false);
   if (!status.ok()) return status;
   if (!oneOf(spec.inference_precision, kInferencePrecisions)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(file, ": key 'model.inference_precision': '", spec.inference_precision,
-                     "' is not one of ", absl::StrJoin(kInferencePrecisions, ", ")));
+    return absl::InvalidArgumentError(absl::StrCat(file, ": key 'model.inference_precision': '",
+                                                   spec.inference_precision, "' is not one of ",
+                                                   absl::StrJoin(kInferencePrecisions, ", ")));
   }
   return spec;
 }

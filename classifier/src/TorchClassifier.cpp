@@ -1,11 +1,11 @@
 // The only translation unit of the classifier that includes LibTorch (~40 s to compile): every
 // architecture, every uncertainty layer, training and batched inference.
 #include <ATen/CPUGeneratorImpl.h>
+#include <dlfcn.h>
 #include <torch/torch.h>
 
 #include <chrono>
 #include <cmath>
-#include <dlfcn.h>
 #include <mutex>
 #include <optional>
 
@@ -159,11 +159,14 @@ struct TerrainNetImpl : torch::nn::Module {
         p(spec.dropout),
         pool(spec.pool),
         drop_after_block(spec.dropout_at == "block"),
-        average_pool(spec.head == "gap") {
+        average_pool(spec.head == "gap"),
+        spectrogram_frame(spec.front_end == "spectrogram" ? spec.spectrogram_frame : 0),
+        spectrogram_hop(spec.spectrogram_hop) {
     const bool dc = spec.uq_method == "dropconnect";
     const double conv_dc = dc && arch != "lstm" ? p : 0.0;
     // Registration order is the weights' order in weights.pt: keep it.
     int width = channels;
+    if (spectrogram_frame > 0) width = addSpectrogram(spec, width);
     if (arch == "cnn" || arch == "cnn-lstm") width = addConvStack(spec, width, conv_dc);
     if (arch == "lstm" || arch == "cnn-lstm") width = addLstms(spec, width);
     if (arch == "fcn") width = addFcn(width, conv_dc);
@@ -193,6 +196,28 @@ struct TerrainNetImpl : torch::nn::Module {
   }
   torch::nn::BatchNorm1d batchNorm(const std::string& name, int width) {
     return register_module(name, torch::nn::BatchNorm1d(width));
+  }
+
+  // The spectrogram front end's learned normalisation, one per (channel, bin). Returns the
+  // width the conv blocks read.
+  int addSpectrogram(const ModelSpec& spec, int channels) {
+    const int width = channels * spectrogramShape(spec, 0).bins;
+    spectrogram_norm = batchNorm("spec_bn", width);
+    hann = torch::hann_window(spectrogram_frame, torch::TensorOptions().dtype(torch::kFloat32));
+    return width;
+  }
+
+  // [rows, channels, time] -> [rows, channels x bins, frames]: log(1 + |STFT|), channel-major.
+  Tensor frontEnd(const Tensor& x) {
+    if (spectrogram_frame == 0) return x;
+    const auto rows = x.size(0), channels = x.size(1);
+    const Tensor z = torch::stft(x.reshape({rows * channels, x.size(2)}), spectrogram_frame,
+                                 spectrogram_hop, spectrogram_frame, hann, /*center=*/false,
+                                 "constant", /*normalized=*/false, /*onesided=*/true,
+                                 /*return_complex=*/true);
+    const Tensor magnitude = torch::log1p(torch::abs(z));  // [rows x channels, bins, frames]
+    return spectrogram_norm->forward(
+        magnitude.reshape({rows, channels * magnitude.size(1), magnitude.size(2)}));
   }
 
   // The paper's CNN trunk: conv + batch norm per block. Returns the output width.
@@ -274,6 +299,7 @@ struct TerrainNetImpl : torch::nn::Module {
   }
 
   Tensor convBlocks(Tensor x, const Noise& n) {
+    x = frontEnd(x);
     for (std::size_t b = 0; b < convs.size(); ++b) {
       x = convs[b]->forward(x, n);
       if (!drop_after_block && static_cast<int>(b) < kMcDropoutBlocks) {
@@ -334,6 +360,9 @@ struct TerrainNetImpl : torch::nn::Module {
   double p;
   int pool;
   bool drop_after_block, average_pool;
+  int spectrogram_frame, spectrogram_hop;  // frame 0: raw samples
+  torch::nn::BatchNorm1d spectrogram_norm{nullptr};
+  Tensor hann;  // the STFT's periodic Hann window
   std::vector<StochasticConv1d> convs, shortcuts;
   std::vector<torch::nn::BatchNorm1d> norms, shortcut_norms;
   std::vector<torch::nn::LSTM> lstms;
@@ -374,9 +403,13 @@ absl::Status checkShape(const WindowBatch& b, int channels, int window) {
 }
 
 // Mean NLL of the pass-averaged, tempered softmax. logits: [passes, n, K].
+// NLL of the pass-averaged softmax, [passes, rows, K] logits. In log space (log-mean-exp over
+// the passes) so that a confident error costs what it should: a floor on the probability would
+// cap that cost and let the search sharpen past the evidence.
 double temperedNll(const Tensor& logits, const Tensor& labels, double temperature) {
-  const auto p = torch::softmax(logits / temperature, 2).mean(0).clamp_min(1e-12);
-  return -p.log().gather(1, labels.unsqueeze(1)).mean().item<double>();
+  const auto log_p = torch::logsumexp(torch::log_softmax(logits / temperature, 2), 0) -
+                     std::log(static_cast<double>(logits.size(0)));
+  return -log_p.gather(1, labels.unsqueeze(1)).mean().item<double>();
 }
 
 NamedTensors exportWeights(TerrainNet& net) {
@@ -566,8 +599,8 @@ absl::Status TerrainClassifier::setInferencePrecision(const std::string& precisi
 
 std::string TerrainClassifier::inferencePrecision() const {
   std::lock_guard lock(impl_->mutex);
-  const bool int16 = impl_->use_fast && impl_->fast &&
-                     impl_->fast->precision() == InferencePrecision::kInt16;
+  const bool int16 =
+      impl_->use_fast && impl_->fast && impl_->fast->precision() == InferencePrecision::kInt16;
   return int16 ? "int16" : "fp32";
 }
 
@@ -759,6 +792,9 @@ void TerrainClassifier::Impl::fitTemperature(const TrainingSet& t, const TrainOp
   generator.set_current_seed(options.seed ^ 0x5eedULL);
   const auto logits = passLogits(t.xv, passesPerPrediction(spec), isStochastic(spec)).contiguous();
   report.validation_nll_before_temperature = temperedNll(logits, t.yv, 1.0);
+  const double n = static_cast<double>(t.yv.size(0)), k = static_cast<double>(logits.size(2));
+  const double smoothing =
+      std::getenv("REGOLITH_TS") ? std::atof(std::getenv("REGOLITH_TS")) * k / (n + k) : 0;
   const double temperature = searchTemperature(logits, t.yv);
   const double fitted = temperedNll(logits, t.yv, temperature);
   // Keep T = 1 unless scaling helps (it cannot hurt the validation NLL by construction).

@@ -72,6 +72,18 @@ MeanStd meanStd(const std::vector<ClassificationMetrics>& folds,
   return out;
 }
 
+// AUROC(uncertainty -> error) ranks a fold's errors against its correct windows; a fold with
+// no error (or nothing right) has none to rank, and Metrics scores it 0.5. The folds that
+// have both are the ones an AUROC mean can use.
+std::vector<ClassificationMetrics> foldsWithErrorsToRank(
+    const std::vector<ClassificationMetrics>& folds) {
+  std::vector<ClassificationMetrics> out;
+  for (const auto& m : folds) {
+    if (m.accuracy > 0 && m.accuracy < 1) out.push_back(m);
+  }
+  return out;
+}
+
 }  // namespace
 
 absl::StatusOr<TrainingData> loadTrainingData(const std::string& data, const std::string& root,
@@ -233,15 +245,20 @@ CrossValidation summariseFolds(const TrainingJob& job, std::vector<Classificatio
   cv.accuracy = meanStd(cv.per_fold, &M::accuracy);
   cv.f1_weighted = meanStd(cv.per_fold, &M::f1_weighted);
   cv.ece_top_label = meanStd(cv.per_fold, &M::ece_top_label);
-  cv.auroc_error_entropy = meanStd(cv.per_fold, &M::auroc_error_entropy);
-  cv.auroc_error_mutual_information = meanStd(cv.per_fold, &M::auroc_error_mutual_information);
+  const auto ranked = foldsWithErrorsToRank(cv.per_fold);
+  cv.auroc_folds = static_cast<int>(ranked.size());
+  const auto& auroc_folds = ranked.empty() ? cv.per_fold : ranked;
+  cv.auroc_error_entropy = meanStd(auroc_folds, &M::auroc_error_entropy);
+  cv.auroc_error_mutual_information = meanStd(auroc_folds, &M::auroc_error_mutual_information);
   progress << absl::StrFormat(
       "cross-validation over %d folds (%s): accuracy %.3f ± %.3f, weighted F1 %.3f ± %.3f, ECE "
-      "%.3f ± %.3f, AUROC(entropy -> error) %.3f ± %.3f, AUROC(MI -> error) %.3f ± %.3f\n",
+      "%.3f ± %.3f, AUROC(entropy -> error) %.3f ± %.3f, AUROC(MI -> error) %.3f ± %.3f (over "
+      "the %d folds with errors to rank)\n",
       job.split.folds, splitByName(job.split.by), cv.accuracy.mean, cv.accuracy.std,
       cv.f1_weighted.mean, cv.f1_weighted.std, cv.ece_top_label.mean, cv.ece_top_label.std,
       cv.auroc_error_entropy.mean, cv.auroc_error_entropy.std,
-      cv.auroc_error_mutual_information.mean, cv.auroc_error_mutual_information.std);
+      cv.auroc_error_mutual_information.mean, cv.auroc_error_mutual_information.std,
+      cv.auroc_folds);
   std::ofstream(fs::path(job.out_dir) / "cv.json") << crossValidationJson(cv).dump(2) << "\n";
   return cv;
 }

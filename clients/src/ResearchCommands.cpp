@@ -51,7 +51,19 @@ void addSplitFlags(CLI::App* app, classifier::SplitOptions& o, std::string& spli
 }
 
 // The network's architecture and uncertainty flags (train).
-void addModelFlags(CLI::App* cmd, classifier::ModelSpec& model) {
+void addModelFlags(CLI::App* cmd, classifier::ModelSpec& model, SpectrogramSeconds& spectrogram) {
+  cmd->add_option("--front-end", model.front_end,
+                  "what the conv blocks read: raw (samples) or spectrogram (log STFT "
+                  "magnitudes per channel)")
+      ->check(CLI::IsMember({"raw", "spectrogram"}))
+      ->capture_default_str();
+  cmd->add_option("--spectrogram-frame-s", spectrogram.frame_s,
+                  "spectrogram frame [s] (Hann window; bins: frame / 2 + 1 per channel)")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  cmd->add_option("--spectrogram-hop-s", spectrogram.hop_s, "spectrogram frame step [s]")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
   cmd->add_option("--filters", model.filters, "conv filters per block")
       ->delimiter(',')
       ->capture_default_str();
@@ -147,7 +159,7 @@ void ResearchCommands::addTrain(CLI::App& app) {
   train_->add_option("--seed", tc_.training.seed)->capture_default_str();
   train_->add_option("--threads", tc_.training.threads, "LibTorch threads (0: default)")
       ->capture_default_str();
-  addModelFlags(train_, tc_.model);
+  addModelFlags(train_, tc_.model, train_spectrogram_);
   train_
       ->add_option("--augment", tc_.training.augment,
                    "augmentation strength a: per-window channel gain 1 + a N(0,1), offset and "

@@ -27,6 +27,12 @@ struct WindowSeconds {
   double step() const { return step_samples && step_samples->count() ? 0 : step_s; }
 };
 
+// The spectrogram front end's frame and hop in seconds, resolved like WindowSeconds to the
+// network's own samples (the dataset's rate over --subsample).
+struct SpectrogramSeconds {
+  double frame_s = 0.64, hop_s = 0.16;
+};
+
 class ResearchCommands {
  public:
   // `json_path` is shared with the other commands' --json.
@@ -63,6 +69,7 @@ class ResearchCommands {
   bool no_class_weights_ = false;
   std::string split_by_ = "blocks";
   WindowSeconds train_seconds_;
+  SpectrogramSeconds train_spectrogram_;
   bool cross_validate_ = false;
   tuning::FitJob fit_cmd_;
   std::string fit_budget_ = "20m";

@@ -1,4 +1,6 @@
 // Running the research commands once parsed: resolve the flags, then the one that was given.
+#include <algorithm>
+#include <cmath>
 #include <fstream>
 #include <iostream>
 
@@ -32,6 +34,23 @@ absl::Status windowsInSeconds(const std::string& data, const std::string& root,
       telemetry::windowsFromSeconds(windows, seconds.window(), seconds.step(), spec->rate_hz);
   if (!resolved.ok()) return resolved.status();
   windows = *resolved;
+  return absl::OkStatus();
+}
+
+// --spectrogram-frame-s / --spectrogram-hop-s: the network's samples (rate / subsample).
+absl::Status spectrogramInSeconds(classifier::TrainingJob& job, const SpectrogramSeconds& s) {
+  if (job.model.front_end != "spectrogram") return absl::OkStatus();
+  auto spec = classifier::resolveDatasetSpec(job.data, job.root);
+  if (!spec.ok()) return spec.status();
+  const double rate = spec->rate_hz / std::max(1, job.windows.stride);
+  const double frame = std::round(s.frame_s * rate), hop = std::round(s.hop_s * rate);
+  if (frame < 4 || frame > job.windows.window_samples) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--spectrogram-frame-s ", s.frame_s, " at ", rate, " Hz is ", frame,
+                     " samples; it needs 4 to the window's ", job.windows.window_samples));
+  }
+  job.model.spectrogram_frame = static_cast<int>(frame);
+  job.model.spectrogram_hop = static_cast<int>(std::max(1.0, hop));
   return absl::OkStatus();
 }
 
@@ -79,6 +98,7 @@ int ResearchCommands::resolveFlags() {
       return report(s, command);
     job->created_by = absl::StrCat("regolith ", REGOLITH_VERSION, " ", command);
   }
+  if (auto s = spectrogramInSeconds(tc_, train_spectrogram_); !s.ok()) return report(s, "train");
   if (auto s = windowsInSeconds(data_path_, data_root_, summary_windows_, summary_seconds_);
       !s.ok())
     return report(s, "data summary");

@@ -228,6 +228,28 @@ TEST_F(Scripting, WindowsCanBeGivenInSeconds) {
   EXPECT_EQ(r.exit_code, 10 + static_cast<int>(absl::StatusCode::kInvalidArgument)) << r.err;
 }
 
+// The spectrogram's frame and hop, like the windows, are given in seconds and kept in the bundle
+// in the network's samples (100 Hz logs).
+TEST_F(Scripting, SpectrogramFramesAreGivenInSeconds) {
+  const std::string logs = (*dir_ / "train" / "logs").string();
+  const fs::path out = *dir_ / "spectrogram";
+  auto r = run(cli() + " train --data " + logs + " --out " + out.string() +
+               " --front-end spectrogram --spectrogram-frame-s 0.32 --spectrogram-hop-s 0.08 "
+               "--filters 8,8 --kernels 3,3 --pool 1 --epochs 1 --step-s 1 --block-seconds 10");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  auto bundle = classifier::ModelBundle::load(out.string());
+  ASSERT_TRUE(bundle.ok()) << bundle.status();
+  EXPECT_EQ(bundle->info().spec.front_end, "spectrogram");
+  EXPECT_EQ(bundle->info().spec.spectrogram_frame, 32);
+  EXPECT_EQ(bundle->info().spec.spectrogram_hop, 8);
+
+  r = run(cli() + " train --data " + logs + " --out " + out.string() +
+          " --front-end spectrogram --spectrogram-frame-s 3 --epochs 1");
+  EXPECT_EQ(r.exit_code, 10 + static_cast<int>(absl::StatusCode::kInvalidArgument)) << r.err;
+  EXPECT_NE(r.err.find("--spectrogram-frame-s 3 at 100 Hz is 300 samples"), std::string::npos)
+      << r.err;
+}
+
 // `regolith fit` on a small simulated set within a small budget: a bundle the server can load,
 // never worse than the defaults on validation, its report and its study.
 TEST_F(Scripting, FitSearchesWithinItsBudgetAndNeverLosesToTheDefaults) {

@@ -50,6 +50,15 @@ inline constexpr const char* kHeads[] = {"gap", "flatten"};
 // the conv of the first two blocks, before BatchNorm).
 inline constexpr const char* kDropoutPlacements[] = {"block", "conv"};
 
+// What the conv blocks of cnn / cnn-lstm read:
+//   raw          the normalised samples, [channels, window]
+//   spectrogram  per channel, log(1 + |STFT|) of Hann-windowed frames of `spectrogram_frame`
+//                samples every `spectrogram_hop` (no padding), then a learned batch norm:
+//                [channels x (frame / 2 + 1) bins, frames]. Vibration is told apart by how
+//                its energy spreads over frequency, which a new recording's gain and offset
+//                move far less than they move the raw samples.
+inline constexpr const char* kFrontEnds[] = {"raw", "spectrogram"};
+
 // The arithmetic of the fast path's heaviest products at inference (FastInference.h): "fp32",
 // or "int16" (16-bit integer products with FP32 scales; probabilities within 1e-3 of fp32's,
 // faster where the vector unit multiplies 16-bit pairs). Training is always FP32.
@@ -68,6 +77,9 @@ struct ModelSpec {
   int pool = 4;                         // max-pool size and stride
   std::string head = "gap";             // cnn only; see kHeads
   std::string dropout_at = "block";     // cnn, cnn-lstm; see kDropoutPlacements
+  std::string front_end = "raw";        // cnn, cnn-lstm; see kFrontEnds
+  int spectrogram_frame = 32;           // STFT frame length [samples]
+  int spectrogram_hop = 8;              // STFT frame step [samples]
   std::vector<int> lstm_units = {32};   // per LSTM layer (lstm, cnn-lstm)
   float dropout = 0.3f;                 // MC dropout and DropConnect drop probability
   int mc_samples = 10;                  // M stochastic passes at inference
@@ -92,9 +104,15 @@ double multiplyAddsPerPass(const ModelSpec& spec, int channels, int window_sampl
 
 // YAML form (the bundle's `model:` map). Reading names the missing or malformed key; keys absent
 // from older files take the defaults above, except `head` and `dropout_at`, which take the
-// paper's "flatten" and "conv" that every bundle before them used.
+// paper's "flatten" and "conv" that every bundle before them used, and `front_end`, "raw".
 void writeModelSpec(YAML::Emitter& out, const ModelSpec& spec);
 absl::StatusOr<ModelSpec> readModelSpec(const YAML::Node& node, const std::string& file);
+
+// The spectrogram front end's output: bins per channel and frames per window.
+struct SpectrogramShape {
+  int bins = 0, frames = 0;
+};
+SpectrogramShape spectrogramShape(const ModelSpec& spec, int window_samples);
 
 bool isStochastic(const ModelSpec& spec);
 // Passes per prediction: E (or E x M with MC-dropout members) for ensembles, M for the other

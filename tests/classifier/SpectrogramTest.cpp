@@ -1,0 +1,164 @@
+// The spectrogram front end (ModelSpec.h, kFrontEnds): checked and kept like every spec field,
+// the same numbers on the fast path as in the LibTorch modules, and a network that learns
+// from it.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <yaml-cpp/yaml.h>
+
+#include <cmath>
+#include <random>
+
+#include "regolith/classifier/TerrainClassifier.h"
+
+namespace regolith::classifier {
+namespace {
+
+// Two classes of the same amplitude that differ only in frequency: class 1 vibrates at 3x
+// class 0's rate, every window at a random phase and gain, on every channel.
+WindowBatch toneBatch(int count, int channels, int window, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> phase(0, 6.283f), gain(0.7f, 1.4f);
+  std::normal_distribution<float> noise(0, 0.2f);
+  WindowBatch b;
+  b.count = count, b.channels = channels, b.window = window;
+  b.data.resize(static_cast<std::size_t>(count) * channels * window);
+  for (int i = 0; i < count; ++i) {
+    const int label = i % 2;
+    b.labels.push_back(label);
+    const float omega = label == 1 ? 1.5f : 0.5f, phi = phase(rng), g = gain(rng);
+    for (int c = 0; c < channels; ++c) {
+      for (int t = 0; t < window; ++t) {
+        b.window_data(i)[c * window + t] = g * std::sin(omega * t + phi + c) + noise(rng);
+      }
+    }
+  }
+  return b;
+}
+
+ModelSpec spectrogramSpec(const std::string& architecture, int frame, int hop) {
+  ModelSpec s;
+  s.architecture = architecture;
+  s.front_end = "spectrogram";
+  s.spectrogram_frame = frame;
+  s.spectrogram_hop = hop;
+  s.filters = {6, 5};
+  s.kernels = {3, 2};  // odd and even: asymmetric "same" padding over the frames
+  s.pool = 1;
+  s.lstm_units = {7};
+  return s;
+}
+
+TEST(Spectrogram, SpecIsCheckedKeptAndCounted) {
+  ModelSpec s = spectrogramSpec("cnn", 16, 4);
+  EXPECT_TRUE(validateModelSpec(s, 3, 61, 2).ok());
+  EXPECT_EQ(spectrogramShape(s, 61).bins, 9);
+  EXPECT_EQ(spectrogramShape(s, 61).frames, 12);  // (61 - 16) / 4 + 1
+
+  const auto message = [&](const ModelSpec& bad, int window) {
+    const auto status = validateModelSpec(bad, 3, window, 2);
+    EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument);
+    return std::string(status.message());
+  };
+  EXPECT_THAT(message(s, 12), ::testing::HasSubstr("spectrogram_frame (16 samples) is longer "
+                                                   "than the window (12 samples)"));
+  ModelSpec lstm = spectrogramSpec("lstm", 16, 4);
+  EXPECT_THAT(message(lstm, 61), ::testing::HasSubstr("only cnn and cnn-lstm"));
+  ModelSpec hop = spectrogramSpec("cnn", 16, 0);
+  EXPECT_THAT(message(hop, 61), ::testing::HasSubstr("spectrogram_hop (0)"));
+  ModelSpec name = s;
+  name.front_end = "wavelet";
+  EXPECT_THAT(message(name, 61), ::testing::HasSubstr("front_end 'wavelet'"));
+
+  // Written and read back; a bundle without the keys predates them: raw samples.
+  YAML::Emitter out;
+  writeModelSpec(out, s);
+  auto back = readModelSpec(YAML::Load(out.c_str()), "bundle.yaml");
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->front_end, "spectrogram");
+  EXPECT_EQ(back->spectrogram_frame, 16);
+  EXPECT_EQ(back->spectrogram_hop, 4);
+  auto legacy = readModelSpec(YAML::Load("{architecture: cnn, uq_method: none}"), "old.yaml");
+  ASSERT_TRUE(legacy.ok());
+  EXPECT_EQ(legacy->front_end, "raw");
+
+  // 2 channels x 10 samples, frames of 4 every 2: 4 frames of 3 bins. DFT 2 x 3 x 4 per frame
+  // and channel = 192; conv 4 filters x 6 inputs x k3 x 4 frames = 288; dense 4 x 2 = 8.
+  ModelSpec count;
+  count.front_end = "spectrogram";
+  count.spectrogram_frame = 4;
+  count.spectrogram_hop = 2;
+  count.filters = {4};
+  count.kernels = {3};
+  count.pool = 1;
+  count.head = "gap";
+  EXPECT_DOUBLE_EQ(multiplyAddsPerPass(count, 2, 10, 2), 192 + 288 + 8);
+}
+
+class SpectrogramFastPath : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(SpectrogramFastPath, MatchesLibTorchModules) {
+  // Even and odd frames; hops that leave samples over at the end of the window.
+  for (const auto& [frame, hop] : std::vector<std::pair<int, int>>{{16, 4}, {15, 7}}) {
+    for (const std::string uq : {"none", "mc-dropout"}) {
+      SCOPED_TRACE(uq + " frame " + std::to_string(frame));
+      ModelSpec s = spectrogramSpec(GetParam(), frame, hop);
+      s.uq_method = uq;
+      s.dropout = 0.f;  // with p = 0 the stochastic passes must equal the deterministic net
+      s.mc_samples = 3;
+      s.temperature = 0.5f;  // sharpens the softmax, so logit errors show
+      auto model = TerrainClassifier::create(s, 4, 61, 2, 5);
+      ASSERT_TRUE(model.ok()) << model.status();
+      TrainOptions o;  // two epochs: batch-norm statistics away from the identity
+      o.epochs = 2;
+      o.learning_rate = 1e-2;
+      o.fit_temperature = false;
+      ASSERT_TRUE(model->train(toneBatch(40, 4, 61, 1), toneBatch(8, 4, 61, 2), o).ok());
+      ASSERT_TRUE(model->usesFastInference());
+      const auto test = toneBatch(11, 4, 61, 3);  // two chunks of 20 rows with 3 passes
+      auto fast = model->predict(test);
+      model->setFastInference(false);
+      auto slow = model->predict(test);
+      ASSERT_TRUE(fast.ok() && slow.ok());
+      const float diff =
+          (fast->mean_probabilities - slow->mean_probabilities).cwiseAbs().maxCoeff();
+      EXPECT_LT(diff, 1e-4f);
+      const float spread =
+          (slow->mean_probabilities.col(0).array() - slow->mean_probabilities(0, 0))
+              .abs()
+              .maxCoeff();
+      EXPECT_GT(spread, 1e-3f) << "every window gave the same output: the comparison is empty";
+    }
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(ConvModels, SpectrogramFastPath, ::testing::Values("cnn", "cnn-lstm"),
+                         [](const auto& info) {
+                           return info.param == "cnn" ? std::string("cnn") : "cnn_lstm";
+                         });
+
+TEST(Spectrogram, LearnsTerrainsThatDifferOnlyInFrequency) {
+  ModelSpec s = spectrogramSpec("cnn", 16, 4);
+  s.filters = {16, 16};
+  s.uq_method = "mc-dropout";
+  s.dropout = 0.2f;
+  auto model = TerrainClassifier::create(s, 2, 64, 2, 3);
+  ASSERT_TRUE(model.ok()) << model.status();
+  TrainOptions o;
+  o.epochs = 8;
+  o.learning_rate = 3e-3;
+  auto report = model->train(toneBatch(160, 2, 64, 11), toneBatch(40, 2, 64, 12), o);
+  ASSERT_TRUE(report.ok()) << report.status();
+  const auto test = toneBatch(60, 2, 64, 13);
+  auto p = model->predict(test);
+  ASSERT_TRUE(p.ok()) << p.status();
+  int right = 0;
+  for (int i = 0; i < test.count; ++i) {
+    Eigen::Index k;
+    p->mean_probabilities.row(i).maxCoeff(&k);
+    right += static_cast<int>(k) == test.labels[i];
+  }
+  EXPECT_GE(right, 57) << "of 60 windows";
+}
+
+}  // namespace
+}  // namespace regolith::classifier
