@@ -98,6 +98,13 @@ CANDIDATES = {
                        "--head", "gap", "--dropout-at", "block", "--filters", "64,64",
                        "--kernels", "3,3", "--pool", "1", "--dropout", "0.3", "--lr", "1e-3",
                        "--cosine-lr", "--epochs", "20", "--patience", "20"],
+    # Both: the defaults' conv blocks on the samples and a second stack (64/64, k 3/3) on the
+    # spectrogram, the head reading both stacks' time averages.
+    "raw+spectrogram": WINDOWS + ["--front-end", "raw+spectrogram", "--head", "gap",
+                                  "--dropout-at", "block", "--filters", "32,32", "--kernels",
+                                  "7,7", "--pool", "4", "--spectrogram-filters", "64,64",
+                                  "--spectrogram-kernels", "3,3", "--dropout", "0.3", "--lr",
+                                  "1e-3", "--cosine-lr", "--epochs", "20", "--patience", "20"],
     "gap-block/dropout-0.3/4s": ["--window-s", "4", "--step-s", "0.2", "--head", "gap",
                                  "--dropout-at", "block", "--filters", "32,32", "--kernels",
                                  "7,7", "--pool", "4", "--dropout", "0.3", "--lr", "1e-3",

@@ -72,12 +72,15 @@ Eigen::VectorXf vec(const NamedTensor& t) {
 }
 
 // Conv block b's weights, with its batch norm folded into a per-filter scale and shift.
-absl::StatusOr<Conv> loadConv(const NamedTensors& weights, std::size_t b, int in, int out,
-                              int kernel, int length, ConvAlgorithm algorithm) {
+// `conv` and `norm` name the stack's modules: "conv" / "bn" for the conv blocks, "spec_conv" /
+// "spec_conv_bn" for raw+spectrogram's second stack.
+absl::StatusOr<Conv> loadConv(const NamedTensors& weights, const char* conv, const char* norm,
+                              std::size_t b, int in, int out, int kernel, int length,
+                              ConvAlgorithm algorithm) {
   Conv c;
   c.in = in, c.out = out, c.kernel = kernel;
-  const auto p = [&](const std::string& n) { return absl::StrCat("conv", b, ".", n); };
-  const auto q = [&](const std::string& n) { return absl::StrCat("bn", b, ".", n); };
+  const auto p = [&](const std::string& n) { return absl::StrCat(conv, b, ".", n); };
+  const auto q = [&](const std::string& n) { return absl::StrCat(norm, b, ".", n); };
   auto w = fetch(weights, p("weight"), {c.out, c.in, c.kernel});
   auto bias = fetch(weights, p("bias"), {c.out});
   auto gamma = fetch(weights, q("weight"), {c.out});
@@ -168,7 +171,8 @@ struct FastNetwork::Impl {
   std::uint32_t drop_threshold = 0;
   float keep_scale = 1;
   std::optional<Spectrogram> spectrogram;
-  std::vector<Conv> convs;
+  bool both_stacks = false;  // raw+spectrogram: convs read the samples, spectrogram_convs this
+  std::vector<Conv> convs, spectrogram_convs;
   std::vector<PackedLstm> lstms;
   Eigen::MatrixXf head;  // [K, features]; cnn features in time-major flatten order
   Eigen::VectorXf head_bias;
@@ -191,7 +195,9 @@ struct FastNetwork::Impl {
   // The stages of forwardChunk, in order; each draws its dropout masks from `rng` in row order.
   Activations timeMajor(const float* windows, int n) const;
   Activations spectrogramTimeMajor(const float* windows, int n) const;
-  void convBlock(std::size_t b, int passes, std::uint64_t& rng, Activations& a) const;
+  void convBlock(const Conv& conv, std::size_t b, int pool, int passes, std::uint64_t& rng,
+                 Activations& a) const;
+  MatrixMap bothStacksFeatures(const float* windows, int n, int passes, std::uint64_t& rng) const;
   static int convolve(const Conv& conv, const Activations& a, float* z);
   MatrixMap convFeatures(const Activations& a) const;
   MatrixMap lstmFeatures(Activations& a) const;
@@ -227,16 +233,31 @@ absl::StatusOr<FastNetwork> FastNetwork::create(const ModelSpec& spec, int chann
   d->drop_threshold = static_cast<std::uint32_t>(std::lround(spec.dropout * 65536.0));
   d->keep_scale = 1.f / (1.f - spec.dropout);
   int width = channels, length = window;
-  if (spec.front_end == "spectrogram") {
+  int spectrogram_features = 0;
+  d->both_stacks = spec.front_end == "raw+spectrogram";
+  if (spec.front_end != "raw") {
     auto s = loadSpectrogram(weights, spec, channels, window);
     if (!s.ok()) return s.status();
     d->spectrogram = std::move(*s);
-    width = channels * d->spectrogram->bins;
-    length = d->spectrogram->frames;
+    int w = channels * d->spectrogram->bins;
+    const int frames = d->spectrogram->frames;
+    if (d->both_stacks) {
+      for (std::size_t b = 0; b < spec.spectrogram_filters.size(); ++b) {
+        auto c = loadConv(weights, "spec_conv", "spec_conv_bn", b, w, spec.spectrogram_filters[b],
+                          spec.spectrogram_kernels[b], frames, options.conv);
+        if (!c.ok()) return c.status();
+        d->spectrogram_convs.push_back(std::move(*c));
+        w = spec.spectrogram_filters[b];
+      }
+      spectrogram_features = w;
+    } else {
+      width = w, length = frames;
+    }
   }
   if (spec.architecture != "lstm") {
     for (std::size_t b = 0; b < spec.filters.size(); ++b) {
-      auto c = loadConv(weights, b, width, spec.filters[b], spec.kernels[b], length, options.conv);
+      auto c = loadConv(weights, "conv", "bn", b, width, spec.filters[b], spec.kernels[b], length,
+                        options.conv);
       if (!c.ok()) return c.status();
       d->convs.push_back(std::move(*c));
       width = spec.filters[b];
@@ -251,7 +272,8 @@ absl::StatusOr<FastNetwork> FastNetwork::create(const ModelSpec& spec, int chann
       width = spec.lstm_units[l];
     }
   }
-  const int features = spec.architecture == "cnn" && !d->average_pool ? width * length : width;
+  const int features = (spec.architecture == "cnn" && !d->average_pool ? width * length : width) +
+                       spectrogram_features;
   auto hw = fetch(weights, "head.weight", {classes, features});
   auto hb = fetch(weights, "head.bias", {classes});
   if (!hw.ok()) return hw.status();
@@ -342,9 +364,8 @@ int FastNetwork::Impl::convolve(const Conv& conv, const Activations& a, float* z
 // Conv block b: conv (one product over all rows, or the block transform), bias, dropout (the
 // paper's: after the conv of the first two blocks), folded batch norm, ReLU, max pool, dropout
 // ("block": after the pool). The first dropout expands the rows to every pass.
-void FastNetwork::Impl::convBlock(std::size_t b, int passes, std::uint64_t& rng,
-                                  Activations& a) const {
-  const Conv& conv = convs[b];
+void FastNetwork::Impl::convBlock(const Conv& conv, std::size_t b, int pool_size, int passes,
+                                  std::uint64_t& rng, Activations& a) const {
   const bool drop_after_pool = mc && drop_after_block;
   const bool drop = mc && !drop_after_block && b < 2;
   const bool expands = (drop || drop_after_pool) && !a.expanded;
@@ -354,7 +375,7 @@ void FastNetwork::Impl::convBlock(std::size_t b, int passes, std::uint64_t& rng,
   const int row_stride = convolve(conv, a, z);
 
   const int out_rows = expands ? rows * passes : rows;
-  const int out_length = pooled(length, spec.pool), pool = length >= spec.pool ? spec.pool : 1;
+  const int out_length = pooled(length, pool_size), pool = length >= pool_size ? pool_size : 1;
   float* next = scratch(a.other(), static_cast<std::size_t>(out_rows) * out_length * conv.out);
   const int used = conv.out * out_length * pool;  // z's elements that reach the pool
   float* multipliers = drop ? scratch(Buffer::kDropout, used) : nullptr;
@@ -443,10 +464,34 @@ void FastNetwork::Impl::softmaxHead(const MatrixMap& features, int rows, int n, 
   }
 }
 
+// raw+spectrogram: the samples' stack and the spectrogram's, their time averages stacked in
+// the head's order. Both stacks drop from their first block, so both expand to every pass.
+MatrixMap FastNetwork::Impl::bothStacksFeatures(const float* windows, int n, int passes,
+                                                std::uint64_t& rng) const {
+  Activations raw = timeMajor(windows, n);
+  for (std::size_t b = 0; b < convs.size(); ++b)
+    convBlock(convs[b], b, spec.pool, passes, rng, raw);
+  const int raw_width = raw.width;
+  const int width = raw_width + spectrogram_convs.back().out;
+  MatrixMap stacked = scratchMatrix(Buffer::kStackedFeatures, width, raw.rows);
+  stacked.topRows(raw_width) = convFeatures(raw);
+  Activations frequency = spectrogramTimeMajor(windows, n);
+  for (std::size_t b = 0; b < spectrogram_convs.size(); ++b) {
+    convBlock(spectrogram_convs[b], b, 1, passes, rng, frequency);
+  }
+  stacked.bottomRows(width - raw_width) = convFeatures(frequency);
+  return stacked;
+}
+
 void FastNetwork::Impl::forwardChunk(const float* windows, int n, int passes, std::uint64_t& rng,
                                      int count, int begin, float* out) const {
+  if (both_stacks) {
+    const MatrixMap features = bothStacksFeatures(windows, n, passes, rng);
+    softmaxHead(features, static_cast<int>(features.cols()), n, count, begin, out);
+    return;
+  }
   Activations a = spectrogram ? spectrogramTimeMajor(windows, n) : timeMajor(windows, n);
-  for (std::size_t b = 0; b < convs.size(); ++b) convBlock(b, passes, rng, a);
+  for (std::size_t b = 0; b < convs.size(); ++b) convBlock(convs[b], b, spec.pool, passes, rng, a);
   MatrixMap features = lstms.empty() ? convFeatures(a) : lstmFeatures(a);
   if (!lstms.empty() && mc) dropBeforeHead(passes, rng, a, features);
   softmaxHead(features, a.rows, n, count, begin, out);

@@ -87,7 +87,7 @@ absl::Status validateModelSpec(const ModelSpec& spec, int channels, int window, 
     return absl::InvalidArgumentError(absl::StrCat(
         "front_end '", spec.front_end, "' is not one of ", absl::StrJoin(kFrontEnds, ", ")));
   }
-  if (spec.front_end == "spectrogram") {
+  if (spec.front_end != "raw") {
     if (!usesConvBlocks(spec.architecture)) {
       return absl::InvalidArgumentError(absl::StrCat(
           "front_end spectrogram: only cnn and cnn-lstm have one, not ", spec.architecture));
@@ -96,6 +96,19 @@ absl::Status validateModelSpec(const ModelSpec& spec, int channels, int window, 
       return absl::InvalidArgumentError(
           absl::StrCat("spectrogram_frame (", spec.spectrogram_frame, ") must be >= 4 samples and ",
                        "spectrogram_hop (", spec.spectrogram_hop, ") >= 1"));
+    }
+    if (spec.front_end == "raw+spectrogram") {
+      if (spec.architecture != "cnn" || spec.head != "gap") {
+        return absl::InvalidArgumentError(
+            "front_end raw+spectrogram: only cnn with the gap head reads both stacks");
+      }
+      if (auto s = positiveList(spec.spectrogram_filters, "spectrogram_filters"); !s.ok()) return s;
+      if (auto s = positiveList(spec.spectrogram_kernels, "spectrogram_kernels"); !s.ok()) return s;
+      if (spec.spectrogram_filters.size() != spec.spectrogram_kernels.size()) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            "spectrogram_kernels: one per spectrogram conv block (",
+            spec.spectrogram_filters.size(), "), got ", spec.spectrogram_kernels.size()));
+      }
     }
     if (window < spec.spectrogram_frame) {
       return absl::InvalidArgumentError(absl::StrCat("spectrogram_frame (", spec.spectrogram_frame,
@@ -144,11 +157,21 @@ double multiplyAddsPerPass(const ModelSpec& spec, int channels, int window, int 
   double macs = 0;
   int length = window, width = channels;
   const std::string& a = spec.architecture;
-  if (usesConvBlocks(a) && spec.front_end == "spectrogram") {
+  int spectrogram_features = 0;  // raw+spectrogram: the second stack's, read by the head
+  if (usesConvBlocks(a) && spec.front_end != "raw") {
     const SpectrogramShape s = spectrogramShape(spec, window);
     macs += 2.0 * s.bins * spec.spectrogram_frame * s.frames * channels;  // DFT of every frame
-    width = channels * s.bins;
-    length = s.frames;
+    if (spec.front_end == "spectrogram") {
+      width = channels * s.bins;
+      length = s.frames;
+    } else {
+      int w = channels * s.bins;
+      for (std::size_t b = 0; b < spec.spectrogram_filters.size(); ++b) {
+        macs += conv(spec.spectrogram_filters[b], w, spec.spectrogram_kernels[b], s.frames);
+        w = spec.spectrogram_filters[b];
+      }
+      spectrogram_features = w;
+    }
   }
   if (usesConvBlocks(a)) {
     for (std::size_t b = 0; b < spec.filters.size(); ++b) {
@@ -165,7 +188,9 @@ double multiplyAddsPerPass(const ModelSpec& spec, int channels, int window, int 
     return macs + static_cast<double>(width) * classes;
   }
   if (a == "cnn") {
-    return macs + static_cast<double>(width) * (spec.head == "gap" ? 1 : length) * classes;
+    return macs +
+           (static_cast<double>(width) * (spec.head == "gap" ? 1 : length) + spectrogram_features) *
+               classes;
   }
   if (a == "fcn") {
     macs += conv(128, width, 8, length) + conv(256, 128, 5, length) + conv(128, 256, 3, length);
@@ -200,6 +225,8 @@ void writeModelSpec(YAML::Emitter& y, const ModelSpec& spec) {
   y << YAML::Key << "front_end" << YAML::Value << spec.front_end;
   y << YAML::Key << "spectrogram_frame" << YAML::Value << spec.spectrogram_frame;
   y << YAML::Key << "spectrogram_hop" << YAML::Value << spec.spectrogram_hop;
+  y << YAML::Key << "spectrogram_filters" << YAML::Value << YAML::Flow << spec.spectrogram_filters;
+  y << YAML::Key << "spectrogram_kernels" << YAML::Value << YAML::Flow << spec.spectrogram_kernels;
   y << YAML::Key << "lstm_units" << YAML::Value << YAML::Flow << spec.lstm_units;
   y << YAML::Key << "dropout" << YAML::Value << spec.dropout;
   y << YAML::Key << "mc_samples" << YAML::Value << spec.mc_samples;
@@ -243,6 +270,8 @@ absl::StatusOr<ModelSpec> readModelSpec(const YAML::Node& node, const std::strin
   read(spec.front_end, "front_end", false);
   read(spec.spectrogram_frame, "spectrogram_frame", false);
   read(spec.spectrogram_hop, "spectrogram_hop", false);
+  read(spec.spectrogram_filters, "spectrogram_filters", false);
+  read(spec.spectrogram_kernels, "spectrogram_kernels", false);
   read(spec.lstm_units, "lstm_units", false);
   read(spec.dropout, "dropout", false);
   read(spec.mc_samples, "mc_samples", false);

@@ -25,6 +25,7 @@ enum class Buffer {
   kPadded,
   kConvolved,
   kFeatures,
+  kStackedFeatures,
   kPatches,
   kTransformed,
   kProducts,

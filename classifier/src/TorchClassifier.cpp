@@ -160,14 +160,17 @@ struct TerrainNetImpl : torch::nn::Module {
         pool(spec.pool),
         drop_after_block(spec.dropout_at == "block"),
         average_pool(spec.head == "gap"),
-        spectrogram_frame(spec.front_end == "spectrogram" ? spec.spectrogram_frame : 0),
-        spectrogram_hop(spec.spectrogram_hop) {
+        spectrogram_frame(spec.front_end != "raw" ? spec.spectrogram_frame : 0),
+        spectrogram_hop(spec.spectrogram_hop),
+        both_stacks(spec.front_end == "raw+spectrogram") {
     const bool dc = spec.uq_method == "dropconnect";
     const double conv_dc = dc && arch != "lstm" ? p : 0.0;
     // Registration order is the weights' order in weights.pt: keep it.
     int width = channels;
-    if (spectrogram_frame > 0) width = addSpectrogram(spec, width);
+    const int spectrogram_width = spectrogram_frame > 0 ? addSpectrogram(spec, channels) : 0;
+    if (spectrogram_frame > 0 && !both_stacks) width = spectrogram_width;
     if (arch == "cnn" || arch == "cnn-lstm") width = addConvStack(spec, width, conv_dc);
+    if (both_stacks) addSpectrogramStack(spec, spectrogram_width, conv_dc);
     if (arch == "lstm" || arch == "cnn-lstm") width = addLstms(spec, width);
     if (arch == "fcn") width = addFcn(width, conv_dc);
     if (arch == "resnet") width = addResnet(width, conv_dc);
@@ -207,9 +210,20 @@ struct TerrainNetImpl : torch::nn::Module {
     return width;
   }
 
+  // raw+spectrogram's second stack, over the spectrogram's frames (no pooling).
+  void addSpectrogramStack(const ModelSpec& spec, int width, double conv_dc) {
+    for (std::size_t b = 0; b < spec.spectrogram_filters.size(); ++b) {
+      spectrogram_convs.push_back(convLayer(absl::StrCat("spec_conv", b), width,
+                                            spec.spectrogram_filters[b],
+                                            spec.spectrogram_kernels[b], conv_dc));
+      spectrogram_norms.push_back(
+          batchNorm(absl::StrCat("spec_conv_bn", b), spec.spectrogram_filters[b]));
+      width = spec.spectrogram_filters[b];
+    }
+  }
+
   // [rows, channels, time] -> [rows, channels x bins, frames]: log(1 + |STFT|), channel-major.
-  Tensor frontEnd(const Tensor& x) {
-    if (spectrogram_frame == 0) return x;
+  Tensor spectrogram(const Tensor& x) {
     const auto rows = x.size(0), channels = x.size(1);
     const Tensor z = torch::stft(x.reshape({rows * channels, x.size(2)}), spectrogram_frame,
                                  spectrogram_hop, spectrogram_frame, hann, /*center=*/false,
@@ -298,17 +312,34 @@ struct TerrainNetImpl : torch::nn::Module {
     return uses_dropout && (n.training || (mc_dropout && n.sampling));
   }
 
-  Tensor convBlocks(Tensor x, const Noise& n) {
-    x = frontEnd(x);
-    for (std::size_t b = 0; b < convs.size(); ++b) {
-      x = convs[b]->forward(x, n);
+  // The conv blocks, on the samples or (front end "spectrogram") on the spectrogram.
+  Tensor convBlocks(const Tensor& x, const Noise& n) {
+    const bool on_spectrogram = spectrogram_frame > 0 && !both_stacks;
+    return blocks(on_spectrogram ? spectrogram(x) : x, convs, norms, pool, n);
+  }
+
+  Tensor blocks(Tensor x, std::vector<StochasticConv1d>& stack_convs,
+                std::vector<torch::nn::BatchNorm1d>& stack_norms, int stack_pool, const Noise& n) {
+    for (std::size_t b = 0; b < stack_convs.size(); ++b) {
+      x = stack_convs[b]->forward(x, n);
       if (!drop_after_block && static_cast<int>(b) < kMcDropoutBlocks) {
         x = dropout(x, p, dropoutActive(n), n);
       }
-      x = maxPool(torch::relu(norms[b]->forward(x)), pool);
+      x = maxPool(torch::relu(stack_norms[b]->forward(x)), stack_pool);
       if (drop_after_block) x = dropout(x, p, dropoutActive(n), n);
     }
     return x;
+  }
+
+  // cnn's features: the time average ("gap") or flatten of the conv blocks; with both stacks,
+  // the samples' average, then the spectrogram's.
+  Tensor cnnFeatures(const Tensor& x, const Noise& n) {
+    if (!average_pool) return convBlocks(x, n).flatten(1);
+    if (!both_stacks) return convBlocks(x, n).mean(2);
+    const Tensor raw = convBlocks(x, n).mean(2);
+    const Tensor frequency =
+        blocks(spectrogram(x), spectrogram_convs, spectrogram_norms, 1, n).mean(2);
+    return torch::cat({raw, frequency}, 1);
   }
 
   Tensor lstmLastStep(Tensor x) {
@@ -318,7 +349,7 @@ struct TerrainNetImpl : torch::nn::Module {
   }
 
   Tensor trunk(Tensor x, const Noise& n) {
-    if (arch == "cnn") return average_pool ? convBlocks(x, n).mean(2) : convBlocks(x, n).flatten(1);
+    if (arch == "cnn") return cnnFeatures(x, n);
     if (arch == "lstm") return dropout(lstmLastStep(x), p, dropoutActive(n), n);
     if (arch == "cnn-lstm") return dropout(lstmLastStep(convBlocks(x, n)), p, dropoutActive(n), n);
     if (arch == "fcn") {
@@ -361,7 +392,10 @@ struct TerrainNetImpl : torch::nn::Module {
   int pool;
   bool drop_after_block, average_pool;
   int spectrogram_frame, spectrogram_hop;  // frame 0: raw samples
+  bool both_stacks;                        // raw+spectrogram
   torch::nn::BatchNorm1d spectrogram_norm{nullptr};
+  std::vector<StochasticConv1d> spectrogram_convs;
+  std::vector<torch::nn::BatchNorm1d> spectrogram_norms;
   Tensor hann;  // the STFT's periodic Hann window
   std::vector<StochasticConv1d> convs, shortcuts;
   std::vector<torch::nn::BatchNorm1d> norms, shortcut_norms;

@@ -53,9 +53,9 @@ void addSplitFlags(CLI::App* app, classifier::SplitOptions& o, std::string& spli
 // The network's architecture and uncertainty flags (train).
 void addModelFlags(CLI::App* cmd, classifier::ModelSpec& model, SpectrogramSeconds& spectrogram) {
   cmd->add_option("--front-end", model.front_end,
-                  "what the conv blocks read: raw (samples) or spectrogram (log STFT "
-                  "magnitudes per channel)")
-      ->check(CLI::IsMember({"raw", "spectrogram"}))
+                  "what the conv blocks read: raw (samples), spectrogram (log STFT magnitudes "
+                  "per channel), or raw+spectrogram (cnn: a second stack on the spectrogram)")
+      ->check(CLI::IsMember({"raw", "spectrogram", "raw+spectrogram"}))
       ->capture_default_str();
   cmd->add_option("--spectrogram-frame-s", spectrogram.frame_s,
                   "spectrogram frame [s] (Hann window; bins: frame / 2 + 1 per channel)")
@@ -63,6 +63,14 @@ void addModelFlags(CLI::App* cmd, classifier::ModelSpec& model, SpectrogramSecon
       ->capture_default_str();
   cmd->add_option("--spectrogram-hop-s", spectrogram.hop_s, "spectrogram frame step [s]")
       ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  cmd->add_option("--spectrogram-filters", model.spectrogram_filters,
+                  "raw+spectrogram: the spectrogram stack's filters per block")
+      ->delimiter(',')
+      ->capture_default_str();
+  cmd->add_option("--spectrogram-kernels", model.spectrogram_kernels,
+                  "raw+spectrogram: its kernels per block [frames]")
+      ->delimiter(',')
       ->capture_default_str();
   cmd->add_option("--filters", model.filters, "conv filters per block")
       ->delimiter(',')

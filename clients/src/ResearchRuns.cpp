@@ -39,7 +39,7 @@ absl::Status windowsInSeconds(const std::string& data, const std::string& root,
 
 // --spectrogram-frame-s / --spectrogram-hop-s: the network's samples (rate / subsample).
 absl::Status spectrogramInSeconds(classifier::TrainingJob& job, const SpectrogramSeconds& s) {
-  if (job.model.front_end != "spectrogram") return absl::OkStatus();
+  if (job.model.front_end == "raw") return absl::OkStatus();
   auto spec = classifier::resolveDatasetSpec(job.data, job.root);
   if (!spec.ok()) return spec.status();
   const double rate = spec->rate_hz / std::max(1, job.windows.stride);

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <yaml-cpp/yaml.h>
 
+#include <cctype>
 #include <cmath>
 #include <random>
 
@@ -35,16 +36,19 @@ WindowBatch toneBatch(int count, int channels, int window, unsigned seed) {
   return b;
 }
 
-ModelSpec spectrogramSpec(const std::string& architecture, int frame, int hop) {
+ModelSpec spectrogramSpec(const std::string& architecture, int frame, int hop,
+                          const std::string& front_end = "spectrogram") {
   ModelSpec s;
   s.architecture = architecture;
-  s.front_end = "spectrogram";
+  s.front_end = front_end;
   s.spectrogram_frame = frame;
   s.spectrogram_hop = hop;
   s.filters = {6, 5};
   s.kernels = {3, 2};  // odd and even: asymmetric "same" padding over the frames
-  s.pool = 1;
+  s.pool = 2;
   s.lstm_units = {7};
+  s.spectrogram_filters = {5, 4};
+  s.spectrogram_kernels = {2, 3};
   return s;
 }
 
@@ -68,6 +72,12 @@ TEST(Spectrogram, SpecIsCheckedKeptAndCounted) {
   ModelSpec name = s;
   name.front_end = "wavelet";
   EXPECT_THAT(message(name, 61), ::testing::HasSubstr("front_end 'wavelet'"));
+  ModelSpec flatten = spectrogramSpec("cnn", 16, 4, "raw+spectrogram");
+  flatten.head = "flatten";
+  EXPECT_THAT(message(flatten, 61), ::testing::HasSubstr("only cnn with the gap head"));
+  ModelSpec unpaired = spectrogramSpec("cnn", 16, 4, "raw+spectrogram");
+  unpaired.spectrogram_kernels = {3};
+  EXPECT_THAT(message(unpaired, 61), ::testing::HasSubstr("spectrogram_kernels: one per"));
 
   // Written and read back; a bundle without the keys predates them: raw samples.
   YAML::Emitter out;
@@ -77,6 +87,8 @@ TEST(Spectrogram, SpecIsCheckedKeptAndCounted) {
   EXPECT_EQ(back->front_end, "spectrogram");
   EXPECT_EQ(back->spectrogram_frame, 16);
   EXPECT_EQ(back->spectrogram_hop, 4);
+  EXPECT_EQ(back->spectrogram_filters, s.spectrogram_filters);
+  EXPECT_EQ(back->spectrogram_kernels, s.spectrogram_kernels);
   auto legacy = readModelSpec(YAML::Load("{architecture: cnn, uq_method: none}"), "old.yaml");
   ASSERT_TRUE(legacy.ok());
   EXPECT_EQ(legacy->front_end, "raw");
@@ -92,16 +104,23 @@ TEST(Spectrogram, SpecIsCheckedKeptAndCounted) {
   count.pool = 1;
   count.head = "gap";
   EXPECT_DOUBLE_EQ(multiplyAddsPerPass(count, 2, 10, 2), 192 + 288 + 8);
+  // Both stacks: the DFT; conv 4 x 2 x k3 x 10 samples = 240; the spectrogram stack's
+  // 5 x 6 x k2 x 4 frames = 240; dense (4 + 5) x 2 = 18.
+  count.front_end = "raw+spectrogram";
+  count.spectrogram_filters = {5};
+  count.spectrogram_kernels = {2};
+  EXPECT_DOUBLE_EQ(multiplyAddsPerPass(count, 2, 10, 2), 192 + 240 + 240 + 18);
 }
 
-class SpectrogramFastPath : public ::testing::TestWithParam<std::string> {};
+// (architecture, front end)
+class SpectrogramFastPath : public ::testing::TestWithParam<std::pair<std::string, std::string>> {};
 
 TEST_P(SpectrogramFastPath, MatchesLibTorchModules) {
   // Even and odd frames; hops that leave samples over at the end of the window.
   for (const auto& [frame, hop] : std::vector<std::pair<int, int>>{{16, 4}, {15, 7}}) {
     for (const std::string uq : {"none", "mc-dropout"}) {
       SCOPED_TRACE(uq + " frame " + std::to_string(frame));
-      ModelSpec s = spectrogramSpec(GetParam(), frame, hop);
+      ModelSpec s = spectrogramSpec(GetParam().first, frame, hop, GetParam().second);
       s.uq_method = uq;
       s.dropout = 0.f;  // with p = 0 the stochastic passes must equal the deterministic net
       s.mc_samples = 3;
@@ -131,33 +150,44 @@ TEST_P(SpectrogramFastPath, MatchesLibTorchModules) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(ConvModels, SpectrogramFastPath, ::testing::Values("cnn", "cnn-lstm"),
-                         [](const auto& info) {
-                           return info.param == "cnn" ? std::string("cnn") : "cnn_lstm";
-                         });
+INSTANTIATE_TEST_SUITE_P(
+    ConvModels, SpectrogramFastPath,
+    ::testing::Values(std::pair<std::string, std::string>{"cnn", "spectrogram"},
+                      std::pair<std::string, std::string>{"cnn-lstm", "spectrogram"},
+                      std::pair<std::string, std::string>{"cnn", "raw+spectrogram"}),
+    [](const auto& info) {
+      std::string name = info.param.first + "_" + info.param.second;
+      for (auto& c : name) c = std::isalnum(static_cast<unsigned char>(c)) ? c : '_';
+      return name;
+    });
 
 TEST(Spectrogram, LearnsTerrainsThatDifferOnlyInFrequency) {
-  ModelSpec s = spectrogramSpec("cnn", 16, 4);
-  s.filters = {16, 16};
-  s.uq_method = "mc-dropout";
-  s.dropout = 0.2f;
-  auto model = TerrainClassifier::create(s, 2, 64, 2, 3);
-  ASSERT_TRUE(model.ok()) << model.status();
-  TrainOptions o;
-  o.epochs = 8;
-  o.learning_rate = 3e-3;
-  auto report = model->train(toneBatch(160, 2, 64, 11), toneBatch(40, 2, 64, 12), o);
-  ASSERT_TRUE(report.ok()) << report.status();
-  const auto test = toneBatch(60, 2, 64, 13);
-  auto p = model->predict(test);
-  ASSERT_TRUE(p.ok()) << p.status();
-  int right = 0;
-  for (int i = 0; i < test.count; ++i) {
-    Eigen::Index k;
-    p->mean_probabilities.row(i).maxCoeff(&k);
-    right += static_cast<int>(k) == test.labels[i];
+  for (const std::string front_end : {"spectrogram", "raw+spectrogram"}) {
+    SCOPED_TRACE(front_end);
+    ModelSpec s = spectrogramSpec("cnn", 16, 4, front_end);
+    s.filters = {16, 16};
+    s.pool = 1;
+    s.uq_method = "mc-dropout";
+    s.dropout = 0.2f;
+    auto model = TerrainClassifier::create(s, 2, 64, 2, 3);
+    ASSERT_TRUE(model.ok()) << model.status();
+    TrainOptions o;
+    o.epochs = 8;
+    o.learning_rate = 3e-3;
+    auto report = model->train(toneBatch(160, 2, 64, 11), toneBatch(40, 2, 64, 12), o);
+    ASSERT_TRUE(report.ok()) << report.status();
+    const auto test = toneBatch(60, 2, 64, 13);
+    auto p = model->predict(test);
+    ASSERT_TRUE(p.ok()) << p.status();
+    int right = 0;
+    for (int i = 0; i < test.count; ++i) {
+      Eigen::Index k;
+      p->mean_probabilities.row(i).maxCoeff(&k);
+      right += static_cast<int>(k) == test.labels[i];
+    }
+    EXPECT_GE(right, 57) << "of 60 windows";
+    EXPECT_GT(p->pass_spread.maxCoeff(), 0) << "the MC dropout passes are identical";
   }
-  EXPECT_GE(right, 57) << "of 60 windows";
 }
 
 }  // namespace

@@ -51,13 +51,18 @@ inline constexpr const char* kHeads[] = {"gap", "flatten"};
 inline constexpr const char* kDropoutPlacements[] = {"block", "conv"};
 
 // What the conv blocks of cnn / cnn-lstm read:
-//   raw          the normalised samples, [channels, window]
-//   spectrogram  per channel, log(1 + |STFT|) of Hann-windowed frames of `spectrogram_frame`
-//                samples every `spectrogram_hop` (no padding), then a learned batch norm:
-//                [channels x (frame / 2 + 1) bins, frames]. Vibration is told apart by how
-//                its energy spreads over frequency, which a new recording's gain and offset
-//                move far less than they move the raw samples.
-inline constexpr const char* kFrontEnds[] = {"raw", "spectrogram"};
+//   raw              the normalised samples, [channels, window]
+//   spectrogram      per channel, log(1 + |STFT|) of Hann-windowed frames of
+//                    `spectrogram_frame` samples every `spectrogram_hop` (no padding), then a
+//                    learned batch norm: [channels x (frame / 2 + 1) bins, frames]
+//   raw+spectrogram  both, cnn with the gap head only: the conv blocks read the samples, a
+//                    second stack (`spectrogram_filters` / `spectrogram_kernels`, no pooling,
+//                    dropout as the first) reads the spectrogram, and the head reads both
+//                    stacks' time averages, the samples' first.
+// The spectrogram sees how vibration spreads its energy over frequency, which a new
+// recording's gain and offset move far less than the raw samples; the samples keep what the
+// spectrogram's frames smear (impacts, effort levels and their sign).
+inline constexpr const char* kFrontEnds[] = {"raw", "spectrogram", "raw+spectrogram"};
 
 // The arithmetic of the fast path's heaviest products at inference (FastInference.h): "fp32",
 // or "int16" (16-bit integer products with FP32 scales; probabilities within 1e-3 of fp32's,
@@ -72,18 +77,20 @@ inline constexpr const char* kUqMethods[] = {"none", "mc-dropout", "dropconnect"
 struct ModelSpec {
   std::string architecture = "cnn";
   std::string uq_method = "mc-dropout";
-  std::vector<int> filters = {32, 32};  // conv filters per block (cnn, cnn-lstm)
-  std::vector<int> kernels = {7, 7};    // conv kernel per block [samples]
-  int pool = 4;                         // max-pool size and stride
-  std::string head = "gap";             // cnn only; see kHeads
-  std::string dropout_at = "block";     // cnn, cnn-lstm; see kDropoutPlacements
-  std::string front_end = "raw";        // cnn, cnn-lstm; see kFrontEnds
-  int spectrogram_frame = 32;           // STFT frame length [samples]
-  int spectrogram_hop = 8;              // STFT frame step [samples]
-  std::vector<int> lstm_units = {32};   // per LSTM layer (lstm, cnn-lstm)
-  float dropout = 0.3f;                 // MC dropout and DropConnect drop probability
-  int mc_samples = 10;                  // M stochastic passes at inference
-  int ensemble_members = 5;             // E (ensemble only)
+  std::vector<int> filters = {32, 32};              // conv filters per block (cnn, cnn-lstm)
+  std::vector<int> kernels = {7, 7};                // conv kernel per block [samples]
+  int pool = 4;                                     // max-pool size and stride
+  std::string head = "gap";                         // cnn only; see kHeads
+  std::string dropout_at = "block";                 // cnn, cnn-lstm; see kDropoutPlacements
+  std::string front_end = "raw";                    // cnn, cnn-lstm; see kFrontEnds
+  int spectrogram_frame = 32;                       // STFT frame length [samples]
+  int spectrogram_hop = 8;                          // STFT frame step [samples]
+  std::vector<int> spectrogram_filters = {64, 64};  // raw+spectrogram's second stack
+  std::vector<int> spectrogram_kernels = {3, 3};    // [frames]
+  std::vector<int> lstm_units = {32};               // per LSTM layer (lstm, cnn-lstm)
+  float dropout = 0.3f;                             // MC dropout and DropConnect drop probability
+  int mc_samples = 10;                              // M stochastic passes at inference
+  int ensemble_members = 5;                         // E (ensemble only)
   // Ensemble members' own method: "none" (one pass each) or "mc-dropout" (M passes each, E x M
   // in all: the deep-ensemble and MC-dropout uncertainties combined).
   std::string member_uq = "none";
