@@ -37,14 +37,21 @@ absl::Status windowsInSeconds(const std::string& data, const std::string& root,
   return absl::OkStatus();
 }
 
-// --spectrogram-frame-s / --spectrogram-hop-s: the network's samples (rate / subsample).
-absl::Status spectrogramInSeconds(classifier::TrainingJob& job, const SpectrogramSeconds& s) {
-  if (job.model.front_end == "raw") return absl::OkStatus();
+// --spectrogram-frame-s / --spectrogram-hop-s: the network's samples (rate / subsample). Only
+// for a spectrogram front end, or (`for_search`) for a search that may choose one: there a
+// frame that does not fit the window leaves the spectrogram out of the search.
+absl::Status spectrogramInSeconds(classifier::TrainingJob& job, const SpectrogramSeconds& s,
+                                  bool for_search = false) {
+  if (job.data.empty() || (job.model.front_end == "raw" && !for_search)) return absl::OkStatus();
   auto spec = classifier::resolveDatasetSpec(job.data, job.root);
   if (!spec.ok()) return spec.status();
   const double rate = spec->rate_hz / std::max(1, job.windows.stride);
   const double frame = std::round(s.frame_s * rate), hop = std::round(s.hop_s * rate);
   if (frame < 4 || frame > job.windows.window_samples) {
+    if (for_search) {
+      job.model.spectrogram_frame = job.windows.window_samples + 1;  // fitSpace leaves it out
+      return absl::OkStatus();
+    }
     return absl::InvalidArgumentError(
         absl::StrCat("--spectrogram-frame-s ", s.frame_s, " at ", rate, " Hz is ", frame,
                      " samples; it needs 4 to the window's ", job.windows.window_samples));
@@ -99,6 +106,8 @@ int ResearchCommands::resolveFlags() {
     job->created_by = absl::StrCat("regolith ", REGOLITH_VERSION, " ", command);
   }
   if (auto s = spectrogramInSeconds(tc_, train_spectrogram_); !s.ok()) return report(s, "train");
+  if (auto s = spectrogramInSeconds(fit_cmd_.train, SpectrogramSeconds{}, true); !s.ok())
+    return report(s, "fit");
   if (auto s = windowsInSeconds(data_path_, data_root_, summary_windows_, summary_seconds_);
       !s.ok())
     return report(s, "data summary");

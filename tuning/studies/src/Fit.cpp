@@ -77,13 +77,19 @@ classifier::WindowBatch concatenate(const classifier::WindowBatch& a,
   return out;
 }
 
-// The paper's cnn space plus the two layout choices the defaults study compared.
-absl::StatusOr<SearchSpace> fitSpace() {
+// The paper's cnn space plus the layout choices the defaults study compared: the head, the
+// dropout placement, and the front end (the spectrogram where its frame fits the window).
+absl::StatusOr<SearchSpace> fitSpace(const FitJob& c) {
   auto space = SearchSpace::paperSpace("cnn");
   if (!space.ok()) return space.status();
+  std::vector<std::string> front_ends = {"raw"};
+  if (classifier::spectrogramShape(c.train.model, c.train.windows.window_samples).frames > 0) {
+    front_ends.push_back("spectrogram");
+  }
   for (const auto& [name, choices] :
        {std::pair<const char*, std::vector<std::string>>{"head", {"gap", "flatten"}},
-        {"dropout_at", {"block", "conv"}}}) {
+        {"dropout_at", {"block", "conv"}},
+        {"front_end", front_ends}}) {
     Parameter p;
     p.name = name;
     p.type = ParameterType::kCategorical;
@@ -102,6 +108,7 @@ nlohmann::json candidateJson(const Candidate& c) {
                       {"pool", c.spec.pool},
                       {"head", c.spec.head},
                       {"dropout_at", c.spec.dropout_at},
+                      {"front_end", c.spec.front_end},
                       {"dropout", c.spec.dropout},
                       {"learning_rate", c.training.learning_rate},
                       {"batch_size", c.training.batch_size},
@@ -125,7 +132,7 @@ struct Search {
 absl::StatusOr<Search> searchPastDefaults(const FitJob& c, const classifier::TrainingData& l,
                                           const Candidate& defaults, double search_s,
                                           std::ostream& progress) {
-  auto space = fitSpace();
+  auto space = fitSpace(c);
   if (!space.ok()) return space.status();
   StudyOptions so;
   so.method = Method::kBohb;
