@@ -150,6 +150,26 @@ TEST_P(SpectrogramFastPath, MatchesLibTorchModules) {
   }
 }
 
+// Dropout on: the fast path's passes must spread and average as the LibTorch modules' do (the
+// masks differ, so statistically: 400 passes).
+TEST_P(SpectrogramFastPath, DropoutPassesSpreadLikeLibTorch) {
+  ModelSpec s = spectrogramSpec(GetParam().first, 16, 4, GetParam().second);
+  s.dropout = 0.3f;
+  s.mc_samples = 400;
+  auto model = TerrainClassifier::create(s, 3, 61, 2, 5);
+  ASSERT_TRUE(model.ok()) << model.status();
+  const auto test = toneBatch(4, 3, 61, 3);
+  auto fast = model->predict(test);
+  model->setFastInference(false);
+  auto slow = model->predict(test);
+  ASSERT_TRUE(fast.ok() && slow.ok());
+  for (int i = 0; i < 4; ++i) {
+    EXPECT_GT(fast->pass_spread[i], 0);
+    EXPECT_NEAR(fast->pass_spread[i], slow->pass_spread[i], 0.35f * slow->pass_spread[i] + 1e-3f);
+    EXPECT_NEAR(fast->mean_probabilities(i, 0), slow->mean_probabilities(i, 0), 0.03f);
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(
     ConvModels, SpectrogramFastPath,
     ::testing::Values(std::pair<std::string, std::string>{"cnn", "spectrogram"},
