@@ -28,6 +28,7 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 WINDOWS = ["--window-s", "2", "--step-s", "0.2"]
+DEFAULTS = "gap-block/dropout-0.3"  # what `regolith train` uses today
 CANDIDATES = {
     # The defaults before this study (paper: flatten head, dropout after the conv of blocks 1-2,
     # Adam 1e-2, 10 epochs), windows in seconds so they fit the 5-s blocks.
@@ -212,6 +213,30 @@ def main():
         print(f"| {c} | " + " | ".join(cells) + f" | {worst} |")
     print("\ncells: accuracy / top-label ECE / AUROC(entropy -> error), 5-fold mean;"
           " worst rank: the largest, over settings, of the summed ranks of the three")
+
+    # Ranks within a run depend on which other candidates are in it, so a candidate replaces
+    # the defaults only when it wins head to head: the same rule on the two alone.
+    if DEFAULTS in chosen:
+        print(f"\nhead to head with the defaults ({DEFAULTS}): the candidate's worst : the defaults'")
+        for c in chosen:
+            if c == DEFAULTS:
+                continue
+            pair = [c, DEFAULTS]
+            if any("accuracy_mean" not in results.get(f"{x}@{s}", {}) for x in pair
+                   for s in chosen_settings):
+                continue
+            worst = {x: 0 for x in pair}
+            for s in chosen_settings:
+                total = {x: 0 for x in pair}
+                for metric, sign in (("accuracy_mean", -1), ("ece_top_label_mean", 1),
+                                     ("auroc_error_entropy_mean", -1)):
+                    order = sorted(pair, key=lambda x: sign * results[f"{x}@{s}"][metric])
+                    for i, x in enumerate(order):
+                        total[x] += i + 1
+                for x in pair:
+                    worst[x] = max(worst[x], total[x])
+            verdict = "replaces the defaults" if worst[c] < worst[DEFAULTS] else "does not"
+            print(f"  {c}: {worst[c]} : {worst[DEFAULTS]} ({verdict})")
 
 
 if __name__ == "__main__":
