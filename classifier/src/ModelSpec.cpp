@@ -31,6 +31,44 @@ absl::Status positiveList(const std::vector<int>& v, const char* field) {
   return absl::OkStatus();
 }
 
+// The front end (kFrontEnds) and, for a spectrogram, its frames and second stack.
+absl::Status validateFrontEnd(const ModelSpec& spec, int window) {
+  if (!oneOf(spec.front_end, kFrontEnds)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "front_end '", spec.front_end, "' is not one of ", absl::StrJoin(kFrontEnds, ", ")));
+  }
+  if (spec.front_end != "raw") {
+    if (!usesConvBlocks(spec.architecture)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "front_end spectrogram: only cnn and cnn-lstm have one, not ", spec.architecture));
+    }
+    if (spec.spectrogram_frame < 4 || spec.spectrogram_hop < 1) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("spectrogram_frame (", spec.spectrogram_frame, ") must be >= 4 samples and ",
+                       "spectrogram_hop (", spec.spectrogram_hop, ") >= 1"));
+    }
+    if (spec.front_end == "raw+spectrogram") {
+      if (spec.architecture != "cnn" || spec.head != "gap") {
+        return absl::InvalidArgumentError(
+            "front_end raw+spectrogram: only cnn with the gap head reads both stacks");
+      }
+      if (auto s = positiveList(spec.spectrogram_filters, "spectrogram_filters"); !s.ok()) return s;
+      if (auto s = positiveList(spec.spectrogram_kernels, "spectrogram_kernels"); !s.ok()) return s;
+      if (spec.spectrogram_filters.size() != spec.spectrogram_kernels.size()) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            "spectrogram_kernels: one per spectrogram conv block (",
+            spec.spectrogram_filters.size(), "), got ", spec.spectrogram_kernels.size()));
+      }
+    }
+    if (window < spec.spectrogram_frame) {
+      return absl::InvalidArgumentError(absl::StrCat("spectrogram_frame (", spec.spectrogram_frame,
+                                                     " samples) is longer than the window (",
+                                                     window, " samples)"));
+    }
+  }
+  return absl::OkStatus();
+}
+
 // Length after a max-pool that is skipped once the sequence is shorter than the pool.
 int pooled(int length, int pool) { return length >= pool ? length / pool : length; }
 
@@ -83,39 +121,7 @@ absl::Status validateModelSpec(const ModelSpec& spec, int channels, int window, 
                                                      absl::StrJoin(kDropoutPlacements, ", ")));
     }
   }
-  if (!oneOf(spec.front_end, kFrontEnds)) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "front_end '", spec.front_end, "' is not one of ", absl::StrJoin(kFrontEnds, ", ")));
-  }
-  if (spec.front_end != "raw") {
-    if (!usesConvBlocks(spec.architecture)) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "front_end spectrogram: only cnn and cnn-lstm have one, not ", spec.architecture));
-    }
-    if (spec.spectrogram_frame < 4 || spec.spectrogram_hop < 1) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("spectrogram_frame (", spec.spectrogram_frame, ") must be >= 4 samples and ",
-                       "spectrogram_hop (", spec.spectrogram_hop, ") >= 1"));
-    }
-    if (spec.front_end == "raw+spectrogram") {
-      if (spec.architecture != "cnn" || spec.head != "gap") {
-        return absl::InvalidArgumentError(
-            "front_end raw+spectrogram: only cnn with the gap head reads both stacks");
-      }
-      if (auto s = positiveList(spec.spectrogram_filters, "spectrogram_filters"); !s.ok()) return s;
-      if (auto s = positiveList(spec.spectrogram_kernels, "spectrogram_kernels"); !s.ok()) return s;
-      if (spec.spectrogram_filters.size() != spec.spectrogram_kernels.size()) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            "spectrogram_kernels: one per spectrogram conv block (",
-            spec.spectrogram_filters.size(), "), got ", spec.spectrogram_kernels.size()));
-      }
-    }
-    if (window < spec.spectrogram_frame) {
-      return absl::InvalidArgumentError(absl::StrCat("spectrogram_frame (", spec.spectrogram_frame,
-                                                     " samples) is longer than the window (",
-                                                     window, " samples)"));
-    }
-  }
+  if (auto s = validateFrontEnd(spec, window); !s.ok()) return s;
   if (spec.architecture == "cnn" && !oneOf(spec.head, kHeads)) {
     return absl::InvalidArgumentError(
         absl::StrCat("head '", spec.head, "' is not one of ", absl::StrJoin(kHeads, ", ")));

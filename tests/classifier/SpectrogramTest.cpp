@@ -9,6 +9,7 @@
 #include <cmath>
 #include <random>
 
+#include "FastPathChecks.h"
 #include "regolith/classifier/TerrainClassifier.h"
 
 namespace regolith::classifier {
@@ -158,16 +159,7 @@ TEST_P(SpectrogramFastPath, DropoutPassesSpreadLikeLibTorch) {
   s.mc_samples = 400;
   auto model = TerrainClassifier::create(s, 3, 61, 2, 5);
   ASSERT_TRUE(model.ok()) << model.status();
-  const auto test = toneBatch(4, 3, 61, 3);
-  auto fast = model->predict(test);
-  model->setFastInference(false);
-  auto slow = model->predict(test);
-  ASSERT_TRUE(fast.ok() && slow.ok());
-  for (int i = 0; i < 4; ++i) {
-    EXPECT_GT(fast->pass_spread[i], 0);
-    EXPECT_NEAR(fast->pass_spread[i], slow->pass_spread[i], 0.35f * slow->pass_spread[i] + 1e-3f);
-    EXPECT_NEAR(fast->mean_probabilities(i, 0), slow->mean_probabilities(i, 0), 0.03f);
-  }
+  expectPassesSpreadLikeLibTorch(*model, toneBatch(4, 3, 61, 3));
 }
 
 INSTANTIATE_TEST_SUITE_P(

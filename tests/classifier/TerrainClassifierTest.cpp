@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <random>
 
+#include "FastPathChecks.h"
 #include "regolith/classifier/Dataset.h"
 #include "regolith/classifier/DatasetLoader.h"
 #include "regolith/classifier/Metrics.h"
@@ -543,16 +544,7 @@ TEST_P(FastPath, DropoutPassesDifferAndAverageLikeLibTorch) {
     s.mc_samples = 400;
     auto model = TerrainClassifier::create(s, 3, 32, 2, 5);
     ASSERT_TRUE(model.ok());
-    const auto test = toyBatch(4, 3, 32, 3);
-    auto fast = model->predict(test);
-    model->setFastInference(false);
-    auto slow = model->predict(test);
-    ASSERT_TRUE(fast.ok() && slow.ok());
-    for (int i = 0; i < 4; ++i) {
-      EXPECT_GT(fast->pass_spread[i], 0);
-      EXPECT_NEAR(fast->pass_spread[i], slow->pass_spread[i], 0.35f * slow->pass_spread[i] + 1e-3f);
-      EXPECT_NEAR(fast->mean_probabilities(i, 0), slow->mean_probabilities(i, 0), 0.03f);
-    }
+    expectPassesSpreadLikeLibTorch(*model, toyBatch(4, 3, 32, 3));
   }
 }
 
