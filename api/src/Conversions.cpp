@@ -324,6 +324,7 @@ void modelToProto(const std::string& name, const classifier::BundleInfo& info,
   m->set_subsample_stride(static_cast<std::uint32_t>(info.windows.stride));
   m->set_mc_samples(static_cast<std::uint32_t>(info.spec.mc_samples));
   m->set_inference_precision(info.spec.inference_precision);
+  m->set_front_end(info.spec.front_end);
   if (auto layout = telemetry::ChannelLayout::providing(info.input_channels); layout.ok())
     m->set_wheel_count(static_cast<std::uint32_t>(layout->wheels()));
   for (const auto& c : info.idle.speed_channels) m->add_idle_speed_channels(c);

@@ -116,7 +116,8 @@ int MapCommands::runInfo(RegolithClient& client) {
     auto i = client.info();
     if (!i.ok()) return report(i.status(), "info");
     std::cout << "server " << i->version() << "\nmodel  " << i->model().name() << " = "
-              << i->model().model_id() << " (" << i->model().architecture() << ", "
+              << i->model().model_id() << " (" << i->model().architecture() << " on "
+              << (i->model().front_end().empty() ? "raw" : i->model().front_end()) << ", "
               << i->model().uq_method() << ", window " << i->model().window_samples() << " @ "
               << i->model().sample_rate_hz() << " Hz, M = " << i->model().mc_samples() << ")\n";
     if (!i->model().created_by().empty()) {

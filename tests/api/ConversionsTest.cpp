@@ -67,6 +67,26 @@ TEST(Enums, EveryValueRoundTripsAndUnspecifiedMeansTheDefault) {
             absl::StatusCode::kInvalidArgument);
 }
 
+// A model's card says what its network reads, as its bundle does.
+TEST(ModelCard, CarriesTheSpecAndItsFrontEnd) {
+  classifier::BundleInfo info;
+  info.model_id = "m1";
+  info.spec.architecture = "cnn";
+  info.spec.front_end = "raw+spectrogram";
+  info.spec.inference_precision = "fp32";
+  info.class_names = {"firm", "soft"};
+  v1::ModelInfo m;
+  modelToProto("site-a", info, 3, &m);
+  EXPECT_EQ(m.name(), "site-a");
+  EXPECT_EQ(m.generation(), 3u);
+  EXPECT_EQ(m.architecture(), "cnn");
+  EXPECT_EQ(m.front_end(), "raw+spectrogram");
+  EXPECT_EQ(m.class_names_size(), 2);
+  info.spec.front_end = "raw";
+  modelToProto("site-a", info, 3, &m);
+  EXPECT_EQ(m.front_end(), "raw");
+}
+
 TEST(Pricing, RoundTripsThroughExportMetadataExactly) {
   v1::RoutePricing pricing;
   pricing.set_risk_weight(2.0 / 3);  // not a short decimal: the metadata must keep every bit
