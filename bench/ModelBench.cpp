@@ -143,6 +143,40 @@ BENCHMARK(BM_DefaultNetworkFeaturePass)
     ->ArgNames({"features", "windows"})
     ->Unit(benchmark::kMillisecond);
 
+// The front ends (ModelSpec.h) on the fast path, MC-10, one window at a time: the defaults'
+// conv blocks on the samples, the spectrogram recipe (64/64, k 3/3, no pooling), and both.
+// Shapes: 0 = Vulpi's 10 channels x 2 s at 50 Hz (0.64-s frames: 32 samples every 8);
+// 1 = the demo's 18 channels x 2 s at 200 Hz (128 every 32).
+void BM_FrontEnds(benchmark::State& state) {
+  const char* front_ends[] = {"raw", "spectrogram", "raw+spectrogram"};
+  const std::string front_end = front_ends[state.range(0)];
+  const bool high_rate = state.range(1) == 1;
+  const int channels = high_rate ? 18 : 10, window = high_rate ? 400 : 100;
+  classifier::ModelSpec spec;  // the defaults: cnn 32/32 k 7/7 pool 4, gap, dropout 0.3
+  spec.mc_samples = kPasses;
+  spec.front_end = front_end;
+  spec.spectrogram_frame = high_rate ? 128 : 32;
+  spec.spectrogram_hop = high_rate ? 32 : 8;
+  if (front_end == "spectrogram") {
+    spec.filters = {64, 64};
+    spec.kernels = {3, 3};
+    spec.pool = 1;
+  }
+  auto model = *classifier::TerrainClassifier::create(spec, channels, window, kClasses, 1);
+  std::mt19937 rng(1);
+  std::normal_distribution<float> n(0, 1);
+  std::vector<float> x(static_cast<std::size_t>(channels) * window);
+  for (auto& v : x) v = n(rng);
+  for (auto _ : state) benchmark::DoNotOptimize(model.predict(x.data(), 1, kPasses));
+  state.counters["MFLOP_per_window"] =
+      2e-6 * kPasses * classifier::multiplyAddsPerPass(spec, channels, window, kClasses);
+  state.SetLabel(front_end + (high_rate ? ", 18 ch x 400" : ", 10 ch x 100"));
+}
+BENCHMARK(BM_FrontEnds)
+    ->ArgsProduct({{0, 1, 2}, {0, 1}})
+    ->ArgNames({"front_end", "shape"})
+    ->Unit(benchmark::kMicrosecond);
+
 }  // namespace
 }  // namespace regolith
 
