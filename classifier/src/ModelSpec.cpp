@@ -229,10 +229,16 @@ void writeModelSpec(YAML::Emitter& y, const ModelSpec& spec) {
   y << YAML::Key << "head" << YAML::Value << spec.head;
   y << YAML::Key << "dropout_at" << YAML::Value << spec.dropout_at;
   y << YAML::Key << "front_end" << YAML::Value << spec.front_end;
-  y << YAML::Key << "spectrogram_frame" << YAML::Value << spec.spectrogram_frame;
-  y << YAML::Key << "spectrogram_hop" << YAML::Value << spec.spectrogram_hop;
-  y << YAML::Key << "spectrogram_filters" << YAML::Value << YAML::Flow << spec.spectrogram_filters;
-  y << YAML::Key << "spectrogram_kernels" << YAML::Value << YAML::Flow << spec.spectrogram_kernels;
+  if (spec.front_end != "raw") {  // a raw network has no frames to describe
+    y << YAML::Key << "spectrogram_frame" << YAML::Value << spec.spectrogram_frame;
+    y << YAML::Key << "spectrogram_hop" << YAML::Value << spec.spectrogram_hop;
+  }
+  if (spec.front_end == "raw+spectrogram") {
+    y << YAML::Key << "spectrogram_filters" << YAML::Value << YAML::Flow
+      << spec.spectrogram_filters;
+    y << YAML::Key << "spectrogram_kernels" << YAML::Value << YAML::Flow
+      << spec.spectrogram_kernels;
+  }
   y << YAML::Key << "lstm_units" << YAML::Value << YAML::Flow << spec.lstm_units;
   y << YAML::Key << "dropout" << YAML::Value << spec.dropout;
   y << YAML::Key << "mc_samples" << YAML::Value << spec.mc_samples;

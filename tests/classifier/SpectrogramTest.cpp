@@ -88,8 +88,20 @@ TEST(Spectrogram, SpecIsCheckedKeptAndCounted) {
   EXPECT_EQ(back->front_end, "spectrogram");
   EXPECT_EQ(back->spectrogram_frame, 16);
   EXPECT_EQ(back->spectrogram_hop, 4);
-  EXPECT_EQ(back->spectrogram_filters, s.spectrogram_filters);
-  EXPECT_EQ(back->spectrogram_kernels, s.spectrogram_kernels);
+  ModelSpec both = spectrogramSpec("cnn", 16, 4, "raw+spectrogram");
+  both.spectrogram_filters = {9};
+  both.spectrogram_kernels = {5};
+  YAML::Emitter both_out;
+  writeModelSpec(both_out, both);
+  auto both_back = readModelSpec(YAML::Load(both_out.c_str()), "bundle.yaml");
+  ASSERT_TRUE(both_back.ok()) << both_back.status();
+  EXPECT_EQ(both_back->front_end, "raw+spectrogram");
+  EXPECT_EQ(both_back->spectrogram_filters, std::vector<int>{9});
+  EXPECT_EQ(both_back->spectrogram_kernels, std::vector<int>{5});
+  // A raw network's bundle says nothing about frames it does not have.
+  YAML::Emitter raw_out;
+  writeModelSpec(raw_out, ModelSpec{});
+  EXPECT_EQ(std::string(raw_out.c_str()).find("spectrogram"), std::string::npos);
   auto legacy = readModelSpec(YAML::Load("{architecture: cnn, uq_method: none}"), "old.yaml");
   ASSERT_TRUE(legacy.ok());
   EXPECT_EQ(legacy->front_end, "raw");
