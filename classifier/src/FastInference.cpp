@@ -134,7 +134,8 @@ absl::StatusOr<Spectrogram> loadSpectrogram(const NamedTensors& weights, const M
   for (int n = 0; n < s.frame; ++n) {
     const double hann = 0.5 - 0.5 * std::cos(2 * pi * n / s.frame);  // periodic, as torch's
     for (int k = 0; k < s.bins; ++k) {
-      // Reduce k n mod N first: the angle stays small, so FP32 keeps the basis exact.
+      // k n reduced mod N first keeps the angle in [0, 2 pi). The sign of the sine does not
+      // matter: only the magnitude is used.
       const double angle = 2 * pi * static_cast<double>((k * n) % s.frame) / s.frame;
       s.basis(k, n) = static_cast<float>(hann * std::cos(angle));
       s.basis(s.bins + k, n) = static_cast<float>(hann * std::sin(angle));
