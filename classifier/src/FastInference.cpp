@@ -112,6 +112,21 @@ absl::StatusOr<Conv> loadConv(const NamedTensors& weights, const char* conv, con
   return c;
 }
 
+// A stack of conv blocks; `conv` / `norm` name its modules (loadConv). `width` and `length`
+// are its input's on entry, its output's on return.
+absl::Status loadStack(const NamedTensors& weights, const char* conv, const char* norm,
+                       const std::vector<int>& filters, const std::vector<int>& kernels, int pool,
+                       ConvAlgorithm algorithm, int& width, int& length, std::vector<Conv>& out) {
+  for (std::size_t b = 0; b < filters.size(); ++b) {
+    auto c = loadConv(weights, conv, norm, b, width, filters[b], kernels[b], length, algorithm);
+    if (!c.ok()) return c.status();
+    out.push_back(std::move(*c));
+    width = filters[b];
+    length = pooled(length, pool);
+  }
+  return absl::OkStatus();
+}
+
 // The front end's DFT basis and folded batch norm.
 absl::StatusOr<Spectrogram> loadSpectrogram(const NamedTensors& weights, const ModelSpec& spec,
                                             int channels, int window) {
@@ -198,6 +213,8 @@ struct FastNetwork::Impl {
   Activations spectrogramTimeMajor(const float* windows, int n) const;
   void convBlock(const Conv& conv, std::size_t b, int pool, int passes, std::uint64_t& rng,
                  Activations& a) const;
+  void convStack(const std::vector<Conv>& stack, int pool, int passes, std::uint64_t& rng,
+                 Activations& a) const;
   MatrixMap bothStacksFeatures(const float* windows, int n, int passes, std::uint64_t& rng) const;
   static int convolve(const Conv& conv, const Activations& a, float* z);
   MatrixMap convFeatures(const Activations& a) const;
@@ -240,30 +257,23 @@ absl::StatusOr<FastNetwork> FastNetwork::create(const ModelSpec& spec, int chann
     auto s = loadSpectrogram(weights, spec, channels, window);
     if (!s.ok()) return s.status();
     d->spectrogram = std::move(*s);
-    int w = channels * d->spectrogram->bins;
-    const int frames = d->spectrogram->frames;
+    int w = channels * d->spectrogram->bins, frames = d->spectrogram->frames;
     if (d->both_stacks) {
-      for (std::size_t b = 0; b < spec.spectrogram_filters.size(); ++b) {
-        auto c = loadConv(weights, "spec_conv", "spec_conv_bn", b, w, spec.spectrogram_filters[b],
-                          spec.spectrogram_kernels[b], frames, options.conv);
-        if (!c.ok()) return c.status();
-        d->spectrogram_convs.push_back(std::move(*c));
-        w = spec.spectrogram_filters[b];
-      }
+      if (auto st =
+              loadStack(weights, "spec_conv", "spec_conv_bn", spec.spectrogram_filters,
+                        spec.spectrogram_kernels, 1, options.conv, w, frames, d->spectrogram_convs);
+          !st.ok())
+        return st;
       spectrogram_features = w;
     } else {
       width = w, length = frames;
     }
   }
   if (spec.architecture != "lstm") {
-    for (std::size_t b = 0; b < spec.filters.size(); ++b) {
-      auto c = loadConv(weights, "conv", "bn", b, width, spec.filters[b], spec.kernels[b], length,
-                        options.conv);
-      if (!c.ok()) return c.status();
-      d->convs.push_back(std::move(*c));
-      width = spec.filters[b];
-      length = pooled(length, spec.pool);
-    }
+    if (auto st = loadStack(weights, "conv", "bn", spec.filters, spec.kernels, spec.pool,
+                            options.conv, width, length, d->convs);
+        !st.ok())
+      return st;
   }
   if (spec.architecture != "cnn") {
     for (std::size_t l = 0; l < spec.lstm_units.size(); ++l) {
@@ -465,21 +475,23 @@ void FastNetwork::Impl::softmaxHead(const MatrixMap& features, int rows, int n, 
   }
 }
 
+void FastNetwork::Impl::convStack(const std::vector<Conv>& stack, int pool, int passes,
+                                  std::uint64_t& rng, Activations& a) const {
+  for (std::size_t b = 0; b < stack.size(); ++b) convBlock(stack[b], b, pool, passes, rng, a);
+}
+
 // raw+spectrogram: the samples' stack and the spectrogram's, their time averages stacked in
 // the head's order. Both stacks drop from their first block, so both expand to every pass.
 MatrixMap FastNetwork::Impl::bothStacksFeatures(const float* windows, int n, int passes,
                                                 std::uint64_t& rng) const {
   Activations raw = timeMajor(windows, n);
-  for (std::size_t b = 0; b < convs.size(); ++b)
-    convBlock(convs[b], b, spec.pool, passes, rng, raw);
+  convStack(convs, spec.pool, passes, rng, raw);
   const int raw_width = raw.width;
   const int width = raw_width + spectrogram_convs.back().out;
   MatrixMap stacked = scratchMatrix(Buffer::kStackedFeatures, width, raw.rows);
   stacked.topRows(raw_width) = convFeatures(raw);
   Activations frequency = spectrogramTimeMajor(windows, n);
-  for (std::size_t b = 0; b < spectrogram_convs.size(); ++b) {
-    convBlock(spectrogram_convs[b], b, 1, passes, rng, frequency);
-  }
+  convStack(spectrogram_convs, 1, passes, rng, frequency);
   stacked.bottomRows(width - raw_width) = convFeatures(frequency);
   return stacked;
 }
@@ -492,7 +504,7 @@ void FastNetwork::Impl::forwardChunk(const float* windows, int n, int passes, st
     return;
   }
   Activations a = spectrogram ? spectrogramTimeMajor(windows, n) : timeMajor(windows, n);
-  for (std::size_t b = 0; b < convs.size(); ++b) convBlock(convs[b], b, spec.pool, passes, rng, a);
+  convStack(convs, spec.pool, passes, rng, a);
   MatrixMap features = lstms.empty() ? convFeatures(a) : lstmFeatures(a);
   if (!lstms.empty() && mc) dropBeforeHead(passes, rng, a, features);
   softmaxHead(features, a.rows, n, count, begin, out);

@@ -39,8 +39,9 @@ absl::Status validateFrontEnd(const ModelSpec& spec, int window) {
   }
   if (spec.front_end != "raw") {
     if (!usesConvBlocks(spec.architecture)) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "front_end spectrogram: only cnn and cnn-lstm have one, not ", spec.architecture));
+      return absl::InvalidArgumentError(absl::StrCat("front_end ", spec.front_end,
+                                                     ": only cnn and cnn-lstm have one, not ",
+                                                     spec.architecture));
     }
     if (spec.spectrogram_frame < 4 || spec.spectrogram_hop < 1) {
       return absl::InvalidArgumentError(

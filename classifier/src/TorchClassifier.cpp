@@ -436,10 +436,9 @@ absl::Status checkShape(const WindowBatch& b, int channels, int window) {
   return absl::OkStatus();
 }
 
-// Mean NLL of the pass-averaged, tempered softmax. logits: [passes, n, K].
-// NLL of the pass-averaged softmax, [passes, rows, K] logits. In log space (log-mean-exp over
-// the passes) so that a confident error costs what it should: a floor on the probability would
-// cap that cost and let the search sharpen past the evidence.
+// Mean NLL of the pass-averaged, tempered softmax; logits [passes, rows, K]. In log space
+// (log-mean-exp over the passes) so that a confident error costs what it should: a floor on the
+// probability would cap that cost and let the search sharpen past the evidence.
 double temperedNll(const Tensor& logits, const Tensor& labels, double temperature) {
   const auto log_p = torch::logsumexp(torch::log_softmax(logits / temperature, 2), 0) -
                      std::log(static_cast<double>(logits.size(0)));
@@ -826,9 +825,6 @@ void TerrainClassifier::Impl::fitTemperature(const TrainingSet& t, const TrainOp
   generator.set_current_seed(options.seed ^ 0x5eedULL);
   const auto logits = passLogits(t.xv, passesPerPrediction(spec), isStochastic(spec)).contiguous();
   report.validation_nll_before_temperature = temperedNll(logits, t.yv, 1.0);
-  const double n = static_cast<double>(t.yv.size(0)), k = static_cast<double>(logits.size(2));
-  const double smoothing =
-      std::getenv("REGOLITH_TS") ? std::atof(std::getenv("REGOLITH_TS")) * k / (n + k) : 0;
   const double temperature = searchTemperature(logits, t.yv);
   const double fitted = temperedNll(logits, t.yv, temperature);
   // Keep T = 1 unless scaling helps (it cannot hurt the validation NLL by construction).

@@ -39,7 +39,7 @@ absl::Status windowsInSeconds(const std::string& data, const std::string& root,
 
 // --spectrogram-frame-s / --spectrogram-hop-s: the network's samples (rate / subsample). Only
 // for a spectrogram front end, or (`for_search`) for a search that may choose one: there a
-// frame that does not fit the window leaves the spectrogram out of the search.
+// frame that does not fit is no error, and the search leaves the spectrogram out.
 absl::Status spectrogramInSeconds(classifier::TrainingJob& job, const SpectrogramSeconds& s,
                                   bool for_search = false) {
   if (job.data.empty() || (job.model.front_end == "raw" && !for_search)) return absl::OkStatus();
@@ -47,17 +47,14 @@ absl::Status spectrogramInSeconds(classifier::TrainingJob& job, const Spectrogra
   if (!spec.ok()) return spec.status();
   const double rate = spec->rate_hz / std::max(1, job.windows.stride);
   const double frame = std::round(s.frame_s * rate), hop = std::round(s.hop_s * rate);
-  if (frame < 4 || frame > job.windows.window_samples) {
-    if (for_search) {
-      job.model.spectrogram_frame = job.windows.window_samples + 1;  // fitSpace leaves it out
-      return absl::OkStatus();
-    }
+  const bool fits = frame >= 4 && frame <= job.windows.window_samples;
+  if (!fits && !for_search) {
     return absl::InvalidArgumentError(
         absl::StrCat("--spectrogram-frame-s ", s.frame_s, " at ", rate, " Hz is ", frame,
                      " samples; it needs 4 to the window's ", job.windows.window_samples));
   }
-  job.model.spectrogram_frame = static_cast<int>(frame);
-  job.model.spectrogram_hop = static_cast<int>(std::max(1.0, hop));
+  job.model.spectrogram_frame = static_cast<int>(std::min(frame, 1e6));
+  job.model.spectrogram_hop = static_cast<int>(std::clamp(hop, 1.0, 1e6));
   return absl::OkStatus();
 }
 

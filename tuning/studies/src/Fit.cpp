@@ -83,7 +83,9 @@ absl::StatusOr<SearchSpace> fitSpace(const FitJob& c) {
   auto space = SearchSpace::paperSpace("cnn");
   if (!space.ok()) return space.status();
   std::vector<std::string> front_ends = {"raw"};
-  if (classifier::spectrogramShape(c.train.model, c.train.windows.window_samples).frames > 0) {
+  classifier::ModelSpec spectrogram = c.train.model;
+  spectrogram.front_end = "spectrogram";
+  if (classifier::validateModelSpec(spectrogram, 1, c.train.windows.window_samples, 2).ok()) {
     front_ends.push_back("spectrogram");
   }
   for (const auto& [name, choices] :

@@ -1,0 +1,198 @@
+#!/usr/bin/env python3
+"""An independent check of the spectrogram front end (README, "Choosing the defaults"): the
+defaults' raw CNN and the spectrogram CNN written again in PyTorch, with their own loader,
+resampling and fold assignment (nothing shared with Regolith's C++), 5-fold CV on Vulpi.
+
+    /usr/bin/python3 bench/python/front_end_peer.py raw|spectrogram recordings|blocks [split=SEED]
+
+Prints accuracy, top-label ECE and AUROC(entropy -> error), means over folds, and per fold.
+Needs python3-torch: `scripts/setup.sh --python-bench` installs it.
+"""
+import glob
+import os
+import sys
+import time
+
+import numpy as np
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "..", "shared",
+                    "data", "vulpi")
+CLASSES = ["CONCRETE", "DIRT_ROAD", "PLOUGHED", "UNPLOUGHED"]
+RATE = 50.0
+
+
+def load():
+    """Each recording on a 50-Hz clock: IMU interpolated, wheels held; standstill dropped."""
+    recordings = []
+    for label, name in enumerate(CLASSES):
+        for imu_path in sorted(glob.glob(f"{ROOT}/{name}/imu_*.csv")):
+            n = imu_path.split("_")[-1][:-4]
+            imu = np.genfromtxt(imu_path, delimiter=",", names=True)
+            pro = np.genfromtxt(f"{ROOT}/{name}/pro_{n}.csv", delimiter=",", names=True)
+            t = np.arange(max(imu["time"][0], pro["time"][0]),
+                          min(imu["time"][-1], pro["time"][-1]), 1 / RATE)
+            x = [np.interp(t, imu["time"], imu[k]) for k in ["wx", "wy", "wz", "ax", "ay", "az"]]
+            held = np.clip(np.searchsorted(pro["time"], t, side="right") - 1, 0, len(pro) - 1)
+            x += [pro[k][held] for k in ["velL", "velR", "curL", "curR"]]
+            x = np.stack(x, 1).astype(np.float32)
+            moving = (np.abs(x[:, 6]) > 0.05) | (np.abs(x[:, 7]) > 0.05)
+            recordings.append({"label": label, "x": x[moving]})
+    return recordings
+
+
+def blocks(recordings, seconds=5):
+    size = int(seconds * RATE)
+    return [{"label": r["label"], "x": r["x"][b:b + size]}
+            for r in recordings for b in range(0, len(r["x"]), size)]
+
+
+def folds(units, k, seed):
+    """Units of each class shuffled, then dealt round-robin into k folds."""
+    rng = np.random.default_rng(seed)
+    fold, j = [0] * len(units), 0
+    for label in range(len(CLASSES)):
+        ids = [i for i, u in enumerate(units) if u["label"] == label]
+        rng.shuffle(ids)
+        for i in ids:
+            fold[i] = j % k
+            j += 1
+    return fold
+
+
+def windows(units, w=100, s=10):
+    x, y = [], []
+    for u in units:
+        for a in range(0, len(u["x"]) - w + 1, s):
+            x.append(u["x"][a:a + w])
+            y.append(u["label"])
+    return np.stack(x), np.array(y)
+
+
+def auroc(score, positive):
+    if positive.all() or not positive.any():
+        return float("nan")
+    ranks = np.argsort(np.argsort(score)) + 1
+    n1 = positive.sum()
+    return (ranks[positive].sum() - n1 * (n1 + 1) / 2) / (n1 * (len(positive) - n1))
+
+
+def ece(p, y, bins=15):
+    confidence, predicted, total = p.max(1), p.argmax(1), 0.0
+    for b in range(bins):
+        m = (confidence > b / bins) & (confidence <= (b + 1) / bins)
+        if m.any():
+            total += m.mean() * abs((predicted[m] == y[m]).mean() - confidence[m].mean())
+    return total
+
+
+class Spectrogram(nn.Module):
+    """Per channel, log(1 + |STFT|) of 32-sample Hann frames every 8, then a batch norm."""
+
+    def __init__(self, channels, frame=32, hop=8):
+        super().__init__()
+        self.frame, self.hop = frame, hop
+        self.register_buffer("window", torch.hann_window(frame))
+        self.norm = nn.BatchNorm1d(channels * (frame // 2 + 1))
+
+    def forward(self, x):
+        b, c, t = x.shape
+        z = torch.stft(x.reshape(b * c, t), n_fft=self.frame, hop_length=self.hop,
+                       window=self.window, center=False, return_complex=True)
+        m = torch.log1p(z.abs())
+        return self.norm(m.reshape(b, c * m.shape[1], m.shape[2]))
+
+
+class Gap(nn.Module):
+    def forward(self, x):
+        return x.mean(2)
+
+
+def block(i, o, k, pool, p=0.3):
+    return [nn.Conv1d(i, o, k, padding=k // 2), nn.BatchNorm1d(o), nn.ReLU(),
+            nn.MaxPool1d(pool, ceil_mode=True), nn.Dropout(p)]
+
+
+def network(front_end, channels, classes):
+    if front_end == "raw":  # the defaults: 2 x [conv 32 k7, BN, ReLU, pool 4, dropout 0.3]
+        return nn.Sequential(*block(channels, 32, 7, 4), *block(32, 32, 7, 4), Gap(),
+                             nn.Linear(32, classes))
+    width = channels * 17  # 64/64, k 3/3, no pooling
+    return nn.Sequential(Spectrogram(channels), *block(width, 64, 3, 1), *block(64, 64, 3, 1),
+                         Gap(), nn.Linear(64, classes))
+
+
+def mc_probabilities(net, x, passes=10):
+    net.eval()
+    for m in net.modules():
+        if isinstance(m, nn.Dropout):
+            m.train()
+    with torch.no_grad():
+        return torch.stack([F.softmax(net(x), 1) for _ in range(passes)]).mean(0).numpy()
+
+
+def main():
+    torch.set_num_threads(1)
+    front_end, setting = sys.argv[1], sys.argv[2]
+    seed = int(dict(a.split("=") for a in sys.argv[3:]).get("split", 1))
+    recordings = load()
+    units = recordings if setting == "recordings" else blocks(recordings)
+    fold = folds(units, 5, seed)
+    results = []
+    for k in range(5):
+        rest = [u for u, f in zip(units, fold) if f != k]
+        rng = np.random.default_rng(k)
+        validation = set()
+        for label in range(len(CLASSES)):  # a fifth of each class's other units
+            ids = [i for i, u in enumerate(rest) if u["label"] == label]
+            rng.shuffle(ids)
+            if len(ids) > 1:
+                validation.update(ids[:max(1, int(round(0.2 * len(ids))))])
+        xt, yt = windows([u for i, u in enumerate(rest) if i not in validation])
+        xv, yv = windows([u for i, u in enumerate(rest) if i in validation])
+        xs, ys = windows([u for u, f in zip(units, fold) if f == k])
+        mean = xt.reshape(-1, xt.shape[2]).mean(0)
+        std = xt.reshape(-1, xt.shape[2]).std(0) + 1e-6
+        tensor = lambda x: torch.tensor((x - mean) / std).permute(0, 2, 1).contiguous()
+        xt_, xv_, xs_ = tensor(xt), tensor(xv), tensor(xs)
+        torch.manual_seed(k)
+        net = network(front_end, xt_.shape[1], len(CLASSES))
+        counts = np.bincount(yt, minlength=len(CLASSES)).astype(float)
+        weights = torch.tensor(np.where(counts > 0, counts.sum() / np.maximum(counts, 1) / 4, 0),
+                               dtype=torch.float32)
+        epochs, batches = 20, (len(xt_) + 31) // 32
+        optimiser = torch.optim.Adam(net.parameters(), 1e-3)
+        schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, epochs * batches, 1e-5)
+        labels = torch.tensor(yt)
+        start = time.time()
+        for _ in range(epochs):
+            net.train()
+            order = torch.randperm(len(xt_))
+            for b in range(0, len(xt_), 32):
+                i = order[b:b + 32]
+                loss = F.cross_entropy(net(xt_[i]), labels[i], weight=weights)
+                optimiser.zero_grad()
+                loss.backward()
+                optimiser.step()
+                schedule.step()
+        # Temperature on the log of the pass-averaged probabilities, fitted on validation.
+        log_v = torch.tensor(np.log(mc_probabilities(net, xv_) + 1e-12))
+        grid = np.exp(np.linspace(np.log(0.05), np.log(10), 200))
+        nll = [F.cross_entropy(log_v / t, torch.tensor(yv)).item() for t in grid]
+        temperature = grid[int(np.argmin(nll))]
+        p = F.softmax(torch.tensor(np.log(mc_probabilities(net, xs_) + 1e-12)) / temperature,
+                      1).numpy()
+        entropy = -(p * np.log(p + 1e-12)).sum(1)
+        wrong = p.argmax(1) != ys
+        results.append({"accuracy": float((~wrong).mean()), "ece": ece(p, ys),
+                        "auroc": auroc(entropy, wrong), "seconds": time.time() - start})
+    mean = {k: float(np.nanmean([r[k] for r in results])) for k in results[0]}
+    print(f"{front_end} {setting} split={seed}: accuracy {mean['accuracy']:.3f}  ECE "
+          f"{mean['ece']:.3f}  AUROC(entropy -> error) {mean['auroc']:.3f}  | per fold "
+          + " ".join(f"{r['accuracy']:.2f}/{r['auroc']:.2f}" for r in results))
+
+
+if __name__ == "__main__":
+    main()
