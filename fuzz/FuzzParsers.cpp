@@ -2,7 +2,6 @@
 // file and parsed as: 0 dataset spec, 1 labelled-csv log, 2 class catalogue, 3 token file,
 // 4 server config (YAML), 5 search space, 6 model bundle description. Errors are expected;
 // crashes are not.
-#include <unistd.h>
 
 #include <cstdint>
 #include <filesystem>
@@ -10,24 +9,23 @@
 #include <sstream>
 #include <string>
 
+#include "../tests/ScratchDir.h"
 #include "regolith/classifier/DatasetSpec.h"
-#include "regolith/telemetry/LabelledCsv.h"
 #include "regolith/classifier/ModelBundle.h"
 #include "regolith/mapping/ClassCatalogue.h"
 #include "regolith/server/Auth.h"
 #include "regolith/server/YamlConfig.h"
+#include "regolith/telemetry/LabelledCsv.h"
 #include "regolith/tuning/SearchSpace.h"
 
 namespace {
 
+// Every input is written here; the folder goes when the fuzzer (or the corpus replay) exits.
 const std::filesystem::path& workDir() {
-  static const auto dir = [] {
-    auto d = std::filesystem::temp_directory_path() /
-             ("regolith-fuzz-parsers-" + std::to_string(::getpid()));
-    std::filesystem::create_directories(d / "bundle");
-    return d;
-  }();
-  return dir;
+  static const regolith::testing::ScratchDir dir("regolith-fuzz-parsers");
+  static const bool bundle_made = std::filesystem::create_directories(dir / "bundle");
+  (void)bundle_made;
+  return dir.path();
 }
 
 }  // namespace

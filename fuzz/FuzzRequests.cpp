@@ -4,12 +4,12 @@
 // within the service's limits, and every refusal must carry a message.
 #include <google/protobuf/stubs/logging.h>
 #include <grpcpp/grpcpp.h>
-#include <unistd.h>
 
 #include <cstdint>
 #include <filesystem>
 #include <memory>
 
+#include "../tests/ScratchDir.h"
 #include "regolith/classifier/ModelBundle.h"
 #include "regolith/mapping/TerrainMap.h"
 #include "regolith/server/TerrainAdvisorService.h"
@@ -35,11 +35,11 @@ server::TerrainAdvisorService& service() {
     info.spec.kernels = {3};
     info.spec.pool = 2;
     auto net = classifier::TerrainClassifier::create(info.spec, 6, 20, 2, 1);
-    const auto dir = std::filesystem::temp_directory_path() /
-                     ("regolith_fuzz_requests_" + std::to_string(::getpid()));
-    if (!classifier::ModelBundle(info, std::move(*net)).save(dir.string()).ok()) __builtin_trap();
+    static const regolith::testing::ScratchDir dir("regolith-fuzz-requests");
+    if (!classifier::ModelBundle(info, std::move(*net)).save(dir.path().string()).ok())
+      __builtin_trap();
     auto models = std::make_shared<server::ModelRegistry>("", info.class_names);
-    if (!models->activatePath(dir.string()).ok()) __builtin_trap();
+    if (!models->activatePath(dir.path().string()).ok()) __builtin_trap();
     mapping::GridGeometry grid;
     grid.origin_m = {-30, -30};
     grid.resolution_m = 0.5;

@@ -2,11 +2,11 @@
 // kept through the durable store (and its schema upgrade) and through GeoTIFF snapshots.
 #include <gtest/gtest.h>
 #include <sqlite3.h>
-#include <unistd.h>
 
 #include <cmath>
 #include <filesystem>
 
+#include "../ScratchDir.h"
 #include "regolith/mapping/Export.h"
 #include "regolith/mapping/MapStore.h"
 #include "regolith/mapping/TerrainMap.h"
@@ -33,11 +33,9 @@ TerrainObservation along(double y, bool novel, float entropy = 0.2f) {
   return o;
 }
 
-fs::path scratch(const std::string& name) {
-  const auto dir = fs::temp_directory_path() / ("regolith-novelty-" + std::to_string(getpid()));
-  fs::create_directories(dir);
-  return dir / name;
-}
+const regolith::testing::ScratchDir kScratch("regolith-novelty");
+
+fs::path scratch(const std::string& name) { return kScratch / name; }
 
 TEST(NoveltyLayer, IsTheShareOfFusedWeightFlaggedNovel) {
   auto map = novelTestMap();

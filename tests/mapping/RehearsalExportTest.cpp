@@ -1,11 +1,11 @@
 // Exports that rehearse exactly: a map's prior travels with a full GeoTIFF export and comes back
 // through readSnapshotGeoTiff, and a caller's extra bands are cropped to the exported region.
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <cmath>
 #include <filesystem>
 
+#include "../ScratchDir.h"
 #include "regolith/mapping/Export.h"
 #include "regolith/mapping/TerrainMap.h"
 
@@ -22,11 +22,9 @@ TerrainMap priorTestMap() {
                     ClassCatalogue::rockAndSand());
 }
 
-std::string scratch(const std::string& name) {
-  const auto dir = fs::temp_directory_path() / ("regolith-rehearsal-" + std::to_string(getpid()));
-  fs::create_directories(dir);
-  return (dir / name).string();
-}
+const regolith::testing::ScratchDir kScratch("regolith-rehearsal");
+
+std::string scratch(const std::string& name) { return (kScratch / name).string(); }
 
 TEST(RehearsalExport, CarriesThePriorOfNeverObservedCellsBack) {
   auto map = priorTestMap();
