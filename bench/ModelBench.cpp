@@ -7,6 +7,7 @@
 
 #include <random>
 
+#include "absl/strings/str_cat.h"
 #include "regolith/classifier/TerrainClassifier.h"
 
 namespace regolith {
@@ -175,6 +176,34 @@ void BM_FrontEnds(benchmark::State& state) {
 BENCHMARK(BM_FrontEnds)
     ->ArgsProduct({{0, 1, 2}, {0, 1}})
     ->ArgNames({"front_end", "shape"})
+    ->Unit(benchmark::kMicrosecond);
+
+// The defaults as a deep ensemble of E MC-dropout members (E x 10 passes), Vulpi's shape, one
+// window: on the fast path (one network per member) and through the LibTorch modules.
+void BM_Ensembles(benchmark::State& state) {
+  const int members = static_cast<int>(state.range(0));
+  const bool fast = state.range(1) == 1;
+  constexpr int kChannels = 10, kWindow = 100;
+  classifier::ModelSpec spec;
+  spec.mc_samples = kPasses;
+  if (members > 1) {
+    spec.uq_method = "ensemble";
+    spec.member_uq = "mc-dropout";
+    spec.ensemble_members = members;
+  }
+  auto model = *classifier::TerrainClassifier::create(spec, kChannels, kWindow, kClasses, 1);
+  model.setFastInference(fast);
+  std::mt19937 rng(1);
+  std::normal_distribution<float> n(0, 1);
+  std::vector<float> x(static_cast<std::size_t>(kChannels) * kWindow);
+  for (auto& v : x) v = n(rng);
+  for (auto _ : state) benchmark::DoNotOptimize(model.predict(x.data(), 1, kPasses));
+  state.SetLabel(
+      absl::StrCat(members, " x ", kPasses, " passes, ", fast ? "fast path" : "LibTorch"));
+}
+BENCHMARK(BM_Ensembles)
+    ->ArgsProduct({{1, 3, 5}, {1, 0}})
+    ->ArgNames({"members", "fast"})
     ->Unit(benchmark::kMicrosecond);
 
 }  // namespace

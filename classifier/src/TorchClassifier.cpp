@@ -7,7 +7,6 @@
 #include <chrono>
 #include <cmath>
 #include <mutex>
-#include <optional>
 
 #include "absl/strings/str_cat.h"
 #include "regolith/classifier/FastInference.h"
@@ -468,7 +467,9 @@ struct TerrainClassifier::Impl {
   mutable at::Generator generator = at::detail::createCPUGenerator(1);
   // Inference flips train/eval state of the modules: one call at a time per classifier.
   mutable std::mutex mutex;
-  std::optional<FastNetwork> fast;
+  // One per member (ensembles: each member's passes run on its own network); empty where the
+  // fast path has no form for the spec.
+  std::vector<FastNetwork> fast;
   bool use_fast = true;
   mutable std::uint64_t fast_rng = 1;
 
@@ -486,16 +487,23 @@ struct TerrainClassifier::Impl {
 
   // Re-exports the weights after they change (creation, loading, training).
   absl::Status refreshFast() {
-    fast.reset();
-    if (!FastNetwork::supports(spec)) return absl::OkStatus();
+    fast.clear();
+    // An ensemble member is a network of the members' own method.
+    ModelSpec member = spec;
+    if (spec.uq_method == "ensemble") member.uq_method = spec.member_uq;
+    if (!FastNetwork::supports(member)) return absl::OkStatus();
     FastOptions options;
     if (spec.inference_precision == "int16") options.precision = InferencePrecision::kInt16;
-    auto f = FastNetwork::create(spec, channels, window, classes, exportWeights(members->nets[0]),
-                                 options);
-    if (!f.ok()) return f.status();
-    fast.emplace(std::move(*f));
+    std::vector<FastNetwork> built;
+    for (auto& net : members->nets) {
+      auto f = FastNetwork::create(member, channels, window, classes, exportWeights(net), options);
+      if (!f.ok()) return f.status();
+      built.push_back(std::move(*f));
+    }
+    fast = std::move(built);
     return absl::OkStatus();
   }
+  bool fastReady() const { return use_fast && !fast.empty(); }
 
   // Logits of all passes for n windows: [passes, n, K]. Ensembles: one pass per member.
   Tensor passLogits(const Tensor& x, int passes, bool sampling) const {
@@ -614,7 +622,7 @@ absl::Status TerrainClassifier::setTemperature(float temperature) {
 
 bool TerrainClassifier::usesFastInference() const {
   std::lock_guard lock(impl_->mutex);
-  return impl_->use_fast && impl_->fast.has_value();
+  return impl_->fastReady();
 }
 
 absl::Status TerrainClassifier::setInferencePrecision(const std::string& precision) {
@@ -633,7 +641,7 @@ absl::Status TerrainClassifier::setInferencePrecision(const std::string& precisi
 std::string TerrainClassifier::inferencePrecision() const {
   std::lock_guard lock(impl_->mutex);
   const bool int16 =
-      impl_->use_fast && impl_->fast && impl_->fast->precision() == InferencePrecision::kInt16;
+      impl_->fastReady() && impl_->fast.front().precision() == InferencePrecision::kInt16;
   return int16 ? "int16" : "fp32";
 }
 
@@ -908,13 +916,18 @@ absl::StatusOr<Prediction> TerrainClassifier::predict(const float* windows, int 
                                 : 1;
   std::vector<float> probs(static_cast<std::size_t>(passes) * count * d.classes);
   std::unique_lock lock(d.mutex);
-  if (d.use_fast && d.fast) {
+  if (d.fastReady()) {
     // Each call takes its own random stream, so concurrent calls (the server's inference
     // threads) run in parallel outside the lock and stay reproducible in call order.
     std::uint64_t call_rng = d.fast_rng;
     d.fast_rng = d.fast_rng * 6364136223846793005ULL + 1442695040888963407ULL;
     lock.unlock();
-    d.fast->predict(windows, count, passes, call_rng, probs.data());
+    // Passes [member][pass][window], as the LibTorch path lays them out.
+    const int member_passes = passes / static_cast<int>(d.fast.size());
+    for (std::size_t e = 0; e < d.fast.size(); ++e) {
+      d.fast[e].predict(windows, count, member_passes, call_rng,
+                        probs.data() + e * member_passes * count * d.classes);
+    }
     return summarisePasses(probs.data(), passes, count, d.classes);
   }
   try {

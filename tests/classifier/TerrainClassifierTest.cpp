@@ -581,5 +581,52 @@ TEST(ModelZoo, EnsembleOfMcDropoutMembersRunsEveryMemberMTimes) {
             absl::StatusCode::kInvalidArgument);
 }
 
+// Ensembles run on the fast path, one network per member, with the LibTorch modules' numbers:
+// exactly where the passes are deterministic (members of their own, or MC dropout at p = 0),
+// statistically where dropout is on.
+TEST(ModelZoo, EnsemblesRunOnTheFastPathMemberByMember) {
+  for (const std::string arch : {"cnn", "cnn-lstm"}) {
+    for (const std::string member_uq : {"none", "mc-dropout"}) {
+      SCOPED_TRACE(arch + " ensemble of " + member_uq);
+      ModelSpec s = tinySpec("ensemble");
+      s.architecture = arch;
+      s.lstm_units = {6};
+      s.member_uq = member_uq;
+      s.ensemble_members = 3;
+      s.mc_samples = 4;
+      s.dropout = 0.f;
+      auto m = TerrainClassifier::create(s, 3, 32, 2, 7);
+      ASSERT_TRUE(m.ok()) << m.status();
+      TrainOptions o;  // batch-norm statistics away from the identity, members apart
+      o.epochs = 2;
+      o.learning_rate = 1e-2;
+      ASSERT_TRUE(m->train(toyBatch(48, 3, 32, 1), toyBatch(16, 3, 32, 2), o).ok());
+      ASSERT_TRUE(m->usesFastInference());
+      const auto test = toyBatch(9, 3, 32, 3);
+      auto fast = m->predict(test);
+      m->setFastInference(false);
+      auto slow = m->predict(test);
+      ASSERT_TRUE(fast.ok() && slow.ok());
+      EXPECT_EQ(fast->mc_samples, passesPerPrediction(s));
+      EXPECT_LT((fast->mean_probabilities - slow->mean_probabilities).cwiseAbs().maxCoeff(), 1e-4f);
+      for (int i = 0; i < test.count; ++i) {
+        EXPECT_NEAR(fast->pass_spread[i], slow->pass_spread[i], 1e-4f);
+        EXPECT_NEAR(fast->mutual_information[i], slow->mutual_information[i], 1e-4f);
+      }
+      EXPECT_GT(slow->pass_spread.maxCoeff(), 1e-3f) << "the members agree: the check is empty";
+    }
+  }
+  ModelSpec s = tinySpec("ensemble");
+  s.member_uq = "mc-dropout";
+  s.ensemble_members = 2;
+  s.mc_samples = 200;
+  auto m = TerrainClassifier::create(s, 3, 32, 2, 7);
+  ASSERT_TRUE(m.ok()) << m.status();
+  TrainOptions o;
+  o.epochs = 2;
+  ASSERT_TRUE(m->train(toyBatch(48, 3, 32, 1), toyBatch(16, 3, 32, 2), o).ok());
+  expectPassesSpreadLikeLibTorch(*m, toyBatch(6, 3, 32, 3));
+}
+
 }  // namespace
 }  // namespace regolith::classifier
