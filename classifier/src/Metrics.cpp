@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <random>
 
 namespace regolith::classifier {
 
@@ -24,6 +25,19 @@ double topLabelEce(const std::vector<float>& confidence, const std::vector<bool>
     ece += (count[b] / n) * std::abs(acc_sum[b] / count[b] - conf_sum[b] / count[b]);
   }
   return ece;
+}
+
+double calibratedEceFloor(const std::vector<float>& confidence, int draws, int bins) {
+  if (confidence.empty() || draws <= 0) return 0;
+  std::mt19937_64 rng(20261218);
+  std::uniform_real_distribution<float> u(0.f, 1.f);
+  std::vector<bool> correct(confidence.size());
+  double sum = 0;
+  for (int d = 0; d < draws; ++d) {
+    for (std::size_t i = 0; i < confidence.size(); ++i) correct[i] = u(rng) < confidence[i];
+    sum += topLabelEce(confidence, correct, bins);
+  }
+  return sum / draws;
 }
 
 namespace {
@@ -118,6 +132,7 @@ ClassificationMetrics computeMetrics(const Prediction& prediction,
   m.entropy_mean /= m.windows;
   m.mutual_info_mean /= m.windows;
   m.ece_top_label = topLabelEce(confidence, correct);
+  m.ece_top_label_floor = calibratedEceFloor(confidence);
   std::vector<float> entropy(static_cast<std::size_t>(m.windows));
   std::vector<bool> wrong(static_cast<std::size_t>(m.windows));
   std::vector<double> h_right, h_wrong, h_tp, h_tn, h_fp, h_fn;

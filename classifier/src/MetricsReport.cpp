@@ -25,6 +25,7 @@ nlohmann::json metricsJson(const ClassificationMetrics& m,
                       {"f1_per_class", perClass(m.f1_per_class)},
                       {"f1_weighted", m.f1_weighted},
                       {"ece_top_label", m.ece_top_label},
+                      {"ece_top_label_floor", m.ece_top_label_floor},
                       {"brier", m.brier},
                       {"nll", m.nll},
                       {"entropy_mean", m.entropy_mean},
@@ -68,6 +69,8 @@ absl::StatusOr<ClassificationMetrics> metricsFromJson(const nlohmann::json& j,
     m.f1_per_class = perClass("f1_per_class");
     m.f1_weighted = num("f1_weighted");
     m.ece_top_label = num("ece_top_label");
+    // Absent from metrics written before the floor was computed.
+    m.ece_top_label_floor = j.contains("ece_top_label_floor") ? num("ece_top_label_floor") : 0;
     m.brier = num("brier");
     m.nll = num("nll");
     m.entropy_mean = num("entropy_mean");
@@ -96,8 +99,10 @@ absl::StatusOr<ClassificationMetrics> metricsFromJson(const nlohmann::json& j,
 void printMetrics(std::ostream& out, const ClassificationMetrics& m,
                   const std::vector<std::string>& classes) {
   out << absl::StrFormat(
-      "  windows %d  accuracy %.3f  weighted F1 %.3f  ECE %.3f  entropy %.3f  MI %.4f\n", m.windows,
-      m.accuracy, m.f1_weighted, m.ece_top_label, m.entropy_mean, m.mutual_info_mean);
+      "  windows %d  accuracy %.3f  weighted F1 %.3f  ECE %.3f (a calibrated model's: %.3f)  "
+      "entropy %.3f  MI %.4f\n",
+      m.windows, m.accuracy, m.f1_weighted, m.ece_top_label, m.ece_top_label_floor, m.entropy_mean,
+      m.mutual_info_mean);
   out << absl::StrFormat(
       "  Brier %.4f  NLL %.4f  AUROC(entropy -> error) %.3f  AUROC(MI -> error) %.3f  accuracy "
       "at 90%% / 80%% coverage %.3f / %.3f\n"
@@ -130,6 +135,7 @@ nlohmann::json crossValidationJson(const CrossValidation& cv) {
        {std::pair<const char*, const MeanStd*>{"accuracy", &cv.accuracy},
         {"f1_weighted", &cv.f1_weighted},
         {"ece_top_label", &cv.ece_top_label},
+        {"ece_top_label_floor", &cv.ece_top_label_floor},
         {"auroc_error_entropy", &cv.auroc_error_entropy},
         {"auroc_error_mutual_information", &cv.auroc_error_mutual_information}}) {
     out[std::string(name) + "_mean"] = figure->mean;

@@ -245,6 +245,7 @@ CrossValidation summariseFolds(const TrainingJob& job, std::vector<Classificatio
   cv.accuracy = meanStd(cv.per_fold, &M::accuracy);
   cv.f1_weighted = meanStd(cv.per_fold, &M::f1_weighted);
   cv.ece_top_label = meanStd(cv.per_fold, &M::ece_top_label);
+  cv.ece_top_label_floor = meanStd(cv.per_fold, &M::ece_top_label_floor);
   const auto ranked = foldsWithErrorsToRank(cv.per_fold);
   cv.auroc_folds = static_cast<int>(ranked.size());
   const auto& auroc_folds = ranked.empty() ? cv.per_fold : ranked;
@@ -252,11 +253,11 @@ CrossValidation summariseFolds(const TrainingJob& job, std::vector<Classificatio
   cv.auroc_error_mutual_information = meanStd(auroc_folds, &M::auroc_error_mutual_information);
   progress << absl::StrFormat(
       "cross-validation over %d folds (%s): accuracy %.3f ± %.3f, weighted F1 %.3f ± %.3f, ECE "
-      "%.3f ± %.3f, AUROC(entropy -> error) %.3f ± %.3f, AUROC(MI -> error) %.3f ± %.3f (over "
-      "the %d folds with errors to rank)\n",
+      "%.3f ± %.3f (a calibrated model's: %.3f), AUROC(entropy -> error) %.3f ± %.3f, AUROC(MI "
+      "-> error) %.3f ± %.3f (over the %d folds with errors to rank)\n",
       job.split.folds, splitByName(job.split.by), cv.accuracy.mean, cv.accuracy.std,
       cv.f1_weighted.mean, cv.f1_weighted.std, cv.ece_top_label.mean, cv.ece_top_label.std,
-      cv.auroc_error_entropy.mean, cv.auroc_error_entropy.std,
+      cv.ece_top_label_floor.mean, cv.auroc_error_entropy.mean, cv.auroc_error_entropy.std,
       cv.auroc_error_mutual_information.mean, cv.auroc_error_mutual_information.std,
       cv.auroc_folds);
   std::ofstream(fs::path(job.out_dir) / "cv.json") << crossValidationJson(cv).dump(2) << "\n";

@@ -1,6 +1,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <random>
 
 #include "regolith/classifier/Metrics.h"
 
@@ -34,6 +35,33 @@ TEST(Metrics, TopLabelEceByHand) {
   EXPECT_NEAR(topLabelEce({0.0f}, {false}), 0.0, 1e-9);
 }
 
+// The floor is what a calibrated model scores: outcomes drawn with exactly the confidences give
+// an ECE about the floor, and the floor shrinks as windows grow in number (about 1 / sqrt(n)).
+TEST(Metrics, CalibratedEceFloorIsTheEceOfACalibratedModel) {
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> conf(0.6f, 1.f), u(0.f, 1.f);
+  const auto sample = [&](int n) {
+    std::vector<float> c(static_cast<std::size_t>(n));
+    for (auto& v : c) v = conf(rng);
+    return c;
+  };
+  const auto small = sample(300), large = sample(30000);
+  const double floor_small = calibratedEceFloor(small), floor_large = calibratedEceFloor(large);
+  EXPECT_GT(floor_small, 0.02) << "a few hundred windows: a visible floor";
+  EXPECT_LT(floor_large, floor_small / 5);
+  EXPECT_DOUBLE_EQ(calibratedEceFloor(small), floor_small) << "reproducible";
+  double measured = 0;
+  for (int trial = 0; trial < 100; ++trial) {
+    std::vector<bool> correct(small.size());
+    for (std::size_t i = 0; i < small.size(); ++i) correct[i] = u(rng) < small[i];
+    measured += topLabelEce(small, correct) / 100;
+  }
+  EXPECT_NEAR(measured, floor_small, 0.15 * floor_small);
+  // Certain and right: no noise at all; an empty sample: nothing to measure.
+  EXPECT_EQ(calibratedEceFloor(std::vector<float>(50, 1.f)), 0);
+  EXPECT_EQ(calibratedEceFloor({}), 0);
+}
+
 TEST(Metrics, AccuracyF1AndConfusion) {
   Prediction p = summarisePasses(
       std::vector<float>{0.9f, 0.1f, 0.2f, 0.8f, 0.6f, 0.4f, 0.3f, 0.7f}.data(), 1, 4, 2);
@@ -50,7 +78,7 @@ TEST(Metrics, AurocByHand) {
   EXPECT_NEAR(auroc({0.1f, 0.2f, 0.9f, 0.8f}, {false, false, true, true}), 1.0, 1e-12);
   EXPECT_NEAR(auroc({0.9f, 0.8f, 0.1f, 0.2f}, {false, false, true, true}), 0.0, 1e-12);
   EXPECT_NEAR(auroc({0.5f, 0.5f, 0.9f}, {true, false, false}), 0.25, 1e-12);  // (0.5 + 0) / 2
-  EXPECT_NEAR(auroc({0.1f, 0.2f}, {false, false}), 0.5, 1e-12);              // no errors at all
+  EXPECT_NEAR(auroc({0.1f, 0.2f}, {false, false}), 0.5, 1e-12);               // no errors at all
 }
 
 TEST(Metrics, BinaryEceAndCoverageByHand) {
@@ -59,8 +87,10 @@ TEST(Metrics, BinaryEceAndCoverageByHand) {
   EXPECT_NEAR(binaryEce({0.85f, 0.85f, 0.0f, 0.0f}, {true, false, false, false}), 0.175, 1e-6);
   EXPECT_NEAR(binaryEce({1.0f, 0.0f}, {true, false}), 0.0, 1e-9);
   // Keeping the 50 % least uncertain: the two right answers.
-  EXPECT_DOUBLE_EQ(accuracyAtCoverage({0.1f, 0.9f, 0.2f, 0.8f}, {true, false, true, false}, 0.5), 1.0);
-  EXPECT_DOUBLE_EQ(accuracyAtCoverage({0.1f, 0.9f, 0.2f, 0.8f}, {true, false, true, false}, 1.0), 0.5);
+  EXPECT_DOUBLE_EQ(accuracyAtCoverage({0.1f, 0.9f, 0.2f, 0.8f}, {true, false, true, false}, 0.5),
+                   1.0);
+  EXPECT_DOUBLE_EQ(accuracyAtCoverage({0.1f, 0.9f, 0.2f, 0.8f}, {true, false, true, false}, 1.0),
+                   0.5);
 }
 
 TEST(Metrics, MutualInformationRanksErrorsOnItsOwn) {
@@ -88,7 +118,8 @@ TEST(Metrics, BrierNllEntropySplitsAndSelection) {
   EXPECT_GT(m.entropy_incorrect_mean, m.entropy_correct_mean);
   EXPECT_DOUBLE_EQ(m.auroc_error_entropy, 1.0);
   EXPECT_FALSE(m.selected);  // F1 of class 1 is 0
-  const Prediction good = summarisePasses(std::vector<float>{0.999f, 0.001f, 0.001f, 0.999f}.data(), 1, 2, 2);
+  const Prediction good =
+      summarisePasses(std::vector<float>{0.999f, 0.001f, 0.001f, 0.999f}.data(), 1, 2, 2);
   EXPECT_TRUE(computeMetrics(good, {0, 1}, 2).selected);
 }
 

@@ -14,9 +14,12 @@ struct ClassificationMetrics {
   std::vector<double> precision_per_class, recall_per_class, f1_per_class;
   double f1_weighted = 0;
   double ece_top_label = 0;  // 15 equal-width bins of the top-label confidence
-  double ece_binary = -1;    // K = 2 only (else -1): the paper's form over p(class 1), 15 bins
-  double brier = 0;          // mean over windows of sum_k (p_k - y_k)^2
-  double nll = 0;            // mean -log p(true class), p clamped at 1e-12
+  // The top-label ECE that a perfectly calibrated model with these confidences would show on
+  // this many windows (calibratedEceFloor): an ECE near it is sampling noise, not miscalibration.
+  double ece_top_label_floor = 0;
+  double ece_binary = -1;  // K = 2 only (else -1): the paper's form over p(class 1), 15 bins
+  double brier = 0;        // mean over windows of sum_k (p_k - y_k)^2
+  double nll = 0;          // mean -log p(true class), p clamped at 1e-12
   double entropy_mean = 0;
   double mutual_info_mean = 0;
   double entropy_correct_mean = 0, entropy_incorrect_mean = 0;
@@ -47,5 +50,10 @@ double accuracyAtCoverage(const std::vector<float>& uncertainty, const std::vect
 // Top-label expected calibration error: sum over bins of (n_b / n) |acc_b - conf_b|.
 double topLabelEce(const std::vector<float>& confidence, const std::vector<bool>& correct,
                    int bins = 15);
+// The mean top-label ECE over `draws` outcomes drawn as if each window were right with exactly
+// its confidence, independently (a fixed seed, so the figure is reproducible). ECE is biased
+// upwards on a finite sample: a calibrated model's few errors land unevenly over the bins. Test
+// windows that overlap in time are not independent, so the true floor is higher still.
+double calibratedEceFloor(const std::vector<float>& confidence, int draws = 200, int bins = 15);
 
 }  // namespace regolith::classifier

@@ -99,8 +99,9 @@ class TerrainClassifier {
   // feature density.
   absl::StatusOr<FeatureMatrix> features(const float* windows, int count) const;
 
-  // cnn / lstm / cnn-lstm with none or mc-dropout predict through FastNetwork (same outputs,
-  // several times faster); disable to use the LibTorch modules, e.g. to compare them.
+  // cnn / lstm / cnn-lstm with none or mc-dropout, and ensembles of such members (one fast
+  // network per member), predict through FastNetwork (same outputs, several times faster);
+  // disable to use the LibTorch modules, e.g. to compare them.
   void setFastInference(bool enabled);
   bool usesFastInference() const;
 

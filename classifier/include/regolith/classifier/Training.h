@@ -80,7 +80,8 @@ struct CrossValidation {
   SplitBy split_by = SplitBy::kBlocks;
   std::vector<std::string> class_names;
   std::vector<ClassificationMetrics> per_fold;
-  MeanStd accuracy, f1_weighted, ece_top_label, auroc_error_entropy, auroc_error_mutual_information;
+  MeanStd accuracy, f1_weighted, ece_top_label, ece_top_label_floor, auroc_error_entropy,
+      auroc_error_mutual_information;
   // The AUROC means are over the folds whose test part holds errors and correct windows (all
   // folds when none does); a fold with no error has nothing to rank.
   int auroc_folds = 0;
