@@ -13,8 +13,13 @@ Windows are given in seconds, so one command line fits every rate. Each candidat
 passed in full (the study does not depend on the defaults it chooses). Two trainings run at a
 time, one LibTorch thread each. Results: <out>/study.json and a Markdown table on stdout.
 
+One training seed moves a setting's figures by as much as candidates differ (on Vulpi with
+recordings held out, AUROC 0.72-0.79 over five seeds of the same candidate), so `--seeds 1,2,3`
+trains every candidate once per seed and ranks the means over seeds; the spread is printed.
+
 Usage: scripts/defaults_study.py [--out DIR] [--regolith build/clients/regolith]
-                                  [--only cand1,cand2] [--settings s1,s2] [--jobs 2]
+                                  [--only cand1,cand2] [--settings s1,s2] [--seeds 1]
+                                  [--jobs 2]
 Standard library only.
 """
 import argparse
@@ -106,6 +111,16 @@ CANDIDATES = {
                                   "7,7", "--pool", "4", "--spectrogram-filters", "64,64",
                                   "--spectrogram-kernels", "3,3", "--dropout", "0.3", "--lr",
                                   "1e-3", "--cosine-lr", "--epochs", "20", "--patience", "20"],
+    # Session 14: the defaults as a deep ensemble of 3 members, each with its MC-dropout passes
+    # (3 x 10 in all), one temperature fitted over the ensemble's passes on validation.
+    "ensemble-3": WINDOWS + ["--uq", "ensemble", "--members", "3", "--member-uq", "mc-dropout",
+                             "--head", "gap", "--dropout-at", "block", "--filters", "32,32",
+                             "--kernels", "7,7", "--pool", "4", "--dropout", "0.3", "--lr",
+                             "1e-3", "--cosine-lr", "--epochs", "20", "--patience", "20"],
+    "ensemble-5": WINDOWS + ["--uq", "ensemble", "--members", "5", "--member-uq", "mc-dropout",
+                             "--head", "gap", "--dropout-at", "block", "--filters", "32,32",
+                             "--kernels", "7,7", "--pool", "4", "--dropout", "0.3", "--lr",
+                             "1e-3", "--cosine-lr", "--epochs", "20", "--patience", "20"],
     "gap-block/dropout-0.3/4s": ["--window-s", "4", "--step-s", "0.2", "--head", "gap",
                                  "--dropout-at", "block", "--filters", "32,32", "--kernels",
                                  "7,7", "--pool", "4", "--dropout", "0.3", "--lr", "1e-3",
@@ -141,6 +156,7 @@ def main():
     ap.add_argument("--regolith", default=os.path.join(ROOT, "build", "clients", "regolith"))
     ap.add_argument("--only", default="")
     ap.add_argument("--settings", default="")
+    ap.add_argument("--seeds", default="1", help="training seeds, e.g. 1,2,3")
     ap.add_argument("--jobs", type=int, default=2)
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
@@ -153,20 +169,26 @@ def main():
     all_settings = settings(os.path.abspath(a.out))
     chosen_settings = a.settings.split(",") if a.settings else list(all_settings)
     chosen = a.only.split(",") if a.only else list(CANDIDATES)
-    jobs = [(c, s) for c in chosen for s in chosen_settings]
+    seeds = [int(x) for x in a.seeds.split(",")]
+    jobs = [(c, s, seed) for c in chosen for s in chosen_settings for seed in seeds]
     results_path = os.path.join(a.out, "study.json")
     results = json.load(open(results_path)) if os.path.exists(results_path) else {}
 
+    def key_of(cand, setting, seed):
+        return f"{cand}@{setting}" + ("" if seed == 1 else f"#seed{seed}")
+
     def one(job):
-        cand, setting = job
-        key = f"{cand}@{setting}"
-        folder = os.path.join(a.out, "runs", cand.replace("/", "_"), setting)
+        cand, setting, seed = job
+        key = key_of(cand, setting, seed)
+        folder = os.path.join(a.out, "runs", cand.replace("/", "_"),
+                              *([] if seed == 1 else [f"seed-{seed}"]), setting)
         cv = os.path.join(folder, "cv.json")
         if not os.path.exists(cv):
             os.makedirs(os.path.dirname(folder), exist_ok=True)
             start = time.time()
-            code = run([a.regolith, "train", "--out", folder, "--cross-validate", "--threads", "1"]
-                       + all_settings[setting] + CANDIDATES[cand], folder + ".log")
+            code = run([a.regolith, "train", "--out", folder, "--cross-validate", "--threads", "1",
+                        "--seed", str(seed)] + all_settings[setting] + CANDIDATES[cand],
+                       folder + ".log")
             if code != 0:
                 return key, {"error": f"exit {code}, see {folder}.log"}
             seconds = time.time() - start
@@ -188,21 +210,33 @@ def main():
                   "{auroc_error_entropy_mean:.3f}  AUROC(MI) {auroc_error_mutual_information_mean:.3f}"
                   .format(**r)), flush=True)
 
+    # Each cell: the mean over the seeds (what the ranks below compare).
+    metrics = ("accuracy_mean", "ece_top_label_mean", "auroc_error_entropy_mean")
+    table = {}
+    for c in chosen:
+        for s in chosen_settings:
+            runs = [results.get(key_of(c, s, seed), {}) for seed in seeds]
+            if all("accuracy_mean" in r for r in runs):
+                table[f"{c}@{s}"] = {m: sum(r[m] for r in runs) / len(runs) for m in metrics}
+                table[f"{c}@{s}"]["spread"] = {m: (min(r[m] for r in runs), max(r[m] for r in runs))
+                                               for m in metrics}
+            else:
+                table[f"{c}@{s}"] = {"error": next((r["error"] for r in runs if "error" in r), "—")}
     print("\n| candidate | " + " | ".join(chosen_settings) + " | worst rank |")
     print("|---|" + "---|" * (len(chosen_settings) + 1))
     # Rank per setting on the sum of the three targets' ranks (accuracy, ECE, AUROC(entropy)).
     ranks = {c: [] for c in chosen}
     for s in chosen_settings:
-        ok = [c for c in chosen if "error" not in results.get(f"{c}@{s}", {"error": 1})]
+        ok = [c for c in chosen if "error" not in table.get(f"{c}@{s}", {"error": 1})]
         for metric, sign in (("accuracy_mean", -1), ("ece_top_label_mean", 1),
                              ("auroc_error_entropy_mean", -1)):
-            order = sorted(ok, key=lambda c: sign * results[f"{c}@{s}"][metric])
+            order = sorted(ok, key=lambda c: sign * table[f"{c}@{s}"][metric])
             for i, c in enumerate(order):
                 ranks[c].append((s, i + 1))
     for c in chosen:
         cells = []
         for s in chosen_settings:
-            r = results.get(f"{c}@{s}", {})
+            r = table.get(f"{c}@{s}", {})
             cells.append(r.get("error", "—") if "accuracy_mean" not in r else
                          "{accuracy_mean:.3f} / {ece_top_label_mean:.3f} / {auroc_error_entropy_mean:.3f}"
                          .format(**r))
@@ -211,8 +245,17 @@ def main():
             per_setting[s] = per_setting.get(s, 0) + rank
         worst = max(per_setting.values()) if per_setting else "—"
         print(f"| {c} | " + " | ".join(cells) + f" | {worst} |")
-    print("\ncells: accuracy / top-label ECE / AUROC(entropy -> error), 5-fold mean;"
-          " worst rank: the largest, over settings, of the summed ranks of the three")
+    print("\ncells: accuracy / top-label ECE / AUROC(entropy -> error), 5-fold mean"
+          + (f" averaged over seeds {a.seeds}" if len(seeds) > 1 else "") +
+          "; worst rank: the largest, over settings, of the summed ranks of the three")
+    if len(seeds) > 1:
+        print("\nspread over the seeds (min-max):")
+        for c in chosen:
+            for s in chosen_settings:
+                sp = table[f"{c}@{s}"].get("spread")
+                if sp:
+                    print(f"  {c} @ {s}: " + ", ".join(
+                        f"{m.replace('_mean', '')} {lo:.3f}-{hi:.3f}" for m, (lo, hi) in sp.items()))
 
     # Ranks within a run depend on which other candidates are in it, so a candidate replaces
     # the defaults only when it wins head to head: the same rule on the two alone.
@@ -222,7 +265,7 @@ def main():
             if c == DEFAULTS:
                 continue
             pair = [c, DEFAULTS]
-            if any("accuracy_mean" not in results.get(f"{x}@{s}", {}) for x in pair
+            if any("accuracy_mean" not in table.get(f"{x}@{s}", {}) for x in pair
                    for s in chosen_settings):
                 continue
             worst = {x: 0 for x in pair}
@@ -230,7 +273,7 @@ def main():
                 total = {x: 0 for x in pair}
                 for metric, sign in (("accuracy_mean", -1), ("ece_top_label_mean", 1),
                                      ("auroc_error_entropy_mean", -1)):
-                    order = sorted(pair, key=lambda x: sign * results[f"{x}@{s}"][metric])
+                    order = sorted(pair, key=lambda x: sign * table[f"{x}@{s}"][metric])
                     for i, x in enumerate(order):
                         total[x] += i + 1
                 for x in pair:

@@ -258,6 +258,8 @@ absl::StatusOr<ModelSpec> readModelSpec(const YAML::Node& node, const std::strin
   ModelSpec spec;
   spec.head = "flatten";  // what bundles written before the key had
   spec.dropout_at = "conv";
+  spec.ensemble_members = 5;  // the defaults before the ensemble became the default
+  spec.member_uq = "none";
   absl::Status status;
   const auto read = [&](auto& dst, const char* key, bool required) {
     if (!status.ok()) return;

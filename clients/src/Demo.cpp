@@ -38,6 +38,9 @@ classifier::TrainingJob defaultModelCommand(const std::string& data, const std::
   classifier::TrainingJob cmd;
   cmd.data = data;
   cmd.out_dir = out_dir;
+  // One MC-dropout network, not the defaults' ensemble of three: a fleet server classifies
+  // every rover's windows, and one network keeps a window at a third of the ensemble's cost.
+  cmd.model.uq_method = "mc-dropout";
   cmd.model.filters = {16, 32};
   cmd.model.kernels = {8, 5};
   cmd.model.pool = 4;
@@ -136,8 +139,8 @@ std::string viewCommand(const DemoOptions& o, const std::string& model_dir) {
   std::error_code ec;
   fs::path self = fs::read_symlink("/proc/self/exe", ec);
   if (ec) self = "regolith";
-  return absl::StrCat(self.string(), " demo --out ", o.out_dir, " --model ", model_dir,
-                      " --seed ", o.seed, " --view");
+  return absl::StrCat(self.string(), " demo --out ", o.out_dir, " --model ", model_dir, " --seed ",
+                      o.seed, " --view");
 }
 
 }  // namespace

@@ -229,6 +229,8 @@ void ResearchCommands::addTune(CLI::App& app) {
                     "study folder (runs.jsonl, bundles/, incumbent/)");
   tune_->add_option("--inputs", tune_cmd_.train.input_set)->capture_default_str();
   tune_->add_option("--arch", tune_cmd_.train.model.architecture)->capture_default_str();
+  // BOHB compares single networks, as the paper's studies did, not the defaults' ensemble.
+  tune_cmd_.train.model.uq_method = "mc-dropout";
   tune_->add_option("--uq", tune_cmd_.train.model.uq_method)->capture_default_str();
   tune_->add_option("--mc-samples", tune_cmd_.train.model.mc_samples)->capture_default_str();
   tune_->add_option("--members", tune_cmd_.train.model.ensemble_members)->capture_default_str();

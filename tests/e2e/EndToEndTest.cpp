@@ -6,9 +6,9 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
-#include <thread>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <thread>
 
 #include "E2eSupport.h"
 #include "regolith/classifier/ModelBundle.h"
@@ -114,7 +114,7 @@ TEST_F(EndToEnd, StreamsEstimatesUpdatesTheMapAndPlansARoute) {
     ASSERT_EQ(e.class_probabilities_size(), 2);
     EXPECT_NEAR(e.class_probabilities(0) + e.class_probabilities(1), 1.0, 1e-5);
     EXPECT_GE(e.mutual_information_nats(), 0);
-    EXPECT_EQ(e.mc_samples(), 10u);
+    EXPECT_EQ(e.mc_samples(), 30u) << "the defaults: 3 ensemble members x 10 MC-dropout passes";
   }
   EXPECT_GT(idle_windows, 0u) << "the mission stops at waypoints";
   EXPECT_GT((*estimates)[estimates->size() / 2].fused_cells(), 0u);

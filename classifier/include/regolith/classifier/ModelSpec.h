@@ -73,10 +73,12 @@ inline constexpr const char* kUqMethods[] = {"none", "mc-dropout", "dropconnect"
                                              "ensemble"};
 
 // The defaults are the ones `regolith train` uses, chosen by scripts/defaults_study.py across
-// datasets and settings (README, "Choosing the defaults").
+// datasets and settings (README, "Choosing the defaults"): a deep ensemble of 3 MC-dropout
+// CNNs. Where one network must do (the fleet's per-window budget, BOHB's runs), set uq_method
+// to "mc-dropout": the same network alone.
 struct ModelSpec {
   std::string architecture = "cnn";
-  std::string uq_method = "mc-dropout";
+  std::string uq_method = "ensemble";
   std::vector<int> filters = {32, 32};              // conv filters per block (cnn, cnn-lstm)
   std::vector<int> kernels = {7, 7};                // conv kernel per block [samples]
   int pool = 4;                                     // max-pool size and stride
@@ -90,10 +92,10 @@ struct ModelSpec {
   std::vector<int> lstm_units = {32};               // per LSTM layer (lstm, cnn-lstm)
   float dropout = 0.3f;                             // MC dropout and DropConnect drop probability
   int mc_samples = 10;                              // M stochastic passes at inference
-  int ensemble_members = 5;                         // E (ensemble only)
+  int ensemble_members = 3;                         // E (ensemble only)
   // Ensemble members' own method: "none" (one pass each) or "mc-dropout" (M passes each, E x M
   // in all: the deep-ensemble and MC-dropout uncertainties combined).
-  std::string member_uq = "none";
+  std::string member_uq = "mc-dropout";
   float prior_sigma = 1.0f;  // Flipout prior N(0, sigma^2) on the output weights
   // Softmax temperature applied to every pass's logits; fitted on validation data by train()
   // when TrainOptions::fit_temperature, else 1.
@@ -111,7 +113,8 @@ double multiplyAddsPerPass(const ModelSpec& spec, int channels, int window_sampl
 
 // YAML form (the bundle's `model:` map). Reading names the missing or malformed key; keys absent
 // from older files take the defaults above, except `head` and `dropout_at`, which take the
-// paper's "flatten" and "conv" that every bundle before them used, and `front_end`, "raw".
+// paper's "flatten" and "conv" that every bundle before them used, `front_end`, "raw", and
+// `ensemble_members` / `member_uq`, 5 and "none", the defaults before session 14.
 void writeModelSpec(YAML::Emitter& out, const ModelSpec& spec);
 absl::StatusOr<ModelSpec> readModelSpec(const YAML::Node& node, const std::string& file);
 

@@ -23,7 +23,7 @@ struct DemoOptions {
   std::function<int(const std::string& server_address)> view;
 };
 
-// The default model (demo, loadtest): a small 1-D CNN with MC dropout on the fused inputs
+// The demo and load test's model: one small 1-D CNN with MC dropout on the fused inputs
 // (IMU + 4 wheels), window 400, step 100, trained on `data` into `out_dir`.
 classifier::TrainingJob defaultModelCommand(const std::string& data, const std::string& out_dir,
                                             int epochs, std::uint64_t seed);
