@@ -5,10 +5,10 @@
 #include <filesystem>
 #include <random>
 
+#include "Fields.h"
 #include "regolith/classifier/TerrainClassifier.h"
 #include "regolith/mapping/MapStore.h"
 #include "regolith/mapping/TerrainMap.h"
-#include "Fields.h"
 #include "regolith/planner/RoutePlanner.h"
 
 namespace {
@@ -17,6 +17,7 @@ using namespace regolith;
 // The demo's CNN (18 channels, window 400, filters 16/32, kernels 8/5, pool 4), M = 10 passes.
 void BM_McInferenceDemoCnn(benchmark::State& state) {
   classifier::ModelSpec spec;
+  spec.uq_method = "mc-dropout";  // the demo's one network, not the defaults' ensemble
   spec.filters = {16, 32};
   spec.kernels = {8, 5};
   spec.pool = 4;
@@ -52,7 +53,8 @@ BENCHMARK(BM_FuseWindow)->Unit(benchmark::kMicrosecond);
 // and replay of a stored map at start-up.
 mapping::TerrainObservation sampleObservation(int i) {
   mapping::TerrainObservation obs;
-  for (int k = 0; k < 20; ++k) obs.track_m.emplace_back((i % 400) * 0.5 + k * 0.1, (i / 400) * 2.0, 0.0);
+  for (int k = 0; k < 20; ++k)
+    obs.track_m.emplace_back((i % 400) * 0.5 + k * 0.1, (i / 400) * 2.0, 0.0);
   obs.probabilities = {0.3f, 0.7f};
   obs.predictive_entropy = 0.6f;
   return obs;

@@ -153,7 +153,8 @@ void BM_FrontEnds(benchmark::State& state) {
   const std::string front_end = front_ends[state.range(0)];
   const bool high_rate = state.range(1) == 1;
   const int channels = high_rate ? 18 : 10, window = high_rate ? 400 : 100;
-  classifier::ModelSpec spec;  // the defaults: cnn 32/32 k 7/7 pool 4, gap, dropout 0.3
+  classifier::ModelSpec spec;     // a member of the defaults: cnn 32/32 k 7/7 pool 4, gap
+  spec.uq_method = "mc-dropout";  // one network, so that the front ends compare alone
   spec.mc_samples = kPasses;
   spec.front_end = front_end;
   spec.spectrogram_frame = high_rate ? 128 : 32;
@@ -184,13 +185,11 @@ void BM_Ensembles(benchmark::State& state) {
   const int members = static_cast<int>(state.range(0));
   const bool fast = state.range(1) == 1;
   constexpr int kChannels = 10, kWindow = 100;
-  classifier::ModelSpec spec;
+  classifier::ModelSpec spec;  // the defaults' members; E = 3 is the defaults
   spec.mc_samples = kPasses;
-  if (members > 1) {
-    spec.uq_method = "ensemble";
-    spec.member_uq = "mc-dropout";
-    spec.ensemble_members = members;
-  }
+  spec.uq_method = members > 1 ? "ensemble" : "mc-dropout";
+  spec.member_uq = "mc-dropout";
+  spec.ensemble_members = members;
   auto model = *classifier::TerrainClassifier::create(spec, kChannels, kWindow, kClasses, 1);
   model.setFastInference(fast);
   std::mt19937 rng(1);

@@ -33,7 +33,7 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 WINDOWS = ["--window-s", "2", "--step-s", "0.2"]
-DEFAULTS = "gap-block/dropout-0.3"  # what `regolith train` uses today
+DEFAULTS = "ensemble-3"  # what `regolith train` uses today (session 14)
 CANDIDATES = {
     # The defaults before this study (paper: flatten head, dropout after the conv of blocks 1-2,
     # Adam 1e-2, 10 epochs), windows in seconds so they fit the 5-s blocks.
@@ -135,6 +135,12 @@ SIMULATED = {
 }
 
 
+def flags_of(cand):
+    # A candidate that names no --uq is one MC-dropout network, whatever the defaults are now.
+    flags = CANDIDATES[cand]
+    return flags if "--uq" in flags else ["--uq", "mc-dropout"] + flags
+
+
 def settings(work):
     vulpi = os.path.join(ROOT, "data", "specs", "vulpi.yaml")
     return {
@@ -187,7 +193,7 @@ def main():
             os.makedirs(os.path.dirname(folder), exist_ok=True)
             start = time.time()
             code = run([a.regolith, "train", "--out", folder, "--cross-validate", "--threads", "1",
-                        "--seed", str(seed)] + all_settings[setting] + CANDIDATES[cand],
+                        "--seed", str(seed)] + all_settings[setting] + flags_of(cand),
                        folder + ".log")
             if code != 0:
                 return key, {"error": f"exit {code}, see {folder}.log"}

@@ -9,7 +9,7 @@
            out of training (a 200-Hz site with a gravel share of 0.4), per --uq method
 
 Every training uses `regolith train`'s defaults plus only the split flags and --uq (and
---members 5 for ensembles). Results: <out>/uncertainty.json and Markdown tables on stdout.
+the ensembles' members). Results: <out>/uncertainty.json and Markdown tables on stdout.
 
 Usage: scripts/uncertainty_study.py [--out DIR] [--regolith PATH] [--jobs 2] [--parts errors,novel]
                                     [--methods m1,m2] [--train-flags '--augment 0.2']
@@ -27,7 +27,9 @@ METHODS = {
     "mc-dropout": ["--uq", "mc-dropout"],
     "dropconnect": ["--uq", "dropconnect"],
     "flipout": ["--uq", "flipout"],
-    "ensemble": ["--uq", "ensemble", "--members", "5"],
+    # The defaults since session 14: 3 MC-dropout members (3 x 10 passes).
+    "ensemble-3": ["--uq", "ensemble", "--members", "3", "--member-uq", "mc-dropout"],
+    "ensemble": ["--uq", "ensemble", "--members", "5", "--member-uq", "none"],
     "none": ["--uq", "none"],
 }
 VULPI = os.path.join(ROOT, "data", "specs", "vulpi.yaml")
