@@ -205,6 +205,25 @@ BENCHMARK(BM_Ensembles)
     ->ArgNames({"members", "fast"})
     ->Unit(benchmark::kMicrosecond);
 
+// The novelty model's feature pass (the head's input, no dropout) for one window, the demo's
+// network (18 ch x 400, filters 16/32, kernels 8/5, pool 4): what every estimate of a bundle with
+// a feature density costs on top of its passes.
+void BM_NoveltyFeatures(benchmark::State& state) {
+  classifier::ModelSpec spec;
+  spec.uq_method = "mc-dropout";
+  spec.filters = {16, 32};
+  spec.kernels = {8, 5};
+  auto model = *classifier::TerrainClassifier::create(spec, 18, 400, kClasses, 1);
+  model.setFastInference(state.range(0) == 1);
+  std::mt19937 rng(1);
+  std::normal_distribution<float> n(0, 1);
+  std::vector<float> x(static_cast<std::size_t>(18) * 400);
+  for (auto& v : x) v = n(rng);
+  for (auto _ : state) benchmark::DoNotOptimize(model.features(x.data(), 1));
+  state.SetLabel(state.range(0) == 1 ? "fast path" : "LibTorch");
+}
+BENCHMARK(BM_NoveltyFeatures)->Arg(1)->Arg(0)->ArgNames({"fast"})->Unit(benchmark::kMicrosecond);
+
 }  // namespace
 }  // namespace regolith
 

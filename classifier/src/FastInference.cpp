@@ -208,6 +208,13 @@ struct FastNetwork::Impl {
 
   void forwardChunk(const float* windows, int n, int passes, std::uint64_t& rng, int count,
                     int begin, float* out) const;
+  // Everything before the head: one column per row (pass-major); `steps` > 1 for the flatten
+  // head, whose columns are time-major [step][width].
+  struct HeadInput {
+    MatrixMap values;
+    int rows, steps;
+  };
+  HeadInput headInput(const float* windows, int n, int passes, std::uint64_t& rng) const;
   // The stages of forwardChunk, in order; each draws its dropout masks from `rng` in row order.
   Activations timeMajor(const float* windows, int n) const;
   Activations spectrogramTimeMajor(const float* windows, int n) const;
@@ -496,18 +503,43 @@ MatrixMap FastNetwork::Impl::bothStacksFeatures(const float* windows, int n, int
   return stacked;
 }
 
-void FastNetwork::Impl::forwardChunk(const float* windows, int n, int passes, std::uint64_t& rng,
-                                     int count, int begin, float* out) const {
+FastNetwork::Impl::HeadInput FastNetwork::Impl::headInput(const float* windows, int n, int passes,
+                                                          std::uint64_t& rng) const {
   if (both_stacks) {
     const MatrixMap features = bothStacksFeatures(windows, n, passes, rng);
-    softmaxHead(features, static_cast<int>(features.cols()), n, count, begin, out);
-    return;
+    return {features, static_cast<int>(features.cols()), 1};
   }
   Activations a = spectrogram ? spectrogramTimeMajor(windows, n) : timeMajor(windows, n);
   convStack(convs, spec.pool, passes, rng, a);
   MatrixMap features = lstms.empty() ? convFeatures(a) : lstmFeatures(a);
   if (!lstms.empty() && mc) dropBeforeHead(passes, rng, a, features);
-  softmaxHead(features, a.rows, n, count, begin, out);
+  return {features, a.rows, lstms.empty() && !average_pool ? a.length : 1};
+}
+
+void FastNetwork::Impl::forwardChunk(const float* windows, int n, int passes, std::uint64_t& rng,
+                                     int count, int begin, float* out) const {
+  const HeadInput h = headInput(windows, n, passes, rng);
+  softmaxHead(h.values, h.rows, n, count, begin, out);
+}
+
+int FastNetwork::featureCount() const { return static_cast<int>(impl_->head.cols()); }
+
+void FastNetwork::features(const float* windows, int count, float* out) const {
+  const std::size_t stride = static_cast<std::size_t>(impl_->channels) * impl_->window;
+  const int f = featureCount();
+  std::uint64_t rng = 1;  // draws nothing where the network has no dropout
+  for (int begin = 0; begin < count; begin += kChunkRows) {
+    const int n = std::min(kChunkRows, count - begin);
+    const Impl::HeadInput h = impl_->headInput(windows + begin * stride, n, 1, rng);
+    const int steps = h.steps, width = f / steps;
+    for (int i = 0; i < n; ++i) {
+      const float* column = h.values.col(i).data();
+      float* o = out + static_cast<std::size_t>(begin + i) * f;
+      // Time-major [step][width] back to LibTorch's flatten of [width][step].
+      for (int t = 0; t < steps; ++t)
+        for (int c = 0; c < width; ++c) o[c * steps + t] = column[t * width + c];
+    }
+  }
 }
 
 std::vector<int> FastNetwork::transformBlocks() const {

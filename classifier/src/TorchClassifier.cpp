@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <mutex>
+#include <optional>
 
 #include "absl/strings/str_cat.h"
 #include "regolith/classifier/FastInference.h"
@@ -470,6 +471,8 @@ struct TerrainClassifier::Impl {
   // One per member (ensembles: each member's passes run on its own network); empty where the
   // fast path has no form for the spec.
   std::vector<FastNetwork> fast;
+  // Member 0 without dropout: the novelty model's features (the head's input of that member).
+  std::optional<FastNetwork> fast_features;
   bool use_fast = true;
   mutable std::uint64_t fast_rng = 1;
 
@@ -488,10 +491,16 @@ struct TerrainClassifier::Impl {
   // Re-exports the weights after they change (creation, loading, training).
   absl::Status refreshFast() {
     fast.clear();
+    fast_features.reset();
     // An ensemble member is a network of the members' own method.
     ModelSpec member = spec;
     if (spec.uq_method == "ensemble") member.uq_method = spec.member_uq;
     if (!FastNetwork::supports(member)) return absl::OkStatus();
+    ModelSpec deterministic = member;
+    deterministic.uq_method = "none";
+    auto features = FastNetwork::create(deterministic, channels, window, classes,
+                                        exportWeights(members->nets[0]));
+    if (!features.ok()) return features.status();
     FastOptions options;
     if (spec.inference_precision == "int16") options.precision = InferencePrecision::kInt16;
     std::vector<FastNetwork> built;
@@ -501,6 +510,7 @@ struct TerrainClassifier::Impl {
       built.push_back(std::move(*f));
     }
     fast = std::move(built);
+    fast_features.emplace(std::move(*features));
     return absl::OkStatus();
   }
   bool fastReady() const { return use_fast && !fast.empty(); }
@@ -883,7 +893,14 @@ absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
 absl::StatusOr<FeatureMatrix> TerrainClassifier::features(const float* windows, int count) const {
   auto& d = *impl_;
   if (count < 0) return absl::InvalidArgumentError("negative window count");
-  std::lock_guard lock(d.mutex);
+  std::unique_lock lock(d.mutex);
+  if (d.fastReady() && d.fast_features) {
+    const FastNetwork& net = *d.fast_features;
+    lock.unlock();  // the fast path is safe to call concurrently
+    FeatureMatrix out(count, net.featureCount());
+    net.features(windows, count, out.data());
+    return out;
+  }
   try {
     torch::NoGradGuard no_grad;
     d.members->eval();

@@ -581,6 +581,52 @@ TEST(ModelZoo, EnsembleOfMcDropoutMembersRunsEveryMemberMTimes) {
             absl::StatusCode::kInvalidArgument);
 }
 
+// The novelty model's features (the head's input, no dropout) come from the fast path too,
+// equal to the LibTorch modules' in their order: time averages, the flattened [channel][step]
+// head, the last LSTM state, both stacks of raw+spectrogram, member 0 of an ensemble.
+TEST(ModelZoo, FeaturesOnTheFastPathEqualTheModules) {
+  struct Case {
+    std::string arch, head, front_end, uq;
+  };
+  for (const Case& c : std::vector<Case>{{"cnn", "gap", "raw", "mc-dropout"},
+                                         {"cnn", "flatten", "raw", "mc-dropout"},
+                                         {"cnn", "flatten", "spectrogram", "mc-dropout"},
+                                         {"cnn", "gap", "raw+spectrogram", "mc-dropout"},
+                                         {"cnn-lstm", "gap", "raw", "mc-dropout"},
+                                         {"lstm", "gap", "raw", "mc-dropout"},
+                                         {"cnn", "gap", "raw", "ensemble"}}) {
+    SCOPED_TRACE(c.arch + " " + c.head + " " + c.front_end + " " + c.uq);
+    ModelSpec s = tinySpec(c.uq);
+    s.architecture = c.arch;
+    s.head = c.head;
+    s.front_end = c.front_end;
+    s.spectrogram_frame = 8;
+    s.spectrogram_hop = 4;
+    s.spectrogram_filters = {5};
+    s.spectrogram_kernels = {3};
+    s.lstm_units = {6};
+    s.ensemble_members = 2;
+    auto m = TerrainClassifier::create(s, 3, 32, 2, 7);
+    ASSERT_TRUE(m.ok()) << m.status();
+    TrainOptions o;  // batch-norm statistics away from the identity
+    o.epochs = 2;
+    o.learning_rate = 1e-2;
+    ASSERT_TRUE(m->train(toyBatch(48, 3, 32, 1), toyBatch(16, 3, 32, 2), o).ok());
+    const auto test = toyBatch(23, 3, 32, 3);  // more than one chunk of 20
+    auto fast = m->features(test.data.data(), test.count);
+    auto again = m->features(test.data.data(), test.count);
+    m->setFastInference(false);
+    auto slow = m->features(test.data.data(), test.count);
+    ASSERT_TRUE(fast.ok() && again.ok() && slow.ok());
+    ASSERT_EQ(fast->rows(), 23);
+    ASSERT_EQ(fast->cols(), slow->cols());
+    EXPECT_EQ(fast->cols(), m->featureCount());
+    EXPECT_TRUE(*fast == *again) << "dropout reached the features";
+    EXPECT_LT((*fast - *slow).cwiseAbs().maxCoeff(), 1e-4f * (1 + slow->cwiseAbs().maxCoeff()));
+    EXPECT_GT(slow->cwiseAbs().maxCoeff(), 1e-3f) << "all-zero features: the check is empty";
+  }
+}
+
 // Ensembles run on the fast path, one network per member, with the LibTorch modules' numbers:
 // exactly where the passes are deterministic (members of their own, or MC dropout at p = 0),
 // statistically where dropout is on.

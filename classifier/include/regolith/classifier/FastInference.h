@@ -61,6 +61,13 @@ class FastNetwork {
   void predict(const float* windows, int count, int passes, std::uint64_t& rng_state,
                float* pass_probabilities) const;
 
+  // The head's input of one pass per window, written [count][featureCount()] in the LibTorch
+  // modules' order (TerrainClassifier::features: the time average, the flattened [channel][step]
+  // or the last hidden state). Deterministic where the network has no dropout at inference:
+  // build it with uq_method "none" for the novelty model's features. Safe to call concurrently.
+  void features(const float* windows, int count, float* out) const;
+  int featureCount() const;
+
   // Per conv layer, the block length of its transform, or 0 where it runs the direct product.
   std::vector<int> transformBlocks() const;
   // The precision the products actually run in.
