@@ -106,9 +106,10 @@ void BM_PaperModelTraining(benchmark::State& state) {
 }
 BENCHMARK(BM_PaperModelTraining)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->Iterations(2);
 
-// The novelty model's feature pass (TerrainClassifier::features: one deterministic LibTorch
-// pass) beside the MC-10 prediction it accompanies, for the default network on the demo's
-// inputs (18 channels x 400 samples). Args: 0 prediction (fast path), 1 features; windows.
+// The novelty model's feature pass (TerrainClassifier::features: one pass without dropout)
+// beside the MC-10 prediction it accompanies, for one member of the default network on the
+// demo's inputs (18 channels x 400 samples). Args: 0 prediction (fast path), 1 features on the
+// fast path, 2 features through the LibTorch modules (as before session 14); windows.
 void BM_DefaultNetworkFeaturePass(benchmark::State& state) {
   classifier::setLibTorchThreads(1);
   classifier::ModelSpec spec;
@@ -131,16 +132,22 @@ void BM_DefaultNetworkFeaturePass(benchmark::State& state) {
   for (auto _ : state) {
     if (state.range(0) == 0) {
       benchmark::DoNotOptimize(model.predict(x.data(), windows, kPasses));
+    } else if (state.range(0) == 2) {
+      model.setFastInference(false);
+      benchmark::DoNotOptimize(model.features(x.data(), windows));
+      model.setFastInference(true);
     } else {
       benchmark::DoNotOptimize(model.features(x.data(), windows));
     }
   }
   state.counters["ms_per_window"] = benchmark::Counter(
       windows * 1e-3, benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
-  state.SetLabel(state.range(0) == 0 ? "MC-10 prediction (fast path)" : "feature pass (LibTorch)");
+  const char* labels[] = {"MC-10 prediction (fast path)", "feature pass (fast path)",
+                          "feature pass (LibTorch)"};
+  state.SetLabel(labels[state.range(0)]);
 }
 BENCHMARK(BM_DefaultNetworkFeaturePass)
-    ->ArgsProduct({{0, 1}, {1, 32}})
+    ->ArgsProduct({{0, 1, 2}, {1, 32}})
     ->ArgNames({"features", "windows"})
     ->Unit(benchmark::kMillisecond);
 
@@ -204,25 +211,6 @@ BENCHMARK(BM_Ensembles)
     ->ArgsProduct({{1, 3, 5}, {1, 0}})
     ->ArgNames({"members", "fast"})
     ->Unit(benchmark::kMicrosecond);
-
-// The novelty model's feature pass (the head's input, no dropout) for one window, the demo's
-// network (18 ch x 400, filters 16/32, kernels 8/5, pool 4): what every estimate of a bundle with
-// a feature density costs on top of its passes.
-void BM_NoveltyFeatures(benchmark::State& state) {
-  classifier::ModelSpec spec;
-  spec.uq_method = "mc-dropout";
-  spec.filters = {16, 32};
-  spec.kernels = {8, 5};
-  auto model = *classifier::TerrainClassifier::create(spec, 18, 400, kClasses, 1);
-  model.setFastInference(state.range(0) == 1);
-  std::mt19937 rng(1);
-  std::normal_distribution<float> n(0, 1);
-  std::vector<float> x(static_cast<std::size_t>(18) * 400);
-  for (auto& v : x) v = n(rng);
-  for (auto _ : state) benchmark::DoNotOptimize(model.features(x.data(), 1));
-  state.SetLabel(state.range(0) == 1 ? "fast path" : "LibTorch");
-}
-BENCHMARK(BM_NoveltyFeatures)->Arg(1)->Arg(0)->ArgNames({"fast"})->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 }  // namespace regolith
