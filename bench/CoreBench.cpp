@@ -5,10 +5,10 @@
 #include <filesystem>
 #include <random>
 
-#include "Fields.h"
 #include "regolith/classifier/TerrainClassifier.h"
 #include "regolith/mapping/MapStore.h"
 #include "regolith/mapping/TerrainMap.h"
+#include "Fields.h"
 #include "regolith/planner/RoutePlanner.h"
 
 namespace {
@@ -53,8 +53,7 @@ BENCHMARK(BM_FuseWindow)->Unit(benchmark::kMicrosecond);
 // and replay of a stored map at start-up.
 mapping::TerrainObservation sampleObservation(int i) {
   mapping::TerrainObservation obs;
-  for (int k = 0; k < 20; ++k)
-    obs.track_m.emplace_back((i % 400) * 0.5 + k * 0.1, (i / 400) * 2.0, 0.0);
+  for (int k = 0; k < 20; ++k) obs.track_m.emplace_back((i % 400) * 0.5 + k * 0.1, (i / 400) * 2.0, 0.0);
   obs.probabilities = {0.3f, 0.7f};
   obs.predictive_entropy = 0.6f;
   return obs;

@@ -496,21 +496,25 @@ struct TerrainClassifier::Impl {
     ModelSpec member = spec;
     if (spec.uq_method == "ensemble") member.uq_method = spec.member_uq;
     if (!FastNetwork::supports(member)) return absl::OkStatus();
-    ModelSpec deterministic = member;
-    deterministic.uq_method = "none";
-    auto features = FastNetwork::create(deterministic, channels, window, classes,
-                                        exportWeights(members->nets[0]));
-    if (!features.ok()) return features.status();
     FastOptions options;
     if (spec.inference_precision == "int16") options.precision = InferencePrecision::kInt16;
     std::vector<FastNetwork> built;
+    std::optional<FastNetwork> features;
     for (auto& net : members->nets) {
-      auto f = FastNetwork::create(member, channels, window, classes, exportWeights(net), options);
+      const NamedTensors weights = exportWeights(net);
+      if (!features) {  // member 0 without dropout, in FP32 like the modules' features
+        ModelSpec deterministic = member;
+        deterministic.uq_method = "none";
+        auto f = FastNetwork::create(deterministic, channels, window, classes, weights);
+        if (!f.ok()) return f.status();
+        features.emplace(std::move(*f));
+      }
+      auto f = FastNetwork::create(member, channels, window, classes, weights, options);
       if (!f.ok()) return f.status();
       built.push_back(std::move(*f));
     }
     fast = std::move(built);
-    fast_features.emplace(std::move(*features));
+    fast_features = std::move(features);
     return absl::OkStatus();
   }
   bool fastReady() const { return use_fast && !fast.empty(); }
