@@ -121,6 +121,17 @@ CANDIDATES = {
                              "--head", "gap", "--dropout-at", "block", "--filters", "32,32",
                              "--kernels", "7,7", "--pool", "4", "--dropout", "0.3", "--lr",
                              "1e-3", "--cosine-lr", "--epochs", "20", "--patience", "20"],
+    # Session 15: ensembles whose members read different front ends (--member-front-ends):
+    # raw members with one raw+spectrogram member (the raw stack as above, a second stack
+    # 64/64 k 3/3 on the spectrogram), which errs differently from the raw ones.
+    **{name: WINDOWS + ["--uq", "ensemble", "--members", str(len(members)), "--member-uq",
+                        "mc-dropout", "--member-front-ends", ",".join(members), "--head", "gap",
+                        "--dropout-at", "block", "--filters", "32,32", "--kernels", "7,7",
+                        "--pool", "4", "--spectrogram-filters", "64,64", "--spectrogram-kernels",
+                        "3,3", "--dropout", "0.3", "--lr", "1e-3", "--cosine-lr", "--epochs",
+                        "20", "--patience", "20"]
+       for name, members in {"mixed-2raw+rs": ["raw", "raw", "raw+spectrogram"],
+                             "mixed-3raw+rs": ["raw", "raw", "raw", "raw+spectrogram"]}.items()},
     "gap-block/dropout-0.3/4s": ["--window-s", "4", "--step-s", "0.2", "--head", "gap",
                                  "--dropout-at", "block", "--filters", "32,32", "--kernels",
                                  "7,7", "--pool", "4", "--dropout", "0.3", "--lr", "1e-3",

@@ -325,6 +325,7 @@ void modelToProto(const std::string& name, const classifier::BundleInfo& info,
   m->set_mc_samples(static_cast<std::uint32_t>(info.spec.mc_samples));
   m->set_inference_precision(info.spec.inference_precision);
   m->set_front_end(info.spec.front_end);
+  for (const auto& f : info.spec.member_front_ends) m->add_member_front_ends(f);
   if (auto layout = telemetry::ChannelLayout::providing(info.input_channels); layout.ok())
     m->set_wheel_count(static_cast<std::uint32_t>(layout->wheels()));
   for (const auto& c : info.idle.speed_channels) m->add_idle_speed_channels(c);

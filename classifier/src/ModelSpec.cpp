@@ -84,6 +84,22 @@ SpectrogramShape spectrogramShape(const ModelSpec& spec, int window) {
   return shape;
 }
 
+ModelSpec memberSpec(const ModelSpec& spec, int member) {
+  if (spec.uq_method != "ensemble") return spec;
+  ModelSpec out = spec;
+  out.uq_method = spec.member_uq;
+  out.member_front_ends.clear();
+  if (member >= 0 && member < static_cast<int>(spec.member_front_ends.size()))
+    out.front_end = spec.member_front_ends[static_cast<std::size_t>(member)];
+  return out;
+}
+
+bool readsSpectrogram(const ModelSpec& spec) {
+  return spec.front_end != "raw" ||
+         std::any_of(spec.member_front_ends.begin(), spec.member_front_ends.end(),
+                     [](const std::string& f) { return f != "raw"; });
+}
+
 bool isStochastic(const ModelSpec& spec) { return spec.uq_method != "none"; }
 
 int passesPerPrediction(const ModelSpec& spec) {
@@ -123,6 +139,19 @@ absl::Status validateModelSpec(const ModelSpec& spec, int channels, int window, 
     }
   }
   if (auto s = validateFrontEnd(spec, window); !s.ok()) return s;
+  if (!spec.member_front_ends.empty()) {
+    if (spec.uq_method != "ensemble" ||
+        static_cast<int>(spec.member_front_ends.size()) != spec.ensemble_members) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "member_front_ends: one per ensemble member (", spec.ensemble_members, "), got ",
+          spec.member_front_ends.size(), spec.uq_method == "ensemble" ? "" : " for no ensemble"));
+    }
+    for (int e = 0; e < spec.ensemble_members; ++e) {
+      if (auto s = validateFrontEnd(memberSpec(spec, e), window); !s.ok())
+        return absl::InvalidArgumentError(
+            absl::StrCat("member_front_ends[", e, "]: ", s.message()));
+    }
+  }
   if (spec.architecture == "cnn" && !oneOf(spec.head, kHeads)) {
     return absl::InvalidArgumentError(
         absl::StrCat("head '", spec.head, "' is not one of ", absl::StrJoin(kHeads, ", ")));
@@ -155,6 +184,12 @@ absl::Status validateModelSpec(const ModelSpec& spec, int channels, int window, 
 }
 
 double multiplyAddsPerPass(const ModelSpec& spec, int channels, int window, int classes) {
+  if (!spec.member_front_ends.empty() && spec.uq_method == "ensemble") {
+    double sum = 0;
+    for (int e = 0; e < static_cast<int>(spec.member_front_ends.size()); ++e)
+      sum += multiplyAddsPerPass(memberSpec(spec, e), channels, window, classes);
+    return sum / static_cast<double>(spec.member_front_ends.size());
+  }
   const auto conv = [](double out, double in, double k, double length) {
     return out * in * k * length;
   };
@@ -230,11 +265,16 @@ void writeModelSpec(YAML::Emitter& y, const ModelSpec& spec) {
   y << YAML::Key << "head" << YAML::Value << spec.head;
   y << YAML::Key << "dropout_at" << YAML::Value << spec.dropout_at;
   y << YAML::Key << "front_end" << YAML::Value << spec.front_end;
-  if (spec.front_end != "raw") {  // a raw network has no frames to describe
+  if (!spec.member_front_ends.empty()) {
+    y << YAML::Key << "member_front_ends" << YAML::Value << YAML::Flow << spec.member_front_ends;
+  }
+  if (readsSpectrogram(spec)) {  // a raw network has no frames to describe
     y << YAML::Key << "spectrogram_frame" << YAML::Value << spec.spectrogram_frame;
     y << YAML::Key << "spectrogram_hop" << YAML::Value << spec.spectrogram_hop;
   }
-  if (spec.front_end == "raw+spectrogram") {
+  const auto& members = spec.member_front_ends;
+  if (spec.front_end == "raw+spectrogram" ||
+      std::find(members.begin(), members.end(), "raw+spectrogram") != members.end()) {
     y << YAML::Key << "spectrogram_filters" << YAML::Value << YAML::Flow
       << spec.spectrogram_filters;
     y << YAML::Key << "spectrogram_kernels" << YAML::Value << YAML::Flow
@@ -292,6 +332,7 @@ absl::StatusOr<ModelSpec> readModelSpec(const YAML::Node& node, const std::strin
   read(spec.mc_samples, "mc_samples", false);
   read(spec.ensemble_members, "ensemble_members", false);
   read(spec.member_uq, "member_uq", false);
+  read(spec.member_front_ends, "member_front_ends", false);
   read(spec.prior_sigma, "prior_sigma", false);
   read(spec.temperature, "temperature", false);
   read(spec.inference_precision, "inference_precision", false);

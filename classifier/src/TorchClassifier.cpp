@@ -149,13 +149,12 @@ TORCH_MODULE(StochasticLinear);
 
 // One member network of any architecture. The trunk produces features; `head` maps them to
 // logits and is the Flipout / DropConnect output layer where the spec says so.
+// An ensemble's member is built from its own spec (memberSpec).
 struct TerrainNetImpl : torch::nn::Module {
   TerrainNetImpl(const ModelSpec& spec, int channels, int window, int classes)
       : arch(spec.architecture),
-        mc_dropout(spec.uq_method == "mc-dropout" ||
-                   (spec.uq_method == "ensemble" && spec.member_uq == "mc-dropout")),
-        uses_dropout(spec.uq_method == "none" || spec.uq_method == "mc-dropout" ||
-                     spec.uq_method == "ensemble"),
+        mc_dropout(spec.uq_method == "mc-dropout"),
+        uses_dropout(spec.uq_method == "none" || spec.uq_method == "mc-dropout"),
         p(spec.dropout),
         pool(spec.pool),
         drop_after_block(spec.dropout_at == "block"),
@@ -414,8 +413,8 @@ struct MembersImpl : torch::nn::Module {
     std::lock_guard lock(initMutex());
     for (int e = 0; e < count; ++e) {
       torch::manual_seed(seed + static_cast<std::uint64_t>(e) * 7919);
-      nets.push_back(
-          register_module(absl::StrCat("member", e), TerrainNet(spec, channels, window, classes)));
+      nets.push_back(register_module(absl::StrCat("member", e),
+                                     TerrainNet(memberSpec(spec, e), channels, window, classes)));
     }
   }
   std::vector<TerrainNet> nets;
@@ -492,16 +491,17 @@ struct TerrainClassifier::Impl {
   absl::Status refreshFast() {
     fast.clear();
     fast_features.reset();
-    // An ensemble member is a network of the members' own method.
-    ModelSpec member = spec;
-    if (spec.uq_method == "ensemble") member.uq_method = spec.member_uq;
-    if (!FastNetwork::supports(member)) return absl::OkStatus();
+    // An ensemble member is a network of the members' own method and its own front end.
+    const int count = static_cast<int>(members->nets.size());
+    for (int e = 0; e < count; ++e)
+      if (!FastNetwork::supports(memberSpec(spec, e))) return absl::OkStatus();
     FastOptions options;
     if (spec.inference_precision == "int16") options.precision = InferencePrecision::kInt16;
     std::vector<FastNetwork> built;
     std::optional<FastNetwork> features;
-    for (auto& net : members->nets) {
-      const NamedTensors weights = exportWeights(net);
+    for (int e = 0; e < count; ++e) {
+      const ModelSpec member = memberSpec(spec, e);
+      const NamedTensors weights = exportWeights(members->nets[static_cast<std::size_t>(e)]);
       if (!features) {  // member 0 without dropout, in FP32 like the modules' features
         ModelSpec deterministic = member;
         deterministic.uq_method = "none";

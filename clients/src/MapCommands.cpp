@@ -8,6 +8,7 @@
 #include "CliOutput.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
 #include "absl/time/time.h"
 #include "regolith/api/Conversions.h"
 #include "regolith/clients/MapSelection.h"
@@ -115,11 +116,15 @@ int MapCommands::runInfo(RegolithClient& client) {
   if (*info_) {
     auto i = client.info();
     if (!i.ok()) return report(i.status(), "info");
+    const auto& members = i->model().member_front_ends();
+    const std::string front_end = !members.empty()                 ? absl::StrJoin(members, " / ")
+                                  : i->model().front_end().empty() ? "raw"
+                                                                   : i->model().front_end();
     std::cout << "server " << i->version() << "\nmodel  " << i->model().name() << " = "
-              << i->model().model_id() << " (" << i->model().architecture() << " on "
-              << (i->model().front_end().empty() ? "raw" : i->model().front_end()) << ", "
-              << i->model().uq_method() << ", window " << i->model().window_samples() << " @ "
-              << i->model().sample_rate_hz() << " Hz, M = " << i->model().mc_samples() << ")\n";
+              << i->model().model_id() << " (" << i->model().architecture() << " on " << front_end
+              << ", " << i->model().uq_method() << ", window " << i->model().window_samples()
+              << " @ " << i->model().sample_rate_hz() << " Hz, M = " << i->model().mc_samples()
+              << ")\n";
     if (!i->model().created_by().empty()) {
       std::cout << "  made by " << i->model().created_by() << " at " << i->model().created_utc()
                 << " from " << i->model().dataset() << "\n";

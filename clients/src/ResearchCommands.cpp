@@ -96,6 +96,11 @@ void addModelFlags(CLI::App* cmd, classifier::ModelSpec& model, SpectrogramSecon
   cmd->add_option("--member-uq", model.member_uq,
                   "ensemble members' own method: none or mc-dropout (E x M passes)")
       ->capture_default_str();
+  cmd->add_option("--member-front-ends", model.member_front_ends,
+                  "ensembles: each member's front end, one per member (e.g. "
+                  "raw,raw,raw+spectrogram); empty: every member reads --front-end")
+      ->delimiter(',')
+      ->check(CLI::IsMember({"raw", "spectrogram", "raw+spectrogram"}));
   cmd->add_option("--prior-sigma", model.prior_sigma, "Flipout weight prior N(0, sigma^2)")
       ->capture_default_str();
   cmd->add_option("--inference-precision", model.inference_precision,

@@ -42,7 +42,8 @@ absl::Status windowsInSeconds(const std::string& data, const std::string& root,
 // frame that does not fit is no error, and the search leaves the spectrogram out.
 absl::Status spectrogramInSeconds(classifier::TrainingJob& job, const SpectrogramSeconds& s,
                                   bool for_search = false) {
-  if (job.data.empty() || (job.model.front_end == "raw" && !for_search)) return absl::OkStatus();
+  if (job.data.empty() || (!classifier::readsSpectrogram(job.model) && !for_search))
+    return absl::OkStatus();
   auto spec = classifier::resolveDatasetSpec(job.data, job.root);
   if (!spec.ok()) return spec.status();
   const double rate = spec->rate_hz / std::max(1, job.windows.stride);

@@ -214,5 +214,81 @@ TEST(Spectrogram, LearnsTerrainsThatDifferOnlyInFrequency) {
   }
 }
 
+// An ensemble whose members read different front ends: each member is built, checked, counted,
+// kept and run on the fast path with its own front end.
+TEST(Spectrogram, EnsembleMembersCanReadDifferentFrontEnds) {
+  ModelSpec s = spectrogramSpec("cnn", 16, 4, "raw");
+  s.uq_method = "ensemble";
+  s.ensemble_members = 3;
+  s.member_uq = "mc-dropout";
+  s.member_front_ends = {"raw", "raw+spectrogram", "spectrogram"};
+  ASSERT_TRUE(validateModelSpec(s, 3, 61, 2).ok());
+  EXPECT_EQ(memberSpec(s, 1).front_end, "raw+spectrogram");
+  EXPECT_EQ(memberSpec(s, 1).uq_method, "mc-dropout");
+  EXPECT_TRUE(readsSpectrogram(s));
+
+  const auto message = [&](const ModelSpec& bad) {
+    const auto status = validateModelSpec(bad, 3, 61, 2);
+    EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument);
+    return std::string(status.message());
+  };
+  ModelSpec short_list = s;
+  short_list.member_front_ends.pop_back();
+  EXPECT_THAT(message(short_list), ::testing::HasSubstr("one per ensemble member (3), got 2"));
+  ModelSpec alone = s;
+  alone.uq_method = "mc-dropout";
+  EXPECT_THAT(message(alone), ::testing::HasSubstr("for no ensemble"));
+  ModelSpec unknown = s;
+  unknown.member_front_ends[2] = "wavelet";
+  EXPECT_THAT(message(unknown), ::testing::HasSubstr("member_front_ends[2]: front_end 'wavelet'"));
+  ModelSpec flatten = s;
+  flatten.head = "flatten";
+  EXPECT_THAT(message(flatten), ::testing::HasSubstr("member_front_ends[1]: front_end "
+                                                     "raw+spectrogram: only cnn with the gap"));
+
+  // Kept in the bundle, with the spectrogram settings although the base front end is raw.
+  YAML::Emitter out;
+  writeModelSpec(out, s);
+  auto back = readModelSpec(YAML::Load(out.c_str()), "bundle.yaml");
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->member_front_ends, s.member_front_ends);
+  EXPECT_EQ(back->spectrogram_frame, 16);
+  EXPECT_EQ(back->spectrogram_filters, s.spectrogram_filters);
+  // A pass costs the mean of the members' passes.
+  double sum = 0;
+  for (int e = 0; e < 3; ++e) sum += multiplyAddsPerPass(memberSpec(s, e), 3, 61, 2);
+  EXPECT_DOUBLE_EQ(multiplyAddsPerPass(s, 3, 61, 2), sum / 3);
+  EXPECT_NE(multiplyAddsPerPass(s, 3, 61, 2), multiplyAddsPerPass(memberSpec(s, 0), 3, 61, 2));
+
+  // Trained, saved and loaded; the fast path runs each member on its own front end.
+  s.dropout = 0.f;
+  s.mc_samples = 3;
+  auto model = TerrainClassifier::create(s, 3, 61, 2, 5);
+  ASSERT_TRUE(model.ok()) << model.status();
+  TrainOptions o;
+  o.epochs = 2;
+  o.learning_rate = 1e-2;
+  ASSERT_TRUE(model->train(toneBatch(40, 3, 61, 1), toneBatch(8, 3, 61, 2), o).ok());
+  ASSERT_TRUE(model->usesFastInference());
+  const auto path = ::testing::TempDir() + "/mixed_members.pt";
+  ASSERT_TRUE(model->save(path).ok());
+  ModelSpec trained = s;
+  trained.temperature = model->spec().temperature;
+  auto loaded = TerrainClassifier::load(path, trained, 3, 61, 2);
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  ModelSpec all_raw = trained;
+  all_raw.member_front_ends.clear();
+  EXPECT_FALSE(TerrainClassifier::load(path, all_raw, 3, 61, 2).ok())
+      << "weights of mixed members loaded into raw ones";
+  const auto test = toneBatch(11, 3, 61, 3);
+  auto fast = loaded->predict(test);
+  loaded->setFastInference(false);
+  auto slow = loaded->predict(test);
+  ASSERT_TRUE(fast.ok() && slow.ok());
+  EXPECT_EQ(fast->mc_samples, 9);
+  EXPECT_LT((fast->mean_probabilities - slow->mean_probabilities).cwiseAbs().maxCoeff(), 1e-4f);
+  EXPECT_GT(slow->pass_spread.maxCoeff(), 1e-3f) << "the members agree: the check is empty";
+}
+
 }  // namespace
 }  // namespace regolith::classifier

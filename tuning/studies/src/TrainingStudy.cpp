@@ -183,7 +183,10 @@ void applyConfig(const Config& cfg, classifier::ModelSpec& spec,
   spec.dropout = static_cast<float>(cfg.number("dropout", spec.dropout));
   spec.head = cfg.category("head", spec.head);
   spec.dropout_at = cfg.category("dropout_at", spec.dropout_at);
-  spec.front_end = cfg.category("front_end", spec.front_end);
+  if (const std::string front_end = cfg.category("front_end", ""); !front_end.empty()) {
+    spec.front_end = front_end;  // every member's: the search compares front ends, not mixtures
+    spec.member_front_ends.clear();
+  }
   training.batch_size = static_cast<int>(cfg.number("batch_size", training.batch_size));
   training.learning_rate = cfg.number("learning_rate", training.learning_rate);
 }

@@ -96,6 +96,11 @@ struct ModelSpec {
   // Ensemble members' own method: "none" (one pass each) or "mc-dropout" (M passes each, E x M
   // in all: the deep-ensemble and MC-dropout uncertainties combined).
   std::string member_uq = "mc-dropout";
+  // Ensembles only: each member's front end (kFrontEnds), one per member; empty: every member
+  // reads `front_end`. Members of different front ends err differently, so their mixture is
+  // right more often than members that differ only by seed (README, "Choosing the defaults").
+  // The spectrogram settings above serve every member that reads a spectrogram.
+  std::vector<std::string> member_front_ends;
   float prior_sigma = 1.0f;  // Flipout prior N(0, sigma^2) on the output weights
   // Softmax temperature applied to every pass's logits; fitted on validation data by train()
   // when TrainOptions::fit_temperature, else 1.
@@ -108,7 +113,8 @@ absl::Status validateModelSpec(const ModelSpec& spec, int channels, int window_s
                                int classes);
 
 // Multiply-adds of one deterministic forward pass for one window, counted over convolutions,
-// LSTM gates and dense layers (x2 = FLOPs). Used for GFLOP/s figures.
+// LSTM gates and dense layers (x2 = FLOPs); for an ensemble whose members differ, the mean over
+// its members. Used for GFLOP/s figures.
 double multiplyAddsPerPass(const ModelSpec& spec, int channels, int window_samples, int classes);
 
 // YAML form (the bundle's `model:` map). Reading names the missing or malformed key; keys absent
@@ -123,6 +129,12 @@ struct SpectrogramShape {
   int bins = 0, frames = 0;
 };
 SpectrogramShape spectrogramShape(const ModelSpec& spec, int window_samples);
+
+// The network of ensemble member `member` (in [0, ensemble_members)) as a spec of its own: the
+// members' method (member_uq) and that member's front end. Other specs are returned unchanged.
+ModelSpec memberSpec(const ModelSpec& spec, int member);
+// Whether any member reads a spectrogram (so its frame and hop matter).
+bool readsSpectrogram(const ModelSpec& spec);
 
 bool isStochastic(const ModelSpec& spec);
 // Passes per prediction: E (or E x M with MC-dropout members) for ensembles, M for the other
