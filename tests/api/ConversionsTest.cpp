@@ -82,9 +82,17 @@ TEST(ModelCard, CarriesTheSpecAndItsFrontEnd) {
   EXPECT_EQ(m.architecture(), "cnn");
   EXPECT_EQ(m.front_end(), "raw+spectrogram");
   EXPECT_EQ(m.class_names_size(), 2);
+  EXPECT_EQ(m.member_front_ends_size(), 0);
   info.spec.front_end = "raw";
   modelToProto("site-a", info, 3, &m);
   EXPECT_EQ(m.front_end(), "raw");
+  v1::ModelInfo mixed;
+  info.spec.uq_method = "ensemble";
+  info.spec.ensemble_members = 2;
+  info.spec.member_front_ends = {"raw", "raw+spectrogram"};
+  modelToProto("site-a", info, 3, &mixed);
+  ASSERT_EQ(mixed.member_front_ends_size(), 2);
+  EXPECT_EQ(mixed.member_front_ends(1), "raw+spectrogram");
 }
 
 TEST(Pricing, RoundTripsThroughExportMetadataExactly) {

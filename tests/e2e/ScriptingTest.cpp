@@ -243,6 +243,26 @@ TEST_F(Scripting, SpectrogramFramesAreGivenInSeconds) {
   EXPECT_EQ(bundle->info().spec.spectrogram_frame, 32);
   EXPECT_EQ(bundle->info().spec.spectrogram_hop, 8);
 
+  // An ensemble's raw+spectrogram member needs the frames too, though the base front end is raw.
+  const fs::path mixed = *dir_ / "mixed";
+  r = run(cli() + " train --data " + logs + " --out " + mixed.string() +
+          " --uq ensemble --members 2 --member-front-ends raw,raw+spectrogram "
+          "--spectrogram-frame-s 0.32 --spectrogram-hop-s 0.08 --spectrogram-filters 6 "
+          "--spectrogram-kernels 3 --filters 8,8 --kernels 3,3 --epochs 1 --step-s 1 "
+          "--block-seconds 10");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  auto mixed_bundle = classifier::ModelBundle::load(mixed.string());
+  ASSERT_TRUE(mixed_bundle.ok()) << mixed_bundle.status();
+  EXPECT_EQ(mixed_bundle->info().spec.member_front_ends,
+            (std::vector<std::string>{"raw", "raw+spectrogram"}));
+  EXPECT_EQ(mixed_bundle->info().spec.spectrogram_frame, 32);
+  r = run(cli() + " train --data " + logs + " --out " + mixed.string() +
+          " --uq ensemble --members 3 --member-front-ends raw,raw+spectrogram --epochs 1");
+  EXPECT_EQ(r.exit_code, 10 + static_cast<int>(absl::StatusCode::kInvalidArgument)) << r.err;
+  EXPECT_NE(r.err.find("member_front_ends: one per ensemble member (3), got 2"),
+            std::string::npos)
+      << r.err;
+
   r = run(cli() + " train --data " + logs + " --out " + out.string() +
           " --front-end spectrogram --spectrogram-frame-s 3 --epochs 1");
   EXPECT_EQ(r.exit_code, 10 + static_cast<int>(absl::StatusCode::kInvalidArgument)) << r.err;
