@@ -186,17 +186,20 @@ BENCHMARK(BM_FrontEnds)
     ->ArgNames({"front_end", "shape"})
     ->Unit(benchmark::kMicrosecond);
 
-// The defaults as a deep ensemble of E MC-dropout members (E x 10 passes), Vulpi's shape, one
-// window: on the fast path (one network per member) and through the LibTorch modules.
+// The defaults' member network as a deep ensemble of E MC-dropout members (E x 10 passes),
+// Vulpi's shape, one window: on the fast path (one network per member) and through the
+// LibTorch modules. mixed:1 is the defaults themselves (recommendedModelSpec: 3 raw members
+// and one raw+spectrogram, frames of 32 samples every 8, Vulpi's 0.64 s / 0.16 s at 50 Hz).
 void BM_Ensembles(benchmark::State& state) {
   const int members = static_cast<int>(state.range(0));
   const bool fast = state.range(1) == 1;
+  const bool mixed = state.range(2) == 1;
   constexpr int kChannels = 10, kWindow = 100;
-  classifier::ModelSpec spec;  // the defaults' members; E = 3 is the defaults
+  classifier::ModelSpec spec = mixed ? classifier::recommendedModelSpec() : classifier::ModelSpec{};
   spec.mc_samples = kPasses;
   spec.uq_method = members > 1 ? "ensemble" : "mc-dropout";
   spec.member_uq = "mc-dropout";
-  spec.ensemble_members = members;
+  if (!mixed) spec.ensemble_members = members;
   auto model = *classifier::TerrainClassifier::create(spec, kChannels, kWindow, kClasses, 1);
   model.setFastInference(fast);
   std::mt19937 rng(1);
@@ -204,12 +207,15 @@ void BM_Ensembles(benchmark::State& state) {
   std::vector<float> x(static_cast<std::size_t>(kChannels) * kWindow);
   for (auto& v : x) v = n(rng);
   for (auto _ : state) benchmark::DoNotOptimize(model.predict(x.data(), 1, kPasses));
-  state.SetLabel(
-      absl::StrCat(members, " x ", kPasses, " passes, ", fast ? "fast path" : "LibTorch"));
+  state.SetLabel(absl::StrCat(spec.ensemble_members, " x ", kPasses, " passes, ",
+                              mixed ? "the defaults' mixture, " : "",
+                              fast ? "fast path" : "LibTorch"));
 }
 BENCHMARK(BM_Ensembles)
-    ->ArgsProduct({{1, 3, 5}, {1, 0}})
-    ->ArgNames({"members", "fast"})
+    ->ArgsProduct({{1, 3, 5}, {1, 0}, {0}})
+    ->Args({4, 1, 1})
+    ->Args({4, 0, 1})
+    ->ArgNames({"members", "fast", "mixed"})
     ->Unit(benchmark::kMicrosecond);
 
 }  // namespace

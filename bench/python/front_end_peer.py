@@ -1,9 +1,14 @@
 #!/usr/bin/env python3
-"""An independent check of the spectrogram front end (README, "Choosing the defaults"): the
-defaults' raw CNN and the spectrogram CNN written again in PyTorch, with their own loader,
-resampling and fold assignment (nothing shared with Regolith's C++), 5-fold CV on Vulpi.
+"""An independent check of the front ends (README, "Choosing the defaults"): the defaults' raw
+CNN, the spectrogram CNN and the raw+spectrogram CNN written again in PyTorch, with their own
+loader, resampling and fold assignment (nothing shared with Regolith's C++), 5-fold CV on Vulpi.
 
-    /usr/bin/python3 bench/python/front_end_peer.py raw|spectrogram recordings|blocks [split=SEED]
+    /usr/bin/python3 bench/python/front_end_peer.py MEMBERS recordings|blocks [split=SEED]
+
+MEMBERS is one front end (raw, spectrogram, raw+spectrogram) or a comma-separated list of them:
+a deep ensemble, each member trained from its own seed and sampled with MC dropout, their
+pass-averaged probabilities averaged, one temperature over the mixture (e.g. raw,raw,raw
+against raw,raw,raw+spectrogram).
 
 Prints accuracy, top-label ECE and AUROC(entropy -> error), means over folds, and per fold.
 Needs python3-torch: `scripts/setup.sh --python-bench` installs it.
@@ -115,13 +120,51 @@ def block(i, o, k, pool, p=0.3):
             nn.MaxPool1d(pool, ceil_mode=True), nn.Dropout(p)]
 
 
+class BothStacks(nn.Module):
+    """raw+spectrogram: the raw stack on the samples, a 64/64 k 3/3 stack on the spectrogram,
+    the dense layer reading both stacks' time averages."""
+
+    def __init__(self, channels, classes):
+        super().__init__()
+        self.raw = nn.Sequential(*block(channels, 32, 7, 4), *block(32, 32, 7, 4), Gap())
+        self.spectrogram = nn.Sequential(Spectrogram(channels), *block(channels * 17, 64, 3, 1),
+                                         *block(64, 64, 3, 1), Gap())
+        self.dense = nn.Linear(32 + 64, classes)
+
+    def forward(self, x):
+        return self.dense(torch.cat([self.raw(x), self.spectrogram(x)], 1))
+
+
 def network(front_end, channels, classes):
     if front_end == "raw":  # the defaults: 2 x [conv 32 k7, BN, ReLU, pool 4, dropout 0.3]
         return nn.Sequential(*block(channels, 32, 7, 4), *block(32, 32, 7, 4), Gap(),
                              nn.Linear(32, classes))
+    if front_end == "raw+spectrogram":
+        return BothStacks(channels, classes)
     width = channels * 17  # 64/64, k 3/3, no pooling
     return nn.Sequential(Spectrogram(channels), *block(width, 64, 3, 1), *block(64, 64, 3, 1),
                          Gap(), nn.Linear(64, classes))
+
+
+def train(net, xt_, yt, epochs=20):
+    """Adam 1e-3 cosine-annealed, batch 32, class-weighted cross-entropy."""
+    counts = np.bincount(yt, minlength=len(CLASSES)).astype(float)
+    weights = torch.tensor(np.where(counts > 0, counts.sum() / np.maximum(counts, 1) / 4, 0),
+                           dtype=torch.float32)
+    batches = (len(xt_) + 31) // 32
+    optimiser = torch.optim.Adam(net.parameters(), 1e-3)
+    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, epochs * batches, 1e-5)
+    labels = torch.tensor(yt)
+    for _ in range(epochs):
+        net.train()
+        order = torch.randperm(len(xt_))
+        for b in range(0, len(xt_), 32):
+            i = order[b:b + 32]
+            loss = F.cross_entropy(net(xt_[i]), labels[i], weight=weights)
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+            schedule.step()
 
 
 def mc_probabilities(net, x, passes=10):
@@ -135,7 +178,7 @@ def mc_probabilities(net, x, passes=10):
 
 def main():
     torch.set_num_threads(1)
-    front_end, setting = sys.argv[1], sys.argv[2]
+    members, setting = sys.argv[1].split(","), sys.argv[2]
     seed = int(dict(a.split("=") for a in sys.argv[3:]).get("split", 1))
     recordings = load()
     units = recordings if setting == "recordings" else blocks(recordings)
@@ -157,39 +200,25 @@ def main():
         std = xt.reshape(-1, xt.shape[2]).std(0) + 1e-6
         tensor = lambda x: torch.tensor((x - mean) / std).permute(0, 2, 1).contiguous()
         xt_, xv_, xs_ = tensor(xt), tensor(xv), tensor(xs)
-        torch.manual_seed(k)
-        net = network(front_end, xt_.shape[1], len(CLASSES))
-        counts = np.bincount(yt, minlength=len(CLASSES)).astype(float)
-        weights = torch.tensor(np.where(counts > 0, counts.sum() / np.maximum(counts, 1) / 4, 0),
-                               dtype=torch.float32)
-        epochs, batches = 20, (len(xt_) + 31) // 32
-        optimiser = torch.optim.Adam(net.parameters(), 1e-3)
-        schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, epochs * batches, 1e-5)
-        labels = torch.tensor(yt)
         start = time.time()
-        for _ in range(epochs):
-            net.train()
-            order = torch.randperm(len(xt_))
-            for b in range(0, len(xt_), 32):
-                i = order[b:b + 32]
-                loss = F.cross_entropy(net(xt_[i]), labels[i], weight=weights)
-                optimiser.zero_grad()
-                loss.backward()
-                optimiser.step()
-                schedule.step()
+        nets = []
+        for m, front_end in enumerate(members):  # member 0 keeps the single network's seed
+            torch.manual_seed(k + 1000 * m)
+            nets.append(network(front_end, xt_.shape[1], len(CLASSES)))
+            train(nets[-1], xt_, yt)
+        mixture = lambda x: np.mean([mc_probabilities(net, x) for net in nets], 0)
         # Temperature on the log of the pass-averaged probabilities, fitted on validation.
-        log_v = torch.tensor(np.log(mc_probabilities(net, xv_) + 1e-12))
+        log_v = torch.tensor(np.log(mixture(xv_) + 1e-12))
         grid = np.exp(np.linspace(np.log(0.05), np.log(10), 200))
         nll = [F.cross_entropy(log_v / t, torch.tensor(yv)).item() for t in grid]
         temperature = grid[int(np.argmin(nll))]
-        p = F.softmax(torch.tensor(np.log(mc_probabilities(net, xs_) + 1e-12)) / temperature,
-                      1).numpy()
+        p = F.softmax(torch.tensor(np.log(mixture(xs_) + 1e-12)) / temperature, 1).numpy()
         entropy = -(p * np.log(p + 1e-12)).sum(1)
         wrong = p.argmax(1) != ys
         results.append({"accuracy": float((~wrong).mean()), "ece": ece(p, ys),
                         "auroc": auroc(entropy, wrong), "seconds": time.time() - start})
     mean = {k: float(np.nanmean([r[k] for r in results])) for k in results[0]}
-    print(f"{front_end} {setting} split={seed}: accuracy {mean['accuracy']:.3f}  ECE "
+    print(f"{','.join(members)} {setting} split={seed}: accuracy {mean['accuracy']:.3f}  ECE "
           f"{mean['ece']:.3f}  AUROC(entropy -> error) {mean['auroc']:.3f}  | per fold "
           + " ".join(f"{r['accuracy']:.2f}/{r['auroc']:.2f}" for r in results))
 

@@ -84,6 +84,13 @@ SpectrogramShape spectrogramShape(const ModelSpec& spec, int window) {
   return shape;
 }
 
+ModelSpec recommendedModelSpec() {
+  ModelSpec spec;
+  spec.ensemble_members = 4;
+  spec.member_front_ends = {"raw", "raw", "raw", "raw+spectrogram"};
+  return spec;
+}
+
 ModelSpec memberSpec(const ModelSpec& spec, int member) {
   if (spec.uq_method != "ensemble") return spec;
   ModelSpec out = spec;
@@ -95,9 +102,10 @@ ModelSpec memberSpec(const ModelSpec& spec, int member) {
 }
 
 bool readsSpectrogram(const ModelSpec& spec) {
+  const auto& m = spec.member_front_ends;
   return spec.front_end != "raw" ||
-         std::any_of(spec.member_front_ends.begin(), spec.member_front_ends.end(),
-                     [](const std::string& f) { return f != "raw"; });
+         (spec.uq_method == "ensemble" &&
+          std::any_of(m.begin(), m.end(), [](const std::string& f) { return f != "raw"; }));
 }
 
 bool isStochastic(const ModelSpec& spec) { return spec.uq_method != "none"; }
@@ -139,12 +147,11 @@ absl::Status validateModelSpec(const ModelSpec& spec, int channels, int window, 
     }
   }
   if (auto s = validateFrontEnd(spec, window); !s.ok()) return s;
-  if (!spec.member_front_ends.empty()) {
-    if (spec.uq_method != "ensemble" ||
-        static_cast<int>(spec.member_front_ends.size()) != spec.ensemble_members) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "member_front_ends: one per ensemble member (", spec.ensemble_members, "), got ",
-          spec.member_front_ends.size(), spec.uq_method == "ensemble" ? "" : " for no ensemble"));
+  if (spec.uq_method == "ensemble" && !spec.member_front_ends.empty()) {
+    if (static_cast<int>(spec.member_front_ends.size()) != spec.ensemble_members) {
+      return absl::InvalidArgumentError(absl::StrCat("member_front_ends: one per ensemble member (",
+                                                     spec.ensemble_members, "), got ",
+                                                     spec.member_front_ends.size()));
     }
     for (int e = 0; e < spec.ensemble_members; ++e) {
       if (auto s = validateFrontEnd(memberSpec(spec, e), window); !s.ok())
@@ -265,7 +272,8 @@ void writeModelSpec(YAML::Emitter& y, const ModelSpec& spec) {
   y << YAML::Key << "head" << YAML::Value << spec.head;
   y << YAML::Key << "dropout_at" << YAML::Value << spec.dropout_at;
   y << YAML::Key << "front_end" << YAML::Value << spec.front_end;
-  if (!spec.member_front_ends.empty()) {
+  const bool mixed = spec.uq_method == "ensemble" && !spec.member_front_ends.empty();
+  if (mixed) {
     y << YAML::Key << "member_front_ends" << YAML::Value << YAML::Flow << spec.member_front_ends;
   }
   if (readsSpectrogram(spec)) {  // a raw network has no frames to describe
@@ -274,7 +282,7 @@ void writeModelSpec(YAML::Emitter& y, const ModelSpec& spec) {
   }
   const auto& members = spec.member_front_ends;
   if (spec.front_end == "raw+spectrogram" ||
-      std::find(members.begin(), members.end(), "raw+spectrogram") != members.end()) {
+      (mixed && std::find(members.begin(), members.end(), "raw+spectrogram") != members.end())) {
     y << YAML::Key << "spectrogram_filters" << YAML::Value << YAML::Flow
       << spec.spectrogram_filters;
     y << YAML::Key << "spectrogram_kernels" << YAML::Value << YAML::Flow
@@ -300,6 +308,7 @@ absl::StatusOr<ModelSpec> readModelSpec(const YAML::Node& node, const std::strin
   spec.dropout_at = "conv";
   spec.ensemble_members = 5;  // the defaults before the ensemble became the default
   spec.member_uq = "none";
+  spec.member_front_ends.clear();
   absl::Status status;
   const auto read = [&](auto& dst, const char* key, bool required) {
     if (!status.ok()) return;

@@ -235,9 +235,12 @@ TEST(Spectrogram, EnsembleMembersCanReadDifferentFrontEnds) {
   ModelSpec short_list = s;
   short_list.member_front_ends.pop_back();
   EXPECT_THAT(message(short_list), ::testing::HasSubstr("one per ensemble member (3), got 2"));
-  ModelSpec alone = s;
+  ModelSpec alone = s;  // one network: the members' list does not apply
   alone.uq_method = "mc-dropout";
-  EXPECT_THAT(message(alone), ::testing::HasSubstr("for no ensemble"));
+  alone.front_end = "raw";
+  EXPECT_TRUE(validateModelSpec(alone, 3, 61, 2).ok());
+  EXPECT_FALSE(readsSpectrogram(alone));
+  EXPECT_EQ(memberSpec(alone, 1).front_end, "raw");
   ModelSpec unknown = s;
   unknown.member_front_ends[2] = "wavelet";
   EXPECT_THAT(message(unknown), ::testing::HasSubstr("member_front_ends[2]: front_end 'wavelet'"));
@@ -259,6 +262,9 @@ TEST(Spectrogram, EnsembleMembersCanReadDifferentFrontEnds) {
   for (int e = 0; e < 3; ++e) sum += multiplyAddsPerPass(memberSpec(s, e), 3, 61, 2);
   EXPECT_DOUBLE_EQ(multiplyAddsPerPass(s, 3, 61, 2), sum / 3);
   EXPECT_NE(multiplyAddsPerPass(s, 3, 61, 2), multiplyAddsPerPass(memberSpec(s, 0), 3, 61, 2));
+  YAML::Emitter alone_out;  // nor is it kept for one network
+  writeModelSpec(alone_out, alone);
+  EXPECT_EQ(std::string(alone_out.c_str()).find("member_front_ends"), std::string::npos);
 
   // Trained, saved and loaded; the fast path runs each member on its own front end.
   s.dropout = 0.f;

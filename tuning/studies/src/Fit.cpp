@@ -115,6 +115,7 @@ nlohmann::json candidateJson(const Candidate& c) {
                       {"learning_rate", c.training.learning_rate},
                       {"batch_size", c.training.batch_size},
                       {"epochs", c.training.epochs}};
+  if (!c.spec.member_front_ends.empty()) j["member_front_ends"] = c.spec.member_front_ends;
   if (!c.validation_entropy.empty()) {
     // Rounded: runs.jsonl keeps these for the run that may win, not for reading.
     std::vector<double> rounded;

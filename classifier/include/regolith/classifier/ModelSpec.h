@@ -72,10 +72,11 @@ inline constexpr const char* kInferencePrecisions[] = {"fp32", "int16"};
 inline constexpr const char* kUqMethods[] = {"none", "mc-dropout", "dropconnect", "flipout",
                                              "ensemble"};
 
-// The defaults are the ones `regolith train` uses, chosen by scripts/defaults_study.py across
-// datasets and settings (README, "Choosing the defaults"): a deep ensemble of 3 MC-dropout
-// CNNs. Where one network must do (the fleet's per-window budget, BOHB's runs), set uq_method
-// to "mc-dropout": the same network alone.
+// A default-constructed spec is the defaults' member network (the one `regolith train` uses)
+// as a deep ensemble of 3 MC-dropout CNNs that all read the samples; recommendedModelSpec()
+// below is what `regolith train` uses, chosen by scripts/defaults_study.py across datasets and
+// settings (README, "Choosing the defaults"). Where one network must do (the fleet's
+// per-window budget, BOHB's runs), set uq_method to "mc-dropout": the raw network alone.
 struct ModelSpec {
   std::string architecture = "cnn";
   std::string uq_method = "ensemble";
@@ -96,10 +97,11 @@ struct ModelSpec {
   // Ensemble members' own method: "none" (one pass each) or "mc-dropout" (M passes each, E x M
   // in all: the deep-ensemble and MC-dropout uncertainties combined).
   std::string member_uq = "mc-dropout";
-  // Ensembles only: each member's front end (kFrontEnds), one per member; empty: every member
-  // reads `front_end`. Members of different front ends err differently, so their mixture is
-  // right more often than members that differ only by seed (README, "Choosing the defaults").
-  // The spectrogram settings above serve every member that reads a spectrogram.
+  // Ensembles only (other methods ignore it): each member's front end (kFrontEnds), one per
+  // member; empty: every member reads `front_end`. Members of different front ends err
+  // differently, so their mixture is right more often than members that differ only by seed
+  // (README, "Choosing the defaults"). The spectrogram settings above serve every member that
+  // reads a spectrogram.
   std::vector<std::string> member_front_ends;
   float prior_sigma = 1.0f;  // Flipout prior N(0, sigma^2) on the output weights
   // Softmax temperature applied to every pass's logits; fitted on validation data by train()
@@ -107,6 +109,11 @@ struct ModelSpec {
   float temperature = 1.0f;
   std::string inference_precision = "fp32";  // see kInferencePrecisions
 };
+
+// What `regolith train` and `fit` use unless told otherwise: the default spec as an ensemble of
+// 4 members, three on the samples and one on the samples and their spectrogram (frames of
+// 0.64 s every 0.16 s, set from the rate by the CLI).
+ModelSpec recommendedModelSpec();
 
 // InvalidArgument naming the field when the spec cannot be built for this input shape.
 absl::Status validateModelSpec(const ModelSpec& spec, int channels, int window_samples,
@@ -120,7 +127,8 @@ double multiplyAddsPerPass(const ModelSpec& spec, int channels, int window_sampl
 // YAML form (the bundle's `model:` map). Reading names the missing or malformed key; keys absent
 // from older files take the defaults above, except `head` and `dropout_at`, which take the
 // paper's "flatten" and "conv" that every bundle before them used, `front_end`, "raw", and
-// `ensemble_members` / `member_uq`, 5 and "none", the defaults before session 14.
+// `ensemble_members` / `member_uq`, 5 and "none", the defaults before session 14, and
+// `member_front_ends`, none (every member reads `front_end`).
 void writeModelSpec(YAML::Emitter& out, const ModelSpec& spec);
 absl::StatusOr<ModelSpec> readModelSpec(const YAML::Node& node, const std::string& file);
 
