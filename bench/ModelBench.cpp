@@ -188,18 +188,19 @@ BENCHMARK(BM_FrontEnds)
 
 // The defaults' member network as a deep ensemble of E MC-dropout members (E x 10 passes),
 // Vulpi's shape, one window: on the fast path (one network per member) and through the
-// LibTorch modules. mixed:1 is the defaults themselves (recommendedModelSpec: 3 raw members
-// and one raw+spectrogram, frames of 32 samples every 8, Vulpi's 0.64 s / 0.16 s at 50 Hz).
+// LibTorch modules. mixed:1 is the ensemble of mixed front ends of the defaults study (3 raw
+// members and one raw+spectrogram, frames of 32 samples every 8: 0.64 s / 0.16 s at 50 Hz).
 void BM_Ensembles(benchmark::State& state) {
   const int members = static_cast<int>(state.range(0));
   const bool fast = state.range(1) == 1;
   const bool mixed = state.range(2) == 1;
   constexpr int kChannels = 10, kWindow = 100;
-  classifier::ModelSpec spec = mixed ? classifier::recommendedModelSpec() : classifier::ModelSpec{};
+  classifier::ModelSpec spec;  // the defaults' members; E = 3 is the defaults
   spec.mc_samples = kPasses;
   spec.uq_method = members > 1 ? "ensemble" : "mc-dropout";
   spec.member_uq = "mc-dropout";
-  if (!mixed) spec.ensemble_members = members;
+  spec.ensemble_members = members;
+  if (mixed) spec.member_front_ends = {"raw", "raw", "raw", "raw+spectrogram"};
   auto model = *classifier::TerrainClassifier::create(spec, kChannels, kWindow, kClasses, 1);
   model.setFastInference(fast);
   std::mt19937 rng(1);

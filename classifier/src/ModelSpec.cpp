@@ -84,13 +84,6 @@ SpectrogramShape spectrogramShape(const ModelSpec& spec, int window) {
   return shape;
 }
 
-ModelSpec recommendedModelSpec() {
-  ModelSpec spec;
-  spec.ensemble_members = 4;
-  spec.member_front_ends = {"raw", "raw", "raw", "raw+spectrogram"};
-  return spec;
-}
-
 ModelSpec memberSpec(const ModelSpec& spec, int member) {
   if (spec.uq_method != "ensemble") return spec;
   ModelSpec out = spec;

@@ -51,15 +51,12 @@ void addSplitFlags(CLI::App* app, classifier::SplitOptions& o, std::string& spli
 }
 
 // The network's architecture and uncertainty flags (train).
-MemberFlags addModelFlags(CLI::App* cmd, classifier::ModelSpec& model,
-                          SpectrogramSeconds& spectrogram) {
-  MemberFlags flags;
-  flags.front_end =
-      cmd->add_option("--front-end", model.front_end,
-                      "what the conv blocks read: raw (samples), spectrogram (log STFT magnitudes "
-                      "per channel), or raw+spectrogram (cnn: a second stack on the spectrogram)")
-          ->check(CLI::IsMember({"raw", "spectrogram", "raw+spectrogram"}))
-          ->capture_default_str();
+void addModelFlags(CLI::App* cmd, classifier::ModelSpec& model, SpectrogramSeconds& spectrogram) {
+  cmd->add_option("--front-end", model.front_end,
+                  "what the conv blocks read: raw (samples), spectrogram (log STFT magnitudes "
+                  "per channel), or raw+spectrogram (cnn: a second stack on the spectrogram)")
+      ->check(CLI::IsMember({"raw", "spectrogram", "raw+spectrogram"}))
+      ->capture_default_str();
   cmd->add_option("--spectrogram-frame-s", spectrogram.frame_s,
                   "spectrogram frame [s] (Hann window; bins: frame / 2 + 1 per channel)")
       ->check(CLI::PositiveNumber)
@@ -82,32 +79,28 @@ MemberFlags addModelFlags(CLI::App* cmd, classifier::ModelSpec& model,
       ->delimiter(',')
       ->capture_default_str();
   cmd->add_option("--pool", model.pool, "max-pool size")->capture_default_str();
-  flags.head = cmd->add_option("--head", model.head, "cnn classifier input: gap or flatten")
-                   ->capture_default_str();
+  cmd->add_option("--head", model.head, "cnn classifier input: gap or flatten")
+      ->capture_default_str();
   cmd->add_option("--dropout-at", model.dropout_at,
                   "conv-block dropout: block (after each pool) or conv (the paper's)")
       ->capture_default_str();
   cmd->add_option("--dropout", model.dropout)->capture_default_str();
-  flags.architecture =
-      cmd->add_option("--arch", model.architecture, "cnn, lstm, cnn-lstm, fcn, resnet, encoder")
-          ->capture_default_str();
+  cmd->add_option("--arch", model.architecture, "cnn, lstm, cnn-lstm, fcn, resnet, encoder")
+      ->capture_default_str();
   cmd->add_option("--uq", model.uq_method, "none, mc-dropout, dropconnect, flipout, ensemble")
       ->capture_default_str();
   cmd->add_option("--lstm-units", model.lstm_units, "LSTM units per layer (lstm, cnn-lstm)")
       ->delimiter(',')
       ->capture_default_str();
-  flags.members = cmd->add_option("--members", model.ensemble_members, "ensemble members")
-                      ->capture_default_str();
+  cmd->add_option("--members", model.ensemble_members, "ensemble members")->capture_default_str();
   cmd->add_option("--member-uq", model.member_uq,
                   "ensemble members' own method: none or mc-dropout (E x M passes)")
       ->capture_default_str();
-  flags.member_front_ends =
-      cmd->add_option("--member-front-ends", model.member_front_ends,
-                      "ensembles: each member's front end, one per member (default "
-                      "raw,raw,raw,raw+spectrogram; --front-end or --members alone: every "
-                      "member reads --front-end)")
-          ->delimiter(',')
-          ->check(CLI::IsMember({"raw", "spectrogram", "raw+spectrogram"}));
+  cmd->add_option("--member-front-ends", model.member_front_ends,
+                  "ensembles: each member's front end, one per member (e.g. "
+                  "raw,raw,raw+spectrogram); empty: every member reads --front-end")
+      ->delimiter(',')
+      ->check(CLI::IsMember({"raw", "spectrogram", "raw+spectrogram"}));
   cmd->add_option("--prior-sigma", model.prior_sigma, "Flipout weight prior N(0, sigma^2)")
       ->capture_default_str();
   cmd->add_option("--inference-precision", model.inference_precision,
@@ -115,7 +108,6 @@ MemberFlags addModelFlags(CLI::App* cmd, classifier::ModelSpec& model,
                   "of LSTM layers; probabilities within 1e-3 of fp32's)")
       ->check(CLI::IsMember({"fp32", "int16"}))
       ->capture_default_str();
-  return flags;
 }
 
 }  // namespace
@@ -161,7 +153,6 @@ void ResearchCommands::addSimulate(CLI::App& app) {
 
 void ResearchCommands::addTrain(CLI::App& app) {
   train_ = app.add_subcommand("train", "train a model bundle on labelled-csv logs");
-  tc_.model = classifier::recommendedModelSpec();
   train_->add_option("--data", tc_.data, "dataset spec (YAML), or a folder with dataset.yaml")
       ->required();
   train_->add_option("--root", tc_.root, "dataset root, overriding the spec's");
@@ -181,7 +172,7 @@ void ResearchCommands::addTrain(CLI::App& app) {
   train_->add_option("--seed", tc_.training.seed)->capture_default_str();
   train_->add_option("--threads", tc_.training.threads, "LibTorch threads (0: default)")
       ->capture_default_str();
-  train_members_ = addModelFlags(train_, tc_.model, train_spectrogram_);
+  addModelFlags(train_, tc_.model, train_spectrogram_);
   train_
       ->add_option("--augment", tc_.training.augment,
                    "augmentation strength a: per-window channel gain 1 + a N(0,1), offset and "
@@ -212,7 +203,6 @@ void ResearchCommands::addFit(CLI::App& app) {
   fit_ = app.add_subcommand(
       "fit",
       "the paper's method in one command: BOHB within a budget, never worse than the defaults");
-  fit_cmd_.train.model = classifier::recommendedModelSpec();
   fit_->add_option("--data", fit_cmd_.train.data,
                    "dataset spec (YAML), or a folder with dataset.yaml")
       ->required();

@@ -33,15 +33,6 @@ struct SpectrogramSeconds {
   double frame_s = 0.64, hop_s = 0.16;
 };
 
-// The flags that decide each ensemble member's front end, to tell given from default.
-struct MemberFlags {
-  CLI::Option* architecture = nullptr;
-  CLI::Option* head = nullptr;
-  CLI::Option* front_end = nullptr;
-  CLI::Option* members = nullptr;
-  CLI::Option* member_front_ends = nullptr;
-};
-
 class ResearchCommands {
  public:
   // `json_path` is shared with the other commands' --json.
@@ -79,7 +70,6 @@ class ResearchCommands {
   std::string split_by_ = "blocks";
   WindowSeconds train_seconds_;
   SpectrogramSeconds train_spectrogram_;
-  MemberFlags train_members_;
   bool cross_validate_ = false;
   tuning::FitJob fit_cmd_;
   std::string fit_budget_ = "20m";

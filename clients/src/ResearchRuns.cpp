@@ -40,10 +40,8 @@ absl::Status windowsInSeconds(const std::string& data, const std::string& root,
 // --spectrogram-frame-s / --spectrogram-hop-s: the network's samples (rate / subsample). Only
 // for a spectrogram front end, or (`for_search`) for a search that may choose one: there a
 // frame that does not fit is no error, and the search leaves the spectrogram out.
-// The defaults' raw+spectrogram member is the defaults' choice, not the user's: where its frame
-// does not fit, every member reads the samples instead (`members_given`: the user named them).
 absl::Status spectrogramInSeconds(classifier::TrainingJob& job, const SpectrogramSeconds& s,
-                                  bool for_search = false, bool members_given = true) {
+                                  bool for_search = false) {
   if (job.data.empty() || (!classifier::readsSpectrogram(job.model) && !for_search))
     return absl::OkStatus();
   auto spec = classifier::resolveDatasetSpec(job.data, job.root);
@@ -51,14 +49,6 @@ absl::Status spectrogramInSeconds(classifier::TrainingJob& job, const Spectrogra
   const double rate = spec->rate_hz / std::max(1, job.windows.stride);
   const double frame = std::round(s.frame_s * rate), hop = std::round(s.hop_s * rate);
   const bool fits = frame >= 4 && frame <= job.windows.window_samples;
-  if (!fits && !members_given && job.model.front_end == "raw" &&
-      !job.model.member_front_ends.empty()) {
-    std::cerr << "note: a spectrogram frame of " << s.frame_s << " s is " << frame
-              << " samples, which a window of " << job.windows.window_samples
-              << " does not hold: every ensemble member reads the raw samples\n";
-    job.model.member_front_ends.clear();
-    return absl::OkStatus();
-  }
   if (!fits && !for_search) {
     return absl::InvalidArgumentError(
         absl::StrCat("--spectrogram-frame-s ", s.frame_s, " at ", rate, " Hz is ", frame,
@@ -113,24 +103,15 @@ int ResearchCommands::resolveFlags() {
       return report(s, command);
     job->created_by = absl::StrCat("regolith ", REGOLITH_VERSION, " ", command);
   }
-  // The defaults' mixture of front ends belongs to the defaults' network: --arch, --head,
-  // --front-end or --members without --member-front-ends make every member read --front-end.
-  const MemberFlags& m = train_members_;
-  const auto given = [](const CLI::Option* o) { return o != nullptr && o->count() > 0; };
-  const bool members_given = given(m.member_front_ends);
-  if (!members_given && (given(m.architecture) || given(m.head) || given(m.front_end) ||
-                         given(m.members) || tc_.model.uq_method != "ensemble"))
-    tc_.model.member_front_ends.clear();
-  if (members_given && tc_.model.uq_method != "ensemble") {
+  if (!tc_.model.member_front_ends.empty() && tc_.model.uq_method != "ensemble") {
     return report(absl::InvalidArgumentError(absl::StrCat(
                       "--member-front-ends: only an ensemble's members have front ends of "
                       "their own; --uq is ",
                       tc_.model.uq_method)),
                   "train");
   }
-  if (auto s = spectrogramInSeconds(tc_, train_spectrogram_, false, members_given); !s.ok())
-    return report(s, "train");
-  if (auto s = spectrogramInSeconds(fit_cmd_.train, SpectrogramSeconds{}, true, false); !s.ok())
+  if (auto s = spectrogramInSeconds(tc_, train_spectrogram_); !s.ok()) return report(s, "train");
+  if (auto s = spectrogramInSeconds(fit_cmd_.train, SpectrogramSeconds{}, true); !s.ok())
     return report(s, "fit");
   if (auto s = windowsInSeconds(data_path_, data_root_, summary_windows_, summary_seconds_);
       !s.ok())

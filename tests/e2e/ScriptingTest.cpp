@@ -267,27 +267,6 @@ TEST_F(Scripting, SpectrogramFramesAreGivenInSeconds) {
   EXPECT_NE(r.err.find("--member-front-ends: only an ensemble's members"), std::string::npos)
       << r.err;
 
-  // The defaults mix front ends; --members alone makes every member read the samples, and so
-  // does a window too short for the defaults' 0.64-s frame (with a note, not an error).
-  const auto members = [&](const std::string& flags) {
-    const fs::path bundle_dir = *dir_ / "defaults";
-    auto done = run(cli() + " train --data " + logs + " --out " + bundle_dir.string() +
-                    " --filters 4,4 --epochs 1 --step-s 1 --block-seconds 10 " + flags);
-    EXPECT_EQ(done.exit_code, 0) << done.err;
-    auto b = classifier::ModelBundle::load(bundle_dir.string());
-    EXPECT_TRUE(b.ok()) << b.status();
-    return std::make_pair(b.ok() ? b->info().spec : classifier::ModelSpec{}, done.err);
-  };
-  auto [defaults, quiet] = members("");
-  EXPECT_EQ(defaults.ensemble_members, 4);
-  EXPECT_EQ(defaults.member_front_ends,
-            (std::vector<std::string>{"raw", "raw", "raw", "raw+spectrogram"}));
-  EXPECT_EQ(defaults.spectrogram_frame, 64);  // 0.64 s at 100 Hz
-  EXPECT_EQ(members("--members 2").first.member_front_ends, std::vector<std::string>{});
-  auto [short_window, note] = members("--window-s 0.5");
-  EXPECT_EQ(short_window.member_front_ends, std::vector<std::string>{});
-  EXPECT_NE(note.find("every ensemble member reads the raw samples"), std::string::npos) << note;
-
   r = run(cli() + " train --data " + logs + " --out " + out.string() +
           " --front-end spectrogram --spectrogram-frame-s 3 --epochs 1");
   EXPECT_EQ(r.exit_code, 10 + static_cast<int>(absl::StatusCode::kInvalidArgument)) << r.err;

@@ -72,11 +72,10 @@ inline constexpr const char* kInferencePrecisions[] = {"fp32", "int16"};
 inline constexpr const char* kUqMethods[] = {"none", "mc-dropout", "dropconnect", "flipout",
                                              "ensemble"};
 
-// A default-constructed spec is the defaults' member network (the one `regolith train` uses)
-// as a deep ensemble of 3 MC-dropout CNNs that all read the samples; recommendedModelSpec()
-// below is what `regolith train` uses, chosen by scripts/defaults_study.py across datasets and
-// settings (README, "Choosing the defaults"). Where one network must do (the fleet's
-// per-window budget, BOHB's runs), set uq_method to "mc-dropout": the raw network alone.
+// The defaults are the ones `regolith train` uses, chosen by scripts/defaults_study.py across
+// datasets and settings (README, "Choosing the defaults"): a deep ensemble of 3 MC-dropout
+// CNNs. Where one network must do (the fleet's per-window budget, BOHB's runs), set uq_method
+// to "mc-dropout": the same network alone.
 struct ModelSpec {
   std::string architecture = "cnn";
   std::string uq_method = "ensemble";
@@ -99,9 +98,9 @@ struct ModelSpec {
   std::string member_uq = "mc-dropout";
   // Ensembles only (other methods ignore it): each member's front end (kFrontEnds), one per
   // member; empty: every member reads `front_end`. Members of different front ends err
-  // differently, so their mixture is right more often than members that differ only by seed
-  // (README, "Choosing the defaults"). The spectrogram settings above serve every member that
-  // reads a spectrogram.
+  // differently (README, "Choosing the defaults": three raw members and a raw+spectrogram one
+  // are more accurate on Vulpi, a tie over the protocol). The spectrogram settings above serve
+  // every member that reads a spectrogram.
   std::vector<std::string> member_front_ends;
   float prior_sigma = 1.0f;  // Flipout prior N(0, sigma^2) on the output weights
   // Softmax temperature applied to every pass's logits; fitted on validation data by train()
@@ -109,11 +108,6 @@ struct ModelSpec {
   float temperature = 1.0f;
   std::string inference_precision = "fp32";  // see kInferencePrecisions
 };
-
-// What `regolith train` and `fit` use unless told otherwise: the default spec as an ensemble of
-// 4 members, three on the samples and one on the samples and their spectrogram (frames of
-// 0.64 s every 0.16 s, set from the rate by the CLI).
-ModelSpec recommendedModelSpec();
 
 // InvalidArgument naming the field when the spec cannot be built for this input shape.
 absl::Status validateModelSpec(const ModelSpec& spec, int channels, int window_samples,
