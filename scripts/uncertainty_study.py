@@ -27,11 +27,11 @@ METHODS = {
     "mc-dropout": ["--uq", "mc-dropout"],
     "dropconnect": ["--uq", "dropconnect"],
     "flipout": ["--uq", "flipout"],
-    # The defaults since session 15: 4 MC-dropout members, three on the samples and one on the
-    # samples and their spectrogram (4 x 10 passes).
+    # Session 15's ensemble of mixed front ends (a tie with the defaults, README): 4 MC-dropout
+    # members, three on the samples and one on the samples and their spectrogram (4 x 10).
     "mixed-3raw+rs": ["--uq", "ensemble", "--members", "4", "--member-uq", "mc-dropout",
                       "--member-front-ends", "raw,raw,raw,raw+spectrogram"],
-    # The defaults of session 14: 3 MC-dropout members on the samples (3 x 10 passes).
+    # The defaults since session 14: 3 MC-dropout members on the samples (3 x 10 passes).
     "ensemble-3": ["--uq", "ensemble", "--members", "3", "--member-uq", "mc-dropout"],
     "ensemble": ["--uq", "ensemble", "--members", "5", "--member-uq", "none"],
     "none": ["--uq", "none"],
