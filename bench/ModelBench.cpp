@@ -209,7 +209,7 @@ void BM_Ensembles(benchmark::State& state) {
   for (auto& v : x) v = n(rng);
   for (auto _ : state) benchmark::DoNotOptimize(model.predict(x.data(), 1, kPasses));
   state.SetLabel(absl::StrCat(spec.ensemble_members, " x ", kPasses, " passes, ",
-                              mixed ? "the defaults' mixture, " : "",
+                              mixed ? "mixed front ends, " : "",
                               fast ? "fast path" : "LibTorch"));
 }
 BENCHMARK(BM_Ensembles)
