@@ -4,8 +4,8 @@
 #include <cmath>
 #include <sstream>
 
-#include "regolith/clients/ReportPage.h"
 #include "absl/strings/str_format.h"
+#include "regolith/clients/ReportPage.h"
 
 namespace regolith::clients {
 namespace {
@@ -64,17 +64,17 @@ json entropyHistograms(const Scored& s, int classes) {
     right[b] /= std::max(1.0, n_right), wrong[b] /= std::max(1.0, n_wrong);
     categories.push_back(absl::StrFormat("%.2f", hmax * (b + 0.5) / kBins));
   }
-  return {{"id", "entropy"},
-          {"kind", "bars"},
-          {"title", "Predictive entropy of correct and incorrect windows"},
-          {"x_label", "predictive entropy [nats], bin centre"},
-          {"y_label", "fraction of the group's windows"},
-          {"categories", categories},
-          {"series",
-           {{{"label", absl::StrFormat("correct (%d)", static_cast<int>(n_right))},
-             {"values", right}},
-            {{"label", absl::StrFormat("incorrect (%d)", static_cast<int>(n_wrong))},
-             {"values", wrong}}}}};
+  return {
+      {"id", "entropy"},
+      {"kind", "bars"},
+      {"title", "Predictive entropy of correct and incorrect windows"},
+      {"x_label", "predictive entropy [nats], bin centre"},
+      {"y_label", "fraction of the group's windows"},
+      {"categories", categories},
+      {"series",
+       {{{"label", absl::StrFormat("correct (%d)", static_cast<int>(n_right))}, {"values", right}},
+        {{"label", absl::StrFormat("incorrect (%d)", static_cast<int>(n_wrong))},
+         {"values", wrong}}}}};
 }
 
 // The paper's plot (accuracy of the windows at or below an entropy threshold, and the share
@@ -212,8 +212,7 @@ absl::StatusOr<std::string> evalReportHtml(const EvalReportHeader& header,
     << chartFigure("accuracy-vs-entropy",
                    "Accuracy of the windows at or below an entropy threshold, and the share "
                    "of windows kept.")
-    << chartFigure("coverage",
-                   "Selective accuracy: answer only the most certain share of windows.")
+    << chartFigure("coverage", "Selective accuracy: answer only the most certain share of windows.")
     << "</div>";
   page.body_html = h.str();
   page.charts = evalCharts(m, classes, w);
