@@ -6,6 +6,7 @@ add_library(regolith_classifier_data STATIC
   src/DatasetSpec.cpp
   src/Densities.cpp
   src/FastInference.cpp
+  src/Int16Product.cpp
   src/Metrics.cpp
   src/ModelSpec.cpp
   src/NativeEigen.cpp
@@ -30,7 +31,7 @@ include(CheckCXXCompilerFlag)
 check_cxx_compiler_flag(-march=native REGOLITH_HAS_MARCH_NATIVE)
 if(REGOLITH_NATIVE_KERNELS AND REGOLITH_HAS_MARCH_NATIVE)
   set_source_files_properties(src/BlockTransformConv.cpp src/FastInference.cpp src/NativeEigen.cpp
-    src/PackedLstm.cpp src/PackedLstmInt16.cpp
+    src/Int16Product.cpp src/PackedLstm.cpp src/PackedLstmInt16.cpp
     PROPERTIES COMPILE_OPTIONS "-march=native")
 endif()
 

@@ -38,7 +38,7 @@ int BlockTransformConv::chooseBlock(int in, int out, int kernel, int length) {
 }
 
 BlockTransformConv::BlockTransformConv(const float* weight, int in, int out, int kernel, int length,
-                                       int block)
+                                       int block, bool int16)
     : in_(in),
       out_(out),
       kernel_(kernel),
@@ -106,6 +106,12 @@ BlockTransformConv::BlockTransformConv(const float* weight, int in, int out, int
     }
     if (n % 2 == 0) inverse_(points_ - 1, i) = static_cast<float>((i % 2 ? -1.0 : 1.0) / n);
   }
+  if (int16) {
+    for (const Eigen::MatrixXf& w : point_weights_) {
+      const RowMatrix row_major = w;
+      point_weights_int16_.emplace_back(row_major.data(), out, in, kInt16ActivationLimit);
+    }
+  }
 }
 
 void BlockTransformConv::apply(const float* x, int rows, float* z) const {
@@ -133,10 +139,28 @@ void BlockTransformConv::apply(const float* x, int rows, float* z) const {
   transformed.noalias() = patches * forward_;
   MatrixMap products =
       scratchMatrix(Buffer::kProducts, static_cast<Eigen::Index>(out_) * q_count, points_);
-  for (int p = 0; p < points_; ++p) {
-    MatrixMap(products.col(p).data(), out_, q_count).noalias() =
-        point_weights_[p] *
-        Eigen::Map<const Eigen::MatrixXf>(transformed.col(p).data(), in_, q_count);
+  if (int16()) {
+    // Every block's point on its own scale (the magnitudes differ by point and by block),
+    // with room for the kernel's read of a padded pair past the last column.
+    const std::size_t n = static_cast<std::size_t>(in_) * q_count;
+    auto* quantized = reinterpret_cast<std::int16_t*>(scratch(Buffer::kQuantized, n / 2 + 2));
+    float* scales = scratch(Buffer::kScales, q_count);
+    quantized[n] = quantized[n + 1] = 0;
+    for (int p = 0; p < points_; ++p) {
+      const Int16Weights& w = point_weights_int16_[p];
+      for (int q = 0; q < q_count; ++q) {
+        const float* column = transformed.col(p).data() + static_cast<std::size_t>(q) * in_;
+        scales[q] = int16Scale(column, in_, w.limit());
+        quantizeInt16(column, in_, scales[q], quantized + static_cast<std::size_t>(q) * in_);
+      }
+      w.multiply(quantized, in_, q_count, scales, products.col(p).data(), out_);
+    }
+  } else {
+    for (int p = 0; p < points_; ++p) {
+      MatrixMap(products.col(p).data(), out_, q_count).noalias() =
+          point_weights_[p] *
+          Eigen::Map<const Eigen::MatrixXf>(transformed.col(p).data(), in_, q_count);
+    }
   }
   // (f + out * q, i): output i of block q. The patches' buffer is free again.
   MatrixMap outputs = scratchMatrix(Buffer::kPatches, products.rows(), block_);

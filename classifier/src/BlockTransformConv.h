@@ -11,6 +11,7 @@
 
 #include <vector>
 
+#include "Int16Product.h"
 #include "NativeEigen.h"
 
 namespace regolith::classifier::native {
@@ -24,20 +25,24 @@ class BlockTransformConv {
   // Multiply-adds per row of `length` outputs; `block` 0 prices the direct product.
   static double multiplyAdds(int in, int out, int kernel, int length, int block);
 
-  // weight: [out, in, kernel] as LibTorch stores it; block >= 1.
-  BlockTransformConv(const float* weight, int in, int out, int kernel, int length, int block);
+  // weight: [out, in, kernel] as LibTorch stores it; block >= 1. `int16`: the points'
+  // products in 16-bit integers (Int16Product.h), the transforms in FP32.
+  BlockTransformConv(const float* weight, int in, int out, int kernel, int length, int block,
+                     bool int16 = false);
 
   // x: `rows` time-major rows [length][in]; writes z[(r * length + t) * out + f] for filter
   // f, row r, output step t (no bias). Uses the patches, transformed and products buffers.
   void apply(const float* x, int rows, float* z) const;
 
   int block() const { return block_; }
+  bool int16() const { return !point_weights_int16_.empty(); }
 
  private:
   int in_, out_, kernel_, length_, block_, span_, points_, blocks_;
   Eigen::MatrixXf forward_;  // [span, points]: a block's inputs -> its points
   Eigen::MatrixXf inverse_;  // [points, block]: the points' products -> the outputs
-  std::vector<Eigen::MatrixXf> point_weights_;  // per point, [out, in]
+  std::vector<Eigen::MatrixXf> point_weights_;     // per point, [out, in]
+  std::vector<Int16Weights> point_weights_int16_;  // the same, quantised; empty in FP32
 };
 
 }  // namespace regolith::classifier::native

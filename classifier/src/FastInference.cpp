@@ -10,6 +10,7 @@
 
 #include "BlockTransformConv.h"
 #include "ConvTail.h"
+#include "Int16Product.h"
 #include "NativeEigen.h"
 #include "PackedLstm.h"
 #include "absl/strings/str_cat.h"
@@ -24,6 +25,7 @@ using native::BlockTransformConv;
 using native::Buffer;
 using native::DropoutKey;
 using native::dropoutMultipliers;
+using native::Int16Weights;
 using native::MatrixMap;
 using native::PackedLstm;
 using native::RowMatrix;
@@ -42,6 +44,8 @@ struct Conv {
   RowMatrix weight;  // [out, kernel * in]; column dt * in + c, matching a time-major patch
   Eigen::VectorXf bias, scale, shift;           // BatchNorm (eval) folded into scale and shift
   std::optional<BlockTransformConv> transform;  // set when it beats the direct product
+  std::optional<Int16Weights> int16;            // the direct product's weights in int16
+  bool runsInt16() const { return int16 || (transform && transform->int16()); }
 };
 
 // The spectrogram front end (ModelSpec.h): per channel, each frame's one-sided DFT as one
@@ -76,7 +80,10 @@ Eigen::VectorXf vec(const NamedTensor& t) {
 // "spec_conv_bn" for raw+spectrogram's second stack.
 absl::StatusOr<Conv> loadConv(const NamedTensors& weights, const char* conv, const char* norm,
                               std::size_t b, int in, int out, int kernel, int length,
-                              ConvAlgorithm algorithm) {
+                              const FastOptions& options) {
+  const ConvAlgorithm algorithm = options.conv;
+  const bool int16 =
+      options.precision == InferencePrecision::kInt16 && native::int16ProductSupported();
   Conv c;
   c.in = in, c.out = out, c.kernel = kernel;
   const auto p = [&](const std::string& n) { return absl::StrCat(conv, b, ".", n); };
@@ -108,7 +115,11 @@ absl::StatusOr<Conv> loadConv(const NamedTensors& weights, const char* conv, con
     block = std::max(BlockTransformConv::chooseBlock(in, out, kernel, length),
                      std::min(length, kernel));
   }
-  if (block > 0) c.transform.emplace((*w)->values.data(), in, out, kernel, length, block);
+  if (block > 0) {
+    c.transform.emplace((*w)->values.data(), in, out, kernel, length, block, int16);
+  } else if (int16) {
+    c.int16.emplace(c.weight.data(), c.out, c.kernel * c.in, native::kInt16ActivationLimit);
+  }
   return c;
 }
 
@@ -116,9 +127,10 @@ absl::StatusOr<Conv> loadConv(const NamedTensors& weights, const char* conv, con
 // are its input's on entry, its output's on return.
 absl::Status loadStack(const NamedTensors& weights, const char* conv, const char* norm,
                        const std::vector<int>& filters, const std::vector<int>& kernels, int pool,
-                       ConvAlgorithm algorithm, int& width, int& length, std::vector<Conv>& out) {
+                       const FastOptions& options, int& width, int& length,
+                       std::vector<Conv>& out) {
   for (std::size_t b = 0; b < filters.size(); ++b) {
-    auto c = loadConv(weights, conv, norm, b, width, filters[b], kernels[b], length, algorithm);
+    auto c = loadConv(weights, conv, norm, b, width, filters[b], kernels[b], length, options);
     if (!c.ok()) return c.status();
     out.push_back(std::move(*c));
     width = filters[b];
@@ -268,7 +280,7 @@ absl::StatusOr<FastNetwork> FastNetwork::create(const ModelSpec& spec, int chann
     if (d->both_stacks) {
       if (auto st =
               loadStack(weights, "spec_conv", "spec_conv_bn", spec.spectrogram_filters,
-                        spec.spectrogram_kernels, 1, options.conv, w, frames, d->spectrogram_convs);
+                        spec.spectrogram_kernels, 1, options, w, frames, d->spectrogram_convs);
           !st.ok())
         return st;
       spectrogram_features = w;
@@ -277,8 +289,8 @@ absl::StatusOr<FastNetwork> FastNetwork::create(const ModelSpec& spec, int chann
     }
   }
   if (spec.architecture != "lstm") {
-    if (auto st = loadStack(weights, "conv", "bn", spec.filters, spec.kernels, spec.pool,
-                            options.conv, width, length, d->convs);
+    if (auto st = loadStack(weights, "conv", "bn", spec.filters, spec.kernels, spec.pool, options,
+                            width, length, d->convs);
         !st.ok())
       return st;
   }
@@ -363,6 +375,29 @@ int FastNetwork::Impl::convolve(const Conv& conv, const Activations& a, float* z
   }
   const int k = conv.kernel, left = (k - 1) / 2, padded_length = length + k - 1;
   const std::size_t row_floats = static_cast<std::size_t>(padded_length) * width;
+  // Column j is the patch starting at padded step j; k - 1 columns per row boundary are
+  // wasted, which is cheaper than an im2col copy.
+  const int columns = rows * padded_length - (k - 1);
+  if (conv.int16) {
+    // The same padded rows in int16, each row (window and pass) on its own scale, plus the
+    // padded pair the last patch reads; a patch's column takes its row's scale.
+    const std::size_t n = rows * row_floats;
+    auto* padded = reinterpret_cast<std::int16_t*>(scratch(Buffer::kQuantized, n / 2 + 2));
+    float* scales = scratch(Buffer::kScales, static_cast<std::size_t>(rows) * padded_length);
+    for (int r = 0; r < rows; ++r) {
+      std::int16_t* row = padded + r * row_floats;
+      const float* values = a.values + static_cast<std::size_t>(r) * length * width;
+      const std::size_t count = static_cast<std::size_t>(length) * width;
+      const float scale = native::int16Scale(values, count, conv.int16->limit());
+      std::fill(row, row + left * width, std::int16_t{0});
+      native::quantizeInt16(values, count, scale, row + left * width);
+      std::fill(row + (left + length) * width, row + row_floats, std::int16_t{0});
+      std::fill(scales + r * padded_length, scales + (r + 1) * padded_length, scale);
+    }
+    padded[n] = padded[n + 1] = 0;
+    conv.int16->multiply(padded, width, columns, scales, z, conv.out);
+    return padded_length;
+  }
   float* padded = scratch(Buffer::kPadded, rows * row_floats);
   for (int r = 0; r < rows; ++r) {
     float* row = padded + r * row_floats;
@@ -371,9 +406,6 @@ int FastNetwork::Impl::convolve(const Conv& conv, const Activations& a, float* z
                 sizeof(float) * length * width);
     std::fill(row + (left + length) * width, row + row_floats, 0.f);
   }
-  // Column j is the patch starting at padded step j; k - 1 columns per row boundary are
-  // wasted, which is cheaper than an im2col copy.
-  const int columns = rows * padded_length - (k - 1);
   const Strided patches(padded, k * width, columns, Eigen::OuterStride<>(width));
   MatrixMap(z, conv.out, columns).noalias() = conv.weight * patches;
   return padded_length;
@@ -549,6 +581,11 @@ std::vector<int> FastNetwork::transformBlocks() const {
 }
 
 InferencePrecision FastNetwork::precision() const {
+  for (const auto* stack : {&impl_->convs, &impl_->spectrogram_convs}) {
+    for (const Conv& c : *stack) {
+      if (c.runsInt16()) return InferencePrecision::kInt16;
+    }
+  }
   for (const PackedLstm& m : impl_->lstms) {
     if (m.precision() == native::Precision::kInt16) return InferencePrecision::kInt16;
   }

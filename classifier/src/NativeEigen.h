@@ -30,6 +30,8 @@ enum class Buffer {
   kTransformed,
   kProducts,
   kDropout,
+  kQuantized,  // int16 operands (Int16Product.h), two per float
+  kScales,     // their scales
   kCount
 };
 // At least `floats` floats, contents unspecified; valid until this thread's next call for the

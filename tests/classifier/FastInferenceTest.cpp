@@ -166,9 +166,10 @@ TEST(FastNetwork, PredictionsAreBitIdenticalWhateverRanBeforeAndWherever) {
 
 class Int16 : public ::testing::TestWithParam<Shape> {};
 
-// 16-bit recurrent products keep about 13 bits per operand: over every window and pass the
-// probabilities stay within 1e-3 of FP32's, and every pass picks the same class.
-TEST_P(Int16, RecurrentProductsStayWithinTheGuardOfFp32) {
+// 16-bit products (the convolutions' and the recurrent one) keep 13-15 bits per operand: over
+// every window and pass the probabilities stay within a few 1e-3 of FP32's, and every pass
+// picks the same class.
+TEST_P(Int16, ProductsStayWithinTheGuardOfFp32) {
   const Shape s = GetParam();
   const auto weights = randomCnn(s, 4);
   const int count = 13, passes = 5;
@@ -183,17 +184,25 @@ TEST_P(Int16, RecurrentProductsStayWithinTheGuardOfFp32) {
   if (int16->precision() != InferencePrecision::kInt16) {
     GTEST_SKIP() << "this build's vector unit has no 16-bit multiply-add";
   }
+  EXPECT_EQ(int16->transformBlocks(), fp32->transformBlocks());  // both algorithms are covered
   const auto expected = predictAll(*fp32, x, count, passes, s.classes);
   const auto got = predictAll(*int16, x, count, passes, s.classes);
   float worst = 0;
+  double squares = 0;
   int same_class = 0;
   for (std::size_t row = 0; row < got.size() / s.classes; ++row) {
     const float* e = expected.data() + row * s.classes;
     const float* g = got.data() + row * s.classes;
-    for (int k = 0; k < s.classes; ++k) worst = std::max(worst, std::abs(e[k] - g[k]));
+    for (int k = 0; k < s.classes; ++k) {
+      worst = std::max(worst, std::abs(e[k] - g[k]));
+      squares += (e[k] - g[k]) * (e[k] - g[k]);
+    }
     same_class += std::max_element(e, e + s.classes) - e == std::max_element(g, g + s.classes) - g;
   }
-  EXPECT_LT(worst, 1e-3f);
+  // Measured: worst 5e-5 - 1.6e-3 (the paper's CNN, whose 5 100 features the head sums), RMS
+  // 1.3e-5 - 1.3e-4; #20's guard is 1e-2.
+  EXPECT_LT(worst, 4e-3f);
+  EXPECT_LT(std::sqrt(squares / got.size()), 3e-4);
   EXPECT_GT(worst, 0.f);  // it did run in another precision
   EXPECT_EQ(same_class, static_cast<int>(got.size() / s.classes));
 }
@@ -202,12 +211,18 @@ INSTANTIATE_TEST_SUITE_P(
     Shapes, Int16,
     ::testing::Values(Shape{6, 400, 3, {26}, {9}, 4, {67}},  // the paper's CNN-LSTM, shorter
                       Shape{4, 61, 4, {6}, {5}, 1, {9, 5}},  // two layers, odd units
-                      Shape{3, 40, 2, {4}, {3}, 2, {16}}),   // units a multiple of the lanes
+                      Shape{3, 40, 2, {4}, {3}, 2, {16}},    // units a multiple of the lanes
+                      // The paper's CNN: a direct k 6, a direct k 5 and a transformed k 11 layer
+                      // with 16 / 63 / 102 filters (whole, partial and 3 + 2 register blocks).
+                      Shape{6, 400, 5, {16, 63, 102}, {6, 5, 11}, 2},
+                      Shape{5, 37, 3, {9, 33}, {7, 4}, 3}),  // odd widths and depths, 1 + 5 blocks
     [](const auto& info) {
-      std::string name = "lstm";
+      std::string name = info.param.lstm_units.empty() ? "cnn" : "lstm";
       for (int u : info.param.lstm_units) name += "_" + std::to_string(u);
+      for (int f : info.param.filters) name += "_f" + std::to_string(f);
       return name;
     });
 
 }  // namespace
+
 }  // namespace regolith::classifier
