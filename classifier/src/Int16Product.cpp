@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <type_traits>
 
 #if defined(__AVX2__)
 #include <immintrin.h>
@@ -12,10 +13,11 @@ namespace regolith::classifier::native {
 namespace {
 
 constexpr int kRowsPerBlock = 8;  // int32 sums per register
-// A tile is up to 3 row blocks x 4 columns: 12 sums, 3 weight registers and one broadcast
-// fill the 16 registers, with 7 loads per 12 multiply-adds.
-constexpr int kMaxTileBlocks = 3;
-constexpr int kTileCols = 4;
+// A tile is up to 4 row blocks x 2 columns: 8 sums, 4 weight registers, a broadcast and the
+// product before its add fit AVX2's 16 registers without spilling (3 x 4 spilled: 45 against
+// 56-63 G multiply-adds/s measured on this VM's Zen 3 for the paper's layers).
+constexpr int kMaxTileBlocks = 4;
+constexpr int kTileCols = 2;
 
 #if defined(__AVX2__)
 template <int kBlocks, int kCols>
@@ -63,19 +65,12 @@ template <int kBlocks>
 void columns(const std::int16_t* w, std::size_t block_stride, int pairs, const std::int16_t* b,
              std::size_t b_stride, int cols, const float* scales, int rows_left,
              const float* b_scales, float* c, std::size_t c_stride, int j) {
-  switch (cols - j) {
-    case 1:
-      return tile<kBlocks, 1>(w, block_stride, pairs, b + j * b_stride, b_stride, scales, rows_left,
-                              b_scales + j, c + j * c_stride, c_stride);
-    case 2:
-      return tile<kBlocks, 2>(w, block_stride, pairs, b + j * b_stride, b_stride, scales, rows_left,
-                              b_scales + j, c + j * c_stride, c_stride);
-    case 3:
-      return tile<kBlocks, 3>(w, block_stride, pairs, b + j * b_stride, b_stride, scales, rows_left,
-                              b_scales + j, c + j * c_stride, c_stride);
-    default:
-      return tile<kBlocks, kTileCols>(w, block_stride, pairs, b + j * b_stride, b_stride, scales,
-                                      rows_left, b_scales + j, c + j * c_stride, c_stride);
+  if (cols - j == 1) {
+    tile<kBlocks, 1>(w, block_stride, pairs, b + j * b_stride, b_stride, scales, rows_left,
+                     b_scales + j, c + j * c_stride, c_stride);
+  } else {
+    tile<kBlocks, kTileCols>(w, block_stride, pairs, b + j * b_stride, b_stride, scales, rows_left,
+                             b_scales + j, c + j * c_stride, c_stride);
   }
 }
 #endif
@@ -154,7 +149,7 @@ void Int16Weights::multiply(const std::int16_t* b, std::size_t b_stride, int col
   const int blocks = (rows_ + kRowsPerBlock - 1) / kRowsPerBlock;
   const std::size_t block_stride = static_cast<std::size_t>(pairs_) * 2 * kRowsPerBlock;
 #if defined(__AVX2__)
-  // Row blocks in groups of at most 3, as even as possible (4 blocks: 2 + 2, not 3 + 1).
+  // Row blocks in groups of at most 4, as even as possible (5 blocks: 3 + 2, not 4 + 1).
   const int groups = (blocks + kMaxTileBlocks - 1) / kMaxTileBlocks;
   for (int j = 0; j < cols; j += kTileCols) {
     for (int g = 0, first = 0; g < groups; ++g) {
@@ -163,15 +158,23 @@ void Int16Weights::multiply(const std::int16_t* b, std::size_t b_stride, int col
       const float* scales = scales_.data() + first * kRowsPerBlock;
       const int rows_left = rows_ - first * kRowsPerBlock;
       float* cg = c + first * kRowsPerBlock;
-      if (size == 3) {
-        columns<3>(w, block_stride, pairs_, b, b_stride, cols, scales, rows_left, b_scales, cg,
-                   c_stride, j);
-      } else if (size == 2) {
-        columns<2>(w, block_stride, pairs_, b, b_stride, cols, scales, rows_left, b_scales, cg,
-                   c_stride, j);
-      } else {
-        columns<1>(w, block_stride, pairs_, b, b_stride, cols, scales, rows_left, b_scales, cg,
-                   c_stride, j);
+      const auto run = [&](auto blocks_in_tile) {
+        columns<decltype(blocks_in_tile)::value>(w, block_stride, pairs_, b, b_stride, cols, scales,
+                                                 rows_left, b_scales, cg, c_stride, j);
+      };
+      switch (size) {
+        case 4:
+          run(std::integral_constant<int, 4>{});
+          break;
+        case 3:
+          run(std::integral_constant<int, 3>{});
+          break;
+        case 2:
+          run(std::integral_constant<int, 2>{});
+          break;
+        default:
+          run(std::integral_constant<int, 1>{});
+          break;
       }
       first += size;
     }
