@@ -5,16 +5,17 @@
 #include <filesystem>
 #include <random>
 
+#include "Fields.h"
 #include "regolith/classifier/TerrainClassifier.h"
 #include "regolith/mapping/MapStore.h"
 #include "regolith/mapping/TerrainMap.h"
-#include "Fields.h"
 #include "regolith/planner/RoutePlanner.h"
 
 namespace {
 using namespace regolith;
 
-// The demo's CNN (18 channels, window 400, filters 16/32, kernels 8/5, pool 4), M = 10 passes.
+// The demo's CNN (18 channels, window 400, filters 16/32, kernels 8/5, pool 4), M = 10 passes;
+// int16:1 runs its convolutions in 16-bit integers (inference_precision "int16").
 void BM_McInferenceDemoCnn(benchmark::State& state) {
   classifier::ModelSpec spec;
   spec.uq_method = "mc-dropout";  // the demo's one network, not the defaults' ensemble
@@ -22,13 +23,20 @@ void BM_McInferenceDemoCnn(benchmark::State& state) {
   spec.kernels = {8, 5};
   spec.pool = 4;
   auto model = *classifier::TerrainClassifier::create(spec, 18, 400, 2, 1);
+  if (state.range(1) == 1 && !model.setInferencePrecision("int16").ok()) {
+    state.SkipWithError("int16 refused");
+    return;
+  }
   const int windows = static_cast<int>(state.range(0));
   std::vector<float> x(static_cast<std::size_t>(windows) * 18 * 400, 0.1f);
   for (auto _ : state) benchmark::DoNotOptimize(model.predict(x.data(), windows, 10));
   state.SetItemsProcessed(state.iterations() * windows);
-  state.SetLabel("windows/s in items_per_second");
+  state.SetLabel("windows/s in items_per_second, " + model.inferencePrecision());
 }
-BENCHMARK(BM_McInferenceDemoCnn)->Arg(1)->Arg(32)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_McInferenceDemoCnn)
+    ->ArgsProduct({{1, 32}, {0, 1}})
+    ->ArgNames({"windows", "int16"})
+    ->Unit(benchmark::kMillisecond);
 
 void BM_FuseWindow(benchmark::State& state) {
   mapping::GridGeometry g;
@@ -53,7 +61,8 @@ BENCHMARK(BM_FuseWindow)->Unit(benchmark::kMicrosecond);
 // and replay of a stored map at start-up.
 mapping::TerrainObservation sampleObservation(int i) {
   mapping::TerrainObservation obs;
-  for (int k = 0; k < 20; ++k) obs.track_m.emplace_back((i % 400) * 0.5 + k * 0.1, (i / 400) * 2.0, 0.0);
+  for (int k = 0; k < 20; ++k)
+    obs.track_m.emplace_back((i % 400) * 0.5 + k * 0.1, (i / 400) * 2.0, 0.0);
   obs.probabilities = {0.3f, 0.7f};
   obs.predictive_entropy = 0.6f;
   return obs;

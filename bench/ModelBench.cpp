@@ -190,10 +190,12 @@ BENCHMARK(BM_FrontEnds)
 // Vulpi's shape, one window: on the fast path (one network per member) and through the
 // LibTorch modules. mixed:1 is the ensemble of mixed front ends of the defaults study (3 raw
 // members and one raw+spectrogram, frames of 32 samples every 8: 0.64 s / 0.16 s at 50 Hz).
+// int16:1 runs the members' convolutions in 16-bit integers.
 void BM_Ensembles(benchmark::State& state) {
   const int members = static_cast<int>(state.range(0));
   const bool fast = state.range(1) == 1;
   const bool mixed = state.range(2) == 1;
+  const bool int16 = state.range(3) == 1;
   constexpr int kChannels = 10, kWindow = 100;
   classifier::ModelSpec spec;  // the defaults' members; E = 3 is the defaults
   spec.mc_samples = kPasses;
@@ -203,6 +205,10 @@ void BM_Ensembles(benchmark::State& state) {
   if (mixed) spec.member_front_ends = {"raw", "raw", "raw", "raw+spectrogram"};
   auto model = *classifier::TerrainClassifier::create(spec, kChannels, kWindow, kClasses, 1);
   model.setFastInference(fast);
+  if (int16 && !model.setInferencePrecision("int16").ok()) {
+    state.SkipWithError("int16 refused");
+    return;
+  }
   std::mt19937 rng(1);
   std::normal_distribution<float> n(0, 1);
   std::vector<float> x(static_cast<std::size_t>(kChannels) * kWindow);
@@ -210,13 +216,14 @@ void BM_Ensembles(benchmark::State& state) {
   for (auto _ : state) benchmark::DoNotOptimize(model.predict(x.data(), 1, kPasses));
   state.SetLabel(absl::StrCat(spec.ensemble_members, " x ", kPasses, " passes, ",
                               mixed ? "mixed front ends, " : "",
-                              fast ? "fast path" : "LibTorch"));
+                              fast ? "fast path " + model.inferencePrecision() : "LibTorch"));
 }
 BENCHMARK(BM_Ensembles)
-    ->ArgsProduct({{1, 3, 5}, {1, 0}, {0}})
-    ->Args({4, 1, 1})
-    ->Args({4, 0, 1})
-    ->ArgNames({"members", "fast", "mixed"})
+    ->ArgsProduct({{1, 3, 5}, {1, 0}, {0}, {0}})
+    ->Args({3, 1, 0, 1})
+    ->Args({4, 1, 1, 0})
+    ->Args({4, 0, 1, 0})
+    ->ArgNames({"members", "fast", "mixed", "int16"})
     ->Unit(benchmark::kMicrosecond);
 
 }  // namespace

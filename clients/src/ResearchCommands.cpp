@@ -105,7 +105,7 @@ void addModelFlags(CLI::App* cmd, classifier::ModelSpec& model, SpectrogramSecon
       ->capture_default_str();
   cmd->add_option("--inference-precision", model.inference_precision,
                   "the bundle's inference arithmetic: fp32, or int16 (16-bit integer products "
-                  "of LSTM layers; probabilities within 1e-3 of fp32's)")
+                  "of the conv and LSTM layers; probabilities within a few 1e-3 of fp32's)")
       ->check(CLI::IsMember({"fp32", "int16"}))
       ->capture_default_str();
 }

@@ -1,7 +1,8 @@
-// The accuracy guard of int16 inference (#20): a CNN-LSTM trained briefly on the real Vulpi
-// recordings and on a simulated site, then every test window predicted in fp32 and in int16
-// with the same dropout masks. The argmax must agree on >= 99.9 % of the windows, every mean
-// probability within 1e-2, and the top-label ECE and AUROC(entropy -> error) within 0.005.
+// The accuracy guard of int16 inference (#20): a CNN-LSTM and the defaults (an ensemble of 3
+// MC-dropout CNNs) trained briefly on the real Vulpi recordings and on a simulated site, then
+// every test window predicted in fp32 and in int16 with the same dropout masks. The argmax must
+// agree on >= 99.9 % of the windows, every mean probability within 1e-2, and the top-label ECE and
+// AUROC(entropy -> error) within 0.005.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -16,19 +17,25 @@
 namespace regolith::classifier {
 namespace {
 
-void expectInt16WithinTheGuard(const std::string& data, const telemetry::WindowSpec& windows) {
-  SplitOptions split;
-  split.block_seconds = 5;
-  auto loaded = loadTrainingData(data, "", "fused", nullptr, windows, split, std::nullopt);
-  ASSERT_TRUE(loaded.ok()) << loaded.status();
-  const auto& parts = loaded->parts;
-  const int classes = static_cast<int>(loaded->dataset.class_names.size());
+ModelSpec cnnLstm() {
   ModelSpec m;
   m.architecture = "cnn-lstm";
   m.filters = {16};
   m.kernels = {5};
   m.pool = 2;
   m.lstm_units = {32};
+  m.uq_method = "mc-dropout";  // the paper's: one network
+  return m;
+}
+
+void expectInt16WithinTheGuard(const std::string& data, const telemetry::WindowSpec& windows,
+                               const ModelSpec& m) {
+  SplitOptions split;
+  split.block_seconds = 5;
+  auto loaded = loadTrainingData(data, "", "fused", nullptr, windows, split, std::nullopt);
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  const auto& parts = loaded->parts;
+  const int classes = static_cast<int>(loaded->dataset.class_names.size());
   auto model = TerrainClassifier::create(m, parts.train.channels, parts.train.window, classes, 1);
   ASSERT_TRUE(model.ok()) << model.status();
   TrainOptions o;
@@ -58,14 +65,17 @@ void expectInt16WithinTheGuard(const std::string& data, const telemetry::WindowS
   EXPECT_NEAR(a.ece_top_label, b.ece_top_label, 0.005);
   EXPECT_NEAR(a.auroc_error_entropy, b.auroc_error_entropy, 0.005);
   EXPECT_NEAR(a.auroc_error_mutual_information, b.auroc_error_mutual_information, 0.005);
-  std::cout << data << ": " << n << " windows, argmax agrees on " << agree << ", max |dp| " << worst
-            << ", ECE " << a.ece_top_label << " / " << b.ece_top_label << ", AUROC "
-            << a.auroc_error_entropy << " / " << b.auroc_error_entropy << "\n";
+  std::cout << data << ", " << m.architecture << " " << m.uq_method << ": " << n
+            << " windows, argmax agrees on " << agree << ", max |dp| " << worst << ", ECE "
+            << a.ece_top_label << " / " << b.ece_top_label << ", AUROC " << a.auroc_error_entropy
+            << " / " << b.auroc_error_entropy << "\n";
 }
 
+const std::string vulpi() { return std::string(REGOLITH_SOURCE_DIR) + "/data/specs/vulpi.yaml"; }
+
 TEST(ReducedPrecision, Int16StaysWithinTheGuardOnVulpi) {
-  expectInt16WithinTheGuard(std::string(REGOLITH_SOURCE_DIR) + "/data/specs/vulpi.yaml",
-                            {85, 10, 1});
+  expectInt16WithinTheGuard(vulpi(), {85, 10, 1}, cnnLstm());
+  expectInt16WithinTheGuard(vulpi(), {85, 10, 1}, ModelSpec{});
 }
 
 TEST(ReducedPrecision, Int16StaysWithinTheGuardOnTheSimulator) {
@@ -74,7 +84,8 @@ TEST(ReducedPrecision, Int16StaysWithinTheGuardOnTheSimulator) {
   std::filesystem::remove_all(dir);
   auto logs = regolith::testing::simulateSmallSite(dir);
   ASSERT_TRUE(logs.ok()) << logs.status();
-  expectInt16WithinTheGuard(*logs, {100, 10, 1});
+  expectInt16WithinTheGuard(*logs, {100, 10, 1}, cnnLstm());
+  expectInt16WithinTheGuard(*logs, {100, 10, 1}, ModelSpec{});
   std::filesystem::remove_all(dir);
 }
 

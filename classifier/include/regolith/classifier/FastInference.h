@@ -33,10 +33,11 @@ using NamedTensors = std::map<std::string, NamedTensor>;
 // basis (fewer multiply-adds for long kernels); kAuto picks by the layer's shape.
 enum class ConvAlgorithm { kAuto, kDirect, kBlockTransform };
 
-// The arithmetic of the heaviest products: FP32, or 16-bit integers with FP32 scales (two
-// multiply-adds per instruction where FP32 has one; about 13 bits kept per operand, so the
-// probabilities stay within 1e-3 of FP32's). Where the build's vector unit has no 16-bit
-// multiply-add, int16 runs as FP32 (precision() tells).
+// The arithmetic of the heaviest products, every conv layer's (the direct product, or the
+// block transform's point products) and the LSTM's recurrent one: FP32, or 16-bit integers
+// with FP32 scales (two multiply-adds per instruction where FP32 has one; 13-15 bits kept per
+// operand, so the probabilities stay within a few 1e-3 of FP32's). Where the build's vector
+// unit has no 16-bit multiply-add, int16 runs as FP32 (precision() tells).
 enum class InferencePrecision { kFp32, kInt16 };
 
 struct FastOptions {

@@ -65,8 +65,9 @@ inline constexpr const char* kDropoutPlacements[] = {"block", "conv"};
 inline constexpr const char* kFrontEnds[] = {"raw", "spectrogram", "raw+spectrogram"};
 
 // The arithmetic of the fast path's heaviest products at inference (FastInference.h): "fp32",
-// or "int16" (16-bit integer products with FP32 scales; probabilities within 1e-3 of fp32's,
-// faster where the vector unit multiplies 16-bit pairs). Training is always FP32.
+// or "int16" (the convolutions' and the LSTM's products in 16-bit integers with FP32 scales;
+// probabilities within a few 1e-3 of fp32's, 4e-4 at most measured on trained models; faster
+// where the vector unit multiplies 16-bit pairs). Training is always FP32.
 inline constexpr const char* kInferencePrecisions[] = {"fp32", "int16"};
 
 inline constexpr const char* kUqMethods[] = {"none", "mc-dropout", "dropconnect", "flipout",
