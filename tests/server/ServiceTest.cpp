@@ -370,13 +370,15 @@ bool int16Available() {
 }
 
 // --inference-precision int16 overrides the bundles' fp32 for every model loaded; the active
-// model reports what it runs in (a CNN has no int16 kernel), a listed one what its bundle asks.
+// model reports what it runs in (fp32 on a vector unit without the 16-bit multiply-add), a
+// listed one what its bundle asks.
 TEST_F(ServiceTest, TheServersInferencePrecisionOverridesTheBundles) {
   start({}, false, "int16");
-  EXPECT_EQ(loadModel("a").inference_precision(), "fp32") << "a cnn runs fp32 whatever is asked";
+  const std::string runs = int16Available() ? "int16" : "fp32";
+  EXPECT_EQ(loadModel("a").inference_precision(), runs) << "a cnn";
   const auto lstm = loadModel("c");
+  EXPECT_EQ(lstm.inference_precision(), runs) << "a cnn-lstm";
   if (int16Available()) {
-    EXPECT_EQ(lstm.inference_precision(), "int16");
     grpc::ClientContext info_context;
     v1::ServerInfo info;
     ASSERT_TRUE(stub_->GetServerInfo(&info_context, {}, &info).ok());
