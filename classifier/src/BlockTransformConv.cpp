@@ -150,8 +150,8 @@ void BlockTransformConv::apply(const float* x, int rows, float* z) const {
       const Int16Weights& w = point_weights_int16_[p];
       for (int q = 0; q < q_count; ++q) {
         const float* column = transformed.col(p).data() + static_cast<std::size_t>(q) * in_;
-        scales[q] = int16Scale(column, in_, w.limit());
-        quantizeInt16(column, in_, scales[q], quantized + static_cast<std::size_t>(q) * in_);
+        scales[q] =
+            quantizeInt16(column, in_, w.limit(), quantized + static_cast<std::size_t>(q) * in_);
       }
       w.multiply(quantized, in_, q_count, scales, products.col(p).data(), out_);
     }

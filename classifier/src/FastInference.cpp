@@ -388,9 +388,9 @@ int FastNetwork::Impl::convolve(const Conv& conv, const Activations& a, float* z
       std::int16_t* row = padded + r * row_floats;
       const float* values = a.values + static_cast<std::size_t>(r) * length * width;
       const std::size_t count = static_cast<std::size_t>(length) * width;
-      const float scale = native::int16Scale(values, count, conv.int16->limit());
       std::fill(row, row + left * width, std::int16_t{0});
-      native::quantizeInt16(values, count, scale, row + left * width);
+      const float scale =
+          native::quantizeInt16(values, count, conv.int16->limit(), row + left * width);
       std::fill(row + (left + length) * width, row + row_floats, std::int16_t{0});
       std::fill(scales + r * padded_length, scales + (r + 1) * padded_length, scale);
     }

@@ -85,35 +85,45 @@ bool int16ProductSupported() {
 #endif
 }
 
-float int16Scale(const float* x, std::size_t n, int limit) {
+float quantizeInt16(const float* x, std::size_t n, int limit, std::int16_t* out) {
   float largest = 0;
   std::size_t i = 0;
 #if defined(__AVX2__)
+  // Vector loops with a masked tail: the transform's columns are short (63 values for the
+  // paper's layer), where a scalar remainder cost as much as the rest.
+  const std::size_t tail = n % 8;
+  const __m256i tail_mask = _mm256_cmpgt_epi32(_mm256_set1_epi32(static_cast<int>(tail)),
+                                               _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
   const __m256 sign = _mm256_set1_ps(-0.f);
   __m256 m = _mm256_setzero_ps();
   for (; i + 8 <= n; i += 8) m = _mm256_max_ps(m, _mm256_andnot_ps(sign, _mm256_loadu_ps(x + i)));
-  alignas(32) float lanes[8];
-  _mm256_store_ps(lanes, m);
-  for (float v : lanes) largest = std::max(largest, v);
-#endif
-  for (; i < n; ++i) largest = std::max(largest, std::abs(x[i]));
-  return largest > 0 ? largest / static_cast<float>(limit) : 1.f;
-}
-
-void quantizeInt16(const float* x, std::size_t n, float scale, std::int16_t* out) {
-  const float inverse = 1.f / scale;
-  std::size_t i = 0;
-#if defined(__AVX2__)
-  const __m256 inv = _mm256_set1_ps(inverse);
-  for (; i + 16 <= n; i += 16) {
-    const __m256i lo = _mm256_cvtps_epi32(_mm256_mul_ps(_mm256_loadu_ps(x + i), inv));
-    const __m256i hi = _mm256_cvtps_epi32(_mm256_mul_ps(_mm256_loadu_ps(x + i + 8), inv));
-    // packs works per 128-bit half: [lo 0-3, hi 0-3, lo 4-7, hi 4-7] back into order.
-    const __m256i packed = _mm256_permute4x64_epi64(_mm256_packs_epi32(lo, hi), 0xD8);
-    _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + i), packed);
+  if (tail > 0) {
+    m = _mm256_max_ps(m, _mm256_andnot_ps(sign, _mm256_maskload_ps(x + i, tail_mask)));
   }
+  const __m128 half = _mm_max_ps(_mm256_castps256_ps128(m), _mm256_extractf128_ps(m, 1));
+  const __m128 quarter = _mm_max_ps(half, _mm_movehl_ps(half, half));
+  largest = _mm_cvtss_f32(_mm_max_ss(quarter, _mm_shuffle_ps(quarter, quarter, 1)));
+  const float scale = largest > 0 ? largest / static_cast<float>(limit) : 1.f;
+  const __m256 inverse = _mm256_set1_ps(1.f / scale);
+  const auto eight = [&](__m256 v) {  // 8 values to int16, rounded to nearest
+    const __m256i q = _mm256_cvtps_epi32(_mm256_mul_ps(v, inverse));
+    return _mm_packs_epi32(_mm256_castsi256_si128(q), _mm256_extracti128_si256(q, 1));
+  };
+  for (i = 0; i + 8 <= n; i += 8) {
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(out + i), eight(_mm256_loadu_ps(x + i)));
+  }
+  if (tail > 0) {
+    alignas(16) std::int16_t last[8];
+    _mm_store_si128(reinterpret_cast<__m128i*>(last), eight(_mm256_maskload_ps(x + i, tail_mask)));
+    std::memcpy(out + i, last, tail * sizeof(std::int16_t));
+  }
+  return scale;
+#else
+  for (; i < n; ++i) largest = std::max(largest, std::abs(x[i]));
+  const float scale = largest > 0 ? largest / static_cast<float>(limit) : 1.f;
+  for (i = 0; i < n; ++i) out[i] = static_cast<std::int16_t>(std::nearbyint(x[i] / scale));
+  return scale;
 #endif
-  for (; i < n; ++i) out[i] = static_cast<std::int16_t>(std::nearbyint(x[i] * inverse));
 }
 
 Int16Weights::Int16Weights(const float* weight, int rows, int depth, int activation_limit)

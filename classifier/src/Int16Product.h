@@ -22,10 +22,9 @@ bool int16ProductSupported();
 // RMS probability error) and a split balanced per layer.
 inline constexpr int kInt16ActivationLimit = 8191;
 
-// The scale (value = integer * scale) that maps the largest of n values' magnitudes to `limit`.
-float int16Scale(const float* x, std::size_t n, int limit);
-// Rounds x / scale to the nearest integer.
-void quantizeInt16(const float* x, std::size_t n, float scale, std::int16_t* out);
+// Rounds n values to integers within +-limit on one scale, which it returns (value = integer *
+// scale): the largest magnitude maps to `limit`.
+float quantizeInt16(const float* x, std::size_t n, int limit, std::int16_t* out);
 
 class Int16Weights {
  public:
