@@ -207,6 +207,26 @@ TEST_P(Int16, ProductsStayWithinTheGuardOfFp32) {
   EXPECT_EQ(same_class, static_cast<int>(got.size() / s.classes));
 }
 
+// The int32 sums are sized for the worst input, not a typical one: weights all of one sign
+// (their L1 norm as large as it gets for their largest value) against inputs all at the top of
+// their range make every product as large as it can be, and must still not wrap around.
+TEST(Int16Sums, CannotOverflowOnTheLargestInputs) {
+  const Shape s{16, 64, 3, {24}, {11}, 2};  // 176 products per sum
+  auto weights = randomCnn(s, 5);
+  for (float& w : weights.at("conv0.weight").values) w = 0.05f;
+  const std::vector<float> x(static_cast<std::size_t>(2) * s.channels * s.window, 2.5f);
+  const auto spec = cnnSpec(s, "none");
+  FastOptions o;
+  o.precision = InferencePrecision::kInt16;
+  auto fp32 = FastNetwork::create(spec, s.channels, s.window, s.classes, weights);
+  auto int16 = FastNetwork::create(spec, s.channels, s.window, s.classes, weights, o);
+  ASSERT_TRUE(fp32.ok() && int16.ok());
+  if (int16->precision() != InferencePrecision::kInt16) GTEST_SKIP() << "no 16-bit multiply-add";
+  const auto expected = predictAll(*fp32, x, 2, 1, s.classes);
+  const auto got = predictAll(*int16, x, 2, 1, s.classes);
+  for (std::size_t i = 0; i < got.size(); ++i) EXPECT_NEAR(got[i], expected[i], 1e-3) << i;
+}
+
 INSTANTIATE_TEST_SUITE_P(
     Shapes, Int16,
     ::testing::Values(Shape{6, 400, 3, {26}, {9}, 4, {67}},  // the paper's CNN-LSTM, shorter
