@@ -6,33 +6,44 @@ namespace regolith::classifier::native {
 namespace {
 
 // The transform path's small products run slower per multiply-add than the direct path's
-// one large product (measured with bench_models on the paper's CNN): it must be this much
-// cheaper to be chosen.
-constexpr double kTransformMargin = 1.4;
+// one large product: it must be this much cheaper to be chosen. Measured in session 16 with
+// bench_models and bench_core (the paper's CNN, the defaults' ensemble, the demo's CNN): 1.4
+// to 1.7 ran alike, 2.0 lost the defaults' second layer (215 -> 300 us per window).
+constexpr double kTransformMargin = 1.7;
+// An int16 product's multiply-add against an FP32 one (Int16Product.h: 16 per instruction
+// where FMA has 8); the transforms stay FP32.
+constexpr double kInt16ProductCost = 0.5;
 
 // Points of a real DFT of length n, with the three-product form of every complex bin:
-// bin 0, three per bin 1 .. (n - 1) / 2, and the Nyquist bin when n is even.
-int pointCount(int n) { return 1 + 3 * ((n - 1) / 2) + (n % 2 == 0 ? 1 : 0); }
+// bin 0, three per bin 1 .. (n - 1) / 2, and the Nyquist bin when n is even. The first n are
+// the real DFT itself (bin 0, then each bin's real and imaginary part, then Nyquist); the
+// last (n - 1) / 2 are each bin's sum of the two, formed by an add rather than a product.
+int pointCount(int n) { return n + (n - 1) / 2; }
 
 }  // namespace
 
 double BlockTransformConv::multiplyAdds(int in, int out, int kernel, int length, int block) {
-  if (block <= 0) return static_cast<double>(out) * in * kernel * length;
-  const int span = block + kernel - 1, points = pointCount(span);
-  const int blocks = (length + block - 1) / block;
-  return static_cast<double>(blocks) * points *
-         (static_cast<double>(in) * span + static_cast<double>(out) * in +
-          static_cast<double>(out) * block);
+  return cost(in, out, kernel, length, block, 1.0);
 }
 
-int BlockTransformConv::chooseBlock(int in, int out, int kernel, int length) {
+double BlockTransformConv::cost(int in, int out, int kernel, int length, int block,
+                                double product_cost) {
+  if (block <= 0) return product_cost * out * in * kernel * length;
+  const int span = block + kernel - 1, points = pointCount(span);
+  const int blocks = (length + block - 1) / block;
+  return static_cast<double>(blocks) *
+         (static_cast<double>(in) * span * span + product_cost * points * out * in +
+          static_cast<double>(out) * span * block);
+}
+
+int BlockTransformConv::chooseBlock(int in, int out, int kernel, int length, bool int16) {
   if (kernel < 3) return 0;
-  const double direct = multiplyAdds(in, out, kernel, length, 0);
+  const double product_cost = int16 ? kInt16ProductCost : 1.0;
   int best = 0;
-  double best_cost = direct / kTransformMargin;
+  double best_cost = cost(in, out, kernel, length, 0, product_cost) / kTransformMargin;
   for (int block = 2; block <= length && block <= 8 * kernel; ++block) {
-    const double cost = multiplyAdds(in, out, kernel, length, block);
-    if (cost < best_cost) best = block, best_cost = cost;
+    const double c = cost(in, out, kernel, length, block, product_cost);
+    if (c < best_cost) best = block, best_cost = c;
   }
   return best;
 }
@@ -49,13 +60,14 @@ BlockTransformConv::BlockTransformConv(const float* weight, int in, int out, int
       blocks_((length + block - 1) / block) {
   const int n = span_, complex_bins = (n - 1) / 2;
   const double two_pi_over_n = 2 * M_PI / n;
-  forward_.setZero(n, points_);
-  inverse_.setZero(points_, block_);
+  forward_.setZero(n, n);
+  inverse_.setZero(n, block_);
   point_weights_.assign(points_, Eigen::MatrixXf::Zero(out, in));
   // Per (filter, channel): a = sum w cos, b = sum w sin of the kernel zero-padded to n, so
   // that conj(DFT(w)) = a + ib and a block's circular cross-correlation is, per bin,
   // (a + ib)(Ur + iUi) = (a Ur - b Ui) + i (a Ui + b Ur) = (T1 - T2) + i (T3 - T1 - T2) with
-  // T1 = a Ur, T2 = b Ui, T3 = (a + b)(Ur + Ui). Outputs 0 .. block - 1 do not wrap.
+  // T1 = a Ur, T2 = b Ui, T3 = (a + b)(Ur + Ui). Outputs 0 .. block - 1 do not wrap. Point
+  // 2 bin - 1 holds T1's factors, 2 bin T2's, n + bin - 1 T3's.
   const auto w = [&](int f, int c, int j) { return weight[(f * in + c) * kernel + j]; };
   const auto spectrum = [&](int f, int c, int bin, double& a, double& b) {
     a = b = 0;
@@ -71,40 +83,34 @@ BlockTransformConv::BlockTransformConv(const float* weight, int in, int out, int
       point_weights_[0](f, c) = static_cast<float>(a);
       for (int bin = 1; bin <= complex_bins; ++bin) {
         spectrum(f, c, bin, a, b);
-        point_weights_[3 * bin - 2](f, c) = static_cast<float>(a);
-        point_weights_[3 * bin - 1](f, c) = static_cast<float>(b);
-        point_weights_[3 * bin](f, c) = static_cast<float>(a + b);
+        point_weights_[2 * bin - 1](f, c) = static_cast<float>(a);
+        point_weights_[2 * bin](f, c) = static_cast<float>(b);
+        point_weights_[n + bin - 1](f, c) = static_cast<float>(a + b);
       }
       if (n % 2 == 0) {
         double alternating = 0;
         for (int j = 0; j < kernel; ++j) alternating += (j % 2 ? -1 : 1) * w(f, c, j);
-        point_weights_[points_ - 1](f, c) = static_cast<float>(alternating);
+        point_weights_[n - 1](f, c) = static_cast<float>(alternating);
       }
     }
   }
   for (int j = 0; j < n; ++j) {
     forward_(j, 0) = 1;
     for (int bin = 1; bin <= complex_bins; ++bin) {
-      const double cos_t = std::cos(two_pi_over_n * bin * j);
-      const double sin_t = std::sin(two_pi_over_n * bin * j);
-      forward_(j, 3 * bin - 2) = static_cast<float>(cos_t);      // Ur
-      forward_(j, 3 * bin - 1) = static_cast<float>(-sin_t);     // Ui
-      forward_(j, 3 * bin) = static_cast<float>(cos_t - sin_t);  // Ur + Ui
+      forward_(j, 2 * bin - 1) = static_cast<float>(std::cos(two_pi_over_n * bin * j));  // Ur
+      forward_(j, 2 * bin) = static_cast<float>(-std::sin(two_pi_over_n * bin * j));     // Ui
     }
-    if (n % 2 == 0) forward_(j, points_ - 1) = j % 2 ? -1.f : 1.f;
+    if (n % 2 == 0) forward_(j, n - 1) = j % 2 ? -1.f : 1.f;
   }
-  // out[i] = (1/n) [R0 + 2 sum (Rr cos - Ri sin) + R_nyquist (-1)^i], with Rr and Ri
-  // written through T1, T2, T3.
+  // out[i] = (1/n) [R0 + 2 sum (Rr cos - Ri sin) + R_nyquist (-1)^i], with Rr = T1 - T2 and
+  // Ri = T3 - T1 - T2 formed in place of T1 and T2 (apply).
   for (int i = 0; i < block_; ++i) {
     inverse_(0, i) = static_cast<float>(1.0 / n);
     for (int bin = 1; bin <= complex_bins; ++bin) {
-      const double cos_p = std::cos(two_pi_over_n * bin * i);
-      const double sin_p = std::sin(two_pi_over_n * bin * i);
-      inverse_(3 * bin - 2, i) = static_cast<float>(2 * (cos_p + sin_p) / n);
-      inverse_(3 * bin - 1, i) = static_cast<float>(2 * (sin_p - cos_p) / n);
-      inverse_(3 * bin, i) = static_cast<float>(-2 * sin_p / n);
+      inverse_(2 * bin - 1, i) = static_cast<float>(2 * std::cos(two_pi_over_n * bin * i) / n);
+      inverse_(2 * bin, i) = static_cast<float>(-2 * std::sin(two_pi_over_n * bin * i) / n);
     }
-    if (n % 2 == 0) inverse_(points_ - 1, i) = static_cast<float>((i % 2 ? -1.0 : 1.0) / n);
+    if (n % 2 == 0) inverse_(n - 1, i) = static_cast<float>((i % 2 ? -1.0 : 1.0) / n);
   }
   if (int16) {
     for (const Eigen::MatrixXf& w : point_weights_) {
@@ -134,9 +140,13 @@ void BlockTransformConv::apply(const float* x, int rows, float* z) const {
       }
     }
   }
-  // Column p: point p of every block, [in, q].
+  // Column p: point p of every block, [in, q]: the real DFT, then each bin's Ur + Ui.
+  const int n = span_, complex_bins = (n - 1) / 2;
   MatrixMap transformed = scratchMatrix(Buffer::kTransformed, patches.rows(), points_);
-  transformed.noalias() = patches * forward_;
+  transformed.leftCols(n).noalias() = patches * forward_;
+  for (int bin = 1; bin <= complex_bins; ++bin) {
+    transformed.col(n + bin - 1) = transformed.col(2 * bin - 1) + transformed.col(2 * bin);
+  }
   MatrixMap products =
       scratchMatrix(Buffer::kProducts, static_cast<Eigen::Index>(out_) * q_count, points_);
   if (int16()) {
@@ -162,9 +172,16 @@ void BlockTransformConv::apply(const float* x, int rows, float* z) const {
           Eigen::Map<const Eigen::MatrixXf>(transformed.col(p).data(), in_, q_count);
     }
   }
+  // Rr = T1 - T2 into T1's column, Ri = T3 - T1 - T2 into T2's.
+  for (int bin = 1; bin <= complex_bins; ++bin) {
+    auto t1 = products.col(2 * bin - 1), t2 = products.col(2 * bin), t3 = products.col(n + bin - 1);
+    t3 -= t1 + t2;
+    t1 -= t2;
+    t2 = t3;
+  }
   // (f + out * q, i): output i of block q. The patches' buffer is free again.
   MatrixMap outputs = scratchMatrix(Buffer::kPatches, products.rows(), block_);
-  outputs.noalias() = products * inverse_;
+  outputs.noalias() = products.leftCols(n) * inverse_;
   for (int i = 0; i < block_; ++i) {
     const float* column = outputs.col(i).data();
     for (int r = 0; r < rows; ++r) {

@@ -110,9 +110,9 @@ absl::StatusOr<Conv> loadConv(const NamedTensors& weights, const char* conv, con
   c.shift = vec(**beta).array() - vec(**mean).array() * c.scale.array();
   int block = 0;
   if (algorithm == ConvAlgorithm::kAuto)
-    block = BlockTransformConv::chooseBlock(in, out, kernel, length);
+    block = BlockTransformConv::chooseBlock(in, out, kernel, length, int16);
   if (algorithm == ConvAlgorithm::kBlockTransform) {
-    block = std::max(BlockTransformConv::chooseBlock(in, out, kernel, length),
+    block = std::max(BlockTransformConv::chooseBlock(in, out, kernel, length, int16),
                      std::min(length, kernel));
   }
   if (block > 0) {

@@ -184,7 +184,11 @@ TEST_P(Int16, ProductsStayWithinTheGuardOfFp32) {
   if (int16->precision() != InferencePrecision::kInt16) {
     GTEST_SKIP() << "this build's vector unit has no 16-bit multiply-add";
   }
-  EXPECT_EQ(int16->transformBlocks(), fp32->transformBlocks());  // both algorithms are covered
+  if (s.filters.size() == 3) {  // the paper's CNN covers both algorithms in int16
+    const auto blocks = int16->transformBlocks();
+    EXPECT_EQ(blocks[1], 0);
+    EXPECT_GT(blocks[2], 0);
+  }
   const auto expected = predictAll(*fp32, x, count, passes, s.classes);
   const auto got = predictAll(*int16, x, count, passes, s.classes);
   float worst = 0;
