@@ -28,6 +28,19 @@ ModelSpec cnnLstm() {
   return m;
 }
 
+// A CNN whose k = 11 layer (32 -> 96 filters) runs as the block transform in int16 (its
+// multiply-adds are 1.8x fewer than the direct product's at int16 prices, above the 1.7 margin):
+// the transform's point products on trained weights.
+ModelSpec transformedCnn() {
+  ModelSpec m;
+  m.architecture = "cnn";
+  m.filters = {32, 96};
+  m.kernels = {5, 11};
+  m.pool = 2;
+  m.uq_method = "mc-dropout";
+  return m;
+}
+
 void expectInt16WithinTheGuard(const std::string& data, const telemetry::WindowSpec& windows,
                                const ModelSpec& m) {
   SplitOptions split;
@@ -76,6 +89,7 @@ const std::string vulpi() { return std::string(REGOLITH_SOURCE_DIR) + "/data/spe
 TEST(ReducedPrecision, Int16StaysWithinTheGuardOnVulpi) {
   expectInt16WithinTheGuard(vulpi(), {85, 10, 1}, cnnLstm());
   expectInt16WithinTheGuard(vulpi(), {85, 10, 1}, ModelSpec{});
+  expectInt16WithinTheGuard(vulpi(), {85, 10, 1}, transformedCnn());
 }
 
 TEST(ReducedPrecision, Int16StaysWithinTheGuardOnTheSimulator) {
