@@ -32,6 +32,36 @@ TEST(StudyGrid, RejectsABadCombinationBeforeTrainingAnything) {
   fs::remove_all(dir);
 }
 
+// `regolith fit`'s mixture of front ends: an ensemble's last member reads raw+spectrogram, the
+// others raw, with the gap head that member needs; a single network stays raw. A later plain
+// front end replaces the mixture.
+TEST(ApplyConfig, TheMixedEnsembleMakesTheLastMemberReadTheSpectrogram) {
+  Config mixed;
+  mixed.categories = {{"front_end", kMixedFrontEnds}, {"head", "flatten"}};
+  classifier::ModelSpec ensemble;  // the defaults: 3 members
+  ensemble.head = "flatten";
+  classifier::TrainOptions training;
+  applyConfig(mixed, ensemble, training);
+  EXPECT_EQ(ensemble.front_end, "raw");
+  EXPECT_THAT(ensemble.member_front_ends, ::testing::ElementsAre("raw", "raw", "raw+spectrogram"));
+  EXPECT_EQ(ensemble.head, "gap");
+  ensemble.spectrogram_frame = 16, ensemble.spectrogram_hop = 8;
+  EXPECT_TRUE(classifier::validateModelSpec(ensemble, 4, 100, 3).ok());
+
+  classifier::ModelSpec single;
+  single.uq_method = "mc-dropout";
+  applyConfig(mixed, single, training);
+  EXPECT_EQ(single.front_end, "raw");
+  EXPECT_TRUE(single.member_front_ends.empty());
+  EXPECT_EQ(single.head, "flatten");
+
+  Config plain;
+  plain.categories = {{"front_end", "spectrogram"}};
+  applyConfig(plain, ensemble, training);
+  EXPECT_EQ(ensemble.front_end, "spectrogram");
+  EXPECT_TRUE(ensemble.member_front_ends.empty());
+}
+
 TEST(Tune, RunsAResumableStudyAndWritesALoadableIncumbent) {
   const auto dir = fs::temp_directory_path() / ("regolith_tune_" + std::to_string(::getpid()));
   fs::remove_all(dir);

@@ -78,15 +78,28 @@ classifier::WindowBatch concatenate(const classifier::WindowBatch& a,
 }
 
 // The paper's cnn space plus the layout choices the defaults study compared: the head, the
-// dropout placement, and the front end (the spectrogram where its frame fits the window).
+// dropout placement, and the front end (the spectrogram where its frame fits the window; for
+// an ensemble also the mixture of raw members and a raw+spectrogram one, which the defaults
+// study found on a par with the defaults across its settings and ahead on Vulpi's blocks:
+// whether it pays on a new robot's logs is for the validation loss to say).
 absl::StatusOr<SearchSpace> fitSpace(const FitJob& c) {
   auto space = SearchSpace::paperSpace("cnn");
   if (!space.ok()) return space.status();
   std::vector<std::string> front_ends = {"raw"};
+  const int window = c.train.windows.window_samples;
   classifier::ModelSpec spectrogram = c.train.model;
   spectrogram.front_end = "spectrogram";
-  if (classifier::validateModelSpec(spectrogram, 1, c.train.windows.window_samples, 2).ok()) {
+  spectrogram.member_front_ends.clear();
+  if (classifier::validateModelSpec(spectrogram, 1, window, 2).ok()) {
     front_ends.push_back("spectrogram");
+  }
+  classifier::ModelSpec mixed = c.train.model;
+  Config mixture;
+  mixture.categories["front_end"] = kMixedFrontEnds;
+  classifier::TrainOptions unused;
+  applyConfig(mixture, mixed, unused);
+  if (!mixed.member_front_ends.empty() && classifier::validateModelSpec(mixed, 1, window, 2).ok()) {
+    front_ends.push_back(kMixedFrontEnds);
   }
   for (const auto& [name, choices] :
        {std::pair<const char*, std::vector<std::string>>{"head", {"gap", "flatten"}},

@@ -184,8 +184,18 @@ void applyConfig(const Config& cfg, classifier::ModelSpec& spec,
   spec.head = cfg.category("head", spec.head);
   spec.dropout_at = cfg.category("dropout_at", spec.dropout_at);
   if (const std::string front_end = cfg.category("front_end", ""); !front_end.empty()) {
-    spec.front_end = front_end;  // every member's: the search compares front ends, not mixtures
     spec.member_front_ends.clear();
+    if (front_end == kMixedFrontEnds) {
+      // Raw members and a last one that reads raw+spectrogram, which needs the gap head.
+      spec.front_end = "raw";
+      if (spec.uq_method == "ensemble" && spec.ensemble_members >= 2) {
+        spec.member_front_ends.assign(static_cast<std::size_t>(spec.ensemble_members), "raw");
+        spec.member_front_ends.back() = "raw+spectrogram";
+        spec.head = "gap";
+      }
+    } else {
+      spec.front_end = front_end;  // every member's
+    }
   }
   training.batch_size = static_cast<int>(cfg.number("batch_size", training.batch_size));
   training.learning_rate = cfg.number("learning_rate", training.learning_rate);

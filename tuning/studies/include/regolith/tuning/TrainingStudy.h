@@ -28,6 +28,11 @@ struct TrainingStudyJob {
 // The parameters a space may name (conv_layers, filters_1, dropout, head, ...).
 std::vector<std::string> tunableParameters();
 
+// The "front_end" choice for an ensemble of raw members whose last member reads
+// raw+spectrogram (ModelSpec::member_front_ends; the head becomes gap, which that member needs).
+// For a network that is not an ensemble of two or more, it is plain "raw".
+inline constexpr const char* kMixedFrontEnds = "mixed-ensemble";
+
 // Maps a sampled configuration onto the network and training options; parameters absent from
 // the space keep the given values.
 void applyConfig(const Config& config, classifier::ModelSpec& spec,
