@@ -80,8 +80,8 @@ classifier::WindowBatch concatenate(const classifier::WindowBatch& a,
 // The paper's cnn space plus the layout choices the defaults study compared: the head, the
 // dropout placement, and the front end (the spectrogram where its frame fits the window; for
 // an ensemble also the mixture of raw members and a raw+spectrogram one, which the defaults
-// study found on a par with the defaults across its settings and ahead on Vulpi's blocks:
-// whether it pays on a new robot's logs is for the validation loss to say).
+// study found close to the defaults across its settings and ahead on Vulpi's blocks: whether
+// it pays on a new robot's logs is for the validation loss to say).
 absl::StatusOr<SearchSpace> fitSpace(const FitJob& c) {
   auto space = SearchSpace::paperSpace("cnn");
   if (!space.ok()) return space.status();
