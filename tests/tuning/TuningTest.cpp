@@ -1,13 +1,13 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <sstream>
 #include <thread>
-#include <chrono>
 
 #include "regolith/tuning/Bohb.h"
 #include "regolith/tuning/Hyperband.h"
@@ -287,6 +287,9 @@ TEST(Study, ADeadlineEndsTheStudyWithTheRunsFinishedByThen) {
   EXPECT_LT(cut->runs.size(), 40u);
   EXPECT_EQ(static_cast<std::size_t>(calls.load()), cut->runs.size());
   EXPECT_NE(out.str().find("stopped at its deadline"), std::string::npos);
+  // Progress counts down to the deadline, not to the end of a schedule it will never reach.
+  EXPECT_NE(out.str().find("study ends at its deadline in "), std::string::npos) << out.str();
+  EXPECT_EQ(out.str().find("study ETA"), std::string::npos) << out.str();
 
   calls = 0;
   o.deadline = std::chrono::steady_clock::now();  // already past

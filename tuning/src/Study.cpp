@@ -210,15 +210,24 @@ class StudyRunner {
     progress_.flush();
   }
 
-  // The schedule's remaining epochs at the rate of the runs evaluated in this session.
+  // The schedule's remaining epochs at the rate of the runs evaluated in this session, or the
+  // time to the deadline when that comes first (a fit's schedule is far longer than its budget).
   std::string eta() const {
-    const double spent =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count();
+    const auto now = std::chrono::steady_clock::now();
+    const double spent = std::chrono::duration<double>(now - started_).count();
     const double left = schedule_epochs_ - result_.total_epochs - rung_epochs_;
     if (epochs_run_ <= 0 || schedule_epochs_ <= 0 || left <= 0) return "";
-    return absl::StrFormat(
-        ", study ETA %s",
-        absl::FormatDuration(absl::Seconds(std::round(left * spent / epochs_run_))));
+    const double schedule_s = left * spent / epochs_run_;
+    if (o_.deadline) {
+      const double deadline_s = std::chrono::duration<double>(*o_.deadline - now).count();
+      if (deadline_s < schedule_s) {
+        return absl::StrFormat(
+            ", study ends at its deadline in %s",
+            absl::FormatDuration(absl::Seconds(std::round(std::max(0.0, deadline_s)))));
+      }
+    }
+    return absl::StrFormat(", study ETA %s",
+                           absl::FormatDuration(absl::Seconds(std::round(schedule_s))));
   }
 
   // Records a rung's results in job order: the model and the anytime curve see them
