@@ -59,7 +59,7 @@ void addSiteOptions(CLI::App& app, ServerConfig& c) {
                  "terrain class catalogue YAML (default: rock 0.3, sand 2.0)");
   app.add_option("--inference-precision", c.models.inference_precision,
                  "bundle (each model's own), fp32 or int16 (16-bit integer products, "
-                 "probabilities within 1e-3 of fp32's) for every model loaded")
+                 "probabilities within a few 1e-3 of fp32's) for every model loaded")
       ->check(CLI::IsMember({"bundle", "fp32", "int16"}))
       ->capture_default_str();
   app.add_option("--port-file", c.listen.port_file,
