@@ -77,9 +77,13 @@ UnseenTerrain scoreUnseen(const Prediction& p, const std::vector<bool>& unseen,
 }  // namespace
 
 absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const std::string& data,
-                                          const std::string& root, const SplitOptions& split) {
+                                          const std::string& root, const SplitOptions& split,
+                                          const std::string& inference_precision) {
   auto bundle = ModelBundle::load(model_dir);
   if (!bundle.ok()) return bundle.status();
+  if (!inference_precision.empty()) {
+    if (auto s = bundle->setInferencePrecision(inference_precision); !s.ok()) return s;
+  }
   const auto& info = bundle->info();
   auto loaded =
       loadTrainingData(data, root, "", &info.input_channels, info.windows, split, info.normalizer);
@@ -116,6 +120,7 @@ absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const st
 
   EvalResult result;
   result.class_names = info.class_names;
+  result.inference_precision = bundle->classifier().inferencePrecision();
   std::vector<int> known_rows;
   std::vector<bool> unseen_flags;
   const auto span = info.windows.span();

@@ -278,6 +278,11 @@ void ResearchCommands::addEval(CLI::App& app) {
   eval_->add_option("--root", data_root_, "dataset root, overriding the spec's");
   addSplitFlags(eval_, eval_split_, split_by_);
   eval_->add_option("--json", json_path_, "write metrics as JSON ('-' for stdout)");
+  eval_
+      ->add_option("--inference-precision", eval_precision_,
+                   "run the bundle in fp32 or int16 instead of its own arithmetic (e.g. to "
+                   "check int16 against fp32 on your logs)")
+      ->check(CLI::IsMember({"fp32", "int16"}));
   eval_->add_option("--predictions", predictions_path_,
                     "write one row per test window (recording, span, label, probabilities, "
                     "entropy, MI): CSV for *.csv, JSON Lines otherwise");

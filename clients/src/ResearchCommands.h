@@ -89,6 +89,7 @@ class ResearchCommands {
   classifier::SplitOptions eval_split_;
   CLI::App* eval_ = nullptr;
   std::string predictions_path_;
+  std::string eval_precision_;
   std::string report_path_;
   telemetry::WindowSpec summary_windows_;
   classifier::SplitOptions summary_split_;

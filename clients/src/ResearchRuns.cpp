@@ -254,13 +254,16 @@ int ResearchCommands::runTraining() {
     return 0;
   }
   if (*eval_) {
-    auto m = classifier::evaluateBundle(model_dir_, data_path_, data_root_, eval_split_);
+    auto m = classifier::evaluateBundle(model_dir_, data_path_, data_root_, eval_split_,
+                                        eval_precision_);
     if (!m.ok()) return report(m.status(), "eval");
+    std::cout << "inference: " << m->inference_precision << "\n";
     if (!predictions_path_.empty()) {
       if (auto s = writePredictions(predictions_path_, *m); !s.ok()) return report(s, "eval");
     }
     classifier::printMetrics(std::cout, m->metrics, m->class_names);
     auto j = classifier::metricsJson(m->metrics, m->class_names);
+    j["inference_precision"] = m->inference_precision;
     if (m->unseen) {
       const auto& u = *m->unseen;
       std::cout << absl::StrFormat(

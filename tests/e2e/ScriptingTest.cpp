@@ -303,6 +303,29 @@ TEST_F(Scripting, FitSearchesWithinItsBudgetAndNeverLosesToTheDefaults) {
   EXPECT_NE(r.err.find("--budget"), std::string::npos) << r.err;
 }
 
+// `eval --inference-precision` runs a bundle in another arithmetic than its own, so a user can
+// check int16 against fp32 on their own logs; the JSON says what ran.
+TEST_F(Scripting, EvalRunsTheBundleInTheArithmeticAskedFor) {
+  const std::string eval = cli() + " eval --model " + (*dir_ / "models" / "cnn").string() +
+                           " --data " + (*dir_ / "train" / "logs").string() + " --json -";
+  auto own = run(eval);
+  ASSERT_EQ(own.exit_code, 0) << own.err;
+  const auto fp32 = nlohmann::json::parse(own.out);
+  EXPECT_EQ(fp32["inference_precision"], "fp32") << "the bundle's own";
+  auto bad = run(eval + " --inference-precision int8");
+  EXPECT_NE(bad.exit_code, 0);
+  EXPECT_NE(bad.err.find("--inference-precision"), std::string::npos) << bad.err;
+  auto asked = run(eval + " --inference-precision int16");
+  ASSERT_EQ(asked.exit_code, 0) << asked.err;
+  const auto int16 = nlohmann::json::parse(asked.out);
+  if (int16["inference_precision"] != "int16") GTEST_SKIP() << "no 16-bit multiply-add here";
+  EXPECT_EQ(int16["windows"], fp32["windows"]);
+  EXPECT_NEAR(int16["accuracy"].get<double>(), fp32["accuracy"].get<double>(), 0.01);
+  EXPECT_NEAR(int16["ece_top_label"].get<double>(), fp32["ece_top_label"].get<double>(), 0.005);
+  EXPECT_NEAR(int16["auroc_error_entropy"].get<double>(), fp32["auroc_error_entropy"].get<double>(),
+              0.005);
+}
+
 TEST_F(Scripting, EvalWritesOneRowPerTestWindow) {
   const std::string model = (*dir_ / "models" / "cnn").string();
   const std::string logs = (*dir_ / "train" / "logs").string();
