@@ -69,11 +69,23 @@ BlockTransformConv::BlockTransformConv(const float* weight, int in, int out, int
   // T1 = a Ur, T2 = b Ui, T3 = (a + b)(Ur + Ui). Outputs 0 .. block - 1 do not wrap. Point
   // 2 bin - 1 holds T1's factors, 2 bin T2's, n + bin - 1 T3's.
   const auto w = [&](int f, int c, int j) { return weight[(f * in + c) * kernel + j]; };
+  // cos and sin of every (bin, tap) once: per (filter, channel) they cost more than the rest
+  // of building the layer (2 M calls for the paper's k = 11 layer, on every model load).
+  std::vector<double> cosines(static_cast<std::size_t>(complex_bins + 1) * kernel);
+  std::vector<double> sines(cosines.size());
+  for (int bin = 0; bin <= complex_bins; ++bin) {
+    for (int j = 0; j < kernel; ++j) {
+      cosines[static_cast<std::size_t>(bin) * kernel + j] = std::cos(two_pi_over_n * bin * j);
+      sines[static_cast<std::size_t>(bin) * kernel + j] = std::sin(two_pi_over_n * bin * j);
+    }
+  }
   const auto spectrum = [&](int f, int c, int bin, double& a, double& b) {
     a = b = 0;
+    const double* cos_j = cosines.data() + static_cast<std::size_t>(bin) * kernel;
+    const double* sin_j = sines.data() + static_cast<std::size_t>(bin) * kernel;
     for (int j = 0; j < kernel; ++j) {
-      a += w(f, c, j) * std::cos(two_pi_over_n * bin * j);
-      b += w(f, c, j) * std::sin(two_pi_over_n * bin * j);
+      a += w(f, c, j) * cos_j[j];
+      b += w(f, c, j) * sin_j[j];
     }
   };
   for (int f = 0; f < out; ++f) {
