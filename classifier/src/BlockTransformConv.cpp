@@ -20,6 +20,52 @@ constexpr double kInt16ProductCost = 0.5;
 // last (n - 1) / 2 are each bin's sum of the two, formed by an add rather than a product.
 int pointCount(int n) { return n + (n - 1) / 2; }
 
+// Per (filter, channel): a = sum w cos, b = sum w sin of the kernel zero-padded to n, so that
+// conj(DFT(w)) = a + ib and a block's circular cross-correlation is, per bin,
+// (a + ib)(Ur + iUi) = (a Ur - b Ui) + i (a Ui + b Ur) = (T1 - T2) + i (T3 - T1 - T2) with
+// T1 = a Ur, T2 = b Ui, T3 = (a + b)(Ur + Ui). Outputs 0 .. block - 1 do not wrap. Point
+// 2 bin - 1 holds T1's factors, 2 bin T2's, n + bin - 1 T3's; each is [out, in].
+std::vector<Eigen::MatrixXf> pointWeights(const float* weight, int in, int out, int kernel, int n) {
+  const int complex_bins = (n - 1) / 2;
+  const double two_pi_over_n = 2 * M_PI / n;
+  std::vector<Eigen::MatrixXf> points(pointCount(n), Eigen::MatrixXf::Zero(out, in));
+  // cos and sin of every (bin, tap) once: per (filter, channel) they cost more than the rest
+  // of building the layer (2 M calls for the paper's k = 11 layer, on every model load).
+  std::vector<double> cosines(static_cast<std::size_t>(complex_bins + 1) * kernel);
+  std::vector<double> sines(cosines.size());
+  for (int bin = 0; bin <= complex_bins; ++bin) {
+    for (int j = 0; j < kernel; ++j) {
+      cosines[static_cast<std::size_t>(bin) * kernel + j] = std::cos(two_pi_over_n * bin * j);
+      sines[static_cast<std::size_t>(bin) * kernel + j] = std::sin(two_pi_over_n * bin * j);
+    }
+  }
+  for (int f = 0; f < out; ++f) {
+    for (int c = 0; c < in; ++c) {
+      const float* w = weight + (static_cast<std::size_t>(f) * in + c) * kernel;
+      for (int bin = 0; bin <= complex_bins; ++bin) {
+        double a = 0, b = 0;
+        for (int j = 0; j < kernel; ++j) {
+          a += w[j] * cosines[static_cast<std::size_t>(bin) * kernel + j];
+          b += w[j] * sines[static_cast<std::size_t>(bin) * kernel + j];
+        }
+        if (bin == 0) {
+          points[0](f, c) = static_cast<float>(a);
+          continue;
+        }
+        points[2 * bin - 1](f, c) = static_cast<float>(a);
+        points[2 * bin](f, c) = static_cast<float>(b);
+        points[n + bin - 1](f, c) = static_cast<float>(a + b);
+      }
+      if (n % 2 == 0) {
+        double alternating = 0;
+        for (int j = 0; j < kernel; ++j) alternating += (j % 2 ? -1 : 1) * w[j];
+        points[n - 1](f, c) = static_cast<float>(alternating);
+      }
+    }
+  }
+  return points;
+}
+
 }  // namespace
 
 double BlockTransformConv::multiplyAdds(int in, int out, int kernel, int length, int block) {
@@ -62,50 +108,7 @@ BlockTransformConv::BlockTransformConv(const float* weight, int in, int out, int
   const double two_pi_over_n = 2 * M_PI / n;
   forward_.setZero(n, n);
   inverse_.setZero(n, block_);
-  point_weights_.assign(points_, Eigen::MatrixXf::Zero(out, in));
-  // Per (filter, channel): a = sum w cos, b = sum w sin of the kernel zero-padded to n, so
-  // that conj(DFT(w)) = a + ib and a block's circular cross-correlation is, per bin,
-  // (a + ib)(Ur + iUi) = (a Ur - b Ui) + i (a Ui + b Ur) = (T1 - T2) + i (T3 - T1 - T2) with
-  // T1 = a Ur, T2 = b Ui, T3 = (a + b)(Ur + Ui). Outputs 0 .. block - 1 do not wrap. Point
-  // 2 bin - 1 holds T1's factors, 2 bin T2's, n + bin - 1 T3's.
-  const auto w = [&](int f, int c, int j) { return weight[(f * in + c) * kernel + j]; };
-  // cos and sin of every (bin, tap) once: per (filter, channel) they cost more than the rest
-  // of building the layer (2 M calls for the paper's k = 11 layer, on every model load).
-  std::vector<double> cosines(static_cast<std::size_t>(complex_bins + 1) * kernel);
-  std::vector<double> sines(cosines.size());
-  for (int bin = 0; bin <= complex_bins; ++bin) {
-    for (int j = 0; j < kernel; ++j) {
-      cosines[static_cast<std::size_t>(bin) * kernel + j] = std::cos(two_pi_over_n * bin * j);
-      sines[static_cast<std::size_t>(bin) * kernel + j] = std::sin(two_pi_over_n * bin * j);
-    }
-  }
-  const auto spectrum = [&](int f, int c, int bin, double& a, double& b) {
-    a = b = 0;
-    const double* cos_j = cosines.data() + static_cast<std::size_t>(bin) * kernel;
-    const double* sin_j = sines.data() + static_cast<std::size_t>(bin) * kernel;
-    for (int j = 0; j < kernel; ++j) {
-      a += w(f, c, j) * cos_j[j];
-      b += w(f, c, j) * sin_j[j];
-    }
-  };
-  for (int f = 0; f < out; ++f) {
-    for (int c = 0; c < in; ++c) {
-      double a = 0, b = 0;
-      spectrum(f, c, 0, a, b);
-      point_weights_[0](f, c) = static_cast<float>(a);
-      for (int bin = 1; bin <= complex_bins; ++bin) {
-        spectrum(f, c, bin, a, b);
-        point_weights_[2 * bin - 1](f, c) = static_cast<float>(a);
-        point_weights_[2 * bin](f, c) = static_cast<float>(b);
-        point_weights_[n + bin - 1](f, c) = static_cast<float>(a + b);
-      }
-      if (n % 2 == 0) {
-        double alternating = 0;
-        for (int j = 0; j < kernel; ++j) alternating += (j % 2 ? -1 : 1) * w(f, c, j);
-        point_weights_[n - 1](f, c) = static_cast<float>(alternating);
-      }
-    }
-  }
+  point_weights_ = pointWeights(weight, in, out, kernel, n);
   for (int j = 0; j < n; ++j) {
     forward_(j, 0) = 1;
     for (int bin = 1; bin <= complex_bins; ++bin) {
