@@ -2,9 +2,9 @@
 // The fast path's int16 products (InferencePrecision::kInt16 in FastInference.h) for the conv
 // layers: C = W B with W quantised once, per row, and B by the caller (quantizeInt16), per
 // column or per row of windows, both to 16-bit integers with FP32 scales, summed exactly in
-// int32 by AVX2's VPMADDWD (16 multiply-adds per
-// instruction where an FP32 FMA has 8). The integer ranges are chosen so that no sum can
-// overflow, whatever the inputs (kInt16ActivationLimit).
+// int32 by AVX2's VPMADDWD (16 multiply-adds per instruction where an FP32 FMA has 8). The
+// integer ranges are chosen so that no sum can overflow, whatever the inputs
+// (kInt16ActivationLimit).
 // Natively compiled: include only from natively compiled files.
 
 #include <cstddef>
