@@ -66,14 +66,9 @@ std::vector<Eigen::MatrixXf> pointWeights(const float* weight, int in, int out, 
   return points;
 }
 
-}  // namespace
-
-double BlockTransformConv::multiplyAdds(int in, int out, int kernel, int length, int block) {
-  return cost(in, out, kernel, length, block, 1.0);
-}
-
-double BlockTransformConv::cost(int in, int out, int kernel, int length, int block,
-                                double product_cost) {
+// Multiply-adds per row of `length` outputs, each product priced at `product_cost` (the
+// transforms' at 1); `block` 0 prices the direct product.
+double cost(int in, int out, int kernel, int length, int block, double product_cost) {
   if (block <= 0) return product_cost * out * in * kernel * length;
   const int span = block + kernel - 1, points = pointCount(span);
   const int blocks = (length + block - 1) / block;
@@ -81,6 +76,8 @@ double BlockTransformConv::cost(int in, int out, int kernel, int length, int blo
          (static_cast<double>(in) * span * span + product_cost * points * out * in +
           static_cast<double>(out) * span * block);
 }
+
+}  // namespace
 
 int BlockTransformConv::chooseBlock(int in, int out, int kernel, int length, bool int16) {
   if (kernel < 3) return 0;
@@ -132,6 +129,7 @@ BlockTransformConv::BlockTransformConv(const float* weight, int in, int out, int
       const RowMatrix row_major = w;
       point_weights_int16_.emplace_back(row_major.data(), out, in, kInt16ActivationLimit);
     }
+    point_weights_.clear();  // apply reads only the quantised ones (1.2 MB for the paper's k 11)
   }
 }
 
@@ -167,10 +165,10 @@ void BlockTransformConv::apply(const float* x, int rows, float* z) const {
   if (int16()) {
     // Every block's point on its own scale (the magnitudes differ by point and by block),
     // with room for the kernel's read of a padded pair past the last column.
-    const std::size_t n = static_cast<std::size_t>(in_) * q_count;
-    auto* quantized = reinterpret_cast<std::int16_t*>(scratch(Buffer::kQuantized, n / 2 + 2));
+    const std::size_t values = static_cast<std::size_t>(in_) * q_count;
+    auto* quantized = reinterpret_cast<std::int16_t*>(scratch(Buffer::kQuantized, values / 2 + 2));
     float* scales = scratch(Buffer::kScales, q_count);
-    quantized[n] = quantized[n + 1] = 0;
+    quantized[values] = quantized[values + 1] = 0;
     for (int p = 0; p < points_; ++p) {
       const Int16Weights& w = point_weights_int16_[p];
       for (int q = 0; q < q_count; ++q) {

@@ -24,10 +24,6 @@ class BlockTransformConv {
   // by a margin).
   // `int16`: the products (direct, or the points') run in 16-bit integers, the transforms not.
   static int chooseBlock(int in, int out, int kernel, int length, bool int16 = false);
-  // Multiply-adds per row of `length` outputs; `block` 0 prices the direct product.
-  static double multiplyAdds(int in, int out, int kernel, int length, int block);
-  // The same with each product's multiply-add priced at `product_cost` (the transforms' at 1).
-  static double cost(int in, int out, int kernel, int length, int block, double product_cost);
 
   // weight: [out, in, kernel] as LibTorch stores it; block >= 1. `int16`: the points'
   // products in 16-bit integers (Int16Product.h), the transforms in FP32.
@@ -45,7 +41,7 @@ class BlockTransformConv {
   int in_, out_, kernel_, length_, block_, span_, points_, blocks_;
   Eigen::MatrixXf forward_;  // [span, span]: a block's inputs -> its real DFT (points 0 .. span)
   Eigen::MatrixXf inverse_;  // [span, block]: the products, combined per bin -> the outputs
-  std::vector<Eigen::MatrixXf> point_weights_;     // per point, [out, in]
+  std::vector<Eigen::MatrixXf> point_weights_;     // per point, [out, in]; empty in int16
   std::vector<Int16Weights> point_weights_int16_;  // the same, quantised; empty in FP32
 };
 

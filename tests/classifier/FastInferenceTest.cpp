@@ -147,6 +147,17 @@ TEST(BlockTransform, ChosenForLongKernelsOnWideLayersOnly) {
   auto small = FastNetwork::create(cnnSpec(narrow, "none"), 4, 61, 3, randomCnn(narrow, 1));
   ASSERT_TRUE(small.ok());
   for (int b : small->transformBlocks()) EXPECT_EQ(b, 0);
+  // ReducedPrecision's transformed CNN on Vulpi's windows (10 channels x 85): its k = 11 layer
+  // takes the transform in int16 too, where the direct product's multiply-adds cost half.
+  const Shape vulpi{10, 85, 4, {32, 96}, {5, 11}, 2};
+  FastOptions int16;
+  int16.precision = InferencePrecision::kInt16;
+  auto transformed =
+      FastNetwork::create(cnnSpec(vulpi, "mc-dropout"), 10, 85, 4, randomCnn(vulpi, 1), int16);
+  ASSERT_TRUE(transformed.ok());
+  if (transformed->precision() == InferencePrecision::kInt16) {
+    EXPECT_GT(transformed->transformBlocks()[1], 0);
+  }
 }
 
 // Studies compare runs across threads and processes bit for bit: a prediction must not depend

@@ -28,8 +28,8 @@ ModelSpec cnnLstm() {
   return m;
 }
 
-// A CNN whose k = 11 layer (32 -> 96 filters) runs as the block transform in int16 (its
-// multiply-adds are 1.8x fewer than the direct product's at int16 prices, above the 1.7 margin):
+// A CNN whose k = 11 layer (32 -> 96 filters) runs as the block transform in int16 on Vulpi's
+// 85-sample windows (BlockTransform.ChosenForLongKernelsOnWideLayersOnly checks the choice):
 // the transform's point products on trained weights.
 ModelSpec transformedCnn() {
   ModelSpec m;
