@@ -79,7 +79,8 @@ BENCHMARK(BM_PaperModelInference)
     ->MinTime(1.0);
 
 // One epoch over 256 windows, batch 32, Adam, one thread: training windows/s (class-weighted
-// loss and gradient clipping on, as `regolith train` runs).
+// loss and gradient clipping on, as `regolith train` runs). Args: model (0 CNN-LSTM, 1 CNN),
+// trainer (0 native, 1 LibTorch's autograd).
 void BM_PaperModelTraining(benchmark::State& state) {
   classifier::setLibTorchThreads(1);
   int window = 0;
@@ -94,6 +95,7 @@ void BM_PaperModelTraining(benchmark::State& state) {
   o.epochs = 1;
   o.fit_temperature = false;
   o.threads = 1;
+  o.trainer = state.range(1) == 0 ? "native" : "libtorch";
   // A token validation part: early stopping needs one, and the Python side validates nothing.
   classifier::WindowBatch validation;
   validation.count = 2, validation.channels = kImuChannels, validation.window = window;
@@ -102,9 +104,13 @@ void BM_PaperModelTraining(benchmark::State& state) {
   for (auto _ : state) benchmark::DoNotOptimize(model.train(train, validation, o));
   state.counters["train_windows/s"] =
       benchmark::Counter(train.count, benchmark::Counter::kIsIterationInvariantRate);
-  state.SetLabel(spec.architecture);
+  state.SetLabel(std::string(spec.architecture) + " " + o.trainer);
 }
-BENCHMARK(BM_PaperModelTraining)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->Iterations(2);
+BENCHMARK(BM_PaperModelTraining)
+    ->ArgsProduct({{0, 1}, {0, 1}})
+    ->ArgNames({"model", "trainer"})
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(2);
 
 // The novelty model's feature pass (TerrainClassifier::features: one pass without dropout)
 // beside the MC-10 prediction it accompanies, for one member of the default network on the

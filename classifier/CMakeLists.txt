@@ -1,6 +1,7 @@
 # Data handling without LibTorch: datasets, windows of recordings, splits, metrics, novelty.
 add_library(regolith_classifier_data STATIC
   src/BlockTransformConv.cpp
+  src/ConvBlockTraining.cpp
   src/Dataset.cpp
   src/DatasetLoader.cpp
   src/DatasetSpec.cpp
@@ -8,8 +9,10 @@ add_library(regolith_classifier_data STATIC
   src/FastInference.cpp
   src/Int16Product.cpp
   src/Metrics.cpp
+  src/LstmTraining.cpp
   src/ModelSpec.cpp
   src/NativeEigen.cpp
+  src/NativeTrainer.cpp
   src/Normalizer.cpp
   src/Novelty.cpp
   src/PackedLstm.cpp
@@ -24,14 +27,15 @@ target_link_libraries(regolith_classifier_data
   PRIVATE yaml-cpp)
 regolith_target(regolith_classifier_data)
 
-# The fast inference kernels use the build machine's widest vectors; they are
+# The fast inference kernels and the native trainer use the build machine's widest vectors; they are
 # built from source on the machine that runs them. Eigen is namespaced apart in those files.
 option(REGOLITH_NATIVE_KERNELS "Compile the fast inference kernels with -march=native" ON)
 include(CheckCXXCompilerFlag)
 check_cxx_compiler_flag(-march=native REGOLITH_HAS_MARCH_NATIVE)
 if(REGOLITH_NATIVE_KERNELS AND REGOLITH_HAS_MARCH_NATIVE)
   set_source_files_properties(src/BlockTransformConv.cpp src/FastInference.cpp src/NativeEigen.cpp
-    src/Int16Product.cpp src/PackedLstm.cpp src/PackedLstmInt16.cpp
+    src/Int16Product.cpp src/PackedLstm.cpp src/PackedLstmInt16.cpp src/ConvBlockTraining.cpp
+    src/LstmTraining.cpp src/NativeTrainer.cpp
     PROPERTIES COMPILE_OPTIONS "-march=native")
 endif()
 

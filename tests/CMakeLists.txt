@@ -21,6 +21,11 @@ regolith_test(classifier_data_test
           classifier/MetricsTest.cpp classifier/NoveltyTest.cpp
   LIBS regolith_classifier_data)
 target_compile_definitions(classifier_data_test PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# The native trainer against LibTorch's autograd and Adam (the one test file with torch headers).
+regolith_test(native_training_test
+  SOURCES classifier/NativeTrainingTest.cpp
+  LIBS regolith_classifier_data ${TORCH_LIBRARIES})
+target_include_directories(native_training_test SYSTEM PRIVATE ${TORCH_INCLUDE_DIRS})
 regolith_test(classifier_model_test
   SOURCES classifier/TerrainClassifierTest.cpp classifier/ProvenanceTest.cpp
           classifier/SpectrogramTest.cpp

@@ -4,11 +4,13 @@
 #include <dlfcn.h>
 #include <torch/torch.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <mutex>
 #include <optional>
 
+#include "NativeTrainer.h"
 #include "absl/strings/str_cat.h"
 #include "regolith/classifier/FastInference.h"
 #include "regolith/classifier/TerrainClassifier.h"
@@ -458,6 +460,18 @@ NamedTensors exportWeights(TerrainNet& net) {
   return out;
 }
 
+// A network's FP32 parameters and buffers as the native trainer updates them: in place.
+LiveTensors liveTensors(TerrainNet& net) {
+  LiveTensors out;
+  const auto add = [&](const std::string& name, const Tensor& t) {
+    if (t.scalar_type() == torch::kFloat32 && t.is_contiguous())
+      out[name] = {t.data_ptr<float>(), t.sizes().vec()};
+  };
+  for (const auto& p : net->named_parameters()) add(p.key(), p.value());
+  for (const auto& b : net->named_buffers()) add(b.key(), b.value());
+  return out;
+}
+
 }  // namespace
 
 struct TerrainClassifier::Impl {
@@ -479,8 +493,12 @@ struct TerrainClassifier::Impl {
   struct TrainingSet;
   TrainingSet trainingSet(const WindowBatch& train, const WindowBatch& validation,
                           const TrainOptions& options) const;
-  double trainEpoch(TerrainNet& net, torch::optim::Adam& optimizer, const TrainingSet& t,
-                    const TrainOptions& options, Noise& noise, double& windows_seen);
+  double trainEpoch(TerrainNet& net, torch::optim::Adam& optimizer, NativeTrainer* native,
+                    const TrainingSet& t, const TrainOptions& options, Noise& noise,
+                    double& windows_seen);
+  absl::StatusOr<std::optional<NativeTrainer>> nativeTrainer(std::size_t member,
+                                                             const TrainingSet& t,
+                                                             const TrainOptions& options);
   void validate(TerrainNet& net, const TrainingSet& t, Noise& noise, EpochReport& er) const;
   absl::Status trainMember(std::size_t member, const TrainingSet& t, const TrainOptions& options,
                            const EpochCallback& on_epoch, TrainReport& report,
@@ -736,11 +754,14 @@ TerrainClassifier::Impl::TrainingSet TerrainClassifier::Impl::trainingSet(
 
 // One epoch of mini-batches; the mean batch loss. `windows_seen` counts the windows trained on.
 double TerrainClassifier::Impl::trainEpoch(TerrainNet& net, torch::optim::Adam& optimizer,
-                                           const TrainingSet& t, const TrainOptions& options,
-                                           Noise& noise, double& windows_seen) {
+                                           NativeTrainer* native, const TrainingSet& t,
+                                           const TrainOptions& options, Noise& noise,
+                                           double& windows_seen) {
   net->train();
   noise.training = true;
   const auto order = torch::randperm(t.count, generator, torch::kInt64);
+  const double lr =
+      static_cast<torch::optim::AdamOptions&>(optimizer.param_groups()[0].options()).lr();
   double loss_sum = 0;
   int batches = 0;
   for (int64_t b = 0; b < t.count; b += options.batch_size) {
@@ -756,6 +777,15 @@ double TerrainClassifier::Impl::trainEpoch(TerrainNet& net, torch::optim::Adam& 
       const auto offset = 0.5 * a * torch::randn({n, c, 1}, generator);
       x = x * gain + offset + 0.5 * a * torch::randn(x.sizes(), generator);
     }
+    if (native) {
+      const auto xb = x.contiguous();
+      const auto yb = t.y.index_select(0, idx).contiguous();
+      loss_sum += native->step(xb.data_ptr<float>(), yb.data_ptr<std::int64_t>(),
+                               static_cast<int>(idx.size(0)), lr);
+      windows_seen += static_cast<double>(idx.size(0));
+      ++batches;
+      continue;
+    }
     const auto logits = net->forward(x, noise);
     auto loss = F::cross_entropy(logits, t.y.index_select(0, idx),
                                  F::CrossEntropyFuncOptions().weight(t.weights));
@@ -769,7 +799,35 @@ double TerrainClassifier::Impl::trainEpoch(TerrainNet& net, torch::optim::Adam& 
     windows_seen += static_cast<double>(idx.size(0));
     ++batches;
   }
+  if (native) {  // as BatchNorm's own counter would have advanced
+    torch::NoGradGuard no_grad;
+    for (auto& b : net->named_buffers())
+      if (b.key().find("num_batches_tracked") != std::string::npos) b.value().add_(batches);
+  }
   return batches ? loss_sum / batches : 0;
+}
+
+// The member's native trainer where options.trainer and its spec allow one.
+absl::StatusOr<std::optional<NativeTrainer>> TerrainClassifier::Impl::nativeTrainer(
+    std::size_t member, const TrainingSet& t, const TrainOptions& options) {
+  const ModelSpec member_spec = memberSpec(spec, static_cast<int>(member));
+  if (options.trainer == "libtorch" ||
+      (options.trainer == "auto" && !NativeTrainer::supports(member_spec))) {
+    return std::nullopt;
+  }
+  NativeTrainingSetup setup;
+  if (t.weights.defined()) {
+    const auto w = t.weights.contiguous();
+    setup.class_weights.assign(w.data_ptr<float>(), w.data_ptr<float>() + w.numel());
+  }
+  setup.gradient_clip = options.gradient_clip;
+  setup.seed = options.seed + member * 7919;
+  auto trainer = NativeTrainer::create(member_spec, channels, window, classes,
+                                       liveTensors(members->nets[member]), setup);
+  if (!trainer.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("trainer native: ", trainer.status().message()));
+  }
+  return std::optional<NativeTrainer>(std::move(*trainer));
 }
 
 // Validation loss and accuracy of the network as it stands.
@@ -799,6 +857,8 @@ absl::Status TerrainClassifier::Impl::trainMember(std::size_t member, const Trai
   Noise noise;
   noise.generator = &generator;
   torch::optim::Adam optimizer(net->parameters(), torch::optim::AdamOptions(options.learning_rate));
+  auto native = nativeTrainer(member, t, options);
+  if (!native.ok()) return native.status();
   double best_loss = INFINITY;
   int since_best = 0;
   std::vector<Tensor> best_state;
@@ -812,7 +872,8 @@ absl::Status TerrainClassifier::Impl::trainMember(std::size_t member, const Trai
     EpochReport er;
     er.member = static_cast<int>(member);
     er.epoch = epoch;
-    er.train_loss = trainEpoch(net, optimizer, t, options, noise, windows_seen);
+    er.train_loss = trainEpoch(net, optimizer, *native ? &**native : nullptr, t, options, noise,
+                              windows_seen);
     er.learning_rate = lr;
     validate(net, t, noise, er);
     report.epochs.push_back(er);
@@ -871,6 +932,11 @@ absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
       options.gradient_clip < 0 || options.patience < 1) {
     return absl::InvalidArgumentError(
         "epochs and patience must be >= 1, batch_size >= 2, learning_rate > 0, gradient_clip >= 0");
+  }
+  if (std::find(std::begin(kTrainers), std::end(kTrainers), options.trainer) ==
+      std::end(kTrainers)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("trainer: '", options.trainer, "' is not auto, native or libtorch"));
   }
   std::lock_guard lock(d.mutex);
   if (options.threads > 0) torch::set_num_threads(options.threads);

@@ -172,6 +172,12 @@ void ResearchCommands::addTrain(CLI::App& app) {
   train_->add_option("--seed", tc_.training.seed)->capture_default_str();
   train_->add_option("--threads", tc_.training.threads, "LibTorch threads (0: default)")
       ->capture_default_str();
+  train_
+      ->add_option("--trainer", tc_.training.trainer,
+                   "who runs the training steps: native (cnn, lstm, cnn-lstm on raw samples "
+                   "with dropout), libtorch (every model), or auto (native where it applies)")
+      ->check(CLI::IsMember({"auto", "native", "libtorch"}))
+      ->capture_default_str();
   addModelFlags(train_, tc_.model, train_spectrogram_);
   train_
       ->add_option("--augment", tc_.training.augment,

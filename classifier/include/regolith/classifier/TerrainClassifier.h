@@ -16,6 +16,13 @@
 
 namespace regolith::classifier {
 
+// Who runs the training steps: "native" (NativeTrainer: forward, backward and Adam written out
+// for cnn, lstm and cnn-lstm on raw samples with dropout, uq none / mc-dropout and ensembles of
+// them; the same mathematics as LibTorch's autograd, several times faster for these small
+// networks, other dropout draws), "libtorch" (the modules and their autograd: every spec), or
+// "auto" (native where it applies, else libtorch).
+inline constexpr const char* kTrainers[] = {"auto", "native", "libtorch"};
+
 // Defaults as `regolith train` uses them (README, "Choosing the defaults"); the paper's were
 // Adam 1e-2 at a constant rate.
 struct TrainOptions {
@@ -39,6 +46,7 @@ struct TrainOptions {
   double augment_gain = -1;
   std::uint64_t seed = 1;
   int threads = 0;  // 0: LibTorch default
+  std::string trainer = "auto";  // see kTrainers
 };
 
 struct EpochReport {
