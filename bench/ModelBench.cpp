@@ -80,7 +80,7 @@ BENCHMARK(BM_PaperModelInference)
 
 // One epoch over 256 windows, batch 32, Adam, one thread: training windows/s (class-weighted
 // loss and gradient clipping on, as `regolith train` runs). Args: model (0 CNN-LSTM, 1 CNN),
-// trainer (0 native, 1 LibTorch's autograd).
+// trainer (0 native, 1 LibTorch's autograd, 2 native with BF16 conv products).
 void BM_PaperModelTraining(benchmark::State& state) {
   classifier::setLibTorchThreads(1);
   int window = 0;
@@ -95,19 +95,26 @@ void BM_PaperModelTraining(benchmark::State& state) {
   o.epochs = 1;
   o.fit_temperature = false;
   o.threads = 1;
-  o.trainer = state.range(1) == 0 ? "native" : "libtorch";
+  o.trainer = state.range(1) == 1 ? "libtorch" : "native";
+  if (state.range(1) == 2) o.training_precision = "bf16";
   // A token validation part: early stopping needs one, and the Python side validates nothing.
   classifier::WindowBatch validation;
   validation.count = 2, validation.channels = kImuChannels, validation.window = window;
   validation.data.assign(x.begin(), x.begin() + 2 * kImuChannels * window);
   validation.labels = {0, 1};
-  for (auto _ : state) benchmark::DoNotOptimize(model.train(train, validation, o));
+  for (auto _ : state) {
+    auto report = model.train(train, validation, o);
+    if (!report.ok()) {
+      state.SkipWithError(std::string(report.status().message()).c_str());
+      return;
+    }
+  }
   state.counters["train_windows/s"] =
       benchmark::Counter(train.count, benchmark::Counter::kIsIterationInvariantRate);
-  state.SetLabel(std::string(spec.architecture) + " " + o.trainer);
+  state.SetLabel(std::string(spec.architecture) + " " + o.trainer + " " + o.training_precision);
 }
 BENCHMARK(BM_PaperModelTraining)
-    ->ArgsProduct({{0, 1}, {0, 1}})
+    ->ArgsProduct({{0, 1}, {0, 1, 2}})
     ->ArgNames({"model", "trainer"})
     ->Unit(benchmark::kMillisecond)
     ->Iterations(2);

@@ -1,5 +1,6 @@
 # Data handling without LibTorch: datasets, windows of recordings, splits, metrics, novelty.
 add_library(regolith_classifier_data STATIC
+  src/Bf16Product.cpp
   src/BlockTransformConv.cpp
   src/ConvBlockTraining.cpp
   src/Dataset.cpp
@@ -35,8 +36,11 @@ check_cxx_compiler_flag(-march=native REGOLITH_HAS_MARCH_NATIVE)
 if(REGOLITH_NATIVE_KERNELS AND REGOLITH_HAS_MARCH_NATIVE)
   set_source_files_properties(src/BlockTransformConv.cpp src/FastInference.cpp src/NativeEigen.cpp
     src/Int16Product.cpp src/PackedLstm.cpp src/PackedLstmInt16.cpp src/ConvBlockTraining.cpp
-    src/LstmTraining.cpp src/NativeTrainer.cpp
-    PROPERTIES COMPILE_OPTIONS "-march=native")
+    src/LstmTraining.cpp src/NativeTrainer.cpp src/Bf16Product.cpp
+    # On AVX-512 machines GCC 12 flags its own intrinsics' undefined pass-through operands
+    # (_mm512_undefined_ps, in Eigen's transposes and tanh) as uninitialised reads, hundreds of
+    # times: GCC bug 105593, a false positive.
+    PROPERTIES COMPILE_OPTIONS "-march=native;-Wno-maybe-uninitialized;-Wno-uninitialized")
 endif()
 
 # The networks (LibTorch behind a pimpl), model bundles, and the training and evaluation

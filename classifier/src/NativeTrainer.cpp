@@ -97,7 +97,7 @@ absl::Status NativeTrainer::Impl::build(const ModelSpec& spec, const LiveTensors
     }
     ConvBlockTrainer::Shape shape;
     shape.in = width, shape.out = out, shape.kernel = k, shape.length = length;
-    shape.pool = spec.pool, shape.p = p;
+    shape.pool = spec.pool, shape.p = p, shape.bf16 = setup.bf16_products;
     shape.drop_after_block = spec.dropout_at == "block";
     shape.drop_after_conv = !shape.drop_after_block && static_cast<int>(b) < kConvDropoutBlocks;
     blocks.emplace_back(shape, &parameters[conv + "weight"], &parameters[conv + "bias"],
@@ -130,6 +130,8 @@ absl::Status NativeTrainer::Impl::build(const ModelSpec& spec, const LiveTensors
   return absl::OkStatus();
 }
 
+bool NativeTrainer::bf16Supported() { return native::bf16ProductSupported(); }
+
 bool NativeTrainer::supports(const ModelSpec& spec) {
   const auto& a = spec.architecture;
   return (a == "cnn" || a == "lstm" || a == "cnn-lstm") && spec.front_end == "raw" &&
@@ -147,6 +149,10 @@ absl::StatusOr<NativeTrainer> NativeTrainer::create(const ModelSpec& spec, int c
   }
   if (!setup.class_weights.empty() && static_cast<int>(setup.class_weights.size()) != classes) {
     return absl::InvalidArgumentError("class_weights: one per class");
+  }
+  if (setup.bf16_products && !bf16Supported()) {
+    return absl::InvalidArgumentError(
+        "bf16 products: this build's vector unit has no BF16 dot product (AVX-512 BF16)");
   }
   auto d = std::make_unique<Impl>();
   d->channels = channels, d->window = window, d->classes = classes;

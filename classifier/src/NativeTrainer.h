@@ -42,12 +42,17 @@ struct NativeTrainingSetup {
   double gradient_clip = 0;          // max global L2 norm of the gradient; 0: off
   std::uint64_t seed = 1;            // the dropout masks' stream
   bool dropout = true;               // false: no dropout (deterministic; the gradient checks)
+  // The conv layers' three products (forward, weight and input gradients) with BF16 operands
+  // and FP32 sums (Bf16Product.h); needs bf16Supported().
+  bool bf16_products = false;
 };
 
 class NativeTrainer {
  public:
   // Whether a network of this spec (an ensemble member's own: memberSpec) trains here.
   static bool supports(const ModelSpec& spec);
+  // Whether this build's vector unit has the BF16 dot product (AVX-512 BF16).
+  static bool bf16Supported();
   // InvalidArgument when a tensor is missing or has the wrong shape, or the spec is not
   // supported. The tensors must outlive the trainer.
   static absl::StatusOr<NativeTrainer> create(const ModelSpec& spec, int channels, int window,

@@ -811,9 +811,13 @@ double TerrainClassifier::Impl::trainEpoch(TerrainNet& net, torch::optim::Adam& 
 absl::StatusOr<std::optional<NativeTrainer>> TerrainClassifier::Impl::nativeTrainer(
     std::size_t member, const TrainingSet& t, const TrainOptions& options) {
   const ModelSpec member_spec = memberSpec(spec, static_cast<int>(member));
+  const bool bf16 = options.training_precision == "bf16";
   if (options.trainer == "libtorch" ||
       (options.trainer == "auto" && !NativeTrainer::supports(member_spec))) {
-    return std::nullopt;
+    if (!bf16) return std::nullopt;
+    return absl::InvalidArgumentError(absl::StrCat(
+        "training_precision bf16: only the native trainer has it, and it does not train ",
+        member_spec.architecture, " / ", member_spec.front_end, " / ", member_spec.uq_method));
   }
   NativeTrainingSetup setup;
   if (t.weights.defined()) {
@@ -822,6 +826,7 @@ absl::StatusOr<std::optional<NativeTrainer>> TerrainClassifier::Impl::nativeTrai
   }
   setup.gradient_clip = options.gradient_clip;
   setup.seed = options.seed + member * 7919;
+  setup.bf16_products = options.training_precision == "bf16";
   auto trainer = NativeTrainer::create(member_spec, channels, window, classes,
                                        liveTensors(members->nets[member]), setup);
   if (!trainer.ok()) {
@@ -872,8 +877,8 @@ absl::Status TerrainClassifier::Impl::trainMember(std::size_t member, const Trai
     EpochReport er;
     er.member = static_cast<int>(member);
     er.epoch = epoch;
-    er.train_loss = trainEpoch(net, optimizer, *native ? &**native : nullptr, t, options, noise,
-                              windows_seen);
+    er.train_loss =
+        trainEpoch(net, optimizer, *native ? &**native : nullptr, t, options, noise, windows_seen);
     er.learning_rate = lr;
     validate(net, t, noise, er);
     report.epochs.push_back(er);
@@ -937,6 +942,10 @@ absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
       std::end(kTrainers)) {
     return absl::InvalidArgumentError(
         absl::StrCat("trainer: '", options.trainer, "' is not auto, native or libtorch"));
+  }
+  if (options.training_precision != "fp32" && options.training_precision != "bf16") {
+    return absl::InvalidArgumentError(
+        absl::StrCat("training_precision: '", options.training_precision, "' is not fp32 or bf16"));
   }
   std::lock_guard lock(d.mutex);
   if (options.threads > 0) torch::set_num_threads(options.threads);

@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "Bf16Product.h"
 #include "NativeEigen.h"
 
 namespace regolith::classifier::native {
@@ -33,6 +34,7 @@ class ConvBlockTrainer {
     int in = 0, out = 0, kernel = 1, length = 0, pool = 1;
     bool drop_after_conv = false, drop_after_block = false;
     float p = 0;
+    bool bf16 = false;  // the three products with BF16 operands (Bf16Product.h)
   };
   // Parameters: weight [out, in, kernel], bias, BatchNorm's weight and bias [out]; the running
   // statistics are updated in place (momentum 0.1, unbiased variance, as LibTorch).
@@ -53,6 +55,8 @@ class ConvBlockTrainer {
   int columns() const { return windows_ * padded() - s_.kernel + 1; }
   void normaliseAndPool(bool dropout, std::uint64_t& rng);
   void normalisationGradient(const float* d_out);
+  void weightGradientBf16();
+  void inputGradientBf16(float* d_padded);
 
   Shape s_;
   int left_, out_length_, windows_ = 0;
@@ -66,6 +70,11 @@ class ConvBlockTrainer {
   std::vector<float> output_;
   std::vector<float> grad_z_;  // [kernel - 1 zeros][columns][kernel - 1 zeros] x out
   RowMatrix packed_;           // scratch for the weight in product order
+  // The BF16 products' operands: the input, its rows interleaved in pairs from an even and an
+  // odd start (the weight gradient's B), the framed output gradient, and the packed A.
+  std::vector<std::uint16_t> input_bf16_, pairs_even_, pairs_odd_, grad_z_bf16_;
+  Bf16Matrix a_;
+  std::vector<float> weight_slice_;
 };
 
 // One LSTM layer (LibTorch's gates i, f, g, o; h0 = c0 = 0) over step-major sequences: column

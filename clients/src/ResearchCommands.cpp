@@ -178,6 +178,12 @@ void ResearchCommands::addTrain(CLI::App& app) {
                    "with dropout), libtorch (every model), or auto (native where it applies)")
       ->check(CLI::IsMember({"auto", "native", "libtorch"}))
       ->capture_default_str();
+  train_
+      ->add_option("--training-precision", tc_.training.training_precision,
+                   "the native trainer's conv products: fp32, or bf16 (BF16 operands, FP32 "
+                   "sums; needs AVX-512 BF16)")
+      ->check(CLI::IsMember({"fp32", "bf16"}))
+      ->capture_default_str();
   addModelFlags(train_, tc_.model, train_spectrogram_);
   train_
       ->add_option("--augment", tc_.training.augment,

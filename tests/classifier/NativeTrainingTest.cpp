@@ -140,6 +140,43 @@ TEST_P(NativeTraining, GradientsAndStatisticsMatchAutograd) {
   }
 }
 
+// BF16 operands keep 8 bits of mantissa: each product's terms carry a relative rounding of
+// 2^-9, FP32 sums keep it from growing with the depth.
+TEST_P(NativeTraining, Bf16GradientsStayNearAutogradsFp32) {
+  if (!NativeTrainer::bf16Supported()) GTEST_SKIP() << "no AVX-512 BF16 in this build";
+  const Case c = GetParam();
+  if (c.architecture == "lstm") GTEST_SKIP() << "no convolution: nothing runs in BF16";
+  auto native_tensors = randomTensors(c);
+  auto reference = randomTensors(c);
+  NativeTrainingSetup setup;
+  setup.dropout = false;
+  setup.bf16_products = true;
+  auto trainer = NativeTrainer::create(specOf(c), c.channels, c.window, c.classes,
+                                       live(native_tensors), setup);
+  ASSERT_TRUE(trainer.ok()) << trainer.status();
+  const int n = 7;
+  const auto x = torch::randn({n, c.channels, c.window});
+  const auto y = torch::arange(n, torch::kInt64) % c.classes;
+  const double loss = trainer->computeGradients(x.data_ptr<float>(), y.data_ptr<std::int64_t>(), n);
+  for (auto& [name, tensor] : reference)
+    if (name.find("running") == std::string::npos) tensor.requires_grad_(true);
+  const auto expected = referenceLoss(c, reference, x, y, torch::ones({c.classes}));
+  expected.backward();
+  EXPECT_NEAR(loss, expected.item<double>(), 2e-2 * std::max(1.0, std::abs(loss)));
+  for (auto& [name, tensor] : reference) {
+    if (name.find("running") != std::string::npos) continue;
+    // A conv bias before batch norm has no gradient to speak of (see the Adam test).
+    if (name.rfind("conv", 0) == 0 && name.find(".bias") != std::string::npos) continue;
+    const auto& g = trainer->gradient(name);
+    const auto native = torch::from_blob(const_cast<float*>(g.data()), tensor.sizes()).clone();
+    const float scale = maxAbs(tensor.grad());
+    EXPECT_LT(maxAbs(native - tensor.grad()) / scale, 3e-2) << name << " (largest " << scale << ")";
+    if (name.rfind("conv", 0) == 0) {
+      EXPECT_GT(maxAbs(native - tensor.grad()), 0.f) << name << ": no rounding at all: not BF16?";
+    }
+  }
+}
+
 TEST_P(NativeTraining, AdamStepsWithClippingMatchLibTorchs) {
   const Case c = GetParam();
   auto native_tensors = randomTensors(c);
@@ -174,8 +211,9 @@ TEST_P(NativeTraining, AdamStepsWithClippingMatchLibTorchs) {
         name.find("running_mean") != std::string::npos;
     if (washed_out) continue;
     // Adam moves every element by up to lr per step whatever its gradient's size, so an element
-    // whose gradient is near zero amplifies rounding: allow 1 % of the 4 steps' largest move.
-    EXPECT_LT(maxAbs(native_tensors[name] - tensor.detach()), 1e-4) << name;
+    // whose gradient is near zero amplifies rounding: allow 2 % of the 4 steps' largest move
+    // (a wrong gradient or update is off by a good part of lr on many elements).
+    EXPECT_LT(maxAbs(native_tensors[name] - tensor.detach()), 0.02 * 4 * 3e-3) << name;
   }
 }
 

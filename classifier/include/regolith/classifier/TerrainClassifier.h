@@ -22,6 +22,11 @@ namespace regolith::classifier {
 // networks, other dropout draws), "libtorch" (the modules and their autograd: every spec), or
 // "auto" (native where it applies, else libtorch).
 inline constexpr const char* kTrainers[] = {"auto", "native", "libtorch"};
+// The arithmetic of the native trainer's convolution products: "fp32", or "bf16" (BF16
+// operands, FP32 sums and FP32 weights, as mixed-precision training does; twice the
+// multiply-adds per instruction on CPUs with AVX-512 BF16, which it needs). LibTorch's trainer
+// is always FP32.
+inline constexpr const char* kTrainingPrecisions[] = {"fp32", "bf16"};
 
 // Defaults as `regolith train` uses them (README, "Choosing the defaults"); the paper's were
 // Adam 1e-2 at a constant rate.
@@ -46,7 +51,8 @@ struct TrainOptions {
   double augment_gain = -1;
   std::uint64_t seed = 1;
   int threads = 0;  // 0: LibTorch default
-  std::string trainer = "auto";  // see kTrainers
+  std::string trainer = "auto";              // see kTrainers
+  std::string training_precision = "fp32";  // see kTrainingPrecisions
 };
 
 struct EpochReport {
