@@ -40,6 +40,8 @@ void forEachField(P& p, Visit&& v) {
   v("training", "augment", "train_augment", p.training.augment);
   v("training", "augment_gain", "train_augment_gain", p.training.augment_gain);
   v("training", "seed", "train_seed", p.training.seed);
+  v("training", "trainer", nullptr, p.training.trainer);
+  v("training", "precision", nullptr, p.training.training_precision);
   v("outcome", "best_epoch", "best_epoch", p.best_epoch);
   v("outcome", "temperature", "temperature", p.temperature);
   v("outcome", "train_seconds", "train_seconds", p.train_seconds);
@@ -210,6 +212,7 @@ absl::StatusOr<Provenance> readProvenance(const YAML::Node& node, const std::str
     return absl::InvalidArgumentError(absl::StrCat(file, ": provenance must be a map"));
   }
   Provenance p;
+  p.training.trainer = "libtorch";  // bundles without the key predate the native trainer
   SectionReader read(node, file);
   forEachField(p, read);
   if (node["fit"]) {

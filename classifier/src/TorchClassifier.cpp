@@ -561,6 +561,8 @@ struct TerrainClassifier::Impl {
   }
 };
 
+bool bf16TrainingSupported() { return NativeTrainer::bf16Supported(); }
+
 void setLibTorchThreads(int threads) {
   if (threads <= 0) return;
   torch::set_num_threads(threads);
@@ -864,6 +866,12 @@ absl::Status TerrainClassifier::Impl::trainMember(std::size_t member, const Trai
   torch::optim::Adam optimizer(net->parameters(), torch::optim::AdamOptions(options.learning_rate));
   auto native = nativeTrainer(member, t, options);
   if (!native.ok()) return native.status();
+  const char* ran = *native ? "native" : "libtorch";
+  if (report.trainer.empty()) {
+    report.trainer = ran;
+  } else if (report.trainer != ran) {
+    report.trainer = "native,libtorch";
+  }
   double best_loss = INFINITY;
   int since_best = 0;
   std::vector<Tensor> best_state;

@@ -160,6 +160,7 @@ BundleInfo describeBundle(const TrainingJob& job, const TrainingData& d, const M
   p.validation_windows = d.parts.validation.count;
   p.test_windows = d.parts.test.count;
   p.training = job.training;
+  if (!report.trainer.empty()) p.training.trainer = report.trainer;  // what "auto" chose
   p.best_epoch = report.best_epoch;
   p.temperature = report.temperature;
   p.train_seconds = report.seconds;

@@ -37,6 +37,8 @@ Provenance everyFieldSet() {
   p.training.augment = 0.15;
   p.training.fit_temperature = false;
   p.training.seed = 11;
+  p.training.trainer = "native";
+  p.training.training_precision = "bf16";
   p.best_epoch = 21;
   p.temperature = 1.37;
   p.train_seconds = 95.5;
@@ -58,6 +60,8 @@ void expectSame(const Provenance& a, const Provenance& b) {
   EXPECT_EQ(a.created_utc, b.created_utc);
   EXPECT_EQ(a.dataset, b.dataset);
   EXPECT_EQ(a.input_set, b.input_set);
+  EXPECT_EQ(a.training.trainer, b.training.trainer);
+  EXPECT_EQ(a.training.training_precision, b.training.training_precision);
   // Every number, through the flat view (which covers each numeric field once).
   EXPECT_EQ(a.figures(), b.figures());
   ASSERT_EQ(a.fit.has_value(), b.fit.has_value());
@@ -144,6 +148,16 @@ TEST(Provenance, ReadsTheFlatMetricsOfOlderBundles) {
   ASSERT_TRUE(p.fit.has_value());
   EXPECT_TRUE(p.fit->chose_defaults);
   EXPECT_EQ(p.created_by, "");  // older bundles did not say
+  fs::remove_all(dir);
+}
+
+TEST(Provenance, BundlesThatDoNotNameTheirTrainerWereTrainedByLibTorch) {
+  const auto dir = savedBundle("regolith_provenance_trainer_", everyFieldSet());
+  rewriteYaml(dir, "trainer: native", "note: written before the native trainer");
+  auto info = ModelBundle::readInfo(dir.string());
+  ASSERT_TRUE(info.ok()) << info.status();
+  EXPECT_EQ(info->provenance.training.trainer, "libtorch");
+  EXPECT_EQ(info->provenance.training.training_precision, "bf16");
   fs::remove_all(dir);
 }
 

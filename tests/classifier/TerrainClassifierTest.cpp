@@ -117,6 +117,50 @@ TEST(TerrainClassifier, AugmentationPerturbsTrainingReproduciblyAndStillLearns) 
   EXPECT_GT(augmented.back(), 56) << "accuracy on the separable toy problem";
 }
 
+// Each trainer (and BF16 products where the CPU has them) learns the toy signal into the
+// modules themselves, which predict, save and the fast path read; options that cannot run are
+// refused, naming the field.
+TEST(TerrainClassifier, EveryTrainerLearnsAndImpossibleTrainerOptionsAreNamed) {
+  const auto train = toyBatch(128, 3, 64, 4), val = toyBatch(32, 3, 64, 5);
+  const auto test = toyBatch(64, 3, 64, 6);
+  for (const auto& [trainer, precision] : std::vector<std::pair<std::string, std::string>>{
+           {"libtorch", "fp32"}, {"native", "fp32"}, {"native", "bf16"}}) {
+    if (precision == "bf16" && !bf16TrainingSupported()) continue;
+    SCOPED_TRACE(trainer + " " + precision);
+    auto model = TerrainClassifier::create(tinySpec("mc-dropout"), 3, 64, 2, 3);
+    ASSERT_TRUE(model.ok());
+    TrainOptions o;
+    o.epochs = 6;
+    o.learning_rate = 1e-2;
+    o.trainer = trainer, o.training_precision = precision;
+    auto report = model->train(train, val, o);
+    ASSERT_TRUE(report.ok()) << report.status();
+    EXPECT_LT(report->epochs.back().train_loss, 0.7 * report->epochs.front().train_loss);
+    auto p = model->predict(test);
+    ASSERT_TRUE(p.ok());
+    int right = 0;
+    for (int i = 0; i < test.count; ++i) right += p->predictedClass(i) == test.labels[i];
+    EXPECT_GT(right, 56) << "accuracy on a separable toy problem";
+  }
+  const auto refusal = [&](const std::string& uq, const std::string& trainer,
+                           const std::string& precision) {
+    auto model = TerrainClassifier::create(tinySpec(uq), 3, 64, 2, 3);
+    EXPECT_TRUE(model.ok());
+    TrainOptions o;
+    o.epochs = 1;
+    o.trainer = trainer, o.training_precision = precision;
+    auto report = model->train(train, val, o);
+    EXPECT_FALSE(report.ok());
+    EXPECT_EQ(report.status().code(), absl::StatusCode::kInvalidArgument);
+    return std::string(report.status().message());
+  };
+  EXPECT_THAT(refusal("mc-dropout", "fast", "fp32"), ::testing::HasSubstr("trainer"));
+  EXPECT_THAT(refusal("flipout", "native", "fp32"), ::testing::HasSubstr("trainer native"));
+  EXPECT_THAT(refusal("mc-dropout", "libtorch", "bf16"),
+              ::testing::HasSubstr("training_precision bf16"));
+  EXPECT_THAT(refusal("mc-dropout", "native", "fp16"), ::testing::HasSubstr("training_precision"));
+}
+
 TEST(TerrainClassifier, CosineScheduleAnnealsTheLearningRatePerMember) {
   auto spec = tinySpec("ensemble");
   spec.ensemble_members = 2;

@@ -50,8 +50,8 @@ struct TrainOptions {
   // keeps the amplitude that tells terrains apart on robots whose classes differ in it).
   double augment_gain = -1;
   std::uint64_t seed = 1;
-  int threads = 0;  // 0: LibTorch default
-  std::string trainer = "auto";              // see kTrainers
+  int threads = 0;                          // 0: LibTorch default
+  std::string trainer = "auto";             // see kTrainers
   std::string training_precision = "fp32";  // see kTrainingPrecisions
 };
 
@@ -71,9 +71,15 @@ struct TrainReport {
   double validation_nll_before_temperature = 0, validation_nll_after_temperature = 0;
   double seconds = 0;
   double windows_per_second = 0;  // training windows processed per second, all epochs
+  // Who ran the steps: "native" or "libtorch", or "native,libtorch" for an ensemble whose
+  // members differ (a spectrogram member trains in LibTorch).
+  std::string trainer;
 };
 
 using EpochCallback = std::function<void(const EpochReport&, int total_epochs)>;
+
+// Whether training_precision "bf16" can run here (the CPU and this build have AVX-512 BF16).
+bool bf16TrainingSupported();
 
 // LibTorch's intra-op thread count for the whole process (benchmarks, servers), and the
 // OpenBLAS pool's under it when OpenBLAS is the BLAS in use. The fast path is always
