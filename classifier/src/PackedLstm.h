@@ -23,7 +23,8 @@ enum class Precision { kFp32, kInt16 };
 class PackedLstm {
  public:
   // LibTorch's tensors: w_ih [4u, in], w_hh [4u, u] row-major, biases [4u]. kInt16 falls back
-  // to FP32 where the build's vector unit has no 16-bit multiply-add (int16Supported()).
+  // to FP32 where the build's vector unit has no 16-bit multiply-add or where FP32 is as wide
+  // (AVX-512; int16Supported()).
   PackedLstm(const float* w_ih, const float* w_hh, const float* b_ih, const float* b_hh, int in,
              int units, Precision precision = Precision::kFp32);
 

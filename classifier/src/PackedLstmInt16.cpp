@@ -93,7 +93,17 @@ void cellTile(const std::int16_t* w, int pairs, const float* scale, const float*
 
 }  // namespace
 
-bool PackedLstm::int16Supported() { return true; }
+// With AVX-512 the FP32 kernel's registers hold 16 lanes, as many multiply-adds per instruction
+// as this 8-lane VPMADDWD kernel, without its quantisation: measured on a Zen 5 EPYC, the
+// paper's CNN-LSTM took 1.68 ms per window with it and 1.39 ms without. So it runs only where
+// the vectors are 256 bits wide.
+bool PackedLstm::int16Supported() {
+#if defined(__AVX512F__)
+  return false;
+#else
+  return true;
+#endif
+}
 
 void PackedLstm::packInt16(const float* w_hh) {
   const int pairs = (units_ + 1) / 2, limit = quantLimit(pairs);
