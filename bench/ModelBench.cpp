@@ -44,16 +44,17 @@ std::vector<float> randomWindows(int count, int window) {
   return x;
 }
 
-// Args: model (0 CNN-LSTM, 1 CNN), path (0 fast, 1 LibTorch, 2 fast in int16), windows per
-// call.
+// Args: model (0 CNN-LSTM, 1 CNN), path (0 fast, 1 LibTorch, 2 fast in int16, 3 fast in
+// bf16), windows per call.
 void BM_PaperModelInference(benchmark::State& state) {
   classifier::setLibTorchThreads(1);
   int window = 0;
   const auto spec = paperModel(static_cast<int>(state.range(0)), window);
   auto model = *classifier::TerrainClassifier::create(spec, kImuChannels, window, kClasses, 1);
   model.setFastInference(state.range(1) != 1);
-  if (state.range(1) == 2 && !model.setInferencePrecision("int16").ok()) {
-    state.SkipWithError("int16 refused");
+  const char* precision[] = {"fp32", "fp32", "int16", "bf16"};
+  if (state.range(1) >= 2 && !model.setInferencePrecision(precision[state.range(1)]).ok()) {
+    state.SkipWithError("precision refused");
     return;
   }
   const int windows = static_cast<int>(state.range(2));
@@ -68,12 +69,12 @@ void BM_PaperModelInference(benchmark::State& state) {
       benchmark::Counter(flops * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
   state.counters["windows/s"] =
       benchmark::Counter(windows, benchmark::Counter::kIsIterationInvariantRate);
-  const char* path[] = {" fast", " libtorch", " fast "};
+  const char* path[] = {" fast", " libtorch", " fast ", " fast "};
   state.SetLabel(std::string(spec.architecture) + path[state.range(1)] +
-                 (state.range(1) == 2 ? model.inferencePrecision() : ""));
+                 (state.range(1) >= 2 ? model.inferencePrecision() : ""));
 }
 BENCHMARK(BM_PaperModelInference)
-    ->ArgsProduct({{0, 1}, {0, 1, 2}, {1, 32}})
+    ->ArgsProduct({{0, 1}, {0, 1, 2, 3}, {1, 32}})
     ->ArgNames({"model", "path", "windows"})
     ->Unit(benchmark::kMillisecond)
     ->MinTime(1.0);

@@ -13,6 +13,8 @@ constexpr double kTransformMargin = 1.7;
 // An int16 product's multiply-add against an FP32 one (Int16Product.h: 16 per instruction
 // where FMA has 8); the transforms stay FP32.
 constexpr double kInt16ProductCost = 0.5;
+// A BF16 product's multiply-add likewise (VDPBF16PS: 32 per instruction against 16).
+constexpr double kBf16ProductCost = 0.5;
 
 // Points of a real DFT of length n, with the three-product form of every complex bin:
 // bin 0, three per bin 1 .. (n - 1) / 2, and the Nyquist bin when n is even. The first n are
@@ -79,11 +81,13 @@ double cost(int in, int out, int kernel, int length, int block, double product_c
 
 }  // namespace
 
-int BlockTransformConv::chooseBlock(int in, int out, int kernel, int length, bool int16) {
+int BlockTransformConv::chooseBlock(int in, int out, int kernel, int length, bool int16,
+                                    bool bf16_direct) {
   if (kernel < 3) return 0;
   const double product_cost = int16 ? kInt16ProductCost : 1.0;
+  const double direct_cost = bf16_direct ? kBf16ProductCost : product_cost;
   int best = 0;
-  double best_cost = cost(in, out, kernel, length, 0, product_cost) / kTransformMargin;
+  double best_cost = cost(in, out, kernel, length, 0, direct_cost) / kTransformMargin;
   for (int block = 2; block <= length && block <= 8 * kernel; ++block) {
     const double c = cost(in, out, kernel, length, block, product_cost);
     if (c < best_cost) best = block, best_cost = c;

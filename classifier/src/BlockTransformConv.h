@@ -23,7 +23,9 @@ class BlockTransformConv {
   // product is cheaper (the transform's small products run less efficiently, so it must win
   // by a margin).
   // `int16`: the products (direct, or the points') run in 16-bit integers, the transforms not.
-  static int chooseBlock(int in, int out, int kernel, int length, bool int16 = false);
+  // `bf16_direct`: the direct product runs in BF16 (half the cost), the transform in FP32.
+  static int chooseBlock(int in, int out, int kernel, int length, bool int16 = false,
+                         bool bf16_direct = false);
 
   // weight: [out, in, kernel] as LibTorch stores it; block >= 1. `int16`: the points'
   // products in 16-bit integers (Int16Product.h), the transforms in FP32.

@@ -8,6 +8,7 @@
 #include <memory>
 #include <optional>
 
+#include "Bf16Product.h"
 #include "BlockTransformConv.h"
 #include "ConvTail.h"
 #include "Int16Product.h"
@@ -45,6 +46,7 @@ struct Conv {
   Eigen::VectorXf bias, scale, shift;           // BatchNorm (eval) folded into scale and shift
   std::optional<BlockTransformConv> transform;  // set when it beats the direct product
   std::optional<Int16Weights> int16;            // the direct product's weights in int16
+  std::optional<native::Bf16Matrix> bf16;       // or in BF16
   bool runsInt16() const { return int16 || (transform && transform->int16()); }
 };
 
@@ -84,6 +86,8 @@ absl::StatusOr<Conv> loadConv(const NamedTensors& weights, const char* conv, con
   const ConvAlgorithm algorithm = options.conv;
   const bool int16 =
       options.precision == InferencePrecision::kInt16 && native::int16ProductSupported();
+  const bool bf16 =
+      options.precision == InferencePrecision::kBf16 && native::bf16ProductSupported();
   Conv c;
   c.in = in, c.out = out, c.kernel = kernel;
   const auto p = [&](const std::string& n) { return absl::StrCat(conv, b, ".", n); };
@@ -110,7 +114,7 @@ absl::StatusOr<Conv> loadConv(const NamedTensors& weights, const char* conv, con
   c.shift = vec(**beta).array() - vec(**mean).array() * c.scale.array();
   int block = 0;
   if (algorithm == ConvAlgorithm::kAuto)
-    block = BlockTransformConv::chooseBlock(in, out, kernel, length, int16);
+    block = BlockTransformConv::chooseBlock(in, out, kernel, length, int16, bf16);
   if (algorithm == ConvAlgorithm::kBlockTransform) {
     block = std::max(BlockTransformConv::chooseBlock(in, out, kernel, length, int16),
                      std::min(length, kernel));
@@ -119,6 +123,9 @@ absl::StatusOr<Conv> loadConv(const NamedTensors& weights, const char* conv, con
     c.transform.emplace((*w)->values.data(), in, out, kernel, length, block, int16);
   } else if (int16) {
     c.int16.emplace(c.weight.data(), c.out, c.kernel * c.in, native::kInt16ActivationLimit);
+  } else if (bf16) {
+    c.bf16.emplace();
+    c.bf16->pack(c.weight.data(), c.out, c.kernel * c.in, c.kernel * c.in, 1);
   }
   return c;
 }
@@ -398,6 +405,20 @@ int FastNetwork::Impl::convolve(const Conv& conv, const Activations& a, float* z
     conv.int16->multiply(padded, width, columns, scales, z, conv.out);
     return padded_length;
   }
+  if (conv.bf16) {  // the same padded rows in BF16, and the pair the last patch reads past
+    const std::size_t n = rows * row_floats;
+    auto* padded = reinterpret_cast<std::uint16_t*>(scratch(Buffer::kQuantized, n / 2 + 2));
+    for (int r = 0; r < rows; ++r) {
+      std::uint16_t* row = padded + r * row_floats;
+      std::fill(row, row + left * width, std::uint16_t{0});
+      native::toBf16(a.values + static_cast<std::size_t>(r) * length * width,
+                     static_cast<std::size_t>(length) * width, row + left * width);
+      std::fill(row + (left + length) * width, row + row_floats, std::uint16_t{0});
+    }
+    padded[n] = padded[n + 1] = 0;
+    conv.bf16->multiply(padded, 2, width, columns, z, conv.out);
+    return padded_length;
+  }
   float* padded = scratch(Buffer::kPadded, rows * row_floats);
   for (int r = 0; r < rows; ++r) {
     float* row = padded + r * row_floats;
@@ -584,6 +605,7 @@ InferencePrecision FastNetwork::precision() const {
   for (const auto* stack : {&impl_->convs, &impl_->spectrogram_convs}) {
     for (const Conv& c : *stack) {
       if (c.runsInt16()) return InferencePrecision::kInt16;
+      if (c.bf16) return InferencePrecision::kBf16;
     }
   }
   for (const PackedLstm& m : impl_->lstms) {

@@ -515,6 +515,7 @@ struct TerrainClassifier::Impl {
       if (!FastNetwork::supports(memberSpec(spec, e))) return absl::OkStatus();
     FastOptions options;
     if (spec.inference_precision == "int16") options.precision = InferencePrecision::kInt16;
+    if (spec.inference_precision == "bf16") options.precision = InferencePrecision::kBf16;
     std::vector<FastNetwork> built;
     std::optional<FastNetwork> features;
     for (int e = 0; e < count; ++e) {
@@ -674,9 +675,15 @@ absl::Status TerrainClassifier::setInferencePrecision(const std::string& precisi
 
 std::string TerrainClassifier::inferencePrecision() const {
   std::lock_guard lock(impl_->mutex);
-  const bool int16 =
-      impl_->fastReady() && impl_->fast.front().precision() == InferencePrecision::kInt16;
-  return int16 ? "int16" : "fp32";
+  if (!impl_->fastReady()) return "fp32";
+  switch (impl_->fast.front().precision()) {
+    case InferencePrecision::kInt16:
+      return "int16";
+    case InferencePrecision::kBf16:
+      return "bf16";
+    default:
+      return "fp32";
+  }
 }
 
 namespace {

@@ -104,9 +104,10 @@ void addModelFlags(CLI::App* cmd, classifier::ModelSpec& model, SpectrogramSecon
   cmd->add_option("--prior-sigma", model.prior_sigma, "Flipout weight prior N(0, sigma^2)")
       ->capture_default_str();
   cmd->add_option("--inference-precision", model.inference_precision,
-                  "the bundle's inference arithmetic: fp32, or int16 (16-bit integer products "
-                  "of the conv and LSTM layers; probabilities within a few 1e-3 of fp32's)")
-      ->check(CLI::IsMember({"fp32", "int16"}))
+                  "the bundle's inference arithmetic: fp32, int16 (16-bit integer products "
+                  "of the conv and LSTM layers; probabilities within a few 1e-3 of fp32's) or "
+                  "bf16 (the direct conv products with BF16 operands, on AVX-512 BF16)")
+      ->check(CLI::IsMember({"fp32", "int16", "bf16"}))
       ->capture_default_str();
 }
 
@@ -292,9 +293,9 @@ void ResearchCommands::addEval(CLI::App& app) {
   eval_->add_option("--json", json_path_, "write metrics as JSON ('-' for stdout)");
   eval_
       ->add_option("--inference-precision", eval_precision_,
-                   "run the bundle in fp32 or int16 instead of its own arithmetic (e.g. to "
-                   "check int16 against fp32 on your logs)")
-      ->check(CLI::IsMember({"fp32", "int16"}));
+                   "run the bundle in fp32, int16 or bf16 instead of its own arithmetic (e.g. "
+                   "to check int16 against fp32 on your logs)")
+      ->check(CLI::IsMember({"fp32", "int16", "bf16"}));
   eval_->add_option("--predictions", predictions_path_,
                     "write one row per test window (recording, span, label, probabilities, "
                     "entropy, MI): CSV for *.csv, JSON Lines otherwise");

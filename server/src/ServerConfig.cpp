@@ -58,9 +58,10 @@ void addSiteOptions(CLI::App& app, ServerConfig& c) {
   app.add_option("--catalogue", c.models.catalogue,
                  "terrain class catalogue YAML (default: rock 0.3, sand 2.0)");
   app.add_option("--inference-precision", c.models.inference_precision,
-                 "bundle (each model's own), fp32 or int16 (16-bit integer products, "
-                 "probabilities within a few 1e-3 of fp32's) for every model loaded")
-      ->check(CLI::IsMember({"bundle", "fp32", "int16"}))
+                 "bundle (each model's own), fp32, int16 (16-bit integer products, "
+                 "probabilities within a few 1e-3 of fp32's) or bf16 (BF16 conv products, "
+                 "AVX-512 BF16) for every model loaded")
+      ->check(CLI::IsMember({"bundle", "fp32", "int16", "bf16"}))
       ->capture_default_str();
   app.add_option("--port-file", c.listen.port_file,
                  "write the bound port to this file once listening");

@@ -501,8 +501,10 @@ TEST(ModelZoo, InferencePrecisionIsKeptAndChecked) {
   EXPECT_THAT(std::string(bad.status().message()),
               ::testing::HasSubstr("b.yaml: key 'model.inference_precision': 'int4'"));
   s.inference_precision = "bf16";
+  EXPECT_EQ(roundTrip(s)->inference_precision, "bf16");
+  s.inference_precision = "fp16";
   EXPECT_THAT(std::string(validateModelSpec(s, 3, 32, 2).message()),
-              ::testing::HasSubstr("inference precision 'bf16'"));
+              ::testing::HasSubstr("inference precision 'fp16'"));
   s.inference_precision = "fp32";
   auto model = TerrainClassifier::create(s, 3, 32, 2, 1);
   ASSERT_TRUE(model.ok());

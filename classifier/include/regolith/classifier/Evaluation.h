@@ -47,12 +47,13 @@ struct EvalResult {
   std::vector<std::string> labels;
   std::vector<WindowOrigin> origins;
   std::optional<UnseenTerrain> unseen;  // when the dataset has classes the model lacks
-  std::string inference_precision;      // the arithmetic the predictions ran in ("fp32", "int16")
+  std::string
+      inference_precision;  // the arithmetic the predictions ran in ("fp32", "int16", "bf16")
 };
 
 // FailedPrecondition when the dataset lacks one of the model's classes, or its rate or
-// channels do not match the bundle's. `inference_precision` ("fp32", "int16") runs the bundle
-// in another arithmetic than its own (empty: its own), to check one against the other on a
+// channels do not match the bundle's. `inference_precision` ("fp32", "int16", "bf16") runs the
+// bundle in another arithmetic than its own (empty: its own), to check one against the other on a
 // user's logs; InvalidArgument for another name.
 absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const std::string& data,
                                           const std::string& root, const SplitOptions& split,

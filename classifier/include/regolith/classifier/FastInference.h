@@ -38,7 +38,10 @@ enum class ConvAlgorithm { kAuto, kDirect, kBlockTransform };
 // with FP32 scales (two multiply-adds per instruction where FP32 has one; 13-15 bits kept per
 // operand, so the probabilities stay within a few 1e-3 of FP32's). Where the build's vector
 // unit has no 16-bit multiply-add, int16 runs as FP32 (precision() tells).
-enum class InferencePrecision { kFp32, kInt16 };
+// kBf16: the direct conv products with BF16 operands and FP32 sums (AVX-512 BF16; 8-bit
+// mantissas in, no scales to choose), the block transform and the LSTM in FP32; without
+// AVX-512 BF16 it runs as FP32.
+enum class InferencePrecision { kFp32, kInt16, kBf16 };
 
 struct FastOptions {
   ConvAlgorithm conv = ConvAlgorithm::kAuto;

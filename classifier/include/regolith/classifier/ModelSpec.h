@@ -68,7 +68,9 @@ inline constexpr const char* kFrontEnds[] = {"raw", "spectrogram", "raw+spectrog
 // or "int16" (the convolutions' and the LSTM's products in 16-bit integers with FP32 scales;
 // probabilities within a few 1e-3 of fp32's, 4e-4 at most measured on trained models; faster
 // where the vector unit multiplies 16-bit pairs). Training is always FP32.
-inline constexpr const char* kInferencePrecisions[] = {"fp32", "int16"};
+// "bf16": the direct convolutions' products with BF16 operands and FP32 sums, on CPUs with
+// AVX-512 BF16 (else FP32); transformed conv layers and the LSTM stay FP32.
+inline constexpr const char* kInferencePrecisions[] = {"fp32", "int16", "bf16"};
 
 inline constexpr const char* kUqMethods[] = {"none", "mc-dropout", "dropconnect", "flipout",
                                              "ensemble"};

@@ -125,11 +125,11 @@ class TerrainClassifier {
   void setFastInference(bool enabled);
   bool usesFastInference() const;
 
-  // The spec's inference_precision ("fp32" or "int16", kInferencePrecisions), for a bundle
+  // The spec's inference_precision ("fp32", "int16" or "bf16", kInferencePrecisions), for a bundle
   // written as one and served as the other. InvalidArgument for another name.
   absl::Status setInferencePrecision(const std::string& precision);
-  // The precision predictions actually run in: "int16" only through the fast path, on a
-  // model with layers that have an int16 kernel, on a vector unit that has it; else "fp32".
+  // The precision predictions actually run in: "int16" or "bf16" only through the fast path,
+  // on a model with layers that have such a kernel, on a vector unit that has it; else "fp32".
   std::string inferencePrecision() const;
 
   // The softmax temperature of every pass, as train() fits it on validation: for a model

@@ -51,7 +51,8 @@ class ModelRegistry {
  public:
   // `library_dir`: a directory of bundle directories (may be empty: no switching). `class_names`:
   // the map catalogue's classes, which every model must predict, in that order.
-  // `inference_precision`: "bundle" keeps each bundle's own, "fp32" or "int16" overrides it.
+  // `inference_precision`: "bundle" keeps each bundle's own, "fp32", "int16" or "bf16"
+  // overrides it.
   ModelRegistry(std::string library_dir, std::vector<std::string> class_names,
                 std::string inference_precision = "bundle");
 

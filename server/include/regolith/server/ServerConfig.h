@@ -32,7 +32,7 @@ struct ModelConfig {
   std::string model;      // a bundle directory, or a bundle name in `library`
   std::string library;    // --model-dir: a directory of bundle directories
   std::string catalogue;  // terrain class catalogue YAML; empty: rock 0.3, sand 2.0
-  // "bundle" (each bundle's own inference_precision), or "fp32" / "int16" for every model
+  // "bundle" (each bundle's own inference_precision), or "fp32" / "int16" / "bf16" for every model
   // loaded, switched ones included.
   std::string inference_precision = "bundle";
 };
