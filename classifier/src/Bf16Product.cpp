@@ -4,6 +4,8 @@
 #include <cstring>
 #include <type_traits>
 
+#include "RowGroups.h"
+
 #if defined(__AVX512BF16__) && defined(__AVX512F__)
 #include <immintrin.h>
 #define REGOLITH_HAVE_BF16 1
@@ -14,9 +16,9 @@ namespace regolith::classifier::native {
 namespace {
 
 constexpr int kRowsPerBlock = 16;  // FP32 lanes of a 512-bit register
-// A tile of up to 4 row blocks x 6 columns: 24 sums, 4 rows' pairs and one broadcast in AVX-512's
-// 32 registers, so nothing spills.
-constexpr int kMaxTileBlocks = 4, kTileCols = 6;
+// A tile of up to 4 row blocks (RowGroups.h) x 6 columns: 24 sums, 4 rows' pairs and one broadcast
+// in AVX-512's 32 registers, so nothing spills.
+constexpr int kTileCols = 6;
 
 std::uint16_t toBf16(float x) {
   std::uint32_t bits;
@@ -133,34 +135,12 @@ void Bf16Matrix::multiply(const std::uint16_t* b, std::ptrdiff_t pair_stride,
   const std::size_t block_stride = static_cast<std::size_t>(pairs_) * 2 * kRowsPerBlock;
 #if defined(REGOLITH_HAVE_BF16)
   const int blocks = (rows_ + kRowsPerBlock - 1) / kRowsPerBlock;
-  // Row blocks in groups of at most 4, as even as possible; each group sweeps all columns
-  // (its packed rows stay in cache, B streams past).
-  const int groups = (blocks + kMaxTileBlocks - 1) / kMaxTileBlocks;
-  for (int g = 0, first = 0; g < groups; ++g) {
-    const int size = (blocks - first + (groups - g) - 1) / (groups - g);
-    const std::uint16_t* a = packed_.data() + first * block_stride;
-    const int rows_left = rows_ - first * kRowsPerBlock;
-    float* cg = c + first * kRowsPerBlock;
-    const auto run = [&](auto n) {
-      columns<decltype(n)::value>(a, block_stride, pairs_, b, pair_stride, col_stride, cols,
-                                  rows_left, cg, c_stride);
-    };
-    switch (size) {
-      case 4:
-        run(std::integral_constant<int, 4>{});
-        break;
-      case 3:
-        run(std::integral_constant<int, 3>{});
-        break;
-      case 2:
-        run(std::integral_constant<int, 2>{});
-        break;
-      default:
-        run(std::integral_constant<int, 1>{});
-        break;
-    }
-    first += size;
-  }
+  // Each group of row blocks sweeps all columns: its packed rows stay in cache, B streams past.
+  forEachRowGroup(blocks, [&](auto size, int first) {
+    columns<decltype(size)::value>(packed_.data() + first * block_stride, block_stride, pairs_, b,
+                                   pair_stride, col_stride, cols, rows_ - first * kRowsPerBlock,
+                                   c + first * kRowsPerBlock, c_stride);
+  });
 #else
   const auto value = [](std::uint16_t h) {
     const std::uint32_t bits = static_cast<std::uint32_t>(h) << 16;

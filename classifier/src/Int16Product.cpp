@@ -5,6 +5,8 @@
 #include <cstring>
 #include <type_traits>
 
+#include "RowGroups.h"
+
 #if defined(__AVX2__)
 #include <immintrin.h>
 #endif
@@ -13,10 +15,9 @@ namespace regolith::classifier::native {
 namespace {
 
 constexpr int kRowsPerBlock = 8;  // int32 sums per register
-// A tile is up to 4 row blocks x 2 columns: 8 sums, 4 weight registers, a broadcast and the
-// product before its add fit AVX2's 16 registers without spilling (3 x 4 spilled: 45 against
-// 56-63 G multiply-adds/s measured on this VM's Zen 3 for the paper's layers).
-constexpr int kMaxTileBlocks = 4;
+// A tile is up to 4 row blocks (RowGroups.h) x 2 columns: 8 sums, 4 weight registers, a broadcast
+// and the product before its add fit AVX2's 16 registers without spilling (3 x 4 spilled: 45
+// against 56-63 G multiply-adds/s measured on this VM's Zen 3 for the paper's layers).
 constexpr int kTileCols = 2;
 
 #if defined(__AVX2__)
@@ -159,35 +160,13 @@ void Int16Weights::multiply(const std::int16_t* b, std::size_t b_stride, int col
   const int blocks = (rows_ + kRowsPerBlock - 1) / kRowsPerBlock;
   const std::size_t block_stride = static_cast<std::size_t>(pairs_) * 2 * kRowsPerBlock;
 #if defined(__AVX2__)
-  // Row blocks in groups of at most 4, as even as possible (5 blocks: 3 + 2, not 4 + 1).
-  const int groups = (blocks + kMaxTileBlocks - 1) / kMaxTileBlocks;
   for (int j = 0; j < cols; j += kTileCols) {
-    for (int g = 0, first = 0; g < groups; ++g) {
-      const int size = (blocks - first + (groups - g) - 1) / (groups - g);
-      const std::int16_t* w = packed_.data() + first * block_stride;
-      const float* scales = scales_.data() + first * kRowsPerBlock;
-      const int rows_left = rows_ - first * kRowsPerBlock;
-      float* cg = c + first * kRowsPerBlock;
-      const auto run = [&](auto blocks_in_tile) {
-        columns<decltype(blocks_in_tile)::value>(w, block_stride, pairs_, b, b_stride, cols, scales,
-                                                 rows_left, b_scales, cg, c_stride, j);
-      };
-      switch (size) {
-        case 4:
-          run(std::integral_constant<int, 4>{});
-          break;
-        case 3:
-          run(std::integral_constant<int, 3>{});
-          break;
-        case 2:
-          run(std::integral_constant<int, 2>{});
-          break;
-        default:
-          run(std::integral_constant<int, 1>{});
-          break;
-      }
-      first += size;
-    }
+    forEachRowGroup(blocks, [&](auto size, int first) {
+      columns<decltype(size)::value>(packed_.data() + first * block_stride, block_stride, pairs_, b,
+                                     b_stride, cols, scales_.data() + first * kRowsPerBlock,
+                                     rows_ - first * kRowsPerBlock, b_scales,
+                                     c + first * kRowsPerBlock, c_stride, j);
+    });
   }
 #else
   for (int j = 0; j < cols; ++j) {
