@@ -140,6 +140,51 @@ TEST_P(NativeTraining, GradientsAndStatisticsMatchAutograd) {
   }
 }
 
+// With dropout on, the gradient must be the loss's under the very masks drawn: two trainers with
+// the same seed draw the same masks in the same order, so central differences of the loss,
+// each from a fresh trainer, check the masks' backward passes (both conv placements, the
+// LSTM's head dropout) on each tensor's largest gradients.
+TEST_P(NativeTraining, GradientsWithDropoutMatchFiniteDifferencesUnderTheSameMasks) {
+  const Case c = GetParam();
+  ModelSpec spec = specOf(c);
+  spec.dropout = 0.3f;
+  spec.dropout_at = c.head == "flatten" ? "conv" : "block";
+  auto tensors = randomTensors(c);
+  NativeTrainingSetup setup;
+  setup.seed = 5;
+  const int n = 6;
+  const auto x = torch::randn({n, c.channels, c.window});
+  const auto y = torch::arange(n, torch::kInt64) % c.classes;
+  const auto loss = [&]() {
+    auto t = NativeTrainer::create(spec, c.channels, c.window, c.classes, live(tensors), setup);
+    EXPECT_TRUE(t.ok()) << t.status();
+    return t->computeGradients(x.data_ptr<float>(), y.data_ptr<std::int64_t>(), n);
+  };
+  auto trainer = NativeTrainer::create(spec, c.channels, c.window, c.classes, live(tensors), setup);
+  ASSERT_TRUE(trainer.ok()) << trainer.status();
+  trainer->computeGradients(x.data_ptr<float>(), y.data_ptr<std::int64_t>(), n);
+  int checked = 0;
+  for (auto& [name, tensor] : tensors) {
+    if (name.find("running") != std::string::npos) continue;
+    if (name.rfind("conv", 0) == 0 && name.find(".bias") != std::string::npos) continue;
+    const std::vector<float> g = trainer->gradient(name);
+    const auto largest = std::max_element(
+        g.begin(), g.end(), [](float a, float b) { return std::abs(a) < std::abs(b); });
+    const auto i = static_cast<std::size_t>(largest - g.begin());
+    float* value = tensor.data_ptr<float>() + i;
+    const float kept = *value, eps = 1e-3f;
+    *value = kept + eps;
+    const double up = loss();
+    *value = kept - eps;
+    const double down = loss();
+    *value = kept;
+    const double numeric = (up - down) / (2.0 * eps);
+    EXPECT_NEAR(numeric, g[i], 0.05 * std::abs(g[i]) + 2e-4) << name << "[" << i << "]";
+    ++checked;
+  }
+  EXPECT_GE(checked, 3);
+}
+
 // BF16 operands keep 8 bits of mantissa: each product's terms carry a relative rounding of
 // 2^-9, FP32 sums keep it from growing with the depth.
 TEST_P(NativeTraining, Bf16GradientsStayNearAutogradsFp32) {
