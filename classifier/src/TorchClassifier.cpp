@@ -9,6 +9,7 @@
 #include <cmath>
 #include <mutex>
 #include <optional>
+#include <thread>
 
 #include "NativeTrainer.h"
 #include "absl/strings/str_cat.h"
@@ -503,6 +504,9 @@ struct TerrainClassifier::Impl {
   absl::Status trainMember(std::size_t member, const TrainingSet& t, const TrainOptions& options,
                            const EpochCallback& on_epoch, TrainReport& report,
                            double& windows_seen);
+  absl::Status trainMembers(const TrainingSet& t, const TrainOptions& options,
+                            const EpochCallback& on_epoch, TrainReport& report,
+                            double& windows_seen);
   void fitTemperature(const TrainingSet& t, const TrainOptions& options, TrainReport& report);
 
   // Re-exports the weights after they change (creation, loading, training).
@@ -768,7 +772,8 @@ double TerrainClassifier::Impl::trainEpoch(TerrainNet& net, torch::optim::Adam& 
                                            double& windows_seen) {
   net->train();
   noise.training = true;
-  const auto order = torch::randperm(t.count, generator, torch::kInt64);
+  at::Generator& draws = *noise.generator;  // the member's own stream
+  const auto order = torch::randperm(t.count, draws, torch::kInt64);
   const double lr =
       static_cast<torch::optim::AdamOptions&>(optimizer.param_groups()[0].options()).lr();
   double loss_sum = 0;
@@ -782,9 +787,9 @@ double TerrainClassifier::Impl::trainEpoch(TerrainNet& net, torch::optim::Adam& 
       const double a = options.augment;
       const auto n = x.size(0), c = x.size(1);
       const double g = options.augment_gain < 0 ? a : options.augment_gain;
-      const auto gain = 1 + g * torch::randn({n, c, 1}, generator);
-      const auto offset = 0.5 * a * torch::randn({n, c, 1}, generator);
-      x = x * gain + offset + 0.5 * a * torch::randn(x.sizes(), generator);
+      const auto gain = 1 + g * torch::randn({n, c, 1}, draws);
+      const auto offset = 0.5 * a * torch::randn({n, c, 1}, draws);
+      x = x * gain + offset + 0.5 * a * torch::randn(x.sizes(), draws);
     }
     if (native) {
       const auto xb = x.contiguous();
@@ -867,9 +872,10 @@ absl::Status TerrainClassifier::Impl::trainMember(std::size_t member, const Trai
                                                   const EpochCallback& on_epoch,
                                                   TrainReport& report, double& windows_seen) {
   auto& net = members->nets[member];
-  generator.set_current_seed(options.seed + member * 7919);
+  // Each member's own generator (members may train at once; see trainMembers).
+  at::Generator member_generator = at::detail::createCPUGenerator(options.seed + member * 7919);
   Noise noise;
-  noise.generator = &generator;
+  noise.generator = &member_generator;
   torch::optim::Adam optimizer(net->parameters(), torch::optim::AdamOptions(options.learning_rate));
   auto native = nativeTrainer(member, t, options);
   if (!native.ok()) return native.status();
@@ -914,6 +920,61 @@ absl::Status TerrainClassifier::Impl::trainMember(std::size_t member, const Trai
   }
   restoreState(net, best_state);
   net->eval();
+  return absl::OkStatus();
+}
+
+// The members one after another, or several at once, one per thread, when every member trains
+// natively and options.threads (0: every core) allows: members share nothing but the training
+// set, and each draws from its own seed, so the outcome is the same either way.
+absl::Status TerrainClassifier::Impl::trainMembers(const TrainingSet& t,
+                                                   const TrainOptions& options,
+                                                   const EpochCallback& on_epoch,
+                                                   TrainReport& report, double& windows_seen) {
+  const std::size_t count = members->nets.size();
+  bool all_native = options.trainer != "libtorch";
+  for (std::size_t e = 0; e < count; ++e)
+    all_native = all_native && NativeTrainer::supports(memberSpec(spec, static_cast<int>(e)));
+  const std::size_t cores = std::max(1u, std::thread::hardware_concurrency());
+  const std::size_t threads =
+      std::min(count, options.threads > 0 ? static_cast<std::size_t>(options.threads) : cores);
+  if (!all_native || threads < 2) {
+    for (std::size_t e = 0; e < count; ++e) {
+      if (auto s = trainMember(e, t, options, on_epoch, report, windows_seen); !s.ok()) return s;
+    }
+    return absl::OkStatus();
+  }
+  std::vector<TrainReport> reports(count);
+  std::vector<double> seen(count, 0);
+  std::vector<absl::Status> status(count);
+  std::mutex callback_mutex;
+  EpochCallback guarded;
+  if (on_epoch) {
+    guarded = [&](const EpochReport& er, int total) {
+      std::lock_guard lock(callback_mutex);
+      on_epoch(er, total);
+    };
+  }
+  for (std::size_t first = 0; first < count; first += threads) {
+    std::vector<std::thread> running;
+    for (std::size_t e = first; e < std::min(count, first + threads); ++e) {
+      running.emplace_back([&, e] {
+        try {
+          status[e] = trainMember(e, t, options, guarded, reports[e], seen[e]);
+        } catch (const c10::Error& x) {
+          status[e] =
+              absl::InternalError(absl::StrCat("training failed: ", x.what_without_backtrace()));
+        }
+      });
+    }
+    for (auto& r : running) r.join();
+  }
+  for (std::size_t e = 0; e < count; ++e) {
+    if (!status[e].ok()) return status[e];
+    report.epochs.insert(report.epochs.end(), reports[e].epochs.begin(), reports[e].epochs.end());
+    report.best_epoch = reports[e].best_epoch;
+    report.trainer = "native";
+    windows_seen += seen[e];
+  }
   return absl::OkStatus();
 }
 
@@ -969,10 +1030,7 @@ absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
     const auto t = d.trainingSet(train, validation, options);
     TrainReport report;
     double windows_seen = 0;
-    for (std::size_t member = 0; member < d.members->nets.size(); ++member) {
-      if (auto s = d.trainMember(member, t, options, on_epoch, report, windows_seen); !s.ok())
-        return s;
-    }
+    if (auto s = d.trainMembers(t, options, on_epoch, report, windows_seen); !s.ok()) return s;
     report.seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     report.windows_per_second = windows_seen / std::max(report.seconds, 1e-9);

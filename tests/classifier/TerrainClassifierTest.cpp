@@ -161,6 +161,37 @@ TEST(TerrainClassifier, EveryTrainerLearnsAndImpossibleTrainerOptionsAreNamed) {
   EXPECT_THAT(refusal("mc-dropout", "native", "fp16"), ::testing::HasSubstr("training_precision"));
 }
 
+// The native trainer runs an ensemble's members at once, one per thread: the outcome must be
+// the one-after-the-other one, epoch by epoch and prediction by prediction.
+TEST(TerrainClassifier, EnsembleMembersTrainedAtOnceEqualOneAfterTheOther) {
+  const auto train = toyBatch(96, 3, 64, 4), val = toyBatch(32, 3, 64, 5);
+  const auto test = toyBatch(16, 3, 64, 6);
+  const auto run = [&](int threads) {
+    ModelSpec spec = tinySpec("ensemble");
+    spec.ensemble_members = 3;
+    auto model = TerrainClassifier::create(spec, 3, 64, 2, 3);
+    EXPECT_TRUE(model.ok());
+    TrainOptions o;
+    o.epochs = 3;
+    o.threads = threads;
+    auto report = model->train(train, val, o);
+    EXPECT_TRUE(report.ok()) << report.status();
+    std::vector<double> out;
+    for (const auto& e : report->epochs) {
+      out.push_back(e.member), out.push_back(e.train_loss), out.push_back(e.validation_loss);
+    }
+    model->seedInference(9);
+    auto p = model->predict(test);
+    EXPECT_TRUE(p.ok());
+    for (int i = 0; i < test.count; ++i) out.push_back(p->mean_probabilities(i, 1));
+    EXPECT_EQ(report->trainer, "native");
+    return out;
+  };
+  const auto one_by_one = run(1), at_once = run(3);
+  ASSERT_EQ(one_by_one.size(), at_once.size());
+  EXPECT_EQ(one_by_one, at_once);
+}
+
 TEST(TerrainClassifier, CosineScheduleAnnealsTheLearningRatePerMember) {
   auto spec = tinySpec("ensemble");
   spec.ensemble_members = 2;
