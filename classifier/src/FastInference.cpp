@@ -438,7 +438,7 @@ int FastNetwork::Impl::convolve(const Conv& conv, const Activations& a, float* z
 void FastNetwork::Impl::convBlock(const Conv& conv, std::size_t b, int pool_size, int passes,
                                   std::uint64_t& rng, Activations& a) const {
   const bool drop_after_pool = mc && drop_after_block;
-  const bool drop = mc && !drop_after_block && b < 2;
+  const bool drop = mc && !drop_after_block && static_cast<int>(b) < kConvDropoutBlocks;
   const bool expands = (drop || drop_after_pool) && !a.expanded;
   const int rows = a.rows, length = a.length;
   const std::size_t padded_columns = static_cast<std::size_t>(rows) * (length + conv.kernel);

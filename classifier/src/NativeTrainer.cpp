@@ -3,7 +3,6 @@
 #include "NativeTrainer.h"
 
 #include <cmath>
-#include <optional>
 
 #include "NativeEigen.h"
 #include "TrainingLayers.h"
@@ -21,11 +20,6 @@ namespace {
 
 // LibTorch's Adam defaults and clip_grad_norm_'s guard.
 constexpr double kBeta1 = 0.9, kBeta2 = 0.999, kAdamEps = 1e-8, kClipEps = 1e-6;
-// The paper's placement: dropout after the conv of the first two blocks (dropout_at "conv").
-constexpr int kConvDropoutBlocks = 2;
-
-int pooled(int length, int pool) { return (pool > 1 && length >= pool) ? length / pool : length; }
-
 }  // namespace
 
 struct NativeTrainer::Impl {
@@ -41,7 +35,7 @@ struct NativeTrainer::Impl {
   std::uint64_t rng = 1;
   long adam_steps = 0;
   // Per step.
-  std::vector<float> input, sequence, d_sequence, d_block, d_block_below;
+  std::vector<float> input, sequence, d_sequence, d_sequence_below, d_block, d_block_below;
   Eigen::MatrixXf head_input, logits, d_logits, d_head_input, head_mask;
   int windows = 0;
 
@@ -102,7 +96,7 @@ absl::Status NativeTrainer::Impl::build(const ModelSpec& spec, const LiveTensors
     shape.drop_after_conv = !shape.drop_after_block && static_cast<int>(b) < kConvDropoutBlocks;
     blocks.emplace_back(shape, &parameters[conv + "weight"], &parameters[conv + "bias"],
                         &parameters[bn + "weight"], &parameters[bn + "bias"], mean, var);
-    width = out, length = pooled(length, spec.pool);
+    width = out, length = blocks.back().outLength();
   }
   conv_width = width, conv_length = length;
   const bool recurrent = spec.architecture != "cnn";
@@ -270,11 +264,11 @@ void NativeTrainer::Impl::backpropagate() {
         d_head_input;
     for (std::size_t l = lstms.size(); l-- > 0;) {
       const bool below = l > 0 || !blocks.empty();
-      std::vector<float> d_x(below ? static_cast<std::size_t>(windows) * steps *
-                                         (l > 0 ? lstms[l - 1].units() : c)
-                                   : 0);
-      lstms[l].backward(d_sequence.data(), below ? d_x.data() : nullptr);
-      d_sequence = std::move(d_x);
+      d_sequence_below.resize(below ? static_cast<std::size_t>(windows) * steps *
+                                          (l > 0 ? lstms[l - 1].units() : c)
+                                    : 0);
+      lstms[l].backward(d_sequence.data(), below ? d_sequence_below.data() : nullptr);
+      std::swap(d_sequence, d_sequence_below);
     }
     if (blocks.empty()) return;
     for (int n = 0; n < windows; ++n)  // step-major back to [window][step][feature]

@@ -24,8 +24,6 @@ using torch::Tensor;
 
 // Windows per forward chunk at inference, so M x N copies stay small in memory.
 constexpr int kInferenceChunk = 256;
-// Paper: MC dropout after the conv of the first two conv blocks only, before BatchNorm.
-constexpr int kMcDropoutBlocks = 2;
 // Flipout posterior scale starts small, sigma = softplus(-6) ~ 2.5e-3, so early training is
 // close to the deterministic network.
 constexpr double kFlipoutInitialRho = -6.0;
@@ -324,7 +322,7 @@ struct TerrainNetImpl : torch::nn::Module {
                 std::vector<torch::nn::BatchNorm1d>& stack_norms, int stack_pool, const Noise& n) {
     for (std::size_t b = 0; b < stack_convs.size(); ++b) {
       x = stack_convs[b]->forward(x, n);
-      if (!drop_after_block && static_cast<int>(b) < kMcDropoutBlocks) {
+      if (!drop_after_block && static_cast<int>(b) < kConvDropoutBlocks) {
         x = dropout(x, p, dropoutActive(n), n);
       }
       x = maxPool(torch::relu(stack_norms[b]->forward(x)), stack_pool);
@@ -459,6 +457,18 @@ NamedTensors exportWeights(TerrainNet& net) {
   for (const auto& p : net->named_parameters()) add(p.key(), p.value());
   for (const auto& b : net->named_buffers()) add(b.key(), b.value());
   return out;
+}
+
+// Whether options.trainer has a member of this spec train natively ("native" on a spec it
+// cannot train is refused when its trainer is made).
+bool trainsNatively(const ModelSpec& member_spec, const TrainOptions& options) {
+  return options.trainer == "native" ||
+         (options.trainer == "auto" && NativeTrainer::supports(member_spec));
+}
+
+template <std::size_t N>
+bool oneOf(const std::string& value, const char* const (&names)[N]) {
+  return std::find(std::begin(names), std::end(names), value) != std::end(names);
 }
 
 // A network's FP32 parameters and buffers as the native trainer updates them: in place.
@@ -826,8 +836,7 @@ absl::StatusOr<std::optional<NativeTrainer>> TerrainClassifier::Impl::nativeTrai
     std::size_t member, const TrainingSet& t, const TrainOptions& options) {
   const ModelSpec member_spec = memberSpec(spec, static_cast<int>(member));
   const bool bf16 = options.training_precision == "bf16";
-  if (options.trainer == "libtorch" ||
-      (options.trainer == "auto" && !NativeTrainer::supports(member_spec))) {
+  if (!trainsNatively(member_spec, options)) {
     if (!bf16) return std::nullopt;
     return absl::InvalidArgumentError(absl::StrCat(
         "training_precision bf16: only the native trainer has it, and it does not train ",
@@ -840,7 +849,7 @@ absl::StatusOr<std::optional<NativeTrainer>> TerrainClassifier::Impl::nativeTrai
   }
   setup.gradient_clip = options.gradient_clip;
   setup.seed = options.seed + member * 7919;
-  setup.bf16_products = options.training_precision == "bf16";
+  setup.bf16_products = bf16;
   auto trainer = NativeTrainer::create(member_spec, channels, window, classes,
                                        liveTensors(members->nets[member]), setup);
   if (!trainer.ok()) {
@@ -931,9 +940,9 @@ absl::Status TerrainClassifier::Impl::trainMembers(const TrainingSet& t,
                                                    const EpochCallback& on_epoch,
                                                    TrainReport& report, double& windows_seen) {
   const std::size_t count = members->nets.size();
-  bool all_native = options.trainer != "libtorch";
+  bool all_native = true;
   for (std::size_t e = 0; e < count; ++e)
-    all_native = all_native && NativeTrainer::supports(memberSpec(spec, static_cast<int>(e)));
+    all_native = all_native && trainsNatively(memberSpec(spec, static_cast<int>(e)), options);
   const std::size_t cores = std::max(1u, std::thread::hardware_concurrency());
   const std::size_t threads =
       std::min(count, options.threads > 0 ? static_cast<std::size_t>(options.threads) : cores);
@@ -972,7 +981,7 @@ absl::Status TerrainClassifier::Impl::trainMembers(const TrainingSet& t,
     if (!status[e].ok()) return status[e];
     report.epochs.insert(report.epochs.end(), reports[e].epochs.begin(), reports[e].epochs.end());
     report.best_epoch = reports[e].best_epoch;
-    report.trainer = "native";
+    report.trainer = reports[e].trainer;
     windows_seen += seen[e];
   }
   return absl::OkStatus();
@@ -1014,12 +1023,11 @@ absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
     return absl::InvalidArgumentError(
         "epochs and patience must be >= 1, batch_size >= 2, learning_rate > 0, gradient_clip >= 0");
   }
-  if (std::find(std::begin(kTrainers), std::end(kTrainers), options.trainer) ==
-      std::end(kTrainers)) {
+  if (!oneOf(options.trainer, kTrainers)) {
     return absl::InvalidArgumentError(
         absl::StrCat("trainer: '", options.trainer, "' is not auto, native or libtorch"));
   }
-  if (options.training_precision != "fp32" && options.training_precision != "bf16") {
+  if (!oneOf(options.training_precision, kTrainingPrecisions)) {
     return absl::InvalidArgumentError(
         absl::StrCat("training_precision: '", options.training_precision, "' is not fp32 or bf16"));
   }

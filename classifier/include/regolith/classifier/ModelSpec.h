@@ -49,6 +49,9 @@ inline constexpr const char* kHeads[] = {"gap", "flatten"};
 // perturbed, so the passes disagree more where the model is unsure) or "conv" (the paper: after
 // the conv of the first two blocks, before BatchNorm).
 inline constexpr const char* kDropoutPlacements[] = {"block", "conv"};
+// "conv": how many of the first conv blocks drop (the paper's two); every implementation of the
+// placement (the modules, the fast path, the native trainer) reads it here.
+inline constexpr int kConvDropoutBlocks = 2;
 
 // What the conv blocks of cnn / cnn-lstm read:
 //   raw              the normalised samples, [channels, window]
