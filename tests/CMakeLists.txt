@@ -28,7 +28,7 @@ regolith_test(native_training_test
 target_include_directories(native_training_test SYSTEM PRIVATE ${TORCH_INCLUDE_DIRS})
 regolith_test(classifier_model_test
   SOURCES classifier/TerrainClassifierTest.cpp classifier/ProvenanceTest.cpp
-          classifier/SpectrogramTest.cpp
+          classifier/SpectrogramTest.cpp classifier/CrossValidationTest.cpp
   LIBS regolith_classifier yaml-cpp)
 target_compile_definitions(classifier_model_test PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 regolith_test(mapping_test

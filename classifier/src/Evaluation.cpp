@@ -34,7 +34,13 @@ WindowBatch gather(const std::vector<Pick>& picks, const WindowBatch& like) {
   return batch;
 }
 
-// Every class of the model must be in the dataset, at the model's rate.
+// The classes the model's split was cut over: its own, and any its training part lacked.
+const std::vector<std::string>& splitClasses(const BundleInfo& info) {
+  const auto& left_out_too = info.provenance.split_classes;
+  return left_out_too.empty() ? info.class_names : left_out_too;
+}
+
+// Every class of the model and of its split must be in the dataset, at the model's rate.
 absl::Status checkContract(const BundleInfo& info, const TrainingData& d,
                            const std::string& model_dir) {
   const auto& names = d.dataset.class_names;
@@ -42,6 +48,14 @@ absl::Status checkContract(const BundleInfo& info, const TrainingData& d,
     if (std::find(names.begin(), names.end(), c) == names.end()) {
       return absl::FailedPreconditionError(
           absl::StrCat("the model's class '", c, "' is not in the dataset (", model_dir, ")"));
+    }
+  }
+  for (const auto& c : splitClasses(info)) {
+    if (std::find(names.begin(), names.end(), c) == names.end()) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "the model's split was cut over class '", c,
+          "' too, which is not in the dataset, so its test part cannot be re-created (", model_dir,
+          ")"));
     }
   }
   if (std::abs(d.spec.rate_hz - info.sample_rate_hz) > 1e-9) {
@@ -55,6 +69,8 @@ absl::Status checkContract(const BundleInfo& info, const TrainingData& d,
 std::vector<float> asVector(const Eigen::VectorXf& v) {
   return std::vector<float>(v.data(), v.data() + v.size());
 }
+
+}  // namespace
 
 UnseenTerrain scoreUnseen(const Prediction& p, const std::vector<bool>& unseen,
                           std::vector<std::string> classes) {
@@ -74,8 +90,6 @@ UnseenTerrain scoreUnseen(const Prediction& p, const std::vector<bool>& unseen,
   return u;
 }
 
-}  // namespace
-
 absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const std::string& data,
                                           const std::string& root, const SplitOptions& split,
                                           const std::string& inference_precision) {
@@ -93,26 +107,30 @@ absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const st
     return std::find(info.class_names.begin(), info.class_names.end(), name) !=
            info.class_names.end();
   };
+  const auto& split_classes = splitClasses(info);
+  const auto in_split = [&](const std::string& name) {
+    return std::find(split_classes.begin(), split_classes.end(), name) != split_classes.end();
+  };
   std::vector<std::string> unseen_classes;
   for (const auto& name : loaded->dataset.class_names) {
     if (!known(name)) unseen_classes.push_back(name);
   }
-  // With unseen classes in the dataset its split differs from the model's (other strata, other
-  // recordings), so known terrain comes from the split of the model's own classes — the one it
-  // was trained on, no training window among them — and unseen terrain from this dataset's test
-  // part (never trained on, whatever the split).
+  // With other classes in the dataset its split differs from the model's (other strata, other
+  // recordings), so the test part comes from the split over the model's own classes (and those
+  // its split left out) — the one it was trained on, no training window among them — and the
+  // other classes' windows from this dataset's test part (never trained on, whatever the split).
   std::optional<TrainingData> own;
-  if (!unseen_classes.empty()) {
+  if (split_classes != loaded->dataset.class_names) {
     auto d = loadTrainingData(data, root, "", &info.input_channels, info.windows, split,
-                              info.normalizer, &info.class_names);
+                              info.normalizer, &split_classes);
     if (!d.ok()) return d.status();
     own = std::move(*d);
   }
   std::vector<Pick> picks;
-  const TrainingData& known_source = own ? *own : *loaded;
-  for (int i = 0; i < known_source.parts.test.count; ++i) picks.push_back({&known_source, i});
+  const TrainingData& split_source = own ? *own : *loaded;
+  for (int i = 0; i < split_source.parts.test.count; ++i) picks.push_back({&split_source, i});
   for (int i = 0; own && i < loaded->parts.test.count; ++i) {
-    if (const Pick p{&*loaded, i}; !known(p.className())) picks.push_back(p);
+    if (const Pick p{&*loaded, i}; !in_split(p.className())) picks.push_back(p);
   }
   const auto batch = gather(picks, loaded->parts.test);
   auto prediction = bundle->predict(batch.data.data(), batch.count);

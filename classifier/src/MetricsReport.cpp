@@ -4,6 +4,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
 
 namespace regolith::classifier {
 
@@ -118,6 +119,18 @@ void printMetrics(std::ostream& out, const ClassificationMetrics& m,
   }
 }
 
+void printUnseen(std::ostream& out, const UnseenTerrain& u) {
+  out << absl::StrFormat(
+      "  unseen terrain (%s): %d windows, AUROC(entropy -> unseen) %.3f, AUROC(MI -> unseen) "
+      "%.3f\n",
+      absl::StrJoin(u.classes, ", "), u.windows, u.auroc_entropy, u.auroc_mutual_information);
+  if (u.auroc_novelty) {
+    out << absl::StrFormat(
+        "  novelty score: AUROC(novelty -> unseen) %.3f, %.1f %% of unseen windows flagged\n",
+        *u.auroc_novelty, 100.0 * u.flagged_share.value_or(0));
+  }
+}
+
 nlohmann::json unseenJson(const UnseenTerrain& u) {
   return {{"classes", u.classes},
           {"windows", u.windows},
@@ -127,9 +140,29 @@ nlohmann::json unseenJson(const UnseenTerrain& u) {
           {"flagged_share", u.flagged_share ? nlohmann::json(*u.flagged_share) : nlohmann::json()}};
 }
 
+absl::StatusOr<UnseenTerrain> unseenFromJson(const nlohmann::json& j) {
+  UnseenTerrain u;
+  const auto optional = [&](const char* key) {
+    const auto& v = j.at(key);
+    return v.is_null() ? std::nullopt : std::optional<double>(v.get<double>());
+  };
+  try {
+    u.classes = j.at("classes").get<std::vector<std::string>>();
+    u.windows = j.at("windows").get<int>();
+    u.auroc_entropy = j.at("auroc_entropy").get<double>();
+    u.auroc_mutual_information = j.at("auroc_mutual_information").get<double>();
+    u.auroc_novelty = optional("auroc_novelty");
+    u.flagged_share = optional("flagged_share");
+  } catch (const std::exception& e) {
+    return absl::InvalidArgumentError(absl::StrCat("unseen_terrain: ", e.what()));
+  }
+  return u;
+}
+
 nlohmann::json crossValidationJson(const CrossValidation& cv) {
   nlohmann::json out = {{"folds", cv.per_fold.size()},
                         {"auroc_folds", cv.auroc_folds},
+                        {"unseen_folds", cv.unseen_folds},
                         {"split_by", splitByName(cv.split_by)}};
   for (const auto& [name, figure] :
        {std::pair<const char*, const MeanStd*>{"accuracy", &cv.accuracy},
@@ -137,12 +170,18 @@ nlohmann::json crossValidationJson(const CrossValidation& cv) {
         {"ece_top_label", &cv.ece_top_label},
         {"ece_top_label_floor", &cv.ece_top_label_floor},
         {"auroc_error_entropy", &cv.auroc_error_entropy},
-        {"auroc_error_mutual_information", &cv.auroc_error_mutual_information}}) {
+        {"auroc_error_mutual_information", &cv.auroc_error_mutual_information},
+        {"accuracy_counting_unseen", &cv.accuracy_counting_unseen}}) {
     out[std::string(name) + "_mean"] = figure->mean;
     out[std::string(name) + "_std"] = figure->std;
   }
   auto folds = nlohmann::json::array();
-  for (const auto& m : cv.per_fold) folds.push_back(metricsJson(m, cv.class_names));
+  for (const auto& f : cv.per_fold) {
+    auto j = metricsJson(f.test, f.class_names);
+    j["class_names"] = f.class_names;
+    if (f.unseen) j["unseen_terrain"] = unseenJson(*f.unseen);
+    folds.push_back(std::move(j));
+  }
   out["per_fold"] = folds;
   return out;
 }

@@ -264,6 +264,13 @@ absl::StatusOr<BundleInfo> ModelBundle::readInfo(const std::string& directory) {
     auto provenance = readProvenance(root["provenance"], yaml_path);
     if (!provenance.ok()) return provenance.status();
     info.provenance = std::move(*provenance);
+    for (const auto& c : info.class_names) {
+      const auto& split = info.provenance.split_classes;
+      if (!split.empty() && std::find(split.begin(), split.end(), c) == split.end()) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            yaml_path, ": provenance.split.classes lacks the model's class '", c, "'"));
+      }
+    }
   } else if (root["metrics"]) {  // bundles before the typed record: a flat map of figures
     std::map<std::string, double> figures;
     read(figures, root, "metrics");

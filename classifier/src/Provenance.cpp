@@ -26,6 +26,7 @@ void forEachField(P& p, Visit&& v) {
   v("split", "folds", "split_folds", p.split.folds);
   v("split", "fold", "split_fold", p.split.fold);
   v("split", "seed", "split_seed", p.split.seed);
+  v("split", "classes", nullptr, p.split_classes);
   v("windows", "train", "train_windows", p.train_windows);
   v("windows", "validation", "validation_windows", p.validation_windows);
   v("windows", "test", "test_windows", p.test_windows);
@@ -64,6 +65,9 @@ void forEachFitField(F& f, Visit&& v) {
 }
 
 template <typename T>
+constexpr bool kIsFigure = std::is_arithmetic_v<T> || std::is_same_v<T, SplitBy>;
+
+template <typename T>
 double asFigure(const T& value) {
   if constexpr (std::is_same_v<T, SplitBy>) {
     return value == SplitBy::kRecording ? 1.0 : 0.0;
@@ -90,6 +94,9 @@ class SectionWriter {
   ~SectionWriter() { close(); }
   template <typename T>
   void operator()(const char* section, const char* key, const char*, const T& value) {
+    if constexpr (std::is_same_v<T, std::vector<std::string>>) {
+      if (value.empty()) return;  // an optional list: absent rather than empty
+    }
     if (section != section_) {
       close();
       if (*section) y_ << YAML::Key << section << YAML::Value << YAML::BeginMap;
@@ -98,6 +105,8 @@ class SectionWriter {
     y_ << YAML::Key << key << YAML::Value;
     if constexpr (std::is_same_v<T, SplitBy>) {
       y_ << splitByName(value);
+    } else if constexpr (std::is_same_v<T, std::vector<std::string>>) {
+      y_ << YAML::Flow << value;
     } else {
       y_ << value;
     }
@@ -165,7 +174,7 @@ std::map<std::string, double> Provenance::figures() const {
   std::map<std::string, double> out;
   const auto add = [&](const char*, const char*, const char* figure, const auto& value) {
     using T = std::decay_t<decltype(value)>;
-    if constexpr (!std::is_same_v<T, std::string>) out[figure] = asFigure(value);
+    if constexpr (kIsFigure<T>) out[figure] = asFigure(value);
   };
   forEachField(*this, add);
   if (fit) forEachFitField(*fit, add);
@@ -176,7 +185,7 @@ Provenance Provenance::fromFigures(const std::map<std::string, double>& figures)
   Provenance p;
   const auto take = [&](const char*, const char*, const char* figure, auto& value) {
     using T = std::decay_t<decltype(value)>;
-    if constexpr (!std::is_same_v<T, std::string>) {
+    if constexpr (kIsFigure<T>) {
       if (const auto it = figures.find(figure); it != figures.end()) fromFigure(it->second, value);
     }
   };

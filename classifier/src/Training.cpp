@@ -7,6 +7,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
 #include "regolith/classifier/MetricsReport.h"
 
 namespace regolith::classifier {
@@ -27,6 +28,15 @@ void printParts(std::ostream& progress, const TrainingData& d) {
     for (std::size_t k = 0; k < counts.size(); ++k)
       progress << ' ' << d.dataset.class_names[k] << ' ' << counts[k];
     progress << '\n';
+  }
+  for (const auto& name : d.leftOutClasses()) {
+    const auto k =
+        std::find(d.split_classes.begin(), d.split_classes.end(), name) - d.split_classes.begin();
+    const auto test = std::count(d.unseen_test.labels.begin(), d.unseen_test.labels.end(), k);
+    progress << absl::StrFormat(
+        "    %s has no training window in this split, so the model leaves it out; its %d test "
+        "windows are scored as unseen terrain\n",
+        name, test);
   }
 }
 
@@ -62,26 +72,71 @@ absl::StatusOr<NoveltyModel> fitNovelty(const TerrainClassifier& model, const Tr
                            &*validation_features);
 }
 
-MeanStd meanStd(const std::vector<ClassificationMetrics>& folds,
-                double ClassificationMetrics::*figure) {
+template <typename Figure>
+MeanStd meanStd(const std::vector<FoldResult>& folds, Figure figure) {
   MeanStd out;
-  for (const auto& m : folds) out.mean += m.*figure;
+  for (const auto& f : folds) out.mean += figure(f);
   out.mean /= static_cast<double>(folds.size());
-  for (const auto& m : folds) out.std += (m.*figure - out.mean) * (m.*figure - out.mean);
+  for (const auto& f : folds) out.std += (figure(f) - out.mean) * (figure(f) - out.mean);
   out.std = std::sqrt(out.std / static_cast<double>(folds.size()));
   return out;
+}
+
+MeanStd meanStd(const std::vector<FoldResult>& folds, double ClassificationMetrics::*figure) {
+  return meanStd(folds, [figure](const FoldResult& f) { return f.test.*figure; });
 }
 
 // AUROC(uncertainty -> error) ranks a fold's errors against its correct windows; a fold with
 // no error (or nothing right) has none to rank, and Metrics scores it 0.5. The folds that
 // have both are the ones an AUROC mean can use.
-std::vector<ClassificationMetrics> foldsWithErrorsToRank(
-    const std::vector<ClassificationMetrics>& folds) {
-  std::vector<ClassificationMetrics> out;
-  for (const auto& m : folds) {
-    if (m.accuracy > 0 && m.accuracy < 1) out.push_back(m);
+std::vector<FoldResult> foldsWithErrorsToRank(const std::vector<FoldResult>& folds) {
+  std::vector<FoldResult> out;
+  for (const auto& f : folds) {
+    if (f.test.accuracy > 0 && f.test.accuracy < 1) out.push_back(f);
   }
   return out;
+}
+
+// The rows of `batch` that `keep` accepts (by label), in order.
+template <typename Keep>
+WindowBatch rowsWhere(const WindowBatch& batch, Keep keep, std::vector<WindowRef>* refs = nullptr) {
+  WindowBatch out;
+  out.channels = batch.channels, out.window = batch.window;
+  const std::size_t stride = static_cast<std::size_t>(batch.channels) * batch.window;
+  std::vector<WindowRef> kept_refs;
+  for (int i = 0; i < batch.count; ++i) {
+    if (!keep(batch.labels[static_cast<std::size_t>(i)])) continue;
+    out.labels.push_back(batch.labels[static_cast<std::size_t>(i)]);
+    if (refs) kept_refs.push_back((*refs)[static_cast<std::size_t>(i)]);
+  }
+  out.count = static_cast<int>(out.labels.size());
+  out.data.resize(stride * out.labels.size());
+  for (int i = 0, row = 0; i < batch.count; ++i) {
+    if (!keep(batch.labels[static_cast<std::size_t>(i)])) continue;
+    std::copy(batch.window_data(i), batch.window_data(i) + stride, out.window_data(row++));
+  }
+  if (refs) *refs = std::move(kept_refs);
+  return out;
+}
+
+// The left-out classes' test windows scored against the known ones, by the bundle (with its
+// novelty model): how well each uncertainty flags terrain the model never saw.
+absl::StatusOr<UnseenTerrain> scoreLeftOut(const ModelBundle& bundle, const TrainingData& d) {
+  WindowBatch all = d.parts.test;
+  all.data.insert(all.data.end(), d.unseen_test.data.begin(), d.unseen_test.data.end());
+  all.count += d.unseen_test.count;
+  auto prediction = bundle.predict(all.data.data(), all.count);
+  if (!prediction.ok()) return prediction.status();
+  std::vector<bool> unseen(static_cast<std::size_t>(d.parts.test.count), false);
+  unseen.resize(static_cast<std::size_t>(all.count), true);
+  std::vector<std::string> classes;
+  for (const auto& name : d.leftOutClasses()) {
+    const auto k =
+        std::find(d.split_classes.begin(), d.split_classes.end(), name) - d.split_classes.begin();
+    const auto& l = d.unseen_test.labels;
+    if (std::find(l.begin(), l.end(), k) != l.end()) classes.push_back(name);
+  }
+  return scoreUnseen(*prediction, unseen, std::move(classes));
 }
 
 }  // namespace
@@ -122,8 +177,54 @@ absl::StatusOr<TrainingData> loadTrainingData(const std::string& data, const std
 }
 
 absl::StatusOr<TrainingData> loadTrainingData(const TrainingJob& job) {
-  return loadTrainingData(job.data, job.root, job.input_set, nullptr, job.windows, job.split,
-                          std::nullopt);
+  auto d = loadTrainingData(job.data, job.root, job.input_set, nullptr, job.windows, job.split,
+                            std::nullopt);
+  if (!d.ok()) return d.status();
+  if (auto s = leaveOutUntrainedClasses(*d); !s.ok()) return s;
+  return d;
+}
+
+std::vector<std::string> TrainingData::leftOutClasses() const {
+  std::vector<std::string> out;
+  for (const auto& name : split_classes) {
+    const auto& kept = dataset.class_names;
+    if (std::find(kept.begin(), kept.end(), name) == kept.end()) out.push_back(name);
+  }
+  return out;
+}
+
+absl::Status leaveOutUntrainedClasses(TrainingData& d) {
+  const auto& names = d.dataset.class_names;
+  const auto counts = classCounts(d.parts.train, names.size());
+  std::vector<std::int32_t> renumbered(names.size(), -1);
+  std::vector<std::string> kept;
+  for (std::size_t k = 0; k < names.size(); ++k) {
+    if (counts[k] == 0) continue;
+    renumbered[k] = static_cast<std::int32_t>(kept.size());
+    kept.push_back(names[k]);
+  }
+  if (kept.size() == names.size()) return absl::OkStatus();
+  if (kept.size() < 2) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "the split's training part holds windows of ", kept.size(), " class",
+        kept.size() == 1 ? " (" + kept[0] + ")" : "es",
+        ": a classifier needs two; choose another --block-seconds, --split-by, --folds, --fold or "
+        "--seed"));
+  }
+  auto& p = d.parts;
+  const auto trained = [&](std::int32_t label) {
+    return renumbered[static_cast<std::size_t>(label)] >= 0;
+  };
+  d.unseen_test = rowsWhere(p.test, [&](std::int32_t l) { return !trained(l); });
+  p.test = rowsWhere(p.test, trained, &p.test_windows);
+  // Validation windows of a class the model lacks would skew its temperature and novelty threshold.
+  p.validation = rowsWhere(p.validation, trained);
+  for (auto* batch : {&p.train, &p.validation, &p.test}) {
+    for (auto& l : batch->labels) l = renumbered[static_cast<std::size_t>(l)];
+  }
+  d.split_classes = names;
+  d.dataset.class_names = std::move(kept);
+  return absl::OkStatus();
 }
 
 std::vector<int> classCounts(const WindowBatch& batch, std::size_t classes) {
@@ -156,6 +257,7 @@ BundleInfo describeBundle(const TrainingJob& job, const TrainingData& d, const M
   p.dataset = job.data;
   p.input_set = job.input_set;
   p.split = job.split;
+  p.split_classes = d.split_classes;
   p.train_windows = d.parts.train.count;
   p.validation_windows = d.parts.validation.count;
   p.test_windows = d.parts.test.count;
@@ -170,8 +272,16 @@ BundleInfo describeBundle(const TrainingJob& job, const TrainingData& d, const M
 }
 
 absl::StatusOr<TrainResult> trainBundle(const TrainingJob& job, std::ostream& progress) {
-  auto loaded = loadTrainingData(job);
+  auto loaded = loadTrainingData(job.data, job.root, job.input_set, nullptr, job.windows,
+                                 job.split, std::nullopt);
   if (!loaded.ok()) return loaded.status();
+  // A spec that cannot be built is the user's first mistake to hear about, before the split's.
+  if (auto s = validateModelSpec(job.model, static_cast<int>(loaded->channels.size()),
+                                 job.windows.window_samples,
+                                 static_cast<int>(loaded->dataset.class_names.size()));
+      !s.ok())
+    return s;
+  if (auto s = leaveOutUntrainedClasses(*loaded); !s.ok()) return s;
   return trainBundle(job, *loaded, progress);
 }
 
@@ -213,14 +323,18 @@ absl::StatusOr<TrainResult> trainBundle(const TrainingJob& job, const TrainingDa
     info.novelty = std::move(*novelty);
   }
   ModelBundle bundle(std::move(info), std::move(*model));
+  if (d.unseen_test.count > 0) {
+    auto unseen = scoreLeftOut(bundle, d);
+    if (!unseen.ok()) return unseen.status();
+    result.unseen = std::move(*unseen);
+  }
   if (auto s = bundle.save(job.out_dir); !s.ok()) return s;
   return result;
 }
 
 absl::StatusOr<CrossValidation> crossValidate(const TrainingJob& job, std::ostream& progress) {
   if (job.split.folds < 2) return absl::InvalidArgumentError("cross-validation needs --folds >= 2");
-  std::vector<ClassificationMetrics> per_fold;
-  std::vector<std::string> class_names;
+  std::vector<FoldResult> per_fold;
   for (int k = 0; k < job.split.folds; ++k) {
     progress << absl::StrFormat("fold %d/%d (%s split)\n", k + 1, job.split.folds,
                                 splitByName(job.split.by));
@@ -230,18 +344,17 @@ absl::StatusOr<CrossValidation> crossValidate(const TrainingJob& job, std::ostre
     auto r = trainBundle(fold, progress);
     if (!r.ok()) return r.status();
     printMetrics(progress, r->test, r->class_names);
-    class_names = r->class_names;
-    per_fold.push_back(r->test);
+    if (r->unseen) printUnseen(progress, *r->unseen);
+    per_fold.push_back({r->test, r->class_names, r->unseen});
   }
-  return summariseFolds(job, std::move(per_fold), std::move(class_names), progress);
+  return summariseFolds(job, std::move(per_fold), progress);
 }
 
-CrossValidation summariseFolds(const TrainingJob& job, std::vector<ClassificationMetrics> per_fold,
-                               std::vector<std::string> class_names, std::ostream& progress) {
+CrossValidation summariseFolds(const TrainingJob& job, std::vector<FoldResult> per_fold,
+                               std::ostream& progress) {
   CrossValidation cv;
   cv.split_by = job.split.by;
   cv.per_fold = std::move(per_fold);
-  cv.class_names = std::move(class_names);
   using M = ClassificationMetrics;
   cv.accuracy = meanStd(cv.per_fold, &M::accuracy);
   cv.f1_weighted = meanStd(cv.per_fold, &M::f1_weighted);
@@ -261,6 +374,26 @@ CrossValidation summariseFolds(const TrainingJob& job, std::vector<Classificatio
       cv.ece_top_label_floor.mean, cv.auroc_error_entropy.mean, cv.auroc_error_entropy.std,
       cv.auroc_error_mutual_information.mean, cv.auroc_error_mutual_information.std,
       cv.auroc_folds);
+  cv.accuracy_counting_unseen = meanStd(cv.per_fold, [](const FoldResult& f) {
+    const double unseen = f.unseen ? f.unseen->windows : 0;
+    return f.test.accuracy * f.test.windows / (f.test.windows + unseen);
+  });
+  for (std::size_t k = 0; k < cv.per_fold.size(); ++k) {
+    const auto& u = cv.per_fold[k].unseen;
+    if (!u) continue;
+    ++cv.unseen_folds;
+    progress << absl::StrFormat(
+        "  fold %d left out %s (no training window): %d test windows scored as unseen terrain, "
+        "AUROC(novelty -> unseen) %s, AUROC(entropy -> unseen) %.3f\n",
+        k + 1, absl::StrJoin(u->classes, ", "), u->windows,
+        u->auroc_novelty ? absl::StrFormat("%.3f", *u->auroc_novelty) : "-", u->auroc_entropy);
+  }
+  if (cv.unseen_folds > 0) {
+    progress << absl::StrFormat(
+        "  the figures above cover the classes each fold trained on; counting unseen-terrain "
+        "windows as errors, accuracy %.3f ± %.3f\n",
+        cv.accuracy_counting_unseen.mean, cv.accuracy_counting_unseen.std);
+  }
   std::ofstream(fs::path(job.out_dir) / "cv.json") << crossValidationJson(cv).dump(2) << "\n";
   return cv;
 }

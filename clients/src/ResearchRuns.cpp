@@ -9,7 +9,6 @@
 #include "ResearchCommands.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "absl/strings/str_join.h"
 #include "regolith/Version.h"
 #include "regolith/classifier/Dataset.h"
 #include "regolith/classifier/Evaluation.h"
@@ -249,8 +248,13 @@ int ResearchCommands::runTraining() {
                                       : "")
               << ", seed " << tc_.split.seed << "):\n";
     classifier::printMetrics(std::cout, r->test, r->class_names);
+    auto j = classifier::metricsJson(r->test, r->class_names);
+    if (r->unseen) {
+      classifier::printUnseen(std::cout, *r->unseen);
+      j["unseen_terrain"] = classifier::unseenJson(*r->unseen);
+    }
     std::cout << "bundle written to " << tc_.out_dir << "\n";
-    writeJson(json_path_, classifier::metricsJson(r->test, r->class_names));
+    writeJson(json_path_, j);
     return 0;
   }
   if (*eval_) {
@@ -265,17 +269,8 @@ int ResearchCommands::runTraining() {
     auto j = classifier::metricsJson(m->metrics, m->class_names);
     j["inference_precision"] = m->inference_precision;
     if (m->unseen) {
-      const auto& u = *m->unseen;
-      std::cout << absl::StrFormat(
-          "  unseen terrain (%s): %d windows, AUROC(entropy -> unseen) %.3f, AUROC(MI -> "
-          "unseen) %.3f\n",
-          absl::StrJoin(u.classes, ", "), u.windows, u.auroc_entropy, u.auroc_mutual_information);
-      if (u.auroc_novelty) {
-        std::cout << absl::StrFormat(
-            "  novelty score: AUROC(novelty -> unseen) %.3f, %.1f %% of unseen windows flagged\n",
-            *u.auroc_novelty, 100.0 * u.flagged_share.value_or(0));
-      }
-      j["unseen_terrain"] = classifier::unseenJson(u);
+      classifier::printUnseen(std::cout, *m->unseen);
+      j["unseen_terrain"] = classifier::unseenJson(*m->unseen);
     }
     writeJson(json_path_, j);
     if (!report_path_.empty()) {

@@ -247,7 +247,9 @@ def main():
             [a.cli, "simulate", "--out", os.path.join(work, "sim"), "--traverses", "2",
              "--waypoints", "3", "--width", "60", "--height", "60"],
             [a.cli, "train", "--data", os.path.join(work, "sim", "logs"), "--out", model,
-             "--filters", "8,8", "--kernels", "8,5", "--pool", "4", "--epochs", "1"]):
+             "--filters", "8,8", "--kernels", "8,5", "--pool", "4", "--epochs", "1",
+             # 10-s split blocks: with 20-s ones this small site's sand can miss training.
+             "--block-seconds", "10"]):
             r = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
             if r.returncode != 0:
                 print("setup failed: %s\n%s" % (" ".join(cmd), r.stderr), file=sys.stderr)

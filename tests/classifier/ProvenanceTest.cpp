@@ -26,6 +26,7 @@ Provenance everyFieldSet() {
   p.split.folds = 5;
   p.split.fold = 3;
   p.split.seed = 42;
+  p.split_classes = {"gravel", "rock", "sand"};  // the model's classes and one left out
   p.train_windows = 1000, p.validation_windows = 200, p.test_windows = 300;
   p.training.epochs = 33;
   p.training.batch_size = 48;
@@ -60,6 +61,7 @@ void expectSame(const Provenance& a, const Provenance& b) {
   EXPECT_EQ(a.created_utc, b.created_utc);
   EXPECT_EQ(a.dataset, b.dataset);
   EXPECT_EQ(a.input_set, b.input_set);
+  EXPECT_EQ(a.split_classes, b.split_classes);
   EXPECT_EQ(a.training.trainer, b.training.trainer);
   EXPECT_EQ(a.training.training_precision, b.training.training_precision);
   // Every number, through the flat view (which covers each numeric field once).
@@ -158,6 +160,17 @@ TEST(Provenance, BundlesThatDoNotNameTheirTrainerWereTrainedByLibTorch) {
   ASSERT_TRUE(info.ok()) << info.status();
   EXPECT_EQ(info->provenance.training.trainer, "libtorch");
   EXPECT_EQ(info->provenance.training.training_precision, "bf16");
+  fs::remove_all(dir);
+}
+
+TEST(Provenance, ASplitThatLacksAModelClassIsRejected) {
+  const auto dir = savedBundle("regolith_provenance_split_", everyFieldSet());
+  rewriteYaml(dir, "[gravel, rock, sand]", "[gravel, rock]");
+  auto info = ModelBundle::readInfo(dir.string());
+  ASSERT_FALSE(info.ok());
+  EXPECT_EQ(info.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(info.status().message()),
+              ::testing::HasSubstr("provenance.split.classes lacks the model's class 'sand'"));
   fs::remove_all(dir);
 }
 

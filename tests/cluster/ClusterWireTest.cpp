@@ -96,6 +96,28 @@ TEST(PreparedWindows, SurviveTheTripAndTrainTheSameBundle) {
   ASSERT_TRUE(m.ok()) << m.status();
   EXPECT_EQ(classifier::metricsJson(*m, names), classifier::metricsJson(a->test, names));
 
+  // Classes left out of the model travel with their unseen test windows, and the scores of
+  // those come back through JSON unchanged.
+  auto left_out = *d;
+  left_out.split_classes = {"rock", "sand", "gravel"};
+  left_out.unseen_test = d->parts.test;
+  auto returned = tuning::trainingDataFromMessage(
+      *cluster::decodeMessage(cluster::encodeMessage(tuning::trainingDataMessage(left_out))));
+  ASSERT_TRUE(returned.ok()) << returned.status();
+  EXPECT_EQ(returned->split_classes, left_out.split_classes);
+  EXPECT_EQ(returned->unseen_test.labels, left_out.unseen_test.labels);
+  EXPECT_EQ(returned->unseen_test.count, left_out.unseen_test.count);
+  classifier::UnseenTerrain u;
+  u.classes = {"gravel"};
+  u.windows = 12, u.auroc_entropy = 0.61, u.auroc_mutual_information = 0.58;
+  u.auroc_novelty = 0.83;
+  auto u_back = classifier::unseenFromJson(classifier::unseenJson(u));
+  ASSERT_TRUE(u_back.ok()) << u_back.status();
+  EXPECT_EQ(classifier::unseenJson(*u_back), classifier::unseenJson(u));
+  EXPECT_FALSE(u_back->flagged_share.has_value());
+  EXPECT_EQ(classifier::unseenFromJson({{"classes", {"gravel"}}}).status().code(),
+            absl::StatusCode::kInvalidArgument);
+
   // A blob of the wrong size is refused, naming the part.
   auto msg = tuning::trainingDataMessage(*d);
   msg.blobs[4].pop_back();

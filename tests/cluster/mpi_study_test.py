@@ -224,8 +224,10 @@ def main():
     print("ok: with rank 0 killed, both workers gave up and the job ended")
 
     # 4. Cross-validation folds over the ranks.
+    # 5-s blocks: with 20-s ones this small site's few sand blocks can all miss a fold's training
+    # part, and a fold cannot train on one class.
     cv = [a.cli, "train", "--data", "data/logs", "--folds", "3", "--cross-validate", "--epochs",
-          "3", "--mc-samples", "4"]
+          "3", "--mc-samples", "4", "--block-seconds", "5"]
     if run(cv + ["--out", "cv-one", "--json", "cv-one.json"], "cv-one.log").returncode != 0:
         fail("one-process cross-validation failed (cv-one.log)")
     r = run(mpirun + cv + ["--out", "cv-mpi", "--json", "cv-mpi.json"], "cv-mpi.log", env=env)

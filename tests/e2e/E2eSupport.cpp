@@ -42,6 +42,9 @@ absl::Status trainSmallModel(const std::filesystem::path& dir, const std::string
   train.model.kernels = {8, 5};
   train.model.pool = 4;
   train.training.epochs = epochs;
+  // 10-s blocks: with 20-s ones, a two-traverse site's few sand blocks can all fall outside the
+  // training part, and a model cannot be trained on one class.
+  train.split.block_seconds = 10;
   return classifier::trainBundle(train, quiet).status();
 }
 

@@ -19,7 +19,7 @@ namespace regolith::e2e {
 std::filesystem::path freshDir(const std::string& suite);
 
 // Simulates `traverses` logs into <dir>/train and trains a bundle into `bundle_dir`
-// (filters 8/8, kernels 8/5, pool 4, fused inputs, window 400, step 100).
+// (filters 8/8, kernels 8/5, pool 4, fused inputs, window 400, step 100, 10-s split blocks).
 absl::Status trainSmallModel(const std::filesystem::path& dir, const std::string& bundle_dir,
                              int traverses = 2, int epochs = 1);
 

@@ -42,7 +42,8 @@ class Scripting : public e2e::ServerSuite<Scripting> {
  protected:
   static void SetUpTestSuite() {
     dir_ = new fs::path(e2e::freshDir("scripting"));
-    ASSERT_TRUE(e2e::trainSmallModel(*dir_, (*dir_ / "models" / "cnn").string()).ok());
+    const auto trained = e2e::trainSmallModel(*dir_, (*dir_ / "models" / "cnn").string());
+    ASSERT_TRUE(trained.ok()) << trained;
     // 600 m at 0.5 m: 1200 x 1200 cells, more than one gRPC message of map values.
     startServer({"--model-dir", (*dir_ / "models").string(), "--model", "cnn", "--map-origin",
                  "-300,-300", "--map-size", "600,600", "--data-dir", (*dir_ / "data").string()});

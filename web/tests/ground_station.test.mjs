@@ -108,8 +108,9 @@ async function main() {
   if (!args.model) {
     run(args.cli, ['simulate', '--out', path.join(work, 'sim'), '--traverses', '2', '--waypoints', '3',
       '--width', '60', '--height', '60']);
+    // 10-s split blocks: with 20-s ones this small site's sand can all miss the training part.
     run(args.cli, ['train', '--data', path.join(work, 'sim', 'logs'), '--out', model,
-      '--filters', '8,8', '--kernels', '8,5', '--pool', '4', '--epochs', '1']);
+      '--filters', '8,8', '--kernels', '8,5', '--pool', '4', '--epochs', '1', '--block-seconds', '10']);
   }
   const tokens = Object.entries(TOKENS).map(([role, token]) =>
     `  - {name: gs-${role}, sha256: ${createHash('sha256').update(token).digest('hex')}, roles: [${role}], max_streams: 64}`);
@@ -328,8 +329,9 @@ async function main() {
       const sim = path.join(work, 'sim', 'logs');
       if (!fs.existsSync(sim)) return;  // --model given: no simulated logs here
       run(args.cli, ['eval', '--model', model, '--data', sim, '--report', path.join(work, 'eval.html')]);
-      run(args.cli, ['tune', '--data', sim, '--out', path.join(work, 'studies', 'bohb-small'), '--min-budget', '1',
-        '--max-budget', '3', '--iterations', '2']);
+      run(args.cli, ['tune', '--data', sim, '--block-seconds', '10', '--out',
+        path.join(work, 'studies', 'bohb-small'), '--min-budget', '1', '--max-budget', '3',
+        '--iterations', '2']);
       run(args.cli, ['tune-report', '--studies', path.join(work, 'studies')]);
       for (const [file, least] of [['eval.html', 4], [path.join('studies', 'report.html'), 5]]) {
         const report = await context.newPage();

@@ -151,17 +151,22 @@ absl::StatusOr<classifier::CrossValidation> StudyCluster::crossValidate(
   }
   progress << absl::StrFormat("cross-validation: %d folds on %d worker ranks\n", job.split.folds,
                               workers());
-  std::vector<classifier::ClassificationMetrics> per_fold(tasks.size());
-  std::vector<std::string> class_names;
+  std::vector<classifier::FoldResult> per_fold(tasks.size());
   absl::Status failure;
   auto s = impl_->pool().run(std::move(tasks), [&](std::size_t k, cluster::TaskResult r) {
     absl::Status st = r.message.status();
+    auto& fold = per_fold[k];
     if (st.ok()) {
       const auto& h = r.message->header;
-      class_names = h.at("class_names").get<std::vector<std::string>>();
-      auto m = classifier::metricsFromJson(h.at("metrics"), class_names);
+      fold.class_names = h.at("class_names").get<std::vector<std::string>>();
+      auto m = classifier::metricsFromJson(h.at("metrics"), fold.class_names);
       st = m.status();
-      if (m.ok()) per_fold[k] = std::move(*m);
+      if (m.ok()) fold.test = std::move(*m);
+      if (st.ok() && h.contains("unseen_terrain")) {
+        auto u = classifier::unseenFromJson(h.at("unseen_terrain"));
+        st = u.status();
+        if (u.ok()) fold.unseen = std::move(*u);
+      }
       if (st.ok() && h.contains("bundle_files")) {
         st = unpackFolder(*r.message, 0, fs::path(job.out_dir) / absl::StrCat("fold-", k));
       }
@@ -172,12 +177,13 @@ absl::StatusOr<classifier::CrossValidation> StudyCluster::crossValidate(
       return;
     }
     progress << absl::StrFormat("fold %d/%d done on rank %d\n", k + 1, per_fold.size(), r.rank);
-    classifier::printMetrics(progress, per_fold[k], class_names);
+    classifier::printMetrics(progress, fold.test, fold.class_names);
+    if (fold.unseen) classifier::printUnseen(progress, *fold.unseen);
     progress.flush();
   });
   if (!s.ok()) return s;
   if (!failure.ok()) return failure;
-  return classifier::summariseFolds(job, std::move(per_fold), std::move(class_names), progress);
+  return classifier::summariseFolds(job, std::move(per_fold), progress);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -264,6 +270,7 @@ class WorkerState {
     Message out{{{"metrics", classifier::metricsJson(r->test, r->class_names)},
                  {"class_names", r->class_names}},
                 {}};
+    if (r->unseen) out.header["unseen_terrain"] = classifier::unseenJson(*r->unseen);
     if (scratch) {
       if (auto s = packFolder(scratch->path, out); !s.ok()) return s;
     }

@@ -34,11 +34,16 @@ absl::Status copyBytes(const std::string& blob, Vec& out, std::size_t count, con
   return absl::OkStatus();
 }
 
-constexpr const char* kPartNames[] = {"train", "validation", "test"};
+// The prepared parts, and the test windows of classes the split left out of the model.
+constexpr const char* kPartNames[] = {"train", "validation", "test", "unseen_test"};
+constexpr int kParts = 4;
 
-template <typename Parts>
-auto* partOf(Parts& p, int k) {
-  return k == 0 ? &p.train : k == 1 ? &p.validation : &p.test;
+template <typename Data>
+auto* partOf(Data& d, int k) {
+  return k == 0   ? &d.parts.train
+         : k == 1 ? &d.parts.validation
+         : k == 2 ? &d.parts.test
+                  : &d.unseen_test;
 }
 
 }  // namespace
@@ -95,6 +100,7 @@ Message trainingDataMessage(const classifier::TrainingData& d) {
   Message m;
   const auto& idle = d.spec.idle;
   m.header = {{"class_names", d.dataset.class_names},
+              {"split_classes", d.split_classes},
               {"channels", d.channels},
               {"rate_hz", d.spec.rate_hz},
               {"idle",
@@ -106,8 +112,8 @@ Message trainingDataMessage(const classifier::TrainingData& d) {
               {"dropped_mixed", d.parts.dropped_mixed},
               {"recordings", d.dataset.recordings.size()}};
   auto parts = nlohmann::json::array();
-  for (int k = 0; k < 3; ++k) {
-    const auto* b = partOf(d.parts, k);
+  for (int k = 0; k < kParts; ++k) {
+    const auto* b = partOf(d, k);
     parts.push_back({{"name", kPartNames[k]},
                      {"count", b->count},
                      {"channels", b->channels},
@@ -125,6 +131,7 @@ absl::StatusOr<classifier::TrainingData> trainingDataFromMessage(const Message& 
     const auto& h = m.header;
     d.dataset.class_names = h.at("class_names").get<std::vector<std::string>>();
     d.spec.classes = d.dataset.class_names;
+    d.split_classes = h.at("split_classes").get<std::vector<std::string>>();
     d.channels = h.at("channels").get<std::vector<std::string>>();
     d.spec.rate_hz = h.at("rate_hz").get<double>();
     d.spec.idle.speed_channels = h.at("idle").at("speed_channels").get<std::vector<std::string>>();
@@ -134,11 +141,12 @@ absl::StatusOr<classifier::TrainingData> trainingDataFromMessage(const Message& 
                                                 h.at("stddev").get<std::vector<float>>());
     d.parts.dropped_mixed = h.at("dropped_mixed").get<std::size_t>();
     const auto& parts = h.at("parts");
-    if (parts.size() != 3 || m.blobs.size() != 6) {
-      return absl::DataLossError("prepared windows: need 3 parts and 6 blobs");
+    if (parts.size() != kParts || m.blobs.size() != 2 * kParts) {
+      return absl::DataLossError(
+          absl::StrFormat("prepared windows: need %d parts and %d blobs", kParts, 2 * kParts));
     }
-    for (int k = 0; k < 3; ++k) {
-      auto* b = partOf(d.parts, k);
+    for (int k = 0; k < kParts; ++k) {
+      auto* b = partOf(d, k);
       b->count = parts[k].at("count").get<int>();
       b->channels = parts[k].at("channels").get<int>();
       b->window = parts[k].at("window").get<int>();

@@ -31,6 +31,11 @@ struct UnseenTerrain {
   std::optional<double> flagged_share;                         // of unseen windows flagged novel
 };
 
+// How well entropy, MI and (when the prediction carries them) novelty scores rank the windows
+// flagged in `unseen` above the others; `classes` names the unseen ones.
+UnseenTerrain scoreUnseen(const Prediction& prediction, const std::vector<bool>& unseen,
+                          std::vector<std::string> classes);
+
 // Predictions with their true labels (the model's class indices), for reports.
 struct EvaluatedWindows {
   Prediction prediction;
@@ -51,10 +56,12 @@ struct EvalResult {
       inference_precision;  // the arithmetic the predictions ran in ("fp32", "int16", "bf16")
 };
 
-// FailedPrecondition when the dataset lacks one of the model's classes, or its rate or
-// channels do not match the bundle's. `inference_precision` ("fp32", "int16", "bf16") runs the
-// bundle in another arithmetic than its own (empty: its own), to check one against the other on a
-// user's logs; InvalidArgument for another name.
+// A model whose split left classes out (Provenance::split_classes) is evaluated on that split,
+// re-created over the same classes, and the left-out classes' test windows are unseen terrain.
+// FailedPrecondition when the dataset lacks one of the model's (or its split's) classes, or its
+// rate or channels do not match the bundle's. `inference_precision` ("fp32", "int16", "bf16") runs
+// the bundle in another arithmetic than its own (empty: its own), to check one against the other on
+// a user's logs; InvalidArgument for another name.
 absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const std::string& data,
                                           const std::string& root, const SplitOptions& split,
                                           const std::string& inference_precision = "");

@@ -22,8 +22,13 @@ absl::StatusOr<ClassificationMetrics> metricsFromJson(const nlohmann::json& j,
 void printMetrics(std::ostream& out, const ClassificationMetrics& m,
                   const std::vector<std::string>& classes);
 
+// A line or two on how well the uncertainties flag unseen terrain.
+void printUnseen(std::ostream& out, const UnseenTerrain& unseen);
 nlohmann::json unseenJson(const UnseenTerrain& unseen);
-// The keys of cv.json: <figure>_mean / <figure>_std and per_fold.
+// The inverse (an MPI worker's fold); InvalidArgument naming the key.
+absl::StatusOr<UnseenTerrain> unseenFromJson(const nlohmann::json& j);
+// The keys of cv.json: <figure>_mean / <figure>_std, and per_fold (each fold's metrics, its
+// model's class_names and, when it left classes out, unseen_terrain).
 nlohmann::json crossValidationJson(const CrossValidation& cv);
 
 }  // namespace regolith::classifier

@@ -6,6 +6,7 @@
 #include <map>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "regolith/classifier/Metrics.h"
 #include "regolith/classifier/Split.h"
@@ -41,6 +42,9 @@ struct Provenance {
   std::string dataset;
   std::string input_set;
   SplitOptions split;
+  // The classes the split was cut over when the training part lacked some of them (left out of
+  // the model); empty: the model's classes.
+  std::vector<std::string> split_classes;
   int train_windows = 0, validation_windows = 0, test_windows = 0;
   // The recipe (TrainOptions::threads is not recorded: it does not change the model).
   TrainOptions training;

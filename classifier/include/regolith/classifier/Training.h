@@ -14,6 +14,7 @@
 #include "absl/status/statusor.h"
 #include "regolith/classifier/Dataset.h"
 #include "regolith/classifier/DatasetLoader.h"
+#include "regolith/classifier/Evaluation.h"
 #include "regolith/classifier/Metrics.h"
 #include "regolith/classifier/ModelBundle.h"
 #include "regolith/classifier/TerrainClassifier.h"
@@ -38,6 +39,14 @@ struct TrainingData {
   LoadedDataset dataset;
   std::vector<std::string> channels;  // the network's inputs, in order
   PreparedData parts;
+  // A split can leave a class without any training window (its only recordings fall in the test
+  // or validation part). No model can learn it, so loadTrainingData(job) leaves it out of
+  // dataset.class_names and of `parts` (labels renumbered, its validation windows dropped), and
+  // keeps its test windows here as unseen terrain, labelled by index into `split_classes` (the
+  // classes the split was cut over; empty when none was left out).
+  std::vector<std::string> split_classes;
+  WindowBatch unseen_test;
+  std::vector<std::string> leftOutClasses() const;  // split_classes not in dataset.class_names
 };
 
 // `fixed_channels` / `normalizer`: a bundle's own, to evaluate it on its data contract.
@@ -47,8 +56,11 @@ absl::StatusOr<TrainingData> loadTrainingData(
     const std::vector<std::string>* fixed_channels, const telemetry::WindowSpec& windows,
     const SplitOptions& split, const std::optional<Normalizer>& normalizer,
     const std::vector<std::string>* only_classes = nullptr);
-// The job's data, split and input set.
+// The job's data, split and input set, without the classes the split leaves no training window
+// of (TrainingData::split_classes). FailedPrecondition when fewer than two classes remain.
 absl::StatusOr<TrainingData> loadTrainingData(const TrainingJob& job);
+// What loadTrainingData(job) does after the split; a no-op when every class has training windows.
+absl::Status leaveOutUntrainedClasses(TrainingData& data);
 
 // Windows per class, indexed by class.
 std::vector<int> classCounts(const WindowBatch& batch, std::size_t classes);
@@ -59,9 +71,10 @@ BundleInfo describeBundle(const TrainingJob& job, const TrainingData& data, cons
                           const ClassificationMetrics& test, const TrainReport& report);
 
 struct TrainResult {
-  ClassificationMetrics test;
+  ClassificationMetrics test;  // over the model's classes
   TrainReport report;
-  std::vector<std::string> class_names;
+  std::vector<std::string> class_names;  // the model's
+  std::optional<UnseenTerrain> unseen;   // the test windows of classes the split left out
   std::size_t train_windows = 0, validation_windows = 0, test_windows = 0;
 };
 
@@ -76,12 +89,23 @@ struct MeanStd {
   double mean = 0, std = 0;
 };
 
+// One fold's test figures: over the classes its model was trained on and, apart, the windows of
+// classes its training part lacked (with whole recordings held out, a class with one recording).
+struct FoldResult {
+  ClassificationMetrics test;
+  std::vector<std::string> class_names;  // the fold model's
+  std::optional<UnseenTerrain> unseen;
+};
+
 struct CrossValidation {
   SplitBy split_by = SplitBy::kBlocks;
-  std::vector<std::string> class_names;
-  std::vector<ClassificationMetrics> per_fold;
+  std::vector<FoldResult> per_fold;
   MeanStd accuracy, f1_weighted, ece_top_label, ece_top_label_floor, auroc_error_entropy,
       auroc_error_mutual_information;
+  // The accuracy with every unseen-terrain window counted as an error (what a score over all test
+  // windows shows); equal to `accuracy` when no fold left a class out.
+  MeanStd accuracy_counting_unseen;
+  int unseen_folds = 0;  // folds that left a class out
   // The AUROC means are over the folds whose test part holds errors and correct windows (all
   // folds when none does); a fold with no error has nothing to rank.
   int auroc_folds = 0;
@@ -91,7 +115,7 @@ struct CrossValidation {
 // metrics; also writes <out>/cv.json (crossValidationJson).
 absl::StatusOr<CrossValidation> crossValidate(const TrainingJob& job, std::ostream& progress);
 // The folds' test metrics summarised (mean and std), printed and written to <out>/cv.json.
-CrossValidation summariseFolds(const TrainingJob& job, std::vector<ClassificationMetrics> per_fold,
-                               std::vector<std::string> class_names, std::ostream& progress);
+CrossValidation summariseFolds(const TrainingJob& job, std::vector<FoldResult> per_fold,
+                               std::ostream& progress);
 
 }  // namespace regolith::classifier

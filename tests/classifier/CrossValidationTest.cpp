@@ -1,0 +1,143 @@
+// A split that leaves a class without training windows (whole recordings held out, a class with
+// one recording): the fold's model leaves the class out, its test windows are scored as unseen
+// terrain, and `regolith eval` re-creates that split, not one over the model's classes alone.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <fstream>
+#include <sstream>
+
+#include "../ScratchDir.h"
+#include "nlohmann/json.hpp"
+#include "regolith/classifier/Evaluation.h"
+#include "regolith/classifier/ModelBundle.h"
+#include "regolith/classifier/Training.h"
+
+namespace regolith::classifier {
+namespace {
+
+// Three classes; class 1 ("b") has no training window. Each window's one sample holds its row
+// number in its part, so the rows can be followed.
+TrainingData threeClassesOneUntrained() {
+  TrainingData d;
+  d.dataset.class_names = {"a", "b", "c"};
+  const auto part = [](std::vector<std::int32_t> labels) {
+    WindowBatch b;
+    b.count = static_cast<int>(labels.size());
+    b.channels = 1, b.window = 1;
+    b.labels = std::move(labels);
+    for (int i = 0; i < b.count; ++i) b.data.push_back(static_cast<float>(i));
+    return b;
+  };
+  d.parts.train = part({0, 2, 0, 2});
+  d.parts.validation = part({1, 0, 2});
+  d.parts.test = part({1, 2, 1, 0});
+  for (int i = 0; i < 4; ++i) d.parts.test_windows.push_back({static_cast<std::size_t>(i), i, 0});
+  return d;
+}
+
+TEST(UntrainedClasses, AreLeftOutWithTheirTestWindowsKeptApart) {
+  auto d = threeClassesOneUntrained();
+  ASSERT_TRUE(leaveOutUntrainedClasses(d).ok());
+  EXPECT_EQ(d.dataset.class_names, (std::vector<std::string>{"a", "c"}));
+  EXPECT_EQ(d.split_classes, (std::vector<std::string>{"a", "b", "c"}));
+  EXPECT_EQ(d.leftOutClasses(), (std::vector<std::string>{"b"}));
+  EXPECT_EQ(d.parts.train.labels, (std::vector<std::int32_t>{0, 1, 0, 1}));
+  // Validation row 0 (class b) is dropped; rows 1 and 2 stay, renumbered.
+  EXPECT_EQ(d.parts.validation.labels, (std::vector<std::int32_t>{0, 1}));
+  EXPECT_EQ(std::vector<float>(d.parts.validation.data.begin(), d.parts.validation.data.end()),
+            (std::vector<float>{1, 2}));
+  // Test rows 1 and 3 stay known (with their origins); rows 0 and 2 are unseen terrain,
+  // labelled by the split's classes.
+  EXPECT_EQ(d.parts.test.labels, (std::vector<std::int32_t>{1, 0}));
+  EXPECT_EQ(std::vector<float>(d.parts.test.data.begin(), d.parts.test.data.end()),
+            (std::vector<float>{1, 3}));
+  ASSERT_EQ(d.parts.test_windows.size(), 2u);
+  EXPECT_EQ(d.parts.test_windows[1].recording, 3u);
+  EXPECT_EQ(d.unseen_test.labels, (std::vector<std::int32_t>{1, 1}));
+  EXPECT_EQ(std::vector<float>(d.unseen_test.data.begin(), d.unseen_test.data.end()),
+            (std::vector<float>{0, 2}));
+
+  auto untouched = threeClassesOneUntrained();
+  untouched.parts.train.labels = {0, 1, 2, 2};
+  ASSERT_TRUE(leaveOutUntrainedClasses(untouched).ok());
+  EXPECT_TRUE(untouched.split_classes.empty());
+  EXPECT_EQ(untouched.parts.test.count, 4);
+}
+
+TEST(UntrainedClasses, FewerThanTwoTrainedClassesIsAnErrorNamingTheSplit) {
+  auto d = threeClassesOneUntrained();
+  d.parts.train.labels = {2, 2, 2, 2};
+  const auto s = leaveOutUntrainedClasses(d);
+  EXPECT_EQ(s.code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(std::string(s.message()), ::testing::HasSubstr("1 class (c)"));
+  EXPECT_THAT(std::string(s.message()), ::testing::HasSubstr("--split-by"));
+}
+
+// Vulpi's DIRT_ROAD has a single recording, so with whole recordings held out exactly one fold
+// tests on it without ever training on it.
+TEST(UntrainedClasses, RecordingFoldsScoreAClassWithOneRecordingAsUnseenTerrain) {
+  testing::ScratchDir dir("regolith_cv_unseen");
+  TrainingJob job;
+  job.data = std::string(REGOLITH_SOURCE_DIR) + "/data/specs/vulpi.yaml";
+  job.out_dir = dir.path().string();
+  job.windows = {100, 25};
+  job.split.by = SplitBy::kRecording;
+  job.split.folds = 3;
+  job.model.uq_method = "none";  // one deterministic pass: eval must give the same numbers
+  job.model.filters = {8, 8};
+  job.training.epochs = 2;
+  std::ostringstream progress;
+  auto cv = crossValidate(job, progress);
+  ASSERT_TRUE(cv.ok()) << cv.status() << "\n" << progress.str();
+  const std::vector<std::string> all = {"CONCRETE", "DIRT_ROAD", "PLOUGHED", "UNPLOUGHED"};
+  int with_unseen = -1, unseen_folds = 0;
+  for (int k = 0; k < job.split.folds; ++k) {
+    const auto& f = cv->per_fold[static_cast<std::size_t>(k)];
+    const bool trained_on_dirt = f.class_names == all;
+    if (!trained_on_dirt) {
+      EXPECT_EQ(f.class_names, (std::vector<std::string>{"CONCRETE", "PLOUGHED", "UNPLOUGHED"}));
+    }
+    if (!f.unseen) continue;
+    ++unseen_folds, with_unseen = k;
+    EXPECT_FALSE(trained_on_dirt);
+    EXPECT_EQ(f.unseen->classes, (std::vector<std::string>{"DIRT_ROAD"}));
+    EXPECT_GT(f.unseen->windows, 100);  // 81 s of windows every 0.5 s
+    ASSERT_TRUE(f.unseen->auroc_novelty.has_value());
+    EXPECT_EQ(f.test.confusion.size(), 3u);
+  }
+  ASSERT_EQ(unseen_folds, 1) << progress.str();
+  EXPECT_EQ(cv->unseen_folds, 1);
+  EXPECT_LT(cv->accuracy_counting_unseen.mean, cv->accuracy.mean);
+  EXPECT_THAT(progress.str(), ::testing::HasSubstr("DIRT_ROAD has no training window"));
+
+  // cv.json carries each fold's classes and its unseen terrain.
+  std::ifstream in(dir / "cv.json");
+  const auto j = nlohmann::json::parse(in);
+  EXPECT_EQ(j["unseen_folds"], 1);
+  const auto& fold = j["per_fold"][static_cast<std::size_t>(with_unseen)];
+  EXPECT_EQ(fold["class_names"].size(), 3u);
+  EXPECT_EQ(fold["unseen_terrain"]["classes"], nlohmann::json::array({"DIRT_ROAD"}));
+
+  // The bundle knows the classes its split was cut over; eval re-creates that split (the same
+  // test windows, the same figures) and scores DIRT_ROAD's windows as unseen terrain.
+  const auto fold_dir = dir / ("fold-" + std::to_string(with_unseen));
+  auto info = ModelBundle::readInfo(fold_dir.string());
+  ASSERT_TRUE(info.ok()) << info.status();
+  EXPECT_EQ(info->provenance.split_classes, all);
+  SplitOptions split = job.split;
+  split.fold = with_unseen;
+  auto eval = evaluateBundle(fold_dir.string(), job.data, "", split);
+  ASSERT_TRUE(eval.ok()) << eval.status();
+  const auto& f = cv->per_fold[static_cast<std::size_t>(with_unseen)];
+  EXPECT_EQ(eval->metrics.confusion, f.test.confusion);
+  EXPECT_DOUBLE_EQ(eval->metrics.accuracy, f.test.accuracy);
+  ASSERT_TRUE(eval->unseen.has_value());
+  EXPECT_EQ(eval->unseen->windows, f.unseen->windows);
+  EXPECT_EQ(eval->unseen->classes, f.unseen->classes);
+  EXPECT_NEAR(eval->unseen->auroc_entropy, f.unseen->auroc_entropy, 1e-9);
+}
+
+}  // namespace
+}  // namespace regolith::classifier
