@@ -47,6 +47,7 @@ endif()
 # pipelines over them (Training.h, Evaluation.h: no torch header in those files).
 add_library(regolith_classifier STATIC
   src/Evaluation.cpp
+  src/LeftOutClasses.cpp
   src/MetricsReport.cpp
   src/ModelBundle.cpp
   src/TorchClassifier.cpp

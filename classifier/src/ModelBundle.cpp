@@ -221,6 +221,22 @@ absl::Status ModelBundle::save(const std::string& directory) const {
   return classifier_.save((fs::path(directory) / kWeightsFile).string());
 }
 
+namespace {
+
+// The classes a split was cut over hold the model's own (and those it left out).
+absl::Status checkSplitClasses(const BundleInfo& info, const std::string& yaml_path) {
+  const auto& split = info.provenance.split_classes;
+  for (const auto& c : info.class_names) {
+    if (!split.empty() && std::find(split.begin(), split.end(), c) == split.end()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(yaml_path, ": provenance.split.classes lacks the model's class '", c, "'"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
 absl::StatusOr<BundleInfo> ModelBundle::readInfo(const std::string& directory) {
   const auto yaml_path = (fs::path(directory) / kBundleFile).string();
   const auto weights_path = (fs::path(directory) / kWeightsFile).string();
@@ -264,13 +280,7 @@ absl::StatusOr<BundleInfo> ModelBundle::readInfo(const std::string& directory) {
     auto provenance = readProvenance(root["provenance"], yaml_path);
     if (!provenance.ok()) return provenance.status();
     info.provenance = std::move(*provenance);
-    for (const auto& c : info.class_names) {
-      const auto& split = info.provenance.split_classes;
-      if (!split.empty() && std::find(split.begin(), split.end(), c) == split.end()) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            yaml_path, ": provenance.split.classes lacks the model's class '", c, "'"));
-      }
-    }
+    if (auto s = checkSplitClasses(info, yaml_path); !s.ok()) return s;
   } else if (root["metrics"]) {  // bundles before the typed record: a flat map of figures
     std::map<std::string, double> figures;
     read(figures, root, "metrics");

@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include "LeftOutClasses.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
@@ -97,48 +98,6 @@ std::vector<FoldResult> foldsWithErrorsToRank(const std::vector<FoldResult>& fol
   return out;
 }
 
-// The rows of `batch` that `keep` accepts (by label), in order.
-template <typename Keep>
-WindowBatch rowsWhere(const WindowBatch& batch, Keep keep, std::vector<WindowRef>* refs = nullptr) {
-  WindowBatch out;
-  out.channels = batch.channels, out.window = batch.window;
-  const std::size_t stride = static_cast<std::size_t>(batch.channels) * batch.window;
-  std::vector<WindowRef> kept_refs;
-  for (int i = 0; i < batch.count; ++i) {
-    if (!keep(batch.labels[static_cast<std::size_t>(i)])) continue;
-    out.labels.push_back(batch.labels[static_cast<std::size_t>(i)]);
-    if (refs) kept_refs.push_back((*refs)[static_cast<std::size_t>(i)]);
-  }
-  out.count = static_cast<int>(out.labels.size());
-  out.data.resize(stride * out.labels.size());
-  for (int i = 0, row = 0; i < batch.count; ++i) {
-    if (!keep(batch.labels[static_cast<std::size_t>(i)])) continue;
-    std::copy(batch.window_data(i), batch.window_data(i) + stride, out.window_data(row++));
-  }
-  if (refs) *refs = std::move(kept_refs);
-  return out;
-}
-
-// The left-out classes' test windows scored against the known ones, by the bundle (with its
-// novelty model): how well each uncertainty flags terrain the model never saw.
-absl::StatusOr<UnseenTerrain> scoreLeftOut(const ModelBundle& bundle, const TrainingData& d) {
-  WindowBatch all = d.parts.test;
-  all.data.insert(all.data.end(), d.unseen_test.data.begin(), d.unseen_test.data.end());
-  all.count += d.unseen_test.count;
-  auto prediction = bundle.predict(all.data.data(), all.count);
-  if (!prediction.ok()) return prediction.status();
-  std::vector<bool> unseen(static_cast<std::size_t>(d.parts.test.count), false);
-  unseen.resize(static_cast<std::size_t>(all.count), true);
-  std::vector<std::string> classes;
-  for (const auto& name : d.leftOutClasses()) {
-    const auto k =
-        std::find(d.split_classes.begin(), d.split_classes.end(), name) - d.split_classes.begin();
-    const auto& l = d.unseen_test.labels;
-    if (std::find(l.begin(), l.end(), k) != l.end()) classes.push_back(name);
-  }
-  return scoreUnseen(*prediction, unseen, std::move(classes));
-}
-
 }  // namespace
 
 absl::StatusOr<TrainingData> loadTrainingData(const std::string& data, const std::string& root,
@@ -184,55 +143,6 @@ absl::StatusOr<TrainingData> loadTrainingData(const TrainingJob& job) {
   return d;
 }
 
-std::vector<std::string> TrainingData::leftOutClasses() const {
-  std::vector<std::string> out;
-  for (const auto& name : split_classes) {
-    const auto& kept = dataset.class_names;
-    if (std::find(kept.begin(), kept.end(), name) == kept.end()) out.push_back(name);
-  }
-  return out;
-}
-
-absl::Status leaveOutUntrainedClasses(TrainingData& d) {
-  const auto& names = d.dataset.class_names;
-  const auto counts = classCounts(d.parts.train, names.size());
-  std::vector<std::int32_t> renumbered(names.size(), -1);
-  std::vector<std::string> kept;
-  for (std::size_t k = 0; k < names.size(); ++k) {
-    if (counts[k] == 0) continue;
-    renumbered[k] = static_cast<std::int32_t>(kept.size());
-    kept.push_back(names[k]);
-  }
-  if (kept.size() == names.size()) return absl::OkStatus();
-  if (kept.size() < 2) {
-    return absl::FailedPreconditionError(absl::StrCat(
-        "the split's training part holds windows of ", kept.size(), " class",
-        kept.size() == 1 ? " (" + kept[0] + ")" : "es",
-        ": a classifier needs two; choose another --block-seconds, --split-by, --folds, --fold or "
-        "--seed"));
-  }
-  auto& p = d.parts;
-  const auto trained = [&](std::int32_t label) {
-    return renumbered[static_cast<std::size_t>(label)] >= 0;
-  };
-  d.unseen_test = rowsWhere(p.test, [&](std::int32_t l) { return !trained(l); });
-  p.test = rowsWhere(p.test, trained, &p.test_windows);
-  // Validation windows of a class the model lacks would skew its temperature and novelty threshold.
-  p.validation = rowsWhere(p.validation, trained);
-  for (auto* batch : {&p.train, &p.validation, &p.test}) {
-    for (auto& l : batch->labels) l = renumbered[static_cast<std::size_t>(l)];
-  }
-  d.split_classes = names;
-  d.dataset.class_names = std::move(kept);
-  return absl::OkStatus();
-}
-
-std::vector<int> classCounts(const WindowBatch& batch, std::size_t classes) {
-  std::vector<int> counts(classes, 0);
-  for (auto label : batch.labels) ++counts[static_cast<std::size_t>(label)];
-  return counts;
-}
-
 BundleInfo describeBundle(const TrainingJob& job, const TrainingData& d, const ModelSpec& spec,
                           const ClassificationMetrics& test, const TrainReport& report) {
   BundleInfo info;
@@ -272,8 +182,8 @@ BundleInfo describeBundle(const TrainingJob& job, const TrainingData& d, const M
 }
 
 absl::StatusOr<TrainResult> trainBundle(const TrainingJob& job, std::ostream& progress) {
-  auto loaded = loadTrainingData(job.data, job.root, job.input_set, nullptr, job.windows,
-                                 job.split, std::nullopt);
+  auto loaded = loadTrainingData(job.data, job.root, job.input_set, nullptr, job.windows, job.split,
+                                 std::nullopt);
   if (!loaded.ok()) return loaded.status();
   // A spec that cannot be built is the user's first mistake to hear about, before the split's.
   if (auto s = validateModelSpec(job.model, static_cast<int>(loaded->channels.size()),
