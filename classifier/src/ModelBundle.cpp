@@ -153,6 +153,18 @@ absl::Status checkShape(const BundleInfo& info, std::size_t means, std::size_t s
   return absl::OkStatus();
 }
 
+// The classes a split was cut over hold the model's own (and those it left out).
+absl::Status checkSplitClasses(const BundleInfo& info, const std::string& yaml_path) {
+  const auto& split = info.provenance.split_classes;
+  for (const auto& c : info.class_names) {
+    if (!split.empty() && std::find(split.begin(), split.end(), c) == split.end()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(yaml_path, ": provenance.split.classes lacks the model's class '", c, "'"));
+    }
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 ModelBundle::ModelBundle(BundleInfo info, TerrainClassifier classifier)
@@ -220,22 +232,6 @@ absl::Status ModelBundle::save(const std::string& directory) const {
   if (!out) return absl::DataLossError(absl::StrCat(yaml_path, ": write failed"));
   return classifier_.save((fs::path(directory) / kWeightsFile).string());
 }
-
-namespace {
-
-// The classes a split was cut over hold the model's own (and those it left out).
-absl::Status checkSplitClasses(const BundleInfo& info, const std::string& yaml_path) {
-  const auto& split = info.provenance.split_classes;
-  for (const auto& c : info.class_names) {
-    if (!split.empty() && std::find(split.begin(), split.end(), c) == split.end()) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(yaml_path, ": provenance.split.classes lacks the model's class '", c, "'"));
-    }
-  }
-  return absl::OkStatus();
-}
-
-}  // namespace
 
 absl::StatusOr<BundleInfo> ModelBundle::readInfo(const std::string& directory) {
   const auto yaml_path = (fs::path(directory) / kBundleFile).string();
