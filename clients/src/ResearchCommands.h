@@ -56,6 +56,9 @@ class ResearchCommands {
   int runData();      // simulate, demo, data summary
   int runStudies();   // tune, fit, tune-report
   int runTraining();  // train, eval
+  // eval's split: the bundle's own (provenance) for every split flag not given, so the test
+  // part is the one its model never trained on.
+  absl::StatusOr<classifier::SplitOptions> evalSplit() const;
 
   std::string& json_path_;
   cluster::MpiJob* mpi_ = nullptr;

@@ -13,6 +13,7 @@
 #include "regolith/classifier/Dataset.h"
 #include "regolith/classifier/Evaluation.h"
 #include "regolith/classifier/MetricsReport.h"
+#include "regolith/classifier/ModelBundle.h"
 #include "regolith/clients/Duration.h"
 #include "regolith/clients/EvalReport.h"
 #include "regolith/clients/Predictions.h"
@@ -226,6 +227,19 @@ int ResearchCommands::runStudies() {
   return -1;
 }
 
+absl::StatusOr<classifier::SplitOptions> ResearchCommands::evalSplit() const {
+  auto info = classifier::ModelBundle::readInfo(model_dir_);
+  if (!info.ok()) return info.status();
+  classifier::SplitOptions split = info->provenance.split;
+  const auto given = [&](const char* flag) { return eval_->count(flag) > 0; };
+  if (given("--split-by")) split.by = eval_split_.by;
+  if (given("--block-seconds")) split.block_seconds = eval_split_.block_seconds;
+  if (given("--folds")) split.folds = eval_split_.folds;
+  if (given("--fold")) split.fold = eval_split_.fold;
+  if (given("--split-seed")) split.seed = eval_split_.seed;
+  return split;
+}
+
 int ResearchCommands::runTraining() {
   if (*train_ && cross_validate_ && mpi_ != nullptr && mpi_->size() > 1) {
     nlohmann::json summary;
@@ -258,9 +272,18 @@ int ResearchCommands::runTraining() {
     return 0;
   }
   if (*eval_) {
-    auto m = classifier::evaluateBundle(model_dir_, data_path_, data_root_, eval_split_,
-                                        eval_precision_);
+    auto split = evalSplit();
+    if (!split.ok()) return report(split.status(), "eval");
+    auto m =
+        classifier::evaluateBundle(model_dir_, data_path_, data_root_, *split, eval_precision_);
     if (!m.ok()) return report(m.status(), "eval");
+    std::cout << "test part: " << classifier::splitByName(split->by) << " split"
+              << (split->by == classifier::SplitBy::kBlocks
+                      ? absl::StrFormat(" (%g-s blocks)", split->block_seconds)
+                      : "")
+              << (split->folds > 1 ? absl::StrFormat(", fold %d of %d", split->fold, split->folds)
+                                   : "")
+              << ", seed " << split->seed << "\n";
     std::cout << "inference: " << m->inference_precision << "\n";
     if (!predictions_path_.empty()) {
       if (auto s = writePredictions(predictions_path_, *m); !s.ok()) return report(s, "eval");

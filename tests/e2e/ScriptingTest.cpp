@@ -368,6 +368,28 @@ TEST_F(Scripting, EvalWritesOneRowPerTestWindow) {
   EXPECT_NEAR(static_cast<double>(correct) / n, metrics["accuracy"].get<double>(), 1e-9);
 }
 
+TEST_F(Scripting, EvalDefaultsToTheSplitTheModelWasTrainedOn) {
+  // The model was trained with 10-s blocks (trainSmallModel); eval with no split flag must score
+  // that split's test part, not one cut from the CLI's 20-s default (training windows among it).
+  const std::string model = (*dir_ / "models" / "cnn").string();
+  const std::string data = (*dir_ / "train" / "logs").string();
+  auto own = run(cli() + " eval --model " + model + " --data " + data + " --json -");
+  ASSERT_EQ(own.exit_code, 0) << own.err;
+  EXPECT_NE(own.err.find("test part: blocks split (10-s blocks), seed 1"), std::string::npos)
+      << own.err;
+  auto same =
+      run(cli() + " eval --model " + model + " --data " + data + " --block-seconds 10 --json -");
+  ASSERT_EQ(same.exit_code, 0) << same.err;
+  auto other =
+      run(cli() + " eval --model " + model + " --data " + data + " --block-seconds 20 --json -");
+  ASSERT_EQ(other.exit_code, 0) << other.err;
+  const auto a = nlohmann::json::parse(own.out), b = nlohmann::json::parse(same.out),
+             c = nlohmann::json::parse(other.out);
+  EXPECT_EQ(a["windows"], b["windows"]);
+  EXPECT_EQ(a["confusion"], b["confusion"]);
+  EXPECT_NE(a["windows"], c["windows"]) << "a flag given still overrides the bundle's split";
+}
+
 TEST_F(Scripting, EvalOnUnseenClassesScoresThemAsNovelTerrain) {
   // A site with gravel, which the model never saw: its windows are unseen terrain.
   const auto gravel = *dir_ / "gravel";
