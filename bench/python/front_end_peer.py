@@ -10,7 +10,10 @@ a deep ensemble, each member trained from its own seed and sampled with MC dropo
 pass-averaged probabilities averaged, one temperature over the mixture (e.g. raw,raw,raw
 against raw,raw,raw+spectrogram).
 
-Prints accuracy, top-label ECE and AUROC(entropy -> error), means over folds, and per fold.
+Prints accuracy, top-label ECE and AUROC(entropy -> error), means over folds, and per fold. A
+class with no training window in a fold is left out of that fold's networks and its test
+windows are scored apart (Regolith's rule since session 18); the accuracy that counts them as
+errors is printed beside.
 Needs python3-torch: `scripts/setup.sh --python-bench` installs it.
 """
 import glob
@@ -148,9 +151,10 @@ def network(front_end, channels, classes):
 
 def train(net, xt_, yt, epochs=20):
     """Adam 1e-3 cosine-annealed, batch 32, class-weighted cross-entropy."""
-    counts = np.bincount(yt, minlength=len(CLASSES)).astype(float)
-    weights = torch.tensor(np.where(counts > 0, counts.sum() / np.maximum(counts, 1) / 4, 0),
-                           dtype=torch.float32)
+    counts = np.bincount(yt).astype(float)  # the fold's trained classes, renumbered
+    weights = torch.tensor(
+        np.where(counts > 0, counts.sum() / np.maximum(counts, 1) / len(counts), 0),
+        dtype=torch.float32)
     batches = (len(xt_) + 31) // 32
     optimiser = torch.optim.Adam(net.parameters(), 1e-3)
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, epochs * batches, 1e-5)
@@ -196,6 +200,15 @@ def main():
         xt, yt = windows([u for i, u in enumerate(rest) if i not in validation])
         xv, yv = windows([u for i, u in enumerate(rest) if i in validation])
         xs, ys = windows([u for u, f in zip(units, fold) if f == k])
+        # A class with no training window in this fold (DIRT_ROAD's one recording, held out) is
+        # left out of the networks; its test windows are unseen terrain, scored apart.
+        trained = sorted(set(yt.tolist()))
+        index = {c: i for i, c in enumerate(trained)}
+        keep_v, keep_s = np.isin(yv, trained), np.isin(ys, trained)
+        unseen = int((~keep_s).sum())
+        xv, yv = xv[keep_v], np.array([index[c] for c in yv[keep_v]])
+        xs, ys = xs[keep_s], np.array([index[c] for c in ys[keep_s]])
+        yt = np.array([index[c] for c in yt])
         mean = xt.reshape(-1, xt.shape[2]).mean(0)
         std = xt.reshape(-1, xt.shape[2]).std(0) + 1e-6
         tensor = lambda x: torch.tensor((x - mean) / std).permute(0, 2, 1).contiguous()
@@ -204,7 +217,7 @@ def main():
         nets = []
         for m, front_end in enumerate(members):  # member 0 keeps the single network's seed
             torch.manual_seed(k + 1000 * m)
-            nets.append(network(front_end, xt_.shape[1], len(CLASSES)))
+            nets.append(network(front_end, xt_.shape[1], len(trained)))
             train(nets[-1], xt_, yt)
         mixture = lambda x: np.mean([mc_probabilities(net, x) for net in nets], 0)
         # Temperature on the log of the pass-averaged probabilities, fitted on validation.
@@ -216,10 +229,13 @@ def main():
         entropy = -(p * np.log(p + 1e-12)).sum(1)
         wrong = p.argmax(1) != ys
         results.append({"accuracy": float((~wrong).mean()), "ece": ece(p, ys),
-                        "auroc": auroc(entropy, wrong), "seconds": time.time() - start})
+                        "auroc": auroc(entropy, wrong), "seconds": time.time() - start,
+                        "accuracy_counting_unseen": float((~wrong).sum() / (len(ys) + unseen))})
     mean = {k: float(np.nanmean([r[k] for r in results])) for k in results[0]}
     print(f"{','.join(members)} {setting} split={seed}: accuracy {mean['accuracy']:.3f}  ECE "
-          f"{mean['ece']:.3f}  AUROC(entropy -> error) {mean['auroc']:.3f}  | per fold "
+          f"{mean['ece']:.3f}  AUROC(entropy -> error) {mean['auroc']:.3f}  (over the classes "
+          f"each fold trained on; counting unseen windows as errors, accuracy "
+          f"{mean['accuracy_counting_unseen']:.3f})  | per fold "
           + " ".join(f"{r['accuracy']:.2f}/{r['auroc']:.2f}" for r in results))
 
 

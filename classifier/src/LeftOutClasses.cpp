@@ -41,6 +41,12 @@ std::vector<std::string> TrainingData::leftOutClasses() const {
   return out;
 }
 
+int TrainingData::unseenTestWindows(const std::string& name) const {
+  const auto k =
+      std::find(split_classes.begin(), split_classes.end(), name) - split_classes.begin();
+  return static_cast<int>(std::count(unseen_test.labels.begin(), unseen_test.labels.end(), k));
+}
+
 absl::Status leaveOutUntrainedClasses(TrainingData& d) {
   const auto& names = d.dataset.class_names;
   const auto counts = classCounts(d.parts.train, names.size());
@@ -75,12 +81,6 @@ absl::Status leaveOutUntrainedClasses(TrainingData& d) {
   return absl::OkStatus();
 }
 
-std::vector<int> classCounts(const WindowBatch& batch, std::size_t classes) {
-  std::vector<int> counts(classes, 0);
-  for (auto label : batch.labels) ++counts[static_cast<std::size_t>(label)];
-  return counts;
-}
-
 // The left-out classes' test windows scored against the known ones, by the bundle (with its
 // novelty model): how well each uncertainty flags terrain the model never saw.
 absl::StatusOr<UnseenTerrain> scoreLeftOut(const ModelBundle& bundle, const TrainingData& d) {
@@ -93,10 +93,7 @@ absl::StatusOr<UnseenTerrain> scoreLeftOut(const ModelBundle& bundle, const Trai
   unseen.resize(static_cast<std::size_t>(all.count), true);
   std::vector<std::string> classes;
   for (const auto& name : d.leftOutClasses()) {
-    const auto k =
-        std::find(d.split_classes.begin(), d.split_classes.end(), name) - d.split_classes.begin();
-    const auto& l = d.unseen_test.labels;
-    if (std::find(l.begin(), l.end(), k) != l.end()) classes.push_back(name);
+    if (d.unseenTestWindows(name) > 0) classes.push_back(name);
   }
   return scoreUnseen(*prediction, unseen, std::move(classes));
 }

@@ -156,8 +156,9 @@ absl::Status checkShape(const BundleInfo& info, std::size_t means, std::size_t s
 // The classes a split was cut over hold the model's own (and those it left out).
 absl::Status checkSplitClasses(const BundleInfo& info, const std::string& yaml_path) {
   const auto& split = info.provenance.split_classes;
+  if (split.empty()) return absl::OkStatus();  // the split was cut over the model's classes
   for (const auto& c : info.class_names) {
-    if (!split.empty() && std::find(split.begin(), split.end(), c) == split.end()) {
+    if (std::find(split.begin(), split.end(), c) == split.end()) {
       return absl::InvalidArgumentError(
           absl::StrCat(yaml_path, ": provenance.split.classes lacks the model's class '", c, "'"));
     }

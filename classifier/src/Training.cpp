@@ -31,13 +31,10 @@ void printParts(std::ostream& progress, const TrainingData& d) {
     progress << '\n';
   }
   for (const auto& name : d.leftOutClasses()) {
-    const auto k =
-        std::find(d.split_classes.begin(), d.split_classes.end(), name) - d.split_classes.begin();
-    const auto test = std::count(d.unseen_test.labels.begin(), d.unseen_test.labels.end(), k);
     progress << absl::StrFormat(
         "    %s has no training window in this split, so the model leaves it out; its %d test "
         "windows are scored as unseen terrain\n",
-        name, test);
+        name, d.unseenTestWindows(name));
   }
 }
 
@@ -141,6 +138,12 @@ absl::StatusOr<TrainingData> loadTrainingData(const TrainingJob& job) {
   if (!d.ok()) return d.status();
   if (auto s = leaveOutUntrainedClasses(*d); !s.ok()) return s;
   return d;
+}
+
+std::vector<int> classCounts(const WindowBatch& batch, std::size_t classes) {
+  std::vector<int> counts(classes, 0);
+  for (auto label : batch.labels) ++counts[static_cast<std::size_t>(label)];
+  return counts;
 }
 
 BundleInfo describeBundle(const TrainingJob& job, const TrainingData& d, const ModelSpec& spec,

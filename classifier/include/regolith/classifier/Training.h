@@ -47,6 +47,7 @@ struct TrainingData {
   std::vector<std::string> split_classes;
   WindowBatch unseen_test;
   std::vector<std::string> leftOutClasses() const;  // split_classes not in dataset.class_names
+  int unseenTestWindows(const std::string& left_out_class) const;
 };
 
 // `fixed_channels` / `normalizer`: a bundle's own, to evaluate it on its data contract.
