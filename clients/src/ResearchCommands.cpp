@@ -39,6 +39,13 @@ void addWindowFlags(CLI::App* app, telemetry::WindowSpec& w, WindowSeconds& seco
       ->capture_default_str();
 }
 
+// A flag's allowed values from the list the library checks them against (kFrontEnds, ...), so
+// the two cannot drift apart.
+template <std::size_t N>
+CLI::IsMember oneOf(const char* const (&names)[N]) {
+  return CLI::IsMember(std::vector<std::string>(std::begin(names), std::end(names)));
+}
+
 void addSplitFlags(CLI::App* app, classifier::SplitOptions& o, std::string& split_by) {
   app->add_option("--split-by", split_by, "blocks or recording (hold out whole logs)")
       ->capture_default_str();
@@ -55,7 +62,7 @@ void addModelFlags(CLI::App* cmd, classifier::ModelSpec& model, SpectrogramSecon
   cmd->add_option("--front-end", model.front_end,
                   "what the conv blocks read: raw (samples), spectrogram (log STFT magnitudes "
                   "per channel), or raw+spectrogram (cnn: a second stack on the spectrogram)")
-      ->check(CLI::IsMember({"raw", "spectrogram", "raw+spectrogram"}))
+      ->check(oneOf(classifier::kFrontEnds))
       ->capture_default_str();
   cmd->add_option("--spectrogram-frame-s", spectrogram.frame_s,
                   "spectrogram frame [s] (Hann window; bins: frame / 2 + 1 per channel)")
@@ -100,14 +107,14 @@ void addModelFlags(CLI::App* cmd, classifier::ModelSpec& model, SpectrogramSecon
                   "ensembles: each member's front end, one per member (e.g. "
                   "raw,raw,raw+spectrogram); empty: every member reads --front-end")
       ->delimiter(',')
-      ->check(CLI::IsMember({"raw", "spectrogram", "raw+spectrogram"}));
+      ->check(oneOf(classifier::kFrontEnds));
   cmd->add_option("--prior-sigma", model.prior_sigma, "Flipout weight prior N(0, sigma^2)")
       ->capture_default_str();
   cmd->add_option("--inference-precision", model.inference_precision,
                   "the bundle's inference arithmetic: fp32, int16 (16-bit integer products "
                   "of the conv and LSTM layers; probabilities within a few 1e-3 of fp32's) or "
                   "bf16 (the direct conv products with BF16 operands, on AVX-512 BF16)")
-      ->check(CLI::IsMember({"fp32", "int16", "bf16"}))
+      ->check(oneOf(classifier::kInferencePrecisions))
       ->capture_default_str();
 }
 
@@ -177,13 +184,13 @@ void ResearchCommands::addTrain(CLI::App& app) {
       ->add_option("--trainer", tc_.training.trainer,
                    "who runs the training steps: native (cnn, lstm, cnn-lstm on raw samples "
                    "with dropout), libtorch (every model), or auto (native where it applies)")
-      ->check(CLI::IsMember({"auto", "native", "libtorch"}))
+      ->check(oneOf(classifier::kTrainers))
       ->capture_default_str();
   train_
       ->add_option("--training-precision", tc_.training.training_precision,
                    "the native trainer's conv products: fp32, or bf16 (BF16 operands, FP32 "
                    "sums; needs AVX-512 BF16)")
-      ->check(CLI::IsMember({"fp32", "bf16"}))
+      ->check(oneOf(classifier::kTrainingPrecisions))
       ->capture_default_str();
   addModelFlags(train_, tc_.model, train_spectrogram_);
   train_
@@ -295,7 +302,7 @@ void ResearchCommands::addEval(CLI::App& app) {
       ->add_option("--inference-precision", eval_precision_,
                    "run the bundle in fp32, int16 or bf16 instead of its own arithmetic (e.g. "
                    "to check int16 against fp32 on your logs)")
-      ->check(CLI::IsMember({"fp32", "int16", "bf16"}));
+      ->check(oneOf(classifier::kInferencePrecisions));
   eval_->add_option("--predictions", predictions_path_,
                     "write one row per test window (recording, span, label, probabilities, "
                     "entropy, MI): CSV for *.csv, JSON Lines otherwise");
