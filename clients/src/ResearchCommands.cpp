@@ -142,6 +142,12 @@ void ResearchCommands::addSimulate(CLI::App& app) {
   simulate_->add_option("--rate-hz", sim_.rover.rate_hz, "log rate of every channel [Hz]")
       ->check(CLI::Range(5.0, 2000.0))
       ->capture_default_str();
+  simulate_
+      ->add_option("--wheel-rate-hz", sim_.rover.wheel_rate_hz,
+                   "rate of the wheel speed, acceleration and effort readings, held on the log "
+                   "clock in between [Hz] (0: the log rate)")
+      ->check(CLI::Range(0.0, 2000.0))
+      ->capture_default_str();
   simulate_->add_option("--speed", sim_.rover.cruise_speed_m_s, "cruise speed [m/s]")
       ->check(CLI::Range(0.05, 5.0))
       ->capture_default_str();

@@ -138,8 +138,21 @@ class Traverse {
                                      impulse_ + acc_bias_[2] + acc_drift_[2] + noise(0.05)));
   }
 
-  // Per wheel: speed [rad/s], acceleration [rad/s^2], effort [N m].
-  void wheels(std::vector<float>& row) {
+  // Per wheel: speed [rad/s], acceleration [rad/s^2], effort [N m]; with a slower wheel clock,
+  // the reading of its last tick. The wheels are simulated every sample either way, so the
+  // random draws (and every other column) do not depend on the wheel rate.
+  void wheels(std::vector<float>& row, double t) {
+    std::vector<float> now;
+    measureWheels(now);
+    const bool tick = o_.wheel_rate_hz <= 0 || held_wheels_.empty() || t >= next_wheel_tick_s_;
+    if (tick) {
+      held_wheels_ = std::move(now);
+      if (o_.wheel_rate_hz > 0) next_wheel_tick_s_ += 1.0 / o_.wheel_rate_hz;
+    }
+    row.insert(row.end(), held_wheels_.begin(), held_wheels_.end());
+  }
+
+  void measureWheels(std::vector<float>& row) {
     const double slope_torque =
         kRoverMassKg * kGravity * std::sin(pitch_) * o_.wheel_radius_m / o_.wheels;
     for (int w = 0; w < o_.wheels; ++w) {
@@ -185,6 +198,8 @@ class Traverse {
   double vib_[3] = {0, 0, 0};
   double impulse_ = 0, leg_phase_ = 0, speed_factor_ = 0;
   std::vector<double> prev_omega_, accel_filtered_;
+  std::vector<float> held_wheels_;  // the wheel clock's last reading
+  double next_wheel_tick_s_ = 0;
   std::size_t target_ = 1;
   double stop_left_s_ = 0;  // > 0 while stopped
   // This step's ground and attitude.
@@ -226,7 +241,7 @@ telemetry::Recording simulateTraverse(const Site& site, const std::vector<Positi
     std::vector<float> row;
     row.reserve(rec.columns.size());
     traverse.imu(row);
-    traverse.wheels(row);
+    traverse.wheels(row, static_cast<double>(rows.size()) * dt);
     traverse.pose(row);
     rows.push_back(std::move(row));
     rec.time_ns.push_back(start_time_ns +

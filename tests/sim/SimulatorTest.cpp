@@ -2,9 +2,9 @@
 
 #include <filesystem>
 
-#include "regolith/telemetry/ChannelLayout.h"
 #include "regolith/mapping/Export.h"
 #include "regolith/sim/Rover.h"
+#include "regolith/telemetry/ChannelLayout.h"
 
 namespace regolith::sim {
 namespace {
@@ -48,6 +48,37 @@ TEST(Rover, WritesEighteenChannelsAtTheRateWithLabelsFromTheSite) {
   // Gravity (Mars) is in the accelerometer: az averages near 3.71 m/s^2.
   const auto az = *rec.columnIndex("az");
   EXPECT_NEAR(rec.values.row(az).mean(), 3.71, 0.3);
+}
+
+TEST(Rover, ASlowerWheelClockHoldsEachReadingUntilItsNextTick) {
+  SiteOptions so;
+  so.width_m = so.height_m = 60;
+  auto site = Site::generate(so);
+  ASSERT_TRUE(site.ok());
+  const std::vector<Position> route = {{-20, -20}, {20, -20}};
+  RoverOptions every_sample;
+  RoverOptions slow_wheels = every_sample;
+  slow_wheels.wheel_rate_hz = 6.5;
+  const auto a = simulateTraverse(*site, route, every_sample);
+  const auto b = simulateTraverse(*site, route, slow_wheels);
+  ASSERT_EQ(a.sampleCount(), b.sampleCount());
+  ASSERT_GT(a.sampleCount(), 100 * 60);
+  const auto wheel_columns = *b.columnIndices(telemetry::ChannelLayout::wheelNames(4));
+  const auto gyro_z = *b.columnIndex("wz");
+  // The IMU and every other column are the same draws: only the wheels' clock differs.
+  EXPECT_EQ(a.values.row(gyro_z), b.values.row(gyro_z));
+  const auto speed = wheel_columns.front();
+  int ticks = 0;
+  for (Eigen::Index i = 0; i < b.sampleCount(); ++i) {
+    const bool tick = i == 0 || b.values(speed, i) != b.values(speed, i - 1);
+    if (!tick) continue;
+    ++ticks;
+    // A tick reads what the wheel measured at that sample.
+    for (auto c : wheel_columns) ASSERT_EQ(b.values(c, i), a.values(c, i)) << "sample " << i;
+  }
+  const double seconds = static_cast<double>(b.sampleCount()) / every_sample.rate_hz;
+  EXPECT_LE(ticks, std::ceil(seconds * 6.5) + 1);
+  EXPECT_GE(ticks, std::floor(seconds * 6.5) - 1) << "a reading that did not change is rare";
 }
 
 TEST(Rover, SandNeedsMoreWheelEffortThanRock) {
@@ -95,7 +126,8 @@ TEST(Site, BoundariesBlendAndGravelIsAThirdClass) {
   ASSERT_TRUE(site.ok());
   EXPECT_EQ(site->classNames(), (std::vector<std::string>{"rock", "sand", "gravel"}));
   const auto& c = site->classes();
-  const double rock = (c.array() == Site::kRock).cast<double>().sum(), gravel = (c.array() == Site::kGravel).cast<double>().sum();
+  const double rock = (c.array() == Site::kRock).cast<double>().sum(),
+               gravel = (c.array() == Site::kGravel).cast<double>().sum();
   EXPECT_NEAR(gravel / (rock + gravel), 0.3, 0.03);
   int blended = 0, consistent = 0, cells = 0;
   const auto& g = site->geometry();
@@ -105,7 +137,8 @@ TEST(Site, BoundariesBlendAndGravelIsAThirdClass) {
       ASSERT_GE(u, 0.0);
       ASSERT_LE(u, 1.0);
       blended += u > 0.2 && u < 0.8;
-      if (c(r, col) != Site::kGravel) consistent += (u > 0.5) == (c(r, col) == Site::kSand), ++cells;
+      if (c(r, col) != Site::kGravel)
+        consistent += (u > 0.5) == (c(r, col) == Site::kSand), ++cells;
     }
   }
   EXPECT_GT(blended, 0) << "some boundaries should be smooth";

@@ -20,13 +20,17 @@
 #include <cstdint>
 #include <vector>
 
-#include "regolith/telemetry/Recording.h"
 #include "regolith/sim/Site.h"
+#include "regolith/telemetry/Recording.h"
 
 namespace regolith::sim {
 
 struct RoverOptions {
   double rate_hz = 100;
+  // The wheel encoders' and current sensors' own rate [Hz]; 0: the log rate. Slower wheel
+  // channels (many robots report them at 5-20 Hz beside a 100-Hz IMU) are written on the log
+  // clock holding each reading until the next, as a loader's `resample: hold` would give them.
+  double wheel_rate_hz = 0;
   int wheels = 4;
   int legs = 5;  // spokes per rimless wheel
   double wheel_radius_m = 0.2;
@@ -50,7 +54,7 @@ std::vector<std::string> poseColumns();  // x_m, y_m, z_m, yaw_rad
 // Drives through `waypoints` (map metres) in order and returns the labelled recording.
 // Time starts at `start_time_ns`.
 telemetry::Recording simulateTraverse(const Site& site, const std::vector<Position>& waypoints,
-                                       const RoverOptions& options, std::int64_t start_time_ns = 0);
+                                      const RoverOptions& options, std::int64_t start_time_ns = 0);
 
 // `count` random waypoints inside the site, at least `margin_m` from its edges.
 std::vector<Position> randomWaypoints(const Site& site, int count, double margin_m,
