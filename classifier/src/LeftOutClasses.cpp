@@ -1,9 +1,8 @@
 // Classes a split leaves without training windows (Training.h: TrainingData::split_classes).
-#include "LeftOutClasses.h"
-
 #include <algorithm>
 
 #include "absl/strings/str_cat.h"
+#include "regolith/classifier/Training.h"
 
 namespace regolith::classifier {
 namespace {

@@ -5,7 +5,6 @@
 #include <filesystem>
 #include <fstream>
 
-#include "LeftOutClasses.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"

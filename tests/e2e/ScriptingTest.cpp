@@ -304,6 +304,26 @@ TEST_F(Scripting, FitSearchesWithinItsBudgetAndNeverLosesToTheDefaults) {
   EXPECT_NE(r.err.find("--budget"), std::string::npos) << r.err;
 }
 
+// A fit whose fold holds a class's only recording (Vulpi's DIRT_ROAD) leaves the class out of the
+// model, as train does, and scores its test windows as unseen terrain in fit.json.
+TEST_F(Scripting, FitScoresAClassItsSplitLeavesOutAsUnseenTerrain) {
+  const fs::path out = *dir_ / "fit-unseen";
+  auto r = run(cli() + " fit --data " + REGOLITH_SOURCE_DIR + "/data/specs/vulpi.yaml --out " +
+               out.string() +
+               " --split-by recording --folds 3 --fold 0 --budget 5s --epochs 2 --step-s 0.5"
+               " --json -");
+  ASSERT_EQ(r.exit_code, 0) << r.err << r.out;
+  const auto j = nlohmann::json::parse(r.out);
+  ASSERT_TRUE(j.contains("unseen_terrain")) << "fold 0 of 3 holds DIRT_ROAD's recording";
+  EXPECT_EQ(j["unseen_terrain"]["classes"], nlohmann::json::array({"DIRT_ROAD"}));
+  EXPECT_GT(j["unseen_terrain"]["windows"].get<int>(), 100);  // 81 s every 0.5 s
+  EXPECT_EQ(j["test"]["confusion"].size(), 3u) << "the model has the three classes it trained";
+  EXPECT_NE(r.err.find("unseen terrain (DIRT_ROAD)"), std::string::npos) << r.err;
+  auto bundle = classifier::ModelBundle::load(out.string());
+  ASSERT_TRUE(bundle.ok()) << bundle.status();
+  EXPECT_EQ(bundle->info().provenance.split_classes.size(), 4u);
+}
+
 // `eval --inference-precision` runs a bundle in another arithmetic than its own, so a user can
 // check int16 against fp32 on their own logs; the JSON says what ran.
 TEST_F(Scripting, EvalRunsTheBundleInTheArithmeticAskedFor) {

@@ -237,6 +237,11 @@ absl::StatusOr<FitResult> retrainAndSave(const FitJob& c, const classifier::Trai
   }
   info.provenance.fit = classifier::FitChoice{c.budget_s, chose_defaults, study_runs};
   classifier::ModelBundle bundle(std::move(info), std::move(*model));
+  if (l.unseen_test.count > 0) {
+    auto unseen = classifier::scoreLeftOut(bundle, l);
+    if (!unseen.ok()) return unseen.status();
+    result.unseen = std::move(*unseen);
+  }
   if (auto s = bundle.save(c.train.out_dir); !s.ok()) return s;
   result.test_windows = {std::move(*prediction), l.parts.test.labels};
   return result;
@@ -316,6 +321,10 @@ absl::StatusOr<FitResult> fitBundle(const FitJob& c, std::ostream& progress) {
                      {"study", search.study},
                      {"test", classifier::metricsJson(result->test, result->class_names)},
                      {"bundle", c.train.out_dir}};
+  if (result->unseen) {
+    classifier::printUnseen(progress, *result->unseen);
+    result->summary["unseen_terrain"] = classifier::unseenJson(*result->unseen);
+  }
   std::ofstream(fs::path(c.train.out_dir) / "fit.json") << result->summary.dump(2) << "\n";
   progress << absl::StrFormat(
       "%s done: test accuracy %.3f, ECE %.3f, AUROC(entropy -> error) %.3f -> %s\n", stamp(),

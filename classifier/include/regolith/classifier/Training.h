@@ -62,6 +62,9 @@ absl::StatusOr<TrainingData> loadTrainingData(
 absl::StatusOr<TrainingData> loadTrainingData(const TrainingJob& job);
 // What loadTrainingData(job) does after the split; a no-op when every class has training windows.
 absl::Status leaveOutUntrainedClasses(TrainingData& data);
+// The left-out classes' test windows (data.unseen_test) ranked against the known test windows by
+// the bundle's entropy, MI and novelty score. Only for data with unseen_test windows.
+absl::StatusOr<UnseenTerrain> scoreLeftOut(const ModelBundle& bundle, const TrainingData& data);
 
 // Windows per class, indexed by class.
 std::vector<int> classCounts(const WindowBatch& batch, std::size_t classes);

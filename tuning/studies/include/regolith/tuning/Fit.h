@@ -13,6 +13,7 @@
 //     (resumable, as a tune study).
 
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <ostream>
 #include <string>
 
@@ -35,6 +36,9 @@ struct FitResult {
   std::vector<std::string> class_names;
   classifier::ClassificationMetrics test;
   classifier::EvaluatedWindows test_windows;  // the test part, for a report
+  // The test windows of classes the split left without training windows (`--folds`), scored
+  // as unseen terrain by the bundle; none when every class trained.
+  std::optional<classifier::UnseenTerrain> unseen;
 };
 
 absl::StatusOr<FitResult> fitBundle(const FitJob& job, std::ostream& progress);
