@@ -8,6 +8,9 @@ are the candidate with the best *worst-setting* rank — not the best score on a
   vulpi-recordings  the same logs, whole recordings held out (harder: new drives, new days)
   sim-40hz          simulated site: 40 Hz logs, twice the sensor noise, slow rover (0.3 m/s)
   sim-200hz-3class  simulated site: 200 Hz logs, less noise, faster rover, a third class (gravel)
+  sim-slow-wheels   simulated site shaped like the robot issue 15 was tried on: a 100-Hz IMU
+                    with wheel speed, acceleration and effort at 6.5 Hz (held in between), a
+                    third class (gravel), more and shorter logs
 
 Windows are given in seconds, so one command line fits every rate. Each candidate's flags are
 passed in full (the study does not depend on the defaults it chooses). Two trainings run at a
@@ -132,6 +135,23 @@ CANDIDATES = {
                         "20", "--patience", "20"]
        for name, members in {"mixed-2raw+rs": ["raw", "raw", "raw+spectrogram"],
                              "mixed-3raw+rs": ["raw", "raw", "raw", "raw+spectrogram"]}.items()},
+    # The defaults without temperature scaling: on Vulpi the validation NLL drives the one
+    # temperature over every pass to its bound (0.05) in some folds, which turns the mixture into
+    # vote shares; this measures what that costs on new drives.
+    "ensemble-3/no-temperature": WINDOWS + ["--uq", "ensemble", "--members", "3", "--member-uq",
+                                            "mc-dropout", "--head", "gap", "--dropout-at",
+                                            "block", "--filters", "32,32", "--kernels", "7,7",
+                                            "--pool", "4", "--dropout", "0.3", "--lr", "1e-3",
+                                            "--cosine-lr", "--epochs", "20", "--patience", "20",
+                                            "--no-temperature"],
+    # Issue 15's baseline, "a 40-line PyTorch CNN", trained by Regolith on the same folds: the
+    # stack of the defaults with dropout 0.2, one network, Adam 1e-3 at a constant rate, an
+    # unweighted loss without gradient clipping, MC dropout 10 passes and no temperature.
+    "plain-cnn": WINDOWS + ["--uq", "mc-dropout", "--head", "gap", "--dropout-at", "block",
+                            "--filters", "32,32", "--kernels", "7,7", "--pool", "4",
+                            "--dropout", "0.2", "--lr", "1e-3", "--constant-lr", "--epochs",
+                            "20", "--patience", "20", "--no-class-weights", "--no-temperature",
+                            "--gradient-clip", "0"],
     "gap-block/dropout-0.3/4s": ["--window-s", "4", "--step-s", "0.2", "--head", "gap",
                                  "--dropout-at", "block", "--filters", "32,32", "--kernels",
                                  "7,7", "--pool", "4", "--dropout", "0.3", "--lr", "1e-3",
@@ -143,6 +163,9 @@ SIMULATED = {
                  "--seed", "3", "--traverses", "5"],
     "sim-200hz-3class": ["--rate-hz", "200", "--noise", "0.7", "--speed", "0.8", "--gravel", "0.4",
                          "--site-seed", "23", "--seed", "5", "--traverses", "5"],
+    "sim-slow-wheels": ["--rate-hz", "100", "--wheel-rate-hz", "6.5", "--noise", "1.5",
+                        "--speed", "0.5", "--gravel", "0.3", "--site-seed", "31", "--seed", "7",
+                        "--traverses", "10", "--waypoints", "3"],
 }
 
 

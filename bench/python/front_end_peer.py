@@ -8,7 +8,10 @@ loader, resampling and fold assignment (nothing shared with Regolith's C++), 5-f
 MEMBERS is one front end (raw, spectrogram, raw+spectrogram) or a comma-separated list of them:
 a deep ensemble, each member trained from its own seed and sampled with MC dropout, their
 pass-averaged probabilities averaged, one temperature over the mixture (e.g. raw,raw,raw
-against raw,raw,raw+spectrogram).
+against raw,raw,raw+spectrogram). `plain` is issue 15's baseline, the "40-line PyTorch CNN"
+the defaults must beat on a new robot: 2 x [conv 32 k7, BN, ReLU, max-pool 4, dropout 0.2],
+global average pooling, dense; Adam 1e-3 at a constant rate, unweighted loss, 20 epochs, MC
+dropout 10 passes, no temperature.
 
 Prints accuracy, top-label ECE and AUROC(entropy -> error), means over folds, and per fold. A
 class with no training window in a fold is left out of that fold's networks and its test
@@ -139,6 +142,9 @@ class BothStacks(nn.Module):
 
 
 def network(front_end, channels, classes):
+    if front_end == "plain":  # issue 15's baseline: the same stack with dropout 0.2
+        return nn.Sequential(*block(channels, 32, 7, 4, 0.2), *block(32, 32, 7, 4, 0.2), Gap(),
+                             nn.Linear(32, classes))
     if front_end == "raw":  # the defaults: 2 x [conv 32 k7, BN, ReLU, pool 4, dropout 0.3]
         return nn.Sequential(*block(channels, 32, 7, 4), *block(32, 32, 7, 4), Gap(),
                              nn.Linear(32, classes))
@@ -149,15 +155,18 @@ def network(front_end, channels, classes):
                          Gap(), nn.Linear(64, classes))
 
 
-def train(net, xt_, yt, epochs=20):
-    """Adam 1e-3 cosine-annealed, batch 32, class-weighted cross-entropy."""
+def train(net, xt_, yt, epochs=20, plain=False):
+    """Adam 1e-3 cosine-annealed, batch 32, class-weighted cross-entropy (plain: a constant
+    rate and an unweighted loss)."""
     counts = np.bincount(yt).astype(float)  # the fold's trained classes, renumbered
-    weights = torch.tensor(
+    weights = None if plain else torch.tensor(
         np.where(counts > 0, counts.sum() / np.maximum(counts, 1) / len(counts), 0),
         dtype=torch.float32)
     batches = (len(xt_) + 31) // 32
     optimiser = torch.optim.Adam(net.parameters(), 1e-3)
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, epochs * batches, 1e-5)
+    if plain:
+        schedule = torch.optim.lr_scheduler.LambdaLR(optimiser, lambda step: 1.0)
     labels = torch.tensor(yt)
     for _ in range(epochs):
         net.train()
@@ -218,13 +227,13 @@ def main():
         for m, front_end in enumerate(members):  # member 0 keeps the single network's seed
             torch.manual_seed(k + 1000 * m)
             nets.append(network(front_end, xt_.shape[1], len(trained)))
-            train(nets[-1], xt_, yt)
+            train(nets[-1], xt_, yt, plain=front_end == "plain")
         mixture = lambda x: np.mean([mc_probabilities(net, x) for net in nets], 0)
         # Temperature on the log of the pass-averaged probabilities, fitted on validation.
         log_v = torch.tensor(np.log(mixture(xv_) + 1e-12))
         grid = np.exp(np.linspace(np.log(0.05), np.log(10), 200))
         nll = [F.cross_entropy(log_v / t, torch.tensor(yv)).item() for t in grid]
-        temperature = grid[int(np.argmin(nll))]
+        temperature = 1.0 if members == ["plain"] else grid[int(np.argmin(nll))]
         p = F.softmax(torch.tensor(np.log(mixture(xs_) + 1e-12)) / temperature, 1).numpy()
         entropy = -(p * np.log(p + 1e-12)).sum(1)
         wrong = p.argmax(1) != ys
@@ -235,7 +244,8 @@ def main():
     print(f"{','.join(members)} {setting} split={seed}: accuracy {mean['accuracy']:.3f}  ECE "
           f"{mean['ece']:.3f}  AUROC(entropy -> error) {mean['auroc']:.3f}  (over the classes "
           f"each fold trained on; counting unseen windows as errors, accuracy "
-          f"{mean['accuracy_counting_unseen']:.3f})  | per fold "
+          f"{mean['accuracy_counting_unseen']:.3f}); trained in "
+          f"{sum(r['seconds'] for r in results):.0f} s  | per fold "
           + " ".join(f"{r['accuracy']:.2f}/{r['auroc']:.2f}" for r in results))
 
 
