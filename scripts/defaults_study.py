@@ -144,6 +144,13 @@ CANDIDATES = {
                                             "--pool", "4", "--dropout", "0.3", "--lr", "1e-3",
                                             "--cosine-lr", "--epochs", "20", "--patience", "20",
                                             "--no-temperature"],
+    # The defaults with the baseline's dropout rate (0.2 instead of 0.3), which the PyTorch peer
+    # found as accurate as three members at 0.3 with one network.
+    "ensemble-3/dropout-0.2": WINDOWS + ["--uq", "ensemble", "--members", "3", "--member-uq",
+                                         "mc-dropout", "--head", "gap", "--dropout-at", "block",
+                                         "--filters", "32,32", "--kernels", "7,7", "--pool", "4",
+                                         "--dropout", "0.2", "--lr", "1e-3", "--cosine-lr",
+                                         "--epochs", "20", "--patience", "20"],
     # Issue 15's baseline, "a 40-line PyTorch CNN", trained by Regolith on the same folds: the
     # stack of the defaults with dropout 0.2, one network, Adam 1e-3 at a constant rate, an
     # unweighted loss without gradient clipping, MC dropout 10 passes and no temperature.
@@ -236,6 +243,13 @@ def main():
             seconds = None
         r = json.load(open(cv))
         out = {k: r[k] for k in r if k.endswith("_mean") or k.endswith("_std")}
+        # The worst fold, which is what one new drive meets (AUROC over the folds with errors).
+        folds = [f.get("test", f) for f in r.get("per_fold", [])]
+        aurocs = [f["auroc_error_entropy"] for f in folds if f.get("auroc_error_entropy") is not None]
+        if folds:
+            out["worst_fold"] = {"accuracy": min(f["accuracy"] for f in folds),
+                                 "ece_top_label": max(f["ece_top_label"] for f in folds),
+                                 "auroc_error_entropy": min(aurocs) if aurocs else None}
         out["seconds"] = seconds if seconds is not None else results.get(key, {}).get("seconds")
         return key, out
 
@@ -296,6 +310,20 @@ def main():
                 if sp:
                     print(f"  {c} @ {s}: " + ", ".join(
                         f"{m.replace('_mean', '')} {lo:.3f}-{hi:.3f}" for m, (lo, hi) in sp.items()))
+
+    print("\nworst fold over every fold of every seed (accuracy / ECE / AUROC(entropy -> error)):")
+    for c in chosen:
+        cells = []
+        for s in chosen_settings:
+            worst = [results.get(key_of(c, s, seed), {}).get("worst_fold") for seed in seeds]
+            if not all(worst):
+                cells.append("—")
+                continue
+            aurocs = [w["auroc_error_entropy"] for w in worst if w["auroc_error_entropy"] is not None]
+            cells.append(f"{min(w['accuracy'] for w in worst):.3f} / "
+                         f"{max(w['ece_top_label'] for w in worst):.3f} / "
+                         + (f"{min(aurocs):.3f}" if aurocs else "—"))
+        print(f"| {c} | " + " | ".join(cells) + " |")
 
     # Ranks within a run depend on which other candidates are in it, so a candidate replaces
     # the defaults only when it wins head to head: the same rule on the two alone.
