@@ -14,6 +14,11 @@ namespace regolith::clients {
 namespace fs = std::filesystem;
 
 absl::StatusOr<SimulateResult> simulate(const SimulateOptions& o, std::ostream& progress) {
+  if (o.rover.wheel_rate_hz > o.rover.rate_hz) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "--wheel-rate-hz %g exceeds --rate-hz %g: the wheel readings are written on the log clock",
+        o.rover.wheel_rate_hz, o.rover.rate_hz));
+  }
   auto site = sim::Site::generate(o.site);
   if (!site.ok()) return site.status();
   const fs::path out(o.out_dir);

@@ -410,6 +410,14 @@ TEST_F(Scripting, EvalDefaultsToTheSplitTheModelWasTrainedOn) {
   EXPECT_NE(a["windows"], c["windows"]) << "a flag given still overrides the bundle's split";
 }
 
+TEST_F(Scripting, SimulateRefusesAWheelClockFasterThanTheLog) {
+  const auto out = *dir_ / "fast-wheels";
+  auto r = run(cli() + " simulate --out " + out.string() + " --rate-hz 50 --wheel-rate-hz 80");
+  EXPECT_EQ(r.exit_code, 10 + static_cast<int>(absl::StatusCode::kInvalidArgument)) << r.err;
+  EXPECT_NE(r.err.find("--wheel-rate-hz 80 exceeds --rate-hz 50"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(out / "site.tif")) << "nothing is written";
+}
+
 TEST_F(Scripting, EvalOnUnseenClassesScoresThemAsNovelTerrain) {
   // A site with gravel, which the model never saw: its windows are unseen terrain.
   const auto gravel = *dir_ / "gravel";
