@@ -729,7 +729,7 @@ void restoreState(TerrainNet& net, const std::vector<Tensor>& state) {
 // Golden-section search for the temperature minimising the NLL of the pass-averaged
 // probabilities, on log T in [log 0.05, log 20] (the NLL is unimodal in T).
 double searchTemperature(const Tensor& logits, const Tensor& labels) {
-  double lo = std::log(0.05), hi = std::log(20.0);
+  double lo = std::log(kMinTemperature), hi = std::log(kMaxTemperature);
   const double g = (std::sqrt(5.0) - 1) / 2;
   double a = hi - g * (hi - lo), b = lo + g * (hi - lo);
   double fa = temperedNll(logits, labels, std::exp(a)),
@@ -1004,6 +1004,7 @@ void TerrainClassifier::Impl::fitTemperature(const TrainingSet& t, const TrainOp
   if (fitted < report.validation_nll_before_temperature) {
     report.temperature = temperature;
     spec.temperature = static_cast<float>(temperature);
+    report.temperature_at_lower_bound = temperedNll(logits, t.yv, kMinTemperature) <= fitted + 1e-6;
   }
   report.validation_nll_after_temperature =
       std::min(fitted, report.validation_nll_before_temperature);

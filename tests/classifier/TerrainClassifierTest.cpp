@@ -88,6 +88,24 @@ TEST(TerrainClassifier, TrainingLowersLossAndLearnsToySignal) {
   int right = 0;
   for (int i = 0; i < test.count; ++i) right += p->predictedClass(i) == test.labels[i];
   EXPECT_GT(right, 56) << "accuracy on a separable toy problem";
+  // Validation windows read without error keep lowering the NLL as every pass sharpens, so the
+  // fit ends at the search's lower bound (what trainBundle warns about).
+  EXPECT_LT(report->validation_nll_after_temperature, report->validation_nll_before_temperature);
+  EXPECT_TRUE(report->temperature_at_lower_bound)
+      << "T " << report->temperature << ", validation NLL "
+      << report->validation_nll_before_temperature << " -> "
+      << report->validation_nll_after_temperature;
+  EXPECT_LT(report->temperature, 0.1);
+
+  // With a few validation labels wrong, sharpening costs NLL: the fit stays inside the range.
+  auto noisy = toyBatch(32, 3, 64, 5);
+  for (int i = 0; i < 4; ++i) noisy.labels[i] = 1 - noisy.labels[i];
+  auto again = TerrainClassifier::create(tinySpec("mc-dropout"), 3, 64, 2, 3);
+  ASSERT_TRUE(again.ok());
+  auto noisy_report = again->train(toyBatch(128, 3, 64, 4), noisy, o);
+  ASSERT_TRUE(noisy_report.ok()) << noisy_report.status();
+  EXPECT_FALSE(noisy_report->temperature_at_lower_bound) << "T " << noisy_report->temperature;
+  EXPECT_GT(noisy_report->temperature, 2 * kMinTemperature);
 }
 
 TEST(TerrainClassifier, AugmentationPerturbsTrainingReproduciblyAndStillLearns) {

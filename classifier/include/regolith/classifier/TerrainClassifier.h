@@ -64,11 +64,17 @@ struct EpochReport {
   double learning_rate = 0;  // Adam's during the epoch
 };
 
+// The range train() searches the temperature in.
+inline constexpr double kMinTemperature = 0.05, kMaxTemperature = 20.0;
+
 struct TrainReport {
   std::vector<EpochReport> epochs;
   int best_epoch = 0;  // of the last member
   double temperature = 1.0;
   double validation_nll_before_temperature = 0, validation_nll_after_temperature = 0;
+  // The validation NLL was still as low at kMinTemperature as at the fit: the validation windows
+  // have too few errors to calibrate on (the fit sharpens every pass to a near one-hot vote).
+  bool temperature_at_lower_bound = false;
   double seconds = 0;
   double windows_per_second = 0;  // training windows processed per second, all epochs
   // Who ran the steps: "native" or "libtorch", or "native,libtorch" for an ensemble whose
