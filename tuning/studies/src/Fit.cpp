@@ -247,6 +247,23 @@ absl::StatusOr<FitResult> retrainAndSave(const FitJob& c, const classifier::Trai
   return result;
 }
 
+// fit.json: the budget and time used, both candidates, the study, the test figures and any
+// unseen terrain.
+nlohmann::json summaryJson(const FitJob& c, double seconds, const Candidate& defaults,
+                           const Search& search, const FitResult& result) {
+  const Candidate& chosen = search.better ? *search.better : defaults;
+  nlohmann::json j = {{"budget_s", c.budget_s},
+                      {"seconds", seconds},
+                      {"chosen", search.better ? "incumbent" : "defaults"},
+                      {"defaults", candidateJson(defaults)},
+                      {"model", candidateJson(chosen)},
+                      {"study", search.study},
+                      {"test", classifier::metricsJson(result.test, result.class_names)},
+                      {"bundle", c.train.out_dir}};
+  if (result.unseen) j["unseen_terrain"] = classifier::unseenJson(*result.unseen);
+  return j;
+}
+
 }  // namespace
 
 absl::StatusOr<FitResult> fitBundle(const FitJob& c, std::ostream& progress) {
@@ -313,18 +330,8 @@ absl::StatusOr<FitResult> fitBundle(const FitJob& c, std::ostream& progress) {
   progress.flush();
   auto result = retrainAndSave(c, l, chosen, !search.better, search.study["runs"].get<int>());
   if (!result.ok()) return result.status();
-  result->summary = {{"budget_s", c.budget_s},
-                     {"seconds", elapsed()},
-                     {"chosen", search.better ? "incumbent" : "defaults"},
-                     {"defaults", candidateJson(*defaults)},
-                     {"model", candidateJson(chosen)},
-                     {"study", search.study},
-                     {"test", classifier::metricsJson(result->test, result->class_names)},
-                     {"bundle", c.train.out_dir}};
-  if (result->unseen) {
-    classifier::printUnseen(progress, *result->unseen);
-    result->summary["unseen_terrain"] = classifier::unseenJson(*result->unseen);
-  }
+  result->summary = summaryJson(c, elapsed(), *defaults, search, *result);
+  if (result->unseen) classifier::printUnseen(progress, *result->unseen);
   std::ofstream(fs::path(c.train.out_dir) / "fit.json") << result->summary.dump(2) << "\n";
   progress << absl::StrFormat(
       "%s done: test accuracy %.3f, ECE %.3f, AUROC(entropy -> error) %.3f -> %s\n", stamp(),
