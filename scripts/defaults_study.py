@@ -135,22 +135,6 @@ CANDIDATES = {
                         "20", "--patience", "20"]
        for name, members in {"mixed-2raw+rs": ["raw", "raw", "raw+spectrogram"],
                              "mixed-3raw+rs": ["raw", "raw", "raw", "raw+spectrogram"]}.items()},
-    # The defaults without temperature scaling: on Vulpi the validation NLL drives the one
-    # temperature over every pass to its bound (0.05) in some folds, which turns the mixture into
-    # vote shares; this measures what that costs on new drives.
-    "ensemble-3/no-temperature": WINDOWS + ["--uq", "ensemble", "--members", "3", "--member-uq",
-                                            "mc-dropout", "--head", "gap", "--dropout-at",
-                                            "block", "--filters", "32,32", "--kernels", "7,7",
-                                            "--pool", "4", "--dropout", "0.3", "--lr", "1e-3",
-                                            "--cosine-lr", "--epochs", "20", "--patience", "20",
-                                            "--no-temperature"],
-    # The defaults with the baseline's dropout rate (0.2 instead of 0.3), which the PyTorch peer
-    # found as accurate as three members at 0.3 with one network.
-    "ensemble-3/dropout-0.2": WINDOWS + ["--uq", "ensemble", "--members", "3", "--member-uq",
-                                         "mc-dropout", "--head", "gap", "--dropout-at", "block",
-                                         "--filters", "32,32", "--kernels", "7,7", "--pool", "4",
-                                         "--dropout", "0.2", "--lr", "1e-3", "--cosine-lr",
-                                         "--epochs", "20", "--patience", "20"],
     # Issue 15's baseline, "a 40-line PyTorch CNN", trained by Regolith on the same folds: the
     # stack of the defaults with dropout 0.2, one network, Adam 1e-3 at a constant rate, an
     # unweighted loss without gradient clipping, MC dropout 10 passes and no temperature.
@@ -164,6 +148,17 @@ CANDIDATES = {
                                  "7,7", "--pool", "4", "--dropout", "0.3", "--lr", "1e-3",
                                  "--cosine-lr", "--epochs", "20", "--patience", "20"],
 }
+
+# One-change ablations of the defaults, derived from their flags so the two cannot drift apart.
+# Without temperature scaling: on Vulpi the validation NLL drives the one temperature over every
+# pass to its bound (0.05) in some folds, which turns the mixture into vote shares; this measures
+# what that costs on new drives.
+CANDIDATES["ensemble-3/no-temperature"] = CANDIDATES["ensemble-3"] + ["--no-temperature"]
+# The baseline's dropout rate (0.2 instead of 0.3), which the PyTorch peer found as accurate as
+# three members at 0.3 with one network.
+CANDIDATES["ensemble-3/dropout-0.2"] = [
+    "0.2" if prev == "--dropout" else f
+    for prev, f in zip([None] + CANDIDATES["ensemble-3"], CANDIDATES["ensemble-3"])]
 
 SIMULATED = {
     "sim-40hz": ["--rate-hz", "40", "--noise", "2", "--speed", "0.3", "--site-seed", "11",

@@ -142,11 +142,11 @@ class Traverse {
   // the reading of its last tick. The wheels are simulated every sample either way, so the
   // random draws (and every other column) do not depend on the wheel rate.
   void wheels(std::vector<float>& row, double t) {
-    std::vector<float> now;
-    measureWheels(now);
+    measured_wheels_.clear();
+    measureWheels(measured_wheels_);
     const bool tick = o_.wheel_rate_hz <= 0 || held_wheels_.empty() || t >= next_wheel_tick_s_;
     if (tick) {
-      held_wheels_ = std::move(now);
+      held_wheels_.swap(measured_wheels_);
       if (o_.wheel_rate_hz > 0) next_wheel_tick_s_ += 1.0 / o_.wheel_rate_hz;
     }
     row.insert(row.end(), held_wheels_.begin(), held_wheels_.end());
@@ -198,7 +198,8 @@ class Traverse {
   double vib_[3] = {0, 0, 0};
   double impulse_ = 0, leg_phase_ = 0, speed_factor_ = 0;
   std::vector<double> prev_omega_, accel_filtered_;
-  std::vector<float> held_wheels_;  // the wheel clock's last reading
+  std::vector<float> held_wheels_;      // the wheel clock's last reading
+  std::vector<float> measured_wheels_;  // this sample's, reused
   double next_wheel_tick_s_ = 0;
   std::size_t target_ = 1;
   double stop_left_s_ = 0;  // > 0 while stopped
