@@ -233,7 +233,7 @@ def main():
         log_v = torch.tensor(np.log(mixture(xv_) + 1e-12))
         grid = np.exp(np.linspace(np.log(0.05), np.log(10), 200))
         nll = [F.cross_entropy(log_v / t, torch.tensor(yv)).item() for t in grid]
-        temperature = 1.0 if members == ["plain"] else grid[int(np.argmin(nll))]
+        temperature = 1.0 if set(members) == {"plain"} else grid[int(np.argmin(nll))]
         p = F.softmax(torch.tensor(np.log(mixture(xs_) + 1e-12)) / temperature, 1).numpy()
         entropy = -(p * np.log(p + 1e-12)).sum(1)
         wrong = p.argmax(1) != ys
