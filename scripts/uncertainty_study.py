@@ -105,7 +105,9 @@ def main():
         if not os.path.exists(ev):
             run([reg, "train", "--data", known, "--out", model, "--threads", "1"] + split +
                 METHODS[method] + extra, folder + ".train.log")
-            run([reg, "eval", "--model", model, "--data", full, "--json", ev] + split,
+            # One row per window as well, so other detectors can be ranked from the same models.
+            run([reg, "eval", "--model", model, "--data", full, "--json", ev,
+                 "--predictions", os.path.join(folder, "predictions.jsonl")] + split,
                 folder + ".eval.log")
         e = json.load(open(ev))
         u = e["unseen_terrain"]

@@ -362,9 +362,7 @@ absl::StatusOr<Prediction> ModelBundle::predict(const float* windows, int count)
     if (!f.ok()) return f.status();
     features = std::move(*f);
   }
-  prediction->novelty_score =
-      info_.novelty->score(*prediction, windows, count, &prediction->terrain_density_nll,
-                           features ? &*features : nullptr);
+  info_.novelty->annotate(*prediction, windows, count, features ? &*features : nullptr);
   return prediction;
 }
 

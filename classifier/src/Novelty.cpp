@@ -57,21 +57,33 @@ double ScoreQuantiles::share(double score) const {
 }
 
 Eigen::VectorXf NoveltyModel::score(const Prediction& prediction, const float* windows,
-                                    int count, Eigen::VectorXf* density_nll,
-                                    const FeatureMatrix* features) const {
-  Eigen::VectorXf out(count);
+                                    int count, const FeatureMatrix* features) const {
+  Prediction annotated = prediction;
+  annotate(annotated, windows, count, features);
+  return annotated.novelty_score;
+}
+
+void NoveltyModel::annotate(Prediction& prediction, const float* windows, int count,
+                            const FeatureMatrix* features) const {
+  const auto asFloats = [count](const std::vector<double>& v) {
+    Eigen::VectorXf f(count);
+    for (int i = 0; i < count; ++i) f[i] = static_cast<float>(v[static_cast<std::size_t>(i)]);
+    return f;
+  };
   std::vector<double> feature_score;
-  if (feature_density && features && features->rows() == count)
+  prediction.feature_density_nll.resize(0);
+  if (feature_density && features && features->rows() == count) {
     feature_score = feature_density->score(*features);
+    prediction.feature_density_nll = asFloats(feature_score);
+  }
   std::vector<double> density_score;
+  prediction.terrain_density_nll.resize(0);
   if (density) {
     density_score = density->score(windows, count);
-    if (density_nll) {
-      density_nll->resize(count);
-      for (int i = 0; i < count; ++i)
-        (*density_nll)[i] = static_cast<float>(density_score[static_cast<std::size_t>(i)]);
-    }
+    prediction.terrain_density_nll = asFloats(density_score);
   }
+  Eigen::VectorXf& out = prediction.novelty_score;
+  out.resize(count);
   for (int i = 0; i < count; ++i) {
     double s = entropy.share(prediction.predictive_entropy[i]);
     if (density) s = std::max(s, density_scores.share(density_score[static_cast<std::size_t>(i)]));
@@ -79,7 +91,6 @@ Eigen::VectorXf NoveltyModel::score(const Prediction& prediction, const float* w
       s = std::max(s, feature_scores.share(feature_score[static_cast<std::size_t>(i)]));
     out[i] = static_cast<float>(s / threshold);
   }
-  return out;
 }
 
 absl::StatusOr<NoveltyModel> NoveltyModel::fit(const WindowBatch& train,

@@ -48,6 +48,8 @@ absl::Status writePredictions(const std::string& path, const classifier::EvalRes
     header.emplace_back("novel");
   }
   if (density) header.emplace_back("terrain_density_nll");
+  const bool features = p.feature_density_nll.size() > 0;
+  if (features) header.emplace_back("feature_density_nll");
   const auto novel = [&](int i) { return classifier::isNovel(p.novelty_score(i)); };
   if (csv && !writeCsvRow(f, header)) return cannot();
   const auto className = [&](int k) {
@@ -71,6 +73,7 @@ absl::Status writePredictions(const std::string& path, const classifier::EvalRes
         row.push_back(novel(i) ? "true" : "false");
       }
       if (density) row.push_back(absl::StrCat(p.terrain_density_nll(i)));
+      if (features) row.push_back(absl::StrCat(p.feature_density_nll(i)));
       if (!writeCsvRow(f, row)) return cannot();
     } else {
       nlohmann::ordered_json j = {
@@ -88,6 +91,7 @@ absl::Status writePredictions(const std::string& path, const classifier::EvalRes
         j["novel"] = novel(i);
       }
       if (density) j["terrain_density_nll"] = p.terrain_density_nll(i);
+      if (features) j["feature_density_nll"] = p.feature_density_nll(i);
       const std::string line = j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
       if (std::fwrite(line.data(), 1, line.size(), f) != line.size()) return cannot();
     }

@@ -366,7 +366,7 @@ TEST_F(Scripting, EvalWritesOneRowPerTestWindow) {
   EXPECT_EQ(line,
             "\"recording\",\"start_ns\",\"end_ns\",\"label\",\"predicted\",\"p_rock\",\"p_sand\","
             "\"predictive_entropy_nats\",\"expected_entropy_nats\",\"mutual_information_nats\","
-            "\"novelty_score\",\"novel\",\"terrain_density_nll\"");
+            "\"novelty_score\",\"novel\",\"terrain_density_nll\",\"feature_density_nll\"");
   std::size_t csv_rows = 0;
   while (std::getline(rows, line)) ++csv_rows;
   EXPECT_EQ(csv_rows, windows);
@@ -379,6 +379,8 @@ TEST_F(Scripting, EvalWritesOneRowPerTestWindow) {
     EXPECT_NEAR(j["p_rock"].get<double>() + j["p_sand"].get<double>(), 1.0, 1e-4);
     EXPECT_GT(j["end_ns"].get<std::int64_t>(), j["start_ns"].get<std::int64_t>());
     EXPECT_GE(j["mutual_information_nats"].get<double>(), -1e-6);
+    // Half a squared Mahalanobis distance: never negative.
+    EXPECT_GE(j["feature_density_nll"].get<double>(), 0.0);
     EXPECT_TRUE(j["label"] == "rock" || j["label"] == "sand") << j["label"];
     correct += j["label"] == j["predicted"];
   }

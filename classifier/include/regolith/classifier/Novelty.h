@@ -115,11 +115,14 @@ struct NoveltyModel {
   double threshold = 1.0;  // combined share exceeded by false_alarm of validation
 
   // Novelty scores (> 1: novel) of normalised windows and their prediction (and their
-  // network features, which a model with a feature density needs); with a density, its
-  // scores (TerrainDensity::score) into `density_nll` when given.
+  // network features, which a model with a feature density needs).
   Eigen::VectorXf score(const Prediction& prediction, const float* windows, int count,
-                        Eigen::VectorXf* density_nll = nullptr,
                         const FeatureMatrix* features = nullptr) const;
+  // The same scores into `prediction.novelty_score`, and each density's own score into
+  // `terrain_density_nll` / `feature_density_nll` (left empty for a signal the model lacks),
+  // so users can rank the signals themselves.
+  void annotate(Prediction& prediction, const float* windows, int count,
+                const FeatureMatrix* features = nullptr) const;
 
   // Fits the densities on `train` (the feature density when the features of both parts are
   // given), the quantile sets and the threshold on `validation` and the classifier's
