@@ -156,9 +156,17 @@ CANDIDATES = {
 CANDIDATES["ensemble-3/no-temperature"] = CANDIDATES["ensemble-3"] + ["--no-temperature"]
 # The baseline's dropout rate (0.2 instead of 0.3), which the PyTorch peer found as accurate as
 # three members at 0.3 with one network.
-CANDIDATES["ensemble-3/dropout-0.2"] = [
-    "0.2" if prev == "--dropout" else f
-    for prev, f in zip([None] + CANDIDATES["ensemble-3"], CANDIDATES["ensemble-3"])]
+def replaced(flags, name, value):
+    """`flags` with the value after `name` swapped for `value`."""
+    return [value if prev == name else f for prev, f in zip([None] + flags, flags)]
+
+
+CANDIDATES["ensemble-3/dropout-0.2"] = replaced(CANDIDATES["ensemble-3"], "--dropout", "0.2")
+# Session 20, aimed at the blocks accuracy (0.947 against the issue's 0.95): longer training
+# (the cosine schedule stretched to 30 epochs) and wider conv blocks (64 filters each).
+CANDIDATES["ensemble-3/epochs-30"] = replaced(
+    replaced(CANDIDATES["ensemble-3"], "--epochs", "30"), "--patience", "30")
+CANDIDATES["ensemble-3/filters-64"] = replaced(CANDIDATES["ensemble-3"], "--filters", "64,64")
 
 SIMULATED = {
     "sim-40hz": ["--rate-hz", "40", "--noise", "2", "--speed", "0.3", "--site-seed", "11",

@@ -131,6 +131,15 @@ void printUnseen(std::ostream& out, const UnseenTerrain& u) {
   }
 }
 
+void printTemperatureAtBound(std::ostream& out) {
+  out << absl::StrFormat(
+      "  the temperature is at its lower bound (%g): the validation windows have too few errors "
+      "to calibrate on, so every pass is sharpened to a near one-hot vote, which is "
+      "overconfident on data unlike them (new drives; README, \"What the temperature buys\"); "
+      "--no-temperature keeps T = 1\n",
+      kMinTemperature);
+}
+
 nlohmann::json unseenJson(const UnseenTerrain& u) {
   return {{"classes", u.classes},
           {"windows", u.windows},

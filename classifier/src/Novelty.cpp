@@ -49,15 +49,15 @@ double ScoreQuantiles::share(double score) const {
     return 1.0 + (score - top) / spread;
   }
   if (score < knots_.front()) return 0;
-  const auto j = static_cast<std::size_t>(
-      std::upper_bound(knots_.begin(), knots_.end(), score) - knots_.begin() - 1);
+  const auto j = static_cast<std::size_t>(std::upper_bound(knots_.begin(), knots_.end(), score) -
+                                          knots_.begin() - 1);
   const double width = knots_[j + 1] - knots_[j];
   const double frac = width > 0 ? (score - knots_[j]) / width : 0;
   return (static_cast<double>(j) + frac) / static_cast<double>(knots_.size() - 1);
 }
 
-Eigen::VectorXf NoveltyModel::score(const Prediction& prediction, const float* windows,
-                                    int count, const FeatureMatrix* features) const {
+Eigen::VectorXf NoveltyModel::score(const Prediction& prediction, const float* windows, int count,
+                                    const FeatureMatrix* features) const {
   Prediction annotated = prediction;
   annotate(annotated, windows, count, features);
   return annotated.novelty_score;
@@ -95,8 +95,8 @@ void NoveltyModel::annotate(Prediction& prediction, const float* windows, int co
 
 absl::StatusOr<NoveltyModel> NoveltyModel::fit(const WindowBatch& train,
                                                const WindowBatch& validation,
-                                               const std::vector<double>& h,
-                                               int classes, double false_alarm,
+                                               const std::vector<double>& h, int classes,
+                                               double false_alarm,
                                                const FeatureMatrix* train_features,
                                                const FeatureMatrix* validation_features) {
   if (validation.count == 0 || h.size() != static_cast<std::size_t>(validation.count)) {

@@ -212,14 +212,7 @@ absl::StatusOr<TrainResult> trainBundle(const TrainingJob& job, const TrainingDa
       "  trained in %.1f s (%.0f windows/s); temperature %.3f (validation NLL %.4f -> %.4f)\n",
       report->seconds, report->windows_per_second, report->temperature,
       report->validation_nll_before_temperature, report->validation_nll_after_temperature);
-  if (report->temperature_at_lower_bound) {
-    progress << absl::StrFormat(
-        "  the temperature is at its lower bound (%g): the validation windows have too few errors "
-        "to calibrate on, so every pass is sharpened to a near one-hot vote, which is "
-        "overconfident on data unlike them (new drives; README, \"What the temperature buys\"); "
-        "--no-temperature keeps T = 1\n",
-        kMinTemperature);
-  }
+  if (report->temperature_at_lower_bound) printTemperatureAtBound(progress);
   auto prediction = model->predict(d.parts.test);
   if (!prediction.ok()) return prediction.status();
   TrainResult result;

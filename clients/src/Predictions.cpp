@@ -29,7 +29,9 @@ bool writeCsvRow(std::FILE* f, const std::vector<std::string>& fields) {
 }  // namespace
 
 absl::Status writePredictions(const std::string& path, const classifier::EvalResult& result) {
-  const auto cannot = [&] { return absl::PermissionDeniedError(absl::StrCat(path, ": cannot write")); };
+  const auto cannot = [&] {
+    return absl::PermissionDeniedError(absl::StrCat(path, ": cannot write"));
+  };
   std::unique_ptr<std::FILE, FileCloser> file(std::fopen(path.c_str(), "w"));
   if (!file) return cannot();
   std::FILE* f = file.get();
@@ -38,7 +40,8 @@ absl::Status writePredictions(const std::string& path, const classifier::EvalRes
   const bool csv = absl::EndsWithIgnoreCase(path, ".csv");
   std::vector<std::string> header = {"recording", "start_ns", "end_ns", "label", "predicted"};
   for (const auto& c : names) header.push_back("p_" + c);
-  for (const char* h : {"predictive_entropy_nats", "expected_entropy_nats", "mutual_information_nats"})
+  for (const char* h :
+       {"predictive_entropy_nats", "expected_entropy_nats", "mutual_information_nats"})
     header.emplace_back(h);
   // Only bundles with a novelty model score windows.
   const bool scored = p.novelty_score.size() > 0;
@@ -54,15 +57,14 @@ absl::Status writePredictions(const std::string& path, const classifier::EvalRes
   if (csv && !writeCsvRow(f, header)) return cannot();
   const auto className = [&](int k) {
     return k >= 0 && k < static_cast<int>(names.size()) ? names[static_cast<std::size_t>(k)]
-                                                         : std::string();
+                                                        : std::string();
   };
   for (int i = 0; i < p.windows(); ++i) {
     const auto& origin = result.origins[static_cast<std::size_t>(i)];
     if (csv) {
-      std::vector<std::string> row = {origin.recording, absl::StrCat(origin.start_ns),
-                                      absl::StrCat(origin.end_ns),
-                                      result.labels[static_cast<std::size_t>(i)],
-                                      className(p.predictedClass(i))};
+      std::vector<std::string> row = {
+          origin.recording, absl::StrCat(origin.start_ns), absl::StrCat(origin.end_ns),
+          result.labels[static_cast<std::size_t>(i)], className(p.predictedClass(i))};
       for (Eigen::Index k = 0; k < p.mean_probabilities.cols(); ++k)
         row.push_back(absl::StrCat(p.mean_probabilities(i, k)));
       row.push_back(absl::StrCat(p.predictive_entropy(i)));
@@ -76,11 +78,11 @@ absl::Status writePredictions(const std::string& path, const classifier::EvalRes
       if (features) row.push_back(absl::StrCat(p.feature_density_nll(i)));
       if (!writeCsvRow(f, row)) return cannot();
     } else {
-      nlohmann::ordered_json j = {
-          {"recording", origin.recording}, {"start_ns", origin.start_ns},
-          {"end_ns", origin.end_ns},
-          {"label", result.labels[static_cast<std::size_t>(i)]},
-          {"predicted", className(p.predictedClass(i))}};
+      nlohmann::ordered_json j = {{"recording", origin.recording},
+                                  {"start_ns", origin.start_ns},
+                                  {"end_ns", origin.end_ns},
+                                  {"label", result.labels[static_cast<std::size_t>(i)]},
+                                  {"predicted", className(p.predictedClass(i))}};
       for (Eigen::Index k = 0; k < p.mean_probabilities.cols(); ++k)
         j["p_" + names[static_cast<std::size_t>(k)]] = p.mean_probabilities(i, k);
       j["predictive_entropy_nats"] = p.predictive_entropy(i);
@@ -92,7 +94,8 @@ absl::Status writePredictions(const std::string& path, const classifier::EvalRes
       }
       if (density) j["terrain_density_nll"] = p.terrain_density_nll(i);
       if (features) j["feature_density_nll"] = p.feature_density_nll(i);
-      const std::string line = j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
+      const std::string line =
+          j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
       if (std::fwrite(line.data(), 1, line.size(), f) != line.size()) return cannot();
     }
   }

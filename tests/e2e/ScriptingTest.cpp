@@ -298,6 +298,10 @@ TEST_F(Scripting, FitSearchesWithinItsBudgetAndNeverLosesToTheDefaults) {
   ASSERT_TRUE(bundle->info().novelty.has_value());
   EXPECT_TRUE(bundle->info().novelty->density.has_value());
   EXPECT_NEAR(bundle->info().spec.temperature, j["model"]["temperature"].get<double>(), 1e-5);
+  // fit warns of a temperature at its bound as train does, and only then.
+  EXPECT_EQ(r.err.find("temperature is at its lower bound") != std::string::npos,
+            j["model"]["temperature_at_lower_bound"].get<bool>())
+      << r.err;
 
   r = run(cli() + " fit --data " + logs + " --out " + out.string() + " --budget 20x");
   EXPECT_EQ(r.exit_code, 10 + static_cast<int>(absl::StatusCode::kInvalidArgument)) << r.err;

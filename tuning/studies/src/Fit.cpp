@@ -31,7 +31,8 @@ struct Candidate {
   classifier::TrainOptions training;
   double validation_loss = INFINITY;  // the best epoch's
   int best_epoch = 1;
-  double temperature = 1;  // fitted on validation
+  double temperature = 1;                   // fitted on validation
+  bool temperature_at_lower_bound = false;  // TrainReport's
   // The predictive entropy [nats] of each validation window, for the novelty model (runs that
   // may be chosen only).
   std::vector<double> validation_entropy;
@@ -54,6 +55,7 @@ absl::StatusOr<Candidate> trainAndValidate(const classifier::ModelSpec& spec,
   }
   c.best_epoch = std::max(1, report->best_epoch);
   c.temperature = report->temperature;
+  c.temperature_at_lower_bound = report->temperature_at_lower_bound;
   c.seconds = report->seconds;
   if (with_threshold) {
     auto validation = model->predict(l.parts.validation);
@@ -118,6 +120,7 @@ nlohmann::json candidateJson(const Candidate& c) {
   nlohmann::json j = {{"validation_loss", c.validation_loss},
                       {"best_epoch", c.best_epoch},
                       {"temperature", c.temperature},
+                      {"temperature_at_lower_bound", c.temperature_at_lower_bound},
                       {"filters", c.spec.filters},
                       {"kernels", c.spec.kernels},
                       {"pool", c.spec.pool},
@@ -324,6 +327,8 @@ absl::StatusOr<FitResult> fitBundle(const FitJob& c, std::ostream& progress) {
     progress << stamp() << " no time left for a search within the budget: the defaults stand\n";
   }
   const Candidate& chosen = search.better ? *search.better : *defaults;
+  // The final network keeps this run's temperature (it has no validation part of its own).
+  if (chosen.temperature_at_lower_bound) classifier::printTemperatureAtBound(progress);
   progress << absl::StrFormat("%s retraining on training + validation (%d windows, %d epochs)\n",
                               stamp(), l.parts.train.count + l.parts.validation.count,
                               chosen.best_epoch);

@@ -24,6 +24,10 @@ void printMetrics(std::ostream& out, const ClassificationMetrics& m,
 
 // A line or two on how well the uncertainties flag unseen terrain.
 void printUnseen(std::ostream& out, const UnseenTerrain& unseen);
+
+// The warning for a temperature fit that ended at kMinTemperature
+// (TrainReport::temperature_at_lower_bound), with what to do about it.
+void printTemperatureAtBound(std::ostream& out);
 nlohmann::json unseenJson(const UnseenTerrain& unseen);
 // The inverse (an MPI worker's fold); InvalidArgument naming the key.
 absl::StatusOr<UnseenTerrain> unseenFromJson(const nlohmann::json& j);
