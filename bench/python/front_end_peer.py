@@ -3,7 +3,7 @@
 CNN, the spectrogram CNN and the raw+spectrogram CNN written again in PyTorch, with their own
 loader, resampling and fold assignment (nothing shared with Regolith's C++), 5-fold CV on Vulpi.
 
-    /usr/bin/python3 bench/python/front_end_peer.py MEMBERS recordings|blocks [split=SEED]
+    /usr/bin/python3 bench/python/front_end_peer.py MEMBERS recordings|blocks [split=SEED] [epochs=N]
 
 MEMBERS is one front end (raw, spectrogram, raw+spectrogram) or a comma-separated list of them:
 a deep ensemble, each member trained from its own seed and sampled with MC dropout, their
@@ -11,7 +11,8 @@ pass-averaged probabilities averaged, one temperature over the mixture (e.g. raw
 against raw,raw,raw+spectrogram). `plain` is issue 15's baseline, the "40-line PyTorch CNN"
 the defaults must beat on a new robot: 2 x [conv 32 k7, BN, ReLU, max-pool 4, dropout 0.2],
 global average pooling, dense; Adam 1e-3 at a constant rate, unweighted loss, 20 epochs, MC
-dropout 10 passes, no temperature.
+dropout 10 passes, no temperature. `epochs=N` trains every member for N epochs instead of 20
+(the cosine schedule stretched to them).
 
 Prints accuracy, top-label ECE and AUROC(entropy -> error), means over folds, and per fold. A
 class with no training window in a fold is left out of that fold's networks and its test
@@ -192,7 +193,8 @@ def mc_probabilities(net, x, passes=10):
 def main():
     torch.set_num_threads(1)
     members, setting = sys.argv[1].split(","), sys.argv[2]
-    seed = int(dict(a.split("=") for a in sys.argv[3:]).get("split", 1))
+    options = dict(a.split("=") for a in sys.argv[3:])
+    seed, epochs = int(options.get("split", 1)), int(options.get("epochs", 20))
     recordings = load()
     units = recordings if setting == "recordings" else blocks(recordings)
     fold = folds(units, 5, seed)
@@ -227,7 +229,7 @@ def main():
         for m, front_end in enumerate(members):  # member 0 keeps the single network's seed
             torch.manual_seed(k + 1000 * m)
             nets.append(network(front_end, xt_.shape[1], len(trained)))
-            train(nets[-1], xt_, yt, plain=front_end == "plain")
+            train(nets[-1], xt_, yt, epochs=epochs, plain=front_end == "plain")
         mixture = lambda x: np.mean([mc_probabilities(net, x) for net in nets], 0)
         # Temperature on the log of the pass-averaged probabilities, fitted on validation.
         log_v = torch.tensor(np.log(mixture(xv_) + 1e-12))
@@ -241,7 +243,7 @@ def main():
                         "auroc": auroc(entropy, wrong), "seconds": time.time() - start,
                         "accuracy_counting_unseen": float((~wrong).sum() / (len(ys) + unseen))})
     mean = {k: float(np.nanmean([r[k] for r in results])) for k in results[0]}
-    print(f"{','.join(members)} {setting} split={seed}: accuracy {mean['accuracy']:.3f}  ECE "
+    print(f"{','.join(members)} {setting} split={seed} epochs={epochs}: accuracy {mean['accuracy']:.3f}  ECE "
           f"{mean['ece']:.3f}  AUROC(entropy -> error) {mean['auroc']:.3f}  (over the classes "
           f"each fold trained on; counting unseen windows as errors, accuracy "
           f"{mean['accuracy_counting_unseen']:.3f}); trained in "
