@@ -139,6 +139,16 @@ void ResearchCommands::addSimulate(CLI::App& app) {
                    "share of the rock area that is gravel (a third class; leave it out of the "
                    "spec's classes to keep it as unseen terrain)")
       ->capture_default_str();
+  simulate_
+      ->add_option("--bedrock", sim_.site.bedrock_fraction,
+                   "share of the rock area gravel left that is bedrock (exposed slab: a class)")
+      ->check(CLI::Range(0.0, 0.99))
+      ->capture_default_str();
+  simulate_
+      ->add_option("--crust", sim_.site.crust_fraction,
+                   "share of the sand area that is crust (cemented over sand: a class)")
+      ->check(CLI::Range(0.0, 0.99))
+      ->capture_default_str();
   simulate_->add_option("--rate-hz", sim_.rover.rate_hz, "log rate of every channel [Hz]")
       ->check(CLI::Range(5.0, 2000.0))
       ->capture_default_str();

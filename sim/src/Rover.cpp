@@ -31,6 +31,16 @@ Response sandResponse(double severity) {
 Response gravelResponse(double severity) {
   return {0.6 * severity, 0.5, 1.4 * severity, 0.03, 2.0, 0.06};
 }
+// Exposed slab: the faintest vibration of all, short sharp leg strikes, the least effort and
+// almost no slip.
+Response bedrockResponse(double severity) {
+  return {0.2 * severity, 0.1, 1.8 * severity, 0.012, 1.3, 0.01};
+}
+// A cemented crust over sand: the wheels break through it, so impacts are soft but the effort
+// is the highest and the slip high.
+Response crustResponse(double severity) {
+  return {0.45 * severity, 0.65, 1.1 * severity, 0.045, 2.9 * severity, 0.08 + 0.1 * severity};
+}
 
 Response blend(const Response& a, const Response& b, double u) {
   const auto mix = [u](double x, double y) { return (1 - u) * x + u * y; };
@@ -39,12 +49,20 @@ Response blend(const Response& a, const Response& b, double u) {
           mix(a.effort_nm, b.effort_nm),           mix(a.slip, b.slip)};
 }
 
-// The ground's response where the rover is: gravel as such, rock and sand blended by how
-// sand-like the spot is (boundaries are not step changes in the signal).
+// The ground's response where the rover is: gravel, bedrock and crust as such, rock and sand
+// blended by how sand-like the spot is (boundaries are not step changes in the signal).
 Response responseAt(const Site& site, const Position& p) {
   const double severity = site.severityAt(p);
-  if (site.classAt(p) == Site::kGravel) return gravelResponse(severity);
-  return blend(rockResponse(severity), sandResponse(severity), site.sandinessAt(p));
+  switch (site.terrainAt(p)) {
+    case Site::kGravel:
+      return gravelResponse(severity);
+    case Site::kBedrock:
+      return bedrockResponse(severity);
+    case Site::kCrust:
+      return crustResponse(severity);
+    default:
+      return blend(rockResponse(severity), sandResponse(severity), site.sandinessAt(p));
+  }
 }
 
 double wrapAngle(double a) { return std::atan2(std::sin(a), std::cos(a)); }
@@ -94,9 +112,12 @@ class Traverse {
         stopped ? 0.0
                 : std::clamp(1.5 * heading_error, -o_.max_yaw_rate_rad_s, o_.max_yaw_rate_rad_s);
     cls_ = site_.classAt(pos_);
+    const int kind = site_.terrainAt(pos_);
     resp_ = responseAt(site_, pos_);
     const double v_target = o_.cruise_speed_m_s * (0.85 + 0.15 * std::sin(t_s / 17.0)) *
-                            (cls_ == Site::kSand ? 0.8 : 1.0) *
+                            (kind == Site::kSand    ? 0.8
+                             : kind == Site::kCrust ? 0.9
+                                                    : 1.0) *
                             (std::abs(heading_error) > 0.8 ? 0.4 : 1.0) * (stopped ? 0.0 : 1.0);
     v_ += std::clamp(v_target - v_, -0.5 * dt_, 0.5 * dt_);
     yaw_ = wrapAngle(yaw_ + yaw_rate_ * dt_);

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <random>
+#include <tuple>
+#include <utility>
 
 #include "absl/strings/str_cat.h"
 #include "regolith/mapping/Export.h"
@@ -62,23 +64,29 @@ Eigen::MatrixXf sandinessOf(const mapping::GridGeometry& g, const Eigen::MatrixX
   return sandiness;
 }
 
-// Gravel where a second, independent field is highest over the rock area; false when the site
-// has no rock.
-bool addGravel(Eigen::MatrixXi& classes, const Eigen::MatrixXd& gravel, double fraction) {
-  std::vector<double> rock_values;
-  for (int r = 0; r < classes.rows(); ++r) {
-    for (int c = 0; c < classes.cols(); ++c) {
-      if (classes(r, c) == Site::kRock) rock_values.push_back(gravel(r, c));
+// Turns the `fraction` of the `from` cells where an independent `field` is highest into `to`
+// (gravel and bedrock out of rock, crust out of sand); false when there is no `from` cell.
+bool carve(Eigen::MatrixXi& terrain, const Eigen::MatrixXd& field, int from, int to,
+           double fraction) {
+  std::vector<double> values;
+  for (int r = 0; r < terrain.rows(); ++r) {
+    for (int c = 0; c < terrain.cols(); ++c) {
+      if (terrain(r, c) == from) values.push_back(field(r, c));
     }
   }
-  if (rock_values.empty()) return false;
-  const double gt = quantile(rock_values, 1 - fraction);
-  for (int r = 0; r < classes.rows(); ++r) {
-    for (int c = 0; c < classes.cols(); ++c) {
-      if (classes(r, c) == Site::kRock && gravel(r, c) > gt) classes(r, c) = Site::kGravel;
+  if (values.empty()) return false;
+  const double above = quantile(values, 1 - fraction);
+  for (int r = 0; r < terrain.rows(); ++r) {
+    for (int c = 0; c < terrain.cols(); ++c) {
+      if (terrain(r, c) == from && field(r, c) > above) terrain(r, c) = to;
     }
   }
   return true;
+}
+
+const char* kindName(int kind) {
+  static constexpr const char* kNames[] = {"rock", "sand", "gravel", "bedrock", "crust"};
+  return kNames[kind];
 }
 
 // Severity varies smoothly over the site, independently of the class field.
@@ -103,6 +111,13 @@ absl::StatusOr<Site> Site::generate(const SiteOptions& o) {
   if (o.sand_fraction <= 0 || o.sand_fraction >= 1) {
     return absl::InvalidArgumentError("sand_fraction must be in (0, 1)");
   }
+  for (const auto& [name, f] : {std::pair{"gravel_fraction", o.gravel_fraction},
+                                {"bedrock_fraction", o.bedrock_fraction},
+                                {"crust_fraction", o.crust_fraction}}) {
+    if (!(f >= 0 && f < 1)) {
+      return absl::InvalidArgumentError(absl::StrCat(name, " must be in [0, 1), not ", f));
+    }
+  }
   auto frame =
       mapping::GeoFrame::siteCentred("site", o.body_crs, o.latitude0_deg, o.longitude0_deg);
   if (!frame.ok()) return frame.status();
@@ -124,22 +139,36 @@ absl::StatusOr<Site> Site::generate(const SiteOptions& o) {
   const Eigen::MatrixXd field = bumpField(g, randomBumps(o.patches, ux, uy, scale, sign, rng));
   std::vector<double> values(field.data(), field.data() + field.size());
   const double threshold = quantile(values, 1 - o.sand_fraction);
-  site.classes_ = (field.array() > threshold).cast<int>().matrix();
+  site.terrain_ = (field.array() > threshold).cast<int>().matrix();  // kRock 0, kSand 1
   std::uniform_real_distribution<double> phase0(0, 2 * M_PI);
   site.sandiness_ = sandinessOf(g, field, threshold, o, phase0(rng));
+  site.kinds_ = {kRock, kSand};
   if (o.gravel_fraction > 0) {
     const auto gravel = bumpField(g, randomBumps(o.patches, ux, uy, scale, sign, rng));
-    site.has_gravel_ = addGravel(site.classes_, gravel, o.gravel_fraction);
+    if (carve(site.terrain_, gravel, kRock, kGravel, o.gravel_fraction))
+      site.kinds_.push_back(kGravel);
   }
   std::uniform_real_distribution<double> phase(0, 2 * M_PI);
   site.terrain_phase_ = {phase(rng), phase(rng), phase(rng), phase(rng)};
   site.severity_ = severityOf(g, site.terrain_phase_);
+  for (const auto& [kind, from, fraction] :
+       {std::tuple{kBedrock, kRock, o.bedrock_fraction}, {kCrust, kSand, o.crust_fraction}}) {
+    if (fraction <= 0) continue;
+    const auto patches = bumpField(g, randomBumps(o.patches, ux, uy, scale, sign, rng));
+    if (carve(site.terrain_, patches, from, kind, fraction)) site.kinds_.push_back(kind);
+  }
+  std::vector<int> label_of(5, 0);
+  for (std::size_t i = 0; i < site.kinds_.size(); ++i)
+    label_of[static_cast<std::size_t>(site.kinds_[i])] = static_cast<int>(i);
+  site.classes_ = site.terrain_.unaryExpr(
+      [&label_of](int kind) { return label_of[static_cast<std::size_t>(kind)]; });
   return site;
 }
 
 std::vector<std::string> Site::classNames() const {
-  if (has_gravel_) return {"rock", "sand", "gravel"};
-  return {"rock", "sand"};
+  std::vector<std::string> names;
+  for (int kind : kinds_) names.emplace_back(kindName(kind));
+  return names;
 }
 
 double Site::sandinessAt(const Position& p) const {
@@ -150,6 +179,11 @@ double Site::sandinessAt(const Position& p) const {
 int Site::classAt(const Position& p) const {
   const auto i = geometry_.indexOf(p);
   return i ? classes_(i->row, i->column) : kRock;
+}
+
+int Site::terrainAt(const Position& p) const {
+  const auto i = geometry_.indexOf(p);
+  return i ? terrain_(i->row, i->column) : kRock;
 }
 
 double Site::severityAt(const Position& p) const {

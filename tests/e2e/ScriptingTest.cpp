@@ -14,6 +14,7 @@
 
 #include "E2eSupport.h"
 #include "nlohmann/json.hpp"
+#include "regolith/classifier/DatasetSpec.h"
 #include "regolith/classifier/ModelBundle.h"
 #include "regolith/clients/OfflineTools.h"
 #include "regolith/clients/RegolithClient.h"
@@ -422,6 +423,23 @@ TEST_F(Scripting, SimulateRefusesAWheelClockFasterThanTheLog) {
   EXPECT_EQ(r.exit_code, 10 + static_cast<int>(absl::StatusCode::kInvalidArgument)) << r.err;
   EXPECT_NE(r.err.find("--wheel-rate-hz 80 exceeds --rate-hz 50"), std::string::npos) << r.err;
   EXPECT_FALSE(fs::exists(out / "site.tif")) << "nothing is written";
+}
+
+// Five classes from the command line, as a robot with more terrains than rock and sand logs
+// them: the spec beside the logs names them all, in the site's label order.
+TEST_F(Scripting, SimulateWritesASiteWithFiveClasses) {
+  const auto out = *dir_ / "five-classes";
+  auto r = run(cli() + " simulate --out " + out.string() +
+               " --traverses 1 --waypoints 3 --width 60 --height 60 --gravel 0.3 --bedrock 0.3"
+               " --crust 0.3");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto spec = classifier::DatasetSpec::load((out / "logs" / "dataset.yaml").string());
+  ASSERT_TRUE(spec.ok()) << spec.status();
+  EXPECT_EQ(spec->classes,
+            (std::vector<std::string>{"rock", "sand", "gravel", "bedrock", "crust"}));
+  r = run(cli() + " simulate --out " + (*dir_ / "no-crust").string() + " --crust 1");
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.err.find("--crust"), std::string::npos) << r.err;
 }
 
 TEST_F(Scripting, EvalOnUnseenClassesScoresThemAsNovelTerrain) {

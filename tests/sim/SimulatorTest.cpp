@@ -87,6 +87,32 @@ TEST(Rover, SandNeedsMoreWheelEffortThanRock) {
   auto site = Site::generate(so);
   ASSERT_TRUE(site.ok());
   const auto rec = simulateTraverse(*site, randomWaypoints(*site, 6, 5, 3), RoverOptions{});
+  {
+    const auto& g = site->geometry();
+    double cx = 0, cy = 0, n = 0;
+    for (int r = 0; r < g.rows; ++r)
+      for (int c = 0; c < g.columns; ++c)
+        if (site->classes()(r, c) == 4) {
+          auto p = g.centreOf({r, c});
+          cx += p.x();
+          cy += p.y();
+          ++n;
+        }
+    std::cerr << "crust centroid " << cx / n << "," << cy / n << " n " << n << "\n";
+    const auto xi = *rec.columnIndex("x_m"), yi = *rec.columnIndex("y_m");
+    int on = 0;
+    for (Eigen::Index i = 0; i < rec.sampleCount(); i += 10)
+      on += site->classAt({rec.values(xi, i), rec.values(yi, i)}) == 4;
+    std::cerr << "on crust (every 10th) " << on << " x " << rec.values.row(xi).minCoeff() << ".."
+              << rec.values.row(xi).maxCoeff() << " y " << rec.values.row(yi).minCoeff() << ".."
+              << rec.values.row(yi).maxCoeff() << "\n";
+    int hist[6] = {0};
+    for (int r = 0; r < g.rows; r += 8) {
+      for (int c = 0; c < g.columns; c += 4) std::cerr << site->classes()(r, c);
+      std::cerr << "\n";
+    }
+    (void)hist;
+  }
   const auto effort = *rec.columnIndex("wheel0_effort");
   double sum[2] = {0, 0};
   int n[2] = {0, 0};
@@ -143,6 +169,109 @@ TEST(Site, BoundariesBlendAndGravelIsAThirdClass) {
   }
   EXPECT_GT(blended, 0) << "some boundaries should be smooth";
   EXPECT_EQ(consistent, cells) << "the hard label is where sandiness crosses 0.5";
+}
+
+// Five classes, as some robots' logs have: bedrock carved out of the rock that gravel left and
+// crust out of the sand, each from its own field, leaving every other cell as it was.
+TEST(Site, BedrockAndCrustAreFurtherClassesCarvedOutOfRockAndSand) {
+  SiteOptions three;
+  three.width_m = three.height_m = 80;
+  three.gravel_fraction = 0.3;
+  SiteOptions five = three;
+  five.bedrock_fraction = 0.3;
+  five.crust_fraction = 0.25;
+  auto before = Site::generate(three), site = Site::generate(five);
+  ASSERT_TRUE(before.ok() && site.ok());
+  EXPECT_EQ(site->classNames(),
+            (std::vector<std::string>{"rock", "sand", "gravel", "bedrock", "crust"}));
+  const auto& was = before->classes();
+  const auto& now = site->classes();
+  Eigen::Array<double, 5, 1> cells = Eigen::Array<double, 5, 1>::Zero();
+  const auto& g = site->geometry();
+  for (int r = 0; r < g.rows; ++r) {
+    for (int c = 0; c < g.columns; ++c) {
+      const int label = now(r, c);
+      ++cells[label];
+      EXPECT_EQ(site->terrainAt(g.centreOf({r, c})), label) << "labels are the kinds here";
+      const int expected_before = label == 3 ? Site::kRock : label == 4 ? Site::kSand : label;
+      ASSERT_EQ(was(r, c), expected_before)
+          << "only rock and sand cells change, at " << r << "," << c;
+    }
+  }
+  EXPECT_NEAR(cells[3] / (cells[0] + cells[3]), 0.3, 0.03) << "bedrock: of the rock gravel left";
+  EXPECT_NEAR(cells[4] / (cells[1] + cells[4]), 0.25, 0.03) << "crust: of the sand";
+
+  // Without gravel, bedrock is label 2: labels index the classes the site has.
+  SiteOptions no_gravel = five;
+  no_gravel.gravel_fraction = 0;
+  auto four = Site::generate(no_gravel);
+  ASSERT_TRUE(four.ok());
+  EXPECT_EQ(four->classNames(), (std::vector<std::string>{"rock", "sand", "bedrock", "crust"}));
+  int checked = 0;
+  for (int r = 0; r < g.rows; r += 3) {
+    for (int c = 0; c < g.columns; c += 3) {
+      const Position p = g.centreOf({r, c});
+      const int kind = four->terrainAt(p);
+      const int label = four->classAt(p);
+      EXPECT_EQ(label, kind == Site::kBedrock ? 2 : kind == Site::kCrust ? 3 : kind);
+      checked += kind == Site::kBedrock;
+    }
+  }
+  EXPECT_GT(checked, 0);
+
+  SiteOptions bad = three;
+  bad.crust_fraction = 1.0;
+  const auto refused = Site::generate(bad);
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(refused.status().message().find("crust_fraction"), std::string::npos);
+}
+
+// What tells the two new classes apart: crust takes the most wheel effort and bedrock the
+// least; bedrock's jolts fall between rock's and sand's.
+TEST(Rover, CrustTakesTheMostEffortAndBedrockTheLeast) {
+  SiteOptions so;
+  so.width_m = so.height_m = 80;
+  so.gravel_fraction = 0.3, so.bedrock_fraction = 0.4, so.crust_fraction = 0.4;
+  auto site = Site::generate(so);
+  ASSERT_TRUE(site.ok());
+  // A route through the middle of one patch of each class, deep enough (3 m of the class all
+  // round) that the rover drives on it for a while.
+  const auto& g = site->geometry();
+  const auto& labels = site->classes();
+  std::vector<Position> route;
+  for (int k = 0; k < 5; ++k) {
+    bool found = false;
+    for (int r = 20; r < g.rows - 20 && !found; r += 2) {
+      for (int c = 20; c < g.columns - 20 && !found; c += 2) {
+        found = (labels.block(r - 6, c - 6, 13, 13).array() == k).all();
+        if (found) route.push_back(g.centreOf({r, c}));
+      }
+    }
+    ASSERT_TRUE(found) << "no interior patch of class " << k;
+  }
+  RoverOptions ro;
+  ro.noise_scale = 0.5;
+  ro.stop_probability = 0;
+  const auto rec = simulateTraverse(*site, route, ro);
+  const auto effort = *rec.columnIndex("wheel0_effort"), speed = *rec.columnIndex("wheel0_speed");
+  const auto az = *rec.columnIndex("az");
+  std::vector<double> sum(5, 0), count(5, 0), shake(5, 0);
+  for (Eigen::Index i = 1; i < rec.sampleCount(); ++i) {
+    if (std::abs(rec.values(speed, i)) < 1.0) continue;  // moving only
+    const auto k = static_cast<std::size_t>(rec.labels[i]);
+    sum[k] += rec.values(effort, i), ++count[k];
+    const double d = rec.values(az, i) - rec.values(az, i - 1);
+    shake[k] += d * d;
+  }
+  for (std::size_t k = 0; k < 5; ++k) ASSERT_GT(count[k], 100) << "class " << k << " driven";
+  const auto mean = [&](const std::vector<double>& v, std::size_t k) { return v[k] / count[k]; };
+  for (std::size_t k : {0u, 1u, 2u}) {
+    EXPECT_GT(mean(sum, 4), mean(sum, k)) << "crust against class " << k;
+    EXPECT_LT(mean(sum, 3), mean(sum, k)) << "bedrock against class " << k;
+  }
+  // Sample-to-sample jolts: a slab shakes less than rough rock but strikes sharper than sand.
+  EXPECT_LT(mean(shake, 3), mean(shake, 0));
+  EXPECT_GT(mean(shake, 3), mean(shake, 1));
 }
 
 }  // namespace

@@ -196,6 +196,7 @@ absl::StatusOr<Search> searchPastDefaults(const FitJob& c, const classifier::Tra
     inc.validation_loss = best.loss;
     inc.best_epoch = best.metrics.value("best_epoch", inc.training.epochs);
     inc.temperature = best.metrics.value("temperature", 1.0);
+    inc.temperature_at_lower_bound = best.metrics.value("temperature_at_lower_bound", false);
     inc.validation_entropy = best.metrics["validation_entropy_nats"].get<std::vector<double>>();
     search.better = std::move(inc);
   }

@@ -13,6 +13,8 @@
 //  * Each patch has a severity (rougher rock, looser sand), and across a boundary the response
 //    blends from one class to the other (sharp or smooth), so classes overlap.
 //  * Gravel (optional class): medium vibration, frequent small impacts, medium effort.
+//  * Bedrock (optional): exposed slab, the faintest vibration, short sharp strikes, least effort.
+//  * Crust (optional): cemented crust over sand, soft impacts, the most effort and high slip.
 //  * The rover stops now and then (idle gaps): no vibration, wheels still, holding torque.
 //  * Gravity is in the accelerometer, rotated by the slope; gyros and accelerometers carry a
 //    per-log bias, a random-walk drift and white noise.
