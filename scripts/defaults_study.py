@@ -176,6 +176,11 @@ SIMULATED = {
     "sim-slow-wheels": ["--rate-hz", "100", "--wheel-rate-hz", "6.5", "--noise", "1.5",
                         "--speed", "0.5", "--gravel", "0.3", "--site-seed", "31", "--seed", "7",
                         "--traverses", "10", "--waypoints", "3"],
+    # Session 20: five classes (rock, sand, gravel, bedrock, crust) on the same sensors, as the
+    # robot issue 15 was tried on has five; 37 min of logs, every class 3-10 min.
+    "sim-5class": ["--rate-hz", "100", "--wheel-rate-hz", "6.5", "--noise", "1.5", "--speed",
+                   "0.5", "--gravel", "0.3", "--bedrock", "0.3", "--crust", "0.3", "--site-seed",
+                   "43", "--seed", "9", "--traverses", "10", "--waypoints", "3"],
 }
 
 
