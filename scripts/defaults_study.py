@@ -36,7 +36,9 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 WINDOWS = ["--window-s", "2", "--step-s", "0.2"]
-DEFAULTS = "ensemble-3"  # what `regolith train` uses today (session 14)
+# What `regolith train` uses today: since session 20 ensemble-3 trained for 30 epochs (ensemble-3,
+# 20 epochs, from session 14 to 19).
+DEFAULTS = "ensemble-3/epochs-30"
 CANDIDATES = {
     # The defaults before this study (paper: flatten head, dropout after the conv of blocks 1-2,
     # Adam 1e-2, 10 epochs), windows in seconds so they fit the 5-s blocks.

@@ -28,16 +28,18 @@ inline constexpr const char* kTrainers[] = {"auto", "native", "libtorch"};
 // is always FP32.
 inline constexpr const char* kTrainingPrecisions[] = {"fp32", "bf16"};
 
-// Defaults as `regolith train` uses them (README, "Choosing the defaults"); the paper's were
-// Adam 1e-2 at a constant rate.
+// Defaults as `regolith train` uses them (README, "Choosing the defaults"; 30 epochs since
+// session 20, 20 before); the paper's were Adam 1e-2 at a constant rate.
 struct TrainOptions {
-  int epochs = 20;
+  int epochs = 30;
   int batch_size = 32;
   double learning_rate = 1e-3;  // Adam
   // Learning rate over the epochs: constant (the paper), or cosine annealing from
   // learning_rate down to learning_rate / 100 at the last epoch (per ensemble member).
   bool cosine_schedule = true;
-  int patience = 20;            // early stopping on validation loss; best weights restored
+  // Early stopping on validation loss; the best epoch's weights are restored either way. The
+  // default, the epoch count, never stops the cosine schedule early.
+  int patience = 30;
   bool class_weighting = true;  // inverse class frequency in the loss
   double gradient_clip = 5.0;   // max global L2 norm of the gradient; 0 = off
   bool fit_temperature = true;  // temperature scaling on the validation windows
