@@ -157,7 +157,7 @@ absl::StatusOr<Site> Site::generate(const SiteOptions& o) {
     const auto patches = bumpField(g, randomBumps(o.patches, ux, uy, scale, sign, rng));
     if (carve(site.terrain_, patches, from, kind, fraction)) site.kinds_.push_back(kind);
   }
-  std::vector<int> label_of(5, 0);
+  std::vector<int> label_of(kCrust + 1, 0);
   for (std::size_t i = 0; i < site.kinds_.size(); ++i)
     label_of[static_cast<std::size_t>(site.kinds_[i])] = static_cast<int>(i);
   site.classes_ = site.terrain_.unaryExpr(
