@@ -74,6 +74,12 @@ target_compile_definitions(training_studies_test PRIVATE REGOLITH_SOURCE_DIR="${
 
 find_program(DEBIAN_PYTHON3 NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
 
+# The study scripts' own analysis (standard library only).
+if(DEBIAN_PYTHON3)
+  add_test(NAME novelty_signals_script
+    COMMAND ${DEBIAN_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/scripts/novelty_signals_test.py)
+endif()
+
 # Studies over MPI: real mpirun -np 3 on loopback against one process's outcome, a worker
 # killed and one hung mid-study, mpirun stopped and resumed, cross-validation folds.
 if(REGOLITH_HAVE_MPI AND DEBIAN_PYTHON3)

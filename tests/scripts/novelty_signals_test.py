@@ -1,0 +1,54 @@
+#!/usr/bin/env python3
+"""scripts/novelty_signals.py on a study folder whose AUROCs are known by construction."""
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import unittest
+
+SCRIPT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "scripts",
+                      "novelty_signals.py")
+
+
+def row(label, entropy, terrain, feature, novelty):
+    return {"label": label, "p_rock": 0.5, "p_sand": 0.5, "predictive_entropy_nats": entropy,
+            "mutual_information_nats": entropy / 2, "terrain_density_nll": terrain,
+            "feature_density_nll": feature, "novelty_score": novelty}
+
+
+class NoveltySignals(unittest.TestCase):
+    def test_each_signal_ranks_unseen_windows_as_built(self):
+        with tempfile.TemporaryDirectory() as study:
+            case = os.path.join(study, "novel", "ensemble-3", "gravel")
+            os.makedirs(case)
+            # Known windows: entropy and terrain 0..3; unseen: entropy above every known one,
+            # terrain below every one, feature tied with the known, novelty half above.
+            rows = [row("rock" if i % 2 else "sand", i, i, 1.0, i) for i in range(4)]
+            rows += [row("gravel", 10 + i, -1 - i, 1.0, 1.5 + 2 * i) for i in range(2)]
+            with open(os.path.join(case, "predictions.jsonl"), "w") as f:
+                f.writelines(json.dumps(r) + "\n" for r in rows)
+            out = os.path.join(study, "figures.json")
+            done = subprocess.run([sys.executable, SCRIPT, study, "--json", out],
+                                  capture_output=True, text=True)
+            self.assertEqual(done.returncode, 0, done.stderr)
+            self.assertIn("| entropy | 1.000 |", done.stdout)
+            figures = json.load(open(out))["gravel"]
+            self.assertEqual(figures["unseen_windows"], 2)
+            self.assertAlmostEqual(figures["entropy"], 1.0)
+            self.assertAlmostEqual(figures["terrain density"], 0.0)
+            self.assertAlmostEqual(figures["feature density"], 0.5)  # all ties
+            # novelty 1.5 beats 0, 1 (2 of 4) and 3.5 beats all 4: (2 + 4) / 8.
+            self.assertAlmostEqual(figures["novelty score"], 0.75)
+            # The largest rank follows the entropy, which sets every unseen window above.
+            self.assertAlmostEqual(figures["largest rank, test-referenced"], 1.0)
+
+    def test_a_folder_without_predictions_is_a_clear_error(self):
+        with tempfile.TemporaryDirectory() as study:
+            done = subprocess.run([sys.executable, SCRIPT, study], capture_output=True, text=True)
+            self.assertNotEqual(done.returncode, 0)
+            self.assertIn("uncertainty_study.py --parts novel", done.stderr)
+
+
+if __name__ == "__main__":
+    unittest.main()
