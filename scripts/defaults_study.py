@@ -11,6 +11,8 @@ are the candidate with the best *worst-setting* rank — not the best score on a
   sim-slow-wheels   simulated site shaped like the robot issue 15 was tried on: a 100-Hz IMU
                     with wheel speed, acceleration and effort at 6.5 Hz (held in between), a
                     third class (gravel), more and shorter logs
+  sim-5class        the same sensors on a site with five classes (rock, sand, gravel, bedrock,
+                    crust), since session 20
 
 Windows are given in seconds, so one command line fits every rate. Each candidate's flags are
 passed in full (the study does not depend on the defaults it chooses). Two trainings run at a
@@ -156,13 +158,13 @@ CANDIDATES = {
 # pass to its bound (0.05) in some folds, which turns the mixture into vote shares; this measures
 # what that costs on new drives.
 CANDIDATES["ensemble-3/no-temperature"] = CANDIDATES["ensemble-3"] + ["--no-temperature"]
-# The baseline's dropout rate (0.2 instead of 0.3), which the PyTorch peer found as accurate as
-# three members at 0.3 with one network.
 def replaced(flags, name, value):
     """`flags` with the value after `name` swapped for `value`."""
     return [value if prev == name else f for prev, f in zip([None] + flags, flags)]
 
 
+# The baseline's dropout rate (0.2 instead of 0.3), which the PyTorch peer found as accurate as
+# three members at 0.3 with one network.
 CANDIDATES["ensemble-3/dropout-0.2"] = replaced(CANDIDATES["ensemble-3"], "--dropout", "0.2")
 # Session 20, aimed at the blocks accuracy (0.947 against the issue's 0.95): longer training
 # (the cosine schedule stretched to 30 epochs) and wider conv blocks (64 filters each).

@@ -243,9 +243,10 @@ def main():
                         "auroc": auroc(entropy, wrong), "seconds": time.time() - start,
                         "accuracy_counting_unseen": float((~wrong).sum() / (len(ys) + unseen))})
     mean = {k: float(np.nanmean([r[k] for r in results])) for k in results[0]}
-    print(f"{','.join(members)} {setting} split={seed} epochs={epochs}: accuracy {mean['accuracy']:.3f}  ECE "
-          f"{mean['ece']:.3f}  AUROC(entropy -> error) {mean['auroc']:.3f}  (over the classes "
-          f"each fold trained on; counting unseen windows as errors, accuracy "
+    print(f"{','.join(members)} {setting} split={seed} epochs={epochs}: accuracy "
+          f"{mean['accuracy']:.3f}  ECE {mean['ece']:.3f}  AUROC(entropy -> error) "
+          f"{mean['auroc']:.3f}  (over the classes each fold trained on; counting unseen "
+          f"windows as errors, accuracy "
           f"{mean['accuracy_counting_unseen']:.3f}); trained in "
           f"{sum(r['seconds'] for r in results):.0f} s  | per fold "
           + " ".join(f"{r['accuracy']:.2f}/{r['auroc']:.2f}" for r in results))

@@ -56,41 +56,64 @@ double ScoreQuantiles::share(double score) const {
   return (static_cast<double>(j) + frac) / static_cast<double>(knots_.size() - 1);
 }
 
+namespace {
+
+// Each density's own score per window; empty for a signal the model lacks (or, for the feature
+// density, when no features are given).
+struct DensityScores {
+  std::vector<double> terrain, feature;
+};
+
+DensityScores densityScores(const NoveltyModel& m, const float* windows, int count,
+                            const FeatureMatrix* features) {
+  DensityScores d;
+  if (m.density) d.terrain = m.density->score(windows, count);
+  if (m.feature_density && features && features->rows() == count)
+    d.feature = m.feature_density->score(*features);
+  return d;
+}
+
+Eigen::VectorXf asFloats(const std::vector<double>& v) {
+  return Eigen::Map<const Eigen::VectorXd>(v.data(), static_cast<Eigen::Index>(v.size()))
+      .cast<float>();
+}
+
+// Per window, the largest of its signals' shares among validation windows; `entropy(i)` is
+// window i's predictive entropy [nats].
+template <typename Entropy>
+std::vector<double> largestShares(const NoveltyModel& m, const Entropy& entropy,
+                                  const DensityScores& d, int count) {
+  std::vector<double> out(static_cast<std::size_t>(count));
+  for (int i = 0; i < count; ++i) {
+    const auto k = static_cast<std::size_t>(i);
+    double s = m.entropy.share(entropy(i));
+    if (!d.terrain.empty()) s = std::max(s, m.density_scores.share(d.terrain[k]));
+    if (!d.feature.empty()) s = std::max(s, m.feature_scores.share(d.feature[k]));
+    out[k] = s;
+  }
+  return out;
+}
+
+Eigen::VectorXf combined(const NoveltyModel& m, const Prediction& prediction,
+                         const DensityScores& d, int count) {
+  const auto shares = largestShares(
+      m, [&prediction](int i) { return prediction.predictive_entropy[i]; }, d, count);
+  return (asFloats(shares).array() / static_cast<float>(m.threshold)).matrix();
+}
+
+}  // namespace
+
 Eigen::VectorXf NoveltyModel::score(const Prediction& prediction, const float* windows, int count,
                                     const FeatureMatrix* features) const {
-  Prediction annotated = prediction;
-  annotate(annotated, windows, count, features);
-  return annotated.novelty_score;
+  return combined(*this, prediction, densityScores(*this, windows, count, features), count);
 }
 
 void NoveltyModel::annotate(Prediction& prediction, const float* windows, int count,
                             const FeatureMatrix* features) const {
-  const auto asFloats = [count](const std::vector<double>& v) {
-    Eigen::VectorXf f(count);
-    for (int i = 0; i < count; ++i) f[i] = static_cast<float>(v[static_cast<std::size_t>(i)]);
-    return f;
-  };
-  std::vector<double> feature_score;
-  prediction.feature_density_nll.resize(0);
-  if (feature_density && features && features->rows() == count) {
-    feature_score = feature_density->score(*features);
-    prediction.feature_density_nll = asFloats(feature_score);
-  }
-  std::vector<double> density_score;
-  prediction.terrain_density_nll.resize(0);
-  if (density) {
-    density_score = density->score(windows, count);
-    prediction.terrain_density_nll = asFloats(density_score);
-  }
-  Eigen::VectorXf& out = prediction.novelty_score;
-  out.resize(count);
-  for (int i = 0; i < count; ++i) {
-    double s = entropy.share(prediction.predictive_entropy[i]);
-    if (density) s = std::max(s, density_scores.share(density_score[static_cast<std::size_t>(i)]));
-    if (!feature_score.empty())
-      s = std::max(s, feature_scores.share(feature_score[static_cast<std::size_t>(i)]));
-    out[i] = static_cast<float>(s / threshold);
-  }
+  const auto d = densityScores(*this, windows, count, features);
+  prediction.novelty_score = combined(*this, prediction, d, count);
+  prediction.terrain_density_nll = asFloats(d.terrain);
+  prediction.feature_density_nll = asFloats(d.feature);
 }
 
 absl::StatusOr<NoveltyModel> NoveltyModel::fit(const WindowBatch& train,
@@ -108,23 +131,17 @@ absl::StatusOr<NoveltyModel> NoveltyModel::fit(const WindowBatch& train,
   if (!density.ok()) return density.status();
   m.density = std::move(*density);
   m.entropy = ScoreQuantiles::of(h);
-  const auto d = m.density->score(validation.data.data(), validation.count);
-  m.density_scores = ScoreQuantiles::of(d);
-  std::vector<double> fd;
   if (train_features && validation_features && validation_features->rows() == validation.count) {
     auto features = FeatureDensity::fit(*train_features, train.labels, classes);
     if (!features.ok()) return features.status();
     m.feature_density = std::move(*features);
-    fd = m.feature_density->score(*validation_features);
-    m.feature_scores = ScoreQuantiles::of(fd);
   }
-  std::vector<double> combined(static_cast<std::size_t>(validation.count));
-  for (int i = 0; i < validation.count; ++i) {
-    const auto k = static_cast<std::size_t>(i);
-    combined[k] = std::max(m.entropy.share(h[k]), m.density_scores.share(d[k]));
-    if (!fd.empty()) combined[k] = std::max(combined[k], m.feature_scores.share(fd[k]));
-  }
-  m.threshold = std::max(upperQuantile(std::move(combined), false_alarm), 1e-9);
+  const auto d = densityScores(m, validation.data.data(), validation.count, validation_features);
+  m.density_scores = ScoreQuantiles::of(d.terrain);
+  if (!d.feature.empty()) m.feature_scores = ScoreQuantiles::of(d.feature);
+  auto shares = largestShares(
+      m, [&h](int i) { return h[static_cast<std::size_t>(i)]; }, d, validation.count);
+  m.threshold = std::max(upperQuantile(std::move(shares), false_alarm), 1e-9);
   return m;
 }
 

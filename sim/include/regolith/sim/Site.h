@@ -67,9 +67,8 @@ class Site {
 
   const mapping::GridGeometry& geometry() const { return geometry_; }
   const mapping::GeoFrame& frame() const { return frame_; }
-  const Eigen::MatrixXi& classes() const {
-    return classes_;
-  }  // labels [rows, columns], row 0 south
+  // Labels [rows, columns], row 0 south.
+  const Eigen::MatrixXi& classes() const { return classes_; }
 
   // Ground truth as a GeoTIFF: band "class" (index into classNames()) and band "elevation".
   absl::Status writeGroundTruth(const std::string& path) const;
