@@ -58,6 +58,8 @@ absl::StatusOr<PreparedData> prepareDataset(const std::vector<telemetry::Recordi
   out.train = gatherWindows(recordings, split.train, rows.front(), options.windows);
   out.validation = gatherWindows(recordings, split.validation, rows.front(), options.windows);
   out.test = gatherWindows(recordings, split.test, rows.front(), options.windows);
+  out.train_windows = split.train;
+  out.validation_windows = split.validation;
   out.test_windows = split.test;
   out.normalizer =
       options.fixed_normalizer ? *options.fixed_normalizer : Normalizer::fit(out.train);

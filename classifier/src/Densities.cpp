@@ -1,12 +1,12 @@
 // The two densities behind novelty scores (Novelty.h): class Gaussians over window
 // signatures (TerrainDensity) and over the network's features (FeatureDensity).
 #include <Eigen/Cholesky>
-#include <unsupported/Eigen/FFT>
 #include <algorithm>
 #include <cmath>
 #include <complex>
 #include <fstream>
 #include <limits>
+#include <unsupported/Eigen/FFT>
 
 #include "absl/strings/str_cat.h"
 #include "regolith/classifier/Novelty.h"
@@ -33,7 +33,6 @@ Eigen::MatrixXd whiteningOf(const Eigen::MatrixXd& cholesky) {
   return cholesky.triangularView<Eigen::Lower>().solve(
       Eigen::MatrixXd::Identity(cholesky.rows(), cholesky.cols()));
 }
-
 
 // The density files' shared grammar: "<magic> 1", then whitespace-separated finite numbers.
 struct DensityReader {
@@ -131,6 +130,17 @@ void windowSignature(const float* window, int channels, int samples, double* out
     }
   }
 }
+
+std::vector<std::string> signatureNames(const std::vector<std::string>& channels) {
+  std::vector<std::string> names;
+  for (const auto& c : channels) {
+    names.push_back(c + "_mean");
+    names.push_back(c + "_log_spread");
+    for (int b = 0; b < kSignatureBands; ++b) names.push_back(absl::StrCat(c, "_band_", b));
+  }
+  return names;
+}
+
 absl::StatusOr<TerrainDensity> TerrainDensity::fit(const WindowBatch& windows, int classes,
                                                    double shrinkage) {
   if (windows.count == 0 || windows.channels <= 0 || windows.window <= 1) {
@@ -177,8 +187,7 @@ absl::StatusOr<TerrainDensity> TerrainDensity::fit(const WindowBatch& windows, i
 }
 
 std::vector<double> TerrainDensity::score(const float* windows, int count) const {
-  std::vector<double> out(static_cast<std::size_t>(count),
-                          std::numeric_limits<double>::infinity());
+  std::vector<double> out(static_cast<std::size_t>(count), std::numeric_limits<double>::infinity());
   if (count == 0) return out;
   const Eigen::MatrixXd x = signatures(windows, count, channels_, samples_);
   const Eigen::MatrixXd z =
@@ -186,7 +195,8 @@ std::vector<double> TerrainDensity::score(const float* windows, int count) const
   for (const auto& g : classes_) {
     // L^-1 (z - mean) as a product with the stored inverse factor: a GEMM, not a solve.
     const Eigen::MatrixXd white = g.whitening * (z.colwise() - g.mean);
-    const Eigen::VectorXd nll = 0.5 * (white.colwise().squaredNorm().transpose().array() + g.log_det);
+    const Eigen::VectorXd nll =
+        0.5 * (white.colwise().squaredNorm().transpose().array() + g.log_det);
     for (int i = 0; i < count; ++i)
       out[static_cast<std::size_t>(i)] = std::min(out[static_cast<std::size_t>(i)], nll[i]);
   }
@@ -261,7 +271,8 @@ absl::StatusOr<FeatureDensity> FeatureDensity::fit(const FeatureMatrix& features
     for (std::size_t i = 0; i < labels.size(); ++i)
       if (labels[i] == kept[j]) members.push_back(static_cast<Eigen::Index>(i));
     Eigen::MatrixXd fk(d, static_cast<Eigen::Index>(members.size()));
-    for (std::size_t m = 0; m < members.size(); ++m) fk.col(static_cast<Eigen::Index>(m)) = f.col(members[m]);
+    for (std::size_t m = 0; m < members.size(); ++m)
+      fk.col(static_cast<Eigen::Index>(m)) = f.col(members[m]);
     out.means_.col(static_cast<Eigen::Index>(j)) = fk.rowwise().mean();
     const Eigen::MatrixXd r = fk.colwise() - out.means_.col(static_cast<Eigen::Index>(j));
     cov += r * r.transpose();

@@ -5,19 +5,39 @@
 
 #include "absl/strings/str_cat.h"
 #include "regolith/classifier/ModelBundle.h"
+#include "regolith/classifier/Novelty.h"
 #include "regolith/classifier/Training.h"
 
 namespace regolith::classifier {
 namespace {
 
-// One test window to predict: from the model's own split or from the dataset's.
-struct Pick {
+// One part of a split: its windows and where each comes from.
+struct Part {
   const TrainingData* from;
-  int index;  // in from->parts.test
+  const WindowBatch* windows;
+  const std::vector<WindowRef>* refs;
+};
 
-  std::int32_t label() const { return from->parts.test.labels[static_cast<std::size_t>(index)]; }
+Part partOf(const TrainingData& d, SplitPart part) {
+  const auto& p = d.parts;
+  switch (part) {
+    case SplitPart::kTrain:
+      return {&d, &p.train, &p.train_windows};
+    case SplitPart::kValidation:
+      return {&d, &p.validation, &p.validation_windows};
+    default:
+      return {&d, &p.test, &p.test_windows};
+  }
+}
+
+// One window to predict: from the model's own split or from the dataset's.
+struct Pick {
+  Part part;
+  int index;  // in part.windows
+
+  std::int32_t label() const { return part.windows->labels[static_cast<std::size_t>(index)]; }
   const std::string& className() const {
-    return from->dataset.class_names[static_cast<std::size_t>(label())];
+    return part.from->dataset.class_names[static_cast<std::size_t>(label())];
   }
 };
 
@@ -28,7 +48,7 @@ WindowBatch gather(const std::vector<Pick>& picks, const WindowBatch& like) {
   const std::size_t stride = static_cast<std::size_t>(batch.channels) * batch.window;
   batch.data.resize(stride * picks.size());
   for (std::size_t k = 0; k < picks.size(); ++k) {
-    const float* src = picks[k].from->parts.test.window_data(picks[k].index);
+    const float* src = picks[k].part.windows->window_data(picks[k].index);
     std::copy(src, src + stride, batch.data.begin() + static_cast<std::ptrdiff_t>(k * stride));
   }
   return batch;
@@ -70,6 +90,22 @@ std::vector<float> asVector(const Eigen::VectorXf& v) {
   return std::vector<float>(v.data(), v.data() + v.size());
 }
 
+// EvalOptions::vectors: the network's features and the terrain signature of every window.
+absl::Status addVectors(const ModelBundle& bundle, const WindowBatch& batch, EvalResult& result) {
+  auto features = bundle.classifier().features(batch.data.data(), batch.count);
+  if (!features.ok()) return features.status();
+  result.features = std::move(*features);
+  const int width = batch.channels * kSignaturePerChannel;
+  result.signatures.resize(batch.count, width);
+  std::vector<double> signature(static_cast<std::size_t>(width));
+  for (int i = 0; i < batch.count; ++i) {
+    windowSignature(batch.window_data(i), batch.channels, batch.window, signature.data());
+    for (int j = 0; j < width; ++j) result.signatures(i, j) = static_cast<float>(signature[j]);
+  }
+  result.signature_names = signatureNames(bundle.info().input_channels);
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 UnseenTerrain scoreUnseen(const Prediction& p, const std::vector<bool>& unseen,
@@ -92,11 +128,11 @@ UnseenTerrain scoreUnseen(const Prediction& p, const std::vector<bool>& unseen,
 
 absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const std::string& data,
                                           const std::string& root, const SplitOptions& split,
-                                          const std::string& inference_precision) {
+                                          const EvalOptions& options) {
   auto bundle = ModelBundle::load(model_dir);
   if (!bundle.ok()) return bundle.status();
-  if (!inference_precision.empty()) {
-    if (auto s = bundle->setInferencePrecision(inference_precision); !s.ok()) return s;
+  if (!options.inference_precision.empty()) {
+    if (auto s = bundle->setInferencePrecision(options.inference_precision); !s.ok()) return s;
   }
   const auto& info = bundle->info();
   auto loaded =
@@ -116,9 +152,10 @@ absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const st
     if (!known(name)) unseen_classes.push_back(name);
   }
   // With other classes in the dataset its split differs from the model's (other strata, other
-  // recordings), so the test part comes from the split over the model's own classes (and those
-  // its split left out) — the one it was trained on, no training window among them — and the
-  // other classes' windows from this dataset's test part (never trained on, whatever the split).
+  // recordings), so the part comes from the split over the model's own classes (and those its
+  // split left out) — the one it was trained on, so its test part holds no training window — and
+  // the other classes' windows from this dataset's same part (never trained on, whatever the
+  // split).
   std::optional<TrainingData> own;
   if (split_classes != loaded->dataset.class_names) {
     auto d = loadTrainingData(data, root, "", &info.input_channels, info.windows, split,
@@ -127,16 +164,21 @@ absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const st
     own = std::move(*d);
   }
   std::vector<Pick> picks;
-  const TrainingData& split_source = own ? *own : *loaded;
-  for (int i = 0; i < split_source.parts.test.count; ++i) picks.push_back({&split_source, i});
-  for (int i = 0; own && i < loaded->parts.test.count; ++i) {
-    if (const Pick p{&*loaded, i}; !in_split(p.className())) picks.push_back(p);
+  const Part split_part = partOf(own ? *own : *loaded, options.part);
+  for (int i = 0; i < split_part.windows->count; ++i) picks.push_back({split_part, i});
+  const Part other_part = partOf(*loaded, options.part);
+  for (int i = 0; own && i < other_part.windows->count; ++i) {
+    if (const Pick p{other_part, i}; !in_split(p.className())) picks.push_back(p);
   }
-  const auto batch = gather(picks, loaded->parts.test);
+  const auto batch = gather(picks, *split_part.windows);
   auto prediction = bundle->predict(batch.data.data(), batch.count);
   if (!prediction.ok()) return prediction.status();
 
   EvalResult result;
+  result.part = options.part;
+  if (options.vectors) {
+    if (auto s = addVectors(*bundle, batch, result); !s.ok()) return s;
+  }
   result.class_names = info.class_names;
   result.inference_precision = bundle->classifier().inferencePrecision();
   std::vector<int> known_rows;
@@ -152,14 +194,15 @@ absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const st
           static_cast<int>(std::find(info.class_names.begin(), info.class_names.end(), name) -
                            info.class_names.begin()));
     }
-    const TrainingData& from = *picks[k].from;
-    const auto& w = from.parts.test_windows[static_cast<std::size_t>(picks[k].index)];
-    const auto& rec = from.dataset.recordings[w.recording];
+    const Part& from = picks[k].part;
+    const auto& w = (*from.refs)[static_cast<std::size_t>(picks[k].index)];
+    const auto& rec = from.from->dataset.recordings[w.recording];
     result.origins.push_back({rec.name, rec.time_ns[static_cast<std::size_t>(w.start)],
                               rec.time_ns[static_cast<std::size_t>(w.start + span - 1)]});
   }
   if (known_rows.empty()) {
-    return absl::FailedPreconditionError("the test part holds no window of the model's classes");
+    return absl::FailedPreconditionError(absl::StrCat(
+        "the ", splitPartName(options.part), " part holds no window of the model's classes"));
   }
   result.windows.prediction = selectWindows(*prediction, known_rows);
   result.metrics = computeMetrics(result.windows.prediction, result.windows.labels,

@@ -71,7 +71,7 @@ absl::Status leaveOutUntrainedClasses(TrainingData& d) {
   d.unseen_test = rowsWhere(p.test, [&](std::int32_t l) { return !trained(l); });
   p.test = rowsWhere(p.test, trained, &p.test_windows);
   // Validation windows of a class the model lacks would skew its temperature and novelty threshold.
-  p.validation = rowsWhere(p.validation, trained);
+  p.validation = rowsWhere(p.validation, trained, &p.validation_windows);
   for (auto* batch : {&p.train, &p.validation, &p.test}) {
     for (auto& l : batch->labels) l = renumbered[static_cast<std::size_t>(l)];
   }

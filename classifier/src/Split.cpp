@@ -46,6 +46,25 @@ absl::StatusOr<SplitBy> splitByFromName(const std::string& name) {
 
 std::string splitByName(SplitBy by) { return by == SplitBy::kBlocks ? "blocks" : "recording"; }
 
+absl::StatusOr<SplitPart> splitPartFromName(const std::string& name) {
+  if (name == "train") return SplitPart::kTrain;
+  if (name == "validation") return SplitPart::kValidation;
+  if (name == "test") return SplitPart::kTest;
+  return absl::InvalidArgumentError(
+      absl::StrCat("part '", name, "' is not train, validation or test"));
+}
+
+std::string splitPartName(SplitPart part) {
+  switch (part) {
+    case SplitPart::kTrain:
+      return "train";
+    case SplitPart::kValidation:
+      return "validation";
+    default:
+      return "test";
+  }
+}
+
 SplitWindows splitWindows(const std::vector<telemetry::Recording>& recordings, double rate_hz,
                           const telemetry::WindowSpec& spec, const SplitOptions& options) {
   const auto block_samples = std::max<Eigen::Index>(

@@ -53,6 +53,14 @@ absl::Status writePredictions(const std::string& path, const classifier::EvalRes
   if (density) header.emplace_back("terrain_density_nll");
   const bool features = p.feature_density_nll.size() > 0;
   if (features) header.emplace_back("feature_density_nll");
+  // With --prediction-vectors: the network's features, then the named signature values.
+  const bool vectors = result.features.rows() == p.windows();
+  const std::size_t vector_start = header.size();
+  for (Eigen::Index k = 0; vectors && k < result.features.cols(); ++k)
+    header.push_back(absl::StrCat("feature_", k));
+  for (std::size_t k = 0; vectors && k < result.signature_names.size(); ++k)
+    header.push_back("signature_" + result.signature_names[k]);
+  const std::size_t vector_columns = header.size() - vector_start;
   const auto novel = [&](int i) { return classifier::isNovel(p.novelty_score(i)); };
   if (csv && !writeCsvRow(f, header)) return cannot();
   const auto className = [&](int k) {
@@ -76,6 +84,10 @@ absl::Status writePredictions(const std::string& path, const classifier::EvalRes
       }
       if (density) row.push_back(absl::StrCat(p.terrain_density_nll(i)));
       if (features) row.push_back(absl::StrCat(p.feature_density_nll(i)));
+      for (Eigen::Index k = 0; vectors && k < result.features.cols(); ++k)
+        row.push_back(absl::StrCat(result.features(i, k)));
+      for (Eigen::Index k = 0; vectors && k < result.signatures.cols(); ++k)
+        row.push_back(absl::StrCat(result.signatures(i, k)));
       if (!writeCsvRow(f, row)) return cannot();
     } else {
       nlohmann::ordered_json j = {{"recording", origin.recording},
@@ -94,6 +106,11 @@ absl::Status writePredictions(const std::string& path, const classifier::EvalRes
       }
       if (density) j["terrain_density_nll"] = p.terrain_density_nll(i);
       if (features) j["feature_density_nll"] = p.feature_density_nll(i);
+      for (std::size_t k = 0; k < vector_columns; ++k) {
+        const auto f = static_cast<Eigen::Index>(k);
+        const auto nf = result.features.cols();
+        j[header[vector_start + k]] = f < nf ? result.features(i, f) : result.signatures(i, f - nf);
+      }
       const std::string line =
           j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
       if (std::fwrite(line.data(), 1, line.size(), f) != line.size()) return cannot();

@@ -319,9 +319,17 @@ void ResearchCommands::addEval(CLI::App& app) {
                    "run the bundle in fp32, int16 or bf16 instead of its own arithmetic (e.g. "
                    "to check int16 against fp32 on your logs)")
       ->check(oneOf(classifier::kInferencePrecisions));
+  eval_
+      ->add_option("--part", eval_part_,
+                   "the part of the bundle's split to predict: test, or validation or train "
+                   "(e.g. reference windows for your own novelty detector)")
+      ->check(oneOf(classifier::kSplitParts));
   eval_->add_option("--predictions", predictions_path_,
-                    "write one row per test window (recording, span, label, probabilities, "
-                    "entropy, MI): CSV for *.csv, JSON Lines otherwise");
+                    "write one row per window (recording, span, label, probabilities, entropy, "
+                    "MI, novelty): CSV for *.csv, JSON Lines otherwise");
+  eval_->add_flag("--prediction-vectors", prediction_vectors_,
+                  "--predictions also gets each window's network features and terrain "
+                  "signature (columns feature_<i> and <channel>_<statistic>)");
   eval_->add_option("--report", report_path_,
                     "write an HTML report (confusion matrix, reliability diagram, entropy plots)");
 }

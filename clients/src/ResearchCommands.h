@@ -92,6 +92,8 @@ class ResearchCommands {
   classifier::SplitOptions eval_split_;
   CLI::App* eval_ = nullptr;
   std::string predictions_path_;
+  bool prediction_vectors_ = false;
+  std::string eval_part_ = "test";
   std::string eval_precision_;
   std::string report_path_;
   telemetry::WindowSpec summary_windows_;

@@ -274,10 +274,16 @@ int ResearchCommands::runTraining() {
   if (*eval_) {
     auto split = evalSplit();
     if (!split.ok()) return report(split.status(), "eval");
-    auto m =
-        classifier::evaluateBundle(model_dir_, data_path_, data_root_, *split, eval_precision_);
+    auto part = classifier::splitPartFromName(eval_part_);
+    if (!part.ok()) return report(part.status(), "eval");
+    if (prediction_vectors_ && predictions_path_.empty()) {
+      return report(absl::InvalidArgumentError("--prediction-vectors needs --predictions FILE"),
+                    "eval");
+    }
+    auto m = classifier::evaluateBundle(model_dir_, data_path_, data_root_, *split,
+                                        {*part, eval_precision_, prediction_vectors_});
     if (!m.ok()) return report(m.status(), "eval");
-    std::cout << "test part: " << classifier::splitByName(split->by) << " split"
+    std::cout << eval_part_ << " part: " << classifier::splitByName(split->by) << " split"
               << (split->by == classifier::SplitBy::kBlocks
                       ? absl::StrFormat(" (%g-s blocks)", split->block_seconds)
                       : "")
@@ -291,6 +297,7 @@ int ResearchCommands::runTraining() {
     classifier::printMetrics(std::cout, m->metrics, m->class_names);
     auto j = classifier::metricsJson(m->metrics, m->class_names);
     j["inference_precision"] = m->inference_precision;
+    j["part"] = eval_part_;
     if (m->unseen) {
       classifier::printUnseen(std::cout, *m->unseen);
       j["unseen_terrain"] = classifier::unseenJson(*m->unseen);

@@ -34,6 +34,8 @@ TrainingData threeClassesOneUntrained() {
   d.parts.validation = part({1, 0, 2});
   d.parts.test = part({1, 2, 1, 0});
   for (int i = 0; i < 4; ++i) d.parts.test_windows.push_back({static_cast<std::size_t>(i), i, 0});
+  for (int i = 0; i < 3; ++i)
+    d.parts.validation_windows.push_back({static_cast<std::size_t>(i), i, 0});
   return d;
 }
 
@@ -48,6 +50,8 @@ TEST(UntrainedClasses, AreLeftOutWithTheirTestWindowsKeptApart) {
   EXPECT_EQ(d.parts.validation.labels, (std::vector<std::int32_t>{0, 1}));
   EXPECT_EQ(std::vector<float>(d.parts.validation.data.begin(), d.parts.validation.data.end()),
             (std::vector<float>{1, 2}));
+  ASSERT_EQ(d.parts.validation_windows.size(), 2u);  // their origins follow them
+  EXPECT_EQ(d.parts.validation_windows[0].recording, 1u);
   // Test rows 1 and 3 stay known (with their origins); rows 0 and 2 are unseen terrain,
   // labelled by the split's classes.
   EXPECT_EQ(d.parts.test.labels, (std::vector<std::int32_t>{1, 0}));

@@ -13,9 +13,11 @@
 #include <sstream>
 
 #include "E2eSupport.h"
+#include "absl/strings/str_cat.h"
 #include "nlohmann/json.hpp"
 #include "regolith/classifier/DatasetSpec.h"
 #include "regolith/classifier/ModelBundle.h"
+#include "regolith/classifier/Novelty.h"
 #include "regolith/clients/OfflineTools.h"
 #include "regolith/clients/RegolithClient.h"
 #include "regolith/clients/ServerProcess.h"
@@ -393,6 +395,70 @@ TEST_F(Scripting, EvalWritesOneRowPerTestWindow) {
   EXPECT_LT(novel, n) << "the threshold is the validation's 95th percentile";
   // The rows are the metrics' windows: their accuracy is the reported one.
   EXPECT_NEAR(static_cast<double>(correct) / n, metrics["accuracy"].get<double>(), 1e-9);
+}
+
+// `--part` predicts the bundle's training or validation windows instead of its test part (a
+// reference set for a user's own detector), and `--prediction-vectors` adds what the head sees
+// and the terrain signature to each row.
+TEST_F(Scripting, EvalPredictsAnyPartOfTheSplitWithItsVectors) {
+  const std::string model = (*dir_ / "models" / "cnn").string();
+  const std::string eval =
+      cli() + " eval --model " + model + " --data " + (*dir_ / "train" / "logs").string();
+  auto bundle = classifier::ModelBundle::load(model);
+  ASSERT_TRUE(bundle.ok()) << bundle.status();
+  const auto& info = bundle->info();
+  const auto& provenance = info.provenance;
+  for (const auto& [part, windows] : {std::pair{std::string("train"), provenance.train_windows},
+                                      {"validation", provenance.validation_windows},
+                                      {"test", provenance.test_windows}}) {
+    auto r = run(eval + " --part " + part + " --json -");
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    const auto j = nlohmann::json::parse(r.out);
+    EXPECT_EQ(j["part"], part);
+    EXPECT_EQ(j["windows"].get<int>(), windows) << part;
+    EXPECT_NE(r.err.find(part + " part: blocks split"), std::string::npos) << r.err;
+  }
+
+  const auto csv = *dir_ / "vectors.csv", jsonl = *dir_ / "vectors.jsonl";
+  ASSERT_EQ(
+      run(eval + " --part validation --prediction-vectors --predictions " + csv.string()).exit_code,
+      0);
+  auto r = run(eval + " --part validation --prediction-vectors --predictions " + jsonl.string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::istringstream rows(slurp(csv));
+  std::string header;
+  std::getline(rows, header);
+  const int features = bundle->classifier().featureCount();
+  EXPECT_NE(header.find(absl::StrCat("\"feature_", features - 1, "\"")), std::string::npos);
+  EXPECT_EQ(header.find(absl::StrCat("\"feature_", features, "\"")), std::string::npos);
+  const auto& first = info.input_channels.front();
+  EXPECT_NE(header.find("\"signature_" + first + "_log_spread\""), std::string::npos) << header;
+  // Every row's features are the network's: the bundle's feature density scores them as the
+  // row says.
+  ASSERT_TRUE(info.novelty && info.novelty->feature_density);
+  std::istringstream objects(slurp(jsonl));
+  std::string line;
+  int n = 0;
+  while (std::getline(objects, line)) {
+    const auto j = nlohmann::json::parse(line);
+    classifier::FeatureMatrix f(1, features);
+    for (int k = 0; k < features; ++k) f(0, k) = j[absl::StrCat("feature_", k)].get<float>();
+    EXPECT_NEAR(info.novelty->feature_density->score(f)[0], j["feature_density_nll"].get<double>(),
+                1e-3 * (1 + std::abs(j["feature_density_nll"].get<double>())));
+    int signature = 0;
+    for (const auto& [key, value] : j.items()) signature += key.rfind("signature_", 0) == 0;
+    EXPECT_EQ(signature,
+              static_cast<int>(info.input_channels.size()) * classifier::kSignaturePerChannel);
+    ++n;
+  }
+  EXPECT_EQ(n, provenance.validation_windows);
+
+  r = run(eval + " --part calibration");
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.err.find("--part"), std::string::npos) << r.err;
+  r = run(eval + " --prediction-vectors");
+  EXPECT_EQ(r.exit_code, 10 + static_cast<int>(absl::StatusCode::kInvalidArgument)) << r.err;
+  EXPECT_NE(r.err.find("--prediction-vectors needs --predictions"), std::string::npos) << r.err;
 }
 
 TEST_F(Scripting, EvalDefaultsToTheSplitTheModelWasTrainedOn) {

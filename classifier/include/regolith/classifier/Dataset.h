@@ -24,8 +24,9 @@ struct DatasetOptions {
 
 struct PreparedData {
   WindowBatch train, validation, test;  // normalised with `normalizer`
-  std::vector<WindowRef> test_windows;  // where each test window comes from, in batch order
-  Normalizer normalizer;                // fitted on `train` only (or the fixed one)
+  // Where each window comes from, in batch order.
+  std::vector<WindowRef> train_windows, validation_windows, test_windows;
+  Normalizer normalizer;  // fitted on `train` only (or the fixed one)
   std::size_t dropped_mixed = 0;
 };
 

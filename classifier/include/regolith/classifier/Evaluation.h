@@ -1,7 +1,8 @@
 #pragma once
 // Evaluating a saved bundle on a dataset: the split it was trained with re-created (same seed
-// and block length), its test part predicted, metrics over the model's own classes and, when
-// the dataset holds classes the model never saw, how well its uncertainty flags them.
+// and block length), one of its parts predicted (the test part unless asked otherwise), metrics
+// over the model's own classes and, when the dataset holds classes the model never saw, how well
+// its uncertainty flags them.
 
 #include <cstdint>
 #include <optional>
@@ -42,7 +43,14 @@ struct EvaluatedWindows {
   std::vector<std::int32_t> labels;
 };
 
+struct EvalOptions {
+  SplitPart part = SplitPart::kTest;  // the others: e.g. a reference set for one's own detector
+  std::string inference_precision;    // "fp32", "int16", "bf16"; empty: the bundle's own
+  bool vectors = false;               // also each window's features and terrain signature
+};
+
 struct EvalResult {
+  SplitPart part = SplitPart::kTest;     // the part predicted
   ClassificationMetrics metrics;         // over the windows of known terrain
   std::vector<std::string> class_names;  // the bundle's
   EvaluatedWindows windows;              // the known-terrain windows
@@ -52,18 +60,24 @@ struct EvalResult {
   std::vector<std::string> labels;
   std::vector<WindowOrigin> origins;
   std::optional<UnseenTerrain> unseen;  // when the dataset has classes the model lacks
+  // With EvalOptions::vectors, per window in `all`'s order: what the classifier's head sees (the
+  // first member's features, TerrainClassifier::features) and the window's terrain signature
+  // (windowSignature, its columns named in `signature_names`), both of normalised windows.
+  FeatureMatrix features;
+  FeatureMatrix signatures;
+  std::vector<std::string> signature_names;
   std::string
       inference_precision;  // the arithmetic the predictions ran in ("fp32", "int16", "bf16")
 };
 
 // A model whose split left classes out (Provenance::split_classes) is evaluated on that split,
-// re-created over the same classes, and the left-out classes' test windows are unseen terrain.
-// FailedPrecondition when the dataset lacks one of the model's (or its split's) classes, or its
-// rate or channels do not match the bundle's. `inference_precision` ("fp32", "int16", "bf16") runs
-// the bundle in another arithmetic than its own (empty: its own), to check one against the other on
-// a user's logs; InvalidArgument for another name.
+// re-created over the same classes, and the left-out classes' windows of the same part are unseen
+// terrain. FailedPrecondition when the dataset lacks one of the model's (or its split's) classes,
+// or its rate or channels do not match the bundle's. `options.inference_precision` runs the bundle
+// in another arithmetic than its own, to check one against the other on a user's logs;
+// InvalidArgument for another name.
 absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const std::string& data,
                                           const std::string& root, const SplitOptions& split,
-                                          const std::string& inference_precision = "");
+                                          const EvalOptions& options = {});
 
 }  // namespace regolith::classifier

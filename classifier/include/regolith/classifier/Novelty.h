@@ -30,6 +30,9 @@ inline constexpr int kSignaturePerChannel = 2 + kSignatureBands;
 // channels * kSignaturePerChannel values. Bands split [1, samples / 2] FFT bins evenly, so they
 // are fractions of the Nyquist rate whatever the rate.
 void windowSignature(const float* window, int channels, int samples, double* out);
+// Names of the signature's values for these channels, in windowSignature's order:
+// "<channel>_mean", "<channel>_log_spread", "<channel>_band_<b>" (b from 0, lowest first).
+std::vector<std::string> signatureNames(const std::vector<std::string>& channels);
 
 // The empirical distribution of a score over known terrain, kept as 101 quantiles.
 class ScoreQuantiles {

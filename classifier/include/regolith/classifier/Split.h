@@ -34,6 +34,14 @@ struct SplitOptions {
 absl::StatusOr<SplitBy> splitByFromName(const std::string& name);
 std::string splitByName(SplitBy by);
 
+// The three parts of a split, as `regolith eval --part` names them.
+enum class SplitPart { kTrain, kValidation, kTest };
+inline constexpr const char* kSplitParts[] = {"train", "validation", "test"};
+
+// "train", "validation" or "test"; InvalidArgument otherwise.
+absl::StatusOr<SplitPart> splitPartFromName(const std::string& name);
+std::string splitPartName(SplitPart part);
+
 struct SplitWindows {
   std::vector<WindowRef> train;
   std::vector<WindowRef> validation;

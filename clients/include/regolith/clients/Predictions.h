@@ -1,9 +1,11 @@
 #pragma once
-// `regolith eval --predictions FILE`: one row per test window, so users compute their own
-// metrics. Columns: recording, start_ns, end_ns (the window's span in the log's clock),
+// `regolith eval --predictions FILE`: one row per window of the part evaluated, so users compute
+// their own metrics. Columns: recording, start_ns, end_ns (the window's span in the log's clock),
 // label and predicted (class names), p_<class> for every class (mean over the passes),
-// predictive_entropy_nats, expected_entropy_nats, mutual_information_nats, and `novel`
-// (entropy above the bundle's novelty threshold) for bundles that have one.
+// predictive_entropy_nats, expected_entropy_nats, mutual_information_nats; for bundles with a
+// novelty model novelty_score and `novel` (score above 1), and each density's own score
+// (terrain_density_nll, feature_density_nll). With the result's vectors (--prediction-vectors)
+// also feature_<i> (the network's features) and signature_<channel>_<statistic> (Novelty.h).
 // FILE ending in .csv: CSV with a header (RFC 4180 quoting, by libcsv); otherwise JSON Lines,
 // one object per window with the same keys.
 
