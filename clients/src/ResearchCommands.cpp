@@ -307,7 +307,8 @@ void ResearchCommands::addTune(CLI::App& app) {
 }
 
 void ResearchCommands::addEval(CLI::App& app) {
-  eval_ = app.add_subcommand("eval", "evaluate a bundle on the test part of labelled-csv logs");
+  eval_ = app.add_subcommand(
+      "eval", "evaluate a bundle on its split's test part (or --part) of labelled-csv logs");
   eval_->add_option("--model", model_dir_)->required();
   eval_->add_option("--data", data_path_, "dataset spec (YAML), or a folder with dataset.yaml")
       ->required();
