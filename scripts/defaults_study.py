@@ -38,9 +38,9 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 WINDOWS = ["--window-s", "2", "--step-s", "0.2"]
-# What `regolith train` uses today: since session 20 ensemble-3 trained for 30 epochs (ensemble-3,
-# 20 epochs, from session 14 to 19).
-DEFAULTS = "ensemble-3/epochs-30"
+# What `regolith train` uses today: since session 21 ensemble-3 trained for 30 epochs with a prior
+# on its temperature (without it in session 20; ensemble-3, 20 epochs, from session 14 to 19).
+DEFAULTS = "ensemble-3/epochs-30/prior-2"
 CANDIDATES = {
     # The defaults before this study (paper: flatten head, dropout after the conv of blocks 1-2,
     # Adam 1e-2, 10 epochs), windows in seconds so they fit the 5-s blocks.
@@ -171,6 +171,16 @@ CANDIDATES["ensemble-3/dropout-0.2"] = replaced(CANDIDATES["ensemble-3"], "--dro
 CANDIDATES["ensemble-3/epochs-30"] = replaced(
     replaced(CANDIDATES["ensemble-3"], "--epochs", "30"), "--patience", "30")
 CANDIDATES["ensemble-3/filters-64"] = replaced(CANDIDATES["ensemble-3"], "--filters", "64,64")
+# Until session 21 every temperature was the validation NLL's maximum-likelihood fit; the
+# candidates above keep it, so their runs stay what they were.
+for _name, _flags in CANDIDATES.items():
+    if "--temperature-prior" not in _flags:
+        CANDIDATES[_name] = _flags + ["--temperature-prior", "0"]
+# Session 21: a prior on the temperature, log T ~ N(0, 2^2), against the validation NLL counted
+# once per split unit, for validation parts of few units (three recordings held out) where the
+# maximum-likelihood fit sharpened every pass to its bound.
+CANDIDATES["ensemble-3/epochs-30/prior-2"] = replaced(
+    CANDIDATES["ensemble-3/epochs-30"], "--temperature-prior", "2")
 
 SIMULATED = {
     "sim-40hz": ["--rate-hz", "40", "--noise", "2", "--speed", "0.3", "--site-seed", "11",

@@ -17,6 +17,8 @@ WindowBatch rowsWhere(const WindowBatch& batch, Keep keep, std::vector<WindowRef
   for (int i = 0; i < batch.count; ++i) {
     if (!keep(batch.labels[static_cast<std::size_t>(i)])) continue;
     out.labels.push_back(batch.labels[static_cast<std::size_t>(i)]);
+    if (batch.units.size() == batch.labels.size())
+      out.units.push_back(batch.units[static_cast<std::size_t>(i)]);
     if (refs) kept_refs.push_back((*refs)[static_cast<std::size_t>(i)]);
   }
   out.count = static_cast<int>(out.labels.size());

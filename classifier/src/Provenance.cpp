@@ -38,6 +38,8 @@ void forEachField(P& p, Visit&& v) {
   v("training", "class_weighting", "train_class_weighting", p.training.class_weighting);
   v("training", "gradient_clip", "train_gradient_clip", p.training.gradient_clip);
   v("training", "fit_temperature", "train_fit_temperature", p.training.fit_temperature);
+  v("training", "temperature_prior_sigma", "train_temperature_prior_sigma",
+    p.training.temperature_prior_sigma);
   v("training", "augment", "train_augment", p.training.augment);
   v("training", "augment_gain", "train_augment_gain", p.training.augment_gain);
   v("training", "seed", "train_seed", p.training.seed);

@@ -95,10 +95,11 @@ SplitWindows splitWindows(const std::vector<telemetry::Recording>& recordings, d
 
   std::mt19937_64 rng(options.seed);
   SplitWindows out;
-  const auto add = [&](std::vector<WindowRef>& part, const Unit& unit) {
-    for (const auto& b : unit.blocks) {
+  const auto add = [&](std::vector<WindowRef>& part, std::size_t u) {
+    for (const auto& b : units[u].blocks) {
       auto w = slidingWindows(recordings[b.recording], b.recording, spec, b.begin, b.end,
                               &out.dropped_mixed);
+      for (auto& ref : w) ref.unit = static_cast<std::int32_t>(u);
       part.insert(part.end(), w.begin(), w.end());
     }
   };
@@ -109,7 +110,7 @@ SplitWindows splitWindows(const std::vector<telemetry::Recording>& recordings, d
     if (options.folds > 1) {
       for (std::size_t i = 0; i < n; ++i) {
         if (static_cast<int>(i % static_cast<std::size_t>(options.folds)) == options.fold) {
-          add(out.test, units[members[i]]);
+          add(out.test, members[i]);
         } else {
           rest.push_back(members[i]);
         }
@@ -119,7 +120,7 @@ SplitWindows splitWindows(const std::vector<telemetry::Recording>& recordings, d
           static_cast<std::size_t>(std::llround(options.test_fraction * static_cast<double>(n)));
       for (std::size_t i = 0; i < n; ++i) {
         if (i < n_test) {
-          add(out.test, units[members[i]]);
+          add(out.test, members[i]);
         } else {
           rest.push_back(members[i]);
         }
@@ -128,7 +129,7 @@ SplitWindows splitWindows(const std::vector<telemetry::Recording>& recordings, d
     const auto n_val = static_cast<std::size_t>(
         std::llround(options.validation_fraction * static_cast<double>(rest.size())));
     for (std::size_t i = 0; i < rest.size(); ++i)
-      add(i < n_val ? out.validation : out.train, units[rest[i]]);
+      add(i < n_val ? out.validation : out.train, rest[i]);
   }
   return out;
 }

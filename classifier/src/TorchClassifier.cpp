@@ -726,21 +726,32 @@ void restoreState(TerrainNet& net, const std::vector<Tensor>& state) {
   for (auto& b : net->buffers()) b.copy_(state[i++]);
 }
 
-// Golden-section search for the temperature minimising the NLL of the pass-averaged
-// probabilities, on log T in [log 0.05, log 20] (the NLL is unimodal in T).
-double searchTemperature(const Tensor& logits, const Tensor& labels) {
+// What the temperature fit minimises at log T = u: the mean validation NLL plus the prior's
+// share per observation, (u^2 / 2 sigma^2) / units (TrainOptions::temperature_prior_sigma).
+struct TemperatureObjective {
+  const Tensor& logits;
+  const Tensor& labels;
+  double penalty_per_u2 = 0;  // 1 / (2 sigma^2 units); 0 without a prior
+
+  double operator()(double u) const {
+    return temperedNll(logits, labels, std::exp(u)) + penalty_per_u2 * u * u;
+  }
+};
+
+// Golden-section search for the temperature minimising the objective, on log T in
+// [log 0.05, log 20] (the NLL is unimodal in T, and the prior is convex in log T).
+double searchTemperature(const TemperatureObjective& f) {
   double lo = std::log(kMinTemperature), hi = std::log(kMaxTemperature);
   const double g = (std::sqrt(5.0) - 1) / 2;
   double a = hi - g * (hi - lo), b = lo + g * (hi - lo);
-  double fa = temperedNll(logits, labels, std::exp(a)),
-         fb = temperedNll(logits, labels, std::exp(b));
+  double fa = f(a), fb = f(b);
   for (int it = 0; it < 40; ++it) {
     if (fa < fb) {
       hi = b, b = a, fb = fa, a = hi - g * (hi - lo);
-      fa = temperedNll(logits, labels, std::exp(a));
+      fa = f(a);
     } else {
       lo = a, a = b, fa = fb, b = lo + g * (hi - lo);
-      fb = temperedNll(logits, labels, std::exp(b));
+      fb = f(b);
     }
   }
   return std::exp((lo + hi) / 2);
@@ -753,6 +764,7 @@ double searchTemperature(const Tensor& logits, const Tensor& labels) {
 struct TerrainClassifier::Impl::TrainingSet {
   Tensor x, y, weights, xv, yv;
   bool has_validation = false;
+  int validation_units = 0;  // distinct split units of the validation windows
   double kl_scale = 0;  // Flipout's KL term per training window
   int count = 0;
 };
@@ -770,6 +782,7 @@ TerrainClassifier::Impl::TrainingSet TerrainClassifier::Impl::trainingSet(
   t.xv =
       t.has_validation ? asTensor(validation.data.data(), validation.count, channels, window) : t.x;
   t.yv = t.has_validation ? torch::tensor(validation.labels, torch::kInt64) : t.y;
+  t.validation_units = t.has_validation ? distinctUnits(validation) : distinctUnits(train);
   t.kl_scale = 1.0 / static_cast<double>(train.count);
   t.count = train.count;
   return t;
@@ -988,7 +1001,8 @@ absl::Status TerrainClassifier::Impl::trainMembers(const TrainingSet& t,
 }
 
 // Temperature scaling (Guo et al. 2017) on the validation windows: one scalar T for the logits
-// of every pass, kept only if it lowers the validation NLL.
+// of every pass, the posterior mode under TrainOptions::temperature_prior_sigma, kept only if it
+// lowers the objective below T = 1's.
 void TerrainClassifier::Impl::fitTemperature(const TrainingSet& t, const TrainOptions& options,
                                              TrainReport& report) {
   spec.temperature = 1.0f;
@@ -998,16 +1012,22 @@ void TerrainClassifier::Impl::fitTemperature(const TrainingSet& t, const TrainOp
   generator.set_current_seed(options.seed ^ 0x5eedULL);
   const auto logits = passLogits(t.xv, passesPerPrediction(spec), isStochastic(spec)).contiguous();
   report.validation_nll_before_temperature = temperedNll(logits, t.yv, 1.0);
-  const double temperature = searchTemperature(logits, t.yv);
+  const double sigma = options.temperature_prior_sigma;
+  const TemperatureObjective objective{
+      logits, t.yv, sigma > 0 ? 1.0 / (2 * sigma * sigma * std::max(t.validation_units, 1)) : 0};
+  const double temperature = searchTemperature(objective);
   const double fitted = temperedNll(logits, t.yv, temperature);
-  // Keep T = 1 unless scaling helps (it cannot hurt the validation NLL by construction).
-  if (fitted < report.validation_nll_before_temperature) {
+  // Keep T = 1 unless scaling helps (the prior is 0 there).
+  const bool kept = objective(std::log(temperature)) < report.validation_nll_before_temperature;
+  if (kept) {
     report.temperature = temperature;
     spec.temperature = static_cast<float>(temperature);
-    report.temperature_at_lower_bound = temperedNll(logits, t.yv, kMinTemperature) <= fitted + 1e-6;
+    // As low at the bound as at the fit: a flat or still-falling objective all the way there.
+    report.temperature_at_lower_bound =
+        objective(std::log(kMinTemperature)) <= objective(std::log(temperature)) + 1e-6;
   }
   report.validation_nll_after_temperature =
-      std::min(fitted, report.validation_nll_before_temperature);
+      kept ? fitted : report.validation_nll_before_temperature;
 }
 
 absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,

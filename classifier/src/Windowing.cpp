@@ -43,6 +43,7 @@ WindowBatch gatherWindows(const std::vector<telemetry::Recording>& recordings,
   batch.window = window_samples;
   batch.data.resize(static_cast<std::size_t>(batch.count) * batch.channels * batch.window);
   batch.labels.reserve(windows.size());
+  batch.units.reserve(windows.size());
   for (int i = 0; i < batch.count; ++i) {
     const auto& ref = windows[i];
     const auto& rec = recordings[ref.recording];
@@ -58,8 +59,19 @@ WindowBatch gatherWindows(const std::vector<telemetry::Recording>& recordings,
       }
     }
     batch.labels.push_back(ref.label);
+    batch.units.push_back(ref.unit);
   }
   return batch;
+}
+
+int distinctUnits(const WindowBatch& batch) {
+  if (batch.units.size() != static_cast<std::size_t>(batch.count) ||
+      std::find(batch.units.begin(), batch.units.end(), -1) != batch.units.end()) {
+    return batch.count;
+  }
+  std::vector<std::int32_t> units = batch.units;
+  std::sort(units.begin(), units.end());
+  return static_cast<int>(std::unique(units.begin(), units.end()) - units.begin());
 }
 
 }  // namespace regolith::classifier

@@ -224,6 +224,12 @@ void ResearchCommands::addTrain(CLI::App& app) {
   train_->add_option("--gradient-clip", tc_.training.gradient_clip, "max gradient norm (0: off)")
       ->capture_default_str();
   train_->add_flag("--no-temperature", no_temperature_, "skip temperature scaling on validation");
+  train_
+      ->add_option("--temperature-prior", tc_.training.temperature_prior_sigma,
+                   "the temperature's prior: log T ~ N(0, SIGMA^2) against the validation NLL "
+                   "counted once per split unit (0: a maximum-likelihood fit)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   train_->add_flag("--no-class-weights", no_class_weights_, "unweighted loss");
   train_->add_option("--mc-samples", tc_.model.mc_samples, "stochastic passes at inference")
       ->capture_default_str();

@@ -78,6 +78,7 @@ TEST(TerrainClassifier, TrainingLowersLossAndLearnsToySignal) {
   o.epochs = 6;
   o.learning_rate = 1e-2;
   o.seed = 3;
+  o.temperature_prior_sigma = 0;
   auto report = model->train(toyBatch(128, 3, 64, 4), toyBatch(32, 3, 64, 5), o);
   ASSERT_TRUE(report.ok()) << report.status();
   ASSERT_GE(report->epochs.size(), 2u);
@@ -89,7 +90,8 @@ TEST(TerrainClassifier, TrainingLowersLossAndLearnsToySignal) {
   for (int i = 0; i < test.count; ++i) right += p->predictedClass(i) == test.labels[i];
   EXPECT_GT(right, 56) << "accuracy on a separable toy problem";
   // Validation windows read without error keep lowering the NLL as every pass sharpens, so the
-  // fit ends at the search's lower bound (what trainBundle warns about).
+  // maximum-likelihood fit (no prior) ends at the search's lower bound (what trainBundle warns
+  // about).
   EXPECT_LT(report->validation_nll_after_temperature, report->validation_nll_before_temperature);
   EXPECT_TRUE(report->temperature_at_lower_bound)
       << "T " << report->temperature << ", validation NLL "
@@ -106,6 +108,39 @@ TEST(TerrainClassifier, TrainingLowersLossAndLearnsToySignal) {
   ASSERT_TRUE(noisy_report.ok()) << noisy_report.status();
   EXPECT_FALSE(noisy_report->temperature_at_lower_bound) << "T " << noisy_report->temperature;
   EXPECT_GT(noisy_report->temperature, 2 * kMinTemperature);
+}
+
+// The temperature's prior weighs the validation NLL by split units, not windows: the same
+// error-free validation windows drawn from two units hold T near 1, while as 32 units of their
+// own they let the fit sharpen as far as without a prior.
+TEST(TerrainClassifier, TemperaturePriorCountsValidationUnits) {
+  TrainOptions o;
+  o.epochs = 6;
+  o.learning_rate = 1e-2;
+  o.seed = 3;
+  const auto fitted = [&](const WindowBatch& validation, double sigma) {
+    auto model = TerrainClassifier::create(tinySpec("mc-dropout"), 3, 64, 2, 3);
+    EXPECT_TRUE(model.ok());
+    o.temperature_prior_sigma = sigma;
+    auto report = model->train(toyBatch(128, 3, 64, 4), validation, o);
+    EXPECT_TRUE(report.ok()) << report.status();
+    return *report;
+  };
+  auto two_units = toyBatch(32, 3, 64, 5);
+  for (int i = 0; i < two_units.count; ++i) two_units.units.push_back(i < 16 ? 7 : 9);
+  EXPECT_EQ(distinctUnits(two_units), 2);
+  const auto held = fitted(two_units, 2.0);
+  EXPECT_FALSE(held.temperature_at_lower_bound);
+  EXPECT_GT(held.temperature, 0.3) << "the prior at 2 units";
+  EXPECT_LE(held.temperature, 1.0) << "the NLL still pulls towards sharper passes";
+
+  auto own_units = two_units;
+  for (int i = 0; i < own_units.count; ++i) own_units.units[i] = i;
+  const auto free = fitted(own_units, 2.0), plain = fitted(own_units, 0.0);
+  EXPECT_LT(free.temperature, held.temperature);
+  EXPECT_TRUE(plain.temperature_at_lower_bound);
+  // Units unknown: one per window.
+  EXPECT_EQ(distinctUnits(toyBatch(32, 3, 64, 5)), 32);
 }
 
 TEST(TerrainClassifier, AugmentationPerturbsTrainingReproduciblyAndStillLearns) {

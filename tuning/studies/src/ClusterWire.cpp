@@ -37,6 +37,7 @@ absl::Status copyBytes(const std::string& blob, Vec& out, std::size_t count, con
 // The prepared parts, and the test windows of classes the split left out of the model.
 constexpr const char* kPartNames[] = {"train", "validation", "test", "unseen_test"};
 constexpr int kParts = 4;
+constexpr int kBlobsPerPart = 3;  // windows, labels, units
 
 template <typename Data>
 auto* partOf(Data& d, int k) {
@@ -120,6 +121,7 @@ Message trainingDataMessage(const classifier::TrainingData& d) {
                      {"window", b->window}});
     m.blobs.push_back(bytesOf(b->data.data(), b->data.size()));
     m.blobs.push_back(bytesOf(b->labels.data(), b->labels.size()));
+    m.blobs.push_back(bytesOf(b->units.data(), b->units.size()));
   }
   m.header["parts"] = parts;
   return m;
@@ -141,9 +143,9 @@ absl::StatusOr<classifier::TrainingData> trainingDataFromMessage(const Message& 
                                                 h.at("stddev").get<std::vector<float>>());
     d.parts.dropped_mixed = h.at("dropped_mixed").get<std::size_t>();
     const auto& parts = h.at("parts");
-    if (parts.size() != kParts || m.blobs.size() != 2 * kParts) {
-      return absl::DataLossError(
-          absl::StrFormat("prepared windows: need %d parts and %d blobs", kParts, 2 * kParts));
+    if (parts.size() != kParts || m.blobs.size() != kBlobsPerPart * kParts) {
+      return absl::DataLossError(absl::StrFormat("prepared windows: need %d parts and %d blobs",
+                                                 kParts, kBlobsPerPart * kParts));
     }
     for (int k = 0; k < kParts; ++k) {
       auto* b = partOf(d, k);
@@ -151,10 +153,13 @@ absl::StatusOr<classifier::TrainingData> trainingDataFromMessage(const Message& 
       b->channels = parts[k].at("channels").get<int>();
       b->window = parts[k].at("window").get<int>();
       const auto n = static_cast<std::size_t>(b->count);
-      if (auto s = copyBytes(m.blobs[2 * k], b->data, n * b->channels * b->window, kPartNames[k]);
-          !s.ok())
+      const auto* blob = &m.blobs[static_cast<std::size_t>(kBlobsPerPart * k)];
+      if (auto s = copyBytes(blob[0], b->data, n * b->channels * b->window, kPartNames[k]); !s.ok())
         return s;
-      if (auto s = copyBytes(m.blobs[2 * k + 1], b->labels, n, kPartNames[k]); !s.ok()) return s;
+      if (auto s = copyBytes(blob[1], b->labels, n, kPartNames[k]); !s.ok()) return s;
+      // Units: one per window, or none (a batch whose units are unknown).
+      if (auto s = copyBytes(blob[2], b->units, blob[2].empty() ? 0 : n, kPartNames[k]); !s.ok())
+        return s;
     }
   } catch (const std::exception& e) {
     return absl::DataLossError(absl::StrCat("prepared windows: ", e.what()));

@@ -76,6 +76,8 @@ classifier::WindowBatch concatenate(const classifier::WindowBatch& a,
   out.data.insert(out.data.end(), b.data.begin(), b.data.end());
   out.labels = a.labels;
   out.labels.insert(out.labels.end(), b.labels.begin(), b.labels.end());
+  out.units = a.units;
+  out.units.insert(out.units.end(), b.units.begin(), b.units.end());
   return out;
 }
 

@@ -43,6 +43,12 @@ struct TrainOptions {
   bool class_weighting = true;  // inverse class frequency in the loss
   double gradient_clip = 5.0;   // max global L2 norm of the gradient; 0 = off
   bool fit_temperature = true;  // temperature scaling on the validation windows
+  // A prior on the temperature, log T ~ N(0, sigma^2), against a validation NLL weighted as one
+  // observation per split unit (WindowBatch::units: a unit's overlapping windows are near copies
+  // of one another). With few units, e.g. three held-out recordings without an error, the fit
+  // stays near T = 1 instead of sharpening every pass to its bound; with many it is the plain
+  // maximum-likelihood fit. 0: no prior.
+  double temperature_prior_sigma = 2.0;
   // Training-time augmentation of each batch, of strength a (0: off): every window's channels
   // get a gain 1 + a N(0, 1) and an offset a/2 N(0, 1) (in normalised units), and every sample
   // noise a/2 N(0, 1) -- the shifts a new recording (another robot's sensors, their bias and
@@ -74,8 +80,8 @@ struct TrainReport {
   int best_epoch = 0;  // of the last member
   double temperature = 1.0;
   double validation_nll_before_temperature = 0, validation_nll_after_temperature = 0;
-  // The validation NLL was still as low at kMinTemperature as at the fit: the validation windows
-  // have too few errors to calibrate on (the fit sharpens every pass to a near one-hot vote).
+  // The fit's objective was as low at kMinTemperature as at the fit: the validation windows have too few errors to calibrate
+  // on (the fit sharpens every pass to a near one-hot vote), even against the prior.
   bool temperature_at_lower_bound = false;
   double seconds = 0;
   double windows_per_second = 0;  // training windows processed per second, all epochs

@@ -17,6 +17,7 @@ struct WindowRef {
   std::size_t recording = 0;
   Eigen::Index start = 0;
   std::int32_t label = telemetry::kUnlabelled;
+  std::int32_t unit = -1;  // the split unit it was drawn from (Split.h); -1: none
 };
 
 // Windows whose spans lie inside [begin, end) of the recording, stepping from `begin`.
@@ -65,6 +66,9 @@ struct WindowBatch {
   int window = 0;
   FloatBuffer data;                  // count * channels * window
   std::vector<std::int32_t> labels;  // count
+  // Per window its split unit (WindowRef::unit): overlapping windows of one unit are near
+  // copies, so a fit on the batch should count units, not windows. Empty: unknown.
+  std::vector<std::int32_t> units;
 
   float* window_data(int i) {
     return data.data() + static_cast<std::size_t>(i) * channels * window;
@@ -73,6 +77,9 @@ struct WindowBatch {
     return data.data() + static_cast<std::size_t>(i) * channels * window;
   }
 };
+
+// Distinct split units among the batch's windows; its window count when units are unknown.
+int distinctUnits(const WindowBatch& batch);
 
 // Copies the windows' samples (every `stride`-th over the span) of the given channel rows.
 WindowBatch gatherWindows(const std::vector<telemetry::Recording>& recordings,
