@@ -41,6 +41,30 @@ struct Pick {
   }
 };
 
+// The windows to predict: `part` of the split over the model's classes (`own`, when the
+// dataset has others), then the other classes' windows of the dataset's same part.
+std::vector<Pick> picksOf(const TrainingData& loaded, const std::optional<TrainingData>& own,
+                          const std::vector<std::string>& split_classes, SplitPart part) {
+  const auto in_split = [&](const std::string& name) {
+    return std::find(split_classes.begin(), split_classes.end(), name) != split_classes.end();
+  };
+  std::vector<Pick> picks;
+  const Part split_part = partOf(own ? *own : loaded, part);
+  for (int i = 0; i < split_part.windows->count; ++i) picks.push_back({split_part, i});
+  const Part other_part = partOf(loaded, part);
+  for (int i = 0; own && i < other_part.windows->count; ++i) {
+    if (const Pick p{other_part, i}; !in_split(p.className())) picks.push_back(p);
+  }
+  return picks;
+}
+
+WindowOrigin originOf(const Pick& pick, Eigen::Index span) {
+  const auto& w = (*pick.part.refs)[static_cast<std::size_t>(pick.index)];
+  const auto& rec = pick.part.from->dataset.recordings[w.recording];
+  return {rec.name, rec.time_ns[static_cast<std::size_t>(w.start)],
+          rec.time_ns[static_cast<std::size_t>(w.start + span - 1)]};
+}
+
 WindowBatch gather(const std::vector<Pick>& picks, const WindowBatch& like) {
   WindowBatch batch;
   batch.count = static_cast<int>(picks.size());
@@ -144,9 +168,6 @@ absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const st
            info.class_names.end();
   };
   const auto& split_classes = splitClasses(info);
-  const auto in_split = [&](const std::string& name) {
-    return std::find(split_classes.begin(), split_classes.end(), name) != split_classes.end();
-  };
   std::vector<std::string> unseen_classes;
   for (const auto& name : loaded->dataset.class_names) {
     if (!known(name)) unseen_classes.push_back(name);
@@ -163,14 +184,8 @@ absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const st
     if (!d.ok()) return d.status();
     own = std::move(*d);
   }
-  std::vector<Pick> picks;
-  const Part split_part = partOf(own ? *own : *loaded, options.part);
-  for (int i = 0; i < split_part.windows->count; ++i) picks.push_back({split_part, i});
-  const Part other_part = partOf(*loaded, options.part);
-  for (int i = 0; own && i < other_part.windows->count; ++i) {
-    if (const Pick p{other_part, i}; !in_split(p.className())) picks.push_back(p);
-  }
-  const auto batch = gather(picks, *split_part.windows);
+  const auto picks = picksOf(*loaded, own, split_classes, options.part);
+  const auto batch = gather(picks, *partOf(own ? *own : *loaded, options.part).windows);
   auto prediction = bundle->predict(batch.data.data(), batch.count);
   if (!prediction.ok()) return prediction.status();
 
@@ -194,11 +209,7 @@ absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const st
           static_cast<int>(std::find(info.class_names.begin(), info.class_names.end(), name) -
                            info.class_names.begin()));
     }
-    const Part& from = picks[k].part;
-    const auto& w = (*from.refs)[static_cast<std::size_t>(picks[k].index)];
-    const auto& rec = from.from->dataset.recordings[w.recording];
-    result.origins.push_back({rec.name, rec.time_ns[static_cast<std::size_t>(w.start)],
-                              rec.time_ns[static_cast<std::size_t>(w.start + span - 1)]});
+    result.origins.push_back(originOf(picks[k], span));
   }
   if (known_rows.empty()) {
     return absl::FailedPreconditionError(absl::StrCat(

@@ -26,6 +26,50 @@ bool writeCsvRow(std::FILE* f, const std::vector<std::string>& fields) {
   return std::fputc('\n', f) != EOF;
 }
 
+// One window's columns, in the file's order (Predictions.h).
+nlohmann::ordered_json rowOf(const classifier::EvalResult& result, int i) {
+  const auto& p = result.all;
+  const auto& names = result.class_names;
+  const int k = p.predictedClass(i);
+  const auto& origin = result.origins[static_cast<std::size_t>(i)];
+  nlohmann::ordered_json j = {{"recording", origin.recording},
+                              {"start_ns", origin.start_ns},
+                              {"end_ns", origin.end_ns},
+                              {"label", result.labels[static_cast<std::size_t>(i)]},
+                              {"predicted", k >= 0 && k < static_cast<int>(names.size())
+                                                ? names[static_cast<std::size_t>(k)]
+                                                : std::string()}};
+  for (Eigen::Index c = 0; c < p.mean_probabilities.cols(); ++c)
+    j["p_" + names[static_cast<std::size_t>(c)]] = p.mean_probabilities(i, c);
+  j["predictive_entropy_nats"] = p.predictive_entropy(i);
+  j["expected_entropy_nats"] = p.expected_entropy(i);
+  j["mutual_information_nats"] = p.mutual_information(i);
+  // Only bundles with a novelty model score windows.
+  if (p.novelty_score.size() > 0) {
+    j["novelty_score"] = p.novelty_score(i);
+    j["novel"] = classifier::isNovel(p.novelty_score(i));
+  }
+  if (p.terrain_density_nll.size() > 0) j["terrain_density_nll"] = p.terrain_density_nll(i);
+  if (p.feature_density_nll.size() > 0) j["feature_density_nll"] = p.feature_density_nll(i);
+  // With --prediction-vectors: the network's features, then the named signature values.
+  if (result.features.rows() == p.windows()) {
+    for (Eigen::Index f = 0; f < result.features.cols(); ++f)
+      j[absl::StrCat("feature_", f)] = result.features(i, f);
+    for (std::size_t s = 0; s < result.signature_names.size(); ++s)
+      j["signature_" + result.signature_names[s]] =
+          result.signatures(i, static_cast<Eigen::Index>(s));
+  }
+  return j;
+}
+
+// A JSON value as CSV text: numbers as absl prints them (floats with 6 significant digits).
+std::string csvField(const nlohmann::ordered_json& v) {
+  if (v.is_string()) return v.get<std::string>();
+  if (v.is_boolean()) return v.get<bool>() ? "true" : "false";
+  if (v.is_number_integer()) return absl::StrCat(v.get<std::int64_t>());
+  return absl::StrCat(v.get<float>());
+}
+
 }  // namespace
 
 absl::Status writePredictions(const std::string& path, const classifier::EvalResult& result) {
@@ -35,82 +79,19 @@ absl::Status writePredictions(const std::string& path, const classifier::EvalRes
   std::unique_ptr<std::FILE, FileCloser> file(std::fopen(path.c_str(), "w"));
   if (!file) return cannot();
   std::FILE* f = file.get();
-  const auto& p = result.all;
-  const auto& names = result.class_names;
   const bool csv = absl::EndsWithIgnoreCase(path, ".csv");
-  std::vector<std::string> header = {"recording", "start_ns", "end_ns", "label", "predicted"};
-  for (const auto& c : names) header.push_back("p_" + c);
-  for (const char* h :
-       {"predictive_entropy_nats", "expected_entropy_nats", "mutual_information_nats"})
-    header.emplace_back(h);
-  // Only bundles with a novelty model score windows.
-  const bool scored = p.novelty_score.size() > 0;
-  const bool density = p.terrain_density_nll.size() > 0;
-  if (scored) {
-    header.emplace_back("novelty_score");
-    header.emplace_back("novel");
-  }
-  if (density) header.emplace_back("terrain_density_nll");
-  const bool features = p.feature_density_nll.size() > 0;
-  if (features) header.emplace_back("feature_density_nll");
-  // With --prediction-vectors: the network's features, then the named signature values.
-  const bool vectors = result.features.rows() == p.windows();
-  const std::size_t vector_start = header.size();
-  for (Eigen::Index k = 0; vectors && k < result.features.cols(); ++k)
-    header.push_back(absl::StrCat("feature_", k));
-  for (std::size_t k = 0; vectors && k < result.signature_names.size(); ++k)
-    header.push_back("signature_" + result.signature_names[k]);
-  const std::size_t vector_columns = header.size() - vector_start;
-  const auto novel = [&](int i) { return classifier::isNovel(p.novelty_score(i)); };
-  if (csv && !writeCsvRow(f, header)) return cannot();
-  const auto className = [&](int k) {
-    return k >= 0 && k < static_cast<int>(names.size()) ? names[static_cast<std::size_t>(k)]
-                                                        : std::string();
-  };
-  for (int i = 0; i < p.windows(); ++i) {
-    const auto& origin = result.origins[static_cast<std::size_t>(i)];
+  for (int i = 0; i < result.all.windows(); ++i) {
+    const auto j = rowOf(result, i);
     if (csv) {
-      std::vector<std::string> row = {
-          origin.recording, absl::StrCat(origin.start_ns), absl::StrCat(origin.end_ns),
-          result.labels[static_cast<std::size_t>(i)], className(p.predictedClass(i))};
-      for (Eigen::Index k = 0; k < p.mean_probabilities.cols(); ++k)
-        row.push_back(absl::StrCat(p.mean_probabilities(i, k)));
-      row.push_back(absl::StrCat(p.predictive_entropy(i)));
-      row.push_back(absl::StrCat(p.expected_entropy(i)));
-      row.push_back(absl::StrCat(p.mutual_information(i)));
-      if (scored) {
-        row.push_back(absl::StrCat(p.novelty_score(i)));
-        row.push_back(novel(i) ? "true" : "false");
+      std::vector<std::string> fields;
+      if (i == 0) {
+        for (const auto& item : j.items()) fields.push_back(item.key());
+        if (!writeCsvRow(f, fields)) return cannot();
+        fields.clear();
       }
-      if (density) row.push_back(absl::StrCat(p.terrain_density_nll(i)));
-      if (features) row.push_back(absl::StrCat(p.feature_density_nll(i)));
-      for (Eigen::Index k = 0; vectors && k < result.features.cols(); ++k)
-        row.push_back(absl::StrCat(result.features(i, k)));
-      for (Eigen::Index k = 0; vectors && k < result.signatures.cols(); ++k)
-        row.push_back(absl::StrCat(result.signatures(i, k)));
-      if (!writeCsvRow(f, row)) return cannot();
+      for (const auto& item : j.items()) fields.push_back(csvField(item.value()));
+      if (!writeCsvRow(f, fields)) return cannot();
     } else {
-      nlohmann::ordered_json j = {{"recording", origin.recording},
-                                  {"start_ns", origin.start_ns},
-                                  {"end_ns", origin.end_ns},
-                                  {"label", result.labels[static_cast<std::size_t>(i)]},
-                                  {"predicted", className(p.predictedClass(i))}};
-      for (Eigen::Index k = 0; k < p.mean_probabilities.cols(); ++k)
-        j["p_" + names[static_cast<std::size_t>(k)]] = p.mean_probabilities(i, k);
-      j["predictive_entropy_nats"] = p.predictive_entropy(i);
-      j["expected_entropy_nats"] = p.expected_entropy(i);
-      j["mutual_information_nats"] = p.mutual_information(i);
-      if (scored) {
-        j["novelty_score"] = p.novelty_score(i);
-        j["novel"] = novel(i);
-      }
-      if (density) j["terrain_density_nll"] = p.terrain_density_nll(i);
-      if (features) j["feature_density_nll"] = p.feature_density_nll(i);
-      for (std::size_t k = 0; k < vector_columns; ++k) {
-        const auto f = static_cast<Eigen::Index>(k);
-        const auto nf = result.features.cols();
-        j[header[vector_start + k]] = f < nf ? result.features(i, f) : result.signatures(i, f - nf);
-      }
       const std::string line =
           j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
       if (std::fwrite(line.data(), 1, line.size(), f) != line.size()) return cannot();
