@@ -136,7 +136,7 @@ void printTemperatureAtBound(std::ostream& out) {
       "  the temperature is at its lower bound (%g): the validation windows have too few errors "
       "to calibrate on, so every pass is sharpened to a near one-hot vote, which is "
       "overconfident on data unlike them (new drives; README, \"What the temperature buys\"); "
-      "--no-temperature keeps T = 1\n",
+      "a narrower --temperature-prior holds it nearer 1, --no-temperature at 1\n",
       kMinTemperature);
 }
 

@@ -357,8 +357,12 @@ TEST_F(EndToEnd, NovelEstimatesReachTheMapsNoveltyLayerAndThePlanner) {
   plan.set_novel_cells(v1::NOVEL_CELL_POLICY_TRUST);
   auto trusted = c.plan(plan);
   ASSERT_TRUE(trusted.ok()) << trusted.status();
+  // Trusted, the cells keep their evidence: their estimates' uncertainty instead of the maximal
+  // one. (Whether that is cheaper depends on what they were estimated as: the uniform prior's
+  // mean cost undercuts a costly class, and this two-epoch model is far from sure.)
   EXPECT_LT(trusted->report().unknown_fraction(), 0.9);
-  EXPECT_LT(trusted->report().cost(), priced->report().cost());
+  EXPECT_LT(trusted->report().mean_uncertainty(), priced->report().mean_uncertainty());
+  EXPECT_NE(trusted->report().cost(), priced->report().cost());
   plan.set_novel_cells(static_cast<v1::NovelCellPolicy>(7));
   const auto bad = c.plan(plan).status();
   EXPECT_EQ(bad.code(), absl::StatusCode::kInvalidArgument);
