@@ -223,7 +223,8 @@ absl::StatusOr<Provenance> readProvenance(const YAML::Node& node, const std::str
     return absl::InvalidArgumentError(absl::StrCat(file, ": provenance must be a map"));
   }
   Provenance p;
-  p.training.trainer = "libtorch";  // bundles without the key predate the native trainer
+  p.training.trainer = "libtorch";         // bundles without the key predate the native trainer
+  p.training.temperature_prior_sigma = 0;  // ... or the temperature's prior (session 21)
   SectionReader read(node, file);
   forEachField(p, read);
   if (node["fit"]) {

@@ -37,6 +37,7 @@ Provenance everyFieldSet() {
   p.training.gradient_clip = 2.5;
   p.training.augment = 0.15;
   p.training.fit_temperature = false;
+  p.training.temperature_prior_sigma = 1.5;
   p.training.seed = 11;
   p.training.trainer = "native";
   p.training.training_precision = "bf16";
@@ -160,6 +161,19 @@ TEST(Provenance, BundlesThatDoNotNameTheirTrainerWereTrainedByLibTorch) {
   ASSERT_TRUE(info.ok()) << info.status();
   EXPECT_EQ(info->provenance.training.trainer, "libtorch");
   EXPECT_EQ(info->provenance.training.training_precision, "bf16");
+  fs::remove_all(dir);
+}
+
+// Before session 21 every temperature was a maximum-likelihood fit: no prior.
+TEST(Provenance, BundlesWithoutATemperaturePriorFittedWithout) {
+  const auto dir = savedBundle("regolith_provenance_prior_", everyFieldSet());
+  auto info = ModelBundle::readInfo(dir.string());
+  ASSERT_TRUE(info.ok()) << info.status();
+  EXPECT_DOUBLE_EQ(info->provenance.training.temperature_prior_sigma, 1.5);
+  rewriteYaml(dir, "temperature_prior_sigma: 1.5", "note: written before the prior");
+  info = ModelBundle::readInfo(dir.string());
+  ASSERT_TRUE(info.ok()) << info.status();
+  EXPECT_DOUBLE_EQ(info->provenance.training.temperature_prior_sigma, 0.0);
   fs::remove_all(dir);
 }
 
