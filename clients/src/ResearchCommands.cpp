@@ -336,7 +336,7 @@ void ResearchCommands::addEval(CLI::App& app) {
                     "MI, novelty): CSV for *.csv, JSON Lines otherwise");
   eval_->add_flag("--prediction-vectors", prediction_vectors_,
                   "--predictions also gets each window's network features and terrain "
-                  "signature (columns feature_<i> and <channel>_<statistic>)");
+                  "signature (columns feature_<i> and signature_<channel>_<statistic>)");
   eval_->add_option("--report", report_path_,
                     "write an HTML report (confusion matrix, reliability diagram, entropy plots)");
 }
