@@ -12,7 +12,9 @@ against raw,raw,raw+spectrogram). `plain` is issue 15's baseline, the "40-line P
 the defaults must beat on a new robot: 2 x [conv 32 k7, BN, ReLU, max-pool 4, dropout 0.2],
 global average pooling, dense; Adam 1e-3 at a constant rate, unweighted loss, 20 epochs, MC
 dropout 10 passes, no temperature. `epochs=N` trains every member for N epochs instead of 20
-(the cosine schedule stretched to them).
+(the cosine schedule stretched to them). `prior=S` prints a second line with the temperature
+fitted under Regolith's prior (log T ~ N(0, S^2), one observation per validation unit), from the
+same networks.
 
 Prints accuracy, top-label ECE and AUROC(entropy -> error), means over folds, and per fold. A
 class with no training window in a fold is left out of that fold's networks and its test
@@ -195,10 +197,11 @@ def main():
     members, setting = sys.argv[1].split(","), sys.argv[2]
     options = dict(a.split("=") for a in sys.argv[3:])
     seed, epochs = int(options.get("split", 1)), int(options.get("epochs", 20))
+    prior = float(options.get("prior", 0))
     recordings = load()
     units = recordings if setting == "recordings" else blocks(recordings)
     fold = folds(units, 5, seed)
-    results = []
+    results = {}
     for k in range(5):
         rest = [u for u, f in zip(units, fold) if f != k]
         rng = np.random.default_rng(k)
@@ -231,25 +234,37 @@ def main():
             nets.append(network(front_end, xt_.shape[1], len(trained)))
             train(nets[-1], xt_, yt, epochs=epochs, plain=front_end == "plain")
         mixture = lambda x: np.mean([mc_probabilities(net, x) for net in nets], 0)
-        # Temperature on the log of the pass-averaged probabilities, fitted on validation.
+        # Temperature on the log of the pass-averaged probabilities, fitted on validation; with
+        # prior=S also the posterior mode under log T ~ N(0, S^2), the validation NLL counted
+        # once per validation unit (Regolith's rule since session 21).
         log_v = torch.tensor(np.log(mixture(xv_) + 1e-12))
         grid = np.exp(np.linspace(np.log(0.05), np.log(10), 200))
-        nll = [F.cross_entropy(log_v / t, torch.tensor(yv)).item() for t in grid]
-        temperature = 1.0 if set(members) == {"plain"} else grid[int(np.argmin(nll))]
-        p = F.softmax(torch.tensor(np.log(mixture(xs_) + 1e-12)) / temperature, 1).numpy()
-        entropy = -(p * np.log(p + 1e-12)).sum(1)
-        wrong = p.argmax(1) != ys
-        results.append({"accuracy": float((~wrong).mean()), "ece": ece(p, ys),
-                        "auroc": auroc(entropy, wrong), "seconds": time.time() - start,
-                        "accuracy_counting_unseen": float((~wrong).sum() / (len(ys) + unseen))})
-    mean = {k: float(np.nanmean([r[k] for r in results])) for k in results[0]}
-    print(f"{','.join(members)} {setting} split={seed} epochs={epochs}: accuracy "
-          f"{mean['accuracy']:.3f}  ECE {mean['ece']:.3f}  AUROC(entropy -> error) "
-          f"{mean['auroc']:.3f}  (over the classes each fold trained on; counting unseen "
-          f"windows as errors, accuracy "
-          f"{mean['accuracy_counting_unseen']:.3f}); trained in "
-          f"{sum(r['seconds'] for r in results):.0f} s  | per fold "
-          + " ".join(f"{r['accuracy']:.2f}/{r['auroc']:.2f}" for r in results))
+        nll = np.array([F.cross_entropy(log_v / t, torch.tensor(yv)).item() for t in grid])
+        n_units = sum(1 for i, u in enumerate(rest) if i in validation and u["label"] in index)
+        log_p = torch.tensor(np.log(mixture(xs_) + 1e-12))
+        for rule, sigma in ([("ml", 0.0)] + ([("prior", prior)] if prior > 0 else [])):
+            penalty = np.log(grid) ** 2 / (2 * sigma ** 2 * max(n_units, 1)) if sigma > 0 else 0
+            temperature = (1.0 if set(members) == {"plain"}
+                           else grid[int(np.argmin(nll + penalty))])
+            p = F.softmax(log_p / temperature, 1).numpy()
+            entropy = -(p * np.log(p + 1e-12)).sum(1)
+            wrong = p.argmax(1) != ys
+            results.setdefault(rule, []).append({
+                "accuracy": float((~wrong).mean()), "ece": ece(p, ys),
+                "auroc": auroc(entropy, wrong), "seconds": time.time() - start,
+                "temperature": float(temperature),
+                "accuracy_counting_unseen": float((~wrong).sum() / (len(ys) + unseen))})
+    for rule, rows in results.items():
+        mean = {k: float(np.nanmean([r[k] for r in rows])) for k in rows[0]}
+        print(f"{','.join(members)} {setting} split={seed} epochs={epochs}"
+              + (f" temperature prior={prior}" if rule == "prior" else "") + ": accuracy "
+              f"{mean['accuracy']:.3f}  ECE {mean['ece']:.3f}  AUROC(entropy -> error) "
+              f"{mean['auroc']:.3f}  (over the classes each fold trained on; counting unseen "
+              f"windows as errors, accuracy "
+              f"{mean['accuracy_counting_unseen']:.3f}); trained in "
+              f"{sum(r['seconds'] for r in rows):.0f} s  | per fold acc/AUROC/T "
+              + " ".join(f"{r['accuracy']:.2f}/{r['auroc']:.2f}/{r['temperature']:.2f}"
+                         for r in rows))
 
 
 if __name__ == "__main__":
