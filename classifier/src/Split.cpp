@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iterator>
 #include <map>
 #include <random>
 
@@ -47,23 +48,14 @@ absl::StatusOr<SplitBy> splitByFromName(const std::string& name) {
 std::string splitByName(SplitBy by) { return by == SplitBy::kBlocks ? "blocks" : "recording"; }
 
 absl::StatusOr<SplitPart> splitPartFromName(const std::string& name) {
-  if (name == "train") return SplitPart::kTrain;
-  if (name == "validation") return SplitPart::kValidation;
-  if (name == "test") return SplitPart::kTest;
+  for (std::size_t k = 0; k < std::size(kSplitParts); ++k) {
+    if (name == kSplitParts[k]) return static_cast<SplitPart>(k);
+  }
   return absl::InvalidArgumentError(
       absl::StrCat("part '", name, "' is not train, validation or test"));
 }
 
-std::string splitPartName(SplitPart part) {
-  switch (part) {
-    case SplitPart::kTrain:
-      return "train";
-    case SplitPart::kValidation:
-      return "validation";
-    default:
-      return "test";
-  }
-}
+std::string splitPartName(SplitPart part) { return kSplitParts[static_cast<std::size_t>(part)]; }
 
 SplitWindows splitWindows(const std::vector<telemetry::Recording>& recordings, double rate_hz,
                           const telemetry::WindowSpec& spec, const SplitOptions& options) {

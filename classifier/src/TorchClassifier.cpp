@@ -765,7 +765,7 @@ struct TerrainClassifier::Impl::TrainingSet {
   Tensor x, y, weights, xv, yv;
   bool has_validation = false;
   int validation_units = 0;  // distinct split units of the validation windows
-  double kl_scale = 0;  // Flipout's KL term per training window
+  double kl_scale = 0;       // Flipout's KL term per training window
   int count = 0;
 };
 
@@ -782,7 +782,7 @@ TerrainClassifier::Impl::TrainingSet TerrainClassifier::Impl::trainingSet(
   t.xv =
       t.has_validation ? asTensor(validation.data.data(), validation.count, channels, window) : t.x;
   t.yv = t.has_validation ? torch::tensor(validation.labels, torch::kInt64) : t.y;
-  t.validation_units = t.has_validation ? distinctUnits(validation) : distinctUnits(train);
+  t.validation_units = distinctUnits(validation);
   t.kl_scale = 1.0 / static_cast<double>(train.count);
   t.count = train.count;
   return t;

@@ -283,7 +283,8 @@ int ResearchCommands::runTraining() {
     auto m = classifier::evaluateBundle(model_dir_, data_path_, data_root_, *split,
                                         {*part, eval_precision_, prediction_vectors_});
     if (!m.ok()) return report(m.status(), "eval");
-    std::cout << eval_part_ << " part: " << classifier::splitByName(split->by) << " split"
+    std::cout << classifier::splitPartName(m->part)
+              << " part: " << classifier::splitByName(split->by) << " split"
               << (split->by == classifier::SplitBy::kBlocks
                       ? absl::StrFormat(" (%g-s blocks)", split->block_seconds)
                       : "")
@@ -297,7 +298,7 @@ int ResearchCommands::runTraining() {
     classifier::printMetrics(std::cout, m->metrics, m->class_names);
     auto j = classifier::metricsJson(m->metrics, m->class_names);
     j["inference_precision"] = m->inference_precision;
-    j["part"] = eval_part_;
+    j["part"] = classifier::splitPartName(m->part);
     if (m->unseen) {
       classifier::printUnseen(std::cout, *m->unseen);
       j["unseen_terrain"] = classifier::unseenJson(*m->unseen);

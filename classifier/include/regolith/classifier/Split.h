@@ -36,6 +36,7 @@ std::string splitByName(SplitBy by);
 
 // The three parts of a split, as `regolith eval --part` names them.
 enum class SplitPart { kTrain, kValidation, kTest };
+// Their names, in SplitPart's order.
 inline constexpr const char* kSplitParts[] = {"train", "validation", "test"};
 
 // "train", "validation" or "test"; InvalidArgument otherwise.
