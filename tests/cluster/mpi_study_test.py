@@ -140,7 +140,7 @@ def main():
     # 1. The same study as one process and over three ranks.
     if run(tune + ["--out", "one"], "one.log").returncode != 0:
         fail("the one-process study failed (one.log)")
-    r = run(mpirun + tune + ["--out", "mpi", "--status-every", "2s"], "mpi.log", env=env)
+    r = run(mpirun + tune + ["--out", "mpi", "--status-every", "0.2s"], "mpi.log", env=env)
     if r.returncode != 0:
         fail(f"mpirun study exited {r.returncode} (mpi.log)")
     same_study("one", "mpi", "-np 3")
