@@ -109,6 +109,42 @@ double accuracyAtCoverage(const std::vector<float>& uncertainty, const std::vect
   return static_cast<double>(right) / static_cast<double>(keep);
 }
 
+std::vector<WindowOutcome> windowOutcomes(const Prediction& prediction,
+                                          const std::vector<std::int32_t>& labels) {
+  std::vector<WindowOutcome> out(static_cast<std::size_t>(prediction.windows()));
+  for (int i = 0; i < prediction.windows(); ++i) {
+    const int p = prediction.predictedClass(i), y = labels[static_cast<std::size_t>(i)];
+    out[static_cast<std::size_t>(i)] = {
+        prediction.mean_probabilities(i, p), prediction.mean_probabilities(i, y),
+        prediction.predictive_entropy[i], prediction.mutual_information[i], p == y};
+  }
+  return out;
+}
+
+PooledMetrics pooledMetrics(const std::vector<WindowOutcome>& outcomes) {
+  PooledMetrics m;
+  m.windows = static_cast<int>(outcomes.size());
+  if (outcomes.empty()) return m;
+  std::vector<float> confidence, entropy, mutual_information;
+  std::vector<bool> correct, wrong;
+  for (const auto& o : outcomes) {
+    confidence.push_back(o.confidence);
+    entropy.push_back(o.predictive_entropy);
+    mutual_information.push_back(o.mutual_information);
+    correct.push_back(o.correct);
+    wrong.push_back(!o.correct);
+    m.accuracy += o.correct ? 1 : 0;
+    m.nll -= std::log(std::max(1e-12, static_cast<double>(o.true_probability)));
+  }
+  m.accuracy /= m.windows;
+  m.nll /= m.windows;
+  m.ece_top_label = topLabelEce(confidence, correct);
+  m.ece_top_label_floor = calibratedEceFloor(confidence);
+  m.auroc_error_entropy = auroc(entropy, wrong);
+  m.auroc_error_mutual_information = auroc(mutual_information, wrong);
+  return m;
+}
+
 ClassificationMetrics computeMetrics(const Prediction& prediction,
                                      const std::vector<std::int32_t>& labels, int classes) {
   ClassificationMetrics m;

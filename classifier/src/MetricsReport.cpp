@@ -1,5 +1,6 @@
 #include "regolith/classifier/MetricsReport.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
@@ -168,6 +169,31 @@ absl::StatusOr<UnseenTerrain> unseenFromJson(const nlohmann::json& j) {
   return u;
 }
 
+nlohmann::json outcomesJson(const std::vector<WindowOutcome>& outcomes) {
+  auto rows = nlohmann::json::array();
+  for (const auto& o : outcomes) {
+    rows.push_back({o.confidence, o.true_probability, o.predictive_entropy, o.mutual_information,
+                    o.correct ? 1 : 0});
+  }
+  return rows;
+}
+
+absl::StatusOr<std::vector<WindowOutcome>> outcomesFromJson(const nlohmann::json& j) {
+  if (!j.is_array()) return absl::InvalidArgumentError("outcomes: not an array");
+  std::vector<WindowOutcome> out;
+  for (std::size_t i = 0; i < j.size(); ++i) {
+    const auto& row = j[i];
+    if (!row.is_array() || row.size() != 5 ||
+        !std::all_of(row.begin(), row.end(), [](const auto& v) { return v.is_number(); })) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("outcomes row ", i, ": expected 5 numbers, got ", row.dump()));
+    }
+    out.push_back({row[0].get<float>(), row[1].get<float>(), row[2].get<float>(),
+                   row[3].get<float>(), row[4].get<int>() != 0});
+  }
+  return out;
+}
+
 nlohmann::json crossValidationJson(const CrossValidation& cv) {
   nlohmann::json out = {{"folds", cv.per_fold.size()},
                         {"auroc_folds", cv.auroc_folds},
@@ -192,6 +218,15 @@ nlohmann::json crossValidationJson(const CrossValidation& cv) {
     folds.push_back(std::move(j));
   }
   out["per_fold"] = folds;
+  if (const auto& p = cv.out_of_fold; p.windows > 0) {
+    out["out_of_fold"] = {{"windows", p.windows},
+                          {"accuracy", p.accuracy},
+                          {"ece_top_label", p.ece_top_label},
+                          {"ece_top_label_floor", p.ece_top_label_floor},
+                          {"nll", p.nll},
+                          {"auroc_error_entropy", p.auroc_error_entropy},
+                          {"auroc_error_mutual_information", p.auroc_error_mutual_information}};
+  }
   return out;
 }
 

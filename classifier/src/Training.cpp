@@ -219,6 +219,7 @@ absl::StatusOr<TrainResult> trainBundle(const TrainingJob& job, const TrainingDa
   result.report = *report;
   result.class_names = classes;
   result.test = computeMetrics(*prediction, d.parts.test.labels, static_cast<int>(classes.size()));
+  result.outcomes = windowOutcomes(*prediction, d.parts.test.labels);
   result.train_windows = static_cast<std::size_t>(d.parts.train.count);
   result.validation_windows = static_cast<std::size_t>(d.parts.validation.count);
   result.test_windows = static_cast<std::size_t>(d.parts.test.count);
@@ -245,6 +246,25 @@ absl::StatusOr<TrainResult> trainBundle(const TrainingJob& job, const TrainingDa
   return result;
 }
 
+namespace {
+
+// The out-of-fold figures, and a line for them; nothing when no fold kept its outcomes.
+PooledMetrics poolFolds(const std::vector<FoldResult>& folds, std::ostream& progress) {
+  std::vector<WindowOutcome> all;
+  for (const auto& f : folds) all.insert(all.end(), f.outcomes.begin(), f.outcomes.end());
+  if (all.empty()) return {};
+  const PooledMetrics m = pooledMetrics(all);
+  progress << absl::StrFormat(
+      "  out of fold (all %d test windows, each under its fold's model): accuracy %.3f, ECE %.3f "
+      "(a calibrated model's: %.3f), NLL %.3f, AUROC(entropy -> error) %.3f, AUROC(MI -> error) "
+      "%.3f\n",
+      m.windows, m.accuracy, m.ece_top_label, m.ece_top_label_floor, m.nll, m.auroc_error_entropy,
+      m.auroc_error_mutual_information);
+  return m;
+}
+
+}  // namespace
+
 absl::StatusOr<CrossValidation> crossValidate(const TrainingJob& job, std::ostream& progress) {
   if (job.split.folds < 2) return absl::InvalidArgumentError("cross-validation needs --folds >= 2");
   std::vector<FoldResult> per_fold;
@@ -258,7 +278,7 @@ absl::StatusOr<CrossValidation> crossValidate(const TrainingJob& job, std::ostre
     if (!r.ok()) return r.status();
     printMetrics(progress, r->test, r->class_names);
     if (r->unseen) printUnseen(progress, *r->unseen);
-    per_fold.push_back({r->test, r->class_names, r->unseen});
+    per_fold.push_back({r->test, std::move(r->outcomes), r->class_names, r->unseen});
   }
   return summariseFolds(job, std::move(per_fold), progress);
 }
@@ -307,6 +327,7 @@ CrossValidation summariseFolds(const TrainingJob& job, std::vector<FoldResult> p
         "windows as errors, accuracy %.3f ± %.3f\n",
         cv.accuracy_counting_unseen.mean, cv.accuracy_counting_unseen.std);
   }
+  cv.out_of_fold = poolFolds(cv.per_fold, progress);
   std::ofstream(fs::path(job.out_dir) / "cv.json") << crossValidationJson(cv).dump(2) << "\n";
   return cv;
 }

@@ -124,6 +124,20 @@ TEST(UntrainedClasses, RecordingFoldsScoreAClassWithOneRecordingAsUnseenTerrain)
   EXPECT_EQ(fold["class_names"].size(), 3u);
   EXPECT_EQ(fold["unseen_terrain"]["classes"], nlohmann::json::array({"DIRT_ROAD"}));
 
+  // The out-of-fold figures pool every fold's test windows (those of the classes each fold
+  // trained on), 3- and 4-class models alike: the accuracy is the folds' window-weighted one.
+  int windows = 0;
+  double right = 0;
+  for (const auto& f : cv->per_fold)
+    windows += f.test.windows, right += f.test.accuracy * f.test.windows;
+  EXPECT_EQ(cv->out_of_fold.windows, windows);
+  EXPECT_NEAR(cv->out_of_fold.accuracy, right / windows, 1e-9);
+  EXPECT_LT(cv->out_of_fold.ece_top_label_floor, cv->ece_top_label_floor.mean);
+  EXPECT_GT(cv->out_of_fold.nll, 0);
+  EXPECT_EQ(j["out_of_fold"]["windows"], windows);
+  EXPECT_DOUBLE_EQ(j["out_of_fold"]["ece_top_label"].get<double>(), cv->out_of_fold.ece_top_label);
+  EXPECT_THAT(progress.str(), ::testing::HasSubstr("out of fold (all"));
+
   // The bundle knows the classes its split was cut over; eval re-creates that split (the same
   // test windows, the same figures) and scores DIRT_ROAD's windows as unseen terrain.
   const auto fold_dir = dir / ("fold-" + std::to_string(with_unseen));

@@ -123,5 +123,67 @@ TEST(Metrics, BrierNllEntropySplitsAndSelection) {
   EXPECT_TRUE(computeMetrics(good, {0, 1}, 2).selected);
 }
 
+// Random predictions of `windows` windows (3 MC passes, 3 classes) and their labels, with about
+// a quarter wrong.
+std::pair<Prediction, std::vector<std::int32_t>> randomPrediction(int windows, std::mt19937& rng) {
+  std::uniform_real_distribution<float> u(0.f, 1.f);
+  std::vector<float> passes;
+  std::vector<std::int32_t> labels;
+  for (int pass = 0; pass < 3; ++pass) {
+    for (int i = 0; i < windows; ++i) {
+      float p[3] = {u(rng) + 2.f * (i % 3 == 0), u(rng) + 2.f * (i % 3 == 1), u(rng)};
+      const float sum = p[0] + p[1] + p[2];
+      for (float v : p) passes.push_back(v / sum);
+    }
+  }
+  for (int i = 0; i < windows; ++i) labels.push_back(u(rng) < 0.75f ? i % 3 : 2);
+  return {summarisePasses(passes.data(), 3, windows, 3), labels};
+}
+
+// Outcomes pooled from two predictions give exactly the figures of one prediction over all their
+// windows: the out-of-fold figures are the usual ones, over more windows.
+TEST(Metrics, PooledOutcomesGiveOnePredictionsFiguresOverAllWindows) {
+  std::mt19937 rng(5);
+  const auto [a, labels_a] = randomPrediction(300, rng);
+  const auto [b, labels_b] = randomPrediction(200, rng);
+  auto outcomes = windowOutcomes(a, labels_a);
+  ASSERT_EQ(outcomes.size(), 300u);
+  EXPECT_FLOAT_EQ(outcomes[7].confidence, a.mean_probabilities(7, a.predictedClass(7)));
+  EXPECT_FLOAT_EQ(outcomes[7].true_probability, a.mean_probabilities(7, labels_a[7]));
+  EXPECT_EQ(outcomes[7].correct, a.predictedClass(7) == labels_a[7]);
+  const auto more = windowOutcomes(b, labels_b);
+  outcomes.insert(outcomes.end(), more.begin(), more.end());
+
+  std::vector<float> passes;  // a's then b's windows, pass by pass: one 500-window prediction
+  for (int pass = 0; pass < 3; ++pass) {
+    for (const auto* p : {&a, &b}) {
+      for (int i = 0; i < p->windows(); ++i) {
+        for (int k = 0; k < 3; ++k) passes.push_back(p->mean_probabilities(i, k));
+      }
+    }
+  }
+  // Identical passes (the means of a's and b's): the same probabilities and entropies; MI is
+  // then 0, so its AUROC is checked against the parts' own below.
+  const Prediction all = summarisePasses(passes.data(), 3, 500, 3);
+  std::vector<std::int32_t> labels = labels_a;
+  labels.insert(labels.end(), labels_b.begin(), labels_b.end());
+  const auto whole = computeMetrics(all, labels, 3);
+  const auto pooled = pooledMetrics(outcomes);
+  EXPECT_EQ(pooled.windows, 500);
+  EXPECT_NEAR(pooled.accuracy, whole.accuracy, 1e-12);
+  EXPECT_GT(pooled.accuracy, 0.5);
+  EXPECT_LT(pooled.accuracy, 0.95);
+  EXPECT_NEAR(pooled.ece_top_label, whole.ece_top_label, 1e-6);
+  EXPECT_NEAR(pooled.ece_top_label_floor, whole.ece_top_label_floor, 1e-6);
+  EXPECT_NEAR(pooled.nll, whole.nll, 1e-5);
+  EXPECT_NEAR(pooled.auroc_error_entropy, whole.auroc_error_entropy, 1e-9);
+  // The windows' own MI, pooled: between the parts' AUROCs is not guaranteed, but it is a real
+  // ranking, not the empty default.
+  EXPECT_NE(pooled.auroc_error_mutual_information, 0.5);
+  // More windows, a lower floor than either part's.
+  EXPECT_LT(pooled.ece_top_label_floor, computeMetrics(a, labels_a, 3).ece_top_label_floor);
+  EXPECT_EQ(pooledMetrics({}).windows, 0);
+}
+
 }  // namespace
 }  // namespace regolith::classifier

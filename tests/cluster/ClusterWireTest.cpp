@@ -98,6 +98,23 @@ TEST(PreparedWindows, SurviveTheTripAndTrainTheSameBundle) {
   auto m = classifier::metricsFromJson(classifier::metricsJson(a->test, names), names);
   ASSERT_TRUE(m.ok()) << m.status();
   EXPECT_EQ(classifier::metricsJson(*m, names), classifier::metricsJson(a->test, names));
+  // The per-window outcomes (for the out-of-fold figures) come back bit for bit.
+  ASSERT_EQ(a->outcomes.size(), static_cast<std::size_t>(a->test.windows));
+  auto o = classifier::outcomesFromJson(
+      nlohmann::json::parse(classifier::outcomesJson(a->outcomes).dump()));
+  ASSERT_TRUE(o.ok()) << o.status();
+  ASSERT_EQ(o->size(), a->outcomes.size());
+  for (std::size_t i = 0; i < o->size(); ++i) {
+    EXPECT_EQ((*o)[i].confidence, a->outcomes[i].confidence);
+    EXPECT_EQ((*o)[i].true_probability, a->outcomes[i].true_probability);
+    EXPECT_EQ((*o)[i].predictive_entropy, a->outcomes[i].predictive_entropy);
+    EXPECT_EQ((*o)[i].mutual_information, a->outcomes[i].mutual_information);
+    EXPECT_EQ((*o)[i].correct, a->outcomes[i].correct);
+  }
+  auto bad = classifier::outcomesJson(a->outcomes);
+  bad[3] = {0.5, 0.5, "x", 0.1, 1};
+  EXPECT_THAT(std::string(classifier::outcomesFromJson(bad).status().message()),
+              ::testing::HasSubstr("outcomes row 3"));
 
   // Classes left out of the model travel with their unseen test windows, and the scores of
   // those come back through JSON unchanged.

@@ -162,6 +162,13 @@ absl::StatusOr<classifier::CrossValidation> StudyCluster::crossValidate(
       auto m = classifier::metricsFromJson(h.at("metrics"), fold.class_names);
       st = m.status();
       if (m.ok()) fold.test = std::move(*m);
+      if (st.ok()) {
+        auto o = h.contains("outcomes")
+                     ? classifier::outcomesFromJson(h.at("outcomes"))
+                     : absl::InvalidArgumentError("the worker's fold result has no outcomes");
+        st = o.status();
+        if (o.ok()) fold.outcomes = std::move(*o);
+      }
       if (st.ok() && h.contains("unseen_terrain")) {
         auto u = classifier::unseenFromJson(h.at("unseen_terrain"));
         st = u.status();
@@ -268,6 +275,7 @@ class WorkerState {
     }
     if (!r.ok()) return r.status();
     Message out{{{"metrics", classifier::metricsJson(r->test, r->class_names)},
+                 {"outcomes", classifier::outcomesJson(r->outcomes)},
                  {"class_names", r->class_names}},
                 {}};
     if (r->unseen) out.header["unseen_terrain"] = classifier::unseenJson(*r->unseen);

@@ -36,6 +36,31 @@ struct ClassificationMetrics {
 ClassificationMetrics computeMetrics(const Prediction& prediction,
                                      const std::vector<std::int32_t>& labels, int classes);
 
+// One test window's outcome, kept so that figures can be computed over windows that different
+// models predicted (cross-validation's out-of-fold figures: each fold's test part under its own
+// model, all folds together).
+struct WindowOutcome {
+  float confidence = 0;          // the predicted class's mean probability
+  float true_probability = 0;    // the true class's mean probability
+  float predictive_entropy = 0;  // [nats]
+  float mutual_information = 0;  // [nats]
+  bool correct = false;
+};
+std::vector<WindowOutcome> windowOutcomes(const Prediction& prediction,
+                                          const std::vector<std::int32_t>& labels);
+
+// The figures that need no class list, over pooled outcomes. ECE's upward bias shrinks with the
+// window count, so over all folds' windows it measures calibration with a lower floor than any
+// one fold's test part can (ece_top_label_floor says how low).
+struct PooledMetrics {
+  int windows = 0;
+  double accuracy = 0;
+  double ece_top_label = 0, ece_top_label_floor = 0;  // 15 bins, as ClassificationMetrics
+  double nll = 0;                                     // mean -log p(true class), p >= 1e-12
+  double auroc_error_entropy = 0.5, auroc_error_mutual_information = 0.5;
+};
+PooledMetrics pooledMetrics(const std::vector<WindowOutcome>& outcomes);
+
 // Binary ECE (the paper's): bins over the predicted probability of the positive class,
 // sum over bins of (n_b / n) |fraction positive_b - mean predicted_b|.
 double binaryEce(const std::vector<float>& positive_probability, const std::vector<bool>& positive,

@@ -31,8 +31,14 @@ void printTemperatureAtBound(std::ostream& out);
 nlohmann::json unseenJson(const UnseenTerrain& unseen);
 // The inverse (an MPI worker's fold); InvalidArgument naming the key.
 absl::StatusOr<UnseenTerrain> unseenFromJson(const nlohmann::json& j);
+// Per-window outcomes as rows [confidence, true_probability, predictive_entropy,
+// mutual_information, correct 0/1] (an MPI worker's fold, for the out-of-fold figures), and the
+// inverse; InvalidArgument naming the row.
+nlohmann::json outcomesJson(const std::vector<WindowOutcome>& outcomes);
+absl::StatusOr<std::vector<WindowOutcome>> outcomesFromJson(const nlohmann::json& j);
 // The keys of cv.json: <figure>_mean / <figure>_std, and per_fold (each fold's metrics, its
-// model's class_names and, when it left classes out, unseen_terrain).
+// model's class_names and, when it left classes out, unseen_terrain), and out_of_fold (the
+// pooled figures, PooledMetrics) when the folds kept their outcomes.
 nlohmann::json crossValidationJson(const CrossValidation& cv);
 
 }  // namespace regolith::classifier

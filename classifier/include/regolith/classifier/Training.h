@@ -75,7 +75,8 @@ BundleInfo describeBundle(const TrainingJob& job, const TrainingData& data, cons
                           const ClassificationMetrics& test, const TrainReport& report);
 
 struct TrainResult {
-  ClassificationMetrics test;  // over the model's classes
+  ClassificationMetrics test;           // over the model's classes
+  std::vector<WindowOutcome> outcomes;  // per test window of those classes
   TrainReport report;
   std::vector<std::string> class_names;  // the model's
   std::optional<UnseenTerrain> unseen;   // the test windows of classes the split left out
@@ -97,6 +98,7 @@ struct MeanStd {
 // classes its training part lacked (with whole recordings held out, a class with one recording).
 struct FoldResult {
   ClassificationMetrics test;
+  std::vector<WindowOutcome> outcomes;   // per test window (the trained classes'), for pooling
   std::vector<std::string> class_names;  // the fold model's
   std::optional<UnseenTerrain> unseen;
 };
@@ -113,6 +115,10 @@ struct CrossValidation {
   // The AUROC means are over the folds whose test part holds errors and correct windows (all
   // folds when none does); a fold with no error has nothing to rank.
   int auroc_folds = 0;
+  // Every fold's test windows together, each under its own fold's model (out-of-fold figures, as
+  // scikit-learn's cross_val_predict gives them). A fold that left a class out has a lower
+  // maximum entropy, so its windows rank slightly differently from the others'.
+  PooledMetrics out_of_fold;
 };
 
 // Trains one bundle per fold (<out>/fold-K; job.split.folds >= 2) and summarises the test
