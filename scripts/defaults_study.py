@@ -272,6 +272,8 @@ def main():
             out["worst_fold"] = {"accuracy": min(f["accuracy"] for f in folds),
                                  "ece_top_label": max(f["ece_top_label"] for f in folds),
                                  "auroc_error_entropy": min(aurocs) if aurocs else None}
+        if "out_of_fold" in r:  # since session 22: every fold's test windows pooled
+            out["out_of_fold"] = r["out_of_fold"]
         out["seconds"] = seconds if seconds is not None else results.get(key, {}).get("seconds")
         return key, out
 
@@ -345,6 +347,21 @@ def main():
             cells.append(f"{min(w['accuracy'] for w in worst):.3f} / "
                          f"{max(w['ece_top_label'] for w in worst):.3f} / "
                          + (f"{min(aurocs):.3f}" if aurocs else "—"))
+        print(f"| {c} | " + " | ".join(cells) + " |")
+
+    print("\nout of fold (every fold's test windows pooled, each under its fold's model), mean over"
+          " the seeds: accuracy / ECE (a calibrated model's) / AUROC(entropy -> error):")
+    for c in chosen:
+        cells = []
+        for s in chosen_settings:
+            pooled = [results.get(key_of(c, s, seed), {}).get("out_of_fold") for seed in seeds]
+            if not all(pooled):
+                cells.append("—")
+                continue
+            mean = {k: sum(p[k] for p in pooled) / len(pooled)
+                    for k in ("accuracy", "ece_top_label", "ece_top_label_floor", "auroc_error_entropy")}
+            cells.append("{accuracy:.3f} / {ece_top_label:.3f} ({ece_top_label_floor:.3f}) / "
+                         "{auroc_error_entropy:.3f}".format(**mean))
         print(f"| {c} | " + " | ".join(cells) + " |")
 
     # Ranks within a run depend on which other candidates are in it, so a candidate replaces
