@@ -181,6 +181,10 @@ for _name, _flags in CANDIDATES.items():
 # maximum-likelihood fit sharpened every pass to its bound.
 CANDIDATES["ensemble-3/epochs-30/prior-2"] = replaced(
     CANDIDATES["ensemble-3/epochs-30"], "--temperature-prior", "2")
+# Session 22: the last epoch's weights instead of the best validation epoch's, so that validation
+# is used once (for the temperature) instead of twice.
+CANDIDATES["ensemble-3/epochs-30/prior-2/last-epoch"] = (
+    CANDIDATES["ensemble-3/epochs-30/prior-2"] + ["--last-epoch"])
 
 SIMULATED = {
     "sim-40hz": ["--rate-hz", "40", "--noise", "2", "--speed", "0.3", "--site-seed", "11",

@@ -35,6 +35,7 @@ void forEachField(P& p, Visit&& v) {
   v("training", "learning_rate", "train_learning_rate", p.training.learning_rate);
   v("training", "cosine_schedule", "train_cosine_lr", p.training.cosine_schedule);
   v("training", "patience", "train_patience", p.training.patience);
+  v("training", "keep_best_epoch", "train_keep_best_epoch", p.training.keep_best_epoch);
   v("training", "class_weighting", "train_class_weighting", p.training.class_weighting);
   v("training", "gradient_clip", "train_gradient_clip", p.training.gradient_clip);
   v("training", "fit_temperature", "train_fit_temperature", p.training.fit_temperature);

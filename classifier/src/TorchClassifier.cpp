@@ -888,7 +888,7 @@ void TerrainClassifier::Impl::validate(TerrainNet& net, const TrainingSet& t, No
 }
 
 // One network (an ensemble member): Adam with early stopping on the validation loss; the best
-// epoch's weights restored.
+// epoch's weights restored (TrainOptions::keep_best_epoch).
 absl::Status TerrainClassifier::Impl::trainMember(std::size_t member, const TrainingSet& t,
                                                   const TrainOptions& options,
                                                   const EpochCallback& on_epoch,
@@ -940,7 +940,7 @@ absl::Status TerrainClassifier::Impl::trainMember(std::size_t member, const Trai
       break;
     }
   }
-  restoreState(net, best_state);
+  if (options.keep_best_epoch) restoreState(net, best_state);
   net->eval();
   return absl::OkStatus();
 }

@@ -224,6 +224,9 @@ void ResearchCommands::addTrain(CLI::App& app) {
   train_->add_option("--gradient-clip", tc_.training.gradient_clip, "max gradient norm (0: off)")
       ->capture_default_str();
   train_->add_flag("--no-temperature", no_temperature_, "skip temperature scaling on validation");
+  train_->add_flag("--last-epoch", last_epoch_,
+                   "keep the last epoch's weights, not the best validation epoch's (validation "
+                   "then serves the temperature alone)");
   train_
       ->add_option("--temperature-prior", tc_.training.temperature_prior_sigma,
                    "the temperature's prior: log T ~ N(0, SIGMA^2) against the validation NLL "

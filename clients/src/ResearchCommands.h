@@ -69,6 +69,7 @@ class ResearchCommands {
   classifier::TrainingJob tc_;
   CLI::App* train_ = nullptr;
   bool no_temperature_ = false;
+  bool last_epoch_ = false;
   bool no_class_weights_ = false;
   std::string split_by_ = "blocks";
   WindowSeconds train_seconds_;

@@ -117,6 +117,7 @@ int ResearchCommands::resolveFlags() {
       !s.ok())
     return report(s, "data summary");
   tc_.training.fit_temperature = !no_temperature_;
+  tc_.training.keep_best_epoch = !last_epoch_;
   tc_.training.class_weighting = !no_class_weights_;
   return 0;
 }

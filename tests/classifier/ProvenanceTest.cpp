@@ -33,6 +33,7 @@ Provenance everyFieldSet() {
   p.training.learning_rate = 3e-3;
   p.training.cosine_schedule = false;
   p.training.patience = 7;
+  p.training.keep_best_epoch = false;
   p.training.class_weighting = false;
   p.training.gradient_clip = 2.5;
   p.training.augment = 0.15;
@@ -112,6 +113,7 @@ TEST(Provenance, FiguresRoundTripEveryNumber) {
   EXPECT_EQ(back.split.by, SplitBy::kRecording);
   EXPECT_EQ(back.training.seed, 11u);
   EXPECT_FALSE(back.training.cosine_schedule);
+  EXPECT_FALSE(back.training.keep_best_epoch);
   ASSERT_TRUE(back.fit.has_value());
   EXPECT_EQ(back.fit->study_runs, 57);
   EXPECT_EQ(back.figures(), figures);

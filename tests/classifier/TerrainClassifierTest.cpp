@@ -110,6 +110,42 @@ TEST(TerrainClassifier, TrainingLowersLossAndLearnsToySignal) {
   EXPECT_GT(noisy_report->temperature, 2 * kMinTemperature);
 }
 
+// The best validation epoch's weights are restored by default; --last-epoch keeps the last
+// epoch's. One deterministic pass and no temperature, so the final model's validation NLL is
+// exactly an epoch's reported validation loss: the lowest, or the last.
+TEST(TerrainClassifier, KeepsTheBestValidationEpochOrTheLast) {
+  auto validation = toyBatch(32, 3, 64, 5);
+  for (int i = 0; i < 8; ++i) validation.labels[i] = 1 - validation.labels[i];  // overfit shows
+  TrainOptions o;
+  o.epochs = 8;
+  o.learning_rate = 2e-2;
+  o.cosine_schedule = false;
+  o.seed = 3;
+  o.fit_temperature = false;
+  const auto finalNll = [&](bool keep_best, TrainReport& report) {
+    o.keep_best_epoch = keep_best;
+    auto model = TerrainClassifier::create(tinySpec("none"), 3, 64, 2, 3);
+    EXPECT_TRUE(model.ok());
+    auto r = model->train(toyBatch(128, 3, 64, 4), validation, o);
+    EXPECT_TRUE(r.ok()) << r.status();
+    report = *r;
+    auto p = model->predict(validation);
+    EXPECT_TRUE(p.ok());
+    return computeMetrics(*p, validation.labels, 2).nll;
+  };
+  TrainReport best, last;
+  const double best_nll = finalNll(true, best), last_nll = finalNll(false, last);
+  ASSERT_EQ(best.epochs.size(), 8u);
+  ASSERT_LT(best.best_epoch, 8) << "the toy run must have a best epoch before the last";
+  double lowest = INFINITY;
+  for (const auto& e : best.epochs) lowest = std::min(lowest, e.validation_loss);
+  EXPECT_NEAR(best_nll, lowest, 1e-4 * lowest);
+  EXPECT_NEAR(last_nll, last.epochs.back().validation_loss, 1e-4 * last_nll);
+  EXPECT_EQ(last.epochs.back().validation_loss, best.epochs.back().validation_loss)
+      << "the same training either way; only the weights kept differ";
+  EXPECT_GT(last_nll, best_nll);
+}
+
 // The temperature's prior weighs the validation NLL by split units, not windows: the same
 // error-free validation windows drawn from two units hold T near 1, while as 32 units of their
 // own they let the fit sharpen as far as without a prior.

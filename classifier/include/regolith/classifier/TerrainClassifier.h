@@ -37,9 +37,13 @@ struct TrainOptions {
   // Learning rate over the epochs: constant (the paper), or cosine annealing from
   // learning_rate down to learning_rate / 100 at the last epoch (per ensemble member).
   bool cosine_schedule = true;
-  // Early stopping on validation loss; the best epoch's weights are restored either way. The
-  // default, the epoch count, never stops the cosine schedule early.
+  // Early stopping on validation loss. The default, the epoch count, never stops the cosine
+  // schedule early.
   int patience = 30;
+  // Restore the best validation epoch's weights (true), or keep the last epoch's, so that the
+  // validation part serves the temperature alone (false; README, "Choosing the defaults":
+  // less accurate and less calibrated on Vulpi).
+  bool keep_best_epoch = true;
   bool class_weighting = true;  // inverse class frequency in the loss
   double gradient_clip = 5.0;   // max global L2 norm of the gradient; 0 = off
   bool fit_temperature = true;  // temperature scaling on the validation windows
@@ -80,8 +84,9 @@ struct TrainReport {
   int best_epoch = 0;  // of the last member
   double temperature = 1.0;
   double validation_nll_before_temperature = 0, validation_nll_after_temperature = 0;
-  // The fit's objective was as low at kMinTemperature as at the fit: the validation windows have too few errors to calibrate
-  // on (the fit sharpens every pass to a near one-hot vote), even against the prior.
+  // The fit's objective was as low at kMinTemperature as at the fit: the validation windows have
+  // too few errors to calibrate on (the fit sharpens every pass to a near one-hot vote), even
+  // against the prior.
   bool temperature_at_lower_bound = false;
   double seconds = 0;
   double windows_per_second = 0;  // training windows processed per second, all epochs
