@@ -339,34 +339,33 @@ def main():
                     print(f"  {c} @ {s}: " + ", ".join(
                         f"{m.replace('_mean', '')} {lo:.3f}-{hi:.3f}" for m, (lo, hi) in sp.items()))
 
-    print("\nworst fold over every fold of every seed (accuracy / ECE / AUROC(entropy -> error)):")
-    for c in chosen:
-        cells = []
-        for s in chosen_settings:
-            worst = [results.get(key_of(c, s, seed), {}).get("worst_fold") for seed in seeds]
-            if not all(worst):
-                cells.append("—")
-                continue
-            aurocs = [w["auroc_error_entropy"] for w in worst if w["auroc_error_entropy"] is not None]
-            cells.append(f"{min(w['accuracy'] for w in worst):.3f} / "
-                         f"{max(w['ece_top_label'] for w in worst):.3f} / "
-                         + (f"{min(aurocs):.3f}" if aurocs else "—"))
-        print(f"| {c} | " + " | ".join(cells) + " |")
+    def per_seed_table(title, key, cell):
+        """One row per candidate: `cell` of the seeds' `key` entries, or — if a seed lacks it."""
+        print(title)
+        for c in chosen:
+            cells = []
+            for s in chosen_settings:
+                entries = [results.get(key_of(c, s, seed), {}).get(key) for seed in seeds]
+                cells.append(cell(entries) if all(entries) else "—")
+            print(f"| {c} | " + " | ".join(cells) + " |")
 
-    print("\nout of fold (every fold's test windows pooled, each under its fold's model), mean over"
-          " the seeds: accuracy / ECE (a calibrated model's) / AUROC(entropy -> error):")
-    for c in chosen:
-        cells = []
-        for s in chosen_settings:
-            pooled = [results.get(key_of(c, s, seed), {}).get("out_of_fold") for seed in seeds]
-            if not all(pooled):
-                cells.append("—")
-                continue
-            mean = {k: sum(p[k] for p in pooled) / len(pooled)
-                    for k in ("accuracy", "ece_top_label", "ece_top_label_floor", "auroc_error_entropy")}
-            cells.append("{accuracy:.3f} / {ece_top_label:.3f} ({ece_top_label_floor:.3f}) / "
-                         "{auroc_error_entropy:.3f}".format(**mean))
-        print(f"| {c} | " + " | ".join(cells) + " |")
+    def worst_cell(worst):
+        aurocs = [w["auroc_error_entropy"] for w in worst if w["auroc_error_entropy"] is not None]
+        return (f"{min(w['accuracy'] for w in worst):.3f} / "
+                f"{max(w['ece_top_label'] for w in worst):.3f} / "
+                + (f"{min(aurocs):.3f}" if aurocs else "—"))
+
+    def pooled_cell(pooled):
+        mean = {k: sum(p[k] for p in pooled) / len(pooled)
+                for k in ("accuracy", "ece_top_label", "ece_top_label_floor", "auroc_error_entropy")}
+        return ("{accuracy:.3f} / {ece_top_label:.3f} ({ece_top_label_floor:.3f}) / "
+                "{auroc_error_entropy:.3f}".format(**mean))
+
+    per_seed_table("\nworst fold over every fold of every seed (accuracy / ECE / AUROC(entropy -> "
+                   "error)):", "worst_fold", worst_cell)
+    per_seed_table("\nout of fold (every fold's test windows pooled, each under its fold's model), "
+                   "mean over the seeds: accuracy / ECE (a calibrated model's) / AUROC(entropy -> "
+                   "error):", "out_of_fold", pooled_cell)
 
     # Ranks within a run depend on which other candidates are in it, so a candidate replaces
     # the defaults only when it wins head to head: the same rule on the two alone.
