@@ -285,8 +285,15 @@ absl::StatusOr<CrossValidation> crossValidate(const TrainingJob& job, std::ostre
 
 CrossValidation summariseFolds(const TrainingJob& job, std::vector<FoldResult> per_fold,
                                std::ostream& progress) {
+  CrossValidation cv = summariseFoldResults(job.split.by, std::move(per_fold), progress);
+  std::ofstream(fs::path(job.out_dir) / "cv.json") << crossValidationJson(cv).dump(2) << "\n";
+  return cv;
+}
+
+CrossValidation summariseFoldResults(SplitBy split_by, std::vector<FoldResult> per_fold,
+                                     std::ostream& progress) {
   CrossValidation cv;
-  cv.split_by = job.split.by;
+  cv.split_by = split_by;
   cv.per_fold = std::move(per_fold);
   using M = ClassificationMetrics;
   cv.accuracy = meanStd(cv.per_fold, &M::accuracy);
@@ -302,11 +309,11 @@ CrossValidation summariseFolds(const TrainingJob& job, std::vector<FoldResult> p
       "cross-validation over %d folds (%s): accuracy %.3f ± %.3f, weighted F1 %.3f ± %.3f, ECE "
       "%.3f ± %.3f (a calibrated model's: %.3f), AUROC(entropy -> error) %.3f ± %.3f, AUROC(MI "
       "-> error) %.3f ± %.3f (over the %d folds with errors to rank)\n",
-      job.split.folds, splitByName(job.split.by), cv.accuracy.mean, cv.accuracy.std,
-      cv.f1_weighted.mean, cv.f1_weighted.std, cv.ece_top_label.mean, cv.ece_top_label.std,
-      cv.ece_top_label_floor.mean, cv.auroc_error_entropy.mean, cv.auroc_error_entropy.std,
-      cv.auroc_error_mutual_information.mean, cv.auroc_error_mutual_information.std,
-      cv.auroc_folds);
+      static_cast<int>(cv.per_fold.size()), splitByName(split_by), cv.accuracy.mean,
+      cv.accuracy.std, cv.f1_weighted.mean, cv.f1_weighted.std, cv.ece_top_label.mean,
+      cv.ece_top_label.std, cv.ece_top_label_floor.mean, cv.auroc_error_entropy.mean,
+      cv.auroc_error_entropy.std, cv.auroc_error_mutual_information.mean,
+      cv.auroc_error_mutual_information.std, cv.auroc_folds);
   cv.accuracy_counting_unseen = meanStd(cv.per_fold, [](const FoldResult& f) {
     const double unseen = f.unseen ? f.unseen->windows : 0;
     return f.test.accuracy * f.test.windows / (f.test.windows + unseen);
@@ -328,7 +335,6 @@ CrossValidation summariseFolds(const TrainingJob& job, std::vector<FoldResult> p
         cv.accuracy_counting_unseen.mean, cv.accuracy_counting_unseen.std);
   }
   cv.out_of_fold = poolFolds(cv.per_fold, progress);
-  std::ofstream(fs::path(job.out_dir) / "cv.json") << crossValidationJson(cv).dump(2) << "\n";
   return cv;
 }
 

@@ -2,6 +2,7 @@
 
 #include <csv.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -72,7 +73,36 @@ std::string csvField(const nlohmann::ordered_json& v) {
 
 }  // namespace
 
-absl::Status writePredictions(const std::string& path, const classifier::EvalResult& result) {
+namespace {
+
+// Every row's keys once, each new key placed after the key before it in its own row (so a fold's
+// extra p_<class> lands among the other probabilities).
+std::vector<std::string> mergedHeader(const std::vector<nlohmann::ordered_json>& rows) {
+  std::vector<std::string> header;
+  for (const auto& row : rows) {
+    auto at = header.begin();
+    for (const auto& item : row.items()) {
+      auto found = std::find(header.begin(), header.end(), item.key());
+      at = found != header.end() ? found + 1 : header.insert(at, item.key()) + 1;
+    }
+  }
+  return header;
+}
+
+// Window i of fold k's result, with the fold first when there are folds.
+nlohmann::ordered_json foldRowOf(const classifier::EvalResult& result, int i, int fold) {
+  if (fold < 0) return rowOf(result, i);
+  nlohmann::ordered_json row = {{"fold", fold}};
+  const auto columns = rowOf(result, i);  // named: items() does not keep a temporary alive
+  for (const auto& item : columns.items()) row[item.key()] = item.value();
+  return row;
+}
+
+// Streams the rows (one result's rows share their keys, so each result's first row gives the
+// CSV header its columns). fold_column: results[k] is fold k's.
+absl::Status writeRows(const std::string& path,
+                       const std::vector<const classifier::EvalResult*>& results,
+                       bool fold_column) {
   const auto cannot = [&] {
     return absl::PermissionDeniedError(absl::StrCat(path, ": cannot write"));
   };
@@ -80,25 +110,44 @@ absl::Status writePredictions(const std::string& path, const classifier::EvalRes
   if (!file) return cannot();
   std::FILE* f = file.get();
   const bool csv = absl::EndsWithIgnoreCase(path, ".csv");
-  for (int i = 0; i < result.all.windows(); ++i) {
-    const auto j = rowOf(result, i);
-    if (csv) {
-      std::vector<std::string> fields;
-      if (i == 0) {
-        for (const auto& item : j.items()) fields.push_back(item.key());
+  std::vector<std::string> header;
+  if (csv) {
+    std::vector<nlohmann::ordered_json> firsts;
+    for (std::size_t k = 0; k < results.size(); ++k) {
+      if (results[k]->all.windows() > 0)
+        firsts.push_back(foldRowOf(*results[k], 0, fold_column ? static_cast<int>(k) : -1));
+    }
+    header = mergedHeader(firsts);
+    if (!firsts.empty() && !writeCsvRow(f, header)) return cannot();
+  }
+  for (std::size_t k = 0; k < results.size(); ++k) {
+    for (int i = 0; i < results[k]->all.windows(); ++i) {
+      const auto row = foldRowOf(*results[k], i, fold_column ? static_cast<int>(k) : -1);
+      if (csv) {
+        std::vector<std::string> fields;
+        for (const auto& key : header)
+          fields.push_back(row.contains(key) ? csvField(row[key]) : std::string());
         if (!writeCsvRow(f, fields)) return cannot();
-        fields.clear();
+      } else {
+        const std::string line =
+            row.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
+        if (std::fwrite(line.data(), 1, line.size(), f) != line.size()) return cannot();
       }
-      for (const auto& item : j.items()) fields.push_back(csvField(item.value()));
-      if (!writeCsvRow(f, fields)) return cannot();
-    } else {
-      const std::string line =
-          j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
-      if (std::fwrite(line.data(), 1, line.size(), f) != line.size()) return cannot();
     }
   }
   if (std::fclose(file.release()) != 0) return cannot();
   return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status writePredictions(const std::string& path, const classifier::EvalResult& result) {
+  return writeRows(path, {&result}, false);
+}
+
+absl::Status writeFoldPredictions(const std::string& path,
+                                  const std::vector<const classifier::EvalResult*>& results) {
+  return writeRows(path, results, true);
 }
 
 }  // namespace regolith::clients

@@ -318,7 +318,11 @@ void ResearchCommands::addTune(CLI::App& app) {
 void ResearchCommands::addEval(CLI::App& app) {
   eval_ = app.add_subcommand(
       "eval", "evaluate a bundle on its split's test part (or --part) of labelled-csv logs");
-  eval_->add_option("--model", model_dir_)->required();
+  eval_
+      ->add_option("--model", model_dir_,
+                   "a bundle, or a cross-validation's folder (train --cross-validate --out DIR): "
+                   "each fold's bundle on its own fold, the figures per fold and out of fold")
+      ->required();
   eval_->add_option("--data", data_path_, "dataset spec (YAML), or a folder with dataset.yaml")
       ->required();
   eval_->add_option("--root", data_root_, "dataset root, overriding the spec's");

@@ -58,7 +58,9 @@ class ResearchCommands {
   int runTraining();  // train, eval
   // eval's split: the bundle's own (provenance) for every split flag not given, so the test
   // part is the one its model never trained on.
-  absl::StatusOr<classifier::SplitOptions> evalSplit() const;
+  absl::StatusOr<classifier::SplitOptions> evalSplit(const std::string& model_dir) const;
+  // eval on a cross-validation's folder (FoldsEval.cpp): every fold's bundle on its own fold.
+  int runFoldsEval(const classifier::EvalOptions& options);
 
   std::string& json_path_;
   cluster::MpiJob* mpi_ = nullptr;
@@ -107,5 +109,9 @@ class ResearchCommands {
   ViewFlags view_flags_;
   CLI::App* demo_ = nullptr;
 };
+
+// A folder written by `train --cross-validate --out DIR`: cv.json and fold-K bundles, no bundle
+// of its own.
+bool isCrossValidationFolder(const std::string& dir);
 
 }  // namespace regolith::clients

@@ -228,8 +228,9 @@ int ResearchCommands::runStudies() {
   return -1;
 }
 
-absl::StatusOr<classifier::SplitOptions> ResearchCommands::evalSplit() const {
-  auto info = classifier::ModelBundle::readInfo(model_dir_);
+absl::StatusOr<classifier::SplitOptions> ResearchCommands::evalSplit(
+    const std::string& model_dir) const {
+  auto info = classifier::ModelBundle::readInfo(model_dir);
   if (!info.ok()) return info.status();
   classifier::SplitOptions split = info->provenance.split;
   const auto given = [&](const char* flag) { return eval_->count(flag) > 0; };
@@ -273,14 +274,16 @@ int ResearchCommands::runTraining() {
     return 0;
   }
   if (*eval_) {
-    auto split = evalSplit();
-    if (!split.ok()) return report(split.status(), "eval");
     auto part = classifier::splitPartFromName(eval_part_);
     if (!part.ok()) return report(part.status(), "eval");
     if (prediction_vectors_ && predictions_path_.empty()) {
       return report(absl::InvalidArgumentError("--prediction-vectors needs --predictions FILE"),
                     "eval");
     }
+    if (isCrossValidationFolder(model_dir_))
+      return runFoldsEval({*part, eval_precision_, prediction_vectors_});
+    auto split = evalSplit(model_dir_);
+    if (!split.ok()) return report(split.status(), "eval");
     auto m = classifier::evaluateBundle(model_dir_, data_path_, data_root_, *split,
                                         {*part, eval_precision_, prediction_vectors_});
     if (!m.ok()) return report(m.status(), "eval");

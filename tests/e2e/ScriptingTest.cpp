@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 #include <regex>
+#include <set>
 #include <sstream>
 
 #include "E2eSupport.h"
@@ -555,6 +556,64 @@ TEST_F(Scripting, EvalOnUnseenClassesScoresThemAsNovelTerrain) {
   EXPECT_EQ(k["windows"], j["windows"]);
   EXPECT_EQ(k["confusion"], j["confusion"]);
   EXPECT_DOUBLE_EQ(k["accuracy"].get<double>(), j["accuracy"].get<double>());
+}
+
+// `eval --model DIR` on a cross-validation's folder evaluates every fold's bundle on its own fold:
+// the same figures as training printed (one deterministic pass), the out-of-fold figures over
+// every fold's windows, and one predictions file with a fold column. With recordings held out one
+// fold model lacks DIRT_ROAD, so the CSV's header merges the folds' columns.
+TEST_F(Scripting, EvalOnACrossValidationFolderScoresEveryFoldOnItsOwn) {
+  const auto cv_dir = *dir_ / "cv";
+  const std::string vulpi = std::string(REGOLITH_SOURCE_DIR) + "/data/specs/vulpi.yaml";
+  auto r = run(cli() + " train --data " + vulpi + " --out " + cv_dir.string() +
+               " --split-by recording --folds 3 --cross-validate --window 100 --step 25 --uq none "
+               "--filters 8,8 --epochs 2 --json -");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto trained = nlohmann::json::parse(r.out);
+  const auto csv = *dir_ / "cv.csv", jsonl = *dir_ / "cv.jsonl";
+  const std::string eval = cli() + " eval --model " + cv_dir.string() + " --data " + vulpi;
+  r = run(eval + " --json - --predictions " + csv.string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  ASSERT_EQ(j["per_fold"].size(), 3u);
+  int windows = 0, unseen = 0;
+  for (std::size_t k = 0; k < 3; ++k) {
+    const auto &a = j["per_fold"][k], &b = trained["per_fold"][k];
+    EXPECT_EQ(a["confusion"], b["confusion"]) << "fold " << k;
+    EXPECT_DOUBLE_EQ(a["accuracy"].get<double>(), b["accuracy"].get<double>());
+    windows += a["windows"].get<int>();
+    if (a.contains("unseen_terrain")) unseen += a["unseen_terrain"]["windows"].get<int>();
+  }
+  EXPECT_GT(unseen, 0) << "one fold held out DIRT_ROAD's only recording";
+  EXPECT_EQ(j["out_of_fold"]["windows"], windows);
+  for (const auto& [key, value] : trained["out_of_fold"].items()) {  // the same, to rounding
+    EXPECT_NEAR(j["out_of_fold"][key].get<double>(), value.get<double>(), 1e-6) << key;
+  }
+  EXPECT_EQ(j["part"], "test");
+
+  std::istringstream rows(slurp(csv));
+  std::string line;
+  std::getline(rows, line);
+  EXPECT_EQ(line.rfind("\"fold\",\"recording\",", 0), 0u) << line;
+  EXPECT_NE(line.find("\"p_CONCRETE\",\"p_DIRT_ROAD\",\"p_PLOUGHED\""), std::string::npos) << line;
+  int csv_rows = 0;
+  while (std::getline(rows, line)) ++csv_rows;
+  EXPECT_EQ(csv_rows, windows + unseen) << "every test window of every fold, unseen ones too";
+  ASSERT_EQ(run(eval + " --predictions " + jsonl.string()).exit_code, 0);
+  std::istringstream objects(slurp(jsonl));
+  std::set<int> folds_seen;
+  int without_dirt = 0;
+  while (std::getline(objects, line)) {
+    const auto row = nlohmann::json::parse(line);
+    folds_seen.insert(row["fold"].get<int>());
+    without_dirt += !row.contains("p_DIRT_ROAD");
+  }
+  EXPECT_EQ(folds_seen, (std::set<int>{0, 1, 2}));
+  EXPECT_GT(without_dirt, 0) << "the fold model without DIRT_ROAD gives it no probability";
+
+  r = run(eval + " --fold 1");
+  EXPECT_EQ(r.exit_code, 10 + static_cast<int>(absl::StatusCode::kInvalidArgument)) << r.err;
+  EXPECT_NE(r.err.find("fold-K"), std::string::npos) << r.err;
 }
 
 TEST_F(Scripting, JsonLogsLeaveStdoutToJsonLines) {

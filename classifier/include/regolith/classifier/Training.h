@@ -127,5 +127,8 @@ absl::StatusOr<CrossValidation> crossValidate(const TrainingJob& job, std::ostre
 // The folds' test metrics summarised (mean and std), printed and written to <out>/cv.json.
 CrossValidation summariseFolds(const TrainingJob& job, std::vector<FoldResult> per_fold,
                                std::ostream& progress);
+// The same summary and lines, written nowhere (`regolith eval` on a cross-validation's folder).
+CrossValidation summariseFoldResults(SplitBy split_by, std::vector<FoldResult> per_fold,
+                                     std::ostream& progress);
 
 }  // namespace regolith::classifier

@@ -10,6 +10,7 @@
 // one object per window with the same keys.
 
 #include <string>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "regolith/classifier/Evaluation.h"
@@ -18,5 +19,11 @@ namespace regolith::clients {
 
 // PermissionDenied naming the file when it cannot be written (also at close: a full disk).
 absl::Status writePredictions(const std::string& path, const classifier::EvalResult& result);
+// A cross-validation's folds, results[k] being fold k's: every row starts with `fold` (k). A
+// fold model that lacks a class (a recording split that held out its only recording) has no
+// p_<class> for it: JSON Lines leave the key out, CSV leaves the field empty under a header that
+// merges every fold's columns.
+absl::Status writeFoldPredictions(const std::string& path,
+                                  const std::vector<const classifier::EvalResult*>& results);
 
 }  // namespace regolith::clients
