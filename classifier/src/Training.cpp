@@ -255,7 +255,7 @@ PooledMetrics poolFolds(const std::vector<FoldResult>& folds, std::ostream& prog
   if (all.empty()) return {};
   const PooledMetrics m = pooledMetrics(all);
   progress << absl::StrFormat(
-      "  out of fold (all %d test windows, each under its fold's model): accuracy %.3f, ECE %.3f "
+      "  out of fold (all %d windows, each under its fold's model): accuracy %.3f, ECE %.3f "
       "(a calibrated model's: %.3f), NLL %.3f, AUROC(entropy -> error) %.3f, AUROC(MI -> error) "
       "%.3f\n",
       m.windows, m.accuracy, m.ece_top_label, m.ece_top_label_floor, m.nll, m.auroc_error_entropy,
