@@ -158,9 +158,10 @@ def network(front_end, channels, classes):
                          Gap(), nn.Linear(64, classes))
 
 
-def train(net, xt_, yt, epochs=20, plain=False):
+def train(net, xt_, yt, epochs=20, plain=False, extra_loss=None):
     """Adam 1e-3 cosine-annealed, batch 32, class-weighted cross-entropy (plain: a constant
-    rate and an unweighted loss)."""
+    rate and an unweighted loss). extra_loss(net, x, labels, batch) adds a term to each batch's
+    loss (novelty_training_peer.py's outlier exposure)."""
     counts = np.bincount(yt).astype(float)  # the fold's trained classes, renumbered
     weights = None if plain else torch.tensor(
         np.where(counts > 0, counts.sum() / np.maximum(counts, 1) / len(counts), 0),
@@ -177,6 +178,8 @@ def train(net, xt_, yt, epochs=20, plain=False):
         for b in range(0, len(xt_), 32):
             i = order[b:b + 32]
             loss = F.cross_entropy(net(xt_[i]), labels[i], weight=weights)
+            if extra_loss is not None:
+                loss = loss + extra_loss(net, xt_, labels, i)
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()

@@ -35,31 +35,18 @@ GROUPS = {"all": list(range(10)), "imu": list(range(6)), "wheels": list(range(6,
           "gyro+wheels": [0, 1, 2, 6, 7, 8, 9], "acc+wheels": [3, 4, 5, 6, 7, 8, 9]}
 
 
-def train(net, x, y, epochs, beta):
-    """front_end_peer.train (class-weighted loss, cosine Adam), plus mixup outliers at weight
-    beta."""
-    counts = np.bincount(y).astype(float)
-    weights = torch.tensor(counts.sum() / np.maximum(counts, 1) / len(counts), dtype=torch.float32)
-    batches = (len(x) + 31) // 32
-    optimiser = torch.optim.Adam(net.parameters(), 1e-3)
-    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, epochs * batches, 1e-5)
-    labels = torch.tensor(y)
-    for _ in range(epochs):
-        net.train()
-        order = torch.randperm(len(x))
-        for b in range(0, len(x), 32):
-            i = order[b:b + 32]
-            loss = F.cross_entropy(net(x[i]), labels[i], weight=weights)
-            partner = torch.randint(0, len(x), (len(i),))
-            other = labels[partner] != labels[i]
-            if beta > 0 and other.any():
-                lam = torch.empty(int(other.sum()), 1, 1).uniform_(0.3, 0.7)
-                blend = lam * x[i][other] + (1 - lam) * x[partner][other]
-                loss = loss + beta * (-F.log_softmax(net(blend), 1).mean(1)).mean()
-            optimiser.zero_grad()
-            loss.backward()
-            optimiser.step()
-            schedule.step()
+def mixup_outliers(beta):
+    """The extra loss of front_end_peer.train: blends of two different classes' windows towards
+    the uniform distribution, at weight beta (a partner is drawn for every batch, beta 0 too)."""
+    def loss(net, x, labels, i):
+        partner = torch.randint(0, len(x), (len(i),))
+        other = labels[partner] != labels[i]
+        if beta <= 0 or not other.any():
+            return 0.0
+        lam = torch.empty(int(other.sum()), 1, 1).uniform_(0.3, 0.7)
+        blend = lam * x[i][other] + (1 - lam) * x[partner][other]
+        return beta * (-F.log_softmax(net(blend), 1).mean(1)).mean()
+    return loss
 
 
 def entropy(p):
@@ -86,7 +73,7 @@ def left_out(units, fold, out_class, members, beta):
         group = GROUPS[name]
         torch.manual_seed(1 + 1000 * m)
         net = peer.network("raw", len(group), len(known))
-        train(net, tensor(xt, group), yt, 30, beta)
+        peer.train(net, tensor(xt, group), yt, epochs=30, extra_loss=mixup_outliers(beta))
         known_p.append(peer.mc_probabilities(net, tensor(xs, group)))
         unseen_p.append(peer.mc_probabilities(net, tensor(xu, group)))
     pk, pu = np.mean(known_p, 0), np.mean(unseen_p, 0)
