@@ -150,50 +150,40 @@ ClassificationMetrics computeMetrics(const Prediction& prediction,
   ClassificationMetrics m;
   m.windows = prediction.windows();
   m.confusion.assign(classes, std::vector<int>(classes, 0));
-  std::vector<float> confidence;
-  std::vector<bool> correct;
-  int right = 0;
   for (int i = 0; i < m.windows; ++i) {
-    const int p = prediction.predictedClass(i);
-    const int y = labels[i];
-    ++m.confusion[y][p];
-    right += p == y;
-    confidence.push_back(prediction.mean_probabilities(i, p));
-    correct.push_back(p == y);
+    ++m.confusion[labels[i]][prediction.predictedClass(i)];
     m.entropy_mean += prediction.predictive_entropy[i];
     m.mutual_info_mean += prediction.mutual_information[i];
   }
   if (m.windows == 0) return m;
-  m.accuracy = static_cast<double>(right) / m.windows;
   m.entropy_mean /= m.windows;
   m.mutual_info_mean /= m.windows;
-  m.ece_top_label = topLabelEce(confidence, correct);
-  m.ece_top_label_floor = calibratedEceFloor(confidence);
+  // The figures that need no class list, as pooled over folds: one definition for both.
+  const PooledMetrics pooled = pooledMetrics(windowOutcomes(prediction, labels));
+  m.accuracy = pooled.accuracy;
+  m.ece_top_label = pooled.ece_top_label;
+  m.ece_top_label_floor = pooled.ece_top_label_floor;
+  m.nll = pooled.nll;
+  m.auroc_error_entropy = pooled.auroc_error_entropy;
+  m.auroc_error_mutual_information = pooled.auroc_error_mutual_information;
   std::vector<float> entropy(static_cast<std::size_t>(m.windows));
-  std::vector<bool> wrong(static_cast<std::size_t>(m.windows));
+  std::vector<bool> correct(static_cast<std::size_t>(m.windows));
   std::vector<double> h_right, h_wrong, h_tp, h_tn, h_fp, h_fn;
   for (int i = 0; i < m.windows; ++i) {
     const int y = labels[i], p = prediction.predictedClass(i);
     const float h = prediction.predictive_entropy[i];
     entropy[i] = h;
-    wrong[i] = p != y;
+    correct[i] = p == y;
     (p == y ? h_right : h_wrong).push_back(h);
     for (int k = 0; k < classes; ++k) {
       const double d = prediction.mean_probabilities(i, k) - (k == y ? 1.0 : 0.0);
       m.brier += d * d;
     }
-    m.nll -= std::log(std::max(1e-12, static_cast<double>(prediction.mean_probabilities(i, y))));
     if (classes == 2) (p == 1 ? (y == 1 ? h_tp : h_fp) : (y == 0 ? h_tn : h_fn)).push_back(h);
   }
   m.brier /= m.windows;
-  m.nll /= m.windows;
   m.entropy_correct_mean = meanOf(h_right);
   m.entropy_incorrect_mean = meanOf(h_wrong);
-  m.auroc_error_entropy = auroc(entropy, wrong);
-  const std::vector<float> mutual_information(
-      prediction.mutual_information.data(),
-      prediction.mutual_information.data() + prediction.mutual_information.size());
-  m.auroc_error_mutual_information = auroc(mutual_information, wrong);
   m.accuracy_at_90_coverage = accuracyAtCoverage(entropy, correct, 0.9);
   m.accuracy_at_80_coverage = accuracyAtCoverage(entropy, correct, 0.8);
   if (classes == 2) {

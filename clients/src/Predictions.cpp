@@ -27,19 +27,20 @@ bool writeCsvRow(std::FILE* f, const std::vector<std::string>& fields) {
   return std::fputc('\n', f) != EOF;
 }
 
-// One window's columns, in the file's order (Predictions.h).
-nlohmann::ordered_json rowOf(const classifier::EvalResult& result, int i) {
+// One window's columns, in the file's order (Predictions.h); `fold` first when >= 0.
+nlohmann::ordered_json rowOf(const classifier::EvalResult& result, int i, int fold) {
   const auto& p = result.all;
   const auto& names = result.class_names;
   const int k = p.predictedClass(i);
   const auto& origin = result.origins[static_cast<std::size_t>(i)];
-  nlohmann::ordered_json j = {{"recording", origin.recording},
-                              {"start_ns", origin.start_ns},
-                              {"end_ns", origin.end_ns},
-                              {"label", result.labels[static_cast<std::size_t>(i)]},
-                              {"predicted", k >= 0 && k < static_cast<int>(names.size())
-                                                ? names[static_cast<std::size_t>(k)]
-                                                : std::string()}};
+  nlohmann::ordered_json j = nlohmann::ordered_json::object();
+  if (fold >= 0) j["fold"] = fold;
+  j["recording"] = origin.recording;
+  j["start_ns"] = origin.start_ns;
+  j["end_ns"] = origin.end_ns;
+  j["label"] = result.labels[static_cast<std::size_t>(i)];
+  j["predicted"] = k >= 0 && k < static_cast<int>(names.size()) ? names[static_cast<std::size_t>(k)]
+                                                                : std::string();
   for (Eigen::Index c = 0; c < p.mean_probabilities.cols(); ++c)
     j["p_" + names[static_cast<std::size_t>(c)]] = p.mean_probabilities(i, c);
   j["predictive_entropy_nats"] = p.predictive_entropy(i);
@@ -71,10 +72,6 @@ std::string csvField(const nlohmann::ordered_json& v) {
   return absl::StrCat(v.get<float>());
 }
 
-}  // namespace
-
-namespace {
-
 // Every row's keys once, each new key placed after the key before it in its own row (so a fold's
 // extra p_<class> lands among the other probabilities).
 std::vector<std::string> mergedHeader(const std::vector<nlohmann::ordered_json>& rows) {
@@ -87,15 +84,6 @@ std::vector<std::string> mergedHeader(const std::vector<nlohmann::ordered_json>&
     }
   }
   return header;
-}
-
-// Window i of fold k's result, with the fold first when there are folds.
-nlohmann::ordered_json foldRowOf(const classifier::EvalResult& result, int i, int fold) {
-  if (fold < 0) return rowOf(result, i);
-  nlohmann::ordered_json row = {{"fold", fold}};
-  const auto columns = rowOf(result, i);  // named: items() does not keep a temporary alive
-  for (const auto& item : columns.items()) row[item.key()] = item.value();
-  return row;
 }
 
 // Streams the rows (one result's rows share their keys, so each result's first row gives the
@@ -115,14 +103,14 @@ absl::Status writeRows(const std::string& path,
     std::vector<nlohmann::ordered_json> firsts;
     for (std::size_t k = 0; k < results.size(); ++k) {
       if (results[k]->all.windows() > 0)
-        firsts.push_back(foldRowOf(*results[k], 0, fold_column ? static_cast<int>(k) : -1));
+        firsts.push_back(rowOf(*results[k], 0, fold_column ? static_cast<int>(k) : -1));
     }
     header = mergedHeader(firsts);
     if (!firsts.empty() && !writeCsvRow(f, header)) return cannot();
   }
   for (std::size_t k = 0; k < results.size(); ++k) {
     for (int i = 0; i < results[k]->all.windows(); ++i) {
-      const auto row = foldRowOf(*results[k], i, fold_column ? static_cast<int>(k) : -1);
+      const auto row = rowOf(*results[k], i, fold_column ? static_cast<int>(k) : -1);
       if (csv) {
         std::vector<std::string> fields;
         for (const auto& key : header)
