@@ -7,6 +7,7 @@ add_library(regolith_classifier_data STATIC
   src/DatasetLoader.cpp
   src/DatasetSpec.cpp
   src/Densities.cpp
+  src/Waveforms.cpp
   src/FastInference.cpp
   src/Int16Product.cpp
   src/Metrics.cpp

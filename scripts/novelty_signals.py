@@ -4,23 +4,28 @@
 
 For every case of the study (a class left out of training; the simulator's gravel), reads the
 `eval --predictions` rows and prints the OOD AUROC (unseen-class windows against known ones) of
-the predictive entropy, the mutual information, the terrain density, the feature density and
-the bundle's novelty score. Then the novelty score's own rule, the largest of the three
-signals' ranks, with the ranks taken among the *known test* windows instead of the validation
-windows: the ceiling of what better-estimated validation quantiles could give that rule (it
-peeks at the test part, so it is a diagnostic, never a detector).
+the predictive entropy, the mutual information, the terrain density, the feature density, the
+waveform residual (bundles since session 23) and the bundle's novelty score. Then the two rules
+a bundle combines its signals' ranks by (Novelty.h), the largest rank and Fisher's method, with
+the ranks taken among the *known test* windows instead of the validation windows: the ceiling of
+what better-estimated validation quantiles could give each rule (it peeks at the test part, so
+it is a diagnostic, never a detector).
 
 Usage: scripts/novelty_signals.py STUDY_DIR [--method ensemble-3] [--json FILE]
 """
 import argparse
 import bisect
 import json
+import math
 import os
 import sys
 
 SIGNALS = [("entropy", "predictive_entropy_nats"), ("MI", "mutual_information_nats"),
            ("terrain density", "terrain_density_nll"), ("feature density", "feature_density_nll"),
-           ("novelty score", "novelty_score")]
+           ("waveform residual", "waveform_residual"), ("novelty score", "novelty_score")]
+# The signals a bundle ranks (the mutual information and the score itself are not among them).
+RANKED = ["predictive_entropy_nats", "terrain_density_nll", "feature_density_nll",
+          "waveform_residual"]
 
 
 def auroc(positive, negative):
@@ -49,12 +54,16 @@ def case_figures(path):
         values = [r[key] for r in rows]
         out[name] = auroc([v for v, u in zip(values, unseen) if u],
                           [v for v, u in zip(values, unseen) if not u])
-    present = [key for _, key in SIGNALS[:1] + SIGNALS[2:4] if key in rows[0]]
+    present = [key for key in RANKED if key in rows[0]]
     references = {key: sorted(r[key] for r, u in zip(rows, unseen) if not u) for key in present}
-    largest = [max(bisect.bisect_left(references[key], r[key]) / len(references[key])
-                   for key in present) for r in rows]
-    out["largest rank, test-referenced"] = auroc([v for v, u in zip(largest, unseen) if u],
-                                                 [v for v, u in zip(largest, unseen) if not u])
+    ranks = [[bisect.bisect_left(references[key], r[key]) / len(references[key])
+              for key in present] for r in rows]
+    edge = 0.5 / out["known_windows"]  # keeps -log(1 - rank) finite
+    for rule, combine in (("largest rank", max),
+                          ("Fisher", lambda rs: -sum(math.log(max(1 - x, edge)) for x in rs))):
+        combined = [combine(rs) for rs in ranks]
+        out[f"{rule}, test-referenced"] = auroc([v for v, u in zip(combined, unseen) if u],
+                                                [v for v, u in zip(combined, unseen) if not u])
     return out
 
 
@@ -72,7 +81,7 @@ def main():
     if not cases:
         sys.exit(f"{base}: no case has a predictions.jsonl")
     figures = {c: case_figures(os.path.join(base, c, "predictions.jsonl")) for c in cases}
-    names = [n for n, _ in SIGNALS] + ["largest rank, test-referenced"]
+    names = [n for n, _ in SIGNALS] + ["largest rank, test-referenced", "Fisher, test-referenced"]
     print(f"| OOD AUROC ({a.method}) | " + " | ".join(f"without {c}" for c in cases) + " | mean |")
     print("|---|" + "---|" * (len(cases) + 1))
     for n in names:

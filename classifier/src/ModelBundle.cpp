@@ -18,6 +18,7 @@ constexpr const char* kBundleFile = "bundle.yaml";
 constexpr const char* kWeightsFile = "weights.pt";
 constexpr const char* kDensityFile = "density.txt";
 constexpr const char* kFeatureDensityFile = "feature_density.txt";
+constexpr const char* kWaveformFile = "waveform_model.txt";
 
 template <typename T>
 absl::StatusOr<T> required(const YAML::Node& node, const char* key, const std::string& file) {
@@ -41,6 +42,16 @@ absl::StatusOr<NoveltyModel> readNovelty(const YAML::Node& node, const std::stri
   if (!(std::isfinite(*threshold) && *threshold > 0))
     return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": novelty.threshold must be > 0"));
   m.threshold = *threshold;
+  if (node["combine"]) {
+    auto rule = required<std::string>(node, "combine", yaml_path);
+    if (!rule.ok()) return rule.status();
+    if (*rule != "fisher" && *rule != "largest") {
+      return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": novelty.combine is '", *rule,
+                                                     "'; expected 'fisher' or 'largest'"));
+    }
+    m.combination =
+        *rule == "fisher" ? NoveltyCombination::kFisher : NoveltyCombination::kLargestShare;
+  }
   const auto quantiles = [&](const char* key) -> absl::StatusOr<ScoreQuantiles> {
     auto knots = required<std::vector<double>>(node, key, yaml_path);
     if (!knots.ok()) return knots.status();
@@ -85,6 +96,16 @@ absl::StatusOr<NoveltyModel> readNovelty(const YAML::Node& node, const std::stri
     auto scores = quantiles("feature_quantiles");
     if (!scores.ok()) return scores.status();
     m.feature_scores = std::move(*scores);
+  }
+  auto waveform_file = bundleFile("waveform_file");
+  if (!waveform_file.ok()) return waveform_file.status();
+  if (*waveform_file) {
+    auto waveform = WaveformModel::load(**waveform_file, channels, samples);
+    if (!waveform.ok()) return waveform.status();
+    m.waveform = std::move(*waveform);
+    auto scores = quantiles("waveform_quantiles");
+    if (!scores.ok()) return scores.status();
+    m.waveform_scores = std::move(*scores);
   }
   return m;
 }
@@ -204,6 +225,8 @@ absl::Status ModelBundle::save(const std::string& directory) const {
     const auto& n = *info_.novelty;
     y << YAML::Key << "novelty" << YAML::Value << YAML::BeginMap;
     y << YAML::Key << "threshold" << YAML::Value << n.threshold;
+    y << YAML::Key << "combine" << YAML::Value
+      << (n.combination == NoveltyCombination::kFisher ? "fisher" : "largest");
     y << YAML::Key << "entropy_quantiles" << YAML::Value << YAML::Flow << n.entropy.knots();
     if (n.density) {
       y << YAML::Key << "density_quantiles" << YAML::Value << YAML::Flow
@@ -215,6 +238,11 @@ absl::Status ModelBundle::save(const std::string& directory) const {
         << n.feature_scores.knots();
       y << YAML::Key << "feature_density_file" << YAML::Value << kFeatureDensityFile;
     }
+    if (n.waveform) {
+      y << YAML::Key << "waveform_quantiles" << YAML::Value << YAML::Flow
+        << n.waveform_scores.knots();
+      y << YAML::Key << "waveform_file" << YAML::Value << kWaveformFile;
+    }
     y << YAML::EndMap;
     if (n.density) {
       if (auto s = n.density->save((fs::path(directory) / kDensityFile).string()); !s.ok())
@@ -223,6 +251,10 @@ absl::Status ModelBundle::save(const std::string& directory) const {
     if (n.feature_density) {
       if (auto s = n.feature_density->save((fs::path(directory) / kFeatureDensityFile).string());
           !s.ok())
+        return s;
+    }
+    if (n.waveform) {
+      if (auto s = n.waveform->save((fs::path(directory) / kWaveformFile).string()); !s.ok())
         return s;
     }
   }

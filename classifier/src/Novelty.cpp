@@ -58,10 +58,10 @@ double ScoreQuantiles::share(double score) const {
 
 namespace {
 
-// Each density's own score per window; empty for a signal the model lacks (or, for the feature
+// Each signal's own score per window; empty for a signal the model lacks (or, for the feature
 // density, when no features are given).
 struct DensityScores {
-  std::vector<double> terrain, feature;
+  std::vector<double> terrain, feature, waveform;
 };
 
 DensityScores densityScores(const NoveltyModel& m, const float* windows, int count,
@@ -70,6 +70,7 @@ DensityScores densityScores(const NoveltyModel& m, const float* windows, int cou
   if (m.density) d.terrain = m.density->score(windows, count);
   if (m.feature_density && features && features->rows() == count)
     d.feature = m.feature_density->score(*features);
+  if (m.waveform) d.waveform = m.waveform->score(windows, count);
   return d;
 }
 
@@ -78,27 +79,41 @@ Eigen::VectorXf asFloats(const std::vector<double>& v) {
       .cast<float>();
 }
 
-// Per window, the largest of its signals' shares among validation windows; `entropy(i)` is
-// window i's predictive entropy [nats].
+// -log of a share's upper tail, 1 - share, continued past 1 - kTailEdge as an exponential tail
+// with the same value and slope: finite and increasing for every share.
+double tailSurprise(double share) {
+  constexpr double kTailEdge = 0.01;  // one knot's step of ScoreQuantiles
+  if (share <= 1.0 - kTailEdge) return -std::log(1.0 - std::max(share, 0.0));
+  return -std::log(kTailEdge) + (share - (1.0 - kTailEdge)) / kTailEdge;
+}
+
+// Per window, its signals' shares among validation windows combined by the model's rule;
+// `entropy(i)` is window i's predictive entropy [nats].
 template <typename Entropy>
-std::vector<double> largestShares(const NoveltyModel& m, const Entropy& entropy,
-                                  const DensityScores& d, int count) {
+std::vector<double> combinedStatistic(const NoveltyModel& m, const Entropy& entropy,
+                                      const DensityScores& d, int count) {
+  const bool fisher = m.combination == NoveltyCombination::kFisher;
   std::vector<double> out(static_cast<std::size_t>(count));
   for (int i = 0; i < count; ++i) {
     const auto k = static_cast<std::size_t>(i);
-    double s = m.entropy.share(entropy(i));
-    if (!d.terrain.empty()) s = std::max(s, m.density_scores.share(d.terrain[k]));
-    if (!d.feature.empty()) s = std::max(s, m.feature_scores.share(d.feature[k]));
-    out[k] = s;
+    double statistic = 0;
+    const auto add = [&](double share) {
+      statistic = fisher ? statistic + tailSurprise(share) : std::max(statistic, share);
+    };
+    add(m.entropy.share(entropy(i)));
+    if (!d.terrain.empty()) add(m.density_scores.share(d.terrain[k]));
+    if (!d.feature.empty()) add(m.feature_scores.share(d.feature[k]));
+    if (!d.waveform.empty()) add(m.waveform_scores.share(d.waveform[k]));
+    out[k] = statistic;
   }
   return out;
 }
 
 Eigen::VectorXf combined(const NoveltyModel& m, const Prediction& prediction,
                          const DensityScores& d, int count) {
-  const auto shares = largestShares(
+  const auto statistic = combinedStatistic(
       m, [&prediction](int i) { return prediction.predictive_entropy[i]; }, d, count);
-  return (asFloats(shares).array() / static_cast<float>(m.threshold)).matrix();
+  return (asFloats(statistic).array() / static_cast<float>(m.threshold)).matrix();
 }
 
 }  // namespace
@@ -114,6 +129,7 @@ void NoveltyModel::annotate(Prediction& prediction, const float* windows, int co
   prediction.novelty_score = combined(*this, prediction, d, count);
   prediction.terrain_density_nll = asFloats(d.terrain);
   prediction.feature_density_nll = asFloats(d.feature);
+  prediction.waveform_residual = asFloats(d.waveform);
 }
 
 absl::StatusOr<NoveltyModel> NoveltyModel::fit(const WindowBatch& train,
@@ -127,6 +143,7 @@ absl::StatusOr<NoveltyModel> NoveltyModel::fit(const WindowBatch& train,
         "novelty needs validation windows (known terrain) with their predictive entropy");
   }
   NoveltyModel m;
+  m.combination = NoveltyCombination::kFisher;
   auto density = TerrainDensity::fit(train, classes);
   if (!density.ok()) return density.status();
   m.density = std::move(*density);
@@ -136,12 +153,16 @@ absl::StatusOr<NoveltyModel> NoveltyModel::fit(const WindowBatch& train,
     if (!features.ok()) return features.status();
     m.feature_density = std::move(*features);
   }
+  auto waveform = WaveformModel::fit(train);
+  if (!waveform.ok()) return waveform.status();
+  m.waveform = std::move(*waveform);
   const auto d = densityScores(m, validation.data.data(), validation.count, validation_features);
   m.density_scores = ScoreQuantiles::of(d.terrain);
   if (!d.feature.empty()) m.feature_scores = ScoreQuantiles::of(d.feature);
-  auto shares = largestShares(
+  m.waveform_scores = ScoreQuantiles::of(d.waveform);
+  auto statistic = combinedStatistic(
       m, [&h](int i) { return h[static_cast<std::size_t>(i)]; }, d, validation.count);
-  m.threshold = std::max(upperQuantile(std::move(shares), false_alarm), 1e-9);
+  m.threshold = std::max(upperQuantile(std::move(statistic), false_alarm), 1e-9);
   return m;
 }
 

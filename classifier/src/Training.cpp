@@ -230,10 +230,11 @@ absl::StatusOr<TrainResult> trainBundle(const TrainingJob& job, const TrainingDa
     if (!novelty.ok()) return novelty.status();
     const int kept = novelty->density ? novelty->density->classesKept() : 0;
     const int features = novelty->feature_density ? novelty->feature_density->dims() : 0;
+    const int patch = novelty->waveform ? novelty->waveform->patch() : 0;
     progress << absl::StrFormat(
-        "  novelty: terrain density over %d classes, feature density over %d network features "
-        "and entropy; 5 %% of validation flagged\n",
-        kept, features);
+        "  novelty: terrain density over %d classes, feature density over %d network features, "
+        "waveforms over %d-sample patches and entropy; 5 %% of validation flagged\n",
+        kept, features, patch);
     info.novelty = std::move(*novelty);
   }
   ModelBundle bundle(std::move(info), std::move(*model));

@@ -19,6 +19,7 @@ Prediction selectWindows(const Prediction& p, const std::vector<int>& windows) {
   out.novelty_score.resize(p.novelty_score.size() > 0 ? n : 0);
   out.terrain_density_nll.resize(p.terrain_density_nll.size() > 0 ? n : 0);
   out.feature_density_nll.resize(p.feature_density_nll.size() > 0 ? n : 0);
+  out.waveform_residual.resize(p.waveform_residual.size() > 0 ? n : 0);
   for (Eigen::Index i = 0; i < n; ++i) {
     const int w = windows[static_cast<std::size_t>(i)];
     out.mean_probabilities.row(i) = p.mean_probabilities.row(w);
@@ -29,6 +30,7 @@ Prediction selectWindows(const Prediction& p, const std::vector<int>& windows) {
     if (out.novelty_score.size() > 0) out.novelty_score[i] = p.novelty_score[w];
     if (out.terrain_density_nll.size() > 0) out.terrain_density_nll[i] = p.terrain_density_nll[w];
     if (out.feature_density_nll.size() > 0) out.feature_density_nll[i] = p.feature_density_nll[w];
+    if (out.waveform_residual.size() > 0) out.waveform_residual[i] = p.waveform_residual[w];
   }
   return out;
 }

@@ -53,6 +53,7 @@ nlohmann::ordered_json rowOf(const classifier::EvalResult& result, int i, int fo
   }
   if (p.terrain_density_nll.size() > 0) j["terrain_density_nll"] = p.terrain_density_nll(i);
   if (p.feature_density_nll.size() > 0) j["feature_density_nll"] = p.feature_density_nll(i);
+  if (p.waveform_residual.size() > 0) j["waveform_residual"] = p.waveform_residual(i);
   // With --prediction-vectors: the network's features, then the named signature values.
   if (result.features.rows() == p.windows()) {
     for (Eigen::Index f = 0; f < result.features.cols(); ++f)

@@ -13,7 +13,9 @@ const std::string kVulpiSpec = std::string(REGOLITH_SOURCE_DIR) + "/data/specs/v
 
 class TempDir {
  public:
-  TempDir() : path_(fs::temp_directory_path() / ("regolith_ds_" + std::to_string(::getpid()) + "_" + std::to_string(n_++))) {
+  TempDir()
+      : path_(fs::temp_directory_path() /
+              ("regolith_ds_" + std::to_string(::getpid()) + "_" + std::to_string(n_++))) {
     fs::remove_all(path_);
     fs::create_directories(path_);
   }
@@ -46,14 +48,15 @@ TEST(VulpiDataset, LoadsWithTheShippedSpec) {
   ASSERT_TRUE(spec.ok()) << spec.status();
   auto data = loadDataset(*spec);
   ASSERT_TRUE(data.ok()) << data.status();
-  EXPECT_EQ(data->class_names, (std::vector<std::string>{"CONCRETE", "DIRT_ROAD", "PLOUGHED", "UNPLOUGHED"}));
+  EXPECT_EQ(data->class_names,
+            (std::vector<std::string>{"CONCRETE", "DIRT_ROAD", "PLOUGHED", "UNPLOUGHED"}));
   EXPECT_EQ(data->report.recordings.size(), 18u);
   EXPECT_TRUE(data->report.skipped.empty());
   double total = 0;
   for (const auto& r : data->report.recordings) {
     total += r.duration_s;
     ASSERT_EQ(r.streams.size(), 2u);
-    EXPECT_NEAR(r.streams[0].median_rate_hz, 50, 3) << r.name;   // IMU
+    EXPECT_NEAR(r.streams[0].median_rate_hz, 50, 3) << r.name;    // IMU
     EXPECT_NEAR(r.streams[1].median_rate_hz, 15, 1.5) << r.name;  // wheels
   }
   EXPECT_NEAR(total, 820, 40);  // about 14 minutes (dataset README)
@@ -61,7 +64,8 @@ TEST(VulpiDataset, LoadsWithTheShippedSpec) {
   EXPECT_NEAR(data->report.class_seconds[1], 81, 5);
   EXPECT_NEAR(data->report.class_seconds[2], 314, 15);
   const auto& rec = data->recordings.front();
-  EXPECT_EQ(rec.columns, (std::vector<std::string>{"wx", "wy", "wz", "ax", "ay", "az", "velL", "velR", "curL", "curR"}));
+  EXPECT_EQ(rec.columns, (std::vector<std::string>{"wx", "wy", "wz", "ax", "ay", "az", "velL",
+                                                   "velR", "curL", "curR"}));
   EXPECT_EQ(rec.time_ns[1] - rec.time_ns[0], 20'000'000);  // 50 Hz clock
   EXPECT_TRUE(rec.values.allFinite());
   auto imu = spec->inputChannels("imu");
@@ -140,7 +144,8 @@ TEST(Dataset, IncompleteRecordingIsSkippedByName) {
   EXPECT_EQ(data->class_names, (std::vector<std::string>{"ROCK", "SAND"}));
   EXPECT_EQ(data->recordings.size(), 2u);
   ASSERT_EQ(data->report.skipped.size(), 1u);
-  EXPECT_NE(data->report.skipped[0].find("SAND/2: no pro_2.csv"), std::string::npos) << data->report.skipped[0];
+  EXPECT_NE(data->report.skipped[0].find("SAND/2: no pro_2.csv"), std::string::npos)
+      << data->report.skipped[0];
   EXPECT_EQ(data->recordings[0].sampleCount(), 5);  // 0 .. 1 s at 4 Hz
 }
 
@@ -151,18 +156,24 @@ TEST(Dataset, BadInputNamesTheFileAndField) {
   const DatasetSpec spec = twoStreamClassFolders(dir.str());
   auto data = loadDataset(spec);
   ASSERT_EQ(data.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_NE(data.status().message().find("pro_1.csv:1: missing column 'b'"), std::string::npos) << data.status();
+  EXPECT_NE(data.status().message().find("pro_1.csv:1: missing column 'b'"), std::string::npos)
+      << data.status();
 
-  const auto bad_unit = dir.write("bad_unit.yaml", "root: .\nlayout: labelled-csv\nrate_hz: 10\n"
-                                                   "streams: [{name: s, time_column: t, time_unit: minutes, channels: [a]}]\n");
+  const auto bad_unit =
+      dir.write("bad_unit.yaml",
+                "root: .\nlayout: labelled-csv\nrate_hz: 10\n"
+                "streams: [{name: s, time_column: t, time_unit: minutes, channels: [a]}]\n");
   auto s = DatasetSpec::load(bad_unit);
   ASSERT_EQ(s.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(s.status().message().find("streams[0].time_unit"), std::string::npos) << s.status();
-  const auto bad_layout = dir.write("bad_layout.yaml", "root: .\nlayout: zip\nrate_hz: 10\nstreams: []\n");
+  const auto bad_layout =
+      dir.write("bad_layout.yaml", "root: .\nlayout: zip\nrate_hz: 10\nstreams: []\n");
   EXPECT_NE(DatasetSpec::load(bad_layout).status().message().find("layout"), std::string::npos);
   const auto typo = dir.write("typo.yaml", "root: .\nlayout: labelled-csv\nrate: 10\n");
-  EXPECT_NE(DatasetSpec::load(typo).status().message().find("rate: unknown key"), std::string::npos);
-  EXPECT_EQ(DatasetSpec::load(dir.str() + "/none.yaml").status().code(), absl::StatusCode::kNotFound);
+  EXPECT_NE(DatasetSpec::load(typo).status().message().find("rate: unknown key"),
+            std::string::npos);
+  EXPECT_EQ(DatasetSpec::load(dir.str() + "/none.yaml").status().code(),
+            absl::StatusCode::kNotFound);
 }
 
 }  // namespace

@@ -1,5 +1,3 @@
-#include "regolith/classifier/Novelty.h"
-
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -8,6 +6,7 @@
 #include <random>
 
 #include "regolith/classifier/Metrics.h"
+#include "regolith/classifier/Novelty.h"
 
 namespace regolith::classifier {
 namespace {
@@ -116,6 +115,48 @@ TEST(NoveltyModel, FlagsAboutTheFalseAlarmShareOfKnownTerrainAndMostOfAnUnseenKi
   EXPECT_GT(unseen_flagged, 80);
 }
 
+TEST(NoveltyModel, FisherRanksTwoRaisedSignalsAboveOneThatTheLargestShareWouldPick) {
+  const int channels = 2, samples = 48;
+  auto density = TerrainDensity::fit(terrain({3, 12}, 60, channels, samples, 41), 2);
+  ASSERT_TRUE(density.ok()) << density.status();
+  // Window a: unseen waveforms, raised density. Window b: known terrain, typical density.
+  auto both = terrain({24}, 1, channels, samples, 42);
+  const auto known = terrain({3}, 1, channels, samples, 43);
+  both.data.insert(both.data.end(), known.data.begin(), known.data.end());
+  const auto d = density->score(both.data.data(), 2);
+  ASSERT_GT(d[0], d[1] + 1.0);
+  NoveltyModel m;
+  m.density = *density;
+  // Density quantiles that put a at the 90th percentile and b below every validation window.
+  const double low = d[1] + 0.5, high = low + (d[0] - low) / 0.9;
+  std::vector<double> knots, uniform;
+  for (int q = 0; q <= 100; ++q) knots.push_back(low + (high - low) * q / 100.0);
+  for (int q = 0; q <= 100; ++q) uniform.push_back(q / 100.0);
+  m.density_scores = ScoreQuantiles(knots);
+  m.entropy = ScoreQuantiles(uniform);  // entropy's share is the entropy itself
+  m.threshold = 1.0;
+  Prediction p;
+  p.predictive_entropy = Eigen::VectorXf(2);
+  p.predictive_entropy << 0.90f, 0.95f;  // a: 90th percentile too; b: the 95th
+  ASSERT_NEAR(m.density_scores.share(d[0]), 0.9, 1e-9);
+
+  m.combination = NoveltyCombination::kLargestShare;
+  const auto largest = m.score(p, both.data.data(), 2);
+  EXPECT_NEAR(largest[0], 0.90, 1e-6);
+  EXPECT_NEAR(largest[1], 0.95, 1e-6);
+  m.combination = NoveltyCombination::kFisher;
+  const auto fisher = m.score(p, both.data.data(), 2);
+  EXPECT_NEAR(fisher[0], -2 * std::log(0.1), 1e-4);  // -log(1 - 0.9) for each signal
+  EXPECT_NEAR(fisher[1], -std::log(0.05), 1e-4);     // the density adds -log(1 - 0) = 0
+  EXPECT_GT(fisher[0], fisher[1]);
+
+  // Past the largest validation score the tail keeps growing, without an infinity.
+  p.predictive_entropy << 1.0f, 3.0f;
+  const auto far = m.score(p, both.data.data(), 2);
+  EXPECT_TRUE(std::isfinite(far[0]) && std::isfinite(far[1]));
+  EXPECT_GT(far[1], far[0]);
+}
+
 TEST(NoveltyModel, EntropyOnlyFlagsEntropyAboveItsThreshold) {
   const auto m = NoveltyModel::entropyOnly(0.4);
   ASSERT_EQ(m.entropyThresholdNats().value_or(-1), 0.4);
@@ -126,6 +167,65 @@ TEST(NoveltyModel, EntropyOnlyFlagsEntropyAboveItsThreshold) {
   EXPECT_LE(s[0], 1);
   EXPECT_LE(s[1], 1);
   EXPECT_GT(s[2], 1);
+}
+
+TEST(WaveformModel, RanksUnfamiliarWaveformsAboveKnownOnesWhateverTheirLoudness) {
+  const int channels = 3, samples = 64;
+  const auto train = terrain({3, 12}, 150, channels, samples, 21);
+  auto m = WaveformModel::fit(train);
+  ASSERT_TRUE(m.ok()) << m.status();
+  EXPECT_EQ(m->patch(), WaveformModel::patchLength(channels, samples));
+  EXPECT_EQ(m->patch(), 10);      // a sixth of the window
+  EXPECT_EQ(m->components(), 3);  // an eighth of 3 channels x 10 samples
+  const auto known = terrain({3, 12}, 60, channels, samples, 22);
+  const auto unseen = terrain({24}, 60, channels, samples, 23);
+  const auto k = m->score(known.data.data(), known.count);
+  const auto u = m->score(unseen.data.data(), unseen.count);
+  std::vector<float> all;
+  std::vector<bool> is_unseen;
+  for (double v : k) all.push_back(static_cast<float>(v)), is_unseen.push_back(false);
+  for (double v : u) all.push_back(static_cast<float>(v)), is_unseen.push_back(true);
+  EXPECT_GT(auroc(all, is_unseen), 0.95);
+
+  // The score is a share of each window's own variance: a known window played at half the
+  // amplitude scores as it did (up to the variance floor), where a density over amplitudes
+  // would call it unfamiliar.
+  auto quiet = known;
+  for (auto& v : quiet.data) v *= 0.5f;
+  const auto q = m->score(quiet.data.data(), quiet.count);
+  for (int i = 0; i < known.count; ++i) EXPECT_NEAR(q[i], k[i], 0.2) << "window " << i;
+  // Scoring in one batch or one window at a time gives the same figures.
+  const auto one = m->score(known.window_data(7), 1);
+  EXPECT_NEAR(one[0], k[7], 1e-5);  // single-precision products, blocked differently
+}
+
+TEST(WaveformModel, RoundTripsAndRejectsAMalformedOrMismatchedFile) {
+  const auto train = terrain({3, 12}, 40, 2, 48, 31);
+  auto m = WaveformModel::fit(train);
+  ASSERT_TRUE(m.ok()) << m.status();
+  const auto path = std::filesystem::temp_directory_path() / "regolith_waveform_test.txt";
+  ASSERT_TRUE(m->save(path.string()).ok());
+  auto back = WaveformModel::load(path.string(), 2, 48);
+  ASSERT_TRUE(back.ok()) << back.status();
+  const auto probe = terrain({24}, 3, 2, 48, 32);
+  const auto first = m->score(probe.data.data(), 3), again = back->score(probe.data.data(), 3);
+  for (std::size_t i = 0; i < 3; ++i)
+    EXPECT_NEAR(again[i], first[i], 1e-6 * (1 + std::abs(first[i])));
+  auto other_shape = WaveformModel::load(path.string(), 2, 64);
+  EXPECT_EQ(other_shape.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(other_shape.status().message().find("2 channels x 48 samples"), std::string::npos)
+      << other_shape.status();
+  std::ofstream(path) << "regolith-waveform-model 1\n2 48 8 2\n0 nan\n";
+  auto broken = WaveformModel::load(path.string(), 2, 48);
+  EXPECT_EQ(broken.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(broken.status().message().find(path.string()), std::string::npos);
+  std::ofstream(path) << "regolith-waveform-model 1\n2 48 8 17\n";
+  EXPECT_NE(WaveformModel::load(path.string(), 2, 48).status().message().find("do not fit"),
+            std::string::npos);
+  std::filesystem::remove(path);
+  EXPECT_EQ(WaveformModel::fit(WindowBatch{}).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(WaveformModel::fit(terrain({1}, 3, 2, 3, 33)).status().code(),
+            absl::StatusCode::kInvalidArgument);
 }
 
 TEST(FeatureDensity, RanksAFarClusterAboveKnownOnesAndRoundTrips) {

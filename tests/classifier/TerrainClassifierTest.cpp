@@ -3,7 +3,9 @@
 #include <yaml-cpp/yaml.h>
 
 #include <filesystem>
+#include <fstream>
 #include <random>
+#include <sstream>
 
 #include "FastPathChecks.h"
 #include "regolith/classifier/Dataset.h"
@@ -352,6 +354,11 @@ TEST(ModelBundle, RoundTripsAndGivesIdenticalDeterministicOutputs) {
   ASSERT_TRUE(loaded->info().novelty->density.has_value());
   ASSERT_TRUE(loaded->info().novelty->feature_density.has_value());
   EXPECT_EQ(loaded->info().novelty->feature_density->dims(), train_features->cols());
+  ASSERT_TRUE(loaded->info().novelty->waveform.has_value());
+  EXPECT_EQ(loaded->info().novelty->waveform->patch(), novelty->waveform->patch());
+  ASSERT_EQ(loaded->info().novelty->waveform_scores.knots().size(), 101u);
+  EXPECT_NEAR(loaded->info().novelty->waveform_scores.knots()[50],
+              novelty->waveform_scores.knots()[50], 1e-6);
   EXPECT_NEAR(loaded->info().novelty->threshold, novelty->threshold, 1e-9);
   EXPECT_EQ(loaded->info().input_channels, info.input_channels);
   EXPECT_EQ(loaded->info().normalizer.mean(), info.normalizer.mean());
@@ -377,6 +384,30 @@ TEST(ModelBundle, RoundTripsAndGivesIdenticalDeterministicOutputs) {
     EXPECT_EQ(mismatched.status().code(), absl::StatusCode::kInvalidArgument);
     EXPECT_NE(mismatched.status().message().find("feature_density.txt"), std::string::npos);
     std::filesystem::rename(dir / "kept.txt", dir / "feature_density.txt");
+  }
+
+  // The combination rule round-trips; a bundle without one (before session 23) reads as the
+  // largest share it was fitted with, and an unknown rule is refused naming the key.
+  EXPECT_EQ(loaded->info().novelty->combination, NoveltyCombination::kFisher);
+  {
+    std::stringstream text;
+    text << std::ifstream(dir / "bundle.yaml").rdbuf();
+    const std::string yaml = text.str();
+    const auto at = yaml.find("combine: fisher");
+    ASSERT_NE(at, std::string::npos) << yaml;
+    const auto rewrite = [&](const std::string& with) {
+      std::string changed = yaml;
+      changed.replace(at, std::string("combine: fisher").size(), with);
+      std::ofstream(dir / "bundle.yaml") << changed;
+      return ModelBundle::load(dir.string());
+    };
+    auto older = rewrite("");
+    ASSERT_TRUE(older.ok()) << older.status();
+    EXPECT_EQ(older->info().novelty->combination, NoveltyCombination::kLargestShare);
+    auto unknown = rewrite("combine: average");
+    EXPECT_EQ(unknown.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_NE(unknown.status().message().find("novelty.combine"), std::string::npos);
+    std::ofstream(dir / "bundle.yaml") << yaml;
   }
 
   // A missing density file is an error at load time that names it.

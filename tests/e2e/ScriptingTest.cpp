@@ -374,7 +374,8 @@ TEST_F(Scripting, EvalWritesOneRowPerTestWindow) {
   EXPECT_EQ(line,
             "\"recording\",\"start_ns\",\"end_ns\",\"label\",\"predicted\",\"p_rock\",\"p_sand\","
             "\"predictive_entropy_nats\",\"expected_entropy_nats\",\"mutual_information_nats\","
-            "\"novelty_score\",\"novel\",\"terrain_density_nll\",\"feature_density_nll\"");
+            "\"novelty_score\",\"novel\",\"terrain_density_nll\",\"feature_density_nll\","
+            "\"waveform_residual\"");
   std::size_t csv_rows = 0;
   while (std::getline(rows, line)) ++csv_rows;
   EXPECT_EQ(csv_rows, windows);

@@ -42,6 +42,11 @@ class NoveltySignals(unittest.TestCase):
             self.assertAlmostEqual(figures["novelty score"], 0.75)
             # The largest rank follows the entropy, which sets every unseen window above.
             self.assertAlmostEqual(figures["largest rank, test-referenced"], 1.0)
+            # Fisher's sum: an unseen window's entropy rank of 1 (capped at 1 - 0.5 / 4) gives
+            # -log(0.125) = 2.08 and its terrain nothing, but known window 3 ranks 0.75 on both
+            # (2 x -log(0.25) = 2.77) and beats them; windows 0-2 sum less: (3 + 3) / 8.
+            self.assertAlmostEqual(figures["Fisher, test-referenced"], 0.75)
+            self.assertNotIn("waveform residual", figures)  # an older bundle's rows lack it
 
     def test_a_folder_without_predictions_is_a_clear_error(self):
         with tempfile.TemporaryDirectory() as study:

@@ -1,14 +1,18 @@
 #pragma once
-// Novel terrain: windows unlike those a model was trained on. Two signals, because either alone
-// misses cases (README, "Novel terrain"):
+// Novel terrain: windows unlike those a model was trained on. Several signals, because each
+// alone misses cases (README, "Novel terrain"):
 //   - the classifier's predictive entropy: high where the window sits between known classes;
 //   - a terrain density: a Gaussian per known class (QDA) over each window's *signature* —
 //     per-channel mean, log spread and log energy in eight frequency bands of the normalised
 //     window. High where the window is far from every class the model knows, which the network
-//     may still label with confidence (it only learnt to separate the known classes).
+//     may still label with confidence (it only learnt to separate the known classes);
+//   - a feature density over the network's own features (FeatureDensity);
+//   - a waveform model: how much of the window's variation known terrain's short waveforms
+//     cannot reproduce (WaveformModel).
 // Each signal becomes the share of validation windows (known terrain, never trained on) that
-// score lower; the novelty score is the larger share over the threshold that `false_alarm` of
-// validation windows exceed. A window is novel when its score is above 1.
+// score lower. The shares are combined (NoveltyCombination) into one statistic, and the novelty
+// score is that statistic over the threshold that `false_alarm` of validation windows exceed.
+// A window is novel when its score is above 1.
 
 #include <Eigen/Core>
 #include <cstdint>
@@ -109,28 +113,78 @@ class FeatureDensity {
   Eigen::MatrixXd whitening_;  // its inverse, derived
 };
 
+// A linear model of known terrain's short waveforms: the principal subspace of patches (every
+// channel over `patch()` consecutive samples) of training windows, keeping an eighth of the
+// patch's dimensions. A window's score is, summed over channels, the log of the share of the
+// channel's own variance [normalised units^2] that the subspace leaves unexplained: high where
+// the window's waveforms are unlike known terrain's, whatever its amplitude. (A reconstruction
+// error normalised by the input's own complexity, after Serra et al. 2020; measured: it flags
+// Vulpi's DIRT_ROAD and CONCRETE, each of which one of the two densities misses.)
+class WaveformModel {
+ public:
+  // `windows` normalised. InvalidArgument when there are none or they are shorter than 4
+  // samples.
+  static absl::StatusOr<WaveformModel> fit(const WindowBatch& windows);
+  // Per window [log ratio, summed over channels]; larger is less like the training terrain.
+  std::vector<double> score(const float* windows, int count) const;
+
+  // A plain-text file (dimensions, the patch mean, the basis row by row).
+  absl::Status save(const std::string& path) const;
+  // InvalidArgument naming the file for a malformed one or a different window shape.
+  static absl::StatusOr<WaveformModel> load(const std::string& path, int channels, int samples);
+
+  int channels() const { return channels_; }
+  int samples() const { return samples_; }
+  int patch() const { return patch_; }                                // [samples]
+  int components() const { return static_cast<int>(basis_.cols()); }  // subspace dimensions
+
+  // The patch length for windows of this shape: a sixth of the window, at most 512 values
+  // over all channels, at least 2 samples.
+  static int patchLength(int channels, int samples);
+
+ private:
+  int channels_ = 0, samples_ = 0, patch_ = 0;
+  Eigen::VectorXd mean_;   // [channels * patch], channel-major: value c * patch + t
+  Eigen::MatrixXd basis_;  // [channels * patch, components], orthonormal columns
+};
+
+// How a model combines its signals' shares into one statistic.
+enum class NoveltyCombination {
+  // The largest share (Tippett's rule): bundles written before session 23, which read without
+  // a `combine` key.
+  kLargestShare,
+  // Fisher's method: the sum over signals of -log(1 - share), the share's upper tail continued
+  // past the validation windows' largest score, so far-out scores keep ranking. Unseen terrain
+  // that raises two or three signals somewhat scores above known terrain that raises one
+  // (measured: OOD AUROC 0.815 against 0.779 over the five cases, README "Novel terrain").
+  kFisher,
+};
+
 struct NoveltyModel {
+  NoveltyCombination combination = NoveltyCombination::kLargestShare;
   ScoreQuantiles entropy;                         // predictive entropy [nats] on validation
   std::optional<TerrainDensity> density;          // none: entropy alone
   ScoreQuantiles density_scores;                  // density scores on validation
   std::optional<FeatureDensity> feature_density;  // none: no network-feature signal
   ScoreQuantiles feature_scores;                  // its scores on validation
+  std::optional<WaveformModel> waveform;          // none: no waveform signal (older bundles)
+  ScoreQuantiles waveform_scores;                 // its scores on validation
   double threshold = 1.0;  // combined share exceeded by false_alarm of validation
 
   // Novelty scores (> 1: novel) of normalised windows and their prediction (and their
   // network features, which a model with a feature density needs).
   Eigen::VectorXf score(const Prediction& prediction, const float* windows, int count,
                         const FeatureMatrix* features = nullptr) const;
-  // The same scores into `prediction.novelty_score`, and each density's own score into
-  // `terrain_density_nll` / `feature_density_nll` (left empty for a signal the model lacks),
-  // so users can rank the signals themselves.
+  // The same scores into `prediction.novelty_score`, and each signal's own score into
+  // `terrain_density_nll` / `feature_density_nll` / `waveform_residual` (left empty for a
+  // signal the model lacks), so users can rank the signals themselves.
   void annotate(Prediction& prediction, const float* windows, int count,
                 const FeatureMatrix* features = nullptr) const;
 
-  // Fits the densities on `train` (the feature density when the features of both parts are
-  // given), the quantile sets and the threshold on `validation` and the classifier's
-  // predictive entropy of each of its windows. FailedPrecondition for an empty validation set
-  // or a count mismatch.
+  // Fits the densities and the waveform model on `train` (the feature density when the
+  // features of both parts are given), the quantile sets and the threshold on `validation` and the
+  // classifier's predictive entropy of each of its windows. FailedPrecondition for an empty
+  // validation set or a count mismatch.
   static absl::StatusOr<NoveltyModel> fit(const WindowBatch& train, const WindowBatch& validation,
                                           const std::vector<double>& validation_entropy_nats,
                                           int classes, double false_alarm = 0.05,

@@ -21,6 +21,7 @@ struct Prediction {
   Eigen::VectorXf novelty_score;         // [windows] > 1: novel terrain (Novelty.h); empty: none
   Eigen::VectorXf terrain_density_nll;   // [windows] TerrainDensity::score; empty: none
   Eigen::VectorXf feature_density_nll;   // [windows] FeatureDensity::score; empty: none
+  Eigen::VectorXf waveform_residual;     // [windows] WaveformModel::score; empty: none
   int mc_samples = 1;
 
   int windows() const { return static_cast<int>(mean_probabilities.rows()); }

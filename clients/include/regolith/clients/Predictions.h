@@ -3,8 +3,8 @@
 // their own metrics. Columns: recording, start_ns, end_ns (the window's span in the log's clock),
 // label and predicted (class names), p_<class> for every class (mean over the passes),
 // predictive_entropy_nats, expected_entropy_nats, mutual_information_nats; for bundles with a
-// novelty model novelty_score and `novel` (score above 1), and each density's own score
-// (terrain_density_nll, feature_density_nll). With the result's vectors (--prediction-vectors)
+// novelty model novelty_score and `novel` (score above 1), and each signal's own score
+// (terrain_density_nll, feature_density_nll, waveform_residual). With the result's vectors (--prediction-vectors)
 // also feature_<i> (the network's features) and signature_<channel>_<statistic> (Novelty.h).
 // FILE ending in .csv: CSV with a header (RFC 4180 quoting, by libcsv); otherwise JSON Lines,
 // one object per window with the same keys.
