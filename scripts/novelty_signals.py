@@ -9,7 +9,10 @@ waveform residual (bundles since session 23) and the bundle's novelty score. The
 a bundle combines its signals' ranks by (Novelty.h), the largest rank and Fisher's method, with
 the ranks taken among the *known test* windows instead of the validation windows: the ceiling of
 what better-estimated validation quantiles could give each rule (it peeks at the test part, so
-it is a diagnostic, never a detector).
+it is a diagnostic, never a detector). Where the case's model/bundle.yaml is there, also each rule
+with the bundle's own validation quantiles, over the entropy and the two densities (the score
+before session 23) and over all four signals: an ablation of the bundle's score, computed
+exactly as Novelty.cpp does.
 
 Usage: scripts/novelty_signals.py STUDY_DIR [--method ensemble-3] [--json FILE]
 """
@@ -18,6 +21,7 @@ import bisect
 import json
 import math
 import os
+import re
 import sys
 
 SIGNALS = [("entropy", "predictive_entropy_nats"), ("MI", "mutual_information_nats"),
@@ -43,6 +47,60 @@ def auroc(positive, negative):
     return (rank_sum - n * (n + 1) / 2) / (n * m)
 
 
+# bundle.yaml's novelty quantile keys, in RANKED's order.
+QUANTILE_KEYS = ["entropy_quantiles", "density_quantiles", "feature_quantiles",
+                 "waveform_quantiles"]
+
+
+def share(knots, score):
+    """ScoreQuantiles::share: the share of validation windows below, growing past 1 beyond."""
+    top = knots[-1]
+    if score >= top:
+        spread = top - knots[len(knots) // 2]
+        if not spread > 0:
+            spread = max(abs(top), 1e-6)
+        return 1 + (score - top) / spread
+    if score < knots[0]:
+        return 0.0
+    j = bisect.bisect_right(knots, score) - 1
+    width = knots[j + 1] - knots[j]
+    return (j + ((score - knots[j]) / width if width > 0 else 0)) / (len(knots) - 1)
+
+
+def tail_surprise(s, edge=0.01):
+    """Novelty.cpp's -log(1 - share), continued past 1 - edge as an exponential tail."""
+    if s <= 1 - edge:
+        return -math.log(1 - max(s, 0.0))
+    return -math.log(edge) + (s - (1 - edge)) / edge
+
+
+def bundle_quantiles(path):
+    """The novelty section's quantile lists of a bundle.yaml (flow sequences), by key."""
+    text = open(path).read()
+    found = {}
+    for key in QUANTILE_KEYS:
+        m = re.search(rf"^\s*{key}:\s*\[([^\]]*)\]", text, flags=re.M)
+        if m:
+            found[key] = [float(v) for v in m.group(1).split(",")]
+    return found
+
+
+def bundle_rules(rows, unseen, quantiles):
+    """OOD AUROC of both rules with the bundle's quantiles, over three and over four signals."""
+    out = {}
+    pairs = [(signal, QUANTILE_KEYS[i]) for i, signal in enumerate(RANKED)]
+    for label, used in (("entropy + two densities", pairs[:3]), ("all four signals", pairs)):
+        if any(q not in quantiles or s not in rows[0] for s, q in used):
+            continue
+        shares = [[share(quantiles[q], r[s]) for s, q in used] for r in rows]
+        for rule, combine in (("largest share", max),
+                              ("Fisher", lambda v: sum(tail_surprise(x) for x in v))):
+            combined = [combine(v) for v in shares]
+            out[f"{rule}, {label}"] = auroc([v for v, u in zip(combined, unseen) if u],
+                                            [v for v, u in zip(combined, unseen) if not u])
+    return out
+
+
 def case_figures(path):
     rows = [json.loads(line) for line in open(path)]
     known_classes = {k[2:] for k in rows[0] if k.startswith("p_")}
@@ -64,6 +122,9 @@ def case_figures(path):
         combined = [combine(rs) for rs in ranks]
         out[f"{rule}, test-referenced"] = auroc([v for v, u in zip(combined, unseen) if u],
                                                 [v for v, u in zip(combined, unseen) if not u])
+    bundle = os.path.join(os.path.dirname(path), "model", "bundle.yaml")
+    if os.path.exists(bundle):
+        out.update(bundle_rules(rows, unseen, bundle_quantiles(bundle)))
     return out
 
 
@@ -82,6 +143,8 @@ def main():
         sys.exit(f"{base}: no case has a predictions.jsonl")
     figures = {c: case_figures(os.path.join(base, c, "predictions.jsonl")) for c in cases}
     names = [n for n, _ in SIGNALS] + ["largest rank, test-referenced", "Fisher, test-referenced"]
+    names += [f"{rule}, {label}" for label in ("entropy + two densities", "all four signals")
+              for rule in ("largest share", "Fisher")]
     print(f"| OOD AUROC ({a.method}) | " + " | ".join(f"without {c}" for c in cases) + " | mean |")
     print("|---|" + "---|" * (len(cases) + 1))
     for n in names:

@@ -48,6 +48,32 @@ class NoveltySignals(unittest.TestCase):
             self.assertAlmostEqual(figures["Fisher, test-referenced"], 0.75)
             self.assertNotIn("waveform residual", figures)  # an older bundle's rows lack it
 
+    def test_the_bundles_rules_are_recomputed_from_its_own_quantiles(self):
+        with tempfile.TemporaryDirectory() as study:
+            case = os.path.join(study, "novel", "ensemble-3", "CONCRETE")
+            os.makedirs(os.path.join(case, "model"))
+            # Knots [0, 1]: a score in [0, 1) is its own share among validation windows.
+            with open(os.path.join(case, "model", "bundle.yaml"), "w") as f:
+                f.write("novelty:\n  threshold: 1\n  combine: fisher\n")
+                for key in ("entropy", "density", "feature", "waveform"):
+                    f.write(f"  {key}_quantiles: [0, 1]\n")
+            signals = [("sand", 0.9, 0.0, 0.0), ("sand", 0.5, 0.5, 0.0), ("CONCRETE", 0.6, 0.6, 0.6)]
+            rows = [dict(row(label, h, t, f, 0.0), waveform_residual=0.0)
+                    for label, h, t, f in signals]
+            with open(os.path.join(case, "predictions.jsonl"), "w") as f:
+                f.writelines(json.dumps(r) + "\n" for r in rows)
+            out = os.path.join(study, "figures.json")
+            done = subprocess.run([sys.executable, SCRIPT, study, "--json", out],
+                                  capture_output=True, text=True)
+            self.assertEqual(done.returncode, 0, done.stderr)
+            figures = json.load(open(out))["CONCRETE"]
+            # The largest share: the unseen 0.6 beats the known 0.5, not the known 0.9.
+            self.assertAlmostEqual(figures["largest share, all four signals"], 0.5)
+            # Fisher: 3 x -log(0.4) = 2.75 beats -log(0.1) = 2.30 and 2 x -log(0.5) = 1.39.
+            self.assertAlmostEqual(figures["Fisher, all four signals"], 1.0)
+            self.assertAlmostEqual(figures["Fisher, entropy + two densities"], 1.0)
+            self.assertAlmostEqual(figures["waveform residual"], 0.5)  # all ties
+
     def test_a_folder_without_predictions_is_a_clear_error(self):
         with tempfile.TemporaryDirectory() as study:
             done = subprocess.run([sys.executable, SCRIPT, study], capture_output=True, text=True)
