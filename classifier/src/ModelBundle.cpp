@@ -6,6 +6,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 
 #include "ProvenanceYaml.h"
 #include "absl/strings/str_cat.h"
@@ -77,36 +78,32 @@ absl::StatusOr<NoveltyModel> readNovelty(const YAML::Node& node, const std::stri
     }
     return (fs::path(directory) / *file).string();
   };
-  auto density_file = bundleFile("density_file");
-  if (!density_file.ok()) return density_file.status();
-  if (*density_file) {
-    auto density = TerrainDensity::load(**density_file, channels, samples);
-    if (!density.ok()) return density.status();
-    m.density = std::move(*density);
-    auto scores = quantiles("density_quantiles");
-    if (!scores.ok()) return scores.status();
-    m.density_scores = std::move(*scores);
-  }
-  auto feature_file = bundleFile("feature_density_file");
-  if (!feature_file.ok()) return feature_file.status();
-  if (*feature_file) {
-    auto features = FeatureDensity::load(**feature_file);
-    if (!features.ok()) return features.status();
-    m.feature_density = std::move(*features);
-    auto scores = quantiles("feature_quantiles");
-    if (!scores.ok()) return scores.status();
-    m.feature_scores = std::move(*scores);
-  }
-  auto waveform_file = bundleFile("waveform_file");
-  if (!waveform_file.ok()) return waveform_file.status();
-  if (*waveform_file) {
-    auto waveform = WaveformModel::load(**waveform_file, channels, samples);
-    if (!waveform.ok()) return waveform.status();
-    m.waveform = std::move(*waveform);
-    auto scores = quantiles("waveform_quantiles");
-    if (!scores.ok()) return scores.status();
-    m.waveform_scores = std::move(*scores);
-  }
+  // One signal: its model from the file `file_key` names, read by `load`, and its validation
+  // quantiles; nothing without the key.
+  const auto signal = [&](const char* file_key, const char* quantile_key, auto load, auto& model,
+                          ScoreQuantiles& scores) -> absl::Status {
+    auto file = bundleFile(file_key);
+    if (!file.ok() || !*file) return file.status();
+    auto loaded = load(**file);
+    if (!loaded.ok()) return loaded.status();
+    model = std::move(*loaded);
+    auto q = quantiles(quantile_key);
+    if (!q.ok()) return q.status();
+    scores = std::move(*q);
+    return absl::OkStatus();
+  };
+  const auto terrain = [&](const std::string& f) {
+    return TerrainDensity::load(f, channels, samples);
+  };
+  const auto waveform = [&](const std::string& f) {
+    return WaveformModel::load(f, channels, samples);
+  };
+  for (auto s :
+       {signal("density_file", "density_quantiles", terrain, m.density, m.density_scores),
+        signal("feature_density_file", "feature_quantiles", FeatureDensity::load, m.feature_density,
+               m.feature_scores),
+        signal("waveform_file", "waveform_quantiles", waveform, m.waveform, m.waveform_scores)})
+    if (!s.ok()) return s;
   return m;
 }
 
@@ -228,35 +225,23 @@ absl::Status ModelBundle::save(const std::string& directory) const {
     y << YAML::Key << "combine" << YAML::Value
       << (n.combination == NoveltyCombination::kFisher ? "fisher" : "largest");
     y << YAML::Key << "entropy_quantiles" << YAML::Value << YAML::Flow << n.entropy.knots();
-    if (n.density) {
-      y << YAML::Key << "density_quantiles" << YAML::Value << YAML::Flow
-        << n.density_scores.knots();
-      y << YAML::Key << "density_file" << YAML::Value << kDensityFile;
-    }
-    if (n.feature_density) {
-      y << YAML::Key << "feature_quantiles" << YAML::Value << YAML::Flow
-        << n.feature_scores.knots();
-      y << YAML::Key << "feature_density_file" << YAML::Value << kFeatureDensityFile;
-    }
-    if (n.waveform) {
-      y << YAML::Key << "waveform_quantiles" << YAML::Value << YAML::Flow
-        << n.waveform_scores.knots();
-      y << YAML::Key << "waveform_file" << YAML::Value << kWaveformFile;
-    }
+    // Each signal the model has: its quantiles and file in bundle.yaml, the file beside it.
+    std::vector<std::function<absl::Status()>> saves;
+    const auto signal = [&](const auto& model, const ScoreQuantiles& scores,
+                            const char* quantile_key, const char* file_key, const char* file) {
+      if (!model) return;
+      y << YAML::Key << quantile_key << YAML::Value << YAML::Flow << scores.knots();
+      y << YAML::Key << file_key << YAML::Value << file;
+      saves.push_back(
+          [&model, path = (fs::path(directory) / file).string()] { return model->save(path); });
+    };
+    signal(n.density, n.density_scores, "density_quantiles", "density_file", kDensityFile);
+    signal(n.feature_density, n.feature_scores, "feature_quantiles", "feature_density_file",
+           kFeatureDensityFile);
+    signal(n.waveform, n.waveform_scores, "waveform_quantiles", "waveform_file", kWaveformFile);
     y << YAML::EndMap;
-    if (n.density) {
-      if (auto s = n.density->save((fs::path(directory) / kDensityFile).string()); !s.ok())
-        return s;
-    }
-    if (n.feature_density) {
-      if (auto s = n.feature_density->save((fs::path(directory) / kFeatureDensityFile).string());
-          !s.ok())
-        return s;
-    }
-    if (n.waveform) {
-      if (auto s = n.waveform->save((fs::path(directory) / kWaveformFile).string()); !s.ok())
-        return s;
-    }
+    for (const auto& save : saves)
+      if (auto s = save(); !s.ok()) return s;
   }
   y << YAML::EndMap;
   const auto yaml_path = (fs::path(directory) / kBundleFile).string();
