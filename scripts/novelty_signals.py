@@ -44,6 +44,8 @@ def auroc(positive, negative):
         rank_sum += mid * sum(1 for k in range(i, j) if scored[k][1])
         i = j
     n, m = len(positive), len(negative)
+    if n == 0 or m == 0:
+        return float("nan")  # a case without unseen (or known) windows ranks nothing
     return (rank_sum - n * (n + 1) / 2) / (n * m)
 
 
@@ -75,24 +77,43 @@ def tail_surprise(s, edge=0.01):
 
 
 def bundle_quantiles(path):
-    """The novelty section's quantile lists of a bundle.yaml (flow sequences), by key."""
+    """The novelty section's quantile lists of a bundle.yaml (flow sequences), by key, and the
+    waveform's per-class lists (`waveform_class_quantiles`, a block sequence of flow sequences;
+    an empty list where the class had too few validation windows)."""
     text = open(path).read()
     found = {}
     for key in QUANTILE_KEYS:
         m = re.search(rf"^\s*{key}:\s*\[([^\]]*)\]", text, flags=re.M)
         if m:
             found[key] = [float(v) for v in m.group(1).split(",")]
+    m = re.search(r"^[ \t]*waveform_class_quantiles:[ \t]*\n((?:[ \t]*- \[[^\]]*\][ \t]*(?:\n|$))+)",
+                  text, flags=re.M)
+    if m:
+        found["waveform_class_quantiles"] = [
+            [float(v) for v in inner.split(",") if v.strip()]
+            for inner in re.findall(r"- \[([^\]]*)\]", m.group(1))]
     return found
+
+
+def waveform_share(quantiles, row, classes):
+    """Novelty.cpp's waveformShare: among validation windows of the row's predicted class where
+    the bundle has that class's quantiles, among all validation windows otherwise."""
+    per_class = quantiles.get("waveform_class_quantiles", [])
+    k = classes.index(row["predicted"]) if row.get("predicted") in classes else -1
+    knots = per_class[k] if 0 <= k < len(per_class) and per_class[k] else None
+    return share(knots or quantiles["waveform_quantiles"], row["waveform_residual"])
 
 
 def bundle_rules(rows, unseen, quantiles):
     """OOD AUROC of both rules with the bundle's quantiles, over three and over four signals."""
     out = {}
     pairs = [(signal, QUANTILE_KEYS[i]) for i, signal in enumerate(RANKED)]
+    classes = [k[2:] for k in rows[0] if k.startswith("p_")]  # the model's order
     for label, used in (("entropy + two densities", pairs[:3]), ("all four signals", pairs)):
         if any(q not in quantiles or s not in rows[0] for s, q in used):
             continue
-        shares = [[share(quantiles[q], r[s]) for s, q in used] for r in rows]
+        shares = [[waveform_share(quantiles, r, classes) if s == "waveform_residual"
+                   else share(quantiles[q], r[s]) for s, q in used] for r in rows]
         for rule, combine in (("largest share", max),
                               ("Fisher", lambda v: sum(tail_surprise(x) for x in v))):
             combined = [combine(v) for v in shares]

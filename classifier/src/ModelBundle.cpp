@@ -35,8 +35,43 @@ absl::StatusOr<T> required(const YAML::Node& node, const char* key, const std::s
 
 // The `novelty` section: quantiles ascending and finite, a positive threshold, the density file
 // beside bundle.yaml.
+// Quantile knots as read from `key`: finite and ascending, and not empty unless `may_be_empty`.
+absl::StatusOr<ScoreQuantiles> checkedKnots(std::vector<double> knots, const std::string& key,
+                                            const std::string& yaml_path, bool may_be_empty) {
+  const bool finite =
+      std::all_of(knots.begin(), knots.end(), [](double v) { return std::isfinite(v); });
+  if ((knots.empty() && !may_be_empty) || !finite || !std::is_sorted(knots.begin(), knots.end())) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(yaml_path, ": novelty.", key, " must be finite and ascending"));
+  }
+  return ScoreQuantiles(std::move(knots));
+}
+
+// `waveform_class_quantiles`: one list per class of the model, empty where the class had too
+// few validation windows.
+absl::StatusOr<std::vector<ScoreQuantiles>> readClassQuantiles(const YAML::Node& node,
+                                                               const std::string& yaml_path,
+                                                               int classes) {
+  constexpr const char* kKey = "waveform_class_quantiles";
+  std::vector<ScoreQuantiles> out;
+  if (!node[kKey]) return out;
+  auto lists = required<std::vector<std::vector<double>>>(node, kKey, yaml_path);
+  if (!lists.ok()) return lists.status();
+  if (static_cast<int>(lists->size()) != classes) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        yaml_path, ": novelty.", kKey, " has ", lists->size(), " lists for ", classes, " classes"));
+  }
+  for (std::size_t k = 0; k < lists->size(); ++k) {
+    auto q = checkedKnots(std::move((*lists)[k]), absl::StrCat(kKey, "[", k, "]"), yaml_path, true);
+    if (!q.ok()) return q.status();
+    out.push_back(std::move(*q));
+  }
+  return out;
+}
+
 absl::StatusOr<NoveltyModel> readNovelty(const YAML::Node& node, const std::string& directory,
-                                         const std::string& yaml_path, int channels, int samples) {
+                                         const std::string& yaml_path, int channels, int samples,
+                                         int classes) {
   NoveltyModel m;
   auto threshold = required<double>(node, "threshold", yaml_path);
   if (!threshold.ok()) return threshold.status();
@@ -56,13 +91,7 @@ absl::StatusOr<NoveltyModel> readNovelty(const YAML::Node& node, const std::stri
   const auto quantiles = [&](const char* key) -> absl::StatusOr<ScoreQuantiles> {
     auto knots = required<std::vector<double>>(node, key, yaml_path);
     if (!knots.ok()) return knots.status();
-    const bool finite =
-        std::all_of(knots->begin(), knots->end(), [](double v) { return std::isfinite(v); });
-    if (knots->empty() || !finite || !std::is_sorted(knots->begin(), knots->end())) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(yaml_path, ": novelty.", key, " must be finite and ascending"));
-    }
-    return ScoreQuantiles(std::move(*knots));
+    return checkedKnots(std::move(*knots), key, yaml_path, false);
   };
   auto entropy = quantiles("entropy_quantiles");
   if (!entropy.ok()) return entropy.status();
@@ -104,6 +133,9 @@ absl::StatusOr<NoveltyModel> readNovelty(const YAML::Node& node, const std::stri
                m.feature_scores),
         signal("waveform_file", "waveform_quantiles", waveform, m.waveform, m.waveform_scores)})
     if (!s.ok()) return s;
+  auto per_class = readClassQuantiles(node, yaml_path, classes);
+  if (!per_class.ok()) return per_class.status();
+  m.waveform_class_scores = std::move(*per_class);
   return m;
 }
 
@@ -239,6 +271,11 @@ absl::Status ModelBundle::save(const std::string& directory) const {
     signal(n.feature_density, n.feature_scores, "feature_quantiles", "feature_density_file",
            kFeatureDensityFile);
     signal(n.waveform, n.waveform_scores, "waveform_quantiles", "waveform_file", kWaveformFile);
+    if (n.waveform && !n.waveform_class_scores.empty()) {
+      y << YAML::Key << "waveform_class_quantiles" << YAML::Value << YAML::BeginSeq;
+      for (const auto& q : n.waveform_class_scores) y << YAML::Flow << q.knots();
+      y << YAML::EndSeq;
+    }
     y << YAML::EndMap;
     for (const auto& save : saves)
       if (auto s = save(); !s.ok()) return s;
@@ -320,7 +357,8 @@ absl::StatusOr<BundleInfo> ModelBundle::readInfo(const std::string& directory) {
   }
   if (root["novelty"]) {
     auto novelty =
-        readNovelty(root["novelty"], directory, yaml_path, channels, info.windows.window_samples);
+        readNovelty(root["novelty"], directory, yaml_path, channels, info.windows.window_samples,
+                    static_cast<int>(info.class_names.size()));
     if (!novelty.ok()) return novelty.status();
     info.novelty = std::move(*novelty);
   }

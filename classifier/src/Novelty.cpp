@@ -87,11 +87,21 @@ double tailSurprise(double share) {
   return -std::log(kTailEdge) + (share - (1.0 - kTailEdge)) / kTailEdge;
 }
 
+// A waveform score's share among validation windows of the predicted class, or among all of them
+// where that class has no quantiles of its own.
+double waveformShare(const NoveltyModel& m, int predicted, double score) {
+  const auto k = static_cast<std::size_t>(predicted);
+  if (predicted >= 0 && k < m.waveform_class_scores.size() && !m.waveform_class_scores[k].empty())
+    return m.waveform_class_scores[k].share(score);
+  return m.waveform_scores.share(score);
+}
+
 // Per window, its signals' shares among validation windows combined by the model's rule;
-// `entropy(i)` is window i's predictive entropy [nats].
-template <typename Entropy>
+// `entropy(i)` is window i's predictive entropy [nats], `predicted(i)` its predicted class.
+template <typename Entropy, typename Predicted>
 std::vector<double> combinedStatistic(const NoveltyModel& m, const Entropy& entropy,
-                                      const DensityScores& d, int count) {
+                                      const Predicted& predicted, const DensityScores& d,
+                                      int count) {
   const bool fisher = m.combination == NoveltyCombination::kFisher;
   std::vector<double> out(static_cast<std::size_t>(count));
   for (int i = 0; i < count; ++i) {
@@ -103,7 +113,7 @@ std::vector<double> combinedStatistic(const NoveltyModel& m, const Entropy& entr
     add(m.entropy.share(entropy(i)));
     if (!d.terrain.empty()) add(m.density_scores.share(d.terrain[k]));
     if (!d.feature.empty()) add(m.feature_scores.share(d.feature[k]));
-    if (!d.waveform.empty()) add(m.waveform_scores.share(d.waveform[k]));
+    if (!d.waveform.empty()) add(waveformShare(m, predicted(i), d.waveform[k]));
     out[k] = statistic;
   }
   return out;
@@ -112,7 +122,11 @@ std::vector<double> combinedStatistic(const NoveltyModel& m, const Entropy& entr
 Eigen::VectorXf combined(const NoveltyModel& m, const Prediction& prediction,
                          const DensityScores& d, int count) {
   const auto statistic = combinedStatistic(
-      m, [&prediction](int i) { return prediction.predictive_entropy[i]; }, d, count);
+      m, [&prediction](int i) { return prediction.predictive_entropy[i]; },
+      [&prediction](int i) {
+        return prediction.mean_probabilities.rows() > i ? prediction.predictedClass(i) : -1;
+      },
+      d, count);
   return (asFloats(statistic).array() / static_cast<float>(m.threshold)).matrix();
 }
 
@@ -132,12 +146,10 @@ void NoveltyModel::annotate(Prediction& prediction, const float* windows, int co
   prediction.waveform_residual = asFloats(d.waveform);
 }
 
-absl::StatusOr<NoveltyModel> NoveltyModel::fit(const WindowBatch& train,
-                                               const WindowBatch& validation,
-                                               const std::vector<double>& h, int classes,
-                                               double false_alarm,
-                                               const FeatureMatrix* train_features,
-                                               const FeatureMatrix* validation_features) {
+absl::StatusOr<NoveltyModel> NoveltyModel::fit(
+    const WindowBatch& train, const WindowBatch& validation, const std::vector<double>& h,
+    int classes, double false_alarm, const FeatureMatrix* train_features,
+    const FeatureMatrix* validation_features, const std::vector<std::int32_t>* predicted) {
   if (validation.count == 0 || h.size() != static_cast<std::size_t>(validation.count)) {
     return absl::FailedPreconditionError(
         "novelty needs validation windows (known terrain) with their predictive entropy");
@@ -160,8 +172,23 @@ absl::StatusOr<NoveltyModel> NoveltyModel::fit(const WindowBatch& train,
   m.density_scores = ScoreQuantiles::of(d.terrain);
   if (!d.feature.empty()) m.feature_scores = ScoreQuantiles::of(d.feature);
   m.waveform_scores = ScoreQuantiles::of(d.waveform);
+  const bool per_class = predicted && predicted->size() == d.waveform.size();
+  if (per_class) {
+    std::vector<std::vector<double>> by_class(static_cast<std::size_t>(classes));
+    for (std::size_t i = 0; i < d.waveform.size(); ++i) {
+      const auto k = static_cast<std::size_t>((*predicted)[i]);
+      if (k < by_class.size()) by_class[k].push_back(d.waveform[i]);
+    }
+    for (auto& scores : by_class) {
+      const bool enough = static_cast<int>(scores.size()) >= kMinClassWindows;
+      m.waveform_class_scores.push_back(enough ? ScoreQuantiles::of(std::move(scores))
+                                               : ScoreQuantiles());
+    }
+  }
   auto statistic = combinedStatistic(
-      m, [&h](int i) { return h[static_cast<std::size_t>(i)]; }, d, validation.count);
+      m, [&h](int i) { return h[static_cast<std::size_t>(i)]; },
+      [&](int i) { return per_class ? (*predicted)[static_cast<std::size_t>(i)] : -1; }, d,
+      validation.count);
   m.threshold = std::max(upperQuantile(std::move(statistic), false_alarm), 1e-9);
   return m;
 }

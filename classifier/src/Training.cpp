@@ -63,10 +63,13 @@ absl::StatusOr<NoveltyModel> fitNovelty(const TerrainClassifier& model, const Tr
   if (!train_features.ok()) return train_features.status();
   auto validation_features = model.features(p.validation.data.data(), p.validation.count);
   if (!validation_features.ok()) return validation_features.status();
+  std::vector<std::int32_t> predicted;
+  for (int i = 0; i < validation->windows(); ++i)
+    predicted.push_back(validation->predictedClass(i));
   return NoveltyModel::fit(p.train, p.validation,
                            std::vector<double>(h.data(), h.data() + h.size()),
                            static_cast<int>(d.dataset.class_names.size()), 0.05, &*train_features,
-                           &*validation_features);
+                           &*validation_features, &predicted);
 }
 
 template <typename Figure>

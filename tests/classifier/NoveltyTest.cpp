@@ -79,19 +79,30 @@ TEST(NoveltyModel, FlagsAboutTheFalseAlarmShareOfKnownTerrainAndMostOfAnUnseenKi
   std::mt19937 rng(5);
   std::uniform_real_distribution<double> confident(0.0, 0.05);
   for (auto& h : validation_entropy) h = static_cast<float>(confident(rng));  // as predicted
-  auto model = NoveltyModel::fit(train, validation, validation_entropy, 2, 0.05);
+  auto model = NoveltyModel::fit(train, validation, validation_entropy, 2, 0.05, nullptr, nullptr,
+                                 &validation.labels);  // predicted as labelled
   ASSERT_TRUE(model.ok()) << model.status();
+  ASSERT_EQ(model->waveform_class_scores.size(), 2u);  // 100 validation windows each
+  EXPECT_FALSE(model->waveform_class_scores[0].empty());
+  EXPECT_FALSE(model->waveform_class_scores[1].empty());
   ASSERT_TRUE(model->density.has_value());
   EXPECT_EQ(model->density->classesKept(), 2);
 
-  const auto scores = [&](const WindowBatch& b) {
+  // Each window predicted as its label (the unseen kind's windows carry label 0).
+  const auto predictedAsLabelled = [](const WindowBatch& b) {
     Prediction p;
+    p.mean_probabilities = ProbabilityMatrix::Zero(b.count, 2);
+    for (int i = 0; i < b.count; ++i) p.mean_probabilities(i, b.labels[i]) = 1;
+    return p;
+  };
+  const auto scores = [&](const WindowBatch& b) {
+    Prediction p = predictedAsLabelled(b);
     p.predictive_entropy = Eigen::VectorXf::Zero(b.count);
     for (int i = 0; i < b.count; ++i) p.predictive_entropy[i] = static_cast<float>(confident(rng));
     return model->score(p, b.data.data(), b.count);
   };
   const auto on_validation = [&] {
-    Prediction p;
+    Prediction p = predictedAsLabelled(validation);
     p.predictive_entropy.resize(validation.count);
     for (int i = 0; i < validation.count; ++i)
       p.predictive_entropy[i] = static_cast<float>(validation_entropy[static_cast<std::size_t>(i)]);
@@ -155,6 +166,34 @@ TEST(NoveltyModel, FisherRanksTwoRaisedSignalsAboveOneThatTheLargestShareWouldPi
   const auto far = m.score(p, both.data.data(), 2);
   EXPECT_TRUE(std::isfinite(far[0]) && std::isfinite(far[1]));
   EXPECT_GT(far[1], far[0]);
+}
+
+TEST(NoveltyModel, RanksTheWaveformAmongValidationWindowsOfThePredictedClass) {
+  const int channels = 2, samples = 48;
+  const auto train = terrain({3, 12}, 40, channels, samples, 51);
+  auto waveform = WaveformModel::fit(train);
+  ASSERT_TRUE(waveform.ok()) << waveform.status();
+  const auto probe = terrain({24}, 1, channels, samples, 52);
+  const double score = waveform->score(probe.data.data(), 1)[0];
+  NoveltyModel m;
+  m.combination = NoveltyCombination::kLargestShare;
+  m.threshold = 1.0;
+  m.entropy = ScoreQuantiles({0.0, 10.0});  // entropy 0: share 0
+  m.waveform = *waveform;
+  m.waveform_scores = ScoreQuantiles({score - 2, score + 2});  // pooled: the median
+  // Class 0's validation windows all score above the probe (rough terrain), class 1's below.
+  m.waveform_class_scores = {ScoreQuantiles({score + 1, score + 3}),
+                             ScoreQuantiles({score - 3, score - 1}), ScoreQuantiles()};
+  const auto predicted_as = [&](int k) {
+    Prediction p;
+    p.predictive_entropy = Eigen::VectorXf::Zero(1);
+    p.mean_probabilities = ProbabilityMatrix::Zero(1, 3);
+    p.mean_probabilities(0, k) = 1;
+    return m.score(p, probe.data.data(), 1)[0];
+  };
+  EXPECT_NEAR(predicted_as(0), 0.0, 1e-6);  // below every rough window
+  EXPECT_GT(predicted_as(1), 1.0);          // beyond every smooth window: novel
+  EXPECT_NEAR(predicted_as(2), 0.5, 1e-6);  // no quantiles of its own: the pooled median
 }
 
 TEST(NoveltyModel, EntropyOnlyFlagsEntropyAboveItsThreshold) {

@@ -342,8 +342,9 @@ TEST(ModelBundle, RoundTripsAndGivesIdenticalDeterministicOutputs) {
   auto validation_features = model->features(validation.data.data(), validation.count);
   ASSERT_TRUE(train_features.ok() && validation_features.ok());
   EXPECT_EQ(train_features->rows(), 40);
+  const std::vector<std::int32_t> predicted(20, 0);  // every validation window as class 0
   auto novelty = NoveltyModel::fit(train, validation, entropy, 2, 0.05, &*train_features,
-                                   &*validation_features);
+                                   &*validation_features, &predicted);
   ASSERT_TRUE(novelty.ok()) << novelty.status();
   info.novelty = *novelty;
   ModelBundle bundle(info, std::move(*model));
@@ -357,6 +358,12 @@ TEST(ModelBundle, RoundTripsAndGivesIdenticalDeterministicOutputs) {
   ASSERT_TRUE(loaded->info().novelty->waveform.has_value());
   EXPECT_EQ(loaded->info().novelty->waveform->patch(), novelty->waveform->patch());
   ASSERT_EQ(loaded->info().novelty->waveform_scores.knots().size(), 101u);
+  // Per predicted class: class 0 has all 20 validation windows (enough), class 1 none.
+  const auto& per_class = loaded->info().novelty->waveform_class_scores;
+  ASSERT_EQ(per_class.size(), 2u);
+  ASSERT_FALSE(per_class[0].empty());
+  EXPECT_NEAR(per_class[0].knots()[50], novelty->waveform_class_scores[0].knots()[50], 1e-6);
+  EXPECT_TRUE(per_class[1].empty());
   EXPECT_NEAR(loaded->info().novelty->waveform_scores.knots()[50],
               novelty->waveform_scores.knots()[50], 1e-6);
   EXPECT_NEAR(loaded->info().novelty->threshold, novelty->threshold, 1e-9);
@@ -404,6 +411,10 @@ TEST(ModelBundle, RoundTripsAndGivesIdenticalDeterministicOutputs) {
     auto older = rewrite("");
     ASSERT_TRUE(older.ok()) << older.status();
     EXPECT_EQ(older->info().novelty->combination, NoveltyCombination::kLargestShare);
+    auto wrong_count = rewrite("combine: fisher\n  waveform_class_quantiles: [[0, 1]]");
+    EXPECT_EQ(wrong_count.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_NE(wrong_count.status().message().find("1 lists for 2 classes"), std::string::npos)
+        << wrong_count.status();
     auto unknown = rewrite("combine: average");
     EXPECT_EQ(unknown.status().code(), absl::StatusCode::kInvalidArgument);
     EXPECT_NE(unknown.status().message().find("novelty.combine"), std::string::npos);

@@ -74,6 +74,24 @@ class NoveltySignals(unittest.TestCase):
             self.assertAlmostEqual(figures["Fisher, entropy + two densities"], 1.0)
             self.assertAlmostEqual(figures["waveform residual"], 0.5)  # all ties
 
+    def test_the_waveforms_per_class_quantiles_are_read_as_the_bundle_writes_them(self):
+        sys.path.insert(0, os.path.dirname(SCRIPT))
+        import novelty_signals as ns
+        with tempfile.TemporaryDirectory() as folder:
+            path = os.path.join(folder, "bundle.yaml")
+            with open(path, "w") as f:  # yaml-cpp's layout: a block sequence of flow sequences
+                f.write("novelty:\n  threshold: 3\n  waveform_quantiles: [0, 10]\n"
+                        "  waveform_file: waveform_model.txt\n  waveform_class_quantiles:\n"
+                        "    - [0, 1]\n    - []\nprovenance:\n  seed: 1\n")
+            q = ns.bundle_quantiles(path)
+        self.assertEqual(q["waveform_class_quantiles"], [[0.0, 1.0], []])
+        classes = ["rock", "sand"]
+        # rock has its own quantiles: 0.5 is its median; sand has none: 0.5 of the pooled 0-10.
+        self.assertAlmostEqual(ns.waveform_share(
+            q, {"predicted": "rock", "waveform_residual": 0.5}, classes), 0.5)
+        self.assertAlmostEqual(ns.waveform_share(
+            q, {"predicted": "sand", "waveform_residual": 0.5}, classes), 0.05)
+
     def test_a_folder_without_predictions_is_a_clear_error(self):
         with tempfile.TemporaryDirectory() as study:
             done = subprocess.run([sys.executable, SCRIPT, study], capture_output=True, text=True)

@@ -36,6 +36,7 @@ struct Candidate {
   // The predictive entropy [nats] of each validation window, for the novelty model (runs that
   // may be chosen only).
   std::vector<double> validation_entropy;
+  std::vector<std::int32_t> validation_predicted;  // and its predicted class
   double seconds = 0;
 };
 
@@ -62,6 +63,8 @@ absl::StatusOr<Candidate> trainAndValidate(const classifier::ModelSpec& spec,
     if (!validation.ok()) return validation.status();
     const auto& h = validation->predictive_entropy;
     c.validation_entropy.assign(h.data(), h.data() + h.size());
+    for (int i = 0; i < validation->windows(); ++i)
+      c.validation_predicted.push_back(validation->predictedClass(i));
   }
   return c;
 }
@@ -139,6 +142,7 @@ nlohmann::json candidateJson(const Candidate& c) {
     std::vector<double> rounded;
     for (double h : c.validation_entropy) rounded.push_back(std::round(h * 1e6) / 1e6);
     j["validation_entropy_nats"] = rounded;
+    j["validation_predicted"] = c.validation_predicted;
   }
   return j;
 }
@@ -200,6 +204,9 @@ absl::StatusOr<Search> searchPastDefaults(const FitJob& c, const classifier::Tra
     inc.temperature = best.metrics.value("temperature", 1.0);
     inc.temperature_at_lower_bound = best.metrics.value("temperature_at_lower_bound", false);
     inc.validation_entropy = best.metrics["validation_entropy_nats"].get<std::vector<double>>();
+    if (best.metrics.contains("validation_predicted"))
+      inc.validation_predicted =
+          best.metrics["validation_predicted"].get<std::vector<std::int32_t>>();
     search.better = std::move(inc);
   }
   return search;
@@ -236,8 +243,9 @@ absl::StatusOr<FitResult> retrainAndSave(const FitJob& c, const classifier::Trai
   job.training = final_training;
   auto info = classifier::describeBundle(job, l, model->spec(), result.test, *report);
   if (!chosen.validation_entropy.empty()) {
-    auto novelty = classifier::NoveltyModel::fit(l.parts.train, l.parts.validation,
-                                                 chosen.validation_entropy, classes);
+    auto novelty = classifier::NoveltyModel::fit(
+        l.parts.train, l.parts.validation, chosen.validation_entropy, classes, 0.05, nullptr,
+        nullptr, chosen.validation_predicted.empty() ? nullptr : &chosen.validation_predicted);
     if (!novelty.ok()) return novelty.status();
     info.novelty = std::move(*novelty);
   }

@@ -8,7 +8,7 @@
 //     may still label with confidence (it only learnt to separate the known classes);
 //   - a feature density over the network's own features (FeatureDensity);
 //   - a waveform model: how much of the window's variation known terrain's short waveforms
-//     cannot reproduce (WaveformModel).
+//     cannot reproduce (WaveformModel), ranked among validation windows of the predicted class.
 // Each signal becomes the share of validation windows (known terrain, never trained on) that
 // score lower. The shares are combined (NoveltyCombination) into one statistic, and the novelty
 // score is that statistic over the threshold that `false_alarm` of validation windows exceed.
@@ -169,6 +169,12 @@ struct NoveltyModel {
   ScoreQuantiles feature_scores;                  // its scores on validation
   std::optional<WaveformModel> waveform;          // none: no waveform signal (older bundles)
   ScoreQuantiles waveform_scores;                 // its scores on validation
+  // Per class, the waveform scores of the validation windows predicted as that class: a window
+  // is ranked among those, since rough terrain leaves more of its variance unexplained than
+  // smooth terrain does. An empty entry (fewer than kMinClassWindows windows, or none given)
+  // falls back on the pooled waveform_scores.
+  std::vector<ScoreQuantiles> waveform_class_scores;
+  static constexpr int kMinClassWindows = 20;
   double threshold = 1.0;  // combined share exceeded by false_alarm of validation
 
   // Novelty scores (> 1: novel) of normalised windows and their prediction (and their
@@ -183,13 +189,15 @@ struct NoveltyModel {
 
   // Fits the densities and the waveform model on `train` (the feature density when the
   // features of both parts are given), the quantile sets and the threshold on `validation` and the
-  // classifier's predictive entropy of each of its windows. FailedPrecondition for an empty
-  // validation set or a count mismatch.
-  static absl::StatusOr<NoveltyModel> fit(const WindowBatch& train, const WindowBatch& validation,
-                                          const std::vector<double>& validation_entropy_nats,
-                                          int classes, double false_alarm = 0.05,
-                                          const FeatureMatrix* train_features = nullptr,
-                                          const FeatureMatrix* validation_features = nullptr);
+  // classifier's predictive entropy of each of its windows (and its predicted class, for the
+  // waveform's per-class quantiles). FailedPrecondition for an empty validation set or a count
+  // mismatch.
+  static absl::StatusOr<NoveltyModel> fit(
+      const WindowBatch& train, const WindowBatch& validation,
+      const std::vector<double>& validation_entropy_nats, int classes, double false_alarm = 0.05,
+      const FeatureMatrix* train_features = nullptr,
+      const FeatureMatrix* validation_features = nullptr,
+      const std::vector<std::int32_t>* validation_predicted = nullptr);
   // A model flagging predictive entropy above `threshold_nats` alone (bundles that stored only
   // that): its score is entropy / threshold above the threshold, 0 below.
   static NoveltyModel entropyOnly(double threshold_nats);
