@@ -17,6 +17,7 @@ add_library(regolith_classifier_data STATIC
   src/NativeTrainer.cpp
   src/Normalizer.cpp
   src/Novelty.cpp
+  src/NoveltyYaml.cpp
   src/PackedLstm.cpp
   src/PackedLstmInt16.cpp
   src/Provenance.cpp

@@ -8,7 +8,9 @@
 #include <fstream>
 #include <functional>
 
+#include "NoveltyYaml.h"
 #include "ProvenanceYaml.h"
+#include "YamlFields.h"
 #include "absl/strings/str_cat.h"
 
 namespace regolith::classifier {
@@ -17,127 +19,6 @@ namespace {
 
 constexpr const char* kBundleFile = "bundle.yaml";
 constexpr const char* kWeightsFile = "weights.pt";
-constexpr const char* kDensityFile = "density.txt";
-constexpr const char* kFeatureDensityFile = "feature_density.txt";
-constexpr const char* kWaveformFile = "waveform_model.txt";
-
-template <typename T>
-absl::StatusOr<T> required(const YAML::Node& node, const char* key, const std::string& file) {
-  // Subscripting a scalar or a list throws; a bundle file's sections are maps.
-  if (!node.IsMap() || !node[key])
-    return absl::InvalidArgumentError(absl::StrCat(file, ": missing key '", key, "'"));
-  try {
-    return node[key].as<T>();
-  } catch (const YAML::Exception& e) {
-    return absl::InvalidArgumentError(absl::StrCat(file, ": key '", key, "': ", e.what()));
-  }
-}
-
-// The `novelty` section: quantiles ascending and finite, a positive threshold, the density file
-// beside bundle.yaml.
-// Quantile knots as read from `key`: finite and ascending, and not empty unless `may_be_empty`.
-absl::StatusOr<ScoreQuantiles> checkedKnots(std::vector<double> knots, const std::string& key,
-                                            const std::string& yaml_path, bool may_be_empty) {
-  const bool finite =
-      std::all_of(knots.begin(), knots.end(), [](double v) { return std::isfinite(v); });
-  if ((knots.empty() && !may_be_empty) || !finite || !std::is_sorted(knots.begin(), knots.end())) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(yaml_path, ": novelty.", key, " must be finite and ascending"));
-  }
-  return ScoreQuantiles(std::move(knots));
-}
-
-// `waveform_class_quantiles`: one list per class of the model, empty where the class had too
-// few validation windows.
-absl::StatusOr<std::vector<ScoreQuantiles>> readClassQuantiles(const YAML::Node& node,
-                                                               const std::string& yaml_path,
-                                                               int classes) {
-  constexpr const char* kKey = "waveform_class_quantiles";
-  std::vector<ScoreQuantiles> out;
-  if (!node[kKey]) return out;
-  auto lists = required<std::vector<std::vector<double>>>(node, kKey, yaml_path);
-  if (!lists.ok()) return lists.status();
-  if (static_cast<int>(lists->size()) != classes) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        yaml_path, ": novelty.", kKey, " has ", lists->size(), " lists for ", classes, " classes"));
-  }
-  for (std::size_t k = 0; k < lists->size(); ++k) {
-    auto q = checkedKnots(std::move((*lists)[k]), absl::StrCat(kKey, "[", k, "]"), yaml_path, true);
-    if (!q.ok()) return q.status();
-    out.push_back(std::move(*q));
-  }
-  return out;
-}
-
-absl::StatusOr<NoveltyModel> readNovelty(const YAML::Node& node, const std::string& directory,
-                                         const std::string& yaml_path, int channels, int samples,
-                                         int classes) {
-  NoveltyModel m;
-  auto threshold = required<double>(node, "threshold", yaml_path);
-  if (!threshold.ok()) return threshold.status();
-  if (!(std::isfinite(*threshold) && *threshold > 0))
-    return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": novelty.threshold must be > 0"));
-  m.threshold = *threshold;
-  if (node["combine"]) {
-    auto rule = required<std::string>(node, "combine", yaml_path);
-    if (!rule.ok()) return rule.status();
-    if (*rule != "fisher" && *rule != "largest") {
-      return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": novelty.combine is '", *rule,
-                                                     "'; expected 'fisher' or 'largest'"));
-    }
-    m.combination =
-        *rule == "fisher" ? NoveltyCombination::kFisher : NoveltyCombination::kLargestShare;
-  }
-  const auto quantiles = [&](const char* key) -> absl::StatusOr<ScoreQuantiles> {
-    auto knots = required<std::vector<double>>(node, key, yaml_path);
-    if (!knots.ok()) return knots.status();
-    return checkedKnots(std::move(*knots), key, yaml_path, false);
-  };
-  auto entropy = quantiles("entropy_quantiles");
-  if (!entropy.ok()) return entropy.status();
-  m.entropy = std::move(*entropy);
-  // A file named by `key`, inside the bundle (no path of its own); none without the key.
-  const auto bundleFile = [&](const char* key) -> absl::StatusOr<std::optional<std::string>> {
-    if (!node[key]) return std::nullopt;
-    auto file = required<std::string>(node, key, yaml_path);
-    if (!file.ok()) return file.status();
-    if (fs::path(*file).filename().string() != *file) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(yaml_path, ": novelty.", key, " must name a file in the bundle"));
-    }
-    return (fs::path(directory) / *file).string();
-  };
-  // One signal: its model from the file `file_key` names, read by `load`, and its validation
-  // quantiles; nothing without the key.
-  const auto signal = [&](const char* file_key, const char* quantile_key, auto load, auto& model,
-                          ScoreQuantiles& scores) -> absl::Status {
-    auto file = bundleFile(file_key);
-    if (!file.ok() || !*file) return file.status();
-    auto loaded = load(**file);
-    if (!loaded.ok()) return loaded.status();
-    model = std::move(*loaded);
-    auto q = quantiles(quantile_key);
-    if (!q.ok()) return q.status();
-    scores = std::move(*q);
-    return absl::OkStatus();
-  };
-  const auto terrain = [&](const std::string& f) {
-    return TerrainDensity::load(f, channels, samples);
-  };
-  const auto waveform = [&](const std::string& f) {
-    return WaveformModel::load(f, channels, samples);
-  };
-  for (auto s :
-       {signal("density_file", "density_quantiles", terrain, m.density, m.density_scores),
-        signal("feature_density_file", "feature_quantiles", FeatureDensity::load, m.feature_density,
-               m.feature_scores),
-        signal("waveform_file", "waveform_quantiles", waveform, m.waveform, m.waveform_scores)})
-    if (!s.ok()) return s;
-  auto per_class = readClassQuantiles(node, yaml_path, classes);
-  if (!per_class.ok()) return per_class.status();
-  m.waveform_class_scores = std::move(*per_class);
-  return m;
-}
 
 // bundle.yaml parsed, at the supported format version.
 absl::StatusOr<YAML::Node> loadBundleYaml(const std::string& yaml_path) {
@@ -251,34 +132,7 @@ absl::Status ModelBundle::save(const std::string& directory) const {
     y << YAML::EndMap;
   }
   if (info_.novelty) {
-    const auto& n = *info_.novelty;
-    y << YAML::Key << "novelty" << YAML::Value << YAML::BeginMap;
-    y << YAML::Key << "threshold" << YAML::Value << n.threshold;
-    y << YAML::Key << "combine" << YAML::Value
-      << (n.combination == NoveltyCombination::kFisher ? "fisher" : "largest");
-    y << YAML::Key << "entropy_quantiles" << YAML::Value << YAML::Flow << n.entropy.knots();
-    // Each signal the model has: its quantiles and file in bundle.yaml, the file beside it.
-    std::vector<std::function<absl::Status()>> saves;
-    const auto signal = [&](const auto& model, const ScoreQuantiles& scores,
-                            const char* quantile_key, const char* file_key, const char* file) {
-      if (!model) return;
-      y << YAML::Key << quantile_key << YAML::Value << YAML::Flow << scores.knots();
-      y << YAML::Key << file_key << YAML::Value << file;
-      saves.push_back(
-          [&model, path = (fs::path(directory) / file).string()] { return model->save(path); });
-    };
-    signal(n.density, n.density_scores, "density_quantiles", "density_file", kDensityFile);
-    signal(n.feature_density, n.feature_scores, "feature_quantiles", "feature_density_file",
-           kFeatureDensityFile);
-    signal(n.waveform, n.waveform_scores, "waveform_quantiles", "waveform_file", kWaveformFile);
-    if (n.waveform && !n.waveform_class_scores.empty()) {
-      y << YAML::Key << "waveform_class_quantiles" << YAML::Value << YAML::BeginSeq;
-      for (const auto& q : n.waveform_class_scores) y << YAML::Flow << q.knots();
-      y << YAML::EndSeq;
-    }
-    y << YAML::EndMap;
-    for (const auto& save : saves)
-      if (auto s = save(); !s.ok()) return s;
+    if (auto s = writeNovelty(y, *info_.novelty, directory); !s.ok()) return s;
   }
   y << YAML::EndMap;
   const auto yaml_path = (fs::path(directory) / kBundleFile).string();
@@ -348,6 +202,7 @@ absl::StatusOr<BundleInfo> ModelBundle::readInfo(const std::string& directory) {
   }
   if (!status.ok()) return status;
   const auto channels = static_cast<int>(info.input_channels.size());
+  const auto classes = static_cast<int>(info.class_names.size());
   if (auto s = checkShape(info, mean.size(), stddev.size(), yaml_path); !s.ok()) return s;
   info.normalizer = Normalizer(std::move(mean), std::move(stddev));
   if (const YAML::Node idle = root["idle"]) {
@@ -356,14 +211,12 @@ absl::StatusOr<BundleInfo> ModelBundle::readInfo(const std::string& directory) {
     info.idle = std::move(*rule);
   }
   if (root["novelty"]) {
-    auto novelty =
-        readNovelty(root["novelty"], directory, yaml_path, channels, info.windows.window_samples,
-                    static_cast<int>(info.class_names.size()));
+    auto novelty = readNovelty(root["novelty"], directory, yaml_path, channels,
+                               info.windows.window_samples, classes);
     if (!novelty.ok()) return novelty.status();
     info.novelty = std::move(*novelty);
   }
-  if (auto s = validateModelSpec(info.spec, channels, info.windows.window_samples,
-                                 static_cast<int>(info.class_names.size()));
+  if (auto s = validateModelSpec(info.spec, channels, info.windows.window_samples, classes);
       !s.ok()) {
     return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": model: ", s.message()));
   }
