@@ -17,6 +17,17 @@ def row(label, entropy, terrain, feature, novelty):
             "feature_density_nll": feature, "novelty_score": novelty}
 
 
+def run_on(test, study, case, rows):
+    """Writes `rows` as the case's predictions, runs the script; returns its stdout and figures."""
+    with open(os.path.join(case, "predictions.jsonl"), "w") as f:
+        f.writelines(json.dumps(r) + "\n" for r in rows)
+    out = os.path.join(study, "figures.json")
+    done = subprocess.run([sys.executable, SCRIPT, study, "--json", out],
+                          capture_output=True, text=True)
+    test.assertEqual(done.returncode, 0, done.stderr)
+    return done.stdout, json.load(open(out))[os.path.basename(case)]
+
+
 class NoveltySignals(unittest.TestCase):
     def test_each_signal_ranks_unseen_windows_as_built(self):
         with tempfile.TemporaryDirectory() as study:
@@ -26,14 +37,8 @@ class NoveltySignals(unittest.TestCase):
             # terrain below every one, feature tied with the known, novelty half above.
             rows = [row("rock" if i % 2 else "sand", i, i, 1.0, i) for i in range(4)]
             rows += [row("gravel", 10 + i, -1 - i, 1.0, 1.5 + 2 * i) for i in range(2)]
-            with open(os.path.join(case, "predictions.jsonl"), "w") as f:
-                f.writelines(json.dumps(r) + "\n" for r in rows)
-            out = os.path.join(study, "figures.json")
-            done = subprocess.run([sys.executable, SCRIPT, study, "--json", out],
-                                  capture_output=True, text=True)
-            self.assertEqual(done.returncode, 0, done.stderr)
-            self.assertIn("| entropy | 1.000 |", done.stdout)
-            figures = json.load(open(out))["gravel"]
+            stdout, figures = run_on(self, study, case, rows)
+            self.assertIn("| entropy | 1.000 |", stdout)
             self.assertEqual(figures["unseen_windows"], 2)
             self.assertAlmostEqual(figures["entropy"], 1.0)
             self.assertAlmostEqual(figures["terrain density"], 0.0)
@@ -60,13 +65,7 @@ class NoveltySignals(unittest.TestCase):
             signals = [("sand", 0.9, 0.0, 0.0), ("sand", 0.5, 0.5, 0.0), ("CONCRETE", 0.6, 0.6, 0.6)]
             rows = [dict(row(label, h, t, f, 0.0), waveform_residual=0.0)
                     for label, h, t, f in signals]
-            with open(os.path.join(case, "predictions.jsonl"), "w") as f:
-                f.writelines(json.dumps(r) + "\n" for r in rows)
-            out = os.path.join(study, "figures.json")
-            done = subprocess.run([sys.executable, SCRIPT, study, "--json", out],
-                                  capture_output=True, text=True)
-            self.assertEqual(done.returncode, 0, done.stderr)
-            figures = json.load(open(out))["CONCRETE"]
+            _, figures = run_on(self, study, case, rows)
             # The largest share: the unseen 0.6 beats the known 0.5, not the known 0.9.
             self.assertAlmostEqual(figures["largest share, all four signals"], 0.5)
             # Fisher: 3 x -log(0.4) = 2.75 beats -log(0.1) = 2.30 and 2 x -log(0.5) = 1.39.
