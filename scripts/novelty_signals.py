@@ -12,7 +12,11 @@ what better-estimated validation quantiles could give each rule (it peeks at the
 it is a diagnostic, never a detector). Where the case's model/bundle.yaml is there, also each rule
 with the bundle's own validation quantiles, over the entropy and the two densities (the score
 before session 23) and over all four signals: an ablation of the bundle's score, computed
-exactly as Novelty.cpp does.
+exactly as Novelty.cpp does. Where the case also has validation.jsonl (`eval --part validation
+--predictions`, which uncertainty_study.py writes since session 23), Fisher's sum with quantiles
+taken from those rows instead, with the waveform ranked per predicted class (the bundle's rule,
+up to the MC passes drawn afresh) and with every density ranked per predicted class too (a
+candidate rule, README "Novel terrain").
 
 Usage: scripts/novelty_signals.py STUDY_DIR [--method ensemble-3] [--json FILE]
 """
@@ -122,6 +126,43 @@ def bundle_rules(rows, unseen, quantiles):
     return out
 
 
+def knots_of(scores):
+    """ScoreQuantiles::of: 101 quantiles, linearly interpolated."""
+    v = sorted(scores)
+    out = []
+    for q in range(101):
+        at = (len(v) - 1) * q / 100
+        lo = int(at)
+        hi = min(lo + 1, len(v) - 1)
+        out.append(v[lo] + (at - lo) * (v[hi] - v[lo]))
+    return out
+
+
+def validation_rules(rows, unseen, validation, min_class_windows=20):
+    """Fisher over the four signals with quantiles from validation rows: the waveform ranked
+    per predicted class (the bundle's rule), and every density ranked per predicted class."""
+    if any(key not in validation[0] or key not in rows[0] for key in RANKED):
+        return {}
+    pooled = {key: knots_of([r[key] for r in validation]) for key in RANKED}
+    per_class = {}
+    for key in RANKED:
+        by = {}
+        for r in validation:
+            by.setdefault(r.get("predicted"), []).append(r[key])
+        per_class[key] = {c: knots_of(v) for c, v in by.items() if len(v) >= min_class_windows}
+    out = {}
+    for label, ranked_per_class in (("waveform per class", RANKED[3:]),
+                                    ("densities and waveform per class", RANKED[1:])):
+        def knots(key, row):
+            own = per_class[key].get(row.get("predicted")) if key in ranked_per_class else None
+            return own or pooled[key]
+        combined = [sum(tail_surprise(share(knots(key, r), r[key])) for key in RANKED)
+                    for r in rows]
+        out[f"Fisher, validation rows, {label}"] = auroc(
+            [v for v, u in zip(combined, unseen) if u], [v for v, u in zip(combined, unseen) if not u])
+    return out
+
+
 def case_figures(path):
     rows = [json.loads(line) for line in open(path)]
     known_classes = {k[2:] for k in rows[0] if k.startswith("p_")}
@@ -146,6 +187,9 @@ def case_figures(path):
     bundle = os.path.join(os.path.dirname(path), "model", "bundle.yaml")
     if os.path.exists(bundle):
         out.update(bundle_rules(rows, unseen, bundle_quantiles(bundle)))
+    validation = os.path.join(os.path.dirname(path), "validation.jsonl")
+    if os.path.exists(validation):
+        out.update(validation_rules(rows, unseen, [json.loads(line) for line in open(validation)]))
     return out
 
 
@@ -166,6 +210,8 @@ def main():
     names = [n for n, _ in SIGNALS] + ["largest rank, test-referenced", "Fisher, test-referenced"]
     names += [f"{rule}, {label}" for label in ("entropy + two densities", "all four signals")
               for rule in ("largest share", "Fisher")]
+    names += [f"Fisher, validation rows, {label}"
+              for label in ("waveform per class", "densities and waveform per class")]
     print(f"| OOD AUROC ({a.method}) | " + " | ".join(f"without {c}" for c in cases) + " | mean |")
     print("|---|" + "---|" * (len(cases) + 1))
     for n in names:

@@ -6,13 +6,16 @@
            ECE, AUROC(entropy -> error), AUROC(MI -> error) per --uq method
   novel    leave-one-class-out on Vulpi (train without class c, evaluate with it: OOD AUROC of
            entropy, MI and the novelty score, unseen-class windows vs known ones) and the simulator's gravel kept
-           out of training (a 200-Hz site with a gravel share of 0.4), per --uq method
+           out of training (a 200-Hz site with a gravel share of 0.4), per --uq method; with
+           --site SPEC instead each class of that dataset spec left out in turn (a simulated
+           site of scripts/defaults_study.py, another robot's logs)
 
 Every training uses `regolith train`'s defaults plus only the split flags and --uq (and
 the ensembles' members). Results: <out>/uncertainty.json and Markdown tables on stdout.
 
 Usage: scripts/uncertainty_study.py [--out DIR] [--regolith PATH] [--jobs 2] [--parts errors,novel]
                                     [--methods m1,m2] [--train-flags '--augment 0.2']
+                                    [--site SPEC]
 """
 import argparse
 import concurrent.futures as cf
@@ -54,6 +57,17 @@ def spec_without(src, classes, dst, root_dir):
     open(dst, "w").write(text)
 
 
+def spec_classes_and_root(spec):
+    """A dataset spec's class list and its root, resolved against the spec's folder."""
+    text = open(spec).read()
+    classes = re.search(r"^classes:\s*\[([^\]]*)\]", text, flags=re.M)
+    if not classes:
+        sys.exit(f"{spec}: no 'classes: [...]' line")
+    root = re.search(r"^root:\s*(.*)$", text, flags=re.M)
+    root_dir = os.path.join(os.path.dirname(os.path.abspath(spec)), root.group(1).strip() if root else ".")
+    return [c.strip() for c in classes.group(1).split(",") if c.strip()], os.path.normpath(root_dir)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--out", default="uncertainty-study")
@@ -63,6 +77,8 @@ def main():
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--train-flags", default="",
                     help="extra `regolith train` flags for every training, e.g. '--augment 0.2'")
+    ap.add_argument("--site", default="",
+                    help="novel: leave each class of this dataset spec out instead of Vulpi's and gravel")
     a = ap.parse_args()
     extra = a.train_flags.split()
     os.makedirs(a.out, exist_ok=True)
@@ -88,7 +104,12 @@ def main():
         key = f"novel/{method}/{case}"
         folder = os.path.join(a.out, "novel", method, case)
         os.makedirs(folder, exist_ok=True)
-        if case == "gravel":
+        if a.site:
+            full = a.site
+            known = os.path.join(folder, "known.yaml")
+            spec_without(a.site, [c for c in site_classes if c != case], known, site_root)
+            split = ["--block-seconds", "5"]
+        elif case == "gravel":
             site = os.path.join(a.out, "gravel-site")
             full = os.path.join(site, "logs", "dataset.yaml")
             known = os.path.join(site, "logs", "known.yaml")
@@ -109,6 +130,12 @@ def main():
             run([reg, "eval", "--model", model, "--data", full, "--json", ev,
                  "--predictions", os.path.join(folder, "predictions.jsonl")] + split,
                 folder + ".eval.log")
+        validation = os.path.join(folder, "validation.jsonl")
+        if not os.path.exists(validation):
+            # The known classes' validation rows too, for rules whose quantiles come from them
+            # (scripts/novelty_signals.py).
+            run([reg, "eval", "--model", model, "--data", known, "--part", "validation",
+                 "--predictions", validation] + split, folder + ".validation.log")
         e = json.load(open(ev))
         u = e["unseen_terrain"]
         return key, {"auroc_entropy": u["auroc_entropy"],
@@ -117,7 +144,9 @@ def main():
                      "flagged_share": u.get("flagged_share"),
                      "unseen_windows": u["windows"], "known_accuracy": e["accuracy"]}
 
-    if "novel" in parts and not os.path.exists(os.path.join(a.out, "gravel-site", "logs")):
+    site_classes, site_root = spec_classes_and_root(a.site) if a.site else ([], "")
+    cases = site_classes or VULPI_CLASSES + ["gravel"]
+    if "novel" in parts and not a.site and not os.path.exists(os.path.join(a.out, "gravel-site", "logs")):
         run([reg, "simulate", "--out", os.path.join(a.out, "gravel-site"), "--rate-hz", "200",
              "--gravel", "0.4", "--site-seed", "23", "--seed", "5", "--traverses", "5"],
             os.path.join(a.out, "gravel-site.log"))
@@ -125,7 +154,7 @@ def main():
         if "errors" in parts:
             jobs += [(errors, m, s) for s in ("blocks", "recording")]
         if "novel" in parts:
-            jobs += [(novel, m, c) for c in VULPI_CLASSES + ["gravel"]]
+            jobs += [(novel, m, c) for c in cases]
     with cf.ThreadPoolExecutor(a.jobs) as pool:
         futures = [pool.submit(f, m, x) for f, m, x in jobs]
         for fut in cf.as_completed(futures):
@@ -148,7 +177,6 @@ def main():
                          "{auroc_error_entropy_mean:.3f} / {auroc_error_mutual_information_mean:.3f}"
                          .format(**r))
         print(f"| {m} | " + " | ".join(cells) + " |")
-    cases = VULPI_CLASSES + ["gravel"]
     print("\n| method | " + " | ".join(f"without {c}" for c in cases) + " | mean |")
     print("|---|" + "---|" * (len(cases) + 1))
     for m in methods:

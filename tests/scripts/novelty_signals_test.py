@@ -65,7 +65,24 @@ class NoveltySignals(unittest.TestCase):
             signals = [("sand", 0.9, 0.0, 0.0), ("sand", 0.5, 0.5, 0.0), ("CONCRETE", 0.6, 0.6, 0.6)]
             rows = [dict(row(label, h, t, f, 0.0), waveform_residual=0.0)
                     for label, h, t, f in signals]
+            # Validation rows: every signal 0 .. 1 evenly for windows predicted as sand; rock's
+            # the same but for a terrain density of 10 .. 11. Every test window reads as sand.
+            grid = [i / 100 for i in range(101)]
+            validation = [dict(row("sand", v, v, v, 0.0), waveform_residual=v, predicted="sand")
+                          for v in grid]
+            validation += [dict(row("rock", v, 10 + v, v, 0.0), waveform_residual=v,
+                                predicted="rock") for v in grid]
+            with open(os.path.join(case, "validation.jsonl"), "w") as f:
+                f.writelines(json.dumps(r) + "\n" for r in validation)
+            rows = [dict(r, predicted="sand") for r in rows]
             _, figures = run_on(self, study, case, rows)
+            # Ranked among sand's windows, the terrain density gives the bundle's shares, and
+            # Fisher ranks the unseen window first as above; ranked among all, rock's 10 .. 11
+            # halve the terrain's shares, and known window 0 (entropy 0.9: 2.30) beats the unseen
+            # one (0.92 + 0.36 + 0.92 = 2.19).
+            self.assertAlmostEqual(
+                figures["Fisher, validation rows, densities and waveform per class"], 1.0)
+            self.assertAlmostEqual(figures["Fisher, validation rows, waveform per class"], 0.5)
             # The largest share: the unseen 0.6 beats the known 0.5, not the known 0.9.
             self.assertAlmostEqual(figures["largest share, all four signals"], 0.5)
             # Fisher: 3 x -log(0.4) = 2.75 beats -log(0.1) = 2.30 and 2 x -log(0.5) = 1.39.
