@@ -6,7 +6,6 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
-#include <functional>
 
 #include "NoveltyYaml.h"
 #include "ProvenanceYaml.h"

@@ -60,13 +60,13 @@ namespace {
 
 // Each signal's own score per window; empty for a signal the model lacks (or, for the feature
 // density, when no features are given).
-struct DensityScores {
+struct SignalScores {
   std::vector<double> terrain, feature, waveform;
 };
 
-DensityScores densityScores(const NoveltyModel& m, const float* windows, int count,
-                            const FeatureMatrix* features) {
-  DensityScores d;
+SignalScores densityScores(const NoveltyModel& m, const float* windows, int count,
+                           const FeatureMatrix* features) {
+  SignalScores d;
   if (m.density) d.terrain = m.density->score(windows, count);
   if (m.feature_density && features && features->rows() == count)
     d.feature = m.feature_density->score(*features);
@@ -100,7 +100,7 @@ double waveformShare(const NoveltyModel& m, int predicted, double score) {
 // `entropy(i)` is window i's predictive entropy [nats], `predicted(i)` its predicted class.
 template <typename Entropy, typename Predicted>
 std::vector<double> combinedStatistic(const NoveltyModel& m, const Entropy& entropy,
-                                      const Predicted& predicted, const DensityScores& d,
+                                      const Predicted& predicted, const SignalScores& d,
                                       int count) {
   const bool fisher = m.combination == NoveltyCombination::kFisher;
   std::vector<double> out(static_cast<std::size_t>(count));
@@ -119,8 +119,8 @@ std::vector<double> combinedStatistic(const NoveltyModel& m, const Entropy& entr
   return out;
 }
 
-Eigen::VectorXf combined(const NoveltyModel& m, const Prediction& prediction,
-                         const DensityScores& d, int count) {
+Eigen::VectorXf combined(const NoveltyModel& m, const Prediction& prediction, const SignalScores& d,
+                         int count) {
   const auto statistic = combinedStatistic(
       m, [&prediction](int i) { return prediction.predictive_entropy[i]; },
       [&prediction](int i) {

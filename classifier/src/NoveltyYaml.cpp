@@ -4,7 +4,6 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
-#include <functional>
 #include <optional>
 #include <vector>
 
@@ -109,12 +108,17 @@ absl::StatusOr<NoveltyModel> readNovelty(const YAML::Node& node, const std::stri
   const auto waveform = [&](const std::string& f) {
     return WaveformModel::load(f, channels, samples);
   };
-  for (auto s :
-       {signal("density_file", "density_quantiles", terrain, m.density, m.density_scores),
-        signal("feature_density_file", "feature_quantiles", FeatureDensity::load, m.feature_density,
-               m.feature_scores),
-        signal("waveform_file", "waveform_quantiles", waveform, m.waveform, m.waveform_scores)})
-    if (!s.ok()) return s;
+  if (auto s = signal("density_file", "density_quantiles", terrain, m.density, m.density_scores);
+      !s.ok())
+    return s;
+  if (auto s = signal("feature_density_file", "feature_quantiles", FeatureDensity::load,
+                      m.feature_density, m.feature_scores);
+      !s.ok())
+    return s;
+  if (auto s =
+          signal("waveform_file", "waveform_quantiles", waveform, m.waveform, m.waveform_scores);
+      !s.ok())
+    return s;
   auto per_class = readClassQuantiles(node, yaml_path, classes);
   if (!per_class.ok()) return per_class.status();
   m.waveform_class_scores = std::move(*per_class);
@@ -127,15 +131,15 @@ absl::Status writeNovelty(YAML::Emitter& y, const NoveltyModel& n, const std::st
   y << YAML::Key << "combine" << YAML::Value
     << (n.combination == NoveltyCombination::kFisher ? "fisher" : "largest");
   y << YAML::Key << "entropy_quantiles" << YAML::Value << YAML::Flow << n.entropy.knots();
-  // Each signal the model has: its quantiles and file in bundle.yaml, the file beside it.
-  std::vector<std::function<absl::Status()>> saves;
+  // Each signal the model has: its quantiles and file in bundle.yaml, the file beside it (the
+  // first failed save is returned).
+  absl::Status saved;
   const auto signal = [&](const auto& model, const ScoreQuantiles& scores, const char* quantile_key,
                           const char* file_key, const char* file) {
     if (!model) return;
     y << YAML::Key << quantile_key << YAML::Value << YAML::Flow << scores.knots();
     y << YAML::Key << file_key << YAML::Value << file;
-    saves.push_back(
-        [&model, path = (fs::path(directory) / file).string()] { return model->save(path); });
+    if (saved.ok()) saved = model->save((fs::path(directory) / file).string());
   };
   signal(n.density, n.density_scores, "density_quantiles", "density_file", kDensityFile);
   signal(n.feature_density, n.feature_scores, "feature_quantiles", "feature_density_file",
@@ -147,9 +151,7 @@ absl::Status writeNovelty(YAML::Emitter& y, const NoveltyModel& n, const std::st
     y << YAML::EndSeq;
   }
   y << YAML::EndMap;
-  for (const auto& save : saves)
-    if (auto s = save(); !s.ok()) return s;
-  return absl::OkStatus();
+  return saved;
 }
 
 }  // namespace regolith::classifier

@@ -91,7 +91,15 @@ absl::StatusOr<WaveformModel> WaveformModel::fit(const WindowBatch& windows) {
   }
   const int k = std::max(1, d / kCompression);
   m.basis_ = solver.eigenvectors().rightCols(k).rowwise().reverse();  // largest first
+  m.deriveScoringCopies();
   return m;
+}
+
+void WaveformModel::deriveScoringCopies() {
+  // Single precision: the products are most of a served window's novelty cost, and the score
+  // is a log ratio that needs no more.
+  mean_f_ = mean_.cast<float>();
+  basis_f_ = basis_.cast<float>();
 }
 
 std::vector<double> WaveformModel::score(const float* windows, int count) const {
@@ -101,10 +109,6 @@ std::vector<double> WaveformModel::score(const float* windows, int count) const 
   const int per_window = patchStarts(samples_, patch_, stride);
   const int windows_per_chunk = std::max(1, static_cast<int>(kChunkColumns / per_window));
   const std::size_t window_values = static_cast<std::size_t>(channels_) * samples_;
-  // Single precision: the products are most of a served window's novelty cost, and the score
-  // is a log ratio that needs no more.
-  const Eigen::MatrixXf basis = basis_.cast<float>();
-  const Eigen::VectorXf mean = mean_.cast<float>();
   Eigen::MatrixXf patches(d, static_cast<Eigen::Index>(windows_per_chunk) * per_window);
   for (int first = 0; first < count; first += windows_per_chunk) {
     const int n = std::min(windows_per_chunk, count - first);
@@ -113,8 +117,8 @@ std::vector<double> WaveformModel::score(const float* windows, int count) const 
         gatherPatch(windows + (first + w) * window_values, channels_, samples_, patch_, p * stride,
                     patches.col(w * per_window + p).data());
     auto block = patches.leftCols(static_cast<Eigen::Index>(n) * per_window);
-    block.colwise() -= mean;
-    const Eigen::MatrixXf residual = block - basis * (basis.transpose() * block);
+    block.colwise() -= mean_f_;
+    const Eigen::MatrixXf residual = block - basis_f_ * (basis_f_.transpose() * block);
     for (int w = 0; w < n; ++w) {
       const float* window = windows + (first + w) * window_values;
       double total = 0;
@@ -161,6 +165,7 @@ absl::StatusOr<WaveformModel> WaveformModel::load(const std::string& path, int c
   for (long r = 0; r < d; ++r)
     for (long c = 0; c < k; ++c)
       if (!in.value(m.basis_(r, c))) return in.bad(absl::StrCat("basis row ", r, ": bad value"));
+  m.deriveScoringCopies();
   return m;
 }
 

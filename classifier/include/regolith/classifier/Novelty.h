@@ -143,9 +143,14 @@ class WaveformModel {
   static int patchLength(int channels, int samples);
 
  private:
+  // Single-precision copies for score(), made once by fit and load.
+  void deriveScoringCopies();
+
   int channels_ = 0, samples_ = 0, patch_ = 0;
-  Eigen::VectorXd mean_;   // [channels * patch], channel-major: value c * patch + t
-  Eigen::MatrixXd basis_;  // [channels * patch, components], orthonormal columns
+  Eigen::VectorXd mean_;     // [channels * patch], channel-major: value c * patch + t
+  Eigen::MatrixXd basis_;    // [channels * patch, components], orthonormal columns
+  Eigen::VectorXf mean_f_;   // derived
+  Eigen::MatrixXf basis_f_;  // derived
 };
 
 // How a model combines its signals' shares into one statistic.
@@ -156,7 +161,8 @@ enum class NoveltyCombination {
   // Fisher's method: the sum over signals of -log(1 - share), the share's upper tail continued
   // past the validation windows' largest score, so far-out scores keep ranking. Unseen terrain
   // that raises two or three signals somewhat scores above known terrain that raises one
-  // (measured: OOD AUROC 0.815 against 0.779 over the five cases, README "Novel terrain").
+  // (measured, with the waveform's per-class ranks: Vulpi and gravel's OOD AUROC 0.823-0.839
+  // against the largest share's 0.776-0.792 over three seeds, README "Novel terrain").
   kFisher,
 };
 
@@ -175,7 +181,7 @@ struct NoveltyModel {
   // falls back on the pooled waveform_scores.
   std::vector<ScoreQuantiles> waveform_class_scores;
   static constexpr int kMinClassWindows = 20;
-  double threshold = 1.0;  // combined share exceeded by false_alarm of validation
+  double threshold = 1.0;  // combined statistic exceeded by false_alarm of validation
 
   // Novelty scores (> 1: novel) of normalised windows and their prediction (and their
   // network features, which a model with a feature density needs).
