@@ -27,6 +27,7 @@ import json
 import os
 import subprocess
 import sys
+from statistics import NormalDist
 
 import numpy as np
 
@@ -47,7 +48,9 @@ def full_spec(study, folder, case):
     site = os.path.join(study, "gravel-site", "logs", "dataset.yaml")
     if case == "gravel" and os.path.exists(site):
         return site
-    for line in open(os.path.join(folder, "known.yaml")):  # --site: known.yaml names its root
+    # --site: the site's dataset.yaml in known.yaml's root, as scripts/defaults_study.py lays
+    # its simulated sites out.
+    for line in open(os.path.join(folder, "known.yaml")):
         if line.startswith("root:"):
             return os.path.join(line.split(":", 1)[1].strip(), "dataset.yaml")
     raise SystemExit(f"{folder}/known.yaml has no root")
@@ -55,7 +58,6 @@ def full_spec(study, folder, case):
 
 def normal_scores(x):
     """Each column replaced by the normal quantiles of its ranks (ties broken by order)."""
-    from statistics import NormalDist
     r = np.argsort(np.argsort(x, axis=0, kind="mergesort"), axis=0)
     inv = np.vectorize(NormalDist().inv_cdf)
     return inv((r + 0.5) / len(x))
@@ -71,8 +73,8 @@ def signal_ceiling(rows, folds=5):
     """Three detectors told which windows are unseen, cross-validated over 20-s stretches, over
     the rows' signals and probabilities in normal scores: a ridge logistic regression, the same
     over a quadratic expansion, and a k-nearest-neighbour vote (each vote weighted by the
-    inverse of its class's share). Each is a lower bound of what a rule could reach; the
-    largest is reported, with all three."""
+    inverse of its class's share). Each estimates, from below up to sampling noise, what a rule
+    could reach; the largest is reported, with all three."""
     probs = sorted(k for k in rows[0] if k.startswith("p_"))
     z = normal_scores(np.array([[r.get(k, 0.0) for k in SIGNALS + probs] for r in rows],
                                dtype=float))
