@@ -25,14 +25,14 @@ numpy (scripts/setup.sh --python-bench installs it).
 import argparse
 import json
 import os
-import subprocess
 import sys
 from statistics import NormalDist
 
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from novelty_detectors import ROOT, VULPI, auroc, kth_distance, read_part  # noqa: E402
+from novelty_detectors import (ROOT, VULPI, auroc, kth_distance,  # noqa: E402
+                                prediction_vectors)
 
 VULPI_CLASSES = {"CONCRETE", "DIRT_ROAD", "PLOUGHED", "UNPLOUGHED"}
 SIGNALS = ["predictive_entropy_nats", "mutual_information_nats", "terrain_density_nll",
@@ -120,16 +120,6 @@ def vector_ceiling(train, test, key):
     return auroc(score[test["known"]], score[~test["known"]])
 
 
-def vectors(regolith, model, data, folder, part):
-    path = os.path.join(folder, f"vectors-{part}.jsonl")
-    if not os.path.exists(path):
-        print(f"{folder}: eval --part {part} --prediction-vectors", file=sys.stderr, flush=True)
-        subprocess.run([regolith, "eval", "--model", model, "--data", data, "--block-seconds",
-                        "5", "--part", part, "--prediction-vectors", "--predictions", path],
-                       check=True, stdout=subprocess.DEVNULL)
-    return read_part(path)
-
-
 def case_figures(study, folder, case, regolith):
     rows = [json.loads(line) for line in open(os.path.join(folder, "predictions.jsonl"))]
     classes = {k[2:] for k in rows[0] if k.startswith("p_")}
@@ -145,7 +135,8 @@ def case_figures(study, folder, case, regolith):
     out.update({f"supervised, over the signals, {k}": v for k, v in learners.items()})
     data = full_spec(study, folder, case)
     model = os.path.join(folder, "model")
-    train, test = (vectors(regolith, model, data, folder, p) for p in ("train", "test"))
+    train, test = (prediction_vectors(regolith, model, data, folder, p)
+                   for p in ("train", "test"))
     ref = train["known"]
     mu, sd = train["s"][ref].mean(0), train["s"][ref].std(0) + 1e-9
     knn = kth_distance((train["s"][ref] - mu) / sd, (test["s"] - mu) / sd, 5)

@@ -66,6 +66,18 @@ def read_part(path):
     }
 
 
+def prediction_vectors(regolith, model, data, folder, part):
+    """read_part of `eval --part PART --prediction-vectors` of the case's model, kept in
+    FOLDER/vectors-PART.jsonl and run only when that file is missing."""
+    path = os.path.join(folder, f"vectors-{part}.jsonl")
+    if not os.path.exists(path):
+        print(f"{folder}: eval --part {part} --prediction-vectors", file=sys.stderr, flush=True)
+        subprocess.run([regolith, "eval", "--model", model, "--data", data, "--block-seconds",
+                        "5", "--part", part, "--prediction-vectors", "--predictions", path],
+                       check=True, stdout=subprocess.DEVNULL)
+    return read_part(path)
+
+
 def kth_distance(ref, query, k):
     d2 = (query ** 2).sum(1)[:, None] + (ref ** 2).sum(1)[None] - 2 * query @ ref.T
     return np.sqrt(np.maximum(np.sort(d2, 1)[:, k - 1], 0))
@@ -144,16 +156,8 @@ def main():
             continue
         data = (os.path.join(a.study, "gravel-site", "logs", "dataset.yaml") if case == "gravel"
                 else VULPI)
-        parts = {}
-        for part in ("train", "test"):
-            path = os.path.join(folder, f"vectors-{part}.jsonl")
-            if not os.path.exists(path):
-                print(f"{case}: eval --part {part} --prediction-vectors", file=sys.stderr,
-                      flush=True)
-                subprocess.run([a.regolith, "eval", "--model", model, "--data", data,
-                                "--block-seconds", "5", "--part", part, "--prediction-vectors",
-                                "--predictions", path], check=True, stdout=subprocess.DEVNULL)
-            parts[part] = read_part(path)
+        parts = {part: prediction_vectors(a.regolith, model, data, folder, part)
+                 for part in ("train", "test")}
         test = parts["test"]
         for name, score in detectors(parts["train"], test).items():
             table.setdefault(name, {})[case] = auroc(score[test["known"]], score[~test["known"]])
