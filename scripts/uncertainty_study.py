@@ -8,14 +8,16 @@
            entropy, MI and the novelty score, unseen-class windows vs known ones) and the simulator's gravel kept
            out of training (a 200-Hz site with a gravel share of 0.4), per --uq method; with
            --site SPEC instead each class of that dataset spec left out in turn (a simulated
-           site of scripts/defaults_study.py, another robot's logs)
+           site of scripts/defaults_study.py, another robot's logs); 5-s blocks held out, or
+           with --novel-split recording whole recordings (new drives: no known test window has
+           a neighbour of its own drive in training)
 
 Every training uses `regolith train`'s defaults plus only the split flags and --uq (and
 the ensembles' members). Results: <out>/uncertainty.json and Markdown tables on stdout.
 
 Usage: scripts/uncertainty_study.py [--out DIR] [--regolith PATH] [--jobs 2] [--parts errors,novel]
                                     [--methods m1,m2] [--train-flags '--augment 0.2']
-                                    [--site SPEC]
+                                    [--site SPEC] [--novel-split blocks|recording]
 """
 import argparse
 import concurrent.futures as cf
@@ -79,6 +81,8 @@ def main():
                     help="extra `regolith train` flags for every training, e.g. '--augment 0.2'")
     ap.add_argument("--site", default="",
                     help="novel: leave each class of this dataset spec out instead of Vulpi's and gravel")
+    ap.add_argument("--novel-split", choices=["blocks", "recording"], default="blocks",
+                    help="novel: hold out 5-s blocks (default) or whole recordings")
     a = ap.parse_args()
     extra = a.train_flags.split()
     os.makedirs(a.out, exist_ok=True)
@@ -108,19 +112,18 @@ def main():
             full = a.site
             known = os.path.join(folder, "known.yaml")
             spec_without(a.site, [c for c in site_classes if c != case], known, site_root)
-            split = ["--block-seconds", "5"]
         elif case == "gravel":
             site = os.path.join(a.out, "gravel-site")
             full = os.path.join(site, "logs", "dataset.yaml")
             known = os.path.join(site, "logs", "known.yaml")
             spec_without(full, ["rock", "sand"], known, ".")
-            split = ["--block-seconds", "5"]
         else:
             full = VULPI
             known = os.path.join(folder, "known.yaml")
             spec_without(VULPI, [c for c in VULPI_CLASSES if c != case], known,
                          os.path.join(ROOT, "..", "shared", "data", "vulpi"))
-            split = ["--block-seconds", "5"]
+        split = (["--block-seconds", "5"] if a.novel_split == "blocks" else
+                 ["--split-by", "recording"])
         model = os.path.join(folder, "model")
         ev = os.path.join(folder, "eval.json")
         if not os.path.exists(ev):
