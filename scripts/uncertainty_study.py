@@ -9,8 +9,9 @@
            out of training (a 200-Hz site with a gravel share of 0.4), per --uq method; with
            --site SPEC instead each class of that dataset spec left out in turn (a simulated
            site of scripts/defaults_study.py, another robot's logs); 5-s blocks held out, or
-           with --novel-split recording whole recordings (new drives: no known test window has
-           a neighbour of its own drive in training)
+           with --novel-split recording whole recordings, fold 0 of 5 (new drives: no known test
+           window has a neighbour of its own drive in training; without --site the gravel case
+           is left out, since its five traverses leave no validation recording)
 
 Every training uses `regolith train`'s defaults plus only the split flags and --uq (and
 the ensembles' members). Results: <out>/uncertainty.json and Markdown tables on stdout.
@@ -122,8 +123,10 @@ def main():
             known = os.path.join(folder, "known.yaml")
             spec_without(VULPI, [c for c in VULPI_CLASSES if c != case], known,
                          os.path.join(ROOT, "..", "shared", "data", "vulpi"))
+        # By recording: fold 0 of 5, so that a class with one recording (Vulpi's DIRT_ROAD) is
+        # in the test part when left out, and every known class keeps a validation recording.
         split = (["--block-seconds", "5"] if a.novel_split == "blocks" else
-                 ["--split-by", "recording"])
+                 ["--split-by", "recording", "--folds", "5", "--fold", "0"])
         model = os.path.join(folder, "model")
         ev = os.path.join(folder, "eval.json")
         if not os.path.exists(ev):
@@ -148,8 +151,8 @@ def main():
                      "unseen_windows": u["windows"], "known_accuracy": e["accuracy"]}
 
     site_classes, site_root = spec_classes_and_root(a.site) if a.site else ([], "")
-    cases = site_classes or VULPI_CLASSES + ["gravel"]
-    if "novel" in parts and not a.site and not os.path.exists(os.path.join(a.out, "gravel-site", "logs")):
+    cases = site_classes or VULPI_CLASSES + ([] if a.novel_split == "recording" else ["gravel"])
+    if "novel" in parts and "gravel" in cases and not os.path.exists(os.path.join(a.out, "gravel-site", "logs")):
         run([reg, "simulate", "--out", os.path.join(a.out, "gravel-site"), "--rate-hz", "200",
              "--gravel", "0.4", "--site-seed", "23", "--seed", "5", "--traverses", "5"],
             os.path.join(a.out, "gravel-site.log"))

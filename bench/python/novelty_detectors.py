@@ -68,12 +68,13 @@ def read_part(path):
 
 def prediction_vectors(regolith, model, data, folder, part):
     """read_part of `eval --part PART --prediction-vectors` of the case's model, kept in
-    FOLDER/vectors-PART.jsonl and run only when that file is missing."""
+    FOLDER/vectors-PART.jsonl and run only when that file is missing. No split flags: eval
+    re-creates the split the bundle records (blocks or recordings, folds, seed)."""
     path = os.path.join(folder, f"vectors-{part}.jsonl")
     if not os.path.exists(path):
         print(f"{folder}: eval --part {part} --prediction-vectors", file=sys.stderr, flush=True)
-        subprocess.run([regolith, "eval", "--model", model, "--data", data, "--block-seconds",
-                        "5", "--part", part, "--prediction-vectors", "--predictions", path],
+        subprocess.run([regolith, "eval", "--model", model, "--data", data,
+                        "--part", part, "--prediction-vectors", "--predictions", path],
                        check=True, stdout=subprocess.DEVNULL)
     return read_part(path)
 
