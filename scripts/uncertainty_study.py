@@ -9,9 +9,10 @@
            out of training (a 200-Hz site with a gravel share of 0.4), per --uq method; with
            --site SPEC instead each class of that dataset spec left out in turn (a simulated
            site of scripts/defaults_study.py, another robot's logs); 5-s blocks held out, or
-           with --novel-split recording whole recordings, fold 0 of 5 (new drives: no known test
-           window has a neighbour of its own drive in training; without --site the gravel case
-           is left out, since its five traverses leave no validation recording)
+           with --novel-split recording whole recordings (new drives: no known test window has
+           a neighbour of its own drive in training; the left-out class's windows from every
+           part; without --site the gravel case is left out, since its five traverses leave no
+           validation recording)
 
 Every training uses `regolith train`'s defaults plus only the split flags and --uq (and
 the ensembles' members). Results: <out>/uncertainty.json and Markdown tables on stdout.
@@ -123,10 +124,11 @@ def main():
             known = os.path.join(folder, "known.yaml")
             spec_without(VULPI, [c for c in VULPI_CLASSES if c != case], known,
                          os.path.join(ROOT, "..", "shared", "data", "vulpi"))
-        # By recording: fold 0 of 5, so that a class with one recording (Vulpi's DIRT_ROAD) is
-        # in the test part when left out, and every known class keeps a validation recording.
         split = (["--block-seconds", "5"] if a.novel_split == "blocks" else
-                 ["--split-by", "recording", "--folds", "5", "--fold", "0"])
+                 ["--split-by", "recording"])
+        # By recording, the left-out class's windows come from every part: none was trained on,
+        # and a class with one recording (Vulpi's DIRT_ROAD) has none in the test part.
+        unseen = [] if a.novel_split == "blocks" else ["--unseen-from-every-part"]
         model = os.path.join(folder, "model")
         ev = os.path.join(folder, "eval.json")
         if not os.path.exists(ev):
@@ -134,7 +136,7 @@ def main():
                 METHODS[method] + extra, folder + ".train.log")
             # One row per window as well, so other detectors can be ranked from the same models.
             run([reg, "eval", "--model", model, "--data", full, "--json", ev,
-                 "--predictions", os.path.join(folder, "predictions.jsonl")] + split,
+                 "--predictions", os.path.join(folder, "predictions.jsonl")] + split + unseen,
                 folder + ".eval.log")
         validation = os.path.join(folder, "validation.jsonl")
         if not os.path.exists(validation):

@@ -42,18 +42,29 @@ struct Pick {
 };
 
 // The windows to predict: `part` of the split over the model's classes (`own`, when the
-// dataset has others), then the other classes' windows of the dataset's same part.
+// dataset has others), then the other classes' windows of the dataset's same part; with
+// `unseen_every_part`, then the windows of classes the model lacks from the other parts too.
 std::vector<Pick> picksOf(const TrainingData& loaded, const std::optional<TrainingData>& own,
-                          const std::vector<std::string>& split_classes, SplitPart part) {
-  const auto in_split = [&](const std::string& name) {
-    return std::find(split_classes.begin(), split_classes.end(), name) != split_classes.end();
+                          const std::vector<std::string>& split_classes,
+                          const std::vector<std::string>& model_classes, SplitPart part,
+                          bool unseen_every_part) {
+  const auto in = [](const std::vector<std::string>& names, const std::string& name) {
+    return std::find(names.begin(), names.end(), name) != names.end();
   };
   std::vector<Pick> picks;
-  const Part split_part = partOf(own ? *own : loaded, part);
-  for (int i = 0; i < split_part.windows->count; ++i) picks.push_back({split_part, i});
-  const Part other_part = partOf(loaded, part);
-  for (int i = 0; own && i < other_part.windows->count; ++i) {
-    if (const Pick p{other_part, i}; !in_split(p.className())) picks.push_back(p);
+  for (const SplitPart p : {SplitPart::kTrain, SplitPart::kValidation, SplitPart::kTest}) {
+    if (p != part && !unseen_every_part) continue;
+    const bool unseen_only = p != part;
+    const Part split_part = partOf(own ? *own : loaded, p);
+    for (int i = 0; i < split_part.windows->count; ++i) {
+      const Pick pick{split_part, i};
+      if (!unseen_only || !in(model_classes, pick.className())) picks.push_back(pick);
+    }
+    const Part other_part = partOf(loaded, p);
+    for (int i = 0; own && i < other_part.windows->count; ++i) {
+      if (const Pick pick{other_part, i}; !in(split_classes, pick.className()))
+        picks.push_back(pick);
+    }
   }
   return picks;
 }
@@ -184,7 +195,8 @@ absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const st
     if (!d.ok()) return d.status();
     own = std::move(*d);
   }
-  const auto picks = picksOf(*loaded, own, split_classes, options.part);
+  const auto picks = picksOf(*loaded, own, split_classes, info.class_names, options.part,
+                             options.unseen_every_part);
   const auto batch = gather(picks, *partOf(own ? *own : *loaded, options.part).windows);
   auto prediction = bundle->predict(batch.data.data(), batch.count);
   if (!prediction.ok()) return prediction.status();

@@ -542,6 +542,17 @@ TEST_F(Scripting, EvalOnUnseenClassesScoresThemAsNovelTerrain) {
   EXPECT_EQ(gravel_rows, u["windows"].get<int>());
   EXPECT_EQ(all_rows, j["windows"].get<int>() + gravel_rows);
 
+  // --unseen-from-every-part: gravel's windows of the train and validation parts join the test
+  // part's (never trained on either); the known windows and their figures stay the test part's.
+  r = run(cli() + " eval --model " + (*dir_ / "models" / "cnn").string() + " --data " +
+          (gravel / "logs").string() + " --unseen-from-every-part --json -");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto every = nlohmann::json::parse(r.out);
+  ASSERT_TRUE(every.contains("unseen_terrain")) << r.out;
+  EXPECT_GT(every["unseen_terrain"]["windows"].get<int>(), 2 * u["windows"].get<int>());
+  EXPECT_EQ(every["windows"], j["windows"]);
+  EXPECT_EQ(every["confusion"], j["confusion"]);
+
   // Known terrain is scored on the split of the model's own classes: the same windows, the same
   // numbers as an eval of the site's spec without gravel (no training window can slip in).
   std::string spec = slurp(gravel / "logs" / "dataset.yaml");

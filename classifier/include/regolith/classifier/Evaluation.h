@@ -47,6 +47,10 @@ struct EvalOptions {
   SplitPart part = SplitPart::kTest;  // the others: e.g. a reference set for one's own detector
   std::string inference_precision;    // "fp32", "int16", "bf16"; empty: the bundle's own
   bool vectors = false;               // also each window's features and terrain signature
+  // Windows of classes the model never trained on from every part of the split, not only
+  // `part`'s (none of them was trained on; a class with one recording held out by recording has
+  // none in the test part). The known classes' windows still come from `part` alone.
+  bool unseen_every_part = false;
 };
 
 struct EvalResult {
