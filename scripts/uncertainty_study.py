@@ -11,8 +11,9 @@
            site of scripts/defaults_study.py, another robot's logs); 5-s blocks held out, or
            with --novel-split recording whole recordings (new drives: no known test window has
            a neighbour of its own drive in training; the left-out class's windows from every
-           part; without --site the gravel case is left out, since its five traverses leave no
-           validation recording)
+           part, where their log gave no training window, `eval --unseen-from-untrained-logs`;
+           without --site the gravel case is left out: its five traverses leave no validation
+           recording)
 
 Every training uses `regolith train`'s defaults plus only the split flags and --uq (and
 the ensembles' members). Results: <out>/uncertainty.json and Markdown tables on stdout.
@@ -126,9 +127,9 @@ def main():
                          os.path.join(ROOT, "..", "shared", "data", "vulpi"))
         split = (["--block-seconds", "5"] if a.novel_split == "blocks" else
                  ["--split-by", "recording"])
-        # By recording, the left-out class's windows come from every part: none was trained on,
-        # and a class with one recording (Vulpi's DIRT_ROAD) has none in the test part.
-        unseen = [] if a.novel_split == "blocks" else ["--unseen-from-every-part"]
+        # By recording, the left-out class's windows come from every part's untrained logs: a
+        # class with one recording (Vulpi's DIRT_ROAD) has none in the test part.
+        unseen = [] if a.novel_split == "blocks" else ["--unseen-from-untrained-logs"]
         model = os.path.join(folder, "model")
         ev = os.path.join(folder, "eval.json")
         if not os.path.exists(ev):

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <set>
 
 #include "absl/strings/str_cat.h"
 #include "regolith/classifier/ModelBundle.h"
@@ -41,28 +42,43 @@ struct Pick {
   }
 };
 
+// The log a window comes from (segments of one log share it).
+const std::string& sourceOf(const Pick& pick) {
+  const auto& w = (*pick.part.refs)[static_cast<std::size_t>(pick.index)];
+  const auto& rec = pick.part.from->dataset.recordings[w.recording];
+  return rec.source.empty() ? rec.name : rec.source;
+}
+
 // The windows to predict: `part` of the split over the model's classes (`own`, when the
 // dataset has others), then the other classes' windows of the dataset's same part; with
-// `unseen_every_part`, then the windows of classes the model lacks from the other parts too.
+// `unseen_from_untrained_logs`, then the windows of classes the model lacks from the other
+// parts too, where they come from a log that gave the model no training window.
 std::vector<Pick> picksOf(const TrainingData& loaded, const std::optional<TrainingData>& own,
                           const std::vector<std::string>& split_classes,
                           const std::vector<std::string>& model_classes, SplitPart part,
-                          bool unseen_every_part) {
+                          bool unseen_from_untrained_logs) {
   const auto in = [](const std::vector<std::string>& names, const std::string& name) {
     return std::find(names.begin(), names.end(), name) != names.end();
   };
+  const TrainingData& model_split = own ? *own : loaded;
+  std::set<std::string> trained_logs;
+  const Part train = partOf(model_split, SplitPart::kTrain);
+  for (int i = 0; i < train.windows->count; ++i) trained_logs.insert(sourceOf({train, i}));
   std::vector<Pick> picks;
   for (const SplitPart p : {SplitPart::kTrain, SplitPart::kValidation, SplitPart::kTest}) {
-    if (p != part && !unseen_every_part) continue;
-    const bool unseen_only = p != part;
-    const Part split_part = partOf(own ? *own : loaded, p);
+    if (p != part && !unseen_from_untrained_logs) continue;
+    // From the other parts: only unseen windows of logs the model never trained on.
+    const auto wanted = [&](const Pick& pick) {
+      return p == part ||
+             (!in(model_classes, pick.className()) && trained_logs.count(sourceOf(pick)) == 0);
+    };
+    const Part split_part = partOf(model_split, p);
     for (int i = 0; i < split_part.windows->count; ++i) {
-      const Pick pick{split_part, i};
-      if (!unseen_only || !in(model_classes, pick.className())) picks.push_back(pick);
+      if (const Pick pick{split_part, i}; wanted(pick)) picks.push_back(pick);
     }
     const Part other_part = partOf(loaded, p);
     for (int i = 0; own && i < other_part.windows->count; ++i) {
-      if (const Pick pick{other_part, i}; !in(split_classes, pick.className()))
+      if (const Pick pick{other_part, i}; !in(split_classes, pick.className()) && wanted(pick))
         picks.push_back(pick);
     }
   }
@@ -196,7 +212,7 @@ absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const st
     own = std::move(*d);
   }
   const auto picks = picksOf(*loaded, own, split_classes, info.class_names, options.part,
-                             options.unseen_every_part);
+                             options.unseen_from_untrained_logs);
   const auto batch = gather(picks, *partOf(own ? *own : *loaded, options.part).windows);
   auto prediction = bundle->predict(batch.data.data(), batch.count);
   if (!prediction.ok()) return prediction.status();

@@ -344,10 +344,10 @@ void ResearchCommands::addEval(CLI::App& app) {
   eval_->add_flag("--prediction-vectors", prediction_vectors_,
                   "--predictions also gets each window's network features and terrain "
                   "signature (columns feature_<i> and signature_<channel>_<statistic>)");
-  eval_->add_flag("--unseen-from-every-part", unseen_every_part_,
-                  "windows of classes the model never trained on from every part of the split, "
-                  "not only --part's (a class with one recording, held out by recording, has "
-                  "none in the test part)");
+  eval_->add_flag("--unseen-from-untrained-logs", unseen_from_untrained_logs_,
+                  "also score the unseen classes' windows of the train and validation parts, "
+                  "from logs the model has no training window of (with --split-by recording, a "
+                  "class with one log has no test windows)");
   eval_->add_option("--report", report_path_,
                     "write an HTML report (confusion matrix, reliability diagram, entropy plots)");
 }

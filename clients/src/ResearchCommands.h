@@ -96,7 +96,7 @@ class ResearchCommands {
   CLI::App* eval_ = nullptr;
   std::string predictions_path_;
   bool prediction_vectors_ = false;
-  bool unseen_every_part_ = false;
+  bool unseen_from_untrained_logs_ = false;
   std::string eval_part_ = "test";
   std::string eval_precision_;
   std::string report_path_;

@@ -281,12 +281,12 @@ int ResearchCommands::runTraining() {
                     "eval");
     }
     if (isCrossValidationFolder(model_dir_))
-      return runFoldsEval({*part, eval_precision_, prediction_vectors_, unseen_every_part_});
+      return runFoldsEval({*part, eval_precision_, prediction_vectors_, unseen_from_untrained_logs_});
     auto split = evalSplit(model_dir_);
     if (!split.ok()) return report(split.status(), "eval");
     auto m = classifier::evaluateBundle(
         model_dir_, data_path_, data_root_, *split,
-        {*part, eval_precision_, prediction_vectors_, unseen_every_part_});
+        {*part, eval_precision_, prediction_vectors_, unseen_from_untrained_logs_});
     if (!m.ok()) return report(m.status(), "eval");
     std::cout << classifier::splitPartName(m->part)
               << " part: " << classifier::splitByName(split->by) << " split"

@@ -542,16 +542,12 @@ TEST_F(Scripting, EvalOnUnseenClassesScoresThemAsNovelTerrain) {
   EXPECT_EQ(gravel_rows, u["windows"].get<int>());
   EXPECT_EQ(all_rows, j["windows"].get<int>() + gravel_rows);
 
-  // --unseen-from-every-part: gravel's windows of the train and validation parts join the test
-  // part's (never trained on either); the known windows and their figures stay the test part's.
+  // Every log of this site has windows in the split's train part, so --unseen-from-untrained-logs
+  // adds none of their other parts' gravel windows: they would share a drive with training.
   r = run(cli() + " eval --model " + (*dir_ / "models" / "cnn").string() + " --data " +
-          (gravel / "logs").string() + " --unseen-from-every-part --json -");
+          (gravel / "logs").string() + " --unseen-from-untrained-logs --json -");
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  const auto every = nlohmann::json::parse(r.out);
-  ASSERT_TRUE(every.contains("unseen_terrain")) << r.out;
-  EXPECT_GT(every["unseen_terrain"]["windows"].get<int>(), 2 * u["windows"].get<int>());
-  EXPECT_EQ(every["windows"], j["windows"]);
-  EXPECT_EQ(every["confusion"], j["confusion"]);
+  EXPECT_EQ(nlohmann::json::parse(r.out)["unseen_terrain"]["windows"], u["windows"]) << r.out;
 
   // Known terrain is scored on the split of the model's own classes: the same windows, the same
   // numbers as an eval of the site's spec without gravel (no training window can slip in).
@@ -568,6 +564,38 @@ TEST_F(Scripting, EvalOnUnseenClassesScoresThemAsNovelTerrain) {
   EXPECT_EQ(k["windows"], j["windows"]);
   EXPECT_EQ(k["confusion"], j["confusion"]);
   EXPECT_DOUBLE_EQ(k["accuracy"].get<double>(), j["accuracy"].get<double>());
+}
+
+// With whole recordings held out, Vulpi's one DIRT_ROAD recording is in no test part, so a model
+// trained without the class has no unseen test windows; --unseen-from-untrained-logs scores all
+// of that recording's windows (no training window comes from it), the known ones unchanged.
+TEST_F(Scripting, EvalScoresAOneRecordingClassAsUnseenFromItsUntrainedLog) {
+  const std::string vulpi = std::string(REGOLITH_SOURCE_DIR) + "/data/specs/vulpi.yaml";
+  std::string spec = slurp(vulpi);
+  spec.replace(spec.find("classes:"),
+               spec.find('\n', spec.find("classes:")) - spec.find("classes:"),
+               "classes: [CONCRETE, PLOUGHED, UNPLOUGHED]");
+  spec.replace(spec.find("root:"), spec.find('\n', spec.find("root:")) - spec.find("root:"),
+               "root: " + std::string(REGOLITH_SOURCE_DIR) + "/../shared/data/vulpi");
+  const auto known = *dir_ / "vulpi-known.yaml", model = *dir_ / "no-dirt-road";
+  std::ofstream(known) << spec;
+  auto r = run(cli() + " train --data " + known.string() + " --out " + model.string() +
+               " --split-by recording --window 100 --step 50 --uq none --filters 8,8 --epochs 1");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const std::string eval = cli() + " eval --model " + model.string() + " --data " + vulpi;
+  r = run(eval + " --json -");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto plain = nlohmann::json::parse(r.out);
+  EXPECT_FALSE(plain.contains("unseen_terrain")) << r.out;
+  r = run(eval + " --unseen-from-untrained-logs --json -");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto every = nlohmann::json::parse(r.out);
+  ASSERT_TRUE(every.contains("unseen_terrain")) << r.out;
+  EXPECT_EQ(every["unseen_terrain"]["classes"], nlohmann::json::array({"DIRT_ROAD"}));
+  // 81 s at 50 Hz, 2-s windows every 1 s, less idle stretches: dozens of windows.
+  EXPECT_GT(every["unseen_terrain"]["windows"].get<int>(), 30);
+  EXPECT_EQ(every["windows"], plain["windows"]);
+  EXPECT_EQ(every["confusion"], plain["confusion"]);
 }
 
 // `eval --model DIR` on a cross-validation's folder evaluates every fold's bundle on its own fold:

@@ -47,10 +47,12 @@ struct EvalOptions {
   SplitPart part = SplitPart::kTest;  // the others: e.g. a reference set for one's own detector
   std::string inference_precision;    // "fp32", "int16", "bf16"; empty: the bundle's own
   bool vectors = false;               // also each window's features and terrain signature
-  // Windows of classes the model never trained on from every part of the split, not only
-  // `part`'s (none of them was trained on; a class with one recording held out by recording has
-  // none in the test part). The known classes' windows still come from `part` alone.
-  bool unseen_every_part = false;
+  // Also the windows of classes the model never trained on from the split's other parts, where
+  // they come from a log (Recording::source) that gave the model no training window: with whole
+  // recordings held out, a class with one recording has no test windows, and an unseen window
+  // from a trained log would share its drive (sensor biases, conditions) with training. The
+  // known classes' windows still come from `part` alone.
+  bool unseen_from_untrained_logs = false;
 };
 
 struct EvalResult {
