@@ -281,7 +281,8 @@ int ResearchCommands::runTraining() {
                     "eval");
     }
     if (isCrossValidationFolder(model_dir_))
-      return runFoldsEval({*part, eval_precision_, prediction_vectors_, unseen_from_untrained_logs_});
+      return runFoldsEval(
+          {*part, eval_precision_, prediction_vectors_, unseen_from_untrained_logs_});
     auto split = evalSplit(model_dir_);
     if (!split.ok()) return report(split.status(), "eval");
     auto m = classifier::evaluateBundle(
