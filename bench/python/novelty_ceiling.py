@@ -32,7 +32,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from novelty_detectors import (ROOT, VULPI, auroc, kth_distance,  # noqa: E402
-                                prediction_vectors)
+                                prediction_vectors, split_by)
 
 VULPI_CLASSES = {"CONCRETE", "DIRT_ROAD", "PLOUGHED", "UNPLOUGHED"}
 SIGNALS = ["predictive_entropy_nats", "mutual_information_nats", "terrain_density_nll",
@@ -135,6 +135,11 @@ def case_figures(study, folder, case, regolith):
     out.update({f"supervised, over the signals, {k}": v for k, v in learners.items()})
     data = full_spec(study, folder, case)
     model = os.path.join(folder, "model")
+    if split_by(model) == "recording":
+        # The unseen class's windows of untrained logs are in the test rows and in the train
+        # part's, so a detector told the answer on the train part would be scored on them.
+        raise SystemExit(f"{folder}: a study by recording (--novel-split recording) has the "
+                         "unseen windows in both parts; the ceiling reads block studies only")
     train, test = (prediction_vectors(regolith, model, data, folder, p)
                    for p in ("train", "test"))
     ref = train["known"]

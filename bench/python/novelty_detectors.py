@@ -20,6 +20,7 @@ pace fuses). Needs numpy (scripts/setup.sh --python-bench installs it).
 import argparse
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -66,15 +67,26 @@ def read_part(path):
     }
 
 
+def split_by(model):
+    """`blocks` or `recording`: how MODEL's split was cut (bundle.yaml, provenance.split.by)."""
+    found = re.search(r"^  split:\n    by: (\w+)", open(os.path.join(model, "bundle.yaml")).read(),
+                      re.M)
+    return found.group(1) if found else "blocks"
+
+
 def prediction_vectors(regolith, model, data, folder, part):
     """read_part of `eval --part PART --prediction-vectors` of the case's model, kept in
     FOLDER/vectors-PART.jsonl and run only when that file is missing. No split flags: eval
-    re-creates the split the bundle records (blocks or recordings, folds, seed)."""
+    re-creates the split the bundle records. The test part of a model split by recording also
+    gets the unseen classes' windows of untrained logs, as uncertainty_study.py's
+    predictions.jsonl does (a class with one recording has no test windows otherwise)."""
     path = os.path.join(folder, f"vectors-{part}.jsonl")
     if not os.path.exists(path):
         print(f"{folder}: eval --part {part} --prediction-vectors", file=sys.stderr, flush=True)
-        subprocess.run([regolith, "eval", "--model", model, "--data", data,
-                        "--part", part, "--prediction-vectors", "--predictions", path],
+        unseen = (["--unseen-from-untrained-logs"]
+                  if part == "test" and split_by(model) == "recording" else [])
+        subprocess.run([regolith, "eval", "--model", model, "--data", data, "--part", part,
+                        "--prediction-vectors", "--predictions", path] + unseen,
                        check=True, stdout=subprocess.DEVNULL)
     return read_part(path)
 
