@@ -244,6 +244,10 @@ absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const st
         "the ", splitPartName(options.part), " part holds no window of the model's classes"));
   }
   result.windows.prediction = selectWindows(*prediction, known_rows);
+  if (const auto& ns = result.windows.prediction.novelty_score; ns.size() > 0) {
+    const auto flagged = std::count_if(ns.begin(), ns.end(), [](float s) { return isNovel(s); });
+    result.known_flagged_share = static_cast<double>(flagged) / static_cast<double>(ns.size());
+  }
   result.metrics = computeMetrics(result.windows.prediction, result.windows.labels,
                                   static_cast<int>(info.class_names.size()));
   if (known_rows.size() < unseen_flags.size()) {

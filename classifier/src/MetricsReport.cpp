@@ -132,6 +132,11 @@ void printUnseen(std::ostream& out, const UnseenTerrain& u) {
   }
 }
 
+void printKnownFlagged(std::ostream& out, double share) {
+  out << absl::StrFormat("  novelty flag: %.1f %% of known-terrain windows (false alarms)\n",
+                         100.0 * share);
+}
+
 void printTemperatureAtBound(std::ostream& out) {
   out << absl::StrFormat(
       "  the temperature is at its lower bound (%g): the validation windows have too few errors "

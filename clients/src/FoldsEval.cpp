@@ -67,6 +67,7 @@ int ResearchCommands::runFoldsEval(const classifier::EvalOptions& options) {
     std::cout << absl::StrFormat("fold %d/%d: %s part, %s\n", k + 1, *folds,
                                  classifier::splitPartName(m->part), m->inference_precision);
     classifier::printMetrics(std::cout, m->metrics, m->class_names);
+    if (m->known_flagged_share) classifier::printKnownFlagged(std::cout, *m->known_flagged_share);
     if (m->unseen) classifier::printUnseen(std::cout, *m->unseen);
     per_fold.push_back({m->metrics,
                         classifier::windowOutcomes(m->windows.prediction, m->windows.labels),

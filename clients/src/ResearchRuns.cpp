@@ -305,6 +305,10 @@ int ResearchCommands::runTraining() {
     auto j = classifier::metricsJson(m->metrics, m->class_names);
     j["inference_precision"] = m->inference_precision;
     j["part"] = classifier::splitPartName(m->part);
+    if (m->known_flagged_share) {
+      classifier::printKnownFlagged(std::cout, *m->known_flagged_share);
+      j["known_flagged_share"] = *m->known_flagged_share;
+    }
     if (m->unseen) {
       classifier::printUnseen(std::cout, *m->unseen);
       j["unseen_terrain"] = classifier::unseenJson(*m->unseen);

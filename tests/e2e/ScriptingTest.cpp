@@ -532,15 +532,20 @@ TEST_F(Scripting, EvalOnUnseenClassesScoresThemAsNovelTerrain) {
   // The metrics cover the known windows only; the rows cover all, gravel kept by name.
   std::istringstream rows(slurp(predictions));
   std::string line;
-  int gravel_rows = 0, all_rows = 0;
+  int gravel_rows = 0, all_rows = 0, known_flagged = 0;
   while (std::getline(rows, line)) {
     const auto row = nlohmann::json::parse(line);
     ++all_rows;
     gravel_rows += row["label"] == "gravel";
+    known_flagged += row["label"] != "gravel" && row["novel"].get<bool>();
     EXPECT_NE(row["predicted"], "gravel");
   }
   EXPECT_EQ(gravel_rows, u["windows"].get<int>());
   EXPECT_EQ(all_rows, j["windows"].get<int>() + gravel_rows);
+  // The false alarms: known windows flagged novel, the rows' share.
+  ASSERT_TRUE(j.contains("known_flagged_share")) << r.out;
+  EXPECT_DOUBLE_EQ(j["known_flagged_share"].get<double>(),
+                   static_cast<double>(known_flagged) / j["windows"].get<int>());
 
   // Every log of this site has windows in the split's train part, so --unseen-from-untrained-logs
   // adds none of their other parts' gravel windows: they would share a drive with training.

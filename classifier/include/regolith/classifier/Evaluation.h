@@ -66,6 +66,9 @@ struct EvalResult {
   std::vector<std::string> labels;
   std::vector<WindowOrigin> origins;
   std::optional<UnseenTerrain> unseen;  // when the dataset has classes the model lacks
+  // With a novelty model: the share of known-terrain windows flagged novel, the false alarms.
+  // The bundle's threshold lets 5 % of validation windows through; new drives can raise it.
+  std::optional<double> known_flagged_share;
   // With EvalOptions::vectors, per window in `all`'s order: what the classifier's head sees (the
   // first member's features, TerrainClassifier::features) and the window's terrain signature
   // (windowSignature, its columns named in `signature_names`), both of normalised windows.

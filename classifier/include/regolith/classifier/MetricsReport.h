@@ -24,6 +24,8 @@ void printMetrics(std::ostream& out, const ClassificationMetrics& m,
 
 // A line or two on how well the uncertainties flag unseen terrain.
 void printUnseen(std::ostream& out, const UnseenTerrain& unseen);
+// "novelty flag: X % of known-terrain windows (false alarms)" (EvalResult::known_flagged_share).
+void printKnownFlagged(std::ostream& out, double share);
 
 // The warning for a temperature fit that ended at kMinTemperature
 // (TrainReport::temperature_at_lower_bound), with what to do about it.
