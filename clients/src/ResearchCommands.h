@@ -56,6 +56,7 @@ class ResearchCommands {
   int runData();      // simulate, demo, data summary
   int runStudies();   // tune, fit, tune-report
   int runTraining();  // train, eval
+  int runEval();
   // eval's split: the bundle's own (provenance) for every split flag not given, so the test
   // part is the one its model never trained on.
   absl::StatusOr<classifier::SplitOptions> evalSplit(const std::string& model_dir) const;

@@ -273,57 +273,59 @@ int ResearchCommands::runTraining() {
     writeJson(json_path_, j);
     return 0;
   }
-  if (*eval_) {
-    auto part = classifier::splitPartFromName(eval_part_);
-    if (!part.ok()) return report(part.status(), "eval");
-    if (prediction_vectors_ && predictions_path_.empty()) {
-      return report(absl::InvalidArgumentError("--prediction-vectors needs --predictions FILE"),
-                    "eval");
-    }
-    if (isCrossValidationFolder(model_dir_))
-      return runFoldsEval(
-          {*part, eval_precision_, prediction_vectors_, unseen_from_untrained_logs_});
-    auto split = evalSplit(model_dir_);
-    if (!split.ok()) return report(split.status(), "eval");
-    auto m = classifier::evaluateBundle(
-        model_dir_, data_path_, data_root_, *split,
-        {*part, eval_precision_, prediction_vectors_, unseen_from_untrained_logs_});
-    if (!m.ok()) return report(m.status(), "eval");
-    std::cout << classifier::splitPartName(m->part)
-              << " part: " << classifier::splitByName(split->by) << " split"
-              << (split->by == classifier::SplitBy::kBlocks
-                      ? absl::StrFormat(" (%g-s blocks)", split->block_seconds)
-                      : "")
-              << (split->folds > 1 ? absl::StrFormat(", fold %d of %d", split->fold, split->folds)
-                                   : "")
-              << ", seed " << split->seed << "\n";
-    std::cout << "inference: " << m->inference_precision << "\n";
-    if (!predictions_path_.empty()) {
-      if (auto s = writePredictions(predictions_path_, *m); !s.ok()) return report(s, "eval");
-    }
-    classifier::printMetrics(std::cout, m->metrics, m->class_names);
-    auto j = classifier::metricsJson(m->metrics, m->class_names);
-    j["inference_precision"] = m->inference_precision;
-    j["part"] = classifier::splitPartName(m->part);
-    if (m->known_flagged_share) {
-      classifier::printKnownFlagged(std::cout, *m->known_flagged_share);
-      j["known_flagged_share"] = *m->known_flagged_share;
-    }
-    if (m->unseen) {
-      classifier::printUnseen(std::cout, *m->unseen);
-      j["unseen_terrain"] = classifier::unseenJson(*m->unseen);
-    }
-    writeJson(json_path_, j);
-    if (!report_path_.empty()) {
-      auto html = evalReportHtml({"Regolith evaluation", model_dir_, data_path_, ""}, m->metrics,
-                                 m->class_names, m->windows);
-      if (!html.ok()) return report(html.status(), "eval");
-      if (auto s = writeText(report_path_, *html); !s.ok()) return report(s, "eval");
-      std::cout << "report written to " << report_path_ << "\n";
-    }
-    return 0;
-  }
+  if (*eval_) return runEval();
   return -1;
+}
+
+// `regolith eval` on one bundle, or on a cross-validation's folder (runFoldsEval).
+int ResearchCommands::runEval() {
+  auto part = classifier::splitPartFromName(eval_part_);
+  if (!part.ok()) return report(part.status(), "eval");
+  if (prediction_vectors_ && predictions_path_.empty()) {
+    return report(absl::InvalidArgumentError("--prediction-vectors needs --predictions FILE"),
+                  "eval");
+  }
+  if (isCrossValidationFolder(model_dir_))
+    return runFoldsEval({*part, eval_precision_, prediction_vectors_, unseen_from_untrained_logs_});
+  auto split = evalSplit(model_dir_);
+  if (!split.ok()) return report(split.status(), "eval");
+  auto m = classifier::evaluateBundle(
+      model_dir_, data_path_, data_root_, *split,
+      {*part, eval_precision_, prediction_vectors_, unseen_from_untrained_logs_});
+  if (!m.ok()) return report(m.status(), "eval");
+  std::cout << classifier::splitPartName(m->part) << " part: " << classifier::splitByName(split->by)
+            << " split"
+            << (split->by == classifier::SplitBy::kBlocks
+                    ? absl::StrFormat(" (%g-s blocks)", split->block_seconds)
+                    : "")
+            << (split->folds > 1 ? absl::StrFormat(", fold %d of %d", split->fold, split->folds)
+                                 : "")
+            << ", seed " << split->seed << "\n";
+  std::cout << "inference: " << m->inference_precision << "\n";
+  if (!predictions_path_.empty()) {
+    if (auto s = writePredictions(predictions_path_, *m); !s.ok()) return report(s, "eval");
+  }
+  classifier::printMetrics(std::cout, m->metrics, m->class_names);
+  auto j = classifier::metricsJson(m->metrics, m->class_names);
+  j["inference_precision"] = m->inference_precision;
+  j["part"] = classifier::splitPartName(m->part);
+  if (m->known_flagged_share) {
+    classifier::printKnownFlagged(std::cout, *m->known_flagged_share);
+    j["known_flagged_share"] = *m->known_flagged_share;
+  }
+  if (m->unseen) {
+    classifier::printUnseen(std::cout, *m->unseen);
+    j["unseen_terrain"] = classifier::unseenJson(*m->unseen);
+  }
+  writeJson(json_path_, j);
+  if (!report_path_.empty()) {
+    auto html = evalReportHtml({"Regolith evaluation", model_dir_, data_path_, ""}, m->metrics,
+                               m->class_names, m->windows);
+    if (!html.ok()) return report(html.status(), "eval");
+    if (auto s = writeText(report_path_, *html); !s.ok()) return report(s, "eval");
+    std::cout << "report written to " << report_path_ << "\n";
+  }
+  return 0;
 }
 
 }  // namespace regolith::clients
