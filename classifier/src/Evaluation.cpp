@@ -50,9 +50,11 @@ const std::string& sourceOf(const Pick& pick) {
 }
 
 // The windows to predict: `part` of the split over the model's classes (`own`, when the
-// dataset has others), then the other classes' windows of the dataset's same part; with
-// `unseen_from_untrained_logs`, then the windows of classes the model lacks from the other
-// parts too, where they come from a log that gave the model no training window.
+// dataset has others), then the other classes' windows of the dataset's same part. With
+// `unseen_from_untrained_logs` the windows of classes the model lacks join them from the other
+// parts too, where they come from a log that gave the model no training window; every part is
+// then read in the split's order (train, validation, test), which keeps the published
+// --novel-split recording figures reproducible (a new order redraws the MC passes).
 std::vector<Pick> picksOf(const TrainingData& loaded, const std::optional<TrainingData>& own,
                           const std::vector<std::string>& split_classes,
                           const std::vector<std::string>& model_classes, SplitPart part,
