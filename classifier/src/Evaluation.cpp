@@ -43,10 +43,20 @@ struct Pick {
 };
 
 // The log a window comes from (segments of one log share it).
-const std::string& sourceOf(const Pick& pick) {
+const std::string& logOf(const Pick& pick) {
   const auto& w = (*pick.part.refs)[static_cast<std::size_t>(pick.index)];
-  const auto& rec = pick.part.from->dataset.recordings[w.recording];
-  return rec.source.empty() ? rec.name : rec.source;
+  return pick.part.from->dataset.recordings[w.recording].log();
+}
+
+// Share of the rows with `among[k] == value` that are flagged novel.
+double flaggedShare(const Eigen::VectorXf& novelty, const std::vector<bool>& among, bool value) {
+  int rows = 0, flagged = 0;
+  for (std::size_t k = 0; k < among.size(); ++k) {
+    if (among[k] != value) continue;
+    ++rows;
+    flagged += isNovel(novelty[static_cast<Eigen::Index>(k)]);
+  }
+  return rows > 0 ? static_cast<double>(flagged) / rows : 0.0;
 }
 
 // The windows to predict: `part` of the split over the model's classes (`own`, when the
@@ -65,14 +75,15 @@ std::vector<Pick> picksOf(const TrainingData& loaded, const std::optional<Traini
   const TrainingData& model_split = own ? *own : loaded;
   std::set<std::string> trained_logs;
   const Part train = partOf(model_split, SplitPart::kTrain);
-  for (int i = 0; i < train.windows->count; ++i) trained_logs.insert(sourceOf({train, i}));
+  for (int i = 0; unseen_from_untrained_logs && i < train.windows->count; ++i)
+    trained_logs.insert(logOf({train, i}));
   std::vector<Pick> picks;
   for (const SplitPart p : {SplitPart::kTrain, SplitPart::kValidation, SplitPart::kTest}) {
     if (p != part && !unseen_from_untrained_logs) continue;
     // From the other parts: only unseen windows of logs the model never trained on.
     const auto wanted = [&](const Pick& pick) {
       return p == part ||
-             (!in(model_classes, pick.className()) && trained_logs.count(sourceOf(pick)) == 0);
+             (!in(model_classes, pick.className()) && trained_logs.count(logOf(pick)) == 0);
     };
     const Part split_part = partOf(model_split, p);
     for (int i = 0; i < split_part.windows->count; ++i) {
@@ -171,10 +182,7 @@ UnseenTerrain scoreUnseen(const Prediction& p, const std::vector<bool>& unseen,
   const auto& ns = p.novelty_score;
   if (ns.size() > 0) {
     u.auroc_novelty = auroc(asVector(ns), unseen);
-    int flagged = 0;
-    for (std::size_t k = 0; k < unseen.size(); ++k)
-      flagged += unseen[k] && isNovel(ns[static_cast<Eigen::Index>(k)]);
-    u.flagged_share = static_cast<double>(flagged) / u.windows;
+    u.flagged_share = flaggedShare(ns, unseen, true);
   }
   return u;
 }
@@ -246,10 +254,8 @@ absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const st
         "the ", splitPartName(options.part), " part holds no window of the model's classes"));
   }
   result.windows.prediction = selectWindows(*prediction, known_rows);
-  if (const auto& ns = result.windows.prediction.novelty_score; ns.size() > 0) {
-    const auto flagged = std::count_if(ns.begin(), ns.end(), [](float s) { return isNovel(s); });
-    result.known_flagged_share = static_cast<double>(flagged) / static_cast<double>(ns.size());
-  }
+  if (prediction->novelty_score.size() > 0)
+    result.known_flagged_share = flaggedShare(prediction->novelty_score, unseen_flags, false);
   result.metrics = computeMetrics(result.windows.prediction, result.windows.labels,
                                   static_cast<int>(info.class_names.size()));
   if (known_rows.size() < unseen_flags.size()) {

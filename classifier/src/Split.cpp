@@ -66,7 +66,7 @@ SplitWindows splitWindows(const std::vector<telemetry::Recording>& recordings, d
   std::map<std::string, std::size_t> unit_of_source;
   for (std::size_t r = 0; r < recordings.size(); ++r) {
     const auto& rec = recordings[r];
-    const std::string source = rec.source.empty() ? rec.name : rec.source;
+    const std::string& source = rec.log();
     for (Eigen::Index b = 0; b < rec.sampleCount(); b += block_samples) {
       const Block block{r, b, std::min(rec.sampleCount(), b + block_samples)};
       std::size_t u;

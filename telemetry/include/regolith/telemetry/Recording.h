@@ -25,6 +25,8 @@ struct Recording {
   std::vector<std::int32_t> labels;  // class index per sample or kUnlabelled; empty: none
 
   Eigen::Index sampleCount() const { return static_cast<Eigen::Index>(time_ns.size()); }
+  // The log this recording belongs to: `source`, or its own name when it has none.
+  const std::string& log() const { return source.empty() ? name : source; }
   // Row of `values` holding the named column; NotFound names the recording and the column.
   absl::StatusOr<Eigen::Index> columnIndex(const std::string& column) const;
   // Rows for the named columns, in the given order.
