@@ -13,6 +13,8 @@ are the candidate with the best *worst-setting* rank — not the best score on a
                     third class (gravel), more and shorter logs
   sim-5class        the same sensors on a site with five classes (rock, sand, gravel, bedrock,
                     crust), since session 20
+  sim-5class-traverses  the same five-class site driven as 30 shorter traverses, whole traverses
+                    held out (new drives on a robot shaped like issue 15's), since session 26
 
 Windows are given in seconds, so one command line fits every rate. Each candidate's flags are
 passed in full (the study does not depend on the defaults it chooses). Two trainings run at a
@@ -200,6 +202,13 @@ SIMULATED = {
                    "0.5", "--gravel", "0.3", "--bedrock", "0.3", "--crust", "0.3", "--site-seed",
                    "43", "--seed", "9", "--traverses", "10", "--waypoints", "3"],
 }
+# Session 26: the five-class site driven as 30 shorter traverses (64 min of logs), so that whole
+# traverses can be held out: sim-5class's 10 traverses each cross every class, which leaves a
+# validation part of one traverse. Shaped like issue 15's robot with recordings held out.
+SIMULATED["sim-5class-30"] = replaced(replaced(SIMULATED["sim-5class"], "--traverses", "30"),
+                                      "--waypoints", "2")
+# Settings whose folds hold whole recordings (traverses) out instead of 5-s blocks.
+BY_RECORDING = {"sim-5class-traverses": "sim-5class-30"}
 
 
 def flags_of(cand):
@@ -214,7 +223,9 @@ def settings(work):
         "vulpi-blocks": ["--data", vulpi, "--block-seconds", "5", "--folds", "5"],
         "vulpi-recordings": ["--data", vulpi, "--split-by", "recording", "--folds", "5"],
         **{name: ["--data", os.path.join(work, name, "logs"), "--block-seconds", "5", "--folds",
-                  "5"] for name in SIMULATED},
+                  "5"] for name in SIMULATED if name not in BY_RECORDING.values()},
+        **{name: ["--data", os.path.join(work, site, "logs"), "--split-by", "recording",
+                  "--folds", "5"] for name, site in BY_RECORDING.items()},
     }
 
 
@@ -233,14 +244,18 @@ def main():
     ap.add_argument("--jobs", type=int, default=2)
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
-    for name, flags in SIMULATED.items():
-        if not os.path.exists(os.path.join(a.out, name, "logs", "dataset.yaml")):
-            code = run([a.regolith, "simulate", "--out", os.path.join(a.out, name)] + flags,
-                       os.path.join(a.out, name + ".simulate.log"))
-            if code != 0:
-                sys.exit(f"simulate {name} failed (see {a.out}/{name}.simulate.log)")
     all_settings = settings(os.path.abspath(a.out))
     chosen_settings = a.settings.split(",") if a.settings else list(all_settings)
+    unknown = [s for s in chosen_settings if s not in all_settings]
+    if unknown:
+        sys.exit(f"unknown setting(s) {', '.join(unknown)}; known: {', '.join(all_settings)}")
+    # Simulate only the sites the chosen settings read (once; a later run reuses them).
+    for name in sorted({BY_RECORDING.get(s, s) for s in chosen_settings} & set(SIMULATED)):
+        if not os.path.exists(os.path.join(a.out, name, "logs", "dataset.yaml")):
+            code = run([a.regolith, "simulate", "--out", os.path.join(a.out, name)]
+                       + SIMULATED[name], os.path.join(a.out, name + ".simulate.log"))
+            if code != 0:
+                sys.exit(f"simulate {name} failed (see {a.out}/{name}.simulate.log)")
     chosen = a.only.split(",") if a.only else list(CANDIDATES)
     seeds = [int(x) for x in a.seeds.split(",")]
     jobs = [(c, s, seed) for c in chosen for s in chosen_settings for seed in seeds]
