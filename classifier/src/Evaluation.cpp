@@ -48,17 +48,6 @@ const std::string& logOf(const Pick& pick) {
   return pick.part.from->dataset.recordings[w.recording].log();
 }
 
-// Share of the rows with `among[k] == value` that are flagged novel.
-double flaggedShare(const Eigen::VectorXf& novelty, const std::vector<bool>& among, bool value) {
-  int rows = 0, flagged = 0;
-  for (std::size_t k = 0; k < among.size(); ++k) {
-    if (among[k] != value) continue;
-    ++rows;
-    flagged += isNovel(novelty[static_cast<Eigen::Index>(k)]);
-  }
-  return rows > 0 ? static_cast<double>(flagged) / rows : 0.0;
-}
-
 // The windows to predict: `part` of the split over the model's classes (`own`, when the
 // dataset has others), then the other classes' windows of the dataset's same part. With
 // `unseen_from_untrained_logs` the windows of classes the model lacks join them from the other
@@ -171,6 +160,21 @@ absl::Status addVectors(const ModelBundle& bundle, const WindowBatch& batch, Eva
 }
 
 }  // namespace
+
+double flaggedShare(const Eigen::VectorXf& novelty, const std::vector<bool>& among, bool value) {
+  int rows = 0, flagged = 0;
+  for (std::size_t k = 0; k < among.size(); ++k) {
+    if (among[k] != value) continue;
+    ++rows;
+    flagged += isNovel(novelty[static_cast<Eigen::Index>(k)]);
+  }
+  return rows > 0 ? static_cast<double>(flagged) / rows : 0.0;
+}
+
+double flaggedShare(const Eigen::VectorXf& novelty) {
+  return flaggedShare(novelty, std::vector<bool>(static_cast<std::size_t>(novelty.size()), true),
+                      true);
+}
 
 UnseenTerrain scoreUnseen(const Prediction& p, const std::vector<bool>& unseen,
                           std::vector<std::string> classes) {

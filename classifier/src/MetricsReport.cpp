@@ -203,6 +203,7 @@ nlohmann::json crossValidationJson(const CrossValidation& cv) {
   nlohmann::json out = {{"folds", cv.per_fold.size()},
                         {"auroc_folds", cv.auroc_folds},
                         {"unseen_folds", cv.unseen_folds},
+                        {"novelty_folds", cv.novelty_folds},
                         {"split_by", splitByName(cv.split_by)}};
   for (const auto& [name, figure] :
        {std::pair<const char*, const MeanStd*>{"accuracy", &cv.accuracy},
@@ -215,11 +216,16 @@ nlohmann::json crossValidationJson(const CrossValidation& cv) {
     out[std::string(name) + "_mean"] = figure->mean;
     out[std::string(name) + "_std"] = figure->std;
   }
+  if (cv.novelty_folds > 0) {  // no mean to write when no fold has a novelty model
+    out["known_flagged_share_mean"] = cv.known_flagged_share.mean;
+    out["known_flagged_share_std"] = cv.known_flagged_share.std;
+  }
   auto folds = nlohmann::json::array();
   for (const auto& f : cv.per_fold) {
     auto j = metricsJson(f.test, f.class_names);
     j["class_names"] = f.class_names;
     if (f.unseen) j["unseen_terrain"] = unseenJson(*f.unseen);
+    if (f.known_flagged_share) j["known_flagged_share"] = *f.known_flagged_share;
     folds.push_back(std::move(j));
   }
   out["per_fold"] = folds;

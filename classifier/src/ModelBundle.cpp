@@ -262,15 +262,22 @@ absl::StatusOr<Prediction> ModelBundle::predictRaw(const float* raw_windows, int
 
 absl::StatusOr<Prediction> ModelBundle::predict(const float* windows, int count) const {
   auto prediction = classifier_.predict(windows, count, info_.spec.mc_samples);
-  if (!prediction.ok() || !info_.novelty) return prediction;
+  if (!prediction.ok()) return prediction;
+  if (auto s = annotateNovelty(*prediction, windows, count); !s.ok()) return s;
+  return prediction;
+}
+
+absl::Status ModelBundle::annotateNovelty(Prediction& prediction, const float* windows,
+                                          int count) const {
+  if (!info_.novelty) return absl::OkStatus();
   std::optional<FeatureMatrix> features;
   if (info_.novelty->feature_density) {
     auto f = classifier_.features(windows, count);
     if (!f.ok()) return f.status();
     features = std::move(*f);
   }
-  info_.novelty->annotate(*prediction, windows, count, features ? &*features : nullptr);
-  return prediction;
+  info_.novelty->annotate(prediction, windows, count, features ? &*features : nullptr);
+  return absl::OkStatus();
 }
 
 absl::Status ModelBundle::setInferencePrecision(const std::string& precision) {

@@ -72,14 +72,21 @@ absl::StatusOr<NoveltyModel> fitNovelty(const TerrainClassifier& model, const Tr
                            &*validation_features, &predicted);
 }
 
+MeanStd meanStd(const std::vector<double>& values) {
+  MeanStd out;
+  if (values.empty()) return out;
+  for (double v : values) out.mean += v;
+  out.mean /= static_cast<double>(values.size());
+  for (double v : values) out.std += (v - out.mean) * (v - out.mean);
+  out.std = std::sqrt(out.std / static_cast<double>(values.size()));
+  return out;
+}
+
 template <typename Figure>
 MeanStd meanStd(const std::vector<FoldResult>& folds, Figure figure) {
-  MeanStd out;
-  for (const auto& f : folds) out.mean += figure(f);
-  out.mean /= static_cast<double>(folds.size());
-  for (const auto& f : folds) out.std += (figure(f) - out.mean) * (figure(f) - out.mean);
-  out.std = std::sqrt(out.std / static_cast<double>(folds.size()));
-  return out;
+  std::vector<double> values;
+  for (const auto& f : folds) values.push_back(figure(f));
+  return meanStd(values);
 }
 
 MeanStd meanStd(const std::vector<FoldResult>& folds, double ClassificationMetrics::*figure) {
@@ -241,6 +248,12 @@ absl::StatusOr<TrainResult> trainBundle(const TrainingJob& job, const TrainingDa
     info.novelty = std::move(*novelty);
   }
   ModelBundle bundle(std::move(info), std::move(*model));
+  if (bundle.info().novelty && d.parts.test.count > 0) {
+    if (auto s = bundle.annotateNovelty(*prediction, d.parts.test.data.data(), d.parts.test.count);
+        !s.ok())
+      return s;
+    result.known_flagged_share = flaggedShare(prediction->novelty_score);
+  }
   if (d.unseen_test.count > 0) {
     auto unseen = scoreLeftOut(bundle, d);
     if (!unseen.ok()) return unseen.status();
@@ -281,8 +294,10 @@ absl::StatusOr<CrossValidation> crossValidate(const TrainingJob& job, std::ostre
     auto r = trainBundle(fold, progress);
     if (!r.ok()) return r.status();
     printMetrics(progress, r->test, r->class_names);
+    if (r->known_flagged_share) printKnownFlagged(progress, *r->known_flagged_share);
     if (r->unseen) printUnseen(progress, *r->unseen);
-    per_fold.push_back({r->test, std::move(r->outcomes), r->class_names, r->unseen});
+    per_fold.push_back(
+        {r->test, std::move(r->outcomes), r->class_names, r->unseen, r->known_flagged_share});
   }
   return summariseFolds(job, std::move(per_fold), progress);
 }
@@ -318,6 +333,18 @@ CrossValidation summariseFoldResults(SplitBy split_by, std::vector<FoldResult> p
       cv.ece_top_label.std, cv.ece_top_label_floor.mean, cv.auroc_error_entropy.mean,
       cv.auroc_error_entropy.std, cv.auroc_error_mutual_information.mean,
       cv.auroc_error_mutual_information.std, cv.auroc_folds);
+  std::vector<double> false_alarms;
+  for (const auto& f : cv.per_fold) {
+    if (f.known_flagged_share) false_alarms.push_back(*f.known_flagged_share);
+  }
+  cv.novelty_folds = static_cast<int>(false_alarms.size());
+  cv.known_flagged_share = meanStd(false_alarms);
+  if (cv.novelty_folds > 0) {
+    progress << absl::StrFormat(
+        "  novelty flag on the test parts: %.1f ± %.1f %% of known-terrain windows over %d folds "
+        "(false alarms; 5 %% of validation by construction)\n",
+        100.0 * cv.known_flagged_share.mean, 100.0 * cv.known_flagged_share.std, cv.novelty_folds);
+  }
   cv.accuracy_counting_unseen = meanStd(cv.per_fold, [](const FoldResult& f) {
     const double unseen = f.unseen ? f.unseen->windows : 0;
     return f.test.accuracy * f.test.windows / (f.test.windows + unseen);

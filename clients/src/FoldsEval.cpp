@@ -71,7 +71,7 @@ int ResearchCommands::runFoldsEval(const classifier::EvalOptions& options) {
     if (m->unseen) classifier::printUnseen(std::cout, *m->unseen);
     per_fold.push_back({m->metrics,
                         classifier::windowOutcomes(m->windows.prediction, m->windows.labels),
-                        m->class_names, m->unseen});
+                        m->class_names, m->unseen, m->known_flagged_share});
     results.push_back(std::move(*m));
   }
   const auto cv = classifier::summariseFoldResults(split_by, std::move(per_fold), std::cout);

@@ -265,6 +265,10 @@ int ResearchCommands::runTraining() {
               << ", seed " << tc_.split.seed << "):\n";
     classifier::printMetrics(std::cout, r->test, r->class_names);
     auto j = classifier::metricsJson(r->test, r->class_names);
+    if (r->known_flagged_share) {
+      classifier::printKnownFlagged(std::cout, *r->known_flagged_share);
+      j["known_flagged_share"] = *r->known_flagged_share;
+    }
     if (r->unseen) {
       classifier::printUnseen(std::cout, *r->unseen);
       j["unseen_terrain"] = classifier::unseenJson(*r->unseen);

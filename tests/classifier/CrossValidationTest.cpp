@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <fstream>
 #include <sstream>
 
@@ -155,6 +156,58 @@ TEST(UntrainedClasses, RecordingFoldsScoreAClassWithOneRecordingAsUnseenTerrain)
   EXPECT_EQ(eval->unseen->windows, f.unseen->windows);
   EXPECT_EQ(eval->unseen->classes, f.unseen->classes);
   EXPECT_NEAR(eval->unseen->auroc_entropy, f.unseen->auroc_entropy, 1e-9);
+  // The novelty flag's false alarms on the fold's test part are eval's known_flagged_share
+  // (the same deterministic model on the same known windows).
+  ASSERT_TRUE(eval->known_flagged_share.has_value());
+  ASSERT_TRUE(f.known_flagged_share.has_value());
+  EXPECT_DOUBLE_EQ(*f.known_flagged_share, *eval->known_flagged_share);
+}
+
+// Every fold reports its novelty flag's false alarms on its test part (validation has 5 % by
+// construction), and cross-validation their mean, in cv.json and on the progress stream.
+TEST(CrossValidation, ReportsTheNoveltyFalseAlarmsOfEveryFoldsTestPart) {
+  testing::ScratchDir dir("regolith_cv_false_alarms");
+  TrainingJob job;
+  job.data = std::string(REGOLITH_SOURCE_DIR) + "/data/specs/vulpi.yaml";
+  job.out_dir = dir.path().string();
+  job.windows = {100, 25};
+  job.split.block_seconds = 5;
+  job.split.folds = 3;
+  job.model.uq_method = "none";
+  job.model.filters = {8, 8};
+  job.training.epochs = 2;
+  std::ostringstream progress;
+  auto cv = crossValidate(job, progress);
+  ASSERT_TRUE(cv.ok()) << cv.status() << "\n" << progress.str();
+  ASSERT_EQ(cv->novelty_folds, 3);
+  std::vector<double> shares;
+  for (int k = 0; k < job.split.folds; ++k) {
+    const auto& f = cv->per_fold[static_cast<std::size_t>(k)];
+    ASSERT_TRUE(f.known_flagged_share.has_value()) << "fold " << k;
+    shares.push_back(*f.known_flagged_share);
+    // The share is a count of the fold's test windows, and eval's figure for the same bundle.
+    const double flagged = *f.known_flagged_share * f.test.windows;
+    EXPECT_NEAR(flagged, std::round(flagged), 1e-6) << "fold " << k;
+    SplitOptions split = job.split;
+    split.fold = k;
+    auto eval = evaluateBundle((dir / ("fold-" + std::to_string(k))).string(), job.data, "", split);
+    ASSERT_TRUE(eval.ok()) << eval.status();
+    ASSERT_TRUE(eval->known_flagged_share.has_value());
+    EXPECT_DOUBLE_EQ(*f.known_flagged_share, *eval->known_flagged_share) << "fold " << k;
+  }
+  const double mean = (shares[0] + shares[1] + shares[2]) / 3;
+  EXPECT_NEAR(cv->known_flagged_share.mean, mean, 1e-12);
+  EXPECT_GT(*std::max_element(shares.begin(), shares.end()), 0.0);  // a tiny model flags some
+  std::ifstream in(dir / "cv.json");
+  const auto j = nlohmann::json::parse(in);
+  EXPECT_EQ(j["novelty_folds"], 3);
+  EXPECT_DOUBLE_EQ(j["known_flagged_share_mean"].get<double>(), mean);
+  for (int k = 0; k < 3; ++k)
+    EXPECT_DOUBLE_EQ(
+        j["per_fold"][static_cast<std::size_t>(k)]["known_flagged_share"].get<double>(),
+        shares[static_cast<std::size_t>(k)]);
+  EXPECT_THAT(progress.str(), ::testing::HasSubstr("novelty flag on the test parts: "));
+  EXPECT_THAT(progress.str(), ::testing::HasSubstr("of known-terrain windows (false alarms)"));
 }
 
 }  // namespace

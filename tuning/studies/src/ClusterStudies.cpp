@@ -174,6 +174,15 @@ absl::StatusOr<classifier::CrossValidation> StudyCluster::crossValidate(
         st = u.status();
         if (u.ok()) fold.unseen = std::move(*u);
       }
+      if (st.ok() && h.contains("known_flagged_share")) {
+        const auto& share = h.at("known_flagged_share");
+        if (share.is_number()) {
+          fold.known_flagged_share = share.get<double>();
+        } else {
+          st = absl::InvalidArgumentError(
+              "the worker's fold result has a known_flagged_share that is not a number");
+        }
+      }
       if (st.ok() && h.contains("bundle_files")) {
         st = unpackFolder(*r.message, 0, fs::path(job.out_dir) / absl::StrCat("fold-", k));
       }
@@ -185,6 +194,8 @@ absl::StatusOr<classifier::CrossValidation> StudyCluster::crossValidate(
     }
     progress << absl::StrFormat("fold %d/%d done on rank %d\n", k + 1, per_fold.size(), r.rank);
     classifier::printMetrics(progress, fold.test, fold.class_names);
+    if (fold.known_flagged_share)
+      classifier::printKnownFlagged(progress, *fold.known_flagged_share);
     if (fold.unseen) classifier::printUnseen(progress, *fold.unseen);
     progress.flush();
   });
@@ -279,6 +290,7 @@ class WorkerState {
                  {"class_names", r->class_names}},
                 {}};
     if (r->unseen) out.header["unseen_terrain"] = classifier::unseenJson(*r->unseen);
+    if (r->known_flagged_share) out.header["known_flagged_share"] = *r->known_flagged_share;
     if (scratch) {
       if (auto s = packFolder(scratch->path, out); !s.ok()) return s;
     }

@@ -37,6 +37,12 @@ struct UnseenTerrain {
 UnseenTerrain scoreUnseen(const Prediction& prediction, const std::vector<bool>& unseen,
                           std::vector<std::string> classes);
 
+// Share of the windows that a prediction's novelty scores flag novel (isNovel); the second form
+// counts only the rows with among[k] == value. 0 for no rows.
+double flaggedShare(const Eigen::VectorXf& novelty_score);
+double flaggedShare(const Eigen::VectorXf& novelty_score, const std::vector<bool>& among,
+                    bool value);
+
 // Predictions with their true labels (the model's class indices), for reports.
 struct EvaluatedWindows {
   Prediction prediction;

@@ -64,6 +64,9 @@ class ModelBundle {
   // Predicts normalised windows [count, channels, window]; with a novelty model the prediction
   // carries novelty scores.
   absl::StatusOr<Prediction> predict(const float* windows, int count) const;
+  // Adds the novelty scores to a prediction of the same normalised windows (what predict()
+  // does after the passes); nothing without a novelty model.
+  absl::Status annotateNovelty(Prediction& prediction, const float* windows, int count) const;
   // Normalises copies of raw windows and predicts.
   absl::StatusOr<Prediction> predictRaw(const float* raw_windows, int count) const;
 

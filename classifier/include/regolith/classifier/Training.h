@@ -80,6 +80,10 @@ struct TrainResult {
   TrainReport report;
   std::vector<std::string> class_names;  // the model's
   std::optional<UnseenTerrain> unseen;   // the test windows of classes the split left out
+  // Share of the test windows (the trained classes') that the bundle's novelty model flags: its
+  // false alarms on held-out data, where validation has 5 % by construction. Empty without a
+  // novelty model (no validation part).
+  std::optional<double> known_flagged_share;
   std::size_t train_windows = 0, validation_windows = 0, test_windows = 0;
 };
 
@@ -101,6 +105,7 @@ struct FoldResult {
   std::vector<WindowOutcome> outcomes;   // per test window (the trained classes'), for pooling
   std::vector<std::string> class_names;  // the fold model's
   std::optional<UnseenTerrain> unseen;
+  std::optional<double> known_flagged_share;  // TrainResult's
 };
 
 struct CrossValidation {
@@ -112,6 +117,10 @@ struct CrossValidation {
   // windows shows); equal to `accuracy` when no fold left a class out.
   MeanStd accuracy_counting_unseen;
   int unseen_folds = 0;  // folds that left a class out
+  // The novelty flag's false alarms on the test parts (FoldResult::known_flagged_share), over
+  // the `novelty_folds` folds whose model has a novelty model.
+  MeanStd known_flagged_share;
+  int novelty_folds = 0;
   // The AUROC means are over the folds whose test part holds errors and correct windows (all
   // folds when none does); a fold with no error has nothing to rank.
   int auroc_folds = 0;
