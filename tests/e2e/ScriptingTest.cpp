@@ -15,6 +15,7 @@
 
 #include "E2eSupport.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "nlohmann/json.hpp"
 #include "regolith/classifier/DatasetSpec.h"
 #include "regolith/classifier/ModelBundle.h"
@@ -302,6 +303,15 @@ TEST_F(Scripting, FitSearchesWithinItsBudgetAndNeverLosesToTheDefaults) {
   ASSERT_TRUE(bundle->info().novelty.has_value());
   EXPECT_TRUE(bundle->info().novelty->density.has_value());
   EXPECT_NEAR(bundle->info().spec.temperature, j["model"]["temperature"].get<double>(), 1e-5);
+  // The novelty flag's false alarms on the test part, in fit.json and on the progress stream.
+  ASSERT_TRUE(j.contains("known_flagged_share")) << r.out;
+  const double false_alarms = j["known_flagged_share"].get<double>();
+  EXPECT_GE(false_alarms, 0.0);
+  EXPECT_LE(false_alarms, 1.0);
+  EXPECT_NE(r.err.find(absl::StrFormat("novelty flag: %.1f %% of known-terrain windows",
+                                       100.0 * false_alarms)),
+            std::string::npos)
+      << r.err;
   // fit warns of a temperature at its bound as train does, and only then.
   EXPECT_EQ(r.err.find("temperature is at its lower bound") != std::string::npos,
             j["model"]["temperature_at_lower_bound"].get<bool>())
@@ -585,13 +595,19 @@ TEST_F(Scripting, EvalScoresAOneRecordingClassAsUnseenFromItsUntrainedLog) {
   const auto known = *dir_ / "vulpi-known.yaml", model = *dir_ / "no-dirt-road";
   std::ofstream(known) << spec;
   auto r = run(cli() + " train --data " + known.string() + " --out " + model.string() +
-               " --split-by recording --window 100 --step 50 --uq none --filters 8,8 --epochs 1");
+               " --split-by recording --window 100 --step 50 --uq none --filters 8,8 --epochs 1"
+               " --json -");
   ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto trained = nlohmann::json::parse(r.out);
   const std::string eval = cli() + " eval --model " + model.string() + " --data " + vulpi;
   r = run(eval + " --json -");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const auto plain = nlohmann::json::parse(r.out);
   EXPECT_FALSE(plain.contains("unseen_terrain")) << r.out;
+  // train reports the false alarms on its test part that eval finds (one deterministic pass).
+  ASSERT_TRUE(trained.contains("known_flagged_share")) << trained.dump();
+  EXPECT_DOUBLE_EQ(trained["known_flagged_share"].get<double>(),
+                   plain["known_flagged_share"].get<double>());
   r = run(eval + " --unseen-from-untrained-logs --json -");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const auto every = nlohmann::json::parse(r.out);

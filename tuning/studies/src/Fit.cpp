@@ -251,6 +251,12 @@ absl::StatusOr<FitResult> retrainAndSave(const FitJob& c, const classifier::Trai
   }
   info.provenance.fit = classifier::FitChoice{c.budget_s, chose_defaults, study_runs};
   classifier::ModelBundle bundle(std::move(info), std::move(*model));
+  if (bundle.info().novelty && l.parts.test.count > 0) {
+    if (auto s = bundle.annotateNovelty(*prediction, l.parts.test.data.data(), l.parts.test.count);
+        !s.ok())
+      return s;
+    result.known_flagged_share = classifier::flaggedShare(prediction->novelty_score);
+  }
   if (l.unseen_test.count > 0) {
     auto unseen = classifier::scoreLeftOut(bundle, l);
     if (!unseen.ok()) return unseen.status();
@@ -275,6 +281,7 @@ nlohmann::json summaryJson(const FitJob& c, double seconds, const Candidate& def
                       {"test", classifier::metricsJson(result.test, result.class_names)},
                       {"bundle", c.train.out_dir}};
   if (result.unseen) j["unseen_terrain"] = classifier::unseenJson(*result.unseen);
+  if (result.known_flagged_share) j["known_flagged_share"] = *result.known_flagged_share;
   return j;
 }
 
@@ -347,6 +354,8 @@ absl::StatusOr<FitResult> fitBundle(const FitJob& c, std::ostream& progress) {
   auto result = retrainAndSave(c, l, chosen, !search.better, search.study["runs"].get<int>());
   if (!result.ok()) return result.status();
   result->summary = summaryJson(c, elapsed(), *defaults, search, *result);
+  if (result->known_flagged_share)
+    classifier::printKnownFlagged(progress, *result->known_flagged_share);
   if (result->unseen) classifier::printUnseen(progress, *result->unseen);
   std::ofstream(fs::path(c.train.out_dir) / "fit.json") << result->summary.dump(2) << "\n";
   progress << absl::StrFormat(

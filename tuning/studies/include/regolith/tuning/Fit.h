@@ -39,6 +39,9 @@ struct FitResult {
   // The test windows of classes the split left without training windows (`--folds`), scored
   // as unseen terrain by the bundle; none when every class trained.
   std::optional<classifier::UnseenTerrain> unseen;
+  // The share of the test part's windows that the bundle's novelty model flags (its false
+  // alarms; classifier::TrainResult's); none without a novelty model.
+  std::optional<double> known_flagged_share;
 };
 
 absl::StatusOr<FitResult> fitBundle(const FitJob& job, std::ostream& progress);
