@@ -187,6 +187,10 @@ CANDIDATES["ensemble-3/epochs-30/prior-2"] = replaced(
 # is used once (for the temperature) instead of twice.
 CANDIDATES["ensemble-3/epochs-30/prior-2/last-epoch"] = (
     CANDIDATES["ensemble-3/epochs-30/prior-2"] + ["--last-epoch"])
+# Session 26: class weights tempered to the inverse frequency's square root (--class-weight-power
+# 0.5): the full weight helps Vulpi rank its errors and costs sim-5class with traverses held out.
+CANDIDATES["ensemble-3/epochs-30/prior-2/class-weight-0.5"] = (
+    CANDIDATES["ensemble-3/epochs-30/prior-2"] + ["--class-weight-power", "0.5"])
 
 SIMULATED = {
     "sim-40hz": ["--rate-hz", "40", "--noise", "2", "--speed", "0.3", "--site-seed", "11",

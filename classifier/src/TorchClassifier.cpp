@@ -776,7 +776,7 @@ TerrainClassifier::Impl::TrainingSet TerrainClassifier::Impl::trainingSet(
   t.y = torch::tensor(train.labels, torch::kInt64);
   if (options.class_weighting) {
     const auto counts = torch::bincount(t.y, {}, classes).to(torch::kFloat32).clamp_min(1.0);
-    t.weights = counts.sum() / (counts * classes);
+    t.weights = (counts.sum() / (counts * classes)).pow(options.class_weight_power);
   }
   t.has_validation = validation.count > 0;
   t.xv =

@@ -234,6 +234,12 @@ void ResearchCommands::addTrain(CLI::App& app) {
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   train_->add_flag("--no-class-weights", no_class_weights_, "unweighted loss");
+  train_
+      ->add_option("--class-weight-power", tc_.training.class_weight_power,
+                   "each class weighs (inverse class frequency)^P in the loss: 1 the inverse "
+                   "frequency, 0.5 its square root, 0 unweighted")
+      ->check(CLI::Range(0.0, 1.0))
+      ->capture_default_str();
   train_->add_option("--mc-samples", tc_.model.mc_samples, "stochastic passes at inference")
       ->capture_default_str();
   addWindowFlags(train_, tc_.windows, train_seconds_);

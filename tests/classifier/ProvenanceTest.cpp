@@ -35,6 +35,7 @@ Provenance everyFieldSet() {
   p.training.patience = 7;
   p.training.keep_best_epoch = false;
   p.training.class_weighting = false;
+  p.training.class_weight_power = 0.5;
   p.training.gradient_clip = 2.5;
   p.training.augment = 0.15;
   p.training.fit_temperature = false;
@@ -176,6 +177,19 @@ TEST(Provenance, BundlesWithoutATemperaturePriorFittedWithout) {
   info = ModelBundle::readInfo(dir.string());
   ASSERT_TRUE(info.ok()) << info.status();
   EXPECT_DOUBLE_EQ(info->provenance.training.temperature_prior_sigma, 0.0);
+  fs::remove_all(dir);
+}
+
+// Before session 26 every class weight was the inverse frequency itself (power 1).
+TEST(Provenance, BundlesWithoutAClassWeightPowerWeighedByTheInverseFrequency) {
+  const auto dir = savedBundle("regolith_provenance_power_", everyFieldSet());
+  auto info = ModelBundle::readInfo(dir.string());
+  ASSERT_TRUE(info.ok()) << info.status();
+  EXPECT_DOUBLE_EQ(info->provenance.training.class_weight_power, 0.5);
+  rewriteYaml(dir, "class_weight_power: 0.5", "note: written before the power");
+  info = ModelBundle::readInfo(dir.string());
+  ASSERT_TRUE(info.ok()) << info.status();
+  EXPECT_DOUBLE_EQ(info->provenance.training.class_weight_power, 1.0);
   fs::remove_all(dir);
 }
 

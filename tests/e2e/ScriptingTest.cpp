@@ -234,6 +234,36 @@ TEST_F(Scripting, WindowsCanBeGivenInSeconds) {
   EXPECT_EQ(r.exit_code, 10 + static_cast<int>(absl::StatusCode::kInvalidArgument)) << r.err;
 }
 
+// --class-weight-power P weighs each class by its inverse frequency to the power P: 0 trains
+// exactly as the unweighted loss does (same seed, one deterministic pass), 1 (the default) does
+// not on these unbalanced logs, and the bundle records the power.
+TEST_F(Scripting, ClassWeightPowerZeroIsTheUnweightedLoss) {
+  const std::string logs = (*dir_ / "train" / "logs").string();
+  const auto train = [&](const std::string& name, const std::string& flags) {
+    return run(cli() + " train --data " + logs + " --out " + (*dir_ / name).string() +
+               " --uq none --filters 8,8 --epochs 2 --step-s 1 --block-seconds 10 --json - " +
+               flags);
+  };
+  auto zero = train("power-0", "--class-weight-power 0");
+  ASSERT_EQ(zero.exit_code, 0) << zero.err;
+  auto unweighted = train("unweighted", "--no-class-weights");
+  ASSERT_EQ(unweighted.exit_code, 0) << unweighted.err;
+  auto inverse = train("power-1", "");
+  ASSERT_EQ(inverse.exit_code, 0) << inverse.err;
+  const auto a = nlohmann::json::parse(zero.out), b = nlohmann::json::parse(unweighted.out),
+             c = nlohmann::json::parse(inverse.out);
+  EXPECT_EQ(a["confusion"], b["confusion"]);
+  EXPECT_DOUBLE_EQ(a["nll"].get<double>(), b["nll"].get<double>());
+  EXPECT_NE(a["nll"].get<double>(), c["nll"].get<double>()) << "the weights change training";
+  auto info = classifier::ModelBundle::readInfo((*dir_ / "power-0").string());
+  ASSERT_TRUE(info.ok()) << info.status();
+  EXPECT_DOUBLE_EQ(info->provenance.training.class_weight_power, 0.0);
+
+  auto bad = train("power-2", "--class-weight-power 2");
+  EXPECT_NE(bad.exit_code, 0);
+  EXPECT_NE(bad.err.find("--class-weight-power"), std::string::npos) << bad.err;
+}
+
 // The spectrogram's frame and hop, like the windows, are given in seconds and kept in the bundle
 // in the network's samples (100 Hz logs).
 TEST_F(Scripting, SpectrogramFramesAreGivenInSeconds) {

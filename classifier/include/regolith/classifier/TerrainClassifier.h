@@ -45,6 +45,9 @@ struct TrainOptions {
   // less accurate and less calibrated on Vulpi).
   bool keep_best_epoch = true;
   bool class_weighting = true;  // inverse class frequency in the loss
+  // With class_weighting, class c weighs (N / (K n_c))^class_weight_power in the loss: 1 is the
+  // inverse frequency, 0.5 its square root (a small class counts less), 0 no weight at all.
+  double class_weight_power = 1.0;
   double gradient_clip = 5.0;   // max global L2 norm of the gradient; 0 = off
   bool fit_temperature = true;  // temperature scaling on the validation windows
   // A prior on the temperature, log T ~ N(0, sigma^2), against a validation NLL weighted as one
