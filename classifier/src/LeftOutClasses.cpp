@@ -99,4 +99,12 @@ absl::StatusOr<UnseenTerrain> scoreLeftOut(const ModelBundle& bundle, const Trai
   return scoreUnseen(*prediction, unseen, std::move(classes));
 }
 
+absl::StatusOr<std::optional<double>> testFalseAlarms(const ModelBundle& bundle,
+                                                      Prediction& prediction,
+                                                      const WindowBatch& test) {
+  if (!bundle.info().novelty || test.count == 0) return std::optional<double>();
+  if (auto s = bundle.annotateNovelty(prediction, test.data.data(), test.count); !s.ok()) return s;
+  return std::optional<double>(flaggedShare(prediction.novelty_score));
+}
+
 }  // namespace regolith::classifier

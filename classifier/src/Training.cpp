@@ -248,12 +248,9 @@ absl::StatusOr<TrainResult> trainBundle(const TrainingJob& job, const TrainingDa
     info.novelty = std::move(*novelty);
   }
   ModelBundle bundle(std::move(info), std::move(*model));
-  if (bundle.info().novelty && d.parts.test.count > 0) {
-    if (auto s = bundle.annotateNovelty(*prediction, d.parts.test.data.data(), d.parts.test.count);
-        !s.ok())
-      return s;
-    result.known_flagged_share = flaggedShare(prediction->novelty_score);
-  }
+  auto false_alarms = testFalseAlarms(bundle, *prediction, d.parts.test);
+  if (!false_alarms.ok()) return false_alarms.status();
+  result.known_flagged_share = *false_alarms;
   if (d.unseen_test.count > 0) {
     auto unseen = scoreLeftOut(bundle, d);
     if (!unseen.ok()) return unseen.status();

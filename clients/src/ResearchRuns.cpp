@@ -59,6 +59,20 @@ absl::Status spectrogramInSeconds(classifier::TrainingJob& job, const Spectrogra
   return absl::OkStatus();
 }
 
+// The novelty figures of a test part, printed and into its JSON: the false alarms on known
+// terrain and, where the split left classes out, the unseen terrain.
+void reportNovelty(const std::optional<double>& known_flagged_share,
+                   const std::optional<classifier::UnseenTerrain>& unseen, nlohmann::json& j) {
+  if (known_flagged_share) {
+    classifier::printKnownFlagged(std::cout, *known_flagged_share);
+    j["known_flagged_share"] = *known_flagged_share;
+  }
+  if (unseen) {
+    classifier::printUnseen(std::cout, *unseen);
+    j["unseen_terrain"] = classifier::unseenJson(*unseen);
+  }
+}
+
 }  // namespace
 
 int ResearchCommands::run() {
@@ -265,14 +279,7 @@ int ResearchCommands::runTraining() {
               << ", seed " << tc_.split.seed << "):\n";
     classifier::printMetrics(std::cout, r->test, r->class_names);
     auto j = classifier::metricsJson(r->test, r->class_names);
-    if (r->known_flagged_share) {
-      classifier::printKnownFlagged(std::cout, *r->known_flagged_share);
-      j["known_flagged_share"] = *r->known_flagged_share;
-    }
-    if (r->unseen) {
-      classifier::printUnseen(std::cout, *r->unseen);
-      j["unseen_terrain"] = classifier::unseenJson(*r->unseen);
-    }
+    reportNovelty(r->known_flagged_share, r->unseen, j);
     std::cout << "bundle written to " << tc_.out_dir << "\n";
     writeJson(json_path_, j);
     return 0;
@@ -313,14 +320,7 @@ int ResearchCommands::runEval() {
   auto j = classifier::metricsJson(m->metrics, m->class_names);
   j["inference_precision"] = m->inference_precision;
   j["part"] = classifier::splitPartName(m->part);
-  if (m->known_flagged_share) {
-    classifier::printKnownFlagged(std::cout, *m->known_flagged_share);
-    j["known_flagged_share"] = *m->known_flagged_share;
-  }
-  if (m->unseen) {
-    classifier::printUnseen(std::cout, *m->unseen);
-    j["unseen_terrain"] = classifier::unseenJson(*m->unseen);
-  }
+  reportNovelty(m->known_flagged_share, m->unseen, j);
   writeJson(json_path_, j);
   if (!report_path_.empty()) {
     auto html = evalReportHtml({"Regolith evaluation", model_dir_, data_path_, ""}, m->metrics,

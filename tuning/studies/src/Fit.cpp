@@ -251,12 +251,9 @@ absl::StatusOr<FitResult> retrainAndSave(const FitJob& c, const classifier::Trai
   }
   info.provenance.fit = classifier::FitChoice{c.budget_s, chose_defaults, study_runs};
   classifier::ModelBundle bundle(std::move(info), std::move(*model));
-  if (bundle.info().novelty && l.parts.test.count > 0) {
-    if (auto s = bundle.annotateNovelty(*prediction, l.parts.test.data.data(), l.parts.test.count);
-        !s.ok())
-      return s;
-    result.known_flagged_share = classifier::flaggedShare(prediction->novelty_score);
-  }
+  auto false_alarms = classifier::testFalseAlarms(bundle, *prediction, l.parts.test);
+  if (!false_alarms.ok()) return false_alarms.status();
+  result.known_flagged_share = *false_alarms;
   if (l.unseen_test.count > 0) {
     auto unseen = classifier::scoreLeftOut(bundle, l);
     if (!unseen.ok()) return unseen.status();

@@ -65,6 +65,12 @@ absl::Status leaveOutUntrainedClasses(TrainingData& data);
 // The left-out classes' test windows (data.unseen_test) ranked against the known test windows by
 // the bundle's entropy, MI and novelty score. Only for data with unseen_test windows.
 absl::StatusOr<UnseenTerrain> scoreLeftOut(const ModelBundle& bundle, const TrainingData& data);
+// The share of `test`'s windows that the bundle's novelty model flags, scoring `prediction` (of
+// those windows, made before the bundle had its novelty model) in place: the false alarms on
+// held-out known terrain. Empty without a novelty model or test windows.
+absl::StatusOr<std::optional<double>> testFalseAlarms(const ModelBundle& bundle,
+                                                      Prediction& prediction,
+                                                      const WindowBatch& test);
 
 // Windows per class, indexed by class.
 std::vector<int> classCounts(const WindowBatch& batch, std::size_t classes);
