@@ -341,6 +341,7 @@ void modelToProto(const std::string& name, const classifier::BundleInfo& info,
     m->set_has_novelty_threshold(true);
     m->set_novelty_uses_density(info.novelty->density.has_value());
     m->set_novelty_threshold_nats(info.novelty->entropyThresholdNats().value_or(0));
+    m->set_novelty_false_alarm(info.novelty->false_alarm);
   }
 }
 

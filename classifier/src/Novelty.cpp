@@ -154,7 +154,12 @@ absl::StatusOr<NoveltyModel> NoveltyModel::fit(
     return absl::FailedPreconditionError(
         "novelty needs validation windows (known terrain) with their predictive entropy");
   }
+  if (!(false_alarm > 0 && false_alarm < 1)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("the novelty false-alarm share must lie in (0, 1), got ", false_alarm));
+  }
   NoveltyModel m;
+  m.false_alarm = false_alarm;
   m.combination = NoveltyCombination::kFisher;
   auto density = TerrainDensity::fit(train, classes);
   if (!density.ok()) return density.status();

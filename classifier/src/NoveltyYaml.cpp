@@ -59,6 +59,15 @@ absl::StatusOr<NoveltyModel> readNovelty(const YAML::Node& node, const std::stri
   if (!(std::isfinite(*threshold) && *threshold > 0))
     return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": novelty.threshold must be > 0"));
   m.threshold = *threshold;
+  if (node["false_alarm"]) {
+    auto share = required<double>(node, "false_alarm", yaml_path);
+    if (!share.ok()) return share.status();
+    if (!(*share > 0 && *share < 1)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(yaml_path, ": novelty.false_alarm must lie in (0, 1), got ", *share));
+    }
+    m.false_alarm = *share;
+  }
   if (node["combine"]) {
     auto rule = required<std::string>(node, "combine", yaml_path);
     if (!rule.ok()) return rule.status();
@@ -128,6 +137,7 @@ absl::StatusOr<NoveltyModel> readNovelty(const YAML::Node& node, const std::stri
 absl::Status writeNovelty(YAML::Emitter& y, const NoveltyModel& n, const std::string& directory) {
   y << YAML::Key << "novelty" << YAML::Value << YAML::BeginMap;
   y << YAML::Key << "threshold" << YAML::Value << n.threshold;
+  y << YAML::Key << "false_alarm" << YAML::Value << n.false_alarm;
   y << YAML::Key << "combine" << YAML::Value
     << (n.combination == NoveltyCombination::kFisher ? "fisher" : "largest");
   y << YAML::Key << "entropy_quantiles" << YAML::Value << YAML::Flow << n.entropy.knots();

@@ -53,8 +53,9 @@ EpochCallback epochPrinter(const TrainingJob& job, std::ostream& progress) {
 }
 
 // Novel terrain: scored against validation windows (known terrain, never used to fit
-// weights), so about 5 % of them are flagged.
-absl::StatusOr<NoveltyModel> fitNovelty(const TerrainClassifier& model, const TrainingData& d) {
+// weights), so that `false_alarm` of them are flagged.
+absl::StatusOr<NoveltyModel> fitNovelty(const TerrainClassifier& model, const TrainingData& d,
+                                        double false_alarm) {
   const auto& p = d.parts;
   auto validation = model.predict(p.validation);
   if (!validation.ok()) return validation.status();
@@ -68,8 +69,8 @@ absl::StatusOr<NoveltyModel> fitNovelty(const TerrainClassifier& model, const Tr
     predicted.push_back(validation->predictedClass(i));
   return NoveltyModel::fit(p.train, p.validation,
                            std::vector<double>(h.data(), h.data() + h.size()),
-                           static_cast<int>(d.dataset.class_names.size()), 0.05, &*train_features,
-                           &*validation_features, &predicted);
+                           static_cast<int>(d.dataset.class_names.size()), false_alarm,
+                           &*train_features, &*validation_features, &predicted);
 }
 
 MeanStd meanStd(const std::vector<double>& values) {
@@ -236,15 +237,15 @@ absl::StatusOr<TrainResult> trainBundle(const TrainingJob& job, const TrainingDa
 
   auto info = describeBundle(job, d, model->spec(), result.test, *report);
   if (d.parts.validation.count > 0) {
-    auto novelty = fitNovelty(*model, d);
+    auto novelty = fitNovelty(*model, d, job.novelty_false_alarm);
     if (!novelty.ok()) return novelty.status();
     const int kept = novelty->density ? novelty->density->classesKept() : 0;
     const int features = novelty->feature_density ? novelty->feature_density->dims() : 0;
     const int patch = novelty->waveform ? novelty->waveform->patch() : 0;
     progress << absl::StrFormat(
         "  novelty: terrain density over %d classes, feature density over %d network features, "
-        "waveforms over %d-sample patches and entropy; 5 %% of validation flagged\n",
-        kept, features, patch);
+        "waveforms over %d-sample patches and entropy; %g %% of validation flagged\n",
+        kept, features, patch, 100.0 * novelty->false_alarm);
     info.novelty = std::move(*novelty);
   }
   ModelBundle bundle(std::move(info), std::move(*model));

@@ -133,6 +133,10 @@ int MapCommands::runInfo(RegolithClient& client) {
     const std::map<std::string, double> metrics(i->model().metrics().begin(),
                                                 i->model().metrics().end());
     for (const auto& [k, v] : metrics) std::cout << "  " << k << " = " << v << "\n";
+    if (i->model().has_novelty_threshold()) {
+      std::cout << "  novelty flag set to " << 100.0 * i->model().novelty_false_alarm()
+                << " % of validation windows (known terrain)\n";
+    }
     std::cout << "map    frame " << i->map().frame_name() << ", " << i->map().geometry().columns()
               << " x " << i->map().geometry().rows() << " cells of "
               << i->map().geometry().resolution_m() << " m, version " << i->map().version() << ", "

@@ -58,6 +58,15 @@ void addSplitFlags(CLI::App* app, classifier::SplitOptions& o, std::string& spli
 }
 
 // The network's architecture and uncertainty flags (train).
+// The novelty threshold's operating point (README, "Training measures the false alarms too").
+void addNoveltyFlag(CLI::App* cmd, double& false_alarm) {
+  cmd->add_option("--novelty-false-alarm", false_alarm,
+                  "share of validation windows (known terrain) the novelty threshold flags; new "
+                  "drives see more, so a smaller share trades detection for fewer false alarms")
+      ->check(CLI::Range(0.001, 0.5))
+      ->capture_default_str();
+}
+
 void addModelFlags(CLI::App* cmd, classifier::ModelSpec& model, SpectrogramSeconds& spectrogram) {
   cmd->add_option("--front-end", model.front_end,
                   "what the conv blocks read: raw (samples), spectrogram (log STFT magnitudes "
@@ -242,6 +251,7 @@ void ResearchCommands::addTrain(CLI::App& app) {
       ->capture_default_str();
   train_->add_option("--mc-samples", tc_.model.mc_samples, "stochastic passes at inference")
       ->capture_default_str();
+  addNoveltyFlag(train_, tc_.novelty_false_alarm);
   addWindowFlags(train_, tc_.windows, train_seconds_);
   addSplitFlags(train_, tc_.split, split_by_);
   train_->add_flag("--cross-validate", cross_validate_,
@@ -269,6 +279,7 @@ void ResearchCommands::addFit(CLI::App& app) {
   fit_->add_option("--epochs", fit_cmd_.train.training.epochs,
                    "the defaults' epochs and the study's largest budget")
       ->capture_default_str();
+  addNoveltyFlag(fit_, fit_cmd_.train.novelty_false_alarm);
   addWindowFlags(fit_, fit_cmd_.train.windows, fit_seconds_);
   addSplitFlags(fit_, fit_cmd_.train.split, split_by_);
   fit_->add_option("--json", json_path_, "write fit.json here too ('-' for stdout)");

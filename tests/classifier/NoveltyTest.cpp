@@ -126,6 +126,40 @@ TEST(NoveltyModel, FlagsAboutTheFalseAlarmShareOfKnownTerrainAndMostOfAnUnseenKi
   EXPECT_GT(unseen_flagged, 80);
 }
 
+TEST(NoveltyModel, TheThresholdFlagsTheGivenShareOfValidationWindows) {
+  const int channels = 3, samples = 64;
+  const auto train = terrain({3, 12}, 150, channels, samples, 11);
+  const auto validation = terrain({3, 12}, 100, channels, samples, 12);
+  std::vector<double> entropy(static_cast<std::size_t>(validation.count));
+  std::mt19937 rng(13);
+  std::uniform_real_distribution<double> spread(0.0, 0.7);
+  for (auto& h : entropy) h = static_cast<float>(spread(rng));  // as a prediction carries it
+  Prediction p;
+  p.mean_probabilities = ProbabilityMatrix::Constant(validation.count, 2, 0.5);
+  p.predictive_entropy.resize(validation.count);
+  for (int i = 0; i < validation.count; ++i)
+    p.predictive_entropy[i] = static_cast<float>(entropy[static_cast<std::size_t>(i)]);
+  double previous_threshold = 0;
+  for (double share : {0.2, 0.05, 0.01}) {
+    auto model = NoveltyModel::fit(train, validation, entropy, 2, share);
+    ASSERT_TRUE(model.ok()) << model.status();
+    EXPECT_DOUBLE_EQ(model->false_alarm, share);
+    EXPECT_GT(model->threshold, previous_threshold);  // fewer flagged: a higher threshold
+    previous_threshold = model->threshold;
+    const auto scores = model->score(p, validation.data.data(), validation.count);
+    int flagged = 0;
+    for (int i = 0; i < validation.count; ++i) flagged += scores[i] > 1;
+    // The share is not exceeded, and at most one window (ties aside) is left below it.
+    EXPECT_LE(flagged, share * validation.count) << share;
+    EXPECT_GE(flagged, share * validation.count - 2) << share;
+  }
+  for (double bad : {0.0, 1.0, -0.1}) {
+    auto refused = NoveltyModel::fit(train, validation, entropy, 2, bad);
+    EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument) << bad;
+    EXPECT_NE(refused.status().message().find("false-alarm share"), std::string::npos);
+  }
+}
+
 TEST(NoveltyModel, FisherRanksTwoRaisedSignalsAboveOneThatTheLargestShareWouldPick) {
   const int channels = 2, samples = 48;
   auto density = TerrainDensity::fit(terrain({3, 12}, 60, channels, samples, 41), 2);

@@ -343,7 +343,7 @@ TEST(ModelBundle, RoundTripsAndGivesIdenticalDeterministicOutputs) {
   ASSERT_TRUE(train_features.ok() && validation_features.ok());
   EXPECT_EQ(train_features->rows(), 40);
   const std::vector<std::int32_t> predicted(20, 0);  // every validation window as class 0
-  auto novelty = NoveltyModel::fit(train, validation, entropy, 2, 0.05, &*train_features,
+  auto novelty = NoveltyModel::fit(train, validation, entropy, 2, 0.1, &*train_features,
                                    &*validation_features, &predicted);
   ASSERT_TRUE(novelty.ok()) << novelty.status();
   info.novelty = *novelty;
@@ -391,6 +391,34 @@ TEST(ModelBundle, RoundTripsAndGivesIdenticalDeterministicOutputs) {
     EXPECT_EQ(mismatched.status().code(), absl::StatusCode::kInvalidArgument);
     EXPECT_NE(mismatched.status().message().find("feature_density.txt"), std::string::npos);
     std::filesystem::rename(dir / "kept.txt", dir / "feature_density.txt");
+  }
+
+  // The false-alarm share round-trips; a bundle without one (before session 27) reads as the
+  // 5 % every bundle was fitted at then, and a share outside (0, 1) is refused naming the key.
+  EXPECT_DOUBLE_EQ(loaded->info().novelty->false_alarm, 0.1);
+  {
+    std::stringstream text;
+    text << std::ifstream(dir / "bundle.yaml").rdbuf();
+    const std::string yaml = text.str();
+    const auto at = yaml.find("false_alarm: 0.1");  // 0.1 as the emitter spells it, to the line end
+    ASSERT_NE(at, std::string::npos) << yaml;
+    const auto length = yaml.find('\n', at) - at;
+    const auto rewrite = [&](const std::string& with) {
+      std::string changed = yaml;
+      changed.replace(at, length, with);
+      std::ofstream(dir / "bundle.yaml") << changed;
+      return ModelBundle::load(dir.string());
+    };
+    auto older = rewrite("");
+    ASSERT_TRUE(older.ok()) << older.status();
+    EXPECT_DOUBLE_EQ(older->info().novelty->false_alarm, 0.05);
+    for (const char* bad : {"false_alarm: 0", "false_alarm: 1.5", "false_alarm: .nan"}) {
+      auto refused = rewrite(bad);
+      EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument) << bad;
+      EXPECT_NE(refused.status().message().find("novelty.false_alarm"), std::string::npos)
+          << refused.status();
+    }
+    std::ofstream(dir / "bundle.yaml") << yaml;
   }
 
   // The combination rule round-trips; a bundle without one (before session 23) reads as the

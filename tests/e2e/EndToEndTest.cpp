@@ -93,6 +93,7 @@ TEST_F(EndToEnd, StreamsEstimatesUpdatesTheMapAndPlansARoute) {
   // scored and flagged by it.
   ASSERT_TRUE(info_before->model().has_novelty_threshold());
   EXPECT_TRUE(info_before->model().novelty_uses_density());
+  EXPECT_DOUBLE_EQ(info_before->model().novelty_false_alarm(), 0.05);  // train's default
   std::size_t novel = 0, scored = 0, idle_windows = 0;
   for (std::size_t i = 0; i < estimates->size(); ++i) {
     const auto& e = (*estimates)[i];

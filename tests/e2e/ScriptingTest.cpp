@@ -104,6 +104,8 @@ TEST_F(Scripting, JsonOnStdoutAloneWithNumbersAsNumbersInAStableOrder) {
   auto c = run(cli() + " info" + at());
   ASSERT_EQ(b.exit_code, 0);
   EXPECT_EQ(b.out, c.out) << "info printed differently on two calls";
+  EXPECT_NE(b.out.find("novelty flag set to 5 % of validation windows"), std::string::npos)
+      << b.out;
   auto m = run(cli() + " metrics --json -" + at());
   ASSERT_EQ(m.exit_code, 0) << m.err;
   const auto metrics = nlohmann::json::parse(m.out);
@@ -264,6 +266,36 @@ TEST_F(Scripting, ClassWeightPowerZeroIsTheUnweightedLoss) {
   EXPECT_NE(bad.err.find("--class-weight-power"), std::string::npos) << bad.err;
 }
 
+// --novelty-false-alarm sets the share of validation windows the novelty threshold flags: the
+// bundle records it, training says it, and on the same network (one deterministic pass) a smaller
+// share flags no more of the test part's known windows than a larger one.
+TEST_F(Scripting, NoveltyFalseAlarmSetsTheThresholdsOperatingPoint) {
+  const std::string logs = (*dir_ / "train" / "logs").string();
+  const auto train = [&](const std::string& name, const std::string& share) {
+    return run(cli() + " train --data " + logs + " --out " + (*dir_ / name).string() +
+               " --uq none --filters 8,8 --epochs 2 --step-s 1 --block-seconds 10 --json - " +
+               "--novelty-false-alarm " + share);
+  };
+  auto strict = train("novelty-0.01", "0.01");
+  ASSERT_EQ(strict.exit_code, 0) << strict.err;
+  auto loose = train("novelty-0.25", "0.25");
+  ASSERT_EQ(loose.exit_code, 0) << loose.err;
+  EXPECT_NE(loose.err.find("; 25 % of validation flagged"), std::string::npos) << loose.err;
+  const auto a = nlohmann::json::parse(strict.out), b = nlohmann::json::parse(loose.out);
+  EXPECT_EQ(a["confusion"], b["confusion"]) << "the share moves the threshold alone";
+  EXPECT_LE(a["known_flagged_share"].get<double>(), b["known_flagged_share"].get<double>());
+  EXPECT_GT(b["known_flagged_share"].get<double>(), 0.0);
+  for (const auto& [name, share] : {std::pair{"novelty-0.01", 0.01}, {"novelty-0.25", 0.25}}) {
+    auto bundle = classifier::ModelBundle::load((*dir_ / name).string());
+    ASSERT_TRUE(bundle.ok()) << bundle.status();
+    ASSERT_TRUE(bundle->info().novelty.has_value());
+    EXPECT_DOUBLE_EQ(bundle->info().novelty->false_alarm, share);
+  }
+  auto bad = train("novelty-bad", "0.7");
+  EXPECT_NE(bad.exit_code, 0);
+  EXPECT_NE(bad.err.find("--novelty-false-alarm"), std::string::npos) << bad.err;
+}
+
 // The spectrogram's frame and hop, like the windows, are given in seconds and kept in the bundle
 // in the network's samples (100 Hz logs).
 TEST_F(Scripting, SpectrogramFramesAreGivenInSeconds) {
@@ -316,7 +348,8 @@ TEST_F(Scripting, FitSearchesWithinItsBudgetAndNeverLosesToTheDefaults) {
   const std::string logs = (*dir_ / "train" / "logs").string();
   const fs::path out = *dir_ / "fit";
   auto r = run(cli() + " fit --data " + logs + " --out " + out.string() +
-               " --budget 40s --epochs 4 --step-s 0.5 --block-seconds 10 --json -");
+               " --budget 40s --epochs 4 --step-s 0.5 --block-seconds 10 --novelty-false-alarm 0.1 "
+               "--json -");
   ASSERT_EQ(r.exit_code, 0) << r.err << r.out;
   EXPECT_NE(r.err.find("[fit "), std::string::npos) << "progress with the time used, on stderr";
   const auto j = nlohmann::json::parse(r.out);  // stdout: the JSON alone
@@ -332,6 +365,7 @@ TEST_F(Scripting, FitSearchesWithinItsBudgetAndNeverLosesToTheDefaults) {
   ASSERT_TRUE(bundle.ok()) << bundle.status();
   ASSERT_TRUE(bundle->info().novelty.has_value());
   EXPECT_TRUE(bundle->info().novelty->density.has_value());
+  EXPECT_DOUBLE_EQ(bundle->info().novelty->false_alarm, 0.1);
   EXPECT_NEAR(bundle->info().spec.temperature, j["model"]["temperature"].get<double>(), 1e-5);
   // The novelty flag's false alarms on the test part, in fit.json and on the progress stream.
   ASSERT_TRUE(j.contains("known_flagged_share")) << r.out;

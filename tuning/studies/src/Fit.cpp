@@ -244,8 +244,9 @@ absl::StatusOr<FitResult> retrainAndSave(const FitJob& c, const classifier::Trai
   auto info = classifier::describeBundle(job, l, model->spec(), result.test, *report);
   if (!chosen.validation_entropy.empty()) {
     auto novelty = classifier::NoveltyModel::fit(
-        l.parts.train, l.parts.validation, chosen.validation_entropy, classes, 0.05, nullptr,
-        nullptr, chosen.validation_predicted.empty() ? nullptr : &chosen.validation_predicted);
+        l.parts.train, l.parts.validation, chosen.validation_entropy, classes,
+        c.train.novelty_false_alarm, nullptr, nullptr,
+        chosen.validation_predicted.empty() ? nullptr : &chosen.validation_predicted);
     if (!novelty.ok()) return novelty.status();
     info.novelty = std::move(*novelty);
   }

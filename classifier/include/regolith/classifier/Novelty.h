@@ -182,6 +182,11 @@ struct NoveltyModel {
   std::vector<ScoreQuantiles> waveform_class_scores;
   static constexpr int kMinClassWindows = 20;
   double threshold = 1.0;  // combined statistic exceeded by false_alarm of validation
+  // The share of validation windows the threshold was set to flag (bundles written before
+  // session 27 read 0.05, the only share then). New drives see more flagged (README, "Training
+  // measures the false alarms too"), which a smaller share trades against detection.
+  double false_alarm = kDefaultFalseAlarm;
+  static constexpr double kDefaultFalseAlarm = 0.05;
 
   // Novelty scores (> 1: novel) of normalised windows and their prediction (and their
   // network features, which a model with a feature density needs).
@@ -196,12 +201,13 @@ struct NoveltyModel {
   // Fits the densities and the waveform model on `train` (the feature density when the
   // features of both parts are given), the quantile sets and the threshold on `validation` and the
   // classifier's predictive entropy of each of its windows (and its predicted class, for the
-  // waveform's per-class quantiles). FailedPrecondition for an empty validation set or a count
-  // mismatch.
+  // waveform's per-class quantiles), so that `false_alarm` (in (0, 1)) of the validation windows
+  // are flagged. FailedPrecondition for an empty validation set or a count mismatch;
+  // InvalidArgument for a share outside (0, 1).
   static absl::StatusOr<NoveltyModel> fit(
       const WindowBatch& train, const WindowBatch& validation,
-      const std::vector<double>& validation_entropy_nats, int classes, double false_alarm = 0.05,
-      const FeatureMatrix* train_features = nullptr,
+      const std::vector<double>& validation_entropy_nats, int classes,
+      double false_alarm = kDefaultFalseAlarm, const FeatureMatrix* train_features = nullptr,
       const FeatureMatrix* validation_features = nullptr,
       const std::vector<std::int32_t>* validation_predicted = nullptr);
   // A model flagging predictive entropy above `threshold_nats` alone (bundles that stored only

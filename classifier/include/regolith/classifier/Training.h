@@ -30,6 +30,9 @@ struct TrainingJob {
   SplitOptions split;
   ModelSpec model;
   TrainOptions training;
+  // The share of validation windows the novelty threshold flags, in (0, 1) (the bundle records it
+  // as novelty.false_alarm).
+  double novelty_false_alarm = NoveltyModel::kDefaultFalseAlarm;
   std::string created_by = "regolith";  // recorded in the bundle's provenance
 };
 
