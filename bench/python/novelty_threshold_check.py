@@ -13,6 +13,11 @@ and, for leave-one-class-out cases, the share of unseen windows flagged.
     /usr/bin/python3 bench/python/novelty_threshold_check.py cases CASE_DIR ...
         cases of `scripts/uncertainty_study.py --parts novel`: each CASE_DIR's validation.jsonl
         and predictions.jsonl (known and unseen test windows)
+    /usr/bin/python3 bench/python/novelty_threshold_check.py shares STUDY_DIR ...
+        studies of `scripts/uncertainty_study.py --parts novel`, each trained at its own
+        `--novelty-false-alarm` (read from the bundles): per study, the validation share the
+        threshold was set to, the known test windows flagged (mean and worst case) and the
+        unseen windows flagged per case, from each case's eval.json
 
 A block is a run of a recording's windows whose starts are one step apart (a gap starts the
 next). The rule is recomputed from the rows as Novelty.cpp computes it (quantiles of the
@@ -117,10 +122,52 @@ def line(name, r):
     return text
 
 
+def bundle_false_alarm(bundle_yaml):
+    """novelty.false_alarm of a bundle (0.05 for bundles written before it was recorded)."""
+    for text in open(bundle_yaml):
+        key, _, value = text.strip().partition(":")
+        if key == "false_alarm":
+            return float(value)
+    return 0.05
+
+
+def operating_point(study):
+    """The operating point of one leave-one-class-out study, from its cases' eval.json."""
+    root = os.path.join(study, "novel")
+    cases = {}
+    for method in sorted(os.listdir(root)):
+        for case in sorted(os.listdir(os.path.join(root, method))):
+            path = os.path.join(root, method, case)
+            if not os.path.exists(os.path.join(path, "eval.json")):
+                continue
+            j = json.load(open(os.path.join(path, "eval.json")))
+            cases[case] = {"false_alarm": bundle_false_alarm(os.path.join(path, "model",
+                                                                          "bundle.yaml")),
+                           "known_flagged": j["known_flagged_share"],
+                           "unseen_flagged": j["unseen_terrain"]["flagged_share"],
+                           "auroc_novelty": j["unseen_terrain"]["auroc_novelty"]}
+    known = [c["known_flagged"] for c in cases.values()]
+    unseen = [c["unseen_flagged"] for c in cases.values()]
+    return {"false_alarm": sorted({c["false_alarm"] for c in cases.values()}),
+            "known_flagged_mean": float(np.mean(known)), "known_flagged_worst": float(np.max(known)),
+            "unseen_flagged_mean": float(np.mean(unseen)), "cases": cases}
+
+
 def main():
-    if len(sys.argv) < 3 or sys.argv[1] not in ("cv", "cases"):
+    if len(sys.argv) < 3 or sys.argv[1] not in ("cv", "cases", "shares"):
         sys.exit(__doc__)
     results = {}
+    if sys.argv[1] == "shares":
+        for study in sys.argv[2:]:
+            r = results[study] = operating_point(study)
+            per_case = ", ".join(f"{name} {100 * c['unseen_flagged']:.0f} %"
+                                 for name, c in r["cases"].items())
+            print(f"{study}: validation {', '.join(f'{100 * f:g} %' for f in r['false_alarm'])}; "
+                  f"known flagged {100 * r['known_flagged_mean']:.1f} % (worst "
+                  f"{100 * r['known_flagged_worst']:.1f} %); unseen flagged "
+                  f"{100 * r['unseen_flagged_mean']:.1f} % ({per_case})", flush=True)
+        print(json.dumps(results, indent=1))
+        return
     if sys.argv[1] == "cv":
         if len(sys.argv) != 4:
             sys.exit(__doc__)

@@ -48,6 +48,19 @@ absl::StatusOr<std::vector<ScoreQuantiles>> readClassQuantiles(const YAML::Node&
   return out;
 }
 
+// The validation share the threshold was set to flag; bundles before session 27 were all set to
+// the default.
+absl::StatusOr<double> readFalseAlarm(const YAML::Node& node, const std::string& yaml_path) {
+  if (!node["false_alarm"]) return NoveltyModel::kDefaultFalseAlarm;
+  auto share = required<double>(node, "false_alarm", yaml_path);
+  if (!share.ok()) return share.status();
+  if (!(*share > 0 && *share < 1)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(yaml_path, ": novelty.false_alarm must lie in (0, 1), got ", *share));
+  }
+  return *share;
+}
+
 }  // namespace
 
 absl::StatusOr<NoveltyModel> readNovelty(const YAML::Node& node, const std::string& directory,
@@ -59,15 +72,9 @@ absl::StatusOr<NoveltyModel> readNovelty(const YAML::Node& node, const std::stri
   if (!(std::isfinite(*threshold) && *threshold > 0))
     return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": novelty.threshold must be > 0"));
   m.threshold = *threshold;
-  if (node["false_alarm"]) {
-    auto share = required<double>(node, "false_alarm", yaml_path);
-    if (!share.ok()) return share.status();
-    if (!(*share > 0 && *share < 1)) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(yaml_path, ": novelty.false_alarm must lie in (0, 1), got ", *share));
-    }
-    m.false_alarm = *share;
-  }
+  auto false_alarm = readFalseAlarm(node, yaml_path);
+  if (!false_alarm.ok()) return false_alarm.status();
+  m.false_alarm = *false_alarm;
   if (node["combine"]) {
     auto rule = required<std::string>(node, "combine", yaml_path);
     if (!rule.ok()) return rule.status();
