@@ -199,6 +199,9 @@ absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const st
   if (!options.inference_precision.empty()) {
     if (auto s = bundle->setInferencePrecision(options.inference_precision); !s.ok()) return s;
   }
+  if (options.novelty_false_alarm > 0) {
+    if (auto s = bundle->setNoveltyFalseAlarm(options.novelty_false_alarm); !s.ok()) return s;
+  }
   const auto& info = bundle->info();
   auto loaded =
       loadTrainingData(data, root, "", &info.input_channels, info.windows, split, info.normalizer);
@@ -260,6 +263,7 @@ absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const st
   result.windows.prediction = selectWindows(*prediction, known_rows);
   if (prediction->novelty_score.size() > 0)
     result.known_flagged_share = flaggedShare(prediction->novelty_score, unseen_flags, false);
+  if (info.novelty) result.novelty_false_alarm = info.novelty->false_alarm;
   result.metrics = computeMetrics(result.windows.prediction, result.windows.labels,
                                   static_cast<int>(info.class_names.size()));
   if (known_rows.size() < unseen_flags.size()) {

@@ -286,4 +286,12 @@ absl::Status ModelBundle::setInferencePrecision(const std::string& precision) {
   return absl::OkStatus();
 }
 
+absl::Status ModelBundle::setNoveltyFalseAlarm(double share) {
+  if (!info_.novelty) {
+    return absl::FailedPreconditionError(
+        "this bundle has no novelty model: it flags nothing, at any share");
+  }
+  return info_.novelty->setFalseAlarm(share);
+}
+
 }  // namespace regolith::classifier

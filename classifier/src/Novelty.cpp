@@ -56,6 +56,13 @@ double ScoreQuantiles::share(double score) const {
   return (static_cast<double>(j) + frac) / static_cast<double>(knots_.size() - 1);
 }
 
+double ScoreQuantiles::valueAt(double share) const {
+  const double at = std::clamp(share, 0.0, 1.0) * static_cast<double>(knots_.size() - 1);
+  const auto lo = static_cast<std::size_t>(std::floor(at));
+  const auto hi = std::min(lo + 1, knots_.size() - 1);
+  return knots_[lo] + (at - static_cast<double>(lo)) * (knots_[hi] - knots_[lo]);
+}
+
 namespace {
 
 // Each signal's own score per window; empty for a signal the model lacks (or, for the feature
@@ -194,8 +201,24 @@ absl::StatusOr<NoveltyModel> NoveltyModel::fit(
       m, [&h](int i) { return h[static_cast<std::size_t>(i)]; },
       [&](int i) { return per_class ? (*predicted)[static_cast<std::size_t>(i)] : -1; }, d,
       validation.count);
+  m.statistic_scores = ScoreQuantiles::of(statistic);
   m.threshold = std::max(upperQuantile(std::move(statistic), false_alarm), 1e-9);
   return m;
+}
+
+absl::Status NoveltyModel::setFalseAlarm(double share) {
+  if (!(share > 0 && share < 1)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("the novelty false-alarm share must lie in (0, 1), got ", share));
+  }
+  if (statistic_scores.empty()) {
+    return absl::FailedPreconditionError(
+        "this bundle's novelty model keeps no quantiles of its validation statistic (written "
+        "before session 27): retrain it with --novelty-false-alarm to set another share");
+  }
+  threshold = std::max(statistic_scores.valueAt(1.0 - share), 1e-9);
+  false_alarm = share;
+  return absl::OkStatus();
 }
 
 NoveltyModel NoveltyModel::entropyOnly(double threshold_nats) {

@@ -93,6 +93,11 @@ absl::StatusOr<NoveltyModel> readNovelty(const YAML::Node& node, const std::stri
   auto entropy = quantiles("entropy_quantiles");
   if (!entropy.ok()) return entropy.status();
   m.entropy = std::move(*entropy);
+  if (node["statistic_quantiles"]) {
+    auto statistic = quantiles("statistic_quantiles");
+    if (!statistic.ok()) return statistic.status();
+    m.statistic_scores = std::move(*statistic);
+  }
   // A file named by `key`, inside the bundle (no path of its own); none without the key.
   const auto bundleFile = [&](const char* key) -> absl::StatusOr<std::optional<std::string>> {
     if (!node[key]) return std::nullopt;
@@ -148,6 +153,10 @@ absl::Status writeNovelty(YAML::Emitter& y, const NoveltyModel& n, const std::st
   y << YAML::Key << "combine" << YAML::Value
     << (n.combination == NoveltyCombination::kFisher ? "fisher" : "largest");
   y << YAML::Key << "entropy_quantiles" << YAML::Value << YAML::Flow << n.entropy.knots();
+  if (!n.statistic_scores.empty()) {
+    y << YAML::Key << "statistic_quantiles" << YAML::Value << YAML::Flow
+      << n.statistic_scores.knots();
+  }
   // Each signal the model has: its quantiles and file in bundle.yaml, the file beside it (the
   // first failed save is returned).
   absl::Status saved;

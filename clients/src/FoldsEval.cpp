@@ -83,6 +83,7 @@ int ResearchCommands::runFoldsEval(const classifier::EvalOptions& options) {
   auto j = classifier::crossValidationJson(cv);
   j["inference_precision"] = results.front().inference_precision;
   j["part"] = classifier::splitPartName(results.front().part);
+  if (options.novelty_false_alarm > 0) j["novelty_false_alarm"] = options.novelty_false_alarm;
   writeJson(json_path_, j);
   return 0;
 }

@@ -358,6 +358,11 @@ void ResearchCommands::addEval(CLI::App& app) {
   eval_->add_option("--predictions", predictions_path_,
                     "write one row per window (recording, span, label, probabilities, entropy, "
                     "MI, novelty): CSV for *.csv, JSON Lines otherwise");
+  eval_
+      ->add_option("--novelty-false-alarm", eval_false_alarm_,
+                   "flag this share of validation windows instead of the bundle's own, from the "
+                   "validation quantiles it keeps: another operating point without retraining")
+      ->check(CLI::Range(0.001, 0.5));
   eval_->add_flag("--prediction-vectors", prediction_vectors_,
                   "--predictions also gets each window's network features and terrain "
                   "signature (columns feature_<i> and signature_<channel>_<statistic>)");

@@ -100,6 +100,7 @@ class ResearchCommands {
   bool unseen_from_untrained_logs_ = false;
   std::string eval_part_ = "test";
   std::string eval_precision_;
+  double eval_false_alarm_ = 0;  // 0: each bundle's own
   std::string report_path_;
   telemetry::WindowSpec summary_windows_;
   classifier::SplitOptions summary_split_;

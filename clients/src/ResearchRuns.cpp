@@ -297,12 +297,13 @@ int ResearchCommands::runEval() {
                   "eval");
   }
   if (isCrossValidationFolder(model_dir_))
-    return runFoldsEval({*part, eval_precision_, prediction_vectors_, unseen_from_untrained_logs_});
+    return runFoldsEval({*part, eval_precision_, prediction_vectors_, unseen_from_untrained_logs_,
+                         eval_false_alarm_});
   auto split = evalSplit(model_dir_);
   if (!split.ok()) return report(split.status(), "eval");
-  auto m = classifier::evaluateBundle(
-      model_dir_, data_path_, data_root_, *split,
-      {*part, eval_precision_, prediction_vectors_, unseen_from_untrained_logs_});
+  auto m = classifier::evaluateBundle(model_dir_, data_path_, data_root_, *split,
+                                      {*part, eval_precision_, prediction_vectors_,
+                                       unseen_from_untrained_logs_, eval_false_alarm_});
   if (!m.ok()) return report(m.status(), "eval");
   std::cout << classifier::splitPartName(m->part) << " part: " << classifier::splitByName(split->by)
             << " split"
@@ -320,6 +321,12 @@ int ResearchCommands::runEval() {
   auto j = classifier::metricsJson(m->metrics, m->class_names);
   j["inference_precision"] = m->inference_precision;
   j["part"] = classifier::splitPartName(m->part);
+  if (m->novelty_false_alarm) {
+    std::cout << absl::StrFormat("  novelty threshold: flags %g %% of validation windows%s\n",
+                                 100.0 * *m->novelty_false_alarm,
+                                 eval_false_alarm_ > 0 ? " (--novelty-false-alarm)" : "");
+    j["novelty_false_alarm"] = *m->novelty_false_alarm;
+  }
   reportNovelty(m->known_flagged_share, m->unseen, j);
   writeJson(json_path_, j);
   if (!report_path_.empty()) {

@@ -158,6 +158,25 @@ TEST(NoveltyModel, TheThresholdFlagsTheGivenShareOfValidationWindows) {
     EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument) << bad;
     EXPECT_NE(refused.status().message().find("false-alarm share"), std::string::npos);
   }
+
+  // Another share without refitting, from the statistic's validation quantiles: within one
+  // percentile step (two windows of 200) of what fitting at that share flags.
+  auto moved = NoveltyModel::fit(train, validation, entropy, 2, 0.05);
+  ASSERT_TRUE(moved.ok()) << moved.status();
+  ASSERT_EQ(moved->statistic_scores.knots().size(), 101u);
+  for (double share : {0.2, 0.02}) {
+    ASSERT_TRUE(moved->setFalseAlarm(share).ok());
+    EXPECT_DOUBLE_EQ(moved->false_alarm, share);
+    const auto scores = moved->score(p, validation.data.data(), validation.count);
+    int flagged = 0;
+    for (int i = 0; i < validation.count; ++i) flagged += scores[i] > 1;
+    EXPECT_NEAR(flagged, share * validation.count, 2.0) << share;
+  }
+  EXPECT_EQ(moved->setFalseAlarm(1.0).code(), absl::StatusCode::kInvalidArgument);
+  moved->statistic_scores = ScoreQuantiles();  // as a bundle written before session 27
+  const auto older = moved->setFalseAlarm(0.1);
+  EXPECT_EQ(older.code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_NE(older.message().find("--novelty-false-alarm"), std::string::npos) << older;
 }
 
 TEST(NoveltyModel, FisherRanksTwoRaisedSignalsAboveOneThatTheLargestShareWouldPick) {

@@ -396,6 +396,9 @@ TEST(ModelBundle, RoundTripsAndGivesIdenticalDeterministicOutputs) {
   // The false-alarm share round-trips; a bundle without one (before session 27) reads as the
   // 5 % every bundle was fitted at then, and a share outside (0, 1) is refused naming the key.
   EXPECT_DOUBLE_EQ(loaded->info().novelty->false_alarm, 0.1);
+  ASSERT_EQ(loaded->info().novelty->statistic_scores.knots().size(), 101u);
+  EXPECT_NEAR(loaded->info().novelty->statistic_scores.knots()[95],
+              novelty->statistic_scores.knots()[95], 1e-9);
   {
     std::stringstream text;
     text << std::ifstream(dir / "bundle.yaml").rdbuf();
@@ -412,6 +415,8 @@ TEST(ModelBundle, RoundTripsAndGivesIdenticalDeterministicOutputs) {
     auto older = rewrite("");
     ASSERT_TRUE(older.ok()) << older.status();
     EXPECT_DOUBLE_EQ(older->info().novelty->false_alarm, 0.05);
+    ASSERT_TRUE(older->setNoveltyFalseAlarm(0.2).ok());  // its quantiles are still there
+    EXPECT_DOUBLE_EQ(older->info().novelty->false_alarm, 0.2);
     for (const char* bad : {"false_alarm: 0", "false_alarm: 1.5", "false_alarm: .nan"}) {
       auto refused = rewrite(bad);
       EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument) << bad;

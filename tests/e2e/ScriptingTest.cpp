@@ -294,6 +294,27 @@ TEST_F(Scripting, NoveltyFalseAlarmSetsTheThresholdsOperatingPoint) {
   auto bad = train("novelty-bad", "0.7");
   EXPECT_NE(bad.exit_code, 0);
   EXPECT_NE(bad.err.find("--novelty-false-alarm"), std::string::npos) << bad.err;
+
+  // eval moves the strict bundle to the loose share from the validation quantiles it keeps: it
+  // then flags about what the bundle trained at that share does (within a percentile step of the
+  // threshold), and says so.
+  const auto eval = [&](const std::string& name, const std::string& flags) {
+    return run(cli() + " eval --model " + (*dir_ / name).string() + " --data " + logs +
+               " --json - " + flags);
+  };
+  auto moved = eval("novelty-0.01", "--novelty-false-alarm 0.25");
+  ASSERT_EQ(moved.exit_code, 0) << moved.err;
+  EXPECT_NE(moved.err.find("novelty threshold: flags 25 % of validation windows "
+                           "(--novelty-false-alarm)"),
+            std::string::npos)
+      << moved.err;
+  const auto m = nlohmann::json::parse(moved.out);  // stdout: the JSON alone
+  auto trained = eval("novelty-0.25", "");
+  ASSERT_EQ(trained.exit_code, 0) << trained.err;
+  const auto t = nlohmann::json::parse(trained.out);
+  EXPECT_DOUBLE_EQ(m["novelty_false_alarm"].get<double>(), 0.25);
+  EXPECT_NEAR(m["known_flagged_share"].get<double>(), t["known_flagged_share"].get<double>(), 0.05);
+  EXPECT_GT(m["known_flagged_share"].get<double>(), a["known_flagged_share"].get<double>());
 }
 
 // The spectrogram's frame and hop, like the windows, are given in seconds and kept in the bundle

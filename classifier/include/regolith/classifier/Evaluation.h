@@ -59,6 +59,10 @@ struct EvalOptions {
   // from a trained log would share its drive (sensor biases, conditions) with training. The
   // known classes' windows still come from `part` alone.
   bool unseen_from_untrained_logs = false;
+  // Flag this share of validation windows instead of the bundle's own (0: the bundle's), from
+  // the quantiles the bundle keeps (ModelBundle::setNoveltyFalseAlarm): another operating point
+  // without retraining.
+  double novelty_false_alarm = 0;
 };
 
 struct EvalResult {
@@ -75,6 +79,9 @@ struct EvalResult {
   // With a novelty model: the share of known-terrain windows flagged novel, the false alarms.
   // The bundle's threshold lets 5 % of validation windows through; new drives can raise it.
   std::optional<double> known_flagged_share;
+  // With a novelty model: the share of validation windows its threshold flags (the bundle's, or
+  // EvalOptions::novelty_false_alarm).
+  std::optional<double> novelty_false_alarm;
   // With EvalOptions::vectors, per window in `all`'s order: what the classifier's head sees (the
   // first member's features, TerrainClassifier::features) and the window's terrain signature
   // (windowSignature, its columns named in `signature_names`), both of normalised windows.

@@ -76,6 +76,9 @@ class ModelBundle {
   // Serve in another precision than the bundle says (TerrainClassifier::setInferencePrecision);
   // save() then writes the new one.
   absl::Status setInferencePrecision(const std::string& precision);
+  // Flag another share of validation windows (NoveltyModel::setFalseAlarm); FailedPrecondition
+  // for a bundle without a novelty model. save() then writes the new threshold.
+  absl::Status setNoveltyFalseAlarm(double share);
 
  private:
   BundleInfo info_;

@@ -49,6 +49,9 @@ class ScoreQuantiles {
   // largest it keeps growing past 1, by (score - top) / (top - median), so scores far out still
   // rank.
   double share(double score) const;
+  // The score below which `share` (in [0, 1]) of known windows fall: share's inverse,
+  // interpolated between quantiles. Requires !empty().
+  double valueAt(double share) const;
   const std::vector<double>& knots() const { return knots_; }
   bool empty() const { return knots_.empty(); }
 
@@ -187,6 +190,9 @@ struct NoveltyModel {
   // measures the false alarms too"), which a smaller share trades against detection.
   double false_alarm = kDefaultFalseAlarm;
   static constexpr double kDefaultFalseAlarm = 0.05;
+  // The combined statistic's quantiles over the validation windows, so that another share can
+  // be set without retraining (setFalseAlarm). Empty for bundles written before session 27.
+  ScoreQuantiles statistic_scores;
 
   // Novelty scores (> 1: novel) of normalised windows and their prediction (and their
   // network features, which a model with a feature density needs).
@@ -210,6 +216,11 @@ struct NoveltyModel {
       double false_alarm = kDefaultFalseAlarm, const FeatureMatrix* train_features = nullptr,
       const FeatureMatrix* validation_features = nullptr,
       const std::vector<std::int32_t>* validation_predicted = nullptr);
+  // Moves the threshold to the statistic that `share` (in (0, 1)) of validation windows exceed,
+  // read from statistic_scores (so within one percentile step of what fit() would set).
+  // InvalidArgument for a share outside (0, 1); FailedPrecondition for a model without the
+  // statistic's quantiles (older bundles: retrain with the share instead).
+  absl::Status setFalseAlarm(double share);
   // A model flagging predictive entropy above `threshold_nats` alone (bundles that stored only
   // that): its score is entropy / threshold above the threshold, 0 below.
   static NoveltyModel entropyOnly(double threshold_nats);
