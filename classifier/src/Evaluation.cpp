@@ -191,9 +191,10 @@ UnseenTerrain scoreUnseen(const Prediction& p, const std::vector<bool>& unseen,
   return u;
 }
 
-absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const std::string& data,
-                                          const std::string& root, const SplitOptions& split,
-                                          const EvalOptions& options) {
+namespace {
+
+// The bundle, in the arithmetic and at the novelty operating point the options ask for.
+absl::StatusOr<ModelBundle> loadAsAsked(const std::string& model_dir, const EvalOptions& options) {
   auto bundle = ModelBundle::load(model_dir);
   if (!bundle.ok()) return bundle.status();
   if (!options.inference_precision.empty()) {
@@ -202,6 +203,16 @@ absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const st
   if (options.novelty_false_alarm > 0) {
     if (auto s = bundle->setNoveltyFalseAlarm(options.novelty_false_alarm); !s.ok()) return s;
   }
+  return bundle;
+}
+
+}  // namespace
+
+absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const std::string& data,
+                                          const std::string& root, const SplitOptions& split,
+                                          const EvalOptions& options) {
+  auto bundle = loadAsAsked(model_dir, options);
+  if (!bundle.ok()) return bundle.status();
   const auto& info = bundle->info();
   auto loaded =
       loadTrainingData(data, root, "", &info.input_channels, info.windows, split, info.normalizer);

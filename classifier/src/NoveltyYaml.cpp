@@ -48,33 +48,23 @@ absl::StatusOr<std::vector<ScoreQuantiles>> readClassQuantiles(const YAML::Node&
   return out;
 }
 
-// The validation share the threshold was set to flag; bundles before session 27 were all set to
-// the default.
-absl::StatusOr<double> readFalseAlarm(const YAML::Node& node, const std::string& yaml_path) {
-  if (!node["false_alarm"]) return NoveltyModel::kDefaultFalseAlarm;
-  auto share = required<double>(node, "false_alarm", yaml_path);
-  if (!share.ok()) return share.status();
-  if (!(*share > 0 && *share < 1)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(yaml_path, ": novelty.false_alarm must lie in (0, 1), got ", *share));
-  }
-  return *share;
-}
-
-}  // namespace
-
-absl::StatusOr<NoveltyModel> readNovelty(const YAML::Node& node, const std::string& directory,
-                                         const std::string& yaml_path, int channels, int samples,
-                                         int classes) {
-  NoveltyModel m;
+// The threshold, the validation share it was set to flag (bundles before session 27 were all set
+// to the default) and the rule that combines the signals (before session 23: the largest share).
+absl::Status readThreshold(const YAML::Node& node, const std::string& yaml_path, NoveltyModel& m) {
   auto threshold = required<double>(node, "threshold", yaml_path);
   if (!threshold.ok()) return threshold.status();
   if (!(std::isfinite(*threshold) && *threshold > 0))
     return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": novelty.threshold must be > 0"));
   m.threshold = *threshold;
-  auto false_alarm = readFalseAlarm(node, yaml_path);
-  if (!false_alarm.ok()) return false_alarm.status();
-  m.false_alarm = *false_alarm;
+  if (node["false_alarm"]) {
+    auto share = required<double>(node, "false_alarm", yaml_path);
+    if (!share.ok()) return share.status();
+    if (!(*share > 0 && *share < 1)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(yaml_path, ": novelty.false_alarm must lie in (0, 1), got ", *share));
+    }
+    m.false_alarm = *share;
+  }
   if (node["combine"]) {
     auto rule = required<std::string>(node, "combine", yaml_path);
     if (!rule.ok()) return rule.status();
@@ -85,6 +75,16 @@ absl::StatusOr<NoveltyModel> readNovelty(const YAML::Node& node, const std::stri
     m.combination =
         *rule == "fisher" ? NoveltyCombination::kFisher : NoveltyCombination::kLargestShare;
   }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::StatusOr<NoveltyModel> readNovelty(const YAML::Node& node, const std::string& directory,
+                                         const std::string& yaml_path, int channels, int samples,
+                                         int classes) {
+  NoveltyModel m;
+  if (auto s = readThreshold(node, yaml_path, m); !s.ok()) return s;
   const auto quantiles = [&](const char* key) -> absl::StatusOr<ScoreQuantiles> {
     auto knots = required<std::vector<double>>(node, key, yaml_path);
     if (!knots.ok()) return knots.status();
