@@ -302,13 +302,14 @@ absl::StatusOr<CrossValidation> crossValidate(const TrainingJob& job, std::ostre
 
 CrossValidation summariseFolds(const TrainingJob& job, std::vector<FoldResult> per_fold,
                                std::ostream& progress) {
-  CrossValidation cv = summariseFoldResults(job.split.by, std::move(per_fold), progress);
+  CrossValidation cv =
+      summariseFoldResults(job.split.by, std::move(per_fold), job.novelty_false_alarm, progress);
   std::ofstream(fs::path(job.out_dir) / "cv.json") << crossValidationJson(cv).dump(2) << "\n";
   return cv;
 }
 
 CrossValidation summariseFoldResults(SplitBy split_by, std::vector<FoldResult> per_fold,
-                                     std::ostream& progress) {
+                                     double validation_false_alarm, std::ostream& progress) {
   CrossValidation cv;
   cv.split_by = split_by;
   cv.per_fold = std::move(per_fold);
@@ -340,8 +341,9 @@ CrossValidation summariseFoldResults(SplitBy split_by, std::vector<FoldResult> p
   if (cv.novelty_folds > 0) {
     progress << absl::StrFormat(
         "  novelty flag on the test parts: %.1f ± %.1f %% of known-terrain windows over %d folds "
-        "(false alarms; 5 %% of validation by construction)\n",
-        100.0 * cv.known_flagged_share.mean, 100.0 * cv.known_flagged_share.std, cv.novelty_folds);
+        "(false alarms; %g %% of validation by construction)\n",
+        100.0 * cv.known_flagged_share.mean, 100.0 * cv.known_flagged_share.std, cv.novelty_folds,
+        100.0 * validation_false_alarm);
   }
   cv.accuracy_counting_unseen = meanStd(cv.per_fold, [](const FoldResult& f) {
     const double unseen = f.unseen ? f.unseen->windows : 0;

@@ -74,7 +74,10 @@ int ResearchCommands::runFoldsEval(const classifier::EvalOptions& options) {
                         m->class_names, m->unseen, m->known_flagged_share});
     results.push_back(std::move(*m));
   }
-  const auto cv = classifier::summariseFoldResults(split_by, std::move(per_fold), std::cout);
+  const auto cv = classifier::summariseFoldResults(
+      split_by, std::move(per_fold),
+      results.front().novelty_false_alarm.value_or(classifier::NoveltyModel::kDefaultFalseAlarm),
+      std::cout);
   if (!predictions_path_.empty()) {
     std::vector<const classifier::EvalResult*> rows;
     for (const auto& r : results) rows.push_back(&r);

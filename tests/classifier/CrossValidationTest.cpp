@@ -163,8 +163,9 @@ TEST(UntrainedClasses, RecordingFoldsScoreAClassWithOneRecordingAsUnseenTerrain)
   EXPECT_DOUBLE_EQ(*f.known_flagged_share, *eval->known_flagged_share);
 }
 
-// Every fold reports its novelty flag's false alarms on its test part (validation has 5 % by
-// construction), and cross-validation their mean, in cv.json and on the progress stream.
+// Every fold reports its novelty flag's false alarms on its test part (validation has the job's
+// share by construction, 10 % here), and cross-validation their mean, in cv.json and on the
+// progress stream.
 TEST(CrossValidation, ReportsTheNoveltyFalseAlarmsOfEveryFoldsTestPart) {
   testing::ScratchDir dir("regolith_cv_false_alarms");
   TrainingJob job;
@@ -176,6 +177,7 @@ TEST(CrossValidation, ReportsTheNoveltyFalseAlarmsOfEveryFoldsTestPart) {
   job.model.uq_method = "none";
   job.model.filters = {8, 8};
   job.training.epochs = 2;
+  job.novelty_false_alarm = 0.1;
   std::ostringstream progress;
   auto cv = crossValidate(job, progress);
   ASSERT_TRUE(cv.ok()) << cv.status() << "\n" << progress.str();
@@ -208,6 +210,12 @@ TEST(CrossValidation, ReportsTheNoveltyFalseAlarmsOfEveryFoldsTestPart) {
         shares[static_cast<std::size_t>(k)]);
   EXPECT_THAT(progress.str(), ::testing::HasSubstr("novelty flag on the test parts: "));
   EXPECT_THAT(progress.str(), ::testing::HasSubstr("of known-terrain windows (false alarms)"));
+  EXPECT_THAT(progress.str(), ::testing::HasSubstr("(false alarms; 10 % of validation by "
+                                                   "construction)"));
+  auto fold = ModelBundle::readInfo((dir / "fold-0").string());
+  ASSERT_TRUE(fold.ok()) << fold.status();
+  ASSERT_TRUE(fold->novelty.has_value());
+  EXPECT_DOUBLE_EQ(fold->novelty->false_alarm, 0.1);
 }
 
 }  // namespace

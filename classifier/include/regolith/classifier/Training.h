@@ -90,8 +90,8 @@ struct TrainResult {
   std::vector<std::string> class_names;  // the model's
   std::optional<UnseenTerrain> unseen;   // the test windows of classes the split left out
   // Share of the test windows (the trained classes') that the bundle's novelty model flags: its
-  // false alarms on held-out data, where validation has 5 % by construction. Empty without a
-  // novelty model (no validation part).
+  // false alarms on held-out data, where validation has TrainingJob::novelty_false_alarm by
+  // construction. Empty without a novelty model (no validation part).
   std::optional<double> known_flagged_share;
   std::size_t train_windows = 0, validation_windows = 0, test_windows = 0;
 };
@@ -146,7 +146,8 @@ absl::StatusOr<CrossValidation> crossValidate(const TrainingJob& job, std::ostre
 CrossValidation summariseFolds(const TrainingJob& job, std::vector<FoldResult> per_fold,
                                std::ostream& progress);
 // The same summary and lines, written nowhere (`regolith eval` on a cross-validation's folder).
+// `validation_false_alarm`: the share of validation windows the folds' novelty thresholds flag.
 CrossValidation summariseFoldResults(SplitBy split_by, std::vector<FoldResult> per_fold,
-                                     std::ostream& progress);
+                                     double validation_false_alarm, std::ostream& progress);
 
 }  // namespace regolith::classifier
