@@ -77,7 +77,7 @@ struct EvalResult {
   std::vector<WindowOrigin> origins;
   std::optional<UnseenTerrain> unseen;  // when the dataset has classes the model lacks
   // With a novelty model: the share of known-terrain windows flagged novel, the false alarms.
-  // The bundle's threshold lets 5 % of validation windows through; new drives can raise it.
+  // The threshold flags novelty_false_alarm of validation windows; new drives can see more.
   std::optional<double> known_flagged_share;
   // With a novelty model: the share of validation windows its threshold flags (the bundle's, or
   // EvalOptions::novelty_false_alarm).
