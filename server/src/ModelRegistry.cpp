@@ -23,10 +23,11 @@ absl::StatusOr<ModelInputs> ModelInputs::fromBundle(const classifier::BundleInfo
 }
 
 ModelRegistry::ModelRegistry(std::string library_dir, std::vector<std::string> class_names,
-                             std::string inference_precision)
+                             std::string inference_precision, double novelty_false_alarm)
     : library_dir_(std::move(library_dir)),
       class_names_(std::move(class_names)),
-      inference_precision_(std::move(inference_precision)) {}
+      inference_precision_(std::move(inference_precision)),
+      novelty_false_alarm_(novelty_false_alarm) {}
 
 absl::StatusOr<std::shared_ptr<const ActiveModel>> ModelRegistry::load(
     const std::string& name, const std::string& directory) {
@@ -43,6 +44,12 @@ absl::StatusOr<std::shared_ptr<const ActiveModel>> ModelRegistry::load(
   if (inference_precision_ != "bundle") {
     if (auto s = bundle->setInferencePrecision(inference_precision_); !s.ok()) {
       return absl::FailedPreconditionError(absl::StrCat("model '", name, "': ", s.message()));
+    }
+  }
+  if (novelty_false_alarm_ > 0 && bundle->info().novelty) {
+    if (auto s = bundle->setNoveltyFalseAlarm(novelty_false_alarm_); !s.ok()) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("model '", name, "': --novelty-false-alarm: ", s.message()));
     }
   }
   auto inputs = ModelInputs::fromBundle(bundle->info());

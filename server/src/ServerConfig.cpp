@@ -63,6 +63,11 @@ void addSiteOptions(CLI::App& app, ServerConfig& c) {
                  "AVX-512 BF16) for every model loaded")
       ->check(CLI::IsMember({"bundle", "fp32", "int16", "bf16"}))
       ->capture_default_str();
+  app.add_option("--novelty-false-alarm", c.models.novelty_false_alarm,
+                 "the share of validation windows every model's novelty threshold flags, from "
+                 "the quantiles its bundle keeps (0: each bundle's own)")
+      ->check(CLI::Range(0.0, 0.5))
+      ->capture_default_str();
   app.add_option("--port-file", c.listen.port_file,
                  "write the bound port to this file once listening");
   app.add_option("--data-dir", c.map.data_dir,

@@ -62,8 +62,8 @@ using regolith::server::ServerConfig;
 
 absl::StatusOr<std::shared_ptr<regolith::server::ModelRegistry>> openModels(
     const regolith::server::ModelConfig& c, const std::vector<std::string>& classes) {
-  auto models =
-      std::make_shared<regolith::server::ModelRegistry>(c.library, classes, c.inference_precision);
+  auto models = std::make_shared<regolith::server::ModelRegistry>(
+      c.library, classes, c.inference_precision, c.novelty_false_alarm);
   const bool by_name = !c.library.empty() && c.model.find('/') == std::string::npos &&
                        std::filesystem::is_directory(std::filesystem::path(c.library) / c.model);
   const absl::Status loaded =

@@ -279,6 +279,58 @@ TEST_F(EndToEnd, AcknowledgedEstimatesSurviveSigkill) {
   EXPECT_TRUE((*second)->stop().ok());
 }
 
+// The server's --novelty-false-alarm moves the served model's operating point: GetServerInfo
+// reports the share in effect, and a looser share flags at least as many of the same mission's
+// estimates as the bundle's own 5 %. A bundle without the validation statistic's quantiles
+// (written before session 27) cannot be moved, and the server says so at start.
+TEST_F(EndToEnd, TheServersNoveltyShareMovesTheThreshold) {
+  const auto novelCount = [&](clients::RegolithClient& c, const std::string& rover) {
+    auto estimates = c.stream(missionChunks(rover, 6000));
+    EXPECT_TRUE(estimates.ok()) << estimates.status();
+    int novel = 0;
+    for (const auto& e : *estimates) novel += e.novel();
+    return novel;
+  };
+  const int own = novelCount(*client_, "rover-own-share");
+  const std::vector<std::string> args = {
+      "--model", (*dir_ / "model").string(), "--map-origin", "-30,-30", "--map-size",
+      "60,60",   "--novelty-false-alarm",    "0.4"};
+  auto loose = clients::ServerProcess::start(REGOLITH_SERVER_BINARY, args,
+                                             (*dir_ / "loose-server").string());
+  ASSERT_TRUE(loose.ok()) << loose.status();
+  clients::RegolithClient c((*loose)->address());
+  ASSERT_TRUE(c.waitReady(10).ok());
+  auto info = c.info();
+  ASSERT_TRUE(info.ok()) << info.status();
+  EXPECT_DOUBLE_EQ(info->model().novelty_false_alarm(), 0.4);
+  const int flagged = novelCount(c, "rover-loose-share");
+  EXPECT_GE(flagged, own);
+  EXPECT_GT(flagged, 0) << "40 % of validation windows flagged: the mission has some";
+  EXPECT_TRUE((*loose)->stop().ok());
+
+  const fs::path older = *dir_ / "model-without-quantiles";
+  fs::create_directories(older);
+  for (const auto& f : fs::directory_iterator(*dir_ / "model"))
+    fs::copy_file(f.path(), older / f.path().filename(), fs::copy_options::overwrite_existing);
+  std::string yaml;
+  {
+    std::ifstream in(older / "bundle.yaml");
+    yaml.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  const auto at = yaml.find("  statistic_quantiles:");
+  ASSERT_NE(at, std::string::npos);
+  yaml.erase(at, yaml.find('\n', at) + 1 - at);
+  std::ofstream(older / "bundle.yaml") << yaml;
+  std::vector<std::string> older_args = args;
+  older_args[1] = older.string();
+  auto refused = clients::ServerProcess::start(REGOLITH_SERVER_BINARY, older_args,
+                                               (*dir_ / "older-server").string());
+  ASSERT_FALSE(refused.ok());
+  EXPECT_NE(std::string(refused.status().message()).find("--novelty-false-alarm"),
+            std::string::npos)
+      << refused.status();
+}
+
 // Novel terrain end to end: a model whose novelty threshold every window exceeds (an
 // entropy-only threshold of 0, as older bundles store it) flags every estimate; the map's novelty
 // layer is 1 wherever it fused; the planner prices that ground as never observed (the default) or

@@ -39,6 +39,7 @@ TEST(ServerConfig, FlagsFillTheTypedFields) {
   EXPECT_EQ(c->map.data_dir, "/tmp/d");
   EXPECT_EQ(c->listen.address, "127.0.0.1:50051");  // the default
   EXPECT_EQ(c->models.inference_precision, "bundle");
+  EXPECT_EQ(c->models.novelty_false_alarm, 0);  // each bundle's own
   EXPECT_TRUE(c->loopbackOnly());
 }
 
@@ -80,6 +81,8 @@ TEST(ServerConfig, RulesAcrossOptionsNameTheOption) {
               HasSubstr("--inference-threads"));
   EXPECT_THAT(message({"--model", "m", "--inference-precision", "int8"}),
               HasSubstr("--inference-precision"));
+  EXPECT_THAT(message({"--model", "m", "--novelty-false-alarm", "0.7"}),
+              HasSubstr("--novelty-false-alarm"));
 }
 
 }  // namespace

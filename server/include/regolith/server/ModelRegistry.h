@@ -52,9 +52,10 @@ class ModelRegistry {
   // `library_dir`: a directory of bundle directories (may be empty: no switching). `class_names`:
   // the map catalogue's classes, which every model must predict, in that order.
   // `inference_precision`: "bundle" keeps each bundle's own, "fp32", "int16" or "bf16"
-  // overrides it.
+  // overrides it. `novelty_false_alarm` > 0 moves every loaded model's novelty threshold to flag
+  // that share of its validation windows (a bundle without a novelty model flags nothing still).
   ModelRegistry(std::string library_dir, std::vector<std::string> class_names,
-                std::string inference_precision = "bundle");
+                std::string inference_precision = "bundle", double novelty_false_alarm = 0);
 
   // Loads a bundle directory given by path (at start-up) and makes it active.
   absl::Status activatePath(const std::string& directory);
@@ -75,6 +76,7 @@ class ModelRegistry {
   std::string library_dir_;
   std::vector<std::string> class_names_;
   std::string inference_precision_;
+  double novelty_false_alarm_ = 0;
   mutable std::mutex mutex_;
   std::shared_ptr<const ActiveModel> active_;
   std::uint64_t generation_ = 0;

@@ -35,6 +35,9 @@ struct ModelConfig {
   // "bundle" (each bundle's own inference_precision), or "fp32" / "int16" / "bf16" for every model
   // loaded, switched ones included.
   std::string inference_precision = "bundle";
+  // The share of validation windows every loaded model's novelty threshold flags (0: each
+  // bundle's own; ModelBundle::setNoveltyFalseAlarm).
+  double novelty_false_alarm = 0;
 };
 
 struct MapConfig {
