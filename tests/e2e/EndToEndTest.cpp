@@ -55,6 +55,15 @@ class EndToEnd : public e2e::ServerSuite<EndToEnd> {
     return *api::chunksFromRecording(r, rover, 4, 50);
   }
 
+  // The suite's bundle copied to `to`, and its bundle.yaml's text (for a test to rewrite).
+  static std::string copyOfTheModel(const fs::path& to) {
+    fs::create_directories(to);
+    for (const auto& f : fs::directory_iterator(*dir_ / "model"))
+      fs::copy_file(f.path(), to / f.path().filename(), fs::copy_options::overwrite_existing);
+    std::ifstream in(to / "bundle.yaml");
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  }
+
   std::unique_ptr<clients::RegolithClient> client_;
 };
 
@@ -309,14 +318,7 @@ TEST_F(EndToEnd, TheServersNoveltyShareMovesTheThreshold) {
   EXPECT_TRUE((*loose)->stop().ok());
 
   const fs::path older = *dir_ / "model-without-quantiles";
-  fs::create_directories(older);
-  for (const auto& f : fs::directory_iterator(*dir_ / "model"))
-    fs::copy_file(f.path(), older / f.path().filename(), fs::copy_options::overwrite_existing);
-  std::string yaml;
-  {
-    std::ifstream in(older / "bundle.yaml");
-    yaml.assign(std::istreambuf_iterator<char>(in), {});
-  }
+  std::string yaml = copyOfTheModel(older);
   const auto at = yaml.find("  statistic_quantiles:");
   ASSERT_NE(at, std::string::npos);
   yaml.erase(at, yaml.find('\n', at) + 1 - at);
@@ -337,15 +339,7 @@ TEST_F(EndToEnd, TheServersNoveltyShareMovesTheThreshold) {
 // from its evidence when told to trust it.
 TEST_F(EndToEnd, NovelEstimatesReachTheMapsNoveltyLayerAndThePlanner) {
   const fs::path model = *dir_ / "model-all-novel";
-  fs::create_directories(model);
-  for (const auto& f : fs::directory_iterator(*dir_ / "model")) {
-    fs::copy_file(f.path(), model / f.path().filename(), fs::copy_options::overwrite_existing);
-  }
-  std::string yaml;
-  {
-    std::ifstream in(model / "bundle.yaml");
-    yaml.assign(std::istreambuf_iterator<char>(in), {});
-  }
+  std::string yaml = copyOfTheModel(model);
   const auto at = yaml.find("\nnovelty:\n");
   ASSERT_NE(at, std::string::npos);
   auto end = yaml.find('\n', at + 1);
