@@ -296,8 +296,12 @@ async function boot() {
   }
   $('signin').hidden = true;
   const model = info.model || {};
+  // The novelty flag's operating point: the share of the model's validation windows it flags.
+  const novelty = model.has_novelty_threshold
+    ? ` · novelty flag at ${+(100 * (model.novelty_false_alarm || 0.05)).toFixed(2)} % of validation`
+    : '';
   $('server-line').textContent = `regolith ${info.version} · model ${model.name || model.model_id} ` +
-    `(${model.architecture}, ${model.uq_method}) · frame ${info.map.frame_name}`;
+    `(${model.architecture}, ${model.uq_method})${novelty} · frame ${info.map.frame_name}`;
   if (started) {  // signed in again after a refusal: follow again what was stopped
     followLive();
     if (!following.metrics) pollMetrics();

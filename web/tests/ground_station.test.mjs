@@ -170,6 +170,8 @@ async function main() {
       await page.click('#signin-form button');
       await page.waitForFunction(() => window.regolith.mapUpdates > 0 && window.regolith.mapVersion > 0,
         null, { timeout: 60000 });
+      // The header names the model's novelty operating point (train's default, 5 %).
+      assert.match(await page.textContent('#server-line'), /novelty flag at 5 % of validation/);
       const first = await page.evaluate(() => window.regolith.mapVersion);
       await page.waitForFunction((v) => window.regolith.mapVersion > v, first, { timeout: 30000 });
       // Cells are drawn: the map canvas holds coloured pixels.
