@@ -57,8 +57,8 @@ void addSplitFlags(CLI::App* app, classifier::SplitOptions& o, std::string& spli
   app->add_option("--split-seed", o.seed)->capture_default_str();
 }
 
-// The network's architecture and uncertainty flags (train).
-// The novelty threshold's operating point (README, "Training measures the false alarms too").
+// The novelty threshold's operating point (README, "Choosing the novelty flag's operating
+// point").
 void addNoveltyFlag(CLI::App* cmd, double& false_alarm) {
   cmd->add_option("--novelty-false-alarm", false_alarm,
                   "share of validation windows (known terrain) the novelty threshold flags; new "
@@ -67,6 +67,7 @@ void addNoveltyFlag(CLI::App* cmd, double& false_alarm) {
       ->capture_default_str();
 }
 
+// The network's architecture and uncertainty flags (train).
 void addModelFlags(CLI::App* cmd, classifier::ModelSpec& model, SpectrogramSeconds& spectrogram) {
   cmd->add_option("--front-end", model.front_end,
                   "what the conv blocks read: raw (samples), spectrogram (log STFT magnitudes "

@@ -186,8 +186,8 @@ struct NoveltyModel {
   static constexpr int kMinClassWindows = 20;
   double threshold = 1.0;  // combined statistic exceeded by false_alarm of validation
   // The share of validation windows the threshold was set to flag (bundles written before
-  // session 27 read 0.05, the only share then). New drives see more flagged (README, "Training
-  // measures the false alarms too"), which a smaller share trades against detection.
+  // session 27 read 0.05, the only share then). New drives see more flagged, which a smaller
+  // share trades against detection (README, "Choosing the novelty flag's operating point").
   double false_alarm = kDefaultFalseAlarm;
   static constexpr double kDefaultFalseAlarm = 0.05;
   // The combined statistic's quantiles over the validation windows, so that another share can
