@@ -11,6 +11,13 @@
 namespace regolith::classifier {
 namespace {
 
+// A share of validation windows to flag: fit() and setFalseAlarm() take the same ones.
+absl::Status checkFalseAlarm(double share) {
+  if (share > 0 && share < 1) return absl::OkStatus();
+  return absl::InvalidArgumentError(
+      absl::StrCat("the novelty false-alarm share must lie in (0, 1), got ", share));
+}
+
 // The index q such that a share (1 - false_alarm) of `values` is at most values[q], as the
 // novelty threshold has always been chosen.
 double upperQuantile(std::vector<double> values, double false_alarm) {
@@ -161,10 +168,7 @@ absl::StatusOr<NoveltyModel> NoveltyModel::fit(
     return absl::FailedPreconditionError(
         "novelty needs validation windows (known terrain) with their predictive entropy");
   }
-  if (!(false_alarm > 0 && false_alarm < 1)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("the novelty false-alarm share must lie in (0, 1), got ", false_alarm));
-  }
+  if (auto s = checkFalseAlarm(false_alarm); !s.ok()) return s;
   NoveltyModel m;
   m.false_alarm = false_alarm;
   m.combination = NoveltyCombination::kFisher;
@@ -207,10 +211,7 @@ absl::StatusOr<NoveltyModel> NoveltyModel::fit(
 }
 
 absl::Status NoveltyModel::setFalseAlarm(double share) {
-  if (!(share > 0 && share < 1)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("the novelty false-alarm share must lie in (0, 1), got ", share));
-  }
+  if (auto s = checkFalseAlarm(share); !s.ok()) return s;
   if (statistic_scores.empty()) {
     return absl::FailedPreconditionError(
         "this bundle's novelty model keeps no quantiles of its validation statistic (written "
