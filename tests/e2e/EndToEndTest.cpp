@@ -289,33 +289,42 @@ TEST_F(EndToEnd, AcknowledgedEstimatesSurviveSigkill) {
 }
 
 // The server's --novelty-false-alarm moves the served model's operating point: GetServerInfo
-// reports the share in effect, and a looser share flags at least as many of the same mission's
-// estimates as the bundle's own 5 %. A bundle without the validation statistic's quantiles
-// (written before session 27) cannot be moved, and the server says so at start.
+// reports the share in effect, and under a stricter share than the bundle's own 5 % the same
+// mission's estimates score lower (a score is the statistic over the threshold) and flag no more
+// of them (this small model finds nearly all of the mission novel at either share). A bundle
+// without the validation statistic's quantiles (written before session 27) cannot be moved, and
+// the server says so at start.
 TEST_F(EndToEnd, TheServersNoveltyShareMovesTheThreshold) {
-  const auto novelCount = [&](clients::RegolithClient& c, const std::string& rover) {
+  struct Novelty {
+    int flagged = 0;
+    double score_sum = 0;
+  };
+  const auto novelty = [&](clients::RegolithClient& c, const std::string& rover) {
     auto estimates = c.stream(missionChunks(rover, 6000));
     EXPECT_TRUE(estimates.ok()) << estimates.status();
-    int novel = 0;
-    for (const auto& e : *estimates) novel += e.novel();
-    return novel;
+    Novelty n;
+    for (const auto& e : *estimates) n.flagged += e.novel(), n.score_sum += e.novelty_score();
+    return n;
   };
-  const int own = novelCount(*client_, "rover-own-share");
+  const Novelty own = novelty(*client_, "rover-own-share");
   const std::vector<std::string> args = {
       "--model", (*dir_ / "model").string(), "--map-origin", "-30,-30", "--map-size",
-      "60,60",   "--novelty-false-alarm",    "0.4"};
-  auto loose = clients::ServerProcess::start(REGOLITH_SERVER_BINARY, args,
-                                             (*dir_ / "loose-server").string());
-  ASSERT_TRUE(loose.ok()) << loose.status();
-  clients::RegolithClient c((*loose)->address());
+      "60,60",   "--novelty-false-alarm",    "0.001"};
+  auto strict = clients::ServerProcess::start(REGOLITH_SERVER_BINARY, args,
+                                              (*dir_ / "strict-server").string());
+  ASSERT_TRUE(strict.ok()) << strict.status();
+  clients::RegolithClient c((*strict)->address());
   ASSERT_TRUE(c.waitReady(10).ok());
   auto info = c.info();
   ASSERT_TRUE(info.ok()) << info.status();
-  EXPECT_DOUBLE_EQ(info->model().novelty_false_alarm(), 0.4);
-  const int flagged = novelCount(c, "rover-loose-share");
-  EXPECT_GE(flagged, own);
-  EXPECT_GT(flagged, 0) << "40 % of validation windows flagged: the mission has some";
-  EXPECT_TRUE((*loose)->stop().ok());
+  EXPECT_DOUBLE_EQ(info->model().novelty_false_alarm(), 0.001);
+  const Novelty moved = novelty(c, "rover-strict-share");
+  ASSERT_GT(own.score_sum, 0);
+  // The threshold rises about 4 % here; the MC passes move the sum by about 0.1 %.
+  EXPECT_LT(moved.score_sum, 0.99 * own.score_sum)
+      << "the server's share did not move the threshold";
+  EXPECT_LE(moved.flagged, own.flagged);
+  EXPECT_TRUE((*strict)->stop().ok());
 
   const fs::path older = *dir_ / "model-without-quantiles";
   std::string yaml = copyOfTheModel(older);
