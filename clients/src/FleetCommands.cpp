@@ -13,6 +13,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
+#include "regolith/classifier/Novelty.h"
 #include "regolith/clients/RegolithClient.h"
 #include "regolith/sim/Rover.h"
 #include "regolith/sim/Site.h"
@@ -93,6 +94,12 @@ FleetCommands::FleetCommands(CLI::App& app, std::string& server,
   models_load_ = models_->add_subcommand("load", "switch the active model (no restart)");
   models_load_->add_option("name", model_name_, "bundle directory name in --model-dir")->required();
   models_load_->add_option("--json", json_path_, "write the loaded model as JSON");
+  models_load_
+      ->add_option("--novelty-false-alarm", load_false_alarm_,
+                   "the share of validation windows this model's novelty threshold flags, from "
+                   "the quantiles its bundle keeps (unset: the server's share, or the bundle's)")
+      ->check(CLI::Range(classifier::NoveltyModel::kLowestFalseAlarmSetting,
+                         classifier::NoveltyModel::kHighestFalseAlarmSetting));
 
   metrics_ = app.add_subcommand("metrics", "throughput, latency, queues and streams");
   metrics_->add_option("--json", json_path_, "write the metrics as JSON ('-': stdout)");
@@ -183,10 +190,17 @@ int FleetCommands::run() {
 int FleetCommands::runModels() {
   RegolithClient client(server_, connection_);
   if (*models_load_) {
-    auto m = client.loadModel(model_name_);
+    v1::LoadModelRequest request;
+    request.set_name(model_name_);
+    request.set_novelty_false_alarm(load_false_alarm_);
+    auto m = client.loadModel(request);
     if (!m.ok()) return report(m.status(), "models load");
     std::cout << absl::StrFormat("active model: %s (%s, %s %s, generation %d)\n", m->name(),
                                  m->model_id(), m->architecture(), m->uq_method(), m->generation());
+    if (m->has_novelty_threshold()) {
+      std::cout << absl::StrFormat("novelty flag set to %g %% of validation windows\n",
+                                   100.0 * m->novelty_false_alarm());
+    }
     writeJson(json_path_, protoToJson(*m));
     return 0;
   }

@@ -49,6 +49,7 @@ class FleetCommands {
   CLI::App *metrics_ = nullptr, *watch_ = nullptr, *reset_ = nullptr, *stream_ = nullptr;
   CLI::App* loadtest_ = nullptr;
   std::string model_name_;
+  double load_false_alarm_ = 0;  // models load --novelty-false-alarm; 0: the server's
   // map watch
   double watch_seconds_ = 0;
   int watch_interval_ms_ = 1000, watch_tile_cells_ = 64;

@@ -303,6 +303,11 @@ absl::StatusOr<v1::ListModelsResponse> RegolithClient::listModels(double timeout
 absl::StatusOr<v1::ModelInfo> RegolithClient::loadModel(const std::string& name, double timeout_s) {
   v1::LoadModelRequest request;
   request.set_name(name);
+  return loadModel(request, timeout_s);
+}
+
+absl::StatusOr<v1::ModelInfo> RegolithClient::loadModel(const v1::LoadModelRequest& request,
+                                                        double timeout_s) {
   return unary<v1::LoadModelRequest, v1::ModelInfo>(&v1::TerrainAdvisor::Stub::LoadModel, request,
                                                     timeout_s);
 }

@@ -63,7 +63,8 @@ void addNoveltyFlag(CLI::App* cmd, double& false_alarm) {
   cmd->add_option("--novelty-false-alarm", false_alarm,
                   "share of validation windows (known terrain) the novelty threshold flags; new "
                   "drives see more, so a smaller share trades detection for fewer false alarms")
-      ->check(CLI::Range(0.001, 0.5))
+      ->check(CLI::Range(classifier::NoveltyModel::kLowestFalseAlarmSetting,
+                              classifier::NoveltyModel::kHighestFalseAlarmSetting))
       ->capture_default_str();
 }
 
@@ -363,7 +364,8 @@ void ResearchCommands::addEval(CLI::App& app) {
       ->add_option("--novelty-false-alarm", eval_false_alarm_,
                    "flag this share of validation windows instead of the bundle's own, from the "
                    "validation quantiles it keeps: another operating point without retraining")
-      ->check(CLI::Range(0.001, 0.5));
+      ->check(CLI::Range(classifier::NoveltyModel::kLowestFalseAlarmSetting,
+                              classifier::NoveltyModel::kHighestFalseAlarmSetting));
   eval_->add_flag("--prediction-vectors", prediction_vectors_,
                   "--predictions also gets each window's network features and terrain "
                   "signature (columns feature_<i> and signature_<channel>_<statistic>)");

@@ -52,7 +52,7 @@ grpc::Status TerrainAdvisorService::LoadModel(grpc::ServerContext* context,
                                               v1::ModelInfo* response) {
   if (auto who = admit(*context, Rpc::kLoadModel); !who.ok()) return toGrpc(who.status());
   const auto before = models_->active();
-  auto loaded = models_->activate(request->name());
+  auto loaded = models_->activate(request->name(), request->novelty_false_alarm());
   if (!loaded.ok()) {
     log(LogLevel::kWarning, "model_load_failed",
         {{"name", request->name()}, {"message", std::string(loaded.status().message())}});
@@ -65,6 +65,9 @@ grpc::Status TerrainAdvisorService::LoadModel(grpc::ServerContext* context,
        {"model_id", model.bundle->info().model_id},
        {"previous", before->name},
        {"inference_precision", model.bundle->classifier().inferencePrecision()},
+       {"novelty_false_alarm", model.bundle->info().novelty
+                                   ? nlohmann::json(model.bundle->info().novelty->false_alarm)
+                                   : nlohmann::json()},
        {"generation", model.generation}});
   api::modelToProto(model.name, model.bundle->info(), model.generation, response);
   response->set_inference_precision(model.bundle->classifier().inferencePrecision());

@@ -29,8 +29,9 @@ ModelRegistry::ModelRegistry(std::string library_dir, std::vector<std::string> c
       inference_precision_(std::move(inference_precision)),
       novelty_false_alarm_(novelty_false_alarm) {}
 
-absl::StatusOr<std::shared_ptr<const ActiveModel>> ModelRegistry::load(
-    const std::string& name, const std::string& directory) {
+absl::StatusOr<std::shared_ptr<const ActiveModel>> ModelRegistry::load(const std::string& name,
+                                                                       const std::string& directory,
+                                                                       double novelty_false_alarm) {
   auto bundle = classifier::ModelBundle::load(directory);
   if (!bundle.ok()) {
     return absl::FailedPreconditionError(
@@ -46,7 +47,14 @@ absl::StatusOr<std::shared_ptr<const ActiveModel>> ModelRegistry::load(
       return absl::FailedPreconditionError(absl::StrCat("model '", name, "': ", s.message()));
     }
   }
-  if (novelty_false_alarm_ > 0 && bundle->info().novelty) {
+  if (novelty_false_alarm > 0) {
+    // Asked for this model: a bundle that cannot honour it (no novelty model, no quantiles) is
+    // an error, not a silent default.
+    if (auto s = bundle->setNoveltyFalseAlarm(novelty_false_alarm); !s.ok()) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("novelty_false_alarm: model '", name, "': ", s.message()));
+    }
+  } else if (novelty_false_alarm_ > 0 && bundle->info().novelty) {
     if (auto s = bundle->setNoveltyFalseAlarm(novelty_false_alarm_); !s.ok()) {
       return absl::FailedPreconditionError(
           absl::StrCat("model '", name, "': --novelty-false-alarm: ", s.message()));
@@ -74,7 +82,17 @@ absl::Status ModelRegistry::activatePath(const std::string& directory) {
 }
 
 absl::StatusOr<std::shared_ptr<const ActiveModel>> ModelRegistry::activate(
-    const std::string& name) {
+    const std::string& name, double novelty_false_alarm) {
+  using classifier::NoveltyModel;
+  // 0 is the field's default (the server's share); anything else must be a settable share.
+  if (novelty_false_alarm != 0 &&
+      !(novelty_false_alarm >= NoveltyModel::kLowestFalseAlarmSetting &&
+        novelty_false_alarm <= NoveltyModel::kHighestFalseAlarmSetting)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("novelty_false_alarm: ", novelty_false_alarm, " is outside [",
+                     NoveltyModel::kLowestFalseAlarmSetting, ", ",
+                     NoveltyModel::kHighestFalseAlarmSetting, "] (0: the server's share)"));
+  }
   if (library_dir_.empty()) {
     return absl::FailedPreconditionError(
         "this server has no model library (start it with --model-dir)");
@@ -88,7 +106,7 @@ absl::StatusOr<std::shared_ptr<const ActiveModel>> ModelRegistry::activate(
     return absl::NotFoundError(
         absl::StrCat("name: no model '", name, "' in the library ", library_dir_));
   }
-  return load(name, dir.string());
+  return load(name, dir.string(), novelty_false_alarm);
 }
 
 std::shared_ptr<const ActiveModel> ModelRegistry::active() const {

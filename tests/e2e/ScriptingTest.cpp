@@ -319,6 +319,53 @@ TEST_F(Scripting, NoveltyFalseAlarmSetsTheThresholdsOperatingPoint) {
 
 // The spectrogram's frame and hop, like the windows, are given in seconds and kept in the bundle
 // in the network's samples (100 Hz logs).
+// `models load NAME --novelty-false-alarm SHARE` gives the model an operating point of its own:
+// the server reports it, the same mission scores higher against the looser threshold, and a
+// plain load returns to the bundle's own share. (A looser share, because this small model's few
+// validation windows put its 5 % threshold near their largest statistic already.)
+TEST_F(Scripting, ModelsLoadSetsTheModelsOwnNoveltyShare) {
+  clients::RegolithClient c(server_->address());
+  const auto score_sum = [&](const std::string& rover) {
+    auto estimates = c.stream(*api::chunksFromRecording(e2e::missionLog(), rover, 4, 50));
+    EXPECT_TRUE(estimates.ok()) << estimates.status();
+    double sum = 0;
+    for (const auto& e : *estimates) sum += e.novelty_score();
+    return sum;
+  };
+  const fs::path json = *dir_ / "loaded.json";
+  auto loose =
+      run(cli() + " models load cnn --novelty-false-alarm 0.3 --json " + json.string() + at());
+  ASSERT_EQ(loose.exit_code, 0) << loose.err;
+  EXPECT_NE(loose.out.find("novelty flag set to 30 % of validation windows"), std::string::npos)
+      << loose.out;
+  EXPECT_DOUBLE_EQ(nlohmann::json::parse(slurp(json))["novelty_false_alarm"].get<double>(), 0.3);
+  auto info = run(cli() + " info" + at());
+  EXPECT_NE(info.out.find("novelty flag set to 30 % of validation windows"), std::string::npos)
+      << info.out;
+  const double loose_sum = score_sum("loose-share-rover");
+
+  auto own = run(cli() + " models load cnn" + at());
+  ASSERT_EQ(own.exit_code, 0) << own.err;
+  EXPECT_NE(own.out.find("novelty flag set to 5 % of validation windows"), std::string::npos)
+      << own.out;
+  const double own_sum = score_sum("own-share-rover");
+  ASSERT_GT(own_sum, 0);
+  // A lower threshold multiplies every score (here, streaming twice moves the sum by 0.05 %).
+  EXPECT_GT(loose_sum, 1.01 * own_sum) << "the request's share did not move the threshold";
+
+  EXPECT_EQ(run(cli() + " models load cnn --novelty-false-alarm 0.7" + at()).exit_code, 2);
+  v1::LoadModelRequest request;
+  request.set_name("cnn");
+  request.set_novelty_false_alarm(0.7);
+  auto refused = c.loadModel(request);
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(std::string(refused.status().message()).find("novelty_false_alarm"), std::string::npos)
+      << refused.status();
+  auto after = c.info();
+  ASSERT_TRUE(after.ok()) << after.status();
+  EXPECT_DOUBLE_EQ(after->model().novelty_false_alarm(), 0.05) << "a refused load changed it";
+}
+
 TEST_F(Scripting, SpectrogramFramesAreGivenInSeconds) {
   const std::string logs = (*dir_ / "train" / "logs").string();
   const fs::path out = *dir_ / "spectrogram";

@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <thread>
@@ -392,6 +393,38 @@ TEST_F(ServiceTest, TheServersInferencePrecisionOverridesTheBundles) {
   v1::ListModelsResponse list;
   ASSERT_TRUE(stub_->ListModels(&list_context, {}, &list).ok());
   for (const auto& m : list.models()) EXPECT_EQ(m.inference_precision(), "fp32") << m.name();
+}
+
+// LoadModel's novelty share: outside [0.001, 0.5] (or not a number) is INVALID_ARGUMENT, a
+// bundle without a novelty model FAILED_PRECONDITION, each naming the field; the active model
+// stays.
+TEST_F(ServiceTest, LoadModelRefusesANoveltyShareItCannotSet) {
+  start({});
+  for (const double share : {0.7, -0.01, 0.0001, std::nan("")}) {
+    SCOPED_TRACE(share);
+    grpc::ClientContext context;
+    v1::LoadModelRequest request;
+    request.set_name("b");
+    request.set_novelty_false_alarm(share);
+    v1::ModelInfo loaded;
+    const auto status = stub_->LoadModel(&context, request, &loaded);
+    EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_NE(status.error_message().find("novelty_false_alarm"), std::string::npos)
+        << status.error_message();
+  }
+  grpc::ClientContext context;
+  v1::LoadModelRequest request;
+  request.set_name("b");
+  request.set_novelty_false_alarm(0.02);
+  v1::ModelInfo loaded;
+  const auto status = stub_->LoadModel(&context, request, &loaded);
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  EXPECT_NE(status.error_message().find("novelty_false_alarm"), std::string::npos)
+      << status.error_message();
+  grpc::ClientContext info_context;
+  v1::ServerInfo info;
+  ASSERT_TRUE(stub_->GetServerInfo(&info_context, {}, &info).ok());
+  EXPECT_EQ(info.model().name(), "a");
 }
 
 TEST_F(ServiceTest, WithoutTheFlagEachBundleKeepsItsOwnPrecision) {

@@ -190,6 +190,10 @@ struct NoveltyModel {
   // share trades against detection (README, "Choosing the novelty flag's operating point").
   double false_alarm = kDefaultFalseAlarm;
   static constexpr double kDefaultFalseAlarm = 0.05;
+  // The shares the tools let a user set (train, eval, the server, LoadModel): below 0.1 % the
+  // threshold sits past the validation windows' largest score, above 50 % the flag says little.
+  static constexpr double kLowestFalseAlarmSetting = 0.001;
+  static constexpr double kHighestFalseAlarmSetting = 0.5;
   // The combined statistic's quantiles over the validation windows, so that another share can
   // be set without retraining (setFalseAlarm). Empty for bundles written before session 27.
   ScoreQuantiles statistic_scores;

@@ -119,6 +119,9 @@ class RegolithClient {
   absl::StatusOr<v1::ResetMapResponse> resetMap(double timeout_s = 60);
   absl::StatusOr<v1::ListModelsResponse> listModels(double timeout_s = 30);
   absl::StatusOr<v1::ModelInfo> loadModel(const std::string& name, double timeout_s = 60);
+  // The same with every field of the request (a novelty operating point of its own).
+  absl::StatusOr<v1::ModelInfo> loadModel(const v1::LoadModelRequest& request,
+                                          double timeout_s = 60);
   absl::StatusOr<v1::ServerMetrics> metrics(double timeout_s = 10);
 
   // For callers that drive RPCs themselves (the load generator).

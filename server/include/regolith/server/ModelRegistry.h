@@ -62,7 +62,12 @@ class ModelRegistry {
   // Loads `name` from the library and makes it active. InvalidArgument for a name that is not a
   // plain directory name (no path can escape the library), NotFound for an unknown one,
   // FailedPrecondition without a library or when the bundle is unusable (classes, channels).
-  absl::StatusOr<std::shared_ptr<const ActiveModel>> activate(const std::string& name);
+  // `novelty_false_alarm` > 0 sets this model's operating point instead of the server's (a
+  // share in [NoveltyModel::kLowestFalseAlarmSetting, kHighestFalseAlarmSetting], else
+  // InvalidArgument); FailedPrecondition when the bundle has no novelty model or no quantiles
+  // to move its threshold by. The error names the request's field, novelty_false_alarm.
+  absl::StatusOr<std::shared_ptr<const ActiveModel>> activate(const std::string& name,
+                                                              double novelty_false_alarm = 0);
 
   std::shared_ptr<const ActiveModel> active() const;
   // Every bundle in the library, by name; bundles that cannot be read are skipped.
@@ -70,8 +75,10 @@ class ModelRegistry {
   const std::string& libraryDir() const { return library_dir_; }
 
  private:
+  // `novelty_false_alarm` > 0: a share asked for this model (LoadModel); 0: the server's.
   absl::StatusOr<std::shared_ptr<const ActiveModel>> load(const std::string& name,
-                                                          const std::string& directory);
+                                                          const std::string& directory,
+                                                          double novelty_false_alarm = 0);
 
   std::string library_dir_;
   std::vector<std::string> class_names_;
