@@ -463,6 +463,12 @@ def run_attacks(a, results, server, port, work, model, data_dir, tokens, log_pat
     code, details = api.unary("LoadModel", api.msg("LoadModelRequest", name="../../etc/passwd"),
                               token="admin")
     results.expect("LoadModel ../../etc/passwd", code, "INVALID_ARGUMENT", details)
+    # Novelty operating points no threshold can have.
+    for share in (float("nan"), float("inf"), -0.5, 0.9, 1e-300):
+        code, details = api.unary("LoadModel", api.msg("LoadModelRequest", name="cnn",
+                                                       novelty_false_alarm=share), token="admin")
+        results.expect("LoadModel novelty_false_alarm %r" % share, code, "INVALID_ARGUMENT",
+                       details)
     code, details = api.unary("ResetMap", api.msg("ResetMapRequest"), token="operator")
     results.expect("ResetMap as an operator", code, "PERMISSION_DENIED", details)
 
