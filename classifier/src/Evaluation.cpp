@@ -193,17 +193,52 @@ UnseenTerrain scoreUnseen(const Prediction& p, const std::vector<bool>& unseen,
 
 namespace {
 
-// The bundle, in the arithmetic and at the novelty operating point the options ask for.
+// The bundle, in the arithmetic the options ask for.
 absl::StatusOr<ModelBundle> loadAsAsked(const std::string& model_dir, const EvalOptions& options) {
   auto bundle = ModelBundle::load(model_dir);
   if (!bundle.ok()) return bundle.status();
   if (!options.inference_precision.empty()) {
     if (auto s = bundle->setInferencePrecision(options.inference_precision); !s.ok()) return s;
   }
-  if (options.novelty_false_alarm > 0) {
-    if (auto s = bundle->setNoveltyFalseAlarm(options.novelty_false_alarm); !s.ok()) return s;
-  }
   return bundle;
+}
+
+// Whether the share can only be set after recomputing the statistic's quantiles: a bundle
+// written before session 27 keeps its threshold but not them. (An entropy-only model, older
+// still, scores 0 below its threshold, so it has nothing to recompute them from.)
+bool needsStatisticQuantiles(const ModelBundle& bundle) {
+  const auto& novelty = bundle.info().novelty;
+  return novelty && novelty->statistic_scores.empty() && !novelty->entropyThresholdNats();
+}
+
+// The statistic's quantiles of such a bundle, from the known windows of the model's own
+// validation part (where training set the threshold), scored afresh: the threshold then lands
+// near training's rather than on it (other MC passes). Returns how many windows that took.
+absl::StatusOr<int> recomputeStatisticQuantiles(ModelBundle& bundle,
+                                                const TrainingData& model_split) {
+  const auto& classes = bundle.info().class_names;
+  const Part validation = partOf(model_split, SplitPart::kValidation);
+  std::vector<Pick> known;
+  for (int i = 0; i < validation.windows->count; ++i) {
+    const Pick pick{validation, i};
+    if (std::find(classes.begin(), classes.end(), pick.className()) != classes.end())
+      known.push_back(pick);
+  }
+  if (known.empty()) {
+    return absl::FailedPreconditionError(
+        "--novelty-false-alarm: this bundle keeps no quantiles of its validation statistic, and "
+        "the split's validation part holds no window of its classes to recompute them from");
+  }
+  const auto batch = gather(known, *validation.windows);
+  auto prediction = bundle.predict(batch.data.data(), batch.count);
+  if (!prediction.ok()) return prediction.status();
+  auto& novelty = *bundle.mutableInfo().novelty;
+  // The score is the statistic over the threshold.
+  std::vector<double> statistic(static_cast<std::size_t>(batch.count));
+  for (int i = 0; i < batch.count; ++i)
+    statistic[static_cast<std::size_t>(i)] = prediction->novelty_score[i] * novelty.threshold;
+  novelty.statistic_scores = ScoreQuantiles::of(std::move(statistic));
+  return batch.count;
 }
 
 }  // namespace
@@ -239,11 +274,26 @@ absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const st
     if (!d.ok()) return d.status();
     own = std::move(*d);
   }
+  // The quantiles, where they must be recomputed, after the part's own prediction: its MC
+  // passes are then a plain eval's, and only the novelty scores move.
+  const bool share_after = options.novelty_false_alarm > 0 && needsStatisticQuantiles(*bundle);
+  if (options.novelty_false_alarm > 0 && !share_after) {
+    if (auto s = bundle->setNoveltyFalseAlarm(options.novelty_false_alarm); !s.ok()) return s;
+  }
   const auto picks = picksOf(*loaded, own, split_classes, info.class_names, options.part,
                              options.unseen_from_untrained_logs);
   const auto batch = gather(picks, *partOf(own ? *own : *loaded, options.part).windows);
   auto prediction = bundle->predict(batch.data.data(), batch.count);
   if (!prediction.ok()) return prediction.status();
+  int novelty_recomputed_from = 0;
+  if (share_after) {
+    auto from = recomputeStatisticQuantiles(*bundle, own ? *own : *loaded);
+    if (!from.ok()) return from.status();
+    novelty_recomputed_from = *from;
+    if (auto s = bundle->setNoveltyFalseAlarm(options.novelty_false_alarm); !s.ok()) return s;
+    if (auto s = bundle->annotateNovelty(*prediction, batch.data.data(), batch.count); !s.ok())
+      return s;
+  }
 
   EvalResult result;
   result.part = options.part;
@@ -275,6 +325,7 @@ absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const st
   if (prediction->novelty_score.size() > 0)
     result.known_flagged_share = flaggedShare(prediction->novelty_score, unseen_flags, false);
   if (info.novelty) result.novelty_false_alarm = info.novelty->false_alarm;
+  result.novelty_quantiles_recomputed_from = novelty_recomputed_from;
   result.metrics = computeMetrics(result.windows.prediction, result.windows.labels,
                                   static_cast<int>(info.class_names.size()));
   if (known_rows.size() < unseen_flags.size()) {

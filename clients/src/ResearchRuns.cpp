@@ -327,6 +327,13 @@ int ResearchCommands::runEval() {
                                  eval_false_alarm_ > 0 ? " (--novelty-false-alarm)" : "");
     j["novelty_false_alarm"] = *m->novelty_false_alarm;
   }
+  if (m->novelty_quantiles_recomputed_from > 0) {
+    std::cout << absl::StrFormat(
+        "  (this bundle predates the validation statistic's quantiles: recomputed from its %d "
+        "validation windows under this run's MC passes)\n",
+        m->novelty_quantiles_recomputed_from);
+    j["novelty_quantiles_recomputed_from"] = m->novelty_quantiles_recomputed_from;
+  }
   reportNovelty(m->known_flagged_share, m->unseen, j);
   writeJson(json_path_, j);
   if (!report_path_.empty()) {

@@ -315,10 +315,28 @@ TEST_F(Scripting, NoveltyFalseAlarmSetsTheThresholdsOperatingPoint) {
   EXPECT_DOUBLE_EQ(m["novelty_false_alarm"].get<double>(), 0.25);
   EXPECT_NEAR(m["known_flagged_share"].get<double>(), t["known_flagged_share"].get<double>(), 0.05);
   EXPECT_GT(m["known_flagged_share"].get<double>(), a["known_flagged_share"].get<double>());
+
+  // A bundle from before the quantiles were kept: eval recomputes them from the validation part,
+  // says so, and lands near the same operating point.
+  const fs::path older = *dir_ / "novelty-0.01-older";
+  fs::create_directories(older);
+  for (const auto& f : fs::directory_iterator(*dir_ / "novelty-0.01"))
+    fs::copy(f.path(), older / f.path().filename());
+  std::string yaml = slurp(older / "bundle.yaml");
+  const auto at = yaml.find("  statistic_quantiles:");
+  ASSERT_NE(at, std::string::npos);
+  yaml.erase(at, yaml.find('\n', at) + 1 - at);
+  std::ofstream(older / "bundle.yaml") << yaml;
+  auto recomputed = eval("novelty-0.01-older", "--novelty-false-alarm 0.25");
+  ASSERT_EQ(recomputed.exit_code, 0) << recomputed.err;
+  EXPECT_NE(recomputed.err.find("recomputed from its"), std::string::npos) << recomputed.err;
+  const auto r = nlohmann::json::parse(recomputed.out);
+  EXPECT_GT(r["novelty_quantiles_recomputed_from"].get<int>(), 0);
+  EXPECT_FALSE(m.contains("novelty_quantiles_recomputed_from")) << "that bundle kept them";
+  EXPECT_NEAR(r["known_flagged_share"].get<double>(), t["known_flagged_share"].get<double>(), 0.05);
+  EXPECT_GT(r["known_flagged_share"].get<double>(), a["known_flagged_share"].get<double>());
 }
 
-// The spectrogram's frame and hop, like the windows, are given in seconds and kept in the bundle
-// in the network's samples (100 Hz logs).
 // `models load NAME --novelty-false-alarm SHARE` gives the model an operating point of its own:
 // the server reports it, the same mission scores higher against the looser threshold, and a
 // plain load returns to the bundle's own share. (A looser share, because this small model's few
@@ -366,6 +384,8 @@ TEST_F(Scripting, ModelsLoadSetsTheModelsOwnNoveltyShare) {
   EXPECT_DOUBLE_EQ(after->model().novelty_false_alarm(), 0.05) << "a refused load changed it";
 }
 
+// The spectrogram's frame and hop, like the windows, are given in seconds and kept in the bundle
+// in the network's samples (100 Hz logs).
 TEST_F(Scripting, SpectrogramFramesAreGivenInSeconds) {
   const std::string logs = (*dir_ / "train" / "logs").string();
   const fs::path out = *dir_ / "spectrogram";

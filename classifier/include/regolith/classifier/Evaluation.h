@@ -61,7 +61,8 @@ struct EvalOptions {
   bool unseen_from_untrained_logs = false;
   // Flag this share of validation windows instead of the bundle's own (0: the bundle's), from
   // the quantiles the bundle keeps (ModelBundle::setNoveltyFalseAlarm): another operating point
-  // without retraining.
+  // without retraining. A bundle written before session 27 has no such quantiles; they are then
+  // recomputed from the model's validation part (EvalResult::novelty_quantiles_recomputed_from).
   double novelty_false_alarm = 0;
 };
 
@@ -82,6 +83,9 @@ struct EvalResult {
   // With a novelty model: the share of validation windows its threshold flags (the bundle's, or
   // EvalOptions::novelty_false_alarm).
   std::optional<double> novelty_false_alarm;
+  // How many validation windows the novelty statistic's quantiles were recomputed from, for a
+  // bundle that predates them (EvalOptions::novelty_false_alarm); 0 when the bundle kept them.
+  int novelty_quantiles_recomputed_from = 0;
   // With EvalOptions::vectors, per window in `all`'s order: what the classifier's head sees (the
   // first member's features, TerrainClassifier::features) and the window's terrain signature
   // (windowSignature, its columns named in `signature_names`), both of normalised windows.
