@@ -241,6 +241,38 @@ absl::StatusOr<int> recomputeStatisticQuantiles(ModelBundle& bundle,
   return batch.count;
 }
 
+// For such a bundle, after `prediction` of `batch` (so its MC passes are a plain eval's): the
+// quantiles recomputed, the share set, and the prediction's novelty scores moved to it. Returns
+// how many validation windows the quantiles came from.
+absl::StatusOr<int> setShareAfterPrediction(ModelBundle& bundle, double share,
+                                            const TrainingData& model_split, Prediction& prediction,
+                                            const WindowBatch& batch) {
+  auto from = recomputeStatisticQuantiles(bundle, model_split);
+  if (!from.ok()) return from.status();
+  if (auto s = bundle.setNoveltyFalseAlarm(share); !s.ok()) return s;
+  if (auto s = bundle.annotateNovelty(prediction, batch.data.data(), batch.count); !s.ok())
+    return s;
+  return *from;
+}
+
+// With other classes in the dataset its split differs from the model's (other strata, other
+// recordings), so the part comes from the split over the model's own classes (and those its
+// split left out) — the one it was trained on, so its test part holds no training window — and
+// the other classes' windows from this dataset's same part (never trained on, whatever the
+// split). None when the dataset holds the split's classes alone.
+absl::StatusOr<std::optional<TrainingData>> modelsOwnSplit(const std::string& data,
+                                                           const std::string& root,
+                                                           const SplitOptions& split,
+                                                           const BundleInfo& info,
+                                                           const TrainingData& loaded) {
+  const auto& split_classes = splitClasses(info);
+  if (split_classes == loaded.dataset.class_names) return std::optional<TrainingData>();
+  auto d = loadTrainingData(data, root, "", &info.input_channels, info.windows, split,
+                            info.normalizer, &split_classes);
+  if (!d.ok()) return d.status();
+  return std::optional<TrainingData>(std::move(*d));
+}
+
 }  // namespace
 
 absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const std::string& data,
@@ -259,21 +291,11 @@ absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const st
   };
   const auto& split_classes = splitClasses(info);
   std::vector<std::string> unseen_classes;
-  for (const auto& name : loaded->dataset.class_names) {
+  for (const auto& name : loaded->dataset.class_names)
     if (!known(name)) unseen_classes.push_back(name);
-  }
-  // With other classes in the dataset its split differs from the model's (other strata, other
-  // recordings), so the part comes from the split over the model's own classes (and those its
-  // split left out) — the one it was trained on, so its test part holds no training window — and
-  // the other classes' windows from this dataset's same part (never trained on, whatever the
-  // split).
-  std::optional<TrainingData> own;
-  if (split_classes != loaded->dataset.class_names) {
-    auto d = loadTrainingData(data, root, "", &info.input_channels, info.windows, split,
-                              info.normalizer, &split_classes);
-    if (!d.ok()) return d.status();
-    own = std::move(*d);
-  }
+  auto own_split = modelsOwnSplit(data, root, split, info, *loaded);
+  if (!own_split.ok()) return own_split.status();
+  const std::optional<TrainingData>& own = *own_split;
   // The quantiles, where they must be recomputed, after the part's own prediction: its MC
   // passes are then a plain eval's, and only the novelty scores move.
   const bool share_after = options.novelty_false_alarm > 0 && needsStatisticQuantiles(*bundle);
@@ -287,12 +309,10 @@ absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const st
   if (!prediction.ok()) return prediction.status();
   int novelty_recomputed_from = 0;
   if (share_after) {
-    auto from = recomputeStatisticQuantiles(*bundle, own ? *own : *loaded);
+    auto from = setShareAfterPrediction(*bundle, options.novelty_false_alarm, own ? *own : *loaded,
+                                        *prediction, batch);
     if (!from.ok()) return from.status();
     novelty_recomputed_from = *from;
-    if (auto s = bundle->setNoveltyFalseAlarm(options.novelty_false_alarm); !s.ok()) return s;
-    if (auto s = bundle->annotateNovelty(*prediction, batch.data.data(), batch.count); !s.ok())
-      return s;
   }
 
   EvalResult result;

@@ -57,15 +57,16 @@ void addSplitFlags(CLI::App* app, classifier::SplitOptions& o, std::string& spli
   app->add_option("--split-seed", o.seed)->capture_default_str();
 }
 
-// The novelty threshold's operating point (README, "Choosing the novelty flag's operating
-// point").
-void addNoveltyFlag(CLI::App* cmd, double& false_alarm) {
-  cmd->add_option("--novelty-false-alarm", false_alarm,
-                  "share of validation windows (known terrain) the novelty threshold flags; new "
-                  "drives see more, so a smaller share trades detection for fewer false alarms")
-      ->check(CLI::Range(classifier::NoveltyModel::kLowestFalseAlarmSetting,
-                              classifier::NoveltyModel::kHighestFalseAlarmSetting))
-      ->capture_default_str();
+// The novelty threshold's operating point, for train, fit and eval (README, "Choosing ...").
+CLI::Option* addNoveltyFlag(CLI::App* cmd, double& false_alarm,
+                            const char* what =
+                                "share of validation windows (known terrain) the novelty "
+                                "threshold flags; new drives see more, so a smaller share trades "
+                                "detection for fewer false alarms") {
+  using classifier::NoveltyModel;
+  return cmd->add_option("--novelty-false-alarm", false_alarm, what)
+      ->check(CLI::Range(NoveltyModel::kLowestFalseAlarmSetting,
+                         NoveltyModel::kHighestFalseAlarmSetting));
 }
 
 // The network's architecture and uncertainty flags (train).
@@ -253,7 +254,7 @@ void ResearchCommands::addTrain(CLI::App& app) {
       ->capture_default_str();
   train_->add_option("--mc-samples", tc_.model.mc_samples, "stochastic passes at inference")
       ->capture_default_str();
-  addNoveltyFlag(train_, tc_.novelty_false_alarm);
+  addNoveltyFlag(train_, tc_.novelty_false_alarm)->capture_default_str();
   addWindowFlags(train_, tc_.windows, train_seconds_);
   addSplitFlags(train_, tc_.split, split_by_);
   train_->add_flag("--cross-validate", cross_validate_,
@@ -281,7 +282,7 @@ void ResearchCommands::addFit(CLI::App& app) {
   fit_->add_option("--epochs", fit_cmd_.train.training.epochs,
                    "the defaults' epochs and the study's largest budget")
       ->capture_default_str();
-  addNoveltyFlag(fit_, fit_cmd_.train.novelty_false_alarm);
+  addNoveltyFlag(fit_, fit_cmd_.train.novelty_false_alarm)->capture_default_str();
   addWindowFlags(fit_, fit_cmd_.train.windows, fit_seconds_);
   addSplitFlags(fit_, fit_cmd_.train.split, split_by_);
   fit_->add_option("--json", json_path_, "write fit.json here too ('-' for stdout)");
@@ -360,12 +361,9 @@ void ResearchCommands::addEval(CLI::App& app) {
   eval_->add_option("--predictions", predictions_path_,
                     "write one row per window (recording, span, label, probabilities, entropy, "
                     "MI, novelty): CSV for *.csv, JSON Lines otherwise");
-  eval_
-      ->add_option("--novelty-false-alarm", eval_false_alarm_,
-                   "flag this share of validation windows instead of the bundle's own, from the "
-                   "validation quantiles it keeps: another operating point without retraining")
-      ->check(CLI::Range(classifier::NoveltyModel::kLowestFalseAlarmSetting,
-                              classifier::NoveltyModel::kHighestFalseAlarmSetting));
+  addNoveltyFlag(eval_, eval_false_alarm_,
+                 "flag this share of validation windows instead of the bundle's own, from its "
+                 "validation quantiles (recomputed for older bundles): no retraining");
   eval_->add_flag("--prediction-vectors", prediction_vectors_,
                   "--predictions also gets each window's network features and terrain "
                   "signature (columns feature_<i> and signature_<channel>_<statistic>)");
