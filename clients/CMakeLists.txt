@@ -28,6 +28,7 @@ regolith_target(regolith_clients)
 
 add_executable(regolith src/main.cpp src/CliOutput.cpp src/Completion.cpp src/FleetCommands.cpp
                         src/MapCommands.cpp src/PlanCommand.cpp src/ResearchCommands.cpp
+                        src/ResearchFlags.cpp
                         src/ResearchRuns.cpp src/FoldsEval.cpp src/ClusterRuns.cpp
                         src/ViewCommand.cpp)
 target_link_libraries(regolith PRIVATE regolith_clients regolith_view CLI11::CLI11 absl::str_format yaml-cpp

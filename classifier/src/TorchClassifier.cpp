@@ -810,9 +810,11 @@ double TerrainClassifier::Impl::trainEpoch(TerrainNet& net, torch::optim::Adam& 
       const double a = options.augment;
       const auto n = x.size(0), c = x.size(1);
       const double g = options.augment_gain < 0 ? a : options.augment_gain;
+      const double noise = options.augment_noise < 0 ? 0.5 * a : options.augment_noise;
       const auto gain = 1 + g * torch::randn({n, c, 1}, draws);
       const auto offset = 0.5 * a * torch::randn({n, c, 1}, draws);
-      x = x * gain + offset + 0.5 * a * torch::randn(x.sizes(), draws);
+      // The noise is drawn even at 0, so that a spread of 0 changes nothing else's draws.
+      x = x * gain + offset + noise * torch::randn(x.sizes(), draws);
     }
     if (native) {
       const auto xb = x.contiguous();

@@ -10,10 +10,10 @@
 #include <iostream>
 
 #include "CliOutput.h"
+#include "ResearchFlags.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
-#include "regolith/classifier/Novelty.h"
 #include "regolith/clients/RegolithClient.h"
 #include "regolith/sim/Rover.h"
 #include "regolith/sim/Site.h"
@@ -98,8 +98,7 @@ FleetCommands::FleetCommands(CLI::App& app, std::string& server,
       ->add_option("--novelty-false-alarm", load_false_alarm_,
                    "the share of validation windows this model's novelty threshold flags, from "
                    "the quantiles its bundle keeps (unset: the server's share, or the bundle's)")
-      ->check(CLI::Range(classifier::NoveltyModel::kLowestFalseAlarmSetting,
-                         classifier::NoveltyModel::kHighestFalseAlarmSetting));
+      ->check(noveltyShares());
 
   metrics_ = app.add_subcommand("metrics", "throughput, latency, queues and streams");
   metrics_->add_option("--json", json_path_, "write the metrics as JSON ('-': stdout)");

@@ -7,6 +7,7 @@
 #include <string>
 
 #include "ClusterRuns.h"
+#include "ResearchFlags.h"
 #include "ViewCommand.h"
 #include "regolith/classifier/Training.h"
 #include "regolith/clients/Demo.h"
@@ -15,23 +16,6 @@
 #include "regolith/tuning/TrainingStudy.h"
 
 namespace regolith::clients {
-
-// Window and step in seconds, resolved against the dataset's clock once the spec is known. The
-// defaults are in seconds so that they fit a robot of any rate (README, "Choosing the
-// defaults"); a window or step given in samples replaces its default.
-struct WindowSeconds {
-  double window_s = 2.0, step_s = 0.2;
-  CLI::Option* window_samples = nullptr;
-  CLI::Option* step_samples = nullptr;
-  double window() const { return window_samples && window_samples->count() ? 0 : window_s; }
-  double step() const { return step_samples && step_samples->count() ? 0 : step_s; }
-};
-
-// The spectrogram front end's frame and hop in seconds, resolved like WindowSeconds to the
-// network's own samples (the dataset's rate over --subsample).
-struct SpectrogramSeconds {
-  double frame_s = 0.64, hop_s = 0.16;
-};
 
 class ResearchCommands {
  public:

@@ -38,6 +38,8 @@ Provenance everyFieldSet() {
   p.training.class_weight_power = 0.5;
   p.training.gradient_clip = 2.5;
   p.training.augment = 0.15;
+  p.training.augment_gain = 0;
+  p.training.augment_noise = 0.05;
   p.training.fit_temperature = false;
   p.training.temperature_prior_sigma = 1.5;
   p.training.seed = 11;

@@ -187,11 +187,12 @@ TEST(TerrainClassifier, AugmentationPerturbsTrainingReproduciblyAndStillLearns) 
   o.learning_rate = 1e-2;
   o.seed = 3;
   const auto train = toyBatch(128, 3, 64, 4), val = toyBatch(32, 3, 64, 5);
-  const auto losses = [&](double augment) {
+  const auto losses = [&](double augment, double noise = -1) {
     auto model = TerrainClassifier::create(tinySpec("mc-dropout"), 3, 64, 2, 3);
     EXPECT_TRUE(model.ok());
     TrainOptions with = o;
     with.augment = augment;
+    with.augment_noise = noise;
     auto report = model->train(train, val, with);
     EXPECT_TRUE(report.ok()) << report.status();
     std::vector<double> out;
@@ -206,6 +207,13 @@ TEST(TerrainClassifier, AugmentationPerturbsTrainingReproduciblyAndStillLearns) 
   EXPECT_NE(plain, augmented) << "the batches were perturbed";
   EXPECT_EQ(augmented, again) << "from the training seed: reproducible";
   EXPECT_GT(augmented.back(), 56) << "accuracy on the separable toy problem";
+  // The noise's spread on its own: a/2 is the default's, and 0 leaves gains and offsets alone
+  // (the same draws, so only the noise differs).
+  EXPECT_EQ(losses(0.2, 0.1), augmented) << "--augment-noise 0.1 is --augment 0.2's own";
+  const auto offsets_only = losses(0.2, 0);
+  EXPECT_NE(offsets_only, augmented) << "no noise is another perturbation";
+  EXPECT_NE(offsets_only, plain) << "gains and offsets remain";
+  EXPECT_GT(offsets_only.back(), 56);
 }
 
 // Each trainer (and BF16 products where the CPU has them) learns the toy signal into the

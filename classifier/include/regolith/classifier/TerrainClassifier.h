@@ -64,6 +64,9 @@ struct TrainOptions {
   // The gain's spread on its own (< 0: `augment`, as above; 0: offsets and noise only, which
   // keeps the amplitude that tells terrains apart on robots whose classes differ in it).
   double augment_gain = -1;
+  // The per-sample noise's spread on its own (< 0: a/2, as above; 0: gains and offsets only, the
+  // per-recording shifts without blurring fine texture).
+  double augment_noise = -1;
   std::uint64_t seed = 1;
   int threads = 0;                          // 0: LibTorch default
   std::string trainer = "auto";             // see kTrainers
