@@ -400,27 +400,23 @@ TEST_F(ServiceTest, TheServersInferencePrecisionOverridesTheBundles) {
 // stays.
 TEST_F(ServiceTest, LoadModelRefusesANoveltyShareItCannotSet) {
   start({});
-  for (const double share : {0.7, -0.01, 0.0001, std::nan("")}) {
-    SCOPED_TRACE(share);
+  const auto load = [&](double share) {
     grpc::ClientContext context;
     v1::LoadModelRequest request;
     request.set_name("b");
     request.set_novelty_false_alarm(share);
     v1::ModelInfo loaded;
     const auto status = stub_->LoadModel(&context, request, &loaded);
-    EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
     EXPECT_NE(status.error_message().find("novelty_false_alarm"), std::string::npos)
         << status.error_message();
+    return status.error_code();
+  };
+  for (const double share : {0.7, -0.01, 0.0001, std::nan("")}) {
+    SCOPED_TRACE(share);
+    EXPECT_EQ(load(share), grpc::StatusCode::INVALID_ARGUMENT);
   }
-  grpc::ClientContext context;
-  v1::LoadModelRequest request;
-  request.set_name("b");
-  request.set_novelty_false_alarm(0.02);
-  v1::ModelInfo loaded;
-  const auto status = stub_->LoadModel(&context, request, &loaded);
-  EXPECT_EQ(status.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
-  EXPECT_NE(status.error_message().find("novelty_false_alarm"), std::string::npos)
-      << status.error_message();
+  // Bundle "b" has no novelty model: a share is asked of it that it cannot set.
+  EXPECT_EQ(load(0.02), grpc::StatusCode::FAILED_PRECONDITION);
   grpc::ClientContext info_context;
   v1::ServerInfo info;
   ASSERT_TRUE(stub_->GetServerInfo(&info_context, {}, &info).ok());
