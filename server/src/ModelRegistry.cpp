@@ -47,17 +47,15 @@ absl::StatusOr<std::shared_ptr<const ActiveModel>> ModelRegistry::load(const std
       return absl::FailedPreconditionError(absl::StrCat("model '", name, "': ", s.message()));
     }
   }
-  if (novelty_false_alarm > 0) {
-    // Asked for this model: a bundle that cannot honour it (no novelty model, no quantiles) is
-    // an error, not a silent default.
-    if (auto s = bundle->setNoveltyFalseAlarm(novelty_false_alarm); !s.ok()) {
+  // A share asked for this model must be honoured (a bundle without a novelty model or its
+  // quantiles is an error, not a silent default); the server's applies where it can.
+  const bool asked = novelty_false_alarm > 0;
+  const double share = asked ? novelty_false_alarm : novelty_false_alarm_;
+  if (share > 0 && (asked || bundle->info().novelty)) {
+    if (auto s = bundle->setNoveltyFalseAlarm(share); !s.ok()) {
       return absl::FailedPreconditionError(
-          absl::StrCat("novelty_false_alarm: model '", name, "': ", s.message()));
-    }
-  } else if (novelty_false_alarm_ > 0 && bundle->info().novelty) {
-    if (auto s = bundle->setNoveltyFalseAlarm(novelty_false_alarm_); !s.ok()) {
-      return absl::FailedPreconditionError(
-          absl::StrCat("model '", name, "': --novelty-false-alarm: ", s.message()));
+          asked ? absl::StrCat("novelty_false_alarm: model '", name, "': ", s.message())
+                : absl::StrCat("model '", name, "': --novelty-false-alarm: ", s.message()));
     }
   }
   auto inputs = ModelInputs::fromBundle(bundle->info());

@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "regolith/Version.h"
+#include "regolith/classifier/Novelty.h"
 #include "regolith/server/YamlConfig.h"
 
 namespace regolith::server {
@@ -66,7 +67,7 @@ void addSiteOptions(CLI::App& app, ServerConfig& c) {
   app.add_option("--novelty-false-alarm", c.models.novelty_false_alarm,
                  "the share of validation windows every model's novelty threshold flags, from "
                  "the quantiles its bundle keeps (0: each bundle's own)")
-      ->check(CLI::Range(0.0, 0.5))
+      ->check(CLI::Range(0.0, classifier::NoveltyModel::kHighestFalseAlarmSetting))
       ->capture_default_str();
   app.add_option("--port-file", c.listen.port_file,
                  "write the bound port to this file once listening");
