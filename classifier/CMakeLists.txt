@@ -2,6 +2,7 @@
 add_library(regolith_classifier_data STATIC
   src/Bf16Product.cpp
   src/BlockTransformConv.cpp
+  src/ChannelLevels.cpp
   src/ConvBlockTraining.cpp
   src/Dataset.cpp
   src/DatasetLoader.cpp

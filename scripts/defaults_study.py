@@ -26,7 +26,11 @@ trains every candidate once per seed and ranks the means over seeds; the spread 
 
 Usage: scripts/defaults_study.py [--out DIR] [--regolith build/clients/regolith]
                                   [--only cand1,cand2] [--settings s1,s2] [--seeds 1]
-                                  [--jobs 2]
+                                  [--jobs 2] [--reuse bench/results/FILE.json ...]
+
+`--reuse` takes earlier runs from results files (a study.json, or one whose "runs" holds its
+entries) instead of training them again: a candidate's published runs enter the tables as they
+were measured.
 Standard library only.
 """
 import argparse
@@ -191,6 +195,16 @@ CANDIDATES["ensemble-3/epochs-30/prior-2/last-epoch"] = (
 # 0.5): the full weight helps Vulpi rank its errors and costs sim-5class with traverses held out.
 CANDIDATES["ensemble-3/epochs-30/prior-2/class-weight-0.5"] = (
     CANDIDATES["ensemble-3/epochs-30/prior-2"] + ["--class-weight-power", "0.5"])
+# Session 28: per-window channel offsets alone in training (A/2 N(0, 1) in normalised units, no
+# gain, no per-sample noise), for new drives whose sensor biases no training window shares.
+for _a in ("0.1", "0.2"):
+    CANDIDATES[f"ensemble-3/epochs-30/prior-2/offsets-{_a}"] = (
+        CANDIDATES["ensemble-3/epochs-30/prior-2"]
+        + ["--augment", _a, "--augment-gain", "0", "--augment-noise", "0"])
+# Session 29: the offsets' spread measured per channel (--augment-offsets measured: how far the
+# channel's level moves between the training part's units of one class), no gain, no noise.
+CANDIDATES["ensemble-3/epochs-30/prior-2/offsets-measured"] = (
+    CANDIDATES["ensemble-3/epochs-30/prior-2"] + ["--augment-offsets", "measured"])
 
 SIMULATED = {
     "sim-40hz": ["--rate-hz", "40", "--noise", "2", "--speed", "0.3", "--site-seed", "11",
@@ -246,6 +260,8 @@ def main():
     ap.add_argument("--settings", default="")
     ap.add_argument("--seeds", default="1", help="training seeds, e.g. 1,2,3")
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--reuse", nargs="*", default=[],
+                    help="results files whose runs are taken as done, e.g. bench/results/*.json")
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
     all_settings = settings(os.path.abspath(a.out))
@@ -265,6 +281,11 @@ def main():
     jobs = [(c, s, seed) for c in chosen for s in chosen_settings for seed in seeds]
     results_path = os.path.join(a.out, "study.json")
     results = json.load(open(results_path)) if os.path.exists(results_path) else {}
+    reused = {}
+    for path in a.reuse:
+        entries = json.load(open(path))
+        entries = entries.get("runs", entries)
+        reused.update({k: v for k, v in entries.items() if "@" in k and "accuracy_mean" in v})
 
     def key_of(cand, setting, seed):
         return f"{cand}@{setting}" + ("" if seed == 1 else f"#seed{seed}")
@@ -275,6 +296,8 @@ def main():
         folder = os.path.join(a.out, "runs", cand.replace("/", "_"),
                               *([] if seed == 1 else [f"seed-{seed}"]), setting)
         cv = os.path.join(folder, "cv.json")
+        if not os.path.exists(cv) and key in reused:
+            return key, reused[key]
         if not os.path.exists(cv):
             os.makedirs(os.path.dirname(folder), exist_ok=True)
             start = time.time()

@@ -146,6 +146,17 @@ void printTemperatureAtBound(std::ostream& out) {
       kMinTemperature);
 }
 
+void printOffsetSpread(std::ostream& out, const std::vector<std::string>& channels,
+                       const std::vector<double>& spread) {
+  if (spread.empty()) return;
+  std::vector<std::string> cells;
+  for (std::size_t c = 0; c < spread.size(); ++c) {
+    cells.push_back(absl::StrFormat("%s %.3f", c < channels.size() ? channels[c] : "?", spread[c]));
+  }
+  out << "  augmentation offsets (measured per channel, normalised units): "
+      << absl::StrJoin(cells, ", ") << "\n";
+}
+
 nlohmann::json unseenJson(const UnseenTerrain& u) {
   return {{"classes", u.classes},
           {"windows", u.windows},

@@ -45,6 +45,7 @@ void forEachField(P& p, Visit&& v) {
   v("training", "augment", "train_augment", p.training.augment);
   v("training", "augment_gain", "train_augment_gain", p.training.augment_gain);
   v("training", "augment_noise", "train_augment_noise", p.training.augment_noise);
+  v("training", "augment_offsets", nullptr, p.training.augment_offsets);
   v("training", "seed", "train_seed", p.training.seed);
   v("training", "trainer", nullptr, p.training.trainer);
   v("training", "precision", nullptr, p.training.training_precision);

@@ -13,6 +13,7 @@
 
 #include "NativeTrainer.h"
 #include "absl/strings/str_cat.h"
+#include "regolith/classifier/ChannelLevels.h"
 #include "regolith/classifier/FastInference.h"
 #include "regolith/classifier/TerrainClassifier.h"
 
@@ -763,6 +764,7 @@ double searchTemperature(const TemperatureObjective& f) {
 // (the validation windows, or the training windows when none are held out).
 struct TerrainClassifier::Impl::TrainingSet {
   Tensor x, y, weights, xv, yv;
+  Tensor offset_spread;  // [1, channels, 1] with augment_offsets "measured"; undefined otherwise
   bool has_validation = false;
   int validation_units = 0;  // distinct split units of the validation windows
   double kl_scale = 0;       // Flipout's KL term per training window
@@ -785,6 +787,11 @@ TerrainClassifier::Impl::TrainingSet TerrainClassifier::Impl::trainingSet(
   t.validation_units = distinctUnits(validation);
   t.kl_scale = 1.0 / static_cast<double>(train.count);
   t.count = train.count;
+  if (options.augment_offsets == "measured") {
+    const auto spread = withinClassLevelSpread(train);
+    t.offset_spread =
+        torch::tensor(std::vector<float>(spread.begin(), spread.end())).reshape({1, channels, 1});
+  }
   return t;
 }
 
@@ -806,13 +813,15 @@ double TerrainClassifier::Impl::trainEpoch(TerrainNet& net, torch::optim::Adam& 
     if (idx.size(0) < 2) continue;  // BatchNorm needs more than one sample
     optimizer.zero_grad();
     auto x = t.x.index_select(0, idx);
-    if (options.augment > 0) {
+    if (options.augment > 0 || t.offset_spread.defined()) {
       const double a = options.augment;
       const auto n = x.size(0), c = x.size(1);
       const double g = options.augment_gain < 0 ? a : options.augment_gain;
       const double noise = options.augment_noise < 0 ? 0.5 * a : options.augment_noise;
       const auto gain = 1 + g * torch::randn({n, c, 1}, draws);
-      const auto offset = 0.5 * a * torch::randn({n, c, 1}, draws);
+      const auto unit_offset = torch::randn({n, c, 1}, draws);
+      const auto offset =
+          t.offset_spread.defined() ? t.offset_spread * unit_offset : 0.5 * a * unit_offset;
       // The noise is drawn even at 0, so that a spread of 0 changes nothing else's draws.
       x = x * gain + offset + noise * torch::randn(x.sizes(), draws);
     }
@@ -1054,6 +1063,10 @@ absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
     return absl::InvalidArgumentError(
         absl::StrCat("training_precision: '", options.training_precision, "' is not fp32 or bf16"));
   }
+  if (!oneOf(options.augment_offsets, kAugmentOffsets)) {
+    return absl::InvalidArgumentError(absl::StrCat("augment_offsets: '", options.augment_offsets,
+                                                   "' is not uniform or measured"));
+  }
   std::lock_guard lock(d.mutex);
   if (options.threads > 0) torch::set_num_threads(options.threads);
   const auto start = std::chrono::steady_clock::now();
@@ -1065,6 +1078,11 @@ absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
     report.seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     report.windows_per_second = windows_seen / std::max(report.seconds, 1e-9);
+    if (t.offset_spread.defined()) {
+      const auto spread = t.offset_spread.flatten();
+      report.augment_offset_spread.assign(spread.data_ptr<float>(),
+                                          spread.data_ptr<float>() + spread.numel());
+    }
     d.fitTemperature(t, options, report);
     if (auto s = d.refreshFast(); !s.ok()) return absl::InternalError(s.message());
     return report;

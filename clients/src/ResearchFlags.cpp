@@ -117,6 +117,12 @@ void addAugmentFlags(CLI::App* cmd, classifier::TrainOptions& training) {
                   "the per-sample noise's spread alone (-1: half --augment's; 0: no noise)")
       ->check(CLI::Range(-1.0, 1.0))
       ->capture_default_str();
+  cmd->add_option("--augment-offsets", training.augment_offsets,
+                  "the per-window channel offsets' spread: uniform (half --augment's on every "
+                  "channel) or measured (each channel's own: how far its level moves between "
+                  "the training part's blocks or recordings of one class; on even at --augment 0)")
+      ->check(oneOf(classifier::kAugmentOffsets))
+      ->capture_default_str();
 }
 
 }  // namespace regolith::clients

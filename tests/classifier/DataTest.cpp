@@ -1,8 +1,10 @@
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <map>
 #include <set>
 
+#include "regolith/classifier/ChannelLevels.h"
 #include "regolith/classifier/Normalizer.h"
 #include "regolith/classifier/Split.h"
 #include "regolith/classifier/Windowing.h"
@@ -47,6 +49,42 @@ TEST(Windowing, GatherCopiesChannelMajorWindows) {
   EXPECT_FLOAT_EQ(batch.data[0], 205);
   EXPECT_FLOAT_EQ(batch.data[3], 208);
   EXPECT_FLOAT_EQ(batch.data[4], 5);
+}
+
+// Channel 0's level = its class's level + the unit's own offset (a sensor bias per run) + a
+// ramp that averages out; channel 1's level is its class's alone. Class 0's units sit at
+// -1, 0, +1 and class 1's at -2, 0, +2, so the pooled variance is (2 + 8) / (2 + 2).
+TEST(ChannelLevels, WithinClassSpreadPoolsTheUnitsDeviations) {
+  WindowBatch b;
+  b.channels = 2;
+  b.window = 4;
+  const float unit_offset[2][3] = {{-1, 0, 1}, {-2, 0, 2}};
+  for (int label = 0; label < 2; ++label) {
+    for (int u = 0; u < 3; ++u) {
+      for (int copy = 0; copy < 2; ++copy) {  // two windows per unit
+        for (int t = 0; t < 4; ++t)
+          b.data.push_back(5.0f * label + unit_offset[label][u] + (t - 1.5f) * (copy + 1));
+        for (int t = 0; t < 4; ++t) b.data.push_back(3.0f * label);
+        b.labels.push_back(label);
+        b.units.push_back(10 * label + u);
+        ++b.count;
+      }
+    }
+  }
+  auto spread = withinClassLevelSpread(b);
+  ASSERT_EQ(spread.size(), 2u);
+  EXPECT_NEAR(spread[0], std::sqrt(10.0 / 4.0), 1e-6);
+  EXPECT_NEAR(spread[1], 0.0, 1e-9) << "a level that tells classes apart is not a nuisance";
+
+  // Every window of a class in one unit: no unit-to-unit variation to measure.
+  auto one_unit = b;
+  for (std::size_t i = 0; i < one_unit.units.size(); ++i) one_unit.units[i] = one_unit.labels[i];
+  EXPECT_EQ(withinClassLevelSpread(one_unit), std::vector<double>(2, 0.0));
+  // Units unknown: each window is its own, and a unit's two copies have the same mean.
+  auto unknown = b;
+  unknown.units.clear();
+  spread = withinClassLevelSpread(unknown);
+  EXPECT_NEAR(spread[0], std::sqrt(20.0 / 10.0), 1e-6);
 }
 
 TEST(Normalizer, FitsMeanAndStdPerChannel) {

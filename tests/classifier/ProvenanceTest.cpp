@@ -40,6 +40,7 @@ Provenance everyFieldSet() {
   p.training.augment = 0.15;
   p.training.augment_gain = 0;
   p.training.augment_noise = 0.05;
+  p.training.augment_offsets = "measured";
   p.training.fit_temperature = false;
   p.training.temperature_prior_sigma = 1.5;
   p.training.seed = 11;
@@ -68,6 +69,7 @@ void expectSame(const Provenance& a, const Provenance& b) {
   EXPECT_EQ(a.input_set, b.input_set);
   EXPECT_EQ(a.split_classes, b.split_classes);
   EXPECT_EQ(a.training.trainer, b.training.trainer);
+  EXPECT_EQ(a.training.augment_offsets, b.training.augment_offsets);
   EXPECT_EQ(a.training.training_precision, b.training.training_precision);
   // Every number, through the flat view (which covers each numeric field once).
   EXPECT_EQ(a.figures(), b.figures());
@@ -192,6 +194,19 @@ TEST(Provenance, BundlesWithoutAClassWeightPowerWeighedByTheInverseFrequency) {
   info = ModelBundle::readInfo(dir.string());
   ASSERT_TRUE(info.ok()) << info.status();
   EXPECT_DOUBLE_EQ(info->provenance.training.class_weight_power, 1.0);
+  fs::remove_all(dir);
+}
+
+// Before session 29 every offset's spread was uniform.
+TEST(Provenance, BundlesWithoutAnOffsetSourceDrewUniformOffsets) {
+  const auto dir = savedBundle("regolith_provenance_offsets_", everyFieldSet());
+  auto info = ModelBundle::readInfo(dir.string());
+  ASSERT_TRUE(info.ok()) << info.status();
+  EXPECT_EQ(info->provenance.training.augment_offsets, "measured");
+  rewriteYaml(dir, "augment_offsets: measured", "note: written before the offsets' source");
+  info = ModelBundle::readInfo(dir.string());
+  ASSERT_TRUE(info.ok()) << info.status();
+  EXPECT_EQ(info->provenance.training.augment_offsets, "uniform");
   fs::remove_all(dir);
 }
 

@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "FastPathChecks.h"
+#include "regolith/classifier/ChannelLevels.h"
 #include "regolith/classifier/Dataset.h"
 #include "regolith/classifier/DatasetLoader.h"
 #include "regolith/classifier/Metrics.h"
@@ -214,6 +215,49 @@ TEST(TerrainClassifier, AugmentationPerturbsTrainingReproduciblyAndStillLearns) 
   EXPECT_NE(offsets_only, augmented) << "no noise is another perturbation";
   EXPECT_NE(offsets_only, plain) << "gains and offsets remain";
   EXPECT_GT(offsets_only.back(), 56);
+}
+
+// "measured" offsets: each channel's spread is its own (withinClassLevelSpread of the training
+// windows), reported, and drawn even at augment 0; an unknown source is refused by name.
+TEST(TerrainClassifier, MeasuredOffsetsUseEachChannelsOwnSpread) {
+  TrainOptions o;
+  o.epochs = 6;
+  o.learning_rate = 1e-2;
+  o.seed = 3;
+  const auto train = toyBatch(128, 3, 64, 4), val = toyBatch(32, 3, 64, 5);
+  const auto test = toyBatch(64, 3, 64, 6);
+  const auto trained = [&](const std::string& offsets) {
+    auto model = TerrainClassifier::create(tinySpec("mc-dropout"), 3, 64, 2, 3);
+    EXPECT_TRUE(model.ok());
+    TrainOptions with = o;
+    with.augment_offsets = offsets;
+    auto report = model->train(train, val, with);
+    EXPECT_TRUE(report.ok()) << report.status();
+    auto p = model->predict(test);
+    int right = 0;
+    for (int i = 0; i < test.count; ++i) right += p->predictedClass(i) == test.labels[i];
+    return std::make_pair(*report, right);
+  };
+  const auto [plain, plain_right] = trained("uniform");
+  const auto [measured, measured_right] = trained("measured");
+  EXPECT_TRUE(plain.augment_offset_spread.empty()) << "augment 0, uniform: no augmentation";
+  const auto expected = withinClassLevelSpread(train);
+  ASSERT_EQ(measured.augment_offset_spread.size(), 3u);
+  for (int c = 0; c < 3; ++c) {
+    EXPECT_NEAR(measured.augment_offset_spread[c], expected[c], 1e-6);
+    EXPECT_GT(expected[c], 0.0) << "the toy windows' levels vary within a class";
+  }
+  EXPECT_NE(measured.epochs.front().train_loss, plain.epochs.front().train_loss)
+      << "the batches were shifted";
+  EXPECT_GT(measured_right, 56) << "accuracy on the separable toy problem";
+
+  auto model = TerrainClassifier::create(tinySpec("mc-dropout"), 3, 64, 2, 3);
+  ASSERT_TRUE(model.ok());
+  TrainOptions wrong = o;
+  wrong.augment_offsets = "per-channel";
+  const auto refused = model->train(train, val, wrong);
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(refused.status().message().find("augment_offsets"), std::string::npos);
 }
 
 // Each trainer (and BF16 products where the CPU has them) learns the toy signal into the

@@ -30,6 +30,10 @@ void printKnownFlagged(std::ostream& out, double share);
 // The warning for a temperature fit that ended at kMinTemperature
 // (TrainReport::temperature_at_lower_bound), with what to do about it.
 void printTemperatureAtBound(std::ostream& out);
+// "augmentation offsets (measured, normalised units): ch 0.12, ..." (TrainReport::
+// augment_offset_spread, one per channel name); nothing when `spread` is empty.
+void printOffsetSpread(std::ostream& out, const std::vector<std::string>& channels,
+                       const std::vector<double>& spread);
 nlohmann::json unseenJson(const UnseenTerrain& unseen);
 // The inverse (an MPI worker's fold); InvalidArgument naming the key.
 absl::StatusOr<UnseenTerrain> unseenFromJson(const nlohmann::json& j);

@@ -27,6 +27,10 @@ inline constexpr const char* kTrainers[] = {"auto", "native", "libtorch"};
 // multiply-adds per instruction on CPUs with AVX-512 BF16, which it needs). LibTorch's trainer
 // is always FP32.
 inline constexpr const char* kTrainingPrecisions[] = {"fp32", "bf16"};
+// Where the augmentation's per-window channel offsets get their spread (TrainOptions):
+// "uniform" (augment / 2 on every channel) or "measured" (each channel its own,
+// withinClassLevelSpread of the training windows, ChannelLevels.h).
+inline constexpr const char* kAugmentOffsets[] = {"uniform", "measured"};
 
 // Defaults as `regolith train` uses them (README, "Choosing the defaults"; 30 epochs since
 // session 20, 20 before); the paper's were Adam 1e-2 at a constant rate.
@@ -67,6 +71,11 @@ struct TrainOptions {
   // The per-sample noise's spread on its own (< 0: a/2, as above; 0: gains and offsets only, the
   // per-recording shifts without blurring fine texture).
   double augment_noise = -1;
+  // The offsets' spread (kAugmentOffsets): "uniform" as above, or "measured": channel c's offset
+  // is s_c N(0, 1), s_c how far c's level moves between the training part's split units of one
+  // class, so a channel whose level tells terrains apart is barely shifted. "measured" augments
+  // at augment = 0 too, with offsets alone unless augment_gain / augment_noise are set.
+  std::string augment_offsets = "uniform";
   std::uint64_t seed = 1;
   int threads = 0;                          // 0: LibTorch default
   std::string trainer = "auto";             // see kTrainers
@@ -96,6 +105,9 @@ struct TrainReport {
   bool temperature_at_lower_bound = false;
   double seconds = 0;
   double windows_per_second = 0;  // training windows processed per second, all epochs
+  // The per-channel offset spreads that augment_offsets "measured" drew with [normalised
+  // units], in the input's channel order; empty otherwise.
+  std::vector<double> augment_offset_spread;
   // Who ran the steps: "native" or "libtorch", or "native,libtorch" for an ensemble whose
   // members differ (a spectrogram member trains in LibTorch).
   std::string trainer;
