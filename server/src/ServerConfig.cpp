@@ -67,7 +67,10 @@ void addSiteOptions(CLI::App& app, ServerConfig& c) {
   app.add_option("--novelty-false-alarm", c.models.novelty_false_alarm,
                  "the share of validation windows every model's novelty threshold flags, from "
                  "the quantiles its bundle keeps (0: each bundle's own)")
-      ->check(CLI::Range(0.0, classifier::NoveltyModel::kHighestFalseAlarmSetting))
+      // 0, or a share LoadModel's novelty_false_alarm would accept too.
+      ->check(CLI::Range(0.0, 0.0) |
+              CLI::Range(classifier::NoveltyModel::kLowestFalseAlarmSetting,
+                         classifier::NoveltyModel::kHighestFalseAlarmSetting))
       ->capture_default_str();
   app.add_option("--port-file", c.listen.port_file,
                  "write the bound port to this file once listening");

@@ -5,6 +5,8 @@
 #include <filesystem>
 #include <fstream>
 
+#include "absl/strings/str_cat.h"
+#include "regolith/classifier/Novelty.h"
 #include "regolith/server/ServerConfig.h"
 
 namespace regolith::server {
@@ -41,6 +43,15 @@ TEST(ServerConfig, FlagsFillTheTypedFields) {
   EXPECT_EQ(c->models.inference_precision, "bundle");
   EXPECT_EQ(c->models.novelty_false_alarm, 0);  // each bundle's own
   EXPECT_TRUE(c->loopbackOnly());
+}
+
+TEST(ServerConfig, TheNoveltyShareIsZeroOrOneLoadModelTakes) {
+  for (const double share : {0.0, classifier::NoveltyModel::kLowestFalseAlarmSetting, 0.02,
+                             classifier::NoveltyModel::kHighestFalseAlarmSetting}) {
+    auto c = parse({"--model", "m", "--novelty-false-alarm", absl::StrCat(share)});
+    ASSERT_TRUE(c.ok()) << share << ": " << c.status();
+    EXPECT_DOUBLE_EQ(c->models.novelty_false_alarm, share);
+  }
 }
 
 TEST(ServerConfig, TheFileGivesTheSameKeysAndFlagsWin) {
@@ -82,6 +93,9 @@ TEST(ServerConfig, RulesAcrossOptionsNameTheOption) {
   EXPECT_THAT(message({"--model", "m", "--inference-precision", "int8"}),
               HasSubstr("--inference-precision"));
   EXPECT_THAT(message({"--model", "m", "--novelty-false-alarm", "0.7"}),
+              HasSubstr("--novelty-false-alarm"));
+  // Below LoadModel's lowest share too (not 0, which means each bundle's own).
+  EXPECT_THAT(message({"--model", "m", "--novelty-false-alarm", "0.0005"}),
               HasSubstr("--novelty-false-alarm"));
 }
 
