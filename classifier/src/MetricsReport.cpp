@@ -146,6 +146,13 @@ void printTemperatureAtBound(std::ostream& out) {
       kMinTemperature);
 }
 
+void printNoveltyQuantilesRecomputed(std::ostream& out, int validation_windows) {
+  out << absl::StrFormat(
+      "  (this bundle predates the validation statistic's quantiles: recomputed from its %d "
+      "validation windows under this run's MC passes)\n",
+      validation_windows);
+}
+
 void printOffsetSpread(std::ostream& out, const std::vector<std::string>& channels,
                        const std::vector<double>& spread) {
   if (spread.empty()) return;

@@ -7,7 +7,14 @@
 #include <fstream>
 #include <iostream>
 
+#include "absl/strings/str_format.h"
+
 namespace regolith::clients {
+
+std::string noveltyShareText(double share) {
+  return absl::StrFormat("novelty flag set to %g %% of validation windows (known terrain)",
+                         100.0 * share);
+}
 namespace {
 std::streambuf* g_stdout = std::cout.rdbuf();
 }

@@ -29,4 +29,8 @@ void writeJsonLine(const std::string& path, const nlohmann::json& j);
 // come out sorted, so the output is the same on every call.
 nlohmann::json protoToJson(const google::protobuf::Message& message);
 
+// "novelty flag set to S % of validation windows (known terrain)" for ModelInfo's
+// novelty_false_alarm (a share in [0, 1]), as `models load` and `info` print it.
+std::string noveltyShareText(double share);
+
 }  // namespace regolith::clients

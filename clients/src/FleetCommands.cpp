@@ -197,8 +197,7 @@ int FleetCommands::runModels() {
     std::cout << absl::StrFormat("active model: %s (%s, %s %s, generation %d)\n", m->name(),
                                  m->model_id(), m->architecture(), m->uq_method(), m->generation());
     if (m->has_novelty_threshold()) {
-      std::cout << absl::StrFormat("novelty flag set to %g %% of validation windows\n",
-                                   100.0 * m->novelty_false_alarm());
+      std::cout << noveltyShareText(m->novelty_false_alarm()) << "\n";
     }
     writeJson(json_path_, protoToJson(*m));
     return 0;

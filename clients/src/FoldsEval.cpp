@@ -67,9 +67,7 @@ int ResearchCommands::runFoldsEval(const classifier::EvalOptions& options) {
     std::cout << absl::StrFormat("fold %d/%d: %s part, %s\n", k + 1, *folds,
                                  classifier::splitPartName(m->part), m->inference_precision);
     if (m->novelty_quantiles_recomputed_from > 0) {
-      std::cout << absl::StrFormat(
-          "  novelty quantiles recomputed from %d validation windows (the bundle predates them)\n",
-          m->novelty_quantiles_recomputed_from);
+      classifier::printNoveltyQuantilesRecomputed(std::cout, m->novelty_quantiles_recomputed_from);
     }
     classifier::printMetrics(std::cout, m->metrics, m->class_names);
     if (m->known_flagged_share) classifier::printKnownFlagged(std::cout, *m->known_flagged_share);

@@ -134,8 +134,7 @@ int MapCommands::runInfo(RegolithClient& client) {
                                                 i->model().metrics().end());
     for (const auto& [k, v] : metrics) std::cout << "  " << k << " = " << v << "\n";
     if (i->model().has_novelty_threshold()) {
-      std::cout << "  novelty flag set to " << 100.0 * i->model().novelty_false_alarm()
-                << " % of validation windows (known terrain)\n";
+      std::cout << "  " << noveltyShareText(i->model().novelty_false_alarm()) << "\n";
     }
     std::cout << "map    frame " << i->map().frame_name() << ", " << i->map().geometry().columns()
               << " x " << i->map().geometry().rows() << " cells of "

@@ -328,10 +328,7 @@ int ResearchCommands::runEval() {
     j["novelty_false_alarm"] = *m->novelty_false_alarm;
   }
   if (m->novelty_quantiles_recomputed_from > 0) {
-    std::cout << absl::StrFormat(
-        "  (this bundle predates the validation statistic's quantiles: recomputed from its %d "
-        "validation windows under this run's MC passes)\n",
-        m->novelty_quantiles_recomputed_from);
+    classifier::printNoveltyQuantilesRecomputed(std::cout, m->novelty_quantiles_recomputed_from);
     j["novelty_quantiles_recomputed_from"] = m->novelty_quantiles_recomputed_from;
   }
   reportNovelty(m->known_flagged_share, m->unseen, j);

@@ -30,6 +30,9 @@ void printKnownFlagged(std::ostream& out, double share);
 // The warning for a temperature fit that ended at kMinTemperature
 // (TrainReport::temperature_at_lower_bound), with what to do about it.
 void printTemperatureAtBound(std::ostream& out);
+// The note for an eval whose bundle predates the validation statistic's quantiles
+// (EvalResult::novelty_quantiles_recomputed_from, > 0: that many validation windows).
+void printNoveltyQuantilesRecomputed(std::ostream& out, int validation_windows);
 // "augmentation offsets (measured, normalised units): ch 0.12, ..." (TrainReport::
 // augment_offset_spread, one per channel name); nothing when `spread` is empty.
 void printOffsetSpread(std::ostream& out, const std::vector<std::string>& channels,
