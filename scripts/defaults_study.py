@@ -205,6 +205,12 @@ for _a in ("0.1", "0.2"):
 # channel's level moves between the training part's units of one class), no gain, no noise.
 CANDIDATES["ensemble-3/epochs-30/prior-2/offsets-measured"] = (
     CANDIDATES["ensemble-3/epochs-30/prior-2"] + ["--augment-offsets", "measured"])
+# The measured spreads scaled down (--augment-offset-scale), which keeps part of the
+# recording-specific levels that splits by blocks reward.
+for _k in ("0.25", "0.5"):
+    CANDIDATES[f"ensemble-3/epochs-30/prior-2/offsets-measured-{_k}"] = (
+        CANDIDATES["ensemble-3/epochs-30/prior-2/offsets-measured"]
+        + ["--augment-offset-scale", _k])
 
 SIMULATED = {
     "sim-40hz": ["--rate-hz", "40", "--noise", "2", "--speed", "0.3", "--site-seed", "11",

@@ -10,16 +10,20 @@ namespace regolith::classifier {
 
 std::vector<double> withinClassLevelSpread(const WindowBatch& batch) {
   const int channels = batch.channels;
-  const bool units_known = batch.units.size() == static_cast<std::size_t>(batch.count);
-  // (class, unit) -> the sums of its windows' channel means, and its window count.
+  const auto n = static_cast<std::size_t>(batch.count);
+  // A window's group: its recording, else its split unit, else itself.
+  const std::vector<std::int32_t>* group_of = batch.recordings.size() == n ? &batch.recordings
+                                              : batch.units.size() == n    ? &batch.units
+                                                                           : nullptr;
+  // (class, group) -> the sums of its windows' channel means, and its window count.
   struct Group {
     std::vector<double> sum;
     int windows = 0;
   };
   std::map<std::pair<std::int32_t, std::int32_t>, Group> groups;
   for (int i = 0; i < batch.count; ++i) {
-    const std::int32_t unit = units_known ? batch.units[static_cast<std::size_t>(i)] : i;
-    auto& g = groups[{batch.labels[static_cast<std::size_t>(i)], unit}];
+    const std::int32_t group = group_of ? (*group_of)[static_cast<std::size_t>(i)] : i;
+    auto& g = groups[{batch.labels[static_cast<std::size_t>(i)], group}];
     if (g.sum.empty()) g.sum.assign(static_cast<std::size_t>(channels), 0.0);
     const float* w = batch.window_data(i);
     for (int c = 0; c < channels; ++c) {
@@ -29,16 +33,16 @@ std::vector<double> withinClassLevelSpread(const WindowBatch& batch) {
     }
     ++g.windows;
   }
-  // Per class: its units' means, then their squared deviations from the class's mean of them.
-  std::map<std::int32_t, std::vector<std::vector<double>>> unit_means;
+  // Per class: its groups' means, then their squared deviations from the class's mean of them.
+  std::map<std::int32_t, std::vector<std::vector<double>>> group_means;
   for (const auto& [key, g] : groups) {
     std::vector<double> mean(g.sum.size());
     for (std::size_t c = 0; c < mean.size(); ++c) mean[c] = g.sum[c] / g.windows;
-    unit_means[key.first].push_back(std::move(mean));
+    group_means[key.first].push_back(std::move(mean));
   }
   std::vector<double> squares(static_cast<std::size_t>(channels), 0.0);
   int degrees = 0;
-  for (const auto& [label, means] : unit_means) {
+  for (const auto& [label, means] : group_means) {
     if (means.size() < 2) continue;
     for (std::size_t c = 0; c < squares.size(); ++c) {
       double centre = 0;

@@ -19,6 +19,8 @@ WindowBatch rowsWhere(const WindowBatch& batch, Keep keep, std::vector<WindowRef
     out.labels.push_back(batch.labels[static_cast<std::size_t>(i)]);
     if (batch.units.size() == batch.labels.size())
       out.units.push_back(batch.units[static_cast<std::size_t>(i)]);
+    if (batch.recordings.size() == batch.labels.size())
+      out.recordings.push_back(batch.recordings[static_cast<std::size_t>(i)]);
     if (refs) kept_refs.push_back((*refs)[static_cast<std::size_t>(i)]);
   }
   out.count = static_cast<int>(out.labels.size());

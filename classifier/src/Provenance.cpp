@@ -46,6 +46,8 @@ void forEachField(P& p, Visit&& v) {
   v("training", "augment_gain", "train_augment_gain", p.training.augment_gain);
   v("training", "augment_noise", "train_augment_noise", p.training.augment_noise);
   v("training", "augment_offsets", nullptr, p.training.augment_offsets);
+  v("training", "augment_offset_scale", "train_augment_offset_scale",
+    p.training.augment_offset_scale);
   v("training", "seed", "train_seed", p.training.seed);
   v("training", "trainer", nullptr, p.training.trainer);
   v("training", "precision", nullptr, p.training.training_precision);

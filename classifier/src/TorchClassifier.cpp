@@ -789,8 +789,10 @@ TerrainClassifier::Impl::TrainingSet TerrainClassifier::Impl::trainingSet(
   t.count = train.count;
   if (options.augment_offsets == "measured") {
     const auto spread = withinClassLevelSpread(train);
-    t.offset_spread =
-        torch::tensor(std::vector<float>(spread.begin(), spread.end())).reshape({1, channels, 1});
+    std::vector<float> scaled;
+    for (const double s : spread)
+      scaled.push_back(static_cast<float>(options.augment_offset_scale * s));
+    t.offset_spread = torch::tensor(scaled).reshape({1, channels, 1});
   }
   return t;
 }
@@ -1066,6 +1068,10 @@ absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
   if (!oneOf(options.augment_offsets, kAugmentOffsets)) {
     return absl::InvalidArgumentError(absl::StrCat("augment_offsets: '", options.augment_offsets,
                                                    "' is not uniform or measured"));
+  }
+  if (!(options.augment_offset_scale >= 0 && options.augment_offset_scale <= 10)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "augment_offset_scale: ", options.augment_offset_scale, " is outside [0, 10]"));
   }
   std::lock_guard lock(d.mutex);
   if (options.threads > 0) torch::set_num_threads(options.threads);

@@ -7,8 +7,9 @@
 
 namespace regolith::classifier {
 
-std::vector<WindowRef> slidingWindows(const telemetry::Recording& recording, std::size_t recording_id,
-                                      const telemetry::WindowSpec& spec, Eigen::Index begin, Eigen::Index end,
+std::vector<WindowRef> slidingWindows(const telemetry::Recording& recording,
+                                      std::size_t recording_id, const telemetry::WindowSpec& spec,
+                                      Eigen::Index begin, Eigen::Index end,
                                       std::size_t* dropped_mixed) {
   std::vector<WindowRef> windows;
   end = std::min(end, recording.sampleCount());
@@ -35,7 +36,8 @@ std::vector<WindowRef> slidingWindows(const telemetry::Recording& recording, std
 
 WindowBatch gatherWindows(const std::vector<telemetry::Recording>& recordings,
                           const std::vector<WindowRef>& windows,
-                          const std::vector<Eigen::Index>& channel_rows, const telemetry::WindowSpec& spec) {
+                          const std::vector<Eigen::Index>& channel_rows,
+                          const telemetry::WindowSpec& spec) {
   const int window_samples = spec.window_samples;
   WindowBatch batch;
   batch.count = static_cast<int>(windows.size());
@@ -44,6 +46,7 @@ WindowBatch gatherWindows(const std::vector<telemetry::Recording>& recordings,
   batch.data.resize(static_cast<std::size_t>(batch.count) * batch.channels * batch.window);
   batch.labels.reserve(windows.size());
   batch.units.reserve(windows.size());
+  batch.recordings.reserve(windows.size());
   for (int i = 0; i < batch.count; ++i) {
     const auto& ref = windows[i];
     const auto& rec = recordings[ref.recording];
@@ -60,6 +63,7 @@ WindowBatch gatherWindows(const std::vector<telemetry::Recording>& recordings,
     }
     batch.labels.push_back(ref.label);
     batch.units.push_back(ref.unit);
+    batch.recordings.push_back(static_cast<std::int32_t>(ref.recording));
   }
   return batch;
 }

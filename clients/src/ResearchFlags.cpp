@@ -123,6 +123,10 @@ void addAugmentFlags(CLI::App* cmd, classifier::TrainOptions& training) {
                   "the training part's blocks or recordings of one class; on even at --augment 0)")
       ->check(oneOf(classifier::kAugmentOffsets))
       ->capture_default_str();
+  cmd->add_option("--augment-offset-scale", training.augment_offset_scale,
+                  "with --augment-offsets measured: each channel's offset spread times this")
+      ->check(CLI::Range(0.0, 10.0))
+      ->capture_default_str();
 }
 
 }  // namespace regolith::clients

@@ -85,6 +85,14 @@ TEST(ChannelLevels, WithinClassSpreadPoolsTheUnitsDeviations) {
   unknown.units.clear();
   spread = withinClassLevelSpread(unknown);
   EXPECT_NEAR(spread[0], std::sqrt(20.0 / 10.0), 1e-6);
+  // Recordings known: they group the windows, whatever the units. Units 0-1 of each class are
+  // one recording (mean -0.5 for class 0, -1 for class 1) and unit 2 another (+1, +2).
+  auto recorded = b;
+  for (std::size_t i = 0; i < recorded.units.size(); ++i)
+    recorded.recordings.push_back(recorded.units[i] % 10 < 2 ? 0 : 1);
+  spread = withinClassLevelSpread(recorded);
+  EXPECT_NEAR(spread[0], std::sqrt((2 * 0.75 * 0.75 + 2 * 1.5 * 1.5) / 2.0), 1e-6);
+  EXPECT_NEAR(spread[1], 0.0, 1e-9);
 }
 
 TEST(Normalizer, FitsMeanAndStdPerChannel) {

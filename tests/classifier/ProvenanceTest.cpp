@@ -41,6 +41,7 @@ Provenance everyFieldSet() {
   p.training.augment_gain = 0;
   p.training.augment_noise = 0.05;
   p.training.augment_offsets = "measured";
+  p.training.augment_offset_scale = 0.5;
   p.training.fit_temperature = false;
   p.training.temperature_prior_sigma = 1.5;
   p.training.seed = 11;

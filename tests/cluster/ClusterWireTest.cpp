@@ -81,6 +81,8 @@ TEST(PreparedWindows, SurviveTheTripAndTrainTheSameBundle) {
   // The split units travel too: the temperature's prior counts the validation part's units.
   ASSERT_EQ(d->parts.validation.units.size(), static_cast<std::size_t>(d->parts.validation.count));
   EXPECT_EQ(back->parts.validation.units, d->parts.validation.units);
+  ASSERT_EQ(d->parts.train.recordings.size(), static_cast<std::size_t>(d->parts.train.count));
+  EXPECT_EQ(back->parts.train.recordings, d->parts.train.recordings);
   EXPECT_TRUE(std::equal(back->parts.test.data.begin(), back->parts.test.data.end(),
                          d->parts.test.data.begin(), d->parts.test.data.end()));
   EXPECT_EQ(back->parts.normalizer.mean(), d->parts.normalizer.mean());
@@ -140,7 +142,7 @@ TEST(PreparedWindows, SurviveTheTripAndTrainTheSameBundle) {
 
   // A blob of the wrong size is refused, naming the part.
   auto msg = tuning::trainingDataMessage(*d);
-  msg.blobs[6].pop_back();  // the test part's windows (3 blobs per part)
+  msg.blobs[8].pop_back();  // the test part's windows (4 blobs per part)
   EXPECT_THAT(std::string(tuning::trainingDataFromMessage(msg).status().message()),
               ::testing::HasSubstr("test"));
   fs::remove_all(dir);

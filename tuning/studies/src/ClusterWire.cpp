@@ -37,7 +37,7 @@ absl::Status copyBytes(const std::string& blob, Vec& out, std::size_t count, con
 // The prepared parts, and the test windows of classes the split left out of the model.
 constexpr const char* kPartNames[] = {"train", "validation", "test", "unseen_test"};
 constexpr int kParts = 4;
-constexpr int kBlobsPerPart = 3;  // windows, labels, units
+constexpr int kBlobsPerPart = 4;  // windows, labels, units, recordings
 
 template <typename Data>
 auto* partOf(Data& d, int k) {
@@ -122,6 +122,7 @@ Message trainingDataMessage(const classifier::TrainingData& d) {
     m.blobs.push_back(bytesOf(b->data.data(), b->data.size()));
     m.blobs.push_back(bytesOf(b->labels.data(), b->labels.size()));
     m.blobs.push_back(bytesOf(b->units.data(), b->units.size()));
+    m.blobs.push_back(bytesOf(b->recordings.data(), b->recordings.size()));
   }
   m.header["parts"] = parts;
   return m;
@@ -159,6 +160,9 @@ absl::StatusOr<classifier::TrainingData> trainingDataFromMessage(const Message& 
       if (auto s = copyBytes(blob[1], b->labels, n, kPartNames[k]); !s.ok()) return s;
       // Units: one per window, or none (a batch whose units are unknown).
       if (auto s = copyBytes(blob[2], b->units, blob[2].empty() ? 0 : n, kPartNames[k]); !s.ok())
+        return s;
+      if (auto s = copyBytes(blob[3], b->recordings, blob[3].empty() ? 0 : n, kPartNames[k]);
+          !s.ok())
         return s;
     }
   } catch (const std::exception& e) {

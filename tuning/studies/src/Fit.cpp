@@ -81,6 +81,8 @@ classifier::WindowBatch concatenate(const classifier::WindowBatch& a,
   out.labels.insert(out.labels.end(), b.labels.begin(), b.labels.end());
   out.units = a.units;
   out.units.insert(out.units.end(), b.units.begin(), b.units.end());
+  out.recordings = a.recordings;
+  out.recordings.insert(out.recordings.end(), b.recordings.begin(), b.recordings.end());
   return out;
 }
 

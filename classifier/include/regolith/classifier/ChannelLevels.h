@@ -8,14 +8,14 @@
 
 namespace regolith::classifier {
 
-// Per channel, the pooled within-class standard deviation of the split units' channel means in
-// `batch` [the batch's units: normalised samples]. A unit's mean is over every sample of its
-// windows of one class; the deviations from each class's mean of its units' means are pooled
-// over the classes with (units - 1) degrees of freedom each. A channel whose level differs
-// between terrains but holds within one (wheel effort on a soft floor) gets a small spread; one
-// whose level a sensor's bias moves from log to log gets that bias's spread.
-// Units unknown (WindowBatch::units empty): each window is its own unit. Zeros for every
-// channel when no class has two units.
+// Per channel, the pooled within-class standard deviation of the recordings' channel means in
+// `batch` [normalised units]. A recording's mean is over every sample of its windows of one
+// class; the deviations of a class's recording means from their mean are pooled over the
+// classes with (recordings - 1) degrees of freedom each. A channel whose level tells terrains
+// apart but holds within one gets a small spread; one whose level a sensor's bias, a tyre or
+// the day moves from log to log gets that spread -- the shift a new drive brings.
+// Recordings unknown (WindowBatch::recordings empty): the split units stand in for them, and
+// without those each window is its own. Zeros for every channel when no class has two.
 std::vector<double> withinClassLevelSpread(const WindowBatch& batch);
 
 }  // namespace regolith::classifier

@@ -76,6 +76,10 @@ struct TrainOptions {
   // class, so a channel whose level tells terrains apart is barely shifted. "measured" augments
   // at augment = 0 too, with offsets alone unless augment_gain / augment_noise are set.
   std::string augment_offsets = "uniform";
+  // With "measured": channel c's offset is augment_offset_scale s_c N(0, 1) (1: the measured
+  // spread itself; less keeps some of the recording-specific levels that a split by blocks
+  // rewards).
+  double augment_offset_scale = 1.0;
   std::uint64_t seed = 1;
   int threads = 0;                          // 0: LibTorch default
   std::string trainer = "auto";             // see kTrainers

@@ -69,6 +69,9 @@ struct WindowBatch {
   // Per window its split unit (WindowRef::unit): overlapping windows of one unit are near
   // copies, so a fit on the batch should count units, not windows. Empty: unknown.
   std::vector<std::int32_t> units;
+  // Per window the recording it was cut from (WindowRef::recording): windows of one recording
+  // share its sensors' biases. Empty: unknown.
+  std::vector<std::int32_t> recordings;
 
   float* window_data(int i) {
     return data.data() + static_cast<std::size_t>(i) * channels * window;
