@@ -38,6 +38,15 @@ WindowBatch toyBatch(int count, int channels, int window, std::uint64_t seed) {
   return b;
 }
 
+// Six epochs at a high rate: enough for the toy problem, quick for a unit test.
+TrainOptions shortTraining() {
+  TrainOptions o;
+  o.epochs = 6;
+  o.learning_rate = 1e-2;
+  o.seed = 3;
+  return o;
+}
+
 ModelSpec tinySpec(const std::string& uq) {
   ModelSpec s;
   s.uq_method = uq;
@@ -77,10 +86,7 @@ TEST(TerrainClassifier, DeterministicModeGivesIdenticalPasses) {
 TEST(TerrainClassifier, TrainingLowersLossAndLearnsToySignal) {
   auto model = TerrainClassifier::create(tinySpec("mc-dropout"), 3, 64, 2, 3);
   ASSERT_TRUE(model.ok());
-  TrainOptions o;
-  o.epochs = 6;
-  o.learning_rate = 1e-2;
-  o.seed = 3;
+  TrainOptions o = shortTraining();
   o.temperature_prior_sigma = 0;
   auto report = model->train(toyBatch(128, 3, 64, 4), toyBatch(32, 3, 64, 5), o);
   ASSERT_TRUE(report.ok()) << report.status();
@@ -153,10 +159,7 @@ TEST(TerrainClassifier, KeepsTheBestValidationEpochOrTheLast) {
 // error-free validation windows drawn from two units hold T near 1, while as 32 units of their
 // own they let the fit sharpen as far as without a prior.
 TEST(TerrainClassifier, TemperaturePriorCountsValidationUnits) {
-  TrainOptions o;
-  o.epochs = 6;
-  o.learning_rate = 1e-2;
-  o.seed = 3;
+  TrainOptions o = shortTraining();
   const auto fitted = [&](const WindowBatch& validation, double sigma) {
     auto model = TerrainClassifier::create(tinySpec("mc-dropout"), 3, 64, 2, 3);
     EXPECT_TRUE(model.ok());
@@ -183,10 +186,7 @@ TEST(TerrainClassifier, TemperaturePriorCountsValidationUnits) {
 }
 
 TEST(TerrainClassifier, AugmentationPerturbsTrainingReproduciblyAndStillLearns) {
-  TrainOptions o;
-  o.epochs = 6;
-  o.learning_rate = 1e-2;
-  o.seed = 3;
+  TrainOptions o = shortTraining();
   const auto train = toyBatch(128, 3, 64, 4), val = toyBatch(32, 3, 64, 5);
   const auto losses = [&](double augment, double noise = -1) {
     auto model = TerrainClassifier::create(tinySpec("mc-dropout"), 3, 64, 2, 3);
@@ -220,10 +220,7 @@ TEST(TerrainClassifier, AugmentationPerturbsTrainingReproduciblyAndStillLearns) 
 // "measured" offsets: each channel's spread is its own (withinClassLevelSpread of the training
 // windows), reported, and drawn even at augment 0; an unknown source is refused by name.
 TEST(TerrainClassifier, MeasuredOffsetsUseEachChannelsOwnSpread) {
-  TrainOptions o;
-  o.epochs = 6;
-  o.learning_rate = 1e-2;
-  o.seed = 3;
+  TrainOptions o = shortTraining();
   const auto train = toyBatch(128, 3, 64, 4), val = toyBatch(32, 3, 64, 5);
   const auto test = toyBatch(64, 3, 64, 6);
   const auto trained = [&](const std::string& offsets) {
