@@ -120,7 +120,7 @@ void addAugmentFlags(CLI::App* cmd, classifier::TrainOptions& training) {
   cmd->add_option("--augment-offsets", training.augment_offsets,
                   "the per-window channel offsets' spread: uniform (half --augment's on every "
                   "channel) or measured (each channel's own: how far its level moves between "
-                  "the training part's blocks or recordings of one class; on even at --augment 0)")
+                  "the training part's recordings of one class; on even at --augment 0)")
       ->check(oneOf(classifier::kAugmentOffsets))
       ->capture_default_str();
   cmd->add_option("--augment-offset-scale", training.augment_offset_scale,
