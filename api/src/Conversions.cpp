@@ -1,5 +1,6 @@
 #include "regolith/api/Conversions.h"
 
+#include <cmath>
 #include <limits>
 #include <optional>
 
@@ -333,7 +334,10 @@ void modelToProto(const std::string& name, const classifier::BundleInfo& info,
     m->set_idle_threshold(info.idle.threshold);
     m->set_idle_min_seconds(info.idle.min_seconds);
   }
-  for (const auto& [k, v] : info.provenance.figures()) (*m->mutable_metrics())[k] = v;
+  // A figure that was not measured (NaN: a test part with no error to rank) is left out.
+  for (const auto& [k, v] : info.provenance.figures()) {
+    if (!std::isnan(v)) (*m->mutable_metrics())[k] = v;
+  }
   m->set_created_by(info.provenance.created_by);
   m->set_created_utc(info.provenance.created_utc);
   m->set_dataset(info.provenance.dataset);

@@ -140,8 +140,11 @@ PooledMetrics pooledMetrics(const std::vector<WindowOutcome>& outcomes) {
   m.nll /= m.windows;
   m.ece_top_label = topLabelEce(confidence, correct);
   m.ece_top_label_floor = calibratedEceFloor(confidence);
-  m.auroc_error_entropy = auroc(entropy, wrong);
-  m.auroc_error_mutual_information = auroc(mutual_information, wrong);
+  // auroc()'s 0.5 for an empty side would read as "ranks errors no better than chance".
+  if (m.accuracy > 0 && m.accuracy < 1) {
+    m.auroc_error_entropy = auroc(entropy, wrong);
+    m.auroc_error_mutual_information = auroc(mutual_information, wrong);
+  }
   return m;
 }
 

@@ -8,6 +8,14 @@
 #include "absl/strings/str_join.h"
 
 namespace regolith::classifier {
+namespace {
+
+// NaN (an empty TP/TN/FP/FN group, an AUROC with nothing to rank) is not JSON: such keys are null.
+nlohmann::json jsonNumber(double v) {
+  return std::isnan(v) ? nlohmann::json(nullptr) : nlohmann::json(v);
+}
+
+}  // namespace
 
 nlohmann::json metricsJson(const ClassificationMetrics& m,
                            const std::vector<std::string>& classes) {
@@ -16,36 +24,33 @@ nlohmann::json metricsJson(const ClassificationMetrics& m,
     for (std::size_t k = 0; k < v.size(); ++k) j[classes[k]] = v[k];
     return j;
   };
-  // NaN (an empty TP/TN/FP/FN group) is not JSON: such keys are null.
-  const auto num = [](double v) {
-    return std::isnan(v) ? nlohmann::json(nullptr) : nlohmann::json(v);
-  };
-  nlohmann::json j = {{"windows", m.windows},
-                      {"accuracy", m.accuracy},
-                      {"precision_per_class", perClass(m.precision_per_class)},
-                      {"recall_per_class", perClass(m.recall_per_class)},
-                      {"f1_per_class", perClass(m.f1_per_class)},
-                      {"f1_weighted", m.f1_weighted},
-                      {"ece_top_label", m.ece_top_label},
-                      {"ece_top_label_floor", m.ece_top_label_floor},
-                      {"brier", m.brier},
-                      {"nll", m.nll},
-                      {"entropy_mean", m.entropy_mean},
-                      {"mutual_info_mean", m.mutual_info_mean},
-                      {"entropy_correct_mean", num(m.entropy_correct_mean)},
-                      {"entropy_incorrect_mean", num(m.entropy_incorrect_mean)},
-                      {"auroc_error_entropy", m.auroc_error_entropy},
-                      {"auroc_error_mutual_information", m.auroc_error_mutual_information},
-                      {"accuracy_at_90_coverage", m.accuracy_at_90_coverage},
-                      {"accuracy_at_80_coverage", m.accuracy_at_80_coverage},
-                      {"selected", m.selected},
-                      {"confusion", m.confusion}};
+  nlohmann::json j = {
+      {"windows", m.windows},
+      {"accuracy", m.accuracy},
+      {"precision_per_class", perClass(m.precision_per_class)},
+      {"recall_per_class", perClass(m.recall_per_class)},
+      {"f1_per_class", perClass(m.f1_per_class)},
+      {"f1_weighted", m.f1_weighted},
+      {"ece_top_label", m.ece_top_label},
+      {"ece_top_label_floor", m.ece_top_label_floor},
+      {"brier", m.brier},
+      {"nll", m.nll},
+      {"entropy_mean", m.entropy_mean},
+      {"mutual_info_mean", m.mutual_info_mean},
+      {"entropy_correct_mean", jsonNumber(m.entropy_correct_mean)},
+      {"entropy_incorrect_mean", jsonNumber(m.entropy_incorrect_mean)},
+      {"auroc_error_entropy", jsonNumber(m.auroc_error_entropy)},
+      {"auroc_error_mutual_information", jsonNumber(m.auroc_error_mutual_information)},
+      {"accuracy_at_90_coverage", m.accuracy_at_90_coverage},
+      {"accuracy_at_80_coverage", m.accuracy_at_80_coverage},
+      {"selected", m.selected},
+      {"confusion", m.confusion}};
   if (classes.size() == 2) {
     j["ece_binary"] = m.ece_binary;
-    j["entropy_tp"] = num(m.entropy_tp);
-    j["entropy_tn"] = num(m.entropy_tn);
-    j["entropy_fp"] = num(m.entropy_fp);
-    j["entropy_fn"] = num(m.entropy_fn);
+    j["entropy_tp"] = jsonNumber(m.entropy_tp);
+    j["entropy_tn"] = jsonNumber(m.entropy_tn);
+    j["entropy_fp"] = jsonNumber(m.entropy_fp);
+    j["entropy_fn"] = jsonNumber(m.entropy_fn);
   }
   return j;
 }
@@ -98,6 +103,10 @@ absl::StatusOr<ClassificationMetrics> metricsFromJson(const nlohmann::json& j,
   return m;
 }
 
+std::string aurocText(double auroc) {
+  return std::isnan(auroc) ? "n/a (no errors to rank)" : absl::StrFormat("%.3f", auroc);
+}
+
 void printMetrics(std::ostream& out, const ClassificationMetrics& m,
                   const std::vector<std::string>& classes) {
   out << absl::StrFormat(
@@ -106,10 +115,10 @@ void printMetrics(std::ostream& out, const ClassificationMetrics& m,
       m.windows, m.accuracy, m.f1_weighted, m.ece_top_label, m.ece_top_label_floor, m.entropy_mean,
       m.mutual_info_mean);
   out << absl::StrFormat(
-      "  Brier %.4f  NLL %.4f  AUROC(entropy -> error) %.3f  AUROC(MI -> error) %.3f  accuracy "
+      "  Brier %.4f  NLL %.4f  AUROC(entropy -> error) %s  AUROC(MI -> error) %s  accuracy "
       "at 90%% / 80%% coverage %.3f / %.3f\n"
       "  %s\n",
-      m.brier, m.nll, m.auroc_error_entropy, m.auroc_error_mutual_information,
+      m.brier, m.nll, aurocText(m.auroc_error_entropy), aurocText(m.auroc_error_mutual_information),
       m.accuracy_at_90_coverage, m.accuracy_at_80_coverage,
       m.selected ? "selected: every class F1 >= 0.9 and mean entropy <= 0.1"
                  : "not selected (paper's rule)");
@@ -231,8 +240,8 @@ nlohmann::json crossValidationJson(const CrossValidation& cv) {
         {"auroc_error_entropy", &cv.auroc_error_entropy},
         {"auroc_error_mutual_information", &cv.auroc_error_mutual_information},
         {"accuracy_counting_unseen", &cv.accuracy_counting_unseen}}) {
-    out[std::string(name) + "_mean"] = figure->mean;
-    out[std::string(name) + "_std"] = figure->std;
+    out[std::string(name) + "_mean"] = jsonNumber(figure->mean);
+    out[std::string(name) + "_std"] = jsonNumber(figure->std);
   }
   if (cv.novelty_folds > 0) {  // no mean to write when no fold has a novelty model
     out["known_flagged_share_mean"] = cv.known_flagged_share.mean;
@@ -248,13 +257,14 @@ nlohmann::json crossValidationJson(const CrossValidation& cv) {
   }
   out["per_fold"] = folds;
   if (const auto& p = cv.out_of_fold; p.windows > 0) {
-    out["out_of_fold"] = {{"windows", p.windows},
-                          {"accuracy", p.accuracy},
-                          {"ece_top_label", p.ece_top_label},
-                          {"ece_top_label_floor", p.ece_top_label_floor},
-                          {"nll", p.nll},
-                          {"auroc_error_entropy", p.auroc_error_entropy},
-                          {"auroc_error_mutual_information", p.auroc_error_mutual_information}};
+    out["out_of_fold"] = {
+        {"windows", p.windows},
+        {"accuracy", p.accuracy},
+        {"ece_top_label", p.ece_top_label},
+        {"ece_top_label_floor", p.ece_top_label_floor},
+        {"nll", p.nll},
+        {"auroc_error_entropy", jsonNumber(p.auroc_error_entropy)},
+        {"auroc_error_mutual_information", jsonNumber(p.auroc_error_mutual_information)}};
   }
   return out;
 }

@@ -95,7 +95,7 @@ MeanStd meanStd(const std::vector<FoldResult>& folds, double ClassificationMetri
 }
 
 // AUROC(uncertainty -> error) ranks a fold's errors against its correct windows; a fold with
-// no error (or nothing right) has none to rank, and Metrics scores it 0.5. The folds that
+// no error (or nothing right) has none to rank, and Metrics scores it NaN. The folds that
 // have both are the ones an AUROC mean can use.
 std::vector<FoldResult> foldsWithErrorsToRank(const std::vector<FoldResult>& folds) {
   std::vector<FoldResult> out;
@@ -272,10 +272,10 @@ PooledMetrics poolFolds(const std::vector<FoldResult>& folds, std::ostream& prog
   const PooledMetrics m = pooledMetrics(all);
   progress << absl::StrFormat(
       "  out of fold (all %d windows, each under its fold's model): accuracy %.3f, ECE %.3f "
-      "(a calibrated model's: %.3f), NLL %.3f, AUROC(entropy -> error) %.3f, AUROC(MI -> error) "
-      "%.3f\n",
-      m.windows, m.accuracy, m.ece_top_label, m.ece_top_label_floor, m.nll, m.auroc_error_entropy,
-      m.auroc_error_mutual_information);
+      "(a calibrated model's: %.3f), NLL %.3f, AUROC(entropy -> error) %s, AUROC(MI -> error) "
+      "%s\n",
+      m.windows, m.accuracy, m.ece_top_label, m.ece_top_label_floor, m.nll,
+      aurocText(m.auroc_error_entropy), aurocText(m.auroc_error_mutual_information));
   return m;
 }
 
@@ -321,17 +321,18 @@ CrossValidation summariseFoldResults(SplitBy split_by, std::vector<FoldResult> p
   cv.ece_top_label_floor = meanStd(cv.per_fold, &M::ece_top_label_floor);
   const auto ranked = foldsWithErrorsToRank(cv.per_fold);
   cv.auroc_folds = static_cast<int>(ranked.size());
+  // Every fold's AUROC is NaN when none has errors to rank, and so is their mean.
   const auto& auroc_folds = ranked.empty() ? cv.per_fold : ranked;
   cv.auroc_error_entropy = meanStd(auroc_folds, &M::auroc_error_entropy);
   cv.auroc_error_mutual_information = meanStd(auroc_folds, &M::auroc_error_mutual_information);
   progress << absl::StrFormat(
       "cross-validation over %d folds (%s): accuracy %.3f ± %.3f, weighted F1 %.3f ± %.3f, ECE "
-      "%.3f ± %.3f (a calibrated model's: %.3f), AUROC(entropy -> error) %.3f ± %.3f, AUROC(MI "
-      "-> error) %.3f ± %.3f (over the %d folds with errors to rank)\n",
+      "%.3f ± %.3f (a calibrated model's: %.3f), AUROC(entropy -> error) %s ± %.3f, AUROC(MI "
+      "-> error) %s ± %.3f (over the %d folds with errors to rank)\n",
       static_cast<int>(cv.per_fold.size()), splitByName(split_by), cv.accuracy.mean,
       cv.accuracy.std, cv.f1_weighted.mean, cv.f1_weighted.std, cv.ece_top_label.mean,
-      cv.ece_top_label.std, cv.ece_top_label_floor.mean, cv.auroc_error_entropy.mean,
-      cv.auroc_error_entropy.std, cv.auroc_error_mutual_information.mean,
+      cv.ece_top_label.std, cv.ece_top_label_floor.mean, aurocText(cv.auroc_error_entropy.mean),
+      cv.auroc_error_entropy.std, aurocText(cv.auroc_error_mutual_information.mean),
       cv.auroc_error_mutual_information.std, cv.auroc_folds);
   std::vector<double> false_alarms;
   for (const auto& f : cv.per_fold) {

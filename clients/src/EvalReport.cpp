@@ -175,8 +175,10 @@ absl::StatusOr<std::string> evalReportHtml(const EvalReportHeader& header,
       "(every class F1 &ge; 0.9 and mean entropy &le; 0.1): <b>%s</b>.</p>",
       m.windows, w.prediction.mc_samples, m.selected ? "yes" : "no");
   h << "<table><tr><th class=\"l\">metric</th><th>value</th></tr>";
+  // NaN: an empty group (no incorrect window) or an AUROC with no errors to rank.
   const auto row = [&](const std::string& k, double v) {
-    h << absl::StrFormat("<tr><td class=\"l\">%s</td><td>%.4f</td></tr>", k, v);
+    h << absl::StrFormat("<tr><td class=\"l\">%s</td><td>%s</td></tr>", k,
+                         std::isnan(v) ? "n/a" : absl::StrFormat("%.4f", v));
   };
   row("accuracy", m.accuracy);
   row("weighted F1", m.f1_weighted);

@@ -95,6 +95,23 @@ TEST(ModelCard, CarriesTheSpecAndItsFrontEnd) {
   EXPECT_EQ(mixed.member_front_ends(1), "raw+spectrogram");
 }
 
+// The card's metrics are the bundle's measured figures; one that was not measured (a test
+// part with no error to rank leaves its AUROC NaN) is absent, not NaN on the wire.
+TEST(ModelCard, LeavesOutFiguresThatWereNotMeasured) {
+  classifier::BundleInfo info;
+  info.model_id = "m1";
+  info.provenance.test.accuracy = 1.0;
+  info.provenance.test.auroc_error_entropy = std::nan("");
+  info.provenance.test.auroc_error_mutual_information = std::nan("");
+  v1::ModelInfo m;
+  modelToProto("site-a", info, 1, &m);
+  ASSERT_TRUE(m.metrics().contains("test_accuracy"));
+  EXPECT_DOUBLE_EQ(m.metrics().at("test_accuracy"), 1.0);
+  EXPECT_FALSE(m.metrics().contains("test_auroc_error_entropy"));
+  EXPECT_FALSE(m.metrics().contains("test_auroc_error_mutual_information"));
+  for (const auto& [k, v] : m.metrics()) EXPECT_FALSE(std::isnan(v)) << k;
+}
+
 TEST(Pricing, RoundTripsThroughExportMetadataExactly) {
   v1::RoutePricing pricing;
   pricing.set_risk_weight(2.0 / 3);  // not a short decimal: the metadata must keep every bit

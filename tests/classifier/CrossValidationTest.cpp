@@ -12,6 +12,7 @@
 #include "../ScratchDir.h"
 #include "nlohmann/json.hpp"
 #include "regolith/classifier/Evaluation.h"
+#include "regolith/classifier/MetricsReport.h"
 #include "regolith/classifier/ModelBundle.h"
 #include "regolith/classifier/Training.h"
 
@@ -216,6 +217,50 @@ TEST(CrossValidation, ReportsTheNoveltyFalseAlarmsOfEveryFoldsTestPart) {
   ASSERT_TRUE(fold.ok()) << fold.status();
   ASSERT_TRUE(fold->novelty.has_value());
   EXPECT_DOUBLE_EQ(fold->novelty->false_alarm, 0.1);
+}
+
+// A fold with every test window right has no errors to rank: its AUROC is undefined (null in
+// cv.json, "n/a" printed), and the mean is over the folds that have both kinds.
+TEST(CrossValidation, AFoldWithoutErrorsHasNoAurocToReport) {
+  const auto fold = [](std::vector<std::int32_t> labels) {
+    // Two windows, p = (0.9, 0.1) and (0.3, 0.7): labels {0, 1} are both right.
+    const Prediction p =
+        summarisePasses(std::vector<float>{0.9f, 0.1f, 0.3f, 0.7f, 0.6f, 0.4f}.data(), 1, 3, 2);
+    FoldResult f;
+    f.test = computeMetrics(p, labels, 2);
+    f.outcomes = windowOutcomes(p, labels);
+    f.class_names = {"sand", "rock"};
+    return f;
+  };
+  std::vector<FoldResult> folds = {fold({0, 1, 0}), fold({0, 1, 1})};
+  ASSERT_TRUE(std::isnan(folds[0].test.auroc_error_entropy));
+  const double ranked = folds[1].test.auroc_error_entropy;  // the wrong window is the least sure
+  ASSERT_DOUBLE_EQ(ranked, 1.0);
+  std::ostringstream progress;
+  const auto cv = summariseFoldResults(SplitBy::kRecording, folds, 0.05, progress);
+  EXPECT_EQ(cv.auroc_folds, 1);
+  EXPECT_DOUBLE_EQ(cv.auroc_error_entropy.mean, ranked);
+  const auto j = crossValidationJson(cv);
+  EXPECT_TRUE(j["per_fold"][0]["auroc_error_entropy"].is_null()) << j["per_fold"][0].dump();
+  EXPECT_TRUE(j["per_fold"][0]["auroc_error_mutual_information"].is_null());
+  EXPECT_DOUBLE_EQ(j["per_fold"][1]["auroc_error_entropy"].get<double>(), ranked);
+  EXPECT_DOUBLE_EQ(j["auroc_error_entropy_mean"].get<double>(), ranked);
+  auto back = metricsFromJson(j["per_fold"][0], {"sand", "rock"});
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_TRUE(std::isnan(back->auroc_error_entropy));
+  std::ostringstream printed;
+  printMetrics(printed, folds[0].test, {"sand", "rock"});
+  EXPECT_THAT(printed.str(),
+              ::testing::HasSubstr("AUROC(entropy -> error) n/a (no errors to rank)"));
+  EXPECT_EQ(aurocText(0.8766), "0.877");
+
+  // No fold with errors: no mean either, rather than a 0.5 that reads as chance.
+  const auto perfect =
+      summariseFoldResults(SplitBy::kRecording, {folds[0], folds[0]}, 0.05, progress);
+  EXPECT_EQ(perfect.auroc_folds, 0);
+  const auto none = crossValidationJson(perfect);
+  EXPECT_TRUE(none["auroc_error_entropy_mean"].is_null()) << none.dump();
+  EXPECT_THAT(progress.str(), ::testing::HasSubstr("AUROC(entropy -> error) n/a"));
 }
 
 }  // namespace

@@ -106,6 +106,22 @@ TEST(Metrics, MutualInformationRanksErrorsOnItsOwn) {
   EXPECT_DOUBLE_EQ(m.auroc_error_mutual_information, 0.25);
 }
 
+TEST(Metrics, AurocIsUndefinedWithoutErrorsToRank) {
+  // Every window right: nothing to rank. A 0.5 there would read as "entropy ranks this fold's
+  // errors no better than chance" and pull a worst-fold figure down to it.
+  const Prediction right =
+      summarisePasses(std::vector<float>{0.9f, 0.1f, 0.3f, 0.7f}.data(), 1, 2, 2);
+  const auto m = computeMetrics(right, {0, 1}, 2);
+  EXPECT_DOUBLE_EQ(m.accuracy, 1.0);
+  EXPECT_TRUE(std::isnan(m.auroc_error_entropy));
+  EXPECT_TRUE(std::isnan(m.auroc_error_mutual_information));
+  const auto wrong = computeMetrics(right, {1, 0}, 2);  // every window wrong
+  EXPECT_TRUE(std::isnan(wrong.auroc_error_entropy));
+  EXPECT_FALSE(std::isnan(computeMetrics(right, {0, 0}, 2).auroc_error_entropy));
+
+  EXPECT_TRUE(std::isnan(pooledMetrics(windowOutcomes(right, {0, 1})).auroc_error_entropy));
+}
+
 TEST(Metrics, BrierNllEntropySplitsAndSelection) {
   // Two windows: right with p = (0.9, 0.1), wrong with p = (0.6, 0.4) for true class 1.
   const Prediction p = summarisePasses(std::vector<float>{0.9f, 0.1f, 0.6f, 0.4f}.data(), 1, 2, 2);
@@ -178,8 +194,8 @@ TEST(Metrics, PooledOutcomesGiveOnePredictionsFiguresOverAllWindows) {
   EXPECT_NEAR(pooled.nll, whole.nll, 1e-5);
   EXPECT_NEAR(pooled.auroc_error_entropy, whole.auroc_error_entropy, 1e-9);
   // The windows' own MI, pooled: between the parts' AUROCs is not guaranteed, but it is a real
-  // ranking, not the empty default.
-  EXPECT_NE(pooled.auroc_error_mutual_information, 0.5);
+  // ranking, not the undefined one.
+  EXPECT_FALSE(std::isnan(pooled.auroc_error_mutual_information));
   // More windows, a lower floor than either part's.
   EXPECT_LT(pooled.ece_top_label_floor, computeMetrics(a, labels_a, 3).ece_top_label_floor);
   EXPECT_EQ(pooledMetrics({}).windows, 0);

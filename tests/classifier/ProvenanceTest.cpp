@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -132,6 +133,20 @@ TEST(Provenance, TravelsInTheBundle) {
   auto info = ModelBundle::readInfo(dir.string());
   ASSERT_TRUE(info.ok()) << info.status();
   expectSame(info->provenance, p);
+  fs::remove_all(dir);
+}
+
+// A test part without errors has no AUROC(uncertainty -> error): NaN, kept as YAML's .nan.
+TEST(Provenance, AnUnmeasuredAurocStaysUnmeasuredInTheBundle) {
+  auto p = everyFieldSet();
+  p.test.auroc_error_entropy = std::nan("");
+  p.test.auroc_error_mutual_information = std::nan("");
+  const auto dir = savedBundle("regolith_provenance_nan_", p);
+  auto info = ModelBundle::readInfo(dir.string());
+  ASSERT_TRUE(info.ok()) << info.status();
+  EXPECT_TRUE(std::isnan(info->provenance.test.auroc_error_entropy));
+  EXPECT_TRUE(std::isnan(info->provenance.test.auroc_error_mutual_information));
+  EXPECT_DOUBLE_EQ(info->provenance.test.accuracy, 0.91);
   fs::remove_all(dir);
 }
 

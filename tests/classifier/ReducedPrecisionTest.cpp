@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <iostream>
 
@@ -85,8 +86,14 @@ void expectReducedPrecisionWithinTheGuard(const std::string& data,
     const auto a = computeMetrics(*fp32, parts.test.labels, classes);
     const auto b = computeMetrics(*reduced, parts.test.labels, classes);
     EXPECT_NEAR(a.ece_top_label, b.ece_top_label, 0.005);
-    EXPECT_NEAR(a.auroc_error_entropy, b.auroc_error_entropy, 0.005);
-    EXPECT_NEAR(a.auroc_error_mutual_information, b.auroc_error_mutual_information, 0.005);
+    // NaN in both when the test part holds no error to rank (a model that makes none).
+    const auto sameAuroc = [](double x, double y) {
+      return std::isnan(x) ? std::isnan(y) : std::abs(x - y) <= 0.005;
+    };
+    EXPECT_TRUE(sameAuroc(a.auroc_error_entropy, b.auroc_error_entropy))
+        << a.auroc_error_entropy << " / " << b.auroc_error_entropy;
+    EXPECT_TRUE(sameAuroc(a.auroc_error_mutual_information, b.auroc_error_mutual_information))
+        << a.auroc_error_mutual_information << " / " << b.auroc_error_mutual_information;
     std::cout << data << ", " << m.architecture << " " << m.uq_method << ", " << precision << ": "
               << n << " windows, argmax agrees on " << agree << ", max |dp| " << worst << ", ECE "
               << a.ece_top_label << " / " << b.ece_top_label << ", AUROC " << a.auroc_error_entropy

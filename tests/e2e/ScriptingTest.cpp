@@ -513,8 +513,12 @@ TEST_F(Scripting, EvalRunsTheBundleInTheArithmeticAskedFor) {
   EXPECT_EQ(int16["windows"], fp32["windows"]);
   EXPECT_NEAR(int16["accuracy"].get<double>(), fp32["accuracy"].get<double>(), 0.01);
   EXPECT_NEAR(int16["ece_top_label"].get<double>(), fp32["ece_top_label"].get<double>(), 0.005);
-  EXPECT_NEAR(int16["auroc_error_entropy"].get<double>(), fp32["auroc_error_entropy"].get<double>(),
-              0.005);
+  // null when the test part holds no error to rank (this tiny site's model may make none).
+  ASSERT_EQ(int16["auroc_error_entropy"].is_null(), fp32["auroc_error_entropy"].is_null());
+  if (!fp32["auroc_error_entropy"].is_null()) {
+    EXPECT_NEAR(int16["auroc_error_entropy"].get<double>(),
+                fp32["auroc_error_entropy"].get<double>(), 0.005);
+  }
 }
 
 TEST_F(Scripting, EvalWritesOneRowPerTestWindow) {

@@ -359,9 +359,9 @@ absl::StatusOr<FitResult> fitBundle(const FitJob& c, std::ostream& progress) {
   if (result->unseen) classifier::printUnseen(progress, *result->unseen);
   std::ofstream(fs::path(c.train.out_dir) / "fit.json") << result->summary.dump(2) << "\n";
   progress << absl::StrFormat(
-      "%s done: test accuracy %.3f, ECE %.3f, AUROC(entropy -> error) %.3f -> %s\n", stamp(),
-      result->test.accuracy, result->test.ece_top_label, result->test.auroc_error_entropy,
-      c.train.out_dir);
+      "%s done: test accuracy %.3f, ECE %.3f, AUROC(entropy -> error) %s -> %s\n", stamp(),
+      result->test.accuracy, result->test.ece_top_label,
+      classifier::aurocText(result->test.auroc_error_entropy), c.train.out_dir);
   return result;
 }
 

@@ -1,6 +1,7 @@
 #pragma once
 // Classification and calibration metrics of a Prediction against true labels.
 
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -25,9 +26,11 @@ struct ClassificationMetrics {
   double entropy_correct_mean = 0, entropy_incorrect_mean = 0;
   // K = 2, class 1 positive: mean entropy of true/false positives/negatives (NaN when empty).
   double entropy_tp = 0, entropy_tn = 0, entropy_fp = 0, entropy_fn = 0;
-  double auroc_error_entropy = 0.5;  // how well entropy ranks errors above correct windows
-  double auroc_error_mutual_information = 0.5;  // the same for the epistemic part alone
-  double accuracy_at_90_coverage = 0;           // keeping the 90 % least uncertain windows
+  // How well entropy ranks errors above correct windows; NaN (JSON null) when the windows hold
+  // no error or no correct one, as nothing is there to rank.
+  double auroc_error_entropy = std::nan("");
+  double auroc_error_mutual_information = std::nan("");  // the same for the epistemic part alone
+  double accuracy_at_90_coverage = 0;                    // keeping the 90 % least uncertain windows
   double accuracy_at_80_coverage = 0;
   bool selected = false;  // paper's rule: every class F1 >= 0.9 and mean entropy <= 0.1
   std::vector<std::vector<int>> confusion;  // [true][predicted]
@@ -57,7 +60,8 @@ struct PooledMetrics {
   double accuracy = 0;
   double ece_top_label = 0, ece_top_label_floor = 0;  // 15 bins, as ClassificationMetrics
   double nll = 0;                                     // mean -log p(true class), p >= 1e-12
-  double auroc_error_entropy = 0.5, auroc_error_mutual_information = 0.5;
+  // NaN when the outcomes hold no error or no correct window, as ClassificationMetrics.
+  double auroc_error_entropy = std::nan(""), auroc_error_mutual_information = std::nan("");
 };
 PooledMetrics pooledMetrics(const std::vector<WindowOutcome>& outcomes);
 

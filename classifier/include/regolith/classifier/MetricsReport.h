@@ -14,13 +14,16 @@
 
 namespace regolith::classifier {
 
-// Per-class figures keyed by class name; NaN (an empty TP/TN/FP/FN group) becomes null.
+// Per-class figures keyed by class name; NaN (an empty TP/TN/FP/FN group, an AUROC with no
+// errors to rank) becomes null.
 nlohmann::json metricsJson(const ClassificationMetrics& m, const std::vector<std::string>& classes);
 // The inverse (an MPI worker's fold metrics back on rank 0); InvalidArgument naming the key.
 absl::StatusOr<ClassificationMetrics> metricsFromJson(const nlohmann::json& j,
                                                       const std::vector<std::string>& classes);
 void printMetrics(std::ostream& out, const ClassificationMetrics& m,
                   const std::vector<std::string>& classes);
+// An AUROC(uncertainty -> error) as printed: "0.912", or "n/a (no errors to rank)" for NaN.
+std::string aurocText(double auroc);
 
 // A line or two on how well the uncertainties flag unseen terrain.
 void printUnseen(std::ostream& out, const UnseenTerrain& unseen);
