@@ -211,6 +211,13 @@ for _k in ("0.25", "0.5"):
     CANDIDATES[f"ensemble-3/epochs-30/prior-2/offsets-measured-{_k}"] = (
         CANDIDATES["ensemble-3/epochs-30/prior-2/offsets-measured"]
         + ["--augment-offset-scale", _k])
+# Session 30: the measured offsets on some members only (--member-offset-scales): the members
+# that read the recordings' levels keep what splits by blocks reward, and where a new drive's
+# levels are unlike training's they disagree with the member that may not.
+for _scales in ("0,0,1", "0,0.25,1"):
+    CANDIDATES[f"ensemble-3/epochs-30/prior-2/offsets-members-{_scales.replace(',', '-')}"] = (
+        CANDIDATES["ensemble-3/epochs-30/prior-2/offsets-measured"]
+        + ["--member-offset-scales", _scales])
 
 SIMULATED = {
     "sim-40hz": ["--rate-hz", "40", "--noise", "2", "--speed", "0.3", "--site-seed", "11",

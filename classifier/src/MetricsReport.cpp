@@ -163,14 +163,22 @@ void printNoveltyQuantilesRecomputed(std::ostream& out, int validation_windows) 
 }
 
 void printOffsetSpread(std::ostream& out, const std::vector<std::string>& channels,
-                       const std::vector<double>& spread) {
+                       const std::vector<double>& spread,
+                       const std::vector<double>& member_scales) {
   if (spread.empty()) return;
   std::vector<std::string> cells;
   for (std::size_t c = 0; c < spread.size(); ++c) {
     cells.push_back(absl::StrFormat("%s %.3f", c < channels.size() ? channels[c] : "?", spread[c]));
   }
   out << "  augmentation offsets (measured per channel, normalised units): "
-      << absl::StrJoin(cells, ", ") << "\n";
+      << absl::StrJoin(cells, ", ");
+  if (!member_scales.empty()) {
+    out << "; the members draw with it times "
+        << absl::StrJoin(member_scales, ", ", [](std::string* o, double k) {
+             absl::StrAppend(o, absl::StrFormat("%g", k));
+           });
+  }
+  out << "\n";
 }
 
 nlohmann::json unseenJson(const UnseenTerrain& u) {

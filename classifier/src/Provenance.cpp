@@ -48,6 +48,7 @@ void forEachField(P& p, Visit&& v) {
   v("training", "augment_offsets", nullptr, p.training.augment_offsets);
   v("training", "augment_offset_scale", "train_augment_offset_scale",
     p.training.augment_offset_scale);
+  v("training", "member_offset_scales", nullptr, p.training.member_offset_scales);
   v("training", "seed", "train_seed", p.training.seed);
   v("training", "trainer", nullptr, p.training.trainer);
   v("training", "precision", nullptr, p.training.training_precision);
@@ -71,6 +72,10 @@ void forEachFitField(F& f, Visit&& v) {
   v("fit", "chose_defaults", "fit_chose_defaults", f.chose_defaults);
   v("fit", "study_runs", "fit_study_runs", f.study_runs);
 }
+
+template <typename T>
+constexpr bool kIsList =
+    std::is_same_v<T, std::vector<std::string>> || std::is_same_v<T, std::vector<double>>;
 
 template <typename T>
 constexpr bool kIsFigure = std::is_arithmetic_v<T> || std::is_same_v<T, SplitBy>;
@@ -102,7 +107,7 @@ class SectionWriter {
   ~SectionWriter() { close(); }
   template <typename T>
   void operator()(const char* section, const char* key, const char*, const T& value) {
-    if constexpr (std::is_same_v<T, std::vector<std::string>>) {
+    if constexpr (kIsList<T>) {
       if (value.empty()) return;  // an optional list: absent rather than empty
     }
     if (section != section_) {
@@ -113,7 +118,7 @@ class SectionWriter {
     y_ << YAML::Key << key << YAML::Value;
     if constexpr (std::is_same_v<T, SplitBy>) {
       y_ << splitByName(value);
-    } else if constexpr (std::is_same_v<T, std::vector<std::string>>) {
+    } else if constexpr (kIsList<T>) {
       y_ << YAML::Flow << value;
     } else {
       y_ << value;

@@ -505,6 +505,7 @@ struct TerrainClassifier::Impl {
   struct TrainingSet;
   TrainingSet trainingSet(const WindowBatch& train, const WindowBatch& validation,
                           const TrainOptions& options) const;
+  Tensor scaledSpread(const std::vector<double>& spread, double scale) const;  // [1, C, 1]
   double trainEpoch(TerrainNet& net, torch::optim::Adam& optimizer, NativeTrainer* native,
                     const TrainingSet& t, const TrainOptions& options, Noise& noise,
                     double& windows_seen);
@@ -758,6 +759,27 @@ double searchTemperature(const TemperatureObjective& f) {
   return std::exp((lo + hi) / 2);
 }
 
+// One scale in [0, 10] per member, with measured offsets only (the spread they scale).
+absl::Status checkMemberOffsetScales(const TrainOptions& options, std::size_t members) {
+  const auto& scales = options.member_offset_scales;
+  if (scales.empty()) return absl::OkStatus();
+  if (options.augment_offsets != "measured") {
+    return absl::InvalidArgumentError(
+        "member_offset_scales: scale the measured offsets, so augment_offsets must be measured");
+  }
+  if (scales.size() != members) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("member_offset_scales: one per member (", members, "), got ", scales.size()));
+  }
+  for (std::size_t e = 0; e < scales.size(); ++e) {
+    if (!(scales[e] >= 0 && scales[e] <= 10)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("member_offset_scales[", e, "]: ", scales[e], " is outside [0, 10]"));
+    }
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 // The tensors one training run reads: inputs, labels, class weights, and what it is judged on
@@ -765,6 +787,7 @@ double searchTemperature(const TemperatureObjective& f) {
 struct TerrainClassifier::Impl::TrainingSet {
   Tensor x, y, weights, xv, yv;
   Tensor offset_spread;  // [1, channels, 1] with augment_offsets "measured"; undefined otherwise
+  std::vector<double> level_spread;  // the measured spread itself, before any scale
   bool has_validation = false;
   int validation_units = 0;  // distinct split units of the validation windows
   double kl_scale = 0;       // Flipout's KL term per training window
@@ -788,13 +811,17 @@ TerrainClassifier::Impl::TrainingSet TerrainClassifier::Impl::trainingSet(
   t.kl_scale = 1.0 / static_cast<double>(train.count);
   t.count = train.count;
   if (options.augment_offsets == "measured") {
-    const auto spread = withinClassLevelSpread(train);
-    std::vector<float> scaled;
-    for (const double s : spread)
-      scaled.push_back(static_cast<float>(options.augment_offset_scale * s));
-    t.offset_spread = torch::tensor(scaled).reshape({1, channels, 1});
+    t.level_spread = withinClassLevelSpread(train);
+    t.offset_spread = scaledSpread(t.level_spread, options.augment_offset_scale);
   }
   return t;
+}
+
+Tensor TerrainClassifier::Impl::scaledSpread(const std::vector<double>& spread,
+                                             double scale) const {
+  std::vector<float> scaled;
+  for (const double s : spread) scaled.push_back(static_cast<float>(scale * s));
+  return torch::tensor(scaled).reshape({1, channels, 1});
 }
 
 // One epoch of mini-batches; the mean batch loss. `windows_seen` counts the windows trained on.
@@ -912,7 +939,11 @@ absl::Status TerrainClassifier::Impl::trainMember(std::size_t member, const Trai
   Noise noise;
   noise.generator = &member_generator;
   torch::optim::Adam optimizer(net->parameters(), torch::optim::AdamOptions(options.learning_rate));
-  auto native = nativeTrainer(member, t, options);
+  // The member's own offset scale, where it has one (a copy shares t's tensors).
+  TrainingSet mine = t;
+  if (!options.member_offset_scales.empty() && t.offset_spread.defined())
+    mine.offset_spread = scaledSpread(t.level_spread, options.member_offset_scales[member]);
+  auto native = nativeTrainer(member, mine, options);
   if (!native.ok()) return native.status();
   const char* ran = *native ? "native" : "libtorch";
   if (report.trainer.empty()) {
@@ -933,10 +964,10 @@ absl::Status TerrainClassifier::Impl::trainMember(std::size_t member, const Trai
     EpochReport er;
     er.member = static_cast<int>(member);
     er.epoch = epoch;
-    er.train_loss =
-        trainEpoch(net, optimizer, *native ? &**native : nullptr, t, options, noise, windows_seen);
+    er.train_loss = trainEpoch(net, optimizer, *native ? &**native : nullptr, mine, options, noise,
+                               windows_seen);
     er.learning_rate = lr;
-    validate(net, t, noise, er);
+    validate(net, mine, noise, er);
     report.epochs.push_back(er);
     if (on_epoch) on_epoch(er, options.epochs);
     if (!std::isfinite(er.train_loss)) {
@@ -1073,6 +1104,7 @@ absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
     return absl::InvalidArgumentError(absl::StrCat(
         "augment_offset_scale: ", options.augment_offset_scale, " is outside [0, 10]"));
   }
+  if (auto s = checkMemberOffsetScales(options, d.members->nets.size()); !s.ok()) return s;
   std::lock_guard lock(d.mutex);
   if (options.threads > 0) torch::set_num_threads(options.threads);
   const auto start = std::chrono::steady_clock::now();
@@ -1084,7 +1116,9 @@ absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
     report.seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     report.windows_per_second = windows_seen / std::max(report.seconds, 1e-9);
-    if (t.offset_spread.defined()) {
+    if (!options.member_offset_scales.empty() && t.offset_spread.defined()) {
+      report.augment_offset_spread = t.level_spread;  // each member's: this times its scale
+    } else if (t.offset_spread.defined()) {
       const auto spread = t.offset_spread.flatten();
       report.augment_offset_spread.assign(spread.data_ptr<float>(),
                                           spread.data_ptr<float>() + spread.numel());

@@ -224,7 +224,8 @@ absl::StatusOr<TrainResult> trainBundle(const TrainingJob& job, const TrainingDa
       report->seconds, report->windows_per_second, report->temperature,
       report->validation_nll_before_temperature, report->validation_nll_after_temperature);
   if (report->temperature_at_lower_bound) printTemperatureAtBound(progress);
-  printOffsetSpread(progress, d.channels, report->augment_offset_spread);
+  printOffsetSpread(progress, d.channels, report->augment_offset_spread,
+                    job.training.member_offset_scales);
   auto prediction = model->predict(d.parts.test);
   if (!prediction.ok()) return prediction.status();
   TrainResult result;

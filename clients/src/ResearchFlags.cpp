@@ -127,6 +127,12 @@ void addAugmentFlags(CLI::App* cmd, classifier::TrainOptions& training) {
                   "with --augment-offsets measured: each channel's offset spread times this")
       ->check(CLI::Range(0.0, 10.0))
       ->capture_default_str();
+  cmd->add_option("--member-offset-scales", training.member_offset_scales,
+                  "with --augment-offsets measured and an ensemble: one scale per member in "
+                  "place of --augment-offset-scale, e.g. 0,0,1 (members that read the "
+                  "recordings' levels and one that may not)")
+      ->delimiter(',')
+      ->check(CLI::Range(0.0, 10.0));
 }
 
 }  // namespace regolith::clients

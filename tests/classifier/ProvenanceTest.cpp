@@ -43,6 +43,7 @@ Provenance everyFieldSet() {
   p.training.augment_noise = 0.05;
   p.training.augment_offsets = "measured";
   p.training.augment_offset_scale = 0.5;
+  p.training.member_offset_scales = {0, 0.25, 1};
   p.training.fit_temperature = false;
   p.training.temperature_prior_sigma = 1.5;
   p.training.seed = 11;
@@ -72,6 +73,7 @@ void expectSame(const Provenance& a, const Provenance& b) {
   EXPECT_EQ(a.split_classes, b.split_classes);
   EXPECT_EQ(a.training.trainer, b.training.trainer);
   EXPECT_EQ(a.training.augment_offsets, b.training.augment_offsets);
+  EXPECT_EQ(a.training.member_offset_scales, b.training.member_offset_scales);
   EXPECT_EQ(a.training.training_precision, b.training.training_precision);
   // Every number, through the flat view (which covers each numeric field once).
   EXPECT_EQ(a.figures(), b.figures());

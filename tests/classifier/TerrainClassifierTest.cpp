@@ -257,6 +257,51 @@ TEST(TerrainClassifier, MeasuredOffsetsUseEachChannelsOwnSpread) {
   EXPECT_NE(refused.status().message().find("augment_offsets"), std::string::npos);
 }
 
+// --member-offset-scales: each ensemble member trains with its own multiple of the measured
+// spread. A member at 0 trains exactly as with no offsets, and one at 1 exactly as when every
+// member's scale is 1 (each member draws from its own seed).
+TEST(TerrainClassifier, EachMemberTrainsWithItsOwnOffsetScale) {
+  const auto train = toyBatch(128, 3, 64, 4), val = toyBatch(32, 3, 64, 5);
+  ModelSpec spec = tinySpec("ensemble");
+  spec.ensemble_members = 3;
+  spec.member_uq = "mc-dropout";
+  const auto losses = [&](double scale, std::vector<double> members) {
+    auto model = TerrainClassifier::create(spec, 3, 64, 2, 3);
+    EXPECT_TRUE(model.ok()) << model.status();
+    TrainOptions o = shortTraining();
+    o.epochs = 2;
+    o.augment_offsets = "measured";
+    o.augment_offset_scale = scale;
+    o.member_offset_scales = std::move(members);
+    auto report = model->train(train, val, o);
+    EXPECT_TRUE(report.ok()) << report.status();
+    std::vector<double> per_member(3, 0);
+    for (const auto& e : report->epochs) per_member[e.member] += e.train_loss;
+    return per_member;
+  };
+  const auto none = losses(0, {}), all = losses(1, {}), mixed = losses(0.5, {0, 0, 1});
+  EXPECT_DOUBLE_EQ(mixed[0], none[0]);
+  EXPECT_DOUBLE_EQ(mixed[1], none[1]);
+  EXPECT_DOUBLE_EQ(mixed[2], all[2]);
+  EXPECT_NE(mixed[2], none[2]) << "member 2's batches were shifted";
+
+  auto model = TerrainClassifier::create(spec, 3, 64, 2, 3);
+  ASSERT_TRUE(model.ok());
+  const auto refusal = [&](std::string offsets, std::vector<double> scales) {
+    TrainOptions o = shortTraining();
+    o.augment_offsets = std::move(offsets);
+    o.member_offset_scales = std::move(scales);
+    const auto r = model->train(train, val, o);
+    EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
+    return std::string(r.status().message());
+  };
+  EXPECT_THAT(refusal("measured", {0, 1}), ::testing::HasSubstr("one per member (3), got 2"));
+  EXPECT_THAT(refusal("measured", {0, 1, 11}),
+              ::testing::HasSubstr("member_offset_scales[2]: 11 is outside [0, 10]"));
+  EXPECT_THAT(refusal("uniform", {0, 0, 1}),
+              ::testing::HasSubstr("augment_offsets must be measured"));
+}
+
 // Each trainer (and BF16 products where the CPU has them) learns the toy signal into the
 // modules themselves, which predict, save and the fast path read; options that cannot run are
 // refused, naming the field.

@@ -37,9 +37,11 @@ void printTemperatureAtBound(std::ostream& out);
 // (EvalResult::novelty_quantiles_recomputed_from, > 0: that many validation windows).
 void printNoveltyQuantilesRecomputed(std::ostream& out, int validation_windows);
 // "augmentation offsets (measured, normalised units): ch 0.12, ..." (TrainReport::
-// augment_offset_spread, one per channel name); nothing when `spread` is empty.
+// augment_offset_spread, one per channel name), and the members' scales where they have their
+// own (TrainOptions::member_offset_scales); nothing when `spread` is empty.
 void printOffsetSpread(std::ostream& out, const std::vector<std::string>& channels,
-                       const std::vector<double>& spread);
+                       const std::vector<double>& spread,
+                       const std::vector<double>& member_scales = {});
 nlohmann::json unseenJson(const UnseenTerrain& unseen);
 // The inverse (an MPI worker's fold); InvalidArgument naming the key.
 absl::StatusOr<UnseenTerrain> unseenFromJson(const nlohmann::json& j);

@@ -80,6 +80,10 @@ struct TrainOptions {
   // spread itself; less keeps some of the recording-specific levels that a split by blocks
   // rewards).
   double augment_offset_scale = 1.0;
+  // With "measured" and an ensemble: member e's scale in place of augment_offset_scale, one per
+  // member (empty: every member's is augment_offset_scale). Members that read the recordings'
+  // levels and members that may not disagree where a drive's levels are unlike training's.
+  std::vector<double> member_offset_scales;
   std::uint64_t seed = 1;
   int threads = 0;                          // 0: LibTorch default
   std::string trainer = "auto";             // see kTrainers
@@ -110,7 +114,8 @@ struct TrainReport {
   double seconds = 0;
   double windows_per_second = 0;  // training windows processed per second, all epochs
   // The per-channel offset spreads that augment_offsets "measured" drew with [normalised
-  // units], in the input's channel order; empty otherwise.
+  // units], in the input's channel order; empty otherwise. With member_offset_scales, the
+  // measured spread itself (member e drew with it times its scale).
   std::vector<double> augment_offset_spread;
   // Who ran the steps: "native" or "libtorch", or "native,libtorch" for an ensemble whose
   // members differ (a spectrogram member trains in LibTorch).
