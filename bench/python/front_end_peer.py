@@ -4,6 +4,7 @@ CNN, the spectrogram CNN and the raw+spectrogram CNN written again in PyTorch, w
 loader, resampling and fold assignment (nothing shared with Regolith's C++), 5-fold CV on Vulpi.
 
     /usr/bin/python3 bench/python/front_end_peer.py MEMBERS recordings|blocks [split=SEED] [epochs=N]
+                                                    [prior=S] [site=SPEC]
 
 MEMBERS is one front end (raw, spectrogram, raw+spectrogram) or a comma-separated list of them:
 a deep ensemble, each member trained from its own seed and sampled with MC dropout, their
@@ -14,7 +15,9 @@ global average pooling, dense; Adam 1e-3 at a constant rate, unweighted loss, 20
 dropout 10 passes, no temperature. `epochs=N` trains every member for N epochs instead of 20
 (the cosine schedule stretched to them). `prior=S` prints a second line with the temperature
 fitted under Regolith's prior (log T ~ N(0, S^2), one observation per validation unit), from the
-same networks.
+same networks. `site=SPEC` reads a simulated site's labelled-CSV logs instead of Vulpi's
+(blocks only; the sites of scripts/defaults_study.py, e.g. DIR/sim-slow-wheels/logs/dataset.yaml),
+with the same windows in seconds at the spec's rate.
 
 Prints accuracy, top-label ECE and AUROC(entropy -> error), means over folds, and per fold. A
 class with no training window in a fold is left out of that fold's networks and its test
@@ -36,6 +39,50 @@ ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", ".."
                     "data", "vulpi")
 CLASSES = ["CONCRETE", "DIRT_ROAD", "PLOUGHED", "UNPLOUGHED"]
 RATE = 50.0
+
+
+def load_site(spec_path):
+    """A simulated site's labelled-CSV logs (scripts/defaults_study.py writes them): every
+    stream already on the spec's clock, so the rows are the samples. The channels of every
+    stream but the pose; idle stretches (every idle speed channel below its threshold for at
+    least min_seconds) dropped; each log cut into its runs of one label, so no unit straddles a
+    terrain change. Sets CLASSES and RATE from the spec."""
+    import csv
+    import yaml
+    global CLASSES, RATE
+    spec = yaml.safe_load(open(spec_path))
+    if spec.get("layout") != "labelled-csv":
+        sys.exit(f"{spec_path}: only the labelled-csv layout is read here")
+    CLASSES, RATE = list(spec["classes"]), float(spec["rate_hz"])
+    channels = [c for st in spec["streams"] if st.get("role") != "pose" for c in st["channels"]]
+    idle = spec.get("idle", {})
+    root = os.path.join(os.path.dirname(os.path.abspath(spec_path)), spec.get("root", "."))
+    segments = []
+    for path in sorted(glob.glob(os.path.join(root, "*.csv"))):
+        with open(path) as f:
+            rows = list(csv.DictReader(f))
+        x = np.array([[float(r[c]) for c in channels] for r in rows], dtype=np.float32)
+        label = np.array([CLASSES.index(r[spec.get("label_column", "label")])
+                          if r[spec.get("label_column", "label")] in CLASSES else -1
+                          for r in rows])
+        keep = label >= 0
+        if idle.get("speed_channels"):
+            speeds = np.abs(x[:, [channels.index(c) for c in idle["speed_channels"]]])
+            still = (speeds < idle["threshold"]).all(1)
+            run_start, shortest = None, int(round(idle.get("min_seconds", 1) * RATE))
+            for i in range(len(still) + 1):
+                if i < len(still) and still[i]:
+                    run_start = i if run_start is None else run_start
+                elif run_start is not None:
+                    if i - run_start >= shortest:
+                        keep[run_start:i] = False
+                    run_start = None
+        # Runs of kept rows of one label.
+        edges = np.flatnonzero(np.diff(np.r_[-2, np.where(keep, label, -1), -2]) != 0)
+        for a, b in zip(edges[:-1], edges[1:]):
+            if keep[a]:
+                segments.append({"label": int(label[a]), "x": x[a:b]})
+    return segments
 
 
 def load():
@@ -76,7 +123,9 @@ def folds(units, k, seed):
     return fold
 
 
-def windows(units, w=100, s=10):
+def windows(units, w=None, s=None):
+    """2-s windows every 0.2 s at RATE (the defaults' windows)."""
+    w, s = w or int(round(2 * RATE)), s or int(round(0.2 * RATE))
     x, y = [], []
     for u in units:
         for a in range(0, len(u["x"]) - w + 1, s):
@@ -201,7 +250,9 @@ def main():
     options = dict(a.split("=") for a in sys.argv[3:])
     seed, epochs = int(options.get("split", 1)), int(options.get("epochs", 20))
     prior = float(options.get("prior", 0))
-    recordings = load()
+    if "site" in options and setting != "blocks":
+        sys.exit("site=SPEC: 5-s blocks only (a simulated log crosses several terrains)")
+    recordings = load_site(options["site"]) if "site" in options else load()
     units = recordings if setting == "recordings" else blocks(recordings)
     fold = folds(units, 5, seed)
     results = {}
