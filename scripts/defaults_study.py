@@ -191,6 +191,9 @@ CANDIDATES["ensemble-3/epochs-30/prior-2"] = replaced(
 # is used once (for the temperature) instead of twice.
 CANDIDATES["ensemble-3/epochs-30/prior-2/last-epoch"] = (
     CANDIDATES["ensemble-3/epochs-30/prior-2"] + ["--last-epoch"])
+# Session 30: the baseline with its last epoch's weights, as the PyTorch peer trains it (no
+# validation-based choice of epoch), to tell the peer's lead on new traverses from its folds.
+CANDIDATES["plain-cnn/last-epoch"] = CANDIDATES["plain-cnn"] + ["--last-epoch"]
 # Session 26: class weights tempered to the inverse frequency's square root (--class-weight-power
 # 0.5): the full weight helps Vulpi rank its errors and costs sim-5class with traverses held out.
 CANDIDATES["ensemble-3/epochs-30/prior-2/class-weight-0.5"] = (

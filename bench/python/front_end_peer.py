@@ -15,9 +15,10 @@ global average pooling, dense; Adam 1e-3 at a constant rate, unweighted loss, 20
 dropout 10 passes, no temperature. `epochs=N` trains every member for N epochs instead of 20
 (the cosine schedule stretched to them). `prior=S` prints a second line with the temperature
 fitted under Regolith's prior (log T ~ N(0, S^2), one observation per validation unit), from the
-same networks. `site=SPEC` reads a simulated site's labelled-CSV logs instead of Vulpi's
-(blocks only; the sites of scripts/defaults_study.py, e.g. DIR/sim-slow-wheels/logs/dataset.yaml),
-with the same windows in seconds at the spec's rate.
+same networks. `site=SPEC` reads a simulated site's labelled-CSV logs instead of Vulpi's (the
+sites of scripts/defaults_study.py, e.g. DIR/sim-slow-wheels/logs/dataset.yaml), with the same
+windows in seconds at the spec's rate; with `recordings` each log is a unit, dealt by the
+label of most of its samples.
 
 Prints accuracy, top-label ECE and AUROC(entropy -> error), means over folds, and per fold. A
 class with no training window in a fold is left out of that fold's networks and its test
@@ -81,8 +82,22 @@ def load_site(spec_path):
         edges = np.flatnonzero(np.diff(np.r_[-2, np.where(keep, label, -1), -2]) != 0)
         for a, b in zip(edges[:-1], edges[1:]):
             if keep[a]:
-                segments.append({"label": int(label[a]), "x": x[a:b]})
+                segments.append({"label": int(label[a]), "x": x[a:b], "log": path})
     return segments
+
+
+def logs(segments):
+    """Whole logs as units (recordings held out): each log's segments, labelled for the
+    stratified dealing by the label of most of its samples."""
+    by_log = {}
+    for seg in segments:
+        by_log.setdefault(seg["log"], []).append(seg)
+    units = []
+    for parts in by_log.values():
+        samples = np.bincount([p["label"] for p in parts], [len(p["x"]) for p in parts],
+                              minlength=len(CLASSES))
+        units.append({"label": int(samples.argmax()), "segments": parts})
+    return units
 
 
 def load():
@@ -127,6 +142,7 @@ def windows(units, w=None, s=None):
     """2-s windows every 0.2 s at RATE (the defaults' windows)."""
     w, s = w or int(round(2 * RATE)), s or int(round(0.2 * RATE))
     x, y = [], []
+    units = [seg for u in units for seg in u.get("segments", [u])]  # a whole log: its segments
     for u in units:
         for a in range(0, len(u["x"]) - w + 1, s):
             x.append(u["x"][a:a + w])
@@ -250,10 +266,11 @@ def main():
     options = dict(a.split("=") for a in sys.argv[3:])
     seed, epochs = int(options.get("split", 1)), int(options.get("epochs", 20))
     prior = float(options.get("prior", 0))
-    if "site" in options and setting != "blocks":
-        sys.exit("site=SPEC: 5-s blocks only (a simulated log crosses several terrains)")
     recordings = load_site(options["site"]) if "site" in options else load()
-    units = recordings if setting == "recordings" else blocks(recordings)
+    if "site" in options and setting == "recordings":
+        units = logs(recordings)  # a simulated log crosses several terrains
+    else:
+        units = recordings if setting == "recordings" else blocks(recordings)
     fold = folds(units, 5, seed)
     results = {}
     for k in range(5):
