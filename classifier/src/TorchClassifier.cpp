@@ -1116,12 +1116,10 @@ absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
     report.seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     report.windows_per_second = windows_seen / std::max(report.seconds, 1e-9);
-    if (!options.member_offset_scales.empty() && t.offset_spread.defined()) {
-      report.augment_offset_spread = t.level_spread;  // each member's: this times its scale
-    } else if (t.offset_spread.defined()) {
-      const auto spread = t.offset_spread.flatten();
-      report.augment_offset_spread.assign(spread.data_ptr<float>(),
-                                          spread.data_ptr<float>() + spread.numel());
+    // The spread drawn with; with members' own scales, the measured one they each multiply.
+    report.augment_offset_spread = t.level_spread;
+    if (options.member_offset_scales.empty()) {
+      for (double& s : report.augment_offset_spread) s *= options.augment_offset_scale;
     }
     d.fitTemperature(t, options, report);
     if (auto s = d.refreshFast(); !s.ok()) return absl::InternalError(s.message());

@@ -326,15 +326,17 @@ CrossValidation summariseFoldResults(SplitBy split_by, std::vector<FoldResult> p
   const auto& auroc_folds = ranked.empty() ? cv.per_fold : ranked;
   cv.auroc_error_entropy = meanStd(auroc_folds, &M::auroc_error_entropy);
   cv.auroc_error_mutual_information = meanStd(auroc_folds, &M::auroc_error_mutual_information);
+  const auto aurocMeanText = [](const MeanStd& a) {
+    return std::isnan(a.mean) ? aurocText(a.mean) : absl::StrFormat("%.3f ± %.3f", a.mean, a.std);
+  };
   progress << absl::StrFormat(
       "cross-validation over %d folds (%s): accuracy %.3f ± %.3f, weighted F1 %.3f ± %.3f, ECE "
-      "%.3f ± %.3f (a calibrated model's: %.3f), AUROC(entropy -> error) %s ± %.3f, AUROC(MI "
-      "-> error) %s ± %.3f (over the %d folds with errors to rank)\n",
+      "%.3f ± %.3f (a calibrated model's: %.3f), AUROC(entropy -> error) %s, AUROC(MI -> error) "
+      "%s (over the %d folds with errors to rank)\n",
       static_cast<int>(cv.per_fold.size()), splitByName(split_by), cv.accuracy.mean,
       cv.accuracy.std, cv.f1_weighted.mean, cv.f1_weighted.std, cv.ece_top_label.mean,
-      cv.ece_top_label.std, cv.ece_top_label_floor.mean, aurocText(cv.auroc_error_entropy.mean),
-      cv.auroc_error_entropy.std, aurocText(cv.auroc_error_mutual_information.mean),
-      cv.auroc_error_mutual_information.std, cv.auroc_folds);
+      cv.ece_top_label.std, cv.ece_top_label_floor.mean, aurocMeanText(cv.auroc_error_entropy),
+      aurocMeanText(cv.auroc_error_mutual_information), cv.auroc_folds);
   std::vector<double> false_alarms;
   for (const auto& f : cv.per_fold) {
     if (f.known_flagged_share) false_alarms.push_back(*f.known_flagged_share);
