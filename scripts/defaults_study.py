@@ -221,6 +221,13 @@ for _scales in ("0,0,1", "0,0.25,1"):
     CANDIDATES[f"ensemble-3/epochs-30/prior-2/offsets-members-{_scales.replace(',', '-')}"] = (
         CANDIDATES["ensemble-3/epochs-30/prior-2/offsets-measured"]
         + ["--member-offset-scales", _scales])
+# Session 31: the weights averaged over the last N epochs (--average-epochs N, stochastic weight
+# averaging on the cosine tail) instead of the best validation epoch's: on new traverses the
+# validation part picks an epoch too early for new ground, and the last epoch alone costs
+# Vulpi's recordings and slow-wheels' error ranking.
+for _n in ("10", "15"):
+    CANDIDATES[f"ensemble-3/epochs-30/prior-2/average-{_n}"] = (
+        CANDIDATES["ensemble-3/epochs-30/prior-2"] + ["--average-epochs", _n])
 
 SIMULATED = {
     "sim-40hz": ["--rate-hz", "40", "--noise", "2", "--speed", "0.3", "--site-seed", "11",

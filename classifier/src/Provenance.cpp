@@ -36,6 +36,7 @@ void forEachField(P& p, Visit&& v) {
   v("training", "cosine_schedule", "train_cosine_lr", p.training.cosine_schedule);
   v("training", "patience", "train_patience", p.training.patience);
   v("training", "keep_best_epoch", "train_keep_best_epoch", p.training.keep_best_epoch);
+  v("training", "average_last_epochs", "train_average_last_epochs", p.training.average_last_epochs);
   v("training", "class_weighting", "train_class_weighting", p.training.class_weighting);
   v("training", "class_weight_power", "train_class_weight_power", p.training.class_weight_power);
   v("training", "gradient_clip", "train_gradient_clip", p.training.gradient_clip);

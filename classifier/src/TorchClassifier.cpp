@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <deque>
 #include <mutex>
 #include <optional>
 #include <thread>
@@ -484,6 +485,8 @@ LiveTensors liveTensors(TerrainNet& net) {
   return out;
 }
 
+class TailAverage;  // below: the mean of a network's last epochs' weights
+
 }  // namespace
 
 struct TerrainClassifier::Impl {
@@ -516,6 +519,8 @@ struct TerrainClassifier::Impl {
   absl::Status trainMember(std::size_t member, const TrainingSet& t, const TrainOptions& options,
                            const EpochCallback& on_epoch, TrainReport& report,
                            double& windows_seen);
+  void averageTail(TerrainNet& net, const TailAverage& tail, const TrainingSet& t, Noise& noise,
+                   TrainReport& report) const;
   absl::Status trainMembers(const TrainingSet& t, const TrainOptions& options,
                             const EpochCallback& on_epoch, TrainReport& report,
                             double& windows_seen);
@@ -726,6 +731,67 @@ void restoreState(TerrainNet& net, const std::vector<Tensor>& state) {
   std::size_t i = 0;
   for (auto& p : net->parameters()) p.copy_(state[i++]);
   for (auto& b : net->buffers()) b.copy_(state[i++]);
+}
+
+// The mean of a network's parameters over its last `keep` epochs (TrainOptions::
+// average_last_epochs); keep 0 holds nothing.
+class TailAverage {
+ public:
+  explicit TailAverage(int keep) : keep_(keep) {}
+
+  void add(TerrainNet& net) {
+    if (keep_ <= 0) return;
+    std::vector<Tensor> params;
+    for (const auto& p : net->parameters()) params.push_back(p.detach().clone());
+    tail_.push_back(std::move(params));
+    if (static_cast<int>(tail_.size()) > keep_) tail_.pop_front();
+  }
+  int count() const { return static_cast<int>(tail_.size()); }
+
+  // The network's parameters set to the mean (its buffers are left as they are).
+  void writeMean(TerrainNet& net) const {
+    torch::NoGradGuard no_grad;
+    std::size_t i = 0;
+    for (auto& p : net->parameters()) {
+      auto sum = torch::zeros_like(p);
+      for (const auto& epoch : tail_) sum += epoch[i];
+      p.copy_(sum / static_cast<double>(tail_.size()));
+      ++i;
+    }
+  }
+
+ private:
+  int keep_;
+  std::deque<std::vector<Tensor>> tail_;
+};
+
+// BatchNorm's running statistics for the weights as they stand, which no epoch's statistics
+// belong to once weights are averaged (Izmailov et al. 2018): every layer's reset, then the
+// equal-weight mean over batches of the training windows `x` (without augmentation), dropout
+// drawn as in training since BatchNorm follows it in the conv blocks and MC passes sample it.
+// The batches are shuffled as training's are: the windows lie in recording order, and a batch
+// of one recording's windows would leave the variance between recordings and classes out.
+void recomputeBatchNorm(TerrainNet& net, const Tensor& x, Noise& noise) {
+  constexpr int64_t kBatch = 256;
+  std::vector<std::pair<torch::nn::BatchNorm1dImpl*, c10::optional<double>>> norms;
+  for (const auto& m : net->modules(/*include_self=*/false)) {
+    if (auto* bn = m->as<torch::nn::BatchNorm1d>()) {
+      norms.emplace_back(bn, bn->options.momentum());
+      bn->reset_running_stats();
+      bn->options.momentum(c10::nullopt);  // a cumulative mean over the batches
+    }
+  }
+  if (norms.empty()) return;
+  torch::NoGradGuard no_grad;
+  net->train();
+  noise.training = true;
+  const auto order = torch::randperm(x.size(0), *noise.generator, torch::kInt64);
+  for (int64_t b = 0; b + 1 < x.size(0); b += kBatch) {  // BatchNorm needs two samples or more
+    net->forward(x.index_select(0, order.slice(0, b, std::min(b + kBatch, x.size(0)))), noise);
+  }
+  for (auto& [bn, momentum] : norms) bn->options.momentum(momentum);
+  noise.training = false;
+  net->eval();
 }
 
 // What the temperature fit minimises at log T = u: the mean validation NLL plus the prior's
@@ -954,6 +1020,7 @@ absl::Status TerrainClassifier::Impl::trainMember(std::size_t member, const Trai
   double best_loss = INFINITY;
   int since_best = 0;
   std::vector<Tensor> best_state;
+  TailAverage tail(options.average_last_epochs);
   for (int epoch = 1; epoch <= options.epochs; ++epoch) {
     const double lr = epochLearningRate(options, epoch);
     if (lr != options.learning_rate) {
@@ -968,6 +1035,7 @@ absl::Status TerrainClassifier::Impl::trainMember(std::size_t member, const Trai
                                windows_seen);
     er.learning_rate = lr;
     validate(net, mine, noise, er);
+    tail.add(net);
     report.epochs.push_back(er);
     if (on_epoch) on_epoch(er, options.epochs);
     if (!std::isfinite(er.train_loss)) {
@@ -984,9 +1052,27 @@ absl::Status TerrainClassifier::Impl::trainMember(std::size_t member, const Trai
       break;
     }
   }
-  if (options.keep_best_epoch) restoreState(net, best_state);
+  if (tail.count() > 0) {
+    averageTail(net, tail, mine, noise, report);
+  } else if (options.keep_best_epoch) {
+    restoreState(net, best_state);
+  }
   net->eval();
   return absl::OkStatus();
+}
+
+// The member's weights set to the tail's mean, BatchNorm's statistics recomputed for them, and
+// the validation loss they reach.
+void TerrainClassifier::Impl::averageTail(TerrainNet& net, const TailAverage& tail,
+                                          const TrainingSet& t, Noise& noise,
+                                          TrainReport& report) const {
+  tail.writeMean(net);
+  recomputeBatchNorm(net, t.x, noise);
+  EpochReport averaged;
+  validate(net, t, noise, averaged);
+  report.averaged_epochs = tail.count();
+  report.averaged_validation_loss =
+      t.has_validation ? averaged.validation_loss : std::numeric_limits<double>::quiet_NaN();
 }
 
 // The members one after another, or several at once, one per thread, when every member trains
@@ -1038,6 +1124,8 @@ absl::Status TerrainClassifier::Impl::trainMembers(const TrainingSet& t,
     if (!status[e].ok()) return status[e];
     report.epochs.insert(report.epochs.end(), reports[e].epochs.begin(), reports[e].epochs.end());
     report.best_epoch = reports[e].best_epoch;
+    report.averaged_epochs = reports[e].averaged_epochs;
+    report.averaged_validation_loss = reports[e].averaged_validation_loss;
     report.trainer = reports[e].trainer;
     windows_seen += seen[e];
   }
@@ -1105,6 +1193,10 @@ absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
         "augment_offset_scale: ", options.augment_offset_scale, " is outside [0, 10]"));
   }
   if (auto s = checkMemberOffsetScales(options, d.members->nets.size()); !s.ok()) return s;
+  if (options.average_last_epochs < 0) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "average_last_epochs: ", options.average_last_epochs, " is negative (0: off)"));
+  }
   std::lock_guard lock(d.mutex);
   if (options.threads > 0) torch::set_num_threads(options.threads);
   const auto start = std::chrono::steady_clock::now();

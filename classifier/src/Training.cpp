@@ -224,6 +224,12 @@ absl::StatusOr<TrainResult> trainBundle(const TrainingJob& job, const TrainingDa
       report->seconds, report->windows_per_second, report->temperature,
       report->validation_nll_before_temperature, report->validation_nll_after_temperature);
   if (report->temperature_at_lower_bound) printTemperatureAtBound(progress);
+  if (report->averaged_epochs > 0) {
+    progress << absl::StrFormat(
+        "  weights averaged over the last %d epochs: validation loss %.4f (the last member's best "
+        "epoch: %d)\n",
+        report->averaged_epochs, report->averaged_validation_loss, report->best_epoch);
+  }
   printOffsetSpread(progress, d.channels, report->augment_offset_spread,
                     job.training.member_offset_scales);
   auto prediction = model->predict(d.parts.test);

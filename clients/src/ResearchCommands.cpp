@@ -119,6 +119,13 @@ void ResearchCommands::addTrain(CLI::App& app) {
                    "keep the last epoch's weights, not the best validation epoch's (validation "
                    "then serves the temperature alone)");
   train_
+      ->add_option("--average-epochs", tc_.training.average_last_epochs,
+                   "average each member's weights over its last N epochs (stochastic weight "
+                   "averaging; BatchNorm statistics recomputed) instead of keeping the best "
+                   "validation epoch's (0: off)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  train_
       ->add_option("--temperature-prior", tc_.training.temperature_prior_sigma,
                    "the temperature's prior: log T ~ N(0, SIGMA^2) against the validation NLL "
                    "counted once per split unit (0: a maximum-likelihood fit)")

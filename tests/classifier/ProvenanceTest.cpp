@@ -35,6 +35,7 @@ Provenance everyFieldSet() {
   p.training.cosine_schedule = false;
   p.training.patience = 7;
   p.training.keep_best_epoch = false;
+  p.training.average_last_epochs = 12;
   p.training.class_weighting = false;
   p.training.class_weight_power = 0.5;
   p.training.gradient_clip = 2.5;
@@ -123,6 +124,7 @@ TEST(Provenance, FiguresRoundTripEveryNumber) {
   EXPECT_EQ(back.training.seed, 11u);
   EXPECT_FALSE(back.training.cosine_schedule);
   EXPECT_FALSE(back.training.keep_best_epoch);
+  EXPECT_EQ(back.training.average_last_epochs, 12);
   ASSERT_TRUE(back.fit.has_value());
   EXPECT_EQ(back.fit->study_runs, 57);
   EXPECT_EQ(back.figures(), figures);

@@ -155,6 +155,80 @@ TEST(TerrainClassifier, KeepsTheBestValidationEpochOrTheLast) {
   EXPECT_GT(last_nll, best_nll);
 }
 
+// --average-epochs N: the weights kept are the mean of the last N epochs', with BatchNorm's
+// statistics recomputed for them. Deterministic passes and no temperature, so the kept model's
+// validation NLL is the one the report gives for the average; the training itself (every
+// epoch's validation loss) is the same whatever N.
+TEST(TerrainClassifier, AveragesTheLastEpochsWeightsAndRecomputesBatchNorm) {
+  auto validation = toyBatch(32, 3, 64, 5);
+  for (int i = 0; i < 8; ++i) validation.labels[i] = 1 - validation.labels[i];
+  // The training windows one class after the other, as a dataset's lie in recording order:
+  // statistics gathered over consecutive windows would miss the variance between the classes.
+  const auto mixed = toyBatch(1024, 3, 64, 4);
+  WindowBatch train = mixed;
+  train.labels.clear();
+  train.data.clear();
+  for (int label : {0, 1}) {
+    for (int i = 0; i < mixed.count; ++i) {
+      if (mixed.labels[i] != label) continue;
+      train.labels.push_back(label);
+      const float* w = mixed.window_data(i);
+      train.data.insert(train.data.end(), w, w + mixed.channels * mixed.window);
+    }
+  }
+  // Levels far from 0 and spreads far from 1 at every layer: BatchNorm's reset statistics, or
+  // another weight's, would show in the loss.
+  for (float& v : train.data) v = 4 * v + 3;
+  for (float& v : validation.data) v = 4 * v + 3;
+  TrainOptions o;
+  o.epochs = 8;
+  o.learning_rate = 1e-2;
+  o.seed = 3;
+  o.fit_temperature = false;
+  const auto trained = [&](int average, TrainReport& report) {
+    o.average_last_epochs = average;
+    auto model = TerrainClassifier::create(tinySpec("none"), 3, 64, 2, 3);
+    EXPECT_TRUE(model.ok());
+    auto r = model->train(train, validation, o);
+    EXPECT_TRUE(r.ok()) << r.status();
+    report = *r;
+    auto p = model->predict(validation);
+    EXPECT_TRUE(p.ok());
+    return computeMetrics(*p, validation.labels, 2).nll;
+  };
+  TrainReport plain, one, three, all, beyond;
+  trained(0, plain);
+  const double one_nll = trained(1, one), three_nll = trained(3, three);
+  const double all_nll = trained(8, all), beyond_nll = trained(100, beyond);
+  EXPECT_EQ(plain.averaged_epochs, 0);
+  EXPECT_TRUE(std::isnan(plain.averaged_validation_loss));
+  EXPECT_EQ(one.averaged_epochs, 1);
+  EXPECT_EQ(three.averaged_epochs, 3);
+  EXPECT_EQ(all.averaged_epochs, 8);
+  EXPECT_EQ(beyond.averaged_epochs, 8) << "more than were run: all of them";
+  for (const auto* r : {&one, &three, &all, &beyond}) {
+    ASSERT_EQ(r->epochs.size(), plain.epochs.size());
+    for (std::size_t e = 0; e < r->epochs.size(); ++e)
+      EXPECT_EQ(r->epochs[e].validation_loss, plain.epochs[e].validation_loss) << "epoch " << e;
+  }
+  EXPECT_NEAR(one_nll, one.averaged_validation_loss, 1e-4 * one_nll);
+  EXPECT_NEAR(three_nll, three.averaged_validation_loss, 1e-4 * three_nll);
+  EXPECT_EQ(all_nll, beyond_nll);
+  // One epoch's mean is the last epoch's weights: only the recomputed statistics differ from
+  // the last epoch's running ones, and they describe the same weights.
+  const double last = plain.epochs.back().validation_loss;
+  EXPECT_NEAR(one_nll, last, 0.1 * last);
+  EXPECT_NE(three_nll, one_nll);
+  EXPECT_NE(all_nll, three_nll);
+
+  o.average_last_epochs = -1;
+  auto model = TerrainClassifier::create(tinySpec("none"), 3, 64, 2, 3);
+  ASSERT_TRUE(model.ok());
+  const auto refused = model->train(train, validation, o);
+  ASSERT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(refused.status().message()), ::testing::HasSubstr("average_last_epochs"));
+}
+
 // The temperature's prior weighs the validation NLL by split units, not windows: the same
 // error-free validation windows drawn from two units hold T near 1, while as 32 units of their
 // own they let the fit sharpen as far as without a prior.

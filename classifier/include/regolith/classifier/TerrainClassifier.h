@@ -4,6 +4,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -48,6 +49,11 @@ struct TrainOptions {
   // validation part serves the temperature alone (false; README, "Choosing the defaults":
   // less accurate and less calibrated on Vulpi).
   bool keep_best_epoch = true;
+  // Average each member's weights over its last N epochs instead (stochastic weight averaging
+  // on the cosine schedule's tail, Izmailov et al. 2018), BatchNorm's running statistics then
+  // recomputed for the averaged weights over the training windows; keep_best_epoch does not
+  // apply. Fewer epochs run (early stopping): all of them. 0: off.
+  int average_last_epochs = 0;
   bool class_weighting = true;  // inverse class frequency in the loss
   // With class_weighting, class c weighs (N / (K n_c))^class_weight_power in the loss: 1 is the
   // inverse frequency, 0.5 its square root (a small class counts less), 0 no weight at all.
@@ -105,6 +111,11 @@ inline constexpr double kMinTemperature = 0.05, kMaxTemperature = 20.0;
 struct TrainReport {
   std::vector<EpochReport> epochs;
   int best_epoch = 0;  // of the last member
+  // Epochs whose weights the last member averages (TrainOptions::average_last_epochs), and its
+  // validation loss with them (before the temperature; NaN with nothing held out); 0 / NaN
+  // without averaging.
+  int averaged_epochs = 0;
+  double averaged_validation_loss = std::numeric_limits<double>::quiet_NaN();
   double temperature = 1.0;
   double validation_nll_before_temperature = 0, validation_nll_after_temperature = 0;
   // The fit's objective was as low at kMinTemperature as at the fit: the validation windows have
