@@ -228,6 +228,10 @@ for _scales in ("0,0,1", "0,0.25,1"):
 for _n in ("10", "15"):
     CANDIDATES[f"ensemble-3/epochs-30/prior-2/average-{_n}"] = (
         CANDIDATES["ensemble-3/epochs-30/prior-2"] + ["--average-epochs", _n])
+# Recomputed BatchNorm statistics for the best epoch's weights (--precise-bn): the running ones
+# are a moving average over the last batches, and recomputing them lowered the validation loss.
+CANDIDATES["ensemble-3/epochs-30/prior-2/precise-bn"] = (
+    CANDIDATES["ensemble-3/epochs-30/prior-2"] + ["--precise-bn"])
 
 SIMULATED = {
     "sim-40hz": ["--rate-hz", "40", "--noise", "2", "--speed", "0.3", "--site-seed", "11",

@@ -37,6 +37,7 @@ void forEachField(P& p, Visit&& v) {
   v("training", "patience", "train_patience", p.training.patience);
   v("training", "keep_best_epoch", "train_keep_best_epoch", p.training.keep_best_epoch);
   v("training", "average_last_epochs", "train_average_last_epochs", p.training.average_last_epochs);
+  v("training", "precise_batch_norm", "train_precise_batch_norm", p.training.precise_batch_norm);
   v("training", "class_weighting", "train_class_weighting", p.training.class_weighting);
   v("training", "class_weight_power", "train_class_weight_power", p.training.class_weight_power);
   v("training", "gradient_clip", "train_gradient_clip", p.training.gradient_clip);

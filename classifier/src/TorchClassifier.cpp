@@ -1054,8 +1054,9 @@ absl::Status TerrainClassifier::Impl::trainMember(std::size_t member, const Trai
   }
   if (tail.count() > 0) {
     averageTail(net, tail, mine, noise, report);
-  } else if (options.keep_best_epoch) {
-    restoreState(net, best_state);
+  } else {
+    if (options.keep_best_epoch) restoreState(net, best_state);
+    if (options.precise_batch_norm) recomputeBatchNorm(net, mine.x, noise);
   }
   net->eval();
   return absl::OkStatus();

@@ -125,6 +125,9 @@ void ResearchCommands::addTrain(CLI::App& app) {
                    "validation epoch's (0: off)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
+  train_->add_flag("--precise-bn", tc_.training.precise_batch_norm,
+                   "recompute BatchNorm's statistics over the training windows for the weights "
+                   "kept (on with --average-epochs)");
   train_
       ->add_option("--temperature-prior", tc_.training.temperature_prior_sigma,
                    "the temperature's prior: log T ~ N(0, SIGMA^2) against the validation NLL "

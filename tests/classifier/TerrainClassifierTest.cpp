@@ -221,6 +221,23 @@ TEST(TerrainClassifier, AveragesTheLastEpochsWeightsAndRecomputesBatchNorm) {
   EXPECT_NE(three_nll, one_nll);
   EXPECT_NE(all_nll, three_nll);
 
+  // --precise-bn alone: the same recomputation for the epoch kept. For the last epoch it is
+  // averaging over one epoch; for the best it changes only that epoch's statistics.
+  o.precise_batch_norm = true;
+  o.keep_best_epoch = false;
+  TrainReport precise_last, precise_best;
+  EXPECT_EQ(trained(0, precise_last), one_nll);
+  EXPECT_EQ(precise_last.averaged_epochs, 0);
+  o.keep_best_epoch = true;
+  const double precise_best_nll = trained(0, precise_best);
+  const auto best = std::min_element(
+      plain.epochs.begin(), plain.epochs.end(),
+      [](const EpochReport& a, const EpochReport& b) { return a.validation_loss < b.validation_loss; });
+  EXPECT_EQ(precise_best.best_epoch, best - plain.epochs.begin() + 1);
+  EXPECT_NE(precise_best_nll, best->validation_loss);
+  EXPECT_NEAR(precise_best_nll, best->validation_loss, 0.3 * best->validation_loss);
+  o.precise_batch_norm = false;
+
   o.average_last_epochs = -1;
   auto model = TerrainClassifier::create(tinySpec("none"), 3, 64, 2, 3);
   ASSERT_TRUE(model.ok());

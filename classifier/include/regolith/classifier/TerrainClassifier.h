@@ -54,6 +54,11 @@ struct TrainOptions {
   // recomputed for the averaged weights over the training windows; keep_best_epoch does not
   // apply. Fewer epochs run (early stopping): all of them. 0: off.
   int average_last_epochs = 0;
+  // Recompute BatchNorm's running statistics over the training windows for the weights kept
+  // ("precise BN", Wu & Johnson 2021): the running statistics are a moving average over the
+  // last few dozen batches, a noisy estimate of the population's. Always on with
+  // average_last_epochs.
+  bool precise_batch_norm = false;
   bool class_weighting = true;  // inverse class frequency in the loss
   // With class_weighting, class c weighs (N / (K n_c))^class_weight_power in the loss: 1 is the
   // inverse frequency, 0.5 its square root (a small class counts less), 0 no weight at all.
