@@ -178,6 +178,9 @@ TEST(Provenance, ReadsTheFlatMetricsOfOlderBundles) {
   ASSERT_TRUE(p.fit.has_value());
   EXPECT_TRUE(p.fit->chose_defaults);
   EXPECT_EQ(p.created_by, "");  // older bundles did not say
+  // Figures the older bundle does not hold stay unmeasured rather than read as chance.
+  EXPECT_TRUE(std::isnan(p.test.auroc_error_entropy));
+  EXPECT_TRUE(std::isnan(p.test.auroc_error_mutual_information));
   fs::remove_all(dir);
 }
 

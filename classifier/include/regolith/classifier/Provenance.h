@@ -3,6 +3,7 @@
 // what the model scored on its test part. Written as `provenance:` in bundle.yaml; bundles
 // from before it carry a flat `metrics:` map, read into the same fields.
 
+#include <limits>
 #include <map>
 #include <optional>
 #include <string>
@@ -22,8 +23,10 @@ struct TestScores {
   double ece_top_label = 0;
   double entropy_mean = 0;      // [nats]
   double mutual_info_mean = 0;  // [nats]
-  double auroc_error_entropy = 0.5;
-  double auroc_error_mutual_information = 0.5;
+  // Undefined (NaN) where nothing was ranked, as in ClassificationMetrics: a bundle whose
+  // provenance predates the figure reads it as unmeasured, not as chance.
+  double auroc_error_entropy = std::numeric_limits<double>::quiet_NaN();
+  double auroc_error_mutual_information = std::numeric_limits<double>::quiet_NaN();
 
   static TestScores of(const ClassificationMetrics& m);
 };
