@@ -232,6 +232,11 @@ for _n in ("10", "15"):
 # are a moving average over the last batches, and recomputing them lowered the validation loss.
 CANDIDATES["ensemble-3/epochs-30/prior-2/precise-bn"] = (
     CANDIDATES["ensemble-3/epochs-30/prior-2"] + ["--precise-bn"])
+# The best epoch of a smoothed validation curve (--best-epoch-window K: the middle of the K
+# consecutive epochs with the lowest mean validation loss), not its single lowest point.
+for _k in ("3", "5"):
+    CANDIDATES[f"ensemble-3/epochs-30/prior-2/best-window-{_k}"] = (
+        CANDIDATES["ensemble-3/epochs-30/prior-2"] + ["--best-epoch-window", _k])
 
 SIMULATED = {
     "sim-40hz": ["--rate-hz", "40", "--noise", "2", "--speed", "0.3", "--site-seed", "11",

@@ -86,19 +86,18 @@ absl::Status leaveOutUntrainedClasses(TrainingData& d) {
 
 // The left-out classes' test windows scored against the known ones, by the bundle (with its
 // novelty model): how well each uncertainty flags terrain the model never saw.
-absl::StatusOr<UnseenTerrain> scoreLeftOut(const ModelBundle& bundle, const TrainingData& d) {
-  WindowBatch all = d.parts.test;
-  all.data.insert(all.data.end(), d.unseen_test.data.begin(), d.unseen_test.data.end());
-  all.count += d.unseen_test.count;
-  auto prediction = bundle.predict(all.data.data(), all.count);
-  if (!prediction.ok()) return prediction.status();
-  std::vector<bool> unseen(static_cast<std::size_t>(d.parts.test.count), false);
-  unseen.resize(static_cast<std::size_t>(all.count), true);
+absl::StatusOr<UnseenTerrain> scoreLeftOut(const ModelBundle& bundle, const TrainingData& d,
+                                           const Prediction& known) {
+  auto novel = bundle.predict(d.unseen_test.data.data(), d.unseen_test.count);
+  if (!novel.ok()) return novel.status();
+  const Prediction prediction = concatenate(known, *novel);
+  std::vector<bool> unseen(static_cast<std::size_t>(known.windows()), false);
+  unseen.resize(static_cast<std::size_t>(prediction.windows()), true);
   std::vector<std::string> classes;
   for (const auto& name : d.leftOutClasses()) {
     if (d.unseenTestWindows(name) > 0) classes.push_back(name);
   }
-  return scoreUnseen(*prediction, unseen, std::move(classes));
+  return scoreUnseen(prediction, unseen, std::move(classes));
 }
 
 absl::StatusOr<std::optional<double>> testFalseAlarms(const ModelBundle& bundle,

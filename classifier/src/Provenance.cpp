@@ -36,6 +36,7 @@ void forEachField(P& p, Visit&& v) {
   v("training", "cosine_schedule", "train_cosine_lr", p.training.cosine_schedule);
   v("training", "patience", "train_patience", p.training.patience);
   v("training", "keep_best_epoch", "train_keep_best_epoch", p.training.keep_best_epoch);
+  v("training", "best_epoch_window", "train_best_epoch_window", p.training.best_epoch_window);
   v("training", "average_last_epochs", "train_average_last_epochs", p.training.average_last_epochs);
   v("training", "precise_batch_norm", "train_precise_batch_norm", p.training.precise_batch_norm);
   v("training", "class_weighting", "train_class_weighting", p.training.class_weighting);

@@ -733,6 +733,51 @@ void restoreState(TerrainNet& net, const std::vector<Tensor>& state) {
   for (auto& b : net->buffers()) b.copy_(state[i++]);
 }
 
+// The epoch whose weights keep_best_epoch restores: the middle one of the `window` (odd)
+// consecutive epochs with the lowest mean validation loss (TrainOptions::best_epoch_window; 1:
+// the lowest loss itself), windows at either end of training cut short. A noisy validation
+// part's single lowest epoch is as often luck as a better model.
+class EpochChoice {
+ public:
+  explicit EpochChoice(int window) : half_((window - 1) / 2) {}
+
+  // After each epoch, in order, with the network as that epoch left it.
+  void add(double validation_loss, TerrainNet& net) {
+    losses_.push_back(validation_loss);
+    recent_.push_back(snapshotState(net));
+    if (static_cast<int>(recent_.size()) > half_ + 1) recent_.pop_front();
+    const int last = static_cast<int>(losses_.size());
+    if (last - half_ >= 1) consider(last - half_);
+  }
+  // After the last epoch run: the middles whose windows the end cuts short.
+  void finish() {
+    const int last = static_cast<int>(losses_.size());
+    for (int centre = std::max(1, last - half_ + 1); centre <= last; ++centre) consider(centre);
+  }
+  int epoch() const { return best_epoch_; }  // 1-based; 0 before any epoch
+  const std::vector<Tensor>& state() const { return best_state_; }
+
+ private:
+  void consider(int centre) {
+    const int last = static_cast<int>(losses_.size());
+    const int from = std::max(1, centre - half_), to = std::min(last, centre + half_);
+    double sum = 0;
+    for (int e = from; e <= to; ++e) sum += losses_[e - 1];
+    const double mean = sum / (to - from + 1);
+    if (!(mean < best_mean_)) return;
+    best_mean_ = mean;
+    best_epoch_ = centre;
+    best_state_ = recent_[centre - (last - static_cast<int>(recent_.size()) + 1)];
+  }
+
+  int half_;
+  std::vector<double> losses_;
+  std::deque<std::vector<Tensor>> recent_;  // the last half_ + 1 epochs' states
+  double best_mean_ = INFINITY;
+  int best_epoch_ = 0;
+  std::vector<Tensor> best_state_;
+};
+
 // The mean of a network's parameters over its last `keep` epochs (TrainOptions::
 // average_last_epochs); keep 0 holds nothing.
 class TailAverage {
@@ -994,7 +1039,8 @@ void TerrainClassifier::Impl::validate(TerrainNet& net, const TrainingSet& t, No
 }
 
 // One network (an ensemble member): Adam with early stopping on the validation loss; the best
-// epoch's weights restored (TrainOptions::keep_best_epoch).
+// epoch's weights restored (TrainOptions::keep_best_epoch, best_epoch_window), or the last
+// epochs' averaged (average_last_epochs).
 absl::Status TerrainClassifier::Impl::trainMember(std::size_t member, const TrainingSet& t,
                                                   const TrainOptions& options,
                                                   const EpochCallback& on_epoch,
@@ -1017,9 +1063,9 @@ absl::Status TerrainClassifier::Impl::trainMember(std::size_t member, const Trai
   } else if (report.trainer != ran) {
     report.trainer = "native,libtorch";
   }
-  double best_loss = INFINITY;
+  double best_loss = INFINITY;  // the raw minimum, for early stopping
   int since_best = 0;
-  std::vector<Tensor> best_state;
+  EpochChoice choice(options.best_epoch_window);
   TailAverage tail(options.average_last_epochs);
   for (int epoch = 1; epoch <= options.epochs; ++epoch) {
     const double lr = epochLearningRate(options, epoch);
@@ -1043,19 +1089,20 @@ absl::Status TerrainClassifier::Impl::trainMember(std::size_t member, const Trai
                                                         " at epoch ", epoch,
                                                         "); lower --lr or raise --gradient-clip"));
     }
+    choice.add(er.validation_loss, net);
     if (er.validation_loss < best_loss) {
       best_loss = er.validation_loss;
-      report.best_epoch = epoch;
-      best_state = snapshotState(net);
       since_best = 0;
     } else if (++since_best >= options.patience) {
       break;
     }
   }
+  choice.finish();
+  report.best_epoch = choice.epoch();
   if (tail.count() > 0) {
     averageTail(net, tail, mine, noise, report);
   } else {
-    if (options.keep_best_epoch) restoreState(net, best_state);
+    if (options.keep_best_epoch) restoreState(net, choice.state());
     if (options.precise_batch_norm) recomputeBatchNorm(net, mine.x, noise);
   }
   net->eval();
@@ -1194,6 +1241,10 @@ absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
         "augment_offset_scale: ", options.augment_offset_scale, " is outside [0, 10]"));
   }
   if (auto s = checkMemberOffsetScales(options, d.members->nets.size()); !s.ok()) return s;
+  if (options.best_epoch_window < 1 || options.best_epoch_window % 2 == 0) {
+    return absl::InvalidArgumentError(absl::StrCat("best_epoch_window: ", options.best_epoch_window,
+                                                   " is not an odd number of epochs (1: off)"));
+  }
   if (options.average_last_epochs < 0) {
     return absl::InvalidArgumentError(absl::StrCat(
         "average_last_epochs: ", options.average_last_epochs, " is negative (0: off)"));

@@ -261,7 +261,7 @@ absl::StatusOr<TrainResult> trainBundle(const TrainingJob& job, const TrainingDa
   if (!false_alarms.ok()) return false_alarms.status();
   result.known_flagged_share = *false_alarms;
   if (d.unseen_test.count > 0) {
-    auto unseen = scoreLeftOut(bundle, d);
+    auto unseen = scoreLeftOut(bundle, d, *prediction);
     if (!unseen.ok()) return unseen.status();
     result.unseen = std::move(*unseen);
   }

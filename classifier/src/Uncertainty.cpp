@@ -35,6 +35,27 @@ Prediction selectWindows(const Prediction& p, const std::vector<int>& windows) {
   return out;
 }
 
+Prediction concatenate(const Prediction& first, const Prediction& second) {
+  Prediction out;
+  out.mc_samples = first.mc_samples;
+  out.mean_probabilities.resize(first.windows() + second.windows(),
+                                first.mean_probabilities.cols());
+  out.mean_probabilities << first.mean_probabilities, second.mean_probabilities;
+  const auto join = [&](Eigen::VectorXf Prediction::*figure) {
+    const Eigen::VectorXf &a = first.*figure, &b = second.*figure;
+    Eigen::VectorXf& joined = out.*figure;
+    if (a.size() != first.windows() || b.size() != second.windows()) return;
+    joined.resize(a.size() + b.size());
+    joined << a, b;
+  };
+  for (auto figure : {&Prediction::predictive_entropy, &Prediction::expected_entropy,
+                      &Prediction::mutual_information, &Prediction::pass_spread,
+                      &Prediction::novelty_score, &Prediction::terrain_density_nll,
+                      &Prediction::feature_density_nll, &Prediction::waveform_residual})
+    join(figure);
+  return out;
+}
+
 float entropy(const float* p, int classes) {
   double h = 0;
   for (int k = 0; k < classes; ++k) {

@@ -119,6 +119,12 @@ void ResearchCommands::addTrain(CLI::App& app) {
                    "keep the last epoch's weights, not the best validation epoch's (validation "
                    "then serves the temperature alone)");
   train_
+      ->add_option("--best-epoch-window", tc_.training.best_epoch_window,
+                   "the best epoch is the middle of the K (odd) consecutive epochs with the "
+                   "lowest mean validation loss (1: the lowest loss itself)")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  train_
       ->add_option("--average-epochs", tc_.training.average_last_epochs,
                    "average each member's weights over its last N epochs (stochastic weight "
                    "averaging; BatchNorm statistics recomputed) instead of keeping the best "

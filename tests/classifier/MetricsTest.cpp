@@ -27,6 +27,30 @@ TEST(Uncertainty, DisagreeingPassesCarryEpistemicUncertainty) {
   EXPECT_NEAR(p.pass_spread[0], 0.5f, 1e-6);
 }
 
+// Two predictions joined row after row; a figure only one of them has is left out.
+TEST(Uncertainty, ConcatenatedPredictionsKeepEveryRowInOrder) {
+  const float a_passes[] = {0.9f, 0.1f, 0.2f, 0.8f, 0.7f, 0.3f, 0.4f, 0.6f};  // 2 passes, 2 windows
+  const float b_passes[] = {0.5f, 0.5f, 0.1f, 0.9f};                          // 2 passes, 1 window
+  Prediction a = summarisePasses(a_passes, 2, 2, 2);
+  Prediction b = summarisePasses(b_passes, 2, 1, 2);
+  a.novelty_score = Eigen::VectorXf::Constant(2, 0.5f);
+  b.novelty_score = Eigen::VectorXf::Constant(1, 3.0f);
+  a.waveform_residual = Eigen::VectorXf::Constant(2, 1.0f);  // b has none
+  const Prediction joined = concatenate(a, b);
+  ASSERT_EQ(joined.windows(), 3);
+  EXPECT_EQ(joined.mc_samples, 2);
+  for (int i = 0; i < 3; ++i) {
+    const Prediction& from = i < 2 ? a : b;
+    const int row = i < 2 ? i : 0;
+    EXPECT_EQ(joined.mean_probabilities.row(i), from.mean_probabilities.row(row)) << i;
+    EXPECT_EQ(joined.predictive_entropy[i], from.predictive_entropy[row]) << i;
+    EXPECT_EQ(joined.mutual_information[i], from.mutual_information[row]) << i;
+    EXPECT_EQ(joined.novelty_score[i], from.novelty_score[row]) << i;
+  }
+  EXPECT_EQ(joined.waveform_residual.size(), 0);
+  EXPECT_EQ(joined.feature_density_nll.size(), 0);
+}
+
 TEST(Metrics, TopLabelEceByHand) {
   // Bin (0.8, 0.8667]: confidences 0.85 x 2, one right -> |0.5 - 0.85| = 0.35 weight 2/4.
   // Bin (0.9333, 1.0]: confidence 1.0 x 2, both right -> 0.

@@ -155,6 +155,71 @@ TEST(TerrainClassifier, KeepsTheBestValidationEpochOrTheLast) {
   EXPECT_GT(last_nll, best_nll);
 }
 
+// --best-epoch-window 3: the epoch kept is the middle of the three consecutive epochs with the
+// lowest mean validation loss (two at either end), found here from the report's own losses;
+// the kept model's NLL is that epoch's loss. Window 1 is the lowest loss itself.
+TEST(TerrainClassifier, BestEpochWindowKeepsTheMiddleOfTheLowestMeanLoss) {
+  // Few validation windows, one mislabelled, and a high rate: a curve whose lowest epoch and
+  // lowest three-epoch mean can part.
+  auto validation = toyBatch(12, 3, 64, 5);
+  validation.labels[0] = 1 - validation.labels[0];
+  TrainOptions o;
+  o.epochs = 12;
+  o.learning_rate = 5e-2;
+  o.cosine_schedule = false;
+  o.fit_temperature = false;
+  const auto trained = [&](int window, TrainReport& report) {
+    o.best_epoch_window = window;
+    auto model = TerrainClassifier::create(tinySpec("none"), 3, 64, 2, 3);
+    EXPECT_TRUE(model.ok());
+    auto r = model->train(toyBatch(128, 3, 64, 4), validation, o);
+    EXPECT_TRUE(r.ok()) << r.status();
+    report = *r;
+    auto p = model->predict(validation);
+    EXPECT_TRUE(p.ok());
+    return computeMetrics(*p, validation.labels, 2).nll;
+  };
+  // The middle of the lowest three-epoch mean of a run's losses, and its lowest epoch.
+  const auto choices = [](const TrainReport& r) {
+    const int n = static_cast<int>(r.epochs.size());
+    int middle = 0, lowest = 1;
+    double best_mean = INFINITY;
+    for (int c = 1; c <= n; ++c) {
+      const int from = std::max(1, c - 1), to = std::min(n, c + 1);
+      double sum = 0;
+      for (int e = from; e <= to; ++e) sum += r.epochs[e - 1].validation_loss;
+      if (sum / (to - from + 1) < best_mean) best_mean = sum / (to - from + 1), middle = c;
+      if (r.epochs[c - 1].validation_loss < r.epochs[lowest - 1].validation_loss) lowest = c;
+    }
+    return std::pair{middle, lowest};
+  };
+  // A seed whose run has its lowest epoch away from its smoothed curve's.
+  TrainReport one, three;
+  std::pair<int, int> chosen{0, 0};
+  for (o.seed = 3; o.seed < 12; ++o.seed) {
+    trained(1, one);
+    chosen = choices(one);
+    if (chosen.first != chosen.second) break;
+  }
+  ASSERT_NE(chosen.first, chosen.second) << "no toy run with a noisy enough curve";
+  EXPECT_EQ(one.best_epoch, chosen.second);
+  const double three_nll = trained(3, three);
+  EXPECT_EQ(three.best_epoch, chosen.first);
+  EXPECT_NEAR(three_nll, three.epochs[chosen.first - 1].validation_loss, 1e-4 * three_nll);
+  ASSERT_EQ(three.epochs.size(), one.epochs.size());
+  for (std::size_t e = 0; e < one.epochs.size(); ++e)
+    EXPECT_EQ(three.epochs[e].validation_loss, one.epochs[e].validation_loss) << "epoch " << e;
+
+  for (int window : {0, 2}) {
+    o.best_epoch_window = window;
+    auto model = TerrainClassifier::create(tinySpec("none"), 3, 64, 2, 3);
+    ASSERT_TRUE(model.ok());
+    const auto refused = model->train(toyBatch(128, 3, 64, 4), validation, o);
+    ASSERT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument) << window;
+    EXPECT_THAT(std::string(refused.status().message()), ::testing::HasSubstr("best_epoch_window"));
+  }
+}
+
 // --average-epochs N: the weights kept are the mean of the last N epochs', with BatchNorm's
 // statistics recomputed for them. Deterministic passes and no temperature, so the kept model's
 // validation NLL is the one the report gives for the average; the training itself (every
@@ -230,9 +295,10 @@ TEST(TerrainClassifier, AveragesTheLastEpochsWeightsAndRecomputesBatchNorm) {
   EXPECT_EQ(precise_last.averaged_epochs, 0);
   o.keep_best_epoch = true;
   const double precise_best_nll = trained(0, precise_best);
-  const auto best = std::min_element(
-      plain.epochs.begin(), plain.epochs.end(),
-      [](const EpochReport& a, const EpochReport& b) { return a.validation_loss < b.validation_loss; });
+  const auto best = std::min_element(plain.epochs.begin(), plain.epochs.end(),
+                                     [](const EpochReport& a, const EpochReport& b) {
+                                       return a.validation_loss < b.validation_loss;
+                                     });
   EXPECT_EQ(precise_best.best_epoch, best - plain.epochs.begin() + 1);
   EXPECT_NE(precise_best_nll, best->validation_loss);
   EXPECT_NEAR(precise_best_nll, best->validation_loss, 0.3 * best->validation_loss);

@@ -258,7 +258,7 @@ absl::StatusOr<FitResult> retrainAndSave(const FitJob& c, const classifier::Trai
   if (!false_alarms.ok()) return false_alarms.status();
   result.known_flagged_share = *false_alarms;
   if (l.unseen_test.count > 0) {
-    auto unseen = classifier::scoreLeftOut(bundle, l);
+    auto unseen = classifier::scoreLeftOut(bundle, l, *prediction);
     if (!unseen.ok()) return unseen.status();
     result.unseen = std::move(*unseen);
   }

@@ -49,6 +49,12 @@ struct TrainOptions {
   // validation part serves the temperature alone (false; README, "Choosing the defaults":
   // less accurate and less calibrated on Vulpi).
   bool keep_best_epoch = true;
+  // Which epoch is best: the middle one of the best_epoch_window (odd) consecutive epochs with
+  // the lowest mean validation loss, windows cut short at either end of training; 1: the epoch
+  // with the lowest loss itself. A small validation part (a few held-out recordings) has a
+  // noisy curve whose single lowest epoch is often early. Early stopping still counts from the
+  // lowest loss itself.
+  int best_epoch_window = 1;
   // Average each member's weights over its last N epochs instead (stochastic weight averaging
   // on the cosine schedule's tail, Izmailov et al. 2018), BatchNorm's running statistics then
   // recomputed for the averaged weights over the training windows; keep_best_epoch does not
@@ -115,7 +121,7 @@ inline constexpr double kMinTemperature = 0.05, kMaxTemperature = 20.0;
 
 struct TrainReport {
   std::vector<EpochReport> epochs;
-  int best_epoch = 0;  // of the last member
+  int best_epoch = 0;  // of the last member (TrainOptions::best_epoch_window)
   // Epochs whose weights the last member averages (TrainOptions::average_last_epochs), and its
   // validation loss with them (before the temperature; NaN with nothing held out); 0 / NaN
   // without averaging.

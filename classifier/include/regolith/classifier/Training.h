@@ -66,8 +66,11 @@ absl::StatusOr<TrainingData> loadTrainingData(const TrainingJob& job);
 // What loadTrainingData(job) does after the split; a no-op when every class has training windows.
 absl::Status leaveOutUntrainedClasses(TrainingData& data);
 // The left-out classes' test windows (data.unseen_test) ranked against the known test windows by
-// the bundle's entropy, MI and novelty score. Only for data with unseen_test windows.
-absl::StatusOr<UnseenTerrain> scoreLeftOut(const ModelBundle& bundle, const TrainingData& data);
+// the bundle's entropy, MI and novelty score; `known` is the bundle's prediction of the known
+// test windows (with its novelty scores, testFalseAlarms), so they are scored once. Only for
+// data with unseen_test windows.
+absl::StatusOr<UnseenTerrain> scoreLeftOut(const ModelBundle& bundle, const TrainingData& data,
+                                           const Prediction& known);
 // The share of `test`'s windows that the bundle's novelty model flags, scoring `prediction` (of
 // those windows, made before the bundle had its novelty model) in place: the false alarms on
 // held-out known terrain. Empty without a novelty model or test windows.

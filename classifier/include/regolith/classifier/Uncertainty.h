@@ -34,6 +34,10 @@ float entropy(const float* p, int classes);
 // The given windows' rows of a prediction, in that order.
 Prediction selectWindows(const Prediction& prediction, const std::vector<int>& windows);
 
+// The rows of `first`, then those of `second` (same classes and MC passes); a per-window figure
+// that either lacks is left empty.
+Prediction concatenate(const Prediction& first, const Prediction& second);
+
 // Builds a Prediction from per-pass probabilities laid out [passes, windows, classes].
 Prediction summarisePasses(const float* pass_probabilities, int passes, int windows, int classes);
 
