@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 #include <yaml-cpp/yaml.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <random>
@@ -56,6 +57,22 @@ ModelSpec tinySpec(const std::string& uq) {
   s.dropout = 0.3f;
   s.mc_samples = 10;
   return s;
+}
+
+// Trains tinySpec("none") (one deterministic pass) with `o`: the kept model's NLL on
+// `validation`, and the training's report.
+double trainedNll(const WindowBatch& train, const WindowBatch& validation, const TrainOptions& o,
+                  TrainReport& report) {
+  auto model = TerrainClassifier::create(tinySpec("none"), 3, 64, 2, 3);
+  EXPECT_TRUE(model.ok());
+  if (!model.ok()) return std::nan("");
+  auto r = model->train(train, validation, o);
+  EXPECT_TRUE(r.ok()) << r.status();
+  if (!r.ok()) return std::nan("");
+  report = *r;
+  auto p = model->predict(validation);
+  EXPECT_TRUE(p.ok());
+  return computeMetrics(*p, validation.labels, 2).nll;
 }
 
 TEST(TerrainClassifier, McPredictionHasShapeAndPassesDiffer) {
@@ -133,14 +150,7 @@ TEST(TerrainClassifier, KeepsTheBestValidationEpochOrTheLast) {
   o.fit_temperature = false;
   const auto finalNll = [&](bool keep_best, TrainReport& report) {
     o.keep_best_epoch = keep_best;
-    auto model = TerrainClassifier::create(tinySpec("none"), 3, 64, 2, 3);
-    EXPECT_TRUE(model.ok());
-    auto r = model->train(toyBatch(128, 3, 64, 4), validation, o);
-    EXPECT_TRUE(r.ok()) << r.status();
-    report = *r;
-    auto p = model->predict(validation);
-    EXPECT_TRUE(p.ok());
-    return computeMetrics(*p, validation.labels, 2).nll;
+    return trainedNll(toyBatch(128, 3, 64, 4), validation, o, report);
   };
   TrainReport best, last;
   const double best_nll = finalNll(true, best), last_nll = finalNll(false, last);
@@ -170,14 +180,7 @@ TEST(TerrainClassifier, BestEpochWindowKeepsTheMiddleOfTheLowestMeanLoss) {
   o.fit_temperature = false;
   const auto trained = [&](int window, TrainReport& report) {
     o.best_epoch_window = window;
-    auto model = TerrainClassifier::create(tinySpec("none"), 3, 64, 2, 3);
-    EXPECT_TRUE(model.ok());
-    auto r = model->train(toyBatch(128, 3, 64, 4), validation, o);
-    EXPECT_TRUE(r.ok()) << r.status();
-    report = *r;
-    auto p = model->predict(validation);
-    EXPECT_TRUE(p.ok());
-    return computeMetrics(*p, validation.labels, 2).nll;
+    return trainedNll(toyBatch(128, 3, 64, 4), validation, o, report);
   };
   // The middle of the lowest three-epoch mean of a run's losses, and its lowest epoch.
   const auto choices = [](const TrainReport& r) {
@@ -252,14 +255,7 @@ TEST(TerrainClassifier, AveragesTheLastEpochsWeightsAndRecomputesBatchNorm) {
   o.fit_temperature = false;
   const auto trained = [&](int average, TrainReport& report) {
     o.average_last_epochs = average;
-    auto model = TerrainClassifier::create(tinySpec("none"), 3, 64, 2, 3);
-    EXPECT_TRUE(model.ok());
-    auto r = model->train(train, validation, o);
-    EXPECT_TRUE(r.ok()) << r.status();
-    report = *r;
-    auto p = model->predict(validation);
-    EXPECT_TRUE(p.ok());
-    return computeMetrics(*p, validation.labels, 2).nll;
+    return trainedNll(train, validation, o, report);
   };
   TrainReport plain, one, three, all, beyond;
   trained(0, plain);
