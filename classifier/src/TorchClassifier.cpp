@@ -736,7 +736,7 @@ void restoreState(TerrainNet& net, const std::vector<Tensor>& state) {
 // The epoch whose weights keep_best_epoch restores: the middle one of the `window` (odd)
 // consecutive epochs with the lowest mean validation loss (TrainOptions::best_epoch_window; 1:
 // the lowest loss itself), windows at either end of training cut short. A noisy validation
-// part's single lowest epoch is as often luck as a better model.
+// part's single lowest epoch can be luck rather than a better model.
 class EpochChoice {
  public:
   explicit EpochChoice(int window) : half_((window - 1) / 2) {}
@@ -1102,7 +1102,8 @@ absl::Status TerrainClassifier::Impl::trainMember(std::size_t member, const Trai
   if (tail.count() > 0) {
     averageTail(net, tail, mine, noise, report);
   } else {
-    if (options.keep_best_epoch) restoreState(net, choice.state());
+    // No state when no validation loss was finite: the last epoch's weights stay.
+    if (options.keep_best_epoch && !choice.state().empty()) restoreState(net, choice.state());
     if (options.precise_batch_norm) recomputeBatchNorm(net, mine.x, noise);
   }
   net->eval();

@@ -226,9 +226,12 @@ absl::StatusOr<TrainResult> trainBundle(const TrainingJob& job, const TrainingDa
   if (report->temperature_at_lower_bound) printTemperatureAtBound(progress);
   if (report->averaged_epochs > 0) {
     progress << absl::StrFormat(
-        "  weights averaged over the last %d epochs: validation loss %.4f (the last member's best "
-        "epoch: %d)\n",
-        report->averaged_epochs, report->averaged_validation_loss, report->best_epoch);
+        "  weights averaged over the last %d epochs: %s (the last member's best epoch: %d)\n",
+        report->averaged_epochs,
+        std::isnan(report->averaged_validation_loss)
+            ? std::string("no validation part to judge them on")
+            : absl::StrFormat("validation loss %.4f", report->averaged_validation_loss),
+        report->best_epoch);
   }
   printOffsetSpread(progress, d.channels, report->augment_offset_spread,
                     job.training.member_offset_scales);
