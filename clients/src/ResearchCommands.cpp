@@ -2,6 +2,7 @@
 // flags. ResearchRuns.cpp runs the one given.
 #include "ResearchCommands.h"
 
+#include <charconv>
 #include <fstream>
 #include <iostream>
 
@@ -123,6 +124,14 @@ void ResearchCommands::addTrain(CLI::App& app) {
                    "the best epoch is the middle of the K (odd) consecutive epochs with the "
                    "lowest mean validation loss (1: the lowest loss itself)")
       ->check(CLI::PositiveNumber)
+      ->check(CLI::Validator(
+          [](std::string& value) {
+            long long k = 0;
+            const auto [end, error] = std::from_chars(value.data(), value.data() + value.size(), k);
+            const bool odd = error == std::errc() && end == value.data() + value.size() && k % 2;
+            return odd ? std::string() : std::string("an odd number of epochs, e.g. 5");
+          },
+          "ODD"))
       ->capture_default_str();
   train_
       ->add_option("--average-epochs", tc_.training.average_last_epochs,

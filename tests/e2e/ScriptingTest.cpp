@@ -91,6 +91,13 @@ TEST_F(Scripting, VersionAndUsageErrors) {
   }
   EXPECT_EQ(run(std::string(REGOLITH_SERVER_BINARY) + " --no-such-flag").exit_code, 2);
   EXPECT_EQ(run(cli() + " --help").exit_code, 0);
+  // A flag's own rule is named before any data is read.
+  for (const std::string window : {"4", "99999999999"}) {
+    const auto r =
+        run(cli() + " train --data no-such.yaml --out /nonexistent --best-epoch-window " + window);
+    EXPECT_EQ(r.exit_code, 2) << window;
+    EXPECT_NE(r.err.find("--best-epoch-window"), std::string::npos) << r.err;
+  }
 }
 
 TEST_F(Scripting, JsonOnStdoutAloneWithNumbersAsNumbersInAStableOrder) {
