@@ -2,7 +2,6 @@
 // flags. ResearchRuns.cpp runs the one given.
 #include "ResearchCommands.h"
 
-#include <charconv>
 #include <fstream>
 #include <iostream>
 
@@ -119,30 +118,7 @@ void ResearchCommands::addTrain(CLI::App& app) {
   train_->add_flag("--last-epoch", last_epoch_,
                    "keep the last epoch's weights, not the best validation epoch's (validation "
                    "then serves the temperature alone)");
-  train_
-      ->add_option("--best-epoch-window", tc_.training.best_epoch_window,
-                   "the best epoch is the middle of the K (odd) consecutive epochs with the "
-                   "lowest mean validation loss (1: the lowest loss itself)")
-      ->check(CLI::PositiveNumber)
-      ->check(CLI::Validator(
-          [](std::string& value) {
-            long long k = 0;
-            const auto [end, error] = std::from_chars(value.data(), value.data() + value.size(), k);
-            const bool odd = error == std::errc() && end == value.data() + value.size() && k % 2;
-            return odd ? std::string() : std::string("an odd number of epochs, e.g. 5");
-          },
-          "ODD"))
-      ->capture_default_str();
-  train_
-      ->add_option("--average-epochs", tc_.training.average_last_epochs,
-                   "average each member's weights over its last N epochs (stochastic weight "
-                   "averaging; BatchNorm statistics recomputed) instead of keeping the best "
-                   "validation epoch's (0: off)")
-      ->check(CLI::NonNegativeNumber)
-      ->capture_default_str();
-  train_->add_flag("--precise-bn", tc_.training.precise_batch_norm,
-                   "recompute BatchNorm's statistics over the training windows for the weights "
-                   "kept (on with --average-epochs)");
+  addWeightChoiceFlags(train_, tc_.training);
   train_
       ->add_option("--temperature-prior", tc_.training.temperature_prior_sigma,
                    "the temperature's prior: log T ~ N(0, SIGMA^2) against the validation NLL "

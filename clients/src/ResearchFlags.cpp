@@ -1,6 +1,8 @@
 // The flags the research commands share (train, fit, tune, eval, data summary).
 #include "ResearchFlags.h"
 
+#include <charconv>
+
 #include "regolith/classifier/Novelty.h"
 
 namespace regolith::clients {
@@ -101,6 +103,31 @@ void addModelFlags(CLI::App* cmd, classifier::ModelSpec& model, SpectrogramSecon
                   "bf16 (the direct conv products with BF16 operands, on AVX-512 BF16)")
       ->check(oneOf(classifier::kInferencePrecisions))
       ->capture_default_str();
+}
+
+void addWeightChoiceFlags(CLI::App* cmd, classifier::TrainOptions& training) {
+  cmd->add_option("--best-epoch-window", training.best_epoch_window,
+                  "the best epoch is the middle of the K (odd) consecutive epochs with the "
+                  "lowest mean validation loss (1: the lowest loss itself)")
+      ->check(CLI::PositiveNumber)
+      ->check(CLI::Validator(
+          [](std::string& value) {
+            long long k = 0;
+            const auto [end, error] = std::from_chars(value.data(), value.data() + value.size(), k);
+            const bool odd = error == std::errc() && end == value.data() + value.size() && k % 2;
+            return odd ? std::string() : std::string("an odd number of epochs, e.g. 5");
+          },
+          "ODD"))
+      ->capture_default_str();
+  cmd->add_option("--average-epochs", training.average_last_epochs,
+                  "average each member's weights over its last N epochs (stochastic weight "
+                  "averaging; BatchNorm statistics recomputed) instead of keeping the best "
+                  "validation epoch's (0: off)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  cmd->add_flag("--precise-bn", training.precise_batch_norm,
+                "recompute BatchNorm's statistics over the training windows for the weights "
+                "kept (on with --average-epochs)");
 }
 
 void addAugmentFlags(CLI::App* cmd, classifier::TrainOptions& training) {

@@ -42,6 +42,9 @@ void addWindowFlags(CLI::App* app, telemetry::WindowSpec& w, WindowSeconds& seco
 void addSplitFlags(CLI::App* app, classifier::SplitOptions& o, std::string& split_by);
 // The network's architecture and uncertainty flags (train).
 void addModelFlags(CLI::App* cmd, classifier::ModelSpec& model, SpectrogramSeconds& spectrogram);
+// Which weights training keeps besides the best epoch: --best-epoch-window, --average-epochs,
+// --precise-bn (train).
+void addWeightChoiceFlags(CLI::App* cmd, classifier::TrainOptions& training);
 // --augment, --augment-gain and --augment-noise (train).
 void addAugmentFlags(CLI::App* cmd, classifier::TrainOptions& training);
 
