@@ -52,7 +52,7 @@ struct TrainOptions {
   // Which epoch is best: the middle one of the best_epoch_window (odd) consecutive epochs with
   // the lowest mean validation loss, windows cut short at either end of training; 1: the epoch
   // with the lowest loss itself. A small validation part (a few held-out recordings) has a
-  // noisy curve whose single lowest epoch is often early. Early stopping still counts from the
+  // noisy curve whose single lowest epoch can be luck. Early stopping still counts from the
   // lowest loss itself.
   int best_epoch_window = 1;
   // Average each member's weights over its last N epochs instead (stochastic weight averaging
@@ -61,8 +61,8 @@ struct TrainOptions {
   // apply. Fewer epochs run (early stopping): all of them. 0: off.
   int average_last_epochs = 0;
   // Recompute BatchNorm's running statistics over the training windows for the weights kept
-  // ("precise BN", Wu & Johnson 2021): the running statistics are a moving average over the
-  // last few dozen batches, a noisy estimate of the population's. Always on with
+  // ("precise BN", Wu & Johnson 2021): the running statistics are a moving average with
+  // momentum 0.1, so mostly over the last 10-20 batches, a noisy estimate of the population's. Always on with
   // average_last_epochs.
   bool precise_batch_norm = false;
   bool class_weighting = true;  // inverse class frequency in the loss
