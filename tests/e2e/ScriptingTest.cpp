@@ -456,6 +456,16 @@ TEST_F(Scripting, FitSearchesWithinItsBudgetAndNeverLosesToTheDefaults) {
   EXPECT_TRUE(fs::exists(out / "report.html"));
   EXPECT_TRUE(fs::exists(out / "fit.json"));
   EXPECT_TRUE(fs::exists(out / "study" / "runs.jsonl"));
+  {  // every run of the search chose its level offsets, and says what it trained with
+    std::ifstream runs(out / "study" / "runs.jsonl");
+    int lines = 0;
+    for (std::string line; std::getline(runs, line); ++lines) {
+      const auto run = nlohmann::json::parse(line);
+      EXPECT_TRUE(run["config"].contains("level_offsets")) << line;
+    }
+    EXPECT_GE(lines, 1);
+  }
+  EXPECT_TRUE(j["model"].contains("augment_offsets")) << r.out;
   auto bundle = classifier::ModelBundle::load(out.string());
   ASSERT_TRUE(bundle.ok()) << bundle.status();
   ASSERT_TRUE(bundle->info().novelty.has_value());

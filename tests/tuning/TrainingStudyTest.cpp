@@ -62,6 +62,36 @@ TEST(ApplyConfig, TheMixedEnsembleMakesTheLastMemberReadTheSpectrogram) {
   EXPECT_TRUE(ensemble.member_front_ends.empty());
 }
 
+// `regolith fit`'s level offsets: a scale turns on the measured offsets at that scale for every
+// member; "given" leaves the job's own augmentation, whatever it is.
+TEST(ApplyConfig, TheLevelOffsetsChoiceSetsTheMeasuredScaleOrLeavesTheGivenOnes) {
+  classifier::ModelSpec spec;
+  classifier::TrainOptions training;  // the defaults: no augmentation
+  training.member_offset_scales = {0, 0, 1};
+  Config quarter;
+  quarter.categories = {{"level_offsets", "0.25"}};
+  applyConfig(quarter, spec, training);
+  EXPECT_EQ(training.augment_offsets, "measured");
+  EXPECT_DOUBLE_EQ(training.augment_offset_scale, 0.25);
+  EXPECT_TRUE(training.member_offset_scales.empty()) << "one scale for every member";
+
+  classifier::TrainOptions given;
+  given.augment = 0.2;
+  Config keep;
+  keep.categories = {{"level_offsets", "given"}};
+  applyConfig(keep, spec, given);
+  EXPECT_EQ(given.augment_offsets, "uniform");
+  EXPECT_DOUBLE_EQ(given.augment, 0.2);
+  EXPECT_DOUBLE_EQ(given.augment_offset_scale, 1.0);
+  for (const char* choice : kLevelOffsetChoices) {
+    classifier::TrainOptions t;
+    Config c;
+    c.categories = {{"level_offsets", choice}};
+    applyConfig(c, spec, t);
+    EXPECT_EQ(t.augment_offsets, std::string(choice) == "given" ? "uniform" : "measured") << choice;
+  }
+}
+
 TEST(Tune, RunsAResumableStudyAndWritesALoadableIncumbent) {
   const auto dir = fs::temp_directory_path() / ("regolith_tune_" + std::to_string(::getpid()));
   fs::remove_all(dir);

@@ -90,7 +90,9 @@ classifier::WindowBatch concatenate(const classifier::WindowBatch& a,
 // dropout placement, and the front end (the spectrogram where its frame fits the window; for
 // an ensemble also the mixture of raw members and a raw+spectrogram one, which the defaults
 // study found close to the defaults across its settings and ahead on Vulpi's blocks: whether
-// it pays on a new robot's logs is for the validation loss to say).
+// it pays on a new robot's logs is for the validation loss to say), and the level offsets
+// measured per channel (kLevelOffsetChoices: they pay on new drives and cost splits by blocks,
+// and the validation part is split as the test part is).
 absl::StatusOr<SearchSpace> fitSpace(const FitJob& c) {
   auto space = SearchSpace::paperSpace("cnn");
   if (!space.ok()) return space.status();
@@ -113,7 +115,8 @@ absl::StatusOr<SearchSpace> fitSpace(const FitJob& c) {
   for (const auto& [name, choices] :
        {std::pair<const char*, std::vector<std::string>>{"head", {"gap", "flatten"}},
         {"dropout_at", {"block", "conv"}},
-        {"front_end", front_ends}}) {
+        {"front_end", front_ends},
+        {"level_offsets", {std::begin(kLevelOffsetChoices), std::end(kLevelOffsetChoices)}}}) {
     Parameter p;
     p.name = name;
     p.type = ParameterType::kCategorical;
@@ -137,7 +140,10 @@ nlohmann::json candidateJson(const Candidate& c) {
                       {"dropout", c.spec.dropout},
                       {"learning_rate", c.training.learning_rate},
                       {"batch_size", c.training.batch_size},
-                      {"epochs", c.training.epochs}};
+                      {"epochs", c.training.epochs},
+                      {"augment_offsets", c.training.augment_offsets}};
+  if (c.training.augment_offsets == "measured")
+    j["augment_offset_scale"] = c.training.augment_offset_scale;
   if (!c.spec.member_front_ends.empty()) j["member_front_ends"] = c.spec.member_front_ends;
   if (!c.validation_entropy.empty()) {
     // Rounded: runs.jsonl keeps these for the run that may win, not for reading.

@@ -11,6 +11,7 @@
 #include <thread>
 
 #include "TrainingObjective.h"
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "regolith/classifier/MetricsReport.h"
@@ -196,6 +197,11 @@ void applyConfig(const Config& cfg, classifier::ModelSpec& spec,
     } else {
       spec.front_end = front_end;  // every member's
     }
+  }
+  if (double scale = 0; absl::SimpleAtod(cfg.category("level_offsets", "given"), &scale)) {
+    training.augment_offsets = "measured";
+    training.augment_offset_scale = scale;
+    training.member_offset_scales.clear();
   }
   training.batch_size = static_cast<int>(cfg.number("batch_size", training.batch_size));
   training.learning_rate = cfg.number("learning_rate", training.learning_rate);

@@ -33,6 +33,13 @@ std::vector<std::string> tunableParameters();
 // For a network that is not an ensemble of two or more, it is plain "raw".
 inline constexpr const char* kMixedFrontEnds = "mixed-ensemble";
 
+// The "level_offsets" choices of `regolith fit`'s space: "given", the job's own augmentation
+// (the defaults: none), or TrainOptions::augment_offsets "measured" at that
+// augment_offset_scale, every member alike. They pay on splits by
+// recording and cost splits by blocks (README, "Offsets measured per channel"), so the
+// validation part, split like the test part, decides.
+inline constexpr const char* kLevelOffsetChoices[] = {"given", "0.25", "0.5", "1"};
+
 // Maps a sampled configuration onto the network and training options; parameters absent from
 // the space keep the given values.
 void applyConfig(const Config& config, classifier::ModelSpec& spec,
