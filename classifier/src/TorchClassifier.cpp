@@ -585,6 +585,8 @@ struct TerrainClassifier::Impl {
 
 bool bf16TrainingSupported() { return NativeTrainer::bf16Supported(); }
 
+int libTorchThreads() { return torch::get_num_threads(); }
+
 void setLibTorchThreads(int threads) {
   if (threads <= 0) return;
   torch::set_num_threads(threads);

@@ -306,5 +306,44 @@ TEST(Study, ADeadlineEndsTheStudyWithTheRunsFinishedByThen) {
   EXPECT_FALSE(whole->stopped_at_deadline);
 }
 
+// A run that this session's pace says would end past the deadline is not started. Runs take
+// 20 ms per epoch of budget; the bracket's rungs (9 runs of 1 epoch, 3 of 3, 1 of 9) take 180 ms
+// each. At about 360 ms, 60 ms before the deadline, the 9-epoch run would still have started
+// (and ended near 540 ms); its configuration's pace at 3 epochs says it needs 180 ms, so the
+// study ends instead.
+TEST(Study, ARunPredictedToEndPastTheDeadlineIsNotStarted) {
+  const auto space = bowlSpace();
+  std::atomic<double> longest{0};
+  const Objective paced = [&](const Config& c, const RunContext& ctx) {
+    if (ctx.budget > longest.load()) longest = ctx.budget;
+    std::this_thread::sleep_for(std::chrono::milliseconds(static_cast<int>(20 * ctx.budget)));
+    return bowl(c, ctx);
+  };
+  std::ostringstream out;
+  auto o = quickOptions("paced", Method::kHyperband, 1);
+  o.max_budget = 9;  // budgets 1, 3, 9
+  o.iterations = 1;  // the first bracket: 9 configurations
+  const auto start = std::chrono::steady_clock::now();
+  o.deadline = start + std::chrono::milliseconds(420);
+  auto cut = runStudy(space, o, paced, out);
+  const double took_ms =
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  ASSERT_TRUE(cut.ok()) << cut.status();
+  EXPECT_TRUE(cut->stopped_at_deadline);
+  EXPECT_LT(longest.load(), 9.0) << "the 9-epoch run did not start\n" << out.str();
+  EXPECT_LT(took_ms, 420 + 60) << out.str();
+  EXPECT_NE(out.str().find("not started: at this study's pace they would end past its deadline"),
+            std::string::npos)
+      << out.str();
+
+  o.deadline.reset();  // without a deadline the same bracket reaches its 9-epoch run
+  longest = 0;
+  fs::remove_all(o.out_dir);
+  auto whole = runStudy(space, o, paced, out);
+  ASSERT_TRUE(whole.ok()) << whole.status();
+  EXPECT_DOUBLE_EQ(longest.load(), 9.0);
+  fs::remove_all(o.out_dir);
+}
+
 }  // namespace
 }  // namespace regolith::tuning

@@ -96,6 +96,20 @@ class StudyRunner {
   bool pastDeadline() const {
     return o_.deadline && std::chrono::steady_clock::now() >= *o_.deadline;
   }
+  double secondsToDeadline() const {
+    return std::chrono::duration<double>(*o_.deadline - std::chrono::steady_clock::now()).count();
+  }
+
+  // How long run `r` should take [s]: its configuration's pace at an earlier rung of this
+  // session, or else the pace of every run evaluated in this session, per epoch of budget; 0
+  // before any run has been timed.
+  double predictedSeconds(const RunRecord& r) const {
+    for (auto it = result_.runs.rbegin(); it != result_.runs.rend(); ++it) {
+      if (it->config_id == r.config_id && !it->resumed && it->budget > 0 && it->seconds > 0)
+        return it->seconds / it->budget * r.budget;
+    }
+    return epochs_run_ > 0 ? seconds_run_ / epochs_run_ * r.budget : 0.0;
+  }
 
   std::vector<RunRecord> newConfigs(int iteration, int count) {
     std::vector<RunRecord> jobs;
@@ -143,6 +157,8 @@ class StudyRunner {
     std::vector<char> settled(jobs.size(), 0);
     std::vector<RunRequest> requests;
     std::vector<std::size_t> request_job;
+    double queued_s = 0;  // predicted seconds of the requests ahead, over every worker
+    int past_deadline = 0;
     for (std::size_t i = 0; i < jobs.size(); ++i) {
       RunRecord& r = jobs[i];
       const auto key = runKey(r.config_id, r.budget);
@@ -150,6 +166,18 @@ class StudyRunner {
         if (auto s = replay(it->second, r); !s.ok()) return s;
         settled[i] = 1;
         continue;
+      }
+      // A run predicted to end past the deadline is not started: waiting for it would overrun
+      // the budget by its whole length (a 30-epoch run begun 7 min before a fit's deadline
+      // took 11).
+      const double predicted_s = predictedSeconds(r);
+      if (o_.deadline && predicted_s > 0) {
+        const double end_s = queued_s / o_.workers + predicted_s;
+        if (end_s > secondsToDeadline()) {
+          ++past_deadline;
+          continue;
+        }
+        queued_s += predicted_s;
       }
       requests.push_back({r.config,
                           {r.config_id, r.budget, fnv1a(key, o_.seed),
@@ -171,6 +199,11 @@ class StudyRunner {
       }
     }
     if (!logged.ok()) return logged;
+    if (past_deadline > 0) {
+      progress_ << absl::StrFormat(
+          "  %d run(s) not started: at this study's pace they would end past its deadline\n",
+          past_deadline);
+    }
     std::vector<RunRecord> done;
     for (std::size_t i = 0; i < jobs.size(); ++i) {
       if (!settled[i]) {
@@ -201,7 +234,7 @@ class StudyRunner {
     r.loss = result.loss, r.failed = result.failed, r.error = std::move(result.error);
     r.metrics = std::move(result.metrics), r.seconds = result.seconds;
     r.lost_attempts = std::move(result.lost_attempts);
-    epochs_run_ += r.budget, rung_epochs_ += r.budget;
+    epochs_run_ += r.budget, rung_epochs_ += r.budget, seconds_run_ += r.seconds;
     progress_ << absl::StrFormat(
         "  [%s] it %d rung %d config %s budget %.3g: %s (%.1f s)%s\n",
         absl::FormatTime("%H:%M:%S", absl::Now(), absl::LocalTimeZone()), r.iteration, r.rung,
@@ -261,6 +294,7 @@ class StudyRunner {
   double schedule_epochs_ = 0;  // the whole schedule's budget, for the ETA
   double rung_epochs_ = 0;      // of runs recorded in the rung under way
   double epochs_run_ = 0;       // of runs evaluated in this session
+  double seconds_run_ = 0;      // their evaluation time, summed over the workers
   StudyResult result_;
   double best_max_ = INFINITY;
 };

@@ -320,7 +320,6 @@ absl::StatusOr<FitResult> fitBundle(const FitJob& c, std::ostream& progress) {
       "fit: %d channels, windows train %d / validation %d / test %d; budget %s, %d workers\n",
       l.channels.size(), l.parts.train.count, l.parts.validation.count, l.parts.test.count,
       minutes(c.budget_s), c.workers);
-  if (c.workers > 1) classifier::setLibTorchThreads(1);
 
   progress << stamp() << " training the defaults\n";
   progress.flush();
@@ -339,7 +338,12 @@ absl::StatusOr<FitResult> fitBundle(const FitJob& c, std::ostream& progress) {
   Search search;
   if (search_s > defaults->seconds / 2) {
     progress << stamp();
+    // One LibTorch thread per run while runs share the cores; the defaults and the final fit,
+    // which run alone, keep every thread.
+    const int threads = classifier::libTorchThreads();
+    if (c.workers > 1) classifier::setLibTorchThreads(1);
     auto s = searchPastDefaults(c, l, *defaults, search_s, progress);
+    classifier::setLibTorchThreads(threads);
     if (!s.ok()) return s.status();
     search = std::move(*s);
     progress << absl::StrFormat(

@@ -62,8 +62,8 @@ struct TrainOptions {
   int average_last_epochs = 0;
   // Recompute BatchNorm's running statistics over the training windows for the weights kept
   // ("precise BN", Wu & Johnson 2021): the running statistics are a moving average with
-  // momentum 0.1, so mostly over the last 10-20 batches, a noisy estimate of the population's. Always on with
-  // average_last_epochs.
+  // momentum 0.1, so mostly over the last 10-20 batches, a noisy estimate of the population's.
+  // Always on with average_last_epochs.
   bool precise_batch_norm = false;
   bool class_weighting = true;  // inverse class frequency in the loss
   // With class_weighting, class c weighs (N / (K n_c))^class_weight_power in the loss: 1 is the
@@ -153,6 +153,8 @@ bool bf16TrainingSupported();
 // OpenBLAS pool's under it when OpenBLAS is the BLAS in use. The fast path is always
 // single-threaded per call.
 void setLibTorchThreads(int threads);
+// LibTorch's intra-op thread count now, to restore after a stretch of single-threaded runs.
+int libTorchThreads();
 
 class TerrainClassifier {
  public:
