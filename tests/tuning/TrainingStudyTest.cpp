@@ -9,6 +9,7 @@
 
 #include "../SmallSite.h"
 #include "regolith/classifier/ModelBundle.h"
+#include "regolith/tuning/Fit.h"
 #include "regolith/tuning/TrainingStudy.h"
 
 namespace regolith::tuning {
@@ -60,6 +61,31 @@ TEST(ApplyConfig, TheMixedEnsembleMakesTheLastMemberReadTheSpectrogram) {
   applyConfig(plain, ensemble, training);
   EXPECT_EQ(ensemble.front_end, "spectrogram");
   EXPECT_TRUE(ensemble.member_front_ends.empty());
+}
+
+// `regolith fit` retrains the best full-budget run that beats the defaults and whose
+// retraining, at its pace in the study, fits in what is left of the budget.
+TEST(Fit, RetrainsTheBestRunWhoseRetrainingFitsTheBudget) {
+  const auto run = [](double budget, double loss, double seconds, int best_epoch,
+                      bool complete = true) {
+    RunRecord r;
+    r.budget = budget, r.loss = loss, r.seconds = seconds;
+    r.metrics = {{"best_epoch", best_epoch}, {"temperature", 1.2}};
+    if (complete) r.metrics["validation_entropy_nats"] = std::vector<double>{0.1};
+    return r;
+  };
+  std::vector<RunRecord> runs = {run(30, 0.2, 600, 30),  // retrains in 600 / 30 * 30 * 1.5 = 900 s
+                                 run(30, 0.3, 60, 10),   // 60 / 30 * 10 * 1.5 = 30 s
+                                 run(10, 0.1, 10, 10),   // not the full budget
+                                 run(30, 0.15, 60, 10),  // failed
+                                 run(30, 0.12, 60, 10, /*complete=*/false)};
+  runs[3].failed = true;
+  EXPECT_EQ(runToRetrain(runs, 30, 0.5, 1.5, 1000), std::optional<std::size_t>(0));
+  EXPECT_EQ(runToRetrain(runs, 30, 0.5, 1.5, 500), std::optional<std::size_t>(1))
+      << "the best run would take 900 s";
+  EXPECT_EQ(runToRetrain(runs, 30, 0.5, 1.5, 10), std::nullopt);
+  EXPECT_EQ(runToRetrain(runs, 30, 0.25, 1.5, 500), std::nullopt) << "0.3 does not beat 0.25";
+  EXPECT_EQ(runToRetrain(runs, 30, 0.5, 1.5, 900), std::optional<std::size_t>(0)) << "just fits";
 }
 
 // `regolith fit`'s level offsets: a scale turns on the measured offsets at that scale for every

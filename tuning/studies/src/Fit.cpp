@@ -162,9 +162,15 @@ struct Search {
   std::optional<Candidate> better;
 };
 
+// How long retraining run `r` on training + validation takes at its pace in the study [s].
+double retrainSeconds(const RunRecord& r, double parts) {
+  const double epochs = r.metrics.value("best_epoch", r.budget);
+  return r.seconds / std::max(1e-9, r.budget) * epochs * parts;
+}
+
 absl::StatusOr<Search> searchPastDefaults(const FitJob& c, const classifier::TrainingData& l,
                                           const Candidate& defaults, double search_s,
-                                          std::ostream& progress) {
+                                          Clock::time_point budget_end, std::ostream& progress) {
   auto space = fitSpace(c);
   if (!space.ok()) return space.status();
   StudyOptions so;
@@ -200,10 +206,24 @@ absl::StatusOr<Search> searchPastDefaults(const FitJob& c, const classifier::Tra
                   {"stopped_at_deadline", result->stopped_at_deadline},
                   {"out_dir", so.out_dir}};
   if (result->incumbent < 0) return search;
-  const auto& best = result->runs[static_cast<std::size_t>(result->incumbent)];
-  search.study["incumbent"] = runJson(best);
-  if (best.loss < defaults.validation_loss && best.metrics.contains("temperature") &&
-      best.metrics.contains("validation_entropy_nats")) {
+  search.study["incumbent"] = runJson(result->runs[static_cast<std::size_t>(result->incumbent)]);
+  const double parts =
+      static_cast<double>(l.parts.train.count + l.parts.validation.count) / l.parts.train.count;
+  const double left_s = std::chrono::duration<double>(budget_end - Clock::now()).count();
+  const auto chosen =
+      runToRetrain(result->runs, so.max_budget, defaults.validation_loss, parts, left_s);
+  if (chosen && *chosen != static_cast<std::size_t>(result->incumbent)) {
+    const auto& passed = result->runs[static_cast<std::size_t>(result->incumbent)];
+    progress << absl::StrFormat(
+        "  config %s (validation loss %.4f) would take about %s to retrain, past the budget "
+        "(%s left): config %s instead\n",
+        passed.config_id, passed.loss, minutes(retrainSeconds(passed, parts)), minutes(left_s),
+        result->runs[*chosen].config_id);
+    search.study["passed_over_for_time"] = passed.config_id;
+  }
+  if (chosen) {
+    const auto& best = result->runs[*chosen];
+    search.study["retrained"] = best.config_id;
     Candidate inc;
     inc.spec = c.train.model, inc.training = c.train.training;
     applyConfig(best.config, inc.spec, inc.training);
@@ -216,6 +236,11 @@ absl::StatusOr<Search> searchPastDefaults(const FitJob& c, const classifier::Tra
       inc.validation_predicted =
           best.metrics["validation_predicted"].get<std::vector<std::int32_t>>();
     search.better = std::move(inc);
+  } else if (result->runs[static_cast<std::size_t>(result->incumbent)].loss <
+             defaults.validation_loss) {
+    progress << absl::StrFormat(
+        "  no run that beat the defaults can be retrained in the %s left: the defaults stand\n",
+        minutes(left_s));
   }
   return search;
 }
@@ -293,6 +318,20 @@ nlohmann::json summaryJson(const FitJob& c, double seconds, const Candidate& def
 
 }  // namespace
 
+std::optional<std::size_t> runToRetrain(const std::vector<RunRecord>& runs, double max_budget,
+                                        double bar_loss, double parts, double seconds_left) {
+  std::optional<std::size_t> best;
+  for (std::size_t i = 0; i < runs.size(); ++i) {
+    const RunRecord& r = runs[i];
+    if (r.failed || std::abs(r.budget - max_budget) > 1e-9 || !(r.loss < bar_loss)) continue;
+    if (!r.metrics.contains("temperature") || !r.metrics.contains("validation_entropy_nats"))
+      continue;
+    if (retrainSeconds(r, parts) > seconds_left) continue;
+    if (!best || r.loss < runs[*best].loss) best = i;
+  }
+  return best;
+}
+
 absl::StatusOr<FitResult> fitBundle(const FitJob& c, std::ostream& progress) {
   const auto start = Clock::now();
   const auto elapsed = [&] { return std::chrono::duration<double>(Clock::now() - start).count(); };
@@ -342,7 +381,10 @@ absl::StatusOr<FitResult> fitBundle(const FitJob& c, std::ostream& progress) {
     // which run alone, keep every thread.
     const int threads = classifier::libTorchThreads();
     if (c.workers > 1) classifier::setLibTorchThreads(1);
-    auto s = searchPastDefaults(c, l, *defaults, search_s, progress);
+    auto s = searchPastDefaults(
+        c, l, *defaults, search_s,
+        start + std::chrono::milliseconds(static_cast<long>(std::lround(c.budget_s * 1000))),
+        progress);
     classifier::setLibTorchThreads(threads);
     if (!s.ok()) return s.status();
     search = std::move(*s);

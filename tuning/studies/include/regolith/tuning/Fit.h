@@ -16,10 +16,12 @@
 #include <optional>
 #include <ostream>
 #include <string>
+#include <vector>
 
 #include "absl/status/statusor.h"
 #include "regolith/classifier/Evaluation.h"
 #include "regolith/classifier/Training.h"
+#include "regolith/tuning/Study.h"
 
 namespace regolith::tuning {
 
@@ -45,5 +47,13 @@ struct FitResult {
 };
 
 absl::StatusOr<FitResult> fitBundle(const FitJob& job, std::ostream& progress);
+
+// The study run `fit` retrains: the lowest validation loss below `bar_loss` (the defaults') at
+// `max_budget`, among the runs that kept what the final fit needs (temperature, validation
+// entropies) and whose retraining fits in `seconds_left` [s] at their own pace: seconds per
+// epoch in the study times their best epoch times `parts` (training + validation windows over
+// training's). None: the defaults stay.
+std::optional<std::size_t> runToRetrain(const std::vector<RunRecord>& runs, double max_budget,
+                                        double bar_loss, double parts, double seconds_left);
 
 }  // namespace regolith::tuning
