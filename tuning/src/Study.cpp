@@ -127,12 +127,13 @@ class StudyRunner {
 
   // Successive halving through the bracket's rungs: the best runs that did not fail go on.
   absl::Status runBracket(const Bracket& b, std::vector<RunRecord> jobs) {
+    bracket_cut_ = false;
     for (std::size_t k = 0; k < b.rungs.size(); ++k) {
       for (auto& j : jobs) j.budget = b.rungs[k].budget, j.rung = static_cast<int>(k);
       auto done = runRung(std::move(jobs));
       if (!done.ok()) return done.status();
       absorb(*done);
-      if (k + 1 == b.rungs.size() || result_.stopped_at_deadline) break;
+      if (k + 1 == b.rungs.size() || result_.stopped_at_deadline || bracket_cut_) break;
       std::vector<RunRecord> ok;
       for (const auto& r : *done) {
         if (!r.failed) ok.push_back(r);
@@ -154,7 +155,7 @@ class StudyRunner {
   // Runs one rung's jobs on the executor; returns their records in job order (without the jobs
   // left unstarted at the deadline).
   absl::StatusOr<std::vector<RunRecord>> runRung(std::vector<RunRecord> jobs) {
-    std::vector<char> settled(jobs.size(), 0);
+    std::vector<char> settled(jobs.size(), 0), not_started(jobs.size(), 0);
     std::vector<RunRequest> requests;
     std::vector<std::size_t> request_job;
     double queued_s = 0;  // predicted seconds of the requests ahead, over every worker
@@ -175,6 +176,7 @@ class StudyRunner {
         const double end_s = queued_s / o_.workers + predicted_s;
         if (end_s > secondsToDeadline()) {
           ++past_deadline;
+          not_started[i] = 1;
           continue;
         }
         queued_s += predicted_s;
@@ -203,11 +205,15 @@ class StudyRunner {
       progress_ << absl::StrFormat(
           "  %d run(s) not started: at this study's pace they would end past its deadline\n",
           past_deadline);
+      // The bracket ends here; a later one's shorter runs may still fit, unless this rung
+      // could start none at all.
+      bracket_cut_ = true;
+      if (requests.empty()) result_.stopped_at_deadline = true;
     }
     std::vector<RunRecord> done;
     for (std::size_t i = 0; i < jobs.size(); ++i) {
       if (!settled[i]) {
-        result_.stopped_at_deadline = true;
+        if (!not_started[i]) result_.stopped_at_deadline = true;
       } else {
         done.push_back(std::move(jobs[i]));
       }
@@ -295,6 +301,7 @@ class StudyRunner {
   double rung_epochs_ = 0;      // of runs recorded in the rung under way
   double epochs_run_ = 0;       // of runs evaluated in this session
   double seconds_run_ = 0;      // their evaluation time, summed over the workers
+  bool bracket_cut_ = false;    // a run of the bracket under way would end past the deadline
   StudyResult result_;
   double best_max_ = INFINITY;
 };

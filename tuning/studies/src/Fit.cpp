@@ -190,7 +190,7 @@ absl::StatusOr<Search> searchPastDefaults(const FitJob& c, const classifier::Tra
     classifier::ModelSpec spec = c.train.model;
     classifier::TrainOptions training = c.train.training;
     configureRun(cfg, ctx, spec, training);
-    auto run = trainAndValidate(spec, training, l, ctx.max_budget);
+    auto run = trainAndValidate(spec, training, l, /*with_threshold=*/true);
     if (!run.ok()) return run.status();
     RunOutcome out;
     out.loss = run->validation_loss;  // the test part stays untouched
@@ -205,20 +205,22 @@ absl::StatusOr<Search> searchPastDefaults(const FitJob& c, const classifier::Tra
                   {"seconds", std::chrono::duration<double>(Clock::now() - start).count()},
                   {"stopped_at_deadline", result->stopped_at_deadline},
                   {"out_dir", so.out_dir}};
-  if (result->incumbent < 0) return search;
-  search.study["incumbent"] = runJson(result->runs[static_cast<std::size_t>(result->incumbent)]);
+  if (result->incumbent >= 0)
+    search.study["incumbent"] = runJson(result->runs[static_cast<std::size_t>(result->incumbent)]);
   const double parts =
       static_cast<double>(l.parts.train.count + l.parts.validation.count) / l.parts.train.count;
   const double left_s = std::chrono::duration<double>(budget_end - Clock::now()).count();
-  const auto chosen =
-      runToRetrain(result->runs, so.max_budget, defaults.validation_loss, parts, left_s);
-  if (chosen && *chosen != static_cast<std::size_t>(result->incumbent)) {
-    const auto& passed = result->runs[static_cast<std::size_t>(result->incumbent)];
+  const auto untimed = runToRetrain(result->runs, defaults.validation_loss, parts, INFINITY);
+  const auto chosen = runToRetrain(result->runs, defaults.validation_loss, parts, left_s);
+  if (untimed && untimed != chosen) {
+    const auto& passed = result->runs[*untimed];
     progress << absl::StrFormat(
-        "  config %s (validation loss %.4f) would take about %s to retrain, past the budget "
-        "(%s left): config %s instead\n",
-        passed.config_id, passed.loss, minutes(retrainSeconds(passed, parts)), minutes(left_s),
-        result->runs[*chosen].config_id);
+        "  config %s at %.3g epochs (validation loss %.4f) would take about %s to retrain, past "
+        "the budget (%s left): %s\n",
+        passed.config_id, passed.budget, passed.loss, minutes(retrainSeconds(passed, parts)),
+        minutes(left_s),
+        chosen ? absl::StrCat("config ", result->runs[*chosen].config_id, " instead")
+               : std::string("the defaults stand"));
     search.study["passed_over_for_time"] = passed.config_id;
   }
   if (chosen) {
@@ -236,11 +238,6 @@ absl::StatusOr<Search> searchPastDefaults(const FitJob& c, const classifier::Tra
       inc.validation_predicted =
           best.metrics["validation_predicted"].get<std::vector<std::int32_t>>();
     search.better = std::move(inc);
-  } else if (result->runs[static_cast<std::size_t>(result->incumbent)].loss <
-             defaults.validation_loss) {
-    progress << absl::StrFormat(
-        "  no run that beat the defaults can be retrained in the %s left: the defaults stand\n",
-        minutes(left_s));
   }
   return search;
 }
@@ -318,12 +315,12 @@ nlohmann::json summaryJson(const FitJob& c, double seconds, const Candidate& def
 
 }  // namespace
 
-std::optional<std::size_t> runToRetrain(const std::vector<RunRecord>& runs, double max_budget,
-                                        double bar_loss, double parts, double seconds_left) {
+std::optional<std::size_t> runToRetrain(const std::vector<RunRecord>& runs, double bar_loss,
+                                        double parts, double seconds_left) {
   std::optional<std::size_t> best;
   for (std::size_t i = 0; i < runs.size(); ++i) {
     const RunRecord& r = runs[i];
-    if (r.failed || std::abs(r.budget - max_budget) > 1e-9 || !(r.loss < bar_loss)) continue;
+    if (r.failed || !(r.loss < bar_loss)) continue;
     if (!r.metrics.contains("temperature") || !r.metrics.contains("validation_entropy_nats"))
       continue;
     if (retrainSeconds(r, parts) > seconds_left) continue;

@@ -42,8 +42,9 @@ struct StudyOptions {
   BohbOptions bohb;
   // A wall-clock end (regolith fit): no run starts after it, nor one that this session's pace
   // (the configuration's at an earlier rung, or else every timed run's, per epoch) says would
-  // end past it; the study ends with the runs finished by then (a run under way completes).
-  // Unset: the schedule runs to its end.
+  // end past it. Such a run ends its bracket, and the next bracket's shorter runs may still
+  // fit; the study ends at the deadline, or at a rung that can start no run, with the runs
+  // finished by then (a run under way completes). Unset: the schedule runs to its end.
   std::optional<std::chrono::steady_clock::time_point> deadline;
   // Evaluates the runs (not owned); null: `workers` threads of this process.
   RunExecutor* executor = nullptr;

@@ -4,8 +4,8 @@
 //  2. BOHB searches the cnn space (the paper's Table 1 plus the head and the dropout placement)
 //     on the same training / validation parts, budgets in epochs up to the defaults' epochs,
 //     until what is left of the budget is what the final fit needs. No run sees the test part.
-//  3. The better of the incumbent and the defaults by validation loss (same parts, same full
-//     budget) is retrained on training + validation for the epochs where its validation loss
+//  3. The better of the best run (runToRetrain) and the defaults by validation loss (same
+//     parts) is retrained on training + validation for the epochs where its validation loss
 //     was lowest. Its temperature and novelty threshold are the ones its train-only run fitted
 //     on validation, windows that run never trained on (the retrained model has none left).
 //  4. The bundle is scored once on the untouched test part. In <out>: the bundle (bundle.yaml
@@ -48,12 +48,13 @@ struct FitResult {
 
 absl::StatusOr<FitResult> fitBundle(const FitJob& job, std::ostream& progress);
 
-// The study run `fit` retrains: the lowest validation loss below `bar_loss` (the defaults') at
-// `max_budget`, among the runs that kept what the final fit needs (temperature, validation
-// entropies) and whose retraining fits in `seconds_left` [s] at their own pace: seconds per
-// epoch in the study times their best epoch times `parts` (training + validation windows over
-// training's). None: the defaults stay.
-std::optional<std::size_t> runToRetrain(const std::vector<RunRecord>& runs, double max_budget,
-                                        double bar_loss, double parts, double seconds_left);
+// The study run `fit` retrains: the lowest validation loss below `bar_loss` (the defaults', at
+// their full epochs), at any budget, among the runs that kept what the final fit needs
+// (temperature, validation entropies) and whose retraining fits in `seconds_left` [s] at their
+// own pace: seconds per epoch in the study times their best epoch times `parts` (training +
+// validation windows over training's). None: the defaults stay. A shorter run may win: where
+// a full-budget run cannot finish within the budget, the best shorter one is still a result.
+std::optional<std::size_t> runToRetrain(const std::vector<RunRecord>& runs, double bar_loss,
+                                        double parts, double seconds_left);
 
 }  // namespace regolith::tuning
