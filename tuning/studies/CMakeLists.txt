@@ -4,6 +4,7 @@ add_library(regolith_training_studies STATIC
   src/ClusterStudies.cpp
   src/ClusterWire.cpp
   src/Fit.cpp
+  src/FitChoices.cpp
   src/TrainingStudy.cpp)
 target_include_directories(regolith_training_studies PUBLIC include)
 target_link_libraries(regolith_training_studies

@@ -5,8 +5,10 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <optional>
 
+#include "FitChoices.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "regolith/classifier/MetricsReport.h"
@@ -86,46 +88,6 @@ classifier::WindowBatch concatenate(const classifier::WindowBatch& a,
   return out;
 }
 
-// The paper's cnn space plus the layout choices the defaults study compared: the head, the
-// dropout placement, and the front end (the spectrogram where its frame fits the window; for
-// an ensemble also the mixture of raw members and a raw+spectrogram one, which the defaults
-// study found close to the defaults across its settings and ahead on Vulpi's blocks: whether
-// it pays on a new robot's logs is for the validation loss to say), and the level offsets
-// measured per channel (kLevelOffsetChoices: they pay on new drives and cost splits by blocks,
-// and the validation part is split as the test part is).
-absl::StatusOr<SearchSpace> fitSpace(const FitJob& c) {
-  auto space = SearchSpace::paperSpace("cnn");
-  if (!space.ok()) return space.status();
-  std::vector<std::string> front_ends = {"raw"};
-  const int window = c.train.windows.window_samples;
-  classifier::ModelSpec spectrogram = c.train.model;
-  spectrogram.front_end = "spectrogram";
-  spectrogram.member_front_ends.clear();
-  if (classifier::validateModelSpec(spectrogram, 1, window, 2).ok()) {
-    front_ends.push_back("spectrogram");
-  }
-  classifier::ModelSpec mixed = c.train.model;
-  Config mixture;
-  mixture.categories["front_end"] = kMixedFrontEnds;
-  classifier::TrainOptions unused;
-  applyConfig(mixture, mixed, unused);
-  if (!mixed.member_front_ends.empty() && classifier::validateModelSpec(mixed, 1, window, 2).ok()) {
-    front_ends.push_back(kMixedFrontEnds);
-  }
-  for (const auto& [name, choices] :
-       {std::pair<const char*, std::vector<std::string>>{"head", {"gap", "flatten"}},
-        {"dropout_at", {"block", "conv"}},
-        {"front_end", front_ends},
-        {"level_offsets", {std::begin(kLevelOffsetChoices), std::end(kLevelOffsetChoices)}}}) {
-    Parameter p;
-    p.name = name;
-    p.type = ParameterType::kCategorical;
-    p.choices = choices;
-    if (auto s = space->add(p); !s.ok()) return s;
-  }
-  return space;
-}
-
 nlohmann::json candidateJson(const Candidate& c) {
   nlohmann::json j = {{"validation_loss", c.validation_loss},
                       {"best_epoch", c.best_epoch},
@@ -161,12 +123,6 @@ struct Search {
   nlohmann::json study = {{"runs", 0}, {"seconds", 0.0}, {"stopped_at_deadline", false}};
   std::optional<Candidate> better;
 };
-
-// How long retraining run `r` on training + validation takes at its pace in the study [s].
-double retrainSeconds(const RunRecord& r, double parts) {
-  const double epochs = r.metrics.value("best_epoch", r.budget);
-  return r.seconds / std::max(1e-9, r.budget) * epochs * parts;
-}
 
 absl::StatusOr<Search> searchPastDefaults(const FitJob& c, const classifier::TrainingData& l,
                                           const Candidate& defaults, double search_s,
@@ -238,6 +194,46 @@ absl::StatusOr<Search> searchPastDefaults(const FitJob& c, const classifier::Tra
       inc.validation_predicted =
           best.metrics["validation_predicted"].get<std::vector<std::int32_t>>();
     search.better = std::move(inc);
+  }
+  return search;
+}
+
+// Step 2 within the budget: the search runs until the time the final fit needs, or not at all
+// when that leaves too little.
+absl::StatusOr<Search> searchWithinBudget(const FitJob& c, const classifier::TrainingData& l,
+                                          const Candidate& defaults, Clock::time_point start,
+                                          const std::function<std::string()>& stamp,
+                                          std::ostream& progress) {
+  const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
+  // The search runs until the time the final fit needs: the defaults' training time on
+  // training + validation, with room for a larger network, and a tenth of the budget for the
+  // runs still under way at the deadline (measured on Vulpi: 8 min with 5 s held back overran
+  // by 23 s).
+  const double parts =
+      static_cast<double>(l.parts.train.count + l.parts.validation.count) / l.parts.train.count;
+  const double reserve = std::max(2.0 * defaults.seconds * parts + 5, 0.1 * c.budget_s);
+  const double search_s = c.budget_s - elapsed - reserve;
+  Search search;
+  if (search_s > defaults.seconds / 2) {
+    progress << stamp();
+    // One LibTorch thread per run while runs share the cores; the defaults and the final fit,
+    // which run alone, keep every thread.
+    const int threads = classifier::libTorchThreads();
+    if (c.workers > 1) classifier::setLibTorchThreads(1);
+    auto s = searchPastDefaults(
+        c, l, defaults, search_s,
+        start + std::chrono::milliseconds(static_cast<long>(std::lround(c.budget_s * 1000))),
+        progress);
+    classifier::setLibTorchThreads(threads);
+    if (!s.ok()) return s.status();
+    search = std::move(*s);
+    progress << absl::StrFormat(
+        "%s %s: validation loss %.4f (defaults %.4f)\n", stamp(),
+        search.better ? "the incumbent wins" : "the defaults stand",
+        search.better ? search.better->validation_loss : defaults.validation_loss,
+        defaults.validation_loss);
+  } else {
+    progress << stamp() << " no time left for a search within the budget: the defaults stand\n";
   }
   return search;
 }
@@ -315,20 +311,6 @@ nlohmann::json summaryJson(const FitJob& c, double seconds, const Candidate& def
 
 }  // namespace
 
-std::optional<std::size_t> runToRetrain(const std::vector<RunRecord>& runs, double bar_loss,
-                                        double parts, double seconds_left) {
-  std::optional<std::size_t> best;
-  for (std::size_t i = 0; i < runs.size(); ++i) {
-    const RunRecord& r = runs[i];
-    if (r.failed || !(r.loss < bar_loss)) continue;
-    if (!r.metrics.contains("temperature") || !r.metrics.contains("validation_entropy_nats"))
-      continue;
-    if (retrainSeconds(r, parts) > seconds_left) continue;
-    if (!best || r.loss < runs[*best].loss) best = i;
-  }
-  return best;
-}
-
 absl::StatusOr<FitResult> fitBundle(const FitJob& c, std::ostream& progress) {
   const auto start = Clock::now();
   const auto elapsed = [&] { return std::chrono::duration<double>(Clock::now() - start).count(); };
@@ -363,36 +345,9 @@ absl::StatusOr<FitResult> fitBundle(const FitJob& c, std::ostream& progress) {
   if (!defaults.ok()) return defaults.status();
   progress << absl::StrFormat("%s defaults: validation loss %.4f (epoch %d), %.0f s\n", stamp(),
                               defaults->validation_loss, defaults->best_epoch, defaults->seconds);
-  // The search runs until the time the final fit needs: the defaults' training time on
-  // training + validation, with room for a larger network, and a tenth of the budget for the
-  // runs still under way at the deadline (measured on Vulpi: 8 min with 5 s held back overran
-  // by 23 s).
-  const double parts =
-      static_cast<double>(l.parts.train.count + l.parts.validation.count) / l.parts.train.count;
-  const double reserve = std::max(2.0 * defaults->seconds * parts + 5, 0.1 * c.budget_s);
-  const double search_s = c.budget_s - elapsed() - reserve;
-  Search search;
-  if (search_s > defaults->seconds / 2) {
-    progress << stamp();
-    // One LibTorch thread per run while runs share the cores; the defaults and the final fit,
-    // which run alone, keep every thread.
-    const int threads = classifier::libTorchThreads();
-    if (c.workers > 1) classifier::setLibTorchThreads(1);
-    auto s = searchPastDefaults(
-        c, l, *defaults, search_s,
-        start + std::chrono::milliseconds(static_cast<long>(std::lround(c.budget_s * 1000))),
-        progress);
-    classifier::setLibTorchThreads(threads);
-    if (!s.ok()) return s.status();
-    search = std::move(*s);
-    progress << absl::StrFormat(
-        "%s %s: validation loss %.4f (defaults %.4f)\n", stamp(),
-        search.better ? "the incumbent wins" : "the defaults stand",
-        search.better ? search.better->validation_loss : defaults->validation_loss,
-        defaults->validation_loss);
-  } else {
-    progress << stamp() << " no time left for a search within the budget: the defaults stand\n";
-  }
+  auto searched = searchWithinBudget(c, l, *defaults, start, stamp, progress);
+  if (!searched.ok()) return searched.status();
+  const Search& search = *searched;
   const Candidate& chosen = search.better ? *search.better : *defaults;
   // The final network keeps this run's temperature (it has no validation part of its own).
   if (chosen.temperature_at_lower_bound) classifier::printTemperatureAtBound(progress);
