@@ -74,20 +74,18 @@ TEST(Fit, RetrainsTheBestRunWhoseRetrainingFitsTheBudget) {
     if (complete) r.metrics["validation_entropy_nats"] = std::vector<double>{0.1};
     return r;
   };
-  std::vector<RunRecord> runs = {
-      run(30, 0.2, 600, 30),  // retrains in 600 / 30 * 30 * 1.5 = 900 s
-      run(30, 0.3, 60, 10),   // 60 / 30 * 10 * 1.5 = 30 s
-      run(10, 0.25, 100, 8),  // a shorter run: 100 / 10 * 8 * 1.5 = 120 s
-      run(30, 0.15, 60, 10),  // failed
-      run(30, 0.12, 60, 10, /*complete=*/false)};
+  std::vector<RunRecord> runs = {run(30, 0.2, 600, 30),  // retrains in 600 / 30 * 30 * 1.5 = 900 s
+                                 run(30, 0.3, 60, 10),   // 60 / 30 * 10 * 1.5 = 30 s
+                                 run(10, 0.1, 10, 10),   // not the full budget
+                                 run(30, 0.15, 60, 10),  // failed
+                                 run(30, 0.12, 60, 10, /*complete=*/false)};
   runs[3].failed = true;
-  EXPECT_EQ(runToRetrain(runs, 0.5, 1.5, 1000), std::optional<std::size_t>(0));
-  EXPECT_EQ(runToRetrain(runs, 0.5, 1.5, 900), std::optional<std::size_t>(0)) << "just fits";
-  EXPECT_EQ(runToRetrain(runs, 0.5, 1.5, 500), std::optional<std::size_t>(2))
-      << "the best run would take 900 s; the shorter run beats the next full-budget one";
-  EXPECT_EQ(runToRetrain(runs, 0.5, 1.5, 100), std::optional<std::size_t>(1));
-  EXPECT_EQ(runToRetrain(runs, 0.5, 1.5, 10), std::nullopt);
-  EXPECT_EQ(runToRetrain(runs, 0.22, 1.5, 500), std::nullopt) << "0.25 and 0.3 do not beat 0.22";
+  EXPECT_EQ(runToRetrain(runs, 30, 0.5, 1.5, 1000), std::optional<std::size_t>(0));
+  EXPECT_EQ(runToRetrain(runs, 30, 0.5, 1.5, 900), std::optional<std::size_t>(0)) << "just fits";
+  EXPECT_EQ(runToRetrain(runs, 30, 0.5, 1.5, 500), std::optional<std::size_t>(1))
+      << "the best run would take 900 s";
+  EXPECT_EQ(runToRetrain(runs, 30, 0.5, 1.5, 10), std::nullopt);
+  EXPECT_EQ(runToRetrain(runs, 30, 0.25, 1.5, 500), std::nullopt) << "0.3 does not beat 0.25";
 }
 
 // `regolith fit`'s level offsets: a scale turns on the measured offsets at that scale for every

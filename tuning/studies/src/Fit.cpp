@@ -146,7 +146,7 @@ absl::StatusOr<Search> searchPastDefaults(const FitJob& c, const classifier::Tra
     classifier::ModelSpec spec = c.train.model;
     classifier::TrainOptions training = c.train.training;
     configureRun(cfg, ctx, spec, training);
-    auto run = trainAndValidate(spec, training, l, /*with_threshold=*/true);
+    auto run = trainAndValidate(spec, training, l, ctx.max_budget);
     if (!run.ok()) return run.status();
     RunOutcome out;
     out.loss = run->validation_loss;  // the test part stays untouched
@@ -166,8 +166,10 @@ absl::StatusOr<Search> searchPastDefaults(const FitJob& c, const classifier::Tra
   const double parts =
       static_cast<double>(l.parts.train.count + l.parts.validation.count) / l.parts.train.count;
   const double left_s = std::chrono::duration<double>(budget_end - Clock::now()).count();
-  const auto untimed = runToRetrain(result->runs, defaults.validation_loss, parts, INFINITY);
-  const auto chosen = runToRetrain(result->runs, defaults.validation_loss, parts, left_s);
+  const auto untimed =
+      runToRetrain(result->runs, so.max_budget, defaults.validation_loss, parts, INFINITY);
+  const auto chosen =
+      runToRetrain(result->runs, so.max_budget, defaults.validation_loss, parts, left_s);
   if (untimed && untimed != chosen) {
     const auto& passed = result->runs[*untimed];
     progress << absl::StrFormat(

@@ -55,12 +55,12 @@ double retrainSeconds(const RunRecord& r, double parts) {
   return r.seconds / std::max(1e-9, r.budget) * epochs * parts;
 }
 
-std::optional<std::size_t> runToRetrain(const std::vector<RunRecord>& runs, double bar_loss,
-                                        double parts, double seconds_left) {
+std::optional<std::size_t> runToRetrain(const std::vector<RunRecord>& runs, double max_budget,
+                                        double bar_loss, double parts, double seconds_left) {
   std::optional<std::size_t> best;
   for (std::size_t i = 0; i < runs.size(); ++i) {
     const RunRecord& r = runs[i];
-    if (r.failed || !(r.loss < bar_loss)) continue;
+    if (r.failed || std::abs(r.budget - max_budget) > 1e-9 || !(r.loss < bar_loss)) continue;
     if (!r.metrics.contains("temperature") || !r.metrics.contains("validation_entropy_nats"))
       continue;
     if (retrainSeconds(r, parts) > seconds_left) continue;

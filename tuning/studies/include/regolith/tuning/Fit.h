@@ -49,12 +49,13 @@ struct FitResult {
 absl::StatusOr<FitResult> fitBundle(const FitJob& job, std::ostream& progress);
 
 // The study run `fit` retrains: the lowest validation loss below `bar_loss` (the defaults', at
-// their full epochs), at any budget, among the runs that kept what the final fit needs
+// the same epochs) among the runs at `max_budget` that kept what the final fit needs
 // (temperature, validation entropies) and whose retraining fits in `seconds_left` [s] at their
 // own pace: seconds per epoch in the study times their best epoch times `parts` (training +
-// validation windows over training's). None: the defaults stay. A shorter run may win: where
-// a full-budget run cannot finish within the budget, the best shorter one is still a result.
-std::optional<std::size_t> runToRetrain(const std::vector<RunRecord>& runs, double bar_loss,
-                                        double parts, double seconds_left);
+// validation windows over training's). None: the defaults stay. Shorter runs are not
+// candidates: retrained for a best epoch early in a short schedule, with that run's
+// temperature, one read ECE 0.130 where the defaults read 0.038 (README, fit's budget).
+std::optional<std::size_t> runToRetrain(const std::vector<RunRecord>& runs, double max_budget,
+                                        double bar_loss, double parts, double seconds_left);
 
 }  // namespace regolith::tuning
