@@ -1,13 +1,15 @@
 #pragma once
 // The paper's method as one call (`regolith fit`), within a wall-clock budget:
 //  1. The defaults are trained on the training part: the fallback, and the bar to beat.
-//  2. BOHB searches the cnn space (the paper's Table 1 plus the head and the dropout placement)
-//     on the same training / validation parts, budgets in epochs up to the defaults' epochs,
-//     until what is left of the budget is what the final fit needs. No run sees the test part.
-//  3. The better of the best run (runToRetrain) and the defaults by validation loss (same
-//     parts) is retrained on training + validation for the epochs where its validation loss
-//     was lowest. Its temperature and novelty threshold are the ones its train-only run fitted
-//     on validation, windows that run never trained on (the retrained model has none left).
+//  2. BOHB searches the cnn space (the paper's Table 1 plus the head, the dropout placement,
+//     the front end and the measured level offsets: FitChoices.h) on the same training /
+//     validation parts, budgets in epochs up to the defaults' epochs, until what is left of the
+//     budget is what the final fit needs. No run sees the test part.
+//  3. The better of the best full-budget run whose retraining fits the budget (runToRetrain)
+//     and the defaults by validation loss (same parts, same epochs) is retrained on training +
+//     validation for the epochs where its validation loss was lowest. Its temperature and novelty
+//     threshold are the ones its train-only run fitted on validation, windows that run never
+//     trained on (the retrained model has none left).
 //  4. The bundle is scored once on the untouched test part. In <out>: the bundle (bundle.yaml
 //     with FitChoice in its provenance, weights.pt) and fit.json; the study in <out>/study
 //     (resumable, as a tune study).
