@@ -124,9 +124,11 @@ struct Search {
   std::optional<Candidate> better;
 };
 
+// `parts`: training + validation windows over training's, for a run's retraining time.
 absl::StatusOr<Search> searchPastDefaults(const FitJob& c, const classifier::TrainingData& l,
                                           const Candidate& defaults, double search_s,
-                                          Clock::time_point budget_end, std::ostream& progress) {
+                                          Clock::time_point budget_end, double parts,
+                                          std::ostream& progress) {
   auto space = fitSpace(c);
   if (!space.ok()) return space.status();
   StudyOptions so;
@@ -163,8 +165,6 @@ absl::StatusOr<Search> searchPastDefaults(const FitJob& c, const classifier::Tra
                   {"out_dir", so.out_dir}};
   if (result->incumbent >= 0)
     search.study["incumbent"] = runJson(result->runs[static_cast<std::size_t>(result->incumbent)]);
-  const double parts =
-      static_cast<double>(l.parts.train.count + l.parts.validation.count) / l.parts.train.count;
   const double left_s = std::chrono::duration<double>(budget_end - Clock::now()).count();
   const auto untimed =
       runToRetrain(result->runs, so.max_budget, defaults.validation_loss, parts, INFINITY);
@@ -224,7 +224,7 @@ absl::StatusOr<Search> searchWithinBudget(const FitJob& c, const classifier::Tra
     if (c.workers > 1) classifier::setLibTorchThreads(1);
     auto s = searchPastDefaults(
         c, l, defaults, search_s,
-        start + std::chrono::milliseconds(static_cast<long>(std::lround(c.budget_s * 1000))),
+        start + std::chrono::milliseconds(static_cast<long>(std::lround(c.budget_s * 1000))), parts,
         progress);
     classifier::setLibTorchThreads(threads);
     if (!s.ok()) return s.status();
