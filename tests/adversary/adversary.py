@@ -314,9 +314,9 @@ def run_attacks(a, results, server, port, work, model, data_dir, tokens, log_pat
     dt = int(round(1e9 / tel.rate_hz))
     t0 = 1_700_000_000_000_000_000
 
-    def hostile(name, frames, want, token="rover", timeout=30):
+    def hostile(name, frames, want, token="rover", timeout=30, via=None):
         started = time.time()
-        code, details, _ = api.stream(frames, token=token, timeout=timeout)
+        code, details, _ = (via or api).stream(frames, token=token, timeout=timeout)
         took = time.time() - started
         results.expect("stream: " + name, code, want, "(%s; %.1f s)" % (details, took))
         results.check("stream: %s ends promptly" % name, took < timeout * 0.8, "%.1f s" % took)
@@ -370,8 +370,10 @@ def run_attacks(a, results, server, port, work, model, data_dir, tokens, log_pat
     hostile("no token", [valid], "UNAUTHENTICATED", token="")
     # gRPC itself refuses metadata over its 8 KiB default, before any handler runs, and may
     # drop that connection before the client has read the status (UNAVAILABLE, broken pipe).
+    # It gets a connection of its own: a call right after it on a dropped connection could see
+    # the same broken pipe, which says nothing about the server's answer to that call.
     hostile("8 KiB bogus token", [valid], ["UNAUTHENTICATED", "RESOURCE_EXHAUSTED", "UNAVAILABLE"],
-            token="Bearer " + "z" * 8192)
+            token="Bearer " + "z" * 8192, via=Api(a.descriptor, "127.0.0.1:%d" % port))
     hostile("bogus token", [valid], "UNAUTHENTICATED", token="Bearer not-a-token")
     hostile("operator token streaming", [valid], "PERMISSION_DENIED", token="operator")
 
