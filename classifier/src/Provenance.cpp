@@ -34,6 +34,7 @@ void forEachField(P& p, Visit&& v) {
   v("training", "batch_size", "train_batch_size", p.training.batch_size);
   v("training", "learning_rate", "train_learning_rate", p.training.learning_rate);
   v("training", "cosine_schedule", "train_cosine_lr", p.training.cosine_schedule);
+  v("training", "schedule_epochs", "train_schedule_epochs", p.training.schedule_epochs);
   v("training", "patience", "train_patience", p.training.patience);
   v("training", "keep_best_epoch", "train_keep_best_epoch", p.training.keep_best_epoch);
   v("training", "best_epoch_window", "train_best_epoch_window", p.training.best_epoch_window);

@@ -711,11 +711,13 @@ std::string TerrainClassifier::inferencePrecision() const {
 
 namespace {
 
-// The learning rate of `epoch` (1-based): constant, or cosine annealing to lr / 100.
+// The learning rate of `epoch` (1-based): constant, or cosine annealing to lr / 100 at the
+// schedule's last epoch.
 double epochLearningRate(const TrainOptions& o, int epoch) {
-  if (!o.cosine_schedule || o.epochs <= 1) return o.learning_rate;
+  const int length = o.schedule_epochs > 0 ? o.schedule_epochs : o.epochs;
+  if (!o.cosine_schedule || length <= 1) return o.learning_rate;
   const double lr_min = o.learning_rate / 100;
-  const double progress = static_cast<double>(epoch - 1) / (o.epochs - 1);
+  const double progress = static_cast<double>(epoch - 1) / (length - 1);
   return lr_min +
          0.5 * (o.learning_rate - lr_min) * (1 + std::cos(3.14159265358979323846 * progress));
 }
@@ -1226,6 +1228,11 @@ absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
       options.gradient_clip < 0 || options.patience < 1) {
     return absl::InvalidArgumentError(
         "epochs and patience must be >= 1, batch_size >= 2, learning_rate > 0, gradient_clip >= 0");
+  }
+  if (options.schedule_epochs != 0 && options.schedule_epochs < options.epochs) {
+    return absl::InvalidArgumentError(absl::StrCat("schedule_epochs: ", options.schedule_epochs,
+                                                   " is neither 0 nor >= epochs (", options.epochs,
+                                                   ")"));
   }
   if (!oneOf(options.trainer, kTrainers)) {
     return absl::InvalidArgumentError(

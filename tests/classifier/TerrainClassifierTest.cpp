@@ -556,6 +556,27 @@ TEST(TerrainClassifier, CosineScheduleAnnealsTheLearningRatePerMember) {
   for (const auto& e : constant->epochs) EXPECT_DOUBLE_EQ(e.learning_rate, 4e-3);
 }
 
+// A retraining stopped at a run's best epoch follows that run's schedule, not one of its own.
+TEST(TerrainClassifier, AScheduleLongerThanTheEpochsIsFollowedUpToTheLastEpochRun) {
+  auto model = TerrainClassifier::create(tinySpec("none"), 3, 64, 2, 3);
+  ASSERT_TRUE(model.ok()) << model.status();
+  TrainOptions o;
+  o.epochs = 3;
+  o.patience = 3;
+  o.learning_rate = 4e-3;
+  o.schedule_epochs = 5;
+  auto report = model->train(toyBatch(64, 3, 64, 4), toyBatch(16, 3, 64, 5), o);
+  ASSERT_TRUE(report.ok()) << report.status();
+  ASSERT_EQ(report->epochs.size(), 3u);
+  EXPECT_DOUBLE_EQ(report->epochs[0].learning_rate, 4e-3);
+  // Epoch 3 of 5 is half-way through the 5-epoch schedule; a 3-epoch one would end at 4e-5.
+  EXPECT_NEAR(report->epochs[2].learning_rate, (4e-3 + 4e-5) / 2, 1e-12);
+  o.schedule_epochs = 2;
+  const auto shorter = model->train(toyBatch(64, 3, 64, 4), toyBatch(16, 3, 64, 5), o);
+  EXPECT_EQ(shorter.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(shorter.status().message()), ::testing::HasSubstr("schedule_epochs"));
+}
+
 TEST(TerrainClassifier, RejectsBadSpecsAndShapes) {
   auto spec = tinySpec("mc-dropout");
   spec.uq_method = "magic";

@@ -472,6 +472,10 @@ TEST_F(Scripting, FitSearchesWithinItsBudgetAndNeverLosesToTheDefaults) {
   EXPECT_TRUE(bundle->info().novelty->density.has_value());
   EXPECT_DOUBLE_EQ(bundle->info().novelty->false_alarm, 0.1);
   EXPECT_NEAR(bundle->info().spec.temperature, j["model"]["temperature"].get<double>(), 1e-5);
+  // Retrained up to the run's best epoch, at the run's own learning rates over those epochs.
+  const auto& retrained = bundle->info().provenance.training;
+  EXPECT_EQ(retrained.epochs, j["model"]["best_epoch"].get<int>());
+  EXPECT_EQ(retrained.schedule_epochs, j["model"]["epochs"].get<int>());
   // The novelty flag's false alarms on the test part, in fit.json and on the progress stream.
   ASSERT_TRUE(j.contains("known_flagged_share")) << r.out;
   const double false_alarms = j["known_flagged_share"].get<double>();

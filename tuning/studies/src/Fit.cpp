@@ -246,6 +246,9 @@ absl::StatusOr<FitResult> retrainAndSave(const FitJob& c, const classifier::Trai
                                          const Candidate& chosen, bool chose_defaults,
                                          int study_runs) {
   classifier::TrainOptions final_training = chosen.training;
+  // The run's learning rates up to its best epoch, as the temperature it passes on was fitted to.
+  final_training.schedule_epochs =
+      std::max(chosen.training.schedule_epochs, chosen.training.epochs);
   final_training.epochs = chosen.best_epoch;
   final_training.patience = chosen.best_epoch;
   final_training.fit_temperature = false;

@@ -42,6 +42,11 @@ struct TrainOptions {
   // Learning rate over the epochs: constant (the paper), or cosine annealing from
   // learning_rate down to learning_rate / 100 at the last epoch (per ensemble member).
   bool cosine_schedule = true;
+  // The cosine schedule's length [epochs], when training stops before its end: 0 = epochs. A
+  // network retrained for a run's best epoch count keeps that run's learning rates (`regolith
+  // fit`): annealed over the best epochs alone it ends less confident than the run whose
+  // temperature it takes. >= epochs.
+  int schedule_epochs = 0;
   // Early stopping on validation loss. The default, the epoch count, never stops the cosine
   // schedule early.
   int patience = 30;

@@ -7,9 +7,10 @@
 //     budget is what the final fit needs. No run sees the test part.
 //  3. The better of the best full-budget run whose retraining fits the budget (runToRetrain)
 //     and the defaults by validation loss (same parts, same epochs) is retrained on training +
-//     validation for the epochs where its validation loss was lowest. Its temperature and novelty
-//     threshold are the ones its train-only run fitted on validation, windows that run never
-//     trained on (the retrained model has none left).
+//     validation for the epochs where its validation loss was lowest, at the learning rates its
+//     run had over those epochs (the run's cosine schedule, stopped there). Its temperature and
+//     novelty threshold are the ones its train-only run fitted on validation, windows that run
+//     never trained on (the retrained model has none left).
 //  4. The bundle is scored once on the untouched test part. In <out>: the bundle (bundle.yaml
 //     with FitChoice in its provenance, weights.pt) and fit.json; the study in <out>/study
 //     (resumable, as a tune study).
