@@ -52,27 +52,6 @@ EpochCallback epochPrinter(const TrainingJob& job, std::ostream& progress) {
   };
 }
 
-// Novel terrain: scored against validation windows (known terrain, never used to fit
-// weights), so that `false_alarm` of them are flagged.
-absl::StatusOr<NoveltyModel> fitNovelty(const TerrainClassifier& model, const TrainingData& d,
-                                        double false_alarm) {
-  const auto& p = d.parts;
-  auto validation = model.predict(p.validation);
-  if (!validation.ok()) return validation.status();
-  const auto& h = validation->predictive_entropy;
-  auto train_features = model.features(p.train.data.data(), p.train.count);
-  if (!train_features.ok()) return train_features.status();
-  auto validation_features = model.features(p.validation.data.data(), p.validation.count);
-  if (!validation_features.ok()) return validation_features.status();
-  std::vector<std::int32_t> predicted;
-  for (int i = 0; i < validation->windows(); ++i)
-    predicted.push_back(validation->predictedClass(i));
-  return NoveltyModel::fit(p.train, p.validation,
-                           std::vector<double>(h.data(), h.data() + h.size()),
-                           static_cast<int>(d.dataset.class_names.size()), false_alarm,
-                           &*train_features, &*validation_features, &predicted);
-}
-
 MeanStd meanStd(const std::vector<double>& values) {
   MeanStd out;
   if (values.empty()) return out;
@@ -194,6 +173,24 @@ BundleInfo describeBundle(const TrainingJob& job, const TrainingData& d, const M
   return info;
 }
 
+absl::StatusOr<NoveltyModel> fitNovelty(const TerrainClassifier& model, const WindowBatch& train,
+                                        const WindowBatch& validation, int classes,
+                                        double false_alarm) {
+  auto predicted_validation = model.predict(validation);
+  if (!predicted_validation.ok()) return predicted_validation.status();
+  const auto& h = predicted_validation->predictive_entropy;
+  auto train_features = model.features(train.data.data(), train.count);
+  if (!train_features.ok()) return train_features.status();
+  auto validation_features = model.features(validation.data.data(), validation.count);
+  if (!validation_features.ok()) return validation_features.status();
+  std::vector<std::int32_t> predicted;
+  for (int i = 0; i < predicted_validation->windows(); ++i)
+    predicted.push_back(predicted_validation->predictedClass(i));
+  return NoveltyModel::fit(train, validation, std::vector<double>(h.data(), h.data() + h.size()),
+                           classes, false_alarm, &*train_features, &*validation_features,
+                           &predicted);
+}
+
 absl::StatusOr<TrainResult> trainBundle(const TrainingJob& job, std::ostream& progress) {
   auto loaded = loadTrainingData(job.data, job.root, job.input_set, nullptr, job.windows, job.split,
                                  std::nullopt);
@@ -248,7 +245,9 @@ absl::StatusOr<TrainResult> trainBundle(const TrainingJob& job, const TrainingDa
 
   auto info = describeBundle(job, d, model->spec(), result.test, *report);
   if (d.parts.validation.count > 0) {
-    auto novelty = fitNovelty(*model, d, job.novelty_false_alarm);
+    auto novelty =
+        fitNovelty(*model, d.parts.train, d.parts.validation,
+                   static_cast<int>(d.dataset.class_names.size()), job.novelty_false_alarm);
     if (!novelty.ok()) return novelty.status();
     const int kept = novelty->density ? novelty->density->classesKept() : 0;
     const int features = novelty->feature_density ? novelty->feature_density->dims() : 0;

@@ -78,4 +78,40 @@ int distinctUnits(const WindowBatch& batch) {
   return static_cast<int>(std::unique(units.begin(), units.end()) - units.begin());
 }
 
+WindowBatch selectRows(const WindowBatch& batch, const std::vector<int>& rows) {
+  WindowBatch out;
+  out.channels = batch.channels, out.window = batch.window;
+  out.count = static_cast<int>(rows.size());
+  const std::size_t stride = static_cast<std::size_t>(batch.channels) * batch.window;
+  out.data.resize(stride * rows.size());
+  const bool units = batch.units.size() == batch.labels.size();
+  const bool recordings = batch.recordings.size() == batch.labels.size();
+  for (std::size_t k = 0; k < rows.size(); ++k) {
+    const auto i = static_cast<std::size_t>(rows[k]);
+    std::copy(batch.window_data(rows[k]), batch.window_data(rows[k]) + stride,
+              out.data.begin() + static_cast<std::ptrdiff_t>(k * stride));
+    out.labels.push_back(batch.labels[i]);
+    if (units) out.units.push_back(batch.units[i]);
+    if (recordings) out.recordings.push_back(batch.recordings[i]);
+  }
+  return out;
+}
+
+WindowBatch concatenate(const WindowBatch& first, const WindowBatch& second) {
+  WindowBatch out;
+  out.count = first.count + second.count;
+  out.channels = first.channels, out.window = first.window;
+  out.data.reserve(first.data.size() + second.data.size());
+  out.data.insert(out.data.end(), first.data.begin(), first.data.end());
+  out.data.insert(out.data.end(), second.data.begin(), second.data.end());
+  const auto join = [](std::vector<std::int32_t> a, const std::vector<std::int32_t>& b) {
+    a.insert(a.end(), b.begin(), b.end());
+    return a;
+  };
+  out.labels = join(first.labels, second.labels);
+  out.units = join(first.units, second.units);
+  out.recordings = join(first.recordings, second.recordings);
+  return out;
+}
+
 }  // namespace regolith::classifier

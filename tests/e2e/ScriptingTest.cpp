@@ -471,11 +471,27 @@ TEST_F(Scripting, FitSearchesWithinItsBudgetAndNeverLosesToTheDefaults) {
   ASSERT_TRUE(bundle->info().novelty.has_value());
   EXPECT_TRUE(bundle->info().novelty->density.has_value());
   EXPECT_DOUBLE_EQ(bundle->info().novelty->false_alarm, 0.1);
-  EXPECT_NEAR(bundle->info().spec.temperature, j["model"]["temperature"].get<double>(), 1e-5);
-  // Retrained up to the run's best epoch, at the run's own learning rates over those epochs.
-  const auto& retrained = bundle->info().provenance.training;
-  EXPECT_EQ(retrained.epochs, j["model"]["best_epoch"].get<int>());
-  EXPECT_EQ(retrained.schedule_epochs, j["model"]["epochs"].get<int>());
+  // Retrained up to the run's best epoch, at the run's own learning rates over those epochs, on
+  // training + part of validation; the rest calibrated it.
+  const auto& retrained = j["retrained"];
+  const auto& provenance = bundle->info().provenance;
+  EXPECT_EQ(provenance.training.epochs, j["model"]["best_epoch"].get<int>());
+  EXPECT_EQ(provenance.training.schedule_epochs, j["model"]["epochs"].get<int>());
+  EXPECT_EQ(retrained["schedule_epochs"], j["model"]["epochs"]);
+  EXPECT_NEAR(bundle->info().spec.temperature, retrained["temperature"].get<double>(), 1e-5);
+  EXPECT_EQ(provenance.train_windows, retrained["train_windows"].get<int>());
+  EXPECT_EQ(provenance.validation_windows, retrained["calibration_windows"].get<int>());
+  EXPECT_GT(retrained["calibration_windows"].get<int>(), 0);
+  const auto parts_line = r.err.find("windows train ");
+  ASSERT_NE(parts_line, std::string::npos) << r.err;
+  int train_part = 0, validation_part = 0;
+  ASSERT_EQ(std::sscanf(r.err.c_str() + parts_line, "windows train %d / validation %d", &train_part,
+                        &validation_part),
+            2);
+  EXPECT_EQ(retrained["train_windows"].get<int>() + retrained["calibration_windows"].get<int>(),
+            train_part + validation_part)
+      << "every training and validation window on one side";
+  EXPECT_GT(retrained["train_windows"].get<int>(), train_part);
   // The novelty flag's false alarms on the test part, in fit.json and on the progress stream.
   ASSERT_TRUE(j.contains("known_flagged_share")) << r.out;
   const double false_alarms = j["known_flagged_share"].get<double>();
@@ -487,7 +503,7 @@ TEST_F(Scripting, FitSearchesWithinItsBudgetAndNeverLosesToTheDefaults) {
       << r.err;
   // fit warns of a temperature at its bound as train does, and only then.
   EXPECT_EQ(r.err.find("temperature is at its lower bound") != std::string::npos,
-            j["model"]["temperature_at_lower_bound"].get<bool>())
+            j["retrained"]["temperature_at_lower_bound"].get<bool>())
       << r.err;
 
   r = run(cli() + " fit --data " + logs + " --out " + out.string() + " --budget 20x");

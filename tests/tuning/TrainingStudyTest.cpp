@@ -70,8 +70,8 @@ TEST(Fit, RetrainsTheBestRunWhoseRetrainingFitsTheBudget) {
                       bool complete = true) {
     RunRecord r;
     r.budget = budget, r.loss = loss, r.seconds = seconds;
-    r.metrics = {{"best_epoch", best_epoch}, {"temperature", 1.2}};
-    if (complete) r.metrics["validation_entropy_nats"] = std::vector<double>{0.1};
+    r.metrics = {{"temperature", 1.2}};
+    if (complete) r.metrics["best_epoch"] = best_epoch;
     return r;
   };
   std::vector<RunRecord> runs = {run(30, 0.2, 600, 30),  // retrains in 600 / 30 * 30 * 1.5 = 900 s
@@ -197,6 +197,27 @@ TEST(StudyGrid, NamesTheRowOfABadSequence) {
   EXPECT_EQ(studies.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(std::string(studies.status().message()), ::testing::HasSubstr("sequences[1]"));
   fs::remove_all(dir);
+}
+
+// fit's final parts: every validation unit on one side, each class's units alternating, the
+// first calibrating; no window lost or doubled.
+TEST(Fit, FinalFitDealsEachClasssValidationUnitsAlternatelyStartingWithCalibration) {
+  classifier::WindowBatch v;
+  // unit: 4 4 7 7 9 2 2 5 ; class: 0 0 0 0 1 0 0 1
+  v.units = {4, 4, 7, 7, 9, 2, 2, 5};
+  v.labels = {0, 0, 0, 0, 1, 0, 0, 1};
+  v.count = 8;
+  const auto rows = finalFitRows(v);
+  // class 0: units 4 (calibration), 7 (training), 2 (calibration); class 1: 9 (cal), 5 (train).
+  EXPECT_EQ(rows.calibration, (std::vector<int>{0, 1, 4, 5, 6}));
+  EXPECT_EQ(rows.training, (std::vector<int>{2, 3, 7}));
+  // Units unknown: the recordings stand in for them.
+  v.units.clear();
+  v.recordings = {1, 1, 1, 3, 3, 3, 3, 3};
+  v.labels = {0, 0, 0, 0, 0, 0, 0, 0};
+  const auto by_recording = finalFitRows(v);
+  EXPECT_EQ(by_recording.calibration, (std::vector<int>{0, 1, 2}));
+  EXPECT_EQ(by_recording.training, (std::vector<int>{3, 4, 5, 6, 7}));
 }
 
 }  // namespace

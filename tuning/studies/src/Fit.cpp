@@ -35,16 +35,12 @@ struct Candidate {
   int best_epoch = 1;
   double temperature = 1;                   // fitted on validation
   bool temperature_at_lower_bound = false;  // TrainReport's
-  // The predictive entropy [nats] of each validation window, for the novelty model (runs that
-  // may be chosen only).
-  std::vector<double> validation_entropy;
-  std::vector<std::int32_t> validation_predicted;  // and its predicted class
   double seconds = 0;
 };
 
 absl::StatusOr<Candidate> trainAndValidate(const classifier::ModelSpec& spec,
                                            const classifier::TrainOptions& training,
-                                           const classifier::TrainingData& l, bool with_threshold) {
+                                           const classifier::TrainingData& l) {
   Candidate c;
   c.spec = spec, c.training = training;
   auto model = classifier::TerrainClassifier::create(
@@ -60,32 +56,7 @@ absl::StatusOr<Candidate> trainAndValidate(const classifier::ModelSpec& spec,
   c.temperature = report->temperature;
   c.temperature_at_lower_bound = report->temperature_at_lower_bound;
   c.seconds = report->seconds;
-  if (with_threshold) {
-    auto validation = model->predict(l.parts.validation);
-    if (!validation.ok()) return validation.status();
-    const auto& h = validation->predictive_entropy;
-    c.validation_entropy.assign(h.data(), h.data() + h.size());
-    for (int i = 0; i < validation->windows(); ++i)
-      c.validation_predicted.push_back(validation->predictedClass(i));
-  }
   return c;
-}
-
-classifier::WindowBatch concatenate(const classifier::WindowBatch& a,
-                                    const classifier::WindowBatch& b) {
-  classifier::WindowBatch out;
-  out.count = a.count + b.count;
-  out.channels = a.channels, out.window = a.window;
-  out.data.reserve(a.data.size() + b.data.size());
-  out.data.insert(out.data.end(), a.data.begin(), a.data.end());
-  out.data.insert(out.data.end(), b.data.begin(), b.data.end());
-  out.labels = a.labels;
-  out.labels.insert(out.labels.end(), b.labels.begin(), b.labels.end());
-  out.units = a.units;
-  out.units.insert(out.units.end(), b.units.begin(), b.units.end());
-  out.recordings = a.recordings;
-  out.recordings.insert(out.recordings.end(), b.recordings.begin(), b.recordings.end());
-  return out;
 }
 
 nlohmann::json candidateJson(const Candidate& c) {
@@ -107,24 +78,18 @@ nlohmann::json candidateJson(const Candidate& c) {
   if (c.training.augment_offsets == "measured")
     j["augment_offset_scale"] = c.training.augment_offset_scale;
   if (!c.spec.member_front_ends.empty()) j["member_front_ends"] = c.spec.member_front_ends;
-  if (!c.validation_entropy.empty()) {
-    // Rounded: runs.jsonl keeps these for the run that may win, not for reading.
-    std::vector<double> rounded;
-    for (double h : c.validation_entropy) rounded.push_back(std::round(h * 1e6) / 1e6);
-    j["validation_entropy_nats"] = rounded;
-    j["validation_predicted"] = c.validation_predicted;
-  }
   return j;
 }
 
 // Step 2: BOHB over fitSpace() until `search_s` has passed. `better` is set when the incumbent
-// beat the defaults' validation loss (and its run kept what the final fit needs).
+// beat the defaults' validation loss (and its run kept the epoch count the final fit repeats).
 struct Search {
   nlohmann::json study = {{"runs", 0}, {"seconds", 0.0}, {"stopped_at_deadline", false}};
   std::optional<Candidate> better;
 };
 
-// `parts`: training + validation windows over training's, for a run's retraining time.
+// `parts`: the final fit's training windows over the training part's, for a run's retraining
+// time.
 absl::StatusOr<Search> searchPastDefaults(const FitJob& c, const classifier::TrainingData& l,
                                           const Candidate& defaults, double search_s,
                                           Clock::time_point budget_end, double parts,
@@ -148,7 +113,7 @@ absl::StatusOr<Search> searchPastDefaults(const FitJob& c, const classifier::Tra
     classifier::ModelSpec spec = c.train.model;
     classifier::TrainOptions training = c.train.training;
     configureRun(cfg, ctx, spec, training);
-    auto run = trainAndValidate(spec, training, l, ctx.max_budget);
+    auto run = trainAndValidate(spec, training, l);
     if (!run.ok()) return run.status();
     RunOutcome out;
     out.loss = run->validation_loss;  // the test part stays untouched
@@ -191,10 +156,6 @@ absl::StatusOr<Search> searchPastDefaults(const FitJob& c, const classifier::Tra
     inc.best_epoch = best.metrics.value("best_epoch", inc.training.epochs);
     inc.temperature = best.metrics.value("temperature", 1.0);
     inc.temperature_at_lower_bound = best.metrics.value("temperature_at_lower_bound", false);
-    inc.validation_entropy = best.metrics["validation_entropy_nats"].get<std::vector<double>>();
-    if (best.metrics.contains("validation_predicted"))
-      inc.validation_predicted =
-          best.metrics["validation_predicted"].get<std::vector<std::int32_t>>();
     search.better = std::move(inc);
   }
   return search;
@@ -202,17 +163,17 @@ absl::StatusOr<Search> searchPastDefaults(const FitJob& c, const classifier::Tra
 
 // Step 2 within the budget: the search runs until the time the final fit needs, or not at all
 // when that leaves too little.
+// `parts`: the final fit's training windows over the training part's.
 absl::StatusOr<Search> searchWithinBudget(const FitJob& c, const classifier::TrainingData& l,
-                                          const Candidate& defaults, Clock::time_point start,
+                                          const Candidate& defaults, double parts,
+                                          Clock::time_point start,
                                           const std::function<std::string()>& stamp,
                                           std::ostream& progress) {
   const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
-  // The search runs until the time the final fit needs: the defaults' training time on
-  // training + validation, with room for a larger network, and a tenth of the budget for the
-  // runs still under way at the deadline (measured on Vulpi: 8 min with 5 s held back overran
-  // by 23 s).
-  const double parts =
-      static_cast<double>(l.parts.train.count + l.parts.validation.count) / l.parts.train.count;
+  // The search runs until the time the final fit needs: the defaults' training time on the
+  // final fit's windows, with room for a larger network, and a tenth of the budget for the runs
+  // still under way at the deadline (measured on Vulpi: 8 min with 5 s held back overran by
+  // 23 s).
   const double reserve = std::max(2.0 * defaults.seconds * parts + 5, 0.1 * c.budget_s);
   const double search_s = c.budget_s - elapsed - reserve;
   Search search;
@@ -240,28 +201,40 @@ absl::StatusOr<Search> searchWithinBudget(const FitJob& c, const classifier::Tra
   return search;
 }
 
-// Steps 3 and 4: the choice retrained on training + validation for its best epochs (temperature
-// and novelty from its run that held validation out), scored on the test part, saved.
+// Step 3's parts: the training part and the validation rows finalFitRows deals to training, and
+// the rows that calibrate.
+struct FinalParts {
+  classifier::WindowBatch train, calibration;
+};
+
+FinalParts finalParts(const classifier::PreparedData& parts) {
+  const FinalFitRows rows = finalFitRows(parts.validation);
+  return {
+      classifier::concatenate(parts.train, classifier::selectRows(parts.validation, rows.training)),
+      classifier::selectRows(parts.validation, rows.calibration)};
+}
+
+// Steps 3 and 4: the choice retrained on the final parts for its run's best epochs on its run's
+// learning rates, its temperature and novelty threshold fitted on the calibration windows, scored
+// on the test part, saved.
 absl::StatusOr<FitResult> retrainAndSave(const FitJob& c, const classifier::TrainingData& l,
-                                         const Candidate& chosen, bool chose_defaults,
-                                         int study_runs) {
+                                         const FinalParts& final_parts, const Candidate& chosen,
+                                         bool chose_defaults, int study_runs) {
   classifier::TrainOptions final_training = chosen.training;
-  // The run's learning rates up to its best epoch, as the temperature it passes on was fitted to.
   final_training.schedule_epochs =
       std::max(chosen.training.schedule_epochs, chosen.training.epochs);
   final_training.epochs = chosen.best_epoch;
   final_training.patience = chosen.best_epoch;
-  final_training.fit_temperature = false;
+  // The run chose the epoch count on its validation part; the calibration windows serve the
+  // temperature (and the novelty threshold) alone.
+  final_training.keep_best_epoch = false;
   const int classes = static_cast<int>(l.dataset.class_names.size());
   auto model =
       classifier::TerrainClassifier::create(chosen.spec, static_cast<int>(l.channels.size()),
                                             l.parts.train.window, classes, final_training.seed);
   if (!model.ok()) return model.status();
-  const auto merged = concatenate(l.parts.train, l.parts.validation);
-  auto report = model->train(merged, classifier::WindowBatch{}, final_training);
+  auto report = model->train(final_parts.train, final_parts.calibration, final_training);
   if (!report.ok()) return report.status();
-  if (auto s = model->setTemperature(static_cast<float>(chosen.temperature)); !s.ok()) return s;
-  report->temperature = chosen.temperature;
 
   auto prediction = model->predict(l.parts.test);
   if (!prediction.ok()) return prediction.status();
@@ -269,18 +242,19 @@ absl::StatusOr<FitResult> retrainAndSave(const FitJob& c, const classifier::Trai
   result.chose_defaults = chose_defaults;
   result.class_names = l.dataset.class_names;
   result.test = classifier::computeMetrics(*prediction, l.parts.test.labels, classes);
+  result.retrained = {final_parts.train.count, final_parts.calibration.count,
+                      final_training.epochs,   final_training.schedule_epochs,
+                      report->temperature,     report->temperature_at_lower_bound};
   classifier::TrainingJob job = c.train;
   job.model = chosen.spec;
   job.training = final_training;
   auto info = classifier::describeBundle(job, l, model->spec(), result.test, *report);
-  if (!chosen.validation_entropy.empty()) {
-    auto novelty = classifier::NoveltyModel::fit(
-        l.parts.train, l.parts.validation, chosen.validation_entropy, classes,
-        c.train.novelty_false_alarm, nullptr, nullptr,
-        chosen.validation_predicted.empty() ? nullptr : &chosen.validation_predicted);
-    if (!novelty.ok()) return novelty.status();
-    info.novelty = std::move(*novelty);
-  }
+  info.provenance.train_windows = final_parts.train.count;
+  info.provenance.validation_windows = final_parts.calibration.count;
+  auto novelty = classifier::fitNovelty(*model, final_parts.train, final_parts.calibration, classes,
+                                        c.train.novelty_false_alarm);
+  if (!novelty.ok()) return novelty.status();
+  info.novelty = std::move(*novelty);
   info.provenance.fit = classifier::FitChoice{c.budget_s, chose_defaults, study_runs};
   classifier::ModelBundle bundle(std::move(info), std::move(*model));
   auto false_alarms = classifier::testFalseAlarms(bundle, *prediction, l.parts.test);
@@ -309,6 +283,13 @@ nlohmann::json summaryJson(const FitJob& c, double seconds, const Candidate& def
                       {"study", search.study},
                       {"test", classifier::metricsJson(result.test, result.class_names)},
                       {"bundle", c.train.out_dir}};
+  const auto& r = result.retrained;
+  j["retrained"] = {{"train_windows", r.train_windows},
+                    {"calibration_windows", r.calibration_windows},
+                    {"epochs", r.epochs},
+                    {"schedule_epochs", r.schedule_epochs},
+                    {"temperature", r.temperature},
+                    {"temperature_at_lower_bound", r.temperature_at_lower_bound}};
   if (result.unseen) j["unseen_terrain"] = classifier::unseenJson(*result.unseen);
   if (result.known_flagged_share) j["known_flagged_share"] = *result.known_flagged_share;
   return j;
@@ -344,24 +325,27 @@ absl::StatusOr<FitResult> fitBundle(const FitJob& c, std::ostream& progress) {
       l.channels.size(), l.parts.train.count, l.parts.validation.count, l.parts.test.count,
       minutes(c.budget_s), c.workers);
 
+  const FinalParts final_parts = finalParts(l.parts);
   progress << stamp() << " training the defaults\n";
   progress.flush();
-  auto defaults = trainAndValidate(c.train.model, c.train.training, l, /*with_threshold=*/true);
+  auto defaults = trainAndValidate(c.train.model, c.train.training, l);
   if (!defaults.ok()) return defaults.status();
   progress << absl::StrFormat("%s defaults: validation loss %.4f (epoch %d), %.0f s\n", stamp(),
                               defaults->validation_loss, defaults->best_epoch, defaults->seconds);
-  auto searched = searchWithinBudget(c, l, *defaults, start, stamp, progress);
+  const double parts = static_cast<double>(final_parts.train.count) / l.parts.train.count;
+  auto searched = searchWithinBudget(c, l, *defaults, parts, start, stamp, progress);
   if (!searched.ok()) return searched.status();
   const Search& search = *searched;
   const Candidate& chosen = search.better ? *search.better : *defaults;
-  // The final network keeps this run's temperature (it has no validation part of its own).
-  if (chosen.temperature_at_lower_bound) classifier::printTemperatureAtBound(progress);
-  progress << absl::StrFormat("%s retraining on training + validation (%d windows, %d epochs)\n",
-                              stamp(), l.parts.train.count + l.parts.validation.count,
-                              chosen.best_epoch);
+  progress << absl::StrFormat(
+      "%s retraining on training + half the validation part (%d windows, %d epochs); the other "
+      "half (%d windows) calibrates\n",
+      stamp(), final_parts.train.count, chosen.best_epoch, final_parts.calibration.count);
   progress.flush();
-  auto result = retrainAndSave(c, l, chosen, !search.better, search.study["runs"].get<int>());
+  auto result =
+      retrainAndSave(c, l, final_parts, chosen, !search.better, search.study["runs"].get<int>());
   if (!result.ok()) return result.status();
+  if (result->retrained.temperature_at_lower_bound) classifier::printTemperatureAtBound(progress);
   result->summary = summaryJson(c, elapsed(), *defaults, search, *result);
   if (result->known_flagged_share)
     classifier::printKnownFlagged(progress, *result->known_flagged_share);

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 #include <string>
 #include <utility>
 
@@ -49,10 +50,33 @@ absl::StatusOr<SearchSpace> fitSpace(const FitJob& c) {
   return space;
 }
 
-// How long retraining run `r` on training + validation takes at its pace in the study [s].
+// How long retraining run `r` for the final fit takes at its pace in the study [s].
 double retrainSeconds(const RunRecord& r, double parts) {
   const double epochs = r.metrics.value("best_epoch", r.budget);
   return r.seconds / std::max(1e-9, r.budget) * epochs * parts;
+}
+
+FinalFitRows finalFitRows(const classifier::WindowBatch& v) {
+  const auto known = [&](const std::vector<std::int32_t>& ids) {
+    return ids.size() == v.labels.size() && std::find(ids.begin(), ids.end(), -1) == ids.end();
+  };
+  const std::vector<std::int32_t>* ids = known(v.units)        ? &v.units
+                                         : known(v.recordings) ? &v.recordings
+                                                               : nullptr;
+  // Each unit's side, decided when its class first reaches it.
+  std::map<std::int32_t, bool> calibrates;  // unit -> side
+  std::map<std::int32_t, int> dealt;        // class -> units dealt so far
+  FinalFitRows rows;
+  for (int i = 0; i < v.count; ++i) {
+    const auto unit = ids ? (*ids)[static_cast<std::size_t>(i)] : i;
+    auto side = calibrates.find(unit);
+    if (side == calibrates.end()) {
+      const int order = dealt[v.labels[static_cast<std::size_t>(i)]]++;
+      side = calibrates.emplace(unit, order % 2 == 0).first;
+    }
+    (side->second ? rows.calibration : rows.training).push_back(i);
+  }
+  return rows;
 }
 
 std::optional<std::size_t> runToRetrain(const std::vector<RunRecord>& runs, double max_budget,
@@ -61,8 +85,7 @@ std::optional<std::size_t> runToRetrain(const std::vector<RunRecord>& runs, doub
   for (std::size_t i = 0; i < runs.size(); ++i) {
     const RunRecord& r = runs[i];
     if (r.failed || std::abs(r.budget - max_budget) > 1e-9 || !(r.loss < bar_loss)) continue;
-    if (!r.metrics.contains("temperature") || !r.metrics.contains("validation_entropy_nats"))
-      continue;
+    if (!r.metrics.contains("best_epoch")) continue;  // what the retraining repeats
     if (retrainSeconds(r, parts) > seconds_left) continue;
     if (!best || r.loss < runs[*best].loss) best = i;
   }

@@ -1,6 +1,6 @@
 #pragma once
 // What `regolith fit` may choose (Fit.cpp): the space its search samples, and how long a study
-// run takes to retrain on training + validation (runToRetrain in Fit.h picks by it).
+// run takes to retrain (runToRetrain in Fit.h picks by it).
 
 #include "absl/status/statusor.h"
 #include "regolith/tuning/Fit.h"
@@ -13,9 +13,9 @@ namespace regolith::tuning {
 // job's window, and the measured level offsets (kLevelOffsetChoices).
 absl::StatusOr<SearchSpace> fitSpace(const FitJob& job);
 
-// How long retraining run `r` on training + validation takes at its pace in the study [s]:
-// seconds per epoch times its best epoch times `parts` (training + validation windows over
-// training's).
+// How long retraining run `r` for the final fit takes at its pace in the study [s]: seconds per
+// epoch times its best epoch times `parts` (the final fit's training windows over the training
+// part's).
 double retrainSeconds(const RunRecord& r, double parts);
 
 }  // namespace regolith::tuning

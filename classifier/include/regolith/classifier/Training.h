@@ -86,6 +86,12 @@ std::vector<int> classCounts(const WindowBatch& batch, std::size_t classes);
 BundleInfo describeBundle(const TrainingJob& job, const TrainingData& data, const ModelSpec& spec,
                           const ClassificationMetrics& test, const TrainReport& report);
 
+// The novelty model of `model`, trained on `train`: scored against `validation` (known terrain,
+// never used to fit weights) so that `false_alarm` of its windows are flagged.
+absl::StatusOr<NoveltyModel> fitNovelty(const TerrainClassifier& model, const WindowBatch& train,
+                                        const WindowBatch& validation, int classes,
+                                        double false_alarm);
+
 struct TrainResult {
   ClassificationMetrics test;           // over the model's classes
   std::vector<WindowOutcome> outcomes;  // per test window of those classes

@@ -84,6 +84,12 @@ struct WindowBatch {
 // Distinct split units among the batch's windows; its window count when units are unknown.
 int distinctUnits(const WindowBatch& batch);
 
+// The windows `rows` of `batch`, in that order, with their labels, units and recordings.
+WindowBatch selectRows(const WindowBatch& batch, const std::vector<int>& rows);
+
+// `first`'s windows, then `second`'s (both of one shape).
+WindowBatch concatenate(const WindowBatch& first, const WindowBatch& second);
+
 // Copies the windows' samples (every `stride`-th over the span) of the given channel rows.
 WindowBatch gatherWindows(const std::vector<telemetry::Recording>& recordings,
                           const std::vector<WindowRef>& windows,

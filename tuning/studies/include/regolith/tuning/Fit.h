@@ -7,10 +7,12 @@
 //     budget is what the final fit needs. No run sees the test part.
 //  3. The better of the best full-budget run whose retraining fits the budget (runToRetrain)
 //     and the defaults by validation loss (same parts, same epochs) is retrained on training +
-//     validation for the epochs where its validation loss was lowest, at the learning rates its
-//     run had over those epochs (the run's cosine schedule, stopped there). Its temperature and
-//     novelty threshold are the ones its train-only run fitted on validation, windows that run
-//     never trained on (the retrained model has none left).
+//     half the validation part's split units (finalFitRows, below) for the epochs where
+//     its validation loss was lowest, at the learning rates its run had over those epochs (the
+//     run's cosine schedule, stopped there). The other half, windows the retrained network
+//     never trained on, fits its own temperature and novelty threshold: the run's temperature
+//     left it underconfident, being more accurate than the run (Vulpi, recordings held out:
+//     mean confidence 0.83 at accuracy 0.91; README, "fit's calibration").
 //  4. The bundle is scored once on the untouched test part. In <out>: the bundle (bundle.yaml
 //     with FitChoice in its provenance, weights.pt) and fit.json; the study in <out>/study
 //     (resumable, as a tune study).
@@ -47,18 +49,36 @@ struct FitResult {
   // The share of the test part's windows that the bundle's novelty model flags (its false
   // alarms; classifier::TrainResult's); none without a novelty model.
   std::optional<double> known_flagged_share;
+  // Step 3: what the retrained network trained on and what calibrated it.
+  struct Retrained {
+    int train_windows = 0, calibration_windows = 0;
+    int epochs = 0, schedule_epochs = 0;  // its run's best epoch, and its run's epochs
+    double temperature = 1;               // fitted on the calibration windows
+    bool temperature_at_lower_bound = false;
+  } retrained;
 };
 
 absl::StatusOr<FitResult> fitBundle(const FitJob& job, std::ostream& progress);
 
 // The study run `fit` retrains: the lowest validation loss below `bar_loss` (the defaults', at
-// the same epochs) among the runs at `max_budget` that kept what the final fit needs
-// (temperature, validation entropies) and whose retraining fits in `seconds_left` [s] at their
-// own pace: seconds per epoch in the study times their best epoch times `parts` (training +
-// validation windows over training's). None: the defaults stay. Shorter runs are not
-// candidates: retrained for a best epoch early in a short schedule, with that run's
-// temperature, one read ECE 0.130 where the defaults read 0.038 (README, fit's budget).
+// the same epochs) among the runs at `max_budget` that recorded their best epoch and whose
+// retraining fits in `seconds_left` [s] at their own pace: seconds per epoch in the study times
+// their best epoch times `parts` (the final fit's training windows over the training part's). None:
+// the defaults stay. Shorter runs are not candidates: retrained for a best epoch early in a short
+// schedule, with that run's temperature, one read ECE 0.130 where the defaults read 0.038 (README,
+// fit's budget).
 std::optional<std::size_t> runToRetrain(const std::vector<RunRecord>& runs, double max_budget,
                                         double bar_loss, double parts, double seconds_left);
+
+// The validation part's windows (row indices) split for the final fit: `training` ones join the
+// training part, `calibration` ones fit the retrained network's own temperature and novelty
+// threshold, on windows it never trained on. Split by split units (WindowBatch::units; the
+// recordings, else each window, when unknown) so that no unit's overlapping windows fall on
+// both sides: each class's units in order of first appearance, dealt alternately, the first to
+// calibration (a class with a single validation unit calibrates and does not train).
+struct FinalFitRows {
+  std::vector<int> training, calibration;
+};
+FinalFitRows finalFitRows(const classifier::WindowBatch& validation);
 
 }  // namespace regolith::tuning
