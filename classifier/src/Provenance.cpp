@@ -35,6 +35,7 @@ void forEachField(P& p, Visit&& v) {
   v("training", "learning_rate", "train_learning_rate", p.training.learning_rate);
   v("training", "cosine_schedule", "train_cosine_lr", p.training.cosine_schedule);
   v("training", "schedule_epochs", "train_schedule_epochs", p.training.schedule_epochs);
+  v("training", "member_epochs", nullptr, p.training.member_epochs);
   v("training", "patience", "train_patience", p.training.patience);
   v("training", "keep_best_epoch", "train_keep_best_epoch", p.training.keep_best_epoch);
   v("training", "best_epoch_window", "train_best_epoch_window", p.training.best_epoch_window);
@@ -79,7 +80,8 @@ void forEachFitField(F& f, Visit&& v) {
 
 template <typename T>
 constexpr bool kIsList =
-    std::is_same_v<T, std::vector<std::string>> || std::is_same_v<T, std::vector<double>>;
+    std::is_same_v<T, std::vector<std::string>> || std::is_same_v<T, std::vector<double>> ||
+    std::is_same_v<T, std::vector<int>>;
 
 template <typename T>
 constexpr bool kIsFigure = std::is_arithmetic_v<T> || std::is_same_v<T, SplitBy>;

@@ -875,6 +875,23 @@ double searchTemperature(const TemperatureObjective& f) {
 }
 
 // One scale in [0, 10] per member, with measured offsets only (the spread they scale).
+// One epoch count in [1, epochs] per member, or none.
+absl::Status checkMemberEpochs(const TrainOptions& options, std::size_t members) {
+  const auto& epochs = options.member_epochs;
+  if (epochs.empty()) return absl::OkStatus();
+  if (epochs.size() != members) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("member_epochs: one per member (", members, "), got ", epochs.size()));
+  }
+  for (std::size_t e = 0; e < epochs.size(); ++e) {
+    if (epochs[e] < 1 || epochs[e] > options.epochs) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "member_epochs[", e, "]: ", epochs[e], " is outside [1, epochs = ", options.epochs, "]"));
+    }
+  }
+  return absl::OkStatus();
+}
+
 absl::Status checkMemberOffsetScales(const TrainOptions& options, std::size_t members) {
   const auto& scales = options.member_offset_scales;
   if (scales.empty()) return absl::OkStatus();
@@ -1071,7 +1088,8 @@ absl::Status TerrainClassifier::Impl::trainMember(std::size_t member, const Trai
   int since_best = 0;
   EpochChoice choice(options.best_epoch_window);
   TailAverage tail(options.average_last_epochs);
-  for (int epoch = 1; epoch <= options.epochs; ++epoch) {
+  const int epochs = options.member_epochs.empty() ? options.epochs : options.member_epochs[member];
+  for (int epoch = 1; epoch <= epochs; ++epoch) {
     const double lr = epochLearningRate(options, epoch);
     if (lr != options.learning_rate) {
       for (auto& group : optimizer.param_groups()) {
@@ -1087,7 +1105,7 @@ absl::Status TerrainClassifier::Impl::trainMember(std::size_t member, const Trai
     validate(net, mine, noise, er);
     tail.add(net);
     report.epochs.push_back(er);
-    if (on_epoch) on_epoch(er, options.epochs);
+    if (on_epoch) on_epoch(er, epochs);
     if (!std::isfinite(er.train_loss)) {
       return absl::FailedPreconditionError(absl::StrCat("training diverged (loss ", er.train_loss,
                                                         " at epoch ", epoch,
@@ -1103,6 +1121,7 @@ absl::Status TerrainClassifier::Impl::trainMember(std::size_t member, const Trai
   }
   choice.finish();
   report.best_epoch = choice.epoch();
+  report.member_best_epochs.push_back(report.best_epoch);
   if (tail.count() > 0) {
     averageTail(net, tail, mine, noise, report);
   } else {
@@ -1177,6 +1196,7 @@ absl::Status TerrainClassifier::Impl::trainMembers(const TrainingSet& t,
     if (!status[e].ok()) return status[e];
     report.epochs.insert(report.epochs.end(), reports[e].epochs.begin(), reports[e].epochs.end());
     report.best_epoch = reports[e].best_epoch;
+    report.member_best_epochs.push_back(reports[e].best_epoch);
     report.averaged_epochs = reports[e].averaged_epochs;
     report.averaged_validation_loss = reports[e].averaged_validation_loss;
     report.trainer = reports[e].trainer;
@@ -1251,6 +1271,7 @@ absl::StatusOr<TrainReport> TerrainClassifier::train(const WindowBatch& train,
         "augment_offset_scale: ", options.augment_offset_scale, " is outside [0, 10]"));
   }
   if (auto s = checkMemberOffsetScales(options, d.members->nets.size()); !s.ok()) return s;
+  if (auto s = checkMemberEpochs(options, d.members->nets.size()); !s.ok()) return s;
   if (options.best_epoch_window < 1 || options.best_epoch_window % 2 == 0) {
     return absl::InvalidArgumentError(absl::StrCat("best_epoch_window: ", options.best_epoch_window,
                                                    " is not an odd number of epochs (1: off)"));

@@ -577,6 +577,33 @@ TEST(TerrainClassifier, AScheduleLongerThanTheEpochsIsFollowedUpToTheLastEpochRu
   EXPECT_THAT(std::string(shorter.status().message()), ::testing::HasSubstr("schedule_epochs"));
 }
 
+// A retraining repeats each ensemble member's own best epoch.
+TEST(TerrainClassifier, EachMemberRunsItsOwnEpochsAndReportsItsBestEpoch) {
+  auto spec = tinySpec("ensemble");
+  spec.ensemble_members = 2;
+  auto model = TerrainClassifier::create(spec, 3, 64, 2, 3);
+  ASSERT_TRUE(model.ok()) << model.status();
+  TrainOptions o;
+  o.epochs = 4;
+  o.patience = 4;
+  o.member_epochs = {2, 4};
+  auto report = model->train(toyBatch(64, 3, 64, 4), toyBatch(16, 3, 64, 5), o);
+  ASSERT_TRUE(report.ok()) << report.status();
+  int first = 0, second = 0;
+  for (const auto& e : report->epochs) ++(e.member == 0 ? first : second);
+  EXPECT_EQ(first, 2);
+  EXPECT_EQ(second, 4);
+  ASSERT_EQ(report->member_best_epochs.size(), 2u);
+  EXPECT_LE(report->member_best_epochs[0], 2);
+  EXPECT_EQ(report->member_best_epochs[1], report->best_epoch) << "best_epoch is the last's";
+  for (const auto& bad : std::vector<std::vector<int>>{{2}, {0, 4}, {2, 5}}) {
+    o.member_epochs = bad;
+    const auto refused = model->train(toyBatch(64, 3, 64, 4), toyBatch(16, 3, 64, 5), o);
+    EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(std::string(refused.status().message()), ::testing::HasSubstr("member_epochs"));
+  }
+}
+
 TEST(TerrainClassifier, RejectsBadSpecsAndShapes) {
   auto spec = tinySpec("mc-dropout");
   spec.uq_method = "magic";

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -475,9 +476,13 @@ TEST_F(Scripting, FitSearchesWithinItsBudgetAndNeverLosesToTheDefaults) {
   // training + part of validation; the rest calibrated it.
   const auto& retrained = j["retrained"];
   const auto& provenance = bundle->info().provenance;
-  EXPECT_EQ(provenance.training.epochs, j["model"]["best_epoch"].get<int>());
   EXPECT_EQ(provenance.training.schedule_epochs, j["model"]["epochs"].get<int>());
   EXPECT_EQ(retrained["schedule_epochs"], j["model"]["epochs"]);
+  // An ensemble's members each retrain for their own best epoch.
+  const auto member_best = j["model"]["member_best_epochs"].get<std::vector<int>>();
+  ASSERT_EQ(member_best.size(), 3u) << "the defaults' three members";
+  EXPECT_EQ(provenance.training.member_epochs, member_best);
+  EXPECT_EQ(provenance.training.epochs, *std::max_element(member_best.begin(), member_best.end()));
   EXPECT_NEAR(bundle->info().spec.temperature, retrained["temperature"].get<double>(), 1e-5);
   EXPECT_EQ(provenance.train_windows, retrained["train_windows"].get<int>());
   EXPECT_EQ(provenance.validation_windows, retrained["calibration_windows"].get<int>());

@@ -11,6 +11,7 @@
 #include "FitChoices.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
 #include "regolith/classifier/MetricsReport.h"
 #include "regolith/classifier/ModelBundle.h"
 #include "regolith/tuning/Study.h"
@@ -33,6 +34,7 @@ struct Candidate {
   classifier::TrainOptions training;
   double validation_loss = INFINITY;  // the best epoch's
   int best_epoch = 1;
+  std::vector<int> member_best_epochs;      // an ensemble's, per member
   double temperature = 1;                   // fitted on validation
   bool temperature_at_lower_bound = false;  // TrainReport's
   double seconds = 0;
@@ -53,6 +55,7 @@ absl::StatusOr<Candidate> trainAndValidate(const classifier::ModelSpec& spec,
     c.validation_loss = std::min(c.validation_loss, e.validation_loss);
   }
   c.best_epoch = std::max(1, report->best_epoch);
+  c.member_best_epochs = report->member_best_epochs;
   c.temperature = report->temperature;
   c.temperature_at_lower_bound = report->temperature_at_lower_bound;
   c.seconds = report->seconds;
@@ -62,6 +65,7 @@ absl::StatusOr<Candidate> trainAndValidate(const classifier::ModelSpec& spec,
 nlohmann::json candidateJson(const Candidate& c) {
   nlohmann::json j = {{"validation_loss", c.validation_loss},
                       {"best_epoch", c.best_epoch},
+                      {"member_best_epochs", c.member_best_epochs},
                       {"temperature", c.temperature},
                       {"temperature_at_lower_bound", c.temperature_at_lower_bound},
                       {"filters", c.spec.filters},
@@ -154,6 +158,7 @@ absl::StatusOr<Search> searchPastDefaults(const FitJob& c, const classifier::Tra
     applyConfig(best.config, inc.spec, inc.training);
     inc.validation_loss = best.loss;
     inc.best_epoch = best.metrics.value("best_epoch", inc.training.epochs);
+    inc.member_best_epochs = best.metrics.value("member_best_epochs", std::vector<int>{});
     inc.temperature = best.metrics.value("temperature", 1.0);
     inc.temperature_at_lower_bound = best.metrics.value("temperature_at_lower_bound", false);
     search.better = std::move(inc);
@@ -223,8 +228,17 @@ absl::StatusOr<FitResult> retrainAndSave(const FitJob& c, const classifier::Trai
   classifier::TrainOptions final_training = chosen.training;
   final_training.schedule_epochs =
       std::max(chosen.training.schedule_epochs, chosen.training.epochs);
-  final_training.epochs = chosen.best_epoch;
-  final_training.patience = chosen.best_epoch;
+  // Each member its own best epoch, when the run says which.
+  const auto& members = chosen.member_best_epochs;
+  if (members.size() > 1 &&
+      members.size() == static_cast<std::size_t>(chosen.spec.ensemble_members)) {
+    final_training.member_epochs = members;
+    final_training.epochs = *std::max_element(members.begin(), members.end());
+  } else {
+    final_training.member_epochs.clear();
+    final_training.epochs = chosen.best_epoch;
+  }
+  final_training.patience = final_training.epochs;
   // The run chose the epoch count on its validation part; the calibration windows serve the
   // temperature (and the novelty threshold) alone.
   final_training.keep_best_epoch = false;
@@ -242,9 +256,10 @@ absl::StatusOr<FitResult> retrainAndSave(const FitJob& c, const classifier::Trai
   result.chose_defaults = chose_defaults;
   result.class_names = l.dataset.class_names;
   result.test = classifier::computeMetrics(*prediction, l.parts.test.labels, classes);
-  result.retrained = {final_parts.train.count, final_parts.calibration.count,
-                      final_training.epochs,   final_training.schedule_epochs,
-                      report->temperature,     report->temperature_at_lower_bound};
+  result.retrained = {
+      final_parts.train.count,           final_parts.calibration.count,  final_training.epochs,
+      final_training.member_epochs,      final_training.schedule_epochs, report->temperature,
+      report->temperature_at_lower_bound};
   classifier::TrainingJob job = c.train;
   job.model = chosen.spec;
   job.training = final_training;
@@ -287,6 +302,7 @@ nlohmann::json summaryJson(const FitJob& c, double seconds, const Candidate& def
   j["retrained"] = {{"train_windows", r.train_windows},
                     {"calibration_windows", r.calibration_windows},
                     {"epochs", r.epochs},
+                    {"member_epochs", r.member_epochs},
                     {"schedule_epochs", r.schedule_epochs},
                     {"temperature", r.temperature},
                     {"temperature_at_lower_bound", r.temperature_at_lower_bound}};
@@ -337,10 +353,14 @@ absl::StatusOr<FitResult> fitBundle(const FitJob& c, std::ostream& progress) {
   if (!searched.ok()) return searched.status();
   const Search& search = *searched;
   const Candidate& chosen = search.better ? *search.better : *defaults;
+  const std::string epochs =
+      chosen.member_best_epochs.size() > 1
+          ? absl::StrCat(absl::StrJoin(chosen.member_best_epochs, "/"), " epochs per member")
+          : absl::StrCat(chosen.best_epoch, " epochs");
   progress << absl::StrFormat(
-      "%s retraining on training + half the validation part (%d windows, %d epochs); the other "
-      "half (%d windows) calibrates\n",
-      stamp(), final_parts.train.count, chosen.best_epoch, final_parts.calibration.count);
+      "%s retraining on training + half the validation part (%d windows, %s); the other half "
+      "(%d windows) calibrates\n",
+      stamp(), final_parts.train.count, epochs, final_parts.calibration.count);
   progress.flush();
   auto result =
       retrainAndSave(c, l, final_parts, chosen, !search.better, search.study["runs"].get<int>());

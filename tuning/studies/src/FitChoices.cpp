@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <numeric>
 #include <string>
 #include <utility>
 
@@ -52,7 +53,11 @@ absl::StatusOr<SearchSpace> fitSpace(const FitJob& c) {
 
 // How long retraining run `r` for the final fit takes at its pace in the study [s].
 double retrainSeconds(const RunRecord& r, double parts) {
-  const double epochs = r.metrics.value("best_epoch", r.budget);
+  // An ensemble's members retrain for their own best epochs: their mean, else the run's.
+  const auto members = r.metrics.value("member_best_epochs", std::vector<int>{});
+  const double epochs = members.empty() ? r.metrics.value("best_epoch", r.budget)
+                                        : std::accumulate(members.begin(), members.end(), 0.0) /
+                                              static_cast<double>(members.size());
   return r.seconds / std::max(1e-9, r.budget) * epochs * parts;
 }
 

@@ -47,6 +47,10 @@ struct TrainOptions {
   // fit`): annealed over the best epochs alone it ends less confident than the run whose
   // temperature it takes. >= epochs.
   int schedule_epochs = 0;
+  // An ensemble's epochs per member, each in [1, epochs], in place of `epochs` (empty: every
+  // member runs `epochs`): a retraining repeats each member's own best epoch
+  // (TrainReport::member_best_epochs), which differ where the validation curve is noisy.
+  std::vector<int> member_epochs;
   // Early stopping on validation loss. The default, the epoch count, never stops the cosine
   // schedule early.
   int patience = 30;
@@ -126,7 +130,8 @@ inline constexpr double kMinTemperature = 0.05, kMaxTemperature = 20.0;
 
 struct TrainReport {
   std::vector<EpochReport> epochs;
-  int best_epoch = 0;  // of the last member (TrainOptions::best_epoch_window)
+  int best_epoch = 0;                   // of the last member (TrainOptions::best_epoch_window)
+  std::vector<int> member_best_epochs;  // each member's, in member order
   // Epochs whose weights the last member averages (TrainOptions::average_last_epochs), and its
   // validation loss with them (before the temperature; NaN with nothing held out); 0 / NaN
   // without averaging.

@@ -8,8 +8,8 @@
 //  3. The better of the best full-budget run whose retraining fits the budget (runToRetrain)
 //     and the defaults by validation loss (same parts, same epochs) is retrained on training +
 //     half the validation part's split units (finalFitRows, below) for the epochs where
-//     its validation loss was lowest, at the learning rates its run had over those epochs (the
-//     run's cosine schedule, stopped there). The other half, windows the retrained network
+//     its validation loss was lowest (an ensemble's members each their own), at the learning
+//     rates its run had over those epochs (the run's cosine schedule, stopped there). The other half, windows the retrained network
 //     never trained on, fits its own temperature and novelty threshold: the run's temperature
 //     left it underconfident, being more accurate than the run (Vulpi, recordings held out:
 //     mean confidence 0.83 at accuracy 0.91; README, "fit's calibration").
@@ -52,8 +52,10 @@ struct FitResult {
   // Step 3: what the retrained network trained on and what calibrated it.
   struct Retrained {
     int train_windows = 0, calibration_windows = 0;
-    int epochs = 0, schedule_epochs = 0;  // its run's best epoch, and its run's epochs
-    double temperature = 1;               // fitted on the calibration windows
+    int epochs = 0;                  // its run's best epoch (the members' latest)
+    std::vector<int> member_epochs;  // an ensemble's members' own best epochs
+    int schedule_epochs = 0;         // its run's epochs
+    double temperature = 1;          // fitted on the calibration windows
     bool temperature_at_lower_bound = false;
   } retrained;
 };
