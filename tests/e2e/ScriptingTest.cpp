@@ -472,31 +472,28 @@ TEST_F(Scripting, FitSearchesWithinItsBudgetAndNeverLosesToTheDefaults) {
   ASSERT_TRUE(bundle->info().novelty.has_value());
   EXPECT_TRUE(bundle->info().novelty->density.has_value());
   EXPECT_DOUBLE_EQ(bundle->info().novelty->false_alarm, 0.1);
-  // Retrained up to the run's best epoch, at the run's own learning rates over those epochs, on
-  // training + part of validation; the rest calibrated it.
+  // Retrained up to each member's best epoch, at the run's own learning rates over those epochs,
+  // on training + validation, with the run's temperature.
   const auto& retrained = j["retrained"];
   const auto& provenance = bundle->info().provenance;
   EXPECT_EQ(provenance.training.schedule_epochs, j["model"]["epochs"].get<int>());
   EXPECT_EQ(retrained["schedule_epochs"], j["model"]["epochs"]);
-  // An ensemble's members each retrain for their own best epoch.
   const auto member_best = j["model"]["member_best_epochs"].get<std::vector<int>>();
   ASSERT_EQ(member_best.size(), 3u) << "the defaults' three members";
   EXPECT_EQ(provenance.training.member_epochs, member_best);
   EXPECT_EQ(provenance.training.epochs, *std::max_element(member_best.begin(), member_best.end()));
-  EXPECT_NEAR(bundle->info().spec.temperature, retrained["temperature"].get<double>(), 1e-5);
-  EXPECT_EQ(provenance.train_windows, retrained["train_windows"].get<int>());
-  EXPECT_EQ(provenance.validation_windows, retrained["calibration_windows"].get<int>());
-  EXPECT_GT(retrained["calibration_windows"].get<int>(), 0);
+  EXPECT_NEAR(bundle->info().spec.temperature, j["model"]["temperature"].get<double>(), 1e-5);
+  EXPECT_NEAR(retrained["temperature"].get<double>(), j["model"]["temperature"].get<double>(),
+              1e-9);
   const auto parts_line = r.err.find("windows train ");
   ASSERT_NE(parts_line, std::string::npos) << r.err;
   int train_part = 0, validation_part = 0;
   ASSERT_EQ(std::sscanf(r.err.c_str() + parts_line, "windows train %d / validation %d", &train_part,
                         &validation_part),
             2);
-  EXPECT_EQ(retrained["train_windows"].get<int>() + retrained["calibration_windows"].get<int>(),
-            train_part + validation_part)
-      << "every training and validation window on one side";
-  EXPECT_GT(retrained["train_windows"].get<int>(), train_part);
+  EXPECT_EQ(retrained["train_windows"].get<int>(), train_part + validation_part);
+  EXPECT_EQ(retrained["calibration_windows"].get<int>(), 0);
+  EXPECT_EQ(provenance.train_windows, train_part + validation_part);
   // The novelty flag's false alarms on the test part, in fit.json and on the progress stream.
   ASSERT_TRUE(j.contains("known_flagged_share")) << r.out;
   const double false_alarms = j["known_flagged_share"].get<double>();
@@ -508,7 +505,7 @@ TEST_F(Scripting, FitSearchesWithinItsBudgetAndNeverLosesToTheDefaults) {
       << r.err;
   // fit warns of a temperature at its bound as train does, and only then.
   EXPECT_EQ(r.err.find("temperature is at its lower bound") != std::string::npos,
-            j["retrained"]["temperature_at_lower_bound"].get<bool>())
+            j["model"]["temperature_at_lower_bound"].get<bool>())
       << r.err;
 
   r = run(cli() + " fit --data " + logs + " --out " + out.string() + " --budget 20x");
@@ -523,7 +520,7 @@ TEST_F(Scripting, FitScoresAClassItsSplitLeavesOutAsUnseenTerrain) {
   auto r = run(cli() + " fit --data " + REGOLITH_SOURCE_DIR + "/data/specs/vulpi.yaml --out " +
                out.string() +
                " --split-by recording --folds 3 --fold 0 --budget 5s --epochs 2 --step-s 0.5"
-               " --json -");
+               " --hold-out-calibration --json -");
   ASSERT_EQ(r.exit_code, 0) << r.err << r.out;
   const auto j = nlohmann::json::parse(r.out);
   ASSERT_TRUE(j.contains("unseen_terrain")) << "fold 0 of 3 holds DIRT_ROAD's recording";
@@ -534,6 +531,15 @@ TEST_F(Scripting, FitScoresAClassItsSplitLeavesOutAsUnseenTerrain) {
   auto bundle = classifier::ModelBundle::load(out.string());
   ASSERT_TRUE(bundle.ok()) << bundle.status();
   EXPECT_EQ(bundle->info().provenance.split_classes.size(), 4u);
+  // --hold-out-calibration: the retrained network's own temperature, fitted on the validation
+  // windows it did not train on.
+  const auto& retrained = j["retrained"];
+  const auto& provenance = bundle->info().provenance;
+  EXPECT_GT(retrained["calibration_windows"].get<int>(), 0);
+  EXPECT_EQ(provenance.validation_windows, retrained["calibration_windows"].get<int>());
+  EXPECT_EQ(provenance.train_windows, retrained["train_windows"].get<int>());
+  EXPECT_NEAR(bundle->info().spec.temperature, retrained["temperature"].get<double>(), 1e-5);
+  EXPECT_NE(r.err.find("the other half"), std::string::npos) << r.err;
 }
 
 // `eval --inference-precision` runs a bundle in another arithmetic than its own, so a user can

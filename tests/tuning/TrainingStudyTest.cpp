@@ -70,8 +70,8 @@ TEST(Fit, RetrainsTheBestRunWhoseRetrainingFitsTheBudget) {
                       bool complete = true) {
     RunRecord r;
     r.budget = budget, r.loss = loss, r.seconds = seconds;
-    r.metrics = {{"temperature", 1.2}};
-    if (complete) r.metrics["best_epoch"] = best_epoch;
+    r.metrics = {{"best_epoch", best_epoch}, {"temperature", 1.2}};
+    if (complete) r.metrics["validation_entropy_nats"] = std::vector<double>{0.1};
     return r;
   };
   std::vector<RunRecord> runs = {run(30, 0.2, 600, 30),  // retrains in 600 / 30 * 30 * 1.5 = 900 s

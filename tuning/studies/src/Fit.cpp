@@ -37,12 +37,16 @@ struct Candidate {
   std::vector<int> member_best_epochs;      // an ensemble's, per member
   double temperature = 1;                   // fitted on validation
   bool temperature_at_lower_bound = false;  // TrainReport's
+  // The predictive entropy [nats] of each validation window, for the novelty model (runs that
+  // may be chosen only).
+  std::vector<double> validation_entropy;
+  std::vector<std::int32_t> validation_predicted;  // and its predicted class
   double seconds = 0;
 };
 
 absl::StatusOr<Candidate> trainAndValidate(const classifier::ModelSpec& spec,
                                            const classifier::TrainOptions& training,
-                                           const classifier::TrainingData& l) {
+                                           const classifier::TrainingData& l, bool with_threshold) {
   Candidate c;
   c.spec = spec, c.training = training;
   auto model = classifier::TerrainClassifier::create(
@@ -59,6 +63,14 @@ absl::StatusOr<Candidate> trainAndValidate(const classifier::ModelSpec& spec,
   c.temperature = report->temperature;
   c.temperature_at_lower_bound = report->temperature_at_lower_bound;
   c.seconds = report->seconds;
+  if (with_threshold) {
+    auto validation = model->predict(l.parts.validation);
+    if (!validation.ok()) return validation.status();
+    const auto& h = validation->predictive_entropy;
+    c.validation_entropy.assign(h.data(), h.data() + h.size());
+    for (int i = 0; i < validation->windows(); ++i)
+      c.validation_predicted.push_back(validation->predictedClass(i));
+  }
   return c;
 }
 
@@ -82,11 +94,18 @@ nlohmann::json candidateJson(const Candidate& c) {
   if (c.training.augment_offsets == "measured")
     j["augment_offset_scale"] = c.training.augment_offset_scale;
   if (!c.spec.member_front_ends.empty()) j["member_front_ends"] = c.spec.member_front_ends;
+  if (!c.validation_entropy.empty()) {
+    // Rounded: runs.jsonl keeps these for the run that may win, not for reading.
+    std::vector<double> rounded;
+    for (double h : c.validation_entropy) rounded.push_back(std::round(h * 1e6) / 1e6);
+    j["validation_entropy_nats"] = rounded;
+    j["validation_predicted"] = c.validation_predicted;
+  }
   return j;
 }
 
 // Step 2: BOHB over fitSpace() until `search_s` has passed. `better` is set when the incumbent
-// beat the defaults' validation loss (and its run kept the epoch count the final fit repeats).
+// beat the defaults' validation loss (and its run kept what the final fit needs).
 struct Search {
   nlohmann::json study = {{"runs", 0}, {"seconds", 0.0}, {"stopped_at_deadline", false}};
   std::optional<Candidate> better;
@@ -117,7 +136,7 @@ absl::StatusOr<Search> searchPastDefaults(const FitJob& c, const classifier::Tra
     classifier::ModelSpec spec = c.train.model;
     classifier::TrainOptions training = c.train.training;
     configureRun(cfg, ctx, spec, training);
-    auto run = trainAndValidate(spec, training, l);
+    auto run = trainAndValidate(spec, training, l, ctx.max_budget);
     if (!run.ok()) return run.status();
     RunOutcome out;
     out.loss = run->validation_loss;  // the test part stays untouched
@@ -161,6 +180,10 @@ absl::StatusOr<Search> searchPastDefaults(const FitJob& c, const classifier::Tra
     inc.member_best_epochs = best.metrics.value("member_best_epochs", std::vector<int>{});
     inc.temperature = best.metrics.value("temperature", 1.0);
     inc.temperature_at_lower_bound = best.metrics.value("temperature_at_lower_bound", false);
+    inc.validation_entropy = best.metrics["validation_entropy_nats"].get<std::vector<double>>();
+    if (best.metrics.contains("validation_predicted"))
+      inc.validation_predicted =
+          best.metrics["validation_predicted"].get<std::vector<std::int32_t>>();
     search.better = std::move(inc);
   }
   return search;
@@ -206,22 +229,25 @@ absl::StatusOr<Search> searchWithinBudget(const FitJob& c, const classifier::Tra
   return search;
 }
 
-// Step 3's parts: the training part and the validation rows finalFitRows deals to training, and
-// the rows that calibrate.
+// Step 3's parts: what the final network trains on, and what calibrates it (none: it takes its
+// run's temperature and novelty threshold).
 struct FinalParts {
   classifier::WindowBatch train, calibration;
 };
 
-FinalParts finalParts(const classifier::PreparedData& parts) {
+// Training + validation; with FitJob::hold_out_calibration, training + the validation rows
+// finalFitRows deals to training, and the rest to calibrate.
+FinalParts finalParts(const classifier::PreparedData& parts, bool hold_out_calibration) {
+  if (!hold_out_calibration) return {classifier::concatenate(parts.train, parts.validation), {}};
   const FinalFitRows rows = finalFitRows(parts.validation);
   return {
       classifier::concatenate(parts.train, classifier::selectRows(parts.validation, rows.training)),
       classifier::selectRows(parts.validation, rows.calibration)};
 }
 
-// Steps 3 and 4: the choice retrained on the final parts for its run's best epochs on its run's
-// learning rates, its temperature and novelty threshold fitted on the calibration windows, scored
-// on the test part, saved.
+// Steps 3 and 4: the choice retrained on the final parts for its run's best epochs at its run's
+// learning rates, with its run's temperature and novelty threshold or ones fitted on the
+// calibration windows, scored on the test part, saved.
 absl::StatusOr<FitResult> retrainAndSave(const FitJob& c, const classifier::TrainingData& l,
                                          const FinalParts& final_parts, const Candidate& chosen,
                                          bool chose_defaults, int study_runs) {
@@ -239,9 +265,11 @@ absl::StatusOr<FitResult> retrainAndSave(const FitJob& c, const classifier::Trai
     final_training.epochs = chosen.best_epoch;
   }
   final_training.patience = final_training.epochs;
-  // The run chose the epoch count on its validation part; the calibration windows serve the
+  // The run chose the epoch count on its validation part; any calibration windows serve the
   // temperature (and the novelty threshold) alone.
   final_training.keep_best_epoch = false;
+  const bool calibrates = final_parts.calibration.count > 0;
+  final_training.fit_temperature = calibrates && chosen.training.fit_temperature;
   const int classes = static_cast<int>(l.dataset.class_names.size());
   auto model =
       classifier::TerrainClassifier::create(chosen.spec, static_cast<int>(l.channels.size()),
@@ -249,6 +277,11 @@ absl::StatusOr<FitResult> retrainAndSave(const FitJob& c, const classifier::Trai
   if (!model.ok()) return model.status();
   auto report = model->train(final_parts.train, final_parts.calibration, final_training);
   if (!report.ok()) return report.status();
+  if (!calibrates) {
+    if (auto s = model->setTemperature(static_cast<float>(chosen.temperature)); !s.ok()) return s;
+    report->temperature = chosen.temperature;
+    report->temperature_at_lower_bound = chosen.temperature_at_lower_bound;
+  }
 
   auto prediction = model->predict(l.parts.test);
   if (!prediction.ok()) return prediction.status();
@@ -266,8 +299,16 @@ absl::StatusOr<FitResult> retrainAndSave(const FitJob& c, const classifier::Trai
   auto info = classifier::describeBundle(job, l, model->spec(), result.test, *report);
   info.provenance.train_windows = final_parts.train.count;
   info.provenance.validation_windows = final_parts.calibration.count;
-  auto novelty = classifier::fitNovelty(*model, final_parts.train, final_parts.calibration, classes,
-                                        c.train.novelty_false_alarm);
+  // Scored against windows the scoring network never trained on: the calibration windows, or
+  // the validation part by the run's own network (its predictive entropies, kept by the study).
+  auto novelty =
+      calibrates
+          ? classifier::fitNovelty(*model, final_parts.train, final_parts.calibration, classes,
+                                   c.train.novelty_false_alarm)
+          : classifier::NoveltyModel::fit(
+                l.parts.train, l.parts.validation, chosen.validation_entropy, classes,
+                c.train.novelty_false_alarm, nullptr, nullptr,
+                chosen.validation_predicted.empty() ? nullptr : &chosen.validation_predicted);
   if (!novelty.ok()) return novelty.status();
   info.novelty = std::move(*novelty);
   info.provenance.fit = classifier::FitChoice{c.budget_s, chose_defaults, study_runs};
@@ -341,10 +382,10 @@ absl::StatusOr<FitResult> fitBundle(const FitJob& c, std::ostream& progress) {
       l.channels.size(), l.parts.train.count, l.parts.validation.count, l.parts.test.count,
       minutes(c.budget_s), c.workers);
 
-  const FinalParts final_parts = finalParts(l.parts);
+  const FinalParts final_parts = finalParts(l.parts, c.hold_out_calibration);
   progress << stamp() << " training the defaults\n";
   progress.flush();
-  auto defaults = trainAndValidate(c.train.model, c.train.training, l);
+  auto defaults = trainAndValidate(c.train.model, c.train.training, l, /*with_threshold=*/true);
   if (!defaults.ok()) return defaults.status();
   progress << absl::StrFormat("%s defaults: validation loss %.4f (epoch %d), %.0f s\n", stamp(),
                               defaults->validation_loss, defaults->best_epoch, defaults->seconds);
@@ -357,10 +398,14 @@ absl::StatusOr<FitResult> fitBundle(const FitJob& c, std::ostream& progress) {
       chosen.member_best_epochs.size() > 1
           ? absl::StrCat(absl::StrJoin(chosen.member_best_epochs, "/"), " epochs per member")
           : absl::StrCat(chosen.best_epoch, " epochs");
-  progress << absl::StrFormat(
-      "%s retraining on training + half the validation part (%d windows, %s); the other half "
-      "(%d windows) calibrates\n",
-      stamp(), final_parts.train.count, epochs, final_parts.calibration.count);
+  progress << stamp()
+           << (c.hold_out_calibration
+                   ? absl::StrFormat(" retraining on training + half the validation part (%d "
+                                     "windows, %s); the other half (%d windows) calibrates\n",
+                                     final_parts.train.count, epochs, final_parts.calibration.count)
+                   : absl::StrFormat(" retraining on training + validation (%d windows, %s) with "
+                                     "its run's temperature and novelty threshold\n",
+                                     final_parts.train.count, epochs));
   progress.flush();
   auto result =
       retrainAndSave(c, l, final_parts, chosen, !search.better, search.study["runs"].get<int>());

@@ -90,7 +90,8 @@ std::optional<std::size_t> runToRetrain(const std::vector<RunRecord>& runs, doub
   for (std::size_t i = 0; i < runs.size(); ++i) {
     const RunRecord& r = runs[i];
     if (r.failed || std::abs(r.budget - max_budget) > 1e-9 || !(r.loss < bar_loss)) continue;
-    if (!r.metrics.contains("best_epoch")) continue;  // what the retraining repeats
+    if (!r.metrics.contains("temperature") || !r.metrics.contains("validation_entropy_nats"))
+      continue;
     if (retrainSeconds(r, parts) > seconds_left) continue;
     if (!best || r.loss < runs[*best].loss) best = i;
   }

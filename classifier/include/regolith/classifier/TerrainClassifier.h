@@ -44,8 +44,8 @@ struct TrainOptions {
   bool cosine_schedule = true;
   // The cosine schedule's length [epochs], when training stops before its end: 0 = epochs. A
   // network retrained for a run's best epoch count keeps that run's learning rates (`regolith
-  // fit`): annealed over the best epochs alone it ends less confident than the run whose
-  // temperature it takes. >= epochs.
+  // fit`): annealed to lr / 100 over the best epochs alone, it would be another network than
+  // the one that epoch count was chosen for. >= epochs.
   int schedule_epochs = 0;
   // An ensemble's epochs per member, each in [1, epochs], in place of `epochs` (empty: every
   // member runs `epochs`): a retraining repeats each member's own best epoch

@@ -7,12 +7,13 @@
 //     budget is what the final fit needs. No run sees the test part.
 //  3. The better of the best full-budget run whose retraining fits the budget (runToRetrain)
 //     and the defaults by validation loss (same parts, same epochs) is retrained on training +
-//     half the validation part's split units (finalFitRows, below) for the epochs where
-//     its validation loss was lowest (an ensemble's members each their own), at the learning
-//     rates its run had over those epochs (the run's cosine schedule, stopped there). The other half, windows the retrained network
-//     never trained on, fits its own temperature and novelty threshold: the run's temperature
-//     left it underconfident, being more accurate than the run (Vulpi, recordings held out:
-//     mean confidence 0.83 at accuracy 0.91; README, "fit's calibration").
+//     validation for the epochs where its validation loss was lowest (an ensemble's members
+//     each their own), at the learning rates its run had over those epochs (the run's cosine
+//     schedule, stopped there). Its temperature and novelty threshold are the ones its
+//     train-only run fitted on validation, windows that run never trained on (the retrained
+//     model has none left). The retrained network is the more accurate, so that temperature
+//     leaves it underconfident; FitJob::hold_out_calibration trades accuracy for calibration
+//     (README, "fit's calibration").
 //  4. The bundle is scored once on the untouched test part. In <out>: the bundle (bundle.yaml
 //     with FitChoice in its provenance, weights.pt) and fit.json; the study in <out>/study
 //     (resumable, as a tune study).
@@ -35,6 +36,9 @@ struct FitJob {
       train;               // data, inputs, windows, split, seed; model and training: the defaults
   double budget_s = 1200;  // wall clock [s]
   int workers = 1;         // parallel study runs, one LibTorch thread each
+  // Step 3 retrains on training + half the validation part's split units (finalFitRows) and
+  // fits the retrained network's own temperature and novelty threshold on the other half.
+  bool hold_out_calibration = false;
 };
 
 struct FitResult {
@@ -49,13 +53,14 @@ struct FitResult {
   // The share of the test part's windows that the bundle's novelty model flags (its false
   // alarms; classifier::TrainResult's); none without a novelty model.
   std::optional<double> known_flagged_share;
-  // Step 3: what the retrained network trained on and what calibrated it.
+  // Step 3: what the retrained network trained on and what calibrated it (no window: it has its
+  // run's temperature).
   struct Retrained {
     int train_windows = 0, calibration_windows = 0;
     int epochs = 0;                  // its run's best epoch (the members' latest)
     std::vector<int> member_epochs;  // an ensemble's members' own best epochs
     int schedule_epochs = 0;         // its run's epochs
-    double temperature = 1;          // fitted on the calibration windows
+    double temperature = 1;
     bool temperature_at_lower_bound = false;
   } retrained;
 };
