@@ -3,6 +3,7 @@
 add_library(regolith_training_studies STATIC
   src/ClusterStudies.cpp
   src/ClusterWire.cpp
+  src/FinalFit.cpp
   src/Fit.cpp
   src/FitChoices.cpp
   src/TrainingStudy.cpp)

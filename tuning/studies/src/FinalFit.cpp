@@ -1,0 +1,95 @@
+#include "FinalFit.h"
+
+#include <algorithm>
+
+#include "regolith/classifier/ModelBundle.h"
+
+namespace regolith::tuning {
+
+FinalParts finalParts(const classifier::PreparedData& parts, bool hold_out_calibration) {
+  if (!hold_out_calibration) return {classifier::concatenate(parts.train, parts.validation), {}};
+  const FinalFitRows rows = finalFitRows(parts.validation);
+  return {
+      classifier::concatenate(parts.train, classifier::selectRows(parts.validation, rows.training)),
+      classifier::selectRows(parts.validation, rows.calibration)};
+}
+
+absl::StatusOr<FitResult> retrainAndSave(const FitJob& c, const classifier::TrainingData& l,
+                                         const FinalParts& final_parts, const Candidate& chosen,
+                                         bool chose_defaults, int study_runs) {
+  classifier::TrainOptions final_training = chosen.training;
+  final_training.schedule_epochs =
+      std::max(chosen.training.schedule_epochs, chosen.training.epochs);
+  // Each member its own best epoch, when the run says which.
+  const auto& members = chosen.member_best_epochs;
+  if (members.size() > 1 &&
+      members.size() == static_cast<std::size_t>(chosen.spec.ensemble_members)) {
+    final_training.member_epochs = members;
+    final_training.epochs = *std::max_element(members.begin(), members.end());
+  } else {
+    final_training.member_epochs.clear();
+    final_training.epochs = chosen.best_epoch;
+  }
+  final_training.patience = final_training.epochs;
+  // The run chose the epoch count on its validation part; any calibration windows serve the
+  // temperature (and the novelty threshold) alone.
+  final_training.keep_best_epoch = false;
+  const bool calibrates = final_parts.calibration.count > 0;
+  final_training.fit_temperature = calibrates && chosen.training.fit_temperature;
+  const int classes = static_cast<int>(l.dataset.class_names.size());
+  auto model =
+      classifier::TerrainClassifier::create(chosen.spec, static_cast<int>(l.channels.size()),
+                                            l.parts.train.window, classes, final_training.seed);
+  if (!model.ok()) return model.status();
+  auto report = model->train(final_parts.train, final_parts.calibration, final_training);
+  if (!report.ok()) return report.status();
+  if (!calibrates) {
+    if (auto s = model->setTemperature(static_cast<float>(chosen.temperature)); !s.ok()) return s;
+    report->temperature = chosen.temperature;
+    report->temperature_at_lower_bound = chosen.temperature_at_lower_bound;
+  }
+
+  auto prediction = model->predict(l.parts.test);
+  if (!prediction.ok()) return prediction.status();
+  FitResult result;
+  result.chose_defaults = chose_defaults;
+  result.class_names = l.dataset.class_names;
+  result.test = classifier::computeMetrics(*prediction, l.parts.test.labels, classes);
+  result.retrained = {
+      final_parts.train.count,           final_parts.calibration.count,  final_training.epochs,
+      final_training.member_epochs,      final_training.schedule_epochs, report->temperature,
+      report->temperature_at_lower_bound};
+  classifier::TrainingJob job = c.train;
+  job.model = chosen.spec;
+  job.training = final_training;
+  auto info = classifier::describeBundle(job, l, model->spec(), result.test, *report);
+  info.provenance.train_windows = final_parts.train.count;
+  info.provenance.validation_windows = final_parts.calibration.count;
+  // Scored against windows the scoring network never trained on: the calibration windows, or
+  // the validation part by the run's own network (its predictive entropies, kept by the study).
+  auto novelty =
+      calibrates
+          ? classifier::fitNovelty(*model, final_parts.train, final_parts.calibration, classes,
+                                   c.train.novelty_false_alarm)
+          : classifier::NoveltyModel::fit(
+                l.parts.train, l.parts.validation, chosen.validation_entropy, classes,
+                c.train.novelty_false_alarm, nullptr, nullptr,
+                chosen.validation_predicted.empty() ? nullptr : &chosen.validation_predicted);
+  if (!novelty.ok()) return novelty.status();
+  info.novelty = std::move(*novelty);
+  info.provenance.fit = classifier::FitChoice{c.budget_s, chose_defaults, study_runs};
+  classifier::ModelBundle bundle(std::move(info), std::move(*model));
+  auto false_alarms = classifier::testFalseAlarms(bundle, *prediction, l.parts.test);
+  if (!false_alarms.ok()) return false_alarms.status();
+  result.known_flagged_share = *false_alarms;
+  if (l.unseen_test.count > 0) {
+    auto unseen = classifier::scoreLeftOut(bundle, l, *prediction);
+    if (!unseen.ok()) return unseen.status();
+    result.unseen = std::move(*unseen);
+  }
+  if (auto s = bundle.save(c.train.out_dir); !s.ok()) return s;
+  result.test_windows = {std::move(*prediction), l.parts.test.labels};
+  return result;
+}
+
+}  // namespace regolith::tuning
