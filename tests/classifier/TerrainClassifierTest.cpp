@@ -530,10 +530,15 @@ TEST(TerrainClassifier, EnsembleMembersTrainedAtOnceEqualOneAfterTheOther) {
   EXPECT_EQ(one_by_one, at_once);
 }
 
-TEST(TerrainClassifier, CosineScheduleAnnealsTheLearningRatePerMember) {
+// tinySpec's network as a two-member ensemble, on 3 channels x 64 samples and 2 classes.
+absl::StatusOr<TerrainClassifier> twoMemberEnsemble() {
   auto spec = tinySpec("ensemble");
   spec.ensemble_members = 2;
-  auto model = TerrainClassifier::create(spec, 3, 64, 2, 3);
+  return TerrainClassifier::create(spec, 3, 64, 2, 3);
+}
+
+TEST(TerrainClassifier, CosineScheduleAnnealsTheLearningRatePerMember) {
+  auto model = twoMemberEnsemble();
   ASSERT_TRUE(model.ok()) << model.status();
   TrainOptions o;
   o.epochs = 5;
@@ -579,9 +584,7 @@ TEST(TerrainClassifier, AScheduleLongerThanTheEpochsIsFollowedUpToTheLastEpochRu
 
 // A retraining repeats each ensemble member's own best epoch.
 TEST(TerrainClassifier, EachMemberRunsItsOwnEpochsAndReportsItsBestEpoch) {
-  auto spec = tinySpec("ensemble");
-  spec.ensemble_members = 2;
-  auto model = TerrainClassifier::create(spec, 3, 64, 2, 3);
+  auto model = twoMemberEnsemble();
   ASSERT_TRUE(model.ok()) << model.status();
   TrainOptions o;
   o.epochs = 4;
