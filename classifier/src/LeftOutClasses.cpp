@@ -7,30 +7,19 @@
 namespace regolith::classifier {
 namespace {
 
-// The rows of `batch` that `keep` accepts (by label), in order.
+// The rows of `batch` that `keep` accepts (by label), in order, and their refs with them.
 template <typename Keep>
 WindowBatch rowsWhere(const WindowBatch& batch, Keep keep, std::vector<WindowRef>* refs = nullptr) {
-  WindowBatch out;
-  out.channels = batch.channels, out.window = batch.window;
-  const std::size_t stride = static_cast<std::size_t>(batch.channels) * batch.window;
-  std::vector<WindowRef> kept_refs;
+  std::vector<int> rows;
   for (int i = 0; i < batch.count; ++i) {
-    if (!keep(batch.labels[static_cast<std::size_t>(i)])) continue;
-    out.labels.push_back(batch.labels[static_cast<std::size_t>(i)]);
-    if (batch.units.size() == batch.labels.size())
-      out.units.push_back(batch.units[static_cast<std::size_t>(i)]);
-    if (batch.recordings.size() == batch.labels.size())
-      out.recordings.push_back(batch.recordings[static_cast<std::size_t>(i)]);
-    if (refs) kept_refs.push_back((*refs)[static_cast<std::size_t>(i)]);
+    if (keep(batch.labels[static_cast<std::size_t>(i)])) rows.push_back(i);
   }
-  out.count = static_cast<int>(out.labels.size());
-  out.data.resize(stride * out.labels.size());
-  for (int i = 0, row = 0; i < batch.count; ++i) {
-    if (!keep(batch.labels[static_cast<std::size_t>(i)])) continue;
-    std::copy(batch.window_data(i), batch.window_data(i) + stride, out.window_data(row++));
+  if (refs) {
+    std::vector<WindowRef> kept_refs;
+    for (int i : rows) kept_refs.push_back((*refs)[static_cast<std::size_t>(i)]);
+    *refs = std::move(kept_refs);
   }
-  if (refs) *refs = std::move(kept_refs);
-  return out;
+  return selectRows(batch, rows);
 }
 
 }  // namespace

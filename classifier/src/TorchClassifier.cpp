@@ -874,7 +874,6 @@ double searchTemperature(const TemperatureObjective& f) {
   return std::exp((lo + hi) / 2);
 }
 
-// One scale in [0, 10] per member, with measured offsets only (the spread they scale).
 // One epoch count in [1, epochs] per member, or none.
 absl::Status checkMemberEpochs(const TrainOptions& options, std::size_t members) {
   const auto& epochs = options.member_epochs;
@@ -892,6 +891,7 @@ absl::Status checkMemberEpochs(const TrainOptions& options, std::size_t members)
   return absl::OkStatus();
 }
 
+// One scale in [0, 10] per member, with measured offsets only (the spread they scale).
 absl::Status checkMemberOffsetScales(const TrainOptions& options, std::size_t members) {
   const auto& scales = options.member_offset_scales;
   if (scales.empty()) return absl::OkStatus();

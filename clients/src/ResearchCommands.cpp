@@ -158,8 +158,8 @@ void ResearchCommands::addFit(CLI::App& app) {
   fit_->add_option("--workers", fit_cmd_.workers, "parallel study runs")->capture_default_str();
   fit_->add_flag("--hold-out-calibration", fit_cmd_.hold_out_calibration,
                  "retrain on training + half the validation part and fit the temperature and "
-                 "novelty threshold on the other half, not the study run's (better calibrated, "
-                 "less accurate: README, \"fit's calibration\")");
+                 "novelty threshold on the other half, not the study run's (what each costs: "
+                 "README, \"fit's calibration\")");
   fit_->add_option("--inputs", fit_cmd_.train.input_set, "input streams; fused = all")
       ->capture_default_str();
   fit_->add_option("--seed", fit_cmd_.train.training.seed)->capture_default_str();

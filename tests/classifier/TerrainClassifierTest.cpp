@@ -537,6 +537,11 @@ absl::StatusOr<TerrainClassifier> twoMemberEnsemble() {
   return TerrainClassifier::create(spec, 3, 64, 2, 3);
 }
 
+// `model` trained with `o` on 64 toy windows, validated on 16 (3 channels x 64 samples).
+absl::StatusOr<TrainReport> trainOnToys(TerrainClassifier& model, const TrainOptions& o) {
+  return model.train(toyBatch(64, 3, 64, 4), toyBatch(16, 3, 64, 5), o);
+}
+
 TEST(TerrainClassifier, CosineScheduleAnnealsTheLearningRatePerMember) {
   auto model = twoMemberEnsemble();
   ASSERT_TRUE(model.ok()) << model.status();
@@ -545,7 +550,7 @@ TEST(TerrainClassifier, CosineScheduleAnnealsTheLearningRatePerMember) {
   o.patience = 5;
   o.learning_rate = 4e-3;
   o.cosine_schedule = true;
-  auto report = model->train(toyBatch(64, 3, 64, 4), toyBatch(16, 3, 64, 5), o);
+  auto report = trainOnToys(*model, o);
   ASSERT_TRUE(report.ok()) << report.status();
   ASSERT_EQ(report->epochs.size(), 10u);
   for (int member = 0; member < 2; ++member) {
@@ -556,7 +561,7 @@ TEST(TerrainClassifier, CosineScheduleAnnealsTheLearningRatePerMember) {
     for (int i = 1; i < 5; ++i) EXPECT_LT(e[i].learning_rate, e[i - 1].learning_rate);
   }
   o.cosine_schedule = false;
-  auto constant = model->train(toyBatch(64, 3, 64, 4), toyBatch(16, 3, 64, 5), o);
+  auto constant = trainOnToys(*model, o);
   ASSERT_TRUE(constant.ok());
   for (const auto& e : constant->epochs) EXPECT_DOUBLE_EQ(e.learning_rate, 4e-3);
 }
@@ -570,14 +575,14 @@ TEST(TerrainClassifier, AScheduleLongerThanTheEpochsIsFollowedUpToTheLastEpochRu
   o.patience = 3;
   o.learning_rate = 4e-3;
   o.schedule_epochs = 5;
-  auto report = model->train(toyBatch(64, 3, 64, 4), toyBatch(16, 3, 64, 5), o);
+  auto report = trainOnToys(*model, o);
   ASSERT_TRUE(report.ok()) << report.status();
   ASSERT_EQ(report->epochs.size(), 3u);
   EXPECT_DOUBLE_EQ(report->epochs[0].learning_rate, 4e-3);
   // Epoch 3 of 5 is half-way through the 5-epoch schedule; a 3-epoch one would end at 4e-5.
   EXPECT_NEAR(report->epochs[2].learning_rate, (4e-3 + 4e-5) / 2, 1e-12);
   o.schedule_epochs = 2;
-  const auto shorter = model->train(toyBatch(64, 3, 64, 4), toyBatch(16, 3, 64, 5), o);
+  const auto shorter = trainOnToys(*model, o);
   EXPECT_EQ(shorter.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(std::string(shorter.status().message()), ::testing::HasSubstr("schedule_epochs"));
 }
@@ -590,7 +595,7 @@ TEST(TerrainClassifier, EachMemberRunsItsOwnEpochsAndReportsItsBestEpoch) {
   o.epochs = 4;
   o.patience = 4;
   o.member_epochs = {2, 4};
-  auto report = model->train(toyBatch(64, 3, 64, 4), toyBatch(16, 3, 64, 5), o);
+  auto report = trainOnToys(*model, o);
   ASSERT_TRUE(report.ok()) << report.status();
   int first = 0, second = 0;
   for (const auto& e : report->epochs) ++(e.member == 0 ? first : second);
@@ -601,7 +606,7 @@ TEST(TerrainClassifier, EachMemberRunsItsOwnEpochsAndReportsItsBestEpoch) {
   EXPECT_EQ(report->member_best_epochs[1], report->best_epoch) << "best_epoch is the last's";
   for (const auto& bad : std::vector<std::vector<int>>{{2}, {0, 4}, {2, 5}}) {
     o.member_epochs = bad;
-    const auto refused = model->train(toyBatch(64, 3, 64, 4), toyBatch(16, 3, 64, 5), o);
+    const auto refused = trainOnToys(*model, o);
     EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
     EXPECT_THAT(std::string(refused.status().message()), ::testing::HasSubstr("member_epochs"));
   }

@@ -440,6 +440,16 @@ TEST_F(Scripting, SpectrogramFramesAreGivenInSeconds) {
 
 // `regolith fit` on a small simulated set within a small budget: a bundle the server can load,
 // never worse than the defaults on validation, its report and its study.
+// The training and validation window counts fit's first progress line states ("windows train
+// T / validation V"); -1 each when the line is missing.
+std::pair<int, int> fitParts(const std::string& progress) {
+  int train = -1, validation = -1;
+  const auto at = progress.find("windows train ");
+  if (at != std::string::npos)
+    std::sscanf(progress.c_str() + at, "windows train %d / validation %d", &train, &validation);
+  return {train, validation};
+}
+
 TEST_F(Scripting, FitSearchesWithinItsBudgetAndNeverLosesToTheDefaults) {
   const std::string logs = (*dir_ / "train" / "logs").string();
   const fs::path out = *dir_ / "fit";
@@ -485,12 +495,9 @@ TEST_F(Scripting, FitSearchesWithinItsBudgetAndNeverLosesToTheDefaults) {
   EXPECT_NEAR(bundle->info().spec.temperature, j["model"]["temperature"].get<double>(), 1e-5);
   EXPECT_NEAR(retrained["temperature"].get<double>(), j["model"]["temperature"].get<double>(),
               1e-9);
-  const auto parts_line = r.err.find("windows train ");
-  ASSERT_NE(parts_line, std::string::npos) << r.err;
-  int train_part = 0, validation_part = 0;
-  ASSERT_EQ(std::sscanf(r.err.c_str() + parts_line, "windows train %d / validation %d", &train_part,
-                        &validation_part),
-            2);
+  const auto [train_part, validation_part] = fitParts(r.err);
+  ASSERT_GT(train_part, 0) << r.err;
+  ASSERT_GT(validation_part, 0) << r.err;
   EXPECT_EQ(retrained["train_windows"].get<int>(), train_part + validation_part);
   EXPECT_EQ(retrained["calibration_windows"].get<int>(), 0);
   EXPECT_EQ(provenance.train_windows, train_part + validation_part);
@@ -540,6 +547,10 @@ TEST_F(Scripting, FitScoresAClassItsSplitLeavesOutAsUnseenTerrain) {
   EXPECT_EQ(provenance.train_windows, retrained["train_windows"].get<int>());
   EXPECT_NEAR(bundle->info().spec.temperature, retrained["temperature"].get<double>(), 1e-5);
   EXPECT_NE(r.err.find("the other half"), std::string::npos) << r.err;
+  const auto [train_part, validation_part] = fitParts(r.err);
+  EXPECT_EQ(retrained["train_windows"].get<int>() + retrained["calibration_windows"].get<int>(),
+            train_part + validation_part)
+      << "every training and validation window on one side";
 }
 
 // `eval --inference-precision` runs a bundle in another arithmetic than its own, so a user can

@@ -1,10 +1,34 @@
 #include "FinalFit.h"
 
 #include <algorithm>
+#include <map>
 
 #include "regolith/classifier/ModelBundle.h"
 
 namespace regolith::tuning {
+
+FinalFitRows finalFitRows(const classifier::WindowBatch& v) {
+  const auto known = [&](const std::vector<std::int32_t>& ids) {
+    return ids.size() == v.labels.size() && std::find(ids.begin(), ids.end(), -1) == ids.end();
+  };
+  const std::vector<std::int32_t>* ids = known(v.units)        ? &v.units
+                                         : known(v.recordings) ? &v.recordings
+                                                               : nullptr;
+  // Each unit's side, decided when its class first reaches it.
+  std::map<std::int32_t, bool> calibrates;  // unit -> side
+  std::map<std::int32_t, int> dealt;        // class -> units dealt so far
+  FinalFitRows rows;
+  for (int i = 0; i < v.count; ++i) {
+    const auto unit = ids ? (*ids)[static_cast<std::size_t>(i)] : i;
+    auto side = calibrates.find(unit);
+    if (side == calibrates.end()) {
+      const int order = dealt[v.labels[static_cast<std::size_t>(i)]]++;
+      side = calibrates.emplace(unit, order % 2 == 0).first;
+    }
+    (side->second ? rows.calibration : rows.training).push_back(i);
+  }
+  return rows;
+}
 
 FinalParts finalParts(const classifier::PreparedData& parts, bool hold_out_calibration) {
   if (!hold_out_calibration) return {classifier::concatenate(parts.train, parts.validation), {}};
@@ -27,7 +51,6 @@ absl::StatusOr<FitResult> retrainAndSave(const FitJob& c, const classifier::Trai
     final_training.member_epochs = members;
     final_training.epochs = *std::max_element(members.begin(), members.end());
   } else {
-    final_training.member_epochs.clear();
     final_training.epochs = chosen.best_epoch;
   }
   final_training.patience = final_training.epochs;

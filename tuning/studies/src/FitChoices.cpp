@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <map>
 #include <numeric>
 #include <string>
 #include <utility>
@@ -59,29 +58,6 @@ double retrainSeconds(const RunRecord& r, double parts) {
                                         : std::accumulate(members.begin(), members.end(), 0.0) /
                                               static_cast<double>(members.size());
   return r.seconds / std::max(1e-9, r.budget) * epochs * parts;
-}
-
-FinalFitRows finalFitRows(const classifier::WindowBatch& v) {
-  const auto known = [&](const std::vector<std::int32_t>& ids) {
-    return ids.size() == v.labels.size() && std::find(ids.begin(), ids.end(), -1) == ids.end();
-  };
-  const std::vector<std::int32_t>* ids = known(v.units)        ? &v.units
-                                         : known(v.recordings) ? &v.recordings
-                                                               : nullptr;
-  // Each unit's side, decided when its class first reaches it.
-  std::map<std::int32_t, bool> calibrates;  // unit -> side
-  std::map<std::int32_t, int> dealt;        // class -> units dealt so far
-  FinalFitRows rows;
-  for (int i = 0; i < v.count; ++i) {
-    const auto unit = ids ? (*ids)[static_cast<std::size_t>(i)] : i;
-    auto side = calibrates.find(unit);
-    if (side == calibrates.end()) {
-      const int order = dealt[v.labels[static_cast<std::size_t>(i)]]++;
-      side = calibrates.emplace(unit, order % 2 == 0).first;
-    }
-    (side->second ? rows.calibration : rows.training).push_back(i);
-  }
-  return rows;
 }
 
 std::optional<std::size_t> runToRetrain(const std::vector<RunRecord>& runs, double max_budget,

@@ -14,8 +14,8 @@ namespace regolith::tuning {
 absl::StatusOr<SearchSpace> fitSpace(const FitJob& job);
 
 // How long retraining run `r` for the final fit takes at its pace in the study [s]: seconds per
-// epoch times its best epoch times `parts` (the final fit's training windows over the training
-// part's).
+// epoch times its best epoch (its members' mean) times `parts` (the final fit's training windows
+// over the training part's).
 double retrainSeconds(const RunRecord& r, double parts);
 
 }  // namespace regolith::tuning

@@ -12,8 +12,8 @@
 //     schedule, stopped there). Its temperature and novelty threshold are the ones its
 //     train-only run fitted on validation, windows that run never trained on (the retrained
 //     model has none left). The retrained network is the more accurate, so that temperature
-//     leaves it underconfident; FitJob::hold_out_calibration trades accuracy for calibration
-//     (README, "fit's calibration").
+//     leaves it underconfident; FitJob::hold_out_calibration fits the retrained network's own
+//     at the cost of half the validation part's windows (README, "fit's calibration").
 //  4. The bundle is scored once on the untouched test part. In <out>: the bundle (bundle.yaml
 //     with FitChoice in its provenance, weights.pt) and fit.json; the study in <out>/study
 //     (resumable, as a tune study).
