@@ -463,6 +463,9 @@ TEST_F(Scripting, FitSearchesWithinItsBudgetAndNeverLosesToTheDefaults) {
             j["defaults"]["validation_loss"].get<double>());
   EXPECT_GE(j["study"]["runs"].get<int>(), 1) << "40 s leave room for a few runs";
   EXPECT_LT(j["seconds"].get<double>(), 40 + 30);
+  EXPECT_DOUBLE_EQ(j["over_budget_s"].get<double>(),
+                   std::max(0.0, j["seconds"].get<double>() - 40));
+  EXPECT_LE(j["smallest_search_budget_s"].get<double>(), 40) << "a search ran in 40 s";
   EXPECT_GT(j["test"]["accuracy"].get<double>(), 0.6);
   EXPECT_TRUE(fs::exists(out / "report.html"));
   EXPECT_TRUE(fs::exists(out / "fit.json"));
@@ -521,15 +524,28 @@ TEST_F(Scripting, FitSearchesWithinItsBudgetAndNeverLosesToTheDefaults) {
 }
 
 // A fit whose fold holds a class's only recording (Vulpi's DIRT_ROAD) leaves the class out of the
-// model, as train does, and scores its test windows as unseen terrain in fit.json.
+// model, as train does, and scores its test windows as unseen terrain in fit.json; given a budget
+// it cannot hold, it says so and still delivers.
 TEST_F(Scripting, FitScoresAClassItsSplitLeavesOutAsUnseenTerrain) {
   const fs::path out = *dir_ / "fit-unseen";
   auto r = run(cli() + " fit --data " + REGOLITH_SOURCE_DIR + "/data/specs/vulpi.yaml --out " +
                out.string() +
-               " --split-by recording --folds 3 --fold 0 --budget 5s --epochs 2 --step-s 0.5"
+               " --split-by recording --folds 3 --fold 0 --budget 0.5s --epochs 2 --step-s 0.5"
                " --hold-out-calibration --json -");
   ASSERT_EQ(r.exit_code, 0) << r.err << r.out;
   const auto j = nlohmann::json::parse(r.out);
+  // Half a second cannot hold loading Vulpi and training the defaults, let alone the final fit:
+  // fit says so as soon as it knows, still delivers the defaults, and says by how much it ran
+  // over.
+  EXPECT_NE(r.err.find("warning: the budget cannot hold the defaults' final fit"),
+            std::string::npos)
+      << r.err;
+  EXPECT_NE(r.err.find("a search needs a budget of at least"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("over the budget: test accuracy"), std::string::npos) << r.err;
+  EXPECT_EQ(j["chosen"], "defaults");
+  EXPECT_GT(j["over_budget_s"].get<double>(), 0.0);
+  EXPECT_NEAR(j["over_budget_s"].get<double>(), j["seconds"].get<double>() - 0.5, 1e-9);
+  EXPECT_GT(j["smallest_search_budget_s"].get<double>(), 0.5);
   ASSERT_TRUE(j.contains("unseen_terrain")) << "fold 0 of 3 holds DIRT_ROAD's recording";
   EXPECT_EQ(j["unseen_terrain"]["classes"], nlohmann::json::array({"DIRT_ROAD"}));
   EXPECT_GT(j["unseen_terrain"]["windows"].get<int>(), 100);  // 81 s every 0.5 s

@@ -94,6 +94,7 @@ nlohmann::json candidateJson(const Candidate& c) {
 struct Search {
   nlohmann::json study = {{"runs", 0}, {"seconds", 0.0}, {"stopped_at_deadline", false}};
   std::optional<Candidate> better;
+  double smallest_budget_s = 0;  // the least budget in which this job's search runs
 };
 
 // `parts`: the final fit's training windows over the training part's, for a run's retraining
@@ -174,6 +175,20 @@ absl::StatusOr<Search> searchPastDefaults(const FitJob& c, const classifier::Tra
   return search;
 }
 
+// The time held back from the search for the final fit [s]: the defaults' training time on the
+// final fit's windows, with room for a larger network, and a tenth of the budget for the runs
+// still under way at the deadline (measured on Vulpi: 8 min with 5 s held back overran by 23 s).
+double searchReserve(double defaults_s, double parts, double budget_s) {
+  return std::max(2.0 * defaults_s * parts + 5, 0.1 * budget_s);
+}
+
+// The least budget [s] in which a search runs: what is left after `elapsed` and the reserve
+// must exceed half the defaults' training time (searchWithinBudget's rule, solved for it).
+double smallestSearchBudget(double elapsed, double defaults_s, double parts) {
+  return std::max(elapsed + 2.0 * defaults_s * parts + 5 + defaults_s / 2,
+                  (elapsed + defaults_s / 2) / 0.9);
+}
+
 // Step 2 within the budget: the search runs until the time the final fit needs, or not at all
 // when that leaves too little.
 // `parts`: the final fit's training windows over the training part's.
@@ -183,13 +198,9 @@ absl::StatusOr<Search> searchWithinBudget(const FitJob& c, const classifier::Tra
                                           const std::function<std::string()>& stamp,
                                           std::ostream& progress) {
   const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
-  // The search runs until the time the final fit needs: the defaults' training time on the
-  // final fit's windows, with room for a larger network, and a tenth of the budget for the runs
-  // still under way at the deadline (measured on Vulpi: 8 min with 5 s held back overran by
-  // 23 s).
-  const double reserve = std::max(2.0 * defaults.seconds * parts + 5, 0.1 * c.budget_s);
-  const double search_s = c.budget_s - elapsed - reserve;
+  const double search_s = c.budget_s - elapsed - searchReserve(defaults.seconds, parts, c.budget_s);
   Search search;
+  search.smallest_budget_s = smallestSearchBudget(elapsed, defaults.seconds, parts);
   if (search_s > defaults.seconds / 2) {
     progress << stamp();
     // One LibTorch thread per run while runs share the cores; the defaults and the final fit,
@@ -209,9 +220,36 @@ absl::StatusOr<Search> searchWithinBudget(const FitJob& c, const classifier::Tra
         search.better ? search.better->validation_loss : defaults.validation_loss,
         defaults.validation_loss);
   } else {
-    progress << stamp() << " no time left for a search within the budget: the defaults stand\n";
+    progress << stamp()
+             << absl::StrFormat(
+                    " no time left for a search within the budget: the defaults stand (a search "
+                    "needs a budget of at least %s here)\n",
+                    minutes(std::ceil(search.smallest_budget_s)));
   }
   return search;
+}
+
+// The defaults' final fit [s]: their training time per epoch, times their members' mean best
+// epoch, times `parts` (retrainSeconds' rule for a study run).
+double finalFitSeconds(const Candidate& defaults, double parts) {
+  RunRecord run;
+  run.budget = defaults.training.epochs;
+  run.seconds = defaults.seconds;
+  run.metrics = {{"best_epoch", defaults.best_epoch},
+                 {"member_best_epochs", defaults.member_best_epochs}};
+  return retrainSeconds(run, parts);
+}
+
+// A budget that cannot hold even the defaults' final fit is overrun whatever fit does: say so
+// when it is known, not only at the end.
+void warnOfOverrun(double budget_s, double elapsed_s, double final_fit_s, const std::string& stamp,
+                   std::ostream& progress) {
+  const double over_s = elapsed_s + final_fit_s - budget_s;
+  if (over_s <= 0) return;
+  progress << absl::StrFormat(
+      "%s warning: the budget cannot hold the defaults' final fit (about %s more): fit will end "
+      "about %s past it\n",
+      stamp, minutes(std::ceil(final_fit_s)), minutes(std::ceil(over_s)));
 }
 
 // fit.json: the budget and time used, both candidates, the study, the test figures and any
@@ -221,6 +259,8 @@ nlohmann::json summaryJson(const FitJob& c, double seconds, const Candidate& def
   const Candidate& chosen = search.better ? *search.better : defaults;
   nlohmann::json j = {{"budget_s", c.budget_s},
                       {"seconds", seconds},
+                      {"over_budget_s", std::max(0.0, seconds - c.budget_s)},
+                      {"smallest_search_budget_s", search.smallest_budget_s},
                       {"chosen", search.better ? "incumbent" : "defaults"},
                       {"defaults", candidateJson(defaults)},
                       {"model", candidateJson(chosen)},
@@ -278,6 +318,7 @@ absl::StatusOr<FitResult> fitBundle(const FitJob& c, std::ostream& progress) {
   progress << absl::StrFormat("%s defaults: validation loss %.4f (epoch %d), %.0f s\n", stamp(),
                               defaults->validation_loss, defaults->best_epoch, defaults->seconds);
   const double parts = static_cast<double>(final_parts.train.count) / l.parts.train.count;
+  warnOfOverrun(c.budget_s, elapsed(), finalFitSeconds(*defaults, parts), stamp(), progress);
   auto searched = searchWithinBudget(c, l, *defaults, parts, start, stamp, progress);
   if (!searched.ok()) return searched.status();
   const Search& search = *searched;
@@ -304,8 +345,10 @@ absl::StatusOr<FitResult> fitBundle(const FitJob& c, std::ostream& progress) {
     classifier::printKnownFlagged(progress, *result->known_flagged_share);
   if (result->unseen) classifier::printUnseen(progress, *result->unseen);
   std::ofstream(fs::path(c.train.out_dir) / "fit.json") << result->summary.dump(2) << "\n";
+  const double over_s = elapsed() - c.budget_s;
   progress << absl::StrFormat(
-      "%s done: test accuracy %.3f, ECE %.3f, AUROC(entropy -> error) %s -> %s\n", stamp(),
+      "%s done%s: test accuracy %.3f, ECE %.3f, AUROC(entropy -> error) %s -> %s\n", stamp(),
+      over_s > 0 ? absl::StrCat(" ", minutes(std::ceil(over_s)), " over the budget") : "",
       result->test.accuracy, result->test.ece_top_label,
       classifier::aurocText(result->test.auroc_error_entropy), c.train.out_dir);
   return result;
