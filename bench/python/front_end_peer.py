@@ -47,7 +47,8 @@ def load_site(spec_path):
     stream already on the spec's clock, so the rows are the samples. The channels of every
     stream but the pose; idle stretches (every idle speed channel below its threshold for at
     least min_seconds) dropped; each log cut into its runs of one label, so no unit straddles a
-    terrain change. Sets CLASSES and RATE from the spec."""
+    terrain change. Each segment keeps its samples' times [s] and its log's file stem. Sets
+    CLASSES and RATE from the spec."""
     import csv
     import yaml
     global CLASSES, RATE
@@ -56,6 +57,8 @@ def load_site(spec_path):
         sys.exit(f"{spec_path}: only the labelled-csv layout is read here")
     CLASSES, RATE = list(spec["classes"]), float(spec["rate_hz"])
     channels = [c for st in spec["streams"] if st.get("role") != "pose" for c in st["channels"]]
+    time_column = spec["streams"][0]["time_column"]
+    to_seconds = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}[spec["streams"][0]["time_unit"]]
     idle = spec.get("idle", {})
     root = os.path.join(os.path.dirname(os.path.abspath(spec_path)), spec.get("root", "."))
     segments = []
@@ -63,6 +66,7 @@ def load_site(spec_path):
         with open(path) as f:
             rows = list(csv.DictReader(f))
         x = np.array([[float(r[c]) for c in channels] for r in rows], dtype=np.float32)
+        t = np.array([float(r[time_column]) * to_seconds for r in rows])
         label = np.array([CLASSES.index(r[spec.get("label_column", "label")])
                           if r[spec.get("label_column", "label")] in CLASSES else -1
                           for r in rows])
@@ -82,7 +86,8 @@ def load_site(spec_path):
         edges = np.flatnonzero(np.diff(np.r_[-2, np.where(keep, label, -1), -2]) != 0)
         for a, b in zip(edges[:-1], edges[1:]):
             if keep[a]:
-                segments.append({"label": int(label[a]), "x": x[a:b], "log": path})
+                segments.append({"label": int(label[a]), "x": x[a:b], "t": t[a:b], "log": path,
+                                 "recording": os.path.splitext(os.path.basename(path))[0]})
     return segments
 
 
@@ -101,7 +106,9 @@ def logs(segments):
 
 
 def load():
-    """Each recording on a 50-Hz clock: IMU interpolated, wheels held; standstill dropped."""
+    """Each recording on a 50-Hz clock: IMU interpolated, wheels held; standstill dropped. Each
+    keeps its samples' times in the log's clock [s] and its name as Regolith writes it
+    (CLASS/N)."""
     recordings = []
     for label, name in enumerate(CLASSES):
         for imu_path in sorted(glob.glob(f"{ROOT}/{name}/imu_*.csv")):
@@ -115,7 +122,8 @@ def load():
             x += [pro[k][held] for k in ["velL", "velR", "curL", "curR"]]
             x = np.stack(x, 1).astype(np.float32)
             moving = (np.abs(x[:, 6]) > 0.05) | (np.abs(x[:, 7]) > 0.05)
-            recordings.append({"label": label, "x": x[moving]})
+            recordings.append({"label": label, "x": x[moving], "t": t[moving],
+                               "recording": f"{name}/{n}"})
     return recordings
 
 
