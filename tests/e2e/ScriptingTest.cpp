@@ -484,6 +484,9 @@ TEST_F(Scripting, FitSearchesWithinItsBudgetAndNeverLosesToTheDefaults) {
   ASSERT_TRUE(bundle.ok()) << bundle.status();
   ASSERT_TRUE(bundle->info().novelty.has_value());
   EXPECT_TRUE(bundle->info().novelty->density.has_value());
+  // All four signals, the retrained network's features included, as a trained bundle has.
+  EXPECT_TRUE(bundle->info().novelty->feature_density.has_value());
+  EXPECT_TRUE(bundle->info().novelty->waveform.has_value());
   EXPECT_DOUBLE_EQ(bundle->info().novelty->false_alarm, 0.1);
   // Retrained up to each member's best epoch, at the run's own learning rates over those epochs,
   // on training + validation, with the run's temperature.
