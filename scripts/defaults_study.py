@@ -232,6 +232,12 @@ for _n in ("10", "15"):
 # are a moving average over the last batches, and recomputing them lowered the validation loss.
 CANDIDATES["ensemble-3/epochs-30/prior-2/precise-bn"] = (
     CANDIDATES["ensemble-3/epochs-30/prior-2"] + ["--precise-bn"])
+# Session 34: after the validation part has chosen the epochs, the temperature and the novelty
+# quantiles, the network trained again on training + validation (--retrain-on-validation, what
+# `regolith fit` does to its choice): the PyTorch baseline trained on everything but the test
+# part had matched the defaults on Vulpi's blocks and led on new drives.
+CANDIDATES["ensemble-3/epochs-30/prior-2/retrain"] = (
+    CANDIDATES["ensemble-3/epochs-30/prior-2"] + ["--retrain-on-validation"])
 # The best epoch of a smoothed validation curve (--best-epoch-window K: the middle of the K
 # consecutive epochs with the lowest mean validation loss), not its single lowest point.
 for _k in ("3", "5"):

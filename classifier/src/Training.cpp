@@ -191,6 +191,88 @@ absl::StatusOr<NoveltyModel> fitNovelty(const TerrainClassifier& model, const Wi
                            &predicted);
 }
 
+TrainOptions retrainOptions(const TrainOptions& run, int best_epoch,
+                            const std::vector<int>& member_best_epochs, int members) {
+  TrainOptions o = run;
+  o.schedule_epochs = std::max(run.schedule_epochs, run.epochs);
+  o.member_epochs.clear();
+  if (members > 1 && member_best_epochs.size() == static_cast<std::size_t>(members)) {
+    o.member_epochs = member_best_epochs;
+    o.epochs = *std::max_element(member_best_epochs.begin(), member_best_epochs.end());
+  } else {
+    o.epochs = std::max(1, best_epoch);
+  }
+  o.patience = o.epochs;
+  o.keep_best_epoch = false;  // the run chose the epochs on its validation part
+  o.fit_temperature = false;
+  return o;
+}
+
+absl::StatusOr<NoveltyModel> fitNoveltyAfterRetraining(
+    const TerrainClassifier& retrained, const WindowBatch& train, const WindowBatch& validation,
+    const std::vector<double>& run_validation_entropy,
+    const std::vector<std::int32_t>* run_validation_predicted, int classes, double false_alarm) {
+  auto train_features = retrained.features(train.data.data(), train.count);
+  if (!train_features.ok()) return train_features.status();
+  auto validation_features = retrained.features(validation.data.data(), validation.count);
+  if (!validation_features.ok()) return validation_features.status();
+  return NoveltyModel::fit(train, validation, run_validation_entropy, classes, false_alarm,
+                           &*train_features, &*validation_features, run_validation_predicted);
+}
+
+namespace {
+
+// What the run saw of the validation part, for the novelty model of its retrained network.
+struct RunValidation {
+  std::vector<double> entropy;
+  std::vector<std::int32_t> predicted;
+  TrainOptions retraining;  // what the final network trained with
+};
+
+// TrainingJob::retrain_on_validation: `model`, trained on d's training part with `report`,
+// replaced by the same network trained again on training + validation (retrainOptions) with
+// the run's temperature; returns the run's view of the validation part.
+absl::StatusOr<RunValidation> retrainOnValidation(const TrainingJob& job, const TrainingData& d,
+                                                  TerrainClassifier& model, TrainReport& report,
+                                                  std::ostream& progress) {
+  auto seen = model.predict(d.parts.validation);
+  if (!seen.ok()) return seen.status();
+  RunValidation run;
+  const auto& h = seen->predictive_entropy;
+  run.entropy.assign(h.data(), h.data() + h.size());
+  for (int i = 0; i < seen->windows(); ++i) run.predicted.push_back(seen->predictedClass(i));
+  const TrainOptions options = retrainOptions(
+      job.training, report.best_epoch, report.member_best_epochs, job.model.ensemble_members);
+  auto retrained = TerrainClassifier::create(
+      job.model, static_cast<int>(d.channels.size()), job.windows.window_samples,
+      static_cast<int>(d.dataset.class_names.size()), job.training.seed);
+  if (!retrained.ok()) return retrained.status();
+  const WindowBatch all = concatenate(d.parts.train, d.parts.validation);
+  auto again = retrained->train(all, WindowBatch{}, options, epochPrinter(job, progress));
+  if (!again.ok()) return again.status();
+  if (auto s = retrained->setTemperature(static_cast<float>(report.temperature)); !s.ok()) return s;
+  again->temperature = report.temperature;
+  again->temperature_at_lower_bound = report.temperature_at_lower_bound;
+  again->validation_nll_before_temperature = report.validation_nll_before_temperature;
+  again->validation_nll_after_temperature = report.validation_nll_after_temperature;
+  again->member_best_epochs = report.member_best_epochs;
+  again->best_epoch = report.best_epoch;
+  progress << absl::StrFormat(
+      "  retrained on training + validation (%d windows, %s) in %.1f s, with the run's "
+      "temperature %.3f\n",
+      all.count,
+      options.member_epochs.empty()
+          ? absl::StrCat(options.epochs, " epochs")
+          : absl::StrCat(absl::StrJoin(options.member_epochs, "/"), " epochs per member"),
+      again->seconds, report.temperature);
+  model = std::move(*retrained);
+  report = std::move(*again);
+  run.retraining = options;
+  return run;
+}
+
+}  // namespace
+
 absl::StatusOr<TrainResult> trainBundle(const TrainingJob& job, std::ostream& progress) {
   auto loaded = loadTrainingData(job.data, job.root, job.input_set, nullptr, job.windows, job.split,
                                  std::nullopt);
@@ -232,6 +314,12 @@ absl::StatusOr<TrainResult> trainBundle(const TrainingJob& job, const TrainingDa
   }
   printOffsetSpread(progress, d.channels, report->augment_offset_spread,
                     job.training.member_offset_scales);
+  std::optional<RunValidation> run;
+  if (job.retrain_on_validation && d.parts.validation.count > 0) {
+    auto r = retrainOnValidation(job, d, *model, *report, progress);
+    if (!r.ok()) return r.status();
+    run = std::move(*r);
+  }
   auto prediction = model->predict(d.parts.test);
   if (!prediction.ok()) return prediction.status();
   TrainResult result;
@@ -243,11 +331,20 @@ absl::StatusOr<TrainResult> trainBundle(const TrainingJob& job, const TrainingDa
   result.validation_windows = static_cast<std::size_t>(d.parts.validation.count);
   result.test_windows = static_cast<std::size_t>(d.parts.test.count);
 
-  auto info = describeBundle(job, d, model->spec(), result.test, *report);
+  TrainingJob described = job;
+  if (run) described.training = run->retraining;
+  auto info = describeBundle(described, d, model->spec(), result.test, *report);
+  if (run) {  // no window is held out from the retrained network
+    info.provenance.train_windows = d.parts.train.count + d.parts.validation.count;
+    info.provenance.validation_windows = 0;
+  }
   if (d.parts.validation.count > 0) {
+    const int classes = static_cast<int>(d.dataset.class_names.size());
     auto novelty =
-        fitNovelty(*model, d.parts.train, d.parts.validation,
-                   static_cast<int>(d.dataset.class_names.size()), job.novelty_false_alarm);
+        run ? fitNoveltyAfterRetraining(*model, d.parts.train, d.parts.validation, run->entropy,
+                                        &run->predicted, classes, job.novelty_false_alarm)
+            : fitNovelty(*model, d.parts.train, d.parts.validation, classes,
+                         job.novelty_false_alarm);
     if (!novelty.ok()) return novelty.status();
     const int kept = novelty->density ? novelty->density->classesKept() : 0;
     const int features = novelty->feature_density ? novelty->feature_density->dims() : 0;

@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <set>
@@ -9,6 +10,7 @@
 
 #include "../SmallSite.h"
 #include "regolith/classifier/ModelBundle.h"
+#include "regolith/classifier/Training.h"
 #include "regolith/tuning/Fit.h"
 #include "regolith/tuning/TrainingStudy.h"
 
@@ -154,6 +156,48 @@ TEST(Tune, RunsAResumableStudyAndWritesALoadableIncumbent) {
   EXPECT_EQ((*resumed)["resumed_runs"].get<int>(), 6) << again.str();
   EXPECT_THAT(again.str(), ::testing::HasSubstr("6 finished runs found"));
   EXPECT_EQ((*resumed)["incumbent"]["config_id"], (*summary)["incumbent"]["config_id"]);
+  fs::remove_all(dir);
+}
+
+// `train --retrain-on-validation`: the run trains and chooses on the validation part as
+// always, then the network trains again on training + validation for each member's best
+// epoch, on the run's schedule, with the run's temperature, and keeps all four novelty signals.
+TEST(RetrainOnValidation, RepeatsTheRunOnTrainingAndValidationWithItsTemperature) {
+  const auto dir = fs::temp_directory_path() / ("regolith_retrain_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  auto logs = regolith::testing::simulateSmallSite(dir);
+  ASSERT_TRUE(logs.ok()) << logs.status();
+  classifier::TrainingJob job;
+  job.data = *logs;
+  job.training.epochs = 4;
+  job.model.mc_samples = 4;
+  job.out_dir = (dir / "run").string();
+  std::ostringstream quiet;
+  auto run = classifier::trainBundle(job, quiet);
+  ASSERT_TRUE(run.ok()) << run.status();
+  job.retrain_on_validation = true;
+  job.out_dir = (dir / "retrained").string();
+  std::ostringstream log;
+  auto retrained = classifier::trainBundle(job, log);
+  ASSERT_TRUE(retrained.ok()) << retrained.status();
+  EXPECT_THAT(log.str(), ::testing::HasSubstr("retrained on training + validation"));
+
+  const auto& member_best = run->report.member_best_epochs;
+  ASSERT_EQ(member_best.size(), 3u) << "the defaults' three members";
+  EXPECT_EQ(retrained->report.member_best_epochs, member_best) << "the same run chose them";
+  auto bundle = classifier::ModelBundle::load(job.out_dir);
+  ASSERT_TRUE(bundle.ok()) << bundle.status();
+  const auto& p = bundle->info().provenance;
+  EXPECT_EQ(p.training.member_epochs, member_best);
+  EXPECT_EQ(p.training.epochs, *std::max_element(member_best.begin(), member_best.end()));
+  EXPECT_EQ(p.training.schedule_epochs, 4) << "the run's schedule, stopped at each best epoch";
+  EXPECT_EQ(p.train_windows, static_cast<int>(run->train_windows + run->validation_windows));
+  EXPECT_EQ(p.validation_windows, 0) << "nothing is held out from the final network";
+  EXPECT_NEAR(bundle->info().spec.temperature, run->report.temperature, 1e-6);
+  ASSERT_TRUE(bundle->info().novelty.has_value());
+  EXPECT_TRUE(bundle->info().novelty->feature_density.has_value());
+  EXPECT_TRUE(bundle->info().novelty->waveform.has_value());
+  EXPECT_EQ(retrained->test.windows, run->test.windows) << "the same test part";
   fs::remove_all(dir);
 }
 

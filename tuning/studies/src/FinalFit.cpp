@@ -38,50 +38,12 @@ FinalParts finalParts(const classifier::PreparedData& parts, bool hold_out_calib
       classifier::selectRows(parts.validation, rows.calibration)};
 }
 
-namespace {
-
-// The novelty model of a network retrained on training + validation, scored against the
-// validation part as its run saw it: the run's predictive entropies and predicted classes (kept
-// by the study), so the entropy's quantiles come from windows the scoring network never trained
-// on. The densities are fitted on the training part alone; the feature density reads the
-// retrained network's features, whose validation quantiles come from windows it trained on
-// (no held-out window is left), which makes them tighter than on new ground.
-absl::StatusOr<classifier::NoveltyModel> runsNovelty(const classifier::TerrainClassifier& model,
-                                                     const classifier::TrainingData& l,
-                                                     const Candidate& run, int classes,
-                                                     double false_alarm) {
-  auto train_features = model.features(l.parts.train.data.data(), l.parts.train.count);
-  if (!train_features.ok()) return train_features.status();
-  auto validation_features =
-      model.features(l.parts.validation.data.data(), l.parts.validation.count);
-  if (!validation_features.ok()) return validation_features.status();
-  return classifier::NoveltyModel::fit(
-      l.parts.train, l.parts.validation, run.validation_entropy, classes, false_alarm,
-      &*train_features, &*validation_features,
-      run.validation_predicted.empty() ? nullptr : &run.validation_predicted);
-}
-
-}  // namespace
-
 absl::StatusOr<FitResult> retrainAndSave(const FitJob& c, const classifier::TrainingData& l,
                                          const FinalParts& final_parts, const Candidate& chosen,
                                          bool chose_defaults, int study_runs) {
-  classifier::TrainOptions final_training = chosen.training;
-  final_training.schedule_epochs =
-      std::max(chosen.training.schedule_epochs, chosen.training.epochs);
-  // Each member its own best epoch, when the run says which.
-  const auto& members = chosen.member_best_epochs;
-  if (members.size() > 1 &&
-      members.size() == static_cast<std::size_t>(chosen.spec.ensemble_members)) {
-    final_training.member_epochs = members;
-    final_training.epochs = *std::max_element(members.begin(), members.end());
-  } else {
-    final_training.epochs = chosen.best_epoch;
-  }
-  final_training.patience = final_training.epochs;
-  // The run chose the epoch count on its validation part; any calibration windows serve the
-  // temperature (and the novelty threshold) alone.
-  final_training.keep_best_epoch = false;
+  classifier::TrainOptions final_training = classifier::retrainOptions(
+      chosen.training, chosen.best_epoch, chosen.member_best_epochs, chosen.spec.ensemble_members);
+  // Any calibration windows serve the temperature (and the novelty threshold) alone.
   const bool calibrates = final_parts.calibration.count > 0;
   final_training.fit_temperature = calibrates && chosen.training.fit_temperature;
   const int classes = static_cast<int>(l.dataset.class_names.size());
@@ -113,10 +75,13 @@ absl::StatusOr<FitResult> retrainAndSave(const FitJob& c, const classifier::Trai
   auto info = classifier::describeBundle(job, l, model->spec(), result.test, *report);
   info.provenance.train_windows = final_parts.train.count;
   info.provenance.validation_windows = final_parts.calibration.count;
-  auto novelty = calibrates
-                     ? classifier::fitNovelty(*model, final_parts.train, final_parts.calibration,
-                                              classes, c.train.novelty_false_alarm)
-                     : runsNovelty(*model, l, chosen, classes, c.train.novelty_false_alarm);
+  auto novelty =
+      calibrates ? classifier::fitNovelty(*model, final_parts.train, final_parts.calibration,
+                                          classes, c.train.novelty_false_alarm)
+                 : classifier::fitNoveltyAfterRetraining(
+                       *model, l.parts.train, l.parts.validation, chosen.validation_entropy,
+                       chosen.validation_predicted.empty() ? nullptr : &chosen.validation_predicted,
+                       classes, c.train.novelty_false_alarm);
   if (!novelty.ok()) return novelty.status();
   info.novelty = std::move(*novelty);
   info.provenance.fit = classifier::FitChoice{c.budget_s, chose_defaults, study_runs};

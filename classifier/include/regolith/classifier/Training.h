@@ -6,6 +6,7 @@
 //   TrainingJob job;  job.data = "logs/dataset.yaml";  job.out_dir = "model";
 //   auto trained = classifier::trainBundle(job, std::cout);   // progress lines on std::cout
 
+#include <cstdint>
 #include <optional>
 #include <ostream>
 #include <string>
@@ -33,6 +34,11 @@ struct TrainingJob {
   // The share of validation windows the novelty threshold flags, in (0, 1) (the bundle records it
   // as novelty.false_alarm).
   double novelty_false_alarm = NoveltyModel::kDefaultFalseAlarm;
+  // After the epochs, the temperature and the novelty quantiles are chosen on the validation
+  // part, train the network again on training + validation the way the run trained it
+  // (retrainOptions) and keep the run's temperature and entropy quantiles (what `regolith fit`
+  // does to its choice). About twice the training time.
+  bool retrain_on_validation = false;
   std::string created_by = "regolith";  // recorded in the bundle's provenance
 };
 
@@ -91,6 +97,24 @@ BundleInfo describeBundle(const TrainingJob& job, const TrainingData& data, cons
 absl::StatusOr<NoveltyModel> fitNovelty(const TerrainClassifier& model, const WindowBatch& train,
                                         const WindowBatch& validation, int classes,
                                         double false_alarm);
+
+// The options that train a network again the way a run trained it, on more windows: each
+// member for its own best epoch (`member_best_epochs` when there is one per member of the
+// `members`, else every member for `best_epoch`), on the run's learning-rate schedule (its
+// epochs, stopped there), with no validation choice of epoch and no temperature fit (the run's
+// is kept).
+TrainOptions retrainOptions(const TrainOptions& run, int best_epoch,
+                            const std::vector<int>& member_best_epochs, int members);
+
+// The novelty model of a network retrained on `train` + `validation` (nothing held out): the
+// densities fitted on `train`, the feature density on the retrained network's features (its
+// quantiles on `validation`, which it trained on, so somewhat tight), and the entropy and
+// waveform quantiles from the run's predictive entropies and predicted classes of
+// `validation`, windows the run never trained on.
+absl::StatusOr<NoveltyModel> fitNoveltyAfterRetraining(
+    const TerrainClassifier& retrained, const WindowBatch& train, const WindowBatch& validation,
+    const std::vector<double>& run_validation_entropy,
+    const std::vector<std::int32_t>* run_validation_predicted, int classes, double false_alarm);
 
 struct TrainResult {
   ClassificationMetrics test;           // over the model's classes
