@@ -49,6 +49,7 @@ endif()
 # The networks (LibTorch behind a pimpl), model bundles, and the training and evaluation
 # pipelines over them (Training.h, Evaluation.h: no torch header in those files).
 add_library(regolith_classifier STATIC
+  src/CrossValidation.cpp
   src/Evaluation.cpp
   src/LeftOutClasses.cpp
   src/MetricsReport.cpp
