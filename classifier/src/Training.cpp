@@ -141,22 +141,37 @@ BundleInfo describeBundle(const TrainingJob& job, const TrainingData& d, const M
   return info;
 }
 
-absl::StatusOr<NoveltyModel> fitNovelty(const TerrainClassifier& model, const WindowBatch& train,
-                                        const WindowBatch& validation, int classes,
-                                        double false_alarm) {
-  auto predicted_validation = model.predict(validation);
-  if (!predicted_validation.ok()) return predicted_validation.status();
-  const auto& h = predicted_validation->predictive_entropy;
+absl::StatusOr<WindowsSeen> windowsSeen(const TerrainClassifier& model, const WindowBatch& batch) {
+  auto prediction = model.predict(batch);
+  if (!prediction.ok()) return prediction.status();
+  WindowsSeen seen;
+  const auto& h = prediction->predictive_entropy;
+  seen.entropy.assign(h.data(), h.data() + h.size());
+  for (int i = 0; i < prediction->windows(); ++i)
+    seen.predicted.push_back(prediction->predictedClass(i));
+  return seen;
+}
+
+absl::StatusOr<NoveltyModel> fitNoveltySeen(const TerrainClassifier& model,
+                                            const WindowBatch& train, const WindowBatch& validation,
+                                            const WindowsSeen& seen_validation, int classes,
+                                            double false_alarm) {
   auto train_features = model.features(train.data.data(), train.count);
   if (!train_features.ok()) return train_features.status();
   auto validation_features = model.features(validation.data.data(), validation.count);
   if (!validation_features.ok()) return validation_features.status();
-  std::vector<std::int32_t> predicted;
-  for (int i = 0; i < predicted_validation->windows(); ++i)
-    predicted.push_back(predicted_validation->predictedClass(i));
-  return NoveltyModel::fit(train, validation, std::vector<double>(h.data(), h.data() + h.size()),
-                           classes, false_alarm, &*train_features, &*validation_features,
-                           &predicted);
+  return NoveltyModel::fit(
+      train, validation, seen_validation.entropy, classes, false_alarm, &*train_features,
+      &*validation_features,
+      seen_validation.predicted.empty() ? nullptr : &seen_validation.predicted);
+}
+
+absl::StatusOr<NoveltyModel> fitNovelty(const TerrainClassifier& model, const WindowBatch& train,
+                                        const WindowBatch& validation, int classes,
+                                        double false_alarm) {
+  auto seen = windowsSeen(model, validation);
+  if (!seen.ok()) return seen.status();
+  return fitNoveltySeen(model, train, validation, *seen, classes, false_alarm);
 }
 
 TrainOptions retrainOptions(const TrainOptions& run, int best_epoch,
@@ -176,24 +191,11 @@ TrainOptions retrainOptions(const TrainOptions& run, int best_epoch,
   return o;
 }
 
-absl::StatusOr<NoveltyModel> fitNoveltyAfterRetraining(
-    const TerrainClassifier& retrained, const WindowBatch& train, const WindowBatch& validation,
-    const std::vector<double>& run_validation_entropy,
-    const std::vector<std::int32_t>* run_validation_predicted, int classes, double false_alarm) {
-  auto train_features = retrained.features(train.data.data(), train.count);
-  if (!train_features.ok()) return train_features.status();
-  auto validation_features = retrained.features(validation.data.data(), validation.count);
-  if (!validation_features.ok()) return validation_features.status();
-  return NoveltyModel::fit(train, validation, run_validation_entropy, classes, false_alarm,
-                           &*train_features, &*validation_features, run_validation_predicted);
-}
-
 namespace {
 
-// What the run saw of the validation part, for the novelty model of its retrained network.
+// What retrainOnValidation leaves for the novelty model and the provenance.
 struct RunValidation {
-  std::vector<double> entropy;
-  std::vector<std::int32_t> predicted;
+  WindowsSeen seen;         // the run's view of the validation part
   TrainOptions retraining;  // what the final network trained with
 };
 
@@ -203,12 +205,9 @@ struct RunValidation {
 absl::StatusOr<RunValidation> retrainOnValidation(const TrainingJob& job, const TrainingData& d,
                                                   TerrainClassifier& model, TrainReport& report,
                                                   std::ostream& progress) {
-  auto seen = model.predict(d.parts.validation);
+  auto seen = windowsSeen(model, d.parts.validation);
   if (!seen.ok()) return seen.status();
-  RunValidation run;
-  const auto& h = seen->predictive_entropy;
-  run.entropy.assign(h.data(), h.data() + h.size());
-  for (int i = 0; i < seen->windows(); ++i) run.predicted.push_back(seen->predictedClass(i));
+  RunValidation run{std::move(*seen), {}};
   const TrainOptions options = retrainOptions(
       job.training, report.best_epoch, report.member_best_epochs, job.model.ensemble_members);
   auto retrained = TerrainClassifier::create(
@@ -308,11 +307,10 @@ absl::StatusOr<TrainResult> trainBundle(const TrainingJob& job, const TrainingDa
   }
   if (d.parts.validation.count > 0) {
     const int classes = static_cast<int>(d.dataset.class_names.size());
-    auto novelty =
-        run ? fitNoveltyAfterRetraining(*model, d.parts.train, d.parts.validation, run->entropy,
-                                        &run->predicted, classes, job.novelty_false_alarm)
-            : fitNovelty(*model, d.parts.train, d.parts.validation, classes,
-                         job.novelty_false_alarm);
+    auto novelty = run ? fitNoveltySeen(*model, d.parts.train, d.parts.validation, run->seen,
+                                        classes, job.novelty_false_alarm)
+                       : fitNovelty(*model, d.parts.train, d.parts.validation, classes,
+                                    job.novelty_false_alarm);
     if (!novelty.ok()) return novelty.status();
     const int kept = novelty->density ? novelty->density->classesKept() : 0;
     const int features = novelty->feature_density ? novelty->feature_density->dims() : 0;

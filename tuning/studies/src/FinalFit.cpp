@@ -75,13 +75,12 @@ absl::StatusOr<FitResult> retrainAndSave(const FitJob& c, const classifier::Trai
   auto info = classifier::describeBundle(job, l, model->spec(), result.test, *report);
   info.provenance.train_windows = final_parts.train.count;
   info.provenance.validation_windows = final_parts.calibration.count;
-  auto novelty =
-      calibrates ? classifier::fitNovelty(*model, final_parts.train, final_parts.calibration,
-                                          classes, c.train.novelty_false_alarm)
-                 : classifier::fitNoveltyAfterRetraining(
-                       *model, l.parts.train, l.parts.validation, chosen.validation_entropy,
-                       chosen.validation_predicted.empty() ? nullptr : &chosen.validation_predicted,
-                       classes, c.train.novelty_false_alarm);
+  auto novelty = calibrates
+                     ? classifier::fitNovelty(*model, final_parts.train, final_parts.calibration,
+                                              classes, c.train.novelty_false_alarm)
+                     : classifier::fitNoveltySeen(*model, l.parts.train, l.parts.validation,
+                                                  chosen.validation_seen, classes,
+                                                  c.train.novelty_false_alarm);
   if (!novelty.ok()) return novelty.status();
   info.novelty = std::move(*novelty);
   info.provenance.fit = classifier::FitChoice{c.budget_s, chose_defaults, study_runs};

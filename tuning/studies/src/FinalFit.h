@@ -21,10 +21,8 @@ struct Candidate {
   std::vector<int> member_best_epochs;      // an ensemble's, per member
   double temperature = 1;                   // fitted on validation
   bool temperature_at_lower_bound = false;  // TrainReport's
-  // The predictive entropy [nats] of each validation window, for the novelty model (runs that
-  // may be chosen only).
-  std::vector<double> validation_entropy;
-  std::vector<std::int32_t> validation_predicted;  // and its predicted class
+  // Its view of the validation part, for the novelty model (runs that may be chosen only).
+  classifier::WindowsSeen validation_seen;
   double seconds = 0;
 };
 

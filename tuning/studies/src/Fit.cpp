@@ -49,12 +49,9 @@ absl::StatusOr<Candidate> trainAndValidate(const classifier::ModelSpec& spec,
   c.temperature_at_lower_bound = report->temperature_at_lower_bound;
   c.seconds = report->seconds;
   if (with_threshold) {
-    auto validation = model->predict(l.parts.validation);
-    if (!validation.ok()) return validation.status();
-    const auto& h = validation->predictive_entropy;
-    c.validation_entropy.assign(h.data(), h.data() + h.size());
-    for (int i = 0; i < validation->windows(); ++i)
-      c.validation_predicted.push_back(validation->predictedClass(i));
+    auto seen = classifier::windowsSeen(*model, l.parts.validation);
+    if (!seen.ok()) return seen.status();
+    c.validation_seen = std::move(*seen);
   }
   return c;
 }
@@ -79,12 +76,12 @@ nlohmann::json candidateJson(const Candidate& c) {
   if (c.training.augment_offsets == "measured")
     j["augment_offset_scale"] = c.training.augment_offset_scale;
   if (!c.spec.member_front_ends.empty()) j["member_front_ends"] = c.spec.member_front_ends;
-  if (!c.validation_entropy.empty()) {
+  if (!c.validation_seen.entropy.empty()) {
     // Rounded: runs.jsonl keeps these for the run that may win, not for reading.
     std::vector<double> rounded;
-    for (double h : c.validation_entropy) rounded.push_back(std::round(h * 1e6) / 1e6);
+    for (double h : c.validation_seen.entropy) rounded.push_back(std::round(h * 1e6) / 1e6);
     j["validation_entropy_nats"] = rounded;
-    j["validation_predicted"] = c.validation_predicted;
+    j["validation_predicted"] = c.validation_seen.predicted;
   }
   return j;
 }
@@ -166,27 +163,34 @@ absl::StatusOr<Search> searchPastDefaults(const FitJob& c, const classifier::Tra
     inc.member_best_epochs = best.metrics.value("member_best_epochs", std::vector<int>{});
     inc.temperature = best.metrics.value("temperature", 1.0);
     inc.temperature_at_lower_bound = best.metrics.value("temperature_at_lower_bound", false);
-    inc.validation_entropy = best.metrics["validation_entropy_nats"].get<std::vector<double>>();
+    inc.validation_seen.entropy =
+        best.metrics["validation_entropy_nats"].get<std::vector<double>>();
     if (best.metrics.contains("validation_predicted"))
-      inc.validation_predicted =
+      inc.validation_seen.predicted =
           best.metrics["validation_predicted"].get<std::vector<std::int32_t>>();
     search.better = std::move(inc);
   }
   return search;
 }
 
-// The time held back from the search for the final fit [s]: the defaults' training time on the
-// final fit's windows, with room for a larger network, and a tenth of the budget for the runs
-// still under way at the deadline (measured on Vulpi: 8 min with 5 s held back overran by 23 s).
-double searchReserve(double defaults_s, double parts, double budget_s) {
-  return std::max(2.0 * defaults_s * parts + 5, 0.1 * budget_s);
+// The time held back from the search for the final fit [s]: the larger of `held_back_s` (the
+// defaults' training time on the final fit's windows, with room for a larger network) and a
+// share of the budget for the runs still under way at the deadline (measured on Vulpi: 8 min
+// with 5 s held back overran by 23 s). A search runs when what is left exceeds half the
+// defaults' training time.
+constexpr double kReservedShare = 0.1;
+double heldBackSeconds(double defaults_s, double parts) { return 2.0 * defaults_s * parts + 5; }
+double searchSeconds(double budget_s, double elapsed, double defaults_s, double parts) {
+  return budget_s - elapsed -
+         std::max(heldBackSeconds(defaults_s, parts), kReservedShare * budget_s);
 }
+bool searchFits(double search_s, double defaults_s) { return search_s > defaults_s / 2; }
 
-// The least budget [s] in which a search runs: what is left after `elapsed` and the reserve
-// must exceed half the defaults' training time (searchWithinBudget's rule, solved for it).
+// The least budget [s] for which searchFits(searchSeconds(...)): searchSeconds solved for the
+// budget with either term of the reserve the larger.
 double smallestSearchBudget(double elapsed, double defaults_s, double parts) {
-  return std::max(elapsed + 2.0 * defaults_s * parts + 5 + defaults_s / 2,
-                  (elapsed + defaults_s / 2) / 0.9);
+  const double needed = elapsed + defaults_s / 2;
+  return std::max(needed + heldBackSeconds(defaults_s, parts), needed / (1 - kReservedShare));
 }
 
 // Step 2 within the budget: the search runs until the time the final fit needs, or not at all
@@ -198,10 +202,10 @@ absl::StatusOr<Search> searchWithinBudget(const FitJob& c, const classifier::Tra
                                           const std::function<std::string()>& stamp,
                                           std::ostream& progress) {
   const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
-  const double search_s = c.budget_s - elapsed - searchReserve(defaults.seconds, parts, c.budget_s);
+  const double search_s = searchSeconds(c.budget_s, elapsed, defaults.seconds, parts);
   Search search;
   search.smallest_budget_s = smallestSearchBudget(elapsed, defaults.seconds, parts);
-  if (search_s > defaults.seconds / 2) {
+  if (searchFits(search_s, defaults.seconds)) {
     progress << stamp();
     // One LibTorch thread per run while runs share the cores; the defaults and the final fit,
     // which run alone, keep every thread.
@@ -229,15 +233,10 @@ absl::StatusOr<Search> searchWithinBudget(const FitJob& c, const classifier::Tra
   return search;
 }
 
-// The defaults' final fit [s]: their training time per epoch, times their members' mean best
-// epoch, times `parts` (retrainSeconds' rule for a study run).
+// The defaults' final fit [s] at their pace (retrainSeconds' rule for a study run).
 double finalFitSeconds(const Candidate& defaults, double parts) {
-  RunRecord run;
-  run.budget = defaults.training.epochs;
-  run.seconds = defaults.seconds;
-  run.metrics = {{"best_epoch", defaults.best_epoch},
-                 {"member_best_epochs", defaults.member_best_epochs}};
-  return retrainSeconds(run, parts);
+  return retrainSeconds(defaults.seconds, defaults.training.epochs,
+                        meanBestEpoch(defaults.best_epoch, defaults.member_best_epochs), parts);
 }
 
 // A budget that cannot hold even the defaults' final fit is overrun whatever fit does: say so

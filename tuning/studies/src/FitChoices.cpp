@@ -50,14 +50,21 @@ absl::StatusOr<SearchSpace> fitSpace(const FitJob& c) {
   return space;
 }
 
-// How long retraining run `r` for the final fit takes at its pace in the study [s].
+double meanBestEpoch(double best_epoch, const std::vector<int>& member_best_epochs) {
+  if (member_best_epochs.empty()) return best_epoch;
+  return std::accumulate(member_best_epochs.begin(), member_best_epochs.end(), 0.0) /
+         static_cast<double>(member_best_epochs.size());
+}
+
+double retrainSeconds(double run_seconds, double run_epochs, double best_epochs, double parts) {
+  return run_seconds / std::max(1e-9, run_epochs) * best_epochs * parts;
+}
+
 double retrainSeconds(const RunRecord& r, double parts) {
-  // An ensemble's members retrain for their own best epochs: their mean, else the run's.
-  const auto members = r.metrics.value("member_best_epochs", std::vector<int>{});
-  const double epochs = members.empty() ? r.metrics.value("best_epoch", r.budget)
-                                        : std::accumulate(members.begin(), members.end(), 0.0) /
-                                              static_cast<double>(members.size());
-  return r.seconds / std::max(1e-9, r.budget) * epochs * parts;
+  return retrainSeconds(r.seconds, r.budget,
+                        meanBestEpoch(r.metrics.value("best_epoch", r.budget),
+                                      r.metrics.value("member_best_epochs", std::vector<int>{})),
+                        parts);
 }
 
 std::optional<std::size_t> runToRetrain(const std::vector<RunRecord>& runs, double max_budget,

@@ -2,6 +2,8 @@
 // What `regolith fit` may choose (Fit.cpp): the space its search samples, and how long a study
 // run takes to retrain (runToRetrain in Fit.h picks by it).
 
+#include <vector>
+
 #include "absl/status/statusor.h"
 #include "regolith/tuning/Fit.h"
 #include "regolith/tuning/SearchSpace.h"
@@ -13,9 +15,13 @@ namespace regolith::tuning {
 // job's window, and the measured level offsets (kLevelOffsetChoices).
 absl::StatusOr<SearchSpace> fitSpace(const FitJob& job);
 
-// How long retraining run `r` for the final fit takes at its pace in the study [s]: seconds per
-// epoch times its best epoch (its members' mean) times `parts` (the final fit's training windows
-// over the training part's).
+// The epochs a retraining runs for: an ensemble's members' mean best epoch, else `best_epoch`.
+double meanBestEpoch(double best_epoch, const std::vector<int>& member_best_epochs);
+
+// How long a retraining takes at its run's pace [s]: the run's seconds per epoch times
+// `best_epochs` times `parts` (the final fit's training windows over the training part's).
+double retrainSeconds(double run_seconds, double run_epochs, double best_epochs, double parts);
+// The same for a study run, from its budget and recorded best epochs.
 double retrainSeconds(const RunRecord& r, double parts);
 
 }  // namespace regolith::tuning

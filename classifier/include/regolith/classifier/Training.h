@@ -92,8 +92,26 @@ std::vector<int> classCounts(const WindowBatch& batch, std::size_t classes);
 BundleInfo describeBundle(const TrainingJob& job, const TrainingData& data, const ModelSpec& spec,
                           const ClassificationMetrics& test, const TrainReport& report);
 
-// The novelty model of `model`, trained on `train`: scored against `validation` (known terrain,
-// never used to fit weights) so that `false_alarm` of its windows are flagged.
+// A network's view of some windows: each one's predictive entropy [nats] and predicted class,
+// what the novelty model's quantiles are read from.
+struct WindowsSeen {
+  std::vector<double> entropy;
+  std::vector<std::int32_t> predicted;
+};
+absl::StatusOr<WindowsSeen> windowsSeen(const TerrainClassifier& model, const WindowBatch& batch);
+
+// The novelty model of `model`, trained on `train`: the densities fitted on `train`, the
+// feature density on `model`'s features, and the entropy and waveform quantiles from
+// `seen_validation`, a network's view of `validation` (known terrain that network never trained
+// on), so that `false_alarm` of its windows are flagged. `seen_validation` is `model`'s own
+// (fitNovelty), or, for a network retrained on training + validation, its run's: then the
+// feature density's quantiles come from windows `model` trained on, and are somewhat tight.
+// An empty `predicted` (a record older than it) leaves the waveform's quantiles pooled.
+absl::StatusOr<NoveltyModel> fitNoveltySeen(const TerrainClassifier& model,
+                                            const WindowBatch& train, const WindowBatch& validation,
+                                            const WindowsSeen& seen_validation, int classes,
+                                            double false_alarm);
+// fitNoveltySeen with `model`'s own view of `validation`.
 absl::StatusOr<NoveltyModel> fitNovelty(const TerrainClassifier& model, const WindowBatch& train,
                                         const WindowBatch& validation, int classes,
                                         double false_alarm);
@@ -105,16 +123,6 @@ absl::StatusOr<NoveltyModel> fitNovelty(const TerrainClassifier& model, const Wi
 // is kept).
 TrainOptions retrainOptions(const TrainOptions& run, int best_epoch,
                             const std::vector<int>& member_best_epochs, int members);
-
-// The novelty model of a network retrained on `train` + `validation` (nothing held out): the
-// densities fitted on `train`, the feature density on the retrained network's features (its
-// quantiles on `validation`, which it trained on, so somewhat tight), and the entropy and
-// waveform quantiles from the run's predictive entropies and predicted classes of
-// `validation`, windows the run never trained on.
-absl::StatusOr<NoveltyModel> fitNoveltyAfterRetraining(
-    const TerrainClassifier& retrained, const WindowBatch& train, const WindowBatch& validation,
-    const std::vector<double>& run_validation_entropy,
-    const std::vector<std::int32_t>* run_validation_predicted, int classes, double false_alarm);
 
 struct TrainResult {
   ClassificationMetrics test;           // over the model's classes
