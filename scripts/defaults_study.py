@@ -44,9 +44,11 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 WINDOWS = ["--window-s", "2", "--step-s", "0.2"]
-# What `regolith train` uses today: since session 21 ensemble-3 trained for 30 epochs with a prior
-# on its temperature (without it in session 20; ensemble-3, 20 epochs, from session 14 to 19).
-DEFAULTS = "ensemble-3/epochs-30/prior-2"
+# What `regolith train` uses today: since session 35 ensemble-3 trained for 30 epochs with a prior
+# on its temperature, then trained again on training + validation (defined below); from session
+# 21 to 34 the same without retraining, in session 20 without the prior, and ensemble-3 for 20
+# epochs from session 14 to 19.
+DEFAULTS = "ensemble-3/epochs-30/prior-2/retrain"
 CANDIDATES = {
     # The defaults before this study (paper: flatten head, dropout after the conv of blocks 1-2,
     # Adam 1e-2, 10 epochs), windows in seconds so they fit the 5-s blocks.
@@ -268,9 +270,12 @@ BY_RECORDING = {"sim-5class-traverses": "sim-5class-30"}
 
 
 def flags_of(cand):
-    # A candidate that names no --uq is one MC-dropout network, whatever the defaults are now.
+    # A candidate that names no --uq is one MC-dropout network, and one that does not retrain on
+    # validation keeps the run's network, whatever the defaults are now (retraining is train's
+    # default since session 35).
     flags = CANDIDATES[cand]
-    return flags if "--uq" in flags else ["--uq", "mc-dropout"] + flags
+    flags = flags if "--uq" in flags else ["--uq", "mc-dropout"] + flags
+    return flags if "--retrain-on-validation" in flags else flags + ["--no-retrain-on-validation"]
 
 
 def settings(work):

@@ -16,7 +16,12 @@
            recording)
 
 Every training uses `regolith train`'s defaults plus only the split flags and --uq (and
-the ensembles' members). Results: <out>/uncertainty.json and Markdown tables on stdout.
+the ensembles' members). Since session 35 those defaults train each network again on training +
+validation once the validation part has made its choices; `--train-flags
+--no-retrain-on-validation` measures the run's own networks, as the tables before it did, and
+is what scripts/novelty_signals.py needs of the novel part's validation rows (the quantiles it
+recomputes there assume windows the network never trained on).
+Results: <out>/uncertainty.json and Markdown tables on stdout.
 
 Usage: scripts/uncertainty_study.py [--out DIR] [--regolith PATH] [--jobs 2] [--parts errors,novel]
                                     [--methods m1,m2] [--train-flags '--augment 0.2']

@@ -44,7 +44,9 @@ def prepare(regolith, out, left_out, inputs):
     log = open(os.path.join(folder, "run.log"), "w")
     if not os.path.exists(os.path.join(model, "bundle.yaml")):
         subprocess.run([regolith, "train", "--data", os.path.join(folder, "known.yaml"), "--out",
-                        model, "--threads", "1", "--block-seconds", "5", "--inputs", inputs],
+                        model, "--threads", "1", "--block-seconds", "5", "--inputs", inputs,
+                        # the validation rows below must be held out from the network
+                        "--no-retrain-on-validation"],
                        stdout=log, stderr=subprocess.STDOUT, check=True)
     for part in ("test", "validation"):
         rows = os.path.join(folder, part + ".jsonl")

@@ -299,6 +299,15 @@ absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const st
   // The quantiles, where they must be recomputed, after the part's own prediction: its MC
   // passes are then a plain eval's, and only the novelty scores move.
   const bool share_after = options.novelty_false_alarm > 0 && needsStatisticQuantiles(*bundle);
+  if (share_after && info.provenance.retrained_on_validation) {
+    // Its network trained on the validation part: quantiles recomputed there would be too low.
+    return absl::FailedPreconditionError(
+        absl::StrCat(model_dir,
+                     ": --novelty-false-alarm needs the novelty statistic's validation quantiles, "
+                     "which this bundle lacks, and its network was retrained on the validation "
+                     "part, so they cannot be recomputed; train it with --novelty-false-alarm ",
+                     options.novelty_false_alarm));
+  }
   if (options.novelty_false_alarm > 0 && !share_after) {
     if (auto s = bundle->setNoveltyFalseAlarm(options.novelty_false_alarm); !s.ok()) return s;
   }
@@ -317,6 +326,9 @@ absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const st
 
   EvalResult result;
   result.part = options.part;
+  result.part_trained_on =
+      options.part == SplitPart::kTrain ||
+      (options.part == SplitPart::kValidation && info.provenance.retrained_on_validation);
   if (options.vectors) {
     if (auto s = addVectors(*bundle, batch, result); !s.ok()) return s;
   }

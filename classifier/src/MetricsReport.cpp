@@ -162,6 +162,14 @@ void printNoveltyQuantilesRecomputed(std::ostream& out, int validation_windows) 
       validation_windows);
 }
 
+void printPartTrainedOn(std::ostream& out, SplitPart part) {
+  out << (part == SplitPart::kValidation
+              ? "  note: the network was trained again on training + validation "
+                "(provenance windows.retrained_on_validation), so these windows are not held out: "
+                "their figures flatter it\n"
+              : "  note: the network trained on these windows: their figures flatter it\n");
+}
+
 void printOffsetSpread(std::ostream& out, const std::vector<std::string>& channels,
                        const std::vector<double>& spread,
                        const std::vector<double>& member_scales) {

@@ -30,6 +30,7 @@ void forEachField(P& p, Visit&& v) {
   v("windows", "train", "train_windows", p.train_windows);
   v("windows", "validation", "validation_windows", p.validation_windows);
   v("windows", "test", "test_windows", p.test_windows);
+  v("windows", "retrained_on_validation", "retrained_on_validation", p.retrained_on_validation);
   v("training", "epochs", "train_epochs", p.training.epochs);
   v("training", "batch_size", "train_batch_size", p.training.batch_size);
   v("training", "learning_rate", "train_learning_rate", p.training.learning_rate);

@@ -304,6 +304,7 @@ absl::StatusOr<TrainResult> trainBundle(const TrainingJob& job, const TrainingDa
   if (run) {  // no window is held out from the retrained network
     info.provenance.train_windows = d.parts.train.count + d.parts.validation.count;
     info.provenance.validation_windows = 0;
+    info.provenance.retrained_on_validation = true;
   }
   if (d.parts.validation.count > 0) {
     const int classes = static_cast<int>(d.dataset.class_names.size());

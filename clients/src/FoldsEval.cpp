@@ -66,6 +66,7 @@ int ResearchCommands::runFoldsEval(const classifier::EvalOptions& options) {
     }
     std::cout << absl::StrFormat("fold %d/%d: %s part, %s\n", k + 1, *folds,
                                  classifier::splitPartName(m->part), m->inference_precision);
+    if (m->part_trained_on) classifier::printPartTrainedOn(std::cout, m->part);
     if (m->novelty_quantiles_recomputed_from > 0) {
       classifier::printNoveltyQuantilesRecomputed(std::cout, m->novelty_quantiles_recomputed_from);
     }
@@ -89,6 +90,7 @@ int ResearchCommands::runFoldsEval(const classifier::EvalOptions& options) {
   auto j = classifier::crossValidationJson(cv);
   j["inference_precision"] = results.front().inference_precision;
   j["part"] = classifier::splitPartName(results.front().part);
+  j["part_trained_on"] = results.front().part_trained_on;
   if (options.novelty_false_alarm > 0) j["novelty_false_alarm"] = options.novelty_false_alarm;
   writeJson(json_path_, j);
   return 0;

@@ -135,10 +135,16 @@ void ResearchCommands::addTrain(CLI::App& app) {
   train_->add_option("--mc-samples", tc_.model.mc_samples, "stochastic passes at inference")
       ->capture_default_str();
   addNoveltyFlag(train_, tc_.novelty_false_alarm)->capture_default_str();
-  train_->add_flag("--retrain-on-validation", tc_.retrain_on_validation,
-                   "after the validation part has chosen the epochs, the temperature and the "
-                   "novelty quantiles, train again on training + validation, each member for "
-                   "its best epoch, keeping them (fit's final fit; about twice the time)");
+  // The recommended default (README, "Choosing the defaults"); the library's TrainingJob keeps
+  // it off, so tune's and fit's study runs are the networks their validation part judged.
+  tc_.retrain_on_validation = true;
+  train_
+      ->add_flag("--retrain-on-validation,!--no-retrain-on-validation", tc_.retrain_on_validation,
+                 "after the validation part has chosen the epochs, the temperature and the "
+                 "novelty quantiles, train again on training + validation, each member for "
+                 "its best epoch, keeping them (fit's final fit; about twice the time); on "
+                 "by default")
+      ->capture_default_str();
   addWindowFlags(train_, tc_.windows, train_seconds_);
   addSplitFlags(train_, tc_.split, split_by_);
   train_->add_flag("--cross-validate", cross_validate_,

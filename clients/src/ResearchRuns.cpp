@@ -313,6 +313,7 @@ int ResearchCommands::runEval() {
             << (split->folds > 1 ? absl::StrFormat(", fold %d of %d", split->fold, split->folds)
                                  : "")
             << ", seed " << split->seed << "\n";
+  if (m->part_trained_on) classifier::printPartTrainedOn(std::cout, m->part);
   std::cout << "inference: " << m->inference_precision << "\n";
   if (!predictions_path_.empty()) {
     if (auto s = writePredictions(predictions_path_, *m); !s.ok()) return report(s, "eval");
@@ -321,6 +322,7 @@ int ResearchCommands::runEval() {
   auto j = classifier::metricsJson(m->metrics, m->class_names);
   j["inference_precision"] = m->inference_precision;
   j["part"] = classifier::splitPartName(m->part);
+  j["part_trained_on"] = m->part_trained_on;
   if (m->novelty_false_alarm) {
     std::cout << absl::StrFormat("  novelty threshold: flags %g %% of validation windows%s\n",
                                  100.0 * *m->novelty_false_alarm,

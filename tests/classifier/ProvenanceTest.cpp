@@ -29,6 +29,7 @@ Provenance everyFieldSet() {
   p.split.seed = 42;
   p.split_classes = {"gravel", "rock", "sand"};  // the model's classes and one left out
   p.train_windows = 1000, p.validation_windows = 200, p.test_windows = 300;
+  p.retrained_on_validation = true;
   p.training.epochs = 33;
   p.training.batch_size = 48;
   p.training.learning_rate = 3e-3;

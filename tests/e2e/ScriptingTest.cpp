@@ -274,15 +274,71 @@ TEST_F(Scripting, ClassWeightPowerZeroIsTheUnweightedLoss) {
   EXPECT_NE(bad.err.find("--class-weight-power"), std::string::npos) << bad.err;
 }
 
+// `regolith train` trains the network again on training + validation by default (README,
+// "Choosing the defaults"): it says so, the bundle records it, and eval of the validation part
+// warns that those windows are no longer held out. --no-retrain-on-validation keeps the run's
+// network and its held-out validation part.
+TEST_F(Scripting, TrainRetrainsOnTrainingAndValidationByDefault) {
+  const std::string logs = (*dir_ / "train" / "logs").string();
+  const auto train = [&](const std::string& name, const std::string& flags) {
+    return run(cli() + " train --data " + logs + " --out " + (*dir_ / name).string() +
+               " --uq none --filters 8,8 --epochs 2 --step-s 1 --block-seconds 10 " + flags);
+  };
+  auto retrained = train("retrained", "");
+  ASSERT_EQ(retrained.exit_code, 0) << retrained.err;
+  EXPECT_NE(retrained.out.find("retrained on training + validation"), std::string::npos)
+      << retrained.out;
+  auto kept = train("kept", "--no-retrain-on-validation");
+  ASSERT_EQ(kept.exit_code, 0) << kept.err;
+  EXPECT_EQ(kept.out.find("retrained on training + validation"), std::string::npos) << kept.out;
+
+  auto a = classifier::ModelBundle::readInfo((*dir_ / "retrained").string());
+  auto b = classifier::ModelBundle::readInfo((*dir_ / "kept").string());
+  ASSERT_TRUE(a.ok() && b.ok()) << a.status() << b.status();
+  EXPECT_TRUE(a->provenance.retrained_on_validation);
+  EXPECT_FALSE(b->provenance.retrained_on_validation);
+  ASSERT_GT(b->provenance.validation_windows, 0);
+  EXPECT_EQ(a->provenance.train_windows,
+            b->provenance.train_windows + b->provenance.validation_windows);
+  EXPECT_EQ(a->provenance.validation_windows, 0);
+
+  for (const auto& [name, trained_on] : {std::pair{"retrained", true}, {"kept", false}}) {
+    auto r = run(cli() + " eval --model " + (*dir_ / name).string() + " --data " + logs +
+                 " --part validation --json -");
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    const auto j = nlohmann::json::parse(r.out);
+    EXPECT_EQ(j["part_trained_on"].get<bool>(), trained_on) << name;
+    EXPECT_EQ(j["windows"].get<int>(), b->provenance.validation_windows) << "the split's own part";
+    EXPECT_EQ(r.err.find("these windows are not held out") != std::string::npos, trained_on)
+        << name << ": " << r.err;
+  }
+  // Without the novelty statistic's quantiles (as bundles before session 27 were), another
+  // operating point would be recomputed on the validation part: not on one the network trained
+  // on.
+  const fs::path stripped = *dir_ / "retrained-without-quantiles";
+  fs::copy(*dir_ / "retrained", stripped, fs::copy_options::recursive);
+  std::string yaml = slurp(stripped / "bundle.yaml");
+  const auto at = yaml.find("  statistic_quantiles:");
+  ASSERT_NE(at, std::string::npos);
+  yaml.erase(at, yaml.find('\n', at) + 1 - at);
+  std::ofstream(stripped / "bundle.yaml") << yaml;
+  auto r = run(cli() + " eval --model " + stripped.string() + " --data " + logs +
+               " --novelty-false-alarm 0.25");
+  EXPECT_EQ(r.exit_code, 10 + static_cast<int>(absl::StatusCode::kFailedPrecondition)) << r.err;
+  EXPECT_NE(r.err.find("retrained on the validation part"), std::string::npos) << r.err;
+}
+
 // --novelty-false-alarm sets the share of validation windows the novelty threshold flags: the
 // bundle records it, training says it, and on the same network (one deterministic pass) a smaller
-// share flags no more of the test part's known windows than a larger one.
+// share flags no more of the test part's known windows than a larger one. (The run's own
+// networks, not retrained: the bundles from before the quantiles were kept, which the last part
+// imitates, predate retraining on validation.)
 TEST_F(Scripting, NoveltyFalseAlarmSetsTheThresholdsOperatingPoint) {
   const std::string logs = (*dir_ / "train" / "logs").string();
   const auto train = [&](const std::string& name, const std::string& share) {
     return run(cli() + " train --data " + logs + " --out " + (*dir_ / name).string() +
                " --uq none --filters 8,8 --epochs 2 --step-s 1 --block-seconds 10 --json - " +
-               "--novelty-false-alarm " + share);
+               "--no-retrain-on-validation --novelty-false-alarm " + share);
   };
   auto strict = train("novelty-0.01", "0.01");
   ASSERT_EQ(strict.exit_code, 0) << strict.err;

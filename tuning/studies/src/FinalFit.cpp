@@ -75,6 +75,7 @@ absl::StatusOr<FitResult> retrainAndSave(const FitJob& c, const classifier::Trai
   auto info = classifier::describeBundle(job, l, model->spec(), result.test, *report);
   info.provenance.train_windows = final_parts.train.count;
   info.provenance.validation_windows = final_parts.calibration.count;
+  info.provenance.retrained_on_validation = true;
   auto novelty = calibrates
                      ? classifier::fitNovelty(*model, final_parts.train, final_parts.calibration,
                                               classes, c.train.novelty_false_alarm)

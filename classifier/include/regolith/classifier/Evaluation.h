@@ -67,7 +67,11 @@ struct EvalOptions {
 };
 
 struct EvalResult {
-  SplitPart part = SplitPart::kTest;     // the part predicted
+  SplitPart part = SplitPart::kTest;  // the part predicted
+  // The network's weights trained on (some of) the part's windows: the training part, or the
+  // validation part of a bundle retrained on it (Provenance::retrained_on_validation). Its
+  // figures are then no held-out estimate.
+  bool part_trained_on = false;
   ClassificationMetrics metrics;         // over the windows of known terrain
   std::vector<std::string> class_names;  // the bundle's
   EvaluatedWindows windows;              // the known-terrain windows

@@ -36,6 +36,8 @@ void printTemperatureAtBound(std::ostream& out);
 // The note for an eval whose bundle predates the validation statistic's quantiles
 // (EvalResult::novelty_quantiles_recomputed_from, > 0: that many validation windows).
 void printNoveltyQuantilesRecomputed(std::ostream& out, int validation_windows);
+// The note for an eval of a part the network trained on (EvalResult::part_trained_on).
+void printPartTrainedOn(std::ostream& out, SplitPart part);
 // "augmentation offsets (measured, normalised units): ch 0.12, ..." (TrainReport::
 // augment_offset_spread, one per channel name), and the members' scales where they have their
 // own (TrainOptions::member_offset_scales); nothing when `spread` is empty.

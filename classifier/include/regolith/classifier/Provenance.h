@@ -49,6 +49,10 @@ struct Provenance {
   // the model); empty: the model's classes.
   std::vector<std::string> split_classes;
   int train_windows = 0, validation_windows = 0, test_windows = 0;
+  // The final network trained again on training + the split's validation part (`train`'s
+  // default since session 35, `fit`'s final fit): the part's windows are no longer held out.
+  // train_windows counts them then; validation_windows is what stayed out of the weights.
+  bool retrained_on_validation = false;
   // The recipe (TrainOptions::threads is not recorded: it does not change the model).
   TrainOptions training;
   // The outcome.

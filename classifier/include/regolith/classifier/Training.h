@@ -37,7 +37,9 @@ struct TrainingJob {
   // After the epochs, the temperature and the novelty quantiles are chosen on the validation
   // part, train the network again on training + validation the way the run trained it
   // (retrainOptions) and keep the run's temperature and entropy quantiles (what `regolith fit`
-  // does to its choice). About twice the training time.
+  // does to its choice). About twice the training time. `regolith train` turns it on (its
+  // default since session 35); off here, so that tune's and fit's study runs stay the networks
+  // their validation part judged.
   bool retrain_on_validation = false;
   std::string created_by = "regolith";  // recorded in the bundle's provenance
 };
