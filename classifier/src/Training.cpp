@@ -191,6 +191,24 @@ TrainOptions retrainOptions(const TrainOptions& run, int best_epoch,
   return o;
 }
 
+absl::StatusOr<RetrainedNetwork> retrainNetwork(const ModelSpec& spec, int channels, int window,
+                                                int classes, const TrainOptions& options,
+                                                const WindowBatch& train,
+                                                const WindowBatch& calibration,
+                                                const RunTemperature& run,
+                                                const EpochCallback& on_epoch) {
+  auto model = TerrainClassifier::create(spec, channels, window, classes, options.seed);
+  if (!model.ok()) return model.status();
+  auto report = model->train(train, calibration, options, on_epoch);
+  if (!report.ok()) return report.status();
+  if (calibration.count == 0 || !options.fit_temperature) {
+    if (auto s = model->setTemperature(static_cast<float>(run.temperature)); !s.ok()) return s;
+    report->temperature = run.temperature;
+    report->temperature_at_lower_bound = run.at_lower_bound;
+  }
+  return RetrainedNetwork{std::move(*model), std::move(*report)};
+}
+
 namespace {
 
 // What retrainOnValidation leaves for the novelty model and the provenance.
@@ -210,20 +228,17 @@ absl::StatusOr<RunValidation> retrainOnValidation(const TrainingJob& job, const 
   RunValidation run{std::move(*seen), {}};
   const TrainOptions options = retrainOptions(
       job.training, report.best_epoch, report.member_best_epochs, job.model.ensemble_members);
-  auto retrained = TerrainClassifier::create(
-      job.model, static_cast<int>(d.channels.size()), job.windows.window_samples,
-      static_cast<int>(d.dataset.class_names.size()), job.training.seed);
-  if (!retrained.ok()) return retrained.status();
   const WindowBatch all = concatenate(d.parts.train, d.parts.validation);
-  auto again = retrained->train(all, WindowBatch{}, options, epochPrinter(job, progress));
-  if (!again.ok()) return again.status();
-  if (auto s = retrained->setTemperature(static_cast<float>(report.temperature)); !s.ok()) return s;
-  again->temperature = report.temperature;
-  again->temperature_at_lower_bound = report.temperature_at_lower_bound;
-  again->validation_nll_before_temperature = report.validation_nll_before_temperature;
-  again->validation_nll_after_temperature = report.validation_nll_after_temperature;
-  again->member_best_epochs = report.member_best_epochs;
-  again->best_epoch = report.best_epoch;
+  auto retrained = retrainNetwork(
+      job.model, static_cast<int>(d.channels.size()), job.windows.window_samples,
+      static_cast<int>(d.dataset.class_names.size()), options, all, WindowBatch{},
+      {report.temperature, report.temperature_at_lower_bound}, epochPrinter(job, progress));
+  if (!retrained.ok()) return retrained.status();
+  TrainReport& again = retrained->report;
+  again.validation_nll_before_temperature = report.validation_nll_before_temperature;
+  again.validation_nll_after_temperature = report.validation_nll_after_temperature;
+  again.member_best_epochs = report.member_best_epochs;
+  again.best_epoch = report.best_epoch;
   progress << absl::StrFormat(
       "  retrained on training + validation (%d windows, %s) in %.1f s, with the run's "
       "temperature %.3f\n",
@@ -231,9 +246,9 @@ absl::StatusOr<RunValidation> retrainOnValidation(const TrainingJob& job, const 
       options.member_epochs.empty()
           ? absl::StrCat(options.epochs, " epochs")
           : absl::StrCat(absl::StrJoin(options.member_epochs, "/"), " epochs per member"),
-      again->seconds, report.temperature);
-  model = std::move(*retrained);
-  report = std::move(*again);
+      again.seconds, report.temperature);
+  model = std::move(retrained->model);
+  report = std::move(retrained->report);
   run.retraining = options;
   return run;
 }

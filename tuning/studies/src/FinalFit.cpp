@@ -47,45 +47,41 @@ absl::StatusOr<FitResult> retrainAndSave(const FitJob& c, const classifier::Trai
   const bool calibrates = final_parts.calibration.count > 0;
   final_training.fit_temperature = calibrates && chosen.training.fit_temperature;
   const int classes = static_cast<int>(l.dataset.class_names.size());
-  auto model =
-      classifier::TerrainClassifier::create(chosen.spec, static_cast<int>(l.channels.size()),
-                                            l.parts.train.window, classes, final_training.seed);
-  if (!model.ok()) return model.status();
-  auto report = model->train(final_parts.train, final_parts.calibration, final_training);
-  if (!report.ok()) return report.status();
-  if (!calibrates) {
-    if (auto s = model->setTemperature(static_cast<float>(chosen.temperature)); !s.ok()) return s;
-    report->temperature = chosen.temperature;
-    report->temperature_at_lower_bound = chosen.temperature_at_lower_bound;
-  }
+  auto retrained = classifier::retrainNetwork(
+      chosen.spec, static_cast<int>(l.channels.size()), l.parts.train.window, classes,
+      final_training, final_parts.train, final_parts.calibration,
+      {chosen.temperature, chosen.temperature_at_lower_bound});
+  if (!retrained.ok()) return retrained.status();
+  classifier::TerrainClassifier& model = retrained->model;
+  const classifier::TrainReport& report = retrained->report;
 
-  auto prediction = model->predict(l.parts.test);
+  auto prediction = model.predict(l.parts.test);
   if (!prediction.ok()) return prediction.status();
   FitResult result;
   result.chose_defaults = chose_defaults;
   result.class_names = l.dataset.class_names;
   result.test = classifier::computeMetrics(*prediction, l.parts.test.labels, classes);
   result.retrained = {
-      final_parts.train.count,           final_parts.calibration.count,  final_training.epochs,
-      final_training.member_epochs,      final_training.schedule_epochs, report->temperature,
-      report->temperature_at_lower_bound};
+      final_parts.train.count,          final_parts.calibration.count,  final_training.epochs,
+      final_training.member_epochs,     final_training.schedule_epochs, report.temperature,
+      report.temperature_at_lower_bound};
   classifier::TrainingJob job = c.train;
   job.model = chosen.spec;
   job.training = final_training;
-  auto info = classifier::describeBundle(job, l, model->spec(), result.test, *report);
+  auto info = classifier::describeBundle(job, l, model.spec(), result.test, report);
   info.provenance.train_windows = final_parts.train.count;
   info.provenance.validation_windows = final_parts.calibration.count;
   info.provenance.retrained_on_validation = true;
   auto novelty = calibrates
-                     ? classifier::fitNovelty(*model, final_parts.train, final_parts.calibration,
+                     ? classifier::fitNovelty(model, final_parts.train, final_parts.calibration,
                                               classes, c.train.novelty_false_alarm)
-                     : classifier::fitNoveltySeen(*model, l.parts.train, l.parts.validation,
+                     : classifier::fitNoveltySeen(model, l.parts.train, l.parts.validation,
                                                   chosen.validation_seen, classes,
                                                   c.train.novelty_false_alarm);
   if (!novelty.ok()) return novelty.status();
   info.novelty = std::move(*novelty);
   info.provenance.fit = classifier::FitChoice{c.budget_s, chose_defaults, study_runs};
-  classifier::ModelBundle bundle(std::move(info), std::move(*model));
+  classifier::ModelBundle bundle(std::move(info), std::move(model));
   auto false_alarms = classifier::testFalseAlarms(bundle, *prediction, l.parts.test);
   if (!false_alarms.ok()) return false_alarms.status();
   result.known_flagged_share = *false_alarms;

@@ -126,6 +126,26 @@ absl::StatusOr<NoveltyModel> fitNovelty(const TerrainClassifier& model, const Wi
 TrainOptions retrainOptions(const TrainOptions& run, int best_epoch,
                             const std::vector<int>& member_best_epochs, int members);
 
+// The run's temperature, which a retrained network without calibration windows keeps.
+struct RunTemperature {
+  double temperature = 1;
+  bool at_lower_bound = false;
+};
+struct RetrainedNetwork {
+  TerrainClassifier model;
+  TrainReport report;
+};
+// A network of `spec` (for `channels` x `window` inputs and `classes`) trained on `train` with
+// `options` (retrainOptions of its run; seeded by options.seed). With `calibration` windows
+// and options.fit_temperature it fits its own temperature on them; otherwise it keeps `run`'s,
+// in the model and its report. What train's retraining on validation and fit's final fit share.
+absl::StatusOr<RetrainedNetwork> retrainNetwork(const ModelSpec& spec, int channels, int window,
+                                                int classes, const TrainOptions& options,
+                                                const WindowBatch& train,
+                                                const WindowBatch& calibration,
+                                                const RunTemperature& run,
+                                                const EpochCallback& on_epoch = {});
+
 struct TrainResult {
   ClassificationMetrics test;           // over the model's classes
   std::vector<WindowOutcome> outcomes;  // per test window of those classes
