@@ -255,6 +255,28 @@ absl::StatusOr<int> setShareAfterPrediction(ModelBundle& bundle, double share,
   return *from;
 }
 
+// EvalOptions::novelty_false_alarm set on `bundle` now, where it keeps the statistic's
+// quantiles; false when it must wait for the part's prediction (setShareAfterPrediction), so
+// that its MC passes are a plain eval's and only the novelty scores move.
+absl::StatusOr<bool> setShareBeforePrediction(ModelBundle& bundle, const std::string& model_dir,
+                                              double share) {
+  if (share <= 0) return false;
+  if (!needsStatisticQuantiles(bundle)) {
+    if (auto s = bundle.setNoveltyFalseAlarm(share); !s.ok()) return s;
+    return false;
+  }
+  if (bundle.info().provenance.retrained_on_validation) {
+    // Its network trained on the validation part: quantiles recomputed there would be too low.
+    return absl::FailedPreconditionError(
+        absl::StrCat(model_dir,
+                     ": --novelty-false-alarm needs the novelty statistic's validation quantiles, "
+                     "which this bundle lacks, and its network was retrained on the validation "
+                     "part, so they cannot be recomputed; train it with --novelty-false-alarm ",
+                     share));
+  }
+  return true;
+}
+
 // With other classes in the dataset its split differs from the model's (other strata, other
 // recordings), so the part comes from the split over the model's own classes (and those its
 // split left out) — the one it was trained on, so its test part holds no training window — and
@@ -296,28 +318,15 @@ absl::StatusOr<EvalResult> evaluateBundle(const std::string& model_dir, const st
   auto own_split = modelsOwnSplit(data, root, split, info, *loaded);
   if (!own_split.ok()) return own_split.status();
   const std::optional<TrainingData>& own = *own_split;
-  // The quantiles, where they must be recomputed, after the part's own prediction: its MC
-  // passes are then a plain eval's, and only the novelty scores move.
-  const bool share_after = options.novelty_false_alarm > 0 && needsStatisticQuantiles(*bundle);
-  if (share_after && info.provenance.retrained_on_validation) {
-    // Its network trained on the validation part: quantiles recomputed there would be too low.
-    return absl::FailedPreconditionError(
-        absl::StrCat(model_dir,
-                     ": --novelty-false-alarm needs the novelty statistic's validation quantiles, "
-                     "which this bundle lacks, and its network was retrained on the validation "
-                     "part, so they cannot be recomputed; train it with --novelty-false-alarm ",
-                     options.novelty_false_alarm));
-  }
-  if (options.novelty_false_alarm > 0 && !share_after) {
-    if (auto s = bundle->setNoveltyFalseAlarm(options.novelty_false_alarm); !s.ok()) return s;
-  }
+  auto share_after = setShareBeforePrediction(*bundle, model_dir, options.novelty_false_alarm);
+  if (!share_after.ok()) return share_after.status();
   const auto picks = picksOf(*loaded, own, split_classes, info.class_names, options.part,
                              options.unseen_from_untrained_logs);
   const auto batch = gather(picks, *partOf(own ? *own : *loaded, options.part).windows);
   auto prediction = bundle->predict(batch.data.data(), batch.count);
   if (!prediction.ok()) return prediction.status();
   int novelty_recomputed_from = 0;
-  if (share_after) {
+  if (*share_after) {
     auto from = setShareAfterPrediction(*bundle, options.novelty_false_alarm, own ? *own : *loaded,
                                         *prediction, batch);
     if (!from.ok()) return from.status();
