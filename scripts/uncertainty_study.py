@@ -181,6 +181,9 @@ def main():
             json.dump(results, open(results_path, "w"), indent=2, sort_keys=True)
             print(key, json.dumps(r), flush=True)
 
+    # One deterministic pass has no mutual information to rank by: its AUROC(MI) is 0.5 by
+    # construction, printed as "—".
+    mi = lambda m, value: "—" if m == "none" else f"{value:.3f}"
     print("\n| method | blocks: acc / ECE / AUROC(H) / AUROC(MI) | recordings: acc / ECE / AUROC(H) / AUROC(MI) |")
     print("|---|---|---|")
     for m in methods:
@@ -188,8 +191,8 @@ def main():
         for s in ("blocks", "recording"):
             r = results.get(f"errors/{m}/{s}")
             cells.append("—" if not r else "{accuracy_mean:.3f} / {ece_top_label_mean:.3f} / "
-                         "{auroc_error_entropy_mean:.3f} / {auroc_error_mutual_information_mean:.3f}"
-                         .format(**r))
+                         "{auroc_error_entropy_mean:.3f} / ".format(**r)
+                         + mi(m, r["auroc_error_mutual_information_mean"]))
         print(f"| {m} | " + " | ".join(cells) + " |")
     print("\n| method | " + " | ".join(f"without {c}" for c in cases) + " | mean |")
     print("|---|" + "---|" * (len(cases) + 1))
@@ -200,8 +203,8 @@ def main():
             if r and r.get("auroc_novelty") is not None:
                 hs.append(r["auroc_novelty"])
             cells.append("—" if not r else
-                         "{:.3f} / {:.3f} / **{}** ({})".format(
-                             r["auroc_entropy"], r["auroc_mutual_information"],
+                         "{:.3f} / {} / **{}** ({})".format(
+                             r["auroc_entropy"], mi(m, r["auroc_mutual_information"]),
                              "—" if r.get("auroc_novelty") is None else f"{r['auroc_novelty']:.3f}",
                              "—" if r.get("flagged_share") is None
                              else f"{100 * r['flagged_share']:.0f} %"))
